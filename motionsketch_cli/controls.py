@@ -1,0 +1,154 @@
+"""Controls from the planned curve (eq. 13), the path they really produce, and its errors.
+
+* u(t) = F_f^+(v) v_t with F_f^+ = (F_f^T F_f)^-1 F_f^T (eq. 13), v_t by
+  second-order finite differences on the grid.
+* The followed path: xdot = F_f(x) u(t) (eq. 1) integrated from the start with
+  u interpolated by a cubic spline, at tight tolerances (DOP853, rtol 1e-10).
+* The error table (the seed's Table II): per coordinate, the mean over t of
+  |followed - planned|; plus the final-state error, admissibility and
+  constraint residuals, the length (eq. 5) and the control energy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp, trapezoid
+from scipy.interpolate import CubicSpline
+
+from .compiled import CompiledProblem
+
+
+@dataclass(frozen=True)
+class ErrorTable:
+    """How far the plan is from what the robot does (seed Table II and more).
+
+    Attributes
+    ----------
+    mean_abs : ndarray, shape (n,)
+        Mean over t of |followed - planned| per coordinate (Table II).
+    final_state_error : float
+        |x_followed(1) - goal| (Euclidean).
+    max_admissibility : float
+        max_t |F_c^T v_t| / |v_t| with the covectors normalised: the sine of the
+        largest angle between the planned velocity and the admissible subspace
+        (for one covector); 0 for an admissible curve.
+    max_constraint : float
+        max_t |q(v)| over the holonomic constraints on the planned curve.
+    max_constraint_followed : float
+        The same on the followed path.
+    length : float
+        L(v) = int sqrt(v_t^T G v_t) dt (eq. 5), with the solve's k.
+    energy : float
+        int |u|^2 dt of the extracted controls.
+    """
+
+    mean_abs: np.ndarray
+    final_state_error: float
+    max_admissibility: float
+    max_constraint: float
+    max_constraint_followed: float
+    length: float
+    energy: float
+
+
+@dataclass(frozen=True)
+class Controls:
+    """The extracted controls, the followed path and its error table.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+    u : ndarray, shape (N, p)
+    names : tuple of str, length p
+    followed : ndarray, shape (N, n)
+        The state obtained by integrating the controls from the start.
+    planned : ndarray, shape (N, n)
+    errors : ErrorTable
+    integration_message : str
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    names: tuple[str, ...]
+    followed: np.ndarray
+    planned: np.ndarray
+    errors: ErrorTable
+    integration_message: str
+
+
+def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """v_t by second-order differences (one-sided at the ends), shape (N, n)."""
+    return np.gradient(v, t, axis=0, edge_order=2)
+
+
+def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A^T A)^-1 A^T b at every point: A shape (..., n, p), b (..., n) -> (..., p)."""
+    AT = np.swapaxes(A, -1, -2)
+    return np.linalg.solve(AT @ A, (AT @ b[..., None]))[..., 0]
+
+
+def extract_controls(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """u(t) = F_f^+(v(t)) v_t(t) (eq. 13), shape (N, p)."""
+    return pseudo_inverse_apply(compiled.Ff(v), velocity(v, t))
+
+
+def follow(
+    compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, rtol: float = 1e-10,
+    atol: float = 1e-12,
+) -> tuple[np.ndarray, str]:
+    """Integrate xdot = F_f(x) u(t) (eq. 1) from the start; returns (x on t, message)."""
+    spline = CubicSpline(t, u, axis=0)
+
+    def xdot(s: float, x: np.ndarray) -> np.ndarray:
+        return compiled.Ff(x) @ spline(s)
+
+    sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(compiled.start, float), method="DOP853",
+                    t_eval=t, rtol=rtol, atol=atol)
+    if not sol.success or sol.y.shape[1] != len(t):
+        x = np.full((len(t), compiled.n), np.nan)
+        x[: sol.y.shape[1]] = sol.y.T
+        return x, f"integration of the controls failed: {sol.message}"
+    return sol.y.T, "ok"
+
+
+def error_table(
+    compiled: CompiledProblem, t: np.ndarray, planned: np.ndarray, followed: np.ndarray,
+    u: np.ndarray,
+) -> ErrorTable:
+    """The errors of a plan (see :class:`ErrorTable`)."""
+    v_t = velocity(planned, t)
+    Fc = compiled.Fc(planned)
+    if compiled.m:
+        Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
+        residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
+        speed = np.linalg.norm(v_t, axis=-1)
+        moving = speed > 1e-12 * max(1.0, speed.max())
+        admissibility = float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
+    else:
+        admissibility = 0.0
+
+    def worst_constraint(x: np.ndarray) -> float:
+        return float(np.abs(compiled.q(x)).max()) if compiled.n_holonomic else 0.0
+
+    G = compiled.G(planned)
+    speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
+    return ErrorTable(
+        mean_abs=np.mean(np.abs(followed - planned), axis=0),
+        final_state_error=float(np.linalg.norm(followed[-1] - compiled.goal)),
+        max_admissibility=admissibility,
+        max_constraint=worst_constraint(planned),
+        max_constraint_followed=worst_constraint(followed),
+        length=float(trapezoid(speed_G, t)),
+        energy=float(trapezoid(np.sum(u**2, axis=-1), t)),
+    )
+
+
+def controls_for(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> Controls:
+    """Extract the controls of the planned curve ``v``, follow them, and measure the errors."""
+    u = extract_controls(compiled, v, t)
+    followed, message = follow(compiled, t, u)
+    return Controls(t=t, u=u, names=compiled.field_names, followed=followed, planned=v,
+                    errors=error_table(compiled, t, v, followed, u),
+                    integration_message=message)

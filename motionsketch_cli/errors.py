@@ -1,0 +1,69 @@
+"""The exceptions of motionsketch: one root, :class:`ProblemError`, and a few kinds.
+
+Every error a user can cause (a bad problem file, an unwritable output path, a
+metric that is singular on the sketch) is raised as a subclass of
+:class:`ProblemError`.  Its text is one line, ``FILE:LINE: FIELD: message``,
+so an editor can jump to it; only ``cli.py`` catches these and turns them into
+exit code 2.
+"""
+
+from __future__ import annotations
+
+
+class ProblemError(Exception):
+    """A user-facing error, located in a file and a field where that is known.
+
+    Parameters
+    ----------
+    message : str
+        What is wrong, what was expected and, where possible, a fix.
+    source : str, optional
+        The file the error is about (problem YAML, output HDF5).
+    field : str, optional
+        Dotted path of the offending field, e.g. ``constraints.holonomic[2]``.
+    line : int, optional
+        1-based line of that field in ``source``, where the YAML parser gives it.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        source: str | None = None,
+        field: str | None = None,
+        line: int | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.source = source
+        self.field = field
+        self.line = line
+
+    def located(self, source: str) -> ProblemError:
+        """Return this error with ``source`` filled in if it had none."""
+        if self.source is None:
+            self.source = source
+        return self
+
+    def __str__(self) -> str:
+        where = ""
+        if self.source:
+            where = f"{self.source}:{self.line}: " if self.line else f"{self.source}: "
+        field = f"`{self.field}`: " if self.field else ""
+        return f"{where}{field}{self.message}"
+
+
+class ProblemFileError(ProblemError):
+    """The problem file cannot be read or is not valid YAML."""
+
+
+class ProblemValueError(ProblemError):
+    """A field of the problem file is missing, of the wrong kind, or inconsistent."""
+
+
+class GeometryError(ProblemError):
+    """The constraints do not give a usable metric (F = [F_c F_f] singular, F_f^T F_c != 0)."""
+
+
+class OutputError(ProblemError):
+    """An output or result file cannot be written or read."""

@@ -1,0 +1,224 @@
+"""The geometric heat flow (eq. 9) by the method of lines, integrated implicitly in s.
+
+    dv/ds = v_tt + Gamma(v)(v_t, v_t),   v(0, s) = start,  v(1, s) = goal,
+
+on N grid points t_i = i h, h = 1/(N-1), with second-order central differences
+
+    v_tt ~ (v_{i+1} - 2 v_i + v_{i-1}) / h^2,   v_t ~ (v_{i+1} - v_{i-1}) / (2h).
+
+The unknowns are the interior points, ordered point by point, so the Jacobian
+is block-tridiagonal with n x n blocks
+
+    d f_i / d v_i     = -2/h^2 I + dA/dx(v_i, v_t,i)
+    d f_i / d v_{i+1} =  1/h^2 I + dA/dp(v_i, v_t,i) / (2h)
+    d f_i / d v_{i-1} =  1/h^2 I - dA/dp(v_i, v_t,i) / (2h)
+
+assembled exactly from :func:`connection.acceleration_jacobians` (no finite
+differences) and handed to scipy's BDF (or Radau) as a sparse matrix.  The flow
+is stiff -- an explicit step needs ds < h^2/2 -- hence the implicit integrator.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+from scipy.integrate import BDF, Radau
+
+from . import connection
+from .compiled import CompiledProblem, check_along
+from .problem import SolverSettings
+
+#: Curves larger than this (in any coordinate) count as diverged.
+BLOWUP = 1e8
+
+
+@dataclass(frozen=True)
+class FlowResult:
+    """The GHF history of one solve (scipy's ``OdeResult`` in spirit).
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+    s : ndarray, shape (S,)
+        Flow times of the stored snapshots; the last is where the flow stopped.
+    v : ndarray, shape (S, N, n)
+        The curve at each snapshot; ``v[-1]`` is the last good curve.
+    status : str
+        ``finished`` (reached s_max), ``diverged``, ``rank_lost``,
+        ``integrator_failed`` or ``interrupted``.
+    message : str
+    k : float
+    settings : SolverSettings
+    nfev, njev, nlu, steps : int
+        Right-hand-side and Jacobian evaluations, LU factorisations, steps.
+    wall_time_s : float
+        Time of the flow alone.
+    """
+
+    t: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    status: str
+    message: str
+    k: float
+    settings: SolverSettings
+    nfev: int
+    njev: int
+    nlu: int
+    steps: int
+    wall_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return self.status == "finished"
+
+    @property
+    def path(self) -> np.ndarray:
+        """The final curve v(t, s_end), shape (N, n)."""
+        return self.v[-1]
+
+
+class _Discretisation:
+    """Right-hand side and block-tridiagonal Jacobian of the method of lines."""
+
+    def __init__(self, compiled: CompiledProblem, N: int) -> None:
+        self.c = compiled
+        self.N, self.n = N, compiled.n
+        self.h = 1.0 / (N - 1)
+        self.start = np.asarray(compiled.start, dtype=float)
+        self.goal = np.asarray(compiled.goal, dtype=float)
+        M, n = N - 2, self.n
+        # BSR layout: block row i holds blocks (i, i-1), (i, i), (i, i+1) where they exist;
+        # `order` picks them from the stacked [lower; diag; upper] blocks of all rows.
+        cols, ptr, order = [], [0], []
+        for i in range(M):
+            for j, offset in ((i - 1, 0), (i, M), (i + 1, 2 * M)):
+                if 0 <= j < M:
+                    cols.append(j)
+                    order.append(i + offset)
+            ptr.append(len(cols))
+        self.indices = np.array(cols, dtype=np.int32)
+        self.indptr = np.array(ptr, dtype=np.int32)
+        self.order = np.array(order, dtype=np.intp)
+        self.M = M
+        self.I = np.eye(n)
+
+    def curve(self, y: np.ndarray) -> np.ndarray:
+        v = np.empty((self.N, self.n))
+        v[0], v[-1] = self.start, self.goal
+        v[1:-1] = y.reshape(self.M, self.n)
+        return v
+
+    def _diffs(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h = self.h
+        return (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
+
+    def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
+        """dv/ds at the interior points, flattened (eq. 9)."""
+        v = self.curve(y)
+        v_t, v_tt = self._diffs(v)
+        G, dG = self.c.metric(v[1:-1], order=1)
+        return (v_tt + connection.acceleration(G, dG, v_t)).ravel()
+
+    def jacobian(self, s: float, y: np.ndarray) -> sps.csc_matrix:
+        """The exact block-tridiagonal Jacobian of :meth:`rhs`."""
+        v = self.curve(y)
+        v_t, _ = self._diffs(v)
+        G, dG, ddG = self.c.metric(v[1:-1], order=2)
+        _, Ax, Ap = connection.acceleration_jacobians(G, dG, ddG, v_t)
+        h2, M = self.h**2, self.M
+        lower = self.I / h2 - Ap / (2 * self.h)
+        upper = self.I / h2 + Ap / (2 * self.h)
+        diag = -2 * self.I / h2 + Ax
+        data = np.concatenate([lower, diag, upper])[self.order]
+        return sps.bsr_matrix((data, self.indices, self.indptr),
+                              shape=(M * self.n, M * self.n)).tocsc()
+
+
+def solve_flow(
+    compiled: CompiledProblem,
+    settings: SolverSettings,
+    *,
+    k: float | None = None,
+    v0: np.ndarray | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> FlowResult:
+    """Integrate the GHF (eq. 9) from the sketch to ``settings.s_max``.
+
+    Parameters
+    ----------
+    compiled : CompiledProblem
+    settings : SolverSettings
+        Grid size, s_max, number of snapshots, tolerances, integrator.
+    k : float, optional
+        Penalty; defaults to the problem's.
+    v0 : ndarray, shape (N, n), optional
+        Initial curve; defaults to the sketch on the grid.
+    progress : callable, optional
+        Called with the current s after every step.
+
+    Returns
+    -------
+    FlowResult
+        Never raises for a failing flow: divergence, a rank loss of F, an
+        integrator failure or Ctrl-C end the flow early with ``status`` and
+        ``message`` set and the snapshots computed so far.
+    """
+    compiled = compiled.with_k(k)
+    N = settings.points
+    t = np.linspace(0.0, 1.0, N)
+    v0 = compiled.sketch(t) if v0 is None else np.asarray(v0, dtype=float)
+    disc = _Discretisation(compiled, N)
+    s_out = np.linspace(0.0, settings.s_max, settings.snapshots)
+    integrator = {"BDF": BDF, "Radau": Radau}[settings.method]
+    begin = time.perf_counter()
+    solver = integrator(disc.rhs, 0.0, v0[1:-1].ravel(), settings.s_max, rtol=settings.rtol,
+                        atol=settings.atol, jac=disc.jacobian)
+    snaps_s, snaps_v = [0.0], [v0.copy()]
+    status, message, steps = "finished", f"reached s_max = {settings.s_max:g}", 0
+    next_out = 1
+    try:
+        while solver.status == "running":
+            step_message = solver.step()
+            steps += 1
+            if solver.status == "failed":
+                status = "integrator_failed"
+                message = f"the integrator failed at s = {solver.t:.4g}: {step_message}"
+                break
+            y = solver.y
+            if not np.isfinite(y).all() or np.abs(y).max() > BLOWUP:
+                status = "diverged"
+                message = (f"the curve diverged at s = {solver.t:.4g} (non-finite or above "
+                           f"{BLOWUP:g}); try a smaller k, more points or another sketch")
+                break
+            if next_out < len(s_out) and s_out[next_out] <= solver.t:
+                dense = solver.dense_output()
+                while next_out < len(s_out) and s_out[next_out] <= solver.t:
+                    v = disc.curve(dense(s_out[next_out]))
+                    why = check_along(compiled, v, t)
+                    if why:
+                        status, message = "rank_lost", f"at s = {s_out[next_out]:.4g}: {why}"
+                        break
+                    snaps_s.append(float(s_out[next_out]))
+                    snaps_v.append(v)
+                    next_out += 1
+                if status != "finished":
+                    break
+            if progress is not None:
+                progress(float(solver.t))
+    except KeyboardInterrupt:
+        status = "interrupted"
+        message = f"interrupted at s = {solver.t:.4g}; the curves up to then are kept"
+        if solver.t > snaps_s[-1] and np.isfinite(solver.y).all():
+            snaps_s.append(float(solver.t))
+            snaps_v.append(disc.curve(solver.y))
+    wall = time.perf_counter() - begin
+    return FlowResult(
+        t=t, s=np.array(snaps_s), v=np.stack(snaps_v), status=status, message=message,
+        k=compiled.k, settings=settings, nfev=int(solver.nfev), njev=int(solver.njev),
+        nlu=int(solver.nlu), steps=steps, wall_time_s=wall,
+    )

@@ -1,0 +1,168 @@
+"""The symbolic geometry of a problem (sympy only): F_c, F_f, G and its Christoffel symbols.
+
+Notation of the seed (section II.B):
+
+* F_c(x), shape (n, m): the inadmissible covectors, as columns -- gradients of
+  the holonomic constraints q_j(x) and the non-holonomic covectors w_j(x).
+* F_f(x), shape (n, p): admissible directions, F_f^T F_c = 0 (eq. 7).
+* F = [F_c F_f], D = diag(k, ..., k, 1, ..., 1) with m k's and p ones.
+* G = F D F^T (eq. 8, the seed's form) or G = F^-T D F^-1 (the energy form of
+  the AGHF, in which v_t^T G v_t = k |a_c|^2 + |u|^2 for v_t = F_c a_c + F_f u).
+* Gamma^i_jk = 1/2 g^il (d_k g_lj + d_j g_lk - d_l g_jk) (eq. 10).
+
+Nothing here is evaluated numerically; :mod:`compiled` turns these
+expressions into numpy code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .errors import GeometryError
+from .problem import Problem
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """The symbolic objects of one problem.
+
+    Attributes
+    ----------
+    x : tuple of sympy.Symbol, length n
+    Fc : sympy.Matrix, shape (n, m)
+        Inadmissible covectors as columns.
+    Ff : sympy.Matrix, shape (n, p)
+        Admissible fields as columns.
+    field_names : tuple of str, length p
+        Names of the controls (the keys of ``vector_fields`` or ``u1..up``).
+    Ff_given : bool
+        Whether F_f came from the problem file (else it was derived).
+    q : tuple of sympy.Expr
+        The holonomic constraints.
+    """
+
+    x: tuple[sp.Symbol, ...]
+    Fc: sp.Matrix
+    Ff: sp.Matrix
+    field_names: tuple[str, ...]
+    Ff_given: bool
+    form: str
+    q: tuple[sp.Expr, ...]
+
+    @property
+    def F(self) -> sp.Matrix:
+        """F = [F_c F_f] (eq. 7)."""
+        return self.Fc.row_join(self.Ff)
+
+    def metric(self, k: sp.Expr | float | None = None) -> sp.Matrix:
+        """G of eq. (8) (or the energy form), symbolic in ``k`` unless a value is given."""
+        k = sp.Symbol("k", positive=True) if k is None else sp.nsimplify(k)
+        return metric(self.F, self.Fc.shape[1], k, self.form)
+
+
+def gradient(expr: sp.Expr, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
+    """Column vector dq/dx, shape (n, 1)."""
+    return sp.Matrix([sp.diff(expr, xi) for xi in x])
+
+
+def clear_denominators(v: sp.Matrix) -> sp.Matrix:
+    """Scale ``v`` by the common denominator of its entries.
+
+    A null-space basis from row reduction divides by its pivots (for the
+    vertical arm by sin th1); scaling by the denominator keeps the same
+    direction where both are defined and makes the field smooth everywhere.
+    Where the denominator vanishes the field vanishes too, which shows up as a
+    rank loss of F instead of as a division by zero.
+    """
+    entries = [sp.factor(sp.together(e)) for e in v]
+    dens = [sp.denom(e) for e in entries]
+    common = sp.lcm_list(dens) if dens else sp.Integer(1)
+    return sp.Matrix([sp.factor(sp.cancel(e * common)) for e in entries])
+
+
+def complement_basis(A: sp.Matrix, n: int) -> list[sp.Matrix]:
+    """A smooth basis of the vectors orthogonal to the columns of ``A`` (shape (n, r))."""
+    if A.shape[1] == 0:
+        return [sp.eye(n)[:, i] for i in range(n)]
+    return [clear_denominators(v) for v in A.T.nullspace(simplify=True)]
+
+
+def columns(vectors: list[sp.Matrix] | tuple, n: int) -> sp.Matrix:
+    """Stack column vectors into a matrix; an empty list gives shape (n, 0)."""
+    if not vectors:
+        return sp.zeros(n, 0)
+    return sp.Matrix.hstack(*[sp.Matrix(v) for v in vectors])
+
+
+def inadmissible_covectors(problem: Problem) -> sp.Matrix:
+    """F_c, shape (n, m): holonomic gradients, then non-holonomic covectors.
+
+    With neither but with ``vector_fields``, F_c is a basis of the orthogonal
+    complement of span{f_i}.
+    """
+    x, n = problem.state, problem.n
+    cols = [gradient(q, x) for q in problem.holonomic]
+    cols += [sp.Matrix(w) for w in problem.nonholonomic]
+    if not cols and problem.vector_fields:
+        fields = columns([f for _, f in problem.vector_fields], n)
+        return columns(complement_basis(fields, n), n)
+    return columns(cols, n)
+
+
+def metric(F: sp.Matrix, m: int, k: sp.Expr, form: str = "seed") -> sp.Matrix:
+    """The Riemannian metric G, shape (n, n).
+
+    ``seed``: G = F D F^T (eq. 8); ``energy``: G = F^-T D F^-1.
+    D = diag(k, ..., k, 1, ..., 1) with ``m`` entries k.
+    """
+    n = F.shape[0]
+    D = sp.diag(*([k] * m + [sp.Integer(1)] * (n - m)))
+    if form == "seed":
+        G = F * D * F.T
+    elif form == "energy":
+        H = F.inv(method="ADJ")
+        G = H.T * D * H
+    else:
+        raise ValueError(f"unknown metric form {form!r}")
+    return G.applyfunc(sp.expand)
+
+
+def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
+    """Gamma[i][j][k] = 1/2 g^il (d_k g_lj + d_j g_lk - d_l g_jk) (eq. 10).
+
+    Symbolic and O(n^4): for inspection and tests.  The solver never inverts G
+    symbolically: :mod:`connection` contracts the same formula numerically.
+    """
+    n = len(x)
+    Ginv = G.inv()
+    dG = [G.diff(xi) for xi in x]
+    return [[[sp.simplify(sum(
+        Ginv[i, l] * (dG[k][l, j] + dG[j][l, k] - dG[l][j, k]) for l in range(n)) / 2)
+        for k in range(n)] for j in range(n)] for i in range(n)]
+
+
+def build_geometry(problem: Problem) -> Geometry:
+    """F_c and F_f of ``problem`` (eq. 7); G follows from them and k (eq. 8)."""
+    x, n = problem.state, problem.n
+    Fc = inadmissible_covectors(problem)
+    if problem.vector_fields:
+        names = tuple(name for name, _ in problem.vector_fields)
+        Ff = columns([f for _, f in problem.vector_fields], n)
+        given = True
+    else:
+        basis = complement_basis(Fc, n)
+        names = tuple(f"u{i + 1}" for i in range(len(basis)))
+        Ff = columns(basis, n)
+        given = False
+    m, p = Fc.shape[1], Ff.shape[1]
+    if m + p != n:
+        where = "vector_fields" if given else "constraints"
+        raise GeometryError(
+            f"F = [F_c F_f] must be square: {m} inadmissible covectors and {p} admissible "
+            f"fields for {n} states; give {n - m} vector fields or drop some",
+            source=problem.source, field=where, line=problem.line_of(where),
+        )
+    return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=names, Ff_given=given, form=problem.form,
+                    q=problem.holonomic)

@@ -1,0 +1,501 @@
+"""YAML problem file -> validated, immutable :class:`Problem`.
+
+This is the only module that reads YAML.  Every field is checked here, once,
+with the YAML line in the error where the parser gives it; later stages trust
+the :class:`Problem` they are handed.
+
+The file format (a contract: keys are only ever added)::
+
+    name: two_link_vertical          # optional, default: the file's stem
+    description: free text           # optional
+    state: [x, y, th1, th2]          # coordinate order
+    parameters: {L1: 1, L2: 1}       # optional; numbers or expressions of earlier ones
+    constraints:                     # optional
+      holonomic: [q_1(x), ...]       # q(x) = 0; gradients are columns of F_c
+      nonholonomic: [[w_1..w_n], ...]  # covectors w(x) with w(x) . xdot = 0
+    vector_fields: {name: [f_1..f_n]}  # optional admissible fields f_i (eq. 1)
+    metric: {k: 300, form: seed}     # seed: G = F D F^T (eq. 8); energy: G = F^-T D F^-1
+    start: {x: ..., ...}             # or a list in state order
+    goal:  {x: ..., ...}
+    sketch: {y: expr in t, ...}      # optional; missing coordinates: straight line
+    solver: {points: 250, s_max: 4, snapshots: 41, rtol: 1e-6, atol: 1e-9}
+"""
+
+from __future__ import annotations
+
+import keyword
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+import yaml
+from sympy.parsing.sympy_parser import parse_expr
+
+from .errors import ProblemFileError, ProblemValueError
+
+#: Names an expression may use besides the states, the parameters and ``t``.
+FUNCTIONS: dict[str, Any] = {
+    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "cot": sp.cot,
+    "asin": sp.asin, "acos": sp.acos, "atan": sp.atan, "atan2": sp.atan2,
+    "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
+    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt, "abs": sp.Abs, "Abs": sp.Abs,
+    "sign": sp.sign, "pi": sp.pi, "E": sp.E,
+}  # fmt: skip
+
+TOP_KEYS = (
+    "name", "description", "state", "parameters", "constraints", "vector_fields",
+    "metric", "start", "goal", "sketch", "solver",
+)  # fmt: skip
+CONSTRAINT_KEYS = ("holonomic", "nonholonomic")
+METRIC_KEYS = ("k", "form")
+METRIC_FORMS = ("seed", "energy")
+
+#: Largest |q(x)| accepted at the start and the goal.
+CONSTRAINT_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How to discretise and integrate the flow (the ``solver:`` block).
+
+    ``points`` grid points in t in [0, 1] (ends included), flow run to
+    ``s_max``, ``snapshots`` curves stored at evenly spaced s, integrator
+    tolerances ``rtol``/``atol`` and the time integrator ``method``.
+    """
+
+    points: int = 250
+    s_max: float = 4.0
+    snapshots: int = 41
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    method: str = "BDF"
+
+    def replace(self, **changes: Any) -> SolverSettings:
+        """Return a copy with ``changes`` applied (``None`` values are ignored)."""
+        values = {**self.__dict__, **{k: v for k, v in changes.items() if v is not None}}
+        return SolverSettings(**values)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated motion-planning problem.
+
+    All expressions are sympy expressions in the state symbols only (the
+    parameters are substituted); sketch expressions are in ``t`` only.
+
+    Attributes
+    ----------
+    state : tuple of sympy.Symbol, length n
+    holonomic : tuple of sympy.Expr
+        The q_j(x) with q(x) = 0 on admissible motions.
+    nonholonomic : tuple of tuple of sympy.Expr
+        Covectors w(x), each of length n, with w(x) . xdot = 0.
+    vector_fields : tuple of (str, tuple of sympy.Expr)
+        Named admissible fields f_i(x) (eq. 1), each of length n.
+    k : float
+        Penalty on inadmissible directions, D = diag(k..k, 1..1) (eq. 8).
+    start, goal : ndarray, shape (n,)
+    sketch : tuple of sympy.Expr, length n
+        The initial curve v(t, 0), t in [0, 1].
+    """
+
+    name: str
+    description: str
+    state: tuple[sp.Symbol, ...]
+    parameters: Mapping[str, sp.Expr]
+    holonomic: tuple[sp.Expr, ...]
+    nonholonomic: tuple[tuple[sp.Expr, ...], ...]
+    vector_fields: tuple[tuple[str, tuple[sp.Expr, ...]], ...]
+    k: float
+    form: str
+    start: np.ndarray
+    goal: np.ndarray
+    sketch: tuple[sp.Expr, ...]
+    solver: SolverSettings
+    source: str = "<string>"
+    text: str = ""
+    lines: Mapping[str, int] = field(default_factory=dict, repr=False)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.state)
+
+    @property
+    def n(self) -> int:
+        return len(self.state)
+
+    def line_of(self, field_path: str) -> int | None:
+        """The YAML line of ``field_path`` (e.g. ``vector_fields.w1``), if known."""
+        return self.lines.get(field_path)
+
+    def sketch_at(self, t: np.ndarray) -> np.ndarray:
+        """The sketch evaluated on ``t``, shape (len(t), n)."""
+        tt = sp.Symbol("t")
+        t = np.asarray(t, dtype=float)
+        cols = [np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape) for e in self.sketch]
+        return np.stack(cols, axis=-1).astype(float)
+
+
+# --------------------------------------------------------------------------- YAML
+
+
+def _node_lines(node: yaml.Node, path: str, lines: dict[str, int], source: str) -> None:
+    """Record the 1-based line of every value node, keyed by its dotted path."""
+    lines[path] = node.start_mark.line + 1
+    if isinstance(node, yaml.MappingNode):
+        seen: set[str] = set()
+        for key_node, value_node in node.value:
+            key = str(key_node.value)
+            sub = f"{path}.{key}" if path else key
+            if key in seen:
+                raise ProblemValueError(
+                    f"duplicate key `{key}`; give each key once",
+                    source=source, field=sub, line=key_node.start_mark.line + 1,
+                )
+            seen.add(key)
+            _node_lines(value_node, sub, lines, source)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _node_lines(item, f"{path}[{i}]", lines, source)
+
+
+def _read_yaml(text: str, source: str) -> tuple[dict, dict[str, int]]:
+    try:
+        data = yaml.safe_load(text)
+        node = yaml.compose(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        what = " ".join(str(p) for p in (exc.context, exc.problem) if p)
+        raise ProblemFileError(
+            f"not valid YAML: {what}", source=source, line=line
+        ) from None
+    except yaml.YAMLError as exc:
+        raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
+    if not isinstance(data, dict):
+        raise ProblemFileError(
+            "a problem file must be a YAML mapping with keys `state`, `start`, `goal`, ...",
+            source=source, line=1,
+        )
+    lines: dict[str, int] = {}
+    _node_lines(node, "", lines, source)
+    return data, lines
+
+
+# --------------------------------------------------------------------------- fields
+
+
+class _Fields:
+    """Typed access to the raw YAML data, raising located errors."""
+
+    def __init__(self, data: dict, lines: dict[str, int], source: str) -> None:
+        self.data = data
+        self.lines = lines
+        self.source = source
+
+    def error(self, field_path: str, message: str) -> ProblemValueError:
+        line = self.lines.get(field_path)
+        parent = field_path
+        while line is None and ("." in parent or "[" in parent):
+            parent = parent[: max(parent.rfind("."), parent.rfind("["))]
+            line = self.lines.get(parent)
+        return ProblemValueError(message, source=self.source, field=field_path, line=line)
+
+    def mapping(self, value: Any, path: str, allowed: tuple[str, ...] | None) -> dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise self.error(path, f"expected a mapping, got {type(value).__name__} `{value}`")
+        if allowed is not None:
+            for key in value:
+                if key not in allowed:
+                    raise self.error(
+                        f"{path}.{key}" if path else str(key),
+                        f"unknown key `{key}`; expected one of: {', '.join(allowed)}",
+                    )
+        return value
+
+    def number(self, value: Any, path: str, *, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(path, f"expected a number, got `{value}`")
+        if not np.isfinite(value) or (positive and value <= 0):
+            raise self.error(path, f"expected a {'positive ' if positive else ''}finite number,"
+                             f" got `{value}`")
+        return float(value)
+
+    def integer(self, value: Any, path: str, *, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.error(path, f"expected a whole number >= {minimum}, got `{value}`")
+        return int(value)
+
+
+def parse_expression(
+    text: Any, names: Mapping[str, Any], fields: _Fields, path: str
+) -> sp.Expr:
+    """Parse one expression, allowing only ``names`` and :data:`FUNCTIONS`.
+
+    Numbers from YAML are taken as they are; strings are parsed by sympy.
+    Anything else (an unknown symbol, an unknown function, a list) is an error
+    naming ``path``.
+    """
+    if isinstance(text, bool) or text is None or isinstance(text, (list, dict)):
+        raise fields.error(path, f"expected an expression, got `{text}`")
+    if isinstance(text, (int, float)):
+        return sp.nsimplify(text) if isinstance(text, int) else sp.Float(text)
+    text = str(text)
+    if "__" in text or ";" in text or "lambda" in text.split():
+        raise fields.error(path, f"`{text}` is not an arithmetic expression")
+    local = {**FUNCTIONS, **names}
+    try:
+        expr = parse_expr(text, local_dict=local, global_dict={"Integer": sp.Integer,
+                                                               "Float": sp.Float,
+                                                               "Rational": sp.Rational,
+                                                               "Symbol": sp.Symbol,
+                                                               "Function": sp.Function})
+    except Exception as exc:  # sympy raises many kinds on malformed text
+        raise fields.error(path, f"cannot parse `{text}`: {exc}") from None
+    if not isinstance(expr, sp.Expr):
+        raise fields.error(path, f"`{text}` is not a scalar expression")
+    undefined = sorted(str(f.func) for f in expr.atoms(sp.core.function.AppliedUndef))
+    if undefined:
+        raise fields.error(
+            path, f"unknown function `{undefined[0]}` in `{text}`; "
+            f"known: {', '.join(sorted(k for k in FUNCTIONS if k not in ('pi', 'E')))}"
+        )
+    allowed = {s for s in names.values() if isinstance(s, sp.Symbol)}
+    unknown = sorted(str(s) for s in expr.free_symbols if s not in allowed)
+    if unknown:
+        known = ", ".join(str(s) for s in names) or "none"
+        raise fields.error(path, f"unknown symbol `{unknown[0]}` in `{text}`; known: {known}")
+    return expr
+
+
+def _state(fields: _Fields) -> tuple[sp.Symbol, ...]:
+    raw = fields.data.get("state")
+    if raw is None:
+        raise fields.error("state", "missing key `state`: list the state variables, "
+                           "e.g. `state: [x, y, th1, th2]`")
+    if not isinstance(raw, list) or not raw:
+        raise fields.error("state", f"expected a non-empty list of names, got `{raw}`")
+    names: list[str] = []
+    for i, name in enumerate(raw):
+        path = f"state[{i}]"
+        if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+            raise fields.error(path, f"`{name}` is not a valid variable name")
+        if name in FUNCTIONS or name == "t":
+            raise fields.error(path, f"`{name}` is reserved (a function, a constant or `t`)")
+        if name in names:
+            raise fields.error(path, f"`{name}` appears twice in `state`")
+        names.append(name)
+    return tuple(sp.Symbol(n, real=True) for n in names)
+
+
+def _parameters(fields: _Fields, state: tuple[sp.Symbol, ...]) -> dict[str, sp.Expr]:
+    raw = fields.mapping(fields.data.get("parameters"), "parameters", None)
+    state_names = {s.name for s in state}
+    values: dict[str, sp.Expr] = {}
+    for name, value in raw.items():
+        path = f"parameters.{name}"
+        if not isinstance(name, str) or not name.isidentifier() or name in FUNCTIONS \
+                or name == "t" or name in state_names:
+            raise fields.error(path, f"`{name}` cannot name a parameter (reserved or a state)")
+        expr = parse_expression(value, values, fields, path)
+        if expr.free_symbols:
+            raise fields.error(path, "a parameter must be a constant")
+        values[name] = expr
+    return values
+
+
+def _vector(
+    raw: Any, n: int, names: Mapping[str, Any], fields: _Fields, path: str, what: str
+) -> tuple[sp.Expr, ...]:
+    if not isinstance(raw, list):
+        raise fields.error(path, f"expected a list of {n} expressions ({what}), got `{raw}`")
+    if len(raw) != n:
+        raise fields.error(path, f"expected {n} entries (one per state), got {len(raw)}")
+    return tuple(parse_expression(e, names, fields, f"{path}[{i}]") for i, e in enumerate(raw))
+
+
+def _point(
+    fields: _Fields, key: str, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr]
+) -> np.ndarray:
+    raw = fields.data.get(key)
+    if raw is None:
+        raise fields.error(key, f"missing key `{key}`: give a value for every state")
+    n = len(state)
+    names = [s.name for s in state]
+    if isinstance(raw, list):
+        if len(raw) != n:
+            raise fields.error(key, f"expected {n} values (state is {names}), got {len(raw)}")
+        items = list(zip(names, raw))
+        paths = [f"{key}[{i}]" for i in range(n)]
+    elif isinstance(raw, dict):
+        extra = [k for k in raw if k not in names]
+        if extra:
+            raise fields.error(f"{key}.{extra[0]}", f"`{extra[0]}` is not a state; state is "
+                               f"{names}")
+        missing = [nm for nm in names if nm not in raw]
+        if missing:
+            raise fields.error(key, f"expected {n} values (state is {names}), "
+                               f"missing `{missing[0]}`")
+        items = [(nm, raw[nm]) for nm in names]
+        paths = [f"{key}.{nm}" for nm in names]
+    else:
+        raise fields.error(key, f"expected a mapping from state names to values, got `{raw}`")
+    out = np.empty(n)
+    for i, ((_, value), path) in enumerate(zip(items, paths)):
+        expr = parse_expression(value, params, fields, path)
+        if expr.free_symbols:
+            raise fields.error(path, "expected a constant")
+        out[i] = float(expr)
+        if not np.isfinite(out[i]):
+            raise fields.error(path, f"`{value}` is not finite")
+    return out
+
+
+def _sketch(
+    fields: _Fields, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
+    start: np.ndarray, goal: np.ndarray,
+) -> tuple[sp.Expr, ...]:
+    names = [s.name for s in state]
+    raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names))
+    t = sp.Symbol("t", real=True)
+    exprs = []
+    for i, name in enumerate(names):
+        if name not in raw:
+            exprs.append(sp.Float(start[i]) + sp.Float(goal[i] - start[i]) * t)
+            continue
+        path = f"sketch.{name}"
+        expr = parse_expression(raw[name], {**params, "t": t}, fields, path)
+        for end, target in ((0, start[i]), (1, goal[i])):
+            value = complex(expr.subs(t, end).evalf())
+            if abs(value.imag) > 0 or abs(value.real - target) > CONSTRAINT_TOL * max(
+                1.0, abs(target)
+            ):
+                which = "start" if end == 0 else "goal"
+                raise fields.error(
+                    path, f"the sketch must pass through the {which}: at t={end} it is "
+                    f"{value.real:.12g}, `{which}.{name}` is {target:.12g}"
+                )
+        exprs.append(expr)
+    return tuple(exprs)
+
+
+def _solver(fields: _Fields) -> SolverSettings:
+    allowed = tuple(SolverSettings.__dataclass_fields__)
+    raw = fields.mapping(fields.data.get("solver"), "solver", allowed)
+    default = SolverSettings()
+    values: dict[str, Any] = {}
+    for key, value in raw.items():
+        path = f"solver.{key}"
+        if key == "points":
+            values[key] = fields.integer(value, path, minimum=5)
+        elif key == "snapshots":
+            values[key] = fields.integer(value, path, minimum=2)
+        elif key == "method":
+            if value not in ("BDF", "Radau"):
+                raise fields.error(path, f"expected `BDF` or `Radau`, got `{value}`")
+            values[key] = value
+        else:
+            values[key] = fields.number(value, path, positive=True)
+    return default.replace(**values)
+
+
+def problem_from_text(text: str, source: str = "<string>") -> Problem:
+    """Validate the YAML ``text`` of a problem file (see the module docstring).
+
+    Raises
+    ------
+    ProblemFileError
+        The text is not YAML or not a mapping.
+    ProblemValueError
+        A field is missing, unknown, malformed or inconsistent; the message
+        names the field and its line.
+    """
+    data, lines = _read_yaml(text, source)
+    fields = _Fields(data, lines, source)
+    fields.mapping(data, "", TOP_KEYS)
+
+    state = _state(fields)
+    params = _parameters(fields, state)
+    names = {**params, **{s.name: s for s in state}}
+    n = len(state)
+
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name.strip():
+        raise fields.error("name", f"expected a non-empty string, got `{name}`")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise fields.error("description", "expected a string")
+
+    constraints = fields.mapping(data.get("constraints"), "constraints", CONSTRAINT_KEYS)
+    raw_q = constraints.get("holonomic") or []
+    if not isinstance(raw_q, list):
+        raise fields.error("constraints.holonomic", "expected a list of expressions q(x)")
+    holonomic = tuple(
+        parse_expression(q, names, fields, f"constraints.holonomic[{i}]")
+        for i, q in enumerate(raw_q)
+    )
+    raw_w = constraints.get("nonholonomic") or []
+    if not isinstance(raw_w, list):
+        raise fields.error("constraints.nonholonomic", "expected a list of covectors")
+    nonholonomic = tuple(
+        _vector(w, n, names, fields, f"constraints.nonholonomic[{i}]", "a covector w(x)")
+        for i, w in enumerate(raw_w)
+    )
+    raw_f = fields.mapping(data.get("vector_fields"), "vector_fields", None)
+    vector_fields = tuple(
+        (str(key), _vector(f, n, names, fields, f"vector_fields.{key}", "a vector field f(x)"))
+        for key, f in raw_f.items()
+    )
+
+    metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
+    k = fields.number(metric.get("k", 300), "metric.k", positive=True)
+    form = metric.get("form", "seed")
+    if form not in METRIC_FORMS:
+        raise fields.error("metric.form", f"expected one of {', '.join(METRIC_FORMS)}, "
+                           f"got `{form}`")
+
+    start = _point(fields, "start", state, params)
+    goal = _point(fields, "goal", state, params)
+    for key, point in (("start", start), ("goal", goal)):
+        subs = dict(zip(state, point))
+        for i, q in enumerate(holonomic):
+            value = float(sp.N(q.subs(subs)))
+            if not abs(value) <= CONSTRAINT_TOL:
+                raise fields.error(
+                    key, f"violates `constraints.holonomic[{i}]` ({q} = 0): it is {value:.3g} "
+                    f"there (tolerance {CONSTRAINT_TOL:g}); move `{key}` onto the constraint"
+                )
+    sketch = _sketch(fields, state, params, start, goal)
+    solver = _solver(fields)
+
+    return Problem(
+        name=name.strip(), description=description, state=state, parameters=params,
+        holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
+        k=k, form=form, start=start, goal=goal, sketch=sketch, solver=solver,
+        source=source, text=text, lines=lines,
+    )
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate the problem file at ``path``.
+
+    Raises
+    ------
+    ProblemFileError
+        The file cannot be read or is not YAML.
+    ProblemValueError
+        See :func:`problem_from_text`.
+    """
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemFileError("no such file", source=source) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemFileError(f"cannot read: {exc}", source=source) from None
+    return problem_from_text(text, source)
