@@ -19,6 +19,7 @@ shown, cached and re-executed without sympy.
 from __future__ import annotations
 
 import itertools
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
@@ -133,6 +134,8 @@ class CompiledProblem:
         ``seed`` (G = F D F^T) or ``energy`` (G = F^-T D F^-1).
     source : str
         The generated numpy module.
+    compile_time_s : float
+        Wall time of :func:`compile_problem` (geometry, code generation, checks).
     """
 
     name: str
@@ -148,6 +151,7 @@ class CompiledProblem:
     goal: np.ndarray
     source: str
     functions: dict[str, Callable] = field(repr=False, compare=False)
+    compile_time_s: float = 0.0
 
     def with_k(self, k: float | None) -> CompiledProblem:
         """The same compiled problem with penalty ``k`` (no recompilation)."""
@@ -253,12 +257,16 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
         )
 
 
-def compile_problem(problem: Problem, *, check: bool = True) -> CompiledProblem:
+def compile_problem(
+    problem: Problem, *, check: bool = True, geometry: Geometry | None = None
+) -> CompiledProblem:
     """Build the geometry of ``problem`` and generate its numpy code (eq. 7-10).
 
     With ``check`` the result is verified on the sketch (:func:`verify`).
+    ``geometry`` may be passed if it was built already.
     """
-    geometry = build_geometry(problem)
+    begin = time.perf_counter()
+    geometry = build_geometry(problem) if geometry is None else geometry
     source = generate_source(geometry, problem.sketch)
     compiled = CompiledProblem(
         name=problem.name, state_names=problem.state_names, field_names=geometry.field_names,
@@ -268,4 +276,4 @@ def compile_problem(problem: Problem, *, check: bool = True) -> CompiledProblem:
     )
     if check:
         verify(compiled, problem, geometry)
-    return compiled
+    return replace(compiled, compile_time_s=time.perf_counter() - begin)

@@ -1,0 +1,207 @@
+"""The ``msketch`` command (typer only): parse, call the core, print, set the exit code.
+
+Exit codes: 0 done; 1 the flow stopped early (diverged, F lost rank, the
+integrator failed; the result is still written); 2 bad input (problem file,
+options, output path), one line on stderr, no traceback; 130 interrupted (what
+was computed is written).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from . import __version__
+from .errors import ProblemError
+
+app = typer.Typer(
+    name="msketch",
+    help="Plan robot motions with the geometric heat flow (MotionSketch).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out = Console(highlight=False)
+err = Console(stderr=True, highlight=False)
+
+
+def _fail(exc: ProblemError) -> typer.Exit:
+    err.print(str(exc), markup=False, soft_wrap=True)
+    return typer.Exit(2)
+
+
+def _interactive() -> bool:
+    return sys.stderr.isatty() and not os.environ.get("CI")
+
+
+def _positive(value: float | None) -> float | None:
+    if value is not None and not value > 0:
+        raise typer.BadParameter(f"must be positive, got {value:g}")
+    return value
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"msketch {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """Plan robot motions with the geometric heat flow (MotionSketch)."""
+
+
+@app.command()
+def solve(
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="Result file [default: results/NAME.h5].")] = None,
+    points: Annotated[int | None, typer.Option(
+        min=5, help="Grid points in t (overrides solver.points).")] = None,
+    s_max: Annotated[float | None, typer.Option(
+        "--s-max", callback=_positive, help="Flow time to stop at (solver.s_max).")] = None,
+    k: Annotated[float | None, typer.Option(
+        "--k", callback=_positive, help="Penalty k (overrides metric.k).")] = None,
+    snapshots: Annotated[int | None, typer.Option(
+        min=2, help="Curves stored along s (solver.snapshots).")] = None,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
+) -> None:
+    """Solve a problem: deform its sketch by the GHF, extract and follow the controls, write HDF5."""
+    from .compiled import compile_problem
+    from .pipeline import solve as run
+    from .problem import load_problem
+    from .report import report_table
+    from .store import prepare_output, read_result, write_result
+
+    try:
+        problem = load_problem(problem_file)
+        target = prepare_output(output or Path("results") / f"{problem.name}.h5")
+        compiled = compile_problem(problem)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+
+    s_end = s_max or problem.solver.s_max
+    if _interactive() and not quiet:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
+                      TextColumn("s = {task.completed:.3g} / {task.total:g}"),
+                      TimeElapsedColumn(), console=err, transient=True) as bar:
+            task = bar.add_task("flow", total=s_end)
+            solution = run(problem, compiled=compiled, points=points, s_max=s_max, k=k,
+                           snapshots=snapshots,
+                           progress=lambda s: bar.update(task, completed=s))
+    else:
+        solution = run(problem, compiled=compiled, points=points, s_max=s_max, k=k,
+                       snapshots=snapshots)
+    try:
+        write_result(target, solution)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    if not quiet:
+        out.print(report_table(read_result(target)))
+        out.print(f"wrote {target}")
+    if solution.status == "interrupted":
+        err.print(f"{problem_file}: {solution.message}", markup=False)
+        raise typer.Exit(130)
+    if solution.status != "finished":
+        err.print(f"{problem_file}: the flow stopped early: {solution.message}", markup=False)
+        raise typer.Exit(1)
+
+
+@app.command()
+def report(
+    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+) -> None:
+    """Print the error table (the seed's Table II) and the summary of a result file."""
+    from .report import report_dict, report_table
+    from .store import read_result
+
+    try:
+        result = read_result(result_file)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(report_dict(result), indent=2))
+    else:
+        out.print(report_table(result))
+
+
+@app.command()
+def check(
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+) -> None:
+    """Validate a problem and print its compiled F_c, F_f and G (eq. 7, 8)."""
+    import numpy as np
+    import sympy as sp
+
+    from .compiled import compile_problem
+    from .connection import rank_measure
+    from .geometry import build_geometry
+    from .problem import load_problem
+
+    try:
+        problem = load_problem(problem_file)
+        geometry = build_geometry(problem)
+        compiled = compile_problem(problem, geometry=geometry)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    names = problem.state_names
+    out.print(f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
+              f"{compiled.m} inadmissible covectors, {compiled.p} controls "
+              f"({', '.join(compiled.field_names)}); {problem.form} metric, k = {problem.k:g}")
+    for label, matrix in (("F_c (columns: inadmissible covectors)", geometry.Fc),
+                          ("F_f (columns: admissible fields)", geometry.Ff)):
+        out.print(f"\n{label} =")
+        out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
+    out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
+              f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
+    G = geometry.metric()
+    for i in range(problem.n):
+        for j in range(i, problem.n):
+            out.print(f"  G[{names[i]},{names[j]}] = {sp.simplify(G[i, j])}", markup=False)
+    t = np.linspace(0, 1, problem.solver.points)
+    rank = rank_measure(compiled.F(compiled.sketch(t)))
+    out.print(f"\nsketch: F finite and of full rank at all {len(t)} points "
+              f"(min |det F|/prod|F_i| = {rank.min():.3g}); F_f^T F_c = 0 there")
+
+
+@app.command()
+def plot(
+    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Figure file (png, pdf, svg).")]
+    = Path("motionsketch.png"),
+    coords: Annotated[list[str] | None, typer.Option(
+        "--coords", help="A pair of state names to draw, e.g. --coords th1,th2 "
+        "(repeatable) [default: first two and last two states].")] = None,
+    curves: Annotated[int, typer.Option(min=0, help="Intermediate flow curves drawn.")] = 5,
+) -> None:
+    """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7)."""
+    from .errors import OutputError
+    from .plot import plot_result
+    from .store import read_result
+
+    try:
+        result = read_result(result_file)
+        pairs = []
+        for pair in coords or []:
+            parts = [p.strip() for p in pair.split(",")]
+            unknown = [p for p in parts if p not in result.state]
+            if len(parts) != 2 or unknown:
+                raise OutputError(f"expected two state names from {list(result.state)} "
+                                  f"separated by a comma, got `{pair}`", field="--coords")
+            pairs.append((result.state.index(parts[0]), result.state.index(parts[1])))
+        figure = plot_result(result, output, pairs=pairs or None, curves=curves)
+    except ProblemError as exc:
+        raise _fail(exc.located(str(result_file))) from None
+    out.print(f"wrote {figure}")

@@ -1,0 +1,74 @@
+"""Figures of a stored result (matplotlib only), like the seed's Figs. 2-7.
+
+Each panel shows two state coordinates: the sketch, a few intermediate curves
+of the flow, the planned path (the last curve) and the followed path (the
+controls integrated from the start).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .store import StoredResult
+
+
+def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
+    """The first two coordinates, then the last two (th1-th2 of the arm) if different."""
+    n = len(state)
+    if n < 2:
+        return [(0, 0)]
+    pairs = [(0, 1)]
+    if n >= 4:
+        pairs.append((n - 2, n - 1))
+    elif n == 3:
+        pairs.append((0, 2))
+    return pairs
+
+
+def plot_result(
+    result: StoredResult,
+    output: str | Path,
+    *,
+    pairs: Sequence[tuple[int, int]] | None = None,
+    curves: int = 5,
+) -> Path:
+    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pairs = list(pairs) if pairs else default_pairs(result.state)
+    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.8), squeeze=False)
+    S = len(result.s)
+    # the flow moves fastest at small s: space the drawn curves geometrically in s
+    middle = np.unique(np.geomspace(1, max(S - 2, 1), curves).round().astype(int)) \
+        if curves and S > 2 else np.array([], dtype=int)
+    cmap = plt.get_cmap("viridis")
+    for ax, (i, j) in zip(axes[0], pairs):
+        v = result.v
+        ax.plot(v[0, :, i], v[0, :, j], color="0.6", ls="--", lw=1.2, label="sketch (s = 0)")
+        for idx in middle:
+            ax.plot(v[idx, :, i], v[idx, :, j], color=cmap(idx / max(S - 1, 1)), lw=0.8,
+                    alpha=0.8, label=f"s = {result.s[idx]:.3g}")
+        ax.plot(result.planned[:, i], result.planned[:, j], color="C0", lw=2.2,
+                label=f"planned (s = {result.s[-1]:.3g})")
+        ax.plot(result.followed[:, i], result.followed[:, j], color="C3", lw=1.4, ls="-.",
+                label="followed (controls integrated)")
+        ax.plot(*result.planned[0, [i, j]], "ko", ms=5)
+        ax.plot(*result.planned[-1, [i, j]], "k*", ms=9)
+        ax.set_xlabel(result.state[i])
+        ax.set_ylabel(result.state[j])
+        ax.set_title(f"{result.name}: {result.state[i]}-{result.state[j]} plane")
+        ax.grid(alpha=0.3)
+        ax.set_aspect("equal", adjustable="datalim")
+    axes[0][0].legend(fontsize=8, loc="best")
+    fig.tight_layout()
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output

@@ -1,0 +1,68 @@
+"""The error report of a stored result: a Table II-like table, or JSON.
+
+Reads only a :class:`StoredResult`, so it reports exactly what the file holds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from .store import StoredResult
+
+SUMMARY = (
+    ("final_state_error", "final-state error |x(1) - goal|"),
+    ("max_admissibility", "max admissibility residual |F_c^T v_t|/|v_t|"),
+    ("max_constraint", "max |q(v)|, planned path"),
+    ("max_constraint_followed", "max |q(x)|, followed path"),
+    ("length", "length in G (eq. 5)"),
+    ("energy", "control energy int |u|^2 dt"),
+)
+
+
+def report_dict(result: StoredResult) -> dict[str, Any]:
+    """The report as plain data (what ``msketch report --json`` prints)."""
+    return {
+        "file": result.path,
+        "name": result.name,
+        "version": result.version,
+        "status": result.status,
+        "message": result.message,
+        "state": list(result.state),
+        "controls": list(result.control_names),
+        "errors": {
+            "mean_abs": dict(zip(result.state, map(float, result.mean_abs))),
+            **result.errors,
+        },
+        "solver": result.solver,
+    }
+
+
+def report_table(result: StoredResult) -> Group:
+    """The report for a terminal: the mean errors as in the seed's Table II, then a summary."""
+    title = Text.assemble((result.name, "bold"), f"  [{result.status}] {result.message}")
+    table = Table(title="mean over t of |followed - planned| (the seed's Table II)",
+                  title_justify="left")
+    table.add_column("case")
+    for name in result.state:
+        table.add_column(name, justify="right")
+    table.add_row(result.name, *(f"{e:.2e}" for e in result.mean_abs))
+    summary = Table(show_header=False, box=None, pad_edge=False)
+    summary.add_column()
+    summary.add_column(justify="right")
+    for key, label in SUMMARY:
+        if key in result.errors:
+            value = result.errors[key]
+            summary.add_row(label, f"{value:.4g}" if key in ("length", "energy")
+                            else f"{value:.2e}")
+    s = result.solver
+    solver = Text(
+        f"solver: N = {s.get('points')}, s_max = {s.get('s_max'):g}, k = {s.get('k'):g} "
+        f"({s.get('form')} metric), {s.get('method')}, {s.get('steps')} steps, "
+        f"flow {s.get('wall_time_s', float('nan')):.3f} s, "
+        f"compile {s.get('compile_time_s', float('nan')):.3f} s"
+    )
+    return Group(title, table, summary, solver)

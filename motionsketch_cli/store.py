@@ -1,0 +1,175 @@
+"""HDF5 results (h5py only): :func:`write_result` and :func:`read_result`.
+
+The layout is a contract read by users' scripts (keys are only ever added)::
+
+    /                 attrs: name, state (names), problem_yaml, version,
+                             status, message, source
+    t                 [N]         grid in t
+    flow/s            [S]         flow times of the snapshots
+    flow/v            [S, N, n]   the curve along the flow (v[0] is the sketch)
+    path              [N, n]      the final curve (the plan)
+    controls/u        [N, p]      attr names: the controls' names
+    followed/x        [N, n]      the path obtained by integrating the controls
+    errors/mean_abs   [n]         attr names: the states (the seed's Table II)
+    errors/final_state_error, max_admissibility, max_constraint,
+          max_constraint_followed, length, energy          scalars
+    solver/points, s_max, snapshots, rtol, atol, method, k, form, status,
+          message, steps, nfev, njev, nlu, wall_time_s, compile_time_s   scalars
+
+The file is written under a temporary name beside the target and renamed only
+once complete, so a failed write never leaves a half-written result.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from . import __version__
+from .errors import OutputError
+from .pipeline import Solution
+
+ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
+              "max_constraint_followed", "length", "energy")
+
+
+def prepare_output(path: str | Path) -> Path:
+    """Check, before any work, that a result can be written at ``path``.
+
+    Creates missing parent folders.  Raises :class:`OutputError` naming the path.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError("is a folder; give a file name such as `out.h5`", source=str(path))
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".msketch-probe-"):
+            pass
+    except OSError as exc:
+        raise OutputError(f"cannot write here: {exc.strerror or exc}", source=str(path)) from None
+    return path
+
+
+def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
+    for key, value in values.items():
+        group.create_dataset(key, data=value)
+
+
+def write_result(path: str | Path, solution: Solution) -> Path:
+    """Write ``solution`` to ``path`` atomically (see the module docstring for the layout)."""
+    path = prepare_output(path)
+    problem, flow, controls = solution.problem, solution.flow, solution.controls
+    settings = flow.settings
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["name"] = problem.name
+            f.attrs["state"] = list(problem.state_names)
+            f.attrs["problem_yaml"] = problem.text
+            f.attrs["version"] = __version__
+            f.attrs["status"] = flow.status
+            f.attrs["message"] = flow.message
+            f.attrs["source"] = problem.source
+            f.create_dataset("t", data=flow.t)
+            f.create_dataset("flow/s", data=flow.s)
+            f.create_dataset("flow/v", data=flow.v, compression="gzip", shuffle=True)
+            f.create_dataset("path", data=flow.path)
+            u = f.create_dataset("controls/u", data=controls.u)
+            u.attrs["names"] = list(controls.names)
+            f.create_dataset("followed/x", data=controls.followed)
+            errors = f.create_group("errors")
+            mean_abs = errors.create_dataset("mean_abs", data=controls.errors.mean_abs)
+            mean_abs.attrs["names"] = list(problem.state_names)
+            _scalars(errors, {key: getattr(controls.errors, key) for key in ERROR_KEYS})
+            _scalars(f.create_group("solver"), {
+                "points": settings.points, "s_max": settings.s_max,
+                "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
+                "method": settings.method, "k": flow.k, "form": solution.compiled.form,
+                "status": flow.status, "message": flow.message, "steps": flow.steps,
+                "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
+                "wall_time_s": flow.wall_time_s, "compile_time_s": solution.compiled.compile_time_s,
+            })
+        os.replace(tmp, path)
+    except OSError as exc:
+        Path(tmp).unlink(missing_ok=True)
+        raise OutputError(f"cannot write the result: {exc}", source=str(path)) from None
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+@dataclass(frozen=True)
+class StoredResult:
+    """A result file read back: attributes, arrays and the error and solver tables."""
+
+    path: str
+    name: str
+    state: tuple[str, ...]
+    version: str
+    status: str
+    message: str
+    problem_yaml: str
+    t: np.ndarray
+    s: np.ndarray
+    v: np.ndarray
+    planned: np.ndarray
+    u: np.ndarray
+    control_names: tuple[str, ...]
+    followed: np.ndarray
+    mean_abs: np.ndarray
+    errors: dict[str, float]
+    solver: dict[str, Any]
+
+
+def _value(dataset: h5py.Dataset) -> Any:
+    value = dataset[()]
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _names(values: Any) -> tuple[str, ...]:
+    return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
+
+
+def read_result(path: str | Path) -> StoredResult:
+    """Read a file written by :func:`write_result`; raises :class:`OutputError` if it is not one."""
+    source = str(path)
+    try:
+        with h5py.File(path, "r") as f:
+            errors = f["errors"]
+            return StoredResult(
+                path=source,
+                name=str(f.attrs["name"]),
+                state=_names(f.attrs["state"]),
+                version=str(f.attrs["version"]),
+                status=str(f.attrs.get("status", "unknown")),
+                message=str(f.attrs.get("message", "")),
+                problem_yaml=str(f.attrs["problem_yaml"]),
+                t=f["t"][()],
+                s=f["flow/s"][()],
+                v=f["flow/v"][()],
+                planned=f["path"][()],
+                u=f["controls/u"][()],
+                control_names=_names(f["controls/u"].attrs["names"]),
+                followed=f["followed/x"][()],
+                mean_abs=errors["mean_abs"][()],
+                errors={key: float(errors[key][()]) for key in errors if key != "mean_abs"},
+                solver={key: _value(f["solver"][key]) for key in f["solver"]},
+            )
+    except FileNotFoundError:
+        raise OutputError("no such file", source=source) from None
+    except KeyError as exc:
+        raise OutputError(f"not a motionsketch result (missing {exc})", source=source) from None
+    except OSError as exc:
+        raise OutputError(f"cannot read as HDF5: {exc}", source=source) from None
