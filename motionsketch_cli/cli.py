@@ -75,7 +75,7 @@ def solve(
         min=2, help="Curves stored along s (solver.snapshots).")] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
 ) -> None:
-    """Solve a problem: deform its sketch by the GHF, extract and follow the controls, write HDF5."""
+    """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
     from .compiled import compile_problem
     from .pipeline import solve as run
     from .problem import load_problem

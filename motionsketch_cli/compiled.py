@@ -63,7 +63,7 @@ def _function_source(
         lines.append(f"    {s} = {arg}[..., {i}]")
     for sym, expr in replacements:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
-    value = dict(zip(nonzero, reduced))
+    value = dict(zip(nonzero, reduced, strict=True))
     offset = 0
     labels = []
     for label, arr in outputs:
@@ -86,7 +86,7 @@ def generate_source(geometry: Geometry, sketch: Sequence[sp.Expr]) -> str:
     """The numpy module (as text) for ``geometry`` and the sketch expressions."""
     n = len(geometry.x)
     xs = sp.symbols(f"x0:{n}", real=True)
-    sub = dict(zip(geometry.x, xs))
+    sub = dict(zip(geometry.x, xs, strict=True))
     F = _array(geometry.F.subs(sub))
     dF = np.empty((n, n, n), dtype=object)
     ddF = np.empty((n, n, n, n), dtype=object)

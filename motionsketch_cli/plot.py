@@ -48,7 +48,7 @@ def plot_result(
     middle = np.unique(np.geomspace(1, max(S - 2, 1), curves).round().astype(int)) \
         if curves and S > 2 else np.array([], dtype=int)
     cmap = plt.get_cmap("viridis")
-    for ax, (i, j) in zip(axes[0], pairs):
+    for ax, (i, j) in zip(axes[0], pairs, strict=True):
         v = result.v
         ax.plot(v[0, :, i], v[0, :, j], color="0.6", ls="--", lw=1.2, label="sketch (s = 0)")
         for idx in middle:

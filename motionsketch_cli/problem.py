@@ -330,7 +330,7 @@ def _point(
     if isinstance(raw, list):
         if len(raw) != n:
             raise fields.error(key, f"expected {n} values (state is {names}), got {len(raw)}")
-        items = list(zip(names, raw))
+        items = list(zip(names, raw, strict=True))
         paths = [f"{key}[{i}]" for i in range(n)]
     elif isinstance(raw, dict):
         extra = [k for k in raw if k not in names]
@@ -346,7 +346,7 @@ def _point(
     else:
         raise fields.error(key, f"expected a mapping from state names to values, got `{raw}`")
     out = np.empty(n)
-    for i, ((_, value), path) in enumerate(zip(items, paths)):
+    for i, ((_, value), path) in enumerate(zip(items, paths, strict=True)):
         expr = parse_expression(value, params, fields, path)
         if expr.free_symbols:
             raise fields.error(path, "expected a constant")
@@ -462,7 +462,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     start = _point(fields, "start", state, params)
     goal = _point(fields, "goal", state, params)
     for key, point in (("start", start), ("goal", goal)):
-        subs = dict(zip(state, point))
+        subs = dict(zip(state, point, strict=True))
         for i, q in enumerate(holonomic):
             value = float(sp.N(q.subs(subs)))
             if not abs(value) <= CONSTRAINT_TOL:

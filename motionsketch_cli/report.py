@@ -34,7 +34,7 @@ def report_dict(result: StoredResult) -> dict[str, Any]:
         "state": list(result.state),
         "controls": list(result.control_names),
         "errors": {
-            "mean_abs": dict(zip(result.state, map(float, result.mean_abs))),
+            "mean_abs": dict(zip(result.state, map(float, result.mean_abs), strict=True)),
             **result.errors,
         },
         "solver": result.solver,
