@@ -52,7 +52,8 @@ def prepare_output(path: str | Path) -> Path:
         with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".msketch-probe-"):
             pass
     except OSError as exc:
-        raise OutputError(f"cannot write here: {exc.strerror or exc}", source=str(path)) from None
+        raise OutputError(f"cannot write in the folder `{path.parent}`: {exc.strerror or exc}; "
+                          "choose another path with `-o`", source=str(path)) from None
     return path
 
 

@@ -1,0 +1,99 @@
+"""The HDF5 contract: layout, atomic writes, and interrupted solves kept."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from motionsketch_cli import (
+    compile_problem,
+    controls_for,
+    load_problem,
+    read_result,
+    solve,
+    solve_flow,
+    write_result,
+)
+from motionsketch_cli.pipeline import Solution
+
+#: The keys the issue names as a contract (never renamed or dropped).
+CONTRACT = ["t", "flow/s", "flow/v", "path", "controls/u", "followed/x", "errors/mean_abs",
+            "errors/final_state_error", "errors/max_admissibility", "errors/max_constraint",
+            "errors/length", "solver/wall_time_s"]
+
+
+@pytest.fixture(scope="module")
+def solution(tmp_path_factory):
+    path = tmp_path_factory.mktemp("p") / "small.yaml"
+    from .conftest import SMALL_ARM
+
+    path.write_text(SMALL_ARM)
+    return solve(load_problem(path))
+
+
+def test_layout(solution, tmp_path):
+    out = write_result(tmp_path / "r.h5", solution)
+    N, n = 60, 4
+    with h5py.File(out) as f:
+        for key in CONTRACT:
+            assert key in f, key
+        for attr in ("name", "state", "problem_yaml", "version"):
+            assert attr in f.attrs
+        assert f["flow/v"].shape == (6, N, n)
+        assert f["path"].shape == f["followed/x"].shape == (N, n)
+        assert f["controls/u"].shape == (N, 2)
+        assert list(f["controls/u"].attrs["names"]) == ["u1", "u2"]
+        assert f["errors/mean_abs"].shape == (n,)
+        np.testing.assert_array_equal(f["path"][()], f["flow/v"][-1])
+        for key in ("points", "s_max", "snapshots", "method", "k"):
+            assert key in f["solver"]
+    back = read_result(out)
+    np.testing.assert_array_equal(back.v, solution.flow.v)
+    np.testing.assert_array_equal(back.u, solution.controls.u)
+    assert back.errors["final_state_error"] == solution.controls.errors.final_state_error
+
+
+def test_a_failed_write_leaves_no_file(solution, tmp_path, monkeypatch):
+    target = tmp_path / "r.h5"
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("disk on fire")
+
+    monkeypatch.setattr(h5py.Group, "create_group", broken)
+    with pytest.raises(RuntimeError):
+        write_result(target, solution)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_existing_result_survives_a_failed_overwrite(solution, tmp_path, monkeypatch):
+    target = write_result(tmp_path / "r.h5", solution)
+    before = target.read_bytes()
+    monkeypatch.setattr(h5py.Group, "create_group", lambda *a, **k: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        write_result(target, solution)
+    assert target.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["r.h5"]
+
+
+def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
+    problem = solution.problem
+    compiled = compile_problem(problem)
+    settings = problem.solver.replace(s_max=10.0, snapshots=101)
+    calls = []
+
+    def ctrl_c(s: float) -> None:
+        calls.append(s)
+        if s > 0.5:
+            raise KeyboardInterrupt
+
+    flow = solve_flow(compiled, settings, progress=ctrl_c)
+    assert flow.status == "interrupted" and "interrupted" in flow.message
+    assert 0.5 < flow.s[-1] < 10.0
+    assert len(flow.s) >= 6 and np.isfinite(flow.v).all()
+    assert np.all(np.diff(flow.s) > 0)
+    controls = controls_for(compiled, flow.path, flow.t)
+    out = write_result(tmp_path / "partial.h5", Solution(problem, compiled, flow, controls))
+    back = read_result(out)
+    assert back.status == "interrupted"
+    np.testing.assert_array_equal(back.s, flow.s)
