@@ -27,7 +27,7 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-out = Console(highlight=False)
+out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False)
 
 
@@ -74,6 +74,8 @@ def solve(
     snapshots: Annotated[int | None, typer.Option(
         min=2, help="Curves stored along s (solver.snapshots).")] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
     from .compiled import compile_problem
@@ -86,24 +88,19 @@ def solve(
         problem = load_problem(problem_file)
         target = prepare_output(output or Path("results") / f"{problem.name}.h5")
         compiled = compile_problem(problem)
-    except ProblemError as exc:
-        raise _fail(exc) from None
+        options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
+                       snapshots=snapshots, force=force)
+        if _interactive() and not quiet:
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-    s_end = s_max or problem.solver.s_max
-    if _interactive() and not quiet:
-        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-        with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
-                      TextColumn("s = {task.completed:.3g} / {task.total:g}"),
-                      TimeElapsedColumn(), console=err, transient=True) as bar:
-            task = bar.add_task("flow", total=s_end)
-            solution = run(problem, compiled=compiled, points=points, s_max=s_max, k=k,
-                           snapshots=snapshots,
-                           progress=lambda s: bar.update(task, completed=s))
-    else:
-        solution = run(problem, compiled=compiled, points=points, s_max=s_max, k=k,
-                       snapshots=snapshots)
-    try:
+            with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
+                          TextColumn("s = {task.completed:.3g} / {task.total:g}"),
+                          TimeElapsedColumn(), console=err, transient=True) as bar:
+                task = bar.add_task("flow", total=s_max or problem.solver.s_max)
+                solution = run(problem, progress=lambda s: bar.update(task, completed=s),
+                               **options)
+        else:
+            solution = run(problem, **options)
         write_result(target, solution)
     except ProblemError as exc:
         raise _fail(exc) from None
@@ -140,20 +137,23 @@ def report(
 @app.command()
 def check(
     problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    depth: Annotated[int, typer.Option(min=0, help="Deepest Lie bracket for Chow's check.")]
+    = 3,
 ) -> None:
-    """Validate a problem and print its compiled F_c, F_f and G (eq. 7, 8)."""
+    """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition."""
     import numpy as np
     import sympy as sp
 
     from .compiled import compile_problem
     from .connection import rank_measure
+    from .controllability import controllability
     from .geometry import build_geometry
     from .problem import load_problem
 
     try:
         problem = load_problem(problem_file)
         geometry = build_geometry(problem)
-        compiled = compile_problem(problem, geometry=geometry)
+        compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
     except ProblemError as exc:
         raise _fail(exc) from None
     names = problem.state_names
@@ -170,10 +170,20 @@ def check(
     for i in range(problem.n):
         for j in range(i, problem.n):
             out.print(f"  G[{names[i]},{names[j]}] = {sp.simplify(G[i, j])}", markup=False)
+    if problem.obstacles:
+        out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
+                  f"g_j^{problem.barrier[1]:g}) G:")
+        for j, o in enumerate(problem.obstacles):
+            out.print(f"  [{j}] {o.label}, margin {o.margin:g}", markup=False)
     t = np.linspace(0, 1, problem.solver.points)
-    rank = rank_measure(compiled.F(compiled.sketch(t)))
+    v = compiled.sketch(t)
+    rank = rank_measure(compiled.F(v))
     out.print(f"\nsketch: F finite and of full rank at all {len(t)} points "
               f"(min |det F|/prod|F_i| = {rank.min():.3g}); F_f^T F_c = 0 there")
+    chow = controllability(compiled, v, t)
+    out.print(chow.summary(), markup=False)
+    if not chow.controllable:
+        raise typer.Exit(1)
 
 
 @app.command()

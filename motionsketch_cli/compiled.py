@@ -7,6 +7,8 @@ The generated module holds, for x of shape (..., n):
 * ``jet2(x)`` -> F, dF, ddF            ddF[..., m, l, i, j] = d^2 F_ij / dx_m dx_l
 * ``q(x)``   -> (..., n_q)             the holonomic constraints
 * ``sketch(t)`` -> (len(t), n)         the initial curve
+* ``barrier(x)`` -> b, db, ddb         the obstacle factor beta(x) and its derivatives
+* ``brackets(x)`` -> (..., n, nb)      F_f's fields and their Lie brackets (eq. 2)
 
 with common subexpressions eliminated (``sympy.cse``) and structural zeros
 skipped.  k does not appear: G, its derivatives and the Christoffel terms are
@@ -29,9 +31,14 @@ from sympy.printing.numpy import NumPyPrinter
 
 from . import connection
 from .errors import GeometryError
-from .geometry import Geometry, build_geometry
+from .geometry import Geometry, build_geometry, lie_brackets
+from .obstacles import Obstacle
 from .problem import Problem
 
+#: The functions of a generated module.
+FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets")
+#: Default depth of the Lie brackets of the controllability check (eq. 2).
+LIE_DEPTH = 3
 #: Smallest |det F| / prod |F columns| accepted along a curve (F of full rank).
 RANK_TOL = 1e-9
 #: Largest |F_f^T F_c| relative to the column norms accepted along the sketch.
@@ -82,8 +89,10 @@ def _array(expr_matrix: sp.Matrix) -> np.ndarray:
     return np.array(expr_matrix.tolist(), dtype=object).reshape(expr_matrix.shape)
 
 
-def generate_source(geometry: Geometry, sketch: Sequence[sp.Expr]) -> str:
-    """The numpy module (as text) for ``geometry`` and the sketch expressions."""
+def generate_source(
+    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = ()
+) -> str:
+    """The numpy module (as text) for ``geometry``, the sketch and the bracket fields."""
     n = len(geometry.x)
     xs = sp.symbols(f"x0:{n}", real=True)
     sub = dict(zip(geometry.x, xs, strict=True))
@@ -96,6 +105,13 @@ def generate_source(geometry: Geometry, sketch: Sequence[sp.Expr]) -> str:
         ddF[m, l] = ddF[l, m] if l < m else np.vectorize(
             lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dF[m])
     q = np.array([e.subs(sub) for e in geometry.q], dtype=object)
+    beta = sp.Integer(1) if geometry.beta is None else geometry.beta.subs(sub)
+    b = np.array(beta, dtype=object)
+    db = np.array([sp.diff(beta, xi) for xi in xs], dtype=object)
+    ddb = np.array([[sp.diff(e, xj) for xj in xs] for e in db], dtype=object)
+    B = np.empty((n, len(brackets)), dtype=object)
+    for j, f in enumerate(brackets):
+        B[:, j] = [e.subs(sub) for e in f]
     t = sp.Symbol("t", real=True)
     tt = sp.Symbol("t_")
     sk = np.array([sp.sympify(e).subs(t, tt) for e in sketch], dtype=object)
@@ -107,6 +123,8 @@ def generate_source(geometry: Geometry, sketch: Sequence[sp.Expr]) -> str:
         _function_source("jet1", "x", xs, [("F", F), ("dF", dF)]),
         _function_source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
         _function_source("q", "x", xs, [("q", q)]),
+        _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
+        _function_source("brackets", "x", xs, [("B", B)]),
         _function_source("sketch", "t", [tt], [("v", sk)]).replace(
             "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),
     ]
@@ -117,7 +135,7 @@ def load_source(source: str) -> dict[str, Callable]:
     """Execute generated ``source`` and return its functions (no sympy needed)."""
     namespace: dict = {}
     exec(compile(source, "<motionsketch generated>", "exec"), namespace)
-    return {name: namespace[name] for name in ("F", "jet1", "jet2", "q", "sketch")}
+    return {name: namespace[name] for name in FUNCTIONS}
 
 
 @dataclass(frozen=True)
@@ -152,6 +170,11 @@ class CompiledProblem:
     source: str
     functions: dict[str, Callable] = field(repr=False, compare=False)
     compile_time_s: float = 0.0
+    obstacles: tuple[Obstacle, ...] = ()
+    has_barrier: bool = False
+    bracket_labels: tuple[str, ...] = ()
+    bracket_depths: tuple[int, ...] = ()
+    lie_depth: int = LIE_DEPTH
 
     def with_k(self, k: float | None) -> CompiledProblem:
         """The same compiled problem with penalty ``k`` (no recompilation)."""
@@ -184,7 +207,14 @@ class CompiledProblem:
         fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
         jet = fn(x)
         jet = (jet,) if order == 0 else jet
-        return connection.metric_jet(*jet, k=self.k, m=self.m, form=self.form)
+        G = connection.metric_jet(*jet, k=self.k, m=self.m, form=self.form)
+        if self.has_barrier:
+            G = connection.conformal(G, self.functions["barrier"](x))
+        return G
+
+    def brackets(self, x: np.ndarray) -> np.ndarray:
+        """F_f's fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""
+        return self.functions["brackets"](x)
 
     def G(self, x: np.ndarray) -> np.ndarray:
         """The metric G, shape (..., n, n)."""
@@ -258,21 +288,27 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
 
 
 def compile_problem(
-    problem: Problem, *, check: bool = True, geometry: Geometry | None = None
+    problem: Problem, *, check: bool = True, geometry: Geometry | None = None,
+    lie_depth: int = LIE_DEPTH,
 ) -> CompiledProblem:
-    """Build the geometry of ``problem`` and generate its numpy code (eq. 7-10).
+    """Build the geometry of ``problem`` and generate its numpy code (eq. 2, 7-10).
 
     With ``check`` the result is verified on the sketch (:func:`verify`).
-    ``geometry`` may be passed if it was built already.
+    ``geometry`` may be passed if it was built already; ``lie_depth`` is the
+    deepest Lie bracket compiled for the controllability check.
     """
     begin = time.perf_counter()
     geometry = build_geometry(problem) if geometry is None else geometry
-    source = generate_source(geometry, problem.sketch)
+    brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x, lie_depth)
+    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets])
     compiled = CompiledProblem(
         name=problem.name, state_names=problem.state_names, field_names=geometry.field_names,
         n=problem.n, m=geometry.Fc.shape[1], p=geometry.Ff.shape[1],
         n_holonomic=len(problem.holonomic), k=problem.k, form=problem.form,
         start=problem.start, goal=problem.goal, source=source, functions=load_source(source),
+        obstacles=problem.obstacles, has_barrier=geometry.beta is not None,
+        bracket_labels=tuple(label for label, _, _ in brackets),
+        bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
     )
     if check:
         verify(compiled, problem, geometry)

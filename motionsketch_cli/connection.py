@@ -95,6 +95,28 @@ def metric_jet(
     return G, dG, _sym(W)
 
 
+def conformal(
+    jet: tuple[np.ndarray, ...], beta: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, ...]:
+    """The jet of beta(x) G(x) from those of G and of the scalar beta (the obstacle barrier).
+
+    ``beta`` is (b, db, ddb) with shapes (...), (..., n), (..., n, n); ``jet`` is
+    (G,), (G, dG) or (G, dG, ddG).  Product rule:
+    d_m(bG) = db_m G + b d_m G, d_ml(bG) = ddb_ml G + db_m d_l G + db_l d_m G + b d_ml G.
+    """
+    b, db, ddb = beta
+    G = jet[0]
+    out = [b[..., None, None] * G]
+    if len(jet) > 1:
+        dG = jet[1]
+        out.append(db[..., :, None, None] * G[..., None, :, :] + b[..., None, None, None] * dG)
+    if len(jet) > 2:
+        cross = db[..., :, None, None, None] * dG[..., None, :, :, :]
+        out.append(ddb[..., :, :, None, None] * G[..., None, None, :, :] + cross
+                   + np.swapaxes(cross, -3, -4) + b[..., None, None, None, None] * jet[2])
+    return tuple(out)
+
+
 def _b(dG: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     T = np.einsum("...kij,...k->...ij", dG, p)
     c = np.einsum("...lij,...i,...j->...l", dG, p, p)

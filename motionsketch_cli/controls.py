@@ -18,6 +18,7 @@ from scipy.integrate import solve_ivp, trapezoid
 from scipy.interpolate import CubicSpline
 
 from .compiled import CompiledProblem
+from .obstacles import min_clearance
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,11 @@ class ErrorTable:
         L(v) = int sqrt(v_t^T G v_t) dt (eq. 5), with the solve's k.
     energy : float
         int |u|^2 dt of the extracted controls.
+    min_clearance : float
+        Smallest signed distance of the followed path to any obstacle
+        (negative inside one); +inf without obstacles.
+    min_clearance_planned : float
+        The same for the planned path.
     """
 
     mean_abs: np.ndarray
@@ -51,6 +57,8 @@ class ErrorTable:
     max_constraint_followed: float
     length: float
     energy: float
+    min_clearance: float
+    min_clearance_planned: float
 
 
 @dataclass(frozen=True)
@@ -113,21 +121,25 @@ def follow(
     return sol.y.T, "ok"
 
 
+def admissibility(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> float:
+    """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12)."""
+    if not compiled.m:
+        return 0.0
+    v_t = velocity(v, t)
+    Fc = compiled.Fc(v)
+    Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
+    residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
+    speed = np.linalg.norm(v_t, axis=-1)
+    moving = speed > 1e-12 * max(1.0, speed.max())
+    return float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
+
+
 def error_table(
     compiled: CompiledProblem, t: np.ndarray, planned: np.ndarray, followed: np.ndarray,
     u: np.ndarray,
 ) -> ErrorTable:
     """The errors of a plan (see :class:`ErrorTable`)."""
     v_t = velocity(planned, t)
-    Fc = compiled.Fc(planned)
-    if compiled.m:
-        Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
-        residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
-        speed = np.linalg.norm(v_t, axis=-1)
-        moving = speed > 1e-12 * max(1.0, speed.max())
-        admissibility = float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
-    else:
-        admissibility = 0.0
 
     def worst_constraint(x: np.ndarray) -> float:
         return float(np.abs(compiled.q(x)).max()) if compiled.n_holonomic else 0.0
@@ -137,11 +149,13 @@ def error_table(
     return ErrorTable(
         mean_abs=np.mean(np.abs(followed - planned), axis=0),
         final_state_error=float(np.linalg.norm(followed[-1] - compiled.goal)),
-        max_admissibility=admissibility,
+        max_admissibility=admissibility(compiled, planned, t),
         max_constraint=worst_constraint(planned),
         max_constraint_followed=worst_constraint(followed),
         length=float(trapezoid(speed_G, t)),
         energy=float(trapezoid(np.sum(u**2, axis=-1), t)),
+        min_clearance=float(min_clearance(compiled.obstacles, followed).min()),
+        min_clearance_planned=float(min_clearance(compiled.obstacles, planned).min()),
     )
 
 

@@ -65,5 +65,9 @@ class GeometryError(ProblemError):
     """The constraints do not give a usable metric (F = [F_c F_f] singular, F_f^T F_c != 0)."""
 
 
+class ControllabilityError(ProblemError):
+    """The Lie brackets do not reach full rank along the sketch (Chow's condition fails)."""
+
+
 class OutputError(ProblemError):
     """An output or result file cannot be written or read."""

@@ -30,10 +30,15 @@ from scipy.integrate import BDF, Radau
 
 from . import connection
 from .compiled import CompiledProblem, check_along
+from .controls import admissibility
 from .problem import SolverSettings
 
 #: Curves larger than this (in any coordinate) count as diverged.
 BLOWUP = 1e8
+#: A flow that moves the curve by less than this (relative) is stationary.
+STATIONARY = 1e-9
+#: An admissibility residual above this is "not admissible" for the stationarity message.
+INADMISSIBLE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -48,8 +53,9 @@ class FlowResult:
     v : ndarray, shape (S, N, n)
         The curve at each snapshot; ``v[-1]`` is the last good curve.
     status : str
-        ``finished`` (reached s_max), ``diverged``, ``rank_lost``,
-        ``integrator_failed`` or ``interrupted``.
+        ``finished`` (reached s_max), ``stationary`` (the flow does not move an
+        inadmissible sketch), ``diverged``, ``rank_lost``, ``integrator_failed``
+        or ``interrupted``.
     message : str
     k : float
     settings : SolverSettings
@@ -139,6 +145,13 @@ class _Discretisation:
                               shape=(M * self.n, M * self.n)).tocsc()
 
 
+def _stationary_message(residual: float, moved: float = 0.0) -> str:
+    return (f"the flow does not move the sketch (largest change {moved:.2g}), which is not "
+            f"admissible (residual {residual:.2g}): it sits on a stationary point of the flow "
+            "(a straight line often does) and its controls would be meaningless; bend it, "
+            "e.g. `sketch: perturb: 0.1`")
+
+
 def solve_flow(
     compiled: CompiledProblem,
     settings: SolverSettings,
@@ -176,6 +189,14 @@ def solve_flow(
     s_out = np.linspace(0.0, settings.s_max, settings.snapshots)
     integrator = {"BDF": BDF, "Radau": Radau}[settings.method]
     begin = time.perf_counter()
+    scale = max(1.0, float(np.abs(v0).max()))
+    if np.abs(disc.rhs(0.0, v0[1:-1].ravel())).max() <= STATIONARY * scale:
+        residual = admissibility(compiled, v0, t)
+        if residual > INADMISSIBLE:
+            return FlowResult(
+                t=t, s=np.array([0.0]), v=v0[None].copy(), status="stationary",
+                message=_stationary_message(residual), k=compiled.k, settings=settings,
+                nfev=1, njev=0, nlu=0, steps=0, wall_time_s=time.perf_counter() - begin)
     solver = integrator(disc.rhs, 0.0, v0[1:-1].ravel(), settings.s_max, rtol=settings.rtol,
                         atol=settings.atol, jac=disc.jacobian)
     snaps_s, snaps_v = [0.0], [v0.copy()]
@@ -183,11 +204,19 @@ def solve_flow(
     next_out = 1
     try:
         while solver.status == "running":
-            step_message = solver.step()
+            try:
+                step_message = solver.step()
+            except np.linalg.LinAlgError:
+                status = "rank_lost"
+                message = (f"the metric became singular near s = {solver.t:.4g} (F lost rank "
+                           "between grid points or steps); try another sketch or more points")
+                break
             steps += 1
             if solver.status == "failed":
                 status = "integrator_failed"
-                message = f"the integrator failed at s = {solver.t:.4g}: {step_message}"
+                message = (f"the integrator failed at s = {solver.t:.4g}: {step_message}; "
+                           "at large k this is often a grid too coarse for k (try more "
+                           "`points` or a smaller `k`)")
                 break
             y = solver.y
             if not np.isfinite(y).all() or np.abs(y).max() > BLOWUP:
@@ -213,9 +242,15 @@ def solve_flow(
     except KeyboardInterrupt:
         status = "interrupted"
         message = f"interrupted at s = {solver.t:.4g}; the curves up to then are kept"
-        if solver.t > snaps_s[-1] and np.isfinite(solver.y).all():
-            snaps_s.append(float(solver.t))
-            snaps_v.append(disc.curve(solver.y))
+    if status in ("interrupted", "integrator_failed") and solver.t > snaps_s[-1] \
+            and np.isfinite(solver.y).all():
+        snaps_s.append(float(solver.t))  # the last accepted state is a good curve
+        snaps_v.append(disc.curve(solver.y))
+    if status == "finished":
+        moved = float(np.abs(snaps_v[-1] - v0).max())
+        residual = admissibility(compiled, snaps_v[-1], t)
+        if moved <= 1e3 * STATIONARY * scale and residual > INADMISSIBLE:
+            status, message = "stationary", _stationary_message(residual, moved)
     wall = time.perf_counter() - begin
     return FlowResult(
         t=t, s=np.array(snaps_s), v=np.stack(snaps_v), status=status, message=message,

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .errors import GeometryError
+from .obstacles import BOX_POWER
 from .problem import Problem
 
 
@@ -50,6 +51,7 @@ class Geometry:
     Ff_given: bool
     form: str
     q: tuple[sp.Expr, ...]
+    beta: sp.Expr | None = None
 
     @property
     def F(self) -> sp.Matrix:
@@ -59,7 +61,8 @@ class Geometry:
     def metric(self, k: sp.Expr | float | None = None) -> sp.Matrix:
         """G of eq. (8) (or the energy form), symbolic in ``k`` unless a value is given."""
         k = sp.Symbol("k", positive=True) if k is None else sp.nsimplify(k)
-        return metric(self.F, self.Fc.shape[1], k, self.form)
+        G = metric(self.F, self.Fc.shape[1], k, self.form)
+        return G if self.beta is None else self.beta * G
 
 
 def gradient(expr: sp.Expr, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
@@ -143,6 +146,67 @@ def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
         for k in range(n)] for j in range(n)] for i in range(n)]
 
 
+def lie_bracket(f: sp.Matrix, g: sp.Matrix, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
+    """[f, g] = (dg/dx) f - (df/dx) g."""
+    return (g.jacobian(x) * f - f.jacobian(x) * g).applyfunc(lambda e: sp.cancel(sp.expand(e)))
+
+
+def lie_brackets(
+    Ff: sp.Matrix, names: tuple[str, ...], x: tuple[sp.Symbol, ...], depth: int
+) -> list[tuple[str, int, sp.Matrix]]:
+    """The fields spanning Delta_0 ... Delta_depth of eq. (2), as (label, depth, field).
+
+    Delta_0 = span{f_i}; Delta_d adds [f_i, X] for every f_i and every X added
+    at depth d - 1 (these span the same distributions as all brackets of
+    Delta_{d-1}, by the Jacobi identity).  Brackets that vanish are dropped.
+    """
+    base = [(names[i], 0, Ff[:, i]) for i in range(Ff.shape[1])]
+    out, previous = list(base), base
+    for d in range(1, depth + 1):
+        new = []
+        for i, (fname, _, f) in enumerate(base):
+            for j, (xname, _, X) in enumerate(previous):
+                if d == 1 and j <= i:
+                    continue  # [f_i, f_j] = -[f_j, f_i], [f, f] = 0
+                bracket = lie_bracket(f, X, x)
+                if any(e != 0 for e in bracket):
+                    new.append((f"[{fname},{xname}]", d, bracket))
+        out += new
+        previous = new
+    return out
+
+
+def barrier_functions(problem: Problem) -> list[sp.Expr]:
+    """g_j(x) > 0 outside obstacle j (see :mod:`obstacles` for the shapes)."""
+    x = problem.state
+    out = []
+    for o in problem.obstacles:
+        y = [x[i] for i in o.coords]
+        if o.type == "box":
+            mid = [(sp.Float(a) + sp.Float(b)) / 2 for a, b in zip(o.lower, o.upper, strict=True)]
+            half = [(sp.Float(b) - sp.Float(a)) / 2 + o.margin
+                    for a, b in zip(o.lower, o.upper, strict=True)]
+            terms = [((yi - m) / h) ** BOX_POWER for yi, m, h in zip(y, mid, half, strict=True)]
+            out.append(sp.Add(*terms) / len(y) - 1)
+        else:
+            r = sp.Float(o.radius + o.margin)
+            out.append(sp.Add(*[(yi - sp.Float(c)) ** 2 for yi, c in zip(y, o.center, strict=True)])
+                       / r**2 - 1)
+    return out
+
+
+def barrier_factor(problem: Problem) -> sp.Expr | None:
+    """beta(x) = 1 + sum_j c / g_j(x)^p, the factor of the barrier metric beta G; None if none.
+
+    It grows without bound at each obstacle's boundary, so a finite-length curve
+    in beta G cannot cross it (the form of the public AGHF code).
+    """
+    c, p = problem.barrier
+    if not problem.obstacles or c == 0:
+        return None
+    return 1 + sp.Add(*[sp.Float(c) / g ** sp.nsimplify(p) for g in barrier_functions(problem)])
+
+
 def build_geometry(problem: Problem) -> Geometry:
     """F_c and F_f of ``problem`` (eq. 7); G follows from them and k (eq. 8)."""
     x, n = problem.state, problem.n
@@ -157,6 +221,12 @@ def build_geometry(problem: Problem) -> Geometry:
         Ff = columns(basis, n)
         given = False
     m, p = Fc.shape[1], Ff.shape[1]
+    if given and not problem.holonomic and not problem.nonholonomic and m + p > n:
+        raise GeometryError(
+            f"the {p} vector fields are linearly dependent: they span only {n - m} "
+            "directions; drop the redundant ones",
+            source=problem.source, field="vector_fields", line=problem.line_of("vector_fields"),
+        )
     if m + p != n:
         where = "vector_fields" if given else "constraints"
         raise GeometryError(
@@ -165,4 +235,4 @@ def build_geometry(problem: Problem) -> Geometry:
             source=problem.source, field=where, line=problem.line_of(where),
         )
     return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=names, Ff_given=given, form=problem.form,
-                    q=problem.holonomic)
+                    q=problem.holonomic, beta=barrier_factor(problem))

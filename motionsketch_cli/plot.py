@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .obstacles import Obstacle
 from .store import StoredResult
 
 
@@ -26,6 +27,28 @@ def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
     elif n == 3:
         pairs.append((0, 2))
     return pairs
+
+
+def _draw_obstacle(ax, obstacle: Obstacle, i: int, j: int) -> None:
+    """Draw ``obstacle`` on the (i, j) panel if it lives in (a superset of) those coordinates."""
+    from matplotlib.patches import Circle, Rectangle
+
+    if i not in obstacle.coords or j not in obstacle.coords:
+        return
+    a, b = obstacle.coords.index(i), obstacle.coords.index(j)
+    style = dict(facecolor="0.35", alpha=0.45, edgecolor="k", zorder=0)
+    m = obstacle.margin
+    if obstacle.type == "box":
+        lo, hi = obstacle.lower, obstacle.upper
+        ax.add_patch(Rectangle((lo[a], lo[b]), hi[a] - lo[a], hi[b] - lo[b], **style))
+        if m:
+            ax.add_patch(Rectangle((lo[a] - m, lo[b] - m), hi[a] - lo[a] + 2 * m,
+                                   hi[b] - lo[b] + 2 * m, fill=False, ls=":", ec="k"))
+    else:
+        c = obstacle.center
+        ax.add_patch(Circle((c[a], c[b]), obstacle.radius, **style))
+        if m:
+            ax.add_patch(Circle((c[a], c[b]), obstacle.radius + m, fill=False, ls=":", ec="k"))
 
 
 def plot_result(
@@ -58,6 +81,8 @@ def plot_result(
                 label=f"planned (s = {result.s[-1]:.3g})")
         ax.plot(result.followed[:, i], result.followed[:, j], color="C3", lw=1.4, ls="-.",
                 label="followed (controls integrated)")
+        for o in result.obstacles:
+            _draw_obstacle(ax, o, i, j)
         ax.plot(*result.planned[0, [i, j]], "ko", ms=5)
         ax.plot(*result.planned[-1, [i, j]], "k*", ms=9)
         ax.set_xlabel(result.state[i])

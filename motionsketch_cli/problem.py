@@ -14,10 +14,15 @@ The file format (a contract: keys are only ever added)::
       holonomic: [q_1(x), ...]       # q(x) = 0; gradients are columns of F_c
       nonholonomic: [[w_1..w_n], ...]  # covectors w(x) with w(x) . xdot = 0
     vector_fields: {name: [f_1..f_n]}  # optional admissible fields f_i (eq. 1)
-    metric: {k: 300, form: seed}     # seed: G = F D F^T (eq. 8); energy: G = F^-T D F^-1
+    metric: {k: 300, form: seed,     # seed: G = F D F^T (eq. 8); energy: G = F^-T D F^-1
+             barrier: {c: 1, p: 2}}  # obstacle barrier G_b = (1 + sum_j c / g_j^p) G
     start: {x: ..., ...}             # or a list in state order
     goal:  {x: ..., ...}
-    sketch: {y: expr in t, ...}      # optional; missing coordinates: straight line
+    sketch: {y: expr in t, ...,      # optional; missing coordinates: straight line
+             perturb: 0.05}          # optional: + EPS sin((i+1) pi t) on coordinate i
+    obstacles:                       # optional
+      - {type: circle, coords: [x, y], center: [0, 0.5], radius: 0.2, margin: 0.05}
+      - {type: box, coords: [x, y], lower: [1, 1], upper: [2, 3]}
     solver: {points: 250, s_max: 4, snapshots: 41, rtol: 1e-6, atol: 1e-9}
 """
 
@@ -35,6 +40,7 @@ import yaml
 from sympy.parsing.sympy_parser import parse_expr
 
 from .errors import ProblemFileError, ProblemValueError
+from .obstacles import Obstacle, first_entry
 
 #: Names an expression may use besides the states, the parameters and ``t``.
 FUNCTIONS: dict[str, Any] = {
@@ -47,10 +53,20 @@ FUNCTIONS: dict[str, Any] = {
 
 TOP_KEYS = (
     "name", "description", "state", "parameters", "constraints", "vector_fields",
-    "metric", "start", "goal", "sketch", "solver",
+    "metric", "start", "goal", "sketch", "solver", "obstacles",
 )  # fmt: skip
 CONSTRAINT_KEYS = ("holonomic", "nonholonomic")
-METRIC_KEYS = ("k", "form")
+METRIC_KEYS = ("k", "form", "barrier")
+BARRIER_KEYS = ("c", "p")
+OBSTACLE_KEYS = {
+    "circle": ("type", "coords", "center", "radius", "margin"),
+    "sphere": ("type", "coords", "center", "radius", "margin"),
+    "box": ("type", "coords", "lower", "upper", "margin"),
+}
+#: Default strength c and power p of the obstacle barrier b = c / g^p.
+BARRIER_C, BARRIER_P = 1.0, 2.0
+#: Reserved keys of the `sketch` block (not state names).
+SKETCH_KEYS = ("perturb",)
 METRIC_FORMS = ("seed", "energy")
 
 #: Largest |q(x)| accepted at the start and the goal.
@@ -99,7 +115,10 @@ class Problem:
         Penalty on inadmissible directions, D = diag(k..k, 1..1) (eq. 8).
     start, goal : ndarray, shape (n,)
     sketch : tuple of sympy.Expr, length n
-        The initial curve v(t, 0), t in [0, 1].
+        The initial curve v(t, 0), t in [0, 1], with any ``perturb`` applied.
+    obstacles : tuple of Obstacle
+    barrier : (float, float)
+        (c, p) of the barrier b_j = c / g_j^p.
     """
 
     name: str
@@ -115,6 +134,8 @@ class Problem:
     goal: np.ndarray
     sketch: tuple[sp.Expr, ...]
     solver: SolverSettings
+    obstacles: tuple[Obstacle, ...] = ()
+    barrier: tuple[float, float] = (BARRIER_C, BARRIER_P)
     source: str = "<string>"
     text: str = ""
     lines: Mapping[str, int] = field(default_factory=dict, repr=False)
@@ -143,8 +164,11 @@ class Problem:
 
 
 def _node_lines(node: yaml.Node, path: str, lines: dict[str, int], source: str) -> None:
-    """Record the 1-based line of every value node, keyed by its dotted path."""
-    lines[path] = node.start_mark.line + 1
+    """Record the 1-based line of every node, keyed by its dotted path.
+
+    A mapping entry is located at its key (where a block value starts below it).
+    """
+    lines.setdefault(path, node.start_mark.line + 1)
     if isinstance(node, yaml.MappingNode):
         seen: set[str] = set()
         for key_node, value_node in node.value:
@@ -156,6 +180,7 @@ def _node_lines(node: yaml.Node, path: str, lines: dict[str, int], source: str) 
                     source=source, field=sub, line=key_node.start_mark.line + 1,
                 )
             seen.add(key)
+            lines[sub] = key_node.start_mark.line + 1
             _node_lines(value_node, sub, lines, source)
     elif isinstance(node, yaml.SequenceNode):
         for i, item in enumerate(node.value):
@@ -285,7 +310,7 @@ def _state(fields: _Fields) -> tuple[sp.Symbol, ...]:
         path = f"state[{i}]"
         if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
             raise fields.error(path, f"`{name}` is not a valid variable name")
-        if name in FUNCTIONS or name == "t":
+        if name in FUNCTIONS or name == "t" or name in SKETCH_KEYS:
             raise fields.error(path, f"`{name}` is reserved (a function, a constant or `t`)")
         if name in names:
             raise fields.error(path, f"`{name}` appears twice in `state`")
@@ -361,8 +386,9 @@ def _sketch(
     start: np.ndarray, goal: np.ndarray,
 ) -> tuple[sp.Expr, ...]:
     names = [s.name for s in state]
-    raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names))
+    raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names) + SKETCH_KEYS)
     t = sp.Symbol("t", real=True)
+    eps = fields.number(raw["perturb"], "sketch.perturb") if "perturb" in raw else 0.0
     exprs = []
     for i, name in enumerate(names):
         if name not in raw:
@@ -381,7 +407,73 @@ def _sketch(
                     f"{value.real:.12g}, `{which}.{name}` is {target:.12g}"
                 )
         exprs.append(expr)
+    if eps:
+        # a smooth bend, zero at both ends, a different harmonic per coordinate so that no
+        # symmetry of the straight line survives it
+        exprs = [e + sp.Float(eps) * sp.sin((i + 1) * sp.pi * t) for i, e in enumerate(exprs)]
     return tuple(exprs)
+
+
+def _numbers(fields: _Fields, raw: Any, path: str, size: int,
+             params: Mapping[str, sp.Expr]) -> np.ndarray:
+    if not isinstance(raw, list) or len(raw) != size:
+        raise fields.error(path, f"expected a list of {size} numbers (one per coordinate), "
+                           f"got `{raw}`")
+    out = np.empty(size)
+    for i, value in enumerate(raw):
+        expr = parse_expression(value, params, fields, f"{path}[{i}]")
+        if expr.free_symbols:
+            raise fields.error(f"{path}[{i}]", "expected a constant")
+        out[i] = float(expr)
+    return out
+
+
+def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
+               params: Mapping[str, sp.Expr]) -> tuple[Obstacle, ...]:
+    raw = fields.data.get("obstacles") or []
+    if not isinstance(raw, list):
+        raise fields.error("obstacles", "expected a list of obstacles")
+    names = [s.name for s in state]
+    out = []
+    for j, item in enumerate(raw):
+        path = f"obstacles[{j}]"
+        item = fields.mapping(item, path, None)
+        kind = item.get("type")
+        if kind not in OBSTACLE_KEYS:
+            raise fields.error(f"{path}.type", f"expected one of {', '.join(OBSTACLE_KEYS)}, "
+                               f"got `{kind}`")
+        fields.mapping(item, path, OBSTACLE_KEYS[kind])
+        coords = item.get("coords")
+        if not isinstance(coords, list) or not coords:
+            raise fields.error(f"{path}.coords", "expected a list of state names, e.g. [x, y]")
+        for i, c in enumerate(coords):
+            if c not in names:
+                raise fields.error(f"{path}.coords[{i}]", f"`{c}` is not a state; state is "
+                                   f"{names}")
+        d = len(coords)
+        if kind == "circle" and d != 2:
+            raise fields.error(f"{path}.coords", f"a circle lives in 2 coordinates, got {d}; "
+                               "use `sphere` for other dimensions")
+        margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
+        common = dict(type=kind, coords=tuple(names.index(c) for c in coords),
+                      coord_names=tuple(coords), margin=margin)
+        if kind == "box":
+            for key in ("lower", "upper"):
+                if key not in item:
+                    raise fields.error(path, f"missing key `{key}` of the box")
+            lower = _numbers(fields, item["lower"], f"{path}.lower", d, params)
+            upper = _numbers(fields, item["upper"], f"{path}.upper", d, params)
+            if not (upper > lower).all():
+                raise fields.error(f"{path}.upper", "every entry must exceed `lower`'s")
+            out.append(Obstacle(lower=lower, upper=upper, **common))
+        else:
+            for key in ("center", "radius"):
+                if key not in item:
+                    raise fields.error(path, f"missing key `{key}` of the {kind}")
+            center = _numbers(fields, item["center"], f"{path}.center", d, params)
+            radius = fields.number(item["radius"], f"{path}.radius", positive=True)
+            out.append(Obstacle(center=center, radius=radius, **common))
+    return tuple(out)
 
 
 def _solver(fields: _Fields) -> SolverSettings:
@@ -473,10 +565,34 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     sketch = _sketch(fields, state, params, start, goal)
     solver = _solver(fields)
 
+    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
+    barrier_c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
+    barrier_p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
+    if barrier_c < 0:
+        raise fields.error("metric.barrier.c", f"expected c >= 0, got {barrier_c:g}")
+    obstacles = _obstacles(fields, state, params)
+    for j, obstacle in enumerate(obstacles):
+        for key, point in (("start", start), ("goal", goal)):
+            if obstacle.clearance(point) <= 0:
+                raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this {obstacle.label}"
+                                   f" (clearance {obstacle.clearance(point):.3g}); move one")
+    if obstacles:
+        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
+        tt = sp.Symbol("t", real=True)
+        v = np.stack([np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape)
+                      for e in sketch], axis=-1)
+        hit = first_entry(obstacles, v, t)
+        if hit:
+            j, where = hit
+            raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
+                               f"({obstacles[j].label}) at t = {where:.4g}; a sketch must avoid "
+                               "the obstacles: bend it around them")
+
     return Problem(
         name=name.strip(), description=description, state=state, parameters=params,
         holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
         k=k, form=form, start=start, goal=goal, sketch=sketch, solver=solver,
+        obstacles=obstacles, barrier=(barrier_c, barrier_p),
         source=source, text=text, lines=lines,
     )
 

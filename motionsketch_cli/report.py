@@ -5,6 +5,7 @@ Reads only a :class:`StoredResult`, so it reports exactly what the file holds.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from rich.console import Group
@@ -20,11 +21,20 @@ SUMMARY = (
     ("max_constraint_followed", "max |q(x)|, followed path"),
     ("length", "length in G (eq. 5)"),
     ("energy", "control energy int |u|^2 dt"),
+    ("min_clearance", "min clearance to obstacles, followed path"),
 )
 
 
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
 def report_dict(result: StoredResult) -> dict[str, Any]:
-    """The report as plain data (what ``msketch report --json`` prints)."""
+    """The report as plain data (what ``msketch report --json`` prints).
+
+    Non-finite numbers (min_clearance without obstacles is +inf) become null,
+    so that the output is strict JSON.
+    """
     return {
         "file": result.path,
         "name": result.name,
@@ -35,7 +45,7 @@ def report_dict(result: StoredResult) -> dict[str, Any]:
         "controls": list(result.control_names),
         "errors": {
             "mean_abs": dict(zip(result.state, map(float, result.mean_abs), strict=True)),
-            **result.errors,
+            **{key: _finite_or_none(value) for key, value in result.errors.items()},
         },
         "solver": result.solver,
     }
@@ -54,7 +64,7 @@ def report_table(result: StoredResult) -> Group:
     summary.add_column()
     summary.add_column(justify="right")
     for key, label in SUMMARY:
-        if key in result.errors:
+        if key in result.errors and math.isfinite(result.errors[key]):
             value = result.errors[key]
             summary.add_row(label, f"{value:.4g}" if key in ("length", "energy")
                             else f"{value:.2e}")

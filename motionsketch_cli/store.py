@@ -12,7 +12,10 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     followed/x        [N, n]      the path obtained by integrating the controls
     errors/mean_abs   [n]         attr names: the states (the seed's Table II)
     errors/final_state_error, max_admissibility, max_constraint,
-          max_constraint_followed, length, energy          scalars
+          max_constraint_followed, length, energy,
+          min_clearance, min_clearance_planned (+inf without obstacles)   scalars
+    obstacles/J       attrs type, coords, center, radius, lower, upper, margin
+                      (one group per obstacle, J = 0, 1, ...)
     solver/points, s_max, snapshots, rtol, atol, method, k, form, status,
           message, steps, nfev, njev, nlu, wall_time_s, compile_time_s   scalars
 
@@ -33,10 +36,12 @@ import numpy as np
 
 from . import __version__
 from .errors import OutputError
+from .obstacles import Obstacle
 from .pipeline import Solution
 
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
-              "max_constraint_followed", "length", "energy")
+              "max_constraint_followed", "length", "energy", "min_clearance",
+              "min_clearance_planned")
 
 
 def prepare_output(path: str | Path) -> Path:
@@ -89,6 +94,14 @@ def write_result(path: str | Path, solution: Solution) -> Path:
             mean_abs = errors.create_dataset("mean_abs", data=controls.errors.mean_abs)
             mean_abs.attrs["names"] = list(problem.state_names)
             _scalars(errors, {key: getattr(controls.errors, key) for key in ERROR_KEYS})
+            group = f.create_group("obstacles")
+            for j, o in enumerate(problem.obstacles):
+                g = group.create_group(str(j))
+                g.attrs.update({"type": o.type, "coords": list(o.coord_names),
+                                "margin": o.margin})
+                for key in ("center", "radius", "lower", "upper"):
+                    if getattr(o, key) is not None:
+                        g.attrs[key] = getattr(o, key)
             _scalars(f.create_group("solver"), {
                 "points": settings.points, "s_max": settings.s_max,
                 "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
@@ -128,6 +141,7 @@ class StoredResult:
     mean_abs: np.ndarray
     errors: dict[str, float]
     solver: dict[str, Any]
+    obstacles: tuple[Obstacle, ...] = ()
 
 
 def _value(dataset: h5py.Dataset) -> Any:
@@ -141,6 +155,20 @@ def _value(dataset: h5py.Dataset) -> Any:
 
 def _names(values: Any) -> tuple[str, ...]:
     return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
+
+
+def _obstacles(f: h5py.File, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
+    if "obstacles" not in f:
+        return ()
+    out = []
+    for key in sorted(f["obstacles"], key=int):
+        a = f["obstacles"][key].attrs
+        names = _names(a["coords"])
+        out.append(Obstacle(
+            type=str(a["type"]), coords=tuple(state.index(c) for c in names), coord_names=names,
+            center=a.get("center"), radius=float(a["radius"]) if "radius" in a else None,
+            lower=a.get("lower"), upper=a.get("upper"), margin=float(a["margin"])))
+    return tuple(out)
 
 
 def read_result(path: str | Path) -> StoredResult:
@@ -167,6 +195,7 @@ def read_result(path: str | Path) -> StoredResult:
                 mean_abs=errors["mean_abs"][()],
                 errors={key: float(errors[key][()]) for key in errors if key != "mean_abs"},
                 solver={key: _value(f["solver"][key]) for key in f["solver"]},
+                obstacles=_obstacles(f, _names(f.attrs["state"])),
             )
     except FileNotFoundError:
         raise OutputError("no such file", source=source) from None
