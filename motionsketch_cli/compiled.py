@@ -31,12 +31,16 @@ from sympy.printing.numpy import NumPyPrinter
 
 from . import connection
 from .errors import GeometryError
-from .geometry import Geometry, build_geometry, lie_brackets
+from .geometry import Geometry, build_geometry, domain_guards, lie_brackets
 from .obstacles import Obstacle
 from .problem import Problem
 
 #: The functions of a generated module.
-FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets")
+FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards")
+#: The sketch is checked against the domain guards on this many times its grid points.
+GUARD_REFINE = 8
+#: A guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
+GUARD_TOL = 1e-9
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
 #: Smallest |det F| / prod |F columns| accepted along a curve (F of full rank).
@@ -90,9 +94,11 @@ def _array(expr_matrix: sp.Matrix) -> np.ndarray:
 
 
 def generate_source(
-    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = ()
+    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = (),
+    guards: Sequence[sp.Expr] = (),
 ) -> str:
-    """The numpy module (as text) for ``geometry``, the sketch and the bracket fields."""
+    """The numpy module (as text) for ``geometry``, the sketch, the bracket fields and the
+    domain guards (expressions that must stay positive or non-zero)."""
     n = len(geometry.x)
     xs = sp.symbols(f"x0:{n}", real=True)
     sub = dict(zip(geometry.x, xs, strict=True))
@@ -125,6 +131,9 @@ def generate_source(
         _function_source("q", "x", xs, [("q", q)]),
         _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
         _function_source("brackets", "x", xs, [("B", B)]),
+        _function_source("guards", "x", xs, [("g", np.array(
+            [sp.sympify(g).subs(sub) for g in guards], dtype=object
+        ).reshape(len(guards)))]),
         _function_source("sketch", "t", [tt], [("v", sk)]).replace(
             "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),
     ]
@@ -175,6 +184,7 @@ class CompiledProblem:
     bracket_labels: tuple[str, ...] = ()
     bracket_depths: tuple[int, ...] = ()
     lie_depth: int = LIE_DEPTH
+    guards: tuple[tuple[str, str, str], ...] = ()
 
     def with_k(self, k: float | None) -> CompiledProblem:
         """The same compiled problem with penalty ``k`` (no recompilation)."""
@@ -269,6 +279,19 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
     if not np.isfinite(v).all():
         i = int(np.argmax(~np.isfinite(v).all(axis=1)))
         raise fail(f"the sketch is not finite at t={t[i]:.4g}", "sketch")
+    if compiled.guards:
+        dense = np.linspace(0.0, 1.0, GUARD_REFINE * (len(t) - 1) + 1)
+        g = compiled.functions["guards"](compiled.sketch(dense))
+        for j, (path, kind, what) in enumerate(compiled.guards):
+            gj = g[:, j]
+            bad = ~(gj > GUARD_TOL) if kind == "positive" else ~(np.abs(gj) > GUARD_TOL)
+            if kind == "nonzero":
+                bad[1:] |= np.sign(gj[1:]) != np.sign(gj[:-1])
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise fail(f"{what} on the sketch at t={dense[i]:.4g} "
+                           f"(x = {np.round(compiled.sketch(dense[i:i + 1])[0], 6).tolist()}); "
+                           "change the sketch or the expression", path)
     why = check_along(compiled, v, t)
     if why:
         raise fail(f"on the sketch: {why}; choose other fields or another sketch")
@@ -300,7 +323,9 @@ def compile_problem(
     begin = time.perf_counter()
     geometry = build_geometry(problem) if geometry is None else geometry
     brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x, lie_depth)
-    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets])
+    guards = domain_guards(problem)
+    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
+                             [g for _, _, g, _ in guards])
     compiled = CompiledProblem(
         name=problem.name, state_names=problem.state_names, field_names=geometry.field_names,
         n=problem.n, m=geometry.Fc.shape[1], p=geometry.Ff.shape[1],
@@ -309,6 +334,7 @@ def compile_problem(
         obstacles=problem.obstacles, has_barrier=geometry.beta is not None,
         bracket_labels=tuple(label for label, _, _ in brackets),
         bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
+        guards=tuple((path, kind, what) for path, kind, _, what in guards),
     )
     if check:
         verify(compiled, problem, geometry)

@@ -176,6 +176,48 @@ def lie_brackets(
     return out
 
 
+def _guards_of(expr: sp.Expr) -> list[tuple[str, sp.Expr, str]]:
+    """(kind, g, what) for every place where ``expr`` is undefined or not smooth.
+
+    ``positive``: g > 0 is needed (log, sqrt, asin/acos, atan2); ``nonzero``: g
+    must not vanish or change sign (denominators, tan, cot, abs, sign).
+    """
+    out = []
+    for node in sp.preorder_traversal(expr):
+        if isinstance(node, sp.tan):
+            out.append(("nonzero", sp.cos(node.args[0]), f"{node} is undefined"))
+        elif isinstance(node, sp.cot):
+            out.append(("nonzero", sp.sin(node.args[0]), f"{node} is undefined"))
+        elif isinstance(node, (sp.Abs, sp.sign)):
+            out.append(("nonzero", node.args[0], f"{node} is not smooth"))
+        elif isinstance(node, sp.log):
+            out.append(("positive", node.args[0], f"{node} is undefined"))
+        elif isinstance(node, (sp.asin, sp.acos)):
+            out.append(("positive", 1 - node.args[0] ** 2, f"{node} is not smooth"))
+        elif isinstance(node, sp.atan2):
+            out.append(("positive", node.args[0] ** 2 + node.args[1] ** 2,
+                        f"{node} is undefined"))
+        elif isinstance(node, sp.Pow) and node.base.free_symbols:
+            if not node.exp.is_integer:
+                out.append(("positive", node.base, f"{node} is not smooth"))
+            elif node.exp.is_negative:
+                out.append(("nonzero", node.base, f"{node} divides by zero"))
+    return out
+
+
+def domain_guards(problem: Problem) -> list[tuple[str, str, sp.Expr, str]]:
+    """(field path, kind, g, what) for every expression of the problem's geometry.
+
+    Checked along the sketch after compilation (:func:`compiled.verify`), so that
+    e.g. tan(theta) at theta = pi/2 is refused instead of producing a huge metric.
+    """
+    exprs = [(f"constraints.holonomic[{i}]", q) for i, q in enumerate(problem.holonomic)]
+    exprs += [(f"constraints.nonholonomic[{i}]", e) for i, w in enumerate(problem.nonholonomic)
+              for e in w]
+    exprs += [(f"vector_fields.{name}", e) for name, f in problem.vector_fields for e in f]
+    return [(path, kind, g, what) for path, expr in exprs for kind, g, what in _guards_of(expr)]
+
+
 def barrier_functions(problem: Problem) -> list[sp.Expr]:
     """g_j(x) > 0 outside obstacle j (see :mod:`obstacles` for the shapes)."""
     x = problem.state

@@ -162,7 +162,7 @@ def test_chow_depths(problems_dir):
         ("  w: [0, 0, 1]\n", "  w: [0, 0, 1]\nobstacles:\n  - {type: blob, coords: [x, y]}\n",
          ProblemValueError, "obstacles[0].type", "circle, sphere, box"),
         ("  v: [cos(theta), sin(theta), 0]", "  v: [cos(theta), sin(theta), tan(theta)]",
-         GeometryError, "vector_fields", "not finite at t=0.5"),
+         GeometryError, "vector_fields.v", "tan(theta) is undefined on the sketch at t=0.5"),
     ],
 )
 def test_bad_nonholonomic_input(old, new, error, field, words):
