@@ -90,8 +90,10 @@ def plot_result(
         ax.set_title(f"{result.name}: {result.state[i]}-{result.state[j]} plane")
         ax.grid(alpha=0.3)
         ax.set_aspect("equal", adjustable="datalim")
-    axes[0][0].legend(fontsize=8, loc="best")
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
     output = Path(output)
     output.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(output, dpi=120)
