@@ -187,7 +187,7 @@ def solve_flow(
     v0 = compiled.sketch(t) if v0 is None else np.asarray(v0, dtype=float)
     disc = _Discretisation(compiled, N)
     s_out = np.linspace(0.0, settings.s_max, settings.snapshots)
-    integrator = {"BDF": BDF, "Radau": Radau}[settings.method]
+    integrator = {"BDF": BDF, "Radau": Radau}[settings.integrator]
     begin = time.perf_counter()
     scale = max(1.0, float(np.abs(v0).max()))
     if np.abs(disc.rhs(0.0, v0[1:-1].ravel())).max() <= STATIONARY * scale:

@@ -79,7 +79,7 @@ class SolverSettings:
 
     ``points`` grid points in t in [0, 1] (ends included), flow run to
     ``s_max``, ``snapshots`` curves stored at evenly spaced s, integrator
-    tolerances ``rtol``/``atol`` and the time integrator ``method``.
+    tolerances ``rtol``/``atol`` and the time integrator ``integrator``.
     """
 
     points: int = 250
@@ -87,7 +87,7 @@ class SolverSettings:
     snapshots: int = 41
     rtol: float = 1e-6
     atol: float = 1e-9
-    method: str = "BDF"
+    integrator: str = "BDF"
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -487,7 +487,7 @@ def _solver(fields: _Fields) -> SolverSettings:
             values[key] = fields.integer(value, path, minimum=5)
         elif key == "snapshots":
             values[key] = fields.integer(value, path, minimum=2)
-        elif key == "method":
+        elif key == "integrator":
             if value not in ("BDF", "Radau"):
                 raise fields.error(path, f"expected `BDF` or `Radau`, got `{value}`")
             values[key] = value

@@ -71,7 +71,7 @@ def report_table(result: StoredResult) -> Group:
     s = result.solver
     solver = Text(
         f"solver: N = {s.get('points')}, s_max = {s.get('s_max'):g}, k = {s.get('k'):g} "
-        f"({s.get('form')} metric), {s.get('method')}, {s.get('steps')} steps, "
+        f"({s.get('form')} metric), {s.get('integrator')}, {s.get('steps')} steps, "
         f"flow {s.get('wall_time_s', float('nan')):.3f} s, "
         f"compile {s.get('compile_time_s', float('nan')):.3f} s"
     )

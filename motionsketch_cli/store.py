@@ -16,7 +16,7 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           min_clearance, min_clearance_planned (+inf without obstacles)   scalars
     obstacles/J       attrs type, coords, center, radius, lower, upper, margin
                       (one group per obstacle, J = 0, 1, ...)
-    solver/points, s_max, snapshots, rtol, atol, method, k, form, status,
+    solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
           message, steps, nfev, njev, nlu, wall_time_s, compile_time_s   scalars
 
 The file is written under a temporary name beside the target and renamed only
@@ -105,7 +105,7 @@ def write_result(path: str | Path, solution: Solution) -> Path:
             _scalars(f.create_group("solver"), {
                 "points": settings.points, "s_max": settings.s_max,
                 "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
-                "method": settings.method, "k": flow.k, "form": solution.compiled.form,
+                "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
                 "status": flow.status, "message": flow.message, "steps": flow.steps,
                 "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
                 "wall_time_s": flow.wall_time_s, "compile_time_s": solution.compiled.compile_time_s,

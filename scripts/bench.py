@@ -62,7 +62,7 @@ def fd_jacobian_flow(compiled, settings) -> float:
     pattern = disc.jacobian(0.0, y0) != 0
     pattern = sps.csc_matrix(pattern.astype(float))
     begin = time.perf_counter()
-    solve_ivp(disc.rhs, (0, settings.s_max), y0, method=settings.method, rtol=settings.rtol,
+    solve_ivp(disc.rhs, (0, settings.s_max), y0, method=settings.integrator, rtol=settings.rtol,
               atol=settings.atol, jac_sparsity=pattern)
     return time.perf_counter() - begin
 

@@ -46,7 +46,7 @@ def test_layout(solution, tmp_path):
         assert list(f["controls/u"].attrs["names"]) == ["u1", "u2"]
         assert f["errors/mean_abs"].shape == (n,)
         np.testing.assert_array_equal(f["path"][()], f["flow/v"][-1])
-        for key in ("points", "s_max", "snapshots", "method", "k"):
+        for key in ("points", "s_max", "snapshots", "integrator", "k"):
             assert key in f["solver"]
     back = read_result(out)
     np.testing.assert_array_equal(back.v, solution.flow.v)
