@@ -73,6 +73,9 @@ def solve(
         "--k", callback=_positive, help="Penalty k (overrides metric.k).")] = None,
     snapshots: Annotated[int | None, typer.Option(
         min=2, help="Curves stored along s (solver.snapshots).")] = None,
+    method: Annotated[str | None, typer.Option(
+        help="flow (the GHF to s_max), steady (Newton on s -> oo) or auto (flow, then "
+        "Newton) (solver.method).")] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
     force: Annotated[bool, typer.Option(
         "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
@@ -89,7 +92,7 @@ def solve(
         target = prepare_output(output or Path("results") / f"{problem.name}.h5")
         compiled = compile_problem(problem)
         options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
-                       snapshots=snapshots, force=force)
+                       snapshots=snapshots, method=method, force=force)
         if _interactive() and not quiet:
             from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 

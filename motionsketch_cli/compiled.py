@@ -36,7 +36,8 @@ from .obstacles import Obstacle
 from .problem import Problem
 
 #: The functions of a generated module.
-FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards")
+FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
+             "seed0", "seed1", "seed2")
 #: The sketch is checked against the domain guards on this many times its grid points.
 GUARD_REFINE = 8
 #: A guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
@@ -59,32 +60,39 @@ def _function_source(
     """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
 
     ``outputs`` are (label, object ndarray of expressions); each is returned as
-    a float array of shape ``arg.shape[:-1] + expr_array.shape``.
+    a float array of shape ``arg.shape[:-1] + expr_array.shape``.  Each distinct
+    expression is evaluated once into a buffer (slot 0 holds zero) and the
+    outputs are gathered from it with constant index arrays, so symmetric
+    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.
     """
     printer = _printer()
-    flat: list[sp.Expr] = []
+    slots: dict[sp.Expr, int] = {}
+    indices = []
     for _, arr in outputs:
-        flat.extend(arr.ravel().tolist())
-    nonzero = [i for i, e in enumerate(flat) if e != 0]
-    replacements, reduced = sp.cse([flat[i] for i in nonzero],
-                                   symbols=sp.numbered_symbols("_c"), optimizations="basic")
-    lines = [f"def {name}({arg}):", f"    {arg} = numpy.asarray({arg}, dtype=float)",
+        idx = np.zeros(arr.shape, dtype=np.intp)
+        for index in itertools.product(*map(range, arr.shape)):
+            e = sp.sympify(arr[index])
+            if e != 0:
+                idx[index] = slots.setdefault(e, len(slots) + 1)
+        indices.append(idx)
+    unique = list(slots)
+    replacements, reduced = sp.cse(unique, symbols=sp.numbered_symbols("_c"),
+                                   optimizations="basic")
+    consts = [f"_{name}_{label} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
+              f".reshape({idx.shape!r})" for (label, _), idx in zip(outputs, indices, strict=True)]
+    lines = [*consts, f"def {name}({arg}):", f"    {arg} = numpy.asarray({arg}, dtype=float)",
              f"    _b = {arg}.shape[:-1]"]
-    for i, s in enumerate(symbols):
-        lines.append(f"    {s} = {arg}[..., {i}]")
+    for i, sym in enumerate(symbols):
+        lines.append(f"    {sym} = {arg}[..., {i}]")
     for sym, expr in replacements:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
-    value = dict(zip(nonzero, reduced, strict=True))
-    offset = 0
-    labels = []
-    for label, arr in outputs:
-        lines.append(f"    {label} = numpy.zeros(_b + {arr.shape!r})")
-        for j, index in enumerate(itertools.product(*map(range, arr.shape))):
-            if offset + j in value:
-                idx = ", ".join(map(str, index))
-                lines.append(f"    {label}[..., {idx}] = {printer.doprint(value[offset + j])}")
-        offset += arr.size
-        labels.append(label)
+    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
+    lines.append("    _u[..., 0] = 0.0")
+    for j, expr in enumerate(reduced, start=1):
+        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
+    labels = [label for label, _ in outputs]
+    for label in labels:
+        lines.append(f"    {label} = _u[..., _{name}_{label}]")
     lines.append(f"    return {', '.join(labels)}")
     return "\n".join(lines) + "\n"
 
@@ -121,10 +129,32 @@ def generate_source(
     t = sp.Symbol("t", real=True)
     tt = sp.Symbol("t_")
     sk = np.array([sp.sympify(e).subs(t, tt) for e in sketch], dtype=object)
+    seed = []
+    if geometry.form == "seed":
+        # G = k A + B with A = F_c F_c^T, B = F_f F_f^T: their jets are k-free polynomials
+        # in F's entries, far cheaper to evaluate than the product rule on F's jet
+        jets = []
+        for M in (geometry.Fc * geometry.Fc.T, geometry.Ff * geometry.Ff.T):
+            M0 = _array(M.subs(sub).applyfunc(sp.expand))
+            M1 = np.array([np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M0)
+                           for m in range(n)], dtype=object)
+            M2 = np.empty((n, n, n, n), dtype=object)
+            for m, l in itertools.product(range(n), repeat=2):
+                M2[m, l] = M2[l, m] if l < m else np.vectorize(
+                    lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(M1[m])
+            jets.append((M0, M1, M2))
+        (A0, A1, A2), (B0, B1, B2) = jets
+        seed = [
+            _function_source("seed0", "x", xs, [("A", A0), ("B", B0)]),
+            _function_source("seed1", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1)]),
+            _function_source("seed2", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1),
+                                                ("ddA", A2), ("ddB", B2)]),
+        ]
     parts = [
         "# generated by motionsketch_cli.compiled; do not edit",
         "import numpy",
         "",
+        *seed,
         _function_source("F", "x", xs, [("F", F)]),
         _function_source("jet1", "x", xs, [("F", F), ("dF", dF)]),
         _function_source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
@@ -144,7 +174,7 @@ def load_source(source: str) -> dict[str, Callable]:
     """Execute generated ``source`` and return its functions (no sympy needed)."""
     namespace: dict = {}
     exec(compile(source, "<motionsketch generated>", "exec"), namespace)
-    return {name: namespace[name] for name in FUNCTIONS}
+    return {name: namespace[name] for name in FUNCTIONS if name in namespace}
 
 
 @dataclass(frozen=True)
@@ -214,10 +244,14 @@ class CompiledProblem:
 
     def metric(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         """(G,), (G, dG) or (G, dG, ddG) at x (eq. 8), for ``order`` 0, 1, 2."""
-        fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
-        jet = fn(x)
-        jet = (jet,) if order == 0 else jet
-        G = connection.metric_jet(*jet, k=self.k, m=self.m, form=self.form)
+        if "seed0" in self.functions and self.form == "seed":
+            parts = self.functions[f"seed{order}"](x)
+            G = tuple(self.k * a + b for a, b in zip(parts[::2], parts[1::2], strict=True))
+        else:
+            fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
+            jet = fn(x)
+            jet = (jet,) if order == 0 else jet
+            G = connection.metric_jet(*jet, k=self.k, m=self.m, form=self.form)
         if self.has_barrier:
             G = connection.conformal(G, self.functions["barrier"](x))
         return G

@@ -88,7 +88,7 @@ class FlowResult:
         return self.v[-1]
 
 
-class _Discretisation:
+class Discretisation:
     """Right-hand side and block-tridiagonal Jacobian of the method of lines."""
 
     def __init__(self, compiled: CompiledProblem, N: int) -> None:
@@ -185,7 +185,7 @@ def solve_flow(
     N = settings.points
     t = np.linspace(0.0, 1.0, N)
     v0 = compiled.sketch(t) if v0 is None else np.asarray(v0, dtype=float)
-    disc = _Discretisation(compiled, N)
+    disc = Discretisation(compiled, N)
     s_out = np.linspace(0.0, settings.s_max, settings.snapshots)
     integrator = {"BDF": BDF, "Radau": Radau}[settings.integrator]
     begin = time.perf_counter()

@@ -9,14 +9,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from dataclasses import replace
+
 import numpy as np
 
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
 from .controls import Controls, controls_for
-from .errors import ControllabilityError
+from .errors import ControllabilityError, ProblemValueError
 from .flow import FlowResult, solve_flow
-from .problem import Problem
+from .problem import METHODS, Problem
+from .steady import SteadyResult, solve_steady
 
 
 @dataclass(frozen=True)
@@ -29,23 +32,48 @@ class Solution:
     compiled : CompiledProblem
         With the k the flow used.
     flow : FlowResult
-        The GHF history; ``flow.status`` says whether it reached s_max.
+        The GHF history (for ``steady``, the warm-up flow); ``flow.status`` says
+        whether it reached its s_max.
     controls : Controls
-        Controls of the last curve, the followed path and the error table.
+        Controls of the plan, the followed path and the error table.
+    steady : SteadyResult or None
+        The Newton solve of ``steady`` and ``auto``.
+    method : str
+        ``flow``, ``steady`` or ``auto``.
     """
 
     problem: Problem
     compiled: CompiledProblem
     flow: FlowResult
     controls: Controls
+    steady: SteadyResult | None = None
+    method: str = "flow"
+
+    @property
+    def path(self) -> np.ndarray:
+        """The plan: the Newton solution where it converged, else the flow's last curve."""
+        if self.steady is not None and self.steady.converged:
+            return self.steady.v
+        return self.flow.path
 
     @property
     def status(self) -> str:
+        if self.method == "steady" and not self.steady.converged:
+            return "newton_failed"
         return self.flow.status
 
     @property
     def message(self) -> str:
-        return self.flow.message
+        if self.steady is None:
+            return self.flow.message
+        if self.method == "steady" and not self.steady.converged:
+            return f"{self.steady.message}; the plan is the warm-up flow's last curve"
+        return f"{self.flow.message}; {self.steady.message}"
+
+    @property
+    def wall_time_s(self) -> float:
+        """The solve alone: the flow and the Newton iterations."""
+        return self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
 
 
 def solve(
@@ -54,6 +82,7 @@ def solve(
     points: int | None = None,
     s_max: float | None = None,
     snapshots: int | None = None,
+    method: str | None = None,
     k: float | None = None,
     compiled: CompiledProblem | None = None,
     force: bool = False,
@@ -70,7 +99,11 @@ def solve(
         If the Lie brackets (eq. 2) do not reach full rank along the sketch,
         unless ``force``.
     """
-    settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots)
+    if method is not None and method not in METHODS:
+        raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
+                                field="--method")
+    settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
+                                      method=method)
     if compiled is None:
         compiled = compile_problem(problem)
     compiled = compiled.with_k(k)
@@ -81,6 +114,18 @@ def solve(
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))
-    flow = solve_flow(compiled, settings, progress=progress)
-    controls = controls_for(compiled, flow.path, flow.t)
-    return Solution(problem=problem, compiled=compiled, flow=flow, controls=controls)
+    steady = None
+    if settings.method == "steady":
+        warm_k = min(compiled.k, settings.warm_k)
+        flow = solve_flow(compiled.with_k(warm_k), settings.replace(s_max=settings.warm_s),
+                          progress=progress)
+        flow = replace(flow, k=compiled.k)
+        steady = solve_steady(compiled, flow.path, k_start=warm_k)
+    else:
+        flow = solve_flow(compiled, settings, progress=progress)
+        if settings.method == "auto" and flow.status == "finished":
+            steady = solve_steady(compiled, flow.path)
+    solution = Solution(problem=problem, compiled=compiled, flow=flow, controls=None,
+                        steady=steady, method=settings.method)
+    controls = controls_for(compiled, solution.path, flow.t)
+    return replace(solution, controls=controls)

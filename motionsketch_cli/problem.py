@@ -68,6 +68,7 @@ BARRIER_C, BARRIER_P = 1.0, 2.0
 #: Reserved keys of the `sketch` block (not state names).
 SKETCH_KEYS = ("perturb",)
 METRIC_FORMS = ("seed", "energy")
+METHODS = ("flow", "steady", "auto")
 
 #: Largest |q(x)| accepted at the start and the goal.
 CONSTRAINT_TOL = 1e-9
@@ -80,6 +81,10 @@ class SolverSettings:
     ``points`` grid points in t in [0, 1] (ends included), flow run to
     ``s_max``, ``snapshots`` curves stored at evenly spaced s, integrator
     tolerances ``rtol``/``atol`` and the time integrator ``integrator``.
+
+    ``method``: ``flow`` (the GHF to s_max), ``steady`` (Newton on the s -> oo
+    equation, warm-started by a flow at k = min(k, ``warm_k``) to s = ``warm_s``,
+    then continuation in k) or ``auto`` (the flow, then a Newton polish at k).
     """
 
     points: int = 250
@@ -88,6 +93,9 @@ class SolverSettings:
     rtol: float = 1e-6
     atol: float = 1e-9
     integrator: str = "BDF"
+    method: str = "flow"
+    warm_s: float = 0.1
+    warm_k: float = 30.0
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -490,6 +498,10 @@ def _solver(fields: _Fields) -> SolverSettings:
         elif key == "integrator":
             if value not in ("BDF", "Radau"):
                 raise fields.error(path, f"expected `BDF` or `Radau`, got `{value}`")
+            values[key] = value
+        elif key == "method":
+            if value not in METHODS:
+                raise fields.error(path, f"expected one of {', '.join(METHODS)}, got `{value}`")
             values[key] = value
         else:
             values[key] = fields.number(value, path, positive=True)

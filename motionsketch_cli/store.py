@@ -17,7 +17,10 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     obstacles/J       attrs type, coords, center, radius, lower, upper, margin
                       (one group per obstacle, J = 0, 1, ...)
     solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
-          message, steps, nfev, njev, nlu, wall_time_s, compile_time_s   scalars
+          message, steps, nfev, njev, nlu, wall_time_s (flow + Newton),
+          compile_time_s, method, flow_status, flow_wall_time_s        scalars
+    solver/newton_iterations, newton_converged, newton_k_reached,
+          newton_message, newton_wall_time_s      (methods steady and auto)
 
 The file is written under a temporary name beside the target and renamed only
 once complete, so a failed write never leaves a half-written result.
@@ -80,13 +83,13 @@ def write_result(path: str | Path, solution: Solution) -> Path:
             f.attrs["state"] = list(problem.state_names)
             f.attrs["problem_yaml"] = problem.text
             f.attrs["version"] = __version__
-            f.attrs["status"] = flow.status
-            f.attrs["message"] = flow.message
+            f.attrs["status"] = solution.status
+            f.attrs["message"] = solution.message
             f.attrs["source"] = problem.source
             f.create_dataset("t", data=flow.t)
             f.create_dataset("flow/s", data=flow.s)
             f.create_dataset("flow/v", data=flow.v, compression="gzip", shuffle=True)
-            f.create_dataset("path", data=flow.path)
+            f.create_dataset("path", data=solution.path)
             u = f.create_dataset("controls/u", data=controls.u)
             u.attrs["names"] = list(controls.names)
             f.create_dataset("followed/x", data=controls.followed)
@@ -106,9 +109,19 @@ def write_result(path: str | Path, solution: Solution) -> Path:
                 "points": settings.points, "s_max": settings.s_max,
                 "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
                 "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
-                "status": flow.status, "message": flow.message, "steps": flow.steps,
+                "status": solution.status, "message": solution.message, "steps": flow.steps,
                 "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
-                "wall_time_s": flow.wall_time_s, "compile_time_s": solution.compiled.compile_time_s,
+                "wall_time_s": solution.wall_time_s,
+                "compile_time_s": solution.compiled.compile_time_s,
+                "method": settings.method, "flow_status": flow.status,
+                "flow_wall_time_s": flow.wall_time_s,
+                **({} if solution.steady is None else {
+                    "newton_iterations": solution.steady.iterations,
+                    "newton_converged": solution.steady.converged,
+                    "newton_k_reached": solution.steady.k_reached,
+                    "newton_message": solution.steady.message,
+                    "newton_wall_time_s": solution.steady.wall_time_s,
+                }),
             })
         os.replace(tmp, path)
     except OSError as exc:
