@@ -159,10 +159,18 @@ def error_table(
     )
 
 
+def controls_of(
+    compiled: CompiledProblem, v: np.ndarray, t: np.ndarray, u: np.ndarray,
+    followed: np.ndarray, message: str = "ok",
+) -> Controls:
+    """Bundle controls ``u`` of the plan ``v`` with their followed path and error table."""
+    return Controls(t=t, u=u, names=compiled.field_names, followed=followed, planned=v,
+                    errors=error_table(compiled, t, v, followed, u),
+                    integration_message=message)
+
+
 def controls_for(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> Controls:
     """Extract the controls of the planned curve ``v``, follow them, and measure the errors."""
     u = extract_controls(compiled, v, t)
     followed, message = follow(compiled, t, u)
-    return Controls(t=t, u=u, names=compiled.field_names, followed=followed, planned=v,
-                    errors=error_table(compiled, t, v, followed, u),
-                    integration_message=message)
+    return controls_of(compiled, v, t, u, followed, message)

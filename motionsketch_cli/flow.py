@@ -206,10 +206,12 @@ def solve_flow(
         while solver.status == "running":
             try:
                 step_message = solver.step()
-            except np.linalg.LinAlgError:
+            except (np.linalg.LinAlgError, RuntimeError) as exc:
+                # numpy's solve (G singular) or scipy's splu ("Factor is exactly singular")
                 status = "rank_lost"
-                message = (f"the metric became singular near s = {solver.t:.4g} (F lost rank "
-                           "between grid points or steps); try another sketch or more points")
+                message = (f"the metric became singular near s = {solver.t:.4g} ({exc}); "
+                           "F lost rank or G under- or overflowed: try another sketch, a "
+                           "smaller k or more points")
                 break
             steps += 1
             if solver.status == "failed":

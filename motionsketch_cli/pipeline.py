@@ -15,7 +15,8 @@ import numpy as np
 
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
-from .controls import Controls, controls_for
+from .controls import Controls, controls_for, controls_of
+from .landing import Correction, correct_controls
 from .errors import ControllabilityError, ProblemValueError
 from .flow import FlowResult, solve_flow
 from .problem import METHODS, Problem
@@ -38,6 +39,10 @@ class Solution:
         Controls of the plan, the followed path and the error table.
     steady : SteadyResult or None
         The Newton solve of ``steady`` and ``auto``.
+    correction : Correction or None
+        Controls landed exactly on the goal (``solver.correct``).
+    corrected : Controls or None
+        The corrected controls, their followed path and error table.
     method : str
         ``flow``, ``steady`` or ``auto``.
     """
@@ -48,6 +53,8 @@ class Solution:
     controls: Controls
     steady: SteadyResult | None = None
     method: str = "flow"
+    correction: Correction | None = None
+    corrected: Controls | None = None
 
     @property
     def path(self) -> np.ndarray:
@@ -72,8 +79,9 @@ class Solution:
 
     @property
     def wall_time_s(self) -> float:
-        """The solve alone: the flow and the Newton iterations."""
-        return self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
+        """The solve alone: the flow, the Newton iterations and the correction."""
+        return (self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
+                + (self.correction.wall_time_s if self.correction else 0.0))
 
 
 def solve(
@@ -83,6 +91,7 @@ def solve(
     s_max: float | None = None,
     snapshots: int | None = None,
     method: str | None = None,
+    correct: bool | None = None,
     k: float | None = None,
     compiled: CompiledProblem | None = None,
     force: bool = False,
@@ -103,7 +112,7 @@ def solve(
         raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
                                 field="--method")
     settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
-                                      method=method)
+                                      method=method, correct=correct)
     if compiled is None:
         compiled = compile_problem(problem)
     compiled = compiled.with_k(k)
@@ -128,4 +137,8 @@ def solve(
     solution = Solution(problem=problem, compiled=compiled, flow=flow, controls=None,
                         steady=steady, method=settings.method)
     controls = controls_for(compiled, solution.path, flow.t)
-    return replace(solution, controls=controls)
+    if not settings.correct or not np.isfinite(controls.u).all():
+        return replace(solution, controls=controls)
+    correction = correct_controls(compiled, flow.t, controls.u)
+    corrected = controls_of(compiled, solution.path, flow.t, correction.u, correction.x)
+    return replace(solution, controls=controls, correction=correction, corrected=corrected)

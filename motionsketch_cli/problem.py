@@ -85,6 +85,8 @@ class SolverSettings:
     ``method``: ``flow`` (the GHF to s_max), ``steady`` (Newton on the s -> oo
     equation, warm-started by a flow at k = min(k, ``warm_k``) to s = ``warm_s``,
     then continuation in k) or ``auto`` (the flow, then a Newton polish at k).
+    ``correct``: land the extracted controls exactly on the goal by Gauss-Newton
+    steps on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
     """
 
     points: int = 250
@@ -96,6 +98,7 @@ class SolverSettings:
     method: str = "flow"
     warm_s: float = 0.1
     warm_k: float = 30.0
+    correct: bool = True
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -498,6 +501,10 @@ def _solver(fields: _Fields) -> SolverSettings:
         elif key == "integrator":
             if value not in ("BDF", "Radau"):
                 raise fields.error(path, f"expected `BDF` or `Radau`, got `{value}`")
+            values[key] = value
+        elif key == "correct":
+            if not isinstance(value, bool):
+                raise fields.error(path, f"expected true or false, got `{value}`")
             values[key] = value
         elif key == "method":
             if value not in METHODS:

@@ -48,6 +48,11 @@ def report_dict(result: StoredResult) -> dict[str, Any]:
             **{key: _finite_or_none(value) for key, value in result.errors.items()},
         },
         "solver": result.solver,
+        **({} if result.errors_corrected is None else {"errors_corrected": {
+            "mean_abs": dict(zip(result.state, map(float, result.mean_abs_corrected),
+                                 strict=True)),
+            **{key: _finite_or_none(value) for key, value in result.errors_corrected.items()},
+        }}),
     }
 
 
@@ -59,20 +64,44 @@ def report_table(result: StoredResult) -> Group:
     table.add_column("case")
     for name in result.state:
         table.add_column(name, justify="right")
-    table.add_row(result.name, *(f"{e:.2e}" for e in result.mean_abs))
+    corrected = result.errors_corrected
+    table.add_row("GHF controls" if corrected else result.name,
+                  *(f"{e:.2e}" for e in result.mean_abs))
+    if corrected is not None:
+        table.add_row("corrected", *(f"{e:.2e}" for e in result.mean_abs_corrected))
     summary = Table(show_header=False, box=None, pad_edge=False)
     summary.add_column()
     summary.add_column(justify="right")
+    if corrected is not None:
+        summary.add_column(justify="right")
+        summary.add_row("", "GHF controls", "corrected")
+
+    def cell(errors: dict[str, float], key: str) -> str:
+        value = errors.get(key, math.nan)
+        return f"{value:.4g}" if key in ("length", "energy") else f"{value:.2e}"
+
     for key, label in SUMMARY:
         if key in result.errors and math.isfinite(result.errors[key]):
-            value = result.errors[key]
-            summary.add_row(label, f"{value:.4g}" if key in ("length", "energy")
-                            else f"{value:.2e}")
+            cells = [cell(result.errors, key)]
+            if corrected is not None and key != "length":
+                cells.append(cell(corrected, key))
+            summary.add_row(label, *cells)
+    notes = []
+    if corrected is not None:
+        pure = result.errors.get("max_constraint_followed", 0.0)
+        worse = corrected.get("max_constraint_followed", 0.0)
+        if worse > 10 * pure + 1e-9:
+            notes.append(Text(f"note: the corrected path violates the holonomic constraints more "
+                              f"than the GHF one (max |q| {worse:.2e} against {pure:.2e})",
+                              style="yellow"))
+        notes.append(Text(f"correction: {result.solver.get('correction_message', '')}"))
     s = result.solver
+    newton = (f", Newton {s['newton_iterations']} iterations"
+              if "newton_iterations" in s else "")
     solver = Text(
-        f"solver: N = {s.get('points')}, s_max = {s.get('s_max'):g}, k = {s.get('k'):g} "
-        f"({s.get('form')} metric), {s.get('integrator')}, {s.get('steps')} steps, "
-        f"flow {s.get('wall_time_s', float('nan')):.3f} s, "
+        f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, s_max = {s.get('s_max'):g}, "
+        f"k = {s.get('k'):g} ({s.get('form')} metric), {s.get('integrator')}, "
+        f"{s.get('steps')} steps{newton}; solve {s.get('wall_time_s', float('nan')):.3f} s, "
         f"compile {s.get('compile_time_s', float('nan')):.3f} s"
     )
-    return Group(title, table, summary, solver)
+    return Group(title, table, summary, *notes, solver)

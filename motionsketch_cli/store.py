@@ -14,6 +14,9 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     errors/final_state_error, max_admissibility, max_constraint,
           max_constraint_followed, length, energy,
           min_clearance, min_clearance_planned (+inf without obstacles)   scalars
+    corrected/u       [N, p]      controls landed on the goal (solver.correct), attr names
+    corrected/x       [N, n]      the path they produce
+    errors_corrected/ the error table of corrected/ against the same plan
     obstacles/J       attrs type, coords, center, radius, lower, upper, margin
                       (one group per obstacle, J = 0, 1, ...)
     solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
@@ -21,6 +24,8 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           compile_time_s, method, flow_status, flow_wall_time_s        scalars
     solver/newton_iterations, newton_converged, newton_k_reached,
           newton_message, newton_wall_time_s      (methods steady and auto)
+    solver/correct, correction_steps, correction_landed, correction_message,
+          correction_wall_time_s                  (solver.correct)
 
 The file is written under a temporary name beside the target and renamed only
 once complete, so a failed write never leaves a half-written result.
@@ -38,6 +43,7 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .controls import ErrorTable
 from .errors import OutputError
 from .obstacles import Obstacle
 from .pipeline import Solution
@@ -70,6 +76,12 @@ def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
         group.create_dataset(key, data=value)
 
 
+def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> None:
+    mean_abs = group.create_dataset("mean_abs", data=errors.mean_abs)
+    mean_abs.attrs["names"] = list(names)
+    _scalars(group, {key: getattr(errors, key) for key in ERROR_KEYS})
+
+
 def write_result(path: str | Path, solution: Solution) -> Path:
     """Write ``solution`` to ``path`` atomically (see the module docstring for the layout)."""
     path = prepare_output(path)
@@ -93,10 +105,13 @@ def write_result(path: str | Path, solution: Solution) -> Path:
             u = f.create_dataset("controls/u", data=controls.u)
             u.attrs["names"] = list(controls.names)
             f.create_dataset("followed/x", data=controls.followed)
-            errors = f.create_group("errors")
-            mean_abs = errors.create_dataset("mean_abs", data=controls.errors.mean_abs)
-            mean_abs.attrs["names"] = list(problem.state_names)
-            _scalars(errors, {key: getattr(controls.errors, key) for key in ERROR_KEYS})
+            _errors(f.create_group("errors"), controls.errors, problem.state_names)
+            if solution.corrected is not None:
+                cu = f.create_dataset("corrected/u", data=solution.corrected.u)
+                cu.attrs["names"] = list(controls.names)
+                f.create_dataset("corrected/x", data=solution.corrected.followed)
+                _errors(f.create_group("errors_corrected"), solution.corrected.errors,
+                        problem.state_names)
             group = f.create_group("obstacles")
             for j, o in enumerate(problem.obstacles):
                 g = group.create_group(str(j))
@@ -115,6 +130,13 @@ def write_result(path: str | Path, solution: Solution) -> Path:
                 "compile_time_s": solution.compiled.compile_time_s,
                 "method": settings.method, "flow_status": flow.status,
                 "flow_wall_time_s": flow.wall_time_s,
+                "correct": solution.correction is not None,
+                **({} if solution.correction is None else {
+                    "correction_steps": solution.correction.iterations,
+                    "correction_landed": solution.correction.converged,
+                    "correction_message": solution.correction.message,
+                    "correction_wall_time_s": solution.correction.wall_time_s,
+                }),
                 **({} if solution.steady is None else {
                     "newton_iterations": solution.steady.iterations,
                     "newton_converged": solution.steady.converged,
@@ -155,6 +177,10 @@ class StoredResult:
     errors: dict[str, float]
     solver: dict[str, Any]
     obstacles: tuple[Obstacle, ...] = ()
+    corrected_u: np.ndarray | None = None
+    corrected_x: np.ndarray | None = None
+    mean_abs_corrected: np.ndarray | None = None
+    errors_corrected: dict[str, float] | None = None
 
 
 def _value(dataset: h5py.Dataset) -> Any:
@@ -168,6 +194,15 @@ def _value(dataset: h5py.Dataset) -> Any:
 
 def _names(values: Any) -> tuple[str, ...]:
     return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
+
+
+def _corrected(f: h5py.File) -> dict[str, Any]:
+    errors = f["errors_corrected"]
+    return {
+        "corrected_u": f["corrected/u"][()], "corrected_x": f["corrected/x"][()],
+        "mean_abs_corrected": errors["mean_abs"][()],
+        "errors_corrected": {key: float(errors[key][()]) for key in errors if key != "mean_abs"},
+    }
 
 
 def _obstacles(f: h5py.File, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
@@ -209,6 +244,7 @@ def read_result(path: str | Path) -> StoredResult:
                 errors={key: float(errors[key][()]) for key in errors if key != "mean_abs"},
                 solver={key: _value(f["solver"][key]) for key in f["solver"]},
                 obstacles=_obstacles(f, _names(f.attrs["state"])),
+                **(_corrected(f) if "corrected" in f else {}),
             )
     except FileNotFoundError:
         raise OutputError("no such file", source=source) from None
