@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from motionsketch_cli import compile_problem, controls_for, load_problem, solve_flow  # noqa: E402
-from motionsketch_cli.flow import _Discretisation  # noqa: E402
+from motionsketch_cli.flow import Discretisation  # noqa: E402
 
 COLD = """
 import json, sys, time
@@ -56,7 +56,7 @@ def cold_compile(path: str) -> float:
 
 def fd_jacobian_flow(compiled, settings) -> float:
     """The flow with scipy's finite-difference Jacobian on the same sparsity (for the ratio)."""
-    disc = _Discretisation(compiled, settings.points)
+    disc = Discretisation(compiled, settings.points)
     t = np.linspace(0, 1, settings.points)
     y0 = compiled.sketch(t)[1:-1].ravel()
     pattern = disc.jacobian(0.0, y0) != 0
