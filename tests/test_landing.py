@@ -1,0 +1,84 @@
+"""Exact landing by Gauss-Newton on the end-point map (issue 4)."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from motionsketch_cli import load_problem, solve
+from motionsketch_cli.cli import app
+
+
+@pytest.fixture(scope="module")
+def solved(problems_dir_module):
+    cache = {}
+
+    def get(name, **options):
+        key = (name, tuple(sorted(options.items())))
+        if key not in cache:
+            cache[key] = solve(load_problem(problems_dir_module / f"{name}.yaml"), **options)
+        return cache[key]
+
+    return get
+
+
+@pytest.fixture(scope="module")
+def problems_dir_module():
+    from .conftest import PROBLEMS
+
+    return PROBLEMS
+
+
+def test_unicycle_lands_with_quadratic_convergence(solved):
+    s = solved("unicycle_parallel_park", method="steady")
+    misses = s.correction.misses
+    assert s.correction.converged and s.corrected.errors.final_state_error < 1e-8
+    assert misses[0] == pytest.approx(s.controls.errors.final_state_error, rel=1e-12)
+    assert misses[1] < 0.01 * misses[0] and misses[2] < 10 * misses[1] ** 2  # Newton-like
+    # the corrected controls, integrated independently, land: recompute the end point
+    from motionsketch_cli.controls import follow
+
+    x, _ = follow(s.compiled, s.flow.t, s.corrected.u)
+    assert np.linalg.norm(x[-1] - s.compiled.goal) < 1e-8
+
+
+def test_brockett_corrected_energy_sits_just_above_the_optimum(solved):
+    s = solved("brockett")
+    # no control reaching (0, 0, 1) uses less than 2 pi (sub-Riemannian circles); the landed
+    # controls reach it, so their energy is at least 2 pi, and the GHF puts it close
+    energy = s.corrected.errors.energy
+    assert s.corrected.errors.final_state_error < 1e-8
+    assert 2 * np.pi * (1 - 1e-3) <= energy < 2 * np.pi * 1.005
+
+
+def test_vertical_arm_keeps_its_path_constraint_when_corrected(solved):
+    s = solved("two_link_vertical", method="steady")
+    assert s.corrected.errors.final_state_error < 1e-6
+    x = s.corrected.followed
+    assert np.abs(x[:, 0] - np.sqrt(2) / 2).max() < 1e-12  # the x-row of F_f is zero
+    assert s.corrected.errors.max_constraint_followed < 1e-8
+
+
+def test_both_results_are_stored_and_reported(solved, tmp_path):
+    from motionsketch_cli import write_result
+
+    out = write_result(tmp_path / "r.h5", solved("two_link_vertical", method="steady"))
+    with h5py.File(out) as f:
+        for key in ("followed/x", "corrected/x", "corrected/u", "errors/final_state_error",
+                    "errors_corrected/final_state_error", "solver/correction_steps"):
+            assert key in f, key
+        assert f["errors_corrected/final_state_error"][()] < f["errors/final_state_error"][()]
+    runner = CliRunner()
+    data = json.loads(runner.invoke(app, ["report", str(out), "--json"]).stdout)
+    assert data["errors_corrected"]["final_state_error"] < 1e-6
+    table = runner.invoke(app, ["report", str(out)]).stdout
+    assert "corrected" in table and "GHF controls" in table
+
+
+def test_correction_can_be_switched_off(solved):
+    s = solved("two_link_benchmark", correct=False)
+    assert s.correction is None and s.corrected is None
