@@ -79,18 +79,18 @@ def solve(
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
     force: Annotated[bool, typer.Option(
         "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
+    no_cache: Annotated[bool, typer.Option(
+        "--no-cache", help="Compile afresh; neither read nor write the compile cache.")] = False,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
-    from .compiled import compile_problem
+    from .cache import load_problem_cached
     from .pipeline import solve as run
-    from .problem import load_problem
     from .report import report_table
     from .store import prepare_output, read_result, write_result
 
     try:
-        problem = load_problem(problem_file)
+        problem, compiled = load_problem_cached(problem_file, use_cache=not no_cache)
         target = prepare_output(output or Path("results") / f"{problem.name}.h5")
-        compiled = compile_problem(problem)
         options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
                        snapshots=snapshots, method=method, force=force)
         if _interactive() and not quiet:
@@ -187,6 +187,28 @@ def check(
     out.print(chow.summary(), markup=False)
     if not chow.controllable:
         raise typer.Exit(1)
+
+
+cache_app = typer.Typer(help="The compile cache of generated numpy code.", no_args_is_help=True)
+app.add_typer(cache_app, name="cache")
+
+
+@cache_app.command("clear")
+def cache_clear() -> None:
+    """Remove every entry of the compile cache."""
+    from .cache import cache_dir, clear_cache
+
+    out.print(f"removed {clear_cache()} entries from {cache_dir()}")
+
+
+@cache_app.command("info")
+def cache_info() -> None:
+    """Show where the compile cache is and how many entries it holds."""
+    from .cache import cache_dir
+
+    folder = cache_dir()
+    counts = {sub: len(list((folder / sub).glob("*.json"))) for sub in ("code", "problems")}
+    out.print(f"{folder}: {counts['code']} compiled problems, {counts['problems']} problem files")
 
 
 @app.command()

@@ -1,39 +1,29 @@
-"""Symbolic geometry -> numpy code that acts on every grid point at once.
+"""The compiled problem: numpy callables over all grid points, and its checks.
 
-The generated module holds, for x of shape (..., n):
-
-* ``F(x)``   -> (..., n, n)            F = [F_c F_f] (eq. 7)
-* ``jet1(x)`` -> F, dF                 dF[..., m, i, j] = dF_ij / dx_m
-* ``jet2(x)`` -> F, dF, ddF            ddF[..., m, l, i, j] = d^2 F_ij / dx_m dx_l
-* ``q(x)``   -> (..., n_q)             the holonomic constraints
-* ``sketch(t)`` -> (len(t), n)         the initial curve
-* ``barrier(x)`` -> b, db, ddb         the obstacle factor beta(x) and its derivatives
-* ``brackets(x)`` -> (..., n, nb)      F_f's fields and their Lie brackets (eq. 2)
-
-with common subexpressions eliminated (``sympy.cse``) and structural zeros
-skipped.  k does not appear: G, its derivatives and the Christoffel terms are
-formed numerically from this jet (:mod:`connection`), so one compilation
-serves every penalty k and both metric forms, and nothing symbolic is ever
-inverted.  The source is kept on the :class:`CompiledProblem` so that it can be
-shown, cached and re-executed without sympy.
+:func:`compile_problem` builds the geometry (:mod:`geometry`), generates numpy
+code for it (:mod:`codegen`) and checks the result on the sketch; a
+:class:`CompiledProblem` holds that code's functions and evaluates F, G and the
+Christoffel term (via :mod:`connection`) at any batch of points.  Executing
+generated code needs numpy only: a problem loaded from the compile cache
+(:mod:`cache`) never imports sympy.
 """
 
 from __future__ import annotations
 
-import itertools
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
-from sympy.printing.numpy import NumPyPrinter
 
 from . import connection
 from .errors import GeometryError
-from .geometry import Geometry, build_geometry, domain_guards, lie_brackets
 from .obstacles import Obstacle
-from .problem import Problem
+
+if TYPE_CHECKING:
+    from .geometry import Geometry
+    from .problem import Problem
 
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
@@ -48,126 +38,6 @@ LIE_DEPTH = 3
 RANK_TOL = 1e-9
 #: Largest |F_f^T F_c| relative to the column norms accepted along the sketch.
 ORTHO_TOL = 1e-8
-
-
-def _printer() -> NumPyPrinter:
-    return NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
-
-
-def _function_source(
-    name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]]
-) -> str:
-    """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
-
-    ``outputs`` are (label, object ndarray of expressions); each is returned as
-    a float array of shape ``arg.shape[:-1] + expr_array.shape``.  Each distinct
-    expression is evaluated once into a buffer (slot 0 holds zero) and the
-    outputs are gathered from it with constant index arrays, so symmetric
-    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.
-    """
-    printer = _printer()
-    slots: dict[sp.Expr, int] = {}
-    indices = []
-    for _, arr in outputs:
-        idx = np.zeros(arr.shape, dtype=np.intp)
-        for index in itertools.product(*map(range, arr.shape)):
-            e = sp.sympify(arr[index])
-            if e != 0:
-                idx[index] = slots.setdefault(e, len(slots) + 1)
-        indices.append(idx)
-    unique = list(slots)
-    replacements, reduced = sp.cse(unique, symbols=sp.numbered_symbols("_c"),
-                                   optimizations="basic")
-    consts = [f"_{name}_{label} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
-              f".reshape({idx.shape!r})" for (label, _), idx in zip(outputs, indices, strict=True)]
-    lines = [*consts, f"def {name}({arg}):", f"    {arg} = numpy.asarray({arg}, dtype=float)",
-             f"    _b = {arg}.shape[:-1]"]
-    for i, sym in enumerate(symbols):
-        lines.append(f"    {sym} = {arg}[..., {i}]")
-    for sym, expr in replacements:
-        lines.append(f"    {sym} = {printer.doprint(expr)}")
-    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
-    lines.append("    _u[..., 0] = 0.0")
-    for j, expr in enumerate(reduced, start=1):
-        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
-    labels = [label for label, _ in outputs]
-    for label in labels:
-        lines.append(f"    {label} = _u[..., _{name}_{label}]")
-    lines.append(f"    return {', '.join(labels)}")
-    return "\n".join(lines) + "\n"
-
-
-def _array(expr_matrix: sp.Matrix) -> np.ndarray:
-    return np.array(expr_matrix.tolist(), dtype=object).reshape(expr_matrix.shape)
-
-
-def generate_source(
-    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = (),
-    guards: Sequence[sp.Expr] = (),
-) -> str:
-    """The numpy module (as text) for ``geometry``, the sketch, the bracket fields and the
-    domain guards (expressions that must stay positive or non-zero)."""
-    n = len(geometry.x)
-    xs = sp.symbols(f"x0:{n}", real=True)
-    sub = dict(zip(geometry.x, xs, strict=True))
-    F = _array(geometry.F.subs(sub))
-    dF = np.empty((n, n, n), dtype=object)
-    ddF = np.empty((n, n, n, n), dtype=object)
-    for m in range(n):
-        dF[m] = np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(F)
-    for m, l in itertools.product(range(n), repeat=2):
-        ddF[m, l] = ddF[l, m] if l < m else np.vectorize(
-            lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dF[m])
-    q = np.array([e.subs(sub) for e in geometry.q], dtype=object)
-    beta = sp.Integer(1) if geometry.beta is None else geometry.beta.subs(sub)
-    b = np.array(beta, dtype=object)
-    db = np.array([sp.diff(beta, xi) for xi in xs], dtype=object)
-    ddb = np.array([[sp.diff(e, xj) for xj in xs] for e in db], dtype=object)
-    B = np.empty((n, len(brackets)), dtype=object)
-    for j, f in enumerate(brackets):
-        B[:, j] = [e.subs(sub) for e in f]
-    t = sp.Symbol("t", real=True)
-    tt = sp.Symbol("t_")
-    sk = np.array([sp.sympify(e).subs(t, tt) for e in sketch], dtype=object)
-    seed = []
-    if geometry.form == "seed":
-        # G = k A + B with A = F_c F_c^T, B = F_f F_f^T: their jets are k-free polynomials
-        # in F's entries, far cheaper to evaluate than the product rule on F's jet
-        jets = []
-        for M in (geometry.Fc * geometry.Fc.T, geometry.Ff * geometry.Ff.T):
-            M0 = _array(M.subs(sub).applyfunc(sp.expand))
-            M1 = np.array([np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M0)
-                           for m in range(n)], dtype=object)
-            M2 = np.empty((n, n, n, n), dtype=object)
-            for m, l in itertools.product(range(n), repeat=2):
-                M2[m, l] = M2[l, m] if l < m else np.vectorize(
-                    lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(M1[m])
-            jets.append((M0, M1, M2))
-        (A0, A1, A2), (B0, B1, B2) = jets
-        seed = [
-            _function_source("seed0", "x", xs, [("A", A0), ("B", B0)]),
-            _function_source("seed1", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1)]),
-            _function_source("seed2", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1),
-                                                ("ddA", A2), ("ddB", B2)]),
-        ]
-    parts = [
-        "# generated by motionsketch_cli.compiled; do not edit",
-        "import numpy",
-        "",
-        *seed,
-        _function_source("F", "x", xs, [("F", F)]),
-        _function_source("jet1", "x", xs, [("F", F), ("dF", dF)]),
-        _function_source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
-        _function_source("q", "x", xs, [("q", q)]),
-        _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
-        _function_source("brackets", "x", xs, [("B", B)]),
-        _function_source("guards", "x", xs, [("g", np.array(
-            [sp.sympify(g).subs(sub) for g in guards], dtype=object
-        ).reshape(len(guards)))]),
-        _function_source("sketch", "t", [tt], [("v", sk)]).replace(
-            "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),
-    ]
-    return "\n".join(parts)
 
 
 def load_source(source: str) -> dict[str, Callable]:
@@ -193,6 +63,10 @@ class CompiledProblem:
         The generated numpy module.
     compile_time_s : float
         Wall time of :func:`compile_problem` (geometry, code generation, checks).
+    fields_given : bool
+        Whether F_f came from the problem's ``vector_fields`` (else derived).
+    cached : bool
+        Whether the generated code came from the compile cache.
     """
 
     name: str
@@ -215,6 +89,8 @@ class CompiledProblem:
     bracket_depths: tuple[int, ...] = ()
     lie_depth: int = LIE_DEPTH
     guards: tuple[tuple[str, str, str], ...] = ()
+    fields_given: bool = False
+    cached: bool = False
 
     def with_k(self, k: float | None) -> CompiledProblem:
         """The same compiled problem with penalty ``k`` (no recompilation)."""
@@ -293,7 +169,7 @@ def check_along(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> str 
     return None
 
 
-def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> None:
+def verify(compiled: CompiledProblem, problem: Problem) -> None:
     """Checks of meaning on the sketch: F finite and of full rank, F_f^T F_c = 0.
 
     Raises
@@ -304,7 +180,7 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
     """
     t = np.linspace(0.0, 1.0, problem.solver.points)
     v = compiled.sketch(t)
-    where = "vector_fields" if geometry.Ff_given else "constraints"
+    where = "vector_fields" if compiled.fields_given else "constraints"
 
     def fail(message: str, field_path: str = where) -> GeometryError:
         return GeometryError(message, source=problem.source, field=field_path,
@@ -337,7 +213,7 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
     if rel.size and rel.max() > ORTHO_TOL:
         i, a, _ = np.unravel_index(np.argmax(rel), rel.shape)
         name = compiled.field_names[a]
-        field_path = f"vector_fields.{name}" if geometry.Ff_given else "constraints"
+        field_path = f"vector_fields.{name}" if compiled.fields_given else "constraints"
         raise fail(
             f"field `{name}` is not admissible: |f^T F_c| / (|f||F_c|) = {rel.max():.2g} at "
             f"t={t[i]:.4g}; every field must be orthogonal to every constraint covector", field_path
@@ -346,30 +222,44 @@ def verify(compiled: CompiledProblem, problem: Problem, geometry: Geometry) -> N
 
 def compile_problem(
     problem: Problem, *, check: bool = True, geometry: Geometry | None = None,
-    lie_depth: int = LIE_DEPTH,
+    lie_depth: int = LIE_DEPTH, cache: bool = False,
 ) -> CompiledProblem:
     """Build the geometry of ``problem`` and generate its numpy code (eq. 2, 7-10).
 
     With ``check`` the result is verified on the sketch (:func:`verify`).
     ``geometry`` may be passed if it was built already; ``lie_depth`` is the
-    deepest Lie bracket compiled for the controllability check.
+    deepest Lie bracket compiled for the controllability check.  With ``cache``
+    the generated code is looked up in, and saved to, the compile cache
+    (:mod:`cache`), keyed by the problem's symbolic content.
     """
+    from . import cache as code_cache
+
     begin = time.perf_counter()
-    geometry = build_geometry(problem) if geometry is None else geometry
-    brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x, lie_depth)
-    guards = domain_guards(problem)
-    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
-                             [g for _, _, g, _ in guards])
-    compiled = CompiledProblem(
-        name=problem.name, state_names=problem.state_names, field_names=geometry.field_names,
-        n=problem.n, m=geometry.Fc.shape[1], p=geometry.Ff.shape[1],
-        n_holonomic=len(problem.holonomic), k=problem.k, form=problem.form,
-        start=problem.start, goal=problem.goal, source=source, functions=load_source(source),
-        obstacles=problem.obstacles, has_barrier=geometry.beta is not None,
-        bracket_labels=tuple(label for label, _, _ in brackets),
-        bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
-        guards=tuple((path, kind, what) for path, kind, _, what in guards),
-    )
+    key = code_cache.symbolic_key(problem, lie_depth) if cache else None
+    compiled = code_cache.load_code(key, problem) if key else None
+    if compiled is None:
+        from .codegen import generate_source
+        from .geometry import build_geometry, domain_guards, lie_brackets
+
+        geometry = build_geometry(problem) if geometry is None else geometry
+        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x, lie_depth)
+        guards = domain_guards(problem)
+        source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
+                                 [g for _, _, g, _ in guards])
+        compiled = CompiledProblem(
+            name=problem.name, state_names=problem.state_names,
+            field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],
+            p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), k=problem.k,
+            form=problem.form, start=problem.start, goal=problem.goal, source=source,
+            functions=load_source(source), obstacles=problem.obstacles,
+            has_barrier=geometry.beta is not None,
+            bracket_labels=tuple(label for label, _, _ in brackets),
+            bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
+            guards=tuple((path, kind, what) for path, kind, _, what in guards),
+            fields_given=geometry.Ff_given,
+        )
     if check:
-        verify(compiled, problem, geometry)
+        verify(compiled, problem)
+    if key and not compiled.cached:
+        code_cache.save_code(key, compiled)
     return replace(compiled, compile_time_s=time.perf_counter() - begin)

@@ -251,6 +251,9 @@ def barrier_factor(problem: Problem) -> sp.Expr | None:
 
 def build_geometry(problem: Problem) -> Geometry:
     """F_c and F_f of ``problem`` (eq. 7); G follows from them and k (eq. 8)."""
+    if not problem.symbolic:
+        raise ValueError(f"{problem.name} was restored from the compile cache without its "
+                         "expressions; load it with load_problem to rebuild its geometry")
     x, n = problem.state, problem.n
     Fc = inadmissible_covectors(problem)
     if problem.vector_fields:

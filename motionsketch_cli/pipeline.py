@@ -7,18 +7,16 @@ their own (:func:`compile_problem`, :func:`solve_flow`, :func:`controls_for`).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
-
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
 from .controls import Controls, controls_for, controls_of
-from .landing import Correction, correct_controls
 from .errors import ControllabilityError, ProblemValueError
 from .flow import FlowResult, solve_flow
+from .landing import Correction, correct_controls
 from .problem import METHODS, Problem
 from .steady import SteadyResult, solve_steady
 
@@ -119,7 +117,7 @@ def solve(
     t = np.linspace(0.0, 1.0, settings.points)
     chow = controllability(compiled, compiled.sketch(t), t)
     if not chow.controllable and not force:
-        where = "vector_fields" if problem.vector_fields else "constraints"
+        where = "vector_fields" if compiled.fields_given else "constraints"
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))

@@ -32,23 +32,26 @@ import keyword
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sympy as sp
 import yaml
-from sympy.parsing.sympy_parser import parse_expr
 
 from .errors import ProblemFileError, ProblemValueError
 from .obstacles import Obstacle, first_entry
 
-#: Names an expression may use besides the states, the parameters and ``t``.
-FUNCTIONS: dict[str, Any] = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan, "cot": sp.cot,
-    "asin": sp.asin, "acos": sp.acos, "atan": sp.atan, "atan2": sp.atan2,
-    "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
-    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt, "abs": sp.Abs, "Abs": sp.Abs,
-    "sign": sp.sign, "pi": sp.pi, "E": sp.E,
+if TYPE_CHECKING:
+    import sympy as sp
+
+#: Names an expression may use besides the states, the parameters and ``t``, with the
+#: sympy object each stands for (looked up when parsing, so that importing this module
+#: does not import sympy).
+FUNCTIONS: dict[str, str] = {
+    "sin": "sin", "cos": "cos", "tan": "tan", "cot": "cot",
+    "asin": "asin", "acos": "acos", "atan": "atan", "atan2": "atan2",
+    "sinh": "sinh", "cosh": "cosh", "tanh": "tanh",
+    "exp": "exp", "log": "log", "sqrt": "sqrt", "abs": "Abs", "Abs": "Abs",
+    "sign": "sign", "pi": "pi", "E": "E",
 }  # fmt: skip
 
 TOP_KEYS = (
@@ -111,11 +114,13 @@ class Problem:
     """A validated motion-planning problem.
 
     All expressions are sympy expressions in the state symbols only (the
-    parameters are substituted); sketch expressions are in ``t`` only.
+    parameters are substituted); sketch expressions are in ``t`` only.  A
+    problem restored from the compile cache (:mod:`cache`) has ``symbolic``
+    False and no expressions: its compiled code stands in for them.
 
     Attributes
     ----------
-    state : tuple of sympy.Symbol, length n
+    state_names : tuple of str, length n
     holonomic : tuple of sympy.Expr
         The q_j(x) with q(x) = 0 on admissible motions.
     nonholonomic : tuple of tuple of sympy.Expr
@@ -134,30 +139,34 @@ class Problem:
 
     name: str
     description: str
-    state: tuple[sp.Symbol, ...]
-    parameters: Mapping[str, sp.Expr]
-    holonomic: tuple[sp.Expr, ...]
-    nonholonomic: tuple[tuple[sp.Expr, ...], ...]
-    vector_fields: tuple[tuple[str, tuple[sp.Expr, ...]], ...]
+    state_names: tuple[str, ...]
     k: float
     form: str
     start: np.ndarray
     goal: np.ndarray
-    sketch: tuple[sp.Expr, ...]
     solver: SolverSettings
+    parameters: Mapping[str, sp.Expr] = field(default_factory=dict)
+    holonomic: tuple[sp.Expr, ...] = ()
+    nonholonomic: tuple[tuple[sp.Expr, ...], ...] = ()
+    vector_fields: tuple[tuple[str, tuple[sp.Expr, ...]], ...] = ()
+    sketch: tuple[sp.Expr, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     barrier: tuple[float, float] = (BARRIER_C, BARRIER_P)
     source: str = "<string>"
     text: str = ""
     lines: Mapping[str, int] = field(default_factory=dict, repr=False)
+    symbolic: bool = True
 
     @property
-    def state_names(self) -> tuple[str, ...]:
-        return tuple(s.name for s in self.state)
+    def state(self) -> tuple[sp.Symbol, ...]:
+        """The state symbols (real), in coordinate order."""
+        import sympy as sp
+
+        return tuple(sp.Symbol(name, real=True) for name in self.state_names)
 
     @property
     def n(self) -> int:
-        return len(self.state)
+        return len(self.state_names)
 
     def line_of(self, field_path: str) -> int | None:
         """The YAML line of ``field_path`` (e.g. ``vector_fields.w1``), if known."""
@@ -165,6 +174,7 @@ class Problem:
 
     def sketch_at(self, t: np.ndarray) -> np.ndarray:
         """The sketch evaluated on ``t``, shape (len(t), n)."""
+        import sympy as sp
         tt = sp.Symbol("t")
         t = np.asarray(t, dtype=float)
         cols = [np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape) for e in self.sketch]
@@ -277,6 +287,8 @@ def parse_expression(
     Anything else (an unknown symbol, an unknown function, a list) is an error
     naming ``path``.
     """
+    import sympy as sp
+    from sympy.parsing.sympy_parser import parse_expr
     if isinstance(text, bool) or text is None or isinstance(text, (list, dict)):
         raise fields.error(path, f"expected an expression, got `{text}`")
     if isinstance(text, (int, float)):
@@ -284,7 +296,7 @@ def parse_expression(
     text = str(text)
     if "__" in text or ";" in text or "lambda" in text.split():
         raise fields.error(path, f"`{text}` is not an arithmetic expression")
-    local = {**FUNCTIONS, **names}
+    local = {**{name: getattr(sp, attr) for name, attr in FUNCTIONS.items()}, **names}
     try:
         expr = parse_expr(text, local_dict=local, global_dict={"Integer": sp.Integer,
                                                                "Float": sp.Float,
@@ -310,6 +322,7 @@ def parse_expression(
 
 
 def _state(fields: _Fields) -> tuple[sp.Symbol, ...]:
+    import sympy as sp
     raw = fields.data.get("state")
     if raw is None:
         raise fields.error("state", "missing key `state`: list the state variables, "
@@ -396,6 +409,7 @@ def _sketch(
     fields: _Fields, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
     start: np.ndarray, goal: np.ndarray,
 ) -> tuple[sp.Expr, ...]:
+    import sympy as sp
     names = [s.name for s in state]
     raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names) + SKETCH_KEYS)
     t = sp.Symbol("t", real=True)
@@ -526,6 +540,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         A field is missing, unknown, malformed or inconsistent; the message
         names the field and its line.
     """
+    import sympy as sp
     data, lines = _read_yaml(text, source)
     fields = _Fields(data, lines, source)
     fields.mapping(data, "", TOP_KEYS)
@@ -608,7 +623,8 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
                                "the obstacles: bend it around them")
 
     return Problem(
-        name=name.strip(), description=description, state=state, parameters=params,
+        name=name.strip(), description=description, state_names=tuple(s.name for s in state),
+        parameters=params,
         holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
         k=k, form=form, start=start, goal=goal, sketch=sketch, solver=solver,
         obstacles=obstacles, barrier=(barrier_c, barrier_p),

@@ -21,7 +21,8 @@ The layout is a contract read by users' scripts (keys are only ever added)::
                       (one group per obstacle, J = 0, 1, ...)
     solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
           message, steps, nfev, njev, nlu, wall_time_s (flow + Newton),
-          compile_time_s, method, flow_status, flow_wall_time_s        scalars
+          compile_time_s (attr cached: from the compile cache or not),
+          method, flow_status, flow_wall_time_s                        scalars
     solver/newton_iterations, newton_converged, newton_k_reached,
           newton_message, newton_wall_time_s      (methods steady and auto)
     solver/correct, correction_steps, correction_landed, correction_message,
@@ -120,7 +121,8 @@ def write_result(path: str | Path, solution: Solution) -> Path:
                 for key in ("center", "radius", "lower", "upper"):
                     if getattr(o, key) is not None:
                         g.attrs[key] = getattr(o, key)
-            _scalars(f.create_group("solver"), {
+            solver = f.create_group("solver")
+            _scalars(solver, {
                 "points": settings.points, "s_max": settings.s_max,
                 "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
                 "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
@@ -145,6 +147,7 @@ def write_result(path: str | Path, solution: Solution) -> Path:
                     "newton_wall_time_s": solution.steady.wall_time_s,
                 }),
             })
+            solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
         os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)

@@ -37,3 +37,19 @@ def small_arm(tmp_path: Path) -> Path:
 @pytest.fixture
 def problems_dir() -> Path:
     return PROBLEMS
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _private_compile_cache(tmp_path_factory):
+    """Keep the tests' compile cache out of the user's ~/.cache."""
+    import os
+
+    from motionsketch_cli.cache import CACHE_ENV
+
+    old = os.environ.get(CACHE_ENV)
+    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop(CACHE_ENV, None)
+    else:
+        os.environ[CACHE_ENV] = old

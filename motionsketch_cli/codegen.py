@@ -1,0 +1,151 @@
+"""Symbolic geometry -> the text of a numpy module (sympy only).
+
+The generated module holds, for x of shape (..., n):
+
+* ``F(x)``   -> (..., n, n)            F = [F_c F_f] (eq. 7)
+* ``jet1(x)`` -> F, dF                 dF[..., m, i, j] = dF_ij / dx_m
+* ``jet2(x)`` -> F, dF, ddF            ddF[..., m, l, i, j] = d^2 F_ij / dx_m dx_l
+* ``seed0/1/2(x)``                     the jets of A = F_c F_c^T and B = F_f F_f^T
+                                       (seed form: G = k A + B)
+* ``q(x)``   -> (..., n_q)             the holonomic constraints
+* ``sketch(t)`` -> (len(t), n)         the initial curve
+* ``barrier(x)`` -> b, db, ddb         the obstacle factor beta(x) and its derivatives
+* ``brackets(x)`` -> (..., n, nb)      F_f's fields and their Lie brackets (eq. 2)
+* ``guards(x)`` -> (..., ng)           expressions that must stay positive / non-zero
+
+with common subexpressions eliminated (``sympy.cse``), each distinct entry
+evaluated once, and structural zeros skipped.  k does not appear, so one
+compilation serves every penalty.  The text is executed by
+:func:`compiled.load_source`, which needs no sympy -- hence the compile cache.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+
+import numpy as np
+import sympy as sp
+from sympy.printing.numpy import NumPyPrinter
+
+from .geometry import Geometry
+
+
+def _printer() -> NumPyPrinter:
+    return NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
+
+
+def _function_source(
+    name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]]
+) -> str:
+    """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
+
+    ``outputs`` are (label, object ndarray of expressions); each is returned as
+    a float array of shape ``arg.shape[:-1] + expr_array.shape``.  Each distinct
+    expression is evaluated once into a buffer (slot 0 holds zero) and the
+    outputs are gathered from it with constant index arrays, so symmetric
+    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.
+    """
+    printer = _printer()
+    slots: dict[sp.Expr, int] = {}
+    indices = []
+    for _, arr in outputs:
+        idx = np.zeros(arr.shape, dtype=np.intp)
+        for index in itertools.product(*map(range, arr.shape)):
+            e = sp.sympify(arr[index])
+            if e != 0:
+                idx[index] = slots.setdefault(e, len(slots) + 1)
+        indices.append(idx)
+    unique = list(slots)
+    replacements, reduced = sp.cse(unique, symbols=sp.numbered_symbols("_c"),
+                                   optimizations="basic")
+    consts = [f"_{name}_{label} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
+              f".reshape({idx.shape!r})" for (label, _), idx in zip(outputs, indices, strict=True)]
+    lines = [*consts, f"def {name}({arg}):", f"    {arg} = numpy.asarray({arg}, dtype=float)",
+             f"    _b = {arg}.shape[:-1]"]
+    for i, sym in enumerate(symbols):
+        lines.append(f"    {sym} = {arg}[..., {i}]")
+    for sym, expr in replacements:
+        lines.append(f"    {sym} = {printer.doprint(expr)}")
+    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
+    lines.append("    _u[..., 0] = 0.0")
+    for j, expr in enumerate(reduced, start=1):
+        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
+    labels = [label for label, _ in outputs]
+    for label in labels:
+        lines.append(f"    {label} = _u[..., _{name}_{label}]")
+    lines.append(f"    return {', '.join(labels)}")
+    return "\n".join(lines) + "\n"
+
+
+def _array(expr_matrix: sp.Matrix) -> np.ndarray:
+    return np.array(expr_matrix.tolist(), dtype=object).reshape(expr_matrix.shape)
+
+
+def generate_source(
+    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = (),
+    guards: Sequence[sp.Expr] = (),
+) -> str:
+    """The numpy module (as text) for ``geometry``, the sketch, the bracket fields and the
+    domain guards (expressions that must stay positive or non-zero)."""
+    n = len(geometry.x)
+    xs = sp.symbols(f"x0:{n}", real=True)
+    sub = dict(zip(geometry.x, xs, strict=True))
+    F = _array(geometry.F.subs(sub))
+    dF = np.empty((n, n, n), dtype=object)
+    ddF = np.empty((n, n, n, n), dtype=object)
+    for m in range(n):
+        dF[m] = np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(F)
+    for m, l in itertools.product(range(n), repeat=2):
+        ddF[m, l] = ddF[l, m] if l < m else np.vectorize(
+            lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dF[m])
+    q = np.array([e.subs(sub) for e in geometry.q], dtype=object)
+    beta = sp.Integer(1) if geometry.beta is None else geometry.beta.subs(sub)
+    b = np.array(beta, dtype=object)
+    db = np.array([sp.diff(beta, xi) for xi in xs], dtype=object)
+    ddb = np.array([[sp.diff(e, xj) for xj in xs] for e in db], dtype=object)
+    B = np.empty((n, len(brackets)), dtype=object)
+    for j, f in enumerate(brackets):
+        B[:, j] = [e.subs(sub) for e in f]
+    t = sp.Symbol("t", real=True)
+    tt = sp.Symbol("t_")
+    sk = np.array([sp.sympify(e).subs(t, tt) for e in sketch], dtype=object)
+    seed = []
+    if geometry.form == "seed":
+        # G = k A + B with A = F_c F_c^T, B = F_f F_f^T: their jets are k-free polynomials
+        # in F's entries, far cheaper to evaluate than the product rule on F's jet
+        jets = []
+        for M in (geometry.Fc * geometry.Fc.T, geometry.Ff * geometry.Ff.T):
+            M0 = _array(M.subs(sub).applyfunc(sp.expand))
+            M1 = np.array([np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M0)
+                           for m in range(n)], dtype=object)
+            M2 = np.empty((n, n, n, n), dtype=object)
+            for m, l in itertools.product(range(n), repeat=2):
+                M2[m, l] = M2[l, m] if l < m else np.vectorize(
+                    lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(M1[m])
+            jets.append((M0, M1, M2))
+        (A0, A1, A2), (B0, B1, B2) = jets
+        seed = [
+            _function_source("seed0", "x", xs, [("A", A0), ("B", B0)]),
+            _function_source("seed1", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1)]),
+            _function_source("seed2", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1),
+                                                ("ddA", A2), ("ddB", B2)]),
+        ]
+    parts = [
+        "# generated by motionsketch_cli.compiled; do not edit",
+        "import numpy",
+        "",
+        *seed,
+        _function_source("F", "x", xs, [("F", F)]),
+        _function_source("jet1", "x", xs, [("F", F), ("dF", dF)]),
+        _function_source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
+        _function_source("q", "x", xs, [("q", q)]),
+        _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
+        _function_source("brackets", "x", xs, [("B", B)]),
+        _function_source("guards", "x", xs, [("g", np.array(
+            [sp.sympify(g).subs(sub) for g in guards], dtype=object
+        ).reshape(len(guards)))]),
+        _function_source("sketch", "t", [tt], [("v", sk)]).replace(
+            "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),
+    ]
+    return "\n".join(parts)
