@@ -154,14 +154,18 @@ class CompiledProblem:
 def check_along(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> str | None:
     """Why F is unusable along the curve ``v`` (shape (N, n)), or None if it is fine.
 
-    F must be finite and of full rank (|det F| / prod |columns| > RANK_TOL).
+    F must be finite and of full rank: |det F| / prod |columns| > RANK_TOL, and no
+    column may shrink to nothing against the largest (which the first measure,
+    scale-free per column, cannot see).
     """
     F = compiled.F(v)
     bad = ~np.isfinite(F).all(axis=(-2, -1))
     if bad.any():
         i = int(np.argmax(bad))
         return f"F = [F_c F_f] is not finite at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()})"
-    rank = connection.rank_measure(F)
+    norms = np.linalg.norm(F, axis=-2)
+    rank = np.minimum(connection.rank_measure(F),
+                      norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
     if (rank < RANK_TOL).any():
         i = int(np.argmin(rank))
         return (f"F = [F_c F_f] loses rank at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()}, "

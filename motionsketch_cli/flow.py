@@ -54,8 +54,8 @@ class FlowResult:
         The curve at each snapshot; ``v[-1]`` is the last good curve.
     status : str
         ``finished`` (reached s_max), ``stationary`` (the flow does not move an
-        inadmissible sketch), ``diverged``, ``rank_lost``, ``integrator_failed``
-        or ``interrupted``.
+        inadmissible sketch), ``diverged``, ``rank_lost``, ``integrator_failed``,
+        ``stalled`` (``solver.max_steps`` reached) or ``interrupted``.
     message : str
     k : float
     settings : SolverSettings
@@ -214,6 +214,12 @@ def solve_flow(
                            "smaller k or more points")
                 break
             steps += 1
+            if steps >= settings.max_steps and solver.status == "running":
+                status = "stalled"
+                message = (f"the maximum number of steps was reached at s = {solver.t:.4g} of "
+                           f"{settings.s_max:g}; try increasing `solver.max_steps` "
+                           f"({settings.max_steps}), fewer `points` or a smaller `k`")
+                break
             if solver.status == "failed":
                 status = "integrator_failed"
                 message = (f"the integrator failed at s = {solver.t:.4g}: {step_message}; "
@@ -244,7 +250,7 @@ def solve_flow(
     except KeyboardInterrupt:
         status = "interrupted"
         message = f"interrupted at s = {solver.t:.4g}; the curves up to then are kept"
-    if status in ("interrupted", "integrator_failed") and solver.t > snaps_s[-1] \
+    if status in ("interrupted", "integrator_failed", "stalled") and solver.t > snaps_s[-1] \
             and np.isfinite(solver.y).all():
         snaps_s.append(float(solver.t))  # the last accepted state is a good curve
         snaps_v.append(disc.curve(solver.y))

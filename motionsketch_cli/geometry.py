@@ -141,7 +141,7 @@ def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
     n = len(x)
     Ginv = G.inv()
     dG = [G.diff(xi) for xi in x]
-    return [[[sp.simplify(sum(
+    return [[[sp.cancel(sum(
         Ginv[i, l] * (dG[k][l, j] + dG[j][l, k] - dG[l][j, k]) for l in range(n)) / 2)
         for k in range(n)] for j in range(n)] for i in range(n)]
 

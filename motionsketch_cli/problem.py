@@ -102,6 +102,7 @@ class SolverSettings:
     warm_s: float = 0.1
     warm_k: float = 30.0
     correct: bool = True
+    max_steps: int = 20000
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -510,6 +511,8 @@ def _solver(fields: _Fields) -> SolverSettings:
         path = f"solver.{key}"
         if key == "points":
             values[key] = fields.integer(value, path, minimum=5)
+        elif key == "max_steps":
+            values[key] = fields.integer(value, path, minimum=1)
         elif key == "snapshots":
             values[key] = fields.integer(value, path, minimum=2)
         elif key == "integrator":

@@ -20,10 +20,7 @@ from motionsketch_cli import (
     solve_flow,
 )
 
-try:
-    from motionsketch_cli.flow import Discretisation
-except ImportError:  # the name before the method-of-lines class became public
-    from motionsketch_cli.flow import _Discretisation as Discretisation
+from motionsketch_cli.flow import Discretisation
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
@@ -269,3 +266,12 @@ def test_escaping_flow_with_bdf_stops_with_a_status():
     result = solve_flow(compile_problem(problem), problem.solver)
     _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     assert result.status in ("rank_lost", "diverged", "integrator_failed")
+
+
+def test_a_flow_that_crawls_stops_at_max_steps_with_a_status():
+    # k = 1e10 on six points makes BDF crawl (26,000 steps in 40 s without a limit)
+    problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
+    compiled = compile_problem(problem).with_k(1e10)
+    flow = solve_flow(compiled, problem.solver.replace(points=6, max_steps=300))
+    assert flow.status == "stalled" and "max_steps" in flow.message
+    assert flow.steps == 300 and np.isfinite(flow.v).all() and flow.s[-1] > 0
