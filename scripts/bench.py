@@ -1,19 +1,21 @@
-"""Benchmark: compile and solve times of the shipped problems, side by side.
+"""Benchmark: compile and solve times of the shipped problems, side by side with CasADi.
 
-    python scripts/bench.py [--runs 5] [--problems problems/two_link_*.yaml]
+    python scripts/bench.py [--runs 5] [--N 100 250 1000] [problems/*.yaml]
 
-For each problem, medians over ``--runs`` runs of
+For each problem and grid size N, in one run on one machine:
 
-* compile: ``compile_problem`` (sympy geometry, code generation, checks) in a
-  fresh interpreter each run, so sympy's caches are cold (imports excluded);
-* flow: the GHF to the problem's s_max with the analytic block-tridiagonal
-  Jacobian (the default path);
-* flow (FD Jacobian): the same integrator with scipy estimating the Jacobian
-  by finite differences over the same sparsity pattern -- the ratio shows what
-  the analytic Jacobian buys;
-* controls: extraction (eq. 13), the followed-path integration and the error table;
-
-and the accuracy of the result (final-state error, largest mean |followed - planned|).
+* compile, cold: ``compile_problem`` in a fresh interpreter (sympy's caches
+  cold, imports excluded); cached: ``load_problem_cached`` from a warm compile
+  cache in a fresh interpreter (what ``msketch solve`` pays on a second run);
+* solve time of ``method: flow`` and ``method: steady`` (each with the exact
+  landing of ``solver.correct``; ``Solution.wall_time_s``: flow, Newton and
+  correction, no compile, no I/O), medians of ``--runs`` (one run where a
+  solve takes over 5 s);
+* the final-state error of the pure GHF controls and of the corrected ones, and
+  the largest mean |followed - planned|;
+* with the ``peers`` extra installed (CasADi): CasADi + IPOPT on the same grid
+  (:mod:`peers`: RK4 multiple shooting, control-energy objective), its time,
+  the ratio msketch-steady / CasADi and its final-state error.
 """
 
 from __future__ import annotations
@@ -21,22 +23,21 @@ from __future__ import annotations
 import argparse
 import glob
 import json
+import os
 import platform
 import statistics
 import subprocess
 import sys
-import time
+import tempfile
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sps
-from scipy.integrate import solve_ivp
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 
-from motionsketch_cli import compile_problem, controls_for, load_problem, solve_flow  # noqa: E402
-from motionsketch_cli.flow import Discretisation  # noqa: E402
+from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
 
 COLD = """
 import json, sys, time
@@ -47,63 +48,80 @@ compile_problem(problem)
 print(json.dumps(time.perf_counter() - begin))
 """
 
+CACHED = """
+import json, sys, time
+begin = time.perf_counter()
+from motionsketch_cli.cache import load_problem_cached
+imported = time.perf_counter()
+problem, compiled = load_problem_cached(sys.argv[1])
+print(json.dumps([time.perf_counter() - imported, compiled.cached]))
+"""
 
-def cold_compile(path: str) -> float:
-    done = subprocess.run([sys.executable, "-c", COLD, path], capture_output=True, text=True,
-                          check=True, cwd=ROOT)
+
+def in_fresh_interpreter(code: str, path: str, env: dict | None = None):
+    done = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True,
+                          check=True, cwd=ROOT, env=env)
     return json.loads(done.stdout)
 
 
-def fd_jacobian_flow(compiled, settings) -> float:
-    """The flow with scipy's finite-difference Jacobian on the same sparsity (for the ratio)."""
-    disc = Discretisation(compiled, settings.points)
-    t = np.linspace(0, 1, settings.points)
-    y0 = compiled.sketch(t)[1:-1].ravel()
-    pattern = disc.jacobian(0.0, y0) != 0
-    pattern = sps.csc_matrix(pattern.astype(float))
-    begin = time.perf_counter()
-    solve_ivp(disc.rhs, (0, settings.s_max), y0, method=settings.integrator, rtol=settings.rtol,
-              atol=settings.atol, jac_sparsity=pattern)
-    return time.perf_counter() - begin
-
-
-def median_time(fn, runs: int) -> tuple[float, object]:
-    times, value = [], None
-    for _ in range(runs):
-        begin = time.perf_counter()
-        value = fn()
-        times.append(time.perf_counter() - begin)
-    return statistics.median(times), value
+def timed_solves(problem, compiled, runs: int, **options):
+    first = solve(problem, compiled=compiled, **options)
+    times = [first.wall_time_s]
+    if first.wall_time_s < 5.0:
+        times += [solve(problem, compiled=compiled, **options).wall_time_s
+                  for _ in range(runs - 1)]
+    return statistics.median(times), first
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("problems", nargs="*",
+                        default=sorted(glob.glob(str(ROOT / "problems" / "*.yaml"))))
     parser.add_argument("--runs", type=int, default=5)
-    parser.add_argument("--problems", nargs="*",
-                        default=sorted(glob.glob(str(ROOT / "problems" / "two_link_*.yaml"))))
+    parser.add_argument("--N", type=int, nargs="+", default=[100, 250, 1000])
     args = parser.parse_args()
+    try:
+        import peers
 
-    print(f"# motionsketch benchmark: {platform.processor() or platform.machine()}, "
-          f"{platform.python_implementation()} {platform.python_version()}, "
-          f"numpy {np.__version__}; medians of {args.runs} runs")
-    header = ("problem", "N", "compile s", "flow s", "flow(FD jac) s", "FD/analytic",
-              "controls s", "steps", "final err", "max mean_abs")
+        have_peers = peers.casadi_available()
+    except ImportError:
+        have_peers = False
+
+    print(f"# motionsketch benchmark: {platform.machine()}, {os.cpu_count()} cores, "
+          f"CPython {platform.python_version()}, numpy {np.__version__}; medians of "
+          f"{args.runs} runs; CasADi {'yes' if have_peers else 'not installed'}")
+    header = ["problem", "N", "compile cold s", "compile cached s", "flow s", "steady s",
+              "final err pure", "final err corrected", "max mean_abs", "status"]
+    if have_peers:
+        header += ["CasADi s", "steady/CasADi", "CasADi final err"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
-    for path in args.problems:
-        problem = load_problem(path)
-        compile_s = statistics.median(cold_compile(path) for _ in range(args.runs))
-        compiled = compile_problem(problem)
-        settings = problem.solver
-        flow_s, flow = median_time(lambda: solve_flow(compiled, settings), args.runs)
-        fd_s = statistics.median(fd_jacobian_flow(compiled, settings) for _ in range(args.runs))
-        ctrl_s, controls = median_time(lambda: controls_for(compiled, flow.path, flow.t),
-                                       args.runs)
-        e = controls.errors
-        row = (problem.name, settings.points, f"{compile_s:.3f}", f"{flow_s:.3f}",
-               f"{fd_s:.3f}", f"{fd_s / flow_s:.1f}x", f"{ctrl_s:.3f}", flow.steps,
-               f"{e.final_state_error:.2e}", f"{e.mean_abs.max():.2e}")
-        print("| " + " | ".join(map(str, row)) + " |", flush=True)
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "MSKETCH_CACHE_DIR": cache}
+        for path in args.problems:
+            problem = load_problem(path)
+            cold = statistics.median(in_fresh_interpreter(COLD, path) for _ in range(3))
+            in_fresh_interpreter(CACHED, path, env)  # fills the cache
+            cached = statistics.median(in_fresh_interpreter(CACHED, path, env)[0]
+                                       for _ in range(3))
+            compiled = compile_problem(problem)
+            for N in args.N:
+                flow_s, flow = timed_solves(problem, compiled, args.runs, points=N,
+                                            method="flow")
+                steady_s, steady = timed_solves(problem, compiled, args.runs, points=N,
+                                                method="steady")
+                best = steady if steady.status == "finished" else flow
+                corrected = (best.corrected.errors.final_state_error if best.corrected
+                             else float("nan"))
+                row = [problem.name, N, f"{cold:.3f}", f"{cached:.3f}", f"{flow_s:.3f}",
+                       f"{steady_s:.3f}", f"{best.controls.errors.final_state_error:.1e}",
+                       f"{corrected:.1e}", f"{best.controls.errors.mean_abs.max():.1e}",
+                       f"flow {flow.status}, steady {steady.status}"]
+                if have_peers:
+                    peer = peers.solve_collocation(path, N, repeats=args.runs)
+                    row += [f"{peer['time_s']:.3f}", f"{steady_s / peer['time_s']:.1f}x",
+                            f"{peer['final_state_error']:.1e}"]
+                print("| " + " | ".join(map(str, row)) + " |", flush=True)
 
 
 if __name__ == "__main__":

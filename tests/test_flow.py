@@ -19,7 +19,6 @@ from motionsketch_cli import (
     problem_from_text,
     solve_flow,
 )
-
 from motionsketch_cli.flow import Discretisation
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
