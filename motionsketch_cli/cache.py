@@ -30,9 +30,8 @@ import numpy as np
 
 from . import __version__
 from .compiled import LIE_DEPTH, CompiledProblem, compile_problem, load_source
-from .errors import ProblemFileError
 from .obstacles import Obstacle
-from .problem import Problem, SolverSettings, problem_from_text
+from .problem import Problem, SolverSettings, problem_from_text, read_problem_text
 
 #: Environment variable naming the cache folder.
 CACHE_ENV = "MSKETCH_CACHE_DIR"
@@ -158,12 +157,7 @@ def load_problem_cached(
     """
     begin = time.perf_counter()
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProblemFileError("no such file", source=source) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProblemFileError(f"cannot read: {exc}", source=source) from None
+    text = read_problem_text(path)
     text_key = _hash("problem", lie_depth, text)
     if use_cache:
         entry = _read(cache_dir() / "problems" / f"{text_key}.json")

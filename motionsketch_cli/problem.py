@@ -645,11 +645,14 @@ def load_problem(path: str | Path) -> Problem:
     ProblemValueError
         See :func:`problem_from_text`.
     """
-    source = str(path)
+    return problem_from_text(read_problem_text(path), str(path))
+
+
+def read_problem_text(path: str | Path) -> str:
+    """The text of the problem file at ``path``; raises :class:`ProblemFileError`."""
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ProblemFileError("no such file", source=source) from None
+        raise ProblemFileError("no such file", source=str(path)) from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ProblemFileError(f"cannot read: {exc}", source=source) from None
-    return problem_from_text(text, source)
+        raise ProblemFileError(f"cannot read: {exc}", source=str(path)) from None

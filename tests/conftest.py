@@ -53,3 +53,19 @@ def _private_compile_cache(tmp_path_factory):
         os.environ.pop(CACHE_ENV, None)
     else:
         os.environ[CACHE_ENV] = old
+
+
+@pytest.fixture(scope="session")
+def shipped():
+    """``shipped(name, **options)``: a shipped problem solved once per session and options."""
+    from motionsketch_cli import load_problem, solve
+
+    solved = {}
+
+    def get(name: str, **options):
+        key = (name, tuple(sorted(options.items())))
+        if key not in solved:
+            solved[key] = solve(load_problem(PROBLEMS / f"{name}.yaml"), **options)
+        return solved[key]
+
+    return get

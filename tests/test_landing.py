@@ -9,32 +9,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from motionsketch_cli import load_problem, solve
 from motionsketch_cli.cli import app
 
 
-@pytest.fixture(scope="module")
-def solved(problems_dir_module):
-    cache = {}
-
-    def get(name, **options):
-        key = (name, tuple(sorted(options.items())))
-        if key not in cache:
-            cache[key] = solve(load_problem(problems_dir_module / f"{name}.yaml"), **options)
-        return cache[key]
-
-    return get
-
-
-@pytest.fixture(scope="module")
-def problems_dir_module():
-    from .conftest import PROBLEMS
-
-    return PROBLEMS
-
-
-def test_unicycle_lands_with_quadratic_convergence(solved):
-    s = solved("unicycle_parallel_park", method="steady")
+def test_unicycle_lands_with_quadratic_convergence(shipped):
+    s = shipped("unicycle_parallel_park", method="steady")
     misses = s.correction.misses
     assert s.correction.converged and s.corrected.errors.final_state_error < 1e-8
     assert misses[0] == pytest.approx(s.controls.errors.final_state_error, rel=1e-12)
@@ -46,8 +25,8 @@ def test_unicycle_lands_with_quadratic_convergence(solved):
     assert np.linalg.norm(x[-1] - s.compiled.goal) < 1e-8
 
 
-def test_brockett_corrected_energy_sits_just_above_the_optimum(solved):
-    s = solved("brockett")
+def test_brockett_corrected_energy_sits_just_above_the_optimum(shipped):
+    s = shipped("brockett")
     # no control reaching (0, 0, 1) uses less than 2 pi (sub-Riemannian circles); the landed
     # controls reach it, so their energy is at least 2 pi, and the GHF puts it close
     energy = s.corrected.errors.energy
@@ -55,18 +34,18 @@ def test_brockett_corrected_energy_sits_just_above_the_optimum(solved):
     assert 2 * np.pi * (1 - 1e-3) <= energy < 2 * np.pi * 1.005
 
 
-def test_vertical_arm_keeps_its_path_constraint_when_corrected(solved):
-    s = solved("two_link_vertical", method="steady")
+def test_vertical_arm_keeps_its_path_constraint_when_corrected(shipped):
+    s = shipped("two_link_vertical", method="steady")
     assert s.corrected.errors.final_state_error < 1e-6
     x = s.corrected.followed
     assert np.abs(x[:, 0] - np.sqrt(2) / 2).max() < 1e-12  # the x-row of F_f is zero
     assert s.corrected.errors.max_constraint_followed < 1e-8
 
 
-def test_both_results_are_stored_and_reported(solved, tmp_path):
+def test_both_results_are_stored_and_reported(shipped, tmp_path):
     from motionsketch_cli import write_result
 
-    out = write_result(tmp_path / "r.h5", solved("two_link_vertical", method="steady"))
+    out = write_result(tmp_path / "r.h5", shipped("two_link_vertical", method="steady"))
     with h5py.File(out) as f:
         for key in ("followed/x", "corrected/x", "corrected/u", "errors/final_state_error",
                     "errors_corrected/final_state_error", "solver/correction_steps"):
@@ -79,6 +58,6 @@ def test_both_results_are_stored_and_reported(solved, tmp_path):
     assert "corrected" in table and "GHF controls" in table
 
 
-def test_correction_can_be_switched_off(solved):
-    s = solved("two_link_benchmark", correct=False)
+def test_correction_can_be_switched_off(shipped):
+    s = shipped("two_link_benchmark", correct=False)
     assert s.correction is None and s.corrected is None

@@ -7,7 +7,7 @@ import pytest
 import sympy as sp
 from typer.testing import CliRunner
 
-from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
+from motionsketch_cli import compile_problem, problem_from_text, solve
 from motionsketch_cli.cli import app
 from motionsketch_cli.errors import ControllabilityError, GeometryError, ProblemValueError
 from motionsketch_cli.geometry import build_geometry, lie_bracket
@@ -178,20 +178,6 @@ def test_bad_nonholonomic_input(old, new, error, field, words):
 
 
 # --------------------------------------------------------------- shipped problems
-
-
-@pytest.fixture(scope="module")
-def shipped():
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            from .conftest import PROBLEMS
-
-            cache[name] = solve(load_problem(PROBLEMS / f"{name}.yaml"))
-        return cache[name]
-
-    return get
 
 
 @pytest.mark.parametrize("name", ["unicycle_parallel_park", "brockett", "unicycle_obstacle",

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from motionsketch_cli import load_problem, solve
+from motionsketch_cli import load_problem
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 
@@ -36,18 +36,6 @@ TABLE_II = {
     "two_link_circular": (2.5e-4, 4.2e-3, 3.7e-3, 5.6e-4),
 }
 CASES = tuple(TABLE_II)
-
-
-@pytest.fixture(scope="module")
-def solutions():
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            cache[name] = solve(load_problem(PROBLEMS / f"{name}.yaml"))
-        return cache[name]
-
-    return get
 
 
 @pytest.mark.parametrize("name", CASES)
@@ -65,8 +53,8 @@ def test_shipped_settings_are_the_seeds(name):
 
 
 @pytest.mark.parametrize("name", CASES)
-def test_table_ii(solutions, name):
-    solution = solutions(name)
+def test_table_ii(shipped, name):
+    solution = shipped(name)
     assert solution.status == "finished", solution.message
     controls = solution.controls
     errors = controls.errors
@@ -82,8 +70,8 @@ def test_table_ii(solutions, name):
 
 
 @pytest.mark.parametrize("name", CASES)
-def test_followed_path_keeps_the_arm_constraints(solutions, name):
-    controls = solutions(name).controls
+def test_followed_path_keeps_the_arm_constraints(shipped, name):
+    controls = shipped(name).controls
     x, y, th1, th2 = controls.followed.T
     assert np.isfinite(controls.followed).all()
     # q1, q2 of eq. (14) with L1 = L2 = 1, evaluated here rather than by the package; the
@@ -94,8 +82,8 @@ def test_followed_path_keeps_the_arm_constraints(solutions, name):
     assert controls.errors.max_constraint_followed < 1e-7
 
 
-def test_vertical_case_stays_on_the_line(solutions):
-    controls = solutions("two_link_vertical").controls
+def test_vertical_case_stays_on_the_line(shipped):
+    controls = shipped("two_link_vertical").controls
     x_line = np.sqrt(2) / 2
     # the followed path: exact by construction (the x-row of the shipped field is 0)
     assert np.abs(controls.followed[:, 0] - x_line).max() < 1e-2
@@ -103,8 +91,8 @@ def test_vertical_case_stays_on_the_line(solutions):
     assert np.abs(controls.planned[:, 0] - x_line).max() < 1e-2
 
 
-def test_circular_case_stays_on_the_circle(solutions):
-    controls = solutions("two_link_circular").controls
+def test_circular_case_stays_on_the_circle(shipped):
+    controls = shipped("two_link_circular").controls
     for path in (controls.followed, controls.planned):  # measured: 4e-11, 1.3e-3
         radius = np.hypot(path[:, 0], path[:, 1] - 1)
         assert np.abs(radius - 1).max() < 1e-2
@@ -113,9 +101,9 @@ def test_circular_case_stays_on_the_circle(solutions):
     assert y[0] < 1 - 0.5 and y[-1] > 1 + 0.5
 
 
-def test_benchmark_is_not_confined_like_the_others(solutions):
+def test_benchmark_is_not_confined_like_the_others(shipped):
     # control for the two tests above: without q3 / q4 the end effector leaves the line and
     # the circle (measured: 4e-2 off the line, 0.26 off the circle)
-    path = solutions("two_link_benchmark").controls.followed
+    path = shipped("two_link_benchmark").controls.followed
     assert np.abs(path[:, 0] - np.sqrt(2) / 2).max() > 1e-2
     assert np.abs(np.hypot(path[:, 0], path[:, 1] - 1) - 1).max() > 1e-2
