@@ -86,25 +86,26 @@ def solve(
     from .cache import load_problem_cached
     from .pipeline import solve as run
     from .report import report_table
-    from .store import prepare_output, read_result, write_result
+    from .store import ResultWriter, read_result
 
     try:
         problem, compiled = load_problem_cached(problem_file, use_cache=not no_cache)
-        target = prepare_output(output or Path("results") / f"{problem.name}.h5")
-        options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
-                       snapshots=snapshots, method=method, force=force)
-        if _interactive() and not quiet:
-            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+        with ResultWriter(output or Path("results") / f"{problem.name}.h5") as writer:
+            options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
+                           snapshots=snapshots, method=method, force=force,
+                           on_snapshot=writer.append)
+            if _interactive() and not quiet:
+                from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-            with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
-                          TextColumn("s = {task.completed:.3g} / {task.total:g}"),
-                          TimeElapsedColumn(), console=err, transient=True) as bar:
-                task = bar.add_task("flow", total=s_max or problem.solver.s_max)
-                solution = run(problem, progress=lambda s: bar.update(task, completed=s),
-                               **options)
-        else:
-            solution = run(problem, **options)
-        write_result(target, solution)
+                with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
+                              TextColumn("s = {task.completed:.3g} / {task.total:g}"),
+                              TimeElapsedColumn(), console=err, transient=True) as bar:
+                    task = bar.add_task("flow", total=s_max or problem.solver.s_max)
+                    solution = run(problem, progress=lambda s: bar.update(task, completed=s),
+                                   **options)
+            else:
+                solution = run(problem, **options)
+            target = writer.finish(solution)
     except ProblemError as exc:
         raise _fail(exc) from None
     if not quiet:

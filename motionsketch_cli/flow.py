@@ -145,6 +145,36 @@ class Discretisation:
                               shape=(M * self.n, M * self.n)).tocsc()
 
 
+class _Snapshots:
+    """The curves stored along s: kept in memory, or handed to ``sink`` as they come.
+
+    With a sink only the first and the latest curve are kept, so that memory
+    stays proportional to N n however many snapshots a long flow stores.
+    """
+
+    def __init__(self, sink: Callable[[float, np.ndarray], None] | None) -> None:
+        self.sink = sink
+        self.s: list[float] = []
+        self.v: list[np.ndarray] = []
+
+    def add(self, s: float, v: np.ndarray) -> None:
+        if self.sink is not None:
+            self.sink(s, v)
+            if len(self.v) == 2:
+                self.s.pop()
+                self.v.pop()
+        self.s.append(s)
+        self.v.append(v)
+
+    @property
+    def last_s(self) -> float:
+        return self.s[-1]
+
+    @property
+    def last(self) -> np.ndarray:
+        return self.v[-1]
+
+
 def _stationary_message(residual: float, moved: float = 0.0) -> str:
     return (f"the flow does not move the sketch (largest change {moved:.2g}), which is not "
             f"admissible (residual {residual:.2g}): it sits on a stationary point of the flow "
@@ -159,6 +189,7 @@ def solve_flow(
     k: float | None = None,
     v0: np.ndarray | None = None,
     progress: Callable[[float], None] | None = None,
+    on_snapshot: Callable[[float, np.ndarray], None] | None = None,
 ) -> FlowResult:
     """Integrate the GHF (eq. 9) from the sketch to ``settings.s_max``.
 
@@ -173,6 +204,9 @@ def solve_flow(
         Initial curve; defaults to the sketch on the grid.
     progress : callable, optional
         Called with the current s after every step.
+    on_snapshot : callable, optional
+        Called with (s, v) for every stored curve as it is produced (streaming to
+        a file); the result then holds only the first and the last curve.
 
     Returns
     -------
@@ -189,6 +223,8 @@ def solve_flow(
     s_out = np.linspace(0.0, settings.s_max, settings.snapshots)
     integrator = {"BDF": BDF, "Radau": Radau}[settings.integrator]
     begin = time.perf_counter()
+    snaps = _Snapshots(on_snapshot)
+    snaps.add(0.0, v0.copy())
     scale = max(1.0, float(np.abs(v0).max()))
     if np.abs(disc.rhs(0.0, v0[1:-1].ravel())).max() <= STATIONARY * scale:
         residual = admissibility(compiled, v0, t)
@@ -199,7 +235,6 @@ def solve_flow(
                 nfev=1, njev=0, nlu=0, steps=0, wall_time_s=time.perf_counter() - begin)
     solver = integrator(disc.rhs, 0.0, v0[1:-1].ravel(), settings.s_max, rtol=settings.rtol,
                         atol=settings.atol, jac=disc.jacobian)
-    snaps_s, snaps_v = [0.0], [v0.copy()]
     status, message, steps = "finished", f"reached s_max = {settings.s_max:g}", 0
     next_out = 1
     try:
@@ -240,8 +275,7 @@ def solve_flow(
                     if why:
                         status, message = "rank_lost", f"at s = {s_out[next_out]:.4g}: {why}"
                         break
-                    snaps_s.append(float(s_out[next_out]))
-                    snaps_v.append(v)
+                    snaps.add(float(s_out[next_out]), v)
                     next_out += 1
                 if status != "finished":
                     break
@@ -250,18 +284,17 @@ def solve_flow(
     except KeyboardInterrupt:
         status = "interrupted"
         message = f"interrupted at s = {solver.t:.4g}; the curves up to then are kept"
-    if status in ("interrupted", "integrator_failed", "stalled") and solver.t > snaps_s[-1] \
+    if status in ("interrupted", "integrator_failed", "stalled") and solver.t > snaps.last_s \
             and np.isfinite(solver.y).all():
-        snaps_s.append(float(solver.t))  # the last accepted state is a good curve
-        snaps_v.append(disc.curve(solver.y))
+        snaps.add(float(solver.t), disc.curve(solver.y))  # the last accepted state is good
     if status == "finished":
-        moved = float(np.abs(snaps_v[-1] - v0).max())
-        residual = admissibility(compiled, snaps_v[-1], t)
+        moved = float(np.abs(snaps.last - v0).max())
+        residual = admissibility(compiled, snaps.last, t)
         if moved <= 1e3 * STATIONARY * scale and residual > INADMISSIBLE:
             status, message = "stationary", _stationary_message(residual, moved)
     wall = time.perf_counter() - begin
     return FlowResult(
-        t=t, s=np.array(snaps_s), v=np.stack(snaps_v), status=status, message=message,
+        t=t, s=np.array(snaps.s), v=np.stack(snaps.v), status=status, message=message,
         k=compiled.k, settings=settings, nfev=int(solver.nfev), njev=int(solver.njev),
         nlu=int(solver.nlu), steps=steps, wall_time_s=wall,
     )

@@ -94,11 +94,15 @@ def solve(
     compiled: CompiledProblem | None = None,
     force: bool = False,
     progress: Callable[[float], None] | None = None,
+    on_snapshot: Callable[[float, np.ndarray], None] | None = None,
 ) -> Solution:
     """Plan a motion for ``problem``: GHF from the sketch (eq. 9), then controls (eq. 13).
 
     Keyword arguments override the problem's ``solver`` settings and ``metric.k``.
     A flow that stops early still gives a :class:`Solution` (see ``status``).
+    ``on_snapshot(s, v)`` receives the flow's curves as they are produced (e.g.
+    :meth:`store.ResultWriter.append`); the Solution then keeps only the first
+    and the last.
 
     Raises
     ------
@@ -125,11 +129,11 @@ def solve(
     if settings.method == "steady":
         warm_k = min(compiled.k, settings.warm_k)
         flow = solve_flow(compiled.with_k(warm_k), settings.replace(s_max=settings.warm_s),
-                          progress=progress)
+                          progress=progress, on_snapshot=on_snapshot)
         flow = replace(flow, k=compiled.k)
         steady = solve_steady(compiled, flow.path, k_start=warm_k)
     else:
-        flow = solve_flow(compiled, settings, progress=progress)
+        flow = solve_flow(compiled, settings, progress=progress, on_snapshot=on_snapshot)
         if settings.method == "auto" and flow.status == "finished":
             steady = solve_steady(compiled, flow.path)
     solution = Solution(problem=problem, compiled=compiled, flow=flow, controls=None,

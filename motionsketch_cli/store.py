@@ -83,79 +83,123 @@ def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> No
     _scalars(group, {key: getattr(errors, key) for key in ERROR_KEYS})
 
 
+class ResultWriter:
+    """One result file, written under a temporary name and renamed when complete.
+
+    Curves of the flow may be streamed in with :meth:`append` as they are
+    produced (``solve(..., on_snapshot=writer.append)``), so that a long flow
+    needs memory for one curve only; :meth:`finish` writes the rest and renames.
+    Leaving the ``with`` block without :meth:`finish` (an exception) removes the
+    temporary file: no half-written result is ever left at ``path``.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = prepare_output(path)
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
+                                   suffix=".tmp")
+        os.close(fd)
+        self.tmp = Path(tmp)
+        self.file = h5py.File(self.tmp, "w")
+        self.count = 0
+
+    def __enter__(self) -> ResultWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.file is not None:  # not finished: discard
+            self.file.close()
+            self.file = None
+            self.tmp.unlink(missing_ok=True)
+
+    def append(self, s: float, v: np.ndarray) -> None:
+        """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``."""
+        f = self.file
+        if self.count == 0:
+            f.create_dataset("flow/s", shape=(0,), maxshape=(None,), dtype=float, chunks=(64,))
+            f.create_dataset("flow/v", shape=(0, *v.shape), maxshape=(None, *v.shape),
+                             dtype=float, chunks=(1, *v.shape), compression="gzip", shuffle=True)
+        f["flow/s"].resize((self.count + 1,))
+        f["flow/v"].resize((self.count + 1, *v.shape))
+        f["flow/s"][self.count] = s
+        f["flow/v"][self.count] = v
+        self.count += 1
+
+    def finish(self, solution: Solution) -> Path:
+        """Write everything else of ``solution`` and move the file into place."""
+        try:
+            if self.count == 0:
+                for s, v in zip(solution.flow.s, solution.flow.v, strict=True):
+                    self.append(float(s), v)
+            self._write(self.file, solution)
+            self.file.close()
+            self.file = None
+            os.replace(self.tmp, self.path)
+        except OSError as exc:
+            raise OutputError(f"cannot write the result: {exc}", source=str(self.path)) from None
+        return self.path
+
+    @staticmethod
+    def _write(f: h5py.File, solution: Solution) -> None:
+        problem, flow, controls = solution.problem, solution.flow, solution.controls
+        settings = flow.settings
+        f.attrs["name"] = problem.name
+        f.attrs["state"] = list(problem.state_names)
+        f.attrs["problem_yaml"] = problem.text
+        f.attrs["version"] = __version__
+        f.attrs["status"] = solution.status
+        f.attrs["message"] = solution.message
+        f.attrs["source"] = problem.source
+        f.create_dataset("t", data=flow.t)
+        f.create_dataset("path", data=solution.path)
+        u = f.create_dataset("controls/u", data=controls.u)
+        u.attrs["names"] = list(controls.names)
+        f.create_dataset("followed/x", data=controls.followed)
+        _errors(f.create_group("errors"), controls.errors, problem.state_names)
+        if solution.corrected is not None:
+            cu = f.create_dataset("corrected/u", data=solution.corrected.u)
+            cu.attrs["names"] = list(controls.names)
+            f.create_dataset("corrected/x", data=solution.corrected.followed)
+            _errors(f.create_group("errors_corrected"), solution.corrected.errors,
+                    problem.state_names)
+        group = f.create_group("obstacles")
+        for j, o in enumerate(problem.obstacles):
+            g = group.create_group(str(j))
+            g.attrs.update({"type": o.type, "coords": list(o.coord_names),
+                            "margin": o.margin})
+            for key in ("center", "radius", "lower", "upper"):
+                if getattr(o, key) is not None:
+                    g.attrs[key] = getattr(o, key)
+        solver = f.create_group("solver")
+        _scalars(solver, {
+            "points": settings.points, "s_max": settings.s_max,
+            "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
+            "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
+            "status": solution.status, "message": solution.message, "steps": flow.steps,
+            "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
+            "wall_time_s": solution.wall_time_s,
+            "compile_time_s": solution.compiled.compile_time_s,
+            "method": settings.method, "flow_status": flow.status,
+            "flow_wall_time_s": flow.wall_time_s,
+            "correct": solution.correction is not None,
+            **({} if solution.correction is None else {
+                "correction_steps": solution.correction.iterations,
+                "correction_landed": solution.correction.converged,
+                "correction_message": solution.correction.message,
+                "correction_wall_time_s": solution.correction.wall_time_s,
+            }),
+            **({} if solution.steady is None else {
+                "newton_iterations": solution.steady.iterations,
+                "newton_converged": solution.steady.converged,
+                "newton_k_reached": solution.steady.k_reached,
+                "newton_message": solution.steady.message,
+                "newton_wall_time_s": solution.steady.wall_time_s,
+            }),
+        })
+        solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
 def write_result(path: str | Path, solution: Solution) -> Path:
     """Write ``solution`` to ``path`` atomically (see the module docstring for the layout)."""
-    path = prepare_output(path)
-    problem, flow, controls = solution.problem, solution.flow, solution.controls
-    settings = flow.settings
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as f:
-            f.attrs["name"] = problem.name
-            f.attrs["state"] = list(problem.state_names)
-            f.attrs["problem_yaml"] = problem.text
-            f.attrs["version"] = __version__
-            f.attrs["status"] = solution.status
-            f.attrs["message"] = solution.message
-            f.attrs["source"] = problem.source
-            f.create_dataset("t", data=flow.t)
-            f.create_dataset("flow/s", data=flow.s)
-            f.create_dataset("flow/v", data=flow.v, compression="gzip", shuffle=True)
-            f.create_dataset("path", data=solution.path)
-            u = f.create_dataset("controls/u", data=controls.u)
-            u.attrs["names"] = list(controls.names)
-            f.create_dataset("followed/x", data=controls.followed)
-            _errors(f.create_group("errors"), controls.errors, problem.state_names)
-            if solution.corrected is not None:
-                cu = f.create_dataset("corrected/u", data=solution.corrected.u)
-                cu.attrs["names"] = list(controls.names)
-                f.create_dataset("corrected/x", data=solution.corrected.followed)
-                _errors(f.create_group("errors_corrected"), solution.corrected.errors,
-                        problem.state_names)
-            group = f.create_group("obstacles")
-            for j, o in enumerate(problem.obstacles):
-                g = group.create_group(str(j))
-                g.attrs.update({"type": o.type, "coords": list(o.coord_names),
-                                "margin": o.margin})
-                for key in ("center", "radius", "lower", "upper"):
-                    if getattr(o, key) is not None:
-                        g.attrs[key] = getattr(o, key)
-            solver = f.create_group("solver")
-            _scalars(solver, {
-                "points": settings.points, "s_max": settings.s_max,
-                "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
-                "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
-                "status": solution.status, "message": solution.message, "steps": flow.steps,
-                "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
-                "wall_time_s": solution.wall_time_s,
-                "compile_time_s": solution.compiled.compile_time_s,
-                "method": settings.method, "flow_status": flow.status,
-                "flow_wall_time_s": flow.wall_time_s,
-                "correct": solution.correction is not None,
-                **({} if solution.correction is None else {
-                    "correction_steps": solution.correction.iterations,
-                    "correction_landed": solution.correction.converged,
-                    "correction_message": solution.correction.message,
-                    "correction_wall_time_s": solution.correction.wall_time_s,
-                }),
-                **({} if solution.steady is None else {
-                    "newton_iterations": solution.steady.iterations,
-                    "newton_converged": solution.steady.converged,
-                    "newton_k_reached": solution.steady.k_reached,
-                    "newton_message": solution.steady.message,
-                    "newton_wall_time_s": solution.steady.wall_time_s,
-                }),
-            })
-            solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise OutputError(f"cannot write the result: {exc}", source=str(path)) from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    with ResultWriter(path) as writer:
+        return writer.finish(solution)
 
 
 @dataclass(frozen=True)

@@ -97,3 +97,31 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
     back = read_result(out)
     assert back.status == "interrupted"
     np.testing.assert_array_equal(back.s, flow.s)
+
+
+def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
+    import tracemalloc
+
+    from motionsketch_cli.store import ResultWriter
+
+    problem = solution.problem
+    with ResultWriter(tmp_path / "streamed.h5") as writer:
+        streamed = solve(problem, snapshots=6, on_snapshot=writer.append)
+        writer.finish(streamed)
+    assert len(streamed.flow.s) == 2  # only the sketch and the last curve in memory
+    with h5py.File(tmp_path / "streamed.h5") as f:
+        np.testing.assert_array_equal(f["flow/v"][()], solution.flow.v)
+        np.testing.assert_array_equal(f["flow/s"][()], solution.flow.s)
+
+    def peak(snapshots: int) -> int:
+        with ResultWriter(tmp_path / f"p{snapshots}.h5") as w:
+            tracemalloc.start()
+            s = solve(problem, snapshots=snapshots, correct=False, on_snapshot=w.append)
+            size = tracemalloc.get_traced_memory()[1]
+            tracemalloc.stop()
+            w.finish(s)
+        return size
+
+    few, many = peak(5), peak(2001)
+    curve = 60 * 4 * 8  # bytes of one curve (N = 60, n = 4)
+    assert many - few < 0.1 * 1996 * curve  # kept in memory, 1996 more curves would show
