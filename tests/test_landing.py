@@ -61,3 +61,15 @@ def test_both_results_are_stored_and_reported(shipped, tmp_path):
 def test_correction_can_be_switched_off(shipped):
     s = shipped("two_link_benchmark", correct=False)
     assert s.correction is None and s.corrected is None
+
+
+def test_report_warns_when_the_correction_breaks_a_holonomic_constraint(shipped, tmp_path):
+    from motionsketch_cli import write_result
+
+    out = write_result(tmp_path / "r.h5", shipped("two_link_vertical", method="steady"))
+    runner = CliRunner()
+    assert "violates the holonomic" not in runner.invoke(app, ["report", str(out)]).stdout
+    with h5py.File(out, "r+") as f:  # as if the landing had pulled the arm off its constraints
+        f["errors_corrected/max_constraint_followed"][()] = 1e-3
+    text = runner.invoke(app, ["report", str(out)]).stdout
+    assert "the corrected path violates the holonomic constraints more" in text
