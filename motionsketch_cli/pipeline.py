@@ -21,6 +21,10 @@ from .problem import METHODS, Problem
 from .steady import SteadyResult, solve_steady
 
 
+#: Tolerances of the warm-up flow of ``method: steady``.
+WARM_RTOL, WARM_ATOL = 1e-4, 1e-7
+
+
 @dataclass(frozen=True)
 class Solution:
     """Everything one solve produced.
@@ -128,8 +132,12 @@ def solve(
     steady = None
     if settings.method == "steady":
         warm_k = min(compiled.k, settings.warm_k)
-        flow = solve_flow(compiled.with_k(warm_k), settings.replace(s_max=settings.warm_s),
-                          progress=progress, on_snapshot=on_snapshot)
+        # the warm-up only has to carry the curve off the sketch's stationary points; its
+        # accuracy does not matter (Newton finishes the job), so loose tolerances halve its cost
+        warm = settings.replace(s_max=settings.warm_s, rtol=max(settings.rtol, WARM_RTOL),
+                                atol=max(settings.atol, WARM_ATOL))
+        flow = solve_flow(compiled.with_k(warm_k), warm, progress=progress,
+                          on_snapshot=on_snapshot)
         flow = replace(flow, k=compiled.k)
         steady = solve_steady(compiled, flow.path, k_start=warm_k)
     else:
