@@ -112,6 +112,13 @@ class Discretisation:
         self.order = np.array(order, dtype=np.intp)
         self.M = M
         self.I = np.eye(n)
+        # the same blocks in LAPACK's banded storage (bandwidth 2n - 1 on each side)
+        self.bandwidth = 2 * n - 1
+        rows = np.repeat(np.arange(M), np.diff(self.indptr))
+        a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        r = rows[:, None, None] * n + a
+        c = self.indices[:, None, None] * n + b
+        self.band_index = ((self.bandwidth + r - c).ravel(), c.ravel())
 
     def curve(self, y: np.ndarray) -> np.ndarray:
         v = np.empty((self.N, self.n))
@@ -132,17 +139,27 @@ class Discretisation:
 
     def jacobian(self, s: float, y: np.ndarray) -> sps.csc_matrix:
         """The exact block-tridiagonal Jacobian of :meth:`rhs`."""
+        M = self.M
+        return sps.bsr_matrix((self.jacobian_blocks(y), self.indices, self.indptr),
+                              shape=(M * self.n, M * self.n)).tocsc()
+
+    def jacobian_banded(self, y: np.ndarray) -> np.ndarray:
+        """The Jacobian in banded storage for ``scipy.linalg.solve_banded`` (l = u = 2n - 1)."""
+        ab = np.zeros((2 * self.bandwidth + 1, self.M * self.n))
+        ab[self.band_index] = self.jacobian_blocks(y).ravel()
+        return ab
+
+    def jacobian_blocks(self, y: np.ndarray) -> np.ndarray:
+        """The n x n blocks of the Jacobian, in the BSR order of ``indices``/``indptr``."""
         v = self.curve(y)
         v_t, _ = self._diffs(v)
         G, dG, ddG = self.c.metric(v[1:-1], order=2)
         _, Ax, Ap = connection.acceleration_jacobians(G, dG, ddG, v_t)
-        h2, M = self.h**2, self.M
+        h2 = self.h**2
         lower = self.I / h2 - Ap / (2 * self.h)
         upper = self.I / h2 + Ap / (2 * self.h)
         diag = -2 * self.I / h2 + Ax
-        data = np.concatenate([lower, diag, upper])[self.order]
-        return sps.bsr_matrix((data, self.indices, self.indptr),
-                              shape=(M * self.n, M * self.n)).tocsc()
+        return np.concatenate([lower, diag, upper])[self.order]
 
 
 class _Snapshots:

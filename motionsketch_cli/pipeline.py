@@ -20,7 +20,6 @@ from .landing import Correction, correct_controls
 from .problem import METHODS, Problem
 from .steady import SteadyResult, solve_steady
 
-
 #: Tolerances of the warm-up flow of ``method: steady``.
 WARM_RTOL, WARM_ATOL = 1e-4, 1e-7
 

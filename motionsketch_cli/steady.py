@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse.linalg as spla
+from scipy.linalg import solve_banded
 
 from .compiled import CompiledProblem
 from .flow import Discretisation
@@ -70,8 +70,9 @@ def newton(
     scale = 1 + float(np.abs(y).max())
     for it in range(1, max_iter + 1):
         try:
-            dy = spla.splu(disc.jacobian(0.0, y)).solve(-R)
-        except RuntimeError:  # singular Jacobian
+            bw = disc.bandwidth
+            dy = solve_banded((bw, bw), disc.jacobian_banded(y), -R, check_finite=False)
+        except (np.linalg.LinAlgError, ValueError):  # singular or non-finite Jacobian
             return y, False, it, float(np.abs(R).max())
         if not np.isfinite(dy).all():
             return y, False, it, float(np.abs(R).max())
