@@ -100,7 +100,9 @@ def solve(
                 with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
                               TextColumn("s = {task.completed:.3g} / {task.total:g}"),
                               TimeElapsedColumn(), console=err, transient=True) as bar:
-                    task = bar.add_task("flow", total=s_max or problem.solver.s_max)
+                    steady = (method or problem.solver.method) == "steady"
+                    total = problem.solver.warm_s if steady else s_max or problem.solver.s_max
+                    task = bar.add_task("flow", total=total)
                     solution = run(problem, progress=lambda s: bar.update(task, completed=s),
                                    **options)
             else:
