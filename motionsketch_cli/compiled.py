@@ -246,7 +246,11 @@ def compile_problem(
         from .geometry import build_geometry, domain_guards, lie_brackets
 
         geometry = build_geometry(problem) if geometry is None else geometry
-        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x, lie_depth)
+        # with F of full rank the fields alone span p directions; where the holonomic
+        # constraints leave no more (p = n - n_q, the arms), no bracket can add one
+        needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
+        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
+                                lie_depth if needed else 0)
         guards = domain_guards(problem)
         source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
                                  [g for _, _, g, _ in guards])
