@@ -102,18 +102,37 @@ def extract_controls(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) ->
     return pseudo_inverse_apply(compiled.Ff(v), velocity(v, t))
 
 
+#: The followed-path integration gives up after this many evaluations of xdot (controls of a
+#: failed plan can be wild enough to make DOP853 crawl for minutes).
+MAX_EVALUATIONS = 200_000
+
+
+class _TooRough(Exception):
+    pass
+
+
 def follow(
     compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, rtol: float = 1e-10,
     atol: float = 1e-12,
 ) -> tuple[np.ndarray, str]:
     """Integrate xdot = F_f(x) u(t) (eq. 1) from the start; returns (x on t, message)."""
     spline = CubicSpline(t, u, axis=0)
+    evaluations = 0
 
     def xdot(s: float, x: np.ndarray) -> np.ndarray:
+        nonlocal evaluations
+        evaluations += 1
+        if evaluations > MAX_EVALUATIONS:
+            raise _TooRough
         return compiled.Ff(x) @ spline(s)
 
-    sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(compiled.start, float), method="DOP853",
-                    t_eval=t, rtol=rtol, atol=atol)
+    try:
+        sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(compiled.start, float),
+                        method="DOP853", t_eval=t, rtol=rtol, atol=atol)
+    except _TooRough:
+        return (np.full((len(t), compiled.n), np.nan),
+                f"integration of the controls stopped after {MAX_EVALUATIONS} evaluations: "
+                f"the controls are too rough (max |u| = {np.abs(u).max():.3g})")
     if not sol.success or sol.y.shape[1] != len(t):
         x = np.full((len(t), compiled.n), np.nan)
         x[: sol.y.shape[1]] = sol.y.T

@@ -107,6 +107,10 @@ def correct_controls(
         mu = np.linalg.lstsq(W, x[-1] - goal, rcond=GRAMIAN_RCOND)[0]
         u = u - np.einsum("...ak,a->...k", PB, mu)
         x, message = follow(compiled, t, u)
+    if not tried:
+        return Correction(u=u, x=x, iterations=0, misses=(), converged=False,
+                          message=f"the controls do not integrate: {message}",
+                          wall_time_s=time.perf_counter() - begin)
     misses = tuple(m for m, _, _ in tried)
     best = int(np.argmin(misses))
     _, u, x = tried[best]

@@ -146,7 +146,7 @@ def solve(
     solution = Solution(problem=problem, compiled=compiled, flow=flow, controls=None,
                         steady=steady, method=settings.method)
     controls = controls_for(compiled, solution.path, flow.t)
-    if not settings.correct or not np.isfinite(controls.u).all():
+    if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
     correction = correct_controls(compiled, flow.t, controls.u)
     corrected = controls_of(compiled, solution.path, flow.t, correction.u, correction.x)

@@ -73,3 +73,17 @@ def test_report_warns_when_the_correction_breaks_a_holonomic_constraint(shipped,
         f["errors_corrected/max_constraint_followed"][()] = 1e-3
     text = runner.invoke(app, ["report", str(out)]).stdout
     assert "the corrected path violates the holonomic constraints more" in text
+
+
+def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch):
+    import motionsketch_cli.controls as controls
+    from motionsketch_cli.landing import correct_controls
+
+    s = shipped("unicycle_parallel_park", method="steady")
+    t = s.flow.t
+    wild = 1e6 * np.sin(400 * t)[:, None] * np.ones((1, 2))
+    monkeypatch.setattr(controls, "MAX_EVALUATIONS", 2000)
+    x, message = controls.follow(s.compiled, t, wild)
+    assert np.isnan(x).all() and "too rough" in message
+    fix = correct_controls(s.compiled, t, wild)
+    assert not fix.converged and "do not integrate" in fix.message
