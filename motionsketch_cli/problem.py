@@ -176,7 +176,7 @@ class Problem:
     def sketch_at(self, t: np.ndarray) -> np.ndarray:
         """The sketch evaluated on ``t``, shape (len(t), n)."""
         import sympy as sp
-        tt = sp.Symbol("t")
+        tt = sp.Symbol("t", real=True)
         t = np.asarray(t, dtype=float)
         cols = [np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape) for e in self.sketch]
         return np.stack(cols, axis=-1).astype(float)
@@ -613,19 +613,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
             if obstacle.clearance(point) <= 0:
                 raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this {obstacle.label}"
                                    f" (clearance {obstacle.clearance(point):.3g}); move one")
-    if obstacles:
-        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
-        tt = sp.Symbol("t", real=True)
-        v = np.stack([np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape)
-                      for e in sketch], axis=-1)
-        hit = first_entry(obstacles, v, t)
-        if hit:
-            j, where = hit
-            raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
-                               f"({obstacles[j].label}) at t = {where:.4g}; a sketch must avoid "
-                               "the obstacles: bend it around them")
-
-    return Problem(
+    problem = Problem(
         name=name.strip(), description=description, state_names=tuple(s.name for s in state),
         parameters=params,
         holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
@@ -633,6 +621,15 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         obstacles=obstacles, barrier=(barrier_c, barrier_p),
         source=source, text=text, lines=lines,
     )
+    if obstacles:
+        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
+        hit = first_entry(obstacles, problem.sketch_at(t), t)
+        if hit:
+            j, where = hit
+            raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
+                               f"({obstacles[j].label}) at t = {where:.4g}; a sketch must avoid "
+                               "the obstacles: bend it around them")
+    return problem
 
 
 def load_problem(path: str | Path) -> Problem:
