@@ -150,8 +150,7 @@ def check(
     import numpy as np
     import sympy as sp
 
-    from .compiled import compile_problem
-    from .connection import rank_measure
+    from .compiled import compile_problem, full_rank_measure
     from .controllability import controllability
     from .geometry import build_geometry
     from .problem import load_problem
@@ -183,9 +182,9 @@ def check(
             out.print(f"  [{j}] {o.label}, margin {o.margin:g}", markup=False)
     t = np.linspace(0, 1, problem.solver.points)
     v = compiled.sketch(t)
-    rank = rank_measure(compiled.F(v))
+    rank = full_rank_measure(compiled.F(v))
     out.print(f"\nsketch: F finite and of full rank at all {len(t)} points "
-              f"(min |det F|/prod|F_i| = {rank.min():.3g}); F_f^T F_c = 0 there")
+              f"(min rank measure {rank.min():.3g}); F_f^T F_c = 0 there")
     chow = controllability(compiled, v, t)
     out.print(chow.summary(), markup=False)
     if not chow.controllable:

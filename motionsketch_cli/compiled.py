@@ -163,14 +163,23 @@ def check_along(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> str 
     if bad.any():
         i = int(np.argmax(bad))
         return f"F = [F_c F_f] is not finite at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()})"
-    norms = np.linalg.norm(F, axis=-2)
-    rank = np.minimum(connection.rank_measure(F),
-                      norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
+    rank = full_rank_measure(F)
     if (rank < RANK_TOL).any():
         i = int(np.argmin(rank))
         return (f"F = [F_c F_f] loses rank at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()}, "
-                f"|det F|/prod|F_i| = {rank[i]:.2g})")
+                f"rank measure {rank[i]:.2g})")
     return None
+
+
+def full_rank_measure(F: np.ndarray) -> np.ndarray:
+    """min(|det F| / prod |columns|, smallest / largest column norm), shape (...).
+
+    The first is blind to a column shrinking to nothing (it normalises each
+    column); the second catches that.  Both are 1 for orthonormal columns.
+    """
+    norms = np.linalg.norm(F, axis=-2)
+    return np.minimum(connection.rank_measure(F),
+                      norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
 
 
 def verify(compiled: CompiledProblem, problem: Problem) -> None:
