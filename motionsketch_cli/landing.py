@@ -1,40 +1,58 @@
-"""Exact landing: Gauss-Newton on the end-point map of the control system.
+"""Exact landing: Newton on the end-point map of the control system, on the solver's grid.
 
 The GHF's plan is admissible only as k -> infinity, so the controls it yields
-miss the goal by O(1/k).  Starting from them, each step here finds the
-minimum-energy change of u that cancels the miss to first order:
+miss the goal by O(1/k).  The correction solves, for the controls u_i at the N
+grid points and the states x_1 .. x_{N-1} together,
 
-    x(1) - goal = r,   d x(1) = int_0^1 Psi(t) B(t) du(t) dt   (linearised eq. 1)
+    x_{j+1} = Phi_j(x_j; u_j, u_{j+1/2}, u_{j+1})    (one RK4 step of eq. 1, x_0 = start)
+    x_{N-1} = goal,
 
-with B = F_f(x(t)), A = d(F_f(x) u)/dx along the followed path and Psi(t) the
-transition matrix from t to 1 of dz/dt = A z.  Minimising int |du|^2 subject to
-d x(1) = -r gives
+where u_{j+1/2} is the cubic spline of the u_i at the midpoint (the interpolant
+:func:`controls.follow` integrates), so that the grid path is that integration
+up to RK4's O(h^4) error.  The system is underdetermined; each step takes the
+minimum-energy change of u that satisfies its linearisation (the Gauss-Newton
+step of the end-point map, with the defects c_j = x_{j+1} - Phi_j solved at
+the same time):
 
-    du(t) = -B(t)^T Psi(t)^T W^+ r,   W = int Psi B B^T Psi^T dt   (the Gramian).
+    dx_{j+1} = A_j dx_j + B_j du - c_j,      A_j = dPhi_j/dx_j (chain rule through the stages)
 
-The end point is always computed by the tight integration of
-:func:`controls.follow`; Psi is propagated on the solver's grid by the
-trapezoidal rule from A at the grid points (all evaluated at once), an O(h^2)
-Jacobian -- enough for Gauss-Newton to converge to the integrator's accuracy
-in two or three steps.  W^+ is a least-squares inverse: where holonomic
-constraints confine the system, W is singular in their normal directions, in
+    J du = goal - x_{N-1} + sum_j Psi_{j+1} c_j,   J = sum_j Psi_{j+1} B_j,
+    du = Q^-1 J^T mu,   (J Q^-1 J^T) mu = goal - x_{N-1} + sum_j Psi_{j+1} c_j,
+
+where u^T Q u = int |u(t)|^2 dt for the interpolated u(t) (Simpson's rule on
+the nodes and midpoints the steps use): the change of least energy of the
+control really applied, and a smooth one (a diagonal Q, the trapezoid
+weights alone, lets du oscillate at the grid's scale near the ends, where the
+midpoint formulas are one-sided); Q is banded, so all of this is O(N);
+
+and Psi_j = A_{N-2} ... A_j the transition to the end, obtained from one
+banded triangular solve (LAPACK tbtrs) with the block-bidiagonal matrix of the
+recursion instead of a loop over the grid.  J Q^-1 J^T is the controllability
+Gramian; it is inverted in the least-squares sense, because where holonomic
+constraints confine the system it is singular in their normal directions, in
 which the controls cannot (and need not) move the end point.
+
+The iteration starts from the plan itself (x_i = v(t_i)), whose defects are
+already O(1/k); it converges quadratically, two or three steps in practice.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import trapezoid
+import scipy.sparse as sps
+from scipy.interpolate import CubicSpline
+from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg.lapack import dtbtrs
 
 from .compiled import CompiledProblem
-from .controls import follow
 
-#: Stop when |x(1) - goal| falls below this.
-LANDING_TOL = 1e-9
-#: A correction that stalls (the integrator's accuracy) below this has landed.
+#: Stop when the defects and the end-point miss are below this (relative to the state's size).
+LANDING_TOL = 1e-11
+#: A correction whose residual stalls below this has landed.
 LANDED = 1e-6
 #: Directions of the Gramian weaker than this (relative) are left alone: the controls cannot
 #: move the end point across a holonomic constraint.
@@ -43,15 +61,17 @@ GRAMIAN_RCOND = 1e-9
 
 @dataclass(frozen=True)
 class Correction:
-    """Corrected controls and the path they produce.
+    """Corrected controls and the path they produce on the grid.
 
     Attributes
     ----------
     u : ndarray, shape (N, p)
     x : ndarray, shape (N, n)
+        The grid path (RK4 on the solver's grid) of the corrected controls.
     iterations : int
     misses : tuple of float
-        |x(1) - goal| before each step and after the last.
+        The residual max(|defects|, |x_{N-1} - goal|) before each step and after
+        the last; once the defects vanish it is the end point's miss.
     converged : bool
     message : str
     wall_time_s : float
@@ -66,60 +86,184 @@ class Correction:
     wall_time_s: float
 
 
-def _transitions(compiled: CompiledProblem, t: np.ndarray, x: np.ndarray,
-                 u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Psi_i (transition t_i -> 1) and B_i = F_f(x_i) at every grid point."""
+#: Weights of the cubic through four neighbouring nodes at the middle of an interval: the
+#: midpoint controls of the RK4 steps (interior, first interval, last interval).
+_INTERIOR = np.array([-1.0, 9.0, 9.0, -1.0]) / 16
+_FIRST = np.array([5.0, 15.0, -5.0, 1.0]) / 16
+
+
+@lru_cache(maxsize=8)
+def _midpoint_operators(N: int) -> tuple[sps.csr_matrix, np.ndarray]:
+    """S with u_{j+1/2} = (S u)_j, the local cubic interpolant, and the Cholesky factor of
+    its Gram matrix Q (banded upper storage), int u(t)^2 dt ~ u^T Q u by Simpson's rule:
+    Q = diag(h/3 inside, h/6 at the ends) + 2h/3 S^T S."""
+    h = 1.0 / (N - 1)
+    rows = np.repeat(np.arange(N - 1), 4)
+    first = np.clip(np.arange(N - 1) - 1, 0, N - 4)  # the first of the four nodes used
+    cols = (first[:, None] + np.arange(4)).ravel()
+    weights = np.tile(_INTERIOR, (N - 1, 1))
+    weights[0], weights[-1] = _FIRST, _FIRST[::-1]
+    S = sps.csr_matrix((weights.ravel(), (rows, cols)), shape=(N - 1, N))
+    w = np.full(N, h / 3)
+    w[[0, -1]] = h / 6
+    Q = (sps.diags(w) + (2 * h / 3) * (S.T @ S)).todia()
+    band = np.zeros((4, N))  # upper band storage: band[3 - d, j] = Q[j - d, j]
+    for d in range(4):
+        band[3 - d, d:] = Q.diagonal(d)
+    return S, cholesky_banded(band)
+
+
+def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates."""
+    return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+
+
+def _field(compiled: CompiledProblem, x: np.ndarray, w: np.ndarray):
+    """f = F_f(x) w, its x-Jacobian sum_i w_i dF_f[:, i]/dx and F_f(x), at every row."""
     F, dF = compiled.functions["jet1"](x)
     B = F[..., compiled.m:]
-    # A_i = sum_j u_j dF_f[:, j]/dx, A[i, a, m] = d(F_f u)_a / dx_m
-    A = np.einsum("...mak,...k->...am", dF[..., compiled.m:], u)
-    h = np.diff(t)[:, None, None]
-    eye = np.eye(compiled.n)
-    # trapezoid: (I - h/2 A_{i+1}) z_{i+1} = (I + h/2 A_i) z_i, all steps at once
-    step = np.linalg.solve(eye - h / 2 * A[1:], eye + h / 2 * A[:-1])
-    Psi = np.empty_like(A)
-    Psi[-1] = eye
-    for i in range(len(t) - 2, -1, -1):  # a product of n x n matrices, inherently sequential
-        Psi[i] = Psi[i + 1] @ step[i]
-    return Psi, B
+    f = np.einsum("...ak,...k->...a", B, w)
+    fx = np.einsum("...mak,...k->...am", dF[..., compiled.m:], w)
+    return f, fx, B
+
+
+def rk4_steps(
+    compiled: CompiledProblem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
+    u1: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of xdot = F_f(x) u from every row of x, and its Jacobian.
+
+    Parameters
+    ----------
+    x : ndarray, shape (J, n)
+    u0, um, u1 : ndarray, shape (J, p)
+        Controls at the start, the midpoint and the end of each step.
+
+    Returns
+    -------
+    Phi : ndarray, shape (J, n)
+    D : ndarray, shape (J, n, n + 3p)
+        dPhi / d(x, u0, um, u1), by the chain rule through the four stages.
+    """
+    J, n = x.shape
+    p = u0.shape[1]
+    eye = np.zeros((n, n + 3 * p))
+    eye[:, :n] = np.eye(n)
+    k1, K1, B1 = _field(compiled, x, u0)
+    k2, K2, B2 = _field(compiled, x + 0.5 * h * k1, um)
+    k3, K3, B3 = _field(compiled, x + 0.5 * h * k2, um)
+    k4, K4, B4 = _field(compiled, x + h * k3, u1)
+    D1 = np.zeros((J, n, n + 3 * p))
+    D1[..., :n], D1[..., n:n + p] = K1, B1
+    D2 = K2 @ (eye + 0.5 * h * D1)
+    D2[..., n + p:n + 2 * p] += B2
+    D3 = K3 @ (eye + 0.5 * h * D2)
+    D3[..., n + p:n + 2 * p] += B3
+    D4 = K4 @ (eye + h * D3)
+    D4[..., n + 2 * p:] += B4
+    Phi = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return Phi, eye + h / 6 * (D1 + 2 * D2 + 2 * D3 + D4)
+
+
+def _recursion_band(A: np.ndarray) -> np.ndarray:
+    """The block-bidiagonal matrix L (I on the diagonal, -A_j below it) in LAPACK's lower
+    band storage: L dx = g is the recursion dx_{j+1} = A_j dx_j + g_j with dx_0 = 0."""
+    J, n, _ = A.shape
+    ab = np.zeros((2 * n, J * n))
+    ab[0] = 1.0
+    a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    cols = np.arange(J - 1)[:, None, None] * n + b  # block (j+1, j) holds -A_{j+1}
+    ab[n + a - b, cols] = -A[1:]
+    return ab
 
 
 def correct_controls(
-    compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, max_steps: int = 6,
-    tol: float = LANDING_TOL,
+    compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, v: np.ndarray | None = None,
+    max_steps: int = 8, tol: float = LANDING_TOL,
 ) -> Correction:
-    """Gauss-Newton steps on the end-point map from the controls ``u`` (shape (N, p))."""
+    """Land the controls ``u`` (shape (N, p)) on the goal, starting from the path ``v``.
+
+    ``v`` (shape (N, n)) is the plan the controls came from; without it the
+    iteration starts from the constant curve at the start.
+    """
     begin = time.perf_counter()
-    u = np.array(u, dtype=float)
-    x, message = follow(compiled, t, u)
+    N, p = u.shape
+    n = compiled.n
+    h = float(t[1] - t[0])
+    S, Q = _midpoint_operators(N)
+    start = np.asarray(compiled.start, dtype=float)
     goal = np.asarray(compiled.goal, dtype=float)
-    tried: list[tuple[float, np.ndarray, np.ndarray]] = []
+    u = np.array(u, dtype=float)
+    x = np.array(v, dtype=float) if v is not None else np.tile(start, (N, 1))
+    x[0] = start
+    scale = 1 + float(np.abs(x).max())
+    misses: list[float] = []
+    message = ""
+    best = None
     for it in range(max_steps + 1):
-        if not np.isfinite(x).all():
+        with np.errstate(all="ignore"):
+            Phi, D = rk4_steps(compiled, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
+        with np.errstate(all="ignore"):
+            finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
+        if not finite:
+            message = "the controls drive the state to non-finite values"
             break
-        miss = float(np.linalg.norm(x[-1] - goal))
-        tried.append((miss, u, x))
-        if miss <= tol or it == max_steps or (it > 1 and miss > 0.5 * tried[-2][0]):
-            break  # landed, out of steps, or stalled at the integrator's accuracy
-        Psi, B = _transitions(compiled, t, x, u)
-        PB = Psi @ B
-        W = trapezoid(PB @ np.swapaxes(PB, -1, -2), t, axis=0)
-        mu = np.linalg.lstsq(W, x[-1] - goal, rcond=GRAMIAN_RCOND)[0]
-        u = u - np.einsum("...ak,a->...k", PB, mu)
-        x, message = follow(compiled, t, u)
-    if not tried:
-        return Correction(u=u, x=x, iterations=0, misses=(), converged=False,
-                          message=f"the controls do not integrate: {message}",
-                          wall_time_s=time.perf_counter() - begin)
-    misses = tuple(m for m, _, _ in tried)
-    best = int(np.argmin(misses))
-    _, u, x = tried[best]
-    iterations = len(tried) - 1
-    converged = misses[best] <= LANDED
+        c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
+        miss = x[-1] - goal
+        misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
+        if best is None or misses[-1] < misses[best[0]]:
+            best = (it, u.copy(), x.copy())
+        if misses[-1] <= tol * scale or it == max_steps:
+            break
+        if it > 1 and misses[-1] > 0.5 * misses[-2]:
+            break  # stalled at rounding level
+        A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
+                         D[..., n + 2 * p:])
+        ab = _recursion_band(A)
+        # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
+        end = np.zeros(((N - 1) * n, n))
+        end[-n:] = np.eye(n)
+        Z, info = dtbtrs(ab, end, uplo="L", trans="T")
+        if info != 0:
+            message = "the linearised control system is singular"
+            break
+        Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
+        # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
+        Jn = np.zeros((N, n, p))
+        Jn[:-1] += Psi @ B0
+        Jn[1:] += Psi @ B1
+        Jn += (S.T @ (Psi @ Bm).reshape(N - 1, n * p)).reshape(N, n, p)
+        drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
+        r = -miss + drift
+        with np.errstate(all="ignore"):
+            QJ = cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
+            gramian = np.einsum("iap,ibp->ab", QJ, Jn)
+        try:
+            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+                raise np.linalg.LinAlgError
+            mu = np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0]
+        except np.linalg.LinAlgError:
+            message = "the controllability Gramian is not finite or cannot be inverted"
+            break
+        du = np.einsum("iap,a->ip", QJ, mu)
+        g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
+             + np.einsum("jap,jp->ja", B1, du[1:]) - c)
+        dx, info = dtbtrs(ab, g.reshape(-1, 1), uplo="L")
+        if info != 0 or not np.isfinite(dx).all():
+            message = "the linearised control system is singular"
+            break
+        u = u + du
+        x = x.copy()
+        x[1:] += dx.reshape(N - 1, n)
+    best_it, u_best, x_best = best if best is not None else (0, u, x)
+    worst = misses[best_it] if misses else np.inf
+    converged = worst <= LANDED
     if converged:
-        text = f"landed within {misses[best]:.1e} of the goal in {best} Gauss-Newton steps"
+        text = f"landed within {worst:.1e} of the goal in {best_it} Newton steps"
+    elif not misses:
+        text = f"the correction failed: {message}"
     else:
-        text = (f"the correction stopped after {iterations} steps at {misses[best]:.2e} from the "
-                f"goal (from {misses[0]:.2e})")
-    return Correction(u=u, x=x, iterations=best, misses=misses,
+        text = (f"the correction stopped after {len(misses) - 1} steps at {worst:.2e} from the "
+                f"goal (from {misses[0]:.2e})" + (f": {message}" if message else ""))
+    return Correction(u=u_best, x=x_best, iterations=best_it, misses=tuple(misses),
                       converged=converged, message=text, wall_time_s=time.perf_counter() - begin)

@@ -13,15 +13,12 @@ import numpy as np
 
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
-from .controls import Controls, controls_for, controls_of
+from .controls import Controls, controls_for, controls_of, follow
 from .errors import ControllabilityError, ProblemValueError
 from .flow import FlowResult, solve_flow
 from .landing import Correction, correct_controls
-from .problem import METHODS, Problem
+from .problem import METHODS, Problem, SolverSettings
 from .steady import SteadyResult, solve_steady
-
-#: Tolerances of the warm-up flow of ``method: steady``.
-WARM_RTOL, WARM_ATOL = 1e-4, 1e-7
 
 
 @dataclass(frozen=True)
@@ -130,15 +127,11 @@ def solve(
                                    line=problem.line_of(where))
     steady = None
     if settings.method == "steady":
-        warm_k = min(compiled.k, settings.warm_k)
-        # the warm-up only has to carry the curve off the sketch's stationary points; its
-        # accuracy does not matter (Newton finishes the job), so loose tolerances halve its cost
-        warm = settings.replace(s_max=settings.warm_s, rtol=max(settings.rtol, WARM_RTOL),
-                                atol=max(settings.atol, WARM_ATOL))
-        flow = solve_flow(compiled.with_k(warm_k), warm, progress=progress,
-                          on_snapshot=on_snapshot)
-        flow = replace(flow, k=compiled.k)
-        steady = solve_steady(compiled, flow.path, k_start=warm_k)
+        steady = solve_steady(compiled, compiled.sketch(t), k_start=min(compiled.k,
+                              settings.warm_k), warm_s=settings.warm_s)
+        flow = _warm_up_flow(steady, compiled, settings, on_snapshot)
+        if progress is not None:
+            progress(float(flow.s[-1]))
     else:
         flow = solve_flow(compiled, settings, progress=progress, on_snapshot=on_snapshot)
         if settings.method == "auto" and flow.status == "finished":
@@ -148,6 +141,26 @@ def solve(
     controls = controls_for(compiled, solution.path, flow.t)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
-    correction = correct_controls(compiled, flow.t, controls.u)
-    corrected = controls_of(compiled, solution.path, flow.t, correction.u, correction.x)
+    correction = correct_controls(compiled, flow.t, controls.u, v=solution.path)
+    # the error table of the landed controls comes from the tight integration, not the grid's
+    followed, message = follow(compiled, flow.t, correction.u)
+    corrected = controls_of(compiled, solution.path, flow.t, correction.u, followed, message)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
+
+
+def _warm_up_flow(steady: SteadyResult, compiled: CompiledProblem, settings: SolverSettings,
+                  on_snapshot: Callable[[float, np.ndarray], None] | None) -> FlowResult:
+    """The warm-up's backward-Euler steps as the GHF history of a ``steady`` solve."""
+    if on_snapshot is not None:
+        for s, v in zip(steady.warm_s, steady.warm_v, strict=True):
+            on_snapshot(float(s), v)
+    kept = slice(None) if on_snapshot is None else [0, -1]
+    reached = steady.warm_s[-1] >= settings.warm_s
+    return FlowResult(
+        t=np.linspace(0.0, 1.0, settings.points), s=steady.warm_s[kept], v=steady.warm_v[kept],
+        status="finished" if reached else "stalled",
+        message=(f"warm-up: {steady.warm_steps} backward-Euler steps of the flow at "
+                 f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}"),
+        k=compiled.k, settings=settings.replace(s_max=settings.warm_s),
+        nfev=steady.warm_steps, njev=steady.warm_steps, nlu=steady.warm_steps,
+        steps=len(steady.warm_s) - 1, wall_time_s=steady.warm_wall_time_s)

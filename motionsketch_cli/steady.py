@@ -1,38 +1,56 @@
-"""The flow's limit s -> infinity directly: Newton on the discretised geodesic equation.
+"""The flow's limit s -> infinity directly: pseudo-transient warm-up, Newton, continuation in k.
 
-    R(v) = v_tt + Gamma(v)(v_t, v_t) = 0,   v(0) = start, v(1) = goal,
+The steady GHF solves R(v) = G v_tt + b(v, v_t) = 0 with fixed ends
+(:mod:`geodesic`, the covariant form of eq. 9 at s -> infinity).  Newton
+straight from a sketch may converge to a useless stationary point (the
+unicycle's straight line) or not at all, and at large k the flow's stiffness
+makes it fail, so the solve runs in three phases:
 
-on the same grid and with the same exact block-tridiagonal Jacobian as the
-method of lines (:class:`flow.Discretisation`), with a backtracking line
-search on |R|.  Newton straight from a sketch may converge to a useless
-stationary point (the unicycle's straight line), so the default path warm-
-starts it from a short flow (``auto``).  Large k is reached by continuation:
-k is raised geometrically, each Newton solve starting from the last, the step
-shrinking where Newton fails.
+1. **Warm-up** (pseudo-transient continuation, Kelley & Keyes 1998): backward-
+   Euler steps of the flow G v_s = R at k_w = min(k, ``warm_k``), one linear
+   solve each, the step ds growing 4x per step from ``ds0`` and cut 4x when a
+   step would move the curve by more than a quarter of its size, until the flow
+   time passes ``warm_s``.  This follows the GHF far enough to leave the
+   sketch's stationary points, as a short flow would, at the cost of a few
+   Newton steps.
+2. **Newton** at k_w with a backtracking line search on |R|_2.
+3. **Continuation in k** from k_w to k: a stage k1 -> k2 starts from the tangent
+   predictor v1 + k1 (1 - k1/k2) dv/dk, exact for curves of the form
+   v_inf + c/k (the GHF's error falls like 1/k), with dv/dk = -R_v^-1 dR/dk
+   from the last Newton matrix.  Stages are solved to a loose tolerance, the
+   last to the tight one; a failed stage halves the step in log k.
 
-Convergence is declared on the Newton step, |dv|_inf <= ``xtol`` (1 + |v|_inf):
-the residual itself is a second difference and cannot fall below about
-eps |v| / h^2, so a residual tolerance would have to scale like 1/h^2.
+Convergence is declared on the Newton step, |dv|_inf <= xtol (1 + |v|_inf):
+the residual is a second difference and cannot fall below about eps |v| / h^2.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import solve_banded
 
 from .compiled import CompiledProblem
-from .flow import Discretisation
+from .geodesic import BandedLU, CovariantSystem
 
 #: Newton stops when the step is below this (relative to the curve's size).
 XTOL = 1e-11
+#: Intermediate continuation stages stop at this step size.
+STAGE_XTOL = 1e-6
+#: A warm-up step may move the curve by at most this fraction of its size.
+TRUST = 0.25
+#: Newton's matrix is that of a backward-Euler step of this length in flow time (1/ds): it
+#: keeps the matrix regular where the solutions form a family (Brockett's rotations about the
+#: x3 axis make the plain Jacobian singular) and changes nothing else (ds h^2 >> 1).
+NEWTON_DS = 1e3
+#: First warm-up step and its growth per accepted step.
+DS0, GROWTH = 1e-3, 4.0
 
 
 @dataclass(frozen=True)
 class SteadyResult:
-    """Outcome of a Newton solve of the steady GHF.
+    """Outcome of a steady solve.
 
     Attributes
     ----------
@@ -40,15 +58,24 @@ class SteadyResult:
         The last iterate (the solution if ``converged``).
     converged : bool
     iterations : int
-        Newton iterations, over all continuation stages.
+        Newton iterations (linear solves), over all continuation stages.
     k_reached : float
         The largest k at which Newton converged (the target k on success).
     stages : int
         Continuation stages tried.
     residual : float
-        max |R| at the last iterate.
+        max |v_tt + Gamma(v)(v_t, v_t)| at the last iterate (the flow's speed).
     message : str
     wall_time_s : float
+        Newton and continuation, the warm-up excluded.
+    warm_steps : int
+        Backward-Euler steps of the warm-up (rejected ones included).
+    warm_s : ndarray, shape (S,)
+        Flow times of the warm-up curves, from 0.
+    warm_v : ndarray, shape (S, N, n)
+        The warm-up curves: the GHF history at k_w, one curve per step.
+    warm_k : float
+    warm_wall_time_s : float
     """
 
     v: np.ndarray
@@ -59,39 +86,98 @@ class SteadyResult:
     residual: float
     message: str
     wall_time_s: float
+    warm_steps: int = 0
+    warm_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    warm_v: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
+    warm_k: float = float("nan")
+    warm_wall_time_s: float = 0.0
 
 
-def newton(
-    disc: Discretisation, y: np.ndarray, *, max_iter: int = 30, xtol: float = XTOL
-) -> tuple[np.ndarray, bool, int, float]:
-    """Damped Newton on ``disc.rhs(y) = 0``; returns (y, converged, iterations, max|R|)."""
-    R = disc.rhs(0.0, y)
-    norm = float(np.linalg.norm(R))  # the 2-norm: |R|^2 decreases along a Newton step
-    scale = 1 + float(np.abs(y).max())
+@dataclass
+class _Newton:
+    y: np.ndarray
+    converged: bool
+    iterations: int
+    lu: BandedLU | None  # the last Newton matrix, factorised (for the tangent predictor)
+
+
+def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
+           xtol: float = XTOL) -> _Newton:
+    """Damped Newton on R(y) = 0 from y, with backtracking on |R|_2.
+
+    Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
+    rate theta of the last two steps predicts the remaining error
+    theta / (1 - theta) |dy| to be (Hairer & Wanner, Solving ODEs II, IV.8).
+    """
+    tol = xtol * (1 + float(np.abs(y).max()))
+    lu, previous = None, np.inf
     for it in range(1, max_iter + 1):
         try:
-            bw = disc.bandwidth
-            dy = solve_banded((bw, bw), disc.jacobian_banded(y), -R, check_finite=False)
-        except (np.linalg.LinAlgError, ValueError):  # singular or non-finite Jacobian
-            return y, False, it, float(np.abs(R).max())
-        if not np.isfinite(dy).all():
-            return y, False, it, float(np.abs(R).max())
-        if float(np.abs(dy).max()) <= xtol * scale:
-            return y, True, it, float(np.abs(R).max())
+            R, lu = system.linearise(y, shift=1.0 / NEWTON_DS)
+            dy = lu.solve(-R)
+        except np.linalg.LinAlgError:  # singular or non-finite Jacobian
+            return _Newton(y, False, it, None)
+        step = float(np.abs(dy).max())
+        if not np.isfinite(step):
+            return _Newton(y, False, it, None)
+        theta = step / previous  # 0 on the first step: no rate known yet
+        if step <= tol or (0 < theta < 0.5 and theta / (1 - theta) * step <= tol):
+            return _Newton(y + dy, True, it, lu)
+        norm = float(np.linalg.norm(R))
         lam = 1.0
         while lam >= 1e-4:
             trial = y + lam * dy
-            R_trial = disc.rhs(0.0, trial)
-            norm_trial = float(np.linalg.norm(R_trial))
+            norm_trial = float(np.linalg.norm(system.residual(trial)))
             if np.isfinite(norm_trial) and norm_trial <= (1 - 1e-4 * lam) * norm:
                 break
             lam /= 2
         else:
-            return y, False, it, float(np.abs(R).max())
-        y, R, norm = trial, R_trial, norm_trial
-        if lam * float(np.abs(dy).max()) <= xtol * scale:
-            return y, True, it, float(np.abs(R).max())
-    return y, False, max_iter, float(np.abs(R).max())
+            return _Newton(y, False, it, lu)
+        y, previous = trial, (lam * step if lam == 1.0 else np.inf)
+    return _Newton(y, False, max_iter, lu)
+
+
+def pseudo_transient(
+    system: CovariantSystem, y: np.ndarray, *, s_end: float, ds0: float = DS0,
+    max_steps: int = 60,
+) -> tuple[np.ndarray, list[float], list[np.ndarray], int, bool]:
+    """Backward-Euler steps of G v_s = R(v) from y until the flow time passes ``s_end``.
+
+    Returns (y, flow times, curves, steps tried, ok); ``ok`` is False if the steps
+    shrank to nothing or ``max_steps`` ran out.
+    """
+    scale = 1 + float(np.abs(y).max())
+    s, ds = 0.0, ds0
+    times, curves = [0.0], [system.curve(y)]
+    for tried in range(1, max_steps + 1):
+        if s >= s_end:
+            return y, times, curves, tried - 1, True
+        try:
+            R, lu = system.linearise(y, shift=1.0 / ds)
+            dy = lu.solve(-R)
+            step = float(np.abs(dy).max())
+        except np.linalg.LinAlgError:
+            step = np.inf
+        if not np.isfinite(step) or step > TRUST * scale:
+            ds /= GROWTH
+            if ds < 1e-12:
+                return y, times, curves, tried, False
+            continue
+        y, s = y + dy, s + ds
+        times.append(s)
+        curves.append(system.curve(y))
+        ds *= GROWTH
+    return y, times, curves, max_steps, s >= s_end
+
+
+def _tangent(system: CovariantSystem, lu: BandedLU, y: np.ndarray, k_next: float) -> np.ndarray:
+    """The predictor y + k1 (1 - k1/k2) dy/dk, exact for y = y_inf + c/k."""
+    k1 = system.k
+    try:
+        dydk = lu.solve(-system.k_derivative(y))
+    except np.linalg.LinAlgError:
+        return y
+    return y + k1 * (1 - k1 / k_next) * dydk if np.isfinite(dydk).all() else y
 
 
 def solve_steady(
@@ -100,30 +186,49 @@ def solve_steady(
     *,
     k: float | None = None,
     k_start: float | None = None,
+    warm_s: float = 0.0,
     max_stages: int = 40,
     max_iter: int = 30,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n)).
 
-    If ``k_start`` is given (and below k), continue in k from it: k_start,
-    k_start q, ... up to k, with q = 10 at first, and q -> sqrt(q) after a
-    failed stage (retried from the last converged curve).
+    Parameters
+    ----------
+    k : float, optional
+        Target penalty; defaults to the compiled one.
+    k_start : float, optional
+        Start the continuation in k here (the warm-up's k_w); defaults to k.
+    warm_s : float
+        Flow time of the pseudo-transient warm-up at k_start (0: none, Newton
+        straight from v0).
     """
     begin = time.perf_counter()
     k = compiled.k if k is None else float(k)
     N = v0.shape[0]
+    full = CovariantSystem(compiled, N)
     y = np.asarray(v0, dtype=float)[1:-1].ravel().copy()
     current = k if k_start is None or k_start >= k else float(k_start)
+    system = full.at_k(current)
+    warm_steps, warm_times, warm_curves = 0, [0.0], [full.curve(y)]
+    message = ""
+    if warm_s > 0:
+        y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y, s_end=warm_s)
+        if not ok:
+            message = (f"the warm-up flow at k = {current:g} stalled at s = {warm_times[-1]:.3g} "
+                       f"of {warm_s:g}; ")
+    warm_wall = time.perf_counter() - begin
     reached, factor, total, stages = None, 10.0, 0, 0
-    norm = np.inf
+    lu = None
     while stages < max_stages:
         stages += 1
-        disc = Discretisation(compiled.with_k(current), N)
-        y_new, ok, its, norm = newton(disc, y, max_iter=max_iter)
-        total += its
-        if ok:
-            y, reached = y_new, current
-            if current >= k:
+        system = full.at_k(current)
+        start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
+        last = current >= k
+        result = newton(system, start, max_iter=max_iter, xtol=XTOL if last else STAGE_XTOL)
+        total += result.iterations
+        if result.converged:
+            y, reached, lu = result.y, current, result.lu
+            if last:
                 break
             current = min(k, current * factor)
         else:
@@ -133,14 +238,20 @@ def solve_steady(
             current = min(k, reached * factor)
     converged = reached is not None and reached >= k
     if converged:
-        message = f"Newton converged at k = {k:g} ({total} iterations, {stages} stages)"
+        message += f"Newton converged at k = {k:g} ({total} iterations, {stages} stages)"
     elif reached is None:
-        message = f"Newton did not converge at k = {current:g} from the initial curve"
+        message += f"Newton did not converge at k = {current:g} from the initial curve"
     else:
-        message = (f"continuation in k stalled at k = {reached:g} (target {k:g}); "
-                   "try more points or a smaller k")
+        message += (f"continuation in k stalled at k = {reached:g} (target {k:g}); "
+                    "try more points or a smaller k")
+    v = full.curve(y)
+    residual = full.at_k(reached or current).flow_speed(y)
     return SteadyResult(
-        v=Discretisation(compiled, N).curve(y), converged=converged, iterations=total,
+        v=v, converged=converged, iterations=total,
         k_reached=float(reached) if reached is not None else 0.0, stages=stages,
-        residual=norm, message=message, wall_time_s=time.perf_counter() - begin,
+        residual=residual, message=message,
+        wall_time_s=time.perf_counter() - begin - warm_wall, warm_wall_time_s=warm_wall,
+        warm_steps=warm_steps, warm_s=np.array(warm_times), warm_v=np.stack(warm_curves),
+        warm_k=float(k if k_start is None else min(k, k_start)),
     )
+

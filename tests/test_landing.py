@@ -15,14 +15,46 @@ from motionsketch_cli.cli import app
 def test_unicycle_lands_with_quadratic_convergence(shipped):
     s = shipped("unicycle_parallel_park", method="steady")
     misses = s.correction.misses
-    assert s.correction.converged and s.corrected.errors.final_state_error < 1e-8
-    assert misses[0] == pytest.approx(s.controls.errors.final_state_error, rel=1e-12)
-    assert misses[1] < 0.01 * misses[0] and misses[2] < 10 * misses[1] ** 2  # Newton-like
-    # the corrected controls, integrated independently, land: recompute the end point
-    from motionsketch_cli.controls import follow
+    assert s.correction.converged and misses[-1] < 1e-12
+    assert misses[1] < 0.05 * misses[0] and misses[2] < 1e-3 * misses[1]  # Newton-like
+    # the landed controls, integrated independently (DOP853 through the cubic spline), land
+    assert s.corrected.errors.final_state_error < 1e-8
+    assert np.abs(s.corrected.followed - s.correction.x).max() < 1e-7  # grid path = real path
+    assert s.correction.x[-1] == pytest.approx(s.compiled.goal, abs=1e-12)
 
-    x, _ = follow(s.compiled, s.flow.t, s.corrected.u)
-    assert np.linalg.norm(x[-1] - s.compiled.goal) < 1e-8
+
+@pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical"])
+def test_rk4_step_jacobian_against_finite_differences(problems_dir, name):
+    from motionsketch_cli import compile_problem, load_problem
+    from motionsketch_cli.landing import rk4_steps
+
+    compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
+    n, p = compiled.n, compiled.p
+    rng = np.random.default_rng(1)
+    z = rng.standard_normal((5, n + 3 * p))
+
+    def step(z):
+        return rk4_steps(compiled, 0.1, z[:, :n], z[:, n:n + p], z[:, n + p:n + 2 * p],
+                         z[:, n + 2 * p:])
+
+    _, D = step(z)
+    eps = 1e-6
+    for i in range(z.shape[1]):
+        e = np.zeros_like(z)
+        e[:, i] = eps
+        fd = (step(z + e)[0] - step(z - e)[0]) / (2 * eps)
+        assert np.abs(D[:, :, i] - fd).max() < 1e-8, i
+
+
+def test_landing_error_falls_with_the_grid(shipped):
+    # the landing is exact on the grid (RK4), so what remains in the independent integration
+    # is RK4's error: O(h^4) in principle; the slope measured from N = 125 to 1000 is -3.35
+    sizes = (125, 250, 500, 1000)
+    errors = [shipped("unicycle_parallel_park", method="steady", points=N)
+              .corrected.errors.final_state_error for N in sizes]
+    slope = np.polyfit(np.log(sizes), np.log(errors), 1)[0]
+    assert slope < -3.0, (errors, slope)
+    assert errors[1] < 1e-8
 
 
 def test_brockett_corrected_energy_sits_just_above_the_optimum(shipped):
@@ -85,5 +117,5 @@ def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch)
     monkeypatch.setattr(controls, "MAX_EVALUATIONS", 2000)
     x, message = controls.follow(s.compiled, t, wild)
     assert np.isnan(x).all() and "too rough" in message
-    fix = correct_controls(s.compiled, t, wild)
-    assert not fix.converged and "do not integrate" in fix.message
+    fix = correct_controls(s.compiled, t, np.full_like(wild, 1e300))
+    assert not fix.converged and "not finite" in fix.message

@@ -3,9 +3,43 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from motionsketch_cli import compile_problem, load_problem, solve, solve_flow
+from motionsketch_cli.flow import Discretisation
+from motionsketch_cli.geodesic import CovariantSystem
 from motionsketch_cli.steady import solve_steady
+
+
+@pytest.mark.parametrize("name", ["two_link_vertical", "unicycle_parallel_park", "brockett",
+                                  "unicycle_obstacle", "car_parking"])
+def test_covariant_jacobian_against_finite_differences(problems_dir, name):
+    compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
+    N, shift = 12, 3.0
+    system = CovariantSystem(compiled, N)
+    t = np.linspace(0, 1, N)
+    rng = np.random.default_rng(0)
+    y = (compiled.sketch(t)[1:-1] + 0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
+    R, lu = system.linearise(y, shift=shift)
+    eps = 1e-6
+    J = np.empty((y.size, y.size))
+    for i in range(y.size):
+        e = np.zeros_like(y)
+        e[i] = eps
+        J[:, i] = (system.residual(y + e) - system.residual(y - e)) / (2 * eps)
+    G = compiled.G(y.reshape(N - 2, compiled.n))
+    for i in range(N - 2):  # the backward-Euler mass term -shift G on the diagonal blocks
+        block = slice(i * compiled.n, (i + 1) * compiled.n)
+        J[block, block] -= shift * G[i]
+    # the factorised matrix must solve with J: compare J^-1 R with the LU's solution
+    assert np.allclose(lu.solve(R), np.linalg.solve(J, R), rtol=1e-6, atol=1e-9)
+    assert np.abs(R - system.residual(y)).max() == 0
+    # R is affine in k, so dR/dk is exact
+    dk = (system.at_k(compiled.k + 1).residual(y) - system.at_k(compiled.k - 1).residual(y)) / 2
+    assert np.allclose(system.k_derivative(y), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
+    # and G^-1 R is the method of lines' right-hand side (eq. 9)
+    flow_rhs = Discretisation(compiled, N).rhs(0.0, y)
+    assert system.flow_speed(y) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
 
 
 def test_flow_at_large_s_and_newton_agree(problems_dir):
@@ -18,8 +52,6 @@ def test_flow_at_large_s_and_newton_agree(problems_dir):
     assert long.status == "finished" and steady.converged
     assert np.abs(long.path - steady.v).max() < 1e-6
     # and the steady curve is a zero of the discretised right-hand side of eq. (9)
-    from motionsketch_cli.flow import Discretisation
-
     disc = Discretisation(compiled, len(t))
     R = disc.rhs(0.0, steady.v[1:-1].ravel())
     assert np.abs(R).max() * disc.h**2 < 1e-12
@@ -31,11 +63,19 @@ def test_continuation_reaches_k_where_plain_newton_fails(problems_dir):
     t = np.linspace(0, 1, problem.solver.points)
     plain = solve_steady(compiled, compiled.sketch(t))
     assert not plain.converged  # Newton from the sketch at k = 1000 fails
-    warm = solve_flow(compiled.with_k(30), problem.solver.replace(s_max=0.1, snapshots=2))
-    continued = solve_steady(compiled, warm.path, k_start=30)
+    continued = solve_steady(compiled, compiled.sketch(t), k_start=30, warm_s=0.1)
     assert continued.converged and continued.k_reached == compiled.k and continued.stages > 1
+    assert continued.warm_s[-1] >= 0.1 and np.all(np.diff(continued.warm_s) > 0)
     flow = solve_flow(compiled, problem.solver.replace(s_max=100, snapshots=2))
     assert np.abs(flow.path - continued.v).max() < 1e-5  # the same curve as the long flow
+
+
+def test_a_family_of_solutions_does_not_stop_newton(shipped):
+    # Brockett's geodesics to (0, 0, 1) come in a family (rotations about the x3 axis), so the
+    # plain Jacobian is singular at the solution; the backward-Euler shift keeps it regular
+    s = shipped("brockett", method="steady")
+    assert s.steady.converged and s.steady.residual < 1e-8
+    assert s.corrected.errors.energy == pytest.approx(2 * np.pi, rel=2e-3)
 
 
 def test_methods_through_the_pipeline(problems_dir):
@@ -44,6 +84,11 @@ def test_methods_through_the_pipeline(problems_dir):
     flow = solve(problem, compiled=compiled, method="flow")
     steady = solve(problem, compiled=compiled, method="steady")
     assert steady.status == "finished" and steady.steady.converged
-    assert steady.flow.s[-1] == problem.solver.warm_s
+    # the warm-up is kept as the flow's history: backward-Euler curves from the sketch on
+    warm = steady.flow
+    assert warm.s[0] == 0 and warm.s[-1] >= problem.solver.warm_s and len(warm.s) > 2
+    assert np.allclose(warm.v[0], compiled.sketch(warm.t), rtol=0, atol=1e-12)
     assert np.abs(flow.path - steady.path).max() < 1e-2  # flow at s = 20 is nearly settled
     assert steady.controls.errors.final_state_error < 1e-2
+    auto = solve(problem, compiled=compiled, method="auto")
+    assert auto.steady.converged and np.abs(auto.path - steady.path).max() < 1e-9
