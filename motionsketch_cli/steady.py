@@ -18,7 +18,8 @@ makes it fail, so the solve runs in three phases:
    predictor v1 + k1 (1 - k1/k2) dv/dk, exact for curves of the form
    v_inf + c/k (the GHF's error falls like 1/k), with dv/dk = -R_v^-1 dR/dk
    from the last Newton matrix.  Stages are solved to a loose tolerance, the
-   last to the tight one; a failed stage halves the step in log k.
+   last to the tight one; a failed stage halves the step in log k, a stage
+   that converges in three iterations or fewer doubles it (up to 10x).
 
 Convergence is declared on the Newton step, |dv|_inf <= xtol (1 + |v|_inf):
 the residual is a second difference and cannot fall below about eps |v| / h^2.
@@ -38,6 +39,11 @@ from .geodesic import BandedLU, CovariantSystem
 XTOL = 1e-11
 #: Intermediate continuation stages stop at this step size.
 STAGE_XTOL = 1e-6
+#: The largest step in k of the continuation (a factor).
+MAX_FACTOR = 10.0
+#: Intermediate stages give up after this many iterations (the step in k is then halved):
+#: from the tangent predictor Newton converges in 2-5.
+STAGE_ITER = 8
 #: A warm-up step may move the curve by at most this fraction of its size.
 TRUST = 0.25
 #: Newton's matrix is that of a backward-Euler step of this length in flow time (1/ds): it
@@ -217,20 +223,23 @@ def solve_steady(
             message = (f"the warm-up flow at k = {current:g} stalled at s = {warm_times[-1]:.3g} "
                        f"of {warm_s:g}; ")
     warm_wall = time.perf_counter() - begin
-    reached, factor, total, stages = None, 10.0, 0, 0
+    reached, factor, total, stages = None, MAX_FACTOR, 0, 0
     lu = None
     while stages < max_stages:
         stages += 1
         system = full.at_k(current)
         start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
         last = current >= k
-        result = newton(system, start, max_iter=max_iter, xtol=XTOL if last else STAGE_XTOL)
+        result = newton(system, start, max_iter=max_iter if last or lu is None else STAGE_ITER,
+                        xtol=XTOL if last else STAGE_XTOL)
         total += result.iterations
         if result.converged:
             y, reached, lu = result.y, current, result.lu
             if last:
                 break
-            current = min(k, current * factor)
+            if result.iterations <= 3:  # easy: lengthen the step in log k again
+                factor = min(MAX_FACTOR, factor**2)
+            current = k if current * factor >= k * (1 - 1e-12) else current * factor
         else:
             if reached is None or factor < 1.01:
                 break
