@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .compiled import LIE_DEPTH, CompiledProblem, compile_problem, load_source
+from .compiled import CODE_FORMAT, LIE_DEPTH, CompiledProblem, compile_problem, load_source
 from .obstacles import Obstacle
 from .problem import Problem, SolverSettings, problem_from_text, read_problem_text
 
@@ -49,7 +49,7 @@ def cache_dir() -> Path:
 
 
 def _hash(*parts: Any) -> str:
-    return hashlib.sha256(json.dumps([__version__, *parts]).encode()).hexdigest()[:32]
+    return hashlib.sha256(json.dumps([__version__, CODE_FORMAT, *parts]).encode()).hexdigest()[:32]
 
 
 def symbolic_key(problem: Problem, lie_depth: int = LIE_DEPTH) -> str:

@@ -5,8 +5,10 @@ The generated module holds, for x of shape (..., n):
 * ``F(x)``   -> (..., n, n)            F = [F_c F_f] (eq. 7)
 * ``jet1(x)`` -> F, dF                 dF[..., m, i, j] = dF_ij / dx_m
 * ``jet2(x)`` -> F, dF, ddF            ddF[..., m, l, i, j] = d^2 F_ij / dx_m dx_l
-* ``seed0/1/2(x)``                     the jets of A = F_c F_c^T and B = F_f F_f^T
-                                       (seed form: G = k A + B)
+* ``metric0/1/2(x, k)`` -> G, dG, ddG  the jet of G = k A + B, A = F_c F_c^T,
+                                       B = F_f F_f^T (seed form), derivative axes
+                                       over ``active()`` only
+* ``active()`` -> tuple of int         the states G (and the barrier) depend on
 * ``q(x)``   -> (..., n_q)             the holonomic constraints
 * ``sketch(t)`` -> (len(t), n)         the initial curve
 * ``barrier(x)`` -> b, db, ddb         the obstacle factor beta(x) and its derivatives
@@ -14,8 +16,8 @@ The generated module holds, for x of shape (..., n):
 * ``guards(x)`` -> (..., ng)           expressions that must stay positive / non-zero
 
 with common subexpressions eliminated (``sympy.cse``), each distinct entry
-evaluated once, and structural zeros skipped.  k does not appear, so one
-compilation serves every penalty.  The text is executed by
+evaluated once, and structural zeros skipped.  k is an argument, not a
+constant, so one compilation serves every penalty.  The text is executed by
 :func:`compiled.load_source`, which needs no sympy -- hence the compile cache.
 """
 
@@ -35,6 +37,43 @@ def _printer() -> NumPyPrinter:
     return NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
 
 
+def _slot_indices(outputs: Sequence[np.ndarray], slots: dict[sp.Expr, int]) -> list[np.ndarray]:
+    """Index arrays into the table of distinct non-zero expressions (slot 0 is zero)."""
+    indices = []
+    for arr in outputs:
+        idx = np.zeros(arr.shape, dtype=np.intp)
+        for index in itertools.product(*map(range, arr.shape)):
+            e = sp.sympify(arr[index])
+            if e != 0:
+                idx[index] = slots.setdefault(e, len(slots) + 1)
+        indices.append(idx)
+    return indices
+
+
+def _constant(name: str, idx: np.ndarray) -> str:
+    return (f"{name} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
+            f".reshape({idx.shape!r})")
+
+
+def _table_lines(arg: str, symbols: Sequence[sp.Symbol], unique: Sequence[sp.Expr],
+                 signature: str) -> list[str]:
+    """``def signature:`` up to the table ``_u`` of the ``unique`` expressions (cse'd)."""
+    printer = _printer()
+    replacements, reduced = sp.cse(list(unique), symbols=sp.numbered_symbols("_c"),
+                                   optimizations="basic")
+    lines = [f"def {signature}:", f"    {arg} = numpy.asarray({arg}, dtype=float)",
+             f"    _b = {arg}.shape[:-1]"]
+    for i, sym in enumerate(symbols):
+        lines.append(f"    {sym} = {arg}[..., {i}]")
+    for sym, expr in replacements:
+        lines.append(f"    {sym} = {printer.doprint(expr)}")
+    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
+    lines.append("    _u[..., 0] = 0.0")
+    for j, expr in enumerate(reduced, start=1):
+        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
+    return lines
+
+
 def _function_source(
     name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]]
 ) -> str:
@@ -46,35 +85,53 @@ def _function_source(
     outputs are gathered from it with constant index arrays, so symmetric
     entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.
     """
-    printer = _printer()
     slots: dict[sp.Expr, int] = {}
-    indices = []
-    for _, arr in outputs:
-        idx = np.zeros(arr.shape, dtype=np.intp)
-        for index in itertools.product(*map(range, arr.shape)):
-            e = sp.sympify(arr[index])
-            if e != 0:
-                idx[index] = slots.setdefault(e, len(slots) + 1)
-        indices.append(idx)
-    unique = list(slots)
-    replacements, reduced = sp.cse(unique, symbols=sp.numbered_symbols("_c"),
-                                   optimizations="basic")
-    consts = [f"_{name}_{label} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
-              f".reshape({idx.shape!r})" for (label, _), idx in zip(outputs, indices, strict=True)]
-    lines = [*consts, f"def {name}({arg}):", f"    {arg} = numpy.asarray({arg}, dtype=float)",
-             f"    _b = {arg}.shape[:-1]"]
-    for i, sym in enumerate(symbols):
-        lines.append(f"    {sym} = {arg}[..., {i}]")
-    for sym, expr in replacements:
-        lines.append(f"    {sym} = {printer.doprint(expr)}")
-    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
-    lines.append("    _u[..., 0] = 0.0")
-    for j, expr in enumerate(reduced, start=1):
-        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
+    indices = _slot_indices([arr for _, arr in outputs], slots)
     labels = [label for label, _ in outputs]
+    lines = [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, indices,
+                                                                       strict=True)]
+    lines += _table_lines(arg, symbols, list(slots), f"{name}({arg})")
     for label in labels:
         lines.append(f"    {label} = _u[..., _{name}_{label}]")
     lines.append(f"    return {', '.join(labels)}")
+    return "\n".join(lines) + "\n"
+
+
+def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarray],
+                   B: Sequence[np.ndarray], active: Sequence[int]) -> str:
+    """Source of ``def name(x, k)`` returning the jet of G = k A + B (seed form).
+
+    ``A`` and ``B`` are the jets (value, first and second derivatives, derivative
+    axes first) up to the order wanted.  k is applied once per distinct pair of
+    entries (a_e, b_e), before the outputs are gathered, and the derivative axes
+    of the outputs run over the ``active`` states only (those G depends on): the
+    others are structural zeros.
+    """
+    act = np.asarray(active, dtype=np.intp)
+    slots: dict[sp.Expr, int] = {}
+    idx_A = _slot_indices(A, slots)
+    idx_B = _slot_indices(B, slots)
+    pairs: dict[tuple[int, int], int] = {(0, 0): 0}
+    gathers = []
+    for order, (ia, ib) in enumerate(zip(idx_A, idx_B, strict=True)):
+        pair = np.vectorize(lambda a, b: pairs.setdefault((int(a), int(b)), len(pairs)),
+                            otypes=[np.intp])(ia, ib)
+        if order == 1:  # keep only the active derivative axes
+            pair = pair[act]
+        elif order == 2:
+            pair = pair[act][:, act]
+        gathers.append(pair)
+    first = np.array([a for a, _ in pairs], dtype=np.intp)
+    second = np.array([b for _, b in pairs], dtype=np.intp)
+    labels = ("G", "dG", "ddG")[: len(A)]
+    lines = [_constant(f"_{name}_kA", first), _constant(f"_{name}_B", second)]
+    lines += [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, gathers,
+                                                                       strict=True)]
+    lines += _table_lines("x", symbols, list(slots), f"{name}(x, k)")
+    lines.append(f"    _w = k * _u[..., _{name}_kA] + _u[..., _{name}_B]")
+    for label in labels:
+        lines.append(f"    {label} = _w[..., _{name}_{label}]")
+    lines.append(f"    return {', '.join(labels)},")  # always a tuple
     return "\n".join(lines) + "\n"
 
 
@@ -125,11 +182,14 @@ def generate_source(
                     lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(M1[m])
             jets.append((M0, M1, M2))
         (A0, A1, A2), (B0, B1, B2) = jets
+        free = set().union(*(sp.sympify(e).free_symbols for M in (A0, B0) for e in M.ravel()),
+                           sp.sympify(beta).free_symbols)
+        active = [i for i, xi in enumerate(xs) if xi in free]
         seed = [
-            _function_source("seed0", "x", xs, [("A", A0), ("B", B0)]),
-            _function_source("seed1", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1)]),
-            _function_source("seed2", "x", xs, [("A", A0), ("B", B0), ("dA", A1), ("dB", B1),
-                                                ("ddA", A2), ("ddB", B2)]),
+            _metric_source("metric0", xs, [A0], [B0], active),
+            _metric_source("metric1", xs, [A0, A1], [B0, B1], active),
+            _metric_source("metric2", xs, [A0, A1, A2], [B0, B1, B2], active),
+            f"def active():\n    return {tuple(active)!r}\n",
         ]
     parts = [
         "# generated by motionsketch_cli.compiled; do not edit",

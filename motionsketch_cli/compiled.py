@@ -25,9 +25,12 @@ if TYPE_CHECKING:
     from .geometry import Geometry
     from .problem import Problem
 
+#: Layout of the generated module, part of the compile cache's keys: raise it when
+#: :mod:`codegen` changes what the functions return.
+CODE_FORMAT = 2
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
-             "seed0", "seed1", "seed2")
+             "metric0", "metric1", "metric2", "active")
 #: The sketch is checked against the domain guards on this many times its grid points.
 GUARD_REFINE = 8
 #: A guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
@@ -119,18 +122,50 @@ class CompiledProblem:
         return self.functions["sketch"](t)
 
     def metric(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
-        """(G,), (G, dG) or (G, dG, ddG) at x (eq. 8), for ``order`` 0, 1, 2."""
-        if "seed0" in self.functions and self.form == "seed":
-            parts = self.functions[f"seed{order}"](x)
-            G = tuple(self.k * a + b for a, b in zip(parts[::2], parts[1::2], strict=True))
+        """(G,), (G, dG) or (G, dG, ddG) at x (eq. 8), for ``order`` 0, 1, 2.
+
+        ``dG[..., m, i, j] = dG_ij/dx_m`` over all n states (zeros where G does not
+        depend on x_m); :meth:`metric_active` skips those.
+        """
+        jet, active = self.metric_active(x, order)
+        if len(active) == self.n:
+            return jet
+        n, batch = self.n, np.shape(x)[:-1]
+        act = np.asarray(active, dtype=np.intp)
+        out = [jet[0]]
+        if order >= 1:
+            dG = np.zeros(batch + (n, n, n))
+            dG[..., act, :, :] = jet[1]
+            out.append(dG)
+        if order >= 2:
+            ddG = np.zeros(batch + (n, n, n, n))
+            ddG[..., act[:, None], act[None, :], :, :] = jet[2]
+            out.append(ddG)
+        return tuple(out)
+
+    def metric_active(
+        self, x: np.ndarray, order: int = 0
+    ) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+        """The jet of G with derivative axes over the states G depends on, and those states.
+
+        Returns ``((G, dG, ddG)[:order + 1], active)`` with ``dG[..., a, i, j] =
+        dG_ij/dx_active[a]``: for the unicycle G depends on theta alone, so ddG
+        has one entry per (i, j) instead of n^2.
+        """
+        if "metric0" in self.functions and self.form == "seed":
+            jet = self.functions[f"metric{order}"](x, self.k)
+            active = self.functions["active"]()
         else:
             fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
-            jet = fn(x)
-            jet = (jet,) if order == 0 else jet
-            G = connection.metric_jet(*jet, k=self.k, m=self.m, form=self.form)
+            F = fn(x)
+            F = (F,) if order == 0 else F
+            jet = connection.metric_jet(*F, k=self.k, m=self.m, form=self.form)
+            active = tuple(range(self.n))
         if self.has_barrier:
-            G = connection.conformal(G, self.functions["barrier"](x))
-        return G
+            b, db, ddb = self.functions["barrier"](x)
+            act = np.asarray(active, dtype=np.intp)
+            jet = connection.conformal(jet, (b, db[..., act], ddb[..., act[:, None], act]))
+        return jet, active
 
     def brackets(self, x: np.ndarray) -> np.ndarray:
         """F_f's fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""

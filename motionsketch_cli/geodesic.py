@@ -35,22 +35,29 @@ from scipy.linalg.lapack import dgbtrf, dgbtrs
 from .compiled import CompiledProblem
 
 
-def covariant_residual(G: np.ndarray, dG: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """G a + b(p, p) at every point, shape (..., n)."""
-    dGp = np.einsum("...mlj,...j->...ml", dG, p)
-    b = np.einsum("...ml,...m->...l", dGp, p) - 0.5 * np.einsum("...lj,...j->...l", dGp, p)
+def covariant_residual(G: np.ndarray, dG: np.ndarray, p: np.ndarray, a: np.ndarray,
+                       active: np.ndarray) -> np.ndarray:
+    """G a + b(p, p) at every point, shape (M, n).
+
+    ``dG[:, i] = dG/dx_active[i]``: the derivatives G has (the rest vanish).
+    """
+    dGp = np.einsum("...mlj,...j->...ml", dG, p)  # sum_j d_m g_lj p_j, m active
+    b = np.einsum("...ml,...m->...l", dGp, p[:, active])
+    b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
     return np.einsum("...lj,...j->...l", G, a) + b
 
 
 def covariant_jacobians(
-    G: np.ndarray, dG: np.ndarray, ddG: np.ndarray, p: np.ndarray, a: np.ndarray
+    G: np.ndarray, dG: np.ndarray, ddG: np.ndarray, p: np.ndarray, a: np.ndarray,
+    active: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R = G a + b and its Jacobians R_x, R_p (R_a is G itself).
 
     Parameters
     ----------
-    G, dG, ddG : ndarray, shapes (M, n, n), (M, n, n, n), (M, n, n, n, n)
-        The metric jet, derivative indices first (``dG[:, m] = dG/dx_m``).
+    G, dG, ddG : ndarray, shapes (M, n, n), (M, r, n, n), (M, r, r, n, n)
+        The metric jet with derivative axes over the r ``active`` states only
+        (``dG[:, i] = dG/dx_active[i]``; G does not depend on the others).
     p, a : ndarray, shape (M, n)
         v_t and v_tt.
 
@@ -58,21 +65,28 @@ def covariant_jacobians(
     -------
     R : ndarray, shape (M, n)
     Rx, Rp : ndarray, shape (M, n, n)
-        ``Rx[:, l, m] = dR_l/dx_m`` and likewise for p.
+        ``Rx[:, l, m] = dR_l/dx_m`` and likewise for p; R_x vanishes in the
+        columns of inactive states.
     """
     M, n = p.shape
-    dGp = np.einsum("...mlj,...j->...ml", dG, p)
-    b = np.einsum("...ml,...m->...l", dGp, p) - 0.5 * np.einsum("...lj,...j->...l", dGp, p)
+    r = len(active)
+    pa = p[:, active]
+    dGp = np.einsum("...mlj,...j->...ml", dG, p)  # (M, r, n): sum_j d_m g_lj p_j
+    b = np.einsum("...ml,...m->...l", dGp, pa)
+    b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
     R = np.einsum("...lj,...j->...l", G, a) + b
-    T = (p[:, None, :] @ dG.reshape(M, n, n * n)).reshape(M, n, n)
-    Rp = T + np.swapaxes(dGp, -1, -2) - dGp
-    # E[m, l, j] = sum_k p_k d_k d_m g_lj (second derivatives commute, so one contraction
-    # over the first index serves), H[m, l] = sum_ij d_m d_l g_ij p_i p_j
-    E = (p[:, None, :] @ ddG.reshape(M, n, n**3)).reshape(M, n * n, n)
+    Rp = (pa[:, None, :] @ dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum_k d_k g_lm p_k
+    Rp[:, :, active] += np.swapaxes(dGp, -1, -2)
+    Rp[:, active, :] -= dGp
+    # E[m, l, j] = sum_k p_k d_k d_m g_lj (second derivatives commute: one contraction over
+    # the first axis serves), H[m, l] = sum_ij d_m d_l g_ij p_i p_j
+    E = (pa[:, None, :] @ ddG.reshape(M, r, r * n * n)).reshape(M, r * n, n)
     pp = (p[:, :, None] * p[:, None, :]).reshape(M, n * n, 1)
-    H = ddG.reshape(M, n * n, n * n) @ pp
-    dGa = np.einsum("...mlj,...j->...lm", dG, a)
-    Rx = np.swapaxes((E @ p[:, :, None] - 0.5 * H).reshape(M, n, n), -1, -2) + dGa
+    H = (ddG.reshape(M, r * r, n * n) @ pp).reshape(M, r, r)
+    Rx = np.zeros((M, n, n))
+    Rx[:, :, active] = (np.swapaxes((E @ p[:, :, None]).reshape(M, r, n), -1, -2)
+                        + np.einsum("...mlj,...j->...lm", dG, a))
+    Rx[:, active[:, None], active] -= 0.5 * np.swapaxes(H, -1, -2)
     return R, Rx, Rp
 
 
@@ -133,14 +147,14 @@ class CovariantSystem:
     def residual(self, y: np.ndarray) -> np.ndarray:
         """R at the interior points, flattened."""
         x, p, a = self._points(y)
-        G, dG = self.c.metric(x, order=1)
-        return covariant_residual(G, dG, p, a).ravel()
+        (G, dG), active = self.c.metric_active(x, order=1)
+        return covariant_residual(G, dG, p, a, np.asarray(active)).ravel()
 
     def flow_speed(self, y: np.ndarray) -> float:
         """max |v_tt + Gamma(v)(v_t, v_t)| = max |G^-1 R|: how fast the flow still moves v."""
         x, p, a = self._points(y)
-        G, dG = self.c.metric(x, order=1)
-        R = covariant_residual(G, dG, p, a)
+        (G, dG), active = self.c.metric_active(x, order=1)
+        R = covariant_residual(G, dG, p, a, np.asarray(active))
         with np.errstate(all="ignore"):
             try:
                 speed = np.abs(np.linalg.solve(G, R[..., None])).max()
@@ -164,8 +178,8 @@ class CovariantSystem:
             If the matrix is singular or not finite.
         """
         x, p, a = self._points(y)
-        G, dG, ddG = self.c.metric(x, order=2)
-        R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a)
+        (G, dG, ddG), active = self.c.metric_active(x, order=2)
+        R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, np.asarray(active))
         h = self.h
         lower, diag, upper = _band_positions(self.M, self.n)
         ab = np.zeros((3 * self.bandwidth + 1, self.M * self.n))
