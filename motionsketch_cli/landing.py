@@ -46,7 +46,7 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.interpolate import CubicSpline
 from scipy.linalg import cho_solve_banded, cholesky_banded
-from scipy.linalg.lapack import dtbtrs
+from scipy.linalg.lapack import dgbtrf, dgbtrs, dtbtrs
 
 from .compiled import CompiledProblem
 
@@ -113,9 +113,37 @@ def _midpoint_operators(N: int) -> tuple[sps.csr_matrix, np.ndarray]:
     return S, cholesky_banded(band)
 
 
+@lru_cache(maxsize=8)
+def _not_a_knot(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """LU factors (gbtrf) of the system for the second derivatives M of the not-a-knot cubic
+    spline on N uniform points: M_{j-1} + 4 M_j + M_{j+1} = 6 (second difference) / h^2
+    inside, M_0 - 2 M_1 + M_2 = 0 and its mirror (a continuous third derivative at t_1 and
+    t_{N-2})."""
+    ab = np.zeros((7, N))  # bands 2 + 2, and 2 rows for the fill-in; row 4 is the diagonal
+    ab[4] = 4.0
+    ab[3, 1:] = ab[5, :-1] = 1.0
+    ab[4, [0, -1]] = 1.0
+    ab[3, 1], ab[2, 2] = -2.0, 1.0  # first row: M_0 - 2 M_1 + M_2
+    ab[5, -2], ab[6, -3] = -2.0, 1.0  # last row: M_{N-3} - 2 M_{N-2} + M_{N-1}
+    lu, piv, info = dgbtrf(ab, 2, 2)
+    assert info == 0
+    return lu, piv
+
+
 def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates."""
-    return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+    """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates
+    (scipy's not-a-knot CubicSpline, here on the uniform grid in closed form):
+    u(t_j + h/2) = (u_j + u_{j+1}) / 2 - h^2 (M_j + M_{j+1}) / 16."""
+    N = len(t)
+    if N < 4:
+        return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+    h = float(t[1] - t[0])
+    rhs = np.zeros(u.shape)
+    rhs[1:-1] = 6 * (u[2:] - 2 * u[1:-1] + u[:-2]) / h**2
+    lu, piv = _not_a_knot(N)
+    M, _ = dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
+    M = M.reshape(u.shape)
+    return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
 
 
 def _field(compiled: CompiledProblem, x: np.ndarray, w: np.ndarray):

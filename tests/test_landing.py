@@ -119,3 +119,15 @@ def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch)
     assert np.isnan(x).all() and "too rough" in message
     fix = correct_controls(s.compiled, t, np.full_like(wild, 1e300))
     assert not fix.converged and "not finite" in fix.message
+
+
+@pytest.mark.parametrize("N", [3, 4, 5, 9, 250])
+def test_midpoints_are_those_of_the_followed_spline(N):
+    from scipy.interpolate import CubicSpline
+
+    from motionsketch_cli.landing import midpoints
+
+    t = np.linspace(0, 1, N)
+    u = np.stack([np.sin(7 * t) + t**5, np.exp(t) * np.cos(3 * t)], axis=1)
+    expected = CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))  # what controls.follow uses
+    assert np.abs(midpoints(t, u) - expected).max() < 1e-13
