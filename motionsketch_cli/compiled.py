@@ -27,10 +27,10 @@ if TYPE_CHECKING:
 
 #: Layout of the generated module, part of the compile cache's keys: raise it when
 #: :mod:`codegen` changes what the functions return.
-CODE_FORMAT = 2
+CODE_FORMAT = 3
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
-             "metric0", "metric1", "metric2", "active")
+             "metric0", "metric1", "metric2", "active", "metric_form")
 #: The sketch is checked against the domain guards on this many times its grid points.
 GUARD_REFINE = 8
 #: A guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
@@ -152,7 +152,7 @@ class CompiledProblem:
         dG_ij/dx_active[a]``: for the unicycle G depends on theta alone, so ddG
         has one entry per (i, j) instead of n^2.
         """
-        if "metric0" in self.functions and self.form == "seed":
+        if "metric0" in self.functions and self.functions["metric_form"]() == self.form:
             jet = self.functions[f"metric{order}"](x, self.k)
             active = self.functions["active"]()
         else:

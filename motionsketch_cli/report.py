@@ -98,10 +98,14 @@ def report_table(result: StoredResult) -> Group:
     s = result.solver
     newton = (f", Newton {s['newton_iterations']} iterations"
               if "newton_iterations" in s else "")
+    if s.get("method") == "steady":  # the flow is the pseudo-transient warm-up, not scipy's
+        flow = f"warm-up to s = {s.get('s_max'):g} in {s.get('steps')} backward-Euler steps"
+    else:
+        flow = f"s_max = {s.get('s_max'):g}, {s.get('integrator')}, {s.get('steps')} steps"
     solver = Text(
-        f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, s_max = {s.get('s_max'):g}, "
-        f"k = {s.get('k'):g} ({s.get('form')} metric), {s.get('integrator')}, "
-        f"{s.get('steps')} steps{newton}; solve {s.get('wall_time_s', float('nan')):.3f} s, "
+        f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, "
+        f"k = {s.get('k'):g} ({s.get('form')} metric), {flow}{newton}; "
+        f"solve {s.get('wall_time_s', float('nan')):.3f} s, "
         f"compile {s.get('compile_time_s', float('nan')):.3f} s"
     )
     return Group(title, table, summary, *notes, solver)

@@ -11,11 +11,12 @@ For each problem and grid size N, in one run on one machine:
   landing of ``solver.correct``; ``Solution.wall_time_s``: flow, Newton and
   correction, no compile, no I/O), medians of ``--runs`` (one run where a
   solve takes over 5 s);
-* the final-state error of the pure GHF controls and of the corrected ones, and
-  the largest mean |followed - planned|;
+* the final-state error of the pure GHF controls and of the corrected ones,
+  the largest mean |followed - planned| and the control energy int |u|^2 dt
+  of the corrected controls;
 * with the ``peers`` extra installed (CasADi): CasADi + IPOPT on the same grid
   (:mod:`peers`: RK4 multiple shooting, control-energy objective), its time,
-  the ratio msketch-steady / CasADi and its final-state error.
+  the ratio msketch-steady / CasADi, its final-state error and its energy.
 """
 
 from __future__ import annotations
@@ -91,9 +92,9 @@ def main() -> None:
           f"CPython {platform.python_version()}, numpy {np.__version__}; medians of "
           f"{args.runs} runs; CasADi {'yes' if have_peers else 'not installed'}")
     header = ["problem", "N", "compile cold s", "compile cached s", "flow s", "steady s",
-              "final err pure", "final err corrected", "max mean_abs", "status"]
+              "final err pure", "final err corrected", "max mean_abs", "energy", "status"]
     if have_peers:
-        header += ["CasADi s", "steady/CasADi", "CasADi final err"]
+        header += ["CasADi s", "steady/CasADi", "CasADi final err", "CasADi energy"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     with tempfile.TemporaryDirectory() as cache:
@@ -113,14 +114,15 @@ def main() -> None:
                 best = steady if steady.status == "finished" else flow
                 corrected = (best.corrected.errors.final_state_error if best.corrected
                              else float("nan"))
+                energy = (best.corrected or best.controls).errors.energy
                 row = [problem.name, N, f"{cold:.3f}", f"{cached:.3f}", f"{flow_s:.3f}",
                        f"{steady_s:.3f}", f"{best.controls.errors.final_state_error:.1e}",
                        f"{corrected:.1e}", f"{best.controls.errors.mean_abs.max():.1e}",
-                       f"flow {flow.status}, steady {steady.status}"]
+                       f"{energy:.4f}", f"flow {flow.status}, steady {steady.status}"]
                 if have_peers:
                     peer = peers.solve_collocation(path, N, repeats=args.runs)
-                    row += [f"{peer['time_s']:.3f}", f"{steady_s / peer['time_s']:.1f}x",
-                            f"{peer['final_state_error']:.1e}"]
+                    row += [f"{peer['time_s']:.3f}", f"{steady_s / peer['time_s']:.2f}x",
+                            f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]
                 print("| " + " | ".join(map(str, row)) + " |", flush=True)
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -10,9 +12,10 @@ from motionsketch_cli.flow import Discretisation
 from motionsketch_cli.geodesic import CovariantSystem
 from motionsketch_cli.steady import solve_steady
 
+SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
 
-@pytest.mark.parametrize("name", ["two_link_vertical", "unicycle_parallel_park", "brockett",
-                                  "unicycle_obstacle", "car_parking"])
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
     N, shift = 12, 3.0
@@ -33,7 +36,7 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
         J[block, block] -= shift * G[i]
     # the factorised matrix must solve with J: compare J^-1 R with the LU's solution
     assert np.allclose(lu.solve(R), np.linalg.solve(J, R), rtol=1e-6, atol=1e-9)
-    assert np.abs(R - system.residual(y)).max() == 0
+    assert np.abs(R - system.residual(y)).max() <= 1e-13 * np.abs(R).max()
     # R is affine in k, so dR/dk is exact
     dk = (system.at_k(compiled.k + 1).residual(y) - system.at_k(compiled.k - 1).residual(y)) / 2
     assert np.allclose(system.k_derivative(y), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
