@@ -131,40 +131,39 @@ class CompiledProblem:
         if len(active) == self.n:
             return jet
         n, batch = self.n, np.shape(x)[:-1]
-        act = np.asarray(active, dtype=np.intp)
         out = [jet[0]]
         if order >= 1:
             dG = np.zeros(batch + (n, n, n))
-            dG[..., act, :, :] = jet[1]
+            dG[..., active, :, :] = jet[1]
             out.append(dG)
         if order >= 2:
             ddG = np.zeros(batch + (n, n, n, n))
-            ddG[..., act[:, None], act[None, :], :, :] = jet[2]
+            ddG[..., active[:, None], active[None, :], :, :] = jet[2]
             out.append(ddG)
         return tuple(out)
 
     def metric_active(
         self, x: np.ndarray, order: int = 0
-    ) -> tuple[tuple[np.ndarray, ...], tuple[int, ...]]:
+    ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """The jet of G with derivative axes over the states G depends on, and those states.
 
-        Returns ``((G, dG, ddG)[:order + 1], active)`` with ``dG[..., a, i, j] =
-        dG_ij/dx_active[a]``: for the unicycle G depends on theta alone, so ddG
-        has one entry per (i, j) instead of n^2.
+        Returns ``((G, dG, ddG)[:order + 1], active)`` (``active`` an integer array)
+        with ``dG[..., a, i, j] = dG_ij/dx_active[a]``: for the unicycle G depends on
+        theta alone, so ddG has one entry per (i, j) instead of n^2.
         """
         if "metric0" in self.functions and self.functions["metric_form"]() == self.form:
             jet = self.functions[f"metric{order}"](x, self.k)
-            active = self.functions["active"]()
+            active = np.asarray(self.functions["active"](), dtype=np.intp)
         else:
             fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
             F = fn(x)
             F = (F,) if order == 0 else F
             jet = connection.metric_jet(*F, k=self.k, m=self.m, form=self.form)
-            active = tuple(range(self.n))
+            active = np.arange(self.n)
         if self.has_barrier:
             b, db, ddb = self.functions["barrier"](x)
-            act = np.asarray(active, dtype=np.intp)
-            jet = connection.conformal(jet, (b, db[..., act], ddb[..., act[:, None], act]))
+            jet = connection.conformal(jet, (b, db[..., active],
+                                             ddb[..., active[:, None], active]))
         return jet, active
 
     def brackets(self, x: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ is block-tridiagonal with n x n blocks
     d f_i / d v_{i+1} =  1/h^2 I + dA/dp(v_i, v_t,i) / (2h)
     d f_i / d v_{i-1} =  1/h^2 I - dA/dp(v_i, v_t,i) / (2h)
 
-assembled exactly from :func:`connection.acceleration_jacobians` (no finite
+assembled exactly from :func:`geodesic.covariant_jacobians` (no finite
 differences) and handed to scipy's BDF (or Radau) as a sparse matrix.  The flow
 is stiff -- an explicit step needs ds < h^2/2 -- hence the implicit integrator.
 """
@@ -28,9 +28,9 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.integrate import BDF, Radau
 
-from . import connection
 from .compiled import CompiledProblem, check_along
 from .controls import admissibility
+from .geodesic import covariant_jacobians, covariant_residual
 from .problem import SolverSettings
 
 #: Curves larger than this (in any coordinate) count as diverged.
@@ -100,25 +100,16 @@ class Discretisation:
         M, n = N - 2, self.n
         # BSR layout: block row i holds blocks (i, i-1), (i, i), (i, i+1) where they exist;
         # `order` picks them from the stacked [lower; diag; upper] blocks of all rows.
-        cols, ptr, order = [], [0], []
-        for i in range(M):
-            for j, offset in ((i - 1, 0), (i, M), (i + 1, 2 * M)):
-                if 0 <= j < M:
-                    cols.append(j)
-                    order.append(i + offset)
-            ptr.append(len(cols))
-        self.indices = np.array(cols, dtype=np.int32)
-        self.indptr = np.array(ptr, dtype=np.int32)
-        self.order = np.array(order, dtype=np.intp)
+        rows = np.repeat(np.arange(M), 3)
+        cols = rows + np.tile([-1, 0, 1], M)
+        stacked = rows + np.tile([0, M, 2 * M], M)  # row i's lower, diag, upper in the stack
+        inside = (cols >= 0) & (cols < M)
+        self.indices = cols[inside].astype(np.int32)
+        self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[inside], minlength=M))]
+                                     ).astype(np.int32)
+        self.order = stacked[inside].astype(np.intp)
         self.M = M
         self.I = np.eye(n)
-        # the same blocks in LAPACK's banded storage (bandwidth 2n - 1 on each side)
-        self.bandwidth = 2 * n - 1
-        rows = np.repeat(np.arange(M), np.diff(self.indptr))
-        a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        r = rows[:, None, None] * n + a
-        c = self.indices[:, None, None] * n + b
-        self.band_index = ((self.bandwidth + r - c).ravel(), c.ravel())
 
     def curve(self, y: np.ndarray) -> np.ndarray:
         v = np.empty((self.N, self.n))
@@ -131,11 +122,12 @@ class Discretisation:
         return (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
 
     def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
-        """dv/ds at the interior points, flattened (eq. 9)."""
+        """dv/ds at the interior points, flattened (eq. 9): v_tt + G^-1 b, b as in eq. (10)."""
         v = self.curve(y)
         v_t, v_tt = self._diffs(v)
-        G, dG = self.c.metric(v[1:-1], order=1)
-        return (v_tt + connection.acceleration(G, dG, v_t)).ravel()
+        (G, dG), active = self.c.metric_active(v[1:-1], order=1)
+        b = covariant_residual(G, dG, v_t, np.zeros_like(v_t), active)
+        return (v_tt + np.linalg.solve(G, b[..., None])[..., 0]).ravel()
 
     def jacobian(self, s: float, y: np.ndarray) -> sps.csc_matrix:
         """The exact block-tridiagonal Jacobian of :meth:`rhs`."""
@@ -143,18 +135,21 @@ class Discretisation:
         return sps.bsr_matrix((self.jacobian_blocks(y), self.indices, self.indptr),
                               shape=(M * self.n, M * self.n)).tocsc()
 
-    def jacobian_banded(self, y: np.ndarray) -> np.ndarray:
-        """The Jacobian in banded storage for ``scipy.linalg.solve_banded`` (l = u = 2n - 1)."""
-        ab = np.zeros((2 * self.bandwidth + 1, self.M * self.n))
-        ab[self.band_index] = self.jacobian_blocks(y).ravel()
-        return ab
-
     def jacobian_blocks(self, y: np.ndarray) -> np.ndarray:
-        """The n x n blocks of the Jacobian, in the BSR order of ``indices``/``indptr``."""
+        """The n x n blocks of the Jacobian, in the BSR order of ``indices``/``indptr``.
+
+        With A = Gamma(v)(p, p) = G^-1 b: dA/dx = G^-1 (db/dx - dG[.] A) and dA/dp =
+        G^-1 db/dp, which are the Jacobians of the covariant form G a + b at a = -A
+        (:func:`geodesic.covariant_jacobians`), multiplied by G^-1.
+        """
         v = self.curve(y)
         v_t, _ = self._diffs(v)
-        G, dG, ddG = self.c.metric(v[1:-1], order=2)
-        _, Ax, Ap = connection.acceleration_jacobians(G, dG, ddG, v_t)
+        (G, dG, ddG), active = self.c.metric_active(v[1:-1], order=2)
+        Ginv = np.linalg.inv(G)
+        A = np.einsum("...ij,...j->...i", Ginv, covariant_residual(
+            G, dG, v_t, np.zeros_like(v_t), active))
+        _, Rx, Rp = covariant_jacobians(G, dG, ddG, v_t, -A, active)
+        Ax, Ap = Ginv @ Rx, Ginv @ Rp
         h2 = self.h**2
         lower = self.I / h2 - Ap / (2 * self.h)
         upper = self.I / h2 + Ap / (2 * self.h)

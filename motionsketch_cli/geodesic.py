@@ -148,13 +148,13 @@ class CovariantSystem:
         """R at the interior points, flattened."""
         x, p, a = self._points(y)
         (G, dG), active = self.c.metric_active(x, order=1)
-        return covariant_residual(G, dG, p, a, np.asarray(active)).ravel()
+        return covariant_residual(G, dG, p, a, active).ravel()
 
     def flow_speed(self, y: np.ndarray) -> float:
         """max |v_tt + Gamma(v)(v_t, v_t)| = max |G^-1 R|: how fast the flow still moves v."""
         x, p, a = self._points(y)
         (G, dG), active = self.c.metric_active(x, order=1)
-        R = covariant_residual(G, dG, p, a, np.asarray(active))
+        R = covariant_residual(G, dG, p, a, active)
         with np.errstate(all="ignore"):
             try:
                 speed = np.abs(np.linalg.solve(G, R[..., None])).max()
@@ -179,7 +179,7 @@ class CovariantSystem:
         """
         x, p, a = self._points(y)
         (G, dG, ddG), active = self.c.metric_active(x, order=2)
-        R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, np.asarray(active))
+        R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         h = self.h
         lower, diag, upper = _band_positions(self.M, self.n)
         ab = np.zeros((3 * self.bandwidth + 1, self.M * self.n))
