@@ -86,10 +86,11 @@ class SolverSettings:
     tolerances ``rtol``/``atol`` and the time integrator ``integrator``.
 
     ``method``: ``flow`` (the GHF to s_max), ``steady`` (Newton on the s -> oo
-    equation, warm-started by a flow at k = min(k, ``warm_k``) to s = ``warm_s``,
-    then continuation in k) or ``auto`` (the flow, then a Newton polish at k).
-    ``correct``: land the extracted controls exactly on the goal by Gauss-Newton
-    steps on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
+    equation, warm-started by backward-Euler steps of the flow at k = min(k,
+    ``warm_k``) to s = ``warm_s``, then continuation in k; :mod:`steady`) or
+    ``auto`` (the flow, then a Newton polish at k).
+    ``correct``: land the extracted controls exactly on the goal by Newton steps
+    on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
     """
 
     points: int = 250

@@ -10,7 +10,9 @@ For each problem and grid size N, in one run on one machine:
 * solve time of ``method: flow`` and ``method: steady`` (each with the exact
   landing of ``solver.correct``; ``Solution.wall_time_s``: flow, Newton and
   correction, no compile, no I/O), medians of ``--runs`` (one run where a
-  solve takes over 5 s);
+  solve takes over 5 s; four times as many where ``steady`` takes under
+  50 ms, for CasADi too: at a few milliseconds a median of 5 moves by 20%
+  with the machine's load);
 * the final-state error of the pure GHF controls and of the corrected ones,
   the largest mean |followed - planned| and the control energy int |u|^2 dt
   of the corrected controls;
@@ -65,10 +67,15 @@ def in_fresh_interpreter(code: str, path: str, env: dict | None = None):
     return json.loads(done.stdout)
 
 
+#: Solves faster than this are timed FAST_FACTOR times as often (CasADi's alike).
+FAST_S, FAST_FACTOR = 0.05, 4
+
+
 def timed_solves(problem, compiled, runs: int, **options):
     first = solve(problem, compiled=compiled, **options)
     times = [first.wall_time_s]
     if first.wall_time_s < 5.0:
+        runs = runs * FAST_FACTOR if first.wall_time_s < FAST_S else runs
         times += [solve(problem, compiled=compiled, **options).wall_time_s
                   for _ in range(runs - 1)]
     return statistics.median(times), first
@@ -120,7 +127,9 @@ def main() -> None:
                        f"{corrected:.1e}", f"{best.controls.errors.mean_abs.max():.1e}",
                        f"{energy:.4f}", f"flow {flow.status}, steady {steady.status}"]
                 if have_peers:
-                    peer = peers.solve_collocation(path, N, repeats=args.runs)
+                    fast = steady_s < FAST_S
+                    peer = peers.solve_collocation(
+                        path, N, repeats=args.runs * (FAST_FACTOR if fast else 1))
                     row += [f"{peer['time_s']:.3f}", f"{steady_s / peer['time_s']:.2f}x",
                             f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]
                 print("| " + " | ".join(map(str, row)) + " |", flush=True)
