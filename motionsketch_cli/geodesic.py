@@ -75,17 +75,17 @@ def covariant_jacobians(
     b = np.einsum("...ml,...m->...l", dGp, pa)
     b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
     R = np.einsum("...lj,...j->...l", G, a) + b
-    Rp = (pa[:, None, :] @ dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum_k d_k g_lm p_k
+    # two-operand einsums: about twice as fast as matmul on stacks of tiny matrices
+    Rp = np.einsum("nk,nkr->nr", pa, dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum d_k g p_k
     Rp[:, :, active] += np.swapaxes(dGp, -1, -2)
     Rp[:, active, :] -= dGp
     # E[m, l, j] = sum_k p_k d_k d_m g_lj (second derivatives commute: one contraction over
     # the first axis serves), H[m, l] = sum_ij d_m d_l g_ij p_i p_j
-    E = (pa[:, None, :] @ ddG.reshape(M, r, r * n * n)).reshape(M, r * n, n)
+    E = np.einsum("nk,nkr->nr", pa, ddG.reshape(M, r, r * n * n)).reshape(M, r, n, n)
     pp = (p[:, :, None] * p[:, None, :]).reshape(M, n * n, 1)
     H = (ddG.reshape(M, r * r, n * n) @ pp).reshape(M, r, r)
     Rx = np.zeros((M, n, n))
-    Rx[:, :, active] = (np.swapaxes((E @ p[:, :, None]).reshape(M, r, n), -1, -2)
-                        + np.einsum("...mlj,...j->...lm", dG, a))
+    Rx[:, :, active] = np.einsum("nmlj,nj->nlm", E, p) + np.einsum("nmlj,nj->nlm", dG, a)
     Rx[:, active[:, None], active] -= 0.5 * np.swapaxes(H, -1, -2)
     return R, Rx, Rp
 
