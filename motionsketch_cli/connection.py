@@ -9,11 +9,10 @@ derivative index first: ``dF[..., m, i, j] = dF_ij/dx_m``).  From it:
 
       b_l = sum_jk d_k g_lj p_j p_k - 1/2 sum_jk d_l g_jk p_j p_k   (eq. 10, contracted),
 
-* and its exact Jacobians with respect to x and p, for the implicit solver:
+* the full Christoffel symbols (eq. 10) by polarisation, for the checks.
 
-      dA/dp = G^-1 (T + U - V),   T_lm = sum_k d_k g_lm p_k,
-                                  U_lm = sum_j d_m g_lj p_j,  V_lm = sum_j d_l g_jm p_j,
-      dA/dx = G^-1 (db/dx - W),   W_lm = sum_i d_m g_li A_i.
+The Jacobians the solvers need come from :mod:`geodesic` (the covariant form
+G a + b, whose Jacobians at a = -A are G times those of A).
 
 Every array carries the grid as leading axes; no Python loop runs over points.
 """
@@ -127,32 +126,6 @@ def acceleration(G: np.ndarray, dG: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Gamma^i_jk(x) p^j p^k (eq. 9, 10), shape (..., n)."""
     _, b = _b(dG, p)
     return np.linalg.solve(G, b[..., None])[..., 0]
-
-
-def acceleration_jacobians(
-    G: np.ndarray, dG: np.ndarray, ddG: np.ndarray, p: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A = Gamma(x)(p, p) and its Jacobians dA/dx, dA/dp, each at every point.
-
-    Returns
-    -------
-    A : ndarray, shape (..., n)
-    Ax, Ap : ndarray, shape (..., n, n)
-        ``Ax[..., l, m] = dA_l/dx_m``, likewise for p.
-    """
-    T, b = _b(dG, p)
-    U = np.einsum("...mlj,...j->...lm", dG, p)
-    V = np.einsum("...ljm,...j->...lm", dG, p)
-    dbdx = (np.einsum("...mkls,...k,...s->...lm", ddG, p, p)
-            - 0.5 * np.einsum("...mljk,...j,...k->...lm", ddG, p, p))
-    n = p.shape[-1]
-    # one factorisation of G per point serves A, then both Jacobians
-    rhs = np.concatenate([b[..., None], T + U - V], axis=-1)
-    sol = np.linalg.solve(G, rhs)
-    A, Ap = sol[..., 0], sol[..., 1 : n + 1]
-    W = np.einsum("...mli,...i->...lm", dG, A)
-    Ax = np.linalg.solve(G, dbdx - W)
-    return A, Ax, Ap
 
 
 def christoffel(G: np.ndarray, dG: np.ndarray) -> np.ndarray:

@@ -150,13 +150,20 @@ def test_metric_jet_closed_form(compiled, form):
 
 @pytest.mark.parametrize("form", FORMS)
 def test_acceleration_jacobians_against_finite_differences(compiled, form):
+    # the flow's Jacobians of A = Gamma(x)(p, p) = G^-1 b come from the covariant form
+    # G a + b evaluated at a = -A (geodesic.covariant_jacobians), times G^-1
+    from motionsketch_cli.geodesic import covariant_jacobians
+
     c = dataclasses.replace(compiled, form=form)
     x = _points(c, seed=3)
     p = np.random.default_rng(4).standard_normal(x.shape)
-    G, dG, ddG = c.metric(x, order=2)
-    A, Ax, Ap = connection.acceleration_jacobians(G, dG, ddG, p)
-    # A = Gamma(x)(p, p), the contraction of eq. (10) with p twice
-    _close(A, c.acceleration(x, p), rtol=1e-12)
+    (G, dG, ddG), active = c.metric_active(x, order=2)
+    A = c.acceleration(x, p)
+    R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, -A, active)
+    Ginv = np.linalg.inv(G)
+    Ax, Ap = Ginv @ Rx, Ginv @ Rp
+    assert np.abs(R).max() <= 1e-9 * np.abs(G).max() * np.abs(A).max()  # G (-A) + b = 0
+    # A is the contraction of eq. (10) with p twice
     _close(A, np.einsum("...ijk,...j,...k->...i", _gamma_eq10(G, _fd(c.G, x, 1e-5)), p, p))
     # Ax[..., l, m] = dA_l / dx_m; _fd puts the derivative index first, hence the swap
     Ax_fd = np.swapaxes(_fd(lambda y: c.acceleration(y, p), x, 1e-5), 1, 2)
