@@ -187,7 +187,7 @@ class _Snapshots:
         return self.v[-1]
 
 
-def _stationary_message(residual: float, moved: float = 0.0) -> str:
+def stationary_message(residual: float, moved: float = 0.0) -> str:
     return (f"the flow does not move the sketch (largest change {moved:.2g}), which is not "
             f"admissible (residual {residual:.2g}): it sits on a stationary point of the flow "
             "(a straight line often does) and its controls would be meaningless; bend it, "
@@ -243,7 +243,7 @@ def solve_flow(
         if residual > INADMISSIBLE:
             return FlowResult(
                 t=t, s=np.array([0.0]), v=v0[None].copy(), status="stationary",
-                message=_stationary_message(residual), k=compiled.k, settings=settings,
+                message=stationary_message(residual), k=compiled.k, settings=settings,
                 nfev=1, njev=0, nlu=0, steps=0, wall_time_s=time.perf_counter() - begin)
     solver = integrator(disc.rhs, 0.0, v0[1:-1].ravel(), settings.s_max, rtol=settings.rtol,
                         atol=settings.atol, jac=disc.jacobian)
@@ -303,7 +303,7 @@ def solve_flow(
         moved = float(np.abs(snaps.last - v0).max())
         residual = admissibility(compiled, snaps.last, t)
         if moved <= 1e3 * STATIONARY * scale and residual > INADMISSIBLE:
-            status, message = "stationary", _stationary_message(residual, moved)
+            status, message = "stationary", stationary_message(residual, moved)
     wall = time.perf_counter() - begin
     return FlowResult(
         t=t, s=np.array(snaps.s), v=np.stack(snaps.v), status=status, message=message,

@@ -291,7 +291,8 @@ def correct_controls(
     elif not misses:
         text = f"the correction failed: {message}"
     else:
-        text = (f"the correction stopped after {len(misses) - 1} steps at {worst:.2e} from the "
-                f"goal (from {misses[0]:.2e})" + (f": {message}" if message else ""))
+        text = (f"the correction stopped after {len(misses) - 1} steps without landing: its "
+                f"residual on the grid (defects and end-point miss) is {worst:.2e}, from "
+                f"{misses[0]:.2e}" + (f"; {message}" if message else ""))
     return Correction(u=u_best, x=x_best, iterations=best_it, misses=tuple(misses),
                       converged=converged, message=text, wall_time_s=time.perf_counter() - begin)

@@ -71,12 +71,18 @@ def test_energy_metric_measures_control_energy():
     np.testing.assert_allclose(np.einsum("...i,...ij,...j->...", v, G, v), expected, rtol=1e-10)
 
 
+@pytest.mark.parametrize("method", ["flow", "steady"])
+def test_a_straight_line_parallel_park_is_stationary_for_both_methods(method):
+    stuck = solve(problem_from_text(UNICYCLE), method=method)
+    assert stuck.status == "stationary"
+    assert "perturb" in stuck.message
+    assert np.abs(stuck.controls.u).max() < 1e-12  # what a silent solver would have returned
+
+
 def test_straight_line_parallel_park_is_reported_stationary_then_perturbed():
     problem = problem_from_text(UNICYCLE)
     stuck = solve(problem)
     assert stuck.status == "stationary"
-    assert "perturb" in stuck.message
-    assert np.abs(stuck.controls.u).max() < 1e-12  # what a silent solver would have returned
     moved = solve(problem_from_text(UNICYCLE + "sketch: {perturb: 0.1}\n"))
     assert moved.status == "finished"
     assert moved.controls.errors.final_state_error < UNICYCLE_ERROR
