@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .compiled import CompiledProblem
+from .compiled import CompiledProblem, check_along
 from .geodesic import BandedLU, CovariantSystem
 
 #: Newton stops when the step is below this (relative to the curve's size).
@@ -262,15 +262,19 @@ def solve_steady(
             factor = np.sqrt(factor)
             current = min(k, reached * factor)
     converged = reached is not None and reached >= k
-    if converged:
+    v = full.curve(y)
+    wall = time.perf_counter() - begin - warm_wall
+    why = check_along(compiled, v, np.linspace(0.0, 1.0, N)) if converged else None
+    if why:  # a zero of R, but where F is singular its controls are meaningless
+        converged = False
+        message += f"Newton converged at k = {k:g}, but on a curve where {why}"
+    elif converged:
         message += f"Newton converged at k = {k:g} ({total} iterations, {stages} stages)"
     elif reached is None:
         message += f"Newton did not converge at k = {current:g} from the initial curve"
     else:
         message += (f"continuation in k stalled at k = {reached:g} (target {k:g}); "
                     "try more points or a smaller k")
-    v = full.curve(y)
-    wall = time.perf_counter() - begin - warm_wall
     residual = full.at_k(reached or current).flow_speed(y)  # a diagnostic, not timed
     return SteadyResult(
         v=v, converged=converged, iterations=total,

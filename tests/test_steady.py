@@ -95,3 +95,16 @@ def test_methods_through_the_pipeline(problems_dir):
     assert steady.controls.errors.final_state_error < 1e-2
     auto = solve(problem, compiled=compiled, method="auto")
     assert auto.steady.converged and np.abs(auto.path - steady.path).max() < 1e-9
+
+
+def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch):
+    import motionsketch_cli.steady as steady
+
+    problem = load_problem(problems_dir / "two_link_vertical.yaml")
+    compiled = compile_problem(problem)
+    t = np.linspace(0, 1, problem.solver.points)
+    monkeypatch.setattr(steady, "check_along", lambda c, v, t: "F loses rank at t=0.5")
+    result = steady.solve_steady(compiled, compiled.sketch(t))
+    assert not result.converged and "loses rank" in result.message
+    s = solve(problem, compiled=compiled, method="steady")
+    assert s.status == "newton_failed" and "loses rank" in s.message
