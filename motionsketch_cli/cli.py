@@ -117,7 +117,10 @@ def solve(
         err.print(f"{problem_file}: {solution.message}", markup=False)
         raise typer.Exit(130)
     if solution.status != "finished":
-        err.print(f"{problem_file}: the flow stopped early: {solution.message}", markup=False)
+        what = "the steady solve failed" if solution.status == "newton_failed" else \
+            "the flow stopped early"
+        err.print(f"{problem_file}: {what} ({solution.status}): {solution.message}",
+                  markup=False)
         raise typer.Exit(1)
 
 
