@@ -71,6 +71,10 @@ def plot_result(
     middle = np.unique(np.geomspace(1, max(S - 2, 1), curves).round().astype(int)) \
         if curves and S > 2 else np.array([], dtype=int)
     cmap = plt.get_cmap("viridis")
+    if result.solver.get("newton_converged"):  # steady or auto: the plan is the limit s -> oo
+        planned = f"planned ({result.solver.get('method')}, s → ∞)"
+    else:
+        planned = f"planned (s = {result.s[-1]:.3g})"
     for ax, (i, j) in zip(axes[0], pairs, strict=True):
         v = result.v
         ax.plot(v[0, :, i], v[0, :, j], color="0.6", ls="--", lw=1.2, label="sketch (s = 0)")
@@ -78,7 +82,7 @@ def plot_result(
             ax.plot(v[idx, :, i], v[idx, :, j], color=cmap(idx / max(S - 1, 1)), lw=0.8,
                     alpha=0.8, label=f"s = {result.s[idx]:.3g}")
         ax.plot(result.planned[:, i], result.planned[:, j], color="C0", lw=2.2,
-                label=f"planned (s = {result.s[-1]:.3g})")
+                label=planned)
         ax.plot(result.followed[:, i], result.followed[:, j], color="C3", lw=1.4, ls="-.",
                 label="followed (controls integrated)")
         for o in result.obstacles:
