@@ -194,6 +194,18 @@ def test_shipped_nonholonomic_problems_land_within_1e_2(shipped, name):
     assert solution.controls.errors.final_state_error < 1e-2
 
 
+@pytest.mark.parametrize("name", ["unicycle_parallel_park", "brockett", "unicycle_obstacle"])
+def test_steady_lands_the_shipped_nonholonomic_problems_and_keeps_clear(shipped, name):
+    solution = shipped(name, method="steady")
+    assert solution.status == "finished" and solution.steady.converged, solution.message
+    assert solution.controls.errors.final_state_error < 1e-2
+    assert solution.corrected.errors.final_state_error < 1e-6
+    # the obstacle: the plan and both followed paths stay outside the disc
+    assert solution.controls.errors.min_clearance_planned > 0
+    assert solution.controls.errors.min_clearance > 0
+    assert solution.corrected.errors.min_clearance > 0
+
+
 def test_brockett_energy_is_the_sub_riemannian_optimum(shipped):
     # minimal energy from 0 to (0, 0, z) over t in [0, 1] is 2 pi |z| (circles in x1-x2)
     energy = shipped("brockett").controls.errors.energy
