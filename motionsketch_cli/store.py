@@ -24,7 +24,9 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           compile_time_s (attr cached: from the compile cache or not),
           method, flow_status, flow_wall_time_s                        scalars
     solver/newton_iterations, newton_converged, newton_k_reached,
-          newton_message, newton_wall_time_s      (methods steady and auto)
+          newton_message, newton_wall_time_s, newton_stages (continuation stages),
+          newton_residual (max |v_tt + Gamma(v_t, v_t)| at the solution), warm_k,
+          warm_steps (backward-Euler warm-up steps)     (methods steady and auto)
     solver/correct, correction_steps, correction_landed, correction_message,
           correction_wall_time_s                  (solver.correct)
 
@@ -193,6 +195,10 @@ class ResultWriter:
                 "newton_k_reached": solution.steady.k_reached,
                 "newton_message": solution.steady.message,
                 "newton_wall_time_s": solution.steady.wall_time_s,
+                "newton_stages": solution.steady.stages,
+                "newton_residual": solution.steady.residual,
+                "warm_k": solution.steady.warm_k,
+                "warm_steps": solution.steady.warm_steps,
             }),
         })
         solver["compile_time_s"].attrs["cached"] = solution.compiled.cached

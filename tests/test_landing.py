@@ -80,9 +80,12 @@ def test_both_results_are_stored_and_reported(shipped, tmp_path):
     out = write_result(tmp_path / "r.h5", shipped("two_link_vertical", method="steady"))
     with h5py.File(out) as f:
         for key in ("followed/x", "corrected/x", "corrected/u", "errors/final_state_error",
-                    "errors_corrected/final_state_error", "solver/correction_steps"):
+                    "errors_corrected/final_state_error", "solver/correction_steps",
+                    "solver/newton_iterations", "solver/newton_stages", "solver/warm_steps",
+                    "solver/newton_residual", "solver/warm_k"):
             assert key in f, key
         assert f["errors_corrected/final_state_error"][()] < f["errors/final_state_error"][()]
+        assert f["solver/newton_residual"][()] < 1e-8 and f["solver/warm_k"][()] == 30
     runner = CliRunner()
     data = json.loads(runner.invoke(app, ["report", str(out), "--json"]).stdout)
     assert data["errors_corrected"]["final_state_error"] < 1e-6
