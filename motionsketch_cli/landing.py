@@ -10,7 +10,7 @@ grid points and the states x_1 .. x_{N-1} together,
 where u_{j+1/2} is the cubic spline of the u_i at the midpoint (the interpolant
 :func:`controls.follow` integrates), so that the grid path is that integration
 up to RK4's O(h^4) error.  The system is underdetermined; each step takes the
-minimum-energy change of u that satisfies its linearisation (the Gauss-Newton
+minimum-energy change of u that satisfies its linearisation (a Gauss-Newton
 step of the end-point map, with the defects c_j = x_{j+1} - Phi_j solved at
 the same time):
 
@@ -22,8 +22,13 @@ the same time):
 where u^T Q u = int |u(t)|^2 dt for the interpolated u(t) (Simpson's rule on
 the nodes and midpoints the steps use): the change of least energy of the
 control really applied, and a smooth one (a diagonal Q, the trapezoid
-weights alone, lets du oscillate at the grid's scale near the ends, where the
-midpoint formulas are one-sided); Q is banded, so all of this is O(N);
+weights alone, lets du oscillate at the grid's scale near the ends).  The
+spline's midpoints depend on every node (a dense operator), so J and Q use
+the local cubic through the four nearest nodes instead, which differs from the
+spline by O(h^4): Q is banded and everything is O(N), while the residual
+(the defects) keeps the exact spline, so the iteration still converges to the
+spline's solution, at a linear rate of order h^4 instead of quadratically --
+indistinguishable in two or three steps;
 
 and Psi_j = A_{N-2} ... A_j the transition to the end, obtained from one
 banded triangular solve (LAPACK tbtrs) with the block-bidiagonal matrix of the
@@ -33,7 +38,7 @@ constraints confine the system it is singular in their normal directions, in
 which the controls cannot (and need not) move the end point.
 
 The iteration starts from the plan itself (x_i = v(t_i)), whose defects are
-already O(1/k); it converges quadratically, two or three steps in practice.
+already O(1/k); two or three steps land it to 1e-12 on the grid.
 """
 
 from __future__ import annotations
