@@ -25,9 +25,9 @@ if TYPE_CHECKING:
     from .geometry import Geometry
     from .problem import Problem
 
-#: Layout of the generated module, part of the compile cache's keys: raise it when
-#: :mod:`codegen` changes what the functions return.
-CODE_FORMAT = 3
+#: Version of the generated module, part of the compile cache's keys: raise it when
+#: :mod:`codegen` changes what the functions return or :mod:`geometry` derives F differently.
+CODE_FORMAT = 4
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form")

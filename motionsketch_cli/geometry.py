@@ -86,10 +86,22 @@ def clear_denominators(v: sp.Matrix) -> sp.Matrix:
 
 
 def complement_basis(A: sp.Matrix, n: int) -> list[sp.Matrix]:
-    """A smooth basis of the vectors orthogonal to the columns of ``A`` (shape (n, r))."""
+    """A smooth basis of the vectors orthogonal to the columns of ``A`` (shape (n, r)).
+
+    Row reduction pivots on the first non-zero entry of each row, and a pivot
+    that vanishes somewhere makes the basis singular there (for the covector
+    (-y, x, 1, 0) sympy would pivot on -y, and the cleared basis loses rank at
+    y = 0, although (1, 0, y, 0), (0, 1, -x, 0), (0, 0, 0, 1) is smooth).  So the
+    coordinates whose entries in A are all constant come first: a constant
+    non-zero pivot never vanishes.
+    """
     if A.shape[1] == 0:
         return [sp.eye(n)[:, i] for i in range(n)]
-    return [clear_denominators(v) for v in A.T.nullspace(simplify=True)]
+    constant = [all(sp.sympify(e).is_number for e in A.row(i)) for i in range(n)]
+    order = sorted(range(n), key=lambda i: not constant[i])  # stable: keeps the given order
+    basis = A.T[:, order].nullspace(simplify=True)
+    back = [order.index(i) for i in range(n)]
+    return [clear_denominators(sp.Matrix([v[j] for j in back])) for v in basis]
 
 
 def columns(vectors: list[sp.Matrix] | tuple, n: int) -> sp.Matrix:

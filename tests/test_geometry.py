@@ -176,3 +176,18 @@ def test_clear_denominators_vertical_null_space():
 
 def test_complement_basis_without_constraints_is_identity():
     assert geometry.complement_basis(sp.zeros(3, 0), 3) == [sp.eye(3)[:, i] for i in range(3)]
+
+
+def test_complement_basis_pivots_on_constant_entries():
+    # sympy alone pivots on -y: its cleared basis (x, y, 0, 0), (1, 0, y, 0), ... is singular
+    # at y = 0; pivoting on the constant 1 gives a basis of full rank everywhere
+    x, y = sp.symbols("x y", real=True)
+    w = sp.Matrix([-y, x, 1, 0])
+    basis = geometry.complement_basis(w, 4)
+    B = sp.Matrix.hstack(*basis)
+    assert B.shape == (4, 3)
+    assert sp.simplify(w.T * B) == sp.zeros(1, 3)
+    F = sp.Matrix.hstack(w, B)
+    assert sp.simplify(F.det() - (x**2 + y**2 + 1)) == 0  # never singular
+    naive = sp.Matrix.hstack(*[geometry.clear_denominators(v) for v in w.T.nullspace()])
+    assert sp.Matrix.hstack(w, naive).det().subs(y, 0) == 0  # what sympy's pivot gives
