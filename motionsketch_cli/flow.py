@@ -30,7 +30,7 @@ from scipy.integrate import BDF, Radau
 
 from .compiled import CompiledProblem, check_along
 from .controls import admissibility
-from .geodesic import covariant_jacobians, covariant_residual
+from .geodesic import Grid, covariant_jacobians, geodesic_force
 from .problem import SolverSettings
 
 #: Curves larger than this (in any coordinate) count as diverged.
@@ -88,16 +88,12 @@ class FlowResult:
         return self.v[-1]
 
 
-class Discretisation:
+class Discretisation(Grid):
     """Right-hand side and block-tridiagonal Jacobian of the method of lines."""
 
     def __init__(self, compiled: CompiledProblem, N: int) -> None:
-        self.c = compiled
-        self.N, self.n = N, compiled.n
-        self.h = 1.0 / (N - 1)
-        self.start = np.asarray(compiled.start, dtype=float)
-        self.goal = np.asarray(compiled.goal, dtype=float)
-        M, n = N - 2, self.n
+        super().__init__(compiled, N)
+        M, n = self.M, self.n
         # BSR layout: block row i holds blocks (i, i-1), (i, i), (i, i+1) where they exist;
         # `order` picks them from the stacked [lower; diag; upper] blocks of all rows.
         rows = np.repeat(np.arange(M), 3)
@@ -108,25 +104,13 @@ class Discretisation:
         self.indptr = np.concatenate([[0], np.cumsum(np.bincount(rows[inside], minlength=M))]
                                      ).astype(np.int32)
         self.order = stacked[inside].astype(np.intp)
-        self.M = M
         self.I = np.eye(n)
-
-    def curve(self, y: np.ndarray) -> np.ndarray:
-        v = np.empty((self.N, self.n))
-        v[0], v[-1] = self.start, self.goal
-        v[1:-1] = y.reshape(self.M, self.n)
-        return v
-
-    def _diffs(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        h = self.h
-        return (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
 
     def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
         """dv/ds at the interior points, flattened (eq. 9): v_tt + G^-1 b, b as in eq. (10)."""
-        v = self.curve(y)
-        v_t, v_tt = self._diffs(v)
-        (G, dG), active = self.c.metric_active(v[1:-1], order=1)
-        b = covariant_residual(G, dG, v_t, np.zeros_like(v_t), active)
+        x, v_t, v_tt = self._points(y)
+        (G, dG), active = self.c.metric_active(x, order=1)
+        b, _ = geodesic_force(dG, v_t, active)
         return (v_tt + np.linalg.solve(G, b[..., None])[..., 0]).ravel()
 
     def jacobian(self, s: float, y: np.ndarray) -> sps.csc_matrix:
@@ -142,12 +126,10 @@ class Discretisation:
         G^-1 db/dp, which are the Jacobians of the covariant form G a + b at a = -A
         (:func:`geodesic.covariant_jacobians`), multiplied by G^-1.
         """
-        v = self.curve(y)
-        v_t, _ = self._diffs(v)
-        (G, dG, ddG), active = self.c.metric_active(v[1:-1], order=2)
+        x, v_t, _ = self._points(y)
+        (G, dG, ddG), active = self.c.metric_active(x, order=2)
         Ginv = np.linalg.inv(G)
-        A = np.einsum("...ij,...j->...i", Ginv, covariant_residual(
-            G, dG, v_t, np.zeros_like(v_t), active))
+        A = np.einsum("...ij,...j->...i", Ginv, geodesic_force(dG, v_t, active)[0])
         _, Rx, Rp = covariant_jacobians(G, dG, ddG, v_t, -A, active)
         Ax, Ap = Ginv @ Rx, Ginv @ Rp
         h2 = self.h**2
@@ -185,6 +167,17 @@ class _Snapshots:
     @property
     def last(self) -> np.ndarray:
         return self.v[-1]
+
+
+def stationary(compiled: CompiledProblem, v0: np.ndarray, v: np.ndarray,
+               t: np.ndarray) -> str | None:
+    """Why the sketch ``v0`` is stuck, if solving moved it only to ``v`` (by at most
+    1e3 STATIONARY relative) and it is not admissible; None if it is not stuck."""
+    moved = float(np.abs(v - v0).max())
+    if moved > 1e3 * STATIONARY * max(1.0, float(np.abs(v0).max())):
+        return None
+    residual = admissibility(compiled, v, t)
+    return stationary_message(residual, moved) if residual > INADMISSIBLE else None
 
 
 def stationary_message(residual: float, moved: float = 0.0) -> str:
@@ -300,10 +293,9 @@ def solve_flow(
             and np.isfinite(solver.y).all():
         snaps.add(float(solver.t), disc.curve(solver.y))  # the last accepted state is good
     if status == "finished":
-        moved = float(np.abs(snaps.last - v0).max())
-        residual = admissibility(compiled, snaps.last, t)
-        if moved <= 1e3 * STATIONARY * scale and residual > INADMISSIBLE:
-            status, message = "stationary", stationary_message(residual, moved)
+        why = stationary(compiled, v0, snaps.last, t)
+        if why:
+            status, message = "stationary", why
     wall = time.perf_counter() - begin
     return FlowResult(
         t=t, s=np.array(snaps.s), v=np.stack(snaps.v), status=status, message=message,

@@ -35,16 +35,23 @@ from scipy.linalg.lapack import dgbtrf, dgbtrs
 from .compiled import CompiledProblem
 
 
-def covariant_residual(G: np.ndarray, dG: np.ndarray, p: np.ndarray, a: np.ndarray,
-                       active: np.ndarray) -> np.ndarray:
-    """G a + b(p, p) at every point, shape (M, n).
+def geodesic_force(dG: np.ndarray, p: np.ndarray,
+                   active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """b(p, p) of eq. (10), b_l = sum d_k g_lj p_j p_k - 1/2 sum d_l g_jk p_j p_k, shape (M, n),
+    and the contraction dGp[:, m, l] = sum_j d_m g_lj p_j it is made of (m active).
 
     ``dG[:, i] = dG/dx_active[i]``: the derivatives G has (the rest vanish).
     """
-    dGp = np.einsum("...mlj,...j->...ml", dG, p)  # sum_j d_m g_lj p_j, m active
+    dGp = np.einsum("...mlj,...j->...ml", dG, p)
     b = np.einsum("...ml,...m->...l", dGp, p[:, active])
     b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
-    return np.einsum("...lj,...j->...l", G, a) + b
+    return b, dGp
+
+
+def covariant_residual(G: np.ndarray, dG: np.ndarray, p: np.ndarray, a: np.ndarray,
+                       active: np.ndarray) -> np.ndarray:
+    """G a + b(p, p) at every point, shape (M, n) (see :func:`geodesic_force`)."""
+    return np.einsum("...lj,...j->...l", G, a) + geodesic_force(dG, p, active)[0]
 
 
 def covariant_jacobians(
@@ -71,9 +78,7 @@ def covariant_jacobians(
     M, n = p.shape
     r = len(active)
     pa = p[:, active]
-    dGp = np.einsum("...mlj,...j->...ml", dG, p)  # (M, r, n): sum_j d_m g_lj p_j
-    b = np.einsum("...ml,...m->...l", dGp, pa)
-    b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
+    b, dGp = geodesic_force(dG, p, active)
     R = np.einsum("...lj,...j->...l", G, a) + b
     # two-operand einsums: about twice as fast as matmul on stacks of tiny matrices
     Rp = np.einsum("nk,nkr->nr", pa, dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum d_k g p_k
@@ -106,20 +111,37 @@ def _band_positions(M: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return where(np.arange(1, M), -1), where(np.arange(M), 0), where(np.arange(M - 1), 1)
 
 
-class CovariantSystem:
-    """R(v) = G v_tt + b on the interior grid points and its banded Jacobian.
-
-    The unknowns ``y`` are the interior points flattened point by point, as in
-    :class:`flow.Discretisation`; the end points are the problem's start and goal.
-    """
+class Grid:
+    """N points t_i = i h on [0, 1] with the problem's start and goal at the ends; the
+    unknowns ``y`` are the N - 2 interior points, flattened point by point."""
 
     def __init__(self, compiled: CompiledProblem, N: int) -> None:
         self.c = compiled
         self.N, self.n, self.M = N, compiled.n, N - 2
         self.h = 1.0 / (N - 1)
-        self.bandwidth = 2 * self.n - 1
         self.start = np.asarray(compiled.start, dtype=float)
         self.goal = np.asarray(compiled.goal, dtype=float)
+
+    def curve(self, y: np.ndarray) -> np.ndarray:
+        """The whole curve, shape (N, n), from the interior unknowns."""
+        v = np.empty((self.N, self.n))
+        v[0], v[-1] = self.start, self.goal
+        v[1:-1] = y.reshape(self.M, self.n)
+        return v
+
+    def _points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Interior points, v_t and v_tt there (second-order central differences)."""
+        v = self.curve(y)
+        h = self.h
+        return v[1:-1], (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
+
+
+class CovariantSystem(Grid):
+    """R(v) = G v_tt + b on the interior grid points and its banded Jacobian."""
+
+    def __init__(self, compiled: CompiledProblem, N: int) -> None:
+        super().__init__(compiled, N)
+        self.bandwidth = 2 * self.n - 1
 
     def at_k(self, k: float) -> CovariantSystem:
         """The same grid at penalty ``k``."""
@@ -131,18 +153,6 @@ class CovariantSystem:
     @property
     def k(self) -> float:
         return self.c.k
-
-    def curve(self, y: np.ndarray) -> np.ndarray:
-        """The whole curve, shape (N, n), from the interior unknowns."""
-        v = np.empty((self.N, self.n))
-        v[0], v[-1] = self.start, self.goal
-        v[1:-1] = y.reshape(self.M, self.n)
-        return v
-
-    def _points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        v = self.curve(y)
-        h = self.h
-        return v[1:-1], (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
 
     def residual(self, y: np.ndarray) -> np.ndarray:
         """R at the interior points, flattened."""

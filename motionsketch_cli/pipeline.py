@@ -13,9 +13,9 @@ import numpy as np
 
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
-from .controls import Controls, admissibility, controls_for, controls_of, follow
+from .controls import Controls, controls_for, controls_of, follow
 from .errors import ControllabilityError, ProblemValueError
-from .flow import INADMISSIBLE, STATIONARY, FlowResult, solve_flow, stationary_message
+from .flow import FlowResult, solve_flow, stationary
 from .landing import Correction, correct_controls
 from .problem import METHODS, Problem, SolverSettings
 from .steady import SteadyResult, solve_steady
@@ -161,12 +161,9 @@ def _warm_up_flow(steady: SteadyResult, compiled: CompiledProblem, settings: Sol
                f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}")
     # as for the flow: a sketch that neither the warm-up nor Newton moves, and that is not
     # admissible, sits on a stationary point (Newton "converges" there at once)
-    scale = max(1.0, float(np.abs(steady.warm_v[0]).max()))
-    moved = float(np.abs(steady.v - steady.warm_v[0]).max())
-    if moved <= 1e3 * STATIONARY * scale:
-        residual = admissibility(compiled, steady.v, t)
-        if residual > INADMISSIBLE:
-            status, message = "stationary", stationary_message(residual, moved)
+    why = stationary(compiled, steady.warm_v[0], steady.v, t)
+    if why:
+        status, message = "stationary", why
     return FlowResult(
         t=t, s=steady.warm_s[kept], v=steady.warm_v[kept], status=status, message=message,
         k=compiled.k, settings=settings.replace(s_max=settings.warm_s),

@@ -229,7 +229,7 @@ def solve_steady(
     N = v0.shape[0]
     full = CovariantSystem(compiled, N)
     y = np.asarray(v0, dtype=float)[1:-1].ravel().copy()
-    current = k if k_start is None or k_start >= k else float(k_start)
+    current = warm_k = k if k_start is None or k_start >= k else float(k_start)
     system = full.at_k(current)
     warm_steps, warm_times, warm_curves = 0, [0.0], [full.curve(y)]
     message = ""
@@ -282,6 +282,6 @@ def solve_steady(
         residual=residual, message=message,
         wall_time_s=wall, warm_wall_time_s=warm_wall,
         warm_steps=warm_steps, warm_s=np.array(warm_times), warm_v=np.stack(warm_curves),
-        warm_k=float(k if k_start is None else min(k, k_start)),
+        warm_k=warm_k,
     )
 
