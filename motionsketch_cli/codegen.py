@@ -101,7 +101,7 @@ def _function_source(
 
 def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarray],
                    B: Sequence[np.ndarray], active: Sequence[int]) -> str:
-    """Source of ``def name(x, k)`` returning the jet of G = k A + B (seed form).
+    """Source of ``def name(x, k)`` returning the jet of G = k A + B (:func:`_metric_parts`).
 
     ``A`` and ``B`` are the jets (value, first and second derivatives, derivative
     axes first) up to the order wanted.  k is applied once per distinct pair of
@@ -135,6 +135,20 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
         lines.append(f"    {label} = _w[..., _{name}_{label}]")
     lines.append(f"    return {', '.join(labels)},")  # always a tuple
     return "\n".join(lines) + "\n"
+
+
+def _derivatives(M: np.ndarray, xs: Sequence[sp.Symbol]) -> tuple[np.ndarray, np.ndarray]:
+    """First and second derivatives of the object array ``M`` (derivative axes first),
+    the second computed once per unordered pair (d_m d_l = d_l d_m)."""
+    n = len(xs)
+    dM = np.empty((n, *M.shape), dtype=object)
+    ddM = np.empty((n, n, *M.shape), dtype=object)
+    for m in range(n):
+        dM[m] = np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M)
+    for m, l in itertools.product(range(n), repeat=2):
+        ddM[m, l] = ddM[l, m] if l < m else np.vectorize(
+            lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dM[m])
+    return dM, ddM
 
 
 def _array(expr_matrix: sp.Matrix) -> np.ndarray:
@@ -172,13 +186,7 @@ def generate_source(
     xs = sp.symbols(f"x0:{n}", real=True)
     sub = dict(zip(geometry.x, xs, strict=True))
     F = _array(geometry.F.subs(sub))
-    dF = np.empty((n, n, n), dtype=object)
-    ddF = np.empty((n, n, n, n), dtype=object)
-    for m in range(n):
-        dF[m] = np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(F)
-    for m, l in itertools.product(range(n), repeat=2):
-        ddF[m, l] = ddF[l, m] if l < m else np.vectorize(
-            lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dF[m])
+    dF, ddF = _derivatives(F, xs)
     q = np.array([e.subs(sub) for e in geometry.q], dtype=object)
     beta = sp.Integer(1) if geometry.beta is None else geometry.beta.subs(sub)
     b = np.array(beta, dtype=object)
@@ -198,13 +206,7 @@ def generate_source(
         jets = []
         for M in parts_of_G:
             M0 = _array(M.subs(sub).applyfunc(sp.expand if geometry.form == "seed" else sp.cancel))
-            M1 = np.array([np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M0)
-                           for m in range(n)], dtype=object)
-            M2 = np.empty((n, n, n, n), dtype=object)
-            for m, l in itertools.product(range(n), repeat=2):
-                M2[m, l] = M2[l, m] if l < m else np.vectorize(
-                    lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(M1[m])
-            jets.append((M0, M1, M2))
+            jets.append((M0, *_derivatives(M0, xs)))
         (A0, A1, A2), (B0, B1, B2) = jets
         free = set().union(*(sp.sympify(e).free_symbols for M in (A0, B0) for e in M.ravel()),
                            sp.sympify(beta).free_symbols)
