@@ -183,21 +183,24 @@ def generate_source(
     """The numpy module (as text) for ``geometry``, the sketch, the bracket fields and the
     domain guards (expressions that must stay positive or non-zero)."""
     n = len(geometry.x)
+    # the generated code names the states x0, x1, ... whatever the user called them; the
+    # renaming is one simultaneous xreplace, so that a user's own `x1` cannot chain into
+    # another state (sequential subs would turn x1 -> x0 -> ... )
     xs = sp.symbols(f"x0:{n}", real=True)
     sub = dict(zip(geometry.x, xs, strict=True))
-    F = _array(geometry.F.subs(sub))
+    F = _array(geometry.F.xreplace(sub))
     dF, ddF = _derivatives(F, xs)
-    q = np.array([e.subs(sub) for e in geometry.q], dtype=object)
-    beta = sp.Integer(1) if geometry.beta is None else geometry.beta.subs(sub)
+    q = np.array([e.xreplace(sub) for e in geometry.q], dtype=object)
+    beta = sp.Integer(1) if geometry.beta is None else geometry.beta.xreplace(sub)
     b = np.array(beta, dtype=object)
     db = np.array([sp.diff(beta, xi) for xi in xs], dtype=object)
     ddb = np.array([[sp.diff(e, xj) for xj in xs] for e in db], dtype=object)
     B = np.empty((n, len(brackets)), dtype=object)
     for j, f in enumerate(brackets):
-        B[:, j] = [e.subs(sub) for e in f]
+        B[:, j] = [e.xreplace(sub) for e in f]
     t = sp.Symbol("t", real=True)
     tt = sp.Symbol("t_")
-    sk = np.array([sp.sympify(e).subs(t, tt) for e in sketch], dtype=object)
+    sk = np.array([sp.sympify(e).xreplace({t: tt}) for e in sketch], dtype=object)
     seed = []
     parts_of_G = _metric_parts(geometry)
     if parts_of_G is not None:
@@ -205,7 +208,8 @@ def generate_source(
         # product rule on F's jet (and, in the energy form, than inverting F at every point)
         jets = []
         for M in parts_of_G:
-            M0 = _array(M.subs(sub).applyfunc(sp.expand if geometry.form == "seed" else sp.cancel))
+            M0 = _array(M.xreplace(sub).applyfunc(sp.expand if geometry.form == "seed"
+                                                  else sp.cancel))
             jets.append((M0, *_derivatives(M0, xs)))
         (A0, A1, A2), (B0, B1, B2) = jets
         free = set().union(*(sp.sympify(e).free_symbols for M in (A0, B0) for e in M.ravel()),
@@ -230,7 +234,7 @@ def generate_source(
         _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
         _function_source("brackets", "x", xs, [("B", B)]),
         _function_source("guards", "x", xs, [("g", np.array(
-            [sp.sympify(g).subs(sub) for g in guards], dtype=object
+            [sp.sympify(g).xreplace(sub) for g in guards], dtype=object
         ).reshape(len(guards)))]),
         _function_source("sketch", "t", [tt], [("v", sk)]).replace(
             "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),

@@ -20,6 +20,7 @@ import numpy as np
 from . import connection
 from .errors import GeometryError
 from .obstacles import Obstacle
+from .problem import GUARD_REFINE, guard_violated
 
 if TYPE_CHECKING:
     from .geometry import Geometry
@@ -31,10 +32,6 @@ CODE_FORMAT = 4
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form")
-#: The sketch is checked against the domain guards on this many times its grid points.
-GUARD_REFINE = 8
-#: A guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
-GUARD_TOL = 1e-9
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
 #: Smallest |det F| / prod |F columns| accepted along a curve (F of full rank).
@@ -240,10 +237,7 @@ def verify(compiled: CompiledProblem, problem: Problem) -> None:
         dense = np.linspace(0.0, 1.0, GUARD_REFINE * (len(t) - 1) + 1)
         g = compiled.functions["guards"](compiled.sketch(dense))
         for j, (path, kind, what) in enumerate(compiled.guards):
-            gj = g[:, j]
-            bad = ~(gj > GUARD_TOL) if kind == "positive" else ~(np.abs(gj) > GUARD_TOL)
-            if kind == "nonzero":
-                bad[1:] |= np.sign(gj[1:]) != np.sign(gj[:-1])
+            bad = guard_violated(kind, g[:, j])
             if bad.any():
                 i = int(np.argmax(bad))
                 raise fail(f"{what} on the sketch at t={dense[i]:.4g} "

@@ -71,3 +71,18 @@ class ControllabilityError(ProblemError):
 
 class OutputError(ProblemError):
     """An output or result file cannot be written or read."""
+
+
+def shorten(value: object, width: int = 60) -> str:
+    """``str(value)`` cut to ``width`` characters, for quoting user input in one-line errors."""
+    text = " ".join(str(value).split())
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def display_path(path: object) -> str:
+    """A path as printable text: bytes that are not UTF-8 (a file name from another system)
+    are shown as backslash escapes instead of breaking the message or the result file."""
+    import os
+
+    text = os.fsdecode(path) if isinstance(path, (str, bytes, os.PathLike)) else str(path)
+    return text.encode("utf-8", "backslashreplace").decode("utf-8")

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .errors import GeometryError
+from .expressions import guards
 from .obstacles import BOX_POWER
 from .problem import Problem
 
@@ -188,35 +189,6 @@ def lie_brackets(
     return out
 
 
-def _guards_of(expr: sp.Expr) -> list[tuple[str, sp.Expr, str]]:
-    """(kind, g, what) for every place where ``expr`` is undefined or not smooth.
-
-    ``positive``: g > 0 is needed (log, sqrt, asin/acos, atan2); ``nonzero``: g
-    must not vanish or change sign (denominators, tan, cot, abs, sign).
-    """
-    out = []
-    for node in sp.preorder_traversal(expr):
-        if isinstance(node, sp.tan):
-            out.append(("nonzero", sp.cos(node.args[0]), f"{node} is undefined"))
-        elif isinstance(node, sp.cot):
-            out.append(("nonzero", sp.sin(node.args[0]), f"{node} is undefined"))
-        elif isinstance(node, (sp.Abs, sp.sign)):
-            out.append(("nonzero", node.args[0], f"{node} is not smooth"))
-        elif isinstance(node, sp.log):
-            out.append(("positive", node.args[0], f"{node} is undefined"))
-        elif isinstance(node, (sp.asin, sp.acos)):
-            out.append(("positive", 1 - node.args[0] ** 2, f"{node} is not smooth"))
-        elif isinstance(node, sp.atan2):
-            out.append(("positive", node.args[0] ** 2 + node.args[1] ** 2,
-                        f"{node} is undefined"))
-        elif isinstance(node, sp.Pow) and node.base.free_symbols:
-            if not node.exp.is_integer:
-                out.append(("positive", node.base, f"{node} is not smooth"))
-            elif node.exp.is_negative:
-                out.append(("nonzero", node.base, f"{node} divides by zero"))
-    return out
-
-
 def domain_guards(problem: Problem) -> list[tuple[str, str, sp.Expr, str]]:
     """(field path, kind, g, what) for every expression of the problem's geometry.
 
@@ -227,7 +199,7 @@ def domain_guards(problem: Problem) -> list[tuple[str, str, sp.Expr, str]]:
     exprs += [(f"constraints.nonholonomic[{i}]", e) for i, w in enumerate(problem.nonholonomic)
               for e in w]
     exprs += [(f"vector_fields.{name}", e) for name, f in problem.vector_fields for e in f]
-    return [(path, kind, g, what) for path, expr in exprs for kind, g, what in _guards_of(expr)]
+    return [(path, kind, g, what) for path, expr in exprs for kind, g, what in guards(expr)]
 
 
 def barrier_functions(problem: Problem) -> list[sp.Expr]:

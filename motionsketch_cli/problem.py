@@ -29,6 +29,10 @@ The file format (a contract: keys are only ever added)::
 from __future__ import annotations
 
 import keyword
+import os
+import re
+import stat
+import unicodedata
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,22 +41,24 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
-from .errors import ProblemFileError, ProblemValueError
+from . import limits
+from .errors import ProblemFileError, ProblemValueError, display_path, shorten
 from .obstacles import Obstacle, first_entry
 
 if TYPE_CHECKING:
     import sympy as sp
 
-#: Names an expression may use besides the states, the parameters and ``t``, with the
-#: sympy object each stands for (looked up when parsing, so that importing this module
-#: does not import sympy).
-FUNCTIONS: dict[str, str] = {
-    "sin": "sin", "cos": "cos", "tan": "tan", "cot": "cot",
-    "asin": "asin", "acos": "acos", "atan": "atan", "atan2": "atan2",
-    "sinh": "sinh", "cosh": "cosh", "tanh": "tanh",
-    "exp": "exp", "log": "log", "sqrt": "sqrt", "abs": "Abs", "Abs": "Abs",
-    "sign": "sign", "pi": "pi", "E": "E",
-}  # fmt: skip
+#: Names an expression may use besides the states, the parameters and ``t``: the functions
+#: and constants of :mod:`expressions` (listed here so that importing this module, as a
+#: cached solve does, imports no sympy).
+RESERVED = frozenset({
+    "sin", "cos", "tan", "cot", "asin", "acos", "atan", "atan2", "sinh", "cosh", "tanh",
+    "exp", "log", "sqrt", "abs", "Abs", "sign", "pi", "E",
+})  # fmt: skip
+#: A result name (``name:``) is a plain file stem: letters, digits, ``_ - .``, not starting
+#: with a dot, at most this long.
+NAME_MAX = 100
+_NAME = re.compile(r"[^\W][\w.-]*\Z")
 
 TOP_KEYS = (
     "name", "description", "state", "parameters", "constraints", "vector_fields",
@@ -72,9 +78,14 @@ BARRIER_C, BARRIER_P = 1.0, 2.0
 SKETCH_KEYS = ("perturb",)
 METRIC_FORMS = ("seed", "energy")
 METHODS = ("flow", "steady", "auto")
+INTEGRATORS = ("BDF", "Radau")
 
 #: Largest |q(x)| accepted at the start and the goal.
 CONSTRAINT_TOL = 1e-9
+#: The sketch is checked on this many times the grid's points (at least 1001) ...
+GUARD_REFINE = 8
+#: ... and a guard within this of zero counts as zero (cos(pi/2) is 6e-17 in floating point).
+GUARD_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -186,34 +197,125 @@ class Problem:
 # --------------------------------------------------------------------------- YAML
 
 
-def _node_lines(node: yaml.Node, path: str, lines: dict[str, int], source: str) -> None:
+def _node_lines(root: yaml.Node, lines: dict[str, int], source: str) -> None:
     """Record the 1-based line of every node, keyed by its dotted path.
 
     A mapping entry is located at its key (where a block value starts below it).
+    Duplicate keys, which PyYAML accepts silently, are refused here.
     """
-    lines.setdefault(path, node.start_mark.line + 1)
+    stack: list[tuple[yaml.Node, str]] = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        lines.setdefault(path, node.start_mark.line + 1)
+        if isinstance(node, yaml.MappingNode):
+            seen: set[str] = set()
+            values = []
+            for key_node, value_node in node.value:
+                key = str(key_node.value)
+                sub = f"{path}.{key}" if path else key
+                if key in seen:
+                    raise ProblemValueError(
+                        f"duplicate key `{key}`; give each key once",
+                        source=source, field=sub, line=key_node.start_mark.line + 1,
+                    )
+                seen.add(key)
+                lines[sub] = key_node.start_mark.line + 1
+                values.append((value_node, sub))
+            stack.extend(reversed(values))  # depth first in document order
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(reversed([(item, f"{path}[{i}]") for i, item in enumerate(node.value)]))
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, bounded: nesting depth and alias expansion are limited
+    (:mod:`limits`), and ``1e3`` is a number as in YAML 1.2 (YAML 1.1 wants ``1.0e+3``)."""
+
+    yaml_implicit_resolvers = {key: list(value) for key, value in
+                               yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+    def __init__(self, text: str, source: str) -> None:
+        super().__init__(text)
+        self.source = source
+        self.depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> yaml.Node:
+        self.depth += 1
+        if self.depth > limits.MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise ProblemFileError(f"YAML nested more than {limits.MAX_YAML_DEPTH} levels deep",
+                                   source=self.source, line=mark.line + 1)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def _expanded_size(root: yaml.Node, source: str) -> int:
+    """The number of nodes of the document with every alias expanded (without expanding).
+
+    Aliases share their anchor's node, so sizes are memoised per node; a node
+    reached again while its own size is being computed is a recursive alias.
+    """
+    size: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    open_nodes: set[int] = set()
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            children = _children(node)
+            size[key] = 1 + sum(size[id(c)] for c in children)
+            open_nodes.discard(key)
+            continue
+        if key in size:
+            continue
+        if key in open_nodes:
+            raise ProblemFileError("a YAML alias refers to the node that contains it",
+                                   source=source, line=node.start_mark.line + 1)
+        open_nodes.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in size)
+    return size[id(root)]
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
     if isinstance(node, yaml.MappingNode):
-        seen: set[str] = set()
-        for key_node, value_node in node.value:
-            key = str(key_node.value)
-            sub = f"{path}.{key}" if path else key
-            if key in seen:
-                raise ProblemValueError(
-                    f"duplicate key `{key}`; give each key once",
-                    source=source, field=sub, line=key_node.start_mark.line + 1,
-                )
-            seen.add(key)
-            lines[sub] = key_node.start_mark.line + 1
-            _node_lines(value_node, sub, lines, source)
-    elif isinstance(node, yaml.SequenceNode):
-        for i, item in enumerate(node.value):
-            _node_lines(item, f"{path}[{i}]", lines, source)
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _unique_size(root: yaml.Node) -> int:
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) not in seen:
+            seen.add(id(node))
+            stack.extend(_children(node))
+    return len(seen)
 
 
 def _read_yaml(text: str, source: str) -> tuple[dict, dict[str, int]]:
+    loader = _Loader(text, source)
     try:
-        data = yaml.safe_load(text)
-        node = yaml.compose(text)
+        node = loader.get_single_node()
+        if node is None:
+            data = None
+        else:
+            expanded, unique = _expanded_size(node, source), _unique_size(node)
+            if expanded > limits.MAX_YAML_EXPANSION * unique + limits.YAML_EXPANSION_SLACK:
+                raise ProblemFileError(
+                    f"YAML aliases expand this document to {expanded} nodes from {unique}; at "
+                    f"most {limits.MAX_YAML_EXPANSION}x (+{limits.YAML_EXPANSION_SLACK}) is "
+                    "accepted", source=source, line=1)
+            data = loader.construct_document(node)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else None
@@ -223,13 +325,17 @@ def _read_yaml(text: str, source: str) -> tuple[dict, dict[str, int]]:
         ) from None
     except yaml.YAMLError as exc:
         raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
+    except (ValueError, TypeError, OverflowError) as exc:  # a constructor: a huge int, a date
+        raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         raise ProblemFileError(
             "a problem file must be a YAML mapping with keys `state`, `start`, `goal`, ...",
             source=source, line=1,
         )
     lines: dict[str, int] = {}
-    _node_lines(node, "", lines, source)
+    _node_lines(node, lines, source)
     return data, lines
 
 
@@ -256,71 +362,95 @@ class _Fields:
         if value is None:
             return {}
         if not isinstance(value, dict):
-            raise self.error(path, f"expected a mapping, got {type(value).__name__} `{value}`")
-        if allowed is not None:
-            for key in value:
-                if key not in allowed:
-                    raise self.error(
-                        f"{path}.{key}" if path else str(key),
-                        f"unknown key `{key}`; expected one of: {', '.join(allowed)}",
-                    )
+            raise self.error(path, f"expected a mapping, got {type(value).__name__} "
+                             f"`{shorten(value)}`")
+        for key in value:
+            if not isinstance(key, str):
+                raise self.error(f"{path}.{key}" if path else str(key),
+                                 f"a key must be a name, got {type(key).__name__} "
+                                 f"`{shorten(key)}`")
+            if allowed is not None and key not in allowed:
+                raise self.error(
+                    f"{path}.{key}" if path else key,
+                    f"unknown key `{shorten(key)}`; expected one of: {', '.join(allowed)}",
+                )
         return value
 
     def number(self, value: Any, path: str, *, positive: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(path, f"expected a number, got `{value}`")
-        if not np.isfinite(value) or (positive and value <= 0):
-            raise self.error(path, f"expected a {'positive ' if positive else ''}finite number,"
-                             f" got `{value}`")
+            raise self.error(path, f"expected a number, got `{shorten(value)}`")
+        why = limits.out_of_range(path, value)
+        if why is None and positive and not value > 0:
+            why = f"expected a positive number, got `{value}`"
+        if why:
+            raise self.error(path, why)
         return float(value)
 
     def integer(self, value: Any, path: str, *, minimum: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-            raise self.error(path, f"expected a whole number >= {minimum}, got `{value}`")
+            raise self.error(path, f"expected a whole number >= {minimum}, got "
+                             f"`{shorten(value)}`")
+        why = limits.out_of_range(path, value)
+        if why:
+            raise self.error(path, why)
         return int(value)
+
+    def choice(self, value: Any, path: str, choices: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in choices:
+            raise self.error(path, f"expected one of {', '.join(choices)}, got "
+                             f"`{shorten(value)}`")
+        return value
 
 
 def parse_expression(
     text: Any, names: Mapping[str, Any], fields: _Fields, path: str
 ) -> sp.Expr:
-    """Parse one expression, allowing only ``names`` and :data:`FUNCTIONS`.
+    """Parse one expression of the language of :mod:`expressions` (no Python evaluated).
 
-    Numbers from YAML are taken as they are; strings are parsed by sympy.
-    Anything else (an unknown symbol, an unknown function, a list) is an error
-    naming ``path``.
+    Numbers from YAML are taken as they are.  Anything outside the language (an
+    unknown symbol or function, an attribute, a string, a list), too large or
+    undefined (a division by zero) is an error naming ``path`` and the piece.
     """
-    import sympy as sp
-    from sympy.parsing.sympy_parser import parse_expr
-    if isinstance(text, bool) or text is None or isinstance(text, (list, dict)):
-        raise fields.error(path, f"expected an expression, got `{text}`")
-    if isinstance(text, (int, float)):
-        return sp.nsimplify(text) if isinstance(text, int) else sp.Float(text)
-    text = str(text)
-    if "__" in text or ";" in text or "lambda" in text.split():
-        raise fields.error(path, f"`{text}` is not an arithmetic expression")
-    local = {**{name: getattr(sp, attr) for name, attr in FUNCTIONS.items()}, **names}
+    from .expressions import ExpressionError, parse
+
     try:
-        expr = parse_expr(text, local_dict=local, global_dict={"Integer": sp.Integer,
-                                                               "Float": sp.Float,
-                                                               "Rational": sp.Rational,
-                                                               "Symbol": sp.Symbol,
-                                                               "Function": sp.Function})
-    except Exception as exc:  # sympy raises many kinds on malformed text
-        raise fields.error(path, f"cannot parse `{text}`: {exc}") from None
-    if not isinstance(expr, sp.Expr):
-        raise fields.error(path, f"`{text}` is not a scalar expression")
-    undefined = sorted(str(f.func) for f in expr.atoms(sp.core.function.AppliedUndef))
-    if undefined:
-        raise fields.error(
-            path, f"unknown function `{undefined[0]}` in `{text}`; "
-            f"known: {', '.join(sorted(k for k in FUNCTIONS if k not in ('pi', 'E')))}"
-        )
-    allowed = {s for s in names.values() if isinstance(s, sp.Symbol)}
-    unknown = sorted(str(s) for s in expr.free_symbols if s not in allowed)
-    if unknown:
-        known = ", ".join(str(s) for s in names) or "none"
-        raise fields.error(path, f"unknown symbol `{unknown[0]}` in `{text}`; known: {known}")
-    return expr
+        return parse(text, names)
+    except ExpressionError as exc:
+        raise fields.error(path, exc.message) from None
+
+
+def _constant(expr: sp.Expr, fields: _Fields, path: str, what: str = "expected a constant"
+              ) -> float:
+    """The finite real value of the constant ``expr``, or a located error."""
+    if expr.free_symbols:
+        raise fields.error(path, what)
+    try:
+        value = complex(expr.evalf(17))
+    except (TypeError, ValueError, OverflowError):
+        value = complex(np.nan)
+    if value.imag != 0 or not np.isfinite(value.real):
+        raise fields.error(path, f"`{shorten(expr)}` is not a finite real number")
+    return value.real
+
+
+def _check_name(fields: _Fields, name: Any, path: str, what: str) -> str:
+    """A state or parameter name: an identifier in NFKC normal form, not reserved.
+
+    Python folds identifiers to NFKC when it parses an expression (``ﬁ`` reads as
+    ``fi``), so a name that is not NFKC-normal could never be referred to, and two
+    names folding together would be confused.
+    """
+    if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
+        raise fields.error(path, f"`{shorten(name)}` is not a valid {what} name: use letters, "
+                           "digits and _, not starting with a digit")
+    folded = unicodedata.normalize("NFKC", name)
+    if folded != name:
+        raise fields.error(path, f"`{name}` is not in Unicode normal form NFKC (it reads as "
+                           f"`{folded}` in an expression); write `{folded}`")
+    if name in RESERVED or name == "t" or name in SKETCH_KEYS:
+        raise fields.error(path, f"`{name}` is reserved (a function, a constant, `t` or "
+                           "`perturb`)")
+    return name
 
 
 def _state(fields: _Fields) -> tuple[sp.Symbol, ...]:
@@ -330,14 +460,14 @@ def _state(fields: _Fields) -> tuple[sp.Symbol, ...]:
         raise fields.error("state", "missing key `state`: list the state variables, "
                            "e.g. `state: [x, y, th1, th2]`")
     if not isinstance(raw, list) or not raw:
-        raise fields.error("state", f"expected a non-empty list of names, got `{raw}`")
+        raise fields.error("state", f"expected a non-empty list of names, got `{shorten(raw)}`")
+    if len(raw) > limits.MAX_STATES:
+        raise fields.error("state", f"{len(raw)} states; at most {limits.MAX_STATES} are "
+                           "accepted")
     names: list[str] = []
     for i, name in enumerate(raw):
         path = f"state[{i}]"
-        if not isinstance(name, str) or not name.isidentifier() or keyword.iskeyword(name):
-            raise fields.error(path, f"`{name}` is not a valid variable name")
-        if name in FUNCTIONS or name == "t" or name in SKETCH_KEYS:
-            raise fields.error(path, f"`{name}` is reserved (a function, a constant or `t`)")
+        _check_name(fields, name, path, "variable")
         if name in names:
             raise fields.error(path, f"`{name}` appears twice in `state`")
         names.append(name)
@@ -350,12 +480,11 @@ def _parameters(fields: _Fields, state: tuple[sp.Symbol, ...]) -> dict[str, sp.E
     values: dict[str, sp.Expr] = {}
     for name, value in raw.items():
         path = f"parameters.{name}"
-        if not isinstance(name, str) or not name.isidentifier() or name in FUNCTIONS \
-                or name == "t" or name in state_names:
-            raise fields.error(path, f"`{name}` cannot name a parameter (reserved or a state)")
+        _check_name(fields, name, path, "parameter")
+        if name in state_names:
+            raise fields.error(path, f"`{name}` is a state; a parameter needs a name of its own")
         expr = parse_expression(value, values, fields, path)
-        if expr.free_symbols:
-            raise fields.error(path, "a parameter must be a constant")
+        _constant(expr, fields, path, "a parameter must be a constant")
         values[name] = expr
     return values
 
@@ -364,7 +493,8 @@ def _vector(
     raw: Any, n: int, names: Mapping[str, Any], fields: _Fields, path: str, what: str
 ) -> tuple[sp.Expr, ...]:
     if not isinstance(raw, list):
-        raise fields.error(path, f"expected a list of {n} expressions ({what}), got `{raw}`")
+        raise fields.error(path, f"expected a list of {n} expressions ({what}), got "
+                           f"`{shorten(raw)}`")
     if len(raw) != n:
         raise fields.error(path, f"expected {n} entries (one per state), got {len(raw)}")
     return tuple(parse_expression(e, names, fields, f"{path}[{i}]") for i, e in enumerate(raw))
@@ -386,8 +516,8 @@ def _point(
     elif isinstance(raw, dict):
         extra = [k for k in raw if k not in names]
         if extra:
-            raise fields.error(f"{key}.{extra[0]}", f"`{extra[0]}` is not a state; state is "
-                               f"{names}")
+            raise fields.error(f"{key}.{extra[0]}", f"`{shorten(extra[0])}` is not a state; "
+                               f"state is {names}")
         missing = [nm for nm in names if nm not in raw]
         if missing:
             raise fields.error(key, f"expected {n} values (state is {names}), "
@@ -395,15 +525,11 @@ def _point(
         items = [(nm, raw[nm]) for nm in names]
         paths = [f"{key}.{nm}" for nm in names]
     else:
-        raise fields.error(key, f"expected a mapping from state names to values, got `{raw}`")
+        raise fields.error(key, f"expected a mapping from state names to values, got "
+                           f"`{shorten(raw)}`")
     out = np.empty(n)
     for i, ((_, value), path) in enumerate(zip(items, paths, strict=True)):
-        expr = parse_expression(value, params, fields, path)
-        if expr.free_symbols:
-            raise fields.error(path, "expected a constant")
-        out[i] = float(expr)
-        if not np.isfinite(out[i]):
-            raise fields.error(path, f"`{value}` is not finite")
+        out[i] = _constant(parse_expression(value, params, fields, path), fields, path)
     return out
 
 
@@ -424,14 +550,12 @@ def _sketch(
         path = f"sketch.{name}"
         expr = parse_expression(raw[name], {**params, "t": t}, fields, path)
         for end, target in ((0, start[i]), (1, goal[i])):
-            value = complex(expr.subs(t, end).evalf())
-            if abs(value.imag) > 0 or abs(value.real - target) > CONSTRAINT_TOL * max(
-                1.0, abs(target)
-            ):
+            value = _constant(expr.subs(t, end), fields, path)
+            if abs(value - target) > CONSTRAINT_TOL * max(1.0, abs(target)):
                 which = "start" if end == 0 else "goal"
                 raise fields.error(
                     path, f"the sketch must pass through the {which}: at t={end} it is "
-                    f"{value.real:.12g}, `{which}.{name}` is {target:.12g}"
+                    f"{value:.12g}, `{which}.{name}` is {target:.12g}"
                 )
         exprs.append(expr)
     if eps:
@@ -445,13 +569,11 @@ def _numbers(fields: _Fields, raw: Any, path: str, size: int,
              params: Mapping[str, sp.Expr]) -> np.ndarray:
     if not isinstance(raw, list) or len(raw) != size:
         raise fields.error(path, f"expected a list of {size} numbers (one per coordinate), "
-                           f"got `{raw}`")
+                           f"got `{shorten(raw)}`")
     out = np.empty(size)
     for i, value in enumerate(raw):
-        expr = parse_expression(value, params, fields, f"{path}[{i}]")
-        if expr.free_symbols:
-            raise fields.error(f"{path}[{i}]", "expected a constant")
-        out[i] = float(expr)
+        out[i] = _constant(parse_expression(value, params, fields, f"{path}[{i}]"), fields,
+                           f"{path}[{i}]")
     return out
 
 
@@ -465,18 +587,17 @@ def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
     for j, item in enumerate(raw):
         path = f"obstacles[{j}]"
         item = fields.mapping(item, path, None)
-        kind = item.get("type")
-        if kind not in OBSTACLE_KEYS:
-            raise fields.error(f"{path}.type", f"expected one of {', '.join(OBSTACLE_KEYS)}, "
-                               f"got `{kind}`")
+        kind = fields.choice(item.get("type"), f"{path}.type", tuple(OBSTACLE_KEYS))
         fields.mapping(item, path, OBSTACLE_KEYS[kind])
         coords = item.get("coords")
         if not isinstance(coords, list) or not coords:
             raise fields.error(f"{path}.coords", "expected a list of state names, e.g. [x, y]")
         for i, c in enumerate(coords):
-            if c not in names:
-                raise fields.error(f"{path}.coords[{i}]", f"`{c}` is not a state; state is "
-                                   f"{names}")
+            if not isinstance(c, str) or c not in names:
+                raise fields.error(f"{path}.coords[{i}]", f"`{shorten(c)}` is not a state; "
+                                   f"state is {names}")
+            if c in coords[:i]:
+                raise fields.error(f"{path}.coords[{i}]", f"`{c}` appears twice")
         d = len(coords)
         if kind == "circle" and d != 2:
             raise fields.error(f"{path}.coords", f"a circle lives in 2 coordinates, got {d}; "
@@ -517,17 +638,13 @@ def _solver(fields: _Fields) -> SolverSettings:
         elif key == "snapshots":
             values[key] = fields.integer(value, path, minimum=2)
         elif key == "integrator":
-            if value not in ("BDF", "Radau"):
-                raise fields.error(path, f"expected `BDF` or `Radau`, got `{value}`")
-            values[key] = value
+            values[key] = fields.choice(value, path, INTEGRATORS)
         elif key == "correct":
             if not isinstance(value, bool):
-                raise fields.error(path, f"expected true or false, got `{value}`")
+                raise fields.error(path, f"expected true or false, got `{shorten(value)}`")
             values[key] = value
         elif key == "method":
-            if value not in METHODS:
-                raise fields.error(path, f"expected one of {', '.join(METHODS)}, got `{value}`")
-            values[key] = value
+            values[key] = fields.choice(value, path, METHODS)
         else:
             values[key] = fields.number(value, path, positive=True)
     return default.replace(**values)
@@ -545,6 +662,9 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         names the field and its line.
     """
     import sympy as sp
+    if len(text.encode("utf-8", "surrogatepass")) > limits.MAX_FILE_BYTES:
+        raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
+                               "is a few KiB of YAML", source=source)
     data, lines = _read_yaml(text, source)
     fields = _Fields(data, lines, source)
     fields.mapping(data, "", TOP_KEYS)
@@ -554,9 +674,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     names = {**params, **{s.name: s for s in state}}
     n = len(state)
 
-    name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name.strip():
-        raise fields.error("name", f"expected a non-empty string, got `{name}`")
+    name = _result_name(fields) if "name" in data else default_name(source)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise fields.error("description", "expected a string")
@@ -577,27 +695,29 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         for i, w in enumerate(raw_w)
     )
     raw_f = fields.mapping(data.get("vector_fields"), "vector_fields", None)
+    for key in raw_f:
+        if not key.isprintable() or not 0 < len(key) <= NAME_MAX:
+            raise fields.error(f"vector_fields.{key}", f"`{shorten(key)}` cannot name a control:"
+                               f" use up to {NAME_MAX} printable characters")
     vector_fields = tuple(
-        (str(key), _vector(f, n, names, fields, f"vector_fields.{key}", "a vector field f(x)"))
+        (key, _vector(f, n, names, fields, f"vector_fields.{key}", "a vector field f(x)"))
         for key, f in raw_f.items()
     )
 
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = fields.number(metric.get("k", 300), "metric.k", positive=True)
-    form = metric.get("form", "seed")
-    if form not in METRIC_FORMS:
-        raise fields.error("metric.form", f"expected one of {', '.join(METRIC_FORMS)}, "
-                           f"got `{form}`")
+    form = fields.choice(metric.get("form", "seed"), "metric.form", METRIC_FORMS)
 
     start = _point(fields, "start", state, params)
     goal = _point(fields, "goal", state, params)
     for key, point in (("start", start), ("goal", goal)):
-        subs = dict(zip(state, point, strict=True))
+        subs = dict(zip(state, map(sp.Float, point), strict=True))
         for i, q in enumerate(holonomic):
-            value = float(sp.N(q.subs(subs)))
+            value = _constant(q.xreplace(subs), fields, f"constraints.holonomic[{i}]")
             if not abs(value) <= CONSTRAINT_TOL:
                 raise fields.error(
-                    key, f"violates `constraints.holonomic[{i}]` ({q} = 0): it is {value:.3g} "
+                    key, f"violates `constraints.holonomic[{i}]` ({shorten(q)} = 0): it is "
+                    f"{value:.3g} "
                     f"there (tolerance {CONSTRAINT_TOL:g}); move `{key}` onto the constraint"
                 )
     sketch = _sketch(fields, state, params, start, goal)
@@ -615,13 +735,14 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
                 raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this {obstacle.label}"
                                    f" (clearance {obstacle.clearance(point):.3g}); move one")
     problem = Problem(
-        name=name.strip(), description=description, state_names=tuple(s.name for s in state),
+        name=name, description=description, state_names=tuple(s.name for s in state),
         parameters=params,
         holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
         k=k, form=form, start=start, goal=goal, sketch=sketch, solver=solver,
         obstacles=obstacles, barrier=(barrier_c, barrier_p),
         source=source, text=text, lines=lines,
     )
+    _check_sketch(fields, problem)
     if obstacles:
         t = np.linspace(0.0, 1.0, max(solver.points, 1001))
         hit = first_entry(obstacles, problem.sketch_at(t), t)
@@ -631,6 +752,58 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
                                f"({obstacles[j].label}) at t = {where:.4g}; a sketch must avoid "
                                "the obstacles: bend it around them")
     return problem
+
+
+def _check_sketch(fields: _Fields, problem: Problem) -> None:
+    """The sketch defined, finite and smooth at 8x the grid's points (no 1/(t - 1/2))."""
+    import sympy as sp
+
+    from .expressions import guards
+
+    t = sp.Symbol("t", real=True)
+    dense = np.linspace(0.0, 1.0, GUARD_REFINE * (max(problem.solver.points, 1001) - 1) + 1)
+    for name, expr in zip(problem.state_names, problem.sketch, strict=True):
+        path = f"sketch.{name}"
+        if path not in fields.lines:
+            continue  # a straight line
+        with np.errstate(all="ignore"):
+            values = np.broadcast_to(sp.lambdify(t, expr, "numpy")(dense), dense.shape)
+            bad = ~np.isfinite(values)
+            for kind, g, _ in guards(expr):
+                bad |= guard_violated(kind, np.broadcast_to(sp.lambdify(t, g, "numpy")(dense),
+                                                            dense.shape))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise fields.error(path, f"the sketch is undefined, infinite or not smooth at "
+                               f"t = {dense[i]:.4g}; a sketch must be a smooth curve")
+
+
+def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
+    """Where a domain guard (:func:`expressions.guards`) sampled along a curve fails:
+    ``positive`` needs g > 0, ``nonzero`` needs g away from 0 and no change of sign."""
+    bad = ~(g > GUARD_TOL) if kind == "positive" else ~(np.abs(g) > GUARD_TOL)
+    if kind == "nonzero":
+        bad[1:] |= np.sign(g[1:]) != np.sign(g[:-1])
+    return bad
+
+
+def _result_name(fields: _Fields) -> str:
+    """``name:``: a plain file stem (results go to results/NAME.h5)."""
+    name = fields.data["name"]
+    if not isinstance(name, str) or not _NAME.match(name) or len(name) > NAME_MAX:
+        raise fields.error("name", f"`{shorten(name)}` is not a plain file name: use up to "
+                           f"{NAME_MAX} letters, digits, `_`, `-` and `.`, not starting with `.`"
+                           " (no folders, no `..`)")
+    return name
+
+
+def default_name(source: str | Path) -> str:
+    """The result name of a problem file without ``name:``: its stem, made a plain file stem
+    (characters other than letters, digits, ``_ - .`` become ``_``)."""
+    stem = Path(str(source)).stem
+    safe = "".join(c if (c.isalnum() and c.isprintable()) or c in "_-." else "_" for c in stem)
+    safe = safe.lstrip(".")[:NAME_MAX]
+    return safe or "problem"
 
 
 def load_problem(path: str | Path) -> Problem:
@@ -643,14 +816,31 @@ def load_problem(path: str | Path) -> Problem:
     ProblemValueError
         See :func:`problem_from_text`.
     """
-    return problem_from_text(read_problem_text(path), str(path))
+    return problem_from_text(read_problem_text(path), display_path(path))
 
 
 def read_problem_text(path: str | Path) -> str:
-    """The text of the problem file at ``path``; raises :class:`ProblemFileError`."""
+    """The text of the problem file at ``path`` (a regular file of at most
+    :data:`limits.MAX_FILE_BYTES`, UTF-8); raises :class:`ProblemFileError`."""
+    where = display_path(path)
     try:
-        return Path(path).read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise ProblemFileError("not a regular file; give a YAML problem file",
+                                       source=where)
+            data = f.read(limits.MAX_FILE_BYTES + 1)
     except FileNotFoundError:
-        raise ProblemFileError("no such file", source=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProblemFileError(f"cannot read: {exc}", source=str(path)) from None
+        raise ProblemFileError("no such file", source=where) from None
+    except IsADirectoryError:
+        raise ProblemFileError("is a folder; give a YAML problem file", source=where) from None
+    except OSError as exc:
+        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
+    if len(data) > limits.MAX_FILE_BYTES:
+        raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
+                               "is a few KiB of YAML", source=where)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ProblemFileError(f"not UTF-8 text (byte {exc.start})", source=where,
+                               line=line) from None

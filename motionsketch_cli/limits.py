@@ -1,0 +1,90 @@
+"""The documented limits on what a problem file and a solve may ask for.
+
+A problem file is untrusted input: it may come with a paper or from a sweep.
+These bounds make every input cost a bounded amount of time and memory before
+any work is done; each is listed in the README ("Limits and guarantees").  The
+limits of one expression (length, nesting, terms, powers) are in
+:mod:`expressions`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+#: Largest problem file read (bytes).
+MAX_FILE_BYTES = 128 * 1024
+#: Deepest nesting of YAML mappings and lists.
+MAX_YAML_DEPTH = 32
+#: A YAML document whose aliases expand it beyond this many times its own nodes (plus
+#: :data:`YAML_EXPANSION_SLACK`) is refused: the "billion laughs" are a few hundred bytes.
+MAX_YAML_EXPANSION = 10
+YAML_EXPANSION_SLACK = 1000
+#: Most state variables (symbolic compile time grows steeply with n).
+MAX_STATES = 40
+
+#: Inclusive ranges of the numbers of the problem file (and of the command line's
+#: overrides); every number must be finite besides.  k beyond 1e12 makes G's condition
+#: number (k) a tenth of 1/eps and its products overflow long before 1e300.
+RANGES: dict[str, tuple[float, float]] = {
+    "metric.k": (1e-9, 1e12),
+    "solver.points": (5, 1_000_000),
+    "solver.snapshots": (2, 100_000),
+    "solver.max_steps": (1, 10_000_000),
+    "solver.s_max": (1e-12, 1e9),
+    "solver.rtol": (1e-12, 1.0),
+    "solver.atol": (1e-15, 1e3),
+    "solver.warm_s": (1e-12, 1e6),
+    "solver.warm_k": (1e-9, 1e12),
+}
+
+#: Default ceiling of a solve's estimated memory (bytes); override with ``--max-memory`` or
+#: the environment variable :data:`MEMORY_ENV` (in GiB).
+DEFAULT_MAX_MEMORY = 4 * 2**30
+MEMORY_ENV = "MSKETCH_MAX_MEMORY"
+
+
+def out_of_range(key: str, value: float) -> str | None:
+    """Why ``value`` is not acceptable for the field ``key`` (e.g. ``solver.points``), or None."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f"expected a number, got `{value}`"
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:
+        finite = False
+    if not finite:
+        return f"expected a finite number, got `{value}`"
+    low, high = RANGES.get(key, (-math.inf, math.inf))
+    if low > 0 and not value > 0:
+        return f"expected a positive number, got {value:g}"
+    if not low <= value <= high:
+        return f"expected a number from {low:g} to {high:g}, got {value:g}"
+    return None
+
+
+def max_memory() -> int:
+    """The memory ceiling of a solve: ``$MSKETCH_MAX_MEMORY`` GiB, else the default."""
+    raw = os.environ.get(MEMORY_ENV)
+    if raw:
+        try:
+            gib = float(raw)
+        except ValueError:
+            gib = math.nan
+        if math.isfinite(gib) and gib > 0:
+            return int(gib * 2**30)
+    return DEFAULT_MAX_MEMORY
+
+
+def solve_memory(n: int, points: int, snapshots: int, stored_snapshots: bool = True) -> int:
+    """An upper estimate of a solve's peak memory in bytes, from its sizes alone.
+
+    Per grid point the metric's second jet holds n^4 numbers and the Jacobian's
+    blocks, their derivatives and the flow's stage vectors a few hundred n^2; the
+    snapshots of the flow hold ``snapshots`` curves of N n numbers.  The
+    constants were fitted to the peak resident memory of the shipped problems at
+    N = 10^3 .. 10^5 with a factor 2 of headroom (``tests/test_limits.py``
+    checks the estimate against a measured solve).
+    """
+    per_point = 8 * (4 * n**4 + 400 * n**2 + 2000)
+    history = 8 * snapshots * n if stored_snapshots else 0
+    return int(points * (per_point + history)) + 64 * 2**20
