@@ -8,28 +8,42 @@ The pipeline, one stage a function::
     controls = controls_for(compiled, flow.path, flow.t)  # eq. (13) + errors
 
 or all at once with :func:`solve`, then :func:`write_result` / :func:`read_result`.
+
+The names below are imported on first use (PEP 562), so that ``msketch`` starts,
+and installs its signal handlers, before numpy, scipy and h5py are loaded.
 """
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 
-from .compiled import CompiledProblem, compile_problem  # noqa: E402
-from .controls import Controls, ErrorTable, controls_for, extract_controls  # noqa: E402
-from .errors import (  # noqa: E402
-    GeometryError,
-    OutputError,
-    ProblemError,
-    ProblemFileError,
-    ProblemValueError,
-)
-from .flow import FlowResult, solve_flow  # noqa: E402
-from .pipeline import Solution, solve  # noqa: E402
-from .problem import Problem, SolverSettings, load_problem, problem_from_text  # noqa: E402
-from .store import StoredResult, read_result, write_result  # noqa: E402
+#: Public name -> the module that defines it.
+_EXPORTS = {
+    "CompiledProblem": "compiled", "compile_problem": "compiled",
+    "Controls": "controls", "ErrorTable": "controls", "controls_for": "controls",
+    "extract_controls": "controls",
+    "GeometryError": "errors", "OutputError": "errors", "ProblemError": "errors",
+    "ProblemFileError": "errors", "ProblemValueError": "errors",
+    "FlowResult": "flow", "solve_flow": "flow",
+    "Solution": "pipeline", "solve": "pipeline",
+    "Problem": "problem", "SolverSettings": "problem", "load_problem": "problem",
+    "problem_from_text": "problem",
+    "StoredResult": "store", "read_result": "store", "write_result": "store",
+}  # fmt: skip
 
-__all__ = [
-    "CompiledProblem", "Controls", "ErrorTable", "FlowResult", "GeometryError", "OutputError",
-    "Problem", "ProblemError", "ProblemFileError", "ProblemValueError", "Solution",
-    "SolverSettings", "StoredResult", "__version__", "compile_problem", "controls_for",
-    "extract_controls", "load_problem", "problem_from_text", "read_result", "solve",
-    "solve_flow", "write_result",
-]
+__all__ = sorted([*_EXPORTS, "__version__"])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,40 +1,59 @@
-"""The compile cache: generated numpy code and validated problems on disk.
+"""The compile cache: generated numpy code and validated problems on disk, trusting nothing.
 
 Two kinds of entries, JSON files under :func:`cache_dir`:
 
 * ``code/KEY.json``: a problem's generated module and what describes it,
-  keyed by a hash of its *symbolic* content (states, constraints, fields,
-  metric form, sketch, obstacles, Lie depth) and the package version, so
-  that changing a start, k or the grid reuses the code;
-* ``problems/KEY.json``: a validated problem's numbers (start, goal, k,
-  solver settings, obstacles, YAML lines) and its code key, keyed by a hash
-  of the file's text and the package version.
+  keyed by its *symbolic* content (states, constraints, fields, metric form,
+  sketch, obstacles, Lie depth), so that changing a start, k or the grid
+  reuses the code;
+* ``problems/KEY.json``: a validated problem's numbers (name, start, goal, k,
+  solver settings, obstacles, YAML lines) and its code key, keyed by the
+  file's text *and* its default name (the file's stem, which names the result
+  of a file without ``name:``).
+
+Every key also holds :func:`code_hash`, a hash of the package's own source
+files, so that entries written by other code (another commit, an edited
+install) are never loaded.  Every entry carries the SHA-256 of its content:
+an entry that fails it, does not parse, lacks a key or whose code does not
+load is discarded and recompiled, with a one-line :class:`CacheWarning`.
+Entries are written atomically, in a folder only the user can read.
 
 A file whose text was seen before is thus solved without importing sympy:
 :func:`load_problem_cached` restores both and executes the cached code.
-Entries are written atomically; a corrupt or foreign entry counts as a miss.
+Compilation itself (:func:`compiled.compile_problem`) knows nothing of this
+module: the cache wraps it from outside.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import os
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from . import __version__
-from .compiled import CODE_FORMAT, LIE_DEPTH, CompiledProblem, compile_problem, load_source
+from .compiled import LIE_DEPTH, CompiledProblem, compile_problem, load_source, verify
+from .errors import CacheWarning, display_path
 from .obstacles import Obstacle
-from .problem import Problem, SolverSettings, problem_from_text, read_problem_text
+from .problem import (
+    Problem,
+    SolverSettings,
+    default_name,
+    problem_from_text,
+    read_problem_text,
+)
 
 #: Environment variable naming the cache folder.
 CACHE_ENV = "MSKETCH_CACHE_DIR"
+#: Version of the entries' layout (the keys hold :func:`code_hash` besides).
+ENTRY_FORMAT = 2
 
 _CODE_FIELDS = ("field_names", "n", "m", "p", "n_holonomic", "form", "has_barrier",
                 "bracket_labels", "bracket_depths", "lie_depth", "guards", "fields_given")
@@ -48,68 +67,139 @@ def cache_dir() -> Path:
     return Path(base) / "motionsketch"
 
 
-def _hash(*parts: Any) -> str:
-    return hashlib.sha256(json.dumps([__version__, CODE_FORMAT, *parts]).encode()).hexdigest()[:32]
+@functools.cache
+def code_hash() -> str:
+    """SHA-256 of the package's Python sources: the code that compiles and reads entries."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).parent.glob("*.py")):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _key(*parts: Any) -> str:
+    text = json.dumps([ENTRY_FORMAT, code_hash(), *parts])
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
 def symbolic_key(problem: Problem, lie_depth: int = LIE_DEPTH) -> str:
-    """Hash of everything the generated code depends on (not start, goal, k or the grid)."""
+    """Key of everything the generated code depends on (not start, goal, k or the grid)."""
     import sympy as sp
-
-    def text(exprs: Any) -> str:
-        return sp.srepr(exprs)
 
     obstacles = [[o.type, list(o.coords), _listed(o.center), o.radius, _listed(o.lower),
                   _listed(o.upper), o.margin] for o in problem.obstacles]
-    return _hash("code", lie_depth, problem.form, list(problem.state_names),
-                 text(problem.holonomic), text(problem.nonholonomic),
-                 [[name, text(f)] for name, f in problem.vector_fields], text(problem.sketch),
-                 obstacles, list(problem.barrier))
+    return _key("code", lie_depth, problem.form, list(problem.state_names),
+                sp.srepr(problem.holonomic), sp.srepr(problem.nonholonomic),
+                [[name, sp.srepr(f)] for name, f in problem.vector_fields],
+                sp.srepr(problem.sketch), obstacles, list(problem.barrier))
+
+
+def text_key(text: str, source: str, lie_depth: int = LIE_DEPTH) -> str:
+    """Key of a problem file: its text and what its path gives it (the default name)."""
+    return _key("problem", lie_depth, text, default_name(source))
 
 
 def _listed(a: np.ndarray | None) -> list[float] | None:
     return None if a is None else [float(v) for v in a]
 
 
-def _read(path: Path) -> dict | None:
+def _checksum(body: Any) -> str:
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def _discard(path: Path, why: str) -> None:
+    warnings.warn(CacheWarning(f"compile cache entry {path.name} {why}; discarded, compiling "
+                               "afresh"), stacklevel=3)
     try:
-        entry = json.loads(path.read_text())
-    except (OSError, ValueError):
+        path.unlink()
+    except OSError:
+        pass
+
+
+def _read(path: Path) -> dict | None:
+    """The body of the entry at ``path`` if it is intact; None (and a note) if it is not."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
         return None
-    return entry if isinstance(entry, dict) and entry.get("version") == __version__ else None
+    except (OSError, UnicodeDecodeError) as exc:
+        _discard(path, f"cannot be read ({exc})")
+        return None
+    try:
+        entry = json.loads(text)
+    except (ValueError, RecursionError):
+        _discard(path, "is not valid JSON")
+        return None
+    if not isinstance(entry, dict) or not isinstance(entry.get("body"), dict):
+        _discard(path, "is not a cache entry")
+        return None
+    if entry.get("checksum") != _checksum(entry["body"]):
+        _discard(path, "fails its checksum")
+        return None
+    return entry["body"]
 
 
-def _write(path: Path, entry: dict) -> None:
+def _write(path: Path, body: dict) -> None:
     """Write atomically; a cache that cannot be written is silently skipped."""
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump({"version": __version__, **entry}, f)
-        os.replace(tmp, path)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                json.dump({"checksum": _checksum(body), "body": body}, f)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     except OSError:
         pass
 
 
 def load_code(key: str, problem: Problem) -> CompiledProblem | None:
     """The cached code of ``key`` as a CompiledProblem with ``problem``'s numbers, or None."""
-    entry = _read(cache_dir() / "code" / f"{key}.json")
-    if entry is None:
+    path = cache_dir() / "code" / f"{key}.json"
+    body = _read(path)
+    if body is None:
         return None
-    meta = entry["meta"]
-    for name in ("field_names", "bracket_labels", "bracket_depths"):
-        meta[name] = tuple(meta[name])
-    meta["guards"] = tuple(tuple(g) for g in meta["guards"])
-    return CompiledProblem(
-        name=problem.name, state_names=problem.state_names, k=problem.k, start=problem.start,
-        goal=problem.goal, obstacles=problem.obstacles, source=entry["source"],
-        functions=load_source(entry["source"]), cached=True, **meta,
-    )
+    try:
+        meta = {name: body["meta"][name] for name in _CODE_FIELDS}
+        for name in ("field_names", "bracket_labels", "bracket_depths"):
+            meta[name] = tuple(meta[name])
+        meta["guards"] = tuple(tuple(g) for g in meta["guards"])
+        source = body["source"]
+        if meta["n"] != problem.n or not isinstance(source, str):
+            raise ValueError("it does not match the problem")
+        functions = load_source(source)
+        compiled = CompiledProblem(
+            name=problem.name, state_names=problem.state_names, k=problem.k,
+            start=problem.start, goal=problem.goal, obstacles=problem.obstacles, source=source,
+            functions=functions, cached=True, **meta,
+        )
+        if compiled.F(problem.start).shape != (problem.n, problem.n):  # the code runs
+            raise ValueError("its F has the wrong shape")
+    except Exception as exc:  # noqa: BLE001 -- anything wrong with an entry means: recompile
+        _discard(path, f"does not load ({type(exc).__name__}: {exc})")
+        return None
+    return compiled
 
 
 def save_code(key: str, compiled: CompiledProblem) -> None:
     meta = {name: getattr(compiled, name) for name in _CODE_FIELDS}
     _write(cache_dir() / "code" / f"{key}.json", {"meta": meta, "source": compiled.source})
+
+
+def compile_cached(problem: Problem, *, lie_depth: int = LIE_DEPTH) -> CompiledProblem:
+    """:func:`compiled.compile_problem` through the cache of generated code."""
+    begin = time.perf_counter()
+    key = symbolic_key(problem, lie_depth)
+    compiled = load_code(key, problem)
+    if compiled is None:
+        compiled = compile_problem(problem, check=False, lie_depth=lie_depth)
+        verify(compiled, problem)
+        save_code(key, compiled)
+    else:
+        verify(compiled, problem)
+    return dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
 
 
 def _problem_entry(problem: Problem, code_key: str) -> dict:
@@ -130,20 +220,29 @@ def _problem_entry(problem: Problem, code_key: str) -> dict:
     }
 
 
-def _restore_problem(entry: dict, text: str, source: str) -> Problem:
-    p = entry["problem"]
+def _array(values: list | None) -> np.ndarray | None:
+    return None if values is None else np.array(values, dtype=float)
+
+
+def _restore_problem(body: dict, text: str, source: str) -> Problem:
+    p = body["problem"]
     obstacles = tuple(
         Obstacle(type=o["type"], coords=tuple(o["coords"]), coord_names=tuple(o["coord_names"]),
-                 center=None if o["center"] is None else np.array(o["center"]),
-                 radius=o["radius"], lower=None if o["lower"] is None else np.array(o["lower"]),
-                 upper=None if o["upper"] is None else np.array(o["upper"]), margin=o["margin"])
+                 center=_array(o["center"]), radius=o["radius"], lower=_array(o["lower"]),
+                 upper=_array(o["upper"]), margin=o["margin"])
         for o in p["obstacles"])
-    return Problem(
+    problem = Problem(
         name=p["name"], description=p["description"], state_names=tuple(p["state_names"]),
-        k=p["k"], form=p["form"], start=np.array(p["start"]), goal=np.array(p["goal"]),
-        solver=SolverSettings(**p["solver"]), obstacles=obstacles, barrier=tuple(p["barrier"]),
-        source=source, text=text, lines=p["lines"], symbolic=False,
+        k=float(p["k"]), form=p["form"], start=_array(p["start"]), goal=_array(p["goal"]),
+        solver=SolverSettings(**p["solver"]), obstacles=obstacles,
+        barrier=tuple(map(float, p["barrier"])), source=source, text=text,
+        lines=dict(p["lines"]), symbolic=False,
     )
+    n = problem.n
+    if problem.start.shape != (n,) or problem.goal.shape != (n,) or not isinstance(
+            body["code"], str):
+        raise ValueError("its start or goal does not match its state")
+    return problem
 
 
 def load_problem_cached(
@@ -151,27 +250,34 @@ def load_problem_cached(
 ) -> tuple[Problem, CompiledProblem]:
     """Read, validate and compile the problem at ``path``, through the cache.
 
-    A file whose text (and the package version) was compiled before is restored
-    without sympy; otherwise it is validated and compiled as usual
-    (:func:`problem.load_problem`, :func:`compiled.compile_problem`) and cached.
+    A file whose text and default name were compiled before by this code is
+    restored without sympy; otherwise it is validated and compiled as usual
+    (:func:`problem.problem_from_text`, :func:`compiled.compile_problem`) and
+    cached.  A damaged entry is discarded with a :class:`CacheWarning`.
     """
     begin = time.perf_counter()
-    source = str(path)
+    source = display_path(path)
     text = read_problem_text(path)
-    text_key = _hash("problem", lie_depth, text)
     if use_cache:
-        entry = _read(cache_dir() / "problems" / f"{text_key}.json")
-        if entry is not None:
-            problem = _restore_problem(entry, text, source)
-            compiled = load_code(entry["code"], problem)
-            if compiled is not None:
-                return problem, dataclasses.replace(
-                    compiled, compile_time_s=time.perf_counter() - begin)
+        entry_path = cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json"
+        body = _read(entry_path)
+        if body is not None:
+            try:
+                problem = _restore_problem(body, text, source)
+            except Exception as exc:  # noqa: BLE001 -- a damaged entry means: recompile
+                _discard(entry_path, f"does not load ({type(exc).__name__}: {exc})")
+            else:
+                compiled = load_code(body["code"], problem)
+                if compiled is not None:
+                    return problem, dataclasses.replace(
+                        compiled, compile_time_s=time.perf_counter() - begin)
     problem = problem_from_text(text, source)
-    compiled = compile_problem(problem, lie_depth=lie_depth, cache=use_cache)
     if use_cache:
-        _write(cache_dir() / "problems" / f"{text_key}.json",
+        compiled = compile_cached(problem, lie_depth=lie_depth)
+        _write(cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json",
                _problem_entry(problem, symbolic_key(problem, lie_depth)))
+    else:
+        compiled = compile_problem(problem, lie_depth=lie_depth)
     return problem, dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
 
 

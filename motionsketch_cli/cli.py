@@ -1,24 +1,29 @@
 """The ``msketch`` command (typer only): parse, call the core, print, set the exit code.
 
-Exit codes: 0 done; 1 the flow stopped early (diverged, F lost rank, the
-integrator failed; the result is still written); 2 bad input (problem file,
-options, output path), one line on stderr, no traceback; 130 interrupted (what
-was computed is written).
+Exit codes: 0 done; 1 the solve did not deliver (stationary sketch, diverged, F
+lost rank, Newton failed; the result is still written); 2 bad input (problem
+file, options, output path, a damaged result file), one line on stderr, no
+traceback; 3 an internal error (a bug: one line, the traceback with
+``MSKETCH_DEBUG=1``); 130 / 143 interrupted by Ctrl-C / SIGTERM (what was
+computed is written).
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
+import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 
-from . import __version__
-from .errors import ProblemError
+from . import __version__, interrupts
+from .errors import OutputError, ProblemError, ProblemValueError, display_path
 
 app = typer.Typer(
     name="msketch",
@@ -28,11 +33,33 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 out = Console(highlight=False, soft_wrap=True)
-err = Console(stderr=True, highlight=False)
+err = Console(stderr=True, highlight=False, soft_wrap=True)
+#: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
+COMPILE_TIMEOUT = 600.0
+#: The exit code of an internal error (a bug), distinct from bad input (2).
+EXIT_INTERNAL = 3
+#: `check` prints G's entries simplified up to this many operations (as they are beyond).
+SIMPLIFY_MAX_OPS = 400
+
+
+def _guarded(command: Callable[..., None]) -> Callable[..., None]:
+    """A command that ends with one line and exit 130 / 143 when interrupted (Ctrl-C, SIGTERM)
+    outside the stages that keep their work (the flow, the steady solve)."""
+
+    @functools.wraps(command)
+    def guarded(*args: Any, **kwargs: Any) -> None:
+        try:
+            command(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            err.print(f"msketch: interrupted ({interrupts.name(exc)}); nothing was written",
+                      markup=False)
+            raise typer.Exit(interrupts.exit_code()) from None
+
+    return guarded
 
 
 def _fail(exc: ProblemError) -> typer.Exit:
-    err.print(str(exc), markup=False, soft_wrap=True)
+    err.print(str(exc), markup=False)
     return typer.Exit(2)
 
 
@@ -40,16 +67,44 @@ def _interactive() -> bool:
     return sys.stderr.isatty() and not os.environ.get("CI")
 
 
-def _positive(value: float | None) -> float | None:
-    if value is not None and not value > 0:
-        raise typer.BadParameter(f"must be positive, got {value:g}")
-    return value
-
-
 def _version(value: bool) -> None:
     if value:
         out.print(f"msketch {__version__}")
         raise typer.Exit()
+
+
+def _compile_limit(seconds: float | None) -> float:
+    import math
+
+    if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
+        raise ProblemValueError(f"expected a positive number of seconds, got {seconds:g}",
+                                field="--compile-timeout")
+    return COMPILE_TIMEOUT if seconds is None else seconds
+
+
+def _memory_limit(gib: float | None) -> int | None:
+    import math
+
+    if gib is None:
+        return None
+    if not (math.isfinite(gib) and gib > 0):
+        raise ProblemValueError(f"expected a positive number of GiB, got {gib:g}",
+                                field="--max-memory")
+    return int(gib * 2**30)
+
+
+def _load(problem_file: Path, *, use_cache: bool, timeout: float):
+    """Read, validate and compile (through the cache) within the compile budget."""
+    from .cache import load_problem_cached
+
+    try:
+        with interrupts.deadline(timeout):
+            return load_problem_cached(problem_file, use_cache=use_cache)
+    except interrupts.DeadlineExceeded:
+        raise ProblemValueError(
+            f"compiling took longer than {timeout:g} s: the expressions are too large for the "
+            "symbolic compile; simplify them, or allow more time with --compile-timeout",
+            source=display_path(problem_file)) from None
 
 
 @app.callback()
@@ -61,18 +116,19 @@ def main(
 
 
 @app.command()
+@_guarded
 def solve(
     problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
     output: Annotated[Path | None, typer.Option(
         "-o", "--output", help="Result file [default: results/NAME.h5].")] = None,
     points: Annotated[int | None, typer.Option(
-        min=5, help="Grid points in t (overrides solver.points).")] = None,
+        help="Grid points in t (overrides solver.points).")] = None,
     s_max: Annotated[float | None, typer.Option(
-        "--s-max", callback=_positive, help="Flow time to stop at (solver.s_max).")] = None,
+        "--s-max", help="Flow time to stop at (solver.s_max).")] = None,
     k: Annotated[float | None, typer.Option(
-        "--k", callback=_positive, help="Penalty k (overrides metric.k).")] = None,
+        "--k", help="Penalty k (overrides metric.k).")] = None,
     snapshots: Annotated[int | None, typer.Option(
-        min=2, help="Curves stored along s (solver.snapshots).")] = None,
+        help="Curves stored along s (solver.snapshots).")] = None,
     method: Annotated[str | None, typer.Option(
         help="flow (the GHF to s_max), steady (Newton on s -> oo) or auto (flow, then "
         "Newton) (solver.method).")] = None,
@@ -81,19 +137,29 @@ def solve(
         "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
     no_cache: Annotated[bool, typer.Option(
         "--no-cache", help="Compile afresh; neither read nor write the compile cache.")] = False,
+    max_memory: Annotated[float | None, typer.Option(
+        "--max-memory", help="Refuse a solve whose estimated memory exceeds this many GiB "
+        "[default: $MSKETCH_MAX_MEMORY or 4].")] = None,
+    compile_timeout: Annotated[float | None, typer.Option(
+        "--compile-timeout", help=f"Give up a symbolic compile after this many seconds "
+        f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
-    from .cache import load_problem_cached
     from .pipeline import solve as run
     from .report import report_table
-    from .store import ResultWriter, read_result
+    from .store import ResultWriter, prepare_output, read_result
 
     try:
-        problem, compiled = load_problem_cached(problem_file, use_cache=not no_cache)
-        with ResultWriter(output or Path("results") / f"{problem.name}.h5") as writer:
+        limit, timeout = _memory_limit(max_memory), _compile_limit(compile_timeout)
+        avoid = (problem_file,)
+        if output is not None:
+            output = prepare_output(output, avoid=avoid)  # before any work
+        problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
+        with ResultWriter(output or Path("results") / f"{problem.name}.h5",
+                          avoid=avoid) as writer:
             options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
                            snapshots=snapshots, method=method, force=force,
-                           on_snapshot=writer.append)
+                           on_snapshot=writer.append, max_memory=limit)
             if _interactive() and not quiet:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -112,19 +178,20 @@ def solve(
         raise _fail(exc) from None
     if not quiet:
         out.print(report_table(read_result(target)))
-        out.print(f"wrote {target}")
+        out.print(f"wrote {display_path(target)}")
+    where = display_path(problem_file)
     if solution.status == "interrupted":
-        err.print(f"{problem_file}: {solution.message}", markup=False)
-        raise typer.Exit(130)
+        err.print(f"{where}: {solution.message}", markup=False)
+        raise typer.Exit(interrupts.exit_code())
     if solution.status != "finished":
         what = "the steady solve failed" if solution.status == "newton_failed" else \
             "the flow stopped early"
-        err.print(f"{problem_file}: {what} ({solution.status}): {solution.message}",
-                  markup=False)
+        err.print(f"{where}: {what} ({solution.status}): {solution.message}", markup=False)
         raise typer.Exit(1)
 
 
 @app.command()
+@_guarded
 def report(
     result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
@@ -144,10 +211,14 @@ def report(
 
 
 @app.command()
+@_guarded
 def check(
     problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
-    depth: Annotated[int, typer.Option(min=0, help="Deepest Lie bracket for Chow's check.")]
-    = 3,
+    depth: Annotated[int, typer.Option(min=0, max=6, help="Deepest Lie bracket for Chow's "
+                                       "check.")] = 3,
+    compile_timeout: Annotated[float | None, typer.Option(
+        "--compile-timeout", help=f"Give up the symbolic compile after this many seconds "
+        f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition."""
     import numpy as np
@@ -159,9 +230,15 @@ def check(
     from .problem import load_problem
 
     try:
-        problem = load_problem(problem_file)
-        geometry = build_geometry(problem)
-        compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
+        timeout = _compile_limit(compile_timeout)
+        with interrupts.deadline(timeout):
+            problem = load_problem(problem_file)
+            geometry = build_geometry(problem)
+            compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
+    except interrupts.DeadlineExceeded:
+        raise _fail(ProblemValueError(
+            f"compiling took longer than {timeout:g} s; allow more time with --compile-timeout",
+            source=display_path(problem_file))) from None
     except ProblemError as exc:
         raise _fail(exc) from None
     names = problem.state_names
@@ -177,7 +254,9 @@ def check(
     G = geometry.metric()
     for i in range(problem.n):
         for j in range(i, problem.n):
-            out.print(f"  G[{names[i]},{names[j]}] = {sp.simplify(G[i, j])}", markup=False)
+            # simplify only what is small: its cost grows steeply with the expression
+            g = sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS else G[i, j]
+            out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
     if problem.obstacles:
         out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
                   f"g_j^{problem.barrier[1]:g}) G:")
@@ -199,6 +278,7 @@ app.add_typer(cache_app, name="cache")
 
 
 @cache_app.command("clear")
+@_guarded
 def cache_clear() -> None:
     """Remove every entry of the compile cache."""
     from .cache import cache_dir, clear_cache
@@ -207,6 +287,7 @@ def cache_clear() -> None:
 
 
 @cache_app.command("info")
+@_guarded
 def cache_info() -> None:
     """Show where the compile cache is and how many entries it holds."""
     from .cache import cache_dir
@@ -217,6 +298,7 @@ def cache_info() -> None:
 
 
 @app.command()
+@_guarded
 def plot(
     result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Figure file (png, pdf, svg).")]
@@ -227,7 +309,6 @@ def plot(
     curves: Annotated[int, typer.Option(min=0, help="Intermediate flow curves drawn.")] = 5,
 ) -> None:
     """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7)."""
-    from .errors import OutputError
     from .plot import plot_result
     from .store import read_result
 
@@ -243,5 +324,48 @@ def plot(
             pairs.append((result.state.index(parts[0]), result.state.index(parts[1])))
         figure = plot_result(result, output, pairs=pairs or None, curves=curves)
     except ProblemError as exc:
-        raise _fail(exc.located(str(result_file))) from None
-    out.print(f"wrote {figure}")
+        raise _fail(exc.located(display_path(result_file))) from None
+    out.print(f"wrote {display_path(figure)}")
+
+
+def _note(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (a discarded cache entry) as one line on stderr, no source line."""
+    err.print(f"msketch: note: {message}", markup=False)
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    Every failure is one line on stderr: a usage error (exit 2), an interruption
+    (130 / 143) or, for a bug, ``internal error`` (exit 3; ``MSKETCH_DEBUG=1``
+    shows the traceback).
+    """
+    import numpy as np
+
+    np.seterr(all="ignore")  # non-finite values are checked and reported explicitly
+    warnings.showwarning = _note
+    try:
+        code = typer.main.get_command(app).main(args=argv, prog_name="msketch",
+                                                 standalone_mode=False)
+        return code if isinstance(code, int) else 0
+    except ProblemError as exc:
+        err.print(str(exc), markup=False)
+        return 2
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # noqa: BLE001
+        if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
+            # a usage error of click (or of typer's copy of it): one line, not a box
+            if type(exc).__name__ == "NoArgsIsHelpError":  # typer has printed the help
+                return int(exc.exit_code)
+            err.print(f"msketch: {' '.join(exc.format_message().split())}", markup=False)
+            return int(exc.exit_code)
+        if type(exc).__name__ == "Abort":  # end of input at a prompt
+            err.print("msketch: aborted", markup=False)
+            return 1
+        if os.environ.get("MSKETCH_DEBUG"):
+            raise
+        text = " ".join(str(exc).split())[:200]
+        err.print(f"msketch: internal error ({type(exc).__name__}: {text}); please report it"
+                  " (MSKETCH_DEBUG=1 shows the traceback)", markup=False)
+        return EXIT_INTERNAL

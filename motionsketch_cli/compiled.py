@@ -26,9 +26,6 @@ if TYPE_CHECKING:
     from .geometry import Geometry
     from .problem import Problem
 
-#: Version of the generated module, part of the compile cache's keys: raise it when
-#: :mod:`codegen` changes what the functions return or :mod:`geometry` derives F differently.
-CODE_FORMAT = 4
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form")
@@ -263,48 +260,40 @@ def verify(compiled: CompiledProblem, problem: Problem) -> None:
 
 def compile_problem(
     problem: Problem, *, check: bool = True, geometry: Geometry | None = None,
-    lie_depth: int = LIE_DEPTH, cache: bool = False,
+    lie_depth: int = LIE_DEPTH,
 ) -> CompiledProblem:
     """Build the geometry of ``problem`` and generate its numpy code (eq. 2, 7-10).
 
     With ``check`` the result is verified on the sketch (:func:`verify`).
     ``geometry`` may be passed if it was built already; ``lie_depth`` is the
-    deepest Lie bracket compiled for the controllability check.  With ``cache``
-    the generated code is looked up in, and saved to, the compile cache
-    (:mod:`cache`), keyed by the problem's symbolic content.
+    deepest Lie bracket compiled for the controllability check.  A pure
+    function: :func:`cache.compile_cached` wraps it with the compile cache.
     """
-    from . import cache as code_cache
+    from .codegen import generate_source
+    from .geometry import build_geometry, domain_guards, lie_brackets
 
     begin = time.perf_counter()
-    key = code_cache.symbolic_key(problem, lie_depth) if cache else None
-    compiled = code_cache.load_code(key, problem) if key else None
-    if compiled is None:
-        from .codegen import generate_source
-        from .geometry import build_geometry, domain_guards, lie_brackets
-
-        geometry = build_geometry(problem) if geometry is None else geometry
-        # with F of full rank the fields alone span p directions; where the holonomic
-        # constraints leave no more (p = n - n_q, the arms), no bracket can add one
-        needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
-        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
-                                lie_depth if needed else 0)
-        guards = domain_guards(problem)
-        source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
-                                 [g for _, _, g, _ in guards])
-        compiled = CompiledProblem(
-            name=problem.name, state_names=problem.state_names,
-            field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],
-            p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), k=problem.k,
-            form=problem.form, start=problem.start, goal=problem.goal, source=source,
-            functions=load_source(source), obstacles=problem.obstacles,
-            has_barrier=geometry.beta is not None,
-            bracket_labels=tuple(label for label, _, _ in brackets),
-            bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
-            guards=tuple((path, kind, what) for path, kind, _, what in guards),
-            fields_given=geometry.Ff_given,
-        )
+    geometry = build_geometry(problem) if geometry is None else geometry
+    # with F of full rank the fields alone span p directions; where the holonomic
+    # constraints leave no more (p = n - n_q, the arms), no bracket can add one
+    needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
+    brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
+                            lie_depth if needed else 0)
+    guards = domain_guards(problem)
+    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
+                             [g for _, _, g, _ in guards])
+    compiled = CompiledProblem(
+        name=problem.name, state_names=problem.state_names,
+        field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],
+        p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), k=problem.k,
+        form=problem.form, start=problem.start, goal=problem.goal, source=source,
+        functions=load_source(source), obstacles=problem.obstacles,
+        has_barrier=geometry.beta is not None,
+        bracket_labels=tuple(label for label, _, _ in brackets),
+        bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
+        guards=tuple((path, kind, what) for path, kind, _, what in guards),
+        fields_given=geometry.Ff_given,
+    )
     if check:
         verify(compiled, problem)
-    if key and not compiled.cached:
-        code_cache.save_code(key, compiled)
     return replace(compiled, compile_time_s=time.perf_counter() - begin)

@@ -73,6 +73,10 @@ class OutputError(ProblemError):
     """An output or result file cannot be written or read."""
 
 
+class CacheWarning(UserWarning):
+    """A compile-cache entry was damaged or foreign and has been discarded (one line)."""
+
+
 def shorten(value: object, width: int = 60) -> str:
     """``str(value)`` cut to ``width`` characters, for quoting user input in one-line errors."""
     text = " ".join(str(value).split())

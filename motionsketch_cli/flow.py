@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sps
 from scipy.integrate import BDF, Radau
 
+from . import interrupts
 from .compiled import CompiledProblem, check_along
 from .controls import admissibility
 from .geodesic import Grid, covariant_jacobians, geodesic_force
@@ -286,9 +287,10 @@ def solve_flow(
                     break
             if progress is not None:
                 progress(float(solver.t))
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM (interrupts.install)
         status = "interrupted"
-        message = f"interrupted at s = {solver.t:.4g}; the curves up to then are kept"
+        message = (f"interrupted ({interrupts.name(exc)}) at s = {solver.t:.4g}; the curves up "
+                   "to then are kept")
     if status in ("interrupted", "integrator_failed", "stalled") and solver.t > snaps.last_s \
             and np.isfinite(solver.y).all():
         snaps.add(float(solver.t), disc.curve(solver.y))  # the last accepted state is good

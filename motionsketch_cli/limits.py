@@ -42,6 +42,8 @@ RANGES: dict[str, tuple[float, float]] = {
 #: the environment variable :data:`MEMORY_ENV` (in GiB).
 DEFAULT_MAX_MEMORY = 4 * 2**30
 MEMORY_ENV = "MSKETCH_MAX_MEMORY"
+#: The interpreter with numpy, scipy and h5py loaded, before a solve allocates anything.
+BASE_MEMORY = 256 * 2**20
 
 
 def out_of_range(key: str, value: float) -> str | None:
@@ -75,16 +77,16 @@ def max_memory() -> int:
     return DEFAULT_MAX_MEMORY
 
 
-def solve_memory(n: int, points: int, snapshots: int, stored_snapshots: bool = True) -> int:
+def solve_memory(n: int, points: int, snapshots: int) -> int:
     """An upper estimate of a solve's peak memory in bytes, from its sizes alone.
 
-    Per grid point the metric's second jet holds n^4 numbers and the Jacobian's
-    blocks, their derivatives and the flow's stage vectors a few hundred n^2; the
-    snapshots of the flow hold ``snapshots`` curves of N n numbers.  The
-    constants were fitted to the peak resident memory of the shipped problems at
-    N = 10^3 .. 10^5 with a factor 2 of headroom (``tests/test_limits.py``
-    checks the estimate against a measured solve).
+    Per grid point the metric's second jet holds n^4 numbers, the Jacobian's
+    blocks and their derivatives some hundred n^2, and each stored snapshot n
+    (kept twice: the HDF5 image and its copy for the final write).  Fitted to the
+    peak resident memory of solves at N = 10^3 .. 5 10^4 (unicycle n = 3, car
+    n = 4, 8-link arm n = 10: 4.0, 6.8 and 81 KiB a point, about 5.3 n^4 +
+    270 n^2 + 1200 bytes) with 1.5x headroom; ``tests/test_limits.py`` checks it
+    against a measured solve.
     """
-    per_point = 8 * (4 * n**4 + 400 * n**2 + 2000)
-    history = 8 * snapshots * n if stored_snapshots else 0
-    return int(points * (per_point + history)) + 64 * 2**20
+    per_point = 8 * n**4 + 400 * n**2 + 1750 + 24 * snapshots * n
+    return int(points) * per_point + BASE_MEMORY

@@ -11,13 +11,14 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import limits
 from .compiled import CompiledProblem, compile_problem
 from .controllability import controllability
 from .controls import Controls, controls_for, controls_of, follow
 from .errors import ControllabilityError, ProblemValueError
 from .flow import FlowResult, solve_flow, stationary
 from .landing import Correction, correct_controls
-from .problem import METHODS, Problem, SolverSettings
+from .problem import METHODS, Problem, SolverSettings, check_option
 from .steady import SteadyResult, solve_steady
 
 
@@ -63,6 +64,8 @@ class Solution:
 
     @property
     def status(self) -> str:
+        if self.steady is not None and self.steady.interrupted:
+            return "interrupted"
         if self.method == "steady" and not self.steady.converged:
             return "newton_failed"
         return self.flow.status
@@ -71,7 +74,7 @@ class Solution:
     def message(self) -> str:
         if self.steady is None:
             return self.flow.message
-        if self.method == "steady" and not self.steady.converged:
+        if self.method != "auto" and not self.steady.converged:
             return f"{self.steady.message}; the plan is the warm-up flow's last curve"
         return f"{self.flow.message}; {self.steady.message}"
 
@@ -95,10 +98,14 @@ def solve(
     force: bool = False,
     progress: Callable[[float], None] | None = None,
     on_snapshot: Callable[[float, np.ndarray], None] | None = None,
+    max_memory: int | None = None,
 ) -> Solution:
     """Plan a motion for ``problem``: GHF from the sketch (eq. 9), then controls (eq. 13).
 
-    Keyword arguments override the problem's ``solver`` settings and ``metric.k``.
+    Keyword arguments override the problem's ``solver`` settings and ``metric.k``
+    (checked against the same ranges, :data:`limits.RANGES`).  ``max_memory``
+    (bytes; default :func:`limits.max_memory`) bounds the solve's estimated
+    memory (:func:`limits.solve_memory`), checked before anything is allocated.
     A flow that stops early still gives a :class:`Solution` (see ``status``).
     ``on_snapshot(s, v)`` receives the flow's curves as they are produced (e.g.
     :meth:`store.ResultWriter.append`); the Solution then keeps only the first
@@ -106,6 +113,9 @@ def solve(
 
     Raises
     ------
+    ProblemValueError
+        An override out of range, or a solve that would need more memory than
+        ``max_memory``.
     ControllabilityError
         If the Lie brackets (eq. 2) do not reach full rank along the sketch,
         unless ``force``.
@@ -113,10 +123,15 @@ def solve(
     if method is not None and method not in METHODS:
         raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
                                 field="--method")
+    for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
+                                ("solver.snapshots", snapshots, True), ("metric.k", k, False)):
+        check_option(key, value, integer=integer)
     settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
                                       method=method, correct=correct)
     if compiled is None:
         compiled = compile_problem(problem)
+    _check_memory(problem, compiled.n, settings, points is not None,
+                  limits.max_memory() if max_memory is None else max_memory)
     compiled = compiled.with_k(k)
     t = np.linspace(0.0, 1.0, settings.points)
     chow = controllability(compiled, compiled.sketch(t), t)
@@ -146,6 +161,22 @@ def solve(
     followed, message = follow(compiled, flow.t, correction.u)
     corrected = controls_of(compiled, solution.path, flow.t, correction.u, followed, message)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
+
+
+def _check_memory(problem: Problem, n: int, settings: SolverSettings, overridden: bool,
+                  limit: int) -> None:
+    """Refuse a solve whose estimated memory exceeds ``limit``, naming the field."""
+    need = limits.solve_memory(n, settings.points, settings.snapshots)
+    if need <= limit:
+        return
+    field = "--points" if overridden else "solver.points"
+    raise ProblemValueError(
+        f"the solve would need about {need / 2**30:.3g} GiB (N = {settings.points} points, "
+        f"n = {n} states, {settings.snapshots} snapshots), more than the limit of "
+        f"{limit / 2**30:.3g} GiB; use fewer points or snapshots, or raise the limit with "
+        f"--max-memory or ${limits.MEMORY_ENV} (GiB)",
+        source=None if overridden else problem.source, field=field,
+        line=None if overridden else problem.line_of(field))
 
 
 def _warm_up_flow(steady: SteadyResult, compiled: CompiledProblem, settings: SolverSettings,

@@ -778,6 +778,19 @@ def _check_sketch(fields: _Fields, problem: Problem) -> None:
                                f"t = {dense[i]:.4g}; a sketch must be a smooth curve")
 
 
+def check_option(key: str, value: Any, *, integer: bool = False) -> None:
+    """Check a command-line or keyword override of the field ``key`` (``solver.points``)
+    against the file's own rules; the error names the option (``--points``)."""
+    if value is None:
+        return
+    option = "--" + key.split(".")[-1].replace("_", "-")
+    why = limits.out_of_range(key, value)
+    if why is None and integer and not (isinstance(value, int) and not isinstance(value, bool)):
+        why = f"expected a whole number, got {value}"
+    if why:
+        raise ProblemValueError(why, field=option)
+
+
 def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
     """Where a domain guard (:func:`expressions.guards`) sampled along a curve fails:
     ``positive`` needs g > 0, ``nonzero`` needs g away from 0 and no change of sign."""

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import interrupts
 from .compiled import CompiledProblem, check_along
 from .geodesic import BandedLU, CovariantSystem
 
@@ -99,6 +100,7 @@ class SteadyResult:
     warm_v: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0)))
     warm_k: float = float("nan")
     warm_wall_time_s: float = 0.0
+    interrupted: bool = False
 
 
 @dataclass
@@ -233,39 +235,51 @@ def solve_steady(
     system = full.at_k(current)
     warm_steps, warm_times, warm_curves = 0, [0.0], [full.curve(y)]
     message = ""
-    if warm_s > 0:
-        y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y, s_end=warm_s)
-        if not ok:
-            message = (f"the warm-up flow at k = {current:g} stalled at s = {warm_times[-1]:.3g} "
-                       f"of {warm_s:g}; ")
-    warm_wall = time.perf_counter() - begin
     reached, factor, total, stages = None, MAX_FACTOR, 0, 0
     lu = None
-    while stages < max_stages:
-        stages += 1
-        system = full.at_k(current)
-        start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
-        last = current >= k
-        result = newton(system, start, max_iter=max_iter if last or lu is None else STAGE_ITER,
-                        xtol=XTOL if last else STAGE_XTOL)
-        total += result.iterations
-        if result.converged:
-            y, reached, lu = result.y, current, result.lu
-            if last:
-                break
-            if result.iterations <= 3:  # easy: lengthen the step in log k again
-                factor = min(MAX_FACTOR, factor**2)
-            current = k if current * factor >= k * (1 - 1e-12) else current * factor
-        else:
-            if reached is None or factor < 1.01:
-                break
-            factor = np.sqrt(factor)
-            current = min(k, reached * factor)
+    interrupted = None
+    warm_wall = 0.0
+    try:
+        if warm_s > 0:
+            y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y,
+                                                                          s_end=warm_s)
+            if not ok:
+                message = (f"the warm-up flow at k = {current:g} stalled at s = "
+                           f"{warm_times[-1]:.3g} of {warm_s:g}; ")
+        warm_wall = time.perf_counter() - begin
+        while stages < max_stages:
+            stages += 1
+            system = full.at_k(current)
+            start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
+            last = current >= k
+            result = newton(system, start,
+                            max_iter=max_iter if last or lu is None else STAGE_ITER,
+                            xtol=XTOL if last else STAGE_XTOL)
+            total += result.iterations
+            if result.converged:
+                y, reached, lu = result.y, current, result.lu
+                if last:
+                    break
+                if result.iterations <= 3:  # easy: lengthen the step in log k again
+                    factor = min(MAX_FACTOR, factor**2)
+                current = k if current * factor >= k * (1 - 1e-12) else current * factor
+            else:
+                if reached is None or factor < 1.01:
+                    break
+                factor = np.sqrt(factor)
+                current = min(k, reached * factor)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: keep the last accepted curve
+        interrupted = interrupts.name(exc)
+        warm_wall = warm_wall or time.perf_counter() - begin
     converged = reached is not None and reached >= k
     v = full.curve(y)
     wall = time.perf_counter() - begin - warm_wall
     why = check_along(compiled, v, np.linspace(0.0, 1.0, N)) if converged else None
-    if why:  # a zero of R, but where F is singular its controls are meaningless
+    if interrupted:
+        converged = False
+        message += (f"interrupted ({interrupted}) after {total} Newton iterations"
+                    + (f", at k = {reached:g}" if reached else ""))
+    elif why:  # a zero of R, but where F is singular its controls are meaningless
         converged = False
         message += f"Newton converged at k = {k:g}, but on a curve where {why}"
     elif converged:
@@ -282,6 +296,6 @@ def solve_steady(
         residual=residual, message=message,
         wall_time_s=wall, warm_wall_time_s=warm_wall,
         warm_steps=warm_steps, warm_s=np.array(warm_times), warm_v=np.stack(warm_curves),
-        warm_k=warm_k,
+        warm_k=warm_k, interrupted=interrupted is not None,
     )
 

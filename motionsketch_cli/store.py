@@ -30,13 +30,15 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     solver/correct, correction_steps, correction_landed, correction_message,
           correction_wall_time_s                  (solver.correct)
 
-The file is written under a temporary name beside the target and renamed only
-once complete, so a failed write never leaves a half-written result.
+The file is built in memory, written under a temporary name beside the target
+and renamed only once complete, so a failed write never leaves a half-written
+result nor damages an existing one (:class:`ResultWriter`).
 """
 
 from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,7 +49,7 @@ import numpy as np
 
 from . import __version__
 from .controls import ErrorTable
-from .errors import OutputError
+from .errors import OutputError, display_path
 from .obstacles import Obstacle
 from .pipeline import Solution
 
@@ -56,22 +58,89 @@ ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "min_clearance_planned")
 
 
-def prepare_output(path: str | Path) -> Path:
-    """Check, before any work, that a result can be written at ``path``.
+def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> Path:
+    """Check, before any work, that a result can be written at ``path``; the path to write.
 
-    Creates missing parent folders.  Raises :class:`OutputError` naming the path.
+    The final path must be absent or a regular file (a symbolic link is followed to
+    its target), must not be any of the files in ``avoid`` (the problem file), and
+    its folder must be writable; missing parent folders are created.
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what is wrong with it.
     """
     path = Path(path)
-    if path.is_dir():
-        raise OutputError("is a folder; give a file name such as `out.h5`", source=str(path))
+    where = display_path(path)
+    target = path.resolve() if path.is_symlink() else path
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".msketch-probe-"):
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        mode = None
+    except OSError as exc:
+        raise OutputError(f"cannot write at this path: {exc.strerror or exc}; choose another "
+                          "path with `-o`", source=where) from None
+    if mode is not None and stat.S_ISDIR(mode):
+        raise OutputError("is a folder; give a file name such as `out.h5`", source=where)
+    if mode is not None and not stat.S_ISREG(mode):
+        raise OutputError("is not a regular file (a device, a pipe or a socket); it is never "
+                          "replaced: give a file name such as `out.h5`", source=where)
+    for other in avoid:
+        if _same_file(target, Path(other)):
+            raise OutputError(f"is the problem file `{display_path(other)}`; it is never "
+                              "overwritten: give another output name", source=where)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=target.parent, prefix=".msketch-probe-"):
             pass
     except OSError as exc:
-        raise OutputError(f"cannot write in the folder `{path.parent}`: {exc.strerror or exc}; "
-                          "choose another path with `-o`", source=str(path)) from None
-    return path
+        raise OutputError(f"cannot write in the folder `{display_path(target.parent)}`: "
+                          f"{exc.strerror or exc}; choose another path with `-o`",
+                          source=where) from None
+    return target
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist
+        return a.resolve() == b.resolve()
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def write_atomically(path: Path, data: bytes | memoryview) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
+
+    The file gets the mode the umask gives (as ``open`` would); on any error the
+    temporary file is removed and a previous file at ``path`` is untouched.
+
+    Raises
+    ------
+    OutputError
+        ``PATH: cannot write the result: REASON`` (a full disk, a quota, ...).
+    """
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        try:
+            os.fchmod(fd, 0o666 & ~_umask())
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException as exc:
+        Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise OutputError(f"cannot write the result: {exc.strerror or exc}",
+                              source=display_path(path)) from None
+        raise
 
 
 def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
@@ -86,22 +155,22 @@ def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> No
 
 
 class ResultWriter:
-    """One result file, written under a temporary name and renamed when complete.
+    """One result file, built in memory and written atomically when complete.
 
     Curves of the flow may be streamed in with :meth:`append` as they are
-    produced (``solve(..., on_snapshot=writer.append)``), so that a long flow
-    needs memory for one curve only; :meth:`finish` writes the rest and renames.
-    Leaving the ``with`` block without :meth:`finish` (an exception) removes the
-    temporary file: no half-written result is ever left at ``path``.
+    produced (``solve(..., on_snapshot=writer.append)``), so that the solve keeps
+    only the first and the last (the file's image holds them, compressed);
+    :meth:`finish` writes the rest and moves the file into place.  The HDF5
+    library never touches the disk: a full disk or any write error is one
+    :class:`OutputError`, the temporary file is removed and a previous result
+    at ``path`` is untouched.  Leaving the ``with`` block without
+    :meth:`finish` (an exception, an interruption) writes nothing.
     """
 
-    def __init__(self, path: str | Path) -> None:
-        self.path = prepare_output(path)
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.",
-                                   suffix=".tmp")
-        os.close(fd)
-        self.tmp = Path(tmp)
-        self.file = h5py.File(self.tmp, "w")
+    def __init__(self, path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> None:
+        self.path = prepare_output(path, avoid=avoid)
+        self.file = h5py.File(f"msketch-{id(self)}.h5", "w", driver="core",
+                              backing_store=False)
         self.count = 0
 
     def __enter__(self) -> ResultWriter:
@@ -111,7 +180,6 @@ class ResultWriter:
         if self.file is not None:  # not finished: discard
             self.file.close()
             self.file = None
-            self.tmp.unlink(missing_ok=True)
 
     def append(self, s: float, v: np.ndarray) -> None:
         """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``."""
@@ -128,16 +196,15 @@ class ResultWriter:
 
     def finish(self, solution: Solution) -> Path:
         """Write everything else of ``solution`` and move the file into place."""
-        try:
-            if self.count == 0:
-                for s, v in zip(solution.flow.s, solution.flow.v, strict=True):
-                    self.append(float(s), v)
-            self._write(self.file, solution)
-            self.file.close()
-            self.file = None
-            os.replace(self.tmp, self.path)
-        except OSError as exc:
-            raise OutputError(f"cannot write the result: {exc}", source=str(self.path)) from None
+        if self.count == 0:
+            for s, v in zip(solution.flow.s, solution.flow.v, strict=True):
+                self.append(float(s), v)
+        self._write(self.file, solution)
+        self.file.flush()
+        image = self.file.id.get_file_image()
+        self.file.close()
+        self.file = None
+        write_atomically(self.path, image)
         return self.path
 
     @staticmethod
@@ -150,7 +217,7 @@ class ResultWriter:
         f.attrs["version"] = __version__
         f.attrs["status"] = solution.status
         f.attrs["message"] = solution.message
-        f.attrs["source"] = problem.source
+        f.attrs["source"] = display_path(problem.source)
         f.create_dataset("t", data=flow.t)
         f.create_dataset("path", data=solution.path)
         u = f.create_dataset("controls/u", data=controls.u)
@@ -236,72 +303,154 @@ class StoredResult:
     errors_corrected: dict[str, float] | None = None
 
 
-def _value(dataset: h5py.Dataset) -> Any:
-    value = dataset[()]
-    if isinstance(value, bytes):
-        return value.decode()
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
+class _Reader:
+    """Checked access to a result file: every key present, of the kind and shape the layout
+    gives, and no dataset larger than the memory limit (a file is untrusted input too)."""
+
+    def __init__(self, f: h5py.File, limit: int) -> None:
+        self.f = f
+        self.limit = limit
+
+    def bad(self, key: str, what: str) -> OutputError:
+        return OutputError(f"not a motionsketch result: `{key}` {what}")
+
+    def array(self, key: str, shape: tuple[int | None, ...]) -> np.ndarray:
+        """The float dataset ``key``; ``None`` in ``shape`` matches any length."""
+        node = self.f.get(key)
+        if not isinstance(node, h5py.Dataset):
+            raise self.bad(key, "is missing")
+        if node.dtype.kind not in "fiub" or len(node.shape) != len(shape) or any(
+                want is not None and got != want for got, want in zip(node.shape, shape,
+                                                                     strict=True)):
+            raise self.bad(key, f"has shape {node.shape} and type {node.dtype}, expected "
+                           f"shape {tuple('*' if d is None else d for d in shape)} of numbers")
+        if node.size * 8 > self.limit:
+            raise self.bad(key, f"holds {node.size * 8 / 2**30:.3g} GiB, more than the memory "
+                           f"limit ({self.limit / 2**30:.3g} GiB)")
+        return np.asarray(node[()], dtype=float)
+
+    def scalar(self, group: str, key: str) -> Any:
+        node = self.f.get(f"{group}/{key}")
+        if not isinstance(node, h5py.Dataset) or node.shape != ():
+            raise self.bad(f"{group}/{key}", "is not a scalar")
+        value = node[()]
+        if isinstance(value, bytes):
+            return value.decode("utf-8", "replace")
+        if isinstance(value, np.generic):
+            return value.item()
+        return value
+
+    def number(self, group: str, key: str) -> float:
+        value = self.scalar(group, key)
+        if isinstance(value, str):
+            raise self.bad(f"{group}/{key}", "is not a number")
+        return float(value)
+
+    def text(self, node: h5py.HLObject, key: str, default: str | None = None) -> str:
+        value = node.attrs.get(key, default)
+        if isinstance(value, bytes):
+            value = value.decode("utf-8", "replace")
+        if not isinstance(value, str):
+            raise self.bad(f"{node.name}.attrs[{key}]", "is not text")
+        return value
+
+    def names(self, node: h5py.HLObject, key: str, count: int) -> tuple[str, ...]:
+        values = node.attrs.get(key)
+        if values is None or np.ndim(values) != 1 or len(values) != count:
+            raise self.bad(f"{node.name}.attrs[{key}]", f"is not a list of {count} names")
+        out = tuple(v.decode("utf-8", "replace") if isinstance(v, bytes) else v for v in values)
+        if not all(isinstance(v, str) for v in out):
+            raise self.bad(f"{node.name}.attrs[{key}]", "is not a list of names")
+        return out
+
+    def errors(self, group: str, n: int) -> tuple[np.ndarray, dict[str, float]]:
+        if not isinstance(self.f.get(group), h5py.Group):
+            raise self.bad(group, "is missing")
+        keys = [key for key in self.f[group] if key != "mean_abs"]
+        return (self.array(f"{group}/mean_abs", (n,)),
+                {key: self.number(group, key) for key in keys})
+
+    def solver(self) -> dict[str, Any]:
+        if not isinstance(self.f.get("solver"), h5py.Group):
+            raise self.bad("solver", "is missing")
+        return {key: self.scalar("solver", key) for key in self.f["solver"]}
+
+    def obstacles(self, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
+        group = self.f.get("obstacles")
+        if not isinstance(group, h5py.Group):
+            return ()
+        out = []
+        for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
+            a = group[key].attrs
+            coords = self.names(group[key], "coords", len(a.get("coords", ())))
+            if not set(coords) <= set(state):
+                raise self.bad(f"obstacles/{key}", "names coordinates that are not states")
+            d = len(coords)
+
+            def vector(name: str, a=a, key=key, d=d) -> np.ndarray | None:
+                if name not in a:
+                    return None
+                value = np.asarray(a[name], dtype=float)
+                if value.shape != (d,):
+                    raise self.bad(f"obstacles/{key}.attrs[{name}]", f"is not {d} numbers")
+                return value
+
+            out.append(Obstacle(
+                type=self.text(group[key], "type"), coords=tuple(map(state.index, coords)),
+                coord_names=coords, center=vector("center"),
+                radius=float(a["radius"]) if "radius" in a else None, lower=vector("lower"),
+                upper=vector("upper"), margin=float(a.get("margin", 0.0))))
+        return tuple(out)
 
 
-def _names(values: Any) -> tuple[str, ...]:
-    return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
+def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResult:
+    """Read a file written by :func:`write_result`.
 
+    Every key the layout names is checked for presence, kind and shape before
+    it is read, and no dataset larger than ``max_bytes`` (the memory limit of
+    :mod:`limits`) is loaded.
 
-def _corrected(f: h5py.File) -> dict[str, Any]:
-    errors = f["errors_corrected"]
-    return {
-        "corrected_u": f["corrected/u"][()], "corrected_x": f["corrected/x"][()],
-        "mean_abs_corrected": errors["mean_abs"][()],
-        "errors_corrected": {key: float(errors[key][()]) for key in errors if key != "mean_abs"},
-    }
+    Raises
+    ------
+    OutputError
+        If the file cannot be read or is not a well-formed result.
+    """
+    from .limits import max_memory
 
-
-def _obstacles(f: h5py.File, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
-    if "obstacles" not in f:
-        return ()
-    out = []
-    for key in sorted(f["obstacles"], key=int):
-        a = f["obstacles"][key].attrs
-        names = _names(a["coords"])
-        out.append(Obstacle(
-            type=str(a["type"]), coords=tuple(state.index(c) for c in names), coord_names=names,
-            center=a.get("center"), radius=float(a["radius"]) if "radius" in a else None,
-            lower=a.get("lower"), upper=a.get("upper"), margin=float(a["margin"])))
-    return tuple(out)
-
-
-def read_result(path: str | Path) -> StoredResult:
-    """Read a file written by :func:`write_result`; raises :class:`OutputError` if it is not one."""
-    source = str(path)
+    source = display_path(path)
     try:
         with h5py.File(path, "r") as f:
-            errors = f["errors"]
+            r = _Reader(f, max_memory() if max_bytes is None else max_bytes)
+            state = r.names(f, "state", len(f.attrs.get("state", ())))
+            t = r.array("t", (None,))
+            N, n = len(t), len(state)
+            u = r.array("controls/u", (N, None))
+            mean_abs, errors = r.errors("errors", n)
+            corrected = {}
+            if "corrected" in f:
+                mean_c, errors_c = r.errors("errors_corrected", n)
+                corrected = {"corrected_u": r.array("corrected/u", (N, u.shape[1])),
+                             "corrected_x": r.array("corrected/x", (N, n)),
+                             "mean_abs_corrected": mean_c, "errors_corrected": errors_c}
             return StoredResult(
-                path=source,
-                name=str(f.attrs["name"]),
-                state=_names(f.attrs["state"]),
-                version=str(f.attrs["version"]),
-                status=str(f.attrs.get("status", "unknown")),
-                message=str(f.attrs.get("message", "")),
-                problem_yaml=str(f.attrs["problem_yaml"]),
-                t=f["t"][()],
-                s=f["flow/s"][()],
-                v=f["flow/v"][()],
-                planned=f["path"][()],
-                u=f["controls/u"][()],
-                control_names=_names(f["controls/u"].attrs["names"]),
-                followed=f["followed/x"][()],
-                mean_abs=errors["mean_abs"][()],
-                errors={key: float(errors[key][()]) for key in errors if key != "mean_abs"},
-                solver={key: _value(f["solver"][key]) for key in f["solver"]},
-                obstacles=_obstacles(f, _names(f.attrs["state"])),
-                **(_corrected(f) if "corrected" in f else {}),
+                path=source, name=r.text(f, "name"), state=state,
+                version=r.text(f, "version"), status=r.text(f, "status", "unknown"),
+                message=r.text(f, "message", ""), problem_yaml=r.text(f, "problem_yaml"),
+                t=t, s=r.array("flow/s", (None,)), v=r.array("flow/v", (None, N, n)),
+                planned=r.array("path", (N, n)), u=u,
+                control_names=r.names(f["controls/u"], "names", u.shape[1]),
+                followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
+                solver=r.solver(), obstacles=r.obstacles(state), **corrected,
             )
+    except OutputError as exc:
+        exc.source = source
+        raise
     except FileNotFoundError:
         raise OutputError("no such file", source=source) from None
-    except KeyError as exc:
-        raise OutputError(f"not a motionsketch result (missing {exc})", source=source) from None
+    except IsADirectoryError:
+        raise OutputError("is a folder, not a result file", source=source) from None
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise OutputError(f"not a motionsketch result ({type(exc).__name__}: {exc})",
+                          source=source) from None
     except OSError as exc:
         raise OutputError(f"cannot read as HDF5: {exc}", source=source) from None

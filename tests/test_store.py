@@ -124,4 +124,6 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
 
     few, many = peak(5), peak(2001)
     curve = 60 * 4 * 8  # bytes of one curve (N = 60, n = 4)
-    assert many - few < 0.1 * 1996 * curve  # kept in memory, 1996 more curves would show
+    # the solve keeps no curve beyond two on the Python heap (1996 more would show); the
+    # writer's in-memory HDF5 image (C heap, gzip-compressed) holds them until finish
+    assert many - few < 0.1 * 1996 * curve

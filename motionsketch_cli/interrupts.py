@@ -1,0 +1,76 @@
+"""Ctrl-C and SIGTERM as one thing: an interruption that stops a solve and keeps its work.
+
+:func:`install` makes SIGTERM raise :class:`Terminated`, a subclass of
+``KeyboardInterrupt``, so that every stage that keeps its work on Ctrl-C (the
+flow, the steady solve) keeps it on SIGTERM too, and records which signal
+came, so that the command exits with 128 + its number (130, 143) as shells do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+#: The signal of the last interruption (SIGINT by default: a KeyboardInterrupt raised by
+#: Python's own handler, e.g. before :func:`install` ran).
+_last: int = signal.SIGINT
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM was received (treated like Ctrl-C)."""
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    global _last
+    _last = signum
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def install() -> None:
+    """SIGINT and SIGTERM raise (a subclass of) KeyboardInterrupt and are recorded."""
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+
+
+def name(exc: BaseException | None = None) -> str:
+    """SIGTERM or SIGINT: the signal behind ``exc`` (or the last one recorded)."""
+    if exc is not None:
+        return "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+    return signal.Signals(_last).name
+
+
+def exit_code() -> int:
+    """128 + the number of the last interrupting signal: 130 for Ctrl-C, 143 for SIGTERM."""
+    return 128 + int(_last)
+
+
+class DeadlineExceeded(BaseException):
+    """A :func:`deadline` passed (a BaseException, so that no ``except Exception`` in a library
+    swallows it)."""
+
+
+@contextlib.contextmanager
+def deadline(seconds: float | None) -> Iterator[None]:
+    """Raise :class:`DeadlineExceeded` in the block after ``seconds`` of wall time.
+
+    Bounds work whose cost a problem file decides and that cannot be estimated
+    beforehand (the symbolic compile).  A no-op off the main thread, where
+    signals cannot be delivered, or for ``None``.
+    """
+    if not seconds or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: FrameType | None) -> None:
+        raise DeadlineExceeded(seconds)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
