@@ -23,7 +23,7 @@ import typer
 from rich.console import Console
 
 from . import __version__, interrupts
-from .errors import OutputError, ProblemError, ProblemValueError, display_path
+from .errors import OutputError, ProblemError, ProblemValueError, display_path, one_line
 
 app = typer.Typer(
     name="msketch",
@@ -181,12 +181,13 @@ def solve(
         out.print(f"wrote {display_path(target)}")
     where = display_path(problem_file)
     if solution.status == "interrupted":
-        err.print(f"{where}: {solution.message}", markup=False)
+        err.print(one_line(f"{where}: {solution.message}"), markup=False)
         raise typer.Exit(interrupts.exit_code())
     if solution.status != "finished":
         what = "the steady solve failed" if solution.status == "newton_failed" else \
             "the flow stopped early"
-        err.print(f"{where}: {what} ({solution.status}): {solution.message}", markup=False)
+        err.print(one_line(f"{where}: {what} ({solution.status}): {solution.message}"),
+                  markup=False)
         raise typer.Exit(1)
 
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import connection
-from .errors import GeometryError
+from .errors import GeometryError, ProblemError, shorten
 from .obstacles import Obstacle
 from .problem import GUARD_REFINE, guard_violated
 
@@ -273,15 +273,24 @@ def compile_problem(
     from .geometry import build_geometry, domain_guards, lie_brackets
 
     begin = time.perf_counter()
-    geometry = build_geometry(problem) if geometry is None else geometry
-    # with F of full rank the fields alone span p directions; where the holonomic
-    # constraints leave no more (p = n - n_q, the arms), no bracket can add one
-    needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
-    brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
-                            lie_depth if needed else 0)
-    guards = domain_guards(problem)
-    source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
-                             [g for _, _, g, _ in guards])
+    try:
+        geometry = build_geometry(problem) if geometry is None else geometry
+        # with F of full rank the fields alone span p directions; where the holonomic
+        # constraints leave no more (p = n - n_q, the arms), no bracket can add one
+        needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
+        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
+                                lie_depth if needed else 0)
+        guards = domain_guards(problem)
+        source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
+                                 [g for _, _, g, _ in guards])
+    except (ProblemError, RecursionError, MemoryError):
+        raise
+    except Exception as exc:  # noqa: BLE001 -- sympy's limits on unusual expressions
+        where = "vector_fields" if problem.vector_fields else "constraints"
+        raise GeometryError(
+            f"sympy cannot derive the geometry of these expressions ({type(exc).__name__}: "
+            f"{shorten(exc)}); write them more simply", source=problem.source, field=where,
+            line=problem.line_of(where)) from None
     compiled = CompiledProblem(
         name=problem.name, state_names=problem.state_names,
         field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],

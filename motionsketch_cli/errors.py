@@ -50,7 +50,7 @@ class ProblemError(Exception):
         if self.source:
             where = f"{self.source}:{self.line}: " if self.line else f"{self.source}: "
         field = f"`{self.field}`: " if self.field else ""
-        return f"{where}{field}{self.message}"
+        return one_line(f"{where}{field}{self.message}")
 
 
 class ProblemFileError(ProblemError):
@@ -90,3 +90,9 @@ def display_path(path: object) -> str:
 
     text = os.fsdecode(path) if isinstance(path, (str, bytes, os.PathLike)) else str(path)
     return text.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def one_line(text: str) -> str:
+    """``text`` with newlines and other unprintable characters escaped (``\\n``), so that an
+    error quoting user input stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)

@@ -190,7 +190,9 @@ class Problem:
         import sympy as sp
         tt = sp.Symbol("t", real=True)
         t = np.asarray(t, dtype=float)
-        cols = [np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape) for e in self.sketch]
+        with np.errstate(all="ignore"):  # non-finite values are the callers' to report
+            cols = [np.broadcast_to(sp.lambdify(tt, e, "numpy")(t), t.shape)
+                    for e in self.sketch]
         return np.stack(cols, axis=-1).astype(float)
 
 

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from motionsketch_cli import solve
@@ -83,3 +84,108 @@ def test_cli_no_cache_and_clear(small_arm, tmp_path, monkeypatch):
     cleared = runner.invoke(app, ["cache", "clear"])
     assert cleared.exit_code == 0 and "removed 2 entries" in cleared.stdout
     assert not any(cache_dir().glob("*/*.json"))
+
+
+# ---- a cache that trusts nothing (issue 8) ------------------------------------------------
+
+
+def _entries(kind: str):
+    return sorted((cache_dir() / kind).glob("*.json"))
+
+
+def _rewrite(path, body_change=None, text_change=None, fix_checksum=False):
+    import hashlib
+    import json
+
+    entry = json.loads(path.read_text())
+    if body_change:
+        body_change(entry["body"])
+    if fix_checksum:  # a well-formed entry that lies: only the content checks can catch it
+        entry["checksum"] = hashlib.sha256(
+            json.dumps(entry["body"], sort_keys=True).encode()).hexdigest()
+    text = json.dumps(entry)
+    path.write_text(text_change(text) if text_change else text)
+
+
+DAMAGE = {
+    "a digit of k edited": ("problems", dict(text_change=lambda t: t.replace(
+        '"k": 300.0', '"k": 30.0'))),
+    "truncated": ("problems", dict(text_change=lambda t: t[: len(t) // 2])),
+    "not an entry": ("problems", dict(text_change=lambda t: "[1, 2, 3]")),
+    "a key missing": ("problems", dict(body_change=lambda b: b["problem"].pop("goal"),
+                                       fix_checksum=True)),
+    "a start of the wrong length": ("problems", dict(
+        body_change=lambda b: b["problem"].update(start=[0.0]), fix_checksum=True)),
+    "garbled source": ("code", dict(text_change=lambda t: t.replace("numpy.", "nump.", 1))),
+    "source that does not run": ("code", dict(
+        body_change=lambda b: b.update(source=b["source"].replace("numpy.", "nump.")),
+        fix_checksum=True)),
+    "meta missing": ("code", dict(body_change=lambda b: b.pop("meta"), fix_checksum=True)),
+    "binary junk": ("code", dict(text_change=lambda t: "\x00\xff" * 10)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGE))
+def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path, monkeypatch):
+    from motionsketch_cli.errors import CacheWarning
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    path = tmp_path / "arm.yaml"
+    path.write_text(SMALL_ARM)
+    cold_problem, cold = load_problem_cached(path, use_cache=False)
+    load_problem_cached(path)  # fill the cache
+    kind, change = DAMAGE[case]
+    (entry,) = _entries(kind)
+    _rewrite(entry, **change)
+    with pytest.warns(CacheWarning, match="discarded, compiling afresh"):
+        problem, compiled = load_problem_cached(path)
+    assert not compiled.cached or kind == "problems"  # the code entry may still serve
+    assert problem.k == cold_problem.k == 300
+    np.testing.assert_array_equal(problem.goal, cold_problem.goal)
+    x = np.array([[0.3, 0.2, 1.0, -0.5], [0.1, 0.9, 0.4, 2.0]])
+    np.testing.assert_array_equal(compiled.G(x), cold.G(x))
+    s1, s2 = solve(problem, compiled=compiled), solve(cold_problem, compiled=cold)
+    np.testing.assert_array_equal(s1.flow.v, s2.flow.v)
+    # and the mended entry serves the next run again, silently
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again_problem, again = load_problem_cached(path)
+    assert again.cached and not again_problem.symbolic
+
+
+def test_identical_files_keep_their_own_default_names(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    text = SMALL_ARM.replace("name: small_arm\n", "")
+    for stem in ("alpha", "beta"):
+        (tmp_path / f"{stem}.yaml").write_text(text)
+    names = [load_problem_cached(tmp_path / f"{stem}.yaml")[0].name for stem in ("alpha", "beta")]
+    again = [load_problem_cached(tmp_path / f"{stem}.yaml")[0] for stem in ("alpha", "beta")]
+    assert names == ["alpha", "beta"] == [p.name for p in again]
+    assert not any(p.symbolic for p in again)  # both were restored from the cache
+    assert len(_entries("problems")) == 2 and len(_entries("code")) == 1  # one code, shared
+
+
+def test_entries_of_other_code_are_never_loaded(tmp_path, monkeypatch):
+    from motionsketch_cli import cache
+
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    path = tmp_path / "arm.yaml"
+    path.write_text(SMALL_ARM)
+    load_problem_cached(path)
+    assert load_problem_cached(path)[1].cached
+    monkeypatch.setattr(cache, "code_hash", lambda: "another commit")
+    problem, compiled = load_problem_cached(path)
+    assert problem.symbolic and not compiled.cached
+    assert len(_entries("code")) == 2
+
+
+def test_the_code_hash_covers_the_package_sources():
+    from pathlib import Path
+
+    from motionsketch_cli import cache
+
+    sources = sorted(Path(cache.__file__).parent.glob("*.py"))
+    assert {p.name for p in sources} >= {"codegen.py", "geometry.py", "cache.py", "problem.py"}
+    assert len(cache.code_hash()) == 64
