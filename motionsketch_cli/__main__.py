@@ -16,12 +16,19 @@ def main(argv: list[str] | None = None) -> int:
 
     interrupts.install()
     try:
-        from .cli import run
+        try:
+            from .cli import run
 
-        return run(argv)
+            code = run(argv)
+        except Exception as exc:  # an import that wrapped a Ctrl-C in another exception
+            if interrupts.cause(exc) is None:
+                raise
+            raise KeyboardInterrupt from None
     except KeyboardInterrupt:
         sys.stderr.write(f"msketch: interrupted ({interrupts.name()}); nothing was written\n")
-        return interrupts.exit_code()
+        code = interrupts.exit_code()
+    interrupts.forget()
+    return code
 
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ app = typer.Typer(
 out = Console(highlight=False, soft_wrap=True)
 err = Console(stderr=True, highlight=False, soft_wrap=True)
 #: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
-COMPILE_TIMEOUT = 600.0
+COMPILE_TIMEOUT = 120.0
 #: The exit code of an internal error (a bug), distinct from bad input (2).
 EXIT_INTERNAL = 3
 #: `check` prints G's entries simplified up to this many operations (as they are beyond).
@@ -51,9 +51,7 @@ def _guarded(command: Callable[..., None]) -> Callable[..., None]:
         try:
             command(*args, **kwargs)
         except KeyboardInterrupt as exc:
-            err.print(f"msketch: interrupted ({interrupts.name(exc)}); nothing was written",
-                      markup=False)
-            raise typer.Exit(interrupts.exit_code()) from None
+            raise typer.Exit(_interrupted(exc)) from None
 
     return guarded
 
@@ -145,6 +143,7 @@ def solve(
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
+    from .pipeline import resolve_settings
     from .pipeline import solve as run
     from .report import report_table
     from .store import ResultWriter, prepare_output, read_result
@@ -155,6 +154,8 @@ def solve(
         if output is not None:
             output = prepare_output(output, avoid=avoid)  # before any work
         problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
+        resolve_settings(problem, compiled.n, points=points, s_max=s_max, snapshots=snapshots,
+                         method=method, k=k, max_memory=limit)  # refused before any file
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
             options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
@@ -334,6 +335,12 @@ def _note(message, category, filename, lineno, file=None, line=None) -> None:
     err.print(f"msketch: note: {message}", markup=False)
 
 
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    err.print(f"msketch: interrupted ({interrupts.name(exc)}); nothing was written",
+              markup=False)
+    return interrupts.exit_code()
+
+
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 
@@ -352,9 +359,14 @@ def run(argv: list[str] | None = None) -> int:
     except ProblemError as exc:
         err.print(str(exc), markup=False)
         return 2
-    except (KeyboardInterrupt, SystemExit):
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+    except SystemExit:
         raise
     except Exception as exc:  # noqa: BLE001
+        interrupted = interrupts.cause(exc)
+        if interrupted is not None:  # wrapped by an import: still an interruption
+            return _interrupted(interrupted)
         if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
             # a usage error of click (or of typer's copy of it): one line, not a box
             if type(exc).__name__ == "NoArgsIsHelpError":  # typer has printed the help

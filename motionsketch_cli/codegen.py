@@ -32,7 +32,7 @@ import numpy as np
 import sympy as sp
 from sympy.printing.numpy import NumPyPrinter
 
-from .geometry import Geometry
+from .geometry import Geometry, derivative, expand
 
 
 def _printer() -> NumPyPrinter:
@@ -144,10 +144,10 @@ def _derivatives(M: np.ndarray, xs: Sequence[sp.Symbol]) -> tuple[np.ndarray, np
     dM = np.empty((n, *M.shape), dtype=object)
     ddM = np.empty((n, n, *M.shape), dtype=object)
     for m in range(n):
-        dM[m] = np.vectorize(lambda e, m=m: sp.diff(e, xs[m]), otypes=[object])(M)
+        dM[m] = np.vectorize(lambda e, m=m: derivative(e, xs[m]), otypes=[object])(M)
     for m, l in itertools.product(range(n), repeat=2):
         ddM[m, l] = ddM[l, m] if l < m else np.vectorize(
-            lambda e, l=l: sp.diff(e, xs[l]), otypes=[object])(dM[m])
+            lambda e, l=l: derivative(e, xs[l]), otypes=[object])(dM[m])
     return dM, ddM
 
 
@@ -193,8 +193,8 @@ def generate_source(
     q = np.array([e.xreplace(sub) for e in geometry.q], dtype=object)
     beta = sp.Integer(1) if geometry.beta is None else geometry.beta.xreplace(sub)
     b = np.array(beta, dtype=object)
-    db = np.array([sp.diff(beta, xi) for xi in xs], dtype=object)
-    ddb = np.array([[sp.diff(e, xj) for xj in xs] for e in db], dtype=object)
+    db = np.array([derivative(beta, xi) for xi in xs], dtype=object)
+    ddb = np.array([[derivative(e, xj) for xj in xs] for e in db], dtype=object)
     B = np.empty((n, len(brackets)), dtype=object)
     for j, f in enumerate(brackets):
         B[:, j] = [e.xreplace(sub) for e in f]
@@ -208,7 +208,7 @@ def generate_source(
         # product rule on F's jet (and, in the energy form, than inverting F at every point)
         jets = []
         for M in parts_of_G:
-            M0 = _array(M.xreplace(sub).applyfunc(sp.expand if geometry.form == "seed"
+            M0 = _array(M.xreplace(sub).applyfunc(expand if geometry.form == "seed"
                                                   else sp.cancel))
             jets.append((M0, *_derivatives(M0, xs)))
         (A0, A1, A2), (B0, B1, B2) = jets

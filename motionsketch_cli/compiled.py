@@ -283,8 +283,15 @@ def compile_problem(
         guards = domain_guards(problem)
         source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
                                  [g for _, _, g, _ in guards])
-    except (ProblemError, RecursionError, MemoryError):
+        functions = load_source(source)
+    except ProblemError:
         raise
+    except (RecursionError, MemoryError):  # Python's compiler on the generated code
+        where = "vector_fields" if problem.vector_fields else "constraints"
+        raise GeometryError(
+            "the expressions are too large: their metric's generated code is beyond what "
+            "Python can compile; write them more simply", source=problem.source, field=where,
+            line=problem.line_of(where)) from None
     except Exception as exc:  # noqa: BLE001 -- sympy's limits on unusual expressions
         where = "vector_fields" if problem.vector_fields else "constraints"
         raise GeometryError(
@@ -296,7 +303,7 @@ def compile_problem(
         field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],
         p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), k=problem.k,
         form=problem.form, start=problem.start, goal=problem.goal, source=source,
-        functions=load_source(source), obstacles=problem.obstacles,
+        functions=functions, obstacles=problem.obstacles,
         has_barrier=geometry.beta is not None,
         bracket_labels=tuple(label for label, _, _ in brackets),
         bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,

@@ -133,11 +133,12 @@ def follow(
         return (np.full((len(t), compiled.n), np.nan),
                 f"integration of the controls stopped after {MAX_EVALUATIONS} evaluations: "
                 f"the controls are too rough (max |u| = {np.abs(u).max():.3g})")
-    if not sol.success or sol.y.shape[1] != len(t):
+    y = np.asarray(sol.y, dtype=float).reshape(compiled.n, -1)
+    if not sol.success or y.shape[1] != len(t) or not np.isfinite(y).all():
         x = np.full((len(t), compiled.n), np.nan)
-        x[: sol.y.shape[1]] = sol.y.T
+        x[: y.shape[1]] = y.T
         return x, f"integration of the controls failed: {sol.message}"
-    return sol.y.T, "ok"
+    return y.T, "ok"
 
 
 def admissibility(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> float:

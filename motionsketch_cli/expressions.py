@@ -31,7 +31,10 @@ import random
 from collections.abc import Callable, Mapping
 from typing import Any
 
+import mpmath
 import sympy as sp
+
+from .errors import shorten
 
 #: Longest expression text accepted (characters).
 MAX_LENGTH = 10_000
@@ -108,15 +111,16 @@ def parse(text: Any, names: Mapping[str, sp.Expr]) -> sp.Expr:
     if len(text) > MAX_LENGTH:
         raise ExpressionError(f"the expression has {len(text)} characters; at most "
                               f"{MAX_LENGTH} are accepted", _short(text))
+    text = " ".join(text.split())  # an expression may span lines (a YAML block scalar)
     _check_brackets(text)
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        tree = ast.parse(text, mode="eval")
     except SyntaxError as exc:
         raise ExpressionError(f"cannot parse `{_short(text)}`: {exc.msg}", _short(text)) from None
     except (ValueError, RecursionError, MemoryError):
         raise ExpressionError(f"cannot parse `{_short(text)}`", _short(text)) from None
     try:
-        expr, _ = _Walker(text.strip(), names).walk(tree.body, 1)
+        expr, _ = _Walker(text, names).walk(tree.body, 1)
     except RecursionError:  # not reached within MAX_DEPTH; kept as a last line of defence
         raise ExpressionError(f"`{_short(text)}` is nested too deeply", _short(text)) from None
     return expr
@@ -141,9 +145,7 @@ def _kind(value: Any) -> str:
         type(value), type(value).__name__)
 
 
-def _short(text: Any, width: int = 60) -> str:
-    text = str(text)
-    return text if len(text) <= width else text[: width - 3] + "..."
+_short = shorten
 
 
 class _Walker:
@@ -192,6 +194,10 @@ class _Walker:
         value = node.value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise self.fail(node, f"`{self.piece(node)}` is not a number")
+        mantissa = self.piece(node).lower().split("e")[0]
+        if value == 0 and any(digit in mantissa for digit in "123456789"):
+            raise self.fail(node, f"`{self.piece(node)}` underflows to 0; constants are "
+                            f"limited to 1e-{MAX_LOG10} .. 1e{MAX_LOG10} (or 0)")
         return self.number(value, self.piece(node))
 
     def number(self, value: int | float, piece: str) -> tuple[sp.Expr, float]:
@@ -199,9 +205,9 @@ class _Walker:
             as_float = float(value)
         except OverflowError:
             as_float = math.inf
-        if not math.isfinite(as_float) or abs(as_float) > 10.0**MAX_LOG10:
-            raise ExpressionError(f"`{piece}` is not a finite number of at most "
-                                  f"1e{MAX_LOG10}", piece)
+        if not math.isfinite(as_float) or not _in_range(as_float):
+            raise ExpressionError(f"`{piece}` is not a finite number from 1e-{MAX_LOG10} to "
+                                  f"1e{MAX_LOG10} (or 0)", piece)
         return (sp.Integer(value) if isinstance(value, int) else sp.Float(value)), as_float
 
     def name(self, node: ast.Name) -> tuple[sp.Expr, float | None]:
@@ -263,15 +269,17 @@ class _Walker:
                 if vb < 0:
                     raise self.fail(node, f"`{self.piece(node)}` divides by zero")
                 value = 0.0 if vb > 0 else 1.0
-            elif va < 0 and vb != int(vb):
-                raise self.fail(node, f"`{self.piece(node)}` is not a real number")
             else:
                 order = vb * math.log10(abs(va))
                 if abs(order) > MAX_LOG10:
                     raise self.fail(node, f"`{self.piece(node)}` is about 10**{order:.3g}; "
                                     f"constants are limited to 1e{MAX_LOG10} (and "
                                     f"1e-{MAX_LOG10})")
-                value = math.copysign(10.0**order, va if vb == int(vb) and int(vb) % 2 else 1.0)
+                if a.is_Integer and b.is_Integer:  # exact: (-1)**(5**1) is -1, 2**5 is 32
+                    value = float(sp.Rational(int(a)) ** int(b))
+                elif va > 0:
+                    value = va**vb
+                # a negative base to a fractional power: sympy decides (complex: refused)
         elif vb is not None and vb < 0:
             self.check_denominator(node.left, a, va)
         return self.result(node, a**b, value)
@@ -306,14 +314,28 @@ class _Walker:
 
     def result(self, node: ast.AST, expr: sp.Expr,
                value: float | None) -> tuple[sp.Expr, float | None]:
-        """Refuse undefined, complex or too large results; else (expr, value)."""
+        """Refuse undefined, complex or too large results; else (expr, value).
+
+        A result that sympy made constant although a variable went into it
+        (``x - x + 1000``) gets its value here, so that the checks of constants
+        apply to it too; numbers that sympy folded into a coefficient
+        (``x*1e300*1e300``) and powers it merged (``(x**32)**32``) are checked as well.
+        """
         if expr.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
             raise self.fail(node, f"`{self.piece(node)}` is undefined (a division by zero or "
                             "an infinite value)")
         if expr.has(sp.I):
             raise self.fail(node, f"`{self.piece(node)}` is not real")
-        if value is not None and not (math.isfinite(value) and abs(value) <= 10.0**MAX_LOG10):
-            raise self.fail(node, f"`{self.piece(node)}` exceeds 1e{MAX_LOG10}")
+        if value is None and not expr.free_symbols:
+            value = _evaluate(expr)
+            if value is None:
+                raise self.fail(node, f"`{self.piece(node)}` is not a finite real number")
+        if value is not None and not (math.isfinite(value) and _in_range(value)):
+            raise self.fail(node, f"`{self.piece(node)}` is beyond the constants' range "
+                            f"1e-{MAX_LOG10} .. 1e{MAX_LOG10}")
+        why = _folded(expr)
+        if why:
+            raise self.fail(node, f"`{self.piece(node)}` {why}")
         return expr, value
 
     def check_denominator(self, node: ast.AST, den: sp.Expr, value: float | None) -> None:
@@ -324,6 +346,44 @@ class _Walker:
             return
         if _identically_zero(den):
             raise self.fail(node, f"division by zero: `{self.piece(node)}` is identically zero")
+
+
+def _in_range(value: float) -> bool:
+    """0, or 1e-MAX_LOG10 <= |value| <= 1e+MAX_LOG10."""
+    return value == 0 or 10.0**-MAX_LOG10 <= abs(value) <= 10.0**MAX_LOG10
+
+
+def _evaluate(expr: sp.Expr) -> float | None:
+    """The float value of a constant expression built from checked parts; None if it is not
+    a finite real number."""
+    try:
+        value = complex(expr.evalf(20))
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return value.real if value.imag == 0 and math.isfinite(value.real) else None
+
+
+def _log10(number: sp.Number) -> float:
+    """log10 |number| (not 0) without converting a huge or tiny number to a float."""
+    if number.is_Rational:  # math.log10 takes Python ints of any size
+        return math.log10(abs(int(number.p))) - math.log10(int(number.q))
+    return float(mpmath.log10(abs(mpmath.mpf(number._mpf_))))
+
+
+def _folded(expr: sp.Expr) -> str | None:
+    """Why the numbers sympy folded into ``expr`` (a coefficient, a merged power) are out of
+    bounds, or None.  Looks two levels down: deeper ones were checked when they were built."""
+    items = [expr, *expr.args]
+    items += [c for a in expr.args if a.is_Mul or a.is_Pow for c in a.args]
+    for item in items:
+        if item.is_Number and item != 0 and abs(_log10(item)) > MAX_LOG10:
+            return (f"folds to the number {shorten(item, 20)}, beyond the constants' range "
+                    f"1e-{MAX_LOG10} .. 1e{MAX_LOG10}")
+        if (item.is_Pow and item.exp.is_Number and item.base.free_symbols
+                and abs(float(item.exp)) > MAX_EXPONENT):
+            return (f"makes the power {shorten(item, 30)}; powers of expressions in the "
+                    f"variables are limited to |exponent| <= {MAX_EXPONENT}")
+    return None
 
 
 def _value_of(expr: sp.Expr) -> float | None:
@@ -380,8 +440,10 @@ def guards(expr: sp.Expr) -> list[tuple[str, sp.Expr, str]]:
         elif isinstance(node, (sp.asin, sp.acos)):
             out.append(("positive", 1 - node.args[0] ** 2, f"{node} is not smooth"))
         elif isinstance(node, sp.atan2):
-            out.append(("positive", node.args[0] ** 2 + node.args[1] ** 2,
-                        f"{node} is undefined"))
+            # zero exactly on the branch cut {y = 0, x <= 0}, where atan2(y, x) jumps by 2 pi
+            y, x = node.args
+            out.append(("positive", sp.sqrt(x**2 + y**2) + x,
+                        f"{node} is undefined or jumps (its branch cut y = 0, x <= 0)"))
         elif isinstance(node, sp.Pow) and node.base.free_symbols:
             if not node.exp.is_integer:
                 out.append(("positive", node.base, f"{node} is not smooth"))

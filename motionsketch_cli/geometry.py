@@ -16,6 +16,7 @@ expressions into numpy code.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import sympy as sp
@@ -66,9 +67,46 @@ class Geometry:
         return G if self.beta is None else self.beta * G
 
 
+#: Expand an expression only if that gives at most this many terms (estimated beforehand):
+#: (1 + x)**32 (1 + y)**32 (1 + z)**32 would give 35,937 and its products in G far more.
+EXPAND_MAX_TERMS = 2000
+
+
+def expanded_terms(expr: sp.Expr, cap: int = EXPAND_MAX_TERMS + 1) -> int:
+    """An upper estimate (capped at ``cap``) of the number of terms of ``expand(expr)``."""
+    if expr.is_Add:
+        return min(cap, sum(expanded_terms(a, cap) for a in expr.args))
+    if expr.is_Mul:
+        total = 1
+        for a in expr.args:
+            total = min(cap, total * expanded_terms(a, cap))
+        return total
+    if expr.is_Pow and expr.exp.is_Integer and expr.exp > 0 and expr.base.is_Add:
+        t = expanded_terms(expr.base, cap)
+        return min(cap, math.comb(int(expr.exp) + t - 1, t - 1)) if t < cap else cap
+    return 1
+
+
+def expand(expr: sp.Expr) -> sp.Expr:
+    """``sympy.expand``, unless that would give more than EXPAND_MAX_TERMS terms (then as is)."""
+    return sp.expand(expr) if expanded_terms(expr) <= EXPAND_MAX_TERMS else expr
+
+
+def derivative(expr: sp.Expr, xi: sp.Symbol) -> sp.Expr:
+    """d expr / d xi where expr is smooth: the derivative of sign (and so the second of abs)
+    is 0 there (sympy's DiracDelta), since the domain guards keep their arguments off zero."""
+    d = sp.diff(expr, xi)
+    return d.replace(sp.DiracDelta, lambda *args: sp.Integer(0)) if d.has(sp.DiracDelta) else d
+
+
 def gradient(expr: sp.Expr, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
     """Column vector dq/dx, shape (n, 1)."""
-    return sp.Matrix([sp.diff(expr, xi) for xi in x])
+    return sp.Matrix([derivative(expr, xi) for xi in x])
+
+
+def jacobian(f: sp.Matrix, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
+    """df/dx, shape (len(f), n), with :func:`derivative`."""
+    return sp.Matrix([[derivative(e, xi) for xi in x] for e in f])
 
 
 def clear_denominators(v: sp.Matrix) -> sp.Matrix:
@@ -142,7 +180,7 @@ def metric(F: sp.Matrix, m: int, k: sp.Expr, form: str = "seed") -> sp.Matrix:
         G = H.T * D * H
     else:
         raise ValueError(f"unknown metric form {form!r}")
-    return G.applyfunc(sp.expand)
+    return G.applyfunc(expand)
 
 
 def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
@@ -161,7 +199,7 @@ def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
 
 def lie_bracket(f: sp.Matrix, g: sp.Matrix, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
     """[f, g] = (dg/dx) f - (df/dx) g."""
-    return (g.jacobian(x) * f - f.jacobian(x) * g).applyfunc(lambda e: sp.cancel(sp.expand(e)))
+    return (jacobian(g, x) * f - jacobian(f, x) * g).applyfunc(lambda e: sp.cancel(expand(e)))
 
 
 def lie_brackets(

@@ -35,6 +35,29 @@ def install() -> None:
     signal.signal(signal.SIGTERM, _on_signal)
 
 
+def cause(exc: BaseException) -> KeyboardInterrupt | None:
+    """The interruption behind ``exc``, if an import or a library wrapped one in another
+    exception (scipy's start-up turns a Ctrl-C into ``ImportError: initialization failed``)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return exc
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return None
+
+
+def forget() -> None:
+    """Clear CPython's record of a KeyboardInterrupt that left an ``exec`` of source text.
+
+    When a Ctrl-C lands while ``exec(str)`` runs (dataclasses create their methods so,
+    at import time), CPython remembers it and, under ``python -m``, ends the process by
+    SIGINT at exit although the interruption was handled.  Every ``exec`` of text resets
+    that record on entry, so an empty one clears it.
+    """
+    exec("")  # noqa: S102 -- a constant empty string: see the docstring
+
+
 def name(exc: BaseException | None = None) -> str:
     """SIGTERM or SIGINT: the signal behind ``exc`` (or the last one recorded)."""
     if exc is not None:

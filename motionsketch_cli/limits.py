@@ -22,6 +22,9 @@ MAX_YAML_EXPANSION = 10
 YAML_EXPANSION_SLACK = 1000
 #: Most state variables (symbolic compile time grows steeply with n).
 MAX_STATES = 40
+#: Largest |value| of a state in start, goal and sketch: beyond, the flow's divergence test
+#: (1e8) and the metric's products lose their meaning.
+MAX_STATE_VALUE = 1e6
 
 #: Inclusive ranges of the numbers of the problem file (and of the command line's
 #: overrides); every number must be finite besides.  k beyond 1e12 makes G's condition

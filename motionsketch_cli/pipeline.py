@@ -120,18 +120,11 @@ def solve(
         If the Lie brackets (eq. 2) do not reach full rank along the sketch,
         unless ``force``.
     """
-    if method is not None and method not in METHODS:
-        raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
-                                field="--method")
-    for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
-                                ("solver.snapshots", snapshots, True), ("metric.k", k, False)):
-        check_option(key, value, integer=integer)
-    settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
-                                      method=method, correct=correct)
     if compiled is None:
         compiled = compile_problem(problem)
-    _check_memory(problem, compiled.n, settings, points is not None,
-                  limits.max_memory() if max_memory is None else max_memory)
+    settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+                                snapshots=snapshots, method=method, correct=correct, k=k,
+                                max_memory=max_memory)
     compiled = compiled.with_k(k)
     t = np.linspace(0.0, 1.0, settings.points)
     chow = controllability(compiled, compiled.sketch(t), t)
@@ -163,12 +156,33 @@ def solve(
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
 
 
-def _check_memory(problem: Problem, n: int, settings: SolverSettings, overridden: bool,
-                  limit: int) -> None:
-    """Refuse a solve whose estimated memory exceeds ``limit``, naming the field."""
+def resolve_settings(
+    problem: Problem, n: int, *, points: int | None = None, s_max: float | None = None,
+    snapshots: int | None = None, method: str | None = None, correct: bool | None = None,
+    k: float | None = None, max_memory: int | None = None,
+) -> SolverSettings:
+    """The problem's solver settings with the overrides applied, every override checked
+    against the file's own rules, and the solve's estimated memory against ``max_memory``
+    (bytes; default :func:`limits.max_memory`) -- before anything is allocated.
+
+    Raises
+    ------
+    ProblemValueError
+        Naming the option (``--points``) or the field (``solver.points``).
+    """
+    if method is not None and method not in METHODS:
+        raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
+                                field="--method")
+    for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
+                                ("solver.snapshots", snapshots, True), ("metric.k", k, False)):
+        check_option(key, value, integer=integer)
+    settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
+                                      method=method, correct=correct)
     need = limits.solve_memory(n, settings.points, settings.snapshots)
+    limit = limits.max_memory() if max_memory is None else max_memory
     if need <= limit:
-        return
+        return settings
+    overridden = points is not None
     field = "--points" if overridden else "solver.points"
     raise ProblemValueError(
         f"the solve would need about {need / 2**30:.3g} GiB (N = {settings.points} points, "

@@ -305,8 +305,9 @@ def _unique_size(root: yaml.Node) -> int:
 
 
 def _read_yaml(text: str, source: str) -> tuple[dict, dict[str, int]]:
-    loader = _Loader(text, source)
+    loader = None
     try:
+        loader = _Loader(text, source)  # its reader refuses NUL and control characters
         node = loader.get_single_node()
         if node is None:
             data = None
@@ -325,12 +326,17 @@ def _read_yaml(text: str, source: str) -> tuple[dict, dict[str, int]]:
         raise ProblemFileError(
             f"not valid YAML: {what}", source=source, line=line
         ) from None
+    except yaml.reader.ReaderError as exc:
+        line = text[: exc.position].count("\n") + 1
+        raise ProblemFileError(f"not valid YAML: the character {exc.character!r} is not allowed "
+                               "in YAML text", source=source, line=line) from None
     except yaml.YAMLError as exc:
         raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
     except (ValueError, TypeError, OverflowError) as exc:  # a constructor: a huge int, a date
         raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
     if not isinstance(data, dict):
         raise ProblemFileError(
             "a problem file must be a YAML mapping with keys `state`, `start`, `goal`, ...",
@@ -532,6 +538,9 @@ def _point(
     out = np.empty(n)
     for i, ((_, value), path) in enumerate(zip(items, paths, strict=True)):
         out[i] = _constant(parse_expression(value, params, fields, path), fields, path)
+        if abs(out[i]) > limits.MAX_STATE_VALUE:
+            raise fields.error(path, f"{out[i]:g} is beyond the states' range "
+                               f"|x| <= {limits.MAX_STATE_VALUE:g}; rescale the problem")
     return out
 
 
@@ -544,6 +553,9 @@ def _sketch(
     raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names) + SKETCH_KEYS)
     t = sp.Symbol("t", real=True)
     eps = fields.number(raw["perturb"], "sketch.perturb") if "perturb" in raw else 0.0
+    if abs(eps) > limits.MAX_STATE_VALUE:
+        raise fields.error("sketch.perturb", f"{eps:g} is beyond the states' range "
+                           f"|x| <= {limits.MAX_STATE_VALUE:g}")
     exprs = []
     for i, name in enumerate(names):
         if name not in raw:
@@ -576,6 +588,9 @@ def _numbers(fields: _Fields, raw: Any, path: str, size: int,
     for i, value in enumerate(raw):
         out[i] = _constant(parse_expression(value, params, fields, f"{path}[{i}]"), fields,
                            f"{path}[{i}]")
+        if abs(out[i]) > limits.MAX_STATE_VALUE:
+            raise fields.error(f"{path}[{i}]", f"{out[i]:g} is beyond the states' range "
+                               f"|x| <= {limits.MAX_STATE_VALUE:g}")
     return out
 
 
@@ -605,6 +620,9 @@ def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
             raise fields.error(f"{path}.coords", f"a circle lives in 2 coordinates, got {d}; "
                                "use `sphere` for other dimensions")
         margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
+        if not 0 <= margin <= limits.MAX_STATE_VALUE:
+            raise fields.error(f"{path}.margin", f"expected a margin from 0 to "
+                               f"{limits.MAX_STATE_VALUE:g}, got {margin:g}")
         common = dict(type=kind, coords=tuple(names.index(c) for c in coords),
                       coord_names=tuple(coords), margin=margin)
         if kind == "box":
@@ -622,6 +640,9 @@ def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
                     raise fields.error(path, f"missing key `{key}` of the {kind}")
             center = _numbers(fields, item["center"], f"{path}.center", d, params)
             radius = fields.number(item["radius"], f"{path}.radius", positive=True)
+            if radius > limits.MAX_STATE_VALUE:
+                raise fields.error(f"{path}.radius", f"{radius:g} is beyond the states' range "
+                                   f"|x| <= {limits.MAX_STATE_VALUE:g}")
             out.append(Obstacle(center=center, radius=radius, **common))
     return tuple(out)
 
@@ -778,6 +799,9 @@ def _check_sketch(fields: _Fields, problem: Problem) -> None:
             i = int(np.argmax(bad))
             raise fields.error(path, f"the sketch is undefined, infinite or not smooth at "
                                f"t = {dense[i]:.4g}; a sketch must be a smooth curve")
+        if np.abs(values).max() > limits.MAX_STATE_VALUE:
+            raise fields.error(path, f"the sketch leaves the states' range |x| <= "
+                               f"{limits.MAX_STATE_VALUE:g}; rescale the problem")
 
 
 def check_option(key: str, value: Any, *, integer: bool = False) -> None:
@@ -839,7 +863,9 @@ def read_problem_text(path: str | Path) -> str:
     :data:`limits.MAX_FILE_BYTES`, UTF-8); raises :class:`ProblemFileError`."""
     where = display_path(path)
     try:
-        with open(path, "rb") as f:
+        # O_NONBLOCK: opening a named pipe must not wait for a writer (it is refused below)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with open(fd, "rb") as f:
             if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
                 raise ProblemFileError("not a regular file; give a YAML problem file",
                                        source=where)

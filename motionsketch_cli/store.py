@@ -53,6 +53,9 @@ from .errors import OutputError, display_path
 from .obstacles import Obstacle
 from .pipeline import Solution
 
+#: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
+SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
+                         "newton_message", "correction_message"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned")
@@ -371,9 +374,18 @@ class _Reader:
                 {key: self.number(group, key) for key in keys})
 
     def solver(self) -> dict[str, Any]:
+        """``solver/*``: the text keys as text, every other key a number (or a flag)."""
         if not isinstance(self.f.get("solver"), h5py.Group):
             raise self.bad("solver", "is missing")
-        return {key: self.scalar("solver", key) for key in self.f["solver"]}
+        out = {}
+        for key in self.f["solver"]:
+            value = self.scalar("solver", key)
+            if (key in SOLVER_TEXT) != isinstance(value, str) or not isinstance(
+                    value, (str, int, float, bool)):
+                raise self.bad(f"solver/{key}", "is text" if isinstance(value, str) else
+                               "is not text" if key in SOLVER_TEXT else "is not a number")
+            out[key] = value
+        return out
 
     def obstacles(self, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
         group = self.f.get("obstacles")
@@ -418,6 +430,16 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
     from .limits import max_memory
 
     source = display_path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise OutputError("no such file", source=source) from None
+    except OSError as exc:
+        raise OutputError(f"cannot read: {exc.strerror or exc}", source=source) from None
+    if stat.S_ISDIR(mode):
+        raise OutputError("is a folder, not a result file", source=source)
+    if not stat.S_ISREG(mode):  # a pipe would block h5py's open for ever
+        raise OutputError("is not a regular file, not a result file", source=source)
     try:
         with h5py.File(path, "r") as f:
             r = _Reader(f, max_memory() if max_bytes is None else max_bytes)
