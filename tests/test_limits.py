@@ -13,16 +13,21 @@ from motionsketch_cli.cache import CACHE_ENV
 
 from .conftest import PROBLEMS, ROOT
 
+#: The child's own peak: VmHWM of its address space (ru_maxrss would include the parent's
+#: resident memory, which Linux carries over an exec).
 MEASURE = """
-import resource, sys
+import sys
 from motionsketch_cli import load_problem, solve
 problem = load_problem(sys.argv[1])
 solution = solve(problem, points=int(sys.argv[2]), method=sys.argv[3], s_max=0.02,
                  snapshots=int(sys.argv[4]))
-print(problem.n, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+with open("/proc/self/status") as f:
+    peak = next(int(line.split()[1]) * 1024 for line in f if line.startswith("VmHWM:"))
+print(problem.n, peak)
 """
 
 
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux's /proc")
 @pytest.mark.parametrize(("name", "points", "method", "snapshots"), [
     ("unicycle_parallel_park", 20000, "steady", 2),
     ("two_link_vertical", 20000, "flow", 2),
