@@ -171,12 +171,12 @@ def load_code(key: str, problem: Problem) -> CompiledProblem | None:
             raise ValueError("it does not match the problem")
         functions = load_source(source)
         compiled = CompiledProblem(
-            name=problem.name, state_names=problem.state_names, k=problem.k,
-            start=problem.start, goal=problem.goal, obstacles=problem.obstacles, source=source,
+            name=problem.name, state_names=problem.state_names, start=problem.start,
+            goal=problem.goal, obstacles=problem.obstacles, source=source,
             functions=functions, cached=True, **meta,
         )
-        if compiled.F(problem.start).shape != (problem.n, problem.n):  # the code runs
-            raise ValueError("its F has the wrong shape")
+        if compiled.F(problem.start).shape != (problem.n, compiled.m + compiled.p):
+            raise ValueError("its F has the wrong shape")  # (and the code runs)
     except Exception as exc:  # noqa: BLE001 -- anything wrong with an entry means: recompile
         _discard(path, f"does not load ({type(exc).__name__}: {exc})")
         return None
@@ -195,10 +195,8 @@ def compile_cached(problem: Problem, *, lie_depth: int = LIE_DEPTH) -> CompiledP
     compiled = load_code(key, problem)
     if compiled is None:
         compiled = compile_problem(problem, check=False, lie_depth=lie_depth)
-        verify(compiled, problem)
+        verify(compiled, problem)  # the entry is saved only for a problem that checks out
         save_code(key, compiled)
-    else:
-        verify(compiled, problem)
     return dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
 
 

@@ -143,9 +143,10 @@ def solve(
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
-    from .pipeline import resolve_settings
     from .pipeline import solve as run
     from .report import report_table
+    from .settings import resolve_settings
+    from .status import Status, exit_code
     from .store import ResultWriter, prepare_output, read_result
 
     try:
@@ -154,21 +155,21 @@ def solve(
         if output is not None:
             output = prepare_output(output, avoid=avoid)  # before any work
         problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
-        resolve_settings(problem, compiled.n, points=points, s_max=s_max, snapshots=snapshots,
-                         method=method, k=k, max_memory=limit)  # refused before any file
+        settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+                                    snapshots=snapshots, method=method, k=k,
+                                    max_memory=limit)  # refused before any file is made
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
-            options = dict(compiled=compiled, points=points, s_max=s_max, k=k,
-                           snapshots=snapshots, method=method, force=force,
-                           on_snapshot=writer.append, max_memory=limit)
+            options = dict(compiled=compiled, settings=settings, force=force,
+                           on_snapshot=writer.append)
             if _interactive() and not quiet:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
                 with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
                               TextColumn("s = {task.completed:.3g} / {task.total:g}"),
                               TimeElapsedColumn(), console=err, transient=True) as bar:
-                    steady = (method or problem.solver.method) == "steady"
-                    total = problem.solver.warm_s if steady else s_max or problem.solver.s_max
+                    total = (settings.steady.warm_s if settings.method == "steady"
+                             else settings.flow.s_max)
                     task = bar.add_task("flow", total=total)
                     solution = run(problem, progress=lambda s: bar.update(task, completed=s),
                                    **options)
@@ -181,15 +182,16 @@ def solve(
         out.print(report_table(read_result(target)))
         out.print(f"wrote {display_path(target)}")
     where = display_path(problem_file)
-    if solution.status == "interrupted":
+    status = solution.status
+    if status is Status.INTERRUPTED:
         err.print(one_line(f"{where}: {solution.message}"), markup=False)
-        raise typer.Exit(interrupts.exit_code())
-    if solution.status != "finished":
-        what = "the steady solve failed" if solution.status == "newton_failed" else \
+    elif status is not Status.FINISHED:
+        what = "the steady solve failed" if status is Status.NEWTON_FAILED else \
             "the flow stopped early"
-        err.print(one_line(f"{where}: {what} ({solution.status}): {solution.message}"),
-                  markup=False)
-        raise typer.Exit(1)
+        err.print(one_line(f"{where}: {what} ({status}): {solution.message}"), markup=False)
+    code = exit_code(status, interrupts.exit_code())
+    if code:
+        raise typer.Exit(code)
 
 
 @app.command()
@@ -226,10 +228,11 @@ def check(
     import numpy as np
     import sympy as sp
 
-    from .compiled import compile_problem, full_rank_measure
+    from .compiled import compile_problem, frame_rank_measure
     from .controllability import controllability
     from .geometry import build_geometry
     from .problem import load_problem
+    from .systems import control_system
 
     try:
         timeout = _compile_limit(compile_timeout)
@@ -244,21 +247,31 @@ def check(
     except ProblemError as exc:
         raise _fail(exc) from None
     names = problem.state_names
+    system = control_system(compiled)
     out.print(f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
-              f"{compiled.m} inadmissible covectors, {compiled.p} controls "
-              f"({', '.join(compiled.field_names)}); {problem.form} metric, k = {problem.k:g}")
-    for label, matrix in (("F_c (columns: inadmissible covectors)", geometry.Fc),
-                          ("F_f (columns: admissible fields)", geometry.Ff)):
+              f"{compiled.m} inadmissible covectors, {system.p} controls "
+              f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
+    frames = [("F_c (columns: inadmissible covectors)", geometry.Fc)]
+    if compiled.p:
+        frames.append(("F_f (columns: admissible fields)", geometry.Ff))
+    for label, matrix in frames:
         out.print(f"\n{label} =")
         out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
-    out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
-              f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
-    G = geometry.metric()
-    for i in range(problem.n):
-        for j in range(i, problem.n):
-            # simplify only what is small: its cost grows steeply with the expression
-            g = sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS else G[i, j]
-            out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
+    if problem.form == "projector":
+        out.print("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
+                  "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
+                  + ("are the fields' (u = F_f^+ v_t)" if compiled.p else
+                     "are the admissible velocity u = P(v) v_t"))
+    else:
+        out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
+                  f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
+        G = geometry.metric()
+        for i in range(problem.n):
+            for j in range(i, problem.n):
+                # simplify only what is small: its cost grows steeply with the expression
+                g = (sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS
+                     else G[i, j])
+                out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
     if problem.obstacles:
         out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
                   f"g_j^{problem.barrier[1]:g}) G:")
@@ -266,10 +279,12 @@ def check(
             out.print(f"  [{j}] {o.label}, margin {o.margin:g}", markup=False)
     t = np.linspace(0, 1, problem.solver.points)
     v = compiled.sketch(t)
-    rank = full_rank_measure(compiled.F(v))
-    out.print(f"\nsketch: F finite and of full rank at all {len(t)} points "
-              f"(min rank measure {rank.min():.3g}); F_f^T F_c = 0 there")
-    chow = controllability(compiled, v, t)
+    rank = frame_rank_measure(compiled, compiled.F(v))
+    label = "F" if compiled.m + compiled.p == compiled.n else "F_c"
+    out.print(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
+              f"(min rank measure {rank.min():.3g})"
+              + ("; F_f^T F_c = 0 there" if compiled.p else ""))
+    chow = controllability(compiled, system, v, t, depth)
     out.print(chow.summary(), markup=False)
     if not chow.controllable:
         raise typer.Exit(1)

@@ -9,6 +9,9 @@ The generated module holds, for x of shape (..., n):
                                        B = F_f F_f^T in the seed form; see
                                        :func:`_metric_parts`), derivative axes
                                        over ``active()`` only
+* ``covectors0/1/2(x)`` -> A, dA, ddA  the jet of F_c, derivative axes over
+                                       ``active()`` (projector form, instead of
+                                       ``metric0/1/2``)
 * ``active()`` -> tuple of int         the states G (and the barrier) depend on
 * ``metric_form()`` -> str             the form (seed, energy) of ``metric0/1/2``
 * ``q(x)``   -> (..., n_q)             the holonomic constraints
@@ -165,10 +168,11 @@ def _metric_parts(geometry: Geometry) -> tuple[sp.Matrix, sp.Matrix] | None:
 
     Seed form: A = F_c F_c^T, B = F_f F_f^T (eq. 8).  Energy form: with H = F^-1
     split into its first m rows H_c and the rest H_f, A = H_c^T H_c and B = H_f^T H_f.
+    The projector form is computed from the covectors' jet instead (:mod:`projector`).
     """
     if geometry.form == "seed":
         return geometry.Fc * geometry.Fc.T, geometry.Ff * geometry.Ff.T
-    if len(geometry.x) > ENERGY_SYMBOLIC_MAX:
+    if geometry.form == "projector" or len(geometry.x) > ENERGY_SYMBOLIC_MAX:
         return None
     m = geometry.Fc.shape[1]
     H = geometry.F.inv(method="LU").applyfunc(sp.cancel)
@@ -203,7 +207,24 @@ def generate_source(
     sk = np.array([sp.sympify(e).xreplace({t: tt}) for e in sketch], dtype=object)
     seed = []
     parts_of_G = _metric_parts(geometry)
-    if parts_of_G is not None:
+    if geometry.form == "projector":
+        # G = k Q + P is computed from the covectors' jet (:mod:`projector`): generate that
+        # jet with derivative axes over the states F_c (and the barrier) depend on
+        m = geometry.Fc.shape[1]
+        A0 = F[:, :m]
+        free = set().union(*(sp.sympify(e).free_symbols for e in A0.ravel()),
+                           sp.sympify(beta).free_symbols)
+        active = [i for i, xi in enumerate(xs) if xi in free]
+        act = np.asarray(active, dtype=np.intp)
+        A1, A2 = dF[act][..., :m], ddF[act][:, act][..., :m]
+        seed = [
+            _function_source("covectors0", "x", xs, [("A", A0)]),
+            _function_source("covectors1", "x", xs, [("A", A0), ("dA", A1)]),
+            _function_source("covectors2", "x", xs, [("A", A0), ("dA", A1), ("ddA", A2)]),
+            f"def active():\n    return {tuple(active)!r}\n",
+            f"def metric_form():\n    return {geometry.form!r}\n",
+        ]
+    elif parts_of_G is not None:
         # G = k A + B: the jets of A and B are k-free, far cheaper to evaluate than the
         # product rule on F's jet (and, in the energy form, than inverting F at every point)
         jets = []

@@ -1,11 +1,11 @@
-"""The compiled problem: numpy callables over all grid points, and its checks.
+"""The compiled problem: the sympy-generated implementation of the Model protocol.
 
 :func:`compile_problem` builds the geometry (:mod:`geometry`), generates numpy
 code for it (:mod:`codegen`) and checks the result on the sketch; a
-:class:`CompiledProblem` holds that code's functions and evaluates F, G and the
-Christoffel term (via :mod:`connection`) at any batch of points.  Executing
-generated code needs numpy only: a problem loaded from the compile cache
-(:mod:`cache`) never imports sympy.
+:class:`CompiledProblem` holds that code's functions and evaluates the frame,
+the metric's jet and the brackets at any batch of points (:mod:`model`'s
+protocol: k is an argument).  Executing generated code needs numpy only: a
+problem loaded from the compile cache (:mod:`cache`) never imports sympy.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -21,17 +21,21 @@ from . import connection
 from .errors import GeometryError, ProblemError, shorten
 from .obstacles import Obstacle
 from .problem import GUARD_REFINE, guard_violated
+from .projector import projector_jet, projector_metric
 
 if TYPE_CHECKING:
     from .geometry import Geometry
+    from .model import Model
     from .problem import Problem
 
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
-             "metric0", "metric1", "metric2", "active", "metric_form")
+             "metric0", "metric1", "metric2", "active", "metric_form", "covectors0",
+             "covectors1", "covectors2")
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
-#: Smallest |det F| / prod |F columns| accepted along a curve (F of full rank).
+#: Smallest rank measure of F (|det F| / prod |F columns|, or the covectors' smallest
+#: relative singular value) accepted along a curve.
 RANK_TOL = 1e-9
 #: Largest |F_f^T F_c| relative to the column norms accepted along the sketch.
 ORTHO_TOL = 1e-8
@@ -46,25 +50,30 @@ def load_source(source: str) -> dict[str, Callable]:
 
 @dataclass(frozen=True)
 class CompiledProblem:
-    """Everything the numeric stages need, as numpy callables over grid points.
+    """A problem's geometry as numpy code generated from sympy (a :class:`model.Model`).
 
     Attributes
     ----------
     n, m, p : int
-        States, inadmissible covectors (columns of F_c), controls (columns of F_f).
-    k : float
-        The penalty of the problem (overridable per solve).
+        States, inadmissible covectors (columns of F_c), admissible fields (columns
+        of F_f; 0 in the projector form without ``vector_fields``).
     form : str
-        ``seed`` (G = F D F^T) or ``energy`` (G = F^-T D F^-1).
+        ``seed`` (G = F D F^T, eq. 8), ``energy`` (G = F^-T D F^-1) or ``projector``
+        (G = k Q + P, :mod:`projector`).
+    start, goal, obstacles
+        The problem's numbers, kept beside its code for the stages' convenience.
     source : str
         The generated numpy module.
     compile_time_s : float
         Wall time of :func:`compile_problem` (geometry, code generation, checks).
     fields_given : bool
-        Whether F_f came from the problem's ``vector_fields`` (else derived).
+        Whether F_f came from the problem's ``vector_fields`` (else derived or none).
     cached : bool
         Whether the generated code came from the compile cache.
     """
+
+    #: Exact derivatives of the frame and the metric: up to the second.
+    max_order: ClassVar[int] = 2
 
     name: str
     state_names: tuple[str, ...]
@@ -73,7 +82,6 @@ class CompiledProblem:
     m: int
     p: int
     n_holonomic: int
-    k: float
     form: str
     start: np.ndarray
     goal: np.ndarray
@@ -89,13 +97,49 @@ class CompiledProblem:
     fields_given: bool = False
     cached: bool = False
 
-    def with_k(self, k: float | None) -> CompiledProblem:
-        """The same compiled problem with penalty ``k`` (no recompilation)."""
-        return self if k is None else replace(self, k=float(k))
+    # ---- the Model protocol (x: shape (..., n)) ---------------------------------------
+    def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
+        """The jet of F = [F_c F_f] (eq. 7), derivative axes over all n states."""
+        name = ("F", "jet1", "jet2")[order]
+        jet = self.functions[name](x)
+        return (jet,) if order == 0 else jet
 
-    # ---- evaluations over grid points (x: shape (..., n)) ----------------
+    def metric(self, x: np.ndarray, k: float, order: int = 0
+               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """The jet of G at penalty ``k`` over the states G depends on, and those states.
+
+        Returns ``((G, dG, ddG)[:order + 1], active)`` (``active`` an integer array)
+        with ``dG[..., a, i, j] = dG_ij/dx_active[a]``: for the unicycle G depends on
+        theta alone, so ddG has one entry per (i, j) instead of n^2.
+        """
+        fn = self.functions
+        if self.form == "projector":
+            A = fn[f"covectors{order}"](x)
+            jet = projector_metric(projector_jet(*((A,) if order == 0 else A)), k)
+            active = np.asarray(fn["active"](), dtype=np.intp)
+        elif "metric0" in fn and fn["metric_form"]() == self.form:
+            jet = fn[f"metric{order}"](x, k)
+            active = np.asarray(fn["active"](), dtype=np.intp)
+        else:
+            jet = connection.metric_jet(*self.frame(x, order), k=k, m=self.m, form=self.form)
+            active = np.arange(self.n)
+        if self.has_barrier:
+            b, db, ddb = fn["barrier"](x)
+            jet = connection.conformal(jet, (b, db[..., active],
+                                             ddb[..., active[:, None], active]))
+        return jet, active
+
+    def q(self, x: np.ndarray) -> np.ndarray:
+        """Holonomic constraint values, shape (..., n_holonomic)."""
+        return self.functions["q"](x)
+
+    def brackets(self, x: np.ndarray) -> np.ndarray:
+        """F_f's fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""
+        return self.functions["brackets"](x)
+
+    # ---- conveniences --------------------------------------------------------------
     def F(self, x: np.ndarray) -> np.ndarray:
-        """F = [F_c F_f], shape (..., n, n) (eq. 7)."""
+        """F = [F_c F_f], shape (..., n, m + p) (eq. 7)."""
         return self.functions["F"](x)
 
     def Fc(self, x: np.ndarray) -> np.ndarray:
@@ -106,22 +150,15 @@ class CompiledProblem:
         """Admissible fields as columns, shape (..., n, p)."""
         return self.F(x)[..., self.m :]
 
-    def q(self, x: np.ndarray) -> np.ndarray:
-        """Holonomic constraint values, shape (..., n_holonomic)."""
-        return self.functions["q"](x)
-
     def sketch(self, t: np.ndarray) -> np.ndarray:
         """The sketch v(t, 0), shape (len(t), n)."""
         t = np.asarray(t, dtype=float)
         return self.functions["sketch"](t)
 
-    def metric(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
-        """(G,), (G, dG) or (G, dG, ddG) at x (eq. 8), for ``order`` 0, 1, 2.
-
-        ``dG[..., m, i, j] = dG_ij/dx_m`` over all n states (zeros where G does not
-        depend on x_m); :meth:`metric_active` skips those.
-        """
-        jet, active = self.metric_active(x, order)
+    def full_metric(self, x: np.ndarray, k: float, order: int = 0) -> tuple[np.ndarray, ...]:
+        """(G,), (G, dG) or (G, dG, ddG) with derivative axes over all n states (zeros where
+        G does not depend on a state); :meth:`metric` leaves those out."""
+        jet, active = self.metric(x, k, order)
         if len(active) == self.n:
             return jet
         n, batch = self.n, np.shape(x)[:-1]
@@ -136,67 +173,49 @@ class CompiledProblem:
             out.append(ddG)
         return tuple(out)
 
-    def metric_active(
-        self, x: np.ndarray, order: int = 0
-    ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
-        """The jet of G with derivative axes over the states G depends on, and those states.
+    def G(self, x: np.ndarray, k: float) -> np.ndarray:
+        """The metric G at penalty ``k``, shape (..., n, n)."""
+        return self.metric(x, k)[0][0]
 
-        Returns ``((G, dG, ddG)[:order + 1], active)`` (``active`` an integer array)
-        with ``dG[..., a, i, j] = dG_ij/dx_active[a]``: for the unicycle G depends on
-        theta alone, so ddG has one entry per (i, j) instead of n^2.
-        """
-        if "metric0" in self.functions and self.functions["metric_form"]() == self.form:
-            jet = self.functions[f"metric{order}"](x, self.k)
-            active = np.asarray(self.functions["active"](), dtype=np.intp)
-        else:
-            fn = (self.functions["F"], self.functions["jet1"], self.functions["jet2"])[order]
-            F = fn(x)
-            F = (F,) if order == 0 else F
-            jet = connection.metric_jet(*F, k=self.k, m=self.m, form=self.form)
-            active = np.arange(self.n)
-        if self.has_barrier:
-            b, db, ddb = self.functions["barrier"](x)
-            jet = connection.conformal(jet, (b, db[..., active],
-                                             ddb[..., active[:, None], active]))
-        return jet, active
-
-    def brackets(self, x: np.ndarray) -> np.ndarray:
-        """F_f's fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""
-        return self.functions["brackets"](x)
-
-    def G(self, x: np.ndarray) -> np.ndarray:
-        """The metric G, shape (..., n, n)."""
-        return self.metric(x)[0]
-
-    def acceleration(self, x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    def acceleration(self, x: np.ndarray, p: np.ndarray, k: float) -> np.ndarray:
         """Gamma(x)(p, p), the Christoffel term of eq. (9), shape (..., n)."""
-        G, dG = self.metric(x, order=1)
+        G, dG = self.full_metric(x, k, order=1)
         return connection.acceleration(G, dG, p)
 
-    def christoffel(self, x: np.ndarray) -> np.ndarray:
+    def christoffel(self, x: np.ndarray, k: float) -> np.ndarray:
         """Gamma^i_jk(x) (eq. 10), shape (..., n, n, n), by polarisation of Gamma(p, p)."""
-        G, dG = self.metric(x, order=1)
+        G, dG = self.full_metric(x, k, order=1)
         return connection.christoffel(G, dG)
 
 
-def check_along(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> str | None:
-    """Why F is unusable along the curve ``v`` (shape (N, n)), or None if it is fine.
+def check_along(model: Model, v: np.ndarray, t: np.ndarray) -> str | None:
+    """Why the frame is unusable along the curve ``v`` (shape (N, n)), or None if it is fine.
 
-    F must be finite and of full rank: |det F| / prod |columns| > RANK_TOL, and no
-    column may shrink to nothing against the largest (which the first measure,
-    scale-free per column, cannot see).
+    A square F = [F_c F_f] must be finite and of full rank (:func:`full_rank_measure`);
+    covectors alone (the projector form) must be finite and of full column rank
+    (:func:`covector_rank_measure`).  Both measures are scale-free and 1 for
+    orthonormal columns.
     """
-    F = compiled.F(v)
+    F = model.frame(v)[0]
+    label = "F = [F_c F_f]" if F.shape[-1] == model.n else "F_c"
     bad = ~np.isfinite(F).all(axis=(-2, -1))
     if bad.any():
         i = int(np.argmax(bad))
-        return f"F = [F_c F_f] is not finite at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()})"
-    rank = full_rank_measure(F)
+        return f"{label} is not finite at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()})"
+    rank = frame_rank_measure(model, F)
     if (rank < RANK_TOL).any():
         i = int(np.argmin(rank))
-        return (f"F = [F_c F_f] loses rank at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()}, "
+        return (f"{label} loses rank at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()}, "
                 f"rank measure {rank[i]:.2g})")
     return None
+
+
+def frame_rank_measure(model: Model, F: np.ndarray) -> np.ndarray:
+    """The rank measure of a frame: :func:`full_rank_measure` of a square F, else
+    :func:`covector_rank_measure` of its covectors (1 where there are none)."""
+    if F.shape[-1] == model.n:
+        return full_rank_measure(F)
+    return covector_rank_measure(F[..., : model.m])
 
 
 def full_rank_measure(F: np.ndarray) -> np.ndarray:
@@ -210,8 +229,20 @@ def full_rank_measure(F: np.ndarray) -> np.ndarray:
                       norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
 
 
-def verify(compiled: CompiledProblem, problem: Problem) -> None:
-    """Checks of meaning on the sketch: F finite and of full rank, F_f^T F_c = 0.
+def covector_rank_measure(A: np.ndarray) -> np.ndarray:
+    """The smallest singular value of A (shape (..., n, m)) with its columns scaled to unit
+    length, over the largest: 0 where the covectors are dependent; 1 where none."""
+    if A.shape[-1] == 0:
+        return np.ones(A.shape[:-2])
+    norms = np.linalg.norm(A, axis=-2, keepdims=True)
+    sv = np.linalg.svd(A / np.maximum(norms, 1e-300), compute_uv=False)
+    return np.minimum(sv[..., -1] / np.maximum(sv[..., 0], 1e-300),
+                      norms.min(axis=(-2, -1)) / np.maximum(norms.max(axis=(-2, -1)), 1e-300))
+
+
+def verify(compiled: CompiledProblem, problem: Problem, points: int | None = None) -> None:
+    """Checks of meaning on the sketch, on ``points`` grid points (default: the file's):
+    F finite and of full rank, F_f^T F_c = 0, the domain guards of every expression.
 
     Raises
     ------
@@ -219,7 +250,7 @@ def verify(compiled: CompiledProblem, problem: Problem) -> None:
         Naming the field (``vector_fields`` or ``constraints``) and the t where
         the check fails.
     """
-    t = np.linspace(0.0, 1.0, problem.solver.points)
+    t = np.linspace(0.0, 1.0, points or problem.solver.points)
     v = compiled.sketch(t)
     where = "vector_fields" if compiled.fields_given else "constraints"
 
@@ -260,7 +291,7 @@ def verify(compiled: CompiledProblem, problem: Problem) -> None:
 
 def compile_problem(
     problem: Problem, *, check: bool = True, geometry: Geometry | None = None,
-    lie_depth: int = LIE_DEPTH,
+    lie_depth: int = LIE_DEPTH, points: int | None = None,
 ) -> CompiledProblem:
     """Build the geometry of ``problem`` and generate its numpy code (eq. 2, 7-10).
 
@@ -301,8 +332,8 @@ def compile_problem(
     compiled = CompiledProblem(
         name=problem.name, state_names=problem.state_names,
         field_names=geometry.field_names, n=problem.n, m=geometry.Fc.shape[1],
-        p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), k=problem.k,
-        form=problem.form, start=problem.start, goal=problem.goal, source=source,
+        p=geometry.Ff.shape[1], n_holonomic=len(problem.holonomic), form=problem.form,
+        start=problem.start, goal=problem.goal, source=source,
         functions=functions, obstacles=problem.obstacles,
         has_barrier=geometry.beta is not None,
         bracket_labels=tuple(label for label, _, _ in brackets),
@@ -311,5 +342,5 @@ def compile_problem(
         fields_given=geometry.Ff_given,
     )
     if check:
-        verify(compiled, problem)
+        verify(compiled, problem, points)
     return replace(compiled, compile_time_s=time.perf_counter() - begin)

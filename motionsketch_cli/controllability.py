@@ -1,10 +1,16 @@
-"""Chow's rank condition along a curve, from the compiled Lie brackets (eq. 2).
+"""Chow's rank condition along a curve, from the Lie brackets of the system's generators (eq. 2).
 
-The fields f_i and their brackets up to the compiled depth span Delta_depth(x).
-A driftless system is controllable where Delta reaches the dimension of the
-space it can move in: n for a purely non-holonomic system, n - (number of
-holonomic constraints) when q(x) = 0 confines it to a submanifold (the fields
-are tangent to it, and so are all their brackets).
+The generators and their brackets up to a depth span Delta_depth(x).  A
+driftless system is controllable where Delta reaches the dimension of the space
+it can move in: n for a purely non-holonomic system, n - (number of holonomic
+constraints) when q(x) = 0 confines it to a submanifold (the generators are
+tangent to it, and so are all their brackets).
+
+The generators are the fields f_i of a :class:`systems.Driftless` system, whose
+brackets the model compiled (symbolically, to its ``lie_depth``), or the columns
+P_i of the projector of a :class:`systems.Projected` one, whose brackets are
+computed here from the projector's exact jet: [P_i, P_j] = DP_j P_i - DP_i P_j
+to depth 1, and [P_l, [P_i, P_j]] to depth 2 (the jet's order bounds the depth).
 """
 
 from __future__ import annotations
@@ -13,7 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .compiled import CompiledProblem
+from .model import Model
+from .projector import projector_jet
+from .systems import ControlSystem, Projected
 
 #: Singular values below this fraction of the largest count as zero.
 RANK_TOL = 1e-8
@@ -74,11 +82,56 @@ def _rank(B: np.ndarray) -> np.ndarray:
     return (sv > RANK_TOL * np.maximum(sv[..., :1], 1e-300)).sum(axis=-1)
 
 
-def controllability(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> Controllability:
-    """Evaluate the rank of Delta_0 ... Delta_depth (eq. 2) at the points of ``v`` (N, n)."""
-    B = compiled.brackets(v)
-    depths = np.asarray(compiled.bracket_depths, dtype=int)
-    depth = compiled.lie_depth
+#: The deepest bracket of the projector's columns: its exact jet has order 2.
+PROJECTED_DEPTH = 2
+
+
+def controllability(model: Model, system: ControlSystem, v: np.ndarray,
+                    t: np.ndarray, depth: int | None = None) -> Controllability:
+    """Evaluate the rank of Delta_0 ... Delta_depth (eq. 2) at the points of ``v`` (N, n).
+
+    ``depth`` defaults to the model's ``lie_depth`` (fields) or PROJECTED_DEPTH.
+    """
+    target = model.n - model.n_holonomic
+    if isinstance(system, Projected):
+        depth = min(PROJECTED_DEPTH if depth is None else depth, PROJECTED_DEPTH)
+        B, depths = _projected_brackets(model, v, depth, target)
+    else:
+        depth = model.lie_depth if depth is None else min(depth, model.lie_depth)
+        B, depths = model.brackets(v), np.asarray(model.bracket_depths, dtype=int)
     by_depth = np.stack([_rank(B[..., depths <= d]) for d in range(depth + 1)])
-    return Controllability(depth=depth, target=compiled.n - compiled.n_holonomic,
-                           rank=by_depth[-1], rank_by_depth=by_depth, t=t, v=v)
+    return Controllability(depth=depth, target=target, rank=by_depth[-1],
+                           rank_by_depth=by_depth, t=t, v=v)
+
+
+def _projected_brackets(model: Model, x: np.ndarray, depth: int, target: int
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """The columns of P = I - Q and their brackets up to ``depth`` (at most 2), as columns,
+    with their depths; deeper ones are skipped once the rank is reached everywhere."""
+    n, m = model.n, model.m
+    eye = np.broadcast_to(np.eye(n), x.shape[:-1] + (n, n))
+    if m == 0:
+        return eye.copy(), np.zeros(n, dtype=int)
+    A, dA, ddA = (J[..., :m] for J in model.frame(x, order=2))
+    Q, dQ, ddQ = projector_jet(A, dA, ddA)
+    P, dP, ddP = eye - Q, -dQ, -ddQ
+    columns, depths = [P], [np.zeros(n, dtype=int)]
+    if depth >= 1 and (_rank(P) < target).any():
+        # T[a, j, i] = sum_b d_b P_aj P_bi: the derivative of column j along column i
+        T = np.einsum("...baj,...bi->...aji", dP, P)
+        first = np.swapaxes(T, -1, -2) - T  # [P_i, P_j]_a at [a, i, j]
+        i, j = np.triu_indices(n, 1)
+        Y = first[..., i, j]  # (..., n, npairs)
+        columns.append(Y)
+        depths.append(np.ones(len(i), dtype=int))
+        if depth >= 2 and (_rank(np.concatenate(columns, axis=-1)) < target).any():
+            # D_c [P_i, P_j]_a = d_c T[a, j, i] - d_c T[a, i, j]
+            dT = (np.einsum("...cbaj,...bi->...caji", ddP, P)
+                  + np.einsum("...baj,...cbi->...caji", dP, dP))
+            dY = (np.swapaxes(dT, -1, -2) - dT)[..., i, j]  # (..., c, a, npairs)
+            # [P_l, Y]_a = sum_c D_c Y_a P_cl - sum_b d_b P_al Y_b
+            second = (np.einsum("...cap,...cl->...alp", dY, P)
+                      - np.einsum("...bal,...bp->...alp", dP, Y))
+            columns.append(second.reshape(second.shape[:-2] + (-1,)))
+            depths.append(np.full(n * len(i), 2, dtype=int))
+    return np.concatenate(columns, axis=-1), np.concatenate(depths)

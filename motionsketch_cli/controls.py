@@ -1,9 +1,11 @@
 """Controls from the planned curve (eq. 13), the path they really produce, and its errors.
 
-* u(t) = F_f^+(v) v_t with F_f^+ = (F_f^T F_f)^-1 F_f^T (eq. 13), v_t by
+* u(t) = F_f^+(v) v_t with F_f^+ = (F_f^T F_f)^-1 F_f^T (eq. 13), or the admissible
+  velocity P(v) v_t of the projected system (:mod:`systems`), v_t by
   second-order finite differences on the grid.
-* The followed path: xdot = F_f(x) u(t) (eq. 1) integrated from the start with
-  u interpolated by a cubic spline, at tight tolerances (DOP853, rtol 1e-10).
+* The followed path: the control system (xdot = F_f(x) u, eq. 1, or P(x) u)
+  integrated from the start with u interpolated by a cubic spline, at tight
+  tolerances (DOP853, rtol 1e-10).
 * The error table (the seed's Table II): per coordinate, the mean over t of
   |followed - planned|; plus the final-state error, admissibility and
   constraint residuals, the length (eq. 5) and the control energy.
@@ -17,8 +19,9 @@ import numpy as np
 from scipy.integrate import solve_ivp, trapezoid
 from scipy.interpolate import CubicSpline
 
-from .compiled import CompiledProblem
-from .obstacles import min_clearance
+from .model import Model
+from .obstacles import Obstacle, min_clearance
+from .systems import ControlSystem
 
 
 @dataclass(frozen=True)
@@ -91,15 +94,9 @@ def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.gradient(v, t, axis=0, edge_order=2)
 
 
-def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(A^T A)^-1 A^T b at every point: A shape (..., n, p), b (..., n) -> (..., p)."""
-    AT = np.swapaxes(A, -1, -2)
-    return np.linalg.solve(AT @ A, (AT @ b[..., None]))[..., 0]
-
-
-def extract_controls(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """u(t) = F_f^+(v(t)) v_t(t) (eq. 13), shape (N, p)."""
-    return pseudo_inverse_apply(compiled.Ff(v), velocity(v, t))
+def extract_controls(system: ControlSystem, v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """The controls of the curve ``v``, shape (N, p): u = F_f^+(v) v_t (eq. 13) or P(v) v_t."""
+    return system.controls(v, velocity(v, t))
 
 
 #: The followed-path integration gives up after this many evaluations of xdot (controls of a
@@ -112,41 +109,42 @@ class _TooRough(Exception):
 
 
 def follow(
-    compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, rtol: float = 1e-10,
-    atol: float = 1e-12,
+    system: ControlSystem, t: np.ndarray, u: np.ndarray, start: np.ndarray, *,
+    rtol: float = 1e-10, atol: float = 1e-12,
 ) -> tuple[np.ndarray, str]:
-    """Integrate xdot = F_f(x) u(t) (eq. 1) from the start; returns (x on t, message)."""
+    """Integrate xdot = f(x, u(t)) (eq. 1) from ``start``; returns (x on t, message)."""
     spline = CubicSpline(t, u, axis=0)
     evaluations = 0
+    n = len(start)
 
     def xdot(s: float, x: np.ndarray) -> np.ndarray:
         nonlocal evaluations
         evaluations += 1
         if evaluations > MAX_EVALUATIONS:
             raise _TooRough
-        return compiled.Ff(x) @ spline(s)
+        return system.velocity(x, spline(s))
 
     try:
-        sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(compiled.start, float),
-                        method="DOP853", t_eval=t, rtol=rtol, atol=atol)
+        sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(start, float), method="DOP853",
+                        t_eval=t, rtol=rtol, atol=atol)
     except _TooRough:
-        return (np.full((len(t), compiled.n), np.nan),
+        return (np.full((len(t), n), np.nan),
                 f"integration of the controls stopped after {MAX_EVALUATIONS} evaluations: "
                 f"the controls are too rough (max |u| = {np.abs(u).max():.3g})")
-    y = np.asarray(sol.y, dtype=float).reshape(compiled.n, -1)
+    y = np.asarray(sol.y, dtype=float).reshape(n, -1)
     if not sol.success or y.shape[1] != len(t) or not np.isfinite(y).all():
-        x = np.full((len(t), compiled.n), np.nan)
+        x = np.full((len(t), n), np.nan)
         x[: y.shape[1]] = y.T
         return x, f"integration of the controls failed: {sol.message}"
     return y.T, "ok"
 
 
-def admissibility(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> float:
+def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
     """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12)."""
-    if not compiled.m:
+    if not model.m:
         return 0.0
     v_t = velocity(v, t)
-    Fc = compiled.Fc(v)
+    Fc = model.frame(v)[0][..., : model.m]
     Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
     residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
     speed = np.linalg.norm(v_t, axis=-1)
@@ -155,42 +153,46 @@ def admissibility(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> fl
 
 
 def error_table(
-    compiled: CompiledProblem, t: np.ndarray, planned: np.ndarray, followed: np.ndarray,
-    u: np.ndarray,
+    model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
+    *, k: float, goal: np.ndarray, obstacles: tuple[Obstacle, ...] = (),
 ) -> ErrorTable:
-    """The errors of a plan (see :class:`ErrorTable`)."""
+    """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G."""
     v_t = velocity(planned, t)
 
     def worst_constraint(x: np.ndarray) -> float:
-        return float(np.abs(compiled.q(x)).max()) if compiled.n_holonomic else 0.0
+        return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
 
-    G = compiled.G(planned)
+    G = model.metric(planned, k)[0][0]
     speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
     return ErrorTable(
         mean_abs=np.mean(np.abs(followed - planned), axis=0),
-        final_state_error=float(np.linalg.norm(followed[-1] - compiled.goal)),
-        max_admissibility=admissibility(compiled, planned, t),
+        final_state_error=float(np.linalg.norm(followed[-1] - goal)),
+        max_admissibility=admissibility(model, planned, t),
         max_constraint=worst_constraint(planned),
         max_constraint_followed=worst_constraint(followed),
         length=float(trapezoid(speed_G, t)),
         energy=float(trapezoid(np.sum(u**2, axis=-1), t)),
-        min_clearance=float(min_clearance(compiled.obstacles, followed).min()),
-        min_clearance_planned=float(min_clearance(compiled.obstacles, planned).min()),
+        min_clearance=float(min_clearance(obstacles, followed).min()),
+        min_clearance_planned=float(min_clearance(obstacles, planned).min()),
     )
 
 
 def controls_of(
-    compiled: CompiledProblem, v: np.ndarray, t: np.ndarray, u: np.ndarray,
-    followed: np.ndarray, message: str = "ok",
+    system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, u: np.ndarray,
+    followed: np.ndarray, message: str = "ok", *, k: float,
+    obstacles: tuple[Obstacle, ...] = (),
 ) -> Controls:
     """Bundle controls ``u`` of the plan ``v`` with their followed path and error table."""
-    return Controls(t=t, u=u, names=compiled.field_names, followed=followed, planned=v,
-                    errors=error_table(compiled, t, v, followed, u),
+    return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
+                    errors=error_table(model, t, v, followed, u, k=k, goal=v[-1],
+                                       obstacles=obstacles),
                     integration_message=message)
 
 
-def controls_for(compiled: CompiledProblem, v: np.ndarray, t: np.ndarray) -> Controls:
-    """Extract the controls of the planned curve ``v``, follow them, and measure the errors."""
-    u = extract_controls(compiled, v, t)
-    followed, message = follow(compiled, t, u)
-    return controls_of(compiled, v, t, u, followed, message)
+def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,
+                 k: float, obstacles: tuple[Obstacle, ...] = ()) -> Controls:
+    """Extract the controls of the planned curve ``v`` (whose ends are the start and the
+    goal), follow them from the start, and measure the errors."""
+    u = extract_controls(system, v, t)
+    followed, message = follow(system, t, u, v[0])
+    return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)

@@ -61,7 +61,8 @@ class Geometry:
         return self.Fc.row_join(self.Ff)
 
     def metric(self, k: sp.Expr | float | None = None) -> sp.Matrix:
-        """G of eq. (8) (or the energy form), symbolic in ``k`` unless a value is given."""
+        """G of eq. (8) (or the energy or projector form), symbolic in ``k`` unless a value is
+        given (the projector form's inverse Gram matrix makes it large: for inspection)."""
         k = sp.Symbol("k", positive=True) if k is None else sp.nsimplify(k)
         G = metric(self.F, self.Fc.shape[1], k, self.form)
         return G if self.beta is None else self.beta * G
@@ -168,10 +169,15 @@ def inadmissible_covectors(problem: Problem) -> sp.Matrix:
 def metric(F: sp.Matrix, m: int, k: sp.Expr, form: str = "seed") -> sp.Matrix:
     """The Riemannian metric G, shape (n, n).
 
-    ``seed``: G = F D F^T (eq. 8); ``energy``: G = F^-T D F^-1.
+    ``seed``: G = F D F^T (eq. 8); ``energy``: G = F^-T D F^-1;
+    ``projector``: G = I + (k - 1) F_c (F_c^T F_c)^-1 F_c^T (:mod:`projector`).
     D = diag(k, ..., k, 1, ..., 1) with ``m`` entries k.
     """
     n = F.shape[0]
+    if form == "projector":
+        A = F[:, :m]
+        Q = A * (A.T * A).inv() * A.T if m else sp.zeros(n, n)
+        return (sp.eye(n) + (k - 1) * Q).applyfunc(sp.cancel)
     D = sp.diag(*([k] * m + [sp.Integer(1)] * (n - m)))
     if form == "seed":
         G = F * D * F.T
@@ -282,6 +288,9 @@ def build_geometry(problem: Problem) -> Geometry:
         names = tuple(name for name, _ in problem.vector_fields)
         Ff = columns([f for _, f in problem.vector_fields], n)
         given = True
+    elif problem.form == "projector":  # G = k Q + P needs no admissible basis
+        return Geometry(x=x, Fc=Fc, Ff=sp.zeros(n, 0), field_names=(), Ff_given=False,
+                        form=problem.form, q=problem.holonomic, beta=barrier_factor(problem))
     else:
         basis = complement_basis(Fc, n)
         names = tuple(f"u{i + 1}" for i in range(len(basis)))

@@ -53,7 +53,8 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dtbtrs
 
-from .compiled import CompiledProblem
+from .status import Status
+from .systems import ControlSystem
 
 #: Stop when the defects and the end-point miss are below this (relative to the state's size).
 LANDING_TOL = 1e-11
@@ -89,6 +90,18 @@ class Correction:
     converged: bool
     message: str
     wall_time_s: float
+
+    @property
+    def status(self) -> Status:
+        """``finished`` (landed) or ``newton_failed``."""
+        return Status.FINISHED if self.converged else Status.NEWTON_FAILED
+
+    @property
+    def stats(self) -> dict[str, int | float | bool | str]:
+        """Counts and wall time, under the names the result file stores them by."""
+        return {"correction_steps": self.iterations, "correction_landed": self.converged,
+                "correction_message": self.message,
+                "correction_wall_time_s": self.wall_time_s}
 
 
 #: Weights of the cubic through four neighbouring nodes at the middle of an interval: the
@@ -151,20 +164,11 @@ def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
 
 
-def _field(compiled: CompiledProblem, x: np.ndarray, w: np.ndarray):
-    """f = F_f(x) w, its x-Jacobian sum_i w_i dF_f[:, i]/dx and F_f(x), at every row."""
-    F, dF = compiled.functions["jet1"](x)
-    B = F[..., compiled.m:]
-    f = np.einsum("...ak,...k->...a", B, w)
-    fx = np.einsum("...mak,...k->...am", dF[..., compiled.m:], w)
-    return f, fx, B
-
-
 def rk4_steps(
-    compiled: CompiledProblem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
+    system: ControlSystem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
     u1: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One RK4 step of xdot = F_f(x) u from every row of x, and its Jacobian.
+    """One RK4 step of xdot = f(x, u) from every row of x, and its Jacobian.
 
     Parameters
     ----------
@@ -182,10 +186,10 @@ def rk4_steps(
     p = u0.shape[1]
     eye = np.zeros((n, n + 3 * p))
     eye[:, :n] = np.eye(n)
-    k1, K1, B1 = _field(compiled, x, u0)
-    k2, K2, B2 = _field(compiled, x + 0.5 * h * k1, um)
-    k3, K3, B3 = _field(compiled, x + 0.5 * h * k2, um)
-    k4, K4, B4 = _field(compiled, x + h * k3, u1)
+    k1, K1, B1 = system.linearised(x, u0)
+    k2, K2, B2 = system.linearised(x + 0.5 * h * k1, um)
+    k3, K3, B3 = system.linearised(x + 0.5 * h * k2, um)
+    k4, K4, B4 = system.linearised(x + h * k3, u1)
     D1 = np.zeros((J, n, n + 3 * p))
     D1[..., :n], D1[..., n:n + p] = K1, B1
     D2 = K2 @ (eye + 0.5 * h * D1)
@@ -211,21 +215,22 @@ def _recursion_band(A: np.ndarray) -> np.ndarray:
 
 
 def correct_controls(
-    compiled: CompiledProblem, t: np.ndarray, u: np.ndarray, *, v: np.ndarray | None = None,
-    max_steps: int = 8, tol: float = LANDING_TOL,
+    system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
+    goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
 ) -> Correction:
-    """Land the controls ``u`` (shape (N, p)) on the goal, starting from the path ``v``.
+    """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
+    starting from the path ``v``.
 
     ``v`` (shape (N, n)) is the plan the controls came from; without it the
     iteration starts from the constant curve at the start.
     """
     begin = time.perf_counter()
     N, p = u.shape
-    n = compiled.n
+    n = system.n
     h = float(t[1] - t[0])
     S, Q = _midpoint_operators(N)
-    start = np.asarray(compiled.start, dtype=float)
-    goal = np.asarray(compiled.goal, dtype=float)
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
     u = np.array(u, dtype=float)
     x = np.array(v, dtype=float) if v is not None else np.tile(start, (N, 1))
     x[0] = start
@@ -235,7 +240,7 @@ def correct_controls(
     best = None
     for it in range(max_steps + 1):
         with np.errstate(all="ignore"):
-            Phi, D = rk4_steps(compiled, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
+            Phi, D = rk4_steps(system, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
         if not finite:

@@ -1,25 +1,34 @@
-"""One call for the whole method: problem -> compiled -> flow -> controls.
+"""One call for the whole method: problem -> model -> flow / steady solve -> controls.
 
 ``solve(problem)`` is what ``msketch solve`` runs; the stages stay usable on
-their own (:func:`compile_problem`, :func:`solve_flow`, :func:`controls_for`).
+their own (:func:`compile_problem`, :func:`solve_flow`, :func:`solve_steady`,
+:func:`controls_for`, :func:`correct_controls`).  The stages see the problem's
+geometry only through the :class:`model.Model` protocol, what moves the robot
+through a :class:`systems.ControlSystem` and what the flow minimises through a
+:class:`lagrangian.Lagrangian`; how their statuses combine is
+:func:`status.combine`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from . import limits
-from .compiled import CompiledProblem, compile_problem
+from .compiled import CompiledProblem, compile_problem, verify
 from .controllability import controllability
 from .controls import Controls, controls_for, controls_of, follow
-from .errors import ControllabilityError, ProblemValueError
+from .errors import ControllabilityError
 from .flow import FlowResult, solve_flow, stationary
+from .lagrangian import Lagrangian, Riemannian
 from .landing import Correction, correct_controls
-from .problem import METHODS, Problem, SolverSettings, check_option
+from .problem import Problem
+from .settings import Settings, resolve_settings
+from .status import Status, combine
 from .steady import SteadyResult, solve_steady
+from .systems import ControlSystem, control_system
 
 
 @dataclass(frozen=True)
@@ -30,7 +39,9 @@ class Solution:
     ----------
     problem : Problem
     compiled : CompiledProblem
-        With the k the flow used.
+        The model (the problem's geometry as generated code).
+    settings : Settings
+        What the solve was asked for, resolved (k, the grid, the method, options).
     flow : FlowResult
         The GHF history (for ``steady``, the warm-up flow); ``flow.status`` says
         whether it reached its s_max.
@@ -42,18 +53,23 @@ class Solution:
         Controls landed exactly on the goal (``solver.correct``).
     corrected : Controls or None
         The corrected controls, their followed path and error table.
-    method : str
-        ``flow``, ``steady`` or ``auto``.
+    system : ControlSystem
+        What the controls drive (fields, or the projector).
     """
 
     problem: Problem
     compiled: CompiledProblem
+    settings: Settings
     flow: FlowResult
     controls: Controls
+    system: ControlSystem
     steady: SteadyResult | None = None
-    method: str = "flow"
     correction: Correction | None = None
     corrected: Controls | None = None
+
+    @property
+    def method(self) -> str:
+        return self.settings.method
 
     @property
     def path(self) -> np.ndarray:
@@ -63,12 +79,10 @@ class Solution:
         return self.flow.path
 
     @property
-    def status(self) -> str:
-        if self.steady is not None and self.steady.interrupted:
-            return "interrupted"
-        if self.method == "steady" and not self.steady.converged:
-            return "newton_failed"
-        return self.flow.status
+    def status(self) -> Status:
+        """The solve's status from its stages' (the table of :mod:`status`)."""
+        return combine(self.method, self.flow.status,
+                       None if self.steady is None else self.steady.status)
 
     @property
     def message(self) -> str:
@@ -84,6 +98,15 @@ class Solution:
         return (self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
                 + (self.correction.wall_time_s if self.correction else 0.0))
 
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Every stage's counts and times, under the names the result file stores."""
+        out: dict[str, Any] = dict(self.flow.stats)
+        for stage in (self.steady, self.correction):
+            if stage is not None:
+                out.update(stage.stats)
+        return out
+
 
 def solve(
     problem: Problem,
@@ -95,6 +118,7 @@ def solve(
     correct: bool | None = None,
     k: float | None = None,
     compiled: CompiledProblem | None = None,
+    settings: Settings | None = None,
     force: bool = False,
     progress: Callable[[float], None] | None = None,
     on_snapshot: Callable[[float, np.ndarray], None] | None = None,
@@ -103,7 +127,8 @@ def solve(
     """Plan a motion for ``problem``: GHF from the sketch (eq. 9), then controls (eq. 13).
 
     Keyword arguments override the problem's ``solver`` settings and ``metric.k``
-    (checked against the same ranges, :data:`limits.RANGES`).  ``max_memory``
+    (checked against the same ranges, :data:`limits.RANGES`), or ``settings``
+    gives them resolved already (:func:`settings.resolve_settings`).  ``max_memory``
     (bytes; default :func:`limits.max_memory`) bounds the solve's estimated
     memory (:func:`limits.solve_memory`), checked before anything is allocated.
     A flow that stops early still gives a :class:`Solution` (see ``status``).
@@ -121,96 +146,79 @@ def solve(
         unless ``force``.
     """
     if compiled is None:
-        compiled = compile_problem(problem)
-    settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
-                                snapshots=snapshots, method=method, correct=correct, k=k,
-                                max_memory=max_memory)
-    compiled = compiled.with_k(k)
-    t = np.linspace(0.0, 1.0, settings.points)
-    chow = controllability(compiled, compiled.sketch(t), t)
+        compiled = compile_problem(problem, check=False)
+    if settings is None:
+        settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+                                    snapshots=snapshots, method=method, correct=correct, k=k,
+                                    max_memory=max_memory)
+    verify(compiled, problem, settings.points)  # on the grid actually used
+    t = settings.t
+    sketch = compiled.sketch(t)
+    # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)
+    sketch[0], sketch[-1] = problem.start, problem.goal
+    system = control_system(compiled)
+    lagrangian = Riemannian(compiled)
+    chow = controllability(compiled, system, sketch, t)
     if not chow.controllable and not force:
         where = "vector_fields" if compiled.fields_given else "constraints"
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))
-    steady = None
-    if settings.method == "steady":
-        steady = solve_steady(compiled, compiled.sketch(t), k_start=min(compiled.k,
-                              settings.warm_k), warm_s=settings.warm_s)
-        flow = _warm_up_flow(steady, compiled, settings, on_snapshot)
-        if progress is not None:
-            progress(float(flow.s[-1]))
-    else:
-        flow = solve_flow(compiled, settings, progress=progress, on_snapshot=on_snapshot)
-        if settings.method == "auto" and flow.status == "finished":
-            steady = solve_steady(compiled, flow.path)
-    solution = Solution(problem=problem, compiled=compiled, flow=flow, controls=None,
-                        steady=steady, method=settings.method)
-    controls = controls_for(compiled, solution.path, flow.t)
+    flow, steady = _plan(compiled, lagrangian, sketch, settings, progress, on_snapshot)
+    solution = Solution(problem=problem, compiled=compiled, settings=settings, flow=flow,
+                        controls=None, system=system, steady=steady)
+    controls = controls_for(system, compiled, solution.path, t, k=settings.k,
+                            obstacles=problem.obstacles)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
-    correction = correct_controls(compiled, flow.t, controls.u, v=solution.path)
+    plan = solution.path
+    correction = correct_controls(system, t, controls.u, start=plan[0], goal=plan[-1], v=plan)
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message = follow(compiled, flow.t, correction.u)
-    corrected = controls_of(compiled, solution.path, flow.t, correction.u, followed, message)
+    followed, message = follow(system, t, correction.u, plan[0])
+    corrected = controls_of(system, compiled, plan, t, correction.u, followed, message,
+                            k=settings.k, obstacles=problem.obstacles)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
 
 
-def resolve_settings(
-    problem: Problem, n: int, *, points: int | None = None, s_max: float | None = None,
-    snapshots: int | None = None, method: str | None = None, correct: bool | None = None,
-    k: float | None = None, max_memory: int | None = None,
-) -> SolverSettings:
-    """The problem's solver settings with the overrides applied, every override checked
-    against the file's own rules, and the solve's estimated memory against ``max_memory``
-    (bytes; default :func:`limits.max_memory`) -- before anything is allocated.
-
-    Raises
-    ------
-    ProblemValueError
-        Naming the option (``--points``) or the field (``solver.points``).
-    """
-    if method is not None and method not in METHODS:
-        raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
-                                field="--method")
-    for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
-                                ("solver.snapshots", snapshots, True), ("metric.k", k, False)):
-        check_option(key, value, integer=integer)
-    settings = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
-                                      method=method, correct=correct)
-    need = limits.solve_memory(n, settings.points, settings.snapshots)
-    limit = limits.max_memory() if max_memory is None else max_memory
-    if need <= limit:
-        return settings
-    overridden = points is not None
-    field = "--points" if overridden else "solver.points"
-    raise ProblemValueError(
-        f"the solve would need about {need / 2**30:.3g} GiB (N = {settings.points} points, "
-        f"n = {n} states, {settings.snapshots} snapshots), more than the limit of "
-        f"{limit / 2**30:.3g} GiB; use fewer points or snapshots, or raise the limit with "
-        f"--max-memory or ${limits.MEMORY_ENV} (GiB)",
-        source=None if overridden else problem.source, field=field,
-        line=None if overridden else problem.line_of(field))
+def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
+          settings: Settings, progress: Callable[[float], None] | None,
+          on_snapshot: Callable[[float, np.ndarray], None] | None
+          ) -> tuple[FlowResult, SteadyResult | None]:
+    """The flow and/or the steady solve that ``settings.method`` asks for."""
+    k = settings.k
+    if settings.method == "steady":
+        steady = solve_steady(model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
+                              warm_s=settings.steady.warm_s, lagrangian=lagrangian)
+        flow = _warm_up_flow(steady, model, settings, on_snapshot)
+        if progress is not None:
+            progress(float(flow.s[-1]))
+        return flow, steady
+    flow = solve_flow(model, sketch, k=k, options=settings.flow, lagrangian=lagrangian,
+                      progress=progress, on_snapshot=on_snapshot)
+    steady = None
+    if settings.method == "auto" and flow.status is Status.FINISHED:
+        steady = solve_steady(model, flow.path, k=k, lagrangian=lagrangian)
+    return flow, steady
 
 
-def _warm_up_flow(steady: SteadyResult, compiled: CompiledProblem, settings: SolverSettings,
+def _warm_up_flow(steady: SteadyResult, model: CompiledProblem, settings: Settings,
                   on_snapshot: Callable[[float, np.ndarray], None] | None) -> FlowResult:
     """The warm-up's backward-Euler steps as the GHF history of a ``steady`` solve."""
     if on_snapshot is not None:
         for s, v in zip(steady.warm_s, steady.warm_v, strict=True):
             on_snapshot(float(s), v)
     kept = slice(None) if on_snapshot is None else [0, -1]
-    t = np.linspace(0.0, 1.0, settings.points)
-    status = "finished" if steady.warm_s[-1] >= settings.warm_s else "stalled"
+    t = settings.t
+    status = Status.FINISHED if steady.warm_ok else Status.STALLED
     message = (f"warm-up: {steady.warm_steps} backward-Euler steps of the flow at "
                f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}")
     # as for the flow: a sketch that neither the warm-up nor Newton moves, and that is not
     # admissible, sits on a stationary point (Newton "converges" there at once)
-    why = stationary(compiled, steady.warm_v[0], steady.v, t)
+    why = stationary(model, steady.warm_v[0], steady.v, t)
     if why:
-        status, message = "stationary", why
+        status, message = Status.STATIONARY, why
     return FlowResult(
         t=t, s=steady.warm_s[kept], v=steady.warm_v[kept], status=status, message=message,
-        k=compiled.k, settings=settings.replace(s_max=settings.warm_s),
-        nfev=steady.warm_steps, njev=steady.warm_steps, nlu=steady.warm_steps,
-        steps=len(steady.warm_s) - 1, wall_time_s=steady.warm_wall_time_s)
+        k=settings.k, s_max=settings.steady.warm_s, nfev=steady.warm_steps,
+        njev=steady.warm_steps, nlu=steady.warm_steps, steps=len(steady.warm_s) - 1,
+        wall_time_s=steady.warm_wall_time_s)

@@ -76,7 +76,7 @@ OBSTACLE_KEYS = {
 BARRIER_C, BARRIER_P = 1.0, 2.0
 #: Reserved keys of the `sketch` block (not state names).
 SKETCH_KEYS = ("perturb",)
-METRIC_FORMS = ("seed", "energy")
+METRIC_FORMS = ("seed", "energy", "projector")
 METHODS = ("flow", "steady", "auto")
 INTEGRATORS = ("BDF", "Radau")
 
@@ -729,7 +729,10 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
 
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = fields.number(metric.get("k", 300), "metric.k", positive=True)
-    form = fields.choice(metric.get("form", "seed"), "metric.form", METRIC_FORMS)
+    # without fields the metric needs no admissible basis: the projector form (issue 9);
+    # a file that names its form, or gives fields, keeps today's seed form by default
+    default_form = "seed" if vector_fields else "projector"
+    form = fields.choice(metric.get("form", default_form), "metric.form", METRIC_FORMS)
 
     start = _point(fields, "start", state, params)
     goal = _point(fields, "goal", state, params)

@@ -33,8 +33,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import interrupts
-from .compiled import CompiledProblem, check_along
-from .geodesic import BandedLU, CovariantSystem
+from .compiled import check_along
+from .geodesic import BandedLU, CovariantSystem, Grid
+from .lagrangian import Lagrangian, Riemannian
+from .model import Model
+from .status import Status
 
 #: Newton stops when the step is below this (relative to the curve's size).
 XTOL = 1e-11
@@ -101,6 +104,23 @@ class SteadyResult:
     warm_k: float = float("nan")
     warm_wall_time_s: float = 0.0
     interrupted: bool = False
+    warm_ok: bool = True
+
+    @property
+    def status(self) -> Status:
+        """``finished``, ``newton_failed`` or ``interrupted``."""
+        if self.interrupted:
+            return Status.INTERRUPTED
+        return Status.FINISHED if self.converged else Status.NEWTON_FAILED
+
+    @property
+    def stats(self) -> dict[str, int | float | bool | str]:
+        """Counts and wall times, under the names the result file stores them by."""
+        return {"newton_iterations": self.iterations, "newton_converged": self.converged,
+                "newton_k_reached": self.k_reached, "newton_message": self.message,
+                "newton_wall_time_s": self.wall_time_s, "newton_stages": self.stages,
+                "newton_residual": self.residual, "warm_k": self.warm_k,
+                "warm_steps": self.warm_steps}
 
 
 @dataclass
@@ -205,32 +225,37 @@ def _tangent(system: CovariantSystem, lu: BandedLU, y: np.ndarray, k_next: float
 
 
 def solve_steady(
-    compiled: CompiledProblem,
+    model: Model,
     v0: np.ndarray,
     *,
-    k: float | None = None,
+    k: float,
     k_start: float | None = None,
     warm_s: float = 0.0,
+    lagrangian: Lagrangian | None = None,
     max_stages: int = 40,
     max_iter: int = 30,
 ) -> SteadyResult:
-    """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n)).
+    """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
     Parameters
     ----------
-    k : float, optional
-        Target penalty; defaults to the compiled one.
+    k : float
+        Target penalty.
     k_start : float, optional
         Start the continuation in k here (the warm-up's k_w); defaults to k.
     warm_s : float
         Flow time of the pseudo-transient warm-up at k_start (0: none, Newton
         straight from v0).
+    lagrangian : Lagrangian, optional
+        Whose Euler-Lagrange equation R = 0 is solved; default the energy of the
+        model's metric (:class:`lagrangian.Riemannian`).
     """
     begin = time.perf_counter()
-    k = compiled.k if k is None else float(k)
+    k = float(k)
+    v0 = np.asarray(v0, dtype=float)
     N = v0.shape[0]
-    full = CovariantSystem(compiled, N)
-    y = np.asarray(v0, dtype=float)[1:-1].ravel().copy()
+    full = CovariantSystem(Grid(N, v0[0], v0[-1]), lagrangian or Riemannian(model), k)
+    y = v0[1:-1].ravel().copy()
     current = warm_k = k if k_start is None or k_start >= k else float(k_start)
     system = full.at_k(current)
     warm_steps, warm_times, warm_curves = 0, [0.0], [full.curve(y)]
@@ -239,11 +264,13 @@ def solve_steady(
     lu = None
     interrupted = None
     warm_wall = 0.0
+    warm_ok = True
     try:
         if warm_s > 0:
             y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y,
                                                                           s_end=warm_s)
             if not ok:
+                warm_ok = False
                 message = (f"the warm-up flow at k = {current:g} stalled at s = "
                            f"{warm_times[-1]:.3g} of {warm_s:g}; ")
         warm_wall = time.perf_counter() - begin
@@ -274,7 +301,7 @@ def solve_steady(
     converged = reached is not None and reached >= k
     v = full.curve(y)
     wall = time.perf_counter() - begin - warm_wall
-    why = check_along(compiled, v, np.linspace(0.0, 1.0, N)) if converged else None
+    why = check_along(model, v, np.linspace(0.0, 1.0, N)) if converged else None
     if interrupted:
         converged = False
         message += (f"interrupted ({interrupted}) after {total} Newton iterations"
@@ -296,6 +323,6 @@ def solve_steady(
         residual=residual, message=message,
         wall_time_s=wall, warm_wall_time_s=warm_wall,
         warm_steps=warm_steps, warm_s=np.array(warm_times), warm_v=np.stack(warm_curves),
-        warm_k=warm_k, interrupted=interrupted is not None,
+        warm_k=warm_k, interrupted=interrupted is not None, warm_ok=warm_ok,
     )
 

@@ -213,12 +213,12 @@ class ResultWriter:
     @staticmethod
     def _write(f: h5py.File, solution: Solution) -> None:
         problem, flow, controls = solution.problem, solution.flow, solution.controls
-        settings = flow.settings
+        settings = solution.settings
         f.attrs["name"] = problem.name
         f.attrs["state"] = list(problem.state_names)
         f.attrs["problem_yaml"] = problem.text
         f.attrs["version"] = __version__
-        f.attrs["status"] = solution.status
+        f.attrs["status"] = str(solution.status)
         f.attrs["message"] = solution.message
         f.attrs["source"] = display_path(problem.source)
         f.create_dataset("t", data=flow.t)
@@ -242,34 +242,16 @@ class ResultWriter:
                 if getattr(o, key) is not None:
                     g.attrs[key] = getattr(o, key)
         solver = f.create_group("solver")
+        options = settings.flow
         _scalars(solver, {
-            "points": settings.points, "s_max": settings.s_max,
-            "snapshots": settings.snapshots, "rtol": settings.rtol, "atol": settings.atol,
-            "integrator": settings.integrator, "k": flow.k, "form": solution.compiled.form,
-            "status": solution.status, "message": solution.message, "steps": flow.steps,
-            "nfev": flow.nfev, "njev": flow.njev, "nlu": flow.nlu,
-            "wall_time_s": solution.wall_time_s,
-            "compile_time_s": solution.compiled.compile_time_s,
-            "method": settings.method, "flow_status": flow.status,
-            "flow_wall_time_s": flow.wall_time_s,
-            "correct": solution.correction is not None,
-            **({} if solution.correction is None else {
-                "correction_steps": solution.correction.iterations,
-                "correction_landed": solution.correction.converged,
-                "correction_message": solution.correction.message,
-                "correction_wall_time_s": solution.correction.wall_time_s,
-            }),
-            **({} if solution.steady is None else {
-                "newton_iterations": solution.steady.iterations,
-                "newton_converged": solution.steady.converged,
-                "newton_k_reached": solution.steady.k_reached,
-                "newton_message": solution.steady.message,
-                "newton_wall_time_s": solution.steady.wall_time_s,
-                "newton_stages": solution.steady.stages,
-                "newton_residual": solution.steady.residual,
-                "warm_k": solution.steady.warm_k,
-                "warm_steps": solution.steady.warm_steps,
-            }),
+            "points": settings.points, "s_max": flow.s_max, "snapshots": options.snapshots,
+            "rtol": options.rtol, "atol": options.atol, "integrator": options.integrator,
+            "k": settings.k, "form": settings.form, "status": str(solution.status),
+            "message": solution.message, "wall_time_s": solution.wall_time_s,
+            "compile_time_s": solution.compiled.compile_time_s, "method": settings.method,
+            "flow_status": str(flow.status), "correct": solution.correction is not None,
+            "warm_s": settings.steady.warm_s,
+            **solution.stats,  # every stage's counts and times, by their own names
         })
         solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
 def write_result(path: str | Path, solution: Solution) -> Path:

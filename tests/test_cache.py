@@ -44,7 +44,7 @@ def test_changes_invalidate_what_they_touch(tmp_path, monkeypatch):
     # a new k (or start, grid): the text changes, the symbolic content does not -> code reused
     path.write_text(SMALL_ARM.replace("{k: 300}", "{k: 30}"))
     problem, second = load_problem_cached(path)
-    assert problem.symbolic and second.cached and second.k == 30
+    assert problem.symbolic and second.cached and problem.k == 30
     # a changed expression: compiled afresh, and the geometry really differs
     path.write_text(SMALL_ARM.replace("cos(th1) + cos(th2) - x", "cos(th1) + cos(th2) - x + 0"
                                       ).replace("th2: -pi/4 + pi/2*t", "th2: -pi/4 + pi/2*t**2"))
@@ -143,7 +143,7 @@ def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path,
     assert problem.k == cold_problem.k == 300
     np.testing.assert_array_equal(problem.goal, cold_problem.goal)
     x = np.array([[0.3, 0.2, 1.0, -0.5], [0.1, 0.9, 0.4, 2.0]])
-    np.testing.assert_array_equal(compiled.G(x), cold.G(x))
+    np.testing.assert_array_equal(compiled.G(x, 300.0), cold.G(x, 300.0))
     s1, s2 = solve(problem, compiled=compiled), solve(cold_problem, compiled=cold)
     np.testing.assert_array_equal(s1.flow.v, s2.flow.v)
     # and the mended entry serves the next run again, silently

@@ -20,6 +20,8 @@ PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
 FORMS = ("seed", "energy")
 RTOL = 1e-6
+#: The penalty the jets are evaluated at (k is an argument of the model, not its state).
+K = 300.0
 
 
 @pytest.fixture(scope="module", params=PROBLEM_FILES, ids=lambda p: p.stem)
@@ -73,9 +75,9 @@ def test_shipped_problems_are_found():
 def test_christoffel_against_eq10_with_finite_differences(compiled, form):
     c = dataclasses.replace(compiled, form=form)
     x = _points(c)
-    Gamma = c.christoffel(x)
+    Gamma = c.christoffel(x, K)
     assert Gamma.shape == (len(x), c.n, c.n, c.n)
-    expected = _gamma_eq10(c.G(x), _fd(c.G, x, 1e-5))
+    expected = _gamma_eq10(c.G(x, K), _fd(lambda y: c.G(y, K), x, 1e-5))
     _close(Gamma, expected)
     # the Levi-Civita connection is torsion free
     assert_allclose(Gamma, np.swapaxes(Gamma, -1, -2), rtol=0, atol=1e-12 * np.abs(Gamma).max())
@@ -85,7 +87,7 @@ def test_christoffel_against_eq10_with_finite_differences(compiled, form):
 def test_metric_jet_against_finite_differences(compiled, form):
     c = dataclasses.replace(compiled, form=form)
     x = _points(c, seed=1)
-    G, dG, ddG = c.metric(x, order=2)
+    G, dG, ddG = c.full_metric(x, K, order=2)
     n, M = c.n, len(x)
     assert G.shape == (M, n, n)
     assert dG.shape == (M, n, n, n)
@@ -93,12 +95,12 @@ def test_metric_jet_against_finite_differences(compiled, form):
     assert_allclose(G, np.swapaxes(G, -1, -2), rtol=0, atol=1e-12 * np.abs(G).max())
     # positive definite (eq. 8 with k > 0 and F invertible)
     assert np.all(np.linalg.eigvalsh(G) > 0)
-    _close(dG, _fd(c.G, x, 1e-5))
-    _close(ddG, _fd(lambda y: c.metric(y, order=1)[1], x, 1e-5))
+    _close(dG, _fd(lambda y: c.G(y, K), x, 1e-5))
+    _close(ddG, _fd(lambda y: c.full_metric(y, K, order=1)[1], x, 1e-5))
     # the lower orders agree with the order-2 call, and ddG is symmetric in its two
     # derivative indices
-    assert_allclose(c.metric(x, order=1)[1], dG, rtol=1e-12, atol=1e-12 * np.abs(dG).max())
-    assert_allclose(c.G(x), G, rtol=1e-13, atol=0)
+    assert_allclose(c.full_metric(x, K, order=1)[1], dG, rtol=1e-12, atol=1e-12 * np.abs(dG).max())
+    assert_allclose(c.G(x, K), G, rtol=1e-13, atol=0)
     assert_allclose(ddG, np.swapaxes(ddG, 1, 2), rtol=0, atol=1e-10 * np.abs(ddG).max())
 
 
@@ -112,7 +114,7 @@ def test_connection_metric_jet_against_finite_differences(compiled, form):
     def jet(y, order):
         parts = (fn["F"], fn["jet1"], fn["jet2"])[order](y)
         parts = (parts,) if order == 0 else parts
-        return connection.metric_jet(*parts, k=compiled.k, m=compiled.m, form=form)
+        return connection.metric_jet(*parts, k=K, m=compiled.m, form=form)
 
     G, dG, ddG = jet(x, 2)
     _close(dG, _fd(lambda y: jet(y, 0)[0], x, 1e-5))
@@ -121,7 +123,7 @@ def test_connection_metric_jet_against_finite_differences(compiled, form):
     assert_allclose(jet(x, 1)[1], dG, rtol=1e-13, atol=0)
     # and compiled.metric (with its obstacle barrier, if any) is the same jet
     c = dataclasses.replace(compiled, form=form)
-    ours = c.metric(x, order=2)
+    ours = c.full_metric(x, K, order=2)
     if c.has_barrier:
         ref = connection.conformal((G, dG, ddG), fn["barrier"](x))
     else:
@@ -136,7 +138,7 @@ def test_metric_jet_closed_form(compiled, form):
     c = dataclasses.replace(compiled, form=form)
     x = _points(c, seed=2)
     F = c.F(x)
-    D = np.diag([c.k] * c.m + [1.0] * c.p)
+    D = np.diag([K] * c.m + [1.0] * c.p)
     if form == "seed":
         expected = F @ D @ np.swapaxes(F, -1, -2)
     else:
@@ -145,29 +147,30 @@ def test_metric_jet_closed_form(compiled, form):
     if c.has_barrier:
         # obstacles: the conformal factor beta(x) of the barrier metric beta G
         expected = c.functions["barrier"](x)[0][..., None, None] * expected
-    _close(c.G(x), expected, rtol=1e-12)
+    _close(c.G(x, K), expected, rtol=1e-12)
 
 
 @pytest.mark.parametrize("form", FORMS)
 def test_acceleration_jacobians_against_finite_differences(compiled, form):
     # the flow's Jacobians of A = Gamma(x)(p, p) = G^-1 b come from the covariant form
-    # G a + b evaluated at a = -A (geodesic.covariant_jacobians), times G^-1
-    from motionsketch_cli.geodesic import covariant_jacobians
+    # G a + b evaluated at a = -A (lagrangian.covariant_jacobians), times G^-1
+    from motionsketch_cli.lagrangian import covariant_jacobians
 
     c = dataclasses.replace(compiled, form=form)
     x = _points(c, seed=3)
     p = np.random.default_rng(4).standard_normal(x.shape)
-    (G, dG, ddG), active = c.metric_active(x, order=2)
-    A = c.acceleration(x, p)
+    (G, dG, ddG), active = c.metric(x, K, order=2)
+    A = c.acceleration(x, p, K)
     R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, -A, active)
     Ginv = np.linalg.inv(G)
     Ax, Ap = Ginv @ Rx, Ginv @ Rp
     assert np.abs(R).max() <= 1e-9 * np.abs(G).max() * np.abs(A).max()  # G (-A) + b = 0
     # A is the contraction of eq. (10) with p twice
-    _close(A, np.einsum("...ijk,...j,...k->...i", _gamma_eq10(G, _fd(c.G, x, 1e-5)), p, p))
+    gamma = _gamma_eq10(G, _fd(lambda y: c.G(y, K), x, 1e-5))
+    _close(A, np.einsum("...ijk,...j,...k->...i", gamma, p, p))
     # Ax[..., l, m] = dA_l / dx_m; _fd puts the derivative index first, hence the swap
-    Ax_fd = np.swapaxes(_fd(lambda y: c.acceleration(y, p), x, 1e-5), 1, 2)
-    Ap_fd = np.swapaxes(_fd(lambda q: c.acceleration(x, q), p, 1e-5), 1, 2)
+    Ax_fd = np.swapaxes(_fd(lambda y: c.acceleration(y, p, K), x, 1e-5), 1, 2)
+    Ap_fd = np.swapaxes(_fd(lambda q: c.acceleration(x, q, K), p, 1e-5), 1, 2)
     _close(Ax, Ax_fd)
     _close(Ap, Ap_fd)
     # A is a quadratic form in p: dA/dp p = 2 A
@@ -196,13 +199,13 @@ def test_christoffel_matches_symbolic_derivatives_on_benchmark():
     problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
     c = compile_problem(problem)
     geo = geometry.build_geometry(problem)
-    G = geo.metric(c.k)
+    G = geo.metric(problem.k)
     x0 = np.array([0.6, 0.5, 1.4, -0.5])
     at = dict(zip(geo.x, x0, strict=True))
     G0 = np.array(G.subs(at).evalf(), dtype=float)
     dG0 = np.array([np.array(G.diff(v).subs(at).evalf(), dtype=float) for v in geo.x])
     expected = _gamma_eq10(G0, dG0)
-    _close(c.christoffel(x0[None])[0][None], expected[None], rtol=1e-10)
+    _close(c.christoffel(x0[None], problem.k)[0][None], expected[None], rtol=1e-10)
 
 
 HEISENBERG = """
@@ -226,7 +229,7 @@ def test_christoffel_matches_geometry_christoffel_symbols():
     problem = problem_from_text(HEISENBERG)
     c = compile_problem(problem)
     geo = geometry.build_geometry(problem)
-    Gamma = geometry.christoffel_symbols(geo.metric(c.k), geo.x)
+    Gamma = geometry.christoffel_symbols(geo.metric(problem.k), geo.x)
     x0 = np.array([0.3, -0.7, 0.2, 0.9])
     at = dict(zip(geo.x, x0, strict=True))
     expected = np.array(
@@ -236,4 +239,4 @@ def test_christoffel_matches_geometry_christoffel_symbols():
         ]
     )
     assert np.abs(expected).max() > 1e-3  # a curved metric, not a trivial comparison
-    _close(c.christoffel(x0[None]), expected[None], rtol=1e-10)
+    _close(c.christoffel(x0[None], problem.k), expected[None], rtol=1e-10)

@@ -12,14 +12,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from motionsketch_cli import (
-    compile_problem,
-    connection,
-    load_problem,
-    problem_from_text,
-    solve_flow,
-)
-from motionsketch_cli.flow import Discretisation
+from motionsketch_cli import compile_problem, connection, load_problem, problem_from_text
+
+from .helpers import discretisation, fd_jacobian, flow_of, sketch_on
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
@@ -38,12 +33,12 @@ def _laplacian(M, n, h):
 
 @pytest.mark.parametrize("path", PROBLEM_FILES, ids=lambda p: p.stem)
 def test_jacobian_against_finite_differences_of_rhs(path):
-    compiled = compile_problem(load_problem(path))
+    problem = load_problem(path)
+    compiled = compile_problem(problem)
     N, n = 12, compiled.n
-    disc = Discretisation(compiled, N)
-    t = np.linspace(0.0, 1.0, N)
+    disc = discretisation(compiled, problem, N)
     rng = np.random.default_rng(7)
-    v = compiled.sketch(t)
+    v = sketch_on(compiled, problem, N)
     v[1:-1] += 0.02 * rng.standard_normal(v[1:-1].shape)
     y = v[1:-1].ravel()
     f = disc.rhs(0.0, y)
@@ -51,12 +46,7 @@ def test_jacobian_against_finite_differences_of_rhs(path):
     J = disc.jacobian(0.0, y)
     assert J.shape == (len(y), len(y))
     J = J.toarray()
-    eps = 1e-6
-    J_fd = np.empty_like(J)
-    for j in range(len(y)):
-        e = np.zeros_like(y)
-        e[j] = eps
-        J_fd[:, j] = (disc.rhs(0.0, y + e) - disc.rhs(0.0, y - e)) / (2 * eps)
+    J_fd = fd_jacobian(lambda z: disc.rhs(0.0, z), y)
     assert np.abs(J - J_fd).max() < 1e-6 * np.abs(J_fd).max()
     # the Laplacian dominates J for the arm; compare the Christoffel part on its own scale
     L = _laplacian(N - 2, n, 1.0 / (N - 1))
@@ -86,15 +76,15 @@ solver: {points: 101, s_max: 2, snapshots: 21}
 def flat():
     problem = problem_from_text(FLAT)
     compiled = compile_problem(problem)
-    return problem, compiled, solve_flow(compiled, problem.solver)
+    return problem, compiled, flow_of(compiled, problem)
 
 
 def test_flat_metric_is_euclidean(flat):
     _, compiled, _ = flat
-    assert (compiled.m, compiled.p) == (0, 2)
+    assert (compiled.m, compiled.p) == (0, 0)  # no constraints, no fields: G = I
     x = np.random.default_rng(0).standard_normal((5, 2))
-    assert_allclose(compiled.G(x), np.broadcast_to(np.eye(2), (5, 2, 2)), rtol=0, atol=0)
-    assert np.all(compiled.christoffel(x) == 0)
+    assert_allclose(compiled.G(x, 1.0), np.broadcast_to(np.eye(2), (5, 2, 2)), rtol=0, atol=0)
+    assert np.all(compiled.christoffel(x, 1.0) == 0)
 
 
 def test_flat_metric_flows_to_the_straight_line(flat):
@@ -113,8 +103,7 @@ def test_flat_metric_flows_to_the_straight_line(flat):
 def flat_tight(flat):
     # the same flow with the integrator's error well below the modes' amplitudes
     problem, compiled, _ = flat
-    settings = problem.solver.replace(rtol=1e-9, atol=1e-12)
-    return problem, solve_flow(compiled, settings)
+    return problem, flow_of(compiled, problem, rtol=1e-9, atol=1e-12)
 
 
 def test_flat_metric_modes_decay_like_the_heat_equation(flat_tight):
@@ -165,12 +154,11 @@ def test_snapshots(flat):
 def test_snapshots_of_the_arm():
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
     compiled = compile_problem(problem)
-    settings = problem.solver.replace(points=40, s_max=0.5, snapshots=6)
-    result = solve_flow(compiled, settings)
+    result = flow_of(compiled, problem, points=40, s_max=0.5, snapshots=6)
     assert result.status == "finished", result.message
     assert result.success
     assert_allclose(result.s, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], rtol=1e-12, atol=0)
-    assert_allclose(result.v[0], compiled.sketch(np.linspace(0.0, 1.0, 40)), rtol=0, atol=0)
+    assert_allclose(result.v[0], sketch_on(compiled, problem, 40), rtol=0, atol=0)
     assert_allclose(result.v[:, 0], np.broadcast_to(problem.start, (6, 4)), rtol=0, atol=1e-12)
     assert_allclose(result.v[:, -1], np.broadcast_to(problem.goal, (6, 4)), rtol=0, atol=1e-12)
     # the flow moves the curve: each snapshot differs from the one before
@@ -214,7 +202,7 @@ def test_flow_onto_rank_loss_stops_with_a_status():
     compiled = compile_problem(problem)
     # the sketch itself is harmless: x = 1 all along
     assert connection.rank_measure(compiled.F(compiled.sketch(np.linspace(0, 1, 41)))).min() > 0.7
-    result = solve_flow(compiled, problem.solver)
+    result = flow_of(compiled, problem)
     _assert_failed_but_kept(result, problem.solver, compiled.start, compiled.goal)
     assert result.status in ("rank_lost", "integrator_failed", "diverged")
     # it stopped because the curve reached the singular set x = 0 (measured: x = 1.2e-8 at
@@ -228,7 +216,7 @@ def test_the_same_endpoints_closer_together_finish():
     # control for the test above: with goal (1, 3) the flow settles on a geodesic that dips
     # only to x = 0.09 (measured; its length in G, 1.99, is the same at s = 5, 20 and 80)
     problem = problem_from_text(SKEW.replace("goal: [1, 10]", "goal: [1, 3]"))
-    result = solve_flow(compile_problem(problem), problem.solver)
+    result = flow_of(compile_problem(problem), problem)
     assert result.status == "finished", result.message
     assert np.abs(result.path[:, 0]).min() > 1e-2
 
@@ -251,7 +239,7 @@ solver: {points: 41, s_max: 5, snapshots: 51, integrator: Radau}
 
 def test_escaping_flow_with_singular_metric_stops_with_a_status():
     problem = problem_from_text(GAUSS)
-    result = solve_flow(compile_problem(problem), problem.solver)
+    result = flow_of(compile_problem(problem), problem)
     _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     # measured: "rank_lost", the metric became singular near s = 0.0146 (Radau)
     assert result.status in ("rank_lost", "diverged", "integrator_failed")
@@ -262,7 +250,7 @@ def test_escaping_flow_with_bdf_stops_with_a_status():
     # with BDF the Jacobian turns NaN as G underflows and scipy's splu raises RuntimeError
     # ("Factor is exactly singular"), which solve_flow must turn into a status, not let escape
     problem = problem_from_text(GAUSS.replace("integrator: Radau", "integrator: BDF"))
-    result = solve_flow(compile_problem(problem), problem.solver)
+    result = flow_of(compile_problem(problem), problem)
     _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     assert result.status in ("rank_lost", "diverged", "integrator_failed")
 
@@ -270,7 +258,6 @@ def test_escaping_flow_with_bdf_stops_with_a_status():
 def test_a_flow_that_crawls_stops_at_max_steps_with_a_status():
     # k = 1e10 on six points makes BDF crawl (26,000 steps in 40 s without a limit)
     problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
-    compiled = compile_problem(problem).with_k(1e10)
-    flow = solve_flow(compiled, problem.solver.replace(points=6, max_steps=300))
+    flow = flow_of(compile_problem(problem), problem, k=1e10, points=6, max_steps=300)
     assert flow.status == "stalled" and "max_steps" in flow.message
     assert flow.steps == 300 and np.isfinite(flow.v).all() and flow.s[-1] > 0

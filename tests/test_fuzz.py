@@ -514,14 +514,14 @@ def test_renamed_states_compile_to_the_same_geometry():
     renamed = compile_problem(problem_from_text(BROCKETT_RENAMED, SOURCE))
     x = np.random.default_rng(1).normal(size=(7, 3))
     np.testing.assert_array_equal(original.F(x), renamed.F(x))
-    np.testing.assert_array_equal(original.G(x), renamed.G(x))
+    np.testing.assert_array_equal(original.G(x, 300.0), renamed.G(x, 300.0))
     # a permutation of x0.. over the arm's states: F's rows follow the state order
     arm = compile_problem(problem_from_text(SHIPPED["two_link_benchmark"], SOURCE))
     permuted = compile_problem(problem_from_text(ARM_RENAMED, SOURCE))
     v = arm.sketch(np.linspace(0, 1, 9))
     np.testing.assert_allclose(arm.q(v), permuted.q(v), atol=1e-12)
-    np.testing.assert_allclose(np.abs(np.linalg.det(arm.G(v))),
-                               np.abs(np.linalg.det(permuted.G(v))), rtol=1e-9)
+    np.testing.assert_allclose(np.abs(np.linalg.det(arm.G(v, 300.0))),
+                               np.abs(np.linalg.det(permuted.G(v, 300.0))), rtol=1e-9)
 
 
 # --------------------------------------------------------------------------- regressions

@@ -23,18 +23,21 @@ def test_unicycle_lands_with_quadratic_convergence(shipped):
     assert s.correction.x[-1] == pytest.approx(s.compiled.goal, abs=1e-12)
 
 
-@pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical"])
+@pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical",
+                                  "three_link_rail"])
 def test_rk4_step_jacobian_against_finite_differences(problems_dir, name):
     from motionsketch_cli import compile_problem, load_problem
     from motionsketch_cli.landing import rk4_steps
+    from motionsketch_cli.systems import control_system
 
     compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
-    n, p = compiled.n, compiled.p
+    system = control_system(compiled)  # fields, or the projector (three_link_rail)
+    n, p = system.n, system.p
     rng = np.random.default_rng(1)
     z = rng.standard_normal((5, n + 3 * p))
 
     def step(z):
-        return rk4_steps(compiled, 0.1, z[:, :n], z[:, n:n + p], z[:, n + p:n + 2 * p],
+        return rk4_steps(system, 0.1, z[:, :n], z[:, n:n + p], z[:, n + p:n + 2 * p],
                          z[:, n + 2 * p:])
 
     _, D = step(z)
@@ -118,9 +121,10 @@ def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch)
     t = s.flow.t
     wild = 1e6 * np.sin(400 * t)[:, None] * np.ones((1, 2))
     monkeypatch.setattr(controls, "MAX_EVALUATIONS", 2000)
-    x, message = controls.follow(s.compiled, t, wild)
+    x, message = controls.follow(s.system, t, wild, s.problem.start)
     assert np.isnan(x).all() and "too rough" in message
-    fix = correct_controls(s.compiled, t, np.full_like(wild, 1e300))
+    fix = correct_controls(s.system, t, np.full_like(wild, 1e300), start=s.problem.start,
+                           goal=s.problem.goal)
     assert not fix.converged and "not finite" in fix.message
 
 

@@ -49,13 +49,19 @@ def test_covectors_only_give_the_fields_and_the_same_plan():
         "vector_fields:\n  v: [cos(theta), sin(theta), 0]\n  w: [0, 0, 1]\n",
         "constraints:\n  nonholonomic:\n    - [-sin(theta), cos(theta), 0]\n",
     ) + "sketch: {theta: 0.5*sin(pi*t)}\n"
-    problem = problem_from_text(text)
+    # the seed form derives the fields from the covector ...
+    problem = problem_from_text(text.replace("{k: 300}", "{k: 300, form: seed}"))
     geo = build_geometry(problem)
     assert geo.Ff.shape == (3, 2)
     assert sp.simplify(geo.Ff.T * geo.Fc) == sp.zeros(2, 1)
     solution = solve(problem)
     assert solution.status == "finished"
     assert solution.controls.errors.final_state_error < UNICYCLE_ERROR
+    # ... the default, the projector form, needs none: its controls are P(v) v_t
+    projected = solve(problem_from_text(text))
+    assert projected.problem.form == "projector" and projected.status == "finished"
+    assert projected.system.names == ("x", "y", "theta")
+    assert projected.controls.errors.final_state_error < UNICYCLE_ERROR
 
 
 def test_energy_metric_measures_control_energy():
@@ -66,7 +72,7 @@ def test_energy_metric_measures_control_energy():
     x = rng.normal(size=(20, 3))
     coef = rng.normal(size=(20, 3))
     v = np.einsum("...ij,...j->...i", compiled.F(x), coef)
-    G = compiled.G(x)
+    G = compiled.G(x, 7.0)
     expected = 7 * coef[:, 0] ** 2 + coef[:, 1] ** 2 + coef[:, 2] ** 2
     np.testing.assert_allclose(np.einsum("...i,...ij,...j->...", v, G, v), expected, rtol=1e-10)
 

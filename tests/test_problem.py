@@ -32,7 +32,8 @@ def test_parameters_are_substituted_and_defaults_fill_in():
                                 + "parameters: {L0: 1/2, L1: 2*L0}\n", "p.yaml")
     x, y, th1, th2 = problem.state
     assert sp.simplify(problem.holonomic[0] - (sp.cos(th1) + sp.cos(th2) - x)) == 0
-    assert problem.form == "seed" and problem.k == 300
+    # no vector_fields and no metric.form: the basis-free projector form (issue 9)
+    assert problem.form == "projector" and problem.k == 300
     # x and th1 are not in the sketch: straight lines start -> goal (here constant)
     v = problem.sketch_at(np.linspace(0, 1, 5))
     np.testing.assert_allclose(v[:, 0], np.sqrt(2) / 2)

@@ -7,30 +7,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem, solve, solve_flow
-from motionsketch_cli.flow import Discretisation
-from motionsketch_cli.geodesic import CovariantSystem
+from motionsketch_cli import compile_problem, load_problem, solve
 from motionsketch_cli.steady import solve_steady
+
+from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, sketch_on
 
 SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_covariant_jacobian_against_finite_differences(problems_dir, name):
-    compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
+    problem = load_problem(problems_dir / f"{name}.yaml")
+    compiled = compile_problem(problem)
     N, shift = 12, 3.0
-    system = CovariantSystem(compiled, N)
-    t = np.linspace(0, 1, N)
+    system = covariant_system(compiled, problem, N)
     rng = np.random.default_rng(0)
-    y = (compiled.sketch(t)[1:-1] + 0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
+    y = (sketch_on(compiled, problem, N)[1:-1]
+         + 0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
     R, lu = system.linearise(y, shift=shift)
-    eps = 1e-6
-    J = np.empty((y.size, y.size))
-    for i in range(y.size):
-        e = np.zeros_like(y)
-        e[i] = eps
-        J[:, i] = (system.residual(y + e) - system.residual(y - e)) / (2 * eps)
-    G = compiled.G(y.reshape(N - 2, compiled.n))
+    J = fd_jacobian(system.residual, y)
+    G = compiled.G(y.reshape(N - 2, compiled.n), problem.k)
     for i in range(N - 2):  # the backward-Euler mass term -shift G on the diagonal blocks
         block = slice(i * compiled.n, (i + 1) * compiled.n)
         J[block, block] -= shift * G[i]
@@ -38,38 +34,37 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     assert np.allclose(lu.solve(R), np.linalg.solve(J, R), rtol=1e-6, atol=1e-9)
     assert np.abs(R - system.residual(y)).max() <= 1e-13 * np.abs(R).max()
     # R is affine in k, so dR/dk is exact
-    dk = (system.at_k(compiled.k + 1).residual(y) - system.at_k(compiled.k - 1).residual(y)) / 2
+    dk = (system.at_k(problem.k + 1).residual(y) - system.at_k(problem.k - 1).residual(y)) / 2
     assert np.allclose(system.k_derivative(y), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
     # and G^-1 R is the method of lines' right-hand side (eq. 9)
-    flow_rhs = Discretisation(compiled, N).rhs(0.0, y)
+    flow_rhs = discretisation(compiled, problem, N).rhs(0.0, y)
     assert system.flow_speed(y) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
 
 
 def test_flow_at_large_s_and_newton_agree(problems_dir):
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     compiled = compile_problem(problem)
-    long = solve_flow(compiled, problem.solver.replace(s_max=100, rtol=1e-10, atol=1e-12,
-                                                       snapshots=2))
-    t = np.linspace(0, 1, problem.solver.points)
-    steady = solve_steady(compiled, compiled.sketch(t))
+    long = flow_of(compiled, problem, s_max=100, rtol=1e-10, atol=1e-12, snapshots=2)
+    steady = solve_steady(compiled, sketch_on(compiled, problem, problem.solver.points),
+                          k=problem.k)
     assert long.status == "finished" and steady.converged
     assert np.abs(long.path - steady.v).max() < 1e-6
     # and the steady curve is a zero of the discretised right-hand side of eq. (9)
-    disc = Discretisation(compiled, len(t))
+    disc = discretisation(compiled, problem, problem.solver.points)
     R = disc.rhs(0.0, steady.v[1:-1].ravel())
-    assert np.abs(R).max() * disc.h**2 < 1e-12
+    assert np.abs(R).max() * disc.grid.h**2 < 1e-12
 
 
 def test_continuation_reaches_k_where_plain_newton_fails(problems_dir):
     problem = load_problem(problems_dir / "unicycle_parallel_park.yaml")
     compiled = compile_problem(problem)
-    t = np.linspace(0, 1, problem.solver.points)
-    plain = solve_steady(compiled, compiled.sketch(t))
+    sketch = sketch_on(compiled, problem, problem.solver.points)
+    plain = solve_steady(compiled, sketch, k=problem.k)
     assert not plain.converged  # Newton from the sketch at k = 1000 fails
-    continued = solve_steady(compiled, compiled.sketch(t), k_start=30, warm_s=0.1)
-    assert continued.converged and continued.k_reached == compiled.k and continued.stages > 1
+    continued = solve_steady(compiled, sketch, k=problem.k, k_start=30, warm_s=0.1)
+    assert continued.converged and continued.k_reached == problem.k and continued.stages > 1
     assert continued.warm_s[-1] >= 0.1 and np.all(np.diff(continued.warm_s) > 0)
-    flow = solve_flow(compiled, problem.solver.replace(s_max=100, snapshots=2))
+    flow = flow_of(compiled, problem, s_max=100, snapshots=2)
     assert np.abs(flow.path - continued.v).max() < 1e-5  # the same curve as the long flow
 
 
@@ -90,7 +85,7 @@ def test_methods_through_the_pipeline(problems_dir):
     # the warm-up is kept as the flow's history: backward-Euler curves from the sketch on
     warm = steady.flow
     assert warm.s[0] == 0 and warm.s[-1] >= problem.solver.warm_s and len(warm.s) > 2
-    assert np.allclose(warm.v[0], compiled.sketch(warm.t), rtol=0, atol=1e-12)
+    assert np.allclose(warm.v[0], sketch_on(compiled, problem, len(warm.t)), rtol=0, atol=0)
     assert np.abs(flow.path - steady.path).max() < 1e-2  # flow at s = 20 is nearly settled
     assert steady.controls.errors.final_state_error < 1e-2
     auto = solve(problem, compiled=compiled, method="auto")
@@ -102,9 +97,9 @@ def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     compiled = compile_problem(problem)
-    t = np.linspace(0, 1, problem.solver.points)
     monkeypatch.setattr(steady, "check_along", lambda c, v, t: "F loses rank at t=0.5")
-    result = steady.solve_steady(compiled, compiled.sketch(t))
+    result = steady.solve_steady(compiled, sketch_on(compiled, problem, problem.solver.points),
+                                 k=problem.k)
     assert not result.converged and "loses rank" in result.message
     s = solve(problem, compiled=compiled, method="steady")
     assert s.status == "newton_failed" and "loses rank" in s.message

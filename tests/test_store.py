@@ -42,8 +42,9 @@ def test_layout(solution, tmp_path):
             assert attr in f.attrs
         assert f["flow/v"].shape == (6, N, n)
         assert f["path"].shape == f["followed/x"].shape == (N, n)
-        assert f["controls/u"].shape == (N, 2)
-        assert list(f["controls/u"].attrs["names"]) == ["u1", "u2"]
+        # the projector form (no fields): the control is the admissible velocity P(v) v_t
+        assert f["controls/u"].shape == (N, n)
+        assert list(f["controls/u"].attrs["names"]) == ["x", "y", "th1", "th2"]
         assert f["errors/mean_abs"].shape == (n,)
         np.testing.assert_array_equal(f["path"][()], f["flow/v"][-1])
         for key in ("points", "s_max", "snapshots", "integrator", "k"):
@@ -77,9 +78,12 @@ def test_an_existing_result_survives_a_failed_overwrite(solution, tmp_path, monk
 
 
 def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
+    from motionsketch_cli.settings import resolve_settings
+    from motionsketch_cli.systems import control_system
+
     problem = solution.problem
     compiled = compile_problem(problem)
-    settings = problem.solver.replace(s_max=10.0, snapshots=101)
+    settings = resolve_settings(problem, s_max=10.0, snapshots=101)
     calls = []
 
     def ctrl_c(s: float) -> None:
@@ -87,13 +91,16 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
         if s > 0.5:
             raise KeyboardInterrupt
 
-    flow = solve_flow(compiled, settings, progress=ctrl_c)
+    sketch = compiled.sketch(settings.t)
+    flow = solve_flow(compiled, sketch, k=settings.k, options=settings.flow, progress=ctrl_c)
     assert flow.status == "interrupted" and "interrupted" in flow.message
     assert 0.5 < flow.s[-1] < 10.0
     assert len(flow.s) >= 6 and np.isfinite(flow.v).all()
     assert np.all(np.diff(flow.s) > 0)
-    controls = controls_for(compiled, flow.path, flow.t)
-    out = write_result(tmp_path / "partial.h5", Solution(problem, compiled, flow, controls))
+    system = control_system(compiled)
+    controls = controls_for(system, compiled, flow.path, flow.t, k=settings.k)
+    out = write_result(tmp_path / "partial.h5",
+                       Solution(problem, compiled, settings, flow, controls, system))
     back = read_result(out)
     assert back.status == "interrupted"
     np.testing.assert_array_equal(back.s, flow.s)

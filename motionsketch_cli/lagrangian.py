@@ -1,0 +1,157 @@
+"""What the flow minimises: the Lagrangian L(x, p) and its Euler-Lagrange residual.
+
+The GHF is the gradient flow of the action of L over t in [0, 1] with fixed
+ends; its limit s -> infinity solves the Euler-Lagrange equation.  For every
+Lagrangian here that equation, halved, reads in covariant form
+
+    R(x, p, a) = M(x) a + b(x, p) = 0,    p = v_t, a = v_tt,
+
+affine in the acceleration with the mass M = (d^2 L / dp^2) / 2, and affine in
+the penalty k.  A :class:`Lagrangian` supplies R and its three Jacobian blocks
+R_x, R_p, R_a = M at every grid point; the discretisation (:mod:`geodesic`)
+assembles them into one banded matrix, and Newton, the pseudo-transient
+warm-up, continuation in k and the flow's implicit steps reuse it unchanged.
+
+* :class:`Riemannian`: L = p^T G(x) p, the energy of a curve in the metric G
+  (eq. 5); R = G a + b with b_l = sum_jk d_k g_lj p_j p_k - 1/2 sum_jk d_l g_jk
+  p_j p_k (eq. 10 before G^-1 is applied, so no inverse of G is needed).
+* A Lagrangian with drift, L = (p - f0)^T G (p - f0), is the next member.
+
+Model: diffrax's ``AbstractTerm`` (the solvers never ask which term they hold).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from .model import Model
+
+
+class Lagrangian(Protocol):
+    """R(x, p, a) = M(x) a + b(x, p) and its Jacobians, at penalty k (see the module)."""
+
+    def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        """(M, b) at every point, shapes (M, n, n) and (M, n): R = M a + b."""
+        ...
+
+    def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(R, R_x, R_p, M): shapes (M, n), (M, n, n), (M, n, n), (M, n, n)."""
+        ...
+
+    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(M^-1, A, A_x, A_p) of the flow v_s = a + A (:func:`flow_linearisation` is the
+        generic implementation, from :meth:`split` and :meth:`linearise`)."""
+        ...
+
+
+
+def flow_linearisation(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, k: float
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The flow's terms: v_s = a + A(x, p) with A = M^-1 b, and A's Jacobians.
+
+    Returns (M^-1, A, A_x, A_p), with A_x = M^-1 R_x and A_p = M^-1 R_p taken at
+    a = -A (where R = M a + b vanishes: d(M^-1 b) = M^-1 (db - dM A)).
+    """
+    M, b = lagrangian.split(x, p, k)
+    Minv = np.linalg.inv(M)
+    A = np.einsum("...ij,...j->...i", Minv, b)
+    _, Rx, Rp, _ = lagrangian.linearise(x, p, -A, k)
+    return Minv, A, Minv @ Rx, Minv @ Rp
+
+
+class Riemannian:
+    """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10)."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+
+    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`flow_linearisation` from one evaluation of the metric's second jet."""
+        (G, dG, ddG), active = self.model.metric(x, k, order=2)
+        Ginv = np.linalg.inv(G)
+        A = np.einsum("...ij,...j->...i", Ginv, geodesic_force(dG, p, active)[0])
+        _, Rx, Rp = covariant_jacobians(G, dG, ddG, p, -A, active)
+        return Ginv, A, Ginv @ Rx, Ginv @ Rp
+
+    def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        (G, dG), active = self.model.metric(x, k, order=1)
+        return G, geodesic_force(dG, p, active)[0]
+
+    def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        (G, dG, ddG), active = self.model.metric(x, k, order=2)
+        R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
+        return R, Rx, Rp, G
+
+
+
+def residual(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray,
+             k: float) -> np.ndarray:
+    """R = M a + b at every point, shape (M, n)."""
+    M, b = lagrangian.split(x, p, k)
+    return np.einsum("...lj,...j->...l", M, a) + b
+
+
+def geodesic_force(dG: np.ndarray, p: np.ndarray,
+                   active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """b(p, p) of eq. (10), b_l = sum d_k g_lj p_j p_k - 1/2 sum d_l g_jk p_j p_k, shape (M, n),
+    and the contraction dGp[:, m, l] = sum_j d_m g_lj p_j it is made of (m active).
+
+    ``dG[:, i] = dG/dx_active[i]``: the derivatives G has (the rest vanish).
+    """
+    dGp = np.einsum("...mlj,...j->...ml", dG, p)
+    b = np.einsum("...ml,...m->...l", dGp, p[:, active])
+    b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
+    return b, dGp
+
+
+def covariant_residual(G: np.ndarray, dG: np.ndarray, p: np.ndarray, a: np.ndarray,
+                       active: np.ndarray) -> np.ndarray:
+    """G a + b(p, p) at every point, shape (M, n) (see :func:`geodesic_force`)."""
+    return np.einsum("...lj,...j->...l", G, a) + geodesic_force(dG, p, active)[0]
+
+
+def covariant_jacobians(
+    G: np.ndarray, dG: np.ndarray, ddG: np.ndarray, p: np.ndarray, a: np.ndarray,
+    active: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """R = G a + b and its Jacobians R_x, R_p (R_a is G itself).
+
+    Parameters
+    ----------
+    G, dG, ddG : ndarray, shapes (M, n, n), (M, r, n, n), (M, r, r, n, n)
+        The metric jet with derivative axes over the r ``active`` states only
+        (``dG[:, i] = dG/dx_active[i]``; G does not depend on the others).
+    p, a : ndarray, shape (M, n)
+        v_t and v_tt.
+
+    Returns
+    -------
+    R : ndarray, shape (M, n)
+    Rx, Rp : ndarray, shape (M, n, n)
+        ``Rx[:, l, m] = dR_l/dx_m`` and likewise for p; R_x vanishes in the
+        columns of inactive states.
+    """
+    M, n = p.shape
+    r = len(active)
+    pa = p[:, active]
+    b, dGp = geodesic_force(dG, p, active)
+    R = np.einsum("...lj,...j->...l", G, a) + b
+    # two-operand einsums: about twice as fast as matmul on stacks of tiny matrices
+    Rp = np.einsum("nk,nkr->nr", pa, dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum d_k g p_k
+    Rp[:, :, active] += np.swapaxes(dGp, -1, -2)
+    Rp[:, active, :] -= dGp
+    # E[m, l, j] = sum_k p_k d_k d_m g_lj (second derivatives commute: one contraction over
+    # the first axis serves), H[m, l] = sum_ij d_m d_l g_ij p_i p_j
+    E = np.einsum("nk,nkr->nr", pa, ddG.reshape(M, r, r * n * n)).reshape(M, r, n, n)
+    pp = (p[:, :, None] * p[:, None, :]).reshape(M, n * n, 1)
+    H = (ddG.reshape(M, r * r, n * n) @ pp).reshape(M, r, r)
+    Rx = np.zeros((M, n, n))
+    Rx[:, :, active] = np.einsum("nmlj,nj->nlm", E, p) + np.einsum("nmlj,nj->nlm", dG, a)
+    Rx[:, active[:, None], active] -= 0.5 * np.swapaxes(H, -1, -2)
+    return R, Rx, Rp

@@ -1,0 +1,93 @@
+"""One status vocabulary for every stage, how stage results combine, and the exit codes.
+
+Every stage result (:class:`flow.FlowResult`, :class:`steady.SteadyResult`,
+:class:`landing.Correction`, :class:`pipeline.Solution`) carries a
+:class:`Status`, a one-line ``message`` and a ``stats`` mapping of counts and
+wall times that :mod:`store` writes under ``solver/`` as they are named.
+Model: diffrax's ``RESULTS``, scipy's ``OdeResult.status``.
+
+How a solve's status follows from its stages (:func:`combine`)::
+
+    method  flow / warm-up         Newton (steady solve)        solve's status
+    ------  ---------------------  ---------------------------  -----------------------
+    flow    S                      (none)                       S
+    steady  (any)                  interrupted                  interrupted
+    steady  stationary             (any but interrupted)        stationary
+    steady  finished or stalled    finished                     finished
+    steady  finished or stalled    newton_failed                newton_failed
+    auto    S != finished          (not run)                    S
+    auto    finished               finished                     finished (the polished curve)
+    auto    finished               newton_failed                finished (the flow's curve;
+                                                                the message says the polish
+                                                                failed)
+    auto    finished               interrupted                  interrupted
+
+A steady solve's warm-up may stop short of ``warm_s`` (``stalled``) and Newton
+still converge from where it got: the solve is then finished.  The exit code of
+``msketch solve`` follows from the solve's status (:func:`exit_code`).
+"""
+
+from __future__ import annotations
+
+from enum import Enum
+
+
+class Status(str, Enum):
+    """What became of a stage; the value is the name stored in result files."""
+
+    FINISHED = "finished"
+    STATIONARY = "stationary"
+    DIVERGED = "diverged"
+    RANK_LOST = "rank_lost"
+    INTEGRATOR_FAILED = "integrator_failed"
+    STALLED = "stalled"
+    NEWTON_FAILED = "newton_failed"
+    INTERRUPTED = "interrupted"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def meaning(self) -> str:
+        """One line: what the status means."""
+        return MEANINGS[self]
+
+    @property
+    def ok(self) -> bool:
+        return self is Status.FINISHED
+
+
+MEANINGS = {
+    Status.FINISHED: "the stage reached its end (s_max for the flow, convergence at k for "
+                     "Newton, the goal for the landing)",
+    Status.STATIONARY: "the flow does not move the sketch, which is not admissible: a "
+                       "stationary point of the GHF",
+    Status.DIVERGED: "the curve grew without bound or became non-finite",
+    Status.RANK_LOST: "F (or F_c) lost rank along the curve: the metric became singular",
+    Status.INTEGRATOR_FAILED: "the implicit integrator in s could not take a step",
+    Status.STALLED: "the stage ran out of steps (max_steps, or a warm-up short of warm_s)",
+    Status.NEWTON_FAILED: "Newton (with continuation in k) did not converge at the target k",
+    Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
+}
+
+
+def combine(method: str, flow: Status, newton: Status | None) -> Status:
+    """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
+    solve's statuses: the table of the module docstring."""
+    if method == "flow" or newton is None:
+        return flow
+    if newton is Status.INTERRUPTED:
+        return Status.INTERRUPTED
+    if method == "steady":
+        if flow is Status.STATIONARY:
+            return Status.STATIONARY
+        return Status.FINISHED if newton is Status.FINISHED else Status.NEWTON_FAILED
+    return flow  # auto: the polish only refines a finished flow
+
+
+def exit_code(status: Status, interrupted_code: int = 130) -> int:
+    """``msketch solve``'s exit code: 0 finished, 1 did not deliver (the result is written),
+    ``interrupted_code`` (128 + the signal: 130, 143) interrupted."""
+    if status is Status.FINISHED:
+        return 0
+    return interrupted_code if status is Status.INTERRUPTED else 1

@@ -1,0 +1,116 @@
+"""What moves the robot: the control system xdot = f(x, u), its controls and Jacobians.
+
+One object serves the controls of a plan (eq. 13), the followed path (the
+controls integrated from the start) and the exact landing (Newton on the
+end-point map), so that a new kind of system is one new class:
+
+* :class:`Driftless`: xdot = F_f(x) u (eq. 1), the given or derived fields; the
+  controls of a curve are u = F_f^+ v_t (eq. 13).
+* :class:`Projected`: xdot = P(x) u with P = I - Q the projector on the
+  admissible directions (:mod:`projector`), for the basis-free metric without
+  fields; the control is the admissible velocity u = P(v) v_t itself, named after
+  the states.  The followed path stays on the holonomic constraints by
+  construction (P q_x^T = 0).
+
+A system with drift (xdot = f0(x) + F_d(x) u) is the next member.
+Model: diffrax's ``ControlTerm``.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from .model import Model
+from .projector import admissible_projector
+
+
+class ControlSystem(Protocol):
+    """xdot = f(x, u) with its controls' names."""
+
+    names: tuple[str, ...]
+    n: int
+    p: int
+
+    def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+        """The controls u (..., p) that move along v_t (..., n) at x (eq. 13)."""
+        ...
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """xdot = f(x, u), shape (..., n)."""
+        ...
+
+    def linearised(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(f, f_x, f_u): xdot and its Jacobians in x (..., n, n) and u (..., n, p)."""
+        ...
+
+
+def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(A^T A)^-1 A^T b at every point: A shape (..., n, p), b (..., n) -> (..., p)."""
+    AT = np.swapaxes(A, -1, -2)
+    return np.linalg.solve(AT @ A, (AT @ b[..., None]))[..., 0]
+
+
+class Driftless:
+    """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.Model`."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.names = tuple(model.field_names)
+        self.n, self.p, self.m = model.n, model.p, model.m
+
+    def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+        """u = F_f^+(x) v_t (eq. 13)."""
+        return pseudo_inverse_apply(self.model.frame(x)[0][..., self.m:], v_t)
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        B = self.model.frame(x)[0][..., self.m:]
+        return B @ u if np.ndim(u) == 1 else np.einsum("...ak,...k->...a", B, u)
+
+    def linearised(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        F, dF = self.model.frame(x, order=1)
+        B = F[..., self.m:]
+        f = np.einsum("...ak,...k->...a", B, u)
+        f_x = np.einsum("...mak,...k->...am", dF[..., self.m:], u)
+        return f, f_x, B
+
+
+class Projected:
+    """xdot = P(x) u, u = P(v) v_t: the admissible velocity is the control."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.names = tuple(model.state_names)
+        self.n = self.p = model.n
+        self.m = model.m
+
+    def projector(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
+        """(P,) or (P, dP) with dP's derivative axes over all n states."""
+        F = self.model.frame(x, order)
+        if self.m == 0:
+            P = np.broadcast_to(np.eye(self.n), np.shape(x)[:-1] + (self.n, self.n))
+            return (P,) if order == 0 else (P, np.zeros(np.shape(x)[:-1] + (self.n,) * 3))
+        A = F[0][..., : self.m]
+        return admissible_projector(A, F[1][..., : self.m] if order else None)
+
+    def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+        return np.einsum("...ab,...b->...a", self.projector(x)[0], v_t)
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.controls(x, u)
+
+    def linearised(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        P, dP = self.projector(x, order=1)
+        f = np.einsum("...ab,...b->...a", P, u)
+        f_x = np.einsum("...mab,...b->...am", dP, u)
+        return f, f_x, P
+
+
+def control_system(model: Model) -> ControlSystem:
+    """The system a model's fields define: :class:`Driftless` with fields, else
+    :class:`Projected`."""
+    return Driftless(model) if model.p else Projected(model)

@@ -1,0 +1,54 @@
+"""Helpers the tests share: the finite-difference Jacobian (written once), and the stages
+set up the way the pipeline sets them up, for tests that drive one stage alone."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from motionsketch_cli.flow import Discretisation, FlowResult, solve_flow
+from motionsketch_cli.geodesic import CovariantSystem, Grid
+from motionsketch_cli.lagrangian import Riemannian
+from motionsketch_cli.settings import resolve_settings
+
+
+def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
+                eps: float = 1e-6) -> np.ndarray:
+    """d f / d y by central differences, shape (f.size, y.size), for flat ``y``."""
+    columns = []
+    for i in range(y.size):
+        e = np.zeros_like(y)
+        e[i] = eps
+        columns.append(((f(y + e) - f(y - e)) / (2 * eps)).ravel())
+    return np.stack(columns, axis=1)
+
+
+def sketch_on(compiled, problem, N: int) -> np.ndarray:
+    """The sketch on N points with its ends exactly the start and the goal (as solved)."""
+    v = compiled.sketch(np.linspace(0.0, 1.0, N))
+    v[0], v[-1] = problem.start, problem.goal
+    return v
+
+
+def covariant_system(compiled, problem, N: int, k: float | None = None) -> CovariantSystem:
+    grid = Grid(N, problem.start, problem.goal)
+    return CovariantSystem(grid, Riemannian(compiled), problem.k if k is None else k)
+
+
+def discretisation(compiled, problem, N: int, k: float | None = None) -> Discretisation:
+    grid = Grid(N, problem.start, problem.goal)
+    return Discretisation(grid, Riemannian(compiled), problem.k if k is None else k)
+
+
+def flow_of(compiled, problem, **overrides) -> FlowResult:
+    """The flow from the sketch with the problem's settings and ``overrides`` (points, s_max,
+    snapshots, k) as the pipeline runs it; ``rtol``, ``atol``, ``max_steps`` and
+    ``integrator`` replace the flow's options."""
+    from dataclasses import replace
+
+    options = {key: overrides.pop(key) for key in ("rtol", "atol", "max_steps", "integrator")
+               if key in overrides}
+    settings = resolve_settings(problem, **overrides)
+    return solve_flow(compiled, sketch_on(compiled, problem, settings.points), k=settings.k,
+                      options=replace(settings.flow, **options))
