@@ -197,13 +197,28 @@ def solve(
 @app.command()
 @_guarded
 def report(
-    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
+    result_file: Annotated[Path | None, typer.Argument(
+        help="Result file written by `msketch solve` [default: summarise every result in "
+        "--dir].")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    folder: Annotated[Path, typer.Option(
+        "--dir", help="Folder of results to summarise when no file is given.")] = Path("results"),
 ) -> None:
-    """Print the error table (the seed's Table II) and the summary of a result file."""
-    from .report import report_dict, report_table
+    """Print the error table (the seed's Table II) and the summary of a result file, or with
+    no file one row per result in ./results (newest first)."""
+    from .report import report_dict, report_table, summary_rows, summary_table
     from .store import read_result
 
+    if result_file is None:
+        rows = summary_rows(folder) if folder.is_dir() else []
+        if as_json:
+            typer.echo(json.dumps(rows, indent=2))
+        elif not rows:
+            out.print(f"no results in {display_path(folder)}: `msketch solve FILE.yaml` writes "
+                      "them there")
+        else:
+            out.print(summary_table(rows, folder), markup=False)
+        return
     try:
         result = read_result(result_file)
     except ProblemError as exc:

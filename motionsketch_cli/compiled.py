@@ -104,6 +104,15 @@ class CompiledProblem:
         jet = self.functions[name](x)
         return (jet,) if order == 0 else jet
 
+    def covectors(self, x: np.ndarray, order: int = 0
+                  ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """The jet of F_c over the states it depends on (all n outside the projector form)."""
+        fn = self.functions
+        if f"covectors{order}" in fn:
+            A = fn[f"covectors{order}"](x)
+            return ((A,) if order == 0 else A), np.asarray(fn["active"](), dtype=np.intp)
+        return tuple(J[..., : self.m] for J in self.frame(x, order)), np.arange(self.n)
+
     def metric(self, x: np.ndarray, k: float, order: int = 0
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """The jet of G at penalty ``k`` over the states G depends on, and those states.
@@ -114,9 +123,8 @@ class CompiledProblem:
         """
         fn = self.functions
         if self.form == "projector":
-            A = fn[f"covectors{order}"](x)
-            jet = projector_metric(projector_jet(*((A,) if order == 0 else A)), k)
-            active = np.asarray(fn["active"](), dtype=np.intp)
+            A, active = self.covectors(x, order)
+            jet = projector_metric(projector_jet(*A), k)
         elif "metric0" in fn and fn["metric_form"]() == self.form:
             jet = fn[f"metric{order}"](x, k)
             active = np.asarray(fn["active"](), dtype=np.intp)

@@ -27,6 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from .model import Model
+from .projector import geodesic_terms
 
 
 class Lagrangian(Protocol):
@@ -88,6 +89,44 @@ class Riemannian:
         R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         return R, Rx, Rp, G
 
+
+
+class ProjectorRiemannian:
+    """L = p^T G p for the projector form G = k Q + P (:mod:`projector`), evaluated straight
+    from the covectors' jet (:func:`projector.geodesic_terms`): the same numbers as
+    :class:`Riemannian` on that metric (tested), without G's second derivatives."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+
+    def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
+               order: int) -> tuple[np.ndarray, ...]:
+        jet, active = self.model.covectors(x, order)
+        soa = [np.moveaxis(J, 0, -1) for J in jet]  # the points last
+        if order == 1:
+            soa.append(None)
+        out = geodesic_terms(*soa, active, p.T, None if a is None else a.T, k)
+        return tuple(np.moveaxis(t, -1, 0) for t in out)
+
+    def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        return self._terms(x, p, None, k, 1)
+
+    def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        G, R, Rx, Rp = self._terms(x, p, a, k, 2)
+        return R, Rx, Rp, G
+
+    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return flow_linearisation(self, x, p, k)
+
+
+def lagrangian_for(model: Model) -> Lagrangian:
+    """The energy of the model's metric: :class:`ProjectorRiemannian` for the projector form
+    without a barrier (the fast path), :class:`Riemannian` from the metric's jet otherwise."""
+    if model.form == "projector" and not model.has_barrier:
+        return ProjectorRiemannian(model)
+    return Riemannian(model)
 
 
 def residual(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray,

@@ -21,10 +21,12 @@ Rules for an implementation (checked for every implementation by
   (gradients of the holonomic constraints first, then the non-holonomic
   covectors) and the p admissible fields (none where the metric needs no basis,
   the projector form).
+* Covectors: ``covectors(x, order)`` is the jet of F_c alone, over its active states.
 * Metric: ``metric(x, k, order)`` is the jet of G at penalty ``k``, an argument
   (no object holds k).  G must be symmetric positive definite where the frame
   has full rank; its jet must be consistent with its values (finite
-  differences, tested).
+  differences, tested).  ``has_barrier`` says whether G carries an obstacle
+  barrier factor (G_b = beta G).
 * q(x): the holonomic constraints, shape (..., n_holonomic); brackets(x): the
   fields and their Lie brackets as columns (eq. 2) with ``bracket_depths``.
 """
@@ -51,9 +53,16 @@ class Model(Protocol):
     max_order: int
     bracket_depths: tuple[int, ...]
     lie_depth: int
+    has_barrier: bool
 
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         """The jet of F = [F_c F_f], shape (..., n, m + p), derivative axes over all n."""
+        ...
+
+    def covectors(self, x: np.ndarray, order: int = 0
+                  ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """((F_c, dF_c, ddF_c)[:order + 1], active): the covectors' jet over the states they
+        depend on (the projector form's metric and Lagrangian are made of it)."""
         ...
 
     def metric(self, x: np.ndarray, k: float, order: int = 0

@@ -22,7 +22,7 @@ from .controllability import controllability
 from .controls import Controls, controls_for, controls_of, follow
 from .errors import ControllabilityError
 from .flow import FlowResult, solve_flow, stationary
-from .lagrangian import Lagrangian, Riemannian
+from .lagrangian import Lagrangian, lagrangian_for
 from .landing import Correction, correct_controls
 from .problem import Problem
 from .settings import Settings, resolve_settings
@@ -157,7 +157,7 @@ def solve(
     # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)
     sketch[0], sketch[-1] = problem.start, problem.goal
     system = control_system(compiled)
-    lagrangian = Riemannian(compiled)
+    lagrangian = lagrangian_for(compiled)
     chow = controllability(compiled, system, sketch, t)
     if not chow.controllable and not force:
         where = "vector_fields" if compiled.fields_given else "constraints"

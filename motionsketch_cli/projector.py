@@ -49,7 +49,7 @@ def projector_jet(A: np.ndarray, dA: np.ndarray | None = None,
         zeros += [np.zeros(d.shape[:-2] + (n, n)) for d in (dA, ddA) if d is not None]
         return tuple(zeros)
     AT = np.swapaxes(A, -1, -2)
-    Winv = np.linalg.inv(AT @ A)
+    Winv = np.moveaxis(gram_inverse(np.moveaxis(AT @ A, (-2, -1), (0, 1))), (0, 1), (-2, -1))
     Ap = Winv @ AT
     Q = A @ Ap
     if dA is None:
@@ -84,8 +84,38 @@ def admissible_projector(A: np.ndarray, dA: np.ndarray | None = None
     return (np.eye(n) - jet[0], *(-d for d in jet[1:]))
 
 
-def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None, active: np.ndarray,
-                   p: np.ndarray, a: np.ndarray | None, k: float) -> tuple[np.ndarray, ...]:
+
+def gram_inverse(W: np.ndarray) -> np.ndarray:
+    """W^-1 for symmetric positive definite W of shape (m, m, ...), points last: the
+    adjugate in closed form for m <= 3 (elementwise over the points, some ten times
+    faster than ``np.linalg.inv`` on stacks of tiny matrices), ``np.linalg.inv`` beyond."""
+    m = W.shape[0]
+    if m == 1:
+        return 1.0 / W
+    out = np.empty_like(W)
+    if m == 2:
+        a, b, d = W[0, 0], W[0, 1], W[1, 1]
+        inv = 1.0 / (a * d - b * b)
+        out[0, 0], out[1, 1] = d * inv, a * inv
+        out[0, 1] = out[1, 0] = -b * inv
+        return out
+    if m == 3:
+        a, b, c = W[0, 0], W[0, 1], W[0, 2]
+        d, e, f = W[1, 1], W[1, 2], W[2, 2]
+        A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+        A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+        inv = 1.0 / (a * A00 + b * A01 + c * A02)
+        out[0, 0], out[1, 1], out[2, 2] = A00 * inv, A11 * inv, A22 * inv
+        out[0, 1] = out[1, 0] = A01 * inv
+        out[0, 2] = out[2, 0] = A02 * inv
+        out[1, 2] = out[2, 1] = A12 * inv
+        return out
+    return np.moveaxis(np.linalg.inv(np.moveaxis(W, (0, 1), (-2, -1))), (-2, -1), (0, 1))
+
+
+def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
+                   active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
+                   k: float) -> tuple[np.ndarray, ...]:
     """The covariant geodesic terms of G = I + (k - 1) Q straight from the covectors' jet,
     without forming the r^2 n^2 numbers of G's second derivatives.
 
@@ -101,72 +131,76 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None, active
         H[m, l]  = d_m d_l (p^T Q p) = 2 [-U_m^T d_l A w + z^T d_l d_m A w + z^T d_l A q_m],
         q_m      = (d_m A^+) p = W^-1 (d_m A)^T z - A^+ (d_m A) w,
 
-    all of them products of vectors with d_i A and d_i d_j A: a cost of about r^2 n m per
-    point instead of the r^2 n^3 of the full jet (tested against it).
+    all of them products of vectors with d_i A and d_i d_j A (tested against the full jet).
+    The points are the *last* axis of every array, so that each contraction runs over
+    the points in its inner loop.
 
     Parameters
     ----------
-    A, dA, ddA : ndarray, shapes (M, n, m), (M, r, n, m), (M, r, r, n, m)
+    A, dA, ddA : ndarray, shapes (n, m, M), (r, n, m, M), (r, r, n, m, M)
         The jet of F_c with derivative axes over the ``active`` states.
     active : ndarray of int, shape (r,)
-    p, a : ndarray, shape (M, n)
-        v_t and v_tt (``a`` is not used without ``ddA``).
-    k : float
+    p, a : ndarray, shape (n, M)
+        v_t and v_tt (``a`` unused without ``ddA``).
 
     Returns
     -------
-    (G, b) without ``ddA``; (G, R, R_x, R_p) with it.
+    (G, b) without ``ddA``, shapes (n, n, M), (n, M); (G, R, R_x, R_p) with it.
     """
     E = np.einsum
-    n = A.shape[-2]
+    n, m = A.shape[:2]
     c = k - 1.0
-    if A.shape[-1] == 0:  # no covectors: G = I, no force
-        G = np.broadcast_to(np.eye(n), p.shape + (n,)).copy()
+    eye = np.eye(n)[:, :, None]
+    if m == 0:  # no covectors: G = I, no force
+        G = np.broadcast_to(eye, (n, n) + p.shape[1:]).copy()
         if ddA is None:
             return G, np.zeros_like(p)
-        return G, a.copy(), np.zeros(p.shape + (n,)), np.zeros(p.shape + (n,))
-    AT = np.swapaxes(A, -1, -2)
-    Winv = np.linalg.inv(AT @ A)
-    Ap = Winv @ AT  # A^+, (M, m, n)
-    P = np.eye(n) - A @ Ap
-    G = np.eye(n) + c * (A @ Ap)
-    pa = p[:, active]
-
-    def dQ(dA_y: np.ndarray, dAT_Py: np.ndarray) -> np.ndarray:
-        """d_r Q y for every r, from d_r A (A^+ y) (M, r, n) and (d_r A)^T P y (M, r, m)."""
-        return E("bij,brj->bri", P, dA_y) + E("bai,bra->bri", Ap, dAT_Py)
-
-    w = E("bai,bi->ba", Ap, p)
-    z = E("bij,bj->bi", P, p)
-    D = E("bria,br->bia", dA, pa)
-    Dw, DTz = E("bia,ba->bi", D, w), E("bia,bi->ba", D, z)
-    dAw, dATz = E("bria,ba->bri", dA, w), E("bria,bi->bra", dA, z)
-    U = dQ(dAw, dATz)
-    b = c * (E("bij,bj->bi", P, Dw) + E("bai,ba->bi", Ap, DTz))
-    b[:, active] -= c * E("bi,bri->br", z, dAw)
+        zeros = np.zeros((n, n) + p.shape[1:])
+        return G, a.copy(), zeros, zeros.copy()
+    Winv = gram_inverse(E("iab,icb->acb", A, A))
+    Ap = E("acb,icb->aib", Winv, A)
+    Q = E("iab,ajb->ijb", A, Ap)
+    P, G = eye - Q, eye + c * Q
+    X = np.stack([p, p if a is None else a])
+    Xw = E("aib,kib->kab", Ap, X)
+    Xz = X - E("iab,kab->kib", A, Xw)  # P y = y - A A^+ y
+    w, wa = Xw
+    z, za = Xz
+    pa = p[active]
+    D = E("riab,rb->iab", dA, pa)
+    Dw, DTz = E("iab,ab->ib", D, w), E("iab,ib->ab", D, z)
+    ApTDTz = E("aib,ab->ib", Ap, DTz)
+    PDw = Dw - E("iab,ab->ib", A, E("aib,ib->ab", Ap, Dw))
+    b = c * (PDw + ApTDTz)
+    dAw = E("riab,ab->rib", dA, w)
+    b[active] -= c * E("ib,rib->rb", z, dAw)
     if ddA is None:
         return G, b
-    R = E("bij,bj->bi", G, a) + b
-    PDAp = E("bij,bja,bak->bik", P, D, Ap)
-    Rp = c * (PDAp + np.swapaxes(PDAp, -1, -2))
-    Rp[:, :, active] += c * np.swapaxes(U, -1, -2)
-    Rp[:, active, :] -= c * U
-    q = E("bac,brc->bra", Winv, dATz) - E("bai,bri->bra", Ap, dAw)
-    DD = E("bsria,bs->bria", ddA, pa)  # sum_k p_k d_k d_r A
-    ApDw, PDw = E("bai,bi->ba", Ap, Dw), E("bij,bj->bi", P, Dw)
-    Zp = (-dQ(E("bria,ba->bri", dA, ApDw), E("bria,bi->bra", dA, PDw))
-          + E("bij,brj->bri", P, E("bria,ba->bri", DD, w))
-          + E("bij,brj->bri", P, E("bja,bra->brj", D, q)))
-    WDTz, ApTDTz = E("bac,bc->ba", Winv, DTz), E("bai,ba->bi", Ap, DTz)
-    ZTp = (-E("bai,bra->bri", Ap, E("bja,brj->bra", D, U))
-           + E("bai,bra->bri", Ap, E("bria,bi->bra", DD, z))
-           + E("bij,brj->bri", P, E("bria,ba->bri", dA, WDTz))
-           - E("bai,bra->bri", Ap, E("bria,bi->bra", dA, ApTDTz)))
-    Ua = dQ(E("bria,ba->bri", dA, E("bai,bi->ba", Ap, a)),
-            E("bria,bi->bra", dA, E("bij,bj->bi", P, a)))
-    H = 2 * (-E("bri,bsi->brs", U, dAw) + E("bi,bsria,ba->brs", z, ddA, w)
-             + E("bsa,bra->brs", dATz, q))
-    Rx = np.zeros(p.shape + (n,))
-    Rx[:, :, active] = c * np.swapaxes(Zp + ZTp + Ua, -1, -2)
-    Rx[:, active[:, None], active] -= 0.5 * c * np.swapaxes(H, -1, -2)
+    ApDw = E("aib,ib->ab", Ap, Dw)
+    WDTz = E("acb,cb->ab", Winv, DTz)
+    # d_r A and (d_r A)^T on the vectors they meet: (4, r, n, M) and (4, r, m, M)
+    dAY = E("riab,kab->krib", dA, np.stack([w, wa, ApDw, WDTz]))
+    dATY = E("riab,kib->krab", dA, np.stack([z, za, PDw, ApTDTz]))
+    PdAY = E("ijb,krjb->krib", P, dAY)
+    ApTdATY = E("aib,krab->krib", Ap, dATY)
+    U = PdAY[0] + ApTdATY[0]  # (d_r Q) p
+    R = a + c * (a - za) + b  # G a + b
+    ApD = E("aib,icb->acb", Ap, D)
+    PDAp = E("icb,cjb->ijb", D - E("iab,acb->icb", A, ApD), Ap)
+    Rp = c * (PDAp + PDAp.transpose(1, 0, 2))
+    Rp[:, active] += c * U.transpose(1, 0, 2)
+    Rp[active, :] -= c * U
+    q = E("acb,rcb->rab", Winv, dATY[0]) - E("aib,rib->rab", Ap, dAY[0])
+    DD = E("sriab,sb->riab", ddA, pa)
+    S1 = E("riab,ab->rib", DD, w) + E("iab,rab->rib", D, q)
+    S2 = E("riab,ib->rab", DD, z) - E("iab,rib->rab", D, U)
+    # e_m + (d_m Q) a: -(d_m Q)(D w) + (d_m Q) a + (d_m A^+)^T D^T z + P S1 + A^+T S2
+    e = (-(PdAY[2] + ApTdATY[2]) + (PdAY[1] + ApTdATY[1]) + (PdAY[3] - ApTdATY[3])
+         + E("ijb,rjb->rib", P, S1) + E("aib,rab->rib", Ap, S2))
+    H = 2 * (-E("mib,lib->mlb", U, dAY[0])
+             + E("lmib,ib->mlb", E("lmiab,ab->lmib", ddA, w), z)
+             + E("lab,mab->mlb", dATY[0], q))
+    Rx = np.zeros((n, n) + p.shape[1:])
+    Rx[:, active] = c * e.transpose(1, 0, 2)
+    Rx[active[:, None], active] -= 0.5 * c * H.transpose(1, 0, 2)
     return G, R, Rx, Rp

@@ -1,13 +1,16 @@
-"""The error report of a stored result: a Table II-like table, or JSON.
+"""The error report of a stored result (a Table II-like table, or JSON), and the summary of
+a folder of results.
 
-Reads only a :class:`StoredResult`, so it reports exactly what the file holds.
+Reads only :class:`StoredResult` values, so it reports exactly what the files hold.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
@@ -109,3 +112,67 @@ def report_table(result: StoredResult) -> Group:
         f"compile {s.get('compile_time_s', float('nan')):.3f} s"
     )
     return Group(title, table, summary, *notes, solver)
+
+
+def summary_rows(folder: Path) -> list[dict[str, Any]]:
+    """One row per ``*.h5`` file in ``folder``, newest first: the summary of each result, or
+    for a file that is not one, its name and why (``error``)."""
+    from .errors import ProblemError
+    from .store import read_result
+
+    files = sorted(folder.glob("*.h5"), key=lambda f: (-f.stat().st_mtime, f.name))
+    rows = []
+    for path in files:
+        try:
+            result = read_result(path)
+        except ProblemError as exc:
+            rows.append({"file": path.name, "error": exc.message})
+            continue
+        s, corrected = result.solver, result.errors_corrected or {}
+        rows.append({
+            "file": path.name, "name": result.name, "status": result.status,
+            "method": s.get("method", "flow"), "points": s.get("points"), "k": s.get("k"),
+            "form": s.get("form"),
+            "final_state_error": _finite_or_none(result.errors.get("final_state_error",
+                                                                   math.nan)),
+            "final_state_error_corrected": _finite_or_none(
+                corrected.get("final_state_error", math.nan)),
+            "max_mean_abs": _finite_or_none(float(np.max(result.mean_abs))),
+            "energy": _finite_or_none(corrected.get("energy",
+                                                    result.errors.get("energy", math.nan))),
+            "wall_time_s": s.get("wall_time_s"),
+        })
+    return rows
+
+
+#: The terminal table's columns: (key, header).
+_SHORT = (("file", "file"), ("status", "status"), ("method", "method"), ("points", "N"),
+          ("k", "k"), ("form", "form"), ("final_state_error", "final err"),
+          ("final_state_error_corrected", "landed"), ("max_mean_abs", "mean_abs"),
+          ("energy", "energy"), ("wall_time_s", "solve s"))
+
+
+def summary_table(rows: list[dict[str, Any]], folder: Path) -> str:
+    """The rows of :func:`summary_rows` as fixed-width text (as wide as it needs: it is read
+    on a terminal and by scripts alike), then one line per file that is not a result."""
+
+    def cell(key: str, value: Any) -> str:
+        if value is None:
+            return "-"
+        if isinstance(value, float):
+            return f"{value:.4g}" if key in ("energy", "k", "wall_time_s") else f"{value:.2e}"
+        return str(value)
+
+    table = [[header for _, header in _SHORT]]
+    table += [[cell(key, row[key]) for key, _ in _SHORT] for row in rows if "error" not in row]
+    widths = [max(len(line[i]) for line in table) for i in range(len(_SHORT))]
+    left = {"file", "status", "method", "form"}
+    lines = [f"results in {folder} (newest first)"]
+    for j, line in enumerate(table):
+        lines.append("  ".join(text.ljust(w) if key in left else text.rjust(w)
+                               for text, w, (key, _) in zip(line, widths, _SHORT, strict=True))
+                     .rstrip())
+        if j == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    lines += [f"{row['file']}: not a result: {row['error']}" for row in rows if "error" in row]
+    return "\n".join(lines)

@@ -155,3 +155,32 @@ def test_python_dash_m(small_arm, tmp_path):
                            str(tmp_path / "none.h5")], capture_output=True, text=True)
     assert done.returncode == 2 and "no such file" in done.stderr
     assert Path(small_arm).exists()
+
+
+def test_report_without_a_file_summarises_the_results_folder(small_arm, tmp_path, monkeypatch):
+    import os
+    import time
+
+    monkeypatch.chdir(tmp_path)
+    assert run("report").stdout.startswith("no results in results")
+    assert run("solve", small_arm, "-q", "--method", "steady").exit_code == 0
+    older = tmp_path / "results" / "older.h5"
+    assert run("solve", small_arm, "-q", "-o", older).exit_code == 0
+    os.utime(older, (time.time() - 100, time.time() - 100))
+    (tmp_path / "results" / "junk.h5").write_bytes(b"not hdf5")
+    result = run("report")
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert lines[0] == "results in results (newest first)"
+    assert lines[1].split() == ["file", "status", "method", "N", "k", "form", "final", "err",
+                                "landed", "mean_abs", "energy", "solve", "s"]
+    rows = [line.split() for line in lines[3:5]]
+    assert [r[0] for r in rows] == ["small_arm.h5", "older.h5"]  # newest first
+    assert rows[0][1:3] == ["finished", "steady"] and rows[1][2] == "flow"
+    assert any(line.startswith("junk.h5: not a result:") for line in lines)
+    data = json.loads(run("report", "--json").stdout)
+    assert [row["file"] for row in data] == ["junk.h5", "small_arm.h5", "older.h5"]
+    with h5py.File(tmp_path / "results" / "small_arm.h5") as f:
+        assert data[1]["final_state_error"] == f["errors/final_state_error"][()]
+        assert data[1]["points"] == 60 and data[1]["form"] == "projector"
+    assert "error" in data[0] and "energy" in data[2]

@@ -24,7 +24,12 @@ RTOL = 1e-6
 K = 300.0
 
 
-@pytest.fixture(scope="module", params=PROBLEM_FILES, ids=lambda p: p.stem)
+#: The problems with a square frame F = [F_c F_f], on which the F-based forms (seed,
+#: energy) are defined; the projector form has its own tests (test_projector.py).
+SQUARE = [p for p in PROBLEM_FILES if load_problem(p).form != "projector"]
+
+
+@pytest.fixture(scope="module", params=SQUARE, ids=lambda p: p.stem)
 def compiled(request):
     return compile_problem(load_problem(request.param))
 

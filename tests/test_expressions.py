@@ -51,8 +51,8 @@ from motionsketch_cli.expressions import (
     parse,
 )
 
-NAMES = ("x", "y", "t", "th1", "th2", "L1", "L2", "theta", "phi", "L", "x1", "x2", "xc", "yc",
-         "r")
+NAMES = ("x", "y", "t", "th1", "th2", "th3", "L1", "L2", "theta", "phi", "L", "x1", "x2", "xc",
+         "yc", "r")
 SYMBOLS = {name: sp.Symbol(name, real=True) for name in NAMES}
 x, y, t = SYMBOLS["x"], SYMBOLS["y"], SYMBOLS["t"]
 
@@ -77,6 +77,10 @@ def one_line(text: str) -> bool:
 
 #: Expressions of the shipped problems (problems/*.yaml) and of the language's corners.
 SHIPPED = [
+    # three_link_rail
+    "cos(th1) + cos(th2) + cos(th3) - x", "sin(th1) + sin(th2) + sin(th3) - y", "y - 1",
+    "3/2 + sqrt(1 - (1 - sqrt(3)/2)**2)", "1/2 + sqrt(1 - (1 - sqrt(3)/2)**2)", "pi/3",
+    "2*pi/3", "asin(1 - sqrt(3)/2)",
     "pi/2", "-pi/4", "pi/4", "-pi/4 + pi/2*t", "sqrt(2)/2", "1 - sqrt(2)/2",
     "1 + sqrt(2)/2", "1 - sqrt(2)/2 + sqrt(2)*t", "0.5*sin(pi*t)", "0.3*sin(2*pi*t)",
     "0.7*sin(pi*t)", "sin(2*pi*t)", "0.2*sin(2*pi*t)", "0.2*(1 - cos(2*pi*t))",

@@ -1,0 +1,127 @@
+"""The contract of the Model protocol (model.py), which every implementation must pass.
+
+The numeric stages see a robot only through :class:`motionsketch_cli.model.Model`; a new
+backend (Pinocchio, next) is added by passing this test.  Parametrised over the shipped
+problems (every metric form: seed, energy, projector, with and without fields and
+obstacles).  Each jet's order 1 and 2 are checked against central differences of the
+order below; derivative axes left out (inactive states) must really be inactive.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionsketch_cli import compile_problem, load_problem
+from motionsketch_cli.model import Model, second_by_differences
+
+from .conftest import PROBLEMS
+
+NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
+K = 300.0
+EPS = 1e-5
+
+
+@pytest.fixture(scope="module", params=NAMES)
+def model(request):
+    return compile_problem(load_problem(PROBLEMS / f"{request.param}.yaml"))
+
+
+def points(model, M=5, seed=0):
+    rng = np.random.default_rng(seed)
+    return model.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
+
+
+def along(f, x, axes):
+    """Central differences of f along each state in ``axes``: derivative axis after the
+    batch axis, as the protocol lays jets out."""
+    out = []
+    for i in axes:
+        e = np.zeros(x.shape[-1])
+        e[i] = EPS
+        out.append((f(x + e) - f(x - e)) / (2 * EPS))
+    return np.stack(out, axis=1)
+
+
+def close(actual, expected, rtol=1e-6):
+    scale = max(np.abs(expected).max(), 1e-300)
+    assert np.abs(actual - expected).max() <= rtol * scale
+
+
+def test_it_is_a_model(model):
+    assert isinstance(model, Model)
+    assert model.max_order >= 2
+    assert len(model.state_names) == model.n and len(model.field_names) == model.p
+    assert model.m + model.p == model.n or model.p == 0  # square F, or covectors alone
+
+
+def test_frame_jet(model):
+    x = points(model)
+    F, dF, ddF = model.frame(x, order=2)
+    n, cols = model.n, model.m + model.p
+    assert F.shape == (len(x), n, cols) and dF.shape == (len(x), n, n, cols)
+    assert ddF.shape == (len(x), n, n, n, cols)
+    np.testing.assert_array_equal(model.frame(x)[0], F)
+    close(dF, along(lambda y: model.frame(y)[0], x, range(n)))
+    close(ddF, along(lambda y: model.frame(y, 1)[1], x, range(n)))
+
+
+def test_covector_jet(model):
+    x = points(model, seed=1)
+    (A, dA, ddA), active = model.covectors(x, order=2)
+    assert A.shape == (len(x), model.n, model.m)
+    np.testing.assert_allclose(A, model.frame(x)[0][..., : model.m], rtol=1e-14, atol=1e-14)
+    close(dA, along(lambda y: model.covectors(y)[0][0], x, active))
+    close(ddA, along(lambda y: model.covectors(y, 1)[0][1], x, active))
+    inactive = [i for i in range(model.n) if i not in set(active)]
+    if inactive:
+        assert np.abs(along(lambda y: model.covectors(y)[0][0], x, inactive)).max() < 1e-9
+
+
+def test_metric_jet(model):
+    x = points(model, seed=2)
+    (G, dG, ddG), active = model.metric(x, K, order=2)
+    n, r = model.n, len(active)
+    assert G.shape == (len(x), n, n) and dG.shape == (len(x), r, n, n)
+    assert ddG.shape == (len(x), r, r, n, n)
+    np.testing.assert_allclose(G, np.swapaxes(G, -1, -2), rtol=0, atol=1e-12 * np.abs(G).max())
+    assert np.all(np.linalg.eigvalsh(G) > 0)
+    close(dG, along(lambda y: model.metric(y, K)[0][0], x, active))
+    close(ddG, along(lambda y: model.metric(y, K, 1)[0][1], x, active))
+    inactive = [i for i in range(n) if i not in set(active)]
+    if inactive:  # left out because G really does not depend on them
+        assert np.abs(along(lambda y: model.metric(y, K)[0][0], x, inactive)).max() < 1e-8
+    # k is an argument: G is affine in it
+    G1, G2 = model.metric(x, 1.0)[0][0], model.metric(x, 2.0)[0][0]
+    np.testing.assert_allclose(G, G1 + (K - 1) * (G2 - G1), rtol=1e-9, atol=1e-9)
+
+
+def test_constraints_and_brackets(model):
+    x = points(model, seed=3)
+    assert model.q(x).shape == (len(x), model.n_holonomic)
+    B = model.brackets(x)
+    assert B.shape[:2] == (len(x), model.n) and B.shape[2] == len(model.bracket_depths)
+    assert all(0 <= d <= model.lie_depth for d in model.bracket_depths)
+
+
+def test_the_second_derivative_fallback_matches_the_exact_jet(model):
+    x = points(model, seed=4)
+    (_, _, ddG), active = model.metric(x, K, order=2)
+    filled = second_by_differences(lambda y: model.metric(y, K, 1)[0], x, active)
+    close(filled, ddG, rtol=1e-6)
+
+
+def test_the_contract_catches_a_wrong_jet():
+    """A model whose first derivatives are off by 1 % fails the metric check."""
+    compiled = compile_problem(load_problem(PROBLEMS / "two_link_vertical.yaml"))
+
+    class Skewed:
+        def __getattr__(self, name):
+            return getattr(compiled, name)
+
+        def metric(self, x, k, order=0):
+            jet, active = compiled.metric(x, k, order)
+            return (jet[0], *(1.01 * d for d in jet[1:])), active
+
+    with pytest.raises(AssertionError):
+        test_metric_jet(Skewed())

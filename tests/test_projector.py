@@ -1,0 +1,229 @@
+"""The basis-free metric G = k Q + P (issue 9): its jets, its invariance, its fast Lagrangian,
+the projected control system, and the arm it exists for.
+
+Expected values: finite differences of Q, the full-jet Riemannian Lagrangian of the same
+metric, the definition of a projector, and the shipped three_link_rail, on which the seed
+form with its derived basis fails while the projector form solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
+from motionsketch_cli.controllability import controllability
+from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian, covariant_jacobians
+from motionsketch_cli.projector import (
+    geodesic_terms,
+    gram_inverse,
+    projector_jet,
+    projector_metric,
+)
+from motionsketch_cli.systems import Projected, control_system
+
+from .conftest import PROBLEMS
+from .helpers import fd_jacobian
+
+RNG = np.random.default_rng(11)
+
+
+def random_jet(M, n, m, r):
+    A = RNG.normal(size=(M, n, m))
+    dA = RNG.normal(size=(M, r, n, m))
+    ddA = RNG.normal(size=(M, r, r, n, m))
+    return A, dA, ddA + np.swapaxes(ddA, 1, 2)
+
+
+def test_q_is_the_orthogonal_projector_on_the_covectors():
+    A, _, _ = random_jet(6, 5, 2, 1)
+    (Q,) = projector_jet(A)
+    np.testing.assert_allclose(Q @ Q, Q, atol=1e-13)
+    np.testing.assert_allclose(Q, np.swapaxes(Q, -1, -2), atol=1e-14)
+    np.testing.assert_allclose(Q @ A, A, atol=1e-13)
+    np.testing.assert_allclose(np.trace(Q, axis1=-2, axis2=-1), 2.0, atol=1e-13)
+    # only the span matters: equations rescaled and combined give the same Q
+    T = RNG.normal(size=(6, 2, 2))
+    np.testing.assert_allclose(projector_jet(A @ T)[0], Q, atol=1e-12)
+    # cond G = k exactly
+    G = projector_metric((Q,), 300.0)[0]
+    np.testing.assert_allclose(np.linalg.cond(G), 300.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_the_closed_form_gram_inverse(m):
+    A = RNG.normal(size=(m + 2, m, 7))
+    W = np.einsum("iab,icb->acb", A, A)
+    expected = np.moveaxis(np.linalg.inv(np.moveaxis(W, -1, 0)), 0, -1)
+    np.testing.assert_allclose(gram_inverse(W), expected, rtol=1e-10, atol=1e-12)
+
+
+def test_projector_jet_against_finite_differences():
+    # A(x) = a smooth matrix function of 3 states; its jet by differences of itself
+    def A_of(x):
+        a, b, c = np.moveaxis(x, -1, 0)
+        return np.stack([np.stack([np.cos(a), b, np.ones_like(a)], -1),
+                         np.stack([np.sin(a) * c, np.ones_like(a), b * b], -1),
+                         np.stack([c, np.cos(b), a], -1),
+                         np.stack([np.ones_like(a), a * c, np.sin(c)], -1)], -2)[..., :2]
+
+    def along(f, x, eps=1e-5):
+        return np.stack([(f(x + eps * e) - f(x - eps * e)) / (2 * eps) for e in np.eye(3)], 1)
+
+    x = RNG.normal(size=(5, 3))
+    dA = along(A_of, x)
+    ddA = along(lambda y: along(A_of, y), x)
+    Q, dQ, ddQ = projector_jet(A_of(x), dA, ddA)
+    scale = np.abs(dQ).max()
+    assert np.abs(dQ - along(lambda y: projector_jet(A_of(y))[0], x)).max() < 1e-7 * scale
+    dQ_of = lambda y: projector_jet(A_of(y), along(A_of, y))[1]  # noqa: E731
+    assert np.abs(ddQ - along(dQ_of, x)).max() < 1e-5 * np.abs(ddQ).max()
+
+
+@pytest.mark.parametrize(("n", "m", "r"), [(4, 3, 2), (5, 3, 3), (4, 1, 4), (6, 2, 3), (7, 4, 3)])
+def test_the_contracted_terms_are_those_of_the_full_jet(n, m, r):
+    M = 6
+    active = np.sort(RNG.choice(n, r, replace=False))
+    A, dA, ddA = random_jet(M, n, m, r)
+    p, a = RNG.normal(size=(M, n)), RNG.normal(size=(M, n))
+    G, dG, ddG = projector_metric(projector_jet(A, dA, ddA), 300.0)
+    R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
+    soa = [np.moveaxis(J, 0, -1) for J in (A, dA, ddA)]
+    got = geodesic_terms(*soa, active, p.T, a.T, 300.0)
+    for want, value in zip((G, R, Rx, Rp), got, strict=True):
+        np.testing.assert_allclose(np.moveaxis(value, -1, 0), want, rtol=1e-10,
+                                   atol=1e-10 * np.abs(want).max())
+
+
+def test_the_fast_lagrangian_is_the_riemannian_one_on_the_shipped_arm():
+    model = compile_problem(load_problem(PROBLEMS / "three_link_rail.yaml"))
+    x = model.sketch(np.linspace(0.05, 0.95, 9))
+    p, a = RNG.normal(size=x.shape), RNG.normal(size=x.shape)
+    fast, slow = ProjectorRiemannian(model), Riemannian(model)
+    for got, want in zip(fast.linearise(x, p, a, 300.0), slow.linearise(x, p, a, 300.0),
+                         strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    for got, want in zip(fast.flow_linearisation(x, p, 300.0),
+                         slow.flow_linearisation(x, p, 300.0), strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8 * np.abs(want).max())
+
+
+def test_the_projected_system_and_its_jacobian():
+    model = compile_problem(load_problem(PROBLEMS / "three_link_rail.yaml"))
+    system = control_system(model)
+    assert isinstance(system, Projected) and system.names == model.state_names
+    x = model.sketch(np.linspace(0.1, 0.9, 4))
+    u = RNG.normal(size=x.shape)
+    f, f_x, f_u = system.linearised(x, u)
+    # the admissible velocity is tangent to every holonomic constraint
+    A = model.frame(x)[0]
+    assert np.abs(np.einsum("bim,bi->bm", A, f)).max() < 1e-12
+    np.testing.assert_allclose(f, system.velocity(x, u), rtol=0, atol=0)
+    for i in range(len(x)):
+        J = fd_jacobian(lambda y, i=i: system.velocity(y[None], u[i:i + 1])[0], x[i])
+        np.testing.assert_allclose(f_x[i], J, atol=1e-8)
+    np.testing.assert_allclose(system.controls(x, f), f, atol=1e-12)  # P P = P
+
+
+UNICYCLE_COVECTOR = """
+state: [x, y, theta]
+constraints:
+  nonholonomic:
+    - [-sin(theta), cos(theta), 0]
+metric: {k: 1000}
+start: {x: 0, y: 0, theta: 0}
+goal: {x: 0, y: 1, theta: 0}
+sketch: {theta: 0.5*sin(pi*t)}
+solver: {points: 120}
+"""
+
+
+def test_chow_on_the_projector_columns():
+    # no fields: the generators are the columns of P; the no-slip covector leaves rank 2,
+    # their brackets (from P's exact jet) reach 3 at depth 1
+    problem = problem_from_text(UNICYCLE_COVECTOR)
+    model = compile_problem(problem)
+    assert problem.form == "projector" and model.p == 0
+    t = np.linspace(0, 1, 50)
+    chow = controllability(model, control_system(model), model.sketch(t), t)
+    assert chow.controllable and chow.depth_reached == 1
+    assert (chow.rank_by_depth[0] == 2).all()
+
+
+def test_a_projector_solve_of_a_nonholonomic_system_lands():
+    solution = solve(problem_from_text(UNICYCLE_COVECTOR), method="steady")
+    assert solution.status == "finished"
+    assert solution.controls.errors.final_state_error < 2e-2
+    assert solution.corrected.errors.final_state_error < 1e-6
+
+
+# ------------------------------------------------------------- the arm it is for
+
+
+def test_three_link_rail_solves_with_the_defaults_and_not_with_the_seed_basis():
+    path = PROBLEMS / "three_link_rail.yaml"
+    problem = load_problem(path)
+    assert problem.form == "projector"  # no fields, no form: the default
+    solution = solve(problem)  # the shipped settings: the flow
+    errors, landed = solution.controls.errors, solution.corrected.errors
+    assert solution.status == "finished"
+    assert errors.final_state_error <= 2e-2 and landed.final_state_error <= 1e-6
+    assert landed.max_constraint_followed <= 1e-8
+    # the first joint swings through pi/2, where the derived basis degenerates
+    th1 = solution.path[:, 2]
+    assert th1.min() < np.pi / 2 < th1.max()
+    seed = problem_from_text(path.read_text().replace("  k: 300\n", "  k: 300\n  form: seed\n"),
+                             str(path))
+    for method in ("flow", "steady"):
+        failed = solve(seed, method=method)
+        assert failed.status != "finished"
+        assert failed.controls.errors.final_state_error > 0.1
+
+
+ARM = """
+state: [x, y, {angles}]
+constraints:
+  holonomic:
+    - {cosines} - x
+    - {sines} - y
+    - y - {rail}
+start: {start}
+goal: {goal}
+solver: {{points: 200}}
+"""
+
+
+def arm_on_rail(start: list[float], swing: int, to: float) -> str:
+    """An arm of unit links (angles ``start``) whose end effector stays on the line y = const
+    through its start while joint ``swing`` goes to ``to``; the last joint takes what keeps
+    the end effector on the line at the goal."""
+    L = len(start)
+    names = [f"th{i + 1}" for i in range(L)]
+    goal = list(start)
+    goal[swing] = to
+    height = float(np.sum(np.sin(start)))
+    last = height - float(np.sum(np.sin(goal[:-1])))
+    assert abs(last) < 1, "choose a goal the last link can reach"
+    goal[-1] = float(np.arcsin(last))
+
+    def point(th: list[float]) -> str:
+        values = [np.sum(np.cos(th)), np.sum(np.sin(th)), *th]
+        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+    return ARM.format(angles=", ".join(names),
+                      cosines=" + ".join(f"cos({a})" for a in names),
+                      sines=" + ".join(f"sin({a})" for a in names), rail=repr(height),
+                      start=point(start), goal=point(goal))
+
+
+@pytest.mark.parametrize(("start", "swing", "to"), [
+    ([0.4, 0.9, -0.2], 1, 2.3),         # three links, the second through the vertical
+    ([1.1, 0.2, -0.5, 0.4], 0, 2.0),    # four links, the first through the vertical
+    ([0.9, 0.5, -0.6, 0.3], 2, 0.6),    # four links, the third through the horizontal
+])
+def test_other_arms_whose_joints_pass_such_angles_solve_with_the_defaults(start, swing, to):
+    solution = solve(problem_from_text(arm_on_rail(start, swing, to)), method="steady")
+    assert solution.status == "finished", solution.message
+    assert solution.controls.errors.final_state_error <= 2e-2
+    assert solution.corrected.errors.final_state_error <= 1e-6
+    assert solution.corrected.errors.max_constraint_followed <= 1e-8
