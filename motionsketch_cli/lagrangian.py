@@ -102,7 +102,7 @@ class ProjectorRiemannian:
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
         jet, active = self.model.covectors(x, order)
-        soa = [np.moveaxis(J, 0, -1) for J in jet]  # the points last
+        soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in jet]  # the points last
         if order == 1:
             soa.append(None)
         out = geodesic_terms(*soa, active, p.T, None if a is None else a.T, k)

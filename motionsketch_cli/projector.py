@@ -151,6 +151,9 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     n, m = A.shape[:2]
     c = k - 1.0
     eye = np.eye(n)[:, :, None]
+    act = np.asarray(active)
+    if len(act) and (np.diff(act) == 1).all():  # a slice indexes much faster than a list
+        active = slice(int(act[0]), int(act[-1]) + 1)
     if m == 0:  # no covectors: G = I, no force
         G = np.broadcast_to(eye, (n, n) + p.shape[1:]).copy()
         if ddA is None:
@@ -161,46 +164,48 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Ap = E("acb,icb->aib", Winv, A)
     Q = E("iab,ajb->ijb", A, Ap)
     P, G = eye - Q, eye + c * Q
-    X = np.stack([p, p if a is None else a])
+    second = ddA is not None
+    X = np.stack([p, a]) if second else p[None]
     Xw = E("aib,kib->kab", Ap, X)
     Xz = X - E("iab,kab->kib", A, Xw)  # P y = y - A A^+ y
-    w, wa = Xw
-    z, za = Xz
+    w, z = Xw[0], Xz[0]
     pa = p[active]
     D = E("riab,rb->iab", dA, pa)
     Dw, DTz = E("iab,ab->ib", D, w), E("iab,ib->ab", D, z)
     ApTDTz = E("aib,ab->ib", Ap, DTz)
-    PDw = Dw - E("iab,ab->ib", A, E("aib,ib->ab", Ap, Dw))
-    b = c * (PDw + ApTDTz)
-    dAw = E("riab,ab->rib", dA, w)
-    b[active] -= c * E("ib,rib->rb", z, dAw)
-    if ddA is None:
-        return G, b
     ApDw = E("aib,ib->ab", Ap, Dw)
-    WDTz = E("acb,cb->ab", Winv, DTz)
+    PDw = Dw - E("iab,ab->ib", A, ApDw)
+    b = c * (PDw + ApTDTz)
+    if not second:
+        b[active] -= c * E("ib,riab,ab->rb", z, dA, w)
+        return G, b
     # d_r A and (d_r A)^T on the vectors they meet: (4, r, n, M) and (4, r, m, M)
-    dAY = E("riab,kab->krib", dA, np.stack([w, wa, ApDw, WDTz]))
-    dATY = E("riab,kib->krab", dA, np.stack([z, za, PDw, ApTDTz]))
+    Ym = np.empty((4,) + w.shape)
+    Ym[:2], Ym[2], Ym[3] = Xw, ApDw, E("acb,cb->ab", Winv, DTz)
+    Yn = np.empty((4,) + z.shape)
+    Yn[:2], Yn[2], Yn[3] = Xz, PDw, ApTDTz
+    dAY, dATY = E("riab,kab->krib", dA, Ym), E("riab,kib->krab", dA, Yn)
     PdAY = E("ijb,krjb->krib", P, dAY)
     ApTdATY = E("aib,krab->krib", Ap, dATY)
     U = PdAY[0] + ApTdATY[0]  # (d_r Q) p
-    R = a + c * (a - za) + b  # G a + b
-    ApD = E("aib,icb->acb", Ap, D)
-    PDAp = E("icb,cjb->ijb", D - E("iab,acb->icb", A, ApD), Ap)
+    b[active] -= c * E("ib,rib->rb", z, dAY[0])
+    R = a + c * (a - Xz[1]) + b  # G a + b
+    PDAp = E("icb,cjb->ijb", D - E("iab,acb->icb", A, E("aib,icb->acb", Ap, D)), Ap)
     Rp = c * (PDAp + PDAp.transpose(1, 0, 2))
     Rp[:, active] += c * U.transpose(1, 0, 2)
     Rp[active, :] -= c * U
     q = E("acb,rcb->rab", Winv, dATY[0]) - E("aib,rib->rab", Ap, dAY[0])
-    DD = E("sriab,sb->riab", ddA, pa)
-    S1 = E("riab,ab->rib", DD, w) + E("iab,rab->rib", D, q)
-    S2 = E("riab,ib->rab", DD, z) - E("iab,rib->rab", D, U)
+    ddAw = E("lmiab,ab->lmib", ddA, w)  # d_l d_m A w
+    ddATz = E("lmiab,ib->lmab", ddA, z)
+    S1 = E("srib,sb->rib", ddAw, pa) + E("iab,rab->rib", D, q)
+    S2 = E("srab,sb->rab", ddATz, pa) - E("iab,rib->rab", D, U)
     # e_m + (d_m Q) a: -(d_m Q)(D w) + (d_m Q) a + (d_m A^+)^T D^T z + P S1 + A^+T S2
-    e = (-(PdAY[2] + ApTdATY[2]) + (PdAY[1] + ApTdATY[1]) + (PdAY[3] - ApTdATY[3])
+    e = (PdAY[1] - PdAY[2] + PdAY[3] + ApTdATY[1] - ApTdATY[2] - ApTdATY[3]
          + E("ijb,rjb->rib", P, S1) + E("aib,rab->rib", Ap, S2))
-    H = 2 * (-E("mib,lib->mlb", U, dAY[0])
-             + E("lmib,ib->mlb", E("lmiab,ab->lmib", ddA, w), z)
-             + E("lab,mab->mlb", dATY[0], q))
+    H = 2 * (E("lmab,ab->mlb", ddATz, w) + E("lab,mab->mlb", dATY[0], q)
+             - E("mib,lib->mlb", U, dAY[0]))
     Rx = np.zeros((n, n) + p.shape[1:])
     Rx[:, active] = c * e.transpose(1, 0, 2)
-    Rx[active[:, None], active] -= 0.5 * c * H.transpose(1, 0, 2)
+    block = (active, active) if isinstance(active, slice) else (act[:, None], act)
+    Rx[block] -= 0.5 * c * H.transpose(1, 0, 2)
     return G, R, Rx, Rp
