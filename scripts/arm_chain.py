@@ -120,7 +120,7 @@ def _num(value: float) -> str:
 
 def arm_chain_yaml(
     L: int, *, k: float = 300, points: int = 250, length: float | Sequence[float] = 1.0,
-    s_max: float = 4, fields: bool = False,
+    s_max: float = 4, fields: bool = False, form: str = "seed",
 ) -> str:
     """The YAML text of the L-link vertical-line problem (see the module docstring).
 
@@ -139,6 +139,9 @@ def arm_chain_yaml(
         Give the L - 1 admissible fields as ``vector_fields`` (the cleared
         null-space basis f_j of the module docstring) instead of letting
         motionsketch derive them.
+    form : str
+        ``metric.form``: ``seed`` (the derived basis; the scale benchmark's) or
+        ``projector`` (no basis, README "The basis-free metric").
 
     Raises
     ------
@@ -191,7 +194,7 @@ def arm_chain_yaml(
     lines += [
         "metric:",
         f"  k: {k:g}",
-        "  form: seed",
+        f"  form: {form}",
         f"start:{points_yaml[0]}",
         f"goal:{points_yaml[1]}",
         "sketch:",
@@ -215,13 +218,15 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="length of every link: a number, or 1/L for reach 1 (default 1)")
     parser.add_argument("--fields", action="store_true",
                         help="give the admissible fields as vector_fields")
+    parser.add_argument("--form", choices=["seed", "projector"], default="seed",
+                        help="metric.form (default seed)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for L in args.L:
         path = args.out / f"arm_chain_{L}.yaml"
         length = 1.0 / L if args.length.replace(" ", "") == "1/L" else float(args.length)
         path.write_text(arm_chain_yaml(L, k=args.k, points=args.points, length=length,
-                                       fields=args.fields))
+                                       fields=args.fields, form=args.form))
         print(path)
 
 
