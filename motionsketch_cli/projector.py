@@ -75,16 +75,6 @@ def projector_metric(jet: tuple[np.ndarray, ...], k: float) -> tuple[np.ndarray,
     return (np.eye(n) + (k - 1) * jet[0], *((k - 1) * d for d in jet[1:]))
 
 
-def admissible_projector(A: np.ndarray, dA: np.ndarray | None = None
-                         ) -> tuple[np.ndarray, ...]:
-    """(P,) or (P, dP): P = I - Q, the projector on the admissible directions, and its
-    derivatives (the generators of the projected control system xdot = P(x) u)."""
-    jet = projector_jet(A, dA)
-    n = A.shape[-2]
-    return (np.eye(n) - jet[0], *(-d for d in jet[1:]))
-
-
-
 def gram_inverse(W: np.ndarray) -> np.ndarray:
     """W^-1 for symmetric positive definite W of shape (m, m, ...), points last: the
     adjugate in closed form for m <= 3 (elementwise over the points, some ten times
@@ -111,6 +101,33 @@ def gram_inverse(W: np.ndarray) -> np.ndarray:
         out[1, 2] = out[2, 1] = A12 * inv
         return out
     return np.moveaxis(np.linalg.inv(np.moveaxis(W, (0, 1), (-2, -1))), (-2, -1), (0, 1))
+
+
+def projected_velocity(A: np.ndarray, dA: np.ndarray | None, active: np.ndarray,
+                       u: np.ndarray) -> tuple[np.ndarray, ...]:
+    """P, f = P u and, with ``dA``, f_x = d(P u)/dx (= -(d_r Q) u on the active columns), for
+    the projected control system xdot = P(x) u; points last as in :func:`geodesic_terms`.
+
+    Shapes: A (n, m, M), dA (r, n, m, M), u (n, M) -> P (n, n, M), f (n, M), f_x (n, n, M).
+    """
+    E = np.einsum
+    n, m = A.shape[:2]
+    eye = np.eye(n)[:, :, None]
+    if m == 0:
+        P = np.broadcast_to(eye, (n, n) + u.shape[1:]).copy()
+        return (P, u.copy()) if dA is None else (P, u.copy(), np.zeros_like(P))
+    Winv = gram_inverse(E("iab,icb->acb", A, A))
+    Ap = E("acb,icb->aib", Winv, A)
+    w = E("aib,ib->ab", Ap, u)
+    f = u - E("iab,ab->ib", A, w)  # P u
+    P = eye - E("iab,ajb->ijb", A, Ap)
+    if dA is None:
+        return P, f
+    dQu = (E("ijb,rjb->rib", P, E("riab,ab->rib", dA, w))
+           + E("aib,rab->rib", Ap, E("riab,ib->rab", dA, f)))
+    f_x = np.zeros((n, n) + u.shape[1:])
+    f_x[:, active] = -dQu.transpose(1, 0, 2)
+    return P, f, f_x
 
 
 def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,

@@ -23,7 +23,7 @@ from typing import Protocol
 import numpy as np
 
 from .model import Model
-from .projector import admissible_projector
+from .projector import projected_velocity
 
 
 class ControlSystem(Protocol):
@@ -87,26 +87,27 @@ class Projected:
         self.n = self.p = model.n
         self.m = model.m
 
-    def projector(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
-        """(P,) or (P, dP) with dP's derivative axes over all n states."""
-        F = self.model.frame(x, order)
-        if self.m == 0:
-            P = np.broadcast_to(np.eye(self.n), np.shape(x)[:-1] + (self.n, self.n))
-            return (P,) if order == 0 else (P, np.zeros(np.shape(x)[:-1] + (self.n,) * 3))
-        A = F[0][..., : self.m]
-        return admissible_projector(A, F[1][..., : self.m] if order else None)
+    def _apply(self, x: np.ndarray, u: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """(P, P u[, d(P u)/dx]) from the covectors' jet (:func:`projector.projected_velocity`)."""
+        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        single = x.ndim == 1
+        if single:
+            x, u = x[None], u[None]
+        jet, active = self.model.covectors(x, order)
+        last = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in jet]
+        out = projected_velocity(last[0], last[1] if order else None, active, u.T)
+        out = tuple(np.moveaxis(o, -1, 0) for o in out)
+        return tuple(o[0] for o in out) if single else out
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
-        return np.einsum("...ab,...b->...a", self.projector(x)[0], v_t)
+        return self._apply(x, v_t, 0)[1]
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return self.controls(x, u)
+        return self._apply(x, u, 0)[1]
 
     def linearised(self, x: np.ndarray, u: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        P, dP = self.projector(x, order=1)
-        f = np.einsum("...ab,...b->...a", P, u)
-        f_x = np.einsum("...mab,...b->...am", dP, u)
+        P, f, f_x = self._apply(x, u, 1)
         return f, f_x, P
 
 
