@@ -130,6 +130,11 @@ def solve(
     method: Annotated[str | None, typer.Option(
         help="flow (the GHF to s_max), steady (Newton on s -> oo) or auto (flow, then "
         "Newton) (solver.method).")] = None,
+    discretisation: Annotated[str | None, typer.Option(
+        help="The steady solve's: chebyshev (collocation on Chebyshev nodes) or differences "
+        "(on the points) (solver.discretisation).")] = None,
+    nodes: Annotated[int | None, typer.Option(
+        help="Chebyshev nodes of the steady solve, 0 for adaptive (solver.nodes).")] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
     force: Annotated[bool, typer.Option(
         "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
@@ -157,7 +162,8 @@ def solve(
         problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
         settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, k=k,
-                                    max_memory=limit)  # refused before any file is made
+                                    max_memory=limit, discretisation=discretisation,
+                                    nodes=nodes)  # refused before any file is made
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
             options = dict(compiled=compiled, settings=settings, force=force,

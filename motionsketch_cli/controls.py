@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,11 +110,14 @@ class _TooRough(Exception):
 
 
 def follow(
-    system: ControlSystem, t: np.ndarray, u: np.ndarray, start: np.ndarray, *,
-    rtol: float = 1e-10, atol: float = 1e-12,
+    system: ControlSystem, t: np.ndarray, u: np.ndarray | Callable[[float], np.ndarray],
+    start: np.ndarray, *, rtol: float = 1e-10, atol: float = 1e-12,
 ) -> tuple[np.ndarray, str]:
-    """Integrate xdot = f(x, u(t)) (eq. 1) from ``start``; returns (x on t, message)."""
-    spline = CubicSpline(t, u, axis=0)
+    """Integrate xdot = f(x, u(t)) (eq. 1) from ``start``; returns (x on t, message).
+
+    ``u`` is the controls on ``t`` (interpolated by a cubic spline) or a function of t
+    (the polynomial of a Chebyshev plan, evaluated exactly)."""
+    control = u if callable(u) else CubicSpline(t, u, axis=0)
     evaluations = 0
     n = len(start)
 
@@ -122,15 +126,16 @@ def follow(
         evaluations += 1
         if evaluations > MAX_EVALUATIONS:
             raise _TooRough
-        return system.velocity(x, spline(s))
+        return system.velocity(x, control(s))
 
     try:
         sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(start, float), method="DOP853",
                         t_eval=t, rtol=rtol, atol=atol)
     except _TooRough:
+        size = np.abs(u).max() if not callable(u) else np.abs(control(t)).max()
         return (np.full((len(t), n), np.nan),
                 f"integration of the controls stopped after {MAX_EVALUATIONS} evaluations: "
-                f"the controls are too rough (max |u| = {np.abs(u).max():.3g})")
+                f"the controls are too rough (max |u| = {size:.3g})")
     y = np.asarray(sol.y, dtype=float).reshape(n, -1)
     if not sol.success or y.shape[1] != len(t) or not np.isfinite(y).all():
         x = np.full((len(t), n), np.nan)
@@ -190,9 +195,24 @@ def controls_of(
 
 
 def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,
-                 k: float, obstacles: tuple[Obstacle, ...] = ()) -> Controls:
+                 k: float, obstacles: tuple[Obstacle, ...] = (),
+                 exact: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+                 ) -> Controls:
     """Extract the controls of the planned curve ``v`` (whose ends are the start and the
-    goal), follow them from the start, and measure the errors."""
-    u = extract_controls(system, v, t)
-    followed, message = follow(system, t, u, v[0])
+    goal), follow them from the start, and measure the errors.
+
+    ``exact(t)``, where the plan is a polynomial (a Chebyshev solve), gives the plan and its
+    velocity at any t: the controls are then u = F_f^+(v) v_t with the exact v_t, and the
+    followed path integrates them as a function of t instead of a spline of their values."""
+    if exact is None:
+        u = extract_controls(system, v, t)
+        followed, message = follow(system, t, u, v[0])
+    else:
+        u = system.controls(*exact(t))
+
+        def control(s: float) -> np.ndarray:
+            x, x_t = exact(np.array([s]))
+            return system.controls(x, x_t)[0]
+
+        followed, message = follow(system, t, control, v[0])
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)

@@ -23,7 +23,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs
+from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
 
 from .lagrangian import Lagrangian, residual
 
@@ -74,14 +74,76 @@ class Grid:
         h = self.h
         return v[1:-1], (v[2:] - v[:-2]) / (2 * h), (v[2:] - 2 * v[1:-1] + v[:-2]) / h**2
 
+    def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
+                  ) -> BandedLU:
+        """The Jacobian dR/dy - shift diag(M) from the Lagrangian's blocks at the interior
+        points, block-tridiagonal, assembled into LAPACK's banded storage and factorised."""
+        n, h = self.n, self.h
+        bandwidth = 2 * n - 1
+        lower, diag, upper = _band_positions(self.M, n)
+        ab = np.zeros((3 * bandwidth + 1, self.M * n))
+        flat = ab.reshape(-1)
+        Gh, Ph = G / h**2, Rp / (2 * h)
+        flat[lower] = (Gh - Ph)[1:].ravel()
+        flat[diag] = (Rx - (2 / h**2 + shift) * G).ravel()
+        flat[upper] = (Gh + Ph)[:-1].ravel()
+        return BandedLU(ab, bandwidth)
+
+
+class ChebyshevGrid:
+    """M Chebyshev–Gauss–Lobatto nodes on [0, 1] (:mod:`chebyshev`) with the start and the goal
+    at the ends: v_t = D v and v_tt = D^2 v use every node, so the Jacobian is dense in the
+    node index (M - 2 blocks of n x n per block row), and a dozen or two nodes resolve a
+    smooth plan that second-order differences need hundreds of points for (issue 10)."""
+
+    def __init__(self, M: int, start: np.ndarray, goal: np.ndarray) -> None:
+        from . import chebyshev
+
+        self.start = np.asarray(start, dtype=float)
+        self.goal = np.asarray(goal, dtype=float)
+        self.N, self.n, self.M = M, len(self.start), M - 2
+        self.t = chebyshev.nodes(M)
+        D, D2 = chebyshev.differentiation(M)
+        self.D, self.D2 = D, D2
+        self.Di, self.D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]  # on the interior unknowns
+        #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
+        #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
+        self.rounding_floor = 1e-16 * M**4
+        # the flat positions of the diagonal blocks in the (M n)^2 Jacobian
+        m, a, b = np.meshgrid(np.arange(self.M), np.arange(self.n), np.arange(self.n),
+                              indexing="ij")
+        size = self.M * self.n
+        self._diagonal = ((m * self.n + a) * size + m * self.n + b).ravel()
+
+    def curve(self, y: np.ndarray) -> np.ndarray:
+        v = np.empty((self.N, self.n))
+        v[0], v[-1] = self.start, self.goal
+        v[1:-1] = y.reshape(self.M, self.n)
+        return v
+
+    def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Interior nodes, v_t and v_tt there (spectral differentiation)."""
+        v = self.curve(y)
+        return v[1:-1], (self.D @ v)[1:-1], (self.D2 @ v)[1:-1]
+
+    def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
+                  ) -> DenseLU:
+        """dR_i/dv_j = R_x,i delta_ij + R_p,i D_ij + G_i D2_ij, minus shift G_i delta_ij."""
+        M, n = self.M, self.n
+        J = np.empty((M, n, M, n))  # C order, so that the flat view below is J itself
+        np.multiply(self.Di[:, None, :, None], Rp[:, :, None, :], out=J)
+        J += self.D2i[:, None, :, None] * G[:, :, None, :]
+        flat = J.reshape(-1)
+        flat[self._diagonal] += (Rx - shift * G).ravel()
+        return DenseLU(J.reshape(M * n, M * n))
+
 
 class CovariantSystem:
     """R(v) = M v_tt + b on a grid's interior points (:mod:`lagrangian`) at penalty ``k``,
     and its banded Jacobian."""
 
-    def __init__(self, grid: Grid, lagrangian: Lagrangian, k: float) -> None:
+    def __init__(self, grid: Grid | ChebyshevGrid, lagrangian: Lagrangian, k: float) -> None:
         self.grid, self.lagrangian, self.k = grid, lagrangian, float(k)
-        self.bandwidth = 2 * grid.n - 1
 
     def at_k(self, k: float) -> CovariantSystem:
         """The same grid and Lagrangian at penalty ``k``."""
@@ -111,7 +173,7 @@ class CovariantSystem:
         return self.at_k(1.0).residual(y) - self.at_k(0.0).residual(y)
 
     def linearise(self, y: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, BandedLU]:
-        """R(y) and the factorised dR/dy - shift * diag(M).
+        """R(y) and the factorised dR/dy - shift * diag(M) (the grid assembles it).
 
         ``shift = 1/ds`` gives the matrix of a backward-Euler step of length ds of
         M v_s = R; ``shift = 0`` the Newton matrix.
@@ -121,17 +183,25 @@ class CovariantSystem:
         numpy.linalg.LinAlgError
             If the matrix is singular or not finite.
         """
-        grid = self.grid
-        R, Rx, Rp, G = self.lagrangian.linearise(*grid.points(y), self.k)
-        h = grid.h
-        lower, diag, upper = _band_positions(grid.M, grid.n)
-        ab = np.zeros((3 * self.bandwidth + 1, grid.M * grid.n))
-        flat = ab.reshape(-1)
-        Gh, Ph = G / h**2, Rp / (2 * h)
-        flat[lower] = (Gh - Ph)[1:].ravel()
-        flat[diag] = (Rx - (2 / h**2 + shift) * G).ravel()
-        flat[upper] = (Gh + Ph)[:-1].ravel()
-        return R.ravel(), BandedLU(ab, self.bandwidth)
+        R, Rx, Rp, G = self.lagrangian.linearise(*self.grid.points(y), self.k)
+        return R.ravel(), self.grid.factorise(Rx, Rp, G, shift)
+
+
+class DenseLU:
+    """LAPACK's LU factors (getrf) of a dense matrix, reusable (the Chebyshev grid's)."""
+
+    def __init__(self, A: np.ndarray) -> None:
+        if not np.isfinite(A).all():
+            raise np.linalg.LinAlgError("the matrix is not finite")
+        self.lu, self.piv, info = dgetrf(A, overwrite_a=1)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        x, info = dgetrs(self.lu, self.piv, rhs)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"getrs info {info}")
+        return x
 
 
 class BandedLU:

@@ -294,15 +294,104 @@ def correct_controls(
         x = x.copy()
         x[1:] += dx.reshape(N - 1, n)
     best_it, u_best, x_best = best if best is not None else (0, u, x)
-    worst = misses[best_it] if misses else np.inf
+    return _correction(u_best, x_best, best_it, misses, message, begin)
+
+
+def _correction(u: np.ndarray, x: np.ndarray, iterations: int, misses: list[float],
+                message: str, begin: float) -> Correction:
+    """The Correction of a landing's best iterate, with its one-line message."""
+    worst = misses[iterations] if misses else np.inf
     converged = worst <= LANDED
     if converged:
-        text = f"landed within {worst:.1e} of the goal in {best_it} Newton steps"
+        text = f"landed within {worst:.1e} of the goal in {iterations} Newton steps"
     elif not misses:
         text = f"the correction failed: {message}"
     else:
         text = (f"the correction stopped after {len(misses) - 1} steps without landing: its "
                 f"residual on the grid (defects and end-point miss) is {worst:.2e}, from "
                 f"{misses[0]:.2e}" + (f"; {message}" if message else ""))
-    return Correction(u=u_best, x=x_best, iterations=best_it, misses=tuple(misses),
+    return Correction(u=u, x=x, iterations=iterations, misses=tuple(misses),
                       converged=converged, message=text, wall_time_s=time.perf_counter() - begin)
+
+
+#: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
+SOBOLEV_POWER = 2.0
+
+
+def land_on_nodes(
+    system: ControlSystem, M: int, u: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
+    v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+) -> Correction:
+    """Land the controls ``u`` (shape (M, p), at M Chebyshev nodes) on ``goal``.
+
+    Integral (Picard) collocation of xdot = f(x, u) on the nodes (:mod:`chebyshev`):
+
+        x_j = x_0 + sum_k S_jk f(x_k, u_k),   j = 1 .. M-1,   x_{M-1} = goal,
+
+    S the spectral integration matrix (the Lobatto IIIA method of order 2M - 2 at
+    t = 1).  Each Gauss-Newton step eliminates the states, dx = L^-1 (B du - c) with
+    L = I - S f_x, B = S f_u and c the defects, and takes the least change of u in the
+    Sobolev norm sum_k (1 + k^2)^2 a_k^2 of its Chebyshev coefficients that moves the end
+    point onto the goal: du = W^-1 J^T mu, (J W^-1 J^T) mu = r, J = E L^-1 B.  An L2
+    change would be rough at the node scale and stall the landed error near 1e-9; this
+    one converges spectrally (issue 10).  The Gramian J W^-1 J^T is inverted in the
+    least-squares sense: holonomic constraints make it singular in their normals.
+    """
+    from . import chebyshev
+
+    begin = time.perf_counter()
+    u = np.array(u, dtype=float)
+    p, n = u.shape[1], system.n
+    S = chebyshev.integration(M)[1:]  # rows 1 .. M-1
+    Winv = chebyshev.sobolev_inverse(M, SOBOLEV_POWER)
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    x = np.array(v, dtype=float) if v is not None else np.tile(start, (M, 1))
+    x[0] = start
+    scale = 1 + float(np.abs(x).max())
+    misses: list[float] = []
+    message, best = "", None
+    for it in range(max_steps + 1):
+        with np.errstate(all="ignore"):
+            f, f_x, f_u = system.linearised(x, u)
+            finite = bool(np.isfinite(f).all() and np.isfinite(f_x).all())
+        if not finite:
+            message = "the controls drive the state to non-finite values"
+            break
+        c = x[1:] - start - S @ f  # defects (M-1, n)
+        miss = x[-1] - goal
+        misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
+        if best is None or misses[-1] < misses[best[0]]:
+            best = (it, u.copy(), x.copy())
+        if misses[-1] <= tol * scale or it == max_steps:
+            break
+        if it > 1 and misses[-1] > 0.5 * misses[-2]:
+            break  # stalled at rounding level
+        # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
+        L = np.eye((M - 1) * n).reshape(M - 1, n, M - 1, n) \
+            - np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:])
+        B = np.einsum("jk,kab->jakb", S, f_u)  # (M-1, n, M, p)
+        try:
+            Linv = np.linalg.inv(L.reshape((M - 1) * n, (M - 1) * n))
+        except np.linalg.LinAlgError:
+            message = "the linearised control system is singular"
+            break
+        LB = (Linv @ B.reshape((M - 1) * n, M * p)).reshape(M - 1, n, M, p)
+        Lc = (Linv @ c.ravel()).reshape(M - 1, n)
+        J = LB[-1]  # (n, M, p): the end point's sensitivity
+        r = goal - x[-1] + Lc[-1]
+        WJ = np.einsum("mk,akp->amp", Winv, J)  # W^-1 J^T, per control component
+        gramian = np.einsum("amp,bmp->ab", WJ, J)
+        try:
+            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+                raise np.linalg.LinAlgError
+            mu = np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0]
+        except np.linalg.LinAlgError:
+            message = "the controllability Gramian is not finite or cannot be inverted"
+            break
+        du = np.einsum("amp,a->mp", WJ, mu)
+        dx = np.einsum("jamp,mp->ja", LB, du) - Lc
+        u = u + du
+        x = x.copy()
+        x[1:] += dx
+    best_it, u_best, x_best = best if best is not None else (0, u, x)
+    return _correction(u_best, x_best, best_it, misses, message, begin)

@@ -17,17 +17,18 @@ from typing import Any
 
 import numpy as np
 
+from . import chebyshev
 from .compiled import CompiledProblem, compile_problem, verify
 from .controllability import controllability
 from .controls import Controls, controls_for, controls_of, follow
 from .errors import ControllabilityError
 from .flow import FlowResult, solve_flow, stationary
 from .lagrangian import Lagrangian, lagrangian_for
-from .landing import Correction, correct_controls
+from .landing import Correction, correct_controls, land_on_nodes
 from .problem import Problem
 from .settings import Settings, resolve_settings
 from .status import Status, combine
-from .steady import SteadyResult, solve_steady
+from .steady import Spectral, SteadyResult, solve_on_nodes, solve_steady
 from .systems import ControlSystem, control_system
 
 
@@ -66,6 +67,7 @@ class Solution:
     steady: SteadyResult | None = None
     correction: Correction | None = None
     corrected: Controls | None = None
+    spectral: Spectral | None = None
 
     @property
     def method(self) -> str:
@@ -73,8 +75,11 @@ class Solution:
 
     @property
     def path(self) -> np.ndarray:
-        """The plan: the Newton solution where it converged, else the flow's last curve."""
+        """The plan on the grid t: the Newton solution where it converged (a Chebyshev
+        solve's polynomial evaluated there), else the flow's last curve."""
         if self.steady is not None and self.steady.converged:
+            if self.spectral is not None:
+                return self.spectral.on(self.flow.t)[0]
             return self.steady.v
         return self.flow.path
 
@@ -82,7 +87,8 @@ class Solution:
     def status(self) -> Status:
         """The solve's status from its stages' (the table of :mod:`status`)."""
         return combine(self.method, self.flow.status,
-                       None if self.steady is None else self.steady.status)
+                       None if self.steady is None else self.steady.status,
+                       self.spectral is None or self.spectral.resolved)
 
     @property
     def message(self) -> str:
@@ -102,9 +108,11 @@ class Solution:
     def stats(self) -> dict[str, Any]:
         """Every stage's counts and times, under the names the result file stores."""
         out: dict[str, Any] = dict(self.flow.stats)
-        for stage in (self.steady, self.correction):
+        for stage in (self.steady, self.correction, self.spectral):
             if stage is not None:
                 out.update(stage.stats)
+        if self.steady is not None and self.spectral is None:
+            out["discretisation"] = "differences"
         return out
 
 
@@ -117,6 +125,8 @@ def solve(
     method: str | None = None,
     correct: bool | None = None,
     k: float | None = None,
+    discretisation: str | None = None,
+    nodes: int | None = None,
     compiled: CompiledProblem | None = None,
     settings: Settings | None = None,
     force: bool = False,
@@ -150,7 +160,8 @@ def solve(
     if settings is None:
         settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, correct=correct, k=k,
-                                    max_memory=max_memory)
+                                    max_memory=max_memory, discretisation=discretisation,
+                                    nodes=nodes)
     verify(compiled, problem, settings.points)  # on the grid actually used
     t = settings.t
     sketch = compiled.sketch(t)
@@ -164,20 +175,72 @@ def solve(
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))
-    flow, steady = _plan(compiled, lagrangian, sketch, settings, progress, on_snapshot)
+    if settings.method == "steady" and settings.steady.discretisation == "chebyshev":
+        flow, steady, spectral = _plan_on_nodes(compiled, lagrangian, problem, settings,
+                                                on_snapshot)
+        if progress is not None:
+            progress(float(flow.s[-1]))
+    else:
+        flow, steady = _plan(compiled, lagrangian, sketch, settings, progress, on_snapshot)
+        spectral = None
     solution = Solution(problem=problem, compiled=compiled, settings=settings, flow=flow,
-                        controls=None, system=system, steady=steady)
+                        controls=None, system=system, steady=steady, spectral=spectral)
+    exact = spectral.on if spectral is not None and steady.converged else None
     controls = controls_for(system, compiled, solution.path, t, k=settings.k,
-                            obstacles=problem.obstacles)
+                            obstacles=problem.obstacles, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
     plan = solution.path
-    correction = correct_controls(system, t, controls.u, start=plan[0], goal=plan[-1], v=plan)
+    if exact is not None:
+        correction, control = _land_on_nodes(system, spectral)
+        u = control(t)
+    else:
+        correction = correct_controls(system, t, controls.u, start=plan[0], goal=plan[-1],
+                                      v=plan)
+        u = control = correction.u
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message = follow(system, t, correction.u, plan[0])
-    corrected = controls_of(system, compiled, plan, t, correction.u, followed, message,
+    followed, message = follow(system, t, control, plan[0])
+    corrected = controls_of(system, compiled, plan, t, u, followed, message,
                             k=settings.k, obstacles=problem.obstacles)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
+
+
+def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Problem,
+                   settings: Settings, on_snapshot: Callable[[float, np.ndarray], None] | None
+                   ) -> tuple[FlowResult, SteadyResult, Spectral]:
+    """The steady solve on Chebyshev nodes (:func:`steady.solve_on_nodes`), with its warm-up
+    reported on the grid t as the flow's history."""
+    def sketch(t: np.ndarray) -> np.ndarray:
+        v = model.sketch(t)
+        v[0], v[-1] = problem.start, problem.goal
+        return v
+
+    k = settings.k
+    steady, spectral = solve_on_nodes(
+        model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
+        warm_s=settings.steady.warm_s, lagrangian=lagrangian, nodes=settings.steady.nodes)
+    # the warm-up ran on the first nodes: its curves are polynomials too
+    first = chebyshev.interpolation(spectral.tried[0], settings.t)
+    on_t = replace(steady, warm_v=np.einsum("ij,sjk->sik", first, steady.warm_v))
+    flow = _warm_up_flow(on_t, model, settings, on_snapshot, plan=spectral.on(settings.t)[0])
+    return flow, steady, spectral
+
+
+def _land_on_nodes(system: ControlSystem, spectral: Spectral
+                   ) -> tuple[Correction, Callable[[np.ndarray | float], np.ndarray]]:
+    """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
+    and the landed controls as the polynomial through them (a function of t)."""
+    M, v = spectral.M, spectral.v
+    D = chebyshev.differentiation(M)[0]
+    correction = land_on_nodes(system, M, system.controls(v, D @ v), start=v[0], goal=v[-1],
+                               v=v)
+
+    def control(t: np.ndarray | float) -> np.ndarray:
+        times = np.atleast_1d(np.asarray(t, dtype=float))
+        values = chebyshev.interpolation(M, times) @ correction.u
+        return values if np.ndim(t) else values[0]
+
+    return correction, control
 
 
 def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
@@ -202,8 +265,10 @@ def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
 
 
 def _warm_up_flow(steady: SteadyResult, model: CompiledProblem, settings: Settings,
-                  on_snapshot: Callable[[float, np.ndarray], None] | None) -> FlowResult:
-    """The warm-up's backward-Euler steps as the GHF history of a ``steady`` solve."""
+                  on_snapshot: Callable[[float, np.ndarray], None] | None,
+                  plan: np.ndarray | None = None) -> FlowResult:
+    """The warm-up's backward-Euler steps as the GHF history of a ``steady`` solve (its
+    curves on the grid t; ``plan`` the solution there, default ``steady.v``)."""
     if on_snapshot is not None:
         for s, v in zip(steady.warm_s, steady.warm_v, strict=True):
             on_snapshot(float(s), v)
@@ -214,7 +279,7 @@ def _warm_up_flow(steady: SteadyResult, model: CompiledProblem, settings: Settin
                f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}")
     # as for the flow: a sketch that neither the warm-up nor Newton moves, and that is not
     # admissible, sits on a stationary point (Newton "converges" there at once)
-    why = stationary(model, steady.warm_v[0], steady.v, t)
+    why = stationary(model, steady.warm_v[0], steady.v if plan is None else plan, t)
     if why:
         status, message = Status.STATIONARY, why
     return FlowResult(

@@ -78,6 +78,7 @@ BARRIER_C, BARRIER_P = 1.0, 2.0
 SKETCH_KEYS = ("perturb",)
 METRIC_FORMS = ("seed", "energy", "projector")
 METHODS = ("flow", "steady", "auto")
+DISCRETISATIONS = ("chebyshev", "differences")
 INTEGRATORS = ("BDF", "Radau")
 
 #: Largest |q(x)| accepted at the start and the goal.
@@ -102,6 +103,9 @@ class SolverSettings:
     ``auto`` (the flow, then a Newton polish at k).
     ``correct``: land the extracted controls exactly on the goal by Newton steps
     on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
+    ``discretisation`` of the steady solve: ``chebyshev`` (collocation on Chebyshev
+    nodes, ``nodes`` of them, 0 for adaptive; :mod:`chebyshev`) or ``differences``
+    (second-order differences on the ``points``).
     """
 
     points: int = 250
@@ -115,6 +119,8 @@ class SolverSettings:
     warm_k: float = 30.0
     correct: bool = True
     max_steps: int = 20000
+    discretisation: str = "chebyshev"
+    nodes: int = 0
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -668,6 +674,13 @@ def _solver(fields: _Fields) -> SolverSettings:
             values[key] = value
         elif key == "method":
             values[key] = fields.choice(value, path, METHODS)
+        elif key == "discretisation":
+            values[key] = fields.choice(value, path, DISCRETISATIONS)
+        elif key == "nodes":
+            if value == 0:
+                values[key] = 0
+            else:
+                values[key] = fields.integer(value, path, minimum=4)
         else:
             values[key] = fields.number(value, path, positive=True)
     return default.replace(**values)

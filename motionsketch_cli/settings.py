@@ -15,7 +15,7 @@ import numpy as np
 
 from . import limits
 from .errors import ProblemValueError
-from .problem import METHODS, Problem, check_option
+from .problem import DISCRETISATIONS, METHODS, Problem, check_option
 
 
 @dataclass(frozen=True)
@@ -37,11 +37,15 @@ class FlowOptions:
 
 @dataclass(frozen=True)
 class SteadyOptions:
-    """The steady solve's warm-up (:func:`steady.solve_steady`): backward-Euler steps of the
-    flow to s = ``warm_s`` at k = min(k, ``warm_k``), then continuation in k."""
+    """The steady solve (:func:`steady.solve_steady`): the warm-up's backward-Euler steps of
+    the flow to s = ``warm_s`` at k = min(k, ``warm_k``), then continuation in k, on
+    ``discretisation`` (``chebyshev``: ``nodes`` Chebyshev nodes, None for adaptive;
+    ``differences``: the grid's points)."""
 
     warm_s: float = 0.1
     warm_k: float = 30.0
+    discretisation: str = "chebyshev"
+    nodes: int | None = None
 
 
 @dataclass(frozen=True)
@@ -81,6 +85,7 @@ def resolve_settings(
     problem: Problem, n: int | None = None, *, points: int | None = None,
     s_max: float | None = None, snapshots: int | None = None, method: str | None = None,
     correct: bool | None = None, k: float | None = None, max_memory: int | None = None,
+    discretisation: str | None = None, nodes: int | None = None,
 ) -> Settings:
     """The problem's settings with the overrides applied (``None``: the file's value).
 
@@ -97,17 +102,23 @@ def resolve_settings(
     if method is not None and method not in METHODS:
         raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
                                 field="--method")
+    if discretisation is not None and discretisation not in DISCRETISATIONS:
+        raise ProblemValueError(f"expected one of {', '.join(DISCRETISATIONS)}, got "
+                                f"`{discretisation}`", field="--discretisation")
     for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
-                                ("solver.snapshots", snapshots, True), ("metric.k", k, False)):
+                                ("solver.snapshots", snapshots, True), ("metric.k", k, False),
+                                ("solver.nodes", nodes or None, True)):
         check_option(key, value, integer=integer)
     raw = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
-                                 method=method, correct=correct)
+                                 method=method, correct=correct, discretisation=discretisation,
+                                 nodes=nodes)
     settings = Settings(
         k=float(problem.k if k is None else k), form=problem.form, points=raw.points,
         method=raw.method, correct=raw.correct,
         flow=FlowOptions(s_max=raw.s_max, snapshots=raw.snapshots, rtol=raw.rtol,
                          atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
-        steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k),
+        steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
+                             discretisation=raw.discretisation, nodes=raw.nodes or None),
     )
     n = problem.n if n is None else n
     need = limits.solve_memory(n, settings.points, settings.flow.snapshots)

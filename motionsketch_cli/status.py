@@ -23,7 +23,9 @@ How a solve's status follows from its stages (:func:`combine`)::
     auto    finished               interrupted                  interrupted
 
 A steady solve's warm-up may stop short of ``warm_s`` (``stalled``) and Newton
-still converge from where it got: the solve is then finished.  The exit code of
+still converge from where it got: the solve is then finished.  On Chebyshev nodes a
+finished steady solve whose plan stays under-resolved on the most nodes allowed is
+``under_resolved`` (:func:`steady.solve_on_nodes`).  The exit code of
 ``msketch solve`` follows from the solve's status (:func:`exit_code`).
 """
 
@@ -42,6 +44,7 @@ class Status(str, Enum):
     INTEGRATOR_FAILED = "integrator_failed"
     STALLED = "stalled"
     NEWTON_FAILED = "newton_failed"
+    UNDER_RESOLVED = "under_resolved"
     INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
@@ -67,13 +70,17 @@ MEANINGS = {
     Status.INTEGRATOR_FAILED: "the implicit integrator in s could not take a step",
     Status.STALLED: "the stage ran out of steps (max_steps, or a warm-up short of warm_s)",
     Status.NEWTON_FAILED: "Newton (with continuation in k) did not converge at the target k",
+    Status.UNDER_RESOLVED: "the plan converged, but on the most Chebyshev nodes allowed its "
+                           "trailing coefficients are still above the tolerance",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
 }
 
 
-def combine(method: str, flow: Status, newton: Status | None) -> Status:
+def combine(method: str, flow: Status, newton: Status | None,
+            resolved: bool = True) -> Status:
     """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
-    solve's statuses: the table of the module docstring."""
+    solve's statuses, and whether a Chebyshev plan is ``resolved``: the table of the
+    module docstring."""
     if method == "flow" or newton is None:
         return flow
     if newton is Status.INTERRUPTED:
@@ -81,7 +88,9 @@ def combine(method: str, flow: Status, newton: Status | None) -> Status:
     if method == "steady":
         if flow is Status.STATIONARY:
             return Status.STATIONARY
-        return Status.FINISHED if newton is Status.FINISHED else Status.NEWTON_FAILED
+        if newton is not Status.FINISHED:
+            return Status.NEWTON_FAILED
+        return Status.FINISHED if resolved else Status.UNDER_RESOLVED
     return flow  # auto: the polish only refines a finished flow
 
 

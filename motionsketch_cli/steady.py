@@ -27,14 +27,16 @@ the residual is a second difference and cannot fall below about eps |v| / h^2.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import interrupts
 from .compiled import check_along
-from .geodesic import BandedLU, CovariantSystem, Grid
+from .geodesic import BandedLU, ChebyshevGrid, CovariantSystem, Grid
 from .lagrangian import Lagrangian, Riemannian
 from .model import Model
 from .status import Status
@@ -137,11 +139,14 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
 
     Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
     rate theta of the last two steps predicts the remaining error
-    theta / (1 - theta) |dy| to be (Hairer & Wanner, Solving ODEs II, IV.8).
+    theta / (1 - theta) |dy| to be (Hairer & Wanner, Solving ODEs II, IV.8), or --
+    on a grid with a rounding floor (spectral differentiation amplifies rounding like
+    M^4) -- when the steps stop shrinking below that floor.
     The full step is tried with the linearisation the next iteration needs, so
     an accepted full step costs one evaluation of the Jacobian and nothing else.
     """
     tol = xtol * (1 + float(np.abs(y).max()))
+    floor = getattr(system.grid, "rounding_floor", 0.0) * (1 + float(np.abs(y).max()))
     shift = 1.0 / NEWTON_DS
 
     def linearise(y: np.ndarray) -> tuple[np.ndarray, BandedLU | None]:
@@ -161,6 +166,8 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             return _Newton(y, False, it, None)
         theta = step / previous  # 0 on the first step: no rate known yet
         if step <= tol or (0 < theta < 0.5 and theta / (1 - theta) * step <= tol):
+            return _Newton(y + dy, True, it, lu)
+        if theta >= 0.5 and step <= floor:  # at rounding level: no step will be smaller
             return _Newton(y + dy, True, it, lu)
         norm = float(np.linalg.norm(R))
         R_full, lu_full = linearise(y + dy)
@@ -232,6 +239,7 @@ def solve_steady(
     k_start: float | None = None,
     warm_s: float = 0.0,
     lagrangian: Lagrangian | None = None,
+    grid: Grid | ChebyshevGrid | None = None,
     max_stages: int = 40,
     max_iter: int = 30,
 ) -> SteadyResult:
@@ -249,12 +257,16 @@ def solve_steady(
     lagrangian : Lagrangian, optional
         Whose Euler-Lagrange equation R = 0 is solved; default the energy of the
         model's metric (:class:`lagrangian.Riemannian`).
+    grid : Grid or ChebyshevGrid, optional
+        The discretisation ``v0`` lives on; default N evenly spaced points (second-order
+        differences).
     """
     begin = time.perf_counter()
     k = float(k)
     v0 = np.asarray(v0, dtype=float)
     N = v0.shape[0]
-    full = CovariantSystem(Grid(N, v0[0], v0[-1]), lagrangian or Riemannian(model), k)
+    grid = Grid(N, v0[0], v0[-1]) if grid is None else grid
+    full = CovariantSystem(grid, lagrangian or Riemannian(model), k)
     y = v0[1:-1].ravel().copy()
     current = warm_k = k if k_start is None or k_start >= k else float(k_start)
     system = full.at_k(current)
@@ -301,7 +313,7 @@ def solve_steady(
     converged = reached is not None and reached >= k
     v = full.curve(y)
     wall = time.perf_counter() - begin - warm_wall
-    why = check_along(model, v, np.linspace(0.0, 1.0, N)) if converged else None
+    why = check_along(model, v, grid.t) if converged else None
     if interrupted:
         converged = False
         message += (f"interrupted ({interrupted}) after {total} Newton iterations"
@@ -326,3 +338,136 @@ def solve_steady(
         warm_k=warm_k, interrupted=interrupted is not None, warm_ok=warm_ok,
     )
 
+
+
+#: The Chebyshev steady solve: the first nodes, the cap (the dense LU's cost grows like
+#: (M n)^3; the car needs 48), and the largest trailing Chebyshev coefficient, relative to
+#: the largest, of a resolved plan.
+NODES_START, NODES_CAP = 16, 64
+TAIL_TOL = 1e-5
+
+
+def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
+    """How many nodes a plan with nodal values ``v`` (on M nodes) needs next: where the
+    geometric decay of its Chebyshev coefficients (fitted from the third on) reaches
+    ``tail_tol``, at least 8 more than M, a multiple of 8, at most NODES_CAP."""
+    from . import chebyshev
+
+    a = np.abs(chebyshev.coefficients(v))
+    level = np.log10(np.maximum(a.max(axis=1) / max(a.max(), 1e-300), 1e-300))
+    j = np.arange(2, M)
+    slope, offset = np.polyfit(j, level[2:], 1) if M > 4 else (0.0, 0.0)
+    needed = (np.log10(tail_tol) - offset) / slope + 3 if slope < -1e-3 else 2 * M
+    return int(min(NODES_CAP, max(M + 8, 8 * np.ceil(needed / 8))))
+
+
+@dataclass(frozen=True)
+class Spectral:
+    """The plan of a Chebyshev steady solve on its nodes.
+
+    Attributes
+    ----------
+    t : ndarray, shape (M,)
+        The Chebyshev–Gauss–Lobatto nodes on [0, 1].
+    v : ndarray, shape (M, n)
+        The plan's values at the nodes (the polynomial of degree M - 1 through them).
+    tail : float
+        Its largest trailing Chebyshev coefficient relative to its largest
+        (:func:`chebyshev.tail`): how well M nodes resolve it.
+    tried : tuple of int
+        The node counts solved on, in order (more than one where the plan was refined).
+    resolved : bool
+        Whether ``tail`` is below the tolerance (else the node cap was hit).
+    """
+
+    t: np.ndarray
+    v: np.ndarray
+    tail: float
+    tried: tuple[int, ...]
+    resolved: bool
+
+    @property
+    def M(self) -> int:
+        return len(self.t)
+
+    @property
+    def stats(self) -> dict[str, int | float | bool | str]:
+        """The discretisation's facts, under the names the result file stores them by."""
+        return {"discretisation": "chebyshev", "nodes": self.M,
+                "nodes_tried": ",".join(map(str, self.tried)), "nodes_tail": self.tail,
+                "nodes_resolved": self.resolved}
+
+    def on(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The plan and its velocity at ``t``, shapes (len(t), n), from the polynomial."""
+        from . import chebyshev
+
+        return (chebyshev.interpolation(self.M, t) @ self.v,
+                chebyshev.interpolation(self.M, t, derivative=True) @ self.v)
+
+
+def solve_on_nodes(
+    model: Model,
+    sketch: Callable[[np.ndarray], np.ndarray],
+    *,
+    k: float,
+    k_start: float | None = None,
+    warm_s: float = 0.0,
+    lagrangian: Lagrangian | None = None,
+    nodes: int | None = None,
+    tail_tol: float = TAIL_TOL,
+) -> tuple[SteadyResult, Spectral]:
+    """The steady solve on Chebyshev nodes (:class:`geodesic.ChebyshevGrid`), refined until
+    the plan is resolved.
+
+    ``sketch(t)`` gives the initial curve at any t (ends exactly the start and the goal).
+    With ``nodes`` the solve uses that many.  Otherwise it starts on NODES_START nodes and,
+    while the plan's trailing Chebyshev coefficients exceed ``tail_tol`` (a plan on too few
+    nodes can converge to another curve: its tail says so) or Newton fails, solves again
+    on as many nodes as the coefficients' decay asks for (:func:`next_nodes`) -- from the
+    previous polynomial by Newton at k where it converged, from the sketch with the
+    warm-up where it did not -- up to NODES_CAP.  ``Spectral.resolved`` is False where
+    the cap was reached first.
+    """
+    from . import chebyshev
+
+    M = nodes or NODES_START
+    ends = sketch(np.array([0.0, 1.0]))
+
+    def from_sketch(M: int) -> SteadyResult:
+        return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
+                            warm_s=warm_s, lagrangian=lagrangian,
+                            grid=ChebyshevGrid(M, ends[0], ends[1]))
+
+    result = first = from_sketch(M)
+    tried, iterations, wall = [M], result.iterations, result.wall_time_s
+    tail = chebyshev.tail(result.v)
+    while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
+            and not result.interrupted:
+        finer = next_nodes(M, result.v, tail_tol)
+        if result.converged:
+            v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
+            again = solve_steady(model, v1, k=k, lagrangian=lagrangian,
+                                 grid=ChebyshevGrid(finer, ends[0], ends[1]))
+            if not again.converged:  # Newton at k from the coarse plan: try from the sketch
+                again = from_sketch(finer)
+        else:
+            again = from_sketch(finer)
+        iterations += again.iterations
+        wall += again.wall_time_s + (0.0 if again.warm_steps == 0 else again.warm_wall_time_s)
+        M, result = finer, again
+        tried.append(M)
+        tail = chebyshev.tail(result.v)
+    resolved = tail <= tail_tol
+    message = result.message
+    if len(tried) > 1:
+        message += f" on {M} Chebyshev nodes (tried {', '.join(map(str, tried))})"
+    if result.converged and not resolved:
+        message += (f"; the plan is under-resolved on {M} nodes (trailing Chebyshev "
+                    f"coefficients {tail:.1e} of its largest, tolerance {tail_tol:g})")
+    # the history of the first solve's warm-up, every iteration and the time of all tries
+    result = dataclasses.replace(
+        result, message=message, iterations=iterations, wall_time_s=wall,
+        warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=first.warm_v,
+        warm_k=first.warm_k, warm_wall_time_s=first.warm_wall_time_s, warm_ok=first.warm_ok)
+    return result, Spectral(t=chebyshev.nodes(M), v=result.v, tail=tail, tried=tuple(tried),
+                            resolved=resolved)

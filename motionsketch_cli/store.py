@@ -29,6 +29,11 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           warm_steps (backward-Euler warm-up steps)     (methods steady and auto)
     solver/correct, correction_steps, correction_landed, correction_message,
           correction_wall_time_s                  (solver.correct)
+    solver/discretisation (steady: chebyshev or differences), nodes, nodes_tried,
+          nodes_tail, nodes_resolved           (a Chebyshev steady solve)
+    nodes/t [M], nodes/v [M, n], nodes/coefficients [M, n], nodes/u_corrected [M, p]
+                      the Chebyshev plan on its nodes, its coefficients and the landed
+                      controls there (the datasets above hold them on the grid t)
 
 The file is built in memory, written under a temporary name beside the target
 and renamed only once complete, so a failed write never leaves a half-written
@@ -55,7 +60,8 @@ from .pipeline import Solution
 
 #: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
 SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
-                         "newton_message", "correction_message"})
+                         "newton_message", "correction_message", "discretisation",
+                         "nodes_tried"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned")
@@ -233,6 +239,15 @@ class ResultWriter:
             f.create_dataset("corrected/x", data=solution.corrected.followed)
             _errors(f.create_group("errors_corrected"), solution.corrected.errors,
                     problem.state_names)
+        if solution.spectral is not None:  # the Chebyshev plan itself (keys added)
+            from .chebyshev import coefficients
+
+            nodes = solution.spectral
+            f.create_dataset("nodes/t", data=nodes.t)
+            f.create_dataset("nodes/v", data=nodes.v)
+            f.create_dataset("nodes/coefficients", data=coefficients(nodes.v))
+            if solution.correction is not None:
+                f.create_dataset("nodes/u_corrected", data=solution.correction.u)
         group = f.create_group("obstacles")
         for j, o in enumerate(problem.obstacles):
             g = group.create_group(str(j))

@@ -38,7 +38,8 @@ def main() -> None:
     out = {}
     for path in sorted((ROOT / "problems").glob("*.yaml")):
         for method in METHODS:
-            options = {} if method == "flow" else {"method": method}
+            options = ({} if method == "flow"
+                       else {"method": method, "discretisation": "differences"})
             out[f"{path.stem}/{method}"] = numbers(solve(load_problem(path), **options))
             print(path.stem, method, out[f"{path.stem}/{method}"]["status"])
     target = ROOT / "tests" / "data" / "reference_numbers.json"

@@ -249,7 +249,8 @@ def test_states_named_like_generated_code_give_the_same_numbers(capsys, tmp_path
     got = _solve_read(capsys, tmp_path, text, "renamed")
     assert got["state"] == list(names)
     want = original_unicycle
-    assert 5.0e-3 < want["errors/final_state_error"] < 5.15e-3  # about 5.08e-3
+    # about 5.0e-3 (4.99e-3 on Chebyshev nodes, 5.08e-3 with differences on 250 points)
+    assert 4.9e-3 < want["errors/final_state_error"] < 5.15e-3
     for key in RESULT_KEYS:
         scale = np.abs(want[key]).max()
         np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=1e-12 * scale,

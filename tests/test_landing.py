@@ -13,7 +13,8 @@ from motionsketch_cli.cli import app
 
 
 def test_unicycle_lands_with_quadratic_convergence(shipped):
-    s = shipped("unicycle_parallel_park", method="steady")
+    # the RK4 landing on the points (differences); the landing on Chebyshev nodes has its own
+    s = shipped("unicycle_parallel_park", method="steady", discretisation="differences")
     misses = s.correction.misses
     assert s.correction.converged and misses[-1] < 1e-12
     assert misses[1] < 0.05 * misses[0] and misses[2] < 1e-3 * misses[1]  # Newton-like
@@ -53,8 +54,9 @@ def test_landing_error_falls_with_the_grid(shipped):
     # the landing is exact on the grid (RK4), so what remains in the independent integration
     # is RK4's error: O(h^4) in principle; the slope measured from N = 125 to 1000 is -3.35
     sizes = (125, 250, 500, 1000)
-    errors = [shipped("unicycle_parallel_park", method="steady", points=N)
-              .corrected.errors.final_state_error for N in sizes]
+    errors = [shipped("unicycle_parallel_park", method="steady", points=N,
+                      discretisation="differences").corrected.errors.final_state_error
+              for N in sizes]
     slope = np.polyfit(np.log(sizes), np.log(errors), 1)[0]
     assert slope < -3.0, (errors, slope)
     assert errors[1] < 1e-8

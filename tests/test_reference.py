@@ -14,7 +14,9 @@ REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_numbers.json
 @pytest.mark.parametrize("case", sorted(REFERENCE))
 def test_a_shipped_problem_gives_its_recorded_numbers(case, shipped):
     name, method = case.split("/")
-    solution = shipped(name) if method == "flow" else shipped(name, method=method)
+    # the recorded steady numbers are those of second-order differences on the points
+    solution = (shipped(name) if method == "flow"
+                else shipped(name, method=method, discretisation="differences"))
     want = REFERENCE[case]
     pure, corrected = solution.controls.errors, solution.corrected.errors
     got = {

@@ -80,16 +80,24 @@ def test_methods_through_the_pipeline(problems_dir):
     problem = load_problem(problems_dir / "unicycle_parallel_park.yaml")
     compiled = compile_problem(problem)
     flow = solve(problem, compiled=compiled, method="flow")
-    steady = solve(problem, compiled=compiled, method="steady")
-    assert steady.status == "finished" and steady.steady.converged
-    # the warm-up is kept as the flow's history: backward-Euler curves from the sketch on
-    warm = steady.flow
-    assert warm.s[0] == 0 and warm.s[-1] >= problem.solver.warm_s and len(warm.s) > 2
-    assert np.allclose(warm.v[0], sketch_on(compiled, problem, len(warm.t)), rtol=0, atol=0)
-    assert np.abs(flow.path - steady.path).max() < 1e-2  # flow at s = 20 is nearly settled
-    assert steady.controls.errors.final_state_error < 1e-2
+    plans = {}
+    for discretisation in ("differences", "chebyshev"):
+        steady = solve(problem, compiled=compiled, method="steady",
+                       discretisation=discretisation)
+        assert steady.status == "finished" and steady.steady.converged
+        # the warm-up is kept as the flow's history: backward-Euler curves from the sketch on
+        # (on Chebyshev nodes: their polynomials, evaluated on the points)
+        warm = steady.flow
+        assert warm.s[0] == 0 and warm.s[-1] >= problem.solver.warm_s and len(warm.s) > 2
+        assert np.allclose(warm.v[0], sketch_on(compiled, problem, len(warm.t)), rtol=0,
+                           atol=1e-10)
+        assert steady.controls.errors.final_state_error < 1e-2
+        plans[discretisation] = steady.path
+    assert np.abs(flow.path - plans["differences"]).max() < 1e-2  # the flow at s = 20 nearly
+    # settled; the two discretisations of the same limit agree to the differences' error
+    assert np.abs(plans["chebyshev"] - plans["differences"]).max() < 2e-3
     auto = solve(problem, compiled=compiled, method="auto")
-    assert auto.steady.converged and np.abs(auto.path - steady.path).max() < 1e-9
+    assert auto.steady.converged and np.abs(auto.path - plans["differences"]).max() < 1e-9
 
 
 def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch):

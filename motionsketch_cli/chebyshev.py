@@ -1,0 +1,131 @@
+"""Chebyshev–Gauss–Lobatto collocation on t in [0, 1]: nodes, differentiation, integration,
+interpolation and coefficients (numpy only).
+
+With M nodes t_j = (1 - cos(pi j / (M - 1))) / 2, j = 0 .. M-1 (both ends included), a
+curve is the polynomial of degree M - 1 through its values there.  The matrices here act
+on those values (Trefethen, *Spectral Methods in MATLAB*, 2000, ch. 6 and 12):
+
+* ``D``, ``D @ D``: its first and second derivatives at the nodes;
+* ``S``: its integral from 0 to each node (the Lobatto IIIA collocation of x' = f,
+  exact for polynomials of degree M - 1, superconvergent at t = 1);
+* ``coefficients``: its Chebyshev coefficients a_k (T_k(1 - 2 t)), whose decay says how
+  well M nodes resolve it;
+* ``interpolation(t)``: its values at any t (barycentric formula), and its derivative.
+
+The GHF's plans are smooth curves whose coefficients decay geometrically, so a
+dozen or two nodes match hundreds of finite-difference points (issue 10).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+
+@lru_cache(maxsize=32)
+def nodes(M: int) -> np.ndarray:
+    """The M Chebyshev–Gauss–Lobatto nodes on [0, 1], ascending, ends included."""
+    return (1.0 - np.cos(np.pi * np.arange(M) / (M - 1))) / 2
+
+
+@lru_cache(maxsize=32)
+def differentiation(M: int) -> tuple[np.ndarray, np.ndarray]:
+    """(D, D2): d/dt and d^2/dt^2 of the interpolant at the nodes, shape (M, M)."""
+    N = M - 1
+    x = np.cos(np.pi * np.arange(M) / N)  # on [-1, 1], descending
+    c = np.ones(M)
+    c[[0, -1]] = 2.0
+    c *= (-1.0) ** np.arange(M)
+    dx = x[:, None] - x[None, :]
+    Dx = np.outer(c, 1.0 / c) / (dx + np.eye(M))
+    Dx -= np.diag(Dx.sum(axis=1))
+    D = -2.0 * Dx  # t = (1 - x) / 2
+    D.flags.writeable = False
+    D2 = D @ D
+    D2.flags.writeable = False
+    return D, D2
+
+
+@lru_cache(maxsize=32)
+def _chebyshev_values(M: int) -> np.ndarray:
+    """T[j, k] = T_k(x_j), the values of the Chebyshev polynomials at the nodes."""
+    j, k = np.meshgrid(np.arange(M), np.arange(M), indexing="ij")
+    T = np.cos(np.pi * j * k / (M - 1))
+    T.flags.writeable = False
+    return T
+
+
+@lru_cache(maxsize=32)
+def _to_coefficients(M: int) -> np.ndarray:
+    """C with a = C f: the Chebyshev coefficients of the interpolant of nodal values f."""
+    N = M - 1
+    halve = np.ones(M)
+    halve[[0, -1]] = 0.5
+    C = (2.0 / N) * (_chebyshev_values(M) * halve[None, :]) * halve[:, None]
+    C.flags.writeable = False
+    return C
+
+
+def coefficients(values: np.ndarray) -> np.ndarray:
+    """The Chebyshev coefficients (along axis 0) of the interpolant of nodal ``values``."""
+    return np.tensordot(_to_coefficients(len(values)), values, axes=1)
+
+
+@lru_cache(maxsize=32)
+def integration(M: int) -> np.ndarray:
+    """S with (S f)_j = int_0^{t_j} p(s) ds, p the interpolant of f, shape (M, M)."""
+    N = M - 1
+    # integrate the Chebyshev series in x = 1 - 2t: int T_k dx = T_{k+1}/(2(k+1))
+    # - T_{k-1}/(2(k-1)) (k >= 2), int T_0 = T_1, int T_1 = T_2 / 4
+    K = np.zeros((M + 1, M))  # coefficients of the antiderivative in x, one column per T_k
+    K[1, 0] = 1.0
+    if M > 1:
+        K[2, 1] = 0.25
+    for k in range(2, M):
+        K[k + 1, k] += 1.0 / (2 * (k + 1))
+        K[k - 1, k] -= 1.0 / (2 * (k - 1))
+    x = np.cos(np.pi * np.arange(M) / N)
+    T = np.cos(np.arange(M + 1)[None, :] * np.arccos(np.clip(x, -1, 1))[:, None])
+    F = T @ K  # antiderivative in x at the nodes, per T_k
+    F -= F[0]  # from x = 1 (t = 0)
+    S = -0.5 * F @ _to_coefficients(M)  # dt = -dx / 2
+    S.flags.writeable = False
+    return S
+
+
+def interpolation(M: int, t: np.ndarray, derivative: bool = False) -> np.ndarray:
+    """The matrix taking nodal values to the interpolant's values at ``t`` (shape (len(t),
+    M)), or with ``derivative`` to its derivative there (barycentric formula)."""
+    t = np.asarray(t, dtype=float)
+    tj = nodes(M)
+    w = (-1.0) ** np.arange(M)
+    w[[0, -1]] *= 0.5
+    diff = t[:, None] - tj[None, :]
+    exact = np.isclose(diff, 0.0, rtol=0, atol=1e-15)
+    diff[exact] = 1.0
+    q = w[None, :] / diff
+    L = q / q.sum(axis=1, keepdims=True)
+    rows = exact.any(axis=1)
+    L[rows] = exact[rows].astype(float)
+    if not derivative:
+        return L
+    # d/dt of the interpolant = interpolant of D f (a polynomial of lower degree)
+    return L @ differentiation(M)[0]
+
+
+def sobolev_inverse(M: int, power: float = 2.0) -> np.ndarray:
+    """W^-1 for the norm |f|^2 = sum_k (1 + k^2)^power a_k^2 of nodal values f (a = C f):
+    W^-1 = T diag(1 / (1 + k^2)^power) T^T.  A smooth least change in this norm keeps the
+    landing's controls spectrally accurate (an L2 change is rough at the node scale)."""
+    k = np.arange(M)
+    T = _chebyshev_values(M)
+    return (T / (1.0 + k**2) ** power) @ T.T
+
+
+def tail(values: np.ndarray, count: int = 3) -> float:
+    """How unresolved a curve of nodal ``values`` (shape (M, n)) is: the largest of its last
+    ``count`` Chebyshev coefficients relative to its largest, per coordinate, worst over them."""
+    a = np.abs(coefficients(values))
+    scale = np.maximum(a.max(axis=0), 1e-300)
+    return float((a[-count:].max(axis=0) / scale).max())
