@@ -88,7 +88,10 @@ class Solution:
         """The solve's status from its stages' (the table of :mod:`status`)."""
         return combine(self.method, self.flow.status,
                        None if self.steady is None else self.steady.status,
-                       self.spectral is None or self.spectral.resolved)
+                       # under-resolved where the adaptive nodes reached their cap; nodes
+                       # given by the user are their choice (the message gives the tail)
+                       self.spectral is None or self.spectral.resolved
+                       or not self.spectral.adaptive)
 
     @property
     def message(self) -> str:

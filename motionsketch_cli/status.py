@@ -24,8 +24,9 @@ How a solve's status follows from its stages (:func:`combine`)::
 
 A steady solve's warm-up may stop short of ``warm_s`` (``stalled``) and Newton
 still converge from where it got: the solve is then finished.  On Chebyshev nodes a
-finished steady solve whose plan stays under-resolved on the most nodes allowed is
-``under_resolved`` (:func:`steady.solve_on_nodes`).  The exit code of
+finished steady solve whose plan stays under-resolved on the most nodes the adaptive
+choice allows is ``under_resolved`` (:func:`steady.solve_on_nodes`); with the nodes given
+(``solver.nodes``) the message gives the tail instead.  The exit code of
 ``msketch solve`` follows from the solve's status (:func:`exit_code`).
 """
 

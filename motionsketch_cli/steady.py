@@ -377,7 +377,10 @@ class Spectral:
     tried : tuple of int
         The node counts solved on, in order (more than one where the plan was refined).
     resolved : bool
-        Whether ``tail`` is below the tolerance (else the node cap was hit).
+        Whether ``tail`` is below the tolerance (else the node cap was hit, or the
+        nodes given were too few).
+    adaptive : bool
+        Whether the node count was chosen by the tail (else given: ``solver.nodes``).
     """
 
     t: np.ndarray
@@ -385,6 +388,7 @@ class Spectral:
     tail: float
     tried: tuple[int, ...]
     resolved: bool
+    adaptive: bool = True
 
     @property
     def M(self) -> int:
@@ -463,11 +467,12 @@ def solve_on_nodes(
         message += f" on {M} Chebyshev nodes (tried {', '.join(map(str, tried))})"
     if result.converged and not resolved:
         message += (f"; the plan is under-resolved on {M} nodes (trailing Chebyshev "
-                    f"coefficients {tail:.1e} of its largest, tolerance {tail_tol:g})")
+                    f"coefficients {tail:.1e} of its largest, tolerance {tail_tol:g}"
+                    + (f"; at most {NODES_CAP} nodes" if nodes is None else "") + ")")
     # the history of the first solve's warm-up, every iteration and the time of all tries
     result = dataclasses.replace(
         result, message=message, iterations=iterations, wall_time_s=wall,
         warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=first.warm_v,
         warm_k=first.warm_k, warm_wall_time_s=first.warm_wall_time_s, warm_ok=first.warm_ok)
     return result, Spectral(t=chebyshev.nodes(M), v=result.v, tail=tail, tried=tuple(tried),
-                            resolved=resolved)
+                            resolved=resolved, adaptive=nodes is None)

@@ -1,0 +1,183 @@
+"""Chebyshev collocation (issue 10): the operators, the dense Jacobian, spectral convergence,
+agreement with the differences, and the adaptive choice of nodes.
+
+Expected values: exact derivatives and integrals of polynomials and of exp-sin; finite
+differences of the residual; the second-order convergence of the differences onto the
+Chebyshev plan (h^2: a factor 4 per halving of h); the landed error falling
+geometrically with the nodes.
+"""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from motionsketch_cli import chebyshev, compile_problem, load_problem, solve, write_result
+from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+from motionsketch_cli.lagrangian import lagrangian_for
+from motionsketch_cli.status import Status
+
+from .conftest import PROBLEMS
+from .helpers import fd_jacobian
+
+NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
+
+
+# ------------------------------------------------------------------- the operators
+
+
+@pytest.mark.parametrize("M", [4, 7, 12, 20])
+def test_the_operators_are_exact_on_polynomials_of_degree_m_minus_1(M):
+    t = chebyshev.nodes(M)
+    assert t[0] == 0 and t[-1] == 1 and np.all(np.diff(t) > 0)
+    coef = np.random.default_rng(M).normal(size=M)
+    p = np.polynomial.Polynomial(coef)
+    D, D2 = chebyshev.differentiation(M)
+    scale = np.abs(p(t)).max() + 1
+    np.testing.assert_allclose(D @ p(t), p.deriv()(t), atol=1e-10 * scale * M**2)
+    np.testing.assert_allclose(D2 @ p(t), p.deriv(2)(t), atol=1e-9 * scale * M**4)
+    P = p.integ()
+    np.testing.assert_allclose(chebyshev.integration(M) @ p(t), P(t) - P(0), atol=1e-13 * scale)
+    s = np.linspace(0, 1, 13)
+    np.testing.assert_allclose(chebyshev.interpolation(M, s) @ p(t), p(s), atol=1e-12 * scale)
+    np.testing.assert_allclose(chebyshev.interpolation(M, s, derivative=True) @ p(t),
+                               p.deriv()(s), atol=1e-10 * scale * M**2)
+    # the coefficients give the values back
+    a = chebyshev.coefficients(p(t))
+    np.testing.assert_allclose(np.polynomial.chebyshev.chebval(1 - 2 * t, a), p(t),
+                               atol=1e-12 * scale)
+
+
+def test_differentiation_converges_spectrally():
+    f = lambda t: np.exp(t) * np.sin(3 * t)  # noqa: E731
+    df = lambda t: np.exp(t) * (np.sin(3 * t) + 3 * np.cos(3 * t))  # noqa: E731
+    errors = []
+    for M in (6, 9, 12, 15):
+        t = chebyshev.nodes(M)
+        errors.append(np.abs(chebyshev.differentiation(M)[0] @ f(t) - df(t)).max())
+    # geometric: each 3 more nodes gain more than two digits
+    assert all(b < 1e-2 * a for a, b in zip(errors, errors[1:], strict=False)), errors
+
+
+def test_the_tail_measures_resolution():
+    smooth = np.sin(np.pi * chebyshev.nodes(16))[:, None]
+    rough = np.abs(chebyshev.nodes(16) - 0.5)[:, None]
+    assert chebyshev.tail(smooth) < 1e-9 < 1e-3 < chebyshev.tail(rough)
+
+
+# ------------------------------------------------------------ the dense Jacobian
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_chebyshev_jacobian_against_finite_differences(name):
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = compile_problem(problem)
+    M, shift = 9, 2.0
+    grid = ChebyshevGrid(M, problem.start, problem.goal)
+    system = CovariantSystem(grid, lagrangian_for(model), problem.k)
+    v = model.sketch(grid.t)
+    rng = np.random.default_rng(3)
+    y = (v[1:-1] + 0.02 * rng.standard_normal(v[1:-1].shape)).ravel()
+    R, lu = system.linearise(y, shift=shift)
+    J = fd_jacobian(system.residual, y)
+    n = model.n
+    G = model.G(y.reshape(M - 2, n), problem.k)
+    for i in range(M - 2):
+        J[i * n:(i + 1) * n, i * n:(i + 1) * n] -= shift * G[i]
+    exact = np.linalg.solve(J, R)
+    assert np.abs(lu.solve(R) - exact).max() <= 1e-6 * np.abs(exact).max()
+
+
+# ----------------------------------------------------------- spectral convergence
+
+
+def test_the_landed_error_falls_geometrically_with_the_nodes():
+    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
+    model = compile_problem(problem)
+    sizes = (8, 10, 12, 14)
+    errors = [solve(problem, compiled=model, method="steady", nodes=M)
+              .corrected.errors.final_state_error for M in sizes]
+    slope = np.polyfit(sizes, np.log10(errors), 1)[0]  # log error linear in M: geometric
+    assert slope < -0.4, (errors, slope)  # measured -0.5: half a digit per node
+    assert errors[-1] < 1e-8
+
+
+def test_the_differences_converge_onto_the_chebyshev_plan():
+    """Second order: the differences' pure final-state error and plan approach the
+    Chebyshev plan's by a factor 4 per halving of h (measured 3.9-4.1)."""
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    model = compile_problem(problem)
+    cheb = solve(problem, compiled=model, method="steady", nodes=32)
+    gaps = []
+    for N in (250, 500, 1000):
+        d = solve(problem, compiled=model, method="steady", discretisation="differences",
+                  points=N)
+        plan = chebyshev.interpolation(cheb.spectral.M, d.flow.t) @ cheb.spectral.v
+        gaps.append((abs(d.controls.errors.final_state_error
+                         - cheb.controls.errors.final_state_error),
+                     np.abs(d.path - plan).max()))
+    for (e1, p1), (e2, p2) in zip(gaps, gaps[1:], strict=False):
+        assert 3.0 < e1 / e2 < 5.0 and 3.0 < p1 / p2 < 5.0, gaps
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_both_discretisations_agree_on_every_shipped_problem(name, shipped):
+    cheb = shipped(name, method="steady")
+    diff = shipped(name, method="steady", discretisation="differences")
+    assert cheb.status == diff.status == Status.FINISHED
+    assert cheb.corrected.errors.final_state_error <= 1e-8
+    # the pure final-state error is a property of the plan: within the differences'
+    # discretisation error on the file's points (a few per cent of it)
+    pure_c = cheb.controls.errors.final_state_error
+    pure_d = diff.controls.errors.final_state_error
+    assert abs(pure_c - pure_d) <= 0.1 * pure_d, (pure_c, pure_d)
+    energy_c, energy_d = cheb.controls.errors.energy, diff.controls.errors.energy
+    assert abs(energy_c - energy_d) <= 0.02 * energy_d, (energy_c, energy_d)
+
+
+# ------------------------------------------------------------ the adaptive nodes
+
+
+def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch):
+    import motionsketch_cli.steady as steady
+
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    model = compile_problem(problem)
+    # 16 nodes converge, but to a plan whose tail is 5e-4: the adaptive solve goes on
+    fixed = solve(problem, compiled=model, method="steady", nodes=16)
+    assert fixed.steady.converged and fixed.spectral.tail > steady.TAIL_TOL
+    assert "under-resolved on 16 nodes" in fixed.message
+    adaptive = solve(problem, compiled=model, method="steady")
+    assert adaptive.spectral.tried[0] == 16 and adaptive.spectral.M > 16
+    assert adaptive.spectral.resolved and adaptive.status == Status.FINISHED
+    assert adaptive.corrected.errors.final_state_error < 1e-9
+    # and where the cap comes first, the status says so
+    monkeypatch.setattr(steady, "NODES_CAP", 20)
+    capped = solve(problem, compiled=model, method="steady")
+    assert capped.spectral.M == 20 and not capped.spectral.resolved
+    assert capped.status == Status.UNDER_RESOLVED and "at most 20 nodes" in capped.message
+
+
+def test_newton_stops_at_the_rounding_floor_on_many_nodes():
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    s = solve(problem, method="steady", nodes=48)
+    assert s.status == Status.FINISHED and s.steady.converged
+    assert s.corrected.errors.final_state_error < 1e-10
+
+
+def test_the_result_file_keeps_the_nodes(shipped, tmp_path):
+    s = shipped("two_link_vertical", method="steady")
+    out = write_result(tmp_path / "r.h5", s)
+    with h5py.File(out) as f:
+        M = f["solver/nodes"][()]
+        assert f["solver/discretisation"][()].decode() == "chebyshev"
+        assert f["nodes/t"].shape == (M,) and f["nodes/v"].shape == (M, 4)
+        np.testing.assert_allclose(f["nodes/t"][()], chebyshev.nodes(M))
+        # the stored plan on the points is the polynomial through the nodes
+        t, v = f["t"][()], f["nodes/v"][()]
+        np.testing.assert_allclose(chebyshev.interpolation(M, t) @ v, f["path"][()],
+                                   atol=1e-12)
+        coef = f["nodes/coefficients"][()]
+        np.testing.assert_allclose(chebyshev.coefficients(v), coef, atol=1e-14)
+        assert f["nodes/u_corrected"].shape == (M, 1)  # the vertical arm's one field
