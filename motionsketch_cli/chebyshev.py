@@ -10,7 +10,8 @@ on those values (Trefethen, *Spectral Methods in MATLAB*, 2000, ch. 6 and 12):
   exact for polynomials of degree M - 1, superconvergent at t = 1);
 * ``coefficients``: its Chebyshev coefficients a_k (T_k(1 - 2 t)), whose decay says how
   well M nodes resolve it;
-* ``interpolation(t)``: its values at any t (barycentric formula), and its derivative.
+* ``interpolation(t)``: its values at any t (barycentric formula), and its derivative;
+  :class:`Polynomial` the same as a function of t, fast at a single t.
 
 The GHF's plans are smooth curves whose coefficients decay geometrically, so a
 dozen or two nodes match hundreds of finite-difference points (issue 10).
@@ -18,6 +19,7 @@ dozen or two nodes match hundreds of finite-difference points (issue 10).
 
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -114,13 +116,45 @@ def interpolation(M: int, t: np.ndarray, derivative: bool = False) -> np.ndarray
     return L @ differentiation(M)[0]
 
 
+class Polynomial:
+    """The interpolant of nodal ``values`` (shape (M, ...)) as a function of t in [0, 1]:
+    ``p(t)`` for a float gives one value (the barycentric formula, a few microseconds: the
+    followed-path integration calls it at every stage), for an array one row per entry;
+    ``p.derivative()`` is the polynomial of its derivative."""
+
+    def __init__(self, values: np.ndarray) -> None:
+        self.values = np.asarray(values, dtype=float)
+        self.M = M = len(self.values)
+        self._t = nodes(M)
+        self._w = (-1.0) ** np.arange(M)
+        self._w[[0, -1]] *= 0.5
+        self._flat = self.values.reshape(M, -1)
+
+    def __call__(self, t: float | np.ndarray) -> np.ndarray:
+        if np.ndim(t) == 0:
+            d = float(t) - self._t
+            if d.all():
+                q = self._w / d
+                total = q.sum()
+                if math.isfinite(total):
+                    return (q @ self._flat / total).reshape(self.values.shape[1:])
+            return self.values[np.abs(d).argmin()].copy()  # on a node
+        return np.tensordot(interpolation(self.M, t), self.values, axes=1)
+
+    def derivative(self) -> Polynomial:
+        return Polynomial(np.tensordot(differentiation(self.M)[0], self.values, axes=1))
+
+
+@lru_cache(maxsize=32)
 def sobolev_inverse(M: int, power: float = 2.0) -> np.ndarray:
     """W^-1 for the norm |f|^2 = sum_k (1 + k^2)^power a_k^2 of nodal values f (a = C f):
     W^-1 = T diag(1 / (1 + k^2)^power) T^T.  A smooth least change in this norm keeps the
     landing's controls spectrally accurate (an L2 change is rough at the node scale)."""
     k = np.arange(M)
     T = _chebyshev_values(M)
-    return (T / (1.0 + k**2) ** power) @ T.T
+    Winv = (T / (1.0 + k**2) ** power) @ T.T
+    Winv.flags.writeable = False
+    return Winv
 
 
 def tail(values: np.ndarray, count: int = 3) -> float:

@@ -196,13 +196,13 @@ def controls_of(
 
 def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,
                  k: float, obstacles: tuple[Obstacle, ...] = (),
-                 exact: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+                 exact: Callable[[np.ndarray | float], tuple[np.ndarray, np.ndarray]] | None = None
                  ) -> Controls:
     """Extract the controls of the planned curve ``v`` (whose ends are the start and the
     goal), follow them from the start, and measure the errors.
 
     ``exact(t)``, where the plan is a polynomial (a Chebyshev solve), gives the plan and its
-    velocity at any t: the controls are then u = F_f^+(v) v_t with the exact v_t, and the
+    velocity at any t (an array, or a float): the controls are then u = F_f^+(v) v_t with the exact v_t, and the
     followed path integrates them as a function of t instead of a spline of their values."""
     if exact is None:
         u = extract_controls(system, v, t)
@@ -211,8 +211,8 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
         u = system.controls(*exact(t))
 
         def control(s: float) -> np.ndarray:
-            x, x_t = exact(np.array([s]))
-            return system.controls(x, x_t)[0]
+            x, x_t = exact(s)
+            return system.controls(x[None], x_t[None])[0]
 
         followed, message = follow(system, t, control, v[0])
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)

@@ -54,6 +54,9 @@ class Grid:
     Jacobian blocks; another family of discretisations is another grid.
     """
 
+    #: Whether Newton should keep its factors for chord steps (banded LU is cheap: no).
+    reuse_factors = False
+
     def __init__(self, N: int, start: np.ndarray, goal: np.ndarray) -> None:
         self.start = np.asarray(start, dtype=float)
         self.goal = np.asarray(goal, dtype=float)
@@ -95,6 +98,10 @@ class ChebyshevGrid:
     at the ends: v_t = D v and v_tt = D^2 v use every node, so the Jacobian is dense in the
     node index (M - 2 blocks of n x n per block row), and a dozen or two nodes resolve a
     smooth plan that second-order differences need hundreds of points for (issue 10)."""
+
+    #: The dense Jacobian and its LU cost four residuals at 16 nodes: Newton keeps them
+    #: for chord steps once it converges fast (:func:`steady.newton`).
+    reuse_factors = True
 
     def __init__(self, M: int, start: np.ndarray, goal: np.ndarray) -> None:
         from . import chebyshev

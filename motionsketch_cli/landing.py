@@ -53,6 +53,7 @@ from scipy.interpolate import CubicSpline
 from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dtbtrs
 
+from . import chebyshev
 from .status import Status
 from .systems import ControlSystem
 
@@ -63,6 +64,17 @@ LANDED = 1e-6
 #: Directions of the Gramian weaker than this (relative) are left alone: the controls cannot
 #: move the end point across a holonomic constraint.
 GRAMIAN_RCOND = 1e-9
+
+
+def gramian_solve(gramian: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The least-squares solution of gramian mu = r for a symmetric positive semidefinite
+    Gramian, eigenvalues below GRAMIAN_RCOND of the largest treated as zero (what
+    ``lstsq`` does with that rcond, by a symmetric eigendecomposition: five times faster
+    on the n x n Gramians here; the landing on a uniform grid keeps ``lstsq``, whose
+    rounding its recorded numbers carry)."""
+    w, V = np.linalg.eigh(gramian)
+    keep = w > GRAMIAN_RCOND * max(float(np.abs(w).max()), 1e-300)
+    return V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
 
 
 @dataclass(frozen=True)
@@ -337,8 +349,6 @@ def land_on_nodes(
     one converges spectrally (issue 10).  The Gramian J W^-1 J^T is inverted in the
     least-squares sense: holonomic constraints make it singular in their normals.
     """
-    from . import chebyshev
-
     begin = time.perf_counter()
     u = np.array(u, dtype=float)
     p, n = u.shape[1], system.n
@@ -370,13 +380,14 @@ def land_on_nodes(
         L = np.eye((M - 1) * n).reshape(M - 1, n, M - 1, n) \
             - np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:])
         B = np.einsum("jk,kab->jakb", S, f_u)  # (M-1, n, M, p)
-        try:
-            Linv = np.linalg.inv(L.reshape((M - 1) * n, (M - 1) * n))
+        try:  # L^-1 [B c] in one LAPACK solve
+            LBc = np.linalg.solve(L.reshape((M - 1) * n, (M - 1) * n),
+                                  np.column_stack([B.reshape((M - 1) * n, M * p), c.ravel()]))
         except np.linalg.LinAlgError:
             message = "the linearised control system is singular"
             break
-        LB = (Linv @ B.reshape((M - 1) * n, M * p)).reshape(M - 1, n, M, p)
-        Lc = (Linv @ c.ravel()).reshape(M - 1, n)
+        LB = LBc[:, :-1].reshape(M - 1, n, M, p)
+        Lc = LBc[:, -1].reshape(M - 1, n)
         J = LB[-1]  # (n, M, p): the end point's sensitivity
         r = goal - x[-1] + Lc[-1]
         WJ = np.einsum("mk,akp->amp", Winv, J)  # W^-1 J^T, per control component
@@ -384,7 +395,7 @@ def land_on_nodes(
         try:
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
-            mu = np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0]
+            mu = gramian_solve(gramian, r)
         except np.linalg.LinAlgError:
             message = "the controllability Gramian is not finite or cannot be inverted"
             break

@@ -234,16 +234,9 @@ def _land_on_nodes(system: ControlSystem, spectral: Spectral
     """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
     and the landed controls as the polynomial through them (a function of t)."""
     M, v = spectral.M, spectral.v
-    D = chebyshev.differentiation(M)[0]
-    correction = land_on_nodes(system, M, system.controls(v, D @ v), start=v[0], goal=v[-1],
-                               v=v)
-
-    def control(t: np.ndarray | float) -> np.ndarray:
-        times = np.atleast_1d(np.asarray(t, dtype=float))
-        values = chebyshev.interpolation(M, times) @ correction.u
-        return values if np.ndim(t) else values[0]
-
-    return correction, control
+    correction = land_on_nodes(system, M, system.controls(v, spectral.velocity.values),
+                               start=v[0], goal=v[-1], v=v)
+    return correction, chebyshev.Polynomial(correction.u)
 
 
 def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,

@@ -28,13 +28,14 @@ the residual is a second difference and cannot fall below about eps |v| / h^2.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import interrupts
+from . import chebyshev, interrupts
 from .compiled import check_along
 from .geodesic import BandedLU, ChebyshevGrid, CovariantSystem, Grid
 from .lagrangian import Lagrangian, Riemannian
@@ -58,6 +59,8 @@ TRUST = 0.25
 #: keeps the matrix regular where the solutions form a family (Brockett's rotations about the
 #: x3 axis make the plain Jacobian singular) and changes nothing else (ds h^2 >> 1).
 NEWTON_DS = 1e3
+#: Newton keeps its factors (``reuse``) once its steps contract faster than this.
+CHORD_THETA = 0.1
 #: First warm-up step and its growth per accepted step.
 DS0, GROWTH = 1e-3, 4.0
 
@@ -134,7 +137,7 @@ class _Newton:
 
 
 def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
-           xtol: float = XTOL) -> _Newton:
+           xtol: float = XTOL, reuse: bool = False) -> _Newton:
     """Damped Newton on R(y) = 0 from y, with backtracking on |R|_2.
 
     Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
@@ -144,6 +147,11 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     M^4) -- when the steps stop shrinking below that floor.
     The full step is tried with the linearisation the next iteration needs, so
     an accepted full step costs one evaluation of the Jacobian and nothing else.
+
+    With ``reuse`` (where factorising costs several residuals: the dense Chebyshev
+    Jacobian), once the steps contract faster than CHORD_THETA the factors are kept and
+    the next steps are chord steps, each costing one residual; the matrix is refreshed
+    as soon as a chord step contracts more slowly than that, or fails to decrease |R|.
     """
     tol = xtol * (1 + float(np.abs(y).max()))
     floor = getattr(system.grid, "rounding_floor", 0.0) * (1 + float(np.abs(y).max()))
@@ -157,6 +165,7 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
 
     R, lu = linearise(y)
     previous = np.inf
+    fresh = True  # lu factorises the Jacobian at y (else: at an earlier iterate)
     for it in range(1, max_iter + 1):
         if lu is None:
             return _Newton(y, False, it, None)
@@ -169,10 +178,19 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             return _Newton(y + dy, True, it, lu)
         if theta >= 0.5 and step <= floor:  # at rounding level: no step will be smaller
             return _Newton(y + dy, True, it, lu)
+        if not fresh and not 0 < theta < CHORD_THETA:  # the old factors no longer serve
+            R, lu = linearise(y)
+            fresh, previous = True, np.inf
+            continue
         norm = float(np.linalg.norm(R))
+        if reuse and 0 < theta < CHORD_THETA:  # a chord step: the residual alone
+            R_chord = system.residual(y + dy)
+            if np.isfinite(R_chord).all() and float(np.linalg.norm(R_chord)) <= (1 - 1e-4) * norm:
+                y, R, previous, fresh = y + dy, R_chord, step, False
+                continue
         R_full, lu_full = linearise(y + dy)
         if lu_full is not None and float(np.linalg.norm(R_full)) <= (1 - 1e-4) * norm:
-            y, R, lu, previous = y + dy, R_full, lu_full, step
+            y, R, lu, previous, fresh = y + dy, R_full, lu_full, step, True
             continue
         lam = 0.5
         while lam >= 1e-4:
@@ -183,7 +201,7 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             lam /= 2
         else:
             return _Newton(y, False, it, lu)
-        y, previous = trial, np.inf
+        y, previous, fresh = trial, np.inf, True
         R, lu = linearise(y)
     return _Newton(y, False, max_iter, lu)
 
@@ -293,7 +311,8 @@ def solve_steady(
             last = current >= k
             result = newton(system, start,
                             max_iter=max_iter if last or lu is None else STAGE_ITER,
-                            xtol=XTOL if last else STAGE_XTOL)
+                            xtol=XTOL if last else STAGE_XTOL,
+                            reuse=grid.reuse_factors)
             total += result.iterations
             if result.converged:
                 y, reached, lu = result.y, current, result.lu
@@ -351,8 +370,6 @@ def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
     """How many nodes a plan with nodal values ``v`` (on M nodes) needs next: where the
     geometric decay of its Chebyshev coefficients (fitted from the third on) reaches
     ``tail_tol``, at least 8 more than M, a multiple of 8, at most NODES_CAP."""
-    from . import chebyshev
-
     a = np.abs(chebyshev.coefficients(v))
     level = np.log10(np.maximum(a.max(axis=1) / max(a.max(), 1e-300), 1e-300))
     j = np.arange(2, M)
@@ -401,12 +418,18 @@ class Spectral:
                 "nodes_tried": ",".join(map(str, self.tried)), "nodes_tail": self.tail,
                 "nodes_resolved": self.resolved}
 
-    def on(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The plan and its velocity at ``t``, shapes (len(t), n), from the polynomial."""
-        from . import chebyshev
+    def on(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """The plan and its velocity at ``t``, shapes (len(t), n) (or (n,) at a float),
+        from the polynomial."""
+        return self.polynomial(t), self.velocity(t)
 
-        return (chebyshev.interpolation(self.M, t) @ self.v,
-                chebyshev.interpolation(self.M, t, derivative=True) @ self.v)
+    @functools.cached_property
+    def polynomial(self) -> chebyshev.Polynomial:
+        return chebyshev.Polynomial(self.v)
+
+    @functools.cached_property
+    def velocity(self) -> chebyshev.Polynomial:
+        return self.polynomial.derivative()
 
 
 def solve_on_nodes(
@@ -432,8 +455,6 @@ def solve_on_nodes(
     warm-up where it did not -- up to NODES_CAP.  ``Spectral.resolved`` is False where
     the cap was reached first.
     """
-    from . import chebyshev
-
     M = nodes or NODES_START
     ends = sketch(np.array([0.0, 1.0]))
 

@@ -49,6 +49,21 @@ def test_the_operators_are_exact_on_polynomials_of_degree_m_minus_1(M):
                                atol=1e-12 * scale)
 
 
+def test_the_polynomial_at_a_float_equals_the_interpolation_matrix():
+    M = 13
+    t = chebyshev.nodes(M)
+    values = np.column_stack([np.exp(t), np.sin(5 * t), t**3])
+    poly = chebyshev.Polynomial(values)
+    s = np.concatenate([np.linspace(0, 1, 37), t, t[1:-1] + 1e-13])
+    rows = np.array([poly(float(x)) for x in s])  # the scalar path, node hits included
+    np.testing.assert_allclose(rows, chebyshev.interpolation(M, s) @ values, atol=1e-12)
+    np.testing.assert_allclose(poly(s), chebyshev.interpolation(M, s) @ values, atol=1e-14)
+    assert poly(0.0).shape == (3,) and np.array_equal(poly(float(t[4])), values[4])
+    np.testing.assert_allclose(poly.derivative()(s),
+                               chebyshev.interpolation(M, s, derivative=True) @ values,
+                               atol=1e-10)
+
+
 def test_differentiation_converges_spectrally():
     f = lambda t: np.exp(t) * np.sin(3 * t)  # noqa: E731
     df = lambda t: np.exp(t) * (np.sin(3 * t) + 3 * np.cos(3 * t))  # noqa: E731
@@ -157,6 +172,46 @@ def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch
     capped = solve(problem, compiled=model, method="steady")
     assert capped.spectral.M == 20 and not capped.spectral.resolved
     assert capped.status == Status.UNDER_RESOLVED and "at most 20 nodes" in capped.message
+
+
+def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
+    """Newton keeps the dense factors once it converges fast (``reuse``): the same
+    root to the stopping tolerance, fewer linearisations."""
+    import motionsketch_cli.steady as steady
+
+    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
+    model = compile_problem(problem)
+    grid = ChebyshevGrid(16, problem.start, problem.goal)
+    warm = CovariantSystem(grid, lagrangian_for(model), 30.0)  # the default warm-up
+    y0 = steady.pseudo_transient(warm, model.sketch(grid.t)[1:-1].ravel(), s_end=0.1)[0]
+    system = warm.at_k(problem.k)  # Newton at k = 300 from there: measured 5 and 3
+    counts = {}
+    original = CovariantSystem.linearise
+
+    def counted(self, *args, **kwargs):
+        counts[key] = counts.get(key, 0) + 1
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(CovariantSystem, "linearise", counted)
+    roots = {}
+    for key in (False, True):
+        result = steady.newton(system, y0.copy(), reuse=key)
+        assert result.converged, key
+        roots[key] = result.y
+    assert np.abs(roots[True] - roots[False]).max() <= 1e-9 * (1 + np.abs(roots[False]).max())
+    assert counts[True] < counts[False], counts
+
+
+def test_the_gramian_solve_is_lstsq_with_its_rcond():
+    from motionsketch_cli.landing import GRAMIAN_RCOND, gramian_solve
+
+    rng = np.random.default_rng(5)
+    A = rng.standard_normal((4, 3))
+    for gramian in (A.T @ A, np.diag([2.0, 1.0, 1e-14]) + 0.0):  # regular, one normal lost
+        r = rng.standard_normal(3)
+        np.testing.assert_allclose(gramian_solve(gramian, r),
+                                   np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0],
+                                   atol=1e-12)
 
 
 def test_newton_stops_at_the_rounding_floor_on_many_nodes():
