@@ -11,7 +11,9 @@ on those values (Trefethen, *Spectral Methods in MATLAB*, 2000, ch. 6 and 12):
 * ``coefficients``: its Chebyshev coefficients a_k (T_k(1 - 2 t)), whose decay says how
   well M nodes resolve it;
 * ``interpolation(t)``: its values at any t (barycentric formula), and its derivative;
-  :class:`Polynomial` the same as a function of t, fast at a single t.
+  :class:`Polynomial` the same as a function of t, fast at a single t;
+  :func:`resolved_polynomial` the interpolant of a smooth function on as many nodes as it
+  needs.
 
 The GHF's plans are smooth curves whose coefficients decay geometrically, so a
 dozen or two nodes match hundreds of finite-difference points (issue 10).
@@ -20,6 +22,7 @@ dozen or two nodes match hundreds of finite-difference points (issue 10).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from functools import lru_cache
 
 import numpy as np
@@ -143,6 +146,24 @@ class Polynomial:
 
     def derivative(self) -> Polynomial:
         return Polynomial(np.tensordot(differentiation(self.M)[0], self.values, axes=1))
+
+
+def resolved_polynomial(f: Callable[[np.ndarray], np.ndarray], *, tol: float = 1e-14,
+                        start: int = 33, cap: int = 257) -> Polynomial | None:
+    """The Chebyshev interpolant of a smooth function ``f(t)`` (vectorised, values
+    (len(t), ...)) on as many nodes as resolve it -- 33, 65, ... up to ``cap`` -- or None
+    if its last three coefficients stay above ``tol`` of its largest (chebfun's test:
+    the interpolant then equals f to about ``tol`` times its size)."""
+    M = start
+    while M <= cap:
+        values = np.asarray(f(nodes(M)), dtype=float)
+        if not np.isfinite(values).all():
+            return None
+        a = np.abs(coefficients(values.reshape(M, -1)))
+        if a[-3:].max() <= tol * max(float(a.max()), 1e-300):
+            return Polynomial(values)
+        M = 2 * M - 1  # nested: the new nodes interleave the old
+    return None
 
 
 @lru_cache(maxsize=32)

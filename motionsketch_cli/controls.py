@@ -20,6 +20,7 @@ import numpy as np
 from scipy.integrate import solve_ivp, trapezoid
 from scipy.interpolate import CubicSpline
 
+from . import chebyshev
 from .model import Model
 from .obstacles import Obstacle, min_clearance
 from .systems import ControlSystem
@@ -202,17 +203,24 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
     goal), follow them from the start, and measure the errors.
 
     ``exact(t)``, where the plan is a polynomial (a Chebyshev solve), gives the plan and its
-    velocity at any t (an array, or a float): the controls are then u = F_f^+(v) v_t with the exact v_t, and the
-    followed path integrates them as a function of t instead of a spline of their values."""
+    velocity at any t (an array, or a float): the controls are then u = F_f^+(v) v_t with
+    the exact v_t, and the followed path integrates them as a function of t (their
+    Chebyshev interpolant resolved to 1e-14, :func:`chebyshev.resolved_polynomial`)
+    instead of a spline of their values."""
     if exact is None:
         u = extract_controls(system, v, t)
         followed, message = follow(system, t, u, v[0])
     else:
         u = system.controls(*exact(t))
 
-        def control(s: float) -> np.ndarray:
+        def control(s: float | np.ndarray) -> np.ndarray:
+            if np.ndim(s):
+                return system.controls(*exact(s))
             x, x_t = exact(s)
             return system.controls(x[None], x_t[None])[0]
 
-        followed, message = follow(system, t, control, v[0])
+        # u(t) is smooth: its interpolant to 1e-14 costs one evaluation a call instead of a
+        # solve (falls back to the exact controls where 257 nodes do not resolve it)
+        followed, message = follow(system, t, chebyshev.resolved_polynomial(control) or control,
+                                   v[0])
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)

@@ -7,18 +7,21 @@ For each problem and grid size N, in one run on one machine:
 * compile, cold: ``compile_problem`` in a fresh interpreter (sympy's caches
   cold, imports excluded); cached: ``load_problem_cached`` from a warm compile
   cache in a fresh interpreter (what ``msketch solve`` pays on a second run);
-* solve time of ``method: flow`` and ``method: steady`` (each with the exact
-  landing of ``solver.correct``; ``Solution.wall_time_s``: flow, Newton and
-  correction, no compile, no I/O), medians of ``--runs`` (one run where a
-  solve takes over 5 s; four times as many where ``steady`` takes under
-  50 ms, for CasADi too: at a few milliseconds a median of 5 moves by 20%
-  with the machine's load);
-* the final-state error of the pure GHF controls and of the corrected ones,
-  the largest mean |followed - planned| and the control energy int |u|^2 dt
-  of the corrected controls;
+* solve time of ``method: flow`` and ``method: steady`` -- the latter on Chebyshev nodes
+  (the default) and with second-order differences on the N points -- each with the
+  exact landing of ``solver.correct`` (``Solution.wall_time_s``: flow, Newton and
+  correction, no compile, no I/O), medians of ``--runs`` (one run where a solve takes
+  over 5 s; four times as many where ``steady`` takes under 50 ms, for CasADi too: at
+  a few milliseconds a median of 5 moves by 20% with the machine's load);
+* ``solve() s``: the whole ``solve()`` call of the Chebyshev steady solve, which adds
+  the two DOP853 integrations of the pure and the landed controls (the independent
+  check of the plan) and the error tables on the N points;
+* the final-state error of the pure GHF controls and of the corrected ones, the largest
+  mean |followed - planned| and the control energy int |u|^2 dt of the corrected
+  controls (Chebyshev, and the differences' energy beside it);
 * with the ``peers`` extra installed (CasADi): CasADi + IPOPT on the same grid
-  (:mod:`peers`: RK4 multiple shooting, control-energy objective), its time,
-  the ratio msketch-steady / CasADi, its final-state error and its energy.
+  (:mod:`peers`: RK4 multiple shooting, control-energy objective), its time, the ratios
+  msketch-steady / CasADi for both discretisations, its final-state error and energy.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -72,13 +76,21 @@ FAST_S, FAST_FACTOR = 0.05, 4
 
 
 def timed_solves(problem, compiled, runs: int, **options):
-    first = solve(problem, compiled=compiled, **options)
-    times = [first.wall_time_s]
+    """(median wall_time_s, median time of the whole solve() call, the first solution)."""
+    def timed():
+        begin = time.perf_counter()
+        solution = solve(problem, compiled=compiled, **options)
+        return solution, time.perf_counter() - begin
+
+    first, whole = timed()
+    inner, outer = [first.wall_time_s], [whole]
     if first.wall_time_s < 5.0:
         runs = runs * FAST_FACTOR if first.wall_time_s < FAST_S else runs
-        times += [solve(problem, compiled=compiled, **options).wall_time_s
-                  for _ in range(runs - 1)]
-    return statistics.median(times), first
+        for _ in range(runs - 1):
+            solution, whole = timed()
+            inner.append(solution.wall_time_s)
+            outer.append(whole)
+    return statistics.median(inner), statistics.median(outer), first
 
 
 def main() -> None:
@@ -98,10 +110,13 @@ def main() -> None:
     print(f"# motionsketch benchmark: {platform.machine()}, {os.cpu_count()} cores, "
           f"CPython {platform.python_version()}, numpy {np.__version__}; medians of "
           f"{args.runs} runs; CasADi {'yes' if have_peers else 'not installed'}")
-    header = ["problem", "N", "compile cold s", "compile cached s", "flow s", "steady s",
-              "final err pure", "final err corrected", "max mean_abs", "energy", "status"]
+    header = ["problem", "N", "compile cold s", "compile cached s", "flow s",
+              "steady differences s", "steady chebyshev s", "nodes", "solve() s",
+              "final err pure", "final err corrected", "max mean_abs", "energy",
+              "energy differences", "status"]
     if have_peers:
-        header += ["CasADi s", "steady/CasADi", "CasADi final err", "CasADi energy"]
+        header += ["CasADi s", "chebyshev/CasADi", "differences/CasADi", "CasADi final err",
+                   "CasADi energy"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     with tempfile.TemporaryDirectory() as cache:
@@ -114,26 +129,32 @@ def main() -> None:
                                        for _ in range(3))
             compiled = compile_problem(problem)
             for N in args.N:
-                flow_s, flow = timed_solves(problem, compiled, args.runs, points=N,
-                                            method="flow")
-                steady_s, steady = timed_solves(problem, compiled, args.runs, points=N,
-                                                method="steady")
-                best = steady if steady.status == "finished" else flow
+                flow_s, _, flow = timed_solves(problem, compiled, args.runs, points=N,
+                                               method="flow")
+                diff_s, _, diff = timed_solves(problem, compiled, args.runs, points=N,
+                                               method="steady", discretisation="differences")
+                cheb_s, whole_s, cheb = timed_solves(problem, compiled, args.runs, points=N,
+                                                     method="steady",
+                                                     discretisation="chebyshev")
+                best = cheb if cheb.status == "finished" else flow
                 corrected = (best.corrected.errors.final_state_error if best.corrected
                              else float("nan"))
                 energy = (best.corrected or best.controls).errors.energy
-                row = [problem.name, N, f"{cold:.3f}", f"{cached:.3f}", f"{flow_s:.3f}",
-                       f"{steady_s:.3f}", f"{best.controls.errors.final_state_error:.1e}",
-                       f"{corrected:.1e}", f"{best.controls.errors.mean_abs.max():.1e}",
-                       f"{energy:.4f}", f"flow {flow.status}, steady {steady.status}"]
+                energy_d = (diff.corrected or diff.controls).errors.energy
+                row = [problem.name, N, f"{cold:.3f}", f"{cached:.3f}", f"{flow_s:.4f}",
+                       f"{diff_s:.4f}", f"{cheb_s:.4f}", cheb.spectral.M, f"{whole_s:.4f}",
+                       f"{best.controls.errors.final_state_error:.1e}", f"{corrected:.1e}",
+                       f"{best.controls.errors.mean_abs.max():.1e}", f"{energy:.4f}",
+                       f"{energy_d:.4f}", f"flow {flow.status}, differences {diff.status}, "
+                       f"chebyshev {cheb.status}"]
                 if have_peers:
-                    fast = steady_s < FAST_S
+                    fast = cheb_s < FAST_S
                     peer = peers.solve_collocation(
                         path, N, repeats=args.runs * (FAST_FACTOR if fast else 1))
-                    row += [f"{peer['time_s']:.3f}", f"{steady_s / peer['time_s']:.2f}x",
+                    row += [f"{peer['time_s']:.4f}", f"{cheb_s / peer['time_s']:.2f}x",
+                            f"{diff_s / peer['time_s']:.2f}x",
                             f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]
                 print("| " + " | ".join(map(str, row)) + " |", flush=True)
-
 
 if __name__ == "__main__":
     main()

@@ -13,7 +13,9 @@ fields F_f(x) (n x p, from ``motionsketch_cli.geometry.build_geometry``)::
 
 on a uniform grid t_0 = 0 < ... < t_{N-1} = 1, h = 1 / (N - 1) (default N = the
 problem's ``solver.points``).  Written as a CasADi user would write it: SX symbols,
-one CasADi Function f(x, u) = F_f(x) u mapped over the grid, ``nlpsol('ipopt')`` with
+one CasADi Function f(x, u) = F_f(x) u mapped over the grid (for a problem without fields,
+in the projector form, F_f = P(x) = I - F_c (F_c^T F_c)^-1 F_c^T and u has n entries, as
+motionsketch's own controls there), ``nlpsol('ipopt')`` with
 the exact Hessian (CasADi's AD), MUMPS and IPOPT's default tolerance 1e-8.  (Measured
 on the two-link arm and the unicycle at N = 250: the same NLP through ``Opti`` (MX) is
 6-13x slower per solve without ``expand``, 2.5-4x with it; IPOPT's limited-memory
@@ -250,12 +252,24 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
         raise ValueError(f"N must be at least 2, got {N}")
     ca = _casadi()
     geo = build_geometry(problem)
-    n, p = geo.Ff.shape
+    n = len(geo.x)
     h = 1.0 / (N - 1)
     t = np.linspace(0.0, 1.0, N)
+    xs = ca.SX.sym("x", n)
+    if geo.Ff.shape[1]:
+        p = geo.Ff.shape[1]
+        Ff = _to_casadi(ca, geo.x, geo.Ff, xs)
+        Ff_num = sp.lambdify(list(geo.x), geo.Ff, "numpy")
+    else:  # the projector form (no fields): xdot = P(x) u, P = I - F_c (F_c^T F_c)^-1 F_c^T
+        p = n
+        Fc = _to_casadi(ca, geo.x, geo.Fc, xs)
+        Ff = ca.SX.eye(n) - ca.mtimes(Fc, ca.solve(ca.mtimes(Fc.T, Fc), Fc.T))
+        Fc_num = sp.lambdify(list(geo.x), geo.Fc, "numpy")
 
-    xs, us = ca.SX.sym("x", n), ca.SX.sym("u", p)
-    Ff = _to_casadi(ca, geo.x, geo.Ff, xs)
+        def Ff_num(*x: float) -> np.ndarray:
+            A = np.asarray(Fc_num(*x), float)
+            return np.eye(n) - A @ np.linalg.solve(A.T @ A, A.T)
+    us = ca.SX.sym("u", p)
     f = ca.Function("f", [xs, us], [ca.mtimes(Ff, us)])
 
     X = ca.SX.sym("X", n, N)
@@ -290,7 +304,6 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
     z = ca.vertcat(ca.vec(X), ca.vec(U))
     solver = ca.nlpsol("peer", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, IPOPT_OPTIONS)
 
-    Ff_num = sp.lambdify(list(geo.x), geo.Ff, "numpy")
     x0, xt0 = _sketch_on(problem, t)
     if method == "trapezoidal":
         u0 = _least_squares_controls(Ff_num, x0, xt0)

@@ -64,6 +64,17 @@ def test_the_polynomial_at_a_float_equals_the_interpolation_matrix():
                                atol=1e-10)
 
 
+def test_a_resolved_polynomial_equals_its_function_or_is_refused():
+    def f(t):
+        return np.column_stack([1 / (1 + 4 * t**2), np.exp(np.sin(3 * t))])
+
+    poly = chebyshev.resolved_polynomial(f)
+    s = np.linspace(0, 1, 101)
+    assert poly is not None and np.abs(poly(s) - f(s)).max() < 1e-13
+    assert chebyshev.resolved_polynomial(lambda t: np.abs(t - 0.4)) is None  # not smooth
+    assert chebyshev.resolved_polynomial(lambda t: np.where(t == 0, np.nan, t)) is None
+
+
 def test_differentiation_converges_spectrally():
     f = lambda t: np.exp(t) * np.sin(3 * t)  # noqa: E731
     df = lambda t: np.exp(t) * (np.sin(3 * t) + 3 * np.cos(3 * t))  # noqa: E731
@@ -236,3 +247,23 @@ def test_the_result_file_keeps_the_nodes(shipped, tmp_path):
         coef = f["nodes/coefficients"][()]
         np.testing.assert_allclose(chebyshev.coefficients(v), coef, atol=1e-14)
         assert f["nodes/u_corrected"].shape == (M, 1)  # the vertical arm's one field
+
+
+# ------------------------------------------------------------------- large k
+
+
+@pytest.mark.parametrize("name, k_max", [("two_link_vertical", 1e5), ("brockett", 1e5),
+                                         ("unicycle_parallel_park", 3e4)])
+def test_chebyshev_reaches_large_k_with_the_pure_error_falling_like_one_over_k(name, k_max):
+    """Where differences on 250 points stall (the unicycle at k = 1.8e4, Brockett short of
+    1e5) or drift (the arm's k * error 0.75 -> 1.45 at 1e5), the Chebyshev plan converges
+    and k * (pure final-state error) stays put: the O(1/k) inadmissibility of the GHF."""
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = compile_problem(problem)
+    scaled = []
+    for k in (1e3, k_max):
+        s = solve(problem, compiled=model, method="steady", k=k)
+        assert s.status == Status.FINISHED and s.steady.k_reached == k, s.message
+        assert s.corrected.errors.final_state_error < 1e-8
+        scaled.append(k * s.controls.errors.final_state_error)
+    assert scaled[1] == pytest.approx(scaled[0], rel=0.02), scaled  # measured within 0.4%
