@@ -110,6 +110,7 @@ class SteadyResult:
     warm_wall_time_s: float = 0.0
     interrupted: bool = False
     warm_ok: bool = True
+    abandoned: bool = False
 
     @property
     def status(self) -> Status:
@@ -260,6 +261,7 @@ def solve_steady(
     grid: Grid | ChebyshevGrid | None = None,
     max_stages: int = 40,
     max_iter: int = 30,
+    abandon: Callable[[np.ndarray], bool] | None = None,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -278,6 +280,10 @@ def solve_steady(
     grid : Grid or ChebyshevGrid, optional
         The discretisation ``v0`` lives on; default N evenly spaced points (second-order
         differences).
+    abandon : callable, optional
+        Asked after every converged stage short of k with its curve: True stops the
+        continuation there (``abandoned``; the curve at ``k_reached`` is kept) -- the
+        Chebyshev solve's test that its nodes are already too few.
     """
     begin = time.perf_counter()
     k = float(k)
@@ -295,6 +301,7 @@ def solve_steady(
     interrupted = None
     warm_wall = 0.0
     warm_ok = True
+    abandoned = False
     try:
         if warm_s > 0:
             y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y,
@@ -317,6 +324,9 @@ def solve_steady(
             if result.converged:
                 y, reached, lu = result.y, current, result.lu
                 if last:
+                    break
+                if abandon is not None and abandon(full.curve(y)):
+                    abandoned = True
                     break
                 if result.iterations <= 3:  # easy: lengthen the step in log k again
                     factor = min(MAX_FACTOR, factor**2)
@@ -344,6 +354,8 @@ def solve_steady(
         message += f"Newton converged at k = {k:g} ({total} iterations, {stages} stages)"
     elif reached is None:
         message += f"Newton did not converge at k = {current:g} from the initial curve"
+    elif abandoned:
+        message += f"continuation in k abandoned at k = {reached:g}: the grid is too coarse"
     else:
         message += (f"continuation in k stalled at k = {reached:g} (target {k:g}); "
                     "try more points or a smaller k")
@@ -355,15 +367,19 @@ def solve_steady(
         wall_time_s=wall, warm_wall_time_s=warm_wall,
         warm_steps=warm_steps, warm_s=np.array(warm_times), warm_v=np.stack(warm_curves),
         warm_k=warm_k, interrupted=interrupted is not None, warm_ok=warm_ok,
+        abandoned=abandoned,
     )
 
 
 
 #: The Chebyshev steady solve: the first nodes, the cap (the dense LU's cost grows like
-#: (M n)^3; the car needs 48), and the largest trailing Chebyshev coefficient, relative to
+#: (M n)^3; the car needs 64), and the largest trailing Chebyshev coefficient, relative to
 #: the largest, of a resolved plan.
 NODES_START, NODES_CAP = 16, 64
 TAIL_TOL = 1e-5
+#: An adaptive solve abandons its continuation in k as soon as a converged stage's tail
+#: exceeds ABANDON * TAIL_TOL (it would not shrink at larger k) and refines from there.
+ABANDON = 30.0
 
 
 def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
@@ -458,10 +474,13 @@ def solve_on_nodes(
     M = nodes or NODES_START
     ends = sketch(np.array([0.0, 1.0]))
 
+    def too_few(v: np.ndarray) -> bool:  # the tails keep their size along k (issue 10)
+        return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > ABANDON * tail_tol
+
     def from_sketch(M: int) -> SteadyResult:
         return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
-                            grid=ChebyshevGrid(M, ends[0], ends[1]))
+                            grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few)
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s
@@ -469,11 +488,12 @@ def solve_on_nodes(
     while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
             and not result.interrupted:
         finer = next_nodes(M, result.v, tail_tol)
-        if result.converged:
+        if result.converged or result.abandoned:  # from the coarse plan, at its k
             v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
-            again = solve_steady(model, v1, k=k, lagrangian=lagrangian,
+            again = solve_steady(model, v1, k=k, k_start=result.k_reached,
+                                 lagrangian=lagrangian, abandon=too_few,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]))
-            if not again.converged:  # Newton at k from the coarse plan: try from the sketch
+            if not (again.converged or again.abandoned):  # no way on from there
                 again = from_sketch(finer)
         else:
             again = from_sketch(finer)

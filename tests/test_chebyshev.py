@@ -225,6 +225,31 @@ def test_the_gramian_solve_is_lstsq_with_its_rcond():
                                    atol=1e-12)
 
 
+def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(monkeypatch):
+    """The 16-node plan of the unicycle has a tail of 5e-4 already at the warm-up's k = 30:
+    the continuation stops there and goes on on more nodes from that curve -- the same
+    plan as a solve on those nodes from the start."""
+    import motionsketch_cli.steady as steady
+
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    model = compile_problem(problem)
+    runs = []
+    original = steady.solve_steady
+
+    def recorded(*args, **kwargs):
+        result = original(*args, **kwargs)
+        runs.append(result)
+        return result
+
+    monkeypatch.setattr(steady, "solve_steady", recorded)
+    adaptive = solve(problem, compiled=model, method="steady")
+    assert runs[0].abandoned and runs[0].k_reached == 30.0 and len(runs[0].v) == 16
+    assert "abandoned at k = 30" in runs[0].message
+    assert adaptive.status == Status.FINISHED and adaptive.spectral.tried == (16, 24)
+    fixed = solve(problem, compiled=model, method="steady", nodes=24)
+    np.testing.assert_allclose(adaptive.spectral.v, fixed.spectral.v, atol=1e-9)
+
+
 def test_newton_stops_at_the_rounding_floor_on_many_nodes():
     problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
     s = solve(problem, method="steady", nodes=48)
