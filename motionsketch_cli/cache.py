@@ -270,7 +270,7 @@ def load_problem_cached(
                     return problem, dataclasses.replace(
                         compiled, compile_time_s=time.perf_counter() - begin)
     problem = problem_from_text(text, source)
-    if use_cache:
+    if use_cache and problem.robot is None:  # a robot's model loads in milliseconds: no entry
         compiled = compile_cached(problem, lie_depth=lie_depth)
         _write(cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json",
                _problem_entry(problem, symbolic_key(problem, lie_depth)))

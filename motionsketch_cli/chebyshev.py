@@ -180,7 +180,15 @@ def sobolev_inverse(M: int, power: float = 2.0) -> np.ndarray:
 
 def tail(values: np.ndarray, count: int = 3) -> float:
     """How unresolved a curve of nodal ``values`` (shape (M, n)) is: the largest of its last
-    ``count`` Chebyshev coefficients relative to its largest, per coordinate, worst over them."""
+    ``count`` Chebyshev coefficients relative to its largest, per coordinate, worst over them.
+
+    A coordinate that hardly moves (a joint whose values vary by 1e-12: its coefficients
+    are rounding) is measured against TAIL_FLOOR of the largest coefficient of all instead
+    of its own, so that its rounding does not count as a lack of resolution."""
     a = np.abs(coefficients(values))
-    scale = np.maximum(a.max(axis=0), 1e-300)
+    scale = np.maximum(a.max(axis=0), max(TAIL_FLOOR * float(a.max()), 1e-300))
     return float((a[-count:].max(axis=0) / scale).max())
+
+
+#: The smallest coordinate scale :func:`tail` measures against, relative to the largest.
+TAIL_FLOOR = 1e-9

@@ -259,7 +259,7 @@ def check(
         timeout = _compile_limit(compile_timeout)
         with interrupts.deadline(timeout):
             problem = load_problem(problem_file)
-            geometry = build_geometry(problem)
+            geometry = build_geometry(problem) if problem.robot is None else None
             compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
     except interrupts.DeadlineExceeded:
         raise _fail(ProblemValueError(
@@ -272,12 +272,18 @@ def check(
     out.print(f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
               f"{compiled.m} inadmissible covectors, {system.p} controls "
               f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
-    frames = [("F_c (columns: inadmissible covectors)", geometry.Fc)]
-    if compiled.p:
-        frames.append(("F_f (columns: admissible fields)", geometry.Ff))
-    for label, matrix in frames:
-        out.print(f"\n{label} =")
-        out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
+    if problem.robot is not None:  # F_c comes from Pinocchio: the model and its tasks
+        from .robots.problem import describe
+
+        for line in describe(problem):
+            out.print(line, markup=False)
+    else:
+        frames = [("F_c (columns: inadmissible covectors)", geometry.Fc)]
+        if compiled.p:
+            frames.append(("F_f (columns: admissible fields)", geometry.Ff))
+        for label, matrix in frames:
+            out.print(f"\n{label} =")
+            out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
     if problem.form == "projector":
         out.print("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
                   "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "

@@ -232,9 +232,10 @@ def full_rank_measure(F: np.ndarray) -> np.ndarray:
     The first is blind to a column shrinking to nothing (it normalises each
     column); the second catches that.  Both are 1 for orthonormal columns.
     """
-    norms = np.linalg.norm(F, axis=-2)
-    return np.minimum(connection.rank_measure(F),
-                      norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
+    with np.errstate(over="ignore", invalid="ignore"):  # columns of 1e300: inf, rank lost
+        norms = np.linalg.norm(F, axis=-2)
+        return np.minimum(connection.rank_measure(F),
+                          norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
 
 
 def covector_rank_measure(A: np.ndarray) -> np.ndarray:
@@ -308,6 +309,13 @@ def compile_problem(
     deepest Lie bracket compiled for the controllability check.  A pure
     function: :func:`cache.compile_cached` wraps it with the compile cache.
     """
+    if problem.robot is not None:  # the geometry comes from Pinocchio, not from sympy
+        from .robots.model import robot_model
+
+        model = robot_model(problem)
+        if check:
+            verify(model, problem, points)
+        return model
     from .codegen import generate_source
     from .geometry import build_geometry, domain_guards, lie_brackets
 

@@ -175,6 +175,7 @@ class Problem:
     text: str = ""
     lines: Mapping[str, int] = field(default_factory=dict, repr=False)
     symbolic: bool = True
+    robot: Any = field(default=None, compare=False)  # robots.problem.RobotSpec
 
     @property
     def state(self) -> tuple[sp.Symbol, ...]:
@@ -703,6 +704,10 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
                                "is a few KiB of YAML", source=source)
     data, lines = _read_yaml(text, source)
     fields = _Fields(data, lines, source)
+    if isinstance(data, dict) and "robot" in data:  # a robot through Pinocchio (issue 11)
+        from .robots.problem import robot_problem
+
+        return robot_problem(fields, text, source, lines)
     fields.mapping(data, "", TOP_KEYS)
 
     state = _state(fields)

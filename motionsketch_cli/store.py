@@ -31,6 +31,9 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           correction_wall_time_s                  (solver.correct)
     solver/discretisation (steady: chebyshev or differences), nodes, nodes_tried,
           nodes_tail, nodes_resolved           (a Chebyshev steady solve)
+    frames/NAME/planned, frames/NAME/followed, frames/NAME/corrected [N, 3]
+                      a robot's task frames in world coordinates along the plan and the
+                      followed paths; attrs robot_model (and robot_urdf, its text)
     nodes/t [M], nodes/v [M, n], nodes/coefficients [M, n], nodes/u_corrected [M, p]
                       the Chebyshev plan on its nodes, its coefficients and the landed
                       controls there (the datasets above hold them on the grid t)
@@ -248,6 +251,15 @@ class ResultWriter:
             f.create_dataset("nodes/coefficients", data=coefficients(nodes.v))
             if solution.correction is not None:
                 f.create_dataset("nodes/u_corrected", data=solution.correction.u)
+        workspace = getattr(solution.compiled, "workspace", None)
+        if workspace is not None:  # a robot: its task frames in the world, and its model
+            paths = {"planned": solution.path, "followed": controls.followed}
+            if solution.corrected is not None:
+                paths["corrected"] = solution.corrected.followed
+            for which, x in paths.items():
+                for name, xyz in workspace(x).items():
+                    f.create_dataset(f"frames/{name}/{which}", data=xyz)
+            f.attrs.update(solution.compiled.attributes())
         group = f.create_group("obstacles")
         for j, o in enumerate(problem.obstacles):
             g = group.create_group(str(j))

@@ -154,10 +154,15 @@ def test_both_discretisations_agree_on_every_shipped_problem(name, shipped):
     assert cheb.status == diff.status == Status.FINISHED
     assert cheb.corrected.errors.final_state_error <= 1e-8
     # the pure final-state error is a property of the plan: within the differences'
-    # discretisation error on the file's points (a few per cent of it)
+    # discretisation error on the file's points -- a few per cent of it where the O(1/k)
+    # error dominates, else (the Panda at k = 1e4: 1.5e-6) the differences' own error,
+    # estimated from the same solve on twice the points (second order: 4/3 of the change)
+    finer = shipped(name, method="steady", discretisation="differences",
+                    points=2 * diff.flow.t.size - 1)
     pure_c = cheb.controls.errors.final_state_error
     pure_d = diff.controls.errors.final_state_error
-    assert abs(pure_c - pure_d) <= 0.1 * pure_d, (pure_c, pure_d)
+    own = 4 / 3 * abs(finer.controls.errors.final_state_error - pure_d)
+    assert abs(pure_c - pure_d) <= 0.1 * pure_d + 2 * own, (pure_c, pure_d, own)
     energy_c, energy_d = cheb.controls.errors.energy, diff.controls.errors.energy
     assert abs(energy_c - energy_d) <= 0.02 * energy_d, (energy_c, energy_d)
 

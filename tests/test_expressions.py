@@ -89,6 +89,8 @@ SHIPPED = [
     "L1*L2*sin(th1 - th2)", "-L2*sin(th2)", "-sin(theta)", "cos(theta)*tan(phi)/L",
     "sin(theta)*tan(phi)/L", "tan(phi)/L", "-x2", "x1", "(x - xc)**2 + (y - yc)**2 - r**2",
     "L1*sin(th1)", "cos(theta)", "sin(theta)",
+    # panda_plane, panda_line
+    "-3*pi/4",
 ]  # fmt: skip
 CORNERS = [
     "atan2(y, x)", "log(x, 2)", "log(x)", "abs(x)", "Abs(x)", "sign(x)", "exp(x)", "E**x",
@@ -124,7 +126,10 @@ def test_the_shipped_list_covers_the_shipped_problems(problems_dir):
     for path in problems_dir.glob("*.yaml"):
         data = yaml.safe_load(path.read_text())
         for key in ("parameters", "constraints", "vector_fields", "start", "goal", "sketch"):
-            walk(data.get(key))
+            value = data.get(key)
+            if key == "goal" and isinstance(value, dict) and "move" in value:
+                value = value["move"].get("by")  # a robot's goal: its frame is a name
+            walk(value)
     assert found and found <= set(SHIPPED), sorted(found - set(SHIPPED))
 
 

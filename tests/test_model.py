@@ -50,7 +50,9 @@ def close(actual, expected, rtol=1e-6):
 
 def test_it_is_a_model(model):
     assert isinstance(model, Model)
-    assert model.max_order >= 2
+    # exact to order 2 (generated code) or to order 1 with order 2 by the documented
+    # differences (Pinocchio); either way every order is checked against differences below
+    assert model.max_order >= 1
     assert len(model.state_names) == model.n and len(model.field_names) == model.p
     assert model.m + model.p == model.n or model.p == 0  # square F, or covectors alone
 

@@ -1,0 +1,141 @@
+"""A robot's kinematics through Pinocchio: loading, locked joints, frames and their jets.
+
+The only module that imports ``pinocchio`` (the ``robots`` extra).  A model comes from
+example-robot-data by name (``robot.model``) or from a URDF file (``robot.urdf``); joints
+listed in ``robot.locked`` are held at their values (``pin.buildReducedModel``).  Every
+remaining joint must have one coordinate (revolute or prismatic): the state is the joint
+values, named by the joints.
+
+:meth:`Kinematics.frames` evaluates, at a batch of configurations, the world placement of
+each frame asked for, its LOCAL_WORLD_ALIGNED Jacobian and (``order`` 1) its kinematic
+Hessian H[:, i, a] = dJ[:, i]/dq_a.  Measured pitfall of pin 4.1's Python binding: the
+(6, nv, nv) Hessian it returns is C-ordered but holds column-major data, so it is read
+with ``ravel().reshape(shape, order="F")`` (then it matches finite differences to 1e-10;
+``tests/test_robots.py``).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: What to install for robot problems.
+INSTALL = "pip install 'motionsketch[robots]' (pin, example-robot-data)"
+
+
+def available() -> bool:
+    """Whether Pinocchio and example-robot-data can be imported (the ``robots`` extra)."""
+    return all(importlib.util.find_spec(name) is not None
+               for name in ("pinocchio", "example_robot_data"))
+
+
+def load_model(name: str | None, urdf: Path | None) -> Any:
+    """The full Pinocchio model of an example-robot-data ``name`` or a ``urdf`` file.
+
+    Raises ValueError (with the known names) for an unknown name, OSError or
+    ValueError for a URDF that cannot be read."""
+    import pinocchio as pin
+
+    if urdf is not None:
+        return pin.buildModelFromUrdf(str(urdf))
+    return _named_model(name)
+
+
+@functools.lru_cache(maxsize=8)
+def _named_model(name: str) -> Any:
+    """An example-robot-data robot's kinematic model from its URDF alone (its loader's
+    ``load`` also builds the collision and visual meshes: 0.8 s for the Panda, against
+    0.05 s), kept per process: a built model is never modified (locked joints make a new,
+    reduced one)."""
+    import example_robot_data as erd
+    import example_robot_data.robots_loader as loaders
+    import pinocchio as pin
+
+    loader = getattr(loaders, "ROBOTS", {}).get(name)
+    if loader is None:
+        raise ValueError(f"example-robot-data has no robot `{name}`; it has "
+                         f"{', '.join(sorted(getattr(loaders, 'ROBOTS', {}))[:12])}, ...")
+    try:
+        relative = os.path.join(loader.path, loader.urdf_subpath, loader.urdf_filename)
+        root = loader.model_path or loaders.getModelPath(relative)
+        joint = pin.JointModelFreeFlyer() if loader.free_flyer else None
+        path = os.path.join(root, relative)
+        return pin.buildModelFromUrdf(path, joint) if joint else pin.buildModelFromUrdf(path)
+    except Exception:  # noqa: BLE001 -- an SDF robot or another loader layout: its own load
+        return erd.load(name).model
+
+
+@dataclass
+class Kinematics:
+    """A reduced Pinocchio model (locked joints removed) and the data to evaluate it."""
+
+    model: Any
+    data: Any
+    joint_names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @classmethod
+    def build(cls, full: Any, locked: dict[str, float]) -> Kinematics:
+        import pinocchio as pin
+
+        reference = pin.neutral(full)
+        ids = []
+        for name, value in locked.items():
+            j = full.getJointId(name)
+            reference[full.joints[j].idx_q] = value
+            ids.append(j)
+        model = pin.buildReducedModel(full, ids, reference) if ids else full
+        names = tuple(model.names[j] for j in range(1, model.njoints))
+        bad = [names[j - 1] for j in range(1, model.njoints) if model.joints[j].nq != 1
+               or model.joints[j].nv != 1]
+        if bad:
+            raise ValueError(f"joint(s) {', '.join(bad)} have more than one coordinate; "
+                             "only revolute and prismatic joints are supported (lock them)")
+        return cls(model, model.createData(), names, np.array(model.lowerPositionLimit),
+                   np.array(model.upperPositionLimit))
+
+    def has_frame(self, name: str) -> bool:
+        return bool(self.model.existFrame(name))
+
+    def frames(self, X: np.ndarray, names: tuple[str, ...], order: int = 0
+               ) -> dict[str, tuple[np.ndarray, ...]]:
+        """{frame: (p (B, 3), R (B, 3, 3), J (B, 6, n)[, H (B, 6, n, n)])} at the B
+        configurations ``X`` (B, n), world coordinates (LOCAL_WORLD_ALIGNED)."""
+        import pinocchio as pin
+
+        model, data = self.model, self.data
+        X = np.asarray(X, dtype=float).reshape(-1, model.nq)
+        B, n = X.shape
+        ids = [model.getFrameId(name) for name in names]
+        p = np.empty((len(ids), B, 3))
+        R = np.empty((len(ids), B, 3, 3))
+        J = np.empty((len(ids), B, 6, n))
+        H = np.empty((len(ids), B, 6, n, n)) if order else None
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for b in range(B):
+            pin.computeJointJacobians(model, data, X[b])
+            pin.updateFramePlacements(model, data)
+            if order:
+                pin.computeJointKinematicHessians(model, data)
+            for f, fid in enumerate(ids):
+                placement = data.oMf[fid]
+                p[f, b] = placement.translation
+                R[f, b] = placement.rotation
+                J[f, b] = pin.getFrameJacobian(model, data, fid, frame)
+                if order:
+                    h = pin.getFrameKinematicHessian(model, data, fid, frame)
+                    H[f, b] = h.ravel().reshape(h.shape, order="F")  # the layout fix
+        return {name: (p[f], R[f], J[f]) + ((H[f],) if order else ())
+                for f, name in enumerate(names)}
+
+    def placement(self, q: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(p, R) of frame ``name`` at one configuration."""
+        p, R, _ = self.frames(np.asarray(q, dtype=float)[None], (name,))[name]
+        return p[0], R[0]

@@ -1,0 +1,123 @@
+"""A robot from Pinocchio as a :class:`model.Model`: the tasks are its holonomic constraints.
+
+The state is the unlocked joints' values q; the constraints are the task equations
+c(q) = 0 (:mod:`robots.tasks`), so F_c = dc/dq^T and the metric is the basis-free
+G = k Q + P (:mod:`projector`), which needs F_c's jet alone.  Where the jets come from:
+
+* F_c (order 0) from the frames' Jacobians, exact;
+* dF_c (order 1) from their kinematic Hessians, exact (closed forms in
+  :mod:`robots.tasks`);
+* ddF_c (order 2, for the Newton matrix) by central differences of the exact dF_c
+  (as :func:`model.second_by_differences`, eps 1e-6: O(eps^2) relative; the 2n shifted
+  batches in one evaluation) -- one more
+  derivative along the chain would be exact but needs the third kinematic derivatives,
+  which Pinocchio does not give.  ``max_order`` is therefore 1.
+
+The controls are the joint velocities u = P(q) v_t (:class:`systems.Projected`), the
+followed path integrates qdot = P(q) u(t) and stays on the tasks by construction.
+Everything downstream (flow, steady solve, landing, error table, HDF5) is that of the
+symbolic problems: :class:`RobotModel` is a :class:`compiled.CompiledProblem` whose
+geometry is computed here instead of by generated code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..compiled import CompiledProblem
+from .tasks import Equation, evaluate
+
+#: Step of the differences of dF_c that give ddF_c.
+EPS = 1e-6
+
+
+@dataclass(frozen=True)
+class RobotModel(CompiledProblem):
+    """A Pinocchio robot with task constraints (see the module docstring)."""
+
+    max_order: ClassVar[int] = 1
+
+    kinematics: Any = field(default=None, repr=False, compare=False)
+    equations: tuple[Equation, ...] = ()
+    frame_names: tuple[str, ...] = ()
+    sketch_values: Any = field(default=None, repr=False, compare=False)
+    robot_name: str = ""
+    robot_urdf: str | None = field(default=None, repr=False)
+
+    # ---- the Model protocol -----------------------------------------------------------
+    def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """(c, F_c[, dF_c]) at x (..., n): shapes (..., m), (..., n, m), (..., n, n, m)."""
+        x = np.asarray(x, dtype=float)
+        batch = x.shape[:-1]
+        kin = self.kinematics.frames(x.reshape(-1, self.n), self.frame_names, order)
+        out = evaluate(list(self.equations), kin, order)
+        return tuple(a.reshape(batch + a.shape[1:]) for a in out)
+
+    def covectors(self, x: np.ndarray, order: int = 0
+                  ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        active = np.arange(self.n)
+        if order == 0:
+            return (self._jet(x, 0)[1],), active
+        if order == 1:
+            return self._jet(x, 1)[1:], active
+        # ddF_c by central differences of the exact dF_c (model.second_by_differences), all
+        # 2n shifted batches in one evaluation of the kinematics
+        x = np.asarray(x, dtype=float)
+        steps = EPS * np.concatenate([np.zeros((1, self.n)), np.eye(self.n), -np.eye(self.n)])
+        shifted = x[None] + steps.reshape((2 * self.n + 1,) + (1,) * (x.ndim - 1) + (self.n,))
+        _, A, dA = self._jet(shifted, 1)
+        plus, minus = dA[1: self.n + 1], dA[self.n + 1:]
+        dd = np.moveaxis((plus - minus) / (2 * EPS), 0, x.ndim - 1)  # (..., b, a, i, j)
+        ddA = 0.5 * (dd + np.swapaxes(dd, x.ndim - 1, x.ndim))
+        return (A[0], dA[0], ddA), active
+
+    def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
+        return self.covectors(x, order)[0]  # p = 0: F is F_c
+
+    def q(self, x: np.ndarray) -> np.ndarray:
+        return self._jet(x, 0)[0]
+
+    def brackets(self, x: np.ndarray) -> np.ndarray:  # no fields: Chow's check uses P
+        return np.zeros(np.shape(x)[:-1] + (self.n, 0))
+
+    def F(self, x: np.ndarray) -> np.ndarray:
+        return self.frame(x)[0]
+
+    def sketch(self, t: np.ndarray) -> np.ndarray:
+        return self.sketch_values(np.asarray(t, dtype=float))
+
+    # ---- what the result file adds for a robot ------------------------------------------
+    def workspace(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """{frame: world positions (N, 3)} of the task frames along the joint curve ``x``
+        (NaN where x is not finite: a failed integration)."""
+        x = np.asarray(x, dtype=float)
+        ok = np.isfinite(x).all(axis=-1)
+        out = {name: np.full(x.shape[:-1] + (3,), np.nan) for name in self.frame_names}
+        if ok.any():
+            kin = self.kinematics.frames(x[ok], self.frame_names)
+            for name in self.frame_names:
+                out[name][ok] = kin[name][0]
+        return out
+
+    def attributes(self) -> dict[str, str]:
+        """The model's name (and URDF text, for a file) for the result file's attrs."""
+        return {"robot_model": self.robot_name, **({"robot_urdf": self.robot_urdf}
+                                                   if self.robot_urdf else {})}
+
+
+def robot_model(problem: Any) -> RobotModel:
+    """The :class:`RobotModel` of a robot problem (:mod:`robots.problem`)."""
+    import time
+
+    begin = time.perf_counter()
+    spec = problem.robot
+    return RobotModel(
+        name=problem.name, state_names=problem.state_names, field_names=(), n=problem.n,
+        m=len(spec.equations), p=0, n_holonomic=len(spec.equations), form="projector",
+        start=problem.start, goal=problem.goal, source="", functions={},
+        compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
+        equations=spec.equations, frame_names=spec.frames, sketch_values=problem.sketch_at,
+        robot_name=spec.model, robot_urdf=spec.urdf)

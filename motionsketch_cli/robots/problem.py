@@ -1,0 +1,294 @@
+"""The robot sections of a problem file: ``robot``, ``tasks`` and ``goal: move`` (issue 11).
+
+::
+
+    robot:
+      model: panda                 # an example-robot-data name, or  urdf: FILE  (beside the file)
+      locked: {panda_finger_joint1: 0, panda_finger_joint2: 0}   # joints held fixed
+    tasks:                         # holonomic constraints on frames, world coordinates
+      - {frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}      # through its start position
+      - {frame: panda_hand_tcp, orientation: fixed}              # keeps its start orientation
+      # {frame: F, line: {direction: [dx, dy, dz]}}, {frame: F, point: fixed},
+      # {frame: F, axis: {local: [0, 0, 1]}}  (that axis keeps its start direction)
+    start: {panda_joint1: 0, ...}  # joint values by name, or a list in joint order
+    goal:
+      move: {frame: panda_hand_tcp, by: [0, 0.3, 0]}             # IK keeping every task
+    metric: {k: 1.0e4}             # the projector form
+    sketch: {...}                  # optional; default: the straight line in joint space
+    solver: {method: steady}
+
+The state is the unlocked joints, named by their joint names; everything else (``solver``,
+``sketch``, ``metric.k``) is read as for symbolic problems.  Errors are the usual one-line
+``FILE:LINE: field: message`` (exit 2): an unknown model, joint or frame, a start outside
+the joint limits, a goal off a task, an IK that does not converge (with how far it got).
+Workspace obstacles are not read yet: a robot file with ``obstacles`` is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import limits
+from ..errors import shorten
+from ..problem import (
+    METRIC_KEYS,
+    Problem,
+    _constant,
+    _Fields,
+    _point,
+    _result_name,
+    _sketch,
+    _solver,
+    default_name,
+    parse_expression,
+)
+from . import kinematics
+from .tasks import KINDS, Equation, equations, evaluate
+
+ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
+                  "sketch", "solver", "obstacles")
+ROBOT_KEYS = ("model", "urdf", "locked")
+GOAL_MOVE_KEYS = ("frame", "by")
+#: Largest task residual accepted at the start (by construction 0) and the goal.
+TASK_TOL = 1e-9
+#: The IK of ``goal: move``: damped least squares on [tasks; position error].
+IK_TOL, IK_ITER, IK_DAMPING = 1e-12, 100, 1e-6
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """What a robot problem adds to :class:`problem.Problem`."""
+
+    model: str
+    urdf: str | None
+    locked: dict[str, float]
+    tasks: tuple[tuple[str, Any, str], ...]  # (kind, spec, frame)
+    equations: tuple[Equation, ...]
+    frames: tuple[str, ...]
+    ik_residual: float = 0.0
+    ik_iterations: int = 0
+    kinematics: Any = field(default=None, repr=False, compare=False)
+
+
+def _vector3(fields: _Fields, raw: Any, path: str) -> np.ndarray:
+    if not isinstance(raw, list) or len(raw) != 3:
+        raise fields.error(path, f"expected a list of 3 numbers (x, y, z), got `{shorten(raw)}`")
+    out = np.array([_constant(parse_expression(v, {}, fields, f"{path}[{i}]"), fields,
+                              f"{path}[{i}]") for i, v in enumerate(raw)])
+    if not np.all(np.abs(out) <= limits.MAX_STATE_VALUE):
+        raise fields.error(path, f"beyond |x| <= {limits.MAX_STATE_VALUE:g}")
+    return out
+
+
+def _load(fields: _Fields, source: str
+          ) -> tuple[kinematics.Kinematics, str, str | None, dict[str, float]]:
+    raw = fields.mapping(fields.data.get("robot"), "robot", ROBOT_KEYS)
+    if not kinematics.available():
+        raise fields.error("robot", f"robot problems need Pinocchio: {kinematics.INSTALL}")
+    if ("model" in raw) == ("urdf" in raw):
+        raise fields.error("robot", "give exactly one of `model: NAME` (example-robot-data) "
+                           "and `urdf: FILE`")
+    urdf_text = None
+    if "model" in raw:
+        name = raw["model"]
+        if not isinstance(name, str) or not name.isidentifier():
+            raise fields.error("robot.model", f"`{shorten(name)}` is not a robot name")
+        try:
+            full = kinematics.load_model(name, None)
+        except Exception as exc:  # noqa: BLE001 -- erd's errors for unknown names vary
+            raise fields.error("robot.model", f"unknown robot `{name}` ({shorten(exc)})"
+                               ) from None
+    else:
+        rel = raw["urdf"]
+        if not isinstance(rel, str) or not rel:
+            raise fields.error("robot.urdf", "expected a file name")
+        path = Path(source).parent / rel if source != "<string>" else Path(rel)
+        try:
+            urdf_text = path.read_text(encoding="utf-8")[: limits.MAX_FILE_BYTES * 8]
+            full = kinematics.load_model(None, path)
+        except (OSError, ValueError, RuntimeError) as exc:
+            raise fields.error("robot.urdf", f"cannot read the URDF `{rel}`: {shorten(exc)}"
+                               ) from None
+        name = Path(rel).stem
+    locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
+    locked = {}
+    for joint, value in locked_raw.items():
+        if not full.existJointName(joint):
+            raise fields.error(f"robot.locked.{joint}", f"`{shorten(joint)}` is not a joint of "
+                               f"`{name}`")
+        locked[joint] = fields.number(value, f"robot.locked.{joint}")
+        j = full.joints[full.getJointId(joint)]
+        if j.nq == 1:
+            low, high = full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q]
+            if not low - 1e-12 <= locked[joint] <= high + 1e-12:
+                raise fields.error(f"robot.locked.{joint}", f"{locked[joint]:g} is outside "
+                                   f"the joint's limits [{low:g}, {high:g}]")
+    try:
+        kin = kinematics.Kinematics.build(full, locked)
+    except ValueError as exc:
+        raise fields.error("robot", str(exc)) from None
+    if len(kin.joint_names) > limits.MAX_STATES:
+        raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
+                           f"{limits.MAX_STATES} states are supported (lock some)")
+    return kin, name, urdf_text, locked
+
+
+def _tasks(fields: _Fields, kin: kinematics.Kinematics, start: np.ndarray
+           ) -> tuple[tuple[tuple[str, Any, str], ...], list[Equation]]:
+    raw = fields.data.get("tasks")
+    if not isinstance(raw, list) or not raw:
+        raise fields.error("tasks", "expected a list of tasks on frames, e.g. "
+                           "`- {frame: tool, plane: {normal: [0, 0, 1]}}`")
+    tasks, eqs = [], []
+    for j, task in enumerate(raw):
+        path = f"tasks[{j}]"
+        task = fields.mapping(task, path, ("frame",) + KINDS)
+        frame = task.get("frame")
+        if not isinstance(frame, str) or not kin.has_frame(frame):
+            raise fields.error(f"{path}.frame", f"`{shorten(frame)}` is not a frame of the robot")
+        kinds = [k for k in KINDS if k in task]
+        if len(kinds) != 1:
+            raise fields.error(path, f"give exactly one of {', '.join(KINDS)}")
+        kind = kinds[0]
+        spec: Any = task[kind]
+        where = f"{path}.{kind}"
+        if kind in ("point", "orientation"):
+            if spec != "fixed":
+                raise fields.error(where, f"expected `fixed`, got `{shorten(spec)}`")
+        else:
+            key = {"plane": "normal", "line": "direction", "axis": "local"}[kind]
+            spec = _vector3(fields, fields.mapping(spec, where, (key,)).get(key),
+                            f"{where}.{key}")
+            if not np.linalg.norm(spec) > 1e-12:
+                raise fields.error(f"{where}.{key}", "expected a nonzero vector")
+        p0, R0 = kin.placement(start, frame)
+        tasks.append((kind, spec if isinstance(spec, str) else spec.tolist(), frame))
+        eqs += equations(kind, spec, frame, p0, R0, path)
+    if len(eqs) >= kin.model.nq:
+        raise fields.error("tasks", f"{len(eqs)} task equations leave no freedom to the "
+                           f"{kin.model.nq} joints; drop some")
+    return tuple(tasks), eqs
+
+
+def _residual(kin: kinematics.Kinematics, eqs: list[Equation], frames: tuple[str, ...],
+              q: np.ndarray) -> np.ndarray:
+    return evaluate(eqs, kin.frames(q[None], frames), 0)[0][0]
+
+
+def _ik(fields: _Fields, kin: kinematics.Kinematics, eqs: list[Equation],
+        frames: tuple[str, ...], start: np.ndarray, move: dict) -> tuple[np.ndarray, float, int]:
+    """``goal: move``: the joints that put ``frame``'s origin at its start position + ``by``
+    with every task kept, by damped least squares from the start."""
+    frame = move.get("frame")
+    if not isinstance(frame, str) or not kin.has_frame(frame):
+        raise fields.error("goal.move.frame", f"`{shorten(frame)}` is not a frame of the robot")
+    by = _vector3(fields, move.get("by"), "goal.move.by")
+    names = tuple(dict.fromkeys(frames + (frame,)))
+    target = kin.placement(start, frame)[0] + by
+    q = start.copy()
+    norm = np.inf
+    iterations = 0
+    for iterations in range(1, IK_ITER + 1):  # noqa: B007 -- reported below
+        kin_q = kin.frames(q[None], names)
+        c, dc = evaluate(eqs, kin_q, 0)
+        p, _, J = kin_q[frame]
+        r = np.concatenate([c[0], p[0] - target])
+        A = np.vstack([dc[0].T, J[0, :3]])  # (m + 3, n)
+        norm = float(np.linalg.norm(r))
+        if norm <= IK_TOL:
+            break
+        step = A.T @ np.linalg.solve(A @ A.T + IK_DAMPING * np.eye(len(r)), -r)
+        q = q + step
+        if not np.isfinite(q).all():
+            break
+    if not norm <= 1e-9:
+        raise fields.error("goal.move", f"the inverse kinematics did not converge: after "
+                           f"{iterations} "
+                           f"iterations the frame and the tasks are {norm:.2g} off; a task "
+                           "may forbid this move, or it is out of reach")
+    return q, norm, iterations
+
+
+def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]) -> Problem:
+    """Validate a robot problem file (see the module docstring)."""
+    import sympy as sp
+
+    data = fields.data
+    fields.mapping(data, "", ROBOT_TOP_KEYS)
+    if data.get("obstacles"):
+        raise fields.error("obstacles", "workspace obstacles for robots are not supported yet "
+                           "(issue 11); remove `obstacles`")
+    kin, model_name, urdf_text, locked = _load(fields, source)
+    names = kin.joint_names
+    state = tuple(sp.Symbol(nm, real=True) for nm in names)
+    start = _point(fields, "start", state, {})
+    outside = (start < kin.lower - 1e-12) | (start > kin.upper + 1e-12)
+    if outside.any():
+        i = int(np.argmax(outside))
+        raise fields.error(f"start.{names[i]}", f"{start[i]:g} is outside the joint's limits "
+                           f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
+    tasks, eqs = _tasks(fields, kin, start)
+    frames = tuple(dict.fromkeys(eq.frame for eq in eqs))
+    raw_goal = data.get("goal")
+    residual, iterations = 0.0, 0
+    if isinstance(raw_goal, dict) and "move" in raw_goal:
+        fields.mapping(raw_goal, "goal", ("move",))
+        move = fields.mapping(raw_goal["move"], "goal.move", GOAL_MOVE_KEYS)
+        goal, residual, iterations = _ik(fields, kin, eqs, frames, start, move)
+    else:
+        goal = _point(fields, "goal", state, {})
+        off = np.abs(_residual(kin, eqs, frames, goal))
+        if off.max() > TASK_TOL:
+            j = int(np.argmax(off))
+            raise fields.error("goal", f"violates {eqs[j].label} by {off[j]:.3g} (tolerance "
+                               f"{TASK_TOL:g}); move the goal onto every task, or use "
+                               "`goal: move`")
+    outside = (goal < kin.lower - 1e-9) | (goal > kin.upper + 1e-9)
+    if outside.any():
+        i = int(np.argmax(outside))
+        raise fields.error("goal", f"joint `{names[i]}` ends at {goal[i]:.4g}, outside its "
+                           f"limits [{kin.lower[i]:g}, {kin.upper[i]:g}]")
+    metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
+    k = fields.number(metric.get("k", 300), "metric.k", positive=True)
+    if metric.get("form", "projector") != "projector":
+        raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
+                           "admissible basis); drop `form`")
+    if "barrier" in metric:
+        raise fields.error("metric.barrier", "robots have no obstacles yet; drop `barrier`")
+    name = _result_name(fields) if "name" in data else default_name(source)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise fields.error("description", "expected a string")
+    spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
+        equations=tuple(eqs), frames=frames, ik_residual=residual, ik_iterations=iterations,
+        kinematics=kin)
+    return Problem(name=name, description=description, state_names=names, k=k,
+                   form="projector", start=start, goal=goal, solver=_solver(fields),
+                   sketch=_sketch(fields, state, {}, start, goal), source=source, text=text,
+                   lines=lines, robot=spec)
+
+
+def describe(problem: Problem) -> list[str]:
+    """What ``msketch check`` prints of a robot problem: the model, its joints and limits,
+    the tasks and their equations, and the goal's inverse kinematics."""
+    spec = problem.robot
+    kin = spec.kinematics
+    lines = [f"\nrobot `{spec.model}`" + (" (URDF)" if spec.urdf else " (example-robot-data)")
+             + (f", locked: {', '.join(f'{j} = {v:g}' for j, v in spec.locked.items())}"
+                if spec.locked else ""), "joints (start, goal, limits):"]
+    for i, name in enumerate(problem.state_names):
+        lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
+                     f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
+    lines.append(f"tasks on frames {', '.join(spec.frames)} ({len(spec.equations)} equations "
+                 "c(q) = 0, the holonomic constraints; F_c = dc/dq^T from the frames' "
+                 "Jacobians, dF_c from their kinematic Hessians, ddF_c by differences):")
+    for eq in spec.equations:
+        lines.append(f"  {eq.label}")
+    if spec.ik_iterations:
+        lines.append(f"goal by inverse kinematics: {spec.ik_iterations} iterations, residual "
+                     f"{spec.ik_residual:.1e}")
+    return lines

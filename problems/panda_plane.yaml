@@ -1,0 +1,16 @@
+# The Panda's tool slides 0.3 m sideways in a horizontal plane, keeping its orientation
+# (a tray carried level). Needs the robots extra: pip install '.[robots]'.
+name: panda_plane
+description: Panda, tool on a horizontal plane with its start orientation, moved 0.3 m in y
+robot:
+  model: panda
+  locked: {panda_finger_joint1: 0, panda_finger_joint2: 0}
+tasks:
+  - {frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}
+  - {frame: panda_hand_tcp, orientation: fixed}
+start: {panda_joint1: 0, panda_joint2: -pi/4, panda_joint3: 0, panda_joint4: -3*pi/4,
+        panda_joint5: 0, panda_joint6: pi/2, panda_joint7: pi/4}
+goal:
+  move: {frame: panda_hand_tcp, by: [0, 0.3, 0]}
+metric: {k: 1.0e4}
+solver: {points: 100, method: steady}

@@ -1,0 +1,188 @@
+"""Robots from Pinocchio (issue 11): the kinematic jets, the task equations, the problem file
+and the solve.
+
+Expected values: finite differences of pin's own placements and Jacobians (for the
+Hessian layout and for every task's first and second derivatives); the IK's goal holding
+every task; CasADi + IPOPT's optimum of the same problem for the Panda on a plane with its
+orientation fixed, int |qdot|^2 = 0.83907 (measured with the peer at N = 100,
+../shared/notes/robots-measurements.md); the tasks' residuals on the followed path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pinocchio")
+pytest.importorskip("example_robot_data")
+
+from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
+from motionsketch_cli.errors import ProblemValueError  # noqa: E402
+from motionsketch_cli.problem import problem_from_text  # noqa: E402
+from motionsketch_cli.robots.tasks import equations, evaluate  # noqa: E402
+from motionsketch_cli.status import Status  # noqa: E402
+
+from .conftest import PROBLEMS  # noqa: E402
+
+PANDA = """
+name: panda_test
+robot:
+  model: panda
+  locked: {panda_finger_joint1: 0, panda_finger_joint2: 0}
+tasks: TASKS
+start: [0, -0.785398163397, 0, -2.35619449019, 0, 1.57079632679, 0.785398163397]
+goal: GOAL
+metric: {k: 1.0e4}
+solver: {points: 100, method: steady}
+"""
+PLANE = "[{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}]"
+MOVE = "{move: {frame: panda_hand_tcp, by: [0, 0.2, 0]}}"
+
+
+def panda(tasks: str = PLANE, goal: str = MOVE, extra: str = "") -> str:
+    return PANDA.replace("TASKS", tasks).replace("GOAL", goal) + extra
+
+
+@pytest.fixture(scope="module")
+def kin():
+    return problem_from_text(panda()).robot.kinematics
+
+
+def fd(f, x, eps=1e-6):
+    """Central differences of f (values (..., k)) along each coordinate of x (n,): (n, ...)."""
+    out = []
+    for i in range(len(x)):
+        e = np.zeros(len(x))
+        e[i] = eps
+        out.append((f(x + e) - f(x - e)) / (2 * eps))
+    return np.stack(out)
+
+
+def test_the_frame_jacobian_and_hessian_match_differences(kin):
+    q = np.array([0.3, -0.5, 0.2, -2.0, 0.4, 1.2, 0.6])
+    name = "panda_hand_tcp"
+    p, R, J, H = (a[0] for a in kin.frames(q[None], (name,), order=1)[name])
+    # J_v = dp/dq; H[:, i, a] = dJ[:, i]/dq_a (the column-major layout fix)
+    dp = fd(lambda y: kin.placement(y, name)[0], q)
+    np.testing.assert_allclose(J[:3], dp.T, atol=1e-9)
+    dJ = fd(lambda y: kin.frames(y[None], (name,))[name][2][0], q)  # (a, 6, i)
+    np.testing.assert_allclose(H, np.moveaxis(dJ, 0, -1), atol=1e-8)
+    # the angular part: dR/dq_i = [w_i]x R
+    dR = fd(lambda y: kin.placement(y, name)[1], q)
+    for i in range(7):
+        w = J[3:, i]
+        skew = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        np.testing.assert_allclose(dR[i], skew @ R, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind, spec", [("plane", [0.2, 0.1, 1.0]), ("line", [1.0, 0.5, 0.0]),
+                                        ("point", "fixed"), ("orientation", "fixed"),
+                                        ("axis", [0.0, 0.0, 1.0])])
+def test_every_task_equation_has_exact_first_and_second_derivatives(kin, kind, spec):
+    q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    name = "panda_hand_tcp"
+    p0, R0 = kin.placement(q0, name)
+    eqs = equations(kind, spec if isinstance(spec, str) else np.array(spec), name, p0, R0, kind)
+    c0 = evaluate(eqs, kin.frames(q0[None], (name,)), 0)[0][0]
+    assert np.abs(c0).max() < 1e-12  # zero at the start by construction
+    q = q0 + np.array([0.1, -0.2, 0.15, 0.1, -0.3, 0.2, 0.1])
+
+    def jet(y, order=1):
+        return [a[0] for a in evaluate(eqs, kin.frames(y[None], (name,), order), order)]
+
+    c, dc, ddc = jet(q)
+    np.testing.assert_allclose(dc, fd(lambda y: jet(y, 0)[0], q), atol=1e-8)
+    np.testing.assert_allclose(ddc, fd(lambda y: jet(y, 0)[1], q), atol=1e-7)
+    np.testing.assert_allclose(ddc, np.swapaxes(ddc, 0, 1), atol=1e-12)  # a Hessian
+
+
+def test_the_ik_goal_keeps_every_task_and_moves_the_frame():
+    problem = problem_from_text(panda(
+        "[{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}, "
+        "{frame: panda_hand_tcp, orientation: fixed}]"))
+    model = compile_problem(problem)
+    assert np.abs(model.q(problem.goal)).max() < 1e-10
+    kin = problem.robot.kinematics
+    moved = kin.placement(problem.goal, "panda_hand_tcp")[0] \
+        - kin.placement(problem.start, "panda_hand_tcp")[0]
+    np.testing.assert_allclose(moved, [0, 0.2, 0], atol=1e-10)
+    assert problem.robot.ik_iterations <= 20
+
+
+def test_panda_plane_reaches_the_optimum_on_its_tasks():
+    problem = load_problem(PROBLEMS / "panda_plane.yaml")
+    s = solve(problem)
+    assert s.status == Status.FINISHED
+    pure, landed = s.controls.errors, s.corrected.errors
+    assert pure.final_state_error < 1e-4  # O(1/k): measured 1.5e-6
+    assert landed.final_state_error < 1e-8
+    assert landed.max_constraint_followed < 1e-9  # the four task equations, metres/radians
+    assert landed.energy == pytest.approx(0.83907, rel=1e-3)  # CasADi + IPOPT's optimum
+    assert s.spectral is not None and s.spectral.resolved
+
+
+def test_the_controls_are_joint_velocities_named_after_the_joints():
+    s = solve(load_problem(PROBLEMS / "panda_line.yaml"))
+    assert s.status == Status.FINISHED
+    assert s.controls.names == s.problem.state_names
+    assert s.corrected.errors.final_state_error < 1e-8
+    assert s.corrected.errors.max_constraint_followed < 1e-9
+
+
+@pytest.mark.parametrize("text, field, words", [
+    (panda().replace("model: panda", "model: no_such_robot"), "robot.model", "unknown robot"),
+    (panda().replace("panda_finger_joint1: 0,", "elbow: 0,"), "robot.locked.elbow",
+     "not a joint"),
+    (panda("[{frame: tool_tip, plane: {normal: [0, 0, 1]}}]"), "tasks[0].frame",
+     "not a frame"),
+    (panda("[{frame: panda_hand_tcp, plane: {normal: [0, 0, 0]}}]"),
+     "tasks[0].plane.normal", "nonzero"),
+    (panda("[{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}, point: fixed}]"),
+     "tasks[0]", "exactly one"),
+    (panda("[{frame: panda_hand_tcp, point: moving}]"), "tasks[0].point", "fixed"),
+    (panda(goal="{move: {frame: panda_hand_tcp, by: [0, 0, 0.2]}}"), "goal.move",
+     "did not converge"),  # up, off the plane
+    (panda(goal="[0, -0.5, 0, -2.35619449019, 0, 1.57079632679, 0.785]"),  # z moves
+     "goal", "violates"),
+    (panda().replace("start: [0,", "start: [3.5,"), "start.panda_joint1", "limits"),
+    (panda().replace("panda_finger_joint1: 0,", "panda_finger_joint1: 1.0e+300,"),
+     "robot.locked.panda_finger_joint1", "limits"),
+    (panda(extra="obstacles: [{type: sphere, coords: [x, y, z], center: [0, 0, 0], "
+           "radius: 0.1}]\n"), "obstacles", "not supported"),
+    (panda().replace("metric: {k: 1.0e4}", "metric: {k: 1.0e4, form: seed}"),
+     "metric.form", "projector"),
+])
+def test_bad_robot_input_is_one_located_error(text, field, words):
+    with pytest.raises(ProblemValueError) as info:
+        problem_from_text(text, "robot.yaml")
+    assert info.value.field == field and words in str(info.value), str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_without_pinocchio_a_robot_file_says_what_to_install(monkeypatch):
+    from motionsketch_cli.robots import kinematics
+
+    monkeypatch.setattr(kinematics, "available", lambda: False)
+    with pytest.raises(ProblemValueError, match=r"pip install 'motionsketch\[robots\]'"):
+        problem_from_text(panda(), "robot.yaml")
+
+
+def test_the_result_file_keeps_the_frames_and_the_model(tmp_path):
+    import h5py
+
+    from motionsketch_cli import write_result
+
+    problem = load_problem(PROBLEMS / "panda_plane.yaml")
+    s = solve(problem)
+    path = write_result(tmp_path / "panda.h5", s)
+    with h5py.File(path) as f:
+        assert f.attrs["robot_model"] == "panda"
+        planned = f["frames/panda_hand_tcp/planned"][()]
+        followed = f["frames/panda_hand_tcp/corrected"][()]
+        assert planned.shape == (len(f["t"]), 3) and "frames/panda_hand_tcp/followed" in f
+        kin = problem.robot.kinematics
+        np.testing.assert_allclose(planned[0], kin.placement(problem.start, "panda_hand_tcp")[0])
+        # the tool stays on its plane (z of the start) and ends 0.3 m over in y
+        assert np.abs(followed[:, 2] - planned[0, 2]).max() < 1e-9
+        np.testing.assert_allclose(followed[-1] - followed[0], [0, 0.3, 0], atol=1e-8)
+        assert list(f["controls/u"].attrs["names"]) == list(problem.state_names)
