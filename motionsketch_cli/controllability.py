@@ -112,11 +112,15 @@ def _projected_brackets(model: Model, x: np.ndarray, depth: int, target: int
     eye = np.broadcast_to(np.eye(n), x.shape[:-1] + (n, n))
     if m == 0:
         return eye.copy(), np.zeros(n, dtype=int)
-    A, dA, ddA = (J[..., :m] for J in model.frame(x, order=2))
-    Q, dQ, ddQ = projector_jet(A, dA, ddA)
-    P, dP, ddP = eye - Q, -dQ, -ddQ
+    # P alone first: where it has the rank already (holonomic constraints only: every arm)
+    # no bracket is needed, and P's second jet (n^4 per point) is never formed
+    P = eye - projector_jet(model.frame(x)[0][..., :m])[0]
     columns, depths = [P], [np.zeros(n, dtype=int)]
     if depth >= 1 and (_rank(P) < target).any():
+        A, dA, ddA = (J[..., :m] for J in model.frame(x, order=2))
+        Q, dQ, ddQ = projector_jet(A, dA, ddA)
+        P, dP, ddP = eye - Q, -dQ, -ddQ
+        columns = [P]
         # T[a, j, i] = sum_b d_b P_aj P_bi: the derivative of column j along column i
         T = np.einsum("...baj,...bi->...aji", dP, P)
         first = np.swapaxes(T, -1, -2) - T  # [P_i, P_j]_a at [a, i, j]

@@ -466,7 +466,8 @@ def solve_on_nodes(
     With ``nodes`` the solve uses that many.  Otherwise it starts on NODES_START nodes and,
     while the plan's trailing Chebyshev coefficients exceed ``tail_tol`` (a plan on too few
     nodes can converge to another curve: its tail says so) or Newton fails, solves again
-    on as many nodes as the coefficients' decay asks for (:func:`next_nodes`) -- from the
+    on as many nodes as the coefficients' decay asks for (:func:`next_nodes`; 8 more where
+    Newton failed: an unconverged curve's tail means nothing) -- from the
     previous polynomial by Newton at k where it converged, from the sketch with the
     warm-up where it did not -- up to NODES_CAP.  ``Spectral.resolved`` is False where
     the cap was reached first.
@@ -487,7 +488,9 @@ def solve_on_nodes(
     tail = chebyshev.tail(result.v)
     while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
             and not result.interrupted:
-        finer = next_nodes(M, result.v, tail_tol)
+        # the tail of a curve Newton did not converge on says nothing: then 8 more nodes
+        finer = (next_nodes(M, result.v, tail_tol) if result.converged or result.abandoned
+                 else min(NODES_CAP, M + 8))
         if result.converged or result.abandoned:  # from the coarse plan, at its k
             v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
             again = solve_steady(model, v1, k=k, k_start=result.k_reached,

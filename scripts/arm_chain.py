@@ -1,7 +1,11 @@
 """Problem files for a planar L-link arm whose end effector stays on a vertical line.
 
     python scripts/arm_chain.py 2 4 8 [--out DIR] [--k 300] [--points 250] [--length 1]
-                                      [--fields]
+                                      [--fields] [--urdf]
+
+With ``--urdf`` the same arm and motion as a URDF and a robot problem (Pinocchio, issue 11):
+``arm_chain_L.urdf`` and ``arm_chain_urdf_L.yaml``, the joints' relative angles as the state
+and the tip held on the plane x = x0.
 
 The L-link generalisation of ``problems/two_link_vertical.yaml``.  States: the end
 effector (x, y) and the absolute joint angles th1..thL; links of lengths l1..lL
@@ -207,6 +211,59 @@ def arm_chain_yaml(
     return "\n".join(lines) + "\n"
 
 
+def arm_chain_urdf(L: int, length: float = 1.0) -> str:
+    """The URDF of the planar L-link arm: revolute joints j1..jL about z, each link of
+    ``length`` along its x axis, a fixed frame ``tip`` at the end of the last link."""
+    parts = ['<?xml version="1.0"?>', f'<robot name="arm_chain_{L}">', '  <link name="base"/>']
+    parent = "base"
+    for i in range(1, L + 1):
+        origin = "0 0 0" if i == 1 else f"{_num(length)} 0 0"
+        parts += [f'  <link name="link{i}"/>',
+                  f'  <joint name="j{i}" type="revolute">',
+                  f'    <parent link="{parent}"/><child link="link{i}"/>',
+                  f'    <origin xyz="{origin}" rpy="0 0 0"/><axis xyz="0 0 1"/>',
+                  '    <limit lower="-6.3" upper="6.3" effort="1" velocity="1"/>',
+                  '  </joint>']
+        parent = f"link{i}"
+    parts += ['  <link name="tip"/>', '  <joint name="tip_joint" type="fixed">',
+              f'    <parent link="{parent}"/><child link="tip"/>',
+              f'    <origin xyz="{_num(length)} 0 0" rpy="0 0 0"/>', '  </joint>', '</robot>']
+    return "\n".join(parts) + "\n"
+
+
+def arm_chain_robot_yaml(L: int, urdf_name: str, *, k: float = 300, points: int = 250,
+                         length: float = 1.0) -> str:
+    """The robot problem of the same arm and motion (issue 11): the URDF beside it, the
+    joints' relative angles as the state, one task (the tip on the plane x = x0, the
+    vertical line of the symbolic file: the arm is planar), steady on Chebyshev nodes."""
+    ls = _lengths(L, length)
+    reach = sum(ls)
+    x0 = reach * math.sqrt(2) / 4
+    ends = []
+    for side in (-1, 1):
+        th = zigzag_angles(ls, x0, reach * (0.5 + side * math.sqrt(2) / 4))
+        relative = np.diff(np.concatenate([[0.0], th]))
+        ends.append(", ".join(_num(v) for v in relative))
+    return "\n".join([
+        f"# Planar {L}-link arm from its URDF ({urdf_name}, written beside this file by",
+        "# scripts/arm_chain.py --urdf): the end effector `tip` stays on the vertical line",
+        "# x = x0 (a plane x = x0: the arm moves in z = 0) while it moves up, as in",
+        f"# arm_chain_{L}.yaml.  Joint values are the relative angles.",
+        f"name: arm_chain_urdf_{L}",
+        "robot:",
+        f"  urdf: {urdf_name}",
+        "tasks:",
+        "  - {frame: tip, plane: {normal: [1, 0, 0]}}",
+        f"start: [{ends[0]}]",
+        f"goal: [{ends[1]}]",
+        "metric:",
+        f"  k: {k:g}",
+        "solver:",
+        f"  points: {points}",
+        "  method: steady",
+    ]) + "\n"
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     """Write ``DIR/arm_chain_L.yaml`` for every L given on the command line."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -220,11 +277,21 @@ def main(argv: Sequence[str] | None = None) -> None:
                         help="give the admissible fields as vector_fields")
     parser.add_argument("--form", choices=["seed", "projector"], default="seed",
                         help="metric.form (default seed)")
+    parser.add_argument("--urdf", action="store_true",
+                        help="write the arm as a URDF and a robot problem file (Pinocchio)")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     for L in args.L:
         path = args.out / f"arm_chain_{L}.yaml"
         length = 1.0 / L if args.length.replace(" ", "") == "1/L" else float(args.length)
+        if args.urdf:
+            urdf = args.out / f"arm_chain_{L}.urdf"
+            urdf.write_text(arm_chain_urdf(L, length))
+            path = args.out / f"arm_chain_urdf_{L}.yaml"
+            path.write_text(arm_chain_robot_yaml(L, urdf.name, k=args.k, points=args.points,
+                                                 length=length))
+            print(path)
+            continue
         path.write_text(arm_chain_yaml(L, k=args.k, points=args.points, length=length,
                                        fields=args.fields, form=args.form))
         print(path)

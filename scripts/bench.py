@@ -20,7 +20,8 @@ For each problem and grid size N, in one run on one machine:
   mean |followed - planned| and the control energy int |u|^2 dt of the corrected
   controls (Chebyshev, and the differences' energy beside it);
 * with the ``peers`` extra installed (CasADi): CasADi + IPOPT on the same grid
-  (:mod:`peers`: RK4 multiple shooting, control-energy objective), its time, the ratios
+  (:mod:`peers`: RK4 multiple shooting, control-energy objective; for a robot
+  :mod:`peers_robots`: its forward kinematics in SX, the tasks at the nodes), its time, the ratios
   msketch-steady / CasADi for both discretisations, its final-state error and energy.
 """
 
@@ -149,8 +150,13 @@ def main() -> None:
                        f"chebyshev {cheb.status}"]
                 if have_peers:
                     fast = cheb_s < FAST_S
-                    peer = peers.solve_collocation(
-                        path, N, repeats=args.runs * (FAST_FACTOR if fast else 1))
+                    repeats = args.runs * (FAST_FACTOR if fast else 1)
+                    if problem.robot is not None:  # forward kinematics in SX, tasks at nodes
+                        import peers_robots
+
+                        peer = peers_robots.solve_robot(path, N, repeats=repeats)
+                    else:
+                        peer = peers.solve_collocation(path, N, repeats=repeats)
                     row += [f"{peer['time_s']:.4f}", f"{cheb_s / peer['time_s']:.2f}x",
                             f"{diff_s / peer['time_s']:.2f}x",
                             f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]

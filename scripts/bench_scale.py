@@ -1,6 +1,7 @@
 """Scaling benchmark: compile and solve times against the number of states n and of points N.
 
     python scripts/bench_scale.py [--links 2 8] [--runs 3] [--points 100 250 500 1000]
+                                  [--urdf-links 2 8 16 32]
 
 Prints the machine and two markdown tables.
 
@@ -18,6 +19,10 @@ Prints the machine and two markdown tables.
 (b) ``problems/two_link_vertical.yaml`` and ``problems/unicycle_parallel_park.yaml`` at
     N = 100, 250, 500, 1000, methods ``flow`` and ``steady`` (``correct=False``), and the
     ratio time(N=1000) / time(N=250).  Target: at most 5 (linear in N is 4).
+
+(c) The same arm from its URDF through Pinocchio (``arm_chain.py --urdf``, the robots
+    extra) for L = 2, 8, 16, 32: loading, the steady solve on Chebyshev nodes, errors.
+    Targets (issue 11): L = 16 in under 1 s, L = 32 in under 5 s.
 
 Two times are given for every solve: ``Solution.wall_time_s`` (the flow, the Newton
 iterations and the correction: the solver proper) and, in parentheses, the whole
@@ -44,6 +49,7 @@ import sympy
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 
 from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
 
@@ -189,12 +195,53 @@ def table_points(paths: list[Path], points: list[int], runs: int) -> list[str]:
     return notes
 
 
+def table_urdf(links: list[int], runs: int) -> None:
+    """(c) The same arm from its URDF through Pinocchio (``arm_chain.py --urdf``): the joints'
+    relative angles as the state, the tip on the plane x = x0, steady on Chebyshev nodes."""
+    import tempfile
+
+    from arm_chain import arm_chain_robot_yaml, arm_chain_urdf
+
+    from motionsketch_cli.robots.kinematics import available
+
+    if not available():
+        print("(c) skipped: the robots extra is not installed")
+        return
+    print("| L | n | load s | steady s (whole) | nodes | Newton its | pure err | landed err | "
+          "task on followed | status |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as folder:
+        for L in links:
+            urdf = Path(folder) / f"arm_chain_{L}.urdf"
+            urdf.write_text(arm_chain_urdf(L))
+            path = Path(folder) / f"arm_chain_urdf_{L}.yaml"
+            path.write_text(arm_chain_robot_yaml(L, urdf.name))
+            begin = time.perf_counter()
+            problem = load_problem(path)
+            compiled = compile_problem(problem)
+            load_s = time.perf_counter() - begin
+            inner, outer, s = [], [], None
+            for _ in range(runs):
+                begin = time.perf_counter()
+                s = solve(problem, compiled=compiled)
+                outer.append(time.perf_counter() - begin)
+                inner.append(s.wall_time_s)
+            landed = s.corrected.errors if s.corrected else None
+            print(f"| {L} | {problem.n} | {load_s:.2f} | {statistics.median(inner):.3f} "
+                  f"({statistics.median(outer):.3f}) | {s.spectral.M} | {s.steady.iterations} | "
+                  f"{s.controls.errors.final_state_error:.2e} | "
+                  f"{landed.final_state_error if landed else float('nan'):.2e} | "
+                  f"{landed.max_constraint_followed if landed else float('nan'):.1e} | "
+                  f"{s.status} |", flush=True)
+
+
 def main() -> None:
-    """Print the machine, then tables (a) and (b) with their notes."""
+    """Print the machine, then tables (a), (b) and (c) with their notes."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--links", type=int, nargs=2, default=(2, 8), metavar=("LMIN", "LMAX"))
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--points", type=int, nargs="+", default=[100, 250, 500, 1000])
+    parser.add_argument("--urdf-links", type=int, nargs="*", default=[2, 8, 16, 32])
     args = parser.parse_args()
     begin = time.perf_counter()
     print(f"# motionsketch scaling benchmark: {platform.platform()}, "
@@ -220,6 +267,11 @@ def main() -> None:
     print()
     for note in notes_b:
         print(f"- {note}")
+    print()
+    print(f"## (c) the L-link arm from its URDF (Pinocchio), k = 300, N = 250; median of "
+          f"{args.runs}")
+    print()
+    table_urdf(args.urdf_links, args.runs)
     print(f"\ntotal {time.perf_counter() - begin:.0f} s; load average {os.getloadavg()[0]:.2f}")
 
 

@@ -186,3 +186,30 @@ def test_the_result_file_keeps_the_frames_and_the_model(tmp_path):
         assert np.abs(followed[:, 2] - planned[0, 2]).max() < 1e-9
         np.testing.assert_allclose(followed[-1] - followed[0], [0, 0.3, 0], atol=1e-8)
         assert list(f["controls/u"].attrs["names"]) == list(problem.state_names)
+
+
+@pytest.mark.parametrize("L", [2, 16])
+def test_the_urdf_arm_chain_solves_on_its_line(tmp_path, L):
+    """scripts/arm_chain.py --urdf: the planar L-link arm from a URDF, the tip on x = x0
+    while it rises by L sqrt(2)/2 (two_link_vertical's motion for L = 2, in relative
+    angles); L = 16, where the symbolic route fails, solves (timed in bench_scale.py)."""
+    import sys
+
+    sys.path.insert(0, str(PROBLEMS.parent / "scripts"))
+    from arm_chain import arm_chain_robot_yaml, arm_chain_urdf
+
+    (tmp_path / "arm.urdf").write_text(arm_chain_urdf(L))
+    (tmp_path / "arm.yaml").write_text(arm_chain_robot_yaml(L, "arm.urdf"))
+    problem = load_problem(tmp_path / "arm.yaml")
+    assert problem.n == L and problem.robot.urdf.startswith("<?xml")
+    s = solve(problem)
+    assert s.status == Status.FINISHED, s.message
+    assert s.controls.errors.final_state_error < 2e-3
+    assert s.corrected.errors.final_state_error < 1e-7
+    assert s.corrected.errors.max_constraint_followed < 1e-8
+    # the tip really stays on the line and reaches the symbolic file's goal height
+    tip = problem.robot.kinematics.placement
+    x0 = tip(problem.start, "tip")[0]
+    assert abs(tip(s.corrected.followed[-1], "tip")[0][0] - x0[0]) < 1e-8
+    np.testing.assert_allclose(tip(problem.goal, "tip")[0][1] - x0[1], L * np.sqrt(2) / 2,
+                               atol=1e-9)
