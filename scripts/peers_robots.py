@@ -11,6 +11,7 @@ as a CasADi user would without Pinocchio's CasADi bindings; it matches pin's pla
     minimise   h sum_k |U_k|^2                      (int |qdot|^2 for piecewise-constant U)
     subject to X_{k+1} = X_k + h U_k,  X_0 = start,  X_{N-1} = goal,
                c(X_k) = 0 at the interior nodes     (every task equation, as motionsketch's)
+               |p_f(X_k) - c|^2 >= (r + margin)^2   (spheres; boxes: the superellipse >= 1)
 
 on N nodes (h = 1 / (N - 1)); exact Hessian, MUMPS, IPOPT's default tolerance.  The initial
 guess is the straight line in joint space (motionsketch's default sketch).  Reported:
@@ -105,6 +106,22 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     U = ca.SX.sym("U", n, N - 1)
     g = [ca.vec(X[:, 1:] - X[:, :-1] - h * U), X[:, 0] - problem.start,
          X[:, -1] - problem.goal, ca.vec(tasks.map(N - 2)(X[:, 1:-1]))]
+    lbg = [0.0] * sum(int(np.prod(e.shape)) for e in g)
+    # obstacles: the frames' distance at the interior nodes, as the symbolic peer does
+    for o in problem.obstacles:
+        for frame in o.frames:
+            p = forward_kinematics(ca, model, q, (frame,))[frame][0]
+            if o.type == "box":
+                mid = (o.lower + o.upper) / 2
+                half = (o.upper - o.lower) / 2 + o.margin
+                gap = sum(((p[i] - mid[i]) / half[i]) ** 8 for i in range(3)) / 3
+                bound = 1.0
+            else:
+                gap, bound = ca.sumsqr(p - ca.SX(o.center)), (o.radius + o.margin) ** 2
+            g.append(ca.vec(ca.Function("gap", [q], [gap]).map(N - 2)(X[:, 1:-1])))
+            lbg += [bound] * (N - 2)
+    equalities = len(lbg) - (N - 2) * sum(len(o.frames) for o in problem.obstacles)
+    ubg = [0.0] * equalities + [np.inf] * (len(lbg) - equalities)
     nlp = {"x": ca.vertcat(ca.vec(X), ca.vec(U)), "f": h * ca.sumsqr(U), "g": ca.vertcat(*g)}
     solver = ca.nlpsol("robot", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0,
                                                "ipopt.sb": "yes"})
@@ -116,7 +133,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     times, sol = [], None
     for _ in range(max(1, repeats)):
         begin = time.perf_counter()
-        sol = solver(x0=z0, lbg=0, ubg=0)
+        sol = solver(x0=z0, lbg=lbg, ubg=ubg)
         times.append(time.perf_counter() - begin)
     stats = solver.stats()
     z = np.asarray(sol["x"], float).ravel()
@@ -133,6 +150,8 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
         "final_state_error": float(np.linalg.norm(x[-1] - problem.goal)),
         "energy": float(h * np.sum(u * u)),
         "max_task": float(max(np.abs(compiled.q(x)).max(), np.abs(compiled.q(mid)).max())),
+        "min_clearance": (float(min(o.clearance(np.concatenate([x, mid])).min()
+                                    for o in problem.obstacles)) if problem.obstacles else None),
         "t": t, "x": x, "u": u,
     }
 

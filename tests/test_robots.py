@@ -147,8 +147,12 @@ def test_the_controls_are_joint_velocities_named_after_the_joints():
     (panda().replace("start: [0,", "start: [3.5,"), "start.panda_joint1", "limits"),
     (panda().replace("panda_finger_joint1: 0,", "panda_finger_joint1: 1.0e+300,"),
      "robot.locked.panda_finger_joint1", "limits"),
-    (panda(extra="obstacles: [{type: sphere, coords: [x, y, z], center: [0, 0, 0], "
-           "radius: 0.1}]\n"), "obstacles", "not supported"),
+    (panda(extra="obstacles: [{type: sphere, center: [0.3, 0, 0.49], radius: 0.02, "
+           "frames: [panda_hand_tcp]}]\n"), "obstacles[0]", "inside"),
+    (panda(extra="obstacles: [{type: sphere, center: [0.3, 0, 0.49], radius: 0.02, "
+           "frames: [tool]}]\n"), "obstacles[0].frames[0]", "not a frame"),
+    (panda(extra="obstacles: [{type: circle, center: [0.3, 0], radius: 0.02, "
+           "frames: [panda_hand_tcp]}]\n"), "obstacles[0].type", "sphere, box"),
     (panda().replace("metric: {k: 1.0e4}", "metric: {k: 1.0e4, form: seed}"),
      "metric.form", "projector"),
 ])
@@ -213,3 +217,28 @@ def test_the_urdf_arm_chain_solves_on_its_line(tmp_path, L):
     assert abs(tip(s.corrected.followed[-1], "tip")[0][0] - x0[0]) < 1e-8
     np.testing.assert_allclose(tip(problem.goal, "tip")[0][1] - x0[1], L * np.sqrt(2) / 2,
                                atol=1e-9)
+
+
+def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
+    """panda_obstacle: the sphere sits on panda_plane's optimal tool path.  Without the
+    barrier (c = 0) the plan passes through it; with it the plan goes around in the plane,
+    for a little more energy, still on the tasks and landed."""
+    import dataclasses
+
+    problem = load_problem(PROBLEMS / "panda_obstacle.yaml")
+    free = solve(dataclasses.replace(problem, barrier=(0.0, problem.barrier[1])))
+    assert free.status == Status.FINISHED
+    assert free.corrected.errors.min_clearance < -0.009  # through the 1 cm sphere's middle
+    s = solve(problem)
+    assert s.status == Status.FINISHED and s.compiled.has_barrier
+    assert s.controls.errors.min_clearance_planned > 0
+    assert s.corrected.errors.min_clearance > 0.005  # measured 9.3 mm
+    assert s.corrected.errors.final_state_error < 1e-8
+    assert s.corrected.errors.max_constraint_followed < 1e-9
+    energy, energy_free = s.corrected.errors.energy, free.corrected.errors.energy
+    assert energy_free < energy < 1.1 * energy_free  # measured 2.4% more for the detour
+    # the clearance is the true distance of the frame: recompute it from the kinematics
+    tip = problem.robot.kinematics.frames(s.corrected.followed, ("panda_hand_tcp",))
+    o = problem.obstacles[0]
+    gap = np.linalg.norm(tip["panda_hand_tcp"][0] - o.center, axis=-1) - o.radius - o.margin
+    assert gap.min() == pytest.approx(s.corrected.errors.min_clearance, abs=1e-12)

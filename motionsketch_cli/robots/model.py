@@ -113,11 +113,18 @@ def robot_model(problem: Any) -> RobotModel:
     import time
 
     begin = time.perf_counter()
+    from .obstacles import barrier
+
     spec = problem.robot
+    c, power = problem.barrier
+    has_barrier = bool(problem.obstacles) and c > 0
+    functions = ({"barrier": barrier(problem.obstacles, c, power, spec.kinematics)}
+                 if has_barrier else {})
     return RobotModel(
         name=problem.name, state_names=problem.state_names, field_names=(), n=problem.n,
         m=len(spec.equations), p=0, n_holonomic=len(spec.equations), form="projector",
-        start=problem.start, goal=problem.goal, source="", functions={},
+        start=problem.start, goal=problem.goal, source="", functions=functions,
+        obstacles=problem.obstacles, has_barrier=has_barrier,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
         equations=spec.equations, frame_names=spec.frames, sketch_values=problem.sketch_at,
         robot_name=spec.model, robot_urdf=spec.urdf)

@@ -21,7 +21,12 @@ The state is the unlocked joints, named by their joint names; everything else (`
 ``sketch``, ``metric.k``) is read as for symbolic problems.  Errors are the usual one-line
 ``FILE:LINE: field: message`` (exit 2): an unknown model, joint or frame, a start outside
 the joint limits, a goal off a task, an IK that does not converge (with how far it got).
-Workspace obstacles are not read yet: a robot file with ``obstacles`` is refused.
+``obstacles`` are spheres and boxes in world coordinates kept from the listed ``frames``
+(:mod:`robots.obstacles`), with the barrier of ``metric.barrier`` as for symbolic problems::
+
+    obstacles:
+      - {type: sphere, center: [0.45, 0.15, 0.48], radius: 0.05, margin: 0.01,
+         frames: [panda_hand_tcp]}
 """
 
 from __future__ import annotations
@@ -34,7 +39,11 @@ import numpy as np
 
 from .. import limits
 from ..errors import shorten
+from ..obstacles import first_entry
 from ..problem import (
+    BARRIER_C,
+    BARRIER_KEYS,
+    BARRIER_P,
     METRIC_KEYS,
     Problem,
     _constant,
@@ -47,12 +56,15 @@ from ..problem import (
     parse_expression,
 )
 from . import kinematics
+from .obstacles import FrameObstacle
 from .tasks import KINDS, Equation, equations, evaluate
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles")
 ROBOT_KEYS = ("model", "urdf", "locked")
 GOAL_MOVE_KEYS = ("frame", "by")
+ROBOT_OBSTACLE_KEYS = {"sphere": ("type", "center", "radius", "margin", "frames"),
+                       "box": ("type", "lower", "upper", "margin", "frames")}
 #: Largest task residual accepted at the start (by construction 0) and the goal.
 TASK_TOL = 1e-9
 #: The IK of ``goal: move``: damped least squares on [tasks; position error].
@@ -219,9 +231,6 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
 
     data = fields.data
     fields.mapping(data, "", ROBOT_TOP_KEYS)
-    if data.get("obstacles"):
-        raise fields.error("obstacles", "workspace obstacles for robots are not supported yet "
-                           "(issue 11); remove `obstacles`")
     kin, model_name, urdf_text, locked = _load(fields, source)
     names = kin.joint_names
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
@@ -257,8 +266,18 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     if metric.get("form", "projector") != "projector":
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
-    if "barrier" in metric:
-        raise fields.error("metric.barrier", "robots have no obstacles yet; drop `barrier`")
+    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
+    barrier_c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
+    barrier_p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
+    if barrier_c < 0:
+        raise fields.error("metric.barrier.c", f"expected c >= 0, got {barrier_c:g}")
+    obstacles = _obstacles(fields, kin)
+    for j, obstacle in enumerate(obstacles):
+        for key, point in (("start", start), ("goal", goal)):
+            gap = float(obstacle.clearance(point))
+            if gap <= 0:
+                raise fields.error(f"obstacles[{j}]", f"`{key}` puts a frame inside this "
+                                   f"{obstacle.label} (clearance {gap:.3g}); move one")
     name = _result_name(fields) if "name" in data else default_name(source)
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -266,10 +285,57 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
         equations=tuple(eqs), frames=frames, ik_residual=residual, ik_iterations=iterations,
         kinematics=kin)
-    return Problem(name=name, description=description, state_names=names, k=k,
-                   form="projector", start=start, goal=goal, solver=_solver(fields),
-                   sketch=_sketch(fields, state, {}, start, goal), source=source, text=text,
-                   lines=lines, robot=spec)
+    problem = Problem(name=name, description=description, state_names=names, k=k,
+                      form="projector", start=start, goal=goal, solver=_solver(fields),
+                      sketch=_sketch(fields, state, {}, start, goal), obstacles=obstacles,
+                      barrier=(barrier_c, barrier_p), source=source, text=text, lines=lines,
+                      robot=spec)
+    if obstacles:
+        t = np.linspace(0.0, 1.0, max(problem.solver.points, 1001))
+        hit = first_entry(obstacles, problem.sketch_at(t), t)
+        if hit:
+            j, where = hit
+            raise fields.error("sketch", f"the sketch takes a frame into `obstacles[{j}]` "
+                               f"({obstacles[j].label}) at t = {where:.4g}; bend it around")
+    return problem
+
+
+def _obstacles(fields: _Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacle, ...]:
+    """``obstacles``: spheres and boxes in world coordinates, each kept from its ``frames``."""
+    raw = fields.data.get("obstacles") or []
+    if not isinstance(raw, list):
+        raise fields.error("obstacles", "expected a list of obstacles")
+    out = []
+    for j, item in enumerate(raw):
+        path = f"obstacles[{j}]"
+        kind = item.get("type") if isinstance(item, dict) else None
+        if kind not in ROBOT_OBSTACLE_KEYS:
+            raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_OBSTACLE_KEYS)}"
+                               " (in world coordinates)")
+        item = fields.mapping(item, path, ROBOT_OBSTACLE_KEYS[kind])
+        frames = item.get("frames")
+        if not isinstance(frames, list) or not frames:
+            raise fields.error(f"{path}.frames", "expected a list of frames to keep away")
+        for i, frame in enumerate(frames):
+            if not isinstance(frame, str) or not kin.has_frame(frame):
+                raise fields.error(f"{path}.frames[{i}]", f"`{shorten(frame)}` is not a frame "
+                                   "of the robot")
+        margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
+        if margin < 0:
+            raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
+        common = dict(type=kind, coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
+                      frames=tuple(dict.fromkeys(frames)), kinematics=kin)
+        if kind == "sphere":
+            radius = fields.number(item.get("radius"), f"{path}.radius", positive=True)
+            out.append(FrameObstacle(center=_vector3(fields, item.get("center"),
+                                                     f"{path}.center"), radius=radius, **common))
+        else:
+            lower = _vector3(fields, item.get("lower"), f"{path}.lower")
+            upper = _vector3(fields, item.get("upper"), f"{path}.upper")
+            if not np.all(upper > lower):
+                raise fields.error(path, "expected `lower` < `upper` in every coordinate")
+            out.append(FrameObstacle(lower=lower, upper=upper, **common))
+    return tuple(out)
 
 
 def describe(problem: Problem) -> list[str]:
