@@ -51,6 +51,39 @@ def _draw_obstacle(ax, obstacle: Obstacle, i: int, j: int) -> None:
             ax.add_patch(Circle((c[a], c[b]), obstacle.radius + m, fill=False, ls=":", ec="k"))
 
 
+def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
+                obstacles: tuple[Obstacle, ...]) -> None:
+    """A robot's task frame in the world: its planned and followed paths, and the workspace
+    obstacles kept from it (spheres as wireframes, boxes as their edges)."""
+    styles = {"planned": dict(color="C0", lw=2.2), "followed": dict(color="C3", lw=1.2, ls="-."),
+              "corrected": dict(color="C2", lw=1.0, ls=":")}
+    for which, xyz in paths.items():
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=which, **styles.get(which, {}))
+    first = paths.get("planned", next(iter(paths.values())))
+    ax.scatter(*first[0], color="k", s=12)
+    ax.scatter(*first[-1], color="k", marker="*", s=40)
+    for o in obstacles:
+        if o.type == "box":
+            for corner in np.array(np.meshgrid([0, 1], [0, 1], [0, 1])).T.reshape(-1, 3):
+                for axis in range(3):
+                    if corner[axis] == 0:
+                        end = corner.copy()
+                        end[axis] = 1
+                        seg = np.array([o.lower + c * (o.upper - o.lower) for c in (corner, end)])
+                        ax.plot(*seg.T, color="0.35", lw=0.8)
+        else:
+            u, w = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
+            r = o.radius + o.margin
+            ax.plot_wireframe(o.center[0] + r * np.cos(u) * np.sin(w),
+                              o.center[1] + r * np.sin(u) * np.sin(w),
+                              o.center[2] + r * np.cos(w), color="0.35", lw=0.5)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.set_title(f"{name} in the world")
+    ax.legend(fontsize=7, loc="upper left")
+
+
 def plot_result(
     result: StoredResult,
     output: str | Path,
@@ -65,7 +98,15 @@ def plot_result(
     import matplotlib.pyplot as plt
 
     pairs = list(pairs) if pairs else default_pairs(result.state)
-    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.8), squeeze=False)
+    extra = len(result.frames)  # a robot: one 3-D panel per task frame, in the world
+    fig, axes = plt.subplots(1, len(pairs) + extra, figsize=(5.2 * (len(pairs) + extra), 4.8),
+                             squeeze=False)
+    for k, (name, paths) in enumerate(result.frames.items()):
+        index = len(pairs) + k
+        axes[0][index].remove()
+        _draw_frame(fig.add_subplot(1, len(pairs) + extra, index + 1, projection="3d"), name,
+                    paths, result.workspace_obstacles)
+    axes = [list(axes[0][: len(pairs)])]
     S = len(result.s)
     # the flow moves fastest at small s: space the drawn curves geometrically in s
     middle = np.unique(np.geomspace(1, max(S - 2, 1), curves).round().astype(int)) \

@@ -17,7 +17,8 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     corrected/u       [N, p]      controls landed on the goal (solver.correct), attr names
     corrected/x       [N, n]      the path they produce
     errors_corrected/ the error table of corrected/ against the same plan
-    obstacles/J       attrs type, coords, center, radius, lower, upper, margin
+    obstacles/J       attrs type, coords, center, radius, lower, upper, margin (and, for
+                      a robot's, frames: coords are then the world's x, y, z)
                       (one group per obstacle, J = 0, 1, ...)
     solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
           message, steps, nfev, njev, nlu, wall_time_s (flow + Newton),
@@ -48,7 +49,7 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -265,6 +266,8 @@ class ResultWriter:
             g = group.create_group(str(j))
             g.attrs.update({"type": o.type, "coords": list(o.coord_names),
                             "margin": o.margin})
+            if getattr(o, "frames", ()):  # a robot's: in the world, kept from these frames
+                g.attrs["frames"] = list(o.frames)
             for key in ("center", "radius", "lower", "upper"):
                 if getattr(o, key) is not None:
                     g.attrs[key] = getattr(o, key)
@@ -310,6 +313,10 @@ class StoredResult:
     solver: dict[str, Any]
     obstacles: tuple[Obstacle, ...] = ()
     corrected_u: np.ndarray | None = None
+    #: a robot's: {frame: {"planned" | "followed" | "corrected": (N, 3)}} and its workspace
+    #: obstacles (world x, y, z, attr ``frames``), kept apart from the state's
+    frames: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    workspace_obstacles: tuple[Obstacle, ...] = ()
     corrected_x: np.ndarray | None = None
     mean_abs_corrected: np.ndarray | None = None
     errors_corrected: dict[str, float] | None = None
@@ -396,14 +403,28 @@ class _Reader:
             out[key] = value
         return out
 
-    def obstacles(self, state: tuple[str, ...]) -> tuple[Obstacle, ...]:
+    def frames(self, N: int) -> dict[str, dict[str, np.ndarray]]:
+        group = self.f.get("frames")
+        if not isinstance(group, h5py.Group):
+            return {}
+        return {name: {which: self.array(f"frames/{name}/{which}", (N, 3))
+                       for which in group[name]} for name in group}
+
+    def obstacles(self, state: tuple[str, ...], workspace: bool = False
+                  ) -> tuple[Obstacle, ...]:
+        """The obstacles in the state's coordinates, or (``workspace``) a robot's in the
+        world's x, y, z."""
         group = self.f.get("obstacles")
         if not isinstance(group, h5py.Group):
             return ()
         out = []
         for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
             a = group[key].attrs
+            if ("frames" in a) != workspace:
+                continue
             coords = self.names(group[key], "coords", len(a.get("coords", ())))
+            if workspace:
+                state = ("x", "y", "z")
             if not set(coords) <= set(state):
                 raise self.bad(f"obstacles/{key}", "names coordinates that are not states")
             d = len(coords)
@@ -472,6 +493,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 control_names=r.names(f["controls/u"], "names", u.shape[1]),
                 followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
                 solver=r.solver(), obstacles=r.obstacles(state), **corrected,
+                frames=r.frames(N), workspace_obstacles=r.obstacles(state, workspace=True),
             )
     except OutputError as exc:
         exc.source = source

@@ -242,3 +242,18 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
     o = problem.obstacles[0]
     gap = np.linalg.norm(tip["panda_hand_tcp"][0] - o.center, axis=-1) - o.radius - o.margin
     assert gap.min() == pytest.approx(s.corrected.errors.min_clearance, abs=1e-12)
+
+
+def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
+    from motionsketch_cli import write_result
+    from motionsketch_cli.plot import plot_result
+    from motionsketch_cli.store import read_result
+
+    s = solve(load_problem(PROBLEMS / "panda_obstacle.yaml"))
+    stored = read_result(write_result(tmp_path / "po.h5", s))
+    assert stored.obstacles == ()  # none in the joints' coordinates ...
+    (sphere,) = stored.workspace_obstacles  # ... one in the world's
+    np.testing.assert_allclose(sphere.center, s.problem.obstacles[0].center)
+    assert set(stored.frames["panda_hand_tcp"]) == {"planned", "followed", "corrected"}
+    out = plot_result(stored, tmp_path / "po.png")
+    assert out.stat().st_size > 10_000
