@@ -113,7 +113,18 @@ def robot_model(problem: Any) -> RobotModel:
     import time
 
     begin = time.perf_counter()
+    import sympy as sp
+
     from .obstacles import barrier
+
+    # the sketch as numpy functions of t, once (problem.sketch_at lambdifies at every call)
+    t = sp.Symbol("t", real=True)
+    parts = [sp.lambdify(t, e, "numpy") for e in problem.sketch]
+
+    def sketch_values(tt: np.ndarray) -> np.ndarray:
+        with np.errstate(all="ignore"):  # non-finite values are verify's to report
+            return np.stack([np.broadcast_to(np.asarray(f(tt), dtype=float), tt.shape)
+                             for f in parts], axis=-1)
 
     spec = problem.robot
     c, power = problem.barrier
@@ -126,5 +137,5 @@ def robot_model(problem: Any) -> RobotModel:
         start=problem.start, goal=problem.goal, source="", functions=functions,
         obstacles=problem.obstacles, has_barrier=has_barrier,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
-        equations=spec.equations, frame_names=spec.frames, sketch_values=problem.sketch_at,
+        equations=spec.equations, frame_names=spec.frames, sketch_values=sketch_values,
         robot_name=spec.model, robot_urdf=spec.urdf)
