@@ -44,7 +44,25 @@ def _band_positions(M: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return where(np.arange(1, M), -1), where(np.arange(M), 0), where(np.arange(M - 1), 1)
 
 
-class Grid:
+class _FixedEnds:
+    """A curve of N points whose ends are the start and the goal; the unknowns ``y`` are
+    the N - 2 interior points, flattened point by point."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    N: int
+    n: int
+    M: int
+
+    def curve(self, y: np.ndarray) -> np.ndarray:
+        """The whole curve, shape (N, n), from the interior unknowns."""
+        v = np.empty((self.N, self.n))
+        v[0], v[-1] = self.start, self.goal
+        v[1:-1] = y.reshape(self.M, self.n)
+        return v
+
+
+class Grid(_FixedEnds):
     """N points t_i = i h on [0, 1] with the start and the goal at the ends, and
     second-order central differences; the unknowns ``y`` are the N - 2 interior points,
     flattened point by point.
@@ -63,13 +81,6 @@ class Grid:
         self.N, self.n, self.M = N, len(self.start), N - 2
         self.h = 1.0 / (N - 1)
         self.t = np.linspace(0.0, 1.0, N)
-
-    def curve(self, y: np.ndarray) -> np.ndarray:
-        """The whole curve, shape (N, n), from the interior unknowns."""
-        v = np.empty((self.N, self.n))
-        v[0], v[-1] = self.start, self.goal
-        v[1:-1] = y.reshape(self.M, self.n)
-        return v
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior points, v_t and v_tt there (second-order central differences)."""
@@ -93,7 +104,7 @@ class Grid:
         return BandedLU(ab, bandwidth)
 
 
-class ChebyshevGrid:
+class ChebyshevGrid(_FixedEnds):
     """M Chebyshev–Gauss–Lobatto nodes on [0, 1] (:mod:`chebyshev`) with the start and the goal
     at the ends: v_t = D v and v_tt = D^2 v use every node, so the Jacobian is dense in the
     node index (M - 2 blocks of n x n per block row), and a dozen or two nodes resolve a
@@ -121,12 +132,6 @@ class ChebyshevGrid:
                               indexing="ij")
         size = self.M * self.n
         self._diagonal = ((m * self.n + a) * size + m * self.n + b).ravel()
-
-    def curve(self, y: np.ndarray) -> np.ndarray:
-        v = np.empty((self.N, self.n))
-        v[0], v[-1] = self.start, self.goal
-        v[1:-1] = y.reshape(self.M, self.n)
-        return v
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""

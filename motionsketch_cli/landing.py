@@ -260,13 +260,9 @@ def correct_controls(
             break
         c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
         miss = x[-1] - goal
-        misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
-        if best is None or misses[-1] < misses[best[0]]:
-            best = (it, u.copy(), x.copy())
-        if misses[-1] <= tol * scale or it == max_steps:
+        best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps)
+        if stop:
             break
-        if it > 1 and misses[-1] > 0.5 * misses[-2]:
-            break  # stalled at rounding level
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
                          D[..., n + 2 * p:])
         ab = _recursion_band(A)
@@ -307,6 +303,20 @@ def correct_controls(
         x[1:] += dx.reshape(N - 1, n)
     best_it, u_best, x_best = best if best is not None else (0, u, x)
     return _correction(u_best, x_best, best_it, misses, message, begin)
+
+
+def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
+              miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int
+              ) -> tuple[tuple, bool]:
+    """Record a landing iterate's residual (the largest defect or the end-point miss) and
+    keep the best iterate; returns (best, whether to stop: landed, out of steps, or stalled
+    at rounding level -- the residual no longer halves)."""
+    misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
+    if best is None or misses[-1] < misses[best[0]]:
+        best = (it, u.copy(), x.copy())
+    stop = (misses[-1] <= limit or it == max_steps
+            or (it > 1 and misses[-1] > 0.5 * misses[-2]))
+    return best, stop
 
 
 def _correction(u: np.ndarray, x: np.ndarray, iterations: int, misses: list[float],
@@ -368,14 +378,9 @@ def land_on_nodes(
             message = "the controls drive the state to non-finite values"
             break
         c = x[1:] - start - S @ f  # defects (M-1, n)
-        miss = x[-1] - goal
-        misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
-        if best is None or misses[-1] < misses[best[0]]:
-            best = (it, u.copy(), x.copy())
-        if misses[-1] <= tol * scale or it == max_steps:
+        best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps)
+        if stop:
             break
-        if it > 1 and misses[-1] > 0.5 * misses[-2]:
-            break  # stalled at rounding level
         # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
         L = np.eye((M - 1) * n).reshape(M - 1, n, M - 1, n) \
             - np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:])

@@ -24,6 +24,18 @@ def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
     return np.stack(columns, axis=1)
 
 
+def perturbed(problem, v: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    """``v + noise``, the noise halved until the points are at least half as clear of the
+    obstacles as ``v``: next to one the barrier is so steep (the robot's 1 cm sphere: cond
+    7e8 at 0.7 mm) that differences of the residual lose the digits a Jacobian test needs."""
+    from motionsketch_cli.obstacles import min_clearance
+
+    clear = min_clearance(problem.obstacles, v).min()
+    while min_clearance(problem.obstacles, v + noise).min() < 0.5 * clear:
+        noise = noise / 2
+    return v + noise
+
+
 def sketch_on(compiled, problem, N: int) -> np.ndarray:
     """The sketch on N points with its ends exactly the start and the goal (as solved)."""
     v = compiled.sketch(np.linspace(0.0, 1.0, N))

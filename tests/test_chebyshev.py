@@ -19,7 +19,7 @@ from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.status import Status
 
 from .conftest import PROBLEMS
-from .helpers import fd_jacobian
+from .helpers import fd_jacobian, perturbed
 
 NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 
@@ -104,7 +104,7 @@ def test_the_chebyshev_jacobian_against_finite_differences(name):
     system = CovariantSystem(grid, lagrangian_for(model), problem.k)
     v = model.sketch(grid.t)
     rng = np.random.default_rng(3)
-    y = (v[1:-1] + 0.02 * rng.standard_normal(v[1:-1].shape)).ravel()
+    y = perturbed(problem, v[1:-1], 0.02 * rng.standard_normal(v[1:-1].shape)).ravel()
     R, lu = system.linearise(y, shift=shift)
     J = fd_jacobian(system.residual, y)
     n = model.n

@@ -14,7 +14,7 @@ from numpy.testing import assert_allclose
 
 from motionsketch_cli import compile_problem, connection, load_problem, problem_from_text
 
-from .helpers import discretisation, fd_jacobian, flow_of, sketch_on
+from .helpers import discretisation, fd_jacobian, flow_of, perturbed, sketch_on
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
@@ -39,7 +39,7 @@ def test_jacobian_against_finite_differences_of_rhs(path):
     disc = discretisation(compiled, problem, N)
     rng = np.random.default_rng(7)
     v = sketch_on(compiled, problem, N)
-    v[1:-1] += 0.02 * rng.standard_normal(v[1:-1].shape)
+    v[1:-1] = perturbed(problem, v[1:-1], 0.02 * rng.standard_normal(v[1:-1].shape))
     y = v[1:-1].ravel()
     f = disc.rhs(0.0, y)
     assert f.shape == y.shape == ((N - 2) * n,)

@@ -10,7 +10,7 @@ import pytest
 from motionsketch_cli import compile_problem, load_problem, solve
 from motionsketch_cli.steady import solve_steady
 
-from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, sketch_on
+from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, perturbed, sketch_on
 
 SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
 
@@ -22,16 +22,19 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     N, shift = 12, 3.0
     system = covariant_system(compiled, problem, N)
     rng = np.random.default_rng(0)
-    y = (sketch_on(compiled, problem, N)[1:-1]
-         + 0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
+    y = perturbed(problem, sketch_on(compiled, problem, N)[1:-1],
+                  0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
     R, lu = system.linearise(y, shift=shift)
     J = fd_jacobian(system.residual, y)
     G = compiled.G(y.reshape(N - 2, compiled.n), problem.k)
     for i in range(N - 2):  # the backward-Euler mass term -shift G on the diagonal blocks
         block = slice(i * compiled.n, (i + 1) * compiled.n)
         J[block, block] -= shift * G[i]
-    # the factorised matrix must solve with J: compare J^-1 R with the LU's solution
-    assert np.allclose(lu.solve(R), np.linalg.solve(J, R), rtol=1e-6, atol=1e-9)
+    # the factorised matrix must solve with J: compare J^-1 R with the LU's solution (a
+    # model whose second jet is by differences, the robots': to 1e-6 of the largest entry)
+    exact = np.linalg.solve(J, R)
+    atol = 1e-9 if compiled.max_order >= 2 else 1e-6 * np.abs(exact).max()
+    assert np.allclose(lu.solve(R), exact, rtol=1e-6, atol=atol)
     assert np.abs(R - system.residual(y)).max() <= 1e-13 * np.abs(R).max()
     # R is affine in k, so dR/dk is exact
     dk = (system.at_k(problem.k + 1).residual(y) - system.at_k(problem.k - 1).residual(y)) / 2
