@@ -53,6 +53,10 @@ class ErrorTable:
         (negative inside one); +inf without obstacles.
     min_clearance_planned : float
         The same for the planned path.
+    max_limit_excess, max_limit_excess_planned : float or None
+        How far the followed / planned path leaves the states' limits (a robot's joint
+        limits: the metric does not model them, so they are checked), 0 within them;
+        None for a model without limits.
     """
 
     mean_abs: np.ndarray
@@ -64,6 +68,20 @@ class ErrorTable:
     energy: float
     min_clearance: float
     min_clearance_planned: float
+    max_limit_excess: float | None = None
+    max_limit_excess_planned: float | None = None
+
+
+def limit_excess(model: Model, x: np.ndarray) -> float | None:
+    """max over the path ``x`` of how far a state is beyond its limits (0 within them), or
+    None where the model has none (``state_limits``, a robot's joint limits)."""
+    limits = getattr(model, "state_limits", None)
+    if limits is None:
+        return None
+    lower, upper = limits
+    with np.errstate(invalid="ignore"):
+        excess = np.maximum(np.maximum(lower - x, x - upper), 0.0)
+    return float(np.nanmax(excess)) if np.isfinite(x).any() else float("nan")
 
 
 @dataclass(frozen=True)
@@ -180,6 +198,8 @@ def error_table(
         energy=float(trapezoid(np.sum(u**2, axis=-1), t)),
         min_clearance=float(min_clearance(obstacles, followed).min()),
         min_clearance_planned=float(min_clearance(obstacles, planned).min()),
+        max_limit_excess=limit_excess(model, followed),
+        max_limit_excess_planned=limit_excess(model, planned),
     )
 
 

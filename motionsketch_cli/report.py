@@ -25,6 +25,7 @@ SUMMARY = (
     ("length", "length in G (eq. 5)"),
     ("energy", "control energy int |u|^2 dt"),
     ("min_clearance", "min clearance to obstacles, followed path"),
+    ("max_limit_excess", "max excess over the joint limits, followed path"),
 )
 
 

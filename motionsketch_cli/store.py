@@ -14,6 +14,8 @@ The layout is a contract read by users' scripts (keys are only ever added)::
     errors/final_state_error, max_admissibility, max_constraint,
           max_constraint_followed, length, energy,
           min_clearance, min_clearance_planned (+inf without obstacles)   scalars
+          max_limit_excess, max_limit_excess_planned (a robot: how far the followed /
+          planned joints leave their limits, 0 within them)                 scalars
     corrected/u       [N, p]      controls landed on the goal (solver.correct), attr names
     corrected/x       [N, n]      the path they produce
     errors_corrected/ the error table of corrected/ against the same plan
@@ -68,7 +70,7 @@ SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "f
                          "nodes_tried"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
-              "min_clearance_planned")
+              "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned")
 
 
 def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> Path:
@@ -164,7 +166,8 @@ def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
 def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> None:
     mean_abs = group.create_dataset("mean_abs", data=errors.mean_abs)
     mean_abs.attrs["names"] = list(names)
-    _scalars(group, {key: getattr(errors, key) for key in ERROR_KEYS})
+    _scalars(group, {key: getattr(errors, key) for key in ERROR_KEYS
+                     if getattr(errors, key) is not None})  # limits: only a robot has them
 
 
 class ResultWriter:

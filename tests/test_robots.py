@@ -257,3 +257,23 @@ def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
     assert set(stored.frames["panda_hand_tcp"]) == {"planned", "followed", "corrected"}
     out = plot_result(stored, tmp_path / "po.png")
     assert out.stat().st_size > 10_000
+
+
+def test_the_joint_limits_are_checked_along_the_paths(tmp_path):
+    from motionsketch_cli import write_result
+    from motionsketch_cli.store import read_result
+
+    s = solve(load_problem(PROBLEMS / "panda_plane.yaml"))
+    assert s.corrected.errors.max_limit_excess == 0.0  # measured: well inside
+    model = s.compiled
+    lower, upper = model.state_limits
+    x = s.corrected.followed.copy()
+    x[40, 3] = upper[3] + 0.25  # joint 4 past its upper limit by 0.25 rad
+    from motionsketch_cli.controls import limit_excess
+
+    assert limit_excess(model, x) == pytest.approx(0.25)
+    stored = read_result(write_result(tmp_path / "pp.h5", s))
+    assert stored.errors_corrected["max_limit_excess"] == 0.0
+    # a symbolic problem has no limits: no key
+    symbolic = solve(load_problem(PROBLEMS / "two_link_vertical.yaml"), method="steady")
+    assert symbolic.controls.errors.max_limit_excess is None

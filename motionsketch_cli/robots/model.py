@@ -102,6 +102,11 @@ class RobotModel(CompiledProblem):
                 out[name][ok] = kin[name][0]
         return out
 
+    @property
+    def state_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """The joints' position limits (lower, upper), checked along the paths."""
+        return self.kinematics.lower, self.kinematics.upper
+
     def attributes(self) -> dict[str, str]:
         """The model's name (and URDF text, for a file) for the result file's attrs."""
         return {"robot_model": self.robot_name, **({"robot_urdf": self.robot_urdf}
