@@ -164,6 +164,7 @@ def solve(
                                     snapshots=snapshots, method=method, k=k,
                                     max_memory=limit, discretisation=discretisation,
                                     nodes=nodes)  # refused before any file is made
+        interrupts.check()  # a Ctrl-C that an import or the loading swallowed
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
             options = dict(compiled=compiled, settings=settings, force=force,

@@ -23,10 +23,25 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM was received (treated like Ctrl-C)."""
 
 
+#: Whether an interruption came since :func:`install` (see :func:`check`).
+_received: bool = False
+
+
 def _on_signal(signum: int, frame: FrameType | None) -> None:
-    global _last
-    _last = signum
+    global _last, _received
+    _last, _received = signum, True
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def check() -> None:
+    """Raise again an interruption that a library swallowed.
+
+    Called where a command starts its work, after its imports and its problem's loading,
+    before any stage that keeps its work on Ctrl-C: an interruption received by then and
+    not propagated was caught and dropped by the code it landed in (seen at start-up, on
+    a loaded machine, as a Ctrl-C that was lost and a solve that ran to its end)."""
+    if _received:
+        raise Terminated() if _last == signal.SIGTERM else KeyboardInterrupt()
 
 
 def install() -> None:

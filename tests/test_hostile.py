@@ -864,6 +864,41 @@ def test_ctrl_c_wrapped_by_an_import_is_an_interruption(capsys, cwd, monkeypatch
     assert_no_result(cwd)
 
 
+SWALLOWED_INTERRUPT = """\
+import os, signal, sys
+import motionsketch_cli.cache as cache
+
+real = cache.load_problem_cached
+
+def load_problem_cached(*args, **kwargs):
+    # a library that catches a Ctrl-C arriving while it runs, and drops it
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
+        for _ in range(10**6):
+            pass
+    except KeyboardInterrupt:
+        pass
+    return real(*args, **kwargs)
+
+cache.load_problem_cached = load_problem_cached
+from motionsketch_cli.__main__ import main
+sys.exit(main(["solve", "p.yaml", "-q"]))
+"""
+
+
+def test_a_ctrl_c_that_a_library_swallowed_still_interrupts(tmp_path):
+    """Seen on a loaded machine: a SIGINT during start-up was caught inside a library and
+    the solve then ran to its end with exit 0.  The solve command checks for it before
+    it starts its work (interrupts.check)."""
+    write(tmp_path, UNICYCLE)
+    done = subprocess.run([PY, "-c", SWALLOWED_INTERRUPT], cwd=tmp_path,
+                          env=subprocess_env(tmp_path), capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    assert_one_line(done.stdout, done.stderr, "interrupted (SIGINT)")
+    assert_no_result(tmp_path)
+
+
 INTERRUPT_IN_EXEC = """\
 import runpy, sys
 import motionsketch_cli.cache as cache
