@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from types import FrameType
+from typing import Any
 
 #: The signal of the last interruption (SIGINT by default: a KeyboardInterrupt raised by
 #: Python's own handler, e.g. before :func:`install` ran).
@@ -45,9 +47,21 @@ def check() -> None:
 
 
 def install() -> None:
-    """SIGINT and SIGTERM raise (a subclass of) KeyboardInterrupt and are recorded."""
+    """SIGINT and SIGTERM raise (a subclass of) KeyboardInterrupt and are recorded.
+
+    A KeyboardInterrupt raised where Python cannot propagate it (a weakref callback of
+    importlib's module locks, a ``__del__``) is "unraisable": Python would print it with a
+    traceback and drop it.  It is recorded already, so the hook installed here keeps quiet
+    about it, and :func:`check` raises it again where the command starts its work."""
     signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
+    default = sys.unraisablehook
+
+    def quiet_about_interruptions(unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt):
+            default(unraisable)
+
+    sys.unraisablehook = quiet_about_interruptions
 
 
 def cause(exc: BaseException) -> KeyboardInterrupt | None:

@@ -886,6 +886,41 @@ sys.exit(main(["solve", "p.yaml", "-q"]))
 """
 
 
+UNRAISABLE_INTERRUPT = """\
+import os, signal, sys
+import motionsketch_cli.cache as cache
+
+real = cache.load_problem_cached
+
+class Lock:
+    def __del__(self):  # where Python cannot propagate it, as in importlib's lock callbacks
+        os.kill(os.getpid(), signal.SIGINT)
+        for _ in range(10**6):
+            pass
+
+def load_problem_cached(*args, **kwargs):
+    Lock()
+    return real(*args, **kwargs)
+
+cache.load_problem_cached = load_problem_cached
+from motionsketch_cli.__main__ import main
+sys.exit(main(["solve", "p.yaml", "-q"]))
+"""
+
+
+def test_an_unraisable_ctrl_c_is_one_line_and_an_interruption(tmp_path):
+    """Seen in CI: a SIGINT landing in importlib's module-lock callback, where Python prints
+    "Exception ignored in ..." with a traceback and drops it."""
+    write(tmp_path, UNICYCLE)
+    done = subprocess.run([PY, "-c", UNRAISABLE_INTERRUPT], cwd=tmp_path,
+                          env=subprocess_env(tmp_path), capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    assert_one_line(done.stdout, done.stderr, "interrupted (SIGINT)")
+    assert "Traceback" not in done.stderr and "ignored" not in done.stderr
+    assert_no_result(tmp_path)
+
+
 def test_a_ctrl_c_that_a_library_swallowed_still_interrupts(tmp_path):
     """Seen on a loaded machine: a SIGINT during start-up was caught inside a library and
     the solve then ran to its end with exit 0.  The solve command checks for it before
