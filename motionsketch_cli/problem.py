@@ -767,17 +767,9 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     sketch = _sketch(fields, state, params, start, goal)
     solver = _solver(fields)
 
-    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
-    barrier_c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
-    barrier_p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
-    if barrier_c < 0:
-        raise fields.error("metric.barrier.c", f"expected c >= 0, got {barrier_c:g}")
+    barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, state, params)
-    for j, obstacle in enumerate(obstacles):
-        for key, point in (("start", start), ("goal", goal)):
-            if obstacle.clearance(point) <= 0:
-                raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this {obstacle.label}"
-                                   f" (clearance {obstacle.clearance(point):.3g}); move one")
+    check_ends_clear(fields, obstacles, start, goal)
     problem = Problem(
         name=name, description=description, state_names=tuple(s.name for s in state),
         parameters=params,
@@ -787,15 +779,42 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         source=source, text=text, lines=lines,
     )
     _check_sketch(fields, problem)
-    if obstacles:
-        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
-        hit = first_entry(obstacles, problem.sketch_at(t), t)
-        if hit:
-            j, where = hit
-            raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
-                               f"({obstacles[j].label}) at t = {where:.4g}; a sketch must avoid "
-                               "the obstacles: bend it around them")
+    check_sketch_clear(fields, problem)
     return problem
+
+
+def _barrier(fields: _Fields, metric: dict) -> tuple[float, float]:
+    """``metric.barrier``: (c, p) of the obstacles' barrier b = c / g^p."""
+    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
+    c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
+    p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
+    if c < 0:
+        raise fields.error("metric.barrier.c", f"expected c >= 0, got {c:g}")
+    return c, p
+
+
+def check_ends_clear(fields: _Fields, obstacles: tuple[Obstacle, ...], start: np.ndarray,
+                     goal: np.ndarray) -> None:
+    """The start and the goal outside every obstacle."""
+    for j, obstacle in enumerate(obstacles):
+        for key, point in (("start", start), ("goal", goal)):
+            gap = float(obstacle.clearance(point))
+            if gap <= 0:
+                raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this "
+                                   f"{obstacle.label} (clearance {gap:.3g}); move one")
+
+
+def check_sketch_clear(fields: _Fields, problem: Problem) -> None:
+    """The sketch outside every obstacle, on at least 1001 points."""
+    if not problem.obstacles:
+        return
+    t = np.linspace(0.0, 1.0, max(problem.solver.points, 1001))
+    hit = first_entry(problem.obstacles, problem.sketch_at(t), t)
+    if hit:
+        j, where = hit
+        raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
+                           f"({problem.obstacles[j].label}) at t = {where:.4g}; a sketch must "
+                           "avoid the obstacles: bend it around them")
 
 
 def _check_sketch(fields: _Fields, problem: Problem) -> None:

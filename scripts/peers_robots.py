@@ -93,7 +93,9 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     n, h = problem.n, 1.0 / (N - 1)
     begin = time.perf_counter()
     q = ca.SX.sym("q", n)
-    kin = forward_kinematics(ca, model, q, spec.frames)
+    frames = tuple(dict.fromkeys(spec.frames + tuple(f for o in problem.obstacles
+                                                     for f in o.frames)))
+    kin = forward_kinematics(ca, model, q, frames)
     residuals = []
     for eq in spec.equations:
         p, R = kin[eq.frame]
@@ -110,7 +112,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     # obstacles: the frames' distance at the interior nodes, as the symbolic peer does
     for o in problem.obstacles:
         for frame in o.frames:
-            p = forward_kinematics(ca, model, q, (frame,))[frame][0]
+            p = kin[frame][0]
             if o.type == "box":
                 mid = (o.lower + o.upper) / 2
                 half = (o.upper - o.lower) / 2 + o.margin

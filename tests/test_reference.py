@@ -4,9 +4,13 @@ written by scripts/reference_numbers.py before the seams of issue 9 were cut).""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "scripts"))
+from reference_numbers import numbers  # noqa: E402
 
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_numbers.json").read_text())
 
@@ -18,17 +22,7 @@ def test_a_shipped_problem_gives_its_recorded_numbers(case, shipped):
     solution = (shipped(name) if method == "flow"
                 else shipped(name, method=method, discretisation="differences"))
     want = REFERENCE[case]
-    pure, corrected = solution.controls.errors, solution.corrected.errors
-    got = {
-        "status": str(solution.status),
-        "final_state_error": pure.final_state_error,
-        "final_state_error_corrected": corrected.final_state_error,
-        "energy": pure.energy,
-        "energy_corrected": corrected.energy,
-        "max_admissibility": pure.max_admissibility,
-        "length": pure.length,
-        "max_mean_abs": float(pure.mean_abs.max()),
-    }
+    got = numbers(solution)  # as the script recorded them
     assert got["status"] == want["status"]
     for key, value in want.items():
         if key != "status":

@@ -39,21 +39,19 @@ import numpy as np
 
 from .. import limits
 from ..errors import shorten
-from ..obstacles import first_entry
 from ..problem import (
-    BARRIER_C,
-    BARRIER_KEYS,
-    BARRIER_P,
     METRIC_KEYS,
     Problem,
-    _constant,
+    _barrier,
     _Fields,
+    _numbers,
     _point,
     _result_name,
     _sketch,
     _solver,
+    check_ends_clear,
+    check_sketch_clear,
     default_name,
-    parse_expression,
 )
 from . import kinematics
 from .obstacles import FrameObstacle
@@ -87,13 +85,8 @@ class RobotSpec:
 
 
 def _vector3(fields: _Fields, raw: Any, path: str) -> np.ndarray:
-    if not isinstance(raw, list) or len(raw) != 3:
-        raise fields.error(path, f"expected a list of 3 numbers (x, y, z), got `{shorten(raw)}`")
-    out = np.array([_constant(parse_expression(v, {}, fields, f"{path}[{i}]"), fields,
-                              f"{path}[{i}]") for i, v in enumerate(raw)])
-    if not np.all(np.abs(out) <= limits.MAX_STATE_VALUE):
-        raise fields.error(path, f"beyond |x| <= {limits.MAX_STATE_VALUE:g}")
-    return out
+    """A world vector (x, y, z): three constants, within the states' range."""
+    return _numbers(fields, raw, path, 3, {})
 
 
 def _load(fields: _Fields, source: str
@@ -266,18 +259,9 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     if metric.get("form", "projector") != "projector":
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
-    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
-    barrier_c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
-    barrier_p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
-    if barrier_c < 0:
-        raise fields.error("metric.barrier.c", f"expected c >= 0, got {barrier_c:g}")
+    barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, kin)
-    for j, obstacle in enumerate(obstacles):
-        for key, point in (("start", start), ("goal", goal)):
-            gap = float(obstacle.clearance(point))
-            if gap <= 0:
-                raise fields.error(f"obstacles[{j}]", f"`{key}` puts a frame inside this "
-                                   f"{obstacle.label} (clearance {gap:.3g}); move one")
+    check_ends_clear(fields, obstacles, start, goal)  # the frames of each obstacle
     name = _result_name(fields) if "name" in data else default_name(source)
     description = data.get("description", "")
     if not isinstance(description, str):
@@ -290,13 +274,7 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
                       sketch=_sketch(fields, state, {}, start, goal), obstacles=obstacles,
                       barrier=(barrier_c, barrier_p), source=source, text=text, lines=lines,
                       robot=spec)
-    if obstacles:
-        t = np.linspace(0.0, 1.0, max(problem.solver.points, 1001))
-        hit = first_entry(obstacles, problem.sketch_at(t), t)
-        if hit:
-            j, where = hit
-            raise fields.error("sketch", f"the sketch takes a frame into `obstacles[{j}]` "
-                               f"({obstacles[j].label}) at t = {where:.4g}; bend it around")
+    check_sketch_clear(fields, problem)
     return problem
 
 
