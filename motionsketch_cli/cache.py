@@ -56,7 +56,8 @@ CACHE_ENV = "MSKETCH_CACHE_DIR"
 ENTRY_FORMAT = 2
 
 _CODE_FIELDS = ("field_names", "n", "m", "p", "n_holonomic", "form", "has_barrier",
-                "bracket_labels", "bracket_depths", "lie_depth", "guards", "fields_given")
+                "bracket_labels", "bracket_depths", "lie_depth", "guards", "fields_given",
+                "has_drift")
 
 
 def cache_dir() -> Path:
@@ -88,10 +89,15 @@ def symbolic_key(problem: Problem, lie_depth: int = LIE_DEPTH) -> str:
 
     obstacles = [[o.type, list(o.coords), _listed(o.center), o.radius, _listed(o.lower),
                   _listed(o.upper), o.margin] for o in problem.obstacles]
+    mechanics = problem.mechanics
+    if mechanics is not None:
+        mechanics = [sp.srepr(mechanics.mass), sp.srepr(mechanics.potential),
+                     mechanics.input_matrix.tolist(), list(mechanics.input_names)]
     return _key("code", lie_depth, problem.form, list(problem.state_names),
                 sp.srepr(problem.holonomic), sp.srepr(problem.nonholonomic),
                 [[name, sp.srepr(f)] for name, f in problem.vector_fields],
-                sp.srepr(problem.sketch), obstacles, list(problem.barrier))
+                sp.srepr(problem.sketch), obstacles, list(problem.barrier),
+                sp.srepr(problem.drift), mechanics)
 
 
 def text_key(text: str, source: str, lie_depth: int = LIE_DEPTH) -> str:
@@ -173,7 +179,7 @@ def load_code(key: str, problem: Problem) -> CompiledProblem | None:
         compiled = CompiledProblem(
             name=problem.name, state_names=problem.state_names, start=problem.start,
             goal=problem.goal, obstacles=problem.obstacles, source=source,
-            functions=functions, cached=True, **meta,
+            functions=functions, cached=True, horizon=problem.horizon, **meta,
         )
         if compiled.F(problem.start).shape != (problem.n, compiled.m + compiled.p):
             raise ValueError("its F has the wrong shape")  # (and the code runs)
@@ -208,6 +214,7 @@ def _problem_entry(problem: Problem, code_key: str) -> dict:
             "state_names": list(problem.state_names), "k": problem.k, "form": problem.form,
             "start": _listed(problem.start), "goal": _listed(problem.goal),
             "solver": dataclasses.asdict(problem.solver), "barrier": list(problem.barrier),
+            "horizon": problem.horizon, "drifting": problem.drifting,
             "lines": dict(problem.lines),
             "obstacles": [{"type": o.type, "coords": list(o.coords),
                            "coord_names": list(o.coord_names), "center": _listed(o.center),
@@ -234,7 +241,8 @@ def _restore_problem(body: dict, text: str, source: str) -> Problem:
         k=float(p["k"]), form=p["form"], start=_array(p["start"]), goal=_array(p["goal"]),
         solver=SolverSettings(**p["solver"]), obstacles=obstacles,
         barrier=tuple(map(float, p["barrier"])), source=source, text=text,
-        lines=dict(p["lines"]), symbolic=False,
+        lines=dict(p["lines"]), symbolic=False, horizon=float(p["horizon"]),
+        drifting=bool(p["drifting"]),
     )
     n = problem.n
     if problem.start.shape != (n,) or problem.goal.shape != (n,) or not isinstance(

@@ -246,7 +246,8 @@ def check(
         "--compile-timeout", help=f"Give up the symbolic compile after this many seconds "
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
-    """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition."""
+    """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition
+    (with drift: the accessibility rank condition)."""
     import numpy as np
     import sympy as sp
 
@@ -279,9 +280,14 @@ def check(
         for line in describe(problem):
             out.print(line, markup=False)
     else:
-        frames = [("F_c (columns: inadmissible covectors)", geometry.Fc)]
+        drifting = geometry.f0 is not None
+        frames = [("F_c (columns: inadmissible " + ("directions)" if drifting else "covectors)"),
+                   geometry.Fc)]
         if compiled.p:
-            frames.append(("F_f (columns: admissible fields)", geometry.Ff))
+            frames.append(("F_d (columns: actuated fields)" if drifting else
+                           "F_f (columns: admissible fields)", geometry.Ff))
+        if drifting:
+            frames.insert(0, ("f0 (the drift)", geometry.f0))
         for label, matrix in frames:
             out.print(f"\n{label} =")
             out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
@@ -300,6 +306,10 @@ def check(
                 g = (sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS
                      else G[i, j])
                 out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
+    if compiled.has_drift:
+        out.print(f"\nthe affine GHF over [0, {problem.horizon:g}]: minimises the action of "
+                  "L = (xdot - f0)^T G (xdot - f0) = k |a_c|^2 + |u|^2 (xdot - f0 = F_c a_c + "
+                  "F_d u); the controls are u = [0 I] F^-1 (xdot - f0)")
     if problem.obstacles:
         out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
                   f"g_j^{problem.barrier[1]:g}) G:")
@@ -311,7 +321,7 @@ def check(
     label = "F" if compiled.m + compiled.p == compiled.n else "F_c"
     out.print(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
               f"(min rank measure {rank.min():.3g})"
-              + ("; F_f^T F_c = 0 there" if compiled.p else ""))
+              + ("; F_f^T F_c = 0 there" if compiled.p and not compiled.has_drift else ""))
     chow = controllability(compiled, system, v, t, depth)
     out.print(chow.summary(), markup=False)
     if not chow.controllable:

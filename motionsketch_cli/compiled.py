@@ -10,6 +10,7 @@ problem loaded from the compile cache (:mod:`cache`) never imports sympy.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -31,9 +32,13 @@ if TYPE_CHECKING:
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form", "covectors0",
-             "covectors1", "covectors2")
+             "covectors1", "covectors2", "drift0", "drift1", "drift2", "drift_active")
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
+#: The deepest bracket compiled for a system with drift: a mechanical system's drift is
+#: rational in its coordinates and its brackets grow fast (the cart-pole's to depth 3 take
+#: 55 s of sympy, to depth 2 0.6 s; depth 2 reaches full rank on every shipped one).
+DRIFT_LIE_DEPTH = 3
 #: Smallest rank measure of F (|det F| / prod |F columns|, or the covectors' smallest
 #: relative singular value) accepted along a curve.
 RANK_TOL = 1e-9
@@ -96,6 +101,8 @@ class CompiledProblem:
     guards: tuple[tuple[str, str, str], ...] = ()
     fields_given: bool = False
     cached: bool = False
+    has_drift: bool = False
+    horizon: float = 1.0
 
     # ---- the Model protocol (x: shape (..., n)) ---------------------------------------
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
@@ -136,6 +143,19 @@ class CompiledProblem:
             jet = connection.conformal(jet, (b, db[..., active],
                                              ddb[..., active[:, None], active]))
         return jet, active
+
+    def drift(self, x: np.ndarray, order: int = 0
+              ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """((f0, df0, ddf0)[:order + 1], active): the drift's jet over the states it depends
+        on (``df0[..., a, i] = d f0_i / d x_active[a]``); f0 = 0 without drift."""
+        fn = self.functions
+        if not self.has_drift:
+            x = np.asarray(x, dtype=float)
+            zero = (np.zeros(x.shape), np.zeros(x.shape[:-1] + (0, self.n)),
+                    np.zeros(x.shape[:-1] + (0, 0, self.n)))
+            return zero[: order + 1], np.zeros(0, dtype=np.intp)
+        jet = fn[f"drift{order}"](x)
+        return ((jet,) if order == 0 else jet), np.asarray(fn["drift_active"](), dtype=np.intp)
 
     def q(self, x: np.ndarray) -> np.ndarray:
         """Holonomic constraint values, shape (..., n_holonomic)."""
@@ -283,6 +303,8 @@ def verify(compiled: CompiledProblem, problem: Problem, points: int | None = Non
     why = check_along(compiled, v, t)
     if why:
         raise fail(f"on the sketch: {why}; choose other fields or another sketch")
+    if compiled.has_drift:  # F_c spans directions beside F_d's (a complement): F invertible
+        return
     F = compiled.F(v)
     Fc, Ff = F[..., : compiled.m], F[..., compiled.m :]
     cross = np.abs(np.swapaxes(Ff, -1, -2) @ Fc)
@@ -296,6 +318,35 @@ def verify(compiled: CompiledProblem, problem: Problem, points: int | None = Non
             f"field `{name}` is not admissible: |f^T F_c| / (|f||F_c|) = {rel.max():.2g} at "
             f"t={t[i]:.4g}; every field must be orthogonal to every constraint covector", field_path
         )
+
+
+#: Where :func:`_full_rank_on_sketch` looks (fractions of the horizon).
+RANK_SAMPLES = (0.0, 0.25, 0.5, 0.75, 1.0)
+
+
+def _full_rank_on_sketch(x: tuple, sketch: tuple, target: int, fields: list) -> bool:
+    """Whether ``fields`` (sympy columns) reach rank ``target`` at the sketch's points
+    RANK_SAMPLES: deeper brackets are then not compiled (a fully actuated pendulum needs
+    none, and each costs seconds of sympy); the check along the whole sketch is
+    :func:`controllability.controllability`'s."""
+    import sympy as sp
+
+    from .controllability import RANK_TOL
+
+    t = sp.Symbol("t", real=True)
+    columns = sp.lambdify(x, sp.Matrix.hstack(*fields), "numpy")
+    for s in RANK_SAMPLES:
+        point = [float(sp.sympify(e).subs(t, s)) for e in sketch]
+        with np.errstate(all="ignore"):
+            B = np.asarray(columns(*point), dtype=float)
+        norms = np.linalg.norm(B, axis=0)
+        B = B[:, norms > 0] / norms[norms > 0]
+        if not np.isfinite(B).all() or B.shape[1] < target:
+            return False
+        sv = np.linalg.svd(B, compute_uv=False)
+        if (sv > RANK_TOL * sv[0]).sum() < target:
+            return False
+    return True
 
 
 def compile_problem(
@@ -325,8 +376,17 @@ def compile_problem(
         # with F of full rank the fields alone span p directions; where the holonomic
         # constraints leave no more (p = n - n_q, the arms), no bracket can add one
         needed = problem.n - len(problem.holonomic) > geometry.Ff.shape[1]
-        brackets = lie_brackets(geometry.Ff, geometry.field_names, geometry.x,
-                                lie_depth if needed else 0)
+        generators, labels = geometry.Ff, geometry.field_names
+        depth = lie_depth if needed else 0
+        if geometry.f0 is not None:  # the accessibility algebra: f0 joins the generators
+            generators, labels = geometry.f0.row_join(geometry.Ff), ("f0", *labels)
+            depth = min(depth, DRIFT_LIE_DEPTH)
+        enough = None
+        if geometry.f0 is not None:
+            enough = functools.partial(_full_rank_on_sketch, geometry.x, problem.sketch,
+                                       problem.n - len(problem.holonomic))
+        brackets = lie_brackets(generators, labels, geometry.x, depth,
+                                simplify=geometry.f0 is None, enough=enough)
         guards = domain_guards(problem)
         source = generate_source(geometry, problem.sketch, [f for _, _, f in brackets],
                                  [g for _, _, g, _ in guards])
@@ -353,9 +413,10 @@ def compile_problem(
         functions=functions, obstacles=problem.obstacles,
         has_barrier=geometry.beta is not None,
         bracket_labels=tuple(label for label, _, _ in brackets),
-        bracket_depths=tuple(depth for _, depth, _ in brackets), lie_depth=lie_depth,
+        bracket_depths=tuple(d for _, d, _ in brackets), lie_depth=depth,
         guards=tuple((path, kind, what) for path, kind, _, what in guards),
-        fields_given=geometry.Ff_given,
+        fields_given=geometry.Ff_given, has_drift=geometry.f0 is not None,
+        horizon=problem.horizon,
     )
     if check:
         verify(compiled, problem, points)

@@ -50,6 +50,14 @@ class Controllability:
     rank_by_depth: np.ndarray
     t: np.ndarray
     v: np.ndarray
+    test: str = "chow"
+
+    @property
+    def name(self) -> str:
+        """The test run: Chow's condition (driftless) or the accessibility rank condition
+        (with drift: the Lie algebra of f0 and the fields)."""
+        return ("the accessibility rank condition" if self.test == "accessibility"
+                else "Chow's condition")
 
     @property
     def controllable(self) -> bool:
@@ -65,10 +73,12 @@ class Controllability:
 
     def summary(self) -> str:
         if self.controllable:
-            return (f"Chow's condition holds along the sketch: the Lie brackets reach rank "
+            return (f"{self.name.capitalize()} holds along the sketch: the Lie brackets reach "
+                    f"rank "
                     f"{self.target} at depth {self.depth_reached} at all {len(self.t)} points")
         i = int(np.argmin(self.rank))
-        return (f"Chow's condition fails: the Lie brackets up to depth {self.depth} reach rank "
+        return (f"{self.name.capitalize()} fails: the Lie brackets up to depth {self.depth} "
+                f"reach rank "
                 f"{self.rank[i]} < {self.target} at t = {self.t[i]:.4g} "
                 f"(x = {np.round(self.v[i], 6).tolist()}); the goal may be unreachable")
 
@@ -93,7 +103,7 @@ def controllability(model: Model, system: ControlSystem, v: np.ndarray,
     ``depth`` defaults to the model's ``lie_depth`` (fields) or PROJECTED_DEPTH.
     """
     target = model.n - model.n_holonomic
-    if isinstance(system, Projected):
+    if isinstance(getattr(system, "system", system), Projected):  # (also over a horizon)
         depth = min(PROJECTED_DEPTH if depth is None else depth, PROJECTED_DEPTH)
         B, depths = _projected_brackets(model, v, depth, target)
     else:
@@ -101,7 +111,9 @@ def controllability(model: Model, system: ControlSystem, v: np.ndarray,
         B, depths = model.brackets(v), np.asarray(model.bracket_depths, dtype=int)
     by_depth = np.stack([_rank(B[..., depths <= d]) for d in range(depth + 1)])
     return Controllability(depth=depth, target=target, rank=by_depth[-1],
-                           rank_by_depth=by_depth, t=t, v=v)
+                           rank_by_depth=by_depth, t=t, v=v,
+                           test="accessibility" if getattr(model, "has_drift", False)
+                           else "chow")
 
 
 def _projected_brackets(model: Model, x: np.ndarray, depth: int, target: int

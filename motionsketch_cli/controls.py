@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp, trapezoid
+from scipy.integrate import simpson, solve_ivp, trapezoid
 from scipy.interpolate import CubicSpline
 
 from . import chebyshev
@@ -164,10 +164,21 @@ def follow(
 
 
 def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
-    """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12)."""
+    """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12).
+
+    With drift: max_t |F_c a_c| / |w| for w = xdot - f0 = F_c a_c + F_d u, the share of
+    the velocity beside the drift that the inputs cannot produce."""
     if not model.m:
         return 0.0
     v_t = velocity(v, t)
+    if getattr(model, "has_drift", False):
+        w = v_t / model.horizon - model.drift(v)[0][0]
+        F = model.frame(v)[0]
+        a = np.linalg.solve(F, w[..., None])[..., : model.m, :]
+        residual = np.linalg.norm((F[..., : model.m] @ a)[..., 0], axis=-1)
+        size = np.linalg.norm(w, axis=-1)
+        moving = size > 1e-9 * max(1.0, size.max())
+        return float((residual[moving] / size[moving]).max()) if moving.any() else 0.0
     Fc = model.frame(v)[0][..., : model.m]
     Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
     residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
@@ -176,12 +187,28 @@ def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
     return float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
 
 
+def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
+           simpson_rule: bool = False) -> float:
+    """int_0^T |u|^2 dt for controls on the fractions ``t`` of the horizon: the trapezoid
+    rule (every driftless problem's recorded number), or Simpson's where it is compared
+    with optimal-control solvers to 1e-4 (systems with drift: the trapezoid's O(h^2)
+    error is 5e-5 of the double integrator's 12 on 200 points, Simpson's 1e-10)."""
+    rule = simpson if simpson_rule else trapezoid
+    return float(horizon * rule(np.sum(u**2, axis=-1), x=t))
+
+
 def error_table(
     model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
     *, k: float, goal: np.ndarray, obstacles: tuple[Obstacle, ...] = (),
 ) -> ErrorTable:
-    """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G."""
+    """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
+
+    ``t`` is the fraction of the model's horizon T: the energy is T int_0^1 |u|^2, the
+    length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
     v_t = velocity(planned, t)
+    horizon = getattr(model, "horizon", 1.0)
+    if getattr(model, "has_drift", False):
+        v_t = v_t - horizon * model.drift(planned)[0][0]
 
     def worst_constraint(x: np.ndarray) -> float:
         return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
@@ -195,7 +222,7 @@ def error_table(
         max_constraint=worst_constraint(planned),
         max_constraint_followed=worst_constraint(followed),
         length=float(trapezoid(speed_G, t)),
-        energy=float(trapezoid(np.sum(u**2, axis=-1), t)),
+        energy=energy(u, t, horizon, simpson_rule=getattr(model, "has_drift", False)),
         min_clearance=float(min_clearance(obstacles, followed).min()),
         min_clearance_planned=float(min_clearance(obstacles, planned).min()),
         max_limit_excess=limit_excess(model, followed),

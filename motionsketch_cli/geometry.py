@@ -17,6 +17,7 @@ expressions into numpy code.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import sympy as sp
@@ -44,6 +45,14 @@ class Geometry:
         Whether F_f came from the problem file (else it was derived).
     q : tuple of sympy.Expr
         The holonomic constraints.
+    beta : sympy.Expr or None
+        The obstacle barrier's factor.
+    f0 : sympy.Matrix or None, shape (n, 1)
+        The drift of xdot = f0 + F_f u (the affine GHF; F_f are then the actuated fields
+        F_d and F_c their complement), None for a driftless system.
+    parts : (sympy.Matrix, sympy.Matrix) or None
+        G = k A + B given explicitly (a mechanical system's, :mod:`mechanics`), else derived
+        from F and the form.
     """
 
     x: tuple[sp.Symbol, ...]
@@ -54,6 +63,8 @@ class Geometry:
     form: str
     q: tuple[sp.Expr, ...]
     beta: sp.Expr | None = None
+    f0: sp.Matrix | None = None
+    parts: tuple[sp.Matrix, sp.Matrix] | None = None
 
     @property
     def F(self) -> sp.Matrix:
@@ -64,7 +75,10 @@ class Geometry:
         """G of eq. (8) (or the energy or projector form), symbolic in ``k`` unless a value is
         given (the projector form's inverse Gram matrix makes it large: for inspection)."""
         k = sp.Symbol("k", positive=True) if k is None else sp.nsimplify(k)
-        G = metric(self.F, self.Fc.shape[1], k, self.form)
+        if self.parts is not None:
+            G = k * self.parts[0] + self.parts[1]
+        else:
+            G = metric(self.F, self.Fc.shape[1], k, self.form)
         return G if self.beta is None else self.beta * G
 
 
@@ -203,29 +217,38 @@ def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
         for k in range(n)] for j in range(n)] for i in range(n)]
 
 
-def lie_bracket(f: sp.Matrix, g: sp.Matrix, x: tuple[sp.Symbol, ...]) -> sp.Matrix:
-    """[f, g] = (dg/dx) f - (df/dx) g."""
-    return (jacobian(g, x) * f - jacobian(f, x) * g).applyfunc(lambda e: sp.cancel(expand(e)))
+def lie_bracket(f: sp.Matrix, g: sp.Matrix, x: tuple[sp.Symbol, ...],
+                simplify: bool = True) -> sp.Matrix:
+    """[f, g] = (dg/dx) f - (df/dx) g, simplified (cancelled) unless not ``simplify``."""
+    bracket = jacobian(g, x) * f - jacobian(f, x) * g
+    return bracket.applyfunc(lambda e: sp.cancel(expand(e))) if simplify else bracket
 
 
 def lie_brackets(
-    Ff: sp.Matrix, names: tuple[str, ...], x: tuple[sp.Symbol, ...], depth: int
+    Ff: sp.Matrix, names: tuple[str, ...], x: tuple[sp.Symbol, ...], depth: int,
+    simplify: bool = True, enough: Callable[[list[sp.Matrix]], bool] | None = None,
 ) -> list[tuple[str, int, sp.Matrix]]:
     """The fields spanning Delta_0 ... Delta_depth of eq. (2), as (label, depth, field).
 
     Delta_0 = span{f_i}; Delta_d adds [f_i, X] for every f_i and every X added
     at depth d - 1 (these span the same distributions as all brackets of
-    Delta_{d-1}, by the Jacobi identity).  Brackets that vanish are dropped.
+    Delta_{d-1}, by the Jacobi identity).  Brackets that vanish are dropped (without
+    ``simplify``, only those that vanish structurally: the rank test is numeric anyway,
+    and cancelling a mechanical system's rational brackets costs seconds each).
+    ``enough(fields)`` is asked after each depth whether the fields so far suffice (then
+    no deeper bracket is formed).
     """
     base = [(names[i], 0, Ff[:, i]) for i in range(Ff.shape[1])]
     out, previous = list(base), base
     for d in range(1, depth + 1):
+        if enough is not None and enough([f for _, _, f in out]):
+            break
         new = []
         for i, (fname, _, f) in enumerate(base):
             for j, (xname, _, X) in enumerate(previous):
                 if d == 1 and j <= i:
                     continue  # [f_i, f_j] = -[f_j, f_i], [f, f] = 0
-                bracket = lie_bracket(f, X, x)
+                bracket = lie_bracket(f, X, x, simplify)
                 if any(e != 0 for e in bracket):
                     new.append((f"[{fname},{xname}]", d, bracket))
         out += new
@@ -243,6 +266,11 @@ def domain_guards(problem: Problem) -> list[tuple[str, str, sp.Expr, str]]:
     exprs += [(f"constraints.nonholonomic[{i}]", e) for i, w in enumerate(problem.nonholonomic)
               for e in w]
     exprs += [(f"vector_fields.{name}", e) for name, f in problem.vector_fields for e in f]
+    exprs += [(f"drift.{name}", e) for name, e in zip(problem.state_names, problem.drift,
+                                                      strict=False)]
+    if problem.mechanics is not None:
+        exprs += [("mechanics", e) for row in problem.mechanics.mass for e in row]
+        exprs += [("mechanics.potential", problem.mechanics.potential)]
     return [(path, kind, g, what) for path, expr in exprs for kind, g, what in guards(expr)]
 
 
@@ -283,6 +311,11 @@ def build_geometry(problem: Problem) -> Geometry:
         raise ValueError(f"{problem.name} was restored from the compile cache without its "
                          "expressions; load it with load_problem to rebuild its geometry")
     x, n = problem.state, problem.n
+    if problem.mechanics is not None:  # its own frame and metric (:mod:`mechanics`)
+        f0, Ff, Fc, A, B = problem.mechanics.symbolic(x)
+        return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=problem.mechanics.input_names,
+                        Ff_given=True, form=problem.form, q=(), beta=barrier_factor(problem),
+                        f0=f0, parts=(A, B))
     Fc = inadmissible_covectors(problem)
     if problem.vector_fields:
         names = tuple(name for name, _ in problem.vector_fields)
@@ -311,4 +344,5 @@ def build_geometry(problem: Problem) -> Geometry:
             source=problem.source, field=where, line=problem.line_of(where),
         )
     return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=names, Ff_given=given, form=problem.form,
-                    q=problem.holonomic, beta=barrier_factor(problem))
+                    q=problem.holonomic, beta=barrier_factor(problem),
+                    f0=sp.Matrix(problem.drift) if problem.drift else None)

@@ -15,7 +15,9 @@ warm-up, continuation in k and the flow's implicit steps reuse it unchanged.
 * :class:`Riemannian`: L = p^T G(x) p, the energy of a curve in the metric G
   (eq. 5); R = G a + b with b_l = sum_jk d_k g_lj p_j p_k - 1/2 sum_jk d_l g_jk
   p_j p_k (eq. 10 before G^-1 is applied, so no inverse of G is needed).
-* A Lagrangian with drift, L = (p - f0)^T G (p - f0), is the next member.
+* :class:`Drifted`: L = (p - T f0)^T G (p - T f0), the affine GHF of a system
+  xdot = f0 + F_d u with the energy metric G = F^-T D F^-1 (issue 12), in t in [0, 1]
+  for the horizon T (see the class).
 
 Model: diffrax's ``AbstractTerm`` (the solvers never ask which term they hold).
 """
@@ -121,9 +123,98 @@ class ProjectorRiemannian:
         return flow_linearisation(self, x, p, k)
 
 
+def _full(jet: tuple[np.ndarray, ...], active: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
+    """A jet with derivative axes over the ``active`` states (after the batch axis) widened
+    to all n, zeros elsewhere."""
+    out = [jet[0]]
+    M = jet[0].shape[0]
+    if len(jet) > 1:
+        d = np.zeros((M, n, *jet[1].shape[2:]))
+        d[:, active] = jet[1]
+        out.append(d)
+    if len(jet) > 2:
+        dd = np.zeros((M, n, n, *jet[2].shape[3:]))
+        dd[:, active[:, None], active] = jet[2]
+        out.append(dd)
+    return tuple(out)
+
+
+class Drifted:
+    """L = w^T G(x) w with w = p - T f0(x): the affine GHF (Liu, Fan & Belabbas 2019).
+
+    For xdot = f0 + F_d u over [0, T] with G = F^-T D F^-1, F = [F_c F_d], the action
+    int_0^T (xdot - f0)^T G (xdot - f0) dt is k |a_c|^2 + |u|^2 integrated, and in the
+    fraction t/T in [0, 1] (p = dx/d(t/T)) it is 1/T times the action of this L, whose
+    Euler-Lagrange residual (halved, f = T f0, ``f_x[m, j] = d_m f_j``) is
+
+        R_l = G_lj a_j + d_k G_lj p_k w_j - G_lj f_j,k p_k - 1/2 w_i d_l G_ij w_j
+              + d_l f_i (G w)_i,
+
+    affine in a with the mass G and in k.  f0 = 0 gives the geodesic residual
+    (:class:`Riemannian`).  The Jacobians R_x, R_p follow by the product rule (tested
+    against finite differences); the model's drift jet (``drift``) supplies f0 and its
+    first two derivatives.
+    """
+
+    def __init__(self, model: Model, horizon: float = 1.0) -> None:
+        self.model, self.horizon = model, float(horizon)
+
+    def _jets(self, x: np.ndarray, k: float, order: int) -> tuple[tuple, tuple]:
+        n = self.model.n
+        G, active = self.model.metric(x, k, order)
+        f, moving = self.model.drift(x, order)
+        f = tuple(self.horizon * J for J in f)
+        return _full(G, active, n), _full(f, moving, n)
+
+    @staticmethod
+    def _b(G: np.ndarray, dG: np.ndarray, f: np.ndarray, df: np.ndarray, p: np.ndarray
+           ) -> tuple[np.ndarray, ...]:
+        """b = R - G a and the pieces its Jacobians reuse."""
+        w = p - f
+        Gw = np.einsum("nij,nj->ni", G, w)
+        fp = np.einsum("nkj,nk->nj", df, p)  # (f_x p)_j
+        dGp = np.einsum("nklj,nk->nlj", dG, p)  # sum_k d_k G_lj p_k
+        dGw = np.einsum("nlij,nj->nli", dG, w)  # (d_l G w)_i
+        b = (np.einsum("nlj,nj->nl", dGp, w) - np.einsum("nlj,nj->nl", G, fp)
+             - 0.5 * np.einsum("nli,ni->nl", dGw, w) + np.einsum("nli,ni->nl", df, Gw))
+        return b, w, Gw, fp, dGp, dGw
+
+    def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        (G, dG), (f, df) = self._jets(x, k, 1)
+        return G, self._b(G, dG, f, df, p)[0]
+
+    def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        (G, dG, ddG), (f, df, ddf) = self._jets(x, k, 2)
+        b, w, Gw, fp, dGp, dGw = self._b(G, dG, f, df, p)
+        R = np.einsum("nlj,nj->nl", G, a) + b
+        # R_p[l, m]
+        Rp = (np.einsum("nmlj,nj->nlm", dG, w) + dGp - np.einsum("nlj,nmj->nlm", G, df)
+              - dGw + np.einsum("nli,nim->nlm", df, G))
+        # R_x[l, m]
+        dfp = np.einsum("nmkj,nk->nmj", ddf, p)  # d_m (f_x p)_j
+        dGm_w = np.einsum("nmij,nj->nmi", dG, w)  # (d_m G w)_i
+        Rx = (np.einsum("nmlj,nj->nlm", dG, a)
+              + np.einsum("nmklj,nk,nj->nlm", ddG, p, w) - np.einsum("nlj,nmj->nlm", dGp, df)
+              - np.einsum("nmlj,nj->nlm", dG, fp) - np.einsum("nlj,nmj->nlm", G, dfp)
+              - 0.5 * np.einsum("nmlij,ni,nj->nlm", ddG, w, w)
+              + np.einsum("nmi,nli->nlm", df, dGw)
+              + np.einsum("nmli,ni->nlm", ddf, Gw)
+              + np.einsum("nli,nmi->nlm", df, dGm_w)
+              - np.einsum("nli,nij,nmj->nlm", df, G, df))
+        return R, Rx, Rp, G
+
+    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
+                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return flow_linearisation(self, x, p, k)
+
+
 def lagrangian_for(model: Model) -> Lagrangian:
-    """The energy of the model's metric: :class:`ProjectorRiemannian` for the projector form
-    without a barrier (the fast path), :class:`Riemannian` from the metric's jet otherwise."""
+    """The energy of the model's metric: :class:`Drifted` for a system with drift,
+    :class:`ProjectorRiemannian` for the projector form without a barrier (the fast path),
+    :class:`Riemannian` from the metric's jet otherwise."""
+    if getattr(model, "has_drift", False):
+        return Drifted(model, getattr(model, "horizon", 1.0))
     if model.form == "projector" and not model.has_barrier:
         return ProjectorRiemannian(model)
     return Riemannian(model)

@@ -229,12 +229,18 @@ def _recursion_band(A: np.ndarray) -> np.ndarray:
 def correct_controls(
     system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+    objective: str = "change",
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v``.
 
     ``v`` (shape (N, n)) is the plan the controls came from; without it the
-    iteration starts from the constant curve at the start.
+    iteration starts from the constant curve at the start.  ``objective``: each step
+    takes the least ``change`` of u (the module docstring), or the least ``energy`` of
+    the new controls, u + du = Q^-1 J^T mu with (J Q^-1 J^T) mu = r + J u: its fixed
+    point u = Q^-1 J^T mu is a stationary point of int |u|^2 among the controls that
+    land (the first-order condition of the minimum-energy transfer), reached from the
+    GHF's controls (:data:`LANDING_OBJECTIVES`).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -250,17 +256,31 @@ def correct_controls(
     misses: list[float] = []
     message = ""
     best = None
-    for it in range(max_steps + 1):
+    free = ENERGY_STEPS if objective == "energy" else 0
+    max_steps += free
+    step = None  # the last step (u, x, du, dx) and its length, for backtracking
+    it = 0
+    while it <= max_steps:
         with np.errstate(all="ignore"):
             Phi, D = rk4_steps(system, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
+        c = x[1:] - Phi if finite else None  # defects of x_{j+1} = Phi_j
+        worse = not finite or (misses and _residual(c, x[-1] - goal) > misses[-1] > LANDED)
+        if worse and step is not None and step[4] > BACKTRACK_MIN and it > free:
+            # the full step made things worse, far from rounding level: a shorter one
+            u0, x0, du, dx, lam = step
+            lam /= 2
+            u, x = u0 + lam * du, x0.copy()
+            x[1:] += lam * dx
+            step = (u0, x0, du, dx, lam)
+            continue
         if not finite:
             message = "the controls drive the state to non-finite values"
             break
-        c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
         miss = x[-1] - goal
-        best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps)
+        best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps, free)
+        it += 1
         if stop:
             break
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
@@ -276,15 +296,18 @@ def correct_controls(
         Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
         # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
         Jn = np.zeros((N, n, p))
-        Jn[:-1] += Psi @ B0
-        Jn[1:] += Psi @ B1
-        Jn += (S.T @ (Psi @ Bm).reshape(N - 1, n * p)).reshape(N, n, p)
-        drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
+        with np.errstate(all="ignore"):  # not finite: reported below
+            Jn[:-1] += Psi @ B0
+            Jn[1:] += Psi @ B1
+            Jn += (S.T @ (Psi @ Bm).reshape(N - 1, n * p)).reshape(N, n, p)
+            drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
         r = -miss + drift
-        with np.errstate(all="ignore"):
-            QJ = cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
-            gramian = np.einsum("iap,ibp->ab", QJ, Jn)
         try:
+            if not np.isfinite(Jn).all():
+                raise np.linalg.LinAlgError
+            with np.errstate(all="ignore"):
+                QJ = cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
+                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
             mu = np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0]
@@ -292,12 +315,15 @@ def correct_controls(
             message = "the controllability Gramian is not finite or cannot be inverted"
             break
         du = np.einsum("iap,a->ip", QJ, mu)
+        if it < free:
+            du = du + np.einsum("iap,a->ip", QJ, _energy_shift(gramian, Jn, u)) - u
         g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
              + np.einsum("jap,jp->ja", B1, du[1:]) - c)
         dx, info = dtbtrs(ab, g.reshape(-1, 1), uplo="L")
         if info != 0 or not np.isfinite(dx).all():
             message = "the linearised control system is singular"
             break
+        step = (u, x, du, dx.reshape(N - 1, n), 1.0)
         u = u + du
         x = x.copy()
         x[1:] += dx.reshape(N - 1, n)
@@ -305,17 +331,29 @@ def correct_controls(
     return _correction(u_best, x_best, best_it, misses, message, begin)
 
 
+#: A landing step that makes the residual grow (above LANDED) is halved, down to this length.
+BACKTRACK_MIN = 1 / 64
+
+
+def _residual(c: np.ndarray, miss: np.ndarray) -> float:
+    """The landing's residual: the largest defect or the end point's miss."""
+    return max(float(np.abs(c).max()), float(np.linalg.norm(miss)))
+
+
 def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
-              miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int
-              ) -> tuple[tuple, bool]:
+              miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int,
+              free: int = 0) -> tuple[tuple, bool]:
     """Record a landing iterate's residual (the largest defect or the end-point miss) and
     keep the best iterate; returns (best, whether to stop: landed, out of steps, or stalled
-    at rounding level -- the residual no longer halves)."""
-    misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
-    if best is None or misses[-1] < misses[best[0]]:
+    at rounding level -- the residual no longer halves).  The first ``free`` steps (the
+    energy steps) run regardless and their iterates are not kept as the best."""
+    misses.append(_residual(c, miss))
+    if best is None or (it >= free and misses[-1] < misses[best[0]]):
         best = (it, u.copy(), x.copy())
+    if it < free:
+        return best, False
     stop = (misses[-1] <= limit or it == max_steps
-            or (it > 1 and misses[-1] > 0.5 * misses[-2]))
+            or (it > free + 1 and misses[-1] > 0.5 * misses[-2]))
     return best, stop
 
 
@@ -336,6 +374,19 @@ def _correction(u: np.ndarray, x: np.ndarray, iterations: int, misses: list[floa
                       converged=converged, message=text, wall_time_s=time.perf_counter() - begin)
 
 
+#: How a landing step changes the controls (:func:`correct_controls`).
+LANDING_OBJECTIVES = ("change", "energy")
+#: An ``energy`` landing takes this many minimum-energy steps (a fixed-point iteration,
+#: linear), then least-change steps that land to LANDING_TOL (Newton-like).
+ENERGY_STEPS = 8
+
+
+def _energy_shift(gramian: np.ndarray, J: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The part of mu that moves the least change to the least energy: solves
+    (J W^-1 J^T) mu' = J u, so that u + du = W^-1 J^T (mu + mu')."""
+    return gramian_solve(gramian, np.einsum("iap,ip->a", J, u))
+
+
 #: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
 SOBOLEV_POWER = 2.0
 
@@ -343,6 +394,7 @@ SOBOLEV_POWER = 2.0
 def land_on_nodes(
     system: ControlSystem, M: int, u: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
     v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+    objective: str = "change",
 ) -> Correction:
     """Land the controls ``u`` (shape (M, p), at M Chebyshev nodes) on ``goal``.
 
@@ -358,18 +410,27 @@ def land_on_nodes(
     change would be rough at the node scale and stall the landed error near 1e-9; this
     one converges spectrally (issue 10).  The Gramian J W^-1 J^T is inverted in the
     least-squares sense: holonomic constraints make it singular in their normals.
+
+    ``objective="energy"`` takes the new controls of least energy instead, in the L2
+    norm of the node polynomial (Clenshaw-Curtis weights w: W = diag(w)), whose fixed
+    point is the minimum-energy transfer's stationary point (:func:`correct_controls`);
+    it is smooth there, u = W^-1 J^T mu, J's columns being the weights times smooth
+    sensitivities.
     """
     begin = time.perf_counter()
     u = np.array(u, dtype=float)
     p, n = u.shape[1], system.n
     S = chebyshev.integration(M)[1:]  # rows 1 .. M-1
-    Winv = chebyshev.sobolev_inverse(M, SOBOLEV_POWER)
+    Winv = (chebyshev.sobolev_inverse(M, SOBOLEV_POWER) if objective == "change"
+            else np.diag(1.0 / chebyshev.integration(M)[-1]))
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     x = np.array(v, dtype=float) if v is not None else np.tile(start, (M, 1))
     x[0] = start
     scale = 1 + float(np.abs(x).max())
     misses: list[float] = []
     message, best = "", None
+    free = ENERGY_STEPS if objective == "energy" else 0
+    max_steps += free
     for it in range(max_steps + 1):
         with np.errstate(all="ignore"):
             f, f_x, f_u = system.linearised(x, u)
@@ -378,7 +439,8 @@ def land_on_nodes(
             message = "the controls drive the state to non-finite values"
             break
         c = x[1:] - start - S @ f  # defects (M-1, n)
-        best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps)
+        best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps,
+                               free)
         if stop:
             break
         # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
@@ -405,6 +467,9 @@ def land_on_nodes(
             message = "the controllability Gramian is not finite or cannot be inverted"
             break
         du = np.einsum("amp,a->mp", WJ, mu)
+        if it < free:
+            du = du + np.einsum("amp,a->mp", WJ, _energy_shift(gramian, np.moveaxis(J, 1, 0),
+                                                               u)) - u
         dx = np.einsum("jamp,mp->ja", LB, du) - Lc
         u = u + du
         x = x.copy()

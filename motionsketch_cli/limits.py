@@ -39,7 +39,9 @@ RANGES: dict[str, tuple[float, float]] = {
     "solver.atol": (1e-15, 1e3),
     "solver.warm_s": (1e-12, 1e6),
     "solver.warm_k": (1e-9, 1e12),
+    "solver.warm_ds_max": (0.0, 1e6),
     "solver.nodes": (4, 64),
+    "horizon": (1e-6, 1e6),
 }
 
 #: Default ceiling of a solve's estimated memory (bytes); override with ``--max-memory`` or

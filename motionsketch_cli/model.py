@@ -89,6 +89,9 @@ def second_by_differences(first: Callable[[np.ndarray], tuple[np.ndarray, np.nda
     The fallback for a backend whose second derivatives are not exact (the Model
     protocol's ``max_order`` is 1); its error is O(eps^2) relative.
     """
+    if len(active) == 0:  # a constant quantity: no second derivatives to fill
+        d = first(x)[1]
+        return np.zeros(d.shape[: x.ndim - 1] + (0,) + d.shape[x.ndim - 1:])
     columns = []
     for b in active:
         step = np.zeros(x.shape[-1])

@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from scipy.integrate import simpson
 
 from . import chebyshev
 from .compiled import CompiledProblem, compile_problem, verify
@@ -28,7 +29,13 @@ from .landing import Correction, correct_controls, land_on_nodes
 from .problem import Problem
 from .settings import Settings, resolve_settings
 from .status import Status, combine
-from .steady import Spectral, SteadyResult, solve_on_nodes, solve_steady
+from .steady import (
+    Spectral,
+    SteadyResult,
+    solve_on_nodes,
+    solve_steady,
+    solve_steady_coarse_first,
+)
 from .systems import ControlSystem, control_system
 
 
@@ -193,14 +200,9 @@ def solve(
                             obstacles=problem.obstacles, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
+    correction, control, u = _land(system, compiled, spectral if exact else None, t,
+                                   controls.u, solution.path, settings.landing)
     plan = solution.path
-    if exact is not None:
-        correction, control = _land_on_nodes(system, spectral)
-        u = control(t)
-    else:
-        correction = correct_controls(system, t, controls.u, start=plan[0], goal=plan[-1],
-                                      v=plan)
-        u = control = correction.u
     # the error table of the landed controls comes from the tight integration, not the grid's
     followed, message = follow(system, t, control, plan[0])
     corrected = controls_of(system, compiled, plan, t, u, followed, message,
@@ -221,7 +223,9 @@ def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Prob
     k = settings.k
     steady, spectral = solve_on_nodes(
         model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
-        warm_s=settings.steady.warm_s, lagrangian=lagrangian, nodes=settings.steady.nodes)
+        warm_s=settings.steady.warm_s, lagrangian=lagrangian, nodes=settings.steady.nodes,
+        warm_ds_max=settings.steady.warm_ds_max,
+        natural=settings.steady.natural)
     # the warm-up ran on the first nodes: its curves are polynomials too
     first = chebyshev.interpolation(spectral.tried[0], settings.t)
     on_t = replace(steady, warm_v=np.einsum("ij,sjk->sik", first, steady.warm_v))
@@ -229,13 +233,44 @@ def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Prob
     return flow, steady, spectral
 
 
-def _land_on_nodes(system: ControlSystem, spectral: Spectral
+def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | None,
+          t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str
+          ) -> tuple[Correction, Any, np.ndarray]:
+    """The landed controls: (correction, the control applied -- a function of t on nodes,
+    else its values on t --, its values on t).
+
+    An ``energy`` landing (:func:`landing.correct_controls`) is tried beside the least
+    change and kept where it lands with less energy: its fixed-point steps can wander off
+    on an unstable system, and then the least change is what the user gets."""
+    def once(how: str) -> tuple[Correction, Any, np.ndarray]:
+        if spectral is not None:
+            correction, control = _land_on_nodes(system, spectral, how)
+            return correction, control, control(t)
+        correction = correct_controls(system, t, u, start=plan[0], goal=plan[-1], v=plan,
+                                      objective=how)
+        return correction, correction.u, correction.u
+
+    change = once("change")
+    if objective != "energy":
+        return change
+    energy = once("energy")
+    if energy[0].converged and (not change[0].converged
+                                or _energy(energy[2], t) < _energy(change[2], t)):
+        return energy
+    return change
+
+
+def _energy(u: np.ndarray, t: np.ndarray) -> float:
+    return float(simpson(np.sum(u**2, axis=-1), x=t))
+
+
+def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change"
                    ) -> tuple[Correction, Callable[[np.ndarray | float], np.ndarray]]:
     """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
     and the landed controls as the polynomial through them (a function of t)."""
     M, v = spectral.M, spectral.v
     correction = land_on_nodes(system, M, system.controls(v, spectral.velocity.values),
-                               start=v[0], goal=v[-1], v=v)
+                               start=v[0], goal=v[-1], v=v, objective=objective)
     return correction, chebyshev.Polynomial(correction.u)
 
 
@@ -246,8 +281,11 @@ def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
     """The flow and/or the steady solve that ``settings.method`` asks for."""
     k = settings.k
     if settings.method == "steady":
-        steady = solve_steady(model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
-                              warm_s=settings.steady.warm_s, lagrangian=lagrangian)
+        # a system with drift: solve coarse, prolong, re-solve (:func:`solve_steady_coarse_first`)
+        steady = (solve_steady_coarse_first if model.has_drift else solve_steady)(
+            model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
+            warm_s=settings.steady.warm_s, lagrangian=lagrangian,
+            warm_ds_max=settings.steady.warm_ds_max, natural=settings.steady.natural)
         flow = _warm_up_flow(steady, model, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

@@ -14,6 +14,10 @@ The file format (a contract: keys are only ever added)::
       holonomic: [q_1(x), ...]       # q(x) = 0; gradients are columns of F_c
       nonholonomic: [[w_1..w_n], ...]  # covectors w(x) with w(x) . xdot = 0
     vector_fields: {name: [f_1..f_n]}  # optional admissible fields f_i (eq. 1)
+    drift: {x: expr, ...}            # optional f0(x): xdot = f0 + F_d u (the affine GHF);
+                                     # the vector_fields are then the actuated F_d
+    horizon: 1                       # optional final time T: t runs over [0, T]
+    mechanics: {kinetic: .., potential: .., actuated: [..]}  # optional, :mod:`mechanics`
     metric: {k: 300, form: seed,     # seed: G = F D F^T (eq. 8); energy: G = F^-T D F^-1
              barrier: {c: 1, p: 2}}  # obstacle barrier G_b = (1 + sum_j c / g_j^p) G
     start: {x: ..., ...}             # or a list in state order
@@ -62,7 +66,8 @@ _NAME = re.compile(r"[^\W][\w.-]*\Z")
 
 TOP_KEYS = (
     "name", "description", "state", "parameters", "constraints", "vector_fields",
-    "metric", "start", "goal", "sketch", "solver", "obstacles",
+    "metric", "start", "goal", "sketch", "solver", "obstacles", "drift", "horizon",
+    "mechanics",
 )  # fmt: skip
 CONSTRAINT_KEYS = ("holonomic", "nonholonomic")
 METRIC_KEYS = ("k", "form", "barrier")
@@ -100,7 +105,14 @@ class SolverSettings:
     ``method``: ``flow`` (the GHF to s_max), ``steady`` (Newton on the s -> oo
     equation, warm-started by backward-Euler steps of the flow at k = min(k,
     ``warm_k``) to s = ``warm_s``, then continuation in k; :mod:`steady`) or
-    ``auto`` (the flow, then a Newton polish at k).
+    ``auto`` (the flow, then a Newton polish at k).  ``warm_ds_max`` caps the warm-up's
+    steps (0: uncapped).  ``newton_test``: how Newton accepts a step, ``residual`` (|R|_2
+    decreases) or ``natural`` (Deuflhard's natural monotonicity, :func:`steady.newton`).
+    A system with drift defaults to a genuine flow and the natural test (issue 12):
+    ``warm_s`` 10, ``warm_k`` 1000, ``warm_ds_max`` 0.2 (:data:`DRIFT_SOLVER`).
+    ``landing``: each landing step takes the least ``change`` of the controls, or the
+    controls of least ``energy`` (:func:`landing.correct_controls`; the default with
+    drift, where the pure controls miss by O(1) and the change is no longer small).
     ``correct``: land the extracted controls exactly on the goal by Newton steps
     on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
     ``discretisation`` of the steady solve: ``chebyshev`` (collocation on Chebyshev
@@ -117,6 +129,9 @@ class SolverSettings:
     method: str = "flow"
     warm_s: float = 0.1
     warm_k: float = 30.0
+    warm_ds_max: float = 0.0
+    newton_test: str = "residual"
+    landing: str = "change"
     correct: bool = True
     max_steps: int = 20000
     discretisation: str = "chebyshev"
@@ -150,7 +165,15 @@ class Problem:
         Penalty on inadmissible directions, D = diag(k..k, 1..1) (eq. 8).
     start, goal : ndarray, shape (n,)
     sketch : tuple of sympy.Expr, length n
-        The initial curve v(t, 0), t in [0, 1], with any ``perturb`` applied.
+        The initial curve v(t, 0) with any ``perturb`` applied, in t in [0, 1]: the
+        fraction of the ``horizon`` (the file's sketch is in the time t in [0, T]).
+    drift : tuple of sympy.Expr
+        f0(x) of xdot = f0(x) + F_d(x) u (length n), or () for a driftless system.
+    horizon : float
+        The final time T.
+    mechanics : mechanics.Mechanics or None
+        A Lagrangian mechanical system (then ``drift`` and ``vector_fields`` are derived
+        from it by :mod:`geometry`).
     obstacles : tuple of Obstacle
     barrier : (float, float)
         (c, p) of the barrier b_j = c / g_j^p.
@@ -176,6 +199,11 @@ class Problem:
     lines: Mapping[str, int] = field(default_factory=dict, repr=False)
     symbolic: bool = True
     robot: Any = field(default=None, compare=False)  # robots.problem.RobotSpec
+    drift: tuple[sp.Expr, ...] = ()
+    horizon: float = 1.0
+    mechanics: Any = None  # mechanics.Mechanics
+    #: Whether the system has drift (restored from the cache without its expressions).
+    drifting: bool = False
 
     @property
     def state(self) -> tuple[sp.Symbol, ...]:
@@ -553,8 +581,11 @@ def _point(
 
 def _sketch(
     fields: _Fields, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
-    start: np.ndarray, goal: np.ndarray,
+    start: np.ndarray, goal: np.ndarray, horizon: float = 1.0,
+    default: tuple[sp.Expr, ...] | None = None,
 ) -> tuple[sp.Expr, ...]:
+    """The sketch in t in [0, 1] (the horizon's fraction) from the file's, in t in [0, T];
+    coordinates it leaves out follow ``default`` (in [0, 1]), else the straight line."""
     import sympy as sp
     names = [s.name for s in state]
     raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names) + SKETCH_KEYS)
@@ -564,21 +595,23 @@ def _sketch(
         raise fields.error("sketch.perturb", f"{eps:g} is beyond the states' range "
                            f"|x| <= {limits.MAX_STATE_VALUE:g}")
     exprs = []
+    T = sp.Float(horizon) if horizon != 1 else sp.Integer(1)
     for i, name in enumerate(names):
         if name not in raw:
-            exprs.append(sp.Float(start[i]) + sp.Float(goal[i] - start[i]) * t)
+            exprs.append(default[i] if default is not None else
+                         sp.Float(start[i]) + sp.Float(goal[i] - start[i]) * t)
             continue
         path = f"sketch.{name}"
         expr = parse_expression(raw[name], {**params, "t": t}, fields, path)
-        for end, target in ((0, start[i]), (1, goal[i])):
+        for end, target in ((0.0, start[i]), (float(horizon), goal[i])):
             value = _constant(expr.subs(t, end), fields, path)
             if abs(value - target) > CONSTRAINT_TOL * max(1.0, abs(target)):
                 which = "start" if end == 0 else "goal"
                 raise fields.error(
-                    path, f"the sketch must pass through the {which}: at t={end} it is "
+                    path, f"the sketch must pass through the {which}: at t={end:g} it is "
                     f"{value:.12g}, `{which}.{name}` is {target:.12g}"
                 )
-        exprs.append(expr)
+        exprs.append(expr if horizon == 1 else expr.xreplace({t: T * t}))
     if eps:
         # a smooth bend, zero at both ends, a different harmonic per coordinate so that no
         # symmetry of the straight line survives it
@@ -654,10 +687,19 @@ def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
     return tuple(out)
 
 
-def _solver(fields: _Fields) -> SolverSettings:
+#: The steady solve's defaults for a system with drift (measured, issue 12): Newton from the
+#: sketch lands on stationary curves (the dynamic unicycle's line) or fails (the swing-ups);
+#: a flow of s = 10 at k = 1e3 in steps of at most 0.2 leaves them.
+DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_test": "natural",
+                "landing": "energy", "discretisation": "differences"}
+LANDINGS = ("change", "energy")
+NEWTON_TESTS = ("residual", "natural")
+
+
+def _solver(fields: _Fields, drifting: bool = False) -> SolverSettings:
     allowed = tuple(SolverSettings.__dataclass_fields__)
     raw = fields.mapping(fields.data.get("solver"), "solver", allowed)
-    default = SolverSettings()
+    default = SolverSettings(**DRIFT_SOLVER) if drifting else SolverSettings()
     values: dict[str, Any] = {}
     for key, value in raw.items():
         path = f"solver.{key}"
@@ -675,8 +717,17 @@ def _solver(fields: _Fields) -> SolverSettings:
             values[key] = value
         elif key == "method":
             values[key] = fields.choice(value, path, METHODS)
+        elif key == "landing":
+            values[key] = fields.choice(value, path, LANDINGS)
+        elif key == "newton_test":
+            values[key] = fields.choice(value, path, NEWTON_TESTS)
         elif key == "discretisation":
             values[key] = fields.choice(value, path, DISCRETISATIONS)
+        elif key == "warm_ds_max":
+            values[key] = fields.number(value, path)
+            if values[key] < 0:
+                raise fields.error(path, f"expected 0 (uncapped) or a positive step, got "
+                                   f"{value}")
         elif key == "nodes":
             if value == 0:
                 values[key] = 0
@@ -745,12 +796,37 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         for key, f in raw_f.items()
     )
 
+    horizon = fields.number(data.get("horizon", 1.0), "horizon", positive=True)
+    mechanics = None
+    if "mechanics" in data:
+        from .mechanics import parse_mechanics
+
+        if vector_fields or holonomic or nonholonomic or "drift" in data:
+            raise fields.error("mechanics", "a mechanical system derives its drift and its "
+                               "fields from `mechanics`: give no `drift`, `vector_fields` or "
+                               "`constraints` beside it")
+        mechanics = parse_mechanics(fields, state, names)
+    drift = _drift(fields, state, names)
+    if drift and not vector_fields:
+        raise fields.error("drift", "a system with drift needs its actuated fields: give "
+                           "`vector_fields` (xdot = f0(x) + F_d(x) u)")
+    if drift and (holonomic or nonholonomic):
+        raise fields.error("constraints", "a system with drift takes its inadmissible "
+                           "directions from the complement of its `vector_fields`; "
+                           "`constraints` beside `drift` are not supported")
+
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = fields.number(metric.get("k", 300), "metric.k", positive=True)
     # without fields the metric needs no admissible basis: the projector form (issue 9);
-    # a file that names its form, or gives fields, keeps today's seed form by default
-    default_form = "seed" if vector_fields else "projector"
+    # a file that names its form, or gives fields, keeps today's seed form by default; the
+    # affine GHF's action k |a_c|^2 + |u|^2 is the energy form's (issue 12)
+    drifting = bool(drift) or mechanics is not None
+    default_form = "energy" if drifting else "seed" if vector_fields else "projector"
     form = fields.choice(metric.get("form", default_form), "metric.form", METRIC_FORMS)
+    if drifting and form != "energy":
+        raise fields.error("metric.form", "a system with drift uses the energy form "
+                           "G = F^-T D F^-1 (its action is k |a_c|^2 + |u|^2): give "
+                           "`form: energy` or none")
 
     start = _point(fields, "start", state, params)
     goal = _point(fields, "goal", state, params)
@@ -764,8 +840,13 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
                     f"{value:.3g} "
                     f"there (tolerance {CONSTRAINT_TOL:g}); move `{key}` onto the constraint"
                 )
-    sketch = _sketch(fields, state, params, start, goal)
-    solver = _solver(fields)
+    default_sketch = None
+    if mechanics is not None:
+        from .mechanics import consistent_sketch
+
+        default_sketch = consistent_sketch(start, goal, mechanics.n_q, horizon)
+    sketch = _sketch(fields, state, params, start, goal, horizon, default_sketch)
+    solver = _solver(fields, drifting)
 
     barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, state, params)
@@ -776,11 +857,30 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         holonomic=holonomic, nonholonomic=nonholonomic, vector_fields=vector_fields,
         k=k, form=form, start=start, goal=goal, sketch=sketch, solver=solver,
         obstacles=obstacles, barrier=(barrier_c, barrier_p),
-        source=source, text=text, lines=lines,
+        source=source, text=text, lines=lines, drift=drift, horizon=horizon,
+        mechanics=mechanics, drifting=drifting,
     )
     _check_sketch(fields, problem)
     check_sketch_clear(fields, problem)
     return problem
+
+
+def _drift(fields: _Fields, state: tuple[sp.Symbol, ...], names: Mapping[str, Any]
+           ) -> tuple[sp.Expr, ...]:
+    """``drift:`` f0 as a map state -> expression (missing entries 0), or () without it."""
+    import sympy as sp
+
+    raw = fields.data.get("drift")
+    if raw is None:
+        return ()
+    state_names = [s.name for s in state]
+    raw = fields.mapping(raw, "drift", None)
+    for key in raw:
+        if key not in state_names:
+            raise fields.error(f"drift.{key}", f"`{shorten(key)}` is not a state; state is "
+                               f"{state_names}")
+    return tuple(parse_expression(raw[name], names, fields, f"drift.{name}") if name in raw
+                 else sp.Integer(0) for name in state_names)
 
 
 def _barrier(fields: _Fields, metric: dict) -> tuple[float, float]:

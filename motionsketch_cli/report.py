@@ -18,7 +18,7 @@ from rich.text import Text
 from .store import StoredResult
 
 SUMMARY = (
-    ("final_state_error", "final-state error |x(1) - goal|"),
+    ("final_state_error", "final-state error |x(T) - goal|"),
     ("max_admissibility", "max admissibility residual |F_c^T v_t|/|v_t|"),
     ("max_constraint", "max |q(v)|, planned path"),
     ("max_constraint_followed", "max |q(x)|, followed path"),
@@ -108,7 +108,10 @@ def report_table(result: StoredResult) -> Group:
         flow = f"s_max = {s.get('s_max'):g}, {s.get('integrator')}, {s.get('steps')} steps"
     solver = Text(
         f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, "
-        f"k = {s.get('k'):g} ({s.get('form')} metric), {flow}{newton}; "
+        f"k = {s.get('k'):g} ({s.get('form')} metric), {flow}{newton}"
+        + (f", with drift over [0, {s.get('horizon', 1.0):g}], landing by least "
+           f"{s.get('landing', 'change')}" if s.get("drift") else "")
+        + "; "
         f"solve {s.get('wall_time_s', float('nan')):.3f} s, "
         f"compile {s.get('compile_time_s', float('nan')):.3f} s"
     )

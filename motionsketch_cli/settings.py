@@ -46,6 +46,8 @@ class SteadyOptions:
     warm_k: float = 30.0
     discretisation: str = "chebyshev"
     nodes: int | None = None
+    warm_ds_max: float | None = None
+    natural: bool = False
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,7 @@ class Settings:
     correct: bool
     flow: FlowOptions
     steady: SteadyOptions
+    landing: str = "change"
 
     @property
     def t(self) -> np.ndarray:
@@ -114,11 +117,13 @@ def resolve_settings(
                                  nodes=nodes)
     settings = Settings(
         k=float(problem.k if k is None else k), form=problem.form, points=raw.points,
-        method=raw.method, correct=raw.correct,
+        method=raw.method, correct=raw.correct, landing=raw.landing,
         flow=FlowOptions(s_max=raw.s_max, snapshots=raw.snapshots, rtol=raw.rtol,
                          atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
-                             discretisation=raw.discretisation, nodes=raw.nodes or None),
+                             discretisation=raw.discretisation, nodes=raw.nodes or None,
+                             warm_ds_max=raw.warm_ds_max or None,
+                             natural=raw.newton_test == "natural"),
     )
     n = problem.n if n is None else n
     need = limits.solve_memory(n, settings.points, settings.flow.snapshots)

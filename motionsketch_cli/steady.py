@@ -138,7 +138,7 @@ class _Newton:
 
 
 def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
-           xtol: float = XTOL, reuse: bool = False) -> _Newton:
+           xtol: float = XTOL, reuse: bool = False, natural: bool = False) -> _Newton:
     """Damped Newton on R(y) = 0 from y, with backtracking on |R|_2.
 
     Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
@@ -153,6 +153,12 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     Jacobian), once the steps contract faster than CHORD_THETA the factors are kept and
     the next steps are chord steps, each costing one residual; the matrix is refreshed
     as soon as a chord step contracts more slowly than that, or fails to decrease |R|.
+
+    With ``natural`` a step y + lam dy is accepted by Deuflhard's natural monotonicity
+    test instead of on |R|_2: the simplified Newton correction from the same factors must
+    shrink, |J^-1 R(y + lam dy)| <= (1 - lam/4) |dy| (Deuflhard, Newton Methods for
+    Nonlinear Problems, 3.3).  It is affine invariant: the k-weighted rows of a system with
+    drift, which make |R|_2 stall the line search, do not count more than the others.
     """
     tol = xtol * (1 + float(np.abs(y).max()))
     floor = getattr(system.grid, "rounding_floor", 0.0) * (1 + float(np.abs(y).max()))
@@ -190,14 +196,13 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
                 y, R, previous, fresh = y + dy, R_chord, step, False
                 continue
         R_full, lu_full = linearise(y + dy)
-        if lu_full is not None and float(np.linalg.norm(R_full)) <= (1 - 1e-4) * norm:
+        if lu_full is not None and _monotone(R_full, 1.0, lu, dy, norm, natural):
             y, R, lu, previous, fresh = y + dy, R_full, lu_full, step, True
             continue
         lam = 0.5
         while lam >= 1e-4:
             trial = y + lam * dy
-            norm_trial = float(np.linalg.norm(system.residual(trial)))
-            if np.isfinite(norm_trial) and norm_trial <= (1 - 1e-4 * lam) * norm:
+            if _monotone(system.residual(trial), lam, lu, dy, norm, natural):
                 break
             lam /= 2
         else:
@@ -207,11 +212,25 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     return _Newton(y, False, max_iter, lu)
 
 
+def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, norm: float,
+              natural: bool) -> bool:
+    """Whether the step lam dy of :func:`newton` is accepted: |R|_2 decreases (by the
+    Armijo fraction 1e-4 lam), or with ``natural`` the simplified Newton correction
+    |lu^-1 R(trial)| is at most (1 - lam/4) |dy|."""
+    if not np.isfinite(R_trial).all():
+        return False
+    if natural:
+        return float(np.linalg.norm(lu.solve(-R_trial))) <= (1 - lam / 4) * float(
+            np.linalg.norm(dy))
+    return float(np.linalg.norm(R_trial)) <= (1 - 1e-4 * lam) * norm
+
+
 def pseudo_transient(
     system: CovariantSystem, y: np.ndarray, *, s_end: float, ds0: float = DS0,
-    max_steps: int = 60,
+    max_steps: int = 60, ds_max: float | None = None,
 ) -> tuple[np.ndarray, list[float], list[np.ndarray], int, bool]:
-    """Backward-Euler steps of G v_s = R(v) from y until the flow time passes ``s_end``.
+    """Backward-Euler steps of G v_s = R(v) from y until the flow time passes ``s_end``,
+    each at most ``ds_max`` long (a system with drift needs a genuine flow, not a leap).
 
     Returns (y, flow times, curves, steps tried, ok); ``ok`` is False if the steps
     shrank to nothing or ``max_steps`` ran out.
@@ -236,7 +255,7 @@ def pseudo_transient(
         y, s = y + dy, s + ds
         times.append(s)
         curves.append(system.curve(y))
-        ds *= GROWTH
+        ds = ds * GROWTH if ds_max is None else min(ds * GROWTH, ds_max)
     return y, times, curves, max_steps, s >= s_end
 
 
@@ -262,6 +281,8 @@ def solve_steady(
     max_stages: int = 40,
     max_iter: int = 30,
     abandon: Callable[[np.ndarray], bool] | None = None,
+    warm_ds_max: float | None = None,
+    natural: bool = False,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -304,8 +325,9 @@ def solve_steady(
     abandoned = False
     try:
         if warm_s > 0:
-            y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(system, y,
-                                                                          s_end=warm_s)
+            y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(
+                system, y, s_end=warm_s, ds_max=warm_ds_max,
+                max_steps=60 if warm_ds_max is None else 60 + int(4 * warm_s / warm_ds_max))
             if not ok:
                 warm_ok = False
                 message = (f"the warm-up flow at k = {current:g} stalled at s = "
@@ -319,7 +341,7 @@ def solve_steady(
             result = newton(system, start,
                             max_iter=max_iter if last or lu is None else STAGE_ITER,
                             xtol=XTOL if last else STAGE_XTOL,
-                            reuse=grid.reuse_factors)
+                            reuse=grid.reuse_factors, natural=natural)
             total += result.iterations
             if result.converged:
                 y, reached, lu = result.y, current, result.lu
@@ -370,6 +392,43 @@ def solve_steady(
         abandoned=abandoned,
     )
 
+
+
+#: A system with drift is solved on at most this many points first, then prolonged (issue 12:
+#: Newton straight from a sketch fails on the double pendulum's 400 and 800 points).
+COARSE_POINTS = 200
+
+
+def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
+                              coarse: int = COARSE_POINTS, **options) -> SteadyResult:
+    """:func:`solve_steady` on ``coarse`` evenly spaced points first (the warm-up and the
+    continuation in k there), then Newton at k on the N points of ``v0`` from the coarse
+    plan's cubic spline: solve coarse, prolong, re-solve.  The warm-up history is reported
+    on the N points.  With N <= ``coarse`` it is :func:`solve_steady` itself."""
+    from scipy.interpolate import CubicSpline
+
+    v0 = np.asarray(v0, dtype=float)
+    N = v0.shape[0]
+    if N <= coarse:
+        return solve_steady(model, v0, k=k, **options)
+    t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, coarse)
+    first = solve_steady(model, CubicSpline(t, v0, axis=0)(tc), k=k, **options)
+    warm_v = CubicSpline(tc, first.warm_v, axis=1)(t)
+    if not first.converged or first.interrupted:
+        return dataclasses.replace(first, v=CubicSpline(tc, first.v, axis=0)(t), warm_v=warm_v,
+                                   converged=False,
+                                   message=first.message + f" (on {coarse} points first)")
+    v1 = CubicSpline(tc, first.v, axis=0)(t)
+    v1[0], v1[-1] = v0[0], v0[-1]
+    fine = solve_steady(model, v1, k=k, lagrangian=options.get("lagrangian"),
+                        natural=options.get("natural", False))
+    message = (f"{first.message} on {coarse} points; on {N} points from there: "
+               f"{fine.message}")
+    return dataclasses.replace(
+        fine, message=message, iterations=first.iterations + fine.iterations,
+        stages=first.stages + fine.stages, wall_time_s=first.wall_time_s + fine.wall_time_s,
+        warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=warm_v, warm_k=first.warm_k,
+        warm_wall_time_s=first.warm_wall_time_s, warm_ok=first.warm_ok)
 
 
 #: The Chebyshev steady solve: the first nodes, the cap (the dense LU's cost grows like
@@ -458,6 +517,8 @@ def solve_on_nodes(
     lagrangian: Lagrangian | None = None,
     nodes: int | None = None,
     tail_tol: float = TAIL_TOL,
+    warm_ds_max: float | None = None,
+    natural: bool = False,
 ) -> tuple[SteadyResult, Spectral]:
     """The steady solve on Chebyshev nodes (:class:`geodesic.ChebyshevGrid`), refined until
     the plan is resolved.
@@ -481,7 +542,8 @@ def solve_on_nodes(
     def from_sketch(M: int) -> SteadyResult:
         return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
-                            grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few)
+                            grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
+                            warm_ds_max=warm_ds_max, natural=natural)
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s
@@ -494,7 +556,7 @@ def solve_on_nodes(
         if result.converged or result.abandoned:  # from the coarse plan, at its k
             v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
             again = solve_steady(model, v1, k=k, k_start=result.k_reached,
-                                 lagrangian=lagrangian, abandon=too_few,
+                                 lagrangian=lagrangian, abandon=too_few, natural=natural,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]))
             if not (again.converged or again.abandoned):  # no way on from there
                 again = from_sketch(finer)

@@ -34,6 +34,9 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           correction_wall_time_s                  (solver.correct)
     solver/discretisation (steady: chebyshev or differences), nodes, nodes_tried,
           nodes_tail, nodes_resolved           (a Chebyshev steady solve)
+    solver/horizon (T: the dataset t runs over [0, T]), drift (whether the system has
+          drift: the affine GHF), warm_ds_max (the warm-up's largest step, 0: none),
+          newton_test (residual or natural), landing (change or energy)
     frames/NAME/planned, frames/NAME/followed, frames/NAME/corrected [N, 3]
                       a robot's task frames in world coordinates along the plan and the
                       followed paths; attrs robot_model (and robot_urdf, its text)
@@ -67,7 +70,7 @@ from .pipeline import Solution
 #: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
 SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
                          "newton_message", "correction_message", "discretisation",
-                         "nodes_tried"})
+                         "nodes_tried", "newton_test", "landing"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned")
@@ -234,7 +237,8 @@ class ResultWriter:
         f.attrs["status"] = str(solution.status)
         f.attrs["message"] = solution.message
         f.attrs["source"] = display_path(problem.source)
-        f.create_dataset("t", data=flow.t)
+        horizon = getattr(solution.compiled, "horizon", 1.0)  # t runs over [0, T]
+        f.create_dataset("t", data=horizon * flow.t)
         f.create_dataset("path", data=solution.path)
         u = f.create_dataset("controls/u", data=controls.u)
         u.attrs["names"] = list(controls.names)
@@ -250,7 +254,7 @@ class ResultWriter:
             from .chebyshev import coefficients
 
             nodes = solution.spectral
-            f.create_dataset("nodes/t", data=nodes.t)
+            f.create_dataset("nodes/t", data=horizon * nodes.t)
             f.create_dataset("nodes/v", data=nodes.v)
             f.create_dataset("nodes/coefficients", data=coefficients(nodes.v))
             if solution.correction is not None:
@@ -283,7 +287,11 @@ class ResultWriter:
             "message": solution.message, "wall_time_s": solution.wall_time_s,
             "compile_time_s": solution.compiled.compile_time_s, "method": settings.method,
             "flow_status": str(flow.status), "correct": solution.correction is not None,
-            "warm_s": settings.steady.warm_s,
+            "warm_s": settings.steady.warm_s, "horizon": horizon,
+            "warm_ds_max": settings.steady.warm_ds_max or 0.0,
+            "newton_test": "natural" if settings.steady.natural else "residual",
+            "landing": settings.landing,
+            "drift": bool(getattr(solution.compiled, "has_drift", False)),
             **solution.stats,  # every stage's counts and times, by their own names
         })
         solver["compile_time_s"].attrs["cached"] = solution.compiled.cached

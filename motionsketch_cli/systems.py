@@ -12,8 +12,12 @@ end-point map), so that a new kind of system is one new class:
   the states.  The followed path stays on the holonomic constraints by
   construction (P q_x^T = 0).
 
-A system with drift (xdot = f0(x) + F_d(x) u) is the next member.
-Model: diffrax's ``ControlTerm``.
+* :class:`Affine`: xdot = f0(x) + F_d(x) u, a system with drift (issue 12); the
+  controls of a curve are u = [0 I] F^-1 (xdot - f0) with F = [F_c F_d].
+* :class:`OverHorizon` runs any of them over [0, T] in the fraction t/T in [0, 1], the
+  variable every stage works in: d/d(t/T) = T d/dt.
+
+Model: diffrax's ``MultiTerm(ODETerm(drift), ControlTerm(...))``.
 """
 
 from __future__ import annotations
@@ -111,7 +115,65 @@ class Projected:
         return f, f_x, P
 
 
+class Affine:
+    """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.Model` (``drift``) and its
+    fields, the columns of F after the m inadmissible directions."""
+
+    def __init__(self, model: Model) -> None:
+        self.model = model
+        self.names = tuple(model.field_names)
+        self.n, self.p, self.m = model.n, model.p, model.m
+
+    def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+        """u = [0 I] F^-1 (v_t - f0): the actuated coordinates of the velocity beside the
+        drift (the inadmissible ones, k-penalised, vanish on an admissible curve)."""
+        F = self.model.frame(x)[0]
+        w = v_t - self.model.drift(x)[0][0]
+        return np.linalg.solve(F, w[..., None])[..., self.m:, 0]
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        B = self.model.frame(x)[0][..., self.m:]
+        Bu = B @ u if np.ndim(u) == 1 else np.einsum("...ak,...k->...a", B, u)
+        return self.model.drift(x)[0][0] + Bu
+
+    def linearised(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        F, dF = self.model.frame(x, order=1)
+        (f0, df0), moving = self.model.drift(x, order=1)
+        B = F[..., self.m:]
+        f = f0 + np.einsum("...ak,...k->...a", B, u)
+        f_x = np.einsum("...mak,...k->...am", dF[..., self.m:], u)
+        f_x[..., moving] += np.swapaxes(df0, -1, -2)
+        return f, f_x, B
+
+
+class OverHorizon:
+    """A system over [0, T] in s = t/T in [0, 1]: dx/ds = T f(x, u); the controls of a
+    curve are those of the physical velocity v_s / T."""
+
+    def __init__(self, system: ControlSystem, horizon: float) -> None:
+        self.system, self.horizon = system, float(horizon)
+        self.names, self.n, self.p = system.names, system.n, system.p
+        self.m = getattr(system, "m", 0)
+        self.model = getattr(system, "model", None)
+
+    def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+        return self.system.controls(x, np.asarray(v_t) / self.horizon)
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.horizon * self.system.velocity(x, u)
+
+    def linearised(self, x: np.ndarray, u: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tuple(self.horizon * J for J in self.system.linearised(x, u))
+
+
 def control_system(model: Model) -> ControlSystem:
-    """The system a model's fields define: :class:`Driftless` with fields, else
-    :class:`Projected`."""
-    return Driftless(model) if model.p else Projected(model)
+    """The system a model defines: :class:`Affine` with drift, :class:`Driftless` with
+    fields, else :class:`Projected`; over its horizon T where T != 1 (:class:`OverHorizon`)."""
+    if getattr(model, "has_drift", False):
+        system: ControlSystem = Affine(model)
+    else:
+        system = Driftless(model) if model.p else Projected(model)
+    horizon = getattr(model, "horizon", 1.0)
+    return system if horizon == 1.0 else OverHorizon(system, horizon)

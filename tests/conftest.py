@@ -9,6 +9,19 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "problems"
 
+
+def _drifting(path: Path) -> bool:
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    return "drift" in data or "mechanics" in data
+
+
+#: The shipped problems without drift (the GHF's own), and those with drift (the affine GHF,
+#: issue 12: tests/test_drift.py).
+DRIFTLESS = sorted(p for p in PROBLEMS.glob("*.yaml") if not _drifting(p))
+DRIFTING = sorted(p for p in PROBLEMS.glob("*.yaml") if _drifting(p))
+
 #: A two-link benchmark small enough to solve in well under a second.
 SMALL_ARM = """\
 name: small_arm

@@ -18,10 +18,10 @@ from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
 from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.status import Status
 
-from .conftest import PROBLEMS
+from .conftest import DRIFTLESS, PROBLEMS
 from .helpers import fd_jacobian, perturbed
 
-NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
+NAMES = [p.stem for p in DRIFTLESS]  # drift problems: tests/test_drift.py
 
 
 # ------------------------------------------------------------------- the operators

@@ -16,8 +16,10 @@ from numpy.testing import assert_allclose
 
 from motionsketch_cli import compile_problem, connection, geometry, load_problem, problem_from_text
 
+from .conftest import DRIFTLESS
+
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
-PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
+PROBLEM_FILES = DRIFTLESS  # drift problems: tests/test_drift.py
 FORMS = ("seed", "energy")
 RTOL = 1e-6
 #: The penalty the jets are evaluated at (k is an argument of the model, not its state).

@@ -52,7 +52,8 @@ from motionsketch_cli.expressions import (
 )
 
 NAMES = ("x", "y", "t", "th1", "th2", "th3", "L1", "L2", "theta", "phi", "L", "x1", "x2", "xc",
-         "yc", "r")
+         "yc", "r", "v", "w", "th", "x_dot", "y_dot", "th_dot", "q1", "q2", "m", "m1", "m2",
+         "l", "g", "J")
 SYMBOLS = {name: sp.Symbol(name, real=True) for name in NAMES}
 x, y, t = SYMBOLS["x"], SYMBOLS["y"], SYMBOLS["t"]
 
@@ -91,6 +92,13 @@ SHIPPED = [
     "L1*sin(th1)", "cos(theta)", "sin(theta)",
     # panda_plane, panda_line
     "-3*pi/4",
+    # systems with drift (issue 12): dynamic_unicycle, cart_pole, double_pendulum,
+    # planar_quadrotor
+    "v", "w", "x", "v*cos(theta)", "v*sin(theta)", "x_dot", "y_dot", "th_dot", "-g", "q1",
+    "q2", "pi", "-pi/2", "-sin(th)/m", "cos(th)/m", "l/J", "-l/J", "(1 - cos(pi*t/2))/2",
+    "2*(1 - cos(pi*t/2))/2", "pi/2*sin(pi*t/2)", "pi/4*sin(pi*t/2)", "-m2*g*l*cos(th)",
+    "0.5*(m1 + m2)*x_dot**2 + m2*l*cos(th)*x_dot*th_dot + 0.5*m2*l**2*th_dot**2",
+    "1.5 + cos(q2)", "0.25 + 0.5*cos(q2)", "g*(1.5*sin(q1) + 0.5*sin(q1 + q2))",
 ]  # fmt: skip
 CORNERS = [
     "atan2(y, x)", "log(x, 2)", "log(x)", "abs(x)", "Abs(x)", "sign(x)", "exp(x)", "E**x",
@@ -125,7 +133,8 @@ def test_the_shipped_list_covers_the_shipped_problems(problems_dir):
 
     for path in problems_dir.glob("*.yaml"):
         data = yaml.safe_load(path.read_text())
-        for key in ("parameters", "constraints", "vector_fields", "start", "goal", "sketch"):
+        for key in ("parameters", "constraints", "vector_fields", "start", "goal", "sketch",
+                    "drift", "mechanics"):
             value = data.get(key)
             if key == "goal" and isinstance(value, dict) and "move" in value:
                 value = value["move"].get("by")  # a robot's goal: its frame is a name

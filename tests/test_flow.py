@@ -14,10 +14,11 @@ from numpy.testing import assert_allclose
 
 from motionsketch_cli import compile_problem, connection, load_problem, problem_from_text
 
+from .conftest import DRIFTLESS
 from .helpers import discretisation, fd_jacobian, flow_of, perturbed, sketch_on
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
-PROBLEM_FILES = sorted(PROBLEMS.glob("*.yaml"))
+PROBLEM_FILES = DRIFTLESS  # drift problems: tests/test_drift.py
 
 
 # --------------------------------------------------------------- the Jacobian

@@ -40,10 +40,16 @@ def along(f, x, axes):
         e = np.zeros(x.shape[-1])
         e[i] = EPS
         out.append((f(x + e) - f(x - e)) / (2 * EPS))
+    if not out:  # a constant quantity (the double integrator's metric): no axes
+        value = f(x)
+        return np.zeros((value.shape[0], 0, *value.shape[1:]))
     return np.stack(out, axis=1)
 
 
 def close(actual, expected, rtol=1e-6):
+    assert actual.shape == expected.shape
+    if not expected.size:  # no derivative axes: nothing to compare
+        return
     scale = max(np.abs(expected).max(), 1e-300)
     assert np.abs(actual - expected).max() <= rtol * scale
 

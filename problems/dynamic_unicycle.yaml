@@ -1,0 +1,29 @@
+# A unicycle with inertia: the speed v and the turning rate w are states, driven by
+# their rates (the inputs), so it cannot stop or turn at once.  From rest at the
+# origin to rest one unit to its right, (0, -1, 0), in T = 1 (issue 12).  The straight
+# line is an exact stationary curve of the flow (as for the driftless parallel park):
+# the sketch leaves it with a bend in theta.
+name: dynamic_unicycle
+description: >
+  Dynamic unicycle (5 states, 2 inputs, drift): x' = v cos(theta), y' = v sin(theta),
+  theta' = w, v' = a, w' = alpha; moved sideways by one unit, from rest to rest.
+state: [x, y, theta, v, w]
+drift:
+  x: v*cos(theta)
+  y: v*sin(theta)
+  theta: w
+vector_fields:
+  a: [0, 0, 0, 1, 0]
+  alpha: [0, 0, 0, 0, 1]
+horizon: 1
+metric:
+  k: 1000
+start: {x: 0, y: 0, theta: 0, v: 0, w: 0}
+goal: {x: 0, y: -1, theta: 0, v: 0, w: 0}
+sketch:
+  theta: 0.5*sin(pi*t)
+solver:
+  method: steady
+  points: 200
+  discretisation: chebyshev   # 32 nodes: 5x faster than differences on 200 points here
+  nodes: 32
