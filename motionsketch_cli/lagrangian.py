@@ -123,22 +123,6 @@ class ProjectorRiemannian:
         return flow_linearisation(self, x, p, k)
 
 
-def _full(jet: tuple[np.ndarray, ...], active: np.ndarray, n: int) -> tuple[np.ndarray, ...]:
-    """A jet with derivative axes over the ``active`` states (after the batch axis) widened
-    to all n, zeros elsewhere."""
-    out = [jet[0]]
-    M = jet[0].shape[0]
-    if len(jet) > 1:
-        d = np.zeros((M, n, *jet[1].shape[2:]))
-        d[:, active] = jet[1]
-        out.append(d)
-    if len(jet) > 2:
-        dd = np.zeros((M, n, n, *jet[2].shape[3:]))
-        dd[:, active[:, None], active] = jet[2]
-        out.append(dd)
-    return tuple(out)
-
-
 class Drifted:
     """L = w^T G(x) w with w = p - T f0(x): the affine GHF (Liu, Fan & Belabbas 2019).
 
@@ -159,49 +143,63 @@ class Drifted:
     def __init__(self, model: Model, horizon: float = 1.0) -> None:
         self.model, self.horizon = model, float(horizon)
 
-    def _jets(self, x: np.ndarray, k: float, order: int) -> tuple[tuple, tuple]:
-        n = self.model.n
-        G, active = self.model.metric(x, k, order)
-        f, moving = self.model.drift(x, order)
-        f = tuple(self.horizon * J for J in f)
-        return _full(G, active, n), _full(f, moving, n)
+    def _jets(self, x: np.ndarray, k: float, order: int) -> tuple:
+        """(G jet, its active states, T f0 jet, its active states), derivative axes over the
+        active states only (the structural zeros are never formed)."""
+        G, act_G = self.model.metric(x, k, order)
+        f, act_f = self.model.drift(x, order)
+        return G, act_G, tuple(self.horizon * J for J in f), act_f
 
     @staticmethod
-    def _b(G: np.ndarray, dG: np.ndarray, f: np.ndarray, df: np.ndarray, p: np.ndarray
-           ) -> tuple[np.ndarray, ...]:
+    def _b(G: np.ndarray, dG: np.ndarray, act_G: np.ndarray, f: np.ndarray, df: np.ndarray,
+           act_f: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, ...]:
         """b = R - G a and the pieces its Jacobians reuse."""
+        M, n = p.shape
         w = p - f
         Gw = np.einsum("nij,nj->ni", G, w)
-        fp = np.einsum("nkj,nk->nj", df, p)  # (f_x p)_j
-        dGp = np.einsum("nklj,nk->nlj", dG, p)  # sum_k d_k G_lj p_k
-        dGw = np.einsum("nlij,nj->nli", dG, w)  # (d_l G w)_i
-        b = (np.einsum("nlj,nj->nl", dGp, w) - np.einsum("nlj,nj->nl", G, fp)
-             - 0.5 * np.einsum("nli,ni->nl", dGw, w) + np.einsum("nli,ni->nl", df, Gw))
+        fp = np.einsum("nkj,nk->nj", df, p[:, act_f])  # (f_x p)_j
+        r = len(act_G)
+        dGp = np.einsum("nk,nkr->nr", p[:, act_G], dG.reshape(M, r, n * n)).reshape(M, n, n)
+        dGw = np.einsum("nlij,nj->nli", dG, w)  # (d_l G w)_i, l active
+        b = np.einsum("nlj,nj->nl", dGp, w) - np.einsum("nlj,nj->nl", G, fp)
+        b[:, act_G] -= 0.5 * np.einsum("nli,ni->nl", dGw, w)
+        b[:, act_f] += np.einsum("nli,ni->nl", df, Gw)
         return b, w, Gw, fp, dGp, dGw
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
-        (G, dG), (f, df) = self._jets(x, k, 1)
-        return G, self._b(G, dG, f, df, p)[0]
+        (G, dG), act_G, (f, df), act_f = self._jets(x, k, 1)
+        return G, self._b(G, dG, act_G, f, df, act_f, p)[0]
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        (G, dG, ddG), (f, df, ddf) = self._jets(x, k, 2)
-        b, w, Gw, fp, dGp, dGw = self._b(G, dG, f, df, p)
+        (G, dG, ddG), aG, (f, df, ddf), af = self._jets(x, k, 2)
+        b, w, Gw, fp, dGp, dGw = self._b(G, dG, aG, f, df, af, p)
+        M, n = p.shape
+        rG, rf = len(aG), len(af)
         R = np.einsum("nlj,nj->nl", G, a) + b
+        GdfT = np.einsum("nij,nmj->nim", G, df)  # sum_j G_ij d_m f_j
         # R_p[l, m]
-        Rp = (np.einsum("nmlj,nj->nlm", dG, w) + dGp - np.einsum("nlj,nmj->nlm", G, df)
-              - dGw + np.einsum("nli,nim->nlm", df, G))
-        # R_x[l, m]
-        dfp = np.einsum("nmkj,nk->nmj", ddf, p)  # d_m (f_x p)_j
-        dGm_w = np.einsum("nmij,nj->nmi", dG, w)  # (d_m G w)_i
-        Rx = (np.einsum("nmlj,nj->nlm", dG, a)
-              + np.einsum("nmklj,nk,nj->nlm", ddG, p, w) - np.einsum("nlj,nmj->nlm", dGp, df)
-              - np.einsum("nmlj,nj->nlm", dG, fp) - np.einsum("nlj,nmj->nlm", G, dfp)
-              - 0.5 * np.einsum("nmlij,ni,nj->nlm", ddG, w, w)
-              + np.einsum("nmi,nli->nlm", df, dGw)
-              + np.einsum("nmli,ni->nlm", ddf, Gw)
-              + np.einsum("nli,nmi->nlm", df, dGm_w)
-              - np.einsum("nli,nij,nmj->nlm", df, G, df))
+        Rp = dGp.copy()
+        Rp[:, :, aG] += np.swapaxes(dGw, -1, -2)
+        Rp[:, aG, :] -= dGw
+        Rp[:, :, af] -= GdfT
+        Rp[:, af, :] += np.swapaxes(GdfT, -1, -2)
+        # R_x[l, m]: the terms through G's derivatives (m active in G) ...
+        Rx = np.zeros((M, n, n))
+        E = np.einsum("nk,nkr->nr", p[:, aG], ddG.reshape(M, rG, rG * n * n)
+                      ).reshape(M, rG, n, n)  # sum_k p_k d_k d_m G
+        Rx[:, :, aG] += np.einsum("nmlj,nj->nlm", dG, a - fp) + np.einsum("nmlj,nj->nlm", E, w)
+        ww = (w[:, :, None] * w[:, None, :]).reshape(M, n * n, 1)
+        H = (ddG.reshape(M, rG * rG, n * n) @ ww).reshape(M, rG, rG)
+        Rx[:, aG[:, None], aG] -= 0.5 * H
+        # ... and through the drift's (m active in f0)
+        dfp = np.einsum("nk,nkr->nr", p[:, af], ddf.reshape(M, rf, rf * n)).reshape(M, rf, n)
+        Rx[:, :, af] -= (np.einsum("nlj,nmj->nlm", dGp, df)
+                         + np.einsum("nlj,nmj->nlm", G, dfp))
+        Rx[:, aG[:, None], af] += np.einsum("nli,nmi->nlm", dGw, df)
+        Rx[:, af[:, None], af] += (np.einsum("nmli,ni->nlm", ddf, Gw)
+                                   - np.einsum("nli,nim->nlm", df, GdfT))
+        Rx[:, af[:, None], aG] += np.einsum("nli,nmi->nlm", df, dGw)
         return R, Rx, Rp, G
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float

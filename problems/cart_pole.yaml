@@ -22,4 +22,4 @@ start: {x: 0, th: 0, x_dot: 0, th_dot: 0}
 goal: {x: 1, th: pi, x_dot: 0, th_dot: 0}
 solver:
   method: steady
-  points: 200
+  points: 800

@@ -25,5 +25,6 @@ sketch:
 solver:
   method: steady
   points: 200
-  discretisation: chebyshev   # 32 nodes: 5x faster than differences on 200 points here
-  nodes: 32
+  discretisation: chebyshev   # adaptive nodes (16, then 24): 10x faster than differences
+  warm_s: 5                   # a shorter, coarser warm-up flow than the drift default
+  warm_ds_max: 0.5            # (10, 0.2) leaves the straight line as well, at twice the cost
