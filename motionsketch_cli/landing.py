@@ -258,29 +258,17 @@ def correct_controls(
     best = None
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
-    step = None  # the last step (u, x, du, dx) and its length, for backtracking
-    it = 0
-    while it <= max_steps:
+    for it in range(max_steps + 1):
         with np.errstate(all="ignore"):
             Phi, D = rk4_steps(system, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
-        c = x[1:] - Phi if finite else None  # defects of x_{j+1} = Phi_j
-        worse = not finite or (misses and _residual(c, x[-1] - goal) > misses[-1] > LANDED)
-        if worse and step is not None and step[4] > BACKTRACK_MIN and it > free:
-            # the full step made things worse, far from rounding level: a shorter one
-            u0, x0, du, dx, lam = step
-            lam /= 2
-            u, x = u0 + lam * du, x0.copy()
-            x[1:] += lam * dx
-            step = (u0, x0, du, dx, lam)
-            continue
         if not finite:
             message = "the controls drive the state to non-finite values"
             break
+        c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
         miss = x[-1] - goal
         best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps, free)
-        it += 1
         if stop:
             break
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
@@ -323,16 +311,11 @@ def correct_controls(
         if info != 0 or not np.isfinite(dx).all():
             message = "the linearised control system is singular"
             break
-        step = (u, x, du, dx.reshape(N - 1, n), 1.0)
         u = u + du
         x = x.copy()
         x[1:] += dx.reshape(N - 1, n)
     best_it, u_best, x_best = best if best is not None else (0, u, x)
     return _correction(u_best, x_best, best_it, misses, message, begin)
-
-
-#: A landing step that makes the residual grow (above LANDED) is halved, down to this length.
-BACKTRACK_MIN = 1 / 64
 
 
 def _residual(c: np.ndarray, miss: np.ndarray) -> float:
