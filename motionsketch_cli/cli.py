@@ -296,7 +296,7 @@ def check(
                   "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
                   + ("are the fields' (u = F_f^+ v_t)" if compiled.p else
                      "are the admissible velocity u = P(v) v_t"))
-    else:
+    elif geometry is not None:  # (a robot's dynamics: its G is numeric, described above)
         out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
                   f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
         G = geometry.metric()

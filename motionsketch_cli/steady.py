@@ -403,8 +403,11 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
                               coarse: int = COARSE_POINTS, **options) -> SteadyResult:
     """:func:`solve_steady` on ``coarse`` evenly spaced points first (the warm-up and the
     continuation in k there), then Newton at k on the N points of ``v0`` from the coarse
-    plan's cubic spline: solve coarse, prolong, re-solve.  The warm-up history is reported
-    on the N points.  With N <= ``coarse`` it is :func:`solve_steady` itself."""
+    plan's cubic spline: solve coarse, prolong, re-solve (where Newton does not converge
+    from the prolonged plan, the warm-up flow runs again from it on the N points: the double
+    pendulum's 200-point plan is too far from its 400-point one).  The warm-up history
+    reported is the coarse one's, on the N points.  With N <= ``coarse`` it is
+    :func:`solve_steady` itself."""
     from scipy.interpolate import CubicSpline
 
     v0 = np.asarray(v0, dtype=float)
@@ -422,11 +425,16 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
     v1[0], v1[-1] = v0[0], v0[-1]
     fine = solve_steady(model, v1, k=k, lagrangian=options.get("lagrangian"),
                         natural=options.get("natural", False))
+    iterations, stages, wall = (first.iterations + fine.iterations, first.stages + fine.stages,
+                                first.wall_time_s + fine.wall_time_s)
+    if not fine.converged and not fine.interrupted:  # too far for Newton: flow there first
+        fine = solve_steady(model, v1, k=k, **{**options, "k_start": k})
+        iterations, stages = iterations + fine.iterations, stages + fine.stages
+        wall += fine.wall_time_s + fine.warm_wall_time_s
     message = (f"{first.message} on {coarse} points; on {N} points from there: "
                f"{fine.message}")
     return dataclasses.replace(
-        fine, message=message, iterations=first.iterations + fine.iterations,
-        stages=first.stages + fine.stages, wall_time_s=first.wall_time_s + fine.wall_time_s,
+        fine, message=message, iterations=iterations, stages=stages, wall_time_s=wall,
         warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=warm_v, warm_k=first.warm_k,
         warm_wall_time_s=first.warm_wall_time_s, warm_ok=first.warm_ok)
 

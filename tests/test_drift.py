@@ -33,12 +33,16 @@ from motionsketch_cli.cli import app
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.lagrangian import Drifted, Riemannian, lagrangian_for, residual
 from motionsketch_cli.problem import problem_from_text
+from motionsketch_cli.robots.kinematics import available as kinematics_available
+from motionsketch_cli.status import Status
 from motionsketch_cli.systems import Affine, OverHorizon, control_system
 
 from .conftest import PROBLEMS
 
 DRIFT_PROBLEMS = ("double_integrator", "dynamic_unicycle", "cart_pole", "double_pendulum",
                   "planar_quadrotor")
+if kinematics_available():  # a robot with its dynamics from Pinocchio (the robots extra)
+    DRIFT_PROBLEMS += ("double_pendulum_urdf",)
 K = 1000.0
 EPS = 1e-6
 
@@ -662,3 +666,76 @@ def test_solve_and_report_of_the_double_integrator(tmp_path: Path, monkeypatch):
     assert "double_integrator" in report.stdout and "corrected" in report.stdout
     data = run("report", out, "--json")
     assert data.exit_code == 0
+
+
+# ------------------------------------------------------------- dynamics from Pinocchio
+
+needs_pinocchio = pytest.mark.skipif(not kinematics_available(),
+                                     reason="needs the robots extra (Pinocchio)")
+
+
+@needs_pinocchio
+def test_the_urdf_pendulum_is_pinocchios_dynamics(shipped_model):
+    """f0 = (v, aba(q, v, 0)), F_d = (0, M^-1), G = blockdiag(k I, M^2) (both joints
+    actuated: W = I), checked against Pinocchio's own forward dynamics and crba, and the
+    drift's accelerations against the equations of motion M a + nle(q, v) = 0 (rnea)."""
+    import pinocchio as pin
+
+    problem, model = shipped_model("double_pendulum_urdf")
+    assert model.state_names == ("joint1", "joint2", "joint1_dot", "joint2_dot")
+    assert model.field_names == ("tau_joint1", "tau_joint2") and model.has_drift
+    pm, data = model.kinematics.model, model.kinematics.data
+    x = near_sketch(model, 5)
+    f = model.drift(x)[0][0]
+    F = model.frame(x)[0]
+    G = model.metric(x, K)[0][0]
+    for b in range(len(x)):
+        q, v = x[b, :2], x[b, 2:]
+        M = pin.crba(pm, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(f[b, :2], v, rtol=0, atol=0)
+        acc = f[b, 2:]
+        np.testing.assert_allclose(M @ acc + pin.nonLinearEffects(pm, data, q, v), 0,
+                                   atol=1e-10 * max(1.0, np.abs(M @ acc).max()))
+        np.testing.assert_allclose(F[b, 2:, 2:], np.linalg.inv(M), rtol=1e-12)
+        np.testing.assert_allclose(G[b, 2:, 2:], M @ M, rtol=1e-12)
+        np.testing.assert_allclose(G[b, :2, :2], K * np.eye(2), rtol=1e-15)
+
+
+@needs_pinocchio
+def test_the_urdf_pendulum_lands_its_lift(shipped_model):
+    """The shipped lift (hanging to horizontal in 1 s) plans and lands on the goal, its
+    controls integrated through Pinocchio's forward dynamics."""
+    problem, model = shipped_model("double_pendulum_urdf")
+    solution = solve(problem, compiled=model)
+    assert solution.status == Status.FINISHED, solution.message
+    assert solution.controls.errors.final_state_error < 1e-2  # the pure GHF's, O(1/k)
+    assert solution.corrected.errors.final_state_error < 1e-6
+    # the landing changes the controls little where the plan is nearly admissible
+    pure, landed = solution.controls.errors.energy, solution.corrected.errors.energy
+    assert abs(landed - pure) <= 1e-2 * pure
+
+
+@needs_pinocchio
+@pytest.mark.parametrize("change, field, words", [
+    ("  dynamics: true\n", "  dynamics: true\n  actuated: [joint3]\n", "robot.actuated[0]"),
+    ("  dynamics: true\n", "  dynamics: yes please\n", "robot.dynamics"),
+    ("horizon: 1\n", "horizon: 1\ntasks: [{frame: joint2, point: fixed}]\n", "tasks"),
+    ("metric:\n  k: 1000\n", "metric:\n  k: 1000\n  form: projector\n", "metric.form"),
+])
+def test_bad_dynamics_input_exits_2(tmp_path, change, field, words):
+    text = (PROBLEMS / "double_pendulum_urdf.yaml").read_text()
+    assert change in text
+    path = tmp_path / "bad.yaml"
+    path.write_text(text.replace(change, field))
+    result = run("check", path)
+    assert result.exit_code == 2, result.output
+    assert f"`{words}`" in result.output and "Traceback" not in result.output
+
+
+@needs_pinocchio
+def test_check_of_the_urdf_pendulum_describes_its_dynamics():
+    result = run("check", PROBLEMS / "double_pendulum_urdf.yaml")
+    assert result.exit_code == 0, result.output
+    assert "aba(q, v, 0)" in result.output
+    assert "accessibility rank condition holds" in result.output

@@ -98,8 +98,11 @@ class Kinematics:
         if bad:
             raise ValueError(f"joint(s) {', '.join(bad)} have more than one coordinate; "
                              "only revolute and prismatic joints are supported (lock them)")
-        return cls(model, model.createData(), names, np.array(model.lowerPositionLimit),
-                   np.array(model.upperPositionLimit))
+        lower = np.array(model.lowerPositionLimit, dtype=float)
+        upper = np.array(model.upperPositionLimit, dtype=float)
+        free = lower >= upper  # a continuous joint: its URDF gives no limits (0, 0)
+        lower[free], upper[free] = -np.inf, np.inf
+        return cls(model, model.createData(), names, lower, upper)
 
     def has_frame(self, name: str) -> bool:
         return bool(self.model.existFrame(name))

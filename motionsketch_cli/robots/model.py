@@ -132,6 +132,10 @@ def robot_model(problem: Any) -> RobotModel:
                              for f in parts], axis=-1)
 
     spec = problem.robot
+    if spec.dynamics:  # the state is (q, v): the dynamics' model (:mod:`robots.dynamics`)
+        from .dynamics import dynamics_model
+
+        return dynamics_model(problem, sketch_values)
     c, power = problem.barrier
     has_barrier = bool(problem.obstacles) and c > 0
     functions = ({"barrier": barrier(problem.obstacles, c, power, spec.kinematics)}

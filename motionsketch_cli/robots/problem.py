@@ -58,8 +58,8 @@ from .obstacles import FrameObstacle
 from .tasks import KINDS, Equation, equations, evaluate
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
-                  "sketch", "solver", "obstacles")
-ROBOT_KEYS = ("model", "urdf", "locked")
+                  "sketch", "solver", "obstacles", "horizon")
+ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
 GOAL_MOVE_KEYS = ("frame", "by")
 ROBOT_OBSTACLE_KEYS = {"sphere": ("type", "center", "radius", "margin", "frames"),
                        "box": ("type", "lower", "upper", "margin", "frames")}
@@ -82,6 +82,9 @@ class RobotSpec:
     ik_residual: float = 0.0
     ik_iterations: int = 0
     kinematics: Any = field(default=None, repr=False, compare=False)
+    dynamics: bool = False  # the state is (q, v) and the system has drift (issue 12)
+    input_matrix: Any = field(default=None, repr=False, compare=False)
+    input_names: tuple[str, ...] = ()
 
 
 def _vector3(fields: _Fields, raw: Any, path: str) -> np.ndarray:
@@ -225,6 +228,19 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     data = fields.data
     fields.mapping(data, "", ROBOT_TOP_KEYS)
     kin, model_name, urdf_text, locked = _load(fields, source)
+    raw_robot = data.get("robot") or {}
+    dynamics = raw_robot.get("dynamics", False)
+    if not isinstance(dynamics, bool):
+        raise fields.error("robot.dynamics", f"expected true or false, got `{shorten(dynamics)}`")
+    if dynamics:
+        return _dynamics_problem(fields, text, source, lines, kin, model_name, urdf_text,
+                                 locked)
+    for key in ("horizon",):
+        if key in data:
+            raise fields.error(key, "a robot without `dynamics: true` moves by its joint "
+                               "velocities: it has no horizon")
+    if "actuated" in raw_robot:
+        raise fields.error("robot.actuated", "inputs are a robot's with `dynamics: true`")
     names = kin.joint_names
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
     start = _point(fields, "start", state, {})
@@ -278,6 +294,54 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     return problem
 
 
+def _dynamics_problem(fields: _Fields, text: str, source: str, lines: dict[str, int],
+                      kin: kinematics.Kinematics, model_name: str, urdf_text: str | None,
+                      locked: dict[str, float]) -> Problem:
+    """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
+    dynamics from Pinocchio (:mod:`robots.dynamics`), the affine GHF's energy metric."""
+    import sympy as sp
+
+    from ..mechanics import consistent_sketch, velocity_names
+
+    data = fields.data
+    for key in ("tasks", "obstacles"):
+        if data.get(key):
+            raise fields.error(key, f"`{key}` are not supported with `dynamics: true` yet")
+    joints = list(kin.joint_names)
+    names = tuple(joints + velocity_names(joints))
+    state = tuple(sp.Symbol(nm, real=True) for nm in names)
+    start = _point(fields, "start", state, {})
+    goal = _point(fields, "goal", state, {})
+    raw = data["robot"]
+    actuated = raw.get("actuated", joints)
+    if not isinstance(actuated, list) or not actuated:
+        raise fields.error("robot.actuated", f"expected a list of joints out of {joints}")
+    for i, joint in enumerate(actuated):
+        if joint not in joints or joint in actuated[:i]:
+            raise fields.error(f"robot.actuated[{i}]", f"`{shorten(joint)}` is not a joint "
+                               f"(once); the joints are {joints}")
+    B = np.eye(len(joints))[:, [joints.index(j) for j in actuated]]
+    horizon = fields.number(data.get("horizon", 1.0), "horizon", positive=True)
+    metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
+    k = fields.number(metric.get("k", 300), "metric.k", positive=True)
+    if metric.get("form", "energy") != "energy":
+        raise fields.error("metric.form", "a system with drift uses the energy form "
+                           "G = F^-T D F^-1: give `form: energy` or none")
+    name = _result_name(fields) if "name" in data else default_name(source)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise fields.error("description", "expected a string")
+    spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
+                     frames=(), kinematics=kin, dynamics=True, input_matrix=B,
+                     input_names=tuple(f"tau_{j}" for j in actuated))
+    sketch = _sketch(fields, state, {}, start, goal, horizon,
+                     consistent_sketch(start, goal, len(joints), horizon))
+    return Problem(name=name, description=description, state_names=names, k=k,
+                   form="energy", start=start, goal=goal, solver=_solver(fields, True),
+                   sketch=sketch, source=source, text=text, lines=lines, robot=spec,
+                   horizon=horizon, drifting=True)
+
+
 def _obstacles(fields: _Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacle, ...]:
     """``obstacles``: spheres and boxes in world coordinates, each kept from its ``frames``."""
     raw = fields.data.get("obstacles") or []
@@ -324,6 +388,15 @@ def describe(problem: Problem) -> list[str]:
     lines = [f"\nrobot `{spec.model}`" + (" (URDF)" if spec.urdf else " (example-robot-data)")
              + (f", locked: {', '.join(f'{j} = {v:g}' for j, v in spec.locked.items())}"
                 if spec.locked else ""), "joints (start, goal, limits):"]
+    if spec.dynamics:
+        lines = [lines[0] + f", with its dynamics over [0, {problem.horizon:g}]: the state is "
+                 "the joints and their velocities; xdot = f0 + F_d u with f0 = (v, aba(q, v, "
+                 "0)) and F_d = (0, M^-1 B) from Pinocchio (crba, aba and their derivatives); "
+                 "G = blockdiag(k I, M W M) (the mechanical form); inputs "
+                 + ", ".join(spec.input_names), "state (start -> goal):"]
+        for i, name in enumerate(problem.state_names):
+            lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}")
+        return lines
     for i, name in enumerate(problem.state_names):
         lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
                      f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
