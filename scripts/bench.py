@@ -23,6 +23,9 @@ For each problem and grid size N, in one run on one machine:
   (:mod:`peers`: RK4 multiple shooting, control-energy objective; for a robot
   :mod:`peers_robots`: its forward kinematics in SX, the tasks at the nodes), its time, the ratios
   msketch-steady / CasADi for both discretisations, its final-state error and energy.
+
+Systems with drift (issue 12) have their own table, printed after this one on each file's
+own grid (:mod:`bench_drift`: the affine GHF beside CasADi on the same N, T and objective).
 """
 
 from __future__ import annotations
@@ -98,6 +101,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("problems", nargs="*",
                         default=sorted(glob.glob(str(ROOT / "problems" / "*.yaml"))))
+    parser.add_argument("--drift", action=argparse.BooleanOptionalAction, default=True,
+                        help="also the table of the systems with drift (bench_drift)")
     parser.add_argument("--runs", type=int, default=5)
     parser.add_argument("--N", type=int, nargs="+", default=[100, 250, 1000])
     args = parser.parse_args()
@@ -122,7 +127,8 @@ def main() -> None:
     print("|" + "---|" * len(header))
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "MSKETCH_CACHE_DIR": cache}
-        for path in args.problems:
+        drifting = [p for p in args.problems if load_problem(p).drifting]
+        for path in [p for p in args.problems if p not in drifting]:
             problem = load_problem(path)
             cold = statistics.median(in_fresh_interpreter(COLD, path) for _ in range(3))
             in_fresh_interpreter(CACHED, path, env)  # fills the cache
@@ -161,6 +167,12 @@ def main() -> None:
                             f"{diff_s / peer['time_s']:.2f}x",
                             f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]
                 print("| " + " | ".join(map(str, row)) + " |", flush=True)
+    if drifting and args.drift:
+        import bench_drift
+
+        print("\n# systems with drift (scripts/bench_drift.py)")
+        bench_drift.table([Path(p).stem for p in drifting], None, args.runs)
+
 
 if __name__ == "__main__":
     main()

@@ -26,16 +26,11 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
 
 PROBLEMS = ("double_integrator", "dynamic_unicycle", "cart_pole", "planar_quadrotor",
-            "double_pendulum")
+            "double_pendulum", "double_pendulum_urdf")
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("names", nargs="*", default=list(PROBLEMS))
-    parser.add_argument("--N", type=int, nargs="+", default=None,
-                        help="grid points (default: each file's)")
-    parser.add_argument("--runs", type=int, default=5)
-    args = parser.parse_args()
+def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
+    """Print the markdown table of the module docstring for the problems ``names``."""
     try:
         import peers_drift
 
@@ -49,25 +44,35 @@ def main() -> None:
                    "corrected/CasADi energy", "CasADi replay err"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
-    for name in args.names:
+    for name in names:
         problem = load_problem(ROOT / "problems" / f"{name}.yaml")
         model = compile_problem(problem)
-        for N in args.N or [problem.solver.points]:
-            runs = [solve(problem, compiled=model, points=N) for _ in range(args.runs)]
-            ours = statistics.median(s.wall_time_s for s in runs)
-            s = runs[0]
+        for N in Ns or [problem.solver.points]:
+            solutions = [solve(problem, compiled=model, points=N) for _ in range(runs)]
+            ours = statistics.median(s.wall_time_s for s in solutions)
+            s = solutions[0]
             pure, corrected = s.controls.errors, s.corrected.errors if s.corrected else None
             row = [name, str(N), str(s.status), f"{ours:.3f}", f"{pure.energy:.6g}",
                    f"{corrected.energy:.6g}" if corrected else "-",
                    f"{pure.final_state_error:.2e}",
                    f"{corrected.final_state_error:.2e}" if corrected else "-"]
-            if have_peer:
+            if have_peer and name in peers_drift.PROBLEMS:
                 peer = peers_drift.solve_drift(name, N, repeats=3)
                 ratio = corrected.energy / peer["energy"] if corrected else float("nan")
                 row += [f"{peer['time_s']:.3f}", f"{ours / peer['time_s']:.2f}x",
                         f"{peer['energy']:.6g}", f"{ratio:.4f}",
                         f"{peer['replay_error']:.1e}"]
             print("| " + " | ".join(row) + " |", flush=True)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("names", nargs="*", default=list(PROBLEMS))
+    parser.add_argument("--N", type=int, nargs="+", default=None,
+                        help="grid points (default: each file's)")
+    parser.add_argument("--runs", type=int, default=5)
+    args = parser.parse_args()
+    table(args.names, args.N, args.runs)
 
 
 if __name__ == "__main__":
