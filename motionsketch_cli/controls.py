@@ -163,6 +163,21 @@ def follow(
     return y.T, "ok"
 
 
+#: The followed path's tolerances for a system with drift: open-loop controls of an unstable
+#: system amplify the integrator's own error (the double pendulum's landed controls replayed
+#: miss by 1.1e-4 at rtol 1e-10, 1.3e-5 at 1e-12, 1.6e-6 at 1e-13: the integration, not the
+#: controls), so the independent check integrates tighter there.
+DRIFT_RTOL, DRIFT_ATOL = 1e-13, 1e-15
+
+
+def follow_tolerances(model: Model) -> dict[str, float]:
+    """The tolerances :func:`follow` checks a plan with: its defaults, or DRIFT_RTOL and
+    DRIFT_ATOL for a system with drift."""
+    if getattr(model, "has_drift", False):
+        return {"rtol": DRIFT_RTOL, "atol": DRIFT_ATOL}
+    return {}
+
+
 def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
     """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12).
 
@@ -256,7 +271,7 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
     instead of a spline of their values."""
     if exact is None:
         u = extract_controls(system, v, t)
-        followed, message = follow(system, t, u, v[0])
+        followed, message = follow(system, t, u, v[0], **follow_tolerances(model))
     else:
         u = system.controls(*exact(t))
 
@@ -269,5 +284,5 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
         # u(t) is smooth: its interpolant to 1e-14 costs one evaluation a call instead of a
         # solve (falls back to the exact controls where 257 nodes do not resolve it)
         followed, message = follow(system, t, chebyshev.resolved_polynomial(control) or control,
-                                   v[0])
+                                   v[0], **follow_tolerances(model))
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)

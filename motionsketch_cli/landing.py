@@ -64,16 +64,21 @@ LANDED = 1e-6
 #: Directions of the Gramian weaker than this (relative) are left alone: the controls cannot
 #: move the end point across a holonomic constraint.
 GRAMIAN_RCOND = 1e-9
+#: The same for a system without holonomic constraints, whose Gramian is regular but may be
+#: ill-conditioned: an unstable system's (the double pendulum's swing-up: at 1e-9 the
+#: landing stalls at a residual of 3e-3, at 1e-12 it lands to 2e-15 in four steps).
+FREE_RCOND = 1e-14
 
 
-def gramian_solve(gramian: np.ndarray, r: np.ndarray) -> np.ndarray:
+def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND
+                  ) -> np.ndarray:
     """The least-squares solution of gramian mu = r for a symmetric positive semidefinite
     Gramian, eigenvalues below GRAMIAN_RCOND of the largest treated as zero (what
     ``lstsq`` does with that rcond, by a symmetric eigendecomposition: five times faster
     on the n x n Gramians here; the landing on a uniform grid keeps ``lstsq``, whose
     rounding its recorded numbers carry)."""
     w, V = np.linalg.eigh(gramian)
-    keep = w > GRAMIAN_RCOND * max(float(np.abs(w).max()), 1e-300)
+    keep = w > rcond * max(float(np.abs(w).max()), 1e-300)
     return V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
 
 
@@ -229,7 +234,7 @@ def _recursion_band(A: np.ndarray) -> np.ndarray:
 def correct_controls(
     system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
-    objective: str = "change",
+    objective: str = "change", rcond: float = GRAMIAN_RCOND,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v``.
@@ -240,7 +245,9 @@ def correct_controls(
     the new controls, u + du = Q^-1 J^T mu with (J Q^-1 J^T) mu = r + J u: its fixed
     point u = Q^-1 J^T mu is a stationary point of int |u|^2 among the controls that
     land (the first-order condition of the minimum-energy transfer), reached from the
-    GHF's controls (:data:`LANDING_OBJECTIVES`).
+    GHF's controls (:data:`LANDING_OBJECTIVES`).  ``rcond``: the Gramian's directions
+    weaker than this (relative) are left alone (GRAMIAN_RCOND: the normals of holonomic
+    constraints; FREE_RCOND without them).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -298,7 +305,7 @@ def correct_controls(
                 gramian = np.einsum("iap,ibp->ab", QJ, Jn)
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
-            mu = np.linalg.lstsq(gramian, r, rcond=GRAMIAN_RCOND)[0]
+            mu = np.linalg.lstsq(gramian, r, rcond=rcond)[0]
         except np.linalg.LinAlgError:
             message = "the controllability Gramian is not finite or cannot be inverted"
             break
@@ -367,7 +374,7 @@ ENERGY_STEPS = 8
 def _energy_shift(gramian: np.ndarray, J: np.ndarray, u: np.ndarray) -> np.ndarray:
     """The part of mu that moves the least change to the least energy: solves
     (J W^-1 J^T) mu' = J u, so that u + du = W^-1 J^T (mu + mu')."""
-    return gramian_solve(gramian, np.einsum("iap,ip->a", J, u))
+    return gramian_solve(gramian, np.einsum("iap,ip->a", J, u), FREE_RCOND)
 
 
 #: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
@@ -377,7 +384,7 @@ SOBOLEV_POWER = 2.0
 def land_on_nodes(
     system: ControlSystem, M: int, u: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
     v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
-    objective: str = "change",
+    objective: str = "change", rcond: float = GRAMIAN_RCOND,
 ) -> Correction:
     """Land the controls ``u`` (shape (M, p), at M Chebyshev nodes) on ``goal``.
 
@@ -445,7 +452,7 @@ def land_on_nodes(
         try:
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
-            mu = gramian_solve(gramian, r)
+            mu = gramian_solve(gramian, r, rcond)
         except np.linalg.LinAlgError:
             message = "the controllability Gramian is not finite or cannot be inverted"
             break

@@ -21,11 +21,24 @@ from scipy.integrate import simpson
 from . import chebyshev
 from .compiled import CompiledProblem, compile_problem, verify
 from .controllability import controllability
-from .controls import Controls, controls_for, controls_of, follow
+from .controls import (
+    Controls,
+    controls_for,
+    controls_of,
+    extract_controls,
+    follow,
+    follow_tolerances,
+)
 from .errors import ControllabilityError
 from .flow import FlowResult, solve_flow, stationary
 from .lagrangian import Lagrangian, lagrangian_for
-from .landing import Correction, correct_controls, land_on_nodes
+from .landing import (
+    FREE_RCOND,
+    GRAMIAN_RCOND,
+    Correction,
+    correct_controls,
+    land_on_nodes,
+)
 from .problem import Problem
 from .settings import Settings, resolve_settings
 from .status import Status, combine
@@ -201,10 +214,11 @@ def solve(
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
     correction, control, u = _land(system, compiled, spectral if exact else None, t,
-                                   controls.u, solution.path, settings.landing)
+                                   controls.u, solution.path, settings.landing,
+                                   settings.landing_points)
     plan = solution.path
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message = follow(system, t, control, plan[0])
+    followed, message = follow(system, t, control, plan[0], **follow_tolerances(compiled))
     corrected = controls_of(system, compiled, plan, t, u, followed, message,
                             k=settings.k, obstacles=problem.obstacles)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
@@ -234,20 +248,46 @@ def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Prob
 
 
 def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | None,
-          t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str
+          t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str, points: int = 0
           ) -> tuple[Correction, Any, np.ndarray]:
     """The landed controls: (correction, the control applied -- a function of t on nodes,
     else its values on t --, its values on t).
 
     An ``energy`` landing (:func:`landing.correct_controls`) is tried beside the least
     change and kept where it lands with less energy: its fixed-point steps can wander off
-    on an unstable system, and then the least change is what the user gets."""
+    on an unstable system, and then the least change is what the user gets.
+
+    With ``points`` above the grid's (``solver.landing_points``, a plan on differences),
+    the landing runs on that many points, from the plan's cubic spline and the controls
+    extracted there: its RK4 steps are what limits an unstable system's landed error (the
+    double pendulum's: 1.3e-2 on 200 points, 3.5e-6 on 1600); the control applied is the
+    spline of the landed values."""
+    # a system with drift has no holonomic constraints: its Gramian is regular, but an
+    # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
+    rcond = FREE_RCOND if getattr(model, "has_drift", False) else GRAMIAN_RCOND
+
+    fine = spectral is None and points > len(t)
+    if fine:
+        from scipy.interpolate import CubicSpline
+
+        t_land = np.linspace(0.0, 1.0, points)
+        plan_land = CubicSpline(t, plan, axis=0)(t_land)
+        plan_land[0], plan_land[-1] = plan[0], plan[-1]
+        u_land = extract_controls(system, plan_land, t_land)
+    else:
+        t_land, plan_land, u_land = t, plan, u
+
     def once(how: str) -> tuple[Correction, Any, np.ndarray]:
         if spectral is not None:
-            correction, control = _land_on_nodes(system, spectral, how)
+            correction, control = _land_on_nodes(system, spectral, how, rcond)
             return correction, control, control(t)
-        correction = correct_controls(system, t, u, start=plan[0], goal=plan[-1], v=plan,
-                                      objective=how)
+        correction = correct_controls(system, t_land, u_land, start=plan[0], goal=plan[-1],
+                                      v=plan_land, objective=how, rcond=rcond)
+        if fine:
+            from scipy.interpolate import CubicSpline
+
+            control = CubicSpline(t_land, correction.u, axis=0)
+            return correction, control, control(t)
         return correction, correction.u, correction.u
 
     change = once("change")
@@ -264,13 +304,15 @@ def _energy(u: np.ndarray, t: np.ndarray) -> float:
     return float(simpson(np.sum(u**2, axis=-1), x=t))
 
 
-def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change"
+def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",
+                   rcond: float = GRAMIAN_RCOND
                    ) -> tuple[Correction, Callable[[np.ndarray | float], np.ndarray]]:
     """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
     and the landed controls as the polynomial through them (a function of t)."""
     M, v = spectral.M, spectral.v
     correction = land_on_nodes(system, M, system.controls(v, spectral.velocity.values),
-                               start=v[0], goal=v[-1], v=v, objective=objective)
+                               start=v[0], goal=v[-1], v=v, objective=objective,
+                               rcond=rcond)
     return correction, chebyshev.Polynomial(correction.u)
 
 

@@ -112,7 +112,8 @@ class SolverSettings:
     ``warm_s`` 10, ``warm_k`` 1000, ``warm_ds_max`` 0.2 (:data:`DRIFT_SOLVER`).
     ``landing``: each landing step takes the least ``change`` of the controls, or the
     controls of least ``energy`` (:func:`landing.correct_controls`; the default with
-    drift, where the pure controls miss by O(1) and the change is no longer small).
+    drift, where the pure controls miss by O(1) and the change is no longer small);
+    ``landing_points``: land on that many points (0: the grid's) from the plan's spline.
     ``correct``: land the extracted controls exactly on the goal by Newton steps
     on the end-point map (:mod:`landing`), kept beside the pure-GHF ones.
     ``discretisation`` of the steady solve: ``chebyshev`` (collocation on Chebyshev
@@ -132,6 +133,7 @@ class SolverSettings:
     warm_ds_max: float = 0.0
     newton_test: str = "residual"
     landing: str = "change"
+    landing_points: int = 0
     correct: bool = True
     max_steps: int = 20000
     discretisation: str = "chebyshev"
@@ -705,6 +707,8 @@ def _solver(fields: _Fields, drifting: bool = False) -> SolverSettings:
         path = f"solver.{key}"
         if key == "points":
             values[key] = fields.integer(value, path, minimum=5)
+        elif key == "landing_points":
+            values[key] = 0 if _is_zero(value) else fields.integer(value, path, minimum=5)
         elif key == "max_steps":
             values[key] = fields.integer(value, path, minimum=1)
         elif key == "snapshots":
@@ -729,13 +733,18 @@ def _solver(fields: _Fields, drifting: bool = False) -> SolverSettings:
                 raise fields.error(path, f"expected 0 (uncapped) or a positive step, got "
                                    f"{value}")
         elif key == "nodes":
-            if value == 0:
+            if _is_zero(value):
                 values[key] = 0
             else:
                 values[key] = fields.integer(value, path, minimum=4)
         else:
             values[key] = fields.number(value, path, positive=True)
     return default.replace(**values)
+
+
+def _is_zero(value: Any) -> bool:
+    """The integer 0 (not ``false``, which equals 0 in Python)."""
+    return isinstance(value, int) and not isinstance(value, bool) and value == 0
 
 
 def problem_from_text(text: str, source: str = "<string>") -> Problem:

@@ -77,6 +77,7 @@ class Settings:
     flow: FlowOptions
     steady: SteadyOptions
     landing: str = "change"
+    landing_points: int = 0
 
     @property
     def t(self) -> np.ndarray:
@@ -118,6 +119,7 @@ def resolve_settings(
     settings = Settings(
         k=float(problem.k if k is None else k), form=problem.form, points=raw.points,
         method=raw.method, correct=raw.correct, landing=raw.landing,
+        landing_points=raw.landing_points,
         flow=FlowOptions(s_max=raw.s_max, snapshots=raw.snapshots, rtol=raw.rtol,
                          atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,

@@ -290,7 +290,7 @@ class ResultWriter:
             "warm_s": settings.steady.warm_s, "horizon": horizon,
             "warm_ds_max": settings.steady.warm_ds_max or 0.0,
             "newton_test": "natural" if settings.steady.natural else "residual",
-            "landing": settings.landing,
+            "landing": settings.landing, "landing_points": settings.landing_points,
             "drift": bool(getattr(solution.compiled, "has_drift", False)),
             **solution.stats,  # every stage's counts and times, by their own names
         })

@@ -22,3 +22,4 @@ goal: {q1: pi/2, q2: 0, q1_dot: 0, q2_dot: 0}
 solver:
   method: steady
   points: 200
+  landing_points: 1600        # land on a finer grid: its RK4 steps limit the landed error
