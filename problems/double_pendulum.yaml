@@ -19,6 +19,9 @@ metric:
   k: 1000
 start: {q1: -pi/2, q2: 0, q1_dot: 0, q2_dot: 0}
 goal: {q1: pi/2, q2: 0, q1_dot: 0, q2_dot: 0}
+sketch:                         # an elbow bump (q2 up to pi/2 and back): from the default
+  q2: pi/4*(1 - cos(pi*t))      # consistent sketch alone the landed energy is 66.05, with
+  q2_dot: pi**2/4*sin(pi*t)     # the bump 58.55 (q1 stays on its cosine blend)
 solver:
   method: steady
   points: 200

@@ -99,6 +99,7 @@ SHIPPED = [
     "2*(1 - cos(pi*t/2))/2", "pi/2*sin(pi*t/2)", "pi/4*sin(pi*t/2)", "-m2*g*l*cos(th)",
     "0.5*(m1 + m2)*x_dot**2 + m2*l*cos(th)*x_dot*th_dot + 0.5*m2*l**2*th_dot**2",
     "1.5 + cos(q2)", "0.25 + 0.5*cos(q2)", "g*(1.5*sin(q1) + 0.5*sin(q1 + q2))",
+    "pi/4*(1 - cos(pi*t))", "pi**2/4*sin(pi*t)",
 ]  # fmt: skip
 CORNERS = [
     "atan2(y, x)", "log(x, 2)", "log(x)", "abs(x)", "Abs(x)", "sign(x)", "exp(x)", "E**x",
