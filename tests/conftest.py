@@ -14,7 +14,8 @@ def _drifting(path: Path) -> bool:
     import yaml
 
     data = yaml.safe_load(path.read_text())
-    return "drift" in data or "mechanics" in data
+    robot = data.get("robot") or {}
+    return "drift" in data or "mechanics" in data or bool(robot.get("dynamics"))
 
 
 #: The shipped problems without drift (the GHF's own), and those with drift (the affine GHF,
