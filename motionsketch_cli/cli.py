@@ -328,6 +328,110 @@ def check(
         raise typer.Exit(1)
 
 
+@app.command()
+@_guarded
+def sweep(
+    problem_files: Annotated[list[Path], typer.Argument(help="Problem YAML files.")],
+    sets: Annotated[list[str] | None, typer.Option(
+        "--set", help="KEY=V1,V2,... or KEY=A:B:N (a linear range), any key of the problem "
+        "file, e.g. metric.k=100,300 (repeatable: the Cartesian product).")] = None,
+    grid: Annotated[Path | None, typer.Option(
+        "--grid", help="A YAML file {KEY: [values] or 'A:B:N', ...}: the same as --set.")]
+    = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder of the results and "
+                                         "summary.csv.")] = Path("results/sweep"),
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes of the local Dask cluster [default: one per core].")]
+    = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="A running Dask scheduler (tcp://HOST:8786) instead of a local cluster.")] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Skip runs whose result file is complete (same overrides and problem "
+        "text).")] = False,
+    method: Annotated[str | None, typer.Option(
+        help="Override solver.method of every run.")] = None,
+    serial: Annotated[bool, typer.Option(
+        "--serial", help="Run in this process, one after the other (no Dask).")] = False,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no table.")] = False,
+) -> None:
+    """Sweep parameters: one solve per combination of --set values over every file, on Dask."""
+    import importlib.util
+
+    from . import sweep as sw
+
+    try:
+        specs = list(sets or [])
+        if grid is not None:
+            specs += _grid_sets(grid)
+        if method is not None:
+            specs.append(f"solver.method={method}")
+        parsed = [sw.parse_values(spec) for spec in specs]
+        runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
+        if not serial and importlib.util.find_spec("distributed") is None:
+            raise ProblemValueError("msketch sweep runs on Dask: pip install "
+                                    "'motionsketch[sweep]' (or run it with --serial)",
+                                    field="--scheduler" if scheduler else None)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    keys = [key for key, _ in parsed]
+    interrupts.check()
+    if _interactive() and not quiet:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), console=err, transient=True) as bar:
+            task = bar.add_task("runs", total=len(runs))
+            outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
+                                   resume=resume, serial=serial,
+                                   progress=lambda done, _: bar.update(task, completed=done))
+    else:
+        outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
+                               resume=resume, serial=serial)
+    if not quiet:
+        out.print(sw.table(outcome.rows, keys), markup=False)
+        out.print(f"{outcome.ran} runs done, {outcome.skipped} resumed; wrote "
+                  f"{display_path(output / 'summary.csv')}")
+    if outcome.interrupted:
+        err.print(f"sweep interrupted ({outcome.interrupted}) after {len(outcome.rows)} of "
+                  f"{len(runs)} runs; the finished ones are kept (--resume goes on)",
+                  markup=False)
+        raise typer.Exit(interrupts.exit_code() or 130)
+
+
+def _grid_sets(path: Path) -> list[str]:
+    """``--grid FILE``: {KEY: [values] or 'A:B:N'} as --set specifications."""
+    import yaml
+
+    from .errors import shorten
+    from .problem import read_problem_text
+
+    text = read_problem_text(path)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ProblemValueError(f"not YAML ({shorten(exc)})", source=display_path(path)) \
+            from None
+    if not isinstance(data, dict) or not data:
+        raise ProblemValueError("expected a mapping KEY: [values] or KEY: 'A:B:N'",
+                                source=display_path(path))
+    specs = []
+    for key, values in data.items():
+        if isinstance(values, list) and values:
+            specs.append(f"{key}=" + ",".join(str(v) for v in values))
+        elif isinstance(values, (str, int, float)) and not isinstance(values, bool):
+            specs.append(f"{key}={values}")
+        else:
+            raise ProblemValueError(f"`{shorten(key)}`: expected a list of values or "
+                                    "'A:B:N'", source=display_path(path), field=str(key))
+    return specs
+
+
 cache_app = typer.Typer(help="The compile cache of generated numpy code.", no_args_is_help=True)
 app.add_typer(cache_app, name="cache")
 

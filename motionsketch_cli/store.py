@@ -213,12 +213,14 @@ class ResultWriter:
         f["flow/v"][self.count] = v
         self.count += 1
 
-    def finish(self, solution: Solution) -> Path:
-        """Write everything else of ``solution`` and move the file into place."""
+    def finish(self, solution: Solution, attrs: dict[str, str] | None = None) -> Path:
+        """Write everything else of ``solution`` (and the extra root ``attrs``: a sweep's
+        overrides) and move the file into place."""
         if self.count == 0:
             for s, v in zip(solution.flow.s, solution.flow.v, strict=True):
                 self.append(float(s), v)
         self._write(self.file, solution)
+        self.file.attrs.update(attrs or {})
         self.file.flush()
         image = self.file.id.get_file_image()
         self.file.close()
@@ -295,10 +297,12 @@ class ResultWriter:
             **solution.stats,  # every stage's counts and times, by their own names
         })
         solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
-def write_result(path: str | Path, solution: Solution) -> Path:
-    """Write ``solution`` to ``path`` atomically (see the module docstring for the layout)."""
+def write_result(path: str | Path, solution: Solution,
+                 attrs: dict[str, str] | None = None) -> Path:
+    """Write ``solution`` to ``path`` atomically (see the module docstring for the layout),
+    with the extra root ``attrs`` (a sweep's ``sweep_overrides``, ``sweep_problem_sha256``)."""
     with ResultWriter(path) as writer:
-        return writer.finish(solution)
+        return writer.finish(solution, attrs)
 
 
 @dataclass(frozen=True)
