@@ -216,6 +216,16 @@ def report(
     from .report import report_dict, report_table, summary_rows, summary_table
     from .store import read_result
 
+    if result_file is None and (folder / "summary.csv").is_file():  # a sweep's folder
+        from .sweep import table
+
+        rows, keys = _sweep_rows(folder)
+        if as_json:
+            typer.echo(json.dumps(rows, indent=2, default=str))
+        else:
+            out.print(f"sweep in {display_path(folder)}: {len(rows)} runs", markup=False)
+            out.print(table(rows, keys), markup=False)
+        return
     if result_file is None:
         rows = summary_rows(folder) if folder.is_dir() else []
         if as_json:
@@ -459,18 +469,31 @@ def cache_info() -> None:
 @app.command()
 @_guarded
 def plot(
-    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.")],
+    result_file: Annotated[Path | None, typer.Argument(
+        help="Result file written by `msketch solve`.")] = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Figure file (png, pdf, svg).")]
     = Path("motionsketch.png"),
     coords: Annotated[list[str] | None, typer.Option(
         "--coords", help="A pair of state names to draw, e.g. --coords th1,th2 "
         "(repeatable) [default: first two and last two states].")] = None,
     curves: Annotated[int, typer.Option(min=0, help="Intermediate flow curves drawn.")] = 5,
+    sweep_dir: Annotated[Path | None, typer.Option(
+        "--sweep", help="A sweep's folder: its summary.csv's final-state error against k "
+        "(or --x KEY) for each N (the other overrides).")] = None,
+    x: Annotated[str | None, typer.Option("--x", help="The sweep's key on the x axis.")]
+    = None,
 ) -> None:
-    """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7)."""
+    """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7),
+    or with --sweep DIR a sweep's final-state errors."""
     from .plot import plot_result
     from .store import read_result
 
+    if sweep_dir is not None:
+        figure = _plot_sweep(sweep_dir, output, x)
+        out.print(f"wrote {display_path(figure)}")
+        return
+    if result_file is None:
+        raise _fail(OutputError("give a result file, or --sweep DIR", field="RESULT_FILE"))
     try:
         result = read_result(result_file)
         pairs = []
@@ -485,6 +508,41 @@ def plot(
     except ProblemError as exc:
         raise _fail(exc.located(display_path(result_file))) from None
     out.print(f"wrote {display_path(figure)}")
+
+
+def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
+    """A sweep folder's summary rows and its override keys (the columns before ``file``)."""
+    import csv
+
+    from .sweep import read_summary
+
+    path = folder / "summary.csv"
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            header = next(csv.reader(f), [])
+        rows = read_summary(path)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise OutputError(f"not a sweep folder: cannot read summary.csv ({exc})",
+                          source=display_path(folder)) from None
+    if "file" not in header:
+        raise OutputError("not a sweep's summary.csv (no `file` column)",
+                          source=display_path(path))
+    return rows, header[: header.index("file")]
+
+
+def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
+    from .plot import plot_sweep
+
+    try:
+        rows, keys = _sweep_rows(folder)
+        if not keys:
+            raise OutputError("the sweep set no key to draw against", source=display_path(folder))
+        if x is not None and x not in keys:
+            raise OutputError(f"`{x}` is not a key of this sweep ({', '.join(keys)})",
+                              field="--x")
+        return plot_sweep(rows, keys, output, x=x)
+    except ProblemError as exc:
+        raise _fail(exc) from None
 
 
 def _note(message, category, filename, lineno, file=None, line=None) -> None:

@@ -144,3 +144,51 @@ def plot_result(
     fig.savefig(output, dpi=120)
     plt.close(fig)
     return output
+
+
+def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None = None,
+               y: str = "final_state_error") -> Path:
+    """A sweep's ``y`` (default the pure GHF's final-state error) against the override ``x``
+    (default ``metric.k`` where swept, else the first key), one line per combination of
+    the other overrides and per problem, log-log where the values allow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = x or ("metric.k" if "metric.k" in keys else keys[0])
+    others = [k for k in keys if k != x]
+    series: dict[tuple, list[tuple[float, float]]] = {}
+    for row in rows:
+        try:
+            xv, yv = float(row[x]), float(row[y])
+        except (KeyError, TypeError, ValueError):
+            continue
+        label = (row.get("problem", ""),) + tuple(row.get(k) for k in others)
+        series.setdefault(label, []).append((xv, yv))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    for label, points in sorted(series.items(), key=lambda item: str(item[0])):
+        points.sort()
+        xs, ys = zip(*points, strict=True)
+        text = ", ".join([str(label[0])] * (len({lab[0] for lab in series}) > 1)
+                         + [f"{k.split('.')[-1]} = {v:g}" if isinstance(v, float) else
+                            f"{k.split('.')[-1]} = {v}" for k, v in zip(others, label[1:],
+                                                                      strict=True)])
+        ax.plot(xs, ys, marker="o", label=text or None)
+    values = [v for pts in series.values() for _, v in pts]
+    xs_all = [u for pts in series.values() for u, _ in pts]
+    if values and min(values) > 0:
+        ax.set_yscale("log")
+    if xs_all and min(xs_all) > 0 and max(xs_all) / min(xs_all) > 10:
+        ax.set_xscale("log")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y.replace("_", " "))
+    ax.grid(True, which="both", alpha=0.3)
+    if any(label for label in series) and (others or len(series) > 1):
+        ax.legend(fontsize=8)
+    ax.set_title("sweep: " + y.replace("_", " ") + f" against {x}")
+    fig.tight_layout()
+    output = Path(output)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output
