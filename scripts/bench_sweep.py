@@ -1,0 +1,94 @@
+"""Benchmark of ``msketch sweep``: the same sweep serially and on a local Dask cluster.
+
+    python scripts/bench_sweep.py [--workers 2] [--k 100 200 ...] [--points 100 250 ...]
+
+A 24-run sweep of ``problems/unicycle_parallel_park.yaml`` (k x N: six penalties times four
+grids by default), timed as the command line runs it, in one run on one machine:
+
+* serial: ``msketch sweep --serial`` (one process, one run after the other);
+* distributed: ``msketch sweep --workers W`` (a LocalCluster of W single-threaded worker
+  processes, its start-up included);
+
+and the ratio distributed / serial (the issue's aim: at most 0.65 with 2 workers on 2
+cores).  Then the interruption: the distributed sweep again into a fresh folder,
+interrupted by SIGINT once a few result files are there, and resumed with ``--resume``:
+it must redo only the missing runs (the script checks the resumed count and that the
+finished files were not rewritten).  Each command runs in a fresh interpreter with an
+empty compile cache, as a user's first sweep would.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEM = ROOT / "problems" / "unicycle_parallel_park.yaml"
+MSKETCH = [sys.executable, "-m", "motionsketch_cli"]
+
+
+def sweep_args(out: Path, k: list[float], points: list[int]) -> list[str]:
+    return [*MSKETCH, "sweep", str(PROBLEM), "--set", "metric.k=" + ",".join(map(str, k)),
+            "--set", "solver.points=" + ",".join(map(str, points)), "-o", str(out), "-q"]
+
+
+def timed(args: list[str], env: dict) -> float:
+    begin = time.perf_counter()
+    subprocess.run(args, check=True, env=env, cwd=ROOT)
+    return time.perf_counter() - begin
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--k", type=float, nargs="+", default=[100, 200, 300, 500, 700, 1000])
+    parser.add_argument("--points", type=int, nargs="+", default=[100, 150, 200, 250])
+    args = parser.parse_args()
+    runs = len(args.k) * len(args.points)
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+
+        def env(name: str) -> dict:
+            return {**os.environ, "MSKETCH_CACHE_DIR": str(tmp / f"cache-{name}"), "CI": "1"}
+
+        serial = timed(sweep_args(tmp / "serial", args.k, args.points) + ["--serial"],
+                       env("serial"))
+        distributed = timed(sweep_args(tmp / "dask", args.k, args.points)
+                            + ["--workers", str(args.workers)], env("dask"))
+        print(f"# msketch sweep: {runs} runs of {PROBLEM.name}, {os.cpu_count()} cores")
+        print("| mode | wall s | ratio |")
+        print("|---|---|---|")
+        print(f"| serial (--serial) | {serial:.2f} | 1.00 |")
+        print(f"| LocalCluster, {args.workers} workers | {distributed:.2f} | "
+              f"{distributed / serial:.2f} |")
+
+        # interrupted after a few runs, then resumed: only the missing ones are redone
+        out = tmp / "interrupted"
+        folder = out / PROBLEM.stem
+        process = subprocess.Popen(sweep_args(out, args.k, args.points)
+                                   + ["--workers", str(args.workers)], env=env("int"),
+                                   cwd=ROOT, stderr=subprocess.PIPE, text=True)
+        while process.poll() is None and len(list(folder.glob("*.h5"))) < 4:
+            time.sleep(0.05)
+        process.send_signal(signal.SIGINT)
+        _, stderr = process.communicate(timeout=60)
+        kept = {p: p.stat().st_mtime_ns for p in folder.glob("*.h5")}
+        done = subprocess.run(sweep_args(out, args.k, args.points)
+                              + ["--workers", str(args.workers), "--resume"],
+                              env=env("int"), cwd=ROOT, capture_output=True, text=True,
+                              check=True)
+        untouched = all(p.stat().st_mtime_ns == t for p, t in kept.items())
+        total = len(list(folder.glob("*.h5")))
+        print(f"\ninterrupted (exit {process.returncode}: {stderr.strip().splitlines()[-1]}); "
+              f"{len(kept)} results kept; resumed: {runs - len(kept)} redone, the kept ones "
+              f"{'untouched' if untouched else 'REWRITTEN'}; {total} of {runs} results")
+
+
+if __name__ == "__main__":
+    main()
