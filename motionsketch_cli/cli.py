@@ -32,8 +32,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-out = Console(highlight=False, soft_wrap=True)
-err = Console(stderr=True, highlight=False, soft_wrap=True)
+out = Console(highlight=False, soft_wrap=True, emoji=False)  # `A:b:N` stays text
+err = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
 #: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
 COMPILE_TIMEOUT = 120.0
 #: The exit code of an internal error (a bug), distinct from bad input (2).
@@ -376,6 +376,10 @@ def sweep(
         if method is not None:
             specs.append(f"solver.method={method}")
         parsed = [sw.parse_values(spec) for spec in specs]
+        if scheduler is not None:
+            sw.check_scheduler(scheduler)
+        # absolute: remote workers write where the sweep reads (their folder is not ours)
+        output = output.absolute()
         runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
         if not serial and importlib.util.find_spec("distributed") is None:
             raise ProblemValueError("msketch sweep runs on Dask: pip install "
@@ -547,7 +551,7 @@ def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
 
 def _note(message, category, filename, lineno, file=None, line=None) -> None:
     """Warnings (a discarded cache entry) as one line on stderr, no source line."""
-    err.print(f"msketch: note: {message}", markup=False)
+    err.print(one_line(f"msketch: note: {message}"), markup=False)
 
 
 def _interrupted(exc: KeyboardInterrupt) -> int:

@@ -11,9 +11,10 @@ finished run, rewritten atomically after each) and prints it as a table.
 
 Faults: a solve that does not converge is a row with its status; a worker process that dies
 has its runs retried by Dask elsewhere; Ctrl-C or SIGTERM keeps every finished run and its
-row; ``--resume`` skips the runs whose result file is complete (a status, the same overrides
-and the same problem text) and redoes the rest.  Nothing is ever half-written: results and
-the summary are renamed into place when complete.
+row (a run that finished in the last few milliseconds may have its file but no row yet:
+``--resume`` recognises it); ``--resume`` skips the runs whose result file is complete (a
+status, the same overrides and the same problem text) and redoes the rest.  Nothing is
+ever half-written: results and the summary are renamed into place when complete.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .errors import ProblemValueError, display_path, shorten
+from .errors import ProblemValueError, display_path, one_line, shorten
 
 #: Attributes a sweep's result file carries (beside the usual layout).
 ATTR_OVERRIDES, ATTR_SHA = "sweep_overrides", "sweep_problem_sha256"
@@ -52,6 +53,8 @@ CRASH_ENV = "MSKETCH_SWEEP_CRASH_ONCE"
 _SAFE = re.compile(r"[^A-Za-z0-9._+-]")
 #: How often the sweep looks for finished runs (seconds).
 POLL_S = 0.05
+#: Longest result file name (most file systems allow 255 bytes).
+NAME_BYTES = 200
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,7 @@ def parse_values(spec: str) -> tuple[str, list[Any]]:
     if not key or not all(part.isidentifier() for part in key.split(".")):
         raise ProblemValueError(f"`{shorten(key)}` is not a dotted key of the problem file "
                                 "(e.g. metric.k)", field="--set")
-    range_match = re.fullmatch(r"([^:,]+):([^:,]+):([^:,]+)", raw)
+    range_match = re.fullmatch(r"([^:,]+):([^:,]+):([^:,]+)", raw.strip())
     if range_match:
         try:
             a, b, n = float(range_match[1]), float(range_match[2]), int(range_match[3])
@@ -90,18 +93,34 @@ def parse_values(spec: str) -> tuple[str, list[Any]]:
         if not (1 <= n <= MAX_RUNS and math.isfinite(a) and math.isfinite(b)):
             raise ProblemValueError(f"a range A:B:N needs finite ends and 1 <= N <= {MAX_RUNS}",
                                     field=f"--set {key}")
-        return key, [float(v) for v in np.linspace(a, b, n)]
-    values = []
-    for item in raw.split(","):
-        try:
-            value = yaml.safe_load(item) if item.strip() else None
-        except yaml.YAMLError:
-            value = None
-        if value is None or isinstance(value, (dict, list)):
-            raise ProblemValueError(f"`{shorten(item)}` is not a value (a number or a word)",
-                                    field=f"--set {key}")
-        values.append(value)
+        values = [float(v) for v in np.linspace(a, b, n)]
+        if all(v.is_integer() for v in values):  # solver.points=100:400:4 gives whole numbers
+            values = [int(v) for v in values]
+        return key, values
+    values = [_scalar(item, key) for item in raw.split(",")]
     return key, values
+
+
+def _scalar(item: str, key: str) -> Any:
+    """One value of ``--set``: an integer, a number, true/false, or text (a word such as
+    ``steady``, an expression such as ``0.5*sin(pi*t)``) -- read strictly, not as YAML 1.1
+    (where ``1:30`` is the base-60 number 90)."""
+    text = item.strip()
+    for kind in (int, float):
+        try:
+            value = kind(text)
+        except ValueError:
+            continue
+        if kind is float and not math.isfinite(value):
+            break
+        return value
+    if text in ("true", "false"):
+        return text == "true"
+    if text and text[0] not in "[{" and text.lower().lstrip("+-") not in ("nan", "inf",
+                                                                         "infinity"):
+        return text  # a word or an expression (`0.5*sin(pi*t)`): the problem's checks judge it
+    raise ProblemValueError(f"`{shorten(item)}` is not a value (a number, true/false, a word or "
+                            "an expression; a range is A:B:N)", field=f"--set {key}")
 
 
 def _labels(keys: list[str]) -> list[str]:
@@ -174,6 +193,11 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
             name = problem.name if problem.name else base.name
             runs.append(Run(source=source, text=text, sha256=sha, overrides=overrides,
                             name=name, label=label, path=out_dir / name / f"{label}.h5"))
+    long = [run for run in runs if len(run.path.name.encode()) > NAME_BYTES]
+    if long:
+        raise ProblemValueError(f"the result file name of run {shorten(long[0].label)} would "
+                                f"be longer than {NAME_BYTES} bytes; sweep fewer keys at once",
+                                field="--set")
     paths = [run.path for run in runs]
     if len(set(paths)) != len(paths):
         raise ProblemValueError("two runs would write the same result file (two files with "
@@ -208,8 +232,8 @@ def execute(run: Run) -> dict[str, Any]:
         run.path.parent.mkdir(parents=True, exist_ok=True)
         write_result(run.path, solution, attrs={ATTR_OVERRIDES: run.overrides_json,
                                                 ATTR_SHA: run.sha256})
-    except ProblemError as exc:
-        return _row(run, {"status": "error", "message": str(exc), "worker": worker,
+    except (ProblemError, OSError) as exc:  # bad input, or a folder it cannot write
+        return _row(run, {"status": "error", "message": one_line(str(exc)), "worker": worker,
                           "wall_time_s": time.perf_counter() - begin})
     row = row_of_result(run.path)
     row["worker"] = worker
@@ -363,7 +387,7 @@ def run_sweep(runs: list[Run], out_dir: Path, keys: list[str], *, workers: int |
         if progress is not None:
             progress(len(done), len(runs))
 
-    write_summary(summary, [done[j] for j in sorted(done)], keys)
+    _remove_stale_temporaries(runs)
     interrupted = None
     try:
         if serial:
@@ -373,8 +397,26 @@ def run_sweep(runs: list[Run], out_dir: Path, keys: list[str], *, workers: int |
             _distributed(runs, todo, record, workers=workers, scheduler=scheduler)
     except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: every finished run stays
         interrupted = interrupts.name(exc)
+    _remove_stale_temporaries(runs)  # of the workers ended mid-write (the cluster is closed)
+    write_summary(summary, [done[j] for j in sorted(done)], keys)
     return Outcome(rows=[done[j] for j in sorted(done)], ran=len(done) - skipped,
                    skipped=skipped, interrupted=interrupted)
+
+
+def check_scheduler(address: str) -> None:
+    """A Dask scheduler address ``tcp://HOST:PORT`` (or ``tls://``), checked before planning."""
+    if not re.fullmatch(r"(tcp|tls|ws|wss|inproc)://[^\s/:]+(:\d{1,5})", address):
+        raise ProblemValueError(f"`{shorten(address)}` is not a scheduler address such as "
+                                "tcp://HOST:8786", field="--scheduler")
+
+
+def _remove_stale_temporaries(runs: list[Run]) -> None:
+    """The temporary files a killed worker may have left beside its run's result (a result
+    is written under ``.NAME.h5.XXXX.tmp`` and renamed): no reader ever opens them."""
+    for run in runs:
+        if run.path.parent.is_dir():
+            for stale in run.path.parent.glob(f".{run.path.name}.*.tmp"):
+                stale.unlink(missing_ok=True)
 
 
 def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict], None], *,
@@ -391,11 +433,16 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     cluster = None
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None, silence_logs=logging.ERROR,
+                               processes=True, dashboard_address=":0",  # no fixed port
+                               silence_logs=logging.ERROR,
                                preload=["motionsketch_cli.sweep_worker"])
         client = Client(cluster)
     else:
-        client = Client(scheduler, timeout="10s")
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ProblemValueError(f"cannot reach the Dask scheduler at {scheduler} "
+                                    f"({shorten(exc)})", field="--scheduler") from None
     try:
         futures = {client.submit(execute, runs[i], key=f"msketch-{runs[i].label}-{i}-"
                                  f"{runs[i].sha256[:8]}", pure=False, retries=1): i

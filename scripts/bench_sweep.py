@@ -79,14 +79,15 @@ def main() -> None:
         process.send_signal(signal.SIGINT)
         _, stderr = process.communicate(timeout=60)
         kept = {p: p.stat().st_mtime_ns for p in folder.glob("*.h5")}
-        done = subprocess.run(sweep_args(out, args.k, args.points)
-                              + ["--workers", str(args.workers), "--resume"],
-                              env=env("int"), cwd=ROOT, capture_output=True, text=True,
-                              check=True)
+        resumed = subprocess.run([a for a in sweep_args(out, args.k, args.points) if a != "-q"]
+                                 + ["--workers", str(args.workers), "--resume"],
+                                 env=env("int"), cwd=ROOT, capture_output=True, text=True,
+                                 check=True)
         untouched = all(p.stat().st_mtime_ns == t for p, t in kept.items())
         total = len(list(folder.glob("*.h5")))
         print(f"\ninterrupted (exit {process.returncode}: {stderr.strip().splitlines()[-1]}); "
-              f"{len(kept)} results kept; resumed: {runs - len(kept)} redone, the kept ones "
+              f"{len(kept)} results kept; resumed: {resumed.stdout.strip().splitlines()[-1]} "
+              f"(expected {runs - len(kept)} done); the kept ones "
               f"{'untouched' if untouched else 'REWRITTEN'}; {total} of {runs} results")
 
 
