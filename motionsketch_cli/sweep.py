@@ -68,6 +68,7 @@ class Run:
     name: str
     label: str
     path: Path
+    cost: float = 1.0  # a guess of its work (its grid points): the larger ones start first
 
     @property
     def overrides_json(self) -> str:
@@ -192,7 +193,8 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
                                         ) from None
             name = problem.name if problem.name else base.name
             runs.append(Run(source=source, text=text, sha256=sha, overrides=overrides,
-                            name=name, label=label, path=out_dir / name / f"{label}.h5"))
+                            name=name, label=label, path=out_dir / name / f"{label}.h5",
+                            cost=float(problem.solver.points)))
     long = [run for run in runs if len(run.path.name.encode()) > NAME_BYTES]
     if long:
         raise ProblemValueError(f"the result file name of run {shorten(long[0].label)} would "
@@ -444,8 +446,11 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
             raise ProblemValueError(f"cannot reach the Dask scheduler at {scheduler} "
                                     f"({shorten(exc)})", field="--scheduler") from None
     try:
+        # the larger runs first (longest processing time first): the last ones to finish are
+        # then short, and the workers run out of work together
         futures = {client.submit(execute, runs[i], key=f"msketch-{runs[i].label}-{i}-"
-                                 f"{runs[i].sha256[:8]}", pure=False, retries=1): i
+                                 f"{runs[i].sha256[:8]}", pure=False, retries=1,
+                                 priority=int(runs[i].cost)): i
                    for i in todo}
         # poll rather than wait in Dask's event loop: a Ctrl-C then lands in this loop's
         # sleep, not inside Dask's synchronisation (which prints a traceback on it)
