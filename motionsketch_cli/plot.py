@@ -157,7 +157,8 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
     import matplotlib.pyplot as plt
 
     x = x or ("metric.k" if "metric.k" in keys else keys[0])
-    others = [k for k in keys if k != x]
+    # the other swept keys name the lines; one the sweep held fixed (--method) does not
+    others = [k for k in keys if k != x and len({str(row.get(k)) for row in rows}) > 1]
     series: dict[tuple, list[tuple[float, float]]] = {}
     for row in rows:
         try:
@@ -167,7 +168,11 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
         label = (row.get("problem", ""),) + tuple(row.get(k) for k in others)
         series.setdefault(label, []).append((xv, yv))
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    for label, points in sorted(series.items(), key=lambda item: str(item[0])):
+    def order(item: tuple) -> tuple:  # numbers by value (100 before 1000), then text
+        return tuple((0, float(v), "") if isinstance(v, (int, float)) else (1, 0.0, str(v))
+                     for v in item[0])
+
+    for label, points in sorted(series.items(), key=order):
         points.sort()
         xs, ys = zip(*points, strict=True)
         text = ", ".join([str(label[0])] * (len({lab[0] for lab in series}) > 1)
