@@ -44,6 +44,12 @@ if TYPE_CHECKING:
     from .problem import _Fields
 
 MECHANICS_KEYS = ("kinetic", "mass_matrix", "potential", "actuated", "input_matrix")
+#: Most coordinates of a mechanical system written as expressions (its M^-1 is derived
+#: symbolically); a larger robot enters as a URDF with ``dynamics: true``.
+MAX_COORDINATES = 6
+#: Random points at which the mass matrix's symmetry and the kinetic energy's form are
+#: checked (numerically: a symbolic simplify of hostile expressions could take forever).
+CHECK_POINTS = 3
 #: Suffix that names a coordinate's velocity in ``state``.
 VELOCITY_SUFFIX = "_dot"
 
@@ -146,6 +152,10 @@ def parse_mechanics(fields: _Fields, state: tuple[sp.Symbol, ...],
         raise fields.error("state", f"a mechanical system's state is (q, q_dot): an even "
                            f"number of entries, got {n}")
     nq = n // 2
+    if nq > MAX_COORDINATES:
+        raise fields.error("state", f"{nq} coordinates; a mechanical system written as "
+                           f"expressions has at most {MAX_COORDINATES} (a larger robot: its "
+                           "URDF with `robot: {dynamics: true}`)")
     v = state[nq:]
     expected = velocity_names(state_names[:nq])
     if state_names[nq:] != expected:
@@ -158,9 +168,8 @@ def parse_mechanics(fields: _Fields, state: tuple[sp.Symbol, ...],
     if "kinetic" in raw:
         K = parse_expression(raw["kinetic"], names, fields, "mechanics.kinetic")
         mass = [[sp.diff(K, v[i], v[j]) for j in range(nq)] for i in range(nq)]
-        quadratic = sp.expand(K - sum(mass[i][j] * v[i] * v[j] for i in range(nq)
-                                      for j in range(nq)) / 2)
-        if any(e.has(*v) for row in mass for e in row) or quadratic != 0:
+        rest = K - sum(mass[i][j] * v[i] * v[j] for i in range(nq) for j in range(nq)) / 2
+        if any(e.has(*v) for row in mass for e in row) or not _vanishes(rest, state):
             raise fields.error("mechanics.kinetic", "the kinetic energy must be a quadratic "
                                "form 1/2 q_dot^T M(q) q_dot in the velocities")
     else:
@@ -175,8 +184,8 @@ def parse_mechanics(fields: _Fields, state: tuple[sp.Symbol, ...],
                 raise fields.error(path, f"expected a row of {nq} expressions")
             mass.append([parse_expression(e, names, fields, f"{path}[{j}]")
                          for j, e in enumerate(row)])
-        if any(sp.simplify(mass[i][j] - mass[j][i]) != 0 for i in range(nq)
-               for j in range(i)):
+        if not all(_vanishes(mass[i][j] - mass[j][i], state) for i in range(nq)
+                   for j in range(i)):
             raise fields.error("mechanics.mass_matrix", "the mass matrix must be symmetric")
         if any(e.has(*v) for row in mass for e in row):
             raise fields.error("mechanics.mass_matrix", "the mass matrix depends on the "
@@ -216,6 +225,27 @@ def parse_mechanics(fields: _Fields, state: tuple[sp.Symbol, ...],
     # M must be positive definite: checked along the sketch with F's rank (M^-1 in F_d)
     return Mechanics(n_q=nq, mass=tuple(tuple(r) for r in mass), potential=V,
                      input_matrix=B, input_names=input_names)
+
+
+def _vanishes(expr: sp.Expr, state: tuple[sp.Symbol, ...]) -> bool:
+    """Whether ``expr`` is zero, judged at CHECK_POINTS random states (bounded time, unlike
+    a symbolic simplify; an identity that fails at random points is no identity)."""
+    import sympy as sp
+
+    if expr == 0:
+        return True
+    rng = np.random.default_rng(0)
+    for _ in range(CHECK_POINTS):
+        point = {s: sp.Float(float(value)) for s, value in zip(state, rng.uniform(-1.3, 1.3,
+                                                                             len(state)),
+                                                           strict=True)}
+        try:
+            value = complex(expr.xreplace(point).evalf(15))
+        except (TypeError, ValueError, ZeroDivisionError, OverflowError):
+            return False
+        if not abs(value) <= 1e-9:
+            return False
+    return True
 
 
 def consistent_sketch(start: np.ndarray, goal: np.ndarray, n_q: int, horizon: float

@@ -739,3 +739,40 @@ def test_check_of_the_urdf_pendulum_describes_its_dynamics():
     assert result.exit_code == 0, result.output
     assert "aba(q, v, 0)" in result.output
     assert "accessibility rank condition holds" in result.output
+
+
+def test_mechanics_checks_are_numeric_and_bounded():
+    """A mass matrix that is not symmetric, a kinetic energy that is not a quadratic form in
+    the velocities (though it looks like one term by term), and too many coordinates are
+    refused by field; the checks evaluate at random points (no symbolic simplify)."""
+    from motionsketch_cli.errors import ProblemValueError
+    from motionsketch_cli.problem import problem_from_text
+
+    base = """\
+state: [a, b, a_dot, b_dot]
+mechanics:
+  mass_matrix: [[2, MIXED], [cos(a), 1]]
+  potential: 0
+  actuated: [a, b]
+start: {a: 0, b: 0, a_dot: 0, b_dot: 0}
+goal: {a: 1, b: 0, a_dot: 0, b_dot: 0}
+"""
+    symmetric = problem_from_text(base.replace("MIXED", "cos(a)"), "m.yaml")
+    assert symmetric.mechanics.n_q == 2
+    # sin(a)**2 + cos(a)**2 - 1 + cos(a) equals cos(a): symmetric, though written otherwise
+    problem_from_text(base.replace("MIXED", "sin(a)**2 + cos(a)**2 - 1 + cos(a)"), "m.yaml")
+    with pytest.raises(ProblemValueError) as info:
+        problem_from_text(base.replace("MIXED", "sin(a)"), "m.yaml")
+    assert info.value.field == "mechanics.mass_matrix" and "symmetric" in info.value.message
+    kinetic = base.replace("  mass_matrix: [[2, MIXED], [cos(a), 1]]\n",
+                           "  kinetic: a_dot**2 + a_dot*b_dot**2\n")
+    with pytest.raises(ProblemValueError) as info:
+        problem_from_text(kinetic, "m.yaml")
+    assert info.value.field == "mechanics.kinetic"
+    names = [f"q{i}" for i in range(7)]
+    many = (f"state: [{', '.join(names + [n + '_dot' for n in names])}]\n"
+            "mechanics: {kinetic: 0.5*q0_dot**2, actuated: [q0]}\n"
+            f"start: [{', '.join(['0'] * 14)}]\ngoal: [{', '.join(['0'] * 14)}]\n")
+    with pytest.raises(ProblemValueError) as info:
+        problem_from_text(many, "m.yaml")
+    assert info.value.field == "state" and "at most 6" in info.value.message
