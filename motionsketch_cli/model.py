@@ -28,7 +28,13 @@ Rules for an implementation (checked for every implementation by
   differences, tested).  ``has_barrier`` says whether G carries an obstacle
   barrier factor (G_b = beta G).
 * q(x): the holonomic constraints, shape (..., n_holonomic); brackets(x): the
-  fields and their Lie brackets as columns (eq. 2) with ``bracket_depths``.
+  fields and their Lie brackets as columns (eq. 2) with ``bracket_depths`` (with drift:
+  f0 first among the generators, the accessibility algebra).
+* Drift (issue 12): ``drift(x, order)`` is the jet of f0 of xdot = f0 + F_d u over its
+  active states (f0 = 0 and no active states for a driftless model); ``has_drift`` says
+  whether there is one and ``horizon`` is the final time T.  With drift the frame's
+  fields are the actuated F_d and F_c spans the directions beside them (not necessarily
+  orthogonal: the mechanical form's), and the metric is the energy form's.
 """
 
 from __future__ import annotations
@@ -54,6 +60,8 @@ class Model(Protocol):
     bracket_depths: tuple[int, ...]
     lie_depth: int
     has_barrier: bool
+    has_drift: bool
+    horizon: float
 
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         """The jet of F = [F_c F_f], shape (..., n, m + p), derivative axes over all n."""
@@ -68,6 +76,11 @@ class Model(Protocol):
     def metric(self, x: np.ndarray, k: float, order: int = 0
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """((G, dG, ddG)[:order + 1], active): the metric's jet at penalty ``k``."""
+        ...
+
+    def drift(self, x: np.ndarray, order: int = 0
+              ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """((f0, df0, ddf0)[:order + 1], active): the drift's jet (zeros without drift)."""
         ...
 
     def q(self, x: np.ndarray) -> np.ndarray:

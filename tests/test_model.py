@@ -74,6 +74,25 @@ def test_frame_jet(model):
     close(ddF, along(lambda y: model.frame(y, 1)[1], x, range(n)))
 
 
+def test_drift_jet(model):
+    """f0's jet (issue 12) against differences, its inactive states really inactive; a
+    driftless model's drift is zero with no active states."""
+    x = points(model, seed=5)
+    (f, df, ddf), active = model.drift(x, order=2)
+    n, r = model.n, len(active)
+    assert f.shape == (len(x), n) and df.shape == (len(x), r, n)
+    assert ddf.shape == (len(x), r, r, n)
+    if not model.has_drift:
+        assert r == 0 and not np.abs(f).any()
+        return
+    np.testing.assert_array_equal(model.drift(x)[0][0], f)
+    close(df, along(lambda y: model.drift(y)[0][0], x, active))
+    close(ddf, along(lambda y: model.drift(y, 1)[0][1], x, active))
+    inactive = [i for i in range(n) if i not in set(active)]
+    if inactive:
+        assert np.abs(along(lambda y: model.drift(y)[0][0], x, inactive)).max() < 1e-8
+
+
 def test_covector_jet(model):
     x = points(model, seed=1)
     (A, dA, ddA), active = model.covectors(x, order=2)
