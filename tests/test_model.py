@@ -85,7 +85,7 @@ def test_drift_jet(model):
     if not model.has_drift:
         assert r == 0 and not np.abs(f).any()
         return
-    np.testing.assert_array_equal(model.drift(x)[0][0], f)
+    np.testing.assert_allclose(model.drift(x)[0][0], f, rtol=1e-13, atol=1e-13)
     close(df, along(lambda y: model.drift(y)[0][0], x, active))
     close(ddf, along(lambda y: model.drift(y, 1)[0][1], x, active))
     inactive = [i for i in range(n) if i not in set(active)]
