@@ -36,7 +36,9 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           nodes_tail, nodes_resolved           (a Chebyshev steady solve)
     solver/horizon (T: the dataset t runs over [0, T]), drift (whether the system has
           drift: the affine GHF), warm_ds_max (the warm-up's largest step, 0: none),
-          newton_test (residual or natural), landing (change or energy)
+          newton_test (residual or natural), landing (change or energy),
+          landing_points (0: the grid's)
+    attrs sweep_overrides (JSON), sweep_problem_sha256   a run of ``msketch sweep``
     frames/NAME/planned, frames/NAME/followed, frames/NAME/corrected [N, 3]
                       a robot's task frames in world coordinates along the plan and the
                       followed paths; attrs robot_model (and robot_urdf, its text)
