@@ -38,6 +38,21 @@ def sweep_args(out: Path, k: list[float], points: list[int]) -> list[str]:
             "--set", "solver.points=" + ",".join(map(str, points)), "-o", str(out), "-q"]
 
 
+SPIN = "import time\nb = time.perf_counter()\nx = 0\nfor i in range(10_000_000): x += i\n" \
+       "print(time.perf_counter() - b)"
+
+
+def parallel_slowdown() -> float:
+    """How much slower each of two pure-Python loops runs side by side than one alone: the
+    machine's own limit on two workers (2 would be none, 1 a perfect doubling)."""
+    alone = float(subprocess.run([sys.executable, "-c", SPIN], capture_output=True,
+                                 text=True, check=True).stdout)
+    pair = [subprocess.Popen([sys.executable, "-c", SPIN], stdout=subprocess.PIPE, text=True)
+            for _ in range(2)]
+    together = [float(p.communicate()[0]) for p in pair]
+    return max(together) / alone
+
+
 def timed(args: list[str], env: dict) -> float:
     begin = time.perf_counter()
     subprocess.run(args, check=True, env=env, cwd=ROOT)
@@ -67,6 +82,10 @@ def main() -> None:
         print(f"| serial (--serial) | {serial:.2f} | 1.00 |")
         print(f"| LocalCluster, {args.workers} workers | {distributed:.2f} | "
               f"{distributed / serial:.2f} |")
+        slowdown = parallel_slowdown()
+        print(f"\nthis machine: two pure-Python loops side by side run {slowdown:.2f}x slower "
+              f"each than one alone, so two workers can reach at best {slowdown / 2:.2f} of "
+              "the serial time")
 
         # interrupted after a few runs, then resumed: only the missing ones are redone
         out = tmp / "interrupted"
