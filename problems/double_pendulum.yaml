@@ -24,5 +24,5 @@ sketch:                         # an elbow bump (q2 up to pi/2 and back): from t
   q2_dot: pi**2/4*sin(pi*t)     # the bump 58.55 (q1 stays on its cosine blend)
 solver:
   method: steady
-  points: 200
-  landing_points: 1600        # land on a finer grid: its RK4 steps limit the landed error
+  points: 600                 # solved on 200 first, prolonged and re-solved (the default)
+  landing_points: 3200        # land on a finer grid: its RK4 steps limit the landed error
