@@ -229,7 +229,7 @@ def execute(run: Run) -> dict[str, Any]:
         from .cache import compile_cached
 
         problem = problem_from_text(run.text, f"{run.source} [{run.label}]")
-        compiled = (compile_cached(problem) if problem.robot is None else None)
+        compiled = _compiled(problem, compile_cached) if problem.robot is None else None
         solution = solve(problem, compiled=compiled)
         run.path.parent.mkdir(parents=True, exist_ok=True)
         write_result(run.path, solution, attrs={ATTR_OVERRIDES: run.overrides_json,
@@ -240,6 +240,29 @@ def execute(run: Run) -> dict[str, Any]:
     row = row_of_result(run.path)
     row["worker"] = worker
     return _row(run, row)
+
+
+#: The models this process compiled (or loaded from the compile cache), by symbolic key: a
+#: sweep's runs of one file differ in numbers (k, points, start), not in their code.
+_MODELS: dict[str, Any] = {}
+
+
+def _compiled(problem: Any, compile_cached: Callable[[Any], Any]) -> Any:
+    """``compile_cached(problem)``, once per process and symbolic content; the model then
+    takes the run's own numbers (name, start, goal, obstacles, horizon)."""
+    import dataclasses
+
+    from .cache import symbolic_key
+
+    key = symbolic_key(problem)
+    model = _MODELS.get(key)
+    if model is None:
+        model = _MODELS[key] = compile_cached(problem)
+        return model
+    return dataclasses.replace(model, name=problem.name, state_names=problem.state_names,
+                               start=problem.start, goal=problem.goal,
+                               obstacles=problem.obstacles, horizon=problem.horizon,
+                               cached=True, compile_time_s=0.0)
 
 
 def _row(run: Run, values: dict[str, Any]) -> dict[str, Any]:
