@@ -522,16 +522,13 @@ def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
 
     path = folder / "summary.csv"
     try:
-        with open(path, newline="", encoding="utf-8") as f:
-            header = next(csv.reader(f), [])
-        rows = read_summary(path)
+        return read_summary(path)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise OutputError(f"not a sweep folder: cannot read summary.csv ({exc})",
                           source=display_path(folder)) from None
-    if "file" not in header:
+    except ValueError:
         raise OutputError("not a sweep's summary.csv (no `file` column)",
-                          source=display_path(path))
-    return rows, header[: header.index("file")]
+                          source=display_path(path)) from None
 
 
 def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:

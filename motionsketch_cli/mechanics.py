@@ -97,18 +97,13 @@ class Mechanics:
         acc = (-Minv * (Cv + grad)).applyfunc(lambda e: sp.cancel(sp.expand(e)))
         f0 = sp.Matrix([*v, *acc])
         B = sp.Matrix(self.input_matrix.tolist()).applyfunc(sp.nsimplify)
-        perp = _orthonormal_complement(self.input_matrix)
+        perp, S, Wk, W1 = input_weights(self.input_matrix)
         Bp = sp.Matrix(perp.tolist()).applyfunc(sp.nsimplify) if perp.size else sp.zeros(nq, 0)
         zeros = sp.zeros(nq, B.shape[1])
         Fd = sp.Matrix.vstack(zeros, (Minv * B).applyfunc(sp.cancel))
         Fc = sp.Matrix.vstack(sp.eye(nq), sp.zeros(nq, nq)).row_join(
             sp.Matrix.vstack(sp.zeros(nq, Bp.shape[1]), (Minv * Bp).applyfunc(sp.cancel)))
-        # W = [B_perp B]^-T D [B_perp B]^-1 split into its k part and its 1 part
-        S = np.column_stack([perp, self.input_matrix]) if perp.size else self.input_matrix
-        Sinv = np.linalg.inv(S)
-        m_perp = perp.shape[1]
-        Wk = sp.Matrix((Sinv[:m_perp].T @ Sinv[:m_perp]).tolist()).applyfunc(_clean)
-        W1 = sp.Matrix((Sinv[m_perp:].T @ Sinv[m_perp:]).tolist()).applyfunc(_clean)
+        Wk, W1 = (sp.Matrix(W.tolist()).applyfunc(_clean) for W in (Wk, W1))
         A = sp.diag(sp.eye(nq), (M * Wk * M).applyfunc(sp.expand))
         Bm = sp.diag(sp.zeros(nq, nq), (M * W1 * M).applyfunc(sp.expand))
         return f0, Fd, Fc, A, Bm
@@ -132,6 +127,16 @@ def _orthonormal_complement(B: np.ndarray) -> np.ndarray:
         return np.eye(nq)[:, selected == 0]  # a selection: the other unit vectors
     U, _, _ = np.linalg.svd(B)
     return U[:, p:]
+
+
+def input_weights(B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(B_perp, S, W_k, W_1) for the input matrix B (n_q, p): S = [B_perp B] and the weights
+    W = S^-T diag(k.., 1..) S^-1 = k W_k + W_1 of tau^T W tau (the module docstring)."""
+    perp = _orthonormal_complement(B)
+    S = np.column_stack([perp, B])
+    Sinv = np.linalg.inv(S)
+    m_perp = perp.shape[1]
+    return perp, S, Sinv[:m_perp].T @ Sinv[:m_perp], Sinv[m_perp:].T @ Sinv[m_perp:]
 
 
 def velocity_names(coordinates: list[str]) -> list[str]:

@@ -16,7 +16,6 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
-from scipy.integrate import simpson
 
 from . import chebyshev
 from .compiled import CompiledProblem, compile_problem, verify
@@ -29,6 +28,7 @@ from .controls import (
     follow,
     follow_tolerances,
 )
+from .controls import energy as energy_of
 from .errors import ControllabilityError
 from .flow import FlowResult, solve_flow, stationary
 from .lagrangian import Lagrangian, lagrangian_for
@@ -266,10 +266,10 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
     # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
     rcond = FREE_RCOND if getattr(model, "has_drift", False) else GRAMIAN_RCOND
 
+    from scipy.interpolate import CubicSpline
+
     fine = spectral is None and points > len(t)
     if fine:
-        from scipy.interpolate import CubicSpline
-
         t_land = np.linspace(0.0, 1.0, points)
         plan_land = CubicSpline(t, plan, axis=0)(t_land)
         plan_land[0], plan_land[-1] = plan[0], plan[-1]
@@ -284,8 +284,6 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
         correction = correct_controls(system, t_land, u_land, start=plan[0], goal=plan[-1],
                                       v=plan_land, objective=how, rcond=rcond)
         if fine:
-            from scipy.interpolate import CubicSpline
-
             control = CubicSpline(t_land, correction.u, axis=0)
             return correction, control, control(t)
         return correction, correction.u, correction.u
@@ -295,13 +293,10 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
         return change
     energy = once("energy")
     if energy[0].converged and (not change[0].converged
-                                or _energy(energy[2], t) < _energy(change[2], t)):
+                                or energy_of(energy[2], t, simpson_rule=True)
+                                < energy_of(change[2], t, simpson_rule=True)):
         return energy
     return change
-
-
-def _energy(u: np.ndarray, t: np.ndarray) -> float:
-    return float(simpson(np.sum(u**2, axis=-1), x=t))
 
 
 def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",

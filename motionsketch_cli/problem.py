@@ -775,10 +775,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     names = {**params, **{s.name: s for s in state}}
     n = len(state)
 
-    name = _result_name(fields) if "name" in data else default_name(source)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise fields.error("description", "expected a string")
+    name, description = name_and_description(fields, source)
 
     constraints = fields.mapping(data.get("constraints"), "constraints", CONSTRAINT_KEYS)
     raw_q = constraints.get("holonomic") or []
@@ -973,6 +970,15 @@ def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
     if kind == "nonzero":
         bad[1:] |= np.sign(g[1:]) != np.sign(g[:-1])
     return bad
+
+
+def name_and_description(fields: _Fields, source: str) -> tuple[str, str]:
+    """``name:`` (default: the file's stem, :func:`default_name`) and ``description:``."""
+    name = _result_name(fields) if "name" in fields.data else default_name(source)
+    description = fields.data.get("description", "")
+    if not isinstance(description, str):
+        raise fields.error("description", "expected a string")
+    return name, description
 
 
 def _result_name(fields: _Fields) -> str:

@@ -118,6 +118,22 @@ def report_table(result: StoredResult) -> Group:
     return Group(title, table, summary, *notes, solver)
 
 
+def result_summary(result: StoredResult) -> dict[str, Any]:
+    """A result's headline numbers, as stored: the one summary ``report --dir`` and a sweep's
+    ``summary.csv`` are both made of (``energy`` is the pure controls'; ``energy_corrected``
+    None without a correction)."""
+    s, corrected = result.solver, result.errors_corrected or {}
+    return {"status": result.status, "method": s.get("method", "flow"),
+            "points": s.get("points"), "k": s.get("k"), "form": s.get("form"),
+            "final_state_error": result.errors.get("final_state_error", math.nan),
+            "final_state_error_corrected": corrected.get("final_state_error", math.nan),
+            "max_mean_abs": float(np.max(result.mean_abs)),
+            "energy": result.errors.get("energy", math.nan),
+            "energy_corrected": corrected.get("energy"),
+            "wall_time_s": s.get("wall_time_s"), "compile_time_s": s.get("compile_time_s"),
+            "message": result.message}
+
+
 def summary_rows(folder: Path) -> list[dict[str, Any]]:
     """One row per ``*.h5`` file in ``folder``, newest first: the summary of each result, or
     for a file that is not one, its name and why (``error``)."""
@@ -132,19 +148,14 @@ def summary_rows(folder: Path) -> list[dict[str, Any]]:
         except ProblemError as exc:
             rows.append({"file": path.name, "error": exc.message})
             continue
-        s, corrected = result.solver, result.errors_corrected or {}
+        r = result_summary(result)
+        energy = r["energy"] if r["energy_corrected"] is None else r["energy_corrected"]
         rows.append({
-            "file": path.name, "name": result.name, "status": result.status,
-            "method": s.get("method", "flow"), "points": s.get("points"), "k": s.get("k"),
-            "form": s.get("form"),
-            "final_state_error": _finite_or_none(result.errors.get("final_state_error",
-                                                                   math.nan)),
-            "final_state_error_corrected": _finite_or_none(
-                corrected.get("final_state_error", math.nan)),
-            "max_mean_abs": _finite_or_none(float(np.max(result.mean_abs))),
-            "energy": _finite_or_none(corrected.get("energy",
-                                                    result.errors.get("energy", math.nan))),
-            "wall_time_s": s.get("wall_time_s"),
+            "file": path.name, "name": result.name,
+            **{key: r[key] for key in ("status", "method", "points", "k", "form")},
+            **{key: _finite_or_none(r[key]) for key in (
+                "final_state_error", "final_state_error_corrected", "max_mean_abs")},
+            "energy": _finite_or_none(energy), "wall_time_s": r["wall_time_s"],
         })
     return rows
 

@@ -273,20 +273,16 @@ def _row(run: Run, values: dict[str, Any]) -> dict[str, Any]:
 
 
 def row_of_result(path: Path) -> dict[str, Any]:
-    """The summary columns of a result file (:data:`COLUMNS`)."""
+    """The summary columns of a result file (:data:`COLUMNS`), from
+    :func:`report.result_summary`; what it lacks is NaN."""
+    from .report import result_summary
     from .store import read_result
 
-    result = read_result(path)
-    s, corrected = result.solver, result.errors_corrected or {}
-    return {"status": result.status, "method": s.get("method", "flow"),
-            "final_state_error": result.errors.get("final_state_error", math.nan),
-            "final_state_error_corrected": corrected.get("final_state_error", math.nan),
-            "max_mean_abs": float(np.max(result.mean_abs)),
-            "energy": result.errors.get("energy", math.nan),
-            "energy_corrected": corrected.get("energy", math.nan),
-            "wall_time_s": s.get("wall_time_s", math.nan),
-            "compile_time_s": s.get("compile_time_s", math.nan),
-            "message": result.message}
+    summary = result_summary(read_result(path))
+    return {key: math.nan if summary[key] is None else summary[key] for key in (
+        "status", "method", "final_state_error", "final_state_error_corrected",
+        "max_mean_abs", "energy", "energy_corrected", "wall_time_s", "compile_time_s",
+        "message")}
 
 
 def complete(run: Run) -> bool:
@@ -331,22 +327,35 @@ def _csv(value: Any) -> Any:
     return "" if value is None else value
 
 
-def read_summary(path: Path) -> list[dict[str, Any]]:
-    """The rows of a ``summary.csv``, numbers as floats."""
+#: The text columns of ``summary.csv`` (every other one holds numbers, or the overrides' words).
+TEXT_COLUMNS = ("file", "problem", "status", "method", "worker", "message")
+
+
+def read_summary(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """The rows of a ``summary.csv`` (numbers as floats) and its override keys, the columns
+    before ``file``.
+
+    Raises
+    ------
+    ValueError
+        If it has no ``file`` column (not a sweep's summary).
+    """
     with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.DictReader(f))
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        header = list(reader.fieldnames or [])
+    if "file" not in header:
+        raise ValueError("no `file` column")
     out = []
     for row in rows:
         parsed: dict[str, Any] = {}
         for key, value in row.items():
             try:
-                parsed[key] = float(value) if key not in ("file", "problem", "status",
-                                                          "method", "worker",
-                                                          "message") else value
+                parsed[key] = value if key in TEXT_COLUMNS else float(value)
             except ValueError:
                 parsed[key] = value
         out.append(parsed)
-    return out
+    return out, header[: header.index("file")]
 
 
 #: The printed table's columns after the overrides: (key, header).

@@ -154,8 +154,6 @@ class OverHorizon:
     def __init__(self, system: ControlSystem, horizon: float) -> None:
         self.system, self.horizon = system, float(horizon)
         self.names, self.n, self.p = system.names, system.n, system.p
-        self.m = getattr(system, "m", 0)
-        self.model = getattr(system, "model", None)
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         return self.system.controls(x, np.asarray(v_t) / self.horizon)

@@ -114,17 +114,21 @@ pendulum's iterations are sensitive to round-off: with the AD-built dynamics (eq
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import math
 import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+# the driftless peer's availability check, CasADi import and replay tolerances
+from peers import REPLAY_ATOL, REPLAY_RTOL, _casadi, casadi_available  # noqa: E402, F401
 
 GUESSES = ("consistent", "line")
 IPOPT_OPTIONS: dict[str, Any] = {
@@ -133,25 +137,10 @@ IPOPT_OPTIONS: dict[str, Any] = {
     "ipopt.sb": "yes",  # no banner
     "show_eval_warnings": False,  # an Inf at a rejected trial point, which IPOPT backtracks
 }
-#: Tolerances of the replay of the optimal controls.
-REPLAY_RTOL, REPLAY_ATOL = 1e-10, 1e-12
 G = 9.81
 
 #: f(ca, x, u) -> xdot, as CasADi SX expressions in the SX vectors x (n,) and u (p,).
 Dynamics = Callable[[Any, Any, Any], Any]
-
-
-def casadi_available() -> bool:
-    """Whether ``import casadi`` would succeed (the ``peers`` extra)."""
-    return importlib.util.find_spec("casadi") is not None
-
-
-def _casadi() -> Any:
-    if not casadi_available():
-        raise RuntimeError("the CasADi peer needs casadi: pip install 'casadi>=3.6'")
-    import casadi
-
-    return casadi
 
 
 @dataclass(frozen=True)

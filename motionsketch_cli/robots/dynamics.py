@@ -47,7 +47,7 @@ class DynamicsModel(CompiledProblem):
 
     kinematics: Any = field(default=None, repr=False, compare=False)
     input_matrix: Any = field(default=None, repr=False, compare=False)  # B (nv, p)
-    perp: Any = field(default=None, repr=False, compare=False)  # B_perp (nv, nv - p)
+    basis: Any = field(default=None, repr=False, compare=False)  # S = [B_perp B] (nv, nv)
     weights: Any = field(default=None, repr=False, compare=False)  # (W_k, W_1)
     sketch_values: Any = field(default=None, repr=False, compare=False)
     robot_name: str = ""
@@ -114,7 +114,7 @@ class DynamicsModel(CompiledProblem):
         nv, n = self.nv, self.n
         d = self._dynamics(x, order)
         Minv = np.linalg.inv(d["M"])
-        S = np.column_stack([self.perp, self.input_matrix])  # [B_perp B]
+        S = self.basis
         F = np.zeros(x.shape[:-1] + (n, n))
         F[..., :nv, :nv] = np.eye(nv)
         F[..., nv:, nv:] = Minv @ S
@@ -206,16 +206,12 @@ class DynamicsModel(CompiledProblem):
 
 def dynamics_model(problem: Any, sketch_values: Any) -> DynamicsModel:
     """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``."""
-    from ..mechanics import _orthonormal_complement
+    from ..mechanics import input_weights
 
     begin = time.perf_counter()
     spec = problem.robot
     B = spec.input_matrix
-    perp = _orthonormal_complement(B)
-    S = np.column_stack([perp, B])
-    Sinv = np.linalg.inv(S)
-    m_perp = perp.shape[1]
-    weights = (Sinv[:m_perp].T @ Sinv[:m_perp], Sinv[m_perp:].T @ Sinv[m_perp:])
+    _, S, Wk, W1 = input_weights(B)
     nv, p = B.shape
     labels = ("f0", *spec.input_names,
               *(f"[f0,{name}]" for name in spec.input_names),
@@ -228,5 +224,5 @@ def dynamics_model(problem: Any, sketch_values: Any) -> DynamicsModel:
         goal=problem.goal, source="", functions={}, has_drift=True, horizon=problem.horizon,
         bracket_labels=labels, bracket_depths=depths, lie_depth=1, fields_given=True,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
-        input_matrix=B, perp=perp, weights=weights, sketch_values=sketch_values,
+        input_matrix=B, basis=S, weights=(Wk, W1), sketch_values=sketch_values,
         robot_name=spec.model, robot_urdf=spec.urdf)

@@ -46,12 +46,11 @@ from ..problem import (
     _Fields,
     _numbers,
     _point,
-    _result_name,
     _sketch,
     _solver,
     check_ends_clear,
     check_sketch_clear,
-    default_name,
+    name_and_description,
 )
 from . import kinematics
 from .obstacles import FrameObstacle
@@ -278,10 +277,7 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, kin)
     check_ends_clear(fields, obstacles, start, goal)  # the frames of each obstacle
-    name = _result_name(fields) if "name" in data else default_name(source)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise fields.error("description", "expected a string")
+    name, description = name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
         equations=tuple(eqs), frames=frames, ik_residual=residual, ik_iterations=iterations,
         kinematics=kin)
@@ -327,10 +323,7 @@ def _dynamics_problem(fields: _Fields, text: str, source: str, lines: dict[str, 
     if metric.get("form", "energy") != "energy":
         raise fields.error("metric.form", "a system with drift uses the energy form "
                            "G = F^-T D F^-1: give `form: energy` or none")
-    name = _result_name(fields) if "name" in data else default_name(source)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise fields.error("description", "expected a string")
+    name, description = name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
                      frames=(), kinematics=kin, dynamics=True, input_matrix=B,
                      input_names=tuple(f"tau_{j}" for j in actuated))
