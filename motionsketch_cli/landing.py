@@ -325,11 +325,6 @@ def correct_controls(
     return _correction(u_best, x_best, best_it, misses, message, begin)
 
 
-def _residual(c: np.ndarray, miss: np.ndarray) -> float:
-    """The landing's residual: the largest defect or the end point's miss."""
-    return max(float(np.abs(c).max()), float(np.linalg.norm(miss)))
-
-
 def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
               miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int,
               free: int = 0) -> tuple[tuple, bool]:
@@ -337,7 +332,7 @@ def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
     keep the best iterate; returns (best, whether to stop: landed, out of steps, or stalled
     at rounding level -- the residual no longer halves).  The first ``free`` steps (the
     energy steps) run regardless and their iterates are not kept as the best."""
-    misses.append(_residual(c, miss))
+    misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
     if best is None or (it >= free and misses[-1] < misses[best[0]]):
         best = (it, u.copy(), x.copy())
     if it < free:
@@ -401,8 +396,9 @@ def land_on_nodes(
     one converges spectrally (issue 10).  The Gramian J W^-1 J^T is inverted in the
     least-squares sense: holonomic constraints make it singular in their normals.
 
-    ``objective="energy"`` takes the new controls of least energy instead, in the L2
-    norm of the node polynomial (Clenshaw-Curtis weights w: W = diag(w)), whose fixed
+    ``objective="energy"`` takes the new controls of least energy instead, in the
+    Clenshaw-Curtis quadrature of |u|^2 on the nodes (W = diag(w); exact for polynomials
+    of degree M - 1, so an approximation of u's L2 norm, of degree 2M - 2), whose fixed
     point is the minimum-energy transfer's stationary point (:func:`correct_controls`);
     it is smooth there, u = W^-1 J^T mu, J's columns being the weights times smooth
     sensitivities.

@@ -696,6 +696,9 @@ DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_te
                 "landing": "energy", "discretisation": "differences"}
 LANDINGS = ("change", "energy")
 NEWTON_TESTS = ("residual", "natural")
+#: Why a system with drift takes no other metric form.
+DRIFT_FORM = ("a system with drift uses the energy form G = F^-T D F^-1 (its action is "
+              "k |a_c|^2 + |u|^2): give `form: energy` or none")
 
 
 def _solver(fields: _Fields, drifting: bool = False) -> SolverSettings:
@@ -830,9 +833,7 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
     default_form = "energy" if drifting else "seed" if vector_fields else "projector"
     form = fields.choice(metric.get("form", default_form), "metric.form", METRIC_FORMS)
     if drifting and form != "energy":
-        raise fields.error("metric.form", "a system with drift uses the energy form "
-                           "G = F^-T D F^-1 (its action is k |a_c|^2 + |u|^2): give "
-                           "`form: energy` or none")
+        raise fields.error("metric.form", DRIFT_FORM)
 
     start = _point(fields, "start", state, params)
     goal = _point(fields, "goal", state, params)

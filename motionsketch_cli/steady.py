@@ -417,12 +417,11 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, coarse)
     first = solve_steady(model, CubicSpline(t, v0, axis=0)(tc), k=k, **options)
     warm_v = CubicSpline(tc, first.warm_v, axis=1)(t)
-    if not first.converged or first.interrupted:
-        return dataclasses.replace(first, v=CubicSpline(tc, first.v, axis=0)(t), warm_v=warm_v,
-                                   converged=False,
-                                   message=first.message + f" (on {coarse} points first)")
-    v1 = CubicSpline(tc, first.v, axis=0)(t)
+    v1 = CubicSpline(tc, first.v, axis=0)(t)  # the coarse plan (or last curve), prolonged
     v1[0], v1[-1] = v0[0], v0[-1]
+    if not first.converged or first.interrupted:
+        return dataclasses.replace(first, v=v1, warm_v=warm_v, converged=False,
+                                   message=first.message + f" (on {coarse} points first)")
     fine = solve_steady(model, v1, k=k, lagrangian=options.get("lagrangian"),
                         natural=options.get("natural", False))
     iterations, stages, wall = (first.iterations + fine.iterations, first.stages + fine.stages,

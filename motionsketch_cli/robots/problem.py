@@ -40,6 +40,7 @@ import numpy as np
 from .. import limits
 from ..errors import shorten
 from ..problem import (
+    DRIFT_FORM,
     METRIC_KEYS,
     Problem,
     _barrier,
@@ -321,8 +322,7 @@ def _dynamics_problem(fields: _Fields, text: str, source: str, lines: dict[str, 
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = fields.number(metric.get("k", 300), "metric.k", positive=True)
     if metric.get("form", "energy") != "energy":
-        raise fields.error("metric.form", "a system with drift uses the energy form "
-                           "G = F^-T D F^-1: give `form: energy` or none")
+        raise fields.error("metric.form", DRIFT_FORM)
     name, description = name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
                      frames=(), kinematics=kin, dynamics=True, input_matrix=B,
