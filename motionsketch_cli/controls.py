@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import simpson, solve_ivp, trapezoid
@@ -23,6 +23,7 @@ from scipy.interpolate import CubicSpline
 from . import chebyshev
 from .model import Model
 from .obstacles import Obstacle, min_clearance
+from .replay import replay, steps_through
 from .systems import ControlSystem
 
 
@@ -57,6 +58,10 @@ class ErrorTable:
         How far the followed / planned path leaves the states' limits (a robot's joint
         limits: the metric does not model them, so they are checked), 0 within them;
         None for a model without limits.
+    integration_error : float or None
+        The estimated error of the followed path where it was integrated on the controls'
+        knots (:mod:`replay`: a system with drift), None where an adaptive integrator's
+        tolerance stands for it.
     """
 
     mean_abs: np.ndarray
@@ -70,6 +75,7 @@ class ErrorTable:
     min_clearance_planned: float
     max_limit_excess: float | None = None
     max_limit_excess_planned: float | None = None
+    integration_error: float | None = None
 
 
 def limit_excess(model: Model, x: np.ndarray) -> float | None:
@@ -178,6 +184,34 @@ def follow_tolerances(model: Model) -> dict[str, float]:
     return {}
 
 
+def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
+                    control: np.ndarray | Callable[[np.ndarray], np.ndarray],
+                    start: np.ndarray) -> tuple[np.ndarray, str, float | None]:
+    """The followed path of ``control`` (values on ``t``, a cubic spline, or a smooth
+    function of t) from ``start``: (x on t, message, estimated error or None).
+
+    A system with drift whose controls are a spline is integrated on the spline's knots
+    (:func:`replay.replay`: RK4 in 1, 2 and 4 substeps per knot interval, extrapolated,
+    with an error estimate), because an unstable system amplifies what an adaptive
+    integrator stepping across the knots gets wrong (:mod:`replay`); everything else by
+    :func:`follow` (DOP853) at :func:`follow_tolerances`.
+    """
+    if callable(control) and not isinstance(control, CubicSpline):
+        spline = None
+    else:
+        spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
+    if spline is None or not getattr(model, "has_drift", False):
+        return (*follow(system, t, control, start, **follow_tolerances(model)), None)
+    steps, at = steps_through(spline.x, t)
+    run = replay(system, steps, spline, start)
+    if not run.finite:
+        return (np.full((len(t), system.n), np.nan),
+                "integration of the controls failed: the state left the finite numbers", None)
+    levels = "/".join(map(str, run.levels))
+    return (run.extrapolated[at], f"ok: RK4 on the controls' {len(spline.x)} knots, "
+            f"extrapolated from {levels} substeps, estimated error {run.error:.1e}", run.error)
+
+
 def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
     """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12).
 
@@ -248,12 +282,12 @@ def error_table(
 def controls_of(
     system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, u: np.ndarray,
     followed: np.ndarray, message: str = "ok", *, k: float,
-    obstacles: tuple[Obstacle, ...] = (),
+    obstacles: tuple[Obstacle, ...] = (), integration_error: float | None = None,
 ) -> Controls:
     """Bundle controls ``u`` of the plan ``v`` with their followed path and error table."""
+    errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
-                    errors=error_table(model, t, v, followed, u, k=k, goal=v[-1],
-                                       obstacles=obstacles),
+                    errors=replace(errors, integration_error=integration_error),
                     integration_message=message)
 
 
@@ -271,7 +305,7 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
     instead of a spline of their values."""
     if exact is None:
         u = extract_controls(system, v, t)
-        followed, message = follow(system, t, u, v[0], **follow_tolerances(model))
+        followed, message, error = follow_controls(system, model, t, u, v[0])
     else:
         u = system.controls(*exact(t))
 
@@ -283,6 +317,7 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
 
         # u(t) is smooth: its interpolant to 1e-14 costs one evaluation a call instead of a
         # solve (falls back to the exact controls where 257 nodes do not resolve it)
-        followed, message = follow(system, t, chebyshev.resolved_polynomial(control) or control,
-                                   v[0], **follow_tolerances(model))
-    return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles)
+        followed, message, error = follow_controls(
+            system, model, t, chebyshev.resolved_polynomial(control) or control, v[0])
+    return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles,
+                       integration_error=error)

@@ -169,16 +169,42 @@ def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates
     (scipy's not-a-knot CubicSpline, here on the uniform grid in closed form):
     u(t_j + h/2) = (u_j + u_{j+1}) / 2 - h^2 (M_j + M_{j+1}) / 16."""
-    N = len(t)
-    if N < 4:
+    if len(t) < 4:
         return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+    h, M = _second_derivatives(t, u)
+    return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
+
+
+def spline_at(t: np.ndarray, u: np.ndarray, s: float) -> np.ndarray:
+    """u at t_j + s h inside every interval: the spline of :func:`midpoints` at the
+    fraction s of each step, u_j (1 - s) + u_{j+1} s - h^2 s (1 - s) ((2 - s) M_j +
+    (1 + s) M_{j+1}) / 6."""
+    if len(t) < 4:
+        return CubicSpline(t, u, axis=0)(t[:-1] + s * (t[1:] - t[:-1]))
+    h, M = _second_derivatives(t, u)
+    return ((1 - s) * u[:-1] + s * u[1:]
+            - h**2 * s * (1 - s) / 6 * ((2 - s) * M[:-1] + (1 + s) * M[1:]))
+
+
+def _second_derivatives(t: np.ndarray, u: np.ndarray) -> tuple[float, np.ndarray]:
+    """(h, M): the step of the uniform grid t and the not-a-knot spline's u'' at its nodes."""
+    N = len(t)
     h = float(t[1] - t[0])
     rhs = np.zeros(u.shape)
     rhs[1:-1] = 6 * (u[2:] - 2 * u[1:-1] + u[:-2]) / h**2
     lu, piv = _not_a_knot(N)
     M, _ = dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
-    M = M.reshape(u.shape)
-    return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
+    return h, M.reshape(u.shape)
+
+
+def rk4_step(system: ControlSystem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
+             u1: np.ndarray) -> np.ndarray:
+    """One RK4 step of xdot = f(x, u) from every row of x (no Jacobian)."""
+    k1 = system.velocity(x, u0)
+    k2 = system.velocity(x + 0.5 * h * k1, um)
+    k3 = system.velocity(x + 0.5 * h * k2, um)
+    k4 = system.velocity(x + h * k3, u1)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def rk4_steps(
@@ -234,7 +260,7 @@ def _recursion_band(A: np.ndarray) -> np.ndarray:
 def correct_controls(
     system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
-    objective: str = "change", rcond: float = GRAMIAN_RCOND,
+    objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v``.
@@ -248,6 +274,14 @@ def correct_controls(
     GHF's controls (:data:`LANDING_OBJECTIVES`).  ``rcond``: the Gramian's directions
     weaker than this (relative) are left alone (GRAMIAN_RCOND: the normals of holonomic
     constraints; FREE_RCOND without them).
+
+    With ``extrapolate`` the defects are those of the step extrapolated from one RK4 step
+    and two of half the size, Phi* = Phi_{1/2} + (Phi_{1/2} - Phi_1) / 15 (local
+    extrapolation: order 5, controls at the quarter points from the same spline), while
+    the Newton matrix keeps the single step's Jacobian: the iteration converges, linearly
+    at a rate of order h^4, to controls whose exact end point is the goal up to O(h^5)
+    instead of RK4's O(h^4) -- what an unstable system needs (the double pendulum's
+    landed controls on 3200 points end 8.2e-6 from the goal with RK4's defects).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -267,7 +301,12 @@ def correct_controls(
     max_steps += free
     for it in range(max_steps + 1):
         with np.errstate(all="ignore"):
-            Phi, D = rk4_steps(system, h, x[:-1], u[:-1], midpoints(t, u), u[1:])
+            um = midpoints(t, u)
+            Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
+            if extrapolate:
+                half = rk4_step(system, h / 2, x[:-1], u[:-1], spline_at(t, u, 0.25), um)
+                half = rk4_step(system, h / 2, half, um, spline_at(t, u, 0.75), u[1:])
+                Phi = half + (half - Phi) / 15
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
         if not finite:
@@ -379,7 +418,7 @@ SOBOLEV_POWER = 2.0
 def land_on_nodes(
     system: ControlSystem, M: int, u: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
     v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
-    objective: str = "change", rcond: float = GRAMIAN_RCOND,
+    objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
 ) -> Correction:
     """Land the controls ``u`` (shape (M, p), at M Chebyshev nodes) on ``goal``.
 

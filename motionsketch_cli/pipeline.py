@@ -25,8 +25,7 @@ from .controls import (
     controls_for,
     controls_of,
     extract_controls,
-    follow,
-    follow_tolerances,
+    follow_controls,
 )
 from .controls import energy as energy_of
 from .errors import ControllabilityError
@@ -218,9 +217,9 @@ def solve(
                                    settings.landing_points)
     plan = solution.path
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message = follow(system, t, control, plan[0], **follow_tolerances(compiled))
+    followed, message, error = follow_controls(system, compiled, t, control, plan[0])
     corrected = controls_of(system, compiled, plan, t, u, followed, message,
-                            k=settings.k, obstacles=problem.obstacles)
+                            k=settings.k, obstacles=problem.obstacles, integration_error=error)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
 
 
@@ -264,7 +263,8 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
     spline of the landed values."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
-    rcond = FREE_RCOND if getattr(model, "has_drift", False) else GRAMIAN_RCOND
+    drift = bool(getattr(model, "has_drift", False))
+    rcond = FREE_RCOND if drift else GRAMIAN_RCOND
 
     from scipy.interpolate import CubicSpline
 
@@ -282,7 +282,8 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
             correction, control = _land_on_nodes(system, spectral, how, rcond)
             return correction, control, control(t)
         correction = correct_controls(system, t_land, u_land, start=plan[0], goal=plan[-1],
-                                      v=plan_land, objective=how, rcond=rcond)
+                                      v=plan_land, objective=how, rcond=rcond,
+                                      extrapolate=drift)
         if fine:
             control = CubicSpline(t_land, correction.u, axis=0)
             return correction, control, control(t)

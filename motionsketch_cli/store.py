@@ -75,7 +75,8 @@ SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "f
                          "nodes_tried", "newton_test", "landing"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
-              "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned")
+              "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned",
+              "integration_error")
 
 
 def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> Path:

@@ -228,22 +228,27 @@ def test_zero_drift_solves_like_the_driftless_problem(brockett_pair):
     assert str(a.status) == str(b.status) == "finished"
     assert a.corrected is not None and b.corrected is not None
     np.testing.assert_allclose(b.path, a.path, rtol=0, atol=1e-8)
-    for which in ("controls", "corrected"):
+    # the pure controls alike; the landed ones up to RK4's O(h^4): a system with drift lands
+    # with extrapolated steps (landing.correct_controls(extrapolate=True)), to O(h^5)
+    for which, tol in (("controls", 1e-8), ("corrected", 1e-6)):
         ua, ub = getattr(a, which).u, getattr(b, which).u
-        np.testing.assert_allclose(ub, ua, rtol=0, atol=1e-8 * np.abs(ua).max())
+        np.testing.assert_allclose(ub, ua, rtol=0, atol=tol * np.abs(ua).max())
     # the drift problem's energy is Simpson's rule, the driftless one's the trapezoid: compare
     # each with its own rule applied to the other's controls
     t = a.flow.t
-    for which in ("controls", "corrected"):
+    for which, tol in (("controls", 1e-8), ("corrected", 1e-6)):
         ua, ub = getattr(a, which).u, getattr(b, which).u
         assert getattr(b, which).errors.energy == pytest.approx(
-            simpson(np.sum(ua**2, axis=1), x=t), rel=1e-8)
+            simpson(np.sum(ua**2, axis=1), x=t), rel=tol)
         assert getattr(a, which).errors.energy == pytest.approx(
-            trapezoid(np.sum(ub**2, axis=1), x=t), rel=1e-8)
-    # the landing is RK4 on 80 points: its miss in the independent integration is O(h^4)
-    # (measured 4e-8 and 8e-8: at that level DOP853's own global error, so not compared)
+            trapezoid(np.sum(ub**2, axis=1), x=t), rel=tol)
+    # the driftless landing is RK4 on 80 points: its miss in the independent integration is
+    # O(h^4) (4e-8, at DOP853's own global error); the drift one's extrapolated steps, checked
+    # on the knots (replay), land to O(h^5)
     assert a.corrected.errors.final_state_error < 1e-6
-    assert b.corrected.errors.final_state_error < 1e-6
+    assert b.corrected.errors.final_state_error < 1e-9
+    assert b.corrected.errors.integration_error < 1e-10
+    assert a.corrected.errors.integration_error is None
 
 
 # --------------------------------------------------------------------------- jets, systems
@@ -500,6 +505,25 @@ def test_double_integrator_pure_energy_converges_like_one_over_k(double_integrat
         t = s.flow.t
         miss[k] = np.abs(s.path[:, 0] - (3 * t**2 - 2 * t**3)).max()
     assert 7.0 < miss[1e3] / miss[1e4] < 14.0, miss
+
+
+#: The optima the swing-ups are compared with: Kelly (2017, SIAM Review, sec. 6-7) gives
+#: 57.97 for the cart-pole; CasADi + IPOPT (scripts/peers_drift.py) 45.77 on the double
+#: pendulum's 600 points (the issue's runs from a straight line: 48.9-50.0).
+SWING_UP_OPTIMA = {"cart_pole": 57.97, "double_pendulum": 45.77}
+
+
+@pytest.mark.parametrize("name", sorted(SWING_UP_OPTIMA))
+def test_the_swing_ups_land_on_the_goal_near_the_optimum(shipped_model, name):
+    problem, model = shipped_model(name)
+    s = solve(problem, compiled=model)
+    assert s.status is Status.FINISHED
+    landed = s.corrected.errors
+    # the followed path on the controls' knots, extrapolated: its error estimated and small
+    assert landed.integration_error < 1e-7
+    assert landed.final_state_error < 1e-6
+    assert s.controls.errors.final_state_error > 1e-3  # open-loop GHF controls alone do not
+    assert SWING_UP_OPTIMA[name] <= landed.energy <= 1.1 * SWING_UP_OPTIMA[name]
 
 
 UNICYCLE = """\
