@@ -169,10 +169,10 @@ def follow(
     return y.T, "ok"
 
 
-#: The followed path's tolerances for a system with drift: open-loop controls of an unstable
-#: system amplify the integrator's own error (the double pendulum's landed controls replayed
-#: miss by 1.1e-4 at rtol 1e-10, 1.3e-5 at 1e-12, 1.6e-6 at 1e-13: the integration, not the
-#: controls), so the independent check integrates tighter there.
+#: The followed path's tolerances for a system with drift whose controls are a smooth function
+#: (a Chebyshev plan's polynomial; a spline is integrated on its knots, :mod:`replay`): open-loop
+#: controls of an unstable system amplify the integrator's own error, so the independent check
+#: integrates tighter there.
 DRIFT_RTOL, DRIFT_ATOL = 1e-13, 1e-15
 
 

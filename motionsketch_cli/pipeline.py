@@ -258,8 +258,9 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
 
     With ``points`` above the grid's (``solver.landing_points``, a plan on differences),
     the landing runs on that many points, from the plan's cubic spline and the controls
-    extracted there: its RK4 steps are what limits an unstable system's landed error (the
-    double pendulum's: 1.3e-2 on 200 points, 3.5e-6 on 1600); the control applied is the
+    extracted there: its steps are what limits an unstable system's landed error (a system
+    with drift lands with extrapolated steps, O(h^5): the double pendulum's exact miss is
+    5.6e-5 on 600 points, 4.2e-7 on 1600, 5.7e-9 on 3200); the control applied is the
     spline of the landed values."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
