@@ -685,9 +685,12 @@ def test_solve_and_report_of_the_double_integrator(tmp_path: Path, monkeypatch):
         assert f["t"][0] == 0.0 and f["t"][-1] == 1.0
         assert f["errors_corrected/energy"][()] == pytest.approx(12.0, rel=1e-6)
         assert f["errors_corrected/final_state_error"][()] < 1e-8
+        # the followed path on the controls' knots: its error estimate is stored beside
+        assert 0 <= f["errors_corrected/integration_error"][()] < 1e-12
     report = run("report", out)
     assert report.exit_code == 0, report.output
     assert "double_integrator" in report.stdout and "corrected" in report.stdout
+    assert "estimated integration error" in report.stdout
     data = run("report", out, "--json")
     assert data.exit_code == 0
 
