@@ -53,6 +53,17 @@ CRASH_ENV = "MSKETCH_SWEEP_CRASH_ONCE"
 _SAFE = re.compile(r"[^A-Za-z0-9._+-]")
 #: How often the sweep looks for finished runs (seconds).
 POLL_S = 0.05
+#: The Dask configuration of a sweep's local workers (:func:`_distributed`): no statistical
+#: profiler (it samples the solving thread's stack every 10 ms), and the event loop's tick and
+#: monitors at 1-2 s instead of 20-500 ms (each wakes the loop and takes the GIL from the
+#: solve).  Measured on the 24-run unicycle sweep, 2 workers: the runs were a median 1.4x
+#: slower than in one process with Dask's defaults, 1.25x without the profiler, and the sweep
+#: 10 % faster again with the slower ticks.  Workers started by the user take the same from
+#: the environment (README: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False, ...).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.admin.system-monitor.interval": "2s"}
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
 
@@ -459,6 +470,7 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     or the scheduler at ``scheduler``; results are recorded as they complete."""
     import logging
 
+    import dask
     from dask.distributed import Client, LocalCluster
 
     for name in ("distributed", "distributed.nanny", "distributed.scheduler",
@@ -466,10 +478,12 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
         logging.getLogger(name).setLevel(logging.ERROR)  # its worker restarts are expected
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=":0",  # no fixed port
-                               silence_logs=logging.ERROR,
-                               preload=["motionsketch_cli.sweep_worker"])
+        with dask.config.set(WORKER_CONFIG):  # the workers inherit it
+            cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
+                                   threads_per_worker=1, processes=True,
+                                   dashboard_address=":0",  # no fixed port
+                                   silence_logs=logging.ERROR,
+                                   preload=["motionsketch_cli.sweep_worker"])
         client = Client(cluster)
     else:
         try:

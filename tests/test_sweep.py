@@ -394,6 +394,33 @@ def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem
         sorted(f"{lab}.h5" for lab in expected_labels())
 
 
+def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_path,
+                                                                  monkeypatch):
+    # measured: Dask's 10 ms stack sampling made the runs a median 1.4x slower in a worker
+    import dask
+    import dask.distributed
+
+    from motionsketch_cli import sweep as sw
+
+    seen = {}
+
+    class Started(Exception):
+        pass
+
+    def cluster(**kwargs):
+        seen.update({key: dask.config.get(key) for key in sw.WORKER_CONFIG}, kwargs=kwargs)
+        raise Started
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", cluster)
+    runs = plan([problem], [("metric.k", [300])], tmp_path)
+    with pytest.raises(Started):
+        sw._distributed(runs, [0], lambda i, row: None, workers=2, scheduler=None)
+    assert seen.pop("kwargs")["n_workers"] == 2
+    assert seen == sw.WORKER_CONFIG
+    assert seen["distributed.worker.profile.enabled"] is False
+    assert dask.config.get("distributed.worker.profile.enabled") is True  # only for them
+
+
 def test_a_worker_dying_mid_run_is_retried_and_the_sweep_completes(reference, problem,
                                                                     tmp_path, monkeypatch):
     marker = tmp_path / "crashed-once"
