@@ -44,28 +44,40 @@ class Replay:
         The path at the knots for each level (substeps ``levels``), from the start.
     levels : tuple of int
     finite : bool
-        Whether every level stayed finite.
+        Whether the finest level stayed finite (a coarser one may not: RK4's stability
+        bound is on h |lambda|, and a stiff direction breaks the largest steps first).
     """
 
     x: np.ndarray
     levels: tuple[int, ...]
     finite: bool
 
+    def _usable(self) -> int:
+        """How many of the finest levels are finite throughout (0 to L)."""
+        count = 0
+        for x in self.x[::-1]:
+            if not np.isfinite(x).all():
+                break
+            count += 1
+        return count
+
     @property
     def extrapolated(self) -> np.ndarray:
-        """The two finest levels extrapolated at every knot (or the finest alone)."""
-        if len(self.levels) < 2:
+        """The two finest levels extrapolated at every knot (the finest alone where the one
+        below it is not finite, or with one level)."""
+        if self._usable() < 2:
             return self.x[-1]
         return self.x[-1] + (self.x[-1] - self.x[-2]) / 15
 
     @property
     def error(self) -> float:
         """Estimated error of :attr:`extrapolated` at the knots: its distance from the
-        extrapolation one level coarser (the finest level's own RK4 estimate with two
-        levels)."""
-        if len(self.levels) < 2:
+        extrapolation one level coarser, or with two usable levels the finest level's own
+        RK4 estimate |x_f - x_{f/2}| / 15; NaN with one."""
+        usable = self._usable()
+        if usable < 2:
             return float("nan")
-        if len(self.levels) < 3:
+        if usable < 3:
             return float(np.abs(self.x[-1] - self.x[-2]).max() / 15)
         coarser = self.x[-2] + (self.x[-2] - self.x[-3]) / 15
         return float(np.abs(self.extrapolated - coarser).max())
@@ -118,7 +130,7 @@ def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarr
                 k4 = system.velocity(Xr + H * k3, U[o + 2 * w])
                 X[rows] = Xr + H / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             x[:, j + 1] = X
-            if not np.isfinite(X).all():
+            if not np.isfinite(X[-1]).all():  # the finest level: nothing more to learn
                 x[:, j + 2:] = np.nan
                 finite = False
                 break

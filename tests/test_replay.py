@@ -98,6 +98,23 @@ def test_a_replay_that_blows_up_says_so():
     assert np.isnan(run.x[:, -1]).all()
 
 
+def test_a_level_beyond_rk4s_stability_bound_is_left_out():
+    # xdot = -2000 x on 500 knots: h |lambda| = 4 breaks RK4's single steps (|R(-4)| = 5, to
+    # infinity in 500 steps), not its half and quarter steps
+    class Stiff(Linear):
+        n = 1
+
+        def velocity(self, x, u):
+            return -2000.0 * x + u
+
+    t = np.linspace(0, 1, 501)
+    run = replay(Stiff(), t, CubicSpline(t, np.ones((501, 1)), axis=0), np.array([1.0]))
+    assert run.finite and not np.isfinite(run.x[0]).all()
+    assert np.isfinite(run.extrapolated).all() and np.isfinite(run.error)
+    assert run.error == pytest.approx(np.abs(run.x[2] - run.x[1]).max() / 15)  # two levels
+    assert run.extrapolated[-1, 0] == pytest.approx(1 / 2000, rel=1e-9)  # the equilibrium
+
+
 def test_levels_must_nest():
     t = np.linspace(0, 1, 5)
     with pytest.raises(ValueError, match="levels"):
