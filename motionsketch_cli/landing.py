@@ -38,7 +38,9 @@ constraints confine the system it is singular in their normal directions, in
 which the controls cannot (and need not) move the end point.
 
 The iteration starts from the plan itself (x_i = v(t_i)), whose defects are
-already O(1/k); two or three steps land it to 1e-12 on the grid.
+already O(1/k); two or three steps land it to 1e-12 on the grid.  A system with
+drift, unstable as a swing-up is, takes Phi_j extrapolated from one RK4 step and
+two half steps instead (``extrapolate``: O(h^5)), with the same Newton matrix.
 """
 
 from __future__ import annotations
