@@ -196,12 +196,10 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     integrator stepping across the knots gets wrong (:mod:`replay`); everything else by
     :func:`follow` (DOP853) at :func:`follow_tolerances`.
     """
-    if callable(control) and not isinstance(control, CubicSpline):
-        spline = None
-    else:
-        spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
-    if spline is None or not getattr(model, "has_drift", False):
+    smooth = callable(control) and not isinstance(control, CubicSpline)
+    if smooth or not getattr(model, "has_drift", False):
         return (*follow(system, t, control, start, **follow_tolerances(model)), None)
+    spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
     steps, at = steps_through(spline.x, t)
     run = replay(system, steps, spline, start)
     if not run.finite:
