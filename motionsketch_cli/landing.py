@@ -56,6 +56,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dtbtrs
 
 from . import chebyshev
+from .replay import rk4_step
 from .status import Status
 from .systems import ControlSystem
 
@@ -197,16 +198,6 @@ def _second_derivatives(t: np.ndarray, u: np.ndarray) -> tuple[float, np.ndarray
     lu, piv = _not_a_knot(N)
     M, _ = dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
     return h, M.reshape(u.shape)
-
-
-def rk4_step(system: ControlSystem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
-             u1: np.ndarray) -> np.ndarray:
-    """One RK4 step of xdot = f(x, u) from every row of x (no Jacobian)."""
-    k1 = system.velocity(x, u0)
-    k2 = system.velocity(x + 0.5 * h * k1, um)
-    k3 = system.velocity(x + 0.5 * h * k2, um)
-    k4 = system.velocity(x + h * k3, u1)
-    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
 def rk4_steps(

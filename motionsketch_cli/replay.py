@@ -83,6 +83,17 @@ class Replay:
         return float(np.abs(self.extrapolated - coarser).max())
 
 
+def rk4_step(system: ControlSystem, h: float | np.ndarray, x: np.ndarray, u0: np.ndarray,
+             um: np.ndarray, u1: np.ndarray) -> np.ndarray:
+    """One RK4 step of xdot = f(x, u) from every row of x (no Jacobian); ``h`` a number or
+    a column of steps, one per row."""
+    k1 = system.velocity(x, u0)
+    k2 = system.velocity(x + 0.5 * h * k1, um)
+    k3 = system.velocity(x + 0.5 * h * k2, um)
+    k4 = system.velocity(x + h * k3, u1)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarray], np.ndarray],
            start: np.ndarray, levels: tuple[int, ...] = LEVELS) -> Replay:
     """Integrate xdot = f(x, u(t)) from ``start`` over ``knots`` at every level of
@@ -122,13 +133,8 @@ def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarr
                 w = stride[rows]
                 H = (h[j] / S * w)[:, None]
                 o = base + 2 * i
-                Xr = X[rows]
-                k1 = system.velocity(Xr, U[np.full(len(rows), o)])
-                Um = U[o + w]
-                k2 = system.velocity(Xr + 0.5 * H * k1, Um)
-                k3 = system.velocity(Xr + 0.5 * H * k2, Um)
-                k4 = system.velocity(Xr + H * k3, U[o + 2 * w])
-                X[rows] = Xr + H / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                X[rows] = rk4_step(system, H, X[rows], U[np.full(len(rows), o)], U[o + w],
+                                   U[o + 2 * w])
             x[:, j + 1] = X
             if not np.isfinite(X[-1]).all():  # the finest level: nothing more to learn
                 x[:, j + 2:] = np.nan
