@@ -315,6 +315,18 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
             "n": n, "p": p, "N": N, "M": M, "h": h, "t": t, "Ff_num": Ff_num}
 
 
+def timed_solves(solver: Any, z0: Any, lbg: Any, ubg: Any, repeats: int
+                 ) -> tuple[np.ndarray, float, dict[str, Any]]:
+    """Run the nlpsol ``solver`` from ``z0`` ``repeats`` times (at least once): the last
+    solution's variables, the median wall time of a solve, and IPOPT's stats."""
+    times, sol = [], None
+    for _ in range(max(1, repeats)):
+        begin = time.perf_counter()
+        sol = solver(x0=z0, lbg=lbg, ubg=ubg)
+        times.append(time.perf_counter() - begin)
+    return np.asarray(sol["x"], float).ravel(), statistics.median(times), solver.stats()
+
+
 def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 1,
                       method: str = "rk4", terminal: str = "tangent") -> dict[str, Any]:
     """Solve the problem file ``path`` with CasADi + IPOPT (see the module docstring).
@@ -332,13 +344,7 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
     nlp = build_nlp(problem, N, method, terminal=terminal)
     build_s = time.perf_counter() - begin
     solver = nlp["solver"]
-    times, sol = [], None
-    for _ in range(max(1, repeats)):
-        begin = time.perf_counter()
-        sol = solver(x0=nlp["z0"], lbg=nlp["lbg"], ubg=nlp["ubg"])
-        times.append(time.perf_counter() - begin)
-    stats = solver.stats()
-    z = np.asarray(sol["x"], float).ravel()
+    z, time_s, stats = timed_solves(solver, nlp["z0"], nlp["lbg"], nlp["ubg"], repeats)
     n, p = nlp["n"], nlp["p"]
     x = z[: n * N].reshape(N, n)
     u = z[n * N :].reshape(nlp["M"], p)
@@ -349,7 +355,7 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
         "method": method,
         "terminal": terminal,
         "N": N,
-        "time_s": statistics.median(times),
+        "time_s": time_s,
         "build_s": build_s,
         "iterations": int(stats["iter_count"]),
         "status": str(stats["return_status"]),

@@ -115,7 +115,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -128,7 +127,13 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 # the driftless peer's availability check, CasADi import and replay tolerances
-from peers import REPLAY_ATOL, REPLAY_RTOL, _casadi, casadi_available  # noqa: E402, F401
+from peers import (  # noqa: E402, F401
+    REPLAY_ATOL,
+    REPLAY_RTOL,
+    _casadi,
+    casadi_available,
+    timed_solves,
+)
 
 GUESSES = ("consistent", "line")
 IPOPT_OPTIONS: dict[str, Any] = {
@@ -428,13 +433,7 @@ def solve_drift(name: str, N: int, *, repeats: int = 1,
     nlp = build_nlp(name, N, guess)
     build_s = time.perf_counter() - begin
     solver, problem = nlp["solver"], nlp["problem"]
-    times, sol = [], None
-    for _ in range(max(1, repeats)):
-        begin = time.perf_counter()
-        sol = solver(x0=nlp["z0"], lbg=nlp["lbg"], ubg=nlp["ubg"])
-        times.append(time.perf_counter() - begin)
-    stats = solver.stats()
-    z = np.asarray(sol["x"], float).ravel()
+    z, time_s, stats = timed_solves(solver, nlp["z0"], nlp["lbg"], nlp["ubg"], repeats)
     n, p = problem.n, problem.p
     X = z[: n * N].reshape(N, n)
     U = z[n * N :].reshape(N - 1, p)
@@ -445,7 +444,7 @@ def solve_drift(name: str, N: int, *, repeats: int = 1,
         "T": problem.T,
         "guess": guess,
         "energy": float(nlp["h"] * np.sum(U * U)),
-        "time_s": statistics.median(times),
+        "time_s": time_s,
         "build_s": build_s,
         "iterations": int(stats["iter_count"]),
         "status": str(stats["return_status"]),

@@ -23,7 +23,6 @@ piecewise-linear path, where the nodes' constraints do not reach).
 
 from __future__ import annotations
 
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -33,6 +32,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
+
+from peers import timed_solves  # noqa: E402
 
 from motionsketch_cli import compile_problem, load_problem  # noqa: E402
 
@@ -132,13 +134,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     x0 = problem.start + np.outer(t, problem.goal - problem.start)
     u0 = np.tile((problem.goal - problem.start), (N - 1, 1))
     z0 = np.concatenate([x0.ravel(), u0.ravel()])
-    times, sol = [], None
-    for _ in range(max(1, repeats)):
-        begin = time.perf_counter()
-        sol = solver(x0=z0, lbg=lbg, ubg=ubg)
-        times.append(time.perf_counter() - begin)
-    stats = solver.stats()
-    z = np.asarray(sol["x"], float).ravel()
+    z, time_s, stats = timed_solves(solver, z0, lbg, ubg, repeats)
     x = z[: n * N].reshape(N, n)
     u = z[n * N:].reshape(N - 1, n)
     compiled = compile_problem(problem, check=False)
@@ -146,7 +142,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
         assert np.abs(np.asarray(tasks(end), float).ravel() - compiled.q(end)).max() < 1e-10
     mid = 0.5 * (x[1:] + x[:-1])
     return {
-        "problem": problem.name, "N": N, "time_s": statistics.median(times),
+        "problem": problem.name, "N": N, "time_s": time_s,
         "build_s": build_s, "iterations": int(stats["iter_count"]),
         "status": str(stats["return_status"]), "success": bool(stats["success"]),
         "final_state_error": float(np.linalg.norm(x[-1] - problem.goal)),
