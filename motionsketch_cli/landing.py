@@ -178,15 +178,17 @@ def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
 
 
-def spline_at(t: np.ndarray, u: np.ndarray, s: float) -> np.ndarray:
-    """u at t_j + s h inside every interval: the spline of :func:`midpoints` at the
-    fraction s of each step, u_j (1 - s) + u_{j+1} s - h^2 s (1 - s) ((2 - s) M_j +
-    (1 + s) M_{j+1}) / 6."""
+def spline_at(t: np.ndarray, u: np.ndarray, fractions: tuple[float, ...]) -> list[np.ndarray]:
+    """u at t_j + s h inside every interval, for each fraction s: the spline of
+    :func:`midpoints` (one solve for its second derivatives M serves them all),
+    u_j (1 - s) + u_{j+1} s - h^2 s (1 - s) ((2 - s) M_j + (1 + s) M_{j+1}) / 6."""
     if len(t) < 4:
-        return CubicSpline(t, u, axis=0)(t[:-1] + s * (t[1:] - t[:-1]))
+        spline = CubicSpline(t, u, axis=0)
+        return [spline(t[:-1] + s * (t[1:] - t[:-1])) for s in fractions]
     h, M = _second_derivatives(t, u)
-    return ((1 - s) * u[:-1] + s * u[1:]
-            - h**2 * s * (1 - s) / 6 * ((2 - s) * M[:-1] + (1 + s) * M[1:]))
+    return [(1 - s) * u[:-1] + s * u[1:]
+            - h**2 * s * (1 - s) / 6 * ((2 - s) * M[:-1] + (1 + s) * M[1:])
+            for s in fractions]
 
 
 def _second_derivatives(t: np.ndarray, u: np.ndarray) -> tuple[float, np.ndarray]:
@@ -297,8 +299,9 @@ def correct_controls(
             um = midpoints(t, u)
             Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
             if extrapolate:
-                half = rk4_step(system, h / 2, x[:-1], u[:-1], spline_at(t, u, 0.25), um)
-                half = rk4_step(system, h / 2, half, um, spline_at(t, u, 0.75), u[1:])
+                quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
+                half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
+                half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
                 Phi = half + (half - Phi) / 15
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())

@@ -54,7 +54,7 @@ def test_the_spline_inside_the_steps_is_scipys(s):
     t = np.linspace(0, 1, 23)
     u = RNG.normal(size=(23, 3))
     want = CubicSpline(t, u, axis=0)(t[:-1] + s * (t[1] - t[0]))
-    assert np.abs(spline_at(t, u, s) - want).max() < 1e-12
+    assert np.abs(spline_at(t, u, (s,))[0] - want).max() < 1e-12
     if s == 0.5:
         assert np.abs(midpoints(t, u) - want).max() < 1e-12
 
