@@ -532,16 +532,26 @@ def test_a_bad_scheduler_address_is_bad_input(problem, tmp_path, capsys, monkeyp
 # --------------------------------------------------------------------------- --grid
 
 
-def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
-    grid = tmp_path / "sweep.yaml"
-    grid.write_text("metric.k: [100, 200]\nsolver.points: [40, 50]\n")
+def planned_by_grid(problem, tmp_path, text):
+    """The runs a --grid file of ``text`` plans (and the file), beside those of the --set
+    metric.k=100,200 solver.points=40,50."""
     from motionsketch_cli.cli import _grid_sets
 
+    grid = tmp_path / "sweep.yaml"
+    grid.write_text(text)
     by_grid = plan([problem], [parse_values(s) for s in _grid_sets(grid)], tmp_path / "o")
     by_set = plan([problem], [parse_values("metric.k=100,200"),
                               parse_values("solver.points=40,50")], tmp_path / "o")
-    assert [(r.label, r.path, r.overrides, r.text) for r in by_grid] == \
+    return grid, [(r.label, r.path, r.overrides, r.text) for r in by_grid], \
         [(r.label, r.path, r.overrides, r.text) for r in by_set]
+
+
+def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
+    from motionsketch_cli.cli import _grid_sets
+
+    grid, by_grid, by_set = planned_by_grid(problem, tmp_path,
+                                            "metric.k: [100, 200]\nsolver.points: [40, 50]\n")
+    assert by_grid == by_set
     ranged = tmp_path / "ranged.yaml"
     ranged.write_text("metric.k: '100:300:3'\n")
     runs = plan([problem], [parse_values(s) for s in _grid_sets(ranged)], tmp_path / "o")
@@ -557,15 +567,9 @@ def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
 
 
 def test_grid_with_a_range_of_points_plans_the_same_runs_as_set(problem, tmp_path):
-    from motionsketch_cli.cli import _grid_sets
-
-    grid = tmp_path / "sweep.yaml"
-    grid.write_text("metric.k: [100, 200]\nsolver.points: '40:50:2'\n")
-    by_grid = plan([problem], [parse_values(s) for s in _grid_sets(grid)], tmp_path / "o")
-    by_set = plan([problem], [parse_values("metric.k=100,200"),
-                              parse_values("solver.points=40,50")], tmp_path / "o")
-    assert [(r.label, r.path, r.overrides) for r in by_grid] == \
-        [(r.label, r.path, r.overrides) for r in by_set]
+    _, by_grid, by_set = planned_by_grid(problem, tmp_path,
+                                         "metric.k: [100, 200]\nsolver.points: '40:50:2'\n")
+    assert by_grid == by_set
 
 
 def test_bad_grid_files_exit_2(problem, tmp_path):
