@@ -104,11 +104,7 @@ class ProjectorRiemannian:
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
         jet, active = self.model.covectors(x, order)
-        soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in jet]  # the points last
-        if order == 1:
-            soa.append(None)
-        out = geodesic_terms(*soa, active, p.T, None if a is None else a.T, k)
-        return tuple(np.moveaxis(t, -1, 0) for t in out)
+        return geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k)
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         return self._terms(x, p, None, k, 1)

@@ -24,6 +24,8 @@ finite differences in ``tests/test_projector.py``.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -106,7 +108,7 @@ def gram_inverse(W: np.ndarray) -> np.ndarray:
 def projected_velocity(A: np.ndarray, dA: np.ndarray | None, active: np.ndarray,
                        u: np.ndarray) -> tuple[np.ndarray, ...]:
     """P, f = P u and, with ``dA``, f_x = d(P u)/dx (= -(d_r Q) u on the active columns), for
-    the projected control system xdot = P(x) u; points last as in :func:`geodesic_terms`.
+    the projected control system xdot = P(x) u; points last as in :func:`_terms_points_last`.
 
     Shapes: A (n, m, M), dA (r, n, m, M), u (n, M) -> P (n, n, M), f (n, M), f_x (n, n, M).
     """
@@ -130,6 +132,15 @@ def projected_velocity(A: np.ndarray, dA: np.ndarray | None, active: np.ndarray,
     return P, f, f_x
 
 
+#: Up to this many points (and from this many states on, at any number) the terms are
+#: computed by :func:`_terms_points_first`: matmul over stacks of tiny matrices costs little
+#: per call, and a solve on a few dozen Chebyshev nodes is all per-call cost (vertical arm,
+#: 14 nodes: 126 against 168-208 us; the Panda, n = 7: 184 against 350 us).  Beyond it the
+#: einsums of :func:`_terms_points_last`, whose inner loops run over the points, are faster
+#: (248 points, n = 4: 762 against 1019 us).
+POINTS_FIRST_MAX, POINTS_FIRST_STATES = 64, 6
+
+
 def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
                    active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
                    k: float) -> tuple[np.ndarray, ...]:
@@ -149,21 +160,119 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
         q_m      = (d_m A^+) p = W^-1 (d_m A)^T z - A^+ (d_m A) w,
 
     all of them products of vectors with d_i A and d_i d_j A (tested against the full jet).
-    The points are the *last* axis of every array, so that each contraction runs over
-    the points in its inner loop.
+    Two layouts compute them, chosen by size (:data:`POINTS_FIRST_MAX`); both agree with
+    the full jet to rounding.
 
     Parameters
     ----------
-    A, dA, ddA : ndarray, shapes (n, m, M), (r, n, m, M), (r, r, n, m, M)
+    A, dA, ddA : ndarray, shapes (M, n, m), (M, r, n, m), (M, r, r, n, m)
         The jet of F_c with derivative axes over the ``active`` states.
     active : ndarray of int, shape (r,)
-    p, a : ndarray, shape (n, M)
+    p, a : ndarray, shape (M, n)
         v_t and v_tt (``a`` unused without ``ddA``).
 
     Returns
     -------
-    (G, b) without ``ddA``, shapes (n, n, M), (n, M); (G, R, R_x, R_p) with it.
+    (G, b) without ``ddA``, shapes (M, n, n), (M, n); (G, R, R_x, R_p) with it.
     """
+    M, n = p.shape
+    if M <= POINTS_FIRST_MAX or n >= POINTS_FIRST_STATES:
+        return _terms_points_first(A, dA, ddA, active, p, a, k)
+    soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in (A, dA)]
+    soa.append(None if ddA is None else np.ascontiguousarray(np.moveaxis(ddA, 0, -1)))
+    out = _terms_points_last(*soa, active, p.T, None if a is None else a.T, k)
+    return tuple(np.moveaxis(t, -1, 0) for t in out)
+
+
+@functools.lru_cache(maxsize=32)
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
+
+
+def _index(active: np.ndarray) -> tuple[slice | np.ndarray, slice | np.ndarray]:
+    """(columns, rows) indexing the active states: slices where they are contiguous (a slice
+    indexes several times faster than a list), else the array and its column."""
+    act = np.asarray(active)
+    if len(act) and int(act[-1]) - int(act[0]) == len(act) - 1:
+        s = slice(int(act[0]), int(act[-1]) + 1)
+        return s, s
+    return act, act[:, None]
+
+
+def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
+                        active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
+                        k: float) -> tuple[np.ndarray, ...]:
+    """:func:`geodesic_terms` by matmul over stacks (points first), the vectors as rows."""
+    M, n, m = A.shape
+    c = k - 1.0
+    eye = _identity(n)
+    if m == 0:  # no covectors: G = I, no force
+        G = np.broadcast_to(eye, (M, n, n)).copy()
+        if ddA is None:
+            return G, np.zeros_like(p)
+        return G, a.copy(), np.zeros((M, n, n)), np.zeros((M, n, n))
+    col, row = _index(active)
+    r = dA.shape[1]
+    AT = A.transpose(0, 2, 1)
+    Winv = np.linalg.inv(AT @ A)
+    Ap = Winv @ AT
+    ApT = Ap.transpose(0, 2, 1)
+    Q = A @ Ap
+    P, G = eye - Q, eye + c * Q
+    second = ddA is not None
+    X = np.empty((M, n, 2 if second else 1))  # p (and a) as columns
+    X[:, :, 0] = p
+    if second:
+        X[:, :, 1] = a
+    Xw = Ap @ X
+    Xz = X - A @ Xw  # P y = y - A A^+ y
+    w, z = Xw[:, :, 0], Xz[:, :, 0]
+    pa = p[:, col]
+    D = (pa[:, None, :] @ dA.reshape(M, r, n * m)).reshape(M, n, m)
+    Dw, DTz = D @ Xw[:, :, :1], D.transpose(0, 2, 1) @ Xz[:, :, :1]
+    ApTDTz, ApDw = ApT @ DTz, Ap @ Dw
+    PDw = Dw - A @ ApDw
+    b = c * (PDw + ApTDTz)[:, :, 0]
+    if not second:
+        b[:, col] -= c * ((dA @ Xw[:, None, :, :1])[..., 0] @ z[:, :, None])[..., 0]
+        return G, b
+    # d_r A and (d_r A)^T on the vectors they meet, as columns: (M, r, n, 2), (M, r, m, 2)
+    Ym = np.empty((M, m, 2))
+    Ym[:, :, 0], Ym[:, :, 1] = w, (Xw[:, :, 1:] - ApDw + Winv @ DTz)[:, :, 0]
+    Yn = np.empty((M, n, 2))
+    Yn[:, :, 0], Yn[:, :, 1] = z, (Xz[:, :, 1:] - PDw - ApTDTz)[:, :, 0]
+    dAY, dATY = dA @ Ym[:, None], dA.transpose(0, 1, 3, 2) @ Yn[:, None]
+    dAw, dATz = dAY[..., 0], dATY[..., 0]  # rows r: d_r A w, (d_r A)^T z
+    U = dAw @ P + dATz @ Ap  # rows U_r = (d_r Q) p
+    b[:, col] -= c * (dAw @ z[:, :, None])[..., 0]
+    R = a + c * (a - Xz[:, :, 1]) + b  # G a + b
+    PDAp = (D - A @ (Ap @ D)) @ Ap
+    Rp = c * (PDAp + PDAp.transpose(0, 2, 1))
+    cU = c * U
+    Rp[:, :, col] += cU.transpose(0, 2, 1)
+    Rp[:, col, :] -= cU
+    q = dATz @ Winv - dAw @ ApT  # rows q_r = (d_r A^+) p
+    DD = (pa[:, None, :] @ ddA.reshape(M, r, r * n * m)).reshape(M, r, n, m)  # sum_s p_s d_s d_r A
+    Hzz = ((z[:, None, None, None, :] @ ddA) @ w[:, None, None, :, None])[..., 0, 0]
+    S1 = (DD @ w[:, None, :, None])[..., 0] + q @ D.transpose(0, 2, 1)
+    S2 = (z[:, None, None, :] @ DD)[:, :, 0] - U @ D
+    # e_m + (d_m Q) a = P (d_m A y_m + S1_m) + A^+T ((d_m A)^T y_n + S2_m)
+    e = (dAY[..., 1] + S1) @ P + (dATY[..., 1] + S2) @ Ap
+    H = 2 * (Hzz + dATz @ q.transpose(0, 2, 1) - dAw @ U.transpose(0, 2, 1))
+    Rx = np.zeros((M, n, n))
+    Rx[:, :, col] = c * e.transpose(0, 2, 1)
+    Rx[:, row, col] -= 0.5 * c * H
+    return G, R, Rx, Rp
+
+
+def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
+                   active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
+                   k: float) -> tuple[np.ndarray, ...]:
+    """:func:`geodesic_terms` by einsum with the points the *last* axis of every array
+    (shapes (n, m, M), (r, n, m, M), ...), so that each contraction runs over the points
+    in its inner loop."""
     E = np.einsum
     n, m = A.shape[:2]
     c = k - 1.0

@@ -13,8 +13,16 @@ import pytest
 
 from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
 from motionsketch_cli.controllability import controllability
-from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian, covariant_jacobians
+from motionsketch_cli.lagrangian import (
+    ProjectorRiemannian,
+    Riemannian,
+    covariant_jacobians,
+    geodesic_force,
+)
 from motionsketch_cli.projector import (
+    POINTS_FIRST_MAX,
+    _terms_points_first,
+    _terms_points_last,
     geodesic_terms,
     gram_inverse,
     projector_jet,
@@ -88,11 +96,33 @@ def test_the_contracted_terms_are_those_of_the_full_jet(n, m, r):
     p, a = RNG.normal(size=(M, n)), RNG.normal(size=(M, n))
     G, dG, ddG = projector_metric(projector_jet(A, dA, ddA), 300.0)
     R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
-    soa = [np.moveaxis(J, 0, -1) for J in (A, dA, ddA)]
-    got = geodesic_terms(*soa, active, p.T, a.T, 300.0)
-    for want, value in zip((G, R, Rx, Rp), got, strict=True):
-        np.testing.assert_allclose(np.moveaxis(value, -1, 0), want, rtol=1e-10,
-                                   atol=1e-10 * np.abs(want).max())
+    G1, b1 = projector_metric(projector_jet(A, dA), 300.0)[0], geodesic_force(dG, p, active)[0]
+    for layout in (_terms_points_first, _terms_points_last):
+        if layout is _terms_points_first:
+            got = layout(A, dA, ddA, active, p, a, 300.0)
+            split = layout(A, dA, None, active, p, None, 300.0)
+        else:  # the points the last axis
+            soa = [np.moveaxis(J, 0, -1) for J in (A, dA, ddA)]
+            got = [np.moveaxis(v, -1, 0) for v in layout(*soa, active, p.T, a.T, 300.0)]
+            split = [np.moveaxis(v, -1, 0)
+                     for v in layout(*soa[:2], None, active, p.T, None, 300.0)]
+        for want, value in zip((G, R, Rx, Rp, G1, b1), [*got, *split], strict=True):
+            np.testing.assert_allclose(value, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
+
+
+@pytest.mark.parametrize("M", [3, POINTS_FIRST_MAX + 1])
+def test_both_layouts_serve_the_public_terms(M):
+    # below the threshold the points-first matmuls, above it the points-last einsums
+    n, m, r = 4, 3, 2
+    active = np.array([1, 3])
+    A, dA, ddA = random_jet(M, n, m, r)
+    p, a = RNG.normal(size=(M, n)), RNG.normal(size=(M, n))
+    G, dG, ddG = projector_metric(projector_jet(A, dA, ddA), 50.0)
+    want = (G, *covariant_jacobians(G, dG, ddG, p, a, active))
+    for value, expected in zip(geodesic_terms(A, dA, ddA, active, p, a, 50.0), want,
+                               strict=True):
+        np.testing.assert_allclose(value, expected, rtol=1e-10,
+                                   atol=1e-10 * np.abs(expected).max())
 
 
 def test_the_fast_lagrangian_is_the_riemannian_one_on_the_shipped_arm():
