@@ -75,10 +75,27 @@ def test_the_frame_jacobian_and_hessian_match_differences(kin):
         np.testing.assert_allclose(dR[i], skew @ R, atol=1e-9)
 
 
+def assert_exact_jet(eqs, kin, name, q, atol=1e-7):
+    """c, dc, ddc, dddc of ``eqs`` at q against central differences of the order below,
+    and every derivative symmetric (derivatives commute)."""
+    def jet(y, order=2):
+        return [a[0] for a in evaluate(eqs, kin.frames(y[None], (name,)), order)]
+
+    c, dc, ddc, dddc = jet(q)
+    np.testing.assert_allclose(c, jet(q, 0)[0], atol=1e-15)
+    np.testing.assert_allclose(dc, fd(lambda y: jet(y, 0)[0], q), atol=atol)
+    np.testing.assert_allclose(ddc, fd(lambda y: jet(y, 0)[1], q), atol=atol)
+    np.testing.assert_allclose(dddc, fd(lambda y: jet(y, 1)[2], q), atol=atol)
+    np.testing.assert_allclose(ddc, np.swapaxes(ddc, 0, 1), atol=1e-12)
+    for axes in ((1, 0, 2, 3), (0, 2, 1, 3), (2, 1, 0, 3)):
+        np.testing.assert_allclose(dddc, dddc.transpose(axes), atol=1e-12)
+    return dddc
+
+
 @pytest.mark.parametrize("kind, spec", [("plane", [0.2, 0.1, 1.0]), ("line", [1.0, 0.5, 0.0]),
                                         ("point", "fixed"), ("orientation", "fixed"),
                                         ("axis", [0.0, 0.0, 1.0])])
-def test_every_task_equation_has_exact_first_and_second_derivatives(kin, kind, spec):
+def test_every_task_equation_has_exact_derivatives_to_third_order(kin, kind, spec):
     q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
     name = "panda_hand_tcp"
     p0, R0 = kin.placement(q0, name)
@@ -86,14 +103,36 @@ def test_every_task_equation_has_exact_first_and_second_derivatives(kin, kind, s
     c0 = evaluate(eqs, kin.frames(q0[None], (name,)), 0)[0][0]
     assert np.abs(c0).max() < 1e-12  # zero at the start by construction
     q = q0 + np.array([0.1, -0.2, 0.15, 0.1, -0.3, 0.2, 0.1])
+    dddc = assert_exact_jet(eqs, kin, name, q)
+    assert np.abs(dddc).max() > 1e-2  # a real third derivative, not a vanishing one
 
-    def jet(y, order=1):
-        return [a[0] for a in evaluate(eqs, kin.frames(y[None], (name,), order), order)]
 
-    c, dc, ddc = jet(q)
-    np.testing.assert_allclose(dc, fd(lambda y: jet(y, 0)[0], q), atol=1e-8)
-    np.testing.assert_allclose(ddc, fd(lambda y: jet(y, 0)[1], q), atol=1e-7)
-    np.testing.assert_allclose(ddc, np.swapaxes(ddc, 0, 1), atol=1e-12)  # a Hessian
+SLIDER = """<?xml version="1.0"?>
+<robot name="slider">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tool"/>
+  <joint name="turn" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="slide" type="prismatic"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0.2 0 0" rpy="0.3 0 0"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="tilt" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0.1 0.3"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="tip" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.25 0 0.05"/></joint>
+</robot>
+"""
+
+
+def test_the_twists_differentiate_a_chain_with_a_prismatic_joint(tmp_path):
+    # a prismatic joint has no axis of rotation (w = 0) and moves the points after it
+    from motionsketch_cli.robots.kinematics import Kinematics, load_model
+
+    (tmp_path / "slider.urdf").write_text(SLIDER)
+    kin = Kinematics.build(load_model(None, tmp_path / "slider.urdf"), {})
+    assert kin.joint_names == ("turn", "slide", "tilt")
+    q0 = np.zeros(3)
+    p0, R0 = kin.placement(q0, "tool")
+    eqs = [*equations("point", "fixed", "tool", p0, R0, "point"),
+           *equations("axis", np.array([1.0, 0.0, 0.0]), "tool", p0, R0, "axis")]
+    assert_exact_jet(eqs, kin, "tool", np.array([0.4, -0.3, 0.7]))
 
 
 def test_the_ik_goal_keeps_every_task_and_moves_the_frame():

@@ -4,14 +4,10 @@ The state is the unlocked joints' values q; the constraints are the task equatio
 c(q) = 0 (:mod:`robots.tasks`), so F_c = dc/dq^T and the metric is the basis-free
 G = k Q + P (:mod:`projector`), which needs F_c's jet alone.  Where the jets come from:
 
-* F_c (order 0) from the frames' Jacobians, exact;
-* dF_c (order 1) from their kinematic Hessians, exact (closed forms in
-  :mod:`robots.tasks`);
-* ddF_c (order 2, for the Newton matrix only) by forward differences of the exact dF_c,
-  symmetrised (eps 1e-7: about 1e-8 relative; the n shifted batches in one evaluation,
-  half the cost of central ones) -- one more
-  derivative along the chain would be exact but needs the third kinematic derivatives,
-  which Pinocchio does not give.  ``max_order`` is therefore 1.
+* F_c, dF_c and ddF_c (orders 0, 1 and 2: the Newton matrix needs the third derivatives of
+  the tasks) exact, from the frames' Jacobians alone through the joints' twists
+  (:mod:`robots.twists`, :func:`robots.tasks.evaluate`): one Pinocchio Jacobian per
+  configuration, no kinematic Hessian and no differences.
 
 The controls are the joint velocities u = P(q) v_t (:class:`systems.Projected`), the
 followed path integrates qdot = P(q) u(t) and stays on the tasks by construction.
@@ -30,16 +26,12 @@ import numpy as np
 from ..compiled import CompiledProblem
 from .tasks import Equation, evaluate
 
-#: Step of the forward differences of dF_c that give ddF_c: O(EPS) truncation, about
-#: EPS |d^3 F_c| relative, and 1e-16 / EPS of rounding (measured 1e-8 against central ones).
-EPS = 1e-7
-
 
 @dataclass(frozen=True)
 class RobotModel(CompiledProblem):
     """A Pinocchio robot with task constraints (see the module docstring)."""
 
-    max_order: ClassVar[int] = 1
+    max_order: ClassVar[int] = 2
 
     kinematics: Any = field(default=None, repr=False, compare=False)
     equations: tuple[Equation, ...] = ()
@@ -50,29 +42,16 @@ class RobotModel(CompiledProblem):
 
     # ---- the Model protocol -----------------------------------------------------------
     def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
-        """(c, F_c[, dF_c]) at x (..., n): shapes (..., m), (..., n, m), (..., n, n, m)."""
+        """(c, F_c[, dF_c[, ddF_c]]) at x (..., n): shapes (..., m), (..., n, m), ..."""
         x = np.asarray(x, dtype=float)
         batch = x.shape[:-1]
-        kin = self.kinematics.frames(x.reshape(-1, self.n), self.frame_names, order)
+        kin = self.kinematics.frames(x.reshape(-1, self.n), self.frame_names)
         out = evaluate(list(self.equations), kin, order)
         return tuple(a.reshape(batch + a.shape[1:]) for a in out)
 
     def covectors(self, x: np.ndarray, order: int = 0
                   ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
-        active = np.arange(self.n)
-        if order == 0:
-            return (self._jet(x, 0)[1],), active
-        if order == 1:
-            return self._jet(x, 1)[1:], active
-        # ddF_c by forward differences of the exact dF_c, symmetrised: the n shifted
-        # batches and x itself in one evaluation of the kinematics
-        x = np.asarray(x, dtype=float)
-        steps = EPS * np.concatenate([np.zeros((1, self.n)), np.eye(self.n)])
-        shifted = x[None] + steps.reshape((self.n + 1,) + (1,) * (x.ndim - 1) + (self.n,))
-        _, A, dA = self._jet(shifted, 1)
-        dd = np.moveaxis((dA[1:] - dA[0]) / EPS, 0, x.ndim - 1)  # (..., b, a, i, j)
-        ddA = 0.5 * (dd + np.swapaxes(dd, x.ndim - 1, x.ndim))
-        return (A[0], dA[0], ddA), active
+        return self._jet(x, order)[1:], np.arange(self.n)
 
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         return self.covectors(x, order)[0]  # p = 0: F is F_c

@@ -1,15 +1,12 @@
 """Task constraints on a robot's frames as holonomic constraints c(q) = 0 (numpy only).
 
 Every task of a problem file is a few scalar equations of two kinds, each zero at the
-start pose, with closed-form first and second derivatives from the frame's world
-position p(q), rotation R(q), its Jacobian J = [J_v; J_w] (LOCAL_WORLD_ALIGNED: J_v = dp/dq,
-column i of J_w the world angular velocity w_i of joint i) and its kinematic Hessian
-H[:, i, a] = dJ[:, i]/dq_a:
+start pose, differentiated exactly to third order from the frame's world position p(q),
+rotation R(q) and Jacobian through the joints' twists (:mod:`robots.twists`):
 
-* position, c = e . (p - p0):  dc_i = e . J_v,i,   ddc_ia = e . H_v[:, i, a];
-* direction, c = e . (R a) for a unit local axis a and a world vector e:  with u = R a
-  (du/dq_i = w_i x u),  dc_i = w_i . (u x e),
-  ddc_ia = H_w[:, i, a] . (u x e) + (w_i . u)(w_a . e) - (w_i . w_a)(u . e).
+* position, c = e . (p - p0): the derivatives of the frame's origin p, along e;
+* direction, c = e . (R a) for a unit local axis a and a world vector e: those of the
+  direction u = R a fixed in the frame (d_i u = w_i x u), along e.
 
 The tasks (issue 11): ``plane`` (normal n: e = n, through the start position), ``line``
 (direction d: two unit e across d), ``point: fixed`` (e = x, y, z), ``orientation: fixed``
@@ -23,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .twists import projected_jet, twists
 
 #: The task kinds of a problem file and the keys each takes.
 KINDS = ("plane", "line", "point", "orientation", "axis")
@@ -79,31 +78,23 @@ def equations(kind: str, spec: object, frame: str, p0: np.ndarray, R0: np.ndarra
 
 def evaluate(eqs: list[Equation], kin: dict[str, tuple[np.ndarray, ...]], order: int
              ) -> tuple[np.ndarray, ...]:
-    """(c, dc[, ddc]) of the equations at B configurations: shapes (B, m), (B, n, m),
-    (B, n, n, m) with ``ddc[b, a, i, j] = d^2 c_j / dq_a dq_i``, from the frames'
-    kinematics ``kin[frame] = (p (B, 3), R (B, 3, 3), J (B, 6, n)[, H (B, 6, n, n)])``."""
-    values, grads, hessians = [], [], []
-    for eq in eqs:
-        p, R, J = kin[eq.frame][:3]
-        Jv, Jw = J[:, :3], J[:, 3:]
-        if eq.kind == "position":
-            values.append((p - eq.p0) @ eq.e)
-            grads.append(np.einsum("k,bki->bi", eq.e, Jv))
-            if order:
-                H = kin[eq.frame][3]
-                hessians.append(np.einsum("k,bkia->bai", eq.e, H[:, :3]))
-        else:
-            u = R @ eq.axis  # (B, 3)
-            ue = np.cross(u, eq.e)
-            values.append(u @ eq.e)
-            grads.append(np.einsum("bk,bki->bi", ue, Jw))
-            if order:
-                H = kin[eq.frame][3]
-                wu = np.einsum("bki,bk->bi", Jw, u)
-                we = Jw.transpose(0, 2, 1) @ eq.e
-                ww = np.einsum("bki,bka->bai", Jw, Jw)
-                hessians.append(np.einsum("bk,bkia->bai", ue, H[:, 3:])
-                                + we[:, :, None] * wu[:, None, :]
-                                - ww * (u @ eq.e)[:, None, None])
-    out = (np.stack(values, axis=-1), np.stack(grads, axis=-1))
-    return out + (np.stack(hessians, axis=-1),) if order else out
+    """(c, dc[, ddc[, dddc]]) of the equations at B configurations, one derivative more than
+    ``order`` (0, 1, 2: the jet of F_c = dc): shapes (B, m), (B, n, m), (B, n, n, m),
+    (B, n, n, n, m), with ``ddc[b, a, i, j] = d^2 c_j / dq_a dq_i``, exact, from the frames'
+    positions, rotations and Jacobians ``kin[frame] = (p (B, 3), R (B, 3, 3), J (B, 6, n))``
+    through the joints' twists (:mod:`robots.twists`): a position equation differentiates
+    the frame's origin, a direction equation the axis R a fixed in the frame."""
+    B, n = next(iter(kin.values()))[2].shape[::2]
+    m = len(eqs)
+    out = [np.empty((B,) + (n,) * d + (m,)) for d in range(order + 2)]
+    for frame in dict.fromkeys(eq.frame for eq in eqs):
+        which = [j for j, eq in enumerate(eqs) if eq.frame == frame]
+        p, R, J = kin[frame][:3]
+        mine = [eqs[j] for j in which]
+        x = np.stack([p if eq.kind == "position" else R @ eq.axis for eq in mine], axis=1)
+        moves = np.array([eq.kind == "position" for eq in mine], dtype=float)
+        e = np.stack([eq.e for eq in mine])  # (K, 3)
+        offset = np.array([eq.e @ eq.p0 if eq.kind == "position" else 0.0 for eq in mine])
+        for d, cd in enumerate(projected_jet(x, moves, e, *twists(p, J), order)):
+            out[d][..., which] = cd - offset if d == 0 else cd
+    return tuple(out)
