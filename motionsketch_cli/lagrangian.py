@@ -28,7 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .model import Model
+from .model import Model, active_index
 from .projector import geodesic_terms
 
 
@@ -228,9 +228,12 @@ def geodesic_force(dG: np.ndarray, p: np.ndarray,
 
     ``dG[:, i] = dG/dx_active[i]``: the derivatives G has (the rest vanish).
     """
+    col, _ = active_index(active)
     dGp = np.einsum("...mlj,...j->...ml", dG, p)
+    # p[:, active] by the list (a copy in Fortran order): einsum's rounding follows the
+    # operands' layout, and the shipped problems keep their numbers to the last bit
     b = np.einsum("...ml,...m->...l", dGp, p[:, active])
-    b[:, active] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
+    b[:, col] -= 0.5 * np.einsum("...lj,...j->...l", dGp, p)
     return b, dGp
 
 
@@ -263,19 +266,20 @@ def covariant_jacobians(
     """
     M, n = p.shape
     r = len(active)
-    pa = p[:, active]
+    col, row = active_index(active)
+    pa = p[:, active]  # by the list, as in geodesic_force
     b, dGp = geodesic_force(dG, p, active)
     R = np.einsum("...lj,...j->...l", G, a) + b
     # two-operand einsums: about twice as fast as matmul on stacks of tiny matrices
     Rp = np.einsum("nk,nkr->nr", pa, dG.reshape(M, r, n * n)).reshape(M, n, n)  # sum d_k g p_k
-    Rp[:, :, active] += np.swapaxes(dGp, -1, -2)
-    Rp[:, active, :] -= dGp
+    Rp[:, :, col] += np.swapaxes(dGp, -1, -2)
+    Rp[:, col, :] -= dGp
     # E[m, l, j] = sum_k p_k d_k d_m g_lj (second derivatives commute: one contraction over
     # the first axis serves), H[m, l] = sum_ij d_m d_l g_ij p_i p_j
     E = np.einsum("nk,nkr->nr", pa, ddG.reshape(M, r, r * n * n)).reshape(M, r, n, n)
     pp = (p[:, :, None] * p[:, None, :]).reshape(M, n * n, 1)
     H = (ddG.reshape(M, r * r, n * n) @ pp).reshape(M, r, r)
     Rx = np.zeros((M, n, n))
-    Rx[:, :, active] = np.einsum("nmlj,nj->nlm", E, p) + np.einsum("nmlj,nj->nlm", dG, a)
-    Rx[:, active[:, None], active] -= 0.5 * np.swapaxes(H, -1, -2)
+    Rx[:, :, col] = np.einsum("nmlj,nj->nlm", E, p) + np.einsum("nmlj,nj->nlm", dG, a)
+    Rx[:, row, col] -= 0.5 * np.swapaxes(H, -1, -2)
     return R, Rx, Rp

@@ -112,3 +112,14 @@ def second_by_differences(first: Callable[[np.ndarray], tuple[np.ndarray, np.nda
         columns.append((first(x + step)[1] - first(x - step)[1]) / (2 * eps))
     dd = np.stack(columns, axis=x.ndim)  # (..., a, b, ...)
     return 0.5 * (dd + np.swapaxes(dd, x.ndim - 1, x.ndim))
+
+
+def active_index(active: np.ndarray) -> tuple[slice | np.ndarray, slice | np.ndarray]:
+    """(columns, rows) indexing a jet's ``active`` states in the last two axes of an (..., n,
+    n) array: slices where the states are contiguous (a slice indexes several times faster
+    than a list of integers), else the array and the same as a column."""
+    act = np.asarray(active)
+    if len(act) and int(act[-1]) - int(act[0]) == len(act) - 1:
+        s = slice(int(act[0]), int(act[-1]) + 1)
+        return s, s
+    return act, act[:, None]

@@ -28,6 +28,8 @@ import functools
 
 import numpy as np
 
+from .model import active_index
+
 
 def projector_jet(A: np.ndarray, dA: np.ndarray | None = None,
                   ddA: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
@@ -191,16 +193,6 @@ def _identity(n: int) -> np.ndarray:
     return eye
 
 
-def _index(active: np.ndarray) -> tuple[slice | np.ndarray, slice | np.ndarray]:
-    """(columns, rows) indexing the active states: slices where they are contiguous (a slice
-    indexes several times faster than a list), else the array and its column."""
-    act = np.asarray(active)
-    if len(act) and int(act[-1]) - int(act[0]) == len(act) - 1:
-        s = slice(int(act[0]), int(act[-1]) + 1)
-        return s, s
-    return act, act[:, None]
-
-
 def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
                         active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
                         k: float) -> tuple[np.ndarray, ...]:
@@ -213,7 +205,7 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
         if ddA is None:
             return G, np.zeros_like(p)
         return G, a.copy(), np.zeros((M, n, n)), np.zeros((M, n, n))
-    col, row = _index(active)
+    col, row = active_index(active)
     r = dA.shape[1]
     AT = A.transpose(0, 2, 1)
     Winv = np.linalg.inv(AT @ A)

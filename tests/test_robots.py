@@ -111,12 +111,16 @@ SLIDER = """<?xml version="1.0"?>
 <robot name="slider">
   <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/><link name="tool"/>
   <joint name="turn" type="revolute"><parent link="base"/><child link="l1"/>
-    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+    <origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
   <joint name="slide" type="prismatic"><parent link="l1"/><child link="l2"/>
-    <origin xyz="0.2 0 0" rpy="0.3 0 0"/><axis xyz="1 0 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    <origin xyz="0.2 0 0" rpy="0.3 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
   <joint name="tilt" type="revolute"><parent link="l2"/><child link="l3"/>
-    <origin xyz="0 0.1 0.3"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
-  <joint name="tip" type="fixed"><parent link="l3"/><child link="tool"/><origin xyz="0.25 0 0.05"/></joint>
+    <origin xyz="0 0.1 0.3"/><axis xyz="0 1 0"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="tip" type="fixed"><parent link="l3"/><child link="tool"/>
+    <origin xyz="0.25 0 0.05"/></joint>
 </robot>
 """
 
