@@ -181,8 +181,8 @@ class CovariantSystem:
         return float(speed) if np.isfinite(speed) else float("inf")
 
     def k_derivative(self, y: np.ndarray) -> np.ndarray:
-        """dR/dk at y (exact: R is affine in k)."""
-        return self.at_k(1.0).residual(y) - self.at_k(0.0).residual(y)
+        """dR/dk at y (exact: R is affine in k; :meth:`lagrangian.Lagrangian.k_derivative`)."""
+        return self.lagrangian.k_derivative(*self.grid.points(y)).ravel()
 
     def linearise(self, y: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, BandedLU]:
         """R(y) and the factorised dR/dy - shift * diag(M) (the grid assembles it).

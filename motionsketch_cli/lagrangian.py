@@ -50,6 +50,17 @@ class Lagrangian(Protocol):
         generic implementation, from :meth:`split` and :meth:`linearise`)."""
         ...
 
+    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """dR/dk, shape (M, n): R is affine in k (:func:`k_derivative` is the generic
+        implementation, R at k = 1 minus R at k = 0)."""
+        ...
+
+
+
+def k_derivative(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray
+                 ) -> np.ndarray:
+    """dR/dk = R|_{k=1} - R|_{k=0}, exact: every Lagrangian here is affine in k."""
+    return residual(lagrangian, x, p, a, 1.0) - residual(lagrangian, x, p, a, 0.0)
 
 
 def flow_linearisation(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, k: float
@@ -91,6 +102,9 @@ class Riemannian:
         R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         return R, Rx, Rp, G
 
+    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return k_derivative(self, x, p, a)
+
 
 
 class ProjectorRiemannian:
@@ -113,6 +127,12 @@ class ProjectorRiemannian:
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         G, R, Rx, Rp = self._terms(x, p, a, k, 2)
         return R, Rx, Rp, G
+
+    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """R = a + (k - 1) T(x, p, a): dR/dk = T = R|_{k=2} - a, one evaluation of the
+        covectors' jet instead of two."""
+        G, b = self.split(x, p, 2.0)
+        return np.einsum("...lj,...j->...l", G, a) + b - a
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -201,6 +221,9 @@ class Drifted:
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return flow_linearisation(self, x, p, k)
+
+    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return k_derivative(self, x, p, a)
 
 
 def lagrangian_for(model: Model) -> Lagrangian:

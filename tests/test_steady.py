@@ -30,10 +30,12 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     for i in range(N - 2):  # the backward-Euler mass term -shift G on the diagonal blocks
         block = slice(i * compiled.n, (i + 1) * compiled.n)
         J[block, block] -= shift * G[i]
-    # the factorised matrix must solve with J: compare J^-1 R with the LU's solution (a
-    # model whose second jet is by differences, the robots': to 1e-6 of the largest entry)
+    # the factorised matrix must solve with J: compare J^-1 R with the LU's solution (at
+    # k = 1e4, the robots', the differences' own error amplified by J^-1 is 4e-8 of the
+    # largest entry: there to 1e-6 of it; a model whose second jet is by differences alike)
     exact = np.linalg.solve(J, R)
-    atol = 1e-9 if compiled.max_order >= 2 else 1e-6 * np.abs(exact).max()
+    atol = (1e-9 if compiled.max_order >= 2 and problem.k <= 1e3
+            else 1e-6 * np.abs(exact).max())
     x = lu.solve(R)
     if problem.drifting:
         # an unstable swing-up's J is ill-conditioned: the differences' own error, amplified
