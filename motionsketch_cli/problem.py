@@ -761,11 +761,21 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         A field is missing, unknown, malformed or inconsistent; the message
         names the field and its line.
     """
-    import sympy as sp
     if len(text.encode("utf-8", "surrogatepass")) > limits.MAX_FILE_BYTES:
         raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
                                "is a few KiB of YAML", source=source)
     data, lines = _read_yaml(text, source)
+    return problem_from_data(data, lines, text, source)
+
+
+def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str = "<string>"
+                      ) -> Problem:
+    """:func:`problem_from_text` from the text's YAML already read (``data`` and the line of
+    each field, :func:`_read_yaml`): a sweep validates its runs from the file's data with
+    their overrides applied, without writing and reading the YAML of each (``text`` is
+    kept as the problem's text; it must be the YAML of ``data``)."""
+    import sympy as sp
+
     fields = _Fields(data, lines, source)
     if isinstance(data, dict) and "robot" in data:  # a robot through Pinocchio (issue 11)
         from .robots.problem import robot_problem

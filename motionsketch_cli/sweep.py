@@ -19,6 +19,7 @@ ever half-written: results and the summary are renamed into place when complete.
 
 from __future__ import annotations
 
+import copy
 import csv
 import hashlib
 import io
@@ -66,6 +67,9 @@ WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.system-monitor.interval": "2s"}
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
+#: The runs' YAML is written by libyaml where PyYAML has it (ten times faster than the pure
+#: Python emitter; the same safe subset: plain mappings, lists and scalars).
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,7 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
         A file that does not load, or a run whose overrides make it invalid (the message
         names the run).
     """
-    from .problem import _read_yaml, problem_from_text, read_problem_text
+    from .problem import _read_yaml, problem_from_data, problem_from_text, read_problem_text
 
     keys = [key for key, _ in sets]
     if len(set(keys)) != len(keys):
@@ -188,16 +192,17 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
         base = problem_from_text(original, source)  # the file itself must be valid
         lines = base.lines
         sha = hashlib.sha256(original.encode()).hexdigest()
+        original_data, _ = _read_yaml(original, source)  # read once, copied per run
         for combo in itertools.product(*(values for _, values in sets)):
-            data, _ = _read_yaml(original, source)
+            data = copy.deepcopy(original_data)
             overrides = tuple(zip(keys, combo, strict=True))
             for key, value in overrides:
                 _apply(data, key, value)
             label = ",".join(f"{lab}={_value_text(v)}" for lab, v in zip(labels, combo,
                                                                          strict=True)) or "run"
-            text = yaml.safe_dump(data, sort_keys=False)
-            try:
-                problem = problem_from_text(text, f"{source} [{label}]")
+            text = yaml.dump(data, Dumper=_DUMPER, sort_keys=False)
+            try:  # the data the worker will read back from the text (safe YAML round trip)
+                problem = problem_from_data(data, lines, text, f"{source} [{label}]")
             except ProblemValueError as exc:
                 raise ProblemValueError(f"run {label}: {exc.message}", source=source,
                                         field=exc.field, line=lines.get(exc.field or "")
@@ -473,9 +478,11 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     import dask
     from dask.distributed import Client, LocalCluster
 
-    for name in ("distributed", "distributed.nanny", "distributed.scheduler",
-                 "distributed.worker", "distributed.core"):
-        logging.getLogger(name).setLevel(logging.ERROR)  # its worker restarts are expected
+    loggers = [logging.getLogger(name) for name in ("distributed", "distributed.nanny",
+                                                     "distributed.scheduler",
+                                                     "distributed.worker", "distributed.core")]
+    for logger in loggers:
+        logger.setLevel(logging.ERROR)  # its worker restarts are expected
     cluster = None
     if scheduler is None:
         with dask.config.set(WORKER_CONFIG):  # the workers inherit it
@@ -513,6 +520,11 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
                 record(i, row)
             if not finished:
                 time.sleep(POLL_S)
+    except BaseException:  # an interruption: the one-line message says it; what the scheduler
+        # logs of the runs cancelled under it (a gather in flight: "Couldn't gather keys") not
+        for logger in loggers:
+            logger.setLevel(logging.CRITICAL)
+        raise
     finally:
         client.cancel(list(futures), force=True)
         client.close()

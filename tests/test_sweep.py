@@ -273,6 +273,23 @@ def test_plan_is_the_cartesian_product_with_safe_deterministic_names(problem, tm
         assert json.loads(run.overrides_json) == {"metric.k": k, "solver.points": p}
 
 
+def test_a_run_is_validated_as_the_worker_reads_it(tmp_path):
+    # plan validates each run from the file's data with its overrides (no YAML written and
+    # read back per run); the worker reads the run's text: the same problem either way
+    from motionsketch_cli.problem import _read_yaml, problem_from_data, problem_from_text
+
+    sets = [parse_values("solver.s_max=2,6"), parse_values("metric.k=100,300")]
+    runs = plan([PROBLEMS / "two_link_benchmark.yaml"], sets, tmp_path)
+    for run in runs:
+        data, lines = _read_yaml(run.text, run.source)
+        a, b = problem_from_data(data, lines, run.text), problem_from_text(run.text)
+        for field in ("k", "form", "parameters", "holonomic", "vector_fields", "start", "goal",
+                      "sketch", "solver", "state_names"):
+            assert repr(getattr(a, field)) == repr(getattr(b, field)), field
+        assert b.k == dict(run.overrides)["metric.k"]
+        assert b.solver.s_max == dict(run.overrides)["solver.s_max"]
+
+
 def test_plan_file_names_replace_unsafe_characters(problem, tmp_path):
     runs = plan([problem], [parse_values("description=a/b c:d*e,plain")], tmp_path)
     assert [r.path.parent for r in runs] == [tmp_path / NAME] * 2
