@@ -121,27 +121,22 @@ def interpolation(M: int, t: np.ndarray, derivative: bool = False) -> np.ndarray
 
 class Polynomial:
     """The interpolant of nodal ``values`` (shape (M, ...)) as a function of t in [0, 1]:
-    ``p(t)`` for a float gives one value (the barycentric formula, a few microseconds: the
-    followed-path integration calls it at every stage), for an array one row per entry;
-    ``p.derivative()`` is the polynomial of its derivative."""
+    ``p(t)`` for a float gives one value (its Chebyshev series, sum a_k cos(k theta) with
+    cos theta = 1 - 2t, clipped to [0, 1]: three numpy operations, 3 us -- the
+    followed-path integration calls it at every stage), for an array one row per entry
+    (the barycentric formula); ``p.derivative()`` is the polynomial of its derivative."""
 
     def __init__(self, values: np.ndarray) -> None:
         self.values = np.asarray(values, dtype=float)
         self.M = M = len(self.values)
-        self._t = nodes(M)
-        self._w = (-1.0) ** np.arange(M)
-        self._w[[0, -1]] *= 0.5
-        self._flat = self.values.reshape(M, -1)
+        self._coefficients = coefficients(self.values.reshape(M, -1))
+        self._k = np.arange(M, dtype=float)
 
     def __call__(self, t: float | np.ndarray) -> np.ndarray:
         if np.ndim(t) == 0:
-            d = float(t) - self._t
-            if d.all():
-                q = self._w / d
-                total = q.sum()
-                if math.isfinite(total):
-                    return (q @ self._flat / total).reshape(self.values.shape[1:])
-            return self.values[np.abs(d).argmin()].copy()  # on a node
+            x = min(1.0, max(-1.0, 1.0 - 2.0 * float(t)))
+            T = np.cos(self._k * math.acos(x))  # T_k(x), accurate to rounding
+            return (T @ self._coefficients).reshape(self.values.shape[1:])
         return np.tensordot(interpolation(self.M, t), self.values, axes=1)
 
     def derivative(self) -> Polynomial:

@@ -107,6 +107,11 @@ class Projected:
         return self._apply(x, v_t, 0)[1]
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if np.ndim(x) == 1 and self.m:  # one point (every stage of the followed path's
+            # integration): P u = u - A (A^T A)^-1 A^T u by four small LAPACK-backed calls
+            A = self.model.covectors(np.asarray(x, dtype=float)[None], 0)[0][0][0]
+            u = np.asarray(u, dtype=float)
+            return u - A @ np.linalg.solve(A.T @ A, A.T @ u)
         return self._apply(x, u, 0)[1]
 
     def linearised(self, x: np.ndarray, u: np.ndarray

@@ -58,7 +58,9 @@ def test_the_polynomial_at_a_float_equals_the_interpolation_matrix():
     rows = np.array([poly(float(x)) for x in s])  # the scalar path, node hits included
     np.testing.assert_allclose(rows, chebyshev.interpolation(M, s) @ values, atol=1e-12)
     np.testing.assert_allclose(poly(s), chebyshev.interpolation(M, s) @ values, atol=1e-14)
-    assert poly(0.0).shape == (3,) and np.array_equal(poly(float(t[4])), values[4])
+    # the scalar path sums the Chebyshev series: on a node, the value to rounding
+    assert poly(0.0).shape == (3,)
+    np.testing.assert_allclose(poly(float(t[4])), values[4], rtol=0, atol=1e-14)
     np.testing.assert_allclose(poly.derivative()(s),
                                chebyshev.interpolation(M, s, derivative=True) @ values,
                                atol=1e-10)
