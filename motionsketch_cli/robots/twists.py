@@ -50,14 +50,15 @@ def projected_jet(x: np.ndarray, moves: np.ndarray, e: np.ndarray, v: np.ndarray
     world vectors ``e`` (K, 3).  Shapes (B, K), (B, i, K), (B, j, i, K), (B, k, j, i, K);
     derivative axes outermost first (all symmetric).
 
-    The third derivative is formed along e from the start (scalar triple products,
-    e . (a x b) = a . (b x e)), so no (n^3, K, 3) vector and no second derivative of the
-    twists is built: with dxi_kj = d_k xi_j and Z_i = w_i x (x x e) + t v_i x e,
-    Y_i = t w_i x e, and F[k, j, i] = dw_kj . Z_i + dv_kj . Y_i,
+    The second and third derivatives are formed along e from the start (scalar triple
+    products, e . (a x b) = a . (b x e)), so that no vector with two or three derivative
+    indices is built: with t = moves, y = x x e, u_i = e x w_i, d_j xi_i = [xi_j, xi_i]
+    (j < i) and d1 = d x,
 
-        e . (d_k d_j xi_i terms) = [F[k, j, i] - F[k, i, j]]   (j < i),
-        e . d_k d_j d_i x = that + dw_ji . (d_k x x e) + dw_ki . (d_j x x e)
-                            + w_i . (d_k d_j x x e).
+        e . d_j d_i x     = dw_ji . y + t dv_ji . e + d1_j . u_i,
+        e . d_k d_j d_i x = [F_kji - F_kij] (j < i) + G_kji + G_jki + H_kji,
+        F_kji = dw_kj . (w_i x y + t v_i x e) - t dv_kj . u_i,   G_kji = dw_ji . (d1_k x e),
+        H_kji = u_i . d_k d_j x = dw_kj . (x x u_i) + t dv_kj . u_i + w_j . (d1_k x u_i).
     """
     t = moves[:, None]
     d1 = cross(w[:, :, None], x[:, None]) + t * v[:, :, None]  # (B, i, K, 3)
@@ -65,23 +66,26 @@ def projected_jet(x: np.ndarray, moves: np.ndarray, e: np.ndarray, v: np.ndarray
     if order == 0:
         return out
     n = v.shape[1]
-    later = np.triu(np.ones((n, n)), 1)  # later[j, i] = 1 for j < i: joint j moves axis i
+    later = np.triu(np.ones((n, n)), 1)[..., None]  # later[j, i] = 1 for j < i: j moves axis i
     vj, wj, vi, wi = v[:, :, None], w[:, :, None], v[:, None], w[:, None]
-    dv = later[..., None] * (cross(wj, vi) - cross(wi, vj))  # d_j v_i = [xi_j, xi_i]_v
-    dw = later[..., None] * cross(wj, wi)
-    d2 = (cross(dw[:, :, :, None], x[:, None, None]) + cross(w[:, None, :, None], d1[:, :, None])
-          + t * dv[:, :, :, None])  # (B, j, i, K, 3)
-    out.append(np.einsum("bjiKc,Kc->bjiK", d2, e))
+    dv = later * (cross(wj, vi) - cross(wi, vj))  # d_j v_i = [xi_j, xi_i]_v, (B, j, i, 3)
+    dw = later * cross(wj, wi)
+    dxi = np.concatenate([dw, dv], -1)  # (B, j, i, 6)
+    y = cross(x, e[None])  # (B, K, 3)
+    u = cross(e[None, None], w[:, :, None])  # e x w_i, (B, i, K, 3)
+    # e . d2 = dw . y + t dv . e (one matmul) + d1_j . u_i (K a batch axis)
+    ye = np.concatenate([y, np.broadcast_to(t * e, y.shape)], -1)  # (B, K, 6)
+    d1u = np.moveaxis(d1, 2, 1) @ np.moveaxis(u, 2, 1).transpose(0, 1, 3, 2)  # (B, K, j, i)
+    out.append(_dot(dxi, ye) + np.moveaxis(d1u, 1, -1))
     if order == 1:
         return out
     E = e[None, None]  # (1, 1, K, 3)
-    y = cross(x, e[None])  # (B, K, 3)
     Z = cross(w[:, :, None], y[:, None]) + t * cross(v[:, :, None], E)  # (B, i, K, 3)
-    Y = t * cross(w[:, :, None], E)
-    F = _dot(np.concatenate([dw, dv], -1), np.concatenate([Z, Y], -1))  # (B, k, j, i, K)
-    G = _dot(cross(d1, E), dw).transpose(0, 1, 3, 4, 2)  # dw_ji . (d_k x x e), (B, k, j, i, K)
-    H = _dot(cross(d2, e[None, None, None]), w).transpose(0, 1, 2, 4, 3)  # w_i . (d_k d_j x x e)
-    out.append(later[:, :, None] * (F - F.transpose(0, 1, 3, 2, 4)) + G
+    F = _dot(dxi, np.concatenate([Z, -t * u], -1))  # (B, k, j, i, K)
+    G = _dot(cross(d1, E), dw).transpose(0, 1, 3, 4, 2)  # dw_ji . (d1_k x e), (B, k, j, i, K)
+    H = (_dot(dxi, np.concatenate([cross(x[:, None], u), t * u], -1))
+         + _dot(w, cross(d1[:, :, None], u[:, None])).transpose(0, 2, 1, 3, 4))
+    out.append(later[..., 0, None] * (F - F.transpose(0, 1, 3, 2, 4)) + G
                + G.transpose(0, 2, 1, 3, 4) + H)
     return out
 
