@@ -394,8 +394,8 @@ def describe(problem: Problem) -> list[str]:
         lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
                      f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
     lines.append(f"tasks on frames {', '.join(spec.frames)} ({len(spec.equations)} equations "
-                 "c(q) = 0, the holonomic constraints; F_c = dc/dq^T from the frames' "
-                 "Jacobians, dF_c from their kinematic Hessians, ddF_c by differences):")
+                 "c(q) = 0, the holonomic constraints; F_c = dc/dq^T, dF_c and ddF_c exact "
+                 "from the frames' Jacobians through the joints' twists):")
     for eq in spec.equations:
         lines.append(f"  {eq.label}")
     if spec.ik_iterations:
