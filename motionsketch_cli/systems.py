@@ -111,7 +111,10 @@ class Projected:
             # integration): P u = u - A (A^T A)^-1 A^T u by four small LAPACK-backed calls
             A = self.model.covectors(np.asarray(x, dtype=float)[None], 0)[0][0][0]
             u = np.asarray(u, dtype=float)
-            return u - A @ np.linalg.solve(A.T @ A, A.T @ u)
+            try:
+                return u - A @ np.linalg.solve(A.T @ A, A.T @ u)
+            except np.linalg.LinAlgError:  # F_c lost rank: no velocity (the path fails)
+                return np.full(u.shape, np.nan)
         return self._apply(x, u, 0)[1]
 
     def linearised(self, x: np.ndarray, u: np.ndarray

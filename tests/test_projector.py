@@ -153,6 +153,23 @@ def test_the_projected_system_and_its_jacobian():
         J = fd_jacobian(lambda y, i=i: system.velocity(y[None], u[i:i + 1])[0], x[i])
         np.testing.assert_allclose(f_x[i], J, atol=1e-8)
     np.testing.assert_allclose(system.controls(x, f), f, atol=1e-12)  # P P = P
+    # one point at a time (the followed path's integration): the same velocity
+    for i in range(len(x)):
+        np.testing.assert_allclose(system.velocity(x[i], u[i]), f[i], rtol=1e-12, atol=1e-14)
+
+
+def test_the_projected_velocity_where_the_covectors_lose_rank_is_not_finite():
+    # the integration of the controls then fails and says so; it must not raise
+    class Lost:  # a model whose three covectors vanish everywhere
+        state_names, n, m = tuple("abcde"), 5, 3
+
+        def covectors(self, x, order=0):
+            return (np.zeros(np.shape(x)[:-1] + (5, 3)),), np.arange(5)
+
+    system = Projected(Lost())
+    with np.errstate(all="ignore"):
+        assert not np.isfinite(system.velocity(np.zeros(5), np.ones(5))).any()
+        assert not np.isfinite(system.velocity(np.zeros((2, 5)), np.ones((2, 5)))).all()
 
 
 UNICYCLE_COVECTOR = """
