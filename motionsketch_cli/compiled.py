@@ -53,6 +53,16 @@ def load_source(source: str) -> dict[str, Callable]:
     return {name: namespace[name] for name in FUNCTIONS if name in namespace}
 
 
+#: A generated metric jet of more statements than this is evaluated numerically instead, from
+#: the frame's generated jet (:func:`connection.metric_jet`), on at most NUMERIC_METRIC_POINTS
+#: points: there every generated statement is a numpy call of fixed cost (about 1 us on the
+#: Chebyshev default's 14 nodes) and the numeric products cost some 25 calls whatever the
+#: metric.  At 14 nodes: two_link_circular (360 statements) 335 against 110 us, brockett (170)
+#: 143-182 against 89 us, two_link_vertical (71) 47 against 96 us.  On hundreds of points the
+#: generated code's elementwise work wins (circular, 248 points: 83 against 1474 us).
+GENERATED_METRIC_MAX, NUMERIC_METRIC_POINTS = 120, 64
+
+
 @dataclass(frozen=True)
 class CompiledProblem:
     """A problem's geometry as numpy code generated from sympy (a :class:`model.Model`).
@@ -132,7 +142,9 @@ class CompiledProblem:
         if self.form == "projector":
             A, active = self.covectors(x, order)
             jet = projector_metric(projector_jet(*A), k)
-        elif "metric0" in fn and fn["metric_form"]() == self.form:
+        elif "metric0" in fn and fn["metric_form"]() == self.form and not (
+                self.metric_statements > GENERATED_METRIC_MAX
+                and np.prod(np.shape(x)[:-1]) <= NUMERIC_METRIC_POINTS):
             jet = fn[f"metric{order}"](x, k)
             active = np.asarray(fn["active"](), dtype=np.intp)
         else:
@@ -143,6 +155,17 @@ class CompiledProblem:
             jet = connection.conformal(jet, (b, db[..., active],
                                              ddb[..., active[:, None], active]))
         return jet, active
+
+    @functools.cached_property
+    def metric_statements(self) -> int:
+        """How many statements the generated second metric jet has (0 without one): its cost
+        on a few points (:data:`GENERATED_METRIC_MAX`)."""
+        begin = self.source.find("def metric2(")
+        if begin < 0:
+            return 0
+        end = self.source.find("\ndef ", begin + 1)
+        body = self.source[begin:end if end > 0 else None]
+        return body.count("\n    _c") + body.count("\n    _u[")
 
     def drift(self, x: np.ndarray, order: int = 0
               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:

@@ -247,3 +247,27 @@ def test_christoffel_matches_geometry_christoffel_symbols():
     )
     assert np.abs(expected).max() > 1e-3  # a curved metric, not a trivial comparison
     _close(c.christoffel(x0[None], problem.k), expected[None], rtol=1e-10)
+
+
+@pytest.mark.parametrize("name", ["two_link_circular", "brockett"])
+def test_a_large_generated_metric_is_evaluated_numerically_on_few_points(name):
+    # on the Chebyshev default's few nodes a generated metric jet of hundreds of statements
+    # costs more than the numeric products of the frame's jet: the same numbers either way
+    from motionsketch_cli.compiled import GENERATED_METRIC_MAX, NUMERIC_METRIC_POINTS
+
+    model = compile_problem(load_problem(PROBLEMS / f"{name}.yaml"))
+    assert model.metric_statements > GENERATED_METRIC_MAX
+    x = model.sketch(np.linspace(0.05, 0.95, 14))
+    (G, dG, ddG), active = model.metric(x, K, order=2)
+    assert len(x) <= NUMERIC_METRIC_POINTS and list(active) == list(range(model.n))
+    gen = model.functions["metric2"](x, K)
+    act = np.asarray(model.functions["active"](), dtype=int)
+    assert_allclose(G, gen[0], rtol=1e-12, atol=1e-12 * np.abs(gen[0]).max())
+    assert_allclose(dG[:, act], gen[1], rtol=1e-11, atol=1e-11 * np.abs(gen[1]).max())
+    assert_allclose(ddG[:, act[:, None], act], gen[2], rtol=1e-10,
+                    atol=1e-10 * np.abs(gen[2]).max())
+    others = np.setdiff1d(np.arange(model.n), act)  # G does not depend on the others
+    assert np.abs(dG[:, others]).max(initial=0.0) <= 1e-12 * np.abs(dG).max()
+    # and on many points the generated code itself
+    many = model.sketch(np.linspace(0.0, 1.0, NUMERIC_METRIC_POINTS + 1))
+    assert list(model.metric(many, K, order=2)[1]) == list(act)
