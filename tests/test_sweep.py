@@ -827,3 +827,23 @@ def test_a_quiet_sweep_prints_nothing_when_port_8787_is_taken(problem, tmp_path)
         holder.close()
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
+
+
+def test_a_local_worker_ends_quietly_and_logs_only_what_is_critical():
+    # the preload of the local workers: SIGINT exits at once, and Dask's comm errors when the
+    # sweep closes its scheduler under a busy worker (a heartbeat traceback) stay unprinted
+    import logging
+
+    from motionsketch_cli import sweep_worker
+
+    names = ("distributed.worker", "distributed.core", "distributed.comm")
+    levels = {name: logging.getLogger(name).level for name in names}
+    handler = signal.getsignal(signal.SIGINT)
+    try:
+        sweep_worker.dask_setup(None)
+        assert signal.getsignal(signal.SIGINT) is sweep_worker._quiet_exit
+        assert all(logging.getLogger(name).level == logging.CRITICAL for name in names)
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
