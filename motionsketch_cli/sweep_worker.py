@@ -17,6 +17,10 @@ import signal
 from types import FrameType
 from typing import Any
 
+#: The Dask loggers a local worker keeps to CRITICAL.
+QUIET_LOGGERS = ("distributed", "distributed.worker", "distributed.core", "distributed.comm",
+                 "distributed.nanny", "distributed.utils_comm")
+
 
 def _quiet_exit(signum: int, frame: FrameType | None) -> None:
     os._exit(128 + signum)
@@ -25,6 +29,5 @@ def _quiet_exit(signum: int, frame: FrameType | None) -> None:
 def dask_setup(worker: Any) -> None:
     """Called by Dask in each worker process at start-up (the preload protocol)."""
     signal.signal(signal.SIGINT, _quiet_exit)
-    for name in ("distributed", "distributed.worker", "distributed.core", "distributed.comm",
-                 "distributed.nanny", "distributed.utils_comm"):
+    for name in QUIET_LOGGERS:
         logging.getLogger(name).setLevel(logging.CRITICAL)

@@ -836,7 +836,8 @@ def test_a_local_worker_ends_quietly_and_logs_only_what_is_critical():
 
     from motionsketch_cli import sweep_worker
 
-    names = ("distributed.worker", "distributed.core", "distributed.comm")
+    names = sweep_worker.QUIET_LOGGERS
+    assert {"distributed.worker", "distributed.comm"} <= set(names)
     levels = {name: logging.getLogger(name).level for name in names}
     handler = signal.getsignal(signal.SIGINT)
     try:
