@@ -18,13 +18,14 @@ geometry is computed here instead of by generated code.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
 from ..compiled import CompiledProblem
-from .tasks import Equation, evaluate
+from .tasks import Equation, TaskGroup, evaluate, task_groups
 
 
 @dataclass(frozen=True)
@@ -46,8 +47,13 @@ class RobotModel(CompiledProblem):
         x = np.asarray(x, dtype=float)
         batch = x.shape[:-1]
         kin = self.kinematics.frames(x.reshape(-1, self.n), self.frame_names)
-        out = evaluate(list(self.equations), kin, order)
+        out = evaluate(self.equations, kin, order, self.task_groups)
         return tuple(a.reshape(batch + a.shape[1:]) for a in out)
+
+    @functools.cached_property
+    def task_groups(self) -> list[TaskGroup]:
+        """The task equations stacked per frame, once (:func:`robots.tasks.task_groups`)."""
+        return task_groups(self.equations)
 
     def covectors(self, x: np.ndarray, order: int = 0
                   ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:

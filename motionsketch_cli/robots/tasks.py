@@ -76,25 +76,52 @@ def equations(kind: str, spec: object, frame: str, p0: np.ndarray, R0: np.ndarra
     raise ValueError(f"unknown task kind {kind!r}")
 
 
-def evaluate(eqs: list[Equation], kin: dict[str, tuple[np.ndarray, ...]], order: int
-             ) -> tuple[np.ndarray, ...]:
+@dataclass(frozen=True)
+class TaskGroup:
+    """The equations of one frame, stacked: their columns ``which`` in c, and per equation K
+    whether it moves with the frame's origin (``moves`` 1, a position) or is a direction
+    (0), its world vector ``e`` (K, 3), its local ``axis`` (K, 3; 0 for a position) and its
+    ``offset`` e . p0 (0 for a direction)."""
+
+    frame: str
+    which: list[int]
+    moves: np.ndarray
+    e: np.ndarray
+    axis: np.ndarray
+    offset: np.ndarray
+
+
+def task_groups(eqs: list[Equation] | tuple[Equation, ...]) -> list[TaskGroup]:
+    """The equations grouped by frame (:func:`evaluate`; a model computes them once)."""
+    groups = []
+    for frame in dict.fromkeys(eq.frame for eq in eqs):
+        which = [j for j, eq in enumerate(eqs) if eq.frame == frame]
+        mine = [eqs[j] for j in which]
+        position = np.array([eq.kind == "position" for eq in mine])
+        groups.append(TaskGroup(
+            frame, which, position.astype(float), np.stack([eq.e for eq in mine]),
+            np.stack([np.zeros(3) if eq.kind == "position" else eq.axis for eq in mine]),
+            np.array([eq.e @ eq.p0 if eq.kind == "position" else 0.0 for eq in mine])))
+    return groups
+
+
+def evaluate(eqs: list[Equation] | tuple[Equation, ...], kin: dict[str, tuple[np.ndarray, ...]],
+             order: int, groups: list[TaskGroup] | None = None) -> tuple[np.ndarray, ...]:
     """(c, dc[, ddc[, dddc]]) of the equations at B configurations, one derivative more than
     ``order`` (0, 1, 2: the jet of F_c = dc): shapes (B, m), (B, n, m), (B, n, n, m),
     (B, n, n, n, m), with ``ddc[b, a, i, j] = d^2 c_j / dq_a dq_i``, exact, from the frames'
     positions, rotations and Jacobians ``kin[frame] = (p (B, 3), R (B, 3, 3), J (B, 6, n))``
     through the joints' twists (:mod:`robots.twists`): a position equation differentiates
-    the frame's origin, a direction equation the axis R a fixed in the frame."""
+    the frame's origin, a direction equation the axis R a fixed in the frame.  ``groups``
+    are :func:`task_groups` of ``eqs``, computed here if not given."""
     B, n = next(iter(kin.values()))[2].shape[::2]
     m = len(eqs)
     out = [np.empty((B,) + (n,) * d + (m,)) for d in range(order + 2)]
-    for frame in dict.fromkeys(eq.frame for eq in eqs):
-        which = [j for j, eq in enumerate(eqs) if eq.frame == frame]
-        p, R, J = kin[frame][:3]
-        mine = [eqs[j] for j in which]
-        x = np.stack([p if eq.kind == "position" else R @ eq.axis for eq in mine], axis=1)
-        moves = np.array([eq.kind == "position" for eq in mine], dtype=float)
-        e = np.stack([eq.e for eq in mine])  # (K, 3)
-        offset = np.array([eq.e @ eq.p0 if eq.kind == "position" else 0.0 for eq in mine])
-        for d, cd in enumerate(projected_jet(x, moves, e, *twists(p, J), order)):
-            out[d][..., which] = cd - offset if d == 0 else cd
+    for group in task_groups(eqs) if groups is None else groups:
+        p, R, J = kin[group.frame][:3]
+        # the attached vectors: the origin for a position, R a for a direction
+        x = group.moves[:, None] * p[:, None, :] + np.einsum("bij,kj->bki", R, group.axis)
+        jets = projected_jet(x, group.moves, group.e, *twists(p, J), order)
+        for d, cd in enumerate(jets):
+            out[d][..., group.which] = cd - group.offset if d == 0 else cd
     return tuple(out)
