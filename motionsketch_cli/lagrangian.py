@@ -56,7 +56,6 @@ class Lagrangian(Protocol):
         ...
 
 
-
 def k_derivative(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray
                  ) -> np.ndarray:
     """dR/dk = R|_{k=1} - R|_{k=0}, exact: every Lagrangian here is affine in k."""
@@ -104,7 +103,6 @@ class Riemannian:
 
     def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
         return k_derivative(self, x, p, a)
-
 
 
 class ProjectorRiemannian:

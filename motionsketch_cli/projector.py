@@ -269,9 +269,7 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     n, m = A.shape[:2]
     c = k - 1.0
     eye = np.eye(n)[:, :, None]
-    act = np.asarray(active)
-    if len(act) and (np.diff(act) == 1).all():  # a slice indexes much faster than a list
-        active = slice(int(act[0]), int(act[-1]) + 1)
+    col, row = active_index(active)  # a slice indexes much faster than a list
     if m == 0:  # no covectors: G = I, no force
         G = np.broadcast_to(eye, (n, n) + p.shape[1:]).copy()
         if ddA is None:
@@ -287,7 +285,7 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Xw = E("aib,kib->kab", Ap, X)
     Xz = X - E("iab,kab->kib", A, Xw)  # P y = y - A A^+ y
     w, z = Xw[0], Xz[0]
-    pa = p[active]
+    pa = p[col]
     D = E("riab,rb->iab", dA, pa)
     Dw, DTz = E("iab,ab->ib", D, w), E("iab,ib->ab", D, z)
     ApTDTz = E("aib,ab->ib", Ap, DTz)
@@ -295,7 +293,7 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     PDw = Dw - E("iab,ab->ib", A, ApDw)
     b = c * (PDw + ApTDTz)
     if not second:
-        b[active] -= c * E("ib,riab,ab->rb", z, dA, w)
+        b[col] -= c * E("ib,riab,ab->rb", z, dA, w)
         return G, b
     # d_r A and (d_r A)^T on the vectors they meet: (4, r, n, M) and (4, r, m, M)
     Ym = np.empty((4,) + w.shape)
@@ -306,12 +304,12 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     PdAY = E("ijb,krjb->krib", P, dAY)
     ApTdATY = E("aib,krab->krib", Ap, dATY)
     U = PdAY[0] + ApTdATY[0]  # (d_r Q) p
-    b[active] -= c * E("ib,rib->rb", z, dAY[0])
+    b[col] -= c * E("ib,rib->rb", z, dAY[0])
     R = a + c * (a - Xz[1]) + b  # G a + b
     PDAp = E("icb,cjb->ijb", D - E("iab,acb->icb", A, E("aib,icb->acb", Ap, D)), Ap)
     Rp = c * (PDAp + PDAp.transpose(1, 0, 2))
-    Rp[:, active] += c * U.transpose(1, 0, 2)
-    Rp[active, :] -= c * U
+    Rp[:, col] += c * U.transpose(1, 0, 2)
+    Rp[col, :] -= c * U
     q = E("acb,rcb->rab", Winv, dATY[0]) - E("aib,rib->rab", Ap, dAY[0])
     ddAw = E("lmiab,ab->lmib", ddA, w)  # d_l d_m A w
     ddATz = E("lmiab,ib->lmab", ddA, z)
@@ -323,7 +321,6 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     H = 2 * (E("lmab,ab->mlb", ddATz, w) + E("lab,mab->mlb", dATY[0], q)
              - E("mib,lib->mlb", U, dAY[0]))
     Rx = np.zeros((n, n) + p.shape[1:])
-    Rx[:, active] = c * e.transpose(1, 0, 2)
-    block = (active, active) if isinstance(active, slice) else (act[:, None], act)
-    Rx[block] -= 0.5 * c * H.transpose(1, 0, 2)
+    Rx[:, col] = c * e.transpose(1, 0, 2)
+    Rx[row, col] -= 0.5 * c * H.transpose(1, 0, 2)
     return G, R, Rx, Rp
