@@ -115,7 +115,9 @@ class ProjectorRiemannian:
 
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
-        jet, active = self.model.covectors(x, order)
+        along = order == 2 and hasattr(self.model, "covectors_along")
+        jet, active = (self.model.covectors_along(x) if along
+                       else self.model.covectors(x, order))
         return geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k)
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:

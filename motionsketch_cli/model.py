@@ -22,6 +22,11 @@ Rules for an implementation (checked for every implementation by
   covectors) and the p admissible fields (none where the metric needs no basis,
   the projector form).
 * Covectors: ``covectors(x, order)`` is the jet of F_c alone, over its active states.
+  Optional: where F_c is the gradient of the holonomic constraints alone (its second
+  derivatives then symmetric in their three state indices), ``covectors_along(x)`` for
+  points x (M, n) may give ((F_c, dF_c, along), active) with ``along(V)`` = sum_s V[:, l, s]
+  ddF_c[:, s] for directions V (M, L, r): the projector form's Newton matrix needs ddF_c
+  only along two directions (:func:`projector.geodesic_terms`; the robots' kinematics).
 * Metric: ``metric(x, k, order)`` is the jet of G at penalty ``k``, an argument
   (no object holds k).  G must be symmetric positive definite where the frame
   has full rank; its jet must be consistent with its values (finite

@@ -168,7 +168,10 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Parameters
     ----------
     A, dA, ddA : ndarray, shapes (M, n, m), (M, r, n, m), (M, r, r, n, m)
-        The jet of F_c with derivative axes over the ``active`` states.
+        The jet of F_c with derivative axes over the ``active`` states.  Where F_c is a
+        gradient (d_s d_r A_ij symmetric in s, r, i), ``ddA`` may instead be a callable
+        ``along(V)`` -> sum_s V[:, l, s] ddA[:, s], shape (M, L, r, n, m): the terms need
+        it only along p and z (``Model.covectors_along``; computed points first).
     active : ndarray of int, shape (r,)
     p, a : ndarray, shape (M, n)
         v_t and v_tt (``a`` unused without ``ddA``).
@@ -178,7 +181,7 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     (G, b) without ``ddA``, shapes (M, n, n), (M, n); (G, R, R_x, R_p) with it.
     """
     M, n = p.shape
-    if M <= POINTS_FIRST_MAX or n >= POINTS_FIRST_STATES:
+    if M <= POINTS_FIRST_MAX or n >= POINTS_FIRST_STATES or callable(ddA):
         return _terms_points_first(A, dA, ddA, active, p, a, k)
     soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in (A, dA)]
     soa.append(None if ddA is None else np.ascontiguousarray(np.moveaxis(ddA, 0, -1)))
@@ -246,8 +249,13 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Rp[:, :, col] += cU.transpose(0, 2, 1)
     Rp[:, col, :] -= cU
     q = dATz @ Winv - dAw @ ApT  # rows q_r = (d_r A^+) p
-    DD = (pa[:, None, :] @ ddA.reshape(M, r, r * n * m)).reshape(M, r, n, m)  # sum_s p_s d_s d_r A
-    Hzz = ((z[:, None, None, None, :] @ ddA) @ w[:, None, None, :, None])[..., 0, 0]
+    if callable(ddA):  # gradient covectors: d_s d_r A_ij symmetric in s, r, i
+        T = ddA(np.stack([pa, z[:, col]], 1))  # along p and z: (M, 2, r, n, m)
+        DD, Hzz = T[:, 0], (T[:, 1][:, :, col] @ w[:, None, :, None])[..., 0]
+    else:
+        DD = (pa[:, None, :] @ ddA.reshape(M, r, r * n * m)).reshape(M, r, n, m)
+        Hzz = ((z[:, None, None, None, :] @ ddA) @ w[:, None, None, :, None])[..., 0, 0]
+    # DD = sum_s p_s d_s d_r A, Hzz[s, r] = z^T (d_s d_r A) w
     S1 = (DD @ w[:, None, :, None])[..., 0] + q @ D.transpose(0, 2, 1)
     S2 = (z[:, None, None, :] @ DD)[:, :, 0] - U @ D
     # e_m + (d_m Q) a = P (d_m A y_m + S1_m) + A^+T ((d_m A)^T y_n + S2_m)

@@ -89,6 +89,13 @@ def assert_exact_jet(eqs, kin, name, q, atol=1e-7):
     np.testing.assert_allclose(ddc, np.swapaxes(ddc, 0, 1), atol=1e-12)
     for axes in ((1, 0, 2, 3), (0, 2, 1, 3), (2, 1, 0, 3)):
         np.testing.assert_allclose(dddc, dddc.transpose(axes), atol=1e-12)
+    # the third derivatives along directions (the projector's Newton matrix) are dddc's
+    *lower, along = evaluate(eqs, kin.frames(q[None], (name,)), 2, along=True)
+    for a, b in zip(lower, (c, dc, ddc), strict=True):
+        np.testing.assert_array_equal(a[0], b)
+    V = np.random.default_rng(3).normal(size=(1, 2, len(q)))
+    np.testing.assert_allclose(along(V)[0], np.einsum("lk,kjim->ljim", V[0], dddc),
+                               atol=1e-12 * (1 + np.abs(dddc).max()))
     return dddc
 
 
@@ -137,6 +144,22 @@ def test_the_twists_differentiate_a_chain_with_a_prismatic_joint(tmp_path):
     eqs = [*equations("point", "fixed", "tool", p0, R0, "point"),
            *equations("axis", np.array([1.0, 0.0, 0.0]), "tool", p0, R0, "axis")]
     assert_exact_jet(eqs, kin, "tool", np.array([0.4, -0.3, 0.7]))
+
+
+def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_and_z():
+    # covectors_along (the tasks' gradients' second derivatives along directions) gives the
+    # same Newton blocks as the full (M, n, n, n, m) jet
+    from motionsketch_cli.projector import geodesic_terms
+
+    model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
+    rng = np.random.default_rng(4)
+    x = model.sketch(np.linspace(0.05, 0.95, 14)) + 0.05 * rng.normal(size=(14, model.n))
+    p, a = rng.normal(size=(2, 14, model.n))
+    full = geodesic_terms(*model.covectors(x, 2)[0], np.arange(model.n), p, a, 1e4)
+    jet, active = model.covectors_along(x)
+    lazy = geodesic_terms(*jet, active, p, a, 1e4)
+    for f, g in zip(full, lazy, strict=True):
+        np.testing.assert_allclose(g, f, rtol=1e-12, atol=1e-12 * np.abs(f).max())
 
 
 def test_the_ik_goal_keeps_every_task_and_moves_the_frame():

@@ -59,6 +59,15 @@ class RobotModel(CompiledProblem):
                   ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         return self._jet(x, order)[1:], np.arange(self.n)
 
+    def covectors_along(self, x: np.ndarray) -> tuple[tuple, np.ndarray]:
+        """((F_c, dF_c, along), active) at points x (M, n): the covectors are the tasks'
+        gradients, and ``along(V)`` (V (M, L, n)) their second derivatives contracted with
+        directions, ``sum_s V[:, l, s] ddF_c[:, s]`` (:class:`robots.tasks.TasksAlong`),
+        without the (M, n, n, n, m) tensor (the Model protocol's optional capability)."""
+        kin = self.kinematics.frames(np.asarray(x, dtype=float), self.frame_names)
+        return evaluate(self.equations, kin, 2, self.task_groups, along=True)[1:], \
+            np.arange(self.n)
+
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         return self.covectors(x, order)[0]  # p = 0: F is F_c
 

@@ -106,22 +106,45 @@ def task_groups(eqs: list[Equation] | tuple[Equation, ...]) -> list[TaskGroup]:
 
 
 def evaluate(eqs: list[Equation] | tuple[Equation, ...], kin: dict[str, tuple[np.ndarray, ...]],
-             order: int, groups: list[TaskGroup] | None = None) -> tuple[np.ndarray, ...]:
+             order: int, groups: list[TaskGroup] | None = None, along: bool = False
+             ) -> tuple:
     """(c, dc[, ddc[, dddc]]) of the equations at B configurations, one derivative more than
     ``order`` (0, 1, 2: the jet of F_c = dc): shapes (B, m), (B, n, m), (B, n, n, m),
     (B, n, n, n, m), with ``ddc[b, a, i, j] = d^2 c_j / dq_a dq_i``, exact, from the frames'
     positions, rotations and Jacobians ``kin[frame] = (p (B, 3), R (B, 3, 3), J (B, 6, n))``
     through the joints' twists (:mod:`robots.twists`): a position equation differentiates
     the frame's origin, a direction equation the axis R a fixed in the frame.  ``groups``
-    are :func:`task_groups` of ``eqs``, computed here if not given."""
+    are :func:`task_groups` of ``eqs``, computed here if not given.  With ``along`` (order
+    2) the third derivatives come as a :class:`TasksAlong`, contracted on demand."""
     B, n = next(iter(kin.values()))[2].shape[::2]
     m = len(eqs)
-    out = [np.empty((B,) + (n,) * d + (m,)) for d in range(order + 2)]
+    lazy = along and order == 2
+    out = [np.empty((B,) + (n,) * d + (m,)) for d in range(order + 2 - lazy)]
+    third = TasksAlong(m, [])
     for group in task_groups(eqs) if groups is None else groups:
         p, R, J = kin[group.frame][:3]
         # the attached vectors: the origin for a position, R a for a direction
         x = group.moves[:, None] * p[:, None, :] + np.einsum("bij,kj->bki", R, group.axis)
-        jets = projected_jet(x, group.moves, group.e, *twists(p, J), order)
+        jets = projected_jet(x, group.moves, group.e, *twists(p, J), order, along=lazy)
+        if lazy:
+            third.parts.append((group.which, jets.pop()))
         for d, cd in enumerate(jets):
             out[d][..., group.which] = cd - group.offset if d == 0 else cd
-    return tuple(out)
+    return (*out, third) if lazy else tuple(out)
+
+
+@dataclass(frozen=True)
+class TasksAlong:
+    """The tasks' third derivatives contracted over their first index with directions
+    (:class:`robots.twists.ThirdAlong` per frame, in the equations' columns):
+    ``along(V)[b, l, j, i, c] = sum_k V[b, l, k] d^3 c_c / dq_k dq_j dq_i``, V (B, L, n)."""
+
+    m: int
+    parts: list
+
+    def __call__(self, V: np.ndarray) -> np.ndarray:
+        B, L, n = V.shape
+        out = np.empty((B, L, n, n, self.m))
+        for which, third in self.parts:
+            out[..., which] = third(V)
+        return out

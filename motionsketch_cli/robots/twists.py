@@ -25,6 +25,8 @@ Joint order is Pinocchio's: a joint's parent comes before it.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -43,12 +45,13 @@ def twists(p: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def projected_jet(x: np.ndarray, moves: np.ndarray, e: np.ndarray, v: np.ndarray,
-                  w: np.ndarray, order: int) -> list[np.ndarray]:
+                  w: np.ndarray, order: int, along: bool = False) -> list:
     """[e.x, e.dx[, e.ddx[, e.dddx]]]: the jet of K scalars e_K . x_K, one order more than
     ``order``, for vectors ``x`` (B, K, 3) attached to a frame moved by the twists (v, w)
     (B, n, 3) -- points where ``moves`` (K,) is 1, directions where it is 0 -- along fixed
     world vectors ``e`` (K, 3).  Shapes (B, K), (B, i, K), (B, j, i, K), (B, k, j, i, K);
-    derivative axes outermost first (all symmetric).
+    derivative axes outermost first (all symmetric).  With ``along`` (and order 2) the
+    third derivatives come as a :class:`ThirdAlong`, contracted with directions on demand.
 
     The second and third derivatives are formed along e from the start (scalar triple
     products, e . (a x b) = a . (b x e)), so that no vector with two or three derivative
@@ -81,13 +84,61 @@ def projected_jet(x: np.ndarray, moves: np.ndarray, e: np.ndarray, v: np.ndarray
         return out
     E = e[None, None]  # (1, 1, K, 3)
     Z = cross(w[:, :, None], y[:, None]) + t * cross(v[:, :, None], E)  # (B, i, K, 3)
-    F = _dot(dxi, np.concatenate([Z, -t * u], -1))  # (B, k, j, i, K)
+    Zu = np.concatenate([Z, -t * u], -1)  # F_kji = dxi_kj . Zu_i
+    Xu = np.concatenate([cross(x[:, None], u), t * u], -1)  # H_kji = dxi_kj . Xu_i + ...
+    if along:
+        out.append(ThirdAlong(later[..., 0], dxi, dw, d1, u, w, Zu, Xu, E))
+        return out
+    F = _dot(dxi, Zu)  # (B, k, j, i, K)
     G = _dot(cross(d1, E), dw).transpose(0, 1, 3, 4, 2)  # dw_ji . (d1_k x e), (B, k, j, i, K)
-    H = (_dot(dxi, np.concatenate([cross(x[:, None], u), t * u], -1))
-         + _dot(w, cross(d1[:, :, None], u[:, None])).transpose(0, 2, 1, 3, 4))
+    H = _dot(dxi, Xu) + _dot(w, cross(d1[:, :, None], u[:, None])).transpose(0, 2, 1, 3, 4)
     out.append(later[..., 0, None] * (F - F.transpose(0, 1, 3, 2, 4)) + G
                + G.transpose(0, 2, 1, 3, 4) + H)
     return out
+
+
+@dataclass(frozen=True)
+class ThirdAlong:
+    """The third derivatives of :func:`projected_jet` contracted over their first index with
+    directions, without the n^3 tensor: ``along(V)[b, l, j, i, K] = sum_k V[b, l, k]
+    e . d_k d_j d_i x`` (shapes V (B, L, n) -> (B, L, n, n, K)).
+
+    Each term of the third derivative is linear in the factor carrying k (dxi_kj, d1_k or,
+    in G_jki, dw_ki), so the contraction goes into that factor first: with
+    dxi_Vj = sum_k V_k dxi_kj, d1_V = sum_k V_k d1_k and dw_Vi = sum_k V_k dw_ki,
+
+        sum_k V_k e . d_k d_j d_i x = [dxi_Vj . Zu_i - dxi_Vi . Zu_j] (j < i)
+            + dw_ji . (d1_V x e) + dw_Vi . (d1_j x e) + dxi_Vj . Xu_i + w_j . (d1_V x u_i),
+
+    O(L n^2 K) products instead of O(n^3 K): the Newton matrix of the projector form needs
+    its covectors' second derivatives only along p and P p (:func:`projector.geodesic_terms`).
+    """
+
+    later: np.ndarray  # (n, n): 1 where j < i
+    dxi: np.ndarray  # (B, k, j, 6): d_k xi_j = [dw, dv]
+    dw: np.ndarray  # (B, k, j, 3)
+    d1: np.ndarray  # (B, k, K, 3): d_k x
+    u: np.ndarray  # (B, i, K, 3): e x w_i
+    w: np.ndarray  # (B, j, 3)
+    Zu: np.ndarray  # (B, i, K, 6)
+    Xu: np.ndarray  # (B, i, K, 6)
+    E: np.ndarray  # (1, 1, K, 3)
+
+    def __call__(self, V: np.ndarray) -> np.ndarray:
+        B, n = self.w.shape[:2]
+        L, K = V.shape[1], self.u.shape[2]
+
+        def contract(a: np.ndarray) -> np.ndarray:  # sum_k V_k a_k, a (B, k, ...)
+            return (V @ a.reshape(B, n, -1)).reshape((B, L) + a.shape[2:])
+
+        dxiV, d1V, dwV = contract(self.dxi), contract(self.d1), contract(self.dw)
+        F = _dot(dxiV, self.Zu)  # (B, L, j, i, K)
+        T = self.later[..., None] * (F - F.transpose(0, 1, 3, 2, 4))
+        T += _dot(cross(d1V, self.E), self.dw).transpose(0, 1, 3, 4, 2)
+        T += _dot(cross(self.d1, self.E), dwV).transpose(0, 3, 1, 4, 2)
+        T += _dot(dxiV, self.Xu)
+        T += _dot(self.w, cross(d1V[:, :, None], self.u[:, None])).transpose(0, 2, 1, 3, 4)
+        return T.reshape(B, L, n, n, K)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
