@@ -124,13 +124,13 @@ class Kinematics:
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for b in range(B):
             pin.computeJointJacobians(model, data, X[b])
-            pin.updateFramePlacements(model, data)
             if order:
                 pin.computeJointKinematicHessians(model, data)
             for f, fid in enumerate(ids):
-                placement = data.oMf[fid]
-                p[f, b] = placement.translation
-                R[f, b] = placement.rotation
+                # only the frames asked for are placed (the Panda has 26)
+                placement = pin.updateFramePlacement(model, data, fid).homogeneous
+                p[f, b] = placement[:3, 3]
+                R[f, b] = placement[:3, :3]
                 J[f, b] = pin.getFrameJacobian(model, data, fid, frame)
                 if order:
                     h = pin.getFrameKinematicHessian(model, data, fid, frame)

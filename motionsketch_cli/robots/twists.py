@@ -25,6 +25,7 @@ Joint order is Pinocchio's: a joint's parent comes before it.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,7 +73,7 @@ def projected_jet(x: np.ndarray, moves: np.ndarray, e: np.ndarray, v: np.ndarray
     if order == 0:
         return out
     n = v.shape[1]
-    later = np.triu(np.ones((n, n)), 1)[..., None]  # later[j, i] = 1 for j < i: j moves axis i
+    later = _later(n)[..., None]  # later[j, i] = 1 for j < i: j moves axis i
     vj, wj, vi, wi = v[:, :, None], w[:, :, None], v[:, None], w[:, None]
     dv = later * (cross(wj, vi) - cross(wi, vj))  # d_j v_i = [xi_j, xi_i]_v, (B, j, i, 3)
     dw = later * cross(wj, wi)
@@ -142,6 +143,14 @@ class ThirdAlong:
         T += _dot(dxiV, self.Xu)
         T += _dot(self.w, cross(d1V[:, :, None], self.u[:, None])).transpose(0, 2, 1, 3, 4)
         return T.reshape(B, L, n, n, K)
+
+
+@functools.lru_cache(maxsize=16)
+def _later(n: int) -> np.ndarray:
+    """The (n, n) mask of joint pairs j < i (joint j moves joint i's axis), read-only."""
+    later = np.triu(np.ones((n, n)), 1)
+    later.flags.writeable = False
+    return later
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
