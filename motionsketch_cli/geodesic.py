@@ -180,8 +180,12 @@ class CovariantSystem:
                 return float("inf")
         return float(speed) if np.isfinite(speed) else float("inf")
 
-    def k_derivative(self, y: np.ndarray) -> np.ndarray:
-        """dR/dk at y (exact: R is affine in k; :meth:`lagrangian.Lagrangian.k_derivative`)."""
+    def k_derivative(self, y: np.ndarray, at_rest: bool = False) -> np.ndarray:
+        """dR/dk at y (exact: R is affine in k; :meth:`lagrangian.Lagrangian.k_derivative`);
+        ``at_rest``: y is a zero of R at this k (a converged curve), which the Lagrangian
+        may use (:meth:`lagrangian.Lagrangian.k_derivative_at_rest`)."""
+        if at_rest:
+            return self.lagrangian.k_derivative_at_rest(*self.grid.points(y), self.k).ravel()
         return self.lagrangian.k_derivative(*self.grid.points(y)).ravel()
 
     def linearise(self, y: np.ndarray, shift: float = 0.0) -> tuple[np.ndarray, BandedLU]:

@@ -55,6 +55,13 @@ class Lagrangian(Protocol):
         implementation, R at k = 1 minus R at k = 0)."""
         ...
 
+    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                             ) -> np.ndarray:
+        """dR/dk where R(x, p, a) = 0 at penalty k (a converged curve: the tangent
+        predictor's right-hand side), which may save an evaluation; the generic
+        implementation is :meth:`k_derivative`."""
+        ...
+
 
 def k_derivative(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray
                  ) -> np.ndarray:
@@ -104,6 +111,10 @@ class Riemannian:
     def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
         return k_derivative(self, x, p, a)
 
+    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                             ) -> np.ndarray:
+        return self.k_derivative(x, p, a)
+
 
 class ProjectorRiemannian:
     """L = p^T G p for the projector form G = k Q + P (:mod:`projector`), evaluated straight
@@ -133,6 +144,13 @@ class ProjectorRiemannian:
         covectors' jet instead of two."""
         G, b = self.split(x, p, 2.0)
         return np.einsum("...lj,...j->...l", G, a) + b - a
+
+    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                             ) -> np.ndarray:
+        """Where R = a + (k - 1) T vanishes, dR/dk = T = -a / (k - 1): no evaluation at all
+        (at k = 1, :meth:`k_derivative`).  At a curve Newton stopped on, R is what its last
+        step left (second order in that step), so T is that accurate."""
+        return -a / (k - 1.0) if k != 1.0 else self.k_derivative(x, p, a)
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -224,6 +242,10 @@ class Drifted:
 
     def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
         return k_derivative(self, x, p, a)
+
+    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                             ) -> np.ndarray:
+        return self.k_derivative(x, p, a)
 
 
 def lagrangian_for(model: Model) -> Lagrangian:

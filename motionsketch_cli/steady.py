@@ -263,7 +263,7 @@ def _tangent(system: CovariantSystem, lu: BandedLU, y: np.ndarray, k_next: float
     """The predictor y + k1 (1 - k1/k2) dy/dk, exact for y = y_inf + c/k."""
     k1 = system.k
     try:
-        dydk = lu.solve(-system.k_derivative(y))
+        dydk = lu.solve(-system.k_derivative(y, at_rest=True))  # y: Newton's last curve
     except np.linalg.LinAlgError:
         return y
     return y + k1 * (1 - k1 / k_next) * dydk if np.isfinite(dydk).all() else y

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 #: The cyclic shifts of (x, y, z): (a x b)_c = a_{c+1} b_{c+2} - a_{c+2} b_{c+1}.
 _NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])
 
