@@ -379,9 +379,15 @@ def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
 
 def _correction(u: np.ndarray, x: np.ndarray, iterations: int, misses: list[float],
                 message: str, begin: float) -> Correction:
-    """The Correction of a landing's best iterate, with its one-line message."""
+    """The Correction of a landing's best iterate, with its one-line message.
+
+    The controls it was given count as landed only where it stopped on them at once (they
+    met the tolerance): where it took steps and none did better (an energy landing that
+    wandered off on an unstable system), their residual on the grid -- defects the system
+    amplifies along the path, 8e-7 of them a 1e-4 miss for the double pendulum -- is no
+    landing, whatever its size."""
     worst = misses[iterations] if misses else np.inf
-    converged = worst <= LANDED
+    converged = worst <= LANDED and (iterations > 0 or len(misses) == 1)
     if converged:
         text = f"landed within {worst:.1e} of the goal in {iterations} Newton steps"
     elif not misses:

@@ -140,3 +140,30 @@ def test_midpoints_are_those_of_the_followed_spline(N):
     u = np.stack([np.sin(7 * t) + t**5, np.exp(t) * np.cos(3 * t)], axis=1)
     expected = CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))  # what controls.follow uses
     assert np.abs(midpoints(t, u) - expected).max() < 1e-13
+
+
+def test_controls_a_landing_only_wandered_away_from_have_not_landed():
+    # an energy landing on an unstable system: every step worse than the controls it was
+    # given, whose grid defects (8e-7) the system amplifies into a 1e-4 miss; only controls
+    # that met the tolerance at once (no step taken) count as landed
+    from motionsketch_cli.landing import _correction
+
+    u, x = np.zeros((3, 1)), np.zeros((3, 1))
+    wandered = _correction(u, x, 0, [8.2e-7, 1.9, 12.3, 7.2], "", 0.0)
+    assert not wandered.converged and "without landing" in wandered.message
+    assert _correction(u, x, 0, [3e-13], "", 0.0).converged
+    assert _correction(u, x, 2, [8.2e-7, 9.7e-10, 2.2e-15], "", 0.0).converged
+
+
+def test_the_urdf_double_pendulum_lands_on_250_points():
+    # there the energy landing wandered off and its untouched input, whose grid defects were
+    # 8.2e-7, was taken as landed: the followed path missed the goal by 1.1e-4
+    pytest.importorskip("pinocchio")
+    from motionsketch_cli import compile_problem, load_problem, solve
+
+    from .conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "double_pendulum_urdf.yaml")
+    s = solve(problem, compiled=compile_problem(problem), points=250)
+    assert s.correction.converged and s.correction.iterations > 0
+    assert s.corrected.errors.final_state_error < 1e-8
