@@ -15,6 +15,7 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
+from .landing import LANDED
 from .store import StoredResult
 
 SUMMARY = (
@@ -98,6 +99,13 @@ def report_table(result: StoredResult) -> Group:
         if worse > 10 * pure + 1e-9:
             notes.append(Text(f"note: the corrected path violates the holonomic constraints more "
                               f"than the GHF one (max |q| {worse:.2e} against {pure:.2e})",
+                              style="yellow"))
+        miss = corrected.get("final_state_error", 0.0)
+        if result.solver.get("correction_landed") and miss > LANDED:
+            # the landing's own integration on the grid said landed; the independent one not
+            notes.append(Text(f"note: the landed controls, integrated independently (DOP853), "
+                              f"miss the goal by {miss:.2e}: more than the landing's own "
+                              f"{LANDED:g} (an unstable system amplifies its grid defects)",
                               style="yellow"))
         notes.append(Text(f"correction: {result.solver.get('correction_message', '')}"))
     s = result.solver

@@ -115,6 +115,19 @@ def test_report_warns_when_the_correction_breaks_a_holonomic_constraint(shipped,
     assert "the corrected path violates the holonomic constraints more" in text
 
 
+def test_report_warns_when_the_landed_controls_miss_in_the_independent_check(shipped,
+                                                                             tmp_path):
+    from motionsketch_cli import write_result
+
+    out = write_result(tmp_path / "r.h5", shipped("two_link_vertical", method="steady"))
+    runner = CliRunner()
+    assert "integrated independently" not in runner.invoke(app, ["report", str(out)]).stdout
+    with h5py.File(out, "r+") as f:  # as if grid defects had grown along an unstable path
+        f["errors_corrected/final_state_error"][()] = 1.1e-4
+    text = " ".join(runner.invoke(app, ["report", str(out)]).stdout.split())  # unwrapped
+    assert "integrated independently (DOP853), miss the goal by 1.10e-04" in text
+
+
 def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch):
     import motionsketch_cli.controls as controls
     from motionsketch_cli.landing import correct_controls
