@@ -109,7 +109,9 @@ class SolverSettings:
     steps (0: uncapped).  ``newton_test``: how Newton accepts a step, ``residual`` (|R|_2
     decreases) or ``natural`` (Deuflhard's natural monotonicity, :func:`steady.newton`).
     A system with drift defaults to a genuine flow and the natural test (issue 12):
-    ``warm_s`` 10, ``warm_k`` 1000, ``warm_ds_max`` 0.2 (:data:`DRIFT_SOLVER`).
+    ``warm_s`` 10, ``warm_k`` 1000, ``warm_ds_max`` 0.2 (:data:`DRIFT_SOLVER`); the
+    projector form on holonomic constraints alone to ``warm_s`` 0.05
+    (:data:`HOLONOMIC_PROJECTOR_SOLVER`).
     ``landing``: each landing step takes the least ``change`` of the controls, or the
     controls of least ``energy`` (:func:`landing.correct_controls`; the default with
     drift, where the pure controls miss by O(1) and the change is no longer small);
@@ -694,6 +696,14 @@ def _obstacles(fields: _Fields, state: tuple[sp.Symbol, ...],
 #: a flow of s = 10 at k = 1e3 in steps of at most 0.2 leaves them.
 DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_test": "natural",
                 "landing": "energy", "discretisation": "differences"}
+#: ... and for the projector form on holonomic constraints alone (arms, a robot's tasks): no
+#: non-holonomic stationary curve (the unicycle's line) to leave, and the flow on G = I + (k-1) Q,
+#: whose admissible block is the identity, needs four warm-up steps (s = 0.085), not five
+#: (0.34): measured (issue 9) on the rail, the three Panda problems and the two-link arms in
+#: this form, on nodes and on differences, the same Newton iterations; the seed form does not
+#: share it (the circular arm fails Newton from s = 0.085), nor do covectors without fields
+#: (2-6 more Newton iterations on differences).
+HOLONOMIC_PROJECTOR_SOLVER = {"warm_s": 0.05}
 LANDINGS = ("change", "energy")
 NEWTON_TESTS = ("residual", "natural")
 #: Why a system with drift takes no other metric form.
@@ -701,10 +711,13 @@ DRIFT_FORM = ("a system with drift uses the energy form G = F^-T D F^-1 (its act
               "k |a_c|^2 + |u|^2): give `form: energy` or none")
 
 
-def _solver(fields: _Fields, drifting: bool = False) -> SolverSettings:
+def _solver(fields: _Fields, drifting: bool = False, holonomic_projector: bool = False
+            ) -> SolverSettings:
     allowed = tuple(SolverSettings.__dataclass_fields__)
     raw = fields.mapping(fields.data.get("solver"), "solver", allowed)
-    default = SolverSettings(**DRIFT_SOLVER) if drifting else SolverSettings()
+    default = (SolverSettings(**DRIFT_SOLVER) if drifting
+               else SolverSettings(**HOLONOMIC_PROJECTOR_SOLVER) if holonomic_projector
+               else SolverSettings())
     values: dict[str, Any] = {}
     for key, value in raw.items():
         path = f"solver.{key}"
@@ -863,7 +876,9 @@ def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str 
 
         default_sketch = consistent_sketch(start, goal, mechanics.n_q, horizon)
     sketch = _sketch(fields, state, params, start, goal, horizon, default_sketch)
-    solver = _solver(fields, drifting)
+    # F_c the holonomic gradients alone: given, and no non-holonomic covector beside them
+    solver = _solver(fields, drifting, holonomic_projector=form == "projector"
+                     and bool(holonomic) and not nonholonomic)
 
     barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, state, params)

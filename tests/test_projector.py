@@ -204,6 +204,29 @@ def test_a_projector_solve_of_a_nonholonomic_system_lands():
     assert solution.corrected.errors.final_state_error < 1e-6
 
 
+def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constraints():
+    # one backward-Euler step fewer where no non-holonomic stationary curve is to be left
+    # (HOLONOMIC_PROJECTOR_SOLVER, measured): the rail and the arms in the projector form; the
+    # seed form, covectors without holonomic constraints and a file's own value keep theirs
+    from motionsketch_cli.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
+
+    short, usual = HOLONOMIC_PROJECTOR_SOLVER["warm_s"], SolverSettings().warm_s
+    assert short < usual
+    rail = (PROBLEMS / "three_link_rail.yaml").read_text()
+    assert problem_from_text(rail).solver.warm_s == short
+    vertical = (PROBLEMS / "two_link_vertical.yaml").read_text()
+    assert problem_from_text(vertical).solver.warm_s == usual  # form: seed
+    assert problem_from_text(vertical.replace("form: seed", "form: projector")
+                             ).solver.warm_s == short
+    assert problem_from_text(UNICYCLE_COVECTOR).solver.warm_s == usual
+    own = UNICYCLE_COVECTOR.replace("{points: 120}", "{points: 120, warm_s: 0.3}")
+    assert problem_from_text(own).solver.warm_s == 0.3
+    assert problem_from_text(rail.replace("solver:\n", "solver:\n  warm_s: 0.3\n")
+                             ).solver.warm_s == 0.3
+    solution = solve(problem_from_text(rail), method="steady")
+    assert solution.status == "finished" and solution.steady.warm_steps == 4
+
+
 # ------------------------------------------------------------- the arm it is for
 
 

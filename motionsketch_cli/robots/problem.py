@@ -283,7 +283,8 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
         equations=tuple(eqs), frames=frames, ik_residual=residual, ik_iterations=iterations,
         kinematics=kin)
     problem = Problem(name=name, description=description, state_names=names, k=k,
-                      form="projector", start=start, goal=goal, solver=_solver(fields),
+                      form="projector", start=start, goal=goal,
+                      solver=_solver(fields, holonomic_projector=True),
                       sketch=_sketch(fields, state, {}, start, goal), obstacles=obstacles,
                       barrier=(barrier_c, barrier_p), source=source, text=text, lines=lines,
                       robot=spec)
