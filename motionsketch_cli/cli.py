@@ -193,8 +193,10 @@ def solve(
     if status is Status.INTERRUPTED:
         err.print(one_line(f"{where}: {solution.message}"), markup=False)
     elif status is not Status.FINISHED:
-        what = "the steady solve failed" if status is Status.NEWTON_FAILED else \
-            "the flow stopped early"
+        what = {Status.NEWTON_FAILED: "the steady solve failed",
+                Status.UNDER_RESOLVED: "the plan is under-resolved",
+                Status.COLLIDES: "the path enters an obstacle"}.get(status,
+                                                                  "the flow stopped early")
         err.print(one_line(f"{where}: {what} ({status}): {solution.message}"), markup=False)
     code = exit_code(status, interrupts.exit_code())
     if code:

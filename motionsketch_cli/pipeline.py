@@ -110,10 +110,28 @@ class Solution:
                        # under-resolved where the adaptive nodes reached their cap; nodes
                        # given by the user are their choice (the message gives the tail)
                        self.spectral is None or self.spectral.resolved
-                       or not self.spectral.adaptive)
+                       or not self.spectral.adaptive,
+                       collides=self.clearance < 0)
+
+    @property
+    def clearance(self) -> float:
+        """The least clearance to the obstacles of the delivered path: the followed one of
+        the landed controls, else of the GHF controls (+inf without obstacles, or before the
+        controls are integrated)."""
+        delivered = self.corrected or self.controls
+        return float(delivered.errors.min_clearance) if delivered is not None else np.inf
 
     @property
     def message(self) -> str:
+        text = self._stages_message
+        if self.clearance < 0:
+            which = "landed" if self.corrected is not None else "GHF"
+            text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "
+                     "obstacle (min_clearance < 0)")
+        return text
+
+    @property
+    def _stages_message(self) -> str:
         if self.steady is None:
             return self.flow.message
         if self.method != "auto" and not self.steady.converged:

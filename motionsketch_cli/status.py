@@ -21,7 +21,10 @@ How a solve's status follows from its stages (:func:`combine`)::
                                                                 the message says the polish
                                                                 failed)
     auto    finished               interrupted                  interrupted
+    (any)   finished, but the delivered path enters an obstacle  collides
 
+The delivered path is the followed one of the landed controls (of the GHF controls where
+no landing ran): a plan that keeps clear can still be followed into an obstacle.
 A steady solve's warm-up may stop short of ``warm_s`` (``stalled``) and Newton
 still converge from where it got: the solve is then finished.  On Chebyshev nodes a
 finished steady solve whose plan stays under-resolved on the most nodes the adaptive
@@ -46,6 +49,7 @@ class Status(str, Enum):
     STALLED = "stalled"
     NEWTON_FAILED = "newton_failed"
     UNDER_RESOLVED = "under_resolved"
+    COLLIDES = "collides"
     INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
@@ -73,15 +77,22 @@ MEANINGS = {
     Status.NEWTON_FAILED: "Newton (with continuation in k) did not converge at the target k",
     Status.UNDER_RESOLVED: "the plan converged, but on the most Chebyshev nodes allowed its "
                            "trailing coefficients are still above the tolerance",
+    Status.COLLIDES: "the solve finished, but the path its controls drive passes through "
+                     "an obstacle (min_clearance < 0): no safe plan",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
 }
 
 
 def combine(method: str, flow: Status, newton: Status | None,
-            resolved: bool = True) -> Status:
+            resolved: bool = True, collides: bool = False) -> Status:
     """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
-    solve's statuses, and whether a Chebyshev plan is ``resolved``: the table of the
-    module docstring."""
+    solve's statuses, whether a Chebyshev plan is ``resolved`` and whether the delivered
+    path ``collides`` with an obstacle: the table of the module docstring."""
+    status = _combine(method, flow, newton, resolved)
+    return Status.COLLIDES if collides and status is Status.FINISHED else status
+
+
+def _combine(method: str, flow: Status, newton: Status | None, resolved: bool) -> Status:
     if method == "flow" or newton is None:
         return flow
     if newton is Status.INTERRUPTED:

@@ -62,6 +62,10 @@ def test_no_import_circle():
 ])
 def test_the_combine_table(method, flow, newton, expected):
     assert combine(method, flow, newton) is expected
+    # a delivered path through an obstacle turns a finished solve, and only a finished one,
+    # into a collision
+    colliding = combine(method, flow, newton, collides=True)
+    assert colliding is (Status.COLLIDES if expected is Status.FINISHED else expected)
 
 
 def test_every_status_has_a_meaning_and_an_exit_code():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import h5py
 import numpy as np
 import pytest
 import sympy as sp
@@ -11,6 +12,7 @@ from motionsketch_cli import compile_problem, problem_from_text, solve
 from motionsketch_cli.cli import app
 from motionsketch_cli.errors import ControllabilityError, GeometryError, ProblemValueError
 from motionsketch_cli.geometry import build_geometry, lie_bracket
+from motionsketch_cli.status import exit_code
 
 UNICYCLE = """\
 name: unicycle
@@ -224,8 +226,24 @@ def test_obstacle_is_avoided_only_with_the_barrier(shipped, problems_dir):
     assert solution.controls.errors.min_clearance_planned > 0
     text = (problems_dir / "unicycle_obstacle.yaml").read_text()
     bare = solve(problem_from_text(text.replace("c: 1, p: 2", "c: 0, p: 2")))
-    assert bare.status == "finished"
     assert bare.controls.errors.min_clearance < 0  # straight through the disc
+    # finished, but no safe plan: the solve says so (status and message, exit code 1)
+    assert bare.status == "collides" and "into an obstacle" in bare.message
+    assert exit_code(bare.status) == 1
+
+
+def test_a_colliding_solve_exits_1_with_one_line_and_keeps_its_result(problems_dir, tmp_path):
+    text = (problems_dir / "unicycle_obstacle.yaml").read_text().replace("c: 1, p: 2",
+                                                                         "c: 0, p: 2")
+    (tmp_path / "bare.yaml").write_text(text)
+    out = tmp_path / "bare.h5"
+    result = CliRunner().invoke(app, ["solve", str(tmp_path / "bare.yaml"), "-o", str(out),
+                                      "-q"])
+    assert result.exit_code == 1
+    assert "the path enters an obstacle (collides)" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    with h5py.File(out) as f:
+        assert f["solver/status"][()].decode() == "collides"
 
 
 def test_plot_draws_obstacles(shipped, tmp_path):

@@ -293,7 +293,7 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
 
     problem = load_problem(PROBLEMS / "panda_obstacle.yaml")
     free = solve(dataclasses.replace(problem, barrier=(0.0, problem.barrier[1])))
-    assert free.status == Status.FINISHED
+    assert free.status == Status.COLLIDES  # finished, but through the sphere
     assert free.corrected.errors.min_clearance < -0.009  # through the 1 cm sphere's middle
     s = solve(problem)
     assert s.status == Status.FINISHED and s.compiled.has_barrier
