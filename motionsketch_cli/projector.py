@@ -243,7 +243,7 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     U = dAw @ P + dATz @ Ap  # rows U_r = (d_r Q) p
     b[:, col] -= c * (dAw @ z[:, :, None])[..., 0]
     R = a + c * (a - Xz[:, :, 1]) + b  # G a + b
-    PDAp = (D - A @ (Ap @ D)) @ Ap
+    PDAp = (P @ D) @ Ap
     Rp = c * (PDAp + PDAp.transpose(0, 2, 1))
     cU = c * U
     Rp[:, :, col] += cU.transpose(0, 2, 1)
