@@ -83,7 +83,19 @@ def flow_linearisation(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, k: 
     return Minv, A, Minv @ Rx, Minv @ Rp
 
 
-class Riemannian:
+class _EvaluatedInK:
+    """dR/dk by evaluation (:func:`k_derivative`), at rest as anywhere: the Lagrangians whose
+    R at a zero gives no shortcut."""
+
+    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        return k_derivative(self, x, p, a)
+
+    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                             ) -> np.ndarray:
+        return self.k_derivative(x, p, a)
+
+
+class Riemannian(_EvaluatedInK):
     """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10)."""
 
     def __init__(self, model: Model) -> None:
@@ -108,12 +120,6 @@ class Riemannian:
         R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         return R, Rx, Rp, G
 
-    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return k_derivative(self, x, p, a)
-
-    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
-                             ) -> np.ndarray:
-        return self.k_derivative(x, p, a)
 
 
 class ProjectorRiemannian:
@@ -123,11 +129,12 @@ class ProjectorRiemannian:
 
     def __init__(self, model: Model) -> None:
         self.model = model
+        # the optional capability of the Model protocol, where the model has it
+        self._along = getattr(model, "covectors_along", None)
 
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
-        along = order == 2 and hasattr(self.model, "covectors_along")
-        jet, active = (self.model.covectors_along(x) if along
+        jet, active = (self._along(x) if order == 2 and self._along is not None
                        else self.model.covectors(x, order))
         return geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k)
 
@@ -157,7 +164,7 @@ class ProjectorRiemannian:
         return flow_linearisation(self, x, p, k)
 
 
-class Drifted:
+class Drifted(_EvaluatedInK):
     """L = w^T G(x) w with w = p - T f0(x): the affine GHF (Liu, Fan & Belabbas 2019).
 
     For xdot = f0 + F_d u over [0, T] with G = F^-T D F^-1, F = [F_c F_d], the action
@@ -240,12 +247,6 @@ class Drifted:
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return flow_linearisation(self, x, p, k)
 
-    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return k_derivative(self, x, p, a)
-
-    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
-                             ) -> np.ndarray:
-        return self.k_derivative(x, p, a)
 
 
 def lagrangian_for(model: Model) -> Lagrangian:

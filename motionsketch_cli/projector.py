@@ -268,8 +268,8 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
 
 
 def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
-                   active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
-                   k: float) -> tuple[np.ndarray, ...]:
+                       active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
+                       k: float) -> tuple[np.ndarray, ...]:
     """:func:`geodesic_terms` by einsum with the points the *last* axis of every array
     (shapes (n, m, M), (r, n, m, M), ...), so that each contraction runs over the points
     in its inner loop."""
