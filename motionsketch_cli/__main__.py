@@ -7,11 +7,20 @@ and exit code 130 / 143, never a traceback.
 
 from __future__ import annotations
 
+import gc
 import sys
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``msketch`` with ``argv`` (default: the command line); returns the exit code."""
+    """Run ``msketch`` with ``argv`` (default: the command line); returns the exit code.
+
+    Run as the process's own command (no ``argv``), it ends by moving every object left into
+    the collector's permanent generation (:func:`gc.freeze`): the interpreter's exit then
+    does not search the imported modules' millions of objects for reference cycles, 0.3-0.5 s
+    of every command that loaded sympy, scipy or Dask (measured: a solve's exit 0.45 s ->
+    0.06 s).  What the command wrote is closed by then; only the finalizers of objects in
+    unreachable cycles are skipped, as at any exit the operating system reclaims the memory.
+    """
     from . import interrupts
 
     interrupts.install()
@@ -28,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"msketch: interrupted ({interrupts.name()}); nothing was written\n")
         code = interrupts.exit_code()
     interrupts.forget()
+    if argv is None:
+        gc.freeze()
     return code
 
 

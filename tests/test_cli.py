@@ -184,3 +184,23 @@ def test_report_without_a_file_summarises_the_results_folder(small_arm, tmp_path
         assert data[1]["final_state_error"] == f["errors/final_state_error"][()]
         assert data[1]["points"] == 60 and data[1]["form"] == "projector"
     assert "error" in data[0] and "energy" in data[2]
+
+
+def test_the_command_line_freezes_its_objects_before_exit_and_a_call_from_python_does_not(
+        monkeypatch, capsys):
+    # the interpreter's exit then skips collecting them (0.4 s of sympy/scipy/Dask objects)
+    import gc
+    import sys
+
+    from motionsketch_cli.__main__ import main
+
+    before = gc.get_freeze_count()
+    try:
+        assert main(["--version"]) == 0
+        assert gc.get_freeze_count() == before  # a caller's objects stay collectable
+        monkeypatch.setattr(sys, "argv", ["msketch", "--version"])
+        assert main() == 0
+        assert gc.get_freeze_count() > before
+    finally:
+        gc.unfreeze()
+    assert capsys.readouterr().out.count("msketch") == 2
