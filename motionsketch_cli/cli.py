@@ -382,8 +382,11 @@ def sweep(
             sw.check_scheduler(scheduler)
         # absolute: remote workers write where the sweep reads (their folder is not ours)
         output = output.absolute()
+        has_dask = importlib.util.find_spec("distributed") is not None
+        if has_dask and not serial and scheduler is None:
+            sw.start_worker_server()  # its imports on the other core while the runs are planned
         runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
-        if not serial and importlib.util.find_spec("distributed") is None:
+        if not (serial or has_dask):
             raise ProblemValueError("msketch sweep runs on Dask: pip install "
                                     "'motionsketch[sweep]' (or run it with --serial)",
                                     field="--scheduler" if scheduler else None)

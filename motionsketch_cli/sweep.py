@@ -65,6 +65,18 @@ WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s"}
+#: The modules a sweep's local worker processes start with (:func:`start_worker_server`):
+#: Dask and what :func:`execute` imports for a symbolic problem (a robot's Pinocchio loads in
+#: its first run).
+WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep_worker",
+                  "motionsketch_cli.sweep", "motionsketch_cli.problem",
+                  "motionsketch_cli.expressions", "motionsketch_cli.pipeline",
+                  "motionsketch_cli.cache", "motionsketch_cli.store", "motionsketch_cli.report")
+#: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
+#: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
+#: same hash seed in every worker), which a worker forked from the server inherits instead.
+WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                  "MALLOC_TRIM_THRESHOLD_": "65536", "PYTHONHASHSEED": "6640"}
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
 #: The runs' YAML is written by libyaml where PyYAML has it (ten times faster than the pure
@@ -469,6 +481,50 @@ def _remove_stale_temporaries(runs: list[Run]) -> None:
                 stale.unlink(missing_ok=True)
 
 
+#: The environment and working folder the worker server was started with (a worker forked from
+#: it has them, not the sweep's own: :func:`start_worker_server`).
+_SERVER: tuple[dict[str, str], str] | None = None
+
+
+def start_worker_server() -> bool:
+    """Start the process the local workers will be forked from, importing
+    :data:`WORKER_PRELOAD` while this one plans the runs; returns whether the workers can be
+    forked from it: the ``forkserver`` start method of :mod:`multiprocessing` exists (not on
+    Windows) and this process's environment and working folder are still those the server
+    started with (else they are spawned, as Dask does by default, and see the current ones).
+
+    A worker spawned afresh imports Dask (0.3 s) before it registers and the solver (sympy,
+    scipy, h5py: 0.7 s) in its first run, one worker beside the other, after the runs are
+    planned and the cluster is asked for; forked from this server it has both at once, and the
+    server did the imports on the second core while the first validated the runs.  Measured on
+    the 24-run unicycle sweep, 2 workers: the first run starts 1.1 s after the command instead
+    of 2.0 s, and the cluster closes in 0.03 s instead of 0.45 (its forked workers end without
+    tearing down their own interpreters' imports).  Nothing runs in it but imports, so a bad
+    run is still refused before any cluster starts; it ends with this process.
+    """
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    global _SERVER
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    now = (dict(os.environ), os.getcwd())
+    if _SERVER is None:
+        multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_PRELOAD))
+        _SERVER = now
+    saved = {key: os.environ.get(key) for key in WORKER_ENVIRON}
+    os.environ.update(WORKER_ENVIRON)  # the server's own, read by its numpy at import
+    try:
+        multiprocessing.forkserver.ensure_running()  # (again if it died)
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key)
+            else:
+                os.environ[key] = value
+    return _SERVER == now
+
+
 def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict], None], *,
                  workers: int | None, scheduler: str | None) -> None:
     """The runs ``todo`` on Dask: a LocalCluster of ``workers`` single-threaded processes,
@@ -483,50 +539,56 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
                                                      "distributed.worker", "distributed.core")]
     for logger in loggers:
         logger.setLevel(logging.ERROR)  # its worker restarts are expected
-    cluster = None
-    if scheduler is None:
-        with dask.config.set(WORKER_CONFIG):  # the workers inherit it
+    local = scheduler is None
+    # a local cluster's workers inherit WORKER_CONFIG, and their nannies fork them from the
+    # worker server where it runs, for as long as the cluster does (a worker that died too)
+    config = {**WORKER_CONFIG, **({"distributed.worker.multiprocessing-method": "forkserver"}
+                                  if start_worker_server() else {})} if local else {}
+    with dask.config.set(config):
+        cluster = None
+        if local:
             cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1,
                                    threads_per_worker=1, processes=True,
                                    dashboard_address=":0",  # no fixed port
                                    silence_logs=logging.ERROR,
                                    preload=["motionsketch_cli.sweep_worker"])
-        client = Client(cluster)
-    else:
+            client = Client(cluster)
+        else:
+            try:
+                client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ProblemValueError(f"cannot reach the Dask scheduler at {scheduler} "
+                                        f"({shorten(exc)})", field="--scheduler") from None
+        futures: dict[Any, int] = {}
         try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ProblemValueError(f"cannot reach the Dask scheduler at {scheduler} "
-                                    f"({shorten(exc)})", field="--scheduler") from None
-    try:
-        # the larger runs first (longest processing time first): the last ones to finish are
-        # then short, and the workers run out of work together
-        futures = {client.submit(execute, runs[i], key=f"msketch-{runs[i].label}-{i}-"
-                                 f"{runs[i].sha256[:8]}", pure=False, retries=1,
-                                 priority=int(runs[i].cost)): i
-                   for i in todo}
-        # poll rather than wait in Dask's event loop: a Ctrl-C then lands in this loop's
-        # sleep, not inside Dask's synchronisation (which prints a traceback on it)
-        pending = dict(futures)
-        while pending:
-            finished = [future for future in pending if future.done()]
-            for future in finished:
-                i = pending.pop(future)
-                try:
-                    row = future.result()
-                except Exception as exc:  # noqa: BLE001 -- a run that failed twice: a row
-                    row = _row(runs[i], {"status": "error", "message": f"{type(exc).__name__}"
-                                         f": {shorten(exc)}", "worker": "-"})
-                record(i, row)
-            if not finished:
-                time.sleep(POLL_S)
-    except BaseException:  # an interruption: the one-line message says it; what the scheduler
-        # logs of the runs cancelled under it (a gather in flight: "Couldn't gather keys") not
-        for logger in loggers:
-            logger.setLevel(logging.CRITICAL)
-        raise
-    finally:
-        client.cancel(list(futures), force=True)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            # the larger runs first (longest processing time first): the last ones to finish
+            # are then short, and the workers run out of work together
+            futures = {client.submit(execute, runs[i], key=f"msketch-{runs[i].label}-{i}-"
+                                     f"{runs[i].sha256[:8]}", pure=False, retries=1,
+                                     priority=int(runs[i].cost)): i
+                       for i in todo}
+            # poll rather than wait in Dask's event loop: a Ctrl-C then lands in this loop's
+            # sleep, not inside Dask's synchronisation (which prints a traceback on it)
+            pending = dict(futures)
+            while pending:
+                finished = [future for future in pending if future.done()]
+                for future in finished:
+                    i = pending.pop(future)
+                    try:
+                        row = future.result()
+                    except Exception as exc:  # noqa: BLE001 -- a run that failed twice
+                        row = _row(runs[i], {"status": "error", "worker": "-", "message":
+                                             f"{type(exc).__name__}: {shorten(exc)}"})
+                    record(i, row)
+                if not finished:
+                    time.sleep(POLL_S)
+        except BaseException:  # an interruption: the one-line message says it; what the
+            # scheduler logs of the runs cancelled under it ("Couldn't gather keys") not
+            for logger in loggers:
+                logger.setLevel(logging.CRITICAL)
+            raise
+        finally:
+            client.cancel(list(futures), force=True)
+            client.close()
+            if cluster is not None:
+                cluster.close()

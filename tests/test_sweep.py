@@ -438,6 +438,73 @@ def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_p
     assert dask.config.get("distributed.worker.profile.enabled") is True  # only for them
 
 
+WORKER_SERVER_PROBE = """
+import json, multiprocessing, os, sys
+from motionsketch_cli import sweep as sw
+
+before = dict(os.environ)
+started = sw.start_worker_server()
+probe = ("import json, os, sys; json.dump({'modules': sorted(sys.modules), 'environ': "
+         "dict(os.environ), 'cwd': os.getcwd()}, open(sys.argv[1], 'w'))")
+sys.argv[1:] = [sys.argv[1]]
+child = multiprocessing.get_context("forkserver").Process(target=exec, args=(probe,))
+child.start()
+child.join()
+os.environ["MSKETCH_PROBE_CHANGED"] = "1"
+changed = sw.start_worker_server()
+del os.environ["MSKETCH_PROBE_CHANGED"]
+json.dump({"started": started, "unchanged": dict(os.environ) == before, "changed": changed,
+           "restored": sw.start_worker_server(), "in_parent": sorted(sys.modules)},
+          open(sys.argv[1] + ".parent", "w"))
+"""
+
+
+def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path):
+    # a fresh interpreter: the forkserver is a process-wide singleton
+    from motionsketch_cli import sweep as sw
+
+    probe = tmp_path / "child.json"
+    subprocess.run([sys.executable, "-c", WORKER_SERVER_PROBE, str(probe)], check=True,
+                   cwd=tmp_path, timeout=120)
+    parent = json.loads(Path(f"{probe}.parent").read_text())
+    child = json.loads(probe.read_text())
+    assert parent["started"] and parent["unchanged"]  # this process's environment untouched
+    assert set(sw.WORKER_PRELOAD) <= set(child["modules"])  # imported before the fork
+    assert {"sympy", "scipy.integrate", "h5py"} <= set(child["modules"])
+    assert "sympy" not in parent["in_parent"]  # imported there, not here
+    for key, value in sw.WORKER_ENVIRON.items():  # numpy loaded with one BLAS thread
+        assert child["environ"][key] == value
+    assert child["cwd"] == str(tmp_path)
+    # a changed environment: the workers are spawned (and see it); as before: forked again
+    assert parent["changed"] is False and parent["restored"] is True
+
+
+@pytest.mark.parametrize("forked", [True, False])
+def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_path,
+                                                                   monkeypatch, forked):
+    import dask
+    import dask.distributed
+
+    from motionsketch_cli import sweep as sw
+
+    seen = {}
+
+    class Started(Exception):
+        pass
+
+    def cluster(**kwargs):
+        seen["method"] = dask.config.get("distributed.worker.multiprocessing-method")
+        raise Started
+
+    monkeypatch.setattr(sw, "start_worker_server", lambda: forked)
+    monkeypatch.setattr(dask.distributed, "LocalCluster", cluster)
+    runs = plan([problem], [("metric.k", [300])], tmp_path)
+    with pytest.raises(Started):
+        sw._distributed(runs, [0], lambda i, row: None, workers=2, scheduler=None)
+    assert seen["method"] == ("forkserver" if forked else "spawn")
+    assert dask.config.get("distributed.worker.multiprocessing-method") == "spawn"
+
+
 def test_a_worker_dying_mid_run_is_retried_and_the_sweep_completes(reference, problem,
                                                                     tmp_path, monkeypatch):
     marker = tmp_path / "crashed-once"
