@@ -1,6 +1,6 @@
 """Benchmark of ``msketch sweep``: the same sweep serially and on a local Dask cluster.
 
-    python scripts/bench_sweep.py [--workers 2] [--k 100 200 ...] [--points 100 250 ...]
+    python scripts/bench_sweep.py [--workers 2] [--repeat 3] [--k 100 200 ...] [--points ...]
 
 A 24-run sweep of ``problems/unicycle_parallel_park.yaml`` (k x N: six penalties times four
 grids by default), timed as the command line runs it, in one run on one machine:
@@ -10,7 +10,9 @@ grids by default), timed as the command line runs it, in one run on one machine:
   processes, its start-up included);
 
 and the ratio distributed / serial (the issue's aim: at most 0.65 with 2 workers on 2
-cores).  Then the interruption: the distributed sweep again into a fresh folder,
+cores), each pair run ``--repeat`` times one after the other (this VM's speed drifts by 10-30 %
+from one minute to the next: a pair's ratio, their median and the ratio of the fastest of each
+are printed).  Then the interruption: the distributed sweep again into a fresh folder,
 interrupted by SIGINT once a few result files are there, and resumed with ``--resume``:
 it must redo only the missing runs (the script checks the resumed count and that the
 finished files were not rewritten).  Each command runs in a fresh interpreter with an
@@ -62,6 +64,7 @@ def timed(args: list[str], env: dict) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--repeat", type=int, default=3, help="Serial/distributed pairs.")
     parser.add_argument("--k", type=float, nargs="+", default=[100, 200, 300, 500, 700, 1000])
     parser.add_argument("--points", type=int, nargs="+", default=[100, 150, 200, 250])
     args = parser.parse_args()
@@ -72,16 +75,22 @@ def main() -> None:
         def env(name: str) -> dict:
             return {**os.environ, "MSKETCH_CACHE_DIR": str(tmp / f"cache-{name}"), "CI": "1"}
 
-        serial = timed(sweep_args(tmp / "serial", args.k, args.points) + ["--serial"],
-                       env("serial"))
-        distributed = timed(sweep_args(tmp / "dask", args.k, args.points)
-                            + ["--workers", str(args.workers)], env("dask"))
+        pairs = []
+        for i in range(args.repeat):  # fresh folders and caches each time
+            serial = timed(sweep_args(tmp / f"serial{i}", args.k, args.points) + ["--serial"],
+                           env(f"serial{i}"))
+            distributed = timed(sweep_args(tmp / f"dask{i}", args.k, args.points)
+                                + ["--workers", str(args.workers)], env(f"dask{i}"))
+            pairs.append((serial, distributed))
         print(f"# msketch sweep: {runs} runs of {PROBLEM.name}, {os.cpu_count()} cores")
-        print("| mode | wall s | ratio |")
-        print("|---|---|---|")
-        print(f"| serial (--serial) | {serial:.2f} | 1.00 |")
-        print(f"| LocalCluster, {args.workers} workers | {distributed:.2f} | "
-              f"{distributed / serial:.2f} |")
+        print(f"| pair | serial (--serial) s | LocalCluster, {args.workers} workers s | ratio |")
+        print("|---|---|---|---|")
+        for i, (serial, distributed) in enumerate(pairs, 1):
+            print(f"| {i} | {serial:.2f} | {distributed:.2f} | {distributed / serial:.2f} |")
+        ratios = sorted(d / s for s, d in pairs)
+        fastest = min(d for _, d in pairs) / min(s for s, _ in pairs)
+        print(f"\nratio: median {ratios[len(ratios) // 2]:.2f} of {len(pairs)} pairs, "
+              f"{fastest:.2f} between the fastest of each")
         slowdown = parallel_slowdown()
         print(f"\nthis machine: two pure-Python loops side by side run {slowdown:.2f}x slower "
               f"each than one alone, so two workers can reach at best {slowdown / 2:.2f} of "
