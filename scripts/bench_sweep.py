@@ -22,6 +22,7 @@ empty compile cache, as a user's first sweep would.
 from __future__ import annotations
 
 import argparse
+import compileall
 import os
 import signal
 import subprocess
@@ -69,6 +70,10 @@ def main() -> None:
     parser.add_argument("--points", type=int, nargs="+", default=[100, 150, 200, 250])
     args = parser.parse_args()
     runs = len(args.k) * len(args.points)
+    # as installed: pip byte-compiles a package when it installs it, while a source tree run
+    # with PYTHONDONTWRITEBYTECODE set (as on this machine) is compiled anew by every process
+    # (0.2 s in each of the command, its worker server or its workers)
+    compileall.compile_dir(ROOT / "motionsketch_cli", quiet=1)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
 
