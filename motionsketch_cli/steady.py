@@ -48,8 +48,12 @@ XTOL = 1e-11
 #: predictor close (over the shipped problems 1e-3 gives the same final curves to 1e-11 as
 #: 1e-6, in 95 iterations instead of 113).
 STAGE_XTOL = 1e-3
-#: The largest step in k of the continuation (a factor).
+#: The largest step in k of the continuation (a factor) -- unless the predictor's error model
+#: allows a longer one (:func:`_model_factor`).
 MAX_FACTOR = 10.0
+#: A continuation step in k may be longer than MAX_FACTOR where the predictor's error model
+#: gives the next stage's first Newton step below this (relative to the curve's size).
+JUMP_ERROR = 1e-4
 #: Intermediate stages give up after this many iterations (the step in k is then halved):
 #: from the tangent predictor Newton converges in 2-5.
 STAGE_ITER = 8
@@ -135,6 +139,7 @@ class _Newton:
     converged: bool
     iterations: int
     lu: BandedLU | None  # the last Newton matrix, factorised (for the tangent predictor)
+    first_step: float = np.inf  # |dy|_inf of the first step: how far the start was
 
 
 def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
@@ -171,20 +176,22 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             return np.full(y.shape, np.nan), None
 
     R, lu = linearise(y)
-    previous = np.inf
+    previous = first = np.inf
     fresh = True  # lu factorises the Jacobian at y (else: at an earlier iterate)
     for it in range(1, max_iter + 1):
         if lu is None:
-            return _Newton(y, False, it, None)
+            return _Newton(y, False, it, None, first)
         dy = lu.solve(-R)
         step = float(np.abs(dy).max())
         if not np.isfinite(step):
-            return _Newton(y, False, it, None)
+            return _Newton(y, False, it, None, first)
+        if it == 1:
+            first = step
         theta = step / previous  # 0 on the first step: no rate known yet
         if step <= tol or (0 < theta < 0.5 and theta / (1 - theta) * step <= tol):
-            return _Newton(y + dy, True, it, lu)
+            return _Newton(y + dy, True, it, lu, first)
         if theta >= 0.5 and step <= floor:  # at rounding level: no step will be smaller
-            return _Newton(y + dy, True, it, lu)
+            return _Newton(y + dy, True, it, lu, first)
         if not fresh and not 0 < theta < CHORD_THETA:  # the old factors no longer serve
             R, lu = linearise(y)
             fresh, previous = True, np.inf
@@ -206,10 +213,10 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
                 break
             lam /= 2
         else:
-            return _Newton(y, False, it, lu)
+            return _Newton(y, False, it, lu, first)
         y, previous, fresh = trial, np.inf, True
         R, lu = linearise(y)
-    return _Newton(y, False, max_iter, lu)
+    return _Newton(y, False, max_iter, lu, first)
 
 
 def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, norm: float,
@@ -257,6 +264,23 @@ def pseudo_transient(
         curves.append(system.curve(y))
         ds = ds * GROWTH if ds_max is None else min(ds * GROWTH, ds_max)
     return y, times, curves, max_steps, s >= s_end
+
+
+def _model_factor(first_step: float, k0: float, k1: float, k: float, size: float) -> float:
+    """How far the continuation may step from k1: the predictor of :func:`_tangent` is exact
+    for y = y_inf + c/k, so its error is that of the next term, d/k^2 -- D (1/k1 - 1/k2)^2
+    for a step from k1 to k2.  The stage just solved, predicted from k0, measures D: its first
+    Newton step ``first_step`` is that error.  Returns the factor k2/k1 whose predicted error
+    is JUMP_ERROR (1 + ``size``), k/k1 where even the jump to the target k stays below it,
+    and 1 where nothing is known (then the usual rule holds).
+    """
+    if not (np.isfinite(first_step) and k1 > k0 > 0):
+        return 1.0
+    D = first_step / (1 / k0 - 1 / k1) ** 2
+    if D == 0.0:
+        return k / k1
+    room = np.sqrt(JUMP_ERROR * (1 + size) / D)  # how far in 1/k
+    return k / k1 if 1 / k1 - room <= 1 / k else 1 / ((1 / k1 - room) * k1)
 
 
 def _tangent(system: CovariantSystem, lu: BandedLU, y: np.ndarray, k_next: float) -> np.ndarray:
@@ -344,6 +368,7 @@ def solve_steady(
                             reuse=grid.reuse_factors, natural=natural)
             total += result.iterations
             if result.converged:
+                predicted_from = reached if lu is not None else None  # else: no predictor
                 y, reached, lu = result.y, current, result.lu
                 if last:
                     break
@@ -352,7 +377,13 @@ def solve_steady(
                     break
                 if result.iterations <= 3:  # easy: lengthen the step in log k again
                     factor = min(MAX_FACTOR, factor**2)
-                current = k if current * factor >= k * (1 - 1e-12) else current * factor
+                step = factor
+                if predicted_from is not None and result.iterations == 1:
+                    # the predictor's error model may allow more (a one-step stage only:
+                    # its first step is the error, not a damped step)
+                    step = max(step, _model_factor(result.first_step, predicted_from,
+                                                   current, k, float(np.abs(y).max())))
+                current = k if current * step >= k * (1 - 1e-12) else current * step
             else:
                 if reached is None or factor < 1.01:
                     break

@@ -131,3 +131,40 @@ def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch
     assert not result.converged and "loses rank" in result.message
     s = solve(problem, compiled=compiled, method="steady")
     assert s.status == "newton_failed" and "loses rank" in s.message
+
+
+def test_the_continuation_step_follows_the_predictor_error_model():
+    from motionsketch_cli import steady
+
+    budget = steady.JUMP_ERROR * (1 + 2.0)
+    # a stage predicted from k0 = 30 to k1 = 300 missed by e1: D = e1 / (1/30 - 1/300)^2
+    D = 1e3
+    e1 = D * (1 / 30 - 1 / 300) ** 2
+    f = steady._model_factor(e1, 30.0, 300.0, 1e9, 2.0)
+    assert 1 < f < 1e9 / 300
+    assert D * (1 / 300 - 1 / (300 * f)) ** 2 == pytest.approx(budget, rel=1e-12)
+    # where even the jump to the target k stays within the budget: straight there
+    assert steady._model_factor(e1 * 1e-5, 30.0, 300.0, 1e4, 2.0) == pytest.approx(1e4 / 300)
+    assert steady._model_factor(0.0, 30.0, 300.0, 1e4, 2.0) == pytest.approx(1e4 / 300)
+    # nothing known (no predictor, no step): the usual rule
+    assert steady._model_factor(np.inf, 30.0, 300.0, 1e4, 2.0) == 1.0
+    assert steady._model_factor(1e-3, 0.0, 300.0, 1e4, 2.0) == 1.0
+
+
+def test_a_continuation_whose_predictor_is_exact_jumps_to_k_with_the_same_plan(problems_dir,
+                                                                              monkeypatch):
+    # the Panda's plane task at k = 1e4: from k = 300 (predicted from 30 to 4e-6) the model
+    # predicts the jump to 1e4 to 5e-8, so the stage at 3000 is skipped
+    pytest.importorskip("pinocchio")
+    from motionsketch_cli import steady
+
+    problem = load_problem(problems_dir / "panda_plane.yaml")
+    model = compile_problem(problem)
+    jump = solve(problem, compiled=model, method="steady", points=100)
+    monkeypatch.setattr(steady, "JUMP_ERROR", 0.0)  # the factor rule alone
+    ten = solve(problem, compiled=model, method="steady", points=100)
+    assert ten.steady.stages == 4 and jump.steady.stages == 3
+    assert jump.steady.iterations == ten.steady.iterations - 1
+    assert jump.status == ten.status == "finished"
+    assert np.abs(jump.path - ten.path).max() < 1e-9
+    assert jump.corrected.errors.final_state_error < 1e-10
