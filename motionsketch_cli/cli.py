@@ -370,6 +370,7 @@ def sweep(
     import importlib.util
 
     from . import sweep as sw
+    from . import sweep_worker
 
     try:
         specs = list(sets or [])
@@ -384,7 +385,7 @@ def sweep(
         output = output.absolute()
         has_dask = importlib.util.find_spec("distributed") is not None
         if has_dask and not serial and scheduler is None:
-            sw.start_worker_server()  # its imports on the other core while the runs are planned
+            sweep_worker.start_server()  # imports on the other core while the runs are planned
         runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
         if not (serial or has_dask):
             raise ProblemValueError("msketch sweep runs on Dask: pip install "

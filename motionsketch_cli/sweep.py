@@ -65,18 +65,6 @@ WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s"}
-#: The modules a sweep's local worker processes start with (:func:`start_worker_server`):
-#: Dask and what :func:`execute` imports for a symbolic problem (a robot's Pinocchio loads in
-#: its first run).
-WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep_worker",
-                  "motionsketch_cli.sweep", "motionsketch_cli.problem",
-                  "motionsketch_cli.expressions", "motionsketch_cli.pipeline",
-                  "motionsketch_cli.cache", "motionsketch_cli.store", "motionsketch_cli.report")
-#: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
-#: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
-#: same hash seed in every worker), which a worker forked from the server inherits instead.
-WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-                  "MALLOC_TRIM_THRESHOLD_": "65536", "PYTHONHASHSEED": "6640"}
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
 #: The runs' YAML is written by libyaml where PyYAML has it (ten times faster than the pure
@@ -481,50 +469,6 @@ def _remove_stale_temporaries(runs: list[Run]) -> None:
                 stale.unlink(missing_ok=True)
 
 
-#: The environment and working folder the worker server was started with (a worker forked from
-#: it has them, not the sweep's own: :func:`start_worker_server`).
-_SERVER: tuple[dict[str, str], str] | None = None
-
-
-def start_worker_server() -> bool:
-    """Start the process the local workers will be forked from, importing
-    :data:`WORKER_PRELOAD` while this one plans the runs; returns whether the workers can be
-    forked from it: the ``forkserver`` start method of :mod:`multiprocessing` exists (not on
-    Windows) and this process's environment and working folder are still those the server
-    started with (else they are spawned, as Dask does by default, and see the current ones).
-
-    A worker spawned afresh imports Dask (0.3 s) before it registers and the solver (sympy,
-    scipy, h5py: 0.7 s) in its first run, one worker beside the other, after the runs are
-    planned and the cluster is asked for; forked from this server it has both at once, and the
-    server did the imports on the second core while the first validated the runs.  Measured on
-    the 24-run unicycle sweep, 2 workers: the first run starts 1.1 s after the command instead
-    of 2.0 s, and the cluster closes in 0.03 s instead of 0.45 (its forked workers end without
-    tearing down their own interpreters' imports).  Nothing runs in it but imports, so a bad
-    run is still refused before any cluster starts; it ends with this process.
-    """
-    import multiprocessing
-    import multiprocessing.forkserver
-
-    global _SERVER
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return False
-    now = (dict(os.environ), os.getcwd())
-    if _SERVER is None:
-        multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_PRELOAD))
-        _SERVER = now
-    saved = {key: os.environ.get(key) for key in WORKER_ENVIRON}
-    os.environ.update(WORKER_ENVIRON)  # the server's own, read by its numpy at import
-    try:
-        multiprocessing.forkserver.ensure_running()  # (again if it died)
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key)
-            else:
-                os.environ[key] = value
-    return _SERVER == now
-
-
 def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict], None], *,
                  workers: int | None, scheduler: str | None) -> None:
     """The runs ``todo`` on Dask: a LocalCluster of ``workers`` single-threaded processes,
@@ -533,6 +477,8 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
 
     import dask
     from dask.distributed import Client, LocalCluster
+
+    from . import sweep_worker
 
     loggers = [logging.getLogger(name) for name in ("distributed", "distributed.nanny",
                                                      "distributed.scheduler",
@@ -543,7 +489,7 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     # a local cluster's workers inherit WORKER_CONFIG, and their nannies fork them from the
     # worker server where it runs, for as long as the cluster does (a worker that died too)
     config = {**WORKER_CONFIG, **({"distributed.worker.multiprocessing-method": "forkserver"}
-                                  if start_worker_server() else {})} if local else {}
+                                  if sweep_worker.start_server() else {})} if local else {}
     with dask.config.set(config):
         cluster = None
         if local:

@@ -1,4 +1,8 @@
-"""Dask preload of a sweep's local worker processes: an interruption ends them quietly.
+"""A sweep's local worker processes: the server they are forked from, and their Dask preload.
+
+:func:`start_server` starts the process the workers are forked from, which imports Dask and
+the solver while the sweep plans its runs.  The preload (``dask_setup``) makes an
+interruption end a worker quietly.
 
 When the sweep is interrupted, its local cluster closes and Dask's nanny stops each worker
 that is still solving with SIGINT, which would print a KeyboardInterrupt traceback per worker;
@@ -17,6 +21,19 @@ import signal
 from types import FrameType
 from typing import Any
 
+#: The modules a sweep's local worker processes start with (:func:`start_server`): Dask and
+#: what :func:`sweep.execute` imports for a symbolic problem (a robot's Pinocchio loads in its
+#: first run).
+WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep_worker",
+                  "motionsketch_cli.sweep", "motionsketch_cli.problem",
+                  "motionsketch_cli.expressions", "motionsketch_cli.pipeline",
+                  "motionsketch_cli.cache", "motionsketch_cli.store", "motionsketch_cli.report")
+#: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
+#: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
+#: same hash seed in every worker), which a worker forked from the server inherits instead.
+WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                  "MALLOC_TRIM_THRESHOLD_": "65536", "PYTHONHASHSEED": "6640"}
+
 #: The Dask loggers a local worker keeps to CRITICAL.
 QUIET_LOGGERS = ("distributed", "distributed.worker", "distributed.core", "distributed.comm",
                  "distributed.nanny", "distributed.utils_comm")
@@ -31,3 +48,47 @@ def dask_setup(worker: Any) -> None:
     signal.signal(signal.SIGINT, _quiet_exit)
     for name in QUIET_LOGGERS:
         logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+#: The environment and working folder the worker server was started with (a worker forked from
+#: it has them, not the sweep's own: :func:`start_server`).
+_SERVER: tuple[dict[str, str], str] | None = None
+
+
+def start_server() -> bool:
+    """Start the process the local workers will be forked from, importing
+    :data:`WORKER_PRELOAD` while this one plans the runs; returns whether the workers can be
+    forked from it: the ``forkserver`` start method of :mod:`multiprocessing` exists (not on
+    Windows) and this process's environment and working folder are still those the server
+    started with (else they are spawned, as Dask does by default, and see the current ones).
+
+    A worker spawned afresh imports Dask (0.3 s) before it registers and the solver (sympy,
+    scipy, h5py: 0.7 s) in its first run, one worker beside the other, after the runs are
+    planned and the cluster is asked for; forked from this server it has both at once, and the
+    server did the imports on the second core while the first validated the runs.  Measured on
+    the 24-run unicycle sweep, 2 workers: the first run starts 1.1 s after the command instead
+    of 2.0 s, and the cluster closes in 0.03 s instead of 0.45 (its forked workers end without
+    tearing down their own interpreters' imports).  Nothing runs in it but imports, so a bad
+    run is still refused before any cluster starts; it ends with this process.
+    """
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    global _SERVER
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return False
+    now = (dict(os.environ), os.getcwd())
+    if _SERVER is None:
+        multiprocessing.get_context("forkserver").set_forkserver_preload(list(WORKER_PRELOAD))
+        _SERVER = now
+    saved = {key: os.environ.get(key) for key in WORKER_ENVIRON}
+    os.environ.update(WORKER_ENVIRON)  # the server's own, read by its numpy at import
+    try:
+        multiprocessing.forkserver.ensure_running()  # (again if it died)
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key)
+            else:
+                os.environ[key] = value
+    return _SERVER == now

@@ -440,10 +440,10 @@ def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_p
 
 WORKER_SERVER_PROBE = """
 import json, multiprocessing, os, sys
-from motionsketch_cli import sweep as sw
+from motionsketch_cli import sweep_worker as sw
 
 before = dict(os.environ)
-started = sw.start_worker_server()
+started = sw.start_server()
 probe = ("import json, os, sys; json.dump({'modules': sorted(sys.modules), 'environ': "
          "dict(os.environ), 'cwd': os.getcwd()}, open(sys.argv[1], 'w'))")
 sys.argv[1:] = [sys.argv[1]]
@@ -451,17 +451,17 @@ child = multiprocessing.get_context("forkserver").Process(target=exec, args=(pro
 child.start()
 child.join()
 os.environ["MSKETCH_PROBE_CHANGED"] = "1"
-changed = sw.start_worker_server()
+changed = sw.start_server()
 del os.environ["MSKETCH_PROBE_CHANGED"]
 json.dump({"started": started, "unchanged": dict(os.environ) == before, "changed": changed,
-           "restored": sw.start_worker_server(), "in_parent": sorted(sys.modules)},
+           "restored": sw.start_server(), "in_parent": sorted(sys.modules)},
           open(sys.argv[1] + ".parent", "w"))
 """
 
 
 def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path):
     # a fresh interpreter: the forkserver is a process-wide singleton
-    from motionsketch_cli import sweep as sw
+    from motionsketch_cli import sweep_worker as sw
 
     probe = tmp_path / "child.json"
     subprocess.run([sys.executable, "-c", WORKER_SERVER_PROBE, str(probe)], check=True,
@@ -485,7 +485,7 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
     import dask
     import dask.distributed
 
-    from motionsketch_cli import sweep as sw
+    from motionsketch_cli import sweep, sweep_worker
 
     seen = {}
 
@@ -496,11 +496,11 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
         seen["method"] = dask.config.get("distributed.worker.multiprocessing-method")
         raise Started
 
-    monkeypatch.setattr(sw, "start_worker_server", lambda: forked)
+    monkeypatch.setattr(sweep_worker, "start_server", lambda: forked)
     monkeypatch.setattr(dask.distributed, "LocalCluster", cluster)
     runs = plan([problem], [("metric.k", [300])], tmp_path)
     with pytest.raises(Started):
-        sw._distributed(runs, [0], lambda i, row: None, workers=2, scheduler=None)
+        sweep._distributed(runs, [0], lambda i, row: None, workers=2, scheduler=None)
     assert seen["method"] == ("forkserver" if forked else "spawn")
     assert dask.config.get("distributed.worker.multiprocessing-method") == "spawn"
 
