@@ -26,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     interrupts.install()
     try:
         try:
+            from . import sweep_worker
+
+            sweep_worker.start_early(sys.argv[1:] if argv is None else argv)
             from .cli import run
 
             code = run(argv)

@@ -15,6 +15,7 @@ interruption) would log the failed heartbeat with a traceback (seen once in CI).
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import os
 import signal
@@ -92,3 +93,15 @@ def start_server() -> bool:
             else:
                 os.environ[key] = value
     return _SERVER == now
+
+
+def start_early(argv: list[str]) -> None:
+    """:func:`start_server` before the command line is parsed (its typer, rich and numpy take
+    0.15 s), where ``argv`` reads as a sweep on a local cluster: ``sweep`` without
+    ``--serial``, ``--scheduler`` or ``--help``.  A guess from the words, not a parse: where it
+    is wrong a server is started that no worker uses (it ends with the command), or the
+    command starts it itself."""
+    if (argv[:1] == ["sweep"] and not any(a.split("=")[0] in ("--serial", "--scheduler",
+                                                             "--help") for a in argv)
+            and importlib.util.find_spec("distributed") is not None):
+        start_server()

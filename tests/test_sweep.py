@@ -915,3 +915,23 @@ def test_a_local_worker_ends_quietly_and_logs_only_what_is_critical():
         signal.signal(signal.SIGINT, handler)
         for name, level in levels.items():
             logging.getLogger(name).setLevel(level)
+
+
+@pytest.mark.parametrize("argv, starts", [
+    (["sweep", "p.yaml", "--set", "metric.k=1,2"], True),
+    (["sweep", "p.yaml", "--workers", "2", "-q"], True),
+    (["sweep", "p.yaml", "--serial"], False),
+    (["sweep", "p.yaml", "--scheduler", "tcp://h:8786"], False),
+    (["sweep", "p.yaml", "--scheduler=tcp://h:8786"], False),
+    (["sweep", "--help"], False),
+    (["solve", "p.yaml"], False),
+    ([], False),
+])
+def test_the_worker_server_starts_before_the_command_line_is_parsed_for_a_local_sweep(
+        monkeypatch, argv, starts):
+    from motionsketch_cli import sweep_worker
+
+    calls = []
+    monkeypatch.setattr(sweep_worker, "start_server", lambda: calls.append(1))
+    sweep_worker.start_early(argv)
+    assert bool(calls) is starts
