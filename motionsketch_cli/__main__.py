@@ -18,8 +18,9 @@ def main(argv: list[str] | None = None) -> int:
     the collector's permanent generation (:func:`gc.freeze`): the interpreter's exit then
     does not search the imported modules' millions of objects for reference cycles, 0.3-0.5 s
     of every command that loaded sympy, scipy or Dask (measured: the exit of a process that
-    imported the solver and Dask and compiled a problem, 0.45 s -> 0.06 s).  What the command wrote is closed by then; only the finalizers of objects in
-    unreachable cycles are skipped, as at any exit the operating system reclaims the memory.
+    imported the solver and Dask and compiled a problem, 0.45 s -> 0.06 s).  What the command
+    wrote is closed by then; only the finalizers of objects in unreachable cycles are skipped,
+    as at any exit the operating system reclaims the memory.
     """
     from . import interrupts
 

@@ -70,7 +70,8 @@ def start_server() -> bool:
     the 24-run unicycle sweep, 2 workers: the first run starts 1.1 s after the command instead
     of 2.0 s, and the cluster closes in 0.03 s instead of 0.45 (its forked workers end without
     tearing down their own interpreters' imports).  Nothing runs in it but imports, so a bad
-    run is still refused before any cluster starts; it ends with this process.
+    run is still refused before any cluster starts; it ends with this process (where this one
+    ended first, a bad input's exit 2, once its imports are done: about a second later).
     """
     import multiprocessing
     import multiprocessing.forkserver
@@ -99,8 +100,8 @@ def start_early(argv: list[str]) -> None:
     """:func:`start_server` before the command line is parsed (its typer, rich and numpy take
     0.15 s), where ``argv`` reads as a sweep on a local cluster: ``sweep`` without
     ``--serial``, ``--scheduler`` or ``--help``.  A guess from the words, not a parse: where it
-    is wrong a server is started that no worker uses (it ends with the command), or the
-    command starts it itself."""
+    is wrong a server is started that no worker uses (it ends after the command, see
+    :func:`start_server`), or the command starts it itself."""
     if (argv[:1] == ["sweep"] and not any(a.split("=")[0] in ("--serial", "--scheduler",
                                                              "--help") for a in argv)
             and importlib.util.find_spec("distributed") is not None):
