@@ -117,8 +117,7 @@ class Kinematics:
         X = np.asarray(X, dtype=float).reshape(-1, model.nq)
         B, n = X.shape
         ids = [model.getFrameId(name) for name in names]
-        p = np.empty((len(ids), B, 3))
-        R = np.empty((len(ids), B, 3, 3))
+        T = np.empty((len(ids), B, 4, 4))  # the placements, [R p; 0 1]
         J = np.empty((len(ids), B, 6, n))
         H = np.empty((len(ids), B, 6, n, n)) if order else None
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -128,13 +127,12 @@ class Kinematics:
                 pin.computeJointKinematicHessians(model, data)
             for f, fid in enumerate(ids):
                 # only the frames asked for are placed (the Panda has 26)
-                placement = pin.updateFramePlacement(model, data, fid).homogeneous
-                p[f, b] = placement[:3, 3]
-                R[f, b] = placement[:3, :3]
+                T[f, b] = pin.updateFramePlacement(model, data, fid).homogeneous
                 J[f, b] = pin.getFrameJacobian(model, data, fid, frame)
                 if order:
                     h = pin.getFrameKinematicHessian(model, data, fid, frame)
                     H[f, b] = h.ravel().reshape(h.shape, order="F")  # the layout fix
+        p, R = T[:, :, :3, 3], T[:, :, :3, :3]
         return {name: (p[f], R[f], J[f]) + ((H[f],) if order else ())
                 for f, name in enumerate(names)}
 
