@@ -368,7 +368,7 @@ def solve_steady(
                             reuse=grid.reuse_factors, natural=natural)
             total += result.iterations
             if result.converged:
-                predicted_from = reached if lu is not None else None  # else: no predictor
+                predicted_from = reached  # the stage's start was predicted from there (None: not)
                 y, reached, lu = result.y, current, result.lu
                 if last:
                     break

@@ -486,10 +486,12 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     for logger in loggers:
         logger.setLevel(logging.ERROR)  # its worker restarts are expected
     local = scheduler is None
-    # a local cluster's workers inherit WORKER_CONFIG, and their nannies fork them from the
-    # worker server where it runs, for as long as the cluster does (a worker that died too)
-    config = {**WORKER_CONFIG, **({"distributed.worker.multiprocessing-method": "forkserver"}
-                                  if sweep_worker.start_server() else {})} if local else {}
+    config: dict[str, Any] = {}
+    if local:  # its workers inherit WORKER_CONFIG, and their nannies fork them from the worker
+        # server where it runs, for as long as the cluster does (a worker that died too)
+        config.update(WORKER_CONFIG)
+        if sweep_worker.start_server():
+            config["distributed.worker.multiprocessing-method"] = "forkserver"
     with dask.config.set(config):
         cluster = None
         if local:
