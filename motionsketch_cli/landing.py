@@ -459,16 +459,24 @@ def land_on_nodes(
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
     for it in range(max_steps + 1):
+        # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
+        # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
         with np.errstate(all="ignore"):
-            f, f_x, f_u = system.linearised(x, u)
-            finite = bool(np.isfinite(f).all() and np.isfinite(f_x).all())
-        if not finite:
+            f, f_x, f_u = system.linearised(x, u) if it == 0 else (system.velocity(x, u),
+                                                                    None, None)
+        if not np.isfinite(f).all():
             message = "the controls drive the state to non-finite values"
             break
         c = x[1:] - start - S @ f  # defects (M-1, n)
         best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps,
                                free)
         if stop:
+            break
+        if f_x is None:
+            with np.errstate(all="ignore"):
+                f, f_x, f_u = system.linearised(x, u)
+        if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
+            message = "the controls drive the state to non-finite values"
             break
         # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
         L = np.eye((M - 1) * n).reshape(M - 1, n, M - 1, n) \

@@ -131,6 +131,42 @@ def test_the_landed_error_falls_geometrically_with_the_nodes():
     assert errors[-1] < 1e-8
 
 
+def test_the_landing_linearises_once_per_step_and_not_at_its_last_iterate():
+    """The last iterate is only checked (its defects and miss): f alone, no Jacobians; a
+    step's iterate that is not the last is then linearised once."""
+    from motionsketch_cli.landing import land_on_nodes
+    from motionsketch_cli.systems import control_system
+
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    model = compile_problem(problem)
+    plan = solve(problem, compiled=model, method="steady", nodes=24).spectral
+
+    class Counted:
+        def __init__(self, system):
+            self.system, self.calls = system, []
+            self.names, self.n, self.p = system.names, system.n, system.p
+
+        def controls(self, x, v_t):
+            return self.system.controls(x, v_t)
+
+        def velocity(self, x, u):
+            self.calls.append("velocity")
+            return self.system.velocity(x, u)
+
+        def linearised(self, x, u):
+            self.calls.append("linearised")
+            return self.system.linearised(x, u)
+
+    counted = Counted(control_system(model))
+    u = counted.controls(plan.v, plan.velocity.values)
+    landed = land_on_nodes(counted, plan.M, u, start=plan.v[0], goal=plan.v[-1], v=plan.v)
+    steps = landed.iterations
+    assert landed.converged and steps >= 2  # the unicycle's landing takes steps
+    assert counted.calls == ["linearised"] + ["velocity", "linearised"] * (steps - 1) \
+        + ["velocity"]
+    assert landed.misses[-1] < 1e-12
+
+
 def test_the_differences_converge_onto_the_chebyshev_plan():
     """Second order: the differences' pure final-state error and plan approach the
     Chebyshev plan's by a factor 4 per halving of h (measured 3.9-4.1)."""
