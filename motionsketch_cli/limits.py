@@ -40,6 +40,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "solver.warm_s": (1e-12, 1e6),
     "solver.warm_k": (1e-9, 1e12),
     "solver.warm_ds_max": (0.0, 1e6),
+    "solver.warm_ds0": (1e-12, 1e6),
     "solver.landing_points": (0, 100_000),
     "solver.nodes": (4, 64),
     "horizon": (1e-6, 1e6),

@@ -255,7 +255,7 @@ def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Prob
     steady, spectral = solve_on_nodes(
         model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
         warm_s=settings.steady.warm_s, lagrangian=lagrangian, nodes=settings.steady.nodes,
-        warm_ds_max=settings.steady.warm_ds_max,
+        warm_ds_max=settings.steady.warm_ds_max, warm_ds0=settings.steady.warm_ds0,
         natural=settings.steady.natural)
     # the warm-up ran on the first nodes: its curves are polynomials too
     first = chebyshev.interpolation(spectral.tried[0], settings.t)
@@ -342,7 +342,8 @@ def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
         steady = (solve_steady_coarse_first if model.has_drift else solve_steady)(
             model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
             warm_s=settings.steady.warm_s, lagrangian=lagrangian,
-            warm_ds_max=settings.steady.warm_ds_max, natural=settings.steady.natural)
+            warm_ds_max=settings.steady.warm_ds_max, warm_ds0=settings.steady.warm_ds0,
+            natural=settings.steady.natural)
         flow = _warm_up_flow(steady, model, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

@@ -105,13 +105,14 @@ class SolverSettings:
     ``method``: ``flow`` (the GHF to s_max), ``steady`` (Newton on the s -> oo
     equation, warm-started by backward-Euler steps of the flow at k = min(k,
     ``warm_k``) to s = ``warm_s``, then continuation in k; :mod:`steady`) or
-    ``auto`` (the flow, then a Newton polish at k).  ``warm_ds_max`` caps the warm-up's
-    steps (0: uncapped).  ``newton_test``: how Newton accepts a step, ``residual`` (|R|_2
-    decreases) or ``natural`` (Deuflhard's natural monotonicity, :func:`steady.newton`).
+    ``auto`` (the flow, then a Newton polish at k).  The warm-up's steps grow 4x from
+    ``warm_ds0``; ``warm_ds_max`` caps them (0: uncapped).  ``newton_test``: how Newton
+    accepts a step, ``residual`` (|R|_2 decreases) or ``natural`` (Deuflhard's natural
+    monotonicity, :func:`steady.newton`).
     A system with drift defaults to a genuine flow and the natural test (issue 12):
     ``warm_s`` 10, ``warm_k`` 1000, ``warm_ds_max`` 0.2 (:data:`DRIFT_SOLVER`); the
-    projector form on holonomic constraints alone to ``warm_s`` 0.05
-    (:data:`HOLONOMIC_PROJECTOR_SOLVER`).
+    projector form on holonomic constraints alone to ``warm_s`` 0.05 from ``warm_ds0``
+    4e-3 (:data:`HOLONOMIC_PROJECTOR_SOLVER`; 1e-3 near obstacles).
     ``landing``: each landing step takes the least ``change`` of the controls, or the
     controls of least ``energy`` (:func:`landing.correct_controls`; the default with
     drift, where the pure controls miss by O(1) and the change is no longer small);
@@ -133,6 +134,7 @@ class SolverSettings:
     warm_s: float = 0.1
     warm_k: float = 30.0
     warm_ds_max: float = 0.0
+    warm_ds0: float = 1e-3
     newton_test: str = "residual"
     landing: str = "change"
     landing_points: int = 0
@@ -702,8 +704,14 @@ DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_te
 #: (0.34): measured (issue 9) on the rail, the three Panda problems and the two-link arms in
 #: this form, on nodes and on differences, the same Newton iterations; the seed form does not
 #: share it (the circular arm fails Newton from s = 0.085), nor do covectors without fields
-#: (2-6 more Newton iterations on differences).
-HOLONOMIC_PROJECTOR_SOLVER = {"warm_s": 0.05}
+#: (2-6 more Newton iterations on differences).  Its first step is 4e-3, not 1e-3 (three
+#: steps to s = 0.084): measured on the same problems at N = 100 and 250, on nodes and on
+#: differences, one linearisation fewer (of 7-10) for the same plans and iterations; not
+#: near obstacles, whose barrier makes the longer first step fail (panda_obstacle on 100
+#: points) or end on another plan (2 steps from 1.6e-2 on nodes), nor for the others (the
+#: unicycles and the circular arm in the seed form take 3-17 more linearisations).
+HOLONOMIC_PROJECTOR_SOLVER = {"warm_s": 0.05, "warm_ds0": 4e-3}
+HOLONOMIC_PROJECTOR_NEAR_OBSTACLES = {"warm_s": 0.05}
 LANDINGS = ("change", "energy")
 NEWTON_TESTS = ("residual", "natural")
 #: Why a system with drift takes no other metric form.
@@ -711,13 +719,17 @@ DRIFT_FORM = ("a system with drift uses the energy form G = F^-T D F^-1 (its act
               "k |a_c|^2 + |u|^2): give `form: energy` or none")
 
 
-def _solver(fields: _Fields, drifting: bool = False, holonomic_projector: bool = False
-            ) -> SolverSettings:
+def _solver(fields: _Fields, drifting: bool = False, holonomic_projector: bool = False,
+            obstacles: bool = False) -> SolverSettings:
     allowed = tuple(SolverSettings.__dataclass_fields__)
     raw = fields.mapping(fields.data.get("solver"), "solver", allowed)
-    default = (SolverSettings(**DRIFT_SOLVER) if drifting
-               else SolverSettings(**HOLONOMIC_PROJECTOR_SOLVER) if holonomic_projector
-               else SolverSettings())
+    if drifting:
+        default = SolverSettings(**DRIFT_SOLVER)
+    elif holonomic_projector:
+        default = SolverSettings(**(HOLONOMIC_PROJECTOR_NEAR_OBSTACLES if obstacles
+                                    else HOLONOMIC_PROJECTOR_SOLVER))
+    else:
+        default = SolverSettings()
     values: dict[str, Any] = {}
     for key, value in raw.items():
         path = f"solver.{key}"
@@ -876,13 +888,12 @@ def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str 
 
         default_sketch = consistent_sketch(start, goal, mechanics.n_q, horizon)
     sketch = _sketch(fields, state, params, start, goal, horizon, default_sketch)
-    # F_c the holonomic gradients alone: given, and no non-holonomic covector beside them
-    solver = _solver(fields, drifting, holonomic_projector=form == "projector"
-                     and bool(holonomic) and not nonholonomic)
-
     barrier_c, barrier_p = _barrier(fields, metric)
     obstacles = _obstacles(fields, state, params)
     check_ends_clear(fields, obstacles, start, goal)
+    # F_c the holonomic gradients alone: given, and no non-holonomic covector beside them
+    solver = _solver(fields, drifting, holonomic_projector=form == "projector"
+                     and bool(holonomic) and not nonholonomic, obstacles=bool(obstacles))
     problem = Problem(
         name=name, description=description, state_names=tuple(s.name for s in state),
         parameters=params,

@@ -48,6 +48,7 @@ class SteadyOptions:
     nodes: int | None = None
     warm_ds_max: float | None = None
     natural: bool = False
+    warm_ds0: float = 1e-3
 
 
 @dataclass(frozen=True)
@@ -124,7 +125,7 @@ def resolve_settings(
                          atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
                              discretisation=raw.discretisation, nodes=raw.nodes or None,
-                             warm_ds_max=raw.warm_ds_max or None,
+                             warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
                              natural=raw.newton_test == "natural"),
     )
     n = problem.n if n is None else n

@@ -8,7 +8,7 @@ makes it fail, so the solve runs in three phases:
 
 1. **Warm-up** (pseudo-transient continuation, Kelley & Keyes 1998): backward-
    Euler steps of the flow G v_s = R at k_w = min(k, ``warm_k``), one linear
-   solve each, the step ds growing 4x per step from ``ds0`` and cut 4x when a
+   solve each, the step ds growing 4x per step from ``warm_ds0`` and cut 4x when a
    step would move the curve by more than a quarter of its size, until the flow
    time passes ``warm_s``.  This follows the GHF far enough to leave the
    sketch's stationary points, as a short flow would, at the cost of a few
@@ -307,6 +307,7 @@ def solve_steady(
     abandon: Callable[[np.ndarray], bool] | None = None,
     warm_ds_max: float | None = None,
     natural: bool = False,
+    warm_ds0: float = DS0,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -325,6 +326,8 @@ def solve_steady(
     grid : Grid or ChebyshevGrid, optional
         The discretisation ``v0`` lives on; default N evenly spaced points (second-order
         differences).
+    warm_ds0 : float
+        The warm-up's first step in flow time (then 4x per step).
     abandon : callable, optional
         Asked after every converged stage short of k with its curve: True stops the
         continuation there (``abandoned``; the curve at ``k_reached`` is kept) -- the
@@ -350,7 +353,7 @@ def solve_steady(
     try:
         if warm_s > 0:
             y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(
-                system, y, s_end=warm_s, ds_max=warm_ds_max,
+                system, y, s_end=warm_s, ds0=warm_ds0, ds_max=warm_ds_max,
                 max_steps=60 if warm_ds_max is None else 60 + int(4 * warm_s / warm_ds_max))
             if not ok:
                 warm_ok = False
@@ -557,6 +560,7 @@ def solve_on_nodes(
     tail_tol: float = TAIL_TOL,
     warm_ds_max: float | None = None,
     natural: bool = False,
+    warm_ds0: float = DS0,
 ) -> tuple[SteadyResult, Spectral]:
     """The steady solve on Chebyshev nodes (:class:`geodesic.ChebyshevGrid`), refined until
     the plan is resolved.
@@ -581,7 +585,7 @@ def solve_on_nodes(
         return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
-                            warm_ds_max=warm_ds_max, natural=natural)
+                            warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0)
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s

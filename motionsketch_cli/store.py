@@ -36,6 +36,7 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           nodes_tail, nodes_resolved           (a Chebyshev steady solve)
     solver/horizon (T: the dataset t runs over [0, T]), drift (whether the system has
           drift: the affine GHF), warm_ds_max (the warm-up's largest step, 0: none),
+          warm_ds0 (its first step),
           newton_test (residual or natural), landing (change or energy),
           landing_points (0: the grid's)
     attrs sweep_overrides (JSON), sweep_problem_sha256   a run of ``msketch sweep``
@@ -294,6 +295,7 @@ class ResultWriter:
             "flow_status": str(flow.status), "correct": solution.correction is not None,
             "warm_s": settings.steady.warm_s, "horizon": horizon,
             "warm_ds_max": settings.steady.warm_ds_max or 0.0,
+            "warm_ds0": settings.steady.warm_ds0,
             "newton_test": "natural" if settings.steady.natural else "residual",
             "landing": settings.landing, "landing_points": settings.landing_points,
             "drift": bool(getattr(solution.compiled, "has_drift", False)),

@@ -224,7 +224,47 @@ def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constra
     assert problem_from_text(rail.replace("solver:\n", "solver:\n  warm_s: 0.3\n")
                              ).solver.warm_s == 0.3
     solution = solve(problem_from_text(rail), method="steady")
-    assert solution.status == "finished" and solution.steady.warm_steps == 4
+    assert solution.status == "finished" and solution.steady.warm_steps == 3
+
+
+def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(monkeypatch):
+    # HOLONOMIC_PROJECTOR_SOLVER's first step 4e-3 (measured): three steps to s = 0.084
+    # instead of four to 0.085, the same plan and Newton iterations, one linearisation fewer
+    from motionsketch_cli import geodesic
+    from motionsketch_cli.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
+    from motionsketch_cli.steady import DS0
+
+    assert SolverSettings().warm_ds0 == DS0 == 1e-3
+    longer = HOLONOMIC_PROJECTOR_SOLVER["warm_ds0"]
+    rail = (PROBLEMS / "three_link_rail.yaml").read_text()
+    assert problem_from_text(rail).solver.warm_ds0 == longer
+    near = rail.replace("solver:\n", "obstacles:\n  - {type: circle, coords: [x, y], "
+                        "center: [0, 3], radius: 0.1}\nsolver:\n")
+    assert problem_from_text(near).solver.warm_ds0 == DS0  # a barrier: the usual steps
+    vertical = (PROBLEMS / "two_link_vertical.yaml").read_text()
+    assert problem_from_text(vertical).solver.warm_ds0 == DS0  # form: seed
+    assert problem_from_text(UNICYCLE_COVECTOR).solver.warm_ds0 == DS0
+    usual = problem_from_text(rail.replace("solver:\n", "solver:\n  warm_ds0: 1.0e-3\n"))
+    assert usual.solver.warm_ds0 == DS0  # a file's own value
+
+    counted = []
+    linearise = geodesic.CovariantSystem.linearise
+
+    def counting(self, *args, **kwargs):
+        counted.append(1)
+        return linearise(self, *args, **kwargs)
+
+    monkeypatch.setattr(geodesic.CovariantSystem, "linearise", counting)
+    runs = {}
+    for name, problem in (("longer", problem_from_text(rail)), ("usual", usual)):
+        counted.clear()
+        runs[name] = solve(problem, method="steady"), len(counted)
+    (a, lin_a), (b, lin_b) = runs["longer"], runs["usual"]
+    assert a.status == b.status == "finished"
+    assert (a.steady.warm_steps, b.steady.warm_steps) == (3, 4)
+    assert lin_a == lin_b - 1
+    assert a.steady.iterations == b.steady.iterations
+    assert np.abs(a.path - b.path).max() < 1e-9
 
 
 # ------------------------------------------------------------- the arm it is for

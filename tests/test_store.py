@@ -49,6 +49,9 @@ def test_layout(solution, tmp_path):
         np.testing.assert_array_equal(f["path"][()], f["flow/v"][-1])
         for key in ("points", "s_max", "snapshots", "integrator", "k"):
             assert key in f["solver"]
+        # the warm-up's settings, as resolved (SMALL_ARM: holonomic, projector form)
+        assert f["solver/warm_s"][()] == solution.settings.steady.warm_s == 0.05
+        assert f["solver/warm_ds0"][()] == solution.settings.steady.warm_ds0 == 4e-3
     back = read_result(out)
     np.testing.assert_array_equal(back.v, solution.flow.v)
     np.testing.assert_array_equal(back.u, solution.controls.u)

@@ -284,7 +284,8 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
         kinematics=kin)
     problem = Problem(name=name, description=description, state_names=names, k=k,
                       form="projector", start=start, goal=goal,
-                      solver=_solver(fields, holonomic_projector=True),
+                      solver=_solver(fields, holonomic_projector=True,
+                                     obstacles=bool(obstacles)),
                       sketch=_sketch(fields, state, {}, start, goal), obstacles=obstacles,
                       barrier=(barrier_c, barrier_p), source=source, text=text, lines=lines,
                       robot=spec)
