@@ -63,8 +63,16 @@ TRUST = 0.25
 #: keeps the matrix regular where the solutions form a family (Brockett's rotations about the
 #: x3 axis make the plain Jacobian singular) and changes nothing else (ds h^2 >> 1).
 NEWTON_DS = 1e3
-#: Newton keeps its factors (``reuse``) once its steps contract faster than this.
+#: Newton keeps its factors (``reuse``) once its steps contract faster than this ...
 CHORD_THETA = 0.1
+#: ... or at once where its first step is below this (relative to the curve's size): a stage
+#: started that close (a tangent predictor's) is in Newton's quadratic region, where the chord
+#: contracts like the step itself.  Measured over the shipped problems on nodes: one
+#: linearisation fewer on the Panda plane and line, the rail, panda_obstacle, the unicycle
+#: with an obstacle and the arms in the projector form, for one residual more where the chord
+#: needs a second step; no iteration count up but panda_obstacle's (21 -> 22); 1e-3 costs the
+#: seed-form arms, Brockett and the unicycles 1-2 iterations.
+CHORD_FIRST = 1e-4
 #: First warm-up step and its growth per accepted step.
 DS0, GROWTH = 1e-3, 4.0
 
@@ -155,9 +163,10 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     an accepted full step costs one evaluation of the Jacobian and nothing else.
 
     With ``reuse`` (where factorising costs several residuals: the dense Chebyshev
-    Jacobian), once the steps contract faster than CHORD_THETA the factors are kept and
-    the next steps are chord steps, each costing one residual; the matrix is refreshed
-    as soon as a chord step contracts more slowly than that, or fails to decrease |R|.
+    Jacobian), once the steps contract faster than CHORD_THETA -- or from the first step on
+    where that step is below CHORD_FIRST (1 + |y|_inf) -- the factors are kept and the next
+    steps are chord steps, each costing one residual; the matrix is refreshed as soon as a
+    chord step contracts more slowly than CHORD_THETA, or fails to decrease |R|.
 
     With ``natural`` a step y + lam dy is accepted by Deuflhard's natural monotonicity
     test instead of on |R|_2: the simplified Newton correction from the same factors must
@@ -165,8 +174,9 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     Nonlinear Problems, 3.3).  It is affine invariant: the k-weighted rows of a system with
     drift, which make |R|_2 stall the line search, do not count more than the others.
     """
-    tol = xtol * (1 + float(np.abs(y).max()))
-    floor = getattr(system.grid, "rounding_floor", 0.0) * (1 + float(np.abs(y).max()))
+    size = 1 + float(np.abs(y).max())
+    tol, close = xtol * size, CHORD_FIRST * size
+    floor = getattr(system.grid, "rounding_floor", 0.0) * size
     shift = 1.0 / NEWTON_DS
 
     def linearise(y: np.ndarray) -> tuple[np.ndarray, BandedLU | None]:
@@ -197,7 +207,8 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             fresh, previous = True, np.inf
             continue
         norm = float(np.linalg.norm(R))
-        if reuse and 0 < theta < CHORD_THETA:  # a chord step: the residual alone
+        if reuse and (0 < theta < CHORD_THETA or (it == 1 and step <= close)):
+            # a chord step: the residual alone
             R_chord = system.residual(y + dy)
             if np.isfinite(R_chord).all() and float(np.linalg.norm(R_chord)) <= (1 - 1e-4) * norm:
                 y, R, previous, fresh = y + dy, R_chord, step, False

@@ -256,6 +256,36 @@ def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
     assert counts[True] < counts[False], counts
 
 
+def test_a_start_in_the_quadratic_region_takes_chord_steps_from_the_first(monkeypatch):
+    """A first Newton step below CHORD_FIRST (a stage started from a good predictor): one
+    factorisation, then residuals; the same root as full Newton steps (CHORD_FIRST 0)."""
+    import motionsketch_cli.steady as steady
+
+    problem = load_problem(PROBLEMS / "three_link_rail.yaml")
+    model = compile_problem(problem)
+    plan = solve(problem, compiled=model, method="steady", nodes=16).spectral
+    grid = ChebyshevGrid(16, problem.start, problem.goal)
+    system = CovariantSystem(grid, lagrangian_for(model), problem.k)
+    rng = np.random.default_rng(3)
+    near = plan.v[1:-1].ravel() * (1 + 2e-6 * rng.standard_normal(plan.v[1:-1].size))
+    calls = []
+    linearise, residual = CovariantSystem.linearise, CovariantSystem.residual
+    monkeypatch.setattr(CovariantSystem, "linearise",
+                        lambda self, *a, **kw: calls.append("J") or linearise(self, *a, **kw))
+    monkeypatch.setattr(CovariantSystem, "residual",
+                        lambda self, *a, **kw: calls.append("R") or residual(self, *a, **kw))
+    roots, used, chord = {}, {}, steady.CHORD_FIRST
+    for first in (chord, 0.0):
+        monkeypatch.setattr(steady, "CHORD_FIRST", first)
+        calls.clear()
+        result = steady.newton(system, near.copy(), reuse=True)
+        assert result.converged and 0 < result.first_step <= 1e-4, first
+        roots[first], used[first] = result.y, list(calls)
+    assert used[chord][:2] == ["J", "R"] and used[chord].count("J") == 1, used
+    assert used[0.0][:2] == ["J", "J"], used  # the control: a full step first
+    assert np.abs(roots[chord] - roots[0.0]).max() <= 1e-10
+
+
 def test_the_gramian_solve_is_lstsq_with_its_rcond():
     from motionsketch_cli.landing import GRAMIAN_RCOND, gramian_solve
 
