@@ -705,11 +705,16 @@ DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_te
 #: this form, on nodes and on differences, the same Newton iterations; the seed form does not
 #: share it (the circular arm fails Newton from s = 0.085), nor do covectors without fields
 #: (2-6 more Newton iterations on differences).  Its first step is 4e-3, not 1e-3 (three
-#: steps to s = 0.084): measured on the same problems at N = 100 and 250, on nodes and on
-#: differences, one linearisation fewer (of 7-10) for the same plans and iterations; not
-#: near obstacles, whose barrier makes the longer first step fail (panda_obstacle on 100
-#: points) or end on another plan (2 steps from 1.6e-2 on nodes), nor for the others (the
-#: unicycles and the circular arm in the seed form take 3-17 more linearisations).
+#: steps to s = 0.084; ``warm_ds0``): the 1e-3 step moved the Panda's curve by 1e-4 of its
+#: size.  Measured on the rail, the Panda plane and line and the two-link arms in this form,
+#: at k from 100 to 1e5, at N = 100 and 250, on nodes and on differences: the same plans (to
+#: 1e-10) with one linearisation fewer (of 7-10), never more.  The URDF arm chains (their
+#: sketches far from the line: first steps move them by 1e-2 of their size) are mixed: L = 2
+#: 62 -> 21 linearisations, L = 4 22 -> 66, L = 8 and 16 within one.  Longer first steps are
+#: not robust: one step of 0.064 saves two on those problems but fails the chains from L = 8
+#: on.  Not near obstacles, whose barrier makes the 4e-3 step fail (panda_obstacle on 100
+#: points), nor in the other problems (the unicycles and the seed-form circular arm take
+#: 3-17 more linearisations).
 HOLONOMIC_PROJECTOR_SOLVER = {"warm_s": 0.05, "warm_ds0": 4e-3}
 HOLONOMIC_PROJECTOR_NEAR_OBSTACLES = {"warm_s": 0.05}
 LANDINGS = ("change", "energy")

@@ -229,7 +229,7 @@ def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constra
 
 def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(monkeypatch):
     # HOLONOMIC_PROJECTOR_SOLVER's first step 4e-3 (measured): three steps to s = 0.084
-    # instead of four to 0.085, the same plan and Newton iterations, one linearisation fewer
+    # instead of four to 0.085, the same plan, one linearisation fewer
     from motionsketch_cli import geodesic
     from motionsketch_cli.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
     from motionsketch_cli.steady import DS0
@@ -262,7 +262,7 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
     (a, lin_a), (b, lin_b) = runs["longer"], runs["usual"]
     assert a.status == b.status == "finished"
     assert (a.steady.warm_steps, b.steady.warm_steps) == (3, 4)
-    assert lin_a == lin_b - 1
+    assert lin_a == lin_b - 1, (lin_a, lin_b)  # measured 6 against 7
     assert a.steady.iterations == b.steady.iterations
     assert np.abs(a.path - b.path).max() < 1e-9
 
