@@ -22,7 +22,9 @@ For each problem and grid size N, in one run on one machine:
 * with the ``peers`` extra installed (CasADi): CasADi + IPOPT on the same grid
   (:mod:`peers`: RK4 multiple shooting, control-energy objective; for a robot
   :mod:`peers_robots`: its forward kinematics in SX, the tasks at the nodes), its time, the ratios
-  msketch-steady / CasADi for both discretisations, its final-state error and energy.
+  msketch-steady / CasADi for both discretisations, its final-state error and energy, and
+  its build (the NLP graph and ``nlpsol``) with the ratio of a new problem's first solve on
+  both sides: msketch's cold compile plus the Chebyshev solve against build plus IPOPT.
 
 Systems with drift (issue 12) have their own table, printed after this one on each file's
 own grid (:mod:`bench_drift`: the affine GHF beside CasADi on the same N, T and objective).
@@ -122,7 +124,7 @@ def main() -> None:
               "energy differences", "status"]
     if have_peers:
         header += ["CasADi s", "chebyshev/CasADi", "differences/CasADi", "CasADi final err",
-                   "CasADi energy"]
+                   "CasADi energy", "CasADi build s", "chebyshev/CasADi with builds"]
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     with tempfile.TemporaryDirectory() as cache:
@@ -165,7 +167,10 @@ def main() -> None:
                         peer = peers.solve_collocation(path, N, repeats=repeats)
                     row += [f"{peer['time_s']:.4f}", f"{cheb_s / peer['time_s']:.2f}x",
                             f"{diff_s / peer['time_s']:.2f}x",
-                            f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}"]
+                            f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}",
+                            f"{peer['build_s']:.3f}",
+                            # the first solve of a new problem: our cold compile, their build
+                            f"{(cold + cheb_s) / (peer['build_s'] + peer['time_s']):.2f}x"]
                 print("| " + " | ".join(map(str, row)) + " |", flush=True)
     if drifting and args.drift:
         import bench_drift
