@@ -199,8 +199,25 @@ class CovariantSystem:
         numpy.linalg.LinAlgError
             If the matrix is singular or not finite.
         """
+        R, blocks = self.linearisation(y)
+        return R, self.factorise(blocks, shift)
+
+    def linearisation(self, y: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """R(y) and the Jacobian's blocks (R_x, R_p, G) at every point: one evaluation of the
+        Lagrangian's terms, to be factorised at any shift (:meth:`factorise`)."""
         R, Rx, Rp, G = self.lagrangian.linearise(*self.grid.points(y), self.k)
-        return R.ravel(), self.grid.factorise(Rx, Rp, G, shift)
+        return R.ravel(), (Rx, Rp, G)
+
+    def factorise(self, blocks: tuple[np.ndarray, ...], shift: float = 0.0) -> BandedLU:
+        """dR/dy - shift * diag(M), assembled by the grid from :meth:`linearisation`'s blocks
+        and factorised.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If the matrix is singular or not finite.
+        """
+        return self.grid.factorise(*blocks, shift)
 
 
 class DenseLU:

@@ -256,12 +256,14 @@ def pseudo_transient(
     scale = 1 + float(np.abs(y).max())
     s, ds = 0.0, ds0
     times, curves = [0.0], [system.curve(y)]
+    blocks = None  # the Jacobian's blocks at y: a rejected step refactorises them only
     for tried in range(1, max_steps + 1):
         if s >= s_end:
             return y, times, curves, tried - 1, True
         try:
-            R, lu = system.linearise(y, shift=1.0 / ds)
-            dy = lu.solve(-R)
+            if blocks is None:
+                R, blocks = system.linearisation(y)
+            dy = system.factorise(blocks, shift=1.0 / ds).solve(-R)
             step = float(np.abs(dy).max())
         except np.linalg.LinAlgError:
             step = np.inf
@@ -270,7 +272,7 @@ def pseudo_transient(
             if ds < 1e-12:
                 return y, times, curves, tried, False
             continue
-        y, s = y + dy, s + ds
+        y, s, blocks = y + dy, s + ds, None
         times.append(s)
         curves.append(system.curve(y))
         ds = ds * GROWTH if ds_max is None else min(ds * GROWTH, ds_max)

@@ -248,13 +248,13 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
     assert usual.solver.warm_ds0 == DS0  # a file's own value
 
     counted = []
-    linearise = geodesic.CovariantSystem.linearise
+    linearisation = geodesic.CovariantSystem.linearisation  # every evaluation of the terms
 
     def counting(self, *args, **kwargs):
         counted.append(1)
-        return linearise(self, *args, **kwargs)
+        return linearisation(self, *args, **kwargs)
 
-    monkeypatch.setattr(geodesic.CovariantSystem, "linearise", counting)
+    monkeypatch.setattr(geodesic.CovariantSystem, "linearisation", counting)
     runs = {}
     for name, problem in (("longer", problem_from_text(rail)), ("usual", usual)):
         counted.clear()
@@ -265,6 +265,36 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
     assert lin_a == lin_b - 1, (lin_a, lin_b)  # measured 6 against 7
     assert a.steady.iterations == b.steady.iterations
     assert np.abs(a.path - b.path).max() < 1e-9
+
+
+def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypatch):
+    # a step cut for moving the curve too far is retried at the same curve: the Jacobian's
+    # blocks there are kept, only the shifted matrix is factorised again (the same steps)
+    from motionsketch_cli import geodesic, steady
+    from motionsketch_cli.lagrangian import lagrangian_for
+
+    problem = load_problem(PROBLEMS / "brockett.yaml")
+    model = compile_problem(problem)
+    grid = geodesic.ChebyshevGrid(16, problem.start, problem.goal)
+    system = geodesic.CovariantSystem(grid, lagrangian_for(model), 30.0)
+    y0 = model.sketch(grid.t)[1:-1].ravel()
+    calls = []
+    for name in ("linearisation", "factorise"):
+        method = getattr(geodesic.CovariantSystem, name)
+        monkeypatch.setattr(geodesic.CovariantSystem, name,
+                            lambda self, *a, _m=method, _n=name, **kw:
+                            calls.append(_n) or _m(self, *a, **kw))
+    y, times, curves, tried, ok = steady.pseudo_transient(system, y0.copy(), s_end=0.1)
+    accepted = len(times) - 1
+    assert ok and tried > accepted  # measured: 7 tried, 6 accepted (one step cut)
+    assert calls.count("linearisation") == accepted and calls.count("factorise") == tried
+    # the same flow as evaluating again at every try
+    monkeypatch.undo()
+    again = y0.copy()
+    for s_from, s_to in zip(times[:-1], times[1:], strict=True):
+        R, lu = system.linearise(again, shift=1.0 / (s_to - s_from))
+        again = again + lu.solve(-R)
+    assert np.abs(again - y).max() < 1e-12
 
 
 # ------------------------------------------------------------- the arm it is for
