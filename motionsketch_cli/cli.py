@@ -57,6 +57,10 @@ def _guarded(command: Callable[..., None]) -> Callable[..., None]:
 
 
 def _fail(exc: ProblemError) -> typer.Exit:
+    """Exit 2 with the error's one line -- unless an interruption came first: a library that
+    swallowed a Ctrl-C can leave its work wrong (sympy, interrupted while it simplified a
+    sketch, handed back an infinite value), and the error is that interruption's."""
+    interrupts.check()
     err.print(str(exc), markup=False)
     return typer.Exit(2)
 
@@ -557,7 +561,7 @@ def _note(message, category, filename, lineno, file=None, line=None) -> None:
     err.print(one_line(f"msketch: note: {message}"), markup=False)
 
 
-def _interrupted(exc: KeyboardInterrupt) -> int:
+def _interrupted(exc: KeyboardInterrupt | None) -> int:
     err.print(f"msketch: interrupted ({interrupts.name(exc)}); nothing was written",
               markup=False)
     return interrupts.exit_code()
@@ -579,6 +583,8 @@ def run(argv: list[str] | None = None) -> int:
                                                  standalone_mode=False)
         return code if isinstance(code, int) else 0
     except ProblemError as exc:
+        if interrupts.received():  # its consequence (see _fail)
+            return _interrupted(None)
         err.print(str(exc), markup=False)
         return 2
     except KeyboardInterrupt as exc:

@@ -46,6 +46,11 @@ def check() -> None:
         raise Terminated() if _last == signal.SIGTERM else KeyboardInterrupt()
 
 
+def received() -> bool:
+    """Whether an interruption came since :func:`install`."""
+    return _received
+
+
 def install() -> None:
     """SIGINT and SIGTERM raise (a subclass of) KeyboardInterrupt and are recorded.
 

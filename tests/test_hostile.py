@@ -934,6 +934,44 @@ def test_a_ctrl_c_that_a_library_swallowed_still_interrupts(tmp_path):
     assert_no_result(tmp_path)
 
 
+SWALLOWED_INTERRUPT_WRONG_WORK = """\
+import os, signal, sys
+import motionsketch_cli.cache as cache
+from motionsketch_cli.errors import ProblemValueError
+
+def load_problem_cached(*args, **kwargs):
+    # a library that drops a Ctrl-C and hands back a wrong result, which the loading then
+    # refuses (seen in CI: sympy, interrupted in a sketch, gave `0.3*sin(2*pi*t)` a zoo)
+    try:
+        os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
+        for _ in range(10**6):
+            pass
+    except KeyboardInterrupt:
+        pass
+    raise ProblemValueError("`0.3*sin(2*pi*t)` is undefined", source="p.yaml",
+                            field="sketch.phi", line=3)
+
+import motionsketch_cli.problem as problem
+cache.load_problem_cached = problem.load_problem = load_problem_cached  # solve's and check's
+from motionsketch_cli.__main__ import main
+sys.exit(main(["%s", "p.yaml"]))
+"""
+
+
+@pytest.mark.parametrize("command", ["solve", "check"])
+def test_a_problem_error_after_a_swallowed_ctrl_c_is_the_interruption(tmp_path, command):
+    """The file is fine; the error came from the work the interruption broke: exit 130
+    and one line, not exit 2 and a wrong message about the file."""
+    write(tmp_path, UNICYCLE)
+    done = subprocess.run([PY, "-c", SWALLOWED_INTERRUPT_WRONG_WORK % command], cwd=tmp_path,
+                          env=subprocess_env(tmp_path), capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 130, (done.returncode, done.stderr)
+    assert_one_line(done.stdout, done.stderr, "interrupted (SIGINT)")
+    assert "undefined" not in done.stderr
+    assert_no_result(tmp_path)
+
+
 INTERRUPT_IN_EXEC = """\
 import runpy, sys
 import motionsketch_cli.cache as cache
