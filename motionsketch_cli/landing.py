@@ -71,6 +71,8 @@ GRAMIAN_RCOND = 1e-9
 #: ill-conditioned: an unstable system's (the double pendulum's swing-up: at 1e-9 the
 #: landing stalls at a residual of 3e-3, at 1e-12 it lands to 2e-15 in four steps).
 FREE_RCOND = 1e-14
+#: Why a landing stopped where the state or its Jacobian stopped being finite.
+NON_FINITE = "the controls drive the state to non-finite values"
 
 
 def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND
@@ -306,7 +308,7 @@ def correct_controls(
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
         if not finite:
-            message = "the controls drive the state to non-finite values"
+            message = NON_FINITE
             break
         c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
         miss = x[-1] - goal
@@ -465,7 +467,7 @@ def land_on_nodes(
             f, f_x, f_u = system.linearised(x, u) if it == 0 else (system.velocity(x, u),
                                                                     None, None)
         if not np.isfinite(f).all():
-            message = "the controls drive the state to non-finite values"
+            message = NON_FINITE
             break
         c = x[1:] - start - S @ f  # defects (M-1, n)
         best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps,
@@ -476,7 +478,7 @@ def land_on_nodes(
             with np.errstate(all="ignore"):
                 f, f_x, f_u = system.linearised(x, u)
         if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
-            message = "the controls drive the state to non-finite values"
+            message = NON_FINITE
             break
         # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
         L = np.eye((M - 1) * n).reshape(M - 1, n, M - 1, n) \

@@ -716,7 +716,8 @@ DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_te
 #: points), nor in the other problems (the unicycles and the seed-form circular arm take
 #: 3-17 more linearisations).
 HOLONOMIC_PROJECTOR_SOLVER = {"warm_s": 0.05, "warm_ds0": 4e-3}
-HOLONOMIC_PROJECTOR_NEAR_OBSTACLES = {"warm_s": 0.05}
+HOLONOMIC_PROJECTOR_NEAR_OBSTACLES = {key: value for key, value
+                                      in HOLONOMIC_PROJECTOR_SOLVER.items() if key != "warm_ds0"}
 LANDINGS = ("change", "energy")
 NEWTON_TESTS = ("residual", "natural")
 #: Why a system with drift takes no other metric form.

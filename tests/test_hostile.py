@@ -864,13 +864,11 @@ def test_ctrl_c_wrapped_by_an_import_is_an_interruption(capsys, cwd, monkeypatch
     assert_no_result(cwd)
 
 
-SWALLOWED_INTERRUPT = """\
+SWALLOW_A_CTRL_C = """\
 import os, signal, sys
 import motionsketch_cli.cache as cache
 
-real = cache.load_problem_cached
-
-def load_problem_cached(*args, **kwargs):
+def swallow_a_ctrl_c():
     # a library that catches a Ctrl-C arriving while it runs, and drops it
     try:
         os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
@@ -878,6 +876,13 @@ def load_problem_cached(*args, **kwargs):
             pass
     except KeyboardInterrupt:
         pass
+"""
+
+SWALLOWED_INTERRUPT = SWALLOW_A_CTRL_C + """
+real = cache.load_problem_cached
+
+def load_problem_cached(*args, **kwargs):
+    swallow_a_ctrl_c()
     return real(*args, **kwargs)
 
 cache.load_problem_cached = load_problem_cached
@@ -934,20 +939,13 @@ def test_a_ctrl_c_that_a_library_swallowed_still_interrupts(tmp_path):
     assert_no_result(tmp_path)
 
 
-SWALLOWED_INTERRUPT_WRONG_WORK = """\
-import os, signal, sys
-import motionsketch_cli.cache as cache
+SWALLOWED_INTERRUPT_WRONG_WORK = SWALLOW_A_CTRL_C + """
 from motionsketch_cli.errors import ProblemValueError
 
 def load_problem_cached(*args, **kwargs):
-    # a library that drops a Ctrl-C and hands back a wrong result, which the loading then
-    # refuses (seen in CI: sympy, interrupted in a sketch, gave `0.3*sin(2*pi*t)` a zoo)
-    try:
-        os.kill(os.getpid(), signal.SIGINT)  # the handler runs at the next bytecode
-        for _ in range(10**6):
-            pass
-    except KeyboardInterrupt:
-        pass
+    # ... and hands back a wrong result, which the loading then refuses (seen in CI: sympy,
+    # interrupted in a sketch, gave `0.3*sin(2*pi*t)` a zoo)
+    swallow_a_ctrl_c()
     raise ProblemValueError("`0.3*sin(2*pi*t)` is undefined", source="p.yaml",
                             field="sketch.phi", line=3)
 
