@@ -65,6 +65,7 @@ import h5py
 import numpy as np
 
 from . import __version__
+from .atomic import write_atomically
 from .controls import ErrorTable
 from .errors import OutputError, display_path
 from .obstacles import Obstacle
@@ -127,42 +128,6 @@ def _same_file(a: Path, b: Path) -> bool:
         return os.path.samefile(a, b)
     except OSError:  # one of them does not exist
         return a.resolve() == b.resolve()
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def write_atomically(path: Path, data: bytes | memoryview) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
-
-    The file gets the mode the umask gives (as ``open`` would); on any error the
-    temporary file is removed and a previous file at ``path`` is untouched.
-
-    Raises
-    ------
-    OutputError
-        ``PATH: cannot write the result: REASON`` (a full disk, a quota, ...).
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        try:
-            os.fchmod(fd, 0o666 & ~_umask())
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view):]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, OSError):
-            raise OutputError(f"cannot write the result: {exc.strerror or exc}",
-                              source=display_path(path)) from None
-        raise
 
 
 def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
