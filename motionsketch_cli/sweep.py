@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from .atomic import write_atomically
 from .errors import ProblemValueError, display_path, one_line, shorten
 
 #: Attributes a sweep's result file carries (beside the usual layout).
@@ -61,10 +62,17 @@ POLL_S = 0.05
 #: slower than in one process with Dask's defaults, 1.25x without the profiler, and the sweep
 #: 10 % faster again with the slower ticks.  Workers started by the user take the same from
 #: the environment (README: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False, ...).
+#: Nor does a local worker's C allocator return freed memory to the system at every 64 kB
+#: (Dask's pre-spawn ``MALLOC_TRIM_THRESHOLD_``, meant for workers holding large data): a solve's
+#: many temporary arrays then grow and shrink the heap, and the same solve took 4-10 % longer
+#: (unicycle k = 300, N = 200, four alternating pairs of processes, minimum of six solves each:
+#: 0.480-0.491 s without, 0.506-0.537 s with it): :data:`UNSET_ENVIRON` are dropped from
+#: Dask's pre-spawn environment; where the user sets them, they hold.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s"}
+UNSET_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
 #: The runs' YAML is written by libyaml where PyYAML has it (ten times faster than the pure
@@ -325,8 +333,6 @@ def complete(run: Run) -> bool:
 def write_summary(path: Path, rows: list[dict[str, Any]], keys: list[str]) -> None:
     """``summary.csv``: the overrides' columns, then :data:`COLUMNS`, rows in run order;
     written to a temporary file and renamed (never half-written)."""
-    from .store import write_atomically
-
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=[*keys, *COLUMNS], extrasaction="ignore",
                             lineterminator="\n")
@@ -490,6 +496,11 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
     if local:  # its workers inherit WORKER_CONFIG, and their nannies fork them from the worker
         # server where it runs, for as long as the cluster does (a worker that died too)
         config.update(WORKER_CONFIG)
+        config["distributed.nanny.pre-spawn-environ"] = {  # replaced whole (a key set to
+            # None would be merged into Dask's defaults or replace them, by import order)
+            key: value for key, value in dask.config.get("distributed.nanny.pre-spawn-environ",
+                                                         {}).items()
+            if key not in UNSET_ENVIRON}
         if sweep_worker.start_server():
             config["distributed.worker.multiprocessing-method"] = "forkserver"
     with dask.config.set(config):

@@ -31,9 +31,10 @@ WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep_worker",
                   "motionsketch_cli.cache", "motionsketch_cli.store", "motionsketch_cli.report")
 #: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
 #: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
-#: same hash seed in every worker), which a worker forked from the server inherits instead.
+#: same hash seed in every worker), which a worker forked from the server inherits instead --
+#: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.WORKER_CONFIG`).
 WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-                  "MALLOC_TRIM_THRESHOLD_": "65536", "PYTHONHASHSEED": "6640"}
+                  "PYTHONHASHSEED": "6640"}
 
 #: The Dask loggers a local worker keeps to CRITICAL.
 QUIET_LOGGERS = ("distributed", "distributed.worker", "distributed.core", "distributed.comm",

@@ -464,8 +464,9 @@ def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path)
     from motionsketch_cli import sweep_worker as sw
 
     probe = tmp_path / "child.json"
+    env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
     subprocess.run([sys.executable, "-c", WORKER_SERVER_PROBE, str(probe)], check=True,
-                   cwd=tmp_path, timeout=120)
+                   cwd=tmp_path, timeout=120, env=env)
     parent = json.loads(Path(f"{probe}.parent").read_text())
     child = json.loads(probe.read_text())
     assert parent["started"] and parent["unchanged"]  # this process's environment untouched
@@ -474,6 +475,8 @@ def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path)
     assert "sympy" not in parent["in_parent"]  # imported there, not here
     for key, value in sw.WORKER_ENVIRON.items():  # numpy loaded with one BLAS thread
         assert child["environ"][key] == value
+    # its allocator keeps freed memory (Dask's 64 kB trim threshold slows a solve 4-10 %)
+    assert "MALLOC_TRIM_THRESHOLD_" not in child["environ"]
     assert child["cwd"] == str(tmp_path)
     # a changed environment: the workers are spawned (and see it); as before: forked again
     assert parent["changed"] is False and parent["restored"] is True
@@ -494,6 +497,7 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
 
     def cluster(**kwargs):
         seen["method"] = dask.config.get("distributed.worker.multiprocessing-method")
+        seen["environ"] = dask.config.get("distributed.nanny.pre-spawn-environ")
         raise Started
 
     monkeypatch.setattr(sweep_worker, "start_server", lambda: forked)
@@ -502,6 +506,10 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
     with pytest.raises(Started):
         sweep._distributed(runs, [0], lambda i, row: None, workers=2, scheduler=None)
     assert seen["method"] == ("forkserver" if forked else "spawn")
+    # a spawned worker is not given Dask's malloc trim threshold either, only the rest
+    assert "MALLOC_TRIM_THRESHOLD_" not in seen["environ"]
+    assert seen["environ"]["OMP_NUM_THREADS"] == 1
+    assert "MALLOC_TRIM_THRESHOLD_" in dask.config.get("distributed.nanny.pre-spawn-environ")
     assert dask.config.get("distributed.worker.multiprocessing-method") == "spawn"
 
 
