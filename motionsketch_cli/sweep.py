@@ -254,7 +254,11 @@ def execute(run: Run) -> dict[str, Any]:
 
         problem = problem_from_text(run.text, f"{run.source} [{run.label}]")
         compiled = _compiled(problem, compile_cached) if problem.robot is None else None
-        solution = solve(problem, compiled=compiled)
+        # as ``cli.run`` sets for the command's own thread: non-finite values are checked
+        # and reported, not warned about (a worker's thread starts with numpy's defaults,
+        # and a RuntimeWarning of scipy's BDF steps reached the sweep's stderr)
+        with np.errstate(all="ignore"):
+            solution = solve(problem, compiled=compiled)
         run.path.parent.mkdir(parents=True, exist_ok=True)
         write_result(run.path, solution, attrs={ATTR_OVERRIDES: run.overrides_json,
                                                 ATTR_SHA: run.sha256})

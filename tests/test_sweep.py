@@ -411,6 +411,30 @@ def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem
         sorted(f"{lab}.h5" for lab in expected_labels())
 
 
+def test_a_run_solves_without_numpy_warnings_in_any_thread(problem, tmp_path, monkeypatch):
+    # a Dask worker solves in a thread of its own, which starts with numpy's default error
+    # state: a RuntimeWarning of scipy's BDF steps once reached the sweep's stderr
+    import threading
+
+    from motionsketch_cli import pipeline
+    from motionsketch_cli import sweep as sw
+
+    seen = {}
+
+    def solve(problem, compiled=None):
+        seen.update(np.geterr())
+        raise ProblemValueError("stopped here", field="x")
+
+    monkeypatch.setattr(pipeline, "solve", solve)
+    run = plan([problem], [("metric.k", [300])], tmp_path)[0]
+    rows = []
+    thread = threading.Thread(target=lambda: rows.append(sw.execute(run)))
+    thread.start()
+    thread.join()
+    assert seen == dict.fromkeys(("divide", "over", "under", "invalid"), "ignore")
+    assert rows[0]["status"] == "error" and "stopped here" in rows[0]["message"]
+
+
 def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_path,
                                                                   monkeypatch):
     # measured: Dask's 10 ms stack sampling made the runs a median 1.4x slower in a worker
