@@ -66,7 +66,8 @@ POLL_S = 0.05
 #: (Dask's pre-spawn ``MALLOC_TRIM_THRESHOLD_``, meant for workers holding large data): a solve's
 #: many temporary arrays then grow and shrink the heap, and the same solve took 4-10 % longer
 #: (unicycle k = 300, N = 200, four alternating pairs of processes, minimum of six solves each:
-#: 0.480-0.491 s without, 0.506-0.537 s with it): :data:`UNSET_ENVIRON` are dropped from
+#: 0.480-0.491 s without, 0.506-0.537 s with it; a whole sweep's summed solve times moved
+#: within this VM's noise): :data:`UNSET_ENVIRON` are dropped from
 #: Dask's pre-spawn environment; where the user sets them, they hold.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
