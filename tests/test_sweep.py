@@ -411,6 +411,20 @@ def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem
         sorted(f"{lab}.h5" for lab in expected_labels())
 
 
+def test_the_summary_is_written_without_importing_the_solver(tmp_path):
+    # the sweep's own process writes summary.csv while its workers solve: through the result
+    # writer it imported h5py, scipy.integrate and the solver (0.5 s of CPU) on their cores
+    script = ("import sys; from pathlib import Path; from motionsketch_cli import sweep; "
+              "sweep.write_summary(Path(sys.argv[1]), [{'file': 'a', 'status': 'finished'}], "
+              "[]); print(sorted(m for m in ('h5py', 'scipy', 'motionsketch_cli.store', "
+              "'motionsketch_cli.pipeline') if m in sys.modules))")
+    out = tmp_path / "summary.csv"
+    done = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True,
+                          text=True, check=True, timeout=120)
+    assert done.stdout.strip() == "[]"
+    assert out.read_text().splitlines()[1].startswith("a,,finished")
+
+
 def test_a_run_solves_without_numpy_warnings_in_any_thread(problem, tmp_path, monkeypatch):
     # a Dask worker solves in a thread of its own, which starts with numpy's default error
     # state: a RuntimeWarning of scipy's BDF steps once reached the sweep's stderr
