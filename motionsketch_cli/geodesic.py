@@ -124,6 +124,8 @@ class ChebyshevGrid(_FixedEnds):
         D, D2 = chebyshev.differentiation(M)
         self.D, self.D2 = D, D2
         self.Di, self.D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]  # on the interior unknowns
+        # both side by side for :meth:`factorise`, shape (M, 1, M, 2): [i, -, j, (D, D2)]
+        self._D12 = np.ascontiguousarray(np.stack([self.Di, self.D2i], axis=-1))[:, None]
         #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
         #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
         self.rounding_floor = 1e-16 * M**4
@@ -140,11 +142,15 @@ class ChebyshevGrid(_FixedEnds):
 
     def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
                   ) -> DenseLU:
-        """dR_i/dv_j = R_x,i delta_ij + R_p,i D_ij + G_i D2_ij, minus shift G_i delta_ij."""
+        """dR_i/dv_j = R_x,i delta_ij + R_p,i D_ij + G_i D2_ij, minus shift G_i delta_ij.
+
+        The first two terms are one stacked product, J[i, a, j, b] = sum over t of
+        [D, D2][i, j, t] [R_p, G][i, a, t, b]: half the time of two broadcast products and
+        a sum at 14 nodes, a quarter at 32 (the intermediate arrays are J's size)."""
         M, n = self.M, self.n
-        J = np.empty((M, n, M, n))  # C order, so that the flat view below is J itself
-        np.multiply(self.Di[:, None, :, None], Rp[:, :, None, :], out=J)
-        J += self.D2i[:, None, :, None] * G[:, :, None, :]
+        B = np.empty((M, n, 2, n))
+        B[:, :, 0], B[:, :, 1] = Rp, G
+        J = np.matmul(self._D12, B)  # (M, n, M, n) in C order: the flat view below is J
         flat = J.reshape(-1)
         flat[self._diagonal] += (Rx - shift * G).ravel()
         return DenseLU(J.reshape(M * n, M * n))
