@@ -236,8 +236,9 @@ class DenseLU:
         if info != 0:
             raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
 
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        x, info = dgetrs(self.lu, self.piv, rhs)
+    def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
+        """The solution x of A x = rhs (with ``transposed``: of A^T x = rhs)."""
+        x, info = dgetrs(self.lu, self.piv, rhs, trans=int(transposed))
         if info != 0:
             raise np.linalg.LinAlgError(f"getrs info {info}")
         return x

@@ -56,6 +56,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dtbtrs
 
 from . import chebyshev
+from .geodesic import DenseLU
 from .replay import rk4_step
 from .status import Status
 from .systems import ControlSystem
@@ -485,17 +486,15 @@ def land_on_nodes(
         np.negative(L, out=L)  # below is L itself
         L.reshape(-1)[::(M - 1) * n + 1] += 1.0  # the identity without forming it (64
         # nodes, n = 4: 0.23 against 1.1 ms), the same numbers to the last bit
-        B = np.einsum("jk,kab->jakb", S, f_u)  # (M-1, n, M, p)
-        try:  # L^-1 [B c] in one LAPACK solve
-            LBc = np.linalg.solve(L.reshape((M - 1) * n, (M - 1) * n),
-                                  np.column_stack([B.reshape((M - 1) * n, M * p), c.ravel()]))
+        B = np.einsum("jk,kab->jakb", S, f_u).reshape((M - 1) * n, M * p)
+        try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
+            lu = DenseLU(L.reshape((M - 1) * n, (M - 1) * n))
+            end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
         except np.linalg.LinAlgError:
             message = "the linearised control system is singular"
             break
-        LB = LBc[:, :-1].reshape(M - 1, n, M, p)
-        Lc = LBc[:, -1].reshape(M - 1, n)
-        J = LB[-1]  # (n, M, p): the end point's sensitivity
-        r = goal - x[-1] + Lc[-1]
+        J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
+        r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
         WJ = np.einsum("mk,akp->amp", Winv, J)  # W^-1 J^T, per control component
         gramian = np.einsum("amp,bmp->ab", WJ, J)
         try:
@@ -509,7 +508,11 @@ def land_on_nodes(
         if it < free:
             du = du + np.einsum("amp,a->mp", WJ, _energy_shift(gramian, np.moveaxis(J, 1, 0),
                                                                u)) - u
-        dx = np.einsum("jamp,mp->ja", LB, du) - Lc
+        try:  # dx = L^-1 (B du - c)
+            dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
+        except np.linalg.LinAlgError:
+            message = "the linearised control system is singular"
+            break
         u = u + du
         x = x.copy()
         x[1:] += dx
