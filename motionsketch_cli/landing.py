@@ -74,6 +74,10 @@ GRAMIAN_RCOND = 1e-9
 FREE_RCOND = 1e-14
 #: Why a landing stopped where the state or its Jacobian stopped being finite.
 NON_FINITE = "the controls drive the state to non-finite values"
+#: ... where the linearised control system (the defects' Jacobian in the states) is singular,
+#: and where the end point's Gramian cannot be inverted.
+SINGULAR = "the linearised control system is singular"
+NO_GRAMIAN = "the controllability Gramian is not finite or cannot be inverted"
 
 
 def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND
@@ -324,7 +328,7 @@ def correct_controls(
         end[-n:] = np.eye(n)
         Z, info = dtbtrs(ab, end, uplo="L", trans="T")
         if info != 0:
-            message = "the linearised control system is singular"
+            message = SINGULAR
             break
         Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
         # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
@@ -345,7 +349,7 @@ def correct_controls(
                 raise np.linalg.LinAlgError
             mu = np.linalg.lstsq(gramian, r, rcond=rcond)[0]
         except np.linalg.LinAlgError:
-            message = "the controllability Gramian is not finite or cannot be inverted"
+            message = NO_GRAMIAN
             break
         du = np.einsum("iap,a->ip", QJ, mu)
         if it < free:
@@ -354,7 +358,7 @@ def correct_controls(
              + np.einsum("jap,jp->ja", B1, du[1:]) - c)
         dx, info = dtbtrs(ab, g.reshape(-1, 1), uplo="L")
         if info != 0 or not np.isfinite(dx).all():
-            message = "the linearised control system is singular"
+            message = SINGULAR
             break
         u = u + du
         x = x.copy()
@@ -491,7 +495,7 @@ def land_on_nodes(
             lu = DenseLU(L.reshape((M - 1) * n, (M - 1) * n))
             end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
         except np.linalg.LinAlgError:
-            message = "the linearised control system is singular"
+            message = SINGULAR
             break
         J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
         r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
@@ -502,7 +506,7 @@ def land_on_nodes(
                 raise np.linalg.LinAlgError
             mu = gramian_solve(gramian, r, rcond)
         except np.linalg.LinAlgError:
-            message = "the controllability Gramian is not finite or cannot be inverted"
+            message = NO_GRAMIAN
             break
         du = np.einsum("amp,a->mp", WJ, mu)
         if it < free:
@@ -511,7 +515,7 @@ def land_on_nodes(
         try:  # dx = L^-1 (B du - c)
             dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
         except np.linalg.LinAlgError:
-            message = "the linearised control system is singular"
+            message = SINGULAR
             break
         u = u + du
         x = x.copy()
