@@ -62,17 +62,16 @@ POLL_S = 0.05
 #: slower than in one process with Dask's defaults, 1.25x without the profiler, and the sweep
 #: 10 % faster again with the slower ticks.  Workers started by the user take the same from
 #: the environment (README: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False, ...).
-#: Nor does a local worker's C allocator return freed memory to the system at every 64 kB
-#: (Dask's pre-spawn ``MALLOC_TRIM_THRESHOLD_``, meant for workers holding large data): a solve's
-#: many temporary arrays then grow and shrink the heap, and the same solve took 4-10 % longer
-#: (unicycle k = 300, N = 200, four alternating pairs of processes, minimum of six solves each:
-#: 0.480-0.491 s without, 0.506-0.537 s with it; a whole sweep's summed solve times moved
-#: within this VM's noise): :data:`UNSET_ENVIRON` are dropped from
-#: Dask's pre-spawn environment; where the user sets them, they hold.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s"}
+#: What a sweep's local workers do not get of Dask's pre-spawn environment (where the user sets
+#: it, it holds): the C allocator's trim threshold of 64 kB, meant for workers holding large
+#: data, makes a solve's many temporary arrays grow and shrink the heap -- the same solve took
+#: 4-10 % longer (unicycle k = 300, N = 200, four alternating pairs of processes, minimum of
+#: six solves each: 0.480-0.491 s without, 0.506-0.537 s with it; a whole sweep's summed solve
+#: times moved within this VM's noise).
 UNSET_ENVIRON = ("MALLOC_TRIM_THRESHOLD_",)
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
