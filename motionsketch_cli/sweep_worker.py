@@ -32,7 +32,7 @@ WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep_worker",
 #: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
 #: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
 #: same hash seed in every worker), which a worker forked from the server inherits instead --
-#: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.WORKER_CONFIG`).
+#: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.UNSET_ENVIRON`).
 WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                   "PYTHONHASHSEED": "6640"}
 
