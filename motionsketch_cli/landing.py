@@ -486,10 +486,11 @@ def land_on_nodes(
             message = NON_FINITE
             break
         # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
-        L = np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:], order="C")  # C: the flat view
-        np.negative(L, out=L)  # below is L itself
-        L.reshape(-1)[::(M - 1) * n + 1] += 1.0  # the identity without forming it (64
-        # nodes, n = 4: 0.23 against 1.1 ms), the same numbers to the last bit
+        # I - S f_x without forming I (64 nodes, n = 4: 0.23 against 1.1 ms; the same numbers
+        # to the last bit); in C order, so that the flat view of the diagonal is L itself
+        L = np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:], order="C")
+        np.negative(L, out=L)
+        L.reshape(-1)[::(M - 1) * n + 1] += 1.0
         B = np.einsum("jk,kab->jakb", S, f_u).reshape((M - 1) * n, M * p)
         try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
             lu = DenseLU(L.reshape((M - 1) * n, (M - 1) * n))
@@ -512,11 +513,7 @@ def land_on_nodes(
         if it < free:
             du = du + np.einsum("amp,a->mp", WJ, _energy_shift(gramian, np.moveaxis(J, 1, 0),
                                                                u)) - u
-        try:  # dx = L^-1 (B du - c)
-            dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
-        except np.linalg.LinAlgError:
-            message = SINGULAR
-            break
+        dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
         u = u + du
         x = x.copy()
         x[1:] += dx
