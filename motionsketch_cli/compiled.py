@@ -151,7 +151,7 @@ class CompiledProblem:
             jet = connection.metric_jet(*self.frame(x, order), k=k, m=self.m, form=self.form)
             active = np.arange(self.n)
         if self.has_barrier:
-            b, db, ddb = fn["barrier"](x)
+            b, db, ddb = self.barrier(x)
             jet = connection.conformal(jet, (b, db[..., active],
                                              ddb[..., active[:, None], active]))
         return jet, active
@@ -179,6 +179,11 @@ class CompiledProblem:
             return zero[: order + 1], np.zeros(0, dtype=np.intp)
         jet = fn[f"drift{order}"](x)
         return ((jet,) if order == 0 else jet), np.asarray(fn["drift_active"](), dtype=np.intp)
+
+    def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(beta, dbeta, ddbeta), shapes (...), (..., n), (..., n, n): the jet of the obstacle
+        factor of G_b = beta G over all n states (``has_barrier`` only)."""
+        return self.functions["barrier"](x)
 
     def q(self, x: np.ndarray) -> np.ndarray:
         """Holonomic constraint values, shape (..., n_holonomic)."""

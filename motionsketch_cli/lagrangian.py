@@ -125,18 +125,27 @@ class Riemannian(_EvaluatedInK):
 class ProjectorRiemannian:
     """L = p^T G p for the projector form G = k Q + P (:mod:`projector`), evaluated straight
     from the covectors' jet (:func:`projector.geodesic_terms`): the same numbers as
-    :class:`Riemannian` on that metric (tested), without G's second derivatives."""
+    :class:`Riemannian` on that metric (tested), without G's second derivatives.
+
+    With an obstacle barrier (the model's ``barrier(x)``: G_b = beta G) the factor is applied
+    to those terms (:func:`barrier_terms`) instead of to G's jet, whose r^2 n^2 second
+    derivatives the generic path forms (the Panda's linearisation on 48 nodes: 12 ms)."""
 
     def __init__(self, model: Model) -> None:
         self.model = model
-        # the optional capability of the Model protocol, where the model has it
+        # the optional capabilities of the Model protocol, where the model has them
         self._along = getattr(model, "covectors_along", None)
+        self._barrier = model.barrier if model.has_barrier else None
 
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
         jet, active = (self._along(x) if order == 2 and self._along is not None
                        else self.model.covectors(x, order))
-        return geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k)
+        terms = geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k,
+                               velocity_derivative=self._barrier is not None)
+        if self._barrier is None:
+            return terms
+        return barrier_terms(self._barrier(x), terms, p, active)
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         return self._terms(x, p, None, k, 1)
@@ -146,22 +155,85 @@ class ProjectorRiemannian:
         G, R, Rx, Rp = self._terms(x, p, a, k, 2)
         return R, Rx, Rp, G
 
+    def _at_one(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """R at k = 1, where G = I: a, or with the barrier's factor beta
+        a + (grad beta . p) p - 1/2 |p|^2 grad beta (:func:`barrier_terms`)."""
+        if self._barrier is None:
+            return a
+        b, db, _ = self._barrier(x)
+        return (b[:, None] * a + np.einsum("...l,...l->...", db, p)[:, None] * p
+                - 0.5 * np.einsum("...l,...l->...", p, p)[:, None] * db)
+
     def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """R = a + (k - 1) T(x, p, a): dR/dk = T = R|_{k=2} - a, one evaluation of the
-        covectors' jet instead of two."""
+        """R = R_1 + (k - 1) T(x, p, a) (R_1 at k = 1): dR/dk = T = R|_{k=2} - R_1, one
+        evaluation of the covectors' jet instead of two."""
         G, b = self.split(x, p, 2.0)
-        return np.einsum("...lj,...j->...l", G, a) + b - a
+        return np.einsum("...lj,...j->...l", G, a) + b - self._at_one(x, p, a)
 
     def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                              ) -> np.ndarray:
-        """Where R = a + (k - 1) T vanishes, dR/dk = T = -a / (k - 1): no evaluation at all
-        (at k = 1, :meth:`k_derivative`).  At a curve Newton stopped on, R is what its last
-        step left (second order in that step), so T is that accurate."""
-        return -a / (k - 1.0) if k != 1.0 else self.k_derivative(x, p, a)
+        """Where R = R_1 + (k - 1) T vanishes, dR/dk = T = -R_1 / (k - 1): no evaluation of
+        the covectors at all (at k = 1, :meth:`k_derivative`).  At a curve Newton stopped
+        on, R is what its last step left (second order in that step), so T is that
+        accurate."""
+        return -self._at_one(x, p, a) / (k - 1.0) if k != 1.0 else self.k_derivative(x, p, a)
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return flow_linearisation(self, x, p, k)
+
+
+def barrier_terms(beta: tuple[np.ndarray, ...], terms: tuple[np.ndarray, ...], p: np.ndarray,
+                  active: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+    """The geodesic terms of the metric beta(x) G from those of G (a conformal factor: the
+    obstacle barrier, :func:`connection.conformal`).
+
+    With g = G p, beta_p = grad beta . p and R = G a + b, the residual of beta G is
+
+        R_b   = beta R + beta_p g - 1/2 (p^T g) grad beta,
+
+    and its Jacobians (the mass is beta G)
+
+        R_b,p = beta R_p + g grad beta^T + beta_p G - grad beta g^T,
+        R_b,x = beta R_x + R grad beta^T + g (hess beta p)^T - 1/2 (p^T g) hess beta
+                + [beta_p (d_m G) p - 1/2 (p^T (d_m G) p) grad beta] in the column of m,
+
+    m over the active states of G (tested against the generic jet).
+
+    Parameters
+    ----------
+    beta : (b, db, ddb), shapes (M,), (M, n), (M, n, n)
+        The factor's jet over all n states.
+    terms : (G, b) or (G, R, R_x, R_p, dGp)
+        :func:`projector.geodesic_terms` of G (``dGp[:, m] = (d_m G) p``, m active; the
+        second with ``velocity_derivative``).
+    active : ndarray of int, shape (r,)
+        The states ``dGp`` is over (with the Jacobians only).
+
+    Returns
+    -------
+    (G_b, b_b) or (G_b, R_b, R_b,x, R_b,p), as :func:`projector.geodesic_terms`.
+    """
+    b, db, ddb = beta
+    G = terms[0]
+    g = np.einsum("...lj,...j->...l", G, p)
+    bp = np.einsum("...l,...l->...", db, p)
+    pg = np.einsum("...l,...l->...", p, g)
+    force = bp[:, None] * g - 0.5 * pg[:, None] * db
+    Gb = b[:, None, None] * G
+    if len(terms) == 2:
+        return Gb, b[:, None] * terms[1] + force
+    _, R, Rx, Rp, dGp = terms
+    Rb = b[:, None] * R + force
+    Rpb = (b[:, None, None] * Rp + g[:, :, None] * db[:, None, :] + bp[:, None, None] * G
+           - db[:, :, None] * g[:, None, :])
+    Rxb = (b[:, None, None] * Rx + R[:, :, None] * db[:, None, :]
+           + g[:, :, None] * np.einsum("...mk,...k->...m", ddb, p)[:, None, :]
+           - 0.5 * pg[:, None, None] * ddb)
+    col, _ = active_index(active)
+    Rxb[:, :, col] += (bp[:, None, None] * dGp.transpose(0, 2, 1)
+                       - 0.5 * db[:, :, None] * np.einsum("...ml,...l->...m", dGp, p)[:, None, :])
+    return Gb, Rb, Rxb, Rpb
 
 
 class Drifted(_EvaluatedInK):
@@ -255,7 +327,7 @@ def lagrangian_for(model: Model) -> Lagrangian:
     :class:`Riemannian` from the metric's jet otherwise."""
     if getattr(model, "has_drift", False):
         return Drifted(model, getattr(model, "horizon", 1.0))
-    if model.form == "projector" and not model.has_barrier:
+    if model.form == "projector" and (not model.has_barrier or hasattr(model, "barrier")):
         return ProjectorRiemannian(model)
     return Riemannian(model)
 

@@ -145,7 +145,7 @@ POINTS_FIRST_MAX, POINTS_FIRST_STATES = 64, 6
 
 def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
                    active: np.ndarray, p: np.ndarray, a: np.ndarray | None,
-                   k: float) -> tuple[np.ndarray, ...]:
+                   k: float, velocity_derivative: bool = False) -> tuple[np.ndarray, ...]:
     """The covariant geodesic terms of G = I + (k - 1) Q straight from the covectors' jet,
     without forming the r^2 n^2 numbers of G's second derivatives.
 
@@ -175,18 +175,24 @@ def geodesic_terms(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     active : ndarray of int, shape (r,)
     p, a : ndarray, shape (M, n)
         v_t and v_tt (``a`` unused without ``ddA``).
+    velocity_derivative : bool
+        With ``ddA``, also return (d_r G) p = c U_r, shape (M, r, n): what the obstacle
+        barrier's factor on G needs besides (:class:`lagrangian.ProjectorRiemannian`).
 
     Returns
     -------
-    (G, b) without ``ddA``, shapes (M, n, n), (M, n); (G, R, R_x, R_p) with it.
+    (G, b) without ``ddA``, shapes (M, n, n), (M, n); (G, R, R_x, R_p) with it (and
+    (d_r G) p with ``velocity_derivative``).
     """
     M, n = p.shape
     if M <= POINTS_FIRST_MAX or n >= POINTS_FIRST_STATES or callable(ddA):
-        return _terms_points_first(A, dA, ddA, active, p, a, k)
-    soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in (A, dA)]
-    soa.append(None if ddA is None else np.ascontiguousarray(np.moveaxis(ddA, 0, -1)))
-    out = _terms_points_last(*soa, active, p.T, None if a is None else a.T, k)
-    return tuple(np.moveaxis(t, -1, 0) for t in out)
+        out = _terms_points_first(A, dA, ddA, active, p, a, k)
+    else:
+        soa = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in (A, dA)]
+        soa.append(None if ddA is None else np.ascontiguousarray(np.moveaxis(ddA, 0, -1)))
+        out = tuple(np.moveaxis(t, -1, 0) for t in _terms_points_last(
+            *soa, active, p.T, None if a is None else a.T, k))
+    return out if velocity_derivative or ddA is None else out[:4]
 
 
 @functools.lru_cache(maxsize=32)
@@ -207,7 +213,7 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
         G = np.broadcast_to(eye, (M, n, n)).copy()
         if ddA is None:
             return G, np.zeros_like(p)
-        return G, a.copy(), np.zeros((M, n, n)), np.zeros((M, n, n))
+        return G, a.copy(), np.zeros((M, n, n)), np.zeros((M, n, n)), np.zeros((M, dA.shape[1], n))
     col, row = active_index(active)
     r = dA.shape[1]
     AT = A.transpose(0, 2, 1)
@@ -264,7 +270,7 @@ def _terms_points_first(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Rx = np.zeros((M, n, n))
     Rx[:, :, col] = c * e.transpose(0, 2, 1)
     Rx[:, row, col] -= 0.5 * c * H
-    return G, R, Rx, Rp
+    return G, R, Rx, Rp, cU
 
 
 def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
@@ -283,7 +289,7 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
         if ddA is None:
             return G, np.zeros_like(p)
         zeros = np.zeros((n, n) + p.shape[1:])
-        return G, a.copy(), zeros, zeros.copy()
+        return G, a.copy(), zeros, zeros.copy(), np.zeros((dA.shape[0], n) + p.shape[1:])
     Winv = gram_inverse(E("iab,icb->acb", A, A))
     Ap = E("acb,icb->aib", Winv, A)
     Q = E("iab,ajb->ijb", A, Ap)
@@ -331,4 +337,4 @@ def _terms_points_last(A: np.ndarray, dA: np.ndarray, ddA: np.ndarray | None,
     Rx = np.zeros((n, n) + p.shape[1:])
     Rx[:, col] = c * e.transpose(1, 0, 2)
     Rx[row, col] -= 0.5 * c * H.transpose(1, 0, 2)
-    return G, R, Rx, Rp
+    return G, R, Rx, Rp, c * U

@@ -18,6 +18,8 @@ from motionsketch_cli.lagrangian import (
     Riemannian,
     covariant_jacobians,
     geodesic_force,
+    lagrangian_for,
+    residual,
 )
 from motionsketch_cli.projector import (
     POINTS_FIRST_MAX,
@@ -106,7 +108,8 @@ def test_the_contracted_terms_are_those_of_the_full_jet(n, m, r):
             got = [np.moveaxis(v, -1, 0) for v in layout(*soa, active, p.T, a.T, 300.0)]
             split = [np.moveaxis(v, -1, 0)
                      for v in layout(*soa[:2], None, active, p.T, None, 300.0)]
-        for want, value in zip((G, R, Rx, Rp, G1, b1), [*got, *split], strict=True):
+        dGp = np.einsum("nmlj,nj->nml", dG, p)  # (d_m G) p, for the barrier's factor
+        for want, value in zip((G, R, Rx, Rp, dGp, G1, b1), [*got, *split], strict=True):
             np.testing.assert_allclose(value, want, rtol=1e-10, atol=1e-10 * np.abs(want).max())
 
 
@@ -136,6 +139,37 @@ def test_the_fast_lagrangian_is_the_riemannian_one_on_the_shipped_arm():
     for got, want in zip(fast.flow_linearisation(x, p, 300.0),
                          slow.flow_linearisation(x, p, 300.0), strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-8 * np.abs(want).max())
+
+
+def _rail_near_an_obstacle():
+    text = (PROBLEMS / "three_link_rail.yaml").read_text().replace(
+        "\nmetric:\n", "\nobstacles:\n  - {type: circle, coords: [th1, th2], center: [0.6, "
+        "0.5], radius: 0.2}\nmetric:\n")
+    return compile_problem(problem_from_text(text, "rail_near_an_obstacle.yaml"))
+
+
+@pytest.mark.parametrize("name", ["rail_near_an_obstacle", "panda_obstacle"])
+def test_the_fast_lagrangian_carries_the_obstacle_barrier(name):
+    # the barrier's factor on the projector terms (barrier_terms) against the generic path,
+    # which applies it to G's whole jet (connection.conformal)
+    if name == "panda_obstacle":
+        pytest.importorskip("pinocchio")
+        model = compile_problem(load_problem(PROBLEMS / "panda_obstacle.yaml"))
+    else:
+        model = _rail_near_an_obstacle()
+    assert model.has_barrier and isinstance(lagrangian_for(model), ProjectorRiemannian)
+    x = model.sketch(np.linspace(0.05, 0.95, 9))
+    assert np.isfinite(model.barrier(x)[0]).all()  # the points are off the obstacle
+    p, a = RNG.normal(size=x.shape), RNG.normal(size=x.shape)
+    fast, slow = ProjectorRiemannian(model), Riemannian(model)
+    k = 300.0
+    pairs = [*zip(fast.linearise(x, p, a, k), slow.linearise(x, p, a, k), strict=True),
+             *zip(fast.split(x, p, k), slow.split(x, p, k), strict=True),
+             (fast.k_derivative(x, p, a), slow.k_derivative(x, p, a)),
+             # where R = R_1 + (k - 1) T vanishes, T = -R_1 / (k - 1): R_1 is R at k = 1
+             (fast.k_derivative_at_rest(x, p, a, k), -residual(slow, x, p, a, 1.0) / (k - 1))]
+    for got, want in pairs:
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
 
 
 def test_the_projected_system_and_its_jacobian():
