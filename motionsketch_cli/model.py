@@ -31,7 +31,9 @@ Rules for an implementation (checked for every implementation by
   (no object holds k).  G must be symmetric positive definite where the frame
   has full rank; its jet must be consistent with its values (finite
   differences, tested).  ``has_barrier`` says whether G carries an obstacle
-  barrier factor (G_b = beta G).
+  barrier factor (G_b = beta G).  Optional: with it, ``barrier(x)`` gives beta's jet
+  (beta, dbeta, ddbeta) over all n states, so that the projector form's Lagrangian can
+  apply the factor to its terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
 * q(x): the holonomic constraints, shape (..., n_holonomic); brackets(x): the
   fields and their Lie brackets as columns (eq. 2) with ``bracket_depths`` (with drift:
   f0 first among the generators, the accessibility algebra).

@@ -123,6 +123,20 @@ def test_metric_jet(model):
     np.testing.assert_allclose(G, G1 + (K - 1) * (G2 - G1), rtol=1e-9, atol=1e-9)
 
 
+def test_barrier_jet(model):
+    """The obstacle factor's jet (the optional ``barrier(x)``, over all n states) against
+    differences, and the metric it multiplies: G_b = beta G."""
+    if not model.has_barrier:
+        return
+    x = points(model, seed=6)
+    b, db, ddb = model.barrier(x)
+    n = model.n
+    assert b.shape == (len(x),) and db.shape == (len(x), n) and ddb.shape == (len(x), n, n)
+    assert np.all(b >= 1) and np.isfinite(ddb).all()
+    close(db, along(lambda y: model.barrier(y)[0], x, range(n)))
+    close(ddb, along(lambda y: model.barrier(y)[1], x, range(n)))
+
+
 def test_constraints_and_brackets(model):
     x = points(model, seed=3)
     assert model.q(x).shape == (len(x), model.n_holonomic)
