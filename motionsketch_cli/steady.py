@@ -59,6 +59,16 @@ JUMP_ERROR = 1e-4
 STAGE_ITER = 8
 #: A warm-up step may move the curve by at most this fraction of its size.
 TRUST = 0.25
+#: An intermediate stage started from the tangent predictor whose first Newton step moves the
+#: curve by more than this fraction of its size is given up at once (the step in k is then
+#: halved) instead of after STAGE_ITER iterations: the predictor is exact for v_inf + c/k, so
+#: a step that long says the stage began far outside Newton's region.  Measured on the
+#: shipped problems (nodes and differences), scripts/k_reach.py to k = 1e5 and the arm chains
+#: (symbolic and URDF): only the car's stages exceed it, and each of them failed after its 8
+#: iterations before (first steps 0.27-10 of the size); the car 97 -> 65 linearisations on
+#: nodes, 85 -> 69 on differences, with the same numbers; the longest first step of a stage
+#: that converged was 0.19 (the car on differences).
+FAR_PREDICTOR = TRUST
 #: Newton's matrix is that of a backward-Euler step of this length in flow time (1/ds): it
 #: keeps the matrix regular where the solutions form a family (Brockett's rotations about the
 #: x3 axis make the plain Jacobian singular) and changes nothing else (ds h^2 >> 1).
@@ -151,7 +161,8 @@ class _Newton:
 
 
 def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
-           xtol: float = XTOL, reuse: bool = False, natural: bool = False) -> _Newton:
+           xtol: float = XTOL, reuse: bool = False, natural: bool = False,
+           max_first: float = np.inf) -> _Newton:
     """Damped Newton on R(y) = 0 from y, with backtracking on |R|_2.
 
     Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
@@ -167,6 +178,9 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     where that step is below CHORD_FIRST (1 + |y|_inf) -- the factors are kept and the next
     steps are chord steps, each costing one residual; the matrix is refreshed as soon as a
     chord step contracts more slowly than CHORD_THETA, or fails to decrease |R|.
+
+    With ``max_first`` Newton gives up at once where its first step exceeds that fraction of
+    the curve's size (:data:`FAR_PREDICTOR`).
 
     With ``natural`` a step y + lam dy is accepted by Deuflhard's natural monotonicity
     test instead of on |R|_2: the simplified Newton correction from the same factors must
@@ -197,6 +211,8 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             return _Newton(y, False, it, None, first)
         if it == 1:
             first = step
+            if step > max_first * size:
+                return _Newton(y, False, it, None, first)
         theta = step / previous  # 0 on the first step: no rate known yet
         if step <= tol or (0 < theta < 0.5 and theta / (1 - theta) * step <= tol):
             return _Newton(y + dy, True, it, lu, first)
@@ -381,7 +397,8 @@ def solve_steady(
             result = newton(system, start,
                             max_iter=max_iter if last or lu is None else STAGE_ITER,
                             xtol=XTOL if last else STAGE_XTOL,
-                            reuse=grid.reuse_factors, natural=natural)
+                            reuse=grid.reuse_factors, natural=natural,
+                            max_first=np.inf if last or lu is None else FAR_PREDICTOR)
             total += result.iterations
             if result.converged:
                 predicted_from = reached  # the stage's start was predicted from there (None: not)

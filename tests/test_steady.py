@@ -168,3 +168,36 @@ def test_a_continuation_whose_predictor_is_exact_jumps_to_k_with_the_same_plan(p
     assert jump.status == ten.status == "finished"
     assert np.abs(jump.path - ten.path).max() < 1e-9
     assert jump.corrected.errors.final_state_error < 1e-10
+
+
+@pytest.mark.parametrize("discretisation", ["chebyshev", "differences"])
+def test_a_stage_predicted_far_from_its_solution_is_given_up_at_once(problems_dir, monkeypatch,
+                                                                     discretisation):
+    # the car's continuation meets stages whose first Newton step moves the curve by more
+    # than a quarter of its size; each failed after STAGE_ITER iterations before: given up
+    # after the first, the continuation halves its step in k the same way and lands on the
+    # same plan with fewer iterations
+    from motionsketch_cli import steady
+
+    problem = load_problem(problems_dir / "car_parking.yaml")
+    model = compile_problem(problem)
+    options = {"compiled": model, "method": "steady", "discretisation": discretisation}
+    fast = solve(problem, **options)
+    monkeypatch.setattr(steady, "FAR_PREDICTOR", np.inf)
+    slow = solve(problem, **options)
+    assert fast.status == slow.status == "finished"
+    assert fast.steady.iterations <= slow.steady.iterations - 7
+    np.testing.assert_array_equal(fast.path, slow.path)
+
+
+def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
+    from motionsketch_cli.steady import newton
+
+    problem = load_problem(problems_dir / "two_link_vertical.yaml")
+    model = compile_problem(problem)
+    system = covariant_system(model, problem, 20)
+    y = sketch_on(model, problem, 20)[1:-1].ravel()
+    free = newton(system, y)
+    assert free.converged and free.first_step > 1e-3 * (1 + np.abs(y).max())
+    far = newton(system, y, max_first=1e-3)
+    assert not far.converged and far.iterations == 1 and far.first_step == free.first_step
