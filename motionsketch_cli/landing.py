@@ -80,16 +80,19 @@ SINGULAR = "the linearised control system is singular"
 NO_GRAMIAN = "the controllability Gramian is not finite or cannot be inverted"
 
 
-def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND
-                  ) -> np.ndarray:
+def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND,
+                  rest: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The least-squares solution of gramian mu = r for a symmetric positive semidefinite
     Gramian, eigenvalues below GRAMIAN_RCOND of the largest treated as zero (what
     ``lstsq`` does with that rcond, by a symmetric eigendecomposition: five times faster
     on the n x n Gramians here; the landing on a uniform grid keeps ``lstsq``, whose
-    rounding its recorded numbers carry)."""
+    rounding its recorded numbers carry).  With ``rest`` also the dropped eigenvectors as
+    columns: the directions no step of the linearised system moves the end point along
+    (the holonomic constraints' normals there)."""
     w, V = np.linalg.eigh(gramian)
     keep = w > rcond * max(float(np.abs(w).max()), 1e-300)
-    return V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
+    mu = V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
+    return (mu, V[:, ~keep]) if rest else mu
 
 
 @dataclass(frozen=True)
@@ -420,6 +423,20 @@ def _energy_shift(gramian: np.ndarray, J: np.ndarray, u: np.ndarray) -> np.ndarr
     return gramian_solve(gramian, np.einsum("iap,ip->a", J, u), FREE_RCOND)
 
 
+def _unreachable(miss: float, end: np.ndarray, normals: np.ndarray) -> bool:
+    """Whether a landing that is within LANDED has stalled before its next step: its
+    residual ``miss`` is the end point's miss ``end`` (not a defect), and at least half of
+    that lies along ``normals``, the directions the last step's Gramian dropped (the
+    constraints' normals: the collocated flow drifts off them by its discretisation error,
+    which no step corrects).  The next step could then not halve the miss, and the stall
+    test of :func:`_progress` would stop after it: the arms' landings on nodes took a
+    third linearisation for a miss of 1.30e-9 -> 1.30e-9."""
+    if normals.shape[1] == 0 or miss > LANDED:
+        return False
+    size = float(np.linalg.norm(end))
+    return size >= miss and float(np.linalg.norm(normals.T @ end)) >= 0.5 * size
+
+
 #: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
 SOBOLEV_POWER = 2.0
 
@@ -465,6 +482,7 @@ def land_on_nodes(
     message, best = "", None
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
+    normals = np.zeros((n, 0))  # the directions the last step's Gramian dropped
     for it in range(max_steps + 1):
         # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
         # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
@@ -477,7 +495,7 @@ def land_on_nodes(
         c = x[1:] - start - S @ f  # defects (M-1, n)
         best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps,
                                free)
-        if stop:
+        if stop or (it > free and _unreachable(misses[-1], x[-1] - goal, normals)):
             break
         if f_x is None:
             with np.errstate(all="ignore"):
@@ -505,7 +523,7 @@ def land_on_nodes(
         try:
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
-            mu = gramian_solve(gramian, r, rcond)
+            mu, normals = gramian_solve(gramian, r, rcond, rest=True)
         except np.linalg.LinAlgError:
             message = NO_GRAMIAN
             break

@@ -13,7 +13,14 @@ import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli import chebyshev, compile_problem, load_problem, solve, write_result
+from motionsketch_cli import (
+    chebyshev,
+    compile_problem,
+    load_problem,
+    problem_from_text,
+    solve,
+    write_result,
+)
 from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
 from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.status import Status
@@ -365,3 +372,32 @@ def test_chebyshev_reaches_large_k_with_the_pure_error_falling_like_one_over_k(n
         assert s.corrected.errors.final_state_error < 1e-8
         scaled.append(k * s.controls.errors.final_state_error)
     assert scaled[1] == pytest.approx(scaled[0], rel=0.02), scaled  # measured within 0.4%
+
+
+@pytest.mark.parametrize(("name", "form", "stalls"), [
+    ("two_link_vertical", "seed", True), ("two_link_vertical", "projector", True),
+    ("three_link_rail", "projector", False), ("two_link_benchmark", "seed", False)])
+def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name, form,
+                                                                           stalls,
+                                                                           monkeypatch):
+    """The collocated flow drifts off the holonomic constraints by its discretisation
+    error, which no step corrects: where the miss lies along the normals the last Gramian
+    dropped, the landing stops without the step the stall test needed (the same landed
+    controls, one linearisation fewer); where it lies along the constraints (the rail and
+    the benchmark arm: curvature of the last step, not drift) the step is still taken."""
+    import yaml
+
+    from motionsketch_cli import landing
+
+    data = yaml.safe_load((PROBLEMS / f"{name}.yaml").read_text())
+    data.setdefault("metric", {})["form"] = form
+    problem = problem_from_text(yaml.safe_dump(data, sort_keys=False), f"{name}.yaml")
+    model = compile_problem(problem)
+    quick = solve(problem, compiled=model, method="steady", points=100)
+    monkeypatch.setattr(landing, "_unreachable", lambda *args: False)
+    full = solve(problem, compiled=model, method="steady", points=100)
+    assert quick.correction.converged and full.correction.converged
+    np.testing.assert_array_equal(quick.correction.u, full.correction.u)
+    assert len(quick.correction.misses) == len(full.correction.misses) - stalls
+    if stalls:  # the step it saved did not halve the miss
+        assert full.correction.misses[-1] > 0.5 * full.correction.misses[-2]
