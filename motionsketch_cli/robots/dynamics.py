@@ -90,8 +90,7 @@ class DynamicsModel(CompiledProblem):
         zero, eye = np.zeros(nv), np.eye(nv)
         for b in range(B):
             q, v = X[b, :nv], X[b, nv:]
-            M = np.array(pin.crba(model, data, q))
-            out["M"][b] = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+            out["M"][b] = pin.crba(model, data, q)  # its upper triangle (mirrored below)
             out["acc"][b] = pin.aba(model, data, q, v, zero)
             if order:
                 dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
@@ -100,6 +99,10 @@ class DynamicsModel(CompiledProblem):
                     out["dM"][b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
                 ddq_dq, ddq_dv, _ = pin.computeABADerivatives(model, data, q, v, zero)
                 out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
+        # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
+        # was 40 % of a double pendulum's solve)
+        lower = np.tril_indices(nv, -1)
+        out["M"][:, lower[0], lower[1]] = out["M"][:, lower[1], lower[0]]
         batch = np.shape(x)[:-1]
         return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
 
