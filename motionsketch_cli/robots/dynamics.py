@@ -26,6 +26,7 @@ The brackets of the accessibility check are formed numerically from these jets, 
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -37,6 +38,15 @@ from ..model import second_by_differences
 
 #: Batches of points whose dynamics :class:`DynamicsModel` remembers.
 MEMO = 32
+
+
+@functools.lru_cache(maxsize=8)
+def _strictly_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (rows, columns) of an n x n matrix's strictly lower triangle (np.tril_indices:
+    75 us a call, and the followed path's integration evaluates one point at a time)."""
+    rows, cols = np.tril_indices(n, -1)
+    rows.flags.writeable = cols.flags.writeable = False
+    return rows, cols
 
 
 @dataclass(frozen=True)
@@ -101,8 +111,8 @@ class DynamicsModel(CompiledProblem):
                 out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
         # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
         # was 40 % of a double pendulum's solve)
-        lower = np.tril_indices(nv, -1)
-        out["M"][:, lower[0], lower[1]] = out["M"][:, lower[1], lower[0]]
+        rows, cols = _strictly_lower(nv)
+        out["M"][:, rows, cols] = out["M"][:, cols, rows]
         batch = np.shape(x)[:-1]
         return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
 
