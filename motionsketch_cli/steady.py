@@ -18,8 +18,10 @@ makes it fail, so the solve runs in three phases:
    predictor v1 + k1 (1 - k1/k2) dv/dk, exact for curves of the form
    v_inf + c/k (the GHF's error falls like 1/k), with dv/dk = -R_v^-1 dR/dk
    from the last Newton matrix.  Stages are solved to a loose tolerance, the
-   last to the tight one; a failed stage halves the step in log k, a stage
-   that converges in three iterations or fewer doubles it (up to 10x).
+   last to the tight one; a failed stage halves the step in log k (a stage whose
+   first Newton step leaves the predictor by a quarter of the curve's size fails at
+   once, :data:`FAR_PREDICTOR`), a stage that converges in three iterations or fewer
+   doubles it (up to 10x).
 
 Convergence is declared on the Newton step, |dv|_inf <= xtol (1 + |v|_inf):
 the residual is a second difference and cannot fall below about eps |v| / h^2.
