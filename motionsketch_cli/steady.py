@@ -396,11 +396,12 @@ def solve_steady(
             system = full.at_k(current)
             start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
             last = current >= k
+            predicted = lu is not None and not last  # an intermediate stage from the predictor
             result = newton(system, start,
-                            max_iter=max_iter if last or lu is None else STAGE_ITER,
+                            max_iter=STAGE_ITER if predicted else max_iter,
                             xtol=XTOL if last else STAGE_XTOL,
                             reuse=grid.reuse_factors, natural=natural,
-                            max_first=np.inf if last or lu is None else FAR_PREDICTOR)
+                            max_first=FAR_PREDICTOR if predicted else np.inf)
             total += result.iterations
             if result.converged:
                 predicted_from = reached  # the stage's start was predicted from there (None: not)
