@@ -33,6 +33,8 @@ from collections.abc import Sequence
 
 import numpy as np
 import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.codeprinter import PrintMethodNotImplementedError
 from sympy.printing.numpy import NumPyPrinter
 
 from .geometry import Geometry, derivative, expand
@@ -60,12 +62,17 @@ def _constant(name: str, idx: np.ndarray) -> str:
             f".reshape({idx.shape!r})")
 
 
+def _cse(unique: Sequence[sp.Expr]) -> tuple[list, list]:
+    """The common subexpressions of ``unique`` (``_c0``, ``_c1``, ...) and what is left."""
+    return sp.cse(list(unique), symbols=sp.numbered_symbols("_c"), optimizations="basic")
+
+
 def _table_lines(arg: str, symbols: Sequence[sp.Symbol], unique: Sequence[sp.Expr],
-                 signature: str) -> list[str]:
-    """``def signature:`` up to the table ``_u`` of the ``unique`` expressions (cse'd)."""
+                 signature: str, cse: tuple[list, list] | None = None) -> list[str]:
+    """``def signature:`` up to the table ``_u`` of the ``unique`` expressions (cse'd, or
+    ``cse`` given)."""
     printer = _printer()
-    replacements, reduced = sp.cse(list(unique), symbols=sp.numbered_symbols("_c"),
-                                   optimizations="basic")
+    replacements, reduced = _cse(unique) if cse is None else cse
     lines = [f"def {signature}:", f"    {arg} = numpy.asarray({arg}, dtype=float)",
              f"    _b = {arg}.shape[:-1]"]
     for i, sym in enumerate(symbols):
@@ -80,7 +87,8 @@ def _table_lines(arg: str, symbols: Sequence[sp.Symbol], unique: Sequence[sp.Exp
 
 
 def _function_source(
-    name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]]
+    name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]],
+    native: str | None = None,
 ) -> str:
     """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
 
@@ -88,17 +96,25 @@ def _function_source(
     a float array of shape ``arg.shape[:-1] + expr_array.shape``.  Each distinct
     expression is evaluated once into a buffer (slot 0 holds zero) and the
     outputs are gathered from it with constant index arrays, so symmetric
-    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.
+    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.  With ``native``,
+    also ``def native():`` returning the same table in C (:func:`_native_table`), its
+    size and the index arrays, for :mod:`native`.
     """
     slots: dict[sp.Expr, int] = {}
     indices = _slot_indices([arr for _, arr in outputs], slots)
     labels = [label for label, _ in outputs]
     lines = [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, indices,
                                                                        strict=True)]
-    lines += _table_lines(arg, symbols, list(slots), f"{name}({arg})")
+    cse = _cse(list(slots))
+    lines += _table_lines(arg, symbols, list(slots), f"{name}({arg})", cse)
     for label in labels:
         lines.append(f"    {label} = _u[..., _{name}_{label}]")
     lines.append(f"    return {', '.join(labels)}")
+    table = _native_table(symbols, cse) if native else None
+    if table is not None:
+        gathers = ", ".join(f"_{name}_{label}" for label in labels)
+        lines += ["", "", f"def {native}():",
+                  f"    return ({table!r}, {len(slots) + 1}, {gathers})"]
     return "\n".join(lines) + "\n"
 
 
@@ -132,12 +148,39 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
     lines = [_constant(f"_{name}_kA", first), _constant(f"_{name}_B", second)]
     lines += [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, gathers,
                                                                        strict=True)]
-    lines += _table_lines("x", symbols, list(slots), f"{name}(x, k)")
+    cse = _cse(list(slots))
+    lines += _table_lines("x", symbols, list(slots), f"{name}(x, k)", cse)
     lines.append(f"    _w = k * _u[..., _{name}_kA] + _u[..., _{name}_B]")
     for label in labels:
         lines.append(f"    {label} = _w[..., _{name}_{label}]")
     lines.append(f"    return {', '.join(labels)},")  # always a tuple
+    table = _native_table(symbols, cse) if len(A) == 3 else None
+    if table is not None:  # the same table in C, for :mod:`native`
+        lines += ["", "", "def native_metric():",
+                  f"    return ({table!r}, {len(slots) + 1}, _{name}_kA, _{name}_B, "
+                  f"_{name}_G, _{name}_dG, _{name}_ddG)"]
     return "\n".join(lines) + "\n"
+
+
+def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str | None:
+    """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`_table_lines` at one
+    point, from the same common subexpressions (:mod:`native` compiles it); None where an
+    expression has no C form (sympy's printer is strict: nothing is printed partially)."""
+    printer = C99CodePrinter({"strict": True})
+    replacements, reduced = cse
+    lines = ["static void table(const double *restrict x, double *restrict u)", "{"]
+    try:
+        lines += [f"    const double {sym} = x[{i}];" for i, sym in enumerate(symbols)]
+        lines += [f"    const double {sym} = {printer.doprint(expr)};"
+                  for sym, expr in replacements]
+        lines.append("    u[0] = 0.0;")
+        lines += [f"    u[{j}] = {printer.doprint(expr)};"
+                  for j, expr in enumerate(reduced, start=1)]
+    except PrintMethodNotImplementedError:
+        return None
+    if printer._not_supported:
+        return None
+    return "\n".join(lines) + "\n}\n"
 
 
 def _derivatives(M: np.ndarray, xs: Sequence[sp.Symbol]) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +274,8 @@ def generate_source(
         seed = [
             _function_source("covectors0", "x", xs, [("A", A0)]),
             _function_source("covectors1", "x", xs, [("A", A0), ("dA", A1)]),
-            _function_source("covectors2", "x", xs, [("A", A0), ("dA", A1), ("ddA", A2)]),
+            _function_source("covectors2", "x", xs, [("A", A0), ("dA", A1), ("ddA", A2)],
+                             native="native_covectors"),
             f"def active():\n    return {tuple(active)!r}\n",
             f"def metric_form():\n    return {geometry.form!r}\n",
         ]

@@ -32,7 +32,8 @@ if TYPE_CHECKING:
 #: The functions of a generated module.
 FUNCTIONS = ("F", "jet1", "jet2", "q", "sketch", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form", "covectors0",
-             "covectors1", "covectors2", "drift0", "drift1", "drift2", "drift_active")
+             "covectors1", "covectors2", "drift0", "drift1", "drift2", "drift_active",
+             "native_metric", "native_covectors")
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
 #: The deepest bracket compiled for a system with drift: a mechanical system's drift is

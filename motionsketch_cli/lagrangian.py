@@ -24,11 +24,13 @@ Model: diffrax's ``AbstractTerm`` (the solvers never ask which term they hold).
 
 from __future__ import annotations
 
+import functools
 from typing import Protocol
 
 import numpy as np
 
 from .model import Model, active_index
+from .native import NativeProjector, NativeTerms, native_projector, native_terms
 from .projector import geodesic_terms
 
 
@@ -96,10 +98,19 @@ class _EvaluatedInK:
 
 
 class Riemannian(_EvaluatedInK):
-    """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10)."""
+    """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10).
+
+    Where the model's generated metric has a C table, :meth:`split` and :meth:`linearise`
+    are one native call each (:mod:`native`, built on first use), with the same numbers
+    to rounding; else the metric's jet and the contractions below, in numpy."""
 
     def __init__(self, model: Model) -> None:
         self.model = model
+
+    @functools.cached_property
+    def native(self) -> NativeTerms | None:
+        """The model's native terms (:func:`native.native_terms`), or None."""
+        return native_terms(self.model)
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -111,11 +122,15 @@ class Riemannian(_EvaluatedInK):
         return Ginv, A, Ginv @ Rx, Ginv @ Rp
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        if self.native is not None:
+            return self.native.split(x, p, k)
         (G, dG), active = self.model.metric(x, k, order=1)
         return G, geodesic_force(dG, p, active)[0]
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if self.native is not None:
+            return self.native.linearise(x, p, a, k)
         (G, dG, ddG), active = self.model.metric(x, k, order=2)
         R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         return R, Rx, Rp, G
@@ -137,12 +152,23 @@ class ProjectorRiemannian:
         self._along = getattr(model, "covectors_along", None)
         self._barrier = model.barrier if model.has_barrier else None
 
+    @functools.cached_property
+    def native(self) -> NativeProjector | None:
+        """The model's native projector terms (:func:`native.native_projector`), or None."""
+        return native_projector(self.model)
+
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
-        jet, active = (self._along(x) if order == 2 and self._along is not None
-                       else self.model.covectors(x, order))
-        terms = geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k,
-                               velocity_derivative=self._barrier is not None)
+        if self.native is not None:
+            terms = self.native.terms(x, p, a if order == 2 else None, k)
+            active = self.native.active
+            if order == 2 and self._barrier is None:
+                terms = terms[:4]
+        else:
+            jet, active = (self._along(x) if order == 2 and self._along is not None
+                           else self.model.covectors(x, order))
+            terms = geodesic_terms(*jet, *((None,) if order == 1 else ()), active, p, a, k,
+                                   velocity_derivative=self._barrier is not None)
         if self._barrier is None:
             return terms
         return barrier_terms(self._barrier(x), terms, p, active)

@@ -75,6 +75,9 @@ class Solution:
         The corrected controls, their followed path and error table.
     system : ControlSystem
         What the controls drive (fields, or the projector).
+    terms : str
+        How the geodesic terms were evaluated: ``native`` (compiled C, :mod:`native`) or
+        ``numpy``.
     """
 
     problem: Problem
@@ -87,6 +90,7 @@ class Solution:
     correction: Correction | None = None
     corrected: Controls | None = None
     spectral: Spectral | None = None
+    terms: str = "numpy"
 
     @property
     def method(self) -> str:
@@ -153,6 +157,7 @@ class Solution:
                 out.update(stage.stats)
         if self.steady is not None and self.spectral is None:
             out["discretisation"] = "differences"
+        out["geodesic_terms"] = self.terms
         return out
 
 
@@ -224,7 +229,9 @@ def solve(
         flow, steady = _plan(compiled, lagrangian, sketch, settings, progress, on_snapshot)
         spectral = None
     solution = Solution(problem=problem, compiled=compiled, settings=settings, flow=flow,
-                        controls=None, system=system, steady=steady, spectral=spectral)
+                        controls=None, system=system, steady=steady, spectral=spectral,
+                        terms="numpy" if getattr(lagrangian, "native", None) is None
+                        else "native")
     exact = spectral.on if spectral is not None and steady.converged else None
     controls = controls_for(system, compiled, solution.path, t, k=settings.k,
                             obstacles=problem.obstacles, exact=exact)

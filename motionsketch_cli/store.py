@@ -38,7 +38,8 @@ The layout is a contract read by users' scripts (keys are only ever added)::
           drift: the affine GHF), warm_ds_max (the warm-up's largest step, 0: none),
           warm_ds0 (its first step),
           newton_test (residual or natural), landing (change or energy),
-          landing_points (0: the grid's)
+          landing_points (0: the grid's), geodesic_terms (native: compiled C,
+          :mod:`native`; numpy)
     attrs sweep_overrides (JSON), sweep_problem_sha256   a run of ``msketch sweep``
     frames/NAME/planned, frames/NAME/followed, frames/NAME/corrected [N, 3]
                       a robot's task frames in world coordinates along the plan and the
@@ -74,7 +75,7 @@ from .pipeline import Solution
 #: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
 SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
                          "newton_message", "correction_message", "discretisation",
-                         "nodes_tried", "newton_test", "landing"})
+                         "nodes_tried", "newton_test", "landing", "geodesic_terms"})
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned",

@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-from motionsketch_cli import load_problem, solve
+from motionsketch_cli import load_problem, native, solve
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The solves the test suite runs anyway (tests/conftest.py's `shipped` fixture).
@@ -48,7 +48,8 @@ def numbers(solution) -> dict:
 
 def platform_fingerprint() -> dict:
     """What decides the last bits of the numbers: the versions of Python, numpy and scipy,
-    the processor and the SIMD features numpy dispatches on."""
+    the processor and the SIMD features numpy dispatches on, and the C compiler of the
+    native geodesic terms (None where they are not used: the numpy path rounds otherwise)."""
     features = getattr(np._core._multiarray_umath, "__cpu_features__", {})
     cpu = platform.processor()
     try:
@@ -59,7 +60,8 @@ def platform_fingerprint() -> dict:
         pass
     return {"python": ".".join(map(str, sys.version_info[:2])), "numpy": np.__version__,
             "scipy": scipy.__version__, "machine": platform.machine(), "cpu": cpu,
-            "simd": sorted(name for name, present in features.items() if present)}
+            "simd": sorted(name for name, present in features.items() if present),
+            "native": native.compiler_version()}
 
 
 def main() -> None:

@@ -1,0 +1,638 @@
+"""The geodesic terms as native code: one C call for R, R_x, R_p and G at every point.
+
+On the Chebyshev default's dozen or two nodes a linearisation is not arithmetic but
+numpy's fixed cost per call: the generated metric jet (one call per statement, 70-360
+of them) and the ~25 contractions of :func:`lagrangian.covariant_jacobians`, about 2 us
+each whatever the size, 0.2-0.3 ms a linearisation (issue 10).  Here the generated
+metric's table (:func:`codegen._native_table`: the same common subexpressions, printed
+by sympy's C99 printer) and a fixed driver that gathers G = k A + B and its jet from it
+and forms
+
+    R_l    = G_lj a_j + b_l,   b_l = d_m g_lj p_j p_m - 1/2 d_l g_jm p_j p_m   (eq. 10)
+    R_p,lj = d_m g_lj p_m + d_j g_lm p_m - d_l g_jm p_m
+    R_x,lm = d_m d_k g_lj p_j p_k + d_m g_lj a_j - 1/2 d_l d_m g_ij p_i p_j
+
+point by point (the same sums as :func:`lagrangian.covariant_jacobians`, derivative axes
+over the metric's ``active`` states) are compiled once by the system's C compiler into a
+shared library and called through ctypes.
+
+The library lives in the compile cache's folder (``native/``), named by the SHA-256 of
+its C text, the compiler and its flags, with the SHA-256 of the library's bytes beside it:
+a library that fails that check (a torn or altered file) is rebuilt, never loaded.  No
+compiler, a failing or slow build (:data:`BUILD_TIMEOUT`), a table too large
+(:data:`MAX_TABLE`), or ``MSKETCH_NATIVE=0`` in the environment: the numpy path serves,
+with the same numbers to rounding.  The C text holds nothing of the problem file but
+numbers and the functions of the expression language (:mod:`expressions`), printed by
+sympy: no user text reaches the compiler.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Environment variable: ``0`` keeps every model on the numpy path.
+NATIVE_ENV = "MSKETCH_NATIVE"
+#: Compiler flags (no -ffast-math: IEEE arithmetic, as numpy's).
+FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
+#: Seconds a build may take before the numpy path is used instead.
+BUILD_TIMEOUT = 120.0
+#: Largest table (its C text, characters) compiled: beyond, the compiler's time and memory
+#: outgrow what a solve saves.
+MAX_TABLE = 2_000_000
+
+_HEADER = r"""
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+#ifndef M_PI
+#define M_PI 3.14159265358979323846
+#endif
+#ifndef M_E
+#define M_E 2.71828182845904523536
+#endif
+
+%(table)s
+"""
+
+_METRIC = r"""
+/* The jet of G = k A + B at one point from the table u: w_e = k u[kA_e] + u[B_e], then the
+   gathers (G: n n, dG: r n n, ddG: r r n n). */
+static void jet(int n, int r, int ne, const int64_t *kA, const int64_t *Bi, const int64_t *iG,
+                const int64_t *idG, const int64_t *iddG, double k, const double *u, double *w,
+                double *G, double *dG, double *ddG, int second)
+{
+    for (int e = 0; e < ne; e++) w[e] = k * u[kA[e]] + u[Bi[e]];
+    for (int e = 0; e < n * n; e++) G[e] = w[iG[e]];
+    for (int e = 0; e < r * n * n; e++) dG[e] = w[idG[e]];
+    if (second)
+        for (int e = 0; e < r * r * n * n; e++) ddG[e] = w[iddG[e]];
+}
+
+/* b (eq. 10) and dGp[m][l] = sum_j d_m g_lj p_j at one point. */
+static void force(int n, int r, const int64_t *act, const double *dG, const double *p,
+                  double *dGp, double *b)
+{
+    for (int m = 0; m < r; m++)
+        for (int l = 0; l < n; l++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += dG[(m * n + l) * n + j] * p[j];
+            dGp[m * n + l] = s;
+        }
+    for (int l = 0; l < n; l++) {
+        double s = 0.0;
+        for (int m = 0; m < r; m++) s += dGp[m * n + l] * p[act[m]];
+        b[l] = s;
+    }
+    for (int m = 0; m < r; m++) {
+        double s = 0.0;
+        for (int j = 0; j < n; j++) s += dGp[m * n + j] * p[j];
+        b[act[m]] -= 0.5 * s;
+    }
+}
+
+/* G and b at M points (the Lagrangian's split). */
+int ms_split(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
+             const int64_t *Bi, const int64_t *iG, const int64_t *idG, double k, const double *x,
+             const double *p, double *G, double *b, double *work)
+{
+    double *u = work, *w = u + nu, *dG = w + ne, *dGp = dG + r * n * n;
+    for (int i = 0; i < M; i++) {
+        table(x + i * n, u);
+        jet(n, r, ne, kA, Bi, iG, idG, 0, k, u, w, G + i * n * n, dG, 0, 0);
+        force(n, r, act, dG, p + i * n, dGp, b + i * n);
+    }
+    return 0;
+}
+
+/* R, R_x, R_p and G at M points (the Lagrangian's linearise). */
+int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
+                 const int64_t *Bi, const int64_t *iG, const int64_t *idG, const int64_t *iddG,
+                 double k, const double *x, const double *p, const double *a, double *R,
+                 double *Rx, double *Rp, double *G, double *work)
+{
+    double *u = work, *w = u + nu, *dG = w + ne, *ddG = dG + r * n * n;
+    double *dGp = ddG + r * r * n * n, *b = dGp + r * n;
+    for (int i = 0; i < M; i++) {
+        const double *pi = p + i * n, *ai = a + i * n;
+        double *Gi = G + i * n * n, *Rxi = Rx + i * n * n, *Rpi = Rp + i * n * n;
+        table(x + i * n, u);
+        jet(n, r, ne, kA, Bi, iG, idG, iddG, k, u, w, Gi, dG, ddG, 1);
+        force(n, r, act, dG, pi, dGp, b);
+        for (int l = 0; l < n; l++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += Gi[l * n + j] * ai[j];
+            R[i * n + l] = s + b[l];
+        }
+        /* R_p[l][j] = sum_m p_m d_m g_lj + dGp[m][l] in column act[m] - dGp[m][j] in row act[m] */
+        for (int e = 0; e < n * n; e++) {
+            double s = 0.0;
+            for (int m = 0; m < r; m++) s += pi[act[m]] * dG[m * n * n + e];
+            Rpi[e] = s;
+        }
+        for (int m = 0; m < r; m++)
+            for (int l = 0; l < n; l++) {
+                Rpi[l * n + act[m]] += dGp[m * n + l];
+                Rpi[act[m] * n + l] -= dGp[m * n + l];
+            }
+        /* R_x[l][act[m]] = sum_kj p_k d_k d_m g_lj p_j + sum_j d_m g_lj a_j,
+           R_x[act[q]][act[m]] -= 1/2 sum_ij d_m d_q g_ij p_i p_j */
+        memset(Rxi, 0, sizeof(double) * n * n);
+        for (int m = 0; m < r; m++)
+            for (int l = 0; l < n; l++) {
+                double s = 0.0;
+                for (int j = 0; j < n; j++) {
+                    double e = 0.0;
+                    for (int q = 0; q < r; q++)
+                        e += pi[act[q]] * ddG[((q * r + m) * n + l) * n + j];
+                    s += e * pi[j] + dG[(m * n + l) * n + j] * ai[j];
+                }
+                Rxi[l * n + act[m]] = s;
+            }
+        for (int m = 0; m < r; m++)
+            for (int q = 0; q < r; q++) {
+                double h = 0.0;
+                const double *d = ddG + (m * r + q) * n * n;
+                for (int i2 = 0; i2 < n; i2++)
+                    for (int j = 0; j < n; j++) h += d[i2 * n + j] * pi[i2] * pi[j];
+                Rxi[act[q] * n + act[m]] -= 0.5 * h;
+            }
+    }
+    return 0;
+}
+"""
+
+_PROJECTOR = r"""
+/* The projector form G = I + c Q, c = k - 1, straight from the covectors' jet: the sums of
+   projector.geodesic_terms (points first) at one point after another.  A: n x m, dA: r n m,
+   ddA: r r n m (derivative axes over act).  With second == 0 only G and b. */
+#define MX(a, i, j, cols) a[(i) * (cols) + (j)]
+
+/* the inverse of the m x m matrix W (Gauss-Jordan, partial pivoting); 0 where singular */
+static int invert(int m, double *W, double *Winv)
+{
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < m; j++) MX(Winv, i, j, m) = (i == j);
+    for (int c = 0; c < m; c++) {
+        int piv = c;
+        for (int i = c + 1; i < m; i++)
+            if (fabs(MX(W, i, c, m)) > fabs(MX(W, piv, c, m))) piv = i;
+        if (MX(W, piv, c, m) == 0.0) return 0;
+        if (piv != c)
+            for (int j = 0; j < m; j++) {
+                double t = MX(W, c, j, m);
+                MX(W, c, j, m) = MX(W, piv, j, m);
+                MX(W, piv, j, m) = t;
+                t = MX(Winv, c, j, m);
+                MX(Winv, c, j, m) = MX(Winv, piv, j, m);
+                MX(Winv, piv, j, m) = t;
+            }
+        double d = 1.0 / MX(W, c, c, m);
+        for (int j = 0; j < m; j++) { MX(W, c, j, m) *= d; MX(Winv, c, j, m) *= d; }
+        for (int i = 0; i < m; i++)
+            if (i != c) {
+                double f = MX(W, i, c, m);
+                if (f != 0.0)
+                    for (int j = 0; j < m; j++) {
+                        MX(W, i, j, m) -= f * MX(W, c, j, m);
+                        MX(Winv, i, j, m) -= f * MX(Winv, c, j, m);
+                    }
+            }
+    }
+    return 1;
+}
+
+int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
+                 const int64_t *idA, const int64_t *iddA, double k, int second,
+                 const double *x, const double *p, const double *a, double *Gout,
+                 double *bR, double *Rx, double *Rp, double *cUout, double *work)
+{
+    const double c = k - 1.0;
+    const int nm = n * m, rnm = r * n * m;
+    double *u = work, *A = u + nu, *dA = A + nm, *ddA = dA + rnm, *W = ddA + r * rnm;
+    double *Winv = W + m * m, *Ap = Winv + m * m, *P = Ap + nm, *D = P + n * n;
+    double *w = D + nm, *wa = w + m, *z = wa + m, *za = z + n, *Dw = za + n, *DTz = Dw + n;
+    double *ApTDTz = DTz + m, *ApDw = ApTDTz + n, *PDw = ApDw + m, *b = PDw + n;
+    double *Ym1 = b + n, *Yn1 = Ym1 + m, *dAw = Yn1 + n, *dAy = dAw + r * n;
+    double *dATz = dAy + r * n, *dATy = dATz + r * m, *U = dATy + r * m, *q = U + r * n;
+    double *DD = q + r * m, *Hzz = DD + rnm, *S1 = Hzz + r * r, *S2 = S1 + r * n;
+    double *e = S2 + r * m, *PD = e + r * n, *PDAp = PD + nm;
+    for (int pt = 0; pt < M; pt++) {
+        const double *pp = p + pt * n, *ap = second ? a + pt * n : 0;
+        double *G = Gout + pt * n * n;
+        table(x + pt * n, u);
+        for (int i = 0; i < nm; i++) A[i] = u[iA[i]];
+        for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
+        if (second)
+            for (int i = 0; i < r * rnm; i++) ddA[i] = u[iddA[i]];
+        /* W = A^T A, Winv, A^+ = Winv A^T, Q = A A^+, P = I - Q, G = I + c Q */
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int l = 0; l < n; l++) t += MX(A, l, i, m) * MX(A, l, j, m);
+                MX(W, i, j, m) = t;
+            }
+        if (!invert(m, W, Winv)) {
+            for (int i = 0; i < n * n; i++) G[i] = NAN;
+            for (int i = 0; i < n; i++) bR[pt * n + i] = NAN;
+            if (second)
+                for (int i = 0; i < n * n; i++) Rx[pt * n * n + i] = Rp[pt * n * n + i] = NAN;
+            continue;
+        }
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
+                MX(Ap, i, j, n) = t;
+            }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int l = 0; l < m; l++) t += MX(A, i, l, m) * MX(Ap, l, j, n);
+                MX(P, i, j, n) = (i == j) - t;
+                MX(G, i, j, n) = (i == j) + c * t;
+            }
+        /* w = A^+ p, z = P p = p - A w (and wa, za for a) */
+        for (int i = 0; i < m; i++) {
+            double t = 0.0, ta = 0.0;
+            for (int l = 0; l < n; l++) {
+                t += MX(Ap, i, l, n) * pp[l];
+                if (second) ta += MX(Ap, i, l, n) * ap[l];
+            }
+            w[i] = t; wa[i] = ta;
+        }
+        for (int i = 0; i < n; i++) {
+            double t = 0.0, ta = 0.0;
+            for (int l = 0; l < m; l++) {
+                t += MX(A, i, l, m) * w[l];
+                ta += MX(A, i, l, m) * wa[l];
+            }
+            z[i] = pp[i] - t;
+            za[i] = second ? ap[i] - ta : 0.0;
+        }
+        /* D = sum_k p_k d_k A; D w, D^T z, A^+T D^T z, A^+ D w, P D w = D w - A A^+ D w */
+        for (int i = 0; i < nm; i++) {
+            double t = 0.0;
+            for (int s = 0; s < r; s++) t += pp[act[s]] * dA[s * nm + i];
+            D[i] = t;
+        }
+        for (int i = 0; i < n; i++) {
+            double t = 0.0;
+            for (int j = 0; j < m; j++) t += MX(D, i, j, m) * w[j];
+            Dw[i] = t;
+        }
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int i = 0; i < n; i++) t += MX(D, i, j, m) * z[i];
+            DTz[j] = t;
+        }
+        for (int i = 0; i < n; i++) {
+            double t = 0.0;
+            for (int j = 0; j < m; j++) t += MX(Ap, j, i, n) * DTz[j];
+            ApTDTz[i] = t;
+        }
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int i = 0; i < n; i++) t += MX(Ap, j, i, n) * Dw[i];
+            ApDw[j] = t;
+        }
+        for (int i = 0; i < n; i++) {
+            double t = 0.0;
+            for (int j = 0; j < m; j++) t += MX(A, i, j, m) * ApDw[j];
+            PDw[i] = Dw[i] - t;
+            b[i] = c * (PDw[i] + ApTDTz[i]);
+        }
+        /* d_r A w, (d_r A)^T z: the force's last term */
+        for (int s = 0; s < r; s++) {
+            const double *dAs = dA + s * nm;
+            for (int i = 0; i < n; i++) {
+                double t = 0.0;
+                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * w[j];
+                dAw[s * n + i] = t;
+            }
+            double t = 0.0;
+            for (int i = 0; i < n; i++) t += dAw[s * n + i] * z[i];
+            b[act[s]] -= c * t;
+        }
+        if (!second) {
+            for (int i = 0; i < n; i++) bR[pt * n + i] = b[i];
+            continue;
+        }
+        double *RX = Rx + pt * n * n, *RP = Rp + pt * n * n, *cU = cUout + pt * r * n;
+        /* y_m = wa - A^+ D w + Winv D^T z, y_n = za - P D w - A^+T D^T z */
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int l = 0; l < m; l++) t += MX(Winv, j, l, m) * DTz[l];
+            Ym1[j] = wa[j] - ApDw[j] + t;
+        }
+        for (int i = 0; i < n; i++) Yn1[i] = za[i] - PDw[i] - ApTDTz[i];
+        for (int s = 0; s < r; s++) {
+            const double *dAs = dA + s * nm;
+            for (int i = 0; i < n; i++) {
+                double t = 0.0;
+                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * Ym1[j];
+                dAy[s * n + i] = t;
+            }
+            for (int j = 0; j < m; j++) {
+                double t = 0.0, ty = 0.0;
+                for (int i = 0; i < n; i++) {
+                    t += MX(dAs, i, j, m) * z[i];
+                    ty += MX(dAs, i, j, m) * Yn1[i];
+                }
+                dATz[s * m + j] = t;
+                dATy[s * m + j] = ty;
+            }
+            /* U_s = (d_s Q) p = (d_s A w)^T P + ((d_s A)^T z)^T A^+ */
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int i = 0; i < n; i++) t += dAw[s * n + i] * MX(P, i, j, n);
+                for (int i = 0; i < m; i++) t += dATz[s * m + i] * MX(Ap, i, j, n);
+                U[s * n + j] = t;
+                cU[s * n + j] = c * t;
+            }
+            /* q_s = (d_s A^+) p = Winv (d_s A)^T z - A^+ (d_s A) w */
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int i = 0; i < m; i++) t += dATz[s * m + i] * MX(Winv, i, j, m);
+                for (int i = 0; i < n; i++) t -= dAw[s * n + i] * MX(Ap, j, i, n);
+                q[s * m + j] = t;
+            }
+        }
+        for (int i = 0; i < n; i++)
+            bR[pt * n + i] = ap[i] + c * (ap[i] - za[i]) + b[i];  /* R = G a + b */
+        /* R_p = c (P D A^+ + its transpose) + c U_s in column act[s] - c U_s in row act[s] */
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int l = 0; l < n; l++) t += MX(P, i, l, n) * MX(D, l, j, m);
+                MX(PD, i, j, m) = t;
+            }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int l = 0; l < m; l++) t += MX(PD, i, l, m) * MX(Ap, l, j, n);
+                MX(PDAp, i, j, n) = t;
+            }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++)
+                MX(RP, i, j, n) = c * (MX(PDAp, i, j, n) + MX(PDAp, j, i, n));
+        for (int s = 0; s < r; s++)
+            for (int l = 0; l < n; l++) {
+                MX(RP, l, act[s], n) += cU[s * n + l];
+                MX(RP, act[s], l, n) -= cU[s * n + l];
+            }
+        /* DD_s = sum_t p_t d_t d_s A, Hzz[t][s] = z^T (d_t d_s A) w */
+        for (int s = 0; s < r; s++)
+            for (int i = 0; i < nm; i++) {
+                double t = 0.0;
+                for (int v = 0; v < r; v++) t += pp[act[v]] * ddA[(v * r + s) * nm + i];
+                DD[s * nm + i] = t;
+            }
+        for (int v = 0; v < r; v++)
+            for (int s = 0; s < r; s++) {
+                const double *dd = ddA + (v * r + s) * nm;
+                double t = 0.0;
+                for (int i = 0; i < n; i++) {
+                    double ti = 0.0;
+                    for (int j = 0; j < m; j++) ti += MX(dd, i, j, m) * w[j];
+                    t += z[i] * ti;
+                }
+                Hzz[v * r + s] = t;
+            }
+        /* S1_s = DD_s w + D q_s, S2_s = DD_s^T z - D^T U_s;
+           e_s = P (d_s A y_m + S1_s) + A^+T ((d_s A)^T y_n + S2_s) (as rows) */
+        for (int s = 0; s < r; s++) {
+            const double *DDs = DD + s * nm;
+            for (int i = 0; i < n; i++) {
+                double t = 0.0;
+                for (int j = 0; j < m; j++)
+                    t += MX(DDs, i, j, m) * w[j] + q[s * m + j] * MX(D, i, j, m);
+                S1[s * n + i] = t + dAy[s * n + i];
+            }
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int i = 0; i < n; i++)
+                    t += z[i] * MX(DDs, i, j, m) - U[s * n + i] * MX(D, i, j, m);
+                S2[s * m + j] = t + dATy[s * m + j];
+            }
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int i = 0; i < n; i++) t += S1[s * n + i] * MX(P, i, j, n);
+                for (int i = 0; i < m; i++) t += S2[s * m + i] * MX(Ap, i, j, n);
+                e[s * n + j] = t;
+            }
+        }
+        /* R_x[l][act[s]] = c e_s[l]; R_x[act[v]][act[s]] -= c/2 H[v][s],
+           H[v][s] = 2 (Hzz[v][s] + (d_v A)^T z . q_s - d_v A w . U_s) */
+        memset(RX, 0, sizeof(double) * n * n);
+        for (int s = 0; s < r; s++)
+            for (int l = 0; l < n; l++) MX(RX, l, act[s], n) = c * e[s * n + l];
+        for (int v = 0; v < r; v++)
+            for (int s = 0; s < r; s++) {
+                double t = Hzz[v * r + s];
+                for (int i = 0; i < m; i++) t += dATz[v * m + i] * q[s * m + i];
+                for (int i = 0; i < n; i++) t -= dAw[v * n + i] * U[s * n + i];
+                MX(RX, act[v], act[s], n) -= c * t;
+            }
+    }
+    return 0;
+}
+"""
+
+
+def enabled() -> bool:
+    """Whether native code may be built and used (not ``MSKETCH_NATIVE=0``)."""
+    return os.environ.get(NATIVE_ENV, "1").strip() != "0"
+
+
+def _compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+
+
+@functools.cache
+def _version(cc: str) -> str:
+    try:
+        done = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.SubprocessError):
+        return cc
+    return (done.stdout.splitlines() or [cc])[0].strip()
+
+
+def compiler_version() -> str | None:
+    """The first line of the C compiler's ``--version``, or None where native code is off
+    or no compiler is found (what decides the native terms' last bits)."""
+    cc = _compiler() if enabled() else None
+    return None if cc is None else _version(cc)
+
+
+def _folder() -> Path:
+    from .cache import cache_dir  # the compile cache's folder; cache.py does not import us
+
+    return cache_dir() / "native"
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+@functools.lru_cache(maxsize=64)
+def _library(source: str) -> ctypes.CDLL | None:
+    """The shared library of ``source``, built or taken from the folder; None where no
+    compiler or the build fails (then the numpy path is used)."""
+    cc = _compiler()
+    if cc is None:
+        return None
+    name = _sha("\0".join((source, cc, *FLAGS)).encode())[:32]
+    folder = _folder()
+    lib, check = folder / f"{name}.so", folder / f"{name}.sha256"
+    try:
+        if lib.exists() and check.exists() and check.read_text().strip() == _sha(
+                lib.read_bytes()):
+            return ctypes.CDLL(str(lib))
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            c_file, built = Path(tmp) / "terms.c", Path(tmp) / "terms.so"
+            c_file.write_text(source)
+            subprocess.run([cc, *FLAGS, "-o", str(built), str(c_file), "-lm"],
+                           check=True, capture_output=True, timeout=BUILD_TIMEOUT)
+            digest = _sha(built.read_bytes())
+            os.replace(built, lib)  # atomic: a reader sees the old file or the whole new one
+        check.write_text(digest + "\n")
+        return ctypes.CDLL(str(lib))
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+_INT = ctypes.c_int
+_PTR = ctypes.c_void_p
+
+
+class NativeTerms:
+    """R, R_x, R_p and G (:meth:`linearise`), G and b (:meth:`split`) of the energy
+    p^T G p, from the compiled table of a model's generated metric (``native_metric``)."""
+
+    def __init__(self, lib: ctypes.CDLL, n: int, active: np.ndarray, nu: int,
+                 gathers: tuple[np.ndarray, ...]) -> None:
+        self.n, self.r, self.nu = n, len(active), nu
+        kA, B, iG, idG, iddG = (np.ascontiguousarray(g, dtype=np.int64) for g in gathers)
+        self._keep = (np.ascontiguousarray(active, dtype=np.int64), kA, B, iG, idG, iddG)
+        self.ne = len(kA)
+        r, n2 = self.r, n * n
+        #: the scratch a call needs (allocated per call: a model may serve several threads)
+        self._work = nu + self.ne + r * n2 + r * r * n2 + r * n + n
+        self._addresses = tuple(a.ctypes.data for a in self._keep)
+        self._lin = lib.ms_linearise
+        self._lin.argtypes = [_INT] * 5 + [_PTR] * 6 + [ctypes.c_double] + [_PTR] * 8
+        self._lin.restype = _INT
+        self._split = lib.ms_split
+        self._split.argtypes = [_INT] * 5 + [_PTR] * 5 + [ctypes.c_double] + [_PTR] * 5
+        self._split.restype = _INT
+
+    def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        x, p, a = (np.ascontiguousarray(z, dtype=float) for z in (x, p, a))
+        M, n = x.shape
+        R = np.empty((M, n))
+        Rx, Rp, G = np.empty((M, n, n)), np.empty((M, n, n)), np.empty((M, n, n))
+        work = np.empty(self._work)  # held here for the call's length
+        self._lin(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), x.ctypes.data,
+                  p.ctypes.data, a.ctypes.data, R.ctypes.data, Rx.ctypes.data, Rp.ctypes.data,
+                  G.ctypes.data, work.ctypes.data)
+        return R, Rx, Rp, G
+
+    def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+        x, p = (np.ascontiguousarray(z, dtype=float) for z in (x, p))
+        M, n = x.shape
+        G, b, work = np.empty((M, n, n)), np.empty((M, n)), np.empty(self._work)
+        self._split(M, n, self.r, self.nu, self.ne, *self._addresses[:5], float(k),
+                    x.ctypes.data, p.ctypes.data, G.ctypes.data, b.ctypes.data,
+                    work.ctypes.data)
+        return G, b
+
+
+def _table(model: Any, name: str) -> tuple | None:
+    """The model's generated C table ``name`` (``native_metric``, ``native_covectors``) and
+    its index arrays, and the library built from it with its driver, or None (see
+    :func:`native_terms`)."""
+    functions = getattr(model, "functions", None) or {}
+    if not enabled() or name not in functions or getattr(model, "has_drift", False):
+        return None
+    table, nu, *gathers = functions[name]()
+    if len(table) > MAX_TABLE:
+        return None
+    driver = _METRIC if name == "native_metric" else _PROJECTOR
+    lib = _library(_HEADER % {"table": table} + driver)
+    if lib is None:
+        return None
+    return lib, nu, gathers, np.asarray(functions["active"](), dtype=np.int64)
+
+
+def native_terms(model: Any) -> NativeTerms | None:
+    """The native terms of the model's generated metric G = k A + B, or None: native code
+    disabled, no such metric in C (a projector form, a robot, a barrier's factor, a system
+    with drift), a table too large, or no library (no compiler, a failed build)."""
+    if model.has_barrier or model.form == "projector":
+        return None
+    found = _table(model, "native_metric")
+    if found is None or model.functions["metric_form"]() != model.form:
+        return None
+    lib, nu, gathers, active = found
+    return NativeTerms(lib, model.n, active, nu, tuple(gathers))
+
+
+class NativeProjector:
+    """The geodesic terms of the projector form G = I + (k - 1) Q straight from the
+    covectors' jet (:func:`projector.geodesic_terms`, whose sums the C driver repeats point
+    by point), from the compiled table of the model's ``native_covectors``."""
+
+    def __init__(self, lib: ctypes.CDLL, n: int, m: int, active: np.ndarray, nu: int,
+                 gathers: tuple[np.ndarray, ...]) -> None:
+        self.n, self.m, self.r, self.nu = n, m, len(active), nu
+        self.active = np.asarray(active, dtype=np.intp)  # the states F_c depends on
+        self._keep = (np.ascontiguousarray(active, dtype=np.int64),
+                      *(np.ascontiguousarray(g, dtype=np.int64) for g in gathers))
+        self._addresses = tuple(a.ctypes.data for a in self._keep)
+        r, nm = self.r, n * m
+        self._work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n * n + 5 * m
+                      + 7 * n + 5 * r * n + 4 * r * m + r * r)
+        self._call = lib.ms_projector
+        self._call.argtypes = ([_INT] * 5 + [_PTR] * 4 + [ctypes.c_double, _INT]
+                               + [_PTR] * 9)
+        self._call.restype = _INT
+
+    def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
+              ) -> tuple[np.ndarray, ...]:
+        """(G, b) without ``a``; (G, R, R_x, R_p, (d_r G) p) with it (as
+        :func:`projector.geodesic_terms` with ``velocity_derivative``)."""
+        second = a is not None
+        x, p = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(p, dtype=float)
+        a = np.ascontiguousarray(a, dtype=float) if second else p
+        M, n = x.shape
+        G, bR, work = np.empty((M, n, n)), np.empty((M, n)), np.empty(self._work)
+        Rx, Rp = (np.empty((M, n, n)), np.empty((M, n, n))) if second else (G, G)
+        cU = np.empty((M, self.r, n)) if second else G
+        self._call(M, n, self.m, self.r, self.nu, *self._addresses, float(k), int(second),
+                   x.ctypes.data, p.ctypes.data, a.ctypes.data, G.ctypes.data, bR.ctypes.data,
+                   Rx.ctypes.data, Rp.ctypes.data, cU.ctypes.data, work.ctypes.data)
+        return (G, bR, Rx, Rp, cU) if second else (G, bR)
+
+
+def native_projector(model: Any) -> NativeProjector | None:
+    """The native terms of the model's projector form, or None (see :func:`native_terms`;
+    also where the problem has no covectors)."""
+    if model.form != "projector" or model.m == 0:
+        return None
+    found = _table(model, "native_covectors")
+    if found is None:
+        return None
+    lib, nu, gathers, active = found
+    return NativeProjector(lib, model.n, model.m, active, nu, tuple(gathers))

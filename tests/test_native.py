@@ -1,0 +1,142 @@
+"""The native geodesic terms (:mod:`motionsketch_cli.native`): the same numbers as the numpy
+path, a library that is rebuilt where it is torn, and the numpy path wherever no library
+can be had."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from motionsketch_cli import compile_problem, load_problem, native, problem_from_text, solve
+from motionsketch_cli.codegen import _native_table
+from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian
+
+from .conftest import PROBLEMS
+
+#: The shipped problems whose generated metric has a C table (the others: a projector
+#: form, a robot, a barrier, a drift).
+NATIVE = ["brockett", "car_parking", "two_link_benchmark", "two_link_circular",
+          "two_link_vertical", "unicycle_parallel_park"]
+
+needs_compiler = pytest.mark.skipif(native._compiler() is None, reason="no C compiler")
+
+
+def _models(name: str):
+    model = compile_problem(load_problem(PROBLEMS / f"{name}.yaml"))
+    fast, plain = Riemannian(model), Riemannian(model)
+    plain.__dict__["native"] = None  # the numpy path
+    return model, fast, plain
+
+
+@needs_compiler
+@pytest.mark.parametrize("name", NATIVE)
+def test_the_native_terms_are_the_numpy_terms(name):
+    model, fast, plain = _models(name)
+    assert fast.native is not None
+    rng = np.random.default_rng(1)
+    M = 13
+    x = model.sketch(np.linspace(0.05, 0.95, M)) + 0.05 * rng.standard_normal((M, model.n))
+    p, a = rng.standard_normal((M, model.n)), rng.standard_normal((M, model.n))
+    for k in (1.0, 300.0):
+        for got, want in zip(fast.linearise(x, p, a, k) + fast.split(x, p, k),
+                             plain.linearise(x, p, a, k) + plain.split(x, p, k), strict=True):
+            assert got.shape == want.shape
+            assert np.abs(got - want).max() <= 1e-13 * (1 + np.abs(want).max())
+
+
+def _projector_model(name: str):
+    text = (PROBLEMS / f"{name.removesuffix('_obstacle')}.yaml").read_text().replace(
+        "form: seed", "form: projector")
+    if name.endswith("_obstacle"):  # a barrier's factor on top of the native terms
+        text = text.replace("\nmetric:\n", "\nobstacles:\n  - {type: circle, coords: [th1, "
+                            "th2], center: [0.6, 0.5], radius: 0.2}\nmetric:\n")
+    return compile_problem(problem_from_text(text, f"{name}.yaml"))
+
+
+@needs_compiler
+@pytest.mark.parametrize("name", ["three_link_rail", "two_link_vertical", "two_link_circular",
+                                  "three_link_rail_obstacle"])
+def test_the_native_projector_terms_are_the_numpy_terms(name):
+    model = _projector_model(name)
+    fast, plain = ProjectorRiemannian(model), ProjectorRiemannian(model)
+    plain.__dict__["native"] = None
+    assert model.form == "projector" and fast.native is not None
+    rng = np.random.default_rng(2)
+    x = model.sketch(np.linspace(0.05, 0.95, 11))
+    p, a = rng.standard_normal(x.shape), rng.standard_normal(x.shape)
+    for k in (1.0, 300.0):
+        pairs = [*zip(fast.linearise(x, p, a, k), plain.linearise(x, p, a, k), strict=True),
+                 *zip(fast.split(x, p, k), plain.split(x, p, k), strict=True),
+                 (fast.k_derivative(x, p, a), plain.k_derivative(x, p, a))]
+        for got, want in pairs:
+            assert got.shape == want.shape
+            assert np.abs(got - want).max() <= 1e-13 * (1 + np.abs(want).max())
+
+
+@needs_compiler
+@pytest.mark.parametrize("name", ["two_link_vertical", "unicycle_parallel_park",
+                                  "three_link_rail"])
+def test_a_solve_without_native_code_plans_the_same(name, monkeypatch):
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    fast = solve(problem, method="steady", points=100)
+    monkeypatch.setenv(native.NATIVE_ENV, "0")
+    plain = solve(problem, method="steady", points=100)
+    assert fast.stats["geodesic_terms"] == "native" and plain.stats["geodesic_terms"] == "numpy"
+    assert str(fast.status) == str(plain.status) == "finished"
+    assert fast.path == pytest.approx(plain.path, abs=1e-10)
+    for got, want in ((fast.controls.errors, plain.controls.errors),
+                      (fast.corrected.errors, plain.corrected.errors)):
+        assert got.energy == pytest.approx(want.energy, rel=1e-10)
+    assert fast.controls.errors.final_state_error == pytest.approx(
+        plain.controls.errors.final_state_error, rel=1e-8)
+
+
+@needs_compiler
+def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
+    model, _, plain = _models("two_link_vertical")
+    native._library.cache_clear()
+    first = native.native_terms(model)
+    assert first is not None
+    (lib,) = (tmp_path / "native").glob("*.so")
+    # torn (loading it could crash the process); put in place as a new file, the way any
+    # writer of this folder does: writing into the mapped file would pull the pages from
+    # under the library this process has loaded
+    torn = tmp_path / "torn"
+    torn.write_bytes(lib.read_bytes()[:1000])
+    os.replace(torn, lib)
+    native._library.cache_clear()
+    again = native.native_terms(model)
+    assert again is not None and lib.stat().st_size > 1000
+    x = model.sketch(np.linspace(0.1, 0.9, 5))
+    p = np.ones_like(x)
+    assert np.allclose(again.split(x, p, 30.0)[1], plain.split(x, p, 30.0)[1], rtol=1e-13)
+    native._library.cache_clear()
+
+
+def test_no_compiler_or_a_failed_build_leaves_the_numpy_path(tmp_path, monkeypatch):
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
+    native._library.cache_clear()
+    assert native._library("this is not C") is None  # the build fails: no library
+    monkeypatch.setenv("CC", "no-such-compiler")
+    monkeypatch.setenv("PATH", str(tmp_path))
+    native._library.cache_clear()
+    model, fast, _ = _models("two_link_vertical")
+    assert native._compiler() is None and fast.native is None
+    native._library.cache_clear()
+
+
+def test_native_code_can_be_switched_off(monkeypatch):
+    monkeypatch.setenv(native.NATIVE_ENV, "0")
+    model, fast, _ = _models("two_link_vertical")
+    assert fast.native is None
+
+
+def test_a_table_without_a_c_form_is_left_to_numpy():
+    x = sp.Symbol("x0", real=True)
+    assert _native_table([x], ([], [sp.besselj(0, x)])) is None
+    text = _native_table([x], ([(sp.Symbol("_c0"), sp.sin(x))], [sp.Symbol("_c0") ** 2]))
+    assert "sin(x0)" in text and "u[1] = pow(_c0, 2);" in text
