@@ -178,7 +178,7 @@ def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str |
                   for j, expr in enumerate(reduced, start=1)]
     except PrintMethodNotImplementedError:
         return None
-    if printer._not_supported:
+    if getattr(printer, "_not_supported", ()):  # set by doprint: none on an empty table
         return None
     return "\n".join(lines) + "\n}\n"
 
