@@ -14,7 +14,9 @@ and forms
 
 point by point (the same sums as :func:`lagrangian.covariant_jacobians`, derivative axes
 over the metric's ``active`` states) are compiled once by the system's C compiler into a
-shared library and called through ctypes.
+shared library and called through ctypes.  In the projector form G = k Q + P the table is
+the covectors' jet and the driver repeats the sums of :func:`projector.geodesic_terms`
+(points first), the m x m inverse of F_c^T F_c by Gauss-Jordan with partial pivoting.
 
 The library lives in the compile cache's folder (``native/``), named by the SHA-256 of
 its C text, the compiler and its flags, with the SHA-256 of the library's bytes beside it:
@@ -35,6 +37,8 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -47,8 +51,8 @@ FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
 #: Seconds a build may take before the numpy path is used instead.
 BUILD_TIMEOUT = 120.0
 #: Largest table (its C text, characters) compiled: beyond, the compiler's time and memory
-#: outgrow what a solve saves.
-MAX_TABLE = 2_000_000
+#: outgrow what a solve saves (the shipped problems' tables: 0.15-13 kB).
+MAX_TABLE = 500_000
 
 _HEADER = r"""
 #include <math.h>
@@ -504,9 +508,11 @@ def _library(source: str) -> ctypes.CDLL | None:
             c_file.write_text(source)
             subprocess.run([cc, *FLAGS, "-o", str(built), str(c_file), "-lm"],
                            check=True, capture_output=True, timeout=BUILD_TIMEOUT)
-            digest = _sha(built.read_bytes())
-            os.replace(built, lib)  # atomic: a reader sees the old file or the whole new one
-        check.write_text(digest + "\n")
+            (Path(tmp) / "sha256").write_text(_sha(built.read_bytes()) + "\n")
+            # atomic: a reader sees the old files or the whole new ones (and a library that
+            # does not match its recorded digest is rebuilt, never loaded)
+            os.replace(built, lib)
+            os.replace(Path(tmp) / "sha256", check)
         return ctypes.CDLL(str(lib))
     except (OSError, subprocess.SubprocessError):
         return None
@@ -514,6 +520,27 @@ def _library(source: str) -> ctypes.CDLL | None:
 
 _INT = ctypes.c_int
 _PTR = ctypes.c_void_p
+
+
+class _Arena:
+    """One block of memory per point count holding a native call's inputs, outputs and
+    scratch, its address taken once: numpy's ``.ctypes`` costs 3 us a use, more than the
+    call itself on 16 nodes.  The inputs are copied in and the outputs out in one piece
+    (the caller owns what it gets), under a lock (a model may serve several threads)."""
+
+    def __init__(self, size: Callable[[int], int]) -> None:
+        self._size, self._blocks = size, {}
+        self.lock = threading.Lock()
+
+    def block(self, M: int) -> tuple[np.ndarray, int]:
+        """The block for M points and its address (the last 8 point counts are kept)."""
+        found = self._blocks.get(M)
+        if found is None:
+            if len(self._blocks) >= 8:
+                self._blocks.pop(next(iter(self._blocks)))
+            block = np.empty(self._size(M))
+            found = self._blocks[M] = (block, block.ctypes.data)
+        return found
 
 
 class NativeTerms:
@@ -527,8 +554,9 @@ class NativeTerms:
         self._keep = (np.ascontiguousarray(active, dtype=np.int64), kA, B, iG, idG, iddG)
         self.ne = len(kA)
         r, n2 = self.r, n * n
-        #: the scratch a call needs (allocated per call: a model may serve several threads)
-        self._work = nu + self.ne + r * n2 + r * r * n2 + r * n + n
+        work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
+        # layout: x, p, a | R, Rx, Rp, G (the outputs, contiguous) | scratch
+        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + work)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
         self._lin.argtypes = [_INT] * 5 + [_PTR] * 6 + [ctypes.c_double] + [_PTR] * 8
@@ -539,24 +567,29 @@ class NativeTerms:
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        x, p, a = (np.ascontiguousarray(z, dtype=float) for z in (x, p, a))
-        M, n = x.shape
-        R = np.empty((M, n))
-        Rx, Rp, G = np.empty((M, n, n)), np.empty((M, n, n)), np.empty((M, n, n))
-        work = np.empty(self._work)  # held here for the call's length
-        self._lin(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), x.ctypes.data,
-                  p.ctypes.data, a.ctypes.data, R.ctypes.data, Rx.ctypes.data, Rp.ctypes.data,
-                  G.ctypes.data, work.ctypes.data)
-        return R, Rx, Rp, G
+        M, n = np.shape(x)
+        mn, mnn = M * n, M * n * n
+        with self._arena.lock:
+            block, at = self._arena.block(M)
+            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
+            self._lin(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
+                      at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
+                      at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
+                      at + 8 * (4 * mn + 3 * mnn))
+            out = block[3 * mn:4 * mn + 3 * mnn].copy()
+        return (out[:mn].reshape(M, n), *out[mn:].reshape(3, M, n, n))
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
-        x, p = (np.ascontiguousarray(z, dtype=float) for z in (x, p))
-        M, n = x.shape
-        G, b, work = np.empty((M, n, n)), np.empty((M, n)), np.empty(self._work)
-        self._split(M, n, self.r, self.nu, self.ne, *self._addresses[:5], float(k),
-                    x.ctypes.data, p.ctypes.data, G.ctypes.data, b.ctypes.data,
-                    work.ctypes.data)
-        return G, b
+        M, n = np.shape(x)
+        mn, mnn = M * n, M * n * n
+        with self._arena.lock:  # layout: x, p | G, b | scratch
+            block, at = self._arena.block(M)
+            block[:2 * mn].reshape(2, M, n)[...] = (x, p)
+            self._split(M, n, self.r, self.nu, self.ne, *self._addresses[:5], float(k), at,
+                        at + 8 * mn, at + 16 * mn, at + 8 * (2 * mn + mnn),
+                        at + 8 * (3 * mn + mnn))
+            out = block[2 * mn:3 * mn + mnn].copy()
+        return out[:mnn].reshape(M, n, n), out[mnn:].reshape(M, n)
 
 
 def _table(model: Any, name: str) -> tuple | None:
@@ -601,9 +634,11 @@ class NativeProjector:
         self._keep = (np.ascontiguousarray(active, dtype=np.int64),
                       *(np.ascontiguousarray(g, dtype=np.int64) for g in gathers))
         self._addresses = tuple(a.ctypes.data for a in self._keep)
-        r, nm = self.r, n * m
-        self._work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n * n + 5 * m
-                      + 7 * n + 5 * r * n + 4 * r * m + r * r)
+        r, nm, n2 = self.r, n * m, n * n
+        work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m + 7 * n
+                + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
+        # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
+        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._call = lib.ms_projector
         self._call.argtypes = ([_INT] * 5 + [_PTR] * 4 + [ctypes.c_double, _INT]
                                + [_PTR] * 9)
@@ -614,16 +649,25 @@ class NativeProjector:
         """(G, b) without ``a``; (G, R, R_x, R_p, (d_r G) p) with it (as
         :func:`projector.geodesic_terms` with ``velocity_derivative``)."""
         second = a is not None
-        x, p = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(p, dtype=float)
-        a = np.ascontiguousarray(a, dtype=float) if second else p
-        M, n = x.shape
-        G, bR, work = np.empty((M, n, n)), np.empty((M, n)), np.empty(self._work)
-        Rx, Rp = (np.empty((M, n, n)), np.empty((M, n, n))) if second else (G, G)
-        cU = np.empty((M, self.r, n)) if second else G
-        self._call(M, n, self.m, self.r, self.nu, *self._addresses, float(k), int(second),
-                   x.ctypes.data, p.ctypes.data, a.ctypes.data, G.ctypes.data, bR.ctypes.data,
-                   Rx.ctypes.data, Rp.ctypes.data, cU.ctypes.data, work.ctypes.data)
-        return (G, bR, Rx, Rp, cU) if second else (G, bR)
+        M, n = np.shape(x)
+        mn, mnn, r = M * n, M * n * n, self.r
+        with self._arena.lock:
+            block, at = self._arena.block(M)
+            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a if second else p)
+            G, bR = at + 24 * mn, at + 8 * (3 * mn + mnn)
+            Rx, Rp = at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn)
+            cU = at + 8 * (4 * mn + 3 * mnn)
+            self._call(M, n, self.m, r, self.nu, *self._addresses, float(k), int(second), at,
+                       at + 8 * mn, at + 16 * mn, G, bR, Rx, Rp, cU,
+                       at + 8 * (4 * mn + 3 * mnn + M * r * n))
+            out = block[3 * mn:(4 * mn + 3 * mnn + M * r * n) if second else 4 * mn + mnn
+                        ].copy()
+        G, bR = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
+        if not second:
+            return G, bR
+        rest = out[mnn + mn:]
+        return (G, bR, rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
+                rest[2 * mnn:].reshape(M, r, n))
 
 
 def native_projector(model: Any) -> NativeProjector | None:
