@@ -474,6 +474,7 @@ def land_on_nodes(
     u = np.array(u, dtype=float)
     p, n = u.shape[1], system.n
     S = chebyshev.integration(M)[1:]  # rows 1 .. M-1
+    minus_S = -S
     Winv = (chebyshev.sobolev_inverse(M, SOBOLEV_POWER) if objective == "change"
             else np.diag(1.0 / chebyshev.integration(M)[-1]))
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
@@ -505,13 +506,14 @@ def land_on_nodes(
         if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
             message = NON_FINITE
             break
-        # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes)
-        # I - S f_x without forming I (64 nodes, n = 4: 0.23 against 1.1 ms; the same numbers
-        # to the last bit); in C order, so that the flat view of the diagonal is L itself
-        L = np.einsum("jk,kab->jakb", S[:, 1:], f_x[1:], order="C")
-        np.negative(L, out=L)
+        # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes):
+        # outer products, one broadcast product each (exact: the same numbers as einsum's,
+        # in a third of the time); I - S f_x without forming I; in C order, so that the flat
+        # view of the diagonal is L itself
+        L = np.multiply(minus_S[:, None, 1:, None], f_x[1:].transpose(1, 0, 2)[None], order="C")
         L.reshape(-1)[::(M - 1) * n + 1] += 1.0
-        B = np.einsum("jk,kab->jakb", S, f_u).reshape((M - 1) * n, M * p)
+        B = np.multiply(S[:, None, :, None], f_u.transpose(1, 0, 2)[None], order="C").reshape(
+            (M - 1) * n, M * p)
         try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
             lu = DenseLU(L.reshape((M - 1) * n, (M - 1) * n))
             end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
@@ -520,8 +522,8 @@ def land_on_nodes(
             break
         J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
         r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
-        WJ = np.einsum("mk,akp->amp", Winv, J)  # W^-1 J^T, per control component
-        gramian = np.einsum("amp,bmp->ab", WJ, J)
+        WJ = (Winv @ J).reshape(n, M * p)  # W^-1 J^T, per control component
+        gramian = WJ @ J.reshape(n, M * p).T
         try:
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
@@ -529,10 +531,9 @@ def land_on_nodes(
         except np.linalg.LinAlgError:
             message = NO_GRAMIAN
             break
-        du = np.einsum("amp,a->mp", WJ, mu)
+        du = (mu @ WJ).reshape(M, p)
         if it < free:
-            du = du + np.einsum("amp,a->mp", WJ, _energy_shift(gramian, np.moveaxis(J, 1, 0),
-                                                               u)) - u
+            du = du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p) - u
         dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
         u = u + du
         x = x.copy()
