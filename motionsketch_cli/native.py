@@ -450,6 +450,83 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
     }
     return 0;
 }
+
+/* The projected control system xdot = P(x) u: P, f = P u and (first) f_x = d(P u)/dx =
+   -(d_r Q) u on the active columns, (d_r Q) u = P (d_r A) w + A^+T (d_r A)^T f, w = A^+ u
+   (projector.projected_velocity). */
+int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
+                 const int64_t *idA, int first, const double *x, const double *uin,
+                 double *Pout, double *fout, double *fxout, double *work)
+{
+    const int nm = n * m, rnm = r * n * m;
+    double *u = work, *A = u + nu, *dA = A + nm, *W = dA + rnm, *Winv = W + m * m;
+    double *Ap = Winv + m * m, *w = Ap + nm, *dAw = w + m, *dATf = dAw + n;
+    for (int pt = 0; pt < M; pt++) {
+        const double *ui = uin + pt * n;
+        double *P = Pout + pt * n * n, *f = fout + pt * n, *fx = fxout + pt * n * n;
+        table(x + pt * n, u);
+        for (int i = 0; i < nm; i++) A[i] = u[iA[i]];
+        if (first)
+            for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int l = 0; l < n; l++) t += MX(A, l, i, m) * MX(A, l, j, m);
+                MX(W, i, j, m) = t;
+            }
+        if (!invert(m, W, Winv)) {
+            for (int i = 0; i < n * n; i++) P[i] = NAN;
+            for (int i = 0; i < n; i++) f[i] = NAN;
+            if (first)
+                for (int i = 0; i < n * n; i++) fx[i] = NAN;
+            continue;
+        }
+        for (int i = 0; i < m; i++)
+            for (int j = 0; j < n; j++) {
+                double t = 0.0;
+                for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
+                MX(Ap, i, j, n) = t;
+            }
+        for (int i = 0; i < m; i++) {
+            double t = 0.0;
+            for (int l = 0; l < n; l++) t += MX(Ap, i, l, n) * ui[l];
+            w[i] = t;
+        }
+        for (int i = 0; i < n; i++) {
+            double t = 0.0;
+            for (int l = 0; l < m; l++) t += MX(A, i, l, m) * w[l];
+            f[i] = ui[i] - t;
+            for (int j = 0; j < n; j++) {
+                double q = 0.0;
+                for (int l = 0; l < m; l++) q += MX(A, i, l, m) * MX(Ap, l, j, n);
+                MX(P, i, j, n) = (i == j) - q;
+            }
+        }
+        if (!first)
+            continue;
+        memset(fx, 0, sizeof(double) * n * n);
+        for (int s = 0; s < r; s++) {
+            const double *dAs = dA + s * nm;
+            for (int i = 0; i < n; i++) {
+                double t = 0.0;
+                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * w[j];
+                dAw[i] = t;
+            }
+            for (int j = 0; j < m; j++) {
+                double t = 0.0;
+                for (int i = 0; i < n; i++) t += MX(dAs, i, j, m) * f[i];
+                dATf[j] = t;
+            }
+            for (int i = 0; i < n; i++) {
+                double t = 0.0;
+                for (int j = 0; j < n; j++) t += MX(P, i, j, n) * dAw[j];
+                for (int a = 0; a < m; a++) t += MX(Ap, a, i, n) * dATf[a];
+                MX(fx, i, act[s], n) = -t;
+            }
+        }
+    }
+    return 0;
+}
 """
 
 
@@ -613,7 +690,7 @@ def native_terms(model: Any) -> NativeTerms | None:
     """The native terms of the model's generated metric G = k A + B, or None: native code
     disabled, no such metric in C (a projector form, a robot, a barrier's factor, a system
     with drift), a table too large, or no library (no compiler, a failed build)."""
-    if model.has_barrier or model.form == "projector":
+    if getattr(model, "has_barrier", False) or getattr(model, "form", "projector") == "projector":
         return None
     found = _table(model, "native_metric")
     if found is None or model.functions["metric_form"]() != model.form:
@@ -643,6 +720,28 @@ class NativeProjector:
         self._call.argtypes = ([_INT] * 5 + [_PTR] * 4 + [ctypes.c_double, _INT]
                                + [_PTR] * 9)
         self._call.restype = _INT
+        # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
+        scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m
+        self._system = _Arena(lambda M: 3 * M * n + 2 * M * n2 + scratch)
+        self._projected = lib.ms_projected
+        self._projected.argtypes = [_INT] * 5 + [_PTR] * 3 + [_INT] + [_PTR] * 6
+        self._projected.restype = _INT
+
+    def projected(self, x: np.ndarray, u: np.ndarray, first: bool
+                  ) -> tuple[np.ndarray, ...]:
+        """(P, P u) and with ``first`` also d(P u)/dx, shapes (M, n, n), (M, n), (M, n, n),
+        of the projected control system (:func:`projector.projected_velocity`)."""
+        M, n = np.shape(x)
+        mn, mnn = M * n, M * n * n
+        with self._system.lock:
+            block, at = self._system.block(M)
+            block[:2 * mn].reshape(2, M, n)[...] = (x, u)
+            self._projected(M, n, self.m, self.r, self.nu, *self._addresses[:3], int(first),
+                            at, at + 8 * mn, at + 16 * mn, at + 8 * (2 * mn + mnn),
+                            at + 8 * (3 * mn + mnn), at + 8 * (3 * mn + 2 * mnn))
+            out = block[2 * mn:3 * mn + (2 * mnn if first else mnn)].copy()
+        P, f = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
+        return (P, f, out[mnn + mn:].reshape(M, n, n)) if first else (P, f)
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:
@@ -673,7 +772,7 @@ class NativeProjector:
 def native_projector(model: Any) -> NativeProjector | None:
     """The native terms of the model's projector form, or None (see :func:`native_terms`;
     also where the problem has no covectors)."""
-    if model.form != "projector" or model.m == 0:
+    if getattr(model, "form", None) != "projector" or not getattr(model, "m", 0):
         return None
     found = _table(model, "native_covectors")
     if found is None:

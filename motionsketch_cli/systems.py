@@ -22,11 +22,13 @@ Model: diffrax's ``MultiTerm(ODETerm(drift), ControlTerm(...))``.
 
 from __future__ import annotations
 
+import functools
 from typing import Protocol
 
 import numpy as np
 
 from .model import Model
+from .native import NativeProjector, native_projector
 from .projector import projected_velocity
 
 
@@ -91,12 +93,21 @@ class Projected:
         self.n = self.p = model.n
         self.m = model.m
 
+    @functools.cached_property
+    def native(self) -> NativeProjector | None:
+        """The model's native projector code (:func:`native.native_projector`), or None."""
+        return native_projector(self.model)
+
     def _apply(self, x: np.ndarray, u: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
-        """(P, P u[, d(P u)/dx]) from the covectors' jet (:func:`projector.projected_velocity`)."""
+        """(P, P u[, d(P u)/dx]) from the covectors' jet (:func:`projector.projected_velocity`;
+        one native call where the model has the code)."""
         x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
         single = x.ndim == 1
         if single:
             x, u = x[None], u[None]
+        if self.native is not None and x.ndim == 2:
+            out = self.native.projected(x, u, order == 1)
+            return tuple(o[0] for o in out) if single else out
         jet, active = self.model.covectors(x, order)
         last = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in jet]
         out = projected_velocity(last[0], last[1] if order else None, active, u.T)
@@ -107,8 +118,9 @@ class Projected:
         return self._apply(x, v_t, 0)[1]
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        if np.ndim(x) == 1 and self.m:  # one point (every stage of the followed path's
-            # integration): P u = u - A (A^T A)^-1 A^T u by four small LAPACK-backed calls
+        if np.ndim(x) == 1 and self.m and self.native is None:  # one point (every stage of
+            # the followed path's integration), without native code: P u = u - A (A^T A)^-1
+            # A^T u by four small LAPACK-backed calls
             A = self.model.covectors(np.asarray(x, dtype=float)[None], 0)[0][0][0]
             u = np.asarray(u, dtype=float)
             try:

@@ -140,3 +140,26 @@ def test_a_table_without_a_c_form_is_left_to_numpy():
     assert _native_table([x], ([], [sp.besselj(0, x)])) is None
     text = _native_table([x], ([(sp.Symbol("_c0"), sp.sin(x))], [sp.Symbol("_c0") ** 2]))
     assert "sin(x0)" in text and "u[1] = pow(_c0, 2);" in text
+
+
+@needs_compiler
+@pytest.mark.parametrize("name", ["three_link_rail", "two_link_vertical"])
+def test_the_native_projected_system_is_the_numpy_one(name):
+    from motionsketch_cli.systems import Projected
+
+    model = _projector_model(name)
+    fast, plain = Projected(model), Projected(model)
+    plain.__dict__["native"] = None
+    assert fast.native is not None
+    rng = np.random.default_rng(3)
+    x = model.sketch(np.linspace(0.05, 0.95, 12))
+    u = rng.standard_normal(x.shape)
+    pairs = [*zip(fast.linearised(x, u), plain.linearised(x, u), strict=True),
+             (fast.velocity(x, u), plain.velocity(x, u)),
+             (fast.controls(x, u), plain.controls(x, u)),
+             # one point at a time, as the followed path's integration asks
+             (np.array([fast.velocity(x[i], u[i]) for i in range(len(x))]),
+              np.array([plain.velocity(x[i], u[i]) for i in range(len(x))]))]
+    for got, want in pairs:
+        assert got.shape == want.shape
+        assert np.abs(got - want).max() <= 1e-13 * (1 + np.abs(want).max())
