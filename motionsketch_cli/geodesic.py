@@ -26,6 +26,7 @@ import numpy as np
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
 
 from .lagrangian import Lagrangian, residual
+from .native import chebyshev_jacobian
 
 
 @lru_cache(maxsize=16)
@@ -134,6 +135,8 @@ class ChebyshevGrid(_FixedEnds):
                               indexing="ij")
         size = self.M * self.n
         self._diagonal = ((m * self.n + a) * size + m * self.n + b).ravel()
+        #: the same Jacobian assembled in C, where native code is available (:mod:`native`)
+        self._native = chebyshev_jacobian(self.Di, self.D2i)
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""
@@ -146,8 +149,12 @@ class ChebyshevGrid(_FixedEnds):
 
         The first two terms are one stacked product, J[i, a, j, b] = sum over t of
         [D, D2][i, j, t] [R_p, G][i, a, t, b]: half the time of two broadcast products and
-        a sum at 14 nodes, a quarter at 32 (the intermediate arrays are J's size)."""
+        a sum at 14 nodes, a quarter at 32 (the intermediate arrays are J's size) -- or, where
+        native code is available, one C call that writes J in column-major order, which
+        LAPACK factorises in place (:func:`native.chebyshev_jacobian`)."""
         M, n = self.M, self.n
+        if self._native is not None:
+            return DenseLU(self._native(Rx, Rp, G, shift))
         B = np.empty((M, n, 2, n))
         B[:, :, 0], B[:, :, 1] = Rp, G
         J = np.matmul(self._D12, B)  # (M, n, M, n) in C order: the flat view below is J

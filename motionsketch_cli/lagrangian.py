@@ -123,14 +123,21 @@ class Riemannian(_EvaluatedInK):
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         if self.native is not None:
-            return self.native.split(x, p, k)
+            terms = self.native.split(x, p, k)
+            if self.model.has_barrier:  # G_b = beta G: the factor on G's terms
+                return barrier_terms(self.model.barrier(x), terms, p)
+            return terms
         (G, dG), active = self.model.metric(x, k, order=1)
         return G, geodesic_force(dG, p, active)[0]
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if self.native is not None:
-            return self.native.linearise(x, p, a, k)
+            R, Rx, Rp, G, dGp = self.native.linearise(x, p, a, k)
+            if self.model.has_barrier:
+                G, R, Rx, Rp = barrier_terms(self.model.barrier(x), (G, R, Rx, Rp, dGp), p,
+                                             self.native.active)
+            return R, Rx, Rp, G
         (G, dG, ddG), active = self.model.metric(x, k, order=2)
         R, Rx, Rp = covariant_jacobians(G, dG, ddG, p, a, active)
         return R, Rx, Rp, G

@@ -89,9 +89,11 @@ def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCO
     rounding its recorded numbers carry).  With ``rest`` also the dropped eigenvectors as
     columns: the directions no step of the linearised system moves the end point along
     (the holonomic constraints' normals there)."""
-    w, V, info = dsyevd(gramian)  # LAPACK's divide and conquer, as numpy's eigh: 2.7
-    if info != 0:                  # against 8.4 us a call on 3 x 3, and no switch between
-        raise np.linalg.LinAlgError(f"syevd info {info}")  # numpy's and scipy's OpenBLAS
+    # LAPACK's divide and conquer, as numpy's eigh, without its gufunc machinery and without
+    # a switch between numpy's and scipy's OpenBLAS: 2.7 against 8.4 us a call on 3 x 3
+    w, V, info = dsyevd(gramian)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"syevd info {info}")
     keep = w > rcond * max(float(np.abs(w).max()), 1e-300)
     mu = V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
     return (mu, V[:, ~keep]) if rest else mu

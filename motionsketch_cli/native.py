@@ -118,11 +118,12 @@ int ms_split(int M, int n, int r, int nu, int ne, const int64_t *act, const int6
     return 0;
 }
 
-/* R, R_x, R_p and G at M points (the Lagrangian's linearise). */
+/* R, R_x, R_p, G and (d_m G) p at M points (the Lagrangian's linearise; the last for an
+   obstacle barrier's factor, lagrangian.barrier_terms). */
 int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
                  const int64_t *Bi, const int64_t *iG, const int64_t *idG, const int64_t *iddG,
                  double k, const double *x, const double *p, const double *a, double *R,
-                 double *Rx, double *Rp, double *G, double *work)
+                 double *Rx, double *Rp, double *G, double *dGpout, double *work)
 {
     double *u = work, *w = u + nu, *dG = w + ne, *ddG = dG + r * n * n;
     double *dGp = ddG + r * r * n * n, *b = dGp + r * n;
@@ -132,6 +133,7 @@ int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const 
         table(x + i * n, u);
         jet(n, r, ne, kA, Bi, iG, idG, iddG, k, u, w, Gi, dG, ddG, 1);
         force(n, r, act, dG, pi, dGp, b);
+        memcpy(dGpout + i * r * n, dGp, sizeof(double) * r * n);
         for (int l = 0; l < n; l++) {
             double s = 0.0;
             for (int j = 0; j < n; j++) s += Gi[l * n + j] * ai[j];
@@ -530,6 +532,69 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
 """
 
 
+_CHEBYSHEV = r"""
+#include <stdint.h>
+
+/* The Chebyshev grid's Jacobian dR_i/dv_j = D_ij R_p,i + D2_ij G_i + delta_ij (R_x,i -
+   shift G_i) (geodesic.ChebyshevGrid.factorise), M interior nodes of n states, written in
+   column-major order for LAPACK's getrf. */
+int ms_chebyshev_jacobian(int M, int n, const double *D, const double *D2, const double *Rx,
+                          const double *Rp, const double *G, double shift, double *J)
+{
+    const int64_t size = (int64_t)M * n;
+    for (int j = 0; j < M; j++)
+        for (int b = 0; b < n; b++) {
+            double *column = J + (j * n + b) * size;
+            for (int i = 0; i < M; i++) {
+                const double d = D[i * M + j], d2 = D2[i * M + j];
+                const double *rp = Rp + (i * n) * n + b, *g = G + (i * n) * n + b;
+                double *out = column + i * n;
+                for (int a = 0; a < n; a++) out[a] = d * rp[a * n] + d2 * g[a * n];
+                if (i == j) {
+                    const double *rx = Rx + (i * n) * n + b;
+                    for (int a = 0; a < n; a++) out[a] += rx[a * n] - shift * g[a * n];
+                }
+            }
+        }
+    return 0;
+}
+"""
+
+
+class ChebyshevJacobian:
+    """The Chebyshev grid's dense Jacobian assembled in C (one call instead of the stacked
+    product, the diagonal's gather and their temporaries: :meth:`geodesic.ChebyshevGrid.
+    factorise`), in column-major order, so that LAPACK factorises it in place."""
+
+    def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray) -> None:
+        self.M = len(D)
+        self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
+        self._fixed = (self._D.ctypes.data, self._D2.ctypes.data)
+        self._call = lib.ms_chebyshev_jacobian
+        self._call.argtypes = [_INT] * 2 + [_PTR] * 5 + [ctypes.c_double, _PTR]
+        self._call.restype = _INT
+
+    def __call__(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
+                 ) -> np.ndarray:
+        M, n = self.M, Rx.shape[-1]
+        blocks = np.empty((3, M, n, n))  # one copy in, one address taken
+        blocks[0], blocks[1], blocks[2] = Rx, Rp, G
+        at = blocks.ctypes.data
+        J = np.empty((M * n, M * n), order="F")
+        self._call(M, n, *self._fixed, at, at + 8 * M * n * n, at + 16 * M * n * n,
+                   float(shift), J.ctypes.data)
+        return J
+
+
+def chebyshev_jacobian(D: np.ndarray, D2: np.ndarray) -> ChebyshevJacobian | None:
+    """The C assembly of a Chebyshev grid's Jacobian for its interior differentiation
+    matrices, or None (native code off, no library)."""
+    if not enabled():
+        return None
+    lib = _library(_CHEBYSHEV)
+    return None if lib is None else ChebyshevJacobian(lib, D, D2)
+
+
 def enabled() -> bool:
     """Whether native code may be built and used (not ``MSKETCH_NATIVE=0``)."""
     return os.environ.get(NATIVE_ENV, "1").strip() != "0"
@@ -627,34 +692,37 @@ class NativeTerms:
     def __init__(self, lib: ctypes.CDLL, n: int, active: np.ndarray, nu: int,
                  gathers: tuple[np.ndarray, ...]) -> None:
         self.n, self.r, self.nu = n, len(active), nu
+        self.active = np.asarray(active, dtype=np.intp)  # the states G depends on
         kA, B, iG, idG, iddG = (np.ascontiguousarray(g, dtype=np.int64) for g in gathers)
         self._keep = (np.ascontiguousarray(active, dtype=np.int64), kA, B, iG, idG, iddG)
         self.ne = len(kA)
         r, n2 = self.r, n * n
         work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
-        # layout: x, p, a | R, Rx, Rp, G (the outputs, contiguous) | scratch
-        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + work)
+        # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
+        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
-        self._lin.argtypes = [_INT] * 5 + [_PTR] * 6 + [ctypes.c_double] + [_PTR] * 8
+        self._lin.argtypes = [_INT] * 5 + [_PTR] * 6 + [ctypes.c_double] + [_PTR] * 9
         self._lin.restype = _INT
         self._split = lib.ms_split
         self._split.argtypes = [_INT] * 5 + [_PTR] * 5 + [ctypes.c_double] + [_PTR] * 5
         self._split.restype = _INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, ...]:
+        """(R, R_x, R_p, G, (d_m G) p), shapes (M, n), (M, n, n) x 3, (M, r, n)."""
         M, n = np.shape(x)
-        mn, mnn = M * n, M * n * n
+        mn, mnn, mrn = M * n, M * n * n, M * self.r * n
         with self._arena.lock:
             block, at = self._arena.block(M)
             block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
             self._lin(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
                       at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
                       at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
-                      at + 8 * (4 * mn + 3 * mnn))
-            out = block[3 * mn:4 * mn + 3 * mnn].copy()
-        return (out[:mn].reshape(M, n), *out[mn:].reshape(3, M, n, n))
+                      at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn))
+            out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
+        return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
+                out[mn + 3 * mnn:].reshape(M, self.r, n))
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         M, n = np.shape(x)
@@ -688,9 +756,10 @@ def _table(model: Any, name: str) -> tuple | None:
 
 def native_terms(model: Any) -> NativeTerms | None:
     """The native terms of the model's generated metric G = k A + B, or None: native code
-    disabled, no such metric in C (a projector form, a robot, a barrier's factor, a system
-    with drift), a table too large, or no library (no compiler, a failed build)."""
-    if getattr(model, "has_barrier", False) or getattr(model, "form", "projector") == "projector":
+    disabled, no such metric in C (a projector form, a robot, a system with drift), a table
+    too large, or no library (no compiler, a failed build).  An obstacle barrier's factor is
+    the Lagrangian's to apply (:func:`lagrangian.barrier_terms`)."""
+    if getattr(model, "form", "projector") == "projector":
         return None
     found = _table(model, "native_metric")
     if found is None or model.functions["metric_form"]() != model.form:

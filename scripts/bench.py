@@ -5,7 +5,8 @@
 For each problem and grid size N, in one run on one machine:
 
 * compile, cold: ``compile_problem`` in a fresh interpreter (sympy's caches
-  cold, imports excluded); cached: ``load_problem_cached`` from a warm compile
+  cold, imports excluded) and the native code a first solve builds (:mod:`native`: the C
+  compiler's run, in an empty cache); cached: ``load_problem_cached`` from a warm compile
   cache in a fresh interpreter (what ``msketch solve`` pays on a second run);
 * solve time of ``method: flow`` and ``method: steady`` -- the latter on Chebyshev nodes
   (the default) and with second-order differences on the N points -- each with the
@@ -53,11 +54,20 @@ sys.path.insert(0, str(ROOT / "scripts"))
 from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
 
 COLD = """
-import json, sys, time
+import json, os, sys, tempfile, time
+os.environ["MSKETCH_CACHE_DIR"] = tempfile.mkdtemp()  # nothing built before this run
 from motionsketch_cli import compile_problem, load_problem
+from motionsketch_cli.geodesic import ChebyshevGrid
+from motionsketch_cli.lagrangian import lagrangian_for
+from motionsketch_cli.systems import control_system
 problem = load_problem(sys.argv[1])
 begin = time.perf_counter()
-compile_problem(problem)
+compiled = compile_problem(problem)
+# the native code a first solve builds (native.py): the geodesic terms, the projected
+# system, the Chebyshev grid's Jacobian
+getattr(lagrangian_for(compiled), "native", None)
+getattr(control_system(compiled), "native", None)
+ChebyshevGrid(16, problem.start, problem.goal)
 print(json.dumps(time.perf_counter() - begin))
 """
 

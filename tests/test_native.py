@@ -16,10 +16,10 @@ from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian
 
 from .conftest import PROBLEMS
 
-#: The shipped problems whose generated metric has a C table (the others: a projector
-#: form, a robot, a barrier, a drift).
+#: The shipped problems whose generated metric has a C table (the others: a projector form,
+#: a robot, a drift); on the obstacle the Lagrangian applies the barrier's factor.
 NATIVE = ["brockett", "car_parking", "two_link_benchmark", "two_link_circular",
-          "two_link_vertical", "unicycle_parallel_park"]
+          "two_link_vertical", "unicycle_obstacle", "unicycle_parallel_park"]
 
 needs_compiler = pytest.mark.skipif(native._compiler() is None, reason="no C compiler")
 
@@ -163,3 +163,27 @@ def test_the_native_projected_system_is_the_numpy_one(name):
     for got, want in pairs:
         assert got.shape == want.shape
         assert np.abs(got - want).max() <= 1e-13 * (1 + np.abs(want).max())
+
+
+@needs_compiler
+@pytest.mark.parametrize(("M", "n"), [(5, 7), (16, 4), (24, 3), (64, 4)])
+def test_the_native_chebyshev_jacobian_is_the_numpy_one(M, n):
+    from motionsketch_cli.geodesic import ChebyshevGrid
+
+    grid = ChebyshevGrid(M, np.zeros(n), np.ones(n))
+    assert grid._native is not None
+    rng = np.random.default_rng(M)
+    Rx, Rp, G = (rng.standard_normal((M - 2, n, n)) for _ in range(3))
+    # J = D (x) R_p + D2 (x) G + diag(R_x - shift G), by definition
+    want = (np.einsum("ij,iab->iajb", grid.Di, Rp) + np.einsum("ij,iab->iajb", grid.D2i, G))
+    for i in range(M - 2):
+        want[i, :, i, :] += Rx[i] - 0.37 * G[i]
+    want = want.reshape((M - 2) * n, (M - 2) * n)
+    got = grid._native(Rx, Rp, G, 0.37)
+    assert got.flags.f_contiguous  # LAPACK factorises it in place
+    assert np.abs(got - want).max() <= 4e-16 * np.abs(want).max()
+    # and the grid factorises that matrix
+    y = rng.standard_normal((M - 2) * n)
+    b = got @ y
+    x = grid.factorise(Rx, Rp, G, 0.37).solve(b)
+    assert np.abs(got @ x - b).max() <= 1e-12 * np.abs(b).max()
