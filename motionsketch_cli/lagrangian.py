@@ -122,7 +122,7 @@ class Riemannian(_EvaluatedInK):
         return Ginv, A, Ginv @ Rx, Ginv @ Rp
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
-        if self.native is not None:
+        if self.native is not None and np.ndim(x) == 2:  # (points, states): the native layout
             terms = self.native.split(x, p, k)
             if self.model.has_barrier:  # G_b = beta G: the factor on G's terms
                 return barrier_terms(self.model.barrier(x), terms, p)
@@ -132,7 +132,7 @@ class Riemannian(_EvaluatedInK):
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        if self.native is not None:
+        if self.native is not None and np.ndim(x) == 2:
             R, Rx, Rp, G, dGp = self.native.linearise(x, p, a, k)
             if self.model.has_barrier:
                 G, R, Rx, Rp = barrier_terms(self.model.barrier(x), (G, R, Rx, Rp, dGp), p,
@@ -166,7 +166,7 @@ class ProjectorRiemannian:
 
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
-        if self.native is not None:
+        if self.native is not None and np.ndim(x) == 2:  # (points, states): the native layout
             terms = self.native.terms(x, p, a if order == 2 else None, k)
             active = self.native.active
             if order == 2 and self._barrier is None:
