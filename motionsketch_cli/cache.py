@@ -287,11 +287,24 @@ def load_problem_cached(
     return problem, dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
 
 
+#: The compiled libraries of the native terms (:mod:`native`), beside the entries.
+NATIVE_FOLDER = "native"
+
+
+def native_libraries() -> list[Path]:
+    """The native libraries in the cache (each with its recorded digest beside it)."""
+    return sorted((cache_dir() / NATIVE_FOLDER).glob("*.so"))
+
+
 def clear_cache() -> int:
-    """Remove every cache entry; returns how many files were removed."""
+    """Remove every cache entry and native library; returns how many were removed."""
     removed = 0
     for sub in ("code", "problems"):
         for entry in (cache_dir() / sub).glob("*.json"):
             entry.unlink(missing_ok=True)
             removed += 1
+    for library in native_libraries():
+        library.unlink(missing_ok=True)
+        library.with_suffix(".sha256").unlink(missing_ok=True)
+        removed += 1
     return removed

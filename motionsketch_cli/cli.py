@@ -152,6 +152,7 @@ def solve(
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
+    from .native import keep_libraries
     from .pipeline import solve as run
     from .report import report_table
     from .settings import resolve_settings
@@ -163,6 +164,8 @@ def solve(
         avoid = (problem_file,)
         if output is not None:
             output = prepare_output(output, avoid=avoid)  # before any work
+        # --no-cache: nor the native libraries (:mod:`native`): built, loaded, removed
+        keep_libraries(not no_cache)
         problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
         settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, k=k,
@@ -189,6 +192,8 @@ def solve(
             target = writer.finish(solution)
     except ProblemError as exc:
         raise _fail(exc) from None
+    finally:
+        keep_libraries(True)
     if not quiet:
         out.print(report_table(read_result(target)))
         out.print(f"wrote {display_path(target)}")
@@ -473,11 +478,12 @@ def cache_clear() -> None:
 @_guarded
 def cache_info() -> None:
     """Show where the compile cache is and how many entries it holds."""
-    from .cache import cache_dir
+    from .cache import cache_dir, native_libraries
 
     folder = cache_dir()
     counts = {sub: len(list((folder / sub).glob("*.json"))) for sub in ("code", "problems")}
-    out.print(f"{folder}: {counts['code']} compiled problems, {counts['problems']} problem files")
+    out.print(f"{folder}: {counts['code']} compiled problems, {counts['problems']} problem files, "
+              f"{len(native_libraries())} native libraries")
 
 
 @app.command()

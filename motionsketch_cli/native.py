@@ -621,24 +621,44 @@ def compiler_version() -> str | None:
 
 
 def _folder() -> Path:
-    from .cache import cache_dir  # the compile cache's folder; cache.py does not import us
+    # the compile cache's folder (``msketch cache info`` / ``clear`` count and remove the
+    # libraries there); cache.py does not import this module
+    from .cache import NATIVE_FOLDER, cache_dir
 
-    return cache_dir() / "native"
+    return cache_dir() / NATIVE_FOLDER
 
 
 def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-@functools.lru_cache(maxsize=64)
+#: Whether built libraries are kept in the compile cache's folder (``msketch solve
+#: --no-cache``: built in a temporary folder, removed once loaded).
+_PERSIST = [True]
+
+
+def keep_libraries(keep: bool) -> None:
+    """Keep the libraries built from now on in the compile cache (the default), or not."""
+    _PERSIST[0] = bool(keep)
+
+
 def _library(source: str) -> ctypes.CDLL | None:
     """The shared library of ``source``, built or taken from the folder; None where no
     compiler or the build fails (then the numpy path is used)."""
+    if _PERSIST[0]:
+        return _built(source, None)
+    with tempfile.TemporaryDirectory() as folder:  # the loaded library outlives its file
+        return _built(source, folder)
+
+
+@functools.lru_cache(maxsize=64)
+def _built(source: str, where: str | None) -> ctypes.CDLL | None:
+    """:func:`_library` in the folder ``where`` (None: the compile cache's)."""
     cc = _compiler()
     if cc is None:
         return None
     name = _sha("\0".join((source, cc, *FLAGS)).encode())[:32]
-    folder = _folder()
+    folder = _folder() if where is None else Path(where)
     lib, check = folder / f"{name}.so", folder / f"{name}.sha256"
     try:
         if lib.exists() and check.exists() and check.read_text().strip() == _sha(

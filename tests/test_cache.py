@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from motionsketch_cli import solve
-from motionsketch_cli.cache import CACHE_ENV, cache_dir, load_problem_cached
+from motionsketch_cli.cache import CACHE_ENV, cache_dir, load_problem_cached, native_libraries
 from motionsketch_cli.cli import app
 
 from .conftest import ROOT, SMALL_ARM
@@ -81,9 +81,10 @@ def test_cli_no_cache_and_clear(small_arm, tmp_path, monkeypatch):
     assert len(list(cache_dir().glob("*/*.json"))) == 2
     info = runner.invoke(app, ["cache", "info"])
     assert "1 compiled problems, 1 problem files" in info.stdout
+    libraries = len(native_libraries())  # built here unless this process loaded them before
     cleared = runner.invoke(app, ["cache", "clear"])
-    assert cleared.exit_code == 0 and "removed 2 entries" in cleared.stdout
-    assert not any(cache_dir().glob("*/*.json"))
+    assert cleared.exit_code == 0 and f"removed {2 + libraries} entries" in cleared.stdout
+    assert not any(cache_dir().glob("*/*.json")) and not native_libraries()
 
 
 # ---- a cache that trusts nothing (issue 8) ------------------------------------------------

@@ -98,7 +98,7 @@ def test_a_solve_without_native_code_plans_the_same(name, monkeypatch):
 def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
     model, _, plain = _models("two_link_vertical")
-    native._library.cache_clear()
+    native._built.cache_clear()
     first = native.native_terms(model)
     assert first is not None
     (lib,) = (tmp_path / "native").glob("*.so")
@@ -108,25 +108,25 @@ def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     torn = tmp_path / "torn"
     torn.write_bytes(lib.read_bytes()[:1000])
     os.replace(torn, lib)
-    native._library.cache_clear()
+    native._built.cache_clear()
     again = native.native_terms(model)
     assert again is not None and lib.stat().st_size > 1000
     x = model.sketch(np.linspace(0.1, 0.9, 5))
     p = np.ones_like(x)
     assert np.allclose(again.split(x, p, 30.0)[1], plain.split(x, p, 30.0)[1], rtol=1e-13)
-    native._library.cache_clear()
+    native._built.cache_clear()
 
 
 def test_no_compiler_or_a_failed_build_leaves_the_numpy_path(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
-    native._library.cache_clear()
+    native._built.cache_clear()
     assert native._library("this is not C") is None  # the build fails: no library
     monkeypatch.setenv("CC", "no-such-compiler")
     monkeypatch.setenv("PATH", str(tmp_path))
-    native._library.cache_clear()
+    native._built.cache_clear()
     model, fast, _ = _models("two_link_vertical")
     assert native._compiler() is None and fast.native is None
-    native._library.cache_clear()
+    native._built.cache_clear()
 
 
 def test_native_code_can_be_switched_off(monkeypatch):
@@ -187,3 +187,36 @@ def test_the_native_chebyshev_jacobian_is_the_numpy_one(M, n):
     b = got @ y
     x = grid.factorise(Rx, Rp, G, 0.37).solve(b)
     assert np.abs(got @ x - b).max() <= 1e-12 * np.abs(b).max()
+
+
+@needs_compiler
+def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_none(
+        small_arm, tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from motionsketch_cli.cache import cache_dir, native_libraries
+    from motionsketch_cli.cli import app
+
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path / "cache"))
+    native._built.cache_clear()  # as in a new process: nothing loaded yet
+    runner = CliRunner()
+    out = tmp_path / "o.h5"
+    solved = runner.invoke(app, ["solve", str(small_arm), "-o", str(out), "-q", "--no-cache",
+                                 "--method", "steady"])
+    assert solved.exit_code == 0, solved.output
+    assert not native_libraries() and not any(cache_dir().rglob("*.json"))  # nothing kept
+    import h5py
+
+    with h5py.File(out) as f:
+        assert f["solver/geodesic_terms"][()] == b"native"  # though it ran natively
+    native._built.cache_clear()
+    assert runner.invoke(app, ["solve", str(small_arm), "-o", str(out), "-q", "--method",
+                               "steady"]).exit_code == 0
+    kept = native_libraries()
+    assert kept and all(lib.with_suffix(".sha256").is_file() for lib in kept)
+    info = runner.invoke(app, ["cache", "info"])
+    assert f"{len(kept)} native libraries" in info.stdout
+    cleared = runner.invoke(app, ["cache", "clear"])
+    assert cleared.exit_code == 0 and f"removed {2 + len(kept)} entries" in cleared.stdout
+    assert not native_libraries() and not any((cache_dir() / "native").glob("*.sha256"))
+    native._built.cache_clear()
