@@ -162,11 +162,22 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
     return "\n".join(lines) + "\n"
 
 
+class _CPrinter(C99CodePrinter):
+    """sympy's strict C99 printer, with x**(1/3) as pow(x, 1.0/3.0): its cbrt is the real
+    cube root where x < 0, where numpy's power -- the numpy path -- gives nan, and both
+    paths must give the same numbers (a plan through that domain fails on both)."""
+
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        if expr.exp == sp.Rational(1, 3):
+            return f"pow({self._print(expr.base)}, 1.0/3.0)"
+        return super()._print_Pow(expr)
+
+
 def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str | None:
     """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`_table_lines` at one
     point, from the same common subexpressions (:mod:`native` compiles it); None where an
     expression has no C form (sympy's printer is strict: nothing is printed partially)."""
-    printer = C99CodePrinter({"strict": True})
+    printer = _CPrinter({"strict": True})
     replacements, reduced = cse
     lines = ["static void table(const double *restrict x, double *restrict u)", "{"]
     try:

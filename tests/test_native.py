@@ -135,6 +135,42 @@ def test_native_code_can_be_switched_off(monkeypatch):
     assert fast.native is None
 
 
+@needs_compiler
+def test_the_c_table_keeps_numpys_domain(tmp_path, monkeypatch):
+    # x**(1/3) is nan for x < 0 in numpy (and sympy's principal root is not real there):
+    # C's cbrt would be real, so the table prints pow, which is nan as well
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
+    x = sp.Symbol("x0", real=True)
+    expressions = [x ** sp.Rational(1, 3), sp.sqrt(x), sp.log(x), sp.acos(x), sp.sign(x),
+                   sp.Abs(x), sp.cot(x), sp.atan2(x, x - 2), x ** sp.Rational(2, 3)]
+    text = _native_table([x], ([], expressions))
+    assert "cbrt" not in text
+    count = len(expressions)
+    source = native._HEADER % {"table": text} + (  # the table at each point, entries 1..count
+        "int at_points(int M, const double *x, double *out)\n{\n"
+        f"    double u[{count + 1}];\n"
+        "    for (int i = 0; i < M; i++) {\n        table(x + i, u);\n"
+        f"        for (int e = 0; e < {count}; e++) out[i * {count} + e] = u[e + 1];\n"
+        "    }\n    return 0;\n}\n")
+    lib = native._library(source)
+    assert lib is not None
+    import ctypes
+
+    call = lib.at_points
+    call.argtypes = [ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p]
+    points = np.array([-8.0, -0.5, 0.0, 0.3, 2.0, 27.0])
+    out = np.empty((len(points), count))
+    with np.errstate(all="ignore"):
+        call(len(points), points.ctypes.data, out.ctypes.data)
+        want = np.stack([np.power(points, 1 / 3), np.sqrt(points), np.log(points),
+                         np.arccos(points), np.sign(points), np.abs(points),
+                         1 / np.tan(points), np.arctan2(points, points - 2),
+                         np.power(points, 2 / 3)], axis=1)
+    assert np.array_equal(np.isnan(out), np.isnan(want))
+    finite = np.isfinite(want)
+    assert np.allclose(out[finite], want[finite], rtol=1e-14, atol=0)
+
+
 def test_a_table_without_a_c_form_is_left_to_numpy():
     x = sp.Symbol("x0", real=True)
     assert _native_table([x], ([], [sp.besselj(0, x)])) is None
