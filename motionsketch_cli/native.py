@@ -217,6 +217,56 @@ static int invert(int m, double *W, double *Winv)
     return 1;
 }
 
+/* y = M x, or y += M x, y -= M x (mode 0, 1, -1); M rows x cols, summed in column order */
+static void mv(int rows, int cols, const double *M, const double *x, double *y, int mode)
+{
+    for (int i = 0; i < rows; i++) {
+        double t = mode ? y[i] : 0.0;
+        if (mode < 0)
+            for (int j = 0; j < cols; j++) t -= MX(M, i, j, cols) * x[j];
+        else
+            for (int j = 0; j < cols; j++) t += MX(M, i, j, cols) * x[j];
+        y[i] = t;
+    }
+}
+
+/* y = M^T x, or y += M^T x (mode 0, 1); M rows x cols, summed in row order */
+static void mtv(int rows, int cols, const double *M, const double *x, double *y, int mode)
+{
+    for (int j = 0; j < cols; j++) {
+        double t = mode ? y[j] : 0.0;
+        for (int i = 0; i < rows; i++) t += MX(M, i, j, cols) * x[i];
+        y[j] = t;
+    }
+}
+
+/* W = A^T A, its inverse, A^+ = W^-1 A^T (A: n x m) and Q = A A^+ (n x n); 0 where W is
+   singular (F_c lost rank) */
+static int projector_at(int n, int m, const double *A, double *W, double *Winv, double *Ap,
+                        double *Q)
+{
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int l = 0; l < n; l++) t += MX(A, l, i, m) * MX(A, l, j, m);
+            MX(W, i, j, m) = t;
+        }
+    if (!invert(m, W, Winv)) return 0;
+    for (int i = 0; i < m; i++)
+        for (int j = 0; j < n; j++) {
+            double t = 0.0;
+            for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
+            MX(Ap, i, j, n) = t;
+        }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double t = 0.0;
+            for (int l = 0; l < m; l++) t += MX(A, i, l, m) * MX(Ap, l, j, n);
+            MX(Q, i, j, n) = t;
+        }
+    return 1;
+}
+
 int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
                  const int64_t *idA, const int64_t *iddA, double k, int second,
                  const double *x, const double *p, const double *a, double *Gout,
@@ -240,50 +290,28 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
         for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
         if (second)
             for (int i = 0; i < r * rnm; i++) ddA[i] = u[iddA[i]];
-        /* W = A^T A, Winv, A^+ = Winv A^T, Q = A A^+, P = I - Q, G = I + c Q */
-        for (int i = 0; i < m; i++)
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int l = 0; l < n; l++) t += MX(A, l, i, m) * MX(A, l, j, m);
-                MX(W, i, j, m) = t;
-            }
-        if (!invert(m, W, Winv)) {
+        /* A^+, Q = A A^+, P = I - Q, G = I + c Q */
+        if (!projector_at(n, m, A, W, Winv, Ap, P)) {
             for (int i = 0; i < n * n; i++) G[i] = NAN;
             for (int i = 0; i < n; i++) bR[pt * n + i] = NAN;
             if (second)
                 for (int i = 0; i < n * n; i++) Rx[pt * n * n + i] = Rp[pt * n * n + i] = NAN;
             continue;
         }
-        for (int i = 0; i < m; i++)
-            for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
-                MX(Ap, i, j, n) = t;
-            }
         for (int i = 0; i < n; i++)
             for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int l = 0; l < m; l++) t += MX(A, i, l, m) * MX(Ap, l, j, n);
+                const double t = MX(P, i, j, n);
                 MX(P, i, j, n) = (i == j) - t;
                 MX(G, i, j, n) = (i == j) + c * t;
             }
         /* w = A^+ p, z = P p = p - A w (and wa, za for a) */
-        for (int i = 0; i < m; i++) {
-            double t = 0.0, ta = 0.0;
-            for (int l = 0; l < n; l++) {
-                t += MX(Ap, i, l, n) * pp[l];
-                if (second) ta += MX(Ap, i, l, n) * ap[l];
-            }
-            w[i] = t; wa[i] = ta;
-        }
-        for (int i = 0; i < n; i++) {
-            double t = 0.0, ta = 0.0;
-            for (int l = 0; l < m; l++) {
-                t += MX(A, i, l, m) * w[l];
-                ta += MX(A, i, l, m) * wa[l];
-            }
-            z[i] = pp[i] - t;
-            za[i] = second ? ap[i] - ta : 0.0;
+        mv(m, n, Ap, pp, w, 0);
+        mv(n, m, A, w, z, 0);
+        for (int i = 0; i < n; i++) z[i] = pp[i] - z[i];
+        if (second) {
+            mv(m, n, Ap, ap, wa, 0);
+            mv(n, m, A, wa, za, 0);
+            for (int i = 0; i < n; i++) za[i] = ap[i] - za[i];
         }
         /* D = sum_k p_k d_k A; D w, D^T z, A^+T D^T z, A^+ D w, P D w = D w - A A^+ D w */
         for (int i = 0; i < nm; i++) {
@@ -291,40 +319,18 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
             for (int s = 0; s < r; s++) t += pp[act[s]] * dA[s * nm + i];
             D[i] = t;
         }
+        mv(n, m, D, w, Dw, 0);
+        mtv(n, m, D, z, DTz, 0);
+        mtv(m, n, Ap, DTz, ApTDTz, 0);
+        mv(m, n, Ap, Dw, ApDw, 0);
+        mv(n, m, A, ApDw, PDw, 0);
         for (int i = 0; i < n; i++) {
-            double t = 0.0;
-            for (int j = 0; j < m; j++) t += MX(D, i, j, m) * w[j];
-            Dw[i] = t;
-        }
-        for (int j = 0; j < m; j++) {
-            double t = 0.0;
-            for (int i = 0; i < n; i++) t += MX(D, i, j, m) * z[i];
-            DTz[j] = t;
-        }
-        for (int i = 0; i < n; i++) {
-            double t = 0.0;
-            for (int j = 0; j < m; j++) t += MX(Ap, j, i, n) * DTz[j];
-            ApTDTz[i] = t;
-        }
-        for (int j = 0; j < m; j++) {
-            double t = 0.0;
-            for (int i = 0; i < n; i++) t += MX(Ap, j, i, n) * Dw[i];
-            ApDw[j] = t;
-        }
-        for (int i = 0; i < n; i++) {
-            double t = 0.0;
-            for (int j = 0; j < m; j++) t += MX(A, i, j, m) * ApDw[j];
-            PDw[i] = Dw[i] - t;
+            PDw[i] = Dw[i] - PDw[i];
             b[i] = c * (PDw[i] + ApTDTz[i]);
         }
         /* d_r A w, (d_r A)^T z: the force's last term */
         for (int s = 0; s < r; s++) {
-            const double *dAs = dA + s * nm;
-            for (int i = 0; i < n; i++) {
-                double t = 0.0;
-                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * w[j];
-                dAw[s * n + i] = t;
-            }
+            mv(n, m, dA + s * nm, w, dAw + s * n, 0);
             double t = 0.0;
             for (int i = 0; i < n; i++) t += dAw[s * n + i] * z[i];
             b[act[s]] -= c * t;
@@ -335,43 +341,22 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
         }
         double *RX = Rx + pt * n * n, *RP = Rp + pt * n * n, *cU = cUout + pt * r * n;
         /* y_m = wa - A^+ D w + Winv D^T z, y_n = za - P D w - A^+T D^T z */
-        for (int j = 0; j < m; j++) {
-            double t = 0.0;
-            for (int l = 0; l < m; l++) t += MX(Winv, j, l, m) * DTz[l];
-            Ym1[j] = wa[j] - ApDw[j] + t;
-        }
+        mv(m, m, Winv, DTz, Ym1, 0);
+        for (int j = 0; j < m; j++) Ym1[j] = wa[j] - ApDw[j] + Ym1[j];
         for (int i = 0; i < n; i++) Yn1[i] = za[i] - PDw[i] - ApTDTz[i];
         for (int s = 0; s < r; s++) {
             const double *dAs = dA + s * nm;
-            for (int i = 0; i < n; i++) {
-                double t = 0.0;
-                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * Ym1[j];
-                dAy[s * n + i] = t;
-            }
-            for (int j = 0; j < m; j++) {
-                double t = 0.0, ty = 0.0;
-                for (int i = 0; i < n; i++) {
-                    t += MX(dAs, i, j, m) * z[i];
-                    ty += MX(dAs, i, j, m) * Yn1[i];
-                }
-                dATz[s * m + j] = t;
-                dATy[s * m + j] = ty;
-            }
+            double *Us = U + s * n, *qs = q + s * m;
+            mv(n, m, dAs, Ym1, dAy + s * n, 0);
+            mtv(n, m, dAs, z, dATz + s * m, 0);
+            mtv(n, m, dAs, Yn1, dATy + s * m, 0);
             /* U_s = (d_s Q) p = (d_s A w)^T P + ((d_s A)^T z)^T A^+ */
-            for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int i = 0; i < n; i++) t += dAw[s * n + i] * MX(P, i, j, n);
-                for (int i = 0; i < m; i++) t += dATz[s * m + i] * MX(Ap, i, j, n);
-                U[s * n + j] = t;
-                cU[s * n + j] = c * t;
-            }
+            mtv(n, n, P, dAw + s * n, Us, 0);
+            mtv(m, n, Ap, dATz + s * m, Us, 1);
+            for (int j = 0; j < n; j++) cU[s * n + j] = c * Us[j];
             /* q_s = (d_s A^+) p = Winv (d_s A)^T z - A^+ (d_s A) w */
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int i = 0; i < m; i++) t += dATz[s * m + i] * MX(Winv, i, j, m);
-                for (int i = 0; i < n; i++) t -= dAw[s * n + i] * MX(Ap, j, i, n);
-                q[s * m + j] = t;
-            }
+            mtv(m, m, Winv, dATz + s * m, qs, 0);
+            mv(m, n, Ap, dAw + s * n, qs, -1);
         }
         for (int i = 0; i < n; i++)
             bR[pt * n + i] = ap[i] + c * (ap[i] - za[i]) + b[i];  /* R = G a + b */
@@ -430,12 +415,8 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
                     t += z[i] * MX(DDs, i, j, m) - U[s * n + i] * MX(D, i, j, m);
                 S2[s * m + j] = t + dATy[s * m + j];
             }
-            for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int i = 0; i < n; i++) t += S1[s * n + i] * MX(P, i, j, n);
-                for (int i = 0; i < m; i++) t += S2[s * m + i] * MX(Ap, i, j, n);
-                e[s * n + j] = t;
-            }
+            mtv(n, n, P, S1 + s * n, e + s * n, 0);
+            mtv(m, n, Ap, S2 + s * m, e + s * n, 1);
         }
         /* R_x[l][act[s]] = c e_s[l]; R_x[act[v]][act[s]] -= c/2 H[v][s],
            H[v][s] = 2 (Hzz[v][s] + (d_v A)^T z . q_s - d_v A w . U_s) */
@@ -462,7 +443,7 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
 {
     const int nm = n * m, rnm = r * n * m;
     double *u = work, *A = u + nu, *dA = A + nm, *W = dA + rnm, *Winv = W + m * m;
-    double *Ap = Winv + m * m, *w = Ap + nm, *dAw = w + m, *dATf = dAw + n;
+    double *Ap = Winv + m * m, *w = Ap + nm, *dAw = w + m, *dATf = dAw + n, *dQu = dATf + m;
     for (int pt = 0; pt < M; pt++) {
         const double *ui = uin + pt * n;
         double *P = Pout + pt * n * n, *f = fout + pt * n, *fx = fxout + pt * n * n;
@@ -470,61 +451,28 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
         for (int i = 0; i < nm; i++) A[i] = u[iA[i]];
         if (first)
             for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
-        for (int i = 0; i < m; i++)
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int l = 0; l < n; l++) t += MX(A, l, i, m) * MX(A, l, j, m);
-                MX(W, i, j, m) = t;
-            }
-        if (!invert(m, W, Winv)) {
+        if (!projector_at(n, m, A, W, Winv, Ap, P)) {
             for (int i = 0; i < n * n; i++) P[i] = NAN;
             for (int i = 0; i < n; i++) f[i] = NAN;
             if (first)
                 for (int i = 0; i < n * n; i++) fx[i] = NAN;
             continue;
         }
-        for (int i = 0; i < m; i++)
-            for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
-                MX(Ap, i, j, n) = t;
-            }
-        for (int i = 0; i < m; i++) {
-            double t = 0.0;
-            for (int l = 0; l < n; l++) t += MX(Ap, i, l, n) * ui[l];
-            w[i] = t;
-        }
-        for (int i = 0; i < n; i++) {
-            double t = 0.0;
-            for (int l = 0; l < m; l++) t += MX(A, i, l, m) * w[l];
-            f[i] = ui[i] - t;
-            for (int j = 0; j < n; j++) {
-                double q = 0.0;
-                for (int l = 0; l < m; l++) q += MX(A, i, l, m) * MX(Ap, l, j, n);
-                MX(P, i, j, n) = (i == j) - q;
-            }
-        }
+        for (int i = 0; i < n; i++)
+            for (int j = 0; j < n; j++) MX(P, i, j, n) = (i == j) - MX(P, i, j, n);
+        mv(m, n, Ap, ui, w, 0);
+        mv(n, m, A, w, f, 0);
+        for (int i = 0; i < n; i++) f[i] = ui[i] - f[i];
         if (!first)
             continue;
         memset(fx, 0, sizeof(double) * n * n);
         for (int s = 0; s < r; s++) {
             const double *dAs = dA + s * nm;
-            for (int i = 0; i < n; i++) {
-                double t = 0.0;
-                for (int j = 0; j < m; j++) t += MX(dAs, i, j, m) * w[j];
-                dAw[i] = t;
-            }
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int i = 0; i < n; i++) t += MX(dAs, i, j, m) * f[i];
-                dATf[j] = t;
-            }
-            for (int i = 0; i < n; i++) {
-                double t = 0.0;
-                for (int j = 0; j < n; j++) t += MX(P, i, j, n) * dAw[j];
-                for (int a = 0; a < m; a++) t += MX(Ap, a, i, n) * dATf[a];
-                MX(fx, i, act[s], n) = -t;
-            }
+            mv(n, m, dAs, w, dAw, 0);
+            mtv(n, m, dAs, f, dATf, 0);
+            mv(n, n, P, dAw, dQu, 0);
+            mtv(m, n, Ap, dATf, dQu, 1);
+            for (int i = 0; i < n; i++) MX(fx, i, act[s], n) = -dQu[i];
         }
     }
     return 0;
@@ -645,20 +593,30 @@ def keep_libraries(keep: bool) -> None:
 def _library(source: str) -> ctypes.CDLL | None:
     """The shared library of ``source``, built or taken from the folder; None where no
     compiler or the build fails (then the numpy path is used)."""
-    if _PERSIST[0]:
-        return _built(source, None)
-    with tempfile.TemporaryDirectory() as folder:  # the loaded library outlives its file
-        return _built(source, folder)
+    return _built(source) if _PERSIST[0] else _transient(source)
 
 
 @functools.lru_cache(maxsize=64)
-def _built(source: str, where: str | None) -> ctypes.CDLL | None:
-    """:func:`_library` in the folder ``where`` (None: the compile cache's)."""
+def _built(source: str) -> ctypes.CDLL | None:
+    """:func:`_library` kept in the compile cache's folder (once a process per source)."""
+    return _build_in(source, _folder())
+
+
+@functools.lru_cache(maxsize=64)
+def _transient(source: str) -> ctypes.CDLL | None:
+    """:func:`_library` built in a temporary folder, removed once loaded (the loaded library
+    outlives its file); once a process per source, as :func:`_built`."""
+    with tempfile.TemporaryDirectory() as folder:
+        return _build_in(source, Path(folder))
+
+
+def _build_in(source: str, folder: Path) -> ctypes.CDLL | None:
+    """The library of ``source`` in ``folder``: loaded where it is there with its digest,
+    else built there."""
     cc = _compiler()
     if cc is None:
         return None
     name = _sha("\0".join((source, cc, *FLAGS)).encode())[:32]
-    folder = _folder() if where is None else Path(where)
     lib, check = folder / f"{name}.so", folder / f"{name}.sha256"
     try:
         if lib.exists() and check.exists() and check.read_text().strip() == _sha(
@@ -810,7 +768,7 @@ class NativeProjector:
                                + [_PTR] * 9)
         self._call.restype = _INT
         # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
-        scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m
+        scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m + n
         self._system = _Arena(lambda M: 3 * M * n + 2 * M * n2 + scratch)
         self._projected = lib.ms_projected
         self._projected.argtypes = [_INT] * 5 + [_PTR] * 3 + [_INT] + [_PTR] * 6

@@ -235,12 +235,19 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
 
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path / "cache"))
     native._built.cache_clear()  # as in a new process: nothing loaded yet
+    native._transient.cache_clear()
     runner = CliRunner()
     out = tmp_path / "o.h5"
     solved = runner.invoke(app, ["solve", str(small_arm), "-o", str(out), "-q", "--no-cache",
                                  "--method", "steady"])
     assert solved.exit_code == 0, solved.output
     assert not native_libraries() and not any(cache_dir().rglob("*.json"))  # nothing kept
+    native.keep_libraries(False)
+    try:  # and each library is built once a process (not at every grid or Lagrangian)
+        assert native._library(native._CHEBYSHEV) is native._library(native._CHEBYSHEV)
+        assert not native_libraries()
+    finally:
+        native.keep_libraries(True)
     import h5py
 
     with h5py.File(out) as f:
