@@ -177,7 +177,10 @@ int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const 
 }
 """
 
-_PROJECTOR = r"""
+#: The projector form's terms at one point (:func:`projector.geodesic_terms`) and the
+#: projected system's (:func:`projector.projected_velocity`), shared by the table's
+#: drivers here and a robot's (:mod:`robots.native`).
+PROJECTOR_CORE = r"""
 /* The projector form G = I + c Q, c = k - 1, straight from the covectors' jet: the sums of
    projector.geodesic_terms (points first) at one point after another.  A: n x m, dA: r n m,
    ddA: r r n m (derivative axes over act).  With second == 0 only G and b. */
@@ -267,14 +270,23 @@ static int projector_at(int n, int m, const double *A, double *W, double *Winv, 
     return 1;
 }
 
-int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
-                 const int64_t *idA, const int64_t *iddA, double k, int second,
-                 const double *x, const double *p, const double *a, double *Gout,
-                 double *bR, double *Rx, double *Rp, double *cUout, double *work)
+/* The second derivatives of A along p and z = P p: DD_s = sum_v p_v d_v d_s A (r x n x m)
+   and Hzz[v][s] = z^T (d_v d_s A) w (r x r), from the context ctx (a table's ddA, a robot's
+   twists). */
+typedef void (*ms_along)(const void *ctx, int n, int m, int r, const int64_t *act,
+                         const double *pp, const double *z, const double *w, double *DD,
+                         double *Hzz);
+
+/* The terms at one point from A (n x m) and dA (r n m): G and b (second == 0), or G, R,
+   R_x, R_p and (d_r G) p; all NaN where F_c lost rank. */
+static void projector_point(int n, int m, int r, const int64_t *act, const double *A,
+                            const double *dA, double k, int second, const double *pp,
+                            const double *ap, double *G, double *bR, double *RX, double *RP,
+                            double *cU, double *work, ms_along along, const void *ctx)
 {
     const double c = k - 1.0;
     const int nm = n * m, rnm = r * n * m;
-    double *u = work, *A = u + nu, *dA = A + nm, *ddA = dA + rnm, *W = ddA + r * rnm;
+    double *W = work;
     double *Winv = W + m * m, *Ap = Winv + m * m, *P = Ap + nm, *D = P + n * n;
     double *w = D + nm, *wa = w + m, *z = wa + m, *za = z + n, *Dw = za + n, *DTz = Dw + n;
     double *ApTDTz = DTz + m, *ApDw = ApTDTz + n, *PDw = ApDw + m, *b = PDw + n;
@@ -282,203 +294,230 @@ int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const i
     double *dATz = dAy + r * n, *dATy = dATz + r * m, *U = dATy + r * m, *q = U + r * n;
     double *DD = q + r * m, *Hzz = DD + rnm, *S1 = Hzz + r * r, *S2 = S1 + r * n;
     double *e = S2 + r * m, *PD = e + r * n, *PDAp = PD + nm;
+    /* A^+, Q = A A^+, P = I - Q, G = I + c Q */
+    if (!projector_at(n, m, A, W, Winv, Ap, P)) {
+        for (int i = 0; i < n * n; i++) G[i] = NAN;
+        for (int i = 0; i < n; i++) bR[i] = NAN;
+        if (second)
+            for (int i = 0; i < n * n; i++) RX[i] = RP[i] = NAN;
+        return;
+    }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            const double t = MX(P, i, j, n);
+            MX(P, i, j, n) = (i == j) - t;
+            MX(G, i, j, n) = (i == j) + c * t;
+        }
+    /* w = A^+ p, z = P p = p - A w (and wa, za for a) */
+    mv(m, n, Ap, pp, w, 0);
+    mv(n, m, A, w, z, 0);
+    for (int i = 0; i < n; i++) z[i] = pp[i] - z[i];
+    if (second) {
+        mv(m, n, Ap, ap, wa, 0);
+        mv(n, m, A, wa, za, 0);
+        for (int i = 0; i < n; i++) za[i] = ap[i] - za[i];
+    }
+    /* D = sum_k p_k d_k A; D w, D^T z, A^+T D^T z, A^+ D w, P D w = D w - A A^+ D w */
+    for (int i = 0; i < nm; i++) {
+        double t = 0.0;
+        for (int s = 0; s < r; s++) t += pp[act[s]] * dA[s * nm + i];
+        D[i] = t;
+    }
+    mv(n, m, D, w, Dw, 0);
+    mtv(n, m, D, z, DTz, 0);
+    mtv(m, n, Ap, DTz, ApTDTz, 0);
+    mv(m, n, Ap, Dw, ApDw, 0);
+    mv(n, m, A, ApDw, PDw, 0);
+    for (int i = 0; i < n; i++) {
+        PDw[i] = Dw[i] - PDw[i];
+        b[i] = c * (PDw[i] + ApTDTz[i]);
+    }
+    /* d_r A w, (d_r A)^T z: the force's last term */
+    for (int s = 0; s < r; s++) {
+        mv(n, m, dA + s * nm, w, dAw + s * n, 0);
+        double t = 0.0;
+        for (int i = 0; i < n; i++) t += dAw[s * n + i] * z[i];
+        b[act[s]] -= c * t;
+    }
+    if (!second) {
+        for (int i = 0; i < n; i++) bR[i] = b[i];
+        return;
+    }
+    /* y_m = wa - A^+ D w + Winv D^T z, y_n = za - P D w - A^+T D^T z */
+    mv(m, m, Winv, DTz, Ym1, 0);
+    for (int j = 0; j < m; j++) Ym1[j] = wa[j] - ApDw[j] + Ym1[j];
+    for (int i = 0; i < n; i++) Yn1[i] = za[i] - PDw[i] - ApTDTz[i];
+    for (int s = 0; s < r; s++) {
+        const double *dAs = dA + s * nm;
+        double *Us = U + s * n, *qs = q + s * m;
+        mv(n, m, dAs, Ym1, dAy + s * n, 0);
+        mtv(n, m, dAs, z, dATz + s * m, 0);
+        mtv(n, m, dAs, Yn1, dATy + s * m, 0);
+        /* U_s = (d_s Q) p = (d_s A w)^T P + ((d_s A)^T z)^T A^+ */
+        mtv(n, n, P, dAw + s * n, Us, 0);
+        mtv(m, n, Ap, dATz + s * m, Us, 1);
+        for (int j = 0; j < n; j++) cU[s * n + j] = c * Us[j];
+        /* q_s = (d_s A^+) p = Winv (d_s A)^T z - A^+ (d_s A) w */
+        mtv(m, m, Winv, dATz + s * m, qs, 0);
+        mv(m, n, Ap, dAw + s * n, qs, -1);
+    }
+    for (int i = 0; i < n; i++)
+        bR[i] = ap[i] + c * (ap[i] - za[i]) + b[i];  /* R = G a + b */
+    /* R_p = c (P D A^+ + its transpose) + c U_s in column act[s] - c U_s in row act[s] */
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int l = 0; l < n; l++) t += MX(P, i, l, n) * MX(D, l, j, m);
+            MX(PD, i, j, m) = t;
+        }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) {
+            double t = 0.0;
+            for (int l = 0; l < m; l++) t += MX(PD, i, l, m) * MX(Ap, l, j, n);
+            MX(PDAp, i, j, n) = t;
+        }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++)
+            MX(RP, i, j, n) = c * (MX(PDAp, i, j, n) + MX(PDAp, j, i, n));
+    for (int s = 0; s < r; s++)
+        for (int l = 0; l < n; l++) {
+            MX(RP, l, act[s], n) += cU[s * n + l];
+            MX(RP, act[s], l, n) -= cU[s * n + l];
+        }
+    along(ctx, n, m, r, act, pp, z, w, DD, Hzz);
+    /* S1_s = DD_s w + D q_s, S2_s = DD_s^T z - D^T U_s;
+       e_s = P (d_s A y_m + S1_s) + A^+T ((d_s A)^T y_n + S2_s) (as rows) */
+    for (int s = 0; s < r; s++) {
+        const double *DDs = DD + s * nm;
+        for (int i = 0; i < n; i++) {
+            double t = 0.0;
+            for (int j = 0; j < m; j++)
+                t += MX(DDs, i, j, m) * w[j] + q[s * m + j] * MX(D, i, j, m);
+            S1[s * n + i] = t + dAy[s * n + i];
+        }
+        for (int j = 0; j < m; j++) {
+            double t = 0.0;
+            for (int i = 0; i < n; i++)
+                t += z[i] * MX(DDs, i, j, m) - U[s * n + i] * MX(D, i, j, m);
+            S2[s * m + j] = t + dATy[s * m + j];
+        }
+        mtv(n, n, P, S1 + s * n, e + s * n, 0);
+        mtv(m, n, Ap, S2 + s * m, e + s * n, 1);
+    }
+    /* R_x[l][act[s]] = c e_s[l]; R_x[act[v]][act[s]] -= c/2 H[v][s],
+       H[v][s] = 2 (Hzz[v][s] + (d_v A)^T z . q_s - d_v A w . U_s) */
+    memset(RX, 0, sizeof(double) * n * n);
+    for (int s = 0; s < r; s++)
+        for (int l = 0; l < n; l++) MX(RX, l, act[s], n) = c * e[s * n + l];
+    for (int v = 0; v < r; v++)
+        for (int s = 0; s < r; s++) {
+            double t = Hzz[v * r + s];
+            for (int i = 0; i < m; i++) t += dATz[v * m + i] * q[s * m + i];
+            for (int i = 0; i < n; i++) t -= dAw[v * n + i] * U[s * n + i];
+            MX(RX, act[v], act[s], n) -= c * t;
+        }
+}
+
+/* The projected control system xdot = P(x) u at one point: P, f = P u and (first) f_x =
+   d(P u)/dx = -(d_r Q) u on the active columns, (d_r Q) u = P (d_r A) w + A^+T (d_r A)^T f,
+   w = A^+ u (projector.projected_velocity); all NaN where F_c lost rank. */
+static void projected_point(int n, int m, int r, const int64_t *act, const double *A,
+                            const double *dA, int first, const double *ui, double *P,
+                            double *f, double *fx, double *work)
+{
+    const int nm = n * m;
+    double *W = work, *Winv = W + m * m;
+    double *Ap = Winv + m * m, *w = Ap + nm, *dAw = w + m, *dATf = dAw + n, *dQu = dATf + m;
+    if (!projector_at(n, m, A, W, Winv, Ap, P)) {
+        for (int i = 0; i < n * n; i++) P[i] = NAN;
+        for (int i = 0; i < n; i++) f[i] = NAN;
+        if (first)
+            for (int i = 0; i < n * n; i++) fx[i] = NAN;
+        return;
+    }
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) MX(P, i, j, n) = (i == j) - MX(P, i, j, n);
+    mv(m, n, Ap, ui, w, 0);
+    mv(n, m, A, w, f, 0);
+    for (int i = 0; i < n; i++) f[i] = ui[i] - f[i];
+    if (!first)
+        return;
+    memset(fx, 0, sizeof(double) * n * n);
+    for (int s = 0; s < r; s++) {
+        const double *dAs = dA + s * nm;
+        mv(n, m, dAs, w, dAw, 0);
+        mtv(n, m, dAs, f, dATf, 0);
+        mv(n, n, P, dAw, dQu, 0);
+        mtv(m, n, Ap, dATf, dQu, 1);
+        for (int i = 0; i < n; i++) MX(fx, i, act[s], n) = -dQu[i];
+    }
+}
+"""
+
+_PROJECTOR = PROJECTOR_CORE + r"""
+/* DD and Hzz from a table's ddA (r r n m, derivative axes over act): ctx is ddA. */
+static void along_table(const void *ctx, int n, int m, int r, const int64_t *act,
+                        const double *pp, const double *z, const double *w, double *DD,
+                        double *Hzz)
+{
+    const double *ddA = ctx;
+    const int nm = n * m;
+    for (int s = 0; s < r; s++)
+        for (int i = 0; i < nm; i++) {
+            double t = 0.0;
+            for (int v = 0; v < r; v++) t += pp[act[v]] * ddA[(v * r + s) * nm + i];
+            DD[s * nm + i] = t;
+        }
+    for (int v = 0; v < r; v++)
+        for (int s = 0; s < r; s++) {
+            const double *dd = ddA + (v * r + s) * nm;
+            double t = 0.0;
+            for (int i = 0; i < n; i++) {
+                double ti = 0.0;
+                for (int j = 0; j < m; j++) ti += MX(dd, i, j, m) * w[j];
+                t += z[i] * ti;
+            }
+            Hzz[v * r + s] = t;
+        }
+}
+
+int ms_projector(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
+                 const int64_t *idA, const int64_t *iddA, double k, int second,
+                 const double *x, const double *p, const double *a, double *Gout,
+                 double *bR, double *Rx, double *Rp, double *cUout, double *work)
+{
+    const int nm = n * m, rnm = r * n * m;
+    double *u = work, *A = u + nu, *dA = A + nm, *ddA = dA + rnm, *scratch = ddA + r * rnm;
     for (int pt = 0; pt < M; pt++) {
-        const double *pp = p + pt * n, *ap = second ? a + pt * n : 0;
-        double *G = Gout + pt * n * n;
         table(x + pt * n, u);
         for (int i = 0; i < nm; i++) A[i] = u[iA[i]];
         for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
         if (second)
             for (int i = 0; i < r * rnm; i++) ddA[i] = u[iddA[i]];
-        /* A^+, Q = A A^+, P = I - Q, G = I + c Q */
-        if (!projector_at(n, m, A, W, Winv, Ap, P)) {
-            for (int i = 0; i < n * n; i++) G[i] = NAN;
-            for (int i = 0; i < n; i++) bR[pt * n + i] = NAN;
-            if (second)
-                for (int i = 0; i < n * n; i++) Rx[pt * n * n + i] = Rp[pt * n * n + i] = NAN;
-            continue;
-        }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) {
-                const double t = MX(P, i, j, n);
-                MX(P, i, j, n) = (i == j) - t;
-                MX(G, i, j, n) = (i == j) + c * t;
-            }
-        /* w = A^+ p, z = P p = p - A w (and wa, za for a) */
-        mv(m, n, Ap, pp, w, 0);
-        mv(n, m, A, w, z, 0);
-        for (int i = 0; i < n; i++) z[i] = pp[i] - z[i];
-        if (second) {
-            mv(m, n, Ap, ap, wa, 0);
-            mv(n, m, A, wa, za, 0);
-            for (int i = 0; i < n; i++) za[i] = ap[i] - za[i];
-        }
-        /* D = sum_k p_k d_k A; D w, D^T z, A^+T D^T z, A^+ D w, P D w = D w - A A^+ D w */
-        for (int i = 0; i < nm; i++) {
-            double t = 0.0;
-            for (int s = 0; s < r; s++) t += pp[act[s]] * dA[s * nm + i];
-            D[i] = t;
-        }
-        mv(n, m, D, w, Dw, 0);
-        mtv(n, m, D, z, DTz, 0);
-        mtv(m, n, Ap, DTz, ApTDTz, 0);
-        mv(m, n, Ap, Dw, ApDw, 0);
-        mv(n, m, A, ApDw, PDw, 0);
-        for (int i = 0; i < n; i++) {
-            PDw[i] = Dw[i] - PDw[i];
-            b[i] = c * (PDw[i] + ApTDTz[i]);
-        }
-        /* d_r A w, (d_r A)^T z: the force's last term */
-        for (int s = 0; s < r; s++) {
-            mv(n, m, dA + s * nm, w, dAw + s * n, 0);
-            double t = 0.0;
-            for (int i = 0; i < n; i++) t += dAw[s * n + i] * z[i];
-            b[act[s]] -= c * t;
-        }
-        if (!second) {
-            for (int i = 0; i < n; i++) bR[pt * n + i] = b[i];
-            continue;
-        }
-        double *RX = Rx + pt * n * n, *RP = Rp + pt * n * n, *cU = cUout + pt * r * n;
-        /* y_m = wa - A^+ D w + Winv D^T z, y_n = za - P D w - A^+T D^T z */
-        mv(m, m, Winv, DTz, Ym1, 0);
-        for (int j = 0; j < m; j++) Ym1[j] = wa[j] - ApDw[j] + Ym1[j];
-        for (int i = 0; i < n; i++) Yn1[i] = za[i] - PDw[i] - ApTDTz[i];
-        for (int s = 0; s < r; s++) {
-            const double *dAs = dA + s * nm;
-            double *Us = U + s * n, *qs = q + s * m;
-            mv(n, m, dAs, Ym1, dAy + s * n, 0);
-            mtv(n, m, dAs, z, dATz + s * m, 0);
-            mtv(n, m, dAs, Yn1, dATy + s * m, 0);
-            /* U_s = (d_s Q) p = (d_s A w)^T P + ((d_s A)^T z)^T A^+ */
-            mtv(n, n, P, dAw + s * n, Us, 0);
-            mtv(m, n, Ap, dATz + s * m, Us, 1);
-            for (int j = 0; j < n; j++) cU[s * n + j] = c * Us[j];
-            /* q_s = (d_s A^+) p = Winv (d_s A)^T z - A^+ (d_s A) w */
-            mtv(m, m, Winv, dATz + s * m, qs, 0);
-            mv(m, n, Ap, dAw + s * n, qs, -1);
-        }
-        for (int i = 0; i < n; i++)
-            bR[pt * n + i] = ap[i] + c * (ap[i] - za[i]) + b[i];  /* R = G a + b */
-        /* R_p = c (P D A^+ + its transpose) + c U_s in column act[s] - c U_s in row act[s] */
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int l = 0; l < n; l++) t += MX(P, i, l, n) * MX(D, l, j, m);
-                MX(PD, i, j, m) = t;
-            }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) {
-                double t = 0.0;
-                for (int l = 0; l < m; l++) t += MX(PD, i, l, m) * MX(Ap, l, j, n);
-                MX(PDAp, i, j, n) = t;
-            }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++)
-                MX(RP, i, j, n) = c * (MX(PDAp, i, j, n) + MX(PDAp, j, i, n));
-        for (int s = 0; s < r; s++)
-            for (int l = 0; l < n; l++) {
-                MX(RP, l, act[s], n) += cU[s * n + l];
-                MX(RP, act[s], l, n) -= cU[s * n + l];
-            }
-        /* DD_s = sum_t p_t d_t d_s A, Hzz[t][s] = z^T (d_t d_s A) w */
-        for (int s = 0; s < r; s++)
-            for (int i = 0; i < nm; i++) {
-                double t = 0.0;
-                for (int v = 0; v < r; v++) t += pp[act[v]] * ddA[(v * r + s) * nm + i];
-                DD[s * nm + i] = t;
-            }
-        for (int v = 0; v < r; v++)
-            for (int s = 0; s < r; s++) {
-                const double *dd = ddA + (v * r + s) * nm;
-                double t = 0.0;
-                for (int i = 0; i < n; i++) {
-                    double ti = 0.0;
-                    for (int j = 0; j < m; j++) ti += MX(dd, i, j, m) * w[j];
-                    t += z[i] * ti;
-                }
-                Hzz[v * r + s] = t;
-            }
-        /* S1_s = DD_s w + D q_s, S2_s = DD_s^T z - D^T U_s;
-           e_s = P (d_s A y_m + S1_s) + A^+T ((d_s A)^T y_n + S2_s) (as rows) */
-        for (int s = 0; s < r; s++) {
-            const double *DDs = DD + s * nm;
-            for (int i = 0; i < n; i++) {
-                double t = 0.0;
-                for (int j = 0; j < m; j++)
-                    t += MX(DDs, i, j, m) * w[j] + q[s * m + j] * MX(D, i, j, m);
-                S1[s * n + i] = t + dAy[s * n + i];
-            }
-            for (int j = 0; j < m; j++) {
-                double t = 0.0;
-                for (int i = 0; i < n; i++)
-                    t += z[i] * MX(DDs, i, j, m) - U[s * n + i] * MX(D, i, j, m);
-                S2[s * m + j] = t + dATy[s * m + j];
-            }
-            mtv(n, n, P, S1 + s * n, e + s * n, 0);
-            mtv(m, n, Ap, S2 + s * m, e + s * n, 1);
-        }
-        /* R_x[l][act[s]] = c e_s[l]; R_x[act[v]][act[s]] -= c/2 H[v][s],
-           H[v][s] = 2 (Hzz[v][s] + (d_v A)^T z . q_s - d_v A w . U_s) */
-        memset(RX, 0, sizeof(double) * n * n);
-        for (int s = 0; s < r; s++)
-            for (int l = 0; l < n; l++) MX(RX, l, act[s], n) = c * e[s * n + l];
-        for (int v = 0; v < r; v++)
-            for (int s = 0; s < r; s++) {
-                double t = Hzz[v * r + s];
-                for (int i = 0; i < m; i++) t += dATz[v * m + i] * q[s * m + i];
-                for (int i = 0; i < n; i++) t -= dAw[v * n + i] * U[s * n + i];
-                MX(RX, act[v], act[s], n) -= c * t;
-            }
+        projector_point(n, m, r, act, A, dA, k, second, p + pt * n, second ? a + pt * n : 0,
+                        Gout + pt * n * n, bR + pt * n, Rx + pt * n * n, Rp + pt * n * n,
+                        cUout + pt * r * n, scratch, along_table, ddA);
     }
     return 0;
 }
 
-/* The projected control system xdot = P(x) u: P, f = P u and (first) f_x = d(P u)/dx =
-   -(d_r Q) u on the active columns, (d_r Q) u = P (d_r A) w + A^+T (d_r A)^T f, w = A^+ u
-   (projector.projected_velocity). */
 int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
                  const int64_t *idA, int first, const double *x, const double *uin,
                  double *Pout, double *fout, double *fxout, double *work)
 {
     const int nm = n * m, rnm = r * n * m;
-    double *u = work, *A = u + nu, *dA = A + nm, *W = dA + rnm, *Winv = W + m * m;
-    double *Ap = Winv + m * m, *w = Ap + nm, *dAw = w + m, *dATf = dAw + n, *dQu = dATf + m;
+    double *u = work, *A = u + nu, *dA = A + nm, *scratch = dA + rnm;
     for (int pt = 0; pt < M; pt++) {
-        const double *ui = uin + pt * n;
-        double *P = Pout + pt * n * n, *f = fout + pt * n, *fx = fxout + pt * n * n;
         table(x + pt * n, u);
         for (int i = 0; i < nm; i++) A[i] = u[iA[i]];
         if (first)
             for (int i = 0; i < rnm; i++) dA[i] = u[idA[i]];
-        if (!projector_at(n, m, A, W, Winv, Ap, P)) {
-            for (int i = 0; i < n * n; i++) P[i] = NAN;
-            for (int i = 0; i < n; i++) f[i] = NAN;
-            if (first)
-                for (int i = 0; i < n * n; i++) fx[i] = NAN;
-            continue;
-        }
-        for (int i = 0; i < n; i++)
-            for (int j = 0; j < n; j++) MX(P, i, j, n) = (i == j) - MX(P, i, j, n);
-        mv(m, n, Ap, ui, w, 0);
-        mv(n, m, A, w, f, 0);
-        for (int i = 0; i < n; i++) f[i] = ui[i] - f[i];
-        if (!first)
-            continue;
-        memset(fx, 0, sizeof(double) * n * n);
-        for (int s = 0; s < r; s++) {
-            const double *dAs = dA + s * nm;
-            mv(n, m, dAs, w, dAw, 0);
-            mtv(n, m, dAs, f, dATf, 0);
-            mv(n, n, P, dAw, dQu, 0);
-            mtv(m, n, Ap, dATf, dQu, 1);
-            for (int i = 0; i < n; i++) MX(fx, i, act[s], n) = -dQu[i];
-        }
+        projected_point(n, m, r, act, A, dA, first, uin + pt * n, Pout + pt * n * n,
+                        fout + pt * n, fxout + pt * n * n, scratch);
     }
     return 0;
 }
 """
-
 
 _CHEBYSHEV = r"""
 #include <stdint.h>
@@ -519,8 +558,8 @@ class ChebyshevJacobian:
         self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
         self._fixed = (self._D.ctypes.data, self._D2.ctypes.data)
         self._call = lib.ms_chebyshev_jacobian
-        self._call.argtypes = [_INT] * 2 + [_PTR] * 5 + [ctypes.c_double, _PTR]
-        self._call.restype = _INT
+        self._call.argtypes = [INT] * 2 + [PTR] * 5 + [ctypes.c_double, PTR]
+        self._call.restype = INT
 
     def __call__(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
                  ) -> np.ndarray:
@@ -539,7 +578,7 @@ def chebyshev_jacobian(D: np.ndarray, D2: np.ndarray) -> ChebyshevJacobian | Non
     matrices, or None (native code off, no library)."""
     if not enabled():
         return None
-    lib = _library(_CHEBYSHEV)
+    lib = library(_CHEBYSHEV)
     return None if lib is None else ChebyshevJacobian(lib, D, D2)
 
 
@@ -590,7 +629,7 @@ def keep_libraries(keep: bool) -> None:
     _PERSIST[0] = bool(keep)
 
 
-def _library(source: str) -> ctypes.CDLL | None:
+def library(source: str) -> ctypes.CDLL | None:
     """The shared library of ``source``, built or taken from the folder; None where no
     compiler or the build fails (then the numpy path is used)."""
     return _built(source) if _PERSIST[0] else _transient(source)
@@ -598,13 +637,13 @@ def _library(source: str) -> ctypes.CDLL | None:
 
 @functools.lru_cache(maxsize=64)
 def _built(source: str) -> ctypes.CDLL | None:
-    """:func:`_library` kept in the compile cache's folder (once a process per source)."""
+    """:func:`library` kept in the compile cache's folder (once a process per source)."""
     return _build_in(source, _folder())
 
 
 @functools.lru_cache(maxsize=64)
 def _transient(source: str) -> ctypes.CDLL | None:
-    """:func:`_library` built in a temporary folder, removed once loaded (the loaded library
+    """:func:`library` built in a temporary folder, removed once loaded (the loaded library
     outlives its file); once a process per source, as :func:`_built`."""
     with tempfile.TemporaryDirectory() as folder:
         return _build_in(source, Path(folder))
@@ -638,11 +677,11 @@ def _build_in(source: str, folder: Path) -> ctypes.CDLL | None:
         return None
 
 
-_INT = ctypes.c_int
-_PTR = ctypes.c_void_p
+INT = ctypes.c_int
+PTR = ctypes.c_void_p
 
 
-class _Arena:
+class Arena:
     """One block of memory per point count holding a native call's inputs, outputs and
     scratch, its address taken once: numpy's ``.ctypes`` costs 3 us a use, more than the
     call itself on 16 nodes.  The inputs are copied in and the outputs out in one piece
@@ -677,14 +716,14 @@ class NativeTerms:
         r, n2 = self.r, n * n
         work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
         # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
-        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
-        self._lin.argtypes = [_INT] * 5 + [_PTR] * 6 + [ctypes.c_double] + [_PTR] * 9
-        self._lin.restype = _INT
+        self._lin.argtypes = [INT] * 5 + [PTR] * 6 + [ctypes.c_double] + [PTR] * 9
+        self._lin.restype = INT
         self._split = lib.ms_split
-        self._split.argtypes = [_INT] * 5 + [_PTR] * 5 + [ctypes.c_double] + [_PTR] * 5
-        self._split.restype = _INT
+        self._split.argtypes = [INT] * 5 + [PTR] * 5 + [ctypes.c_double] + [PTR] * 5
+        self._split.restype = INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, ...]:
@@ -726,7 +765,7 @@ def _table(model: Any, name: str) -> tuple | None:
     if len(table) > MAX_TABLE:
         return None
     driver = _METRIC if name == "native_metric" else _PROJECTOR
-    lib = _library(_HEADER % {"table": table} + driver)
+    lib = library(_HEADER % {"table": table} + driver)
     if lib is None:
         return None
     return lib, nu, gathers, np.asarray(functions["active"](), dtype=np.int64)
@@ -762,17 +801,17 @@ class NativeProjector:
         work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m + 7 * n
                 + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
         # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
-        self._arena = _Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._call = lib.ms_projector
-        self._call.argtypes = ([_INT] * 5 + [_PTR] * 4 + [ctypes.c_double, _INT]
-                               + [_PTR] * 9)
-        self._call.restype = _INT
+        self._call.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double, INT]
+                               + [PTR] * 9)
+        self._call.restype = INT
         # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
         scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m + n
-        self._system = _Arena(lambda M: 3 * M * n + 2 * M * n2 + scratch)
+        self._system = Arena(lambda M: 3 * M * n + 2 * M * n2 + scratch)
         self._projected = lib.ms_projected
-        self._projected.argtypes = [_INT] * 5 + [_PTR] * 3 + [_INT] + [_PTR] * 6
-        self._projected.restype = _INT
+        self._projected.argtypes = [INT] * 5 + [PTR] * 3 + [INT] + [PTR] * 6
+        self._projected.restype = INT
 
     def projected(self, x: np.ndarray, u: np.ndarray, first: bool
                   ) -> tuple[np.ndarray, ...]:
@@ -821,6 +860,9 @@ def native_projector(model: Any) -> NativeProjector | None:
     also where the problem has no covectors)."""
     if getattr(model, "form", None) != "projector" or not getattr(model, "m", 0):
         return None
+    own = getattr(model, "native_projector", None)  # a model with its own C (a robot's)
+    if own is not None:
+        return own()
     found = _table(model, "native_covectors")
     if found is None:
         return None

@@ -120,7 +120,7 @@ def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
 def test_no_compiler_or_a_failed_build_leaves_the_numpy_path(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
     native._built.cache_clear()
-    assert native._library("this is not C") is None  # the build fails: no library
+    assert native.library("this is not C") is None  # the build fails: no library
     monkeypatch.setenv("CC", "no-such-compiler")
     monkeypatch.setenv("PATH", str(tmp_path))
     native._built.cache_clear()
@@ -152,7 +152,7 @@ def test_the_c_table_keeps_numpys_domain(tmp_path, monkeypatch):
         "    for (int i = 0; i < M; i++) {\n        table(x + i, u);\n"
         f"        for (int e = 0; e < {count}; e++) out[i * {count} + e] = u[e + 1];\n"
         "    }\n    return 0;\n}\n")
-    lib = native._library(source)
+    lib = native.library(source)
     assert lib is not None
     import ctypes
 
@@ -244,7 +244,7 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
     assert not native_libraries() and not any(cache_dir().rglob("*.json"))  # nothing kept
     native.keep_libraries(False)
     try:  # and each library is built once a process (not at every grid or Lagrangian)
-        assert native._library(native._CHEBYSHEV) is native._library(native._CHEBYSHEV)
+        assert native.library(native._CHEBYSHEV) is native.library(native._CHEBYSHEV)
         assert not native_libraries()
     finally:
         native.keep_libraries(True)

@@ -162,6 +162,72 @@ def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_
         np.testing.assert_allclose(g, f, rtol=1e-12, atol=1e-12 * np.abs(f).max())
 
 
+def _native_against_numpy(kin, eqs, names, x, rng):
+    """robots.native's terms (with and without a) and projected system against the numpy
+    path (geodesic_terms on the full jet of evaluate, projected_velocity), to rounding."""
+    from motionsketch_cli import native
+    from motionsketch_cli.projector import geodesic_terms, projected_velocity
+    from motionsketch_cli.robots.native import _ROBOT, NativeRobot
+    from motionsketch_cli.robots.tasks import task_groups
+
+    lib = native.library(_ROBOT)
+    assert lib is not None, "no C compiler: the native robot code cannot be tested"
+    groups = task_groups(eqs)
+    robot = NativeRobot(lib, kin, names, groups)
+    M, n = x.shape
+    p, a = rng.normal(size=(2, M, n))
+    _, dc, ddc, dddc = evaluate(eqs, kin.frames(x, names), 2, groups)
+    active = np.arange(n)
+
+    def close(got, want):
+        for g, f in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, f, rtol=1e-12, atol=1e-12 * np.abs(f).max())
+
+    close(robot.terms(x, p, a, 300.0),
+          geodesic_terms(dc, ddc, dddc, active, p, a, 300.0, velocity_derivative=True))
+    close(robot.terms(x, p, None, 300.0), geodesic_terms(dc, ddc, None, active, p, None, 300.0))
+    last = [np.ascontiguousarray(np.moveaxis(J, 0, -1)) for J in (dc, ddc)]
+    want = [np.moveaxis(o, -1, 0) for o in projected_velocity(*last, active, a.T)]
+    close(robot.projected(x, a, True), want)
+    close(robot.projected(x, a, False), want[:2])
+
+
+def test_the_native_robot_terms_are_the_numpy_terms(kin, tmp_path):
+    """Two frames of the Panda (a plane, a line, an axis: positions and directions) and a
+    chain with a prismatic joint (w = 0): the C jets from the twists give the numpy path's
+    terms."""
+    rng = np.random.default_rng(6)
+    q0 = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    eqs = []
+    for name, kind, spec in (("panda_hand_tcp", "plane", np.array([0.2, 0.1, 1.0])),
+                             ("panda_link5", "line", np.array([1.0, 0.5, 0.0])),
+                             ("panda_hand_tcp", "axis", np.array([0.0, 0.0, 1.0]))):
+        p0, R0 = kin.placement(q0, name)
+        eqs += equations(kind, spec, name, p0, R0, kind)
+    x = q0 + 0.2 * rng.normal(size=(9, 7))
+    _native_against_numpy(kin, eqs, ("panda_hand_tcp", "panda_link5"), x, rng)
+
+    from motionsketch_cli.robots.kinematics import Kinematics, load_model
+
+    (tmp_path / "slider.urdf").write_text(SLIDER)
+    slider = Kinematics.build(load_model(None, tmp_path / "slider.urdf"), {})
+    p0, R0 = slider.placement(np.zeros(3), "tool")
+    eqs = [*equations("line", np.array([1.0, 0.5, 0.0]), "tool", p0, R0, "line")]
+    _native_against_numpy(slider, eqs, ("tool",), rng.normal(size=(5, 3)), rng)
+
+
+def test_a_robot_takes_the_native_path_and_without_it_the_numpy_one(monkeypatch):
+    from motionsketch_cli.lagrangian import ProjectorRiemannian
+    from motionsketch_cli.robots.native import NativeRobot
+
+    model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
+    assert isinstance(ProjectorRiemannian(model).native, NativeRobot)
+    monkeypatch.setenv("MSKETCH_NATIVE", "0")
+    assert ProjectorRiemannian(model).native is None
+    s = solve(load_problem(PROBLEMS / "panda_plane.yaml"), points=60)
+    assert s.status == Status.FINISHED and s.terms == "numpy"
+
+
 def test_the_ik_goal_keeps_every_task_and_moves_the_frame():
     problem = problem_from_text(panda(
         "[{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}, "

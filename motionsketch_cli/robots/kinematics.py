@@ -111,12 +111,33 @@ class Kinematics:
                ) -> dict[str, tuple[np.ndarray, ...]]:
         """{frame: (p (B, 3), R (B, 3, 3), J (B, 6, n)[, H (B, 6, n, n)])} at the B
         configurations ``X`` (B, n), world coordinates (LOCAL_WORLD_ALIGNED)."""
+        T, J, H = self._evaluate(X, names, order)
+        p, R = T[:, :, :3, 3], T[:, :, :3, :3]
+        return {name: (p[f], R[f], J[f]) + ((H[f],) if order else ())
+                for f, name in enumerate(names)}
+
+    def placements(self, X: np.ndarray, names: tuple[str, ...]
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """The frames' placements [R p; 0 1] (F, B, 4, 4) and LOCAL_WORLD_ALIGNED Jacobians
+        (F, B, 6, n) at the B configurations ``X``, frames in the order of ``names`` (the
+        native code's inputs: :mod:`robots.native`)."""
+        return self._evaluate(X, names, 0)[:2]
+
+    def _frame_ids(self, names: tuple[str, ...]) -> tuple[int, ...]:
+        """The frames' ids in the model, looked up once per tuple of names."""
+        known = self.__dict__.setdefault("_ids", {})
+        if names not in known:
+            known[names] = tuple(self.model.getFrameId(name) for name in names)
+        return known[names]
+
+    def _evaluate(self, X: np.ndarray, names: tuple[str, ...], order: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         import pinocchio as pin
 
         model, data = self.model, self.data
         X = np.asarray(X, dtype=float).reshape(-1, model.nq)
         B, n = X.shape
-        ids = [model.getFrameId(name) for name in names]
+        ids = self._frame_ids(tuple(names))
         T = np.empty((len(ids), B, 4, 4))  # the placements, [R p; 0 1]
         J = np.empty((len(ids), B, 6, n))
         H = np.empty((len(ids), B, 6, n, n)) if order else None
@@ -132,9 +153,7 @@ class Kinematics:
                 if order:
                     h = pin.getFrameKinematicHessian(model, data, fid, frame)
                     H[f, b] = h.ravel().reshape(h.shape, order="F")  # the layout fix
-        p, R = T[:, :, :3, 3], T[:, :, :3, :3]
-        return {name: (p[f], R[f], J[f]) + ((H[f],) if order else ())
-                for f, name in enumerate(names)}
+        return T, J, H
 
     def placement(self, q: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(p, R) of frame ``name`` at one configuration."""

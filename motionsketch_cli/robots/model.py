@@ -68,6 +68,13 @@ class RobotModel(CompiledProblem):
         return evaluate(self.equations, kin, 2, self.task_groups, along=True)[1:], \
             np.arange(self.n)
 
+    def native_projector(self) -> Any:
+        """The projector form's terms and projected system in C (:mod:`robots.native`), or
+        None (the Model protocol's optional capability, :func:`native.native_projector`)."""
+        from .native import native_robot
+
+        return native_robot(self)
+
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         return self.covectors(x, order)[0]  # p = 0: F is F_c
 
