@@ -164,7 +164,8 @@ class _Newton:
 
 def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
            xtol: float = XTOL, reuse: bool = False, natural: bool = False,
-           max_first: float = np.inf) -> _Newton:
+           max_first: float = np.inf,
+           settle: Callable[[np.ndarray], bool] | None = None) -> _Newton:
     """Damped Newton on R(y) = 0 from y, with backtracking on |R|_2.
 
     Stops when the step is below ``xtol`` (1 + |y|_inf), or when the contraction
@@ -183,6 +184,11 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
 
     With ``max_first`` Newton gives up at once where its first step exceeds that fraction of
     the curve's size (:data:`FAR_PREDICTOR`).
+
+    With ``settle``, asked once with the first iterate whose step is below STAGE_XTOL
+    (1 + |y|_inf): True stops there, converged to that looser tolerance (the Chebyshev
+    solve's curve that will be refined anyway: its last digits would be thrown away).  The
+    iterates are the same either way.
 
     With ``natural`` a step y + lam dy is accepted by Deuflhard's natural monotonicity
     test instead of on |R|_2: the simplified Newton correction from the same factors must
@@ -216,6 +222,10 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             if step > max_first * size:
                 return _Newton(y, False, it, None, first)
         theta = step / previous  # 0 on the first step: no rate known yet
+        if settle is not None and step <= STAGE_XTOL * size:
+            if settle(y + dy):
+                return _Newton(y + dy, True, it, lu, first)
+            settle = None  # asked once
         if step <= tol or (0 < theta < 0.5 and theta / (1 - theta) * step <= tol):
             return _Newton(y + dy, True, it, lu, first)
         if theta >= 0.5 and step <= floor:  # at rounding level: no step will be smaller
@@ -339,6 +349,7 @@ def solve_steady(
     warm_ds_max: float | None = None,
     natural: bool = False,
     warm_ds0: float = DS0,
+    settle: Callable[[np.ndarray], bool] | None = None,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -363,6 +374,10 @@ def solve_steady(
         Asked after every converged stage short of k with its curve: True stops the
         continuation there (``abandoned``; the curve at ``k_reached`` is kept) -- the
         Chebyshev solve's test that its nodes are already too few.
+    settle : callable, optional
+        Asked once in the last stage with its curve, as soon as Newton's step is below
+        STAGE_XTOL: True ends the solve there (``settled``; :func:`newton`) -- the Chebyshev
+        solve's test that the curve is under-resolved and will be refined.
     """
     begin = time.perf_counter()
     k = float(k)
@@ -401,7 +416,9 @@ def solve_steady(
                             max_iter=STAGE_ITER if predicted else max_iter,
                             xtol=XTOL if last else STAGE_XTOL,
                             reuse=grid.reuse_factors, natural=natural,
-                            max_first=FAR_PREDICTOR if predicted else np.inf)
+                            max_first=FAR_PREDICTOR if predicted else np.inf,
+                            settle=(None if settle is None or not last else
+                                    lambda y: settle(full.curve(y))))
             total += result.iterations
             if result.converged:
                 predicted_from = reached  # the stage's start was predicted from there (None: not)
@@ -513,6 +530,11 @@ TAIL_TOL = 1e-5
 #: An adaptive solve abandons its continuation in k as soon as a converged stage's tail
 #: exceeds ABANDON * TAIL_TOL (it would not shrink at larger k) and refines from there.
 ABANDON = 30.0
+#: ... and ends the last stage at Newton's stage tolerance where the curve's tail already
+#: exceeds SETTLE * TAIL_TOL (the finer nodes solve it to the end; the step then is ~1e-3
+#: of the curve, its error ~1e-6, hence the margin): panda_obstacle refines 32 -> 40 -> 48
+#: nodes at its target k, each solve to 1e-11 took 3-4 iterations.
+SETTLE = 3.0
 
 
 def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
@@ -614,11 +636,15 @@ def solve_on_nodes(
     def too_few(v: np.ndarray) -> bool:  # the tails keep their size along k (issue 10)
         return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > ABANDON * tail_tol
 
+    def unresolved(v: np.ndarray) -> bool:  # it will be refined: no need for its last digits
+        return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > SETTLE * tail_tol
+
     def from_sketch(M: int) -> SteadyResult:
         return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
-                            warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0)
+                            warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0,
+                            settle=unresolved)
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s
@@ -632,7 +658,8 @@ def solve_on_nodes(
             v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
             again = solve_steady(model, v1, k=k, k_start=result.k_reached,
                                  lagrangian=lagrangian, abandon=too_few, natural=natural,
-                                 grid=ChebyshevGrid(finer, ends[0], ends[1]))
+                                 grid=ChebyshevGrid(finer, ends[0], ends[1]),
+                                 settle=unresolved)
             if not (again.converged or again.abandoned):  # no way on from there
                 again = from_sketch(finer)
         else:
