@@ -862,7 +862,7 @@ def native_projector(model: Any) -> NativeProjector | None:
         return None
     own = getattr(model, "native_projector", None)  # a model with its own C (a robot's)
     if own is not None:
-        return own()
+        return own() if enabled() else None
     found = _table(model, "native_covectors")
     if found is None:
         return None

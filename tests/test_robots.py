@@ -216,6 +216,43 @@ def test_the_native_robot_terms_are_the_numpy_terms(kin, tmp_path):
     _native_against_numpy(slider, eqs, ("tool",), rng.normal(size=(5, 3)), rng)
 
 
+def test_the_native_barrier_is_the_numpy_barrier():
+    """panda_obstacle's sphere and a box kept from two frames: beta and its derivatives in
+    C (the position's Hessian from the twists) against robots.obstacles.barrier (Pinocchio's
+    kinematic Hessians), NaN at the same points (a frame inside: the sphere inflated until
+    the straight joint path from start to goal crosses it)."""
+    import dataclasses
+
+    from motionsketch_cli import native
+    from motionsketch_cli.robots.native import _ROBOT, NativeRobot
+    from motionsketch_cli.robots.obstacles import barrier
+
+    text = (PROBLEMS / "panda_obstacle.yaml").read_text() + (
+        "  - {type: box, lower: [0.5, -0.4, 0.6], upper: [0.7, -0.1, 0.9], margin: 0.01,\n"
+        "     frames: [panda_link5, panda_hand_tcp]}\n")
+    model = compile_problem(problem_from_text(text, "box.yaml"))
+    assert model.native.has_barrier and len(model.native.frame_names) == 2
+    x = model.start + np.linspace(0, 1, 25)[:, None] * (model.goal - model.start)
+
+    def same(got, want):
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_array_equal(np.isnan(g), np.isnan(w))
+            ok = ~np.isnan(w)
+            np.testing.assert_allclose(g[ok], w[ok], rtol=1e-12,
+                                       atol=1e-12 * np.abs(w[ok]).max())
+
+    same(model.barrier(x), model.functions["barrier"](x))  # the model's own: C, numpy
+    for margin in (0.002, 0.02):
+        sphere, box = model.obstacles
+        obstacles = (dataclasses.replace(sphere, margin=margin), box)
+        code = NativeRobot(native.library(_ROBOT), model.kinematics, model.frame_names,
+                           model.task_groups, obstacles, model.barrier_parameters)
+        numpy = barrier(obstacles, *model.barrier_parameters, model.kinematics)
+        want = numpy(x)
+        assert np.isnan(want[0]).any() == (margin > 0.01) and not np.isnan(want[0]).all()
+        same(code.barrier(x), want)
+
+
 def test_a_robot_takes_the_native_path_and_without_it_the_numpy_one(monkeypatch):
     from motionsketch_cli.lagrangian import ProjectorRiemannian
     from motionsketch_cli.robots.native import NativeRobot

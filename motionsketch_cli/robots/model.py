@@ -39,6 +39,7 @@ class RobotModel(CompiledProblem):
     frame_names: tuple[str, ...] = ()
     sketch_values: Any = field(default=None, repr=False, compare=False)
     robot_name: str = ""
+    barrier_parameters: tuple[float, float] = (0.0, 0.0)  # (c, power) of metric.barrier
     robot_urdf: str | None = field(default=None, repr=False)
 
     # ---- the Model protocol -----------------------------------------------------------
@@ -68,12 +69,28 @@ class RobotModel(CompiledProblem):
         return evaluate(self.equations, kin, 2, self.task_groups, along=True)[1:], \
             np.arange(self.n)
 
-    def native_projector(self) -> Any:
-        """The projector form's terms and projected system in C (:mod:`robots.native`), or
-        None (the Model protocol's optional capability, :func:`native.native_projector`)."""
+    @functools.cached_property
+    def native(self) -> Any:
+        """The tasks' and the barrier's C code (:mod:`robots.native`), or None; one per
+        model, so that its placements serve the terms and the barrier at the same points."""
         from .native import native_robot
 
         return native_robot(self)
+
+    def native_projector(self) -> Any:
+        """The projector form's terms and projected system in C (:mod:`robots.native`), or
+        None (the Model protocol's optional capability, :func:`native.native_projector`)."""
+        return self.native
+
+    def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(beta, dbeta, ddbeta): in C at (points, joints) arrays where the model has it,
+        else :func:`robots.obstacles.barrier`'s numpy."""
+        from .. import native
+
+        code = self.native if native.enabled() and np.ndim(x) == 2 else None
+        if code is not None and code.has_barrier:
+            return code.barrier(x)
+        return self.functions["barrier"](x)
 
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         return self.covectors(x, order)[0]  # p = 0: F is F_c
@@ -148,4 +165,4 @@ def robot_model(problem: Any) -> RobotModel:
         obstacles=problem.obstacles, has_barrier=has_barrier,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
         equations=spec.equations, frame_names=spec.frames, sketch_values=sketch_values,
-        robot_name=spec.model, robot_urdf=spec.urdf)
+        robot_name=spec.model, robot_urdf=spec.urdf, barrier_parameters=(c, power))

@@ -15,6 +15,7 @@ numbers as the numpy path to rounding (``tests/test_robots.py``).
 from __future__ import annotations
 
 import ctypes
+import threading
 from typing import Any
 
 import numpy as np
@@ -236,6 +237,87 @@ int ms_robot_projected(int M, int n, int m, int F, const int64_t *act, const int
     return 0;
 }
 
+/* The obstacle barrier beta = 1 + sum c / g^power over obstacle-frame pairs, and its first
+   and second derivatives (robots.obstacles.barrier): per pair its frame, its kind (0 a sphere:
+   params centre, 1 / (radius + margin)^2; 1 a box: params middle, 1 / (half + margin)) and
+   g, grad g, hess g of the frame's origin p; dg = grad . J_v, ddg = J_v^T hess J_v +
+   grad . H_v with grad . d_a d_b p = dw_ab . (p x grad) + dv_ab . grad + d_a p . (grad x w_b)
+   from the twists.  NaN where a frame is inside (g <= 0). */
+int ms_robot_barrier(int M, int n, int pairs, const int64_t *pframe, const int64_t *kind,
+                     const double *params, double c, double power, double box_power,
+                     int F, const double *H, const double *J, double *bout, double *dbout,
+                     double *ddbout, double *work)
+{
+    double *w = work, *v = w + 3 * n, *dg = v + 3 * n, *ddg = dg + n;
+    for (int pt = 0; pt < M; pt++) {
+        double *db = dbout + pt * n, *ddb = ddbout + pt * n * n;
+        double b = 1.0;
+        memset(db, 0, sizeof(double) * n);
+        memset(ddb, 0, sizeof(double) * n * n);
+        for (int o = 0; o < pairs; o++) {
+            const int f = (int)pframe[o];
+            const double *h = H + ((int64_t)f * M + pt) * 16;
+            const double *jac = J + ((int64_t)f * M + pt) * 6 * n, *q = params + 6 * o;
+            const double p[3] = {h[3], h[7], h[11]};
+            double g, grad[3], hess[3], pg[3];  /* hess is diagonal for both kinds */
+            if (kind[o] == 0) {
+                g = -1.0;
+                for (int a = 0; a < 3; a++) {
+                    const double r = p[a] - q[a];
+                    g += r * r * q[3];
+                    grad[a] = 2.0 * r * q[3];
+                    hess[a] = 2.0 * q[3];
+                }
+            } else {
+                g = -1.0;
+                for (int a = 0; a < 3; a++) {
+                    const double z = (p[a] - q[a]) * q[3 + a];
+                    g += pow(z, box_power) / 3.0;
+                    grad[a] = box_power * pow(z, box_power - 1.0) * q[3 + a] / 3.0;
+                    hess[a] = box_power * (box_power - 1.0) * pow(z, box_power - 2.0)
+                              * q[3 + a] * q[3 + a] / 3.0;
+                }
+            }
+            for (int i = 0; i < n; i++) {
+                double wp[3];
+                for (int a = 0; a < 3; a++) w[3 * i + a] = jac[(3 + a) * n + i];
+                cross3(w + 3 * i, p, wp);
+                for (int a = 0; a < 3; a++) v[3 * i + a] = jac[a * n + i] - wp[a];
+                dg[i] = 0.0;
+                for (int a = 0; a < 3; a++) dg[i] += grad[a] * jac[a * n + i];
+            }
+            cross3(p, grad, pg);
+            for (int i = 0; i < n; i++)
+                for (int j = 0; j < n; j++) {
+                    double t = 0.0, gw[3];
+                    for (int a = 0; a < 3; a++) t += jac[a * n + i] * hess[a] * jac[a * n + j];
+                    cross3(grad, w + 3 * j, gw);
+                    for (int a = 0; a < 3; a++) t += jac[a * n + i] * gw[a];
+                    if (i < j) {
+                        double dw[3], x1[3], x2[3];
+                        cross3(w + 3 * i, w + 3 * j, dw);
+                        cross3(w + 3 * i, v + 3 * j, x1);
+                        cross3(w + 3 * j, v + 3 * i, x2);
+                        t += dot3(dw, pg);
+                        for (int a = 0; a < 3; a++) t += (x1[a] - x2[a]) * grad[a];
+                    }
+                    ddg[i * n + j] = t;
+                }
+            const double gp = g > 0 ? g : NAN;
+            const double c1 = power * c / pow(gp, power + 1.0);
+            const double c2 = power * (power + 1.0) * c / pow(gp, power + 2.0);
+            b += c / pow(gp, power);
+            for (int i = 0; i < n; i++) {
+                db[i] -= c1 * dg[i];
+                for (int j = 0; j < n; j++)
+                    ddb[i * n + j] += c2 * dg[i] * dg[j] - c1 * ddg[i * n + j];
+            }
+        }
+        bout[pt] = b;
+    }
+    return 0;
+}
+
 int64_t ms_robot_scratch(int n, int m, int F)
 {
     const int r = n;
@@ -246,12 +328,20 @@ int64_t ms_robot_scratch(int n, int m, int F)
 
 
 class NativeRobot:
-    """The projector form's terms (:meth:`terms`, as :class:`native.NativeProjector`'s) and
-    the projected system (:meth:`projected`) of a robot's tasks, in C."""
+    """The projector form's terms (:meth:`terms`, as :class:`native.NativeProjector`'s), the
+    projected system (:meth:`projected`) and the obstacle barrier (:meth:`barrier`) of a
+    robot's tasks, in C.  The frames' placements of the last configurations asked for are
+    kept: the barrier at the points just linearised costs no Pinocchio call."""
 
     def __init__(self, lib: ctypes.CDLL, kinematics: Any, frame_names: tuple[str, ...],
-                 groups: list) -> None:
-        self.kinematics, self.frame_names = kinematics, tuple(frame_names)
+                 groups: list, obstacles: tuple = (), barrier: tuple[float, float] = (0, 0)
+                 ) -> None:
+        from ..obstacles import BOX_POWER
+
+        # the tasks' frames first, then the obstacles' others
+        self.kinematics = kinematics
+        self.frame_names = tuple(dict.fromkeys((*frame_names, *(
+            f for o in obstacles for f in o.frames))))
         n = self.n = len(kinematics.joint_names)
         self.active = np.arange(n)
         m = self.m = sum(len(g.which) for g in groups)
@@ -278,10 +368,53 @@ class NativeRobot:
         self._projected = lib.ms_robot_projected
         self._projected.argtypes = [INT] * 4 + [PTR] * 5 + [INT] + [PTR] * 7
         self._projected.restype = INT
+        # the barrier: per obstacle and frame its kind and parameters
+        pairs = [(o, f) for o in obstacles for f in o.frames]
+        params = np.zeros((len(pairs), 6))
+        for row, (o, _) in zip(params, pairs, strict=True):
+            if o.type == "box":
+                row[:3] = (o.lower + o.upper) / 2
+                row[3:] = 1.0 / ((o.upper - o.lower) / 2 + o.margin)
+            else:
+                row[:3], row[3] = o.center, 1.0 / (o.radius + o.margin) ** 2
+        self.has_barrier = bool(pairs) and barrier[0] > 0
+        self._pairs = (np.array([self.frame_names.index(f) for _, f in pairs], dtype=np.int64),
+                       np.array([o.type == "box" for o, _ in pairs], dtype=np.int64), params)
+        self._pair_addresses = tuple(a.ctypes.data for a in self._pairs)
+        self._barrier_args = (float(barrier[0]), float(barrier[1]), float(BOX_POWER))
+        self._beta = Arena(lambda M: M + 2 * M * n + M * n * n + 6 * n + n * n)
+        self._barrier = lib.ms_robot_barrier
+        self._barrier.argtypes = ([INT] * 3 + [PTR] * 3 + [ctypes.c_double] * 3 + [INT]
+                                  + [PTR] * 6)
+        self._barrier.restype = INT
+        self._last: tuple = (None, None)
+        self._last_lock = threading.Lock()
 
     def _placements(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        H, J = self.kinematics.placements(np.asarray(x, dtype=float), self.frame_names)
-        return np.ascontiguousarray(H), np.ascontiguousarray(J)
+        """The frames' placements and Jacobians at x (M, n), kept for the next call."""
+        x = np.ascontiguousarray(x, dtype=float)
+        key = (x.shape, x.tobytes())
+        with self._last_lock:
+            if self._last[0] == key:
+                return self._last[1]
+        H, J = self.kinematics.placements(x, self.frame_names)
+        found = np.ascontiguousarray(H), np.ascontiguousarray(J)
+        with self._last_lock:
+            self._last = (key, found)
+        return found
+
+    def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(beta, dbeta, ddbeta) at x (M, n), as :func:`robots.obstacles.barrier`'s."""
+        H, J = self._placements(x)
+        M, n = np.shape(x)
+        with self._beta.lock:
+            block, at = self._beta.block(M)
+            db, ddb = at + 8 * M, at + 8 * (M + M * n)
+            self._barrier(M, n, len(self._pairs[0]), *self._pair_addresses,
+                          *self._barrier_args, len(self.frame_names), H.ctypes.data,
+                          J.ctypes.data, at, db, ddb, at + 8 * (M + M * n + M * n * n))
+            out = block[:M + M * n + M * n * n].copy()
+        return out[:M], out[M:M + M * n].reshape(M, n), out[M + M * n:].reshape(M, n, n)
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:
@@ -326,9 +459,10 @@ class NativeRobot:
 
 
 def native_robot(model: Any) -> NativeRobot | None:
-    """The robot model's native terms, or None (native code off, no library, no tasks)."""
+    """The robot model's native code, or None (native code off, no library, no tasks)."""
     if not native.enabled() or not model.equations:
         return None
     lib = library(_ROBOT)
-    return None if lib is None else NativeRobot(lib, model.kinematics, model.frame_names,
-                                                model.task_groups)
+    return None if lib is None else NativeRobot(
+        lib, model.kinematics, model.frame_names, model.task_groups, model.obstacles,
+        model.barrier_parameters)
