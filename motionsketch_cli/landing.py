@@ -443,6 +443,9 @@ def _unreachable(miss: float, end: np.ndarray, normals: np.ndarray) -> bool:
 
 #: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
 SOBOLEV_POWER = 2.0
+#: A landing on nodes keeps its last step's factors (L's LU, J, the Gramian) for the next
+#: steps while each of them divides the residual by at least CHORD_GAIN (chord steps).
+CHORD_GAIN = 30.0
 
 
 def land_on_nodes(
@@ -471,6 +474,13 @@ def land_on_nodes(
     point is the minimum-energy transfer's stationary point (:func:`correct_controls`);
     it is smooth there, u = W^-1 J^T mu, J's columns being the weights times smooth
     sensitivities.
+
+    After a full step, the next ones reuse its factors -- L's LU, J and the Gramian, so
+    that a step costs f at the nodes and two triangular solves instead of f's Jacobians,
+    L, B and a dense LU -- while each divides the residual by CHORD_GAIN or more (a chord
+    iteration: linear, at a rate of the first change's size, ~1e-3 of u; the unicycle's
+    three full steps were 0.9 of its 1.2 ms landing).  Where one does not, the next step is
+    a full one again.  An energy landing's free steps are all full.
     """
     begin = time.perf_counter()
     u = np.array(u, dtype=float)
@@ -488,6 +498,7 @@ def land_on_nodes(
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
     normals = np.zeros((n, 0))  # the directions the last step's Gramian dropped
+    chord = None  # the last full step's (lu, end, B, WJ, gramian), while they serve
     for it in range(max_steps + 1):
         # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
         # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
@@ -502,6 +513,22 @@ def land_on_nodes(
                                free)
         if stop or (it > free and _unreachable(misses[-1], x[-1] - goal, normals)):
             break
+        if chord is not None and misses[-1] * CHORD_GAIN > misses[-2]:
+            chord = None  # the last step gained too little: a full one
+        if chord is not None:
+            lu, end, B, WJ, gramian = chord
+            r = goal - x[-1] + end.T @ c.ravel()
+            try:
+                mu, normals = gramian_solve(gramian, r, rcond, rest=True)
+                du = (mu @ WJ).reshape(M, p)
+                dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
+            except np.linalg.LinAlgError:
+                message = NO_GRAMIAN
+                break
+            u = u + du
+            x = x.copy()
+            x[1:] += dx
+            continue
         if f_x is None:
             with np.errstate(all="ignore"):
                 f, f_x, f_u = system.linearised(x, u)
@@ -536,6 +563,8 @@ def land_on_nodes(
         du = (mu @ WJ).reshape(M, p)
         if it < free:
             du = du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p) - u
+        else:
+            chord = (lu, end, B, WJ, gramian)
         dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
         u = u + du
         x = x.copy()

@@ -138,40 +138,67 @@ def test_the_landed_error_falls_geometrically_with_the_nodes():
     assert errors[-1] < 1e-8
 
 
-def test_the_landing_linearises_once_per_step_and_not_at_its_last_iterate():
-    """The last iterate is only checked (its defects and miss): f alone, no Jacobians; a
-    step's iterate that is not the last is then linearised once."""
+class _Counted:
+    """A control system that records which of its evaluations a landing asks for."""
+
+    def __init__(self, system):
+        self.system, self.calls = system, []
+        self.names, self.n, self.p = system.names, system.n, system.p
+
+    def controls(self, x, v_t):
+        return self.system.controls(x, v_t)
+
+    def velocity(self, x, u):
+        self.calls.append("velocity")
+        return self.system.velocity(x, u)
+
+    def linearised(self, x, u):
+        self.calls.append("linearised")
+        return self.system.linearised(x, u)
+
+
+def _counted_landing(name: str, nodes: int):
     from motionsketch_cli.landing import land_on_nodes
     from motionsketch_cli.systems import control_system
 
-    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
     model = compile_problem(problem)
-    plan = solve(problem, compiled=model, method="steady", nodes=24).spectral
-
-    class Counted:
-        def __init__(self, system):
-            self.system, self.calls = system, []
-            self.names, self.n, self.p = system.names, system.n, system.p
-
-        def controls(self, x, v_t):
-            return self.system.controls(x, v_t)
-
-        def velocity(self, x, u):
-            self.calls.append("velocity")
-            return self.system.velocity(x, u)
-
-        def linearised(self, x, u):
-            self.calls.append("linearised")
-            return self.system.linearised(x, u)
-
-    counted = Counted(control_system(model))
+    plan = solve(problem, compiled=model, method="steady", nodes=nodes).spectral
+    counted = _Counted(control_system(model))
     u = counted.controls(plan.v, plan.velocity.values)
     landed = land_on_nodes(counted, plan.M, u, start=plan.v[0], goal=plan.v[-1], v=plan.v)
+    return landed, counted.calls
+
+
+def test_the_landing_linearises_once_then_takes_chord_steps():
+    """The unicycle's landing: one linearisation, then chord steps on its factors, each
+    dividing the residual by CHORD_GAIN or more and costing f alone (as does the check of
+    the last iterate), down to 1e-12."""
+    from motionsketch_cli.landing import CHORD_GAIN
+
+    landed, calls = _counted_landing("unicycle_parallel_park", 24)
     steps = landed.iterations
-    assert landed.converged and steps >= 2  # the unicycle's landing takes steps
-    assert counted.calls == ["linearised"] + ["velocity", "linearised"] * (steps - 1) \
-        + ["velocity"]
+    assert landed.converged and steps >= 3  # the unicycle's landing takes steps
+    assert calls == ["linearised"] + ["velocity"] * steps
+    gains = np.array(landed.misses[1:-1]) / np.array(landed.misses[2:])
+    assert (gains >= CHORD_GAIN).all()
     assert landed.misses[-1] < 1e-12
+
+
+def test_a_chord_step_that_gains_too_little_is_followed_by_a_full_one():
+    """two_link_circular: after the first chord step the next gains less than CHORD_GAIN
+    (the residual nears the constraints' floor), so the next step linearises again."""
+    from motionsketch_cli.landing import CHORD_GAIN
+
+    landed, calls = _counted_landing("two_link_circular", 16)
+    m = landed.misses
+    poor = [j for j in range(2, len(m)) if m[j] * CHORD_GAIN > m[j - 1]]
+    assert landed.converged and poor
+    # the evaluations: f at each iterate, f's Jacobians at the first and after a poor gain
+    full = {0} | {j for j in poor if j < len(m) - 1}
+    want = [c for j in range(len(m)) for c in
+            (["linearised"] if j == 0 else ["velocity"] + (["linearised"] if j in full else []))]
+    assert calls == want
 
 
 def test_the_differences_converge_onto_the_chebyshev_plan():
@@ -384,10 +411,14 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
     error, which no step corrects: where the miss lies along the normals the last Gramian
     dropped, the landing stops without the step the stall test needed (the same landed
     controls, one linearisation fewer); where it lies along the constraints (the rail and
-    the benchmark arm: curvature of the last step, not drift) the step is still taken."""
+    the benchmark arm: curvature of the last step, not drift) the step is still taken.
+    Full steps only (CHORD_GAIN infinite): a chord step leaves defects, so that the miss is
+    not the end point's alone and the test does not apply after one."""
     import yaml
 
     from motionsketch_cli import landing
+
+    monkeypatch.setattr(landing, "CHORD_GAIN", np.inf)
 
     data = yaml.safe_load((PROBLEMS / f"{name}.yaml").read_text())
     data.setdefault("metric", {})["form"] = form
