@@ -480,7 +480,10 @@ def land_on_nodes(
     L, B and a dense LU -- while each divides the residual by CHORD_GAIN or more (a chord
     iteration: linear, at a rate of the first change's size, ~1e-3 of u; the unicycle's
     three full steps were 0.9 of its 1.2 ms landing).  Where one does not, the next step is
-    a full one again.  An energy landing's free steps are all full.
+    a full one again.  An energy landing's free steps are all full, and so are the steps
+    of a system whose Gramian drops directions (holonomic constraints: the stale normals of
+    a chord step let its changes leak across the current ones, and two_link_vertical's
+    landed energy moved by 1.8e-7, its final-state error from 5.5e-10 to 2.1e-9).
     """
     begin = time.perf_counter()
     u = np.array(u, dtype=float)
@@ -563,7 +566,7 @@ def land_on_nodes(
         du = (mu @ WJ).reshape(M, p)
         if it < free:
             du = du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p) - u
-        else:
+        elif normals.shape[1] == 0:  # a Gramian of full rank (no holonomic normals)
             chord = (lu, end, B, WJ, gramian)
         dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
         u = u + du

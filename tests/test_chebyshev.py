@@ -185,20 +185,22 @@ def test_the_landing_linearises_once_then_takes_chord_steps():
     assert landed.misses[-1] < 1e-12
 
 
-def test_a_chord_step_that_gains_too_little_is_followed_by_a_full_one():
-    """two_link_circular: after the first chord step the next gains less than CHORD_GAIN
-    (the residual nears the constraints' floor), so the next step linearises again."""
-    from motionsketch_cli.landing import CHORD_GAIN
+def test_full_landing_steps_after_a_poor_gain_and_where_the_gramian_drops_normals(
+        monkeypatch):
+    """Brockett with CHORD_GAIN raised above its chord steps' gains: every step after a poor
+    gain linearises again; two_link_circular (holonomic: its Gramian drops the constraints'
+    normals) takes full steps only."""
+    from motionsketch_cli import landing
 
+    landed, calls = _counted_landing("brockett", 16)
+    gains = np.array(landed.misses[:-1]) / np.array(landed.misses[1:])
+    assert calls.count("linearised") == 1 and len(gains) >= 2
+    monkeypatch.setattr(landing, "CHORD_GAIN", float(gains[1:].min()) * 2)
+    again, calls = _counted_landing("brockett", 16)
+    assert calls.count("linearised") > 1 and again.converged
     landed, calls = _counted_landing("two_link_circular", 16)
-    m = landed.misses
-    poor = [j for j in range(2, len(m)) if m[j] * CHORD_GAIN > m[j - 1]]
-    assert landed.converged and poor
-    # the evaluations: f at each iterate, f's Jacobians at the first and after a poor gain
-    full = {0} | {j for j in poor if j < len(m) - 1}
-    want = [c for j in range(len(m)) for c in
-            (["linearised"] if j == 0 else ["velocity"] + (["linearised"] if j in full else []))]
-    assert calls == want
+    assert landed.converged and calls == ["linearised"] + ["velocity", "linearised"] * (
+        landed.iterations - 1) + ["velocity"]
 
 
 def test_the_differences_converge_onto_the_chebyshev_plan():
