@@ -74,6 +74,9 @@ def _to_coefficients(M: int) -> np.ndarray:
 
 def coefficients(values: np.ndarray) -> np.ndarray:
     """The Chebyshev coefficients (along axis 0) of the interpolant of nodal ``values``."""
+    values = np.asarray(values)
+    if values.ndim == 2:  # the same product as tensordot's, without its reshaping
+        return _to_coefficients(len(values)) @ values
     return np.tensordot(_to_coefficients(len(values)), values, axes=1)
 
 

@@ -143,6 +143,21 @@ class ChebyshevGrid(_FixedEnds):
         v = self.curve(y)
         return v[1:-1], (self.D @ v)[1:-1], (self.D2 @ v)[1:-1]
 
+    def linearise(self, lagrangian: Lagrangian, y: np.ndarray, k: float, shift: float
+                  ) -> tuple[np.ndarray, tuple[np.ndarray, ...], DenseLU] | None:
+        """(R, the blocks, the factorised Jacobian) in one native call where the Lagrangian
+        has one (``linearise_lu``: its terms, this grid's matrix and getrf without leaving
+        C; the same numbers as :meth:`factorise` on :meth:`CovariantSystem.linearisation`'s
+        blocks), else None."""
+        fused = getattr(lagrangian, "linearise_lu", None)
+        if fused is None or self._native is None:
+            return None
+        out = fused(*self.points(y), k, self._native, shift)
+        if out is None:
+            return None
+        R, Rx, Rp, G, lu = out
+        return R.ravel(), (Rx, Rp, G), lu
+
     def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
                   ) -> DenseLU:
         """dR_i/dv_j = R_x,i delta_ij + R_p,i D_ij + G_i D2_ij, minus shift G_i delta_ij.
@@ -212,8 +227,19 @@ class CovariantSystem:
         numpy.linalg.LinAlgError
             If the matrix is singular or not finite.
         """
+        R, _, lu = self.linearise_blocks(y, shift)
+        return R, lu
+
+    def linearise_blocks(self, y: np.ndarray, shift: float = 0.0
+                         ) -> tuple[np.ndarray, tuple[np.ndarray, ...], BandedLU | DenseLU]:
+        """:meth:`linearise` and the Jacobian's blocks (:meth:`linearisation`), for another
+        shift's :meth:`factorise`; in one native call where the grid has one."""
+        fused = getattr(self.grid, "linearise", None)
+        out = None if fused is None else fused(self.lagrangian, y, self.k, shift)
+        if out is not None:
+            return out
         R, blocks = self.linearisation(y)
-        return R, self.factorise(blocks, shift)
+        return R, blocks, self.factorise(blocks, shift)
 
     def linearisation(self, y: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
         """R(y) and the Jacobian's blocks (R_x, R_p, G) at every point: one evaluation of the
@@ -242,6 +268,13 @@ class DenseLU:
         self.lu, self.piv, info = dgetrf(A, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
+
+    @classmethod
+    def from_factors(cls, lu: np.ndarray, piv: np.ndarray) -> DenseLU:
+        """The factors getrf left (Fortran order; 0-based pivots, scipy's convention)."""
+        self = cls.__new__(cls)
+        self.lu, self.piv = lu, piv
+        return self
 
     def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
         """The solution x of A x = rhs (with ``transposed``: of A^T x = rhs)."""

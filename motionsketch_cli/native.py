@@ -68,7 +68,59 @@ _HEADER = r"""
 %(table)s
 """
 
-_METRIC = r"""
+_CHEBYSHEV_BODY = r"""
+/* The Chebyshev grid's Jacobian dR_i/dv_j = D_ij R_p,i + D2_ij G_i + delta_ij (R_x,i -
+   shift G_i) (geodesic.ChebyshevGrid.factorise), M interior nodes of n states, written in
+   column-major order for LAPACK's getrf. */
+int ms_chebyshev_jacobian(int M, int n, const double *D, const double *D2, const double *Rx,
+                          const double *Rp, const double *G, double shift, double *J)
+{
+    const int64_t size = (int64_t)M * n;
+    for (int j = 0; j < M; j++)
+        for (int b = 0; b < n; b++) {
+            double *column = J + (j * n + b) * size;
+            for (int i = 0; i < M; i++) {
+                const double d = D[i * M + j], d2 = D2[i * M + j];
+                const double *rp = Rp + (i * n) * n + b, *g = G + (i * n) * n + b;
+                double *out = column + i * n;
+                for (int a = 0; a < n; a++) out[a] = d * rp[a * n] + d2 * g[a * n];
+                if (i == j) {
+                    const double *rx = Rx + (i * n) * n + b;
+                    for (int a = 0; a < n; a++) out[a] += rx[a * n] - shift * g[a * n];
+                }
+            }
+        }
+    return 0;
+}
+"""
+_CHEBYSHEV = "\n#include <stdint.h>\n" + _CHEBYSHEV_BODY
+
+#: A table library's Newton matrix in the same call as its terms: the Chebyshev Jacobian
+#: assembled from the blocks just computed and factorised by LAPACK's getrf, called through
+#: the pointer scipy exports (:func:`_lapack`), so that no block leaves C in between.
+_CHEBYSHEV_LU = _CHEBYSHEV_BODY + r"""
+typedef void (*ms_getrf)(int *m, int *n, double *a, int *lda, int *ipiv, int *info);
+
+/* J of the blocks (ms_chebyshev_jacobian), factorised in place with 0-based pivots (scipy's
+   convention); -1 where J is not finite, else getrf's info. */
+static int chebyshev_lu(int M, int n, const double *D, const double *D2, const double *Rx,
+                        const double *Rp, const double *G, double shift, double *J, int *piv,
+                        ms_getrf getrf)
+{
+    int size = M * n, info = 0;
+    ms_chebyshev_jacobian(M, n, D, D2, Rx, Rp, G, shift, J);
+    for (int64_t i = 0; i < (int64_t)size * size; i++)
+        if (!isfinite(J[i])) return -1;
+    getrf(&size, &size, J, &size, piv, &info);
+    for (int i = 0; i < size; i++) piv[i] -= 1;
+    return info;
+}
+"""
+
+
+
+
+_METRIC = _CHEBYSHEV_LU + r"""
 /* The jet of G = k A + B at one point from the table u: w_e = k u[kA_e] + u[B_e], then the
    gathers (G: n n, dG: r n n, ddG: r r n n). */
 static void jet(int n, int r, int ne, const int64_t *kA, const int64_t *Bi, const int64_t *iG,
@@ -174,6 +226,20 @@ int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const 
             }
     }
     return 0;
+}
+
+/* ms_linearise and the Chebyshev grid's Newton matrix of its blocks, factorised
+   (chebyshev_lu): one call a Newton step. */
+int ms_linearise_lu(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
+                    const int64_t *Bi, const int64_t *iG, const int64_t *idG,
+                    const int64_t *iddG, double k, const double *x, const double *p,
+                    const double *a, double *R, double *Rx, double *Rp, double *G,
+                    double *dGpout, double *work, const double *D, const double *D2,
+                    double shift, double *J, int *piv, ms_getrf getrf)
+{
+    ms_linearise(M, n, r, nu, ne, act, kA, Bi, iG, idG, iddG, k, x, p, a, R, Rx, Rp, G, dGpout,
+                 work);
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf);
 }
 """
 
@@ -454,7 +520,7 @@ static void projected_point(int n, int m, int r, const int64_t *act, const doubl
 }
 """
 
-_PROJECTOR = PROJECTOR_CORE + r"""
+_PROJECTOR = PROJECTOR_CORE + _CHEBYSHEV_LU + r"""
 /* DD and Hzz from a table's ddA (r r n m, derivative axes over act): ctx is ddA. */
 static void along_table(const void *ctx, int n, int m, int r, const int64_t *act,
                         const double *pp, const double *z, const double *w, double *DD,
@@ -517,36 +583,20 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
     }
     return 0;
 }
-"""
 
-_CHEBYSHEV = r"""
-#include <stdint.h>
-
-/* The Chebyshev grid's Jacobian dR_i/dv_j = D_ij R_p,i + D2_ij G_i + delta_ij (R_x,i -
-   shift G_i) (geodesic.ChebyshevGrid.factorise), M interior nodes of n states, written in
-   column-major order for LAPACK's getrf. */
-int ms_chebyshev_jacobian(int M, int n, const double *D, const double *D2, const double *Rx,
-                          const double *Rp, const double *G, double shift, double *J)
+/* ms_projector (with a) and the Chebyshev grid's Newton matrix of its blocks, factorised
+   (chebyshev_lu): one call a Newton step. */
+int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
+                    const int64_t *idA, const int64_t *iddA, double k, const double *x,
+                    const double *p, const double *a, double *Gout, double *bR, double *Rx,
+                    double *Rp, double *cUout, double *work, const double *D,
+                    const double *D2, double shift, double *J, int *piv, ms_getrf getrf)
 {
-    const int64_t size = (int64_t)M * n;
-    for (int j = 0; j < M; j++)
-        for (int b = 0; b < n; b++) {
-            double *column = J + (j * n + b) * size;
-            for (int i = 0; i < M; i++) {
-                const double d = D[i * M + j], d2 = D2[i * M + j];
-                const double *rp = Rp + (i * n) * n + b, *g = G + (i * n) * n + b;
-                double *out = column + i * n;
-                for (int a = 0; a < n; a++) out[a] = d * rp[a * n] + d2 * g[a * n];
-                if (i == j) {
-                    const double *rx = Rx + (i * n) * n + b;
-                    for (int a = 0; a < n; a++) out[a] += rx[a * n] - shift * g[a * n];
-                }
-            }
-        }
-    return 0;
+    ms_projector(M, n, m, r, nu, act, iA, idA, iddA, k, 1, x, p, a, Gout, bR, Rx, Rp, cUout,
+                 work);
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf);
 }
 """
-
 
 class ChebyshevJacobian:
     """The Chebyshev grid's dense Jacobian assembled in C (one call instead of the stacked
@@ -556,7 +606,7 @@ class ChebyshevJacobian:
     def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray) -> None:
         self.M = len(D)
         self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
-        self._fixed = (self._D.ctypes.data, self._D2.ctypes.data)
+        self._fixed = self.addresses = (self._D.ctypes.data, self._D2.ctypes.data)
         self._call = lib.ms_chebyshev_jacobian
         self._call.argtypes = [INT] * 2 + [PTR] * 5 + [ctypes.c_double, PTR]
         self._call.restype = INT
@@ -702,6 +752,40 @@ class Arena:
         return found
 
 
+@functools.cache
+def _lapack(name: str) -> int:
+    """The address of LAPACK's ``name`` as scipy exports it (``scipy.linalg.cython_lapack``:
+    the same routine its wrappers call), for C to call."""
+    from scipy.linalg import cython_lapack
+
+    capsule = cython_lapack.__pyx_capi__[name]
+    api = ctypes.pythonapi
+    get_name, get_pointer = api.PyCapsule_GetName, api.PyCapsule_GetPointer
+    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+    get_pointer.restype = ctypes.c_void_p
+    get_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+    return get_pointer(capsule, get_name(capsule))
+
+
+def _lu_arena(n: int) -> Arena:
+    """The blocks a Chebyshev Newton matrix's LU and its int32 pivots are written to by C
+    (:meth:`NativeTerms.linearise_lu`), apart from the terms' (whose point counts may be a
+    grid of differences': no (M n)^2 there)."""
+    return Arena(lambda M: (M * n) ** 2 + M * n)
+
+
+def _factors(block: np.ndarray, size: int, info: int) -> Any:
+    """The DenseLU of the factors C left in ``block`` (the LU, then the int32 pivots)."""
+    from .geodesic import DenseLU
+
+    if info != 0:
+        raise np.linalg.LinAlgError("the matrix is not finite" if info < 0 else
+                                    f"the matrix is singular (getrf info {info})")
+    lu = block[:size * size].reshape(size, size, order="F").copy(order="F")
+    piv = block[size * size:].view(np.int32)[:size].copy()
+    return DenseLU.from_factors(lu, piv)
+
+
 class NativeTerms:
     """R, R_x, R_p and G (:meth:`linearise`), G and b (:meth:`split`) of the energy
     p^T G p, from the compiled table of a model's generated metric (``native_metric``)."""
@@ -714,9 +798,10 @@ class NativeTerms:
         self._keep = (np.ascontiguousarray(active, dtype=np.int64), kA, B, iG, idG, iddG)
         self.ne = len(kA)
         r, n2 = self.r, n * n
-        work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
+        work = self._work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # C's scratch
         # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        self._lus = _lu_arena(n)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
         self._lin.argtypes = [INT] * 5 + [PTR] * 6 + [ctypes.c_double] + [PTR] * 9
@@ -724,6 +809,9 @@ class NativeTerms:
         self._split = lib.ms_split
         self._split.argtypes = [INT] * 5 + [PTR] * 5 + [ctypes.c_double] + [PTR] * 5
         self._split.restype = INT
+        self._lin_lu = lib.ms_linearise_lu
+        self._lin_lu.argtypes = self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 3
+        self._lin_lu.restype = INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, ...]:
@@ -740,6 +828,34 @@ class NativeTerms:
             out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
         return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
                 out[mn + 3 * mnn:].reshape(M, self.r, n))
+
+    def linearise_lu(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float,
+                     jacobian: ChebyshevJacobian, shift: float) -> tuple:
+        """:meth:`linearise`'s terms and the Chebyshev grid's Newton matrix of their blocks
+        (:meth:`ChebyshevJacobian.__call__`) factorised, in one call: (R, R_x, R_p, G,
+        (d_m G) p, lu) with lu a :class:`geodesic.DenseLU`.
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If the matrix is singular or not finite.
+        """
+        M, n = np.shape(x)
+        mn, mnn, mrn = M * n, M * n * n, M * self.r * n
+        with self._arena.lock, self._lus.lock:
+            block, at = self._arena.block(M)
+            factors, fat = self._lus.block(M)
+            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
+            info = self._lin_lu(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
+                                at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
+                                at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
+                                at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn),
+                                *jacobian.addresses, float(shift), fat, fat + 8 * mn * mn,
+                                _lapack("dgetrf"))
+            out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
+            lu = _factors(factors, mn, info)
+        return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
+                out[mn + 3 * mnn:].reshape(M, self.r, n), lu)
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         M, n = np.shape(x)
@@ -798,14 +914,19 @@ class NativeProjector:
                       *(np.ascontiguousarray(g, dtype=np.int64) for g in gathers))
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         r, nm, n2 = self.r, n * m, n * n
-        work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m + 7 * n
-                + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
+        work = self._work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m
+                             + 7 * n + 5 * r * n + 4 * r * m + r * r)  # C's scratch
         # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        self._lus = _lu_arena(n)
         self._call = lib.ms_projector
         self._call.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double, INT]
                                + [PTR] * 9)
         self._call.restype = INT
+        self._call_lu = lib.ms_projector_lu
+        self._call_lu.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double] + [PTR] * 11
+                                  + [ctypes.c_double] + [PTR] * 3)
+        self._call_lu.restype = INT
         # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
         scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m + n
         self._system = Arena(lambda M: 3 * M * n + 2 * M * n2 + scratch)
@@ -828,6 +949,30 @@ class NativeProjector:
             out = block[2 * mn:3 * mn + (2 * mnn if first else mnn)].copy()
         P, f = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
         return (P, f, out[mnn + mn:].reshape(M, n, n)) if first else (P, f)
+
+    def linearise_lu(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float,
+                     jacobian: ChebyshevJacobian, shift: float) -> tuple:
+        """:meth:`terms` with ``a`` and the Chebyshev grid's Newton matrix factorised, in one
+        call: (G, R, R_x, R_p, (d_r G) p, lu) (:meth:`NativeTerms.linearise_lu`)."""
+        M, n = np.shape(x)
+        mn, mnn, r = M * n, M * n * n, self.r
+        outputs = 4 * mn + 3 * mnn + M * r * n
+        with self._arena.lock, self._lus.lock:
+            block, at = self._arena.block(M)
+            factors, fat = self._lus.block(M)
+            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
+            info = self._call_lu(M, n, self.m, r, self.nu, *self._addresses, float(k), at,
+                                 at + 8 * mn, at + 16 * mn, at + 24 * mn,
+                                 at + 8 * (3 * mn + mnn), at + 8 * (4 * mn + mnn),
+                                 at + 8 * (4 * mn + 2 * mnn), at + 8 * (4 * mn + 3 * mnn),
+                                 at + 8 * outputs, *jacobian.addresses, float(shift),
+                                 fat, fat + 8 * mn * mn, _lapack("dgetrf"))
+            out = block[3 * mn:outputs].copy()
+            lu = _factors(factors, mn, info)
+        rest = out[mnn + mn:]
+        return (out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n),
+                rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
+                rest[2 * mnn:].reshape(M, r, n), lu)
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:

@@ -290,8 +290,10 @@ def pseudo_transient(
             return y, times, curves, tried - 1, True
         try:
             if blocks is None:
-                R, blocks = system.linearisation(y)
-            dy = system.factorise(blocks, shift=1.0 / ds).solve(-R)
+                R, blocks, lu = system.linearise_blocks(y, shift=1.0 / ds)
+            else:
+                lu = system.factorise(blocks, shift=1.0 / ds)
+            dy = lu.solve(-R)
             step = float(np.abs(dy).max())
         except np.linalg.LinAlgError:
             step = np.inf

@@ -263,3 +263,35 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
     assert cleared.exit_code == 0 and f"removed {2 + len(kept)} entries" in cleared.stdout
     assert not native_libraries() and not any((cache_dir() / "native").glob("*.sha256"))
     native._built.cache_clear()
+
+
+@pytest.mark.parametrize(("name", "form"), [("brockett", Riemannian),
+                                            ("three_link_rail", ProjectorRiemannian)])
+def test_the_fused_newton_matrix_is_the_separate_one(name, form):
+    """One native call for the terms, the Chebyshev Jacobian and its LU (getrf through
+    scipy's pointer) gives the numbers of the three separate steps, bit for bit; a matrix
+    that is not finite raises as DenseLU does."""
+    from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = compile_problem(problem)
+    lagrangian = form(model)
+    grid = ChebyshevGrid(16, problem.start, problem.goal)
+    system = CovariantSystem(grid, lagrangian, 300.0)
+    y = model.sketch(grid.t)[1:-1].ravel()
+    fused = grid.linearise(lagrangian, y, 300.0, 7.0)
+    assert fused is not None
+    R, blocks = system.linearisation(y)
+    lu = system.factorise(blocks, 7.0)
+    np.testing.assert_array_equal(fused[0], R)
+    for got, want in zip(fused[1], blocks, strict=True):
+        np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(fused[2].lu, lu.lu)
+    np.testing.assert_array_equal(fused[2].piv, lu.piv)
+    rhs = np.random.default_rng(2).normal(size=R.shape)
+    np.testing.assert_array_equal(fused[2].solve(rhs), lu.solve(rhs))
+    np.testing.assert_array_equal(system.linearise_blocks(y, 7.0)[0], R)  # the one Newton uses
+    bad = y.copy()
+    bad[0] = np.inf
+    with pytest.raises(np.linalg.LinAlgError):
+        grid.linearise(lagrangian, bad, 300.0, 7.0)

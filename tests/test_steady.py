@@ -11,6 +11,7 @@ from motionsketch_cli import compile_problem, load_problem, solve
 from motionsketch_cli.lagrangian import ProjectorRiemannian
 from motionsketch_cli.steady import solve_steady
 
+from .conftest import PROBLEMS
 from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, perturbed, sketch_on
 
 SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
@@ -201,3 +202,25 @@ def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
     assert free.converged and free.first_step > 1e-3 * (1 + np.abs(y).max())
     far = newton(system, y, max_first=1e-3)
     assert not far.converged and far.iterations == 1 and far.first_step == free.first_step
+
+
+@pytest.mark.parametrize("name", ["brockett", "unicycle_parallel_park"])
+def test_the_metric_k_derivative_at_rest_is_the_evaluated_one(name):
+    """G = k A + B: where R = k R_A + R_B vanishes (a converged plan), dR/dk = R_A = -R_B / k
+    from one evaluation; the same as R(1) - R(0) up to the plan's residual."""
+    from motionsketch_cli.geodesic import ChebyshevGrid
+    from motionsketch_cli.lagrangian import Riemannian, residual
+
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = compile_problem(problem)
+    s = solve(problem, compiled=model, method="steady")
+    lagrangian, k = Riemannian(model), s.steady.k_reached
+    grid = ChebyshevGrid(s.spectral.M, problem.start, problem.goal)
+    x, p, a = grid.points(s.spectral.v[1:-1].ravel())
+    left = np.abs(residual(lagrangian, x, p, a, k)).max()
+    evaluated = lagrangian.k_derivative(x, p, a)
+    at_rest = lagrangian.k_derivative_at_rest(x, p, a, k)
+    scale = np.abs(evaluated).max()
+    assert left < 1e-8 * k * scale  # a zero of R, to Newton's tolerance
+    np.testing.assert_allclose(at_rest, evaluated, atol=2 * left / k + 1e-12 * scale)
+    np.testing.assert_array_equal(lagrangian.k_derivative_at_rest(x, p, a, 0.0), evaluated)
