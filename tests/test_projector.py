@@ -282,13 +282,13 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
     assert usual.solver.warm_ds0 == DS0  # a file's own value
 
     counted = []
-    linearisation = geodesic.CovariantSystem.linearisation  # every evaluation of the terms
+    linearise = geodesic.CovariantSystem.linearise_blocks  # every evaluation of the terms
 
     def counting(self, *args, **kwargs):
         counted.append(1)
-        return linearisation(self, *args, **kwargs)
+        return linearise(self, *args, **kwargs)
 
-    monkeypatch.setattr(geodesic.CovariantSystem, "linearisation", counting)
+    monkeypatch.setattr(geodesic.CovariantSystem, "linearise_blocks", counting)
     runs = {}
     for name, problem in (("longer", problem_from_text(rail)), ("usual", usual)):
         counted.clear()
@@ -313,7 +313,8 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
     system = geodesic.CovariantSystem(grid, lagrangian_for(model), 30.0)
     y0 = model.sketch(grid.t)[1:-1].ravel()
     calls = []
-    for name in ("linearisation", "factorise"):
+    fused = grid.linearise(system.lagrangian, y0, 30.0, 1.0) is not None  # one native call
+    for name in ("linearise_blocks", "factorise"):
         method = getattr(geodesic.CovariantSystem, name)
         monkeypatch.setattr(geodesic.CovariantSystem, name,
                             lambda self, *a, _m=method, _n=name, **kw:
@@ -321,7 +322,9 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
     y, times, curves, tried, ok = steady.pseudo_transient(system, y0.copy(), s_end=0.1)
     accepted = len(times) - 1
     assert ok and tried > accepted  # measured: 7 tried, 6 accepted (one step cut)
-    assert calls.count("linearisation") == accepted and calls.count("factorise") == tried
+    # an evaluation (with its factorisation) per accepted step, a factorisation alone per cut
+    refactorised = calls.count("factorise") - (0 if fused else accepted)
+    assert calls.count("linearise_blocks") == accepted and refactorised == tried - accepted
     # the same flow as evaluating again at every try
     monkeypatch.undo()
     again = y0.copy()

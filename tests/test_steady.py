@@ -49,14 +49,12 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     # R is affine in k, so dR/dk is exact
     dk = (system.at_k(problem.k + 1).residual(y) - system.at_k(problem.k - 1).residual(y)) / 2
     assert np.allclose(system.k_derivative(y), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
-    # where R vanishes the Lagrangian may take dR/dk from that (the projector's -a/(k - 1)):
-    # at y, away from the solution, the two differ by what R is there
+    # where R vanishes the Lagrangian may take dR/dk from that (the projector's -R_1/(k - 1),
+    # the metric's -R_0/k): at y, away from the solution, the two differ by what R is there
     rest = system.k_derivative(y, at_rest=True)
-    if isinstance(system.lagrangian, ProjectorRiemannian):
-        np.testing.assert_allclose(rest, system.k_derivative(y) - R / (problem.k - 1),
-                                   atol=1e-9 * np.abs(dk).max())
-    else:
-        np.testing.assert_array_equal(rest, system.k_derivative(y))
+    one = 1 if isinstance(system.lagrangian, ProjectorRiemannian) else 0
+    np.testing.assert_allclose(rest, system.k_derivative(y) - R / (problem.k - one),
+                               atol=1e-9 * np.abs(dk).max())
     # and G^-1 R is the method of lines' right-hand side (eq. 9)
     flow_rhs = discretisation(compiled, problem, N).rhs(0.0, y)
     assert system.flow_speed(y) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
