@@ -352,6 +352,7 @@ def solve_steady(
     natural: bool = False,
     warm_ds0: float = DS0,
     settle: Callable[[np.ndarray], bool] | None = None,
+    abandon_warm: Callable[[np.ndarray], bool] | None = None,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -380,6 +381,9 @@ def solve_steady(
         Asked once in the last stage with its curve, as soon as Newton's step is below
         STAGE_XTOL: True ends the solve there (``settled``; :func:`newton`) -- the Chebyshev
         solve's test that the curve is under-resolved and will be refined.
+    abandon_warm : callable, optional
+        Asked once with the warm-up's last curve: True stops before any Newton stage
+        (``abandoned`` with ``k_reached`` 0; the warm-up's curve is kept).
     """
     begin = time.perf_counter()
     k = float(k)
@@ -408,6 +412,8 @@ def solve_steady(
                 message = (f"the warm-up flow at k = {current:g} stalled at s = "
                            f"{warm_times[-1]:.3g} of {warm_s:g}; ")
         warm_wall = time.perf_counter() - begin
+        if warm_steps and abandon_warm is not None and abandon_warm(full.curve(y)):
+            abandoned, stages = True, max_stages  # no stage: the nodes are already too few
         while stages < max_stages:
             stages += 1
             system = full.at_k(current)
@@ -460,6 +466,8 @@ def solve_steady(
         message += f"Newton converged at k = {k:g}, but on a curve where {why}"
     elif converged:
         message += f"Newton converged at k = {k:g} ({total} iterations, {stages} stages)"
+    elif abandoned and reached is None:
+        message += f"abandoned after the warm-up at k = {current:g}: the grid is too coarse"
     elif reached is None:
         message += f"Newton did not converge at k = {current:g} from the initial curve"
     elif abandoned:
@@ -537,6 +545,12 @@ ABANDON = 30.0
 #: of the curve, its error ~1e-6, hence the margin): panda_obstacle refines 32 -> 40 -> 48
 #: nodes at its target k, each solve to 1e-11 took 3-4 iterations.
 SETTLE = 3.0
+#: ... and before its first Newton stage where the warm-up's curve already has a tail over
+#: WARM_ABANDON * TAIL_TOL.  That curve is not yet a geodesic and its tail a rougher
+#: measure, hence the wider margin: on 16 nodes the shipped problems resolved there end
+#: their warm-ups at tails up to 5.4e-4 (two_link_circular), the unicycle at 7.1e-3, the
+#: car at 3.3e-2 (its Newton at k_w then fails after 10 iterations).
+WARM_ABANDON = 1000.0
 
 
 def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
@@ -635,8 +649,8 @@ def solve_on_nodes(
     M = nodes or NODES_START
     ends = sketch(np.array([0.0, 1.0]))
 
-    def too_few(v: np.ndarray) -> bool:  # the tails keep their size along k (issue 10)
-        return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > ABANDON * tail_tol
+    def too_few(v: np.ndarray, margin: float = ABANDON) -> bool:  # tails keep their size in k
+        return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > margin * tail_tol
 
     def unresolved(v: np.ndarray) -> bool:  # it will be refined: no need for its last digits
         return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > SETTLE * tail_tol
@@ -646,7 +660,7 @@ def solve_on_nodes(
                             warm_s=warm_s, lagrangian=lagrangian,
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
                             warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0,
-                            settle=unresolved)
+                            settle=unresolved, abandon_warm=lambda v: too_few(v, WARM_ABANDON))
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s
@@ -658,7 +672,7 @@ def solve_on_nodes(
                  else min(NODES_CAP, M + 8))
         if result.converged or result.abandoned:  # from the coarse plan, at its k
             v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
-            again = solve_steady(model, v1, k=k, k_start=result.k_reached,
+            again = solve_steady(model, v1, k=k, k_start=result.k_reached or result.warm_k,
                                  lagrangian=lagrangian, abandon=too_few, natural=natural,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]),
                                  settle=unresolved)

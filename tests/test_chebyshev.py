@@ -434,3 +434,26 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
     assert len(quick.correction.misses) == len(full.correction.misses) - stalls
     if stalls:  # the step it saved did not halve the miss
         assert full.correction.misses[-1] > 0.5 * full.correction.misses[-2]
+
+
+def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monkeypatch):
+    """The car's warm-up on 16 nodes ends at a tail of 3e-2: no Newton stage there (it failed
+    after 10 iterations), the next nodes at once; the same plan as the solve that tries them
+    (both end on 64 nodes), fewer iterations.  The circular arm's warm-up tail, 5e-4, is
+    under the margin: it converges on its 16 nodes."""
+    from motionsketch_cli import steady
+
+    problem = load_problem(PROBLEMS / "car_parking.yaml")
+    model = compile_problem(problem)
+    quick = solve(problem, compiled=model, method="steady", points=100)
+    monkeypatch.setattr(steady, "WARM_ABANDON", np.inf)
+    full = solve(problem, compiled=model, method="steady", points=100)
+    monkeypatch.undo()
+    assert quick.status == full.status == Status.FINISHED
+    assert quick.spectral.tried[0] == full.spectral.tried[0] == 16
+    assert len(quick.spectral.tried) < len(full.spectral.tried)
+    assert quick.spectral.M == full.spectral.M
+    assert quick.steady.iterations < full.steady.iterations
+    np.testing.assert_allclose(quick.spectral.v, full.spectral.v, atol=1e-8)
+    circular = solve(load_problem(PROBLEMS / "two_link_circular.yaml"), method="steady")
+    assert circular.spectral.tried == (16,)
