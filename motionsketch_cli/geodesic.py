@@ -23,8 +23,8 @@ from __future__ import annotations
 from functools import lru_cache
 
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
 
+from .factors import BandedLU, DenseLU
 from .lagrangian import Lagrangian, residual
 from .native import chebyshev_jacobian
 
@@ -257,47 +257,3 @@ class CovariantSystem:
             If the matrix is singular or not finite.
         """
         return self.grid.factorise(*blocks, shift)
-
-
-class DenseLU:
-    """LAPACK's LU factors (getrf) of a dense matrix, reusable (the Chebyshev grid's)."""
-
-    def __init__(self, A: np.ndarray) -> None:
-        if not np.isfinite(A).all():
-            raise np.linalg.LinAlgError("the matrix is not finite")
-        self.lu, self.piv, info = dgetrf(A, overwrite_a=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
-
-    @classmethod
-    def from_factors(cls, lu: np.ndarray, piv: np.ndarray) -> DenseLU:
-        """The factors getrf left (Fortran order; 0-based pivots, scipy's convention)."""
-        self = cls.__new__(cls)
-        self.lu, self.piv = lu, piv
-        return self
-
-    def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
-        """The solution x of A x = rhs (with ``transposed``: of A^T x = rhs)."""
-        x, info = dgetrs(self.lu, self.piv, rhs, trans=int(transposed))
-        if info != 0:
-            raise np.linalg.LinAlgError(f"getrs info {info}")
-        return x
-
-
-class BandedLU:
-    """LAPACK's LU factors (gbtrf) of a banded matrix given in its storage, reusable."""
-
-    def __init__(self, ab: np.ndarray, bw: int) -> None:
-        if not np.isfinite(ab).all():
-            raise np.linalg.LinAlgError("the matrix is not finite")
-        self.bw = bw
-        self.lu, self.piv, info = dgbtrf(ab, bw, bw, overwrite_ab=1)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"the matrix is singular (gbtrf info {info})")
-
-    def solve(self, rhs: np.ndarray) -> np.ndarray:
-        """The solution x of A x = rhs."""
-        x, info = dgbtrs(self.lu, self.bw, self.bw, rhs, self.piv)
-        if info != 0:
-            raise np.linalg.LinAlgError(f"gbtrs info {info}")
-        return x

@@ -56,7 +56,7 @@ from scipy.linalg import cho_solve_banded, cholesky_banded
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dsyevd, dtbtrs
 
 from . import chebyshev
-from .geodesic import DenseLU
+from .factors import DenseLU
 from .replay import rk4_step
 from .status import Status
 from .systems import ControlSystem

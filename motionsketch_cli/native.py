@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from .factors import DenseLU
+
 #: Environment variable: ``0`` keeps every model on the numpy path.
 NATIVE_ENV = "MSKETCH_NATIVE"
 #: Compiler flags (no -ffast-math: IEEE arithmetic, as numpy's).
@@ -776,8 +778,6 @@ def _lu_arena(n: int) -> Arena:
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
     """The DenseLU of the factors C left in ``block`` (the LU, then the int32 pivots)."""
-    from .geodesic import DenseLU
-
     if info != 0:
         raise np.linalg.LinAlgError("the matrix is not finite" if info < 0 else
                                     f"the matrix is singular (getrf info {info})")

@@ -379,8 +379,8 @@ def solve_steady(
         Chebyshev solve's test that its nodes are already too few.
     settle : callable, optional
         Asked once in the last stage with its curve, as soon as Newton's step is below
-        STAGE_XTOL: True ends the solve there (``settled``; :func:`newton`) -- the Chebyshev
-        solve's test that the curve is under-resolved and will be refined.
+        STAGE_XTOL: True ends the solve there, converged to that tolerance (:func:`newton`)
+        -- the Chebyshev solve's test that the curve is under-resolved and will be refined.
     abandon_warm : callable, optional
         Asked once with the warm-up's last curve: True stops before any Newton stage
         (``abandoned`` with ``k_reached`` 0; the warm-up's curve is kept).
@@ -412,9 +412,9 @@ def solve_steady(
                 message = (f"the warm-up flow at k = {current:g} stalled at s = "
                            f"{warm_times[-1]:.3g} of {warm_s:g}; ")
         warm_wall = time.perf_counter() - begin
-        if warm_steps and abandon_warm is not None and abandon_warm(full.curve(y)):
-            abandoned, stages = True, max_stages  # no stage: the nodes are already too few
-        while stages < max_stages:
+        # no stage where the warm-up's curve already says the nodes are too few
+        abandoned = bool(warm_steps and abandon_warm is not None and abandon_warm(full.curve(y)))
+        while stages < max_stages and not abandoned:
             stages += 1
             system = full.at_k(current)
             start = y if lu is None else _tangent(full.at_k(reached), lu, y, current)
@@ -652,15 +652,13 @@ def solve_on_nodes(
     def too_few(v: np.ndarray, margin: float = ABANDON) -> bool:  # tails keep their size in k
         return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > margin * tail_tol
 
-    def unresolved(v: np.ndarray) -> bool:  # it will be refined: no need for its last digits
-        return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > SETTLE * tail_tol
-
     def from_sketch(M: int) -> SteadyResult:
         return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
                             warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0,
-                            settle=unresolved, abandon_warm=lambda v: too_few(v, WARM_ABANDON))
+                            settle=lambda v: too_few(v, SETTLE),  # refined: no last digits
+                            abandon_warm=lambda v: too_few(v, WARM_ABANDON))
 
     result = first = from_sketch(M)
     tried, iterations, wall = [M], result.iterations, result.wall_time_s
@@ -675,7 +673,7 @@ def solve_on_nodes(
             again = solve_steady(model, v1, k=k, k_start=result.k_reached or result.warm_k,
                                  lagrangian=lagrangian, abandon=too_few, natural=natural,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]),
-                                 settle=unresolved)
+                                 settle=lambda v: too_few(v, SETTLE))
             if not (again.converged or again.abandoned):  # no way on from there
                 again = from_sketch(finer)
         else:
