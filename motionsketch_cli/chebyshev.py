@@ -184,7 +184,8 @@ def tail(values: np.ndarray, count: int = 3) -> float:
     are rounding) is measured against TAIL_FLOOR of the largest coefficient of all instead
     of its own, so that its rounding does not count as a lack of resolution."""
     a = np.abs(coefficients(values))
-    scale = np.maximum(a.max(axis=0), max(TAIL_FLOOR * float(a.max()), 1e-300))
+    largest = a.max(axis=0)
+    scale = np.maximum(largest, max(TAIL_FLOOR * float(largest.max()), 1e-300))
     return float((a[-count:].max(axis=0) / scale).max())
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -234,11 +235,11 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             R, lu = linearise(y)
             fresh, previous = True, np.inf
             continue
-        norm = float(np.linalg.norm(R))
+        norm = _norm(R)
         if reuse and (0 < theta < CHORD_THETA or (it == 1 and step <= close)):
             # a chord step: the residual alone
             R_chord = system.residual(y + dy)
-            if np.isfinite(R_chord).all() and float(np.linalg.norm(R_chord)) <= (1 - 1e-4) * norm:
+            if np.isfinite(R_chord).all() and _norm(R_chord) <= (1 - 1e-4) * norm:
                 y, R, previous, fresh = y + dy, R_chord, step, False
                 continue
         R_full, lu_full = linearise(y + dy)
@@ -266,9 +267,14 @@ def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, nor
     if not np.isfinite(R_trial).all():
         return False
     if natural:
-        return float(np.linalg.norm(lu.solve(-R_trial))) <= (1 - lam / 4) * float(
-            np.linalg.norm(dy))
-    return float(np.linalg.norm(R_trial)) <= (1 - 1e-4 * lam) * norm
+        return _norm(lu.solve(-R_trial)) <= (1 - lam / 4) * _norm(dy)
+    return _norm(R_trial) <= (1 - 1e-4 * lam) * norm
+
+
+def _norm(v: np.ndarray) -> float:
+    """|v|_2 of a vector: numpy's norm (sqrt of v . v, the same number) without its
+    dispatch, a few microseconds of each Newton step."""
+    return math.sqrt(float(v @ v))
 
 
 def pseudo_transient(
