@@ -761,11 +761,11 @@ def _lapack(name: str) -> int:
     from scipy.linalg import cython_lapack
 
     capsule = cython_lapack.__pyx_capi__[name]
+    # prototypes of their own: the shared ctypes.pythonapi functions keep their argtypes
     api = ctypes.pythonapi
-    get_name, get_pointer = api.PyCapsule_GetName, api.PyCapsule_GetPointer
-    get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
-    get_pointer.restype = ctypes.c_void_p
-    get_pointer.argtypes = [ctypes.py_object, ctypes.c_char_p]
+    get_name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(("PyCapsule_GetName", api))
+    get_pointer = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object, ctypes.c_char_p)(
+        ("PyCapsule_GetPointer", api))
     return get_pointer(capsule, get_name(capsule))
 
 
