@@ -311,6 +311,17 @@ static void mtv(int rows, int cols, const double *M, const double *x, double *y,
     }
 }
 
+/* C = A B (A: rows x inner, B: inner x cols), summed in inner order */
+static void mm(int rows, int inner, int cols, const double *A, const double *B, double *C)
+{
+    for (int i = 0; i < rows; i++)
+        for (int j = 0; j < cols; j++) {
+            double t = 0.0;
+            for (int l = 0; l < inner; l++) t += MX(A, i, l, inner) * MX(B, l, j, cols);
+            MX(C, i, j, cols) = t;
+        }
+}
+
 /* W = A^T A, its inverse, A^+ = W^-1 A^T (A: n x m) and Q = A A^+ (n x n); 0 where W is
    singular (F_c lost rank) */
 static int projector_at(int n, int m, const double *A, double *W, double *Winv, double *Ap,
@@ -329,12 +340,7 @@ static int projector_at(int n, int m, const double *A, double *W, double *Winv, 
             for (int l = 0; l < m; l++) t += MX(Winv, i, l, m) * MX(A, j, l, m);
             MX(Ap, i, j, n) = t;
         }
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            double t = 0.0;
-            for (int l = 0; l < m; l++) t += MX(A, i, l, m) * MX(Ap, l, j, n);
-            MX(Q, i, j, n) = t;
-        }
+    mm(n, m, n, A, Ap, Q);
     return 1;
 }
 
@@ -432,18 +438,8 @@ static void projector_point(int n, int m, int r, const int64_t *act, const doubl
     for (int i = 0; i < n; i++)
         bR[i] = ap[i] + c * (ap[i] - za[i]) + b[i];  /* R = G a + b */
     /* R_p = c (P D A^+ + its transpose) + c U_s in column act[s] - c U_s in row act[s] */
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < m; j++) {
-            double t = 0.0;
-            for (int l = 0; l < n; l++) t += MX(P, i, l, n) * MX(D, l, j, m);
-            MX(PD, i, j, m) = t;
-        }
-    for (int i = 0; i < n; i++)
-        for (int j = 0; j < n; j++) {
-            double t = 0.0;
-            for (int l = 0; l < m; l++) t += MX(PD, i, l, m) * MX(Ap, l, j, n);
-            MX(PDAp, i, j, n) = t;
-        }
+    mm(n, n, m, P, D, PD);
+    mm(n, m, n, PD, Ap, PDAp);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++)
             MX(RP, i, j, n) = c * (MX(PDAp, i, j, n) + MX(PDAp, j, i, n));
@@ -608,7 +604,7 @@ class ChebyshevJacobian:
     def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray) -> None:
         self.M = len(D)
         self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
-        self._fixed = self.addresses = (self._D.ctypes.data, self._D2.ctypes.data)
+        self.addresses = (self._D.ctypes.data, self._D2.ctypes.data)
         self._call = lib.ms_chebyshev_jacobian
         self._call.argtypes = [INT] * 2 + [PTR] * 5 + [ctypes.c_double, PTR]
         self._call.restype = INT
@@ -620,7 +616,7 @@ class ChebyshevJacobian:
         blocks[0], blocks[1], blocks[2] = Rx, Rp, G
         at = blocks.ctypes.data
         J = np.empty((M * n, M * n), order="F")
-        self._call(M, n, *self._fixed, at, at + 8 * M * n * n, at + 16 * M * n * n,
+        self._call(M, n, *self.addresses, at, at + 8 * M * n * n, at + 16 * M * n * n,
                    float(shift), J.ctypes.data)
         return J
 
@@ -798,7 +794,7 @@ class NativeTerms:
         self._keep = (np.ascontiguousarray(active, dtype=np.int64), kA, B, iG, idG, iddG)
         self.ne = len(kA)
         r, n2 = self.r, n * n
-        work = self._work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # C's scratch
+        work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
         # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._lus = _lu_arena(n)
@@ -914,8 +910,8 @@ class NativeProjector:
                       *(np.ascontiguousarray(g, dtype=np.int64) for g in gathers))
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         r, nm, n2 = self.r, n * m, n * n
-        work = self._work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m
-                             + 7 * n + 5 * r * n + 4 * r * m + r * r)  # C's scratch
+        work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m + 7 * n
+                + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
         # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
         self._lus = _lu_arena(n)
@@ -947,8 +943,7 @@ class NativeProjector:
                             at, at + 8 * mn, at + 16 * mn, at + 8 * (2 * mn + mnn),
                             at + 8 * (3 * mn + mnn), at + 8 * (3 * mn + 2 * mnn))
             out = block[2 * mn:3 * mn + (2 * mnn if first else mnn)].copy()
-        P, f = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
-        return (P, f, out[mnn + mn:].reshape(M, n, n)) if first else (P, f)
+        return projected_outputs(out, M, n, first)
 
     def linearise_lu(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float,
                      jacobian: ChebyshevJacobian, shift: float) -> tuple:
@@ -969,10 +964,7 @@ class NativeProjector:
                                  fat, fat + 8 * mn * mn, _lapack("dgetrf"))
             out = block[3 * mn:outputs].copy()
             lu = _factors(factors, mn, info)
-        rest = out[mnn + mn:]
-        return (out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n),
-                rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
-                rest[2 * mnn:].reshape(M, r, n), lu)
+        return (*projector_outputs(out, M, n, r, True), lu)
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:
@@ -992,12 +984,27 @@ class NativeProjector:
                        at + 8 * (4 * mn + 3 * mnn + M * r * n))
             out = block[3 * mn:(4 * mn + 3 * mnn + M * r * n) if second else 4 * mn + mnn
                         ].copy()
-        G, bR = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
-        if not second:
-            return G, bR
-        rest = out[mnn + mn:]
-        return (G, bR, rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
-                rest[2 * mnn:].reshape(M, r, n))
+        return projector_outputs(out, M, n, r, second)
+
+
+def projector_outputs(out: np.ndarray, M: int, n: int, r: int, second: bool
+                      ) -> tuple[np.ndarray, ...]:
+    """The projector terms a C driver wrote in one piece, as arrays: (G, b), or with
+    ``second`` (G, R, R_x, R_p, (d_r G) p), shapes (M, n, n), (M, n), ..., (M, r, n)."""
+    mn, mnn = M * n, M * n * n
+    G, bR = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
+    if not second:
+        return G, bR
+    rest = out[mnn + mn:]
+    return (G, bR, rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
+            rest[2 * mnn:].reshape(M, r, n))
+
+
+def projected_outputs(out: np.ndarray, M: int, n: int, first: bool) -> tuple[np.ndarray, ...]:
+    """The projected system a C driver wrote in one piece: (P, P u[, d(P u)/dx])."""
+    mn, mnn = M * n, M * n * n
+    P, f = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
+    return (P, f, out[mnn + mn:].reshape(M, n, n)) if first else (P, f)
 
 
 def native_projector(model: Any) -> NativeProjector | None:

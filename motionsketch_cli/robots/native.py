@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .. import native
-from ..native import INT, PROJECTOR_CORE, PTR, Arena, library
+from ..native import INT, PROJECTOR_CORE, PTR, Arena, library, projected_outputs, projector_outputs
 
 _ROBOT = r"""
 #include <math.h>
@@ -433,12 +433,7 @@ class NativeRobot:
                        int(second), H.ctypes.data, J.ctypes.data, at, at + 8 * mn, G, bR, Rx,
                        Rp, cU, at + 8 * (3 * mn + 4 * mnn))
             out = block[2 * mn:(3 * mn + 4 * mnn) if second else 3 * mn + mnn].copy()
-        G, bR = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
-        if not second:
-            return G, bR
-        rest = out[mnn + mn:]
-        return (G, bR, rest[:mnn].reshape(M, n, n), rest[mnn:2 * mnn].reshape(M, n, n),
-                rest[2 * mnn:].reshape(M, n, n))
+        return projector_outputs(out, M, n, n, second)
 
     def projected(self, x: np.ndarray, u: np.ndarray, first: bool) -> tuple[np.ndarray, ...]:
         """(P, P u) and with ``first`` also d(P u)/dx (:meth:`native.NativeProjector.
@@ -454,8 +449,7 @@ class NativeRobot:
                             at + 8 * (mn + mnn), at + 8 * (2 * mn + mnn),
                             at + 8 * (2 * mn + 2 * mnn))
             out = block[mn:2 * mn + (2 * mnn if first else mnn)].copy()
-        P, f = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
-        return (P, f, out[mnn + mn:].reshape(M, n, n)) if first else (P, f)
+        return projected_outputs(out, M, n, first)
 
 
 def native_robot(model: Any) -> NativeRobot | None:
