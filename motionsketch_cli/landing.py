@@ -89,14 +89,32 @@ def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCO
     rounding its recorded numbers carry).  With ``rest`` also the dropped eigenvectors as
     columns: the directions no step of the linearised system moves the end point along
     (the holonomic constraints' normals there)."""
-    # LAPACK's divide and conquer, as numpy's eigh, without its gufunc machinery and without
-    # a switch between numpy's and scipy's OpenBLAS: 2.7 against 8.4 us a call on 3 x 3
-    w, V, info = dsyevd(gramian)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"syevd info {info}")
-    keep = w > rcond * max(float(np.abs(w).max()), 1e-300)
-    mu = V[:, keep] @ ((V[:, keep].T @ r) / w[keep])
-    return (mu, V[:, ~keep]) if rest else mu
+    inverse = GramianInverse(gramian, rcond)
+    return (inverse(r), inverse.rest) if rest else inverse(r)
+
+
+class GramianInverse:
+    """The least-squares inverse of a symmetric positive semidefinite Gramian
+    (:func:`gramian_solve`), kept for several right-hand sides (a landing's chord steps):
+    its eigendecomposition, the eigenvalues below ``rcond`` of the largest dropped."""
+
+    def __init__(self, gramian: np.ndarray, rcond: float) -> None:
+        # LAPACK's divide and conquer, as numpy's eigh, without its gufunc machinery and
+        # without a switch between numpy's and scipy's OpenBLAS: 2.7 against 8.4 us a call
+        # on 3 x 3
+        w, V, info = dsyevd(gramian)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"syevd info {info}")
+        # ascending: the eigenvalues kept are the last ones (slices, not masks)
+        cut = rcond * max(-float(w[0]), float(w[-1]), 1e-300)
+        first = int(np.searchsorted(w, cut, side="right"))
+        self.V, self.w = V[:, first:], w[first:]
+        #: the dropped eigenvectors as columns (the holonomic constraints' normals)
+        self.rest = V[:, :first]
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """mu, the least-squares solution of gramian mu = r."""
+        return self.V @ ((self.V.T @ r) / self.w)
 
 
 @dataclass(frozen=True)
@@ -501,76 +519,73 @@ def land_on_nodes(
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
     normals = np.zeros((n, 0))  # the directions the last step's Gramian dropped
-    chord = None  # the last full step's (lu, end, B, WJ, gramian), while they serve
-    for it in range(max_steps + 1):
-        # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
-        # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
-        with np.errstate(all="ignore"):
-            f, f_x, f_u = system.linearised(x, u) if it == 0 else (system.velocity(x, u),
-                                                                    None, None)
-        if not np.isfinite(f).all():
-            message = NON_FINITE
-            break
-        c = x[1:] - start - S @ f  # defects (M-1, n)
-        best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale, max_steps,
-                               free)
-        if stop or (it > free and _unreachable(misses[-1], x[-1] - goal, normals)):
-            break
-        if chord is not None and misses[-1] * CHORD_GAIN > misses[-2]:
-            chord = None  # the last step gained too little: a full one
-        if chord is not None:
-            lu, end, B, WJ, gramian = chord
-            r = goal - x[-1] + end.T @ c.ravel()
-            try:
-                mu, normals = gramian_solve(gramian, r, rcond, rest=True)
-                du = (mu @ WJ).reshape(M, p)
+    chord = None  # the last full step's (lu, end, B, WJ, its Gramian's inverse)
+    with np.errstate(all="ignore"):  # not finite: reported
+        for it in range(max_steps + 1):
+            # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
+            # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
+            f, f_x, f_u = (system.linearised(x, u) if it == 0 else
+                           (system.velocity(x, u), None, None))
+            if not np.isfinite(f).all():
+                message = NON_FINITE
+                break
+            c = x[1:] - start - S @ f  # defects (M-1, n)
+            best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale,
+                                   max_steps, free)
+            if stop or (it > free and _unreachable(misses[-1], x[-1] - goal, normals)):
+                break
+            if chord is not None and misses[-1] * CHORD_GAIN > misses[-2]:
+                chord = None  # the last step gained too little: a full one
+            if chord is not None:
+                lu, end, B, WJ, inverse = chord
+                du = (inverse(goal - x[-1] + end.T @ c.ravel()) @ WJ).reshape(M, p)
                 dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
+                u = u + du
+                x = x.copy()
+                x[1:] += dx
+                continue
+            if f_x is None:
+                f, f_x, f_u = system.linearised(x, u)
+            if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
+                message = NON_FINITE
+                break
+            # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all
+            # nodes): outer products, one broadcast product each (exact: the same numbers as
+            # einsum's, in a third of the time); I - S f_x without forming I.  L is formed
+            # transposed in C order -- L^T[j, b, i, a] = L[i, a, j, b] -- so that L itself is
+            # the Fortran-ordered view LAPACK factorises in place (no copy), and the flat
+            # view's diagonal is L's
+            LT = np.multiply(minus_S.T[1:, None, :, None],
+                             f_x[1:, :, None, :].transpose(0, 3, 2, 1), order="C")
+            LT.reshape(-1)[::(M - 1) * n + 1] += 1.0
+            B = np.multiply(S[:, None, :, None], f_u.transpose(1, 0, 2)[None],
+                            order="C").reshape((M - 1) * n, M * p)
+            try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
+                lu = DenseLU(LT.reshape((M - 1) * n, (M - 1) * n).T)
+                end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
+            except np.linalg.LinAlgError:
+                message = SINGULAR
+                break
+            J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
+            r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
+            WJ = (Winv @ J).reshape(n, M * p)  # W^-1 J^T, per control component
+            gramian = WJ @ J.reshape(n, M * p).T
+            try:
+                if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+                    raise np.linalg.LinAlgError
+                inverse = GramianInverse(gramian, rcond)
             except np.linalg.LinAlgError:
                 message = NO_GRAMIAN
                 break
+            du, normals = (inverse(r) @ WJ).reshape(M, p), inverse.rest
+            if it < free:
+                du = (du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p)
+                      - u)
+            elif normals.shape[1] == 0:  # a Gramian of full rank (no holonomic normals)
+                chord = (lu, end, B, WJ, inverse)
+            dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
             u = u + du
             x = x.copy()
             x[1:] += dx
-            continue
-        if f_x is None:
-            with np.errstate(all="ignore"):
-                f, f_x, f_u = system.linearised(x, u)
-        if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
-            message = NON_FINITE
-            break
-        # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all nodes):
-        # outer products, one broadcast product each (exact: the same numbers as einsum's,
-        # in a third of the time); I - S f_x without forming I; in C order, so that the flat
-        # view of the diagonal is L itself
-        L = np.multiply(minus_S[:, None, 1:, None], f_x[1:].transpose(1, 0, 2)[None], order="C")
-        L.reshape(-1)[::(M - 1) * n + 1] += 1.0
-        B = np.multiply(S[:, None, :, None], f_u.transpose(1, 0, 2)[None], order="C").reshape(
-            (M - 1) * n, M * p)
-        try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
-            lu = DenseLU(L.reshape((M - 1) * n, (M - 1) * n))
-            end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
-        except np.linalg.LinAlgError:
-            message = SINGULAR
-            break
-        J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
-        r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
-        WJ = (Winv @ J).reshape(n, M * p)  # W^-1 J^T, per control component
-        gramian = WJ @ J.reshape(n, M * p).T
-        try:
-            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
-                raise np.linalg.LinAlgError
-            mu, normals = gramian_solve(gramian, r, rcond, rest=True)
-        except np.linalg.LinAlgError:
-            message = NO_GRAMIAN
-            break
-        du = (mu @ WJ).reshape(M, p)
-        if it < free:
-            du = du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p) - u
-        elif normals.shape[1] == 0:  # a Gramian of full rank (no holonomic normals)
-            chord = (lu, end, B, WJ, gramian)
-        dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
-        u = u + du
-        x = x.copy()
-        x[1:] += dx
     best_it, u_best, x_best = best if best is not None else (0, u, x)
     return _correction(u_best, x_best, best_it, misses, message, begin)
