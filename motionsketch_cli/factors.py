@@ -8,7 +8,13 @@ from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
 
 
 class DenseLU:
-    """LAPACK's LU factors (getrf) of a dense matrix, reusable (the Chebyshev grid's)."""
+    """LAPACK's LU factors (getrf) of a dense matrix, reusable (the Chebyshev grid's).
+
+    ``newton_step``: where the factors come from a native linearisation, which solved
+    A dy = -R for its own residual R with them (:mod:`native`), that dy -- the same numbers
+    as ``solve(-R)``, without a second call; else None."""
+
+    newton_step: np.ndarray | None = None
 
     def __init__(self, A: np.ndarray) -> None:
         if not np.isfinite(A).all():
@@ -18,10 +24,11 @@ class DenseLU:
             raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
 
     @classmethod
-    def from_factors(cls, lu: np.ndarray, piv: np.ndarray) -> DenseLU:
+    def from_factors(cls, lu: np.ndarray, piv: np.ndarray,
+                     newton_step: np.ndarray | None = None) -> DenseLU:
         """The factors getrf left (Fortran order; 0-based pivots, scipy's convention)."""
         self = cls.__new__(cls)
-        self.lu, self.piv = lu, piv
+        self.lu, self.piv, self.newton_step = lu, piv, newton_step
         return self
 
     def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
@@ -34,6 +41,8 @@ class DenseLU:
 
 class BandedLU:
     """LAPACK's LU factors (gbtrf) of a banded matrix given in its storage, reusable."""
+
+    newton_step: np.ndarray | None = None  # as DenseLU's: never known here
 
     def __init__(self, ab: np.ndarray, bw: int) -> None:
         if not np.isfinite(ab).all():

@@ -125,6 +125,8 @@ class ChebyshevGrid(_FixedEnds):
         D, D2 = chebyshev.differentiation(M)
         self.D, self.D2 = D, D2
         self.Di, self.D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]  # on the interior unknowns
+        # the interior rows of both, stacked: v_t and v_tt there in one product (:meth:`nodes`)
+        self._rows = np.ascontiguousarray(np.concatenate([D[1:-1], D2[1:-1]]))
         # both side by side for :meth:`factorise`, shape (M, 1, M, 2): [i, -, j, (D, D2)]
         self._D12 = np.ascontiguousarray(np.stack([self.Di, self.D2i], axis=-1))[:, None]
         #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
@@ -140,8 +142,17 @@ class ChebyshevGrid(_FixedEnds):
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""
-        v = self.curve(y)
-        return v[1:-1], (self.D @ v)[1:-1], (self.D2 @ v)[1:-1]
+        x, p, a = self.nodes(y)
+        return x, p, a
+
+    def nodes(self, y: np.ndarray) -> np.ndarray:
+        """:meth:`points` as one array, shape (3, M, n): x, v_t, v_tt at the interior nodes
+        (one product of the stacked rows of D and D^2 with the curve, written in place)."""
+        M, n = self.M, self.n
+        out = np.empty((3, M, n))
+        out[0] = y.reshape(M, n)
+        np.matmul(self._rows, self.curve(y), out=out[1:].reshape(2 * M, n))
+        return out
 
     def linearise(self, lagrangian: Lagrangian, y: np.ndarray, k: float, shift: float
                   ) -> tuple[np.ndarray, tuple[np.ndarray, ...], DenseLU] | None:
@@ -152,11 +163,11 @@ class ChebyshevGrid(_FixedEnds):
         fused = getattr(lagrangian, "linearise_lu", None)
         if fused is None or self._native is None:
             return None
-        out = fused(*self.points(y), k, self._native, shift)
+        out = fused(self.nodes(y), k, self._native, shift)
         if out is None:
             return None
-        R, Rx, Rp, G, lu = out
-        return R.ravel(), (Rx, Rp, G), lu
+        R, blocks, lu = out
+        return R.ravel(), blocks, lu
 
     def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
                   ) -> DenseLU:

@@ -102,18 +102,27 @@ _CHEBYSHEV = "\n#include <stdint.h>\n" + _CHEBYSHEV_BODY
 #: the pointer scipy exports (:func:`_lapack`), so that no block leaves C in between.
 _CHEBYSHEV_LU = _CHEBYSHEV_BODY + r"""
 typedef void (*ms_getrf)(int *m, int *n, double *a, int *lda, int *ipiv, int *info);
+typedef void (*ms_getrs)(char *trans, int *n, int *nrhs, double *a, int *lda, int *ipiv,
+                         double *b, int *ldb, int *info);
 
 /* J of the blocks (ms_chebyshev_jacobian), factorised in place with 0-based pivots (scipy's
-   convention); -1 where J is not finite, else getrf's info. */
+   convention), and Newton's step -J^-1 R solved with those factors by LAPACK's getrs (the
+   routine scipy's dgetrs wraps: the same numbers as solving afterwards); -1 where J is not
+   finite, else getrf's info. */
 static int chebyshev_lu(int M, int n, const double *D, const double *D2, const double *Rx,
                         const double *Rp, const double *G, double shift, double *J, int *piv,
-                        ms_getrf getrf)
+                        ms_getrf getrf, const double *R, double *step, ms_getrs getrs)
 {
-    int size = M * n, info = 0;
+    int size = M * n, info = 0, one = 1, solved = 0;
+    char plain = 'N';
     ms_chebyshev_jacobian(M, n, D, D2, Rx, Rp, G, shift, J);
     for (int64_t i = 0; i < (int64_t)size * size; i++)
         if (!isfinite(J[i])) return -1;
     getrf(&size, &size, J, &size, piv, &info);
+    if (info == 0) {
+        for (int i = 0; i < size; i++) step[i] = -R[i];
+        getrs(&plain, &size, &one, J, &size, piv, step, &size, &solved);
+    }
     for (int i = 0; i < size; i++) piv[i] -= 1;
     return info;
 }
@@ -230,18 +239,19 @@ int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const 
     return 0;
 }
 
-/* ms_linearise and the Chebyshev grid's Newton matrix of its blocks, factorised
-   (chebyshev_lu): one call a Newton step. */
+/* ms_linearise, the Chebyshev grid's Newton matrix of its blocks factorised and Newton's
+   step (chebyshev_lu): one call a Newton step. */
 int ms_linearise_lu(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
                     const int64_t *Bi, const int64_t *iG, const int64_t *idG,
                     const int64_t *iddG, double k, const double *x, const double *p,
                     const double *a, double *R, double *Rx, double *Rp, double *G,
                     double *dGpout, double *work, const double *D, const double *D2,
-                    double shift, double *J, int *piv, ms_getrf getrf)
+                    double shift, double *J, int *piv, ms_getrf getrf, double *step,
+                    ms_getrs getrs)
 {
     ms_linearise(M, n, r, nu, ne, act, kA, Bi, iG, idG, iddG, k, x, p, a, R, Rx, Rp, G, dGpout,
                  work);
-    return chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf);
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf, R, step, getrs);
 }
 """
 
@@ -582,17 +592,18 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
     return 0;
 }
 
-/* ms_projector (with a) and the Chebyshev grid's Newton matrix of its blocks, factorised
-   (chebyshev_lu): one call a Newton step. */
+/* ms_projector (with a), the Chebyshev grid's Newton matrix of its blocks factorised and
+   Newton's step (chebyshev_lu): one call a Newton step. */
 int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
                     const int64_t *idA, const int64_t *iddA, double k, const double *x,
                     const double *p, const double *a, double *Gout, double *bR, double *Rx,
                     double *Rp, double *cUout, double *work, const double *D,
-                    const double *D2, double shift, double *J, int *piv, ms_getrf getrf)
+                    const double *D2, double shift, double *J, int *piv, ms_getrf getrf,
+                    double *step, ms_getrs getrs)
 {
     ms_projector(M, n, m, r, nu, act, iA, idA, iddA, k, 1, x, p, a, Gout, bR, Rx, Rp, cUout,
                  work);
-    return chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf);
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf, bR, step, getrs);
 }
 """
 
@@ -769,17 +780,19 @@ def _lu_arena(n: int) -> Arena:
     """The blocks a Chebyshev Newton matrix's LU and its int32 pivots are written to by C
     (:meth:`NativeTerms.linearise_lu`), apart from the terms' (whose point counts may be a
     grid of differences': no (M n)^2 there)."""
-    return Arena(lambda M: (M * n) ** 2 + M * n)
+    return Arena(lambda M: (M * n) ** 2 + 2 * M * n)
 
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
-    """The DenseLU of the factors C left in ``block`` (the LU, then the int32 pivots)."""
+    """The DenseLU of the factors C left in ``block`` (the LU, the int32 pivots, then Newton's
+    step for the call's residual: :attr:`factors.DenseLU.newton_step`)."""
     if info != 0:
         raise np.linalg.LinAlgError("the matrix is not finite" if info < 0 else
                                     f"the matrix is singular (getrf info {info})")
     lu = block[:size * size].reshape(size, size, order="F").copy(order="F")
-    piv = block[size * size:].view(np.int32)[:size].copy()
-    return DenseLU.from_factors(lu, piv)
+    piv = block[size * size:size * size + size].view(np.int32)[:size].copy()
+    step = block[size * size + size:size * size + 2 * size].copy()
+    return DenseLU.from_factors(lu, piv, step)
 
 
 class NativeTerms:
@@ -806,7 +819,7 @@ class NativeTerms:
         self._split.argtypes = [INT] * 5 + [PTR] * 5 + [ctypes.c_double] + [PTR] * 5
         self._split.restype = INT
         self._lin_lu = lib.ms_linearise_lu
-        self._lin_lu.argtypes = self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 3
+        self._lin_lu.argtypes = self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 5
         self._lin_lu.restype = INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
@@ -825,33 +838,33 @@ class NativeTerms:
         return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
                 out[mn + 3 * mnn:].reshape(M, self.r, n))
 
-    def linearise_lu(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float,
-                     jacobian: ChebyshevJacobian, shift: float) -> tuple:
-        """:meth:`linearise`'s terms and the Chebyshev grid's Newton matrix of their blocks
-        (:meth:`ChebyshevJacobian.__call__`) factorised, in one call: (R, R_x, R_p, G,
-        (d_m G) p, lu) with lu a :class:`geodesic.DenseLU`.
+    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: ChebyshevJacobian,
+                     shift: float) -> tuple:
+        """:meth:`linearise`'s terms at the points ``nodes`` = (x, p, a), shape (3, M, n), and
+        the Chebyshev grid's Newton matrix of their blocks (:meth:`ChebyshevJacobian.
+        __call__`) factorised, in one call: (R, (R_x, R_p, G), lu) with lu a
+        :class:`factors.DenseLU` that holds Newton's step for R.
 
         Raises
         ------
         numpy.linalg.LinAlgError
             If the matrix is singular or not finite.
         """
-        M, n = np.shape(x)
+        _, M, n = nodes.shape
         mn, mnn, mrn = M * n, M * n * n, M * self.r * n
         with self._arena.lock, self._lus.lock:
             block, at = self._arena.block(M)
             factors, fat = self._lus.block(M)
-            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
+            block[:3 * mn] = nodes.reshape(-1)
             info = self._lin_lu(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
                                 at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
                                 at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
                                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn),
                                 *jacobian.addresses, float(shift), fat, fat + 8 * mn * mn,
-                                _lapack("dgetrf"))
-            out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
+                                _lapack("dgetrf"), fat + 8 * (mn * mn + mn), _lapack("dgetrs"))
+            out = block[3 * mn:4 * mn + 3 * mnn].copy()  # R, then R_x, R_p, G
             lu = _factors(factors, mn, info)
-        return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
-                out[mn + 3 * mnn:].reshape(M, self.r, n), lu)
+        return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         M, n = np.shape(x)
@@ -921,7 +934,7 @@ class NativeProjector:
         self._call.restype = INT
         self._call_lu = lib.ms_projector_lu
         self._call_lu.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double] + [PTR] * 11
-                                  + [ctypes.c_double] + [PTR] * 3)
+                                  + [ctypes.c_double] + [PTR] * 5)
         self._call_lu.restype = INT
         # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
         scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m + n
@@ -945,26 +958,30 @@ class NativeProjector:
             out = block[2 * mn:3 * mn + (2 * mnn if first else mnn)].copy()
         return projected_outputs(out, M, n, first)
 
-    def linearise_lu(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float,
-                     jacobian: ChebyshevJacobian, shift: float) -> tuple:
-        """:meth:`terms` with ``a`` and the Chebyshev grid's Newton matrix factorised, in one
-        call: (G, R, R_x, R_p, (d_r G) p, lu) (:meth:`NativeTerms.linearise_lu`)."""
-        M, n = np.shape(x)
+    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: ChebyshevJacobian,
+                     shift: float) -> tuple:
+        """:meth:`terms` with ``a`` at the points ``nodes`` and the Chebyshev grid's Newton
+        matrix factorised, in one call: (R, (R_x, R_p, G), lu)
+        (:meth:`NativeTerms.linearise_lu`)."""
+        _, M, n = nodes.shape
         mn, mnn, r = M * n, M * n * n, self.r
         outputs = 4 * mn + 3 * mnn + M * r * n
         with self._arena.lock, self._lus.lock:
             block, at = self._arena.block(M)
             factors, fat = self._lus.block(M)
-            block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
+            block[:3 * mn] = nodes.reshape(-1)
             info = self._call_lu(M, n, self.m, r, self.nu, *self._addresses, float(k), at,
                                  at + 8 * mn, at + 16 * mn, at + 24 * mn,
                                  at + 8 * (3 * mn + mnn), at + 8 * (4 * mn + mnn),
                                  at + 8 * (4 * mn + 2 * mnn), at + 8 * (4 * mn + 3 * mnn),
                                  at + 8 * outputs, *jacobian.addresses, float(shift),
-                                 fat, fat + 8 * mn * mn, _lapack("dgetrf"))
-            out = block[3 * mn:outputs].copy()
+                                 fat, fat + 8 * mn * mn, _lapack("dgetrf"),
+                                 fat + 8 * (mn * mn + mn), _lapack("dgetrs"))
+            out = block[3 * mn:4 * mn + 3 * mnn].copy()  # G, R, R_x, R_p
             lu = _factors(factors, mn, info)
-        return (*projector_outputs(out, M, n, r, True), lu)
+        G, R = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
+        Rx, Rp = out[mnn + mn:].reshape(2, M, n, n)
+        return R, (Rx, Rp, G), lu
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:

@@ -214,9 +214,10 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     for it in range(1, max_iter + 1):
         if lu is None:
             return _Newton(y, False, it, None, first)
-        dy = lu.solve(-R)
-        step = float(np.abs(dy).max())
-        if not np.isfinite(step):
+        # where the linearisation solved for its own residual, its step (the same numbers)
+        dy = lu.newton_step if fresh and lu.newton_step is not None else lu.solve(-R)
+        step = _absmax(dy)
+        if not math.isfinite(step):
             return _Newton(y, False, it, None, first)
         if it == 1:
             first = step
@@ -277,6 +278,15 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(float(v @ v))
 
 
+def _absmax(v: np.ndarray) -> float:
+    """|v|_inf: ``np.abs(v).max()`` (the same number; NaN where v has one) without the
+    method's Python wrappers."""
+    return float(_MAXIMUM(np.abs(v)))
+
+
+_MAXIMUM = np.maximum.reduce
+
+
 def pseudo_transient(
     system: CovariantSystem, y: np.ndarray, *, s_end: float, ds0: float = DS0,
     max_steps: int = 60, ds_max: float | None = None,
@@ -299,11 +309,11 @@ def pseudo_transient(
                 R, blocks, lu = system.linearise_blocks(y, shift=1.0 / ds)
             else:
                 lu = system.factorise(blocks, shift=1.0 / ds)
-            dy = lu.solve(-R)
-            step = float(np.abs(dy).max())
+            dy = lu.newton_step if lu.newton_step is not None else lu.solve(-R)
+            step = _absmax(dy)
         except np.linalg.LinAlgError:
             step = np.inf
-        if not np.isfinite(step) or step > TRUST * scale:
+        if not math.isfinite(step) or step > TRUST * scale:
             ds /= GROWTH
             if ds < 1e-12:
                 return y, times, curves, tried, False
