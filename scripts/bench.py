@@ -26,6 +26,9 @@ For each problem and grid size N, in one run on one machine:
   msketch-steady / CasADi for both discretisations, its final-state error and energy, and
   its build (the NLP graph and ``nlpsol``) with the ratio of a new problem's first solve on
   both sides: msketch's cold compile plus the Chebyshev solve against build plus IPOPT.
+  There the Chebyshev columns and the ratios are medians of as many solves of ours as of
+  CasADi's, alternating one for one: both sides timed in the same stretch of the machine's
+  time (a shared VM, whose speed drifts by tens of percent within minutes).
 
 Systems with drift (issue 12) have their own table, printed after this one on each file's
 own grid (:mod:`bench_drift`: the affine GHF beside CasADi on the same N, T and objective).
@@ -109,6 +112,16 @@ def timed_solves(problem, compiled, runs: int, **options):
     return statistics.median(inner), statistics.median(outer), first
 
 
+def solve_into(times: list, problem, compiled, **options):
+    """A call that solves once and appends (``wall_time_s``, the whole ``solve()``'s time)
+    to ``times``: ours, between CasADi's solves (:func:`peers.timed_solves`)."""
+    def once():
+        begin = time.perf_counter()
+        solution = solve(problem, compiled=compiled, **options)
+        times.append((solution.wall_time_s, time.perf_counter() - begin))
+    return once
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("problems", nargs="*",
@@ -155,6 +168,25 @@ def main() -> None:
                 cheb_s, whole_s, cheb = timed_solves(problem, compiled, args.runs, points=N,
                                                      method="steady",
                                                      discretisation="chebyshev")
+                peer = None
+                if have_peers:
+                    # CasADi's solves alternate with as many of ours: both medians come from
+                    # the same stretch of this shared machine's time, whose speed drifts
+                    fast = cheb_s < FAST_S
+                    repeats = args.runs * (FAST_FACTOR if fast else 1)
+                    ours = []
+                    between = solve_into(ours, problem, compiled, points=N, method="steady",
+                                         discretisation="chebyshev")
+                    if problem.robot is not None:  # forward kinematics in SX, tasks at nodes
+                        import peers_robots
+
+                        peer = peers_robots.solve_robot(path, N, repeats=repeats,
+                                                        between=between)
+                    else:
+                        peer = peers.solve_collocation(path, N, repeats=repeats,
+                                                       between=between)
+                    cheb_s = statistics.median(inner for inner, _ in ours)
+                    whole_s = statistics.median(outer for _, outer in ours)
                 best = cheb if cheb.status == "finished" else flow
                 corrected = (best.corrected.errors.final_state_error if best.corrected
                              else float("nan"))
@@ -166,15 +198,7 @@ def main() -> None:
                        f"{best.controls.errors.mean_abs.max():.1e}", f"{energy:.4f}",
                        f"{energy_d:.4f}", f"flow {flow.status}, differences {diff.status}, "
                        f"chebyshev {cheb.status}"]
-                if have_peers:
-                    fast = cheb_s < FAST_S
-                    repeats = args.runs * (FAST_FACTOR if fast else 1)
-                    if problem.robot is not None:  # forward kinematics in SX, tasks at nodes
-                        import peers_robots
-
-                        peer = peers_robots.solve_robot(path, N, repeats=repeats)
-                    else:
-                        peer = peers.solve_collocation(path, N, repeats=repeats)
+                if peer is not None:
                     row += [f"{peer['time_s']:.4f}", f"{cheb_s / peer['time_s']:.2f}x",
                             f"{diff_s / peer['time_s']:.2f}x",
                             f"{peer['final_state_error']:.1e}", f"{peer['energy']:.4f}",

@@ -315,12 +315,17 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
             "n": n, "p": p, "N": N, "M": M, "h": h, "t": t, "Ff_num": Ff_num}
 
 
-def timed_solves(solver: Any, z0: Any, lbg: Any, ubg: Any, repeats: int
+def timed_solves(solver: Any, z0: Any, lbg: Any, ubg: Any, repeats: int,
+                 between: Callable[[], Any] | None = None
                  ) -> tuple[np.ndarray, float, dict[str, Any]]:
     """Run the nlpsol ``solver`` from ``z0`` ``repeats`` times (at least once): the last
-    solution's variables, the median wall time of a solve, and IPOPT's stats."""
+    solution's variables, the median wall time of a solve, and IPOPT's stats.  ``between``,
+    if given, is called (untimed) before each solve: the benchmark's own solve, so that both
+    sides' medians come from the same stretch of the machine's time."""
     times, sol = [], None
     for _ in range(max(1, repeats)):
+        if between is not None:
+            between()
         begin = time.perf_counter()
         sol = solver(x0=z0, lbg=lbg, ubg=ubg)
         times.append(time.perf_counter() - begin)
@@ -328,7 +333,8 @@ def timed_solves(solver: Any, z0: Any, lbg: Any, ubg: Any, repeats: int
 
 
 def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 1,
-                      method: str = "rk4", terminal: str = "tangent") -> dict[str, Any]:
+                      method: str = "rk4", terminal: str = "tangent",
+                      between: Callable[[], Any] | None = None) -> dict[str, Any]:
     """Solve the problem file ``path`` with CasADi + IPOPT (see the module docstring).
 
     Returns a dict with ``time_s`` (median IPOPT wall time over ``repeats`` solves),
@@ -336,7 +342,7 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
     ``iterations``, ``status``, ``success``, ``N``, ``method``, ``terminal``, ``build_s``,
     ``min_clearance`` (the least signed distance to an inflated obstacle along the
     replayed path, 4 samples per interval; None without obstacles) and the solution
-    ``t``, ``x`` (N, n) and ``u`` (N or N - 1, p).
+    ``t``, ``x`` (N, n) and ``u`` (N or N - 1, p).  ``between``: :func:`timed_solves`'.
     """
     problem = load_problem(path)
     N = problem.solver.points if N is None else int(N)
@@ -344,7 +350,8 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
     nlp = build_nlp(problem, N, method, terminal=terminal)
     build_s = time.perf_counter() - begin
     solver = nlp["solver"]
-    z, time_s, stats = timed_solves(solver, nlp["z0"], nlp["lbg"], nlp["ubg"], repeats)
+    z, time_s, stats = timed_solves(solver, nlp["z0"], nlp["lbg"], nlp["ubg"], repeats,
+                                    between)
     n, p = nlp["n"], nlp["p"]
     x = z[: n * N].reshape(N, n)
     u = z[n * N :].reshape(nlp["M"], p)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -84,8 +85,10 @@ def forward_kinematics(ca: Any, model: Any, q: Any, frames: tuple[str, ...]
     return out
 
 
-def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> dict[str, Any]:
-    """Solve the robot problem file ``path`` with CasADi + IPOPT (module docstring)."""
+def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
+                between: Callable[[], Any] | None = None) -> dict[str, Any]:
+    """Solve the robot problem file ``path`` with CasADi + IPOPT (module docstring);
+    ``between``: :func:`peers.timed_solves`'."""
     import casadi as ca
 
     problem = load_problem(path)
@@ -134,7 +137,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1) -> 
     x0 = problem.start + np.outer(t, problem.goal - problem.start)
     u0 = np.tile((problem.goal - problem.start), (N - 1, 1))
     z0 = np.concatenate([x0.ravel(), u0.ravel()])
-    z, time_s, stats = timed_solves(solver, z0, lbg, ubg, repeats)
+    z, time_s, stats = timed_solves(solver, z0, lbg, ubg, repeats, between)
     x = z[: n * N].reshape(N, n)
     u = z[n * N:].reshape(N - 1, n)
     compiled = compile_problem(problem, check=False)
