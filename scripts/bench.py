@@ -27,8 +27,12 @@ For each problem and grid size N, in one run on one machine:
   its build (the NLP graph and ``nlpsol``) with the ratio of a new problem's first solve on
   both sides: msketch's cold compile plus the Chebyshev solve against build plus IPOPT.
   There the Chebyshev columns and the ratios are medians of as many solves of ours as of
-  CasADi's, alternating one for one: both sides timed in the same stretch of the machine's
-  time (a shared VM, whose speed drifts by tens of percent within minutes).
+  CasADi's, alternating in blocks of BLOCK: both sides timed in the same stretch of the
+  machine's time (a shared VM, whose speed drifts by tens of percent within minutes).  Blocks,
+  not one for one: the first solve after a switch is the slower (cold caches, the other
+  side's idle BLAS threads still spinning: alternating one for one made CasADi's median
+  8-11% slower than its back-to-back solves, on Brockett and the unicycle at N = 100; in
+  blocks of 5, 0-3%).
 
 Systems with drift (issue 12) have their own table, printed after this one on each file's
 own grid (:mod:`bench_drift`: the affine GHF beside CasADi on the same N, T and objective).
@@ -38,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import itertools
 import json
 import os
 import platform
@@ -112,14 +117,24 @@ def timed_solves(problem, compiled, runs: int, **options):
     return statistics.median(inner), statistics.median(outer), first
 
 
-def solve_into(times: list, problem, compiled, **options):
-    """A call that solves once and appends (``wall_time_s``, the whole ``solve()``'s time)
-    to ``times``: ours, between CasADi's solves (:func:`peers.timed_solves`)."""
-    def once():
-        begin = time.perf_counter()
-        solution = solve(problem, compiled=compiled, **options)
-        times.append((solution.wall_time_s, time.perf_counter() - begin))
-    return once
+#: Ours and CasADi's solves alternate in blocks of this many (the module docstring).
+BLOCK = 5
+
+
+def solve_into(times: list, problem, compiled, block: int = BLOCK, **options):
+    """The call :func:`peers.timed_solves` makes before each of CasADi's solves: before
+    every ``block``-th, ``block`` solves of ours, each appending (``wall_time_s``, the whole
+    ``solve()``'s time) to ``times``."""
+    calls = itertools.count()
+
+    def between():
+        if next(calls) % block:
+            return
+        for _ in range(block):
+            begin = time.perf_counter()
+            solution = solve(problem, compiled=compiled, **options)
+            times.append((solution.wall_time_s, time.perf_counter() - begin))
+    return between
 
 
 def main() -> None:
@@ -170,8 +185,8 @@ def main() -> None:
                                                      discretisation="chebyshev")
                 peer = None
                 if have_peers:
-                    # CasADi's solves alternate with as many of ours: both medians come from
-                    # the same stretch of this shared machine's time, whose speed drifts
+                    # CasADi's solves alternate with as many of ours, in blocks: both medians
+                    # come from the same stretch of this shared machine's time
                     fast = cheb_s < FAST_S
                     repeats = args.runs * (FAST_FACTOR if fast else 1)
                     ours = []
