@@ -268,9 +268,9 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
 @pytest.mark.parametrize(("name", "form"), [("brockett", Riemannian),
                                             ("three_link_rail", ProjectorRiemannian)])
 def test_the_fused_newton_matrix_is_the_separate_one(name, form):
-    """One native call for the terms, the Chebyshev Jacobian and its LU (getrf through
-    scipy's pointer) gives the numbers of the three separate steps, bit for bit; a matrix
-    that is not finite raises as DenseLU does."""
+    """One native call for the terms, the Chebyshev Jacobian, its LU (getrf through
+    scipy's pointer) and Newton's step (getrs) gives the numbers of the separate steps, bit
+    for bit; a matrix that is not finite raises as DenseLU does."""
     from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
@@ -290,6 +290,9 @@ def test_the_fused_newton_matrix_is_the_separate_one(name, form):
     np.testing.assert_array_equal(fused[2].piv, lu.piv)
     rhs = np.random.default_rng(2).normal(size=R.shape)
     np.testing.assert_array_equal(fused[2].solve(rhs), lu.solve(rhs))
+    # Newton's step, solved in the same call with the same factors (getrs), is solve(-R)'s
+    np.testing.assert_array_equal(fused[2].newton_step, lu.solve(-R))
+    assert lu.newton_step is None  # factors from a matrix: no residual known to step for
     np.testing.assert_array_equal(system.linearise_blocks(y, 7.0)[0], R)  # the one Newton uses
     bad = y.copy()
     bad[0] = np.inf
