@@ -105,6 +105,29 @@ class Grid(_FixedEnds):
         return BandedLU(ab, bandwidth)
 
 
+@lru_cache(maxsize=32)
+def _chebyshev_operators(M: int, n: int) -> tuple[np.ndarray, ...]:
+    """What a :class:`ChebyshevGrid` of M nodes in n states holds apart from its ends, made
+    once (65 of its 75 us) and shared read-only: the nodes t, D and D^2, their interior
+    blocks, the interior rows of both stacked (v_t and v_tt in one product:
+    :meth:`ChebyshevGrid.nodes`), the interior blocks side by side, shape (M - 2, 1, M - 2,
+    2) (:meth:`ChebyshevGrid.factorise`), and the flat positions of the Jacobian's diagonal
+    blocks."""
+    from . import chebyshev
+
+    D, D2 = chebyshev.differentiation(M)
+    Di, D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]
+    rows = np.ascontiguousarray(np.concatenate([D[1:-1], D2[1:-1]]))
+    D12 = np.ascontiguousarray(np.stack([Di, D2i], axis=-1))[:, None]
+    m, a, b = np.meshgrid(np.arange(M - 2), np.arange(n), np.arange(n), indexing="ij")
+    size = (M - 2) * n
+    diagonal = ((m * n + a) * size + m * n + b).ravel()
+    made = (chebyshev.nodes(M), D, D2, Di, D2i, rows, D12, diagonal)
+    for array in made:
+        array.flags.writeable = False
+    return made
+
+
 class ChebyshevGrid(_FixedEnds):
     """M Chebyshev–Gauss–Lobatto nodes on [0, 1] (:mod:`chebyshev`) with the start and the goal
     at the ends: v_t = D v and v_tt = D^2 v use every node, so the Jacobian is dense in the
@@ -116,27 +139,14 @@ class ChebyshevGrid(_FixedEnds):
     reuse_factors = True
 
     def __init__(self, M: int, start: np.ndarray, goal: np.ndarray) -> None:
-        from . import chebyshev
-
         self.start = np.asarray(start, dtype=float)
         self.goal = np.asarray(goal, dtype=float)
         self.N, self.n, self.M = M, len(self.start), M - 2
-        self.t = chebyshev.nodes(M)
-        D, D2 = chebyshev.differentiation(M)
-        self.D, self.D2 = D, D2
-        self.Di, self.D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]  # on the interior unknowns
-        # the interior rows of both, stacked: v_t and v_tt there in one product (:meth:`nodes`)
-        self._rows = np.ascontiguousarray(np.concatenate([D[1:-1], D2[1:-1]]))
-        # both side by side for :meth:`factorise`, shape (M, 1, M, 2): [i, -, j, (D, D2)]
-        self._D12 = np.ascontiguousarray(np.stack([self.Di, self.D2i], axis=-1))[:, None]
+        (self.t, self.D, self.D2, self.Di, self.D2i, self._rows, self._D12,
+         self._diagonal) = _chebyshev_operators(M, self.n)
         #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
         #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
         self.rounding_floor = 1e-16 * M**4
-        # the flat positions of the diagonal blocks in the (M n)^2 Jacobian
-        m, a, b = np.meshgrid(np.arange(self.M), np.arange(self.n), np.arange(self.n),
-                              indexing="ij")
-        size = self.M * self.n
-        self._diagonal = ((m * self.n + a) * size + m * self.n + b).ravel()
         #: the same Jacobian assembled in C, where native code is available (:mod:`native`)
         self._native = chebyshev_jacobian(self.Di, self.D2i)
 
