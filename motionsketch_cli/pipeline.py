@@ -11,6 +11,7 @@ through a :class:`systems.ControlSystem` and what the flow minimises through a
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
@@ -319,22 +320,26 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
     if objective != "energy":
         return change
     energy = once("energy")
-    if energy[0].converged and (not change[0].converged
-                                or energy_of(energy[2], t, simpson_rule=True)
-                                < energy_of(change[2], t, simpson_rule=True)):
-        return energy
-    return change
+    kept = energy if energy[0].converged and (
+        not change[0].converged or energy_of(energy[2], t, simpson_rule=True)
+        < energy_of(change[2], t, simpson_rule=True)) else change
+    # the time of both landings: both were run to choose
+    both = change[0].wall_time_s + energy[0].wall_time_s
+    return replace(kept[0], wall_time_s=both), kept[1], kept[2]
 
 
 def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",
                    rcond: float = GRAMIAN_RCOND
                    ) -> tuple[Correction, Callable[[np.ndarray | float], np.ndarray]]:
     """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
-    and the landed controls as the polynomial through them (a function of t)."""
+    and the landed controls as the polynomial through them (a function of t).  Its wall
+    time includes the controls' extraction at the nodes (eq. 13)."""
+    begin = time.perf_counter()
     M, v = spectral.M, spectral.v
     correction = land_on_nodes(system, M, system.controls(v, spectral.velocity.values),
                                start=v[0], goal=v[-1], v=v, objective=objective,
                                rcond=rcond)
+    correction = replace(correction, wall_time_s=time.perf_counter() - begin)
     return correction, chebyshev.Polynomial(correction.u)
 
 

@@ -369,6 +369,7 @@ def solve_steady(
     warm_ds0: float = DS0,
     settle: Callable[[np.ndarray], bool] | None = None,
     abandon_warm: Callable[[np.ndarray], bool] | None = None,
+    diagnose: bool = True,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -400,6 +401,12 @@ def solve_steady(
     abandon_warm : callable, optional
         Asked once with the warm-up's last curve: True stops before any Newton stage
         (``abandoned`` with ``k_reached`` 0; the warm-up's curve is kept).
+    diagnose : bool
+        Whether to evaluate ``residual`` (the flow's speed at the result, a diagnostic;
+        NaN without).
+
+    ``wall_time_s`` is the whole call's time but the warm-up's (``warm_wall_time_s``) and
+    the diagnostic's.
     """
     begin = time.perf_counter()
     k = float(k)
@@ -471,7 +478,6 @@ def solve_steady(
         warm_wall = warm_wall or time.perf_counter() - begin
     converged = reached is not None and reached >= k
     v = full.curve(y)
-    wall = time.perf_counter() - begin - warm_wall
     why = check_along(model, v, grid.t) if converged else None
     if interrupted:
         converged = False
@@ -491,7 +497,10 @@ def solve_steady(
     else:
         message += (f"continuation in k stalled at k = {reached:g} (target {k:g}); "
                     "try more points or a smaller k")
-    residual = full.at_k(reached or current).flow_speed(y)  # a diagnostic, not timed
+    wall = time.perf_counter() - begin - warm_wall  # all but the warm-up (its own entry)
+    # a diagnostic, not timed (as the error tables), nor needed by a Chebyshev try that may
+    # be refined (solve_on_nodes' diagnose=False: it asks the plan it keeps)
+    residual = full.at_k(reached or current).flow_speed(y) if diagnose else math.nan
     return SteadyResult(
         v=v, converged=converged, iterations=total,
         k_reached=float(reached) if reached is not None else 0.0, stages=stages,
@@ -662,6 +671,7 @@ def solve_on_nodes(
     warm-up where it did not -- up to NODES_CAP.  ``Spectral.resolved`` is False where
     the cap was reached first.
     """
+    begin = time.perf_counter()  # the whole, grids and refinements included
     M = nodes or NODES_START
     ends = sketch(np.array([0.0, 1.0]))
 
@@ -674,10 +684,10 @@ def solve_on_nodes(
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
                             warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0,
                             settle=lambda v: too_few(v, SETTLE),  # refined: no last digits
-                            abandon_warm=lambda v: too_few(v, WARM_ABANDON))
+                            abandon_warm=lambda v: too_few(v, WARM_ABANDON), diagnose=False)
 
     result = first = from_sketch(M)
-    tried, iterations, wall = [M], result.iterations, result.wall_time_s
+    tried, iterations = [M], result.iterations
     tail = chebyshev.tail(result.v)
     while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
             and not result.interrupted:
@@ -689,13 +699,12 @@ def solve_on_nodes(
             again = solve_steady(model, v1, k=k, k_start=result.k_reached or result.warm_k,
                                  lagrangian=lagrangian, abandon=too_few, natural=natural,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]),
-                                 settle=lambda v: too_few(v, SETTLE))
+                                 settle=lambda v: too_few(v, SETTLE), diagnose=False)
             if not (again.converged or again.abandoned):  # no way on from there
                 again = from_sketch(finer)
         else:
             again = from_sketch(finer)
         iterations += again.iterations
-        wall += again.wall_time_s + (0.0 if again.warm_steps == 0 else again.warm_wall_time_s)
         M, result = finer, again
         tried.append(M)
         tail = chebyshev.tail(result.v)
@@ -707,9 +716,15 @@ def solve_on_nodes(
         message += (f"; the plan is under-resolved on {M} nodes (trailing Chebyshev "
                     f"coefficients {tail:.1e} of its largest, tolerance {tail_tol:g}"
                     + (f"; at most {NODES_CAP} nodes" if nodes is None else "") + ")")
-    # the history of the first solve's warm-up, every iteration and the time of all tries
+    # the history of the first solve's warm-up, every iteration and the time of all tries:
+    # the whole call's but the first warm-up's (its own entry)
+    wall = time.perf_counter() - begin - first.warm_wall_time_s
+    # the flow's speed at the plan kept (solve_steady's diagnostic, not timed), at its k
+    kept = CovariantSystem(ChebyshevGrid(M, ends[0], ends[1]), lagrangian or Riemannian(model),
+                           result.k_reached or result.warm_k)
+    residual = kept.flow_speed(result.v[1:-1].ravel())
     result = dataclasses.replace(
-        result, message=message, iterations=iterations, wall_time_s=wall,
+        result, message=message, iterations=iterations, wall_time_s=wall, residual=residual,
         warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=first.warm_v,
         warm_k=first.warm_k, warm_wall_time_s=first.warm_wall_time_s, warm_ok=first.warm_ok)
     return result, Spectral(t=chebyshev.nodes(M), v=result.v, tail=tail, tried=tuple(tried),
