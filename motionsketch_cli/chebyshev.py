@@ -10,7 +10,8 @@ on those values (Trefethen, *Spectral Methods in MATLAB*, 2000, ch. 6 and 12):
   exact for polynomials of degree M - 1, superconvergent at t = 1);
 * ``coefficients``: its Chebyshev coefficients a_k (T_k(1 - 2 t)), whose decay says how
   well M nodes resolve it;
-* ``interpolation(t)``: its values at any t (barycentric formula), and its derivative;
+* ``interpolation(t)``: its values at any t (barycentric formula), and its derivative
+  (``resampling``: at the nodes of a finer grid, cached);
   :class:`Polynomial` the same as a function of t, fast at a single t;
   :func:`resolved_polynomial` the interpolant of a smooth function on as many nodes as it
   needs.
@@ -120,6 +121,15 @@ def interpolation(M: int, t: np.ndarray, derivative: bool = False) -> np.ndarray
         return L
     # d/dt of the interpolant = interpolant of D f (a polynomial of lower degree)
     return L @ differentiation(M)[0]
+
+
+@lru_cache(maxsize=32)
+def resampling(M: int, M2: int) -> np.ndarray:
+    """:func:`interpolation` from M nodes to the M2 nodes of a finer grid (a refinement's
+    prolongation), made once, read-only."""
+    L = interpolation(M, nodes(M2))
+    L.flags.writeable = False
+    return L
 
 
 class Polynomial:

@@ -584,10 +584,18 @@ def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
     ``tail_tol``, at least 8 more than M, a multiple of 8, at most NODES_CAP."""
     a = np.abs(chebyshev.coefficients(v))
     level = np.log10(np.maximum(a.max(axis=1) / max(a.max(), 1e-300), 1e-300))
-    j = np.arange(2, M)
-    slope, offset = np.polyfit(j, level[2:], 1) if M > 4 else (0.0, 0.0)
+    j = np.arange(2, M, dtype=float)
+    slope, offset = _line(j, level[2:]) if M > 4 else (0.0, 0.0)
     needed = (np.log10(tail_tol) - offset) / slope + 3 if slope < -1e-3 else 2 * M
     return int(min(NODES_CAP, max(M + 8, 8 * np.ceil(needed / 8))))
+
+
+def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """The least-squares line y ~ slope x + offset, in closed form (np.polyfit's fit, without
+    its 70 us of scaled Vandermonde and SVD)."""
+    dx = x - x.mean()
+    slope = float(dx @ (y - y.mean())) / float(dx @ dx)
+    return slope, float(y.mean()) - slope * float(x.mean())
 
 
 @dataclass(frozen=True)
@@ -695,7 +703,7 @@ def solve_on_nodes(
         finer = (next_nodes(M, result.v, tail_tol) if result.converged or result.abandoned
                  else min(NODES_CAP, M + 8))
         if result.converged or result.abandoned:  # from the coarse plan, at its k
-            v1 = chebyshev.interpolation(M, chebyshev.nodes(finer)) @ result.v
+            v1 = chebyshev.resampling(M, finer) @ result.v
             again = solve_steady(model, v1, k=k, k_start=result.k_reached or result.warm_k,
                                  lagrangian=lagrangian, abandon=too_few, natural=natural,
                                  grid=ChebyshevGrid(finer, ends[0], ends[1]),

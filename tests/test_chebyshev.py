@@ -457,3 +457,19 @@ def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monke
     np.testing.assert_allclose(quick.spectral.v, full.spectral.v, atol=1e-8)
     circular = solve(load_problem(PROBLEMS / "two_link_circular.yaml"), method="steady")
     assert circular.spectral.tried == (16,)
+
+
+def test_the_refinements_line_fit_is_polyfits_and_the_resampling_the_interpolation():
+    """next_nodes' closed-form line through the coefficients' log decay is np.polyfit's
+    degree-1 fit; the cached prolongation is the barycentric interpolation to the finer
+    nodes (and read-only, being shared)."""
+    from motionsketch_cli.steady import _line
+
+    rng = np.random.default_rng(5)
+    for M in (8, 16, 24, 40):
+        j = np.arange(2, M, dtype=float)
+        y = -rng.uniform(0.05, 1.0) * j + rng.normal(size=j.size)
+        np.testing.assert_allclose(_line(j, y), np.polyfit(j, y, 1), rtol=1e-12, atol=1e-12)
+    L = chebyshev.resampling(16, 24)
+    np.testing.assert_array_equal(L, chebyshev.interpolation(16, chebyshev.nodes(24)))
+    assert not L.flags.writeable
