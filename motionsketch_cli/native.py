@@ -128,9 +128,6 @@ static int chebyshev_lu(int M, int n, const double *D, const double *D2, const d
 }
 """
 
-
-
-
 _METRIC = _CHEBYSHEV_LU + r"""
 /* The jet of G = k A + B at one point from the table u: w_e = k u[kA_e] + u[B_e], then the
    gathers (G: n n, dG: r n n, ddG: r r n n). */
@@ -607,6 +604,7 @@ int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, cons
 }
 """
 
+
 class ChebyshevJacobian:
     """The Chebyshev grid's dense Jacobian assembled in C (one call instead of the stacked
     product, the diagonal's gather and their temporaries: :meth:`geodesic.ChebyshevGrid.
@@ -777,10 +775,18 @@ def _lapack(name: str) -> int:
 
 
 def _lu_arena(n: int) -> Arena:
-    """The blocks a Chebyshev Newton matrix's LU and its int32 pivots are written to by C
-    (:meth:`NativeTerms.linearise_lu`), apart from the terms' (whose point counts may be a
-    grid of differences': no (M n)^2 there)."""
+    """The blocks C writes a Chebyshev Newton matrix's LU, its int32 pivots and Newton's step
+    to (:meth:`NativeTerms.linearise_lu`: :func:`_lu_addresses`, read by :func:`_factors`),
+    apart from the terms' (whose point counts may be a grid of differences': no (M n)^2
+    there)."""
     return Arena(lambda M: (M * n) ** 2 + 2 * M * n)
+
+
+def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
+    """The trailing arguments of a fused C call for a Newton matrix of ``size`` unknowns in
+    the LU block at address ``at``: (J, pivots, getrf, step, getrs)."""
+    return (at, at + 8 * size * size, _lapack("dgetrf"), at + 8 * (size * size + size),
+            _lapack("dgetrs"))
 
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
@@ -860,8 +866,7 @@ class NativeTerms:
                                 at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
                                 at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
                                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn),
-                                *jacobian.addresses, float(shift), fat, fat + 8 * mn * mn,
-                                _lapack("dgetrf"), fat + 8 * (mn * mn + mn), _lapack("dgetrs"))
+                                *jacobian.addresses, float(shift), *_lu_addresses(fat, mn))
             out = block[3 * mn:4 * mn + 3 * mnn].copy()  # R, then R_x, R_p, G
             lu = _factors(factors, mn, info)
         return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
@@ -975,8 +980,7 @@ class NativeProjector:
                                  at + 8 * (3 * mn + mnn), at + 8 * (4 * mn + mnn),
                                  at + 8 * (4 * mn + 2 * mnn), at + 8 * (4 * mn + 3 * mnn),
                                  at + 8 * outputs, *jacobian.addresses, float(shift),
-                                 fat, fat + 8 * mn * mn, _lapack("dgetrf"),
-                                 fat + 8 * (mn * mn + mn), _lapack("dgetrs"))
+                                 *_lu_addresses(fat, mn))
             out = block[3 * mn:4 * mn + 3 * mnn].copy()  # G, R, R_x, R_p
             lu = _factors(factors, mn, info)
         G, R = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)

@@ -99,19 +99,21 @@ def in_fresh_interpreter(code: str, path: str, env: dict | None = None):
 FAST_S, FAST_FACTOR = 0.05, 4
 
 
+def timed_solve(problem, compiled, **options):
+    """One solve: (the Solution, the whole solve() call's time)."""
+    begin = time.perf_counter()
+    solution = solve(problem, compiled=compiled, **options)
+    return solution, time.perf_counter() - begin
+
+
 def timed_solves(problem, compiled, runs: int, **options):
     """(median wall_time_s, median time of the whole solve() call, the first solution)."""
-    def timed():
-        begin = time.perf_counter()
-        solution = solve(problem, compiled=compiled, **options)
-        return solution, time.perf_counter() - begin
-
-    first, whole = timed()
+    first, whole = timed_solve(problem, compiled, **options)
     inner, outer = [first.wall_time_s], [whole]
     if first.wall_time_s < 5.0:
         runs = runs * FAST_FACTOR if first.wall_time_s < FAST_S else runs
         for _ in range(runs - 1):
-            solution, whole = timed()
+            solution, whole = timed_solve(problem, compiled, **options)
             inner.append(solution.wall_time_s)
             outer.append(whole)
     return statistics.median(inner), statistics.median(outer), first
@@ -131,9 +133,8 @@ def solve_into(times: list, problem, compiled, block: int = BLOCK, **options):
         if next(calls) % block:
             return
         for _ in range(block):
-            begin = time.perf_counter()
-            solution = solve(problem, compiled=compiled, **options)
-            times.append((solution.wall_time_s, time.perf_counter() - begin))
+            solution, whole = timed_solve(problem, compiled, **options)
+            times.append((solution.wall_time_s, whole))
     return between
 
 
