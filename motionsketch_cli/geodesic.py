@@ -148,7 +148,7 @@ class ChebyshevGrid(_FixedEnds):
         #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
         self.rounding_floor = 1e-16 * M**4
         #: the same Jacobian assembled in C, where native code is available (:mod:`native`)
-        self._native = chebyshev_jacobian(self.Di, self.D2i)
+        self._native = chebyshev_jacobian(M)
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""

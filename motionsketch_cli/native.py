@@ -630,13 +630,23 @@ class ChebyshevJacobian:
         return J
 
 
-def chebyshev_jacobian(D: np.ndarray, D2: np.ndarray) -> ChebyshevJacobian | None:
-    """The C assembly of a Chebyshev grid's Jacobian for its interior differentiation
-    matrices, or None (native code off, no library)."""
+def chebyshev_jacobian(M: int) -> ChebyshevJacobian | None:
+    """The C assembly of the Jacobian of a Chebyshev grid of M nodes (its interior
+    differentiation matrices), or None (native code off, no library).  Made once a process
+    per M and library: its argument types and addresses were 20 of a grid's 32 us, and a
+    solve makes 2-6 grids."""
     if not enabled():
         return None
     lib = library(_CHEBYSHEV)
-    return None if lib is None else ChebyshevJacobian(lib, D, D2)
+    return None if lib is None else _jacobian_for(lib, M)
+
+
+@functools.lru_cache(maxsize=32)
+def _jacobian_for(lib: ctypes.CDLL, M: int) -> ChebyshevJacobian:
+    from .chebyshev import differentiation
+
+    D, D2 = differentiation(M)
+    return ChebyshevJacobian(lib, D[1:-1, 1:-1], D2[1:-1, 1:-1])
 
 
 def enabled() -> bool:
@@ -750,12 +760,27 @@ class Arena:
 
     def block(self, M: int) -> tuple[np.ndarray, int]:
         """The block for M points and its address (the last 8 point counts are kept)."""
+        block, at, _ = self._entry(M)
+        return block, at
+
+    def addresses(self, M: int, layout: Callable[[int, int], tuple]
+                  ) -> tuple[np.ndarray, tuple]:
+        """The block for M points and ``layout(M, at)`` of its address ``at`` -- a call's
+        arguments that point into it --, worked out once while the block lives (a Newton
+        step's 14 offsets were 2.5 of its ~60 us); ``layout`` is the key (one per call)."""
+        block, at, layouts = self._entry(M)
+        found = layouts.get(layout)
+        if found is None:
+            found = layouts[layout] = layout(M, at)
+        return block, found
+
+    def _entry(self, M: int) -> tuple[np.ndarray, int, dict]:
         found = self._blocks.get(M)
         if found is None:
             if len(self._blocks) >= 8:
                 self._blocks.pop(next(iter(self._blocks)))
             block = np.empty(self._size(M))
-            found = self._blocks[M] = (block, block.ctypes.data)
+            found = self._blocks[M] = (block, block.ctypes.data, {})
         return found
 
 
@@ -774,12 +799,22 @@ def _lapack(name: str) -> int:
     return get_pointer(capsule, get_name(capsule))
 
 
-def _lu_arena(n: int) -> Arena:
+class _LUArena(Arena):
     """The blocks C writes a Chebyshev Newton matrix's LU, its int32 pivots and Newton's step
     to (:meth:`NativeTerms.linearise_lu`: :func:`_lu_addresses`, read by :func:`_factors`),
     apart from the terms' (whose point counts may be a grid of differences': no (M n)^2
-    there)."""
-    return Arena(lambda M: (M * n) ** 2 + 2 * M * n)
+    there), for n states a point."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(lambda M: (M * n) ** 2 + 2 * M * n)
+        self.n = n
+
+    def factors(self, M: int) -> tuple[np.ndarray, tuple[int, ...]]:
+        """The block for M points and the fused call's trailing arguments into it."""
+        return self.addresses(M, self._layout)
+
+    def _layout(self, M: int, at: int) -> tuple[int, ...]:
+        return _lu_addresses(at, M * self.n)
 
 
 def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
@@ -791,14 +826,15 @@ def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
     """The DenseLU of the factors C left in ``block`` (the LU, the int32 pivots, then Newton's
-    step for the call's residual: :attr:`factors.DenseLU.newton_step`)."""
+    step for the call's residual: :attr:`factors.DenseLU.newton_step`), views of one copy."""
     if info != 0:
         raise np.linalg.LinAlgError("the matrix is not finite" if info < 0 else
                                     f"the matrix is singular (getrf info {info})")
-    lu = block[:size * size].reshape(size, size, order="F").copy(order="F")
-    piv = block[size * size:size * size + size].view(np.int32)[:size].copy()
-    step = block[size * size + size:size * size + 2 * size].copy()
-    return DenseLU.from_factors(lu, piv, step)
+    square = size * size
+    kept = block[:square + 2 * size].copy()
+    return DenseLU.from_factors(kept[:square].reshape(size, size, order="F"),
+                                kept[square:square + size].view(np.int32)[:size],
+                                kept[square + size:])
 
 
 class NativeTerms:
@@ -816,7 +852,7 @@ class NativeTerms:
         work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
         # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
-        self._lus = _lu_arena(n)
+        self._lus = _LUArena(n)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
         self._lin.argtypes = [INT] * 5 + [PTR] * 6 + [ctypes.c_double] + [PTR] * 9
@@ -834,12 +870,9 @@ class NativeTerms:
         M, n = np.shape(x)
         mn, mnn, mrn = M * n, M * n * n, M * self.r * n
         with self._arena.lock:
-            block, at = self._arena.block(M)
+            block, (head, pointers) = self._arena.addresses(M, self._layout)
             block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
-            self._lin(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
-                      at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
-                      at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
-                      at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn))
+            self._lin(*head, float(k), *pointers)
             out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
         return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
                 out[mn + 3 * mnn:].reshape(M, self.r, n))
@@ -857,19 +890,26 @@ class NativeTerms:
             If the matrix is singular or not finite.
         """
         _, M, n = nodes.shape
-        mn, mnn, mrn = M * n, M * n * n, M * self.r * n
+        mn = M * n
         with self._arena.lock, self._lus.lock:
-            block, at = self._arena.block(M)
-            factors, fat = self._lus.block(M)
+            block, (head, pointers) = self._arena.addresses(M, self._layout)
+            factors, trailing = self._lus.factors(M)
             block[:3 * mn] = nodes.reshape(-1)
-            info = self._lin_lu(M, n, self.r, self.nu, self.ne, *self._addresses, float(k), at,
-                                at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
-                                at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
-                                at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn),
-                                *jacobian.addresses, float(shift), *_lu_addresses(fat, mn))
-            out = block[3 * mn:4 * mn + 3 * mnn].copy()  # R, then R_x, R_p, G
+            info = self._lin_lu(*head, float(k), *pointers, *jacobian.addresses, float(shift),
+                                *trailing)
+            out = block[3 * mn:4 * mn + 3 * mn * n].copy()  # R, then R_x, R_p, G
             lu = _factors(factors, mn, info)
         return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
+
+    def _layout(self, M: int, at: int) -> tuple[tuple, tuple]:
+        """ms_linearise's arguments before k (the sizes, the gathers) and after it (x, p, a,
+        R, R_x, R_p, G, (d_m G) p, the scratch in the block at ``at``)."""
+        n = self.n
+        mn, mnn, mrn = M * n, M * n * n, M * self.r * n
+        return ((M, n, self.r, self.nu, self.ne, *self._addresses),
+                (at, at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
+                 at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
+                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn)))
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         M, n = np.shape(x)
@@ -932,7 +972,7 @@ class NativeProjector:
                 + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
         # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
         self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
-        self._lus = _lu_arena(n)
+        self._lus = _LUArena(n)
         self._call = lib.ms_projector
         self._call.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double, INT]
                                + [PTR] * 9)
@@ -969,23 +1009,28 @@ class NativeProjector:
         matrix factorised, in one call: (R, (R_x, R_p, G), lu)
         (:meth:`NativeTerms.linearise_lu`)."""
         _, M, n = nodes.shape
-        mn, mnn, r = M * n, M * n * n, self.r
-        outputs = 4 * mn + 3 * mnn + M * r * n
+        mn, mnn = M * n, M * n * n
         with self._arena.lock, self._lus.lock:
-            block, at = self._arena.block(M)
-            factors, fat = self._lus.block(M)
+            block, (head, pointers) = self._arena.addresses(M, self._layout)
+            factors, trailing = self._lus.factors(M)
             block[:3 * mn] = nodes.reshape(-1)
-            info = self._call_lu(M, n, self.m, r, self.nu, *self._addresses, float(k), at,
-                                 at + 8 * mn, at + 16 * mn, at + 24 * mn,
-                                 at + 8 * (3 * mn + mnn), at + 8 * (4 * mn + mnn),
-                                 at + 8 * (4 * mn + 2 * mnn), at + 8 * (4 * mn + 3 * mnn),
-                                 at + 8 * outputs, *jacobian.addresses, float(shift),
-                                 *_lu_addresses(fat, mn))
+            info = self._call_lu(*head, float(k), *pointers, *jacobian.addresses,
+                                 float(shift), *trailing)
             out = block[3 * mn:4 * mn + 3 * mnn].copy()  # G, R, R_x, R_p
             lu = _factors(factors, mn, info)
         G, R = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
         Rx, Rp = out[mnn + mn:].reshape(2, M, n, n)
         return R, (Rx, Rp, G), lu
+
+    def _layout(self, M: int, at: int) -> tuple[tuple, tuple]:
+        """ms_projector_lu's arguments before k (the sizes, the gathers) and after it (x, p,
+        a, G, R, R_x, R_p, (d_r G) p, the scratch in the block at ``at``)."""
+        n = self.n
+        mn, mnn = M * n, M * n * n
+        return ((M, n, self.m, self.r, self.nu, *self._addresses),
+                (at, at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 8 * (3 * mn + mnn),
+                 at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
+                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + M * self.r * n)))
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:
