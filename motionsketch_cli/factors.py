@@ -3,6 +3,8 @@ Chebyshev grid's and the landing's) and banded (gbtrf, the differences' grid).""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
 
@@ -12,9 +14,13 @@ class DenseLU:
 
     ``newton_step``: where the factors come from a native linearisation, which solved
     A dy = -R for its own residual R with them (:mod:`native`), that dy -- the same numbers
-    as ``solve(-R)``, without a second call; else None."""
+    as ``solve(-R)``, without a second call; else None.  With it ``residual_norm``, |R|_2,
+    and ``step_size``, |dy|_inf (NaN where dy has one): numpy's numbers, worked out in the
+    same call."""
 
     newton_step: np.ndarray | None = None
+    residual_norm: float = math.nan
+    step_size: float = math.nan
 
     def __init__(self, A: np.ndarray) -> None:
         if not np.isfinite(A).all():
@@ -25,10 +31,12 @@ class DenseLU:
 
     @classmethod
     def from_factors(cls, lu: np.ndarray, piv: np.ndarray,
-                     newton_step: np.ndarray | None = None) -> DenseLU:
+                     newton_step: np.ndarray | None = None, *,
+                     residual_norm: float = math.nan, step_size: float = math.nan) -> DenseLU:
         """The factors getrf left (Fortran order; 0-based pivots, scipy's convention)."""
         self = cls.__new__(cls)
         self.lu, self.piv, self.newton_step = lu, piv, newton_step
+        self.residual_norm, self.step_size = residual_norm, step_size
         return self
 
     def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:

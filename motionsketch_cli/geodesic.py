@@ -26,7 +26,7 @@ import numpy as np
 
 from .factors import BandedLU, DenseLU
 from .lagrangian import Lagrangian, residual
-from .native import chebyshev_jacobian
+from .native import ChebyshevNodes, chebyshev_jacobian
 
 
 @lru_cache(maxsize=16)
@@ -147,8 +147,11 @@ class ChebyshevGrid(_FixedEnds):
         #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
         #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
         self.rounding_floor = 1e-16 * M**4
-        #: the same Jacobian assembled in C, where native code is available (:mod:`native`)
+        #: the same Jacobian assembled in C, where native code is available (:mod:`native`),
+        #: and what the fused calls need of this grid besides
         self._native = chebyshev_jacobian(M)
+        self._fused = (None if self._native is None else
+                       ChebyshevNodes(self._native, self.start, self.goal))
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""
@@ -167,13 +170,13 @@ class ChebyshevGrid(_FixedEnds):
     def linearise(self, lagrangian: Lagrangian, y: np.ndarray, k: float, shift: float
                   ) -> tuple[np.ndarray, tuple[np.ndarray, ...], DenseLU] | None:
         """(R, the blocks, the factorised Jacobian) in one native call where the Lagrangian
-        has one (``linearise_lu``: its terms, this grid's matrix and getrf without leaving
-        C; the same numbers as :meth:`factorise` on :meth:`CovariantSystem.linearisation`'s
-        blocks), else None."""
+        has one (``linearise_lu``: the nodes' v_t and v_tt, its terms, this grid's matrix and
+        getrf without leaving C; the same numbers as :meth:`factorise` on
+        :meth:`CovariantSystem.linearisation`'s blocks), else None."""
         fused = getattr(lagrangian, "linearise_lu", None)
-        if fused is None or self._native is None:
+        if fused is None or self._fused is None:
             return None
-        out = fused(self.nodes(y), k, self._native, shift)
+        out = fused(y, k, self._fused, shift)
         if out is None:
             return None
         R, blocks, lu = out

@@ -149,15 +149,16 @@ class Riemannian(_EvaluatedInK):
         k_derivative_at_rest`'s argument; at k = 0, :meth:`k_derivative`)."""
         return -residual(self, x, p, a, 0.0) / k if k != 0.0 else self.k_derivative(x, p, a)
 
-    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: Any, shift: float
+    def linearise_lu(self, y: np.ndarray, k: float, grid: Any, shift: float
                      ) -> tuple | None:
-        """(R, (R_x, R_p, G), lu): :meth:`linearise` at the points ``nodes`` = (x, p, a)
-        (shape (3, M, n)) and the Chebyshev Newton matrix of its blocks factorised, in one
-        native call (:meth:`native.NativeTerms.linearise_lu`); None where that path does not
-        apply (no native terms, an obstacle barrier)."""
+        """(R, (R_x, R_p, G), lu): :meth:`linearise` at the interior nodes of a Chebyshev
+        grid's curve with interior values ``y`` (``grid``: :class:`native.ChebyshevNodes`) and
+        the Newton matrix of its blocks factorised, in one native call
+        (:meth:`native.NativeTerms.linearise_lu`); None where that path does not apply (no
+        native terms, an obstacle barrier)."""
         if self.native is None or self.model.has_barrier:
             return None
-        return self.native.linearise_lu(nodes, k, jacobian, shift)
+        return self.native.linearise_lu(y, k, grid, shift)
 
 
 
@@ -205,14 +206,14 @@ class ProjectorRiemannian:
         G, R, Rx, Rp = self._terms(x, p, a, k, 2)
         return R, Rx, Rp, G
 
-    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: Any, shift: float
+    def linearise_lu(self, y: np.ndarray, k: float, grid: Any, shift: float
                      ) -> tuple | None:
         """:meth:`Riemannian.linearise_lu` for the projector form's native terms (a table's;
         None for a robot's, a barrier, or no native code)."""
         fused = getattr(self.native, "linearise_lu", None)
         if fused is None or self._barrier is not None:
             return None
-        return fused(nodes, k, jacobian, shift)
+        return fused(y, k, grid, shift)
 
     def _at_one(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
         """R at k = 1, where G = I: a, or with the barrier's factor beta

@@ -33,6 +33,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import hashlib
+import math
 import os
 import shutil
 import subprocess
@@ -104,6 +105,43 @@ _CHEBYSHEV_LU = _CHEBYSHEV_BODY + r"""
 typedef void (*ms_getrf)(int *m, int *n, double *a, int *lda, int *ipiv, int *info);
 typedef void (*ms_getrs)(char *trans, int *n, int *nrhs, double *a, int *lda, int *ipiv,
                          double *b, int *ldb, int *info);
+typedef void (*ms_gemm)(char *ta, char *tb, int *m, int *n, int *k, double *alpha, double *a,
+                        int *lda, double *b, int *ldb, double *beta, double *c, int *ldc);
+typedef double (*ms_dot)(int *n, double *x, int *incx, double *y, int *incy);
+
+/* The interior nodes' v_t and v_tt (pa: M rows of v_t, then M of v_tt) of the curve
+   [start; x; goal] (x the M interior nodes, ends = start, goal): the stacked interior rows of
+   D and D^2 (2M x (M + 2), row-major) times the curve, by BLAS's gemm in the arguments
+   numpy's matmul passes it (row-major C = A B is column-major C^T = B^T A^T): the same
+   numbers as geodesic.ChebyshevGrid.nodes. */
+static void chebyshev_nodes(int M, int n, const double *rows, const double *ends,
+                            const double *x, double *curve, double *pa, ms_gemm gemm)
+{
+    int m = n, cols = 2 * M, inner = M + 2;
+    double one = 1.0, zero = 0.0;
+    char plain = 'N';
+    memcpy(curve, ends, sizeof(double) * n);
+    memcpy(curve + n, x, sizeof(double) * M * n);
+    memcpy(curve + (M + 1) * n, ends + n, sizeof(double) * n);
+    gemm(&plain, &plain, &m, &cols, &inner, &one, curve, &m, (double *)rows, &inner, &zero,
+         pa, &m);
+}
+
+/* What Newton asks of a fused step besides its factors (steady.newton): |R|_2^2 by BLAS's
+   dot (numpy's R @ R) and |step|_inf (NaN where a component is), in scalars[0], [1]. */
+static void step_sizes(int size, const double *R, const double *step, int solved,
+                       ms_dot dot, double *scalars)
+{
+    int one = 1;
+    double largest = 0.0;
+    scalars[0] = dot(&size, (double *)R, &one, (double *)R, &one);
+    for (int i = 0; i < size && solved; i++) {
+        const double s = fabs(step[i]);
+        if (isnan(s)) { largest = s; break; }
+        if (s > largest) largest = s;
+    }
+    scalars[1] = solved ? largest : NAN;
+}
 
 /* J of the blocks (ms_chebyshev_jacobian), factorised in place with 0-based pivots (scipy's
    convention), and Newton's step -J^-1 R solved with those factors by LAPACK's getrs (the
@@ -240,15 +278,20 @@ int ms_linearise(int M, int n, int r, int nu, int ne, const int64_t *act, const 
    step (chebyshev_lu): one call a Newton step. */
 int ms_linearise_lu(int M, int n, int r, int nu, int ne, const int64_t *act, const int64_t *kA,
                     const int64_t *Bi, const int64_t *iG, const int64_t *idG,
-                    const int64_t *iddG, double k, const double *x, const double *p,
-                    const double *a, double *R, double *Rx, double *Rp, double *G,
+                    const int64_t *iddG, double k, const double *x, double *p,
+                    double *a, double *R, double *Rx, double *Rp, double *G,
                     double *dGpout, double *work, const double *D, const double *D2,
                     double shift, double *J, int *piv, ms_getrf getrf, double *step,
-                    ms_getrs getrs)
+                    ms_getrs getrs, const double *rows, const double *ends, double *curve,
+                    ms_gemm gemm, ms_dot dot, double *scalars)
 {
+    int info;
+    chebyshev_nodes(M, n, rows, ends, x, curve, p, gemm);
     ms_linearise(M, n, r, nu, ne, act, kA, Bi, iG, idG, iddG, k, x, p, a, R, Rx, Rp, G, dGpout,
                  work);
-    return chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf, R, step, getrs);
+    info = chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf, R, step, getrs);
+    step_sizes(M * n, R, step, info == 0, dot, scalars);
+    return info;
 }
 """
 
@@ -593,14 +636,19 @@ int ms_projected(int M, int n, int m, int r, int nu, const int64_t *act, const i
    Newton's step (chebyshev_lu): one call a Newton step. */
 int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, const int64_t *iA,
                     const int64_t *idA, const int64_t *iddA, double k, const double *x,
-                    const double *p, const double *a, double *Gout, double *bR, double *Rx,
+                    double *p, double *a, double *Gout, double *bR, double *Rx,
                     double *Rp, double *cUout, double *work, const double *D,
                     const double *D2, double shift, double *J, int *piv, ms_getrf getrf,
-                    double *step, ms_getrs getrs)
+                    double *step, ms_getrs getrs, const double *rows, const double *ends,
+                    double *curve, ms_gemm gemm, ms_dot dot, double *scalars)
 {
+    int info;
+    chebyshev_nodes(M, n, rows, ends, x, curve, p, gemm);
     ms_projector(M, n, m, r, nu, act, iA, idA, iddA, k, 1, x, p, a, Gout, bR, Rx, Rp, cUout,
                  work);
-    return chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf, bR, step, getrs);
+    info = chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf, bR, step, getrs);
+    step_sizes(M * n, bR, step, info == 0, dot, scalars);
+    return info;
 }
 """
 
@@ -610,10 +658,15 @@ class ChebyshevJacobian:
     product, the diagonal's gather and their temporaries: :meth:`geodesic.ChebyshevGrid.
     factorise`), in column-major order, so that LAPACK factorises it in place."""
 
-    def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray) -> None:
+    def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray,
+                 rows: np.ndarray | None = None) -> None:
         self.M = len(D)
         self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
         self.addresses = (self._D.ctypes.data, self._D2.ctypes.data)
+        #: the stacked interior rows of the whole D and D^2, shape (2M, M + 2), where given:
+        #: the fused calls' v_t and v_tt of a curve (``chebyshev_nodes``)
+        self._rows = None if rows is None else np.ascontiguousarray(rows)
+        self.rows = 0 if rows is None else self._rows.ctypes.data
         self._call = lib.ms_chebyshev_jacobian
         self._call.argtypes = [INT] * 2 + [PTR] * 5 + [ctypes.c_double, PTR]
         self._call.restype = INT
@@ -628,6 +681,18 @@ class ChebyshevJacobian:
         self._call(M, n, *self.addresses, at, at + 8 * M * n * n, at + 16 * M * n * n,
                    float(shift), J.ctypes.data)
         return J
+
+
+class ChebyshevNodes:
+    """What a fused call needs of a Chebyshev grid (:meth:`NativeTerms.linearise_lu`): its
+    node count's :class:`ChebyshevJacobian` (with the rows of D and D^2) and its ends (the
+    start and the goal, contiguous) at an address."""
+
+    def __init__(self, jacobian: ChebyshevJacobian, start: np.ndarray, goal: np.ndarray
+                 ) -> None:
+        self.jacobian = jacobian
+        self._ends = np.ascontiguousarray(np.stack([start, goal]), dtype=float)
+        self.ends = self._ends.ctypes.data
 
 
 def chebyshev_jacobian(M: int) -> ChebyshevJacobian | None:
@@ -646,7 +711,8 @@ def _jacobian_for(lib: ctypes.CDLL, M: int) -> ChebyshevJacobian:
     from .chebyshev import differentiation
 
     D, D2 = differentiation(M)
-    return ChebyshevJacobian(lib, D[1:-1, 1:-1], D2[1:-1, 1:-1])
+    return ChebyshevJacobian(lib, D[1:-1, 1:-1], D2[1:-1, 1:-1],
+                             np.concatenate([D[1:-1], D2[1:-1]]))
 
 
 def enabled() -> bool:
@@ -790,7 +856,19 @@ def _lapack(name: str) -> int:
     the same routine its wrappers call), for C to call."""
     from scipy.linalg import cython_lapack
 
-    capsule = cython_lapack.__pyx_capi__[name]
+    return _exported(cython_lapack.__pyx_capi__[name])
+
+
+@functools.cache
+def _blas(name: str) -> int:
+    """The address of BLAS's ``name`` as scipy exports it (``scipy.linalg.cython_blas``)."""
+    from scipy.linalg import cython_blas
+
+    return _exported(cython_blas.__pyx_capi__[name])
+
+
+def _exported(capsule: Any) -> int:
+    """The function pointer a Cython module exports in ``capsule``."""
     # prototypes of their own: the shared ctypes.pythonapi functions keep their argtypes
     api = ctypes.pythonapi
     get_name = ctypes.PYFUNCTYPE(ctypes.c_char_p, ctypes.py_object)(("PyCapsule_GetName", api))
@@ -806,15 +884,17 @@ class _LUArena(Arena):
     there), for n states a point."""
 
     def __init__(self, n: int) -> None:
-        super().__init__(lambda M: (M * n) ** 2 + 2 * M * n)
+        super().__init__(lambda M: (M * n) ** 2 + 2 * M * n + 2)
         self.n = n
 
-    def factors(self, M: int) -> tuple[np.ndarray, tuple[int, ...]]:
-        """The block for M points and the fused call's trailing arguments into it."""
+    def factors(self, M: int) -> tuple[np.ndarray, tuple[tuple[int, ...], int]]:
+        """The block for M points, the fused call's arguments into it for the factors and
+        the step, and the address of the step's sizes (``step_sizes``: after the step)."""
         return self.addresses(M, self._layout)
 
-    def _layout(self, M: int, at: int) -> tuple[int, ...]:
-        return _lu_addresses(at, M * self.n)
+    def _layout(self, M: int, at: int) -> tuple[tuple[int, ...], int]:
+        size = M * self.n
+        return _lu_addresses(at, size), at + 8 * (size * size + 2 * size)
 
 
 def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
@@ -826,15 +906,18 @@ def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
     """The DenseLU of the factors C left in ``block`` (the LU, the int32 pivots, then Newton's
-    step for the call's residual: :attr:`factors.DenseLU.newton_step`), views of one copy."""
+    step for the call's residual: :attr:`factors.DenseLU.newton_step`), views of one copy,
+    with the residual's |R|_2 and the step's |dy|_inf C worked out after them."""
     if info != 0:
         raise np.linalg.LinAlgError("the matrix is not finite" if info < 0 else
                                     f"the matrix is singular (getrf info {info})")
     square = size * size
-    kept = block[:square + 2 * size].copy()
+    kept = block[:square + 2 * size + 2].copy()
+    squares, largest = kept[square + 2 * size:].tolist()
     return DenseLU.from_factors(kept[:square].reshape(size, size, order="F"),
                                 kept[square:square + size].view(np.int32)[:size],
-                                kept[square + size:])
+                                kept[square + size:square + 2 * size],
+                                residual_norm=math.sqrt(squares), step_size=largest)
 
 
 class NativeTerms:
@@ -850,8 +933,11 @@ class NativeTerms:
         self.ne = len(kA)
         r, n2 = self.r, n * n
         work = nu + self.ne + r * n2 + r * r * n2 + r * n + n  # the C driver's scratch
-        # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch
-        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        # layout: x, p, a | R, Rx, Rp, G, (d_m G) p (the outputs, contiguous) | scratch |
+        # the curve (linearise_lu's v_t and v_tt)
+        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work
+                            + (M + 2) * n)
+        self._work = work
         self._lus = _LUArena(n)
         self._addresses = tuple(a.ctypes.data for a in self._keep)
         self._lin = lib.ms_linearise
@@ -861,7 +947,8 @@ class NativeTerms:
         self._split.argtypes = [INT] * 5 + [PTR] * 5 + [ctypes.c_double] + [PTR] * 5
         self._split.restype = INT
         self._lin_lu = lib.ms_linearise_lu
-        self._lin_lu.argtypes = self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 5
+        self._lin_lu.argtypes = (self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 5
+                                 + [PTR] * 6)
         self._lin_lu.restype = INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
@@ -870,46 +957,51 @@ class NativeTerms:
         M, n = np.shape(x)
         mn, mnn, mrn = M * n, M * n * n, M * self.r * n
         with self._arena.lock:
-            block, (head, pointers) = self._arena.addresses(M, self._layout)
+            block, (head, pointers, _) = self._arena.addresses(M, self._layout)
             block[:3 * mn].reshape(3, M, n)[...] = (x, p, a)
             self._lin(*head, float(k), *pointers)
             out = block[3 * mn:4 * mn + 3 * mnn + mrn].copy()
         return (out[:mn].reshape(M, n), *out[mn:mn + 3 * mnn].reshape(3, M, n, n),
                 out[mn + 3 * mnn:].reshape(M, self.r, n))
 
-    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: ChebyshevJacobian,
-                     shift: float) -> tuple:
-        """:meth:`linearise`'s terms at the points ``nodes`` = (x, p, a), shape (3, M, n), and
-        the Chebyshev grid's Newton matrix of their blocks (:meth:`ChebyshevJacobian.
-        __call__`) factorised, in one call: (R, (R_x, R_p, G), lu) with lu a
-        :class:`factors.DenseLU` that holds Newton's step for R.
+    def linearise_lu(self, y: np.ndarray, k: float, grid: ChebyshevNodes, shift: float
+                     ) -> tuple:
+        """:meth:`linearise`'s terms at the interior nodes of the Chebyshev grid's curve with
+        the interior values ``y`` (its v_t and v_tt by C's gemm: ``chebyshev_nodes``) and the
+        grid's Newton matrix of their blocks (:meth:`ChebyshevJacobian.__call__`)
+        factorised, in one call: (R, (R_x, R_p, G), lu) with lu a :class:`factors.DenseLU`
+        that holds Newton's step for R (and |R|_2, |step|_inf).
 
         Raises
         ------
         numpy.linalg.LinAlgError
             If the matrix is singular or not finite.
         """
-        _, M, n = nodes.shape
-        mn = M * n
+        n = self.n
+        mn = len(y)
+        M = mn // n
         with self._arena.lock, self._lus.lock:
-            block, (head, pointers) = self._arena.addresses(M, self._layout)
-            factors, trailing = self._lus.factors(M)
-            block[:3 * mn] = nodes.reshape(-1)
-            info = self._lin_lu(*head, float(k), *pointers, *jacobian.addresses, float(shift),
-                                *trailing)
+            block, (head, pointers, curve) = self._arena.addresses(M, self._layout)
+            factors, (trailing, sizes) = self._lus.factors(M)
+            block[:mn] = y
+            info = self._lin_lu(*head, float(k), *pointers, *grid.jacobian.addresses,
+                                float(shift), *trailing, grid.jacobian.rows, grid.ends, curve,
+                                _blas("dgemm"), _blas("ddot"), sizes)
             out = block[3 * mn:4 * mn + 3 * mn * n].copy()  # R, then R_x, R_p, G
             lu = _factors(factors, mn, info)
         return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
 
-    def _layout(self, M: int, at: int) -> tuple[tuple, tuple]:
+    def _layout(self, M: int, at: int) -> tuple[tuple, tuple, int]:
         """ms_linearise's arguments before k (the sizes, the gathers) and after it (x, p, a,
-        R, R_x, R_p, G, (d_m G) p, the scratch in the block at ``at``)."""
+        R, R_x, R_p, G, (d_m G) p, the scratch in the block at ``at``), and the curve's
+        address (linearise_lu's)."""
         n = self.n
         mn, mnn, mrn = M * n, M * n * n, M * self.r * n
         return ((M, n, self.r, self.nu, self.ne, *self._addresses),
                 (at, at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 32 * mn,
                  at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
-                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn)))
+                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + mrn)),
+                at + 8 * (4 * mn + 3 * mnn + mrn + self._work))
 
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         M, n = np.shape(x)
@@ -971,7 +1063,10 @@ class NativeProjector:
         work = (nu + 4 * nm + 2 * r * nm + r * r * nm + 2 * m * m + 2 * n2 + 5 * m + 7 * n
                 + 5 * r * n + 4 * r * m + r * r)  # the C driver's scratch
         # layout: x, p, a | G, R (or b), Rx, Rp, (d_r G) p (the outputs, contiguous) | scratch
-        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work)
+        # | the curve (linearise_lu's v_t and v_tt)
+        self._arena = Arena(lambda M: 4 * M * n + 3 * M * n2 + M * r * n + work
+                            + (M + 2) * n)
+        self._work = work
         self._lus = _LUArena(n)
         self._call = lib.ms_projector
         self._call.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double, INT]
@@ -979,7 +1074,7 @@ class NativeProjector:
         self._call.restype = INT
         self._call_lu = lib.ms_projector_lu
         self._call_lu.argtypes = ([INT] * 5 + [PTR] * 4 + [ctypes.c_double] + [PTR] * 11
-                                  + [ctypes.c_double] + [PTR] * 5)
+                                  + [ctypes.c_double] + [PTR] * 11)
         self._call_lu.restype = INT
         # the projected system: x, u | P, f, f_x (the outputs, contiguous) | scratch
         scratch = nu + nm + r * nm + 2 * m * m + nm + m + n + m + n
@@ -1003,34 +1098,39 @@ class NativeProjector:
             out = block[2 * mn:3 * mn + (2 * mnn if first else mnn)].copy()
         return projected_outputs(out, M, n, first)
 
-    def linearise_lu(self, nodes: np.ndarray, k: float, jacobian: ChebyshevJacobian,
-                     shift: float) -> tuple:
-        """:meth:`terms` with ``a`` at the points ``nodes`` and the Chebyshev grid's Newton
-        matrix factorised, in one call: (R, (R_x, R_p, G), lu)
-        (:meth:`NativeTerms.linearise_lu`)."""
-        _, M, n = nodes.shape
-        mn, mnn = M * n, M * n * n
+    def linearise_lu(self, y: np.ndarray, k: float, grid: ChebyshevNodes, shift: float
+                     ) -> tuple:
+        """:meth:`terms` with ``a`` at the interior nodes of the Chebyshev grid's curve with
+        the interior values ``y`` and the grid's Newton matrix factorised, in one call:
+        (R, (R_x, R_p, G), lu) (:meth:`NativeTerms.linearise_lu`)."""
+        n = self.n
+        mn = len(y)
+        M, mnn = mn // n, mn * n
         with self._arena.lock, self._lus.lock:
-            block, (head, pointers) = self._arena.addresses(M, self._layout)
-            factors, trailing = self._lus.factors(M)
-            block[:3 * mn] = nodes.reshape(-1)
-            info = self._call_lu(*head, float(k), *pointers, *jacobian.addresses,
-                                 float(shift), *trailing)
+            block, (head, pointers, curve) = self._arena.addresses(M, self._layout)
+            factors, (trailing, sizes) = self._lus.factors(M)
+            block[:mn] = y
+            info = self._call_lu(*head, float(k), *pointers, *grid.jacobian.addresses,
+                                 float(shift), *trailing, grid.jacobian.rows, grid.ends,
+                                 curve, _blas("dgemm"), _blas("ddot"), sizes)
             out = block[3 * mn:4 * mn + 3 * mnn].copy()  # G, R, R_x, R_p
             lu = _factors(factors, mn, info)
         G, R = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
         Rx, Rp = out[mnn + mn:].reshape(2, M, n, n)
         return R, (Rx, Rp, G), lu
 
-    def _layout(self, M: int, at: int) -> tuple[tuple, tuple]:
+    def _layout(self, M: int, at: int) -> tuple[tuple, tuple, int]:
         """ms_projector_lu's arguments before k (the sizes, the gathers) and after it (x, p,
-        a, G, R, R_x, R_p, (d_r G) p, the scratch in the block at ``at``)."""
+        a, G, R, R_x, R_p, (d_r G) p, the scratch in the block at ``at``), and the curve's
+        address (linearise_lu's)."""
         n = self.n
         mn, mnn = M * n, M * n * n
+        outputs = 4 * mn + 3 * mnn + M * self.r * n
         return ((M, n, self.m, self.r, self.nu, *self._addresses),
                 (at, at + 8 * mn, at + 16 * mn, at + 24 * mn, at + 8 * (3 * mn + mnn),
                  at + 8 * (4 * mn + mnn), at + 8 * (4 * mn + 2 * mnn),
-                 at + 8 * (4 * mn + 3 * mnn), at + 8 * (4 * mn + 3 * mnn + M * self.r * n)))
+                 at + 8 * (4 * mn + 3 * mnn), at + 8 * outputs),
+                at + 8 * (outputs + self._work))
 
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:

@@ -214,9 +214,11 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     for it in range(1, max_iter + 1):
         if lu is None:
             return _Newton(y, False, it, None, first)
-        # where the linearisation solved for its own residual, its step (the same numbers)
-        dy = lu.newton_step if fresh and lu.newton_step is not None else lu.solve(-R)
-        step = _absmax(dy)
+        # where the linearisation solved for its own residual, its step and their sizes
+        # (the same numbers)
+        solved = fresh and lu.newton_step is not None
+        dy = lu.newton_step if solved else lu.solve(-R)
+        step = lu.step_size if solved else _absmax(dy)
         if not math.isfinite(step):
             return _Newton(y, False, it, None, first)
         if it == 1:
@@ -236,7 +238,7 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
             R, lu = linearise(y)
             fresh, previous = True, np.inf
             continue
-        norm = _norm(R)
+        norm = lu.residual_norm if solved else _norm(R)
         if reuse and (0 < theta < CHORD_THETA or (it == 1 and step <= close)):
             # a chord step: the residual alone
             R_chord = system.residual(y + dy)
@@ -244,7 +246,8 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
                 y, R, previous, fresh = y + dy, R_chord, step, False
                 continue
         R_full, lu_full = linearise(y + dy)
-        if lu_full is not None and _monotone(R_full, 1.0, lu, dy, norm, natural):
+        if lu_full is not None and _monotone(R_full, 1.0, lu, dy, norm, natural,
+                                             _size_of(lu_full)):
             y, R, lu, previous, fresh = y + dy, R_full, lu_full, step, True
             continue
         lam = 0.5
@@ -261,15 +264,23 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
 
 
 def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, norm: float,
-              natural: bool) -> bool:
+              natural: bool, size: float | None = None) -> bool:
     """Whether the step lam dy of :func:`newton` is accepted: |R|_2 decreases (by the
     Armijo fraction 1e-4 lam), or with ``natural`` the simplified Newton correction
-    |lu^-1 R(trial)| is at most (1 - lam/4) |dy|."""
-    if not np.isfinite(R_trial).all():
-        return False
+    |lu^-1 R(trial)| is at most (1 - lam/4) |dy|.  ``size``: |R_trial|_2 where known.  A
+    trial that is not finite is refused (its |R|_2 is NaN or inf, and no comparison with
+    it holds)."""
     if natural:
+        if not np.isfinite(R_trial).all():
+            return False
         return _norm(lu.solve(-R_trial)) <= (1 - lam / 4) * _norm(dy)
-    return _norm(R_trial) <= (1 - 1e-4 * lam) * norm
+    return (_norm(R_trial) if size is None else size) <= (1 - 1e-4 * lam) * norm
+
+
+def _size_of(lu: BandedLU) -> float | None:
+    """|R|_2 of the residual a linearisation gave with ``lu``, where it worked it out
+    (native: beside Newton's step), else None."""
+    return lu.residual_norm if lu.newton_step is not None else None
 
 
 def _norm(v: np.ndarray) -> float:
@@ -309,8 +320,9 @@ def pseudo_transient(
                 R, blocks, lu = system.linearise_blocks(y, shift=1.0 / ds)
             else:
                 lu = system.factorise(blocks, shift=1.0 / ds)
-            dy = lu.newton_step if lu.newton_step is not None else lu.solve(-R)
-            step = _absmax(dy)
+            solved = lu.newton_step is not None  # step and size from the linearisation
+            dy = lu.newton_step if solved else lu.solve(-R)
+            step = lu.step_size if solved else _absmax(dy)
         except np.linalg.LinAlgError:
             step = np.inf
         if not math.isfinite(step) or step > TRUST * scale:
