@@ -283,7 +283,7 @@ def full_rank_measure(F: np.ndarray) -> np.ndarray:
     """
     with np.errstate(over="ignore", invalid="ignore"):  # columns of 1e300: inf, rank lost
         norms = np.linalg.norm(F, axis=-2)
-        return np.minimum(connection.rank_measure(F),
+        return np.minimum(connection.rank_measure(F, norms),
                           norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
 
 

@@ -146,7 +146,8 @@ def christoffel(G: np.ndarray, dG: np.ndarray) -> np.ndarray:
     return out
 
 
-def rank_measure(F: np.ndarray) -> np.ndarray:
-    """|det F| / prod_i |F_:,i|, in [0, 1]: 0 when F is singular (Hadamard's bound)."""
-    norms = np.prod(np.linalg.norm(F, axis=-2), axis=-1)
-    return np.abs(np.linalg.det(F)) / np.maximum(norms, 1e-300)
+def rank_measure(F: np.ndarray, norms: np.ndarray | None = None) -> np.ndarray:
+    """|det F| / prod_i |F_:,i|, in [0, 1]: 0 when F is singular (Hadamard's bound);
+    ``norms``: the column norms |F_:,i| where known."""
+    norms = np.linalg.norm(F, axis=-2) if norms is None else norms
+    return np.abs(np.linalg.det(F)) / np.maximum(np.prod(norms, axis=-1), 1e-300)

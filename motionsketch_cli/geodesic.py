@@ -20,6 +20,7 @@ is a factor), so dR/dk = R|_{k=1} - R|_{k=0} exactly.
 
 from __future__ import annotations
 
+import functools
 from functools import lru_cache
 
 import numpy as np
@@ -147,11 +148,8 @@ class ChebyshevGrid(_FixedEnds):
         #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
         #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
         self.rounding_floor = 1e-16 * M**4
-        #: the same Jacobian assembled in C, where native code is available (:mod:`native`),
-        #: and what the fused calls need of this grid besides
+        #: the same Jacobian assembled in C, where native code is available (:mod:`native`)
         self._native = chebyshev_jacobian(M)
-        self._fused = (None if self._native is None else
-                       ChebyshevNodes(self._native, self.start, self.goal))
 
     def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Interior nodes, v_t and v_tt there (spectral differentiation)."""
@@ -174,13 +172,19 @@ class ChebyshevGrid(_FixedEnds):
         getrf without leaving C; the same numbers as :meth:`factorise` on
         :meth:`CovariantSystem.linearisation`'s blocks), else None."""
         fused = getattr(lagrangian, "linearise_lu", None)
-        if fused is None or self._fused is None:
+        if fused is None or self._native is None:
             return None
         out = fused(y, k, self._fused, shift)
         if out is None:
             return None
         R, blocks, lu = out
         return R.ravel(), blocks, lu
+
+    @functools.cached_property
+    def _fused(self) -> ChebyshevNodes:
+        """What the fused calls need of this grid besides its Jacobian's assembler (made at
+        the first: a grid for a diagnostic never needs it)."""
+        return ChebyshevNodes(self._native, self.start, self.goal)
 
     def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
                   ) -> DenseLU:

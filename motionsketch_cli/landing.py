@@ -45,6 +45,7 @@ two half steps instead (``extrapolate``: O(h^5)), with the same Newton matrix.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -392,16 +393,21 @@ def correct_controls(
     return _correction(u_best, x_best, best_it, misses, message, begin)
 
 
+_MAXIMUM = np.maximum.reduce
+
+
 def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
               miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int,
               free: int = 0) -> tuple[tuple, bool]:
     """Record a landing iterate's residual (the largest defect or the end-point miss) and
     keep the best iterate; returns (best, whether to stop: landed, out of steps, or stalled
     at rounding level -- the residual no longer halves).  The first ``free`` steps (the
-    energy steps) run regardless and their iterates are not kept as the best."""
-    misses.append(max(float(np.abs(c).max()), float(np.linalg.norm(miss))))
+    energy steps) run regardless and their iterates are not kept as the best.  The best is
+    kept by reference: the landing loops make new arrays of u and x at every step, never
+    writing into an iterate's."""
+    misses.append(max(float(_MAXIMUM(np.abs(c), axis=None)), math.sqrt(float(miss @ miss))))
     if best is None or (it >= free and misses[-1] < misses[best[0]]):
-        best = (it, u.copy(), x.copy())
+        best = (it, u, x)
     if it < free:
         return best, False
     stop = (misses[-1] <= limit or it == max_steps

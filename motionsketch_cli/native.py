@@ -691,7 +691,7 @@ class ChebyshevNodes:
     def __init__(self, jacobian: ChebyshevJacobian, start: np.ndarray, goal: np.ndarray
                  ) -> None:
         self.jacobian = jacobian
-        self._ends = np.ascontiguousarray(np.stack([start, goal]), dtype=float)
+        self._ends = np.concatenate((start, goal), dtype=float)
         self.ends = self._ends.ctypes.data
 
 
