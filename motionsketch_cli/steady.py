@@ -693,20 +693,22 @@ def solve_on_nodes(
     """
     begin = time.perf_counter()  # the whole, grids and refinements included
     M = nodes or NODES_START
-    ends = sketch(np.array([0.0, 1.0]))
+    v0 = sketch(chebyshev.nodes(M))
+    ends = v0[0].copy(), v0[-1].copy()  # the nodes' first and last: t = 0 and 1
 
     def too_few(v: np.ndarray, margin: float = ABANDON) -> bool:  # tails keep their size in k
         return nodes is None and len(v) < NODES_CAP and chebyshev.tail(v) > margin * tail_tol
 
-    def from_sketch(M: int) -> SteadyResult:
-        return solve_steady(model, sketch(chebyshev.nodes(M)), k=k, k_start=k_start,
+    def from_sketch(M: int, v0: np.ndarray | None = None) -> SteadyResult:
+        v0 = sketch(chebyshev.nodes(M)) if v0 is None else v0
+        return solve_steady(model, v0, k=k, k_start=k_start,
                             warm_s=warm_s, lagrangian=lagrangian,
                             grid=ChebyshevGrid(M, ends[0], ends[1]), abandon=too_few,
                             warm_ds_max=warm_ds_max, natural=natural, warm_ds0=warm_ds0,
                             settle=lambda v: too_few(v, SETTLE),  # refined: no last digits
                             abandon_warm=lambda v: too_few(v, WARM_ABANDON), diagnose=False)
 
-    result = first = from_sketch(M)
+    result = first = from_sketch(M, v0)
     tried, iterations = [M], result.iterations
     tail = chebyshev.tail(result.v)
     while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
