@@ -656,17 +656,18 @@ int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, cons
 class ChebyshevJacobian:
     """The Chebyshev grid's dense Jacobian assembled in C (one call instead of the stacked
     product, the diagonal's gather and their temporaries: :meth:`geodesic.ChebyshevGrid.
-    factorise`), in column-major order, so that LAPACK factorises it in place."""
+    factorise`), in column-major order, so that LAPACK factorises it in place; from the M
+    interior blocks ``D``, ``D2`` of the differentiation matrices, and with ``rows`` (their
+    interior rows whole, stacked: shape (2M, M + 2)) the fused calls' v_t and v_tt of a
+    curve (``chebyshev_nodes``)."""
 
-    def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray,
-                 rows: np.ndarray | None = None) -> None:
+    def __init__(self, lib: ctypes.CDLL, D: np.ndarray, D2: np.ndarray, rows: np.ndarray
+                 ) -> None:
         self.M = len(D)
         self._D, self._D2 = np.ascontiguousarray(D), np.ascontiguousarray(D2)
+        self._rows = np.ascontiguousarray(rows)
         self.addresses = (self._D.ctypes.data, self._D2.ctypes.data)
-        #: the stacked interior rows of the whole D and D^2, shape (2M, M + 2), where given:
-        #: the fused calls' v_t and v_tt of a curve (``chebyshev_nodes``)
-        self._rows = None if rows is None else np.ascontiguousarray(rows)
-        self.rows = 0 if rows is None else self._rows.ctypes.data
+        self.rows = self._rows.ctypes.data
         self._call = lib.ms_chebyshev_jacobian
         self._call.argtypes = [INT] * 2 + [PTR] * 5 + [ctypes.c_double, PTR]
         self._call.restype = INT

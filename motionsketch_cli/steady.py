@@ -268,13 +268,16 @@ def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, nor
     """Whether the step lam dy of :func:`newton` is accepted: |R|_2 decreases (by the
     Armijo fraction 1e-4 lam), or with ``natural`` the simplified Newton correction
     |lu^-1 R(trial)| is at most (1 - lam/4) |dy|.  ``size``: |R_trial|_2 where known.  A
-    trial that is not finite is refused (its |R|_2 is NaN or inf, and no comparison with
-    it holds)."""
+    trial that is not finite is refused (a finite |R|_2 says it is: the entries are looked
+    at only where it is not)."""
     if natural:
         if not np.isfinite(R_trial).all():
             return False
         return _norm(lu.solve(-R_trial)) <= (1 - lam / 4) * _norm(dy)
-    return (_norm(R_trial) if size is None else size) <= (1 - 1e-4 * lam) * norm
+    size = _norm(R_trial) if size is None else size
+    if not math.isfinite(size) and not np.isfinite(R_trial).all():
+        return False
+    return size <= (1 - 1e-4 * lam) * norm
 
 
 def _size_of(lu: BandedLU) -> float | None:
@@ -585,9 +588,13 @@ SETTLE = 3.0
 #: ... and before its first Newton stage where the warm-up's curve already has a tail over
 #: WARM_ABANDON * TAIL_TOL.  That curve is not yet a geodesic and its tail a rougher
 #: measure, hence the wider margin: on 16 nodes the shipped problems resolved there end
-#: their warm-ups at tails up to 5.4e-4 (two_link_circular), the unicycle at 7.1e-3, the
-#: car at 3.3e-2 (its Newton at k_w then fails after 10 iterations).
-WARM_ABANDON = 1000.0
+#: their warm-ups at tails up to 5.4e-4 (two_link_circular), the unicycle at 7.1e-3 (its
+#: four Newton iterations at k_w on 16 nodes were thrown away at the first stage's tail,
+#: 4.5e-4), the car at 3.3e-2 (its Newton at k_w then fails after 10 iterations).  Too
+#: rough to predict from, too: the next nodes are 8 more (the prediction from the
+#: unicycle's warm-up asked for 32 where 24 resolve it, from the car's for 40 where it
+#: needs 64).
+WARM_ABANDON = 200.0
 
 
 def next_nodes(M: int, v: np.ndarray, tail_tol: float = TAIL_TOL) -> int:
@@ -686,7 +693,8 @@ def solve_on_nodes(
     while the plan's trailing Chebyshev coefficients exceed ``tail_tol`` (a plan on too few
     nodes can converge to another curve: its tail says so) or Newton fails, solves again
     on as many nodes as the coefficients' decay asks for (:func:`next_nodes`; 8 more where
-    Newton failed: an unconverged curve's tail means nothing) -- from the
+    Newton failed: an unconverged curve's tail means nothing; 8 more where the warm-up's
+    curve already had too large a tail: :data:`WARM_ABANDON`) -- from the
     previous polynomial by Newton at k where it converged, from the sketch with the
     warm-up where it did not -- up to NODES_CAP.  ``Spectral.resolved`` is False where
     the cap was reached first.
@@ -713,8 +721,10 @@ def solve_on_nodes(
     tail = chebyshev.tail(result.v)
     while nodes is None and (not result.converged or tail > tail_tol) and M < NODES_CAP \
             and not result.interrupted:
-        # the tail of a curve Newton did not converge on says nothing: then 8 more nodes
-        finer = (next_nodes(M, result.v, tail_tol) if result.converged or result.abandoned
+        # the tail of a curve Newton did not converge on says nothing, a warm-up's too
+        # little (WARM_ABANDON): then 8 more nodes
+        finer = (next_nodes(M, result.v, tail_tol)
+                 if result.converged or (result.abandoned and result.k_reached > 0)
                  else min(NODES_CAP, M + 8))
         if result.converged or result.abandoned:  # from the coarse plan, at its k
             v1 = chebyshev.resampling(M, finer) @ result.v

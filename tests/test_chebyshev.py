@@ -335,13 +335,12 @@ def test_the_gramian_solve_is_lstsq_with_its_rcond():
 
 
 def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(monkeypatch):
-    """The 16-node plan of the unicycle has a tail of 5e-4 already at the warm-up's k = 30:
-    the continuation stops there and goes on on more nodes from that curve -- the same
-    plan as a solve on those nodes from the start."""
+    """The unicycle's warm-up curve on 16 nodes has a tail of 7e-3: no Newton stage there,
+    8 more nodes from that curve -- the same plan as a solve on those nodes from the start.
+    The car's continuation on 24 nodes has a tail over the margin at the warm-up's k = 30:
+    it stops there and goes on on more nodes from that curve."""
     import motionsketch_cli.steady as steady
 
-    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
-    model = compile_problem(problem)
     runs = []
     original = steady.solve_steady
 
@@ -351,12 +350,19 @@ def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(mon
         return result
 
     monkeypatch.setattr(steady, "solve_steady", recorded)
+    problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
+    model = compile_problem(problem)
     adaptive = solve(problem, compiled=model, method="steady")
-    assert runs[0].abandoned and runs[0].k_reached == 30.0 and len(runs[0].v) == 16
-    assert "abandoned at k = 30" in runs[0].message
+    assert runs[0].abandoned and runs[0].k_reached == 0.0 and len(runs[0].v) == 16
+    assert runs[0].iterations == 0 and "abandoned after the warm-up" in runs[0].message
     assert adaptive.status == Status.FINISHED and adaptive.spectral.tried == (16, 24)
     fixed = solve(problem, compiled=model, method="steady", nodes=24)
     np.testing.assert_allclose(adaptive.spectral.v, fixed.spectral.v, atol=1e-9)
+    runs.clear()
+    car = solve(load_problem(PROBLEMS / "car_parking.yaml"), method="steady")
+    at_24 = runs[car.spectral.tried.index(24)]
+    assert at_24.abandoned and at_24.k_reached == 30.0 and at_24.iterations > 0
+    assert "abandoned at k = 30" in at_24.message and car.status == Status.FINISHED
 
 
 def test_newton_stops_at_the_rounding_floor_on_many_nodes():
@@ -438,9 +444,9 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
 
 def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monkeypatch):
     """The car's warm-up on 16 nodes ends at a tail of 3e-2: no Newton stage there (it failed
-    after 10 iterations), the next nodes at once; the same plan as the solve that tries them
-    (both end on 64 nodes), fewer iterations.  The circular arm's warm-up tail, 5e-4, is
-    under the margin: it converges on its 16 nodes."""
+    after 10 iterations), the next 8 nodes at once (as after that failure); the same plan
+    as the solve that tries them (both end on 64 nodes), fewer iterations.  The circular
+    arm's warm-up tail, 5e-4, is under the margin: it converges on its 16 nodes."""
     from motionsketch_cli import steady
 
     problem = load_problem(PROBLEMS / "car_parking.yaml")
@@ -451,8 +457,7 @@ def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monke
     monkeypatch.undo()
     assert quick.status == full.status == Status.FINISHED
     assert quick.spectral.tried[0] == full.spectral.tried[0] == 16
-    assert len(quick.spectral.tried) < len(full.spectral.tried)
-    assert quick.spectral.M == full.spectral.M
+    assert quick.spectral.tried == full.spectral.tried and quick.spectral.M == 64
     assert quick.steady.iterations < full.steady.iterations
     np.testing.assert_allclose(quick.spectral.v, full.spectral.v, atol=1e-8)
     circular = solve(load_problem(PROBLEMS / "two_link_circular.yaml"), method="steady")

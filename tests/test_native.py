@@ -4,6 +4,7 @@ can be had."""
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -292,9 +293,33 @@ def test_the_fused_newton_matrix_is_the_separate_one(name, form):
     np.testing.assert_array_equal(fused[2].solve(rhs), lu.solve(rhs))
     # Newton's step, solved in the same call with the same factors (getrs), is solve(-R)'s
     np.testing.assert_array_equal(fused[2].newton_step, lu.solve(-R))
+    # ... and the sizes Newton asks of it are numpy's numbers
+    assert fused[2].residual_norm == math.sqrt(float(R @ R))
+    assert fused[2].step_size == float(np.abs(lu.solve(-R)).max())
     assert lu.newton_step is None  # factors from a matrix: no residual known to step for
     np.testing.assert_array_equal(system.linearise_blocks(y, 7.0)[0], R)  # the one Newton uses
     bad = y.copy()
     bad[0] = np.inf
     with pytest.raises(np.linalg.LinAlgError):
         grid.linearise(lagrangian, bad, 300.0, 7.0)
+
+
+def test_an_arena_works_a_layout_out_once_per_block_and_again_after_eviction():
+    """A fused call's addresses into its arena block are cached with the block: computed
+    once while it lives, and again for the new block after an eviction (a stale address
+    would point into freed memory)."""
+    arena = native.Arena(lambda M: 4 * M)
+    calls = []
+
+    def layout(M, at):
+        calls.append(M)
+        return (at, at + 8 * M)
+
+    block, found = arena.addresses(3, layout)
+    assert found == (block.ctypes.data, block.ctypes.data + 24)
+    assert arena.addresses(3, layout)[1] == found and calls == [3]
+    for M in range(4, 12):  # eight more point counts evict the block of 3
+        arena.addresses(M, layout)
+    again, moved = arena.addresses(3, layout)
+    assert calls.count(3) == 2 and moved == (again.ctypes.data, again.ctypes.data + 24)
+    assert arena.block(3)[1] == again.ctypes.data
