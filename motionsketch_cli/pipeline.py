@@ -50,6 +50,7 @@ from .steady import (
     solve_steady_coarse_first,
 )
 from .systems import ControlSystem, control_system
+from .threads import with_limited_blas
 
 
 @dataclass(frozen=True)
@@ -162,6 +163,7 @@ class Solution:
         return out
 
 
+@with_limited_blas
 def solve(
     problem: Problem,
     *,
