@@ -180,6 +180,26 @@ class ChebyshevGrid(_FixedEnds):
         R, blocks, lu = out
         return R.ravel(), blocks, lu
 
+    def residual(self, lagrangian: Lagrangian, y: np.ndarray, k: float) -> np.ndarray | None:
+        """R alone, flattened, in one native call where the Lagrangian has one
+        (``residual_nodes``: the nodes' v_t and v_tt and R = G a + b without leaving C, with
+        the sums of :meth:`linearise`'s R), else None."""
+        fused = getattr(lagrangian, "residual_nodes", None)
+        if fused is None or self._native is None:
+            return None
+        R = fused(y, k, self._fused)
+        return None if R is None else R.ravel()
+
+    def k_derivative_at_rest(self, lagrangian: Lagrangian, y: np.ndarray, k: float
+                             ) -> np.ndarray | None:
+        """:meth:`lagrangian.Lagrangian.k_derivative_at_rest`, flattened, by the Lagrangian's
+        native ``k_derivative_at_rest_nodes`` where it has one, else None."""
+        fused = getattr(lagrangian, "k_derivative_at_rest_nodes", None)
+        if fused is None or self._native is None:
+            return None
+        dR = fused(y, k, self._fused)
+        return None if dR is None else dR.ravel()
+
     @functools.cached_property
     def _fused(self) -> ChebyshevNodes:
         """What the fused calls need of this grid besides its Jacobian's assembler (made at
@@ -221,8 +241,11 @@ class CovariantSystem:
         return self.grid.curve(y)
 
     def residual(self, y: np.ndarray) -> np.ndarray:
-        """R at the interior points, flattened."""
-        return residual(self.lagrangian, *self.grid.points(y), self.k).ravel()
+        """R at the interior points, flattened (in one native call where the grid has one:
+        :meth:`ChebyshevGrid.residual`)."""
+        fused = getattr(self.grid, "residual", None)
+        R = None if fused is None else fused(self.lagrangian, y, self.k)
+        return residual(self.lagrangian, *self.grid.points(y), self.k).ravel() if R is None else R
 
     def flow_speed(self, y: np.ndarray) -> float:
         """max |M^-1 R| (= |v_tt + Gamma(v)(v_t, v_t)|): how fast the flow still moves v."""
@@ -241,6 +264,10 @@ class CovariantSystem:
         ``at_rest``: y is a zero of R at this k (a converged curve), which the Lagrangian
         may use (:meth:`lagrangian.Lagrangian.k_derivative_at_rest`)."""
         if at_rest:
+            fused = getattr(self.grid, "k_derivative_at_rest", None)
+            dR = None if fused is None else fused(self.lagrangian, y, self.k)
+            if dR is not None:
+                return dR
             return self.lagrangian.k_derivative_at_rest(*self.grid.points(y), self.k).ravel()
         return self.lagrangian.k_derivative(*self.grid.points(y)).ravel()
 

@@ -149,6 +149,23 @@ class Riemannian(_EvaluatedInK):
         k_derivative_at_rest`'s argument; at k = 0, :meth:`k_derivative`)."""
         return -residual(self, x, p, a, 0.0) / k if k != 0.0 else self.k_derivative(x, p, a)
 
+    def residual_nodes(self, y: np.ndarray, k: float, grid: Any) -> np.ndarray | None:
+        """R at the interior nodes of a Chebyshev grid's curve with interior values ``y``
+        (``grid``: :class:`native.ChebyshevNodes`), shape (M, n), in one native call
+        (:meth:`native.NativeTerms.residual_nodes`); None where :meth:`linearise_lu` is."""
+        if self.native is None or self.model.has_barrier:
+            return None
+        return self.native.residual_nodes(y, k, grid)
+
+    def k_derivative_at_rest_nodes(self, y: np.ndarray, k: float, grid: Any
+                                   ) -> np.ndarray | None:
+        """:meth:`k_derivative_at_rest` at those nodes: -R(k = 0) / k by
+        :meth:`residual_nodes` (None where that is, or at k = 0)."""
+        if k == 0.0:
+            return None
+        at_zero = self.residual_nodes(y, 0.0, grid)
+        return None if at_zero is None else -at_zero / k
+
     def linearise_lu(self, y: np.ndarray, k: float, grid: Any, shift: float
                      ) -> tuple | None:
         """(R, (R_x, R_p, G), lu): :meth:`linearise` at the interior nodes of a Chebyshev

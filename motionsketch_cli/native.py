@@ -293,6 +293,32 @@ int ms_linearise_lu(int M, int n, int r, int nu, int ne, const int64_t *act, con
     step_sizes(M * n, R, step, info == 0, dot, scalars);
     return info;
 }
+
+/* R = G a + b alone at the interior nodes of the curve [start; x; goal] (chebyshev_nodes):
+   the residual of a chord step, a line search or the tangent predictor (at k = 0), with
+   ms_linearise's sums. */
+int ms_residual_nodes(int M, int n, int r, int nu, int ne, const int64_t *act,
+                      const int64_t *kA, const int64_t *Bi, const int64_t *iG,
+                      const int64_t *idG, const int64_t *iddG, double k, const double *x,
+                      double *p, double *a, double *R, double *G, double *work,
+                      const double *rows, const double *ends, double *curve, ms_gemm gemm)
+{
+    double *u = work, *w = u + nu, *dG = w + ne, *dGp = dG + r * n * n, *b = dGp + r * n;
+    (void)iddG;
+    chebyshev_nodes(M, n, rows, ends, x, curve, p, gemm);
+    for (int i = 0; i < M; i++) {
+        const double *ai = a + i * n;
+        table(x + i * n, u);
+        jet(n, r, ne, kA, Bi, iG, idG, 0, k, u, w, G, dG, 0, 0);
+        force(n, r, act, dG, p + i * n, dGp, b);
+        for (int l = 0; l < n; l++) {
+            double s = 0.0;
+            for (int j = 0; j < n; j++) s += G[l * n + j] * ai[j];
+            R[i * n + l] = s + b[l];
+        }
+    }
+    return 0;
+}
 """
 
 #: The projector form's terms at one point (:func:`projector.geodesic_terms`) and the
@@ -951,6 +977,9 @@ class NativeTerms:
         self._lin_lu.argtypes = (self._lin.argtypes + [PTR, PTR, ctypes.c_double] + [PTR] * 5
                                  + [PTR] * 6)
         self._lin_lu.restype = INT
+        self._res = lib.ms_residual_nodes
+        self._res.argtypes = [INT] * 5 + [PTR] * 6 + [ctypes.c_double] + [PTR] * 10
+        self._res.restype = INT
 
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, ...]:
@@ -991,6 +1020,20 @@ class NativeTerms:
             out = block[3 * mn:4 * mn + 3 * mn * n].copy()  # R, then R_x, R_p, G
             lu = _factors(factors, mn, info)
         return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
+
+    def residual_nodes(self, y: np.ndarray, k: float, grid: ChebyshevNodes) -> np.ndarray:
+        """R = G a + b alone, shape (M, n), at the interior nodes of the Chebyshev grid's
+        curve with interior values ``y`` (as :meth:`linearise_lu` forms them), in one call
+        with the sums of its R (numpy's einsum rounds differently: the last bits)."""
+        n = self.n
+        mn = len(y)
+        with self._arena.lock:
+            block, (head, pointers, curve) = self._arena.addresses(mn // n, self._layout)
+            block[:mn] = y
+            x, p, a, R, _, _, G, _, work = pointers
+            self._res(*head, float(k), x, p, a, R, G, work, grid.jacobian.rows, grid.ends,
+                      curve, _blas("dgemm"))
+            return block[3 * mn:4 * mn].reshape(mn // n, n).copy()
 
     def _layout(self, M: int, at: int) -> tuple[tuple, tuple, int]:
         """ms_linearise's arguments before k (the sizes, the gathers) and after it (x, p, a,

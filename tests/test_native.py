@@ -323,3 +323,32 @@ def test_an_arena_works_a_layout_out_once_per_block_and_again_after_eviction():
     again, moved = arena.addresses(3, layout)
     assert calls.count(3) == 2 and moved == (again.ctypes.data, again.ctypes.data + 24)
     assert arena.block(3)[1] == again.ctypes.data
+
+
+@pytest.mark.parametrize("name", ["brockett", "two_link_vertical", "car_parking"])
+def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
+    """R alone in one native call at a Chebyshev grid's nodes (chord steps, line searches)
+    is the fused linearisation's R bit for bit, numpy's einsum of the split to rounding; the
+    tangent predictor's dR/dk at rest (R at k = 0 over -k) likewise."""
+    from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+    from motionsketch_cli.lagrangian import residual
+
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = compile_problem(problem)
+    lagrangian = Riemannian(model)
+    grid = ChebyshevGrid(24, problem.start, problem.goal)
+    rng = np.random.default_rng(4)
+    for k in (30.0, 1000.0):
+        system = CovariantSystem(grid, lagrangian, k)
+        y = model.sketch(grid.t)[1:-1].ravel() + 0.05 * rng.normal(size=22 * model.n)
+        R = system.residual(y)
+        assert grid.residual(lagrangian, y, k) is not None
+        np.testing.assert_array_equal(R, system.linearise_blocks(y)[0])
+        points = grid.points(y)
+        numpy_R = residual(lagrangian, *points, k).ravel()
+        np.testing.assert_allclose(R, numpy_R, rtol=1e-13, atol=1e-13 * np.abs(numpy_R).max())
+        at_rest = system.k_derivative(y, at_rest=True)
+        np.testing.assert_array_equal(at_rest, -grid.residual(lagrangian, y, 0.0) / k)
+        numpy_at_rest = -residual(lagrangian, *points, 0.0).ravel() / k  # the same formula
+        np.testing.assert_allclose(at_rest, numpy_at_rest, rtol=1e-13,
+                                   atol=1e-13 * np.abs(numpy_at_rest).max())
