@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import functools
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -171,10 +172,7 @@ class ChebyshevGrid(_FixedEnds):
         has one (``linearise_lu``: the nodes' v_t and v_tt, its terms, this grid's matrix and
         getrf without leaving C; the same numbers as :meth:`factorise` on
         :meth:`CovariantSystem.linearisation`'s blocks), else None."""
-        fused = getattr(lagrangian, "linearise_lu", None)
-        if fused is None or self._native is None:
-            return None
-        out = fused(y, k, self._fused, shift)
+        out = self._fused_call(lagrangian, "linearise_lu", y, k, shift)
         if out is None:
             return None
         R, blocks, lu = out
@@ -184,21 +182,25 @@ class ChebyshevGrid(_FixedEnds):
         """R alone, flattened, in one native call where the Lagrangian has one
         (``residual_nodes``: the nodes' v_t and v_tt and R = G a + b without leaving C, with
         the sums of :meth:`linearise`'s R), else None."""
-        fused = getattr(lagrangian, "residual_nodes", None)
-        if fused is None or self._native is None:
-            return None
-        R = fused(y, k, self._fused)
+        R = self._fused_call(lagrangian, "residual_nodes", y, k)
         return None if R is None else R.ravel()
 
     def k_derivative_at_rest(self, lagrangian: Lagrangian, y: np.ndarray, k: float
                              ) -> np.ndarray | None:
         """:meth:`lagrangian.Lagrangian.k_derivative_at_rest`, flattened, by the Lagrangian's
         native ``k_derivative_at_rest_nodes`` where it has one, else None."""
-        fused = getattr(lagrangian, "k_derivative_at_rest_nodes", None)
+        dR = self._fused_call(lagrangian, "k_derivative_at_rest_nodes", y, k)
+        return None if dR is None else dR.ravel()
+
+    def _fused_call(self, lagrangian: Lagrangian, name: str, y: np.ndarray, k: float,
+                    *rest: float) -> Any:
+        """The Lagrangian's native ``name`` at this grid's curve with interior values ``y``
+        (``name(y, k, the grid's ChebyshevNodes, *rest)``), or None where it has none, native
+        code is off, or it declines."""
+        fused = getattr(lagrangian, name, None)
         if fused is None or self._native is None:
             return None
-        dR = fused(y, k, self._fused)
-        return None if dR is None else dR.ravel()
+        return fused(y, k, self._fused, *rest)
 
     @functools.cached_property
     def _fused(self) -> ChebyshevNodes:

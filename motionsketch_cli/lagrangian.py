@@ -149,13 +149,18 @@ class Riemannian(_EvaluatedInK):
         k_derivative_at_rest`'s argument; at k = 0, :meth:`k_derivative`)."""
         return -residual(self, x, p, a, 0.0) / k if k != 0.0 else self.k_derivative(x, p, a)
 
+    @property
+    def _fused(self) -> NativeTerms | None:
+        """The native terms the fused Chebyshev calls use: None without them or with an
+        obstacle barrier (its factor is applied outside C)."""
+        return None if self.model.has_barrier else self.native
+
     def residual_nodes(self, y: np.ndarray, k: float, grid: Any) -> np.ndarray | None:
         """R at the interior nodes of a Chebyshev grid's curve with interior values ``y``
         (``grid``: :class:`native.ChebyshevNodes`), shape (M, n), in one native call
         (:meth:`native.NativeTerms.residual_nodes`); None where :meth:`linearise_lu` is."""
-        if self.native is None or self.model.has_barrier:
-            return None
-        return self.native.residual_nodes(y, k, grid)
+        fused = self._fused
+        return None if fused is None else fused.residual_nodes(y, k, grid)
 
     def k_derivative_at_rest_nodes(self, y: np.ndarray, k: float, grid: Any
                                    ) -> np.ndarray | None:
@@ -173,9 +178,8 @@ class Riemannian(_EvaluatedInK):
         the Newton matrix of its blocks factorised, in one native call
         (:meth:`native.NativeTerms.linearise_lu`); None where that path does not apply (no
         native terms, an obstacle barrier)."""
-        if self.native is None or self.model.has_barrier:
-            return None
-        return self.native.linearise_lu(y, k, grid, shift)
+        fused = self._fused
+        return None if fused is None else fused.linearise_lu(y, k, grid, shift)
 
 
 

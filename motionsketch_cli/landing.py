@@ -545,10 +545,7 @@ def land_on_nodes(
             if chord is not None:
                 lu, end, B, WJ, inverse = chord
                 du = (inverse(goal - x[-1] + end.T @ c.ravel()) @ WJ).reshape(M, p)
-                dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)
-                u = u + du
-                x = x.copy()
-                x[1:] += dx
+                u, x = _stepped(u, x, du, lu, B, c)
                 continue
             if f_x is None:
                 f, f_x, f_u = system.linearised(x, u)
@@ -589,9 +586,15 @@ def land_on_nodes(
                       - u)
             elif normals.shape[1] == 0:  # a Gramian of full rank (no holonomic normals)
                 chord = (lu, end, B, WJ, inverse)
-            dx = lu.solve(B @ du.ravel() - c.ravel()).reshape(M - 1, n)  # L^-1 (B du - c)
-            u = u + du
-            x = x.copy()
-            x[1:] += dx
+            u, x = _stepped(u, x, du, lu, B, c)
     best_it, u_best, x_best = best if best is not None else (0, u, x)
     return _correction(u_best, x_best, best_it, misses, message, begin)
+
+
+def _stepped(u: np.ndarray, x: np.ndarray, du: np.ndarray, lu: DenseLU, B: np.ndarray,
+             c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A landing step on nodes: u + du and the states moved by dx = L^-1 (B du - c), as new
+    arrays (the best iterate is kept by reference: :func:`_progress`)."""
+    x = x.copy()
+    x[1:] += lu.solve(B @ du.ravel() - c.ravel()).reshape(x[1:].shape)
+    return u + du, x

@@ -145,11 +145,12 @@ static void step_sizes(int size, const double *R, const double *step, int solved
 
 /* J of the blocks (ms_chebyshev_jacobian), factorised in place with 0-based pivots (scipy's
    convention), and Newton's step -J^-1 R solved with those factors by LAPACK's getrs (the
-   routine scipy's dgetrs wraps: the same numbers as solving afterwards); -1 where J is not
-   finite, else getrf's info. */
+   routine scipy's dgetrs wraps: the same numbers as solving afterwards), with its sizes
+   (step_sizes); -1 where J is not finite, else getrf's info. */
 static int chebyshev_lu(int M, int n, const double *D, const double *D2, const double *Rx,
                         const double *Rp, const double *G, double shift, double *J, int *piv,
-                        ms_getrf getrf, const double *R, double *step, ms_getrs getrs)
+                        ms_getrf getrf, const double *R, double *step, ms_getrs getrs,
+                        ms_dot dot, double *scalars)
 {
     int size = M * n, info = 0, one = 1, solved = 0;
     char plain = 'N';
@@ -162,6 +163,7 @@ static int chebyshev_lu(int M, int n, const double *D, const double *D2, const d
         getrs(&plain, &size, &one, J, &size, piv, step, &size, &solved);
     }
     for (int i = 0; i < size; i++) piv[i] -= 1;
+    step_sizes(size, R, step, info == 0, dot, scalars);
     return info;
 }
 """
@@ -282,16 +284,14 @@ int ms_linearise_lu(int M, int n, int r, int nu, int ne, const int64_t *act, con
                     double *a, double *R, double *Rx, double *Rp, double *G,
                     double *dGpout, double *work, const double *D, const double *D2,
                     double shift, double *J, int *piv, ms_getrf getrf, double *step,
-                    ms_getrs getrs, const double *rows, const double *ends, double *curve,
-                    ms_gemm gemm, ms_dot dot, double *scalars)
+                    ms_getrs getrs, ms_dot dot, const double *rows, const double *ends,
+                    double *curve, ms_gemm gemm, double *scalars)
 {
-    int info;
     chebyshev_nodes(M, n, rows, ends, x, curve, p, gemm);
     ms_linearise(M, n, r, nu, ne, act, kA, Bi, iG, idG, iddG, k, x, p, a, R, Rx, Rp, G, dGpout,
                  work);
-    info = chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf, R, step, getrs);
-    step_sizes(M * n, R, step, info == 0, dot, scalars);
-    return info;
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, G, shift, J, piv, getrf, R, step, getrs, dot,
+                        scalars);
 }
 
 /* R = G a + b alone at the interior nodes of the curve [start; x; goal] (chebyshev_nodes):
@@ -665,16 +665,14 @@ int ms_projector_lu(int M, int n, int m, int r, int nu, const int64_t *act, cons
                     double *p, double *a, double *Gout, double *bR, double *Rx,
                     double *Rp, double *cUout, double *work, const double *D,
                     const double *D2, double shift, double *J, int *piv, ms_getrf getrf,
-                    double *step, ms_getrs getrs, const double *rows, const double *ends,
-                    double *curve, ms_gemm gemm, ms_dot dot, double *scalars)
+                    double *step, ms_getrs getrs, ms_dot dot, const double *rows,
+                    const double *ends, double *curve, ms_gemm gemm, double *scalars)
 {
-    int info;
     chebyshev_nodes(M, n, rows, ends, x, curve, p, gemm);
     ms_projector(M, n, m, r, nu, act, iA, idA, iddA, k, 1, x, p, a, Gout, bR, Rx, Rp, cUout,
                  work);
-    info = chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf, bR, step, getrs);
-    step_sizes(M * n, bR, step, info == 0, dot, scalars);
-    return info;
+    return chebyshev_lu(M, n, D, D2, Rx, Rp, Gout, shift, J, piv, getrf, bR, step, getrs, dot,
+                        scalars);
 }
 """
 
@@ -906,7 +904,7 @@ def _exported(capsule: Any) -> int:
 
 class _LUArena(Arena):
     """The blocks C writes a Chebyshev Newton matrix's LU, its int32 pivots and Newton's step
-    to (:meth:`NativeTerms.linearise_lu`: :func:`_lu_addresses`, read by :func:`_factors`),
+    to (:meth:`NativeTerms.linearise_lu`: :meth:`factors`, read by :func:`_factors`),
     apart from the terms' (whose point counts may be a grid of differences': no (M n)^2
     there), for n states a point."""
 
@@ -920,15 +918,11 @@ class _LUArena(Arena):
         return self.addresses(M, self._layout)
 
     def _layout(self, M: int, at: int) -> tuple[tuple[int, ...], int]:
+        """(J, pivots, getrf, step, getrs, ddot) for M n unknowns in the block at ``at``, and
+        the address after the step."""
         size = M * self.n
-        return _lu_addresses(at, size), at + 8 * (size * size + 2 * size)
-
-
-def _lu_addresses(at: int, size: int) -> tuple[int, ...]:
-    """The trailing arguments of a fused C call for a Newton matrix of ``size`` unknowns in
-    the LU block at address ``at``: (J, pivots, getrf, step, getrs)."""
-    return (at, at + 8 * size * size, _lapack("dgetrf"), at + 8 * (size * size + size),
-            _lapack("dgetrs"))
+        return ((at, at + 8 * size * size, _lapack("dgetrf"), at + 8 * (size * size + size),
+                 _lapack("dgetrs"), _blas("ddot")), at + 8 * (size * size + 2 * size))
 
 
 def _factors(block: np.ndarray, size: int, info: int) -> Any:
@@ -945,6 +939,23 @@ def _factors(block: np.ndarray, size: int, info: int) -> Any:
                                 kept[square:square + size].view(np.int32)[:size],
                                 kept[square + size:square + 2 * size],
                                 residual_norm=math.sqrt(squares), step_size=largest)
+
+
+def _fused_lu(terms: NativeTerms | NativeProjector, call: Any, y: np.ndarray, k: float,
+              grid: ChebyshevNodes, shift: float, outputs: int) -> tuple[np.ndarray, Any]:
+    """One fused Chebyshev Newton step of ``terms``' C ``call`` (``ms_linearise_lu``,
+    ``ms_projector_lu``: the same arguments after their terms' own) at the interior values
+    ``y``: (a copy of the first ``outputs`` values the call wrote after x, p, a, the
+    DenseLU of its factors, :func:`_factors`)."""
+    mn = len(y)
+    with terms._arena.lock, terms._lus.lock:
+        block, (head, pointers, curve) = terms._arena.addresses(mn // terms.n, terms._layout)
+        factors, (trailing, sizes) = terms._lus.factors(mn // terms.n)
+        block[:mn] = y
+        info = call(*head, float(k), *pointers, *grid.jacobian.addresses, float(shift),
+                    *trailing, grid.jacobian.rows, grid.ends, curve, _blas("dgemm"), sizes)
+        out = block[3 * mn:3 * mn + outputs].copy()
+        return out, _factors(factors, mn, info)
 
 
 class NativeTerms:
@@ -1010,16 +1021,8 @@ class NativeTerms:
         n = self.n
         mn = len(y)
         M = mn // n
-        with self._arena.lock, self._lus.lock:
-            block, (head, pointers, curve) = self._arena.addresses(M, self._layout)
-            factors, (trailing, sizes) = self._lus.factors(M)
-            block[:mn] = y
-            info = self._lin_lu(*head, float(k), *pointers, *grid.jacobian.addresses,
-                                float(shift), *trailing, grid.jacobian.rows, grid.ends, curve,
-                                _blas("dgemm"), _blas("ddot"), sizes)
-            out = block[3 * mn:4 * mn + 3 * mn * n].copy()  # R, then R_x, R_p, G
-            lu = _factors(factors, mn, info)
-        return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu
+        out, lu = _fused_lu(self, self._lin_lu, y, k, grid, shift, mn + 3 * mn * n)
+        return out[:mn].reshape(M, n), out[mn:].reshape(3, M, n, n), lu  # R, R_x, R_p, G
 
     def residual_nodes(self, y: np.ndarray, k: float, grid: ChebyshevNodes) -> np.ndarray:
         """R = G a + b alone, shape (M, n), at the interior nodes of the Chebyshev grid's
@@ -1147,20 +1150,10 @@ class NativeProjector:
         """:meth:`terms` with ``a`` at the interior nodes of the Chebyshev grid's curve with
         the interior values ``y`` and the grid's Newton matrix factorised, in one call:
         (R, (R_x, R_p, G), lu) (:meth:`NativeTerms.linearise_lu`)."""
-        n = self.n
-        mn = len(y)
-        M, mnn = mn // n, mn * n
-        with self._arena.lock, self._lus.lock:
-            block, (head, pointers, curve) = self._arena.addresses(M, self._layout)
-            factors, (trailing, sizes) = self._lus.factors(M)
-            block[:mn] = y
-            info = self._call_lu(*head, float(k), *pointers, *grid.jacobian.addresses,
-                                 float(shift), *trailing, grid.jacobian.rows, grid.ends,
-                                 curve, _blas("dgemm"), _blas("ddot"), sizes)
-            out = block[3 * mn:4 * mn + 3 * mnn].copy()  # G, R, R_x, R_p
-            lu = _factors(factors, mn, info)
-        G, R = out[:mnn].reshape(M, n, n), out[mnn:mnn + mn].reshape(M, n)
-        Rx, Rp = out[mnn + mn:].reshape(2, M, n, n)
+        n, mn = self.n, len(y)
+        out, lu = _fused_lu(self, self._call_lu, y, k, grid, shift,
+                            mn + 3 * mn * n + mn * self.r)
+        G, R, Rx, Rp, _ = projector_outputs(out, mn // n, n, self.r, True)
         return R, (Rx, Rp, G), lu
 
     def _layout(self, M: int, at: int) -> tuple[tuple, tuple, int]:

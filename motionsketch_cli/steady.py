@@ -214,11 +214,8 @@ def newton(system: CovariantSystem, y: np.ndarray, *, max_iter: int = 30,
     for it in range(1, max_iter + 1):
         if lu is None:
             return _Newton(y, False, it, None, first)
-        # where the linearisation solved for its own residual, its step and their sizes
-        # (the same numbers)
         solved = fresh and lu.newton_step is not None
-        dy = lu.newton_step if solved else lu.solve(-R)
-        step = lu.step_size if solved else _absmax(dy)
+        dy, step = _step_of(lu, R, solved)
         if not math.isfinite(step):
             return _Newton(y, False, it, None, first)
         if it == 1:
@@ -280,6 +277,16 @@ def _monotone(R_trial: np.ndarray, lam: float, lu: BandedLU, dy: np.ndarray, nor
     return size <= (1 - 1e-4 * lam) * norm
 
 
+def _step_of(lu: BandedLU, R: np.ndarray, solved: bool) -> tuple[np.ndarray, float]:
+    """Newton's step -lu^-1 R and its |.|_inf: where ``solved`` (the linearisation that gave
+    ``lu`` solved for this R: native), the ones it worked out (the same numbers), else
+    solved here."""
+    if solved:
+        return lu.newton_step, lu.step_size
+    dy = lu.solve(-R)
+    return dy, _absmax(dy)
+
+
 def _size_of(lu: BandedLU) -> float | None:
     """|R|_2 of the residual a linearisation gave with ``lu``, where it worked it out
     (native: beside Newton's step), else None."""
@@ -323,9 +330,7 @@ def pseudo_transient(
                 R, blocks, lu = system.linearise_blocks(y, shift=1.0 / ds)
             else:
                 lu = system.factorise(blocks, shift=1.0 / ds)
-            solved = lu.newton_step is not None  # step and size from the linearisation
-            dy = lu.newton_step if solved else lu.solve(-R)
-            step = lu.step_size if solved else _absmax(dy)
+            dy, step = _step_of(lu, R, lu.newton_step is not None)
         except np.linalg.LinAlgError:
             step = np.inf
         if not math.isfinite(step) or step > TRUST * scale:

@@ -181,18 +181,21 @@ def main() -> None:
                                                method="flow")
                 diff_s, _, diff = timed_solves(problem, compiled, args.runs, points=N,
                                                method="steady", discretisation="differences")
-                cheb_s, whole_s, cheb = timed_solves(problem, compiled, args.runs, points=N,
-                                                     method="steady",
-                                                     discretisation="chebyshev")
+                chebyshev = dict(points=N, method="steady", discretisation="chebyshev")
                 peer = None
-                if have_peers:
+                if not have_peers:
+                    cheb_s, whole_s, cheb = timed_solves(problem, compiled, args.runs,
+                                                         **chebyshev)
+                else:
                     # CasADi's solves alternate with as many of ours, in blocks: both medians
-                    # come from the same stretch of this shared machine's time
-                    fast = cheb_s < FAST_S
+                    # come from the same stretch of this shared machine's time (the first
+                    # solve, the plan reported, pays the one-time costs; the second says
+                    # whether the solve is fast, as in timed_solves)
+                    cheb, _ = timed_solve(problem, compiled, **chebyshev)
+                    fast = timed_solve(problem, compiled, **chebyshev)[0].wall_time_s < FAST_S
                     repeats = args.runs * (FAST_FACTOR if fast else 1)
                     ours = []
-                    between = solve_into(ours, problem, compiled, points=N, method="steady",
-                                         discretisation="chebyshev")
+                    between = solve_into(ours, problem, compiled, **chebyshev)
                     if problem.robot is not None:  # forward kinematics in SX, tasks at nodes
                         import peers_robots
 
