@@ -22,16 +22,16 @@ __version__ = "0.1.0"
 
 #: Public name -> the module that defines it.
 _EXPORTS = {
-    "CompiledProblem": "compiled", "compile_problem": "compiled",
-    "Controls": "controls", "ErrorTable": "controls", "controls_for": "controls",
-    "extract_controls": "controls",
+    "CompiledProblem": "backends.symbolic.generated", "compile_problem": "backends.symbolic.generated",
+    "Controls": "controls.follow", "ErrorTable": "controls.follow", "controls_for": "controls.follow",
+    "extract_controls": "controls.follow",
     "GeometryError": "errors", "OutputError": "errors", "ProblemError": "errors",
     "ProblemFileError": "errors", "ProblemValueError": "errors",
-    "FlowResult": "flow", "solve_flow": "flow",
+    "FlowResult": "solvers.flow", "solve_flow": "solvers.flow",
     "Solution": "pipeline", "solve": "pipeline",
-    "Problem": "problem", "SolverSettings": "problem", "load_problem": "problem",
-    "problem_from_text": "problem",
-    "StoredResult": "store", "read_result": "store", "write_result": "store",
+    "Problem": "spec.problem", "SolverSettings": "spec.problem", "load_problem": "spec.problem",
+    "problem_from_text": "spec.problem",
+    "StoredResult": "io.store", "read_result": "io.store", "write_result": "io.store",
 }  # fmt: skip
 
 __all__ = sorted([*_EXPORTS, "__version__"])

@@ -22,15 +22,15 @@ def main(argv: list[str] | None = None) -> int:
     wrote is closed by then; only the finalizers of objects in unreachable cycles are skipped,
     as at any exit the operating system reclaims the memory.
     """
-    from . import interrupts
+    from motionsketch_cli import interrupts
 
     interrupts.install()
     try:
         try:
-            from . import sweep_worker
+            from motionsketch_cli.sweep import worker as sweep_worker
 
             sweep_worker.start_early(sys.argv[1:] if argv is None else argv)
-            from .cli import run
+            from motionsketch_cli.cli.app import run
 
             code = run(argv)
         except Exception as exc:  # an import that wrapped a Ctrl-C in another exception

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import Model
-from .projector import projector_jet
-from .systems import ControlSystem, Projected
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.projector import projector_jet
+from motionsketch_cli.systems import ControlSystem, Projected
 
 #: Singular values below this fraction of the largest count as zero.
 RANK_TOL = 1e-8

@@ -29,9 +29,14 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .model import Model, active_index
-from .native import NativeProjector, NativeTerms, native_projector, native_terms
-from .projector import geodesic_terms
+from motionsketch_cli.model.base import Model, active_index
+from motionsketch_cli.model.projector import geodesic_terms
+from motionsketch_cli.native.lib import (
+    NativeProjector,
+    NativeTerms,
+    native_projector,
+    native_terms,
+)
 
 
 class Lagrangian(Protocol):

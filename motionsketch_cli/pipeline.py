@@ -18,39 +18,39 @@ from typing import Any
 
 import numpy as np
 
-from . import chebyshev
-from .compiled import CompiledProblem, compile_problem, verify
-from .controllability import controllability
-from .controls import (
+from motionsketch_cli.backends.symbolic.generated import CompiledProblem, compile_problem, verify
+from motionsketch_cli.controllability import controllability
+from motionsketch_cli.controls.follow import (
     Controls,
     controls_for,
     controls_of,
     extract_controls,
     follow_controls,
 )
-from .controls import energy as energy_of
-from .errors import ControllabilityError
-from .flow import FlowResult, solve_flow, stationary
-from .lagrangian import Lagrangian, lagrangian_for
-from .landing import (
+from motionsketch_cli.controls.follow import energy as energy_of
+from motionsketch_cli.controls.landing import (
     FREE_RCOND,
     GRAMIAN_RCOND,
     Correction,
     correct_controls,
     land_on_nodes,
 )
-from .problem import Problem
-from .settings import Settings, resolve_settings
-from .status import Status, combine
-from .steady import (
+from motionsketch_cli.discretise import chebyshev
+from motionsketch_cli.errors import ControllabilityError
+from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
+from motionsketch_cli.solvers.flow import FlowResult, solve_flow, stationary
+from motionsketch_cli.solvers.steady import (
     Spectral,
     SteadyResult,
     solve_on_nodes,
     solve_steady,
     solve_steady_coarse_first,
 )
-from .systems import ControlSystem, control_system
-from .threads import with_limited_blas
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.settings import Settings, resolve_settings
+from motionsketch_cli.status import Status, combine
+from motionsketch_cli.systems import ControlSystem, control_system
+from motionsketch_cli.threads import with_limited_blas
 
 
 @dataclass(frozen=True)

@@ -27,9 +27,9 @@ from typing import Protocol
 
 import numpy as np
 
-from .model import Model
-from .native import NativeProjector, native_projector
-from .projector import projected_velocity
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.projector import projected_velocity
+from motionsketch_cli.native.lib import NativeProjector, native_projector
 
 
 class ControlSystem(Protocol):

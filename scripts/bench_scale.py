@@ -202,7 +202,7 @@ def table_urdf(links: list[int], runs: int) -> None:
 
     from arm_chain import arm_chain_robot_yaml, arm_chain_urdf
 
-    from motionsketch_cli.robots.kinematics import available
+    from motionsketch_cli.backends.pinocchio.kinematics import available
 
     if not available():
         print("(c) skipped: the robots extra is not installed")

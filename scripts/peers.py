@@ -93,9 +93,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from motionsketch_cli import load_problem  # noqa: E402
-from motionsketch_cli.geometry import build_geometry  # noqa: E402
-from motionsketch_cli.obstacles import BOX_POWER  # noqa: E402
-from motionsketch_cli.problem import Problem  # noqa: E402
+from motionsketch_cli.backends.symbolic.geometry import build_geometry  # noqa: E402
+from motionsketch_cli.spec.obstacles import BOX_POWER  # noqa: E402
+from motionsketch_cli.spec.problem import Problem  # noqa: E402
 
 METHODS = ("rk4", "trapezoidal")
 TERMINALS = ("tangent", "full")

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-from motionsketch_cli import load_problem, native, solve
+from motionsketch_cli import load_problem, solve
+from motionsketch_cli.native import lib as native
 
 ROOT = Path(__file__).resolve().parent.parent
 #: The solves the test suite runs anyway (tests/conftest.py's `shipped` fixture).

@@ -7,10 +7,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from motionsketch_cli.flow import Discretisation, FlowResult, solve_flow
-from motionsketch_cli.geodesic import CovariantSystem, Grid
+from motionsketch_cli.discretise.residual import CovariantSystem, Grid
 from motionsketch_cli.lagrangian import Riemannian
-from motionsketch_cli.settings import resolve_settings
+from motionsketch_cli.solvers.flow import Discretisation, FlowResult, solve_flow
+from motionsketch_cli.spec.settings import resolve_settings
 
 
 def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
@@ -28,7 +28,7 @@ def perturbed(problem, v: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """``v + noise``, the noise halved until the points are at least half as clear of the
     obstacles as ``v``: next to one the barrier is so steep (the robot's 1 cm sphere: cond
     7e8 at 0.7 mm) that differences of the residual lose the digits a Jacobian test needs."""
-    from motionsketch_cli.obstacles import min_clearance
+    from motionsketch_cli.spec.obstacles import min_clearance
 
     clear = min_clearance(problem.obstacles, v).min()
     while min_clearance(problem.obstacles, v + noise).min() < 0.5 * clear:

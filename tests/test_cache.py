@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from motionsketch_cli import solve
-from motionsketch_cli.cache import CACHE_ENV, cache_dir, load_problem_cached, native_libraries
-from motionsketch_cli.cli import app
+from motionsketch_cli.cli.app import app
+from motionsketch_cli.io.cache import CACHE_ENV, cache_dir, load_problem_cached, native_libraries
 
 from .conftest import ROOT, SMALL_ARM
 
@@ -59,7 +59,7 @@ def test_changes_invalidate_what_they_touch(tmp_path, monkeypatch):
 def test_a_cached_solve_does_not_import_sympy(tmp_path):
     env = {**os.environ, CACHE_ENV: str(tmp_path / "cache")}
     code = ("import sys\n"
-            "from motionsketch_cli.cache import load_problem_cached\n"
+            "from motionsketch_cli.io.cache import load_problem_cached\n"
             "from motionsketch_cli import solve\n"
             f"p, c = load_problem_cached({str(ROOT / 'problems' / 'two_link_vertical.yaml')!r})\n"
             "s = solve(p, compiled=c, points=40, s_max=0.5)\n"
@@ -169,7 +169,7 @@ def test_identical_files_keep_their_own_default_names(tmp_path, monkeypatch):
 
 
 def test_entries_of_other_code_are_never_loaded(tmp_path, monkeypatch):
-    from motionsketch_cli import cache
+    from motionsketch_cli.io import cache
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     path = tmp_path / "arm.yaml"
@@ -185,8 +185,10 @@ def test_entries_of_other_code_are_never_loaded(tmp_path, monkeypatch):
 def test_the_code_hash_covers_the_package_sources():
     from pathlib import Path
 
-    from motionsketch_cli import cache
+    from motionsketch_cli.io import cache
 
-    sources = sorted(Path(cache.__file__).parent.glob("*.py"))
-    assert {p.name for p in sources} >= {"codegen.py", "geometry.py", "cache.py", "problem.py"}
+    package = Path(cache.__file__).resolve().parent.parent
+    sources = {p.relative_to(package).as_posix() for p in cache.package_sources()}
+    assert sources >= {"backends/symbolic/codegen.py", "backends/symbolic/geometry.py",
+                       "io/cache.py", "spec/problem.py", "native/c/metric.c"}
     assert len(cache.code_hash()) == 64

@@ -13,15 +13,9 @@ import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli import (
-    chebyshev,
-    compile_problem,
-    load_problem,
-    problem_from_text,
-    solve,
-    write_result,
-)
-from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve, write_result
+from motionsketch_cli.discretise import chebyshev
+from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
 from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.status import Status
 
@@ -158,7 +152,7 @@ class _Counted:
 
 
 def _counted_landing(name: str, nodes: int):
-    from motionsketch_cli.landing import land_on_nodes
+    from motionsketch_cli.controls.landing import land_on_nodes
     from motionsketch_cli.systems import control_system
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
@@ -174,7 +168,7 @@ def test_the_landing_linearises_once_then_takes_chord_steps():
     """The unicycle's landing: one linearisation, then chord steps on its factors, each
     dividing the residual by CHORD_GAIN or more and costing f alone (as does the check of
     the last iterate), down to 1e-12."""
-    from motionsketch_cli.landing import CHORD_GAIN
+    from motionsketch_cli.controls.landing import CHORD_GAIN
 
     landed, calls = _counted_landing("unicycle_parallel_park", 24)
     steps = landed.iterations
@@ -190,7 +184,7 @@ def test_full_landing_steps_after_a_poor_gain_and_where_the_gramian_drops_normal
     """Brockett with CHORD_GAIN raised above its chord steps' gains: every step after a poor
     gain linearises again; two_link_circular (holonomic: its Gramian drops the constraints'
     normals) takes full steps only."""
-    from motionsketch_cli import landing
+    from motionsketch_cli.controls import landing
 
     landed, calls = _counted_landing("brockett", 16)
     gains = np.array(landed.misses[:-1]) / np.array(landed.misses[1:])
@@ -245,7 +239,7 @@ def test_both_discretisations_agree_on_every_shipped_problem(name, shipped):
 
 
 def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch):
-    import motionsketch_cli.steady as steady
+    import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
     model = compile_problem(problem)
@@ -267,7 +261,7 @@ def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch
 def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
     """Newton keeps the dense factors once it converges fast (``reuse``): the same
     root to the stopping tolerance, fewer linearisations."""
-    import motionsketch_cli.steady as steady
+    import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
     model = compile_problem(problem)
@@ -295,7 +289,7 @@ def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
 def test_a_start_in_the_quadratic_region_takes_chord_steps_from_the_first(monkeypatch):
     """A first Newton step below CHORD_FIRST (a stage started from a good predictor): one
     factorisation, then residuals; the same root as full Newton steps (CHORD_FIRST 0)."""
-    import motionsketch_cli.steady as steady
+    import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(PROBLEMS / "three_link_rail.yaml")
     model = compile_problem(problem)
@@ -323,7 +317,7 @@ def test_a_start_in_the_quadratic_region_takes_chord_steps_from_the_first(monkey
 
 
 def test_the_gramian_solve_is_lstsq_with_its_rcond():
-    from motionsketch_cli.landing import GRAMIAN_RCOND, gramian_solve
+    from motionsketch_cli.controls.landing import GRAMIAN_RCOND, gramian_solve
 
     rng = np.random.default_rng(5)
     A = rng.standard_normal((4, 3))
@@ -339,7 +333,7 @@ def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(mon
     8 more nodes from that curve -- the same plan as a solve on those nodes from the start.
     The car's continuation on 24 nodes has a tail over the margin at the warm-up's k = 30:
     it stops there and goes on on more nodes from that curve."""
-    import motionsketch_cli.steady as steady
+    import motionsketch_cli.solvers.steady as steady
 
     runs = []
     original = steady.solve_steady
@@ -424,7 +418,7 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
     not the end point's alone and the test does not apply after one."""
     import yaml
 
-    from motionsketch_cli import landing
+    from motionsketch_cli.controls import landing
 
     monkeypatch.setattr(landing, "CHORD_GAIN", np.inf)
 
@@ -447,7 +441,7 @@ def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monke
     after 10 iterations), the next 8 nodes at once (as after that failure); the same plan
     as the solve that tries them (both end on 64 nodes), fewer iterations.  The circular
     arm's warm-up tail, 5e-4, is under the margin: it converges on its 16 nodes."""
-    from motionsketch_cli import steady
+    from motionsketch_cli.solvers import steady
 
     problem = load_problem(PROBLEMS / "car_parking.yaml")
     model = compile_problem(problem)
@@ -468,7 +462,7 @@ def test_the_refinements_line_fit_is_polyfits_and_the_resampling_the_interpolati
     """next_nodes' closed-form line through the coefficients' log decay is np.polyfit's
     degree-1 fit; the cached prolongation is the barycentric interpolation to the finer
     nodes (and read-only, being shared)."""
-    from motionsketch_cli.steady import _line
+    from motionsketch_cli.solvers.steady import _line
 
     rng = np.random.default_rng(5)
     for M in (8, 16, 24, 40):

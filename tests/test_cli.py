@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from motionsketch_cli.cli import app
+from motionsketch_cli.cli.app import app
 
 from .conftest import SMALL_ARM
 

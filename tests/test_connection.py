@@ -14,7 +14,9 @@ import pytest
 import sympy as sp
 from numpy.testing import assert_allclose
 
-from motionsketch_cli import compile_problem, connection, geometry, load_problem, problem_from_text
+from motionsketch_cli import compile_problem, load_problem, problem_from_text
+from motionsketch_cli.backends.symbolic import geometry
+from motionsketch_cli.model import connection
 
 from .conftest import DRIFTLESS
 
@@ -253,7 +255,10 @@ def test_christoffel_matches_geometry_christoffel_symbols():
 def test_a_large_generated_metric_is_evaluated_numerically_on_few_points(name):
     # on the Chebyshev default's few nodes a generated metric jet of hundreds of statements
     # costs more than the numeric products of the frame's jet: the same numbers either way
-    from motionsketch_cli.compiled import GENERATED_METRIC_MAX, NUMERIC_METRIC_POINTS
+    from motionsketch_cli.backends.symbolic.generated import (
+        GENERATED_METRIC_MAX,
+        NUMERIC_METRIC_POINTS,
+    )
 
     model = compile_problem(load_problem(PROBLEMS / f"{name}.yaml"))
     assert model.metric_statements > GENERATED_METRIC_MAX

@@ -29,11 +29,11 @@ from scipy.integrate import simpson, trapezoid
 from typer.testing import CliRunner
 
 from motionsketch_cli import compile_problem, load_problem, solve, write_result
-from motionsketch_cli.cli import app
+from motionsketch_cli.backends.pinocchio.kinematics import available as kinematics_available
+from motionsketch_cli.cli.app import app
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.lagrangian import Drifted, Riemannian, lagrangian_for, residual
-from motionsketch_cli.problem import problem_from_text
-from motionsketch_cli.robots.kinematics import available as kinematics_available
+from motionsketch_cli.spec.problem import problem_from_text
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import Affine, OverHorizon, control_system
 
@@ -773,7 +773,7 @@ def test_mechanics_checks_are_numeric_and_bounded():
     the velocities (though it looks like one term by term), and too many coordinates are
     refused by field; the checks evaluate at random points (no symbolic simplify)."""
     from motionsketch_cli.errors import ProblemValueError
-    from motionsketch_cli.problem import problem_from_text
+    from motionsketch_cli.spec.problem import problem_from_text
 
     base = """\
 state: [a, b, a_dot, b_dot]

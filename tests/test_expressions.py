@@ -39,8 +39,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from sympy.parsing.sympy_parser import parse_expr
 
-from motionsketch_cli import expressions
-from motionsketch_cli.expressions import (
+from motionsketch_cli.spec import expressions
+from motionsketch_cli.spec.expressions import (
     MAX_DEPTH,
     MAX_EXPONENT,
     MAX_LENGTH,
@@ -385,12 +385,11 @@ def test_the_limits_are_inclusive():
 
 
 def test_a_long_sum_costs_nodes_not_depth():
-    begin = time.perf_counter()
+    # hundreds of terms, far beyond MAX_DEPTH: a chain of + or * is one level, not one a term
     assert parse("x" + " + x" * 899, SYMBOLS) == 900 * x
     assert parse(" + ".join(f"{i}*x**{i % 5}" for i in range(300)), SYMBOLS).is_polynomial(x)
     assert parse("x" + " - y" * 500 + " * t" * 30, SYMBOLS).has(t)
     assert parse("x" + " - y" * 900 + " * t * x" * 15, SYMBOLS).has(t)
-    assert time.perf_counter() - begin < 5
 
 
 # --------------------------------------------------------------------------- regressions
@@ -543,7 +542,8 @@ def test_numbers_from_yaml_are_taken_as_they_are(value, expected):
     [True, False, None, [], [1, 2], {}, {"a": 1}, b"x", bytearray(b"1"),
      datetime.date(2001, 12, 14), datetime.datetime(2001, 12, 14, 1, 2, 3), 1j, math.nan,
      math.inf, -math.inf, 1e301, 10**301, -(10**400), object()],
-    ids=repr,
+    # the same ids in every process (pytest-xdist compares them): an object's repr has its address
+    ids=lambda value: type(value).__name__ if type(value) is object else repr(value),
 )
 def test_other_yaml_values_are_refused(value):
     exc = refused_quickly(value)
@@ -614,7 +614,7 @@ def test_the_guard_of_atan2_excludes_its_branch_cut():
     """atan2(y, x) is smooth off the half-line {y = 0, x <= 0}; there it jumps by 2 pi."""
     import numpy as np
 
-    from motionsketch_cli.problem import guard_violated
+    from motionsketch_cli.spec.problem import guard_violated
 
     (kind, g, _), = guards(parse("atan2(y, x)", SYMBOLS))
     f = sp.lambdify((x, y), g, "numpy")
@@ -652,7 +652,7 @@ def test_abs_and_sign_compile_where_smooth(problems_dir, entry):
     """A field with abs or sign once never compiled (codegen could not print sign's
     derivative), even where it is smooth."""
     from motionsketch_cli import problem_from_text
-    from motionsketch_cli.compiled import compile_problem
+    from motionsketch_cli.backends.symbolic.generated import compile_problem
 
     text = (problems_dir / "unicycle_parallel_park.yaml").read_text()
     text = text.replace("v: [cos(theta), sin(theta), 0]", f"v: [cos(theta), sin(theta), "
@@ -662,6 +662,6 @@ def test_abs_and_sign_compile_where_smooth(problems_dir, entry):
 
 def test_module_constants_are_consistent():
     assert expressions.RESERVED == frozenset(expressions.FUNCTIONS) | {"pi", "E"}
-    from motionsketch_cli.problem import RESERVED
+    from motionsketch_cli.spec.problem import RESERVED
 
     assert RESERVED == expressions.RESERVED

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from motionsketch_cli import compile_problem, connection, load_problem, problem_from_text
+from motionsketch_cli import compile_problem, load_problem, problem_from_text
+from motionsketch_cli.model import connection
 
 from .conftest import DRIFTLESS
 from .helpers import discretisation, fd_jacobian, flow_of, perturbed, sketch_on

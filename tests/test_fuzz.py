@@ -38,7 +38,7 @@ from hypothesis.errors import InvalidArgument
 
 from motionsketch_cli import problem_from_text
 from motionsketch_cli.errors import ProblemError
-from motionsketch_cli.problem import Problem
+from motionsketch_cli.spec.problem import Problem
 
 from .conftest import PROBLEMS, ROOT, SMALL_ARM
 
@@ -484,7 +484,7 @@ GENTLE = [rename_states, delete_key, retype, hostile_expression, other_expressio
 @example(text=SHIPPED["unicycle_obstacle"].replace("barrier: {c: 1, p: 2}",
                                                    "barrier: {c: 0, p: 2}"))
 def test_compiling_a_loaded_problem_is_a_compiled_problem_or_a_problem_error(text, workdir):
-    from motionsketch_cli.compiled import CompiledProblem, compile_problem
+    from motionsketch_cli.backends.symbolic.generated import CompiledProblem, compile_problem
 
     problem = check_load(text, workdir)
     assume(problem is not None)
@@ -508,7 +508,7 @@ def test_renamed_states_compile_to_the_same_geometry():
     """x0, x1, x2 as user names must not chain into the generated code's own x0, x1, ..."""
     import numpy as np
 
-    from motionsketch_cli.compiled import compile_problem
+    from motionsketch_cli.backends.symbolic.generated import compile_problem
 
     original = compile_problem(problem_from_text(SHIPPED["brockett"], SOURCE))
     renamed = compile_problem(problem_from_text(BROCKETT_RENAMED, SOURCE))

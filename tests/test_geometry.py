@@ -10,7 +10,8 @@ from pathlib import Path
 import sympy as sp
 from sympy.diffgeom import CoordSystem, Manifold, Patch, TensorProduct, metric_to_Christoffel_2nd
 
-from motionsketch_cli import geometry, load_problem
+from motionsketch_cli import load_problem
+from motionsketch_cli.backends.symbolic import geometry
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 

@@ -38,7 +38,7 @@ import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli.cli import run
+from motionsketch_cli.cli.app import run
 
 from .conftest import PROBLEMS
 
@@ -128,10 +128,10 @@ def _warm():
     """Import sympy and the package's loaders once, so that time limits measure refusals."""
     import sympy  # noqa: F401
 
-    import motionsketch_cli.cache  # noqa: F401
+    import motionsketch_cli.io.cache  # noqa: F401
+    import motionsketch_cli.io.store  # noqa: F401
     import motionsketch_cli.pipeline  # noqa: F401
-    import motionsketch_cli.problem  # noqa: F401
-    import motionsketch_cli.store  # noqa: F401
+    import motionsketch_cli.spec.problem  # noqa: F401
 
 
 @pytest.fixture(autouse=True)
@@ -854,7 +854,7 @@ def _interrupt_in_extension_init(*args, **kwargs):
     pytest.param(_interrupt_in_extension_init, id="extension init"),
 ])
 def test_ctrl_c_wrapped_by_an_import_is_an_interruption(capsys, cwd, monkeypatch, where):
-    import motionsketch_cli.cache as cache
+    import motionsketch_cli.io.cache as cache
 
     write(cwd, UNICYCLE)
     monkeypatch.setattr(cache, "load_problem_cached", where)
@@ -866,7 +866,7 @@ def test_ctrl_c_wrapped_by_an_import_is_an_interruption(capsys, cwd, monkeypatch
 
 SWALLOW_A_CTRL_C = """\
 import os, signal, sys
-import motionsketch_cli.cache as cache
+import motionsketch_cli.io.cache as cache
 
 def swallow_a_ctrl_c():
     # a library that catches a Ctrl-C arriving while it runs, and drops it
@@ -893,7 +893,7 @@ sys.exit(main(["solve", "p.yaml", "-q"]))
 
 UNRAISABLE_INTERRUPT = """\
 import os, signal, sys
-import motionsketch_cli.cache as cache
+import motionsketch_cli.io.cache as cache
 
 real = cache.load_problem_cached
 
@@ -949,7 +949,7 @@ def load_problem_cached(*args, **kwargs):
     raise ProblemValueError("`0.3*sin(2*pi*t)` is undefined", source="p.yaml",
                             field="sketch.phi", line=3)
 
-import motionsketch_cli.problem as problem
+import motionsketch_cli.spec.problem as problem
 cache.load_problem_cached = problem.load_problem = load_problem_cached  # solve's and check's
 from motionsketch_cli.__main__ import main
 sys.exit(main(["%s", "p.yaml"]))
@@ -972,7 +972,7 @@ def test_a_problem_error_after_a_swallowed_ctrl_c_is_the_interruption(tmp_path, 
 
 INTERRUPT_IN_EXEC = """\
 import runpy, sys
-import motionsketch_cli.cache as cache
+import motionsketch_cli.io.cache as cache
 
 def load_problem_cached(*args, **kwargs):
     # what a SIGINT does when it arrives while start-up code runs in exec'd text (dataclasses,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from motionsketch_cli.cli import app
+from motionsketch_cli.cli.app import app
 
 
 def test_unicycle_lands_with_quadratic_convergence(shipped):
@@ -28,7 +28,7 @@ def test_unicycle_lands_with_quadratic_convergence(shipped):
                                   "three_link_rail"])
 def test_rk4_step_jacobian_against_finite_differences(problems_dir, name):
     from motionsketch_cli import compile_problem, load_problem
-    from motionsketch_cli.landing import rk4_steps
+    from motionsketch_cli.controls.landing import rk4_steps
     from motionsketch_cli.systems import control_system
 
     compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
@@ -129,8 +129,8 @@ def test_report_warns_when_the_landed_controls_miss_in_the_independent_check(shi
 
 
 def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch):
-    import motionsketch_cli.controls as controls
-    from motionsketch_cli.landing import correct_controls
+    import motionsketch_cli.controls.follow as controls
+    from motionsketch_cli.controls.landing import correct_controls
 
     s = shipped("unicycle_parallel_park", method="steady")
     t = s.flow.t
@@ -147,7 +147,7 @@ def test_wild_controls_stop_the_integration_with_a_message(shipped, monkeypatch)
 def test_midpoints_are_those_of_the_followed_spline(N):
     from scipy.interpolate import CubicSpline
 
-    from motionsketch_cli.landing import midpoints
+    from motionsketch_cli.controls.landing import midpoints
 
     t = np.linspace(0, 1, N)
     u = np.stack([np.sin(7 * t) + t**5, np.exp(t) * np.cos(3 * t)], axis=1)
@@ -159,7 +159,7 @@ def test_controls_a_landing_only_wandered_away_from_have_not_landed():
     # an energy landing on an unstable system: every step worse than the controls it was
     # given, whose grid defects (8e-7) the system amplifies into a 1e-4 miss; only controls
     # that met the tolerance at once (no step taken) count as landed
-    from motionsketch_cli.landing import _correction
+    from motionsketch_cli.controls.landing import _correction
 
     u, x = np.zeros((3, 1)), np.zeros((3, 1))
     wandered = _correction(u, x, 0, [8.2e-7, 1.9, 12.3, 7.2], "", 0.0)

@@ -89,8 +89,8 @@ def test_stage_stats_are_stored_under_their_own_names(shipped, tmp_path):
 
 
 def test_a_cached_load_is_the_uncached_problem(small_arm, tmp_path, monkeypatch):
-    from motionsketch_cli.cache import CACHE_ENV, load_problem_cached
-    from motionsketch_cli.settings import resolve_settings
+    from motionsketch_cli.io.cache import CACHE_ENV, load_problem_cached
+    from motionsketch_cli.spec.settings import resolve_settings
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     cold, _ = load_problem_cached(small_arm)

@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from motionsketch_cli import limits
-from motionsketch_cli.cache import CACHE_ENV
+from motionsketch_cli.io.cache import CACHE_ENV
+from motionsketch_cli.spec import limits
 
 from .conftest import PROBLEMS, ROOT
 

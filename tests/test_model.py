@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import compile_problem, load_problem
-from motionsketch_cli.model import Model, second_by_differences
+from motionsketch_cli.model.base import Model, second_by_differences
 
 from .conftest import PROBLEMS
 

@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from motionsketch_cli import compile_problem, load_problem, native, problem_from_text, solve
-from motionsketch_cli.codegen import _native_table
+from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
+from motionsketch_cli.backends.symbolic.codegen import _native_table
 from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian
+from motionsketch_cli.native import lib as native
 
 from .conftest import PROBLEMS
 
@@ -205,7 +206,7 @@ def test_the_native_projected_system_is_the_numpy_one(name):
 @needs_compiler
 @pytest.mark.parametrize(("M", "n"), [(5, 7), (16, 4), (24, 3), (64, 4)])
 def test_the_native_chebyshev_jacobian_is_the_numpy_one(M, n):
-    from motionsketch_cli.geodesic import ChebyshevGrid
+    from motionsketch_cli.discretise.residual import ChebyshevGrid
 
     grid = ChebyshevGrid(M, np.zeros(n), np.ones(n))
     assert grid._native is not None
@@ -231,8 +232,8 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
         small_arm, tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
-    from motionsketch_cli.cache import cache_dir, native_libraries
-    from motionsketch_cli.cli import app
+    from motionsketch_cli.cli.app import app
+    from motionsketch_cli.io.cache import cache_dir, native_libraries
 
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path / "cache"))
     native._built.cache_clear()  # as in a new process: nothing loaded yet
@@ -272,7 +273,7 @@ def test_the_fused_newton_matrix_is_the_separate_one(name, form):
     """One native call for the terms, the Chebyshev Jacobian, its LU (getrf through
     scipy's pointer) and Newton's step (getrs) gives the numbers of the separate steps, bit
     for bit; a matrix that is not finite raises as DenseLU does."""
-    from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+    from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
     model = compile_problem(problem)
@@ -330,7 +331,7 @@ def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
     """R alone in one native call at a Chebyshev grid's nodes (chord steps, line searches)
     is the fused linearisation's R bit for bit, numpy's einsum of the split to rounding; the
     tangent predictor's dR/dk at rest (R at k = 0 over -k) likewise."""
-    from motionsketch_cli.geodesic import ChebyshevGrid, CovariantSystem
+    from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
     from motionsketch_cli.lagrangian import residual
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")

@@ -9,9 +9,9 @@ import sympy as sp
 from typer.testing import CliRunner
 
 from motionsketch_cli import compile_problem, problem_from_text, solve
-from motionsketch_cli.cli import app
+from motionsketch_cli.backends.symbolic.geometry import build_geometry, lie_bracket
+from motionsketch_cli.cli.app import app
 from motionsketch_cli.errors import ControllabilityError, GeometryError, ProblemValueError
-from motionsketch_cli.geometry import build_geometry, lie_bracket
 from motionsketch_cli.status import exit_code
 
 UNICYCLE = """\
@@ -253,7 +253,7 @@ def test_plot_draws_obstacles(shipped, tmp_path):
     import matplotlib.pyplot as plt
 
     from motionsketch_cli import read_result, write_result
-    from motionsketch_cli.plot import _draw_obstacle, plot_result
+    from motionsketch_cli.cli.plot import _draw_obstacle, plot_result
 
     out = write_result(tmp_path / "o.h5", shipped("unicycle_obstacle"))
     stored = read_result(out)

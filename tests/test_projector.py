@@ -21,7 +21,7 @@ from motionsketch_cli.lagrangian import (
     lagrangian_for,
     residual,
 )
-from motionsketch_cli.projector import (
+from motionsketch_cli.model.projector import (
     POINTS_FIRST_MAX,
     _terms_points_first,
     _terms_points_last,
@@ -242,7 +242,7 @@ def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constra
     # one backward-Euler step fewer where no non-holonomic stationary curve is to be left
     # (HOLONOMIC_PROJECTOR_SOLVER, measured): the rail and the arms in the projector form; the
     # seed form, covectors without holonomic constraints and a file's own value keep theirs
-    from motionsketch_cli.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
+    from motionsketch_cli.spec.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
 
     short, usual = HOLONOMIC_PROJECTOR_SOLVER["warm_s"], SolverSettings().warm_s
     assert short < usual
@@ -264,9 +264,9 @@ def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constra
 def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(monkeypatch):
     # HOLONOMIC_PROJECTOR_SOLVER's first step 4e-3 (measured): three steps to s = 0.084
     # instead of four to 0.085, the same plan, one linearisation fewer
-    from motionsketch_cli import geodesic
-    from motionsketch_cli.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
-    from motionsketch_cli.steady import DS0
+    from motionsketch_cli.discretise import residual as geodesic
+    from motionsketch_cli.solvers.steady import DS0
+    from motionsketch_cli.spec.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
 
     assert SolverSettings().warm_ds0 == DS0 == 1e-3
     longer = HOLONOMIC_PROJECTOR_SOLVER["warm_ds0"]
@@ -304,8 +304,9 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
 def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypatch):
     # a step cut for moving the curve too far is retried at the same curve: the Jacobian's
     # blocks there are kept, only the shifted matrix is factorised again (the same steps)
-    from motionsketch_cli import geodesic, steady
+    from motionsketch_cli.discretise import residual as geodesic
     from motionsketch_cli.lagrangian import lagrangian_for
+    from motionsketch_cli.solvers import steady
 
     problem = load_problem(PROBLEMS / "brockett.yaml")
     model = compile_problem(problem)

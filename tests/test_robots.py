@@ -17,9 +17,9 @@ pytest.importorskip("pinocchio")
 pytest.importorskip("example_robot_data")
 
 from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
+from motionsketch_cli.backends.pinocchio.tasks import equations, evaluate  # noqa: E402
 from motionsketch_cli.errors import ProblemValueError  # noqa: E402
-from motionsketch_cli.problem import problem_from_text  # noqa: E402
-from motionsketch_cli.robots.tasks import equations, evaluate  # noqa: E402
+from motionsketch_cli.spec.problem import problem_from_text  # noqa: E402
 from motionsketch_cli.status import Status  # noqa: E402
 
 from .conftest import PROBLEMS  # noqa: E402
@@ -134,7 +134,7 @@ SLIDER = """<?xml version="1.0"?>
 
 def test_the_twists_differentiate_a_chain_with_a_prismatic_joint(tmp_path):
     # a prismatic joint has no axis of rotation (w = 0) and moves the points after it
-    from motionsketch_cli.robots.kinematics import Kinematics, load_model
+    from motionsketch_cli.backends.pinocchio.kinematics import Kinematics, load_model
 
     (tmp_path / "slider.urdf").write_text(SLIDER)
     kin = Kinematics.build(load_model(None, tmp_path / "slider.urdf"), {})
@@ -149,7 +149,7 @@ def test_the_twists_differentiate_a_chain_with_a_prismatic_joint(tmp_path):
 def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_and_z():
     # covectors_along (the tasks' gradients' second derivatives along directions) gives the
     # same Newton blocks as the full (M, n, n, n, m) jet
-    from motionsketch_cli.projector import geodesic_terms
+    from motionsketch_cli.model.projector import geodesic_terms
 
     model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
     rng = np.random.default_rng(4)
@@ -165,10 +165,10 @@ def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_
 def _native_against_numpy(kin, eqs, names, x, rng):
     """robots.native's terms (with and without a) and projected system against the numpy
     path (geodesic_terms on the full jet of evaluate, projected_velocity), to rounding."""
-    from motionsketch_cli import native
-    from motionsketch_cli.projector import geodesic_terms, projected_velocity
-    from motionsketch_cli.robots.native import _ROBOT, NativeRobot
-    from motionsketch_cli.robots.tasks import task_groups
+    from motionsketch_cli.backends.pinocchio.native import _ROBOT, NativeRobot
+    from motionsketch_cli.backends.pinocchio.tasks import task_groups
+    from motionsketch_cli.model.projector import geodesic_terms, projected_velocity
+    from motionsketch_cli.native import lib as native
 
     lib = native.library(_ROBOT)
     assert lib is not None, "no C compiler: the native robot code cannot be tested"
@@ -207,7 +207,7 @@ def test_the_native_robot_terms_are_the_numpy_terms(kin, tmp_path):
     x = q0 + 0.2 * rng.normal(size=(9, 7))
     _native_against_numpy(kin, eqs, ("panda_hand_tcp", "panda_link5"), x, rng)
 
-    from motionsketch_cli.robots.kinematics import Kinematics, load_model
+    from motionsketch_cli.backends.pinocchio.kinematics import Kinematics, load_model
 
     (tmp_path / "slider.urdf").write_text(SLIDER)
     slider = Kinematics.build(load_model(None, tmp_path / "slider.urdf"), {})
@@ -223,9 +223,9 @@ def test_the_native_barrier_is_the_numpy_barrier():
     the straight joint path from start to goal crosses it)."""
     import dataclasses
 
-    from motionsketch_cli import native
-    from motionsketch_cli.robots.native import _ROBOT, NativeRobot
-    from motionsketch_cli.robots.obstacles import barrier
+    from motionsketch_cli.backends.pinocchio.native import _ROBOT, NativeRobot
+    from motionsketch_cli.backends.pinocchio.obstacles import barrier
+    from motionsketch_cli.native import lib as native
 
     text = (PROBLEMS / "panda_obstacle.yaml").read_text() + (
         "  - {type: box, lower: [0.5, -0.4, 0.6], upper: [0.7, -0.1, 0.9], margin: 0.01,\n"
@@ -254,8 +254,8 @@ def test_the_native_barrier_is_the_numpy_barrier():
 
 
 def test_a_robot_takes_the_native_path_and_without_it_the_numpy_one(monkeypatch):
+    from motionsketch_cli.backends.pinocchio.native import NativeRobot
     from motionsketch_cli.lagrangian import ProjectorRiemannian
-    from motionsketch_cli.robots.native import NativeRobot
 
     model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
     assert isinstance(ProjectorRiemannian(model).native, NativeRobot)
@@ -333,7 +333,7 @@ def test_bad_robot_input_is_one_located_error(text, field, words):
 
 
 def test_without_pinocchio_a_robot_file_says_what_to_install(monkeypatch):
-    from motionsketch_cli.robots import kinematics
+    from motionsketch_cli.backends.pinocchio import kinematics
 
     monkeypatch.setattr(kinematics, "available", lambda: False)
     with pytest.raises(ProblemValueError, match=r"pip install 'motionsketch\[robots\]'"):
@@ -415,8 +415,8 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
 
 def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
     from motionsketch_cli import write_result
-    from motionsketch_cli.plot import plot_result
-    from motionsketch_cli.store import read_result
+    from motionsketch_cli.cli.plot import plot_result
+    from motionsketch_cli.io.store import read_result
 
     s = solve(load_problem(PROBLEMS / "panda_obstacle.yaml"))
     stored = read_result(write_result(tmp_path / "po.h5", s))
@@ -430,7 +430,7 @@ def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
 
 def test_the_joint_limits_are_checked_along_the_paths(tmp_path):
     from motionsketch_cli import write_result
-    from motionsketch_cli.store import read_result
+    from motionsketch_cli.io.store import read_result
 
     s = solve(load_problem(PROBLEMS / "panda_plane.yaml"))
     assert s.corrected.errors.max_limit_excess == 0.0  # measured: well inside
@@ -438,7 +438,7 @@ def test_the_joint_limits_are_checked_along_the_paths(tmp_path):
     lower, upper = model.state_limits
     x = s.corrected.followed.copy()
     x[40, 3] = upper[3] + 0.25  # joint 4 past its upper limit by 0.25 rad
-    from motionsketch_cli.controls import limit_excess
+    from motionsketch_cli.controls.follow import limit_excess
 
     assert limit_excess(model, x) == pytest.approx(0.25)
     stored = read_result(write_result(tmp_path / "pp.h5", s))

@@ -9,7 +9,7 @@ import pytest
 
 from motionsketch_cli import compile_problem, load_problem, solve
 from motionsketch_cli.lagrangian import ProjectorRiemannian
-from motionsketch_cli.steady import solve_steady
+from motionsketch_cli.solvers.steady import solve_steady
 
 from .conftest import PROBLEMS
 from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, perturbed, sketch_on
@@ -120,7 +120,7 @@ def test_methods_through_the_pipeline(problems_dir):
 
 
 def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch):
-    import motionsketch_cli.steady as steady
+    import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     compiled = compile_problem(problem)
@@ -133,7 +133,7 @@ def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch
 
 
 def test_the_continuation_step_follows_the_predictor_error_model():
-    from motionsketch_cli import steady
+    from motionsketch_cli.solvers import steady
 
     budget = steady.JUMP_ERROR * (1 + 2.0)
     # a stage predicted from k0 = 30 to k1 = 300 missed by e1: D = e1 / (1/30 - 1/300)^2
@@ -155,7 +155,7 @@ def test_a_continuation_whose_predictor_is_exact_jumps_to_k_with_the_same_plan(p
     # the Panda's plane task at k = 1e4: from k = 300 (predicted from 30 to 4e-6) the model
     # predicts the jump to 1e4 to 5e-8, so the stage at 3000 is skipped
     pytest.importorskip("pinocchio")
-    from motionsketch_cli import steady
+    from motionsketch_cli.solvers import steady
 
     problem = load_problem(problems_dir / "panda_plane.yaml")
     model = compile_problem(problem)
@@ -176,7 +176,7 @@ def test_a_stage_predicted_far_from_its_solution_is_given_up_at_once(problems_di
     # than a quarter of its size; each failed after STAGE_ITER iterations before: given up
     # after the first, the continuation halves its step in k the same way and lands on the
     # same plan with fewer iterations
-    from motionsketch_cli import steady
+    from motionsketch_cli.solvers import steady
 
     problem = load_problem(problems_dir / "car_parking.yaml")
     model = compile_problem(problem)
@@ -190,7 +190,7 @@ def test_a_stage_predicted_far_from_its_solution_is_given_up_at_once(problems_di
 
 
 def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
-    from motionsketch_cli.steady import newton
+    from motionsketch_cli.solvers.steady import newton
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     model = compile_problem(problem)
@@ -206,7 +206,7 @@ def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
 def test_the_metric_k_derivative_at_rest_is_the_evaluated_one(name):
     """G = k A + B: where R = k R_A + R_B vanishes (a converged plan), dR/dk = R_A = -R_B / k
     from one evaluation; the same as R(1) - R(0) up to the plan's residual."""
-    from motionsketch_cli.geodesic import ChebyshevGrid
+    from motionsketch_cli.discretise.residual import ChebyshevGrid
     from motionsketch_cli.lagrangian import Riemannian, residual
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")

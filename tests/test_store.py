@@ -81,7 +81,7 @@ def test_an_existing_result_survives_a_failed_overwrite(solution, tmp_path, monk
 
 
 def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
-    from motionsketch_cli.settings import resolve_settings
+    from motionsketch_cli.spec.settings import resolve_settings
     from motionsketch_cli.systems import control_system
 
     problem = solution.problem
@@ -112,7 +112,7 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
 def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     import tracemalloc
 
-    from motionsketch_cli.store import ResultWriter
+    from motionsketch_cli.io.store import ResultWriter
 
     problem = solution.problem
     with ResultWriter(tmp_path / "streamed.h5") as writer:

@@ -28,9 +28,9 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
-from motionsketch_cli.cli import app
+from motionsketch_cli.cli.app import app
 from motionsketch_cli.errors import ProblemValueError
-from motionsketch_cli.sweep import CRASH_ENV, parse_values, plan
+from motionsketch_cli.sweep.engine import CRASH_ENV, parse_values, plan
 
 from .conftest import PROBLEMS
 
@@ -276,7 +276,7 @@ def test_plan_is_the_cartesian_product_with_safe_deterministic_names(problem, tm
 def test_a_run_is_validated_as_the_worker_reads_it(tmp_path):
     # plan validates each run from the file's data with its overrides (no YAML written and
     # read back per run); the worker reads the run's text: the same problem either way
-    from motionsketch_cli.problem import _read_yaml, problem_from_data, problem_from_text
+    from motionsketch_cli.spec.problem import _read_yaml, problem_from_data, problem_from_text
 
     sets = [parse_values("solver.s_max=2,6"), parse_values("metric.k=100,300")]
     runs = plan([PROBLEMS / "two_link_benchmark.yaml"], sets, tmp_path)
@@ -414,9 +414,9 @@ def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem
 def test_the_summary_is_written_without_importing_the_solver(tmp_path):
     # the sweep's own process writes summary.csv while its workers solve: through the result
     # writer it imported h5py, scipy.integrate and the solver (0.5 s of CPU) on their cores
-    script = ("import sys; from pathlib import Path; from motionsketch_cli import sweep; "
+    script = ("import sys; from pathlib import Path; from motionsketch_cli.sweep import engine as sweep; "
               "sweep.write_summary(Path(sys.argv[1]), [{'file': 'a', 'status': 'finished'}], "
-              "[]); print(sorted(m for m in ('h5py', 'scipy', 'motionsketch_cli.store', "
+              "[]); print(sorted(m for m in ('h5py', 'scipy', 'motionsketch_cli.io.store', "
               "'motionsketch_cli.pipeline') if m in sys.modules))")
     out = tmp_path / "summary.csv"
     done = subprocess.run([sys.executable, "-c", script, str(out)], capture_output=True,
@@ -431,7 +431,7 @@ def test_a_run_solves_without_numpy_warnings_in_any_thread(problem, tmp_path, mo
     import threading
 
     from motionsketch_cli import pipeline
-    from motionsketch_cli import sweep as sw
+    from motionsketch_cli.sweep import engine as sw
 
     seen = {}
 
@@ -455,7 +455,7 @@ def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_p
     import dask
     import dask.distributed
 
-    from motionsketch_cli import sweep as sw
+    from motionsketch_cli.sweep import engine as sw
 
     seen = {}
 
@@ -499,7 +499,7 @@ json.dump({"started": started, "unchanged": dict(os.environ) == before, "changed
 
 def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path):
     # a fresh interpreter: the forkserver is a process-wide singleton
-    from motionsketch_cli import sweep_worker as sw
+    from motionsketch_cli.sweep import worker as sw
 
     probe = tmp_path / "child.json"
     env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
@@ -526,7 +526,8 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
     import dask
     import dask.distributed
 
-    from motionsketch_cli import sweep, sweep_worker
+    from motionsketch_cli.sweep import engine as sweep
+    from motionsketch_cli.sweep import worker as sweep_worker
 
     seen = {}
 
@@ -631,7 +632,7 @@ def test_a_run_that_does_not_converge_is_a_row_not_a_failed_sweep(problem, tmp_p
 
 def test_an_unwritable_result_folder_is_not_an_internal_error(problem, tmp_path, capsys,
                                                               monkeypatch):
-    from motionsketch_cli import cli as cli_module
+    from motionsketch_cli.cli import app as cli_module
 
     monkeypatch.setattr(np, "seterr", lambda **_: None)  # cli.run's process-wide settings
     monkeypatch.setattr("warnings.showwarning", __import__("warnings").showwarning)
@@ -648,7 +649,7 @@ def test_an_unwritable_result_folder_is_not_an_internal_error(problem, tmp_path,
 
 
 def test_a_bad_scheduler_address_is_bad_input(problem, tmp_path, capsys, monkeypatch):
-    from motionsketch_cli import cli as cli_module
+    from motionsketch_cli.cli import app as cli_module
 
     monkeypatch.setattr(np, "seterr", lambda **_: None)
     monkeypatch.setattr("warnings.showwarning", __import__("warnings").showwarning)
@@ -665,7 +666,7 @@ def test_a_bad_scheduler_address_is_bad_input(problem, tmp_path, capsys, monkeyp
 def planned_by_grid(problem, tmp_path, text):
     """The runs a --grid file of ``text`` plans (and the file), beside those of the --set
     metric.k=100,200 solver.points=40,50."""
-    from motionsketch_cli.cli import _grid_sets
+    from motionsketch_cli.cli.app import _grid_sets
 
     grid = tmp_path / "sweep.yaml"
     grid.write_text(text)
@@ -677,7 +678,7 @@ def planned_by_grid(problem, tmp_path, text):
 
 
 def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
-    from motionsketch_cli.cli import _grid_sets
+    from motionsketch_cli.cli.app import _grid_sets
 
     grid, by_grid, by_set = planned_by_grid(problem, tmp_path,
                                             "metric.k: [100, 200]\nsolver.points: [40, 50]\n")
@@ -874,7 +875,7 @@ def _interrupt(out: Path, sig: int, *, group: bool, wait_for_row: bool):
 def _check_interrupted(out: Path, proc, stderr: str, children, name: str, code: int) -> int:
     import psutil
 
-    from motionsketch_cli.store import read_result
+    from motionsketch_cli.io.store import read_result
 
     assert proc.returncode == code, stderr
     assert "Traceback" not in stderr
@@ -947,7 +948,7 @@ def test_a_local_worker_ends_quietly_and_logs_only_what_is_critical():
     # sweep closes its scheduler under a busy worker (a heartbeat traceback) stay unprinted
     import logging
 
-    from motionsketch_cli import sweep_worker
+    from motionsketch_cli.sweep import worker as sweep_worker
 
     names = sweep_worker.QUIET_LOGGERS
     assert {"distributed.worker", "distributed.comm"} <= set(names)
@@ -975,7 +976,7 @@ def test_a_local_worker_ends_quietly_and_logs_only_what_is_critical():
 ])
 def test_the_worker_server_starts_before_the_command_line_is_parsed_for_a_local_sweep(
         monkeypatch, argv, starts):
-    from motionsketch_cli import sweep_worker
+    from motionsketch_cli.sweep import worker as sweep_worker
 
     calls = []
     monkeypatch.setattr(sweep_worker, "start_server", lambda: calls.append(1))

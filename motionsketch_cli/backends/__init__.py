@@ -1,0 +1,2 @@
+"""Implementations of :class:`motionsketch_cli.model.base.Model`, one folder each.
+"""

@@ -1,0 +1,241 @@
+"""A robot's dynamics through Pinocchio as a :class:`model.Model` with drift (issue 12).
+
+``robot: {model: double_pendulum, dynamics: true}``: the state is (q, v), the joints and
+their velocities (named ``<joint>_dot``); the system is
+
+    xdot = f0(x) + F_d(x) u,   f0 = (v, aba(q, v, 0)) = (v, -M^-1 (C v + g)),
+    F_d = (0, M^-1 B),
+
+with M from ``crba`` and the forward dynamics from ``aba``, and the frame and metric of
+the mechanical form (:mod:`mechanics`): F_c = [(I, 0), (0, M^-1 B_perp)], G =
+blockdiag(k I, M W M), so that the action is k |qdot - v|^2 + tau^T W tau.  Where the jets
+come from:
+
+* f0's first derivatives: ``computeABADerivatives`` (exact);
+* M's first derivatives: ``computeRNEADerivatives`` at v = 0 and a = e_j, whose d tau/dq is
+  dM e_j/dq + dg/dq, minus ``computeGeneralizedGravityDerivatives`` (exact); so dG and
+  d(M^-1) = -M^-1 dM M^-1 are exact;
+* every second derivative by :func:`model.second_by_differences` of the exact first ones
+  (the documented fallback: Pinocchio gives no second derivatives of the dynamics), so
+  ``max_order`` is 1.
+
+The brackets of the accessibility check are formed numerically from these jets, to depth 1
+([f0, g_i] and [g_i, g_j]): enough for a fully actuated arm; an underactuated one needs more
+(not implemented: ``lie_depth`` is 1, and ``check`` says so when the rank falls short).
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import numpy as np
+
+from motionsketch_cli.backends.symbolic.generated import CompiledProblem
+from motionsketch_cli.model.base import second_by_differences
+
+#: Batches of points whose dynamics :class:`DynamicsModel` remembers.
+MEMO = 32
+
+
+@functools.lru_cache(maxsize=8)
+def _strictly_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (rows, columns) of an n x n matrix's strictly lower triangle (np.tril_indices:
+    75 us a call, and the followed path's integration evaluates one point at a time)."""
+    rows, cols = np.tril_indices(n, -1)
+    rows.flags.writeable = cols.flags.writeable = False
+    return rows, cols
+
+
+@dataclass(frozen=True)
+class DynamicsModel(CompiledProblem):
+    """A Pinocchio robot with its dynamics (see the module docstring)."""
+
+    max_order: ClassVar[int] = 1
+
+    kinematics: Any = field(default=None, repr=False, compare=False)
+    input_matrix: Any = field(default=None, repr=False, compare=False)  # B (nv, p)
+    basis: Any = field(default=None, repr=False, compare=False)  # S = [B_perp B] (nv, nv)
+    weights: Any = field(default=None, repr=False, compare=False)  # (W_k, W_1)
+    sketch_values: Any = field(default=None, repr=False, compare=False)
+    robot_name: str = ""
+    robot_urdf: str | None = field(default=None, repr=False)
+    #: The last evaluations of :meth:`_dynamics`, by their points: one linearisation asks
+    #: for the metric's and the drift's jets at the same (and the same shifted) points.
+    _memo: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def nv(self) -> int:
+        return self.n // 2
+
+    def _dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
+        """:meth:`_evaluate`, remembered for the last MEMO batches of points."""
+        x = np.asarray(x, dtype=float)
+        key = (x.shape, x.tobytes())
+        hit = self._memo.get(key)
+        if hit is not None and hit[0] >= order:
+            return hit[1]
+        out = self._evaluate(x, order)
+        if len(self._memo) >= MEMO:
+            self._memo.pop(next(iter(self._memo)))
+        self._memo[key] = (order, out)
+        return out
+
+    # ---- Pinocchio, point by point ------------------------------------------------------
+    def _evaluate(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
+        """M, f0's acceleration and, with ``order``, dM (…, a, i, j) = dM_ij/dq_a and the
+        acceleration's derivatives in q and v, at every point of x (..., 2 nv)."""
+        import pinocchio as pin
+
+        model, data = self.kinematics.model, self.kinematics.data
+        nv = self.nv
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        B = len(X)
+        out = {"M": np.empty((B, nv, nv)), "acc": np.empty((B, nv))}
+        if order:
+            out.update(dM=np.empty((B, nv, nv, nv)), dacc_dq=np.empty((B, nv, nv)),
+                       dacc_dv=np.empty((B, nv, nv)))
+        zero, eye = np.zeros(nv), np.eye(nv)
+        for b in range(B):
+            q, v = X[b, :nv], X[b, nv:]
+            out["M"][b] = pin.crba(model, data, q)  # its upper triangle (mirrored below)
+            out["acc"][b] = pin.aba(model, data, q, v, zero)
+            if order:
+                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
+                for j in range(nv):
+                    dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, eye[j])[0]
+                    out["dM"][b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
+                ddq_dq, ddq_dv, _ = pin.computeABADerivatives(model, data, q, v, zero)
+                out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
+        # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
+        # was 40 % of a double pendulum's solve)
+        rows, cols = _strictly_lower(nv)
+        out["M"][:, rows, cols] = out["M"][:, cols, rows]
+        batch = np.shape(x)[:-1]
+        return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
+
+    # ---- the Model protocol ----------------------------------------------------------------
+    def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
+        """F = [F_c F_d] (mechanical form), derivative axes over all 2 nv states."""
+        x = np.asarray(x, dtype=float)
+        if order == 2:
+            F, dF = self.frame(x, 1)
+            return F, dF, second_by_differences(lambda y: self.frame(y, 1), x,
+                                                np.arange(self.n))
+        nv, n = self.nv, self.n
+        d = self._dynamics(x, order)
+        Minv = np.linalg.inv(d["M"])
+        S = self.basis
+        F = np.zeros(x.shape[:-1] + (n, n))
+        F[..., :nv, :nv] = np.eye(nv)
+        F[..., nv:, nv:] = Minv @ S
+        if not order:
+            return (F,)
+        dMinv = -np.einsum("...ij,...ajk,...kl->...ail", Minv, d["dM"], Minv)
+        dF = np.zeros(x.shape[:-1] + (n, n, n))
+        dF[..., :nv, nv:, nv:] = dMinv @ S
+        return F, dF
+
+    def covectors(self, x: np.ndarray, order: int = 0
+                  ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        return tuple(J[..., : self.m] for J in self.frame(x, order)), np.arange(self.n)
+
+    def metric(self, x: np.ndarray, k: float, order: int = 0
+               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """G = blockdiag(k I, M W M), W = k W_k + W_1; it depends on q alone."""
+        x = np.asarray(x, dtype=float)
+        nv, n = self.nv, self.n
+        active = np.arange(nv)
+        if order == 2:
+            (G, dG), _ = self.metric(x, k, 1)
+            ddG = second_by_differences(lambda y: self.metric(y, k, 1)[0], x, active)
+            return (G, dG, ddG), active
+        d = self._dynamics(x, order)
+        W = k * self.weights[0] + self.weights[1]
+        M = d["M"]
+        G = np.zeros(x.shape[:-1] + (n, n))
+        G[..., :nv, :nv] = k * np.eye(nv)
+        G[..., nv:, nv:] = M @ W @ M
+        if not order:
+            return (G,), active
+        dM = d["dM"]
+        MW = np.einsum("...ij,jk->...ik", M, W)[..., None, :, :]
+        dG = np.zeros(x.shape[:-1] + (nv, n, n))
+        dG[..., nv:, nv:] = dM @ (W @ M[..., None, :, :]) + MW @ dM
+        return (G, dG), active
+
+    def drift(self, x: np.ndarray, order: int = 0
+              ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """f0 = (v, aba(q, v, 0)), derivative axes over all 2 nv states."""
+        x = np.asarray(x, dtype=float)
+        nv, n = self.nv, self.n
+        active = np.arange(n)
+        if order == 2:
+            (f, df), _ = self.drift(x, 1)
+            return (f, df, second_by_differences(lambda y: self.drift(y, 1)[0], x, active)
+                    ), active
+        d = self._dynamics(x, order)
+        f = np.concatenate([x[..., nv:], d["acc"]], axis=-1)
+        if not order:
+            return (f,), active
+        df = np.zeros(x.shape[:-1] + (n, n))
+        df[..., :nv, nv:] = np.swapaxes(d["dacc_dq"], -1, -2)
+        df[..., nv:, :nv] = np.eye(nv)
+        df[..., nv:, nv:] = np.swapaxes(d["dacc_dv"], -1, -2)
+        return (f, df), active
+
+    def q(self, x: np.ndarray) -> np.ndarray:
+        return np.zeros(np.shape(x)[:-1] + (0,))
+
+    def brackets(self, x: np.ndarray) -> np.ndarray:
+        """f0, the fields g_i, and [f0, g_i], [g_i, g_j] (i < j) as columns (depth 1)."""
+        F, dF = self.frame(x, 1)
+        (f, df), _ = self.drift(x, 1)
+        g, dg = F[..., self.m:], dF[..., self.m:]  # dg[..., a, :, i]
+        Dg_f = np.einsum("...ali,...a->...li", dg, f)
+        Df_g = np.einsum("...al,...ai->...li", df, g)
+        columns = [f[..., None], g, Dg_f - Df_g]
+        p = self.p
+        for i in range(p):
+            for j in range(i + 1, p):
+                Dgj_gi = np.einsum("...al,...a->...l", dg[..., j], g[..., i])
+                Dgi_gj = np.einsum("...al,...a->...l", dg[..., i], g[..., j])
+                columns.append((Dgj_gi - Dgi_gj)[..., None])
+        return np.concatenate(columns, axis=-1)
+
+    def F(self, x: np.ndarray) -> np.ndarray:
+        return self.frame(x)[0]
+
+    def sketch(self, t: np.ndarray) -> np.ndarray:
+        return self.sketch_values(np.asarray(t, dtype=float))
+
+    def attributes(self) -> dict[str, str]:
+        """The model's name (and URDF text, for a file) for the result file's attrs."""
+        return {"robot_model": self.robot_name, **({"robot_urdf": self.robot_urdf}
+                                                   if self.robot_urdf else {})}
+
+
+def dynamics_model(problem: Any, sketch_values: Any) -> DynamicsModel:
+    """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``."""
+    from motionsketch_cli.backends.symbolic.mechanics import input_weights
+
+    begin = time.perf_counter()
+    spec = problem.robot
+    B = spec.input_matrix
+    _, S, Wk, W1 = input_weights(B)
+    nv, p = B.shape
+    labels = ("f0", *spec.input_names,
+              *(f"[f0,{name}]" for name in spec.input_names),
+              *(f"[{a},{b}]" for i, a in enumerate(spec.input_names)
+                for b in spec.input_names[i + 1:]))
+    depths = (0,) * (1 + p) + (1,) * (len(labels) - 1 - p)
+    return DynamicsModel(
+        name=problem.name, state_names=problem.state_names, field_names=spec.input_names,
+        n=2 * nv, m=2 * nv - p, p=p, n_holonomic=0, form="energy", start=problem.start,
+        goal=problem.goal, source="", functions={}, has_drift=True, horizon=problem.horizon,
+        bracket_labels=labels, bracket_depths=depths, lie_depth=1, fields_given=True,
+        compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
+        input_matrix=B, basis=S, weights=(Wk, W1), sketch_values=sketch_values,
+        robot_name=spec.model, robot_urdf=spec.urdf)

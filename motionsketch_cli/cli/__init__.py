@@ -1,0 +1,2 @@
+"""The faces: the ``msketch`` command, its report tables and its figures.
+"""

@@ -1,0 +1,624 @@
+"""The ``msketch`` command (typer only): parse, call the core, print, set the exit code.
+
+Exit codes: 0 done; 1 the solve did not deliver (stationary sketch, diverged, F
+lost rank, Newton failed; the result is still written); 2 bad input (problem
+file, options, output path, a damaged result file), one line on stderr, no
+traceback; 3 an internal error (a bug: one line, the traceback with
+``MSKETCH_DEBUG=1``); 130 / 143 interrupted by Ctrl-C / SIGTERM (what was
+computed is written).
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+
+from motionsketch_cli import __version__, interrupts
+from motionsketch_cli.errors import (
+    OutputError,
+    ProblemError,
+    ProblemValueError,
+    display_path,
+    one_line,
+)
+
+app = typer.Typer(
+    name="msketch",
+    help="Plan robot motions with the geometric heat flow (MotionSketch).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+out = Console(highlight=False, soft_wrap=True, emoji=False)  # `A:b:N` stays text
+err = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
+#: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
+COMPILE_TIMEOUT = 120.0
+#: The exit code of an internal error (a bug), distinct from bad input (2).
+EXIT_INTERNAL = 3
+#: `check` prints G's entries simplified up to this many operations (as they are beyond).
+SIMPLIFY_MAX_OPS = 400
+
+
+def _guarded(command: Callable[..., None]) -> Callable[..., None]:
+    """A command that ends with one line and exit 130 / 143 when interrupted (Ctrl-C, SIGTERM)
+    outside the stages that keep their work (the flow, the steady solve)."""
+
+    @functools.wraps(command)
+    def guarded(*args: Any, **kwargs: Any) -> None:
+        try:
+            command(*args, **kwargs)
+        except KeyboardInterrupt as exc:
+            raise typer.Exit(_interrupted(exc)) from None
+
+    return guarded
+
+
+def _fail(exc: ProblemError) -> typer.Exit:
+    """Exit 2 with the error's one line -- unless an interruption came first: a library that
+    swallowed a Ctrl-C can leave its work wrong (sympy, interrupted while it simplified a
+    sketch, handed back an infinite value), and the error is that interruption's."""
+    interrupts.check()
+    err.print(str(exc), markup=False)
+    return typer.Exit(2)
+
+
+def _interactive() -> bool:
+    return sys.stderr.isatty() and not os.environ.get("CI")
+
+
+def _version(value: bool) -> None:
+    if value:
+        out.print(f"msketch {__version__}")
+        raise typer.Exit()
+
+
+def _compile_limit(seconds: float | None) -> float:
+    import math
+
+    if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
+        raise ProblemValueError(f"expected a positive number of seconds, got {seconds:g}",
+                                field="--compile-timeout")
+    return COMPILE_TIMEOUT if seconds is None else seconds
+
+
+def _memory_limit(gib: float | None) -> int | None:
+    import math
+
+    if gib is None:
+        return None
+    if not (math.isfinite(gib) and gib > 0):
+        raise ProblemValueError(f"expected a positive number of GiB, got {gib:g}",
+                                field="--max-memory")
+    return int(gib * 2**30)
+
+
+def _load(problem_file: Path, *, use_cache: bool, timeout: float):
+    """Read, validate and compile (through the cache) within the compile budget."""
+    from motionsketch_cli.io.cache import load_problem_cached
+
+    try:
+        with interrupts.deadline(timeout):
+            return load_problem_cached(problem_file, use_cache=use_cache)
+    except interrupts.DeadlineExceeded:
+        raise ProblemValueError(
+            f"compiling took longer than {timeout:g} s: the expressions are too large for the "
+            "symbolic compile; simplify them, or allow more time with --compile-timeout",
+            source=display_path(problem_file)) from None
+
+
+@app.callback()
+def main(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="Print the version and exit.")] = False,
+) -> None:
+    """Plan robot motions with the geometric heat flow (MotionSketch)."""
+
+
+@app.command()
+@_guarded
+def solve(
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="Result file [default: results/NAME.h5].")] = None,
+    points: Annotated[int | None, typer.Option(
+        help="Grid points in t (overrides solver.points).")] = None,
+    s_max: Annotated[float | None, typer.Option(
+        "--s-max", help="Flow time to stop at (solver.s_max).")] = None,
+    k: Annotated[float | None, typer.Option(
+        "--k", help="Penalty k (overrides metric.k).")] = None,
+    snapshots: Annotated[int | None, typer.Option(
+        help="Curves stored along s (solver.snapshots).")] = None,
+    method: Annotated[str | None, typer.Option(
+        help="flow (the GHF to s_max), steady (Newton on s -> oo) or auto (flow, then "
+        "Newton) (solver.method).")] = None,
+    discretisation: Annotated[str | None, typer.Option(
+        help="The steady solve's: chebyshev (collocation on Chebyshev nodes) or differences "
+        "(on the points) (solver.discretisation).")] = None,
+    nodes: Annotated[int | None, typer.Option(
+        help="Chebyshev nodes of the steady solve, 0 for adaptive (solver.nodes).")] = None,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
+    force: Annotated[bool, typer.Option(
+        "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
+    no_cache: Annotated[bool, typer.Option(
+        "--no-cache", help="Compile afresh; neither read nor write the compile cache.")] = False,
+    max_memory: Annotated[float | None, typer.Option(
+        "--max-memory", help="Refuse a solve whose estimated memory exceeds this many GiB "
+        "[default: $MSKETCH_MAX_MEMORY or 4].")] = None,
+    compile_timeout: Annotated[float | None, typer.Option(
+        "--compile-timeout", help=f"Give up a symbolic compile after this many seconds "
+        f"[default: {COMPILE_TIMEOUT:g}].")] = None,
+) -> None:
+    """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
+    from motionsketch_cli.cli.report import report_table
+    from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
+    from motionsketch_cli.native.lib import keep_libraries
+    from motionsketch_cli.pipeline import solve as run
+    from motionsketch_cli.spec.settings import resolve_settings
+    from motionsketch_cli.status import Status, exit_code
+
+    try:
+        limit, timeout = _memory_limit(max_memory), _compile_limit(compile_timeout)
+        avoid = (problem_file,)
+        if output is not None:
+            output = prepare_output(output, avoid=avoid)  # before any work
+        # --no-cache: nor the native libraries (:mod:`native`): built, loaded, removed
+        keep_libraries(not no_cache)
+        problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
+        settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+                                    snapshots=snapshots, method=method, k=k,
+                                    max_memory=limit, discretisation=discretisation,
+                                    nodes=nodes)  # refused before any file is made
+        interrupts.check()  # a Ctrl-C that an import or the loading swallowed
+        with ResultWriter(output or Path("results") / f"{problem.name}.h5",
+                          avoid=avoid) as writer:
+            options = dict(compiled=compiled, settings=settings, force=force,
+                           on_snapshot=writer.append)
+            if _interactive() and not quiet:
+                from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+                with Progress(TextColumn(f"[bold]{problem.name}[/] flow"), BarColumn(),
+                              TextColumn("s = {task.completed:.3g} / {task.total:g}"),
+                              TimeElapsedColumn(), console=err, transient=True) as bar:
+                    total = (settings.steady.warm_s if settings.method == "steady"
+                             else settings.flow.s_max)
+                    task = bar.add_task("flow", total=total)
+                    solution = run(problem, progress=lambda s: bar.update(task, completed=s),
+                                   **options)
+            else:
+                solution = run(problem, **options)
+            target = writer.finish(solution)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    finally:
+        keep_libraries(True)
+    if not quiet:
+        out.print(report_table(read_result(target)))
+        out.print(f"wrote {display_path(target)}")
+    where = display_path(problem_file)
+    status = solution.status
+    if status is Status.INTERRUPTED:
+        err.print(one_line(f"{where}: {solution.message}"), markup=False)
+    elif status is not Status.FINISHED:
+        what = {Status.NEWTON_FAILED: "the steady solve failed",
+                Status.UNDER_RESOLVED: "the plan is under-resolved",
+                Status.COLLIDES: "the path enters an obstacle"}.get(status,
+                                                                  "the flow stopped early")
+        err.print(one_line(f"{where}: {what} ({status}): {solution.message}"), markup=False)
+    code = exit_code(status, interrupts.exit_code())
+    if code:
+        raise typer.Exit(code)
+
+
+@app.command()
+@_guarded
+def report(
+    result_file: Annotated[Path | None, typer.Argument(
+        help="Result file written by `msketch solve` [default: summarise every result in "
+        "--dir].")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
+    folder: Annotated[Path, typer.Option(
+        "--dir", help="Folder of results to summarise when no file is given.")] = Path("results"),
+) -> None:
+    """Print the error table (the seed's Table II) and the summary of a result file, or with
+    no file one row per result in ./results (newest first)."""
+    from motionsketch_cli.cli.report import report_dict, report_table, summary_rows, summary_table
+    from motionsketch_cli.io.store import read_result
+
+    if result_file is None and (folder / "summary.csv").is_file():  # a sweep's folder
+        from motionsketch_cli.sweep.engine import table
+
+        rows, keys = _sweep_rows(folder)
+        if as_json:
+            typer.echo(json.dumps(rows, indent=2, default=str))
+        else:
+            out.print(f"sweep in {display_path(folder)}: {len(rows)} runs", markup=False)
+            out.print(table(rows, keys), markup=False)
+        return
+    if result_file is None:
+        rows = summary_rows(folder) if folder.is_dir() else []
+        if as_json:
+            typer.echo(json.dumps(rows, indent=2))
+        elif not rows:
+            out.print(f"no results in {display_path(folder)}: `msketch solve FILE.yaml` writes "
+                      "them there")
+        else:
+            out.print(summary_table(rows, folder), markup=False)
+        return
+    try:
+        result = read_result(result_file)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    if as_json:
+        typer.echo(json.dumps(report_dict(result), indent=2))
+    else:
+        out.print(report_table(result))
+
+
+@app.command()
+@_guarded
+def check(
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    depth: Annotated[int, typer.Option(min=0, max=6, help="Deepest Lie bracket for Chow's "
+                                       "check.")] = 3,
+    compile_timeout: Annotated[float | None, typer.Option(
+        "--compile-timeout", help=f"Give up the symbolic compile after this many seconds "
+        f"[default: {COMPILE_TIMEOUT:g}].")] = None,
+) -> None:
+    """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition
+    (with drift: the accessibility rank condition)."""
+    import numpy as np
+    import sympy as sp
+
+    from motionsketch_cli.backends.symbolic.generated import compile_problem, frame_rank_measure
+    from motionsketch_cli.backends.symbolic.geometry import build_geometry
+    from motionsketch_cli.controllability import controllability
+    from motionsketch_cli.spec.problem import load_problem
+    from motionsketch_cli.systems import control_system
+
+    try:
+        timeout = _compile_limit(compile_timeout)
+        with interrupts.deadline(timeout):
+            problem = load_problem(problem_file)
+            geometry = build_geometry(problem) if problem.robot is None else None
+            compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
+    except interrupts.DeadlineExceeded:
+        raise _fail(ProblemValueError(
+            f"compiling took longer than {timeout:g} s; allow more time with --compile-timeout",
+            source=display_path(problem_file))) from None
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    names = problem.state_names
+    system = control_system(compiled)
+    out.print(f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
+              f"{compiled.m} inadmissible covectors, {system.p} controls "
+              f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
+    if problem.robot is not None:  # F_c comes from Pinocchio: the model and its tasks
+        from motionsketch_cli.backends.pinocchio.spec import describe
+
+        for line in describe(problem):
+            out.print(line, markup=False)
+    else:
+        drifting = geometry.f0 is not None
+        frames = [("F_c (columns: inadmissible " + ("directions)" if drifting else "covectors)"),
+                   geometry.Fc)]
+        if compiled.p:
+            frames.append(("F_d (columns: actuated fields)" if drifting else
+                           "F_f (columns: admissible fields)", geometry.Ff))
+        if drifting:
+            frames.insert(0, ("f0 (the drift)", geometry.f0))
+        for label, matrix in frames:
+            out.print(f"\n{label} =")
+            out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
+    if problem.form == "projector":
+        out.print("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
+                  "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
+                  + ("are the fields' (u = F_f^+ v_t)" if compiled.p else
+                     "are the admissible velocity u = P(v) v_t"))
+    elif geometry is not None:  # (a robot's dynamics: its G is numeric, described above)
+        out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
+                  f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
+        G = geometry.metric()
+        for i in range(problem.n):
+            for j in range(i, problem.n):
+                # simplify only what is small: its cost grows steeply with the expression
+                g = (sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS
+                     else G[i, j])
+                out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
+    if compiled.has_drift:
+        out.print(f"\nthe affine GHF over [0, {problem.horizon:g}]: minimises the action of "
+                  "L = (xdot - f0)^T G (xdot - f0) = k |a_c|^2 + |u|^2 (xdot - f0 = F_c a_c + "
+                  "F_d u); the controls are u = [0 I] F^-1 (xdot - f0)")
+    if problem.obstacles:
+        out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
+                  f"g_j^{problem.barrier[1]:g}) G:")
+        for j, o in enumerate(problem.obstacles):
+            out.print(f"  [{j}] {o.label}, margin {o.margin:g}", markup=False)
+    t = np.linspace(0, 1, problem.solver.points)
+    v = compiled.sketch(t)
+    rank = frame_rank_measure(compiled, compiled.F(v))
+    label = "F" if compiled.m + compiled.p == compiled.n else "F_c"
+    out.print(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
+              f"(min rank measure {rank.min():.3g})"
+              + ("; F_f^T F_c = 0 there" if compiled.p and not compiled.has_drift else ""))
+    chow = controllability(compiled, system, v, t, depth)
+    out.print(chow.summary(), markup=False)
+    if not chow.controllable:
+        raise typer.Exit(1)
+
+
+@app.command()
+@_guarded
+def sweep(
+    problem_files: Annotated[list[Path], typer.Argument(help="Problem YAML files.")],
+    sets: Annotated[list[str] | None, typer.Option(
+        "--set", help="KEY=V1,V2,... or KEY=A:B:N (a linear range), any key of the problem "
+        "file, e.g. metric.k=100,300 (repeatable: the Cartesian product).")] = None,
+    grid: Annotated[Path | None, typer.Option(
+        "--grid", help="A YAML file {KEY: [values] or 'A:B:N', ...}: the same as --set.")]
+    = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Folder of the results and "
+                                         "summary.csv.")] = Path("results/sweep"),
+    workers: Annotated[int | None, typer.Option(
+        min=1, help="Worker processes of the local Dask cluster [default: one per core].")]
+    = None,
+    scheduler: Annotated[str | None, typer.Option(
+        help="A running Dask scheduler (tcp://HOST:8786) instead of a local cluster.")] = None,
+    resume: Annotated[bool, typer.Option(
+        "--resume", help="Skip runs whose result file is complete (same overrides and problem "
+        "text).")] = False,
+    method: Annotated[str | None, typer.Option(
+        help="Override solver.method of every run.")] = None,
+    serial: Annotated[bool, typer.Option(
+        "--serial", help="Run in this process, one after the other (no Dask).")] = False,
+    quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no table.")] = False,
+) -> None:
+    """Sweep parameters: one solve per combination of --set values over every file, on Dask."""
+    import importlib.util
+
+    from motionsketch_cli.sweep import engine as sw
+    from motionsketch_cli.sweep import worker as sweep_worker
+
+    try:
+        specs = list(sets or [])
+        if grid is not None:
+            specs += _grid_sets(grid)
+        if method is not None:
+            specs.append(f"solver.method={method}")
+        parsed = [sw.parse_values(spec) for spec in specs]
+        if scheduler is not None:
+            sw.check_scheduler(scheduler)
+        # absolute: remote workers write where the sweep reads (their folder is not ours)
+        output = output.absolute()
+        has_dask = importlib.util.find_spec("distributed") is not None
+        if has_dask and not serial and scheduler is None:
+            sweep_worker.start_server()  # imports on the other core while the runs are planned
+        runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
+        if not (serial or has_dask):
+            raise ProblemValueError("msketch sweep runs on Dask: pip install "
+                                    "'motionsketch[sweep]' (or run it with --serial)",
+                                    field="--scheduler" if scheduler else None)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    keys = [key for key, _ in parsed]
+    interrupts.check()
+    if _interactive() and not quiet:
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
+
+        with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), console=err, transient=True) as bar:
+            task = bar.add_task("runs", total=len(runs))
+            outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
+                                   resume=resume, serial=serial,
+                                   progress=lambda done, _: bar.update(task, completed=done))
+    else:
+        outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
+                               resume=resume, serial=serial)
+    if not quiet:
+        out.print(sw.table(outcome.rows, keys), markup=False)
+        out.print(f"{outcome.ran} runs done, {outcome.skipped} resumed; wrote "
+                  f"{display_path(output / 'summary.csv')}")
+    if outcome.interrupted:
+        err.print(f"sweep interrupted ({outcome.interrupted}) after {len(outcome.rows)} of "
+                  f"{len(runs)} runs; the finished ones are kept (--resume goes on)",
+                  markup=False)
+        raise typer.Exit(interrupts.exit_code() or 130)
+
+
+def _grid_sets(path: Path) -> list[str]:
+    """``--grid FILE``: {KEY: [values] or 'A:B:N'} as --set specifications."""
+    import yaml
+
+    from motionsketch_cli.errors import shorten
+    from motionsketch_cli.spec.problem import read_problem_text
+
+    text = read_problem_text(path)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ProblemValueError(f"not YAML ({shorten(exc)})", source=display_path(path)) \
+            from None
+    if not isinstance(data, dict) or not data:
+        raise ProblemValueError("expected a mapping KEY: [values] or KEY: 'A:B:N'",
+                                source=display_path(path))
+    specs = []
+    for key, values in data.items():
+        if isinstance(values, list) and values:
+            specs.append(f"{key}=" + ",".join(str(v) for v in values))
+        elif isinstance(values, (str, int, float)) and not isinstance(values, bool):
+            specs.append(f"{key}={values}")
+        else:
+            raise ProblemValueError(f"`{shorten(key)}`: expected a list of values or "
+                                    "'A:B:N'", source=display_path(path), field=str(key))
+    return specs
+
+
+cache_app = typer.Typer(help="The compile cache of generated numpy code.", no_args_is_help=True)
+app.add_typer(cache_app, name="cache")
+
+
+@cache_app.command("clear")
+@_guarded
+def cache_clear() -> None:
+    """Remove every entry of the compile cache."""
+    from motionsketch_cli.io.cache import cache_dir, clear_cache
+
+    out.print(f"removed {clear_cache()} entries from {cache_dir()}")
+
+
+@cache_app.command("info")
+@_guarded
+def cache_info() -> None:
+    """Show where the compile cache is and how many entries it holds."""
+    from motionsketch_cli.io.cache import cache_dir, native_libraries
+
+    folder = cache_dir()
+    counts = {sub: len(list((folder / sub).glob("*.json"))) for sub in ("code", "problems")}
+    out.print(f"{folder}: {counts['code']} compiled problems, {counts['problems']} problem files, "
+              f"{len(native_libraries())} native libraries")
+
+
+@app.command()
+@_guarded
+def plot(
+    result_file: Annotated[Path | None, typer.Argument(
+        help="Result file written by `msketch solve`.")] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Figure file (png, pdf, svg).")]
+    = Path("motionsketch.png"),
+    coords: Annotated[list[str] | None, typer.Option(
+        "--coords", help="A pair of state names to draw, e.g. --coords th1,th2 "
+        "(repeatable) [default: first two and last two states].")] = None,
+    curves: Annotated[int, typer.Option(min=0, help="Intermediate flow curves drawn.")] = 5,
+    sweep_dir: Annotated[Path | None, typer.Option(
+        "--sweep", help="A sweep's folder: its summary.csv's final-state error against k "
+        "(or --x KEY) for each N (the other overrides).")] = None,
+    x: Annotated[str | None, typer.Option("--x", help="The sweep's key on the x axis.")]
+    = None,
+) -> None:
+    """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7),
+    or with --sweep DIR a sweep's final-state errors."""
+    from motionsketch_cli.cli.plot import plot_result
+    from motionsketch_cli.io.store import read_result
+
+    if sweep_dir is not None:
+        figure = _plot_sweep(sweep_dir, output, x)
+        out.print(f"wrote {display_path(figure)}")
+        return
+    if result_file is None:
+        raise _fail(OutputError("give a result file, or --sweep DIR", field="RESULT_FILE"))
+    try:
+        result = read_result(result_file)
+        pairs = []
+        for pair in coords or []:
+            parts = [p.strip() for p in pair.split(",")]
+            unknown = [p for p in parts if p not in result.state]
+            if len(parts) != 2 or unknown:
+                raise OutputError(f"expected two state names from {list(result.state)} "
+                                  f"separated by a comma, got `{pair}`", field="--coords")
+            pairs.append((result.state.index(parts[0]), result.state.index(parts[1])))
+        figure = plot_result(result, output, pairs=pairs or None, curves=curves)
+    except ProblemError as exc:
+        raise _fail(exc.located(display_path(result_file))) from None
+    out.print(f"wrote {display_path(figure)}")
+
+
+def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
+    """A sweep folder's summary rows and its override keys (the columns before ``file``)."""
+    import csv
+
+    from motionsketch_cli.sweep.engine import read_summary
+
+    path = folder / "summary.csv"
+    try:
+        return read_summary(path)
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise OutputError(f"not a sweep folder: cannot read summary.csv ({exc})",
+                          source=display_path(folder)) from None
+    except ValueError:
+        raise OutputError("not a sweep's summary.csv (no `file` column)",
+                          source=display_path(path)) from None
+
+
+def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
+    from motionsketch_cli.cli.plot import plot_sweep
+
+    try:
+        rows, keys = _sweep_rows(folder)
+        if not keys:
+            raise OutputError("the sweep set no key to draw against", source=display_path(folder))
+        if x is not None and x not in keys:
+            raise OutputError(f"`{x}` is not a key of this sweep ({', '.join(keys)})",
+                              field="--x")
+        return plot_sweep(rows, keys, output, x=x)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+
+
+def _note(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (a discarded cache entry) as one line on stderr, no source line."""
+    err.print(one_line(f"msketch: note: {message}"), markup=False)
+
+
+def _interrupted(exc: KeyboardInterrupt | None) -> int:
+    err.print(f"msketch: interrupted ({interrupts.name(exc)}); nothing was written",
+              markup=False)
+    return interrupts.exit_code()
+
+
+def run(argv: list[str] | None = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    Every failure is one line on stderr: a usage error (exit 2), an interruption
+    (130 / 143) or, for a bug, ``internal error`` (exit 3; ``MSKETCH_DEBUG=1``
+    shows the traceback).
+    """
+    import numpy as np
+
+    np.seterr(all="ignore")  # non-finite values are checked and reported explicitly
+    warnings.showwarning = _note
+    try:
+        code = typer.main.get_command(app).main(args=argv, prog_name="msketch",
+                                                 standalone_mode=False)
+        return code if isinstance(code, int) else 0
+    except ProblemError as exc:
+        if interrupts.received():  # its consequence (see _fail)
+            return _interrupted(None)
+        err.print(str(exc), markup=False)
+        return 2
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
+    except SystemExit:
+        raise
+    except Exception as exc:  # noqa: BLE001
+        interrupted = interrupts.cause(exc)
+        if interrupted is not None:  # wrapped by an import: still an interruption
+            return _interrupted(interrupted)
+        if hasattr(exc, "format_message") and hasattr(exc, "exit_code"):
+            # a usage error of click (or of typer's copy of it): one line, not a box
+            if type(exc).__name__ == "NoArgsIsHelpError":  # typer has printed the help
+                return int(exc.exit_code)
+            err.print(f"msketch: {' '.join(exc.format_message().split())}", markup=False)
+            return int(exc.exit_code)
+        if type(exc).__name__ == "Abort":  # end of input at a prompt
+            err.print("msketch: aborted", markup=False)
+            return 1
+        if os.environ.get("MSKETCH_DEBUG"):
+            raise
+        text = " ".join(str(exc).split())[:200]
+        err.print(f"msketch: internal error ({type(exc).__name__}: {text}); please report it"
+                  " (MSKETCH_DEBUG=1 shows the traceback)", markup=False)
+        return EXIT_INTERNAL

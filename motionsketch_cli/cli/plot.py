@@ -1,0 +1,199 @@
+"""Figures of a stored result (matplotlib only), like the seed's Figs. 2-7.
+
+Each panel shows two state coordinates: the sketch, a few intermediate curves
+of the flow, the planned path (the last curve) and the followed path (the
+controls integrated from the start).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from motionsketch_cli.io.store import StoredResult
+from motionsketch_cli.spec.obstacles import Obstacle
+
+
+def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
+    """The first two coordinates, then the last two (th1-th2 of the arm) if different."""
+    n = len(state)
+    if n < 2:
+        return [(0, 0)]
+    pairs = [(0, 1)]
+    if n >= 4:
+        pairs.append((n - 2, n - 1))
+    elif n == 3:
+        pairs.append((0, 2))
+    return pairs
+
+
+def _draw_obstacle(ax, obstacle: Obstacle, i: int, j: int) -> None:
+    """Draw ``obstacle`` on the (i, j) panel if it lives in (a superset of) those coordinates."""
+    from matplotlib.patches import Circle, Rectangle
+
+    if i not in obstacle.coords or j not in obstacle.coords:
+        return
+    a, b = obstacle.coords.index(i), obstacle.coords.index(j)
+    style = dict(facecolor="0.35", alpha=0.45, edgecolor="k", zorder=0)
+    m = obstacle.margin
+    if obstacle.type == "box":
+        lo, hi = obstacle.lower, obstacle.upper
+        ax.add_patch(Rectangle((lo[a], lo[b]), hi[a] - lo[a], hi[b] - lo[b], **style))
+        if m:
+            ax.add_patch(Rectangle((lo[a] - m, lo[b] - m), hi[a] - lo[a] + 2 * m,
+                                   hi[b] - lo[b] + 2 * m, fill=False, ls=":", ec="k"))
+    else:
+        c = obstacle.center
+        ax.add_patch(Circle((c[a], c[b]), obstacle.radius, **style))
+        if m:
+            ax.add_patch(Circle((c[a], c[b]), obstacle.radius + m, fill=False, ls=":", ec="k"))
+
+
+def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
+                obstacles: tuple[Obstacle, ...]) -> None:
+    """A robot's task frame in the world: its planned and followed paths, and the workspace
+    obstacles kept from it (spheres as wireframes, boxes as their edges)."""
+    styles = {"planned": dict(color="C0", lw=2.2), "followed": dict(color="C3", lw=1.2, ls="-."),
+              "corrected": dict(color="C2", lw=1.0, ls=":")}
+    for which, xyz in paths.items():
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=which, **styles.get(which, {}))
+    first = paths.get("planned", next(iter(paths.values())))
+    ax.scatter(*first[0], color="k", s=12)
+    ax.scatter(*first[-1], color="k", marker="*", s=40)
+    for o in obstacles:
+        if o.type == "box":
+            for corner in np.array(np.meshgrid([0, 1], [0, 1], [0, 1])).T.reshape(-1, 3):
+                for axis in range(3):
+                    if corner[axis] == 0:
+                        end = corner.copy()
+                        end[axis] = 1
+                        seg = np.array([o.lower + c * (o.upper - o.lower) for c in (corner, end)])
+                        ax.plot(*seg.T, color="0.35", lw=0.8)
+        else:
+            u, w = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
+            r = o.radius + o.margin
+            ax.plot_wireframe(o.center[0] + r * np.cos(u) * np.sin(w),
+                              o.center[1] + r * np.sin(u) * np.sin(w),
+                              o.center[2] + r * np.cos(w), color="0.35", lw=0.5)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.set_title(f"{name} in the world")
+    ax.legend(fontsize=7, loc="upper left")
+
+
+def plot_result(
+    result: StoredResult,
+    output: str | Path,
+    *,
+    pairs: Sequence[tuple[int, int]] | None = None,
+    curves: int = 5,
+) -> Path:
+    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    pairs = list(pairs) if pairs else default_pairs(result.state)
+    extra = len(result.frames)  # a robot: one 3-D panel per task frame, in the world
+    fig, axes = plt.subplots(1, len(pairs) + extra, figsize=(5.2 * (len(pairs) + extra), 4.8),
+                             squeeze=False)
+    for k, (name, paths) in enumerate(result.frames.items()):
+        index = len(pairs) + k
+        axes[0][index].remove()
+        _draw_frame(fig.add_subplot(1, len(pairs) + extra, index + 1, projection="3d"), name,
+                    paths, result.workspace_obstacles)
+    axes = [list(axes[0][: len(pairs)])]
+    S = len(result.s)
+    # the flow moves fastest at small s: space the drawn curves geometrically in s
+    middle = np.unique(np.geomspace(1, max(S - 2, 1), curves).round().astype(int)) \
+        if curves and S > 2 else np.array([], dtype=int)
+    cmap = plt.get_cmap("viridis")
+    if result.solver.get("newton_converged"):  # steady or auto: the plan is the limit s -> oo
+        planned = f"planned ({result.solver.get('method')}, s → ∞)"
+    else:
+        planned = f"planned (s = {result.s[-1]:.3g})"
+    for ax, (i, j) in zip(axes[0], pairs, strict=True):
+        v = result.v
+        ax.plot(v[0, :, i], v[0, :, j], color="0.6", ls="--", lw=1.2, label="sketch (s = 0)")
+        for idx in middle:
+            ax.plot(v[idx, :, i], v[idx, :, j], color=cmap(idx / max(S - 1, 1)), lw=0.8,
+                    alpha=0.8, label=f"s = {result.s[idx]:.3g}")
+        ax.plot(result.planned[:, i], result.planned[:, j], color="C0", lw=2.2,
+                label=planned)
+        ax.plot(result.followed[:, i], result.followed[:, j], color="C3", lw=1.4, ls="-.",
+                label="followed (controls integrated)")
+        for o in result.obstacles:
+            _draw_obstacle(ax, o, i, j)
+        ax.plot(*result.planned[0, [i, j]], "ko", ms=5)
+        ax.plot(*result.planned[-1, [i, j]], "k*", ms=9)
+        ax.set_xlabel(result.state[i])
+        ax.set_ylabel(result.state[j])
+        ax.set_title(f"{result.name}: {result.state[i]}-{result.state[j]} plane")
+        ax.grid(alpha=0.3)
+        ax.set_aspect("equal", adjustable="datalim")
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=8,
+               frameon=False)
+    fig.tight_layout(rect=(0, 0.1, 1, 1))
+    output = Path(output)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output
+
+
+def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None = None,
+               y: str = "final_state_error") -> Path:
+    """A sweep's ``y`` (default the pure GHF's final-state error) against the override ``x``
+    (default ``metric.k`` where swept, else the first key), one line per combination of
+    the other overrides and per problem, log-log where the values allow."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = x or ("metric.k" if "metric.k" in keys else keys[0])
+    # the other swept keys name the lines; one the sweep held fixed (--method) does not
+    others = [k for k in keys if k != x and len({str(row.get(k)) for row in rows}) > 1]
+    series: dict[tuple, list[tuple[float, float]]] = {}
+    for row in rows:
+        try:
+            xv, yv = float(row[x]), float(row[y])
+        except (KeyError, TypeError, ValueError):
+            continue
+        label = (row.get("problem", ""),) + tuple(row.get(k) for k in others)
+        series.setdefault(label, []).append((xv, yv))
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    def order(item: tuple) -> tuple:  # numbers by value (100 before 1000), then text
+        return tuple((0, float(v), "") if isinstance(v, (int, float)) else (1, 0.0, str(v))
+                     for v in item[0])
+
+    for label, points in sorted(series.items(), key=order):
+        points.sort()
+        xs, ys = zip(*points, strict=True)
+        text = ", ".join([str(label[0])] * (len({lab[0] for lab in series}) > 1)
+                         + [f"{k.split('.')[-1]} = {v:g}" if isinstance(v, float) else
+                            f"{k.split('.')[-1]} = {v}" for k, v in zip(others, label[1:],
+                                                                      strict=True)])
+        ax.plot(xs, ys, marker="o", label=text or None)
+    values = [v for pts in series.values() for _, v in pts]
+    xs_all = [u for pts in series.values() for u, _ in pts]
+    if values and min(values) > 0:
+        ax.set_yscale("log")
+    if xs_all and min(xs_all) > 0 and max(xs_all) / min(xs_all) > 10:
+        ax.set_xscale("log")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y.replace("_", " "))
+    ax.grid(True, which="both", alpha=0.3)
+    if any(label for label in series) and (others or len(series) > 1):
+        ax.legend(fontsize=8)
+    ax.set_title("sweep: " + y.replace("_", " ") + f" against {x}")
+    fig.tight_layout()
+    output = Path(output)
+    fig.savefig(output, dpi=120)
+    plt.close(fig)
+    return output

@@ -1,0 +1,202 @@
+"""The error report of a stored result (a Table II-like table, or JSON), and the summary of
+a folder of results.
+
+Reads only :class:`StoredResult` values, so it reports exactly what the files hold.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from motionsketch_cli.controls.landing import LANDED
+from motionsketch_cli.io.store import StoredResult
+
+SUMMARY = (
+    ("final_state_error", "final-state error |x(T) - goal|"),
+    ("max_admissibility", "max admissibility residual |F_c^T v_t|/|v_t|"),
+    ("max_constraint", "max |q(v)|, planned path"),
+    ("max_constraint_followed", "max |q(x)|, followed path"),
+    ("length", "length in G (eq. 5)"),
+    ("energy", "control energy int |u|^2 dt"),
+    ("min_clearance", "min clearance to obstacles, followed path"),
+    ("max_limit_excess", "max excess over the joint limits, followed path"),
+    ("integration_error", "estimated integration error of the followed path"),
+)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return value if math.isfinite(value) else None
+
+
+def report_dict(result: StoredResult) -> dict[str, Any]:
+    """The report as plain data (what ``msketch report --json`` prints).
+
+    Non-finite numbers (min_clearance without obstacles is +inf) become null,
+    so that the output is strict JSON.
+    """
+    return {
+        "file": result.path,
+        "name": result.name,
+        "version": result.version,
+        "status": result.status,
+        "message": result.message,
+        "state": list(result.state),
+        "controls": list(result.control_names),
+        "errors": {
+            "mean_abs": dict(zip(result.state, map(float, result.mean_abs), strict=True)),
+            **{key: _finite_or_none(value) for key, value in result.errors.items()},
+        },
+        "solver": result.solver,
+        **({} if result.errors_corrected is None else {"errors_corrected": {
+            "mean_abs": dict(zip(result.state, map(float, result.mean_abs_corrected),
+                                 strict=True)),
+            **{key: _finite_or_none(value) for key, value in result.errors_corrected.items()},
+        }}),
+    }
+
+
+def report_table(result: StoredResult) -> Group:
+    """The report for a terminal: the mean errors as in the seed's Table II, then a summary."""
+    title = Text.assemble((result.name, "bold"), f"  [{result.status}] {result.message}")
+    table = Table(title="mean over t of |followed - planned| (the seed's Table II)",
+                  title_justify="left")
+    table.add_column("case")
+    for name in result.state:
+        table.add_column(name, justify="right")
+    corrected = result.errors_corrected
+    table.add_row("GHF controls" if corrected else result.name,
+                  *(f"{e:.2e}" for e in result.mean_abs))
+    if corrected is not None:
+        table.add_row("corrected", *(f"{e:.2e}" for e in result.mean_abs_corrected))
+    summary = Table(show_header=False, box=None, pad_edge=False)
+    summary.add_column()
+    summary.add_column(justify="right")
+    if corrected is not None:
+        summary.add_column(justify="right")
+        summary.add_row("", "GHF controls", "corrected")
+
+    def cell(errors: dict[str, float], key: str) -> str:
+        value = errors.get(key, math.nan)
+        return f"{value:.4g}" if key in ("length", "energy") else f"{value:.2e}"
+
+    for key, label in SUMMARY:
+        if key in result.errors and math.isfinite(result.errors[key]):
+            cells = [cell(result.errors, key)]
+            if corrected is not None and key != "length":
+                cells.append(cell(corrected, key))
+            summary.add_row(label, *cells)
+    notes = []
+    if corrected is not None:
+        pure = result.errors.get("max_constraint_followed", 0.0)
+        worse = corrected.get("max_constraint_followed", 0.0)
+        if worse > 10 * pure + 1e-9:
+            notes.append(Text(f"note: the corrected path violates the holonomic constraints more "
+                              f"than the GHF one (max |q| {worse:.2e} against {pure:.2e})",
+                              style="yellow"))
+        miss = corrected.get("final_state_error", 0.0)
+        if result.solver.get("correction_landed") and miss > LANDED:
+            # the landing's own integration on the grid said landed; the independent one not
+            notes.append(Text(f"note: the landed controls, integrated independently (DOP853), "
+                              f"miss the goal by {miss:.2e}: more than the landing's own "
+                              f"{LANDED:g} (an unstable system amplifies its grid defects)",
+                              style="yellow"))
+        notes.append(Text(f"correction: {result.solver.get('correction_message', '')}"))
+    s = result.solver
+    newton = (f", Newton {s['newton_iterations']} iterations"
+              if "newton_iterations" in s else "")
+    if s.get("method") == "steady":  # the flow is the pseudo-transient warm-up, not scipy's
+        flow = f"warm-up to s = {s.get('s_max'):g} in {s.get('steps')} backward-Euler steps"
+    else:
+        flow = f"s_max = {s.get('s_max'):g}, {s.get('integrator')}, {s.get('steps')} steps"
+    solver = Text(
+        f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, "
+        f"k = {s.get('k'):g} ({s.get('form')} metric), {flow}{newton}"
+        + (f", with drift over [0, {s.get('horizon', 1.0):g}], landing by least "
+           f"{s.get('landing', 'change')}" if s.get("drift") else "")
+        + "; "
+        f"solve {s.get('wall_time_s', float('nan')):.3f} s, "
+        f"compile {s.get('compile_time_s', float('nan')):.3f} s"
+    )
+    return Group(title, table, summary, *notes, solver)
+
+
+def result_summary(result: StoredResult) -> dict[str, Any]:
+    """A result's headline numbers, as stored: the one summary ``report --dir`` and a sweep's
+    ``summary.csv`` are both made of (``energy`` is the pure controls'; ``energy_corrected``
+    None without a correction)."""
+    s, corrected = result.solver, result.errors_corrected or {}
+    return {"status": result.status, "method": s.get("method", "flow"),
+            "points": s.get("points"), "k": s.get("k"), "form": s.get("form"),
+            "final_state_error": result.errors.get("final_state_error", math.nan),
+            "final_state_error_corrected": corrected.get("final_state_error", math.nan),
+            "max_mean_abs": float(np.max(result.mean_abs)),
+            "energy": result.errors.get("energy", math.nan),
+            "energy_corrected": corrected.get("energy"),
+            "wall_time_s": s.get("wall_time_s"), "compile_time_s": s.get("compile_time_s"),
+            "message": result.message}
+
+
+def summary_rows(folder: Path) -> list[dict[str, Any]]:
+    """One row per ``*.h5`` file in ``folder``, newest first: the summary of each result, or
+    for a file that is not one, its name and why (``error``)."""
+    from motionsketch_cli.errors import ProblemError
+    from motionsketch_cli.io.store import read_result
+
+    files = sorted(folder.glob("*.h5"), key=lambda f: (-f.stat().st_mtime, f.name))
+    rows = []
+    for path in files:
+        try:
+            result = read_result(path)
+        except ProblemError as exc:
+            rows.append({"file": path.name, "error": exc.message})
+            continue
+        r = result_summary(result)
+        energy = r["energy"] if r["energy_corrected"] is None else r["energy_corrected"]
+        rows.append({
+            "file": path.name, "name": result.name,
+            **{key: r[key] for key in ("status", "method", "points", "k", "form")},
+            **{key: _finite_or_none(r[key]) for key in (
+                "final_state_error", "final_state_error_corrected", "max_mean_abs")},
+            "energy": _finite_or_none(energy), "wall_time_s": r["wall_time_s"],
+        })
+    return rows
+
+
+#: The terminal table's columns: (key, header).
+_SHORT = (("file", "file"), ("status", "status"), ("method", "method"), ("points", "N"),
+          ("k", "k"), ("form", "form"), ("final_state_error", "final err"),
+          ("final_state_error_corrected", "landed"), ("max_mean_abs", "mean_abs"),
+          ("energy", "energy"), ("wall_time_s", "solve s"))
+
+
+def summary_table(rows: list[dict[str, Any]], folder: Path) -> str:
+    """The rows of :func:`summary_rows` as fixed-width text (as wide as it needs: it is read
+    on a terminal and by scripts alike), then one line per file that is not a result."""
+
+    def cell(key: str, value: Any) -> str:
+        if value is None:
+            return "-"
+        if isinstance(value, float):
+            return f"{value:.4g}" if key in ("energy", "k", "wall_time_s") else f"{value:.2e}"
+        return str(value)
+
+    table = [[header for _, header in _SHORT]]
+    table += [[cell(key, row[key]) for key, _ in _SHORT] for row in rows if "error" not in row]
+    widths = [max(len(line[i]) for line in table) for i in range(len(_SHORT))]
+    left = {"file", "status", "method", "form"}
+    lines = [f"results in {folder} (newest first)"]
+    for j, line in enumerate(table):
+        lines.append("  ".join(text.ljust(w) if key in left else text.rjust(w)
+                               for text, w, (key, _) in zip(line, widths, _SHORT, strict=True))
+                     .rstrip())
+        if j == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    lines += [f"{row['file']}: not a result: {row['error']}" for row in rows if "error" in row]
+    return "\n".join(lines)

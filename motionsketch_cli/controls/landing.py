@@ -1,0 +1,600 @@
+"""Exact landing: Newton on the end-point map of the control system, on the solver's grid.
+
+The GHF's plan is admissible only as k -> infinity, so the controls it yields
+miss the goal by O(1/k).  The correction solves, for the controls u_i at the N
+grid points and the states x_1 .. x_{N-1} together,
+
+    x_{j+1} = Phi_j(x_j; u_j, u_{j+1/2}, u_{j+1})    (one RK4 step of eq. 1, x_0 = start)
+    x_{N-1} = goal,
+
+where u_{j+1/2} is the cubic spline of the u_i at the midpoint (the interpolant
+:func:`controls.follow` integrates), so that the grid path is that integration
+up to RK4's O(h^4) error.  The system is underdetermined; each step takes the
+minimum-energy change of u that satisfies its linearisation (a Gauss-Newton
+step of the end-point map, with the defects c_j = x_{j+1} - Phi_j solved at
+the same time):
+
+    dx_{j+1} = A_j dx_j + B_j du - c_j,      A_j = dPhi_j/dx_j (chain rule through the stages)
+
+    J du = goal - x_{N-1} + sum_j Psi_{j+1} c_j,   J = sum_j Psi_{j+1} B_j,
+    du = Q^-1 J^T mu,   (J Q^-1 J^T) mu = goal - x_{N-1} + sum_j Psi_{j+1} c_j,
+
+where u^T Q u = int |u(t)|^2 dt for the interpolated u(t) (Simpson's rule on
+the nodes and midpoints the steps use): the change of least energy of the
+control really applied, and a smooth one (a diagonal Q, the trapezoid
+weights alone, lets du oscillate at the grid's scale near the ends).  The
+spline's midpoints depend on every node (a dense operator), so J and Q use
+the local cubic through the four nearest nodes instead, which differs from the
+spline by O(h^4): Q is banded and everything is O(N), while the residual
+(the defects) keeps the exact spline, so the iteration still converges to the
+spline's solution, at a linear rate of order h^4 instead of quadratically --
+indistinguishable in two or three steps;
+
+and Psi_j = A_{N-2} ... A_j the transition to the end, obtained from one
+banded triangular solve (LAPACK tbtrs) with the block-bidiagonal matrix of the
+recursion instead of a loop over the grid.  J Q^-1 J^T is the controllability
+Gramian; it is inverted in the least-squares sense, because where holonomic
+constraints confine the system it is singular in their normal directions, in
+which the controls cannot (and need not) move the end point.
+
+The iteration starts from the plan itself (x_i = v(t_i)), whose defects are
+already O(1/k); two or three steps land it to 1e-12 on the grid.  A system with
+drift, unstable as a swing-up is, takes Phi_j extrapolated from one RK4 step and
+two half steps instead (``extrapolate``: O(h^5)), with the same Newton matrix.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.sparse as sps
+from scipy.interpolate import CubicSpline
+from scipy.linalg import cho_solve_banded, cholesky_banded
+from scipy.linalg.lapack import dgbtrf, dgbtrs, dsyevd, dtbtrs
+
+from motionsketch_cli.controls.replay import rk4_step
+from motionsketch_cli.discretise import chebyshev
+from motionsketch_cli.factors import DenseLU
+from motionsketch_cli.status import Status
+from motionsketch_cli.systems import ControlSystem
+
+#: Stop when the defects and the end-point miss are below this (relative to the state's size).
+LANDING_TOL = 1e-11
+#: A correction whose residual stalls below this has landed.
+LANDED = 1e-6
+#: Directions of the Gramian weaker than this (relative) are left alone: the controls cannot
+#: move the end point across a holonomic constraint.
+GRAMIAN_RCOND = 1e-9
+#: The same for a system without holonomic constraints, whose Gramian is regular but may be
+#: ill-conditioned: an unstable system's (the double pendulum's swing-up: at 1e-9 the
+#: landing stalls at a residual of 3e-3, at 1e-12 it lands to 2e-15 in four steps).
+FREE_RCOND = 1e-14
+#: Why a landing stopped where the state or its Jacobian stopped being finite.
+NON_FINITE = "the controls drive the state to non-finite values"
+#: ... where the linearised control system (the defects' Jacobian in the states) is singular,
+#: and where the end point's Gramian cannot be inverted.
+SINGULAR = "the linearised control system is singular"
+NO_GRAMIAN = "the controllability Gramian is not finite or cannot be inverted"
+
+
+def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND,
+                  rest: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """The least-squares solution of gramian mu = r for a symmetric positive semidefinite
+    Gramian, eigenvalues below GRAMIAN_RCOND of the largest treated as zero (what
+    ``lstsq`` does with that rcond, by a symmetric eigendecomposition: five times faster
+    on the n x n Gramians here; the landing on a uniform grid keeps ``lstsq``, whose
+    rounding its recorded numbers carry).  With ``rest`` also the dropped eigenvectors as
+    columns: the directions no step of the linearised system moves the end point along
+    (the holonomic constraints' normals there)."""
+    inverse = GramianInverse(gramian, rcond)
+    return (inverse(r), inverse.rest) if rest else inverse(r)
+
+
+class GramianInverse:
+    """The least-squares inverse of a symmetric positive semidefinite Gramian
+    (:func:`gramian_solve`), kept for several right-hand sides (a landing's chord steps):
+    its eigendecomposition, the eigenvalues below ``rcond`` of the largest dropped."""
+
+    def __init__(self, gramian: np.ndarray, rcond: float) -> None:
+        # LAPACK's divide and conquer, as numpy's eigh, without its gufunc machinery and
+        # without a switch between numpy's and scipy's OpenBLAS: 2.7 against 8.4 us a call
+        # on 3 x 3
+        w, V, info = dsyevd(gramian)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"syevd info {info}")
+        # ascending: the eigenvalues kept are the last ones (slices, not masks)
+        cut = rcond * max(-float(w[0]), float(w[-1]), 1e-300)
+        first = int(np.searchsorted(w, cut, side="right"))
+        self.V, self.w = V[:, first:], w[first:]
+        #: the dropped eigenvectors as columns (the holonomic constraints' normals)
+        self.rest = V[:, :first]
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """mu, the least-squares solution of gramian mu = r."""
+        return self.V @ ((self.V.T @ r) / self.w)
+
+
+@dataclass(frozen=True)
+class Correction:
+    """Corrected controls and the path they produce on the grid.
+
+    Attributes
+    ----------
+    u : ndarray, shape (N, p)
+    x : ndarray, shape (N, n)
+        The grid path (RK4 on the solver's grid) of the corrected controls.
+    iterations : int
+    misses : tuple of float
+        The residual max(|defects|, |x_{N-1} - goal|) before each step and after
+        the last; once the defects vanish it is the end point's miss.
+    converged : bool
+    message : str
+    wall_time_s : float
+    """
+
+    u: np.ndarray
+    x: np.ndarray
+    iterations: int
+    misses: tuple[float, ...]
+    converged: bool
+    message: str
+    wall_time_s: float
+
+    @property
+    def status(self) -> Status:
+        """``finished`` (landed) or ``newton_failed``."""
+        return Status.FINISHED if self.converged else Status.NEWTON_FAILED
+
+    @property
+    def stats(self) -> dict[str, int | float | bool | str]:
+        """Counts and wall time, under the names the result file stores them by."""
+        return {"correction_steps": self.iterations, "correction_landed": self.converged,
+                "correction_message": self.message,
+                "correction_wall_time_s": self.wall_time_s}
+
+
+#: Weights of the cubic through four neighbouring nodes at the middle of an interval: the
+#: midpoint controls of the RK4 steps (interior, first interval, last interval).
+_INTERIOR = np.array([-1.0, 9.0, 9.0, -1.0]) / 16
+_FIRST = np.array([5.0, 15.0, -5.0, 1.0]) / 16
+
+
+@lru_cache(maxsize=8)
+def _midpoint_operators(N: int) -> tuple[sps.csr_matrix, np.ndarray]:
+    """S with u_{j+1/2} = (S u)_j, the local cubic interpolant, and the Cholesky factor of
+    its Gram matrix Q (banded upper storage), int u(t)^2 dt ~ u^T Q u by Simpson's rule:
+    Q = diag(h/3 inside, h/6 at the ends) + 2h/3 S^T S."""
+    h = 1.0 / (N - 1)
+    rows = np.repeat(np.arange(N - 1), 4)
+    first = np.clip(np.arange(N - 1) - 1, 0, N - 4)  # the first of the four nodes used
+    cols = (first[:, None] + np.arange(4)).ravel()
+    weights = np.tile(_INTERIOR, (N - 1, 1))
+    weights[0], weights[-1] = _FIRST, _FIRST[::-1]
+    S = sps.csr_matrix((weights.ravel(), (rows, cols)), shape=(N - 1, N))
+    w = np.full(N, h / 3)
+    w[[0, -1]] = h / 6
+    Q = (sps.diags(w) + (2 * h / 3) * (S.T @ S)).todia()
+    band = np.zeros((4, N))  # upper band storage: band[3 - d, j] = Q[j - d, j]
+    for d in range(4):
+        band[3 - d, d:] = Q.diagonal(d)
+    return S, cholesky_banded(band)
+
+
+@lru_cache(maxsize=8)
+def _not_a_knot(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """LU factors (gbtrf) of the system for the second derivatives M of the not-a-knot cubic
+    spline on N uniform points: M_{j-1} + 4 M_j + M_{j+1} = 6 (second difference) / h^2
+    inside, M_0 - 2 M_1 + M_2 = 0 and its mirror (a continuous third derivative at t_1 and
+    t_{N-2})."""
+    ab = np.zeros((7, N))  # bands 2 + 2, and 2 rows for the fill-in; row 4 is the diagonal
+    ab[4] = 4.0
+    ab[3, 1:] = ab[5, :-1] = 1.0
+    ab[4, [0, -1]] = 1.0
+    ab[3, 1], ab[2, 2] = -2.0, 1.0  # first row: M_0 - 2 M_1 + M_2
+    ab[5, -2], ab[6, -3] = -2.0, 1.0  # last row: M_{N-3} - 2 M_{N-2} + M_{N-1}
+    lu, piv, info = dgbtrf(ab, 2, 2)
+    assert info == 0
+    return lu, piv
+
+
+def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates
+    (scipy's not-a-knot CubicSpline, here on the uniform grid in closed form):
+    u(t_j + h/2) = (u_j + u_{j+1}) / 2 - h^2 (M_j + M_{j+1}) / 16."""
+    if len(t) < 4:
+        return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+    h, M = _second_derivatives(t, u)
+    return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
+
+
+def spline_at(t: np.ndarray, u: np.ndarray, fractions: tuple[float, ...]) -> list[np.ndarray]:
+    """u at t_j + s h inside every interval, for each fraction s: the spline of
+    :func:`midpoints` (one solve for its second derivatives M serves them all),
+    u_j (1 - s) + u_{j+1} s - h^2 s (1 - s) ((2 - s) M_j + (1 + s) M_{j+1}) / 6."""
+    if len(t) < 4:
+        spline = CubicSpline(t, u, axis=0)
+        return [spline(t[:-1] + s * (t[1:] - t[:-1])) for s in fractions]
+    h, M = _second_derivatives(t, u)
+    return [(1 - s) * u[:-1] + s * u[1:]
+            - h**2 * s * (1 - s) / 6 * ((2 - s) * M[:-1] + (1 + s) * M[1:])
+            for s in fractions]
+
+
+def _second_derivatives(t: np.ndarray, u: np.ndarray) -> tuple[float, np.ndarray]:
+    """(h, M): the step of the uniform grid t and the not-a-knot spline's u'' at its nodes."""
+    N = len(t)
+    h = float(t[1] - t[0])
+    rhs = np.zeros(u.shape)
+    rhs[1:-1] = 6 * (u[2:] - 2 * u[1:-1] + u[:-2]) / h**2
+    lu, piv = _not_a_knot(N)
+    M, _ = dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
+    return h, M.reshape(u.shape)
+
+
+def rk4_steps(
+    system: ControlSystem, h: float, x: np.ndarray, u0: np.ndarray, um: np.ndarray,
+    u1: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One RK4 step of xdot = f(x, u) from every row of x, and its Jacobian.
+
+    Parameters
+    ----------
+    x : ndarray, shape (J, n)
+    u0, um, u1 : ndarray, shape (J, p)
+        Controls at the start, the midpoint and the end of each step.
+
+    Returns
+    -------
+    Phi : ndarray, shape (J, n)
+    D : ndarray, shape (J, n, n + 3p)
+        dPhi / d(x, u0, um, u1), by the chain rule through the four stages.
+    """
+    J, n = x.shape
+    p = u0.shape[1]
+    eye = np.zeros((n, n + 3 * p))
+    eye[:, :n] = np.eye(n)
+    k1, K1, B1 = system.linearised(x, u0)
+    k2, K2, B2 = system.linearised(x + 0.5 * h * k1, um)
+    k3, K3, B3 = system.linearised(x + 0.5 * h * k2, um)
+    k4, K4, B4 = system.linearised(x + h * k3, u1)
+    D1 = np.zeros((J, n, n + 3 * p))
+    D1[..., :n], D1[..., n:n + p] = K1, B1
+    D2 = K2 @ (eye + 0.5 * h * D1)
+    D2[..., n + p:n + 2 * p] += B2
+    D3 = K3 @ (eye + 0.5 * h * D2)
+    D3[..., n + p:n + 2 * p] += B3
+    D4 = K4 @ (eye + h * D3)
+    D4[..., n + 2 * p:] += B4
+    Phi = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return Phi, eye + h / 6 * (D1 + 2 * D2 + 2 * D3 + D4)
+
+
+def _recursion_band(A: np.ndarray) -> np.ndarray:
+    """The block-bidiagonal matrix L (I on the diagonal, -A_j below it) in LAPACK's lower
+    band storage: L dx = g is the recursion dx_{j+1} = A_j dx_j + g_j with dx_0 = 0."""
+    J, n, _ = A.shape
+    ab = np.zeros((2 * n, J * n))
+    ab[0] = 1.0
+    a, b = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    cols = np.arange(J - 1)[:, None, None] * n + b  # block (j+1, j) holds -A_{j+1}
+    ab[n + a - b, cols] = -A[1:]
+    return ab
+
+
+def correct_controls(
+    system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
+    goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+    objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
+) -> Correction:
+    """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
+    starting from the path ``v``.
+
+    ``v`` (shape (N, n)) is the plan the controls came from; without it the
+    iteration starts from the constant curve at the start.  ``objective``: each step
+    takes the least ``change`` of u (the module docstring), or the least ``energy`` of
+    the new controls, u + du = Q^-1 J^T mu with (J Q^-1 J^T) mu = r + J u: its fixed
+    point u = Q^-1 J^T mu is a stationary point of int |u|^2 among the controls that
+    land (the first-order condition of the minimum-energy transfer), reached from the
+    GHF's controls (:data:`LANDING_OBJECTIVES`).  ``rcond``: the Gramian's directions
+    weaker than this (relative) are left alone (GRAMIAN_RCOND: the normals of holonomic
+    constraints; FREE_RCOND without them).
+
+    With ``extrapolate`` the defects are those of the step extrapolated from one RK4 step
+    and two of half the size, Phi* = Phi_{1/2} + (Phi_{1/2} - Phi_1) / 15 (local
+    extrapolation: order 5, controls at the quarter points from the same spline), while
+    the Newton matrix keeps the single step's Jacobian: the iteration converges, linearly
+    at a rate of order h^4, to controls whose exact end point is the goal up to O(h^5)
+    instead of RK4's O(h^4) -- what an unstable system needs (the double pendulum's
+    landed controls on 3200 points end 8.2e-6 from the goal with RK4's defects).
+    """
+    begin = time.perf_counter()
+    N, p = u.shape
+    n = system.n
+    h = float(t[1] - t[0])
+    S, Q = _midpoint_operators(N)
+    start = np.asarray(start, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    u = np.array(u, dtype=float)
+    x = np.array(v, dtype=float) if v is not None else np.tile(start, (N, 1))
+    x[0] = start
+    scale = 1 + float(np.abs(x).max())
+    misses: list[float] = []
+    message = ""
+    best = None
+    free = ENERGY_STEPS if objective == "energy" else 0
+    max_steps += free
+    for it in range(max_steps + 1):
+        with np.errstate(all="ignore"):
+            um = midpoints(t, u)
+            Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
+            if extrapolate:
+                quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
+                half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
+                half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
+                Phi = half + (half - Phi) / 15
+        with np.errstate(all="ignore"):
+            finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
+        if not finite:
+            message = NON_FINITE
+            break
+        c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
+        miss = x[-1] - goal
+        best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps, free)
+        if stop:
+            break
+        A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
+                         D[..., n + 2 * p:])
+        ab = _recursion_band(A)
+        # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
+        end = np.zeros(((N - 1) * n, n))
+        end[-n:] = np.eye(n)
+        Z, info = dtbtrs(ab, end, uplo="L", trans="T")
+        if info != 0:
+            message = SINGULAR
+            break
+        Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
+        # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
+        Jn = np.zeros((N, n, p))
+        with np.errstate(all="ignore"):  # not finite: reported below
+            Jn[:-1] += Psi @ B0
+            Jn[1:] += Psi @ B1
+            Jn += (S.T @ (Psi @ Bm).reshape(N - 1, n * p)).reshape(N, n, p)
+            drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
+        r = -miss + drift
+        try:
+            if not np.isfinite(Jn).all():
+                raise np.linalg.LinAlgError
+            with np.errstate(all="ignore"):
+                QJ = cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
+                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
+            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+                raise np.linalg.LinAlgError
+            mu = np.linalg.lstsq(gramian, r, rcond=rcond)[0]
+        except np.linalg.LinAlgError:
+            message = NO_GRAMIAN
+            break
+        du = np.einsum("iap,a->ip", QJ, mu)
+        if it < free:
+            du = du + np.einsum("iap,a->ip", QJ, _energy_shift(gramian, Jn, u)) - u
+        g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
+             + np.einsum("jap,jp->ja", B1, du[1:]) - c)
+        dx, info = dtbtrs(ab, g.reshape(-1, 1), uplo="L")
+        if info != 0 or not np.isfinite(dx).all():
+            message = SINGULAR
+            break
+        u = u + du
+        x = x.copy()
+        x[1:] += dx.reshape(N - 1, n)
+    best_it, u_best, x_best = best if best is not None else (0, u, x)
+    return _correction(u_best, x_best, best_it, misses, message, begin)
+
+
+_MAXIMUM = np.maximum.reduce
+
+
+def _progress(misses: list[float], best: tuple | None, it: int, c: np.ndarray,
+              miss: np.ndarray, u: np.ndarray, x: np.ndarray, limit: float, max_steps: int,
+              free: int = 0) -> tuple[tuple, bool]:
+    """Record a landing iterate's residual (the largest defect or the end-point miss) and
+    keep the best iterate; returns (best, whether to stop: landed, out of steps, or stalled
+    at rounding level -- the residual no longer halves).  The first ``free`` steps (the
+    energy steps) run regardless and their iterates are not kept as the best.  The best is
+    kept by reference: the landing loops make new arrays of u and x at every step, never
+    writing into an iterate's."""
+    misses.append(max(float(_MAXIMUM(np.abs(c), axis=None)), math.sqrt(float(miss @ miss))))
+    if best is None or (it >= free and misses[-1] < misses[best[0]]):
+        best = (it, u, x)
+    if it < free:
+        return best, False
+    stop = (misses[-1] <= limit or it == max_steps
+            or (it > free + 1 and misses[-1] > 0.5 * misses[-2]))
+    return best, stop
+
+
+def _correction(u: np.ndarray, x: np.ndarray, iterations: int, misses: list[float],
+                message: str, begin: float) -> Correction:
+    """The Correction of a landing's best iterate, with its one-line message.
+
+    The controls it was given count as landed only where it stopped on them at once (they
+    met the tolerance): where it took steps and none did better (an energy landing that
+    wandered off on an unstable system), their residual on the grid -- defects the system
+    amplifies along the path, 8e-7 of them a 1e-4 miss for the double pendulum -- is no
+    landing, whatever its size."""
+    worst = misses[iterations] if misses else np.inf
+    converged = worst <= LANDED and (iterations > 0 or len(misses) == 1)
+    if converged:
+        text = f"landed within {worst:.1e} of the goal in {iterations} Newton steps"
+    elif not misses:
+        text = f"the correction failed: {message}"
+    else:
+        text = (f"the correction stopped after {len(misses) - 1} steps without landing: its "
+                f"residual on the grid (defects and end-point miss) is {worst:.2e}, from "
+                f"{misses[0]:.2e}" + (f"; {message}" if message else ""))
+    return Correction(u=u, x=x, iterations=iterations, misses=tuple(misses),
+                      converged=converged, message=text, wall_time_s=time.perf_counter() - begin)
+
+
+#: How a landing step changes the controls (:func:`correct_controls`).
+LANDING_OBJECTIVES = ("change", "energy")
+#: An ``energy`` landing takes this many minimum-energy steps (a fixed-point iteration,
+#: linear), then least-change steps that land to LANDING_TOL (Newton-like).
+ENERGY_STEPS = 8
+
+
+def _energy_shift(gramian: np.ndarray, J: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """The part of mu that moves the least change to the least energy: solves
+    (J W^-1 J^T) mu' = J u, so that u + du = W^-1 J^T (mu + mu')."""
+    return gramian_solve(gramian, np.einsum("iap,ip->a", J, u), FREE_RCOND)
+
+
+def _unreachable(miss: float, end: np.ndarray, normals: np.ndarray) -> bool:
+    """Whether a landing that is within LANDED has stalled before its next step: its
+    residual ``miss`` is the end point's miss ``end`` (not a defect), and at least half of
+    that lies along ``normals``, the directions the last step's Gramian dropped (the
+    constraints' normals: the collocated flow drifts off them by its discretisation error,
+    which no step corrects).  The next step could then not halve the miss, and the stall
+    test of :func:`_progress` would stop after it: the arms' landings on nodes took a
+    third linearisation for a miss of 1.30e-9 -> 1.30e-9."""
+    if normals.shape[1] == 0 or miss > LANDED:
+        return False
+    size = float(np.linalg.norm(end))
+    return size >= miss and float(np.linalg.norm(normals.T @ end)) >= 0.5 * size
+
+
+#: Sobolev power of the least change of the controls on Chebyshev nodes: (1 + j^2)^2.
+SOBOLEV_POWER = 2.0
+#: A landing on nodes keeps its last step's factors (L's LU, J, the Gramian) for the next
+#: steps while each of them divides the residual by at least CHORD_GAIN (chord steps).
+CHORD_GAIN = 30.0
+
+
+def land_on_nodes(
+    system: ControlSystem, M: int, u: np.ndarray, *, start: np.ndarray, goal: np.ndarray,
+    v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+    objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
+) -> Correction:
+    """Land the controls ``u`` (shape (M, p), at M Chebyshev nodes) on ``goal``.
+
+    Integral (Picard) collocation of xdot = f(x, u) on the nodes (:mod:`chebyshev`):
+
+        x_j = x_0 + sum_k S_jk f(x_k, u_k),   j = 1 .. M-1,   x_{M-1} = goal,
+
+    S the spectral integration matrix (the Lobatto IIIA method of order 2M - 2 at
+    t = 1).  Each Gauss-Newton step eliminates the states, dx = L^-1 (B du - c) with
+    L = I - S f_x, B = S f_u and c the defects, and takes the least change of u in the
+    Sobolev norm sum_k (1 + k^2)^2 a_k^2 of its Chebyshev coefficients that moves the end
+    point onto the goal: du = W^-1 J^T mu, (J W^-1 J^T) mu = r, J = E L^-1 B.  An L2
+    change would be rough at the node scale and stall the landed error near 1e-9; this
+    one converges spectrally (issue 10).  The Gramian J W^-1 J^T is inverted in the
+    least-squares sense: holonomic constraints make it singular in their normals.
+
+    ``objective="energy"`` takes the new controls of least energy instead, in the
+    Clenshaw-Curtis quadrature of |u|^2 on the nodes (W = diag(w); exact for polynomials
+    of degree M - 1, so an approximation of u's L2 norm, of degree 2M - 2), whose fixed
+    point is the minimum-energy transfer's stationary point (:func:`correct_controls`);
+    it is smooth there, u = W^-1 J^T mu, J's columns being the weights times smooth
+    sensitivities.
+
+    After a full step, the next ones reuse its factors -- L's LU, J and the Gramian, so
+    that a step costs f at the nodes and two triangular solves instead of f's Jacobians,
+    L, B and a dense LU -- while each divides the residual by CHORD_GAIN or more (a chord
+    iteration: linear, at a rate of the first change's size, ~1e-3 of u; the unicycle's
+    three full steps were 0.9 of its 1.2 ms landing).  Where one does not, the next step is
+    a full one again.  An energy landing's free steps are all full, and so are the steps
+    of a system whose Gramian drops directions (holonomic constraints: the stale normals of
+    a chord step let its changes leak across the current ones, and two_link_vertical's
+    landed energy moved by 1.8e-7, its final-state error from 5.5e-10 to 2.1e-9).
+    """
+    begin = time.perf_counter()
+    u = np.array(u, dtype=float)
+    p, n = u.shape[1], system.n
+    S = chebyshev.integration(M)[1:]  # rows 1 .. M-1
+    minus_S = -S
+    Winv = (chebyshev.sobolev_inverse(M, SOBOLEV_POWER) if objective == "change"
+            else np.diag(1.0 / chebyshev.integration(M)[-1]))
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    x = np.array(v, dtype=float) if v is not None else np.tile(start, (M, 1))
+    x[0] = start
+    scale = 1 + float(np.abs(x).max())
+    misses: list[float] = []
+    message, best = "", None
+    free = ENERGY_STEPS if objective == "energy" else 0
+    max_steps += free
+    normals = np.zeros((n, 0))  # the directions the last step's Gramian dropped
+    chord = None  # the last full step's (lu, end, B, WJ, its Gramian's inverse)
+    with np.errstate(all="ignore"):  # not finite: reported
+        for it in range(max_steps + 1):
+            # after a step, f alone first: the last iterate needs no Jacobians (the Panda's
+            # landing is one step, and its second linearisation was 0.2 of its 1.1 ms)
+            f, f_x, f_u = (system.linearised(x, u) if it == 0 else
+                           (system.velocity(x, u), None, None))
+            if not np.isfinite(f).all():
+                message = NON_FINITE
+                break
+            c = x[1:] - start - S @ f  # defects (M-1, n)
+            best, stop = _progress(misses, best, it, c, x[-1] - goal, u, x, tol * scale,
+                                   max_steps, free)
+            if stop or (it > free and _unreachable(misses[-1], x[-1] - goal, normals)):
+                break
+            if chord is not None and misses[-1] * CHORD_GAIN > misses[-2]:
+                chord = None  # the last step gained too little: a full one
+            if chord is not None:
+                lu, end, B, WJ, inverse = chord
+                du = (inverse(goal - x[-1] + end.T @ c.ravel()) @ WJ).reshape(M, p)
+                u, x = _stepped(u, x, du, lu, B, c)
+                continue
+            if f_x is None:
+                f, f_x, f_u = system.linearised(x, u)
+            if not (np.isfinite(f).all() and np.isfinite(f_x).all()):
+                message = NON_FINITE
+                break
+            # L = I - S (blockdiag f_x over nodes 1..M-1), B = S blockdiag(f_u over all
+            # nodes): outer products, one broadcast product each (exact: the same numbers as
+            # einsum's, in a third of the time); I - S f_x without forming I.  L is formed
+            # transposed in C order -- L^T[j, b, i, a] = L[i, a, j, b] -- so that L itself is
+            # the Fortran-ordered view LAPACK factorises in place (no copy), and the flat
+            # view's diagonal is L's
+            LT = np.multiply(minus_S.T[1:, None, :, None],
+                             f_x[1:, :, None, :].transpose(0, 3, 2, 1), order="C")
+            LT.reshape(-1)[::(M - 1) * n + 1] += 1.0
+            B = np.multiply(S[:, None, :, None], f_u.transpose(1, 0, 2)[None],
+                            order="C").reshape((M - 1) * n, M * p)
+            try:  # only the end point's row block of L^-1 is needed: E L^-1 = (L^-T E^T)^T
+                lu = DenseLU(LT.reshape((M - 1) * n, (M - 1) * n).T)
+                end = lu.solve(np.eye((M - 1) * n, n, -(M - 2) * n), transposed=True)
+            except np.linalg.LinAlgError:
+                message = SINGULAR
+                break
+            J = (end.T @ B).reshape(n, M, p)  # the end point's sensitivity E L^-1 B
+            r = goal - x[-1] + end.T @ c.ravel()  # ... + E L^-1 c
+            WJ = (Winv @ J).reshape(n, M * p)  # W^-1 J^T, per control component
+            gramian = WJ @ J.reshape(n, M * p).T
+            try:
+                if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+                    raise np.linalg.LinAlgError
+                inverse = GramianInverse(gramian, rcond)
+            except np.linalg.LinAlgError:
+                message = NO_GRAMIAN
+                break
+            du, normals = (inverse(r) @ WJ).reshape(M, p), inverse.rest
+            if it < free:
+                du = (du + (_energy_shift(gramian, np.moveaxis(J, 1, 0), u) @ WJ).reshape(M, p)
+                      - u)
+            elif normals.shape[1] == 0:  # a Gramian of full rank (no holonomic normals)
+                chord = (lu, end, B, WJ, inverse)
+            u, x = _stepped(u, x, du, lu, B, c)
+    best_it, u_best, x_best = best if best is not None else (0, u, x)
+    return _correction(u_best, x_best, best_it, misses, message, begin)
+
+
+def _stepped(u: np.ndarray, x: np.ndarray, du: np.ndarray, lu: DenseLU, B: np.ndarray,
+             c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A landing step on nodes: u + du and the states moved by dx = L^-1 (B du - c), as new
+    arrays (the best iterate is kept by reference: :func:`_progress`)."""
+    x = x.copy()
+    x[1:] += lu.solve(B @ du.ravel() - c.ravel()).reshape(x[1:].shape)
+    return u + du, x

@@ -1,0 +1,144 @@
+"""Settings resolved once: the file's ``solver:`` block and ``metric.k`` with the command
+line's overrides, checked, into the one value every stage reads.
+
+Verification, Chow's check, the solvers, the store and the progress bar all read
+the :class:`Settings` that :func:`resolve_settings` returns; the options of a
+method live on the method (:class:`FlowOptions`, :class:`SteadyOptions`).
+Model: diffrax's options on the solver value, scipy's ``validate_tol``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionsketch_cli.errors import ProblemValueError
+from motionsketch_cli.spec import limits
+from motionsketch_cli.spec.problem import DISCRETISATIONS, METHODS, Problem, check_option
+
+
+@dataclass(frozen=True)
+class FlowOptions:
+    """How the GHF (eq. 9) is integrated in s (:func:`flow.solve_flow`).
+
+    ``s_max`` the flow time to stop at, ``snapshots`` curves stored at evenly
+    spaced s, ``rtol``/``atol`` the tolerances and ``integrator`` (BDF, Radau)
+    of the implicit integrator, ``max_steps`` its step budget.
+    """
+
+    s_max: float = 4.0
+    snapshots: int = 41
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    integrator: str = "BDF"
+    max_steps: int = 20000
+
+
+@dataclass(frozen=True)
+class SteadyOptions:
+    """The steady solve (:func:`steady.solve_steady`): the warm-up's backward-Euler steps of
+    the flow to s = ``warm_s`` at k = min(k, ``warm_k``), then continuation in k, on
+    ``discretisation`` (``chebyshev``: ``nodes`` Chebyshev nodes, None for adaptive;
+    ``differences``: the grid's points)."""
+
+    warm_s: float = 0.1
+    warm_k: float = 30.0
+    discretisation: str = "chebyshev"
+    nodes: int | None = None
+    warm_ds_max: float | None = None
+    natural: bool = False
+    warm_ds0: float = 1e-3
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything a solve was asked for, resolved and checked.
+
+    Attributes
+    ----------
+    k : float
+        The penalty (eq. 8), from ``metric.k`` or ``--k``.
+    form : str
+        The metric's form (seed, energy, projector).
+    points : int
+        Grid points in t in [0, 1], ends included.
+    method : str
+        ``flow``, ``steady`` or ``auto``.
+    correct : bool
+        Land the controls exactly on the goal (:mod:`landing`).
+    flow, steady : FlowOptions, SteadyOptions
+    """
+
+    k: float
+    form: str
+    points: int
+    method: str
+    correct: bool
+    flow: FlowOptions
+    steady: SteadyOptions
+    landing: str = "change"
+    landing_points: int = 0
+
+    @property
+    def t(self) -> np.ndarray:
+        """The grid in t, shape (points,)."""
+        return np.linspace(0.0, 1.0, self.points)
+
+
+def resolve_settings(
+    problem: Problem, n: int | None = None, *, points: int | None = None,
+    s_max: float | None = None, snapshots: int | None = None, method: str | None = None,
+    correct: bool | None = None, k: float | None = None, max_memory: int | None = None,
+    discretisation: str | None = None, nodes: int | None = None,
+) -> Settings:
+    """The problem's settings with the overrides applied (``None``: the file's value).
+
+    Every override is checked against the file's own rules (:data:`limits.RANGES`),
+    and the solve's estimated memory (:func:`limits.solve_memory`, n states; default
+    the problem's) against ``max_memory`` (bytes; default :func:`limits.max_memory`),
+    before anything is allocated.
+
+    Raises
+    ------
+    ProblemValueError
+        Naming the option (``--points``) or the field (``solver.points``).
+    """
+    if method is not None and method not in METHODS:
+        raise ProblemValueError(f"expected one of {', '.join(METHODS)}, got `{method}`",
+                                field="--method")
+    if discretisation is not None and discretisation not in DISCRETISATIONS:
+        raise ProblemValueError(f"expected one of {', '.join(DISCRETISATIONS)}, got "
+                                f"`{discretisation}`", field="--discretisation")
+    for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
+                                ("solver.snapshots", snapshots, True), ("metric.k", k, False),
+                                ("solver.nodes", nodes or None, True)):
+        check_option(key, value, integer=integer)
+    raw = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
+                                 method=method, correct=correct, discretisation=discretisation,
+                                 nodes=nodes)
+    settings = Settings(
+        k=float(problem.k if k is None else k), form=problem.form, points=raw.points,
+        method=raw.method, correct=raw.correct, landing=raw.landing,
+        landing_points=raw.landing_points,
+        flow=FlowOptions(s_max=raw.s_max, snapshots=raw.snapshots, rtol=raw.rtol,
+                         atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
+        steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
+                             discretisation=raw.discretisation, nodes=raw.nodes or None,
+                             warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
+                             natural=raw.newton_test == "natural"),
+    )
+    n = problem.n if n is None else n
+    need = limits.solve_memory(n, settings.points, settings.flow.snapshots)
+    limit = limits.max_memory() if max_memory is None else max_memory
+    if need > limit:
+        overridden = points is not None
+        field = "--points" if overridden else "solver.points"
+        raise ProblemValueError(
+            f"the solve would need about {need / 2**30:.3g} GiB (N = {settings.points} points, "
+            f"n = {n} states, {settings.flow.snapshots} snapshots), more than the limit of "
+            f"{limit / 2**30:.3g} GiB; use fewer points or snapshots, or raise the limit with "
+            f"--max-memory or ${limits.MEMORY_ENV} (GiB)",
+            source=None if overridden else problem.source, field=field,
+            line=None if overridden else problem.line_of(field))
+    return settings

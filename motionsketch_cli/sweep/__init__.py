@@ -1,0 +1,2 @@
+"""Parameter sweeps: the plan of runs, one run, the summary and the Dask engine.
+"""
