@@ -2,12 +2,14 @@
 
 The pipeline, one stage a function::
 
-    problem  = load_problem("problems/two_link_vertical.yaml")
-    compiled = compile_problem(problem)                 # sympy -> numpy
-    flow     = solve_flow(compiled, problem.solver)     # the GHF, eq. (9)
-    controls = controls_for(compiled, flow.path, flow.t)  # eq. (13) + errors
+    problem  = load_problem("problems/two_link_vertical.yaml")   # YAML -> Problem
+    solution = solve(problem)                # model, GHF (eq. 9), controls (eq. 13), landing
+    write_result("results/two_link_vertical.h5", solution)        # HDF5
+    result   = read_result("results/two_link_vertical.h5")
 
-or all at once with :func:`solve`, then :func:`write_result` / :func:`read_result`.
+or stage by stage: :func:`compile_problem` (the problem's :class:`Model`),
+:func:`solve_flow`, :func:`controls_for`.  The seams a new family plugs into are exported
+too: :class:`Model`, :class:`ControlSystem`, :class:`Lagrangian`.
 
 The names below are imported on first use (PEP 562), so that ``msketch`` starts,
 and installs its signal handlers, before numpy, scipy and h5py are loaded.
@@ -18,23 +20,26 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
-
 #: Public name -> the module that defines it.
 _EXPORTS = {
-    "CompiledProblem": "backends.symbolic.generated", "compile_problem": "backends.symbolic.generated",
-    "Controls": "controls.follow", "ErrorTable": "controls.follow", "controls_for": "controls.follow",
-    "extract_controls": "controls.follow",
+    "load_problem": "load", "problem_from_text": "load", "compile_problem": "load",
+    "solve": "pipeline", "Solution": "solution",
+    "Problem": "spec.problem", "SolverSettings": "spec.solver",
+    "Settings": "spec.settings", "resolve_settings": "spec.settings",
+    "Status": "status",
+    "Model": "model.base", "ControlSystem": "systems", "Lagrangian": "lagrangian",
+    "CompiledProblem": "backends.symbolic.generated",
+    "GeneratedModel": "backends.symbolic.generated",
+    "Controls": "controls.follow", "controls_for": "controls.follow",
+    "extract_controls": "controls.follow", "ErrorTable": "controls.table",
+    "FlowResult": "solvers.flow", "solve_flow": "solvers.flow",
     "GeometryError": "errors", "OutputError": "errors", "ProblemError": "errors",
     "ProblemFileError": "errors", "ProblemValueError": "errors",
-    "FlowResult": "solvers.flow", "solve_flow": "solvers.flow",
-    "Solution": "pipeline", "solve": "pipeline",
-    "Problem": "spec.problem", "SolverSettings": "spec.problem", "load_problem": "spec.problem",
-    "problem_from_text": "spec.problem",
     "StoredResult": "io.store", "read_result": "io.store", "write_result": "io.store",
+    "__version__": "version",
 }  # fmt: skip
 
-__all__ = sorted([*_EXPORTS, "__version__"])
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:

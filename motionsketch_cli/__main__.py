@@ -10,6 +10,8 @@ from __future__ import annotations
 import gc
 import sys
 
+from motionsketch_cli import interrupts
+
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``msketch`` with ``argv`` (default: the command line); returns the exit code.
@@ -22,14 +24,16 @@ def main(argv: list[str] | None = None) -> int:
     wrote is closed by then; only the finalizers of objects in unreachable cycles are skipped,
     as at any exit the operating system reclaims the memory.
     """
-    from motionsketch_cli import interrupts
-
     interrupts.install()
     try:
         try:
-            from motionsketch_cli.sweep import worker as sweep_worker
+            # the package's own code imported in a function, the one place it is, and why:
+            # the signal handlers must be in place before the command's imports (heavy ones,
+            # and the worker server's start of a sweep before them; tests/test_layout.py
+            # names this exception)
+            from motionsketch_cli.sweep import worker
 
-            sweep_worker.start_early(sys.argv[1:] if argv is None else argv)
+            worker.start_early(sys.argv[1:] if argv is None else argv)
             from motionsketch_cli.cli.app import run
 
             code = run(argv)

@@ -21,10 +21,8 @@ import numpy as np
 
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import projector_jet
-from motionsketch_cli.systems import ControlSystem, Projected
-
-#: Singular values below this fraction of the largest count as zero.
-RANK_TOL = 1e-8
+from motionsketch_cli.model.rank import BRACKET_RANK_TOL
+from motionsketch_cli.systems import ControlSystem
 
 
 @dataclass(frozen=True)
@@ -89,7 +87,7 @@ def _rank(B: np.ndarray) -> np.ndarray:
     if B.shape[-1] == 0:
         return np.zeros(B.shape[:-2], dtype=int)
     sv = np.linalg.svd(B, compute_uv=False)
-    return (sv > RANK_TOL * np.maximum(sv[..., :1], 1e-300)).sum(axis=-1)
+    return (sv > BRACKET_RANK_TOL * np.maximum(sv[..., :1], 1e-300)).sum(axis=-1)
 
 
 #: The deepest bracket of the projector's columns: its exact jet has order 2.
@@ -103,7 +101,7 @@ def controllability(model: Model, system: ControlSystem, v: np.ndarray,
     ``depth`` defaults to the model's ``lie_depth`` (fields) or PROJECTED_DEPTH.
     """
     target = model.n - model.n_holonomic
-    if isinstance(getattr(system, "system", system), Projected):  # (also over a horizon)
+    if system.projected:  # (also over a horizon)
         depth = min(PROJECTED_DEPTH if depth is None else depth, PROJECTED_DEPTH)
         B, depths = _projected_brackets(model, v, depth, target)
     else:
@@ -112,7 +110,7 @@ def controllability(model: Model, system: ControlSystem, v: np.ndarray,
     by_depth = np.stack([_rank(B[..., depths <= d]) for d in range(depth + 1)])
     return Controllability(depth=depth, target=target, rank=by_depth[-1],
                            rank_by_depth=by_depth, t=t, v=v,
-                           test="accessibility" if getattr(model, "has_drift", False)
+                           test="accessibility" if model.has_drift
                            else "chow")
 
 

@@ -25,49 +25,74 @@ Model: diffrax's ``AbstractTerm`` (the solvers never ask which term they hold).
 from __future__ import annotations
 
 import functools
-from typing import Any, Protocol
+from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.model.base import Model, active_index
 from motionsketch_cli.model.projector import geodesic_terms
-from motionsketch_cli.native.lib import (
-    NativeProjector,
-    NativeTerms,
-    native_projector,
-    native_terms,
-)
 
 
-class Lagrangian(Protocol):
-    """R(x, p, a) = M(x) a + b(x, p) and its Jacobians, at penalty k (see the module)."""
+class Lagrangian(ABC):
+    """R(x, p, a) = M(x) a + b(x, p) and its Jacobians, at penalty k (see the module).
 
+    Implementers give :meth:`split` and :meth:`linearise`; the rest have generic defaults
+    (:func:`flow_linearisation`, :func:`k_derivative`).  The fused native calls on a
+    Chebyshev grid (:meth:`linearise_lu`, :meth:`residual_nodes`,
+    :meth:`k_derivative_at_rest_nodes`) are a capability declared with the default None:
+    the grid then assembles from :meth:`linearise`'s blocks.  Its contract test
+    (``tests/contract/test_lagrangian.py``) checks R against differences of the action's
+    Euler-Lagrange equation, the blocks against differences of R, and R affine in k.
+    """
+
+    #: The native code its terms are evaluated by (the model's), or None (numpy).
+    native: Any = None
+
+    @abstractmethod
     def split(self, x: np.ndarray, p: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
         """(M, b) at every point, shapes (M, n, n) and (M, n): R = M a + b."""
-        ...
 
+    @abstractmethod
     def linearise(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(R, R_x, R_p, M): shapes (M, n), (M, n, n), (M, n, n), (M, n, n)."""
-        ...
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(M^-1, A, A_x, A_p) of the flow v_s = a + A (:func:`flow_linearisation` is the
-        generic implementation, from :meth:`split` and :meth:`linearise`)."""
-        ...
+        """(M^-1, A, A_x, A_p) of the flow v_s = a + A (:func:`flow_linearisation`, from
+        :meth:`split` and :meth:`linearise`)."""
+        return flow_linearisation(self, x, p, k)
 
     def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """dR/dk, shape (M, n): R is affine in k (:func:`k_derivative` is the generic
-        implementation, R at k = 1 minus R at k = 0)."""
-        ...
+        """dR/dk, shape (M, n): R is affine in k (:func:`k_derivative`, R at k = 1 minus R at
+        k = 0)."""
+        return k_derivative(self, x, p, a)
 
     def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
                              ) -> np.ndarray:
         """dR/dk where R(x, p, a) = 0 at penalty k (a converged curve: the tangent
-        predictor's right-hand side), which may save an evaluation; the generic
-        implementation is :meth:`k_derivative`."""
-        ...
+        predictor's right-hand side), which may save an evaluation; by default
+        :meth:`k_derivative`."""
+        return self.k_derivative(x, p, a)
+
+    # ---- the fused native calls on a Chebyshev grid (a declared capability) -----------
+    def linearise_lu(self, y: np.ndarray, k: float, grid: Any, shift: float) -> tuple | None:
+        """(R, (R_x, R_p, G), lu): :meth:`linearise` at the interior nodes of a Chebyshev
+        grid's curve with interior values ``y`` (``grid``: :class:`native.chebyshev.
+        ChebyshevNodes`) and the Newton matrix of its blocks factorised, in one native call;
+        None (the default) where that path does not apply."""
+        return None
+
+    def residual_nodes(self, y: np.ndarray, k: float, grid: Any) -> np.ndarray | None:
+        """R at those nodes, shape (M, n), in one native call; None (the default)."""
+        return None
+
+    def k_derivative_at_rest_nodes(self, y: np.ndarray, k: float, grid: Any
+                                   ) -> np.ndarray | None:
+        """:meth:`k_derivative_at_rest` at those nodes in one native call; None (the
+        default)."""
+        return None
 
 
 def k_derivative(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, a: np.ndarray
@@ -90,19 +115,7 @@ def flow_linearisation(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, k: 
     return Minv, A, Minv @ Rx, Minv @ Rp
 
 
-class _EvaluatedInK:
-    """dR/dk by evaluation (:func:`k_derivative`), at rest as anywhere: the Lagrangians whose
-    R at a zero gives no shortcut."""
-
-    def k_derivative(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
-        return k_derivative(self, x, p, a)
-
-    def k_derivative_at_rest(self, x: np.ndarray, p: np.ndarray, a: np.ndarray, k: float
-                             ) -> np.ndarray:
-        return self.k_derivative(x, p, a)
-
-
-class Riemannian(_EvaluatedInK):
+class Riemannian(Lagrangian):
     """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10).
 
     Where the model's generated metric has a C table, :meth:`split` and :meth:`linearise`
@@ -113,9 +126,9 @@ class Riemannian(_EvaluatedInK):
         self.model = model
 
     @functools.cached_property
-    def native(self) -> NativeTerms | None:
-        """The model's native terms (:func:`native.native_terms`), or None."""
-        return native_terms(self.model)
+    def native(self) -> Any:
+        """The model's native terms (:meth:`model.base.Model.native_terms`), or None."""
+        return self.model.native_terms()
 
     def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -155,7 +168,7 @@ class Riemannian(_EvaluatedInK):
         return -residual(self, x, p, a, 0.0) / k if k != 0.0 else self.k_derivative(x, p, a)
 
     @property
-    def _fused(self) -> NativeTerms | None:
+    def _fused(self) -> Any:
         """The native terms the fused Chebyshev calls use: None without them or with an
         obstacle barrier (its factor is applied outside C)."""
         return None if self.model.has_barrier else self.native
@@ -188,7 +201,7 @@ class Riemannian(_EvaluatedInK):
 
 
 
-class ProjectorRiemannian:
+class ProjectorRiemannian(Lagrangian):
     """L = p^T G p for the projector form G = k Q + P (:mod:`projector`), evaluated straight
     from the covectors' jet (:func:`projector.geodesic_terms`): the same numbers as
     :class:`Riemannian` on that metric (tested), without G's second derivatives.
@@ -199,14 +212,15 @@ class ProjectorRiemannian:
 
     def __init__(self, model: Model) -> None:
         self.model = model
-        # the optional capabilities of the Model protocol, where the model has them
-        self._along = getattr(model, "covectors_along", None)
+        # the optional capabilities of the Model, where the model has them
+        self._along = model.covectors_along
         self._barrier = model.barrier if model.has_barrier else None
 
     @functools.cached_property
-    def native(self) -> NativeProjector | None:
-        """The model's native projector terms (:func:`native.native_projector`), or None."""
-        return native_projector(self.model)
+    def native(self) -> Any:
+        """The model's native projector terms (:meth:`model.base.Model.native_projector`),
+        or None."""
+        return self.model.native_projector()
 
     def _terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float,
                order: int) -> tuple[np.ndarray, ...]:
@@ -236,10 +250,9 @@ class ProjectorRiemannian:
                      ) -> tuple | None:
         """:meth:`Riemannian.linearise_lu` for the projector form's native terms (a table's;
         None for a robot's, a barrier, or no native code)."""
-        fused = getattr(self.native, "linearise_lu", None)
-        if fused is None or self._barrier is not None:
+        if self.native is None or not self.native.fused or self._barrier is not None:
             return None
-        return fused(y, k, grid, shift)
+        return self.native.linearise_lu(y, k, grid, shift)
 
     def _at_one(self, x: np.ndarray, p: np.ndarray, a: np.ndarray) -> np.ndarray:
         """R at k = 1, where G = I: a, or with the barrier's factor beta
@@ -263,11 +276,6 @@ class ProjectorRiemannian:
         on, R is what its last step left (second order in that step), so T is that
         accurate."""
         return -self._at_one(x, p, a) / (k - 1.0) if k != 1.0 else self.k_derivative(x, p, a)
-
-    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return flow_linearisation(self, x, p, k)
-
 
 def barrier_terms(beta: tuple[np.ndarray, ...], terms: tuple[np.ndarray, ...], p: np.ndarray,
                   active: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
@@ -322,7 +330,7 @@ def barrier_terms(beta: tuple[np.ndarray, ...], terms: tuple[np.ndarray, ...], p
     return Gb, Rb, Rxb, Rpb
 
 
-class Drifted(_EvaluatedInK):
+class Drifted(Lagrangian):
     """L = w^T G(x) w with w = p - T f0(x): the affine GHF (Liu, Fan & Belabbas 2019).
 
     For xdot = f0 + F_d u over [0, T] with G = F^-T D F^-1, F = [F_c F_d], the action
@@ -401,19 +409,16 @@ class Drifted(_EvaluatedInK):
         Rx[:, af[:, None], aG] += np.einsum("nli,nmi->nlm", df, dGw)
         return R, Rx, Rp, G
 
-    def flow_linearisation(self, x: np.ndarray, p: np.ndarray, k: float
-                           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        return flow_linearisation(self, x, p, k)
 
 
-
-def lagrangian_for(model: Model) -> Lagrangian:
-    """The energy of the model's metric: :class:`Drifted` for a system with drift,
-    :class:`ProjectorRiemannian` for the projector form without a barrier (the fast path),
-    :class:`Riemannian` from the metric's jet otherwise."""
-    if getattr(model, "has_drift", False):
-        return Drifted(model, getattr(model, "horizon", 1.0))
-    if model.form == "projector" and (not model.has_barrier or hasattr(model, "barrier")):
+def lagrangian_for(model: Model, horizon: float = 1.0) -> Lagrangian:
+    """The energy of the model's metric: :class:`Drifted` for a system with drift (over the
+    ``horizon`` T), :class:`ProjectorRiemannian` for the projector form (with a barrier, its
+    factor applied to the terms: the model's ``barrier``), :class:`Riemannian` from the
+    metric's jet otherwise."""
+    if model.has_drift:
+        return Drifted(model, horizon)
+    if model.form == "projector" and (not model.has_barrier or model.barrier is not None):
         return ProjectorRiemannian(model)
     return Riemannian(model)
 

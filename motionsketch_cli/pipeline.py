@@ -13,154 +13,48 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.backends.symbolic.generated import CompiledProblem, compile_problem, verify
+from motionsketch_cli.checks import verify
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.controls.follow import (
-    Controls,
     controls_for,
     controls_of,
     extract_controls,
     follow_controls,
 )
-from motionsketch_cli.controls.follow import energy as energy_of
 from motionsketch_cli.controls.landing import (
     FREE_RCOND,
     GRAMIAN_RCOND,
     Correction,
     correct_controls,
-    land_on_nodes,
 )
+from motionsketch_cli.controls.landing_nodes import land_on_nodes
+from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.errors import ControllabilityError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
+from motionsketch_cli.lazy import library
+from motionsketch_cli.load import compile_problem
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.solution import Solution
+from motionsketch_cli.solvers.adaptive import Spectral, solve_on_nodes
 from motionsketch_cli.solvers.flow import FlowResult, solve_flow, stationary
 from motionsketch_cli.solvers.steady import (
-    Spectral,
     SteadyResult,
-    solve_on_nodes,
     solve_steady,
     solve_steady_coarse_first,
 )
 from motionsketch_cli.spec.problem import Problem
 from motionsketch_cli.spec.settings import Settings, resolve_settings
-from motionsketch_cli.status import Status, combine
+from motionsketch_cli.status import Status
 from motionsketch_cli.systems import ControlSystem, control_system
 from motionsketch_cli.threads import with_limited_blas
 
-
-@dataclass(frozen=True)
-class Solution:
-    """Everything one solve produced.
-
-    Attributes
-    ----------
-    problem : Problem
-    compiled : CompiledProblem
-        The model (the problem's geometry as generated code).
-    settings : Settings
-        What the solve was asked for, resolved (k, the grid, the method, options).
-    flow : FlowResult
-        The GHF history (for ``steady``, the warm-up flow); ``flow.status`` says
-        whether it reached its s_max.
-    controls : Controls
-        Controls of the plan, the followed path and the error table.
-    steady : SteadyResult or None
-        The Newton solve of ``steady`` and ``auto``.
-    correction : Correction or None
-        Controls landed exactly on the goal (``solver.correct``).
-    corrected : Controls or None
-        The corrected controls, their followed path and error table.
-    system : ControlSystem
-        What the controls drive (fields, or the projector).
-    terms : str
-        How the geodesic terms were evaluated: ``native`` (compiled C, :mod:`native`) or
-        ``numpy``.
-    """
-
-    problem: Problem
-    compiled: CompiledProblem
-    settings: Settings
-    flow: FlowResult
-    controls: Controls
-    system: ControlSystem
-    steady: SteadyResult | None = None
-    correction: Correction | None = None
-    corrected: Controls | None = None
-    spectral: Spectral | None = None
-    terms: str = "numpy"
-
-    @property
-    def method(self) -> str:
-        return self.settings.method
-
-    @property
-    def path(self) -> np.ndarray:
-        """The plan on the grid t: the Newton solution where it converged (a Chebyshev
-        solve's polynomial evaluated there), else the flow's last curve."""
-        if self.steady is not None and self.steady.converged:
-            if self.spectral is not None:
-                return self.spectral.on(self.flow.t)[0]
-            return self.steady.v
-        return self.flow.path
-
-    @property
-    def status(self) -> Status:
-        """The solve's status from its stages' (the table of :mod:`status`)."""
-        return combine(self.method, self.flow.status,
-                       None if self.steady is None else self.steady.status,
-                       # under-resolved where the adaptive nodes reached their cap; nodes
-                       # given by the user are their choice (the message gives the tail)
-                       self.spectral is None or self.spectral.resolved
-                       or not self.spectral.adaptive,
-                       collides=self.clearance < 0)
-
-    @property
-    def clearance(self) -> float:
-        """The least clearance to the obstacles of the delivered path: the followed one of
-        the landed controls, else of the GHF controls (+inf without obstacles, or before the
-        controls are integrated)."""
-        delivered = self.corrected or self.controls
-        return float(delivered.errors.min_clearance) if delivered is not None else np.inf
-
-    @property
-    def message(self) -> str:
-        text = self._stages_message
-        if self.clearance < 0:
-            which = "landed" if self.corrected is not None else "GHF"
-            text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "
-                     "obstacle (min_clearance < 0)")
-        return text
-
-    @property
-    def _stages_message(self) -> str:
-        if self.steady is None:
-            return self.flow.message
-        if self.method != "auto" and not self.steady.converged:
-            return f"{self.steady.message}; the plan is the warm-up flow's last curve"
-        return f"{self.flow.message}; {self.steady.message}"
-
-    @property
-    def wall_time_s(self) -> float:
-        """The solve alone: the flow, the Newton iterations and the correction."""
-        return (self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
-                + (self.correction.wall_time_s if self.correction else 0.0))
-
-    @property
-    def stats(self) -> dict[str, Any]:
-        """Every stage's counts and times, under the names the result file stores."""
-        out: dict[str, Any] = dict(self.flow.stats)
-        for stage in (self.steady, self.correction, self.spectral):
-            if stage is not None:
-                out.update(stage.stats)
-        if self.steady is not None and self.spectral is None:
-            out["discretisation"] = "differences"
-        out["geodesic_terms"] = self.terms
-        return out
+interpolate = library("scipy.interpolate")
 
 
 @with_limited_blas
@@ -175,8 +69,9 @@ def solve(
     k: float | None = None,
     discretisation: str | None = None,
     nodes: int | None = None,
-    compiled: CompiledProblem | None = None,
+    model: Model | None = None,
     settings: Settings | None = None,
+    compiled: Model | None = None,
     force: bool = False,
     progress: Callable[[float], None] | None = None,
     on_snapshot: Callable[[float, np.ndarray], None] | None = None,
@@ -189,6 +84,9 @@ def solve(
     gives them resolved already (:func:`settings.resolve_settings`).  ``max_memory``
     (bytes; default :func:`limits.max_memory`) bounds the solve's estimated
     memory (:func:`limits.solve_memory`), checked before anything is allocated.
+    ``model`` is the problem's model where it was built already (:func:`load.compile_problem`,
+    :func:`io.cache.load_cached`; ``compiled``: its name before issue 29, kept for one
+    release), else it is built here with the settings' native switches.
     A flow that stops early still gives a :class:`Solution` (see ``status``).
     ``on_snapshot(s, v)`` receives the flow's curves as they are produced (e.g.
     :meth:`store.ResultWriter.append`); the Solution then keeps only the first
@@ -203,61 +101,63 @@ def solve(
         If the Lie brackets (eq. 2) do not reach full rank along the sketch,
         unless ``force``.
     """
-    if compiled is None:
-        compiled = compile_problem(problem, check=False)
     if settings is None:
-        settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+        settings = resolve_settings(problem, problem.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, correct=correct, k=k,
                                     max_memory=max_memory, discretisation=discretisation,
                                     nodes=nodes)
-    verify(compiled, problem, settings.points)  # on the grid actually used
+    model = model if model is not None else compiled
+    if model is None:
+        model = compile_problem(problem, check=False, native=settings.native)
+    verify(model, problem, settings.points)  # on the grid actually used
     t = settings.t
-    sketch = compiled.sketch(t)
+    sketch = problem.sketch(t)
     # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)
     sketch[0], sketch[-1] = problem.start, problem.goal
-    system = control_system(compiled)
-    lagrangian = lagrangian_for(compiled)
-    chow = controllability(compiled, system, sketch, t)
+    system = control_system(model, problem.horizon)
+    lagrangian = lagrangian_for(model, problem.horizon)
+    chow = controllability(model, system, sketch, t)
     if not chow.controllable and not force:
-        where = "vector_fields" if compiled.fields_given else "constraints"
+        where = "vector_fields" if model.fields_given else "constraints"
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))
     if settings.method == "steady" and settings.steady.discretisation == "chebyshev":
-        flow, steady, spectral = _plan_on_nodes(compiled, lagrangian, problem, settings,
+        flow, steady, spectral = _plan_on_nodes(model, lagrangian, problem, settings,
                                                 on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))
     else:
-        flow, steady = _plan(compiled, lagrangian, sketch, settings, progress, on_snapshot)
+        flow, steady = _plan(model, lagrangian, problem, sketch, settings, progress,
+                             on_snapshot)
         spectral = None
-    solution = Solution(problem=problem, compiled=compiled, settings=settings, flow=flow,
+    solution = Solution(problem=problem, model=model, settings=settings, flow=flow,
                         controls=None, system=system, steady=steady, spectral=spectral,
-                        terms="numpy" if getattr(lagrangian, "native", None) is None
-                        else "native")
+                        terms="numpy" if lagrangian.native is None else "native")
     exact = spectral.on if spectral is not None and steady.converged else None
-    controls = controls_for(system, compiled, solution.path, t, k=settings.k,
-                            obstacles=problem.obstacles, exact=exact)
+    controls = controls_for(system, model, solution.path, t, k=settings.k,
+                            obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
-    correction, control, u = _land(system, compiled, spectral if exact else None, t,
+    correction, control, u = _land(system, model, spectral if exact else None, t,
                                    controls.u, solution.path, settings.landing,
                                    settings.landing_points)
     plan = solution.path
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message, error = follow_controls(system, compiled, t, control, plan[0])
-    corrected = controls_of(system, compiled, plan, t, u, followed, message,
-                            k=settings.k, obstacles=problem.obstacles, integration_error=error)
+    followed, message, error = follow_controls(system, model, t, control, plan[0])
+    corrected = controls_of(system, model, plan, t, u, followed, message,
+                            k=settings.k, obstacles=problem.obstacles, integration_error=error,
+                            horizon=problem.horizon)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
 
 
-def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Problem,
+def _plan_on_nodes(model: Model, lagrangian: Lagrangian, problem: Problem,
                    settings: Settings, on_snapshot: Callable[[float, np.ndarray], None] | None
                    ) -> tuple[FlowResult, SteadyResult, Spectral]:
     """The steady solve on Chebyshev nodes (:func:`steady.solve_on_nodes`), with its warm-up
     reported on the grid t as the flow's history."""
     def sketch(t: np.ndarray) -> np.ndarray:
-        v = model.sketch(t)
+        v = problem.sketch(t)
         v[0], v[-1] = problem.start, problem.goal
         return v
 
@@ -266,15 +166,16 @@ def _plan_on_nodes(model: CompiledProblem, lagrangian: Lagrangian, problem: Prob
         model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
         warm_s=settings.steady.warm_s, lagrangian=lagrangian, nodes=settings.steady.nodes,
         warm_ds_max=settings.steady.warm_ds_max, warm_ds0=settings.steady.warm_ds0,
-        natural=settings.steady.natural)
+        natural=settings.steady.natural, native=settings.native)
     # the warm-up ran on the first nodes: its curves are polynomials too
     first = chebyshev.interpolation(spectral.tried[0], settings.t)
     on_t = replace(steady, warm_v=np.einsum("ij,sjk->sik", first, steady.warm_v))
-    flow = _warm_up_flow(on_t, model, settings, on_snapshot, plan=spectral.on(settings.t)[0])
+    flow = _warm_up_flow(on_t, model, problem, settings, on_snapshot,
+                         plan=spectral.on(settings.t)[0])
     return flow, steady, spectral
 
 
-def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | None,
+def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
           t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str, points: int = 0
           ) -> tuple[Correction, Any, np.ndarray]:
     """The landed controls: (correction, the control applied -- a function of t on nodes,
@@ -292,15 +193,12 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
     spline of the landed values."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
-    drift = bool(getattr(model, "has_drift", False))
+    drift = model.has_drift
     rcond = FREE_RCOND if drift else GRAMIAN_RCOND
-
-    from scipy.interpolate import CubicSpline
-
     fine = spectral is None and points > len(t)
     if fine:
         t_land = np.linspace(0.0, 1.0, points)
-        plan_land = CubicSpline(t, plan, axis=0)(t_land)
+        plan_land = interpolate.CubicSpline(t, plan, axis=0)(t_land)
         plan_land[0], plan_land[-1] = plan[0], plan[-1]
         u_land = extract_controls(system, plan_land, t_land)
     else:
@@ -314,7 +212,7 @@ def _land(system: ControlSystem, model: CompiledProblem, spectral: Spectral | No
                                       v=plan_land, objective=how, rcond=rcond,
                                       extrapolate=drift)
         if fine:
-            control = CubicSpline(t_land, correction.u, axis=0)
+            control = interpolate.CubicSpline(t_land, correction.u, axis=0)
             return correction, control, control(t)
         return correction, correction.u, correction.u
 
@@ -345,7 +243,7 @@ def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "
     return correction, chebyshev.Polynomial(correction.u)
 
 
-def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
+def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.ndarray,
           settings: Settings, progress: Callable[[float], None] | None,
           on_snapshot: Callable[[float, np.ndarray], None] | None
           ) -> tuple[FlowResult, SteadyResult | None]:
@@ -358,19 +256,19 @@ def _plan(model: CompiledProblem, lagrangian: Lagrangian, sketch: np.ndarray,
             warm_s=settings.steady.warm_s, lagrangian=lagrangian,
             warm_ds_max=settings.steady.warm_ds_max, warm_ds0=settings.steady.warm_ds0,
             natural=settings.steady.natural)
-        flow = _warm_up_flow(steady, model, settings, on_snapshot)
+        flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))
         return flow, steady
     flow = solve_flow(model, sketch, k=k, options=settings.flow, lagrangian=lagrangian,
-                      progress=progress, on_snapshot=on_snapshot)
+                      progress=progress, on_snapshot=on_snapshot, horizon=problem.horizon)
     steady = None
     if settings.method == "auto" and flow.status is Status.FINISHED:
         steady = solve_steady(model, flow.path, k=k, lagrangian=lagrangian)
     return flow, steady
 
 
-def _warm_up_flow(steady: SteadyResult, model: CompiledProblem, settings: Settings,
+def _warm_up_flow(steady: SteadyResult, model: Model, problem: Problem, settings: Settings,
                   on_snapshot: Callable[[float, np.ndarray], None] | None,
                   plan: np.ndarray | None = None) -> FlowResult:
     """The warm-up's backward-Euler steps as the GHF history of a ``steady`` solve (its
@@ -385,7 +283,8 @@ def _warm_up_flow(steady: SteadyResult, model: CompiledProblem, settings: Settin
                f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}")
     # as for the flow: a sketch that neither the warm-up nor Newton moves, and that is not
     # admissible, sits on a stationary point (Newton "converges" there at once)
-    why = stationary(model, steady.warm_v[0], steady.v if plan is None else plan, t)
+    why = stationary(model, steady.warm_v[0], steady.v if plan is None else plan, t,
+                     problem.horizon)
     if why:
         status, message = Status.STATIONARY, why
     return FlowResult(

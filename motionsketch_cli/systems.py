@@ -23,34 +23,43 @@ Model: diffrax's ``MultiTerm(ODETerm(drift), ControlTerm(...))``.
 from __future__ import annotations
 
 import functools
-from typing import Protocol
+from abc import ABC, abstractmethod
+from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import projected_velocity
-from motionsketch_cli.native.lib import NativeProjector, native_projector
 
 
-class ControlSystem(Protocol):
-    """xdot = f(x, u) with its controls' names."""
+class ControlSystem(ABC):
+    """xdot = f(x, u) with its controls' names.
+
+    Implementers set ``names`` (the controls'), ``n`` (states) and ``p`` (controls) and give
+    the three methods; its contract test (``tests/contract/test_system.py``) checks
+    :meth:`linearised` against differences of :meth:`velocity` and that :meth:`controls`
+    inverts :meth:`velocity` on admissible velocities.
+    """
 
     names: tuple[str, ...]
     n: int
     p: int
+    #: Whether the control is the admissible velocity itself (u = P(x) v_t: the projector
+    #: form without fields), which Chow's check reads off P instead of from brackets.
+    projected: bool = False
 
+    @abstractmethod
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         """The controls u (..., p) that move along v_t (..., n) at x (eq. 13)."""
-        ...
 
+    @abstractmethod
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """xdot = f(x, u), shape (..., n)."""
-        ...
 
+    @abstractmethod
     def linearised(self, x: np.ndarray, u: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(f, f_x, f_u): xdot and its Jacobians in x (..., n, n) and u (..., n, p)."""
-        ...
 
 
 def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -59,7 +68,7 @@ def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.solve(AT @ A, (AT @ b[..., None]))[..., 0]
 
 
-class Driftless:
+class Driftless(ControlSystem):
     """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.Model`."""
 
     def __init__(self, model: Model) -> None:
@@ -84,8 +93,10 @@ class Driftless:
         return f, f_x, B
 
 
-class Projected:
+class Projected(ControlSystem):
     """xdot = P(x) u, u = P(v) v_t: the admissible velocity is the control."""
+
+    projected = True
 
     def __init__(self, model: Model) -> None:
         self.model = model
@@ -94,9 +105,10 @@ class Projected:
         self.m = model.m
 
     @functools.cached_property
-    def native(self) -> NativeProjector | None:
-        """The model's native projector code (:func:`native.native_projector`), or None."""
-        return native_projector(self.model)
+    def native(self) -> Any:
+        """The model's native projector code (:meth:`model.base.Model.native_projector`), or
+        None."""
+        return self.model.native_projector()
 
     def _apply(self, x: np.ndarray, u: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """(P, P u[, d(P u)/dx]) from the covectors' jet (:func:`projector.projected_velocity`;
@@ -135,7 +147,7 @@ class Projected:
         return f, f_x, P
 
 
-class Affine:
+class Affine(ControlSystem):
     """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.Model` (``drift``) and its
     fields, the columns of F after the m inadmissible directions."""
 
@@ -167,13 +179,14 @@ class Affine:
         return f, f_x, B
 
 
-class OverHorizon:
+class OverHorizon(ControlSystem):
     """A system over [0, T] in s = t/T in [0, 1]: dx/ds = T f(x, u); the controls of a
     curve are those of the physical velocity v_s / T."""
 
     def __init__(self, system: ControlSystem, horizon: float) -> None:
         self.system, self.horizon = system, float(horizon)
         self.names, self.n, self.p = system.names, system.n, system.p
+        self.projected = system.projected
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         return self.system.controls(x, np.asarray(v_t) / self.horizon)
@@ -186,12 +199,11 @@ class OverHorizon:
         return tuple(self.horizon * J for J in self.system.linearised(x, u))
 
 
-def control_system(model: Model) -> ControlSystem:
+def control_system(model: Model, horizon: float = 1.0) -> ControlSystem:
     """The system a model defines: :class:`Affine` with drift, :class:`Driftless` with
-    fields, else :class:`Projected`; over its horizon T where T != 1 (:class:`OverHorizon`)."""
-    if getattr(model, "has_drift", False):
+    fields, else :class:`Projected`; over the horizon T where T != 1 (:class:`OverHorizon`)."""
+    if model.has_drift:
         system: ControlSystem = Affine(model)
     else:
         system = Driftless(model) if model.p else Projected(model)
-    horizon = getattr(model, "horizon", 1.0)
     return system if horizon == 1.0 else OverHorizon(system, horizon)

@@ -196,7 +196,7 @@ def main() -> None:
                     repeats = args.runs * (FAST_FACTOR if fast else 1)
                     ours = []
                     between = solve_into(ours, problem, compiled, **chebyshev)
-                    if problem.robot is not None:  # forward kinematics in SX, tasks at nodes
+                    if problem.backend == "pinocchio":  # forward kinematics in SX, tasks at nodes
                         import peers_robots
 
                         peer = peers_robots.solve_robot(path, N, repeats=repeats,

@@ -92,7 +92,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
     import casadi as ca
 
     problem = load_problem(path)
-    spec = problem.robot
+    spec = problem.system
     model = spec.kinematics.model
     N = problem.solver.points if N is None else int(N)
     n, h = problem.n, 1.0 / (N - 1)

@@ -58,7 +58,7 @@ def _private_compile_cache(tmp_path_factory):
     """Keep the tests' compile cache out of the user's ~/.cache."""
     import os
 
-    from motionsketch_cli.io.cache import CACHE_ENV
+    from motionsketch_cli.spec.settings import CACHE_ENV
 
     old = os.environ.get(CACHE_ENV)
     os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("cache"))

@@ -7,10 +7,20 @@ from collections.abc import Callable
 
 import numpy as np
 
-from motionsketch_cli.discretise.residual import CovariantSystem, Grid
+from motionsketch_cli.discretise.differences import Grid
+from motionsketch_cli.discretise.residual import CovariantSystem
+from motionsketch_cli.io.cache import model_cached
 from motionsketch_cli.lagrangian import Riemannian
-from motionsketch_cli.solvers.flow import Discretisation, FlowResult, solve_flow
+from motionsketch_cli.solvers.flow import FlowResult, MethodOfLines, solve_flow
+from motionsketch_cli.spec.obstacles import min_clearance
 from motionsketch_cli.spec.settings import resolve_settings
+
+
+def build(problem, **options):
+    """The problem's model through the compile cache (:func:`io.cache.model_cached`): each
+    geometry is compiled once a test session (the tests' cache is their own folder), and
+    checked on the sketch as :func:`load.compile_problem` checks it."""
+    return model_cached(problem, **options)
 
 
 def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
@@ -28,29 +38,25 @@ def perturbed(problem, v: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """``v + noise``, the noise halved until the points are at least half as clear of the
     obstacles as ``v``: next to one the barrier is so steep (the robot's 1 cm sphere: cond
     7e8 at 0.7 mm) that differences of the residual lose the digits a Jacobian test needs."""
-    from motionsketch_cli.spec.obstacles import min_clearance
-
     clear = min_clearance(problem.obstacles, v).min()
     while min_clearance(problem.obstacles, v + noise).min() < 0.5 * clear:
         noise = noise / 2
     return v + noise
 
 
-def sketch_on(compiled, problem, N: int) -> np.ndarray:
+def sketch_on(problem, N: int) -> np.ndarray:
     """The sketch on N points with its ends exactly the start and the goal (as solved)."""
-    v = compiled.sketch(np.linspace(0.0, 1.0, N))
+    v = problem.sketch(np.linspace(0.0, 1.0, N))
     v[0], v[-1] = problem.start, problem.goal
     return v
 
 
-def covariant_system(compiled, problem, N: int, k: float | None = None) -> CovariantSystem:
-    grid = Grid(N, problem.start, problem.goal)
-    return CovariantSystem(grid, Riemannian(compiled), problem.k if k is None else k)
+def covariant_system(compiled, problem, N: int) -> CovariantSystem:
+    return CovariantSystem(Grid(N, problem.start, problem.goal), Riemannian(compiled))
 
 
-def discretisation(compiled, problem, N: int, k: float | None = None) -> Discretisation:
-    grid = Grid(N, problem.start, problem.goal)
-    return Discretisation(grid, Riemannian(compiled), problem.k if k is None else k)
+def method_of_lines(compiled, problem, N: int) -> MethodOfLines:
+    return MethodOfLines(Grid(N, problem.start, problem.goal), Riemannian(compiled))
 
 
 def flow_of(compiled, problem, **overrides) -> FlowResult:
@@ -62,5 +68,5 @@ def flow_of(compiled, problem, **overrides) -> FlowResult:
     options = {key: overrides.pop(key) for key in ("rtol", "atol", "max_steps", "integrator")
                if key in overrides}
     settings = resolve_settings(problem, **overrides)
-    return solve_flow(compiled, sketch_on(compiled, problem, settings.points), k=settings.k,
-                      options=replace(settings.flow, **options))
+    return solve_flow(compiled, sketch_on(problem, settings.points), k=settings.k,
+                      options=replace(settings.flow, **options), horizon=problem.horizon)

@@ -12,7 +12,9 @@ from typer.testing import CliRunner
 
 from motionsketch_cli import solve
 from motionsketch_cli.cli.app import app
-from motionsketch_cli.io.cache import CACHE_ENV, cache_dir, load_problem_cached, native_libraries
+from motionsketch_cli.io import cache
+from motionsketch_cli.io.cache import load_problem_cached, native_libraries
+from motionsketch_cli.spec.settings import CACHE_ENV, cache_dir
 
 from .conftest import ROOT, SMALL_ARM
 
@@ -24,7 +26,7 @@ def test_a_hit_gives_bit_identical_results(tmp_path, monkeypatch):
     p1, c1 = load_problem_cached(path)
     p2, c2 = load_problem_cached(path)
     assert not c1.cached and c2.cached
-    assert p1.symbolic and not p2.symbolic
+    assert p1.system is not None and p2.system is None
     assert c2.source == c1.source
     s1, s2 = solve(p1, compiled=c1), solve(p2, compiled=c2)
     np.testing.assert_array_equal(s1.flow.v, s2.flow.v)
@@ -44,16 +46,20 @@ def test_changes_invalidate_what_they_touch(tmp_path, monkeypatch):
     # a new k (or start, grid): the text changes, the symbolic content does not -> code reused
     path.write_text(SMALL_ARM.replace("{k: 300}", "{k: 30}"))
     problem, second = load_problem_cached(path)
-    assert problem.symbolic and second.cached and problem.k == 30
-    # a changed expression: compiled afresh, and the geometry really differs
-    path.write_text(SMALL_ARM.replace("cos(th1) + cos(th2) - x", "cos(th1) + cos(th2) - x + 0"
-                                      ).replace("th2: -pi/4 + pi/2*t", "th2: -pi/4 + pi/2*t**2"))
+    assert problem.system is not None and second.cached and problem.k == 30
+    # a new sketch: the problem's own (numpy code of its own), the model's code reused
+    path.write_text(SMALL_ARM.replace("th2: -pi/4 + pi/2*t", "th2: -pi/4 + pi/2*t**2"))
+    bent, again = load_problem_cached(path)
+    assert again.cached and again.source == first.source
+    t = np.linspace(0, 1, 7)
+    assert not np.array_equal(bent.sketch(t), problem.sketch(t))  # new sketch
+    # a changed expression: compiled afresh, and the geometry really differs (the same
+    # constraint, its covector doubled)
+    path.write_text(SMALL_ARM.replace("cos(th1) + cos(th2) - x", "2*(cos(th1) + cos(th2) - x)"))
     _, third = load_problem_cached(path)
     assert not third.cached and third.source != first.source
     x = np.array([[0.3, 0.2, 1.0, -0.5]])
-    np.testing.assert_array_equal(third.F(x), first.F(x))  # same constraints
-    t = np.linspace(0, 1, 7)
-    assert not np.array_equal(third.sketch(t), first.sketch(t))  # new sketch
+    np.testing.assert_allclose(third.F(x)[..., 0], 2 * first.F(x)[..., 0], rtol=1e-15)
 
 
 def test_a_cached_solve_does_not_import_sympy(tmp_path):
@@ -121,7 +127,7 @@ DAMAGE = {
     "source that does not run": ("code", dict(
         body_change=lambda b: b.update(source=b["source"].replace("numpy.", "nump.")),
         fix_checksum=True)),
-    "meta missing": ("code", dict(body_change=lambda b: b.pop("meta"), fix_checksum=True)),
+    "facts missing": ("code", dict(body_change=lambda b: b.pop("facts"), fix_checksum=True)),
     "binary junk": ("code", dict(text_change=lambda t: "\x00\xff" * 10)),
 }
 
@@ -138,6 +144,7 @@ def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path,
     kind, change = DAMAGE[case]
     (entry,) = _entries(kind)
     _rewrite(entry, **change)
+    monkeypatch.setattr(cache, "_LOADED", {})  # as a new process: nothing loaded yet
     with pytest.warns(CacheWarning, match="discarded, compiling afresh"):
         problem, compiled = load_problem_cached(path)
     assert not compiled.cached or kind == "problems"  # the code entry may still serve
@@ -145,7 +152,7 @@ def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path,
     np.testing.assert_array_equal(problem.goal, cold_problem.goal)
     x = np.array([[0.3, 0.2, 1.0, -0.5], [0.1, 0.9, 0.4, 2.0]])
     np.testing.assert_array_equal(compiled.G(x, 300.0), cold.G(x, 300.0))
-    s1, s2 = solve(problem, compiled=compiled), solve(cold_problem, compiled=cold)
+    s1, s2 = solve(problem, model=compiled), solve(cold_problem, model=cold)
     np.testing.assert_array_equal(s1.flow.v, s2.flow.v)
     # and the mended entry serves the next run again, silently
     import warnings
@@ -153,7 +160,7 @@ def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path,
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         again_problem, again = load_problem_cached(path)
-    assert again.cached and not again_problem.symbolic
+    assert again.cached and again_problem.system is None
 
 
 def test_identical_files_keep_their_own_default_names(tmp_path, monkeypatch):
@@ -164,7 +171,7 @@ def test_identical_files_keep_their_own_default_names(tmp_path, monkeypatch):
     names = [load_problem_cached(tmp_path / f"{stem}.yaml")[0].name for stem in ("alpha", "beta")]
     again = [load_problem_cached(tmp_path / f"{stem}.yaml")[0] for stem in ("alpha", "beta")]
     assert names == ["alpha", "beta"] == [p.name for p in again]
-    assert not any(p.symbolic for p in again)  # both were restored from the cache
+    assert not any(p.system is not None for p in again)  # both were restored from the cache
     assert len(_entries("problems")) == 2 and len(_entries("code")) == 1  # one code, shared
 
 
@@ -178,7 +185,7 @@ def test_entries_of_other_code_are_never_loaded(tmp_path, monkeypatch):
     assert load_problem_cached(path)[1].cached
     monkeypatch.setattr(cache, "code_hash", lambda: "another commit")
     problem, compiled = load_problem_cached(path)
-    assert problem.symbolic and not compiled.cached
+    assert problem.system is not None and not compiled.cached
     assert len(_entries("code")) == 2
 
 

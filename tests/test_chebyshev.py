@@ -13,14 +13,17 @@ import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve, write_result
+from motionsketch_cli import load_problem, problem_from_text, solve, write_result
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
+from motionsketch_cli.discretise.chebyshev import ChebyshevGrid
+from motionsketch_cli.discretise.residual import CovariantSystem
 from motionsketch_cli.lagrangian import lagrangian_for
+from motionsketch_cli.spec.settings import native_options
 from motionsketch_cli.status import Status
+from motionsketch_cli.systems import ControlSystem
 
 from .conftest import DRIFTLESS, PROBLEMS
-from .helpers import fd_jacobian, perturbed
+from .helpers import build, fd_jacobian, perturbed
 
 NAMES = [p.stem for p in DRIFTLESS]  # drift problems: tests/test_drift.py
 
@@ -101,15 +104,15 @@ def test_the_tail_measures_resolution():
 @pytest.mark.parametrize("name", NAMES)
 def test_the_chebyshev_jacobian_against_finite_differences(name):
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     M, shift = 9, 2.0
-    grid = ChebyshevGrid(M, problem.start, problem.goal)
-    system = CovariantSystem(grid, lagrangian_for(model), problem.k)
-    v = model.sketch(grid.t)
+    grid = ChebyshevGrid(M, problem.start, problem.goal, native_options())
+    system = CovariantSystem(grid, lagrangian_for(model, problem.horizon))
+    v = problem.sketch(grid.t)
     rng = np.random.default_rng(3)
     y = perturbed(problem, v[1:-1], 0.02 * rng.standard_normal(v[1:-1].shape)).ravel()
-    R, lu = system.linearise(y, shift=shift)
-    J = fd_jacobian(system.residual, y)
+    R, lu = system.linearise(y, problem.k, shift=shift)
+    J = fd_jacobian(lambda z: system.residual(z, problem.k), y)
     n = model.n
     G = model.G(y.reshape(M - 2, n), problem.k)
     for i in range(M - 2):
@@ -123,16 +126,16 @@ def test_the_chebyshev_jacobian_against_finite_differences(name):
 
 def test_the_landed_error_falls_geometrically_with_the_nodes():
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     sizes = (8, 10, 12, 14)
-    errors = [solve(problem, compiled=model, method="steady", nodes=M)
+    errors = [solve(problem, model=model, method="steady", nodes=M)
               .corrected.errors.final_state_error for M in sizes]
     slope = np.polyfit(sizes, np.log10(errors), 1)[0]  # log error linear in M: geometric
     assert slope < -0.4, (errors, slope)  # measured -0.5: half a digit per node
     assert errors[-1] < 1e-8
 
 
-class _Counted:
+class _Counted(ControlSystem):
     """A control system that records which of its evaluations a landing asks for."""
 
     def __init__(self, system):
@@ -152,13 +155,13 @@ class _Counted:
 
 
 def _counted_landing(name: str, nodes: int):
-    from motionsketch_cli.controls.landing import land_on_nodes
+    from motionsketch_cli.controls.landing_nodes import land_on_nodes
     from motionsketch_cli.systems import control_system
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
-    plan = solve(problem, compiled=model, method="steady", nodes=nodes).spectral
-    counted = _Counted(control_system(model))
+    model = build(problem)
+    plan = solve(problem, model=model, method="steady", nodes=nodes).spectral
+    counted = _Counted(control_system(model, problem.horizon))
     u = counted.controls(plan.v, plan.velocity.values)
     landed = land_on_nodes(counted, plan.M, u, start=plan.v[0], goal=plan.v[-1], v=plan.v)
     return landed, counted.calls
@@ -168,7 +171,7 @@ def test_the_landing_linearises_once_then_takes_chord_steps():
     """The unicycle's landing: one linearisation, then chord steps on its factors, each
     dividing the residual by CHORD_GAIN or more and costing f alone (as does the check of
     the last iterate), down to 1e-12."""
-    from motionsketch_cli.controls.landing import CHORD_GAIN
+    from motionsketch_cli.controls.landing_nodes import CHORD_GAIN
 
     landed, calls = _counted_landing("unicycle_parallel_park", 24)
     steps = landed.iterations
@@ -184,12 +187,12 @@ def test_full_landing_steps_after_a_poor_gain_and_where_the_gramian_drops_normal
     """Brockett with CHORD_GAIN raised above its chord steps' gains: every step after a poor
     gain linearises again; two_link_circular (holonomic: its Gramian drops the constraints'
     normals) takes full steps only."""
-    from motionsketch_cli.controls import landing
+    from motionsketch_cli.controls import landing_nodes
 
     landed, calls = _counted_landing("brockett", 16)
     gains = np.array(landed.misses[:-1]) / np.array(landed.misses[1:])
     assert calls.count("linearised") == 1 and len(gains) >= 2
-    monkeypatch.setattr(landing, "CHORD_GAIN", float(gains[1:].min()) * 2)
+    monkeypatch.setattr(landing_nodes, "CHORD_GAIN", float(gains[1:].min()) * 2)
     again, calls = _counted_landing("brockett", 16)
     assert calls.count("linearised") > 1 and again.converged
     landed, calls = _counted_landing("two_link_circular", 16)
@@ -201,11 +204,11 @@ def test_the_differences_converge_onto_the_chebyshev_plan():
     """Second order: the differences' pure final-state error and plan approach the
     Chebyshev plan's by a factor 4 per halving of h (measured 3.9-4.1)."""
     problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
-    model = compile_problem(problem)
-    cheb = solve(problem, compiled=model, method="steady", nodes=32)
+    model = build(problem)
+    cheb = solve(problem, model=model, method="steady", nodes=32)
     gaps = []
     for N in (250, 500, 1000):
-        d = solve(problem, compiled=model, method="steady", discretisation="differences",
+        d = solve(problem, model=model, method="steady", discretisation="differences",
                   points=N)
         plan = chebyshev.interpolation(cheb.spectral.M, d.flow.t) @ cheb.spectral.v
         gaps.append((abs(d.controls.errors.final_state_error
@@ -239,21 +242,21 @@ def test_both_discretisations_agree_on_every_shipped_problem(name, shipped):
 
 
 def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch):
-    import motionsketch_cli.solvers.steady as steady
+    import motionsketch_cli.solvers.adaptive as refinement
 
     problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     # 16 nodes converge, but to a plan whose tail is 5e-4: the adaptive solve goes on
-    fixed = solve(problem, compiled=model, method="steady", nodes=16)
-    assert fixed.steady.converged and fixed.spectral.tail > steady.TAIL_TOL
+    fixed = solve(problem, model=model, method="steady", nodes=16)
+    assert fixed.steady.converged and fixed.spectral.tail > refinement.TAIL_TOL
     assert "under-resolved on 16 nodes" in fixed.message
-    adaptive = solve(problem, compiled=model, method="steady")
+    adaptive = solve(problem, model=model, method="steady")
     assert adaptive.spectral.tried[0] == 16 and adaptive.spectral.M > 16
     assert adaptive.spectral.resolved and adaptive.status == Status.FINISHED
     assert adaptive.corrected.errors.final_state_error < 1e-9
     # and where the cap comes first, the status says so
-    monkeypatch.setattr(steady, "NODES_CAP", 20)
-    capped = solve(problem, compiled=model, method="steady")
+    monkeypatch.setattr(refinement, "NODES_CAP", 20)
+    capped = solve(problem, model=model, method="steady")
     assert capped.spectral.M == 20 and not capped.spectral.resolved
     assert capped.status == Status.UNDER_RESOLVED and "at most 20 nodes" in capped.message
 
@@ -261,14 +264,16 @@ def test_the_adaptive_nodes_refuse_to_stop_on_an_under_resolved_plan(monkeypatch
 def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
     """Newton keeps the dense factors once it converges fast (``reuse``): the same
     root to the stopping tolerance, fewer linearisations."""
+    import motionsketch_cli.solvers.newton as newton
     import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
-    model = compile_problem(problem)
-    grid = ChebyshevGrid(16, problem.start, problem.goal)
-    warm = CovariantSystem(grid, lagrangian_for(model), 30.0)  # the default warm-up
-    y0 = steady.pseudo_transient(warm, model.sketch(grid.t)[1:-1].ravel(), s_end=0.1)[0]
-    system = warm.at_k(problem.k)  # Newton at k = 300 from there: measured 5 and 3
+    model = build(problem)
+    grid = ChebyshevGrid(16, problem.start, problem.goal, native_options())
+    system = CovariantSystem(grid, lagrangian_for(model))
+    # the default warm-up at k = 30, then Newton at k = 300 from there: measured 5 and 3
+    y0 = steady.pseudo_transient(system, problem.sketch(grid.t)[1:-1].ravel(), 30.0,
+                                 s_end=0.1)[0]
     counts = {}
     original = CovariantSystem.linearise
 
@@ -279,7 +284,7 @@ def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
     monkeypatch.setattr(CovariantSystem, "linearise", counted)
     roots = {}
     for key in (False, True):
-        result = steady.newton(system, y0.copy(), reuse=key)
+        result = newton.newton(system, y0.copy(), problem.k, reuse=key)
         assert result.converged, key
         roots[key] = result.y
     assert np.abs(roots[True] - roots[False]).max() <= 1e-9 * (1 + np.abs(roots[False]).max())
@@ -289,13 +294,13 @@ def test_chord_steps_reach_the_same_plan_with_fewer_factorisations(monkeypatch):
 def test_a_start_in_the_quadratic_region_takes_chord_steps_from_the_first(monkeypatch):
     """A first Newton step below CHORD_FIRST (a stage started from a good predictor): one
     factorisation, then residuals; the same root as full Newton steps (CHORD_FIRST 0)."""
-    import motionsketch_cli.solvers.steady as steady
+    import motionsketch_cli.solvers.newton as newton
 
     problem = load_problem(PROBLEMS / "three_link_rail.yaml")
-    model = compile_problem(problem)
-    plan = solve(problem, compiled=model, method="steady", nodes=16).spectral
-    grid = ChebyshevGrid(16, problem.start, problem.goal)
-    system = CovariantSystem(grid, lagrangian_for(model), problem.k)
+    model = build(problem)
+    plan = solve(problem, model=model, method="steady", nodes=16).spectral
+    grid = ChebyshevGrid(16, problem.start, problem.goal, native_options())
+    system = CovariantSystem(grid, lagrangian_for(model))
     rng = np.random.default_rng(3)
     near = plan.v[1:-1].ravel() * (1 + 2e-6 * rng.standard_normal(plan.v[1:-1].size))
     calls = []
@@ -304,11 +309,11 @@ def test_a_start_in_the_quadratic_region_takes_chord_steps_from_the_first(monkey
                         lambda self, *a, **kw: calls.append("J") or linearise(self, *a, **kw))
     monkeypatch.setattr(CovariantSystem, "residual",
                         lambda self, *a, **kw: calls.append("R") or residual(self, *a, **kw))
-    roots, used, chord = {}, {}, steady.CHORD_FIRST
+    roots, used, chord = {}, {}, newton.CHORD_FIRST
     for first in (chord, 0.0):
-        monkeypatch.setattr(steady, "CHORD_FIRST", first)
+        monkeypatch.setattr(newton, "CHORD_FIRST", first)
         calls.clear()
-        result = steady.newton(system, near.copy(), reuse=True)
+        result = newton.newton(system, near.copy(), problem.k, reuse=True)
         assert result.converged and 0 < result.first_step <= 1e-4, first
         roots[first], used[first] = result.y, list(calls)
     assert used[chord][:2] == ["J", "R"] and used[chord].count("J") == 1, used
@@ -333,24 +338,24 @@ def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(mon
     8 more nodes from that curve -- the same plan as a solve on those nodes from the start.
     The car's continuation on 24 nodes has a tail over the margin at the warm-up's k = 30:
     it stops there and goes on on more nodes from that curve."""
-    import motionsketch_cli.solvers.steady as steady
+    import motionsketch_cli.solvers.adaptive as adaptive
 
     runs = []
-    original = steady.solve_steady
+    original = adaptive.solve_steady
 
     def recorded(*args, **kwargs):
         result = original(*args, **kwargs)
         runs.append(result)
         return result
 
-    monkeypatch.setattr(steady, "solve_steady", recorded)
+    monkeypatch.setattr(adaptive, "solve_steady", recorded)
     problem = load_problem(PROBLEMS / "unicycle_parallel_park.yaml")
-    model = compile_problem(problem)
-    adaptive = solve(problem, compiled=model, method="steady")
+    model = build(problem)
+    adaptive = solve(problem, model=model, method="steady")
     assert runs[0].abandoned and runs[0].k_reached == 0.0 and len(runs[0].v) == 16
     assert runs[0].iterations == 0 and "abandoned after the warm-up" in runs[0].message
     assert adaptive.status == Status.FINISHED and adaptive.spectral.tried == (16, 24)
-    fixed = solve(problem, compiled=model, method="steady", nodes=24)
+    fixed = solve(problem, model=model, method="steady", nodes=24)
     np.testing.assert_allclose(adaptive.spectral.v, fixed.spectral.v, atol=1e-9)
     runs.clear()
     car = solve(load_problem(PROBLEMS / "car_parking.yaml"), method="steady")
@@ -393,10 +398,10 @@ def test_chebyshev_reaches_large_k_with_the_pure_error_falling_like_one_over_k(n
     1e5) or drift (the arm's k * error 0.75 -> 1.45 at 1e5), the Chebyshev plan converges
     and k * (pure final-state error) stays put: the O(1/k) inadmissibility of the GHF."""
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     scaled = []
     for k in (1e3, k_max):
-        s = solve(problem, compiled=model, method="steady", k=k)
+        s = solve(problem, model=model, method="steady", k=k)
         assert s.status == Status.FINISHED and s.steady.k_reached == k, s.message
         assert s.corrected.errors.final_state_error < 1e-8
         scaled.append(k * s.controls.errors.final_state_error)
@@ -418,17 +423,17 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
     not the end point's alone and the test does not apply after one."""
     import yaml
 
-    from motionsketch_cli.controls import landing
+    from motionsketch_cli.controls import landing_nodes
 
-    monkeypatch.setattr(landing, "CHORD_GAIN", np.inf)
+    monkeypatch.setattr(landing_nodes, "CHORD_GAIN", np.inf)
 
     data = yaml.safe_load((PROBLEMS / f"{name}.yaml").read_text())
     data.setdefault("metric", {})["form"] = form
     problem = problem_from_text(yaml.safe_dump(data, sort_keys=False), f"{name}.yaml")
-    model = compile_problem(problem)
-    quick = solve(problem, compiled=model, method="steady", points=100)
-    monkeypatch.setattr(landing, "_unreachable", lambda *args: False)
-    full = solve(problem, compiled=model, method="steady", points=100)
+    model = build(problem)
+    quick = solve(problem, model=model, method="steady", points=100)
+    monkeypatch.setattr(landing_nodes, "_unreachable", lambda *args: False)
+    full = solve(problem, model=model, method="steady", points=100)
     assert quick.correction.converged and full.correction.converged
     np.testing.assert_array_equal(quick.correction.u, full.correction.u)
     assert len(quick.correction.misses) == len(full.correction.misses) - stalls
@@ -441,13 +446,13 @@ def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monke
     after 10 iterations), the next 8 nodes at once (as after that failure); the same plan
     as the solve that tries them (both end on 64 nodes), fewer iterations.  The circular
     arm's warm-up tail, 5e-4, is under the margin: it converges on its 16 nodes."""
-    from motionsketch_cli.solvers import steady
+    from motionsketch_cli.solvers import adaptive
 
     problem = load_problem(PROBLEMS / "car_parking.yaml")
-    model = compile_problem(problem)
-    quick = solve(problem, compiled=model, method="steady", points=100)
-    monkeypatch.setattr(steady, "WARM_ABANDON", np.inf)
-    full = solve(problem, compiled=model, method="steady", points=100)
+    model = build(problem)
+    quick = solve(problem, model=model, method="steady", points=100)
+    monkeypatch.setattr(adaptive, "WARM_ABANDON", np.inf)
+    full = solve(problem, model=model, method="steady", points=100)
     monkeypatch.undo()
     assert quick.status == full.status == Status.FINISHED
     assert quick.spectral.tried[0] == full.spectral.tried[0] == 16
@@ -462,7 +467,7 @@ def test_the_refinements_line_fit_is_polyfits_and_the_resampling_the_interpolati
     """next_nodes' closed-form line through the coefficients' log decay is np.polyfit's
     degree-1 fit; the cached prolongation is the barycentric interpolation to the finer
     nodes (and read-only, being shared)."""
-    from motionsketch_cli.solvers.steady import _line
+    from motionsketch_cli.solvers.adaptive import _line
 
     rng = np.random.default_rng(5)
     for M in (8, 16, 24, 40):

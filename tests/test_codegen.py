@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import compile_problem, problem_from_text, solve
-from motionsketch_cli.spec.problem import RESERVED
+from motionsketch_cli.spec.sections import RESERVED
 
 from .conftest import PROBLEMS
 

@@ -19,6 +19,7 @@ from motionsketch_cli.backends.symbolic import geometry
 from motionsketch_cli.model import connection
 
 from .conftest import DRIFTLESS
+from .helpers import build
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = DRIFTLESS  # drift problems: tests/test_drift.py
@@ -34,15 +35,26 @@ SQUARE = [p for p in PROBLEM_FILES if load_problem(p).form != "projector"]
 
 
 @pytest.fixture(scope="module", params=SQUARE, ids=lambda p: p.stem)
-def compiled(request):
-    return compile_problem(load_problem(request.param))
+def case(request):
+    problem = load_problem(request.param)
+    return problem, build(problem)
 
 
-def _points(compiled, M=6, spread=0.05, seed=0):
+@pytest.fixture
+def problem(case):
+    return case[0]
+
+
+@pytest.fixture
+def compiled(case):
+    return case[1]
+
+
+def _points(problem, compiled, M=6, spread=0.05, seed=0):
     """M random states near the sketch, shape (M, n)."""
     rng = np.random.default_rng(seed)
     t = rng.uniform(0.05, 0.95, M)
-    return compiled.sketch(t) + spread * rng.standard_normal((M, compiled.n))
+    return problem.sketch(t) + spread * rng.standard_normal((M, compiled.n))
 
 
 def _fd(f, x, h):
@@ -81,9 +93,9 @@ def test_shipped_problems_are_found():
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_christoffel_against_eq10_with_finite_differences(compiled, form):
+def test_christoffel_against_eq10_with_finite_differences(problem, compiled, form):
     c = dataclasses.replace(compiled, form=form)
-    x = _points(c)
+    x = _points(problem, c)
     Gamma = c.christoffel(x, K)
     assert Gamma.shape == (len(x), c.n, c.n, c.n)
     expected = _gamma_eq10(c.G(x, K), _fd(lambda y: c.G(y, K), x, 1e-5))
@@ -93,9 +105,9 @@ def test_christoffel_against_eq10_with_finite_differences(compiled, form):
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_metric_jet_against_finite_differences(compiled, form):
+def test_metric_jet_against_finite_differences(problem, compiled, form):
     c = dataclasses.replace(compiled, form=form)
-    x = _points(c, seed=1)
+    x = _points(problem, c, seed=1)
     G, dG, ddG = c.full_metric(x, K, order=2)
     n, M = c.n, len(x)
     assert G.shape == (M, n, n)
@@ -114,11 +126,11 @@ def test_metric_jet_against_finite_differences(compiled, form):
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_connection_metric_jet_against_finite_differences(compiled, form):
+def test_connection_metric_jet_against_finite_differences(problem, compiled, form):
     # connection.metric_jet itself, from the generated jet of F (compiled.metric may take
     # another route for the seed form: G = k F_c F_c^T + F_f F_f^T generated symbolically)
     fn = compiled.functions
-    x = _points(compiled, seed=5)
+    x = _points(problem, compiled, seed=5)
 
     def jet(y, order):
         parts = (fn["F"], fn["jet1"], fn["jet2"])[order](y)
@@ -142,10 +154,10 @@ def test_connection_metric_jet_against_finite_differences(compiled, form):
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_metric_jet_closed_form(compiled, form):
+def test_metric_jet_closed_form(problem, compiled, form):
     # G = F D F^T (eq. 8) or F^-T D F^-1 from F itself, D = diag(k..k, 1..1)
     c = dataclasses.replace(compiled, form=form)
-    x = _points(c, seed=2)
+    x = _points(problem, c, seed=2)
     F = c.F(x)
     D = np.diag([K] * c.m + [1.0] * c.p)
     if form == "seed":
@@ -160,13 +172,13 @@ def test_metric_jet_closed_form(compiled, form):
 
 
 @pytest.mark.parametrize("form", FORMS)
-def test_acceleration_jacobians_against_finite_differences(compiled, form):
+def test_acceleration_jacobians_against_finite_differences(problem, compiled, form):
     # the flow's Jacobians of A = Gamma(x)(p, p) = G^-1 b come from the covariant form
     # G a + b evaluated at a = -A (lagrangian.covariant_jacobians), times G^-1
     from motionsketch_cli.lagrangian import covariant_jacobians
 
     c = dataclasses.replace(compiled, form=form)
-    x = _points(c, seed=3)
+    x = _points(problem, c, seed=3)
     p = np.random.default_rng(4).standard_normal(x.shape)
     (G, dG, ddG), active = c.metric(x, K, order=2)
     A = c.acceleration(x, p, K)
@@ -207,7 +219,7 @@ def test_christoffel_matches_symbolic_derivatives_on_benchmark():
     # polynomial 4-state problem below.)
     problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
     c = compile_problem(problem)
-    geo = geometry.build_geometry(problem)
+    geo = geometry.build_geometry(problem.system, problem)
     G = geo.metric(problem.k)
     x0 = np.array([0.6, 0.5, 1.4, -0.5])
     at = dict(zip(geo.x, x0, strict=True))
@@ -237,7 +249,7 @@ goal: [1, 1, 1, 1]
 def test_christoffel_matches_geometry_christoffel_symbols():
     problem = problem_from_text(HEISENBERG)
     c = compile_problem(problem)
-    geo = geometry.build_geometry(problem)
+    geo = geometry.build_geometry(problem.system, problem)
     Gamma = geometry.christoffel_symbols(geo.metric(problem.k), geo.x)
     x0 = np.array([0.3, -0.7, 0.2, 0.9])
     at = dict(zip(geo.x, x0, strict=True))
@@ -260,9 +272,10 @@ def test_a_large_generated_metric_is_evaluated_numerically_on_few_points(name):
         NUMERIC_METRIC_POINTS,
     )
 
-    model = compile_problem(load_problem(PROBLEMS / f"{name}.yaml"))
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = build(problem)
     assert model.metric_statements > GENERATED_METRIC_MAX
-    x = model.sketch(np.linspace(0.05, 0.95, 14))
+    x = problem.sketch(np.linspace(0.05, 0.95, 14))
     (G, dG, ddG), active = model.metric(x, K, order=2)
     assert len(x) <= NUMERIC_METRIC_POINTS and list(active) == list(range(model.n))
     gen = model.functions["metric2"](x, K)
@@ -274,5 +287,5 @@ def test_a_large_generated_metric_is_evaluated_numerically_on_few_points(name):
     others = np.setdiff1d(np.arange(model.n), act)  # G does not depend on the others
     assert np.abs(dG[:, others]).max(initial=0.0) <= 1e-12 * np.abs(dG).max()
     # and on many points the generated code itself
-    many = model.sketch(np.linspace(0.0, 1.0, NUMERIC_METRIC_POINTS + 1))
+    many = problem.sketch(np.linspace(0.0, 1.0, NUMERIC_METRIC_POINTS + 1))
     assert list(model.metric(many, K, order=2)[1]) == list(act)

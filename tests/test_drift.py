@@ -28,16 +28,17 @@ import pytest
 from scipy.integrate import simpson, trapezoid
 from typer.testing import CliRunner
 
-from motionsketch_cli import compile_problem, load_problem, solve, write_result
+from motionsketch_cli import load_problem, solve, write_result
 from motionsketch_cli.backends.pinocchio.kinematics import available as kinematics_available
 from motionsketch_cli.cli.app import app
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.lagrangian import Drifted, Riemannian, lagrangian_for, residual
-from motionsketch_cli.spec.problem import problem_from_text
+from motionsketch_cli.load import problem_from_text
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import Affine, OverHorizon, control_system
 
 from .conftest import PROBLEMS
+from .helpers import build
 
 DRIFT_PROBLEMS = ("double_integrator", "dynamic_unicycle", "cart_pole", "double_pendulum",
                   "planar_quadrotor")
@@ -61,16 +62,16 @@ def shipped_model():
     def get(name: str):
         if name not in compiled:
             problem = load_problem(PROBLEMS / f"{name}.yaml")
-            compiled[name] = (problem, compile_problem(problem))
+            compiled[name] = (problem, build(problem))
         return compiled[name]
 
     return get
 
 
-def near_sketch(model, M: int = 4, seed: int = 0) -> np.ndarray:
+def near_sketch(problem, model, M: int = 4, seed: int = 0) -> np.ndarray:
     """M points a little off the sketch (as the model contract test takes them)."""
     rng = np.random.default_rng(seed)
-    return model.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
+    return problem.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
 
 
 def along(f, y: np.ndarray, axes, axis: int, eps: float = EPS) -> np.ndarray:
@@ -106,12 +107,12 @@ def energy_metric(model, x: np.ndarray, k: float) -> np.ndarray:
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_drifted_jacobians_against_finite_differences(shipped_model, name):
     problem, model = shipped_model(name)
-    assert model.has_drift and model.horizon == problem.horizon
-    chosen = lagrangian_for(model)
+    assert model.has_drift
+    chosen = lagrangian_for(model, problem.horizon)
     assert isinstance(chosen, Drifted) and chosen.horizon == problem.horizon
     rng = np.random.default_rng(3)
     n = model.n
-    x = near_sketch(model)
+    x = near_sketch(problem, model)
     p, a = rng.standard_normal(x.shape), rng.standard_normal(x.shape)
     for horizon in sorted({problem.horizon, 0.5}):  # the problem's, and one that is not 1
         lag = Drifted(model, horizon)
@@ -140,7 +141,7 @@ def test_drifted_residual_is_half_the_euler_lagrange_expression(shipped_model, n
     problem, model = shipped_model(name)
     T = problem.horizon
     rng = np.random.default_rng(4)
-    x = near_sketch(model, seed=1)
+    x = near_sketch(problem, model, seed=1)
     p, a = rng.standard_normal(x.shape), rng.standard_normal(x.shape)
 
     def w_of(y, q):
@@ -158,15 +159,15 @@ def test_drifted_residual_is_half_the_euler_lagrange_expression(shipped_model, n
     L_x = along(L, x, range(model.n), axis=-1)
     G = model.metric(x, K)[0][0]
     expected = np.einsum("nij,nj->ni", G, a) + 0.5 * d_dt - 0.5 * L_x
-    close(residual(lagrangian_for(model), x, p, a, K), expected, 1e-6)
+    close(residual(lagrangian_for(model, problem.horizon), x, p, a, K), expected, 1e-6)
 
 
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_energy_metric_and_the_action_of_the_inputs(shipped_model, name):
     # G = F^-T D F^-1 with F = [F_c F_d] (the mechanical form's blockdiag(k I, M W M) is
     # this too); a velocity beside the drift that the inputs make, w = F_d u, costs |u|^2
-    _, model = shipped_model(name)
-    x = near_sketch(model, seed=2)
+    problem, model = shipped_model(name)
+    x = near_sketch(problem, model, seed=2)
     for k in (K, 7.0):
         G = model.metric(x, k)[0][0]
         close(G, energy_metric(model, x, k), 1e-10)
@@ -199,16 +200,16 @@ BROCKETT_ZERO_DRIFT = BROCKETT.replace("metric:", "drift: {x1: 0, x3: 0}\nmetric
 @pytest.fixture(scope="module")
 def brockett_pair():
     plain, drifted = problem_from_text(BROCKETT), problem_from_text(BROCKETT_ZERO_DRIFT)
-    return plain, compile_problem(plain), drifted, compile_problem(drifted)
+    return plain, build(plain), drifted, build(drifted)
 
 
 def test_zero_drift_gives_the_riemannian_residual(brockett_pair):
-    _, plain, _, drifted = brockett_pair
+    problem, plain, _, drifted = brockett_pair
     assert not plain.has_drift and drifted.has_drift
     assert isinstance(lagrangian_for(drifted), Drifted)
     assert isinstance(lagrangian_for(plain), Riemannian)
     rng = np.random.default_rng(6)
-    x = near_sketch(plain, M=6)
+    x = near_sketch(problem, plain, M=6)
     p, a = rng.standard_normal(x.shape), rng.standard_normal(x.shape)
     for k in (100.0, K):
         geodesic = Riemannian(plain).linearise(x, p, a, k)
@@ -222,8 +223,8 @@ def test_zero_drift_gives_the_riemannian_residual(brockett_pair):
 
 def test_zero_drift_solves_like_the_driftless_problem(brockett_pair):
     plain_problem, plain, drifted_problem, drifted = brockett_pair
-    a = solve(plain_problem, compiled=plain)
-    b = solve(drifted_problem, compiled=drifted)
+    a = solve(plain_problem, model=plain)
+    b = solve(drifted_problem, model=drifted)
     assert a.settings == b.settings  # the same explicit solver settings
     assert str(a.status) == str(b.status) == "finished"
     assert a.corrected is not None and b.corrected is not None
@@ -256,8 +257,8 @@ def test_zero_drift_solves_like_the_driftless_problem(brockett_pair):
 
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_drift_jet_against_finite_differences(shipped_model, name):
-    _, model = shipped_model(name)
-    x = near_sketch(model, M=5, seed=7)
+    problem, model = shipped_model(name)
+    x = near_sketch(problem, model, M=5, seed=7)
     n = model.n
     (f0,), active = model.drift(x, 0)
     (f0b, df0), active1 = model.drift(x, 1)
@@ -284,7 +285,7 @@ def test_affine_system_jacobians_and_round_trip(shipped_model, name):
     n, p = system.n, system.p
     assert (n, p) == (model.n, model.p) and system.names == tuple(model.field_names)
     rng = np.random.default_rng(8)
-    x = near_sketch(model, M=5, seed=9)
+    x = near_sketch(problem, model, M=5, seed=9)
     u = rng.standard_normal((5, p))
     f, f_x, f_u = system.linearised(x, u)
     # xdot = f0 + F_d u, written out from the model's drift and frame
@@ -313,7 +314,7 @@ def test_affine_system_jacobians_and_round_trip(shipped_model, name):
     close(g_u, along(lambda c: over.velocity(x, c), u, range(p), axis=-1), 1e-6)
     np.testing.assert_allclose(g, T * f, rtol=1e-13, atol=1e-13)
     # what the pipeline drives: Affine, over the horizon where T != 1
-    chosen = control_system(model)
+    chosen = control_system(model, problem.horizon)
     if problem.horizon == 1.0:
         assert isinstance(chosen, Affine)
     else:
@@ -323,9 +324,9 @@ def test_affine_system_jacobians_and_round_trip(shipped_model, name):
 
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_accessibility_is_what_is_checked_with_drift(shipped_model, name):
-    _, model = shipped_model(name)
+    problem, model = shipped_model(name)
     t = np.linspace(0.0, 1.0, 50)
-    chow = controllability(model, control_system(model), model.sketch(t), t)
+    chow = controllability(model, control_system(model, problem.horizon), problem.sketch(t), t)
     assert chow.test == "accessibility"
     assert chow.controllable
     assert "accessibility rank condition" in chow.summary()
@@ -370,7 +371,7 @@ solver: {method: steady, points: 60, landing: change}
 def test_mechanical_pendulum_is_the_hand_written_control_affine_system():
     mech_problem = problem_from_text(PENDULUM)
     hand_problem = problem_from_text(PENDULUM_BY_HAND)
-    mech, hand = compile_problem(mech_problem), compile_problem(hand_problem)
+    mech, hand = build(mech_problem), build(hand_problem)
     assert mech.has_drift and mech.form == "energy" and mech.field_names == ("tau_th",)
     rng = np.random.default_rng(10)
     x = np.column_stack([rng.uniform(-np.pi, np.pi, 8), rng.normal(0, 2, 8)])
@@ -390,10 +391,10 @@ def test_mechanical_pendulum_is_the_hand_written_control_affine_system():
     np.testing.assert_allclose(G[:, 0, 0], 100.0, rtol=1e-12)
     np.testing.assert_allclose(G[:, 0, 1], 0.0, atol=1e-12)
     # the default sketch of the mechanical form is the hand file's cosine blend: one solve
-    np.testing.assert_allclose(mech.sketch(np.linspace(0, 1, 9)),
-                               hand.sketch(np.linspace(0, 1, 9)), rtol=0, atol=1e-12)
-    a = solve(mech_problem, compiled=mech)
-    b = solve(hand_problem, compiled=hand)
+    np.testing.assert_allclose(mech_problem.sketch(np.linspace(0, 1, 9)),
+                               hand_problem.sketch(np.linspace(0, 1, 9)), rtol=0, atol=1e-12)
+    a = solve(mech_problem, model=mech)
+    b = solve(hand_problem, model=hand)
     np.testing.assert_allclose(a.path, b.path, rtol=0, atol=1e-8)
     np.testing.assert_allclose(a.corrected.u, b.corrected.u, rtol=0,
                                atol=1e-7 * np.abs(b.corrected.u).max())
@@ -461,7 +462,7 @@ def double_integrator(shipped_model):
     def get(discretisation: str, k: float = K):
         key = (discretisation, k)
         if key not in solved:
-            solved[key] = solve(problem, compiled=model, method="steady",
+            solved[key] = solve(problem, model=model, method="steady",
                                 discretisation=discretisation, k=k)
         return solved[key]
 
@@ -516,7 +517,7 @@ SWING_UP_OPTIMA = {"cart_pole": 57.97, "double_pendulum": 45.77}
 @pytest.mark.parametrize("name", sorted(SWING_UP_OPTIMA))
 def test_the_swing_ups_land_on_the_goal_near_the_optimum(shipped_model, name):
     problem, model = shipped_model(name)
-    s = solve(problem, compiled=model)
+    s = solve(problem, model=model)
     assert s.status is Status.FINISHED
     landed = s.corrected.errors
     # the followed path on the controls' knots, extrapolated: its error estimated and small
@@ -550,11 +551,11 @@ def test_horizon_rescales_time_and_controls_of_a_driftless_plan(tmp_path):
     assert (one.horizon, two.horizon) == (1.0, 2.0)
     # the stored sketch is in the fraction t/T: the two files give the same curve
     s = np.linspace(0, 1, 11)
-    np.testing.assert_allclose(two.sketch_at(s), one.sketch_at(s), rtol=0, atol=1e-12)
-    a = solve(one, compiled=compile_problem(one))
-    b = solve(two, compiled=compile_problem(two))
+    np.testing.assert_allclose(two.sketch(s), one.sketch(s), rtol=0, atol=1e-12)
+    a = solve(one, model=build(one))
+    b = solve(two, model=build(two))
     assert str(a.status) == str(b.status) == "finished"
-    assert not a.compiled.has_drift and b.compiled.horizon == 2.0
+    assert not a.model.has_drift and b.problem.horizon == 2.0
     # the path in t/T is the same geodesic; the controls of x(t/T) are 1/T of x(t)'s
     np.testing.assert_allclose(b.path, a.path, rtol=0, atol=1e-8)
     np.testing.assert_allclose(b.controls.u, a.controls.u / 2, rtol=0,
@@ -712,7 +713,7 @@ def test_the_urdf_pendulum_is_pinocchios_dynamics(shipped_model):
     assert model.state_names == ("joint1", "joint2", "joint1_dot", "joint2_dot")
     assert model.field_names == ("tau_joint1", "tau_joint2") and model.has_drift
     pm, data = model.kinematics.model, model.kinematics.data
-    x = near_sketch(model, 5)
+    x = near_sketch(problem, model, 5)
     f = model.drift(x)[0][0]
     F = model.frame(x)[0]
     G = model.metric(x, K)[0][0]
@@ -734,7 +735,7 @@ def test_the_urdf_pendulum_lands_its_lift(shipped_model):
     """The shipped lift (hanging to horizontal in 1 s) plans and lands on the goal, its
     controls integrated through Pinocchio's forward dynamics."""
     problem, model = shipped_model("double_pendulum_urdf")
-    solution = solve(problem, compiled=model)
+    solution = solve(problem, model=model)
     assert solution.status == Status.FINISHED, solution.message
     assert solution.controls.errors.final_state_error < 1e-2  # the pure GHF's, O(1/k)
     assert solution.corrected.errors.final_state_error < 1e-6
@@ -773,7 +774,7 @@ def test_mechanics_checks_are_numeric_and_bounded():
     the velocities (though it looks like one term by term), and too many coordinates are
     refused by field; the checks evaluate at random points (no symbolic simplify)."""
     from motionsketch_cli.errors import ProblemValueError
-    from motionsketch_cli.spec.problem import problem_from_text
+    from motionsketch_cli.load import problem_from_text
 
     base = """\
 state: [a, b, a_dot, b_dot]
@@ -785,7 +786,7 @@ start: {a: 0, b: 0, a_dot: 0, b_dot: 0}
 goal: {a: 1, b: 0, a_dot: 0, b_dot: 0}
 """
     symmetric = problem_from_text(base.replace("MIXED", "cos(a)"), "m.yaml")
-    assert symmetric.mechanics.n_q == 2
+    assert symmetric.system.mechanics.n_q == 2
     # sin(a)**2 + cos(a)**2 - 1 + cos(a) equals cos(a): symmetric, though written otherwise
     problem_from_text(base.replace("MIXED", "sin(a)**2 + cos(a)**2 - 1 + cos(a)"), "m.yaml")
     with pytest.raises(ProblemValueError) as info:

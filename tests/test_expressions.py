@@ -614,7 +614,7 @@ def test_the_guard_of_atan2_excludes_its_branch_cut():
     """atan2(y, x) is smooth off the half-line {y = 0, x <= 0}; there it jumps by 2 pi."""
     import numpy as np
 
-    from motionsketch_cli.spec.problem import guard_violated
+    from motionsketch_cli.spec.sections import guard_violated
 
     (kind, g, _), = guards(parse("atan2(y, x)", SYMBOLS))
     f = sp.lambdify((x, y), g, "numpy")
@@ -652,7 +652,7 @@ def test_abs_and_sign_compile_where_smooth(problems_dir, entry):
     """A field with abs or sign once never compiled (codegen could not print sign's
     derivative), even where it is smooth."""
     from motionsketch_cli import problem_from_text
-    from motionsketch_cli.backends.symbolic.generated import compile_problem
+    from motionsketch_cli.load import compile_problem
 
     text = (problems_dir / "unicycle_parallel_park.yaml").read_text()
     text = text.replace("v: [cos(theta), sin(theta), 0]", f"v: [cos(theta), sin(theta), "
@@ -662,6 +662,6 @@ def test_abs_and_sign_compile_where_smooth(problems_dir, entry):
 
 def test_module_constants_are_consistent():
     assert expressions.RESERVED == frozenset(expressions.FUNCTIONS) | {"pi", "E"}
-    from motionsketch_cli.spec.problem import RESERVED
+    from motionsketch_cli.spec.sections import RESERVED
 
     assert RESERVED == expressions.RESERVED

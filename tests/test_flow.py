@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from motionsketch_cli import compile_problem, load_problem, problem_from_text
+from motionsketch_cli import load_problem, problem_from_text
 from motionsketch_cli.model import connection
 
 from .conftest import DRIFTLESS
-from .helpers import discretisation, fd_jacobian, flow_of, perturbed, sketch_on
+from .helpers import build, fd_jacobian, flow_of, method_of_lines, perturbed, sketch_on
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 PROBLEM_FILES = DRIFTLESS  # drift problems: tests/test_drift.py
@@ -36,19 +36,19 @@ def _laplacian(M, n, h):
 @pytest.mark.parametrize("path", PROBLEM_FILES, ids=lambda p: p.stem)
 def test_jacobian_against_finite_differences_of_rhs(path):
     problem = load_problem(path)
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     N, n = 12, compiled.n
-    disc = discretisation(compiled, problem, N)
+    lines = method_of_lines(compiled, problem, N)
     rng = np.random.default_rng(7)
-    v = sketch_on(compiled, problem, N)
+    v = sketch_on(problem, N)
     v[1:-1] = perturbed(problem, v[1:-1], 0.02 * rng.standard_normal(v[1:-1].shape))
     y = v[1:-1].ravel()
-    f = disc.rhs(0.0, y)
+    f = lines.rhs(y, problem.k)
     assert f.shape == y.shape == ((N - 2) * n,)
-    J = disc.jacobian(0.0, y)
+    J = lines.jacobian(y, problem.k)
     assert J.shape == (len(y), len(y))
     J = J.toarray()
-    J_fd = fd_jacobian(lambda z: disc.rhs(0.0, z), y)
+    J_fd = fd_jacobian(lambda z: lines.rhs(z, problem.k), y)
     assert np.abs(J - J_fd).max() < 1e-6 * np.abs(J_fd).max()
     # the Laplacian dominates J for the arm; compare the Christoffel part on its own scale
     L = _laplacian(N - 2, n, 1.0 / (N - 1))
@@ -77,7 +77,7 @@ solver: {points: 101, s_max: 2, snapshots: 21}
 @pytest.fixture(scope="module")
 def flat():
     problem = problem_from_text(FLAT)
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     return problem, compiled, flow_of(compiled, problem)
 
 
@@ -155,12 +155,12 @@ def test_snapshots(flat):
 
 def test_snapshots_of_the_arm():
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     result = flow_of(compiled, problem, points=40, s_max=0.5, snapshots=6)
     assert result.status == "finished", result.message
     assert result.success
     assert_allclose(result.s, [0.0, 0.1, 0.2, 0.3, 0.4, 0.5], rtol=1e-12, atol=0)
-    assert_allclose(result.v[0], sketch_on(compiled, problem, 40), rtol=0, atol=0)
+    assert_allclose(result.v[0], sketch_on(problem, 40), rtol=0, atol=0)
     assert_allclose(result.v[:, 0], np.broadcast_to(problem.start, (6, 4)), rtol=0, atol=1e-12)
     assert_allclose(result.v[:, -1], np.broadcast_to(problem.goal, (6, 4)), rtol=0, atol=1e-12)
     # the flow moves the curve: each snapshot differs from the one before
@@ -201,11 +201,11 @@ def _assert_failed_but_kept(result, settings, start, goal):
 
 def test_flow_onto_rank_loss_stops_with_a_status():
     problem = problem_from_text(SKEW)
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     # the sketch itself is harmless: x = 1 all along
-    assert connection.rank_measure(compiled.F(compiled.sketch(np.linspace(0, 1, 41)))).min() > 0.7
+    assert connection.rank_measure(compiled.F(problem.sketch(np.linspace(0, 1, 41)))).min() > 0.7
     result = flow_of(compiled, problem)
-    _assert_failed_but_kept(result, problem.solver, compiled.start, compiled.goal)
+    _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     assert result.status in ("rank_lost", "integrator_failed", "diverged")
     # it stopped because the curve reached the singular set x = 0 (measured: x = 1.2e-8 at
     # s = 0.024, with BDF failing on "step size less than spacing between numbers")
@@ -218,7 +218,7 @@ def test_the_same_endpoints_closer_together_finish():
     # control for the test above: with goal (1, 3) the flow settles on a geodesic that dips
     # only to x = 0.09 (measured; its length in G, 1.99, is the same at s = 5, 20 and 80)
     problem = problem_from_text(SKEW.replace("goal: [1, 10]", "goal: [1, 3]"))
-    result = flow_of(compile_problem(problem), problem)
+    result = flow_of(build(problem), problem)
     assert result.status == "finished", result.message
     assert np.abs(result.path[:, 0]).min() > 1e-2
 
@@ -241,7 +241,7 @@ solver: {points: 41, s_max: 5, snapshots: 51, integrator: Radau}
 
 def test_escaping_flow_with_singular_metric_stops_with_a_status():
     problem = problem_from_text(GAUSS)
-    result = flow_of(compile_problem(problem), problem)
+    result = flow_of(build(problem), problem)
     _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     # measured: "rank_lost", the metric became singular near s = 0.0146 (Radau)
     assert result.status in ("rank_lost", "diverged", "integrator_failed")
@@ -252,7 +252,7 @@ def test_escaping_flow_with_bdf_stops_with_a_status():
     # with BDF the Jacobian turns NaN as G underflows and scipy's splu raises RuntimeError
     # ("Factor is exactly singular"), which solve_flow must turn into a status, not let escape
     problem = problem_from_text(GAUSS.replace("integrator: Radau", "integrator: BDF"))
-    result = flow_of(compile_problem(problem), problem)
+    result = flow_of(build(problem), problem)
     _assert_failed_but_kept(result, problem.solver, problem.start, problem.goal)
     assert result.status in ("rank_lost", "diverged", "integrator_failed")
 
@@ -260,6 +260,6 @@ def test_escaping_flow_with_bdf_stops_with_a_status():
 def test_a_flow_that_crawls_stops_at_max_steps_with_a_status():
     # k = 1e10 on six points makes BDF crawl (26,000 steps in 40 s without a limit)
     problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
-    flow = flow_of(compile_problem(problem), problem, k=1e10, points=6, max_steps=300)
+    flow = flow_of(build(problem), problem, k=1e10, points=6, max_steps=300)
     assert flow.status == "stalled" and "max_steps" in flow.message
     assert flow.steps == 300 and np.isfinite(flow.v).all() and flow.s[-1] > 0

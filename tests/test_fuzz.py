@@ -484,7 +484,8 @@ GENTLE = [rename_states, delete_key, retype, hostile_expression, other_expressio
 @example(text=SHIPPED["unicycle_obstacle"].replace("barrier: {c: 1, p: 2}",
                                                    "barrier: {c: 0, p: 2}"))
 def test_compiling_a_loaded_problem_is_a_compiled_problem_or_a_problem_error(text, workdir):
-    from motionsketch_cli.backends.symbolic.generated import CompiledProblem, compile_problem
+    from motionsketch_cli.load import compile_problem
+    from motionsketch_cli.model.base import Model
 
     problem = check_load(text, workdir)
     assume(problem is not None)
@@ -497,7 +498,7 @@ def test_compiling_a_loaded_problem_is_a_compiled_problem_or_a_problem_error(tex
         assert str(exc).startswith(SOURCE), str(exc)
     else:
         note("compiled")
-        assert isinstance(compiled, CompiledProblem)
+        assert isinstance(compiled, Model)
         assert compiled.state_names == problem.state_names
     finally:
         assert list(workdir.iterdir()) == []
@@ -508,7 +509,7 @@ def test_renamed_states_compile_to_the_same_geometry():
     """x0, x1, x2 as user names must not chain into the generated code's own x0, x1, ..."""
     import numpy as np
 
-    from motionsketch_cli.backends.symbolic.generated import compile_problem
+    from motionsketch_cli.load import compile_problem
 
     original = compile_problem(problem_from_text(SHIPPED["brockett"], SOURCE))
     renamed = compile_problem(problem_from_text(BROCKETT_RENAMED, SOURCE))
@@ -516,9 +517,10 @@ def test_renamed_states_compile_to_the_same_geometry():
     np.testing.assert_array_equal(original.F(x), renamed.F(x))
     np.testing.assert_array_equal(original.G(x, 300.0), renamed.G(x, 300.0))
     # a permutation of x0.. over the arm's states: F's rows follow the state order
-    arm = compile_problem(problem_from_text(SHIPPED["two_link_benchmark"], SOURCE))
+    arm_problem = problem_from_text(SHIPPED["two_link_benchmark"], SOURCE)
+    arm = compile_problem(arm_problem)
     permuted = compile_problem(problem_from_text(ARM_RENAMED, SOURCE))
-    v = arm.sketch(np.linspace(0, 1, 9))
+    v = arm_problem.sketch(np.linspace(0, 1, 9))
     np.testing.assert_allclose(arm.q(v), permuted.q(v), atol=1e-12)
     np.testing.assert_allclose(np.abs(np.linalg.det(arm.G(v, 300.0))),
                                np.abs(np.linalg.det(permuted.G(v, 300.0))), rtol=1e-9)

@@ -22,7 +22,7 @@ def _zero(M: sp.Matrix) -> bool:
 
 def _benchmark():
     problem = load_problem(PROBLEMS / "two_link_benchmark.yaml")
-    return problem, geometry.build_geometry(problem)
+    return problem, geometry.build_geometry(problem.system, problem)
 
 
 def test_benchmark_fields_are_orthogonal():
@@ -159,7 +159,7 @@ def test_christoffel_non_diagonal_metric():
 
 def test_clear_denominators_vertical_null_space():
     problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
-    Fc = geometry.inadmissible_covectors(problem)
+    Fc = geometry.inadmissible_covectors(problem.system)
     assert Fc.shape == (4, 3)
     (raw,) = Fc.T.nullspace(simplify=True)
     # the test is only worth something if the raw basis has a denominator to clear
@@ -171,7 +171,7 @@ def test_clear_denominators_vertical_null_space():
     assert _zero(w * raw.T - raw * w.T)
     assert not _zero(w)
     # and (up to trigonometric identities) the field shipped in the problem file
-    _, shipped = problem.vector_fields[0]
+    _, shipped = problem.system.vector_fields[0]
     assert sp.simplify(w - sp.Matrix(shipped)) == sp.zeros(4, 1)
 
 

@@ -21,7 +21,9 @@ start-up tests run ``python -m motionsketch_cli`` in a subprocess.
 from __future__ import annotations
 
 import errno
+import functools
 import json
+import math
 import os
 import re
 import resource
@@ -794,18 +796,35 @@ MSKETCH_SCRIPT = Path(PY).parent / "msketch"  # the console script of the venv
 ENTRIES = {"python -m": [PY, "-m", "motionsketch_cli"], "msketch": [str(MSKETCH_SCRIPT)]}
 
 
+@functools.cache
+def interpreter_start_s() -> float:
+    """How long this machine's Python takes to start and import the package's entry point
+    (the best of three): before that no handler of ours can be in place, and a Ctrl-C then is
+    Python's own to report."""
+    best = math.inf
+    for _ in range(3):
+        begin = time.perf_counter()
+        subprocess.run([PY, "-c", "import motionsketch_cli.__main__"], check=True,
+                       capture_output=True)
+        best = min(best, time.perf_counter() - begin)
+    return best
+
+
 @pytest.mark.parametrize("entry", ENTRIES)
-@pytest.mark.parametrize("delay", [0.1, 0.2, 0.4, 0.8])
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.3, 0.7])
 def test_ctrl_c_during_start_up_is_one_line(tmp_path, delay, entry):
+    """A Ctrl-C at any moment of the command's own start-up (its imports, its loading):
+    ``delay`` seconds after the interpreter is up, whatever the machine's speed."""
     if entry == "msketch" and not MSKETCH_SCRIPT.is_file():
         pytest.skip("no msketch console script beside the interpreter")
     shutil.copy(PROBLEMS / "car_parking.yaml", tmp_path / "car.yaml")
+    started = interpreter_start_s()
     process = subprocess.Popen(
         [*ENTRIES[entry], "solve", "car.yaml", "-o", "out/car.h5", "-q"],
         cwd=tmp_path, env=subprocess_env(tmp_path), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(delay)
+        time.sleep(1.5 * started + delay)
         ended_before = process.poll() is not None
         if not ended_before:
             process.send_signal(signal.SIGINT)
@@ -949,8 +968,8 @@ def load_problem_cached(*args, **kwargs):
     raise ProblemValueError("`0.3*sin(2*pi*t)` is undefined", source="p.yaml",
                             field="sketch.phi", line=3)
 
-import motionsketch_cli.spec.problem as problem
-cache.load_problem_cached = problem.load_problem = load_problem_cached  # solve's and check's
+import motionsketch_cli.load as load
+cache.load_problem_cached = load.load_problem = load_problem_cached  # solve's and check's
 from motionsketch_cli.__main__ import main
 sys.exit(main(["%s", "p.yaml"]))
 """

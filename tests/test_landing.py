@@ -21,7 +21,7 @@ def test_unicycle_lands_with_quadratic_convergence(shipped):
     # the landed controls, integrated independently (DOP853 through the cubic spline), land
     assert s.corrected.errors.final_state_error < 1e-8
     assert np.abs(s.corrected.followed - s.correction.x).max() < 1e-7  # grid path = real path
-    assert s.correction.x[-1] == pytest.approx(s.compiled.goal, abs=1e-12)
+    assert s.correction.x[-1] == pytest.approx(s.problem.goal, abs=1e-12)
 
 
 @pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical",

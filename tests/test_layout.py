@@ -89,13 +89,13 @@ def test_stage_stats_are_stored_under_their_own_names(shipped, tmp_path):
 
 
 def test_a_cached_load_is_the_uncached_problem(small_arm, tmp_path, monkeypatch):
-    from motionsketch_cli.io.cache import CACHE_ENV, load_problem_cached
-    from motionsketch_cli.spec.settings import resolve_settings
+    from motionsketch_cli.io.cache import load_problem_cached
+    from motionsketch_cli.spec.settings import CACHE_ENV, resolve_settings
 
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     cold, _ = load_problem_cached(small_arm)
     warm, compiled = load_problem_cached(small_arm)
-    assert compiled.cached and not warm.symbolic
+    assert compiled.cached and warm.system is None
     for key in ("name", "state_names", "k", "form", "solver", "barrier", "source", "text",
                 "lines", "description"):
         assert getattr(warm, key) == getattr(cold, key), key

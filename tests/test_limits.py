@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from motionsketch_cli.io.cache import CACHE_ENV
 from motionsketch_cli.spec import limits
+from motionsketch_cli.spec.settings import CACHE_ENV
 
 from .conftest import PROBLEMS, ROOT
 

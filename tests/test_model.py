@@ -1,7 +1,7 @@
-"""The contract of the Model protocol (model.py), which every implementation must pass.
+"""The contract of the Model base class (model/base.py), which every implementation passes.
 
-The numeric stages see a robot only through :class:`motionsketch_cli.model.Model`; a new
-backend (Pinocchio, next) is added by passing this test.  Parametrised over the shipped
+The numeric stages see a robot only through :class:`motionsketch_cli.model.base.Model`; a new
+backend is added by passing this test.  Parametrised over the shipped
 problems (every metric form: seed, energy, projector, with and without fields and
 obstacles).  Each jet's order 1 and 2 are checked against central differences of the
 order below; derivative axes left out (inactive states) must really be inactive.
@@ -12,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem
+from motionsketch_cli import load_problem
 from motionsketch_cli.model.base import Model, second_by_differences
 
 from .conftest import PROBLEMS
+from .helpers import build
 
 NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 K = 300.0
@@ -23,13 +24,24 @@ EPS = 1e-5
 
 
 @pytest.fixture(scope="module", params=NAMES)
-def model(request):
-    return compile_problem(load_problem(PROBLEMS / f"{request.param}.yaml"))
+def shipped_model(request):
+    problem = load_problem(PROBLEMS / f"{request.param}.yaml")
+    return problem, build(problem)
 
 
-def points(model, M=5, seed=0):
+@pytest.fixture
+def problem(shipped_model):
+    return shipped_model[0]
+
+
+@pytest.fixture
+def model(shipped_model):
+    return shipped_model[1]
+
+
+def points(problem, model, M=5, seed=0):
     rng = np.random.default_rng(seed)
-    return model.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
+    return problem.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
 
 
 def along(f, x, axes):
@@ -54,7 +66,7 @@ def close(actual, expected, rtol=1e-6):
     assert np.abs(actual - expected).max() <= rtol * scale
 
 
-def test_it_is_a_model(model):
+def test_it_is_a_model(problem, model):
     assert isinstance(model, Model)
     # exact to order 2 (generated code) or to order 1 with order 2 by the documented
     # differences (Pinocchio); either way every order is checked against differences below
@@ -63,8 +75,8 @@ def test_it_is_a_model(model):
     assert model.m + model.p == model.n or model.p == 0  # square F, or covectors alone
 
 
-def test_frame_jet(model):
-    x = points(model)
+def test_frame_jet(problem, model):
+    x = points(problem, model)
     F, dF, ddF = model.frame(x, order=2)
     n, cols = model.n, model.m + model.p
     assert F.shape == (len(x), n, cols) and dF.shape == (len(x), n, n, cols)
@@ -74,10 +86,10 @@ def test_frame_jet(model):
     close(ddF, along(lambda y: model.frame(y, 1)[1], x, range(n)))
 
 
-def test_drift_jet(model):
+def test_drift_jet(problem, model):
     """f0's jet (issue 12) against differences, its inactive states really inactive; a
     driftless model's drift is zero with no active states."""
-    x = points(model, seed=5)
+    x = points(problem, model, seed=5)
     (f, df, ddf), active = model.drift(x, order=2)
     n, r = model.n, len(active)
     assert f.shape == (len(x), n) and df.shape == (len(x), r, n)
@@ -93,8 +105,8 @@ def test_drift_jet(model):
         assert np.abs(along(lambda y: model.drift(y)[0][0], x, inactive)).max() < 1e-8
 
 
-def test_covector_jet(model):
-    x = points(model, seed=1)
+def test_covector_jet(problem, model):
+    x = points(problem, model, seed=1)
     (A, dA, ddA), active = model.covectors(x, order=2)
     assert A.shape == (len(x), model.n, model.m)
     np.testing.assert_allclose(A, model.frame(x)[0][..., : model.m], rtol=1e-14, atol=1e-14)
@@ -105,8 +117,8 @@ def test_covector_jet(model):
         assert np.abs(along(lambda y: model.covectors(y)[0][0], x, inactive)).max() < 1e-9
 
 
-def test_metric_jet(model):
-    x = points(model, seed=2)
+def test_metric_jet(problem, model):
+    x = points(problem, model, seed=2)
     (G, dG, ddG), active = model.metric(x, K, order=2)
     n, r = model.n, len(active)
     assert G.shape == (len(x), n, n) and dG.shape == (len(x), r, n, n)
@@ -123,12 +135,12 @@ def test_metric_jet(model):
     np.testing.assert_allclose(G, G1 + (K - 1) * (G2 - G1), rtol=1e-9, atol=1e-9)
 
 
-def test_barrier_jet(model):
+def test_barrier_jet(problem, model):
     """The obstacle factor's jet (the optional ``barrier(x)``, over all n states) against
     differences, and the metric it multiplies: G_b = beta G."""
     if not model.has_barrier:
         return
-    x = points(model, seed=6)
+    x = points(problem, model, seed=6)
     b, db, ddb = model.barrier(x)
     n = model.n
     assert b.shape == (len(x),) and db.shape == (len(x), n) and ddb.shape == (len(x), n, n)
@@ -137,16 +149,16 @@ def test_barrier_jet(model):
     close(ddb, along(lambda y: model.barrier(y)[1], x, range(n)))
 
 
-def test_constraints_and_brackets(model):
-    x = points(model, seed=3)
+def test_constraints_and_brackets(problem, model):
+    x = points(problem, model, seed=3)
     assert model.q(x).shape == (len(x), model.n_holonomic)
     B = model.brackets(x)
     assert B.shape[:2] == (len(x), model.n) and B.shape[2] == len(model.bracket_depths)
     assert all(0 <= d <= model.lie_depth for d in model.bracket_depths)
 
 
-def test_the_second_derivative_fallback_matches_the_exact_jet(model):
-    x = points(model, seed=4)
+def test_the_second_derivative_fallback_matches_the_exact_jet(problem, model):
+    x = points(problem, model, seed=4)
     (_, _, ddG), active = model.metric(x, K, order=2)
     filled = second_by_differences(lambda y: model.metric(y, K, 1)[0], x, active)
     close(filled, ddG, rtol=1e-6)
@@ -154,7 +166,8 @@ def test_the_second_derivative_fallback_matches_the_exact_jet(model):
 
 def test_the_contract_catches_a_wrong_jet():
     """A model whose first derivatives are off by 1 % fails the metric check."""
-    compiled = compile_problem(load_problem(PROBLEMS / "two_link_vertical.yaml"))
+    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
+    compiled = build(problem)
 
     class Skewed:
         def __getattr__(self, name):
@@ -165,4 +178,4 @@ def test_the_contract_catches_a_wrong_jet():
             return (jet[0], *(1.01 * d for d in jet[1:])), active
 
     with pytest.raises(AssertionError):
-        test_metric_jet(Skewed())
+        test_metric_jet(problem, Skewed())

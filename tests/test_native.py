@@ -1,6 +1,6 @@
-"""The native geodesic terms (:mod:`motionsketch_cli.native`): the same numbers as the numpy
-path, a library that is rebuilt where it is torn, and the numpy path wherever no library
-can be had."""
+"""The native code (:mod:`motionsketch_cli.native`): the same numbers as the numpy path, a
+library that is rebuilt where it is torn, the numpy path wherever no library can be had, and
+C sources that compile cleanly under ``-Wall -Werror``."""
 
 from __future__ import annotations
 
@@ -11,12 +11,15 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
+from motionsketch_cli import load_problem, problem_from_text, solve
 from motionsketch_cli.backends.symbolic.codegen import _native_table
+from motionsketch_cli.discretise.chebyshev import ChebyshevGrid
 from motionsketch_cli.lagrangian import ProjectorRiemannian, Riemannian
 from motionsketch_cli.native import lib as native
+from motionsketch_cli.spec.settings import NATIVE_ENV, NativeOptions, native_options
 
 from .conftest import PROBLEMS
+from .helpers import build
 
 #: The shipped problems whose generated metric has a C table (the others: a projector form,
 #: a robot, a drift); on the obstacle the Lagrangian applies the barrier's factor.
@@ -27,20 +30,21 @@ needs_compiler = pytest.mark.skipif(native._compiler() is None, reason="no C com
 
 
 def _models(name: str):
-    model = compile_problem(load_problem(PROBLEMS / f"{name}.yaml"))
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = build(problem)
     fast, plain = Riemannian(model), Riemannian(model)
     plain.__dict__["native"] = None  # the numpy path
-    return model, fast, plain
+    return problem, model, fast, plain
 
 
 @needs_compiler
 @pytest.mark.parametrize("name", NATIVE)
 def test_the_native_terms_are_the_numpy_terms(name):
-    model, fast, plain = _models(name)
+    problem, model, fast, plain = _models(name)
     assert fast.native is not None
     rng = np.random.default_rng(1)
     M = 13
-    x = model.sketch(np.linspace(0.05, 0.95, M)) + 0.05 * rng.standard_normal((M, model.n))
+    x = problem.sketch(np.linspace(0.05, 0.95, M)) + 0.05 * rng.standard_normal((M, model.n))
     p, a = rng.standard_normal((M, model.n)), rng.standard_normal((M, model.n))
     for k in (1.0, 300.0):
         for got, want in zip(fast.linearise(x, p, a, k) + fast.split(x, p, k),
@@ -55,19 +59,20 @@ def _projector_model(name: str):
     if name.endswith("_obstacle"):  # a barrier's factor on top of the native terms
         text = text.replace("\nmetric:\n", "\nobstacles:\n  - {type: circle, coords: [th1, "
                             "th2], center: [0.6, 0.5], radius: 0.2}\nmetric:\n")
-    return compile_problem(problem_from_text(text, f"{name}.yaml"))
+    problem = problem_from_text(text, f"{name}.yaml")
+    return problem, build(problem)
 
 
 @needs_compiler
 @pytest.mark.parametrize("name", ["three_link_rail", "two_link_vertical", "two_link_circular",
                                   "three_link_rail_obstacle"])
 def test_the_native_projector_terms_are_the_numpy_terms(name):
-    model = _projector_model(name)
+    problem, model = _projector_model(name)
     fast, plain = ProjectorRiemannian(model), ProjectorRiemannian(model)
     plain.__dict__["native"] = None
     assert model.form == "projector" and fast.native is not None
     rng = np.random.default_rng(2)
-    x = model.sketch(np.linspace(0.05, 0.95, 11))
+    x = problem.sketch(np.linspace(0.05, 0.95, 11))
     p, a = rng.standard_normal(x.shape), rng.standard_normal(x.shape)
     for k in (1.0, 300.0):
         pairs = [*zip(fast.linearise(x, p, a, k), plain.linearise(x, p, a, k), strict=True),
@@ -84,7 +89,7 @@ def test_the_native_projector_terms_are_the_numpy_terms(name):
 def test_a_solve_without_native_code_plans_the_same(name, monkeypatch):
     problem = load_problem(PROBLEMS / f"{name}.yaml")
     fast = solve(problem, method="steady", points=100)
-    monkeypatch.setenv(native.NATIVE_ENV, "0")
+    monkeypatch.setenv(NATIVE_ENV, "0")  # read when the solve's settings are resolved
     plain = solve(problem, method="steady", points=100)
     assert fast.stats["geodesic_terms"] == "native" and plain.stats["geodesic_terms"] == "numpy"
     assert str(fast.status) == str(plain.status) == "finished"
@@ -99,9 +104,9 @@ def test_a_solve_without_native_code_plans_the_same(name, monkeypatch):
 @needs_compiler
 def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
-    model, _, plain = _models("two_link_vertical")
+    problem, model, _, plain = _models("two_link_vertical")
     native._built.cache_clear()
-    first = native.native_terms(model)
+    first = model.native_terms()
     assert first is not None
     (lib,) = (tmp_path / "native").glob("*.so")
     # torn (loading it could crash the process); put in place as a new file, the way any
@@ -111,9 +116,9 @@ def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     torn.write_bytes(lib.read_bytes()[:1000])
     os.replace(torn, lib)
     native._built.cache_clear()
-    again = native.native_terms(model)
+    again = model.native_terms()
     assert again is not None and lib.stat().st_size > 1000
-    x = model.sketch(np.linspace(0.1, 0.9, 5))
+    x = problem.sketch(np.linspace(0.1, 0.9, 5))
     p = np.ones_like(x)
     assert np.allclose(again.split(x, p, 30.0)[1], plain.split(x, p, 30.0)[1], rtol=1e-13)
     native._built.cache_clear()
@@ -122,19 +127,20 @@ def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
 def test_no_compiler_or_a_failed_build_leaves_the_numpy_path(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
     native._built.cache_clear()
-    assert native.library("this is not C") is None  # the build fails: no library
+    assert native.library("this is not C", tmp_path) is None  # the build fails: no library
     monkeypatch.setenv("CC", "no-such-compiler")
     monkeypatch.setenv("PATH", str(tmp_path))
     native._built.cache_clear()
-    model, fast, _ = _models("two_link_vertical")
+    _, model, fast, _ = _models("two_link_vertical")
     assert native._compiler() is None and fast.native is None
     native._built.cache_clear()
 
 
 def test_native_code_can_be_switched_off(monkeypatch):
-    monkeypatch.setenv(native.NATIVE_ENV, "0")
-    model, fast, _ = _models("two_link_vertical")
-    assert fast.native is None
+    monkeypatch.setenv(NATIVE_ENV, "0")  # read once, into the options the build is handed
+    assert native_options() == NativeOptions(enabled=False, folder=native_options().folder)
+    _, model, fast, _ = _models("two_link_vertical")
+    assert model.native == native_options() and fast.native is None
 
 
 @needs_compiler
@@ -148,13 +154,13 @@ def test_the_c_table_keeps_numpys_domain(tmp_path, monkeypatch):
     text = _native_table([x], ([], expressions))
     assert "cbrt" not in text
     count = len(expressions)
-    source = native._HEADER % {"table": text} + (  # the table at each point, entries 1..count
+    source = native.source("header.h") + text + (  # the table at each point, entries 1..count
         "int at_points(int M, const double *x, double *out)\n{\n"
         f"    double u[{count + 1}];\n"
         "    for (int i = 0; i < M; i++) {\n        table(x + i, u);\n"
         f"        for (int e = 0; e < {count}; e++) out[i * {count} + e] = u[e + 1];\n"
         "    }\n    return 0;\n}\n")
-    lib = native.library(source)
+    lib = native.library(source, tmp_path)
     assert lib is not None
     import ctypes
 
@@ -185,12 +191,12 @@ def test_a_table_without_a_c_form_is_left_to_numpy():
 def test_the_native_projected_system_is_the_numpy_one(name):
     from motionsketch_cli.systems import Projected
 
-    model = _projector_model(name)
+    problem, model = _projector_model(name)
     fast, plain = Projected(model), Projected(model)
     plain.__dict__["native"] = None
     assert fast.native is not None
     rng = np.random.default_rng(3)
-    x = model.sketch(np.linspace(0.05, 0.95, 12))
+    x = problem.sketch(np.linspace(0.05, 0.95, 12))
     u = rng.standard_normal(x.shape)
     pairs = [*zip(fast.linearised(x, u), plain.linearised(x, u), strict=True),
              (fast.velocity(x, u), plain.velocity(x, u)),
@@ -206,9 +212,7 @@ def test_the_native_projected_system_is_the_numpy_one(name):
 @needs_compiler
 @pytest.mark.parametrize(("M", "n"), [(5, 7), (16, 4), (24, 3), (64, 4)])
 def test_the_native_chebyshev_jacobian_is_the_numpy_one(M, n):
-    from motionsketch_cli.discretise.residual import ChebyshevGrid
-
-    grid = ChebyshevGrid(M, np.zeros(n), np.ones(n))
+    grid = ChebyshevGrid(M, np.zeros(n), np.ones(n), native_options())
     assert grid._native is not None
     rng = np.random.default_rng(M)
     Rx, Rp, G = (rng.standard_normal((M - 2, n, n)) for _ in range(3))
@@ -233,7 +237,8 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
     from typer.testing import CliRunner
 
     from motionsketch_cli.cli.app import app
-    from motionsketch_cli.io.cache import cache_dir, native_libraries
+    from motionsketch_cli.io.cache import native_libraries
+    from motionsketch_cli.spec.settings import cache_dir
 
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path / "cache"))
     native._built.cache_clear()  # as in a new process: nothing loaded yet
@@ -244,12 +249,11 @@ def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_no
                                  "--method", "steady"])
     assert solved.exit_code == 0, solved.output
     assert not native_libraries() and not any(cache_dir().rglob("*.json"))  # nothing kept
-    native.keep_libraries(False)
-    try:  # and each library is built once a process (not at every grid or Lagrangian)
-        assert native.library(native._CHEBYSHEV) is native.library(native._CHEBYSHEV)
-        assert not native_libraries()
-    finally:
-        native.keep_libraries(True)
+    # each library is built once a process (not at every grid or Lagrangian), also where
+    # none is kept (--no-cache: no folder)
+    code = native.source("chebyshev.c")
+    assert native.library(code, None) is native.library(code, None)
+    assert not native_libraries()
     import h5py
 
     with h5py.File(out) as f:
@@ -273,17 +277,17 @@ def test_the_fused_newton_matrix_is_the_separate_one(name, form):
     """One native call for the terms, the Chebyshev Jacobian, its LU (getrf through
     scipy's pointer) and Newton's step (getrs) gives the numbers of the separate steps, bit
     for bit; a matrix that is not finite raises as DenseLU does."""
-    from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
+    from motionsketch_cli.discretise.residual import CovariantSystem
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     lagrangian = form(model)
-    grid = ChebyshevGrid(16, problem.start, problem.goal)
-    system = CovariantSystem(grid, lagrangian, 300.0)
-    y = model.sketch(grid.t)[1:-1].ravel()
+    grid = ChebyshevGrid(16, problem.start, problem.goal, native_options())
+    system = CovariantSystem(grid, lagrangian)
+    y = problem.sketch(grid.t)[1:-1].ravel()
     fused = grid.linearise(lagrangian, y, 300.0, 7.0)
     assert fused is not None
-    R, blocks = system.linearisation(y)
+    R, blocks = system.linearisation(y, 300.0)
     lu = system.factorise(blocks, 7.0)
     np.testing.assert_array_equal(fused[0], R)
     for got, want in zip(fused[1], blocks, strict=True):
@@ -298,7 +302,7 @@ def test_the_fused_newton_matrix_is_the_separate_one(name, form):
     assert fused[2].residual_norm == math.sqrt(float(R @ R))
     assert fused[2].step_size == float(np.abs(lu.solve(-R)).max())
     assert lu.newton_step is None  # factors from a matrix: no residual known to step for
-    np.testing.assert_array_equal(system.linearise_blocks(y, 7.0)[0], R)  # the one Newton uses
+    np.testing.assert_array_equal(system.linearise_blocks(y, 300.0, 7.0)[0], R)  # Newton's
     bad = y.copy()
     bad[0] = np.inf
     with pytest.raises(np.linalg.LinAlgError):
@@ -331,25 +335,58 @@ def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
     """R alone in one native call at a Chebyshev grid's nodes (chord steps, line searches)
     is the fused linearisation's R bit for bit, numpy's einsum of the split to rounding; the
     tangent predictor's dR/dk at rest (R at k = 0 over -k) likewise."""
-    from motionsketch_cli.discretise.residual import ChebyshevGrid, CovariantSystem
+    from motionsketch_cli.discretise.residual import CovariantSystem
     from motionsketch_cli.lagrangian import residual
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     lagrangian = Riemannian(model)
-    grid = ChebyshevGrid(24, problem.start, problem.goal)
+    grid = ChebyshevGrid(24, problem.start, problem.goal, native_options())
+    system = CovariantSystem(grid, lagrangian)
     rng = np.random.default_rng(4)
     for k in (30.0, 1000.0):
-        system = CovariantSystem(grid, lagrangian, k)
-        y = model.sketch(grid.t)[1:-1].ravel() + 0.05 * rng.normal(size=22 * model.n)
-        R = system.residual(y)
+        y = problem.sketch(grid.t)[1:-1].ravel() + 0.05 * rng.normal(size=22 * model.n)
+        R = system.residual(y, k)
         assert grid.residual(lagrangian, y, k) is not None
-        np.testing.assert_array_equal(R, system.linearise_blocks(y)[0])
+        np.testing.assert_array_equal(R, system.linearise_blocks(y, k)[0])
         points = grid.points(y)
         numpy_R = residual(lagrangian, *points, k).ravel()
         np.testing.assert_allclose(R, numpy_R, rtol=1e-13, atol=1e-13 * np.abs(numpy_R).max())
-        at_rest = system.k_derivative(y, at_rest=True)
+        at_rest = system.k_derivative(y, k, at_rest=True)
         np.testing.assert_array_equal(at_rest, -grid.residual(lagrangian, y, 0.0) / k)
         numpy_at_rest = -residual(lagrangian, *points, 0.0).ravel() / k  # the same formula
         np.testing.assert_allclose(at_rest, numpy_at_rest, rtol=1e-13,
                                    atol=1e-13 * np.abs(numpy_at_rest).max())
+
+
+@needs_compiler
+@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot"])
+def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
+    """Every library the package builds -- its C files with a generated table where it takes
+    one (the shipped arm's metric, the rail's covectors) -- compiles with every warning an
+    error: no unused variable, no implicit declaration, no sign mix-up slips through."""
+    import subprocess
+
+    from motionsketch_cli.backends.pinocchio.native import robot_source
+    from motionsketch_cli.native.terms import METRIC, PROJECTOR
+
+    def table(name: str, function: str) -> str:
+        model = build(load_problem(PROBLEMS / f"{name}.yaml"))
+        return model.functions[function]()[0]
+
+    code = {
+        "chebyshev": lambda: native.source("chebyshev.c"),
+        "metric": lambda: native.source("header.h") + table("two_link_vertical",
+                                                            "native_metric") + "\n"
+        + native.source(*METRIC),
+        "projector": lambda: native.source("header.h") + table("three_link_rail",
+                                                               "native_covectors") + "\n"
+        + native.source(*PROJECTOR),
+        "robot": robot_source,
+    }[library]()
+    c_file = tmp_path / f"{library}.c"
+    c_file.write_text(code)
+    done = subprocess.run([native._compiler(), *native.FLAGS, "-Wall", "-Werror", "-o",
+                           str(tmp_path / f"{library}.so"), str(c_file), "-lm"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

@@ -38,7 +38,8 @@ def test_unicycle_bracket_is_the_sideways_direction():
 
 
 def test_fields_only_give_the_no_slip_covector():
-    geo = build_geometry(problem_from_text(UNICYCLE))
+    unicycle = problem_from_text(UNICYCLE)
+    geo = build_geometry(unicycle.system, unicycle)
     x, y, th = geo.x
     assert geo.Fc.shape == (3, 1)
     # F_c spans the orthogonal complement of the fields: a multiple of (-sin, cos, 0)
@@ -53,7 +54,7 @@ def test_covectors_only_give_the_fields_and_the_same_plan():
     ) + "sketch: {theta: 0.5*sin(pi*t)}\n"
     # the seed form derives the fields from the covector ...
     problem = problem_from_text(text.replace("{k: 300}", "{k: 300, form: seed}"))
-    geo = build_geometry(problem)
+    geo = build_geometry(problem.system, problem)
     assert geo.Ff.shape == (3, 2)
     assert sp.simplify(geo.Ff.T * geo.Fc) == sp.zeros(2, 1)
     solution = solve(problem)

@@ -23,19 +23,19 @@ def test_shipped_problems_load(problems_dir):
         problem = load_problem(path)
         assert problem.name == path.stem
         assert problem.start.shape == problem.goal.shape == (problem.n,)
-        v = problem.sketch_at(np.array([0.0, 1.0]))
+        v = problem.sketch(np.array([0.0, 1.0]))
         np.testing.assert_allclose(v, [problem.start, problem.goal], atol=1e-12)
 
 
 def test_parameters_are_substituted_and_defaults_fill_in():
     problem = problem_from_text(SMALL_ARM.replace("cos(th1) + cos(th2)", "L1*cos(th1) + cos(th2)")
                                 + "parameters: {L0: 1/2, L1: 2*L0}\n", "p.yaml")
-    x, y, th1, th2 = problem.state
-    assert sp.simplify(problem.holonomic[0] - (sp.cos(th1) + sp.cos(th2) - x)) == 0
+    x, y, th1, th2 = problem.system.state
+    assert sp.simplify(problem.system.holonomic[0] - (sp.cos(th1) + sp.cos(th2) - x)) == 0
     # no vector_fields and no metric.form: the basis-free projector form (issue 9)
     assert problem.form == "projector" and problem.k == 300
     # x and th1 are not in the sketch: straight lines start -> goal (here constant)
-    v = problem.sketch_at(np.linspace(0, 1, 5))
+    v = problem.sketch(np.linspace(0, 1, 5))
     np.testing.assert_allclose(v[:, 0], np.sqrt(2) / 2)
     np.testing.assert_allclose(v[:, 1], 1 - np.sqrt(2) / 2 + np.sqrt(2) * np.linspace(0, 1, 5))
 

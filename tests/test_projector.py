@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem, problem_from_text, solve
+from motionsketch_cli import load_problem, problem_from_text, solve
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.lagrangian import (
     ProjectorRiemannian,
@@ -21,6 +21,7 @@ from motionsketch_cli.lagrangian import (
     lagrangian_for,
     residual,
 )
+from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import (
     POINTS_FIRST_MAX,
     _terms_points_first,
@@ -33,7 +34,7 @@ from motionsketch_cli.model.projector import (
 from motionsketch_cli.systems import Projected, control_system
 
 from .conftest import PROBLEMS
-from .helpers import fd_jacobian
+from .helpers import build, fd_jacobian
 
 RNG = np.random.default_rng(11)
 
@@ -129,8 +130,9 @@ def test_both_layouts_serve_the_public_terms(M):
 
 
 def test_the_fast_lagrangian_is_the_riemannian_one_on_the_shipped_arm():
-    model = compile_problem(load_problem(PROBLEMS / "three_link_rail.yaml"))
-    x = model.sketch(np.linspace(0.05, 0.95, 9))
+    problem = load_problem(PROBLEMS / "three_link_rail.yaml")
+    model = build(problem)
+    x = problem.sketch(np.linspace(0.05, 0.95, 9))
     p, a = RNG.normal(size=x.shape), RNG.normal(size=x.shape)
     fast, slow = ProjectorRiemannian(model), Riemannian(model)
     for got, want in zip(fast.linearise(x, p, a, 300.0), slow.linearise(x, p, a, 300.0),
@@ -145,7 +147,8 @@ def _rail_near_an_obstacle():
     text = (PROBLEMS / "three_link_rail.yaml").read_text().replace(
         "\nmetric:\n", "\nobstacles:\n  - {type: circle, coords: [th1, th2], center: [0.6, "
         "0.5], radius: 0.2}\nmetric:\n")
-    return compile_problem(problem_from_text(text, "rail_near_an_obstacle.yaml"))
+    problem = problem_from_text(text, "rail_near_an_obstacle.yaml")
+    return problem, build(problem)
 
 
 @pytest.mark.parametrize("name", ["rail_near_an_obstacle", "panda_obstacle"])
@@ -153,12 +156,12 @@ def test_the_fast_lagrangian_carries_the_obstacle_barrier(name):
     # the barrier's factor on the projector terms (barrier_terms) against the generic path,
     # which applies it to G's whole jet (connection.conformal)
     if name == "panda_obstacle":
-        pytest.importorskip("pinocchio")
-        model = compile_problem(load_problem(PROBLEMS / "panda_obstacle.yaml"))
+        problem = load_problem(PROBLEMS / "panda_obstacle.yaml")
+        model = build(problem)
     else:
-        model = _rail_near_an_obstacle()
+        problem, model = _rail_near_an_obstacle()
     assert model.has_barrier and isinstance(lagrangian_for(model), ProjectorRiemannian)
-    x = model.sketch(np.linspace(0.05, 0.95, 9))
+    x = problem.sketch(np.linspace(0.05, 0.95, 9))
     assert np.isfinite(model.barrier(x)[0]).all()  # the points are off the obstacle
     p, a = RNG.normal(size=x.shape), RNG.normal(size=x.shape)
     fast, slow = ProjectorRiemannian(model), Riemannian(model)
@@ -173,10 +176,11 @@ def test_the_fast_lagrangian_carries_the_obstacle_barrier(name):
 
 
 def test_the_projected_system_and_its_jacobian():
-    model = compile_problem(load_problem(PROBLEMS / "three_link_rail.yaml"))
+    problem = load_problem(PROBLEMS / "three_link_rail.yaml")
+    model = build(problem)
     system = control_system(model)
     assert isinstance(system, Projected) and system.names == model.state_names
-    x = model.sketch(np.linspace(0.1, 0.9, 4))
+    x = problem.sketch(np.linspace(0.1, 0.9, 4))
     u = RNG.normal(size=x.shape)
     f, f_x, f_u = system.linearised(x, u)
     # the admissible velocity is tangent to every holonomic constraint
@@ -194,11 +198,24 @@ def test_the_projected_system_and_its_jacobian():
 
 def test_the_projected_velocity_where_the_covectors_lose_rank_is_not_finite():
     # the integration of the controls then fails and says so; it must not raise
-    class Lost:  # a model whose three covectors vanish everywhere
-        state_names, n, m = tuple("abcde"), 5, 3
+    class Lost(Model):  # a model whose three covectors vanish everywhere
+        state_names, field_names, n, m, p, n_holonomic, form = (
+            tuple("abcde"), (), 5, 3, 0, 3, "projector")
 
         def covectors(self, x, order=0):
             return (np.zeros(np.shape(x)[:-1] + (5, 3)),), np.arange(5)
+
+        def frame(self, x, order=0):
+            return self.covectors(x, order)[0]
+
+        def metric(self, x, k, order=0):
+            raise NotImplementedError
+
+        def q(self, x):
+            return np.zeros(np.shape(x)[:-1] + (3,))
+
+        def brackets(self, x):
+            return np.zeros(np.shape(x)[:-1] + (5, 0))
 
     system = Projected(Lost())
     with np.errstate(all="ignore"):
@@ -223,10 +240,10 @@ def test_chow_on_the_projector_columns():
     # no fields: the generators are the columns of P; the no-slip covector leaves rank 2,
     # their brackets (from P's exact jet) reach 3 at depth 1
     problem = problem_from_text(UNICYCLE_COVECTOR)
-    model = compile_problem(problem)
+    model = build(problem)
     assert problem.form == "projector" and model.p == 0
     t = np.linspace(0, 1, 50)
-    chow = controllability(model, control_system(model), model.sketch(t), t)
+    chow = controllability(model, control_system(model), problem.sketch(t), t)
     assert chow.controllable and chow.depth_reached == 1
     assert (chow.rank_by_depth[0] == 2).all()
 
@@ -242,7 +259,7 @@ def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constra
     # one backward-Euler step fewer where no non-holonomic stationary curve is to be left
     # (HOLONOMIC_PROJECTOR_SOLVER, measured): the rail and the arms in the projector form; the
     # seed form, covectors without holonomic constraints and a file's own value keep theirs
-    from motionsketch_cli.spec.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
+    from motionsketch_cli.spec.solver import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
 
     short, usual = HOLONOMIC_PROJECTOR_SOLVER["warm_s"], SolverSettings().warm_s
     assert short < usual
@@ -266,7 +283,7 @@ def test_the_warm_up_starts_longer_on_holonomic_constraints_away_from_obstacles(
     # instead of four to 0.085, the same plan, one linearisation fewer
     from motionsketch_cli.discretise import residual as geodesic
     from motionsketch_cli.solvers.steady import DS0
-    from motionsketch_cli.spec.problem import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
+    from motionsketch_cli.spec.solver import HOLONOMIC_PROJECTOR_SOLVER, SolverSettings
 
     assert SolverSettings().warm_ds0 == DS0 == 1e-3
     longer = HOLONOMIC_PROJECTOR_SOLVER["warm_ds0"]
@@ -305,14 +322,16 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
     # a step cut for moving the curve too far is retried at the same curve: the Jacobian's
     # blocks there are kept, only the shifted matrix is factorised again (the same steps)
     from motionsketch_cli.discretise import residual as geodesic
+    from motionsketch_cli.discretise.chebyshev import ChebyshevGrid
     from motionsketch_cli.lagrangian import lagrangian_for
     from motionsketch_cli.solvers import steady
+    from motionsketch_cli.spec.settings import native_options
 
     problem = load_problem(PROBLEMS / "brockett.yaml")
-    model = compile_problem(problem)
-    grid = geodesic.ChebyshevGrid(16, problem.start, problem.goal)
-    system = geodesic.CovariantSystem(grid, lagrangian_for(model), 30.0)
-    y0 = model.sketch(grid.t)[1:-1].ravel()
+    model = build(problem)
+    grid = ChebyshevGrid(16, problem.start, problem.goal, native_options())
+    system = geodesic.CovariantSystem(grid, lagrangian_for(model))
+    y0 = problem.sketch(grid.t)[1:-1].ravel()
     calls = []
     fused = grid.linearise(system.lagrangian, y0, 30.0, 1.0) is not None  # one native call
     for name in ("linearise_blocks", "factorise"):
@@ -320,7 +339,7 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
         monkeypatch.setattr(geodesic.CovariantSystem, name,
                             lambda self, *a, _m=method, _n=name, **kw:
                             calls.append(_n) or _m(self, *a, **kw))
-    y, times, curves, tried, ok = steady.pseudo_transient(system, y0.copy(), s_end=0.1)
+    y, times, curves, tried, ok = steady.pseudo_transient(system, y0.copy(), 30.0, s_end=0.1)
     accepted = len(times) - 1
     assert ok and tried > accepted  # measured: 7 tried, 6 accepted (one step cut)
     # an evaluation (with its factorisation) per accepted step, a factorisation alone per cut
@@ -330,7 +349,7 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
     monkeypatch.undo()
     again = y0.copy()
     for s_from, s_to in zip(times[:-1], times[1:], strict=True):
-        R, lu = system.linearise(again, shift=1.0 / (s_to - s_from))
+        R, lu = system.linearise(again, 30.0, shift=1.0 / (s_to - s_from))
         again = again + lu.solve(-R)
     assert np.abs(again - y).max() < 1e-12
 

@@ -14,8 +14,8 @@ import pytest
 from scipy.interpolate import CubicSpline
 from scipy.linalg import expm
 
+from motionsketch_cli.controls.follow import replay, steps_through
 from motionsketch_cli.controls.landing import midpoints, spline_at
-from motionsketch_cli.controls.replay import replay, steps_through
 
 RNG = np.random.default_rng(12)
 #: an unstable linear system (eigenvalues 2.5 and -1.5: a small defect grows e^2.5-fold)

@@ -16,13 +16,14 @@ import pytest
 pytest.importorskip("pinocchio")
 pytest.importorskip("example_robot_data")
 
-from motionsketch_cli import compile_problem, load_problem, solve  # noqa: E402
+from motionsketch_cli import load_problem, solve  # noqa: E402
 from motionsketch_cli.backends.pinocchio.tasks import equations, evaluate  # noqa: E402
 from motionsketch_cli.errors import ProblemValueError  # noqa: E402
-from motionsketch_cli.spec.problem import problem_from_text  # noqa: E402
+from motionsketch_cli.load import problem_from_text  # noqa: E402
 from motionsketch_cli.status import Status  # noqa: E402
 
 from .conftest import PROBLEMS  # noqa: E402
+from .helpers import build  # noqa: E402
 
 PANDA = """
 name: panda_test
@@ -45,7 +46,7 @@ def panda(tasks: str = PLANE, goal: str = MOVE, extra: str = "") -> str:
 
 @pytest.fixture(scope="module")
 def kin():
-    return problem_from_text(panda()).robot.kinematics
+    return problem_from_text(panda()).system.kinematics
 
 
 def fd(f, x, eps=1e-6):
@@ -151,9 +152,10 @@ def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_
     # same Newton blocks as the full (M, n, n, n, m) jet
     from motionsketch_cli.model.projector import geodesic_terms
 
-    model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
+    problem = load_problem(PROBLEMS / "panda_plane.yaml")
+    model = build(problem)
     rng = np.random.default_rng(4)
-    x = model.sketch(np.linspace(0.05, 0.95, 14)) + 0.05 * rng.normal(size=(14, model.n))
+    x = problem.sketch(np.linspace(0.05, 0.95, 14)) + 0.05 * rng.normal(size=(14, model.n))
     p, a = rng.normal(size=(2, 14, model.n))
     full = geodesic_terms(*model.covectors(x, 2)[0], np.arange(model.n), p, a, 1e4)
     jet, active = model.covectors_along(x)
@@ -163,14 +165,14 @@ def test_the_projector_terms_of_a_robot_need_its_third_derivatives_only_along_p_
 
 
 def _native_against_numpy(kin, eqs, names, x, rng):
-    """robots.native's terms (with and without a) and projected system against the numpy
+    """backends.pinocchio.native's terms (with and without a) and projected system against the numpy
     path (geodesic_terms on the full jet of evaluate, projected_velocity), to rounding."""
-    from motionsketch_cli.backends.pinocchio.native import _ROBOT, NativeRobot
+    from motionsketch_cli.backends.pinocchio.native import NativeRobot, robot_source
     from motionsketch_cli.backends.pinocchio.tasks import task_groups
     from motionsketch_cli.model.projector import geodesic_terms, projected_velocity
     from motionsketch_cli.native import lib as native
 
-    lib = native.library(_ROBOT)
+    lib = native.library(robot_source(), None)
     assert lib is not None, "no C compiler: the native robot code cannot be tested"
     groups = task_groups(eqs)
     robot = NativeRobot(lib, kin, names, groups)
@@ -218,21 +220,23 @@ def test_the_native_robot_terms_are_the_numpy_terms(kin, tmp_path):
 
 def test_the_native_barrier_is_the_numpy_barrier():
     """panda_obstacle's sphere and a box kept from two frames: beta and its derivatives in
-    C (the position's Hessian from the twists) against robots.obstacles.barrier (Pinocchio's
+    C (the position's Hessian from the twists) against kinematic.barrier (Pinocchio's
     kinematic Hessians), NaN at the same points (a frame inside: the sphere inflated until
     the straight joint path from start to goal crosses it)."""
     import dataclasses
 
-    from motionsketch_cli.backends.pinocchio.native import _ROBOT, NativeRobot
-    from motionsketch_cli.backends.pinocchio.obstacles import barrier
+    from motionsketch_cli.backends.pinocchio.kinematic import barrier
+    from motionsketch_cli.backends.pinocchio.native import NativeRobot, robot_source
     from motionsketch_cli.native import lib as native
+    from motionsketch_cli.spec.obstacles import FrameObstacle
 
     text = (PROBLEMS / "panda_obstacle.yaml").read_text() + (
         "  - {type: box, lower: [0.5, -0.4, 0.6], upper: [0.7, -0.1, 0.9], margin: 0.01,\n"
         "     frames: [panda_link5, panda_hand_tcp]}\n")
-    model = compile_problem(problem_from_text(text, "box.yaml"))
-    assert model.native.has_barrier and len(model.native.frame_names) == 2
-    x = model.start + np.linspace(0, 1, 25)[:, None] * (model.goal - model.start)
+    problem = problem_from_text(text, "box.yaml")
+    model = build(problem)
+    assert model.native_code.has_barrier and len(model.native_code.frame_names) == 2
+    x = problem.start + np.linspace(0, 1, 25)[:, None] * (problem.goal - problem.start)
 
     def same(got, want):
         for g, w in zip(got, want, strict=True):
@@ -241,12 +245,14 @@ def test_the_native_barrier_is_the_numpy_barrier():
             np.testing.assert_allclose(g[ok], w[ok], rtol=1e-12,
                                        atol=1e-12 * np.abs(w[ok]).max())
 
-    same(model.barrier(x), model.functions["barrier"](x))  # the model's own: C, numpy
+    same(model.barrier(x), model._numpy_barrier(x))  # the model's own: C, numpy
     for margin in (0.002, 0.02):
         sphere, box = model.obstacles
-        obstacles = (dataclasses.replace(sphere, margin=margin), box)
-        code = NativeRobot(native.library(_ROBOT), model.kinematics, model.frame_names,
-                           model.task_groups, obstacles, model.barrier_parameters)
+        obstacles = (FrameObstacle(dataclasses.replace(sphere.shape, margin=margin),
+                                   sphere.frames, sphere.positions), box)
+        code = NativeRobot(native.library(robot_source(), None), model.kinematics,
+                           model.frame_names, model.task_groups, obstacles,
+                           model.barrier_parameters)
         numpy = barrier(obstacles, *model.barrier_parameters, model.kinematics)
         want = numpy(x)
         assert np.isnan(want[0]).any() == (margin > 0.01) and not np.isnan(want[0]).all()
@@ -257,10 +263,11 @@ def test_a_robot_takes_the_native_path_and_without_it_the_numpy_one(monkeypatch)
     from motionsketch_cli.backends.pinocchio.native import NativeRobot
     from motionsketch_cli.lagrangian import ProjectorRiemannian
 
-    model = compile_problem(load_problem(PROBLEMS / "panda_plane.yaml"))
+    problem = load_problem(PROBLEMS / "panda_plane.yaml")
+    model = build(problem)
     assert isinstance(ProjectorRiemannian(model).native, NativeRobot)
-    monkeypatch.setenv("MSKETCH_NATIVE", "0")
-    assert ProjectorRiemannian(model).native is None
+    monkeypatch.setenv("MSKETCH_NATIVE", "0")  # read when the next model is built
+    assert ProjectorRiemannian(build(problem)).native is None
     s = solve(load_problem(PROBLEMS / "panda_plane.yaml"), points=60)
     assert s.status == Status.FINISHED and s.terms == "numpy"
 
@@ -269,13 +276,13 @@ def test_the_ik_goal_keeps_every_task_and_moves_the_frame():
     problem = problem_from_text(panda(
         "[{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}, "
         "{frame: panda_hand_tcp, orientation: fixed}]"))
-    model = compile_problem(problem)
+    model = build(problem)
     assert np.abs(model.q(problem.goal)).max() < 1e-10
-    kin = problem.robot.kinematics
+    kin = problem.system.kinematics
     moved = kin.placement(problem.goal, "panda_hand_tcp")[0] \
         - kin.placement(problem.start, "panda_hand_tcp")[0]
     np.testing.assert_allclose(moved, [0, 0.2, 0], atol=1e-10)
-    assert problem.robot.ik_iterations <= 20
+    assert problem.system.ik_iterations <= 20
 
 
 def test_panda_plane_reaches_the_optimum_on_its_tasks():
@@ -353,7 +360,7 @@ def test_the_result_file_keeps_the_frames_and_the_model(tmp_path):
         planned = f["frames/panda_hand_tcp/planned"][()]
         followed = f["frames/panda_hand_tcp/corrected"][()]
         assert planned.shape == (len(f["t"]), 3) and "frames/panda_hand_tcp/followed" in f
-        kin = problem.robot.kinematics
+        kin = problem.system.kinematics
         np.testing.assert_allclose(planned[0], kin.placement(problem.start, "panda_hand_tcp")[0])
         # the tool stays on its plane (z of the start) and ends 0.3 m over in y
         assert np.abs(followed[:, 2] - planned[0, 2]).max() < 1e-9
@@ -374,14 +381,14 @@ def test_the_urdf_arm_chain_solves_on_its_line(tmp_path, L):
     (tmp_path / "arm.urdf").write_text(arm_chain_urdf(L))
     (tmp_path / "arm.yaml").write_text(arm_chain_robot_yaml(L, "arm.urdf"))
     problem = load_problem(tmp_path / "arm.yaml")
-    assert problem.n == L and problem.robot.urdf.startswith("<?xml")
+    assert problem.n == L and problem.system.urdf.startswith("<?xml")
     s = solve(problem)
     assert s.status == Status.FINISHED, s.message
     assert s.controls.errors.final_state_error < 2e-3
     assert s.corrected.errors.final_state_error < 1e-7
     assert s.corrected.errors.max_constraint_followed < 1e-8
     # the tip really stays on the line and reaches the symbolic file's goal height
-    tip = problem.robot.kinematics.placement
+    tip = problem.system.kinematics.placement
     x0 = tip(problem.start, "tip")[0]
     assert abs(tip(s.corrected.followed[-1], "tip")[0][0] - x0[0]) < 1e-8
     np.testing.assert_allclose(tip(problem.goal, "tip")[0][1] - x0[1], L * np.sqrt(2) / 2,
@@ -399,7 +406,7 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
     assert free.status == Status.COLLIDES  # finished, but through the sphere
     assert free.corrected.errors.min_clearance < -0.009  # through the 1 cm sphere's middle
     s = solve(problem)
-    assert s.status == Status.FINISHED and s.compiled.has_barrier
+    assert s.status == Status.FINISHED and s.model.has_barrier
     assert s.controls.errors.min_clearance_planned > 0
     assert s.corrected.errors.min_clearance > 0.005  # measured 9.3 mm
     assert s.corrected.errors.final_state_error < 1e-8
@@ -407,8 +414,8 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
     energy, energy_free = s.corrected.errors.energy, free.corrected.errors.energy
     assert energy_free < energy < 1.1 * energy_free  # measured 2.4% more for the detour
     # the clearance is the true distance of the frame: recompute it from the kinematics
-    tip = problem.robot.kinematics.frames(s.corrected.followed, ("panda_hand_tcp",))
-    o = problem.obstacles[0]
+    tip = problem.system.kinematics.frames(s.corrected.followed, ("panda_hand_tcp",))
+    o = problem.obstacles[0].shape
     gap = np.linalg.norm(tip["panda_hand_tcp"][0] - o.center, axis=-1) - o.radius - o.margin
     assert gap.min() == pytest.approx(s.corrected.errors.min_clearance, abs=1e-12)
 
@@ -422,7 +429,7 @@ def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
     stored = read_result(write_result(tmp_path / "po.h5", s))
     assert stored.obstacles == ()  # none in the joints' coordinates ...
     (sphere,) = stored.workspace_obstacles  # ... one in the world's
-    np.testing.assert_allclose(sphere.center, s.problem.obstacles[0].center)
+    np.testing.assert_allclose(sphere.center, s.problem.obstacles[0].shape.center)
     assert set(stored.frames["panda_hand_tcp"]) == {"planned", "followed", "corrected"}
     out = plot_result(stored, tmp_path / "po.png")
     assert out.stat().st_size > 10_000
@@ -438,7 +445,7 @@ def test_the_joint_limits_are_checked_along_the_paths(tmp_path):
     lower, upper = model.state_limits
     x = s.corrected.followed.copy()
     x[40, 3] = upper[3] + 0.25  # joint 4 past its upper limit by 0.25 rad
-    from motionsketch_cli.controls.follow import limit_excess
+    from motionsketch_cli.controls.table import limit_excess
 
     assert limit_excess(model, x) == pytest.approx(0.25)
     stored = read_result(write_result(tmp_path / "pp.h5", s))

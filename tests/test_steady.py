@@ -7,12 +7,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem, solve
+from motionsketch_cli import load_problem, solve
 from motionsketch_cli.lagrangian import ProjectorRiemannian
 from motionsketch_cli.solvers.steady import solve_steady
 
 from .conftest import PROBLEMS
-from .helpers import covariant_system, discretisation, fd_jacobian, flow_of, perturbed, sketch_on
+from .helpers import (
+    build,
+    covariant_system,
+    fd_jacobian,
+    flow_of,
+    method_of_lines,
+    perturbed,
+    sketch_on,
+)
 
 SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
 
@@ -20,14 +28,15 @@ SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems
 @pytest.mark.parametrize("name", SHIPPED)
 def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     problem = load_problem(problems_dir / f"{name}.yaml")
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     N, shift = 12, 3.0
     system = covariant_system(compiled, problem, N)
     rng = np.random.default_rng(0)
-    y = perturbed(problem, sketch_on(compiled, problem, N)[1:-1],
+    y = perturbed(problem, sketch_on(problem, N)[1:-1],
                   0.05 * rng.standard_normal((N - 2, compiled.n))).ravel()
-    R, lu = system.linearise(y, shift=shift)
-    J = fd_jacobian(system.residual, y)
+    k = problem.k
+    R, lu = system.linearise(y, k, shift=shift)
+    J = fd_jacobian(lambda z: system.residual(z, k), y)
     G = compiled.G(y.reshape(N - 2, compiled.n), problem.k)
     for i in range(N - 2):  # the backward-Euler mass term -shift G on the diagonal blocks
         block = slice(i * compiled.n, (i + 1) * compiled.n)
@@ -45,39 +54,39 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
         assert np.abs(J @ x - R).max() <= 1e-6 * np.abs(J).max() * np.abs(x).max()
     else:
         assert np.allclose(x, exact, rtol=1e-6, atol=atol)
-    assert np.abs(R - system.residual(y)).max() <= 1e-13 * np.abs(R).max()
+    assert np.abs(R - system.residual(y, k)).max() <= 1e-13 * np.abs(R).max()
     # R is affine in k, so dR/dk is exact
-    dk = (system.at_k(problem.k + 1).residual(y) - system.at_k(problem.k - 1).residual(y)) / 2
-    assert np.allclose(system.k_derivative(y), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
+    dk = (system.residual(y, k + 1) - system.residual(y, k - 1)) / 2
+    assert np.allclose(system.k_derivative(y, k), dk, rtol=1e-9, atol=1e-9 * np.abs(dk).max())
     # where R vanishes the Lagrangian may take dR/dk from that (the projector's -R_1/(k - 1),
     # the metric's -R_0/k): at y, away from the solution, the two differ by what R is there
-    rest = system.k_derivative(y, at_rest=True)
+    rest = system.k_derivative(y, k, at_rest=True)
     one = 1 if isinstance(system.lagrangian, ProjectorRiemannian) else 0
-    np.testing.assert_allclose(rest, system.k_derivative(y) - R / (problem.k - one),
+    np.testing.assert_allclose(rest, system.k_derivative(y, k) - R / (k - one),
                                atol=1e-9 * np.abs(dk).max())
     # and G^-1 R is the method of lines' right-hand side (eq. 9)
-    flow_rhs = discretisation(compiled, problem, N).rhs(0.0, y)
-    assert system.flow_speed(y) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
+    flow_rhs = method_of_lines(compiled, problem, N).rhs(y, k)
+    assert system.flow_speed(y, k) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
 
 
 def test_flow_at_large_s_and_newton_agree(problems_dir):
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     long = flow_of(compiled, problem, s_max=100, rtol=1e-10, atol=1e-12, snapshots=2)
-    steady = solve_steady(compiled, sketch_on(compiled, problem, problem.solver.points),
+    steady = solve_steady(compiled, sketch_on(problem, problem.solver.points),
                           k=problem.k)
     assert long.status == "finished" and steady.converged
     assert np.abs(long.path - steady.v).max() < 1e-6
     # and the steady curve is a zero of the discretised right-hand side of eq. (9)
-    disc = discretisation(compiled, problem, problem.solver.points)
-    R = disc.rhs(0.0, steady.v[1:-1].ravel())
-    assert np.abs(R).max() * disc.grid.h**2 < 1e-12
+    lines = method_of_lines(compiled, problem, problem.solver.points)
+    R = lines.rhs(steady.v[1:-1].ravel(), problem.k)
+    assert np.abs(R).max() * lines.grid.h**2 < 1e-12
 
 
 def test_continuation_reaches_k_where_plain_newton_fails(problems_dir):
     problem = load_problem(problems_dir / "unicycle_parallel_park.yaml")
-    compiled = compile_problem(problem)
-    sketch = sketch_on(compiled, problem, problem.solver.points)
+    compiled = build(problem)
+    sketch = sketch_on(problem, problem.solver.points)
     plain = solve_steady(compiled, sketch, k=problem.k)
     assert not plain.converged  # Newton from the sketch at k = 1000 fails
     continued = solve_steady(compiled, sketch, k=problem.k, k_start=30, warm_s=0.1)
@@ -97,17 +106,17 @@ def test_a_family_of_solutions_does_not_stop_newton(shipped):
 
 def test_methods_through_the_pipeline(problems_dir):
     problem = load_problem(problems_dir / "unicycle_parallel_park.yaml")
-    compiled = compile_problem(problem)
-    flow = solve(problem, compiled=compiled, method="flow")
+    compiled = build(problem)
+    flow = solve(problem, model=compiled, method="flow")
     plans = {}
     for family in ("differences", "chebyshev"):
-        steady = solve(problem, compiled=compiled, method="steady", discretisation=family)
+        steady = solve(problem, model=compiled, method="steady", discretisation=family)
         assert steady.status == "finished" and steady.steady.converged
         # the warm-up is kept as the flow's history: backward-Euler curves from the sketch on
         # (on Chebyshev nodes: their polynomials, evaluated on the points)
         warm = steady.flow
         assert warm.s[0] == 0 and warm.s[-1] >= problem.solver.warm_s and len(warm.s) > 2
-        assert np.allclose(warm.v[0], sketch_on(compiled, problem, len(warm.t)), rtol=0,
+        assert np.allclose(warm.v[0], sketch_on(problem, len(warm.t)), rtol=0,
                            atol=1e-10)
         assert steady.controls.errors.final_state_error < 1e-2
         plans[family] = steady.path
@@ -115,7 +124,7 @@ def test_methods_through_the_pipeline(problems_dir):
     # settled; the two discretisations of the same limit agree to the differences' error
     # (test_chebyshev.py shows that error falling like h^2 onto the Chebyshev plan)
     assert np.abs(plans["chebyshev"] - plans["differences"]).max() < 2e-2
-    auto = solve(problem, compiled=compiled, method="auto")
+    auto = solve(problem, model=compiled, method="auto")
     assert auto.steady.converged and np.abs(auto.path - plans["differences"]).max() < 1e-9
 
 
@@ -123,12 +132,12 @@ def test_a_solution_where_F_loses_rank_is_not_accepted(problems_dir, monkeypatch
     import motionsketch_cli.solvers.steady as steady
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
-    compiled = compile_problem(problem)
+    compiled = build(problem)
     monkeypatch.setattr(steady, "check_along", lambda c, v, t: "F loses rank at t=0.5")
-    result = steady.solve_steady(compiled, sketch_on(compiled, problem, problem.solver.points),
+    result = steady.solve_steady(compiled, sketch_on(problem, problem.solver.points),
                                  k=problem.k)
     assert not result.converged and "loses rank" in result.message
-    s = solve(problem, compiled=compiled, method="steady")
+    s = solve(problem, model=compiled, method="steady")
     assert s.status == "newton_failed" and "loses rank" in s.message
 
 
@@ -158,10 +167,10 @@ def test_a_continuation_whose_predictor_is_exact_jumps_to_k_with_the_same_plan(p
     from motionsketch_cli.solvers import steady
 
     problem = load_problem(problems_dir / "panda_plane.yaml")
-    model = compile_problem(problem)
-    jump = solve(problem, compiled=model, method="steady", points=100)
+    model = build(problem)
+    jump = solve(problem, model=model, method="steady", points=100)
     monkeypatch.setattr(steady, "JUMP_ERROR", 0.0)  # the factor rule alone
-    ten = solve(problem, compiled=model, method="steady", points=100)
+    ten = solve(problem, model=model, method="steady", points=100)
     assert ten.steady.stages == 4 and jump.steady.stages == 3
     assert jump.steady.iterations == ten.steady.iterations - 1
     assert jump.status == ten.status == "finished"
@@ -179,7 +188,7 @@ def test_a_stage_predicted_far_from_its_solution_is_given_up_at_once(problems_di
     from motionsketch_cli.solvers import steady
 
     problem = load_problem(problems_dir / "car_parking.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     options = {"compiled": model, "method": "steady", "discretisation": discretisation}
     fast = solve(problem, **options)
     monkeypatch.setattr(steady, "FAR_PREDICTOR", np.inf)
@@ -190,15 +199,15 @@ def test_a_stage_predicted_far_from_its_solution_is_given_up_at_once(problems_di
 
 
 def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
-    from motionsketch_cli.solvers.steady import newton
+    from motionsketch_cli.solvers.newton import newton
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
-    model = compile_problem(problem)
+    model = build(problem)
     system = covariant_system(model, problem, 20)
-    y = sketch_on(model, problem, 20)[1:-1].ravel()
-    free = newton(system, y)
+    y = sketch_on(problem, 20)[1:-1].ravel()
+    free = newton(system, y, problem.k)
     assert free.converged and free.first_step > 1e-3 * (1 + np.abs(y).max())
-    far = newton(system, y, max_first=1e-3)
+    far = newton(system, y, problem.k, max_first=1e-3)
     assert not far.converged and far.iterations == 1 and far.first_step == free.first_step
 
 
@@ -206,12 +215,12 @@ def test_newton_gives_up_at_once_on_a_first_step_beyond_max_first(problems_dir):
 def test_the_metric_k_derivative_at_rest_is_the_evaluated_one(name):
     """G = k A + B: where R = k R_A + R_B vanishes (a converged plan), dR/dk = R_A = -R_B / k
     from one evaluation; the same as R(1) - R(0) up to the plan's residual."""
-    from motionsketch_cli.discretise.residual import ChebyshevGrid
+    from motionsketch_cli.discretise.chebyshev import ChebyshevGrid
     from motionsketch_cli.lagrangian import Riemannian, residual
 
     problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = compile_problem(problem)
-    s = solve(problem, compiled=model, method="steady")
+    model = build(problem)
+    s = solve(problem, model=model, method="steady")
     lagrangian, k = Riemannian(model), s.steady.k_reached
     grid = ChebyshevGrid(s.spectral.M, problem.start, problem.goal)
     x, p, a = grid.points(s.spectral.v[1:-1].ravel())

@@ -15,7 +15,7 @@ from motionsketch_cli import (
     solve_flow,
     write_result,
 )
-from motionsketch_cli.pipeline import Solution
+from motionsketch_cli.solution import Solution
 
 #: The keys the issue names as a contract (never renamed or dropped).
 CONTRACT = ["t", "flow/s", "flow/v", "path", "controls/u", "followed/x", "errors/mean_abs",
@@ -94,7 +94,7 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
         if s > 0.5:
             raise KeyboardInterrupt
 
-    sketch = compiled.sketch(settings.t)
+    sketch = problem.sketch(settings.t)
     flow = solve_flow(compiled, sketch, k=settings.k, options=settings.flow, progress=ctrl_c)
     assert flow.status == "interrupted" and "interrupted" in flow.message
     assert 0.5 < flow.s[-1] < 10.0

@@ -30,7 +30,8 @@ from typer.testing import CliRunner
 
 from motionsketch_cli.cli.app import app
 from motionsketch_cli.errors import ProblemValueError
-from motionsketch_cli.sweep.engine import CRASH_ENV, parse_values, plan
+from motionsketch_cli.sweep.plan import grid_sets, parse_values, plan
+from motionsketch_cli.sweep.run import CRASH_ENV
 
 from .conftest import PROBLEMS
 
@@ -276,16 +277,19 @@ def test_plan_is_the_cartesian_product_with_safe_deterministic_names(problem, tm
 def test_a_run_is_validated_as_the_worker_reads_it(tmp_path):
     # plan validates each run from the file's data with its overrides (no YAML written and
     # read back per run); the worker reads the run's text: the same problem either way
-    from motionsketch_cli.spec.problem import _read_yaml, problem_from_data, problem_from_text
+    from motionsketch_cli.load import problem_from_data, problem_from_text
+    from motionsketch_cli.spec.yaml import read_yaml
 
     sets = [parse_values("solver.s_max=2,6"), parse_values("metric.k=100,300")]
     runs = plan([PROBLEMS / "two_link_benchmark.yaml"], sets, tmp_path)
     for run in runs:
-        data, lines = _read_yaml(run.text, run.source)
+        data, lines = read_yaml(run.text, run.source)
         a, b = problem_from_data(data, lines, run.text), problem_from_text(run.text)
-        for field in ("k", "form", "parameters", "holonomic", "vector_fields", "start", "goal",
-                      "sketch", "solver", "state_names"):
+        for field in ("k", "form", "start", "goal", "solver", "state_names"):
             assert repr(getattr(a, field)) == repr(getattr(b, field)), field
+        assert a.sketch == b.sketch
+        for field in ("parameters", "holonomic", "vector_fields"):
+            assert repr(getattr(a.system, field)) == repr(getattr(b.system, field)), field
         assert b.k == dict(run.overrides)["metric.k"]
         assert b.solver.s_max == dict(run.overrides)["solver.s_max"]
 
@@ -412,9 +416,11 @@ def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem
 
 
 def test_the_summary_is_written_without_importing_the_solver(tmp_path):
-    # the sweep's own process writes summary.csv while its workers solve: through the result
-    # writer it imported h5py, scipy.integrate and the solver (0.5 s of CPU) on their cores
-    script = ("import sys; from pathlib import Path; from motionsketch_cli.sweep import engine as sweep; "
+    # the summary's writer needs neither h5py nor the solver: writing summary.csv while the
+    # workers solve costs their cores nothing (the sweep's command imports the solver at its
+    # start, before the runs, while the worker server imports on the other core)
+    script = ("import sys; from pathlib import Path; "
+              "from motionsketch_cli.sweep import summary as sweep; "
               "sweep.write_summary(Path(sys.argv[1]), [{'file': 'a', 'status': 'finished'}], "
               "[]); print(sorted(m for m in ('h5py', 'scipy', 'motionsketch_cli.io.store', "
               "'motionsketch_cli.pipeline') if m in sys.modules))")
@@ -430,16 +436,15 @@ def test_a_run_solves_without_numpy_warnings_in_any_thread(problem, tmp_path, mo
     # state: a RuntimeWarning of scipy's BDF steps once reached the sweep's stderr
     import threading
 
-    from motionsketch_cli import pipeline
-    from motionsketch_cli.sweep import engine as sw
+    from motionsketch_cli.sweep import run as sw
 
     seen = {}
 
-    def solve(problem, compiled=None):
+    def solve(problem, model=None):
         seen.update(np.geterr())
         raise ProblemValueError("stopped here", field="x")
 
-    monkeypatch.setattr(pipeline, "solve", solve)
+    monkeypatch.setattr(sw, "solve", solve)
     run = plan([problem], [("metric.k", [300])], tmp_path)[0]
     rows = []
     thread = threading.Thread(target=lambda: rows.append(sw.execute(run)))
@@ -478,7 +483,7 @@ def test_the_local_workers_start_without_the_statistical_profiler(problem, tmp_p
 
 WORKER_SERVER_PROBE = """
 import json, multiprocessing, os, sys
-from motionsketch_cli import sweep_worker as sw
+from motionsketch_cli.sweep import worker as sw
 
 before = dict(os.environ)
 started = sw.start_server()
@@ -666,11 +671,9 @@ def test_a_bad_scheduler_address_is_bad_input(problem, tmp_path, capsys, monkeyp
 def planned_by_grid(problem, tmp_path, text):
     """The runs a --grid file of ``text`` plans (and the file), beside those of the --set
     metric.k=100,200 solver.points=40,50."""
-    from motionsketch_cli.cli.app import _grid_sets
-
     grid = tmp_path / "sweep.yaml"
     grid.write_text(text)
-    by_grid = plan([problem], [parse_values(s) for s in _grid_sets(grid)], tmp_path / "o")
+    by_grid = plan([problem], [parse_values(s) for s in grid_sets(grid)], tmp_path / "o")
     by_set = plan([problem], [parse_values("metric.k=100,200"),
                               parse_values("solver.points=40,50")], tmp_path / "o")
     return grid, [(r.label, r.path, r.overrides, r.text) for r in by_grid], \
@@ -678,14 +681,12 @@ def planned_by_grid(problem, tmp_path, text):
 
 
 def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
-    from motionsketch_cli.cli.app import _grid_sets
-
     grid, by_grid, by_set = planned_by_grid(problem, tmp_path,
                                             "metric.k: [100, 200]\nsolver.points: [40, 50]\n")
     assert by_grid == by_set
     ranged = tmp_path / "ranged.yaml"
     ranged.write_text("metric.k: '100:300:3'\n")
-    runs = plan([problem], [parse_values(s) for s in _grid_sets(ranged)], tmp_path / "o")
+    runs = plan([problem], [parse_values(s) for s in grid_sets(ranged)], tmp_path / "o")
     assert [dict(r.overrides)["metric.k"] for r in runs] == np.linspace(100, 300, 3).tolist()
     assert [r.label for r in runs] == ["k=100", "k=200", "k=300"]
     # through the command: the same summary as --set
@@ -706,7 +707,7 @@ def test_grid_with_a_range_of_points_plans_the_same_runs_as_set(problem, tmp_pat
 def test_bad_grid_files_exit_2(problem, tmp_path):
     for text, expected in (("- 1\n- 2\n", "expected a mapping"),
                            ("metric.k: {a: 1}\n", "`metric.k`"),
-                           ("metric.k: [1\n", "not YAML")):
+                           ("metric.k: [1\n", "not valid YAML")):
         grid = tmp_path / "grid.yaml"
         grid.write_text(text)
         result = sweep(problem, "--grid", grid, "-o", tmp_path / "out", "--serial")

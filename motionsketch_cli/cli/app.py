@@ -10,6 +10,7 @@ computed is written).
 
 from __future__ import annotations
 
+import csv
 import functools
 import json
 import os
@@ -22,7 +23,9 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from motionsketch_cli import __version__, interrupts
+from motionsketch_cli import interrupts, load
+from motionsketch_cli.cli.plot import plot_result, plot_sweep
+from motionsketch_cli.cli.report import report_table, summary_table
 from motionsketch_cli.errors import (
     OutputError,
     ProblemError,
@@ -30,6 +33,20 @@ from motionsketch_cli.errors import (
     display_path,
     one_line,
 )
+from motionsketch_cli.inspect import inspect
+from motionsketch_cli.io import cache
+from motionsketch_cli.io.cache import cache_dir, clear_cache, native_libraries
+from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
+from motionsketch_cli.io.summary import report_dict, summary_rows
+from motionsketch_cli.load import compile_problem
+from motionsketch_cli.pipeline import solve as run_solve
+from motionsketch_cli.spec.settings import native_options, resolve_settings
+from motionsketch_cli.status import Status, exit_code
+from motionsketch_cli.sweep import engine as sweep_engine
+from motionsketch_cli.sweep import plan as sweep_plan
+from motionsketch_cli.sweep import worker as sweep_worker
+from motionsketch_cli.sweep.summary import read_summary, table
+from motionsketch_cli.version import __version__
 
 app = typer.Typer(
     name="msketch",
@@ -44,8 +61,6 @@ err = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
 COMPILE_TIMEOUT = 120.0
 #: The exit code of an internal error (a bug), distinct from bad input (2).
 EXIT_INTERNAL = 3
-#: `check` prints G's entries simplified up to this many operations (as they are beyond).
-SIMPLIFY_MAX_OPS = 400
 
 
 def _guarded(command: Callable[..., None]) -> Callable[..., None]:
@@ -101,13 +116,12 @@ def _memory_limit(gib: float | None) -> int | None:
     return int(gib * 2**30)
 
 
-def _load(problem_file: Path, *, use_cache: bool, timeout: float):
+def _load(problem_file: Path, *, use_cache: bool, timeout: float, native: Any):
     """Read, validate and compile (through the cache) within the compile budget."""
-    from motionsketch_cli.io.cache import load_problem_cached
-
     try:
         with interrupts.deadline(timeout):
-            return load_problem_cached(problem_file, use_cache=use_cache)
+            return cache.load_problem_cached(problem_file, use_cache=use_cache,
+                                             native=native)
     except interrupts.DeadlineExceeded:
         raise ProblemValueError(
             f"compiling took longer than {timeout:g} s: the expressions are too large for the "
@@ -158,29 +172,23 @@ def solve(
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
-    from motionsketch_cli.cli.report import report_table
-    from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
-    from motionsketch_cli.native.lib import keep_libraries
-    from motionsketch_cli.pipeline import solve as run
-    from motionsketch_cli.spec.settings import resolve_settings
-    from motionsketch_cli.status import Status, exit_code
-
     try:
         limit, timeout = _memory_limit(max_memory), _compile_limit(compile_timeout)
         avoid = (problem_file,)
         if output is not None:
             output = prepare_output(output, avoid=avoid)  # before any work
         # --no-cache: nor the native libraries (:mod:`native`): built, loaded, removed
-        keep_libraries(not no_cache)
-        problem, compiled = _load(problem_file, use_cache=not no_cache, timeout=timeout)
-        settings = resolve_settings(problem, compiled.n, points=points, s_max=s_max,
+        native = native_options(use_cache=not no_cache)
+        problem, model = _load(problem_file, use_cache=not no_cache, timeout=timeout,
+                               native=native)
+        settings = resolve_settings(problem, model.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, k=k,
                                     max_memory=limit, discretisation=discretisation,
-                                    nodes=nodes)  # refused before any file is made
+                                    nodes=nodes, native=native)  # refused before any file
         interrupts.check()  # a Ctrl-C that an import or the loading swallowed
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
-            options = dict(compiled=compiled, settings=settings, force=force,
+            options = dict(model=model, settings=settings, force=force,
                            on_snapshot=writer.append)
             if _interactive() and not quiet:
                 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -191,15 +199,13 @@ def solve(
                     total = (settings.steady.warm_s if settings.method == "steady"
                              else settings.flow.s_max)
                     task = bar.add_task("flow", total=total)
-                    solution = run(problem, progress=lambda s: bar.update(task, completed=s),
-                                   **options)
+                    solution = run_solve(problem, progress=lambda s: bar.update(
+                        task, completed=s), **options)
             else:
-                solution = run(problem, **options)
+                solution = run_solve(problem, **options)
             target = writer.finish(solution)
     except ProblemError as exc:
         raise _fail(exc) from None
-    finally:
-        keep_libraries(True)
     if not quiet:
         out.print(report_table(read_result(target)))
         out.print(f"wrote {display_path(target)}")
@@ -230,12 +236,7 @@ def report(
 ) -> None:
     """Print the error table (the seed's Table II) and the summary of a result file, or with
     no file one row per result in ./results (newest first)."""
-    from motionsketch_cli.cli.report import report_dict, report_table, summary_rows, summary_table
-    from motionsketch_cli.io.store import read_result
-
     if result_file is None and (folder / "summary.csv").is_file():  # a sweep's folder
-        from motionsketch_cli.sweep.engine import table
-
         rows, keys = _sweep_rows(folder)
         if as_json:
             typer.echo(json.dumps(rows, indent=2, default=str))
@@ -275,83 +276,22 @@ def check(
 ) -> None:
     """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition
     (with drift: the accessibility rank condition)."""
-    import numpy as np
-    import sympy as sp
-
-    from motionsketch_cli.backends.symbolic.generated import compile_problem, frame_rank_measure
-    from motionsketch_cli.backends.symbolic.geometry import build_geometry
-    from motionsketch_cli.controllability import controllability
-    from motionsketch_cli.spec.problem import load_problem
-    from motionsketch_cli.systems import control_system
-
     try:
         timeout = _compile_limit(compile_timeout)
         with interrupts.deadline(timeout):
-            problem = load_problem(problem_file)
-            geometry = build_geometry(problem) if problem.robot is None else None
-            compiled = compile_problem(problem, geometry=geometry, lie_depth=depth)
+            problem = load.load_problem(problem_file)
+            model = compile_problem(problem, lie_depth=depth)
+            found = inspect(problem, model, depth)
     except interrupts.DeadlineExceeded:
         raise _fail(ProblemValueError(
             f"compiling took longer than {timeout:g} s; allow more time with --compile-timeout",
             source=display_path(problem_file))) from None
     except ProblemError as exc:
         raise _fail(exc) from None
-    names = problem.state_names
-    system = control_system(compiled)
-    out.print(f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
-              f"{compiled.m} inadmissible covectors, {system.p} controls "
-              f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
-    if problem.robot is not None:  # F_c comes from Pinocchio: the model and its tasks
-        from motionsketch_cli.backends.pinocchio.spec import describe
-
-        for line in describe(problem):
-            out.print(line, markup=False)
-    else:
-        drifting = geometry.f0 is not None
-        frames = [("F_c (columns: inadmissible " + ("directions)" if drifting else "covectors)"),
-                   geometry.Fc)]
-        if compiled.p:
-            frames.append(("F_d (columns: actuated fields)" if drifting else
-                           "F_f (columns: admissible fields)", geometry.Ff))
-        if drifting:
-            frames.insert(0, ("f0 (the drift)", geometry.f0))
-        for label, matrix in frames:
-            out.print(f"\n{label} =")
-            out.print(sp.pretty(matrix, use_unicode=True, num_columns=10**4), markup=False)
-    if problem.form == "projector":
-        out.print("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
-                  "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
-                  + ("are the fields' (u = F_f^+ v_t)" if compiled.p else
-                     "are the admissible velocity u = P(v) v_t"))
-    elif geometry is not None:  # (a robot's dynamics: its G is numeric, described above)
-        out.print(f"\nG = {'F D F^T' if problem.form == 'seed' else 'F^-T D F^-1'}, "
-                  f"D = diag({', '.join(['k'] * compiled.m + ['1'] * compiled.p)}):")
-        G = geometry.metric()
-        for i in range(problem.n):
-            for j in range(i, problem.n):
-                # simplify only what is small: its cost grows steeply with the expression
-                g = (sp.simplify(G[i, j]) if sp.count_ops(G[i, j]) <= SIMPLIFY_MAX_OPS
-                     else G[i, j])
-                out.print(f"  G[{names[i]},{names[j]}] = {g}", markup=False)
-    if compiled.has_drift:
-        out.print(f"\nthe affine GHF over [0, {problem.horizon:g}]: minimises the action of "
-                  "L = (xdot - f0)^T G (xdot - f0) = k |a_c|^2 + |u|^2 (xdot - f0 = F_c a_c + "
-                  "F_d u); the controls are u = [0 I] F^-1 (xdot - f0)")
-    if problem.obstacles:
-        out.print(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
-                  f"g_j^{problem.barrier[1]:g}) G:")
-        for j, o in enumerate(problem.obstacles):
-            out.print(f"  [{j}] {o.label}, margin {o.margin:g}", markup=False)
-    t = np.linspace(0, 1, problem.solver.points)
-    v = compiled.sketch(t)
-    rank = frame_rank_measure(compiled, compiled.F(v))
-    label = "F" if compiled.m + compiled.p == compiled.n else "F_c"
-    out.print(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
-              f"(min rank measure {rank.min():.3g})"
-              + ("; F_f^T F_c = 0 there" if compiled.p and not compiled.has_drift else ""))
-    chow = controllability(compiled, system, v, t, depth)
-    out.print(chow.summary(), markup=False)
-    if not chow.controllable:
+    out.print(found.headline)
+    for line in found.lines:
+        out.print(line, markup=False)
+    if not found.chow.controllable:
         raise typer.Exit(1)
 
 
@@ -382,26 +322,21 @@ def sweep(
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no table.")] = False,
 ) -> None:
     """Sweep parameters: one solve per combination of --set values over every file, on Dask."""
-    import importlib.util
-
-    from motionsketch_cli.sweep import engine as sw
-    from motionsketch_cli.sweep import worker as sweep_worker
-
     try:
         specs = list(sets or [])
         if grid is not None:
-            specs += _grid_sets(grid)
+            specs += sweep_plan.grid_sets(grid)
         if method is not None:
             specs.append(f"solver.method={method}")
-        parsed = [sw.parse_values(spec) for spec in specs]
+        parsed = [sweep_plan.parse_values(spec) for spec in specs]
         if scheduler is not None:
-            sw.check_scheduler(scheduler)
+            sweep_engine.check_scheduler(scheduler)
         # absolute: remote workers write where the sweep reads (their folder is not ours)
         output = output.absolute()
-        has_dask = importlib.util.find_spec("distributed") is not None
+        has_dask = sweep_worker.dask_available()
         if has_dask and not serial and scheduler is None:
             sweep_worker.start_server()  # imports on the other core while the runs are planned
-        runs = sw.plan(problem_files, parsed, output)  # every run valid before any starts
+        runs = sweep_plan.plan(problem_files, parsed, output)  # every run valid before any starts
         if not (serial or has_dask):
             raise ProblemValueError("msketch sweep runs on Dask: pip install "
                                     "'motionsketch[sweep]' (or run it with --serial)",
@@ -411,7 +346,7 @@ def sweep(
     keys = [key for key, _ in parsed]
     interrupts.check()
     if _interactive() and not quiet:
-        from rich.progress import (
+        from rich.progress import (  # the progress bar's library, on a terminal only
             BarColumn,
             MofNCompleteColumn,
             Progress,
@@ -422,14 +357,14 @@ def sweep(
         with Progress(TextColumn("[bold]sweep[/]"), BarColumn(), MofNCompleteColumn(),
                       TimeElapsedColumn(), console=err, transient=True) as bar:
             task = bar.add_task("runs", total=len(runs))
-            outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
-                                   resume=resume, serial=serial,
-                                   progress=lambda done, _: bar.update(task, completed=done))
+            outcome = sweep_engine.run_sweep(
+                runs, output, keys, workers=workers, scheduler=scheduler, resume=resume,
+                serial=serial, progress=lambda done, _: bar.update(task, completed=done))
     else:
-        outcome = sw.run_sweep(runs, output, keys, workers=workers, scheduler=scheduler,
-                               resume=resume, serial=serial)
+        outcome = sweep_engine.run_sweep(runs, output, keys, workers=workers,
+                                         scheduler=scheduler, resume=resume, serial=serial)
     if not quiet:
-        out.print(sw.table(outcome.rows, keys), markup=False)
+        out.print(table(outcome.rows, keys), markup=False)
         out.print(f"{outcome.ran} runs done, {outcome.skipped} resumed; wrote "
                   f"{display_path(output / 'summary.csv')}")
     if outcome.interrupted:
@@ -437,34 +372,6 @@ def sweep(
                   f"{len(runs)} runs; the finished ones are kept (--resume goes on)",
                   markup=False)
         raise typer.Exit(interrupts.exit_code() or 130)
-
-
-def _grid_sets(path: Path) -> list[str]:
-    """``--grid FILE``: {KEY: [values] or 'A:B:N'} as --set specifications."""
-    import yaml
-
-    from motionsketch_cli.errors import shorten
-    from motionsketch_cli.spec.problem import read_problem_text
-
-    text = read_problem_text(path)
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ProblemValueError(f"not YAML ({shorten(exc)})", source=display_path(path)) \
-            from None
-    if not isinstance(data, dict) or not data:
-        raise ProblemValueError("expected a mapping KEY: [values] or KEY: 'A:B:N'",
-                                source=display_path(path))
-    specs = []
-    for key, values in data.items():
-        if isinstance(values, list) and values:
-            specs.append(f"{key}=" + ",".join(str(v) for v in values))
-        elif isinstance(values, (str, int, float)) and not isinstance(values, bool):
-            specs.append(f"{key}={values}")
-        else:
-            raise ProblemValueError(f"`{shorten(key)}`: expected a list of values or "
-                                    "'A:B:N'", source=display_path(path), field=str(key))
-    return specs
 
 
 cache_app = typer.Typer(help="The compile cache of generated numpy code.", no_args_is_help=True)
@@ -475,8 +382,6 @@ app.add_typer(cache_app, name="cache")
 @_guarded
 def cache_clear() -> None:
     """Remove every entry of the compile cache."""
-    from motionsketch_cli.io.cache import cache_dir, clear_cache
-
     out.print(f"removed {clear_cache()} entries from {cache_dir()}")
 
 
@@ -484,8 +389,6 @@ def cache_clear() -> None:
 @_guarded
 def cache_info() -> None:
     """Show where the compile cache is and how many entries it holds."""
-    from motionsketch_cli.io.cache import cache_dir, native_libraries
-
     folder = cache_dir()
     counts = {sub: len(list((folder / sub).glob("*.json"))) for sub in ("code", "problems")}
     out.print(f"{folder}: {counts['code']} compiled problems, {counts['problems']} problem files, "
@@ -511,9 +414,6 @@ def plot(
 ) -> None:
     """Draw the planned and followed paths and the flow's curves (like the seed's Figs. 2-7),
     or with --sweep DIR a sweep's final-state errors."""
-    from motionsketch_cli.cli.plot import plot_result
-    from motionsketch_cli.io.store import read_result
-
     if sweep_dir is not None:
         figure = _plot_sweep(sweep_dir, output, x)
         out.print(f"wrote {display_path(figure)}")
@@ -538,10 +438,6 @@ def plot(
 
 def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
     """A sweep folder's summary rows and its override keys (the columns before ``file``)."""
-    import csv
-
-    from motionsketch_cli.sweep.engine import read_summary
-
     path = folder / "summary.csv"
     try:
         return read_summary(path)
@@ -554,8 +450,6 @@ def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
 
 
 def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
-    from motionsketch_cli.cli.plot import plot_sweep
-
     try:
         rows, keys = _sweep_rows(folder)
         if not keys:

@@ -30,25 +30,18 @@ def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
 
 
 def _draw_obstacle(ax, obstacle: Obstacle, i: int, j: int) -> None:
-    """Draw ``obstacle`` on the (i, j) panel if it lives in (a superset of) those coordinates."""
-    from matplotlib.patches import Circle, Rectangle
+    """Draw ``obstacle`` on the (i, j) panel if it lives in (a superset of) those coordinates:
+    its outline filled, its margin's dotted (:meth:`obstacles.Obstacle.outline`)."""
+    from matplotlib.patches import Polygon
 
     if i not in obstacle.coords or j not in obstacle.coords:
         return
     a, b = obstacle.coords.index(i), obstacle.coords.index(j)
-    style = dict(facecolor="0.35", alpha=0.45, edgecolor="k", zorder=0)
-    m = obstacle.margin
-    if obstacle.type == "box":
-        lo, hi = obstacle.lower, obstacle.upper
-        ax.add_patch(Rectangle((lo[a], lo[b]), hi[a] - lo[a], hi[b] - lo[b], **style))
-        if m:
-            ax.add_patch(Rectangle((lo[a] - m, lo[b] - m), hi[a] - lo[a] + 2 * m,
-                                   hi[b] - lo[b] + 2 * m, fill=False, ls=":", ec="k"))
-    else:
-        c = obstacle.center
-        ax.add_patch(Circle((c[a], c[b]), obstacle.radius, **style))
-        if m:
-            ax.add_patch(Circle((c[a], c[b]), obstacle.radius + m, fill=False, ls=":", ec="k"))
+    ax.add_patch(Polygon(obstacle.outline(a, b), closed=True, facecolor="0.35", alpha=0.45,
+                         edgecolor="k", zorder=0))
+    if obstacle.margin:
+        ax.add_patch(Polygon(obstacle.outline(a, b, inflated=True), closed=True, fill=False,
+                             ls=":", ec="k"))
 
 
 def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
@@ -63,20 +56,8 @@ def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
     ax.scatter(*first[0], color="k", s=12)
     ax.scatter(*first[-1], color="k", marker="*", s=40)
     for o in obstacles:
-        if o.type == "box":
-            for corner in np.array(np.meshgrid([0, 1], [0, 1], [0, 1])).T.reshape(-1, 3):
-                for axis in range(3):
-                    if corner[axis] == 0:
-                        end = corner.copy()
-                        end[axis] = 1
-                        seg = np.array([o.lower + c * (o.upper - o.lower) for c in (corner, end)])
-                        ax.plot(*seg.T, color="0.35", lw=0.8)
-        else:
-            u, w = np.mgrid[0:2 * np.pi:16j, 0:np.pi:9j]
-            r = o.radius + o.margin
-            ax.plot_wireframe(o.center[0] + r * np.cos(u) * np.sin(w),
-                              o.center[1] + r * np.sin(u) * np.sin(w),
-                              o.center[2] + r * np.cos(w), color="0.35", lw=0.5)
+        for line in o.edges():  # a box's edges, a sphere's meridians and parallels
+            ax.plot(*line.T, color="0.35", lw=0.5)
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")

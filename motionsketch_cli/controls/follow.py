@@ -1,93 +1,56 @@
-"""Controls from the planned curve (eq. 13), the path they really produce, and its errors.
+"""Controls from the planned curve (eq. 13) and the path they really produce.
 
 * u(t) = F_f^+(v) v_t with F_f^+ = (F_f^T F_f)^-1 F_f^T (eq. 13), or the admissible
-  velocity P(v) v_t of the projected system (:mod:`systems`), v_t by
-  second-order finite differences on the grid.
-* The followed path: the control system (xdot = F_f(x) u, eq. 1, or P(x) u)
-  integrated from the start with u interpolated by a cubic spline, at tight
-  tolerances (DOP853, rtol 1e-10).
-* The error table (the seed's Table II): per coordinate, the mean over t of
-  |followed - planned|; plus the final-state error, admissibility and
-  constraint residuals, the length (eq. 5) and the control energy.
+  velocity P(v) v_t of the projected system (:mod:`systems`), v_t by second-order
+  differences on the grid (or exactly, from a Chebyshev plan's polynomial).
+* The followed path: the control system (xdot = F_f(x) u, eq. 1, or P(x) u) integrated
+  from the start with u interpolated by a cubic spline, at tight tolerances (DOP853, rtol
+  1e-10) -- or, for a system with drift, on the controls' knots (below).
+* The error table of the result (:mod:`table`).
+
+The followed path of controls given on knots (a system with drift): RK4 aligned with the
+knots, refined and extrapolated (numpy only).  Controls on a grid reach the robot as their
+cubic spline, whose third derivative jumps at every knot.  An adaptive integrator stepping
+across the knots meets that jump inside its steps, its error estimate is wrong there, and
+on an unstable system the error it leaves is amplified by the system itself: the double
+pendulum's landed controls (3200 knots) replayed by DOP853 miss the goal by 1.3e-5 at rtol
+1e-13 and by 2.2e-5 at 2.2e-14, while their exact end is 8.2e-6 from it.  Here every step
+stays inside one knot interval, where the spline is a cubic and x is smooth, so that RK4
+keeps its order:
+
+    x_{j+1} = RK4 in l substeps of h_j / l over [t_j, t_{j+1}],  l = 1, 2, 4, ...,
+
+the levels run side by side (one evaluation of f for all of them at once), and at every
+knot the two finest are extrapolated (Richardson: the error of RK4 is c h^4 + O(h^5)),
+
+    R_l = x_l + (x_l - x_{l/2}) / 15,
+
+with |R_finest - R_next| as the estimate of the error left.  The landing of such a system
+takes extrapolated steps as well (:func:`landing.correct_controls` with ``extrapolate``):
+the exact end of its controls, which this measures, is then the goal to O(h^5).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.integrate import simpson, solve_ivp, trapezoid
-from scipy.interpolate import CubicSpline
 
-from motionsketch_cli.controls.replay import replay, steps_through
+from motionsketch_cli.controls.table import ErrorTable, error_table, velocity
 from motionsketch_cli.discretise import chebyshev
+from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
-from motionsketch_cli.spec.obstacles import Obstacle, min_clearance
+from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 from motionsketch_cli.systems import ControlSystem
 
-
-@dataclass(frozen=True)
-class ErrorTable:
-    """How far the plan is from what the robot does (seed Table II and more).
-
-    Attributes
-    ----------
-    mean_abs : ndarray, shape (n,)
-        Mean over t of |followed - planned| per coordinate (Table II).
-    final_state_error : float
-        |x_followed(1) - goal| (Euclidean).
-    max_admissibility : float
-        max_t |F_c^T v_t| / |v_t| with the covectors normalised: the sine of the
-        largest angle between the planned velocity and the admissible subspace
-        (for one covector); 0 for an admissible curve.
-    max_constraint : float
-        max_t |q(v)| over the holonomic constraints on the planned curve.
-    max_constraint_followed : float
-        The same on the followed path.
-    length : float
-        L(v) = int sqrt(v_t^T G v_t) dt (eq. 5), with the solve's k.
-    energy : float
-        int |u|^2 dt of the extracted controls.
-    min_clearance : float
-        Smallest signed distance of the followed path to any obstacle
-        (negative inside one); +inf without obstacles.
-    min_clearance_planned : float
-        The same for the planned path.
-    max_limit_excess, max_limit_excess_planned : float or None
-        How far the followed / planned path leaves the states' limits (a robot's joint
-        limits: the metric does not model them, so they are checked), 0 within them;
-        None for a model without limits.
-    integration_error : float or None
-        The estimated error of the followed path where it was integrated on the controls'
-        knots (:mod:`replay`: a system with drift), None where an adaptive integrator's
-        tolerance stands for it.
-    """
-
-    mean_abs: np.ndarray
-    final_state_error: float
-    max_admissibility: float
-    max_constraint: float
-    max_constraint_followed: float
-    length: float
-    energy: float
-    min_clearance: float
-    min_clearance_planned: float
-    max_limit_excess: float | None = None
-    max_limit_excess_planned: float | None = None
-    integration_error: float | None = None
-
-
-def limit_excess(model: Model, x: np.ndarray) -> float | None:
-    """max over the path ``x`` of how far a state is beyond its limits (0 within them), or
-    None where the model has none (``state_limits``, a robot's joint limits)."""
-    limits = getattr(model, "state_limits", None)
-    if limits is None:
-        return None
-    lower, upper = limits
-    with np.errstate(invalid="ignore"):
-        excess = np.maximum(np.maximum(lower - x, x - upper), 0.0)
-    return float(np.nanmax(excess)) if np.isfinite(x).any() else float("nan")
+if TYPE_CHECKING:
+    import scipy.integrate as integrate
+    import scipy.interpolate as interpolate
+else:  # imported at the first use (the project's own RK4 replays a system with drift)
+    integrate = library("scipy.integrate")
+    interpolate = library("scipy.interpolate")
 
 
 @dataclass(frozen=True)
@@ -115,11 +78,6 @@ class Controls:
     integration_message: str
 
 
-def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """v_t by second-order differences (one-sided at the ends), shape (N, n)."""
-    return np.gradient(v, t, axis=0, edge_order=2)
-
-
 def extract_controls(system: ControlSystem, v: np.ndarray, t: np.ndarray) -> np.ndarray:
     """The controls of the curve ``v``, shape (N, p): u = F_f^+(v) v_t (eq. 13) or P(v) v_t."""
     return system.controls(v, velocity(v, t))
@@ -142,7 +100,7 @@ def follow(
 
     ``u`` is the controls on ``t`` (interpolated by a cubic spline) or a function of t
     (the polynomial of a Chebyshev plan, evaluated exactly)."""
-    control = u if callable(u) else CubicSpline(t, u, axis=0)
+    control = u if callable(u) else interpolate.CubicSpline(t, u, axis=0)
     evaluations = 0
     n = len(start)
 
@@ -154,7 +112,7 @@ def follow(
         return system.velocity(x, control(s))
 
     try:
-        sol = solve_ivp(xdot, (t[0], t[-1]), np.asarray(start, float), method="DOP853",
+        sol = integrate.solve_ivp(xdot, (t[0], t[-1]), np.asarray(start, float), method="DOP853",
                         t_eval=t, rtol=rtol, atol=atol)
     except _TooRough:
         size = np.abs(u).max() if not callable(u) else np.abs(control(t)).max()
@@ -179,7 +137,7 @@ DRIFT_RTOL, DRIFT_ATOL = 1e-13, 1e-15
 def follow_tolerances(model: Model) -> dict[str, float]:
     """The tolerances :func:`follow` checks a plan with: its defaults, or DRIFT_RTOL and
     DRIFT_ATOL for a system with drift."""
-    if getattr(model, "has_drift", False):
+    if model.has_drift:
         return {"rtol": DRIFT_RTOL, "atol": DRIFT_ATOL}
     return {}
 
@@ -196,10 +154,11 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     integrator stepping across the knots gets wrong (:mod:`replay`); everything else by
     :func:`follow` (DOP853) at :func:`follow_tolerances`.
     """
-    smooth = callable(control) and not isinstance(control, CubicSpline)
-    if smooth or not getattr(model, "has_drift", False):
+    smooth = callable(control) and not isinstance(control, interpolate.CubicSpline)
+    if smooth or not model.has_drift:
         return (*follow(system, t, control, start, **follow_tolerances(model)), None)
-    spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
+    spline = (control if isinstance(control, interpolate.CubicSpline)
+              else interpolate.CubicSpline(t, control, axis=0))
     steps, at = steps_through(spline.x, t)
     run = replay(system, steps, spline, start)
     if not run.finite:
@@ -210,87 +169,23 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
             f"extrapolated from {levels} substeps, estimated error {run.error:.1e}", run.error)
 
 
-def admissibility(model: Model, v: np.ndarray, t: np.ndarray) -> float:
-    """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12).
-
-    With drift: max_t |F_c a_c| / |w| for w = xdot - f0 = F_c a_c + F_d u, the share of
-    the velocity beside the drift that the inputs cannot produce."""
-    if not model.m:
-        return 0.0
-    v_t = velocity(v, t)
-    if getattr(model, "has_drift", False):
-        w = v_t / model.horizon - model.drift(v)[0][0]
-        F = model.frame(v)[0]
-        a = np.linalg.solve(F, w[..., None])[..., : model.m, :]
-        residual = np.linalg.norm((F[..., : model.m] @ a)[..., 0], axis=-1)
-        size = np.linalg.norm(w, axis=-1)
-        moving = size > 1e-9 * max(1.0, size.max())
-        return float((residual[moving] / size[moving]).max()) if moving.any() else 0.0
-    Fc = model.frame(v)[0][..., : model.m]
-    Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
-    residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
-    speed = np.linalg.norm(v_t, axis=-1)
-    moving = speed > 1e-12 * max(1.0, speed.max())
-    return float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
-
-
-def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
-           simpson_rule: bool = False) -> float:
-    """int_0^T |u|^2 dt for controls on the fractions ``t`` of the horizon: the trapezoid
-    rule (every driftless problem's recorded number), or Simpson's where it is compared
-    with optimal-control solvers to 1e-4 (systems with drift: the trapezoid's O(h^2)
-    error is 5e-5 of the double integrator's 12 on 200 points, Simpson's 1e-10)."""
-    rule = simpson if simpson_rule else trapezoid
-    return float(horizon * rule(np.sum(u**2, axis=-1), x=t))
-
-
-def error_table(
-    model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
-    *, k: float, goal: np.ndarray, obstacles: tuple[Obstacle, ...] = (),
-) -> ErrorTable:
-    """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
-
-    ``t`` is the fraction of the model's horizon T: the energy is T int_0^1 |u|^2, the
-    length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
-    v_t = velocity(planned, t)
-    horizon = getattr(model, "horizon", 1.0)
-    if getattr(model, "has_drift", False):
-        v_t = v_t - horizon * model.drift(planned)[0][0]
-
-    def worst_constraint(x: np.ndarray) -> float:
-        return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
-
-    G = model.metric(planned, k)[0][0]
-    speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
-    return ErrorTable(
-        mean_abs=np.mean(np.abs(followed - planned), axis=0),
-        final_state_error=float(np.linalg.norm(followed[-1] - goal)),
-        max_admissibility=admissibility(model, planned, t),
-        max_constraint=worst_constraint(planned),
-        max_constraint_followed=worst_constraint(followed),
-        length=float(trapezoid(speed_G, t)),
-        energy=energy(u, t, horizon, simpson_rule=getattr(model, "has_drift", False)),
-        min_clearance=float(min_clearance(obstacles, followed).min()),
-        min_clearance_planned=float(min_clearance(obstacles, planned).min()),
-        max_limit_excess=limit_excess(model, followed),
-        max_limit_excess_planned=limit_excess(model, planned),
-    )
-
-
 def controls_of(
     system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, u: np.ndarray,
     followed: np.ndarray, message: str = "ok", *, k: float,
-    obstacles: tuple[Obstacle, ...] = (), integration_error: float | None = None,
+    obstacles: Sequence[Obstacle | FrameObstacle] = (), integration_error: float | None = None,
+    horizon: float = 1.0,
 ) -> Controls:
     """Bundle controls ``u`` of the plan ``v`` with their followed path and error table."""
-    errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles)
+    errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles,
+                         horizon=horizon)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
                     errors=replace(errors, integration_error=integration_error),
                     integration_message=message)
 
 
 def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,
-                 k: float, obstacles: tuple[Obstacle, ...] = (),
+                 k: float, obstacles: Sequence[Obstacle | FrameObstacle] = (),
+                 horizon: float = 1.0,
                  exact: Callable[[np.ndarray | float], tuple[np.ndarray, np.ndarray]] | None = None
                  ) -> Controls:
     """Extract the controls of the planned curve ``v`` (whose ends are the start and the
@@ -318,4 +213,134 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
         followed, message, error = follow_controls(
             system, model, t, chebyshev.resolved_polynomial(control) or control, v[0])
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles,
+                       horizon=horizon,
                        integration_error=error)
+
+
+# --------------------------------------------------------------------------- on the knots
+
+
+#: Substeps per knot interval of the replay's levels (the check of a landed plan).
+LEVELS = (1, 2, 4)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """The states at the knots of controls integrated level by level.
+
+    Attributes
+    ----------
+    x : ndarray, shape (L, J + 1, n)
+        The path at the knots for each level (substeps ``levels``), from the start.
+    levels : tuple of int
+    finite : bool
+        Whether the finest level stayed finite (a coarser one may not: RK4's stability
+        bound is on h |lambda|, and a stiff direction breaks the largest steps first).
+    """
+
+    x: np.ndarray
+    levels: tuple[int, ...]
+    finite: bool
+
+    def _usable(self) -> int:
+        """How many of the finest levels are finite throughout (0 to L)."""
+        count = 0
+        for x in self.x[::-1]:
+            if not np.isfinite(x).all():
+                break
+            count += 1
+        return count
+
+    @property
+    def extrapolated(self) -> np.ndarray:
+        """The two finest levels extrapolated at every knot (the finest alone where the one
+        below it is not finite, or with one level)."""
+        if self._usable() < 2:
+            return self.x[-1]
+        return self.x[-1] + (self.x[-1] - self.x[-2]) / 15
+
+    @property
+    def error(self) -> float:
+        """Estimated error of :attr:`extrapolated` at the knots: its distance from the
+        extrapolation one level coarser, or with two usable levels the finest level's own
+        RK4 estimate |x_f - x_{f/2}| / 15; NaN with one."""
+        usable = self._usable()
+        if usable < 2:
+            return float("nan")
+        if usable < 3:
+            return float(np.abs(self.x[-1] - self.x[-2]).max() / 15)
+        coarser = self.x[-2] + (self.x[-2] - self.x[-3]) / 15
+        return float(np.abs(self.extrapolated - coarser).max())
+
+
+def rk4_step(system: ControlSystem, h: float | np.ndarray, x: np.ndarray, u0: np.ndarray,
+             um: np.ndarray, u1: np.ndarray) -> np.ndarray:
+    """One RK4 step of xdot = f(x, u) from every row of x (no Jacobian); ``h`` a number or
+    a column of steps, one per row."""
+    k1 = system.velocity(x, u0)
+    k2 = system.velocity(x + 0.5 * h * k1, um)
+    k3 = system.velocity(x + 0.5 * h * k2, um)
+    k4 = system.velocity(x + h * k3, u1)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarray], np.ndarray],
+           start: np.ndarray, levels: tuple[int, ...] = LEVELS) -> Replay:
+    """Integrate xdot = f(x, u(t)) from ``start`` over ``knots`` at every level of
+    ``levels`` (substeps per knot interval, each a multiple of the one before).
+
+    ``knots`` are the spline's knots, or any refinement of them (:func:`steps_through`:
+    with the times the path is wanted at, which it then holds exactly).
+
+    ``control`` is evaluated once, vectorised, at every stage time of the finest level;
+    the loop runs over the knot intervals and the finest substeps, each stage one batched
+    evaluation of f for the levels that step there.
+    """
+    knots = np.asarray(knots, dtype=float)
+    start = np.asarray(start, dtype=float)
+    S = levels[-1]
+    if any(S % level for level in levels):
+        raise ValueError(f"the levels {levels} must divide the finest")
+    J, n, L = len(knots) - 1, len(start), len(levels)
+    h = np.diff(knots)
+    # stage times: 2S points in every interval (fine unit h_j / 2S), then the last knot
+    times = np.append((knots[:-1, None] + h[:, None] * np.arange(2 * S) / (2 * S)).ravel(),
+                      knots[-1])
+    U = np.asarray(control(times), dtype=float)
+    U = U.reshape(len(times), -1)
+    x = np.empty((L, J + 1, n))
+    x[:, 0] = start
+    X = np.tile(start, (L, 1))
+    stride = np.array([S // level for level in levels])  # fine substeps per level's step
+    # the levels stepping at each finest substep i, and their step in fine units
+    stepping = [np.flatnonzero(i % stride == 0) for i in range(S)]
+    finite = True
+    with np.errstate(all="ignore"):
+        for j in range(J):
+            base = 2 * S * j
+            for i in range(S):
+                rows = stepping[i]
+                w = stride[rows]
+                H = (h[j] / S * w)[:, None]
+                o = base + 2 * i
+                X[rows] = rk4_step(system, H, X[rows], U[np.full(len(rows), o)], U[o + w],
+                                   U[o + 2 * w])
+            x[:, j + 1] = X
+            if not np.isfinite(X[-1]).all():  # the finest level: nothing more to learn
+                x[:, j + 2:] = np.nan
+                finite = False
+                break
+    return Replay(x=x, levels=tuple(levels), finite=finite)
+
+
+def steps_through(knots: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The knots refined by the times ``t`` (those within 1e-12 of a knot merged into it),
+    and the index of each time in them: :func:`replay` on the refinement keeps the spline
+    one cubic per step and gives the path at ``t`` itself, not interpolated."""
+    merged = np.union1d(knots, t)
+    keep = np.append(True, np.diff(merged) > 1e-12 * max(1.0, float(np.ptp(merged))))
+    merged = merged[keep]
+    index = np.clip(np.searchsorted(merged, t), 0, len(merged) - 1)
+    below = np.clip(index - 1, 0, None)
+    index = np.where(np.abs(merged[below] - t) < np.abs(merged[index] - t), below, index)
+    return merged, index

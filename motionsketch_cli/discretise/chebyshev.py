@@ -22,11 +22,26 @@ dozen or two nodes match hundreds of finite-difference points (issue 10).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from motionsketch_cli.discretise.base import Discretisation
+from motionsketch_cli.factors import DenseLU
+from motionsketch_cli.native.chebyshev import (
+    ChebyshevJacobian,
+    ChebyshevNodes,
+    chebyshev_jacobian,
+)
+
+if TYPE_CHECKING:
+    from motionsketch_cli.lagrangian import Lagrangian
+    from motionsketch_cli.spec.settings import NativeOptions
 
 
 @lru_cache(maxsize=32)
@@ -201,3 +216,139 @@ def tail(values: np.ndarray, count: int = 3) -> float:
 
 #: The smallest coordinate scale :func:`tail` measures against, relative to the largest.
 TAIL_FLOOR = 1e-9
+
+
+# --------------------------------------------------------------------------- the grid
+
+
+@lru_cache(maxsize=32)
+def _native_jacobian(M: int, folder: Path | None) -> ChebyshevJacobian | None:
+    """The C assembler of an M-node grid's Jacobian (:func:`native.chebyshev.
+    chebyshev_jacobian`), made once a process per M and folder: its argument types and
+    addresses were 20 of a grid's 32 us, and a solve makes 2-6 grids."""
+    D, D2 = differentiation(M)
+    return chebyshev_jacobian(D[1:-1, 1:-1], D2[1:-1, 1:-1],
+                              np.concatenate([D[1:-1], D2[1:-1]]), folder)
+
+
+@lru_cache(maxsize=32)
+def _chebyshev_operators(M: int, n: int) -> tuple[np.ndarray, ...]:
+    """What a :class:`ChebyshevGrid` of M nodes in n states holds apart from its ends, made
+    once (65 of its 75 us) and shared read-only: the nodes t, D and D^2, their interior
+    blocks, the interior rows of both stacked (v_t and v_tt in one product:
+    :meth:`ChebyshevGrid.nodes`), the interior blocks side by side, shape (M - 2, 1, M - 2,
+    2) (:meth:`ChebyshevGrid.factorise`), and the flat positions of the Jacobian's diagonal
+    blocks."""
+    D, D2 = differentiation(M)
+    Di, D2i = D[1:-1, 1:-1], D2[1:-1, 1:-1]
+    rows = np.ascontiguousarray(np.concatenate([D[1:-1], D2[1:-1]]))
+    D12 = np.ascontiguousarray(np.stack([Di, D2i], axis=-1))[:, None]
+    m, a, b = np.meshgrid(np.arange(M - 2), np.arange(n), np.arange(n), indexing="ij")
+    size = (M - 2) * n
+    diagonal = ((m * n + a) * size + m * n + b).ravel()
+    made = (nodes(M), D, D2, Di, D2i, rows, D12, diagonal)
+    for array in made:
+        array.flags.writeable = False
+    return made
+
+
+class ChebyshevGrid(Discretisation):
+    """M Chebyshev–Gauss–Lobatto nodes on [0, 1] (:mod:`chebyshev`) with the start and the goal
+    at the ends: v_t = D v and v_tt = D^2 v use every node, so the Jacobian is dense in the
+    node index (M - 2 blocks of n x n per block row), and a dozen or two nodes resolve a
+    smooth plan that second-order differences need hundreds of points for (issue 10)."""
+
+    #: The dense Jacobian and its LU cost four residuals at 16 nodes: Newton keeps them
+    #: for chord steps once it converges fast (:func:`steady.newton`).
+    reuse_factors = True
+
+    def __init__(self, M: int, start: np.ndarray, goal: np.ndarray,
+                 native: NativeOptions | None = None) -> None:
+        self.start = np.asarray(start, dtype=float)
+        self.goal = np.asarray(goal, dtype=float)
+        self.N, self.n, self.M = M, len(self.start), M - 2
+        (self.t, self.D, self.D2, self.Di, self.D2i, self._rows, self._D12,
+         self._diagonal) = _chebyshev_operators(M, self.n)
+        #: Newton steps below this (relative) are rounding: D^2's entries grow like M^4, and
+        #: the residual's rounding with them (at M = 48 a 1e-11 step cannot be met)
+        self.rounding_floor = 1e-16 * M**4
+        #: the same Jacobian assembled in C, where native code is on and builds
+        #: (:mod:`native.chebyshev`)
+        self._native = (_native_jacobian(M, native.folder)
+                        if native is not None and native.enabled else None)
+
+    def points(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Interior nodes, v_t and v_tt there (spectral differentiation)."""
+        x, p, a = self.nodes(y)
+        return x, p, a
+
+    def nodes(self, y: np.ndarray) -> np.ndarray:
+        """:meth:`points` as one array, shape (3, M, n): x, v_t, v_tt at the interior nodes
+        (one product of the stacked rows of D and D^2 with the curve, written in place)."""
+        M, n = self.M, self.n
+        out = np.empty((3, M, n))
+        out[0] = y.reshape(M, n)
+        np.matmul(self._rows, self.curve(y), out=out[1:].reshape(2 * M, n))
+        return out
+
+    def linearise(self, lagrangian: Lagrangian, y: np.ndarray, k: float, shift: float
+                  ) -> tuple[np.ndarray, tuple[np.ndarray, ...], DenseLU] | None:
+        """(R, the blocks, the factorised Jacobian) in one native call where the Lagrangian
+        has one (``linearise_lu``: the nodes' v_t and v_tt, its terms, this grid's matrix and
+        getrf without leaving C; the same numbers as :meth:`factorise` on
+        :meth:`CovariantSystem.linearisation`'s blocks), else None."""
+        out = self._fused_call(lagrangian, "linearise_lu", y, k, shift)
+        if out is None:
+            return None
+        R, blocks, lu = out
+        return R.ravel(), blocks, lu
+
+    def residual(self, lagrangian: Lagrangian, y: np.ndarray, k: float) -> np.ndarray | None:
+        """R alone, flattened, in one native call where the Lagrangian has one
+        (``residual_nodes``: the nodes' v_t and v_tt and R = G a + b without leaving C, with
+        the sums of :meth:`linearise`'s R), else None."""
+        R = self._fused_call(lagrangian, "residual_nodes", y, k)
+        return None if R is None else R.ravel()
+
+    def k_derivative_at_rest(self, lagrangian: Lagrangian, y: np.ndarray, k: float
+                             ) -> np.ndarray | None:
+        """:meth:`lagrangian.Lagrangian.k_derivative_at_rest`, flattened, by the Lagrangian's
+        native ``k_derivative_at_rest_nodes`` where it has one, else None."""
+        dR = self._fused_call(lagrangian, "k_derivative_at_rest_nodes", y, k)
+        return None if dR is None else dR.ravel()
+
+    def _fused_call(self, lagrangian: Lagrangian, name: str, y: np.ndarray, k: float,
+                    *rest: float) -> Any:
+        """The Lagrangian's native ``name`` at this grid's curve with interior values ``y``
+        (``name(y, k, the grid's ChebyshevNodes, *rest)``: one of its fused calls, which
+        return None where it has none), or None where native code is off here."""
+        if self._native is None:
+            return None
+        return getattr(lagrangian, name)(y, k, self._fused, *rest)
+
+    @functools.cached_property
+    def _fused(self) -> ChebyshevNodes:
+        """What the fused calls need of this grid besides its Jacobian's assembler (made at
+        the first: a grid for a diagnostic never needs it)."""
+        return ChebyshevNodes(self._native, self.start, self.goal)
+
+    def factorise(self, Rx: np.ndarray, Rp: np.ndarray, G: np.ndarray, shift: float
+                  ) -> DenseLU:
+        """dR_i/dv_j = R_x,i delta_ij + R_p,i D_ij + G_i D2_ij, minus shift G_i delta_ij.
+
+        The first two terms are one stacked product, J[i, a, j, b] = sum over t of
+        [D, D2][i, j, t] [R_p, G][i, a, t, b]: half the time of two broadcast products and
+        a sum at 14 nodes, a quarter at 32 (the intermediate arrays are J's size) -- or, where
+        native code is available, one C call that writes J in column-major order, which
+        LAPACK factorises in place (:func:`native.chebyshev_jacobian`)."""
+        M, n = self.M, self.n
+        if self._native is not None:
+            return DenseLU(self._native(Rx, Rp, G, shift))
+        B = np.empty((M, n, 2, n))
+        B[:, :, 0], B[:, :, 1] = Rp, G
+        J = np.matmul(self._D12, B)  # (M, n, M, n) in C order: the flat view below is J
+        flat = J.reshape(-1)
+        flat[self._diagonal] += (Rx - shift * G).ravel()
+        return DenseLU(J.reshape(M * n, M * n))
+
+

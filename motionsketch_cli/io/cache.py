@@ -1,27 +1,26 @@
-"""The compile cache: generated numpy code and validated problems on disk, trusting nothing.
+"""The compile cache: models' code and validated problems on disk, trusting nothing.
 
-Two kinds of entries, JSON files under :func:`cache_dir`:
+Two kinds of entries, JSON files under :func:`spec.settings.cache_dir`:
 
-* ``code/KEY.json``: a problem's generated module and what describes it,
-  keyed by its *symbolic* content (states, constraints, fields, metric form,
-  sketch, obstacles, Lie depth), so that changing a start, k or the grid
-  reuses the code;
-* ``problems/KEY.json``: a validated problem's numbers (name, start, goal, k,
-  solver settings, obstacles, YAML lines) and its code key, keyed by the
-  file's text *and* its default name (the file's stem, which names the result
-  of a file without ``name:``).
+* ``code/KEY.json``: a model's code and what describes it (a backend's
+  :meth:`backends.base.Backend.save`), keyed by what the code depends on
+  (:meth:`backends.base.Backend.code_key`: for the symbolic backend the states,
+  constraints, fields, metric form, obstacles and Lie depth -- not the start, k, the
+  sketch or the grid), so that changing those reuses the code;
+* ``problems/KEY.json``: a validated problem's numbers (:meth:`spec.problem.Problem.to_dict`)
+  and its code key, keyed by the file's text *and* its default name (the file's stem, which
+  names the result of a file without ``name:``).
 
-Every key also holds :func:`code_hash`, a hash of the package's own source
-files, so that entries written by other code (another commit, an edited
-install) are never loaded.  Every entry carries the SHA-256 of its content:
-an entry that fails it, does not parse, lacks a key or whose code does not
-load is discarded and recompiled, with a one-line :class:`CacheWarning`.
-Entries are written atomically, in a folder only the user can read.
+Every key also holds :func:`code_hash`, a hash of the package's own source files, so that
+entries written by other code (another commit, an edited install) are never loaded.  Every
+entry carries the SHA-256 of its content: an entry that fails it, does not parse, lacks a
+key or whose code does not load is discarded and recompiled, with a one-line
+:class:`CacheWarning`.  Entries are written atomically, in a folder only the user can read.
 
 A file whose text was seen before is thus solved without importing sympy:
-:func:`load_problem_cached` restores both and executes the cached code.
-Compilation itself (:func:`compiled.compile_problem`) knows nothing of this
-module: the cache wraps it from outside.
+:func:`load_problem_cached` restores both and executes the cached code.  The build itself
+(:func:`load.compile_problem`) knows nothing of this module: the cache wraps it from
+outside.  A backend that keys no code (a robot's, built in milliseconds) is not cached.
 """
 
 from __future__ import annotations
@@ -39,45 +38,41 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.backends.symbolic.generated import (
-    LIE_DEPTH,
-    CompiledProblem,
-    compile_problem,
-    load_source,
-    verify,
-)
+from motionsketch_cli.backends import backend
+from motionsketch_cli.backends.base import Backend
+from motionsketch_cli.checks import verify
 from motionsketch_cli.errors import CacheWarning, display_path
-from motionsketch_cli.spec.obstacles import Obstacle
-from motionsketch_cli.spec.problem import (
-    Problem,
-    SolverSettings,
-    default_name,
-    problem_from_text,
-    read_problem_text,
+from motionsketch_cli.load import compile_problem, problem_from_text
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.sections import default_name
+from motionsketch_cli.spec.settings import (
+    CACHE_ENV,
+    NATIVE_FOLDER,
+    NativeOptions,
+    cache_dir,
+    native_options,
 )
+from motionsketch_cli.spec.yaml import read_problem_text
 
-#: Environment variable naming the cache folder.
-CACHE_ENV = "MSKETCH_CACHE_DIR"
+__all__ = ["CACHE_ENV", "cache_dir", "clear_cache", "code_hash", "load_problem_cached",
+           "model_cached", "native_libraries"]
+
 #: Version of the entries' layout (the keys hold :func:`code_hash` besides).
-ENTRY_FORMAT = 2
-
-_CODE_FIELDS = ("field_names", "n", "m", "p", "n_holonomic", "form", "has_barrier",
-                "bracket_labels", "bracket_depths", "lie_depth", "guards", "fields_given",
-                "has_drift")
-
-
-def cache_dir() -> Path:
-    """``$MSKETCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/motionsketch``, else ``~/.cache/...``."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "motionsketch"
+ENTRY_FORMAT = 3
+#: Models loaded in this process, by cache folder, code key and native switches: a sweep's
+#: runs of one file differ in numbers (k, points, start), not in their code, and a model
+#: holds no problem numbers.  An entry changed on disk after it was loaded here is read again
+#: only by a new process (or after :func:`clear_cache`).
+_LOADED: dict[tuple[Path, str, NativeOptions], Model] = {}
+#: How many of them are kept.
+LOADED_MAX = 16
 
 
 def package_sources() -> list[Path]:
     """The package's source files, Python and C, in a fixed order."""
     package = Path(__file__).resolve().parent.parent
-    return sorted(p for p in package.rglob("*") if p.suffix in (".py", ".c"))
+    return sorted(p for p in package.rglob("*") if p.suffix in (".py", ".c", ".h"))
 
 
 @functools.cache
@@ -97,30 +92,16 @@ def _key(*parts: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:32]
 
 
-def symbolic_key(problem: Problem, lie_depth: int = LIE_DEPTH) -> str:
-    """Key of everything the generated code depends on (not start, goal, k or the grid)."""
-    import sympy as sp
-
-    obstacles = [[o.type, list(o.coords), _listed(o.center), o.radius, _listed(o.lower),
-                  _listed(o.upper), o.margin] for o in problem.obstacles]
-    mechanics = problem.mechanics
-    if mechanics is not None:
-        mechanics = [sp.srepr(mechanics.mass), sp.srepr(mechanics.potential),
-                     mechanics.input_matrix.tolist(), list(mechanics.input_names)]
-    return _key("code", lie_depth, problem.form, list(problem.state_names),
-                sp.srepr(problem.holonomic), sp.srepr(problem.nonholonomic),
-                [[name, sp.srepr(f)] for name, f in problem.vector_fields],
-                sp.srepr(problem.sketch), obstacles, list(problem.barrier),
-                sp.srepr(problem.drift), mechanics)
-
-
-def text_key(text: str, source: str, lie_depth: int = LIE_DEPTH) -> str:
+def text_key(text: str, source: str, lie_depth: int | None = None) -> str:
     """Key of a problem file: its text and what its path gives it (the default name)."""
     return _key("problem", lie_depth, text, default_name(source))
 
 
-def _listed(a: np.ndarray | None) -> list[float] | None:
-    return None if a is None else [float(v) for v in a]
+def code_key(problem: Problem, lie_depth: int | None = None) -> str | None:
+    """Key of the problem's model code (:meth:`backends.base.Backend.code_key`), or None
+    where its backend caches none."""
+    parts = backend(problem.backend).code_key(problem, lie_depth)
+    return None if parts is None else _key(*parts)
 
 
 def _checksum(body: Any) -> str:
@@ -175,134 +156,92 @@ def _write(path: Path, body: dict) -> None:
         pass
 
 
-def load_code(key: str, problem: Problem) -> CompiledProblem | None:
-    """The cached code of ``key`` as a CompiledProblem with ``problem``'s numbers, or None."""
+def load_code(key: str, owner: Backend, native: NativeOptions) -> Model | None:
+    """The cached model of ``key`` (:meth:`backends.base.Backend.restore`), or None."""
+    found = _LOADED.get((cache_dir(), key, native))
+    if found is not None:
+        return found
     path = cache_dir() / "code" / f"{key}.json"
     body = _read(path)
     if body is None:
         return None
     try:
-        meta = {name: body["meta"][name] for name in _CODE_FIELDS}
-        for name in ("field_names", "bracket_labels", "bracket_depths"):
-            meta[name] = tuple(meta[name])
-        meta["guards"] = tuple(tuple(g) for g in meta["guards"])
-        source = body["source"]
-        if meta["n"] != problem.n or not isinstance(source, str):
-            raise ValueError("it does not match the problem")
-        functions = load_source(source)
-        compiled = CompiledProblem(
-            name=problem.name, state_names=problem.state_names, start=problem.start,
-            goal=problem.goal, obstacles=problem.obstacles, source=source,
-            functions=functions, cached=True, horizon=problem.horizon, **meta,
-        )
-        if compiled.F(problem.start).shape != (problem.n, compiled.m + compiled.p):
-            raise ValueError("its F has the wrong shape")  # (and the code runs)
+        model = owner.restore(body, native)
+        with np.errstate(all="ignore"):  # the code runs, and gives F its shape
+            shape = model.F(np.zeros(model.n)).shape
+        if shape != (model.n, model.m + model.p):
+            raise ValueError("its F has the wrong shape")
     except Exception as exc:  # noqa: BLE001 -- anything wrong with an entry means: recompile
         _discard(path, f"does not load ({type(exc).__name__}: {exc})")
         return None
-    return compiled
+    _remember(key, native, model)
+    return model
 
 
-def save_code(key: str, compiled: CompiledProblem) -> None:
-    meta = {name: getattr(compiled, name) for name in _CODE_FIELDS}
-    _write(cache_dir() / "code" / f"{key}.json", {"meta": meta, "source": compiled.source})
+def _remember(key: str, native: NativeOptions, model: Model) -> None:
+    if len(_LOADED) >= LOADED_MAX:
+        _LOADED.pop(next(iter(_LOADED)))
+    _LOADED[(cache_dir(), key, native)] = model
 
 
-def compile_cached(problem: Problem, *, lie_depth: int = LIE_DEPTH) -> CompiledProblem:
-    """:func:`compiled.compile_problem` through the cache of generated code."""
+def model_cached(problem: Problem, *, native: NativeOptions | None = None,
+                 use_cache: bool = True, lie_depth: int | None = None) -> Model:
+    """The model of ``problem`` through the cache of code: loaded where its key was built
+    before, else built (:func:`load.compile_problem`), checked on the sketch and saved; a
+    backend that caches no code, or ``use_cache`` False: built and checked."""
     begin = time.perf_counter()
-    key = symbolic_key(problem, lie_depth)
-    compiled = load_code(key, problem)
-    if compiled is None:
-        compiled = compile_problem(problem, check=False, lie_depth=lie_depth)
-        verify(compiled, problem)  # the entry is saved only for a problem that checks out
-        save_code(key, compiled)
-    return dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
-
-
-def _problem_entry(problem: Problem, code_key: str) -> dict:
-    return {
-        "code": code_key,
-        "problem": {
-            "name": problem.name, "description": problem.description,
-            "state_names": list(problem.state_names), "k": problem.k, "form": problem.form,
-            "start": _listed(problem.start), "goal": _listed(problem.goal),
-            "solver": dataclasses.asdict(problem.solver), "barrier": list(problem.barrier),
-            "horizon": problem.horizon, "drifting": problem.drifting,
-            "lines": dict(problem.lines),
-            "obstacles": [{"type": o.type, "coords": list(o.coords),
-                           "coord_names": list(o.coord_names), "center": _listed(o.center),
-                           "radius": o.radius, "lower": _listed(o.lower),
-                           "upper": _listed(o.upper), "margin": o.margin}
-                          for o in problem.obstacles],
-        },
-    }
-
-
-def _array(values: list | None) -> np.ndarray | None:
-    return None if values is None else np.array(values, dtype=float)
-
-
-def _restore_problem(body: dict, text: str, source: str) -> Problem:
-    p = body["problem"]
-    obstacles = tuple(
-        Obstacle(type=o["type"], coords=tuple(o["coords"]), coord_names=tuple(o["coord_names"]),
-                 center=_array(o["center"]), radius=o["radius"], lower=_array(o["lower"]),
-                 upper=_array(o["upper"]), margin=o["margin"])
-        for o in p["obstacles"])
-    problem = Problem(
-        name=p["name"], description=p["description"], state_names=tuple(p["state_names"]),
-        k=float(p["k"]), form=p["form"], start=_array(p["start"]), goal=_array(p["goal"]),
-        solver=SolverSettings(**p["solver"]), obstacles=obstacles,
-        barrier=tuple(map(float, p["barrier"])), source=source, text=text,
-        lines=dict(p["lines"]), symbolic=False, horizon=float(p["horizon"]),
-        drifting=bool(p["drifting"]),
-    )
-    n = problem.n
-    if problem.start.shape != (n,) or problem.goal.shape != (n,) or not isinstance(
-            body["code"], str):
-        raise ValueError("its start or goal does not match its state")
-    return problem
+    native = native_options(use_cache=use_cache) if native is None else native
+    key = code_key(problem, lie_depth) if use_cache else None
+    if key is None:
+        return compile_problem(problem, native=native, lie_depth=lie_depth)
+    owner = backend(problem.backend)
+    model = load_code(key, owner, native)
+    if model is None:
+        model = compile_problem(problem, check=False, native=native, lie_depth=lie_depth)
+        verify(model, problem)  # the entry is saved only for a problem that checks out
+        _write(cache_dir() / "code" / f"{key}.json", owner.save(model))
+        _remember(key, native, dataclasses.replace(model, cached=True))
+    return dataclasses.replace(model, compile_time_s=time.perf_counter() - begin)
 
 
 def load_problem_cached(
-    path: str | Path, *, lie_depth: int = LIE_DEPTH, use_cache: bool = True
-) -> tuple[Problem, CompiledProblem]:
+    path: str | Path, *, lie_depth: int | None = None, use_cache: bool = True,
+    native: NativeOptions | None = None,
+) -> tuple[Problem, Model]:
     """Read, validate and compile the problem at ``path``, through the cache.
 
-    A file whose text and default name were compiled before by this code is
-    restored without sympy; otherwise it is validated and compiled as usual
-    (:func:`problem.problem_from_text`, :func:`compiled.compile_problem`) and
-    cached.  A damaged entry is discarded with a :class:`CacheWarning`.
+    A file whose text and default name were compiled before by this code is restored
+    without sympy; otherwise it is validated and compiled as usual
+    (:func:`load.problem_from_text`, :func:`model_cached`) and cached.  A damaged entry is
+    discarded with a :class:`CacheWarning`.  ``native``: the native switches the model is
+    built with (default: this process's, without a folder where ``use_cache`` is False).
     """
     begin = time.perf_counter()
+    native = native_options(use_cache=use_cache) if native is None else native
     source = display_path(path)
     text = read_problem_text(path)
+    entry_path = cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json"
     if use_cache:
-        entry_path = cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json"
         body = _read(entry_path)
         if body is not None:
             try:
-                problem = _restore_problem(body, text, source)
+                problem = Problem.from_dict(body["problem"], text=text, source=source)
+                key = body["code"]
+                if not isinstance(key, str):
+                    raise ValueError("its code key is not text")
             except Exception as exc:  # noqa: BLE001 -- a damaged entry means: recompile
                 _discard(entry_path, f"does not load ({type(exc).__name__}: {exc})")
             else:
-                compiled = load_code(body["code"], problem)
-                if compiled is not None:
+                model = load_code(key, backend(problem.backend), native)
+                if model is not None and model.n == problem.n:
                     return problem, dataclasses.replace(
-                        compiled, compile_time_s=time.perf_counter() - begin)
+                        model, compile_time_s=time.perf_counter() - begin)
     problem = problem_from_text(text, source)
-    if use_cache and problem.robot is None:  # a robot's model loads in milliseconds: no entry
-        compiled = compile_cached(problem, lie_depth=lie_depth)
-        _write(cache_dir() / "problems" / f"{text_key(text, source, lie_depth)}.json",
-               _problem_entry(problem, symbolic_key(problem, lie_depth)))
-    else:
-        compiled = compile_problem(problem, lie_depth=lie_depth)
-    return problem, dataclasses.replace(compiled, compile_time_s=time.perf_counter() - begin)
-
-
-#: The compiled libraries of the native terms (:mod:`native`), beside the entries.
-NATIVE_FOLDER = "native"
+    model = model_cached(problem, native=native, use_cache=use_cache, lie_depth=lie_depth)
+    key = code_key(problem, lie_depth) if use_cache else None
+    if key is not None:
+        _write(entry_path, {"code": key, "problem": problem.to_dict()})
+    return problem, dataclasses.replace(model, compile_time_s=time.perf_counter() - begin)
 
 
 def native_libraries() -> list[Path]:
@@ -312,6 +251,7 @@ def native_libraries() -> list[Path]:
 
 def clear_cache() -> int:
     """Remove every cache entry and native library; returns how many were removed."""
+    _LOADED.clear()
     removed = 0
     for sub in ("code", "problems"):
         for entry in (cache_dir() / sub).glob("*.json"):

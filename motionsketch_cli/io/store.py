@@ -1,52 +1,9 @@
 """HDF5 results (h5py only): :func:`write_result` and :func:`read_result`.
 
-The layout is a contract read by users' scripts (keys are only ever added)::
-
-    /                 attrs: name, state (names), problem_yaml, version,
-                             status, message, source
-    t                 [N]         grid in t
-    flow/s            [S]         flow times of the snapshots
-    flow/v            [S, N, n]   the curve along the flow (v[0] is the sketch)
-    path              [N, n]      the final curve (the plan)
-    controls/u        [N, p]      attr names: the controls' names
-    followed/x        [N, n]      the path obtained by integrating the controls
-    errors/mean_abs   [n]         attr names: the states (the seed's Table II)
-    errors/final_state_error, max_admissibility, max_constraint,
-          max_constraint_followed, length, energy,
-          min_clearance, min_clearance_planned (+inf without obstacles)   scalars
-          max_limit_excess, max_limit_excess_planned (a robot: how far the followed /
-          planned joints leave their limits, 0 within them)                 scalars
-    corrected/u       [N, p]      controls landed on the goal (solver.correct), attr names
-    corrected/x       [N, n]      the path they produce
-    errors_corrected/ the error table of corrected/ against the same plan
-    obstacles/J       attrs type, coords, center, radius, lower, upper, margin (and, for
-                      a robot's, frames: coords are then the world's x, y, z)
-                      (one group per obstacle, J = 0, 1, ...)
-    solver/points, s_max, snapshots, rtol, atol, integrator, k, form, status,
-          message, steps, nfev, njev, nlu, wall_time_s (flow + Newton),
-          compile_time_s (attr cached: from the compile cache or not),
-          method, flow_status, flow_wall_time_s                        scalars
-    solver/newton_iterations, newton_converged, newton_k_reached,
-          newton_message, newton_wall_time_s, newton_stages (continuation stages),
-          newton_residual (max |v_tt + Gamma(v_t, v_t)| at the solution), warm_k,
-          warm_steps (backward-Euler warm-up steps)     (methods steady and auto)
-    solver/correct, correction_steps, correction_landed, correction_message,
-          correction_wall_time_s                  (solver.correct)
-    solver/discretisation (steady: chebyshev or differences), nodes, nodes_tried,
-          nodes_tail, nodes_resolved           (a Chebyshev steady solve)
-    solver/horizon (T: the dataset t runs over [0, T]), drift (whether the system has
-          drift: the affine GHF), warm_ds_max (the warm-up's largest step, 0: none),
-          warm_ds0 (its first step),
-          newton_test (residual or natural), landing (change or energy),
-          landing_points (0: the grid's), geodesic_terms (native: compiled C,
-          :mod:`native`; numpy)
-    attrs sweep_overrides (JSON), sweep_problem_sha256   a run of ``msketch sweep``
-    frames/NAME/planned, frames/NAME/followed, frames/NAME/corrected [N, 3]
-                      a robot's task frames in world coordinates along the plan and the
-                      followed paths; attrs robot_model (and robot_urdf, its text)
-    nodes/t [M], nodes/v [M, n], nodes/coefficients [M, n], nodes/u_corrected [M, p]
-                      the Chebyshev plan on its nodes, its coefficients and the landed
-                      controls there (the datasets above hold them on the grid t)
+The layout is a contract read by users' scripts (keys are only ever added): :data:`LAYOUT`,
+one row per key, is its one description (the docs' table is generated from it, and the
+tests hold every written file to it).  Shapes use N grid points, n states, p controls, S
+stored curves of the flow and M Chebyshev nodes.
 
 The file is built in memory, written under a temporary name beside the target
 and renamed only once complete, so a failed write never leaves a half-written
@@ -55,6 +12,7 @@ result nor damages an existing one (:class:`ResultWriter`).
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import stat
 import tempfile
@@ -65,12 +23,142 @@ from typing import Any
 import h5py
 import numpy as np
 
-from motionsketch_cli import __version__
-from motionsketch_cli.controls.follow import ErrorTable
+from motionsketch_cli.controls.table import ErrorTable
+from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import write_atomically
-from motionsketch_cli.pipeline import Solution
-from motionsketch_cli.spec.obstacles import Obstacle
+from motionsketch_cli.solution import Solution
+from motionsketch_cli.spec.limits import max_memory
+from motionsketch_cli.spec.obstacles import SHAPES, Obstacle
+from motionsketch_cli.version import __version__
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One key of the result file: ``kind`` ``attr`` (an attribute of the root or of a
+    group), ``dataset`` (an array), ``scalar`` (a dataset of one number or text) or
+    ``group``; ``when`` the results that have it (``always`` for every one)."""
+
+    key: str
+    kind: str
+    shape: str
+    when: str
+    meaning: str
+
+
+#: The layout of a result file (``{J}``, ``{NAME}``: one entry per obstacle, per frame).
+LAYOUT: tuple[Entry, ...] = (
+    Entry("/.name", "attr", "", "always", "the problem's name"),
+    Entry("/.state", "attr", "[n]", "always", "the states' names"),
+    Entry("/.problem_yaml", "attr", "", "always", "the problem file's text"),
+    Entry("/.version", "attr", "", "always", "the motionsketch version that wrote it"),
+    Entry("/.status", "attr", "", "always", "the solve's status (finished, newton_failed, "
+          "...: msketch's exit code follows from it)"),
+    Entry("/.message", "attr", "", "always", "the solve's message, one line"),
+    Entry("/.source", "attr", "", "always", "the problem file's path"),
+    Entry("/.sweep_overrides", "attr", "", "a run of msketch sweep",
+          "the run's overrides (JSON)"),
+    Entry("/.sweep_problem_sha256", "attr", "", "a run of msketch sweep",
+          "the SHA-256 of the sweep's problem text"),
+    Entry("/.robot_model", "attr", "", "a robot", "the robot's model name"),
+    Entry("/.robot_urdf", "attr", "", "a robot from a URDF file", "the URDF's text"),
+    Entry("t", "dataset", "[N]", "always", "the grid in t, over [0, T] (T the horizon)"),
+    Entry("flow/s", "dataset", "[S]", "always", "flow times of the stored curves"),
+    Entry("flow/v", "dataset", "[S, N, n]", "always", "the curve along the flow (v[0] is "
+          "the sketch; a steady solve's warm-up)"),
+    Entry("path", "dataset", "[N, n]", "always", "the final curve: the plan"),
+    Entry("controls/u", "dataset", "[N, p]", "always", "the plan's controls (eq. 13); attr "
+          "names: the controls' names"),
+    Entry("followed/x", "dataset", "[N, n]", "always", "the path obtained by integrating "
+          "the controls from the start"),
+    Entry("errors/mean_abs", "dataset", "[n]", "always", "mean over t of |followed - "
+          "planned| (the paper's Table II); attr names: the states"),
+    *(Entry(f"errors/{key}", "scalar", "", when, meaning) for key, when, meaning in (
+        ("final_state_error", "always", "|x_followed(T) - goal|"),
+        ("max_admissibility", "always", "max_t |F_c^T v_t| / |v_t|, unit covectors"),
+        ("max_constraint", "always", "max |q(v)| over the plan"),
+        ("max_constraint_followed", "always", "max |q(x)| over the followed path"),
+        ("length", "always", "the plan's length in G (eq. 5)"),
+        ("energy", "always", "int |u|^2 dt of the controls"),
+        ("min_clearance", "always", "least clearance of the followed path to the obstacles "
+         "(+inf without obstacles)"),
+        ("min_clearance_planned", "always", "the same for the plan"),
+        ("max_limit_excess", "a robot", "how far the followed joints leave their limits "
+         "(0 within them)"),
+        ("max_limit_excess_planned", "a robot", "the same for the plan"),
+        ("integration_error", "a system with drift", "the followed path's estimated error "
+         "(RK4 on the controls' knots, extrapolated)"))),
+    Entry("corrected/u", "dataset", "[N, p]", "solver.correct", "the controls landed on "
+          "the goal; attr names"),
+    Entry("corrected/x", "dataset", "[N, n]", "solver.correct", "the path they produce"),
+    Entry("errors_corrected/*", "scalar", "", "solver.correct", "the error table of "
+          "corrected/ against the same plan (the keys of errors/, mean_abs with its attr)"),
+    Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
+    *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
+      for key, meaning in (
+          ("type", "circle, sphere or box"),
+          ("coords", "the coordinates it lives in (a robot's: x, y, z of the world)"),
+          ("margin", "its inflation"),
+          ("center", "a circle's or sphere's centre"), ("radius", "its radius"),
+          ("lower", "a box's lower corner"), ("upper", "its upper corner"),
+          ("frames", "a robot's: the frames kept from it"))),
+    *(Entry(f"solver/{key}", "scalar", "", when, meaning) for key, when, meaning in (
+        ("points", "always", "grid points in t"), ("s_max", "always", "the flow time asked"),
+        ("snapshots", "always", "curves stored"), ("rtol", "always", "the flow's rtol"),
+        ("atol", "always", "the flow's atol"), ("integrator", "always", "BDF or Radau"),
+        ("k", "always", "the penalty solved at"), ("form", "always", "the metric's form"),
+        ("status", "always", "the solve's status"), ("message", "always", "its message"),
+        ("wall_time_s", "always", "the solve's time (flow, Newton, landing)"),
+        ("compile_time_s", "always", "the model's build or load time; attr cached: from "
+         "the compile cache or not"),
+        ("method", "always", "flow, steady or auto"),
+        ("flow_status", "always", "the flow's (or the warm-up's) status"),
+        ("correct", "always", "whether the controls were landed"),
+        ("warm_s", "always", "the warm-up's flow time"), ("horizon", "always", "T: t runs "
+         "over [0, T]"), ("drift", "always", "whether the system has drift (the affine GHF)"),
+        ("warm_ds_max", "always", "the warm-up's longest step (0: uncapped)"),
+        ("warm_ds0", "always", "its first step"),
+        ("newton_test", "always", "residual or natural"),
+        ("landing", "always", "change or energy"),
+        ("landing_points", "always", "points landed on (0: the grid's)"),
+        ("geodesic_terms", "always", "native (compiled C) or numpy"),
+        ("steps", "always", "the flow's steps (the warm-up's)"),
+        ("nfev", "always", "right-hand sides"), ("njev", "always", "Jacobians"),
+        ("nlu", "always", "LU factorisations"),
+        ("flow_wall_time_s", "always", "the flow's (the warm-up's) time"),
+        ("newton_iterations", "methods steady and auto", "Newton iterations, all stages"),
+        ("newton_converged", "methods steady and auto", "whether Newton converged at k"),
+        ("newton_k_reached", "methods steady and auto", "the largest k Newton converged at"),
+        ("newton_message", "methods steady and auto", "Newton's message"),
+        ("newton_wall_time_s", "methods steady and auto", "Newton's and the continuation's "
+         "time"),
+        ("newton_stages", "methods steady and auto", "continuation stages"),
+        ("newton_residual", "methods steady and auto", "max |v_tt + Gamma(v_t, v_t)| at the "
+         "solution"),
+        ("warm_k", "methods steady and auto", "the warm-up's k"),
+        ("warm_steps", "methods steady and auto", "backward-Euler warm-up steps"),
+        ("correction_steps", "solver.correct", "the landing's Newton steps"),
+        ("correction_landed", "solver.correct", "whether it landed"),
+        ("correction_message", "solver.correct", "its message"),
+        ("correction_wall_time_s", "solver.correct", "its time"),
+        ("discretisation", "method steady", "chebyshev or differences"),
+        ("nodes", "a Chebyshev steady solve", "nodes of the plan"),
+        ("nodes_tried", "a Chebyshev steady solve", "node counts solved on"),
+        ("nodes_tail", "a Chebyshev steady solve", "its trailing Chebyshev coefficients, "
+         "relative"),
+        ("nodes_resolved", "a Chebyshev steady solve", "whether the tail is below the "
+         "tolerance"))),
+    *(Entry(f"frames/{{NAME}}/{which}", "dataset", "[N, 3]", "a robot with tasks",
+            f"a task frame's world position along the {what}")
+      for which, what in (("planned", "plan"), ("followed", "followed path"),
+                          ("corrected", "landed controls' path"))),
+    Entry("nodes/t", "dataset", "[M]", "a Chebyshev steady solve", "the plan's nodes"),
+    Entry("nodes/v", "dataset", "[M, n]", "a Chebyshev steady solve", "the plan there"),
+    Entry("nodes/coefficients", "dataset", "[M, n]", "a Chebyshev steady solve",
+          "its Chebyshev coefficients"),
+    Entry("nodes/u_corrected", "dataset", "[M, p]", "a Chebyshev steady solve, landed",
+          "the landed controls at the nodes"),
+)
 
 #: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
 SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
@@ -139,8 +227,9 @@ def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
 def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> None:
     mean_abs = group.create_dataset("mean_abs", data=errors.mean_abs)
     mean_abs.attrs["names"] = list(names)
-    _scalars(group, {key: getattr(errors, key) for key in ERROR_KEYS
-                     if getattr(errors, key) is not None})  # limits: only a robot has them
+    values = dataclasses.asdict(errors)
+    _scalars(group, {key: values[key] for key in ERROR_KEYS
+                     if values[key] is not None})  # limits: only a robot has them
 
 
 class ResultWriter:
@@ -209,7 +298,8 @@ class ResultWriter:
         f.attrs["status"] = str(solution.status)
         f.attrs["message"] = solution.message
         f.attrs["source"] = display_path(problem.source)
-        horizon = getattr(solution.compiled, "horizon", 1.0)  # t runs over [0, T]
+        model = solution.model
+        horizon = problem.horizon  # t runs over [0, T]
         f.create_dataset("t", data=horizon * flow.t)
         f.create_dataset("path", data=solution.path)
         u = f.create_dataset("controls/u", data=controls.u)
@@ -223,15 +313,13 @@ class ResultWriter:
             _errors(f.create_group("errors_corrected"), solution.corrected.errors,
                     problem.state_names)
         if solution.spectral is not None:  # the Chebyshev plan itself (keys added)
-            from motionsketch_cli.discretise.chebyshev import coefficients
-
             nodes = solution.spectral
             f.create_dataset("nodes/t", data=horizon * nodes.t)
             f.create_dataset("nodes/v", data=nodes.v)
             f.create_dataset("nodes/coefficients", data=coefficients(nodes.v))
             if solution.correction is not None:
                 f.create_dataset("nodes/u_corrected", data=solution.correction.u)
-        workspace = getattr(solution.compiled, "workspace", None)
+        workspace = model.workspace
         if workspace is not None:  # a robot: its task frames in the world, and its model
             paths = {"planned": solution.path, "followed": controls.followed}
             if solution.corrected is not None:
@@ -239,17 +327,10 @@ class ResultWriter:
             for which, x in paths.items():
                 for name, xyz in workspace(x).items():
                     f.create_dataset(f"frames/{name}/{which}", data=xyz)
-            f.attrs.update(solution.compiled.attributes())
+        f.attrs.update(model.result_attributes())
         group = f.create_group("obstacles")
         for j, o in enumerate(problem.obstacles):
-            g = group.create_group(str(j))
-            g.attrs.update({"type": o.type, "coords": list(o.coord_names),
-                            "margin": o.margin})
-            if getattr(o, "frames", ()):  # a robot's: in the world, kept from these frames
-                g.attrs["frames"] = list(o.frames)
-            for key in ("center", "radius", "lower", "upper"):
-                if getattr(o, key) is not None:
-                    g.attrs[key] = getattr(o, key)
+            group.create_group(str(j)).attrs.update(o.to_dict())
         solver = f.create_group("solver")
         options = settings.flow
         _scalars(solver, {
@@ -257,17 +338,17 @@ class ResultWriter:
             "rtol": options.rtol, "atol": options.atol, "integrator": options.integrator,
             "k": settings.k, "form": settings.form, "status": str(solution.status),
             "message": solution.message, "wall_time_s": solution.wall_time_s,
-            "compile_time_s": solution.compiled.compile_time_s, "method": settings.method,
+            "compile_time_s": model.compile_time_s, "method": settings.method,
             "flow_status": str(flow.status), "correct": solution.correction is not None,
             "warm_s": settings.steady.warm_s, "horizon": horizon,
             "warm_ds_max": settings.steady.warm_ds_max or 0.0,
             "warm_ds0": settings.steady.warm_ds0,
             "newton_test": "natural" if settings.steady.natural else "residual",
             "landing": settings.landing, "landing_points": settings.landing_points,
-            "drift": bool(getattr(solution.compiled, "has_drift", False)),
+            "drift": bool(model.has_drift),
             **solution.stats,  # every stage's counts and times, by their own names
         })
-        solver["compile_time_s"].attrs["cached"] = solution.compiled.cached
+        solver["compile_time_s"].attrs["cached"] = model.cached
 def write_result(path: str | Path, solution: Solution,
                  attrs: dict[str, str] | None = None) -> Path:
     """Write ``solution`` to ``path`` atomically (see the module docstring for the layout),
@@ -414,20 +495,23 @@ class _Reader:
             if not set(coords) <= set(state):
                 raise self.bad(f"obstacles/{key}", "names coordinates that are not states")
             d = len(coords)
-
-            def vector(name: str, a=a, key=key, d=d) -> np.ndarray | None:
+            kind = self.text(group[key], "type")
+            shape = SHAPES.get(kind)
+            if shape is None:
+                raise self.bad(f"obstacles/{key}.attrs[type]", f"is not one of "
+                               f"{', '.join(SHAPES)}")
+            values: dict[str, Any] = {"type": kind, "coords": coords,
+                                      "margin": float(a.get("margin", 0.0))}
+            for name in shape.keys:
                 if name not in a:
-                    return None
+                    raise self.bad(f"obstacles/{key}", f"has no attribute {name}")
                 value = np.asarray(a[name], dtype=float)
-                if value.shape != (d,):
-                    raise self.bad(f"obstacles/{key}.attrs[{name}]", f"is not {d} numbers")
-                return value
-
-            out.append(Obstacle(
-                type=self.text(group[key], "type"), coords=tuple(map(state.index, coords)),
-                coord_names=coords, center=vector("center"),
-                radius=float(a["radius"]) if "radius" in a else None, lower=vector("lower"),
-                upper=vector("upper"), margin=float(a.get("margin", 0.0))))
+                size = () if name in shape.scalars else (d,)
+                if value.shape != size:
+                    raise self.bad(f"obstacles/{key}.attrs[{name}]",
+                                   f"is not {d} numbers" if size else "is not a number")
+                values[name] = value
+            out.append(Obstacle.from_dict(values, state))
         return tuple(out)
 
 
@@ -443,8 +527,6 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
     OutputError
         If the file cannot be read or is not a well-formed result.
     """
-    from motionsketch_cli.spec.limits import max_memory
-
     source = display_path(path)
     try:
         mode = os.stat(path).st_mode

@@ -1,13 +1,13 @@
-"""The Model protocol: everything the numeric stages see of a robot (numpy only).
+"""The Model: everything the numeric stages see of a robot (numpy only).
 
-The flow, the steady solve, the controls, the landing, Chow's check, the
-error table and the checks along a curve see a problem's geometry only through
-this protocol, so that a new backend (a URDF robot through Pinocchio) is a new
-class, not an edit of the stages.  :class:`compiled.CompiledProblem` (numpy
-code generated from sympy) is one implementation.
+The flow, the steady solve, the controls, the landing, Chow's check, the error table and
+the checks along a curve see a problem's geometry only through this base class, so that a
+new backend is a new subclass, not an edit of the stages.  The symbolic backend's
+:class:`backends.symbolic.generated.GeneratedModel` (numpy code generated from sympy) and
+the Pinocchio backend's robot models are its implementations; none subclasses another.
 
 Rules for an implementation (checked for every implementation by
-``tests/test_model.py``, the contract test):
+``tests/contract/test_model.py``, the contract test):
 
 * Batches: every method takes ``x`` of shape (..., n) and returns arrays with
   the same leading axes.
@@ -22,81 +22,184 @@ Rules for an implementation (checked for every implementation by
   covectors) and the p admissible fields (none where the metric needs no basis,
   the projector form).
 * Covectors: ``covectors(x, order)`` is the jet of F_c alone, over its active states.
-  Optional: where F_c is the gradient of the holonomic constraints alone (its second
-  derivatives then symmetric in their three state indices), ``covectors_along(x)`` for
-  points x (M, n) may give ((F_c, dF_c, along), active) with ``along(V)`` = sum_s V[:, l, s]
-  ddF_c[:, s] for directions V (M, L, r): the projector form's Newton matrix needs ddF_c
-  only along two directions (:func:`projector.geodesic_terms`; the robots' kinematics).
 * Metric: ``metric(x, k, order)`` is the jet of G at penalty ``k``, an argument
   (no object holds k).  G must be symmetric positive definite where the frame
   has full rank; its jet must be consistent with its values (finite
   differences, tested).  ``has_barrier`` says whether G carries an obstacle
-  barrier factor (G_b = beta G).  Optional: with it, ``barrier(x)`` gives beta's jet
-  (beta, dbeta, ddbeta) over all n states, so that the projector form's Lagrangian can
-  apply the factor to its terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
+  barrier factor (G_b = beta G).
 * q(x): the holonomic constraints, shape (..., n_holonomic); brackets(x): the
   fields and their Lie brackets as columns (eq. 2) with ``bracket_depths`` (with drift:
   f0 first among the generators, the accessibility algebra).
 * Drift (issue 12): ``drift(x, order)`` is the jet of f0 of xdot = f0 + F_d u over its
-  active states (f0 = 0 and no active states for a driftless model); ``has_drift`` says
-  whether there is one and ``horizon`` is the final time T.  With drift the frame's
-  fields are the actuated F_d and F_c spans the directions beside them (not necessarily
-  orthogonal: the mechanical form's), and the metric is the energy form's.
+  active states (the default: f0 = 0 and no active states); ``has_drift`` says whether
+  there is one.  With drift the frame's fields are the actuated F_d and F_c spans the
+  directions beside them (not necessarily orthogonal: the mechanical form's), and the
+  metric is the energy form's.
+
+Optional capabilities are declared here with their defaults, never probed for:
+
+* ``covectors_along(x)`` (default None): where F_c is the gradient of the holonomic
+  constraints alone (its second derivatives then symmetric in their three state indices),
+  for points x (M, n) it may give ((F_c, dF_c, along), active) with ``along(V)`` =
+  sum_s V[:, l, s] ddF_c[:, s] for directions V (M, L, r): the projector form's Newton
+  matrix needs ddF_c only along two directions (:func:`projector.geodesic_terms`).
+* ``barrier(x)`` (default None): with ``has_barrier``, beta's jet (beta, dbeta, ddbeta)
+  over all n states, so that the projector form's Lagrangian can apply the factor to its
+  terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
+* ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
+  checked along the paths (the metric does not model them).
+* ``workspace(x)`` (default None): {frame: world positions (..., 3)} along a curve, for the
+  result file's ``frames/``.
+* ``guards`` and :meth:`guard_values`: the domain conditions of the model's expressions
+  (``tan`` away from pi/2), checked along the sketch (:mod:`checks`).
+* :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
+  the projected system in compiled C (:mod:`native.terms`).
+* :meth:`result_attributes` (default {}): what the result file's root attributes add.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import Protocol, runtime_checkable
+from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.model import connection
 
-@runtime_checkable
-class Model(Protocol):
-    """A robot's geometry, as the numeric stages see it (see the module docstring)."""
+
+class Model(ABC):
+    """A robot's geometry, as the numeric stages see it (see the module docstring).
+
+    Implementations set the attributes below (a frozen dataclass's fields, typically) and
+    implement the abstract methods; everything else has a declared default.
+    """
+
+    #: The highest order of the frame's and the metric's jets that is exact.
+    max_order: ClassVar[int] = 2
 
     state_names: tuple[str, ...]
     field_names: tuple[str, ...]
+    #: States, inadmissible covectors (columns of F_c), admissible fields (columns of F_f).
     n: int
     m: int
     p: int
     n_holonomic: int
+    #: The metric's form: seed (G = F D F^T, eq. 8), energy (G = F^-T D F^-1), projector.
     form: str
-    max_order: int
-    bracket_depths: tuple[int, ...]
-    lie_depth: int
-    has_barrier: bool
-    has_drift: bool
-    horizon: float
+    bracket_depths: tuple[int, ...] = ()
+    lie_depth: int = 0
+    has_barrier: bool = False
+    has_drift: bool = False
+    #: Whether F_f came from the problem file (errors about the geometry then point there).
+    fields_given: bool = False
+    #: How long the model took to build, and whether its code came from the compile cache.
+    compile_time_s: float = 0.0
+    cached: bool = False
 
+    # ---- optional capabilities (see the module docstring) ----------------------------
+    covectors_along: Callable[[np.ndarray], tuple] | None = None
+    barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+    state_limits: tuple[np.ndarray, np.ndarray] | None = None
+    workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
+    #: (field path, kind, what) of every domain guard (:func:`spec.expressions.guards`).
+    guards: tuple[tuple[str, str, str], ...] = ()
+
+    # ---- the contract ------------------------------------------------------------------
+    @abstractmethod
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         """The jet of F = [F_c F_f], shape (..., n, m + p), derivative axes over all n."""
-        ...
 
+    @abstractmethod
     def covectors(self, x: np.ndarray, order: int = 0
                   ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """((F_c, dF_c, ddF_c)[:order + 1], active): the covectors' jet over the states they
         depend on (the projector form's metric and Lagrangian are made of it)."""
-        ...
 
+    @abstractmethod
     def metric(self, x: np.ndarray, k: float, order: int = 0
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
         """((G, dG, ddG)[:order + 1], active): the metric's jet at penalty ``k``."""
-        ...
+
+    @abstractmethod
+    def q(self, x: np.ndarray) -> np.ndarray:
+        """The holonomic constraints, shape (..., n_holonomic)."""
+
+    @abstractmethod
+    def brackets(self, x: np.ndarray) -> np.ndarray:
+        """The fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""
 
     def drift(self, x: np.ndarray, order: int = 0
               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
-        """((f0, df0, ddf0)[:order + 1], active): the drift's jet (zeros without drift)."""
-        ...
+        """((f0, df0, ddf0)[:order + 1], active): the drift's jet over the states it depends
+        on (``df0[..., a, i] = d f0_i / d x_active[a]``); the default, f0 = 0."""
+        x = np.asarray(x, dtype=float)
+        zero = (np.zeros(x.shape), np.zeros(x.shape[:-1] + (0, self.n)),
+                np.zeros(x.shape[:-1] + (0, 0, self.n)))
+        return zero[: order + 1], np.zeros(0, dtype=np.intp)
 
-    def q(self, x: np.ndarray) -> np.ndarray:
-        """The holonomic constraints, shape (..., n_holonomic)."""
-        ...
+    def guard_values(self, x: np.ndarray) -> np.ndarray:
+        """The guards' expressions at x, shape (..., len(guards)) (none by default)."""
+        return np.zeros(np.shape(x)[:-1] + (0,))
 
-    def brackets(self, x: np.ndarray) -> np.ndarray:
-        """The fields and their Lie brackets as columns, shape (..., n, nb) (eq. 2)."""
-        ...
+    def native_terms(self) -> Any:
+        """The metric's geodesic terms in compiled C (:class:`native.terms.NativeTerms`), or
+        None (the default: the numpy path)."""
+        return None
+
+    def native_projector(self) -> Any:
+        """The projector form's terms and projected system in compiled C
+        (:class:`native.terms.NativeProjector` or a backend's own), or None (the default)."""
+        return None
+
+    def result_attributes(self) -> dict[str, str]:
+        """Root attributes the result file adds for this model (a robot's name, its URDF)."""
+        return {}
+
+    # ---- conveniences, from the contract -----------------------------------------------
+    def F(self, x: np.ndarray) -> np.ndarray:
+        """F = [F_c F_f], shape (..., n, m + p) (eq. 7)."""
+        return self.frame(x)[0]
+
+    def Fc(self, x: np.ndarray) -> np.ndarray:
+        """Inadmissible covectors as columns, shape (..., n, m)."""
+        return self.F(x)[..., : self.m]
+
+    def Ff(self, x: np.ndarray) -> np.ndarray:
+        """Admissible fields as columns, shape (..., n, p)."""
+        return self.F(x)[..., self.m :]
+
+    def G(self, x: np.ndarray, k: float) -> np.ndarray:
+        """The metric G at penalty ``k``, shape (..., n, n)."""
+        return self.metric(x, k)[0][0]
+
+    def full_metric(self, x: np.ndarray, k: float, order: int = 0) -> tuple[np.ndarray, ...]:
+        """(G,), (G, dG) or (G, dG, ddG) with derivative axes over all n states (zeros where
+        G does not depend on a state); :meth:`metric` leaves those out."""
+        jet, active = self.metric(x, k, order)
+        if len(active) == self.n:
+            return jet
+        n, batch = self.n, np.shape(x)[:-1]
+        out = [jet[0]]
+        if order >= 1:
+            dG = np.zeros(batch + (n, n, n))
+            dG[..., active, :, :] = jet[1]
+            out.append(dG)
+        if order >= 2:
+            ddG = np.zeros(batch + (n, n, n, n))
+            ddG[..., active[:, None], active[None, :], :, :] = jet[2]
+            out.append(ddG)
+        return tuple(out)
+
+    def acceleration(self, x: np.ndarray, p: np.ndarray, k: float) -> np.ndarray:
+        """Gamma(x)(p, p), the Christoffel term of eq. (9), shape (..., n)."""
+        G, dG = self.full_metric(x, k, order=1)
+        return connection.acceleration(G, dG, p)
+
+    def christoffel(self, x: np.ndarray, k: float) -> np.ndarray:
+        """Gamma^i_jk(x) (eq. 10), shape (..., n, n, n), by polarisation of Gamma(p, p)."""
+        G, dG = self.full_metric(x, k, order=1)
+        return connection.christoffel(G, dG)
 
 
 def second_by_differences(first: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],

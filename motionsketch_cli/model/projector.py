@@ -28,7 +28,8 @@ import functools
 
 import numpy as np
 
-from motionsketch_cli.model.base import active_index
+from motionsketch_cli.model import connection
+from motionsketch_cli.model.base import Model, active_index
 
 
 def projector_jet(A: np.ndarray, dA: np.ndarray | None = None,
@@ -77,6 +78,19 @@ def projector_metric(jet: tuple[np.ndarray, ...], k: float) -> tuple[np.ndarray,
     """The jet of G = I + (k - 1) Q from the jet of Q (:func:`projector_jet`)."""
     n = jet[0].shape[-1]
     return (np.eye(n) + (k - 1) * jet[0], *((k - 1) * d for d in jet[1:]))
+
+
+def covector_metric(model: Model, x: np.ndarray, k: float, order: int = 0
+                    ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """The projector form's metric jet (:meth:`model.base.Model.metric`) from the model's
+    covectors' jet, over their active states, with the model's obstacle barrier applied as a
+    conformal factor (:func:`connection.conformal`) where it has one."""
+    A, active = model.covectors(x, order)
+    jet = projector_metric(projector_jet(*A), k)
+    if model.has_barrier:
+        b, db, ddb = model.barrier(x)
+        jet = connection.conformal(jet, (b, db[..., active], ddb[..., active[:, None], active]))
+    return jet, active
 
 
 def gram_inverse(W: np.ndarray) -> np.ndarray:

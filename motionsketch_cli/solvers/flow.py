@@ -23,19 +23,27 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sps
-from scipy.integrate import BDF, Radau
 
 from motionsketch_cli import interrupts
-from motionsketch_cli.backends.symbolic.generated import check_along
-from motionsketch_cli.controls.follow import admissibility
-from motionsketch_cli.discretise.residual import Grid
+from motionsketch_cli.controls.table import admissibility
+from motionsketch_cli.discretise.differences import Grid
 from motionsketch_cli.lagrangian import Lagrangian, Riemannian
+from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
-from motionsketch_cli.spec.settings import FlowOptions
+from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.status import Status
+
+if TYPE_CHECKING:
+    import scipy.integrate as integrate
+    import scipy.sparse as sps
+
+    from motionsketch_cli.spec.settings import FlowOptions
+else:  # imported at the first flow (a steady solve needs neither)
+    integrate = library("scipy.integrate")
+    sps = library("scipy.sparse")
 
 #: Curves larger than this (in any coordinate) count as diverged.
 BLOWUP = 1e8
@@ -99,15 +107,15 @@ class FlowResult:
                 "flow_wall_time_s": self.wall_time_s}
 
 
-class Discretisation:
-    """Right-hand side and block-tridiagonal Jacobian of the method of lines.
+class MethodOfLines:
+    """Right-hand side and block-tridiagonal Jacobian of the method of lines, at any k.
 
     The flow is M v_s = R(v) (:mod:`lagrangian`): v_s = M^-1 R = v_tt + A(v, v_t)
     with A = M^-1 b = M^-1 R(x, p, 0).
     """
 
-    def __init__(self, grid: Grid, lagrangian: Lagrangian, k: float) -> None:
-        self.grid, self.lagrangian, self.k = grid, lagrangian, float(k)
+    def __init__(self, grid: Grid, lagrangian: Lagrangian) -> None:
+        self.grid, self.lagrangian = grid, lagrangian
         M, n = grid.M, grid.n
         # BSR layout: block row i holds blocks (i, i-1), (i, i), (i, i+1) where they exist;
         # `order` picks them from the stacked [lower; diag; upper] blocks of all rows.
@@ -124,26 +132,26 @@ class Discretisation:
     def curve(self, y: np.ndarray) -> np.ndarray:
         return self.grid.curve(y)
 
-    def rhs(self, s: float, y: np.ndarray) -> np.ndarray:
+    def rhs(self, y: np.ndarray, k: float) -> np.ndarray:
         """dv/ds at the interior points, flattened (eq. 9): v_tt + G^-1 b, b as in eq. (10)."""
         x, v_t, v_tt = self.grid.points(y)
-        G, b = self.lagrangian.split(x, v_t, self.k)
+        G, b = self.lagrangian.split(x, v_t, k)
         return (v_tt + np.linalg.solve(G, b[..., None])[..., 0]).ravel()
 
-    def jacobian(self, s: float, y: np.ndarray) -> sps.csc_matrix:
+    def jacobian(self, y: np.ndarray, k: float) -> sps.csc_matrix:
         """The exact block-tridiagonal Jacobian of :meth:`rhs`."""
         M, n = self.grid.M, self.grid.n
-        return sps.bsr_matrix((self.jacobian_blocks(y), self.indices, self.indptr),
+        return sps.bsr_matrix((self.jacobian_blocks(y, k), self.indices, self.indptr),
                               shape=(M * n, M * n)).tocsc()
 
-    def jacobian_blocks(self, y: np.ndarray) -> np.ndarray:
+    def jacobian_blocks(self, y: np.ndarray, k: float) -> np.ndarray:
         """The n x n blocks of the Jacobian, in the BSR order of ``indices``/``indptr``.
 
         With A = M^-1 b: dA/dx = M^-1 (db/dx - dM[.] A) and dA/dp = M^-1 db/dp, which are
         the Jacobians R_x, R_p of R = M a + b at a = -A, multiplied by M^-1.
         """
         x, v_t, _ = self.grid.points(y)
-        _, _, Ax, Ap = self.lagrangian.flow_linearisation(x, v_t, self.k)
+        _, _, Ax, Ap = self.lagrangian.flow_linearisation(x, v_t, k)
         h = self.grid.h
         h2 = h**2
         lower = self.I / h2 - Ap / (2 * h)
@@ -182,13 +190,15 @@ class _Snapshots:
         return self.v[-1]
 
 
-def stationary(model: Model, v0: np.ndarray, v: np.ndarray, t: np.ndarray) -> str | None:
+def stationary(model: Model, v0: np.ndarray, v: np.ndarray, t: np.ndarray,
+               horizon: float = 1.0) -> str | None:
     """Why the sketch ``v0`` is stuck, if solving moved it only to ``v`` (by at most
-    1e3 STATIONARY relative) and it is not admissible; None if it is not stuck."""
+    1e3 STATIONARY relative) and it is not admissible (over the ``horizon``); None if it is
+    not stuck."""
     moved = float(np.abs(v - v0).max())
     if moved > 1e3 * STATIONARY * max(1.0, float(np.abs(v0).max())):
         return None
-    residual = admissibility(model, v, t)
+    residual = admissibility(model, v, t, horizon)
     return stationary_message(residual, moved) if residual > INADMISSIBLE else None
 
 
@@ -204,10 +214,11 @@ def solve_flow(
     v0: np.ndarray,
     *,
     k: float,
-    options: FlowOptions | None = None,
+    options: FlowOptions,
     lagrangian: Lagrangian | None = None,
     progress: Callable[[float], None] | None = None,
     on_snapshot: Callable[[float, np.ndarray], None] | None = None,
+    horizon: float = 1.0,
 ) -> FlowResult:
     """Integrate the GHF (eq. 9) from the curve ``v0`` to ``options.s_max``.
 
@@ -218,8 +229,9 @@ def solve_flow(
         The initial curve (the sketch on the grid); its ends are held fixed.
     k : float
         The penalty (eq. 8).
-    options : FlowOptions, optional
-        s_max, number of snapshots, tolerances, integrator, step budget.
+    options : FlowOptions
+        s_max, number of snapshots, tolerances, integrator, step budget
+        (:class:`spec.settings.FlowOptions`).
     lagrangian : Lagrangian, optional
         What the flow minimises; default the energy of the model's metric.
     progress : callable, optional
@@ -227,6 +239,9 @@ def solve_flow(
     on_snapshot : callable, optional
         Called with (s, v) for every stored curve as it is produced (streaming to
         a file); the result then holds only the first and the last curve.
+    horizon : float
+        The final time T of a system with drift (t is its fraction): for the stationarity
+        test's admissibility.
 
     Returns
     -------
@@ -235,15 +250,14 @@ def solve_flow(
         integrator failure or Ctrl-C end the flow early with ``status`` and
         ``message`` set and the snapshots computed so far.
     """
-    options = options or FlowOptions()
     lagrangian = lagrangian or Riemannian(model)
     v0 = np.asarray(v0, dtype=float)
     N = v0.shape[0]
     grid = Grid(N, v0[0], v0[-1])
     t = grid.t
-    disc = Discretisation(grid, lagrangian, k)
+    lines = MethodOfLines(grid, lagrangian)
     s_out = np.linspace(0.0, options.s_max, options.snapshots)
-    integrator = {"BDF": BDF, "Radau": Radau}[options.integrator]
+    integrator = {"BDF": integrate.BDF, "Radau": integrate.Radau}[options.integrator]
     begin = time.perf_counter()
     snaps = _Snapshots(on_snapshot)
     snaps.add(0.0, v0.copy())
@@ -254,13 +268,14 @@ def solve_flow(
                           message=message, k=float(k), s_max=options.s_max,
                           wall_time_s=time.perf_counter() - begin, **counts)
 
-    if np.abs(disc.rhs(0.0, v0[1:-1].ravel())).max() <= STATIONARY * scale:
-        residual = admissibility(model, v0, t)
+    if np.abs(lines.rhs(v0[1:-1].ravel(), k)).max() <= STATIONARY * scale:
+        residual = admissibility(model, v0, t, horizon)
         if residual > INADMISSIBLE:
             return result(Status.STATIONARY, stationary_message(residual), nfev=1, njev=0,
                           nlu=0, steps=0)
-    solver = integrator(disc.rhs, 0.0, v0[1:-1].ravel(), options.s_max, rtol=options.rtol,
-                        atol=options.atol, jac=disc.jacobian)
+    solver = integrator(lambda s, y: lines.rhs(y, k), 0.0, v0[1:-1].ravel(), options.s_max,
+                        rtol=options.rtol, atol=options.atol,
+                        jac=lambda s, y: lines.jacobian(y, k))
     status, message, steps = Status.FINISHED, f"reached s_max = {options.s_max:g}", 0
     next_out = 1
     try:
@@ -296,7 +311,7 @@ def solve_flow(
             if next_out < len(s_out) and s_out[next_out] <= solver.t:
                 dense = solver.dense_output()
                 while next_out < len(s_out) and s_out[next_out] <= solver.t:
-                    v = disc.curve(dense(s_out[next_out]))
+                    v = lines.curve(dense(s_out[next_out]))
                     why = check_along(model, v, t)
                     if why:
                         status = Status.RANK_LOST
@@ -314,9 +329,9 @@ def solve_flow(
                    "to then are kept")
     if status in (Status.INTERRUPTED, Status.INTEGRATOR_FAILED, Status.STALLED) \
             and solver.t > snaps.last_s and np.isfinite(solver.y).all():
-        snaps.add(float(solver.t), disc.curve(solver.y))  # the last accepted state is good
+        snaps.add(float(solver.t), lines.curve(solver.y))  # the last accepted state is good
     if status is Status.FINISHED:
-        why = stationary(model, v0, snaps.last, t)
+        why = stationary(model, v0, snaps.last, t, horizon)
         if why:
             status, message = Status.STATIONARY, why
     return result(status, message, nfev=int(solver.nfev), njev=int(solver.njev),

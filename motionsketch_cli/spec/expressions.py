@@ -29,12 +29,17 @@ import ast
 import math
 import random
 from collections.abc import Callable, Mapping
-from typing import Any
-
-import mpmath
-import sympy as sp
+from typing import TYPE_CHECKING, Any
 
 from motionsketch_cli.errors import shorten
+from motionsketch_cli.lazy import library
+
+if TYPE_CHECKING:
+    import mpmath
+    import sympy as sp
+else:  # imported at first use: a problem from the compile cache is solved without them
+    mpmath = library("mpmath")
+    sp = library("sympy")
 
 #: Longest expression text accepted (characters).
 MAX_LENGTH = 10_000
@@ -51,17 +56,18 @@ MAX_EXPONENT = 32
 #: point counts as identically zero.
 ZERO_TOL = 1e-10
 
-#: The functions of the language: name -> (sympy function, allowed numbers of arguments).
-FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], tuple[int, ...]]] = {
-    "sin": (sp.sin, (1,)), "cos": (sp.cos, (1,)), "tan": (sp.tan, (1,)),
-    "cot": (sp.cot, (1,)), "asin": (sp.asin, (1,)), "acos": (sp.acos, (1,)),
-    "atan": (sp.atan, (1,)), "atan2": (sp.atan2, (2,)), "sinh": (sp.sinh, (1,)),
-    "cosh": (sp.cosh, (1,)), "tanh": (sp.tanh, (1,)), "exp": (sp.exp, (1,)),
-    "log": (sp.log, (1, 2)), "sqrt": (sp.sqrt, (1,)), "abs": (sp.Abs, (1,)),
-    "Abs": (sp.Abs, (1,)), "sign": (sp.sign, (1,)),
+#: The functions of the language: name -> (sympy's function's name, allowed numbers of
+#: arguments).
+FUNCTIONS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "sin": ("sin", (1,)), "cos": ("cos", (1,)), "tan": ("tan", (1,)),
+    "cot": ("cot", (1,)), "asin": ("asin", (1,)), "acos": ("acos", (1,)),
+    "atan": ("atan", (1,)), "atan2": ("atan2", (2,)), "sinh": ("sinh", (1,)),
+    "cosh": ("cosh", (1,)), "tanh": ("tanh", (1,)), "exp": ("exp", (1,)),
+    "log": ("log", (1, 2)), "sqrt": ("sqrt", (1,)), "abs": ("Abs", (1,)),
+    "Abs": ("Abs", (1,)), "sign": ("sign", (1,)),
 }  # fmt: skip
-#: The named constants of the language.
-CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
+#: The named constants of the language: name -> sympy's name.
+CONSTANTS: dict[str, str] = {"pi": "pi", "E": "E"}
 #: Every name an expression may use besides the problem's own (reserved for those).
 RESERVED = frozenset(FUNCTIONS) | frozenset(CONSTANTS)
 
@@ -215,7 +221,8 @@ class _Walker:
             expr = self.names[node.id]
             return expr, _value_of(expr)
         if node.id in CONSTANTS:
-            return CONSTANTS[node.id], float(CONSTANTS[node.id])
+            value = getattr(sp, CONSTANTS[node.id])
+            return value, float(value)
         if node.id in FUNCTIONS:
             raise self.fail(node, f"`{node.id}` is a function: call it, e.g. `{node.id}(x)`")
         known = ", ".join(self.names) or "none"
@@ -292,7 +299,8 @@ class _Walker:
             raise self.fail(node, f"unknown function `{node.func.id}`; known: "
                             f"{', '.join(sorted(FUNCTIONS))}")
         name = node.func.id
-        function, arities = FUNCTIONS[name]
+        function_name, arities = FUNCTIONS[name]
+        function = getattr(sp, function_name)
         if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
             raise self.fail(node, f"`{name}` takes plain arguments, no keywords or `*`")
         if len(node.args) not in arities:

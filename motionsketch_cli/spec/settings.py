@@ -1,21 +1,66 @@
 """Settings resolved once: the file's ``solver:`` block and ``metric.k`` with the command
-line's overrides, checked, into the one value every stage reads.
+line's overrides, checked, into the one value every stage reads; and the environment's
+switches, read here and nowhere else.
 
 Verification, Chow's check, the solvers, the store and the progress bar all read
 the :class:`Settings` that :func:`resolve_settings` returns; the options of a
-method live on the method (:class:`FlowOptions`, :class:`SteadyOptions`).
-Model: diffrax's options on the solver value, scipy's ``validate_tol``.
+method live on the method (:class:`FlowOptions`, :class:`SteadyOptions`), native code's on
+:class:`NativeOptions` (``MSKETCH_NATIVE``, ``--no-cache``), handed to the backend's build
+and to the discretisation.  Model: diffrax's options on the solver value, scipy's
+``validate_tol``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.errors import ProblemValueError
 from motionsketch_cli.spec import limits
-from motionsketch_cli.spec.problem import DISCRETISATIONS, METHODS, Problem, check_option
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.solver import DISCRETISATIONS, METHODS
+
+#: Environment variable naming the compile cache's folder.
+CACHE_ENV = "MSKETCH_CACHE_DIR"
+#: Environment variable: ``0`` keeps every model on the numpy path.
+NATIVE_ENV = "MSKETCH_NATIVE"
+#: The compiled native libraries' folder inside the cache's.
+NATIVE_FOLDER = "native"
+
+
+def cache_dir() -> Path:
+    """``$MSKETCH_CACHE_DIR``, else ``$XDG_CACHE_HOME/motionsketch``, else ``~/.cache/...``."""
+    if os.environ.get(CACHE_ENV):
+        return Path(os.environ[CACHE_ENV])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "motionsketch"
+
+
+@dataclass(frozen=True)
+class NativeOptions:
+    """Whether native code (C) may be built and used, and where its libraries live.
+
+    ``enabled`` False (``MSKETCH_NATIVE=0``) keeps every model on the numpy path;
+    ``folder`` None (``--no-cache``) builds each library in a temporary folder and removes
+    it once loaded.  Resolved once (:func:`native_options`) and handed down: to the
+    backend's build (the model's native terms) and to the discretisation (the Chebyshev
+    Jacobian's assembler).
+    """
+
+    enabled: bool = True
+    folder: Path | None = None
+
+
+def native_options(*, use_cache: bool = True) -> NativeOptions:
+    """The native switches of this process: ``MSKETCH_NATIVE`` (``0``: off) and the cache's
+    folder (none with ``use_cache`` False, ``--no-cache``)."""
+    enabled = os.environ.get(NATIVE_ENV, "1").strip() != "0"
+    return NativeOptions(enabled=enabled,
+                         folder=cache_dir() / NATIVE_FOLDER if use_cache else None)
 
 
 @dataclass(frozen=True)
@@ -79,6 +124,7 @@ class Settings:
     steady: SteadyOptions
     landing: str = "change"
     landing_points: int = 0
+    native: NativeOptions = field(default_factory=native_options)
 
     @property
     def t(self) -> np.ndarray:
@@ -91,13 +137,15 @@ def resolve_settings(
     s_max: float | None = None, snapshots: int | None = None, method: str | None = None,
     correct: bool | None = None, k: float | None = None, max_memory: int | None = None,
     discretisation: str | None = None, nodes: int | None = None,
+    native: NativeOptions | None = None,
 ) -> Settings:
     """The problem's settings with the overrides applied (``None``: the file's value).
 
     Every override is checked against the file's own rules (:data:`limits.RANGES`),
     and the solve's estimated memory (:func:`limits.solve_memory`, n states; default
     the problem's) against ``max_memory`` (bytes; default :func:`limits.max_memory`),
-    before anything is allocated.
+    before anything is allocated.  ``native``: the native switches (default: this
+    process's, :func:`native_options`).
 
     Raises
     ------
@@ -127,6 +175,7 @@ def resolve_settings(
                              discretisation=raw.discretisation, nodes=raw.nodes or None,
                              warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
                              natural=raw.newton_test == "natural"),
+        native=native_options() if native is None else native,
     )
     n = problem.n if n is None else n
     need = limits.solve_memory(n, settings.points, settings.flow.snapshots)
@@ -142,3 +191,16 @@ def resolve_settings(
             source=None if overridden else problem.source, field=field,
             line=None if overridden else problem.line_of(field))
     return settings
+
+
+def check_option(key: str, value: Any, *, integer: bool = False) -> None:
+    """Check a command-line or keyword override of the field ``key`` (``solver.points``)
+    against the file's own rules; the error names the option (``--points``)."""
+    if value is None:
+        return
+    option = "--" + key.split(".")[-1].replace("_", "-")
+    why = limits.out_of_range(key, value)
+    if why is None and integer and not (isinstance(value, int) and not isinstance(value, bool)):
+        why = f"expected a whole number, got {value}"
+    if why:
+        raise ProblemValueError(why, field=option)

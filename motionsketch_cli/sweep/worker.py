@@ -22,14 +22,15 @@ import signal
 from types import FrameType
 from typing import Any
 
-#: The modules a sweep's local worker processes start with (:func:`start_server`): Dask and
-#: what :func:`sweep.execute` imports for a symbolic problem (a robot's Pinocchio loads in its
-#: first run).
-WORKER_PRELOAD = ("distributed", "sympy", "motionsketch_cli.sweep.worker",
-                  "motionsketch_cli.sweep.engine", "motionsketch_cli.spec.problem",
+#: The modules a sweep's local worker processes start with (:func:`start_server`): Dask, what
+#: :func:`run.execute` imports for a symbolic problem, and the libraries the solver imports at
+#: their first use (a robot's Pinocchio loads in its first run).
+WORKER_PRELOAD = ("distributed", "sympy", "scipy.integrate", "scipy.interpolate",
+                  "scipy.sparse", "h5py", "motionsketch_cli.sweep.worker",
+                  "motionsketch_cli.sweep.run", "motionsketch_cli.load",
                   "motionsketch_cli.spec.expressions", "motionsketch_cli.pipeline",
                   "motionsketch_cli.io.cache", "motionsketch_cli.io.store",
-                  "motionsketch_cli.cli.report")
+                  "motionsketch_cli.io.summary")
 #: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
 #: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
 #: same hash seed in every worker), which a worker forked from the server inherits instead --
@@ -56,6 +57,11 @@ def dask_setup(worker: Any) -> None:
 #: The environment and working folder the worker server was started with (a worker forked from
 #: it has them, not the sweep's own: :func:`start_server`).
 _SERVER: tuple[dict[str, str], str] | None = None
+
+
+def dask_available() -> bool:
+    """Whether Dask's distributed scheduler can be imported (the ``sweep`` extra)."""
+    return importlib.util.find_spec("distributed") is not None
 
 
 def start_server() -> bool:

@@ -7,7 +7,7 @@ their velocities (named ``<joint>_dot``); the system is
     F_d = (0, M^-1 B),
 
 with M from ``crba`` and the forward dynamics from ``aba``, and the frame and metric of
-the mechanical form (:mod:`mechanics`): F_c = [(I, 0), (0, M^-1 B_perp)], G =
+the mechanical form (:mod:`model.mechanical`): F_c = [(I, 0), (0, M^-1 B_perp)], G =
 blockdiag(k I, M W M), so that the action is k |qdot - v|^2 + tau^T W tau.  Where the jets
 come from:
 
@@ -26,40 +26,43 @@ The brackets of the accessibility check are formed numerically from these jets, 
 
 from __future__ import annotations
 
-import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
-from motionsketch_cli.backends.symbolic.generated import CompiledProblem
-from motionsketch_cli.model.base import second_by_differences
+from motionsketch_cli.backends.pinocchio.spec import RobotSpec
+from motionsketch_cli.model.base import Model, second_by_differences
+from motionsketch_cli.model.mechanical import input_weights
 
 #: Batches of points whose dynamics :class:`DynamicsModel` remembers.
 MEMO = 32
 
 
-@functools.lru_cache(maxsize=8)
-def _strictly_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The (rows, columns) of an n x n matrix's strictly lower triangle (np.tril_indices:
-    75 us a call, and the followed path's integration evaluates one point at a time)."""
-    rows, cols = np.tril_indices(n, -1)
-    rows.flags.writeable = cols.flags.writeable = False
-    return rows, cols
-
-
 @dataclass(frozen=True)
-class DynamicsModel(CompiledProblem):
+class DynamicsModel(Model):
     """A Pinocchio robot with its dynamics (see the module docstring)."""
 
     max_order: ClassVar[int] = 1
 
+    state_names: tuple[str, ...]
+    field_names: tuple[str, ...]
+    n: int
+    m: int
+    p: int
+    n_holonomic: int = 0
+    form: str = "energy"
+    has_drift: bool = True
+    bracket_labels: tuple[str, ...] = ()
+    bracket_depths: tuple[int, ...] = ()
+    lie_depth: int = 1
+    fields_given: bool = True
+    compile_time_s: float = 0.0
     kinematics: Any = field(default=None, repr=False, compare=False)
     input_matrix: Any = field(default=None, repr=False, compare=False)  # B (nv, p)
     basis: Any = field(default=None, repr=False, compare=False)  # S = [B_perp B] (nv, nv)
     weights: Any = field(default=None, repr=False, compare=False)  # (W_k, W_1)
-    sketch_values: Any = field(default=None, repr=False, compare=False)
     robot_name: str = ""
     robot_urdf: str | None = field(default=None, repr=False)
     #: The last evaluations of :meth:`_dynamics`, by their points: one linearisation asks
@@ -71,50 +74,18 @@ class DynamicsModel(CompiledProblem):
         return self.n // 2
 
     def _dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
-        """:meth:`_evaluate`, remembered for the last MEMO batches of points."""
+        """:meth:`kinematics.Kinematics.dynamics`, remembered for the last MEMO batches of
+    points."""
         x = np.asarray(x, dtype=float)
         key = (x.shape, x.tobytes())
         hit = self._memo.get(key)
         if hit is not None and hit[0] >= order:
             return hit[1]
-        out = self._evaluate(x, order)
+        out = self.kinematics.dynamics(x, order)
         if len(self._memo) >= MEMO:
             self._memo.pop(next(iter(self._memo)))
         self._memo[key] = (order, out)
         return out
-
-    # ---- Pinocchio, point by point ------------------------------------------------------
-    def _evaluate(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
-        """M, f0's acceleration and, with ``order``, dM (…, a, i, j) = dM_ij/dq_a and the
-        acceleration's derivatives in q and v, at every point of x (..., 2 nv)."""
-        import pinocchio as pin
-
-        model, data = self.kinematics.model, self.kinematics.data
-        nv = self.nv
-        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
-        B = len(X)
-        out = {"M": np.empty((B, nv, nv)), "acc": np.empty((B, nv))}
-        if order:
-            out.update(dM=np.empty((B, nv, nv, nv)), dacc_dq=np.empty((B, nv, nv)),
-                       dacc_dv=np.empty((B, nv, nv)))
-        zero, eye = np.zeros(nv), np.eye(nv)
-        for b in range(B):
-            q, v = X[b, :nv], X[b, nv:]
-            out["M"][b] = pin.crba(model, data, q)  # its upper triangle (mirrored below)
-            out["acc"][b] = pin.aba(model, data, q, v, zero)
-            if order:
-                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
-                for j in range(nv):
-                    dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, eye[j])[0]
-                    out["dM"][b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
-                ddq_dq, ddq_dv, _ = pin.computeABADerivatives(model, data, q, v, zero)
-                out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
-        # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
-        # was 40 % of a double pendulum's solve)
-        rows, cols = _strictly_lower(nv)
-        out["M"][:, rows, cols] = out["M"][:, cols, rows]
-        batch = np.shape(x)[:-1]
-        return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
 
     # ---- the Model protocol ----------------------------------------------------------------
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
@@ -205,24 +176,15 @@ class DynamicsModel(CompiledProblem):
                 columns.append((Dgj_gi - Dgi_gj)[..., None])
         return np.concatenate(columns, axis=-1)
 
-    def F(self, x: np.ndarray) -> np.ndarray:
-        return self.frame(x)[0]
-
-    def sketch(self, t: np.ndarray) -> np.ndarray:
-        return self.sketch_values(np.asarray(t, dtype=float))
-
-    def attributes(self) -> dict[str, str]:
+    def result_attributes(self) -> dict[str, str]:
         """The model's name (and URDF text, for a file) for the result file's attrs."""
         return {"robot_model": self.robot_name, **({"robot_urdf": self.robot_urdf}
                                                    if self.robot_urdf else {})}
 
 
-def dynamics_model(problem: Any, sketch_values: Any) -> DynamicsModel:
+def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...]) -> DynamicsModel:
     """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``."""
-    from motionsketch_cli.backends.symbolic.mechanics import input_weights
-
     begin = time.perf_counter()
-    spec = problem.robot
     B = spec.input_matrix
     _, S, Wk, W1 = input_weights(B)
     nv, p = B.shape
@@ -232,10 +194,8 @@ def dynamics_model(problem: Any, sketch_values: Any) -> DynamicsModel:
                 for b in spec.input_names[i + 1:]))
     depths = (0,) * (1 + p) + (1,) * (len(labels) - 1 - p)
     return DynamicsModel(
-        name=problem.name, state_names=problem.state_names, field_names=spec.input_names,
-        n=2 * nv, m=2 * nv - p, p=p, n_holonomic=0, form="energy", start=problem.start,
-        goal=problem.goal, source="", functions={}, has_drift=True, horizon=problem.horizon,
-        bracket_labels=labels, bracket_depths=depths, lie_depth=1, fields_given=True,
+        state_names=state_names, field_names=spec.input_names, n=2 * nv, m=2 * nv - p, p=p,
+        bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
-        input_matrix=B, basis=S, weights=(Wk, W1), sketch_values=sketch_values,
-        robot_name=spec.model, robot_urdf=spec.urdf)
+        input_matrix=B, basis=S, weights=(Wk, W1), robot_name=spec.model,
+        robot_urdf=spec.urdf)

@@ -1,48 +1,66 @@
-"""A robot from Pinocchio as a :class:`model.Model`: the tasks are its holonomic constraints.
+"""A robot from Pinocchio as a :class:`model.base.Model`: the tasks are its holonomic
+constraints.
 
 The state is the unlocked joints' values q; the constraints are the task equations
-c(q) = 0 (:mod:`robots.tasks`), so F_c = dc/dq^T and the metric is the basis-free
-G = k Q + P (:mod:`projector`), which needs F_c's jet alone.  Where the jets come from:
+c(q) = 0 (:mod:`tasks`), so F_c = dc/dq^T and the metric is the basis-free
+G = k Q + P (:mod:`model.projector`), which needs F_c's jet alone.  Where the jets come from:
 
 * F_c, dF_c and ddF_c (orders 0, 1 and 2: the Newton matrix needs the third derivatives of
   the tasks) exact, from the frames' Jacobians alone through the joints' twists
-  (:mod:`robots.twists`, :func:`robots.tasks.evaluate`): one Pinocchio Jacobian per
-  configuration, no kinematic Hessian and no differences.
+  (:mod:`twists`, :func:`tasks.evaluate`): one Pinocchio Jacobian per configuration, no
+  kinematic Hessian and no differences.
 
 The controls are the joint velocities u = P(q) v_t (:class:`systems.Projected`), the
 followed path integrates qdot = P(q) u(t) and stays on the tasks by construction.
 Everything downstream (flow, steady solve, landing, error table, HDF5) is that of the
-symbolic problems: :class:`RobotModel` is a :class:`compiled.CompiledProblem` whose
-geometry is computed here instead of by generated code.
+symbolic problems.  Obstacles are kept from frames (:class:`spec.obstacles.FrameObstacle`);
+their barrier factor is :func:`barrier` (numpy) or the robot's C code (:mod:`native`).
 """
 
 from __future__ import annotations
 
 import functools
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
+from motionsketch_cli.backends.pinocchio.spec import RobotSpec
 from motionsketch_cli.backends.pinocchio.tasks import Equation, TaskGroup, evaluate, task_groups
-from motionsketch_cli.backends.symbolic.generated import CompiledProblem
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.projector import covector_metric
+from motionsketch_cli.spec.obstacles import FrameObstacle
 
 
 @dataclass(frozen=True)
-class RobotModel(CompiledProblem):
+class RobotModel(Model):
     """A Pinocchio robot with task constraints (see the module docstring)."""
 
     max_order: ClassVar[int] = 2
 
+    state_names: tuple[str, ...]
+    n: int
+    m: int
+    field_names: tuple[str, ...] = ()
+    p: int = 0
+    n_holonomic: int = 0
+    form: str = "projector"
+    has_barrier: bool = False
+    compile_time_s: float = 0.0
     kinematics: Any = field(default=None, repr=False, compare=False)
     equations: tuple[Equation, ...] = ()
     frame_names: tuple[str, ...] = ()
-    sketch_values: Any = field(default=None, repr=False, compare=False)
-    robot_name: str = ""
+    obstacles: tuple[FrameObstacle, ...] = field(default=(), repr=False, compare=False)
     barrier_parameters: tuple[float, float] = (0.0, 0.0)  # (c, power) of metric.barrier
+    robot_name: str = ""
     robot_urdf: str | None = field(default=None, repr=False)
+    #: Whether its C code may be built, and where (None: never).
+    native: Any = field(default=None, repr=False, compare=False)
 
-    # ---- the Model protocol -----------------------------------------------------------
+    # ---- the Model contract -----------------------------------------------------------
     def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """(c, F_c[, dF_c[, ddF_c]]) at x (..., n): shapes (..., m), (..., n, m), ..."""
         x = np.asarray(x, dtype=float)
@@ -53,7 +71,7 @@ class RobotModel(CompiledProblem):
 
     @functools.cached_property
     def task_groups(self) -> list[TaskGroup]:
-        """The task equations stacked per frame, once (:func:`robots.tasks.task_groups`)."""
+        """The task equations stacked per frame, once (:func:`tasks.task_groups`)."""
         return task_groups(self.equations)
 
     def covectors(self, x: np.ndarray, order: int = 0
@@ -63,34 +81,43 @@ class RobotModel(CompiledProblem):
     def covectors_along(self, x: np.ndarray) -> tuple[tuple, np.ndarray]:
         """((F_c, dF_c, along), active) at points x (M, n): the covectors are the tasks'
         gradients, and ``along(V)`` (V (M, L, n)) their second derivatives contracted with
-        directions, ``sum_s V[:, l, s] ddF_c[:, s]`` (:class:`robots.tasks.TasksAlong`),
-        without the (M, n, n, n, m) tensor (the Model protocol's optional capability)."""
+        directions, ``sum_s V[:, l, s] ddF_c[:, s]`` (:class:`tasks.TasksAlong`), without
+        the (M, n, n, n, m) tensor (the Model's optional capability)."""
         kin = self.kinematics.frames(np.asarray(x, dtype=float), self.frame_names)
         return evaluate(self.equations, kin, 2, self.task_groups, along=True)[1:], \
             np.arange(self.n)
 
     @functools.cached_property
-    def native(self) -> Any:
-        """The tasks' and the barrier's C code (:mod:`robots.native`), or None; one per
-        model, so that its placements serve the terms and the barrier at the same points."""
-        from motionsketch_cli.backends.pinocchio.native import native_robot
+    def native_code(self) -> NativeRobot | None:
+        """The tasks' and the barrier's C code (:mod:`native`), or None; one per model, so
+        that its placements serve the terms and the barrier at the same points."""
+        options = self.native
+        if options is None or not options.enabled:
+            return None
+        return native_robot(self, options.folder)
 
-        return native_robot(self)
+    def native_projector(self) -> NativeRobot | None:
+        """The projector form's terms and projected system in C (:mod:`native`), or None."""
+        return self.native_code if self.m else None
 
-    def native_projector(self) -> Any:
-        """The projector form's terms and projected system in C (:mod:`robots.native`), or
-        None (the Model protocol's optional capability, :func:`native.native_projector`)."""
-        return self.native
+    @functools.cached_property
+    def _numpy_barrier(self) -> Callable | None:
+        c, power = self.barrier_parameters
+        return barrier(self.obstacles, c, power, self.kinematics) if self.has_barrier else None
 
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(beta, dbeta, ddbeta): in C at (points, joints) arrays where the model has it,
-        else :func:`robots.obstacles.barrier`'s numpy."""
-        from motionsketch_cli.native import lib as native
-
-        code = self.native if native.enabled() and np.ndim(x) == 2 else None
+        else :func:`barrier`'s numpy."""
+        code = self.native_code if np.ndim(x) == 2 else None
         if code is not None and code.has_barrier:
             return code.barrier(x)
-        return self.functions["barrier"](x)
+        return self._numpy_barrier(x)
+
+    def metric(self, x: np.ndarray, k: float, order: int = 0
+               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+        """G = k Q + P from the tasks' covectors (:func:`model.projector.covector_metric`),
+        with the obstacles' barrier factor."""
+        return covector_metric(self, x, k, order)
 
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
         return self.covectors(x, order)[0]  # p = 0: F is F_c
@@ -100,12 +127,6 @@ class RobotModel(CompiledProblem):
 
     def brackets(self, x: np.ndarray) -> np.ndarray:  # no fields: Chow's check uses P
         return np.zeros(np.shape(x)[:-1] + (self.n, 0))
-
-    def F(self, x: np.ndarray) -> np.ndarray:
-        return self.frame(x)[0]
-
-    def sketch(self, t: np.ndarray) -> np.ndarray:
-        return self.sketch_values(np.asarray(t, dtype=float))
 
     # ---- what the result file adds for a robot ------------------------------------------
     def workspace(self, x: np.ndarray) -> dict[str, np.ndarray]:
@@ -125,44 +146,60 @@ class RobotModel(CompiledProblem):
         """The joints' position limits (lower, upper), checked along the paths."""
         return self.kinematics.lower, self.kinematics.upper
 
-    def attributes(self) -> dict[str, str]:
+    def result_attributes(self) -> dict[str, str]:
         """The model's name (and URDF text, for a file) for the result file's attrs."""
         return {"robot_model": self.robot_name, **({"robot_urdf": self.robot_urdf}
                                                    if self.robot_urdf else {})}
 
 
-def robot_model(problem: Any) -> RobotModel:
-    """The :class:`RobotModel` of a robot problem (:mod:`robots.problem`)."""
-    import time
-
+def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
+                obstacles: tuple[FrameObstacle, ...], barrier_parameters: tuple[float, float],
+                native: Any = None) -> RobotModel:
+    """The :class:`RobotModel` of a robot problem (:mod:`spec`)."""
     begin = time.perf_counter()
-    import sympy as sp
-
-    from motionsketch_cli.backends.pinocchio.obstacles import barrier
-
-    # the sketch as numpy functions of t, once (problem.sketch_at lambdifies at every call)
-    t = sp.Symbol("t", real=True)
-    parts = [sp.lambdify(t, e, "numpy") for e in problem.sketch]
-
-    def sketch_values(tt: np.ndarray) -> np.ndarray:
-        with np.errstate(all="ignore"):  # non-finite values are verify's to report
-            return np.stack([np.broadcast_to(np.asarray(f(tt), dtype=float), tt.shape)
-                             for f in parts], axis=-1)
-
-    spec = problem.robot
-    if spec.dynamics:  # the state is (q, v): the dynamics' model (:mod:`robots.dynamics`)
-        from motionsketch_cli.backends.pinocchio.dynamic import dynamics_model
-
-        return dynamics_model(problem, sketch_values)
-    c, power = problem.barrier
-    has_barrier = bool(problem.obstacles) and c > 0
-    functions = ({"barrier": barrier(problem.obstacles, c, power, spec.kinematics)}
-                 if has_barrier else {})
+    c, _ = barrier_parameters
     return RobotModel(
-        name=problem.name, state_names=problem.state_names, field_names=(), n=problem.n,
-        m=len(spec.equations), p=0, n_holonomic=len(spec.equations), form="projector",
-        start=problem.start, goal=problem.goal, source="", functions=functions,
-        obstacles=problem.obstacles, has_barrier=has_barrier,
-        compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
-        equations=spec.equations, frame_names=spec.frames, sketch_values=sketch_values,
-        robot_name=spec.model, robot_urdf=spec.urdf, barrier_parameters=(c, power))
+        state_names=state_names, n=len(state_names), m=len(spec.equations),
+        n_holonomic=len(spec.equations), has_barrier=bool(obstacles) and c > 0,
+        kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
+        obstacles=obstacles, barrier_parameters=barrier_parameters, robot_name=spec.model,
+        robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
+
+
+def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any
+            ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n), over all n joints: the
+    conformal factor beta(q) = 1 + sum c / g(p_f(q))^p over obstacles and frames, g the
+    shape's barrier function (:meth:`obstacles.Obstacle.jet`) at the frame's world position,
+    by the chain rule through the frames' Jacobians J_v and Hessians H_v:
+
+        dg/dq_a = grad g . J_v,a,
+        d^2 g / dq_a dq_b = J_v,a^T (hess g) J_v,b + grad g . H_v[:, a, b].
+    """
+    frames = tuple(dict.fromkeys(f for o in obstacles for f in o.frames))
+
+    def beta(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=float)
+        batch, n = x.shape[:-1], x.shape[-1]
+        kin = kinematics.frames(x.reshape(-1, n), frames, order=1)
+        b = np.ones(len(x.reshape(-1, n)))
+        db = np.zeros((len(b), n))
+        ddb = np.zeros((len(b), n, n))
+        for o in obstacles:
+            for f in o.frames:
+                p, _, J, H = kin[f]
+                Jv, Hv = J[:, :3], H[:, :3]
+                g, grad, hess = o.shape.jet(p)
+                dg = np.einsum("bk,bka->ba", grad, Jv)
+                ddg = (np.einsum("bka,bkl,blc->bac", Jv, hess, Jv)
+                       + np.einsum("bk,bkac->bac", grad, Hv))
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    gp = np.where(g > 0, g, np.nan)  # inside: no barrier value (NaN)
+                    b += c / gp**power
+                    db += (-power * c / gp ** (power + 1))[:, None] * dg
+                    ddb += ((power * (power + 1) * c / gp ** (power + 2))[:, None, None]
+                            * dg[:, :, None] * dg[:, None, :]
+                            - (power * c / gp ** (power + 1))[:, None, None] * ddg)
+        return (b.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n)))
+
+    return beta

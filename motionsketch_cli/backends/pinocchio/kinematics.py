@@ -71,6 +71,15 @@ def _named_model(name: str) -> Any:
         return erd.load(name).model
 
 
+@functools.lru_cache(maxsize=8)
+def _strictly_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The (rows, columns) of an n x n matrix's strictly lower triangle (np.tril_indices:
+    75 us a call, and the followed path's integration evaluates one point at a time)."""
+    rows, cols = np.tril_indices(n, -1)
+    rows.flags.writeable = cols.flags.writeable = False
+    return rows, cols
+
+
 @dataclass
 class Kinematics:
     """A reduced Pinocchio model (locked joints removed) and the data to evaluate it."""
@@ -154,6 +163,47 @@ class Kinematics:
                     h = pin.getFrameKinematicHessian(model, data, fid, frame)
                     H[f, b] = h.ravel().reshape(h.shape, order="F")  # the layout fix
         return T, J, H
+
+    def dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
+        """M, the acceleration aba(q, v, 0) and, with ``order``, dM (…, a, i, j) = dM_ij/dq_a
+        and the acceleration's derivatives in q and v, at every point of x (..., 2 nv) =
+        (q, v): ``crba``, ``aba``, ``computeRNEADerivatives`` at v = 0 and a = e_j minus
+        ``computeGeneralizedGravityDerivatives``, ``computeABADerivatives``."""
+        import pinocchio as pin
+
+        model, data = self.model, self.data
+        nv = model.nv
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        B = len(X)
+        out = {"M": np.empty((B, nv, nv)), "acc": np.empty((B, nv))}
+        if order:
+            out.update(dM=np.empty((B, nv, nv, nv)), dacc_dq=np.empty((B, nv, nv)),
+                       dacc_dv=np.empty((B, nv, nv)))
+        zero, eye = np.zeros(nv), np.eye(nv)
+        for b in range(B):
+            q, v = X[b, :nv], X[b, nv:]
+            out["M"][b] = pin.crba(model, data, q)  # its upper triangle (mirrored below)
+            out["acc"][b] = pin.aba(model, data, q, v, zero)
+            if order:
+                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
+                for j in range(nv):
+                    dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, eye[j])[0]
+                    out["dM"][b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
+                ddq_dq, ddq_dv, _ = pin.computeABADerivatives(model, data, q, v, zero)
+                out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
+        # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
+        # was 40 % of a double pendulum's solve)
+        rows, cols = _strictly_lower(nv)
+        out["M"][:, rows, cols] = out["M"][:, cols, rows]
+        batch = np.shape(x)[:-1]
+        return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
+
+    def positions(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """The world positions of the frames ``names`` at joint values q (..., n), shape
+        (len(names), ..., 3) (a frame-kept obstacle's clearance)."""
+        q = np.asarray(q, dtype=float)
+        kin = self.frames(q.reshape(-1, q.shape[-1]), names)
+        return np.stack([kin[f][0].reshape(q.shape[:-1] + (3,)) for f in names])
 
     def placement(self, q: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(p, R) of frame ``name`` at one configuration."""

@@ -31,38 +31,35 @@ the joint limits, a goal off a task, an IK that does not converge (with how far 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import kinematics
-from motionsketch_cli.backends.pinocchio.obstacles import FrameObstacle
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
-from motionsketch_cli.spec import limits
-from motionsketch_cli.spec.problem import (
-    DRIFT_FORM,
-    METRIC_KEYS,
-    Problem,
-    _barrier,
-    _Fields,
-    _numbers,
-    _point,
-    _sketch,
-    _solver,
-    check_ends_clear,
-    check_sketch_clear,
-    name_and_description,
-)
+from motionsketch_cli.lazy import library
+from motionsketch_cli.spec import limits, sections
+from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle
+from motionsketch_cli.spec.problem import DRIFT_FORM, Problem
+from motionsketch_cli.spec.sections import METRIC_KEYS, numbers
+from motionsketch_cli.spec.solver import defaults, parse_solver
+from motionsketch_cli.spec.yaml import Fields
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    sp = library("sympy")
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "horizon")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
 GOAL_MOVE_KEYS = ("frame", "by")
-ROBOT_OBSTACLE_KEYS = {"sphere": ("type", "center", "radius", "margin", "frames"),
-                       "box": ("type", "lower", "upper", "margin", "frames")}
+#: The robot's obstacles: shapes in the world's x, y, z, kept from frames.
+ROBOT_SHAPES = ("sphere", "box")
 #: Largest task residual accepted at the start (by construction 0) and the goal.
 TASK_TOL = 1e-9
 #: The IK of ``goal: move``: damped least squares on [tasks; position error].
@@ -87,12 +84,12 @@ class RobotSpec:
     input_names: tuple[str, ...] = ()
 
 
-def _vector3(fields: _Fields, raw: Any, path: str) -> np.ndarray:
+def _vector3(fields: Fields, raw: Any, path: str) -> np.ndarray:
     """A world vector (x, y, z): three constants, within the states' range."""
-    return _numbers(fields, raw, path, 3, {})
+    return numbers(fields, raw, path, 3, {})
 
 
-def _load(fields: _Fields, source: str
+def _load(fields: Fields, source: str
           ) -> tuple[kinematics.Kinematics, str, str | None, dict[str, float]]:
     raw = fields.mapping(fields.data.get("robot"), "robot", ROBOT_KEYS)
     if not kinematics.available():
@@ -145,7 +142,7 @@ def _load(fields: _Fields, source: str
     return kin, name, urdf_text, locked
 
 
-def _tasks(fields: _Fields, kin: kinematics.Kinematics, start: np.ndarray
+def _tasks(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
            ) -> tuple[tuple[tuple[str, Any, str], ...], list[Equation]]:
     raw = fields.data.get("tasks")
     if not isinstance(raw, list) or not raw:
@@ -187,7 +184,7 @@ def _residual(kin: kinematics.Kinematics, eqs: list[Equation], frames: tuple[str
     return evaluate(eqs, kin.frames(q[None], frames), 0)[0][0]
 
 
-def _ik(fields: _Fields, kin: kinematics.Kinematics, eqs: list[Equation],
+def _ik(fields: Fields, kin: kinematics.Kinematics, eqs: list[Equation],
         frames: tuple[str, ...], start: np.ndarray, move: dict) -> tuple[np.ndarray, float, int]:
     """``goal: move``: the joints that put ``frame``'s origin at its start position + ``by``
     with every task kept, by damped least squares from the start."""
@@ -221,11 +218,9 @@ def _ik(fields: _Fields, kin: kinematics.Kinematics, eqs: list[Equation],
     return q, norm, iterations
 
 
-def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]) -> Problem:
+def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     """Validate a robot problem file (see the module docstring)."""
-    import sympy as sp
-
-    data = fields.data
+    data, lines = fields.data, fields.lines
     fields.mapping(data, "", ROBOT_TOP_KEYS)
     kin, model_name, urdf_text, locked = _load(fields, source)
     raw_robot = data.get("robot") or {}
@@ -233,8 +228,7 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
     if not isinstance(dynamics, bool):
         raise fields.error("robot.dynamics", f"expected true or false, got `{shorten(dynamics)}`")
     if dynamics:
-        return _dynamics_problem(fields, text, source, lines, kin, model_name, urdf_text,
-                                 locked)
+        return _dynamics_problem(fields, text, source, kin, model_name, urdf_text, locked)
     for key in ("horizon",):
         if key in data:
             raise fields.error(key, "a robot without `dynamics: true` moves by its joint "
@@ -243,7 +237,7 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
         raise fields.error("robot.actuated", "inputs are a robot's with `dynamics: true`")
     names = kin.joint_names
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
-    start = _point(fields, "start", state, {})
+    start = sections.point(fields, "start", state, {})
     outside = (start < kin.lower - 1e-12) | (start > kin.upper + 1e-12)
     if outside.any():
         i = int(np.argmax(outside))
@@ -258,7 +252,7 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
         move = fields.mapping(raw_goal["move"], "goal.move", GOAL_MOVE_KEYS)
         goal, residual, iterations = _ik(fields, kin, eqs, frames, start, move)
     else:
-        goal = _point(fields, "goal", state, {})
+        goal = sections.point(fields, "goal", state, {})
         off = np.abs(_residual(kin, eqs, frames, goal))
         if off.max() > TASK_TOL:
             j = int(np.argmax(off))
@@ -271,46 +265,41 @@ def robot_problem(fields: _Fields, text: str, source: str, lines: dict[str, int]
         raise fields.error("goal", f"joint `{names[i]}` ends at {goal[i]:.4g}, outside its "
                            f"limits [{kin.lower[i]:g}, {kin.upper[i]:g}]")
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
-    k = fields.number(metric.get("k", 300), "metric.k", positive=True)
+    k = sections.metric_k(fields, metric)
     if metric.get("form", "projector") != "projector":
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
-    barrier_c, barrier_p = _barrier(fields, metric)
+    barrier = sections.barrier_parameters(fields, metric)
     obstacles = _obstacles(fields, kin)
-    check_ends_clear(fields, obstacles, start, goal)  # the frames of each obstacle
-    name, description = name_and_description(fields, source)
+    sections.check_ends_clear(fields, obstacles, start, goal)  # the frames of each obstacle
+    name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
-        equations=tuple(eqs), frames=frames, ik_residual=residual, ik_iterations=iterations,
-        kinematics=kin)
-    problem = Problem(name=name, description=description, state_names=names, k=k,
-                      form="projector", start=start, goal=goal,
-                      solver=_solver(fields, holonomic_projector=True,
-                                     obstacles=bool(obstacles)),
-                      sketch=_sketch(fields, state, {}, start, goal), obstacles=obstacles,
-                      barrier=(barrier_c, barrier_p), source=source, text=text, lines=lines,
-                      robot=spec)
-    check_sketch_clear(fields, problem)
-    return problem
+                     equations=tuple(eqs), frames=frames, ik_residual=residual,
+                     ik_iterations=iterations, kinematics=kin)
+    solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
+    expressions = sections.sketch_expressions(fields, state, {}, start, goal)
+    sketch = sections.sketch(fields, names, expressions, solver.points)
+    sections.check_sketch_clear(fields, obstacles, sketch, solver.points)
+    return Problem(name=name, description=description, state_names=names, k=k,
+                   form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
+                   obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
+                   source=source, text=text, lines=lines)
 
 
-def _dynamics_problem(fields: _Fields, text: str, source: str, lines: dict[str, int],
-                      kin: kinematics.Kinematics, model_name: str, urdf_text: str | None,
-                      locked: dict[str, float]) -> Problem:
+def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Kinematics,
+                      model_name: str, urdf_text: str | None, locked: dict[str, float]
+                      ) -> Problem:
     """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
     dynamics from Pinocchio (:mod:`robots.dynamics`), the affine GHF's energy metric."""
-    import sympy as sp
-
-    from motionsketch_cli.backends.symbolic.mechanics import consistent_sketch, velocity_names
-
     data = fields.data
     for key in ("tasks", "obstacles"):
         if data.get(key):
             raise fields.error(key, f"`{key}` are not supported with `dynamics: true` yet")
     joints = list(kin.joint_names)
-    names = tuple(joints + velocity_names(joints))
+    names = tuple(joints + sections.velocity_names(joints))
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
-    start = _point(fields, "start", state, {})
-    goal = _point(fields, "goal", state, {})
+    start = sections.point(fields, "start", state, {})
+    goal = sections.point(fields, "goal", state, {})
     raw = data["robot"]
     actuated = raw.get("actuated", joints)
     if not isinstance(actuated, list) or not actuated:
@@ -322,22 +311,25 @@ def _dynamics_problem(fields: _Fields, text: str, source: str, lines: dict[str, 
     B = np.eye(len(joints))[:, [joints.index(j) for j in actuated]]
     horizon = fields.number(data.get("horizon", 1.0), "horizon", positive=True)
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
-    k = fields.number(metric.get("k", 300), "metric.k", positive=True)
+    k = sections.metric_k(fields, metric)
     if metric.get("form", "energy") != "energy":
         raise fields.error("metric.form", DRIFT_FORM)
-    name, description = name_and_description(fields, source)
+    name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
                      frames=(), kinematics=kin, dynamics=True, input_matrix=B,
                      input_names=tuple(f"tau_{j}" for j in actuated))
-    sketch = _sketch(fields, state, {}, start, goal, horizon,
-                     consistent_sketch(start, goal, len(joints), horizon))
+    expressions = sections.sketch_expressions(
+        fields, state, {}, start, goal, horizon,
+        sections.consistent_sketch(start, goal, len(joints), horizon))
+    solver = parse_solver(fields, defaults(drifting=True))
+    sketch = sections.sketch(fields, names, expressions, solver.points)
     return Problem(name=name, description=description, state_names=names, k=k,
-                   form="energy", start=start, goal=goal, solver=_solver(fields, True),
-                   sketch=sketch, source=source, text=text, lines=lines, robot=spec,
-                   horizon=horizon, drifting=True)
+                   form="energy", start=start, goal=goal, solver=solver, sketch=sketch,
+                   horizon=horizon, drifting=True, backend="pinocchio", system=spec,
+                   source=source, text=text, lines=fields.lines)
 
 
-def _obstacles(fields: _Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacle, ...]:
+def _obstacles(fields: Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacle, ...]:
     """``obstacles``: spheres and boxes in world coordinates, each kept from its ``frames``."""
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
@@ -346,10 +338,11 @@ def _obstacles(fields: _Fields, kin: kinematics.Kinematics) -> tuple[FrameObstac
     for j, item in enumerate(raw):
         path = f"obstacles[{j}]"
         kind = item.get("type") if isinstance(item, dict) else None
-        if kind not in ROBOT_OBSTACLE_KEYS:
-            raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_OBSTACLE_KEYS)}"
+        if kind not in ROBOT_SHAPES:
+            raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
                                " (in world coordinates)")
-        item = fields.mapping(item, path, ROBOT_OBSTACLE_KEYS[kind])
+        shape = SHAPES[kind]
+        item = fields.mapping(item, path, ("type", *shape.keys, "margin", "frames"))
         frames = item.get("frames")
         if not isinstance(frames, list) or not frames:
             raise fields.error(f"{path}.frames", "expected a list of frames to keep away")
@@ -360,25 +353,26 @@ def _obstacles(fields: _Fields, kin: kinematics.Kinematics) -> tuple[FrameObstac
         margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
         if margin < 0:
             raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
-        common = dict(type=kind, coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
-                      frames=tuple(dict.fromkeys(frames)), kinematics=kin)
         if kind == "sphere":
             radius = fields.number(item.get("radius"), f"{path}.radius", positive=True)
-            out.append(FrameObstacle(center=_vector3(fields, item.get("center"),
-                                                     f"{path}.center"), radius=radius, **common))
+            values = {"center": _vector3(fields, item.get("center"), f"{path}.center"),
+                      "radius": radius}
         else:
-            lower = _vector3(fields, item.get("lower"), f"{path}.lower")
-            upper = _vector3(fields, item.get("upper"), f"{path}.upper")
-            if not np.all(upper > lower):
+            values = {"lower": _vector3(fields, item.get("lower"), f"{path}.lower"),
+                      "upper": _vector3(fields, item.get("upper"), f"{path}.upper")}
+            if not np.all(values["upper"] > values["lower"]):
                 raise fields.error(path, "expected `lower` < `upper` in every coordinate")
-            out.append(FrameObstacle(lower=lower, upper=upper, **common))
+        kept = tuple(dict.fromkeys(frames))
+        out.append(FrameObstacle(
+            shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values),
+            frames=kept, positions=functools.partial(kin.positions, names=kept)))
     return tuple(out)
 
 
 def describe(problem: Problem) -> list[str]:
     """What ``msketch check`` prints of a robot problem: the model, its joints and limits,
     the tasks and their equations, and the goal's inverse kinematics."""
-    spec = problem.robot
+    spec = problem.system
     kin = spec.kinematics
     lines = [f"\nrobot `{spec.model}`" + (" (URDF)" if spec.urdf else " (example-robot-data)")
              + (f", locked: {', '.join(f'{j} = {v:g}' for j, v in spec.locked.items())}"

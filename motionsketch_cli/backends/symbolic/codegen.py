@@ -15,7 +15,6 @@ The generated module holds, for x of shape (..., n):
 * ``active()`` -> tuple of int         the states G (and the barrier) depend on
 * ``metric_form()`` -> str             the form (seed, energy) of ``metric0/1/2``
 * ``q(x)``   -> (..., n_q)             the holonomic constraints
-* ``sketch(t)`` -> (len(t), n)         the initial curve
 * ``barrier(x)`` -> b, db, ddb         the obstacle factor beta(x) and its derivatives
 * ``brackets(x)`` -> (..., n, nb)      F_f's fields and their Lie brackets (eq. 2)
 * ``guards(x)`` -> (..., ng)           expressions that must stay positive / non-zero
@@ -23,99 +22,35 @@ The generated module holds, for x of shape (..., n):
 with common subexpressions eliminated (``sympy.cse``), each distinct entry
 evaluated once, and structural zeros skipped.  k is an argument, not a
 constant, so one compilation serves every penalty.  The text is executed by
-:func:`compiled.load_source`, which needs no sympy -- hence the compile cache.
+:func:`generated.load_source`, which needs no sympy -- hence the compile cache.  The
+sketch is not here: it is the problem's own (:mod:`spec.sketch`).
 """
 
 from __future__ import annotations
 
+import functools
 import itertools
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-from sympy.printing.codeprinter import PrintMethodNotImplementedError
-from sympy.printing.numpy import NumPyPrinter
 
 from motionsketch_cli.backends.symbolic.geometry import Geometry, derivative, expand
+from motionsketch_cli.lazy import library
+from motionsketch_cli.spec.printing import (
+    common_subexpressions,
+    function_source,
+    index_constant,
+    slot_indices,
+    table_lines,
+)
 
-
-def _printer() -> NumPyPrinter:
-    return NumPyPrinter({"fully_qualified_modules": True, "allow_unknown_functions": False})
-
-
-def _slot_indices(outputs: Sequence[np.ndarray], slots: dict[sp.Expr, int]) -> list[np.ndarray]:
-    """Index arrays into the table of distinct non-zero expressions (slot 0 is zero)."""
-    indices = []
-    for arr in outputs:
-        idx = np.zeros(arr.shape, dtype=np.intp)
-        for index in itertools.product(*map(range, arr.shape)):
-            e = sp.sympify(arr[index])
-            if e != 0:
-                idx[index] = slots.setdefault(e, len(slots) + 1)
-        indices.append(idx)
-    return indices
-
-
-def _constant(name: str, idx: np.ndarray) -> str:
-    return (f"{name} = numpy.array({idx.ravel().tolist()!r}, dtype=numpy.intp)"
-            f".reshape({idx.shape!r})")
-
-
-def _cse(unique: Sequence[sp.Expr]) -> tuple[list, list]:
-    """The common subexpressions of ``unique`` (``_c0``, ``_c1``, ...) and what is left."""
-    return sp.cse(list(unique), symbols=sp.numbered_symbols("_c"), optimizations="basic")
-
-
-def _table_lines(arg: str, symbols: Sequence[sp.Symbol], unique: Sequence[sp.Expr],
-                 signature: str, cse: tuple[list, list] | None = None) -> list[str]:
-    """``def signature:`` up to the table ``_u`` of the ``unique`` expressions (cse'd, or
-    ``cse`` given)."""
-    printer = _printer()
-    replacements, reduced = _cse(unique) if cse is None else cse
-    lines = [f"def {signature}:", f"    {arg} = numpy.asarray({arg}, dtype=float)",
-             f"    _b = {arg}.shape[:-1]"]
-    for i, sym in enumerate(symbols):
-        lines.append(f"    {sym} = {arg}[..., {i}]")
-    for sym, expr in replacements:
-        lines.append(f"    {sym} = {printer.doprint(expr)}")
-    lines.append(f"    _u = numpy.empty(_b + ({len(unique) + 1},))")
-    lines.append("    _u[..., 0] = 0.0")
-    for j, expr in enumerate(reduced, start=1):
-        lines.append(f"    _u[..., {j}] = {printer.doprint(expr)}")
-    return lines
-
-
-def _function_source(
-    name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]],
-    native: str | None = None,
-) -> str:
-    """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
-
-    ``outputs`` are (label, object ndarray of expressions); each is returned as
-    a float array of shape ``arg.shape[:-1] + expr_array.shape``.  Each distinct
-    expression is evaluated once into a buffer (slot 0 holds zero) and the
-    outputs are gathered from it with constant index arrays, so symmetric
-    entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.  With ``native``,
-    also ``def native():`` returning the same table in C (:func:`_native_table`), its
-    size and the index arrays, for :mod:`native`.
-    """
-    slots: dict[sp.Expr, int] = {}
-    indices = _slot_indices([arr for _, arr in outputs], slots)
-    labels = [label for label, _ in outputs]
-    lines = [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, indices,
-                                                                       strict=True)]
-    cse = _cse(list(slots))
-    lines += _table_lines(arg, symbols, list(slots), f"{name}({arg})", cse)
-    for label in labels:
-        lines.append(f"    {label} = _u[..., _{name}_{label}]")
-    lines.append(f"    return {', '.join(labels)}")
-    table = _native_table(symbols, cse) if native else None
-    if table is not None:
-        gathers = ", ".join(f"_{name}_{label}" for label in labels)
-        lines += ["", "", f"def {native}():",
-                  f"    return ({table!r}, {len(slots) + 1}, {gathers})"]
-    return "\n".join(lines) + "\n"
+if TYPE_CHECKING:
+    import sympy as sp
+else:
+    sp = library("sympy")
+_c_printing = library("sympy.printing.c")
+_code_printing = library("sympy.printing.codeprinter")
 
 
 def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarray],
@@ -130,8 +65,8 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
     """
     act = np.asarray(active, dtype=np.intp)
     slots: dict[sp.Expr, int] = {}
-    idx_A = _slot_indices(A, slots)
-    idx_B = _slot_indices(B, slots)
+    idx_A = slot_indices(A, slots)
+    idx_B = slot_indices(B, slots)
     pairs: dict[tuple[int, int], int] = {(0, 0): 0}
     gathers = []
     for order, (ia, ib) in enumerate(zip(idx_A, idx_B, strict=True)):
@@ -145,11 +80,11 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
     first = np.array([a for a, _ in pairs], dtype=np.intp)
     second = np.array([b for _, b in pairs], dtype=np.intp)
     labels = ("G", "dG", "ddG")[: len(A)]
-    lines = [_constant(f"_{name}_kA", first), _constant(f"_{name}_B", second)]
-    lines += [_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, gathers,
+    lines = [index_constant(f"_{name}_kA", first), index_constant(f"_{name}_B", second)]
+    lines += [index_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, gathers,
                                                                        strict=True)]
-    cse = _cse(list(slots))
-    lines += _table_lines("x", symbols, list(slots), f"{name}(x, k)", cse)
+    cse = common_subexpressions(list(slots))
+    lines += table_lines("x", symbols, list(slots), f"{name}(x, k)", cse)
     lines.append(f"    _w = k * _u[..., _{name}_kA] + _u[..., _{name}_B]")
     for label in labels:
         lines.append(f"    {label} = _w[..., _{name}_{label}]")
@@ -162,36 +97,50 @@ def _metric_source(name: str, symbols: Sequence[sp.Symbol], A: Sequence[np.ndarr
     return "\n".join(lines) + "\n"
 
 
-class _CPrinter(C99CodePrinter):
+@functools.cache
+def _c_printer_class() -> type:
     """sympy's strict C99 printer, with x**(1/3) as pow(x, 1.0/3.0): its cbrt is the real
     cube root where x < 0, where numpy's power -- the numpy path -- gives nan, and both
-    paths must give the same numbers (a plan through that domain fails on both)."""
+    paths must give the same numbers (a plan through that domain fails on both).  Made at
+    first use (sympy is imported then)."""
 
-    def _print_Pow(self, expr: sp.Pow) -> str:
-        if expr.exp == sp.Rational(1, 3):
-            return f"pow({self._print(expr.base)}, 1.0/3.0)"
-        return super()._print_Pow(expr)
+    class CPrinter(_c_printing.C99CodePrinter):
+        def _print_Pow(self, expr: sp.Pow) -> str:
+            if expr.exp == sp.Rational(1, 3):
+                return f"pow({self._print(expr.base)}, 1.0/3.0)"
+            return super()._print_Pow(expr)
+
+    return CPrinter
 
 
 def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str | None:
-    """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`_table_lines` at one
+    """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`printing.table_lines` at one
     point, from the same common subexpressions (:mod:`native` compiles it); None where an
     expression has no C form (sympy's printer is strict: nothing is printed partially)."""
-    printer = _CPrinter({"strict": True})
+    printer = _c_printer_class()({"strict": True})
     replacements, reduced = cse
+    used = set().union(*(sp.sympify(e).free_symbols for _, e in replacements),
+                       *(sp.sympify(e).free_symbols for e in reduced))
     lines = ["static void table(const double *restrict x, double *restrict u)", "{"]
-    try:
-        lines += [f"    const double {sym} = x[{i}];" for i, sym in enumerate(symbols)]
+    try:  # the states the table reads (no unused variable: it compiles under -Wall)
+        lines += [f"    const double {sym} = x[{i}];" for i, sym in enumerate(symbols)
+                  if sym in used]
         lines += [f"    const double {sym} = {printer.doprint(expr)};"
                   for sym, expr in replacements]
         lines.append("    u[0] = 0.0;")
         lines += [f"    u[{j}] = {printer.doprint(expr)};"
                   for j, expr in enumerate(reduced, start=1)]
-    except PrintMethodNotImplementedError:
+    except _code_printing.PrintMethodNotImplementedError:
         return None
     if getattr(printer, "_not_supported", ()):  # set by doprint: none on an empty table
         return None
     return "\n".join(lines) + "\n}\n"
+
+
+def _source(name: str, arg: str, symbols: Sequence[sp.Symbol],
+            outputs: Sequence[tuple[str, np.ndarray]], native: str | None = None) -> str:
+    """:func:`printing.function_source` with this backend's C table (``native``)."""
+    return function_source(name, arg, symbols, outputs, native, _native_table)
 
 
 def _derivatives(M: np.ndarray, xs: Sequence[sp.Symbol]) -> tuple[np.ndarray, np.ndarray]:
@@ -246,11 +195,10 @@ def _metric_parts(geometry: Geometry) -> tuple[sp.Matrix, sp.Matrix] | None:
 
 
 def generate_source(
-    geometry: Geometry, sketch: Sequence[sp.Expr], brackets: Sequence[sp.Matrix] = (),
-    guards: Sequence[sp.Expr] = (),
+    geometry: Geometry, brackets: Sequence[sp.Matrix] = (), guards: Sequence[sp.Expr] = (),
 ) -> str:
-    """The numpy module (as text) for ``geometry``, the sketch, the bracket fields and the
-    domain guards (expressions that must stay positive or non-zero)."""
+    """The numpy module (as text) for ``geometry``, the bracket fields and the domain guards
+    (expressions that must stay positive or non-zero)."""
     n = len(geometry.x)
     # the generated code names the states x0, x1, ... whatever the user called them; the
     # renaming is one simultaneous xreplace, so that a user's own `x1` cannot chain into
@@ -267,9 +215,6 @@ def generate_source(
     B = np.empty((n, len(brackets)), dtype=object)
     for j, f in enumerate(brackets):
         B[:, j] = [e.xreplace(sub) for e in f]
-    t = sp.Symbol("t", real=True)
-    tt = sp.Symbol("t_")
-    sk = np.array([sp.sympify(e).xreplace({t: tt}) for e in sketch], dtype=object)
     seed = []
     parts_of_G = _metric_parts(geometry)
     if geometry.form == "projector":
@@ -283,9 +228,9 @@ def generate_source(
         act = np.asarray(active, dtype=np.intp)
         A1, A2 = dF[act][..., :m], ddF[act][:, act][..., :m]
         seed = [
-            _function_source("covectors0", "x", xs, [("A", A0)]),
-            _function_source("covectors1", "x", xs, [("A", A0), ("dA", A1)]),
-            _function_source("covectors2", "x", xs, [("A", A0), ("dA", A1), ("ddA", A2)],
+            _source("covectors0", "x", xs, [("A", A0)]),
+            _source("covectors1", "x", xs, [("A", A0), ("dA", A1)]),
+            _source("covectors2", "x", xs, [("A", A0), ("dA", A1), ("ddA", A2)],
                              native="native_covectors"),
             f"def active():\n    return {tuple(active)!r}\n",
             f"def metric_form():\n    return {geometry.form!r}\n",
@@ -316,9 +261,9 @@ def generate_source(
         moving = np.asarray([i for i, xi in enumerate(xs) if xi in free], dtype=np.intp)
         df, ddf = _derivatives(f, xs)
         seed += [
-            _function_source("drift0", "x", xs, [("f", f)]),
-            _function_source("drift1", "x", xs, [("f", f), ("df", df[moving])]),
-            _function_source("drift2", "x", xs, [("f", f), ("df", df[moving]),
+            _source("drift0", "x", xs, [("f", f)]),
+            _source("drift1", "x", xs, [("f", f), ("df", df[moving])]),
+            _source("drift2", "x", xs, [("f", f), ("df", df[moving]),
                                                  ("ddf", ddf[moving][:, moving])]),
             f"def drift_active():\n    return {tuple(int(i) for i in moving)!r}\n",
         ]
@@ -327,16 +272,14 @@ def generate_source(
         "import numpy",
         "",
         *seed,
-        _function_source("F", "x", xs, [("F", F)]),
-        _function_source("jet1", "x", xs, [("F", F), ("dF", dF)]),
-        _function_source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
-        _function_source("q", "x", xs, [("q", q)]),
-        _function_source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
-        _function_source("brackets", "x", xs, [("B", B)]),
-        _function_source("guards", "x", xs, [("g", np.array(
+        _source("F", "x", xs, [("F", F)]),
+        _source("jet1", "x", xs, [("F", F), ("dF", dF)]),
+        _source("jet2", "x", xs, [("F", F), ("dF", dF), ("ddF", ddF)]),
+        _source("q", "x", xs, [("q", q)]),
+        _source("barrier", "x", xs, [("b", b), ("db", db), ("ddb", ddb)]),
+        _source("brackets", "x", xs, [("B", B)]),
+        _source("guards", "x", xs, [("g", np.array(
             [sp.sympify(g).xreplace(sub) for g in guards], dtype=object
         ).reshape(len(guards)))]),
-        _function_source("sketch", "t", [tt], [("v", sk)]).replace(
-            "t = numpy.asarray(t, dtype=float)", "t = numpy.asarray(t, dtype=float)[..., None]"),
     ]
     return "\n".join(parts)

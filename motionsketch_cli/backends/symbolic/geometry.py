@@ -10,22 +10,29 @@ Notation of the seed (section II.B):
   the AGHF, in which v_t^T G v_t = k |a_c|^2 + |u|^2 for v_t = F_c a_c + F_f u).
 * Gamma^i_jk = 1/2 g^il (d_k g_lj + d_j g_lk - d_l g_jk) (eq. 10).
 
-Nothing here is evaluated numerically; :mod:`compiled` turns these
+Nothing here is evaluated numerically; :mod:`backends.symbolic.codegen` turns these
 expressions into numpy code.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-
-import sympy as sp
+from typing import TYPE_CHECKING
 
 from motionsketch_cli.errors import GeometryError
+from motionsketch_cli.lazy import library
 from motionsketch_cli.spec.expressions import guards
-from motionsketch_cli.spec.obstacles import BOX_POWER
+from motionsketch_cli.spec.obstacles import Obstacle
 from motionsketch_cli.spec.problem import Problem
+
+if TYPE_CHECKING:
+    import sympy as sp
+
+    from motionsketch_cli.backends.symbolic.spec import SymbolicSystem
+else:
+    sp = library("sympy")
 
 
 @dataclass(frozen=True)
@@ -165,17 +172,17 @@ def columns(vectors: list[sp.Matrix] | tuple, n: int) -> sp.Matrix:
     return sp.Matrix.hstack(*[sp.Matrix(v) for v in vectors])
 
 
-def inadmissible_covectors(problem: Problem) -> sp.Matrix:
+def inadmissible_covectors(system: SymbolicSystem) -> sp.Matrix:
     """F_c, shape (n, m): holonomic gradients, then non-holonomic covectors.
 
     With neither but with ``vector_fields``, F_c is a basis of the orthogonal
     complement of span{f_i}.
     """
-    x, n = problem.state, problem.n
-    cols = [gradient(q, x) for q in problem.holonomic]
-    cols += [sp.Matrix(w) for w in problem.nonholonomic]
-    if not cols and problem.vector_fields:
-        fields = columns([f for _, f in problem.vector_fields], n)
+    x, n = system.state, len(system.state)
+    cols = [gradient(q, x) for q in system.holonomic]
+    cols += [sp.Matrix(w) for w in system.nonholonomic]
+    if not cols and system.vector_fields:
+        fields = columns([f for _, f in system.vector_fields], n)
         return columns(complement_basis(fields, n), n)
     return columns(cols, n)
 
@@ -256,44 +263,30 @@ def lie_brackets(
     return out
 
 
-def domain_guards(problem: Problem) -> list[tuple[str, str, sp.Expr, str]]:
-    """(field path, kind, g, what) for every expression of the problem's geometry.
+def domain_guards(system: SymbolicSystem) -> list[tuple[str, str, sp.Expr, str]]:
+    """(field path, kind, g, what) for every expression of the system's geometry.
 
-    Checked along the sketch after compilation (:func:`compiled.verify`), so that
+    Checked along the sketch after compilation (:func:`checks.verify`), so that
     e.g. tan(theta) at theta = pi/2 is refused instead of producing a huge metric.
     """
-    exprs = [(f"constraints.holonomic[{i}]", q) for i, q in enumerate(problem.holonomic)]
-    exprs += [(f"constraints.nonholonomic[{i}]", e) for i, w in enumerate(problem.nonholonomic)
+    names = [s.name for s in system.state]
+    exprs = [(f"constraints.holonomic[{i}]", q) for i, q in enumerate(system.holonomic)]
+    exprs += [(f"constraints.nonholonomic[{i}]", e) for i, w in enumerate(system.nonholonomic)
               for e in w]
-    exprs += [(f"vector_fields.{name}", e) for name, f in problem.vector_fields for e in f]
-    exprs += [(f"drift.{name}", e) for name, e in zip(problem.state_names, problem.drift,
-                                                      strict=False)]
-    if problem.mechanics is not None:
-        exprs += [("mechanics", e) for row in problem.mechanics.mass for e in row]
-        exprs += [("mechanics.potential", problem.mechanics.potential)]
+    exprs += [(f"vector_fields.{name}", e) for name, f in system.vector_fields for e in f]
+    exprs += [(f"drift.{name}", e) for name, e in zip(names, system.drift, strict=False)]
+    if system.mechanics is not None:
+        exprs += [("mechanics", e) for row in system.mechanics.mass for e in row]
+        exprs += [("mechanics.potential", system.mechanics.potential)]
     return [(path, kind, g, what) for path, expr in exprs for kind, g, what in guards(expr)]
 
 
-def barrier_functions(problem: Problem) -> list[sp.Expr]:
-    """g_j(x) > 0 outside obstacle j (see :mod:`obstacles` for the shapes)."""
-    x = problem.state
-    out = []
-    for o in problem.obstacles:
-        y = [x[i] for i in o.coords]
-        if o.type == "box":
-            mid = [(sp.Float(a) + sp.Float(b)) / 2 for a, b in zip(o.lower, o.upper, strict=True)]
-            half = [(sp.Float(b) - sp.Float(a)) / 2 + o.margin
-                    for a, b in zip(o.lower, o.upper, strict=True)]
-            terms = [((yi - m) / h) ** BOX_POWER for yi, m, h in zip(y, mid, half, strict=True)]
-            out.append(sp.Add(*terms) / len(y) - 1)
-        else:
-            r = sp.Float(o.radius + o.margin)
-            out.append(sp.Add(*[(yi - sp.Float(c)) ** 2 for yi, c in zip(y, o.center, strict=True)])
-                       / r**2 - 1)
-    return out
+def barrier_functions(x: Sequence[sp.Symbol], obstacles: Sequence[Obstacle]) -> list[sp.Expr]:
+    """g_j(x) > 0 outside obstacle j, in the state symbols ``x`` (:meth:`Obstacle.g`)."""
+    return [o.g([x[i] for i in o.coords], sp.Float) for o in obstacles]
 
 
-def barrier_factor(problem: Problem) -> sp.Expr | None:
+def barrier_factor(x: Sequence[sp.Symbol], problem: Problem) -> sp.Expr | None:
     """beta(x) = 1 + sum_j c / g_j(x)^p, the factor of the barrier metric beta G; None if none.
 
     It grows without bound at each obstacle's boundary, so a finite-length curve
@@ -302,35 +295,34 @@ def barrier_factor(problem: Problem) -> sp.Expr | None:
     c, p = problem.barrier
     if not problem.obstacles or c == 0:
         return None
-    return 1 + sp.Add(*[sp.Float(c) / g ** sp.nsimplify(p) for g in barrier_functions(problem)])
+    return 1 + sp.Add(*[sp.Float(c) / g ** sp.nsimplify(p)
+                        for g in barrier_functions(x, problem.obstacles)])
 
 
-def build_geometry(problem: Problem) -> Geometry:
-    """F_c and F_f of ``problem`` (eq. 7); G follows from them and k (eq. 8)."""
-    if not problem.symbolic:
-        raise ValueError(f"{problem.name} was restored from the compile cache without its "
-                         "expressions; load it with load_problem to rebuild its geometry")
-    x, n = problem.state, problem.n
-    if problem.mechanics is not None:  # its own frame and metric (:mod:`mechanics`)
-        f0, Ff, Fc, A, B = problem.mechanics.symbolic(x)
-        return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=problem.mechanics.input_names,
-                        Ff_given=True, form=problem.form, q=(), beta=barrier_factor(problem),
-                        f0=f0, parts=(A, B))
-    Fc = inadmissible_covectors(problem)
-    if problem.vector_fields:
-        names = tuple(name for name, _ in problem.vector_fields)
-        Ff = columns([f for _, f in problem.vector_fields], n)
+def build_geometry(system: SymbolicSystem, problem: Problem) -> Geometry:
+    """F_c and F_f of the symbolic ``system`` of ``problem`` (eq. 7); G follows from them and
+    k (eq. 8)."""
+    x, n = system.state, len(system.state)
+    beta = barrier_factor(x, problem)
+    if system.mechanics is not None:  # its own frame and metric (:mod:`mechanics`)
+        f0, Ff, Fc, A, B = system.mechanics.symbolic(x)
+        return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=system.mechanics.input_names,
+                        Ff_given=True, form=problem.form, q=(), beta=beta, f0=f0, parts=(A, B))
+    Fc = inadmissible_covectors(system)
+    if system.vector_fields:
+        names = tuple(name for name, _ in system.vector_fields)
+        Ff = columns([f for _, f in system.vector_fields], n)
         given = True
     elif problem.form == "projector":  # G = k Q + P needs no admissible basis
         return Geometry(x=x, Fc=Fc, Ff=sp.zeros(n, 0), field_names=(), Ff_given=False,
-                        form=problem.form, q=problem.holonomic, beta=barrier_factor(problem))
+                        form=problem.form, q=system.holonomic, beta=beta)
     else:
         basis = complement_basis(Fc, n)
         names = tuple(f"u{i + 1}" for i in range(len(basis)))
         Ff = columns(basis, n)
         given = False
     m, p = Fc.shape[1], Ff.shape[1]
-    if given and not problem.holonomic and not problem.nonholonomic and m + p > n:
+    if given and not system.holonomic and not system.nonholonomic and m + p > n:
         raise GeometryError(
             f"the {p} vector fields are linearly dependent: they span only {n - m} "
             "directions; drop the redundant ones",
@@ -344,5 +336,5 @@ def build_geometry(problem: Problem) -> Geometry:
             source=problem.source, field=where, line=problem.line_of(where),
         )
     return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=names, Ff_given=given, form=problem.form,
-                    q=problem.holonomic, beta=barrier_factor(problem),
-                    f0=sp.Matrix(problem.drift) if problem.drift else None)
+                    q=system.holonomic, beta=beta,
+                    f0=sp.Matrix(system.drift) if system.drift else None)

@@ -1,3 +1,5 @@
+#include <stdint.h>
+
 /* The Chebyshev grid's Jacobian dR_i/dv_j = D_ij R_p,i + D2_ij G_i + delta_ij (R_x,i -
    shift G_i) (geodesic.ChebyshevGrid.factorise), M interior nodes of n states, written in
    column-major order for LAPACK's getrf. */

@@ -1,3 +1,5 @@
+/* What every library of the native terms starts with: the C library's headers, and the
+   constants sympy's C printer names in a generated table. */
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -7,5 +9,3 @@
 #ifndef M_E
 #define M_E 2.71828182845904523536
 #endif
-
-%(table)s

@@ -1,0 +1,157 @@
+"""The error table of a plan (the seed's Table II and more): how far what the robot does is
+from the plan, how admissible the plan is, its length and its controls' energy.
+
+* Per coordinate, the mean over t of |followed - planned| (Table II);
+* the final-state error |x_followed(1) - goal|;
+* admissibility and constraint residuals, the length (eq. 5), the control energy;
+* clearance to the obstacles and the excess over the states' limits, where there are any.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionsketch_cli.lazy import library
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle, min_clearance
+
+integrate = library("scipy.integrate")
+
+
+@dataclass(frozen=True)
+class ErrorTable:
+    """How far the plan is from what the robot does (seed Table II and more).
+
+    Attributes
+    ----------
+    mean_abs : ndarray, shape (n,)
+        Mean over t of |followed - planned| per coordinate (Table II).
+    final_state_error : float
+        |x_followed(1) - goal| (Euclidean).
+    max_admissibility : float
+        max_t |F_c^T v_t| / |v_t| with the covectors normalised: the sine of the
+        largest angle between the planned velocity and the admissible subspace
+        (for one covector); 0 for an admissible curve.
+    max_constraint : float
+        max_t |q(v)| over the holonomic constraints on the planned curve.
+    max_constraint_followed : float
+        The same on the followed path.
+    length : float
+        L(v) = int sqrt(v_t^T G v_t) dt (eq. 5), with the solve's k.
+    energy : float
+        int |u|^2 dt of the extracted controls.
+    min_clearance : float
+        Smallest signed distance of the followed path to any obstacle
+        (negative inside one); +inf without obstacles.
+    min_clearance_planned : float
+        The same for the planned path.
+    max_limit_excess, max_limit_excess_planned : float or None
+        How far the followed / planned path leaves the states' limits (a robot's joint
+        limits: the metric does not model them, so they are checked), 0 within them;
+        None for a model without limits.
+    integration_error : float or None
+        The estimated error of the followed path where it was integrated on the controls'
+        knots (:mod:`replay`: a system with drift), None where an adaptive integrator's
+        tolerance stands for it.
+    """
+
+    mean_abs: np.ndarray
+    final_state_error: float
+    max_admissibility: float
+    max_constraint: float
+    max_constraint_followed: float
+    length: float
+    energy: float
+    min_clearance: float
+    min_clearance_planned: float
+    max_limit_excess: float | None = None
+    max_limit_excess_planned: float | None = None
+    integration_error: float | None = None
+
+
+def limit_excess(model: Model, x: np.ndarray) -> float | None:
+    """max over the path ``x`` of how far a state is beyond its limits (0 within them), or
+    None where the model has none (``state_limits``, a robot's joint limits)."""
+    limits = model.state_limits
+    if limits is None:
+        return None
+    lower, upper = limits
+    with np.errstate(invalid="ignore"):
+        excess = np.maximum(np.maximum(lower - x, x - upper), 0.0)
+    return float(np.nanmax(excess)) if np.isfinite(x).any() else float("nan")
+
+
+def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """v_t by second-order differences (one-sided at the ends), shape (N, n)."""
+    return np.gradient(v, t, axis=0, edge_order=2)
+
+
+def admissibility(model: Model, v: np.ndarray, t: np.ndarray, horizon: float = 1.0
+                  ) -> float:
+    """max_t |F_c^T v_t| / |v_t| with unit covectors; 0 for an admissible curve (eq. 12).
+
+    With drift: max_t |F_c a_c| / |w| for w = xdot - f0 = F_c a_c + F_d u, the share of
+    the velocity beside the drift that the inputs cannot produce."""
+    if not model.m:
+        return 0.0
+    v_t = velocity(v, t)
+    if model.has_drift:
+        w = v_t / horizon - model.drift(v)[0][0]
+        F = model.frame(v)[0]
+        a = np.linalg.solve(F, w[..., None])[..., : model.m, :]
+        residual = np.linalg.norm((F[..., : model.m] @ a)[..., 0], axis=-1)
+        size = np.linalg.norm(w, axis=-1)
+        moving = size > 1e-9 * max(1.0, size.max())
+        return float((residual[moving] / size[moving]).max()) if moving.any() else 0.0
+    Fc = model.frame(v)[0][..., : model.m]
+    Fc = Fc / np.maximum(np.linalg.norm(Fc, axis=-2, keepdims=True), 1e-300)
+    residual = np.linalg.norm(np.einsum("...ij,...i->...j", Fc, v_t), axis=-1)
+    speed = np.linalg.norm(v_t, axis=-1)
+    moving = speed > 1e-12 * max(1.0, speed.max())
+    return float((residual[moving] / speed[moving]).max()) if moving.any() else 0.0
+
+
+def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
+           simpson_rule: bool = False) -> float:
+    """int_0^T |u|^2 dt for controls on the fractions ``t`` of the horizon: the trapezoid
+    rule (every driftless problem's recorded number), or Simpson's where it is compared
+    with optimal-control solvers to 1e-4 (systems with drift: the trapezoid's O(h^2)
+    error is 5e-5 of the double integrator's 12 on 200 points, Simpson's 1e-10)."""
+    rule = integrate.simpson if simpson_rule else integrate.trapezoid
+    return float(horizon * rule(np.sum(u**2, axis=-1), x=t))
+
+
+def error_table(
+    model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
+    *, k: float, goal: np.ndarray, obstacles: Sequence[Obstacle | FrameObstacle] = (),
+    horizon: float = 1.0,
+) -> ErrorTable:
+    """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
+
+    ``t`` is the fraction of the ``horizon`` T: the energy is T int_0^1 |u|^2, the
+    length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
+    v_t = velocity(planned, t)
+    if model.has_drift:
+        v_t = v_t - horizon * model.drift(planned)[0][0]
+
+    def worst_constraint(x: np.ndarray) -> float:
+        return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
+
+    G = model.metric(planned, k)[0][0]
+    speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
+    return ErrorTable(
+        mean_abs=np.mean(np.abs(followed - planned), axis=0),
+        final_state_error=float(np.linalg.norm(followed[-1] - goal)),
+        max_admissibility=admissibility(model, planned, t, horizon),
+        max_constraint=worst_constraint(planned),
+        max_constraint_followed=worst_constraint(followed),
+        length=float(integrate.trapezoid(speed_G, t)),
+        energy=energy(u, t, horizon, simpson_rule=model.has_drift),
+        min_clearance=float(min_clearance(obstacles, followed).min()),
+        min_clearance_planned=float(min_clearance(obstacles, planned).min()),
+        max_limit_excess=limit_excess(model, followed),
+        max_limit_excess_planned=limit_excess(model, planned),
+    )

@@ -1,0 +1,61 @@
+"""What ``msketch check`` prints of a problem: its states, covectors and controls, its frame
+and metric (the backend's :meth:`backends.base.Backend.describe`), its obstacles, the frame's
+rank along the sketch and Chow's condition (with drift: the accessibility rank condition)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from motionsketch_cli.backends import backend
+from motionsketch_cli.controllability import Controllability, controllability
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.rank import frame_rank_measure
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.systems import control_system
+
+
+@dataclass(frozen=True)
+class Inspection:
+    """``msketch check``'s findings: the headline (rich markup), the lines after it (plain
+    text) and Chow's (or the accessibility) check along the sketch."""
+
+    headline: str
+    lines: tuple[str, ...]
+    chow: Controllability
+
+
+def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspection:
+    """Describe ``problem`` and its ``model`` and check them along the sketch, with Lie
+    brackets up to ``depth``."""
+    names = problem.state_names
+    system = control_system(model, problem.horizon)
+    headline = (f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
+                f"{model.m} inadmissible covectors, {system.p} controls "
+                f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
+    lines = list(backend(problem.backend).describe(problem, model))
+    if problem.form == "projector":
+        lines.append("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
+                     "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
+                     + ("are the fields' (u = F_f^+ v_t)" if model.p else
+                        "are the admissible velocity u = P(v) v_t"))
+    if model.has_drift:
+        lines.append(f"\nthe affine GHF over [0, {problem.horizon:g}]: minimises the action of "
+                     "L = (xdot - f0)^T G (xdot - f0) = k |a_c|^2 + |u|^2 (xdot - f0 = F_c a_c "
+                     "+ F_d u); the controls are u = [0 I] F^-1 (xdot - f0)")
+    if problem.obstacles:
+        lines.append(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
+                     f"g_j^{problem.barrier[1]:g}) G:")
+        lines += [f"  [{j}] {o.label}, margin {o.margin:g}"
+                  for j, o in enumerate(problem.obstacles)]
+    t = np.linspace(0, 1, problem.solver.points)
+    v = problem.sketch(t)
+    rank = frame_rank_measure(model, model.F(v))
+    label = "F" if model.m + model.p == model.n else "F_c"
+    lines.append(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
+                 f"(min rank measure {rank.min():.3g})"
+                 + ("; F_f^T F_c = 0 there" if model.p and not model.has_drift else ""))
+    chow = controllability(model, system, v, t, depth)
+    lines.append(chow.summary())
+    return Inspection(headline=headline, lines=tuple(lines), chow=chow)

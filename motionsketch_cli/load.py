@@ -1,0 +1,82 @@
+"""Load a problem: read its YAML (:mod:`spec.yaml`), let the backend that owns its sections
+parse it (:mod:`backends`), and build its model.
+
+:func:`load_problem` / :func:`problem_from_text` give the validated :class:`Problem`;
+:func:`compile_problem` its :class:`model.base.Model` (the symbolic backend's generated code,
+or a robot's).  The compile cache wraps both from outside (:mod:`io.cache`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from motionsketch_cli.backends import backend, backend_for
+from motionsketch_cli.checks import verify
+from motionsketch_cli.errors import ProblemFileError, display_path
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.spec import limits
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.settings import NativeOptions, native_options
+from motionsketch_cli.spec.yaml import Fields, read_problem_text, read_yaml
+
+
+def problem_from_text(text: str, source: str = "<string>") -> Problem:
+    """Validate the YAML ``text`` of a problem file.
+
+    Raises
+    ------
+    ProblemFileError
+        The text is not YAML or not a mapping.
+    ProblemValueError
+        A field is missing, unknown, malformed or inconsistent; the message
+        names the field and its line.
+    """
+    if len(text.encode("utf-8", "surrogatepass")) > limits.MAX_FILE_BYTES:
+        raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
+                               "is a few KiB of YAML", source=source)
+    data, lines = read_yaml(text, source)
+    return problem_from_data(data, lines, text, source)
+
+
+def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str = "<string>"
+                      ) -> Problem:
+    """:func:`problem_from_text` from the text's YAML already read (``data`` and the line of
+    each field, :func:`spec.yaml.read_yaml`): a sweep validates its runs from the file's
+    data with their overrides applied, without writing and reading the YAML of each
+    (``text`` is kept as the problem's text; it must be the YAML of ``data``)."""
+    return backend_for(data).parse(Fields(data, lines, source), text, source)
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate the problem file at ``path``.
+
+    Raises
+    ------
+    ProblemFileError
+        The file cannot be read or is not YAML.
+    ProblemValueError
+        See :func:`problem_from_text`.
+    """
+    return problem_from_text(read_problem_text(path), display_path(path))
+
+
+def compile_problem(problem: Problem, *, check: bool = True, native: NativeOptions | None = None,
+                    lie_depth: int | None = None, points: int | None = None) -> Model:
+    """The model of ``problem`` by its backend (:meth:`backends.base.Backend.build`), with
+    ``check`` verified on the sketch at ``points`` grid points (default: the file's;
+    :func:`checks.verify`: a solve checks again on the grid it solves on).  ``native``:
+    whether and where its C code may be built (default: this process's switches,
+    :func:`spec.settings.native_options`); ``lie_depth``: the deepest Lie bracket of the
+    controllability check (default: the backend's).
+
+    Raises
+    ------
+    GeometryError
+        The geometry is not usable (a singular frame, fields not admissible, an expression
+        outside its domain on the sketch).
+    """
+    options = native_options() if native is None else native
+    model = backend(problem.backend).build(problem, native=options, lie_depth=lie_depth)
+    if check:
+        verify(model, problem, points)
+    return model

@@ -1,0 +1,136 @@
+"""Solution: the value one solve returns -- its plan, its flow (or warm-up), its steady solve,
+its controls and their landing, its status, message and stats.  No orchestration here
+(:mod:`pipeline` makes it); the store writes it (:mod:`io.store`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from motionsketch_cli.controls.follow import Controls
+from motionsketch_cli.controls.landing import Correction
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.solvers.adaptive import Spectral
+from motionsketch_cli.solvers.flow import FlowResult
+from motionsketch_cli.solvers.steady import SteadyResult
+from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.settings import Settings
+from motionsketch_cli.status import Status, combine
+from motionsketch_cli.systems import ControlSystem
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Everything one solve produced.
+
+    Attributes
+    ----------
+    problem : Problem
+    model : Model
+        The problem's geometry as the stages saw it (generated code, a robot).
+    settings : Settings
+        What the solve was asked for, resolved (k, the grid, the method, options).
+    flow : FlowResult
+        The GHF history (for ``steady``, the warm-up flow); ``flow.status`` says
+        whether it reached its s_max.
+    controls : Controls
+        Controls of the plan, the followed path and the error table.
+    steady : SteadyResult or None
+        The Newton solve of ``steady`` and ``auto``.
+    correction : Correction or None
+        Controls landed exactly on the goal (``solver.correct``).
+    corrected : Controls or None
+        The corrected controls, their followed path and error table.
+    system : ControlSystem
+        What the controls drive (fields, or the projector).
+    terms : str
+        How the geodesic terms were evaluated: ``native`` (compiled C, :mod:`native`) or
+        ``numpy``.
+    """
+
+    problem: Problem
+    model: Model
+    settings: Settings
+    flow: FlowResult
+    controls: Controls
+    system: ControlSystem
+    steady: SteadyResult | None = None
+    correction: Correction | None = None
+    corrected: Controls | None = None
+    spectral: Spectral | None = None
+    terms: str = "numpy"
+
+    @property
+    def compiled(self) -> Model:
+        """The model (its name before the families of issue 29; kept for one release)."""
+        return self.model
+
+    @property
+    def method(self) -> str:
+        return self.settings.method
+
+    @property
+    def path(self) -> np.ndarray:
+        """The plan on the grid t: the Newton solution where it converged (a Chebyshev
+        solve's polynomial evaluated there), else the flow's last curve."""
+        if self.steady is not None and self.steady.converged:
+            if self.spectral is not None:
+                return self.spectral.on(self.flow.t)[0]
+            return self.steady.v
+        return self.flow.path
+
+    @property
+    def status(self) -> Status:
+        """The solve's status from its stages' (the table of :mod:`status`)."""
+        return combine(self.method, self.flow.status,
+                       None if self.steady is None else self.steady.status,
+                       # under-resolved where the adaptive nodes reached their cap; nodes
+                       # given by the user are their choice (the message gives the tail)
+                       self.spectral is None or self.spectral.resolved
+                       or not self.spectral.adaptive,
+                       collides=self.clearance < 0)
+
+    @property
+    def clearance(self) -> float:
+        """The least clearance to the obstacles of the delivered path: the followed one of
+        the landed controls, else of the GHF controls (+inf without obstacles, or before the
+        controls are integrated)."""
+        delivered = self.corrected or self.controls
+        return float(delivered.errors.min_clearance) if delivered is not None else np.inf
+
+    @property
+    def message(self) -> str:
+        text = self._stages_message
+        if self.clearance < 0:
+            which = "landed" if self.corrected is not None else "GHF"
+            text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "
+                     "obstacle (min_clearance < 0)")
+        return text
+
+    @property
+    def _stages_message(self) -> str:
+        if self.steady is None:
+            return self.flow.message
+        if self.method != "auto" and not self.steady.converged:
+            return f"{self.steady.message}; the plan is the warm-up flow's last curve"
+        return f"{self.flow.message}; {self.steady.message}"
+
+    @property
+    def wall_time_s(self) -> float:
+        """The solve alone: the flow, the Newton iterations and the correction."""
+        return (self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
+                + (self.correction.wall_time_s if self.correction else 0.0))
+
+    @property
+    def stats(self) -> dict[str, Any]:
+        """Every stage's counts and times, under the names the result file stores."""
+        out: dict[str, Any] = dict(self.flow.stats)
+        for stage in (self.steady, self.correction, self.spectral):
+            if stage is not None:
+                out.update(stage.stats)
+        if self.steady is not None and self.spectral is None:
+            out["discretisation"] = "differences"
+        out["geodesic_terms"] = self.terms
+        return out

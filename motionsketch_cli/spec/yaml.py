@@ -1,0 +1,270 @@
+"""THE YAML reader of motionsketch: a problem file's text -> plain data and the line of every
+field, bounded; and :class:`Fields`, typed access to that data raising located errors.
+
+Every YAML text the tool reads (a problem file, a sweep's grid file, a sweep's run) goes
+through :func:`read_yaml`: PyYAML's safe loader with the nesting depth and the alias
+expansion limited (:mod:`limits`), ``1e3`` read as a number (YAML 1.2), duplicate keys
+refused, and no constructor beyond plain mappings, lists and scalars.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from motionsketch_cli.errors import ProblemFileError, ProblemValueError, display_path, shorten
+from motionsketch_cli.spec import limits
+
+
+def _node_lines(root: yaml.Node, lines: dict[str, int], source: str) -> None:
+    """Record the 1-based line of every node, keyed by its dotted path.
+
+    A mapping entry is located at its key (where a block value starts below it).
+    Duplicate keys, which PyYAML accepts silently, are refused here.
+    """
+    stack: list[tuple[yaml.Node, str]] = [(root, "")]
+    while stack:
+        node, path = stack.pop()
+        lines.setdefault(path, node.start_mark.line + 1)
+        if isinstance(node, yaml.MappingNode):
+            seen: set[str] = set()
+            values = []
+            for key_node, value_node in node.value:
+                key = str(key_node.value)
+                sub = f"{path}.{key}" if path else key
+                if key in seen:
+                    raise ProblemValueError(
+                        f"duplicate key `{key}`; give each key once",
+                        source=source, field=sub, line=key_node.start_mark.line + 1,
+                    )
+                seen.add(key)
+                lines[sub] = key_node.start_mark.line + 1
+                values.append((value_node, sub))
+            stack.extend(reversed(values))  # depth first in document order
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(reversed([(item, f"{path}[{i}]") for i, item in enumerate(node.value)]))
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, bounded: nesting depth and alias expansion are limited
+    (:mod:`limits`), and ``1e3`` is a number as in YAML 1.2 (YAML 1.1 wants ``1.0e+3``)."""
+
+    yaml_implicit_resolvers = {key: list(value) for key, value in
+                               yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+    def __init__(self, text: str, source: str) -> None:
+        super().__init__(text)
+        self.source = source
+        self.depth = 0
+
+    def compose_node(self, parent: Any, index: Any) -> yaml.Node:
+        self.depth += 1
+        if self.depth > limits.MAX_YAML_DEPTH:
+            mark = self.peek_event().start_mark
+            raise ProblemFileError(f"YAML nested more than {limits.MAX_YAML_DEPTH} levels deep",
+                                   source=self.source, line=mark.line + 1)
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
+
+
+def _expanded_size(root: yaml.Node, source: str) -> int:
+    """The number of nodes of the document with every alias expanded (without expanding).
+
+    Aliases share their anchor's node, so sizes are memoised per node; a node
+    reached again while its own size is being computed is a recursive alias.
+    """
+    size: dict[int, int] = {}
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]
+    open_nodes: set[int] = set()
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            children = _children(node)
+            size[key] = 1 + sum(size[id(c)] for c in children)
+            open_nodes.discard(key)
+            continue
+        if key in size:
+            continue
+        if key in open_nodes:
+            raise ProblemFileError("a YAML alias refers to the node that contains it",
+                                   source=source, line=node.start_mark.line + 1)
+        open_nodes.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in size)
+    return size[id(root)]
+
+
+def _children(node: yaml.Node) -> list[yaml.Node]:
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
+
+def _unique_size(root: yaml.Node) -> int:
+    seen: set[int] = set()
+    stack = [root]
+    while stack:
+        node = stack.pop()
+        if id(node) not in seen:
+            seen.add(id(node))
+            stack.extend(_children(node))
+    return len(seen)
+
+
+#: What a problem file must be, said where it is not a mapping.
+PROBLEM_MAPPING = "a problem file must be a YAML mapping with keys `state`, `start`, `goal`, ..."
+
+
+def read_yaml(text: str, source: str, expected: str = PROBLEM_MAPPING
+              ) -> tuple[dict, dict[str, int]]:
+    """The data of the YAML ``text`` (a mapping; else ``expected`` is the error) and the
+    1-based line of every field, by its dotted path (``metric.k``, ``obstacles[0]``).
+
+    Raises
+    ------
+    ProblemFileError
+        Not YAML, nested or aliased beyond the limits (:mod:`limits`), or not a mapping.
+    ProblemValueError
+        A key given twice.
+    """
+    loader = None
+    try:
+        loader = _Loader(text, source)  # its reader refuses NUL and control characters
+        node = loader.get_single_node()
+        if node is None:
+            data = None
+        else:
+            expanded, unique = _expanded_size(node, source), _unique_size(node)
+            if expanded > limits.MAX_YAML_EXPANSION * unique + limits.YAML_EXPANSION_SLACK:
+                raise ProblemFileError(
+                    f"YAML aliases expand this document to {expanded} nodes from {unique}; at "
+                    f"most {limits.MAX_YAML_EXPANSION}x (+{limits.YAML_EXPANSION_SLACK}) is "
+                    "accepted", source=source, line=1)
+            data = loader.construct_document(node)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = mark.line + 1 if mark else None
+        what = " ".join(str(p) for p in (exc.context, exc.problem) if p)
+        raise ProblemFileError(
+            f"not valid YAML: {what}", source=source, line=line
+        ) from None
+    except yaml.reader.ReaderError as exc:
+        line = text[: exc.position].count("\n") + 1
+        raise ProblemFileError(f"not valid YAML: the character {exc.character!r} is not allowed "
+                               "in YAML text", source=source, line=line) from None
+    except yaml.YAMLError as exc:
+        raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
+    except (ValueError, TypeError, OverflowError) as exc:  # a constructor: a huge int, a date
+        raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+    if not isinstance(data, dict):
+        raise ProblemFileError(expected, source=source, line=1)
+    lines: dict[str, int] = {}
+    _node_lines(node, lines, source)
+    return data, lines
+
+
+class Fields:
+    """Typed access to the raw YAML data, raising located errors."""
+
+    def __init__(self, data: dict, lines: dict[str, int], source: str) -> None:
+        self.data = data
+        self.lines = lines
+        self.source = source
+
+    def error(self, field_path: str, message: str) -> ProblemValueError:
+        line = self.lines.get(field_path)
+        parent = field_path
+        while line is None and ("." in parent or "[" in parent):
+            parent = parent[: max(parent.rfind("."), parent.rfind("["))]
+            line = self.lines.get(parent)
+        return ProblemValueError(message, source=self.source, field=field_path, line=line)
+
+    def mapping(self, value: Any, path: str, allowed: tuple[str, ...] | None) -> dict:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise self.error(path, f"expected a mapping, got {type(value).__name__} "
+                             f"`{shorten(value)}`")
+        for key in value:
+            if not isinstance(key, str):
+                raise self.error(f"{path}.{key}" if path else str(key),
+                                 f"a key must be a name, got {type(key).__name__} "
+                                 f"`{shorten(key)}`")
+            if allowed is not None and key not in allowed:
+                raise self.error(
+                    f"{path}.{key}" if path else key,
+                    f"unknown key `{shorten(key)}`; expected one of: {', '.join(allowed)}",
+                )
+        return value
+
+    def number(self, value: Any, path: str, *, positive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(path, f"expected a number, got `{shorten(value)}`")
+        why = limits.out_of_range(path, value)
+        if why is None and positive and not value > 0:
+            why = f"expected a positive number, got `{value}`"
+        if why:
+            raise self.error(path, why)
+        return float(value)
+
+    def integer(self, value: Any, path: str, *, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.error(path, f"expected a whole number >= {minimum}, got "
+                             f"`{shorten(value)}`")
+        why = limits.out_of_range(path, value)
+        if why:
+            raise self.error(path, why)
+        return int(value)
+
+    def choice(self, value: Any, path: str, choices: tuple[str, ...]) -> str:
+        if not isinstance(value, str) or value not in choices:
+            raise self.error(path, f"expected one of {', '.join(choices)}, got "
+                             f"`{shorten(value)}`")
+        return value
+
+
+def read_problem_text(path: str | Path) -> str:
+    """The text of the problem file at ``path`` (a regular file of at most
+    :data:`limits.MAX_FILE_BYTES`, UTF-8); raises :class:`ProblemFileError`."""
+    where = display_path(path)
+    try:
+        # O_NONBLOCK: opening a named pipe must not wait for a writer (it is refused below)
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with open(fd, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise ProblemFileError("not a regular file; give a YAML problem file",
+                                       source=where)
+            data = f.read(limits.MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise ProblemFileError("no such file", source=where) from None
+    except IsADirectoryError:
+        raise ProblemFileError("is a folder; give a YAML problem file", source=where) from None
+    except OSError as exc:
+        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
+    if len(data) > limits.MAX_FILE_BYTES:
+        raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
+                               "is a few KiB of YAML", source=where)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise ProblemFileError(f"not UTF-8 text (byte {exc.start})", source=where,
+                               line=line) from None

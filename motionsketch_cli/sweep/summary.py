@@ -1,0 +1,92 @@
+"""A sweep's ``summary.csv``: one row per finished run, rewritten atomically after each, and
+its fixed-width table.  Needs neither h5py nor the solver: the sweep's own process writes
+it while its workers solve."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+from typing import Any
+
+from motionsketch_cli.io.atomic import write_atomically
+
+#: The columns of ``summary.csv`` after the overrides.
+COLUMNS = ("file", "problem", "status", "method", "final_state_error",
+           "final_state_error_corrected", "max_mean_abs", "energy", "energy_corrected",
+           "wall_time_s", "compile_time_s", "worker", "message")
+
+
+def write_summary(path: Path, rows: list[dict[str, Any]], keys: list[str]) -> None:
+    """``summary.csv``: the overrides' columns, then :data:`COLUMNS`, rows in run order;
+    written to a temporary file and renamed (never half-written)."""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=[*keys, *COLUMNS], extrasaction="ignore",
+                            lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({key: _csv(row.get(key)) for key in [*keys, *COLUMNS]})
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_atomically(path, buffer.getvalue().encode())
+
+
+def _csv(value: Any) -> Any:
+    if isinstance(value, float):
+        return repr(value)  # round-trips exactly
+    return "" if value is None else value
+
+
+#: The text columns of ``summary.csv`` (every other one holds numbers, or the overrides' words).
+TEXT_COLUMNS = ("file", "problem", "status", "method", "worker", "message")
+
+
+def read_summary(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """The rows of a ``summary.csv`` (numbers as floats) and its override keys, the columns
+    before ``file``.
+
+    Raises
+    ------
+    ValueError
+        If it has no ``file`` column (not a sweep's summary).
+    """
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        rows = list(reader)
+        header = list(reader.fieldnames or [])
+    if "file" not in header:
+        raise ValueError("no `file` column")
+    out = []
+    for row in rows:
+        parsed: dict[str, Any] = {}
+        for key, value in row.items():
+            try:
+                parsed[key] = value if key in TEXT_COLUMNS else float(value)
+            except ValueError:
+                parsed[key] = value
+        out.append(parsed)
+    return out, header[: header.index("file")]
+
+
+#: The printed table's columns after the overrides: (key, header).
+_TABLE = (("status", "status"), ("final_state_error", "final err"),
+          ("final_state_error_corrected", "landed"), ("max_mean_abs", "mean_abs"),
+          ("energy_corrected", "energy"), ("wall_time_s", "solve s"), ("worker", "worker"))
+
+
+def table(rows: list[dict[str, Any]], keys: list[str]) -> str:
+    """The rows as fixed-width text: the overrides, then :data:`_TABLE`."""
+    def cell(key: str, value: Any) -> str:
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return "-"
+        if isinstance(value, float):
+            return f"{value:.4g}" if key in keys or key in ("energy_corrected",
+                                                              "wall_time_s") else f"{value:.2e}"
+        return str(value)
+
+    columns = [("problem", "problem")] + [(k, k) for k in keys] + list(_TABLE)
+    lines = [[header for _, header in columns]]
+    lines += [[cell(key, row.get(key)) for key, _ in columns] for row in rows]
+    widths = [max(len(line[i]) for line in lines) for i in range(len(columns))]
+    return "\n".join("  ".join(text.ljust(w) for text, w in zip(line, widths, strict=True))
+                     .rstrip() for line in lines)
