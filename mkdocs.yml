@@ -1,0 +1,72 @@
+site_name: motionsketch
+site_description: >-
+  Plan robot motions with the geometric heat flow (MotionSketch of Belabbas and Liu):
+  a YAML problem in, an admissible path, its controls and their errors in HDF5 out.
+docs_dir: docs
+# build/ is ignored by git; `mkdocs build` writes the site there
+site_dir: build/site
+strict: true
+
+theme:
+  name: material
+  # no web fonts: the site reads the same without a network
+  font: false
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.suggest
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - footnotes
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+  - pymdownx.details
+
+plugins:
+  - search
+  # the API reference (python-api.md) is written with `::: motionsketch_cli....` directives
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [.]
+          options:
+            docstring_style: numpy
+            show_source: false
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    absolute_links: warn
+    unrecognized_links: warn
+    anchors: warn
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Problem files: problem-files.md
+  - Guide:
+      - Non-holonomic systems: guide/nonholonomic.md
+      - Obstacles: guide/obstacles.md
+      - Robots from URDF: guide/robots.md
+      - Systems with drift: guide/drift.md
+      - Parameter sweeps: guide/sweeps.md
+  - The method: method.md
+  - How to choose a solver: how-to-choose.md
+  - Output (HDF5): output.md
+  - Commands: cli.md
+  - Limits and guarantees: guarantees.md
+  - From Python: python-api.md
+  - Extending: extending.md
+  - Benchmarks: benchmarks.md
+  - Development: development.md
