@@ -20,7 +20,7 @@ def verify(model: Model, problem: Problem, points: int | None = None) -> None:
     """Checks of meaning on the sketch, on ``points`` grid points (default: the file's):
     F finite and of full rank, F_f^T F_c = 0, the domain guards of every expression.
 
-    ``points`` is the grid the solve runs on (:attr:`settings.Settings.points`); the
+    ``points`` is the grid the solve runs on (:attr:`spec.settings.Settings.points`); the
     guards are checked on GUARD_REFINE times as many.
 
     Raises

@@ -3,7 +3,7 @@
 Every error a user can cause (a bad problem file, an unwritable output path, a
 metric that is singular on the sketch) is raised as a subclass of
 :class:`ProblemError`.  Its text is one line, ``FILE:LINE: FIELD: message``,
-so an editor can jump to it; only ``cli.py`` catches these and turns them into
+so an editor can jump to it; only ``cli/app.py`` catches these and turns them into
 exit code 2.
 """
 

@@ -8,7 +8,7 @@ Lagrangian here that equation, halved, reads in covariant form
 
 affine in the acceleration with the mass M = (d^2 L / dp^2) / 2, and affine in
 the penalty k.  A :class:`Lagrangian` supplies R and its three Jacobian blocks
-R_x, R_p, R_a = M at every grid point; the discretisation (:mod:`geodesic`)
+R_x, R_p, R_a = M at every grid point; the discretisation (:mod:`discretise.residual`)
 assembles them into one banded matrix, and Newton, the pseudo-transient
 warm-up, continuation in k and the flow's implicit steps reuse it unchanged.
 
@@ -116,7 +116,7 @@ def flow_linearisation(lagrangian: Lagrangian, x: np.ndarray, p: np.ndarray, k: 
 
 
 class Riemannian(Lagrangian):
-    """L = p^T G(x) p for the metric of a :class:`model.Model` (eq. 5, 10).
+    """L = p^T G(x) p for the metric of a :class:`model.base.Model` (eq. 5, 10).
 
     Where the model's generated metric has a C table, :meth:`split` and :meth:`linearise`
     are one native call each (:mod:`native`, built on first use), with the same numbers
@@ -175,8 +175,8 @@ class Riemannian(Lagrangian):
 
     def residual_nodes(self, y: np.ndarray, k: float, grid: Any) -> np.ndarray | None:
         """R at the interior nodes of a Chebyshev grid's curve with interior values ``y``
-        (``grid``: :class:`native.ChebyshevNodes`), shape (M, n), in one native call
-        (:meth:`native.NativeTerms.residual_nodes`); None where :meth:`linearise_lu` is."""
+        (``grid``: :class:`native.chebyshev.ChebyshevNodes`), shape (M, n), in one native call
+        (:meth:`native.terms.NativeTerms.residual_nodes`); None where :meth:`linearise_lu` is."""
         fused = self._fused
         return None if fused is None else fused.residual_nodes(y, k, grid)
 
@@ -192,18 +192,18 @@ class Riemannian(Lagrangian):
     def linearise_lu(self, y: np.ndarray, k: float, grid: Any, shift: float
                      ) -> tuple | None:
         """(R, (R_x, R_p, G), lu): :meth:`linearise` at the interior nodes of a Chebyshev
-        grid's curve with interior values ``y`` (``grid``: :class:`native.ChebyshevNodes`) and
-        the Newton matrix of its blocks factorised, in one native call
-        (:meth:`native.NativeTerms.linearise_lu`); None where that path does not apply (no
-        native terms, an obstacle barrier)."""
+        grid's curve with interior values ``y`` (``grid``:
+        :class:`native.chebyshev.ChebyshevNodes`) and the Newton matrix of its blocks factorised,
+        in one native call (:meth:`native.terms.NativeTerms.linearise_lu`); None where that path
+        does not apply (no native terms, an obstacle barrier)."""
         fused = self._fused
         return None if fused is None else fused.linearise_lu(y, k, grid, shift)
 
 
 
 class ProjectorRiemannian(Lagrangian):
-    """L = p^T G p for the projector form G = k Q + P (:mod:`projector`), evaluated straight
-    from the covectors' jet (:func:`projector.geodesic_terms`): the same numbers as
+    """L = p^T G p for the projector form G = k Q + P (:mod:`model.projector`), evaluated straight
+    from the covectors' jet (:func:`model.projector.geodesic_terms`): the same numbers as
     :class:`Riemannian` on that metric (tested), without G's second derivatives.
 
     With an obstacle barrier (the model's ``barrier(x)``: G_b = beta G) the factor is applied
@@ -280,7 +280,7 @@ class ProjectorRiemannian(Lagrangian):
 def barrier_terms(beta: tuple[np.ndarray, ...], terms: tuple[np.ndarray, ...], p: np.ndarray,
                   active: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """The geodesic terms of the metric beta(x) G from those of G (a conformal factor: the
-    obstacle barrier, :func:`connection.conformal`).
+    obstacle barrier, :func:`model.connection.conformal`).
 
     With g = G p, beta_p = grad beta . p and R = G a + b, the residual of beta G is
 
@@ -299,14 +299,14 @@ def barrier_terms(beta: tuple[np.ndarray, ...], terms: tuple[np.ndarray, ...], p
     beta : (b, db, ddb), shapes (M,), (M, n), (M, n, n)
         The factor's jet over all n states.
     terms : (G, b) or (G, R, R_x, R_p, dGp)
-        :func:`projector.geodesic_terms` of G (``dGp[:, m] = (d_m G) p``, m active; the
+        :func:`model.projector.geodesic_terms` of G (``dGp[:, m] = (d_m G) p``, m active; the
         second with ``velocity_derivative``).
     active : ndarray of int, shape (r,)
         The states ``dGp`` is over (with the Jacobians only).
 
     Returns
     -------
-    (G_b, b_b) or (G_b, R_b, R_b,x, R_b,p), as :func:`projector.geodesic_terms`.
+    (G_b, b_b) or (G_b, R_b, R_b,x, R_b,p), as :func:`model.projector.geodesic_terms`.
     """
     b, db, ddb = beta
     G = terms[0]

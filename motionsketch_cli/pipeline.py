@@ -3,7 +3,7 @@
 ``solve(problem)`` is what ``msketch solve`` runs; the stages stay usable on
 their own (:func:`compile_problem`, :func:`solve_flow`, :func:`solve_steady`,
 :func:`controls_for`, :func:`correct_controls`).  The stages see the problem's
-geometry only through the :class:`model.Model` protocol, what moves the robot
+geometry only through the :class:`model.base.Model` base class, what moves the robot
 through a :class:`systems.ControlSystem` and what the flow minimises through a
 :class:`lagrangian.Lagrangian`; how their statuses combine is
 :func:`status.combine`.
@@ -80,16 +80,16 @@ def solve(
     """Plan a motion for ``problem``: GHF from the sketch (eq. 9), then controls (eq. 13).
 
     Keyword arguments override the problem's ``solver`` settings and ``metric.k``
-    (checked against the same ranges, :data:`limits.RANGES`), or ``settings``
-    gives them resolved already (:func:`settings.resolve_settings`).  ``max_memory``
-    (bytes; default :func:`limits.max_memory`) bounds the solve's estimated
-    memory (:func:`limits.solve_memory`), checked before anything is allocated.
+    (checked against the same ranges, :data:`spec.limits.RANGES`), or ``settings``
+    gives them resolved already (:func:`spec.settings.resolve_settings`).  ``max_memory``
+    (bytes; default :func:`spec.limits.max_memory`) bounds the solve's estimated
+    memory (:func:`spec.limits.solve_memory`), checked before anything is allocated.
     ``model`` is the problem's model where it was built already (:func:`load.compile_problem`,
-    :func:`io.cache.load_cached`; ``compiled``: its name before issue 29, kept for one
+    :func:`io.cache.load_problem_cached`; ``compiled``: its name before issue 29, kept for one
     release), else it is built here with the settings' native switches.
     A flow that stops early still gives a :class:`Solution` (see ``status``).
     ``on_snapshot(s, v)`` receives the flow's curves as they are produced (e.g.
-    :meth:`store.ResultWriter.append`); the Solution then keeps only the first
+    :meth:`io.store.ResultWriter.append`); the Solution then keeps only the first
     and the last.
 
     Raises
@@ -154,8 +154,8 @@ def solve(
 def _plan_on_nodes(model: Model, lagrangian: Lagrangian, problem: Problem,
                    settings: Settings, on_snapshot: Callable[[float, np.ndarray], None] | None
                    ) -> tuple[FlowResult, SteadyResult, Spectral]:
-    """The steady solve on Chebyshev nodes (:func:`steady.solve_on_nodes`), with its warm-up
-    reported on the grid t as the flow's history."""
+    """The steady solve on Chebyshev nodes (:func:`solvers.adaptive.solve_on_nodes`), with its
+    warm-up reported on the grid t as the flow's history."""
     def sketch(t: np.ndarray) -> np.ndarray:
         v = problem.sketch(t)
         v[0], v[-1] = problem.start, problem.goal
@@ -181,7 +181,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     """The landed controls: (correction, the control applied -- a function of t on nodes,
     else its values on t --, its values on t).
 
-    An ``energy`` landing (:func:`landing.correct_controls`) is tried beside the least
+    An ``energy`` landing (:func:`controls.landing.correct_controls`) is tried beside the least
     change and kept where it lands with less energy: its fixed-point steps can wander off
     on an unstable system, and then the least change is what the user gets.
 
@@ -192,7 +192,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     5.6e-5 on 600 points, 4.2e-7 on 1600, 5.7e-9 on 3200); the control applied is the
     spline of the landed values."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
-    # unstable system's is ill-conditioned (:data:`landing.FREE_RCOND`)
+    # unstable system's is ill-conditioned (:data:`controls.landing.FREE_RCOND`)
     drift = model.has_drift
     rcond = FREE_RCOND if drift else GRAMIAN_RCOND
     fine = spectral is None and points > len(t)
@@ -231,9 +231,10 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
 def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",
                    rcond: float = GRAMIAN_RCOND
                    ) -> tuple[Correction, Callable[[np.ndarray | float], np.ndarray]]:
-    """The controls of a Chebyshev plan landed on its nodes (:func:`landing.land_on_nodes`),
-    and the landed controls as the polynomial through them (a function of t).  Its wall
-    time includes the controls' extraction at the nodes (eq. 13)."""
+    """The controls of a Chebyshev plan landed on its nodes
+    (:func:`controls.landing_nodes.land_on_nodes`), and the landed controls as the polynomial
+    through them (a function of t).  Its wall time includes the controls' extraction at the nodes
+    (eq. 13)."""
     begin = time.perf_counter()
     M, v = spectral.M, spectral.v
     correction = land_on_nodes(system, M, system.controls(v, spectral.velocity.values),

@@ -1,9 +1,9 @@
 """One status vocabulary for every stage, how stage results combine, and the exit codes.
 
-Every stage result (:class:`flow.FlowResult`, :class:`steady.SteadyResult`,
-:class:`landing.Correction`, :class:`pipeline.Solution`) carries a
+Every stage result (:class:`solvers.flow.FlowResult`, :class:`solvers.steady.SteadyResult`,
+:class:`controls.landing.Correction`, :class:`pipeline.Solution`) carries a
 :class:`Status`, a one-line ``message`` and a ``stats`` mapping of counts and
-wall times that :mod:`store` writes under ``solver/`` as they are named.
+wall times that :mod:`io.store` writes under ``solver/`` as they are named.
 Model: diffrax's ``RESULTS``, scipy's ``OdeResult.status``.
 
 How a solve's status follows from its stages (:func:`combine`)::
@@ -28,7 +28,7 @@ no landing ran): a plan that keeps clear can still be followed into an obstacle.
 A steady solve's warm-up may stop short of ``warm_s`` (``stalled``) and Newton
 still converge from where it got: the solve is then finished.  On Chebyshev nodes a
 finished steady solve whose plan stays under-resolved on the most nodes the adaptive
-choice allows is ``under_resolved`` (:func:`steady.solve_on_nodes`); with the nodes given
+choice allows is ``under_resolved`` (:func:`solvers.adaptive.solve_on_nodes`); with the nodes given
 (``solver.nodes``) the message gives the tail instead.  The exit code of
 ``msketch solve`` follows from the solve's status (:func:`exit_code`).
 """

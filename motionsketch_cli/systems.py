@@ -7,7 +7,7 @@ end-point map), so that a new kind of system is one new class:
 * :class:`Driftless`: xdot = F_f(x) u (eq. 1), the given or derived fields; the
   controls of a curve are u = F_f^+ v_t (eq. 13).
 * :class:`Projected`: xdot = P(x) u with P = I - Q the projector on the
-  admissible directions (:mod:`projector`), for the basis-free metric without
+  admissible directions (:mod:`model.projector`), for the basis-free metric without
   fields; the control is the admissible velocity u = P(v) v_t itself, named after
   the states.  The followed path stays on the holonomic constraints by
   construction (P q_x^T = 0).
@@ -69,7 +69,7 @@ def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 class Driftless(ControlSystem):
-    """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.Model`."""
+    """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.base.Model`."""
 
     def __init__(self, model: Model) -> None:
         self.model = model
@@ -111,8 +111,9 @@ class Projected(ControlSystem):
         return self.model.native_projector()
 
     def _apply(self, x: np.ndarray, u: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
-        """(P, P u[, d(P u)/dx]) from the covectors' jet (:func:`projector.projected_velocity`;
-        one native call where the model has the code)."""
+        """(P, P u[, d(P u)/dx]) from the covectors' jet
+        (:func:`model.projector.projected_velocity`; one native call where the model has the
+        code)."""
         x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
         single = x.ndim == 1
         if single:
@@ -148,7 +149,7 @@ class Projected(ControlSystem):
 
 
 class Affine(ControlSystem):
-    """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.Model` (``drift``) and its
+    """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.base.Model` (``drift``) and its
     fields, the columns of F after the m inadmissible directions."""
 
     def __init__(self, model: Model) -> None:

@@ -8,7 +8,7 @@ cores.  Measured on this project's machine (2 cores, OpenBLAS 0.3.30/0.3.31), pa
 322-unknown LU took 0.92 ms on one thread and 4.8 ms on average on two inside a solve (a
 median of 1.2 ms: the rest are stalls), and the whole solve went 46 -> 33 ms; the
 unicycle's landing, whose three-column triangular solve OpenBLAS splits, stalled up to 5.5
-ms.  So :func:`solve` (:mod:`pipeline`) runs with BLAS limited to ``MSKETCH_BLAS_THREADS``
+ms.  So :func:`pipeline.solve` (:mod:`pipeline`) runs with BLAS limited to ``MSKETCH_BLAS_THREADS``
 threads (default 1; 0 leaves BLAS as it is), through threadpoolctl, for numpy's and scipy's
 OpenBLAS alike.
 
@@ -16,7 +16,7 @@ The limit is process-wide (BLAS has no per-thread setting), and set on the main 
 only: OpenBLAS does not raise its thread count again from another thread (set back to 2
 there it stays at 1), so a solve on another thread leaves BLAS as it is rather than lower
 it for good (a sweep's worker processes have one BLAS thread from their environment:
-:data:`sweep_worker.WORKER_ENVIRON`).  Nested uses share one limit.
+:data:`sweep.worker.WORKER_ENVIRON`).  Nested uses share one limit.
 """
 
 from __future__ import annotations

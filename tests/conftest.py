@@ -55,13 +55,19 @@ def problems_dir() -> Path:
 
 @pytest.fixture(autouse=True, scope="session")
 def _private_compile_cache(tmp_path_factory):
-    """Keep the tests' compile cache out of the user's ~/.cache."""
+    """Keep the tests' compile cache out of the user's ~/.cache: one folder for the whole run,
+    shared by pytest-xdist's workers (the cache writes each entry whole, by a rename, so two
+    workers compiling the same model at once both leave a good entry), so that each shipped
+    model is compiled once a run, not once a worker."""
     import os
 
     from motionsketch_cli.spec.settings import CACHE_ENV
 
+    base = tmp_path_factory.getbasetemp()
+    folder = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "cache"
+    folder.mkdir(exist_ok=True)
     old = os.environ.get(CACHE_ENV)
-    os.environ[CACHE_ENV] = str(tmp_path_factory.mktemp("cache"))
+    os.environ[CACHE_ENV] = str(folder)
     yield
     if old is None:
         os.environ.pop(CACHE_ENV, None)
@@ -70,16 +76,32 @@ def _private_compile_cache(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
-def shipped():
+def model():
+    """``model(name)``: the shipped problem ``name`` and its model, compiled once a run through
+    the compile cache (:func:`io.cache.model_cached`, checked on the sketch as a solve checks
+    it), so that a test about a stage does not pay a fresh symbolic compile."""
+    from motionsketch_cli import load_problem
+    from motionsketch_cli.io.cache import model_cached
+
+    def get(name: str):
+        problem = load_problem(PROBLEMS / f"{name}.yaml")
+        return problem, model_cached(problem)
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def shipped(model):
     """``shipped(name, **options)``: a shipped problem solved once per session and options."""
-    from motionsketch_cli import load_problem, solve
+    from motionsketch_cli import solve
 
     solved = {}
 
     def get(name: str, **options):
         key = (name, tuple(sorted(options.items())))
         if key not in solved:
-            solved[key] = solve(load_problem(PROBLEMS / f"{name}.yaml"), **options)
+            problem, built = model(name)
+            solved[key] = solve(problem, model=built, **options)
         return solved[key]
 
     return get

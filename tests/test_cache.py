@@ -19,6 +19,7 @@ from motionsketch_cli.spec.settings import CACHE_ENV, cache_dir
 from .conftest import ROOT, SMALL_ARM
 
 
+@pytest.mark.slow
 def test_a_hit_gives_bit_identical_results(tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     path = tmp_path / "arm.yaml"
@@ -62,6 +63,7 @@ def test_changes_invalidate_what_they_touch(tmp_path, monkeypatch):
     np.testing.assert_allclose(third.F(x)[..., 0], 2 * first.F(x)[..., 0], rtol=1e-15)
 
 
+@pytest.mark.slow
 def test_a_cached_solve_does_not_import_sympy(tmp_path):
     env = {**os.environ, CACHE_ENV: str(tmp_path / "cache")}
     code = ("import sys\n"
@@ -76,6 +78,7 @@ def test_a_cached_solve_does_not_import_sympy(tmp_path):
     assert runs[1] == ["True", "False", "finished"]
 
 
+@pytest.mark.slow
 def test_cli_no_cache_and_clear(small_arm, tmp_path, monkeypatch):
     monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
     runner = CliRunner()
@@ -132,6 +135,7 @@ DAMAGE = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(DAMAGE))
 def test_a_damaged_entry_is_discarded_with_a_note_and_recompiled(case, tmp_path, monkeypatch):
     from motionsketch_cli.errors import CacheWarning

@@ -101,6 +101,7 @@ def test_the_tail_measures_resolution():
 # ------------------------------------------------------------ the dense Jacobian
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_the_chebyshev_jacobian_against_finite_differences(name):
     problem = load_problem(PROBLEMS / f"{name}.yaml")
@@ -218,6 +219,7 @@ def test_the_differences_converge_onto_the_chebyshev_plan():
         assert 3.0 < e1 / e2 < 5.0 and 3.0 < p1 / p2 < 5.0, gaps
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", NAMES)
 def test_both_discretisations_agree_on_every_shipped_problem(name, shipped):
     cheb = shipped(name, method="steady")
@@ -333,6 +335,7 @@ def test_the_gramian_solve_is_lstsq_with_its_rcond():
                                    atol=1e-12)
 
 
+@pytest.mark.slow
 def test_an_under_resolved_continuation_is_abandoned_early_for_the_same_plan(monkeypatch):
     """The unicycle's warm-up curve on 16 nodes has a tail of 7e-3: no Newton stage there,
     8 more nodes from that curve -- the same plan as a solve on those nodes from the start.
@@ -408,6 +411,7 @@ def test_chebyshev_reaches_large_k_with_the_pure_error_falling_like_one_over_k(n
     assert scaled[1] == pytest.approx(scaled[0], rel=0.02), scaled  # measured within 0.4%
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "form", "stalls"), [
     ("two_link_vertical", "seed", True), ("two_link_vertical", "projector", True),
     ("three_link_rail", "projector", False), ("two_link_benchmark", "seed", False)])
@@ -441,6 +445,7 @@ def test_a_landing_stalled_on_the_constraints_normals_stops_before_its_step(name
         assert full.correction.misses[-1] > 0.5 * full.correction.misses[-2]
 
 
+@pytest.mark.slow
 def test_an_adaptive_solve_leaves_nodes_its_warm_up_already_under_resolves(monkeypatch):
     """The car's warm-up on 16 nodes ends at a tail of 3e-2: no Newton stage there (it failed
     after 10 iterations), the next 8 nodes at once (as after that failure); the same plan

@@ -21,6 +21,7 @@ def run(*args: str):
     return runner.invoke(app, [str(a) for a in args], catch_exceptions=False)
 
 
+@pytest.mark.slow
 def test_solve_then_report_json_reads_back_the_stored_numbers(small_arm, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     result = run("solve", small_arm)

@@ -43,6 +43,7 @@ def _solved(text: str):
     return solve(problem, compiled=compile_problem(problem), points=60, method="steady")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical"])
 def test_states_named_like_the_generators_own_names_give_the_same_numbers(name):
     text = (PROBLEMS / f"{name}.yaml").read_text()

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from motionsketch_cli import compile_problem, load_problem, solve
+from motionsketch_cli import solve
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 POINTS = (100, 250, 500)
@@ -34,9 +34,8 @@ SLACK = 5e-3
 
 
 @pytest.fixture(scope="module")
-def vertical():
-    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
-    return problem, compile_problem(problem)
+def vertical(model):
+    return model("two_link_vertical")
 
 
 def _error(vertical, *, points, s_max, k):
@@ -46,6 +45,7 @@ def _error(vertical, *, points, s_max, k):
     return solution.controls.errors.final_state_error
 
 
+@pytest.mark.slow
 def test_error_falls_with_points_and_s(vertical):
     # At k = 3000.  At the shipped k = 300 the floor ~0.75/k = 2.5e-3 is 60 times the part that
     # depends on N and s (N = 100 -> 500 changes the error by 1.7%, s = 1 -> 16 by 0.7%), so the

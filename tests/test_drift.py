@@ -104,6 +104,7 @@ def energy_metric(model, x: np.ndarray, k: float) -> np.ndarray:
 # --------------------------------------------------------------------------- the Lagrangian
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_drifted_jacobians_against_finite_differences(shipped_model, name):
     problem, model = shipped_model(name)
@@ -133,6 +134,7 @@ def test_drifted_jacobians_against_finite_differences(shipped_model, name):
               1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", DRIFT_PROBLEMS)
 def test_drifted_residual_is_half_the_euler_lagrange_expression(shipped_model, name):
     # L(x, p) = w^T G w, w = p - T f0(x), built here from the metric and the drift alone;
@@ -203,6 +205,7 @@ def brockett_pair():
     return plain, build(plain), drifted, build(drifted)
 
 
+@pytest.mark.slow
 def test_zero_drift_gives_the_riemannian_residual(brockett_pair):
     problem, plain, _, drifted = brockett_pair
     assert not plain.has_drift and drifted.has_drift
@@ -368,6 +371,7 @@ solver: {method: steady, points: 60, landing: change}
 """
 
 
+@pytest.mark.slow
 def test_mechanical_pendulum_is_the_hand_written_control_affine_system():
     mech_problem = problem_from_text(PENDULUM)
     hand_problem = problem_from_text(PENDULUM_BY_HAND)
@@ -514,6 +518,7 @@ def test_double_integrator_pure_energy_converges_like_one_over_k(double_integrat
 SWING_UP_OPTIMA = {"cart_pole": 57.97, "double_pendulum": 45.77}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SWING_UP_OPTIMA))
 def test_the_swing_ups_land_on_the_goal_near_the_optimum(shipped_model, name):
     problem, model = shipped_model(name)
@@ -668,6 +673,7 @@ def test_the_fixtures_are_good_input_but_for_the_singular_sketch(tmp_path):
 # --------------------------------------------------------------------------- the CLI
 
 
+@pytest.mark.slow
 def test_check_of_the_cart_pole_names_the_accessibility_rank_condition():
     result = run("check", PROBLEMS / "cart_pole.yaml")
     assert result.exit_code == 0, result.output
@@ -730,6 +736,7 @@ def test_the_urdf_pendulum_is_pinocchios_dynamics(shipped_model):
         np.testing.assert_allclose(G[b, :2, :2], K * np.eye(2), rtol=1e-15)
 
 
+@pytest.mark.slow
 @needs_pinocchio
 def test_the_urdf_pendulum_lands_its_lift(shipped_model):
     """The shipped lift (hanging to horizontal in 1 s) plans and lands on the goal, its

@@ -174,6 +174,7 @@ def _node(children):
 GRAMMAR = st.recursive(_LEAF, _node, max_leaves=12)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(GRAMMAR)
@@ -384,6 +385,7 @@ def test_the_limits_are_inclusive():
     assert len(padded) == MAX_LENGTH and parse(padded, SYMBOLS) == x
 
 
+@pytest.mark.slow
 def test_a_long_sum_costs_nodes_not_depth():
     # hundreds of terms, far beyond MAX_DEPTH: a chain of + or * is one level, not one a term
     assert parse("x" + " + x" * 899, SYMBOLS) == 900 * x

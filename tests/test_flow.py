@@ -33,6 +33,7 @@ def _laplacian(M, n, h):
     return np.kron(T, np.eye(n))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", PROBLEM_FILES, ids=lambda p: p.stem)
 def test_jacobian_against_finite_differences_of_rhs(path):
     problem = load_problem(path)
@@ -199,6 +200,7 @@ def _assert_failed_but_kept(result, settings, start, goal):
     assert_allclose(result.v[:, -1], np.broadcast_to(goal, (S, len(goal))), rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_flow_onto_rank_loss_stops_with_a_status():
     problem = problem_from_text(SKEW)
     compiled = build(problem)
@@ -239,6 +241,7 @@ solver: {points: 41, s_max: 5, snapshots: 51, integrator: Radau}
 """
 
 
+@pytest.mark.slow
 def test_escaping_flow_with_singular_metric_stops_with_a_status():
     problem = problem_from_text(GAUSS)
     result = flow_of(build(problem), problem)

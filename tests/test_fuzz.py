@@ -431,6 +431,7 @@ def with_examples(texts):
     return decorate
 
 
+@pytest.mark.slow
 @with_examples(EXAMPLES)
 @FUZZ
 @given(text=mutated_problems())
@@ -438,12 +439,14 @@ def test_loading_a_mutated_problem_is_a_problem_or_a_problem_error(text, workdir
     check_load(text, workdir)
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=200)
 @given(text=mutated_problems(mutations=[hostile_expression], most=2))
 def test_hostile_expressions_are_refused_without_running(text, workdir):
     check_load(text, workdir)
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=300)
 @given(text=mutated_problems(mutations=[insert, truncate], most=4))
 def test_damaged_text_is_a_problem_or_a_problem_error(text, workdir):
@@ -454,6 +457,7 @@ def test_damaged_text_is_a_problem_or_a_problem_error(text, workdir):
 FIELDS = [(name, path) for name, text in SHIPPED.items() for path in paths_of(load(text))]
 
 
+@pytest.mark.slow
 def test_deleting_any_field_of_any_shipped_problem(workdir):
     """Exhaustively: each key or list entry of each shipped problem deleted in turn."""
     outcomes = set()
@@ -464,6 +468,7 @@ def test_deleting_any_field_of_any_shipped_problem(workdir):
     assert outcomes == {True, False}, "some deletions load (optional keys), others do not"
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=300)
 @given(field=st.sampled_from(FIELDS), value=values, flow=st.sampled_from([False, None]))
 def test_retyping_any_field_is_a_problem_or_a_problem_error(field, value, flow, workdir):
@@ -477,6 +482,7 @@ def test_retyping_any_field_is_a_problem_or_a_problem_error(field, value, flow, 
 GENTLE = [rename_states, delete_key, retype, hostile_expression, other_expression]
 
 
+@pytest.mark.slow
 @settings(FUZZ, max_examples=40)
 @given(text=mutated_problems(mutations=GENTLE, most=2))
 @example(text=BROCKETT_RENAMED)
@@ -505,6 +511,7 @@ def test_compiling_a_loaded_problem_is_a_compiled_problem_or_a_problem_error(tex
         assert marks() == before
 
 
+@pytest.mark.slow
 def test_renamed_states_compile_to_the_same_geometry():
     """x0, x1, x2 as user names must not chain into the generated code's own x0, x1, ..."""
     import numpy as np

@@ -1,4 +1,4 @@
-"""Symbolic checks of :mod:`motionsketch_cli.geometry` against closed forms.
+"""Symbolic checks of :mod:`motionsketch_cli.backends.symbolic.geometry` against closed forms.
 
 The expected objects are typed in from the seed (eq. 16, 17) or come from
 sympy's own differential geometry (``sympy.diffgeom``), never from running the
@@ -7,6 +7,7 @@ package.
 
 from pathlib import Path
 
+import pytest
 import sympy as sp
 from sympy.diffgeom import CoordSystem, Manifold, Patch, TensorProduct, metric_to_Christoffel_2nd
 
@@ -60,6 +61,7 @@ def test_benchmark_fields_match_seed_eq16():
     assert not geo.Ff_given
 
 
+@pytest.mark.slow
 def test_benchmark_metric_matches_seed_eq17():
     _, geo = _benchmark()
     _, _, th1, th2 = geo.x
@@ -83,6 +85,7 @@ def test_benchmark_metric_matches_seed_eq17():
     assert sp.simplify(geo.metric(300) - G17.subs(k, 300)) == sp.zeros(4, 4)
 
 
+@pytest.mark.slow
 def test_benchmark_metric_is_not_the_seed_with_k_and_one_swapped():
     # guards the test above against a D with the weights in the wrong order: G = F D' F^T with
     # D' = diag(1, 1, k, k) differs from eq. (17)

@@ -347,6 +347,7 @@ def test_output_onto_a_named_pipe_is_refused(capsys, cwd):
     assert stat.S_ISFIFO(os.stat(cwd / "pipe.h5").st_mode)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o077, 0o600)])
 def test_the_result_mode_follows_the_umask(tmp_path, umask, mode):
     write(tmp_path, UNICYCLE)
@@ -465,6 +466,7 @@ def test_deeply_nested_parentheses_are_refused(capsys, cwd):
     assert wall < 2
 
 
+@pytest.mark.slow
 def test_a_compile_over_its_time_budget_is_refused(tmp_path):
     # a 33-character field whose symbolic compile takes minutes
     slow = "(1+x)**32*(1+theta)**32*(1+y)**32"
@@ -479,29 +481,36 @@ def test_a_compile_over_its_time_budget_is_refused(tmp_path):
     assert_no_result(tmp_path)
 
 
-def _unblock_after(path: Path, seconds: float, done: threading.Event) -> None:
+#: How long a reader may take before the helper opens the FIFO's write end for it: far longer
+#: than any start-up, so that a command that does not wait in open() is done before, and one
+#: that waits is released (and caught) rather than hanging the suite.
+UNBLOCK_S = 20.0
+
+
+def _unblock_after(path: Path, seconds: float, done: threading.Event,
+                   unblocked: threading.Event) -> None:
     """After ``seconds``, open the write end of the FIFO ``path`` (only possible while a reader
-    waits in open()), so that a reader blocked there goes on and sees an empty file."""
+    waits in open()), so that a reader blocked there goes on and sees an empty file; set
+    ``unblocked`` when it did."""
     deadline = time.monotonic() + seconds
     while not done.wait(0.02):
         if time.monotonic() < deadline:
             continue
         try:
             os.close(os.open(path, os.O_WRONLY | os.O_NONBLOCK))
+            unblocked.set()
             return
         except OSError as exc:
             if exc.errno != errno.ENXIO:  # ENXIO: nobody is reading
                 raise
 
 
-
-
 @pytest.mark.parametrize("command", ["solve", "check"])
 def test_a_named_pipe_as_problem_file_is_refused_at_once(capsys, cwd, command):
     os.mkfifo(cwd / "p.yaml")
-    done = threading.Event()
-    helper = threading.Thread(target=_unblock_after, args=(cwd / "p.yaml", 1.5, done),
-                              daemon=True)
+    done, unblocked = threading.Event(), threading.Event()
+    helper = threading.Thread(target=_unblock_after,
+                              args=(cwd / "p.yaml", UNBLOCK_S, done, unblocked), daemon=True)
     helper.start()
     try:
         code, out, err, wall = timed(capsys, command, "p.yaml")
@@ -510,7 +519,7 @@ def test_a_named_pipe_as_problem_file_is_refused_at_once(capsys, cwd, command):
         helper.join()
     assert code == 2
     assert_one_line(out, err, "p.yaml", "not a regular file")
-    assert wall < 1.5, f"waited {wall:.1f} s in open() for a writer"
+    assert not unblocked.is_set(), f"waited {wall:.1f} s in open() for a writer"
 
 
 def test_a_named_pipe_as_result_file_is_refused_at_once(tmp_path):
@@ -520,8 +529,9 @@ def test_a_named_pipe_as_result_file_is_refused_at_once(tmp_path):
     process = subprocess.Popen([PY, "-m", "motionsketch_cli", "report", "r.h5"], cwd=tmp_path,
                                env=subprocess_env(tmp_path), stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
-    done = threading.Event()
-    helper = threading.Thread(target=_unblock_after, args=(fifo, 4.0, done), daemon=True)
+    done, unblocked = threading.Event(), threading.Event()
+    helper = threading.Thread(target=_unblock_after, args=(fifo, UNBLOCK_S, done, unblocked),
+                              daemon=True)
     helper.start()
     start = time.perf_counter()
     try:
@@ -535,7 +545,7 @@ def test_a_named_pipe_as_result_file_is_refused_at_once(tmp_path):
     wall = time.perf_counter() - start
     assert process.returncode == 2
     assert_one_line(out, err, "r.h5")
-    assert wall < 4, f"waited {wall:.1f} s in open() for a writer"
+    assert not unblocked.is_set(), f"waited {wall:.1f} s in open() for a writer"
 
 
 # ------------------------------------------------------------- 6. clean failures
@@ -664,6 +674,7 @@ def test_report_refuses_a_folder_and_a_non_hdf5_file(capsys, tmp_path):
     assert_one_line(out, err, str(yaml_file), "HDF5")
 
 
+@pytest.mark.slow
 def test_a_problem_path_that_is_not_utf8_solves(tmp_path):
     name = b"bad\xff.yaml"
     with open(os.path.join(os.fsencode(tmp_path), name), "wb") as f:
@@ -768,6 +779,7 @@ def _interrupt_car(tmp_path: Path, signum: int, s_max: str | None,
     return process.returncode, err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_an_interrupted_flow_keeps_a_complete_result(capsys, tmp_path, signum, code):
     s_max, delay = None, 4.0
@@ -932,6 +944,7 @@ sys.exit(main(["solve", "p.yaml", "-q"]))
 """
 
 
+@pytest.mark.slow
 def test_an_unraisable_ctrl_c_is_one_line_and_an_interruption(tmp_path):
     """Seen in CI: a SIGINT landing in importlib's module-lock callback, where Python prints
     "Exception ignored in ..." with a traceback and drops it."""
@@ -945,6 +958,7 @@ def test_an_unraisable_ctrl_c_is_one_line_and_an_interruption(tmp_path):
     assert_no_result(tmp_path)
 
 
+@pytest.mark.slow
 def test_a_ctrl_c_that_a_library_swallowed_still_interrupts(tmp_path):
     """Seen on a loaded machine: a SIGINT during start-up was caught inside a library and
     the solve then ran to its end with exit 0.  The solve command checks for it before
@@ -975,6 +989,7 @@ sys.exit(main(["%s", "p.yaml"]))
 """
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", ["solve", "check"])
 def test_a_problem_error_after_a_swallowed_ctrl_c_is_the_interruption(tmp_path, command):
     """The file is fine; the error came from the work the interruption broke: exit 130
@@ -1004,6 +1019,7 @@ runpy.run_module("motionsketch_cli", run_name="__main__", alter_sys=True)
 """
 
 
+@pytest.mark.slow
 def test_ctrl_c_escaping_exec_under_python_m_exits_130(tmp_path):
     write(tmp_path, UNICYCLE)
     write(tmp_path, INTERRUPT_IN_EXEC, "interrupt_in_exec.py")
@@ -1022,6 +1038,7 @@ def _small_files() -> None:
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
 
 
+@pytest.mark.slow
 def test_a_full_disk_leaves_the_previous_result_untouched(capsys, tmp_path):
     write(tmp_path, UNICYCLE)
     target = tmp_path / "out.h5"

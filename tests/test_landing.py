@@ -26,12 +26,11 @@ def test_unicycle_lands_with_quadratic_convergence(shipped):
 
 @pytest.mark.parametrize("name", ["unicycle_parallel_park", "two_link_vertical",
                                   "three_link_rail"])
-def test_rk4_step_jacobian_against_finite_differences(problems_dir, name):
-    from motionsketch_cli import compile_problem, load_problem
+def test_rk4_step_jacobian_against_finite_differences(model, name):
     from motionsketch_cli.controls.landing import rk4_steps
     from motionsketch_cli.systems import control_system
 
-    compiled = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
+    _, compiled = model(name)
     system = control_system(compiled)  # fields, or the projector (three_link_rail)
     n, p = system.n, system.p
     rng = np.random.default_rng(1)
@@ -62,6 +61,7 @@ def test_landing_error_falls_with_the_grid(shipped):
     assert errors[1] < 1e-8
 
 
+@pytest.mark.slow
 def test_brockett_corrected_energy_sits_just_above_the_optimum(shipped):
     s = shipped("brockett")
     # no control reaching (0, 0, 1) uses less than 2 pi (sub-Riemannian circles); the landed
@@ -168,15 +168,14 @@ def test_controls_a_landing_only_wandered_away_from_have_not_landed():
     assert _correction(u, x, 2, [8.2e-7, 9.7e-10, 2.2e-15], "", 0.0).converged
 
 
-def test_the_urdf_double_pendulum_lands_on_250_points():
+@pytest.mark.slow
+def test_the_urdf_double_pendulum_lands_on_250_points(model):
     # there the energy landing wandered off and its untouched input, whose grid defects were
     # 8.2e-7, was taken as landed: the followed path missed the goal by 1.1e-4
     pytest.importorskip("pinocchio")
-    from motionsketch_cli import compile_problem, load_problem, solve
+    from motionsketch_cli import solve
 
-    from .conftest import PROBLEMS
-
-    problem = load_problem(PROBLEMS / "double_pendulum_urdf.yaml")
-    s = solve(problem, compiled=compile_problem(problem), points=250)
+    problem, built = model("double_pendulum_urdf")
+    s = solve(problem, model=built, points=250)
     assert s.correction.converged and s.correction.iterations > 0
     assert s.corrected.errors.final_state_error < 1e-8

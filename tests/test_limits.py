@@ -33,6 +33,7 @@ print(problem.n, peak)
     ("two_link_vertical", 20000, "flow", 2),
     ("unicycle_parallel_park", 2000, "flow", 400),
 ])
+@pytest.mark.slow
 def test_the_estimate_bounds_the_peak_memory_without_overstating_it(
         name, points, method, snapshots, tmp_path):
     env = {**os.environ, CACHE_ENV: str(tmp_path / "cache")}

@@ -63,6 +63,7 @@ def _projector_model(name: str):
     return problem, build(problem)
 
 
+@pytest.mark.slow
 @needs_compiler
 @pytest.mark.parametrize("name", ["three_link_rail", "two_link_vertical", "two_link_circular",
                                   "three_link_rail_obstacle"])
@@ -101,6 +102,7 @@ def test_a_solve_without_native_code_plans_the_same(name, monkeypatch):
         plain.controls.errors.final_state_error, rel=1e-8)
 
 
+@pytest.mark.slow
 @needs_compiler
 def test_a_torn_library_is_rebuilt_not_loaded(tmp_path, monkeypatch):
     monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
@@ -231,6 +233,7 @@ def test_the_native_chebyshev_jacobian_is_the_numpy_one(M, n):
     assert np.abs(got @ x - b).max() <= 1e-12 * np.abs(b).max()
 
 
+@pytest.mark.slow
 @needs_compiler
 def test_the_cache_commands_count_and_remove_the_libraries_and_no_cache_keeps_none(
         small_arm, tmp_path, monkeypatch):

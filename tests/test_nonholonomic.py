@@ -47,6 +47,7 @@ def test_fields_only_give_the_no_slip_covector():
         sp.zeros(3, 1)
 
 
+@pytest.mark.slow
 def test_covectors_only_give_the_fields_and_the_same_plan():
     text = UNICYCLE.replace(
         "vector_fields:\n  v: [cos(theta), sin(theta), 0]\n  w: [0, 0, 1]\n",
@@ -88,6 +89,7 @@ def test_a_straight_line_parallel_park_is_stationary_for_both_methods(method):
     assert np.abs(stuck.controls.u).max() < 1e-12  # what a silent solver would have returned
 
 
+@pytest.mark.slow
 def test_straight_line_parallel_park_is_reported_stationary_then_perturbed():
     problem = problem_from_text(UNICYCLE)
     stuck = solve(problem)
@@ -148,6 +150,7 @@ def test_parallel_fields_are_refused():
         compile_problem(problem_from_text(PLANAR.replace("b: [0, 1, 0]", "b: [2, 0, 0]")))
 
 
+@pytest.mark.slow
 def test_chow_depths(problems_dir):
     runner = CliRunner()
     for name, depth in (("unicycle_parallel_park", 1), ("brockett", 1), ("car_parking", 2),
@@ -195,6 +198,7 @@ def test_bad_nonholonomic_input(old, new, error, field, words):
 # --------------------------------------------------------------- shipped problems
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["unicycle_parallel_park", "brockett", "unicycle_obstacle",
                                   pytest.param("car_parking", marks=pytest.mark.slow)])
 def test_shipped_nonholonomic_problems_land_within_1e_2(shipped, name):
@@ -221,6 +225,7 @@ def test_brockett_energy_is_the_sub_riemannian_optimum(shipped):
     assert abs(energy - 2 * np.pi) < 0.02 * 2 * np.pi
 
 
+@pytest.mark.slow
 def test_obstacle_is_avoided_only_with_the_barrier(shipped, problems_dir):
     solution = shipped("unicycle_obstacle")
     assert solution.controls.errors.min_clearance > 0

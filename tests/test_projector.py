@@ -248,6 +248,7 @@ def test_chow_on_the_projector_columns():
     assert (chow.rank_by_depth[0] == 2).all()
 
 
+@pytest.mark.slow
 def test_a_projector_solve_of_a_nonholonomic_system_lands():
     solution = solve(problem_from_text(UNICYCLE_COVECTOR), method="steady")
     assert solution.status == "finished"
@@ -255,6 +256,7 @@ def test_a_projector_solve_of_a_nonholonomic_system_lands():
     assert solution.corrected.errors.final_state_error < 1e-6
 
 
+@pytest.mark.slow
 def test_the_warm_up_is_shorter_only_for_the_projector_form_on_holonomic_constraints():
     # one backward-Euler step fewer where no non-holonomic stationary curve is to be left
     # (HOLONOMIC_PROJECTOR_SOLVER, measured): the rail and the arms in the projector form; the
@@ -357,11 +359,12 @@ def test_a_rejected_warm_up_step_refactorises_without_evaluating_again(monkeypat
 # ------------------------------------------------------------- the arm it is for
 
 
-def test_three_link_rail_solves_with_the_defaults_and_not_with_the_seed_basis():
+@pytest.mark.slow
+def test_three_link_rail_solves_with_the_defaults_and_not_with_the_seed_basis(model):
     path = PROBLEMS / "three_link_rail.yaml"
-    problem = load_problem(path)
+    problem, built = model("three_link_rail")
     assert problem.form == "projector"  # no fields, no form: the default
-    solution = solve(problem)  # the shipped settings: the flow
+    solution = solve(problem, model=built)  # the shipped settings: the flow
     errors, landed = solution.controls.errors, solution.corrected.errors
     assert solution.status == "finished"
     assert errors.final_state_error <= 2e-2 and landed.final_state_error <= 1e-6

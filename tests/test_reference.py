@@ -85,6 +85,7 @@ def test_a_flow_moving_by_1e_3_would_fail(case):
         assert worst < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(REFERENCE))
 def test_a_shipped_problem_gives_its_recorded_numbers(case, shipped):
     name, method = case.split("/")

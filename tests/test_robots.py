@@ -194,6 +194,7 @@ def _native_against_numpy(kin, eqs, names, x, rng):
     close(robot.projected(x, a, False), want[:2])
 
 
+@pytest.mark.slow
 def test_the_native_robot_terms_are_the_numpy_terms(kin, tmp_path):
     """Two frames of the Panda (a plane, a line, an axis: positions and directions) and a
     chain with a prismatic joint (w = 0): the C jets from the twists give the numpy path's
@@ -420,6 +421,7 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
     assert gap.min() == pytest.approx(s.corrected.errors.min_clearance, abs=1e-12)
 
 
+@pytest.mark.slow
 def test_a_robot_result_reads_back_and_plots_its_frames(tmp_path):
     from motionsketch_cli import write_result
     from motionsketch_cli.cli.plot import plot_result

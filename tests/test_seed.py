@@ -52,6 +52,7 @@ def test_shipped_settings_are_the_seeds(name):
     assert_allclose(problem.goal, [r2, 1 + r2, np.pi / 2, np.pi / 4], rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CASES)
 def test_table_ii(shipped, name):
     solution = shipped(name)

@@ -69,6 +69,7 @@ def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     assert system.flow_speed(y, k) == pytest.approx(np.abs(flow_rhs).max(), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_flow_at_large_s_and_newton_agree(problems_dir):
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     compiled = build(problem)
@@ -104,6 +105,7 @@ def test_a_family_of_solutions_does_not_stop_newton(shipped):
     assert s.corrected.errors.energy == pytest.approx(2 * np.pi, rel=2e-3)
 
 
+@pytest.mark.slow
 def test_methods_through_the_pipeline(problems_dir):
     problem = load_problem(problems_dir / "unicycle_parallel_park.yaml")
     compiled = build(problem)

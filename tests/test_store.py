@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import (
-    compile_problem,
     controls_for,
     load_problem,
     read_result,
@@ -84,8 +83,7 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
     from motionsketch_cli.spec.settings import resolve_settings
     from motionsketch_cli.systems import control_system
 
-    problem = solution.problem
-    compiled = compile_problem(problem)
+    problem, compiled = solution.problem, solution.model
     settings = resolve_settings(problem, s_max=10.0, snapshots=101)
     calls = []
 
@@ -109,6 +107,7 @@ def test_an_interrupted_flow_keeps_what_it_computed(solution, tmp_path):
     np.testing.assert_array_equal(back.s, flow.s)
 
 
+@pytest.mark.slow
 def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     import tracemalloc
 

@@ -356,6 +356,7 @@ def test_bad_range_message_prints_as_written(problem, tmp_path):
 # --------------------------------------------------------------------------- the runs
 
 
+@pytest.mark.slow
 def test_serial_sweep_writes_one_result_per_run_and_the_summary(reference, problem, tmp_path):
     out, header, rows, result = reference
     assert header == ["metric.k", "solver.points", *COLUMNS]
@@ -401,6 +402,7 @@ def test_serial_sweep_writes_one_result_per_run_and_the_summary(reference, probl
         [[NAME, str(k), str(p), "finished"] for k in KS for p in POINTS]
 
 
+@pytest.mark.slow
 def test_local_cluster_of_two_workers_equals_the_serial_sweep(reference, problem, tmp_path):
     out = tmp_path / "out"
     result = sweep(problem, *GRID, "-o", out, "--workers", 2, "-q")
@@ -502,6 +504,7 @@ json.dump({"started": started, "unchanged": dict(os.environ) == before, "changed
 """
 
 
+@pytest.mark.slow
 def test_the_local_workers_fork_from_a_server_that_imported_the_solver(tmp_path):
     # a fresh interpreter: the forkserver is a process-wide singleton
     from motionsketch_cli.sweep import worker as sw
@@ -557,6 +560,7 @@ def test_the_local_workers_are_forked_where_the_server_is_theirs(problem, tmp_pa
     assert dask.config.get("distributed.worker.multiprocessing-method") == "spawn"
 
 
+@pytest.mark.slow
 def test_a_worker_dying_mid_run_is_retried_and_the_sweep_completes(reference, problem,
                                                                     tmp_path, monkeypatch):
     marker = tmp_path / "crashed-once"
@@ -571,6 +575,7 @@ def test_a_worker_dying_mid_run_is_retried_and_the_sweep_completes(reference, pr
     assert "Traceback" not in result.output
 
 
+@pytest.mark.slow
 def test_resume_redoes_exactly_the_missing_damaged_and_foreign_results(reference, problem,
                                                                        tmp_path):
     out = tmp_path / "out"
@@ -635,6 +640,7 @@ def test_a_run_that_does_not_converge_is_a_row_not_a_failed_sweep(problem, tmp_p
     assert "stalled" in result.stdout.splitlines()[1]
 
 
+@pytest.mark.slow
 def test_an_unwritable_result_folder_is_not_an_internal_error(problem, tmp_path, capsys,
                                                               monkeypatch):
     from motionsketch_cli.cli import app as cli_module
@@ -680,6 +686,7 @@ def planned_by_grid(problem, tmp_path, text):
         [(r.label, r.path, r.overrides, r.text) for r in by_set]
 
 
+@pytest.mark.slow
 def test_grid_file_plans_the_same_runs_as_set(problem, tmp_path):
     grid, by_grid, by_set = planned_by_grid(problem, tmp_path,
                                             "metric.k: [100, 200]\nsolver.points: [40, 50]\n")
@@ -790,6 +797,7 @@ def test_plot_sweep_draws_final_error_against_k_for_each_n(reference, tmp_path, 
 # --------------------------------------------------------------------------- a running scheduler
 
 
+@pytest.mark.slow
 def test_a_separately_started_scheduler_equals_the_serial_sweep(reference, problem, tmp_path,
                                                                 external_scheduler):
     import psutil
@@ -809,6 +817,7 @@ def test_a_separately_started_scheduler_equals_the_serial_sweep(reference, probl
     assert all(w.poll() is None for w in workers)
 
 
+@pytest.mark.slow
 def test_a_relative_output_folder_means_the_sweep_s_folder_on_a_scheduler(
         reference, problem, tmp_path, external_scheduler, monkeypatch):
     address, _, worker_folder = external_scheduler
@@ -902,6 +911,7 @@ def _check_interrupted(out: Path, proc, stderr: str, children, name: str, code: 
     return len(rows)
 
 
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_finished_runs_and_resume_completes(tmp_path):
     out = tmp_path / "out"
     proc, _, stderr, children = _interrupt(out, signal.SIGINT, group=True, wait_for_row=False)
@@ -920,12 +930,14 @@ def test_ctrl_c_keeps_the_finished_runs_and_resume_completes(tmp_path):
         sorted(Path(row["file"]).name for row in rows)
 
 
+@pytest.mark.slow
 def test_sigterm_exits_143_keeping_the_finished_runs(tmp_path):
     out = tmp_path / "out"
     proc, _, stderr, children = _interrupt(out, signal.SIGTERM, group=False, wait_for_row=True)
     assert _check_interrupted(out, proc, stderr, children, "SIGTERM", 143) >= 1
 
 
+@pytest.mark.slow
 def test_a_quiet_sweep_prints_nothing_when_port_8787_is_taken(problem, tmp_path):
     holder = socket.socket()
     try:

@@ -31,7 +31,7 @@ def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
 
 def _draw_obstacle(ax, obstacle: Obstacle, i: int, j: int) -> None:
     """Draw ``obstacle`` on the (i, j) panel if it lives in (a superset of) those coordinates:
-    its outline filled, its margin's dotted (:meth:`obstacles.Obstacle.outline`)."""
+    its outline filled, its margin's dotted (:meth:`spec.obstacles.Obstacle.outline`)."""
     from matplotlib.patches import Polygon
 
     if i not in obstacle.coords or j not in obstacle.coords:

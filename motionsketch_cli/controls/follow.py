@@ -128,7 +128,7 @@ def follow(
 
 
 #: The followed path's tolerances for a system with drift whose controls are a smooth function
-#: (a Chebyshev plan's polynomial; a spline is integrated on its knots, :mod:`replay`): open-loop
+#: (a Chebyshev plan's polynomial; a spline is integrated on its knots, :func:`replay`): open-loop
 #: controls of an unstable system amplify the integrator's own error, so the independent check
 #: integrates tighter there.
 DRIFT_RTOL, DRIFT_ATOL = 1e-13, 1e-15
@@ -149,9 +149,9 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     function of t) from ``start``: (x on t, message, estimated error or None).
 
     A system with drift whose controls are a spline is integrated on the spline's knots
-    (:func:`replay.replay`: RK4 in 1, 2 and 4 substeps per knot interval, extrapolated,
+    (:func:`replay`: RK4 in 1, 2 and 4 substeps per knot interval, extrapolated,
     with an error estimate), because an unstable system amplifies what an adaptive
-    integrator stepping across the knots gets wrong (:mod:`replay`); everything else by
+    integrator stepping across the knots gets wrong (:func:`replay`); everything else by
     :func:`follow` (DOP853) at :func:`follow_tolerances`.
     """
     smooth = callable(control) and not isinstance(control, interpolate.CubicSpline)

@@ -80,9 +80,9 @@ def land_on_nodes(
     ``objective="energy"`` takes the new controls of least energy instead, in the
     Clenshaw-Curtis quadrature of |u|^2 on the nodes (W = diag(w); exact for polynomials
     of degree M - 1, so an approximation of u's L2 norm, of degree 2M - 2), whose fixed
-    point is the minimum-energy transfer's stationary point (:func:`correct_controls`);
-    it is smooth there, u = W^-1 J^T mu, J's columns being the weights times smooth
-    sensitivities.
+    point is the minimum-energy transfer's stationary point
+    (:func:`controls.landing.correct_controls`); it is smooth there, u = W^-1 J^T mu, J's columns
+    being the weights times smooth sensitivities.
 
     After a full step, the next ones reuse its factors -- L's LU, J and the Gramian, so
     that a step costs f at the nodes and two triangular solves instead of f's Jacobians,

@@ -54,7 +54,7 @@ class ErrorTable:
         None for a model without limits.
     integration_error : float or None
         The estimated error of the followed path where it was integrated on the controls'
-        knots (:mod:`replay`: a system with drift), None where an adaptive integrator's
+        knots (:mod:`controls.follow`: a system with drift), None where an adaptive integrator's
         tolerance stands for it.
     """
 

@@ -259,7 +259,7 @@ class ChebyshevGrid(Discretisation):
     smooth plan that second-order differences need hundreds of points for (issue 10)."""
 
     #: The dense Jacobian and its LU cost four residuals at 16 nodes: Newton keeps them
-    #: for chord steps once it converges fast (:func:`steady.newton`).
+    #: for chord steps once it converges fast (:func:`solvers.steady.newton`).
     reuse_factors = True
 
     def __init__(self, M: int, start: np.ndarray, goal: np.ndarray,
@@ -296,8 +296,8 @@ class ChebyshevGrid(Discretisation):
         """(R, the blocks, the factorised Jacobian) in one native call where the Lagrangian
         has one (``linearise_lu``: the nodes' v_t and v_tt, its terms, this grid's matrix and
         getrf without leaving C; the same numbers as :meth:`factorise` on
-        :meth:`CovariantSystem.linearisation`'s blocks), else None."""
-        out = self._fused_call(lagrangian, "linearise_lu", y, k, shift)
+        :meth:`discretise.residual.CovariantSystem.linearisation`'s blocks), else None."""
+        out = self._fused_call(lagrangian.linearise_lu, y, k, shift)
         if out is None:
             return None
         R, blocks, lu = out
@@ -307,24 +307,24 @@ class ChebyshevGrid(Discretisation):
         """R alone, flattened, in one native call where the Lagrangian has one
         (``residual_nodes``: the nodes' v_t and v_tt and R = G a + b without leaving C, with
         the sums of :meth:`linearise`'s R), else None."""
-        R = self._fused_call(lagrangian, "residual_nodes", y, k)
+        R = self._fused_call(lagrangian.residual_nodes, y, k)
         return None if R is None else R.ravel()
 
     def k_derivative_at_rest(self, lagrangian: Lagrangian, y: np.ndarray, k: float
                              ) -> np.ndarray | None:
         """:meth:`lagrangian.Lagrangian.k_derivative_at_rest`, flattened, by the Lagrangian's
         native ``k_derivative_at_rest_nodes`` where it has one, else None."""
-        dR = self._fused_call(lagrangian, "k_derivative_at_rest_nodes", y, k)
+        dR = self._fused_call(lagrangian.k_derivative_at_rest_nodes, y, k)
         return None if dR is None else dR.ravel()
 
-    def _fused_call(self, lagrangian: Lagrangian, name: str, y: np.ndarray, k: float,
-                    *rest: float) -> Any:
-        """The Lagrangian's native ``name`` at this grid's curve with interior values ``y``
-        (``name(y, k, the grid's ChebyshevNodes, *rest)``: one of its fused calls, which
-        return None where it has none), or None where native code is off here."""
+    def _fused_call(self, call: Callable[..., Any], y: np.ndarray, k: float, *rest: float
+                    ) -> Any:
+        """One of the Lagrangian's fused native calls at this grid's curve with interior
+        values ``y`` (``call(y, k, the grid's ChebyshevNodes, *rest)``; a Lagrangian without
+        one returns None), or None where native code is off here."""
         if self._native is None:
             return None
-        return getattr(lagrangian, name)(y, k, self._fused, *rest)
+        return call(y, k, self._fused, *rest)
 
     @functools.cached_property
     def _fused(self) -> ChebyshevNodes:
@@ -340,7 +340,7 @@ class ChebyshevGrid(Discretisation):
         [D, D2][i, j, t] [R_p, G][i, a, t, b]: half the time of two broadcast products and
         a sum at 14 nodes, a quarter at 32 (the intermediate arrays are J's size) -- or, where
         native code is available, one C call that writes J in column-major order, which
-        LAPACK factorises in place (:func:`native.chebyshev_jacobian`)."""
+        LAPACK factorises in place (:func:`native.chebyshev.chebyshev_jacobian`)."""
         M, n = self.M, self.n
         if self._native is not None:
             return DenseLU(self._native(Rx, Rp, G, shift))

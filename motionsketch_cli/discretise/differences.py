@@ -42,9 +42,9 @@ class Grid(Discretisation):
     second-order central differences; the unknowns ``y`` are the N - 2 interior points,
     flattened point by point.
 
-    The discretisation seam: a :class:`CovariantSystem` asks a grid for the points,
-    velocities and accelerations of a curve and for the banded assembly of the
-    Jacobian blocks; another family of discretisations is another grid.
+    The discretisation seam: a :class:`discretise.residual.CovariantSystem` asks a grid for the
+    points, velocities and accelerations of a curve and for the banded assembly of the Jacobian
+    blocks; another family of discretisations is another grid.
     """
 
     #: Whether Newton should keep its factors for chord steps (banded LU is cheap: no).

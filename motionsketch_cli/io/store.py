@@ -520,7 +520,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
 
     Every key the layout names is checked for presence, kind and shape before
     it is read, and no dataset larger than ``max_bytes`` (the memory limit of
-    :mod:`limits`) is loaded.
+    :mod:`spec.limits`) is loaded.
 
     Raises
     ------

@@ -1,6 +1,6 @@
 """The metric and its Levi-Civita connection, numerically, at all grid points at once.
 
-Input is the jet of F = [F_c F_f] from :mod:`compiled` (F, dF, ddF with the
+Input is the jet of F = [F_c F_f] from :mod:`backends.symbolic.generated` (F, dF, ddF with the
 derivative index first: ``dF[..., m, i, j] = dF_ij/dx_m``).  From it:
 
 * G = F D F^T (eq. 8) or G = H^T D H with H = F^-1 (energy form), and its
@@ -11,7 +11,7 @@ derivative index first: ``dF[..., m, i, j] = dF_ij/dx_m``).  From it:
 
 * the full Christoffel symbols (eq. 10) by polarisation, for the checks.
 
-The Jacobians the solvers need come from :mod:`geodesic` (the covariant form
+The Jacobians the solvers need come from :mod:`discretise.residual` (the covariant form
 G a + b, whose Jacobians at a = -A are G times those of A).
 
 Every array carries the grid as leading axes; no Python loop runs over points.

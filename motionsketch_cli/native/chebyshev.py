@@ -43,9 +43,10 @@ class ChebyshevJacobian:
 
 
 class ChebyshevNodes:
-    """What a fused call needs of a Chebyshev grid (:meth:`NativeTerms.linearise_lu`): its
-    node count's :class:`ChebyshevJacobian` (with the rows of D and D^2) and its ends (the
-    start and the goal, contiguous) at an address."""
+    """What a fused call needs of a Chebyshev grid
+    (:meth:`native.terms.NativeTerms.linearise_lu`): its node count's :class:`ChebyshevJacobian`
+    (with the rows of D and D^2) and its ends (the start and the goal, contiguous) at an
+    address."""
 
     def __init__(self, jacobian: ChebyshevJacobian, start: np.ndarray, goal: np.ndarray
                  ) -> None:

@@ -16,7 +16,7 @@ point by point (the same sums as :func:`lagrangian.covariant_jacobians`, derivat
 over the metric's ``active`` states) are compiled once by the system's C compiler into a
 shared library (:func:`lib.library`) and called through ctypes.  In the projector form G =
 k Q + P the table is the covectors' jet and the driver (``c/projector_core.c``,
-``c/projector.c``) repeats the sums of :func:`projector.geodesic_terms` (points first), the
+``c/projector.c``) repeats the sums of :func:`model.projector.geodesic_terms` (points first), the
 m x m inverse of F_c^T F_c by Gauss-Jordan with partial pivoting.  A table too large
 (:data:`MAX_TABLE`), no compiler or a failed build: None, and the numpy path serves, with
 the same numbers to rounding.
@@ -177,7 +177,7 @@ class NativeTerms:
                      ) -> tuple:
         """:meth:`linearise`'s terms at the interior nodes of the Chebyshev grid's curve with
         the interior values ``y`` (its v_t and v_tt by C's gemm: ``chebyshev_nodes``) and the
-        grid's Newton matrix of their blocks (:meth:`ChebyshevJacobian.__call__`)
+        grid's Newton matrix of their blocks (:meth:`native.chebyshev.ChebyshevJacobian.__call__`)
         factorised, in one call: (R, (R_x, R_p, G), lu) with lu a :class:`factors.DenseLU`
         that holds Newton's step for R (and |R|_2, |step|_inf).
 
@@ -233,7 +233,7 @@ class NativeTerms:
 
 class NativeProjector:
     """The geodesic terms of the projector form G = I + (k - 1) Q straight from the
-    covectors' jet (:func:`projector.geodesic_terms`, whose sums the C driver repeats point
+    covectors' jet (:func:`model.projector.geodesic_terms`, whose sums the C driver repeats point
     by point), from the compiled table of the model's ``native_covectors``."""
 
     #: Whether it has the fused Chebyshev Newton step (:meth:`linearise_lu`).
@@ -273,7 +273,7 @@ class NativeProjector:
     def projected(self, x: np.ndarray, u: np.ndarray, first: bool
                   ) -> tuple[np.ndarray, ...]:
         """(P, P u) and with ``first`` also d(P u)/dx, shapes (M, n, n), (M, n), (M, n, n),
-        of the projected control system (:func:`projector.projected_velocity`)."""
+        of the projected control system (:func:`model.projector.projected_velocity`)."""
         M, n = np.shape(x)
         mn, mnn = M * n, M * n * n
         with self._system.lock:
@@ -312,7 +312,7 @@ class NativeProjector:
     def terms(self, x: np.ndarray, p: np.ndarray, a: np.ndarray | None, k: float
               ) -> tuple[np.ndarray, ...]:
         """(G, b) without ``a``; (G, R, R_x, R_p, (d_r G) p) with it (as
-        :func:`projector.geodesic_terms` with ``velocity_derivative``)."""
+        :func:`model.projector.geodesic_terms` with ``velocity_derivative``)."""
         second = a is not None
         M, n = np.shape(x)
         mn, mnn, r = M * n, M * n * n, self.r

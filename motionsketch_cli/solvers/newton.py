@@ -72,7 +72,7 @@ def newton(system: CovariantSystem, y: np.ndarray, k: float, *, max_iter: int = 
     chord step contracts more slowly than CHORD_THETA, or fails to decrease |R|.
 
     With ``max_first`` Newton gives up at once where its first step exceeds that fraction of
-    the curve's size (:data:`FAR_PREDICTOR`).
+    the curve's size (:data:`solvers.steady.FAR_PREDICTOR`).
 
     With ``settle``, asked once with the first iterate whose step is below STAGE_XTOL
     (1 + |y|_inf): True stops there, converged to that looser tolerance (the Chebyshev

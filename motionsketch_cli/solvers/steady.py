@@ -1,7 +1,7 @@
 """The flow's limit s -> infinity directly: pseudo-transient warm-up, Newton, continuation in k.
 
 The steady GHF solves R(v) = G v_tt + b(v, v_t) = 0 with fixed ends
-(:mod:`geodesic`, the covariant form of eq. 9 at s -> infinity).  Newton
+(:mod:`discretise.residual`, the covariant form of eq. 9 at s -> infinity).  Newton
 straight from a sketch may converge to a useless stationary point (the
 unicycle's straight line) or not at all, and at large k the flow's stiffness
 makes it fail, so the solve runs in three phases:

@@ -2,7 +2,7 @@
 
 A problem file is untrusted input: it may come with a paper or from a sweep.
 These bounds make every input cost a bounded amount of time and memory before
-any work is done; each is listed in the README ("Limits and guarantees").  The
+any work is done; each is listed in the docs (docs/guarantees.md).  The
 limits of one expression (length, nesting, terms, powers) are in
 :mod:`expressions`.
 """

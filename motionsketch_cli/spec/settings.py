@@ -65,7 +65,7 @@ def native_options(*, use_cache: bool = True) -> NativeOptions:
 
 @dataclass(frozen=True)
 class FlowOptions:
-    """How the GHF (eq. 9) is integrated in s (:func:`flow.solve_flow`).
+    """How the GHF (eq. 9) is integrated in s (:func:`solvers.flow.solve_flow`).
 
     ``s_max`` the flow time to stop at, ``snapshots`` curves stored at evenly
     spaced s, ``rtol``/``atol`` the tolerances and ``integrator`` (BDF, Radau)
@@ -82,7 +82,7 @@ class FlowOptions:
 
 @dataclass(frozen=True)
 class SteadyOptions:
-    """The steady solve (:func:`steady.solve_steady`): the warm-up's backward-Euler steps of
+    """The steady solve (:func:`solvers.steady.solve_steady`): the warm-up's backward-Euler steps of
     the flow to s = ``warm_s`` at k = min(k, ``warm_k``), then continuation in k, on
     ``discretisation`` (``chebyshev``: ``nodes`` Chebyshev nodes, None for adaptive;
     ``differences``: the grid's points)."""

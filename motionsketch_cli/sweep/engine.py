@@ -43,7 +43,7 @@ POLL_S = 0.05
 #: solve).  Measured on the 24-run unicycle sweep, 2 workers: the runs were a median 1.4x
 #: slower than in one process with Dask's defaults, 1.25x without the profiler, and the sweep
 #: 10 % faster again with the slower ticks.  Workers started by the user take the same from
-#: the environment (README: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False, ...).
+#: the environment (docs/guide/sweeps.md: DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False, ...).
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",

@@ -69,7 +69,7 @@ def _row(run: Run, values: dict[str, Any]) -> dict[str, Any]:
 
 
 def row_of_result(path: Path) -> dict[str, Any]:
-    """The summary columns of a result file (:data:`COLUMNS`), from
+    """The summary columns of a result file (:data:`sweep.summary.COLUMNS`), from
     :func:`io.summary.result_summary`; what it lacks is NaN."""
     summary = result_summary(read_result(path))
     return {key: math.nan if summary[key] is None else summary[key] for key in (

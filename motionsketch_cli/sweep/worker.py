@@ -34,7 +34,7 @@ WORKER_PRELOAD = ("distributed", "sympy", "scipy.integrate", "scipy.interpolate"
 #: Their environment before numpy loads: what Dask's nanny sets before it spawns a worker
 #: (``distributed.nanny.pre-spawn-environ``: one BLAS thread per single-threaded worker, the
 #: same hash seed in every worker), which a worker forked from the server inherits instead --
-#: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.UNSET_ENVIRON`).
+#: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.engine.UNSET_ENVIRON`).
 WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
                   "PYTHONHASHSEED": "6640"}
 

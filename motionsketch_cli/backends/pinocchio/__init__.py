@@ -1,11 +1,16 @@
-"""Robots from URDF through Pinocchio (issue 11; the ``robots`` extra).
+"""The Pinocchio backend: robots from URDF (issue 11; the ``robots`` extra).
 
-* :mod:`robots.kinematics`: loading (example-robot-data or a URDF), locked joints, the
-  frames' placements, Jacobians and kinematic Hessians (the only module importing pin);
-* :mod:`robots.tasks`: task constraints on frames as equations c(q) = 0 with closed-form
-  first and second derivatives (numpy only);
-* :mod:`robots.model`: :class:`robots.model.RobotModel`, the Model protocol for them;
-* :mod:`robots.obstacles`: workspace spheres and boxes kept from frames, and their barrier;
-* :mod:`robots.problem`: the ``robot``, ``tasks`` and ``goal: move`` sections of a
-  problem file, with the inverse kinematics of ``goal: move``.
+* ``kinematics``: loading (example-robot-data or a URDF), locked joints, the frames'
+  placements, Jacobians and kinematic Hessians, and the dynamics' calls (the only module that
+  imports pinocchio);
+* ``tasks`` and ``twists``: task constraints on frames as equations c(q) = 0 with closed-form
+  first and second derivatives through the joints' twists (numpy only);
+* ``spec``: the ``robot``, ``tasks`` and ``goal: move`` sections of a problem file, with the
+  inverse kinematics of ``goal: move``;
+* ``kinematic``: :class:`RobotModel`, tasks as holonomic constraints, and the barrier of the
+  obstacles kept from frames; ``dynamic``: :class:`DynamicsModel`, the drift from the
+  articulated-body dynamics;
+* ``native`` (with ``robot.c``): the projector form's terms, the projected system and the
+  barrier in C;
+* ``backend``: :class:`PinocchioBackend`, the registry's entry.
 """

@@ -1,4 +1,4 @@
-"""A robot's dynamics through Pinocchio as a :class:`model.Model` with drift (issue 12).
+"""A robot's dynamics through Pinocchio as a :class:`model.base.Model` with drift (issue 12).
 
 ``robot: {model: double_pendulum, dynamics: true}``: the state is (q, v), the joints and
 their velocities (named ``<joint>_dot``); the system is
@@ -15,7 +15,7 @@ come from:
 * M's first derivatives: ``computeRNEADerivatives`` at v = 0 and a = e_j, whose d tau/dq is
   dM e_j/dq + dg/dq, minus ``computeGeneralizedGravityDerivatives`` (exact); so dG and
   d(M^-1) = -M^-1 dM M^-1 are exact;
-* every second derivative by :func:`model.second_by_differences` of the exact first ones
+* every second derivative by :func:`model.base.second_by_differences` of the exact first ones
   (the documented fallback: Pinocchio gives no second derivatives of the dynamics), so
   ``max_order`` is 1.
 

@@ -170,7 +170,7 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
             ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n), over all n joints: the
     conformal factor beta(q) = 1 + sum c / g(p_f(q))^p over obstacles and frames, g the
-    shape's barrier function (:meth:`obstacles.Obstacle.jet`) at the frame's world position,
+    shape's barrier function (:meth:`spec.obstacles.Obstacle.jet`) at the frame's world position,
     by the chain rule through the frames' Jacobians J_v and Hessians H_v:
 
         dg/dq_a = grad g . J_v,a,

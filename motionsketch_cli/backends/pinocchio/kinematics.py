@@ -129,7 +129,7 @@ class Kinematics:
                    ) -> tuple[np.ndarray, np.ndarray]:
         """The frames' placements [R p; 0 1] (F, B, 4, 4) and LOCAL_WORLD_ALIGNED Jacobians
         (F, B, 6, n) at the B configurations ``X``, frames in the order of ``names`` (the
-        native code's inputs: :mod:`robots.native`)."""
+        native code's inputs: :mod:`backends.pinocchio.native`)."""
         return self._evaluate(X, names, 0)[:2]
 
     def _frame_ids(self, names: tuple[str, ...]) -> tuple[int, ...]:

@@ -2,13 +2,13 @@
 the joints' twists instead of a generated table).
 
 Per configuration Pinocchio gives each task frame's placement and LOCAL_WORLD_ALIGNED
-Jacobian (:meth:`robots.kinematics.Kinematics.placements`); the C code forms the tasks'
+Jacobian (:meth:`backends.pinocchio.kinematics.Kinematics.placements`); the C code forms the tasks'
 gradients F_c and their first derivatives from the twists (the formulas of
-:func:`robots.twists.projected_jet`), and the second derivatives only contracted along p and
-P p (those of :class:`robots.twists.ThirdAlong`), then runs the projector form's per-point
-sums shared with the symbolic problems (``native/c/projector_core.c``).  On the Panda's 16
-nodes one linearisation took 1.0-1.3 ms in numpy (about 60 array operations for the jets
-and as many for the terms); see ``scripts/bench.py`` for what a solve takes now.  The same
+:func:`backends.pinocchio.twists.projected_jet`), and the second derivatives only contracted
+along p and P p (those of :class:`backends.pinocchio.twists.ThirdAlong`), then runs the projector
+form's per-point sums shared with the symbolic problems (``native/c/projector_core.c``).  On the
+Panda's 16 nodes one linearisation took 1.0-1.3 ms in numpy (about 60 array operations for the
+jets and as many for the terms); see ``scripts/bench.py`` for what a solve takes now.  The same
 numbers as the numpy path to rounding (``tests/test_robots.py``).
 """
 
@@ -32,7 +32,7 @@ ROBOT_C = Path(__file__).resolve().parent / "robot.c"
 
 
 class NativeRobot:
-    """The projector form's terms (:meth:`terms`, as :class:`native.NativeProjector`'s), the
+    """The projector form's terms (:meth:`terms`, as :class:`native.terms.NativeProjector`'s), the
     projected system (:meth:`projected`) and the obstacle barrier (:meth:`barrier`) of a
     robot's tasks, in C.  The frames' placements of the last configurations asked for are
     kept: the barrier at the points just linearised costs no Pinocchio call."""

@@ -13,7 +13,7 @@ static double dot3(const double *a, const double *b)
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-/* One configuration's twists and attached vectors (robots.twists): per frame the joints'
+/* One configuration's twists and attached vectors (backends/pinocchio/twists.py): per frame the joints'
    axes w_i and twists' linear parts v_i (n x 3), dw_ji = w_j x w_i and dv_ji = w_j x v_i -
    w_i x v_j for j < i, else 0 (n x n x 3); per equation K its vector x (the origin or R a),
    d1_i = w_i x x + t v_i, u_i = e x w_i, Z_i = w_i x (x x e) + t v_i x e, x x u_i and
@@ -107,7 +107,7 @@ static void robot_jets(robot_point *R, int B, int b, const double *H, const doub
     }
 }
 
-/* T[j][i][K] = sum_k V_k d_k d_j d_i c_K (n x n x m; robots.twists.ThirdAlong):
+/* T[j][i][K] = sum_k V_k d_k d_j d_i c_K (n x n x m; backends/pinocchio/twists.py.ThirdAlong):
    [dwV_j . Z_i - t dvV_j . u_i - (dwV_i . Z_j - t dvV_i . u_j)] (j < i) + dw_ji . (d1V x e)
    + dwV_i . (d1_j x e) + dwV_j . (x x u_i) + t dvV_j . u_i + w_j . (d1V x u_i),
    with dwV_i = sum_k V_k dw_ki, dvV_i = sum_k V_k dv_ki, d1V = sum_k V_k d1_k. */
@@ -211,7 +211,7 @@ int ms_robot_projected(int M, int n, int m, int F, const int64_t *act, const int
 }
 
 /* The obstacle barrier beta = 1 + sum c / g^power over obstacle-frame pairs, and its first
-   and second derivatives (robots.obstacles.barrier): per pair its frame, its kind (0 a sphere:
+   and second derivatives (backends/pinocchio/kinematic.py's barrier): per pair its frame, its kind (0 a sphere:
    params centre, 1 / (radius + margin)^2; 1 a box: params middle, 1 / (half + margin)) and
    g, grad g, hess g of the frame's origin p; dg = grad . J_v, ddg = J_v^T hess J_v +
    grad . H_v with grad . d_a d_b p = dw_ab . (p x grad) + dv_ab . grad + d_a p . (grad x w_b)

@@ -22,7 +22,7 @@ The state is the unlocked joints, named by their joint names; everything else (`
 ``FILE:LINE: field: message`` (exit 2): an unknown model, joint or frame, a start outside
 the joint limits, a goal off a task, an IK that does not converge (with how far it got).
 ``obstacles`` are spheres and boxes in world coordinates kept from the listed ``frames``
-(:mod:`robots.obstacles`), with the barrier of ``metric.barrier`` as for symbolic problems::
+(:mod:`spec.obstacles`), with the barrier of ``metric.barrier`` as for symbolic problems::
 
     obstacles:
       - {type: sphere, center: [0.45, 0.15, 0.48], radius: 0.05, margin: 0.01,
@@ -68,7 +68,7 @@ IK_TOL, IK_ITER, IK_DAMPING = 1e-12, 100, 1e-6
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """What a robot problem adds to :class:`problem.Problem`."""
+    """What a robot problem adds to :class:`spec.problem.Problem`."""
 
     model: str
     urdf: str | None
@@ -290,7 +290,7 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
                       model_name: str, urdf_text: str | None, locked: dict[str, float]
                       ) -> Problem:
     """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
-    dynamics from Pinocchio (:mod:`robots.dynamics`), the affine GHF's energy metric."""
+    dynamics from Pinocchio (:mod:`backends.pinocchio.dynamic`), the affine GHF's energy metric."""
     data = fields.data
     for key in ("tasks", "obstacles"):
         if data.get(key):

@@ -2,7 +2,7 @@
 
 Every task of a problem file is a few scalar equations of two kinds, each zero at the
 start pose, differentiated exactly to third order from the frame's world position p(q),
-rotation R(q) and Jacobian through the joints' twists (:mod:`robots.twists`):
+rotation R(q) and Jacobian through the joints' twists (:mod:`backends.pinocchio.twists`):
 
 * position, c = e . (p - p0): the derivatives of the frame's origin p, along e;
 * direction, c = e . (R a) for a unit local axis a and a world vector e: those of the
@@ -112,10 +112,10 @@ def evaluate(eqs: list[Equation] | tuple[Equation, ...], kin: dict[str, tuple[np
     ``order`` (0, 1, 2: the jet of F_c = dc): shapes (B, m), (B, n, m), (B, n, n, m),
     (B, n, n, n, m), with ``ddc[b, a, i, j] = d^2 c_j / dq_a dq_i``, exact, from the frames'
     positions, rotations and Jacobians ``kin[frame] = (p (B, 3), R (B, 3, 3), J (B, 6, n))``
-    through the joints' twists (:mod:`robots.twists`): a position equation differentiates
-    the frame's origin, a direction equation the axis R a fixed in the frame.  ``groups``
-    are :func:`task_groups` of ``eqs``, computed here if not given.  With ``along`` (order
-    2) the third derivatives come as a :class:`TasksAlong`, contracted on demand."""
+    through the joints' twists (:mod:`backends.pinocchio.twists`): a position equation
+    differentiates the frame's origin, a direction equation the axis R a fixed in the frame.
+    ``groups`` are :func:`task_groups` of ``eqs``, computed here if not given.  With ``along``
+    (order 2) the third derivatives come as a :class:`TasksAlong`, contracted on demand."""
     B, n = next(iter(kin.values()))[2].shape[::2]
     m = len(eqs)
     lazy = along and order == 2
@@ -136,7 +136,7 @@ def evaluate(eqs: list[Equation] | tuple[Equation, ...], kin: dict[str, tuple[np
 @dataclass(frozen=True)
 class TasksAlong:
     """The tasks' third derivatives contracted over their first index with directions
-    (:class:`robots.twists.ThirdAlong` per frame, in the equations' columns):
+    (:class:`backends.pinocchio.twists.ThirdAlong` per frame, in the equations' columns):
     ``along(V)[b, l, j, i, c] = sum_k V[b, l, k] d^3 c_c / dq_k dq_j dq_i``, V (B, L, n)."""
 
     m: int

@@ -135,7 +135,7 @@ class ThirdAlong:
             + dw_ji . (d1_V x e) + dw_Vi . (d1_j x e) + dxi_Vj . Xu_i + w_j . (d1_V x u_i),
 
     O(L n^2 K) products instead of O(n^3 K): the Newton matrix of the projector form needs
-    its covectors' second derivatives only along p and P p (:func:`projector.geodesic_terms`).
+    its covectors' second derivatives only along p and P p (:func:`model.projector.geodesic_terms`).
     """
 
     later: np.ndarray  # (n, n): 1 where j < i

@@ -114,7 +114,7 @@ def _c_printer_class() -> type:
 
 
 def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str | None:
-    """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`printing.table_lines` at one
+    """The C99 text of ``table(x, u)``: the table ``_u`` of :func:`spec.printing.table_lines` at one
     point, from the same common subexpressions (:mod:`native` compiles it); None where an
     expression has no C form (sympy's printer is strict: nothing is printed partially)."""
     printer = _c_printer_class()({"strict": True})
@@ -139,7 +139,7 @@ def _native_table(symbols: Sequence[sp.Symbol], cse: tuple[list, list]) -> str |
 
 def _source(name: str, arg: str, symbols: Sequence[sp.Symbol],
             outputs: Sequence[tuple[str, np.ndarray]], native: str | None = None) -> str:
-    """:func:`printing.function_source` with this backend's C table (``native``)."""
+    """:func:`spec.printing.function_source` with this backend's C table (``native``)."""
     return function_source(name, arg, symbols, outputs, native, _native_table)
 
 
@@ -171,7 +171,7 @@ def _metric_parts(geometry: Geometry) -> tuple[sp.Matrix, sp.Matrix] | None:
 
     Seed form: A = F_c F_c^T, B = F_f F_f^T (eq. 8).  Energy form: with H = F^-1
     split into its first m rows H_c and the rest H_f, A = H_c^T H_c and B = H_f^T H_f.
-    The projector form is computed from the covectors' jet instead (:mod:`projector`).
+    The projector form is computed from the covectors' jet instead (:mod:`model.projector`).
     A mechanical system gives its own (:mod:`mechanics`).  Where F_c is orthogonal to F_f
     (the complement of a drift system's fields) F^-1 needs no inverse of F:
     H_c = (F_c^T F_c)^-1 F_c^T and H_f = (F_f^T F_f)^-1 F_f^T.
@@ -218,7 +218,7 @@ def generate_source(
     seed = []
     parts_of_G = _metric_parts(geometry)
     if geometry.form == "projector":
-        # G = k Q + P is computed from the covectors' jet (:mod:`projector`): generate that
+        # G = k Q + P is computed from the covectors' jet (:mod:`model.projector`): generate that
         # jet with derivative axes over the states F_c (and the barrier) depend on
         m = geometry.Fc.shape[1]
         A0 = F[:, :m]

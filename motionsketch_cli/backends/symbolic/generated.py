@@ -65,7 +65,7 @@ class GeneratedModel(Model):
         of F_f; 0 in the projector form without ``vector_fields``).
     form : str
         ``seed`` (G = F D F^T, eq. 8), ``energy`` (G = F^-T D F^-1) or ``projector``
-        (G = k Q + P, :mod:`projector`).
+        (G = k Q + P, :mod:`model.projector`).
     source : str
         The generated numpy module.
     native : NativeOptions or None

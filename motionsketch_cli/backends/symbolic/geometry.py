@@ -191,7 +191,7 @@ def metric(F: sp.Matrix, m: int, k: sp.Expr, form: str = "seed") -> sp.Matrix:
     """The Riemannian metric G, shape (n, n).
 
     ``seed``: G = F D F^T (eq. 8); ``energy``: G = F^-T D F^-1;
-    ``projector``: G = I + (k - 1) F_c (F_c^T F_c)^-1 F_c^T (:mod:`projector`).
+    ``projector``: G = I + (k - 1) F_c (F_c^T F_c)^-1 F_c^T (:mod:`model.projector`).
     D = diag(k, ..., k, 1, ..., 1) with ``m`` entries k.
     """
     n = F.shape[0]
@@ -214,7 +214,7 @@ def christoffel_symbols(G: sp.Matrix, x: tuple[sp.Symbol, ...]) -> list:
     """Gamma[i][j][k] = 1/2 g^il (d_k g_lj + d_j g_lk - d_l g_jk) (eq. 10).
 
     Symbolic and O(n^4): for inspection and tests.  The solver never inverts G
-    symbolically: :mod:`connection` contracts the same formula numerically.
+    symbolically: :mod:`model.connection` contracts the same formula numerically.
     """
     n = len(x)
     Ginv = G.inv()

@@ -1,7 +1,7 @@
 #include <stdint.h>
 
 /* The Chebyshev grid's Jacobian dR_i/dv_j = D_ij R_p,i + D2_ij G_i + delta_ij (R_x,i -
-   shift G_i) (geodesic.ChebyshevGrid.factorise), M interior nodes of n states, written in
+   shift G_i) (discretise.chebyshev.ChebyshevGrid.factorise), M interior nodes of n states, written in
    column-major order for LAPACK's getrf. */
 int ms_chebyshev_jacobian(int M, int n, const double *D, const double *D2, const double *Rx,
                           const double *Rp, const double *G, double shift, double *J)

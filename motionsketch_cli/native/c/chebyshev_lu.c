@@ -9,7 +9,7 @@ typedef double (*ms_dot)(int *n, double *x, int *incx, double *y, int *incy);
    [start; x; goal] (x the M interior nodes, ends = start, goal): the stacked interior rows of
    D and D^2 (2M x (M + 2), row-major) times the curve, by BLAS's gemm in the arguments
    numpy's matmul passes it (row-major C = A B is column-major C^T = B^T A^T): the same
-   numbers as geodesic.ChebyshevGrid.nodes. */
+   numbers as discretise.chebyshev.ChebyshevGrid.nodes. */
 static void chebyshev_nodes(int M, int n, const double *rows, const double *ends,
                             const double *x, double *curve, double *pa, ms_gemm gemm)
 {
@@ -23,7 +23,7 @@ static void chebyshev_nodes(int M, int n, const double *rows, const double *ends
          pa, &m);
 }
 
-/* What Newton asks of a fused step besides its factors (steady.newton): |R|_2^2 by BLAS's
+/* What Newton asks of a fused step besides its factors (solvers.newton.newton): |R|_2^2 by BLAS's
    dot (numpy's R @ R) and |step|_inf (NaN where a component is), in scalars[0], [1]. */
 static void step_sizes(int size, const double *R, const double *step, int solved,
                        ms_dot dot, double *scalars)
