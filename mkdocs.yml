@@ -6,6 +6,12 @@ docs_dir: docs
 # build/ is ignored by git; `mkdocs build` writes the site there
 site_dir: build/site
 strict: true
+# docs/hooks.py fills in the tables made from the code (the solver: keys, the HDF5 layout);
+# it is the build's, not a page of the site
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  hooks.py
 
 theme:
   name: material
