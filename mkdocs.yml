@@ -45,6 +45,14 @@ plugins:
           options:
             docstring_style: numpy
             show_source: false
+            # each name under its own heading, at the level below the page's sections
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 4
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            show_if_no_docstring: false
 
 validation:
   nav:

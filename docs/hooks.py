@@ -11,6 +11,9 @@ A page holds a marker, ``<!-- generated: NAME -->``, where a table made from the
 
 A marker of an unknown name, or a page without the marker it must hold, fails the build.
 ``tests/test_docs.py`` reads the same code and checks the built pages against it.
+
+The package's docstrings cross-reference in Sphinx's roles (``:func:`solve```), which
+mkdocstrings does not read: :func:`on_page_content` drops the role and keeps the name as code.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ from motionsketch_cli.spec.limits import RANGES  # noqa: E402
 from motionsketch_cli.spec.solver import SCHEMA, SolverSettings, defaults  # noqa: E402
 
 MARKER = re.compile(r"<!-- generated: ([\w-]+) -->")
+#: A Sphinx role left before a code span by the docstrings' ``:func:`name```.
+ROLE = re.compile(r":(?:py:)?(?:func|meth|class|data|mod|attr|exc|obj|const):(?=<code>)")
 #: The page that must hold each marker.
 PAGES = {"problem-files.md": "solver-options", "output.md": "hdf5-layout"}
 
@@ -146,3 +151,8 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
     if path in PAGES and PAGES[path] not in names:
         raise PluginError(f"{path} lost its marker <!-- generated: {PAGES[path]} -->")
     return MARKER.sub(lambda match: GENERATORS[match.group(1)](), markdown)
+
+
+def on_page_content(html: str, page: Any, config: Any, files: Any) -> str:
+    """Drop the Sphinx roles of the rendered docstrings (``:meth:<code>x</code>``)."""
+    return ROLE.sub("", html)

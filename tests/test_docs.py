@@ -204,6 +204,18 @@ def test_nothing_links_outside_the_repository(path):
         assert resolved.exists(), f"{path.name}: {target} does not exist"
 
 
+def test_the_api_reference_documents_every_export(site):
+    import motionsketch_cli
+
+    page = (site / "python-api" / "index.html").read_text()
+    aliases = {"CompiledProblem"}  # GeneratedModel's former name, documented with it
+    for name, module in motionsketch_cli._EXPORTS.items():
+        if name.startswith("__") or name in aliases:
+            continue
+        assert f'id="motionsketch_cli.{module}.{name}"' in page, f"{module}.{name}"
+    # the docstrings' Sphinx roles are dropped by docs/hooks.py
+    assert not re.search(r":(func|meth|class|data|mod|attr|exc):<code>", page)
+
 def test_the_hook_refuses_a_lost_or_unknown_marker():
     import importlib.util
     from types import SimpleNamespace
