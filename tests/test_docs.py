@@ -11,10 +11,12 @@ import os
 import re
 import subprocess
 import sys
+import types
 from html.parser import HTMLParser
 from pathlib import Path
 from urllib.parse import urlsplit
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -237,3 +239,136 @@ def test_the_hook_refuses_a_lost_or_unknown_marker():
     filled = hooks.on_page_markdown(f"a\n\n{MARKERS['output.md']}\n\nb", page("output.md"),
                                     None, None)
     assert "generated" not in filled and "| `path` |" in filled
+
+
+# ---- the sketches of docs/extending.md run, and do what the page says --------------------
+
+RING = """
+name: on_a_ring
+ring: {radius: 2}
+start: {x: 2, y: 0}
+goal: {x: 0, y: 2}
+sketch: {x: 2*cos(pi/2*t), y: 2*sin(pi/2*t)}
+metric: {k: 1000}
+solver: {method: steady, discretisation: differences, points: 60}
+"""
+
+
+@pytest.fixture(scope="module")
+def sketches():
+    """The namespace of extending.md's Python blocks, run in order."""
+    text = (DOCS / "extending.md").read_text()
+    blocks = re.findall(r"^```python\n(.*?)^```", text, re.MULTILINE | re.DOTALL)
+    assert len(blocks) == 6, "a sketch per seam: model, backend, system, Lagrangian, " \
+                             "discretisation, obstacle shape"
+    module = types.ModuleType("extending_sketches")  # a module, as a reader's file would be
+    sys.modules[module.__name__] = module
+    try:
+        for block in blocks:  # (dont_inherit: not this file's `from __future__ import ...`)
+            exec(compile(block, str(DOCS / "extending.md"), "exec", dont_inherit=True),
+                 module.__dict__)
+        yield module.__dict__
+    finally:
+        del sys.modules[module.__name__]
+
+
+def _differences(f, x, eps=1e-6):
+    """d f / d x_a by central differences, the derivative axis after the batch's."""
+    steps = np.eye(x.shape[-1]) * eps
+    return np.stack([(f(x + e) - f(x - e)) / (2 * eps) for e in steps], axis=1)
+
+
+def test_the_model_sketch_keeps_its_contract(sketches):
+    ring = sketches["Ring"](radius=2.0)
+    x = np.array([[2.0, 0.1], [1.2, 1.5], [-0.3, 1.9]])
+    (G, dG), active = ring.metric(x, 300.0, order=1)
+    assert list(active) == [0, 1]
+    np.testing.assert_allclose(dG, _differences(lambda y: ring.metric(y, 300.0)[0][0], x),
+                               atol=1e-6)
+    (A, dA, _), _ = ring.covectors(x, order=2)
+    np.testing.assert_allclose(dA, _differences(lambda y: ring.covectors(y)[0][0], x),
+                               atol=1e-8)
+    assert np.allclose(ring.q(np.array([0.0, 2.0])), 0)
+
+
+def test_the_backend_sketch_solves_a_ring_file(sketches, monkeypatch):
+    from motionsketch_cli import backends, problem_from_text, solve
+    from motionsketch_cli.errors import ProblemValueError
+
+    monkeypatch.setitem(backends.BACKENDS, "ring", sketches["RingBackend"]())
+    problem = problem_from_text(RING)
+    assert problem.backend == "ring"
+    solution = solve(problem)
+    assert str(solution.status) == "finished"
+    # a quarter of the circle of radius 2 in unit time: energy (pi r / 2)^2 = pi^2 (to the
+    # differences' O(h^2) on 60 points)
+    assert solution.corrected.errors.energy == pytest.approx(np.pi**2, rel=1e-4)
+    assert solution.corrected.errors.final_state_error < 1e-8
+    with pytest.raises(ProblemValueError, match="off the ring"):
+        problem_from_text(RING.replace("{x: 2, y: 0}", "{x: 1, y: 0}"))
+
+
+def test_the_system_sketch_keeps_its_contract(sketches):
+    system = sketches["FullyActuated"](sketches["Ring"]())
+    x, u = np.ones((4, 2)), np.arange(8.0).reshape(4, 2)
+    f, f_x, f_u = system.linearised(x, u)
+    np.testing.assert_allclose(f_u, _differences(lambda w: system.velocity(x, w), u))
+    np.testing.assert_allclose(f_x, _differences(lambda y: system.velocity(y, u), x))
+    np.testing.assert_allclose(system.controls(x, system.velocity(x, u)), u)
+
+
+def _ring_curve(N: int) -> tuple[np.ndarray, np.ndarray]:
+    t = np.linspace(0.0, 1.0, N)
+    return t, np.stack([np.cos(np.pi / 2 * t), np.sin(np.pi / 2 * t)], axis=-1)
+
+
+def test_the_lagrangian_sketch_gives_the_straight_line(sketches):
+    from motionsketch_cli.solvers.steady import solve_steady
+
+    t, v0 = _ring_curve(40)
+    result = solve_steady(sketches["Ring"](), v0, k=300.0,
+                          lagrangian=sketches["Constant"](np.zeros((2, 2)), np.eye(2)))
+    line = v0[0] + t[:, None] * (v0[-1] - v0[0])
+    assert result.converged
+    np.testing.assert_allclose(result.v, line, atol=1e-12)
+
+
+def test_the_discretisation_sketch_is_the_differences_on_their_matrices(sketches):
+    from motionsketch_cli.solvers.steady import solve_steady
+
+    N = 40
+    t, v0 = _ring_curve(N)
+    h = t[1]
+    D1 = (np.eye(N, k=1) - np.eye(N, k=-1)) / (2 * h)
+    D2 = (np.eye(N, k=1) - 2 * np.eye(N) + np.eye(N, k=-1)) / h**2
+    grid = sketches["DenseDifferences"](t, D1, D2, v0[0], v0[-1])
+    dense = solve_steady(sketches["Ring"](), v0, k=300.0, k_start=30.0, warm_s=0.1, grid=grid)
+    banded = solve_steady(sketches["Ring"](), v0, k=300.0, k_start=30.0, warm_s=0.1)
+    assert dense.converged and banded.converged
+    np.testing.assert_allclose(dense.v, banded.v, atol=1e-12)
+
+
+def test_the_obstacle_sketch_reads_writes_and_has_its_jet(sketches, monkeypatch):
+    import sympy as sp
+
+    from motionsketch_cli.spec import obstacles, sections
+    from motionsketch_cli.spec.yaml import Fields
+
+    Pole = sketches["Pole"]
+    monkeypatch.setitem(obstacles.SHAPES, "pole", Pole)
+    data = {"obstacles": [{"type": "pole", "coords": ["x", "y", "z"], "center": [1, 0],
+                           "radius": 0.5, "margin": 0.1}]}
+    (pole,) = sections.obstacles(Fields(data, {}, "<test>"), ("x", "y", "z"), {})
+    assert isinstance(pole, Pole)
+    y = np.array([[2.0, 0.3, 5.0], [1.1, -0.2, -1.0], [0.2, 0.9, 0.0]])
+    g, grad, hess = pole.jet(y)
+    np.testing.assert_allclose(grad, _differences(lambda p: pole.jet(p)[0], y), atol=1e-8)
+    np.testing.assert_allclose(hess, _differences(lambda p: pole.jet(p)[1], y), atol=1e-6)
+    assert (np.sign(g) == np.sign(pole.distance(y))).all()
+    symbols = sp.symbols("x y z", real=True)
+    expression = pole.g(symbols, sp.Float)
+    assert float(expression.subs(dict(zip(symbols, y[0], strict=True)))) == pytest.approx(g[0])
+    again = obstacles.Obstacle.from_dict(pole.to_dict(), ("x", "y", "z"))
+    assert again.to_dict().keys() == pole.to_dict().keys()
+    for key, value in pole.to_dict().items():
+        np.testing.assert_array_equal(again.to_dict()[key], value)
