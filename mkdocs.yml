@@ -23,6 +23,9 @@ theme:
     - content.code.copy
     - search.suggest
 
+extra_css:
+  - css/extra.css
+
 markdown_extensions:
   - admonition
   - attr_list
