@@ -7,6 +7,7 @@ and says what to install.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 import subprocess
@@ -48,19 +49,28 @@ def documents() -> list[Path]:
     return [README, CONFIG, *pages()]
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def site(tmp_path_factory) -> Path:
-    """The site built once in strict mode (the tests below read its pages)."""
-    out = tmp_path_factory.mktemp("site")
-    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # mkdocs-material's banner, not a warning
-    done = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(CONFIG),
-         "--site-dir", str(out)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
-    output = done.stdout + done.stderr
+    """The site built once a session in strict mode (the tests below read its pages); under
+    pytest-xdist the workers share one build, in the session's common folder."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        shared = tmp_path_factory.getbasetemp().parent
+    else:
+        shared = tmp_path_factory.mktemp("docs")
+    out, log = shared / "site", shared / "site.log"
+    with open(shared / "site.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # the first worker builds, the others wait and read
+        if not log.exists():
+            env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}  # mkdocs-material's banner
+            done = subprocess.run(
+                [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file",
+                 str(CONFIG), "--site-dir", str(out)],
+                cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+            log.write_text(f"{done.returncode}\n{done.stdout}{done.stderr}")
+    code, output = log.read_text().split("\n", 1)
     if "No module named mkdocs" in output:
         pytest.fail("mkdocs is missing: install the test (or docs) extra, pip install -e '.[test]'")
-    assert done.returncode == 0, output
+    assert code == "0", output
     assert "WARNING" not in output, output
     return out
 
