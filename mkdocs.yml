@@ -6,6 +6,12 @@ docs_dir: docs
 # build/ is ignored by git; `mkdocs build` writes the site there
 site_dir: build/site
 strict: true
+# docs/hooks.py fills in the tables made from the code (the solver: keys, the HDF5 layout);
+# it is the build's, not a page of the site
+hooks:
+  - docs/hooks.py
+exclude_docs: |
+  hooks.py
 
 theme:
   name: material
@@ -16,6 +22,9 @@ theme:
     - navigation.top
     - content.code.copy
     - search.suggest
+
+extra_css:
+  - css/extra.css
 
 markdown_extensions:
   - admonition
@@ -39,6 +48,14 @@ plugins:
           options:
             docstring_style: numpy
             show_source: false
+            # each name under its own heading, at the level below the page's sections
+            show_root_heading: true
+            show_root_full_path: true
+            heading_level: 4
+            members_order: source
+            show_signature_annotations: true
+            separate_signature: true
+            show_if_no_docstring: false
 
 validation:
   nav:
