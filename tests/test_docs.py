@@ -382,3 +382,10 @@ def test_the_obstacle_sketch_reads_writes_and_has_its_jet(sketches, monkeypatch)
     assert again.to_dict().keys() == pole.to_dict().keys()
     for key, value in pole.to_dict().items():
         np.testing.assert_array_equal(again.to_dict()[key], value)
+
+
+def test_ci_runs_the_readmes_test_command():
+    run = (ROOT / ".ci" / "run").read_text()
+    commands = [line.strip() for line in run.splitlines()
+                if line.strip() and not line.startswith("#")]
+    assert commands[-1] == TESTS, "CI runs exactly the README's test command"
