@@ -371,3 +371,19 @@ def test_a_cached_load_is_the_uncached_problem(small_arm, tmp_path, monkeypatch)
     np.testing.assert_array_equal(warm.start, cold.start)
     np.testing.assert_array_equal(warm.goal, cold.goal)
     assert resolve_settings(warm) == resolve_settings(cold)
+
+
+def test_the_package_imports_nothing_heavy_until_a_name_is_asked_for():
+    # `import motionsketch_cli` stays a few milliseconds (PEP 562 exports): msketch installs
+    # its signal handlers before numpy and friends load, and a script pays only for what it
+    # uses; the public names still resolve
+    import subprocess
+    import sys
+
+    probe = ("import sys, motionsketch_cli as m; heavy = [x for x in ('numpy', 'scipy', "
+             "'sympy', 'h5py', 'yaml', 'typer') if x in sys.modules]; "
+             "from motionsketch_cli import load_problem, solve, write_result; "
+             "print(heavy, callable(load_problem) and callable(solve) and callable(write_result))")
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                          cwd=ROOT, check=True)
+    assert done.stdout.split() == ["[]", "True"], done.stdout + done.stderr
