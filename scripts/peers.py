@@ -4,7 +4,7 @@
                             [--method rk4 trapezoidal] [--terminal tangent full]
 
 The optimal control problem, for a problem file with state x in R^n and admissible
-fields F_f(x) (n x p, from ``motionsketch_cli.geometry.build_geometry``)::
+fields F_f(x) (n x p, from ``motionsketch_cli.backends.symbolic.geometry.build_geometry``)::
 
     minimise   int_0^1 |u(t)|^2 dt
     subject to xdot = F_f(x) u,  x(0) = start,  x(1) = goal,
@@ -92,10 +92,12 @@ from scipy.integrate import solve_ivp
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from motionsketch_cli import load_problem  # noqa: E402
-from motionsketch_cli.backends.symbolic.geometry import build_geometry  # noqa: E402
+from motionsketch_cli import Problem, load_problem  # noqa: E402
+from motionsketch_cli.backends.symbolic.geometry import Geometry, build_geometry  # noqa: E402
+from motionsketch_cli.spec import sections  # noqa: E402
 from motionsketch_cli.spec.obstacles import BOX_POWER  # noqa: E402
-from motionsketch_cli.spec.problem import Problem  # noqa: E402
+from motionsketch_cli.spec.sketch import Sketch  # noqa: E402
+from motionsketch_cli.spec.yaml import Fields, read_yaml  # noqa: E402
 
 METHODS = ("rk4", "trapezoidal")
 TERMINALS = ("tangent", "full")
@@ -142,10 +144,40 @@ def _to_casadi(ca: Any, x: Sequence[sp.Symbol], M: sp.Matrix, xs: Any) -> Any:
     return out
 
 
-def _sketch_on(problem: Problem, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The sketch and its t-derivative on ``t``, each shape (len(t), n)."""
+def _geometry(problem: Problem) -> Geometry:
+    """The symbolic geometry of a problem file of the symbolic backend (its sections are the
+    problem's ``system``)."""
+    if problem.backend != "symbolic":
+        raise ValueError(f"{problem.source}: a {problem.backend} problem; this peer takes "
+                         "symbolic problem files (a robot's: scripts/peers_robots.py)")
+    return build_geometry(problem.system, problem)
+
+
+def sketch_expressions(problem: Problem) -> tuple[sp.Expr, ...]:
+    """The sketch as sympy expressions in t in [0, 1], one per state (perturb applied), for
+    its exact t-derivative: the :class:`Problem` keeps only its numpy code
+    (:class:`spec.sketch.Sketch`), so the file's ``sketch`` section is read again as the
+    symbolic backend reads it, and checked to give that same code."""
+    system = problem.system
+    data, lines = read_yaml(problem.text, problem.source)
+    default = None
+    if system.mechanics is not None:  # the backend's default sketch of a mechanical system
+        default = sections.consistent_sketch(problem.start, problem.goal,
+                                             system.mechanics.n_q, problem.horizon)
+    exprs = sections.sketch_expressions(Fields(data, lines, problem.source), system.state,
+                                        system.parameters, problem.start, problem.goal,
+                                        problem.horizon, default)
+    if Sketch.from_expressions(exprs) != problem.sketch:
+        raise RuntimeError(f"{problem.source}: the sketch read again differs from the "
+                           "problem's")
+    return exprs
+
+
+def _sketch_on(sketch: Sequence[sp.Expr], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The sketch (:func:`sketch_expressions`) and its t-derivative on ``t``, each shape
+    (len(t), n)."""
     values, rates = [], []
-    for expr in problem.sketch:
+    for expr in sketch:
         ts = [s for s in expr.free_symbols if s.name == "t"]
         tt = ts[0] if ts else sp.Symbol("t", real=True)
         for out, e in ((values, expr), (rates, sp.diff(expr, tt))):
@@ -241,8 +273,10 @@ def terminal_basis(x: Sequence[sp.Symbol], q: Sequence[sp.Expr],
 
 
 def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
-              terminal: str = "tangent") -> dict[str, Any]:
-    """The NLP of the module docstring: solver, bounds, initial guess and unpacking sizes."""
+              terminal: str = "tangent", sketch: Sequence[sp.Expr] | None = None
+              ) -> dict[str, Any]:
+    """The NLP of the module docstring: solver, bounds, initial guess and unpacking sizes.
+    ``sketch``: the problem's :func:`sketch_expressions`, read here if not given."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; expected one of {', '.join(METHODS)}")
     if terminal not in TERMINALS:
@@ -251,7 +285,7 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
     if N < 2:
         raise ValueError(f"N must be at least 2, got {N}")
     ca = _casadi()
-    geo = build_geometry(problem)
+    geo = _geometry(problem)
     n = len(geo.x)
     h = 1.0 / (N - 1)
     t = np.linspace(0.0, 1.0, N)
@@ -304,11 +338,13 @@ def build_nlp(problem: Problem, N: int, method: str = "rk4", *,
     z = ca.vertcat(ca.vec(X), ca.vec(U))
     solver = ca.nlpsol("peer", "ipopt", {"x": z, "f": J, "g": ca.vertcat(*g)}, IPOPT_OPTIONS)
 
-    x0, xt0 = _sketch_on(problem, t)
+    if sketch is None:
+        sketch = sketch_expressions(problem)
+    x0, xt0 = _sketch_on(sketch, t)
     if method == "trapezoidal":
         u0 = _least_squares_controls(Ff_num, x0, xt0)
     else:
-        xm, xtm = _sketch_on(problem, (t[:-1] + t[1:]) / 2)
+        xm, xtm = _sketch_on(sketch, (t[:-1] + t[1:]) / 2)
         u0 = _least_squares_controls(Ff_num, xm, xtm)
     z0 = np.concatenate([x0.ravel(), u0.ravel()])  # X, U column-major = node by node
     return {"solver": solver, "z0": z0, "lbg": np.array(lbg), "ubg": np.array(ubg),
@@ -346,8 +382,11 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
     """
     problem = load_problem(path)
     N = problem.solver.points if N is None else int(N)
+    # read before the build is timed: the file's sketch section parsed again (the Problem
+    # keeps the sketch as numpy code), which the build did not pay when the Problem held it
+    sketch = sketch_expressions(problem)
     begin = time.perf_counter()
-    nlp = build_nlp(problem, N, method, terminal=terminal)
+    nlp = build_nlp(problem, N, method, terminal=terminal, sketch=sketch)
     build_s = time.perf_counter() - begin
     solver = nlp["solver"]
     z, time_s, stats = timed_solves(solver, nlp["z0"], nlp["lbg"], nlp["ubg"], repeats,
@@ -397,6 +436,11 @@ def main() -> None:
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for path in args.problems:
+        backend = load_problem(path).backend
+        if backend != "symbolic":  # a robot's tasks are not symbolic constraints
+            print(f"# {Path(path).name}: a {backend} problem, skipped: "
+                  "scripts/peers_robots.py solves it", flush=True)
+            continue
         for method, terminal, N in itertools.product(args.method, args.terminal, args.N):
             r = solve_collocation(path, N, repeats=args.repeats, method=method,
                                   terminal=terminal)
