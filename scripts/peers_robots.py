@@ -92,7 +92,11 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
     import casadi as ca
 
     problem = load_problem(path)
-    spec = problem.system
+    if problem.backend != "pinocchio" or problem.drifting:
+        raise ValueError(f"{problem.source}: not a kinematic robot problem (this peer takes "
+                         "`robot:` files without `dynamics`; a system with drift: "
+                         "scripts/peers_drift.py)")
+    spec = problem.system  # the Pinocchio backend's RobotSpec
     model = spec.kinematics.model
     N = problem.solver.points if N is None else int(N)
     n, h = problem.n, 1.0 / (N - 1)
@@ -116,15 +120,17 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
     lbg = [0.0] * sum(int(np.prod(e.shape)) for e in g)
     # obstacles: the frames' distance at the interior nodes, as the symbolic peer does
     for o in problem.obstacles:
+        shape = o.shape  # a FrameObstacle: the world shape kept from its frames
         for frame in o.frames:
             p = kin[frame][0]
             if o.type == "box":
-                mid = (o.lower + o.upper) / 2
-                half = (o.upper - o.lower) / 2 + o.margin
+                mid = (shape.lower + shape.upper) / 2
+                half = (shape.upper - shape.lower) / 2 + o.margin
                 gap = sum(((p[i] - mid[i]) / half[i]) ** 8 for i in range(3)) / 3
                 bound = 1.0
             else:
-                gap, bound = ca.sumsqr(p - ca.SX(o.center)), (o.radius + o.margin) ** 2
+                gap = ca.sumsqr(p - ca.SX(shape.center))
+                bound = (shape.radius + o.margin) ** 2
             g.append(ca.vec(ca.Function("gap", [q], [gap]).map(N - 2)(X[:, 1:-1])))
             lbg += [bound] * (N - 2)
     equalities = len(lbg) - (N - 2) * sum(len(o.frames) for o in problem.obstacles)
@@ -140,9 +146,9 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
     z, time_s, stats = timed_solves(solver, z0, lbg, ubg, repeats, between)
     x = z[: n * N].reshape(N, n)
     u = z[n * N:].reshape(N - 1, n)
-    compiled = compile_problem(problem, check=False)
+    ours = compile_problem(problem, check=False)
     for end in (problem.start, problem.goal):  # the SX kinematics are pin's
-        assert np.abs(np.asarray(tasks(end), float).ravel() - compiled.q(end)).max() < 1e-10
+        assert np.abs(np.asarray(tasks(end), float).ravel() - ours.q(end)).max() < 1e-10
     mid = 0.5 * (x[1:] + x[:-1])
     return {
         "problem": problem.name, "N": N, "time_s": time_s,
@@ -150,7 +156,7 @@ def solve_robot(path: str | Path, N: int | None = None, *, repeats: int = 1,
         "status": str(stats["return_status"]), "success": bool(stats["success"]),
         "final_state_error": float(np.linalg.norm(x[-1] - problem.goal)),
         "energy": float(h * np.sum(u * u)),
-        "max_task": float(max(np.abs(compiled.q(x)).max(), np.abs(compiled.q(mid)).max())),
+        "max_task": float(max(np.abs(ours.q(x)).max(), np.abs(ours.q(mid)).max())),
         "min_clearance": (float(min(o.clearance(np.concatenate([x, mid])).min()
                                     for o in problem.obstacles)) if problem.obstacles else None),
         "t": t, "x": x, "u": u,
