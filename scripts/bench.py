@@ -65,27 +65,28 @@ COLD = """
 import json, os, sys, tempfile, time
 os.environ["MSKETCH_CACHE_DIR"] = tempfile.mkdtemp()  # nothing built before this run
 from motionsketch_cli import compile_problem, load_problem
-from motionsketch_cli.geodesic import ChebyshevGrid
+from motionsketch_cli.discretise.chebyshev import ChebyshevGrid
 from motionsketch_cli.lagrangian import lagrangian_for
+from motionsketch_cli.spec.settings import native_options
 from motionsketch_cli.systems import control_system
 problem = load_problem(sys.argv[1])
 begin = time.perf_counter()
-compiled = compile_problem(problem)
-# the native code a first solve builds (native.py): the geodesic terms, the projected
-# system, the Chebyshev grid's Jacobian
-getattr(lagrangian_for(compiled), "native", None)
-getattr(control_system(compiled), "native", None)
-ChebyshevGrid(16, problem.start, problem.goal)
+model = compile_problem(problem)
+# the native code a first solve builds (native/): the geodesic terms, the projected
+# system, the Chebyshev grid's Jacobian (built only where the grid is handed the switches)
+lagrangian_for(model, problem.horizon).native
+getattr(control_system(model, problem.horizon), "native", None)
+ChebyshevGrid(16, problem.start, problem.goal, native_options())
 print(json.dumps(time.perf_counter() - begin))
 """
 
 CACHED = """
 import json, sys, time
 begin = time.perf_counter()
-from motionsketch_cli.cache import load_problem_cached
+from motionsketch_cli.io.cache import load_problem_cached
 imported = time.perf_counter()
-problem, compiled = load_problem_cached(sys.argv[1])
-print(json.dumps([time.perf_counter() - imported, compiled.cached]))
+problem, model = load_problem_cached(sys.argv[1])
+print(json.dumps([time.perf_counter() - imported, model.cached]))
 """
 
 
@@ -99,21 +100,21 @@ def in_fresh_interpreter(code: str, path: str, env: dict | None = None):
 FAST_S, FAST_FACTOR = 0.05, 4
 
 
-def timed_solve(problem, compiled, **options):
+def timed_solve(problem, model, **options):
     """One solve: (the Solution, the whole solve() call's time)."""
     begin = time.perf_counter()
-    solution = solve(problem, compiled=compiled, **options)
+    solution = solve(problem, model=model, **options)
     return solution, time.perf_counter() - begin
 
 
-def timed_solves(problem, compiled, runs: int, **options):
+def timed_solves(problem, model, runs: int, **options):
     """(median wall_time_s, median time of the whole solve() call, the first solution)."""
-    first, whole = timed_solve(problem, compiled, **options)
+    first, whole = timed_solve(problem, model, **options)
     inner, outer = [first.wall_time_s], [whole]
     if first.wall_time_s < 5.0:
         runs = runs * FAST_FACTOR if first.wall_time_s < FAST_S else runs
         for _ in range(runs - 1):
-            solution, whole = timed_solve(problem, compiled, **options)
+            solution, whole = timed_solve(problem, model, **options)
             inner.append(solution.wall_time_s)
             outer.append(whole)
     return statistics.median(inner), statistics.median(outer), first
@@ -123,7 +124,7 @@ def timed_solves(problem, compiled, runs: int, **options):
 BLOCK = 5
 
 
-def solve_into(times: list, problem, compiled, block: int = BLOCK, **options):
+def solve_into(times: list, problem, model, block: int = BLOCK, **options):
     """The call :func:`peers.timed_solves` makes before each of CasADi's solves: before
     every ``block``-th, ``block`` solves of ours, each appending (``wall_time_s``, the whole
     ``solve()``'s time) to ``times``."""
@@ -133,7 +134,7 @@ def solve_into(times: list, problem, compiled, block: int = BLOCK, **options):
         if next(calls) % block:
             return
         for _ in range(block):
-            solution, whole = timed_solve(problem, compiled, **options)
+            solution, whole = timed_solve(problem, model, **options)
             times.append((solution.wall_time_s, whole))
     return between
 
@@ -175,27 +176,27 @@ def main() -> None:
             in_fresh_interpreter(CACHED, path, env)  # fills the cache
             cached = statistics.median(in_fresh_interpreter(CACHED, path, env)[0]
                                        for _ in range(3))
-            compiled = compile_problem(problem)
+            model = compile_problem(problem)
             for N in args.N:
-                flow_s, _, flow = timed_solves(problem, compiled, args.runs, points=N,
+                flow_s, _, flow = timed_solves(problem, model, args.runs, points=N,
                                                method="flow")
-                diff_s, _, diff = timed_solves(problem, compiled, args.runs, points=N,
+                diff_s, _, diff = timed_solves(problem, model, args.runs, points=N,
                                                method="steady", discretisation="differences")
                 chebyshev = dict(points=N, method="steady", discretisation="chebyshev")
                 peer = None
                 if not have_peers:
-                    cheb_s, whole_s, cheb = timed_solves(problem, compiled, args.runs,
+                    cheb_s, whole_s, cheb = timed_solves(problem, model, args.runs,
                                                          **chebyshev)
                 else:
                     # CasADi's solves alternate with as many of ours, in blocks: both medians
                     # come from the same stretch of this shared machine's time (the first
                     # solve, the plan reported, pays the one-time costs; the second says
                     # whether the solve is fast, as in timed_solves)
-                    cheb, _ = timed_solve(problem, compiled, **chebyshev)
-                    fast = timed_solve(problem, compiled, **chebyshev)[0].wall_time_s < FAST_S
+                    cheb, _ = timed_solve(problem, model, **chebyshev)
+                    fast = timed_solve(problem, model, **chebyshev)[0].wall_time_s < FAST_S
                     repeats = args.runs * (FAST_FACTOR if fast else 1)
                     ours = []
-                    between = solve_into(ours, problem, compiled, **chebyshev)
+                    between = solve_into(ours, problem, model, **chebyshev)
                     if problem.backend == "pinocchio":  # forward kinematics in SX, tasks at nodes
                         import peers_robots
 
