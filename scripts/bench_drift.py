@@ -48,7 +48,7 @@ def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
         problem = load_problem(ROOT / "problems" / f"{name}.yaml")
         model = compile_problem(problem)
         for N in Ns or [problem.solver.points]:
-            solutions = [solve(problem, compiled=model, points=N) for _ in range(runs)]
+            solutions = [solve(problem, model=model, points=N) for _ in range(runs)]
             ours = statistics.median(s.wall_time_s for s in solutions)
             s = solutions[0]
             pure, corrected = s.controls.errors, s.corrected.errors if s.corrected else None

@@ -55,12 +55,12 @@ def main() -> None:
     print("|" + "---|" * len(header))
     for path in map(Path, args.problems):
         cases = {form: with_form(path, form) for form in ("seed", "projector")}
-        compiled = {form: compile_problem(p) for form, p in cases.items()}
+        models = {form: compile_problem(p) for form, p in cases.items()}
         times: dict[str, list[float]] = {form: [] for form in cases}
         last = {}
         for _ in range(args.runs):
             for form, problem in cases.items():
-                last[form] = solve(problem, compiled=compiled[form], points=args.N,
+                last[form] = solve(problem, model=models[form], points=args.N,
                                    method="steady")
                 times[form].append(last[form].wall_time_s)
         t = {form: statistics.median(v) for form, v in times.items()}

@@ -70,15 +70,15 @@ from motionsketch_cli import compile_problem, problem_from_text, solve
 L, runs, with_solves = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "solve"
 problem = problem_from_text(arm_chain_yaml(L), f"arm_chain_{L}.yaml")
 begin = time.perf_counter()
-compiled = compile_problem(problem)
+model = compile_problem(problem)
 out = {"compile_s": time.perf_counter() - begin,
-       "cached": bool(getattr(compiled, "cached", False)), "n": compiled.n, "p": compiled.p}
+       "cached": model.cached, "n": model.n, "p": model.p}
 if with_solves:
     for method, correct in (("steady", True), ("flow", False)):
         solver, call = [], []
         for _ in range(runs):
             begin = time.perf_counter()
-            s = solve(problem, compiled=compiled, method=method, correct=correct)
+            s = solve(problem, model=model, method=method, correct=correct)
             call.append(time.perf_counter() - begin)
             solver.append(s.wall_time_s)
         e = s.controls.errors.final_state_error
@@ -166,14 +166,14 @@ def table_points(paths: list[Path], points: list[int], runs: int) -> list[str]:
     notes = []
     for path in paths:
         problem = load_problem(path)
-        compiled = compile_problem(problem)
+        model = compile_problem(problem)
         for method in ("flow", "steady"):
             solver, call, last = {}, {}, None
             for N in points:
                 times, walls = [], []
                 for _ in range(runs):
                     begin = time.perf_counter()
-                    last = solve(problem, compiled=compiled, points=N, method=method,
+                    last = solve(problem, model=model, points=N, method=method,
                                  correct=False)
                     walls.append(time.perf_counter() - begin)
                     times.append(last.wall_time_s)
@@ -218,12 +218,12 @@ def table_urdf(links: list[int], runs: int) -> None:
             path.write_text(arm_chain_robot_yaml(L, urdf.name))
             begin = time.perf_counter()
             problem = load_problem(path)
-            compiled = compile_problem(problem)
+            model = compile_problem(problem)
             load_s = time.perf_counter() - begin
             inner, outer, s = [], [], None
             for _ in range(runs):
                 begin = time.perf_counter()
-                s = solve(problem, compiled=compiled)
+                s = solve(problem, model=model)
                 outer.append(time.perf_counter() - begin)
                 inner.append(s.wall_time_s)
             landed = s.corrected.errors if s.corrected else None

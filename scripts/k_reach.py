@@ -3,11 +3,11 @@
     python scripts/k_reach.py [--N 250] [--k 100 300 ... 100000]
                               [--discretisation chebyshev differences] [problems...]
 
-Second-order central differences (``geodesic.Grid``) on N points: the first-derivative
-terms of the steady equation grow like k, so once the cell Peclet number k h passes a
-few units the discrete equation loses its smooth solutions and continuation in k
+Second-order central differences (``discretise.differences.Grid``) on N points: the
+first-derivative terms of the steady equation grow like k, so once the cell Peclet number
+k h passes a few units the discrete equation loses its smooth solutions and continuation in k
 stalls (the flow diverges or crawls there as well).  Chebyshev collocation
-(``geodesic.ChebyshevGrid``, adaptive nodes) has no such limit: the plan's
+(``discretise.chebyshev.ChebyshevGrid``, adaptive nodes) has no such limit: the plan's
 coefficients decay at the same rate at every k (issue 10), and the pure controls'
 final-state error keeps falling like 1/k -- ``k * err`` stays put.
 
@@ -48,10 +48,10 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for path in args.problems:
         problem = load_problem(path)
-        compiled = compile_problem(problem)
+        model = compile_problem(problem)
         for discretisation in args.discretisation:
             for k in args.k:
-                s = solve(problem, compiled=compiled, method="steady", points=args.N, k=k,
+                s = solve(problem, model=model, method="steady", points=args.N, k=k,
                           discretisation=discretisation)
                 corrected = (s.corrected.errors.final_state_error if s.corrected
                              else float("nan"))
