@@ -46,9 +46,13 @@ from pathlib import Path
 
 import numpy as np
 
-from motionsketch_cli import load_problem, solve
-
 ROOT = Path(__file__).resolve().parent.parent
+# this tree's package (as the other scripts), not whichever one is installed: the --spread
+# workers are this file run again, and they must solve with the code whose numbers are kept
+sys.path.insert(0, str(ROOT))
+
+from motionsketch_cli import load_problem, solve  # noqa: E402
+
 DATA = ROOT / "tests" / "data"
 NUMBERS = DATA / "reference_numbers.json"
 TOLERANCES = DATA / "reference_tolerances.json"
