@@ -3,8 +3,9 @@
     python scripts/peers.py [problems/*.yaml] [--N 100 250 1000] [--repeats 5]
                             [--method rk4 trapezoidal] [--terminal tangent full]
 
-The optimal control problem, for a problem file with state x in R^n and admissible
-fields F_f(x) (n x p, from ``motionsketch_cli.backends.symbolic.geometry.build_geometry``)::
+The optimal control problem, for a symbolic problem file with state x in R^n and admissible
+fields F_f(x) (n x p, from ``motionsketch_cli.backends.symbolic.geometry.build_geometry``;
+robot files are skipped, their peer is ``scripts/peers_robots.py``)::
 
     minimise   int_0^1 |u(t)|^2 dt
     subject to xdot = F_f(x) u,  x(0) = start,  x(1) = goal,
