@@ -7,13 +7,15 @@ also in the code it runs in fresh interpreters (``bench.py``'s cold and cached c
 ``bench_scale.py``'s child) -- exists; the peers' reading of a problem works, and their NLPs
 build where CasADi is installed (the ``peers`` extra, not the ``test`` one).  Marked slow:
 each script run end to end with its smallest arguments (:data:`QUICK`), what the scripts'
-own docstrings show scaled down.
+own docstrings show scaled down (the three that take a minute even so, :data:`HEAVY`, only
+with ``MSKETCH_SCRIPTS=all``).
 """
 
 from __future__ import annotations
 
 import ast
 import importlib
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -28,6 +30,10 @@ PROBLEMS = ROOT / "problems"
 
 #: The scripts that need CasADi to run (they import without it).
 CASADI = ("peers", "peers_drift", "peers_robots")
+#: The scripts whose smallest run still takes a minute (cold compiles in fresh interpreters,
+#: a Dask cluster interrupted and resumed): run end to end only with MSKETCH_SCRIPTS=all
+#: (before publishing a table); the fast tests above check what they import, in every run.
+HEAVY = ("bench", "bench_scale", "bench_sweep")
 
 #: Each script's smallest run: arguments after ``python scripts/NAME.py`` ({tmp}: a fresh
 #: folder).  A new script needs an entry here (test_every_script_has_a_smoke_run).
@@ -153,6 +159,8 @@ def test_the_peers_build_their_nlps():
 def test_the_script_runs_with_its_smallest_arguments(name, tmp_path):
     if name in CASADI:
         pytest.importorskip("casadi")
+    if name in HEAVY and os.environ.get("MSKETCH_SCRIPTS") != "all":
+        pytest.skip("a minute's run: MSKETCH_SCRIPTS=all runs it")
     args = [a.replace("{tmp}", str(tmp_path)) for a in QUICK[name]]
     done = subprocess.run([sys.executable, str(SCRIPTS_DIR / f"{name}.py"), *args],
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
