@@ -15,8 +15,8 @@ import pytest
 from motionsketch_cli import load_problem
 from motionsketch_cli.model.base import Model, second_by_differences
 
-from .conftest import PROBLEMS
-from .helpers import build
+from ..conftest import PROBLEMS
+from ..helpers import build
 
 NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
 K = 300.0
