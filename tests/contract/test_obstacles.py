@@ -27,6 +27,7 @@ import json
 
 import numpy as np
 import pytest
+import yaml
 
 from motionsketch_cli.spec import sections
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle, Obstacle
@@ -47,6 +48,9 @@ EXAMPLES = {
             "margin: 0.02}"],
 }
 CASES = [(kind, i) for kind in sorted(SHAPES) for i in range(len(EXAMPLES.get(kind, ())))]
+#: Those in the world's x, y, z (what a robot keeps from its frames).
+WORLD = [(kind, i) for kind, i in CASES
+         if yaml.safe_load(EXAMPLES[kind][i])["coords"] == ["x", "y", "z"]]
 #: Central differences' step: g is a polynomial of size ~1 here (the box's of degree 8), so
 #: their error is rounding (eps / H ~ 2e-10) and truncation (H^2 |g'''| ~ 1e-9): below RTOL.
 H = 1e-6
@@ -106,6 +110,12 @@ def example(request):
     return kind, EXAMPLES[kind][i], parse(EXAMPLES[kind][i])
 
 
+@pytest.fixture(params=WORLD, ids=[f"{kind}-{i}" for kind, i in WORLD])
+def world(request):
+    kind, i = request.param
+    return kind, EXAMPLES[kind][i], parse(EXAMPLES[kind][i])
+
+
 @pytest.mark.parametrize("kind", sorted(SHAPES))
 def test_every_shape_has_examples(kind):
     assert EXAMPLES.get(kind), f"add a problem file's item of the {kind} to EXAMPLES"
@@ -115,8 +125,7 @@ def test_every_shape_has_examples(kind):
 def test_robot_shapes_have_3d_examples():
     from motionsketch_cli.backends.pinocchio.spec import ROBOT_SHAPES
 
-    for kind in ROBOT_SHAPES:
-        assert any(len(parse(text).coords) == 3 for text in EXAMPLES[kind])
+    assert set(ROBOT_SHAPES) <= {kind for kind, _ in WORLD}
 
 
 def test_parse(example):
@@ -226,10 +235,9 @@ def test_outline(example):
             np.testing.assert_allclose(obstacle.distance(y), -m, atol=1e-12)
 
 
-def test_edges_in_3d(example):
-    _, _, obstacle = example
-    if len(obstacle.coords) != 3:
-        return
+def test_edges_in_3d(world):
+    _, _, obstacle = world
+    assert obstacle.coord_names == ("x", "y", "z")
     edges = obstacle.edges()
     assert edges
     for line in edges:
@@ -239,12 +247,11 @@ def test_edges_in_3d(example):
         np.testing.assert_allclose(obstacle.distance(line), 0.0, atol=1e-12)
 
 
-def test_frame_obstacle(example):
+def test_frame_obstacle(world):
     """A robot's obstacle in the world's x, y, z, kept from two frames whose positions are
     affine in the joints here (the clearance is the least over them)."""
-    _, _, shape = example
-    if shape.coord_names != ("x", "y", "z"):
-        return
+    _, _, shape = world
+    assert shape.coords == (0, 1, 2)
     rng = np.random.default_rng(3)
     A, c = rng.standard_normal((2, 3, 2)) * 0.3, rng.standard_normal((2, 3)) * 0.1
 

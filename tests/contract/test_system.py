@@ -86,12 +86,16 @@ def loaded():
     return get
 
 
-@pytest.fixture(scope="module", params=sorted(CASES))
-def case(request, loaded):
-    name, horizon, native = CASES[request.param]
+def case_of(loaded, case: str) -> tuple:
+    name, horizon, native = CASES[case]
     problem, model = loaded(name, native)
     horizon = problem.horizon if horizon is None else horizon
     return problem, model, control_system(model, horizon), horizon
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def case(request, loaded):
+    return case_of(loaded, request.param)
 
 
 def points(problem, n: int, M: int = 6, seed: int = 0) -> np.ndarray:
@@ -184,9 +188,11 @@ def test_controls_invert_velocity(case):
         assert np.abs(back - u).max() > 1e-3
 
 
-def test_over_a_horizon_time_is_scaled(case):
+@pytest.mark.parametrize("name", [name for name in sorted(CASES) if CASES[name][1]])
+def test_over_a_horizon_time_is_scaled(loaded, name):
     """dx/ds = T f(x, u) in s = t/T: the controls of a velocity in s are those of v_s / T."""
-    problem, model, system, horizon = case
+    problem, model, system, horizon = case_of(loaded, name)
+    assert horizon != 1.0
     base = control_system(model, 1.0)
     x = points(problem, system.n, seed=8)
     u = controls_at(system, len(x), seed=9)
