@@ -96,9 +96,9 @@ RTOL = 1e-6
 #: L is quadratic in p and R affine in a: central differences in them are exact for any
 #: step (up to rounding); one of size ~1 keeps the rounding smallest.
 HP = 1.0
-#: The same numbers by other sums (C against numpy, an identity in k): a few hundred ulps
-#: of the largest term.
-ROUNDING = 1e-11
+#: The same numbers by other sums (C against numpy, an identity in k): a few thousand ulps
+#: of the largest term, room for reordered sums of terms that cancel.
+ROUNDING = 1e-12
 
 
 def action(lagrangian):
