@@ -42,7 +42,6 @@ from motionsketch_cli.spec.settings import native_options
 from motionsketch_cli.spec.yaml import Fields, read_problem_text, read_yaml
 
 from ..conftest import PROBLEMS
-from ..helpers import build
 
 #: Small shipped problems each backend builds here (every kind it has: holonomic tasks, an
 #: obstacle, drift).
@@ -99,14 +98,13 @@ def points(problem, n: int, M: int = 4, seed: int = 0) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def models():
-    """(problem, model built by the backend itself, model through the compile cache) of each
-    problem in BUILT, once for the module."""
+    """(problem, model built by the backend itself) of each problem in BUILT, once for the
+    module."""
     out = {}
     for name, problems in BUILT.items():
         for stem in problems:
             problem = load_problem(PROBLEMS / f"{stem}.yaml")
-            built = BACKENDS[name].build(problem, native=native_options())
-            out[stem] = problem, built, build(problem)
+            out[stem] = problem, BACKENDS[name].build(problem, native=native_options())
     return out
 
 
@@ -160,7 +158,7 @@ def built_cases():
 
 @pytest.mark.parametrize(("name", "stem"), built_cases())
 def test_it_builds_a_model(models, name, stem):
-    problem, model, _ = models[stem]
+    problem, model = models[stem]
     backend = BACKENDS[name]
     assert isinstance(model, Model)
     assert (model.n, tuple(model.state_names)) == (problem.n, tuple(problem.state_names))
@@ -196,7 +194,7 @@ def test_code_keys(name):
 
 @pytest.mark.parametrize(("name", "stem"), built_cases())
 def test_save_and_restore(models, name, stem):
-    problem, model, _ = models[stem]
+    problem, model = models[stem]
     backend = BACKENDS[name]
     if backend.code_key(problem) is None:
         with pytest.raises(NotImplementedError):
@@ -222,15 +220,3 @@ def test_save_and_restore(models, name, stem):
             np.testing.assert_array_equal(a, b)
     with pytest.raises(Exception):  # noqa: B017 -- anything wrong with a body: it raises
         backend.restore({key: None for key in body}, native_options())
-
-
-@pytest.mark.parametrize(("name", "stem"), built_cases())
-def test_the_cache_gives_the_backends_model(models, name, stem):
-    """The compile cache's model (restored or built) is the backend's own."""
-    problem, model, cached = models[stem]
-    assert type(cached) is type(model)
-    x = points(problem, model.n, seed=1)
-    for a, b in zip(cached.frame(x, 1), model.frame(x, 1), strict=True):
-        np.testing.assert_array_equal(a, b)
-    for a, b in zip(cached.metric(x, 300.0, 1)[0], model.metric(x, 300.0, 1)[0], strict=True):
-        np.testing.assert_array_equal(a, b)

@@ -53,7 +53,7 @@ GRIDS = {
 #: The highest polynomial degree in t each differentiates exactly (v_t and v_tt), for N.
 EXACT = {Grid: lambda N: 2, ChebyshevGrid: lambda N: N - 1}
 #: One problem per Lagrangian: geodesic (C terms), projector form (C table), drift.
-PROBLEM_NAMES = ("unicycle_parallel_park", "three_link_rail", "double_integrator")
+PROBLEM_NAMES = ("two_link_vertical", "three_link_rail", "double_integrator")
 N = 9
 K = 300.0
 #: Central differences' step; R's terms are of size |G| |v| / h^2 and J's |G| / h^2, so the
@@ -215,7 +215,7 @@ def test_the_contract_catches_a_wrong_assembly(lagrangians):
         def factorise(self, Rx, Rp, G, shift):
             return super().factorise(Rx, -Rp, G, shift)
 
-    problem, lag = lagrangians["unicycle_parallel_park"]
+    problem, lag = lagrangians["two_link_vertical"]
     grid = Flipped(N, problem.start, problem.goal)
     y = unknowns(problem, grid)
     A = fd_jacobian(lambda z: residual(lag, *grid.points(z), K).ravel(), y, eps=EPS)

@@ -71,8 +71,8 @@ ACTIONS = {Riemannian: energy, ProjectorRiemannian: energy, Drifted: drifted_ene
 CASES = {
     "two_link_vertical": ("two_link_vertical", True, None),  # Riemannian, C terms
     "two_link_vertical-numpy": ("two_link_vertical", False, None),
-    "unicycle_parallel_park": ("unicycle_parallel_park", True, None),  # non-holonomic
-    "unicycle_obstacle": ("unicycle_obstacle", True, None),  # C terms x the barrier factor
+    "unicycle_obstacle": ("unicycle_obstacle", True, None),  # non-holonomic, C terms x the
+    # barrier factor
     "unicycle_obstacle-numpy": ("unicycle_obstacle", False, None),
     "three_link_rail": ("three_link_rail", True, None),  # ProjectorRiemannian, C table
     "three_link_rail-numpy": ("three_link_rail", False, None),

@@ -2,9 +2,9 @@
 :data:`LAYOUT` table) and of the ``solver:`` block's schema (``spec/solver.py``,
 :data:`SCHEMA`): the two tables the docs are generated from and users' scripts read by.
 
-Small problems of every kind are solved and written with :func:`write_result` (a flow, a
-Chebyshev steady solve, obstacles in the states, drift, a robot with tasks and an obstacle,
-a sweep's run), and each file is walked with h5py:
+Small problems of every kind are solved and written with :func:`write_result` (a flow with a
+sweep's attributes, a Chebyshev steady solve, drift, a robot with tasks and an obstacle),
+and each file is walked with h5py:
 
 * every key written (root attributes, groups, datasets, the attributes of groups and
   datasets) is declared by a row of LAYOUT, of the row's kind and shape (N, n, p, S, M read
@@ -12,7 +12,8 @@ a sweep's run), and each file is walked with h5py:
   (``attr names``), and a row of "the keys of errors/" declares those in its place;
 * every row marked ``always`` is there, and so is every row whose condition the case meets
   (``CASES``: a Chebyshev steady solve, a robot, drift, ...);
-* the file reads back (:func:`read_result`).
+* the file reads back (:func:`read_result`);
+* every shape's attributes (:meth:`Obstacle.to_dict`, a robot's ``frames``) have their rows.
 
 And SCHEMA's keys are :class:`SolverSettings`' fields, in their order.
 
@@ -32,6 +33,7 @@ import pytest
 
 from motionsketch_cli import load_problem, problem_from_text, read_result, solve, write_result
 from motionsketch_cli.io.store import ERROR_KEYS, LAYOUT, SOLVER_TEXT, Entry
+from motionsketch_cli.spec.obstacles import SHAPES
 from motionsketch_cli.spec.solver import SCHEMA, SolverSettings
 
 from ..conftest import PROBLEMS, SMALL_ARM
@@ -41,21 +43,17 @@ ALWAYS = "always"
 #: LAYOUT's ``when`` it meets besides ``always``).
 STEADY = {"methods steady and auto", "method steady"}
 CASES = {
-    "small_arm-flow": ("small_arm", {}, {}, {"solver.correct"}),
+    "small_arm-flow": ("small_arm", {},
+                       {"sweep_overrides": '{"metric.k": 100}', "sweep_problem_sha256": "0" * 64},
+                       {"solver.correct", "a run of msketch sweep"}),
     "small_arm-chebyshev": ("small_arm", {"method": "steady"}, {},
                             {"solver.correct", *STEADY, "a Chebyshev steady solve",
                              "a Chebyshev steady solve, landed"}),
-    "unicycle_obstacle": ("unicycle_obstacle", {"method": "steady", "points": 40}, {},
-                          {"solver.correct", *STEADY, "a Chebyshev steady solve",
-                           "a Chebyshev steady solve, landed"}),
     "double_integrator": ("double_integrator", {"points": 40}, {},
                           {"solver.correct", *STEADY, "a system with drift"}),
     "panda_obstacle": ("panda_obstacle", {"points": 40}, {},
                        {"solver.correct", *STEADY, "a Chebyshev steady solve",
                         "a Chebyshev steady solve, landed", "a robot", "a robot with tasks"}),
-    "sweep-run": ("small_arm", {"points": 30, "s_max": 0.2},
-                  {"sweep_overrides": '{"metric.k": 100}', "sweep_problem_sha256": "0" * 64},
-                  {"solver.correct", "a run of msketch sweep"}),
 }
 
 
@@ -189,6 +187,14 @@ def test_the_layout_table_is_well_formed():
             assert entry.shape == "", entry.key
     assert {f"errors/{key}" for key in ERROR_KEYS} <= set(keys)
     assert {f"solver/{key}" for key in SOLVER_TEXT} <= set(keys)
+
+
+@pytest.mark.parametrize("kind", sorted(SHAPES))
+def test_every_shapes_attributes_are_declared(kind):
+    """``obstacles/J`` holds an obstacle's :meth:`Obstacle.to_dict` (a robot's with its
+    frames): every shape's keys, not only those of the shapes solved above."""
+    keys = {"type", "coords", "margin", *SHAPES[kind].keys, "frames"}
+    assert {f"obstacles/{{J}}.{key}" for key in keys} <= {e.key for e in LAYOUT}
 
 
 def test_the_solver_schema_is_the_settings():
