@@ -43,7 +43,7 @@ BOX_POWER = 8
 OUTLINE_POINTS = 97
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Obstacle(ABC):
     """One obstacle in the state coordinates ``coords`` (indices) named ``coord_names``.
 
@@ -66,6 +66,23 @@ class Obstacle(ABC):
     def type(self) -> str:
         """The shape's kind (``circle``, ``sphere``, ``box``): the result file's ``type``."""
         return self.kind
+
+    def _identity(self) -> tuple:
+        """What makes two obstacles equal: the shape, its coordinates, its margin and its
+        numbers as plain floats (the generated ``__eq__`` would compare arrays with ``==``,
+        whose truth value is ambiguous)."""
+        numbers = tuple((key, tuple(np.ravel(value).tolist()))
+                        for key, value in sorted(self.numbers().items()))
+        return (self.kind, tuple(self.coords), tuple(self.coord_names), float(self.margin),
+                numbers)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Obstacle):
+            return NotImplemented
+        return self._identity() == other._identity()
+
+    def __hash__(self) -> int:
+        return hash(self._identity())
 
     @property
     def label(self) -> str:
@@ -141,7 +158,7 @@ def _nums(values: np.ndarray) -> str:
     return ", ".join(f"{a:g}" for a in values)
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Sphere(Obstacle):
     """A ball of radius ``radius`` about ``center`` in any number of coordinates."""
 
@@ -202,7 +219,7 @@ class Sphere(Obstacle):
                 "radius": float(numbers["radius"])}
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Circle(Sphere):
     """A disc in two coordinates (a :class:`Sphere` in the plane)."""
 
@@ -216,7 +233,7 @@ class Circle(Sphere):
         return super().parse(item, path, d, vector, scalar, error)
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class Box(Obstacle):
     """An axis-aligned box from ``lower`` to ``upper``."""
 

@@ -22,6 +22,7 @@ each example:
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -150,13 +151,18 @@ def test_round_trips(example):
     same(parse(json.dumps(plain(values))), obstacle)
 
 
-@pytest.mark.xfail(strict=True, raises=ValueError, reason=(
-    "Obstacle's generated __eq__ compares its numpy fields with ==, whose truth value is "
-    "ambiguous: equal obstacles holding distinct arrays raise instead of comparing equal "
-    "(from_dict(to_dict()) compares equal only because np.asarray returns the same array)"))
-def test_equal_obstacles_compare_equal():
-    obstacle = parse(EXAMPLES["circle"][0])
-    assert Obstacle.from_dict(plain(obstacle.to_dict()), STATE) == obstacle
+@pytest.mark.parametrize("kind", sorted(SHAPES))
+def test_equal_obstacles_compare_equal_and_hash_alike(kind):
+    # equal numbers in distinct arrays (a result file's round trip): equal, one hash; another
+    # number or margin: not equal
+    obstacle = parse(EXAMPLES[kind][0])
+    again = Obstacle.from_dict(plain(obstacle.to_dict()), STATE)
+    assert again == obstacle and hash(again) == hash(obstacle) and len({again, obstacle}) == 1
+    assert dataclasses.replace(obstacle, margin=obstacle.margin + 0.5) != obstacle
+    key = type(obstacle).keys[0]
+    moved = {**plain(obstacle.to_dict())}
+    moved[key] = (np.asarray(moved[key], dtype=float) + 0.25).tolist()
+    assert Obstacle.from_dict(moved, STATE) != obstacle
 
 
 def test_barrier_sign_agrees_with_clearance(example):
