@@ -23,6 +23,19 @@ def _drifting(path: Path) -> bool:
 DRIFTLESS = sorted(p for p in PROBLEMS.glob("*.yaml") if not _drifting(p))
 DRIFTING = sorted(p for p in PROBLEMS.glob("*.yaml") if _drifting(p))
 
+#: The shipped problems whose symbolic compile takes seconds (the size of their metrics, not
+#: another code path: the cheaper problems use the same sections, forms and mechanics):
+#: a test that runs over every shipped problem leaves them to the slow runs.
+COSTLY_TO_COMPILE = ("cart_pole", "double_pendulum", "planar_quadrotor", "two_link_circular")
+
+
+def slow_if_costly(names) -> list:
+    """``names`` (problem names, or their files) as pytest params, those of
+    :data:`COSTLY_TO_COMPILE` marked slow."""
+    return [pytest.param(name, marks=pytest.mark.slow)
+            if getattr(name, "stem", name) in COSTLY_TO_COMPILE else name for name in names]
+
+
 #: A two-link benchmark small enough to solve in well under a second.
 SMALL_ARM = """\
 name: small_arm

@@ -9,6 +9,8 @@ geometrically with the nodes.
 
 from __future__ import annotations
 
+import functools
+
 import h5py
 import numpy as np
 import pytest
@@ -155,13 +157,19 @@ class _Counted(ControlSystem):
         return self.system.linearised(x, u)
 
 
+@functools.cache
+def _plan_on(name: str, nodes: int):
+    """The problem, its model and its Chebyshev plan on ``nodes`` nodes (solved once)."""
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    model = build(problem)
+    return problem, model, solve(problem, model=model, method="steady", nodes=nodes).spectral
+
+
 def _counted_landing(name: str, nodes: int):
     from motionsketch_cli.controls.landing_nodes import land_on_nodes
     from motionsketch_cli.systems import control_system
 
-    problem = load_problem(PROBLEMS / f"{name}.yaml")
-    model = build(problem)
-    plan = solve(problem, model=model, method="steady", nodes=nodes).spectral
+    problem, model, plan = _plan_on(name, nodes)
     counted = _Counted(control_system(model, problem.horizon))
     u = counted.controls(plan.v, plan.velocity.values)
     landed = land_on_nodes(counted, plan.M, u, start=plan.v[0], goal=plan.v[-1], v=plan.v)
@@ -186,7 +194,7 @@ def test_the_landing_linearises_once_then_takes_chord_steps():
 def test_full_landing_steps_after_a_poor_gain_and_where_the_gramian_drops_normals(
         monkeypatch):
     """Brockett with CHORD_GAIN raised above its chord steps' gains: every step after a poor
-    gain linearises again; two_link_circular (holonomic: its Gramian drops the constraints'
+    gain linearises again; two_link_vertical (holonomic: its Gramian drops the constraints'
     normals) takes full steps only."""
     from motionsketch_cli.controls import landing_nodes
 
@@ -196,7 +204,7 @@ def test_full_landing_steps_after_a_poor_gain_and_where_the_gramian_drops_normal
     monkeypatch.setattr(landing_nodes, "CHORD_GAIN", float(gains[1:].min()) * 2)
     again, calls = _counted_landing("brockett", 16)
     assert calls.count("linearised") > 1 and again.converged
-    landed, calls = _counted_landing("two_link_circular", 16)
+    landed, calls = _counted_landing("two_link_vertical", 16)
     assert landed.converged and calls == ["linearised"] + ["velocity", "linearised"] * (
         landed.iterations - 1) + ["velocity"]
 

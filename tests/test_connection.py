@@ -18,7 +18,7 @@ from motionsketch_cli import compile_problem, load_problem, problem_from_text
 from motionsketch_cli.backends.symbolic import geometry
 from motionsketch_cli.model import connection
 
-from .conftest import DRIFTLESS
+from .conftest import DRIFTLESS, slow_if_costly
 from .helpers import build
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
@@ -34,7 +34,7 @@ K = 300.0
 SQUARE = [p for p in PROBLEM_FILES if load_problem(p).form != "projector"]
 
 
-@pytest.fixture(scope="module", params=SQUARE, ids=lambda p: p.stem)
+@pytest.fixture(scope="module", params=slow_if_costly(SQUARE), ids=lambda p: p.stem)
 def case(request):
     problem = load_problem(request.param)
     return problem, build(problem)

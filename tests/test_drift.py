@@ -37,7 +37,7 @@ from motionsketch_cli.load import problem_from_text
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import Affine, OverHorizon, control_system
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, slow_if_costly
 from .helpers import build
 
 DRIFT_PROBLEMS = ("double_integrator", "dynamic_unicycle", "cart_pole", "double_pendulum",
@@ -105,7 +105,7 @@ def energy_metric(model, x: np.ndarray, k: float) -> np.ndarray:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_drifted_jacobians_against_finite_differences(shipped_model, name):
     problem, model = shipped_model(name)
     assert model.has_drift
@@ -135,7 +135,7 @@ def test_drifted_jacobians_against_finite_differences(shipped_model, name):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_drifted_residual_is_half_the_euler_lagrange_expression(shipped_model, name):
     # L(x, p) = w^T G w, w = p - T f0(x), built here from the metric and the drift alone;
     # along a curve with x' = p, x'' = a: (1/2)(d/dt dL/dp - dL/dx)
@@ -164,7 +164,7 @@ def test_drifted_residual_is_half_the_euler_lagrange_expression(shipped_model, n
     close(residual(lagrangian_for(model, problem.horizon), x, p, a, K), expected, 1e-6)
 
 
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_energy_metric_and_the_action_of_the_inputs(shipped_model, name):
     # G = F^-T D F^-1 with F = [F_c F_d] (the mechanical form's blockdiag(k I, M W M) is
     # this too); a velocity beside the drift that the inputs make, w = F_d u, costs |u|^2
@@ -258,7 +258,7 @@ def test_zero_drift_solves_like_the_driftless_problem(brockett_pair):
 # --------------------------------------------------------------------------- jets, systems
 
 
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_drift_jet_against_finite_differences(shipped_model, name):
     problem, model = shipped_model(name)
     x = near_sketch(problem, model, M=5, seed=7)
@@ -281,7 +281,7 @@ def test_drift_jet_against_finite_differences(shipped_model, name):
         assert np.abs(along(lambda y: model.drift(y)[0][0], x, inactive, axis=1)).max() < 1e-9
 
 
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_affine_system_jacobians_and_round_trip(shipped_model, name):
     problem, model = shipped_model(name)
     system = Affine(model)
@@ -325,7 +325,7 @@ def test_affine_system_jacobians_and_round_trip(shipped_model, name):
         assert chosen.horizon == problem.horizon
 
 
-@pytest.mark.parametrize("name", DRIFT_PROBLEMS)
+@pytest.mark.parametrize("name", slow_if_costly(DRIFT_PROBLEMS))
 def test_accessibility_is_what_is_checked_with_drift(shipped_model, name):
     problem, model = shipped_model(name)
     t = np.linspace(0.0, 1.0, 50)

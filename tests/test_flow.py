@@ -15,7 +15,7 @@ from numpy.testing import assert_allclose
 from motionsketch_cli import load_problem, problem_from_text
 from motionsketch_cli.model import connection
 
-from .conftest import DRIFTLESS
+from .conftest import DRIFTLESS, slow_if_costly
 from .helpers import build, fd_jacobian, flow_of, method_of_lines, perturbed, sketch_on
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
@@ -34,7 +34,7 @@ def _laplacian(M, n, h):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", PROBLEM_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", slow_if_costly(PROBLEM_FILES), ids=lambda p: p.stem)
 def test_jacobian_against_finite_differences_of_rhs(path):
     problem = load_problem(path)
     compiled = build(problem)

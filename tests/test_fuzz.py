@@ -40,7 +40,7 @@ from motionsketch_cli import problem_from_text
 from motionsketch_cli.errors import ProblemError
 from motionsketch_cli.spec.problem import Problem
 
-from .conftest import PROBLEMS, ROOT, SMALL_ARM
+from .conftest import COSTLY_TO_COMPILE, PROBLEMS, ROOT, SMALL_ARM
 
 SOURCE = "fuzz.yaml"
 SHIPPED = {path.stem: path.read_text() for path in sorted(PROBLEMS.glob("*.yaml"))}
@@ -358,8 +358,8 @@ MUTATIONS = [delete_key, retype, hostile_expression, other_expression, alias_bom
 
 
 @st.composite
-def mutated_problems(draw, mutations=MUTATIONS, most=3):
-    text = SHIPPED[draw(st.sampled_from(sorted(SHIPPED)))]
+def mutated_problems(draw, mutations=MUTATIONS, most=3, names=None):
+    text = SHIPPED[draw(st.sampled_from(names or sorted(SHIPPED)))]
     for mutation in draw(st.lists(st.sampled_from(mutations), min_size=1, max_size=most)):
         text = draw(mutation(text))
     return text
@@ -480,11 +480,14 @@ def test_retyping_any_field_is_a_problem_or_a_problem_error(field, value, flow, 
 
 #: Mutations that often keep a problem loadable, so that the compiler sees it.
 GENTLE = [rename_states, delete_key, retype, hostile_expression, other_expression]
+#: The shipped problems the compiler fuzz mutates: all but those whose sympy compile takes
+#: seconds, so that its examples are spent on mutations.
+TO_COMPILE = tuple(sorted(set(SHIPPED) - set(COSTLY_TO_COMPILE)))
 
 
 @pytest.mark.slow
 @settings(FUZZ, max_examples=40)
-@given(text=mutated_problems(mutations=GENTLE, most=2))
+@given(text=mutated_problems(mutations=GENTLE, most=2, names=TO_COMPILE))
 @example(text=BROCKETT_RENAMED)
 @example(text=ARM_RENAMED)
 @example(text=SHIPPED["unicycle_obstacle"].replace("barrier: {c: 1, p: 2}",

@@ -11,7 +11,7 @@ from motionsketch_cli import load_problem, solve
 from motionsketch_cli.lagrangian import ProjectorRiemannian
 from motionsketch_cli.solvers.steady import solve_steady
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, slow_if_costly
 from .helpers import (
     build,
     covariant_system,
@@ -25,7 +25,7 @@ from .helpers import (
 SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
 
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", slow_if_costly(SHIPPED))
 def test_covariant_jacobian_against_finite_differences(problems_dir, name):
     problem = load_problem(problems_dir / f"{name}.yaml")
     compiled = build(problem)

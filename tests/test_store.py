@@ -115,7 +115,7 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
 
     problem = solution.problem
     with ResultWriter(tmp_path / "streamed.h5") as writer:
-        streamed = solve(problem, snapshots=6, on_snapshot=writer.append)
+        streamed = solve(problem, model=solution.model, snapshots=6, on_snapshot=writer.append)
         writer.finish(streamed)
     assert len(streamed.flow.s) == 2  # only the sketch and the last curve in memory
     with h5py.File(tmp_path / "streamed.h5") as f:
@@ -125,14 +125,16 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     def peak(snapshots: int) -> int:
         with ResultWriter(tmp_path / f"p{snapshots}.h5") as w:
             tracemalloc.start()
-            s = solve(problem, snapshots=snapshots, correct=False, on_snapshot=w.append)
+            s = solve(problem, model=solution.model, snapshots=snapshots, correct=False,
+                      on_snapshot=w.append)
             size = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
             w.finish(s)
         return size
 
-    few, many = peak(5), peak(2001)
+    few, many = peak(5), peak(1001)
     curve = 60 * 4 * 8  # bytes of one curve (N = 60, n = 4)
-    # the solve keeps no curve beyond two on the Python heap (1996 more would show); the
+    # the solve keeps no curve beyond two on the Python heap: 996 more would show (about
+    # 4 MB with the interpolants' copies, measured; the peaks' noise was 0.08-0.15 MB); the
     # writer's in-memory HDF5 image (C heap, gzip-compressed) holds them until finish
-    assert many - few < 0.1 * 1996 * curve
+    assert many - few < 0.2 * 996 * curve

@@ -15,7 +15,7 @@ import pytest
 from motionsketch_cli import load_problem
 from motionsketch_cli.model.base import Model, second_by_differences
 
-from ..conftest import PROBLEMS
+from ..conftest import PROBLEMS, slow_if_costly
 from ..helpers import build
 
 NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
@@ -23,7 +23,7 @@ K = 300.0
 EPS = 1e-5
 
 
-@pytest.fixture(scope="module", params=NAMES)
+@pytest.fixture(scope="module", params=slow_if_costly(NAMES))
 def shipped_model(request):
     problem = load_problem(PROBLEMS / f"{request.param}.yaml")
     return problem, build(problem)
