@@ -216,6 +216,21 @@ def test_nothing_links_outside_the_repository(path):
         assert resolved.exists(), f"{path.name}: {target} does not exist"
 
 
+def test_no_file_of_the_project_names_a_path_outside_it():
+    """Code, tests, scripts and problem files too: a path to the developers' machines would
+    break on a user's."""
+    here = Path(__file__).resolve()
+    suffixes = {".py", ".md", ".yml", ".yaml", ".toml", ".c", ".h", ".cfg", ".txt", ""}
+    folders = ("motionsketch_cli", "tests", "scripts", "problems", "docs", ".ci")
+    files = [p for folder in folders for p in (ROOT / folder).rglob("*")
+             if p.is_file() and p.suffix in suffixes and p != here]
+    files += [p for p in ROOT.glob("*") if p.is_file() and p.suffix in suffixes]
+    assert len(files) > 100
+    offenders = [f"{p.relative_to(ROOT)}: {outside}" for p in files
+                 for outside in OUTSIDE if outside in p.read_text(errors="replace")]
+    assert not offenders
+
+
 def test_the_api_reference_documents_every_export(site):
     import motionsketch_cli
 

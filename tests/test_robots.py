@@ -4,8 +4,8 @@ and the solve.
 Expected values: finite differences of pin's own placements and Jacobians (for the
 Hessian layout and for every task's first and second derivatives); the IK's goal holding
 every task; CasADi + IPOPT's optimum of the same problem for the Panda on a plane with its
-orientation fixed, int |qdot|^2 = 0.83907 (measured with the peer at N = 100,
-../shared/notes/robots-measurements.md); the tasks' residuals on the followed path.
+orientation fixed, int |qdot|^2 = 0.83907 (measured with the peer at N = 100 by
+scripts/peers_robots.py, docs/benchmarks.md); the tasks' residuals on the followed path.
 """
 
 from __future__ import annotations
