@@ -1,6 +1,7 @@
 """Checks of meaning of a model on its problem's sketch, on the grid solved on: the sketch
-finite, the domain guards of the expressions (``tan`` away from pi/2), the frame finite and
-of full rank, the fields orthogonal to the covectors (F_f^T F_c = 0, eq. 7)."""
+finite, the domain guards of the expressions (``tan`` away from pi/2), a mechanical system's
+mass matrix positive definite, the frame finite and of full rank, the fields orthogonal to
+the covectors (F_f^T F_c = 0, eq. 7)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,54 @@ from motionsketch_cli.spec.sections import GUARD_REFINE, guard_violated
 
 #: Largest |F_f^T F_c| relative to the column norms accepted along the sketch.
 ORTHO_TOL = 1e-8
+#: A mass matrix whose smallest eigenvalue is below this share of its largest is refused:
+#: not positive definite (or singular to rounding), it describes no mechanical system.
+MASS_RCOND = 1e-12
+#: Where a mechanical system's mass matrix comes from, in the order a file may give it.
+MASS_FIELDS = ("mechanics.mass_matrix", "mechanics.kinetic", "robot.urdf", "robot")
+
+
+def indefinite_mass(model: Model, x: np.ndarray) -> tuple[int, float] | None:
+    """(the first point, M's smallest eigenvalue there) where the mass matrix M(q) of a
+    mechanical ``model`` at the points ``x`` (N, n) is not positive definite
+    (:data:`MASS_RCOND`, or not finite), else None (also for a model without one)."""
+    if model.mass is None:
+        return None
+    M = np.asarray(model.mass(x), dtype=float)
+    finite = np.isfinite(M).all(axis=(-2, -1))
+    lam = np.full(len(x), -np.inf)
+    if finite.any():
+        lam[finite] = np.linalg.eigvalsh(0.5 * (M[finite] + np.swapaxes(M[finite], -1, -2)))[
+            :, 0] - MASS_RCOND * np.abs(M[finite]).max(axis=(-2, -1))
+    bad = ~(lam > 0)
+    if not bad.any():
+        return None
+    i = int(np.argmax(bad))
+    smallest = float(np.linalg.eigvalsh(M[i])[0]) if finite[i] else float("nan")
+    return i, smallest
+
+
+def mass_field(problem: Problem) -> str:
+    """The field a problem's mass matrix comes from (:data:`MASS_FIELDS`)."""
+    return next((f for f in MASS_FIELDS if problem.line_of(f) is not None), "mechanics")
+
+
+def verify_mass(model: Model, problem: Problem, v: np.ndarray, t: np.ndarray,
+                curve: str = "sketch") -> None:
+    """Raise GeometryError naming the mass matrix's field where M(q) along the ``curve``
+    ``v`` (on ``t``) is not positive definite: the metric G = blockdiag(k I, M W M) is
+    definite either way, so nothing else would see it."""
+    found = indefinite_mass(model, v)
+    if found is None:
+        return
+    i, smallest = found
+    where = mass_field(problem)
+    q = np.round(v[i, : v.shape[1] // 2], 6).tolist()
+    raise GeometryError(
+        f"the mass matrix is not positive definite on the {curve} at t={t[i]:.4g} (q = {q}): "
+        f"its smallest eigenvalue is {smallest:.3g}; a kinetic energy must be positive for "
+        "every nonzero velocity", source=problem.source, field=where,
+        line=problem.line_of(where))
 
 
 def verify(model: Model, problem: Problem, points: int | None = None) -> None:
@@ -50,6 +99,7 @@ def verify(model: Model, problem: Problem, points: int | None = None) -> None:
                 raise fail(f"{what} on the sketch at t={dense[i]:.4g} "
                            f"(x = {np.round(problem.sketch(dense[i:i + 1])[0], 6).tolist()}); "
                            "change the sketch or the expression", path)
+    verify_mass(model, problem, v, t)
     why = check_along(model, v, t)
     if why:
         raise fail(f"on the sketch: {why}; choose other fields or another sketch")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.checks import verify
+from motionsketch_cli.checks import verify, verify_mass
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.controls.follow import (
     controls_for,
@@ -76,6 +76,7 @@ def solve(
     progress: Callable[[float], None] | None = None,
     on_snapshot: Callable[[float, np.ndarray], None] | None = None,
     max_memory: int | None = None,
+    tolerance: float | None = None,
 ) -> Solution:
     """Plan a motion for ``problem``: GHF from the sketch (eq. 9), then controls (eq. 13).
 
@@ -105,7 +106,7 @@ def solve(
         settings = resolve_settings(problem, problem.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, correct=correct, k=k,
                                     max_memory=max_memory, discretisation=discretisation,
-                                    nodes=nodes)
+                                    nodes=nodes, tolerance=tolerance)
     model = model if model is not None else compiled
     if model is None:
         model = compile_problem(problem, check=False, native=settings.native)
@@ -134,6 +135,7 @@ def solve(
     solution = Solution(problem=problem, model=model, settings=settings, flow=flow,
                         controls=None, system=system, steady=steady, spectral=spectral,
                         terms="numpy" if lagrangian.native is None else "native")
+    verify_mass(model, problem, solution.path, t, "plan")  # checked on the sketch already
     exact = spectral.on if spectral is not None and steady.converged else None
     controls = controls_for(system, model, solution.path, t, k=settings.k,
                             obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)

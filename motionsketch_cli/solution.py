@@ -90,7 +90,8 @@ class Solution:
                        # given by the user are their choice (the message gives the tail)
                        self.spectral is None or self.spectral.resolved
                        or not self.spectral.adaptive,
-                       collides=self.clearance < 0)
+                       collides=self.clearance < 0,
+                       missed=not self.final_state_error <= self.settings.tolerance)
 
     @property
     def clearance(self) -> float:
@@ -101,12 +102,24 @@ class Solution:
         return float(delivered.errors.min_clearance) if delivered is not None else np.inf
 
     @property
+    def final_state_error(self) -> float:
+        """|x(T) - goal| of the delivered path (see :attr:`clearance`); +inf before the
+        controls are integrated, or where their path is not finite."""
+        delivered = self.corrected or self.controls
+        error = np.inf if delivered is None else float(delivered.errors.final_state_error)
+        return error if np.isfinite(error) else np.inf
+
+    @property
     def message(self) -> str:
         text = self._stages_message
+        which = "landed" if self.corrected is not None else "GHF"
         if self.clearance < 0:
-            which = "landed" if self.corrected is not None else "GHF"
             text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "
                      "obstacle (min_clearance < 0)")
+        elif not self.final_state_error <= self.settings.tolerance and self.controls is not None:
+            text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
+                     f"goal, beyond the tolerance {self.settings.tolerance:.3g} "
+                     "(solver.tolerance)")
         return text
 
     @property

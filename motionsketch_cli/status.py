@@ -22,6 +22,8 @@ How a solve's status follows from its stages (:func:`combine`)::
                                                                 failed)
     auto    finished               interrupted                  interrupted
     (any)   finished, but the delivered path enters an obstacle  collides
+    (any)   finished, but the delivered path ends farther from   missed
+            the goal than ``solver.tolerance``
 
 The delivered path is the followed one of the landed controls (of the GHF controls where
 no landing ran): a plan that keeps clear can still be followed into an obstacle.
@@ -50,6 +52,7 @@ class Status(str, Enum):
     NEWTON_FAILED = "newton_failed"
     UNDER_RESOLVED = "under_resolved"
     COLLIDES = "collides"
+    MISSED = "missed"
     INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
@@ -79,17 +82,24 @@ MEANINGS = {
                            "trailing coefficients are still above the tolerance",
     Status.COLLIDES: "the solve finished, but the path its controls drive passes through "
                      "an obstacle (min_clearance < 0): no safe plan",
+    Status.MISSED: "the solve finished, but the path its controls drive ends farther from "
+                   "the goal than solver.tolerance: no plan that reaches it",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
 }
 
 
 def combine(method: str, flow: Status, newton: Status | None,
-            resolved: bool = True, collides: bool = False) -> Status:
+            resolved: bool = True, collides: bool = False, missed: bool = False) -> Status:
     """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
-    solve's statuses, whether a Chebyshev plan is ``resolved`` and whether the delivered
-    path ``collides`` with an obstacle: the table of the module docstring."""
+    solve's statuses, whether a Chebyshev plan is ``resolved``, whether the delivered
+    path ``collides`` with an obstacle and whether it ``missed`` the goal: the table of the
+    module docstring (an obstacle entered first: it is the graver)."""
     status = _combine(method, flow, newton, resolved)
-    return Status.COLLIDES if collides and status is Status.FINISHED else status
+    if status is not Status.FINISHED:
+        return status
+    if collides:
+        return Status.COLLIDES
+    return Status.MISSED if missed else status
 
 
 def _combine(method: str, flow: Status, newton: Status | None, resolved: bool) -> Status:

@@ -159,6 +159,9 @@ def solve(
         "(on the points) (solver.discretisation).")] = None,
     nodes: Annotated[int | None, typer.Option(
         help="Chebyshev nodes of the steady solve, 0 for adaptive (solver.nodes).")] = None,
+    tolerance: Annotated[float | None, typer.Option(
+        help="The largest final-state error of the delivered path that reaches the goal; "
+        "beyond it the solve ends missed, exit 1 (solver.tolerance).")] = None,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no summary.")] = False,
     force: Annotated[bool, typer.Option(
         "--force", help="Solve even if Chow's rank condition fails along the sketch.")] = False,
@@ -184,7 +187,8 @@ def solve(
         settings = resolve_settings(problem, model.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, k=k,
                                     max_memory=limit, discretisation=discretisation,
-                                    nodes=nodes, native=native)  # refused before any file
+                                    nodes=nodes, native=native, tolerance=tolerance)
+        # (refused before any file)
         interrupts.check()  # a Ctrl-C that an import or the loading swallowed
         with ResultWriter(output or Path("results") / f"{problem.name}.h5",
                           avoid=avoid) as writer:
@@ -216,7 +220,8 @@ def solve(
     elif status is not Status.FINISHED:
         what = {Status.NEWTON_FAILED: "the steady solve failed",
                 Status.UNDER_RESOLVED: "the plan is under-resolved",
-                Status.COLLIDES: "the path enters an obstacle"}.get(status,
+                Status.COLLIDES: "the path enters an obstacle",
+                Status.MISSED: "the path misses the goal"}.get(status,
                                                                   "the flow stopped early")
         err.print(one_line(f"{where}: {what} ({status}): {solution.message}"), markup=False)
     code = exit_code(status, interrupts.exit_code())

@@ -35,7 +35,10 @@ SUMMARY = (
 
 def report_table(result: StoredResult) -> Group:
     """The report for a terminal: the mean errors as in the seed's Table II, then a summary."""
-    title = Text.assemble((result.name, "bold"), f"  [{result.status}] {result.message}")
+    # a plan that did not deliver (missed, collides, newton_failed, ...) stands out in red
+    style = "green" if result.status == "finished" else "bold red"
+    title = Text.assemble((result.name, "bold"), "  ", (f"[{result.status}]", style),
+                          f" {result.message}")
     table = Table(title="mean over t of |followed - planned| (the seed's Table II)",
                   title_justify="left")
     table.add_column("case")

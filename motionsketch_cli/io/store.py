@@ -121,6 +121,10 @@ LAYOUT: tuple[Entry, ...] = (
         ("newton_test", "always", "residual or natural"),
         ("landing", "always", "change or energy"),
         ("landing_points", "always", "points landed on (0: the grid's)"),
+        ("tolerance", "always", "the delivered path's largest final-state error that "
+         "reaches the goal (above it: missed)"),
+        ("final_state_error", "always", "|x(T) - goal| of the delivered path (corrected/ "
+         "where the controls were landed, else controls/): what missed is judged by"),
         ("geodesic_terms", "always", "native (compiled C) or numpy"),
         ("steps", "always", "the flow's steps (the warm-up's)"),
         ("nfev", "always", "right-hand sides"), ("njev", "always", "Jacobians"),
@@ -345,6 +349,8 @@ class ResultWriter:
             "warm_ds0": settings.steady.warm_ds0,
             "newton_test": "natural" if settings.steady.natural else "residual",
             "landing": settings.landing, "landing_points": settings.landing_points,
+            "tolerance": settings.tolerance,
+            "final_state_error": solution.final_state_error,
             "drift": bool(model.has_drift),
             **solution.stats,  # every stage's counts and times, by their own names
         })

@@ -48,6 +48,10 @@ Optional capabilities are declared here with their defaults, never probed for:
   terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
   checked along the paths (the metric does not model them).
+* ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
+  shape (..., n_q, n_q); the metric (G = blockdiag(k I, M W M)) cannot tell an indefinite
+  M from a definite one, so :mod:`checks` holds it positive definite along the sketch and
+  the plan.
 * ``workspace(x)`` (default None): {frame: world positions (..., 3)} along a curve, for the
   result file's ``frames/``.
 * ``guards`` and :meth:`guard_values`: the domain conditions of the model's expressions
@@ -102,6 +106,7 @@ class Model(ABC):
     barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
+    mass: Callable[[np.ndarray], np.ndarray] | None = None
     #: (field path, kind, what) of every domain guard (:func:`spec.expressions.guards`).
     guards: tuple[tuple[str, str, str], ...] = ()
 

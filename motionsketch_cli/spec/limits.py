@@ -43,6 +43,7 @@ RANGES: dict[str, tuple[float, float]] = {
     "solver.warm_ds0": (1e-12, 1e6),
     "solver.landing_points": (0, 100_000),
     "solver.nodes": (4, 64),
+    "solver.tolerance": (1e-15, 1e9),
     "horizon": (1e-6, 1e6),
 }
 

@@ -113,6 +113,9 @@ class Settings:
     correct : bool
         Land the controls exactly on the goal (:mod:`landing`).
     flow, steady : FlowOptions, SteadyOptions
+    tolerance : float
+        The delivered path's largest final-state error that reaches the goal
+        (``solver.tolerance``); above it the solve is ``missed``.
     """
 
     k: float
@@ -124,6 +127,7 @@ class Settings:
     steady: SteadyOptions
     landing: str = "change"
     landing_points: int = 0
+    tolerance: float = 1e-6
     native: NativeOptions = field(default_factory=native_options)
 
     @property
@@ -137,7 +141,7 @@ def resolve_settings(
     s_max: float | None = None, snapshots: int | None = None, method: str | None = None,
     correct: bool | None = None, k: float | None = None, max_memory: int | None = None,
     discretisation: str | None = None, nodes: int | None = None,
-    native: NativeOptions | None = None,
+    native: NativeOptions | None = None, tolerance: float | None = None,
 ) -> Settings:
     """The problem's settings with the overrides applied (``None``: the file's value).
 
@@ -160,15 +164,16 @@ def resolve_settings(
                                 f"`{discretisation}`", field="--discretisation")
     for key, value, integer in (("solver.points", points, True), ("solver.s_max", s_max, False),
                                 ("solver.snapshots", snapshots, True), ("metric.k", k, False),
-                                ("solver.nodes", nodes or None, True)):
+                                ("solver.nodes", nodes or None, True),
+                                ("solver.tolerance", tolerance, False)):
         check_option(key, value, integer=integer)
     raw = problem.solver.replace(points=points, s_max=s_max, snapshots=snapshots,
                                  method=method, correct=correct, discretisation=discretisation,
-                                 nodes=nodes)
+                                 nodes=nodes, tolerance=tolerance)
     settings = Settings(
         k=float(problem.k if k is None else k), form=problem.form, points=raw.points,
         method=raw.method, correct=raw.correct, landing=raw.landing,
-        landing_points=raw.landing_points,
+        landing_points=raw.landing_points, tolerance=raw.tolerance,
         flow=FlowOptions(s_max=raw.s_max, snapshots=raw.snapshots, rtol=raw.rtol,
                          atol=raw.atol, integrator=raw.integrator, max_steps=raw.max_steps),
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,

@@ -47,6 +47,7 @@ class SolverSettings:
     max_steps: int = 20000
     discretisation: str = "chebyshev"
     nodes: int = 0
+    tolerance: float = 1e-6
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -105,6 +106,9 @@ SCHEMA: tuple[Option, ...] = (
            choices=DISCRETISATIONS),
     Option("nodes", "integer", "Chebyshev nodes of the steady solve (0: chosen adaptively "
            "until the plan is resolved)", minimum=4, zero=True),
+    Option("tolerance", "positive", "the largest final-state error |x(T) - goal| of the "
+           "delivered path (the landed controls' followed path, else the GHF controls') "
+           "that counts as reaching the goal; above it the solve ends `missed` (exit 1)"),
 )
 OPTIONS = {option.key: option for option in SCHEMA}
 #: The steady solve's defaults for a system with drift (measured, issue 12): Newton from the

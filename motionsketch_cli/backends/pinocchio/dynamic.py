@@ -73,6 +73,10 @@ class DynamicsModel(Model):
     def nv(self) -> int:
         return self.n // 2
 
+    def mass(self, x: np.ndarray) -> np.ndarray:
+        """M(q) by the composite rigid-body algorithm, shape (..., nv, nv)."""
+        return self._dynamics(np.asarray(x, dtype=float), 0)["M"]
+
     def _dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
         """:meth:`kinematics.Kinematics.dynamics`, remembered for the last MEMO batches of
     points."""

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 FUNCTIONS = ("F", "jet1", "jet2", "q", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form", "covectors0",
              "covectors1", "covectors2", "drift0", "drift1", "drift2", "drift_active",
-             "native_metric", "native_covectors")
+             "native_metric", "native_covectors", "mass")
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
 
@@ -100,6 +100,10 @@ class GeneratedModel(Model):
     fields_given: bool = False
     cached: bool = False
     has_drift: bool = False
+
+    def __post_init__(self) -> None:
+        # a mechanical system's M(q) where its code has one (the capability's default: None)
+        object.__setattr__(self, "mass", self.functions.get("mass"))
 
     # ---- the Model contract (x: shape (..., n)) ---------------------------------------
     def frame(self, x: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:

@@ -60,6 +60,8 @@ class Geometry:
     parts : (sympy.Matrix, sympy.Matrix) or None
         G = k A + B given explicitly (a mechanical system's, :mod:`mechanics`), else derived
         from F and the form.
+    mass : sympy.Matrix or None
+        A mechanical system's M(q) (its positive definiteness is checked numerically).
     """
 
     x: tuple[sp.Symbol, ...]
@@ -72,6 +74,7 @@ class Geometry:
     beta: sp.Expr | None = None
     f0: sp.Matrix | None = None
     parts: tuple[sp.Matrix, sp.Matrix] | None = None
+    mass: sp.Matrix | None = None
 
     @property
     def F(self) -> sp.Matrix:
@@ -307,7 +310,8 @@ def build_geometry(system: SymbolicSystem, problem: Problem) -> Geometry:
     if system.mechanics is not None:  # its own frame and metric (:mod:`mechanics`)
         f0, Ff, Fc, A, B = system.mechanics.symbolic(x)
         return Geometry(x=x, Fc=Fc, Ff=Ff, field_names=system.mechanics.input_names,
-                        Ff_given=True, form=problem.form, q=(), beta=beta, f0=f0, parts=(A, B))
+                        Ff_given=True, form=problem.form, q=(), beta=beta, f0=f0, parts=(A, B),
+                        mass=sp.Matrix(system.mechanics.mass))
     Fc = inadmissible_covectors(system)
     if system.vector_fields:
         names = tuple(name for name, _ in system.vector_fields)
