@@ -149,7 +149,7 @@ def solve(
     followed, message, error = follow_controls(system, model, t, control, plan[0])
     corrected = controls_of(system, model, plan, t, u, followed, message,
                             k=settings.k, obstacles=problem.obstacles, integration_error=error,
-                            horizon=problem.horizon)
+                            horizon=problem.horizon, control=control)
     return replace(solution, controls=controls, correction=correction, corrected=corrected)
 
 

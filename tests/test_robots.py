@@ -414,11 +414,17 @@ def test_the_barrier_keeps_the_tool_off_a_sphere_on_its_optimal_path():
     assert s.corrected.errors.max_constraint_followed < 1e-9
     energy, energy_free = s.corrected.errors.energy, free.corrected.errors.energy
     assert energy_free < energy < 1.1 * energy_free  # measured 2.4% more for the detour
-    # the clearance is the true distance of the frame: recompute it from the kinematics
-    tip = problem.system.kinematics.frames(s.corrected.followed, ("panda_hand_tcp",))
+    # the clearance is the true distance of the frame along the whole path (between the grid
+    # points too): recompute it from the kinematics on the dense path
+    from motionsketch_cli.controls.knots import dense_path
+
+    c = s.corrected
     o = problem.obstacles[0].shape
-    gap = np.linalg.norm(tip["panda_hand_tcp"][0] - o.center, axis=-1) - o.radius - o.margin
-    assert gap.min() == pytest.approx(s.corrected.errors.min_clearance, abs=1e-12)
+    for x in (c.followed, dense_path(s.system, c.t, c.followed, c.u)):
+        tip = problem.system.kinematics.frames(x, ("panda_hand_tcp",))["panda_hand_tcp"][0]
+        gap = np.linalg.norm(tip - o.center, axis=-1) - o.radius - o.margin
+        assert gap.min() >= c.errors.min_clearance - 1e-12
+    assert gap.min() == pytest.approx(c.errors.min_clearance, abs=1e-12)
 
 
 @pytest.mark.slow

@@ -34,10 +34,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from motionsketch_cli.controls.knots import Knots, dense_path, knots_of
 from motionsketch_cli.controls.table import ErrorTable, error_table, velocity
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.lazy import library
@@ -67,6 +68,9 @@ class Controls:
     planned : ndarray, shape (N, n)
     errors : ErrorTable
     integration_message : str
+    knots : Knots or None
+        The control as it was integrated (a function of t: :mod:`knots`), None where it
+        is not reproducible from values.
     """
 
     t: np.ndarray
@@ -76,6 +80,7 @@ class Controls:
     planned: np.ndarray
     errors: ErrorTable
     integration_message: str
+    knots: Knots | None = None
 
 
 def extract_controls(system: ControlSystem, v: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -173,14 +178,19 @@ def controls_of(
     system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, u: np.ndarray,
     followed: np.ndarray, message: str = "ok", *, k: float,
     obstacles: Sequence[Obstacle | FrameObstacle] = (), integration_error: float | None = None,
-    horizon: float = 1.0,
+    horizon: float = 1.0, control: Any = None,
 ) -> Controls:
-    """Bundle controls ``u`` of the plan ``v`` with their followed path and error table."""
+    """Bundle controls ``u`` of the plan ``v`` with their followed path and error table.
+
+    ``control`` is what was integrated (default: ``u`` on ``t``, as a spline), kept as its
+    knots; the clearance is measured between the grid points too (:func:`knots.dense_path`)."""
+    dense = dense_path(system, t, followed, u) if obstacles else None
     errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles,
-                         horizon=horizon)
+                         horizon=horizon, followed_dense=dense)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
                     errors=replace(errors, integration_error=integration_error),
-                    integration_message=message)
+                    integration_message=message,
+                    knots=knots_of(u if control is None else control, t))
 
 
 def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,
@@ -210,8 +220,11 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
 
         # u(t) is smooth: its interpolant to 1e-14 costs one evaluation a call instead of a
         # solve (falls back to the exact controls where 257 nodes do not resolve it)
-        followed, message, error = follow_controls(
-            system, model, t, chebyshev.resolved_polynomial(control) or control, v[0])
+        applied = chebyshev.resolved_polynomial(control) or control
+        followed, message, error = follow_controls(system, model, t, applied, v[0])
+        return controls_of(system, model, v, t, u, followed, message, k=k,
+                           obstacles=obstacles, horizon=horizon, integration_error=error,
+                           control=applied)
     return controls_of(system, model, v, t, u, followed, message, k=k, obstacles=obstacles,
                        horizon=horizon,
                        integration_error=error)

@@ -127,9 +127,12 @@ def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
 def error_table(
     model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
     *, k: float, goal: np.ndarray, obstacles: Sequence[Obstacle | FrameObstacle] = (),
-    horizon: float = 1.0,
+    horizon: float = 1.0, followed_dense: np.ndarray | None = None,
 ) -> ErrorTable:
     """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
+
+    ``followed_dense``: the followed path between its grid points as well
+    (:func:`knots.dense_path`), which its clearance is measured on.
 
     ``t`` is the fraction of the ``horizon`` T: the energy is T int_0^1 |u|^2, the
     length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
@@ -150,7 +153,8 @@ def error_table(
         max_constraint_followed=worst_constraint(followed),
         length=float(integrate.trapezoid(speed_G, t)),
         energy=energy(u, t, horizon, simpson_rule=model.has_drift),
-        min_clearance=float(min_clearance(obstacles, followed).min()),
+        min_clearance=float(min_clearance(
+            obstacles, followed if followed_dense is None else followed_dense).min()),
         min_clearance_planned=float(min_clearance(obstacles, planned).min()),
         max_limit_excess=limit_excess(model, followed),
         max_limit_excess_planned=limit_excess(model, planned),

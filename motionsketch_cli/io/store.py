@@ -16,6 +16,7 @@ import dataclasses
 import os
 import stat
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from motionsketch_cli.controls.knots import REPLAY, SPLINE, Knots
 from motionsketch_cli.controls.table import ErrorTable
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
@@ -88,6 +90,15 @@ LAYOUT: tuple[Entry, ...] = (
         ("max_limit_excess_planned", "a robot", "the same for the plan"),
         ("integration_error", "a system with drift", "the followed path's estimated error "
          "(RK4 on the controls' knots, extrapolated)"))),
+    *(Entry(f"{group}/{key}", "dataset", shape.replace("K", letter), when, meaning)
+      for group, letter, when in (("controls", "K", "always"),
+                                  ("corrected", "L", "solver.correct"))
+      for key, shape, meaning in (
+          ("knots_t", "[K]", "the times of the knots the controls were integrated from (the "
+           "grid, the landing grid, or the Chebyshev nodes; in [0, T] like t)"),
+          ("knots_u", "[K, p]", "the controls there; attr interpolation (cubic_spline or "
+           "chebyshev) and attr replay (how to rebuild u(t) so that integrating it from "
+           "the start gives the stored path and errors)"))),
     Entry("corrected/u", "dataset", "[N, p]", "solver.correct", "the controls landed on "
           "the goal; attr names"),
     Entry("corrected/x", "dataset", "[N, n]", "solver.correct", "the path they produce"),
@@ -228,6 +239,33 @@ def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
         group.create_dataset(key, data=value)
 
 
+def _knots(f: h5py.File, group: str, knots: Knots | None, horizon: float) -> None:
+    """The controls of ``group`` as they were integrated (:mod:`controls.knots`), where
+    they are reproducible from values."""
+    if knots is None:
+        return
+    f.create_dataset(f"{group}/knots_t", data=horizon * knots.t)
+    u = f.create_dataset(f"{group}/knots_u", data=knots.u)
+    u.attrs["interpolation"] = knots.interpolation
+    u.attrs["replay"] = (f"{REPLAY[knots.interpolation]}, t in [0, T]; integrated from the "
+                         "start it gives the group's path (followed/x or corrected/x)")
+
+
+def stored_control(f: h5py.File, group: str = "corrected"
+                   ) -> Callable[[Any], np.ndarray] | None:
+    """u(t) for t in [0, T] of a result file's ``controls`` or ``corrected`` group, as it
+    was integrated (``knots_t``, ``knots_u`` and their interpolation), or None where the
+    file does not hold its knots."""
+    if f"{group}/knots_u" not in f or f"{group}/knots_t" not in f:
+        return None
+    horizon = float(f["solver/horizon"][()]) if "solver/horizon" in f else 1.0
+    u = f[f"{group}/knots_u"]
+    knots = Knots(np.asarray(f[f"{group}/knots_t"][()], dtype=float) / horizon,
+                  np.asarray(u[()], dtype=float), str(u.attrs.get("interpolation", SPLINE)))
+    control = knots.control()
+    return lambda t: control(np.asarray(t, dtype=float) / horizon)
+
+
 def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> None:
     mean_abs = group.create_dataset("mean_abs", data=errors.mean_abs)
     mean_abs.attrs["names"] = list(names)
@@ -310,9 +348,11 @@ class ResultWriter:
         u.attrs["names"] = list(controls.names)
         f.create_dataset("followed/x", data=controls.followed)
         _errors(f.create_group("errors"), controls.errors, problem.state_names)
+        _knots(f, "controls", controls.knots, horizon)
         if solution.corrected is not None:
             cu = f.create_dataset("corrected/u", data=solution.corrected.u)
             cu.attrs["names"] = list(controls.names)
+            _knots(f, "corrected", solution.corrected.knots, horizon)
             f.create_dataset("corrected/x", data=solution.corrected.followed)
             _errors(f.create_group("errors_corrected"), solution.corrected.errors,
                     problem.state_names)

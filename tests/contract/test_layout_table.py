@@ -114,6 +114,9 @@ def sizes(f: h5py.File) -> dict[str, int]:
            "S": len(f["flow/s"])}
     if "nodes/t" in f:
         out["M"] = len(f["nodes/t"])
+    for group, letter in (("controls", "K"), ("corrected", "L")):  # their knots
+        if f"{group}/knots_t" in f:
+            out[letter] = len(f[f"{group}/knots_t"])
     return out
 
 
@@ -177,7 +180,7 @@ def test_the_file_reads_back(result):
 def test_the_layout_table_is_well_formed():
     keys = [e.key for e in LAYOUT]
     assert len(keys) == len(set(keys)), "a key declared twice"
-    letters = dict.fromkeys("NnpSM", 1)
+    letters = dict.fromkeys("NnpSMKL", 1)
     for entry in LAYOUT:
         assert entry.kind in ("attr", "dataset", "scalar", "group"), entry.key
         assert entry.when and entry.meaning, entry.key
