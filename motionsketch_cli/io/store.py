@@ -26,7 +26,7 @@ import numpy as np
 from motionsketch_cli.controls.table import ErrorTable
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
-from motionsketch_cli.io.atomic import write_atomically
+from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.spec.limits import max_memory
 from motionsketch_cli.spec.obstacles import SHAPES, Obstacle
@@ -173,9 +173,9 @@ ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
 def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> Path:
     """Check, before any work, that a result can be written at ``path``; the path to write.
 
-    The final path must be absent or a regular file (a symbolic link is followed to
-    its target), must not be any of the files in ``avoid`` (the problem file), and
-    its folder must be writable; missing parent folders are created.
+    The final path must be absent or a regular file (a symbolic link is refused, never
+    followed: :func:`io.atomic.check_target`), must not be any of the files in ``avoid``
+    (the problem file), and its folder must be writable; missing parent folders are created.
 
     Raises
     ------
@@ -184,39 +184,17 @@ def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> P
     """
     path = Path(path)
     where = display_path(path)
-    target = path.resolve() if path.is_symlink() else path
+    check_target(path, avoid=[(other, "the problem file") for other in avoid],
+                 hint="give a file name such as `out.h5` with `-o`")
     try:
-        mode = os.stat(target).st_mode
-    except FileNotFoundError:
-        mode = None
-    except OSError as exc:
-        raise OutputError(f"cannot write at this path: {exc.strerror or exc}; choose another "
-                          "path with `-o`", source=where) from None
-    if mode is not None and stat.S_ISDIR(mode):
-        raise OutputError("is a folder; give a file name such as `out.h5`", source=where)
-    if mode is not None and not stat.S_ISREG(mode):
-        raise OutputError("is not a regular file (a device, a pipe or a socket); it is never "
-                          "replaced: give a file name such as `out.h5`", source=where)
-    for other in avoid:
-        if _same_file(target, Path(other)):
-            raise OutputError(f"is the problem file `{display_path(other)}`; it is never "
-                              "overwritten: give another output name", source=where)
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=target.parent, prefix=".msketch-probe-"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=".msketch-probe-"):
             pass
     except OSError as exc:
-        raise OutputError(f"cannot write in the folder `{display_path(target.parent)}`: "
+        raise OutputError(f"cannot write in the folder `{display_path(path.parent)}`: "
                           f"{exc.strerror or exc}; choose another path with `-o`",
                           source=where) from None
-    return target
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return os.path.samefile(a, b)
-    except OSError:  # one of them does not exist
-        return a.resolve() == b.resolve()
+    return path
 
 
 def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:

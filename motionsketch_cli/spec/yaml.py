@@ -9,15 +9,14 @@ refused, and no constructor beyond plain mappings, lists and scalars.
 
 from __future__ import annotations
 
-import os
 import re
-import stat
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from motionsketch_cli.errors import ProblemFileError, ProblemValueError, display_path, shorten
+from motionsketch_cli.files import FileTooLarge, NotRegularFile, read_regular
 from motionsketch_cli.spec import limits
 
 
@@ -246,22 +245,19 @@ def read_problem_text(path: str | Path) -> str:
     :data:`limits.MAX_FILE_BYTES`, UTF-8); raises :class:`ProblemFileError`."""
     where = display_path(path)
     try:
-        # O_NONBLOCK: opening a named pipe must not wait for a writer (it is refused below)
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        with open(fd, "rb") as f:
-            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-                raise ProblemFileError("not a regular file; give a YAML problem file",
-                                       source=where)
-            data = f.read(limits.MAX_FILE_BYTES + 1)
+        data = read_regular(path, limits.MAX_FILE_BYTES)
     except FileNotFoundError:
         raise ProblemFileError("no such file", source=where) from None
     except IsADirectoryError:
         raise ProblemFileError("is a folder; give a YAML problem file", source=where) from None
-    except OSError as exc:
-        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
-    if len(data) > limits.MAX_FILE_BYTES:
+    except NotRegularFile:
+        raise ProblemFileError("not a regular file; give a YAML problem file",
+                               source=where) from None
+    except FileTooLarge:
         raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
-                               "is a few KiB of YAML", source=where)
+                               "is a few KiB of YAML", source=where) from None
+    except OSError as exc:  # unreadable, a symbolic link loop, a name too long, ...
+        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -1,0 +1,81 @@
+"""Files named by the user or found in the cache, read without trusting them (the standard
+library only): :func:`read_regular` reads only a regular file, opened without waiting (a
+named pipe, ``/dev/stdin`` never block) and capped in size before its bytes are read (no
+``/dev/zero`` read to the memory limit); :func:`inside` says whether a path, its symbolic
+links followed, lies in one of some folders (a problem file's URDF beside it).
+
+Its errors are :class:`OSError` (a missing file, a folder, a special file, one too large),
+so that a caller that already turns a file it cannot read into its own one-line error
+handles these the same way.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import stat
+from collections.abc import Iterable
+from pathlib import Path
+
+
+class NotRegularFile(OSError):
+    """The path is a named pipe, a device or a socket: never read."""
+
+
+class FileTooLarge(OSError):
+    """The file is larger than the limit it is read with."""
+
+
+def read_regular(path: str | os.PathLike, limit: int, *, follow: bool = True) -> bytes:
+    """The bytes of the regular file at ``path``, at most ``limit`` of them.
+
+    Opened with ``O_NONBLOCK`` (opening a named pipe does not wait for a writer), then
+    checked by ``fstat`` on the open file (no race with a rename); ``follow`` False refuses
+    a symbolic link (``O_NOFOLLOW``: what the program wrote itself, the cache's files).
+
+    Raises
+    ------
+    FileNotFoundError, IsADirectoryError, NotRegularFile, FileTooLarge, OSError
+        ``strerror`` says what, in words fit for a one-line error.
+    """
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(path, flags)
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(errno.EISDIR, "is a folder", os.fspath(path))
+        if not stat.S_ISREG(mode):
+            raise NotRegularFile(errno.EINVAL, "not a regular file (a pipe, a device or a "
+                                 "socket is never read)", os.fspath(path))
+        if os.fstat(fd).st_size > limit:
+            raise _too_large(path, limit)
+        chunks, size = [], 0
+        while size <= limit:  # the file may grow while it is read: never past the limit
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise _too_large(path, limit)
+    return b"".join(chunks)
+
+
+def _too_large(path: str | os.PathLike, limit: int) -> FileTooLarge:
+    size = f"{limit // 1024} KiB" if limit < 1 << 20 else f"{limit / 2**20:g} MiB"
+    return FileTooLarge(errno.EFBIG, f"larger than {size}", os.fspath(path))
+
+
+def inside(path: str | os.PathLike, folders: Iterable[str | os.PathLike]) -> bool:
+    """Whether ``path``, with every symbolic link followed, is one of ``folders`` (a file
+    named exactly) or lies under one of them (also with their links followed)."""
+    real = Path(os.path.realpath(path))
+    for folder in folders:
+        base = Path(os.path.realpath(folder))
+        if real == base or base in real.parents:
+            return True
+    return False
