@@ -24,7 +24,7 @@ import typer
 from rich.console import Console
 
 from motionsketch_cli import interrupts, load
-from motionsketch_cli.cli.plot import plot_result, plot_sweep
+from motionsketch_cli.cli.plot import figure_path, plot_result, plot_sweep
 from motionsketch_cli.cli.report import report_table, summary_table
 from motionsketch_cli.errors import (
     OutputError,
@@ -420,6 +420,11 @@ def plot(
         return
     if result_file is None:
         raise _fail(OutputError("give a result file, or --sweep DIR", field="RESULT_FILE"))
+    try:  # before any work: never onto the result itself, a link, a pipe; a folder takes it
+        output = figure_path(output, result_file.stem,
+                             avoid=[(result_file, "the result file")])
+    except ProblemError as exc:
+        raise _fail(exc) from None
     try:
         result = read_result(result_file)
         pairs = []
@@ -451,6 +456,8 @@ def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
 
 def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
     try:
+        output = figure_path(output, folder.name or "sweep",
+                             avoid=[(folder / "summary.csv", "the sweep's summary")])
         rows, keys = _sweep_rows(folder)
         if not keys:
             raise OutputError("the sweep set no key to draw against", source=display_path(folder))

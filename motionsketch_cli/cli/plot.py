@@ -7,13 +7,71 @@ controls integrated from the start).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import io
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
+from motionsketch_cli.errors import OutputError, display_path
+from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.spec.obstacles import Obstacle
+
+
+#: The format of a figure named without a suffix (or written into a folder).
+DEFAULT_FORMAT = "png"
+
+
+def figure_formats() -> list[str]:
+    """The file formats matplotlib writes here (png, pdf, svg, ...; jpg with Pillow)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def figure_path(output: Path, stem: str, *, avoid: Iterable[tuple[Path, str]] = ()) -> Path:
+    """The file a figure asked for as ``-o OUTPUT`` is written to, checked before any work:
+    into a folder as ``STEM.png``, a name without a suffix gets ``.png``, a suffix must be
+    a format matplotlib writes; and the file must be no input of ``avoid``, no symbolic
+    link, no pipe or device (:func:`io.atomic.check_target`).
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what is wrong with it.
+    """
+    if output.is_dir() and not output.is_symlink():
+        output = output / f"{stem}.{DEFAULT_FORMAT}"
+    elif not output.suffix:
+        output = output.with_name(f"{output.name}.{DEFAULT_FORMAT}")
+    check_target(output, avoid=avoid, hint="give another figure name with `-o`")
+    suffix = output.suffix[1:].lower()
+    formats = figure_formats()
+    if suffix not in formats:
+        raise OutputError(f"`.{suffix}` is not a figure format; give a file name ending in "
+                          f"one of .{', .'.join(formats)}", source=display_path(output),
+                          field="-o")
+    return output
+
+
+def _save(fig, output: Path) -> Path:
+    """Render ``fig`` in memory in the format of ``output``'s suffix and write it atomically
+    (never through a symbolic link, never half a file)."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    try:
+        fig.savefig(buffer, format=output.suffix[1:].lower() or DEFAULT_FORMAT, dpi=120)
+    finally:
+        plt.close(fig)
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot make the folder `{display_path(output.parent)}`: "
+                          f"{exc.strerror or exc}", source=display_path(output)) from None
+    write_atomically(output, buffer.getbuffer())
+    return output
 
 
 def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
@@ -72,7 +130,8 @@ def plot_result(
     pairs: Sequence[tuple[int, int]] | None = None,
     curves: int = 5,
 ) -> Path:
-    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg)."""
+    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg; see
+    :func:`figure_path`), written atomically; returns the path written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -120,11 +179,7 @@ def plot_result(
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 5), fontsize=8,
                frameon=False)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(output, dpi=120)
-    plt.close(fig)
-    return output
+    return _save(fig, Path(output))
 
 
 def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None = None,
@@ -174,7 +229,4 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
         ax.legend(fontsize=8)
     ax.set_title("sweep: " + y.replace("_", " ") + f" against {x}")
     fig.tight_layout()
-    output = Path(output)
-    fig.savefig(output, dpi=120)
-    plt.close(fig)
-    return output
+    return _save(fig, Path(output))
