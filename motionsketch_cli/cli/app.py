@@ -337,6 +337,9 @@ def sweep(
         if has_dask and not serial and scheduler is None:
             sweep_worker.start_server()  # imports on the other core while the runs are planned
         runs = sweep_plan.plan(problem_files, parsed, output)  # every run valid before any starts
+        inputs = [(file, "the problem file") for file in problem_files]
+        sweep_plan.check_outputs(runs, output, [*inputs, *([(grid, "the grid file")]
+                                                           if grid is not None else [])])
         if not (serial or has_dask):
             raise ProblemValueError("msketch sweep runs on Dask: pip install "
                                     "'motionsketch[sweep]' (or run it with --serial)",

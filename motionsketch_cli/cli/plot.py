@@ -18,7 +18,6 @@ from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.spec.obstacles import Obstacle
 
-
 #: The format of a figure named without a suffix (or written into a folder).
 DEFAULT_FORMAT = "png"
 

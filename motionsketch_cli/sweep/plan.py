@@ -9,7 +9,9 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import re
+import stat
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from motionsketch_cli.errors import ProblemValueError, display_path, shorten
+from motionsketch_cli.errors import OutputError, ProblemValueError, display_path, shorten
+from motionsketch_cli.io.atomic import check_target, same_file
 from motionsketch_cli.load import problem_from_data, problem_from_text
 from motionsketch_cli.spec.yaml import read_problem_text, read_yaml
 
@@ -180,6 +183,44 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
         raise ProblemValueError("two runs would write the same result file (two files with "
                                 "the same problem name?); sweep them apart", field="--set")
     return runs
+
+
+def check_outputs(runs: list[Run], out_dir: Path,
+                  avoid: Iterable[tuple[str | Path, str]] = ()) -> None:
+    """Refuse, before any run, a sweep that would write outside its folder or over its
+    inputs: the folder ``out_dir`` and each problem's folder in it must be real folders
+    (or absent), never symbolic links (a planted link would take the results, and the
+    removal of stale temporaries, elsewhere); ``summary.csv`` and every result file must
+    be none of the inputs ``avoid`` (pairs of a path and what it is), no link, no special
+    file (:func:`io.atomic.check_target`).
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what is wrong with it.
+    """
+    avoid = list(avoid)
+    hint = "remove it, or give another folder with `-o`"
+    for folder in [out_dir, *sorted({run.path.parent for run in runs})]:
+        where = display_path(folder)
+        for other, what in avoid:
+            if same_file(folder, other):
+                raise OutputError(f"is {what} `{display_path(other)}`; it is never "
+                                  f"overwritten: {hint}", source=where)
+        try:
+            mode = os.lstat(folder).st_mode
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise OutputError(f"cannot write in this folder: {exc.strerror or exc}; {hint}",
+                              source=where) from None
+        if stat.S_ISLNK(mode):
+            raise OutputError(f"is a symbolic link; a sweep never writes through one: {hint}",
+                              source=where)
+        if not stat.S_ISDIR(mode):
+            raise OutputError(f"is not a folder; {hint}", source=where)
+    for path in [out_dir / "summary.csv", *(run.path for run in runs)]:
+        check_target(path, avoid=avoid, hint=hint)
 
 
 def grid_sets(path: Path) -> list[str]:

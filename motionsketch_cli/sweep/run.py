@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import stat
 import time
 from pathlib import Path
 from typing import Any
@@ -81,7 +82,10 @@ def row_of_result(path: Path) -> dict[str, Any]:
 def complete(run: Run) -> bool:
     """Whether ``run``'s result file is there and complete: it reads back, has a status,
     and carries the same overrides and problem text (``--resume`` skips it)."""
-    if not run.path.is_file():
+    try:  # a regular file itself, not a link followed elsewhere (nor a pipe h5py waits on)
+        if not stat.S_ISREG(os.lstat(run.path).st_mode):
+            return False
+    except OSError:
         return False
     try:
         with h5py.File(run.path, "r") as f:

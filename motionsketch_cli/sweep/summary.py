@@ -10,7 +10,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+from motionsketch_cli.files import read_regular
 from motionsketch_cli.io.atomic import write_atomically
+
+#: The largest ``summary.csv`` read (a row is a few hundred bytes; 100,000 runs fit).
+MAX_SUMMARY_BYTES = 256 * 2**20
 
 #: The columns of ``summary.csv`` after the overrides.
 COLUMNS = ("file", "problem", "status", "method", "final_state_error",
@@ -50,10 +54,10 @@ def read_summary(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
     ValueError
         If it has no ``file`` column (not a sweep's summary).
     """
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        rows = list(reader)
-        header = list(reader.fieldnames or [])
+    text = read_regular(path, MAX_SUMMARY_BYTES).decode("utf-8")  # no pipe, no /dev/zero
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    rows = list(reader)
+    header = list(reader.fieldnames or [])
     if "file" not in header:
         raise ValueError("no `file` column")
     out = []
