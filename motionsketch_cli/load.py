@@ -20,7 +20,8 @@ from motionsketch_cli.spec.settings import NativeOptions, native_options
 from motionsketch_cli.spec.yaml import Fields, read_problem_text, read_yaml
 
 
-def problem_from_text(text: str, source: str = "<string>") -> Problem:
+def problem_from_text(text: str, source: str = "<string>", *, allow: tuple[str, ...] = ()
+                      ) -> Problem:
     """Validate the YAML ``text`` of a problem file.
 
     Raises
@@ -29,25 +30,26 @@ def problem_from_text(text: str, source: str = "<string>") -> Problem:
         The text is not YAML or not a mapping.
     ProblemValueError
         A field is missing, unknown, malformed or inconsistent; the message
-        names the field and its line.
+        names the field and its line.  A file a field names (``robot.urdf``) must lie
+        in the problem file's folder or in one of ``allow`` (:meth:`spec.yaml.Fields.file`).
     """
     if len(text.encode("utf-8", "surrogatepass")) > limits.MAX_FILE_BYTES:
         raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
                                "is a few KiB of YAML", source=source)
     data, lines = read_yaml(text, source)
-    return problem_from_data(data, lines, text, source)
+    return problem_from_data(data, lines, text, source, allow=allow)
 
 
-def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str = "<string>"
-                      ) -> Problem:
+def problem_from_data(data: dict, lines: dict[str, int], text: str, source: str = "<string>",
+                      *, allow: tuple[str, ...] = ()) -> Problem:
     """:func:`problem_from_text` from the text's YAML already read (``data`` and the line of
     each field, :func:`spec.yaml.read_yaml`): a sweep validates its runs from the file's
     data with their overrides applied, without writing and reading the YAML of each
     (``text`` is kept as the problem's text; it must be the YAML of ``data``)."""
-    return backend_for(data).parse(Fields(data, lines, source), text, source)
+    return backend_for(data).parse(Fields(data, lines, source, allow), text, source)
 
 
-def load_problem(path: str | Path) -> Problem:
+def load_problem(path: str | Path, *, allow: tuple[str, ...] = ()) -> Problem:
     """Read and validate the problem file at ``path``.
 
     Raises
@@ -57,7 +59,7 @@ def load_problem(path: str | Path) -> Problem:
     ProblemValueError
         See :func:`problem_from_text`.
     """
-    return problem_from_text(read_problem_text(path), display_path(path))
+    return problem_from_text(read_problem_text(path), display_path(path), allow=allow)
 
 
 def compile_problem(problem: Problem, *, check: bool = True, native: NativeOptions | None = None,

@@ -61,6 +61,17 @@ err = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
 COMPILE_TIMEOUT = 120.0
 #: The exit code of an internal error (a bug), distinct from bad input (2).
 EXIT_INTERNAL = 3
+#: ``--allow-outside PATH`` of solve, check and sweep: a file (a URDF) or folder outside the
+#: problem file's own that its fields may name; without it a file there is refused.
+AllowOutside = Annotated[list[Path] | None, typer.Option(
+    "--allow-outside", readable=False, metavar="PATH",
+    help="Let the problem file name files (robot.urdf) in this file or folder, outside "
+    "its own folder (repeatable) [default: only files beside it].")]
+
+
+def _allowed(paths: list[Path] | None) -> tuple[str, ...]:
+    """The ``--allow-outside`` paths, absolute (a sweep's workers run elsewhere)."""
+    return tuple(os.fspath(path.absolute()) for path in paths or ())
 
 
 def _guarded(command: Callable[..., None]) -> Callable[..., None]:
@@ -116,12 +127,13 @@ def _memory_limit(gib: float | None) -> int | None:
     return int(gib * 2**30)
 
 
-def _load(problem_file: Path, *, use_cache: bool, timeout: float, native: Any):
+def _load(problem_file: Path, *, use_cache: bool, timeout: float, native: Any,
+          allow: tuple[str, ...] = ()):
     """Read, validate and compile (through the cache) within the compile budget."""
     try:
         with interrupts.deadline(timeout):
             return cache.load_problem_cached(problem_file, use_cache=use_cache,
-                                             native=native)
+                                             native=native, allow=allow)
     except interrupts.DeadlineExceeded:
         raise ProblemValueError(
             f"compiling took longer than {timeout:g} s: the expressions are too large for the "
@@ -140,7 +152,7 @@ def main(
 @app.command()
 @_guarded
 def solve(
-    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.", readable=False)],
     output: Annotated[Path | None, typer.Option(
         "-o", "--output", help="Result file [default: results/NAME.h5].")] = None,
     points: Annotated[int | None, typer.Option(
@@ -170,6 +182,7 @@ def solve(
     compile_timeout: Annotated[float | None, typer.Option(
         "--compile-timeout", help=f"Give up a symbolic compile after this many seconds "
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
+    allow_outside: AllowOutside = None,
 ) -> None:
     """Solve a problem: deform the sketch by the GHF, extract and follow the controls."""
     try:
@@ -180,7 +193,7 @@ def solve(
         # --no-cache: nor the native libraries (:mod:`native`): built, loaded, removed
         native = native_options(use_cache=not no_cache)
         problem, model = _load(problem_file, use_cache=not no_cache, timeout=timeout,
-                               native=native)
+                               native=native, allow=_allowed(allow_outside))
         settings = resolve_settings(problem, model.n, points=points, s_max=s_max,
                                     snapshots=snapshots, method=method, k=k,
                                     max_memory=limit, discretisation=discretisation,
@@ -229,10 +242,11 @@ def solve(
 def report(
     result_file: Annotated[Path | None, typer.Argument(
         help="Result file written by `msketch solve` [default: summarise every result in "
-        "--dir].")] = None,
+        "--dir].", readable=False)] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of a table.")] = False,
     folder: Annotated[Path, typer.Option(
-        "--dir", help="Folder of results to summarise when no file is given.")] = Path("results"),
+        "--dir", readable=False,
+        help="Folder of results to summarise when no file is given.")] = Path("results"),
 ) -> None:
     """Print the error table (the seed's Table II) and the summary of a result file, or with
     no file one row per result in ./results (newest first)."""
@@ -267,19 +281,20 @@ def report(
 @app.command()
 @_guarded
 def check(
-    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.")],
+    problem_file: Annotated[Path, typer.Argument(help="Problem YAML file.", readable=False)],
     depth: Annotated[int, typer.Option(min=0, max=6, help="Deepest Lie bracket for Chow's "
                                        "check.")] = 3,
     compile_timeout: Annotated[float | None, typer.Option(
         "--compile-timeout", help=f"Give up the symbolic compile after this many seconds "
         f"[default: {COMPILE_TIMEOUT:g}].")] = None,
+    allow_outside: AllowOutside = None,
 ) -> None:
     """Validate a problem, print its F_c, F_f and G (eq. 7, 8) and check Chow's condition
     (with drift: the accessibility rank condition)."""
     try:
         timeout = _compile_limit(compile_timeout)
         with interrupts.deadline(timeout):
-            problem = load.load_problem(problem_file)
+            problem = load.load_problem(problem_file, allow=_allowed(allow_outside))
             model = compile_problem(problem, lie_depth=depth)
             found = inspect(problem, model, depth)
     except interrupts.DeadlineExceeded:
@@ -298,12 +313,14 @@ def check(
 @app.command()
 @_guarded
 def sweep(
-    problem_files: Annotated[list[Path], typer.Argument(help="Problem YAML files.")],
+    problem_files: Annotated[list[Path], typer.Argument(help="Problem YAML files.",
+                                                        readable=False)],
     sets: Annotated[list[str] | None, typer.Option(
         "--set", help="KEY=V1,V2,... or KEY=A:B:N (a linear range), any key of the problem "
         "file, e.g. metric.k=100,300 (repeatable: the Cartesian product).")] = None,
     grid: Annotated[Path | None, typer.Option(
-        "--grid", help="A YAML file {KEY: [values] or 'A:B:N', ...}: the same as --set.")]
+        "--grid", readable=False,
+        help="A YAML file {KEY: [values] or 'A:B:N', ...}: the same as --set.")]
     = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Folder of the results and "
                                          "summary.csv.")] = Path("results/sweep"),
@@ -320,6 +337,7 @@ def sweep(
     serial: Annotated[bool, typer.Option(
         "--serial", help="Run in this process, one after the other (no Dask).")] = False,
     quiet: Annotated[bool, typer.Option("-q", "--quiet", help="No progress, no table.")] = False,
+    allow_outside: AllowOutside = None,
 ) -> None:
     """Sweep parameters: one solve per combination of --set values over every file, on Dask."""
     try:
@@ -336,7 +354,8 @@ def sweep(
         has_dask = sweep_worker.dask_available()
         if has_dask and not serial and scheduler is None:
             sweep_worker.start_server()  # imports on the other core while the runs are planned
-        runs = sweep_plan.plan(problem_files, parsed, output)  # every run valid before any starts
+        # every run valid before any starts
+        runs = sweep_plan.plan(problem_files, parsed, output, allow=_allowed(allow_outside))
         inputs = [(file, "the problem file") for file in problem_files]
         sweep_plan.check_outputs(runs, output, [*inputs, *([(grid, "the grid file")]
                                                            if grid is not None else [])])
@@ -402,7 +421,7 @@ def cache_info() -> None:
 @_guarded
 def plot(
     result_file: Annotated[Path | None, typer.Argument(
-        help="Result file written by `msketch solve`.")] = None,
+        help="Result file written by `msketch solve`.", readable=False)] = None,
     output: Annotated[Path, typer.Option("-o", "--output", help="Figure file (png, pdf, svg).")]
     = Path("motionsketch.png"),
     coords: Annotated[list[str] | None, typer.Option(
@@ -410,8 +429,8 @@ def plot(
         "(repeatable) [default: first two and last two states].")] = None,
     curves: Annotated[int, typer.Option(min=0, help="Intermediate flow curves drawn.")] = 5,
     sweep_dir: Annotated[Path | None, typer.Option(
-        "--sweep", help="A sweep's folder: its summary.csv's final-state error against k "
-        "(or --x KEY) for each N (the other overrides).")] = None,
+        "--sweep", readable=False, help="A sweep's folder: its summary.csv's final-state "
+        "error against k (or --x KEY) for each N (the other overrides).")] = None,
     x: Annotated[str | None, typer.Option("--x", help="The sweep's key on the x axis.")]
     = None,
 ) -> None:

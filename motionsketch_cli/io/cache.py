@@ -206,7 +206,7 @@ def model_cached(problem: Problem, *, native: NativeOptions | None = None,
 
 def load_problem_cached(
     path: str | Path, *, lie_depth: int | None = None, use_cache: bool = True,
-    native: NativeOptions | None = None,
+    native: NativeOptions | None = None, allow: tuple[str, ...] = (),
 ) -> tuple[Problem, Model]:
     """Read, validate and compile the problem at ``path``, through the cache.
 
@@ -214,7 +214,9 @@ def load_problem_cached(
     without sympy; otherwise it is validated and compiled as usual
     (:func:`load.problem_from_text`, :func:`model_cached`) and cached.  A damaged entry is
     discarded with a :class:`CacheWarning`.  ``native``: the native switches the model is
-    built with (default: this process's, without a folder where ``use_cache`` is False).
+    built with (default: this process's, without a folder where ``use_cache`` is False);
+    ``allow``: the paths outside the file's folder its fields may name
+    (:func:`load.problem_from_text`).
     """
     begin = time.perf_counter()
     native = native_options(use_cache=use_cache) if native is None else native
@@ -236,7 +238,7 @@ def load_problem_cached(
                 if model is not None and model.n == problem.n:
                     return problem, dataclasses.replace(
                         model, compile_time_s=time.perf_counter() - begin)
-    problem = problem_from_text(text, source)
+    problem = problem_from_text(text, source, allow=allow)
     model = model_cached(problem, native=native, use_cache=use_cache, lie_depth=lie_depth)
     key = code_key(problem, lie_depth) if use_cache else None
     if key is not None:

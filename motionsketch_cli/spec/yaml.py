@@ -16,7 +16,7 @@ from typing import Any
 import yaml
 
 from motionsketch_cli.errors import ProblemFileError, ProblemValueError, display_path, shorten
-from motionsketch_cli.files import FileTooLarge, NotRegularFile, read_regular
+from motionsketch_cli.files import FileTooLarge, NotRegularFile, inside, read_regular
 from motionsketch_cli.spec import limits
 
 
@@ -181,12 +181,42 @@ def read_yaml(text: str, source: str, expected: str = PROBLEM_MAPPING
 
 
 class Fields:
-    """Typed access to the raw YAML data, raising located errors."""
+    """Typed access to the raw YAML data, raising located errors.
 
-    def __init__(self, data: dict, lines: dict[str, int], source: str) -> None:
+    ``allow``: the files and folders outside the problem file's own folder that a field
+    naming a file (``robot.urdf``) may reach, as the user allowed them on the command line
+    (``--allow-outside PATH``, :meth:`file`); by default none.
+    """
+
+    def __init__(self, data: dict, lines: dict[str, int], source: str,
+                 allow: tuple[str, ...] = ()) -> None:
         self.data = data
         self.lines = lines
         self.source = source
+        self.allow = tuple(allow)
+
+    def file(self, value: Any, path: str, limit: int) -> tuple[Path, str]:
+        """The file a field names, relative to the problem file's folder (the working folder
+        for a text without a file), and its UTF-8 text: it must lie in that folder, its
+        links followed, or in one the user allowed (:attr:`allow`), be a regular file
+        (never a pipe, a device, ``/dev/stdin``) and hold at most ``limit`` bytes."""
+        if not isinstance(value, str) or not value:
+            raise self.error(path, "expected a file name")
+        base = Path(self.source).parent if self.source != "<string>" else Path(".")
+        where = base / value
+        if not inside(where, [base, *self.allow]):
+            raise self.error(path, f"`{shorten(value)}` is outside the problem file's folder; "
+                             "a problem file reads only files beside it (to allow this one, "
+                             "give --allow-outside PATH)")
+        try:
+            text = read_regular(where, limit).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self.error(path, f"`{shorten(value)}` is not UTF-8 text (byte {exc.start})"
+                             ) from None
+        except OSError as exc:
+            raise self.error(path, f"cannot read `{shorten(value)}`: "
+                             f"{exc.strerror or exc}") from None
+        return where, text
 
     def error(self, field_path: str, message: str) -> ProblemValueError:
         line = self.lines.get(field_path)

@@ -47,6 +47,7 @@ class Run:
     label: str
     path: Path
     cost: float = 1.0  # a guess of its work (its grid points): the larger ones start first
+    allow: tuple[str, ...] = ()  # the paths outside its folder its fields may name
 
     @property
     def overrides_json(self) -> str:
@@ -128,8 +129,9 @@ def _apply(data: dict, key: str, value: Any) -> None:
 
 
 def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
-         out_dir: Path) -> list[Run]:
-    """Every run of the sweep, validated (see the module docstring).
+         out_dir: Path, *, allow: tuple[str, ...] = ()) -> list[Run]:
+    """Every run of the sweep, validated (see the module docstring); ``allow``: the paths
+    outside a problem file's folder its fields may name (``--allow-outside``).
 
     Raises
     ------
@@ -151,7 +153,7 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
     for file in files:
         original = read_problem_text(file)
         source = display_path(file)
-        base = problem_from_text(original, source)  # the file itself must be valid
+        base = problem_from_text(original, source, allow=allow)  # the file must be valid
         lines = base.lines
         sha = hashlib.sha256(original.encode()).hexdigest()
         original_data, _ = read_yaml(original, source)  # read once, copied per run
@@ -164,7 +166,8 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
                                                                          strict=True)) or "run"
             text = yaml.dump(data, Dumper=_DUMPER, sort_keys=False)
             try:  # the data the worker will read back from the text (safe YAML round trip)
-                problem = problem_from_data(data, lines, text, f"{source} [{label}]")
+                problem = problem_from_data(data, lines, text, f"{source} [{label}]",
+                                            allow=allow)
             except ProblemValueError as exc:
                 raise ProblemValueError(f"run {label}: {exc.message}", source=source,
                                         field=exc.field, line=lines.get(exc.field or "")
@@ -172,7 +175,7 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
             name = problem.name if problem.name else base.name
             runs.append(Run(source=source, text=text, sha256=sha, overrides=overrides,
                             name=name, label=label, path=out_dir / name / f"{label}.h5",
-                            cost=float(problem.solver.points)))
+                            cost=float(problem.solver.points), allow=allow))
     long = [run for run in runs if len(run.path.name.encode()) > NAME_BYTES]
     if long:
         raise ProblemValueError(f"the result file name of run {shorten(long[0].label)} would "

@@ -42,7 +42,8 @@ def execute(run: Run) -> dict[str, Any]:
     worker = f"{socket.gethostname()}:{os.getpid()}"
     begin = time.perf_counter()
     try:
-        problem = problem_from_text(run.text, f"{run.source} [{run.label}]")
+        problem = problem_from_text(run.text, f"{run.source} [{run.label}]",
+                                    allow=run.allow)
         # the code of a sweep's runs of one file is the same: the cache serves it (from
         # this process's memory after the first run)
         model = model_cached(problem)

@@ -47,6 +47,14 @@ def load_model(name: str | None, urdf: Path | None) -> Any:
     return _named_model(name)
 
 
+def model_from_urdf(text: str) -> Any:
+    """The full Pinocchio model of a URDF's text (the kinematic tree only: no mesh, no
+    other file is opened).  Raises ValueError or RuntimeError for a text that is no URDF."""
+    import pinocchio as pin
+
+    return pin.buildModelFromXML(text)
+
+
 @functools.lru_cache(maxsize=8)
 def _named_model(name: str) -> Any:
     """An example-robot-data robot's kinematic model from its URDF alone (its loader's

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -60,6 +59,8 @@ ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: The robot's obstacles: shapes in the world's x, y, z, kept from frames.
 ROBOT_SHAPES = ("sphere", "box")
+#: The largest URDF read (the Panda's is 20 KiB).
+URDF_BYTES = 8 * limits.MAX_FILE_BYTES
 #: Largest task residual accepted at the start (by construction 0) and the goal.
 TASK_TOL = 1e-9
 #: The IK of ``goal: move``: damped least squares on [tasks; position error].
@@ -109,16 +110,15 @@ def _load(fields: Fields, source: str
                                ) from None
     else:
         rel = raw["urdf"]
-        if not isinstance(rel, str) or not rel:
-            raise fields.error("robot.urdf", "expected a file name")
-        path = Path(source).parent / rel if source != "<string>" else Path(rel)
+        # beside the problem file (or where the user allowed), a regular file, capped; the
+        # model is built from the text read, never from the path again (no second read)
+        path, urdf_text = fields.file(rel, "robot.urdf", URDF_BYTES)
         try:
-            urdf_text = path.read_text(encoding="utf-8")[: limits.MAX_FILE_BYTES * 8]
-            full = kinematics.load_model(None, path)
-        except (OSError, ValueError, RuntimeError) as exc:
+            full = kinematics.model_from_urdf(urdf_text)
+        except (ValueError, RuntimeError) as exc:
             raise fields.error("robot.urdf", f"cannot read the URDF `{rel}`: {shorten(exc)}"
                                ) from None
-        name = Path(rel).stem
+        name = path.stem
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
     for joint, value in locked_raw.items():
