@@ -42,6 +42,7 @@ from motionsketch_cli.backends import backend
 from motionsketch_cli.backends.base import Backend
 from motionsketch_cli.checks import verify
 from motionsketch_cli.errors import CacheWarning, display_path
+from motionsketch_cli.files import read_regular
 from motionsketch_cli.load import compile_problem, problem_from_text
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.spec.problem import Problem
@@ -67,6 +68,8 @@ ENTRY_FORMAT = 3
 _LOADED: dict[tuple[Path, str, NativeOptions], Model] = {}
 #: How many of them are kept.
 LOADED_MAX = 16
+#: The largest entry read (the 16-link chain's code is a few MiB).
+ENTRY_BYTES = 256 * 2**20
 
 
 def package_sources() -> list[Path]:
@@ -119,12 +122,12 @@ def _discard(path: Path, why: str) -> None:
 
 def _read(path: Path) -> dict | None:
     """The body of the entry at ``path`` if it is intact; None (and a note) if it is not."""
-    try:
-        text = path.read_text(encoding="utf-8")
+    try:  # a regular file written here (no link, no pipe that would block), capped
+        text = read_regular(path, ENTRY_BYTES, follow=False).decode("utf-8")
     except FileNotFoundError:
         return None
     except (OSError, UnicodeDecodeError) as exc:
-        _discard(path, f"cannot be read ({exc})")
+        _discard(path, f"cannot be read ({exc.strerror if isinstance(exc, OSError) else exc})")
         return None
     try:
         entry = json.loads(text)

@@ -62,12 +62,22 @@ def result_summary(result: StoredResult) -> dict[str, Any]:
             "message": result.message}
 
 
+def _mtime(path: Path) -> float:
+    """When ``path`` changed; a link whose target is gone (or any file that vanished) sorts
+    last and gets its row saying why (:func:`io.store.read_result`)."""
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return -math.inf
+
+
 def summary_rows(folder: Path) -> list[dict[str, Any]]:
     """One row per ``*.h5`` file in ``folder``, newest first: the summary of each result, or
     for a file that is not one, its name and why (``error``)."""
-    files = sorted(folder.glob("*.h5"), key=lambda f: (-f.stat().st_mtime, f.name))
+    files = sorted(((_mtime(f), f) for f in folder.glob("*.h5")),
+                   key=lambda pair: (-pair[0], pair[1].name))
     rows = []
-    for path in files:
+    for _, path in files:
         try:
             result = read_result(path)
         except ProblemError as exc:

@@ -29,10 +29,15 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.files import read_regular
+
 #: Compiler flags (no -ffast-math: IEEE arithmetic, as numpy's).
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
 #: Seconds a build may take before the numpy path is used instead.
 BUILD_TIMEOUT = 120.0
+#: The largest library (and digest file) read back from the folder to check its digest: what
+#: is there may be anything (a pipe, a link to /dev/zero), and is then rebuilt.
+LIBRARY_BYTES, DIGEST_BYTES = 256 * 2**20, 4096
 #: The folder of the C sources.
 SOURCES = Path(__file__).resolve().parent / "c"
 INT = ctypes.c_int
@@ -99,8 +104,7 @@ def _build_in(code: str, folder: Path) -> ctypes.CDLL | None:
     name = _sha("\0".join((code, cc, *FLAGS)).encode())[:32]
     lib, check = folder / f"{name}.so", folder / f"{name}.sha256"
     try:
-        if lib.exists() and check.exists() and check.read_text().strip() == _sha(
-                lib.read_bytes()):
+        if _intact(lib, check):
             return ctypes.CDLL(str(lib))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -116,6 +120,16 @@ def _build_in(code: str, folder: Path) -> ctypes.CDLL | None:
         return ctypes.CDLL(str(lib))
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _intact(lib: Path, check: Path) -> bool:
+    """Whether ``lib`` is there with the digest recorded in ``check``: both regular files
+    (not links: what this module writes is never one), read capped and without waiting."""
+    try:
+        recorded = read_regular(check, DIGEST_BYTES, follow=False).decode("ascii").strip()
+        return recorded == _sha(read_regular(lib, LIBRARY_BYTES, follow=False))
+    except (OSError, UnicodeDecodeError):
+        return False
 
 
 class Arena:
