@@ -9,15 +9,14 @@ refused, and no constructor beyond plain mappings, lists and scalars.
 
 from __future__ import annotations
 
-import os
 import re
-import stat
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from motionsketch_cli.errors import ProblemFileError, ProblemValueError, display_path, shorten
+from motionsketch_cli.files import FileTooLarge, NotRegularFile, inside, read_regular
 from motionsketch_cli.spec import limits
 
 
@@ -182,12 +181,42 @@ def read_yaml(text: str, source: str, expected: str = PROBLEM_MAPPING
 
 
 class Fields:
-    """Typed access to the raw YAML data, raising located errors."""
+    """Typed access to the raw YAML data, raising located errors.
 
-    def __init__(self, data: dict, lines: dict[str, int], source: str) -> None:
+    ``allow``: the files and folders outside the problem file's own folder that a field
+    naming a file (``robot.urdf``) may reach, as the user allowed them on the command line
+    (``--allow-outside PATH``, :meth:`file`); by default none.
+    """
+
+    def __init__(self, data: dict, lines: dict[str, int], source: str,
+                 allow: tuple[str, ...] = ()) -> None:
         self.data = data
         self.lines = lines
         self.source = source
+        self.allow = tuple(allow)
+
+    def file(self, value: Any, path: str, limit: int) -> tuple[Path, str]:
+        """The file a field names, relative to the problem file's folder (the working folder
+        for a text without a file), and its UTF-8 text: it must lie in that folder, its
+        links followed, or in one the user allowed (:attr:`allow`), be a regular file
+        (never a pipe, a device, ``/dev/stdin``) and hold at most ``limit`` bytes."""
+        if not isinstance(value, str) or not value:
+            raise self.error(path, "expected a file name")
+        base = Path(self.source).parent if self.source != "<string>" else Path(".")
+        where = base / value
+        if not inside(where, [base, *self.allow]):
+            raise self.error(path, f"`{shorten(value)}` is outside the problem file's folder; "
+                             "a problem file reads only files beside it (to allow this one, "
+                             "give --allow-outside PATH)")
+        try:
+            text = read_regular(where, limit).decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self.error(path, f"`{shorten(value)}` is not UTF-8 text (byte {exc.start})"
+                             ) from None
+        except OSError as exc:
+            raise self.error(path, f"cannot read `{shorten(value)}`: "
+                             f"{exc.strerror or exc}") from None
+        return where, text
 
     def error(self, field_path: str, message: str) -> ProblemValueError:
         line = self.lines.get(field_path)
@@ -246,22 +275,19 @@ def read_problem_text(path: str | Path) -> str:
     :data:`limits.MAX_FILE_BYTES`, UTF-8); raises :class:`ProblemFileError`."""
     where = display_path(path)
     try:
-        # O_NONBLOCK: opening a named pipe must not wait for a writer (it is refused below)
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-        with open(fd, "rb") as f:
-            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-                raise ProblemFileError("not a regular file; give a YAML problem file",
-                                       source=where)
-            data = f.read(limits.MAX_FILE_BYTES + 1)
+        data = read_regular(path, limits.MAX_FILE_BYTES)
     except FileNotFoundError:
         raise ProblemFileError("no such file", source=where) from None
     except IsADirectoryError:
         raise ProblemFileError("is a folder; give a YAML problem file", source=where) from None
-    except OSError as exc:
-        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
-    if len(data) > limits.MAX_FILE_BYTES:
+    except NotRegularFile:
+        raise ProblemFileError("not a regular file; give a YAML problem file",
+                               source=where) from None
+    except FileTooLarge:
         raise ProblemFileError(f"larger than {limits.MAX_FILE_BYTES // 1024} KiB; a problem file "
-                               "is a few KiB of YAML", source=where)
+                               "is a few KiB of YAML", source=where) from None
+    except OSError as exc:  # unreadable, a symbolic link loop, a name too long, ...
+        raise ProblemFileError(f"cannot read: {exc.strerror or exc}", source=where) from None
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -9,7 +9,9 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import re
+import stat
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from motionsketch_cli.errors import ProblemValueError, display_path, shorten
+from motionsketch_cli.errors import OutputError, ProblemValueError, display_path, shorten
+from motionsketch_cli.io.atomic import check_target, same_file
 from motionsketch_cli.load import problem_from_data, problem_from_text
 from motionsketch_cli.spec.yaml import read_problem_text, read_yaml
 
@@ -44,6 +47,7 @@ class Run:
     label: str
     path: Path
     cost: float = 1.0  # a guess of its work (its grid points): the larger ones start first
+    allow: tuple[str, ...] = ()  # the paths outside its folder its fields may name
 
     @property
     def overrides_json(self) -> str:
@@ -125,8 +129,9 @@ def _apply(data: dict, key: str, value: Any) -> None:
 
 
 def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
-         out_dir: Path) -> list[Run]:
-    """Every run of the sweep, validated (see the module docstring).
+         out_dir: Path, *, allow: tuple[str, ...] = ()) -> list[Run]:
+    """Every run of the sweep, validated (see the module docstring); ``allow``: the paths
+    outside a problem file's folder its fields may name (``--allow-outside``).
 
     Raises
     ------
@@ -148,7 +153,7 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
     for file in files:
         original = read_problem_text(file)
         source = display_path(file)
-        base = problem_from_text(original, source)  # the file itself must be valid
+        base = problem_from_text(original, source, allow=allow)  # the file must be valid
         lines = base.lines
         sha = hashlib.sha256(original.encode()).hexdigest()
         original_data, _ = read_yaml(original, source)  # read once, copied per run
@@ -161,7 +166,8 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
                                                                          strict=True)) or "run"
             text = yaml.dump(data, Dumper=_DUMPER, sort_keys=False)
             try:  # the data the worker will read back from the text (safe YAML round trip)
-                problem = problem_from_data(data, lines, text, f"{source} [{label}]")
+                problem = problem_from_data(data, lines, text, f"{source} [{label}]",
+                                            allow=allow)
             except ProblemValueError as exc:
                 raise ProblemValueError(f"run {label}: {exc.message}", source=source,
                                         field=exc.field, line=lines.get(exc.field or "")
@@ -169,7 +175,7 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
             name = problem.name if problem.name else base.name
             runs.append(Run(source=source, text=text, sha256=sha, overrides=overrides,
                             name=name, label=label, path=out_dir / name / f"{label}.h5",
-                            cost=float(problem.solver.points)))
+                            cost=float(problem.solver.points), allow=allow))
     long = [run for run in runs if len(run.path.name.encode()) > NAME_BYTES]
     if long:
         raise ProblemValueError(f"the result file name of run {shorten(long[0].label)} would "
@@ -180,6 +186,44 @@ def plan(files: Iterable[str | Path], sets: list[tuple[str, list[Any]]],
         raise ProblemValueError("two runs would write the same result file (two files with "
                                 "the same problem name?); sweep them apart", field="--set")
     return runs
+
+
+def check_outputs(runs: list[Run], out_dir: Path,
+                  avoid: Iterable[tuple[str | Path, str]] = ()) -> None:
+    """Refuse, before any run, a sweep that would write outside its folder or over its
+    inputs: the folder ``out_dir`` and each problem's folder in it must be real folders
+    (or absent), never symbolic links (a planted link would take the results, and the
+    removal of stale temporaries, elsewhere); ``summary.csv`` and every result file must
+    be none of the inputs ``avoid`` (pairs of a path and what it is), no link, no special
+    file (:func:`io.atomic.check_target`).
+
+    Raises
+    ------
+    OutputError
+        Naming the path and what is wrong with it.
+    """
+    avoid = list(avoid)
+    hint = "remove it, or give another folder with `-o`"
+    for folder in [out_dir, *sorted({run.path.parent for run in runs})]:
+        where = display_path(folder)
+        for other, what in avoid:
+            if same_file(folder, other):
+                raise OutputError(f"is {what} `{display_path(other)}`; it is never "
+                                  f"overwritten: {hint}", source=where)
+        try:
+            mode = os.lstat(folder).st_mode
+        except FileNotFoundError:
+            continue
+        except OSError as exc:
+            raise OutputError(f"cannot write in this folder: {exc.strerror or exc}; {hint}",
+                              source=where) from None
+        if stat.S_ISLNK(mode):
+            raise OutputError(f"is a symbolic link; a sweep never writes through one: {hint}",
+                              source=where)
+        if not stat.S_ISDIR(mode):
+            raise OutputError(f"is not a folder; {hint}", source=where)
+    for path in [out_dir / "summary.csv", *(run.path for run in runs)]:
+        check_target(path, avoid=avoid, hint=hint)
 
 
 def grid_sets(path: Path) -> list[str]:
