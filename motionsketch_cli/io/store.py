@@ -389,6 +389,59 @@ class StoredResult:
     errors_corrected: dict[str, float] | None = None
 
 
+#: The most groups and datasets a result file may hold (a real one holds tens, a robot's a
+#: few hundred): the walk of :func:`_inspect` is bounded too.
+MAX_OBJECTS = 10_000
+
+
+def _inspect(f: h5py.File, limit: int) -> None:
+    """Walk the whole file before any of its data is read: refuse any link but a hard one
+    (an external link may name any file, a FIFO that blocks for ever), a virtual dataset or
+    one with external raw storage (the same, by other means), and datasets that together
+    hold more than ``limit`` bytes as floats (each may be small, the declared shapes of
+    fill-value datasets cost nothing on disk and all the memory when read).  A result file
+    never holds any of these: :class:`ResultWriter` writes plain datasets only."""
+    seen: set[int] = set()
+    total = 0
+    todo: list[h5py.Group] = [f]
+    while todo:
+        group = todo.pop()
+        for name in group:  # the names only: iterating resolves no link
+            key = f"{group.name.rstrip('/')}/{name}".lstrip("/")
+            link = group.get(name, getlink=True)
+            if isinstance(link, h5py.ExternalLink):
+                raise OutputError(f"not a motionsketch result: `{key}` is an external link "
+                                  f"(to `{link.filename}`); a result holds no links")
+            if not isinstance(link, h5py.HardLink):
+                raise OutputError(f"not a motionsketch result: `{key}` is a "
+                                  f"{type(link).__name__}; a result holds no links")
+            node = group.get(name)
+            if hash(node.id) in seen:  # a group hard-linked twice (or into itself)
+                raise OutputError(f"not a motionsketch result: `{key}` is linked twice")
+            seen.add(hash(node.id))
+            if len(seen) > MAX_OBJECTS:
+                raise OutputError(f"not a motionsketch result: it holds more than "
+                                  f"{MAX_OBJECTS} groups and datasets")
+            if isinstance(node, h5py.Group):
+                todo.append(node)
+            elif isinstance(node, h5py.Dataset):
+                if node.is_virtual:
+                    raise OutputError(f"not a motionsketch result: `{key}` is a virtual "
+                                      "dataset (its data lies in other files)")
+                if node.id.get_create_plist().get_external_count():
+                    raise OutputError(f"not a motionsketch result: `{key}` keeps its data "
+                                      "in external files")
+                total += int(np.prod(node.shape, dtype=object) or 0) * 8 \
+                    if node.shape is not None else 0
+                if total > limit:
+                    raise OutputError(
+                        f"not a motionsketch result: its datasets (`{key}` the last counted) "
+                        f"hold more than the memory limit ({limit / 2**30:.3g} GiB) together")
+            else:  # a committed datatype, say
+                raise OutputError(f"not a motionsketch result: `{key}` is neither a group "
+                                  "nor a dataset")
+
+
 class _Reader:
     """Checked access to a result file: every key present, of the kind and shape the layout
     gives, and no dataset larger than the memory limit (a file is untrusted input too)."""
@@ -414,6 +467,15 @@ class _Reader:
             raise self.bad(key, f"holds {node.size * 8 / 2**30:.3g} GiB, more than the memory "
                            f"limit ({self.limit / 2**30:.3g} GiB)")
         return np.asarray(node[()], dtype=float)
+
+    def count(self, node: h5py.HLObject, key: str) -> int:
+        """How many values the attribute ``key`` holds (0 where it is absent)."""
+        values = node.attrs.get(key)
+        if values is None:
+            return 0
+        if np.ndim(values) != 1:
+            raise self.bad(f"{node.name}.attrs[{key}]", "is not a list of names")
+        return len(values)
 
     def scalar(self, group: str, key: str) -> Any:
         node = self.f.get(f"{group}/{key}")
@@ -486,31 +548,40 @@ class _Reader:
             return ()
         out = []
         for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
+            if not isinstance(group[key], h5py.Group):
+                raise self.bad(f"obstacles/{key}", "is not a group")
             a = group[key].attrs
             if ("frames" in a) != workspace:
                 continue
-            coords = self.names(group[key], "coords", len(a.get("coords", ())))
+            coords = self.names(group[key], "coords", self.count(group[key], "coords"))
             if workspace:
                 state = ("x", "y", "z")
-            if not set(coords) <= set(state):
-                raise self.bad(f"obstacles/{key}", "names coordinates that are not states")
+            if not coords or not set(coords) <= set(state):
+                raise self.bad(f"obstacles/{key}.attrs[coords]",
+                               "does not name coordinates among the states")
             d = len(coords)
             kind = self.text(group[key], "type")
             shape = SHAPES.get(kind)
             if shape is None:
                 raise self.bad(f"obstacles/{key}.attrs[type]", f"is not one of "
                                f"{', '.join(SHAPES)}")
-            values: dict[str, Any] = {"type": kind, "coords": coords,
-                                      "margin": float(a.get("margin", 0.0))}
-            for name in shape.keys:
+            values: dict[str, Any] = {"type": kind, "coords": coords}
+            for name in ("margin", *shape.keys):
                 if name not in a:
+                    if name == "margin":
+                        values[name] = 0.0
+                        continue
                     raise self.bad(f"obstacles/{key}", f"has no attribute {name}")
-                value = np.asarray(a[name], dtype=float)
-                size = () if name in shape.scalars else (d,)
-                if value.shape != size:
+                try:
+                    value = np.asarray(a[name], dtype=float)
+                except (TypeError, ValueError):
+                    value = np.asarray(np.nan)
+                size = () if name in shape.scalars or name == "margin" else (d,)
+                if value.shape != size or not np.all(np.isfinite(value)):
                     raise self.bad(f"obstacles/{key}.attrs[{name}]",
-                                   f"is not {d} numbers" if size else "is not a number")
-                values[name] = value
+                                   f"is not {d} finite numbers" if size else
+                                   "is not a finite number")
+                values[name] = float(value) if name == "margin" else value
             out.append(Obstacle.from_dict(values, state))
         return tuple(out)
 
@@ -540,10 +611,19 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
         raise OutputError("is not a regular file, not a result file", source=source)
     try:
         with h5py.File(path, "r") as f:
-            r = _Reader(f, max_memory() if max_bytes is None else max_bytes)
-            state = r.names(f, "state", len(f.attrs.get("state", ())))
+            limit = max_memory() if max_bytes is None else max_bytes
+            _inspect(f, limit)  # before any data is read
+            r = _Reader(f, limit)
+            state = r.names(f, "state", r.count(f, "state"))
+            if not state:
+                raise r.bad(f"{f.name}.attrs[state]", "names no state")
             t = r.array("t", (None,))
             N, n = len(t), len(state)
+            if N < 2:
+                raise r.bad("t", f"has {N} points, expected at least 2")
+            s = r.array("flow/s", (None,))
+            if len(s) == 0:
+                raise r.bad("flow/s", "is empty, expected at least the sketch's s = 0")
             u = r.array("controls/u", (N, None))
             mean_abs, errors = r.errors("errors", n)
             corrected = {}
@@ -556,7 +636,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 path=source, name=r.text(f, "name"), state=state,
                 version=r.text(f, "version"), status=r.text(f, "status", "unknown"),
                 message=r.text(f, "message", ""), problem_yaml=r.text(f, "problem_yaml"),
-                t=t, s=r.array("flow/s", (None,)), v=r.array("flow/v", (None, N, n)),
+                t=t, s=s, v=r.array("flow/v", (len(s), N, n)),
                 planned=r.array("path", (N, n)), u=u,
                 control_names=r.names(f["controls/u"], "names", u.shape[1]),
                 followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
