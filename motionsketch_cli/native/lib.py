@@ -99,8 +99,7 @@ def _build_in(code: str, folder: Path) -> ctypes.CDLL | None:
     name = _sha("\0".join((code, cc, *FLAGS)).encode())[:32]
     lib, check = folder / f"{name}.so", folder / f"{name}.sha256"
     try:
-        if lib.exists() and check.exists() and check.read_text().strip() == _sha(
-                lib.read_bytes()):
+        if lib.exists() and check.exists() and _recorded(check) == _sha(lib.read_bytes()):
             return ctypes.CDLL(str(lib))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
@@ -116,6 +115,21 @@ def _build_in(code: str, folder: Path) -> ctypes.CDLL | None:
         return ctypes.CDLL(str(lib))
     except (OSError, subprocess.SubprocessError):
         return None
+
+
+def _recorded(check: Path) -> str | None:
+    """The digest recorded in ``check``, or None where it holds none (a garbled file, bytes
+    that are not text: then the library is rebuilt, never loaded, and no error is raised)."""
+    with open(check, "rb") as f:
+        data = f.read(DIGEST_BYTES)
+    try:
+        return data.decode("ascii").strip()
+    except UnicodeDecodeError:
+        return None
+
+
+#: The most bytes of a digest file read: a SHA-256 in hex and its newline, with room to spare.
+DIGEST_BYTES = 128
 
 
 class Arena:
