@@ -95,4 +95,15 @@ def display_path(path: object) -> str:
 def one_line(text: str) -> str:
     """``text`` with newlines and other unprintable characters escaped (``\\n``), so that an
     error quoting user input stays one line."""
-    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return printable(text)
+
+
+def printable(text: object, *, keep: str = "") -> str:
+    """Text taken from a file (a result's attributes, a summary.csv cell, a URDF's frame
+    names), safe to show on a terminal: every character that is not printable -- ESC and
+    the other C0 and C1 controls, newlines, bidirectional overrides -- shown as its escape
+    (``\\x1b``, ``\\n``, ``\\u202e``), so that no file can move the cursor, clear the
+    screen or paint a report of its own.  The characters of ``keep`` (a description's
+    newlines) are left as they are.  The one helper every string from a file goes through
+    before it reaches the screen; rich markup is escaped apart, where rich prints it."""
+    return "".join(c if c.isprintable() or c in keep else repr(c)[1:-1] for c in str(text))

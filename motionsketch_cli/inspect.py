@@ -10,6 +10,7 @@ import numpy as np
 
 from motionsketch_cli.backends import backend
 from motionsketch_cli.controllability import Controllability, controllability
+from motionsketch_cli.errors import printable
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import frame_rank_measure
 from motionsketch_cli.spec.problem import Problem
@@ -18,8 +19,9 @@ from motionsketch_cli.systems import control_system
 
 @dataclass(frozen=True)
 class Inspection:
-    """``msketch check``'s findings: the headline (rich markup), the lines after it (plain
-    text) and Chow's (or the accessibility) check along the sketch."""
+    """``msketch check``'s findings: the headline (rich markup, the file's names escaped), the
+    lines after it (plain text, printable: :func:`errors.printable`) and Chow's (or the
+    accessibility) check along the sketch."""
 
     headline: str
     lines: tuple[str, ...]
@@ -29,11 +31,18 @@ class Inspection:
 def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspection:
     """Describe ``problem`` and its ``model`` and check them along the sketch, with Lie
     brackets up to ``depth``."""
+    from rich.markup import escape
+
     names = problem.state_names
     system = control_system(model, problem.horizon)
-    headline = (f"[bold]{problem.name}[/]: {problem.n} states ({', '.join(names)}), "
-                f"{model.m} inadmissible covectors, {system.p} controls "
-                f"({', '.join(system.names)}); {problem.form} metric, k = {problem.k:g}")
+
+    def text(value: str) -> str:  # a name of the file (a URDF's joint): shown, not read
+        return escape(printable(value))
+
+    headline = (f"[bold]{text(problem.name)}[/]: {problem.n} states "
+                f"({text(', '.join(names))}), {model.m} inadmissible covectors, {system.p} "
+                f"controls ({text(', '.join(system.names))}); {problem.form} metric, "
+                f"k = {problem.k:g}")
     lines = list(backend(problem.backend).describe(problem, model))
     if problem.form == "projector":
         lines.append("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
@@ -58,4 +67,6 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
                  + ("; F_f^T F_c = 0 there" if model.p and not model.has_drift else ""))
     chow = controllability(model, system, v, t, depth)
     lines.append(chow.summary())
-    return Inspection(headline=headline, lines=tuple(lines), chow=chow)
+    # a backend's description quotes the file (a URDF's frame names): nothing raw on screen
+    return Inspection(headline=headline, lines=tuple(printable(line, keep="\n")
+                                                     for line in lines), chow=chow)

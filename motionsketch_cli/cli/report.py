@@ -15,6 +15,7 @@ from rich.table import Table
 from rich.text import Text
 
 from motionsketch_cli.controls.landing import LANDED
+from motionsketch_cli.errors import display_path, printable
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.io.summary import report_dict, result_summary, summary_rows
 
@@ -33,16 +34,30 @@ SUMMARY = (
 )
 
 
+def _text(value: Any) -> Text:
+    """A string from the file as rich text: printable, its markup (``[red]``) not read."""
+    return Text(printable(value))
+
+
+def _g(value: Any, spec: str = "g") -> str:
+    """A number of ``solver/`` in the format ``spec``; ``?`` where the file has none (the
+    layout's later keys are absent from older files)."""
+    return format(value, spec) if isinstance(value, (int, float)) else "?"
+
+
 def report_table(result: StoredResult) -> Group:
-    """The report for a terminal: the mean errors as in the seed's Table II, then a summary."""
-    title = Text.assemble((result.name, "bold"), f"  [{result.status}] {result.message}")
+    """The report for a terminal: the mean errors as in the seed's Table II, then a summary.
+    Every string of the file is shown as text: printable (:func:`errors.printable`), its
+    rich markup escaped."""
+    title = Text.assemble((printable(result.name), "bold"),
+                          printable(f"  [{result.status}] {result.message}"))
     table = Table(title="mean over t of |followed - planned| (the seed's Table II)",
                   title_justify="left")
     table.add_column("case")
     for name in result.state:
-        table.add_column(name, justify="right")
+        table.add_column(_text(name), justify="right")
     corrected = result.errors_corrected
-    table.add_row("GHF controls" if corrected else result.name,
+    table.add_row("GHF controls" if corrected else _text(result.name),
                   *(f"{e:.2e}" for e in result.mean_abs))
     if corrected is not None:
         table.add_row("corrected", *(f"{e:.2e}" for e in result.mean_abs_corrected))
@@ -78,22 +93,22 @@ def report_table(result: StoredResult) -> Group:
                               f"miss the goal by {miss:.2e}: more than the landing's own "
                               f"{LANDED:g} (an unstable system amplifies its grid defects)",
                               style="yellow"))
-        notes.append(Text(f"correction: {result.solver.get('correction_message', '')}"))
+        notes.append(_text(f"correction: {result.solver.get('correction_message', '')}"))
     s = result.solver
     newton = (f", Newton {s['newton_iterations']} iterations"
               if "newton_iterations" in s else "")
     if s.get("method") == "steady":  # the flow is the pseudo-transient warm-up, not scipy's
-        flow = f"warm-up to s = {s.get('s_max'):g} in {s.get('steps')} backward-Euler steps"
+        flow = f"warm-up to s = {_g(s.get('s_max'))} in {s.get('steps')} backward-Euler steps"
     else:
-        flow = f"s_max = {s.get('s_max'):g}, {s.get('integrator')}, {s.get('steps')} steps"
-    solver = Text(
+        flow = f"s_max = {_g(s.get('s_max'))}, {s.get('integrator')}, {s.get('steps')} steps"
+    solver = _text(
         f"solver: {s.get('method', 'flow')}, N = {s.get('points')}, "
-        f"k = {s.get('k'):g} ({s.get('form')} metric), {flow}{newton}"
-        + (f", with drift over [0, {s.get('horizon', 1.0):g}], landing by least "
+        f"k = {_g(s.get('k'))} ({s.get('form')} metric), {flow}{newton}"
+        + (f", with drift over [0, {_g(s.get('horizon', 1.0))}], landing by least "
            f"{s.get('landing', 'change')}" if s.get("drift") else "")
         + "; "
-        f"solve {s.get('wall_time_s', float('nan')):.3f} s, "
-        f"compile {s.get('compile_time_s', float('nan')):.3f} s"
+        f"solve {_g(s.get('wall_time_s'), '.3f')} s, "
+        f"compile {_g(s.get('compile_time_s'), '.3f')} s"
     )
     return Group(title, table, summary, *notes, solver)
 
@@ -114,18 +129,19 @@ def summary_table(rows: list[dict[str, Any]], folder: Path) -> str:
             return "-"
         if isinstance(value, float):
             return f"{value:.4g}" if key in ("energy", "k", "wall_time_s") else f"{value:.2e}"
-        return str(value)
+        return printable(value)  # a file's name or text: no ESC reaches the terminal
 
     table = [[header for _, header in _SHORT]]
     table += [[cell(key, row[key]) for key, _ in _SHORT] for row in rows if "error" not in row]
     widths = [max(len(line[i]) for line in table) for i in range(len(_SHORT))]
     left = {"file", "status", "method", "form"}
-    lines = [f"results in {folder} (newest first)"]
+    lines = [f"results in {printable(display_path(folder))} (newest first)"]
     for j, line in enumerate(table):
         lines.append("  ".join(text.ljust(w) if key in left else text.rjust(w)
                                for text, w, (key, _) in zip(line, widths, _SHORT, strict=True))
                      .rstrip())
         if j == 0:
             lines.append("  ".join("-" * w for w in widths))
-    lines += [f"{row['file']}: not a result: {row['error']}" for row in rows if "error" in row]
+    lines += [printable(f"{row['file']}: not a result: {row['error']}")
+              for row in rows if "error" in row]
     return "\n".join(lines)

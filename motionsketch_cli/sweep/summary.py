@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from motionsketch_cli.errors import printable
 from motionsketch_cli.io.atomic import write_atomically
 
 #: The columns of ``summary.csv`` after the overrides.
@@ -31,10 +32,29 @@ def write_summary(path: Path, rows: list[dict[str, Any]], keys: list[str]) -> No
     write_atomically(path, buffer.getvalue().encode())
 
 
+#: What a spreadsheet reads as the start of a formula (``=``, ``+``, ``-``, ``@``, and tab
+#: and CR, which some strip first), and the quote that :func:`_csv` puts before them.
+FORMULA_START, QUOTE = ("=", "+", "-", "@", "\t", "\r"), "'"
+
+
 def _csv(value: Any) -> Any:
+    """A cell: a float as its repr (it round-trips exactly), None as empty, and a text that a
+    spreadsheet would take for a formula (a result's message ``=HYPERLINK(...)``, a run's
+    name) after a ``'``, as spreadsheets write text (a text starting with ``'`` gets one
+    more, so that :func:`read_summary` gives every text back as it was).  Numbers stay
+    numbers: -1.5 is written -1.5."""
     if isinstance(value, float):
         return repr(value)  # round-trips exactly
-    return "" if value is None else value
+    if value is None:
+        return ""
+    if isinstance(value, str) and value.startswith((*FORMULA_START, QUOTE)):
+        return QUOTE + value
+    return value
+
+
+def _uncsv(value: str) -> str:
+    """A cell's text as it was before :func:`_csv` quoted it."""
+    return value[1:] if value.startswith(QUOTE) else value
 
 
 #: The text columns of ``summary.csv`` (every other one holds numbers, or the overrides' words).
@@ -60,9 +80,11 @@ def read_summary(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
     for row in rows:
         parsed: dict[str, Any] = {}
         for key, value in row.items():
+            if isinstance(value, str):
+                value = _uncsv(value)
             try:
                 parsed[key] = value if key in TEXT_COLUMNS else float(value)
-            except ValueError:
+            except (TypeError, ValueError):
                 parsed[key] = value
         out.append(parsed)
     return out, header[: header.index("file")]
@@ -82,9 +104,9 @@ def table(rows: list[dict[str, Any]], keys: list[str]) -> str:
         if isinstance(value, float):
             return f"{value:.4g}" if key in keys or key in ("energy_corrected",
                                                               "wall_time_s") else f"{value:.2e}"
-        return str(value)
+        return printable(value)  # a cell of a file: no ESC reaches the terminal
 
-    columns = [("problem", "problem")] + [(k, k) for k in keys] + list(_TABLE)
+    columns = [("problem", "problem")] + [(k, printable(k)) for k in keys] + list(_TABLE)
     lines = [[header for _, header in columns]]
     lines += [[cell(key, row.get(key)) for key, _ in columns] for row in rows]
     widths = [max(len(line[i]) for line in lines) for i in range(len(columns))]
