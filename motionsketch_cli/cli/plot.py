@@ -12,8 +12,34 @@ from pathlib import Path
 
 import numpy as np
 
+from motionsketch_cli.errors import OutputError, display_path, printable
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.spec.obstacles import Obstacle
+
+
+def literal(text: object) -> str:
+    """A string from a file as a figure's text, literally: printable (:func:`errors.printable`)
+    and its ``$`` escaped, so that mathtext (``$\\frac{a}{$``) is neither drawn nor parsed
+    (a name that is not valid mathtext made matplotlib raise while it saved)."""
+    return printable(text).replace("$", r"\$")
+
+
+#: The figures' settings whatever the user's matplotlibrc says: no LaTeX for labels that come
+#: from a file (``text.usetex`` would hand a state name to latex).
+RC = {"text.usetex": False}
+
+
+def figure_format(output: str | Path) -> None:
+    """Refuse, before anything is drawn, a figure file whose extension names no format
+    matplotlib writes (a file without an extension is written as PNG)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    suffix = Path(output).suffix[1:].lower()
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if suffix and suffix not in formats:
+        raise OutputError(f"`.{printable(suffix)}` is not a figure format; use one of "
+                          f"{', '.join(sorted(formats))}", source=display_path(output),
+                          field="--output")
 
 
 def default_pairs(state: Sequence[str]) -> list[tuple[int, int]]:
@@ -51,7 +77,7 @@ def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
     styles = {"planned": dict(color="C0", lw=2.2), "followed": dict(color="C3", lw=1.2, ls="-."),
               "corrected": dict(color="C2", lw=1.0, ls=":")}
     for which, xyz in paths.items():
-        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=which, **styles.get(which, {}))
+        ax.plot(xyz[:, 0], xyz[:, 1], xyz[:, 2], label=literal(which), **styles.get(which, {}))
     first = paths.get("planned", next(iter(paths.values())))
     ax.scatter(*first[0], color="k", s=12)
     ax.scatter(*first[-1], color="k", marker="*", s=40)
@@ -61,7 +87,7 @@ def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
-    ax.set_title(f"{name} in the world")
+    ax.set_title(literal(f"{name} in the world"))
     ax.legend(fontsize=7, loc="upper left")
 
 
@@ -72,10 +98,18 @@ def plot_result(
     pairs: Sequence[tuple[int, int]] | None = None,
     curves: int = 5,
 ) -> Path:
-    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg)."""
+    """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg); its names
+    drawn as plain text (:func:`literal`)."""
     import matplotlib
 
     matplotlib.use("Agg")
+    figure_format(output)
+    with matplotlib.rc_context(RC):
+        return _plot_result(result, output, pairs=pairs, curves=curves)
+
+
+def _plot_result(result: StoredResult, output: str | Path, *,
+                 pairs: Sequence[tuple[int, int]] | None, curves: int) -> Path:
     import matplotlib.pyplot as plt
 
     pairs = list(pairs) if pairs else default_pairs(result.state)
@@ -94,7 +128,7 @@ def plot_result(
         if curves and S > 2 else np.array([], dtype=int)
     cmap = plt.get_cmap("viridis")
     if result.solver.get("newton_converged"):  # steady or auto: the plan is the limit s -> oo
-        planned = f"planned ({result.solver.get('method')}, s → ∞)"
+        planned = literal(f"planned ({result.solver.get('method')}, s → ∞)")
     else:
         planned = f"planned (s = {result.s[-1]:.3g})"
     for ax, (i, j) in zip(axes[0], pairs, strict=True):
@@ -111,9 +145,9 @@ def plot_result(
             _draw_obstacle(ax, o, i, j)
         ax.plot(*result.planned[0, [i, j]], "ko", ms=5)
         ax.plot(*result.planned[-1, [i, j]], "k*", ms=9)
-        ax.set_xlabel(result.state[i])
-        ax.set_ylabel(result.state[j])
-        ax.set_title(f"{result.name}: {result.state[i]}-{result.state[j]} plane")
+        ax.set_xlabel(literal(result.state[i]))
+        ax.set_ylabel(literal(result.state[j]))
+        ax.set_title(literal(f"{result.name}: {result.state[i]}-{result.state[j]} plane"))
         ax.grid(alpha=0.3)
         ax.set_aspect("equal", adjustable="datalim")
     handles, labels = axes[0][0].get_legend_handles_labels()
@@ -135,6 +169,13 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
     import matplotlib
 
     matplotlib.use("Agg")
+    figure_format(output)
+    with matplotlib.rc_context(RC):
+        return _plot_sweep(rows, keys, output, x=x, y=y)
+
+
+def _plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None,
+                y: str) -> Path:
     import matplotlib.pyplot as plt
 
     x = x or ("metric.k" if "metric.k" in keys else keys[0])
@@ -160,19 +201,19 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
                          + [f"{k.split('.')[-1]} = {v:g}" if isinstance(v, float) else
                             f"{k.split('.')[-1]} = {v}" for k, v in zip(others, label[1:],
                                                                       strict=True)])
-        ax.plot(xs, ys, marker="o", label=text or None)
+        ax.plot(xs, ys, marker="o", label=literal(text) if text else None)
     values = [v for pts in series.values() for _, v in pts]
     xs_all = [u for pts in series.values() for u, _ in pts]
     if values and min(values) > 0:
         ax.set_yscale("log")
     if xs_all and min(xs_all) > 0 and max(xs_all) / min(xs_all) > 10:
         ax.set_xscale("log")
-    ax.set_xlabel(x)
-    ax.set_ylabel(y.replace("_", " "))
+    ax.set_xlabel(literal(x))
+    ax.set_ylabel(literal(y.replace("_", " ")))
     ax.grid(True, which="both", alpha=0.3)
     if any(label for label in series) and (others or len(series) > 1):
         ax.legend(fontsize=8)
-    ax.set_title("sweep: " + y.replace("_", " ") + f" against {x}")
+    ax.set_title(literal("sweep: " + y.replace("_", " ") + f" against {x}"))
     fig.tight_layout()
     output = Path(output)
     fig.savefig(output, dpi=120)
