@@ -42,13 +42,15 @@ def _csv(value: Any) -> Any:
     spreadsheet would take for a formula (a result's message ``=HYPERLINK(...)``, a run's
     name) after a ``'``, as spreadsheets write text (a text starting with ``'`` gets one
     more, so that :func:`read_summary` gives every text back as it was).  Numbers stay
-    numbers: -1.5 is written -1.5."""
+    numbers: -1.5 is written -1.5.  A lone CR is written as a newline: the writer quotes a
+    cell with a newline, not one with a CR alone, which readers take for the row's end."""
     if isinstance(value, float):
         return repr(value)  # round-trips exactly
     if value is None:
         return ""
-    if isinstance(value, str) and value.startswith((*FORMULA_START, QUOTE)):
-        return QUOTE + value
+    if isinstance(value, str):
+        quoted = QUOTE + value if value.startswith((*FORMULA_START, QUOTE)) else value
+        return quoted.replace("\r\n", "\n").replace("\r", "\n")
     return value
 
 
