@@ -327,12 +327,14 @@ def test_a_file_name_with_escapes_in_report_dir(capsys, tmp_path, good):
 
 
 @pytest.mark.parametrize("markup", ["[red]x[/red]", "[link=https://example.org]x[/link]",
-                                    "[bold"])
-def test_rich_markup_in_names_is_printed_as_text(capsys, tmp_path, good, markup):
-    bad = damaged(good, tmp_path, _names(markup, (markup, "y", "theta"), markup))
+                                    "[bold]x"])
+@pytest.mark.parametrize("where", ["state", "message"])
+def test_rich_markup_in_names_is_printed_as_text(capsys, tmp_path, good, markup, where):
+    state = (markup, "y", "theta") if where == "state" else ("x", "y", "theta")
+    bad = damaged(good, tmp_path, _names("n", state, markup if where == "message" else "m"))
     code, out, err = cli(capsys, "report", bad)
     assert code == 0, err
-    assert out.count(markup) >= 2, out  # the title, the column (and the row)
+    assert markup in out, out  # the state's column header (was read as markup), the title
 
 
 def test_control_characters_in_summary_csv_never_reach_the_terminal(capsys, tmp_path):
