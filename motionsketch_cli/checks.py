@@ -16,6 +16,21 @@ from motionsketch_cli.spec.sections import GUARD_REFINE, guard_violated
 ORTHO_TOL = 1e-8
 
 
+#: Where F comes from, by the sections a file may have, the first it has blamed: a mechanical
+#: system's F holds M^-1 (its mass matrix or kinetic energy), a robot's its URDF or tasks.
+FRAME_SECTIONS = ("mechanics.mass_matrix", "mechanics.kinetic", "mechanics", "vector_fields",
+                  "constraints", "tasks", "robot", "drift")
+
+
+def frame_section(model: Model, problem: Problem) -> str:
+    """The field of ``problem``'s file that a failure of F on the sketch is about: one the
+    file has (a mechanical system's has no ``constraints`` or ``vector_fields``)."""
+    given = "vector_fields" if model.fields_given else "constraints"
+    if given in problem.lines:
+        return given
+    return next((key for key in FRAME_SECTIONS if key in problem.lines), given)
+
+
 def verify(model: Model, problem: Problem, points: int | None = None) -> None:
     """Checks of meaning on the sketch, on ``points`` grid points (default: the file's):
     F finite and of full rank, F_f^T F_c = 0, the domain guards of every expression.
@@ -26,12 +41,12 @@ def verify(model: Model, problem: Problem, points: int | None = None) -> None:
     Raises
     ------
     GeometryError
-        Naming the field (``vector_fields`` or ``constraints``) and the t where
-        the check fails.
+        Naming the field (:func:`frame_section`: ``vector_fields``, ``constraints``,
+        ``mechanics.mass_matrix``, ...) and the t where the check fails.
     """
     t = np.linspace(0.0, 1.0, points or problem.solver.points)
     v = problem.sketch(t)
-    where = "vector_fields" if model.fields_given else "constraints"
+    where = frame_section(model, problem)
 
     def fail(message: str, field_path: str = where) -> GeometryError:
         return GeometryError(message, source=problem.source, field=field_path,
@@ -52,7 +67,9 @@ def verify(model: Model, problem: Problem, points: int | None = None) -> None:
                            "change the sketch or the expression", path)
     why = check_along(model, v, t)
     if why:
-        raise fail(f"on the sketch: {why}; choose other fields or another sketch")
+        fix = ("M(q) must be invertible along the sketch" if where.startswith("mechanics")
+               else "choose other fields or another sketch")
+        raise fail(f"on the sketch: {why}; {fix}")
     if model.has_drift:  # F_c spans directions beside F_d's (a complement): F invertible
         return
     F = model.F(v)

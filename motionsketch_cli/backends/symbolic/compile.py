@@ -59,6 +59,19 @@ def code_key(system: SymbolicSystem, problem: Problem, lie_depth: int = LIE_DEPT
             list(problem.barrier), sp.srepr(system.drift), mechanics]
 
 
+def _section(system: SymbolicSystem, problem: Problem, *, mass: bool = False) -> str:
+    """The field of the file a failed derivation is blamed on: a section the file has
+    (``mechanics`` derives its frame from ``mass_matrix`` or ``kinetic`` and ``potential``;
+    it has no ``constraints`` or ``vector_fields``), or with ``mass`` the mass matrix's."""
+    if system.mechanics is not None:
+        if mass:
+            for key in ("mechanics.mass_matrix", "mechanics.kinetic"):
+                if problem.line_of(key) is not None:
+                    return key
+        return "mechanics"
+    return "vector_fields" if system.vector_fields else "constraints"
+
+
 def _full_rank_on_sketch(x: tuple, points: np.ndarray, target: int, fields: list) -> bool:
     """Whether ``fields`` (sympy columns) reach rank ``target`` at the sketch's ``points``
     (at :data:`RANK_SAMPLES`): deeper brackets are then not compiled (a fully actuated
@@ -66,8 +79,8 @@ def _full_rank_on_sketch(x: tuple, points: np.ndarray, target: int, fields: list
     is :func:`controllability.controllability`'s."""
     columns = sp.lambdify(x, sp.Matrix.hstack(*fields), "numpy")
     for point in points:
-        with np.errstate(all="ignore"):
-            B = np.asarray(columns(*(float(v) for v in point)), dtype=float)
+        with np.errstate(all="ignore"):  # numpy scalars: a pole is inf, not ZeroDivisionError
+            B = np.asarray(columns(*(np.float64(v) for v in point)), dtype=float)
         norms = np.linalg.norm(B, axis=0)
         B = B[:, norms > 0] / norms[norms > 0]
         if not np.isfinite(B).all() or B.shape[1] < target:
@@ -96,7 +109,7 @@ def compile_model(
         compile.
     """
     begin = time.perf_counter()
-    where = "vector_fields" if system.vector_fields else "constraints"
+    where = _section(system, problem)
     try:
         geometry = build_geometry(system, problem) if geometry is None else geometry
         # with F of full rank the fields alone span p directions; where the holonomic
@@ -125,6 +138,13 @@ def compile_model(
             "Python can compile; write them more simply", source=problem.source, field=where,
             line=problem.line_of(where)) from None
     except Exception as exc:  # noqa: BLE001 -- sympy's limits on unusual expressions
+        if system.mechanics is not None and isinstance(
+                exc, sp.matrices.exceptions.NonInvertibleMatrixError):
+            where = _section(system, problem, mass=True)
+            raise GeometryError(
+                "the mass matrix is singular (det M = 0 for every q): every coordinate needs "
+                "inertia; give M positive definite", source=problem.source, field=where,
+                line=problem.line_of(where)) from None
         raise GeometryError(
             f"sympy cannot derive the geometry of these expressions ({type(exc).__name__}: "
             f"{shorten(exc)}); write them more simply", source=problem.source, field=where,
