@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,34 @@ def load_model(name: str | None, urdf: Path | None) -> Any:
     if urdf is not None:
         return pin.buildModelFromUrdf(str(urdf))
     return _named_model(name)
+
+
+def model_from_xml(text: str) -> Any:
+    """The full Pinocchio model of a URDF's ``text`` (checked by :func:`urdf.check` first).
+
+    urdfdom explains what it refuses on the process's stderr, in lines of its own before
+    motionsketch's one line: file descriptor 2 is sent to a temporary file while it reads,
+    and the first of its lines joins the ValueError raised."""
+    import tempfile
+
+    import pinocchio as pin
+
+    with tempfile.TemporaryFile() as said:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        try:
+            os.dup2(said.fileno(), 2)
+            try:
+                return pin.buildModelFromXML(text)
+            except (ValueError, RuntimeError) as exc:
+                said.seek(0)
+                words = said.read(4096).decode("utf-8", "replace").split("\n")
+                first = next((w.strip().removeprefix("Error:").strip() for w in words
+                              if w.strip()), "")
+                raise ValueError(f"{exc}{f' ({first})' if first else ''}") from None
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 @functools.lru_cache(maxsize=8)

@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio import kinematics
+from motionsketch_cli.backends.pinocchio import kinematics, urdf
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -114,10 +114,10 @@ def _load(fields: Fields, source: str
         path = Path(source).parent / rel if source != "<string>" else Path(rel)
         try:
             urdf_text = path.read_text(encoding="utf-8")[: limits.MAX_FILE_BYTES * 8]
-            full = kinematics.load_model(None, path)
-        except (OSError, ValueError, RuntimeError) as exc:
+        except (OSError, ValueError) as exc:
             raise fields.error("robot.urdf", f"cannot read the URDF `{rel}`: {shorten(exc)}"
                                ) from None
+        full = _checked_model(fields, raw, rel, urdf_text)
         name = Path(rel).stem
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
@@ -140,6 +140,35 @@ def _load(fields: Fields, source: str
         raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
                            f"{limits.MAX_STATES} states are supported (lock some)")
     return kin, name, urdf_text, locked
+
+
+def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
+    """The model of the URDF ``text``, checked before Pinocchio sees it (:mod:`urdf`): its
+    size, its tree, its numbers, the movable joints not locked within the states' limit,
+    and with ``dynamics: true`` no joint that moves no mass; built from the text checked."""
+    try:
+        summary = urdf.check(text)
+    except urdf.InvalidUrdf as exc:
+        raise fields.error("robot.urdf", f"the URDF `{rel}` {exc}") from None
+    locked = raw.get("locked")
+    locked = set(locked) if isinstance(locked, dict) else set()
+    free = [j for j in summary.movable if j not in locked]
+    if len(free) > limits.MAX_STATES:
+        raise fields.error("robot", f"the URDF `{rel}` has {len(free)} movable joints not "
+                           f"locked; at most {limits.MAX_STATES} states are supported (lock "
+                           "some)")
+    if raw.get("dynamics") is True:
+        joint = urdf.zero_inertia(summary, tuple(free))
+        if joint is not None:
+            raise fields.error("robot.urdf", f"the URDF `{rel}` line {joint.line}: joint "
+                               f"`{joint.name}` moves link `{joint.child}` and what it "
+                               "carries, which have no mass and no inertia: the mass matrix "
+                               "is singular; give the link a mass (an <inertial>)")
+    try:
+        return kinematics.model_from_xml(text)
+    except (ValueError, RuntimeError) as exc:
+        raise fields.error("robot.urdf", f"cannot read the URDF `{rel}`: {shorten(exc, 160)}"
+                           ) from None
 
 
 def _tasks(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
