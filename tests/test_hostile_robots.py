@@ -21,8 +21,11 @@ timeouts, so that a regression fails instead of hanging.
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -32,6 +35,8 @@ pytest.importorskip("pinocchio")
 pytest.importorskip("example_robot_data")
 
 from motionsketch_cli.cli.app import run  # noqa: E402
+
+from .conftest import SMALL_ARM  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -103,6 +108,17 @@ def msketch(tmp_path: Path, *argv: object, timeout: float = 60) -> subprocess.Co
     return subprocess.run([PY, "-m", "motionsketch_cli", *map(str, argv)], cwd=tmp_path,
                           env=subprocess_env(tmp_path), capture_output=True, text=True,
                           timeout=timeout)
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _warm():
+    """Import sympy and the package's loaders once, so that time limits measure refusals."""
+    import sympy  # noqa: F401
+
+    import motionsketch_cli.io.cache  # noqa: F401
+    import motionsketch_cli.pipeline  # noqa: F401
+    import motionsketch_cli.sweep.engine  # noqa: F401
+    import motionsketch_cli.sweep.plan  # noqa: F401
 
 
 @pytest.fixture(autouse=True)
@@ -302,3 +318,118 @@ def test_log_of_zero_in_the_potential_names_the_potential(capsys, cwd):
     assert code == 2
     assert_one_line(out, err, "p.yaml:5: `mechanics.potential`", "log(q1)")
     assert "constraints" not in err and "vector_fields" not in err
+
+
+# ------------------------------------------------------------------ 6. sweeps on Dask
+
+
+class Server:
+    """A TCP server on 127.0.0.1 in a thread: each connection accepted gets ``answer`` (bytes,
+    or None to stay silent) and is held open until the server closes."""
+
+    def __init__(self, answer: bytes | None) -> None:
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.port = self.sock.getsockname()[1]
+        self.answer, self.conns, self.stop = answer, [], threading.Event()
+        self.thread = threading.Thread(target=self._serve, daemon=True)
+        self.thread.start()
+
+    def _serve(self) -> None:
+        while not self.stop.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                continue
+            self.conns.append(conn)
+            if self.answer is not None:
+                try:
+                    conn.sendall(self.answer)
+                except OSError:
+                    pass
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(5)
+        for conn in self.conns:
+            conn.close()
+        self.sock.close()
+
+
+def bounded(capsys, seconds: float, *argv: object) -> tuple[int, str, str, float]:
+    """``cli`` in a thread, given ``seconds``: a hang fails the test instead of the suite."""
+    outcome: dict = {}
+
+    def target() -> None:
+        outcome["result"] = cli(capsys, *argv)
+
+    start = time.perf_counter()
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    assert not thread.is_alive(), f"msketch {' '.join(map(str, argv))} still runs after {seconds} s"
+    return (*outcome["result"], time.perf_counter() - start)
+
+
+@pytest.fixture
+def arm(cwd) -> Path:
+    return write(cwd, SMALL_ARM, "arm.yaml")
+
+
+SWEEP = ("sweep", "arm.yaml", "--set", "metric.k=100,200", "-o", "out", "-q")
+
+
+@pytest.mark.parametrize("answer, needle", [
+    pytest.param(None, "said nothing", id="silent", marks=pytest.mark.slow),  # waits 1 s
+    pytest.param(b"\xff" * 8 + os.urandom(56), "bytes", id="garbage")])
+def test_a_scheduler_that_is_not_one_is_refused_in_bounded_time(capsys, arm, monkeypatch,
+                                                                answer, needle):
+    pytest.importorskip("distributed")
+    from motionsketch_cli.sweep import engine
+
+    monkeypatch.setattr(engine, "HANDSHAKE_S", 1.0)
+    server = Server(answer)
+    try:
+        code, out, err, wall = bounded(capsys, 30, *SWEEP, "--scheduler",
+                                       f"tcp://127.0.0.1:{server.port}")
+    finally:
+        server.close()
+    assert code == 2
+    assert_one_line(out, err, "`--scheduler`", f"127.0.0.1:{server.port}", needle)
+    assert wall < 10
+
+
+@pytest.mark.parametrize("address, needle", [("tcp://127.0.0.1:70000", "65535"),
+                                             ("tcp://127.0.0.1:0", "65535"),
+                                             ("tls://127.0.0.1:8786", "TLS configuration"),
+                                             ("ftp://127.0.0.1:8786", "not a scheduler")])
+def test_a_bad_scheduler_address_is_refused_at_once(capsys, arm, address, needle):
+    code, out, err, wall = bounded(capsys, 30, *SWEEP, "--scheduler", address)
+    assert code == 2
+    assert_one_line(out, err, "`--scheduler`", needle)
+    assert wall < 5  # a port over 65535 took 12-19 s
+    assert not (arm.parent / "out").exists()
+
+
+# -------------------------------------------------------------- 7. --grid files
+
+
+def test_a_grid_alias_bomb_is_refused_quickly(capsys, arm):
+    bomb = "a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(1, 10))
+    write(arm.parent, bomb + "metric.k: *a9\n", "grid.yaml")
+    code, out, err, wall = bounded(capsys, 30, "sweep", "arm.yaml", "--grid", "grid.yaml",
+                                   "-o", "out", "--serial", "-q")
+    assert code == 2
+    assert_one_line(out, err, "grid.yaml", "alias")
+    assert wall < 5
+
+
+def test_a_deeply_nested_grid_is_refused_quickly(capsys, arm):
+    write(arm.parent, "metric.k: " + "[" * 5000 + "]" * 5000 + "\n", "grid.yaml")
+    code, out, err, wall = bounded(capsys, 30, "sweep", "arm.yaml", "--grid", "grid.yaml",
+                                   "-o", "out", "--serial", "-q")
+    assert code == 2
+    assert_one_line(out, err, "grid.yaml", "nested")
+    assert "RecursionError" not in err
+    assert wall < 5

@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -48,6 +49,10 @@ WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.system-monitor.interval": "2s"}
+#: How long a scheduler has to send its handshake, and the largest one believed
+#: (:func:`probe_scheduler`; Dask's is a few hundred bytes).
+HANDSHAKE_S = 10.0
+HANDSHAKE_BYTES = 1 << 16
 #: What a sweep's local workers do not get of Dask's pre-spawn environment (where the user sets
 #: it, it holds): the C allocator's trim threshold of 64 kB, meant for workers holding large
 #: data, makes a solve's many temporary arrays grow and shrink the heap -- the same solve took
@@ -117,10 +122,65 @@ def run_sweep(runs: list[Run], out_dir: Path, keys: list[str], *, workers: int |
 
 
 def check_scheduler(address: str) -> None:
-    """A Dask scheduler address ``tcp://HOST:PORT`` (or ``tls://``), checked before planning."""
-    if not re.fullmatch(r"(tcp|tls|ws|wss|inproc)://[^\s/:]+(:\d{1,5})", address):
+    """A Dask scheduler address ``tcp://HOST:PORT`` (or ``tls://``), checked before planning:
+    its form, its port (1 to 65535: a larger one was refused only after 12-19 s of trying)
+    and, for ``tls://``, Dask's TLS configuration (without it Dask raised a TypeError)."""
+    match = re.fullmatch(r"(tcp|tls|ws|wss)://([^\s/:]+):(\d{1,5})", address)
+    if not match:
         raise ProblemValueError(f"`{shorten(address)}` is not a scheduler address such as "
                                 "tcp://HOST:8786", field="--scheduler")
+    if not 1 <= int(match.group(3)) <= 65535:
+        raise ProblemValueError(f"port {match.group(3)} of `{shorten(address)}` is not a TCP "
+                                "port (1 to 65535)", field="--scheduler")
+    if match.group(1) == "tls" and not _tls_configured():
+        raise ProblemValueError(
+            f"`{shorten(address)}` needs Dask's TLS configuration: set "
+            "distributed.comm.tls.ca-file, .client.cert and .client.key (e.g. "
+            "DASK_DISTRIBUTED__COMM__TLS__CA_FILE=...), or use tcp://", field="--scheduler")
+
+
+def _tls_configured() -> bool:
+    """Whether Dask's configuration names the CA and the client's certificate of tls://."""
+    import dask
+
+    get = dask.config.get
+    return bool(get("distributed.comm.tls.ca-file", None)
+                and get("distributed.comm.tls.client.cert", None))
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Whether a Dask scheduler answers at the ``tcp://`` ``address``: Dask's ``Client``
+    bounds its connect by its timeout but waits for the scheduler's first message without
+    end (a server that accepts and stays silent hung the sweep), and believes that message's
+    length (random bytes made it allocate 3 EiB).  A scheduler writes its handshake as it
+    accepts a connection: its frame (an 8-byte length, then the bytes) is read here with a
+    deadline and a cap, before Dask is handed the address."""
+    if not address.startswith("tcp://"):
+        return  # tls: the TLS handshake comes first, within Client's timeout
+    host, _, port = address[len("tcp://"):].rpartition(":")
+
+    def refuse(why: str) -> ProblemValueError:
+        return ProblemValueError(f"no Dask scheduler at {address}: {why}", field="--scheduler")
+
+    timeout = HANDSHAKE_S if timeout is None else timeout
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as conn:
+            head = b""
+            while len(head) < 8:
+                conn.settimeout(max(deadline - time.monotonic(), 1e-3))
+                chunk = conn.recv(8 - len(head))
+                if not chunk:
+                    raise refuse("it closed the connection without a word")
+                head += chunk
+            size = int.from_bytes(head, "little")
+            if not 0 < size <= HANDSHAKE_BYTES:
+                raise refuse(f"its first message would be {size} bytes (a scheduler's "
+                             f"handshake is under {HANDSHAKE_BYTES} bytes)")
+    except TimeoutError:
+        raise refuse(f"it accepted the connection but said nothing in {timeout:g} s") from None
+    except OSError as exc:
+        raise refuse(shorten(exc)) from None
 
 
 def _remove_stale_temporaries(runs: list[Run]) -> None:
@@ -166,9 +226,10 @@ def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict],
                                    preload=["motionsketch_cli.sweep.worker"])
             client = Client(cluster)
         else:
+            probe_scheduler(scheduler)
             try:
                 client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError, ValueError) as exc:
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
                 raise ProblemValueError(f"cannot reach the Dask scheduler at {scheduler} "
                                         f"({shorten(exc)})", field="--scheduler") from None
         futures: dict[Any, int] = {}
