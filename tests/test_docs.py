@@ -224,7 +224,8 @@ def test_no_file_of_the_project_names_a_path_outside_it():
     folders = ("motionsketch_cli", "tests", "scripts", "problems", "docs", ".ci")
     files = [p for folder in folders for p in (ROOT / folder).rglob("*")
              if p.is_file() and p.suffix in suffixes and p != here]
-    files += [p for p in ROOT.glob("*") if p.is_file() and p.suffix in suffixes]
+    files += [p for p in ROOT.glob("*") if p.is_file() and p.suffix in suffixes
+              and p.name != ".git"]  # a git worktree's pointer to its repository: git's
     assert len(files) > 100
     offenders = [f"{p.relative_to(ROOT)}: {outside}" for p in files
                  for outside in OUTSIDE if outside in p.read_text(errors="replace")]
