@@ -225,7 +225,7 @@ def test_no_file_of_the_project_names_a_path_outside_it():
     files = [p for folder in folders for p in (ROOT / folder).rglob("*")
              if p.is_file() and p.suffix in suffixes and p != here]
     files += [p for p in ROOT.glob("*") if p.is_file() and p.suffix in suffixes
-              and p.name != ".git"]  # a worktree's pointer to its repository
+              and p.name != ".git"]  # a git worktree's pointer to its repository
     assert len(files) > 100
     offenders = [f"{p.relative_to(ROOT)}: {outside}" for p in files
                  for outside in OUTSIDE if outside in p.read_text(errors="replace")]
