@@ -225,3 +225,39 @@ def test_every_shipped_problem_reaches_its_goal_within_the_default_tolerance():
     numbers = json.loads((Path(__file__).parent / "data" / "reference_numbers.json").read_text())
     for case, values in numbers.items():
         assert values["final_state_error_corrected"] < SolverSettings().tolerance / 10, case
+
+
+def test_a_singular_mass_matrix_in_a_batch_is_nan_there_not_an_exception():
+    """numpy's batched inverse raises for the whole batch: the dynamics' frame gives NaN at
+    the singular point (a lost rank for the stages) and the inverse elsewhere."""
+    pytest.importorskip("pinocchio")
+    from motionsketch_cli.backends.pinocchio.dynamic import _inverse
+
+    M = np.array([np.diag([2.0, 4.0]), np.zeros((2, 2)), [[2.0, 1.0], [1.0, 2.0]]])
+    inv = _inverse(M)
+    assert np.isnan(inv[1]).all()
+    np.testing.assert_allclose(inv[[0, 2]] @ M[[0, 2]], np.broadcast_to(np.eye(2), (2, 2, 2)),
+                               atol=1e-15)
+
+
+def test_report_json_is_strict_json_with_non_finite_numbers(tmp_path, capsys):
+    """A result with NaN and inf among its numbers: null in the JSON, which a strict parser
+    (RFC 8259: no NaN, no Infinity) reads."""
+    import json
+    import shutil
+
+    out = tmp_path / "v.h5"
+    assert run(["solve", str(PROBLEMS / "two_link_vertical.yaml"), "-q", "-o", str(out)]) == 0
+    damaged = tmp_path / "nan.h5"
+    shutil.copy(out, damaged)
+    with h5py.File(damaged, "r+") as f:
+        f["errors/energy"][()] = np.nan
+        f["errors/length"][()] = np.inf
+    capsys.readouterr()
+    assert run(["report", "--json", str(damaged)]) == 0
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} is not JSON")
+
+    data = json.loads(capsys.readouterr().out, parse_constant=refuse)
+    assert data["errors"]["energy"] is None and data["errors"]["length"] is None

@@ -13,6 +13,8 @@ from __future__ import annotations
 import csv
 import functools
 import json
+import math
+import numbers
 import os
 import sys
 import warnings
@@ -149,6 +151,27 @@ def main(
     """Plan robot motions with the geometric heat flow (MotionSketch)."""
 
 
+def strict_json(value: Any) -> str:
+    """``value`` as strict JSON (RFC 8259): a number that is not finite (a result's NaN or
+    inf) as null, anything else JSON does not know as its text."""
+    def plain(v: Any) -> Any:
+        if v is None or isinstance(v, (str, bool)):
+            return v
+        if isinstance(v, numbers.Integral):
+            return int(v)
+        if isinstance(v, numbers.Real):
+            return float(v) if math.isfinite(v) else None
+        if isinstance(v, dict):
+            return {str(k): plain(x) for k, x in v.items()}
+        if hasattr(v, "tolist"):  # a numpy array or scalar
+            return plain(v.tolist())
+        if isinstance(v, (list, tuple)):
+            return [plain(x) for x in v]
+        return str(v)
+
+    return json.dumps(plain(value), indent=2, allow_nan=False)
+
+
 @app.command()
 @_guarded
 def solve(
@@ -225,7 +248,7 @@ def solve(
         raise _fail(exc) from None
     if not quiet:
         out.print(report_table(read_result(target)))
-        out.print(f"wrote {display_path(target)}")
+        out.print(f"wrote {display_path(target)}", markup=False)
     where = display_path(problem_file)
     status = solution.status
     if status is Status.INTERRUPTED:
@@ -258,7 +281,7 @@ def report(
     if result_file is None and (folder / "summary.csv").is_file():  # a sweep's folder
         rows, keys = _sweep_rows(folder)
         if as_json:
-            typer.echo(json.dumps(rows, indent=2, default=str))
+            typer.echo(strict_json(rows))
         else:
             out.print(f"sweep in {display_path(folder)}: {len(rows)} runs", markup=False)
             out.print(table(rows, keys), markup=False)
@@ -266,7 +289,7 @@ def report(
     if result_file is None:
         rows = summary_rows(folder) if folder.is_dir() else []
         if as_json:
-            typer.echo(json.dumps(rows, indent=2))
+            typer.echo(strict_json(rows))
         elif not rows:
             out.print(f"no results in {display_path(folder)}: `msketch solve FILE.yaml` writes "
                       "them there")
@@ -278,7 +301,7 @@ def report(
     except ProblemError as exc:
         raise _fail(exc) from None
     if as_json:
-        typer.echo(json.dumps(report_dict(result), indent=2))
+        typer.echo(strict_json(report_dict(result)))
     else:
         out.print(report_table(result))
 
@@ -443,7 +466,7 @@ def plot(
     or with --sweep DIR a sweep's final-state errors."""
     if sweep_dir is not None:
         figure = _plot_sweep(sweep_dir, output, x)
-        out.print(f"wrote {display_path(figure)}")
+        out.print(f"wrote {display_path(figure)}", markup=False)
         return
     if result_file is None:
         raise _fail(OutputError("give a result file, or --sweep DIR", field="RESULT_FILE"))
@@ -465,7 +488,7 @@ def plot(
         figure = plot_result(result, output, pairs=pairs or None, curves=curves)
     except ProblemError as exc:
         raise _fail(exc.located(display_path(result_file))) from None
-    out.print(f"wrote {display_path(figure)}")
+    out.print(f"wrote {display_path(figure)}", markup=False)
 
 
 def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:

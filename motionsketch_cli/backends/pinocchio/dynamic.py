@@ -40,6 +40,23 @@ from motionsketch_cli.model.mechanical import input_weights
 MEMO = 32
 
 
+def _inverse(M: np.ndarray) -> np.ndarray:
+    """M^-1 point by point, NaN where M is singular (numpy's batched inverse raises for the
+    whole batch): the stages then see a non-finite frame, which they report as a lost rank,
+    and :func:`checks.verify_mass` names the URDF."""
+    try:
+        return np.linalg.inv(M)
+    except np.linalg.LinAlgError:
+        out = np.full(M.shape, np.nan)
+        flat, into = M.reshape(-1, *M.shape[-2:]), out.reshape(-1, *M.shape[-2:])
+        for i, Mi in enumerate(flat):  # only after a singular point was met
+            try:
+                into[i] = np.linalg.inv(Mi)
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
 @dataclass(frozen=True)
 class DynamicsModel(Model):
     """A Pinocchio robot with its dynamics (see the module docstring)."""
@@ -101,7 +118,7 @@ class DynamicsModel(Model):
                                                 np.arange(self.n))
         nv, n = self.nv, self.n
         d = self._dynamics(x, order)
-        Minv = np.linalg.inv(d["M"])
+        Minv = _inverse(d["M"])
         S = self.basis
         F = np.zeros(x.shape[:-1] + (n, n))
         F[..., :nv, :nv] = np.eye(nv)
