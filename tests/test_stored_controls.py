@@ -185,3 +185,40 @@ def test_the_dense_times_hold_the_grid_and_enough_points_between():
     assert len(dense) >= 4096 and len(dense) >= 16 * 29
     t = np.linspace(0, 1, 1001)
     assert len(dense_times(t)) == 16 * 1000 + 1
+
+
+def test_a_sphere_between_two_grid_points_of_a_robots_tool_path_is_seen(tmp_path):
+    """The frame obstacles alike: panda_obstacle on 30 points with its barrier off, the
+    sphere moved onto the tool's path half-way between two grid points (radius 0.9 of the
+    distance to the nearer one): the tool's positions at the grid points keep clear, the
+    tool passes through the sphere's centre (clearance -radius), and the solve collides."""
+    pytest.importorskip("pinocchio")
+    text = (PROBLEMS / "panda_obstacle.yaml").read_text()
+    text = text.replace("metric: {k: 1.0e4}", "metric: {k: 1.0e4, barrier: {c: 0, p: 2}}")
+    text = text.replace("solver: {points: 100, method: steady}",
+                        "solver: {points: 30, method: steady}")
+    path = tmp_path / "panda.yaml"
+    path.write_text(text)
+    problem = load_problem(path)
+    s = solve(problem)
+    c = s.corrected
+    tip = problem.system.kinematics.frames
+    j = 14
+    mid = 0.5 * (c.t[j] + c.t[j + 1])
+    from motionsketch_cli.controls.follow import follow
+
+    x_mid = follow(control_system(s.model), np.array([0.0, mid]), c.knots.control(),
+                   c.followed[0])[0][-1]
+    centre = tip(x_mid[None], ("panda_hand_tcp",))["panda_hand_tcp"][0][0]
+    grid = tip(c.followed, ("panda_hand_tcp",))["panda_hand_tcp"][0]
+    radius = 0.9 * np.linalg.norm(grid - centre, axis=1).min()
+    assert radius > 1e-3
+    moved = text.replace("center: [0.3347, 0.1517, 0.48688], radius: 0.008, margin: 0.002",
+                         f"center: [{', '.join(repr(float(v)) for v in centre)}], "
+                         f"radius: {float(radius)!r}, margin: 0")
+    assert moved != text
+    path.write_text(moved)
+    s2 = solve(load_problem(path))
+    np.testing.assert_allclose(s2.corrected.followed, c.followed, atol=1e-9)
+    assert s2.corrected.errors.min_clearance == pytest.approx(-radius, abs=2e-3 * radius)
+    assert s2.status is Status.COLLIDES
