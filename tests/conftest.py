@@ -54,6 +54,20 @@ solver: {points: 60, s_max: 1, snapshots: 6}
 """
 
 
+@pytest.fixture(autouse=True)
+def _restore_globals():
+    """``run`` sets numpy's error state and ``warnings.showwarning`` for the process: put them
+    back, so that a test of the command line leaves the rest of the suite as it found it."""
+    import warnings
+
+    import numpy as np
+
+    errors, show = np.geterr(), warnings.showwarning
+    yield
+    np.seterr(**errors)
+    warnings.showwarning = show
+
+
 @pytest.fixture
 def small_arm(tmp_path: Path) -> Path:
     path = tmp_path / "small_arm.yaml"

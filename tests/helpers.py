@@ -16,6 +16,25 @@ from motionsketch_cli.spec.obstacles import min_clearance
 from motionsketch_cli.spec.settings import resolve_settings
 
 
+def cli(capsys, *argv: object) -> tuple[int, str, str]:
+    """Run ``msketch ARGV`` in-process: (exit code, stdout, stderr)."""
+    from motionsketch_cli.cli.app import run
+
+    capsys.readouterr()  # drop anything printed before
+    code = run([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line(out: str, err: str, *needles: str) -> str:
+    """stderr is exactly one line containing every needle, and there is no traceback."""
+    assert "Traceback" not in out and "Traceback" not in err, err
+    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
+    for needle in needles:
+        assert needle in err, f"{needle!r} not in {err!r}"
+    return err.rstrip("\n")
+
+
 def build(problem, **options):
     """The problem's model through the compile cache (:func:`io.cache.model_cached`): each
     geometry is compiled once a test session (the tests' cache is their own folder), and

@@ -27,16 +27,6 @@ from .conftest import PROBLEMS
 RAW = ("\x1b", "\x9b", "\x07", "\x08", "\u202e")  # what must never reach the terminal raw
 
 
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    import warnings
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
-
-
 @pytest.fixture(scope="module")
 def good(tmp_path_factory) -> Path:
     """The unicycle solved once (steady, 20 points, landed: every group of the layout but a

@@ -43,6 +43,7 @@ import pytest
 from motionsketch_cli.cli.app import run
 
 from .conftest import PROBLEMS
+from .helpers import assert_one_line, cli
 
 UNICYCLE = (PROBLEMS / "unicycle_parallel_park.yaml").read_text()
 FAST = ("-q", "--method", "steady", "--points", "60")
@@ -73,23 +74,6 @@ def write(folder: Path, text: str | bytes, name: str = "p.yaml") -> Path:
     else:
         path.write_text(text, encoding="utf-8")
     return path
-
-
-def cli(capsys, *argv: object) -> tuple[int, str, str]:
-    """Run ``msketch ARGV`` in-process: (exit code, stdout, stderr)."""
-    capsys.readouterr()  # drop anything printed before
-    code = run([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_line(out: str, err: str, *needles: str) -> str:
-    """stderr is exactly one line containing every needle, and there is no traceback."""
-    assert "Traceback" not in out and "Traceback" not in err, err
-    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
-    for needle in needles:
-        assert needle in err, f"{needle!r} not in {err!r}"
-    return err.rstrip("\n")
 
 
 def assert_located(err: str, file: str, line: int, field: str) -> None:
@@ -134,18 +118,6 @@ def _warm():
     import motionsketch_cli.io.store  # noqa: F401
     import motionsketch_cli.pipeline  # noqa: F401
     import motionsketch_cli.spec.problem  # noqa: F401
-
-
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    """``run`` sets numpy's error state and ``warnings.showwarning`` for the process: put them
-    back, so that this file leaves the rest of the suite as it found it."""
-    import warnings
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
 
 
 @pytest.fixture
@@ -876,8 +848,6 @@ def _interrupt_in_extension_init(*args, **kwargs):
         raise KeyboardInterrupt
     except KeyboardInterrupt as exc:
         raise ImportError("initialization failed") from exc
-
-
 
 
 @pytest.mark.parametrize("where", [

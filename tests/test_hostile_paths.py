@@ -34,14 +34,13 @@ import pytest
 
 from motionsketch_cli.io.store import read_result
 
+from .helpers import assert_one_line, cli
 from .test_hostile import (
     FAST,
     UNBLOCK_S,
     UNICYCLE,
     _unblock_after,
     assert_located,
-    assert_one_line,
-    cli,
     leftovers,
     line_of,
     write,
@@ -53,19 +52,6 @@ PY = sys.executable
 NAME = "unicycle_parallel_park"
 RUN = "points=60,method=steady.h5"
 SWEEP = ("--serial", "-q", "--method", "steady", "--set", "solver.points=60")
-
-
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    """``run`` sets numpy's error state and ``warnings.showwarning``: put them back."""
-    import warnings
-
-    import numpy as np
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
 
 
 @pytest.fixture

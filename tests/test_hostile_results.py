@@ -35,27 +35,13 @@ import pytest
 from motionsketch_cli.cli.app import run
 
 from .conftest import PROBLEMS
+from .helpers import assert_one_line, cli
 
 ROOT = Path(__file__).resolve().parents[1]
 UNICYCLE = PROBLEMS / "unicycle_parallel_park.yaml"
 FAST = ("-q", "--method", "steady", "--points", "20")
 ESC = "\x1b[2J\x1b[H"  # clear the screen, cursor home: a fake report could follow
 CSI = "\x9b2J"  # the same by the C1 control CSI
-
-
-def cli(capsys, *argv: object) -> tuple[int, str, str]:
-    capsys.readouterr()
-    code = run([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_line(out: str, err: str, *needles: str) -> str:
-    assert "Traceback" not in out + err, err
-    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
-    for needle in needles:
-        assert needle in err, f"{needle!r} not in {err!r}"
-    return err
 
 
 def assert_refused(capsys, path: Path, *needles: str, commands=("report", "plot")) -> None:
@@ -65,16 +51,6 @@ def assert_refused(capsys, path: Path, *needles: str, commands=("report", "plot"
         assert code == 2, (command, code, out, err)
         assert_one_line(out, err, str(path), *needles)
         assert not path.with_suffix(".png").exists()
-
-
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    import warnings
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
 
 
 @pytest.fixture(scope="module")

@@ -28,7 +28,6 @@ import threading
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 pytest.importorskip("pinocchio")
@@ -37,6 +36,7 @@ pytest.importorskip("example_robot_data")
 from motionsketch_cli.cli.app import run  # noqa: E402
 
 from .conftest import SMALL_ARM  # noqa: E402
+from .helpers import assert_one_line, cli  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -79,23 +79,6 @@ def write(folder: Path, text: str, name: str) -> Path:
     return path
 
 
-def cli(capsys, *argv: object) -> tuple[int, str, str]:
-    """Run ``msketch ARGV`` in-process: (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    code = run([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_line(out: str, err: str, *needles: str) -> str:
-    """stderr is exactly one line containing every needle, and there is no traceback."""
-    assert "Traceback" not in out and "Traceback" not in err, err
-    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
-    for needle in needles:
-        assert needle in err, f"{needle!r} not in {err!r}"
-    return err.rstrip("\n")
-
-
 def subprocess_env(tmp_path: Path) -> dict[str, str]:
     """The worktree's package first on the path (an editable install may point elsewhere)."""
     env = {**os.environ, "MSKETCH_CACHE_DIR": str(tmp_path / "cache"),
@@ -119,17 +102,6 @@ def _warm():
     import motionsketch_cli.pipeline  # noqa: F401
     import motionsketch_cli.sweep.engine  # noqa: F401
     import motionsketch_cli.sweep.plan  # noqa: F401
-
-
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    """``run`` sets numpy's error state and ``warnings.showwarning``: put them back."""
-    import warnings
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
 
 
 @pytest.fixture
