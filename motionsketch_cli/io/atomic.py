@@ -34,12 +34,13 @@ def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
 
 
 def check_target(path: Path, *, avoid: Iterable[tuple[str | os.PathLike, str]] = (),
-                 hint: str = "give another name with `-o`") -> None:
+                 hint: str = "give another name with `-o`", folder: bool = False) -> None:
     """Refuse, before any work, an output ``path`` that would destroy something: one of the
     inputs ``avoid`` (pairs of a path and what it is, e.g. ``(problem, "the problem file")``,
     compared with :func:`same_file`), a symbolic link (never followed: the file it points to
     may be anything, anywhere), a folder, or a pipe, a device or a socket.  Absent, or a
-    regular file that is none of the inputs, it may be replaced.
+    regular file that is none of the inputs, it may be replaced.  With ``folder``, ``path``
+    is a folder to write in: it must be one (or absent), and no link either.
 
     Raises
     ------
@@ -56,11 +57,15 @@ def check_target(path: Path, *, avoid: Iterable[tuple[str | os.PathLike, str]] =
     except FileNotFoundError:
         return
     except OSError as exc:
-        raise OutputError(f"cannot write at this path: {exc.strerror or exc}; {hint}",
-                          source=where) from None
+        raise OutputError(f"cannot write {'in this folder' if folder else 'at this path'}: "
+                          f"{exc.strerror or exc}; {hint}", source=where) from None
     if stat.S_ISLNK(mode):
         raise OutputError(f"is a symbolic link; an output never follows one: {hint}",
                           source=where)
+    if folder:
+        if not stat.S_ISDIR(mode):
+            raise OutputError(f"is not a folder; {hint}", source=where)
+        return
     if stat.S_ISDIR(mode):
         raise OutputError(f"is a folder; {hint}", source=where)
     if not stat.S_ISREG(mode):

@@ -9,9 +9,7 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import re
-import stat
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +18,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from motionsketch_cli.errors import OutputError, ProblemValueError, display_path, shorten
-from motionsketch_cli.io.atomic import check_target, same_file
+from motionsketch_cli.errors import ProblemValueError, display_path, shorten
+from motionsketch_cli.io.atomic import check_target
 from motionsketch_cli.load import problem_from_data, problem_from_text
 from motionsketch_cli.spec.yaml import read_problem_text, read_yaml
 
@@ -205,23 +203,7 @@ def check_outputs(runs: list[Run], out_dir: Path,
     avoid = list(avoid)
     hint = "remove it, or give another folder with `-o`"
     for folder in [out_dir, *sorted({run.path.parent for run in runs})]:
-        where = display_path(folder)
-        for other, what in avoid:
-            if same_file(folder, other):
-                raise OutputError(f"is {what} `{display_path(other)}`; it is never "
-                                  f"overwritten: {hint}", source=where)
-        try:
-            mode = os.lstat(folder).st_mode
-        except FileNotFoundError:
-            continue
-        except OSError as exc:
-            raise OutputError(f"cannot write in this folder: {exc.strerror or exc}; {hint}",
-                              source=where) from None
-        if stat.S_ISLNK(mode):
-            raise OutputError(f"is a symbolic link; a sweep never writes through one: {hint}",
-                              source=where)
-        if not stat.S_ISDIR(mode):
-            raise OutputError(f"is not a folder; {hint}", source=where)
+        check_target(folder, avoid=avoid, hint=hint, folder=True)
     for path in [out_dir / "summary.csv", *(run.path for run in runs)]:
         check_target(path, avoid=avoid, hint=hint)
 
