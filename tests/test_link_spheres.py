@@ -1,0 +1,149 @@
+"""A robot's collision model as spheres on its links (issue 31): the spheres files, the
+URDF's collision primitives covered by spheres, and the spheres as frames of the model.
+
+Expected values: VAMP's own spherized Panda URDF (tests/data/vamp_panda_spherized.urdf,
+KavrakiLab/vamp, Apache-2.0), whose collision spheres Pinocchio places itself
+(``buildGeomFromUrdf``), against the shipped spheres file on example-robot-data's Panda;
+covers checked by sampling the covered shape.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from motionsketch_cli.backends.pinocchio.spheres import (
+    LinkSphere,
+    SpheresError,
+    add_frames,
+    cover,
+    from_curobo,
+    from_urdf,
+    shipped,
+)
+
+VAMP = Path(__file__).parent / "data" / "vamp_panda_spherized.urdf"
+
+
+def test_the_shipped_panda_spheres_are_vamps_59():
+    spheres = shipped("panda")
+    assert len(spheres) == 59
+    assert {s.link for s in spheres} >= {f"panda_link{i}" for i in range(8)} | {"panda_hand"}
+    assert shipped("ur5") is None
+
+
+def test_the_shipped_spheres_sit_where_vamps_urdf_puts_them():
+    """At random joint values, every sphere's world centre (a frame added to
+    example-robot-data's Panda) is where Pinocchio puts VAMP's collision sphere, to 1e-9,
+    fingers included (VAMP fixes them open; the file holds them in panda_hand's frame)."""
+    pin = pytest.importorskip("pinocchio")
+    erd = pytest.importorskip("example_robot_data")
+    model = erd.load("panda").model
+    ours = shipped("panda")
+    names = add_frames(model, ours)
+    data = model.createData()
+    vamp = pin.buildModelFromUrdf(str(VAMP))
+    geometry = pin.buildGeomFromUrdf(vamp, str(VAMP), pin.GeometryType.COLLISION, None,
+                                     str(VAMP.parent))
+    vdata, gdata = vamp.createData(), geometry.createData()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q = pin.randomConfiguration(vamp)
+        qe = np.concatenate([q, rng.uniform(0, 0.04, 2)])  # our fingers anywhere
+        pin.framesForwardKinematics(model, data, qe)
+        pin.updateGeometryPlacements(vamp, vdata, geometry, gdata, q)
+        theirs = sorted((tuple(np.round(g.translation, 9)), round(o.geometry.radius, 9))
+                        for g, o in zip(gdata.oMg, geometry.geometryObjects, strict=True))
+        mine = sorted((tuple(np.round(data.oMf[model.getFrameId(n)].translation, 9)),
+                       round(s.radius, 9)) for n, s in zip(names, ours, strict=True))
+        assert len(theirs) == len(mine) == 59
+        np.testing.assert_allclose(np.array([p for p, _ in mine]),
+                                   np.array([p for p, _ in theirs]), atol=1e-9)
+        assert [r for _, r in mine] == [r for _, r in theirs]
+
+
+def test_curobos_form_and_its_nesting():
+    spheres = from_curobo({"robot_cfg": {"kinematics": {"collision_spheres": {
+        "link1": [{"center": [0, 0, 0.1], "radius": 0.05},
+                  {"center": [0, 0, 0.2], "radius": -1}]}}}})  # -1: a disabled sphere
+    assert spheres == [LinkSphere("link1", (0.0, 0.0, 0.1), 0.05)]
+
+
+@pytest.mark.parametrize("data, message", [
+    ({}, "collision_spheres"),
+    ({"collision_spheres": {"l": [{"center": [0, 0], "radius": 1}]}}, "3 numbers"),
+    ({"collision_spheres": {"l": [{"center": [0, 0, "x"], "radius": 1}]}}, "numbers"),
+    ({"collision_spheres": {"l": [{"center": [0, 0, 0], "radius": float("nan")}]}}, "finite"),
+    ({"collision_spheres": {"l": [{"center": [0, 0, 0], "radius": 0}]}}, "positive"),
+    ({"collision_spheres": {"l": [{"centre": [0, 0, 0], "radius": 1}]}}, "expected"),
+    ({"collision_spheres": {"l": {"center": [0, 0, 0]}}}, "list"),
+])
+def test_a_bad_spheres_file_is_one_message(data, message):
+    with pytest.raises(SpheresError, match=message):
+        from_curobo(data)
+
+
+def _inside_union(points: np.ndarray, spheres) -> np.ndarray:
+    d = np.min([np.linalg.norm(points - c, axis=1) - r for c, r in spheres], axis=0)
+    return d <= 1e-12
+
+
+@pytest.mark.parametrize("kind, size", [
+    ("box", {"size": [0.4, 0.1, 0.06]}), ("box", {"size": [0.05, 0.05, 0.05]}),
+    ("cylinder", {"radius": 0.05, "length": 0.3}), ("capsule", {"radius": 0.04, "length": 0.2}),
+])
+def test_a_cover_contains_its_shape(kind, size):
+    """Points sampled in the shape (a rotated, shifted one) are inside the union of its
+    spheres; the cover bulges out by at most sqrt(2) - 1 of the cross-section."""
+    rng = np.random.default_rng(5)
+    angle = 0.7
+    R = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0],
+                  [0, 0, 1]])
+    origin = np.array([0.1, -0.2, 0.3])
+    spheres = cover(kind, size, origin, R)
+    u = rng.uniform(-1, 1, (4000, 3))
+    if kind == "box":
+        local = u * np.asarray(size["size"]) / 2
+    else:
+        r, L = size["radius"], size["length"]
+        disc = u[:, :2] / np.maximum(1, np.linalg.norm(u[:, :2], axis=1))[:, None]
+        local = np.column_stack([r * disc, u[:, 2] * L / 2])
+        if kind == "capsule":  # and its caps: points within r of the axis' ends
+            ball = u / np.maximum(1, np.linalg.norm(u, axis=1))[:, None] * r
+            local = np.vstack([local, ball + [0, 0, L / 2], ball - [0, 0, L / 2]])
+    assert _inside_union(origin + local @ R.T, spheres).all()
+    if kind != "box":
+        assert all(r <= size["radius"] * np.sqrt(2) + 1e-12 for _, r in spheres)
+
+
+URDF = """<?xml version="1.0"?>
+<robot name="r">
+  <link name="base"><collision><origin xyz="0 0 0.1"/><geometry><sphere radius="0.1"/>
+  </geometry></collision></link>
+  <link name="arm"><collision><origin xyz="0.2 0 0" rpy="0 1.5707963267948966 0"/>
+    <geometry><cylinder radius="0.05" length="0.4"/></geometry></collision>
+    <collision><geometry><mesh filename="arm.stl"/></geometry></collision></link>
+  <joint name="j" type="revolute"><parent link="base"/><child link="arm"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def test_a_urdfs_collision_primitives_become_spheres_and_meshes_are_counted():
+    spheres, meshes = from_urdf(URDF)
+    assert meshes == 1
+    assert spheres[0] == LinkSphere("base", (0.0, 0.0, 0.1), 0.1)
+    arm = [s for s in spheres if s.link == "arm"]
+    assert len(arm) == 4  # ceil(0.4 / 0.1)
+    # the cylinder's axis is the rotated z: along x, from 0 to 0.4
+    xs = sorted(s.center[0] for s in arm)
+    np.testing.assert_allclose(xs, [0.05, 0.15, 0.25, 0.35], atol=1e-12)
+    assert all(abs(s.center[2]) < 1e-12 for s in arm)
+
+
+def test_a_sphere_on_a_link_the_robot_lacks_is_refused():
+    erd = pytest.importorskip("example_robot_data")
+    with pytest.raises(SpheresError, match="no link `nowhere`"):
+        add_frames(erd.load("panda").model, [LinkSphere("nowhere", (0, 0, 0), 0.1)])
