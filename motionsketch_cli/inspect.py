@@ -44,7 +44,11 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
                 f"controls ({text(', '.join(system.names))}); {problem.form} metric, "
                 f"k = {problem.k:g}")
     lines = list(backend(problem.backend).describe(problem, model))
-    if problem.form == "projector":
+    if problem.form == "projector" and not model.m and not model.p:
+        lines.append("\nno constraint: Q = 0, so G = I whatever k (the energy is int |v_t|^2, "
+                     "whose minimum without obstacles is the straight line); the controls are "
+                     "the velocity itself, u = v_t")
+    elif problem.form == "projector":
         lines.append("\nG = k Q + P with Q = F_c (F_c^T F_c)^-1 F_c^T the projector on the "
                      "covectors and P = I - Q (evaluated numerically; cond G = k); the controls "
                      + ("are the fields' (u = F_f^+ v_t)" if model.p else
@@ -62,9 +66,13 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
     v = problem.sketch(t)
     rank = frame_rank_measure(model, model.F(v))
     label = "F" if model.m + model.p == model.n else "F_c"
-    lines.append(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
-                 f"(min rank measure {rank.min():.3g})"
-                 + ("; F_f^T F_c = 0 there" if model.p and not model.has_drift else ""))
+    if model.m + model.p:
+        lines.append(f"\nsketch: {label} finite and of full rank at all {len(t)} points "
+                     f"(min rank measure {rank.min():.3g})"
+                     + ("; F_f^T F_c = 0 there" if model.p and not model.has_drift else ""))
+    else:
+        lines.append(f"\nsketch: no covectors and no fields, every velocity admissible "
+                     f"({len(t)} points)")
     chow = controllability(model, system, v, t, depth)
     lines.append(chow.summary())
     # a backend's description quotes the file (a URDF's frame names): nothing raw on screen

@@ -144,9 +144,13 @@ def parameter_values(fields: Fields, state: tuple[sp.Symbol, ...]) -> dict[str, 
 
 
 def point(
-    fields: Fields, key: str, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr]
+    fields: Fields, key: str, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
+    raw: Any = None,
 ) -> np.ndarray:
-    raw = fields.data.get(key)
+    """The state values of field ``key`` (a list in the state's order, or a mapping from
+    state names), from ``raw`` where given (a nested field: a pose's ``seed``), else from
+    the file's top-level ``key``."""
+    raw = fields.data.get(key) if raw is None else raw
     if raw is None:
         raise fields.error(key, f"missing key `{key}`: give a value for every state")
     n = len(state)

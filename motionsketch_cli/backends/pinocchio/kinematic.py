@@ -65,6 +65,8 @@ class RobotModel(Model):
         """(c, F_c[, dF_c[, ddF_c]]) at x (..., n): shapes (..., m), (..., n, m), ..."""
         x = np.asarray(x, dtype=float)
         batch = x.shape[:-1]
+        if not self.equations:  # a joint-space motion: no constraint, F_c is (n, 0)
+            return tuple(np.zeros(batch + (self.n,) * d + (0,)) for d in range(order + 2))
         kin = self.kinematics.frames(x.reshape(-1, self.n), self.frame_names)
         out = evaluate(self.equations, kin, order, self.task_groups)
         return tuple(a.reshape(batch + a.shape[1:]) for a in out)
@@ -83,6 +85,8 @@ class RobotModel(Model):
         gradients, and ``along(V)`` (V (M, L, n)) their second derivatives contracted with
         directions, ``sum_s V[:, l, s] ddF_c[:, s]`` (:class:`tasks.TasksAlong`), without
         the (M, n, n, n, m) tensor (the Model's optional capability)."""
+        if not self.equations:
+            return self.covectors(x, 2)
         kin = self.kinematics.frames(np.asarray(x, dtype=float), self.frame_names)
         return evaluate(self.equations, kin, 2, self.task_groups, along=True)[1:], \
             np.arange(self.n)

@@ -145,6 +145,18 @@ class Kinematics:
     def has_frame(self, name: str) -> bool:
         return bool(self.model.existFrame(name))
 
+    def neutral(self) -> np.ndarray:
+        """The model's neutral configuration (``pin.neutral``: zeros for revolute and
+        prismatic joints), each joint whose neutral value is not strictly inside its limits
+        moved to their middle (the Panda's elbow, whose limits exclude 0: a stretched arm
+        on a limit is a poor start for an IK); the seed of a pose's IK without ``seed``."""
+        import pinocchio as pin
+
+        q = np.array(pin.neutral(self.model), dtype=float)
+        outside = ~((self.lower < q) & (q < self.upper))
+        q[outside] = ((self.lower + self.upper) / 2)[outside]
+        return q
+
     def frames(self, X: np.ndarray, names: tuple[str, ...], order: int = 0
                ) -> dict[str, tuple[np.ndarray, ...]]:
         """{frame: (p (B, 3), R (B, 3, 3), J (B, 6, n)[, H (B, 6, n, n)])} at the B

@@ -37,7 +37,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio import kinematics, urdf
+from motionsketch_cli.backends.pinocchio import ik, kinematics, urdf
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -57,14 +57,16 @@ ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "g
                   "sketch", "solver", "obstacles", "horizon")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
 GOAL_MOVE_KEYS = ("frame", "by")
+#: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
+POSE_KEYS = ("frame", "position", "orientation", "seed")
 #: The robot's obstacles: shapes in the world's x, y, z, kept from frames.
 ROBOT_SHAPES = ("sphere", "box")
 #: The largest URDF read (the Panda's is 20 KiB).
 URDF_BYTES = 8 * limits.MAX_FILE_BYTES
 #: Largest task residual accepted at the start (by construction 0) and the goal.
 TASK_TOL = 1e-9
-#: The IK of ``goal: move``: damped least squares on [tasks; position error].
-IK_TOL, IK_ITER, IK_DAMPING = 1e-12, 100, 1e-6
+#: Largest residual of ``goal: move``'s IK (damped least squares on [tasks; position error]).
+MOVE_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -79,10 +81,26 @@ class RobotSpec:
     frames: tuple[str, ...]
     ik_residual: float = 0.0
     ik_iterations: int = 0
+    #: How each end given as a pose was solved (:class:`EndPose`), by ``start``/``goal``.
+    poses: tuple[tuple[str, EndPose], ...] = ()
     kinematics: Any = field(default=None, repr=False, compare=False)
     dynamics: bool = False  # the state is (q, v) and the system has drift (issue 12)
     input_matrix: Any = field(default=None, repr=False, compare=False)
     input_names: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class EndPose:
+    """An end given as a frame's pose and what its inverse kinematics reached."""
+
+    frame: str
+    position: tuple[float, ...]
+    orientation: tuple[float, ...] | None  # [x, y, z, w], unit
+    seed: str  # where the IK started: `neutral`, `seed` or `start`
+    iterations: int
+    residual: float  # |r| over the pose (and the tasks, for a goal)
+    position_error: float  # metres
+    orientation_error: float  # radians (0 without an orientation)
 
 
 def _vector3(fields: Fields, raw: Any, path: str) -> np.ndarray:
@@ -170,9 +188,12 @@ def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
 def _tasks(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
            ) -> tuple[tuple[tuple[str, Any, str], ...], list[Equation]]:
     raw = fields.data.get("tasks")
-    if not isinstance(raw, list) or not raw:
+    if raw is None or raw == []:  # a joint-space motion: no holonomic constraints
+        return (), []
+    if not isinstance(raw, list):
         raise fields.error("tasks", "expected a list of tasks on frames, e.g. "
-                           "`- {frame: tool, plane: {normal: [0, 0, 1]}}`")
+                           "`- {frame: tool, plane: {normal: [0, 0, 1]}}` (or no `tasks` "
+                           "for a motion in joint space)")
     tasks, eqs = [], []
     for j, task in enumerate(raw):
         path = f"tasks[{j}]"
@@ -209,38 +230,96 @@ def _residual(kin: kinematics.Kinematics, eqs: list[Equation], frames: tuple[str
     return evaluate(eqs, kin.frames(q[None], frames), 0)[0][0]
 
 
+def _frame(fields: Fields, kin: kinematics.Kinematics, raw: Any, path: str) -> str:
+    if not isinstance(raw, str) or not kin.has_frame(raw):
+        raise fields.error(path, f"`{shorten(raw)}` is not a frame of the robot")
+    return raw
+
+
+def _with_tasks(kin: kinematics.Kinematics, eqs: list[Equation], frames: tuple[str, ...],
+                frame: str, pose: Any) -> Any:
+    """``q -> (r, A)``: the tasks' residuals (kept) on top of ``pose(p, R, J)``'s."""
+    names = tuple(dict.fromkeys(frames + (frame,)))
+
+    def residual(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        kin_q = kin.frames(q[None], names)
+        p, R, J = (a[0] for a in kin_q[frame])
+        r, A = pose(p, R, J)
+        if not eqs:
+            return r, A
+        c, dc = evaluate(eqs, kin_q, 0)
+        return np.concatenate([c[0], r]), np.vstack([dc[0].T, A])
+
+    return residual
+
+
 def _ik(fields: Fields, kin: kinematics.Kinematics, eqs: list[Equation],
         frames: tuple[str, ...], start: np.ndarray, move: dict) -> tuple[np.ndarray, float, int]:
     """``goal: move``: the joints that put ``frame``'s origin at its start position + ``by``
-    with every task kept, by damped least squares from the start."""
-    frame = move.get("frame")
-    if not isinstance(frame, str) or not kin.has_frame(frame):
-        raise fields.error("goal.move.frame", f"`{shorten(frame)}` is not a frame of the robot")
+    with every task kept, by damped least squares from the start within the joint limits
+    (:mod:`ik`)."""
+    frame = _frame(fields, kin, move.get("frame"), "goal.move.frame")
     by = _vector3(fields, move.get("by"), "goal.move.by")
-    names = tuple(dict.fromkeys(frames + (frame,)))
     target = kin.placement(start, frame)[0] + by
-    q = start.copy()
-    norm = np.inf
-    iterations = 0
-    for iterations in range(1, IK_ITER + 1):  # noqa: B007 -- reported below
-        kin_q = kin.frames(q[None], names)
-        c, dc = evaluate(eqs, kin_q, 0)
-        p, _, J = kin_q[frame]
-        r = np.concatenate([c[0], p[0] - target])
-        A = np.vstack([dc[0].T, J[0, :3]])  # (m + 3, n)
-        norm = float(np.linalg.norm(r))
-        if norm <= IK_TOL:
-            break
-        step = A.T @ np.linalg.solve(A @ A.T + IK_DAMPING * np.eye(len(r)), -r)
-        q = q + step
-        if not np.isfinite(q).all():
-            break
-    if not norm <= 1e-9:
+    solved = ik.solve(_with_tasks(kin, eqs, frames, frame, lambda p, R, J: (p - target, J[:3])),
+                      start, kin.lower, kin.upper, tol=MOVE_TOL)
+    if not solved.converged:
         raise fields.error("goal.move", f"the inverse kinematics did not converge: after "
-                           f"{iterations} "
-                           f"iterations the frame and the tasks are {norm:.2g} off; a task "
-                           "may forbid this move, or it is out of reach")
-    return q, norm, iterations
+                           f"{solved.iterations} "
+                           f"iterations the frame and the tasks are {solved.residual:.2g} off; "
+                           "a task may forbid this move, or it is out of reach within the "
+                           "joint limits")
+    return solved.q, solved.residual, solved.iterations
+
+
+def is_pose(raw: Any) -> bool:
+    """Whether an end is a frame's pose (``{frame: ..., position: ...}``), not joint values."""
+    return isinstance(raw, dict) and "frame" in raw
+
+
+def _pose(fields: Fields, kin: kinematics.Kinematics, eqs: list[Equation],
+          frames: tuple[str, ...], state: tuple, key: str, seed: np.ndarray, seed_name: str
+          ) -> tuple[np.ndarray, EndPose]:
+    """``start``/``goal: {frame, position, orientation, seed}``: the joints within their
+    limits that put ``frame`` at ``position`` (world, metres) with ``orientation`` (a unit
+    quaternion [x, y, z, w], optional), every task kept (a goal's), by damped least squares
+    from ``seed`` (joint values; default ``seed_name``'s)."""
+    raw = fields.mapping(fields.data[key], key, POSE_KEYS)
+    frame = _frame(fields, kin, raw.get("frame"), f"{key}.frame")
+    if "position" not in raw:
+        raise fields.error(key, "a pose needs `position: [x, y, z]` (world, metres) and "
+                           "optionally `orientation: [qx, qy, qz, qw]`")
+    position = _vector3(fields, raw.get("position"), f"{key}.position")
+    rotation = quaternion = None
+    if raw.get("orientation") is not None:
+        quaternion = numbers(fields, raw["orientation"], f"{key}.orientation", 4, {})
+        norm = float(np.linalg.norm(quaternion))
+        if not abs(norm - 1) <= ik.UNIT_TOL:
+            raise fields.error(f"{key}.orientation", f"expected a unit quaternion [qx, qy, "
+                               f"qz, qw], got one of norm {norm:.6g}; normalise it")
+        quaternion = quaternion / norm
+        rotation = ik.quaternion_matrix(quaternion)
+    if raw.get("seed") is not None:
+        seed = sections.point(fields, f"{key}.seed", state, {}, raw=raw["seed"])
+        seed_name = "seed"
+    solved = ik.solve(_with_tasks(kin, eqs, frames, frame, lambda p, R, J: ik.pose_residual(
+        p, R, J, position, rotation)), seed, kin.lower, kin.upper)
+    p, R, _ = kin.frames(solved.q[None], (frame,))[frame]
+    dp, angle = ik.pose_errors(p[0], R[0], position, rotation)
+    if not solved.converged:
+        tasks = (f", the tasks {float(np.abs(_residual(kin, eqs, frames, solved.q)).max()):.2g}"
+                 " off" if eqs else "")
+        raise fields.error(f"{key}.position", f"no joint values within the limits put "
+                           f"`{frame}` there: after {solved.iterations} iterations of the "
+                           f"inverse kinematics from the {seed_name} it is {dp:.3g} m away"
+                           + (f" and {angle:.3g} rad turned" if rotation is not None else "")
+                           + f"{tasks}; the pose may be out of reach (or give a `seed` "
+                           "nearer it)")
+    return solved.q, EndPose(
+        frame=frame, position=tuple(position.tolist()),
+        orientation=None if quaternion is None else tuple(quaternion.tolist()),
+        seed=seed_name, iterations=solved.iterations, residual=solved.residual,
+        position_error=dp, orientation_error=angle)
 
 
 def robot_problem(fields: Fields, text: str, source: str) -> Problem:
@@ -262,7 +341,12 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         raise fields.error("robot.actuated", "inputs are a robot's with `dynamics: true`")
     names = kin.joint_names
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
-    start = sections.point(fields, "start", state, {})
+    poses = []
+    if is_pose(data.get("start")):  # from the neutral pose (or `seed`), no task yet
+        start, pose = _pose(fields, kin, [], (), state, "start", kin.neutral(), "neutral")
+        poses.append(("start", pose))
+    else:
+        start = sections.point(fields, "start", state, {})
     outside = (start < kin.lower - 1e-12) | (start > kin.upper + 1e-12)
     if outside.any():
         i = int(np.argmax(outside))
@@ -276,9 +360,13 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         fields.mapping(raw_goal, "goal", ("move",))
         move = fields.mapping(raw_goal["move"], "goal.move", GOAL_MOVE_KEYS)
         goal, residual, iterations = _ik(fields, kin, eqs, frames, start, move)
+    elif is_pose(raw_goal):  # from the start (or `seed`), every task kept
+        goal, pose = _pose(fields, kin, eqs, frames, state, "goal", start, "start")
+        residual, iterations = pose.residual, pose.iterations
+        poses.append(("goal", pose))
     else:
         goal = sections.point(fields, "goal", state, {})
-        off = np.abs(_residual(kin, eqs, frames, goal))
+        off = np.abs(_residual(kin, eqs, frames, goal)) if eqs else np.zeros(1)
         if off.max() > TASK_TOL:
             j = int(np.argmax(off))
             raise fields.error("goal", f"violates {eqs[j].label} by {off[j]:.3g} (tolerance "
@@ -300,7 +388,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
-                     ik_iterations=iterations, kinematics=kin)
+                     ik_iterations=iterations, poses=tuple(poses), kinematics=kin)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     expressions = sections.sketch_expressions(fields, state, {}, start, goal)
     sketch = sections.sketch(fields, names, expressions, solver.points)
@@ -414,12 +502,28 @@ def describe(problem: Problem) -> list[str]:
     for i, name in enumerate(problem.state_names):
         lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
                      f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
-    lines.append(f"tasks on frames {', '.join(spec.frames)} ({len(spec.equations)} equations "
-                 "c(q) = 0, the holonomic constraints; F_c = dc/dq^T, dF_c and ddF_c exact "
-                 "from the frames' Jacobians through the joints' twists):")
-    for eq in spec.equations:
-        lines.append(f"  {eq.label}")
-    if spec.ik_iterations:
+    if spec.equations:
+        lines.append(f"tasks on frames {', '.join(spec.frames)} ({len(spec.equations)} "
+                     "equations c(q) = 0, the holonomic constraints; F_c = dc/dq^T, dF_c and "
+                     "ddF_c exact from the frames' Jacobians through the joints' twists):")
+        for eq in spec.equations:
+            lines.append(f"  {eq.label}")
+    else:
+        lines.append("no tasks: a motion in joint space, with no holonomic constraint (F_c "
+                     "empty, m = 0; the controls are the joint velocities)")
+    poses = dict(spec.poses)
+    for end in ("start", "goal"):
+        if end in poses:
+            pose = poses[end]
+            at = ", ".join(f"{c:.6g}" for c in pose.position)
+            turn = ("" if pose.orientation is None else
+                    f", orientation [{', '.join(f'{c:.6g}' for c in pose.orientation)}]")
+            lines.append(
+                f"{end} by inverse kinematics: `{pose.frame}` at [{at}]{turn}, "
+                f"from the {pose.seed}: {pose.iterations} iterations, residual "
+                f"{pose.residual:.1e} (position {pose.position_error:.1e} m, orientation "
+                f"{pose.orientation_error:.1e} rad), within the joint limits")
+    if spec.ik_iterations and "goal" not in poses:
         lines.append(f"goal by inverse kinematics: {spec.ik_iterations} iterations, residual "
                      f"{spec.ik_residual:.1e}")
     return lines
