@@ -9,6 +9,14 @@ differences, "/steady") to the per-case, per-number tolerances of
     python scripts/reference_numbers.py --spread   # measure the spread, derive the tolerances
     python scripts/reference_numbers.py --derive   # only derive them again (the rule changed)
     python scripts/reference_numbers.py --worker OUT.json [--perturb k|start]   # one view
+    python scripts/reference_numbers.py --only panda_joints/flow panda_joints/steady
+    python scripts/reference_numbers.py --spread --only panda_joints/flow panda_joints/steady
+
+With ``--only`` (a problem added) recording and measuring touch only the cases named: their
+numbers are recorded beside the others' (which stay byte-identical), and their deviations are
+measured under the same views and merged into the spread file, whose other cases' deviations
+stay valid (they were measured against numbers that did not change); the tolerances are then
+derived again for all.
 
 Record only to keep a deliberate change of numbers, say why in the commit, and then run
 ``--spread`` (~25 min on 2 cores): its deviations are measured from the recorded numbers, and
@@ -225,13 +233,24 @@ def platform_fingerprint() -> dict:
 
 # -- recording ----------------------------------------------------------------------------
 
-def record() -> None:
-    out = {}
+def record(only: list[str] | None = None) -> None:
+    """Record every case's numbers, or with ``only`` those cases' beside the others'."""
+    out = json.loads(NUMBERS.read_text()) if only else {}
+    _check_only(only)
     for case, path, method in cases():
+        if only and case not in only:
+            continue
         out[case] = numbers(solve_case(path, method))
         print(case, out[case]["status"], flush=True)
     NUMBERS.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"wrote {NUMBERS}; now run --spread to measure its tolerances again")
+
+
+def _check_only(only: list[str] | None) -> None:
+    unknown = sorted(set(only or ()) - {case for case, _, _ in cases()})
+    if unknown:
+        raise SystemExit(f"no such case: {', '.join(unknown)} (cases are PROBLEM/flow, "
+                         "PROBLEM/steady)")
 
 
 def worker(out: Path, perturb: str | None, only: list[str] | None) -> None:
@@ -339,11 +358,18 @@ def _deviations(reference: dict, got: dict) -> dict:
     return out
 
 
-def measure(jobs: int) -> None:
-    """Solve everything under every view (``jobs`` at a time) and write SPREAD."""
+def measure(jobs: int, only: list[str] | None = None) -> None:
+    """Solve everything (or the cases ``only``) under every view (``jobs`` at a time) and
+    write SPREAD (with ``only``: those cases' deviations merged into it)."""
+    _check_only(only)
     reference = json.loads(NUMBERS.read_text())
     folder = Path(tempfile.mkdtemp(prefix="reference-spread-"))
     runs, skipped = views(folder)
+    if only:
+        before = json.loads(SPREAD.read_text())
+        if [v["name"] for v in before["views"]] != [r["name"] for r in runs]:
+            raise SystemExit("this machine's views differ from the spread file's "
+                             f"({[v['name'] for v in before['views']]}): measure all cases")
     print(f"{len(runs)} runs ({jobs} at a time) in {folder}:", flush=True)
     for run in runs:
         print(f"  {run['name']}: {run['why']}  {run['env']}", flush=True)
@@ -355,6 +381,8 @@ def measure(jobs: int) -> None:
             i, run = queue.pop(0)
             out = folder / f"view{i}.json"
             cmd = [sys.executable, __file__, "--worker", str(out)]
+            if only:
+                cmd += ["--only", *only]
             if run["perturb"]:
                 cmd += ["--perturb", run["perturb"]]
             env = {**_clean_environment(), **cache, **run["env"]}
@@ -380,13 +408,32 @@ def measure(jobs: int) -> None:
                              "simd": result["platform"]["simd"],
                              "deviations": _deviations(reference, result["numbers"])}))
             print(f"done: {run['name']} ({done[-1][1]['seconds']} s)", flush=True)
+    if only:  # the new cases' deviations beside the others', which stay as measured
+        for (_, view), kept in zip(sorted(done, key=lambda d: d[0]), before["views"],
+                                   strict=True):
+            view["deviations"] = {**kept["deviations"], **view["deviations"]}
+            view["seconds"] = kept["seconds"]
+            # the kernels that round: OpenBLAS's and the C compiler (numpy's SIMD features
+            # may list more here, VAES and the like, that no float kernel uses)
+            for key in ("blas", "native"):
+                if view[key] != kept[key]:
+                    raise SystemExit(f"{view['name']}: {key} {view[key]} differs from the "
+                                     f"spread file's {kept[key]}: measure all cases")
+            if view["simd"] != kept["simd"]:
+                print(f"note: {view['name']}: numpy's SIMD features here add "
+                      f"{sorted(set(view['simd']) - set(kept['simd']))} and lack "
+                      f"{sorted(set(kept['simd']) - set(view['simd']))}", flush=True)
+            view["simd"] = kept["simd"]
+        skipped, measured_on = before["not_run"], before["measured_on"]
+    else:
+        measured_on = platform_fingerprint()
     doc = {
         "about": ("Every shipped case solved again under each view (by `python "
                   "scripts/reference_numbers.py --spread`): per case and number the absolute "
                   "deviation from reference_numbers.json (statuses: whether equal). "
                   "reference_tolerances.json is derived from this file (--derive)."),
         "numbers_sha256": numbers_digest(reference),
-        "measured_on": platform_fingerprint(),
+        "measured_on": measured_on,
         "not_run": skipped,
         "views": [m for _, m in sorted(done, key=lambda d: d[0])],
     }
@@ -548,17 +595,18 @@ def main(argv: list[str] | None = None) -> None:
     mode.add_argument("--worker", type=Path, help="write one run's numbers here")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time (--spread)")
     parser.add_argument("--perturb", choices=("k", "start"), help="(--worker) perturb the data")
-    parser.add_argument("--only", nargs="*", help="(--worker) only these cases")
+    parser.add_argument("--only", nargs="*",
+                        help="only these cases (PROBLEM/flow, PROBLEM/steady): a problem added")
     args = parser.parse_args(argv)
     if args.worker:
         worker(args.worker, args.perturb, args.only)
     elif args.spread:
-        measure(args.jobs)
+        measure(args.jobs, args.only)
         derive()
     elif args.derive:
         derive()
     else:
-        record()
+        record(args.only)
 
 
 if __name__ == "__main__":
