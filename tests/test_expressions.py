@@ -82,6 +82,8 @@ SHIPPED = [
     "cos(th1) + cos(th2) + cos(th3) - x", "sin(th1) + sin(th2) + sin(th3) - y", "y - 1",
     "3/2 + sqrt(1 - (1 - sqrt(3)/2)**2)", "1/2 + sqrt(1 - (1 - sqrt(3)/2)**2)", "pi/3",
     "2*pi/3", "asin(1 - sqrt(3)/2)",
+    # panda_joints' bent sketch
+    "1.2*t + 0.5*sin(pi*t)", "-0.5*t + 0.3*sin(2*pi*t)",
     "pi/2", "-pi/4", "pi/4", "-pi/4 + pi/2*t", "sqrt(2)/2", "1 - sqrt(2)/2",
     "1 + sqrt(2)/2", "1 - sqrt(2)/2 + sqrt(2)*t", "0.5*sin(pi*t)", "0.3*sin(2*pi*t)",
     "0.7*sin(pi*t)", "sin(2*pi*t)", "0.2*sin(2*pi*t)", "0.2*(1 - cos(2*pi*t))",
