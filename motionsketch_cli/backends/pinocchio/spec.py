@@ -13,6 +13,11 @@
     start: {panda_joint1: 0, ...}  # joint values by name, or a list in joint order
     goal:
       move: {frame: panda_hand_tcp, by: [0, 0.3, 0]}             # IK keeping every task
+    # or either end as a pose, by IK within the joint limits (:mod:`ik`), from `seed`, else
+    # the neutral (a start) or the start (a goal):
+    # goal: {frame: panda_hand_tcp, position: [x, y, z], orientation: [qx, qy, qz, qw]}
+
+Without ``tasks`` the problem is a motion in joint space: no constraint, G = I.
     metric: {k: 1.0e4}             # the projector form
     sketch: {...}                  # optional; default: the straight line in joint space
     solver: {method: steady}
