@@ -1,0 +1,92 @@
+"""The robot's body in a problem file: its collision spheres (:mod:`spheres`), and the
+obstacles kept from them.
+
+``robot.collision`` says where the spheres come from: a spheres file beside the problem
+(cuRobo's form), ``urdf`` (the URDF's own collision elements), or ``none``; without it, a
+shipped model's spheres (the Panda's: VAMP's) or the URDF's collision elements.  An obstacle
+without ``frames`` is kept from the whole body: from every sphere, the shape inflated by the
+sphere's radius (the distance from a sphere of radius r to a shape is the distance from its
+centre to the shape grown by r), one :class:`spec.obstacles.FrameObstacle` per radius, so
+that the barrier and the clearance treat the spheres' centres as they treat any frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from dataclasses import dataclass
+from typing import Any
+
+from motionsketch_cli.backends.pinocchio import spheres as spheres_
+from motionsketch_cli.backends.pinocchio.spheres import LinkSphere, SpheresError
+from motionsketch_cli.errors import shorten
+from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
+from motionsketch_cli.spec.yaml import Fields, read_yaml
+
+#: The largest spheres file read (bytes).
+SPHERES_BYTES = 1024 * 1024
+
+
+@dataclass(frozen=True)
+class Body:
+    """The robot's collision spheres, their frames' names (in the same order) and where
+    they came from (for ``msketch check``)."""
+
+    spheres: tuple[LinkSphere, ...]
+    frames: tuple[str, ...]
+    source: str
+
+    def describe(self) -> str:
+        links = len({s.link for s in self.spheres})
+        return f"{len(self.spheres)} collision spheres on {links} links ({self.source})"
+
+
+def needs_body(data: dict) -> bool:
+    """Whether any obstacle of the file is kept from the whole body (has no ``frames``)."""
+    raw = data.get("obstacles")
+    return isinstance(raw, list) and any(isinstance(o, dict) and "frames" not in o
+                                         for o in raw)
+
+
+def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str | None,
+              full: Any) -> Body | None:
+    """The body of ``robot.collision`` (see the module docstring), its spheres added to the
+    Pinocchio model ``full`` as frames; None for ``none`` or a robot without any."""
+    choice = raw.get("collision")
+    path = "robot.collision"
+    try:
+        if choice == "none":
+            return None
+        if choice is None and model_name is not None and spheres_.shipped(model_name):
+            found, source = spheres_.shipped(model_name), f"the shipped {model_name} spheres"
+        elif choice in (None, "urdf"):
+            if urdf_text is None:
+                if choice == "urdf":
+                    raise fields.error(path, "`urdf` needs `robot.urdf`")
+                return None
+            found, meshes = spheres_.from_urdf(urdf_text)
+            source = "the URDF's collision elements" + (
+                f", {meshes} meshes left out" if meshes else "")
+        else:
+            where, text = fields.file(choice, path, SPHERES_BYTES)
+            found = spheres_.from_curobo(read_yaml(text, str(where))[0])
+            source = f"`{shorten(choice)}`"
+        if not found:
+            return None
+        names = spheres_.add_frames(full, found)
+    except SpheresError as exc:
+        raise fields.error(path, str(exc)) from None
+    return Body(tuple(found), names, source)
+
+
+def body_obstacles(shape: Obstacle, body: Body, positions: Any) -> tuple[FrameObstacle, ...]:
+    """``shape`` kept from every sphere of ``body``: per radius r, the shape with its margin
+    grown by r kept from the centres of the spheres of that radius; ``positions(q, names)``
+    are the kinematics' frame positions."""
+    by_radius: dict[float, list[str]] = {}
+    for sphere, name in zip(body.spheres, body.frames, strict=True):
+        by_radius.setdefault(sphere.radius, []).append(name)
+    return tuple(
+        FrameObstacle(dataclasses.replace(shape, margin=shape.margin + r), frames=tuple(names),
+                      positions=functools.partial(positions, names=tuple(names)))
+        for r, names in sorted(by_radius.items()))
