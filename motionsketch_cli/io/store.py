@@ -107,11 +107,14 @@ LAYOUT: tuple[Entry, ...] = (
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (
-          ("type", "circle, sphere or box"),
+          ("type", "circle, sphere, box, cylinder or capsule"),
           ("coords", "the coordinates it lives in (a robot's: x, y, z of the world)"),
           ("margin", "its inflation"),
-          ("center", "a circle's or sphere's centre"), ("radius", "its radius"),
-          ("lower", "a box's lower corner"), ("upper", "its upper corner"),
+          ("center", "a circle's, sphere's or cylinder's centre"), ("radius", "its radius"),
+          ("lower", "a box's lower corner"), ("upper", "its upper corner (in its own axes)"),
+          ("orientation", "a turned box's or a cylinder's unit quaternion [qx, qy, qz, qw]"),
+          ("length", "a cylinder's length along its axis (its turned z)"),
+          ("a", "a capsule's segment's first end"), ("b", "its other end"),
           ("frames", "a robot's: the frames kept from it"))),
     *(Entry(f"solver/{key}", "scalar", "", when, meaning) for key, when, meaning in (
         ("points", "always", "grid points in t"), ("s_max", "always", "the flow time asked"),
@@ -590,7 +593,11 @@ class _Reader:
                 raise self.bad(f"obstacles/{key}.attrs[type]", f"is not one of "
                                f"{', '.join(SHAPES)}")
             values: dict[str, Any] = {"type": kind, "coords": coords}
-            for name in ("margin", *shape.keys):
+            present = (*shape.keys, *(k for k in shape.optional if k in a))
+            why = shape.dimension_error(d, present)
+            if why:
+                raise self.bad(f"obstacles/{key}.attrs[coords]", why)
+            for name in ("margin", *present):
                 if name not in a:
                     if name == "margin":
                         values[name] = 0.0
@@ -600,10 +607,10 @@ class _Reader:
                     value = np.asarray(a[name], dtype=float)
                 except (TypeError, ValueError):
                     value = np.asarray(np.nan)
-                size = () if name in shape.scalars or name == "margin" else (d,)
+                size = () if name == "margin" else shape.size_of(name, d)
                 if value.shape != size or not np.all(np.isfinite(value)):
                     raise self.bad(f"obstacles/{key}.attrs[{name}]",
-                                   f"is not {d} finite numbers" if size else
+                                   f"is not {size[0]} finite numbers" if size else
                                    "is not a finite number")
                 values[name] = float(value) if name == "margin" else value
             out.append(Obstacle.from_dict(values, state))

@@ -309,7 +309,7 @@ def obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
         item = fields.mapping(item, path, None)
         kind = fields.choice(item.get("type"), f"{path}.type", tuple(SHAPES))
         shape = SHAPES[kind]
-        fields.mapping(item, path, OBSTACLE_COMMON[:2] + shape.keys + OBSTACLE_COMMON[2:])
+        fields.mapping(item, path, OBSTACLE_COMMON[:2] + shape.file_keys() + OBSTACLE_COMMON[2:])
         coords = item.get("coords")
         if not isinstance(coords, list) or not coords:
             raise fields.error(f"{path}.coords", "expected a list of state names, e.g. [x, y]")

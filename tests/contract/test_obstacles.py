@@ -46,7 +46,20 @@ EXAMPLES = {
                "margin: 0.05}"],
     "box": ["{type: box, coords: [y, w], lower: [-0.2, 0.1], upper: [0.6, pi/6], margin: 0.05}",
             "{type: box, coords: [x, y, z], lower: [0, 0, 0], upper: [0.5, 0.2, 0.4], "
-            "margin: 0.02}"],
+            "margin: 0.02}",
+            # turned: 30 degrees about (1, 1, 1) / sqrt(3), MoveIt's center/size form
+            "{type: box, coords: [x, y, z], center: [0.1, -0.2, 0.3], size: [0.5, 0.2, 0.4], "
+            "orientation: [0.1494292, 0.1494292, 0.1494292, 0.9659258], margin: 0.02}"],
+    "cylinder": ["{type: cylinder, coords: [x, y, z], center: [0.2, 0.1, -0.1], radius: 0.15, "
+                 "length: 0.6, orientation: [0.3826834, 0, 0, 0.9238795], margin: 0.02}",
+                 "{type: cylinder, coords: [y, z, x], center: [0, 0, 0], radius: 0.3, "
+                 "length: 0.5}"],
+    "capsule": ["{type: capsule, coords: [x, w], a: [0, 0], b: [0.8, 0.3], radius: 0.2, "
+                "margin: 0.05}",
+                "{type: capsule, coords: [x, y, z], a: [0.1, 0.2, 0.3], b: [0.5, -0.1, 0.4], "
+                "radius: 0.15, margin: 0.01}",
+                "{type: capsule, coords: [x, y, z], center: [0, 0.1, 0.2], length: 0.5, "
+                "radius: 0.1, orientation: [0, 0.3826834, 0, 0.9238795]}"],
 }
 CASES = [(kind, i) for kind in sorted(SHAPES) for i in range(len(EXAMPLES.get(kind, ())))]
 #: Those in the world's x, y, z (what a robot keeps from its frames).
@@ -76,7 +89,8 @@ def same(a: Obstacle, b: Obstacle) -> None:
     assert type(a) is type(b)
     assert (a.coords, a.coord_names, a.margin) == (b.coords, b.coord_names, b.margin)
     mine, theirs = a.numbers(), b.numbers()
-    assert set(mine) == set(theirs) == set(type(a).keys)
+    assert set(mine) == set(theirs)
+    assert set(type(a).keys) <= set(mine) <= set(type(a).keys) | set(type(a).optional)
     for key in mine:
         np.testing.assert_array_equal(np.asarray(mine[key]), np.asarray(theirs[key]))
 
@@ -135,7 +149,7 @@ def test_parse(example):
     assert obstacle.coords == tuple(STATE.index(c) for c in obstacle.coord_names)
     d = len(obstacle.coords)
     for key, value in obstacle.numbers().items():
-        expected = () if key in type(obstacle).scalars else (d,)
+        expected = type(obstacle).size_of(key, d)
         assert np.shape(value) == expected and np.isfinite(value).all()
     assert kind in obstacle.describe() and all(c in obstacle.label for c in obstacle.coord_names)
 
@@ -143,7 +157,8 @@ def test_parse(example):
 def test_round_trips(example):
     _, _, obstacle = example
     values = obstacle.to_dict()
-    assert set(values) == {"type", "coords", "margin", *type(obstacle).keys}
+    assert set(values) == {"type", "coords", "margin", *obstacle.numbers()}
+    assert set(type(obstacle).keys) <= set(values)
     assert values["type"] == obstacle.type and values["coords"] == list(obstacle.coord_names)
     same(Obstacle.from_dict(values, STATE), obstacle)
     same(Obstacle.from_dict(plain(values), STATE), obstacle)  # as a result file holds it
@@ -227,12 +242,19 @@ def test_outline(example):
             assert points.ndim == 2 and points.shape[1] == 2 and len(points) >= 4
             assert np.isfinite(points).all()
             np.testing.assert_allclose(points[0], points[-1], atol=1e-12)  # closed
-        # inflating grows the drawing by the margin on every side
+        # inflating grows the drawing by the margin on every side: exactly for round and
+        # axis-aligned shapes, by more for turned ones (a turned box's corners move out
+        # along its own axes; a tilted cylinder's sampled rims, to their sampling's 1e-3)
         m = obstacle.margin
-        np.testing.assert_allclose(inflated.min(axis=0), plain_outline.min(axis=0) - m,
-                                   atol=1e-12)
-        np.testing.assert_allclose(inflated.max(axis=0), plain_outline.max(axis=0) + m,
-                                   atol=1e-12)
+        turned = getattr(obstacle, "orientation", None) is not None
+        low, high = plain_outline.min(axis=0) - inflated.min(axis=0), \
+            inflated.max(axis=0) - plain_outline.max(axis=0)
+        if turned:
+            size = (plain_outline.max(axis=0) - plain_outline.min(axis=0)).max()
+            assert (low >= m - 1e-3 * size).all() and (high >= m - 1e-3 * size).all()
+        else:
+            np.testing.assert_allclose(low, m, atol=1e-12)
+            np.testing.assert_allclose(high, m, atol=1e-12)
         if d == 2:  # the whole obstacle on the panel: the outline is its boundary
             y = np.empty((len(inflated), 2))
             y[:, [a, b]] = inflated
