@@ -23,6 +23,7 @@ from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.expressions import ExpressionError, guards, parse
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle, Obstacle, first_entry
+from motionsketch_cli.spec.scene import read_scene
 from motionsketch_cli.spec.sketch import Sketch
 from motionsketch_cli.spec.yaml import Fields
 
@@ -243,15 +244,27 @@ def barrier_parameters(fields: Fields, metric: dict) -> tuple[float, float]:
     return c, p
 
 
+#: Where each obstacle was given: the Fields of its file and its path there (a scene's
+#: obstacles are located in the scene file).
+Places = Sequence[tuple[Fields, str]]
+
+
+def place_name(fields: Fields, where: tuple[Fields, str]) -> str:
+    """An obstacle's name in a message: its path, and its file where that is a scene."""
+    own, path = where
+    return f"`{path}`" if own is fields else f"`{path}` of the scene {own.source}"
+
+
 def check_ends_clear(fields: Fields, obstacles: tuple[Obstacle, ...], start: np.ndarray,
-                     goal: np.ndarray) -> None:
-    """The start and the goal outside every obstacle."""
+                     goal: np.ndarray, places: Places | None = None) -> None:
+    """The start and the goal outside every obstacle (located where each was given)."""
     for j, obstacle in enumerate(obstacles):
+        own, path = places[j] if places else (fields, f"obstacles[{j}]")
         for key, point in (("start", start), ("goal", goal)):
             gap = float(obstacle.clearance(point))
             if gap <= 0:
-                raise fields.error(f"obstacles[{j}]", f"`{key}` lies inside this "
-                                   f"{obstacle.label} (clearance {gap:.3g}); move one")
+                raise own.error(path, f"`{key}` lies inside this "
+                                f"{obstacle.label} (clearance {gap:.3g}); move one")
 
 
 def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
@@ -298,35 +311,54 @@ def metric_k(fields: Fields, metric: dict) -> float:
 
 def obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
               ) -> tuple[Obstacle, ...]:
-    """``obstacles``: shapes in the state's coordinates (:data:`obstacles.SHAPES`)."""
+    """``obstacles`` and those of ``scene``: shapes in the state's coordinates
+    (:data:`obstacles.SHAPES`)."""
+    return located_obstacles(fields, names, params)[0]
+
+
+def located_obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
+                      ) -> tuple[tuple[Obstacle, ...], Places]:
+    """:func:`obstacles` and where each was given (:data:`Places`)."""
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
-    names = list(names)
-    out = []
-    for j, item in enumerate(raw):
-        path = f"obstacles[{j}]"
-        item = fields.mapping(item, path, None)
-        kind = fields.choice(item.get("type"), f"{path}.type", tuple(SHAPES))
-        shape = SHAPES[kind]
-        fields.mapping(item, path, OBSTACLE_COMMON[:2] + shape.file_keys() + OBSTACLE_COMMON[2:])
-        coords = item.get("coords")
-        if not isinstance(coords, list) or not coords:
-            raise fields.error(f"{path}.coords", "expected a list of state names, e.g. [x, y]")
-        for i, c in enumerate(coords):
-            if not isinstance(c, str) or c not in names:
-                raise fields.error(f"{path}.coords[{i}]", f"`{shorten(c)}` is not a state; "
-                                   f"state is {names}")
-            if c in coords[:i]:
-                raise fields.error(f"{path}.coords[{i}]", f"`{c}` appears twice")
-        numbers_of = shape.parse(item, path, len(coords), *shape_readers(fields, params))
-        margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
-        if not 0 <= margin <= limits.MAX_STATE_VALUE:
-            raise fields.error(f"{path}.margin", f"expected a margin from 0 to "
-                               f"{limits.MAX_STATE_VALUE:g}, got {margin:g}")
-        out.append(shape(coords=tuple(names.index(c) for c in coords),
-                         coord_names=tuple(coords), margin=margin, **numbers_of))
-    return tuple(out)
+    listed = [(fields, f"obstacles[{j}]", item) for j, item in enumerate(raw)]
+    scene = read_scene(fields)
+    if scene is not None:
+        if scene.moveit:
+            raise fields.error("scene", "a MoveIt scene is in the world's x, y, z: only a "
+                               "robot problem reads one; give `obstacles:` with `coords`")
+        if scene.frames is not None:
+            raise scene.frames_at[0].error(scene.frames_at[1], "`frames` are a robot "
+                                           "problem's; this one's obstacles have `coords`")
+        listed += [(scene.fields, path, item) for path, item in scene.items]
+    out = tuple(_obstacle(own, item, path, list(names), params) for own, path, item in listed)
+    return out, [(own, path) for own, path, _ in listed]
+
+
+def _obstacle(fields: Fields, item: Any, path: str, names: list[str],
+              params: Mapping[str, Any]) -> Obstacle:
+    """One obstacle in the state's coordinates from its item at ``path``."""
+    item = fields.mapping(item, path, None)
+    kind = fields.choice(item.get("type"), f"{path}.type", tuple(SHAPES))
+    shape = SHAPES[kind]
+    fields.mapping(item, path, OBSTACLE_COMMON[:2] + shape.file_keys() + OBSTACLE_COMMON[2:])
+    coords = item.get("coords")
+    if not isinstance(coords, list) or not coords:
+        raise fields.error(f"{path}.coords", "expected a list of state names, e.g. [x, y]")
+    for i, c in enumerate(coords):
+        if not isinstance(c, str) or c not in names:
+            raise fields.error(f"{path}.coords[{i}]", f"`{shorten(c)}` is not a state; "
+                               f"state is {names}")
+        if c in coords[:i]:
+            raise fields.error(f"{path}.coords[{i}]", f"`{c}` appears twice")
+    numbers_of = shape.parse(item, path, len(coords), *shape_readers(fields, params))
+    margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
+    if not 0 <= margin <= limits.MAX_STATE_VALUE:
+        raise fields.error(f"{path}.margin", f"expected a margin from 0 to "
+                           f"{limits.MAX_STATE_VALUE:g}, got {margin:g}")
+    return shape(coords=tuple(names.index(c) for c in coords), coord_names=tuple(coords),
+                 margin=margin, **numbers_of)
 
 
 def shape_readers(fields: Fields, params: Mapping[str, Any]) -> tuple:
@@ -344,7 +376,7 @@ def shape_readers(fields: Fields, params: Mapping[str, Any]) -> tuple:
 
 
 def check_sketch_clear(fields: Fields, obstacles: Sequence[Obstacle | FrameObstacle],
-                       sketch: Sketch, points: int) -> None:
+                       sketch: Sketch, points: int, places: Places | None = None) -> None:
     """The sketch outside every obstacle, on at least 1001 points."""
     if not obstacles:
         return
@@ -352,7 +384,8 @@ def check_sketch_clear(fields: Fields, obstacles: Sequence[Obstacle | FrameObsta
     hit = first_entry(obstacles, sketch(t), t)
     if hit:
         j, where = hit
-        raise fields.error("sketch", f"the sketch enters `obstacles[{j}]` "
+        name = place_name(fields, places[j]) if places else f"`obstacles[{j}]`"
+        raise fields.error("sketch", f"the sketch enters {name} "
                            f"({obstacles[j].label}) at t = {where:.4g}; a sketch must "
                            "avoid the obstacles: bend it around them")
 

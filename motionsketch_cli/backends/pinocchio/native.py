@@ -73,17 +73,21 @@ class NativeRobot:
         self._projected = lib.ms_robot_projected
         self._projected.argtypes = [INT] * 4 + [PTR] * 5 + [INT] + [PTR] * 7
         self._projected.restype = INT
-        # the barrier: per obstacle and frame its kind and parameters
+        # the barrier: per obstacle and frame its kind and parameters; only where the C
+        # code knows every shape (else the model's numpy barrier serves, has_barrier False)
         pairs = [(o, f) for o in obstacles for f in o.frames]
+        known = all(native_shape(o.shape) for o in obstacles)
         params = np.zeros((len(pairs), 6))
         for row, (o, _) in zip(params, pairs, strict=True):
             shape = o.shape
+            if not known:
+                break
             if shape.kind == "box":
                 row[:3] = (shape.lower + shape.upper) / 2
                 row[3:] = 1.0 / ((shape.upper - shape.lower) / 2 + shape.margin)
             else:
                 row[:3], row[3] = shape.center, 1.0 / (shape.radius + shape.margin) ** 2
-        self.has_barrier = bool(pairs) and barrier[0] > 0
+        self.has_barrier = bool(pairs) and barrier[0] > 0 and known
         self._pairs = (np.array([self.frame_names.index(f) for _, f in pairs], dtype=np.int64),
                        np.array([o.type == "box" for o, _ in pairs], dtype=np.int64), params)
         self._pair_addresses = tuple(a.ctypes.data for a in self._pairs)
@@ -156,6 +160,14 @@ class NativeRobot:
                             at + 8 * (2 * mn + 2 * mnn))
             out = block[mn:2 * mn + (2 * mnn if first else mnn)].copy()
         return projected_outputs(out, M, n, first)
+
+
+def native_shape(shape: Any) -> bool:
+    """Whether ``robot.c``'s barrier knows the shape: a sphere, or an axis-aligned box (kind
+    0 and 1 of ``ms_robot_barrier``, their Hessians diagonal).  A turned box, a cylinder or a
+    capsule is not: a robot with one takes its barrier from numpy (:func:`kinematic.barrier`)
+    rather than wrong numbers from C."""
+    return shape.kind == "sphere" or (shape.kind == "box" and shape.orientation is None)
 
 
 @functools.cache

@@ -44,6 +44,7 @@ from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits, sections
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle
 from motionsketch_cli.spec.problem import DRIFT_FORM, Problem
+from motionsketch_cli.spec.scene import WORLD_FRAMES, placed, read_scene
 from motionsketch_cli.spec.sections import METRIC_KEYS, numbers
 from motionsketch_cli.spec.solver import defaults, parse_solver
 from motionsketch_cli.spec.yaml import Fields
@@ -54,11 +55,11 @@ else:
     sp = library("sympy")
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
-                  "sketch", "solver", "obstacles", "horizon")
+                  "sketch", "solver", "obstacles", "scene", "horizon")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: The robot's obstacles: shapes in the world's x, y, z, kept from frames.
-ROBOT_SHAPES = ("sphere", "box")
+ROBOT_SHAPES = ("sphere", "box", "cylinder", "capsule")
 #: The largest URDF read (the Panda's is 20 KiB).
 URDF_BYTES = 8 * limits.MAX_FILE_BYTES
 #: Largest task residual accepted at the start (by construction 0) and the goal.
@@ -295,8 +296,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
     barrier = sections.barrier_parameters(fields, metric)
-    obstacles = _obstacles(fields, kin)
-    sections.check_ends_clear(fields, obstacles, start, goal)  # the frames of each obstacle
+    obstacles, places = _obstacles(fields, kin, start)
+    sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
@@ -304,7 +305,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     expressions = sections.sketch_expressions(fields, state, {}, start, goal)
     sketch = sections.sketch(fields, names, expressions, solver.points)
-    sections.check_sketch_clear(fields, obstacles, sketch, solver.points)
+    sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
                    obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
@@ -317,7 +318,7 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
     dynamics from Pinocchio (:mod:`backends.pinocchio.dynamic`), the affine GHF's energy metric."""
     data = fields.data
-    for key in ("tasks", "obstacles"):
+    for key in ("tasks", "obstacles", "scene"):
         if data.get(key):
             raise fields.error(key, f"`{key}` are not supported with `dynamics: true` yet")
     joints = list(kin.joint_names)
@@ -354,44 +355,82 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
                    source=source, text=text, lines=fields.lines)
 
 
-def _obstacles(fields: Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacle, ...]:
-    """``obstacles``: spheres and boxes in world coordinates, each kept from its ``frames``."""
+def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
+               ) -> tuple[tuple[FrameObstacle, ...], sections.Places]:
+    """``obstacles`` and those of ``scene`` (:mod:`spec.scene`): shapes in world
+    coordinates, each kept from its ``frames`` (a scene's obstacles: from the scene's
+    ``frames`` where they name none), and where each was given."""
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
-    out = []
-    for j, item in enumerate(raw):
-        path = f"obstacles[{j}]"
-        kind = item.get("type") if isinstance(item, dict) else None
-        if kind not in ROBOT_SHAPES:
-            raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
-                               " (in world coordinates)")
-        shape = SHAPES[kind]
-        item = fields.mapping(item, path, ("type", *shape.keys, "margin", "frames"))
-        frames = item.get("frames")
-        if not isinstance(frames, list) or not frames:
-            raise fields.error(f"{path}.frames", "expected a list of frames to keep away")
-        for i, frame in enumerate(frames):
-            if not isinstance(frame, str) or not kin.has_frame(frame):
-                raise fields.error(f"{path}.frames[{i}]", f"`{shorten(frame)}` is not a frame "
-                                   "of the robot")
-        margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
-        if margin < 0:
-            raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
-        if kind == "sphere":
-            radius = fields.number(item.get("radius"), f"{path}.radius", positive=True)
-            values = {"center": _vector3(fields, item.get("center"), f"{path}.center"),
-                      "radius": radius}
-        else:
-            values = {"lower": _vector3(fields, item.get("lower"), f"{path}.lower"),
-                      "upper": _vector3(fields, item.get("upper"), f"{path}.upper")}
-            if not np.all(values["upper"] > values["lower"]):
-                raise fields.error(path, "expected `lower` < `upper` in every coordinate")
-        kept = tuple(dict.fromkeys(frames))
-        out.append(FrameObstacle(
-            shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values),
-            frames=kept, positions=functools.partial(kin.positions, names=kept)))
-    return tuple(out)
+    listed = [(fields, f"obstacles[{j}]", item) for j, item in enumerate(raw)]
+    scene = read_scene(fields)
+    if scene is not None:
+        if scene.frames is not None:
+            for i, frame in enumerate(scene.frames):
+                if not kin.has_frame(frame):
+                    own, at = scene.frames_at
+                    raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of "
+                                    "the robot")
+        listed += [(scene.fields, path, item) for path, item in scene.items]
+    out = tuple(_frame_obstacle(own, path, item, kin, start, scene)
+                for own, path, item in listed)
+    return out, [(own, path) for own, path, _ in listed]
+
+
+def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinematics,
+                    start: np.ndarray, scene: Any) -> FrameObstacle:
+    """One obstacle in world coordinates kept from frames, from its item at ``path``."""
+    kind = item.get("type") if isinstance(item, dict) else None
+    if kind not in ROBOT_SHAPES:
+        raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
+                           " (in world coordinates)")
+    shape = SHAPES[kind]
+    in_scene = scene is not None and fields is scene.fields
+    if in_scene and scene.moveit:  # a MoveIt object's primitive, in its header's frame
+        item = _in_world(fields, path, dict(item), kin, start)
+    item = fields.mapping(item, path, ("type", *shape.file_keys(), "margin", "frames"))
+    frames = item.get("frames")
+    if frames is None and in_scene and scene.frames is not None:
+        frames = list(scene.frames)
+    if not isinstance(frames, list) or not frames:
+        if in_scene:
+            raise fields.error(path, "say which frames keep clear of the scene: `frames: "
+                               "[...]` at the top of the scene file, or `scene: {file: ..., "
+                               "frames: [...]}` in the problem file")
+        raise fields.error(f"{path}.frames", "expected a list of frames to keep away")
+    for i, frame in enumerate(frames):
+        if not isinstance(frame, str) or not kin.has_frame(frame):
+            raise fields.error(f"{path}.frames[{i}]", f"`{shorten(frame)}` is not a frame "
+                               "of the robot")
+    margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
+    if margin < 0:
+        raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
+    values = shape.parse(item, path, 3, *sections.shape_readers(fields, {}))
+    kept = tuple(dict.fromkeys(frames))
+    return FrameObstacle(
+        shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values),
+        frames=kept, positions=functools.partial(kin.positions, names=kept))
+
+
+def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
+              start: np.ndarray) -> dict:
+    """A MoveIt primitive's item moved from its object's ``header.frame_id`` into the world:
+    that frame must be the world or a frame of the robot fixed to it."""
+    frame = item.pop("frame")
+    item.pop("id", None)
+    if frame in WORLD_FRAMES:
+        return item
+    at = path.rsplit(".primitives", 1)[0] + ".header.frame_id"
+    if not kin.has_frame(frame):
+        raise fields.error(at, f"the scene is in frame `{shorten(frame)}`, which the robot "
+                           "lacks; give it in the world or in one of the robot's fixed frames")
+    other = np.clip(start + 0.5, kin.lower, kin.upper)  # another configuration
+    (p, R), (p2, R2) = kin.placement(start, frame), kin.placement(other, frame)
+    if not (np.allclose(p, p2, rtol=0, atol=1e-12) and np.allclose(R, R2, rtol=0, atol=1e-12)):
+        raise fields.error(at, f"the scene is in frame `{shorten(frame)}`, which moves with "
+                           "the joints; give it in the world or in a frame fixed to it")
+    return placed(item, p, R)
 
 
 def describe(problem: Problem) -> list[str]:

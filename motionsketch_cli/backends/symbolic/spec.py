@@ -61,7 +61,7 @@ else:
 #: The top-level keys of a symbolic problem file.
 TOP_KEYS = (
     "name", "description", "state", "parameters", "constraints", "vector_fields",
-    "metric", "start", "goal", "sketch", "solver", "obstacles", "drift", "horizon",
+    "metric", "start", "goal", "sketch", "solver", "obstacles", "scene", "drift", "horizon",
     "mechanics",
 )  # fmt: skip
 #: The sections only this backend reads (the registry picks a backend by them).
@@ -184,14 +184,14 @@ def parse(fields: Fields, text: str, source: str) -> Problem:
                                               default_sketch)
     barrier = sections.barrier_parameters(fields, metric)
     state_names = tuple(s.name for s in state)
-    obstacles = sections.obstacles(fields, state_names, params)
-    sections.check_ends_clear(fields, obstacles, start, goal)
+    obstacles, places = sections.located_obstacles(fields, state_names, params)
+    sections.check_ends_clear(fields, obstacles, start, goal, places)
     # F_c the holonomic gradients alone: given, and no non-holonomic covector beside them
     solver = parse_solver(fields, defaults(
         drifting=drifting, holonomic_projector=form == "projector" and bool(holonomic)
         and not nonholonomic, obstacles=bool(obstacles)))
     sketch = sections.sketch(fields, state_names, expressions, solver.points)
-    sections.check_sketch_clear(fields, obstacles, sketch, solver.points)
+    sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
     system = SymbolicSystem(state=state, parameters=params, holonomic=holonomic,
                             nonholonomic=nonholonomic, vector_fields=vector_fields,
                             drift=f0, mechanics=mechanics)
