@@ -142,7 +142,8 @@ def solve_into(times: list, problem, model, block: int = BLOCK, **options):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("problems", nargs="*",
-                        default=sorted(glob.glob(str(ROOT / "problems" / "*.yaml"))))
+                        default=sorted(p for p in glob.glob(str(ROOT / "problems" / "*.yaml"))
+                                if not p.endswith(".scene.yaml")))
     parser.add_argument("--drift", action=argparse.BooleanOptionalAction, default=True,
                         help="also the table of the systems with drift (bench_drift)")
     parser.add_argument("--runs", type=int, default=5)

@@ -420,7 +420,8 @@ def solve_collocation(path: str | Path, N: int | None = None, *, repeats: int = 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("problems", nargs="*",
-                        default=sorted(glob.glob(str(ROOT / "problems" / "*.yaml"))))
+                        default=sorted(p for p in glob.glob(str(ROOT / "problems" / "*.yaml"))
+                                if not p.endswith(".scene.yaml")))
     parser.add_argument("--N", type=int, nargs="+", default=[100, 250, 1000])
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--method", nargs="+", choices=METHODS, default=["rk4"])

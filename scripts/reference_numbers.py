@@ -9,6 +9,7 @@ differences, "/steady") to the per-case, per-number tolerances of
     python scripts/reference_numbers.py --spread   # measure the spread, derive the tolerances
     python scripts/reference_numbers.py --derive   # only derive them again (the rule changed)
     python scripts/reference_numbers.py --worker OUT.json [--perturb k|start]   # one view
+    python scripts/reference_numbers.py --add NAME   # a newly shipped problem, the rest kept
 
 Record only to keep a deliberate change of numbers, say why in the commit, and then run
 ``--spread`` (~25 min on 2 cores): its deviations are measured from the recorded numbers, and
@@ -52,6 +53,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from motionsketch_cli import load_problem, solve  # noqa: E402
+from motionsketch_cli.spec.scene import SCENE_SUFFIX  # noqa: E402
 
 DATA = ROOT / "tests" / "data"
 NUMBERS = DATA / "reference_numbers.json"
@@ -163,7 +165,8 @@ def numbers_digest(reference: dict) -> str:
 def cases() -> list[tuple[str, Path, str]]:
     """(case, problem file, method) of every shipped problem and method, in order."""
     return [(f"{path.stem}/{method}", path, method)
-            for path in sorted((ROOT / "problems").glob("*.yaml")) for method in METHODS]
+            for path in sorted((ROOT / "problems").glob("*.yaml"))
+            if not path.name.endswith(SCENE_SUFFIX) for method in METHODS]
 
 
 def options_of(method: str) -> dict:
@@ -394,6 +397,47 @@ def measure(jobs: int) -> None:
     print(f"wrote {SPREAD}")
 
 
+def add(names: list[str], jobs: int) -> None:
+    """Record the cases of the newly shipped problems ``names`` and measure their spread under
+    the views already measured, leaving every other case's numbers and deviations as they
+    are; then derive the tolerances again (a new problem, not a change of numbers)."""
+    reference = json.loads(NUMBERS.read_text())
+    measured = json.loads(SPREAD.read_text())
+    if measured["numbers_sha256"] != numbers_digest(reference):
+        raise SystemExit(f"{SPREAD.name} was measured against other numbers: run --spread")
+    new = [(case, path, method) for case, path, method in cases()
+           if path.stem in names]
+    if not new or {path.stem for _, path, _ in new} != set(names):
+        raise SystemExit(f"not shipped problems: {', '.join(names)}")
+    if any(case in reference for case, _, _ in new):
+        raise SystemExit("already recorded: record deliberately changed numbers with no mode")
+    for case, path, method in new:
+        reference[case] = numbers(solve_case(path, method))
+        print(case, reference[case]["status"], flush=True)
+    folder = Path(tempfile.mkdtemp(prefix="reference-add-"))
+    runs = {run["name"]: run for run in views(folder)[0]}
+    only = [case for case, _, _ in new]
+    cache = {"MSKETCH_CACHE_DIR": str(folder / "cache")}
+    for i, view in enumerate(measured["views"]):
+        run = runs.get(view["name"])
+        if run is None:
+            raise SystemExit(f"view {view['name']!r} cannot run here: run --spread")
+        out = folder / f"view{i}.json"
+        cmd = [sys.executable, __file__, "--worker", str(out), "--only", *only]
+        if run["perturb"]:
+            cmd += ["--perturb", run["perturb"]]
+        subprocess.run(cmd, env={**_clean_environment(), **cache, **run["env"]}, check=True,
+                       stdout=subprocess.DEVNULL)
+        got = json.loads(out.read_text())["numbers"]
+        view["deviations"].update(_deviations({c: reference[c] for c in only}, got))
+        print(f"done: {view['name']}", flush=True)
+    NUMBERS.write_text(json.dumps(reference, indent=1, sort_keys=True) + "\n")
+    measured["numbers_sha256"] = numbers_digest(reference)
+    SPREAD.write_text(json.dumps(measured, indent=1) + "\n")
+    print(f"wrote {NUMBERS} and {SPREAD}")
+    derive()
+
+
 def solved_by() -> dict:
     """The method each case is solved by (a "/flow" case: the problem's own settings)."""
     return {case: (method if method == "steady" else load_problem(path).solver.method)
@@ -546,12 +590,16 @@ def main(argv: list[str] | None = None) -> None:
     mode.add_argument("--derive", action="store_true",
                       help="derive reference_tolerances.json from reference_spread.json")
     mode.add_argument("--worker", type=Path, help="write one run's numbers here")
+    mode.add_argument("--add", nargs="+", metavar="NAME",
+                      help="record newly shipped problems and their spread, the others kept")
     parser.add_argument("--jobs", type=int, default=2, help="runs at a time (--spread)")
     parser.add_argument("--perturb", choices=("k", "start"), help="(--worker) perturb the data")
     parser.add_argument("--only", nargs="*", help="(--worker) only these cases")
     args = parser.parse_args(argv)
     if args.worker:
         worker(args.worker, args.perturb, args.only)
+    elif args.add:
+        add(args.add, args.jobs)
     elif args.spread:
         measure(args.jobs)
         derive()

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from motionsketch_cli.spec.scene import SCENE_SUFFIX
+
 ROOT = Path(__file__).resolve().parent.parent
 PROBLEMS = ROOT / "problems"
 
@@ -20,8 +22,10 @@ def _drifting(path: Path) -> bool:
 
 #: The shipped problems without drift (the GHF's own), and those with drift (the affine GHF,
 #: issue 12: tests/test_drift.py).
-DRIFTLESS = sorted(p for p in PROBLEMS.glob("*.yaml") if not _drifting(p))
-DRIFTING = sorted(p for p in PROBLEMS.glob("*.yaml") if _drifting(p))
+#: The shipped problem files (not the scene files beside them, ``*.scene.yaml``).
+SHIPPED_FILES = sorted(p for p in PROBLEMS.glob("*.yaml") if not p.name.endswith(SCENE_SUFFIX))
+DRIFTLESS = [p for p in SHIPPED_FILES if not _drifting(p)]
+DRIFTING = [p for p in SHIPPED_FILES if _drifting(p)]
 
 #: The shipped problems whose symbolic compile takes seconds (the size of their metrics, not
 #: another code path: the cheaper problems use the same sections, forms and mechanics):

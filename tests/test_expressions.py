@@ -51,6 +51,8 @@ from motionsketch_cli.spec.expressions import (
     parse,
 )
 
+from .conftest import SHIPPED_FILES
+
 NAMES = ("x", "y", "t", "th1", "th2", "th3", "L1", "L2", "theta", "phi", "L", "x1", "x2", "xc",
          "yc", "r", "v", "w", "th", "x_dot", "y_dot", "th_dot", "q1", "q2", "m", "m1", "m2",
          "l", "g", "J")
@@ -132,7 +134,7 @@ def test_the_shipped_list_covers_the_shipped_problems(problems_dir):
         elif isinstance(node, str):
             found.add(node)
 
-    for path in problems_dir.glob("*.yaml"):
+    for path in SHIPPED_FILES:
         data = yaml.safe_load(path.read_text())
         for key in ("parameters", "constraints", "vector_fields", "start", "goal", "sketch",
                     "drift", "mechanics"):

@@ -40,10 +40,10 @@ from motionsketch_cli import problem_from_text
 from motionsketch_cli.errors import ProblemError
 from motionsketch_cli.spec.problem import Problem
 
-from .conftest import COSTLY_TO_COMPILE, PROBLEMS, ROOT, SMALL_ARM
+from .conftest import COSTLY_TO_COMPILE, ROOT, SHIPPED_FILES, SMALL_ARM
 
 SOURCE = "fuzz.yaml"
-SHIPPED = {path.stem: path.read_text() for path in sorted(PROBLEMS.glob("*.yaml"))}
+SHIPPED = {path.stem: path.read_text() for path in SHIPPED_FILES}
 assert SHIPPED, "no shipped problems found"
 
 #: Characters PyYAML's reader refuses anywhere in the text (NUL, control characters, DEL,

@@ -9,7 +9,7 @@ import sympy as sp
 from motionsketch_cli import ProblemError, load_problem, problem_from_text
 from motionsketch_cli.errors import ProblemFileError, ProblemValueError
 
-from .conftest import SMALL_ARM
+from .conftest import SHIPPED_FILES, SMALL_ARM
 
 
 def error_of(text: str) -> ProblemError:
@@ -19,7 +19,7 @@ def error_of(text: str) -> ProblemError:
 
 
 def test_shipped_problems_load(problems_dir):
-    for path in sorted(problems_dir.glob("*.yaml")):
+    for path in SHIPPED_FILES:
         problem = load_problem(path)
         assert problem.name == path.stem
         assert problem.start.shape == problem.goal.shape == (problem.n,)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -11,7 +9,7 @@ from motionsketch_cli import load_problem, solve
 from motionsketch_cli.lagrangian import ProjectorRiemannian
 from motionsketch_cli.solvers.steady import solve_steady
 
-from .conftest import PROBLEMS, slow_if_costly
+from .conftest import PROBLEMS, SHIPPED_FILES, slow_if_costly
 from .helpers import (
     build,
     covariant_system,
@@ -22,7 +20,7 @@ from .helpers import (
     sketch_on,
 )
 
-SHIPPED = sorted(path.stem for path in (Path(__file__).parent.parent / "problems").glob("*.yaml"))
+SHIPPED = sorted(path.stem for path in SHIPPED_FILES)
 
 
 @pytest.mark.parametrize("name", slow_if_costly(SHIPPED))

@@ -22,13 +22,13 @@ from motionsketch_cli.io.store import stored_control
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import control_system
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, SHIPPED_FILES
 
 #: The inner loop replays one problem of each kind (driftless, holonomic, robot, drift,
 #: Chebyshev and differences); the slow run every shipped one.
 QUICK = ("double_integrator", "panda_plane", "unicycle_obstacle")
 NAMES = [name if name in QUICK else pytest.param(name, marks=pytest.mark.slow)
-         for name in sorted(p.stem for p in PROBLEMS.glob("*.yaml"))]
+         for name in sorted(p.stem for p in SHIPPED_FILES)]
 #: RK4 steps per knot interval of a spline control, and in all for a polynomial one.
 SUBSTEPS, POLYNOMIAL_STEPS = 8, 4000
 

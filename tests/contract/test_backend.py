@@ -41,7 +41,7 @@ from motionsketch_cli.model.base import Model
 from motionsketch_cli.spec.settings import native_options
 from motionsketch_cli.spec.yaml import Fields, read_problem_text, read_yaml
 
-from ..conftest import PROBLEMS
+from ..conftest import PROBLEMS, SHIPPED_FILES
 
 #: Small shipped problems each backend builds here (every kind it has: holonomic tasks, an
 #: obstacle, drift).
@@ -81,7 +81,7 @@ def loaded(path):
 
 def owned(name: str) -> list:
     """The shipped problems the registry hands to the backend ``name``."""
-    return [p for p in sorted(PROBLEMS.glob("*.yaml")) if backend_for(data_of(p)) is
+    return [p for p in SHIPPED_FILES if backend_for(data_of(p)) is
             BACKENDS[name]]
 
 

@@ -14,11 +14,12 @@ import pytest
 
 from motionsketch_cli import load_problem
 from motionsketch_cli.model.base import Model, second_by_differences
+from motionsketch_cli.spec.obstacles import min_clearance
 
-from ..conftest import PROBLEMS, slow_if_costly
+from ..conftest import PROBLEMS, SHIPPED_FILES, slow_if_costly
 from ..helpers import build
 
-NAMES = sorted(p.stem for p in PROBLEMS.glob("*.yaml"))
+NAMES = sorted(p.stem for p in SHIPPED_FILES)
 K = 300.0
 EPS = 1e-5
 
@@ -40,8 +41,15 @@ def model(shipped_model):
 
 
 def points(problem, model, M=5, seed=0):
+    """M points near the sketch, 1 cm or more outside every obstacle (where a barrier has
+    its jet, and not so steep that differences lose it: the noise can carry a robot's tool
+    into panda_scene's box, 6 mm from its sketch, or to 1 mm of it)."""
     rng = np.random.default_rng(seed)
-    return problem.sketch(rng.uniform(0.05, 0.95, M)) + 0.03 * rng.standard_normal((M, model.n))
+    x = problem.sketch(rng.uniform(0.05, 0.95, 8 * M)) \
+        + 0.03 * rng.standard_normal((8 * M, model.n))
+    if problem.obstacles:
+        x = x[min_clearance(problem.obstacles, x) > 0.01]
+    return x[:M]
 
 
 def along(f, x, axes):
