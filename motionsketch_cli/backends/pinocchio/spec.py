@@ -21,8 +21,10 @@ The state is the unlocked joints, named by their joint names; everything else (`
 ``sketch``, ``metric.k``) is read as for symbolic problems.  Errors are the usual one-line
 ``FILE:LINE: field: message`` (exit 2): an unknown model, joint or frame, a start outside
 the joint limits, a goal off a task, an IK that does not converge (with how far it got).
-``obstacles`` are spheres and boxes in world coordinates kept from the listed ``frames``
-(:mod:`spec.obstacles`), with the barrier of ``metric.barrier`` as for symbolic problems::
+``obstacles`` (and those of ``scene: FILE``, :mod:`spec.scene`, a MoveIt PlanningScene's
+among them) are spheres, boxes, cylinders and capsules in world coordinates kept from the
+listed ``frames`` (:mod:`spec.obstacles`), with the barrier of ``metric.barrier`` as for
+symbolic problems::
 
     obstacles:
       - {type: sphere, center: [0.45, 0.15, 0.48], radius: 0.05, margin: 0.01,
