@@ -60,6 +60,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from motionsketch_cli import load_problem, solve  # noqa: E402
+from motionsketch_cli.spec.scene import SCENE_SUFFIX  # noqa: E402
 
 DATA = ROOT / "tests" / "data"
 NUMBERS = DATA / "reference_numbers.json"
@@ -171,7 +172,8 @@ def numbers_digest(reference: dict) -> str:
 def cases() -> list[tuple[str, Path, str]]:
     """(case, problem file, method) of every shipped problem and method, in order."""
     return [(f"{path.stem}/{method}", path, method)
-            for path in sorted((ROOT / "problems").glob("*.yaml")) for method in METHODS]
+            for path in sorted((ROOT / "problems").glob("*.yaml"))
+            if not path.name.endswith(SCENE_SUFFIX) for method in METHODS]
 
 
 def options_of(method: str) -> dict:
