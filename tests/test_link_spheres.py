@@ -147,3 +147,69 @@ def test_a_sphere_on_a_link_the_robot_lacks_is_refused():
     erd = pytest.importorskip("example_robot_data")
     with pytest.raises(SpheresError, match="no link `nowhere`"):
         add_frames(erd.load("panda").model, [LinkSphere("nowhere", (0, 0, 0), 0.1)])
+
+
+PANDA_AROUND = """\
+name: panda_around
+robot:
+  model: panda
+  locked: {{panda_finger_joint1: 0, panda_finger_joint2: 0}}
+start: {{panda_joint1: 0, panda_joint2: -pi/4, panda_joint3: 0, panda_joint4: -3*pi/4,
+        panda_joint5: 0, panda_joint6: pi/2, panda_joint7: pi/4}}
+goal: {{panda_joint1: 1.2, panda_joint2: 0.3, panda_joint3: -0.5, panda_joint4: -1.8,
+       panda_joint5: 0.4, panda_joint6: 2.0, panda_joint7: -0.3}}
+metric: {{barrier: {{c: {c}, p: 2}}}}
+obstacles:
+  - {{type: sphere, center: [{x}, {y}, {z}], radius: 0.05}}
+solver: {{points: 60, method: steady}}
+"""
+
+
+def _world_spheres(problem, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every collision sphere's world centre at the joint values q (B, n), by Pinocchio on a
+    model of its own (example-robot-data's Panda, the spheres added afresh): (B, S, 3), (S,)."""
+    pin = pytest.importorskip("pinocchio")
+    erd = pytest.importorskip("example_robot_data")
+    model = erd.load("panda").model
+    spheres = shipped("panda")
+    names = add_frames(model, spheres)
+    data = model.createData()
+    out = []
+    for qi in q:
+        pin.framesForwardKinematics(model, data, np.concatenate([qi, [0.0, 0.0]]))
+        out.append([data.oMf[model.getFrameId(n)].translation.copy() for n in names])
+    return np.array(out), np.array([s.radius for s in spheres])
+
+
+def test_an_obstacle_without_frames_is_kept_from_every_sphere(tmp_path):
+    """A ball of 5 cm 4 cm off the forearm's spheres on the straight joint path: with no
+    ``frames`` it is kept from the robot's 59 spheres (the frames of none of them is a
+    task frame); its clearance is the least distance of a sphere's surface to it, computed
+    here by Pinocchio on a model of our own; the barrier keeps the plan clear, landed."""
+    from motionsketch_cli import load_problem, solve
+
+    start = np.array([0, -np.pi / 4, 0, -3 * np.pi / 4, 0, np.pi / 2, np.pi / 4])
+    goal = np.array([1.2, 0.3, -0.5, -1.8, 0.4, 2.0, -0.3])
+    mid = 0.5 * (start + goal)
+    centres, radii = _world_spheres(None, mid[None])
+    forearm = [i for i, s in enumerate(shipped("panda")) if s.link == "panda_link5"][0]
+    direction = np.array([0.0, 0.0, 1.0])
+    ball = centres[0, forearm] + (radii[forearm] + 0.05 + 0.04) * direction
+    path = tmp_path / "around.yaml"
+    path.write_text(PANDA_AROUND.format(c=1, x=ball[0], y=ball[1], z=ball[2]))
+    problem = load_problem(path)
+    frames = [f for o in problem.obstacles for f in o.frames]
+    assert len(frames) == 59 and len(set(frames)) == 59
+    q = np.array([start, mid, goal])
+    centres, radii = _world_spheres(None, q)
+    expected = (np.linalg.norm(centres - ball, axis=-1) - radii - 0.05).min(axis=1)
+    got = np.min([o.clearance(q) for o in problem.obstacles], axis=0)
+    np.testing.assert_allclose(got, expected, atol=1e-9)
+    assert expected[1] == pytest.approx(0.04, abs=0.04)  # near the forearm mid-way
+    s = solve(problem)
+    assert s.status.value == "finished", s.message
+    assert s.corrected.errors.min_clearance > 0
+    assert s.corrected.errors.final_state_error < 1e-8
+    centres, radii = _world_spheres(None, s.corrected.followed)
+    true = (np.linalg.norm(centres - ball, axis=-1) - radii - 0.05).min()
+    assert s.corrected.errors.min_clearance <= true + 1e-12  # measured densely: no more

@@ -396,8 +396,10 @@ def test_a_scene_in_a_fixed_robot_frame_is_placed_in_the_world(tmp_path):
     ("w: 0.9512512", "w: 0.99",
      "world.collision_objects[0].primitive_poses[0].orientation", ("unit quaternion",)),
     ("frames: [panda_hand_tcp]", "frames: [panda_toe]", "frames[0]", ("not a frame",)),
-    ("frames: [panda_hand_tcp]\n", "", "world.collision_objects[0].primitives[0]",
-     ("say which frames",)),
+    # no frames: the scene is kept from the Panda's collision spheres, and its goal puts the
+    # hand's spheres into the post
+    ("frames: [panda_hand_tcp]\n", "", "world.collision_objects[1].primitives[0]",
+     ("`goal` lies inside", "panda_hand/sphere")),
 ])
 def test_bad_scenes_are_one_line_errors_in_the_scene_file(tmp_path, old, new, field, words):
     scene = (PROBLEMS / f"panda_scene{SCENE_SUFFIX}").read_text()

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import ik, kinematics, urdf
+from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles, load_body
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -63,7 +64,7 @@ else:
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "scene", "horizon")
-ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated")
+ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
 POSE_KEYS = ("frame", "position", "orientation", "seed")
@@ -95,6 +96,8 @@ class RobotSpec:
     dynamics: bool = False  # the state is (q, v) and the system has drift (issue 12)
     input_matrix: Any = field(default=None, repr=False, compare=False)
     input_names: tuple[str, ...] = ()
+    #: The collision spheres (:class:`collision.Body`), where obstacles may be kept from them.
+    body: Body | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,10 @@ def _load(fields: Fields, source: str
         path, urdf_text = fields.file(rel, "robot.urdf", URDF_BYTES)
         full = _checked_model(fields, raw, rel, urdf_text)
         name = path.stem
+    # the collision spheres, as frames of the model, where an obstacle may be kept from them
+    body = None
+    if "collision" in raw or fields.data.get("obstacles") or fields.data.get("scene"):
+        body = load_body(fields, raw, raw.get("model"), urdf_text, full)
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
     for joint, value in locked_raw.items():
@@ -161,7 +168,7 @@ def _load(fields: Fields, source: str
     if len(kin.joint_names) > limits.MAX_STATES:
         raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
                            f"{limits.MAX_STATES} states are supported (lock some)")
-    return kin, name, urdf_text, locked
+    return kin, name, urdf_text, locked, body
 
 
 def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
@@ -334,7 +341,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     """Validate a robot problem file (see the module docstring)."""
     data, lines = fields.data, fields.lines
     fields.mapping(data, "", ROBOT_TOP_KEYS)
-    kin, model_name, urdf_text, locked = _load(fields, source)
+    kin, model_name, urdf_text, locked, body = _load(fields, source)
     raw_robot = data.get("robot") or {}
     dynamics = raw_robot.get("dynamics", False)
     if not isinstance(dynamics, bool):
@@ -391,12 +398,13 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
     barrier = sections.barrier_parameters(fields, metric)
-    obstacles, places = _obstacles(fields, kin, start)
+    obstacles, places = _obstacles(fields, kin, start, body)
     sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
-                     ik_iterations=iterations, poses=tuple(poses), kinematics=kin)
+                     ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
+                     body=body)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     expressions = sections.sketch_expressions(fields, state, {}, start, goal)
     sketch = sections.sketch(fields, names, expressions, solver.points)
@@ -450,11 +458,13 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
                    source=source, text=text, lines=fields.lines)
 
 
-def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
+def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
+               body: Body | None = None
                ) -> tuple[tuple[FrameObstacle, ...], sections.Places]:
     """``obstacles`` and those of ``scene`` (:mod:`spec.scene`): shapes in world
     coordinates, each kept from its ``frames`` (a scene's obstacles: from the scene's
-    ``frames`` where they name none), and where each was given."""
+    ``frames`` where they name none), or without frames from the robot's ``body`` (its
+    collision spheres, :mod:`collision`), and where each was given."""
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
@@ -468,14 +478,20 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray
                     raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of "
                                     "the robot")
         listed += [(scene.fields, path, item) for path, item in scene.items]
-    out = tuple(_frame_obstacle(own, path, item, kin, start, scene)
-                for own, path, item in listed)
-    return out, [(own, path) for own, path, _ in listed]
+    out, places = [], []
+    for own, path, item in listed:
+        kept = _frame_obstacle(own, path, item, kin, start, scene, body)
+        out += kept
+        places += [(own, path)] * len(kept)
+    return tuple(out), places
 
 
 def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinematics,
-                    start: np.ndarray, scene: Any) -> FrameObstacle:
-    """One obstacle in world coordinates kept from frames, from its item at ``path``."""
+                    start: np.ndarray, scene: Any, body: Body | None
+                    ) -> tuple[FrameObstacle, ...]:
+    """One obstacle in world coordinates kept from frames, or from the robot's ``body``
+    (one per radius of its spheres, :func:`collision.body_obstacles`), from its item at
+    ``path``."""
     kind = item.get("type") if isinstance(item, dict) else None
     if kind not in ROBOT_SHAPES:
         raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
@@ -488,13 +504,16 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
     frames = item.get("frames")
     if frames is None and in_scene and scene.frames is not None:
         frames = list(scene.frames)
-    if not isinstance(frames, list) or not frames:
+    if frames is None and body is not None:
+        frames = "body"
+    if frames != "body" and (not isinstance(frames, list) or not frames):
         if in_scene:
             raise fields.error(path, "say which frames keep clear of the scene: `frames: "
                                "[...]` at the top of the scene file, or `scene: {file: ..., "
                                "frames: [...]}` in the problem file")
-        raise fields.error(f"{path}.frames", "expected a list of frames to keep away")
-    for i, frame in enumerate(frames):
+        raise fields.error(f"{path}.frames", "expected a list of frames to keep away (or "
+                           "none, with the robot's collision spheres: `robot.collision`)")
+    for i, frame in enumerate(() if frames == "body" else frames):
         if not isinstance(frame, str) or not kin.has_frame(frame):
             raise fields.error(f"{path}.frames[{i}]", f"`{shorten(frame)}` is not a frame "
                                "of the robot")
@@ -502,10 +521,15 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
     if margin < 0:
         raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
     values = shape.parse(item, path, 3, *sections.shape_readers(fields, {}))
+    world = shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values)
+    if frames == "body":
+        if body is None:
+            raise fields.error(f"{path}.frames", "the robot has no collision spheres; give "
+                               "`robot.collision` or the frames to keep away")
+        return body_obstacles(world, body, kin.positions)
     kept = tuple(dict.fromkeys(frames))
-    return FrameObstacle(
-        shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values),
-        frames=kept, positions=functools.partial(kin.positions, names=kept))
+    return (FrameObstacle(world, frames=kept,
+                          positions=functools.partial(kin.positions, names=kept)),)
 
 
 def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
@@ -557,6 +581,13 @@ def describe(problem: Problem) -> list[str]:
     else:
         lines.append("no tasks: a motion in joint space, with no holonomic constraint (F_c "
                      "empty, m = 0; the controls are the joint velocities)")
+    if spec.body is not None:
+        links: dict[str, int] = {}
+        for sphere in spec.body.spheres:
+            links[sphere.link] = links.get(sphere.link, 0) + 1
+        lines.append(f"collision model: {spec.body.describe()}; obstacles without `frames` "
+                     "are kept from all of them")
+        lines.append("  " + ", ".join(f"{link} {k}" for link, k in links.items()))
     poses = dict(spec.poses)
     for end in ("start", "goal"):
         if end in poses:
