@@ -38,6 +38,7 @@ from motionsketch_cli.errors import (
 from motionsketch_cli.inspect import inspect
 from motionsketch_cli.io import cache
 from motionsketch_cli.io.cache import cache_dir, clear_cache, native_libraries
+from motionsketch_cli.io.moveit import import_moveit
 from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
 from motionsketch_cli.io.summary import report_dict, summary_rows
 from motionsketch_cli.load import compile_problem
@@ -170,6 +171,33 @@ def strict_json(value: Any) -> str:
         return str(v)
 
     return json.dumps(plain(value), indent=2, allow_nan=False)
+
+
+importer = typer.Typer(help="Write a problem file from another tool's files.",
+                       no_args_is_help=True)
+app.add_typer(importer, name="import")
+
+
+@importer.command("moveit")
+@_guarded
+def import_moveit_command(
+    request: Annotated[Path, typer.Argument(help="A MoveIt MotionPlanRequest (YAML).")],
+    scene: Annotated[Path, typer.Argument(help="A MoveIt PlanningScene (YAML).")],
+    output: Annotated[Path, typer.Option(
+        "-o", "--output", help="The problem file to write (its scene beside it).")],
+    robot: Annotated[str | None, typer.Option(
+        help="An example-robot-data name or a URDF file [default: recognised from the "
+        "joint names (the Panda's)].")] = None,
+) -> None:
+    """Write a problem file from a MoveIt request and scene (the start and the goal in joints,
+    the scene's obstacles kept from the robot's collision spheres)."""
+    try:
+        written, notes = import_moveit(request, scene, output, robot)
+    except ProblemError as exc:
+        raise _fail(exc) from None
+    for note in notes:
+        err.print(one_line(note), markup=False)
+    out.print("wrote " + ", ".join(display_path(p) for p in written), markup=False)
 
 
 @app.command()

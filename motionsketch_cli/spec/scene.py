@@ -112,7 +112,14 @@ def _frames(fields: Fields, raw: Any, path: str) -> tuple[str, ...]:
 
 
 def _vector(fields: Fields, raw: Any, path: str, keys: str) -> np.ndarray:
-    """A MoveIt ``{x: .., y: .., ...}`` mapping's numbers, in the order of ``keys``."""
+    """A MoveIt ``{x: .., y: .., ...}`` mapping's numbers, in the order of ``keys``, or the
+    same numbers as a list in that order (MotionBenchMaker's scenes write ``position: [x, y,
+    z]``, ``orientation: [x, y, z, w]``)."""
+    if isinstance(raw, list):
+        if len(raw) != len(keys):
+            raise fields.error(path, f"expected {len(keys)} numbers [{', '.join(keys)}], got "
+                               f"{len(raw)}")
+        return np.array([fields.number(v, f"{path}[{i}]") for i, v in enumerate(raw)])
     raw = fields.mapping(raw, path, tuple(keys))
     missing = [k for k in keys if k not in raw]
     if missing:
