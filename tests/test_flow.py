@@ -53,7 +53,10 @@ def test_jacobian_against_finite_differences_of_rhs(path):
     assert np.abs(J - J_fd).max() < 1e-6 * np.abs(J_fd).max()
     # the Laplacian dominates J for the arm; compare the Christoffel part on its own scale
     L = _laplacian(N - 2, n, 1.0 / (N - 1))
-    assert np.abs((J - L) - (J_fd - L)).max() < 1e-6 * np.abs(J_fd - L).max()
+    if not np.abs(J - L).any():  # a flat metric (a robot in joint space): no Christoffel part,
+        assert np.abs(J_fd - L).max() < 1e-6 * np.abs(J_fd).max()  # and differences agree
+    else:
+        assert np.abs((J - L) - (J_fd - L)).max() < 1e-6 * np.abs(J_fd - L).max()
     # block tridiagonal: point i couples to i - 1, i, i + 1 only
     block = np.arange(len(y)) // n
     far = np.abs(block[:, None] - block[None, :]) > 1
