@@ -184,7 +184,8 @@ def controls_of(
 
     ``control`` is what was integrated (default: ``u`` on ``t``, as a spline), kept as its
     knots; the clearance is measured between the grid points too (:func:`knots.dense_path`)."""
-    dense = dense_path(system, t, followed, u) if obstacles else None
+    checked = obstacles or model.self_clearance is not None
+    dense = dense_path(system, t, followed, u) if checked else None
     errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles,
                          horizon=horizon, followed_dense=dense)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,

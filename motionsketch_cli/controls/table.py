@@ -16,7 +16,7 @@ import numpy as np
 
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
-from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle, min_clearance
+from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 
 integrate = library("scipy.integrate")
 
@@ -56,6 +56,9 @@ class ErrorTable:
         The estimated error of the followed path where it was integrated on the controls'
         knots (:mod:`controls.follow`: a system with drift), None where an adaptive integrator's
         tolerance stands for it.
+    worst_pair : str
+        Where the followed path comes nearest to a collision: ``FRAME – obstacles/J``, or
+        for a robot's self-collision ``LINK/sphereI – LINK/sphereJ``; empty without any.
     """
 
     mean_abs: np.ndarray
@@ -70,6 +73,35 @@ class ErrorTable:
     max_limit_excess: float | None = None
     max_limit_excess_planned: float | None = None
     integration_error: float | None = None
+    worst_pair: str = ""
+
+
+def clearance(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np.ndarray
+              ) -> tuple[float, str]:
+    """(the least clearance along ``x`` to the obstacles and, where the model has it, of
+    its self-collision (``self_clearance``), where it is: ``FRAME – obstacles/J`` or the
+    model's pair); +inf and "" without either; NaN (and "") where x is not finite."""
+    found: list[tuple[float, str]] = []
+    for j, o in enumerate(obstacles):
+        if isinstance(o, FrameObstacle):  # per frame, to name the nearest
+            d = o.shape.distance(o.positions(np.asarray(x, dtype=float)))  # (frames, ...)
+            names = tuple(f"{frame} – " for frame in o.frames)
+        else:
+            d, names = np.asarray(o.clearance(x))[None], ("",)
+        if d.size:
+            f = int(np.unravel_index(np.argmin(d), d.shape)[0])
+            found.append((float(d.min()), f"{names[f]}obstacles/{j}"))
+    if model.self_clearance is not None:
+        gap, worst = model.self_clearance(x)
+        if np.size(gap):
+            found.append((float(np.min(gap)), str(np.ravel(worst)[np.argmin(gap)])))
+    if not found:
+        return np.inf, ""
+    values = np.array([v for v, _ in found])
+    if np.isnan(values).any():
+        return float("nan"), ""
+    i = int(np.argmin(values))
+    return float(values[i]), found[i][1]
 
 
 def limit_excess(model: Model, x: np.ndarray) -> float | None:
@@ -143,6 +175,8 @@ def error_table(
     def worst_constraint(x: np.ndarray) -> float:
         return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
 
+    gap, worst = clearance(model, obstacles, followed if followed_dense is None else
+                           followed_dense)
     G = model.metric(planned, k)[0][0]
     speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
     return ErrorTable(
@@ -153,9 +187,9 @@ def error_table(
         max_constraint_followed=worst_constraint(followed),
         length=float(integrate.trapezoid(speed_G, t)),
         energy=energy(u, t, horizon, simpson_rule=model.has_drift),
-        min_clearance=float(min_clearance(
-            obstacles, followed if followed_dense is None else followed_dense).min()),
-        min_clearance_planned=float(min_clearance(obstacles, planned).min()),
+        min_clearance=gap,
+        min_clearance_planned=clearance(model, obstacles, planned)[0],
         max_limit_excess=limit_excess(model, followed),
         max_limit_excess_planned=limit_excess(model, planned),
+        worst_pair=worst,
     )

@@ -104,6 +104,10 @@ LAYOUT: tuple[Entry, ...] = (
     Entry("corrected/x", "dataset", "[N, n]", "solver.correct", "the path they produce"),
     Entry("errors_corrected/*", "scalar", "", "solver.correct", "the error table of "
           "corrected/ against the same plan (the keys of errors/, mean_abs with its attr)"),
+    *(Entry(f"{group}.worst_pair", "attr", "", "obstacles or self-collision", "where the "
+            f"{what} comes nearest to a collision: FRAME – obstacles/J, or LINK/sphereI – "
+            "LINK/sphereJ (a robot's self-collision)")
+      for group, what in (("errors", "followed path"), ("errors_corrected", "landed path"))),
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (
@@ -253,6 +257,8 @@ def _errors(group: h5py.Group, errors: ErrorTable, names: tuple[str, ...]) -> No
     values = dataclasses.asdict(errors)
     _scalars(group, {key: values[key] for key in ERROR_KEYS
                      if values[key] is not None})  # limits: only a robot has them
+    if errors.worst_pair:
+        group.attrs["worst_pair"] = errors.worst_pair
 
 
 class ResultWriter:

@@ -46,6 +46,9 @@ Optional capabilities are declared here with their defaults, never probed for:
 * ``barrier(x)`` (default None): with ``has_barrier``, beta's jet (beta, dbeta, ddbeta)
   over all n states, so that the projector form's Lagrangian can apply the factor to its
   terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
+* ``self_clearance(x)`` (default None): a robot's self-collision, for points x (..., n)
+  (least clearance over the pairs of its parts kept apart (...), the worst pair's label
+  (...) as text); the error table adds it to the obstacles' clearance.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
   checked along the paths (the metric does not model them).
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
@@ -104,6 +107,7 @@ class Model(ABC):
     # ---- optional capabilities (see the module docstring) ----------------------------
     covectors_along: Callable[[np.ndarray], tuple] | None = None
     barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+    self_clearance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None

@@ -28,6 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
+from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
 from motionsketch_cli.backends.pinocchio.spec import RobotSpec
 from motionsketch_cli.backends.pinocchio.tasks import Equation, TaskGroup, evaluate, task_groups
 from motionsketch_cli.model.base import Model
@@ -59,6 +60,10 @@ class RobotModel(Model):
     robot_urdf: str | None = field(default=None, repr=False)
     #: Whether its C code may be built, and where (None: never).
     native: Any = field(default=None, repr=False, compare=False)
+    #: The self-collision pairs (:mod:`selfcollision`), None where they are not checked.
+    self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
+    #: x -> (least self-clearance, worst pair) (the Model's optional capability).
+    self_clearance: Callable | None = field(default=None, repr=False, compare=False)
 
     # ---- the Model contract -----------------------------------------------------------
     def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
@@ -107,7 +112,8 @@ class RobotModel(Model):
     @functools.cached_property
     def _numpy_barrier(self) -> Callable | None:
         c, power = self.barrier_parameters
-        return barrier(self.obstacles, c, power, self.kinematics) if self.has_barrier else None
+        return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs)
+                if self.has_barrier else None)
 
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(beta, dbeta, ddbeta): in C at (points, joints) arrays where the model has it,
@@ -159,18 +165,24 @@ class RobotModel(Model):
 def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
                 obstacles: tuple[FrameObstacle, ...], barrier_parameters: tuple[float, float],
                 native: Any = None) -> RobotModel:
-    """The :class:`RobotModel` of a robot problem (:mod:`spec`)."""
+    """The :class:`RobotModel` of a robot problem (:mod:`spec`); its self-collision pairs
+    (``spec.self_pairs``) enter the barrier and the clearance."""
     begin = time.perf_counter()
     c, _ = barrier_parameters
+    pairs = spec.self_pairs if spec.self_pairs is not None and len(spec.self_pairs) else None
     return RobotModel(
         state_names=state_names, n=len(state_names), m=len(spec.equations),
-        n_holonomic=len(spec.equations), has_barrier=bool(obstacles) and c > 0,
+        n_holonomic=len(spec.equations),
+        has_barrier=(bool(obstacles) or pairs is not None) and c > 0, self_pairs=pairs,
+        self_clearance=None if pairs is None else functools.partial(pairs.clearance,
+                                                                    spec.kinematics),
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters, robot_name=spec.model,
         robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
 
 
-def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any
+def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,
+            pairs: SelfPairs | None = None
             ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n), over all n joints: the
     conformal factor beta(q) = 1 + sum c / g(p_f(q))^p over obstacles and frames, g the
@@ -179,8 +191,13 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
 
         dg/dq_a = grad g . J_v,a,
         d^2 g / dq_a dq_b = J_v,a^T (hess g) J_v,b + grad g . H_v[:, a, b].
+
+    With ``pairs`` (:class:`selfcollision.SelfPairs`) the self-collision pairs add theirs
+    (:func:`selfcollision.pair_barrier`), from the same evaluation of the frames.
     """
-    frames = tuple(dict.fromkeys(f for o in obstacles for f in o.frames))
+    pairs = pairs if pairs is not None and len(pairs) else None
+    frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
+                                  *(pairs.frames if pairs is not None else ()))))
 
     def beta(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
@@ -204,6 +221,9 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
                     ddb += ((power * (power + 1) * c / gp ** (power + 2))[:, None, None]
                             * dg[:, :, None] * dg[:, None, :]
                             - (power * c / gp ** (power + 1))[:, None, None] * ddg)
+        if pairs is not None:
+            terms = pair_barrier(pairs, kin, c, power)
+            b, db, ddb = b + terms[0], db + terms[1], ddb + terms[2]
         return (b.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n)))
 
     return beta

@@ -100,6 +100,24 @@ def _named_model(name: str) -> Any:
         return erd.load(name).model
 
 
+def named_srdf(name: str) -> tuple[str, str] | None:
+    """(path, text) of the SRDF that example-robot-data ships beside the robot ``name``'s
+    URDF (its loader's ``srdf_subpath``/``srdf_filename``), or None where it ships none."""
+    import example_robot_data.robots_loader as loaders
+
+    loader = getattr(loaders, "ROBOTS", {}).get(name)
+    subpath, filename = (getattr(loader, "srdf_subpath", None),
+                         getattr(loader, "srdf_filename", None))
+    if loader is None or not subpath or not filename:
+        return None
+    try:
+        relative = os.path.join(loader.path, subpath, filename)
+        path = os.path.join(loader.model_path or loaders.getModelPath(relative), relative)
+        return path, Path(path).read_text(encoding="utf-8")
+    except (OSError, ValueError, UnicodeDecodeError, AttributeError):
+        return None
+
+
 @functools.lru_cache(maxsize=8)
 def _strictly_lower(n: int) -> tuple[np.ndarray, np.ndarray]:
     """The (rows, columns) of an n x n matrix's strictly lower triangle (np.tril_indices:
@@ -165,6 +183,32 @@ class Kinematics:
         p, R = T[:, :, :3, 3], T[:, :, :3, :3]
         return {name: (p[f], R[f], J[f]) + ((H[f],) if order else ())
                 for f, name in enumerate(names)}
+
+    def origins(self, X: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """The world positions of the frames ``names`` at the B configurations ``X`` (B, n),
+        shape (len(names), B, 3): the placements alone (``framesForwardKinematics``, no
+        Jacobian; a tenth of :meth:`frames`' time), for sampling and dense checks."""
+        import pinocchio as pin
+
+        model, data = self.model, self.data
+        X = np.asarray(X, dtype=float).reshape(-1, model.nq)
+        ids = self._frame_ids(tuple(names))
+        out = np.empty((len(ids), len(X), 3))
+        for b in range(len(X)):
+            pin.framesForwardKinematics(model, data, X[b])
+            for f, fid in enumerate(ids):
+                out[f, b] = data.oMf[fid].translation
+        return out
+
+    def link_joint(self, link: str) -> int:
+        """The joint that carries the body ``link`` (0: the world) in this (reduced) model."""
+        import pinocchio as pin
+
+        return int(self.model.frames[self.model.getFrameId(link, pin.BODY)].parentJoint)
+
+    def parent_joint(self, joint: int) -> int:
+        """The parent of ``joint`` in the kinematic tree (0 for the world's children)."""
+        return int(self.model.parents[joint]) if joint else 0
 
     def placements(self, X: np.ndarray, names: tuple[str, ...]
                    ) -> tuple[np.ndarray, np.ndarray]:

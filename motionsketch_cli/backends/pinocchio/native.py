@@ -41,8 +41,8 @@ class NativeRobot:
     fused = False
 
     def __init__(self, lib: ctypes.CDLL, kinematics: Any, frame_names: tuple[str, ...],
-                 groups: list, obstacles: tuple = (), barrier: tuple[float, float] = (0, 0)
-                 ) -> None:
+                 groups: list, obstacles: tuple = (), barrier: tuple[float, float] = (0, 0),
+                 self_pairs: bool = False) -> None:
         # the tasks' frames first, then the obstacles' others
         self.kinematics = kinematics
         self.frame_names = tuple(dict.fromkeys((*frame_names, *(
@@ -74,7 +74,8 @@ class NativeRobot:
         self._projected.argtypes = [INT] * 4 + [PTR] * 5 + [INT] + [PTR] * 7
         self._projected.restype = INT
         # the barrier: per obstacle and frame its kind and parameters; only where the C
-        # code knows every shape (else the model's numpy barrier serves, has_barrier False)
+        # code knows every shape and there are no self-collision pairs, which it cannot do
+        # (else the model's numpy barrier serves, has_barrier False)
         pairs = [(o, f) for o in obstacles for f in o.frames]
         known = all(native_shape(o.shape) for o in obstacles)
         params = np.zeros((len(pairs), 6))
@@ -87,7 +88,7 @@ class NativeRobot:
                 row[3:] = 1.0 / ((shape.upper - shape.lower) / 2 + shape.margin)
             else:
                 row[:3], row[3] = shape.center, 1.0 / (shape.radius + shape.margin) ** 2
-        self.has_barrier = bool(pairs) and barrier[0] > 0 and known
+        self.has_barrier = bool(pairs) and barrier[0] > 0 and known and not self_pairs
         self._pairs = (np.array([self.frame_names.index(f) for _, f in pairs], dtype=np.int64),
                        np.array([o.type == "box" for o, _ in pairs], dtype=np.int64), params)
         self._pair_addresses = tuple(a.ctypes.data for a in self._pairs)
@@ -184,4 +185,4 @@ def native_robot(model: Any, folder: Path | None) -> NativeRobot | None:
     lib = library(robot_source(), folder)
     return None if lib is None else NativeRobot(
         lib, model.kinematics, model.frame_names, model.task_groups, model.obstacles,
-        model.barrier_parameters)
+        model.barrier_parameters, model.self_pairs is not None)

@@ -40,12 +40,14 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio import ik, kinematics, urdf
+from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf
 from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles, load_body
+from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -64,7 +66,8 @@ else:
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "scene", "horizon")
-ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision")
+ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision",
+              "self_collision", "self_margin", "srdf")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
 POSE_KEYS = ("frame", "position", "orientation", "seed")
@@ -98,6 +101,8 @@ class RobotSpec:
     input_names: tuple[str, ...] = ()
     #: The collision spheres (:class:`collision.Body`), where obstacles may be kept from them.
     body: Body | None = field(default=None, repr=False, compare=False)
+    #: The sphere pairs kept apart (:class:`selfcollision.SelfPairs`), or None.
+    self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -146,7 +151,8 @@ def _load(fields: Fields, source: str
         name = path.stem
     # the collision spheres, as frames of the model, where an obstacle may be kept from them
     body = None
-    if "collision" in raw or fields.data.get("obstacles") or fields.data.get("scene"):
+    if ("collision" in raw or raw.get("self_collision") is True or fields.data.get("obstacles")
+            or fields.data.get("scene")):
         body = load_body(fields, raw, raw.get("model"), urdf_text, full)
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
@@ -400,15 +406,21 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     barrier = sections.barrier_parameters(fields, metric)
     obstacles, places = _obstacles(fields, kin, start, body)
     sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
+    pairs = _self_collision(fields, kin, body, obstacles)
+    for key, point in (("start", start), ("goal", goal)):
+        _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
-                     body=body)
+                     body=body, self_pairs=pairs)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     expressions = sections.sketch_expressions(fields, state, {}, start, goal)
     sketch = sections.sketch(fields, names, expressions, solver.points)
     sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
+    if pairs is not None:
+        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
+        _check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
                    obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
@@ -532,6 +544,63 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
                           positions=functools.partial(kin.positions, names=kept)),)
 
 
+def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | None,
+                    obstacles: tuple[FrameObstacle, ...]) -> SelfPairs | None:
+    """``robot.self_collision`` (default: on where the body is in use, ``robot.collision``
+    given or an obstacle kept from the spheres), ``robot.self_margin`` and the SRDF
+    (``robot.srdf``, the ``.srdf`` beside the URDF, or example-robot-data's): the pairs
+    checked (:func:`selfcollision.self_pairs`), or None."""
+    raw = fields.data.get("robot") or {}
+    used = body is not None and (raw.get("collision") not in (None, "none") or any(
+        set(o.frames) <= set(body.frames) for o in obstacles))
+    on = raw.get("self_collision", used)
+    if not isinstance(on, bool):
+        raise fields.error("robot.self_collision", f"expected true or false, got "
+                           f"`{shorten(on)}`")
+    margin = fields.number(raw.get("self_margin", 0.0), "robot.self_margin")
+    if margin < 0:
+        raise fields.error("robot.self_margin", f"expected a margin >= 0, got {margin:g}")
+    if not on:
+        return None
+    if body is None:
+        raise fields.error("robot.self_collision", "the robot has no collision spheres; "
+                           "give `robot.collision`")
+    path, found = "robot.srdf", None
+    if "srdf" in raw:
+        found = fields.file(raw["srdf"], path, URDF_BYTES)
+    elif "urdf" in raw and isinstance(raw["urdf"], str):
+        beside = str(Path(raw["urdf"]).with_suffix(".srdf"))
+        base = Path(fields.source).parent if fields.source != "<string>" else Path(".")
+        if (base / beside).is_file():
+            path, found = "robot.urdf", fields.file(beside, "robot.urdf", URDF_BYTES)
+    elif isinstance(raw.get("model"), str):
+        found = kinematics.named_srdf(raw["model"])
+    try:
+        disabled = selfcollision.srdf_disabled(found[1]) if found else set()
+    except SrdfError as exc:
+        raise fields.error(path, f"the SRDF `{shorten(str(found[0]))}` {exc}") from None
+    return self_pairs(body, kin, disabled, margin,
+                      Path(found[0]).name if found else None)
+
+
+def _check_self_clear(fields: Fields, key: str, pairs: SelfPairs | None,
+                      kin: kinematics.Kinematics, x: np.ndarray, t: np.ndarray | None = None
+                      ) -> None:
+    """``key`` (the start, the goal: one point; the sketch on ``t``) clear of
+    self-collision, the margin included."""
+    if pairs is None or not len(pairs):
+        return
+    gap, worst = pairs.clearance(kin, x)
+    inside = gap - pairs.margin <= 0
+    if inside.any():
+        i = int(np.argmax(inside))
+        at = f" at t = {t[i]:.4g}" if t is not None else ""
+        raise fields.error(key, f"`{key}` is in self-collision{at}: {worst[i]} are "
+                           f"{gap[i]:.3g} m apart (with a margin of {pairs.margin:g}); "
+                           + ("bend it away" if t is not None else "move it")
+                           + ", or disable the pair in the SRDF (`robot.srdf`)")
+
+
 def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
               start: np.ndarray) -> dict:
     """A MoveIt primitive's item moved from its object's ``header.frame_id`` into the world:
@@ -588,6 +657,8 @@ def describe(problem: Problem) -> list[str]:
         lines.append(f"collision model: {spec.body.describe()}; obstacles without `frames` "
                      "are kept from all of them")
         lines.append("  " + ", ".join(f"{link} {k}" for link, k in links.items()))
+    if spec.self_pairs is not None:
+        lines += spec.self_pairs.describe()
     poses = dict(spec.poses)
     for end in ("start", "goal"):
         if end in poses:
