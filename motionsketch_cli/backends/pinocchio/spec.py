@@ -567,12 +567,13 @@ def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | Non
                            "give `robot.collision`")
     path, found = "robot.srdf", None
     if "srdf" in raw:
-        found = fields.file(raw["srdf"], path, URDF_BYTES)
+        found = fields.file(raw["srdf"], path, selfcollision.SRDF_BYTES)
     elif "urdf" in raw and isinstance(raw["urdf"], str):
         beside = str(Path(raw["urdf"]).with_suffix(".srdf"))
         base = Path(fields.source).parent if fields.source != "<string>" else Path(".")
         if (base / beside).is_file():
-            path, found = "robot.urdf", fields.file(beside, "robot.urdf", URDF_BYTES)
+            path, found = "robot.urdf", fields.file(beside, "robot.urdf",
+                                                   selfcollision.SRDF_BYTES)
     elif isinstance(raw.get("model"), str):
         found = kinematics.named_srdf(raw["model"])
     try:
