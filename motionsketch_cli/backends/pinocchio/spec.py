@@ -596,10 +596,11 @@ def _check_self_clear(fields: Fields, key: str, pairs: SelfPairs | None,
     if inside.any():
         i = int(np.argmax(inside))
         at = f" at t = {t[i]:.4g}" if t is not None else ""
-        raise fields.error(key, f"`{key}` is in self-collision{at}: {worst[i]} are "
-                           f"{gap[i]:.3g} m apart (with a margin of {pairs.margin:g}); "
+        margin = f" with the margin {pairs.margin:g}" if pairs.margin else ""
+        raise fields.error(key, f"`{key}` is in self-collision{at}: {worst[i]} overlap "
+                           f"(clearance {gap[i]:.3g} m{margin}); "
                            + ("bend it away" if t is not None else "move it")
-                           + ", or disable the pair in the SRDF (`robot.srdf`)")
+                           + ", or disable that link pair in the SRDF (`robot.srdf`)")
 
 
 def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
