@@ -193,12 +193,19 @@ class Kinematics:
         model, data = self.model, self.data
         X = np.asarray(X, dtype=float).reshape(-1, model.nq)
         ids = self._frame_ids(tuple(names))
-        out = np.empty((len(ids), len(X), 3))
+        # each frame is its joint's placement applied to a fixed point: only the joints are
+        # read per configuration (reading every frame's placement in Python costs 4x more)
+        parents = [int(model.frames[i].parentJoint) for i in ids]
+        joints = sorted(set(parents))
+        which = np.array([joints.index(j) for j in parents], dtype=np.intp)
+        local = np.array([model.frames[i].placement.translation for i in ids]).reshape(-1, 3)
+        R = np.empty((len(X), len(joints), 3, 3))
+        t = np.empty((len(X), len(joints), 3))
         for b in range(len(X)):
-            pin.framesForwardKinematics(model, data, X[b])
-            for f, fid in enumerate(ids):
-                out[f, b] = data.oMf[fid].translation
-        return out
+            pin.forwardKinematics(model, data, X[b])
+            for k, j in enumerate(joints):
+                R[b, k], t[b, k] = data.oMi[j].rotation, data.oMi[j].translation
+        return (np.einsum("bfij,fj->fbi", R[:, which], local) + t[:, which].transpose(1, 0, 2))
 
     def link_joint(self, link: str) -> int:
         """The joint that carries the body ``link`` (0: the world) in this (reduced) model."""

@@ -222,8 +222,12 @@ def pair_barrier(pairs: SelfPairs, kin: dict[str, tuple[np.ndarray, ...]], c: fl
         w1 = -power * c / gp ** (power + 1)  # dbeta/dg, (K, B)
         w2 = power * (power + 1) * c / gp ** (power + 2)  # d2beta/dg2
     db = np.einsum("kb,kba->ba", w1, dg)
-    ddb = (np.einsum("kb,kba,kbc->bac", w2, dg, dg)
-           + np.einsum("kb,kbia,kbic->bac", 2 * s[:, None] * w1, dJ, dJ))
+    # the sums over pairs as batched products over the points (einsum's loops: 5x slower)
+    dgT = dg.transpose(1, 0, 2)  # (B, K, n)
+    ddb = np.swapaxes(w2.T[:, :, None] * dgT, 1, 2) @ dgT
+    M = dJ.transpose(1, 0, 2, 3).reshape(len(gp[0]), -1, dJ.shape[-1])  # (B, 3K, n)
+    weight = np.repeat((2 * s[:, None] * w1).T, 3, axis=1)  # (B, 3K)
+    ddb += np.swapaxes(weight[:, :, None] * M, 1, 2) @ M
     # the Hessians' term, sum_k w1 2 s d_k . (H_a - H_b), gathered per frame first
     incidence = np.zeros((len(pairs), len(pairs.frames)))
     incidence[np.arange(len(pairs)), pairs.a] += 1.0
