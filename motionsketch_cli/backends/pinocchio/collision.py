@@ -57,8 +57,9 @@ def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str 
     try:
         if choice == "none":
             return None
-        if choice is None and model_name is not None and spheres_.shipped(model_name):
-            found, source = spheres_.shipped(model_name), f"the shipped {model_name} spheres"
+        own = spheres_.shipped(model_name) if choice is None and model_name else None
+        if own:
+            found, source = list(own), f"the shipped {model_name} spheres"
         elif choice in (None, "urdf"):
             if urdf_text is None:
                 if choice == "urdf":

@@ -27,6 +27,7 @@ clearance as they serve a task frame's.
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.parsers.expat
 from dataclasses import dataclass
@@ -101,13 +102,15 @@ def from_curobo(data: Any) -> list[LinkSphere]:
     return out
 
 
-def shipped(model: str) -> list[LinkSphere] | None:
-    """The shipped spheres of the example-robot-data ``model``, or None."""
+@functools.cache
+def shipped(model: str) -> tuple[LinkSphere, ...] | None:
+    """The shipped spheres of the example-robot-data ``model``, or None (read once a
+    process)."""
     name = SHIPPED.get(model)
     if name is None:
         return None
     path = DATA / name
-    return from_curobo(read_yaml(path.read_text(), str(path))[0])
+    return tuple(from_curobo(read_yaml(path.read_text(), str(path))[0]))
 
 
 def _rotation(rpy: np.ndarray) -> np.ndarray:
