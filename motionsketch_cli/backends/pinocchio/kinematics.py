@@ -20,7 +20,7 @@ import functools
 import importlib.util
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -136,6 +136,10 @@ class Kinematics:
     joint_names: tuple[str, ...]
     lower: np.ndarray
     upper: np.ndarray
+    #: The joints' placements of the last configurations asked (:meth:`joint_placements`):
+    #: a body's obstacles are one frame obstacle per sphere radius and shape, all evaluated
+    #: on the same dense path.
+    _placements: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def build(cls, full: Any, locked: dict[str, float]) -> Kinematics:
@@ -188,24 +192,38 @@ class Kinematics:
         """The world positions of the frames ``names`` at the B configurations ``X`` (B, n),
         shape (len(names), B, 3): the placements alone (``framesForwardKinematics``, no
         Jacobian; a tenth of :meth:`frames`' time), for sampling and dense checks."""
-        import pinocchio as pin
 
-        model, data = self.model, self.data
+        model = self.model
         X = np.asarray(X, dtype=float).reshape(-1, model.nq)
         ids = self._frame_ids(tuple(names))
         # each frame is its joint's placement applied to a fixed point: only the joints are
         # read per configuration (reading every frame's placement in Python costs 4x more)
-        parents = [int(model.frames[i].parentJoint) for i in ids]
-        joints = sorted(set(parents))
-        which = np.array([joints.index(j) for j in parents], dtype=np.intp)
+        parents = np.array([int(model.frames[i].parentJoint) for i in ids], dtype=np.intp)
         local = np.array([model.frames[i].placement.translation for i in ids]).reshape(-1, 3)
-        R = np.empty((len(X), len(joints), 3, 3))
-        t = np.empty((len(X), len(joints), 3))
+        R, t = self.joint_placements(X)
+        return (np.einsum("bfij,fj->fbi", R[:, parents], local)
+                + t[:, parents].transpose(1, 0, 2))
+
+    def joint_placements(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every joint's world rotation and translation at the configurations ``X`` (B, nq):
+        (B, njoints, 3, 3), (B, njoints, 3), remembered for the last few batches."""
+        import pinocchio as pin
+
+        key = (X.shape, X.tobytes())
+        hit = self._placements.get(key)
+        if hit is not None:
+            return hit
+        model, data = self.model, self.data
+        R = np.empty((len(X), model.njoints, 3, 3))
+        t = np.empty((len(X), model.njoints, 3))
         for b in range(len(X)):
             pin.forwardKinematics(model, data, X[b])
-            for k, j in enumerate(joints):
-                R[b, k], t[b, k] = data.oMi[j].rotation, data.oMi[j].translation
-        return (np.einsum("bfij,fj->fbi", R[:, which], local) + t[:, which].transpose(1, 0, 2))
+            for j in range(model.njoints):
+                R[b, j], t[b, j] = data.oMi[j].rotation, data.oMi[j].translation
+        if len(self._placements) >= 4:
+            self._placements.pop(next(iter(self._placements)))
+        self._placements[key] = (R, t)
+        return R, t
 
     def link_joint(self, link: str) -> int:
         """The joint that carries the body ``link`` (0: the world) in this (reduced) model."""
@@ -294,8 +312,8 @@ class Kinematics:
         """The world positions of the frames ``names`` at joint values q (..., n), shape
         (len(names), ..., 3) (a frame-kept obstacle's clearance)."""
         q = np.asarray(q, dtype=float)
-        kin = self.frames(q.reshape(-1, q.shape[-1]), names)
-        return np.stack([kin[f][0].reshape(q.shape[:-1] + (3,)) for f in names])
+        p = self.origins(q.reshape(-1, q.shape[-1]), names)  # placements alone (no Jacobian)
+        return p.reshape((len(names),) + q.shape[:-1] + (3,))
 
     def placement(self, q: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(p, R) of frame ``name`` at one configuration."""
