@@ -74,14 +74,23 @@ def test_a_bad_request_is_one_line_naming_its_field(tmp_path, capsys, edit, fiel
 def test_a_goal_in_collision_is_refused_naming_the_goal(tmp_path, capsys):
     """A ball of 5 cm added to the scene where the goal puts the hand: the import refuses,
     naming `goal`, and writes nothing."""
+    moved = scene_with_a_ball_at_the_hand(tmp_path, load_problem_goal())
+    code, out, err = cli(capsys, "import", "moveit", REQUEST, moved, "-o", tmp_path / "p.yaml")
+    assert code == 2
+    assert_one_line(out, err, "`goal`", "lies inside")
+    assert not (tmp_path / "p.yaml").exists() and not (tmp_path / "p.scene.yaml").exists()
+
+
+def scene_with_a_ball_at_the_hand(tmp_path: Path, q: np.ndarray) -> Path:
+    """The scene with a ball of 5 cm added where the joints ``q`` put the Panda's hand
+    (Pinocchio on example-robot-data's model), written to ``tmp_path``."""
     import example_robot_data as erd
     import pinocchio as pin
     import yaml
 
     model = erd.load("panda").model
     data = model.createData()
-    goal = load_problem_goal()
-    pin.framesForwardKinematics(model, data, np.concatenate([goal, [0.04, 0.04]]))
+    pin.framesForwardKinematics(model, data, np.concatenate([q, [0.04, 0.04]]))
     hand = data.oMf[model.getFrameId("panda_hand")].translation
     scene = yaml.safe_load(SCENE.read_text())
     scene["world"]["collision_objects"].append({
@@ -90,10 +99,7 @@ def test_a_goal_in_collision_is_refused_naming_the_goal(tmp_path, capsys):
                              "orientation": [0, 0, 0, 1]}]})
     moved = tmp_path / "scene.yaml"
     moved.write_text(yaml.safe_dump(scene))
-    code, out, err = cli(capsys, "import", "moveit", REQUEST, moved, "-o", tmp_path / "p.yaml")
-    assert code == 2
-    assert_one_line(out, err, "`goal`", "lies inside")
-    assert not (tmp_path / "p.yaml").exists() and not (tmp_path / "p.scene.yaml").exists()
+    return moved
 
 
 def load_problem_goal() -> np.ndarray:
@@ -125,25 +131,11 @@ def test_a_straight_sketch_through_the_scene_is_a_note_not_a_refusal(tmp_path, c
     """A ball of 5 cm where the straight joint path puts the hand half-way: the start and
     the goal are clear, so the problem is written; the note says the default sketch enters
     the ball (the solve would refuse it until the file gets a sketch that keeps clear)."""
-    import example_robot_data as erd
-    import pinocchio as pin
-    import yaml
-
     from motionsketch_cli.io.moveit import read_request
 
     request = read_request(REQUEST)
     mid = 0.5 * (np.array(list(request.start.values())[:7]) + load_problem_goal())
-    model = erd.load("panda").model
-    data = model.createData()
-    pin.framesForwardKinematics(model, data, np.concatenate([mid, [0.04, 0.04]]))
-    hand = data.oMf[model.getFrameId("panda_hand")].translation
-    scene = yaml.safe_load(SCENE.read_text())
-    scene["world"]["collision_objects"].append({
-        "id": "ball", "primitives": [{"type": "sphere", "dimensions": [0.05]}],
-        "primitive_poses": [{"position": [float(v) for v in hand],
-                             "orientation": [0, 0, 0, 1]}]})
-    moved = tmp_path / "scene.yaml"
-    moved.write_text(yaml.safe_dump(scene))
+    moved = scene_with_a_ball_at_the_hand(tmp_path, mid)
     code, out, err = cli(capsys, "import", "moveit", REQUEST, moved, "-o", tmp_path / "p.yaml")
     assert code == 0
     assert_one_line(out, err, "note: the default sketch", "p.scene.yaml", "`sketch:`")
