@@ -11,7 +11,7 @@ from motionsketch_cli.errors import GeometryError
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.spec.problem import Problem
-from motionsketch_cli.spec.sections import GUARD_REFINE, guard_violated
+from motionsketch_cli.spec.sections import GUARD_REFINE, guard_failure
 
 #: Largest |F_f^T F_c| relative to the column norms accepted along the sketch.
 ORTHO_TOL = 1e-8
@@ -58,11 +58,13 @@ def verify_mass(model: Model, problem: Problem, v: np.ndarray, t: np.ndarray,
     i, smallest = found
     where = mass_field(problem)
     q = np.round(v[i, : v.shape[1] // 2], 6).tolist()
+    what = (f"its smallest eigenvalue is {smallest:.3g}" if not smallest > 0 else
+            f"it is singular to rounding: its smallest eigenvalue {smallest:.3g} is below "
+            f"{MASS_RCOND:g} of its largest entry")  # (1e300 and 1 in one M)
     raise GeometryError(
         f"the mass matrix is not positive definite on the {curve} at t={t[i]:.4g} (q = {q}): "
-        f"its smallest eigenvalue is {smallest:.3g}; a kinetic energy must be positive for "
-        "every nonzero velocity", source=problem.source, field=where,
-        line=problem.line_of(where))
+        f"{what}; a kinetic energy must be positive for every nonzero velocity",
+        source=problem.source, field=where, line=problem.line_of(where))
 
 
 #: Where F comes from, by the sections a file may have, the first it has blamed: a mechanical
@@ -106,14 +108,10 @@ def verify(model: Model, problem: Problem, points: int | None = None) -> None:
         raise fail(f"the sketch is not finite at t={t[i]:.4g}", "sketch")
     if model.guards:
         dense = np.linspace(0.0, 1.0, GUARD_REFINE * (len(t) - 1) + 1)
-        g = model.guard_values(problem.sketch(dense))
-        for j, (path, kind, what) in enumerate(model.guards):
-            bad = guard_violated(kind, g[:, j])
-            if bad.any():
-                i = int(np.argmax(bad))
-                raise fail(f"{what} on the sketch at t={dense[i]:.4g} "
-                           f"(x = {np.round(problem.sketch(dense[i:i + 1])[0], 6).tolist()}); "
-                           "change the sketch or the expression", path)
+        failed = guard_failure(model.guards, model.guard_values(problem.sketch(dense)),
+                               problem.sketch, dense, problem.source, problem.lines)
+        if failed is not None:
+            raise failed
     verify_mass(model, problem, v, t)
     why = check_along(model, v, t)
     if why:

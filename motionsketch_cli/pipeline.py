@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.checks import verify, verify_mass
+from motionsketch_cli.checks import frame_section, verify, verify_mass
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.controls.follow import (
     controls_for,
@@ -119,7 +119,7 @@ def solve(
     lagrangian = lagrangian_for(model, problem.horizon)
     chow = controllability(model, system, sketch, t)
     if not chow.controllable and not force:
-        where = "vector_fields" if model.fields_given else "constraints"
+        where = frame_section(model, problem)  # a field the file has (a robot's `robot`)
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))

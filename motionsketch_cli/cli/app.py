@@ -61,6 +61,8 @@ out = Console(highlight=False, soft_wrap=True, emoji=False)  # `A:b:N` stays tex
 err = Console(stderr=True, highlight=False, soft_wrap=True, emoji=False)
 #: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
 COMPILE_TIMEOUT = 120.0
+#: Most local sweep workers a core (``--workers``): 100,000 processes were started as asked.
+WORKERS_PER_CORE = 4
 #: The exit code of an internal error (a bug), distinct from bad input (2).
 EXIT_INTERNAL = 3
 #: ``--allow-outside PATH`` of solve, check and sweep: a file (a URDF) or folder outside the
@@ -375,6 +377,11 @@ def sweep(
         if method is not None:
             specs.append(f"solver.method={method}")
         parsed = [sweep_plan.parse_values(spec) for spec in specs]
+        most = WORKERS_PER_CORE * (os.cpu_count() or 1)
+        if workers is not None and workers > most:  # each imports the solver: 0.2 GiB
+            raise ProblemValueError(f"{workers} worker processes on {os.cpu_count() or 1} "
+                                    f"cores; at most {most} ({WORKERS_PER_CORE} a core)",
+                                    field="--workers")
         if scheduler is not None:
             sweep_engine.check_scheduler(scheduler)
         # absolute: remote workers write where the sweep reads (their folder is not ours)
@@ -391,6 +398,11 @@ def sweep(
             raise ProblemValueError("msketch sweep runs on Dask: pip install "
                                     "'motionsketch[sweep]' (or run it with --serial)",
                                     field="--scheduler" if scheduler else None)
+        try:  # before any run: a folder that cannot be made (/proc/self/...) fails now
+            output.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot make this folder: {exc.strerror or exc}; give another "
+                              "folder with `-o`", source=display_path(output)) from None
     except ProblemError as exc:
         raise _fail(exc) from None
     keys = [key for key, _ in parsed]
@@ -514,7 +526,10 @@ def _plot_sweep(folder: Path, output: Path, x: str | None) -> Path:
         if x is not None and x not in keys:
             raise OutputError(f"`{x}` is not a key of this sweep ({', '.join(keys)})",
                               field="--x")
-        return plot_sweep(rows, keys, output, x=x)
+        try:
+            return plot_sweep(rows, keys, output, x=x)
+        except OutputError as exc:  # its numbers: the summary's
+            raise exc.located(display_path(folder / "summary.csv")) from None
     except ProblemError as exc:
         raise _fail(exc) from None
 

@@ -8,12 +8,13 @@ controls integrated from the start).
 from __future__ import annotations
 
 import io
+import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-from motionsketch_cli.errors import OutputError, display_path, printable
+from motionsketch_cli.errors import OutputError, display_path, printable, shorten
 from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.spec.obstacles import Obstacle
@@ -22,8 +23,29 @@ from motionsketch_cli.spec.obstacles import Obstacle
 DEFAULT_FORMAT = "png"
 
 
+def _matplotlib():
+    """matplotlib on its Agg backend, whatever ``$MPLBACKEND`` says: figures go to files, and
+    a backend name matplotlib does not know made its import raise."""
+    os.environ["MPLBACKEND"] = "Agg"
+    import matplotlib
+
+    matplotlib.use("Agg")
+    return matplotlib
+
+
+def _drawn(draw, *args, **kwargs) -> Path:
+    """``draw(*args, **kwargs)``, matplotlib's failures on the numbers of a file turned into
+    one line: values near the largest float (1e308) overflow its ticks' arithmetic."""
+    try:
+        return draw(*args, **kwargs)
+    except (OverflowError, ValueError) as exc:
+        raise OutputError(f"cannot draw its numbers (matplotlib: {shorten(exc, 80)}); they "
+                          "are too large for a figure") from None
+
+
 def figure_formats() -> list[str]:
     """The file formats matplotlib writes here (png, pdf, svg, ...; jpg with Pillow)."""
+    _matplotlib()
     from matplotlib.backend_bases import FigureCanvasBase
 
     return sorted(FigureCanvasBase.get_supported_filetypes())
@@ -150,12 +172,10 @@ def plot_result(
     """Draw ``result`` to ``output`` (any format matplotlib writes: png, pdf, svg; see
     :func:`figure_path`), written atomically, its names drawn as plain text
     (:func:`literal`); returns the path written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    matplotlib = _matplotlib()
     figure_format(output)
     with matplotlib.rc_context(RC):
-        return _plot_result(result, output, pairs=pairs, curves=curves)
+        return _drawn(_plot_result, result, output, pairs=pairs, curves=curves)
 
 
 def _plot_result(result: StoredResult, output: str | Path, *,
@@ -212,12 +232,10 @@ def plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None
     """A sweep's ``y`` (default the pure GHF's final-state error) against the override ``x``
     (default ``metric.k`` where swept, else the first key), one line per combination of
     the other overrides and per problem, log-log where the values allow."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    matplotlib = _matplotlib()
     figure_format(output)
     with matplotlib.rc_context(RC):
-        return _plot_sweep(rows, keys, output, x=x, y=y)
+        return _drawn(_plot_sweep, rows, keys, output, x=x, y=y)
 
 
 def _plot_sweep(rows: list[dict], keys: list[str], output: Path, *, x: str | None,

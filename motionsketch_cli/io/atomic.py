@@ -83,7 +83,11 @@ def write_atomically(path: Path, data: bytes | memoryview) -> None:
         ``PATH: cannot write the result: REASON`` (a full disk, a quota, ...).
     """
     check_target(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    except OSError as exc:  # a folder that cannot hold a file (/proc/self, read-only, gone)
+        raise OutputError(f"cannot write in the folder `{display_path(path.parent)}`: "
+                          f"{exc.strerror or exc}", source=display_path(path)) from None
     try:
         try:
             os.fchmod(fd, 0o666 & ~_umask())

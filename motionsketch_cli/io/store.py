@@ -30,7 +30,7 @@ from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.solution import Solution
-from motionsketch_cli.spec.limits import max_memory
+from motionsketch_cli.spec.limits import MAX_OBSTACLES, max_memory
 from motionsketch_cli.spec.obstacles import SHAPES, Obstacle
 from motionsketch_cli.version import __version__
 
@@ -570,6 +570,9 @@ class _Reader:
         group = self.f.get("obstacles")
         if not isinstance(group, h5py.Group):
             return ()
+        if len(group) > MAX_OBSTACLES:  # a problem has at most as many; drawing each costs
+            raise self.bad("obstacles", f"has {len(group)} obstacles, more than a problem "
+                           f"may have ({MAX_OBSTACLES})")
         out = []
         for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
             if not isinstance(group[key], h5py.Group):
@@ -677,5 +680,5 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         raise OutputError(f"not a motionsketch result ({type(exc).__name__}: {exc})",
                           source=source) from None
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:  # RuntimeError: HDF5 on a damaged file's tables
         raise OutputError(f"cannot read as HDF5: {exc}", source=source) from None

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 import os
 
+from motionsketch_cli.errors import ProblemValueError, shorten
+
 #: Largest problem file read (bytes).
 MAX_FILE_BYTES = 128 * 1024
 #: Deepest nesting of YAML mappings and lists.
@@ -22,6 +24,9 @@ MAX_YAML_EXPANSION = 10
 YAML_EXPANSION_SLACK = 1000
 #: Most state variables (symbolic compile time grows steeply with n).
 MAX_STATES = 40
+#: Most obstacles of a problem (and of a result file): each is a term of the symbolic
+#: barrier metric, whose compile grows with their number (300 discs took 48 s).
+MAX_OBSTACLES = 100
 #: Largest |value| of a state in start, goal and sketch: beyond, the flow's divergence test
 #: (1e8) and the metric's products lose their meaning.
 MAX_STATE_VALUE = 1e6
@@ -75,14 +80,16 @@ def out_of_range(key: str, value: float) -> str | None:
 
 def max_memory() -> int:
     """The memory ceiling of a solve: ``$MSKETCH_MAX_MEMORY`` GiB, else the default."""
-    raw = os.environ.get(MEMORY_ENV)
+    raw = os.environ.get(MEMORY_ENV, "").strip()
     if raw:
         try:
             gib = float(raw)
         except ValueError:
             gib = math.nan
-        if math.isfinite(gib) and gib > 0:
-            return int(gib * 2**30)
+        if not (math.isfinite(gib) and gib > 0):  # a limit misread is no limit: say so
+            raise ProblemValueError(f"expected a positive number of GiB, got `{shorten(raw)}`",
+                                    field=f"${MEMORY_ENV}")
+        return int(gib * 2**30)
     return DEFAULT_MAX_MEMORY
 
 

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.errors import shorten
+from motionsketch_cli.errors import GeometryError, ProblemError, shorten
 from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.expressions import ExpressionError, guards, parse
@@ -263,6 +263,23 @@ def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
     return bad
 
 
+def guard_failure(guards: Sequence[tuple[str, str, str]], values: np.ndarray,
+                  sketch: Sketch, dense: np.ndarray, source: str,
+                  lines: Mapping[str, int]) -> ProblemError | None:
+    """The error of the first domain guard (path, kind, what) whose ``values`` (len(dense),
+    len(guards)) on the ``sketch`` at the times ``dense`` fail (:func:`guard_violated`),
+    naming its field and the t; None where all hold."""
+    for j, (path, kind, what) in enumerate(guards):
+        bad = guard_violated(kind, values[:, j])
+        if bad.any():
+            i = int(np.argmax(bad))
+            x = np.round(sketch(dense[i:i + 1])[0], 6).tolist()
+            return GeometryError(f"{what} on the sketch at t={dense[i]:.4g} (x = {x}); change "
+                                 "the sketch or the expression", source=source, field=path,
+                                 line=lines.get(path))
+    return None
+
+
 def name_and_description(fields: Fields, source: str) -> tuple[str, str]:
     """``name:`` (default: the file's stem, :func:`default_name`) and ``description:``."""
     name = result_name(fields) if "name" in fields.data else default_name(source)
@@ -302,6 +319,7 @@ def obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
+    too_many(fields, raw)
     names = list(names)
     out = []
     for j, item in enumerate(raw):
@@ -327,6 +345,13 @@ def obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
         out.append(shape(coords=tuple(names.index(c) for c in coords),
                          coord_names=tuple(coords), margin=margin, **numbers_of))
     return tuple(out)
+
+
+def too_many(fields: Fields, raw: list) -> None:
+    """Refuse more than :data:`limits.MAX_OBSTACLES` obstacles."""
+    if len(raw) > limits.MAX_OBSTACLES:
+        raise fields.error("obstacles", f"{len(raw)} obstacles; at most "
+                           f"{limits.MAX_OBSTACLES} are accepted (merge some into boxes)")
 
 
 def shape_readers(fields: Fields, params: Mapping[str, Any]) -> tuple:

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.errors import ProblemValueError
+from motionsketch_cli.errors import ProblemValueError, shorten
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.problem import Problem
 from motionsketch_cli.spec.solver import DISCRETISATIONS, METHODS
@@ -28,6 +28,8 @@ from motionsketch_cli.spec.solver import DISCRETISATIONS, METHODS
 CACHE_ENV = "MSKETCH_CACHE_DIR"
 #: Environment variable: ``0`` keeps every model on the numpy path.
 NATIVE_ENV = "MSKETCH_NATIVE"
+#: Its values: off, and on (unset is on).
+NATIVE_OFF, NATIVE_ON = ("0", "false", "no", "off"), ("", "1", "true", "yes", "on")
 #: The compiled native libraries' folder inside the cache's.
 NATIVE_FOLDER = "native"
 
@@ -58,7 +60,11 @@ class NativeOptions:
 def native_options(*, use_cache: bool = True) -> NativeOptions:
     """The native switches of this process: ``MSKETCH_NATIVE`` (``0``: off) and the cache's
     folder (none with ``use_cache`` False, ``--no-cache``)."""
-    enabled = os.environ.get(NATIVE_ENV, "1").strip() != "0"
+    raw = os.environ.get(NATIVE_ENV, "1").strip().lower()
+    if raw not in NATIVE_OFF + NATIVE_ON:  # `off` read as on would be a switch ignored
+        raise ProblemValueError(f"expected 0 (numpy only) or 1, got `{shorten(raw)}`",
+                                field=f"${NATIVE_ENV}")
+    enabled = raw not in NATIVE_OFF
     return NativeOptions(enabled=enabled,
                          folder=cache_dir() / NATIVE_FOLDER if use_cache else None)
 

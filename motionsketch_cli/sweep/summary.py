@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from motionsketch_cli.errors import printable
+from motionsketch_cli.errors import OutputError, display_path, printable
 from motionsketch_cli.files import read_regular
 from motionsketch_cli.io.atomic import write_atomically
 
@@ -32,7 +32,11 @@ def write_summary(path: Path, rows: list[dict[str, Any]], keys: list[str]) -> No
     writer.writeheader()
     for row in rows:
         writer.writerow({key: _csv(row.get(key)) for key in [*keys, *COLUMNS]})
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"cannot make the folder `{display_path(path.parent)}`: "
+                          f"{exc.strerror or exc}", source=display_path(path)) from None
     write_atomically(path, buffer.getvalue().encode())
 
 

@@ -132,6 +132,9 @@ def _load(fields: Fields, source: str
         kin = kinematics.Kinematics.build(full, locked)
     except ValueError as exc:
         raise fields.error("robot", str(exc)) from None
+    if not kin.joint_names:
+        raise fields.error("robot", f"`{name}` has no movable joint that is not locked: "
+                           "nothing moves, there is no motion to plan")
     if len(kin.joint_names) > limits.MAX_STATES:
         raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
                            f"{limits.MAX_STATES} states are supported (lock some)")
@@ -153,6 +156,12 @@ def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
         raise fields.error("robot", f"the URDF `{rel}` has {len(free)} movable joints not "
                            f"locked; at most {limits.MAX_STATES} states are supported (lock "
                            "some)")
+    mimic = next((summary.joints[j] for j in free if summary.joints[j].mimic), None)
+    if mimic is not None:  # Pinocchio would read it as a joint of its own, free to move
+        raise fields.error("robot.urdf", f"the URDF `{rel}` line {mimic.line}: joint "
+                           f"`{mimic.name}` mimics `{shorten(mimic.mimic)}`, which is not "
+                           "modelled (the plan would move it on its own); lock it in "
+                           "`robot.locked`, or remove its <mimic>")
     if raw.get("dynamics") is True:
         joint = urdf.zero_inertia(summary, tuple(free))
         if joint is not None:
@@ -359,6 +368,7 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics) -> tuple[FrameObstacl
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
+    sections.too_many(fields, raw)
     out = []
     for j, item in enumerate(raw):
         path = f"obstacles[{j}]"

@@ -43,6 +43,25 @@ NUMBERS: dict[str, tuple[tuple[str, int], ...]] = {
 }
 
 
+#: A link's inertia tensor may have an eigenvalue down to minus this share of its largest entry
+#: (rounding in a URDF's printed numbers); below, it is no body's.
+INERTIA_RTOL = 1e-9
+
+
+def _smallest_eigenvalue(entries: dict[str, float]) -> float:
+    """The smallest eigenvalue of the symmetric inertia tensor of an <inertia>'s entries
+    (the missing ones 0)."""
+    import numpy as np
+
+    get = entries.get
+    tensor = np.array([[get("ixx", 0.0), get("ixy", 0.0), get("ixz", 0.0)],
+                       [get("ixy", 0.0), get("iyy", 0.0), get("iyz", 0.0)],
+                       [get("ixz", 0.0), get("iyz", 0.0), get("izz", 0.0)]])
+    with np.errstate(all="ignore"):
+        values = np.linalg.eigvalsh(tensor) if np.isfinite(tensor).all() else [np.nan]
+    return float(values[0])
+
+
 class InvalidUrdf(ValueError):
     """A URDF refused before it is built; its text is one line naming the element and line."""
 
@@ -63,6 +82,7 @@ class Joint:
     parent: str | None = None
     child: str | None = None
     limits: dict[str, float] = field(default_factory=dict)
+    mimic: str | None = None  # the joint a <mimic> makes it follow
 
 
 @dataclass
@@ -151,6 +171,10 @@ class _Reader:
                 self.link.mass = mass
             elif tag == "inertia":
                 self.link.inertia = max((abs(v[0]) for v in values.values()), default=0.0)
+                smallest = _smallest_eigenvalue({key: v[0] for key, v in values.items()})
+                if smallest < -INERTIA_RTOL * self.link.inertia:
+                    raise self.fail(f"{what}: its inertia tensor is not positive semidefinite "
+                                    f"(an eigenvalue {smallest:.3g}): no body has it")
         elif self.joint is not None and len(self.stack) == 3:
             if tag in ("parent", "child"):
                 link = attrs.get("link")
@@ -159,6 +183,8 @@ class _Reader:
                 setattr(self.joint, tag, link)
             elif tag == "limit":
                 self.joint.limits = {key: v[0] for key, v in values.items()}
+            elif tag == "mimic":
+                self.joint.mimic = attrs.get("joint") or "?"
 
     def _numbers(self, text: str, count: int, what: str) -> list[float]:
         words = text.split()

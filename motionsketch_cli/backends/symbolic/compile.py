@@ -28,6 +28,7 @@ from motionsketch_cli.errors import GeometryError, ProblemError, shorten
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.rank import BRACKET_RANK_TOL
 from motionsketch_cli.spec.problem import Problem
+from motionsketch_cli.spec.sections import GUARD_REFINE, guard_failure
 
 if TYPE_CHECKING:
     import sympy as sp
@@ -91,6 +92,27 @@ def _full_rank_on_sketch(x: tuple, points: np.ndarray, target: int, fields: list
     return True
 
 
+def _check_guards(system: SymbolicSystem, problem: Problem,
+                  guards: list[tuple[str, str, Any, str]]) -> None:
+    """The domain guards on the file's sketch, on :data:`sections.GUARD_REFINE` times its
+    points: ``sqrt(q1)`` in a potential is refused at once, not after the geometry's and
+    the code's generation (27 s for a double pendulum); :func:`checks.verify` checks them
+    again on the grid solved on."""
+    if not guards:
+        return
+    dense = np.linspace(0.0, 1.0, GUARD_REFINE * (problem.solver.points - 1) + 1)
+    x = problem.sketch(dense)
+    values = np.empty((len(dense), len(guards)))
+    with np.errstate(all="ignore"):
+        for j, (_, _, g, _) in enumerate(guards):
+            f = sp.lambdify(system.state, g, "numpy")
+            values[:, j] = np.broadcast_to(np.asarray(f(*x.T), dtype=float), dense.shape)
+    failed = guard_failure([(path, kind, what) for path, kind, _, what in guards], values,
+                           problem.sketch, dense, problem.source, problem.lines)
+    if failed is not None:
+        raise failed
+
+
 def compile_model(
     system: SymbolicSystem, problem: Problem, *, native: NativeOptions | None = None,
     lie_depth: int = LIE_DEPTH, geometry: Geometry | None = None,
@@ -111,6 +133,8 @@ def compile_model(
     begin = time.perf_counter()
     where = _section(system, problem)
     try:
+        guards = domain_guards(system)
+        _check_guards(system, problem, guards)  # before the geometry's minutes of sympy
         geometry = build_geometry(system, problem) if geometry is None else geometry
         # with F of full rank the fields alone span p directions; where the holonomic
         # constraints leave no more (p = n - n_q, the arms), no bracket can add one
@@ -126,7 +150,6 @@ def compile_model(
                                        problem.n - len(system.holonomic))
         brackets = lie_brackets(generators, labels, geometry.x, depth,
                                 simplify=geometry.f0 is None, enough=enough)
-        guards = domain_guards(system)
         source = generate_source(geometry, [f for _, _, f in brackets],
                                  [g for _, _, g, _ in guards])
         functions = load_source(source)
