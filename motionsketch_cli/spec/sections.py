@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.errors import shorten
+from motionsketch_cli.errors import GeometryError, ProblemError, shorten
 from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.expressions import ExpressionError, guards, parse
@@ -280,6 +280,23 @@ def guard_violated(kind: str, g: np.ndarray) -> np.ndarray:
     return bad
 
 
+def guard_failure(guards: Sequence[tuple[str, str, str]], values: np.ndarray,
+                  sketch: Sketch, dense: np.ndarray, source: str,
+                  lines: Mapping[str, int]) -> ProblemError | None:
+    """The error of the first domain guard (path, kind, what) whose ``values`` (len(dense),
+    len(guards)) on the ``sketch`` at the times ``dense`` fail (:func:`guard_violated`),
+    naming its field and the t; None where all hold."""
+    for j, (path, kind, what) in enumerate(guards):
+        bad = guard_violated(kind, values[:, j])
+        if bad.any():
+            i = int(np.argmax(bad))
+            x = np.round(sketch(dense[i:i + 1])[0], 6).tolist()
+            return GeometryError(f"{what} on the sketch at t={dense[i]:.4g} (x = {x}); change "
+                                 "the sketch or the expression", source=source, field=path,
+                                 line=lines.get(path))
+    return None
+
+
 def name_and_description(fields: Fields, source: str) -> tuple[str, str]:
     """``name:`` (default: the file's stem, :func:`default_name`) and ``description:``."""
     name = result_name(fields) if "name" in fields.data else default_name(source)
@@ -336,6 +353,7 @@ def located_obstacles(fields: Fields, names: Sequence[str], params: Mapping[str,
             raise scene.frames_at[0].error(scene.frames_at[1], "`frames` are a robot "
                                            "problem's; this one's obstacles have `coords`")
         listed += [(scene.fields, path, item) for path, item in scene.items]
+    too_many(fields, listed)
     out = tuple(_obstacle(own, item, path, list(names), params) for own, path, item in listed)
     return out, [(own, path) for own, path, _ in listed]
 
@@ -363,6 +381,13 @@ def _obstacle(fields: Fields, item: Any, path: str, names: list[str],
                            f"{limits.MAX_STATE_VALUE:g}, got {margin:g}")
     return shape(coords=tuple(names.index(c) for c in coords), coord_names=tuple(coords),
                  margin=margin, **numbers_of)
+
+
+def too_many(fields: Fields, raw: list) -> None:
+    """Refuse more than :data:`limits.MAX_OBSTACLES` obstacles."""
+    if len(raw) > limits.MAX_OBSTACLES:
+        raise fields.error("obstacles", f"{len(raw)} obstacles; at most "
+                           f"{limits.MAX_OBSTACLES} are accepted (merge some into boxes)")
 
 
 def shape_readers(fields: Fields, params: Mapping[str, Any]) -> tuple:

@@ -20,6 +20,7 @@ from typing import Any
 from motionsketch_cli.backends.pinocchio import spheres as spheres_
 from motionsketch_cli.backends.pinocchio.spheres import LinkSphere, SpheresError
 from motionsketch_cli.errors import shorten
+from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 from motionsketch_cli.spec.yaml import Fields, read_yaml
 
@@ -74,6 +75,10 @@ def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str 
             source = f"`{shorten(choice)}`"
         if not found:
             return None
+        radii = len({s.radius for s in found})
+        if radii > limits.MAX_SPHERE_RADII:
+            raise SpheresError(f"{radii} distinct sphere radii; at most "
+                               f"{limits.MAX_SPHERE_RADII} (round them up to fewer)")
         names = spheres_.add_frames(full, found)
     except SpheresError as exc:
         raise fields.error(path, str(exc)) from None

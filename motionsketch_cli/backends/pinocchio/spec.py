@@ -171,6 +171,9 @@ def _load(fields: Fields, source: str
         kin = kinematics.Kinematics.build(full, locked)
     except ValueError as exc:
         raise fields.error("robot", str(exc)) from None
+    if not kin.joint_names:
+        raise fields.error("robot", f"`{name}` has no movable joint that is not locked: "
+                           "nothing moves, there is no motion to plan")
     if len(kin.joint_names) > limits.MAX_STATES:
         raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
                            f"{limits.MAX_STATES} states are supported (lock some)")
@@ -192,6 +195,12 @@ def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
         raise fields.error("robot", f"the URDF `{rel}` has {len(free)} movable joints not "
                            f"locked; at most {limits.MAX_STATES} states are supported (lock "
                            "some)")
+    mimic = next((summary.joints[j] for j in free if summary.joints[j].mimic), None)
+    if mimic is not None:  # Pinocchio would read it as a joint of its own, free to move
+        raise fields.error("robot.urdf", f"the URDF `{rel}` line {mimic.line}: joint "
+                           f"`{mimic.name}` mimics `{shorten(mimic.mimic)}`, which is not "
+                           "modelled (the plan would move it on its own); lock it in "
+                           "`robot.locked`, or remove its <mimic>")
     if raw.get("dynamics") is True:
         joint = urdf.zero_inertia(summary, tuple(free))
         if joint is not None:
@@ -490,6 +499,7 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
                     raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of "
                                     "the robot")
         listed += [(scene.fields, path, item) for path, item in scene.items]
+    sections.too_many(fields, listed)
     out, places = [], []
     for own, path, item in listed:
         kept = _frame_obstacle(own, path, item, kin, start, scene, body)
