@@ -226,6 +226,7 @@ def test_parse_values_lists_and_ranges():
     ("metric.k=1:2:0", "--set metric.k"),  # bad range: N < 1
     ("metric.k=1:inf:3", "--set metric.k"),  # bad range: an infinite end
     ("metric.k=1:2:1000001", "--set metric.k"),  # bad range: too many values
+    ("metric.k=1:2:5001", "--set metric.k"),  # more runs than a sweep plans in a minute
 ])
 def test_parse_values_refuses_bad_specs_naming_set(spec, field):
     with pytest.raises(ProblemValueError) as info:

@@ -192,12 +192,25 @@ def _remove_stale_temporaries(runs: list[Run]) -> None:
                 stale.unlink(missing_ok=True)
 
 
+def _dask() -> tuple[Any, Any, Any]:
+    """dask, its Client and LocalCluster; Dask's own configuration (``$DASK_CONFIG``, its
+    YAML files, ``DASK_*`` variables) is read at this import, and an error in it is the
+    user's: one line naming it (exit 2), not an internal error."""
+    try:
+        import dask
+        from dask.distributed import Client, LocalCluster
+    except (ValueError, TypeError, KeyError, OSError) as exc:
+        raise ProblemValueError(f"Dask's configuration cannot be read ({shorten(exc, 160)}); "
+                                "check $DASK_CONFIG and the DASK_* variables",
+                                field="--workers") from None
+    return dask, Client, LocalCluster
+
+
 def _distributed(runs: list[Run], todo: list[int], record: Callable[[int, dict], None], *,
                  workers: int | None, scheduler: str | None) -> None:
     """The runs ``todo`` on Dask: a LocalCluster of ``workers`` single-threaded processes,
     or the scheduler at ``scheduler``; results are recorded as they complete."""
-    import dask
-    from dask.distributed import Client, LocalCluster
+    dask, Client, LocalCluster = _dask()
 
     loggers = [logging.getLogger(name) for name in ("distributed", "distributed.nanny",
                                                      "distributed.scheduler",

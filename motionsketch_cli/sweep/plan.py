@@ -24,7 +24,7 @@ from motionsketch_cli.load import problem_from_data, problem_from_text
 from motionsketch_cli.spec.yaml import read_problem_text, read_yaml
 
 #: Most runs one sweep may plan (a typo in a range must not plan a million solves).
-MAX_RUNS = 100_000
+MAX_RUNS = 5_000  # validating a run costs 6-11 ms: 5,000 are planned within a minute
 _SAFE = re.compile(r"[^A-Za-z0-9._+-]")
 #: Longest result file name (most file systems allow 255 bytes).
 NAME_BYTES = 200
