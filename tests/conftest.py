@@ -73,6 +73,29 @@ def _restore_globals():
 
 
 @pytest.fixture
+def cwd(tmp_path, monkeypatch) -> Path:
+    """A working folder inside tmp_path (so that cwd and tmp_path can both be searched)."""
+    folder = tmp_path / "cwd"
+    folder.mkdir()
+    monkeypatch.chdir(folder)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def good_result(tmp_path_factory) -> Path:
+    """A real result file of the unicycle (steady, 60 points), written once a module."""
+    from motionsketch_cli.cli.app import run
+
+    folder = tmp_path_factory.mktemp("good")
+    problem = folder / "unicycle.yaml"
+    problem.write_text((PROBLEMS / "unicycle_parallel_park.yaml").read_text())
+    out = folder / "good.h5"
+    assert run(["solve", str(problem), "-o", str(out), "-q", "--method", "steady",
+                "--points", "60"]) == 0
+    return out
+
+
+@pytest.fixture
 def small_arm(tmp_path: Path) -> Path:
     path = tmp_path / "small_arm.yaml"
     path.write_text(SMALL_ARM)

@@ -120,25 +120,6 @@ def _warm():
     import motionsketch_cli.spec.problem  # noqa: F401
 
 
-@pytest.fixture
-def cwd(tmp_path, monkeypatch) -> Path:
-    """A working folder inside tmp_path (so that cwd and tmp_path can both be searched)."""
-    folder = tmp_path / "cwd"
-    folder.mkdir()
-    monkeypatch.chdir(folder)
-    return folder
-
-
-@pytest.fixture(scope="module")
-def good_result(tmp_path_factory) -> Path:
-    """A real result file of the unicycle (steady, 60 points)."""
-    folder = tmp_path_factory.mktemp("good")
-    problem = write(folder, UNICYCLE, "unicycle.yaml")
-    out = folder / "good.h5"
-    assert run(["solve", str(problem), "-o", str(out), *FAST]) == 0
-    return out
-
-
 # ------------------------------------------------------- 1. no code execution
 
 HOSTILE = [

@@ -29,7 +29,6 @@ import sys
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pytest
 
 from motionsketch_cli.cli.app import run
@@ -38,17 +37,6 @@ from .conftest import PROBLEMS
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
-
-
-@pytest.fixture(autouse=True)
-def _restore_globals():
-    """``run`` sets numpy's error state and ``warnings.showwarning``: put them back."""
-    import warnings
-
-    errors, show = np.geterr(), warnings.showwarning
-    yield
-    np.seterr(**errors)
-    warnings.showwarning = show
 
 
 @pytest.fixture

@@ -55,29 +55,9 @@ SWEEP = ("--serial", "-q", "--method", "steady", "--set", "solver.points=60")
 
 
 @pytest.fixture
-def cwd(tmp_path, monkeypatch) -> Path:
-    folder = tmp_path / "cwd"
-    folder.mkdir()
-    monkeypatch.chdir(folder)
-    return folder
-
-
-@pytest.fixture(scope="module")
-def result(tmp_path_factory) -> Path:
-    """A real result file of the unicycle (steady, 60 points), copied per test."""
-    from motionsketch_cli.cli.app import run
-
-    folder = tmp_path_factory.mktemp("result")
-    problem = write(folder, UNICYCLE, "unicycle.yaml")
-    out = folder / "r.h5"
-    assert run(["solve", str(problem), "-o", str(out), *FAST]) == 0
-    return out
-
-
-@pytest.fixture
-def r_h5(cwd, result) -> Path:
+def r_h5(cwd, good_result) -> Path:
     copy = cwd / "r.h5"
-    copy.write_bytes(result.read_bytes())
+    copy.write_bytes(good_result.read_bytes())
     return copy
 
 
