@@ -241,3 +241,35 @@ def test_rotation_log_inverts_the_quaternions_rotation(angle):
     assert np.linalg.norm(e) == pytest.approx(angle, abs=1e-9)
     if angle > 1e-6:
         assert np.allclose(e / np.linalg.norm(e), axis, atol=1e-6)
+
+
+def test_joint_limits_given_in_the_file_replace_the_models(tmp_path, capsys):
+    """robot.limits narrows or widens a joint's position limits: panda_joints' goal (joint 1
+    at 1.2) is refused where joint 1 may reach only 0.5, and a goal beyond the model's joint 4
+    limit (-0.0698, example-robot-data's) is accepted where the file widens it (VAMP's Panda
+    allows 0.0873)."""
+    from motionsketch_cli.cli.app import run
+
+    text = (PROBLEMS / "panda_joints.yaml").read_text()
+    assert "  model: panda\n" in text
+    narrow = tmp_path / "narrow.yaml"
+    narrow.write_text(text.replace("  model: panda\n",
+                                   "  model: panda\n  limits: {panda_joint1: [-0.1, 0.5]}\n"))
+    assert run(["check", str(narrow)]) == 2
+    assert "outside its limits [-0.1, 0.5]" in capsys.readouterr().err
+    wide = tmp_path / "wide.yaml"
+    wide.write_text(text.replace("  model: panda\n",
+                                 "  model: panda\n  limits: {panda_joint4: [-3.1416, 0.0873]}\n")
+                    .replace("panda_joint4: -1.8", "panda_joint4: -0.04"))
+    problem = load_problem(wide)
+    i = problem.state_names.index("panda_joint4")
+    assert problem.goal[i] == -0.04
+    assert problem.system.kinematics.upper[i] == 0.0873
+    for bad, words in (("{panda_joint4: [1, -1]}", "lower < upper"),
+                       ("{nothing: [0, 1]}", "not a joint"),
+                       ("{panda_joint4: [0]}", "[lower, upper]")):
+        path = tmp_path / "bad.yaml"
+        path.write_text(text.replace("  model: panda\n", f"  model: panda\n  limits: {bad}\n"))
+        assert run(["check", str(path)]) == 2
+        err = capsys.readouterr().err
+        assert "robot.limits" in err and words in err and err.count("\n") == 1, err

@@ -213,3 +213,20 @@ def test_an_obstacle_without_frames_is_kept_from_every_sphere(tmp_path):
     centres, radii = _world_spheres(None, s.corrected.followed)
     true = (np.linalg.norm(centres - ball, axis=-1) - radii - 0.05).min()
     assert s.corrected.errors.min_clearance <= true + 1e-12  # measured densely: no more
+
+
+def test_a_problem_never_changes_the_shared_robot_model(tmp_path):
+    """example-robot-data's models are built once a process: a problem's spheres (frames)
+    and limits go into a copy, so a second problem sees the model as shipped."""
+    from motionsketch_cli import load_problem
+    from motionsketch_cli.backends.pinocchio import kinematics
+
+    shared = kinematics._named_model("panda")
+    frames, upper = shared.nframes, shared.upperPositionLimit.copy()
+    path = tmp_path / "p.yaml"
+    path.write_text(PANDA_AROUND.format(c=1, x=2.0, y=2.0, z=2.0).replace(
+        "  model: panda\n", "  model: panda\n  limits: {panda_joint1: [-0.5, 1.5]}\n"))
+    for _ in range(2):
+        assert len({f for o in load_problem(path).obstacles for f in o.frames}) == 59
+    assert shared.nframes == frames
+    np.testing.assert_array_equal(shared.upperPositionLimit, upper)

@@ -6,9 +6,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from motionsketch_cli.backends.base import Backend
+from motionsketch_cli.backends.pinocchio.describe import describe
 from motionsketch_cli.backends.pinocchio.dynamic import dynamics_model
 from motionsketch_cli.backends.pinocchio.kinematic import robot_model
-from motionsketch_cli.backends.pinocchio.spec import describe, robot_problem
+from motionsketch_cli.backends.pinocchio.spec import robot_problem
 
 if TYPE_CHECKING:
     from motionsketch_cli.model.base import Model

@@ -45,7 +45,7 @@ def load_model(name: str | None, urdf: Path | None) -> Any:
 
     if urdf is not None:
         return pin.buildModelFromUrdf(str(urdf))
-    return _named_model(name)
+    return pin.Model(_named_model(name))  # a copy: a problem adds frames, sets limits
 
 
 def model_from_xml(text: str) -> Any:
@@ -80,8 +80,7 @@ def model_from_xml(text: str) -> Any:
 def _named_model(name: str) -> Any:
     """An example-robot-data robot's kinematic model from its URDF alone (its loader's
     ``load`` also builds the collision and visual meshes: 0.8 s for the Panda, against
-    0.05 s), kept per process: a built model is never modified (locked joints make a new,
-    reduced one)."""
+    0.05 s), kept per process and never modified: :func:`load_model` hands out copies."""
     import example_robot_data as erd
     import example_robot_data.robots_loader as loaders
     import pinocchio as pin

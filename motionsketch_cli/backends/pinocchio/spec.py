@@ -66,7 +66,7 @@ else:
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "scene", "horizon")
-ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision",
+ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision", "limits",
               "self_collision", "self_margin", "srdf")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
@@ -154,6 +154,7 @@ def _load(fields: Fields, source: str
     if ("collision" in raw or raw.get("self_collision") is True or fields.data.get("obstacles")
             or fields.data.get("scene")):
         body = load_body(fields, raw, raw.get("model"), urdf_text, full)
+    _override_limits(fields, raw, full, name)
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
     for joint, value in locked_raw.items():
@@ -178,6 +179,26 @@ def _load(fields: Fields, source: str
         raise fields.error("robot", f"{len(kin.joint_names)} joints; at most "
                            f"{limits.MAX_STATES} states are supported (lock some)")
     return kin, name, urdf_text, locked, body
+
+
+def _override_limits(fields: Fields, raw: dict, full: Any, name: str) -> None:
+    """``robot.limits: {JOINT: [lower, upper]}``: position limits that replace the model's
+    (a URDF's, example-robot-data's) for the checks of the ends, the IK and the paths."""
+    given = fields.mapping(raw.get("limits"), "robot.limits", None)
+    for joint, bounds in given.items():
+        path = f"robot.limits.{joint}"
+        if not isinstance(joint, str) or not full.existJointName(joint):
+            raise fields.error(path, f"`{shorten(joint)}` is not a joint of `{name}`")
+        j = full.joints[full.getJointId(joint)]
+        if j.nq != 1:
+            raise fields.error(path, f"`{joint}` has {j.nq} coordinates; only a revolute or "
+                               "prismatic joint's limits can be given")
+        if not isinstance(bounds, list) or len(bounds) != 2:
+            raise fields.error(path, "expected [lower, upper]")
+        low, high = (fields.number(b, f"{path}[{i}]") for i, b in enumerate(bounds))
+        if not low < high:
+            raise fields.error(path, f"expected lower < upper, got [{low:g}, {high:g}]")
+        full.lowerPositionLimit[j.idx_q], full.upperPositionLimit[j.idx_q] = low, high
 
 
 def _checked_model(fields: Fields, raw: dict, rel: str, text: str) -> Any:
@@ -631,59 +652,3 @@ def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
         raise fields.error(at, f"the scene is in frame `{shorten(frame)}`, which moves with "
                            "the joints; give it in the world or in a frame fixed to it")
     return placed(item, p, R)
-
-
-def describe(problem: Problem) -> list[str]:
-    """What ``msketch check`` prints of a robot problem: the model, its joints and limits,
-    the tasks and their equations, and the goal's inverse kinematics."""
-    spec = problem.system
-    kin = spec.kinematics
-    lines = [f"\nrobot `{spec.model}`" + (" (URDF)" if spec.urdf else " (example-robot-data)")
-             + (f", locked: {', '.join(f'{j} = {v:g}' for j, v in spec.locked.items())}"
-                if spec.locked else ""), "joints (start, goal, limits):"]
-    if spec.dynamics:
-        lines = [lines[0] + f", with its dynamics over [0, {problem.horizon:g}]: the state is "
-                 "the joints and their velocities; xdot = f0 + F_d u with f0 = (v, aba(q, v, "
-                 "0)) and F_d = (0, M^-1 B) from Pinocchio (crba, aba and their derivatives); "
-                 "G = blockdiag(k I, M W M) (the mechanical form); inputs "
-                 + ", ".join(spec.input_names), "state (start -> goal):"]
-        for i, name in enumerate(problem.state_names):
-            lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}")
-        return lines
-    for i, name in enumerate(problem.state_names):
-        lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
-                     f"[{kin.lower[i]:g}, {kin.upper[i]:g}]")
-    if spec.equations:
-        lines.append(f"tasks on frames {', '.join(spec.frames)} ({len(spec.equations)} "
-                     "equations c(q) = 0, the holonomic constraints; F_c = dc/dq^T, dF_c and "
-                     "ddF_c exact from the frames' Jacobians through the joints' twists):")
-        for eq in spec.equations:
-            lines.append(f"  {eq.label}")
-    else:
-        lines.append("no tasks: a motion in joint space, with no holonomic constraint (F_c "
-                     "empty, m = 0; the controls are the joint velocities)")
-    if spec.body is not None:
-        links: dict[str, int] = {}
-        for sphere in spec.body.spheres:
-            links[sphere.link] = links.get(sphere.link, 0) + 1
-        lines.append(f"collision model: {spec.body.describe()}; obstacles without `frames` "
-                     "are kept from all of them")
-        lines.append("  " + ", ".join(f"{link} {k}" for link, k in links.items()))
-    if spec.self_pairs is not None:
-        lines += spec.self_pairs.describe()
-    poses = dict(spec.poses)
-    for end in ("start", "goal"):
-        if end in poses:
-            pose = poses[end]
-            at = ", ".join(f"{c:.6g}" for c in pose.position)
-            turn = ("" if pose.orientation is None else
-                    f", orientation [{', '.join(f'{c:.6g}' for c in pose.orientation)}]")
-            lines.append(
-                f"{end} by inverse kinematics: `{pose.frame}` at [{at}]{turn}, "
-                f"from the {pose.seed}: {pose.iterations} iterations, residual "
-                f"{pose.residual:.1e} (position {pose.position_error:.1e} m, orientation "
-                f"{pose.orientation_error:.1e} rad), within the joint limits")
-    if spec.ik_iterations and "goal" not in poses:
-        lines.append(f"goal by inverse kinematics: {spec.ik_iterations} iterations, residual "
-                     f"{spec.ik_residual:.1e}")
-    return lines
