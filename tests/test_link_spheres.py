@@ -230,3 +230,29 @@ def test_a_problem_never_changes_the_shared_robot_model(tmp_path):
         assert len({f for o in load_problem(path).obstacles for f in o.frames}) == 59
     assert shared.nframes == frames
     np.testing.assert_array_equal(shared.upperPositionLimit, upper)
+
+
+@pytest.mark.slow
+def test_a_robot_result_with_more_body_groups_than_problem_obstacles_reads_back(tmp_path,
+                                                                               capsys):
+    """A robot's obstacle kept from its spheres is stored as one group per sphere radius: a
+    scene of 25 objects is some 150 groups, which `report` reads (state-space obstacles stay
+    limited to 100), and the closest approach is reported."""
+    import h5py
+
+    from motionsketch_cli.cli.app import run
+    from motionsketch_cli.spec.limits import MAX_OBSTACLES
+
+    out = tmp_path / "r.h5"
+    problem = tmp_path / "p.yaml"
+    problem.write_text(PANDA_AROUND.format(c=1, x=2.0, y=2.0, z=2.0))
+    assert run(["solve", str(problem), "-q", "-o", str(out)]) == 0
+    with h5py.File(out, "r+") as f:
+        group = f["obstacles"]
+        template = dict(group["0"].attrs)
+        for i in range(len(group), MAX_OBSTACLES + 50):
+            group.create_group(str(i)).attrs.update(template)
+        assert len(group) > MAX_OBSTACLES
+    capsys.readouterr()
+    assert run(["report", str(out)]) == 0
+    assert "closest approach of the delivered path: panda_" in capsys.readouterr().out

@@ -81,6 +81,8 @@ def report_table(result: StoredResult) -> Group:
                 cells.append(cell(corrected, key))
             summary.add_row(label, *cells)
     notes = []
+    if result.worst_pair:
+        notes.append(_text(f"closest approach of the delivered path: {result.worst_pair}"))
     if corrected is not None:
         pure = result.errors.get("max_constraint_followed", 0.0)
         worse = corrected.get("max_constraint_followed", 0.0)

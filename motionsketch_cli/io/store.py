@@ -1,9 +1,7 @@
 """HDF5 results (h5py only): :func:`write_result` and :func:`read_result`.
 
-The layout is a contract read by users' scripts (keys are only ever added): :data:`LAYOUT`,
-one row per key, is its one description (the docs' table is generated from it, and the
-tests hold every written file to it).  Shapes use N grid points, n states, p controls, S
-stored curves of the flow and M Chebyshev nodes.
+The layout is a contract read by users' scripts (keys are only ever added): :data:`LAYOUT`
+(:mod:`io.layout`, kept importable from here), one row per key, is its one description.
 
 The file is built in memory, written under a temporary name beside the target
 and renamed only once complete, so a failed write never leaves a half-written
@@ -29,167 +27,14 @@ from motionsketch_cli.controls.table import ErrorTable
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import check_target, write_atomically
+from motionsketch_cli.io.layout import ERROR_KEYS, LAYOUT, SOLVER_TEXT, Entry
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.spec.limits import MAX_OBSTACLE_GROUPS, MAX_OBSTACLES, max_memory
 from motionsketch_cli.spec.obstacles import SHAPES, Obstacle
 from motionsketch_cli.version import __version__
 
-
-@dataclass(frozen=True)
-class Entry:
-    """One key of the result file: ``kind`` ``attr`` (an attribute of the root or of a
-    group), ``dataset`` (an array), ``scalar`` (a dataset of one number or text) or
-    ``group``; ``when`` the results that have it (``always`` for every one)."""
-
-    key: str
-    kind: str
-    shape: str
-    when: str
-    meaning: str
-
-
-#: The layout of a result file (``{J}``, ``{NAME}``: one entry per obstacle, per frame).
-LAYOUT: tuple[Entry, ...] = (
-    Entry("/.name", "attr", "", "always", "the problem's name"),
-    Entry("/.state", "attr", "[n]", "always", "the states' names"),
-    Entry("/.problem_yaml", "attr", "", "always", "the problem file's text"),
-    Entry("/.version", "attr", "", "always", "the motionsketch version that wrote it"),
-    Entry("/.status", "attr", "", "always", "the solve's status (finished, newton_failed, "
-          "...: msketch's exit code follows from it)"),
-    Entry("/.message", "attr", "", "always", "the solve's message, one line"),
-    Entry("/.source", "attr", "", "always", "the problem file's path"),
-    Entry("/.sweep_overrides", "attr", "", "a run of msketch sweep",
-          "the run's overrides (JSON)"),
-    Entry("/.sweep_problem_sha256", "attr", "", "a run of msketch sweep",
-          "the SHA-256 of the sweep's problem text"),
-    Entry("/.robot_model", "attr", "", "a robot", "the robot's model name"),
-    Entry("/.robot_urdf", "attr", "", "a robot from a URDF file", "the URDF's text"),
-    Entry("t", "dataset", "[N]", "always", "the grid in t, over [0, T] (T the horizon)"),
-    Entry("flow/s", "dataset", "[S]", "always", "flow times of the stored curves"),
-    Entry("flow/v", "dataset", "[S, N, n]", "always", "the curve along the flow (v[0] is "
-          "the sketch; a steady solve's warm-up)"),
-    Entry("path", "dataset", "[N, n]", "always", "the final curve: the plan"),
-    Entry("controls/u", "dataset", "[N, p]", "always", "the plan's controls (eq. 13); attr "
-          "names: the controls' names"),
-    Entry("followed/x", "dataset", "[N, n]", "always", "the path obtained by integrating "
-          "the controls from the start"),
-    Entry("errors/mean_abs", "dataset", "[n]", "always", "mean over t of |followed - "
-          "planned| (the paper's Table II); attr names: the states"),
-    *(Entry(f"errors/{key}", "scalar", "", when, meaning) for key, when, meaning in (
-        ("final_state_error", "always", "|x_followed(T) - goal|"),
-        ("max_admissibility", "always", "max_t |F_c^T v_t| / |v_t|, unit covectors"),
-        ("max_constraint", "always", "max |q(v)| over the plan"),
-        ("max_constraint_followed", "always", "max |q(x)| over the followed path"),
-        ("length", "always", "the plan's length in G (eq. 5)"),
-        ("energy", "always", "int |u|^2 dt of the controls"),
-        ("min_clearance", "always", "least clearance of the followed path to the obstacles "
-         "(+inf without obstacles)"),
-        ("min_clearance_planned", "always", "the same for the plan"),
-        ("max_limit_excess", "a robot", "how far the followed joints leave their limits "
-         "(0 within them)"),
-        ("max_limit_excess_planned", "a robot", "the same for the plan"),
-        ("integration_error", "a system with drift", "the followed path's estimated error "
-         "(RK4 on the controls' knots, extrapolated)"))),
-    *(Entry(f"{group}/{key}", "dataset", shape.replace("K", letter), when, meaning)
-      for group, letter, when in (("controls", "K", "always"),
-                                  ("corrected", "L", "solver.correct"))
-      for key, shape, meaning in (
-          ("knots_t", "[K]", "the times of the knots the controls were integrated from (the "
-           "grid, the landing grid, or the Chebyshev nodes; in [0, T] like t)"),
-          ("knots_u", "[K, p]", "the controls there; attr interpolation (cubic_spline or "
-           "chebyshev) and attr replay (how to rebuild u(t) so that integrating it from "
-           "the start gives the stored path and errors)"))),
-    Entry("corrected/u", "dataset", "[N, p]", "solver.correct", "the controls landed on "
-          "the goal; attr names"),
-    Entry("corrected/x", "dataset", "[N, n]", "solver.correct", "the path they produce"),
-    Entry("errors_corrected/*", "scalar", "", "solver.correct", "the error table of "
-          "corrected/ against the same plan (the keys of errors/, mean_abs with its attr)"),
-    *(Entry(f"{group}.worst_pair", "attr", "", "obstacles or self-collision", "where the "
-            f"{what} comes nearest to a collision: FRAME – obstacles/J, or LINK/sphereI – "
-            "LINK/sphereJ (a robot's self-collision)")
-      for group, what in (("errors", "followed path"), ("errors_corrected", "landed path"))),
-    Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
-    *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
-      for key, meaning in (
-          ("type", "circle, sphere, box, cylinder or capsule"),
-          ("coords", "the coordinates it lives in (a robot's: x, y, z of the world)"),
-          ("margin", "its inflation"),
-          ("center", "a circle's, sphere's or cylinder's centre"), ("radius", "its radius"),
-          ("lower", "a box's lower corner"), ("upper", "its upper corner (in its own axes)"),
-          ("orientation", "a turned box's or a cylinder's unit quaternion [qx, qy, qz, qw]"),
-          ("length", "a cylinder's length along its axis (its turned z)"),
-          ("a", "a capsule's segment's first end"), ("b", "its other end"),
-          ("frames", "a robot's: the frames kept from it"))),
-    *(Entry(f"solver/{key}", "scalar", "", when, meaning) for key, when, meaning in (
-        ("points", "always", "grid points in t"), ("s_max", "always", "the flow time asked"),
-        ("snapshots", "always", "curves stored"), ("rtol", "always", "the flow's rtol"),
-        ("atol", "always", "the flow's atol"), ("integrator", "always", "BDF or Radau"),
-        ("k", "always", "the penalty solved at"), ("form", "always", "the metric's form"),
-        ("status", "always", "the solve's status"), ("message", "always", "its message"),
-        ("wall_time_s", "always", "the solve's time (flow, Newton, landing)"),
-        ("compile_time_s", "always", "the model's build or load time; attr cached: from "
-         "the compile cache or not"),
-        ("method", "always", "flow, steady or auto"),
-        ("flow_status", "always", "the flow's (or the warm-up's) status"),
-        ("correct", "always", "whether the controls were landed"),
-        ("warm_s", "always", "the warm-up's flow time"), ("horizon", "always", "T: t runs "
-         "over [0, T]"), ("drift", "always", "whether the system has drift (the affine GHF)"),
-        ("warm_ds_max", "always", "the warm-up's longest step (0: uncapped)"),
-        ("warm_ds0", "always", "its first step"),
-        ("newton_test", "always", "residual or natural"),
-        ("landing", "always", "change or energy"),
-        ("landing_points", "always", "points landed on (0: the grid's)"),
-        ("tolerance", "always", "the delivered path's largest final-state error that "
-         "reaches the goal (above it: missed)"),
-        ("final_state_error", "always", "|x(T) - goal| of the delivered path (corrected/ "
-         "where the controls were landed, else controls/): what missed is judged by"),
-        ("geodesic_terms", "always", "native (compiled C) or numpy"),
-        ("steps", "always", "the flow's steps (the warm-up's)"),
-        ("nfev", "always", "right-hand sides"), ("njev", "always", "Jacobians"),
-        ("nlu", "always", "LU factorisations"),
-        ("flow_wall_time_s", "always", "the flow's (the warm-up's) time"),
-        ("newton_iterations", "methods steady and auto", "Newton iterations, all stages"),
-        ("newton_converged", "methods steady and auto", "whether Newton converged at k"),
-        ("newton_k_reached", "methods steady and auto", "the largest k Newton converged at"),
-        ("newton_message", "methods steady and auto", "Newton's message"),
-        ("newton_wall_time_s", "methods steady and auto", "Newton's and the continuation's "
-         "time"),
-        ("newton_stages", "methods steady and auto", "continuation stages"),
-        ("newton_residual", "methods steady and auto", "max |v_tt + Gamma(v_t, v_t)| at the "
-         "solution"),
-        ("warm_k", "methods steady and auto", "the warm-up's k"),
-        ("warm_steps", "methods steady and auto", "backward-Euler warm-up steps"),
-        ("correction_steps", "solver.correct", "the landing's Newton steps"),
-        ("correction_landed", "solver.correct", "whether it landed"),
-        ("correction_message", "solver.correct", "its message"),
-        ("correction_wall_time_s", "solver.correct", "its time"),
-        ("discretisation", "method steady", "chebyshev or differences"),
-        ("nodes", "a Chebyshev steady solve", "nodes of the plan"),
-        ("nodes_tried", "a Chebyshev steady solve", "node counts solved on"),
-        ("nodes_tail", "a Chebyshev steady solve", "its trailing Chebyshev coefficients, "
-         "relative"),
-        ("nodes_resolved", "a Chebyshev steady solve", "whether the tail is below the "
-         "tolerance"))),
-    *(Entry(f"frames/{{NAME}}/{which}", "dataset", "[N, 3]", "a robot with tasks",
-            f"a task frame's world position along the {what}")
-      for which, what in (("planned", "plan"), ("followed", "followed path"),
-                          ("corrected", "landed controls' path"))),
-    Entry("nodes/t", "dataset", "[M]", "a Chebyshev steady solve", "the plan's nodes"),
-    Entry("nodes/v", "dataset", "[M, n]", "a Chebyshev steady solve", "the plan there"),
-    Entry("nodes/coefficients", "dataset", "[M, n]", "a Chebyshev steady solve",
-          "its Chebyshev coefficients"),
-    Entry("nodes/u_corrected", "dataset", "[M, p]", "a Chebyshev steady solve, landed",
-          "the landed controls at the nodes"),
-)
-
-#: The ``solver/*`` keys that hold text; every other one holds a number or a flag.
-SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "flow_status",
-                         "newton_message", "correction_message", "discretisation",
-                         "nodes_tried", "newton_test", "landing", "geodesic_terms"})
-ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
-              "max_constraint_followed", "length", "energy", "min_clearance",
-              "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned",
-              "integration_error")
+__all__ = ["ERROR_KEYS", "LAYOUT", "SOLVER_TEXT", "Entry", "ResultWriter", "StoredResult",
+           "prepare_output", "read_result", "stored_control", "write_result"]
 
 
 def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> Path:
@@ -420,6 +265,9 @@ class StoredResult:
     corrected_x: np.ndarray | None = None
     mean_abs_corrected: np.ndarray | None = None
     errors_corrected: dict[str, float] | None = None
+    #: Where the delivered path comes closest to anything: the frame (or sphere) and the
+    #: obstacle, or the two spheres of a self-collision pair ("" without obstacles).
+    worst_pair: str = ""
 
 
 #: The most groups and datasets a result file may hold (a real one holds tens, a robot's a
@@ -579,12 +427,14 @@ class _Reader:
         group = self.f.get("obstacles")
         if not isinstance(group, h5py.Group):
             return ()
-        # a problem has at most as many (a robot's body: one per sphere radius); drawing
-        # each costs
-        most = MAX_OBSTACLE_GROUPS if workspace else MAX_OBSTACLES
-        if len(group) > most:
+        # a problem has at most as many (a robot's body: one per sphere radius, kept with
+        # `frames`); drawing each costs
+        most = MAX_OBSTACLE_GROUPS
+        if not workspace:
+            most = MAX_OBSTACLES + sum(1 for key in group if "frames" in group[key].attrs)
+        if len(group) > min(most, MAX_OBSTACLE_GROUPS):
             raise self.bad("obstacles", f"has {len(group)} obstacles, more than a problem "
-                           f"may have ({most})")
+                           f"may have ({min(most, MAX_OBSTACLE_GROUPS)})")
         out = []
         for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
             if not isinstance(group[key], h5py.Group):
@@ -675,7 +525,10 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 corrected = {"corrected_u": r.array("corrected/u", (N, u.shape[1])),
                              "corrected_x": r.array("corrected/x", (N, n)),
                              "mean_abs_corrected": mean_c, "errors_corrected": errors_c}
+            delivered = f["errors_corrected" if "corrected" in f else "errors"]
+            worst = r.text(delivered, "worst_pair", "")[:200]
             return StoredResult(
+                worst_pair=worst,
                 path=source, name=r.text(f, "name"), state=state,
                 version=r.text(f, "version"), status=r.text(f, "status", "unknown"),
                 message=r.text(f, "message", ""), problem_yaml=r.text(f, "problem_yaml"),
