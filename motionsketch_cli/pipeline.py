@@ -135,16 +135,15 @@ def solve(
     solution = Solution(problem=problem, model=model, settings=settings, flow=flow,
                         controls=None, system=system, steady=steady, spectral=spectral,
                         terms="numpy" if lagrangian.native is None else "native")
-    verify_mass(model, problem, solution.path, t, "plan")  # checked on the sketch already
+    plan = solution.path  # (a Chebyshev plan's polynomial evaluated on t: once)
+    verify_mass(model, problem, plan, t, "plan")  # checked on the sketch already
     exact = spectral.on if spectral is not None and steady.converged else None
-    controls = controls_for(system, model, solution.path, t, k=settings.k,
+    controls = controls_for(system, model, plan, t, k=settings.k,
                             obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return replace(solution, controls=controls)
     correction, control, u = _land(system, model, spectral if exact else None, t,
-                                   controls.u, solution.path, settings.landing,
-                                   settings.landing_points)
-    plan = solution.path
+                                   controls.u, plan, settings.landing, settings.landing_points)
     # the error table of the landed controls comes from the tight integration, not the grid's
     followed, message, error = follow_controls(system, model, t, control, plan[0])
     corrected = controls_of(system, model, plan, t, u, followed, message,

@@ -94,18 +94,23 @@ class Solution:
                        missed=not self.final_state_error <= self.settings.tolerance)
 
     @property
+    def delivered(self) -> Controls | None:
+        """The controls the robot is given: the landed ones, else the GHF controls (None
+        before the controls are integrated)."""
+        return self.corrected or self.controls
+
+    @property
     def clearance(self) -> float:
-        """The least clearance to the obstacles of the delivered path: the followed one of
-        the landed controls, else of the GHF controls (+inf without obstacles, or before the
-        controls are integrated)."""
-        delivered = self.corrected or self.controls
+        """The least clearance to the obstacles of the :attr:`delivered` path (+inf without
+        obstacles, or before the controls are integrated)."""
+        delivered = self.delivered
         return float(delivered.errors.min_clearance) if delivered is not None else np.inf
 
     @property
     def final_state_error(self) -> float:
-        """|x(T) - goal| of the delivered path (see :attr:`clearance`); +inf before the
-        controls are integrated, or where their path is not finite."""
-        delivered = self.corrected or self.controls
+        """|x(T) - goal| of the :attr:`delivered` path; +inf before the controls are
+        integrated, or where their path is not finite."""
+        delivered = self.delivered
         error = np.inf if delivered is None else float(delivered.errors.final_state_error)
         return error if np.isfinite(error) else np.inf
 

@@ -22,6 +22,7 @@ file and the field.
 from __future__ import annotations
 
 import json
+import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,8 +50,6 @@ class Request:
 
 
 def _number(value: Any, where: str, field: str, lines: dict[str, int]) -> float:
-    import math
-
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
             value):
         raise ProblemValueError(f"expected a finite number, got `{shorten(value)}`",
@@ -68,8 +67,8 @@ def read_request(path: Path) -> Request:
     def fail(field: str, message: str) -> ProblemValueError:
         return ProblemValueError(message, source=where, field=field, line=lines.get(field))
 
-    state = (data.get("start_state") or {}).get("joint_state") if isinstance(
-        data.get("start_state"), dict) else None
+    start_state = data.get("start_state")
+    state = start_state.get("joint_state") if isinstance(start_state, dict) else None
     if not isinstance(state, dict):
         raise fail("start_state", "expected `start_state: {joint_state: {name: [...], "
                    "position: [...]}}`")
@@ -145,18 +144,23 @@ def problem_text(name: str, request: Request, robot_line: str, scene: str,
             notes.append(f"# {joint}: {value!r} in the request, outside its limits "
                          f"[{low!r}, {high!r}]: held at {kept!r}")
         locked[joint] = kept
-    mapping = ", ".join
     lines = [f"# imported by msketch import moveit: {scalar(name)}", *notes,
              f"name: {scalar(name)}", "robot:", robot_line]
     if locked:
-        lines.append(f"  locked: {{{mapping(f'{scalar(j)}: {v!r}' for j, v in locked.items())}}}")
+        lines.append(f"  locked: {_flow(locked)}")
     lines += [
-        f"start: {{{mapping(f'{scalar(j)}: {request.start[j]!r}' for j in request.goal)}}}",
-        f"goal: {{{mapping(f'{scalar(j)}: {v!r}' for j, v in request.goal.items())}}}",
+        f"start: {_flow({j: request.start[j] for j in request.goal})}",
+        f"goal: {_flow(request.goal)}",
         f"scene: {scalar(scene)}",
         "solver: {method: steady}",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _flow(values: dict[str, float]) -> str:
+    """A YAML flow mapping of joint values, names as JSON strings (valid YAML whatever a
+    joint is called)."""
+    return "{" + ", ".join(f"{json.dumps(j)}: {v!r}" for j, v in values.items()) + "}"
 
 
 def import_moveit(request_path: Path, scene_path: Path, output: Path,

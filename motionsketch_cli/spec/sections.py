@@ -337,14 +337,25 @@ def obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
     return located_obstacles(fields, names, params)[0]
 
 
-def located_obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
-                      ) -> tuple[tuple[Obstacle, ...], Places]:
-    """:func:`obstacles` and where each was given (:data:`Places`)."""
+def listed_obstacles(fields: Fields) -> tuple[list[tuple[Fields, str, Any]], Any]:
+    """The items of ``obstacles`` and of the ``scene`` file (:mod:`spec.scene`), each with
+    the file's fields and its path there, at most :data:`limits.MAX_OBSTACLES` of them; and
+    the scene (None without one).  Every backend reads its obstacles from these."""
     raw = fields.data.get("obstacles") or []
     if not isinstance(raw, list):
         raise fields.error("obstacles", "expected a list of obstacles")
     listed = [(fields, f"obstacles[{j}]", item) for j, item in enumerate(raw)]
     scene = read_scene(fields)
+    if scene is not None:
+        listed += [(scene.fields, path, item) for path, item in scene.items]
+    too_many(fields, listed)
+    return listed, scene
+
+
+def located_obstacles(fields: Fields, names: Sequence[str], params: Mapping[str, Any]
+                      ) -> tuple[tuple[Obstacle, ...], Places]:
+    """:func:`obstacles` and where each was given (:data:`Places`)."""
+    listed, scene = listed_obstacles(fields)
     if scene is not None:
         if scene.moveit:
             raise fields.error("scene", "a MoveIt scene is in the world's x, y, z: only a "
@@ -352,8 +363,6 @@ def located_obstacles(fields: Fields, names: Sequence[str], params: Mapping[str,
         if scene.frames is not None:
             raise scene.frames_at[0].error(scene.frames_at[1], "`frames` are a robot "
                                            "problem's; this one's obstacles have `coords`")
-        listed += [(scene.fields, path, item) for path, item in scene.items]
-    too_many(fields, listed)
     out = tuple(_obstacle(own, item, path, list(names), params) for own, path, item in listed)
     return out, [(own, path) for own, path, _ in listed]
 

@@ -34,7 +34,6 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import lagrangian as lagrangians
-from motionsketch_cli import load_problem
 from motionsketch_cli.discretise.chebyshev import ChebyshevGrid, differentiation
 from motionsketch_cli.discretise.residual import CovariantSystem
 from motionsketch_cli.lagrangian import (
@@ -45,10 +44,9 @@ from motionsketch_cli.lagrangian import (
     lagrangian_for,
     residual,
 )
-from motionsketch_cli.spec.settings import NativeOptions, native_options
+from motionsketch_cli.spec.settings import native_options
 
-from ..conftest import PROBLEMS
-from ..helpers import build, perturbed
+from ..helpers import perturbed
 
 
 def energy(lagrangian, x, p, k):
@@ -109,20 +107,6 @@ def action(lagrangian):
 def _classes() -> set[type]:
     return {c for c in vars(lagrangians).values() if inspect.isclass(c)
             and issubclass(c, Lagrangian) and not inspect.isabstract(c)}
-
-
-@pytest.fixture(scope="module")
-def loaded():
-    cache: dict = {}
-
-    def get(name: str, native: bool):
-        if (name, native) not in cache:
-            problem = load_problem(PROBLEMS / f"{name}.yaml")
-            options = None if native else NativeOptions(enabled=False)
-            cache[name, native] = problem, build(problem, native=options)
-        return cache[name, native]
-
-    return get
 
 
 def lagrangian_of(loaded, case: str) -> tuple:

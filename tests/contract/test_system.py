@@ -28,12 +28,8 @@ import inspect
 import numpy as np
 import pytest
 
-from motionsketch_cli import load_problem, systems
-from motionsketch_cli.spec.settings import NativeOptions
+from motionsketch_cli import systems
 from motionsketch_cli.systems import ControlSystem, control_system
-
-from ..conftest import PROBLEMS
-from ..helpers import build
 
 #: (problem, horizon: None for the file's, native code on) and what it exercises.
 CASES = {
@@ -69,21 +65,6 @@ def _reached(system: ControlSystem) -> set[type]:
     out = {type(system)}
     inner = getattr(system, "system", None)
     return out | (_reached(inner) if isinstance(inner, ControlSystem) else set())
-
-
-@pytest.fixture(scope="module")
-def loaded():
-    """Problems and models of the cases, each loaded and compiled once for the module."""
-    cache: dict = {}
-
-    def get(name: str, native: bool):
-        if (name, native) not in cache:
-            problem = load_problem(PROBLEMS / f"{name}.yaml")
-            options = None if native else NativeOptions(enabled=False)
-            cache[name, native] = problem, build(problem, native=options)
-        return cache[name, native]
-
-    return get
 
 
 def case_of(loaded, case: str) -> tuple:

@@ -54,7 +54,7 @@ from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits, sections
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle
 from motionsketch_cli.spec.problem import DRIFT_FORM, Problem
-from motionsketch_cli.spec.scene import WORLD_FRAMES, placed, read_scene
+from motionsketch_cli.spec.scene import WORLD_FRAMES, placed
 from motionsketch_cli.spec.sections import METRIC_KEYS, numbers
 from motionsketch_cli.spec.solver import defaults, parse_solver
 from motionsketch_cli.spec.yaml import Fields
@@ -507,20 +507,13 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
     coordinates, each kept from its ``frames`` (a scene's obstacles: from the scene's
     ``frames`` where they name none), or without frames from the robot's ``body`` (its
     collision spheres, :mod:`collision`), and where each was given."""
-    raw = fields.data.get("obstacles") or []
-    if not isinstance(raw, list):
-        raise fields.error("obstacles", "expected a list of obstacles")
-    listed = [(fields, f"obstacles[{j}]", item) for j, item in enumerate(raw)]
-    scene = read_scene(fields)
-    if scene is not None:
-        if scene.frames is not None:
-            for i, frame in enumerate(scene.frames):
-                if not kin.has_frame(frame):
-                    own, at = scene.frames_at
-                    raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of "
-                                    "the robot")
-        listed += [(scene.fields, path, item) for path, item in scene.items]
-    sections.too_many(fields, listed)
+    listed, scene = sections.listed_obstacles(fields)
+    if scene is not None and scene.frames is not None:
+        for i, frame in enumerate(scene.frames):
+            if not kin.has_frame(frame):
+                own, at = scene.frames_at
+                raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of the "
+                                "robot")
     out, places = [], []
     for own, path, item in listed:
         kept = _frame_obstacle(own, path, item, kin, start, scene, body)
