@@ -91,7 +91,8 @@ class Solution:
                        self.spectral is None or self.spectral.resolved
                        or not self.spectral.adaptive,
                        collides=self.clearance < 0,
-                       missed=not self.final_state_error <= self.settings.tolerance)
+                       missed=not self.final_state_error <= self.settings.tolerance,
+                       out_of_limits=self.limit_excess > self.settings.tolerance)
 
     @property
     def delivered(self) -> Controls | None:
@@ -105,6 +106,14 @@ class Solution:
         obstacles, or before the controls are integrated)."""
         delivered = self.delivered
         return float(delivered.errors.min_clearance) if delivered is not None else np.inf
+
+    @property
+    def limit_excess(self) -> float:
+        """How far the :attr:`delivered` path leaves the states' limits (0 within them, or
+        for a model without limits, or before the controls are integrated)."""
+        delivered = self.delivered
+        excess = None if delivered is None else delivered.errors.max_limit_excess
+        return 0.0 if excess is None or not np.isfinite(excess) else float(excess)
 
     @property
     def final_state_error(self) -> float:
@@ -121,6 +130,9 @@ class Solution:
         if self.clearance < 0:
             text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "
                      "obstacle (min_clearance < 0)")
+        elif self.limit_excess > self.settings.tolerance:
+            text += (f"; the {which} controls drive the path {self.limit_excess:.3g} beyond a "
+                     f"joint's limits (tolerance {self.settings.tolerance:.3g})")
         elif not self.final_state_error <= self.settings.tolerance and self.controls is not None:
             text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
                      f"goal, beyond the tolerance {self.settings.tolerance:.3g} "

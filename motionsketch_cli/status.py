@@ -22,6 +22,8 @@ How a solve's status follows from its stages (:func:`combine`)::
                                                                 failed)
     auto    finished               interrupted                  interrupted
     (any)   finished, but the delivered path enters an obstacle  collides
+    (any)   finished, but the delivered path leaves a joint's     out_of_limits
+            limits by more than ``solver.tolerance``
     (any)   finished, but the delivered path ends farther from   missed
             the goal than ``solver.tolerance``
 
@@ -53,6 +55,7 @@ class Status(str, Enum):
     UNDER_RESOLVED = "under_resolved"
     COLLIDES = "collides"
     MISSED = "missed"
+    OUT_OF_LIMITS = "out_of_limits"
     INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
@@ -84,21 +87,28 @@ MEANINGS = {
                      "an obstacle (min_clearance < 0): no safe plan",
     Status.MISSED: "the solve finished, but the path its controls drive ends farther from "
                    "the goal than solver.tolerance: no plan that reaches it",
+    Status.OUT_OF_LIMITS: "the solve finished, but the path its controls drive leaves a "
+                          "state's limits (a robot's joint limits) by more than "
+                          "solver.tolerance: no plan within them",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
 }
 
 
 def combine(method: str, flow: Status, newton: Status | None,
-            resolved: bool = True, collides: bool = False, missed: bool = False) -> Status:
+            resolved: bool = True, collides: bool = False, missed: bool = False,
+            out_of_limits: bool = False) -> Status:
     """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
     solve's statuses, whether a Chebyshev plan is ``resolved``, whether the delivered
-    path ``collides`` with an obstacle and whether it ``missed`` the goal: the table of the
-    module docstring (an obstacle entered first: it is the graver)."""
+    path ``collides`` with an obstacle, leaves its limits (``out_of_limits``) and whether it
+    ``missed`` the goal: the table of the module docstring (an obstacle entered first: it
+    is the graver, then the limits)."""
     status = _combine(method, flow, newton, resolved)
     if status is not Status.FINISHED:
         return status
     if collides:
         return Status.COLLIDES
+    if out_of_limits:
+        return Status.OUT_OF_LIMITS
     return Status.MISSED if missed else status
 
 

@@ -36,7 +36,7 @@ class PinocchioBackend(Backend):
         if spec.dynamics:  # the state is (q, v): the dynamics' model
             return dynamics_model(spec, problem.state_names)
         return robot_model(spec, problem.state_names, problem.obstacles, problem.barrier,
-                           native)
+                           native, (problem.start, problem.goal))
 
     def describe(self, problem: Problem, model: Model) -> list[str]:
         return describe(problem)

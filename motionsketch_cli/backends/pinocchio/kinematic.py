@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
 from motionsketch_cli.backends.pinocchio.spec import RobotSpec
@@ -64,6 +65,8 @@ class RobotModel(Model):
     self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
     #: x -> (least self-clearance, worst pair) (the Model's optional capability).
     self_clearance: Callable | None = field(default=None, repr=False, compare=False)
+    #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
+    limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
 
     # ---- the Model contract -----------------------------------------------------------
     def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
@@ -113,15 +116,23 @@ class RobotModel(Model):
     def _numpy_barrier(self) -> Callable | None:
         c, power = self.barrier_parameters
         return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs)
-                if self.has_barrier else None)
+                if self.has_barrier and (self.obstacles or self.self_pairs is not None)
+                else None)
 
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(beta, dbeta, ddbeta): in C at (points, joints) arrays where the model has it,
-        else :func:`barrier`'s numpy."""
+        """(beta, dbeta, ddbeta): the obstacles' and the self pairs' in C at (points,
+        joints) arrays where the model has it, else :func:`barrier`'s numpy; the joint
+        limits' terms added (:mod:`joint_limits`)."""
+        x = np.asarray(x, dtype=float)
         code = self.native_code if np.ndim(x) == 2 else None
         if code is not None and code.has_barrier:
-            return code.barrier(x)
-        return self._numpy_barrier(x)
+            terms = code.barrier(x)
+        elif self._numpy_barrier is not None:
+            terms = self._numpy_barrier(x)
+        else:
+            n = x.shape[-1]
+            terms = (np.ones(x.shape[:-1]), np.zeros(x.shape), np.zeros(x.shape + (n,)))
+        return terms if self.limit_barrier is None else self.limit_barrier.add(terms, x)
 
     def metric(self, x: np.ndarray, k: float, order: int = 0
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
@@ -164,16 +175,23 @@ class RobotModel(Model):
 
 def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
                 obstacles: tuple[FrameObstacle, ...], barrier_parameters: tuple[float, float],
-                native: Any = None) -> RobotModel:
+                native: Any = None, ends: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> RobotModel:
     """The :class:`RobotModel` of a robot problem (:mod:`spec`); its self-collision pairs
-    (``spec.self_pairs``) enter the barrier and the clearance."""
+    (``spec.self_pairs``) enter the barrier and the clearance, and so do its joint limits
+    (:func:`joint_limits.limit_barrier`, zones from the ``ends`` (start, goal))."""
     begin = time.perf_counter()
     c, _ = barrier_parameters
     pairs = spec.self_pairs if spec.self_pairs is not None and len(spec.self_pairs) else None
+    kin = spec.kinematics
+    limits = None
+    if ends is not None and spec.enforce_limits:
+        limits = limit_barrier(kin.lower, kin.upper, ends[0], ends[1], c) or None
     return RobotModel(
         state_names=state_names, n=len(state_names), m=len(spec.equations),
-        n_holonomic=len(spec.equations),
-        has_barrier=(bool(obstacles) or pairs is not None) and c > 0, self_pairs=pairs,
+        n_holonomic=len(spec.equations), limit_barrier=limits,
+        has_barrier=(bool(obstacles) or pairs is not None or limits is not None) and c > 0,
+        self_pairs=pairs,
         self_clearance=None if pairs is None else functools.partial(pairs.clearance,
                                                                     spec.kinematics),
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,

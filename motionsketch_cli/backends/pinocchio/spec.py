@@ -103,6 +103,8 @@ class RobotSpec:
     body: Body | None = field(default=None, repr=False, compare=False)
     #: The sphere pairs kept apart (:class:`selfcollision.SelfPairs`), or None.
     self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
+    #: Whether the joints' position limits enter the barrier (:mod:`joint_limits`).
+    enforce_limits: bool = True
 
 
 @dataclass(frozen=True)
