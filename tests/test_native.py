@@ -363,13 +363,14 @@ def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
 
 
 @needs_compiler
-@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot"])
+@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot", "checker"])
 def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
     """Every library the package builds -- its C files with a generated table where it takes
     one (the shipped arm's metric, the rail's covectors) -- compiles with every warning an
     error: no unused variable, no implicit declaration, no sign mix-up slips through."""
     import subprocess
 
+    from motionsketch_cli.backends.pinocchio.checker import checker_source
     from motionsketch_cli.backends.pinocchio.native import robot_source
     from motionsketch_cli.native.terms import METRIC, PROJECTOR
 
@@ -386,6 +387,7 @@ def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
                                                                "native_covectors") + "\n"
         + native.source(*PROJECTOR),
         "robot": robot_source,
+        "checker": checker_source,
     }[library]()
     c_file = tmp_path / f"{library}.c"
     c_file.write_text(code)
