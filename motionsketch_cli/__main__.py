@@ -22,7 +22,8 @@ def main(argv: list[str] | None = None) -> int:
     of every command that loaded sympy, scipy or Dask (measured: the exit of a process that
     imported the solver and Dask and compiled a problem, 0.45 s -> 0.06 s).  What the command
     wrote is closed by then; only the finalizers of objects in unreachable cycles are skipped,
-    as at any exit the operating system reclaims the memory.
+    as at any exit the operating system reclaims the memory.  Not after a planner's sketch:
+    OMPL's bindings (nanobind) print each of their objects left at exit as a leak.
     """
     interrupts.install()
     try:
@@ -45,7 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"msketch: interrupted ({interrupts.name()}); nothing was written\n")
         code = interrupts.exit_code()
     interrupts.forget()
-    if argv is None:
+    if argv is None and "ompl" not in sys.modules:
+        # (OMPL's bindings report every object of theirs left at exit as a leak, dozens of
+        # lines: a command that planned lets the collector free them)
         gc.freeze()
     return code
 

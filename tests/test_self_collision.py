@@ -170,10 +170,22 @@ def test_an_end_in_self_collision_is_refused_with_the_pair(end):
 
 def test_a_sketch_through_self_collision_is_refused():
     with pytest.raises(ProblemError) as caught:
-        panda(A, B)  # the straight line
+        panda(A, B, extra="sketch: {planner: none}\n")  # the straight line, as it is
     text = str(caught.value)
     assert "`sketch` is in self-collision at t = " in text
     assert "panda_link0/sphere0 – panda_link5/sphere1 overlap" in text  # first met
+
+
+def test_with_a_planner_the_sketch_goes_around_the_self_collision():
+    from motionsketch_cli.backends.pinocchio import planner
+
+    if not planner.available():
+        pytest.skip("OMPL is not installed (the planners extra)")
+    problem = panda(A, B)  # `planner: auto`, the default where pairs are checked
+    assert problem.system.plan is not None
+    pairs = problem.system.self_pairs
+    gap, _ = pairs.clearance(problem.system.kinematics, problem.sketch(np.linspace(0, 1, 2001)))
+    assert gap.min() > 0
 
 
 def test_self_collision_is_off_where_the_body_is_not_in_use():

@@ -83,6 +83,9 @@ LAYOUT: tuple[Entry, ...] = (
             f"{what} comes nearest to a collision: FRAME – obstacles/J, or LINK/sphereI – "
             "LINK/sphereJ (a robot's self-collision)")
       for group, what in (("errors", "followed path"), ("errors_corrected", "landed path"))),
+    Entry("sketch/waypoints", "dataset", "[K, n]", "a planner's sketch",
+          "the waypoints of the sketch (v at s = 0 runs along their polygon at a uniform "
+          "joint-space speed): a sampling planner's path, shortened, its corners cut"),
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (

@@ -204,6 +204,9 @@ class ResultWriter:
                 for name, xyz in workspace(x).items():
                     f.create_dataset(f"frames/{name}/{which}", data=xyz)
         f.attrs.update(model.result_attributes())
+        waypoints = problem.sketch.waypoints
+        if waypoints is not None:  # a planner's sketch
+            f.create_dataset("sketch/waypoints", data=waypoints)
         group = f.create_group("obstacles")
         for j, o in enumerate(problem.obstacles):
             group.create_group(str(j)).attrs.update(o.to_dict())

@@ -187,12 +187,14 @@ def point(
 def sketch_expressions(
     fields: Fields, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
     start: np.ndarray, goal: np.ndarray, horizon: float = 1.0,
-    default: tuple[sp.Expr, ...] | None = None,
+    default: tuple[sp.Expr, ...] | None = None, extra_keys: tuple[str, ...] = (),
 ) -> tuple[sp.Expr, ...]:
     """The sketch in t in [0, 1] (the horizon's fraction) from the file's, in t in [0, T];
-    coordinates it leaves out follow ``default`` (in [0, 1]), else the straight line."""
+    coordinates it leaves out follow ``default`` (in [0, 1]), else the straight line
+    (``extra_keys``: a backend's own keys of the section, read by it)."""
     names = [s.name for s in state]
-    raw = fields.mapping(fields.data.get("sketch"), "sketch", tuple(names) + SKETCH_KEYS)
+    raw = fields.mapping(fields.data.get("sketch"), "sketch",
+                         tuple(names) + SKETCH_KEYS + extra_keys)
     t = sp.Symbol("t", real=True)
     eps = fields.number(raw["perturb"], "sketch.perturb") if "perturb" in raw else 0.0
     if abs(eps) > limits.MAX_STATE_VALUE:
@@ -238,9 +240,11 @@ def numbers(fields: Fields, raw: Any, path: str, size: int,
     return out
 
 
-def barrier_parameters(fields: Fields, metric: dict) -> tuple[float, float]:
-    """``metric.barrier``: (c, p) of the obstacles' barrier b = c / g^p."""
-    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS)
+def barrier_parameters(fields: Fields, metric: dict, extra_keys: tuple[str, ...] = ()
+                       ) -> tuple[float, float]:
+    """``metric.barrier``: (c, p) of the obstacles' barrier b = c / g^p (``extra_keys``: a
+    backend's own keys of the section, read by it)."""
+    barrier = fields.mapping(metric.get("barrier"), "metric.barrier", BARRIER_KEYS + extra_keys)
     c = fields.number(barrier.get("c", BARRIER_C), "metric.barrier.c")
     p = fields.number(barrier.get("p", BARRIER_P), "metric.barrier.p", positive=True)
     if c < 0:

@@ -43,6 +43,14 @@ def describe(problem: Problem) -> list[str]:
         lines.append("  " + ", ".join(f"{link} {k}" for link, k in links.items()))
     if spec.self_pairs is not None:
         lines += spec.self_pairs.describe()
+    if spec.barrier_form != "superellipse":
+        lines.append("barrier: the world shapes by their exact distance (metric.barrier.form: "
+                     "distance)")
+    if spec.plan is not None:
+        plan = spec.plan
+        lines.append(f"sketch: {plan.planner}'s collision-free path ({plan.raw_count} "
+                     f"waypoints, shortened and its corners cut to {len(plan.waypoints)}, "
+                     f"{plan.seconds:.3g} s), at a uniform joint-space speed")
     poses = dict(spec.poses)
     for end in ("start", "goal"):
         if end in poses:

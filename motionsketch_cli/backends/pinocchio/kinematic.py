@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
@@ -57,6 +58,8 @@ class RobotModel(Model):
     frame_names: tuple[str, ...] = ()
     obstacles: tuple[FrameObstacle, ...] = field(default=(), repr=False, compare=False)
     barrier_parameters: tuple[float, float] = (0.0, 0.0)  # (c, power) of metric.barrier
+    #: The world shapes' barrier function: ``superellipse`` or ``distance`` (:mod:`spec.distance`).
+    barrier_form: str = "superellipse"
     robot_name: str = ""
     robot_urdf: str | None = field(default=None, repr=False)
     #: Whether its C code may be built, and where (None: never).
@@ -115,7 +118,8 @@ class RobotModel(Model):
     @functools.cached_property
     def _numpy_barrier(self) -> Callable | None:
         c, power = self.barrier_parameters
-        return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs)
+        return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs,
+                        self.barrier_form)
                 if self.has_barrier and (self.obstacles or self.self_pairs is not None)
                 else None)
 
@@ -125,7 +129,7 @@ class RobotModel(Model):
         limits' terms added (:mod:`joint_limits`)."""
         x = np.asarray(x, dtype=float)
         code = self.native_code if np.ndim(x) == 2 else None
-        if code is not None and code.has_barrier:
+        if code is not None and code.has_barrier and self.barrier_form == "superellipse":
             terms = code.barrier(x)
         elif self._numpy_barrier is not None:
             terms = self._numpy_barrier(x)
@@ -195,12 +199,13 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         self_clearance=None if pairs is None else functools.partial(pairs.clearance,
                                                                     spec.kinematics),
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
-        obstacles=obstacles, barrier_parameters=barrier_parameters, robot_name=spec.model,
+        obstacles=obstacles, barrier_parameters=barrier_parameters,
+        barrier_form=spec.barrier_form, robot_name=spec.model,
         robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
 
 
 def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,
-            pairs: SelfPairs | None = None
+            pairs: SelfPairs | None = None, form: str = "superellipse"
             ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n), over all n joints: the
     conformal factor beta(q) = 1 + sum c / g(p_f(q))^p over obstacles and frames, g the
@@ -211,8 +216,12 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
         d^2 g / dq_a dq_b = J_v,a^T (hess g) J_v,b + grad g . H_v[:, a, b].
 
     With ``pairs`` (:class:`selfcollision.SelfPairs`) the self-collision pairs add theirs
-    (:func:`selfcollision.pair_barrier`), from the same evaluation of the frames.
+    (:func:`selfcollision.pair_barrier`), from the same evaluation of the frames.  With
+    ``form`` ``distance`` g is the exact-distance barrier function, all shapes and frames
+    at once (:func:`distance_barrier.distance_barrier`).
     """
+    if form == "distance":
+        return distance_barrier(obstacles, c, power, kinematics, pairs)
     pairs = pairs if pairs is not None and len(pairs) else None
     frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))
@@ -245,3 +254,4 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
         return (b.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n)))
 
     return beta
+

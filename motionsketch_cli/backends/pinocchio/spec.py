@@ -48,10 +48,12 @@ import numpy as np
 from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf
 from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles, load_body
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
+from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits, sections
+from motionsketch_cli.spec.distance import FORMS
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle
 from motionsketch_cli.spec.problem import DRIFT_FORM, Problem
 from motionsketch_cli.spec.scene import WORLD_FRAMES, placed
@@ -105,6 +107,10 @@ class RobotSpec:
     self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
     #: Whether the joints' position limits enter the barrier (:mod:`joint_limits`).
     enforce_limits: bool = True
+    #: The planner's path the sketch follows (:class:`planner.Plan`), or None.
+    plan: Any = field(default=None, repr=False, compare=False)
+    #: The world shapes' barrier function (``metric.barrier.form``, :mod:`spec.distance`).
+    barrier_form: str = "superellipse"
 
 
 @dataclass(frozen=True)
@@ -435,20 +441,25 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     if metric.get("form", "projector") != "projector":
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
-    barrier = sections.barrier_parameters(fields, metric)
-    obstacles, places = _obstacles(fields, kin, start, body)
+    barrier = sections.barrier_parameters(fields, metric, ("form",))
+    form = (metric.get("barrier") or {}).get("form", "superellipse")
+    if form not in FORMS:
+        raise fields.error("metric.barrier.form", f"expected one of {', '.join(FORMS)}, got "
+                           f"`{shorten(form)}`")
+    obstacles, places, scene = _obstacles(fields, kin, start, body)
     sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
-    pairs = _self_collision(fields, kin, body, obstacles)
+    pairs = _self_collision(fields, kin, body, obstacles,
+                            scene.allowed if scene is not None else frozenset())
     for key, point in (("start", start), ("goal", goal)):
         _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
+    solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
+    sketch, plan = robot_sketch(fields, state, names, start, goal, solver.points, obstacles,
+                                pairs, kin, form)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
-                     body=body, self_pairs=pairs)
-    solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
-    expressions = sections.sketch_expressions(fields, state, {}, start, goal)
-    sketch = sections.sketch(fields, names, expressions, solver.points)
+                     body=body, self_pairs=pairs, plan=plan, barrier_form=form)
     sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
     if pairs is not None:
         t = np.linspace(0.0, 1.0, max(solver.points, 1001))
@@ -504,11 +515,11 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
 
 def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
                body: Body | None = None
-               ) -> tuple[tuple[FrameObstacle, ...], sections.Places]:
+               ) -> tuple[tuple[FrameObstacle, ...], sections.Places, Any]:
     """``obstacles`` and those of ``scene`` (:mod:`spec.scene`): shapes in world
     coordinates, each kept from its ``frames`` (a scene's obstacles: from the scene's
     ``frames`` where they name none), or without frames from the robot's ``body`` (its
-    collision spheres, :mod:`collision`), and where each was given."""
+    collision spheres, :mod:`collision`), where each was given, and the scene (or None)."""
     listed, scene = sections.listed_obstacles(fields)
     if scene is not None and scene.frames is not None:
         for i, frame in enumerate(scene.frames):
@@ -521,7 +532,7 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
         kept = _frame_obstacle(own, path, item, kin, start, scene, body)
         out += kept
         places += [(own, path)] * len(kept)
-    return tuple(out), places
+    return tuple(out), places, scene
 
 
 def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinematics,
@@ -571,11 +582,13 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
 
 
 def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | None,
-                    obstacles: tuple[FrameObstacle, ...]) -> SelfPairs | None:
+                    obstacles: tuple[FrameObstacle, ...],
+                    allowed: frozenset[frozenset[str]] = frozenset()) -> SelfPairs | None:
     """``robot.self_collision`` (default: on where the body is in use, ``robot.collision``
     given or an obstacle kept from the spheres), ``robot.self_margin`` and the SRDF
     (``robot.srdf``, the ``.srdf`` beside the URDF, or example-robot-data's): the pairs
-    checked (:func:`selfcollision.self_pairs`), or None."""
+    checked (:func:`selfcollision.self_pairs`; the scene's ``allowed`` link pairs left
+    out), or None."""
     raw = fields.data.get("robot") or {}
     used = body is not None and (raw.get("collision") not in (None, "none") or any(
         set(o.frames) <= set(body.frames) for o in obstacles))
@@ -607,7 +620,7 @@ def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | Non
     except SrdfError as exc:
         raise fields.error(path, f"the SRDF `{shorten(str(found[0]))}` {exc}") from None
     return self_pairs(body, kin, disabled, margin,
-                      Path(found[0]).name if found else None)
+                      Path(found[0]).name if found else None, allowed)
 
 
 def _check_self_clear(fields: Fields, key: str, pairs: SelfPairs | None,

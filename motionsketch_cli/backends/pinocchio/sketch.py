@@ -1,0 +1,152 @@
+"""A robot problem's ``sketch``: expressions in t (as for every problem), or a sampling
+planner's path (issue 31, deliverable 6).
+
+::
+
+    sketch: {planner: rrt_connect}     # always plan
+    sketch: {planner: auto}            # plan where the straight line collides (the default
+                                       #   of a problem with obstacles or self-collision)
+    sketch: {planner: none}            # the expressions (default: the straight line)
+    sketch: {planner: auto, planner_time: 5, seed: 1}
+
+The planner (:mod:`planner`) checks configurations with the robot's native checker
+(:class:`checker.Checker`): the link spheres against the shapes and each other, and every
+shape's barrier function positive (so that the sketch has a barrier value everywhere), with
+the joint limits as its sampling box.  Its waypoints become the sketch
+(:meth:`spec.sketch.Sketch.from_waypoints`), then checked as any sketch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from motionsketch_cli.backends.pinocchio import planner as planner_
+from motionsketch_cli.backends.pinocchio.checker import Checker
+from motionsketch_cli.backends.pinocchio.planner import Plan, PlannerError
+from motionsketch_cli.errors import shorten
+from motionsketch_cli.spec import poses, sections
+from motionsketch_cli.spec.obstacles import BOX_POWER, Box, Capsule, Cylinder, Obstacle, first_entry
+from motionsketch_cli.spec.settings import native_options
+from motionsketch_cli.spec.sketch import Sketch
+from motionsketch_cli.spec.yaml import Fields
+
+#: The keys of ``sketch`` that choose the planner.
+PLANNER_KEYS = ("planner", "planner_time", "seed", "planner_margin")
+#: The choices of ``sketch.planner``.
+CHOICES = ("auto", "none", *planner_.PLANNERS)
+#: The clearance (m) the planner keeps by default (``planner_margin``): a sketch that grazes a
+#: shape starts the flow where the barrier is steepest.
+MARGIN = 0.01
+#: The longest ``planner_time`` (seconds).
+MAX_PLANNER_TIME = 600.0
+
+
+def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
+                 goal: np.ndarray, points: int, obstacles: tuple, pairs: Any, kin: Any,
+                 form: str = "superellipse") -> tuple[Sketch, Plan | None]:
+    """The sketch of the file (the module docstring) and the plan it came from, or None;
+    ``form`` the barrier's (``metric.barrier.form``: the superellipses' hulls are planned
+    around, :func:`barrier_hull`)."""
+    raw = fields.data.get("sketch")
+    raw = raw if isinstance(raw, dict) else {}
+    choice = raw.get("planner", "auto" if obstacles or pairs is not None else "none")
+    if choice not in CHOICES:
+        raise fields.error("sketch.planner", f"expected one of {', '.join(CHOICES)}, got "
+                           f"`{shorten(choice)}`")
+    seconds = fields.number(raw.get("planner_time", planner_.TIME), "sketch.planner_time",
+                            positive=True)
+    if seconds > MAX_PLANNER_TIME:
+        raise fields.error("sketch.planner_time", f"{seconds:g} s; at most "
+                           f"{MAX_PLANNER_TIME:g}")
+    margin = fields.number(raw.get("planner_margin", MARGIN), "sketch.planner_margin")
+    if not 0 <= margin <= 1:
+        raise fields.error("sketch.planner_margin", f"expected a clearance in [0, 1] m, got "
+                           f"{margin:g}")
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed < 2**31:
+        raise fields.error("sketch.seed", f"expected an integer in [0, 2^31), got "
+                           f"`{shorten(seed)}`")
+    given = [key for key in names if key in raw]
+    if choice not in ("none", "auto") and given:
+        raise fields.error(f"sketch.{given[0]}", "a planner draws the sketch: drop the "
+                           "expressions, or `planner: none`")
+    expressions = sections.sketch_expressions(fields, state, {}, start, goal,
+                                              extra_keys=PLANNER_KEYS)
+    sketch = sections.sketch(fields, names, expressions, points)
+    if choice == "none" or (choice == "auto" and (given or _clear(sketch, obstacles, pairs,
+                                                                     kin, points))):
+        return sketch, None
+    native = native_options()  # the compile cache's folder: the checker is built once
+    hulls = tuple(dataclasses.replace(o, shape=barrier_hull(o.shape)) for o in obstacles) \
+        if form == "superellipse" else obstacles
+    checker = Checker(kin, hulls, pairs, native.folder, native=native.enabled)
+    for key, point in (("start", start), ("goal", goal)):
+        if not checker.valid(point[None])[0]:
+            raise fields.error(key, f"`{key}` is inside a shape's barrier (its superellipse "
+                               "reaches past a box's faces): move it, or give a sketch")
+    # the margin kept where the ends allow it: near an end, what the end has
+    ends = min(float(checker.clearance(start[None])[0]), float(checker.clearance(goal[None])[0]))
+    keep = min(margin, 0.5 * ends)
+    name = "rrt_connect" if choice == "auto" else choice
+    found = None
+    # with the margin for half the time, then (a tight passage) without it for the rest
+    for clearance, share in ((keep, 0.5), (0.0, 0.5)) if keep > 0 else ((0.0, 1.0),):
+        try:
+            found = planner_.plan(
+                lambda q, m=clearance: checker.valid(q[None], m)[0],
+                lambda a, b, m=clearance: checker.motion(a, b, planner_.STEP, m),
+                start, goal, kin.lower, kin.upper, planner=name, seconds=seconds * share,
+                seed=seed)
+            break
+        except PlannerError as exc:
+            if "found no" not in str(exc):
+                raise fields.error("sketch.planner" if "planner" in raw else "sketch",
+                                   f"{exc}") from None
+    if found is None:
+        raise fields.error("sketch.planner" if "planner" in raw else "sketch",
+                           f"{name} found no collision-free path in {seconds:g} s "
+                           "(`sketch.planner_time`)")
+    return Sketch.from_waypoints(found.waypoints), found
+
+
+def barrier_hull(shape: Obstacle) -> Obstacle:
+    """A shape, with the same margin, that holds the set where ``shape``'s barrier function
+    is not positive (g <= 0, :meth:`spec.obstacles.Obstacle.g`): a configuration outside
+    it has a barrier value.  A sphere's barrier is its ball: itself.  A box's superellipse
+    (mean_i (z_i / H_i)^8 <= 1, H the inflated half-widths, d coordinates) lies within the
+    box of half-widths d^(1/8) H; the axial superellipse of a cylinder or a capsule
+    ((s / rho^2)^4 + (t / H)^8 <= 2) within the cylinder of radius 2^(1/8) rho and
+    half-length 2^(1/8) H."""
+    m = shape.margin
+    if isinstance(shape, Box):
+        grow = len(shape.lower) ** (1 / BOX_POWER)
+        mid, half = (shape.lower + shape.upper) / 2, (shape.upper - shape.lower) / 2 + m
+        return dataclasses.replace(shape, lower=mid - (grow * half - m),
+                                   upper=mid + (grow * half - m))
+    if isinstance(shape, (Cylinder, Capsule)):
+        grow = 2 ** (1 / BOX_POWER)
+        radius, half = grow * shape.radial - m, grow * shape.axial - m
+        u, v = poses.perpendicular(shape.axis)
+        R = np.column_stack([u, v, shape.axis])
+        if np.linalg.det(R) < 0:
+            R[:, :2] = R[:, 1::-1]
+        return Cylinder(coords=shape.coords, coord_names=shape.coord_names, margin=m,
+                        center=np.array(shape.middle, dtype=float), radius=float(radius),
+                        length=float(2 * half), orientation=poses.quaternion(R))
+    return shape
+
+
+def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) -> bool:
+    """Whether the sketch keeps clear of the obstacles and itself on the points that the
+    file's checks use (:func:`sections.check_sketch_clear`)."""
+    t = np.linspace(0.0, 1.0, max(points, 1001))
+    x = sketch(t)
+    if obstacles and first_entry(obstacles, x, t) is not None:
+        return False
+    if pairs is not None and len(pairs):
+        gap, _ = pairs.clearance(kin, x)
+        return bool((gap - pairs.margin > 0).all())
+    return True

@@ -1,0 +1,229 @@
+"""A sampling planner's path as the sketch (issue 31, deliverable 6), and a MoveIt scene's
+allowed collision matrix (deliverable 5).
+
+The pieces are checked against independent facts: the waypoint sketch passes through its
+waypoints at times proportional to the polygon's length, the shortening keeps only what a
+straight segment cannot bypass, the matrix's allowed pairs are those its booleans say; then
+on the shipped scene with a shelf across the straight line, the planner's sketch is clear
+of everything (the link spheres against the exact shapes, self-collision included, densely),
+and the GHF's delivered path from it lands and keeps clear (checked independently of the
+barrier: the exact distances of the spheres on the followed path).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionsketch_cli.backends.pinocchio.planner import shorten
+from motionsketch_cli.spec.scene import allowed_pairs
+from motionsketch_cli.spec.sketch import Sketch
+from motionsketch_cli.spec.yaml import Fields, read_yaml
+
+
+def test_a_waypoint_sketch_runs_along_its_polygon_at_a_uniform_speed():
+    points = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 4.0], [3.0, 4.0]])  # one repeated
+    sketch = Sketch.from_waypoints(points)
+    # lengths 3 then 4 of 7: the corner at t = 3/7
+    assert sketch(np.array([0.0, 3 / 7, 1.0])) == pytest.approx(points[:3], abs=1e-15)
+    assert sketch(np.array([1.5 / 7]))[0] == pytest.approx([1.5, 0.0])
+    assert sketch.waypoints == pytest.approx(points[:3])
+    again = Sketch.from_dict(sketch.to_dict())  # what the compile cache keeps
+    assert again == sketch and (again(np.linspace(0, 1, 9)) == sketch(np.linspace(0, 1, 9))).all()
+    assert Sketch.from_expressions([0]).waypoints is None
+    with pytest.raises(ValueError, match="finite"):
+        Sketch.from_waypoints(np.array([[0.0, np.nan], [1.0, 1.0]]))
+
+
+def test_shortening_keeps_the_waypoints_no_straight_segment_bypasses():
+    # a wall at x = 1 for y < 1: the segment from (0, 0) must pass above (1, 1)
+    points = np.array([[0, 0], [0, 0.5], [0.5, 1.2], [1, 1.2], [1.5, 1.2], [2, 0]], float)
+
+    def motion(a, b):
+        s = np.linspace(0, 1, 201)[:, None]
+        q = a + s * (b - a)
+        return bool(((np.abs(q[:, 0] - 1) > 0.05) | (q[:, 1] > 1)).all())
+
+    short = shorten(points, motion)
+    assert (short[0] == points[0]).all() and (short[-1] == points[-1]).all()
+    assert len(short) < len(points)
+    assert all(motion(a, b) for a, b in zip(short[:-1], short[1:], strict=True))
+    straight = np.array([[0, 0], [2, 0]], float)
+    assert (shorten(straight, motion) == straight).all()
+
+
+def _fields(text: str) -> Fields:
+    data, lines = read_yaml(text, "scene.yaml")
+    return Fields(data, lines, "scene.yaml", ())
+
+
+def test_the_allowed_matrix_gives_the_pairs_its_booleans_allow():
+    text = """acm:
+  entry_names: [a, b, c]
+  entry_values:
+    - [false, true, false]
+    - [true, false, false]
+    - [false, true, false]
+"""
+    fields = _fields(text)
+    pairs = allowed_pairs(fields, fields.data["acm"], "acm")
+    # (a, b) both ways; (c, b) one way only: allowed, as MoveIt reads it
+    assert pairs == {frozenset("ab"), frozenset("bc")}
+    assert allowed_pairs(fields, None) == frozenset()
+
+
+@pytest.mark.parametrize("matrix, message", [
+    ("{entry_names: [a, b], entry_values: [[false, true]]}", "expected 2 rows"),
+    ("{entry_names: [a, b], entry_values: [[false, 1], [true, false]]}", "booleans"),
+    ("{entry_names: [a, 3], entry_values: []}", "names"),
+    ("{entry_names: [a], entry_values: [[false]], extra: 1}", "extra"),
+])
+def test_a_bad_allowed_matrix_is_a_located_error(matrix, message):
+    from motionsketch_cli.errors import ProblemError
+
+    fields = _fields(f"acm: {matrix}\n")
+    with pytest.raises(ProblemError, match=message) as info:
+        allowed_pairs(fields, fields.data["acm"], "acm")
+    assert "scene.yaml:1" in str(info.value)
+
+
+# ---- the planner's sketch on a robot (OMPL and Pinocchio) ------------------------------------
+POST = """name: panda_post
+robot: {{model: panda, locked: {{panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}}}
+start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+obstacles:
+  - {{type: box, center: [0.5, 0.0, 0.4], size: [0.06, 0.06, 0.8]}}
+metric: {{barrier: {{form: distance}}}}
+solver: {{method: steady}}
+{sketch}"""
+
+
+def _robot_test():
+    pytest.importorskip("pinocchio")
+    pytest.importorskip("example_robot_data")
+
+
+@pytest.fixture(scope="module")
+def post():
+    """The Panda sweeping its first joint past a post that the straight line goes through."""
+    _robot_test()
+    pytest.importorskip("ompl")
+    from motionsketch_cli import problem_from_text
+
+    return problem_from_text(POST.format(sketch=""), "post.yaml")
+
+
+def test_where_the_straight_line_collides_the_planner_draws_a_clear_sketch(post):
+    from motionsketch_cli.backends.pinocchio.checker import Checker
+    from motionsketch_cli.spec.obstacles import min_clearance
+
+    plan = post.system.plan
+    assert plan is not None and plan.planner == "rrt_connect"
+    t = np.linspace(0, 1, 2001)
+    straight = post.start + t[:, None] * (post.goal - post.start)
+    assert min_clearance(post.obstacles, straight).min() < 0  # why a planner is needed
+    sketch = post.sketch(t)
+    assert sketch[0] == pytest.approx(post.start) and sketch[-1] == pytest.approx(post.goal)
+    assert post.sketch.waypoints == pytest.approx(plan.waypoints)
+    # clear by the exact distances (numpy's, not the planner's C), between its own checks
+    assert min_clearance(post.obstacles, sketch).min() > 0
+    kin = post.system.kinematics
+    assert ((sketch >= kin.lower) & (sketch <= kin.upper)).all()
+    checker = Checker(kin, post.obstacles, post.system.self_pairs)
+    assert checker.clearance(sketch).min() > 0
+
+
+def test_the_gh_flow_deforms_the_planners_sketch_into_a_clear_landed_path(post, tmp_path):
+    import h5py
+
+    from motionsketch_cli import solve, write_result
+    from motionsketch_cli.backends.pinocchio.checker import Checker
+    from motionsketch_cli.status import Status
+
+    solution = solve(post)
+    assert solution.status is Status.FINISHED, solution.message
+    assert solution.final_state_error < 1e-8
+    # the delivered path checked apart from the barrier: the C checker's exact distances on
+    # the path cut 16 times finer than the grid
+    x = solution.delivered.followed
+    s = np.linspace(0, 1, 17)[:-1, None, None]
+    dense = (x[:-1] + s * (x[1:] - x[:-1])).reshape(-1, x.shape[1])
+    checker = Checker(post.system.kinematics, post.obstacles, post.system.self_pairs)
+    assert checker.clearance(dense).min() > 0
+    assert solution.delivered.errors.max_limit_excess == 0.0
+    length = np.linalg.norm(np.diff(x, axis=0), axis=1).sum()
+    polygon = np.linalg.norm(np.diff(post.system.plan.waypoints, axis=0), axis=1).sum()
+    assert length < polygon  # the deformed path is shorter than the sketch it came from
+    out = write_result(tmp_path / "post.h5", solution)
+    with h5py.File(out) as f:
+        assert f["sketch/waypoints"][()] == pytest.approx(post.system.plan.waypoints)
+
+
+def test_check_names_the_planner_and_the_barrier(tmp_path):
+    _robot_test()
+    pytest.importorskip("ompl")
+    from typer.testing import CliRunner
+
+    from motionsketch_cli.cli.app import app
+
+    problem = tmp_path / "post.yaml"
+    problem.write_text(POST.format(sketch=""))
+    result = CliRunner().invoke(app, ["check", str(problem)])
+    assert result.exit_code == 0, result.output
+    assert "rrt_connect's collision-free path" in result.output
+    assert "by their exact distance" in result.output
+
+
+@pytest.mark.parametrize("sketch, field, message", [
+    ("sketch: {planner: prm}", "sketch.planner", "expected one of auto, none, rrt_connect"),
+    ("sketch: {planner: rrt_connect, panda_joint1: -1.2 + 2.4*t}", "sketch.panda_joint1",
+     "a planner draws the sketch"),
+    ("sketch: {planner: auto, planner_time: 1000}", "sketch.planner_time", "at most 600"),
+    ("sketch: {planner: auto, seed: -1}", "sketch.seed", "an integer"),
+    ("sketch: {planner: auto, planner_margin: 2}", "sketch.planner_margin", r"in \[0, 1\] m"),
+    ("sketch: {planner: none}", "sketch", "the sketch enters"),
+])
+def test_a_bad_planner_section_is_a_located_error(sketch, field, message):
+    _robot_test()
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.errors import ProblemError
+
+    with pytest.raises(ProblemError, match=message) as info:
+        problem_from_text(POST.format(sketch=sketch), "post.yaml")
+    assert "post.yaml:" in str(info.value) and f"`{field}" in str(info.value)
+
+
+def test_without_ompl_the_planner_asks_for_it(monkeypatch):
+    _robot_test()
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.backends.pinocchio import planner
+    from motionsketch_cli.errors import ProblemError
+
+    monkeypatch.setattr(planner, "available", lambda: False)
+    with pytest.raises(ProblemError, match=r"needs OMPL: pip install 'motionsketch\[planners\]'"):
+        problem_from_text(POST.format(sketch="sketch: {planner: rrt_connect}"), "post.yaml")
+
+
+def test_an_imported_moveit_problem_plans_by_exact_distances_and_honours_the_matrix(tmp_path):
+    _robot_test()
+    from pathlib import Path
+
+    from motionsketch_cli.backends.pinocchio import planner
+    from motionsketch_cli.io.moveit import import_moveit
+    from motionsketch_cli.load import load_problem
+
+    data = Path(__file__).parent / "data" / "mbm"
+    out = tmp_path / "pick.yaml"
+    import_moveit(data / "table_pick_request0001.yaml", data / "table_pick_scene0001.yaml", out)
+    text = out.read_text()
+    assert "metric: {barrier: {form: distance}}" in text
+    assert "sketch: {planner: auto}" in text
+    if not planner.available():  # the straight line of this one collides: no load without
+        return
+    problem = load_problem(out)
+    pairs = problem.system.self_pairs
+    allowed = [(a, b) for a, b, why in pairs.excluded if "scene" in why]
+    assert allowed  # the scene's matrix allows some link pairs beyond the SRDF's
+    checked = {frozenset(p) for p in pairs.checked}
+    assert not any(frozenset(p) in checked for p in allowed)
