@@ -129,8 +129,9 @@ def test_the_import_never_overwrites_its_inputs(tmp_path, capsys):
 
 def test_a_straight_sketch_through_the_scene_is_a_note_not_a_refusal(tmp_path, capsys):
     """A ball of 5 cm where the straight joint path puts the hand half-way: the start and
-    the goal are clear, so the problem is written; the note says the default sketch enters
-    the ball (the solve would refuse it until the file gets a sketch that keeps clear)."""
+    the goal are clear, so the problem is written; with OMPL its planner draws the sketch
+    (``sketch: {planner: auto}``), without it the note says the default sketch enters the
+    ball (the solve would refuse it until the file gets a sketch that keeps clear)."""
     from motionsketch_cli.io.moveit import read_request
 
     request = read_request(REQUEST)
@@ -138,6 +139,11 @@ def test_a_straight_sketch_through_the_scene_is_a_note_not_a_refusal(tmp_path, c
     moved = scene_with_a_ball_at_the_hand(tmp_path, mid)
     code, out, err = cli(capsys, "import", "moveit", REQUEST, moved, "-o", tmp_path / "p.yaml")
     assert code == 0
-    assert_one_line(out, err, "note: the default sketch", "p.scene.yaml", "`sketch:`")
+    from motionsketch_cli.backends.pinocchio import planner
+
+    if planner.available():  # the planner draws a sketch around the ball: nothing to say
+        assert "note" not in err
+    else:
+        assert_one_line(out, err, "note: the default sketch", "p.scene.yaml", "`sketch:`")
     assert "msketch-import" not in err  # the trial folder's name never shows
     assert (tmp_path / "p.yaml").exists() and (tmp_path / "p.scene.yaml").exists()

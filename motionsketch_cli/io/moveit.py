@@ -152,6 +152,10 @@ def problem_text(name: str, request: Request, robot_line: str, scene: str,
         f"start: {_flow({j: request.start[j] for j in request.goal})}",
         f"goal: {_flow(request.goal)}",
         f"scene: {scalar(scene)}",
+        # a scene's boxes and cylinders by their exact distance (a superellipse bulges past
+        # a shelf's faces); the sketch drawn by the planner where the straight line collides
+        "metric: {barrier: {form: distance}}",
+        "sketch: {planner: auto}",
         "solver: {method: steady}",
     ]
     return "\n".join(lines) + "\n"
@@ -222,7 +226,8 @@ def import_moveit(request_path: Path, scene_path: Path, output: Path,
             # the problem is written, and the note says what to give
             notes.append(f"{display_path(output)}: note: the default sketch (the straight "
                          f"line in joints) does not keep clear: {message}; give the problem "
-                         "a `sketch:` that does before `msketch solve`")
+                         "a `sketch:` that does before `msketch solve` (or install OMPL, "
+                         "pip install 'motionsketch[planners]', for its planner's)")
     output.parent.mkdir(parents=True, exist_ok=True)
     for target, content in zip(targets, contents, strict=True):
         write_atomically(target, content.encode("utf-8"))

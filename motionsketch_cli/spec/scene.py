@@ -66,6 +66,9 @@ class Scene:
     frames_at: tuple[Fields, str] | None
     #: Whether it is a MoveIt PlanningScene (in the world's x, y, z).
     moveit: bool = False
+    #: The name pairs its ``allowed_collision_matrix`` allows (not checked), and where.
+    allowed: frozenset[frozenset[str]] = frozenset()
+    allowed_at: str = "allowed_collision_matrix"
 
 
 def read_scene(fields: Fields) -> Scene | None:
@@ -89,8 +92,10 @@ def read_scene(fields: Fields) -> Scene | None:
         "a scene file must be a YAML mapping: `obstacles: [...]` (as in a problem file), or "
         "a MoveIt PlanningScene's `world: {collision_objects: [...]}`"))
     scene = Fields(data, lines, source, fields.allow)
+    allowed: frozenset[frozenset[str]] = frozenset()
     if "world" in data:
         items, moveit = _moveit(scene), True
+        allowed = allowed_pairs(scene, data.get("allowed_collision_matrix"))
     else:
         scene.mapping(data, "", FILE_KEYS)
         listed = data.get("obstacles")
@@ -102,7 +107,35 @@ def read_scene(fields: Fields) -> Scene | None:
         raise scene.error("", f"holds {len(items)} obstacles; at most {MAX_SCENE_OBSTACLES}")
     if frames is None and "frames" in data:
         frames, frames_at = _frames(scene, data["frames"], "frames"), (scene, "frames")
-    return Scene(fields=scene, items=items, frames=frames, frames_at=frames_at, moveit=moveit)
+    return Scene(fields=scene, items=items, frames=frames, frames_at=frames_at, moveit=moveit,
+                 allowed=allowed)
+
+
+def allowed_pairs(fields: Fields, raw: Any, path: str = "allowed_collision_matrix"
+                  ) -> frozenset[frozenset[str]]:
+    """The pairs of names a MoveIt AllowedCollisionMatrix allows (``entry_names`` and the
+    square ``entry_values`` of booleans; a pair allowed where either of its two entries is
+    true, as MoveIt reads a matrix that is not symmetric); none without one."""
+    if raw is None:
+        return frozenset()
+    raw = fields.mapping(raw, path, ("entry_names", "entry_values", "default_entry_names",
+                                     "default_entry_values"))
+    names = raw.get("entry_names") or []
+    values = raw.get("entry_values") or []
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise fields.error(f"{path}.entry_names", "expected a list of link or object names")
+    if not isinstance(values, list) or len(values) != len(names):
+        raise fields.error(f"{path}.entry_values", f"expected {len(names)} rows, one per "
+                           "entry name")
+    out = set()
+    for i, row in enumerate(values):
+        if not isinstance(row, list) or len(row) != len(names) \
+                or not all(isinstance(v, bool) for v in row):
+            raise fields.error(f"{path}.entry_values[{i}]", f"expected {len(names)} "
+                               "booleans (true: the pair is allowed to touch)")
+        out.update(frozenset((names[i], names[j])) for j, v in enumerate(row)
+                   if v and i != j)
+    return frozenset(out)
 
 
 def _frames(fields: Fields, raw: Any, path: str) -> tuple[str, ...]:

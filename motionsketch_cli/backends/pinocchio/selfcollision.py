@@ -7,6 +7,7 @@ Every pair of spheres on different links is kept apart, except the pairs of link
   beside it), read with expat, no DTD and no entity (:func:`srdf_disabled`);
 * are *adjacent*: their bodies carried by the same joint, or by a joint and its parent, in
   the model as it moves (locked joints removed: links they join are rigidly attached);
+* a MoveIt scene's ``allowed_collision_matrix`` allows (:func:`spec.scene.allowed_pairs`);
 * are *always* in collision: their spheres overlap (within the margin) in every one of
   :data:`SAMPLES` configurations drawn uniformly within the joint limits with a fixed seed
   (locked joints at their values), as MoveIt's setup assistant marks "always in collision"
@@ -35,7 +36,7 @@ SAMPLES, SEED = 1000, 0
 #: The largest SRDF read (the Panda's is 4 KiB).
 SRDF_BYTES = 1024 * 1024
 #: The reasons a link pair is not checked, in the order ``msketch check`` names them.
-REASONS = ("srdf", "adjacent", "always")
+REASONS = ("srdf", "adjacent", "always", "scene")
 #: Where a joint has no limits (continuous), the samples' range.
 UNLIMITED = np.pi
 
@@ -127,7 +128,8 @@ class SelfPairs:
 
 
 def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin: float = 0.0,
-               srdf: str | None = None) -> SelfPairs:
+               srdf: str | None = None, allowed: frozenset[frozenset[str]] = frozenset()
+               ) -> SelfPairs:
     """The :class:`SelfPairs` of the collision ``body`` (:class:`collision.Body`) on the
     (reduced) ``kinematics``, the SRDF's ``disabled`` link pairs left out, the adjacent and
     the always-colliding ones too (the module docstring)."""
@@ -141,6 +143,8 @@ def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin
         why = []
         if frozenset((la, lb)) in disabled:
             why.append("srdf")
+        if frozenset((la, lb)) in allowed:
+            why.append("scene")
         ja, jb = joint[la], joint[lb]
         if ja == jb or kinematics.parent_joint(ja) == jb or kinematics.parent_joint(jb) == ja:
             why.append("adjacent")
