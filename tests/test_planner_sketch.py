@@ -227,3 +227,17 @@ def test_an_imported_moveit_problem_plans_by_exact_distances_and_honours_the_mat
     assert allowed  # the scene's matrix allows some link pairs beyond the SRDF's
     checked = {frozenset(p) for p in pairs.checked}
     assert not any(frozenset(p) in checked for p in allowed)
+
+
+def test_the_native_clearance_finds_the_same_worst_point_as_numpy(post):
+    import dataclasses
+
+    from motionsketch_cli.controls.table import clearance
+    from motionsketch_cli.load import compile_problem
+
+    model = compile_problem(post)
+    assert model.body_clearance is not None
+    x = post.sketch(np.linspace(0, 1, 801))
+    fast = clearance(model, post.obstacles, x)
+    slow = clearance(dataclasses.replace(model, body_clearance=None), post.obstacles, x)
+    assert fast == slow  # the value measured by the obstacles' own distances, and its name

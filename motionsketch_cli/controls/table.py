@@ -80,7 +80,14 @@ def clearance(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np
               ) -> tuple[float, str]:
     """(the least clearance along ``x`` to the obstacles and, where the model has it, of
     its self-collision (``self_clearance``), where it is: ``FRAME – obstacles/J`` or the
-    model's pair); +inf and "" without either; NaN (and "") where x is not finite."""
+    model's pair); +inf and "" without either; NaN (and "") where x is not finite.  Where the
+    model has a native ``body_clearance``, it finds the worst point of x, and the obstacles'
+    own distances are taken there alone."""
+    x = np.asarray(x, dtype=float)
+    if model.body_clearance is not None and x.ndim == 2 and len(x) > 1 \
+            and np.isfinite(x).all() and all(isinstance(o, FrameObstacle) for o in obstacles):
+        worst = int(np.argmin(model.body_clearance(x)))
+        return clearance(model, obstacles, x[worst:worst + 1])
     found: list[tuple[float, str]] = []
     for j, o in enumerate(obstacles):
         if isinstance(o, FrameObstacle):  # per frame, to name the nearest

@@ -49,6 +49,10 @@ Optional capabilities are declared here with their defaults, never probed for:
 * ``self_clearance(x)`` (default None): a robot's self-collision, for points x (..., n)
   (least clearance over the pairs of its parts kept apart (...), the worst pair's label
   (...) as text); the error table adds it to the obstacles' clearance.
+* ``body_clearance(x)`` (default None): the least clearance over the obstacles and the
+  self-collision pairs at points x (B, n), shape (B,), in native code: the error table finds
+  the worst point of a dense path with it and measures and names it by the obstacles' own
+  distances there (the same number as without it).
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
   checked along the paths (the metric does not model them).
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
@@ -108,6 +112,7 @@ class Model(ABC):
     covectors_along: Callable[[np.ndarray], tuple] | None = None
     barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
     self_clearance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None

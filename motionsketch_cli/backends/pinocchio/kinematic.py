@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.checker import Checker
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
@@ -68,6 +69,8 @@ class RobotModel(Model):
     self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
     #: x -> (least self-clearance, worst pair) (the Model's optional capability).
     self_clearance: Callable | None = field(default=None, repr=False, compare=False)
+    #: x -> the least clearance in C (:class:`LazyChecker`; the Model's optional capability).
+    body_clearance: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
     limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
 
@@ -198,10 +201,28 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         self_pairs=pairs,
         self_clearance=None if pairs is None else functools.partial(pairs.clearance,
                                                                     spec.kinematics),
+        body_clearance=(LazyChecker(spec.kinematics, obstacles, pairs, native.folder)
+                        if (obstacles or pairs is not None) and native is not None
+                        and native.enabled else None),
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters,
         barrier_form=spec.barrier_form, robot_name=spec.model,
         robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
+
+
+class LazyChecker:
+    """x (B, n) -> the least clearance (B,) by the native checker (:class:`checker.Checker`),
+    built at its first call (its library compiled once, in the compile cache's folder)."""
+
+    def __init__(self, kinematics: Any, obstacles: tuple, pairs: Any, folder: Any) -> None:
+        self._args = (kinematics, obstacles, pairs, folder)
+
+    @functools.cached_property
+    def checker(self) -> Checker:
+        return Checker(*self._args)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.checker.clearance(x)
 
 
 def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,
