@@ -241,3 +241,25 @@ def test_the_native_clearance_finds_the_same_worst_point_as_numpy(post):
     fast = clearance(model, post.obstacles, x)
     slow = clearance(dataclasses.replace(model, body_clearance=None), post.obstacles, x)
     assert fast == slow  # the value measured by the obstacles' own distances, and its name
+
+
+def test_a_planned_polygon_that_grazes_an_obstacle_between_its_samples_is_drawn_again(
+        monkeypatch):
+    _robot_test()
+    pytest.importorskip("ompl")
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.backends.pinocchio import planner
+    from motionsketch_cli.spec.obstacles import min_clearance
+
+    real, calls = planner.plan, []
+
+    def first_through_the_post(valid, motion, start, goal, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:  # as if the samples had missed the post: the straight line
+            return planner.Plan(np.stack([start, goal]), 2, 0.0, "rrt_connect")
+        return real(valid, motion, start, goal, *args, **kwargs)
+
+    monkeypatch.setattr(planner, "plan", first_through_the_post)
+    problem = problem_from_text(POST.format(sketch=""), "post.yaml")
+    assert len(calls) == 2
+    assert min_clearance(problem.obstacles, problem.sketch(np.linspace(0, 1, 2001))).min() > 0

@@ -19,6 +19,7 @@ the joint limits as its sampling box.  Its waypoints become the sketch
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import numpy as np
@@ -91,25 +92,30 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     ends = min(float(checker.clearance(start[None])[0]), float(checker.clearance(goal[None])[0]))
     keep = min(margin, 0.5 * ends)
     name = "rrt_connect" if choice == "auto" else choice
-    found = None
-    # with the margin for half the time, then (a tight passage) without it for the rest
-    for clearance, share in ((keep, 0.5), (0.0, 0.5)) if keep > 0 else ((0.0, 1.0),):
-        try:
-            found = planner_.plan(
-                lambda q, m=clearance: checker.valid(q[None], m)[0],
-                lambda a, b, m=clearance: checker.motion(a, b, planner_.STEP, m),
-                start, goal, kin.lower, kin.upper, planner=name, seconds=seconds * share,
-                seed=seed)
-            break
-        except PlannerError as exc:
-            if "found no" not in str(exc):
-                raise fields.error("sketch.planner" if "planner" in raw else "sketch",
-                                   f"{exc}") from None
-    if found is None:
-        raise fields.error("sketch.planner" if "planner" in raw else "sketch",
-                           f"{name} found no collision-free path in {seconds:g} s "
-                           "(`sketch.planner_time`)")
-    return Sketch.from_waypoints(found.waypoints), found
+    where = "sketch.planner" if "planner" in raw else "sketch"
+    dense = np.linspace(0.0, 1.0, 2 * max(points, 1001))
+    deadline = time.perf_counter() + seconds
+    # with the margin for half the time, then (a tight passage) without it; a path whose
+    # polygon grazes something between the planner's samples is drawn again
+    for clearance, share in ((keep, 0.5), (0.0, 1.0)) if keep > 0 else ((0.0, 1.0),):
+        now = time.perf_counter()
+        until = now + share * (deadline - now)
+        while (budget := until - time.perf_counter()) > 0.01 * seconds:
+            try:
+                found = planner_.plan(
+                    lambda q, m=clearance: checker.valid(q[None], m)[0],
+                    lambda a, b, m=clearance: checker.motion(a, b, planner_.STEP, m),
+                    start, goal, kin.lower, kin.upper, planner=name, seconds=budget,
+                    seed=seed)
+            except PlannerError as exc:
+                if "found no" not in str(exc):
+                    raise fields.error(where, f"{exc}") from None
+                break  # this margin found nothing in its time: the next
+            sketch = Sketch.from_waypoints(found.waypoints)
+            if checker.clearance(sketch(dense)).min() > 0:
+                return sketch, found
+    raise fields.error(where, f"{name} found no collision-free path in {seconds:g} s "
+                       "(`sketch.planner_time`)")
 
 
 def barrier_hull(shape: Obstacle) -> Obstacle:
