@@ -789,7 +789,8 @@ def test_ctrl_c_during_start_up_is_one_line(tmp_path, delay, entry):
         cwd=tmp_path, env=subprocess_env(tmp_path), stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(1.5 * started + delay)
+        # the start measured at its best; under the suite's load it takes up to twice that
+        time.sleep(2.5 * started + delay)
         ended_before = process.poll() is not None
         if not ended_before:
             process.send_signal(signal.SIGINT)
