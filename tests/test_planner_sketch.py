@@ -263,3 +263,42 @@ def test_a_planned_polygon_that_grazes_an_obstacle_between_its_samples_is_drawn_
     problem = problem_from_text(POST.format(sketch=""), "post.yaml")
     assert len(calls) == 2
     assert min_clearance(problem.obstacles, problem.sketch(np.linspace(0, 1, 2001))).min() > 0
+
+
+@pytest.mark.parametrize("extra, field", [
+    ("metric: {barrier: {form: exact}}", "metric.barrier.form"),
+    ("metric: {barrier: {form: [1]}}", "metric.barrier.form"),
+    ("sketch: {planner: [rrt_connect]}", "sketch.planner"),
+    ("sketch: {planner_time: .nan}", "sketch.planner_time"),
+    ("sketch: {planner_time: .inf}", "sketch.planner_time"),
+    ("sketch: {planner_time: -1}", "sketch.planner_time"),
+    ("sketch: {seed: true}", "sketch.seed"),
+    ("sketch: {seed: 1.5}", "sketch.seed"),
+    ("sketch: {planner_margin: .nan}", "sketch.planner_margin"),
+    ("sketch: [1, 2]", "sketch"),
+])
+def test_hostile_planner_and_barrier_fields_are_located_one_line_errors(extra, field):
+    _robot_test()
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.errors import ProblemError
+
+    text = POST.format(sketch="").replace("metric: {barrier: {form: distance}}\n", "")
+    with pytest.raises(ProblemError) as info:
+        problem_from_text(text + extra + "\n", "post.yaml")
+    message = str(info.value)
+    assert f"`{field}`" in message and "post.yaml:" in message and "\n" not in message
+
+
+def test_a_symbolic_problem_has_no_barrier_form():
+    from motionsketch_cli import load_problem, problem_from_text
+    from motionsketch_cli.errors import ProblemError
+
+    from .conftest import PROBLEMS
+
+    text = (PROBLEMS / "unicycle_obstacle.yaml").read_text()
+    assert "barrier: {c: 1, p: 2}" in text
+    load_problem(PROBLEMS / "unicycle_obstacle.yaml")
+    with pytest.raises(ProblemError, match="form") as info:
+        problem_from_text(text.replace("barrier: {c: 1, p: 2}",
+                                       "barrier: {c: 1, p: 2, form: distance}"), "u.yaml")
+    assert "`metric.barrier" in str(info.value)
