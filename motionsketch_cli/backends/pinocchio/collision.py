@@ -15,13 +15,16 @@ from __future__ import annotations
 import dataclasses
 import functools
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+from motionsketch_cli.backends.pinocchio import meshspheres
 from motionsketch_cli.backends.pinocchio import spheres as spheres_
 from motionsketch_cli.backends.pinocchio.spheres import LinkSphere, SpheresError
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
+from motionsketch_cli.spec.settings import cache_dir
 from motionsketch_cli.spec.yaml import Fields, read_yaml
 
 #: The largest spheres file read (bytes).
@@ -50,9 +53,11 @@ def needs_body(data: dict) -> bool:
 
 
 def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str | None,
-              full: Any) -> Body | None:
+              full: Any, urdf_path: Path | None = None) -> Body | None:
     """The body of ``robot.collision`` (see the module docstring), its spheres added to the
-    Pinocchio model ``full`` as frames; None for ``none`` or a robot without any."""
+    Pinocchio model ``full`` as frames; None for ``none`` or a robot without any.  A URDF's
+    collision meshes (``urdf_path`` its file) get spheres fitted to them where trimesh is
+    installed (:mod:`meshspheres`), else are left out and counted."""
     choice = raw.get("collision")
     path = "robot.collision"
     try:
@@ -66,9 +71,17 @@ def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str 
                 if choice == "urdf":
                     raise fields.error(path, "`urdf` needs `robot.urdf`")
                 return None
-            found, meshes = spheres_.from_urdf(urdf_text)
+            loader = None
+            if urdf_path is not None and meshspheres.available():
+                base = Path(fields.source).parent if fields.source != "<string>" else Path(".")
+                loader = meshspheres.mesh_loader(urdf_path.parent, [base, *fields.allow],
+                                                 cache_dir() / "spheres")
+            found, meshes = spheres_.from_urdf(urdf_text, loader)
             source = "the URDF's collision elements" + (
-                f", {meshes} meshes left out" if meshes else "")
+                f", {meshes} meshes left out (pip install 'motionsketch[meshes]' fits "
+                "spheres to them)" if meshes else
+                ", spheres fitted to its meshes" if loader is not None and "<mesh" in urdf_text
+                else "")
         else:
             where, text = fields.file(choice, path, SPHERES_BYTES)
             found = spheres_.from_curobo(read_yaml(text, str(where))[0])

@@ -140,7 +140,7 @@ def _load(fields: Fields, source: str
     if ("model" in raw) == ("urdf" in raw):
         raise fields.error("robot", "give exactly one of `model: NAME` (example-robot-data) "
                            "and `urdf: FILE`")
-    urdf_text = None
+    urdf_text, path = None, None
     if "model" in raw:
         name = raw["model"]
         if not isinstance(name, str) or not name.isidentifier():
@@ -161,7 +161,7 @@ def _load(fields: Fields, source: str
     body = None
     if ("collision" in raw or raw.get("self_collision") is True or fields.data.get("obstacles")
             or fields.data.get("scene")):
-        body = load_body(fields, raw, raw.get("model"), urdf_text, full)
+        body = load_body(fields, raw, raw.get("model"), urdf_text, full, path)
     _override_limits(fields, raw, full, name)
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}

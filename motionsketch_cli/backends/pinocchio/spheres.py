@@ -30,12 +30,14 @@ from __future__ import annotations
 import functools
 import math
 import xml.parsers.expat
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.meshspheres import MeshError
 from motionsketch_cli.spec.yaml import read_yaml
 
 #: The shipped spheres files, by the example-robot-data model they belong to.
@@ -150,11 +152,15 @@ def cover(kind: str, size: dict[str, float], origin: np.ndarray, rotation: np.nd
     return spheres
 
 
-def from_urdf(text: str) -> tuple[list[LinkSphere], int]:
+def from_urdf(text: str, meshes: Callable[[str, np.ndarray], list] | None = None
+              ) -> tuple[list[LinkSphere], int]:
     """The spheres of a URDF's ``<collision>`` elements (checked by :func:`urdf.check`
-    before): (spheres, the number of mesh elements left out)."""
+    before): (spheres, the number of mesh elements left out).  With ``meshes``
+    (``load(filename, scale)`` -> [(centre, radius)] in the mesh's frame:
+    :func:`meshspheres.mesh_loader`) a mesh gets the spheres fitted to it, else it is left
+    out."""
     spheres: list[LinkSphere] = []
-    meshes = 0
+    left_out = 0
     state: dict[str, Any] = {"link": None, "collision": None}
 
     def start(tag: str, attrs: dict[str, str]) -> None:
@@ -177,7 +183,9 @@ def from_urdf(text: str) -> tuple[list[LinkSphere], int]:
                 c["shape"] = (tag, {"radius": float(attrs.get("radius", "nan")),
                                     "length": float(attrs.get("length", "nan"))})
             elif tag == "mesh":
-                meshes += 1
+                scale = _finite(attrs.get("scale", "1 1 1").split(), "mesh.scale", 3)
+                c["shape"] = ("mesh", {"filename": attrs.get("filename", ""),
+                                       "scale": scale})
 
     def end(tag: str) -> None:
         if tag == "link":
@@ -187,6 +195,17 @@ def from_urdf(text: str) -> tuple[list[LinkSphere], int]:
             if c["shape"] is None:
                 return
             kind, size = c["shape"]
+            if kind == "mesh":
+                nonlocal left_out
+                if meshes is None:
+                    left_out += 1
+                    return
+                R = _rotation(c["rpy"])
+                for center, radius in meshes(size["filename"], size["scale"]):
+                    spheres.append(LinkSphere(state["link"],
+                                              tuple(map(float, c["xyz"] + R @ center)),
+                                              float(radius)))
+                return
             if not all(math.isfinite(v) and v >= 0 for v in np.ravel(list(size.values()))):
                 raise SpheresError(f"link `{state['link']}`: a {kind} of sizes that are not "
                                    "finite and non-negative")
@@ -200,11 +219,13 @@ def from_urdf(text: str) -> tuple[list[LinkSphere], int]:
     parser.EndElementHandler = end
     try:
         parser.Parse(text, True)
+    except MeshError as exc:
+        raise SpheresError(str(exc)) from None
     except (xml.parsers.expat.ExpatError, ValueError) as exc:
         raise SpheresError(f"its collision elements cannot be read: {exc}") from None
     if len(spheres) > MAX_SPHERES:
         raise SpheresError(f"{len(spheres)} collision spheres; at most {MAX_SPHERES}")
-    return spheres, meshes
+    return spheres, left_out
 
 
 def add_frames(model: Any, spheres: list[LinkSphere]) -> tuple[str, ...]:

@@ -1,0 +1,159 @@
+"""Collision spheres fitted to a URDF's collision meshes (issue 31, deliverable 2c): STL and
+OBJ files read by trimesh (the ``meshes`` extra), cached by the mesh's digest.
+
+A mesh (its vertices, scaled by the element's ``scale``) is cut along its principal axis (the
+largest singular vector of its centred vertices) into k slices of equal length,
+k = ceil(L / (2 w)) at most :data:`MAX_PER_MESH`, L its extent along the axis and w the
+largest distance of a vertex from the axis; each slice's points — the vertices and
+:data:`SAMPLES` points drawn evenly on the surface (seed 0) that fall in it, and those of
+the neighbouring slices within w / 4 of its ends — get the sphere about the centre of their
+bounding box (in the axis' frame) through the farthest of them, grown by :data:`GROW` and
+rounded up to a multiple of :data:`RADIUS_STEP` (a body's obstacles are one per radius).
+Every vertex and every sample lies in a sphere (``tests/test_mesh_spheres.py``), so the
+union covers the mesh to within the samples' spacing.  The spheres (in the mesh's frame)
+are kept in the cache folder's ``spheres/`` under the SHA-256 of the mesh's bytes, its
+scale and these numbers: a second problem with the same mesh reads them back.
+
+A mesh's file is the element's ``filename`` relative to the URDF's folder (``package://``
+and ``file://`` URIs are refused), inside the problem file's folder or one the user allowed,
+a regular file of at most :data:`MESH_BYTES`, of suffix ``.stl`` or ``.obj``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from motionsketch_cli.files import inside, read_regular
+
+#: The largest mesh file read.
+MESH_BYTES = 64 * 2**20
+#: The most spheres one mesh gets, the surface samples, and the radius' growth ...
+MAX_PER_MESH, SAMPLES, GROW = 8, 2000, 1.02
+#: ... then rounded up to a multiple of this (m): a body's obstacles are one per radius.
+RADIUS_STEP = 0.005
+#: The mesh suffixes read.
+SUFFIXES = (".stl", ".obj")
+#: The fit's version (in the cache's key: a change of the numbers above changes it).
+VERSION = f"1:{MAX_PER_MESH}:{SAMPLES}:{GROW}:{RADIUS_STEP}"
+
+
+class MeshError(ValueError):
+    """A mesh that cannot be used (one line)."""
+
+
+def available() -> bool:
+    """Whether trimesh is installed."""
+    return importlib.util.find_spec("trimesh") is not None
+
+
+def fit(points: np.ndarray, vertices: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """Spheres (centre, radius) covering ``points`` (the vertices and surface samples),
+    sliced along the principal axis of ``vertices`` (the module docstring)."""
+    centre = vertices.mean(axis=0)
+    _, _, vt = np.linalg.svd(vertices - centre, full_matrices=False)
+    axis = vt[0]
+    t = (points - centre) @ axis
+    radial = np.linalg.norm((points - centre) - t[:, None] * axis, axis=1)
+    lo, hi = float(t.min()), float(t.max())
+    w = max(float(radial.max()), 1e-9)
+    k = int(min(MAX_PER_MESH, max(1, math.ceil((hi - lo) / (2 * w)))))
+    edges = np.linspace(lo, hi, k + 1)
+    frame = np.stack([axis, vt[1], vt[2]]) if len(vt) == 3 else np.eye(3)
+    local = (points - centre) @ frame.T
+    out = []
+    for i in range(k):
+        pad = w / 4
+        mine = (t >= edges[i] - pad) & (t <= edges[i + 1] + pad)
+        if not mine.any():
+            continue
+        box = local[mine]
+        middle = (box.min(axis=0) + box.max(axis=0)) / 2
+        radius = float(np.linalg.norm(box - middle, axis=1).max()) * GROW
+        out.append((centre + middle @ frame, RADIUS_STEP * math.ceil(radius / RADIUS_STEP)))
+    return out
+
+
+def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the vertices, the vertices and the surface samples) of a mesh file's ``data``."""
+    import io
+
+    import trimesh
+
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type=suffix.lstrip("."), force="mesh",
+                            process=False)
+    except Exception as exc:  # noqa: BLE001 -- trimesh's errors for bad files vary
+        raise MeshError(f"cannot be read as a {suffix.lstrip('.').upper()} mesh "
+                        f"({type(exc).__name__})") from None
+    vertices = np.asarray(getattr(mesh, "vertices", np.zeros((0, 3))), dtype=float)
+    faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
+    if len(vertices) < 4 or not np.isfinite(vertices).all() or len(faces) == 0:
+        raise MeshError("holds no finite surface (fewer than 4 vertices or no face)")
+    vertices = vertices * scale
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
+    samples, _ = trimesh.sample.sample_surface_even(mesh, SAMPLES, seed=0)
+    return vertices, np.vstack([vertices, np.asarray(samples, dtype=float)])
+
+
+def spheres_of(data: bytes, suffix: str, scale: np.ndarray, cache: Path | None
+               ) -> list[tuple[np.ndarray, float]]:
+    """The fitted spheres of a mesh file's bytes, from the cache where it has them."""
+    key = hashlib.sha256(data + suffix.encode() + np.asarray(scale, float).tobytes()
+                         + VERSION.encode()).hexdigest()
+    stored = cache / f"{key}.json" if cache is not None else None
+    if stored is not None:
+        try:
+            raw = json.loads(read_regular(stored, 1 << 20, follow=False))
+            return [(np.array(c, dtype=float), float(r)) for c, r in raw]
+        except (OSError, ValueError, TypeError):
+            pass  # absent or damaged: fitted again
+    vertices, points = mesh_points(data, suffix, scale)
+    found = fit(points, vertices)
+    if stored is not None:
+        try:
+            stored.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile("w", dir=stored.parent, delete=False,
+                                             suffix=".tmp") as f:
+                json.dump([[c.tolist(), r] for c, r in found], f)
+            os.replace(f.name, stored)
+        except OSError:
+            pass  # a read-only cache: fitted each time
+    return found
+
+
+def mesh_loader(urdf_folder: Path, allowed: list[Path], cache: Path | None
+                ) -> Callable[[str, np.ndarray], list[tuple[np.ndarray, float]]]:
+    """``load(filename, scale)``: the spheres of a URDF mesh element (the module docstring's
+    rules; MeshError naming the file otherwise)."""
+
+    def load(filename: str, scale: np.ndarray) -> list[tuple[np.ndarray, float]]:
+        if "://" in filename:
+            raise MeshError(f"mesh `{filename[:80]}`: a URI is not read; give the file's "
+                            "path relative to the URDF")
+        path = urdf_folder / filename
+        suffix = path.suffix.lower()
+        if suffix not in SUFFIXES:
+            raise MeshError(f"mesh `{filename[:80]}`: only STL and OBJ meshes are read")
+        if not inside(path, allowed):
+            raise MeshError(f"mesh `{filename[:80]}` is outside the problem file's folder "
+                            "(to allow it, give --allow-outside PATH)")
+        try:
+            data = read_regular(path, MESH_BYTES)
+        except OSError as exc:
+            raise MeshError(f"cannot read mesh `{filename[:80]}`: {exc.strerror or exc}"
+                            ) from None
+        try:
+            return spheres_of(data, suffix, scale, cache)
+        except MeshError as exc:
+            raise MeshError(f"mesh `{filename[:80]}` {exc}") from None
+
+    return load
