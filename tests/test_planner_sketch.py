@@ -95,7 +95,6 @@ goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
 obstacles:
   - {{type: box, center: [0.5, 0.0, 0.4], size: [0.06, 0.06, 0.8]}}
 metric: {{barrier: {{form: distance}}}}
-solver: {{method: steady}}
 {sketch}"""
 
 
@@ -120,6 +119,7 @@ def test_where_the_straight_line_collides_the_planner_draws_a_clear_sketch(post)
 
     plan = post.system.plan
     assert plan is not None and plan.planner == "rrt_connect"
+    assert post.solver.method == "steady"  # a planner's sketch: steady unless the file says
     t = np.linspace(0, 1, 2001)
     straight = post.start + t[:, None] * (post.goal - post.start)
     assert min_clearance(post.obstacles, straight).min() < 0  # why a planner is needed

@@ -456,6 +456,10 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     sketch, plan = robot_sketch(fields, state, names, start, goal, solver.points, obstacles,
                                 pairs, kin, form)
+    if plan is not None and "method" not in (data.get("solver") or {}):
+        # from a planner's polygon the flow by lines takes minutes (the Panda past a post:
+        # 105 s), the steady solve a fraction of a second (0.23 s)
+        solver = solver.replace(method="steady")
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
