@@ -6,17 +6,16 @@ MotionSketch's own idea, a rough sketch made admissible, with a sampler drawing 
 The validity of a configuration and of a straight joint-space segment is the robot's
 native checker's (:class:`checker.Checker`: the link spheres' forward kinematics and their
 distances to the shapes and to each other, in C), called once per segment by OMPL through a
-motion validator, so that a Python call checks a whole edge.  A configuration is valid when
-its clearance exceeds ``margin`` and, for every shape, the barrier's own function is positive
-(the barrier's superellipses bulge past a box's faces: a sketch inside one has no barrier
-value).  The path is then shortened greedily (from each waypoint, the farthest later one it
+motion validator, so that a Python call checks a whole edge (the checks are the caller's:
+:func:`sketch.robot_sketch` keeps a margin, and the superellipse barrier's hulls).  The path
+is then shortened greedily (from each waypoint, the farthest later one it
 sees in a straight segment) and its corners cut where that is free (:func:`round_corners`),
 both deterministic given the planner's path, and the sketch runs along it at a uniform
 joint-space speed (:meth:`spec.sketch.Sketch.from_waypoints`).
 
 OMPL seeds its random numbers once per process: the first plan of a process draws from
 ``seed``; later plans in the same process continue its sequence.  The planned waypoints are
-kept in the result file (``sketch/waypoints``) and in the compile cache with the problem.
+kept in the result file (``sketch/waypoints``).
 """
 
 from __future__ import annotations
@@ -31,14 +30,14 @@ import numpy as np
 
 #: The planners a problem file may name.
 PLANNERS = ("rrt_connect",)
-#: The largest joint-space step (radians or metres, max-norm) between two configurations
+#: The largest joint-space step (radians or metres, 2-norm) between two configurations
 #: checked along a segment.
 STEP = 0.01
 #: The rounds of corner cutting of a shortened path (:func:`round_corners`).
 ROUNDS = 4
 #: The default seconds a plan may take.
 TIME = 10.0
-#: The widest span sampled for a joint without limits (continuous), about its start.
+#: How far beyond its ends a joint without limits (continuous) is sampled.
 UNLIMITED_SPAN = np.pi
 
 _seeded: list[int] = []
@@ -55,8 +54,8 @@ def available() -> bool:
 
 @dataclass(frozen=True)
 class Plan:
-    """A planner's joint path: the ``waypoints`` (K, n) from start to goal after shortening,
-    how many the planner gave, its wall time and the checks it made."""
+    """A planner's joint path: the ``waypoints`` (K, n) from start to goal after shortening
+    and corner cutting, how many the planner gave, its wall time and its name."""
 
     waypoints: np.ndarray
     raw_count: int
@@ -117,19 +116,20 @@ def plan(valid: Callable[[np.ndarray], bool], motion: Callable[[np.ndarray, np.n
         _seeded.append(seed)
     begin = time.perf_counter()
     raw = _solve(ob, og, valid, motion, np.asarray(start, float), np.asarray(goal, float),
-                 _bounds(start, lower, upper), seconds)
+                 _bounds(start, goal, lower, upper), seconds)
     if raw is None:
         raise PlannerError(f"{planner} found no collision-free path in {seconds:g} s")
     waypoints = round_corners(shorten(raw, motion), motion)
     return Plan(waypoints, len(raw), time.perf_counter() - begin, planner)
 
 
-def _bounds(start: np.ndarray, lower: np.ndarray, upper: np.ndarray
+def _bounds(start: np.ndarray, goal: np.ndarray, lower: np.ndarray, upper: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
-    """The sampled box: the limits, a continuous joint's span about its start."""
-    start = np.asarray(start, dtype=float)
-    lo = np.where(np.isfinite(lower), lower, start - UNLIMITED_SPAN)
-    hi = np.where(np.isfinite(upper), upper, start + UNLIMITED_SPAN)
+    """The sampled box: the limits; a continuous joint's, its ends' span widened by
+    :data:`UNLIMITED_SPAN` on both sides."""
+    ends = np.stack([start, goal]).astype(float)
+    lo = np.where(np.isfinite(lower), lower, ends.min(axis=0) - UNLIMITED_SPAN)
+    hi = np.where(np.isfinite(upper), upper, ends.max(axis=0) + UNLIMITED_SPAN)
     return lo, hi
 
 

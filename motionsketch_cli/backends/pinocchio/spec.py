@@ -18,8 +18,11 @@
     # goal: {frame: panda_hand_tcp, position: [x, y, z], orientation: [qx, qy, qz, qw]}
 
 Without ``tasks`` the problem is a motion in joint space: no constraint, G = I.
-    metric: {k: 1.0e4}             # the projector form
-    sketch: {...}                  # optional; default: the straight line in joint space
+    metric: {k: 1.0e4}             # the projector form; barrier: {form: distance} builds the
+                                   # shapes' barrier on their exact distance (:mod:`spec.distance`)
+    sketch: {...}                  # optional; default: the straight line in joint space, or
+                                   # with obstacles a planner's path where it collides
+                                   # ({planner: auto|rrt_connect|none}, :mod:`sketch`)
     solver: {method: steady}
 
 The state is the unlocked joints, named by their joint names; everything else (``solver``,
