@@ -158,6 +158,18 @@ def test_the_gh_flow_deforms_the_planners_sketch_into_a_clear_landed_path(post, 
     out = write_result(tmp_path / "post.h5", solution)
     with h5py.File(out) as f:
         assert f["sketch/waypoints"][()] == pytest.approx(post.system.plan.waypoints)
+    from motionsketch_cli import read_result
+    from motionsketch_cli.cli.plot import plot_result
+
+    stored = read_result(out)
+    body = stored.body  # the spheres along the delivered path, as the checker places them
+    assert body["radius"].shape == (59,) and body["delivered"].shape == (len(x), 59, 3)
+    from motionsketch_cli.spec.obstacles import min_clearance
+
+    assert min_clearance(post.obstacles, x).min() == pytest.approx(
+        min(float(np.min(o.shape.distance(body["delivered"][:, [post.system.body.frames.index(
+            f) for f in o.frames]]))) for o in post.obstacles), abs=1e-12)
+    assert plot_result(stored, tmp_path / "post.png").stat().st_size > 10_000
 
 
 def test_check_names_the_planner_and_the_barrier(tmp_path):

@@ -162,6 +162,34 @@ def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
     ax.legend(fontsize=7, loc="upper left")
 
 
+#: The poses of the body drawn along the delivered path (the start and the goal among them).
+BODY_POSES = 5
+
+
+def _draw_body(ax, body: dict[str, np.ndarray], obstacles: tuple[Obstacle, ...]) -> None:
+    """A robot's collision spheres at :data:`BODY_POSES` poses along the delivered path
+    (their centres, each marker's area after its radius), and the workspace obstacles."""
+    centres, radius = body["delivered"], body["radius"]
+    poses = np.unique(np.linspace(0, len(centres) - 1, BODY_POSES).round().astype(int))
+    cmap = _matplotlib().colormaps["viridis"]
+    size = 4e4 * radius**2  # points^2: about the radius at a metre's scale
+    for k, i in enumerate(poses):
+        xyz = centres[i]
+        ax.scatter(xyz[:, 0], xyz[:, 1], xyz[:, 2], s=size, alpha=0.35,
+                   color=cmap(k / max(len(poses) - 1, 1)),
+                   label=literal("start" if i == 0 else "goal" if i == poses[-1]
+                                 else f"t = {i / (len(centres) - 1):.2g}"))
+    # each shape once (a body's obstacles are one per sphere radius, grown by it)
+    for o in {o.describe(): o for o in reversed(obstacles)}.values():
+        for line in o.edges():
+            ax.plot(*line.T, color="0.35", lw=0.5)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_zlabel("z")
+    ax.set_title(literal(f"{len(radius)} collision spheres along the delivered path"))
+    ax.legend(fontsize=7, loc="upper left")
+
+
 def plot_result(
     result: StoredResult,
     output: str | Path,
@@ -183,7 +211,8 @@ def _plot_result(result: StoredResult, output: str | Path, *,
     import matplotlib.pyplot as plt
 
     pairs = list(pairs) if pairs else default_pairs(result.state)
-    extra = len(result.frames)  # a robot: one 3-D panel per task frame, in the world
+    # a robot: one 3-D panel per task frame, in the world, and one of its collision spheres
+    extra = len(result.frames) + (result.body is not None)
     fig, axes = plt.subplots(1, len(pairs) + extra, figsize=(5.2 * (len(pairs) + extra), 4.8),
                              squeeze=False)
     for k, (name, paths) in enumerate(result.frames.items()):
@@ -191,6 +220,10 @@ def _plot_result(result: StoredResult, output: str | Path, *,
         axes[0][index].remove()
         _draw_frame(fig.add_subplot(1, len(pairs) + extra, index + 1, projection="3d"), name,
                     paths, result.workspace_obstacles)
+    if result.body is not None:
+        axes[0][-1].remove()
+        _draw_body(fig.add_subplot(1, len(pairs) + extra, len(pairs) + extra,
+                                   projection="3d"), result.body, result.workspace_obstacles)
     axes = [list(axes[0][: len(pairs)])]
     S = len(result.s)
     # the flow moves fastest at small s: space the drawn curves geometrically in s

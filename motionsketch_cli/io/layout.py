@@ -83,9 +83,14 @@ LAYOUT: tuple[Entry, ...] = (
             f"{what} comes nearest to a collision: FRAME – obstacles/J, or LINK/sphereI – "
             "LINK/sphereJ (a robot's self-collision)")
       for group, what in (("errors", "followed path"), ("errors_corrected", "landed path"))),
-    Entry("sketch/waypoints", "dataset", "[K, n]", "a planner's sketch",
+    Entry("sketch/waypoints", "dataset", "[W, n]", "a planner's sketch",
           "the waypoints of the sketch (v at s = 0 runs along their polygon at a uniform "
           "joint-space speed): a sampling planner's path, shortened, its corners cut"),
+    Entry("body/radius", "dataset", "[B]", "a robot with collision spheres",
+          "the radii of the robot's B collision spheres (m)"),
+    Entry("body/delivered", "dataset", "[N, B, 3]", "a robot with collision spheres",
+          "their centres in the world along the delivered path (corrected/x, else "
+          "followed/x)"),
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (

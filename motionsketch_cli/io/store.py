@@ -204,6 +204,10 @@ class ResultWriter:
                 for name, xyz in workspace(x).items():
                     f.create_dataset(f"frames/{name}/{which}", data=xyz)
         f.attrs.update(model.result_attributes())
+        if model.body_spheres is not None:  # the collision spheres along the delivered path
+            centres, radii = model.body_spheres((solution.corrected or controls).followed)
+            f.create_dataset("body/radius", data=radii)
+            f.create_dataset("body/delivered", data=centres)
         waypoints = problem.sketch.waypoints
         if waypoints is not None:  # a planner's sketch
             f.create_dataset("sketch/waypoints", data=waypoints)
@@ -271,11 +275,15 @@ class StoredResult:
     #: Where the delivered path comes closest to anything: the frame (or sphere) and the
     #: obstacle, or the two spheres of a self-collision pair ("" without obstacles).
     worst_pair: str = ""
+    #: A robot's collision spheres: {"radius": (B,), "delivered": (N, B, 3)}, or None.
+    body: dict[str, np.ndarray] | None = None
 
 
 #: The most groups and datasets a result file may hold (a real one holds tens, a robot's a
 #: few hundred): the walk of :func:`_inspect` is bounded too.
 MAX_OBJECTS = 10_000
+#: The most collision spheres read back (a robot's body holds at most spheres.MAX_SPHERES).
+MAX_BODY_SPHERES = 4096
 
 
 def _inspect(f: h5py.File, limit: int) -> None:
@@ -416,6 +424,16 @@ class _Reader:
             out[key] = value
         return out
 
+    def body(self, N: int) -> dict[str, np.ndarray] | None:
+        """``body/``: a robot's collision spheres' radii and their centres along the
+        delivered path, or None."""
+        group = self.f.get("body")
+        if not isinstance(group, h5py.Group) or "radius" not in group:
+            return None
+        radius = self.array("body/radius", (min(len(group["radius"]), MAX_BODY_SPHERES),))
+        return {"radius": radius,
+                "delivered": self.array("body/delivered", (N, len(radius), 3))}
+
     def frames(self, N: int) -> dict[str, dict[str, np.ndarray]]:
         group = self.f.get("frames")
         if not isinstance(group, h5py.Group):
@@ -541,6 +559,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
                 solver=r.solver(), obstacles=r.obstacles(state), **corrected,
                 frames=r.frames(N), workspace_obstacles=r.obstacles(state, workspace=True),
+                body=r.body(N),
             )
     except OutputError as exc:
         exc.source = source

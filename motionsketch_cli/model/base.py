@@ -53,6 +53,8 @@ Optional capabilities are declared here with their defaults, never probed for:
   self-collision pairs at points x (B, n), shape (B,), in native code: the error table finds
   the worst point of a dense path with it and measures and names it by the obstacles' own
   distances there (the same number as without it).
+* ``body_spheres(x)`` (default None): a robot's collision spheres in use, at points x
+  (N, n): (their world centres (N, B, 3), their radii (B,)), for the result file's ``body/``.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
   checked along the paths (the metric does not model them).
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
@@ -113,6 +115,7 @@ class Model(ABC):
     barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
     self_clearance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
+    body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None

@@ -117,6 +117,10 @@ def sizes(f: h5py.File) -> dict[str, int]:
     for group, letter in (("controls", "K"), ("corrected", "L")):  # their knots
         if f"{group}/knots_t" in f:
             out[letter] = len(f[f"{group}/knots_t"])
+    if "sketch/waypoints" in f:  # a planner's sketch
+        out["W"] = len(f["sketch/waypoints"])
+    if "body/radius" in f:  # a robot's collision spheres
+        out["B"] = len(f["body/radius"])
     return out
 
 
@@ -180,7 +184,7 @@ def test_the_file_reads_back(result):
 def test_the_layout_table_is_well_formed():
     keys = [e.key for e in LAYOUT]
     assert len(keys) == len(set(keys)), "a key declared twice"
-    letters = dict.fromkeys("NnpSMKL", 1)
+    letters = dict.fromkeys("NnpSMKLWB", 1)
     for entry in LAYOUT:
         assert entry.kind in ("attr", "dataset", "scalar", "group"), entry.key
         assert entry.when and entry.meaning, entry.key

@@ -69,6 +69,8 @@ class RobotModel(Model):
     self_pairs: SelfPairs | None = field(default=None, repr=False, compare=False)
     #: x -> (least self-clearance, worst pair) (the Model's optional capability).
     self_clearance: Callable | None = field(default=None, repr=False, compare=False)
+    #: x -> (the collision spheres' centres, radii) (the Model's optional capability).
+    body_spheres: Callable | None = field(default=None, repr=False, compare=False)
     #: x -> the least clearance in C (:class:`LazyChecker`; the Model's optional capability).
     body_clearance: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
@@ -191,6 +193,9 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
     c, _ = barrier_parameters
     pairs = spec.self_pairs if spec.self_pairs is not None and len(spec.self_pairs) else None
     kin = spec.kinematics
+    body = spec.body
+    in_use = body is not None and (pairs is not None or any(
+        set(o.frames) <= set(body.frames) for o in obstacles))
     limits = None
     if ends is not None and spec.enforce_limits:
         limits = limit_barrier(kin.lower, kin.upper, ends[0], ends[1], c) or None
@@ -201,6 +206,9 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         self_pairs=pairs,
         self_clearance=None if pairs is None else functools.partial(pairs.clearance,
                                                                     spec.kinematics),
+        body_spheres=functools.partial(_spheres, kin, body.frames,
+                                       np.array([b.radius for b in body.spheres]))
+        if in_use else None,
         body_clearance=(LazyChecker(spec.kinematics, obstacles, pairs, native.folder)
                         if (obstacles or pairs is not None) and native is not None
                         and native.enabled else None),
@@ -208,6 +216,18 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         obstacles=obstacles, barrier_parameters=barrier_parameters,
         barrier_form=spec.barrier_form, robot_name=spec.model,
         robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
+
+
+def _spheres(kinematics: Any, frames: tuple[str, ...], radii: np.ndarray, x: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """The spheres' world centres (N, B, 3) along the joint curve x (N, n) and their radii
+    (NaN where x is not finite: a failed integration)."""
+    x = np.asarray(x, dtype=float)
+    out = np.full((len(x), len(frames), 3), np.nan)
+    ok = np.isfinite(x).all(axis=-1)
+    if ok.any():
+        out[ok] = kinematics.positions(x[ok], frames).transpose(1, 0, 2)
+    return out, radii
 
 
 class LazyChecker:
