@@ -200,8 +200,13 @@ def test_the_command_line_freezes_its_objects_before_exit_and_a_call_from_python
         assert main(["--version"]) == 0
         assert gc.get_freeze_count() == before  # a caller's objects stay collectable
         monkeypatch.setattr(sys, "argv", ["msketch", "--version"])
+        # (as a command that planned does not: OMPL's bindings report frozen objects as leaks)
+        monkeypatch.delitem(sys.modules, "ompl", raising=False)
         assert main() == 0
         assert gc.get_freeze_count() > before
+        monkeypatch.setitem(sys.modules, "ompl", sys)  # a planner's process
+        gc.unfreeze()
+        assert main() == 0 and gc.get_freeze_count() == 0
     finally:
         gc.unfreeze()
-    assert capsys.readouterr().out.count("msketch") == 2
+    assert capsys.readouterr().out.count("msketch") == 3

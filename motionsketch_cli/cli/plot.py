@@ -152,13 +152,19 @@ def _draw_frame(ax, name: str, paths: dict[str, np.ndarray],
     first = paths.get("planned", next(iter(paths.values())))
     ax.scatter(*first[0], color="k", s=12)
     ax.scatter(*first[-1], color="k", marker="*", s=40)
+    _world(ax, obstacles, f"{name} in the world")
+
+
+def _world(ax, obstacles: Iterable[Obstacle], title: str) -> None:
+    """A 3-D panel's workspace obstacles (a box's edges, a sphere's meridians and
+    parallels), its axes, title and legend."""
     for o in obstacles:
-        for line in o.edges():  # a box's edges, a sphere's meridians and parallels
+        for line in o.edges():
             ax.plot(*line.T, color="0.35", lw=0.5)
     ax.set_xlabel("x")
     ax.set_ylabel("y")
     ax.set_zlabel("z")
-    ax.set_title(literal(f"{name} in the world"))
+    ax.set_title(literal(title))
     ax.legend(fontsize=7, loc="upper left")
 
 
@@ -180,14 +186,8 @@ def _draw_body(ax, body: dict[str, np.ndarray], obstacles: tuple[Obstacle, ...])
                    label=literal("start" if i == 0 else "goal" if i == poses[-1]
                                  else f"t = {i / (len(centres) - 1):.2g}"))
     # each shape once (a body's obstacles are one per sphere radius, grown by it)
-    for o in {o.describe(): o for o in reversed(obstacles)}.values():
-        for line in o.edges():
-            ax.plot(*line.T, color="0.35", lw=0.5)
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.set_zlabel("z")
-    ax.set_title(literal(f"{len(radius)} collision spheres along the delivered path"))
-    ax.legend(fontsize=7, loc="upper left")
+    _world(ax, {o.describe(): o for o in reversed(obstacles)}.values(),
+           f"{len(radius)} collision spheres along the delivered path")
 
 
 def plot_result(
