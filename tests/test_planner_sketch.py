@@ -314,3 +314,20 @@ def test_a_symbolic_problem_has_no_barrier_form():
         problem_from_text(text.replace("barrier: {c: 1, p: 2}",
                                        "barrier: {c: 1, p: 2, form: distance}"), "u.yaml")
     assert "`metric.barrier" in str(info.value)
+
+
+def test_no_cache_leaves_the_cache_folder_alone_even_for_a_planner(tmp_path, monkeypatch):
+    _robot_test()
+    pytest.importorskip("ompl")
+    from typer.testing import CliRunner
+
+    from motionsketch_cli.cli.app import app
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(cache))
+    problem = tmp_path / "post.yaml"
+    problem.write_text(POST.format(sketch=""))
+    result = CliRunner().invoke(app, ["solve", str(problem), "--no-cache", "-q", "-o",
+                                      str(tmp_path / "post.h5")])
+    assert result.exit_code == 0, result.output
+    assert not cache.exists() or not any(cache.rglob("*"))  # nor the checker's library

@@ -53,6 +53,7 @@ from motionsketch_cli.spec.settings import (
     NativeOptions,
     cache_dir,
     native_options,
+    reading_with,
 )
 from motionsketch_cli.spec.yaml import read_problem_text
 
@@ -241,7 +242,8 @@ def load_problem_cached(
                 if model is not None and model.n == problem.n:
                     return problem, dataclasses.replace(
                         model, compile_time_s=time.perf_counter() - begin)
-    problem = problem_from_text(text, source, allow=allow)
+    with reading_with(native):  # --no-cache: nor what the reading builds (a planner's check)
+        problem = problem_from_text(text, source, allow=allow)
     model = model_cached(problem, native=native, use_cache=use_cache, lie_depth=lie_depth)
     key = code_key(problem, lie_depth) if use_cache else None
     if key is not None:

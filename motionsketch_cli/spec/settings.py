@@ -12,7 +12,10 @@ and to the discretisation.  Model: diffrax's options on the solver value, scipy'
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -67,6 +70,29 @@ def native_options(*, use_cache: bool = True) -> NativeOptions:
     enabled = raw not in NATIVE_OFF
     return NativeOptions(enabled=enabled,
                          folder=cache_dir() / NATIVE_FOLDER if use_cache else None)
+
+
+#: The native switches of the problem being read, where its command gave them.
+_READING: contextvars.ContextVar[NativeOptions | None] = contextvars.ContextVar(
+    "msketch_reading_native", default=None)
+
+
+@contextlib.contextmanager
+def reading_with(native: NativeOptions) -> Iterator[None]:
+    """Read a problem with the command's native switches (``--no-cache``: no folder), so that
+    what its reading builds or fits (a planner's collision check, a mesh's spheres) writes
+    nothing where the command writes nothing."""
+    token = _READING.set(native)
+    try:
+        yield
+    finally:
+        _READING.reset(token)
+
+
+def reading_native() -> NativeOptions:
+    """The native switches of the problem being read (:func:`reading_with`), else this
+    process's (:func:`native_options`)."""
+    return _READING.get() or native_options()
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ from motionsketch_cli.backends.pinocchio.spheres import LinkSphere, SpheresError
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import limits
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
-from motionsketch_cli.spec.settings import cache_dir
+from motionsketch_cli.spec.settings import cache_dir, reading_native
 from motionsketch_cli.spec.yaml import Fields, read_yaml
 
 #: The largest spheres file read (bytes).
@@ -74,8 +74,9 @@ def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str 
             loader = None
             if urdf_path is not None and meshspheres.available():
                 base = Path(fields.source).parent if fields.source != "<string>" else Path(".")
+                cached = reading_native().folder is not None  # not with --no-cache
                 loader = meshspheres.mesh_loader(urdf_path.parent, [base, *fields.allow],
-                                                 cache_dir() / "spheres")
+                                                 cache_dir() / "spheres" if cached else None)
             found, meshes = spheres_.from_urdf(urdf_text, loader)
             source = "the URDF's collision elements" + (
                 f", {meshes} meshes left out (pip install 'motionsketch[meshes]' fits "

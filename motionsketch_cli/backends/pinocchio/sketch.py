@@ -30,7 +30,7 @@ from motionsketch_cli.backends.pinocchio.planner import Plan, PlannerError
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import poses, sections
 from motionsketch_cli.spec.obstacles import BOX_POWER, Box, Capsule, Cylinder, Obstacle, first_entry
-from motionsketch_cli.spec.settings import native_options
+from motionsketch_cli.spec.settings import reading_native
 from motionsketch_cli.spec.sketch import Sketch
 from motionsketch_cli.spec.yaml import Fields
 
@@ -80,7 +80,7 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     if choice == "none" or (choice == "auto" and (given or _clear(sketch, obstacles, pairs,
                                                                      kin, points))):
         return sketch, None
-    native = native_options()  # the compile cache's folder: the checker is built once
+    native = reading_native()  # the compile cache's folder: the checker is built once
     hulls = tuple(dataclasses.replace(o, shape=barrier_hull(o.shape)) for o in obstacles) \
         if form == "superellipse" else obstacles
     checker = Checker(kin, hulls, pairs, native.folder, native=native.enabled)
