@@ -53,6 +53,20 @@ def fd_jacobian(f: Callable[[np.ndarray], np.ndarray], y: np.ndarray,
     return np.stack(columns, axis=1)
 
 
+def differences(f: Callable, x: np.ndarray, h: float = 1e-6):
+    """Central differences over the last axis of x (rows of points): d f / d x_i stacked last,
+    shape f(x).shape + (n,); for an f that returns a tuple (a jet), the tuple of them, f
+    evaluated once a step."""
+    steps = [(f(x + h * e), f(x - h * e)) for e in np.eye(x.shape[-1])]
+
+    def stack(pick: Callable) -> np.ndarray:
+        return np.stack([(pick(p) - pick(m)) / (2 * h) for p, m in steps], axis=-1)
+
+    if isinstance(steps[0][0], tuple):
+        return tuple(stack(lambda v, k=k: v[k]) for k in range(len(steps[0][0])))
+    return stack(lambda v: v)
+
+
 def perturbed(problem, v: np.ndarray, noise: np.ndarray) -> np.ndarray:
     """``v + noise``, the noise halved until the points are at least half as clear of the
     obstacles as ``v``: next to one the barrier is so steep (the robot's 1 cm sphere: cond

@@ -19,6 +19,8 @@ from motionsketch_cli.spec import poses
 from motionsketch_cli.spec.distance import barrier_jet, distance_jet
 from motionsketch_cli.spec.obstacles import Box, Capsule, Cylinder, Sphere
 
+from .helpers import differences
+
 XYZ = {"coords": (0, 1, 2), "coord_names": ("x", "y", "z")}
 TURN = poses.product(np.array([0, 0, np.sin(0.3), np.cos(0.3)]),
                      np.array([np.sin(0.2), 0, 0, np.cos(0.2)]))
@@ -147,11 +149,6 @@ def test_the_robots_distance_barrier_matches_finite_differences(tmp_path):
     x = loaded.sketch(np.linspace(0, 1, 9))
     b, db, ddb = model.barrier(x)
     assert np.isfinite(b).all() and (b > 1).all()
-    h = 1e-6
-    for i in range(7):
-        e = np.zeros(7)
-        e[i] = h
-        bp, dbp, _ = model.barrier(x + e)
-        bm, dbm, _ = model.barrier(x - e)
-        assert db[:, i] == pytest.approx((bp - bm) / (2 * h), rel=1e-6, abs=1e-7)
-        assert ddb[:, :, i] == pytest.approx((dbp - dbm) / (2 * h), rel=1e-5, abs=1e-5)
+    bd, dbd, _ = differences(model.barrier, x)
+    assert db == pytest.approx(bd, rel=1e-6, abs=1e-7)
+    assert ddb == pytest.approx(dbd, rel=1e-5, abs=1e-5)

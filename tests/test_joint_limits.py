@@ -30,6 +30,8 @@ from motionsketch_cli.cli.app import app  # noqa: E402
 from motionsketch_cli.load import problem_from_text  # noqa: E402
 from motionsketch_cli.status import Status, combine  # noqa: E402
 
+from .helpers import differences  # noqa: E402
+
 runner = CliRunner()
 
 #: The tool on a line in y, with its orientation, from joint 1 at -0.5 rad: along the way
@@ -73,14 +75,9 @@ def test_the_derivatives_match_finite_differences_inside_the_zones():
     rng = np.random.default_rng(3)
     x = np.array([[-0.95, 0.97, 0.2], [-0.93, 0.0, 0.96], *rng.uniform(-0.99, 0.99, (6, 3))])
     f, df, ddf = b.terms(x)
-    h = 1e-6
-    for i in range(3):
-        e = np.zeros(3)
-        e[i] = h
-        fp, dfp, _ = b.terms(x + e)
-        fm, dfm, _ = b.terms(x - e)
-        assert df[:, i] == pytest.approx((fp - fm) / (2 * h), rel=1e-6, abs=1e-6)
-        assert ddf[:, :, i] == pytest.approx((dfp - dfm) / (2 * h), rel=1e-5, abs=1e-4)
+    fd, dfd, _ = differences(b.terms, x)
+    assert df == pytest.approx(fd, rel=1e-6, abs=1e-6)
+    assert ddf == pytest.approx(dfd, rel=1e-5, abs=1e-4)
     assert (ddf[:, 0, 1] == 0).all()  # each joint's own term: a diagonal Hessian
 
 

@@ -31,7 +31,7 @@ from motionsketch_cli.backends.pinocchio.selfcollision import (  # noqa: E402
 from motionsketch_cli.backends.pinocchio.spheres import shipped  # noqa: E402
 from motionsketch_cli.errors import ProblemError  # noqa: E402
 
-from .helpers import build  # noqa: E402
+from .helpers import build, differences  # noqa: E402
 
 LOCKED = "{panda_finger_joint1: 0, panda_finger_joint2: 0}"
 #: Clear of self-collision, the straight line between them is not (link1 meets link5 at
@@ -142,14 +142,9 @@ def test_the_pairs_barrier_jet_against_finite_differences():
     x = np.array(A) + 0.05 * rng.standard_normal((3, 7))
     b, db, ddb = beta(x)
     assert np.isfinite(b).all() and (b > 1).all()
-    eps = 1e-6
-    for i in range(7):
-        e = np.zeros(7)
-        e[i] = eps
-        (bp, dbp, _), (bm, dbm, _) = beta(x + e), beta(x - e)
-        np.testing.assert_allclose((bp - bm) / (2 * eps), db[:, i], rtol=1e-6, atol=1e-9)
-        np.testing.assert_allclose((dbp - dbm) / (2 * eps), ddb[:, :, i], rtol=1e-5,
-                                   atol=1e-7)
+    bd, dbd, _ = differences(beta, x)
+    np.testing.assert_allclose(bd, db, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(dbd, ddb, rtol=1e-5, atol=1e-7)
     np.testing.assert_allclose(ddb, np.swapaxes(ddb, 1, 2), rtol=1e-12, atol=1e-12)
 
 

@@ -24,6 +24,7 @@ from motionsketch_cli.spec.obstacles import Box, Capsule, Cylinder, Obstacle
 from motionsketch_cli.spec.scene import SCENE_SUFFIX
 
 from .conftest import PROBLEMS
+from .helpers import differences
 
 XYZ = {"coords": (0, 1, 2), "coord_names": ("x", "y", "z")}
 rng = np.random.default_rng(31)
@@ -36,11 +37,6 @@ def quaternion_about(axis, angle):
 
 Q = quaternion_about([1, 2, -0.5], 0.9)
 R = poses.rotation(Q)
-
-
-def differences(f, y, h=1e-6):
-    return np.stack([(f(y + h * e) - f(y - h * e)) / (2 * h) for e in np.eye(y.shape[-1])],
-                    axis=-1)
 
 
 def check_jet(shape, y):

@@ -205,7 +205,7 @@ class ResultWriter:
                     f.create_dataset(f"frames/{name}/{which}", data=xyz)
         f.attrs.update(model.result_attributes())
         if model.body_spheres is not None:  # the collision spheres along the delivered path
-            centres, radii = model.body_spheres((solution.corrected or controls).followed)
+            centres, radii = model.body_spheres(solution.delivered.followed)
             f.create_dataset("body/radius", data=radii)
             f.create_dataset("body/delivered", data=centres)
         waypoints = problem.sketch.waypoints

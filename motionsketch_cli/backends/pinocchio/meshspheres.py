@@ -60,15 +60,14 @@ def fit(points: np.ndarray, vertices: np.ndarray) -> list[tuple[np.ndarray, floa
     sliced along the principal axis of ``vertices`` (the module docstring)."""
     centre = vertices.mean(axis=0)
     _, _, vt = np.linalg.svd(vertices - centre, full_matrices=False)
-    axis = vt[0]
+    axis = vt[0]  # vt's rows: the principal axis, then the other two
     t = (points - centre) @ axis
     radial = np.linalg.norm((points - centre) - t[:, None] * axis, axis=1)
     lo, hi = float(t.min()), float(t.max())
     w = max(float(radial.max()), 1e-9)
     k = int(min(MAX_PER_MESH, max(1, math.ceil((hi - lo) / (2 * w)))))
     edges = np.linspace(lo, hi, k + 1)
-    frame = np.stack([axis, vt[1], vt[2]]) if len(vt) == 3 else np.eye(3)
-    local = (points - centre) @ frame.T
+    local = (points - centre) @ vt.T
     out = []
     for i in range(k):
         pad = w / 4
@@ -78,7 +77,7 @@ def fit(points: np.ndarray, vertices: np.ndarray) -> list[tuple[np.ndarray, floa
         box = local[mine]
         middle = (box.min(axis=0) + box.max(axis=0)) / 2
         radius = float(np.linalg.norm(box - middle, axis=1).max()) * GROW
-        out.append((centre + middle @ frame, RADIUS_STEP * math.ceil(radius / RADIUS_STEP)))
+        out.append((centre + middle @ vt, RADIUS_STEP * math.ceil(radius / RADIUS_STEP)))
     return out
 
 
