@@ -35,13 +35,14 @@ from motionsketch_cli.controls.landing import (
 from motionsketch_cli.controls.landing_nodes import land_on_nodes
 from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.errors import ControllabilityError
+from motionsketch_cli.errors import ControllabilityError, ProblemValueError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
 from motionsketch_cli.lazy import library
 from motionsketch_cli.load import compile_problem
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.solvers.adaptive import Spectral, solve_on_nodes
+from motionsketch_cli.solvers.descent import solve_descended
 from motionsketch_cli.solvers.flow import FlowResult, solve_flow, stationary
 from motionsketch_cli.solvers.steady import (
     SteadyResult,
@@ -123,7 +124,8 @@ def solve(
         raise ControllabilityError(f"{chow.summary()}; pass --force to solve anyway",
                                    source=problem.source, field=where,
                                    line=problem.line_of(where))
-    if settings.method == "steady" and settings.steady.discretisation == "chebyshev":
+    if settings.method == "steady" and settings.steady.discretisation == "chebyshev" \
+            and not settings.steady.descent:
         flow, steady, spectral = _plan_on_nodes(model, lagrangian, problem, settings,
                                                 on_snapshot)
         if progress is not None:
@@ -251,6 +253,18 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
           ) -> tuple[FlowResult, SteadyResult | None]:
     """The flow and/or the steady solve that ``settings.method`` asks for."""
     k = settings.k
+    if settings.method == "steady" and settings.steady.descent:
+        if model.has_drift:
+            raise ProblemValueError("the descent is on the action of a driftless system; "
+                                    "drop it for a system with drift", source=problem.source,
+                                    field="solver.descent",
+                                    line=problem.line_of("solver.descent"))
+        steady = solve_descended(model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
+                                 lagrangian=lagrangian, natural=settings.steady.natural)
+        flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
+        if progress is not None:
+            progress(float(flow.s[-1]))
+        return flow, steady
     if settings.method == "steady":
         # a system with drift: solve coarse, prolong, re-solve (:func:`solve_steady_coarse_first`)
         steady = (solve_steady_coarse_first if model.has_drift else solve_steady)(
@@ -281,7 +295,8 @@ def _warm_up_flow(steady: SteadyResult, model: Model, problem: Problem, settings
     kept = slice(None) if on_snapshot is None else [0, -1]
     t = settings.t
     status = Status.FINISHED if steady.warm_ok else Status.STALLED
-    message = (f"warm-up: {steady.warm_steps} backward-Euler steps of the flow at "
+    message = (f"{'descent' if steady.descent else 'warm-up'}: {steady.warm_steps} "
+               f"{'implicit' if steady.descent else 'backward-Euler'} steps of the flow at "
                f"k = {steady.warm_k:g} to s = {steady.warm_s[-1]:.3g}")
     # as for the flow: a sketch that neither the warm-up nor Newton moves, and that is not
     # admissible, sits on a stationary point (Newton "converges" there at once)
@@ -291,6 +306,7 @@ def _warm_up_flow(steady: SteadyResult, model: Model, problem: Problem, settings
         status, message = Status.STATIONARY, why
     return FlowResult(
         t=t, s=steady.warm_s[kept], v=steady.warm_v[kept], status=status, message=message,
-        k=settings.k, s_max=settings.steady.warm_s, nfev=steady.warm_steps,
+        k=settings.k, s_max=float(steady.warm_s[-1]) if steady.descent else settings.steady.warm_s,
+        nfev=steady.warm_steps,
         njev=steady.warm_steps, nlu=steady.warm_steps, steps=len(steady.warm_s) - 1,
         wall_time_s=steady.warm_wall_time_s)

@@ -120,6 +120,7 @@ def test_where_the_straight_line_collides_the_planner_draws_a_clear_sketch(post)
     plan = post.system.plan
     assert plan is not None and plan.planner == "rrt_connect"
     assert post.solver.method == "steady"  # a planner's sketch: steady unless the file says
+    assert post.solver.descent and post.solver.discretisation == "differences"
     t = np.linspace(0, 1, 2001)
     straight = post.start + t[:, None] * (post.goal - post.start)
     assert min_clearance(post.obstacles, straight).min() < 0  # why a planner is needed

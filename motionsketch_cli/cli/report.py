@@ -101,7 +101,9 @@ def report_table(result: StoredResult) -> Group:
     s = result.solver
     newton = (f", Newton {s['newton_iterations']} iterations"
               if "newton_iterations" in s else "")
-    if s.get("method") == "steady":  # the flow is the pseudo-transient warm-up, not scipy's
+    if s.get("descent"):  # the flow is the descent's implicit steps
+        flow = f"descent to s = {_g(s.get('s_max'))} in {s.get('steps')} implicit steps"
+    elif s.get("method") == "steady":  # the pseudo-transient warm-up, not scipy's
         flow = f"warm-up to s = {_g(s.get('s_max'))} in {s.get('steps')} backward-Euler steps"
     else:
         flow = f"s_max = {_g(s.get('s_max'))}, {s.get('integrator')}, {s.get('steps')} steps"

@@ -142,6 +142,9 @@ LAYOUT: tuple[Entry, ...] = (
          "solution"),
         ("warm_k", "methods steady and auto", "the warm-up's k"),
         ("warm_steps", "methods steady and auto", "backward-Euler warm-up steps"),
+        ("descent", "methods steady and auto", "whether the warm-up was the descent on the "
+         "discrete action (solver.descent; then warm_steps are its kept implicit steps and "
+         "s_max the flow time they reached)"),
         ("correction_steps", "solver.correct", "the landing's Newton steps"),
         ("correction_landed", "solver.correct", "whether it landed"),
         ("correction_message", "solver.correct", "its message"),

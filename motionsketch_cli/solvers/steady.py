@@ -104,6 +104,9 @@ class SteadyResult:
         The warm-up curves: the GHF history at k_w, one curve per step.
     warm_k : float
     warm_wall_time_s : float
+    descent : bool
+        Whether the warm-up was :mod:`solvers.descent`'s (its kept steps, their flow times
+        and curves are ``warm_steps``, ``warm_s`` and ``warm_v``).
     """
 
     v: np.ndarray
@@ -122,6 +125,9 @@ class SteadyResult:
     interrupted: bool = False
     warm_ok: bool = True
     abandoned: bool = False
+    #: Whether the warm-up was a descent on the discrete action (:mod:`solvers.descent`)
+    #: instead of the backward-Euler steps at a fixed trust.
+    descent: bool = False
 
     @property
     def status(self) -> Status:
@@ -137,7 +143,7 @@ class SteadyResult:
                 "newton_k_reached": self.k_reached, "newton_message": self.message,
                 "newton_wall_time_s": self.wall_time_s, "newton_stages": self.stages,
                 "newton_residual": self.residual, "warm_k": self.warm_k,
-                "warm_steps": self.warm_steps}
+                "warm_steps": self.warm_steps, "descent": self.descent}
 
 
 def pseudo_transient(

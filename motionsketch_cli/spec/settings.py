@@ -126,6 +126,7 @@ class SteadyOptions:
     warm_ds_max: float | None = None
     natural: bool = False
     warm_ds0: float = 1e-3
+    descent: bool = False
 
 
 @dataclass(frozen=True)
@@ -211,7 +212,7 @@ def resolve_settings(
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
                              discretisation=raw.discretisation, nodes=raw.nodes or None,
                              warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
-                             natural=raw.newton_test == "natural"),
+                             natural=raw.newton_test == "natural", descent=raw.descent),
         native=native_options() if native is None else native,
     )
     n = problem.n if n is None else n

@@ -48,6 +48,7 @@ class SolverSettings:
     discretisation: str = "chebyshev"
     nodes: int = 0
     tolerance: float = 1e-6
+    descent: bool = False
 
     def replace(self, **changes: Any) -> SolverSettings:
         """Return a copy with ``changes`` applied (``None`` values are ignored)."""
@@ -109,6 +110,9 @@ SCHEMA: tuple[Option, ...] = (
     Option("tolerance", "positive", "the largest final-state error |x(T) - goal| of the "
            "delivered path (the landed controls' followed path, else the GHF controls') "
            "that counts as reaching the goal; above it the solve ends `missed` (exit 1)"),
+    Option("descent", "flag", "begin the steady solve on differences by descending the "
+           "discrete action with the flow's implicit steps, each kept where the action falls, "
+           "instead of the warm-up (the default from a planner's sketch)"),
 )
 OPTIONS = {option.key: option for option in SCHEMA}
 #: The steady solve's defaults for a system with drift (measured, issue 12): Newton from the

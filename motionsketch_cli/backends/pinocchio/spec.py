@@ -459,10 +459,15 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     sketch, plan = robot_sketch(fields, state, names, start, goal, solver.points, obstacles,
                                 pairs, kin, form)
-    if plan is not None and "method" not in (data.get("solver") or {}):
+    given = data.get("solver") or {}
+    if plan is not None and "method" not in given:
         # from a planner's polygon the flow by lines takes minutes (the Panda past a post:
         # 105 s), the steady solve a fraction of a second (0.23 s)
         solver = solver.replace(method="steady")
+    if plan is not None and not {"descent", "discretisation"} & set(given):
+        # and Newton from it mostly fails (MotionBenchMaker: 32 of 70 newton_failed): the
+        # descent on the action's differences first (solvers.descent)
+        solver = solver.replace(descent=True, discretisation="differences")
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,

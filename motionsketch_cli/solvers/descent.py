@@ -1,0 +1,283 @@
+"""Descent on the discrete action: the GHF's implicit steps in s, each kept where the action
+falls.
+
+The GHF (eq. 9) is the gradient flow of the action E[v] = int_0^1 v_t^T G(v) v_t dt (eq. 5):
+along it E falls, and its limit s -> infinity is a geodesic.  On N evenly spaced points
+t_i = i h the action is taken by the midpoint rule,
+
+    E_h(v) = sum_i e_i,   e_i = Delta_i^T G(m_i) Delta_i / h,
+    Delta_i = v_(i+1) - v_i,   m_i = (v_i + v_(i+1)) / 2,
+
+a variational discretisation: its Euler-Lagrange equations grad E_h = 0 are central
+differences of the geodesic equation (eq. 10), consistent to O(h^2) with the covariant
+residual R = 0 of :mod:`discretise.differences`.  Its gradient and its block-tridiagonal
+Hessian H are closed forms in the metric's jet (G, dG, ddG) at the midpoints,
+
+    de/dm = Delta^T dG Delta / h,    de/dDelta = 2 G Delta / h,
+    d2e/dm2 = Delta^T ddG Delta / h,  d2e/dm dDelta = 2 dG Delta / h,  d2e/dDelta2 = 2 G / h,
+
+v_i entering m_i with the factor 1/2 and Delta_(i-1), Delta_i with +1, -1.
+
+On these points the flow reads M v_s = -grad E_h / 2, the mass M_i = h (G(m_(i-1)) + G(m_i)) / 2
+(eq. 9 with G applied: G v_s = G v_tt + b, and R = -grad E_h / (2 h) + O(h^2)).  A linearly
+implicit Euler step of length ds (Rosenbrock-Euler) solves
+
+    (H + 2 M / ds) delta = -grad E_h,
+
+by banded Cholesky.  It is kept where E_h(v + delta) < E_h(v) -- the flow's own monotonicity,
+which the barrier (the action is infinite at an obstacle, NaN inside) makes a guarantee that
+no kept curve puts a point into an obstacle -- and where it moves no point by more than
+:data:`TRUST` of the curve's size; ds then grows 4x, else it shrinks 4x and the step is tried
+again.  As ds grows the step becomes Newton's on grad E_h = 0: the flow's limit directly.
+Where H is indefinite (the curve is still far from a minimum) the factorisation fails for
+long steps and the shorter ones follow the flow.
+
+This is what a sketch drawn by a sampling planner needs: its polygon near the obstacles is
+far from Newton's basin on R = 0 (``newton_failed`` on most MotionBenchMaker requests),
+while a step that lowers the action can always be found, and every kept step is a step of the
+flow.  The steady solve then polishes the curve by Newton on R = 0 (:func:`solvers.steady.
+solve_steady`), a few iterations away.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from motionsketch_cli import interrupts
+from motionsketch_cli.lagrangian import Lagrangian
+from motionsketch_cli.model.base import Model
+from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
+
+#: A step may move a point by at most this fraction of the curve's size (the warm-up's rule,
+#: :data:`solvers.steady.TRUST`).
+TRUST = 0.25
+#: First step in flow time, and the factor it grows by after a kept step (shrinks by after a
+#: refused one).
+DS0, GROWTH = 1e-2, 4.0
+#: The longest step: beyond it the step is Newton's to rounding.
+DS_MAX = 1e12
+#: The descent stops when its step is below this (relative to the curve's size): the polish
+#: by Newton on R = 0 does the rest (the two discretisations' solutions differ by O(h^2)).
+XTOL = 1e-7
+#: Steps tried (kept and refused) before giving up.
+MAX_STEPS = 600
+
+
+@dataclass(frozen=True)
+class DescentResult:
+    """The descent's last curve and its history.
+
+    Attributes
+    ----------
+    v : ndarray, shape (N, n)
+        The last kept curve.
+    converged : bool
+        Whether the step fell below :data:`XTOL`.
+    steps : int
+        Steps tried (kept and refused).
+    kept : int
+        Steps kept: the curves of the history after the first.
+    s : ndarray, shape (kept + 1,)
+        Flow times of the kept curves, from 0.
+    curves : ndarray, shape (kept + 1, N, n)
+    energy : float
+        E_h of the last curve.
+    message : str
+    wall_time_s : float
+    interrupted : bool
+    """
+
+    v: np.ndarray
+    converged: bool
+    steps: int
+    kept: int
+    s: np.ndarray
+    curves: np.ndarray
+    energy: float
+    message: str
+    wall_time_s: float
+    interrupted: bool = False
+    energies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def action(model: Model, v: np.ndarray, k: float) -> float:
+    """E_h(v) of the curve v (N, n) on evenly spaced points (the module docstring); +inf where
+    it is not finite (a point inside an obstacle)."""
+    h = 1.0 / (len(v) - 1)
+    d = np.diff(v, axis=0)
+    G = model.full_metric(0.5 * (v[1:] + v[:-1]), k, order=0)[0]
+    value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
+    return value if math.isfinite(value) else math.inf
+
+
+def action_jet(model: Model, v: np.ndarray, k: float
+               ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(E_h, grad E_h (N, n), the Hessian's diagonal blocks (N, n, n) and the blocks coupling
+    v_i to v_(i+1) (N - 1, n, n), the mass M (N, n, n)) at the curve v (N, n): the closed forms
+    of the module docstring, over all points at once."""
+    N = len(v)
+    h = 1.0 / (N - 1)
+    d = np.diff(v, axis=0)
+    G, dG, ddG = model.full_metric(0.5 * (v[1:] + v[:-1]), k, order=2)
+    dGd = np.einsum("jcab,jb->jca", dG, d)  # (dG Delta)[c, a] = sum_b d_c G_ab Delta_b
+    value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
+    e_m = np.einsum("jca,ja->jc", dGd, d) / h
+    e_d = 2.0 * np.einsum("jab,jb->ja", G, d) / h
+    grad = np.zeros_like(v)
+    grad[:-1] += 0.5 * e_m - e_d
+    grad[1:] += 0.5 * e_m + e_d
+    e_mm = np.einsum("jcdab,ja,jb->jcd", ddG, d, d) / h
+    e_md = 2.0 * dGd / h  # d2e / dm_c dDelta_a
+    e_dd = 2.0 * G / h
+    mixed = 0.5 * (e_md + np.swapaxes(e_md, 1, 2))
+
+    def block(first: float, second: float) -> np.ndarray:  # v_i's factors on Delta: -1, +1
+        return (0.25 * e_mm + 0.5 * second * e_md + 0.5 * first * np.swapaxes(e_md, 1, 2)
+                + first * second * e_dd)
+
+    diagonal = np.zeros((N,) + G.shape[1:])
+    diagonal[:-1] += 0.25 * e_mm - mixed + e_dd
+    diagonal[1:] += 0.25 * e_mm + mixed + e_dd
+    coupling = block(-1.0, 1.0)
+    mass = np.zeros_like(diagonal)
+    mass[:-1] += 0.5 * h * G
+    mass[1:] += 0.5 * h * G
+    return value, grad, diagonal, coupling, mass
+
+
+@lru_cache(maxsize=16)
+def _band_positions(M: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Positions in scipy's upper banded storage (u = 2n - 1 superdiagonals, entry (r, c),
+    r <= c, at [u + r - c, c]) of the diagonal blocks' upper triangles and of the coupling
+    blocks, for M block rows of n x n blocks: (rows, columns) of each, flat in the blocks'
+    C order (the diagonal's upper triangle selected by :func:`_upper`)."""
+    u = 2 * n - 1
+    i, a, c = np.meshgrid(np.arange(M), np.arange(n), np.arange(n), indexing="ij")
+    keep = c >= a
+    r, col = i * n + a, i * n + c
+    i2, a2, c2 = np.meshgrid(np.arange(M - 1), np.arange(n), np.arange(n), indexing="ij")
+    r2, col2 = i2 * n + a2, (i2 + 1) * n + c2
+    return (u + r - col)[keep], col[keep], (u + r2 - col2).ravel(), col2.ravel()
+
+
+@lru_cache(maxsize=16)
+def _upper(n: int) -> np.ndarray:
+    """The mask of an n x n block's upper triangle, diagonal included."""
+    a, c = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    return c >= a
+
+
+def _step(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray) -> np.ndarray:
+    """-A^-1 grad for the symmetric block-tridiagonal A of the interior points (its diagonal
+    blocks (M, n, n), couplings (M - 1, n, n)), by banded Cholesky; raises LinAlgError where A
+    is not positive definite."""
+    M, n = grad.shape
+    rows, cols, crow, ccol = _band_positions(M, n)
+    ab = np.zeros((2 * n, M * n))
+    ab[rows, cols] = diagonal[:, _upper(n)].ravel()
+    ab[crow, ccol] = coupling.ravel()
+    return -solveh_banded(ab, grad.ravel(), check_finite=False).reshape(M, n)
+
+
+def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: float = XTOL,
+            max_steps: int = MAX_STEPS) -> DescentResult:
+    """Descend the discrete action from the curve v0 (N, n), ends fixed, at penalty ``k`` by
+    the flow's implicit steps (the module docstring), until the step is below ``xtol``
+    (1 + |v|_inf) or ``max_steps`` steps were tried.  Ctrl-C or SIGTERM stops it with the
+    last kept curve (``interrupted``)."""
+    begin = time.perf_counter()
+    v = np.array(v0, dtype=float)
+    scale = 1.0 + float(np.abs(v).max())
+    s, ds = 0.0, ds0
+    times, curves = [0.0], [v.copy()]
+    energies: list[float] = []
+    converged = interrupted = False
+    steps = 0
+    message = ""
+    try:
+        E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+        energies.append(E)
+        if not math.isfinite(E) or not np.isfinite(grad).all():
+            message = "the sketch's action is not finite (a point inside an obstacle)"
+            steps = max_steps
+        while steps < max_steps:
+            steps += 1
+            try:
+                delta = _step(diagonal[1:-1] + (2.0 / ds) * mass[1:-1], coupling[1:-1],
+                              grad[1:-1])
+                size = float(np.abs(delta).max())
+            except (np.linalg.LinAlgError, ValueError):
+                size = math.inf
+            if not size <= TRUST * scale:  # indefinite, not finite, or too long
+                ds /= GROWTH
+                if ds < 1e-14:
+                    message = "the descent's steps shrank to nothing"
+                    break
+                continue
+            trial = v.copy()
+            trial[1:-1] += delta
+            E_trial = action(model, trial, k)
+            if size <= xtol * scale and E_trial <= E * (1 + 1e-12):
+                v, converged = trial, True
+                s += ds
+                times.append(s)
+                curves.append(v.copy())
+                energies.append(E_trial)
+                break
+            if not E_trial < E:
+                ds /= GROWTH
+                if ds < 1e-14:
+                    message = "the descent's steps shrank to nothing"
+                    break
+                continue
+            v, s = trial, s + ds
+            E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+            times.append(s)
+            curves.append(v.copy())
+            energies.append(E)
+            ds = min(ds * GROWTH, DS_MAX)
+        else:
+            message = message or f"the descent did not settle in {max_steps} steps"
+    except KeyboardInterrupt as exc:
+        interrupted = True
+        message = f"interrupted ({interrupts.name(exc)}) during the descent"
+    kept = len(times) - 1
+    if converged:
+        message = (f"descent: the action fell from {energies[0]:.6g} to {energies[-1]:.6g} "
+                   f"in {kept} implicit steps of the flow ({steps} tried) to s = {s:.3g}")
+    elif not interrupted:
+        message = (f"{message} (the action fell from {energies[0]:.6g} to {energies[-1]:.6g} "
+                   f"in {kept} steps)") if energies else message
+    return DescentResult(v=v, converged=converged, steps=steps, kept=kept, s=np.array(times),
+                         curves=np.stack(curves), energy=energies[-1] if energies else math.nan,
+                         message=message, wall_time_s=time.perf_counter() - begin,
+                         interrupted=interrupted, energies=np.array(energies))
+
+
+def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
+                    lagrangian: Lagrangian | None = None, natural: bool = False
+                    ) -> SteadyResult:
+    """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
+    ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
+    to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).  The descent's
+    history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept steps,
+    ``warm_wall_time_s``) and its message leads the result's."""
+    k_w = k if k_start is None or k_start >= k else float(k_start)
+    down = descend(model, v0, k_w)
+    warm = dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
+                warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+    if down.interrupted:
+        return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
+                            residual=math.nan, message=down.message, wall_time_s=0.0,
+                            interrupted=True, **warm)
+    polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
+                            natural=natural)
+    return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
+                               **warm)

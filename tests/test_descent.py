@@ -1,0 +1,142 @@
+"""The descent on the discrete action (``solver.descent``, :mod:`solvers.descent`): the GHF's
+implicit steps in s kept where the action falls, then Newton on R = 0.
+
+Checked against independent facts: the action's gradient and Hessian are its differences;
+every kept step lowers the action and keeps the points out of the obstacles; the descent's
+minimum is a consistent discretisation of the geodesic (its distance to the solution of
+R = 0 on the same points falls like h^2); after the polish it is the plan the steady solve
+finds without it, to Newton's tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from motionsketch_cli import load_problem, solve
+from motionsketch_cli.discretise.differences import Grid
+from motionsketch_cli.errors import ProblemValueError
+from motionsketch_cli.lagrangian import lagrangian_for
+from motionsketch_cli.solvers.descent import action, action_jet, descend
+from motionsketch_cli.solvers.steady import solve_steady
+from motionsketch_cli.spec.obstacles import min_clearance
+
+from .helpers import assert_one_line, build, cli, fd_jacobian, perturbed, sketch_on
+
+
+def _hessian(diagonal: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+    """The whole symmetric block-tridiagonal matrix from its blocks."""
+    N, n, _ = diagonal.shape
+    H = np.zeros((N * n, N * n))
+    for i in range(N):
+        H[i * n:(i + 1) * n, i * n:(i + 1) * n] = diagonal[i]
+    for i in range(N - 1):
+        H[i * n:(i + 1) * n, (i + 1) * n:(i + 2) * n] = coupling[i]
+        H[(i + 1) * n:(i + 2) * n, i * n:(i + 1) * n] = coupling[i].T
+    return H
+
+
+@pytest.mark.parametrize("name", ["two_link_vertical", "unicycle_obstacle", "panda_obstacle"])
+def test_the_actions_gradient_and_hessian_are_its_differences(problems_dir, name):
+    problem = load_problem(problems_dir / f"{name}.yaml")
+    model = build(problem)
+    N = 9
+    v0 = sketch_on(problem, N)
+    rng = np.random.default_rng(3)
+    v = perturbed(problem, v0, 0.02 * rng.standard_normal(v0.shape))
+    v[0], v[-1] = v0[0], v0[-1]
+    k = problem.k
+    E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+    assert E == pytest.approx(action(model, v, k), rel=1e-13)
+    shape = v.shape
+
+    def energy(y):
+        return np.array([action(model, y.reshape(shape), k)])
+
+    def gradient(y):
+        return action_jet(model, y.reshape(shape), k)[1]
+
+    y = v.ravel()
+    fd_grad = fd_jacobian(energy, y, 1e-6).reshape(shape)
+    assert np.abs(grad - fd_grad).max() <= 1e-6 * (1 + np.abs(grad).max())
+    fd_hess = fd_jacobian(gradient, y, 1e-6)
+    H = _hessian(diagonal, coupling)
+    assert np.abs(H - H.T).max() <= 1e-9 * np.abs(H).max()
+    assert np.abs(H - fd_hess).max() <= 1e-5 * (1 + np.abs(H).max())
+    # the mass is the metric's, h (G(m_(i-1)) + G(m_i)) / 2 at the interior points
+    G = model.full_metric(0.5 * (v[1:] + v[:-1]), k)[0]
+    h = 1.0 / (N - 1)
+    assert mass[1:-1] == pytest.approx(0.5 * h * (G[:-1] + G[1:]), rel=1e-14)
+
+
+def test_every_kept_step_lowers_the_action_and_keeps_the_points_clear(problems_dir):
+    problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    model = build(problem)
+    down = descend(model, sketch_on(problem, 100), problem.k)
+    assert down.converged, down.message
+    assert down.kept == len(down.s) - 1 == len(down.curves) - 1 == len(down.energies) - 1
+    fall = np.diff(down.energies)
+    # the last step, below the tolerance, is kept where the action holds to rounding
+    assert np.all(fall[:-1] < 0) and fall[-1] <= 1e-12 * down.energy
+    assert np.all(np.diff(down.s) > 0)
+    for curve in down.curves:
+        assert min_clearance(problem.obstacles, curve).min() > 0
+    assert down.energy == pytest.approx(action(model, down.v, problem.k), rel=1e-14)
+
+
+def test_the_descents_minimum_is_the_geodesic_to_second_order(problems_dir):
+    # grad E_h = 0 and R = 0 are two second-order discretisations of the same geodesic: on the
+    # same points their solutions differ by O(h^2) (measured: 6.2e-5, 1.5e-5, 3.8e-6)
+    problem = load_problem(problems_dir / "two_link_vertical.yaml")
+    model = build(problem)
+    lagrangian = lagrangian_for(model, problem.horizon)
+    gaps = []
+    for N in (50, 100, 200):
+        down = descend(model, sketch_on(problem, N), problem.k, xtol=1e-12)
+        newton = solve_steady(model, down.v, k=problem.k, lagrangian=lagrangian,
+                              grid=Grid(N, problem.start, problem.goal))
+        assert newton.iterations <= 4  # from the descent's minimum: in Newton's basin
+        assert down.converged and newton.converged
+        gaps.append(np.abs(down.v - newton.v).max())
+    ratios = np.array(gaps[:-1]) / np.array(gaps[1:])
+    assert ((ratios > 3.2) & (ratios < 4.8)).all(), gaps
+
+
+def test_with_the_descent_the_steady_solve_finds_the_same_plan(problems_dir, tmp_path,
+                                                               capsys):
+    from motionsketch_cli import read_result, write_result
+
+    problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    model = build(problem)
+    plain = solve(problem, model=model, method="steady", discretisation="differences")
+    problem_descent = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    text = problem_descent.text.replace("  points: 250\n",
+                                        "  points: 250\n  descent: true\n  method: steady\n"
+                                        "  discretisation: differences\n")
+    (tmp_path / "descent.yaml").write_text(text)
+    down = solve(load_problem(tmp_path / "descent.yaml"), model=model)
+    assert plain.status == down.status == "finished", (plain.message, down.message)
+    assert down.steady.descent and not plain.steady.descent
+    assert np.abs(down.path - plain.path).max() < 1e-8
+    # the descent's kept curves are the flow's history, from the sketch, the action falling
+    assert down.flow.v[0] == pytest.approx(sketch_on(problem, 250), abs=1e-12)
+    assert down.flow.s[-1] > 1.0 and "descent" in down.flow.message
+    out = write_result(tmp_path / "descent.h5", down)
+    stored = read_result(out)
+    assert stored.solver["descent"] and stored.solver["steps"] == down.steady.warm_steps
+    code, report, _ = cli(capsys, "report", out)
+    assert code == 0 and "descent to s = " in report and "implicit steps" in report
+
+
+def test_the_descent_is_refused_for_a_system_with_drift(problems_dir, tmp_path, capsys):
+    text = (problems_dir / "double_integrator.yaml").read_text()
+    assert "solver:" in text
+    text = text.replace("solver:", "solver:\n  descent: true", 1)
+    path = tmp_path / "drift.yaml"
+    path.write_text(text)
+    with pytest.raises(ProblemValueError, match="solver.descent"):
+        solve(load_problem(path))
+    code, out, err = cli(capsys, "solve", path, "-o", tmp_path / "drift.h5")
+    assert code == 2
+    assert_one_line(out, err, "drift.yaml", "solver.descent")
+    assert not (tmp_path / "drift.h5").exists()
