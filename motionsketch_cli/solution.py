@@ -143,8 +143,11 @@ class Solution:
     def _stages_message(self) -> str:
         if self.steady is None:
             return self.flow.message
+        warm = "descent's" if self.steady.descent else "warm-up flow's"
         if self.method != "auto" and not self.steady.converged:
-            return f"{self.steady.message}; the plan is the warm-up flow's last curve"
+            return f"{self.steady.message}; the plan is the {warm} last curve"
+        if self.steady.descent:  # its message tells the descent's steps already
+            return self.steady.message
         return f"{self.flow.message}; {self.steady.message}"
 
     @property

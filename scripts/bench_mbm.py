@@ -197,6 +197,26 @@ def independent(robot: Spherized, shapes: list, path: np.ndarray) -> tuple[float
     return least, excess
 
 
+def replayed_error(f) -> float:
+    """|x(1) - goal| of the delivered controls replayed here: an imported request has no
+    tasks, so its controls are the joint velocities (q' = u) and the path's end is the start
+    plus the exact integral of the stored control (``corrected/knots_*``, else ``controls/``:
+    their cubic spline, or their Chebyshev interpolant), independently of the tool's own
+    integration (DOP853 at rtol 1e-10 leaves a few 1e-8 on these paths)."""
+    group = f["corrected"] if "corrected/knots_u" in f else f["controls"]
+    t, u = group["knots_t"][()], group["knots_u"][()]
+    how = str(group["knots_u"].attrs.get("interpolation", "cubic_spline"))
+    if how == "chebyshev":
+        total = np.array([np.polynomial.Chebyshev.fit(t, u[:, j], len(t) - 1, domain=[0, 1])
+                          .integ(lbnd=0)(1.0) for j in range(u.shape[1])])
+    else:
+        from scipy.interpolate import CubicSpline
+
+        total = CubicSpline(t, u, axis=0).integrate(t[0], t[-1])
+    path = f["path"][()]
+    return float(np.abs(path[0] + total - path[-1]).max())
+
+
 # ---- the runs ------------------------------------------------------------------------------
 def ours(case: Case, folder: Path, robot: Spherized) -> Outcome:
     import h5py
@@ -222,7 +242,7 @@ def ours(case: Case, folder: Path, robot: Spherized) -> Outcome:
     with h5py.File(result, "r") as f:
         out.status = str(f.attrs["status"])
         path = f["corrected/x"][()] if "corrected/x" in f else f["followed/x"][()]
-        out.final_error = float(f["solver/final_state_error"][()])
+        out.final_error = replayed_error(f)
         planned = f["path"][()]
     out.clearance, out.limit_excess = independent(robot, scene_shapes(Path(case.world)), path)
     out.length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
