@@ -140,3 +140,31 @@ def test_the_descent_is_refused_for_a_system_with_drift(problems_dir, tmp_path, 
     assert code == 2
     assert_one_line(out, err, "drift.yaml", "solver.descent")
     assert not (tmp_path / "drift.h5").exists()
+
+
+def test_where_newton_fails_from_it_the_plan_is_the_descents_minimum(problems_dir,
+                                                                      monkeypatch):
+    import dataclasses
+
+    from motionsketch_cli.solvers import descent as descent_module
+
+    problem = load_problem(problems_dir / "two_link_vertical.yaml")
+    model = build(problem)
+    sketch = sketch_on(problem, 100)
+    real = descent_module.solve_steady
+
+    def failing(*args, **kwargs):  # Newton's polish as it ends near an obstacle
+        return dataclasses.replace(real(*args, **kwargs), converged=False,
+                                   message="Newton did not converge (forced)")
+
+    monkeypatch.setattr(descent_module, "solve_steady", failing)
+    result = descent_module.solve_descended(model, sketch, k=problem.k, k_start=30.0)
+    assert result.converged and result.k_reached == problem.k and result.descent
+    assert "the plan is the descent's minimum" in result.message
+    # it is the minimum at k: the descent from the sketch at k itself ends on it
+    direct = descend(model, sketch, problem.k, xtol=1e-12)
+    assert np.abs(result.v - direct.v).max() < 1e-6
+    # and it is the geodesic of R = 0 to the discretisations' O(h^2) (1.5e-5 at 100 points)
+    newton = real(model, result.v, k=problem.k, grid=Grid(100, problem.start, problem.goal))
+    assert newton.converged and np.abs(newton.v - result.v).max() < 1e-4
+    assert result.residual < 1.0  # the flow's speed there: O(h^2), not zero

@@ -51,8 +51,11 @@ import numpy as np
 from scipy.linalg import solveh_banded
 
 from motionsketch_cli import interrupts
-from motionsketch_cli.lagrangian import Lagrangian
+from motionsketch_cli.discretise.differences import Grid
+from motionsketch_cli.discretise.residual import CovariantSystem
+from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
 
 #: A step may move a point by at most this fraction of the curve's size (the warm-up's rule,
@@ -266,9 +269,17 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
                     ) -> SteadyResult:
     """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
     ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
-    to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).  The descent's
-    history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept steps,
-    ``warm_wall_time_s``) and its message leads the result's."""
+    to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).
+
+    Where Newton does not converge from the descent's minimum -- near an obstacle the two
+    discretisations' solutions differ by h^2 times the barrier's curvature, and Newton's
+    basin on R = 0 can be smaller than that -- the plan is the descent's minimum itself, the
+    zero of grad E_h, itself a second-order discretisation of the steady GHF (the module
+    docstring); at k > k_w the descent goes on at k from there.  It counts as converged where
+    that descent did (``converged``, ``k_reached`` k), with the reason in the message.
+
+    The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
+    steps, ``warm_wall_time_s``), and its message leads the result's."""
     k_w = k if k_start is None or k_start >= k else float(k_start)
     down = descend(model, v0, k_w)
     warm = dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
@@ -276,8 +287,26 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
     if down.interrupted:
         return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
                             residual=math.nan, message=down.message, wall_time_s=0.0,
-                            interrupted=True, **warm)
+                            interrupted=down.interrupted, **warm)
     polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
                             natural=natural)
-    return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
-                               **warm)
+    if polished.converged or polished.interrupted or not down.converged:
+        return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
+                                   **warm)
+    begin = time.perf_counter()
+    last = descend(model, down.v, k) if k > k_w else down
+    why = check_along(model, last.v, np.linspace(0.0, 1.0, len(last.v)))
+    converged = last.converged and not last.interrupted and why is None
+    then = (f"; at k = {k:g} from there: {last.message}" if last is not down else "")
+    verdict = ("the plan is the descent's minimum (a zero of the action's gradient)"
+               if converged else
+               f"the plan is the descent's last curve ({why or last.message})")
+    message = (f"{down.message}; Newton on R = 0 did not converge from it "
+               f"({polished.message}){then}; {verdict}")
+    system = CovariantSystem(Grid(len(last.v), last.v[0], last.v[-1]),
+                             lagrangian or Riemannian(model))
+    return dataclasses.replace(
+        polished, v=last.v, converged=converged, k_reached=k if converged else 0.0,
+        message=message, interrupted=last.interrupted,
+        residual=system.flow_speed(last.v[1:-1].ravel(), k),
+        wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
