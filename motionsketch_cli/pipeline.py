@@ -260,7 +260,8 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
                                     field="solver.descent",
                                     line=problem.line_of("solver.descent"))
         steady = solve_descended(model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
-                                 lagrangian=lagrangian, natural=settings.steady.natural)
+                                 lagrangian=lagrangian, natural=settings.steady.natural,
+                                 bounds=model.enforced_limits)
         flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

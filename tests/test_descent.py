@@ -168,3 +168,37 @@ def test_where_newton_fails_from_it_the_plan_is_the_descents_minimum(problems_di
     newton = real(model, result.v, k=problem.k, grid=Grid(100, problem.start, problem.goal))
     assert newton.converged and np.abs(newton.v - result.v).max() < 1e-4
     assert result.residual < 1.0  # the flow's speed there: O(h^2), not zero
+
+
+def test_with_bounds_the_descent_ends_on_the_least_action_within_them(problems_dir):
+    # the vertical arm's geodesic bounded below its own range in one state: the descent ends
+    # on the bounded minimum (projected Newton's KKT conditions), not beyond
+    problem = load_problem(problems_dir / "two_link_vertical.yaml")
+    model = build(problem)
+    k = problem.k
+    free = descend(model, sketch_on(problem, 60), k, xtol=1e-12)
+    ends, inside = free.v[[0, -1]], free.v[1:-1]
+    beyond = np.maximum(inside.max(axis=0) - ends.max(axis=0), ends.min(axis=0)
+                        - inside.min(axis=0))
+    j = int(np.argmax(beyond))  # the state whose path leaves its ends' range the most
+    assert beyond[j] > 1e-2
+    lower = np.full(problem.n, -np.inf)
+    upper = np.full(problem.n, np.inf)
+    ends, inside = ends[:, j], inside[:, j]
+    # the bound cuts the free minimum's excursion beyond its ends in half
+    if inside.max() > ends.max():
+        upper[j] = ends.max() + 0.5 * (inside.max() - ends.max())
+    else:
+        lower[j] = ends.min() - 0.5 * (ends.min() - inside.min())
+    assert not ((free.v[1:-1] >= lower) & (free.v[1:-1] <= upper)).all()
+    bounded = descend(model, sketch_on(problem, 60), k, xtol=1e-12, bounds=(lower, upper))
+    assert bounded.converged and bounded.held > 0, bounded.message
+    w = bounded.v[1:-1]
+    assert ((w >= lower) & (w <= upper)).all()
+    assert np.all(np.diff(bounded.energies)[:-1] < 0)
+    assert bounded.energy > free.energy  # a bound costs action
+    grad = action_jet(model, bounded.v, k)[1][1:-1]
+    on = (w <= lower) | (w >= upper)
+    # KKT: where free the gradient vanishes, where held it pushes out of the box
+    assert np.abs(grad[~on]).max() <= 1e-7 * np.abs(grad).max() + 1e-9
+    assert (np.where(w[on] >= upper[np.nonzero(on)[1]], -1, 1) * grad[on] > 0).all()

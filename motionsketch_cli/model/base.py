@@ -56,7 +56,11 @@ Optional capabilities are declared here with their defaults, never probed for:
 * ``body_spheres(x)`` (default None): a robot's collision spheres in use, at points x
   (N, n): (their world centres (N, B, 3), their radii (B,)), for the result file's ``body/``.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
-  checked along the paths (the metric does not model them).
+  checked along the paths.
+* ``enforced_limits`` (default None): the limits the plan must keep (a robot's joint limits
+  where ``robot.limits`` enforces them): the barrier in the metric holds them, and the
+  descent (:mod:`solvers.descent`) keeps its points within them, also where an end sits on
+  one and the barrier has no room.
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
   shape (..., n_q, n_q); the metric (G = blockdiag(k I, M W M)) cannot tell an indefinite
   M from a definite one, so :mod:`checks` holds it positive definite along the sketch and
@@ -117,6 +121,7 @@ class Model(ABC):
     body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
     body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
+    enforced_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None
     #: (field path, kind, what) of every domain guard (:func:`spec.expressions.guards`).

@@ -71,6 +71,10 @@ DS_MAX = 1e12
 XTOL = 1e-7
 #: Steps tried (kept and refused) before giving up.
 MAX_STEPS = 600
+#: The descent's interior points keep this far inside the bounds (radians, or metres): the
+#: path between them, a spline, bulges past a point that sits on a limit (2.3e-5 rad on
+#: MotionBenchMaker's table_under_pick request 1, on 250 points).
+BOUND_MARGIN = 1e-3
 
 
 @dataclass(frozen=True)
@@ -95,6 +99,10 @@ class DescentResult:
     message : str
     wall_time_s : float
     interrupted : bool
+    energies : ndarray, shape (kept + 1,)
+        E_h of the kept curves.
+    held : int
+        Entries of the last curve on a bound (with ``bounds``).
     """
 
     v: np.ndarray
@@ -108,6 +116,7 @@ class DescentResult:
     wall_time_s: float
     interrupted: bool = False
     energies: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    held: int = 0
 
 
 def action(model: Model, v: np.ndarray, k: float) -> float:
@@ -189,14 +198,40 @@ def _step(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray) -> np.nd
     return -solveh_banded(ab, grad.ravel(), check_finite=False).reshape(M, n)
 
 
+def _hold(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray, held: np.ndarray
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The step's system with the ``held`` entries (M, n) (on a bound, the gradient pushing
+    out) fixed: their rows and columns those of the identity, their gradient 0 (projected
+    Newton, Bertsekas 1982)."""
+    if not held.any():
+        return diagonal, coupling, grad
+    free = (~held).astype(float)
+    diagonal = diagonal * free[:, :, None] * free[:, None, :]
+    rows, columns = np.nonzero(held)
+    diagonal[rows, columns, columns] = 1.0
+    coupling = coupling * free[:-1, :, None] * free[1:, None, :]
+    return diagonal, coupling, grad * free
+
+
 def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: float = XTOL,
-            max_steps: int = MAX_STEPS) -> DescentResult:
+            max_steps: int = MAX_STEPS,
+            bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
     """Descend the discrete action from the curve v0 (N, n), ends fixed, at penalty ``k`` by
     the flow's implicit steps (the module docstring), until the step is below ``xtol``
     (1 + |v|_inf) or ``max_steps`` steps were tried.  Ctrl-C or SIGTERM stops it with the
-    last kept curve (``interrupted``)."""
+    last kept curve (``interrupted``).
+
+    With ``bounds`` (lower, upper), shapes (n,) (a robot's joint limits), the points are kept
+    within them: each trial is projected onto the box, and the entries on a bound whose
+    gradient pushes out are held there for the step (projected Newton): the descent then
+    ends on the action's least value within the bounds, a path that may run along a limit
+    (``DescentResult.held``: how many entries end on one).  This is what an end on a limit
+    needs, where the limits' barrier (:mod:`backends.pinocchio.joint_limits`) has no room on
+    that side."""
     begin = time.perf_counter()
     v = np.array(v0, dtype=float)
+    if bounds is not None:  # the sketch's interior points into the box first
+        v[1:-1] = np.clip(v[1:-1], *bounds)
     scale = 1.0 + float(np.abs(v).max())
     s, ds = 0.0, ds0
     times, curves = [0.0], [v.copy()]
@@ -212,10 +247,15 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
             steps = max_steps
         while steps < max_steps:
             steps += 1
+            held = _held(v[1:-1], grad[1:-1], bounds)
             try:
-                delta = _step(diagonal[1:-1] + (2.0 / ds) * mass[1:-1], coupling[1:-1],
-                              grad[1:-1])
-                size = float(np.abs(delta).max())
+                delta = _step(*_hold(diagonal[1:-1] + (2.0 / ds) * mass[1:-1], coupling[1:-1],
+                                     grad[1:-1], held))
+                trial = v.copy()
+                trial[1:-1] += delta
+                if bounds is not None:
+                    trial[1:-1] = np.clip(trial[1:-1], *bounds)
+                size = float(np.abs(trial - v).max())
             except (np.linalg.LinAlgError, ValueError):
                 size = math.inf
             if not size <= TRUST * scale:  # indefinite, not finite, or too long
@@ -224,8 +264,6 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     message = "the descent's steps shrank to nothing"
                     break
                 continue
-            trial = v.copy()
-            trial[1:-1] += delta
             E_trial = action(model, trial, k)
             if size <= xtol * scale and E_trial <= E * (1 + 1e-12):
                 v, converged = trial, True
@@ -258,15 +296,28 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
     elif not interrupted:
         message = (f"{message} (the action fell from {energies[0]:.6g} to {energies[-1]:.6g} "
                    f"in {kept} steps)") if energies else message
+    on_bound = 0 if bounds is None else int(((v[1:-1] <= bounds[0])
+                                              | (v[1:-1] >= bounds[1])).sum())
+    if on_bound and not interrupted:
+        message += f"; {on_bound} of its values on a bound"
     return DescentResult(v=v, converged=converged, steps=steps, kept=kept, s=np.array(times),
                          curves=np.stack(curves), energy=energies[-1] if energies else math.nan,
                          message=message, wall_time_s=time.perf_counter() - begin,
-                         interrupted=interrupted, energies=np.array(energies))
+                         interrupted=interrupted, energies=np.array(energies), held=on_bound)
+
+
+def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None
+          ) -> np.ndarray:
+    """The entries of the interior points w (M, n) on a bound whose gradient pushes out
+    (descending would leave the box there)."""
+    if bounds is None:
+        return np.zeros(w.shape, dtype=bool)
+    return ((w <= bounds[0]) & (grad > 0)) | ((w >= bounds[1]) & (grad < 0))
 
 
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
-                    lagrangian: Lagrangian | None = None, natural: bool = False
-                    ) -> SteadyResult:
+                    lagrangian: Lagrangian | None = None, natural: bool = False,
+                    bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SteadyResult:
     """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
     ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
     to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).
@@ -276,33 +327,48 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
     basin on R = 0 can be smaller than that -- the plan is the descent's minimum itself, the
     zero of grad E_h, itself a second-order discretisation of the steady GHF (the module
     docstring); at k > k_w the descent goes on at k from there.  It counts as converged where
-    that descent did (``converged``, ``k_reached`` k), with the reason in the message.
+    that descent did (``converged``, ``k_reached`` k), with the reason in the message.  So is
+    a minimum that runs along one of the ``bounds`` (:func:`descend`; the interior points keep
+    :data:`BOUND_MARGIN` inside them): Newton on R = 0 knows no bounds.
 
     The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
     steps, ``warm_wall_time_s``), and its message leads the result's."""
     k_w = k if k_start is None or k_start >= k else float(k_start)
-    down = descend(model, v0, k_w)
+    if bounds is not None:  # BOUND_MARGIN inside, where the range leaves room for it
+        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
+        room = upper - lower > 4 * BOUND_MARGIN
+        bounds = (np.where(room, lower + BOUND_MARGIN, lower),
+                  np.where(room, upper - BOUND_MARGIN, upper))
+    down = descend(model, v0, k_w, bounds=bounds)
     warm = dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
                 warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
     if down.interrupted:
         return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
                             residual=math.nan, message=down.message, wall_time_s=0.0,
                             interrupted=down.interrupted, **warm)
-    polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
-                            natural=natural)
+    if down.held and down.converged:  # along a limit: no polish
+        polished = SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0,
+                                stages=0, residual=math.nan, wall_time_s=0.0,
+                                message="not tried: the minimum runs along a joint's limit")
+    else:
+        polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
+                                natural=natural)
     if polished.converged or polished.interrupted or not down.converged:
         return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
                                    **warm)
     begin = time.perf_counter()
-    last = descend(model, down.v, k) if k > k_w else down
+    last = descend(model, down.v, k, bounds=bounds) if k > k_w else down
     why = check_along(model, last.v, np.linspace(0.0, 1.0, len(last.v)))
     converged = last.converged and not last.interrupted and why is None
     then = (f"; at k = {k:g} from there: {last.message}" if last is not down else "")
-    verdict = ("the plan is the descent's minimum (a zero of the action's gradient)"
+    verdict = (("the plan is the descent's minimum within the joint limits "
+                "(1 mrad inside)" if last.held else
+                "the plan is the descent's minimum (a zero of the action's gradient)")
                if converged else
                f"the plan is the descent's last curve ({why or last.message})")
-    message = (f"{down.message}; Newton on R = 0 did not converge from it "
-               f"({polished.message}){then}; {verdict}")
+    why_not = ("" if down.held else
+               f"; Newton on R = 0 did not converge from it ({polished.message})")
+    message = f"{down.message}{why_not}{then}; {verdict}"
     system = CovariantSystem(Grid(len(last.v), last.v[0], last.v[-1]),
                              lagrangian or Riemannian(model))
     return dataclasses.replace(
