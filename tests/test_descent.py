@@ -17,7 +17,7 @@ from motionsketch_cli import load_problem, solve
 from motionsketch_cli.discretise.differences import Grid
 from motionsketch_cli.errors import ProblemValueError
 from motionsketch_cli.lagrangian import lagrangian_for
-from motionsketch_cli.solvers.descent import action, action_jet, descend
+from motionsketch_cli.solvers.descent import action, action_jet, assemble, convexified, descend
 from motionsketch_cli.solvers.steady import solve_steady
 from motionsketch_cli.spec.obstacles import min_clearance
 
@@ -46,7 +46,8 @@ def test_the_actions_gradient_and_hessian_are_its_differences(problems_dir, name
     v = perturbed(problem, v0, 0.02 * rng.standard_normal(v0.shape))
     v[0], v[-1] = v0[0], v0[-1]
     k = problem.k
-    E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+    E, grad, segments, mass = action_jet(model, v, k)
+    diagonal, coupling = assemble(segments)
     assert E == pytest.approx(action(model, v, k), rel=1e-13)
     shape = v.shape
 
@@ -63,6 +64,12 @@ def test_the_actions_gradient_and_hessian_are_its_differences(problems_dir, name
     H = _hessian(diagonal, coupling)
     assert np.abs(H - H.T).max() <= 1e-9 * np.abs(H).max()
     assert np.abs(H - fd_hess).max() <= 1e-5 * (1 + np.abs(H).max())
+    # the convexified segments: positive semi-definite, equal where a segment already is
+    plus = convexified(segments)
+    assert np.linalg.eigvalsh(plus).min() >= -1e-10 * np.abs(segments).max()
+    definite = np.linalg.eigvalsh(segments).min(axis=1) >= 0
+    assert np.allclose(plus[definite], segments[definite], rtol=1e-10,
+                       atol=1e-10 * np.abs(segments).max())
     # the mass is the metric's, h (G(m_(i-1)) + G(m_i)) / 2 at the interior points
     G = model.full_metric(0.5 * (v[1:] + v[:-1]), k)[0]
     h = 1.0 / (N - 1)

@@ -130,10 +130,11 @@ def action(model: Model, v: np.ndarray, k: float) -> float:
 
 
 def action_jet(model: Model, v: np.ndarray, k: float
-               ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(E_h, grad E_h (N, n), the Hessian's diagonal blocks (N, n, n) and the blocks coupling
-    v_i to v_(i+1) (N - 1, n, n), the mass M (N, n, n)) at the curve v (N, n): the closed forms
-    of the module docstring, over all points at once."""
+               ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """(E_h, grad E_h (N, n), the segments' Hessians (N - 1, 2n, 2n) -- d2 e_i over
+    (v_i, v_(i+1)) --, the mass M (N, n, n)) at the curve v (N, n): the closed forms of the
+    module docstring, over all points at once (:func:`assemble` sums the segments into the
+    Hessian's blocks)."""
     N = len(v)
     h = 1.0 / (N - 1)
     d = np.diff(v, axis=0)
@@ -147,21 +148,36 @@ def action_jet(model: Model, v: np.ndarray, k: float
     grad[1:] += 0.5 * e_m + e_d
     e_mm = np.einsum("jcdab,ja,jb->jcd", ddG, d, d) / h
     e_md = 2.0 * dGd / h  # d2e / dm_c dDelta_a
+    e_dm = np.swapaxes(e_md, 1, 2)
     e_dd = 2.0 * G / h
-    mixed = 0.5 * (e_md + np.swapaxes(e_md, 1, 2))
-
-    def block(first: float, second: float) -> np.ndarray:  # v_i's factors on Delta: -1, +1
-        return (0.25 * e_mm + 0.5 * second * e_md + 0.5 * first * np.swapaxes(e_md, 1, 2)
-                + first * second * e_dd)
-
-    diagonal = np.zeros((N,) + G.shape[1:])
-    diagonal[:-1] += 0.25 * e_mm - mixed + e_dd
-    diagonal[1:] += 0.25 * e_mm + mixed + e_dd
-    coupling = block(-1.0, 1.0)
-    mass = np.zeros_like(diagonal)
+    n = v.shape[1]
+    segments = np.empty((N - 1, 2 * n, 2 * n))
+    for rows, first in ((slice(None, n), -1.0), (slice(n, None), 1.0)):  # v_i's factor on Delta
+        for columns, second in ((slice(None, n), -1.0), (slice(n, None), 1.0)):
+            segments[:, rows, columns] = (0.25 * e_mm + 0.5 * second * e_md
+                                          + 0.5 * first * e_dm + first * second * e_dd)
+    mass = np.zeros((N, n, n))
     mass[:-1] += 0.5 * h * G
     mass[1:] += 0.5 * h * G
-    return value, grad, diagonal, coupling, mass
+    return value, grad, segments, mass
+
+
+def assemble(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The Hessian's diagonal blocks (N, n, n) and the blocks coupling v_i to v_(i+1)
+    (N - 1, n, n), summed from the segments' (N - 1, 2n, 2n)."""
+    n = segments.shape[-1] // 2
+    diagonal = np.zeros((len(segments) + 1, n, n))
+    diagonal[:-1] += segments[:, :n, :n]
+    diagonal[1:] += segments[:, n:, n:]
+    return diagonal, segments[:, :n, n:]
+
+
+def convexified(segments: np.ndarray) -> np.ndarray:
+    """Each segment's Hessian with its negative eigenvalues set to 0: their sum is positive
+    semi-definite, so that a step with it descends wherever the exact Hessian is indefinite
+    (the barrier's curvature far from a minimum)."""
+    w, V = np.linalg.eigh(segments)
+    return (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
 
 
 @lru_cache(maxsize=16)
@@ -196,6 +212,21 @@ def _step(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray) -> np.nd
     ab[rows, cols] = diagonal[:, _upper(n)].ravel()
     ab[crow, ccol] = coupling.ravel()
     return -solveh_banded(ab, grad.ravel(), check_finite=False).reshape(M, n)
+
+
+def _damped_step(segments: np.ndarray, mass: np.ndarray, grad: np.ndarray, ds: float,
+                 held: np.ndarray) -> np.ndarray:
+    """The step (H + 2 M / ds) delta = -grad at the interior points, with the exact H, or
+    where that is not positive definite with the :func:`convexified` one (a descent direction
+    at the same ds, instead of a shorter step)."""
+    def solve(diagonal: np.ndarray, coupling: np.ndarray) -> np.ndarray:
+        return _step(*_hold(diagonal[1:-1] + (2.0 / ds) * mass[1:-1], coupling[1:-1],
+                            grad[1:-1], held))
+
+    try:
+        return solve(*assemble(segments))
+    except np.linalg.LinAlgError:
+        return solve(*assemble(convexified(segments)))
 
 
 def _hold(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray, held: np.ndarray
@@ -240,7 +271,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
     steps = 0
     message = ""
     try:
-        E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+        E, grad, segments, mass = action_jet(model, v, k)
         energies.append(E)
         if not math.isfinite(E) or not np.isfinite(grad).all():
             message = "the sketch's action is not finite (a point inside an obstacle)"
@@ -249,8 +280,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
             steps += 1
             held = _held(v[1:-1], grad[1:-1], bounds)
             try:
-                delta = _step(*_hold(diagonal[1:-1] + (2.0 / ds) * mass[1:-1], coupling[1:-1],
-                                     grad[1:-1], held))
+                delta = _damped_step(segments, mass, grad, ds, held)
                 trial = v.copy()
                 trial[1:-1] += delta
                 if bounds is not None:
@@ -279,7 +309,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     break
                 continue
             v, s = trial, s + ds
-            E, grad, diagonal, coupling, mass = action_jet(model, v, k)
+            E, grad, segments, mass = action_jet(model, v, k)
             times.append(s)
             curves.append(v.copy())
             energies.append(E)
