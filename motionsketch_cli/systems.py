@@ -131,7 +131,9 @@ class Projected(ControlSystem):
         return self._apply(x, v_t, 0)[1]
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        if np.ndim(x) == 1 and self.m and self.native is None:  # one point (every stage of
+        if not self.m:  # no constraint: P = I, the velocity is the control (exactly)
+            return np.array(u, dtype=float)
+        if np.ndim(x) == 1 and self.native is None:  # one point (every stage of
             # the followed path's integration), without native code: P u = u - A (A^T A)^-1
             # A^T u by four small LAPACK-backed calls
             A = self.model.covectors(np.asarray(x, dtype=float)[None], 0)[0][0][0]

@@ -363,7 +363,8 @@ def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
 
 
 @needs_compiler
-@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot", "checker"])
+@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot", "checker",
+                                     "distance"])
 def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
     """Every library the package builds -- its C files with a generated table where it takes
     one (the shipped arm's metric, the rail's covectors) -- compiles with every warning an
@@ -371,6 +372,7 @@ def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
     import subprocess
 
     from motionsketch_cli.backends.pinocchio.checker import checker_source
+    from motionsketch_cli.backends.pinocchio.distance_native import distance_source
     from motionsketch_cli.backends.pinocchio.native import robot_source
     from motionsketch_cli.native.terms import METRIC, PROJECTOR
 
@@ -388,6 +390,7 @@ def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
         + native.source(*PROJECTOR),
         "robot": robot_source,
         "checker": checker_source,
+        "distance": distance_source,
     }[library]()
     c_file = tmp_path / f"{library}.c"
     c_file.write_text(code)

@@ -144,7 +144,14 @@ def test_the_gh_flow_deforms_the_planners_sketch_into_a_clear_landed_path(post, 
 
     solution = solve(post)
     assert solution.status is Status.FINISHED, solution.message
-    assert solution.final_state_error < 1e-8
+    assert solution.final_state_error < 1e-7  # DOP853's figure at rtol 1e-10
+    # the landed controls replayed exactly: no tasks, so q' = u, and the end is the start plus
+    # the integral of their spline
+    from scipy.interpolate import CubicSpline
+
+    knots = solution.corrected.knots
+    end = post.start + CubicSpline(knots.t, knots.u, axis=0).integrate(knots.t[0], knots.t[-1])
+    assert np.abs(end - post.goal).max() < 1e-12
     # the delivered path checked apart from the barrier: the C checker's exact distances on
     # the path cut 16 times finer than the grid
     x = solution.delivered.followed
@@ -332,3 +339,26 @@ def test_no_cache_leaves_the_cache_folder_alone_even_for_a_planner(tmp_path, mon
                                       str(tmp_path / "post.h5")])
     assert result.exit_code == 0, result.output
     assert not cache.exists() or not any(cache.rglob("*"))  # nor the checker's library
+
+
+def test_the_planner_keeps_its_margin_for_at_most_a_second(monkeypatch):
+    # a margin closes narrow passages: it is tried for min(half the time, MARGIN_TIME), then
+    # the rest of planner_time goes to the plan without it
+    _robot_test()
+    pytest.importorskip("ompl")
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.backends.pinocchio import planner, sketch
+
+    real, budgets = planner.plan, []
+
+    def recording(valid, motion, *args, seconds, **kwargs):
+        budgets.append(seconds)
+        if len(budgets) == 1:  # the margin's phase finds nothing
+            raise planner.PlannerError("rrt_connect found no path")
+        return real(valid, motion, *args, seconds=seconds, **kwargs)
+
+    monkeypatch.setattr(sketch.planner_, "plan", recording)
+    problem = problem_from_text(POST.format(sketch="sketch: {planner_time: 20}"), "post.yaml")
+    assert problem.system.plan is not None
+    assert budgets[0] <= sketch.MARGIN_TIME + 1e-6
+    assert budgets[1] > 15.0  # the rest of the 20 s without the margin

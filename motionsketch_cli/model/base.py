@@ -46,6 +46,9 @@ Optional capabilities are declared here with their defaults, never probed for:
 * ``barrier(x)`` (default None): with ``has_barrier``, beta's jet (beta, dbeta, ddbeta)
   over all n states, so that the projector form's Lagrangian can apply the factor to its
   terms instead of to G's jet (:func:`lagrangian.barrier_terms`).
+* ``barrier_value(x)`` (default None): beta alone, where the model has it cheaper than the
+  jet (a robot's distance form in C): the metric's value (``metric(x, k, 0)``, the
+  descent's line search, :mod:`solvers.descent`) takes it.
 * ``self_clearance(x)`` (default None): a robot's self-collision, for points x (..., n)
   (least clearance over the pairs of its parts kept apart (...), the worst pair's label
   (...) as text); the error table adds it to the obstacles' clearance.
@@ -117,6 +120,7 @@ class Model(ABC):
     # ---- optional capabilities (see the module docstring) ----------------------------
     covectors_along: Callable[[np.ndarray], tuple] | None = None
     barrier: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+    barrier_value: Callable[[np.ndarray], np.ndarray] | None = None
     self_clearance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
     body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None

@@ -99,8 +99,8 @@ def conformal(
 ) -> tuple[np.ndarray, ...]:
     """The jet of beta(x) G(x) from those of G and of the scalar beta (the obstacle barrier).
 
-    ``beta`` is (b, db, ddb) with shapes (...), (..., n), (..., n, n); ``jet`` is
-    (G,), (G, dG) or (G, dG, ddG).  Product rule:
+    ``beta`` is (b, db, ddb) with shapes (...), (..., n), (..., n, n) (db and ddb may be None
+    for ``jet`` (G,) alone); ``jet`` is (G,), (G, dG) or (G, dG, ddG).  Product rule:
     d_m(bG) = db_m G + b d_m G, d_ml(bG) = ddb_ml G + db_m d_l G + db_l d_m G + b d_ml G.
     """
     b, db, ddb = beta

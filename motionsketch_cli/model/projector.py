@@ -87,7 +87,9 @@ def covector_metric(model: Model, x: np.ndarray, k: float, order: int = 0
     conformal factor (:func:`connection.conformal`) where it has one."""
     A, active = model.covectors(x, order)
     jet = projector_metric(projector_jet(*A), k)
-    if model.has_barrier:
+    if model.has_barrier and order == 0 and model.barrier_value is not None:
+        jet = connection.conformal(jet, (model.barrier_value(x), None, None))  # the value only
+    elif model.has_barrier:
         b, db, ddb = model.barrier(x)
         jet = connection.conformal(jet, (b, db[..., active], ddb[..., active[:, None], active]))
     return jet, active

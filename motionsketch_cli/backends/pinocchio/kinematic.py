@@ -29,6 +29,7 @@ import numpy as np
 
 from motionsketch_cli.backends.pinocchio.checker import Checker
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
+from motionsketch_cli.backends.pinocchio.distance_native import NativeDistanceBarrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
@@ -128,20 +129,48 @@ class RobotModel(Model):
                 if self.has_barrier and (self.obstacles or self.self_pairs is not None)
                 else None)
 
+    @functools.cached_property
+    def _distance_code(self) -> NativeDistanceBarrier | None:
+        """The distance form's barrier in C (:mod:`distance_native`), or None (numpy): built
+        where native code is allowed, in its folder (None with ``--no-cache``), as the
+        collision check's (:class:`LazyChecker`)."""
+        options = self.native
+        if (self.barrier_form != "distance" or self._numpy_barrier is None or options is None
+                or not options.enabled):
+            return None
+        c, power = self.barrier_parameters
+        code = NativeDistanceBarrier(self.obstacles, c, power, self.kinematics,
+                                     self.self_pairs, options.folder)
+        return code if code.native else None
+
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(beta, dbeta, ddbeta): the obstacles' and the self pairs' in C at (points,
-        joints) arrays where the model has it, else :func:`barrier`'s numpy; the joint
-        limits' terms added (:mod:`joint_limits`)."""
+        """(beta, dbeta, ddbeta): the obstacles' and the self pairs' in C where the model
+        has it (the superellipse form at (points, joints) arrays, the distance form at any),
+        else :func:`barrier`'s numpy; the joint limits' terms added (:mod:`joint_limits`)."""
         x = np.asarray(x, dtype=float)
         code = self.native_code if np.ndim(x) == 2 else None
         if code is not None and code.has_barrier and self.barrier_form == "superellipse":
             terms = code.barrier(x)
+        elif self._distance_code is not None:
+            terms = self._distance_code(x)
         elif self._numpy_barrier is not None:
             terms = self._numpy_barrier(x)
         else:
             n = x.shape[-1]
             terms = (np.ones(x.shape[:-1]), np.zeros(x.shape), np.zeros(x.shape + (n,)))
         return terms if self.limit_barrier is None else self.limit_barrier.add(terms, x)
+
+    def barrier_value(self, x: np.ndarray) -> np.ndarray:
+        """beta (...) alone at x (..., n), as ``barrier(x)[0]`` (a line search's): the distance
+        form's C value without the jets where the model has it, the joint limits' term
+        added near a limit (:meth:`joint_limits.LimitBarrier.add`)."""
+        code = self._distance_code
+        if code is None:
+            return self.barrier(x)[0]
+        x = np.asarray(x, dtype=float)
+        value = code.value(x)
+        return value if self.limit_barrier is None else self.limit_barrier.add(
+            (value, 0.0, 0.0), x)[0]
 
     def metric(self, x: np.ndarray, k: float, order: int = 0
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:

@@ -43,6 +43,11 @@ CHOICES = ("auto", "none", *planner_.PLANNERS)
 MARGIN = 0.01
 #: The longest ``planner_time`` (seconds).
 MAX_PLANNER_TIME = 600.0
+#: The planner keeps the margin for at most this long (seconds; and half its time), then plans
+#: without it: a margin closes narrow passages (MotionBenchMaker's tall bookshelf: 4.7 s with
+#: 1 cm, where RRT-Connect without one takes 0.04 s at the median), and the descent starts
+#: as well from a sketch that grazes (:mod:`solvers.descent`).
+MARGIN_TIME = 1.0
 
 
 def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
@@ -93,13 +98,18 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     keep = min(margin, 0.5 * ends)
     name = "rrt_connect" if choice == "auto" else choice
     where = "sketch.planner" if "planner" in raw else "sketch"
-    dense = np.linspace(0.0, 1.0, 2 * max(points, 1001))
+    # twice the file's check's points, and those themselves (the file's check of the sketch,
+    # :func:`sections.check_sketch_clear`, is then this one, and not run again)
+    dense = np.union1d(np.linspace(0.0, 1.0, 2 * max(points, 1001)),
+                       np.linspace(0.0, 1.0, max(points, 1001)))
     deadline = time.perf_counter() + seconds
-    # with the margin for half the time, then (a tight passage) without it; a path whose
-    # polygon grazes something between the planner's samples is drawn again
+    # with the margin for half the time (at most MARGIN_TIME), then (a tight passage) without
+    # it; a path whose polygon grazes something between the planner's samples is drawn again
     for clearance, share in ((keep, 0.5), (0.0, 1.0)) if keep > 0 else ((0.0, 1.0),):
         now = time.perf_counter()
         until = now + share * (deadline - now)
+        if clearance > 0:
+            until = min(until, now + MARGIN_TIME)
         while (budget := until - time.perf_counter()) > 0.01 * seconds:
             try:
                 found = planner_.plan(

@@ -472,7 +472,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
                      body=body, self_pairs=pairs, plan=plan, barrier_form=form)
-    sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
+    if plan is None:  # a planner's sketch was checked on these points and more, in C
+        sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
     if pairs is not None:
         t = np.linspace(0.0, 1.0, max(solver.points, 1001))
         _check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
