@@ -76,6 +76,8 @@ class RobotModel(Model):
     body_clearance: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
     limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
+    enforced_limits: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False,
+                                                                 compare=False)
 
     # ---- the Model contract -----------------------------------------------------------
     def _jet(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
@@ -231,6 +233,7 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
     return RobotModel(
         state_names=state_names, n=len(state_names), m=len(spec.equations),
         n_holonomic=len(spec.equations), limit_barrier=limits,
+        enforced_limits=(kin.lower, kin.upper) if spec.enforce_limits else None,
         has_barrier=(bool(obstacles) or pairs is not None or limits is not None) and c > 0,
         self_pairs=pairs,
         self_clearance=None if pairs is None else functools.partial(pairs.clearance,
