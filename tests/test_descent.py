@@ -209,3 +209,23 @@ def test_with_bounds_the_descent_ends_on_the_least_action_within_them(problems_d
     # KKT: where free the gradient vanishes, where held it pushes out of the box
     assert np.abs(grad[~on]).max() <= 1e-7 * np.abs(grad).max() + 1e-9
     assert (np.where(w[on] >= upper[np.nonzero(on)[1]], -1, 1) * grad[on] > 0).all()
+
+
+def test_coarse_first_the_descent_ends_on_the_same_minimum(problems_dir):
+    from motionsketch_cli.solvers.descent import COARSE_POINTS, descend_coarse_first
+
+    problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    model = build(problem)
+    sketch = sketch_on(problem, 250)
+    direct = descend(model, sketch, problem.k, xtol=1e-12)
+    staged = descend_coarse_first(model, sketch, problem.k)
+    assert direct.converged and staged.converged, staged.message
+    assert f"on {COARSE_POINTS} points, then 250" in staged.message
+    assert np.abs(staged.v - direct.v).max() < 1e-6  # both stop at a step of 1e-7
+    assert staged.energy == pytest.approx(direct.energy, rel=1e-10)
+    # its history: the sketch, the coarse curves prolonged, then the fine ones, s increasing
+    assert len(staged.s) == len(staged.curves) == staged.kept + 1
+    assert (staged.curves[0] == sketch).all() and np.all(np.diff(staged.s) > 0)
+    assert staged.curves.shape[1:] == sketch.shape
+    small = sketch_on(problem, 2 * COARSE_POINTS - 1)  # too few points to go coarse first
+    assert "then" not in descend_coarse_first(model, small, problem.k).message

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 from scipy.linalg import solveh_banded
 
 from motionsketch_cli import interrupts
@@ -71,6 +72,11 @@ DS_MAX = 1e12
 XTOL = 1e-7
 #: Steps tried (kept and refused) before giving up.
 MAX_STEPS = 600
+#: Where the grid has at least twice as many points, the descent runs on this many first, then
+#: on the grid's from the first's minimum (its cubic spline), with steps of FINE_DS0 at once
+#: (Newton's, nearly: a minimum prolonged is within its basin).  MotionBenchMaker requests
+#: on 250 points: the same minima to 1e-9, in 0.4-0.6 s instead of 0.7-1.7 s.
+COARSE_POINTS, FINE_DS0 = 100, 100.0
 #: The descent's interior points keep this far inside the bounds (radians, or metres): the
 #: path between them, a spline, bulges past a point that sits on a limit (2.3e-5 rad on
 #: MotionBenchMaker's table_under_pick request 1, on 250 points).
@@ -345,6 +351,47 @@ def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]
     return ((w <= bounds[0]) & (grad > 0)) | ((w >= bounds[1]) & (grad < 0))
 
 
+def descend_coarse_first(model: Model, v0: np.ndarray, k: float, *,
+                         bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
+    """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points first (v0 (N, n)
+    interpolated linearly), then on the N points from its minimum's cubic spline; the history
+    is both's, the coarse curves prolonged likewise to the N points (their ``energies`` are
+    E_h on the coarse points).  Where the grid is smaller than twice COARSE_POINTS, or the
+    fine descent does not settle from the prolonged minimum (a spline between the coarse
+    points can cut a corner into an obstacle), it is :func:`descend` on the N points from
+    v0."""
+    N, n = v0.shape
+    if N < 2 * COARSE_POINTS:
+        return descend(model, v0, k, bounds=bounds)
+    t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, COARSE_POINTS)
+    coarse = descend(model, np.stack([np.interp(tc, t, v0[:, j]) for j in range(n)], axis=1),
+                     k, bounds=bounds)
+    if not (coarse.converged or coarse.interrupted):
+        return descend(model, v0, k, bounds=bounds)
+    curves = CubicSpline(tc, coarse.curves, axis=1)(t)
+    curves[:, 0], curves[:, -1] = v0[0], v0[-1]
+    curves[0] = v0  # the sketch itself, not its interpolant
+    if bounds is not None:
+        curves[1:, 1:-1] = np.clip(curves[1:, 1:-1], *bounds)
+    if coarse.interrupted:
+        return dataclasses.replace(coarse, v=curves[-1], curves=curves)
+    fine = descend(model, curves[-1], k, bounds=bounds, ds0=FINE_DS0)
+    if not (fine.converged or fine.interrupted):
+        return descend(model, v0, k, bounds=bounds)
+    s = np.concatenate([coarse.s, coarse.s[-1] + fine.s[1:]])
+    message = (f"descent on {COARSE_POINTS} points, then {N}: the action fell from "
+               f"{coarse.energies[0]:.6g} to {fine.energy:.6g} in {len(s) - 1} implicit steps "
+               f"of the flow ({coarse.steps + fine.steps} tried) to s = {s[-1]:.3g}")
+    if fine.held:
+        message += f"; {fine.held} of its values on a bound"
+    return dataclasses.replace(
+        fine, steps=coarse.steps + fine.steps, kept=len(s) - 1, s=s,
+        curves=np.concatenate([curves, fine.curves[1:]]),
+        energies=np.concatenate([coarse.energies, fine.energies[1:]]),
+        message=fine.message if fine.interrupted else message,
+        wall_time_s=coarse.wall_time_s + fine.wall_time_s)
+
+
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
                     lagrangian: Lagrangian | None = None, natural: bool = False,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SteadyResult:
@@ -369,7 +416,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         room = upper - lower > 4 * BOUND_MARGIN
         bounds = (np.where(room, lower + BOUND_MARGIN, lower),
                   np.where(room, upper - BOUND_MARGIN, upper))
-    down = descend(model, v0, k_w, bounds=bounds)
+    down = descend_coarse_first(model, v0, k_w, bounds=bounds)
     warm = dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
                 warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
     if down.interrupted:
