@@ -47,6 +47,9 @@ class ControlSystem(ABC):
     #: Whether the control is the admissible velocity itself (u = P(x) v_t: the projector
     #: form without fields), which Chow's check reads off P instead of from brackets.
     projected: bool = False
+    #: Whether xdot = u exactly, whatever x (a robot in joint space, no tasks): its followed
+    #: path is the control's integral (:func:`controls.follow.follow`).
+    state_free: bool = False
 
     @abstractmethod
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
@@ -103,6 +106,7 @@ class Projected(ControlSystem):
         self.names = tuple(model.state_names)
         self.n = self.p = model.n
         self.m = model.m
+        self.state_free = not model.m  # P = I
 
     @functools.cached_property
     def native(self) -> Any:

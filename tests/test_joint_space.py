@@ -273,3 +273,38 @@ def test_joint_limits_given_in_the_file_replace_the_models(tmp_path, capsys):
         assert run(["check", str(path)]) == 2
         err = capsys.readouterr().err
         assert "robot.limits" in err and words in err and err.count("\n") == 1, err
+
+
+@pytest.mark.parametrize("kind", ["spline", "chebyshev"])
+def test_a_tasks_free_robot_follows_the_exact_integral_of_its_controls(kind):
+    # xdot = u whatever q: the followed path is the start plus the control's integral,
+    # computed exactly (the spline's antiderivative, the Chebyshev series' integral): Gauss-
+    # Legendre on each interval between the times (and the knots), exact for the degrees
+    # here, gives the same to rounding (DOP853 at rtol 1e-13 misses a random spline by 2e-9)
+    from scipy.interpolate import CubicSpline
+
+    from motionsketch_cli.controls.follow import follow
+    from motionsketch_cli.discretise import chebyshev
+    from motionsketch_cli.load import compile_problem
+    from motionsketch_cli.systems import control_system
+
+    problem = load_problem(PROBLEMS / "panda_joints.yaml")
+    system = control_system(compile_problem(problem, check=False), problem.horizon)
+    assert system.state_free
+    rng = np.random.default_rng(5)
+    if kind == "spline":
+        t = np.linspace(0.0, 1.0, 40)
+        control = CubicSpline(t, rng.standard_normal((40, 7)), axis=0)
+    else:
+        t = np.linspace(0.0, 1.0, 33)
+        control = chebyshev.Polynomial(rng.standard_normal((17, 7)))
+    x, message = follow(system, t, control, problem.start)
+    assert "exactly" in message and x.shape == (len(t), 7)
+    nodes, weights = np.polynomial.legendre.leggauss(12)  # exact to degree 23
+    cuts = np.union1d(t, control.x if kind == "spline" else t)
+    pieces = [(b - a) / 2 * (weights @ control((a + b) / 2 + (b - a) / 2 * nodes))
+              for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    exact = problem.start + np.vstack([np.zeros(7), np.cumsum(pieces, axis=0)])
+    exact = exact[np.searchsorted(cuts, t)]
+    assert np.abs(x - exact).max() < 1e-13
+    assert (x[0] == problem.start).all()

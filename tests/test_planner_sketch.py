@@ -144,7 +144,7 @@ def test_the_gh_flow_deforms_the_planners_sketch_into_a_clear_landed_path(post, 
 
     solution = solve(post)
     assert solution.status is Status.FINISHED, solution.message
-    assert solution.final_state_error < 1e-7  # DOP853's figure at rtol 1e-10
+    assert solution.final_state_error < 1e-10  # x = u: its followed path is the integral
     # the landed controls replayed exactly: no tasks, so q' = u, and the end is the start plus
     # the integral of their spline
     from scipy.interpolate import CubicSpline

@@ -104,8 +104,19 @@ def follow(
     """Integrate xdot = f(x, u(t)) (eq. 1) from ``start``; returns (x on t, message).
 
     ``u`` is the controls on ``t`` (interpolated by a cubic spline) or a function of t
-    (the polynomial of a Chebyshev plan, evaluated exactly)."""
+    (the polynomial of a Chebyshev plan, evaluated exactly).  Where xdot = u whatever x
+    (``system.state_free``: a robot in joint space), x is the start plus the control's
+    integral, exact for a spline or a Chebyshev polynomial (DOP853 at rtol 1e-10 left a few
+    1e-8 on a planner's path through a scene, where the integral lands to 1e-15)."""
     control = u if callable(u) else interpolate.CubicSpline(t, u, axis=0)
+    if system.state_free:
+        integral = _integral(control, np.asarray(t, dtype=float))
+        if integral is not None:
+            x = np.asarray(start, dtype=float) + integral
+            if np.isfinite(x).all():
+                return x, "ok: xdot = u, integrated exactly"
+            return x, "integration of the controls failed: the state left the finite numbers"
+
     evaluations = 0
     n = len(start)
 
@@ -130,6 +141,20 @@ def follow(
         x[: y.shape[1]] = y.T
         return x, f"integration of the controls failed: {sol.message}"
     return y.T, "ok"
+
+
+def _integral(control: Any, t: np.ndarray) -> np.ndarray | None:
+    """int_(t_0)^t u of a cubic spline or a Chebyshev plan's polynomial at the times t
+    (len(t), p), exactly; None for another function of t."""
+    if isinstance(control, interpolate.CubicSpline):
+        antiderivative = control.antiderivative()
+        return antiderivative(t) - antiderivative(t[0])
+    if isinstance(control, chebyshev.Polynomial):  # u = sum a_k T_k(x), x = 1 - 2t
+        a = chebyshev.coefficients(control.values)
+        x = 1.0 - 2.0 * t
+        series = [np.polynomial.Chebyshev(a[:, j]).integ() for j in range(a.shape[1])]
+        return np.stack([-(c(x) - c(x[0])) / 2 for c in series], axis=1)
+    return None
 
 
 #: The followed path's tolerances for a system with drift whose controls are a smooth function

@@ -464,9 +464,12 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         # from a planner's polygon the flow by lines takes minutes (the Panda past a post:
         # 105 s), the steady solve a fraction of a second (0.23 s)
         solver = solver.replace(method="steady")
-    if plan is not None and not {"descent", "discretisation"} & set(given):
+    if (plan is not None or form == "distance") and not {"descent", "discretisation"} & set(
+            given):
         # and Newton from it mostly fails (MotionBenchMaker: 32 of 70 newton_failed): the
-        # descent on the action's differences first (solvers.descent)
+        # descent on the action's differences first (solvers.descent); so in a scene by exact
+        # distances, where a straight sketch that is clear still runs close by (the nodes'
+        # polynomial left a 3e-5 tail on 64 nodes: under_resolved)
         solver = solver.replace(descent=True, discretisation="differences")
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
