@@ -362,3 +362,20 @@ def test_the_planner_keeps_its_margin_for_at_most_a_second(monkeypatch):
     assert problem.system.plan is not None
     assert budgets[0] <= sketch.MARGIN_TIME + 1e-6
     assert budgets[1] > 15.0  # the rest of the 20 s without the margin
+
+
+def test_auto_keeps_a_straight_sketch_that_is_clear():
+    # the post moved out of the sweep: the straight line is clear by the exact distances, so
+    # `auto` plans nothing and the descent starts from the line
+    _robot_test()
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.spec.obstacles import min_clearance
+
+    text = POST.format(sketch="").replace("center: [0.5, 0.0, 0.4]", "center: [0.0, 0.9, 0.4]")
+    problem = problem_from_text(text, "post.yaml")
+    assert problem.system.plan is None and problem.sketch.waypoints is None
+    t = np.linspace(0, 1, 1001)
+    line = problem.start + t[:, None] * (problem.goal - problem.start)
+    assert problem.sketch(t) == pytest.approx(line, abs=1e-12)
+    assert min_clearance(problem.obstacles, line).min() > 0
+    assert problem.solver.descent  # a scene by exact distance: the descent all the same
