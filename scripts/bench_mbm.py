@@ -189,10 +189,9 @@ def independent(robot: Spherized, shapes: list, path: np.ndarray) -> tuple[float
     s = np.linspace(0, 1, CUT + 1)[:-1]
     dense = np.vstack([a + s[:, None] * (b - a) for a, b in zip(path[:-1], path[1:],
                                                                 strict=True)] + [path[-1:]])
-    least = np.inf
-    for q in dense:
-        centres = robot.centres(q)
-        least = min(least, float((distances(centres, shapes) - robot.radius).min()))
+    centres = np.stack([robot.centres(q) for q in dense])  # (D, S, 3)
+    gaps = distances(centres.reshape(-1, 3), shapes).reshape(len(dense), -1) - robot.radius
+    least = float(gaps.min())
     excess = float(np.maximum(np.maximum(robot.lower - dense, dense - robot.upper), 0).max())
     return least, excess
 
@@ -333,6 +332,29 @@ def summary(outcomes: list[Outcome], with_ompl: bool) -> str:
     return "\n".join(lines)
 
 
+_ROBOT: list = []
+
+
+def _run(item: tuple[Case, Path, float | None]) -> Outcome:
+    """One case: msketch, then OMPL where ``item``'s time is given (in a worker: the
+    spherized robot read once per process)."""
+    case, folder, ompl_time = item
+    if not _ROBOT:
+        _ROBOT.append(Spherized(SPHERIZED))
+    outcome = ours(case, folder, _ROBOT[0])
+    if ompl_time is not None:
+        ompl_baseline(case, folder, ompl_time, outcome)
+    return outcome
+
+
+def _report(outcome: Outcome) -> Outcome:
+    print(f"{outcome.scene} {outcome.index:04d}: exit {outcome.exit} {outcome.status} "
+          f"{outcome.seconds:.2f} s clearance {outcome.clearance:.3g} landed "
+          f"{outcome.final_error:.2g} {'ok' if outcome.success else 'FAILED'} "
+          f"{outcome.note}", flush=True)
+    return outcome
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--problems", type=Path, default=TARBALL)
@@ -342,23 +364,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ompl-time", type=float, default=10.0)
     parser.add_argument("--no-ompl", action="store_true")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="cases solved at once, each in its own process (the times are "
+                             "then measured with that many sharing the cores)")
     args = parser.parse_args(argv)
     import importlib.util
 
     with_ompl = not args.no_ompl and importlib.util.find_spec("ompl") is not None
-    robot = Spherized(SPHERIZED)
     outcomes = []
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        for case in cases(args.problems, args.scenes, args.first, args.count, folder / "data"):
-            outcome = ours(case, folder, robot)
-            if with_ompl:
-                ompl_baseline(case, folder, args.ompl_time, outcome)
-            outcomes.append(outcome)
-            print(f"{case.scene} {case.index:04d}: exit {outcome.exit} {outcome.status} "
-                  f"{outcome.seconds:.2f} s clearance {outcome.clearance:.3g} landed "
-                  f"{outcome.final_error:.2g} {'ok' if outcome.success else 'FAILED'} "
-                  f"{outcome.note}", flush=True)
+        todo = cases(args.problems, args.scenes, args.first, args.count, folder / "data")
+        work = [(case, folder, args.ompl_time if with_ompl else None) for case in todo]
+        if args.jobs > 1:
+            import multiprocessing
+
+            with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
+                runs = pool.imap(_run, work)
+                outcomes = [_report(outcome) for outcome in runs]
+        else:
+            outcomes = [_report(_run(item)) for item in work]
     print()
     print(summary(outcomes, with_ompl))
     print(f"published: {PUBLISHED}")
