@@ -379,8 +379,14 @@ def test_a_scene_in_a_fixed_robot_frame_is_placed_in_the_world(tmp_path):
 
 
 @pytest.mark.parametrize(("old", "new", "field", "words"), [
+    ("primitives:\n        - {type: box,", "meshes: [{vertices: [], triangles: []}]\n"
+     "      mesh_poses: [{position: {x: 0, y: 0, z: 0}, orientation: {x: 0, y: 0, z: 0, w: 1}}]"
+     "\n      primitives:\n        - {type: box,",
+     "world.collision_objects[0].meshes[0].vertices", ("4 to 100000 vertices",)),
     ("primitives:\n        - {type: box,", "meshes: [{vertices: []}]\n      primitives:\n"
-     "        - {type: box,", "world.collision_objects[0].meshes", ("not supported yet",)),
+     "        - {type: box,", "world.collision_objects[0]", ("as many `mesh_poses`",)),
+    ("primitives:\n        - {type: box,", "planes: [{coef: [0, 0, 1, 0]}]\n      primitives:\n"
+     "        - {type: box,", "world.collision_objects[0].planes", ("not supported yet",)),
     ("{type: box, dimensions: [0.06, 0.08, 0.1]}", "{type: cone, dimensions: [0.1, 0.1]}",
      "world.collision_objects[0].primitives[0].type", ("cone", "not supported yet")),
     ("dimensions: [0.3, 0.015]", "dimensions: [0.015]",

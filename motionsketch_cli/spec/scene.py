@@ -16,8 +16,10 @@ folder, read by :meth:`spec.yaml.Fields.file` and :func:`spec.yaml.read_yaml`) i
   a box's full sizes [x, y, z], a sphere's [radius], a cylinder's [height, radius], its axis
   the primitive's z) at its ``primitive_poses`` (``position: {x, y, z}``, ``orientation: {x,
   y, z, w}``), after the object's ``pose`` where it has one, in its ``header.frame_id``.
-  Only a robot problem reads one (its obstacles are in the world's x, y, z).  A mesh, a
-  plane or a cone is a one-line error: not supported yet.
+  Its ``meshes`` (``vertices``, ``triangles``) at their ``mesh_poses`` become mesh
+  obstacles (:mod:`backends.pinocchio.worldmesh`: covered by spheres).  Only a robot problem
+  reads one (its obstacles are in the world's x, y, z).  A plane or a cone is a one-line
+  error: not supported yet.
 
 A problem's ``scene: {file, frames}`` overrides the file's ``frames``.  Errors in the scene
 file are located in it (its name, its line).  Files whose names end in
@@ -186,11 +188,10 @@ def _moveit(fields: Fields) -> tuple[tuple[str, dict], ...]:
         path = f"world.collision_objects[{i}]"
         obj = fields.mapping(obj, path, None)
         name = shorten(obj.get("id", f"#{i}"))
-        for key, what in (("meshes", "meshes"), ("planes", "planes")):
-            if obj.get(key):
-                raise fields.error(f"{path}.{key}", f"object `{name}` has {what}: {what} are "
-                                   "not supported yet; give its shape as primitives (box, "
-                                   "sphere, cylinder)")
+        if obj.get("planes"):
+            raise fields.error(f"{path}.planes", f"object `{name}` has planes: planes are not "
+                               "supported yet; give its shape as primitives (box, sphere, "
+                               "cylinder) or meshes")
         if obj.get("operation", 0) not in ADD:
             raise fields.error(f"{path}.operation", f"object `{name}`: only objects added "
                                f"(operation ADD) are read, got `{shorten(obj['operation'])}`")
@@ -234,6 +235,20 @@ def _moveit(fields: Fields) -> tuple[tuple[str, dict], ...]:
             else:
                 item.update(length=dims[0], radius=dims[1], orientation=q.tolist())
             items.append((at, item))
+        meshes, mesh_poses = obj.get("meshes") or [], obj.get("mesh_poses") or []
+        if not isinstance(meshes, list) or not isinstance(mesh_poses, list) \
+                or len(meshes) != len(mesh_poses):
+            raise fields.error(path, f"object `{name}`: expected as many `mesh_poses` as "
+                               "`meshes` (lists)")
+        for j, (mesh, pose) in enumerate(zip(meshes, mesh_poses, strict=True)):
+            at = f"{path}.meshes[{j}]"
+            mesh = fields.mapping(mesh, at, ("vertices", "triangles"))
+            position, q = _pose(fields, pose, f"{path}.mesh_poses[{j}]")
+            center = base[0] + poses.rotation(base[1]) @ position
+            items.append((at, {"type": "mesh", "vertices": mesh.get("vertices"),
+                               "triangles": mesh.get("triangles"), "center": center.tolist(),
+                               "orientation": poses.product(base[1], q).tolist(),
+                               "frame": frame, "id": name}))
     return tuple(items)
 
 

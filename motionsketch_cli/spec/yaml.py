@@ -200,8 +200,20 @@ class Fields:
         for a text without a file), and its UTF-8 text: it must lie in that folder, its
         links followed, or in one the user allowed (:attr:`allow`), be a regular file
         (never a pipe, a device, ``/dev/stdin``) and hold at most ``limit`` bytes."""
+        where, data = self.file_bytes(value, path, limit)
+        try:
+            return where, data.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise self.error(path, f"`{shorten(value)}` is not UTF-8 text (byte {exc.start})"
+                             ) from None
+
+    def file_bytes(self, value: Any, path: str, limit: int) -> tuple[Path, bytes]:
+        """The file a field names and its bytes, by :meth:`file`'s rules (a mesh's)."""
         if not isinstance(value, str) or not value:
             raise self.error(path, "expected a file name")
+        if "://" in value:
+            raise self.error(path, f"`{shorten(value)}`: a URI is not read; give the file's "
+                             "path")
         base = Path(self.source).parent if self.source != "<string>" else Path(".")
         where = base / value
         if not inside(where, [base, *self.allow]):
@@ -209,14 +221,10 @@ class Fields:
                              "a problem file reads only files beside it (to allow this one, "
                              "give --allow-outside PATH)")
         try:
-            text = read_regular(where, limit).decode("utf-8")
-        except UnicodeDecodeError as exc:
-            raise self.error(path, f"`{shorten(value)}` is not UTF-8 text (byte {exc.start})"
-                             ) from None
+            return where, read_regular(where, limit)
         except OSError as exc:
             raise self.error(path, f"cannot read `{shorten(value)}`: "
                              f"{exc.strerror or exc}") from None
-        return where, text
 
     def error(self, field_path: str, message: str) -> ProblemValueError:
         line = self.lines.get(field_path)

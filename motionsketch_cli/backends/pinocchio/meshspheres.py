@@ -81,8 +81,8 @@ def fit(points: np.ndarray, vertices: np.ndarray) -> list[tuple[np.ndarray, floa
     return out
 
 
-def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(the vertices, the vertices and the surface samples) of a mesh file's ``data``."""
+def read_mesh(data: bytes, suffix: str) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3), faces (T, 3)) of a mesh file's ``data`` (``suffix`` .stl or .obj)."""
     import io
 
     import trimesh
@@ -97,6 +97,14 @@ def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray
     faces = np.asarray(getattr(mesh, "faces", np.zeros((0, 3))))
     if len(vertices) < 4 or not np.isfinite(vertices).all() or len(faces) == 0:
         raise MeshError("holds no finite surface (fewer than 4 vertices or no face)")
+    return vertices, faces
+
+
+def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the vertices, the vertices and the surface samples) of a mesh file's ``data``."""
+    import trimesh
+
+    vertices, faces = read_mesh(data, suffix)
     vertices = vertices * scale
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
     samples, _ = trimesh.sample.sample_surface_even(mesh, SAMPLES, seed=0)

@@ -42,13 +42,14 @@ symbolic problems::
 from __future__ import annotations
 
 import functools
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf
+from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf, worldmesh
 from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles, load_body
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
 from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
@@ -77,7 +78,7 @@ GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
 POSE_KEYS = ("frame", "position", "orientation", "seed")
 #: The robot's obstacles: shapes in the world's x, y, z, kept from frames.
-ROBOT_SHAPES = ("sphere", "box", "cylinder", "capsule")
+ROBOT_SHAPES = ("sphere", "box", "cylinder", "capsule", "mesh")
 #: The largest URDF read (the Panda's is 20 KiB).
 URDF_BYTES = 8 * limits.MAX_FILE_BYTES
 #: Largest task residual accepted at the start (by construction 0) and the goal.
@@ -561,11 +562,12 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
     if kind not in ROBOT_SHAPES:
         raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
                            " (in world coordinates)")
-    shape = SHAPES[kind]
+    shape = SHAPES["sphere" if kind == "mesh" else kind]
     in_scene = scene is not None and fields is scene.fields
     if in_scene and scene.moveit:  # a MoveIt object's primitive, in its header's frame
         item = _in_world(fields, path, dict(item), kin, start)
-    item = fields.mapping(item, path, ("type", *shape.file_keys(), "margin", "frames"))
+    item = fields.mapping(item, path, worldmesh.KEYS if kind == "mesh" else (
+        "type", *shape.file_keys(), "margin", "frames"))
     frames = item.get("frames")
     if frames is None and in_scene and scene.frames is not None:
         frames = list(scene.frames)
@@ -585,16 +587,23 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
     margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
     if margin < 0:
         raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
-    values = shape.parse(item, path, 3, *sections.shape_readers(fields, {}))
-    world = shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin, **values)
+    if kind == "mesh":  # the spheres of its cover (:mod:`worldmesh`)
+        centres, radius = worldmesh.mesh_cover(fields, path, item)
+        worlds = [shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
+                        center=c, radius=radius) for c in centres]
+    else:
+        values = shape.parse(item, path, 3, *sections.shape_readers(fields, {}))
+        worlds = [shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
+                        **values)]
     if frames == "body":
         if body is None:
             raise fields.error(f"{path}.frames", "the robot has no collision spheres; give "
                                "`robot.collision` or the frames to keep away")
-        return body_obstacles(world, body, kin.positions)
+        return tuple(o for world in worlds for o in body_obstacles(world, body, kin.positions))
     kept = tuple(dict.fromkeys(frames))
-    return (FrameObstacle(world, frames=kept,
-                          positions=functools.partial(kin.positions, names=kept)),)
+    return tuple(FrameObstacle(world, frames=kept,
+                               positions=functools.partial(kin.positions, names=kept))
+                 for world in worlds)
 
 
 def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | None,
@@ -666,7 +675,7 @@ def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
     item.pop("id", None)
     if frame in WORLD_FRAMES:
         return item
-    at = path.rsplit(".primitives", 1)[0] + ".header.frame_id"
+    at = re.split(r"\.(?:primitives|meshes)\[", path)[0] + ".header.frame_id"
     if not kin.has_frame(frame):
         raise fields.error(at, f"the scene is in frame `{shorten(frame)}`, which the robot "
                            "lacks; give it in the world or in one of the robot's fixed frames")
