@@ -265,7 +265,12 @@ def ompl_baseline(case: Case, folder: Path, seconds: float, out: Outcome) -> Non
     problem = folder / f"{case.scene}_{case.index:04d}.yaml"
     if not problem.exists():
         return
-    loaded = load_problem(problem)
+    from motionsketch_cli.errors import ProblemError
+
+    try:
+        loaded = load_problem(problem)  # (its own sketch is planned too: a planner's miss)
+    except ProblemError:
+        return
     kin = loaded.system.kinematics
     checker = Checker(kin, loaded.obstacles, loaded.system.self_pairs)
     n = len(loaded.start)
