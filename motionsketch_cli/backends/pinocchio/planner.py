@@ -33,6 +33,11 @@ PLANNERS = ("rrt_connect",)
 #: The largest joint-space step (radians or metres, 2-norm) between two configurations
 #: checked along a segment.
 STEP = 0.01
+#: RRT-Connect's longest extension (radians or metres, 2-norm).  OMPL's default, a fifth of the
+#: box's diagonal (2.4 rad on the Panda), spends its time checking long extensions that fail:
+#: MotionBenchMaker's cage request 1 took 5 s, 12 s and more than 20 s in three tries, with
+#: 0.5 or 1 rad 0.4-0.85 s (the tall bookshelf's request 2: 0.75-4.6 s, and 0.3-1.6 s).
+RANGE = 0.75
 #: The rounds of corner cutting of a shortened path (:func:`round_corners`).
 ROUNDS = 4
 #: The default seconds a plan may take.
@@ -165,7 +170,9 @@ def _solve(ob: Any, og: Any, valid: Callable, motion: Callable, start: np.ndarra
     for i in range(n):
         ends[0][i], ends[1][i] = float(start[i]), float(goal[i])
     setup.setStartAndGoalStates(*ends)
-    setup.setPlanner(og.RRTConnect(info))
+    planner = og.RRTConnect(info)
+    planner.setRange(RANGE)
+    setup.setPlanner(planner)
     solved = setup.solve(float(seconds))
     if not solved or not setup.haveExactSolutionPath():
         return None
