@@ -229,3 +229,30 @@ def test_coarse_first_the_descent_ends_on_the_same_minimum(problems_dir):
     assert staged.curves.shape[1:] == sketch.shape
     small = sketch_on(problem, 2 * COARSE_POINTS - 1)  # too few points to go coarse first
     assert "then" not in descend_coarse_first(model, small, problem.k).message
+
+
+def test_a_conformal_metrics_action_is_taken_from_its_factor_alone(monkeypatch):
+    # a robot in joint space among shapes: G = beta I, so the action's jets come from beta's
+    # jet; the same numbers as through the metric's (n, n, n, n) jet
+    pytest.importorskip("pinocchio")
+    pytest.importorskip("example_robot_data")
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.solvers import descent as descent_module
+
+    problem = problem_from_text("""name: clear_post
+robot: {model: panda, locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
+start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+obstacles:
+  - {type: box, center: [0.0, 0.9, 0.4], size: [0.06, 0.06, 0.8]}
+metric: {barrier: {form: distance}}
+sketch: {planner: none}
+""", "post.yaml")
+    model = build(problem)
+    v = sketch_on(problem, 40)
+    assert descent_module._conformal(model) and model.has_barrier
+    fast = action_jet(model, v, problem.k), action(model, v, problem.k)
+    monkeypatch.setattr(descent_module, "_conformal", lambda model: False)
+    slow = action_jet(model, v, problem.k), action(model, v, problem.k)
+    for a, b in zip((*fast[0], fast[1]), (*slow[0], slow[1]), strict=True):
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())

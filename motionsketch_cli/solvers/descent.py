@@ -130,9 +130,29 @@ def action(model: Model, v: np.ndarray, k: float) -> float:
     it is not finite (a point inside an obstacle)."""
     h = 1.0 / (len(v) - 1)
     d = np.diff(v, axis=0)
-    G = model.full_metric(0.5 * (v[1:] + v[:-1]), k, order=0)[0]
-    value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
+    mid = 0.5 * (v[1:] + v[:-1])
+    if _conformal(model):
+        b = (model.barrier_value(mid) if model.barrier_value is not None
+             else _factor(model, mid)[0])
+        value = float(b @ np.einsum("ja,ja->j", d, d)) / h
+    else:
+        G = model.full_metric(mid, k, order=0)[0]
+        value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
     return value if math.isfinite(value) else math.inf
+
+
+def _conformal(model: Model) -> bool:
+    """Whether G = beta I: the projector form without covectors (G = I + (k - 1) Q, Q = 0),
+    times the barrier's factor where there is one (:func:`model.projector.covector_metric`)."""
+    return model.form == "projector" and model.m == 0
+
+
+def _factor(model: Model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """beta's jet at the points x (M, n): the model's barrier, or 1 without one."""
+    if model.has_barrier and model.barrier is not None:
+        return model.barrier(x)
+    M, n = x.shape
+    return np.ones(M), np.zeros((M, n)), np.zeros((M, n, n))
 
 
 def action_jet(model: Model, v: np.ndarray, k: float
@@ -141,22 +161,32 @@ def action_jet(model: Model, v: np.ndarray, k: float
     (v_i, v_(i+1)) --, the mass M (N, n, n)) at the curve v (N, n): the closed forms of the
     module docstring, over all points at once (:func:`assemble` sums the segments into the
     Hessian's blocks)."""
-    N = len(v)
+    N, n = v.shape
     h = 1.0 / (N - 1)
     d = np.diff(v, axis=0)
-    G, dG, ddG = model.full_metric(0.5 * (v[1:] + v[:-1]), k, order=2)
-    dGd = np.einsum("jcab,jb->jca", dG, d)  # (dG Delta)[c, a] = sum_b d_c G_ab Delta_b
-    value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
-    e_m = np.einsum("jca,ja->jc", dGd, d) / h
-    e_d = 2.0 * np.einsum("jab,jb->ja", G, d) / h
+    mid = 0.5 * (v[1:] + v[:-1])
+    if _conformal(model):  # G = beta I: the factor's jet, no (n, n, n, n) arrays
+        b, db, ddb = _factor(model, mid)
+        dd = np.einsum("ja,ja->j", d, d)
+        G = b[:, None, None] * np.eye(n)
+        value = float(b @ dd) / h
+        e_m = dd[:, None] * db / h
+        e_d = 2.0 * b[:, None] * d / h
+        e_mm = dd[:, None, None] * ddb / h
+        e_md = 2.0 * db[:, :, None] * d[:, None, :] / h
+    else:
+        G, dG, ddG = model.full_metric(mid, k, order=2)
+        dGd = np.einsum("jcab,jb->jca", dG, d)  # (dG Delta)[c, a] = sum_b d_c G_ab Delta_b
+        value = float(np.einsum("ja,jab,jb->", d, G, d)) / h
+        e_m = np.einsum("jca,ja->jc", dGd, d) / h
+        e_d = 2.0 * np.einsum("jab,jb->ja", G, d) / h
+        e_mm = np.einsum("jcdab,ja,jb->jcd", ddG, d, d) / h
+        e_md = 2.0 * dGd / h  # d2e / dm_c dDelta_a
     grad = np.zeros_like(v)
     grad[:-1] += 0.5 * e_m - e_d
     grad[1:] += 0.5 * e_m + e_d
-    e_mm = np.einsum("jcdab,ja,jb->jcd", ddG, d, d) / h
-    e_md = 2.0 * dGd / h  # d2e / dm_c dDelta_a
     e_dm = np.swapaxes(e_md, 1, 2)
     e_dd = 2.0 * G / h
-    n = v.shape[1]
     segments = np.empty((N - 1, 2 * n, 2 * n))
     for rows, first in ((slice(None, n), -1.0), (slice(n, None), 1.0)):  # v_i's factor on Delta
         for columns, second in ((slice(None, n), -1.0), (slice(n, None), 1.0)):
