@@ -28,6 +28,9 @@ class Inspection:
     chow: Controllability
 
 
+#: The most obstacles listed one by one (a mesh's cover or a scene's are hundreds).
+LISTED = 40
+
 def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspection:
     """Describe ``problem`` and its ``model`` and check them along the sketch, with Lie
     brackets up to ``depth``."""
@@ -60,8 +63,12 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
     if problem.obstacles:
         lines.append(f"\nobstacles, barrier G_b = (1 + sum_j {problem.barrier[0]:g} / "
                      f"g_j^{problem.barrier[1]:g}) G:")
-        lines += [f"  [{j}] {o.label}, margin {o.margin:g}"
+        listed = [f"  [{j}] {o.label}, margin {o.margin:g}"
                   for j, o in enumerate(problem.obstacles)]
+        if len(listed) > LISTED:  # a scene's or a mesh's hundreds: the first and the last
+            listed[LISTED - 5:-5] = [f"  ... {len(listed) - LISTED} more (a result "
+                                     "file's `obstacles/` holds every one)"]
+        lines += listed
     t = np.linspace(0, 1, problem.solver.points)
     v = problem.sketch(t)
     rank = frame_rank_measure(model, model.F(v))

@@ -133,6 +133,9 @@ def test_a_moveit_scene_mesh_becomes_a_mesh_obstacle(tmp_path, capsys):
     assert abs(len(problem.obstacles) - len(same.obstacles)) <= 0.1 * len(same.obstacles)
     code, out, _ = cli(capsys, "check", tmp_path / "post.yaml")
     assert code == 0 and "sphere" in out
+    # the cover's hundreds of spheres: the first and the last listed, the rest counted
+    n = len(problem.obstacles)
+    assert f"... {n - 40} more" in out and f"[{n - 1}]" in out and f"[{n - 6}]" not in out
 
 
 @pytest.mark.parametrize("mesh, field, words", [
