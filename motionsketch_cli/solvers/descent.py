@@ -26,11 +26,12 @@ implicit Euler step of length ds (Rosenbrock-Euler) solves
 
 by banded Cholesky.  It is kept where E_h(v + delta) < E_h(v) -- the flow's own monotonicity,
 which the barrier (the action is infinite at an obstacle, NaN inside) makes a guarantee that
-no kept curve puts a point into an obstacle -- and where it moves no point by more than
-:data:`TRUST` of the curve's size; ds then grows 4x, else it shrinks 4x and the step is tried
-again.  As ds grows the step becomes Newton's on grad E_h = 0: the flow's limit directly.
-Where H is indefinite (the curve is still far from a minimum) the factorisation fails for
-long steps and the shorter ones follow the flow.
+no kept curve puts a midpoint into an obstacle (between them the dense checks of the result
+look) -- and where it moves no point by more than :data:`TRUST` of the curve's size; ds then
+grows 4x, else it shrinks 4x and the step is tried again.  As ds grows the step becomes
+Newton's on grad E_h = 0: the flow's limit directly.  Where H + 2 M / ds is not positive
+definite (far from a minimum) the step takes each segment's Hessian with its negative
+eigenvalues set to 0 (:func:`convexified`), a descent direction at the same ds.
 
 This is what a sketch drawn by a sampling planner needs: its polygon near the obstacles is
 far from Newton's basin on R = 0 (``newton_failed`` on most MotionBenchMaker requests),
