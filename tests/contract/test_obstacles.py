@@ -140,7 +140,10 @@ def test_every_shape_has_examples(kind):
 def test_robot_shapes_have_3d_examples():
     from motionsketch_cli.backends.pinocchio.spec import ROBOT_SHAPES
 
-    assert set(ROBOT_SHAPES) <= {kind for kind, _ in WORLD}
+    # a mesh is no shape of its own: it becomes the spheres of its cover
+    # (backends/pinocchio/worldmesh.py, tests/test_world_mesh.py)
+    assert "mesh" in ROBOT_SHAPES and "mesh" not in SHAPES
+    assert set(ROBOT_SHAPES) - {"mesh"} <= {kind for kind, _ in WORLD}
 
 
 def test_parse(example):
