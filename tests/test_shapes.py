@@ -472,3 +472,27 @@ def test_the_robot_barrier_falls_back_to_numpy_for_shapes_c_does_not_know():
     x = aligned.sketch(np.linspace(0.1, 0.9, 6))
     for mine, numpy_ in zip(model.barrier(x), model._numpy_barrier(x), strict=True):
         np.testing.assert_allclose(mine, numpy_, rtol=1e-12, atol=1e-12)
+
+
+def test_a_margin_grows_a_box_and_a_cylinder_by_a_ball():
+    # a sphere of radius m about a point clears the shape exactly where the distance to the
+    # shape grown by m (its Minkowski sum with the ball: edges and corners rounded) is
+    # positive: beyond a corner that is |p - corner| - m, not the sharp box's distance
+    m = 0.05
+    box = Box(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=m,
+              lower=np.zeros(3), upper=np.ones(3))
+    corner = np.ones(3) + 0.03 / np.sqrt(3)  # 3 cm from the corner along its diagonal
+    assert box.distance(corner[None])[0] == pytest.approx(0.03 - m, abs=1e-15)
+    sharp = poses.box_distance(corner[None], -m * np.ones(3), (1 + m) * np.ones(3))[0]
+    assert sharp < box.distance(corner[None])[0]  # the sharp box reaches (sqrt 3 - 1) m past
+    turned = dataclasses.replace(box, orientation=np.array([0, 0, np.sin(0.3), np.cos(0.3)]))
+    centre = np.full(3, 0.5)
+    R = poses.rotation(turned.orientation)
+    assert turned.distance((centre + R @ (corner - centre))[None])[0] == \
+        pytest.approx(0.03 - m, abs=1e-14)
+    cylinder = Cylinder(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=m,
+                        center=np.zeros(3), radius=0.2, length=0.4,
+                        orientation=np.array(poses.IDENTITY))
+    rim = np.array([0.2 + 0.03 / np.sqrt(2), 0.0, 0.2 + 0.03 / np.sqrt(2)])
+    assert cylinder.distance(rim[None])[0] == pytest.approx(0.03 - m, abs=1e-15)
+    assert cylinder.distance(np.array([[0.0, 0.0, 0.3]]))[0] == pytest.approx(0.1 - m)

@@ -5,7 +5,8 @@ The default barrier function of a box, a cylinder or a capsule is a superellipse
 corners or rims (:mod:`spec.obstacles`): smooth, but it bulges past the faces (a box's by up
 to 3^(1/8) - 1 = 15 % of its half-width), so that a goal a few millimetres in front of a
 shelf's board is inside it and has no barrier value.  Here the barrier function is built on
-the exact signed distance d(y) to the inflated shape instead, as the sphere's own:
+the exact signed distance d(y) to the shape grown by its margin (the shape plus a ball: edges
+rounded) instead, as the sphere's own:
 
     g = (1 + d / l)^2 - 1,    dg = 2 (1 + d / l) / l grad d,
     ddg = 2 / l^2 grad d grad d^T + 2 (1 + d / l) / l hess d,
@@ -58,8 +59,10 @@ def scale(shape: Obstacle) -> float:
 @dataclass(frozen=True, eq=False)
 class ShapeBatch:
     """Shapes of one kind, each evaluated at the points of one frame: ``frame`` (E,) the
-    frames' indices, ``kind`` and the numbers of each entry (E, ...) that its jet needs
-    (inflated: the margins are in them)."""
+    frames' indices, ``kind`` and the numbers of each entry (E, ...) that its jet needs: a
+    sphere's and a capsule's radius grown by the margin, a box's and a cylinder's own numbers
+    with the ``margin`` (E,) apart (their distance less it: the shape grown by a ball, its
+    edges rounded)."""
 
     kind: str
     frame: np.ndarray
@@ -70,10 +73,13 @@ class ShapeBatch:
     axis: np.ndarray | None = None  # cylinders and capsules (E, 3)
     radial: np.ndarray | None = None  # (E,): cylinders, capsules, spheres
     axial: np.ndarray | None = None  # cylinders (E,)
+    margin: np.ndarray | None = None  # boxes and cylinders (E,)
 
     def distance_jet(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(d (E, B), grad (E, B, 3), hess (E, B, 3, 3)) at points y (E, B, 3)."""
-        return {"box": _box, "cylinder": _cylinder, "capsule": _capsule}[self.kind](self, y)
+        d, grad, hess = {"box": _box, "cylinder": _cylinder,
+                         "capsule": _capsule}[self.kind](self, y)
+        return (d if self.margin is None else d - self.margin[:, None]), grad, hess
 
     def barrier_jet(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(g, grad g, hess g) of the distance form at points y (E, B, 3)."""
@@ -109,12 +115,14 @@ def batches(entries: list[tuple[Obstacle, int]]) -> list[ShapeBatch]:
                 kind, frame, np.array([(s.lower + s.upper) / 2 for s in shapes]), ell,
                 rotation=np.array([np.eye(3) if s.rotation is None else s.rotation
                                    for s in shapes]),
-                half=np.array([(s.upper - s.lower) / 2 + s.margin for s in shapes])))
+                half=np.array([(s.upper - s.lower) / 2 for s in shapes]),
+                margin=np.array([s.margin for s in shapes])))
         elif kind == "cylinder":
             out.append(ShapeBatch(kind, frame, np.array([s.middle for s in shapes]), ell,
                                   axis=np.array([s.axis for s in shapes]),
-                                  radial=np.array([s.radial for s in shapes]),
-                                  axial=np.array([s.axial for s in shapes])))
+                                  radial=np.array([s.radius for s in shapes]),
+                                  axial=np.array([s.length / 2 for s in shapes]),
+                                  margin=np.array([s.margin for s in shapes])))
         else:
             out.append(ShapeBatch(kind, frame, np.array([s.middle for s in shapes]), ell,
                                   axis=np.array([s.axis for s in shapes]),

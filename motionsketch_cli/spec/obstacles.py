@@ -264,9 +264,11 @@ class Box(Obstacle):
     ``dimensions``), each with an optional ``orientation`` ``[qx, qy, qz, qw]``; the result
     file keeps ``lower``/``upper`` and, for a turned box, ``orientation``.
 
-    * distance: the exact signed distance to the inflated box (half-widths h + margin) in
-      the box coordinates, where it is that of an axis-aligned box (distances are invariant
-      under rotation): |max(|z| - h, 0)| outside, max_i(|z_i| - h_i) inside;
+    * distance: the exact signed distance to the box grown by its margin m (the box plus a
+      ball of radius m: its edges and corners rounded, so that a sphere of radius m about a
+      point is clear of the box exactly where it is positive), d_box - m, in the box
+      coordinates, where it is that of an axis-aligned box (distances are invariant under
+      rotation): |max(|z| - h, 0)| outside, max_i(|z_i| - h_i) inside;
     * barrier: the superellipse g = (1/d) sum_i (z_i / (h_i + margin))^8 - 1 through the
       box's corners, in the box coordinates: it contains the box and bulges past a face
       by at most d^(1/8) - 1 (9 % in 3 coordinates); grad g = R grad_z g and
@@ -303,10 +305,9 @@ class Box(Obstacle):
 
     def distance(self, y: np.ndarray) -> np.ndarray:
         if self.rotation is not None:  # distances are invariant under rotation
-            half = (self.upper - self.lower) / 2 + self.margin
-            return poses.box_distance(self._local(y), -half, half)
-        lo, hi = self.lower - self.margin, self.upper + self.margin
-        return poses.box_distance(y, lo, hi)
+            half = (self.upper - self.lower) / 2
+            return poses.box_distance(self._local(y), -half, half) - self.margin
+        return poses.box_distance(y, self.lower, self.upper) - self.margin
 
     def g(self, y: Sequence[Any], number: Callable[[float], Any] = float) -> Any:
         pairs = list(zip(self.lower, self.upper, strict=True))
@@ -445,12 +446,13 @@ class Cylinder(_Axial):
     """A solid cylinder in 3 coordinates: radius ``radius``, length ``length`` along its axis
     e = R z (the turned z axis, MoveIt's and URDF's convention), centred at ``center``; R
     the unit quaternion ``orientation`` [qx, qy, qz, qw] (default: none, the axis along z).
-    Inflated: radius + margin, half-length length / 2 + margin (sharp rims, as the box's
-    inflation keeps its corners).
+    Its barrier is inflated to radius + margin, half-length length / 2 + margin (sharp rims,
+    as the box's keeps its corners); its distance is to the cylinder grown by the margin with
+    rounded rims (the cylinder plus a ball of radius margin).
 
     * distance: exact, in the axial coordinates (t, rho = |radial part|): with
-      a = rho - (radius + margin) and b = |t| - (length / 2 + margin),
-      sqrt(max(a, 0)^2 + max(b, 0)^2) + min(max(a, b), 0);
+      a = rho - radius and b = |t| - length / 2,
+      sqrt(max(a, 0)^2 + max(b, 0)^2) + min(max(a, b), 0) - margin;
     * barrier: the axial superellipse (:class:`_Axial`) through the inflated rims.
     """
 
@@ -485,8 +487,9 @@ class Cylinder(_Axial):
                 f"{self.length:g} axis ({_nums(self.axis)})")
 
     def distance(self, y: np.ndarray) -> np.ndarray:
-        _, t, s = self._axial_coordinates(y)
-        return poses.cylinder_distance(t, np.sqrt(s), self.radial, self.axial)
+        _, t, s = self._axial_coordinates(y)  # grown by the margin with rounded rims
+        return poses.cylinder_distance(t, np.sqrt(s), self.radius, self.length / 2) \
+            - self.margin
 
     def rims(self, inflated: bool = True) -> tuple[np.ndarray, np.ndarray]:
         """The two rim circles (K, 3) of the (inflated) cylinder."""

@@ -261,7 +261,10 @@ def test_outline(example):
         if d == 2:  # the whole obstacle on the panel: the outline is its boundary
             y = np.empty((len(inflated), 2))
             y[:, [a, b]] = inflated
-            np.testing.assert_allclose(obstacle.distance(y), 0.0, atol=1e-12)
+            # the drawing grows by the margin with sharp corners, the distance's surface has
+            # them rounded (the shape plus a ball): on it, or out to (sqrt 2 - 1) m at a corner
+            gap = obstacle.distance(y)
+            assert (gap >= -1e-12).all() and (gap <= (np.sqrt(2) - 1) * m + 1e-12).all()
             y[:, [a, b]] = plain_outline
             np.testing.assert_allclose(obstacle.distance(y), -m, atol=1e-12)
 
@@ -274,8 +277,11 @@ def test_edges_in_3d(world):
     for line in edges:
         assert line.ndim == 2 and line.shape[1] == 3 and len(line) >= 2
         assert np.isfinite(line).all()
-        # they draw the inflated obstacle: on its surface
-        np.testing.assert_allclose(obstacle.distance(line), 0.0, atol=1e-12)
+        # they draw the inflated obstacle with sharp edges: on the distance's surface (the
+        # shape plus a ball of the margin's radius), or out to (sqrt 3 - 1) m at a corner
+        gap = obstacle.distance(line)
+        m = obstacle.margin
+        assert (gap >= -1e-12).all() and (gap <= (np.sqrt(3) - 1) * m + 1e-12).all()
 
 
 def test_frame_obstacle(world):

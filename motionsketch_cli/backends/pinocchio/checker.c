@@ -161,32 +161,29 @@ static double box_distance(const double *z, const double *lo, const double *hi)
 }
 
 /* d_m(y): the signed distance of the point y to the shape of kind k and numbers w (the
-   header) inflated by m. */
+   header) grown by m: the shape plus a ball of radius m, d_0(y) - m (rounded edges). */
 static double shape_distance(int64_t k, const double *w, double m, const double *y)
 {
     const double r[3] = {y[0] - w[0], y[1] - w[1], y[2] - w[2]};
     switch (k) {
     case 0:
         return sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2]) - (w[3] + m);
-    case 1: {
-        const double lo[3] = {w[0] - m, w[1] - m, w[2] - m};
-        const double hi[3] = {w[3] + m, w[4] + m, w[5] + m};
-        return box_distance(y, lo, hi);
-    }
+    case 1:
+        return box_distance(y, w, w + 3) - m;
     case 2: {
-        const double *R = w + 3, hi[3] = {w[12] + m, w[13] + m, w[14] + m};
+        const double *R = w + 3, hi[3] = {w[12], w[13], w[14]};
         const double lo[3] = {-hi[0], -hi[1], -hi[2]};
         double z[3];
         for (int c = 0; c < 3; c++)
             z[c] = r[0] * R[c] + r[1] * R[3 + c] + r[2] * R[6 + c];
-        return box_distance(z, lo, hi);
+        return box_distance(z, lo, hi) - m;
     }
     case 3: {
         const double *e = w + 3, t = r[0] * e[0] + r[1] * e[1] + r[2] * e[2];
         const double s = r[0] * r[0] + r[1] * r[1] + r[2] * r[2] - t * t;
-        const double a = sqrt(s > 0 ? s : 0) - (w[6] + m), b = fabs(t) - (w[7] + m);
+        const double a = sqrt(s > 0 ? s : 0) - w[6], b = fabs(t) - w[7];
         const double ap = a > 0 ? a : 0, bp = b > 0 ? b : 0, ab = a > b ? a : b;
-        return hypot(ap, bp) + (ab < 0 ? ab : 0);
+        return hypot(ap, bp) + (ab < 0 ? ab : 0) - m;
     }
     default: {
         const double *e = w + 3, t = r[0] * e[0] + r[1] * e[1] + r[2] * e[2];

@@ -51,11 +51,10 @@ JOINTS: dict[str, tuple[int, tuple[float, float, float] | None]] = {
     "JointModelPX": (1, (1.0, 0.0, 0.0)), "JointModelPY": (1, (0.0, 1.0, 0.0)),
     "JointModelPZ": (1, (0.0, 0.0, 1.0)), "JointModelPrismaticUnaligned": (1, None),
 }
-#: The shapes' kinds in ``checker.c``, and kappa: the shape inflated by m lies within kappa m
-#: of it (a sphere's and a capsule's inflation is exactly that ball; a box's corners stay
-#: sharp, sqrt 3 m from it; a cylinder's rims, sqrt 2 m).
+#: The shapes' kinds in ``checker.c``, and kappa: the shape grown by m lies within kappa m of
+#: it (every shape is grown by the ball of radius m: its distance less m, rounded edges).
 SPHERE, BOX, TURNED_BOX, CYLINDER, CAPSULE = range(5)
-KAPPA = (1.0, np.sqrt(3.0), np.sqrt(3.0), np.sqrt(2.0), 1.0)
+KAPPA = (1.0, 1.0, 1.0, 1.0, 1.0)
 
 
 @functools.cache

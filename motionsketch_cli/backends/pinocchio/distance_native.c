@@ -9,7 +9,7 @@
      I = [nq, J, F, S, E, K, G, X, ipow | parent[J], idx_q[J], type[J] | joint[F] |
           sstart[J + 1], support[sstart[J]] | fstart[F + 1], entry[E] | kind[S] |
           a[K], b[K] | pstart[G + 1], gja[G], gjb[G], xstart[G + 1], xjoint[X], xside[X]]
-     D = [axis[3 J], R[9 J], t[3 J] | local[3 F] | param[16 S] | s[K] | c, p]
+     D = [axis[3 J], R[9 J], t[3 J] | local[3 F] | param[17 S] | s[K] | c, p]
 
    Joints: J of them (0 the universe), each placed by (R, t) in its parent's frame (R
    row-major) and moving by a rotation by q about its unit axis (type 0) or a translation by
@@ -105,7 +105,7 @@ static void distance_open(distance *C, const int64_t *I, const double *D, double
     C->xjoint = i, C->xside = i + C->X;
     C->axis = D, C->R = D + 3 * C->J, C->t = D + 12 * C->J, D += 15 * C->J;
     C->local = D, D += 3 * C->F;
-    C->param = D, D += 16 * C->S;
+    C->param = D, D += 17 * C->S;
     C->s = D, D += C->K;
     C->c = D[0], C->p = D[1];
     C->oR = work, C->ot = work + 9 * C->J, C->w = work + 12 * C->J;
@@ -271,7 +271,8 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
         return 1;
     }
     const double *R = w + 3, *e = w + 3;
-    double d, u[3], n[3] = {0, 0, 0}, rho = 1, a = 0, hu = 0;
+    double d, d0 = 1, u[3], n[3] = {0, 0, 0}, rho = 1, a = 0, hu = 0; /* d0: to the shape
+                                                                         itself, d = d0 - m */
     int active[3] = {0, 0, 0}, region = 0; /* box: edges or corner; cylinder: 1 face, 2 side,
                                               3 rim; capsule: 1 beside its segment */
     if (k == 1 || k == 2) { /* z = R^T r, w_i = |z_i| - h_i on the active axes A */
@@ -290,37 +291,39 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
             return 0;
         o[0] = active[0] ? o[0] : 0.0, o[1] = active[1] ? o[1] : 0.0;
         o[2] = active[2] ? o[2] : 0.0;
-        d = sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
-        const double gz[3] = {sign_of(z[0]) * o[0] / d, sign_of(z[1]) * o[1] / d,
-                              sign_of(z[2]) * o[2] / d};
+        d0 = sqrt(o[0] * o[0] + o[1] * o[1] + o[2] * o[2]);
+        const double gz[3] = {sign_of(z[0]) * o[0] / d0, sign_of(z[1]) * o[1] / d0,
+                              sign_of(z[2]) * o[2] / d0};
+        d = d0 - w[16]; /* the box grown by its margin, edges rounded */
         if (k == 1)
             u[0] = gz[0], u[1] = gz[1], u[2] = gz[2];
         else
             u[0] = R[0] * gz[0] + R[1] * gz[1] + R[2] * gz[2],
             u[1] = R[3] * gz[0] + R[4] * gz[1] + R[5] * gz[2],
             u[2] = R[6] * gz[0] + R[7] * gz[1] + R[8] * gz[2];
-        hu = region > 1 ? -1.0 / d : 0.0;
-    } else if (k == 3) { /* a = rho - r, b = |t| - H */
+        hu = region > 1 ? -1.0 / d0 : 0.0;
+    } else if (k == 3) { /* a = rho - r, b = |t| - H, d less the margin */
         const double t = dot3(r, e);
         const double radial[3] = {r[0] - t * e[0], r[1] - t * e[1], r[2] - t * e[2]};
         rho = sqrt(dot3(radial, radial));
         a = rho - w[6];
         const double b = fabs(t) - w[7], st = sign_of(t);
         if (b > 0 && a <= 0) { /* beyond a face: d = b, u = sign(t) e, hess d = 0 */
-            d = b, region = 1;
+            d0 = b, d = b - w[16], region = 1;
             u[0] = st * e[0], u[1] = st * e[1], u[2] = st * e[2];
         } else if (!(a > 0)) {
             return 0;
         } else {
             n[0] = radial[0] / rho, n[1] = radial[1] / rho, n[2] = radial[2] / rho;
             if (!(b > 0)) { /* beside it: d = a, u = n */
-                d = a, region = 2, hu = -1.0 / rho;
+                d0 = a, d = a - w[16], region = 2, hu = -1.0 / rho;
                 u[0] = n[0], u[1] = n[1], u[2] = n[2];
             } else { /* beyond a rim: d = hypot(a, b), u = (a n + b sign(t) e) / d */
-                d = hypot(a, b), region = 3, hu = -1.0 / d;
-                u[0] = (a * n[0] + b * st * e[0]) / d;
-                u[1] = (a * n[1] + b * st * e[1]) / d;
-                u[2] = (a * n[2] + b * st * e[2]) / d;
+                d0 = hypot(a, b);
+                d = d0 - w[16], region = 3, hu = -1.0 / d0;
+                u[0] = (a * n[0] + b * st * e[0]) / d0;
+                u[1] = (a * n[1] + b * st * e[1]) / d0;
+                u[2] = (a * n[2] + b * st * e[2]) / d0;
             }
         }
     } else { /* the segment's nearest point, |gap| = rho */
@@ -346,7 +349,7 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
     if (k == 1 || k == 2) {
         if (region < 2)
             return 1;
-        const double s = wa / d;
+        const double s = wa / d0;
         for (int i = 0; i < 3; i++)
             if (active[i]) {
                 if (k == 1) {
@@ -361,7 +364,7 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
         outer_add(Phi, -s, e);
         Phi[0] += s, Phi[3] += s, Phi[5] += s;
     } else if (k == 3 && region == 3) {
-        const double s = wa / d, side = (1.0 - a / rho) * s, around = a / rho * s;
+        const double s = wa / d0, side = (1.0 - a / rho) * s, around = a / rho * s;
         outer_add(Phi, side, n);
         outer_add(Phi, side, e);
         Phi[0] += around, Phi[3] += around, Phi[5] += around;
@@ -398,7 +401,7 @@ static double barrier_value(int64_t k, const double *w, const double *y)
         }
         if (!any)
             return -1.0;
-        d = sqrt(out2);
+        d = sqrt(out2) - w[16];
         break;
     }
     case 3: {
@@ -406,9 +409,9 @@ static double barrier_value(int64_t k, const double *w, const double *y)
         const double radial[3] = {r[0] - t * e[0], r[1] - t * e[1], r[2] - t * e[2]};
         const double a = sqrt(dot3(radial, radial)) - w[6], h = fabs(t) - w[7];
         if (a > 0 && h > 0)
-            d = hypot(a, h);
+            d = hypot(a, h) - w[16];
         else if (a > 0 || h > 0)
-            d = a > h ? a : h;
+            d = (a > h ? a : h) - w[16];
         else
             return -1.0;
         break;
@@ -573,7 +576,7 @@ static int distance_terms(distance *C, double *beta, double *db, double *ddb)
         double *phi = C->phi + 3 * f, Phi[6] = {gI, 0, 0, gI, 0, gI};
         for (int64_t e = C->fstart[f]; e < C->fstart[f + 1]; e++) {
             const int64_t sh = C->entry[e];
-            if (!world_term(C, C->kind[sh], C->param + 16 * sh, y, &value, phi, Phi))
+            if (!world_term(C, C->kind[sh], C->param + 17 * sh, y, &value, phi, Phi))
                 return 0;
         }
         const int64_t j = C->joint[f], *sup = C->support + C->sstart[j];
@@ -619,7 +622,7 @@ static double distance_value(const distance *C)
     for (int64_t f = 0; f < C->F; f++)
         for (int64_t e = C->fstart[f]; e < C->fstart[f + 1]; e++) {
             const int64_t sh = C->entry[e];
-            const double g = barrier_value(C->kind[sh], C->param + 16 * sh, C->pos + 3 * f);
+            const double g = barrier_value(C->kind[sh], C->param + 17 * sh, C->pos + 3 * f);
             if (!(g > 0))
                 return NAN;
             value += term_value(C, g);

@@ -60,6 +60,10 @@ MAX_COORDINATES = 64
 INTEGER_POWERS = range(1, 17)
 
 
+#: The numbers per shape in ``distance_native.c``'s ``param``.
+NUMBERS = 17
+
+
 @functools.cache
 def distance_source() -> str:
     """The C text of the distance barrier's library."""
@@ -67,14 +71,16 @@ def distance_source() -> str:
 
 
 def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
-    """(kind, the 16 numbers of ``distance_native.c``) of a world shape, inflated by its
-    margin, as :func:`spec.distance.batches` gives them to numpy.  Raises ValueError for a
-    shape not in 3 coordinates."""
+    """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of a world shape, as
+    :func:`spec.distance.batches` gives them to numpy (a box's and a cylinder's margin last,
+    subtracted from their distance).  Raises ValueError for a shape not in 3 coordinates."""
     (b,) = batches([(shape, 0)])
     if b.middle.shape != (1, 3):
         raise ValueError(f"the distance barrier in C knows no {shape.kind} in "
                          f"{b.middle.shape[-1]} coordinates")
-    w = np.zeros(16)
+    w = np.zeros(NUMBERS)
+    if b.margin is not None:
+        w[16] = b.margin[0]
     w[:3] = b.middle[0]
     if b.kind == "sphere":
         w[3] = (b.radial**2)[0]
