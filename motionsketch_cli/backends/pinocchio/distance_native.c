@@ -1,8 +1,9 @@
 /* The exact-distance barrier of a robot among world shapes, with its gradient and Hessian in
    the joints (backends.pinocchio.distance_native; the numbers of distance_barrier.py): its
-   own forward kinematics from the reduced Pinocchio model's numbers (checker.c's), the
-   frames' (collision spheres') world positions and point Jacobians, the shapes' jets of
-   spec/distance.py and the self-collision pairs' of selfcollision.pair_barrier.
+   own forward kinematics from the reduced Pinocchio model's numbers (placements.c, shared
+   with checker.c), the frames' (collision spheres') world positions and point Jacobians,
+   the shapes' jets of spec/distance.py and the self-collision pairs' of
+   selfcollision.pair_barrier.
 
    The model comes as two arrays, read by distance_open: I (int64) and D (double),
 
@@ -24,7 +25,7 @@
    and second derivatives H_f[i, k] = H_f[k, i] = w_i x J_f,k for i a revolute joint that
    moves k (pointjets.py).
 
-   World: S shapes of kind and numbers param (inflated; kinds as checker.c's), E entries
+   World: S shapes of kind and numbers param (17 each, the margin last; kinds as checker.c's), E entries
    (entry[e] the shape of entry e, those of frame f entry[fstart[f] ..]), each a term
    c / g^p of beta = 1 + sum c / g^p at the frame's position y, with g the shape's barrier
    function (spec/distance.py):
@@ -127,56 +128,17 @@ static inline void cross3(const double *a, const double *b, double *c)
     c[2] = a[0] * b[1] - a[1] * b[0];
 }
 
-/* C = A B for row-major 3 x 3 matrices. */
-static void matmul3(const double *A, const double *B, double *C)
-{
-    for (int r = 0; r < 3; r++)
-        for (int c = 0; c < 3; c++)
-            C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
-}
-
-/* y = A x + t for a row-major 3 x 3 A. */
-static void affine3(const double *A, const double *x, const double *t, double *y)
-{
-    for (int r = 0; r < 3; r++)
-        y[r] = A[3 * r] * x[0] + A[3 * r + 1] * x[1] + A[3 * r + 2] * x[2] + t[r];
-}
-
-/* The joints' world placements and axes and the frames' positions at q (checker.c's
+/* The joints' world placements and axes and the frames' positions at q (placements.c's
    forward kinematics), with the frames' Jacobians where ``jacobians``; 0 where q is not
    finite. */
 static int distance_place(distance *C, const double *q, int jacobians)
 {
-    for (int64_t i = 0; i < C->nq; i++)
-        if (!isfinite(q[i]))
-            return 0;
-    static const double eye[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
-    memcpy(C->oR, eye, sizeof eye);
-    memset(C->ot, 0, 3 * sizeof(double));
-    for (int64_t j = 1; j < C->J; j++) {
-        const double *e = C->axis + 3 * j, *Rp = C->R + 9 * j, *tp = C->t + 3 * j;
-        const double v = q[C->idx_q[j]];
-        double M[9], l[3], lR[9];
-        const double *pR = C->oR + 9 * C->parent[j], *pt = C->ot + 3 * C->parent[j];
-        if (C->type[j] == 0) { /* Rodrigues: cos I + sin [e]x + (1 - cos) e e^T */
-            const double c = cos(v), s = sin(v), u = 1 - c;
-            M[0] = c + u * e[0] * e[0], M[1] = u * e[0] * e[1] - s * e[2];
-            M[2] = u * e[0] * e[2] + s * e[1], M[3] = u * e[1] * e[0] + s * e[2];
-            M[4] = c + u * e[1] * e[1], M[5] = u * e[1] * e[2] - s * e[0];
-            M[6] = u * e[2] * e[0] - s * e[1], M[7] = u * e[2] * e[1] + s * e[0];
-            M[8] = c + u * e[2] * e[2];
-            matmul3(Rp, M, lR);
-            l[0] = tp[0], l[1] = tp[1], l[2] = tp[2];
-        } else { /* the local placement (Rp, tp + Rp e v) */
-            const double d[3] = {e[0] * v, e[1] * v, e[2] * v};
-            memcpy(lR, Rp, sizeof lR);
-            affine3(Rp, d, tp, l);
-        }
-        matmul3(pR, lR, C->oR + 9 * j);
-        affine3(pR, l, pt, C->ot + 3 * j);
-        const double *oR = C->oR + 9 * j, zero[3] = {0, 0, 0};
-        affine3(oR, e, zero, C->w + 3 * j); /* the world axis (the motion keeps it) */
-    }
+    if (!place_joints(C->J, C->nq, C->parent, C->type, C->idx_q, C->axis, C->R, C->t, q, C->oR,
+                      C->ot))
+        return 0;
+    static const double zero[3] = {0, 0, 0};
+    for (int64_t j = 1; j < C->J; j++) /* the world axes (a joint's motion keeps its axis) */
+        affine3(C->oR + 9 * j, C->axis + 3 * j, zero, C->w + 3 * j);
     for (int64_t f = 0; f < C->F; f++) {
         const int64_t j = C->joint[f];
         double *p = C->pos + 3 * f;

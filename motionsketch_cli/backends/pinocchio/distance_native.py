@@ -43,6 +43,7 @@ from motionsketch_cli.backends.pinocchio.checker import (
     BOX,
     CAPSULE,
     CYLINDER,
+    PLACEMENTS_C,
     SPHERE,
     TURNED_BOX,
     joint_numbers,
@@ -67,7 +68,8 @@ NUMBERS = 17
 @functools.cache
 def distance_source() -> str:
     """The C text of the distance barrier's library."""
-    return source("header.h") + DISTANCE_C.read_text(encoding="utf-8")
+    return (source("header.h") + PLACEMENTS_C.read_text(encoding="utf-8")
+            + DISTANCE_C.read_text(encoding="utf-8"))
 
 
 def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
