@@ -201,14 +201,8 @@ def _moveit(fields: Fields) -> tuple[tuple[str, dict], ...]:
             raise fields.error(f"{path}.header.frame_id", "expected a frame name")
         base = _pose(fields, obj["pose"], f"{path}.pose") if "pose" in obj else (
             np.zeros(3), np.array(poses.IDENTITY))
-        primitives = obj.get("primitives") or []
-        placed = obj.get("primitive_poses") or []
-        if not isinstance(primitives, list) or not isinstance(placed, list) \
-                or len(primitives) != len(placed):
-            raise fields.error(path, f"object `{name}`: expected as many `primitive_poses` as "
-                               "`primitives` (lists)")
-        for j, (primitive, pose) in enumerate(zip(primitives, placed, strict=True)):
-            at = f"{path}.primitives[{j}]"
+        for at, primitive, center, q in _placed(fields, obj, path, name, "primitives",
+                                                   "primitive_poses", base):
             primitive = fields.mapping(primitive, at, None)
             kind = primitive.get("type")
             kind = PRIMITIVES.get(kind, kind) if isinstance(kind, int) else kind
@@ -223,10 +217,6 @@ def _moveit(fields: Fields) -> tuple[tuple[str, dict], ...]:
                                    f"[{', '.join(names)}], got `{shorten(dims)}`")
             dims = [fields.number(v, f"{at}.dimensions[{k}]", positive=True)
                     for k, v in enumerate(dims)]
-            position, q = _pose(fields, pose, f"{path}.primitive_poses[{j}]")
-            R0 = poses.rotation(base[1])
-            center = base[0] + R0 @ position
-            q = poses.product(base[1], q)
             item = {"type": kind, "center": center.tolist(), "frame": frame, "id": name}
             if kind == "sphere":
                 item["radius"] = dims[0]
@@ -235,21 +225,32 @@ def _moveit(fields: Fields) -> tuple[tuple[str, dict], ...]:
             else:
                 item.update(length=dims[0], radius=dims[1], orientation=q.tolist())
             items.append((at, item))
-        meshes, mesh_poses = obj.get("meshes") or [], obj.get("mesh_poses") or []
-        if not isinstance(meshes, list) or not isinstance(mesh_poses, list) \
-                or len(meshes) != len(mesh_poses):
-            raise fields.error(path, f"object `{name}`: expected as many `mesh_poses` as "
-                               "`meshes` (lists)")
-        for j, (mesh, pose) in enumerate(zip(meshes, mesh_poses, strict=True)):
-            at = f"{path}.meshes[{j}]"
+        for at, mesh, center, q in _placed(fields, obj, path, name, "meshes", "mesh_poses",
+                                              base):
             mesh = fields.mapping(mesh, at, ("vertices", "triangles"))
-            position, q = _pose(fields, pose, f"{path}.mesh_poses[{j}]")
-            center = base[0] + poses.rotation(base[1]) @ position
             items.append((at, {"type": "mesh", "vertices": mesh.get("vertices"),
                                "triangles": mesh.get("triangles"), "center": center.tolist(),
-                               "orientation": poses.product(base[1], q).tolist(),
+                               "orientation": q.tolist(),
                                "frame": frame, "id": name}))
     return tuple(items)
+
+
+def _placed(fields: Fields, obj: dict, path: str, name: str, key: str, poses_key: str,
+            base: tuple[np.ndarray, np.ndarray]) -> list[tuple[str, Any, np.ndarray, np.ndarray]]:
+    """(field path, item, centre, quaternion) of each of a collision object's ``key``
+    (``primitives`` or ``meshes``) at its pose of ``poses_key`` (``primitive_poses``,
+    ``mesh_poses``) after the object's ``base`` pose, in its frame."""
+    shapes, at_poses = obj.get(key) or [], obj.get(poses_key) or []
+    if not isinstance(shapes, list) or not isinstance(at_poses, list) \
+            or len(shapes) != len(at_poses):
+        raise fields.error(path, f"object `{name}`: expected as many `{poses_key}` as "
+                           f"`{key}` (lists)")
+    out = []
+    for j, (shape, pose) in enumerate(zip(shapes, at_poses, strict=True)):
+        position, q = _pose(fields, pose, f"{path}.{poses_key}[{j}]")
+        out.append((f"{path}.{key}[{j}]", shape, base[0] + poses.rotation(base[1]) @ position,
+                    poses.product(base[1], q)))
+    return out
 
 
 def placed(item: dict, position: np.ndarray, R: np.ndarray) -> dict:
