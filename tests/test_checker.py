@@ -33,7 +33,9 @@ from motionsketch_cli.backends.pinocchio.checker import (  # noqa: E402
 )
 from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles  # noqa: E402
 from motionsketch_cli.backends.pinocchio.kinematics import (  # noqa: E402
+    FEW,
     Kinematics,
+    load_model,
     model_from_xml,
 )
 from motionsketch_cli.backends.pinocchio.selfcollision import self_pairs  # noqa: E402
@@ -295,6 +297,25 @@ def test_a_small_arm_with_unaligned_revolute_and_prismatic_joints():
             fast, slow = both(kin, (o,), None)
             np.testing.assert_allclose(fast.clearance(X[:50]), slow.clearance(X[:50]),
                                        rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("robot", ["small", "panda"])
+def test_the_batched_joint_tree_places_the_joints_as_pinocchio(robot):
+    """JointTree.place (every configuration at once, Kinematics.joint_placements' path for
+    more than FEW) against Pinocchio's forwardKinematics, one configuration at a time."""
+    import pinocchio as pin
+
+    kin = small_arm()[0] if robot == "small" else Kinematics.build(load_model("panda", None), {})
+    X = configurations(kin, 40, seed=3)
+    R, t = kin.tree.place(X)
+    for b in range(len(X)):
+        pin.forwardKinematics(kin.model, kin.data, X[b])
+        for j in range(kin.model.njoints):
+            np.testing.assert_allclose(R[b, j], kin.data.oMi[j].rotation, rtol=0, atol=1e-14)
+            np.testing.assert_allclose(t[b, j], kin.data.oMi[j].translation, rtol=0,
+                                       atol=1e-14)
+    few, many = kin.joint_placements(X[:FEW]), kin.joint_placements(X[:FEW + 1])
+    np.testing.assert_allclose(few[1], many[1][:FEW], rtol=0, atol=1e-14)
 
 
 def test_the_numpy_path_serves_without_the_c_code():

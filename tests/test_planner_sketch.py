@@ -260,7 +260,9 @@ def test_the_native_clearance_finds_the_same_worst_point_as_numpy(post):
     x = post.sketch(np.linspace(0, 1, 801))
     fast = clearance(model, post.obstacles, x)
     slow = clearance(dataclasses.replace(model, body_clearance=None), post.obstacles, x)
-    assert fast == slow  # the value measured by the obstacles' own distances, and its name
+    # the value measured by the obstacles' own distances (at one point by Pinocchio's
+    # kinematics, at all by the batched joint tree: the same to rounding), and its name
+    assert fast[1] == slow[1] and fast[0] == pytest.approx(slow[0], rel=0, abs=1e-14)
 
 
 def test_a_planned_polygon_that_grazes_an_obstacle_between_its_samples_is_drawn_again(

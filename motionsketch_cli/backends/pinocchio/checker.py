@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
 from motionsketch_cli.native.lib import PTR, library, source
 from motionsketch_cli.spec.obstacles import FrameObstacle, min_clearance
 
@@ -45,14 +46,6 @@ PLACEMENTS_C = Path(__file__).resolve().parent / "placements.c"
 MOTION_SAMPLES = 2**30
 #: The largest batch copied through the checker's own memory (no array allocated).
 SMALL = 64
-#: The joints the C code places, by Pinocchio's short name: (type, fixed axis or None for
-#: the joint's own ``axis``); type 0 revolute, 1 prismatic.
-JOINTS: dict[str, tuple[int, tuple[float, float, float] | None]] = {
-    "JointModelRX": (0, (1.0, 0.0, 0.0)), "JointModelRY": (0, (0.0, 1.0, 0.0)),
-    "JointModelRZ": (0, (0.0, 0.0, 1.0)), "JointModelRevoluteUnaligned": (0, None),
-    "JointModelPX": (1, (1.0, 0.0, 0.0)), "JointModelPY": (1, (0.0, 1.0, 0.0)),
-    "JointModelPZ": (1, (0.0, 0.0, 1.0)), "JointModelPrismaticUnaligned": (1, None),
-}
 #: The shapes' kinds in ``checker.c``, and kappa: the shape grown by m lies within kappa m of
 #: it (every shape is grown by the ball of radius m: its distance less m, rounded edges).
 SPHERE, BOX, TURNED_BOX, CYLINDER, CAPSULE = range(5)
@@ -123,25 +116,6 @@ def shape_numbers(shape: Any) -> tuple[int, np.ndarray]:
         w[:3], w[3:6], w[6], w[7] = shape.middle, shape.axis, shape.half, shape.radius
         return CAPSULE, w
     raise ValueError(f"the checker knows no {kind} in {len(shape.coords)} coordinates")
-
-
-def joint_numbers(model: Any) -> tuple[np.ndarray, ...]:
-    """(parent, idx_q, type, axis, R, t) of the reduced model's joints (``checker.c``'s
-    header).  Raises ValueError for a joint the C code does not know."""
-    J = int(model.njoints)
-    parent, idx_q, kind = np.zeros(J, np.int64), np.zeros(J, np.int64), np.zeros(J, np.int64)
-    axis, R, t = np.zeros((J, 3)), np.zeros((J, 3, 3)), np.zeros((J, 3))
-    R[0] = np.eye(3)
-    for j in range(1, J):
-        joint = model.joints[j]
-        found = JOINTS.get(joint.shortname())
-        if found is None:
-            raise ValueError(f"the checker knows no joint {joint.shortname()}")
-        kind[j], fixed = found
-        axis[j] = fixed if fixed is not None else np.asarray(joint.extract().axis)
-        parent[j], idx_q[j] = int(model.parents[j]), int(joint.idx_q)
-        R[j], t[j] = model.jointPlacements[j].rotation, model.jointPlacements[j].translation
-    return parent, idx_q, kind, axis, R, t
 
 
 def shape_ball(kind: int, w: np.ndarray) -> tuple[np.ndarray, float]:

@@ -46,9 +46,9 @@ from motionsketch_cli.backends.pinocchio.checker import (
     PLACEMENTS_C,
     SPHERE,
     TURNED_BOX,
-    joint_numbers,
 )
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
+from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.native.lib import PTR, library, source
 from motionsketch_cli.spec.distance import batches

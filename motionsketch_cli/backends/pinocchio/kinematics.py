@@ -26,6 +26,11 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.jointtree import JointTree
+
+#: Up to this many configurations are placed by Pinocchio one at a time (66 us each for the
+#: Panda), more by :meth:`JointTree.place` at once (0.23 ms for 1, 0.9 ms for 250).
+FEW = 3
 #: What to install for robot problems.
 INSTALL = "pip install 'motionsketch[robots]' (pin, example-robot-data)"
 
@@ -192,13 +197,10 @@ class Kinematics:
         shape (len(names), B, 3): the placements alone (``framesForwardKinematics``, no
         Jacobian; a tenth of :meth:`frames`' time), for sampling and dense checks."""
 
-        model = self.model
-        X = np.asarray(X, dtype=float).reshape(-1, model.nq)
-        ids = self._frame_ids(tuple(names))
+        X = np.asarray(X, dtype=float).reshape(-1, self.model.nq)
         # each frame is its joint's placement applied to a fixed point: only the joints are
-        # read per configuration (reading every frame's placement in Python costs 4x more)
-        parents = np.array([int(model.frames[i].parentJoint) for i in ids], dtype=np.intp)
-        local = np.array([model.frames[i].placement.translation for i in ids]).reshape(-1, 3)
+        # placed per configuration
+        parents, local = self._frame_points(tuple(names))
         R, t = self.joint_placements(X)
         return (np.einsum("bfij,fj->fbi", R[:, parents], local)
                 + t[:, parents].transpose(1, 0, 2))
@@ -213,12 +215,15 @@ class Kinematics:
         if hit is not None:
             return hit
         model, data = self.model, self.data
-        R = np.empty((len(X), model.njoints, 3, 3))
-        t = np.empty((len(X), model.njoints, 3))
-        for b in range(len(X)):
-            pin.forwardKinematics(model, data, X[b])
-            for j in range(model.njoints):
-                R[b, j], t[b, j] = data.oMi[j].rotation, data.oMi[j].translation
+        if self.tree is not None and len(X) > FEW:
+            R, t = self.tree.place(X)
+        else:  # few, or a joint the tree does not know: Pinocchio's, a configuration a call
+            R = np.empty((len(X), model.njoints, 3, 3))
+            t = np.empty((len(X), model.njoints, 3))
+            for b in range(len(X)):
+                pin.forwardKinematics(model, data, X[b])
+                for j in range(model.njoints):
+                    R[b, j], t[b, j] = data.oMi[j].rotation, data.oMi[j].translation
         if len(self._placements) >= 4:
             self._placements.pop(next(iter(self._placements)))
         self._placements[key] = (R, t)
@@ -240,6 +245,21 @@ class Kinematics:
         (F, B, 6, n) at the B configurations ``X``, frames in the order of ``names`` (the
         native code's inputs: :mod:`backends.pinocchio.native`)."""
         return self._evaluate(X, names, 0)[:2]
+
+    @functools.cached_property
+    def tree(self) -> JointTree | None:
+        """The joint tree's numbers for :meth:`joint_placements` (None: a joint of a kind
+        :mod:`jointtree` does not place)."""
+        return JointTree.of(self.model)
+
+    def _frame_points(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(each frame's joint, its fixed point in that joint's frame), once per names."""
+        known = self.__dict__.setdefault("_points", {})
+        if names not in known:
+            frames = [self.model.frames[i] for i in self._frame_ids(names)]
+            known[names] = (np.array([int(f.parentJoint) for f in frames], dtype=np.intp),
+                            np.array([f.placement.translation for f in frames]).reshape(-1, 3))
+        return known[names]
 
     def _frame_ids(self, names: tuple[str, ...]) -> tuple[int, ...]:
         """The frames' ids in the model, looked up once per tuple of names."""

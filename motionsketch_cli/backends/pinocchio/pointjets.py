@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio.checker import joint_numbers
+from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
 from motionsketch_cli.backends.pinocchio.twists import cross
 
 
