@@ -49,17 +49,37 @@ def _node_lines(root: yaml.Node, lines: dict[str, int], source: str) -> None:
             stack.extend(reversed([(item, f"{path}[{i}]") for i, item in enumerate(node.value)]))
 
 
-class _Loader(yaml.SafeLoader):
+try:  # libyaml's scanner and parser (PyYAML's wheels carry it): 6x faster than Python's
+    from yaml._yaml import CParser as _Parser
+except ImportError:  # pragma: no cover -- a PyYAML built without libyaml
+    _Parser = None
+
+
+class _Loader(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
     """PyYAML's safe loader, bounded: nesting depth and alias expansion are limited
-    (:mod:`limits`), and ``1e3`` is a number as in YAML 1.2 (YAML 1.1 wants ``1.0e+3``)."""
+    (:mod:`limits`), and ``1e3`` is a number as in YAML 1.2 (YAML 1.1 wants ``1.0e+3``).
+
+    Its events come from libyaml's parser where PyYAML has it (24 -> 4 ms for an 80-line
+    scene), else from PyYAML's own; the nodes are composed here, in Python, either way, so
+    that the depth is bounded as they are (libyaml's own composer recurses in C)."""
 
     yaml_implicit_resolvers = {key: list(value) for key, value in
                                yaml.SafeLoader.yaml_implicit_resolvers.items()}
 
     def __init__(self, text: str, source: str) -> None:
-        super().__init__(text)
+        self._events = (_Parser(text.encode("utf-8")) if _Parser is not None
+                        else yaml.SafeLoader(text))  # its reader refuses control characters
+        self.check_event = self._events.check_event
+        self.peek_event = self._events.peek_event
+        self.get_event = self._events.get_event
+        yaml.composer.Composer.__init__(self)
+        yaml.constructor.SafeConstructor.__init__(self)
+        yaml.resolver.Resolver.__init__(self)
         self.source = source
         self.depth = 0
+
+    def dispose(self) -> None:
+        self._events.dispose()
 
     def compose_node(self, parent: Any, index: Any) -> yaml.Node:
         self.depth += 1
@@ -158,13 +178,22 @@ def read_yaml(text: str, source: str, expected: str = PROBLEM_MAPPING
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark else None
+        if "maximum nesting depth" in str(exc.problem):  # libyaml's own bound (1000)
+            raise ProblemFileError(f"YAML nested more than {limits.MAX_YAML_DEPTH} levels deep",
+                                   source=source, line=line) from None
         what = " ".join(str(p) for p in (exc.context, exc.problem) if p)
         raise ProblemFileError(
             f"not valid YAML: {what}", source=source, line=line
         ) from None
-    except yaml.reader.ReaderError as exc:
-        line = text[: exc.position].count("\n") + 1
-        raise ProblemFileError(f"not valid YAML: the character {exc.character!r} is not allowed "
+    except UnicodeEncodeError as exc:  # a lone surrogate: no UTF-8 for libyaml
+        line = text[: exc.start].count("\n") + 1
+        raise ProblemFileError(f"not valid YAML: the character {text[exc.start]!r} is not "
+                               "allowed in YAML text", source=source, line=line) from None
+    except yaml.reader.ReaderError as exc:  # libyaml's position counts UTF-8 bytes
+        line = ((text.encode("utf-8")[: exc.position].count(b"\n") if _Parser is not None
+                 else text[: exc.position].count("\n")) + 1)
+        character = chr(exc.character) if isinstance(exc.character, int) else exc.character
+        raise ProblemFileError(f"not valid YAML: the character {character!r} is not allowed "
                                "in YAML text", source=source, line=line) from None
     except yaml.YAMLError as exc:
         raise ProblemFileError(f"not valid YAML: {exc}", source=source) from None
