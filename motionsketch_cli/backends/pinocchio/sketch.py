@@ -52,10 +52,12 @@ MARGIN_TIME = 1.0
 
 def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
                  goal: np.ndarray, points: int, obstacles: tuple, pairs: Any, kin: Any,
-                 form: str = "superellipse") -> tuple[Sketch, Plan | None]:
-    """The sketch of the file (the module docstring) and the plan it came from, or None;
-    ``form`` the barrier's (``metric.barrier.form``: the superellipses' hulls are planned
-    around, :func:`barrier_hull`)."""
+                 form: str = "superellipse") -> tuple[Sketch, Plan | None, bool]:
+    """The sketch of the file (the module docstring), the plan it came from (or None) and
+    whether it is known to keep clear of the obstacles and itself on the points of the
+    file's checks and more (by the native checker: :func:`_clear`; a planner's sketch on
+    twice as many); ``form`` the barrier's (``metric.barrier.form``: the superellipses'
+    hulls are planned around, :func:`barrier_hull`)."""
     raw = fields.data.get("sketch")
     raw = raw if isinstance(raw, dict) else {}
     choice = raw.get("planner", "auto" if obstacles or pairs is not None else "none")
@@ -82,9 +84,10 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     expressions = sections.sketch_expressions(fields, state, {}, start, goal,
                                               extra_keys=PLANNER_KEYS)
     sketch = sections.sketch(fields, names, expressions, points)
-    if choice == "none" or (choice == "auto" and (given or _clear(sketch, obstacles, pairs,
-                                                                     kin, points))):
-        return sketch, None
+    if choice == "none" or given:
+        return sketch, None, _clear(sketch, obstacles, pairs, kin, points)
+    if choice == "auto" and _clear(sketch, obstacles, pairs, kin, points):
+        return sketch, None, True
     native = reading_native()  # the compile cache's folder: the checker is built once
     hulls = tuple(dataclasses.replace(o, shape=barrier_hull(o.shape)) for o in obstacles) \
         if form == "superellipse" else obstacles
@@ -123,7 +126,7 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
                 break  # this margin found nothing in its time: the next
             sketch = Sketch.from_waypoints(found.waypoints)
             if checker.clearance(sketch(dense)).min() > 0:
-                return sketch, found
+                return sketch, found, True
     raise fields.error(where, f"{name} found no collision-free path in {seconds:g} s "
                        "(`sketch.planner_time`)")
 
@@ -157,16 +160,20 @@ def barrier_hull(shape: Obstacle) -> Obstacle:
 
 def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) -> bool:
     """Whether the sketch keeps clear of the obstacles and itself on the points that the
-    file's checks use (:func:`sections.check_sketch_clear`); the obstacles by the native
-    checker's exact distances (the same numbers; 0.13 s in numpy on a MotionBenchMaker
-    scene's 1001 points)."""
+    file's checks use (:func:`sections.check_sketch_clear`, the self-collision check of
+    ``spec.robot_problem``), by the native checker's exact distances (the same numbers: 0.13
+    s in numpy on a MotionBenchMaker scene's 1001 points); a self margin by the pairs' own
+    numpy (the checker's one margin is the world's)."""
     t = np.linspace(0.0, 1.0, max(points, 1001))
     x = sketch(t)
-    native = reading_native()
-    if obstacles and not Checker(kin, obstacles, None, native.folder,
-                                 native=native.enabled).clearance(x).min() > 0:
-        return False
-    if pairs is not None and len(pairs):
+    own = pairs is not None and len(pairs) and pairs.margin > 0
+    if obstacles or (pairs is not None and len(pairs) and not own):
+        native = reading_native()
+        checker = Checker(kin, obstacles, None if own else pairs, native.folder,
+                          native=native.enabled)
+        if not checker.clearance(x).min() > 0:
+            return False
+    if own:
         gap, _ = pairs.clearance(kin, x)
         return bool((gap - pairs.margin > 0).all())
     return True

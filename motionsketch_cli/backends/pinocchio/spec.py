@@ -458,8 +458,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
-    sketch, plan = robot_sketch(fields, state, names, start, goal, solver.points, obstacles,
-                                pairs, kin, form)
+    sketch, plan, clear = robot_sketch(fields, state, names, start, goal, solver.points,
+                                       obstacles, pairs, kin, form)
     given = data.get("solver") or {}
     if plan is not None and "method" not in given:
         # from a planner's polygon the flow by lines takes minutes (the Panda past a post:
@@ -476,11 +476,11 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
                      body=body, self_pairs=pairs, plan=plan, barrier_form=form)
-    if plan is None:  # a planner's sketch was checked on these points and more, in C
+    if not clear:  # the native checker found it touching something: which, and where
         sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
-    if pairs is not None:
-        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
-        _check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
+        if pairs is not None:
+            t = np.linspace(0.0, 1.0, max(solver.points, 1001))
+            _check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
                    obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
