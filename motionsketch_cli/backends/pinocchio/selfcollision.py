@@ -33,6 +33,8 @@ import numpy as np
 
 #: Configurations sampled to find the link pairs always in collision, and their seed.
 SAMPLES, SEED = 1000, 0
+#: The samples that try every candidate link pair first (:func:`self_pairs`).
+FIRST = 50
 #: The largest SRDF read (the Panda's is 4 KiB).
 SRDF_BYTES = 1024 * 1024
 #: The reasons a link pair is not checked, in the order ``msketch check`` names them.
@@ -161,23 +163,15 @@ def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin
         return a, b
 
     if candidates:  # always in collision: every sample has a pair of theirs within reach
-        a, b = pairs_of(candidates)
-        used = sorted(set(a) | set(b))
-        at = {s: k for k, s in enumerate(used)}
-        positions = kinematics.origins(_samples(kinematics), tuple(body.frames[s] for s in used))
-        d = np.linalg.norm(positions[[at[s] for s in a]] - positions[[at[s] for s in b]],
-                           axis=-1)
-        inside = d <= (radius[a] + radius[b] + margin)[:, None]  # (K, samples)
-        start = 0
-        kept = []
-        for la, lb in candidates:
-            size = len(by_link[la]) * len(by_link[lb])
-            if inside[start:start + size].any(axis=0).all():
-                excluded[(la, lb)] = ["always"]
-            else:
-                kept.append((la, lb))
-            start += size
-        candidates = kept
+        samples = _samples(kinematics)
+        always = candidates
+        # the first FIRST samples rule out most link pairs; the rest see all (the same answer)
+        for X in (samples[:FIRST], samples):
+            always = [pair for pair, inside in zip(always, _overlap(
+                always, by_link, body, kinematics, X, radius, margin), strict=True)
+                if inside]
+        excluded.update({pair: ["always"] for pair in always})
+        candidates = [pair for pair in candidates if pair not in set(always)]
     a, b = pairs_of(candidates)
     used = sorted(set(a) | set(b))
     at = {s: k for k, s in enumerate(used)}
@@ -190,6 +184,25 @@ def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin
         radii=radius[a] + radius[b], margin=margin, checked=tuple(candidates),
         excluded=tuple((la, lb, tuple(why)) for (la, lb), why in excluded.items()),
         srdf=srdf, labels=labels)
+
+
+def _overlap(links: list[tuple[str, str]], by_link: dict[str, list[int]], body: Any,
+             kinematics: Any, X: np.ndarray, radius: np.ndarray, margin: float) -> list[bool]:
+    """For each link pair, whether at every configuration of ``X`` some pair of their
+    spheres lies within r_a + r_b + margin of each other."""
+    if not links:
+        return []
+    found = [(i, j) for la, lb in links for i in by_link[la] for j in by_link[lb]]
+    a, b = (np.array(v, dtype=np.intp) for v in zip(*found, strict=True))
+    used = sorted(set(a.tolist()) | set(b.tolist()))
+    at = np.zeros(len(body.frames), dtype=np.intp)
+    at[used] = np.arange(len(used))
+    positions = kinematics.origins(X, tuple(body.frames[s] for s in used))
+    d = np.linalg.norm(positions[at[a]] - positions[at[b]], axis=-1)
+    inside = d <= (radius[a] + radius[b] + margin)[:, None]  # (K, samples)
+    sizes = [len(by_link[la]) * len(by_link[lb]) for la, lb in links]
+    return [bool(block.any(axis=0).all())
+            for block in np.split(inside, np.cumsum(sizes)[:-1])]
 
 
 def _samples(kinematics: Any) -> np.ndarray:
