@@ -48,6 +48,24 @@ def test_the_fitted_spheres_cover_the_mesh(mesh, tmp_path):
     assert (radii <= extent).all()
 
 
+@pytest.mark.parametrize("radius, height", [(0.04, 0.3), (0.06, 0.25), (0.02, 0.4)])
+def test_a_cylindrical_link_is_covered_tightly(radius, height):
+    """The slices are short enough that the spheres reach about TOLERANCE past a cylinder
+    (a sphere per slice of length s reaches s^2 / (8 r) past it), plus the radius' growth
+    and its rounding up; a link 2 w long or longer gets more than its length / (2 w)."""
+    mesh = trimesh.creation.cylinder(radius=radius, height=height, sections=48)
+    found = spheres_of(_stl(mesh), ".stl", np.ones(3), None)
+    centres = np.array([c for c, _ in found])
+    radii = np.array([r for _, r in found])
+    beside = np.hypot(centres[:, 0], centres[:, 1]) + radii - radius  # past the side
+    beyond = np.abs(centres[:, 2]) + radii - height / 2  # past a face
+    slack = meshspheres.TOLERANCE + meshspheres.RADIUS_STEP + (meshspheres.GROW - 1) * (
+        radius + height / 2)
+    assert beside.max() <= slack + 1e-9
+    assert beyond.max() <= 2 * radius  # the end slices' spheres, over a face
+    assert len(found) > height / (2 * radius)
+
+
 def test_a_scaled_mesh_gets_scaled_spheres_and_the_cache_serves_the_second_fit(tmp_path):
     data = _stl(trimesh.creation.cylinder(radius=0.04, height=0.3, sections=24))
     cache = tmp_path / "spheres"

@@ -3,10 +3,13 @@ OBJ files read by trimesh (the ``meshes`` extra), cached by the mesh's digest.
 
 A mesh (its vertices, scaled by the element's ``scale``) is cut along its principal axis (the
 largest singular vector of its centred vertices) into k slices of equal length,
-k = ceil(L / (2 w)) at most :data:`MAX_PER_MESH`, L its extent along the axis and w the
-largest distance of a vertex from the axis; each slice's points — the vertices and
-:data:`SAMPLES` points drawn evenly on the surface (seed 0) that fall in it, and those of
-the neighbouring slices within w / 4 of its ends — get the sphere about the centre of their
+k = ceil(L / min(2 w, sqrt(8 w tol))) at most :data:`MAX_PER_MESH`, L its extent along the
+axis, w the largest distance of a vertex from the axis and tol :data:`TOLERANCE` (a slice of
+a cylinder of radius w and length s gets a sphere of radius sqrt(w^2 + s^2 / 4), about
+s^2 / (8 w) beyond it: the slices are short enough for the cover to reach at most about tol
+past a cylindrical link; each slice's points — the vertices and :data:`SAMPLES` points
+drawn uniformly on the surface (seed 0) that fall in it, and those of the neighbouring
+slices within a quarter of min(w, s) of its ends — get the sphere about the centre of their
 bounding box (in the axis' frame) through the farthest of them, grown by :data:`GROW` and
 rounded up to a multiple of :data:`RADIUS_STEP` (a body's obstacles are one per radius).
 Every vertex and every sample lies in a sphere (``tests/test_mesh_spheres.py``), so the
@@ -37,13 +40,15 @@ from motionsketch_cli.files import inside, read_regular
 #: The largest mesh file read.
 MESH_BYTES = 64 * 2**20
 #: The most spheres one mesh gets, the surface samples, and the radius' growth ...
-MAX_PER_MESH, SAMPLES, GROW = 8, 2000, 1.02
+MAX_PER_MESH, SAMPLES, GROW = 16, 2000, 1.02
 #: ... then rounded up to a multiple of this (m): a body's obstacles are one per radius.
-RADIUS_STEP = 0.005
+RADIUS_STEP = 0.0025
+#: How far past a cylindrical link its spheres may reach, about (m): the slices' length.
+TOLERANCE = 0.004
 #: The mesh suffixes read.
 SUFFIXES = (".stl", ".obj")
 #: The fit's version (in the cache's key: a change of the numbers above changes it).
-VERSION = f"1:{MAX_PER_MESH}:{SAMPLES}:{GROW}:{RADIUS_STEP}"
+VERSION = f"2:{MAX_PER_MESH}:{SAMPLES}:{GROW}:{RADIUS_STEP}:{TOLERANCE}"
 
 
 class MeshError(ValueError):
@@ -65,12 +70,13 @@ def fit(points: np.ndarray, vertices: np.ndarray) -> list[tuple[np.ndarray, floa
     radial = np.linalg.norm((points - centre) - t[:, None] * axis, axis=1)
     lo, hi = float(t.min()), float(t.max())
     w = max(float(radial.max()), 1e-9)
-    k = int(min(MAX_PER_MESH, max(1, math.ceil((hi - lo) / (2 * w)))))
+    length = min(2 * w, math.sqrt(8 * w * TOLERANCE))
+    k = int(min(MAX_PER_MESH, max(1, math.ceil((hi - lo) / length))))
     edges = np.linspace(lo, hi, k + 1)
     local = (points - centre) @ vt.T
     out = []
     for i in range(k):
-        pad = w / 4
+        pad = min(w, length) / 4
         mine = (t >= edges[i] - pad) & (t <= edges[i + 1] + pad)
         if not mine.any():
             continue
@@ -107,7 +113,8 @@ def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray
     vertices, faces = read_mesh(data, suffix)
     vertices = vertices * scale
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False)
-    samples, _ = trimesh.sample.sample_surface_even(mesh, SAMPLES, seed=0)
+    # uniform by area (sample_surface_even rejects some and says so on stdout)
+    samples, _ = trimesh.sample.sample_surface(mesh, SAMPLES, seed=0)
     return vertices, np.vstack([vertices, np.asarray(samples, dtype=float)])
 
 
