@@ -241,6 +241,32 @@ def test_the_robot_model_serves_the_c_barrier_and_its_value(tmp_path):
     np.testing.assert_allclose(off.barrier_value(x), mine[0], rtol=TOL)
 
 
+def test_spheres_alone_take_the_c_barrier_in_the_superellipse_form_too(tmp_path):
+    """A sphere's barrier function is one in both forms: a joint-space robot among spheres
+    (PHLAME's Kinova worlds: no tasks, so no tasks' C code) gets the distance form's C
+    barrier, equal to the superellipse form's numpy barrier; a box keeps it numpy's."""
+    problem = tmp_path / "p.yaml"
+    body = ("robot: {model: panda, locked: {panda_finger_joint1: 0, panda_finger_joint2: 0},"
+            " self_collision: true}\nstart: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]\n"
+            "goal: [0.3, -0.6, 0, -2.2, 0, 1.571, 0.785]\nsketch: {planner: none}\n"
+            "obstacles:\n  - {type: sphere, center: [0.0, -0.5, 0.6], radius: 0.05}\n"
+            "  - {type: sphere, center: [0.5, 0.3, 0.2], radius: 0.08}\n")
+    problem.write_text(body)
+    loaded = load_problem(problem)
+    model = compile_problem(loaded, native=NativeOptions(folder=tmp_path / "native"))
+    assert model.barrier_form == "superellipse"
+    if model._distance_code is None:
+        pytest.skip("no C compiler: the numpy path serves")
+    x = loaded.sketch(np.linspace(0, 1, 9))
+    for a, b in zip(model.barrier(x), model.limit_barrier.add(model._numpy_barrier(x), x),
+                    strict=True):
+        np.testing.assert_allclose(a, b, rtol=TOL, atol=TOL * np.abs(b).max())
+    problem.write_text(body + "  - {type: box, center: [-0.4, 0.0, 0.2], size: [0.1, 0.3, 0.2]}"
+                       "\n")
+    boxed = compile_problem(load_problem(problem), native=NativeOptions(folder=tmp_path / "n"))
+    assert boxed._distance_code is None
+
+
 @pytest.mark.skipif(lib._compiler() is None, reason="no C compiler")
 def test_the_c_source_compiles_cleanly_under_wall_werror(tmp_path):
     c_file = tmp_path / "distance.c"

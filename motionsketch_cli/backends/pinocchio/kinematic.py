@@ -135,10 +135,14 @@ class RobotModel(Model):
     def _distance_code(self) -> NativeDistanceBarrier | None:
         """The distance form's barrier in C (:mod:`distance_native`), or None (numpy): built
         where native code is allowed, in its folder (None with ``--no-cache``), as the
-        collision check's (:class:`LazyChecker`)."""
+        collision check's (:class:`LazyChecker`); also for the superellipse form where every
+        shape is a sphere (whose barrier is the same in both), as a joint-space robot's
+        among PHLAME's spheres (the tasks' C code has the superellipses, but needs tasks)."""
         options = self.native
-        if (self.barrier_form != "distance" or self._numpy_barrier is None or options is None
-                or not options.enabled):
+        # a sphere's barrier function is the same in both forms (spec.distance)
+        exact = self.barrier_form == "distance" or all(o.shape.kind == "sphere"
+                                                       for o in self.obstacles)
+        if not exact or self._numpy_barrier is None or options is None or not options.enabled:
             return None
         c, power = self.barrier_parameters
         code = NativeDistanceBarrier(self.obstacles, c, power, self.kinematics,
