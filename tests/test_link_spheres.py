@@ -23,6 +23,7 @@ from motionsketch_cli.backends.pinocchio.spheres import (
     from_urdf,
     shipped,
 )
+from motionsketch_cli.errors import ProblemError
 
 VAMP = Path(__file__).parent / "data" / "vamp_panda_spherized.urdf"
 
@@ -256,3 +257,84 @@ def test_a_robot_result_with_more_body_groups_than_problem_obstacles_reads_back(
     capsys.readouterr()
     assert run(["report", str(out)]) == 0
     assert "closest approach of the delivered path: panda_" in capsys.readouterr().out
+
+
+# ---- links allowed to touch an obstacle (MoveIt's link-object entries) ----------------------
+#: The Panda at PANDA_AROUND's start with a ball through its base (panda_link0, fixed to
+#: the world: no motion moves it off), the rest of the arm clear of it.
+BASE_BALL = PANDA_AROUND.format(c=1, x=-0.05, y=0.0, z=0.05).replace(
+    "radius: 0.05}", "radius: 0.05{allowed}}")
+
+
+def test_a_link_allowed_to_touch_an_obstacle_is_not_kept_from_it(tmp_path):
+    """A ball through the Panda's fixed base: refused as the start's collision, unless
+    ``allowed_links: [panda_link0]``, which keeps it from every sphere but the base's (and
+    from all of them where only another link is allowed)."""
+    from motionsketch_cli import load_problem
+
+    path = tmp_path / "p.yaml"
+    path.write_text(BASE_BALL.replace("{allowed}", ""))
+    with pytest.raises(ProblemError, match="inside this sphere"):
+        load_problem(path)
+    path.write_text(BASE_BALL.replace("{allowed}", ", allowed_links: [panda_link0]"))
+    problem = load_problem(path)
+    frames = {f for o in problem.obstacles for f in o.frames}
+    on_base = sum(s.link == "panda_link0" for s in shipped("panda"))
+    assert on_base and len(frames) == 59 - on_base
+    assert not any(f.startswith("panda_link0/") for f in frames)
+    assert min(float(o.clearance(problem.start)) for o in problem.obstacles) > 0
+
+
+@pytest.mark.parametrize("allowed, message", [
+    (", allowed_links: [panda_link99]", "not a link with collision spheres"),
+    (", allowed_links: panda_link0", "a list of link names"),
+    (", frames: [panda_hand], allowed_links: [panda_link0]", "one without `frames`"),
+])
+def test_a_bad_allowed_link_is_a_located_error(allowed, message, tmp_path):
+    from motionsketch_cli import load_problem
+
+    path = tmp_path / "p.yaml"
+    path.write_text(BASE_BALL.replace("{allowed}", allowed))
+    with pytest.raises(ProblemError, match=message) as info:
+        load_problem(path)
+    assert info.value.line == 11 and "allowed_links" in info.value.field
+
+
+def test_a_moveit_scenes_link_object_entry_allows_that_link(tmp_path):
+    """A PlanningScene's allowed collision matrix pairing an object's id with a link: that
+    link's spheres are not kept from the object (MoveIt's ACM), the other objects' keep
+    them."""
+    from motionsketch_cli import load_problem
+
+    scene = tmp_path / "s.scene.yaml"
+    scene.write_text("""world:
+  collision_objects:
+    - id: pedestal
+      header: {frame_id: world}
+      primitives: [{type: box, dimensions: [0.2, 0.2, 0.1]}]
+      primitive_poses: [{position: {x: 0, y: 0, z: 0.03}, orientation: {x: 0, y: 0, z: 0, w: 1}}]
+    - id: far
+      header: {frame_id: world}
+      primitives: [{type: sphere, dimensions: [0.05]}]
+      primitive_poses: [{position: {x: 2, y: 0, z: 0.5}, orientation: {x: 0, y: 0, z: 0, w: 1}}]
+allowed_collision_matrix:
+  entry_names: [pedestal, panda_link0, far]
+  entry_values:
+    - [false, true, false]
+    - [true, false, false]
+    - [false, false, false]
+""")
+    path = tmp_path / "p.yaml"
+    text = PANDA_AROUND.format(c=1, x=2.0, y=2.0, z=2.0)
+    path.write_text(text[:text.index("obstacles:")] + "scene: s.scene.yaml\n"
+                    + text[text.index("solver:"):])
+    problem = load_problem(path)
+    kept = [set(o.frames) for o in problem.obstacles]
+    box = set().union(*(f for o, f in zip(problem.obstacles, kept, strict=True)
+                        if o.type == "box"))
+    ball = set().union(*(f for o, f in zip(problem.obstacles, kept, strict=True)
+                         if o.type == "sphere"))
+    assert len(ball) == 59 and box == {f for f in ball if not f.startswith("panda_link0/")}
+    scene.write_text(scene.read_text().split("allowed_collision_matrix")[0])
+    with pytest.raises(ProblemError, match="inside this box"):  # the base is in the box
+        load_problem(path)

@@ -99,14 +99,43 @@ def load_body(fields: Fields, raw: dict, model_name: str | None, urdf_text: str 
     return Body(tuple(found), names, source)
 
 
-def body_obstacles(shape: Obstacle, body: Body, positions: Any) -> tuple[FrameObstacle, ...]:
-    """``shape`` kept from every sphere of ``body``: per radius r, the shape with its margin
-    grown by r kept from the centres of the spheres of that radius; ``positions(q, names)``
-    are the kinematics' frame positions."""
+def body_obstacles(shape: Obstacle, body: Body, positions: Any,
+                   allowed: frozenset[str] = frozenset()) -> tuple[FrameObstacle, ...]:
+    """``shape`` kept from every sphere of ``body`` but those of the ``allowed`` links: per
+    radius r, the shape with its margin grown by r kept from the centres of the spheres of
+    that radius; ``positions(q, names)`` are the kinematics' frame positions."""
     by_radius: dict[float, list[str]] = {}
     for sphere, name in zip(body.spheres, body.frames, strict=True):
-        by_radius.setdefault(sphere.radius, []).append(name)
+        if sphere.link not in allowed:
+            by_radius.setdefault(sphere.radius, []).append(name)
     return tuple(
         FrameObstacle(dataclasses.replace(shape, margin=shape.margin + r), frames=tuple(names),
                       positions=functools.partial(positions, names=tuple(names)))
         for r, names in sorted(by_radius.items()))
+
+
+def allowed_links(fields: Fields, path: str, item: dict, body: Body | None,
+                  scene_allowed: frozenset[frozenset[str]] = frozenset(),
+                  object_id: str | None = None) -> frozenset[str]:
+    """The links whose spheres an obstacle may touch (not kept from it): its item's
+    ``allowed_links`` and, for a MoveIt object, the links its scene's allowed collision
+    matrix pairs with the object's ``id`` (MoveIt's link-object entries).  Raises the
+    located error for a name that is not a link with collision spheres."""
+    raw = item.get("allowed_links")
+    links = {s.link for s in body.spheres} if body is not None else set()
+    if raw is not None:
+        at = f"{path}.allowed_links"
+        if body is None or item.get("frames") is not None:
+            raise fields.error(at, "links are allowed to touch an obstacle kept from the "
+                               "robot's collision spheres (one without `frames`)")
+        if not isinstance(raw, list) or not all(isinstance(n, str) for n in raw):
+            raise fields.error(at, f"expected a list of link names, got `{shorten(raw)}`")
+        for i, name in enumerate(raw):
+            if name not in links:
+                raise fields.error(f"{at}[{i}]", f"`{shorten(name)}` is not a link with "
+                                   f"collision spheres; those are {', '.join(sorted(links))}")
+    named = set(raw or ())
+    if object_id is not None:
+        named |= {name for pair in scene_allowed if object_id in pair
+                  for name in pair if name != object_id and name in links}
+    return frozenset(named)

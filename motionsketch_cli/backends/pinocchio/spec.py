@@ -50,7 +50,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf, worldmesh
-from motionsketch_cli.backends.pinocchio.collision import Body, body_obstacles, load_body
+from motionsketch_cli.backends.pinocchio.collision import (
+    Body,
+    allowed_links,
+    body_obstacles,
+    load_body,
+)
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
 from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
@@ -564,10 +569,14 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
                            " (in world coordinates)")
     shape = SHAPES["sphere" if kind == "mesh" else kind]
     in_scene = scene is not None and fields is scene.fields
+    object_id = None
     if in_scene and scene.moveit:  # a MoveIt object's primitive, in its header's frame
+        object_id = item.get("id")
         item = _in_world(fields, path, dict(item), kin, start)
     item = fields.mapping(item, path, worldmesh.KEYS if kind == "mesh" else (
-        "type", *shape.file_keys(), "margin", "frames"))
+        "type", *shape.file_keys(), "margin", "frames", "allowed_links"))
+    allowed = allowed_links(fields, path, item, body, scene.allowed if in_scene else
+                            frozenset(), object_id)
     frames = item.get("frames")
     if frames is None and in_scene and scene.frames is not None:
         frames = list(scene.frames)
@@ -599,7 +608,8 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
         if body is None:
             raise fields.error(f"{path}.frames", "the robot has no collision spheres; give "
                                "`robot.collision` or the frames to keep away")
-        return tuple(o for world in worlds for o in body_obstacles(world, body, kin.positions))
+        return tuple(o for world in worlds
+                     for o in body_obstacles(world, body, kin.positions, allowed))
     kept = tuple(dict.fromkeys(frames))
     return tuple(FrameObstacle(world, frames=kept,
                                positions=functools.partial(kin.positions, names=kept))

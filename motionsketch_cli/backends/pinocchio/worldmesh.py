@@ -50,7 +50,7 @@ PITCH, MAX_SPHERES = 0.02, 256
 MAX_VERTICES, MAX_TRIANGLES = 100_000, 200_000
 #: The keys of a mesh obstacle.
 KEYS = ("type", "file", "vertices", "triangles", "center", "orientation", "scale", "margin",
-        "frames")
+        "frames", "allowed_links")
 
 
 def cover(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
