@@ -308,3 +308,22 @@ def test_a_tasks_free_robot_follows_the_exact_integral_of_its_controls(kind):
     exact = exact[np.searchsorted(cuts, t)]
     assert np.abs(x - exact).max() < 1e-13
     assert (x[0] == problem.start).all()
+
+
+@pytest.mark.parametrize("obstacle, solver, expected", [
+    ("{type: sphere, center: [0.6, 0.4, 0.9], radius: 0.05}", "", ("steady", True)),
+    ("{type: sphere, center: [0.6, 0.4, 0.9], radius: 0.05}", "solver: {method: flow}\n",
+     ("flow", True)),
+    ("{type: sphere, center: [0.6, 0.4, 0.9], radius: 0.05}", "solver: {descent: false}\n",
+     ("steady", False)),
+    ("{type: box, center: [0.6, 0.4, 0.9], size: [0.1, 0.1, 0.1]}", "", ("flow", False)),
+], ids=["spheres", "method given", "descent given", "a box"])
+def test_a_joint_space_scene_of_spheres_defaults_to_the_descent(obstacle, solver, expected):
+    """Among spheres alone (one barrier in both forms) a joint-space robot problem is solved
+    steady from the descent, as by exact distances (backends.pinocchio.defaults); what the
+    file's `solver` says stands; a box keeps the superellipse form's default."""
+    goal = READY.replace("panda_joint1: 0", "panda_joint1: 1.0")
+    text = (f"{HEAD}start: {READY}\ngoal: {goal}\nsketch: {{planner: none}}\nobstacles:\n"
+            f"  - {obstacle}\n{solver}")
+    problem = problem_from_text(text, "<string>")
+    assert (problem.solver.method, problem.solver.descent) == expected

@@ -56,6 +56,7 @@ from motionsketch_cli.backends.pinocchio.collision import (
     body_obstacles,
     load_body,
 )
+from motionsketch_cli.backends.pinocchio.defaults import robot_solver
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
 from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
@@ -465,18 +466,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     sketch, plan, clear = robot_sketch(fields, state, names, start, goal, solver.points,
                                        obstacles, pairs, kin, form)
-    given = data.get("solver") or {}
-    if plan is not None and "method" not in given:
-        # from a planner's polygon the flow by lines takes minutes (the Panda past a post:
-        # 105 s), the steady solve a fraction of a second (0.23 s)
-        solver = solver.replace(method="steady")
-    if (plan is not None or form == "distance") and not {"descent", "discretisation"} & set(
-            given):
-        # and Newton from it mostly fails (MotionBenchMaker: 32 of 70 newton_failed): the
-        # descent on the action's differences first (solvers.descent); so in a scene by exact
-        # distances, where a straight sketch that is clear still runs close by (the nodes'
-        # polynomial left a 3e-5 tail on 64 nodes: under_resolved)
-        solver = solver.replace(descent=True, discretisation="differences")
+    solver = robot_solver(solver, data.get("solver") or {}, planned=plan is not None,
+                          form=form, tasks=bool(tasks), obstacles=obstacles)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,

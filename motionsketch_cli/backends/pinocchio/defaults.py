@@ -1,0 +1,35 @@
+"""The solver's defaults for a robot problem among obstacles, where the file does not say.
+
+* From a planner's sketch (a polygon through a sampler's waypoints), the steady solve: the
+  flow by lines takes minutes from it (the Panda past a post: 105 s), the steady solve a
+  fraction of a second (0.23 s).
+* The descent on the action's differences first (:mod:`solvers.descent`,
+  ``discretisation: differences``), from a planner's sketch (Newton from a polygon mostly
+  fails: MotionBenchMaker, 32 of 70 ``newton_failed``), and in a scene by exact distances
+  (``metric.barrier.form: distance``), where a straight sketch that is clear still runs close
+  by (the nodes' polynomial left a 3e-5 tail on 64 nodes: ``under_resolved``).
+* In joint space (no ``tasks``) among spheres alone, whose barrier function is the same in
+  both forms: the steady solve with the descent, as by exact distances (PHLAME's Kinova worlds
+  from a straight sketch: the flow to s = 4 and Newton, 1.5 s; the descent, 0.2 s).  With
+  tasks the Chebyshev steady solve stays the default (the shipped problems' numbers).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from motionsketch_cli.spec.solver import SolverSettings
+
+
+def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool, form: str,
+                 tasks: bool, obstacles: tuple) -> SolverSettings:
+    """``solver`` (the file's over the kind's defaults) with the defaults above for the keys
+    the file's ``solver`` block does not give (``given``)."""
+    spheres = bool(obstacles) and not tasks and all(o.shape.kind == "sphere"
+                                                    for o in obstacles)
+    if (planned or spheres) and "method" not in given:
+        solver = solver.replace(method="steady")
+    if (planned or form == "distance" or spheres) and not {"descent", "discretisation"} & set(
+            given):
+        solver = solver.replace(descent=True, discretisation="differences")
+    return solver
