@@ -179,12 +179,16 @@ def main(argv: list[str] | None = None) -> int:
     from motionsketch_cli.cli.app import run
 
     source = Source(args.phlame)
+    found = source.read(URDF) is not None
+    if not found:
+        print(f"no PHLAME files under {args.phlame} ({URDF}): no case to run")
     outcomes = []
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
-        dropped = robot(source, out)
-        print(f"collision elements dropped (no surface): {', '.join(dropped) or 'none'}")
-        for i, case in enumerate(args.cases):
+        if found:
+            dropped = robot(source, out)
+            print(f"collision elements dropped (no surface): {', '.join(dropped) or 'none'}")
+        for i, case in enumerate(args.cases if found else []):
             made = problem(source, case, out)
             outcome = Outcome(case)
             if made is None:
