@@ -259,7 +259,10 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
                                     "drop it for a system with drift", source=problem.source,
                                     field="solver.descent",
                                     line=problem.line_of("solver.descent"))
-        steady = solve_descended(model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
+        # without inadmissible directions (m = 0: a robot in joint space) G holds no k, and
+        # a continuation in k would solve the same equation twice
+        steady = solve_descended(model, sketch, k=k,
+                                 k_start=k if model.m == 0 else min(k, settings.steady.warm_k),
                                  lagrangian=lagrangian, natural=settings.steady.natural,
                                  bounds=model.enforced_limits)
         flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)

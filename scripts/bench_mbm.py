@@ -122,16 +122,20 @@ class Spherized:
                 xyz = [0.0, 0.0, 0.0] if origin is None else [
                     float(v) for v in origin.get("xyz", "0 0 0").split()]
                 spheres.append((link.get("name"), np.array(xyz), float(sphere.get("radius"))))
-        self.frames = [self.model.getFrameId(name) for name, _, _ in spheres]
-        self.local = np.array([c for _, c, _ in spheres])
+        frames = [self.model.frames[self.model.getFrameId(name)] for name, _, _ in spheres]
+        # each centre in its parent joint's frame: the joints alone are read per configuration
+        self.joint = np.array([int(f.parentJoint) for f in frames])
+        self.local = np.array([f.placement.act(c) for f, (_, c, _) in zip(frames, spheres,
+                                                                          strict=True)])
         self.radius = np.array([r for _, _, r in spheres])
 
     def centres(self, q: np.ndarray) -> np.ndarray:
         """The spheres' world centres (S, 3) at joint values q (7,)."""
-        pin = self.pin
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return np.array([self.data.oMf[f].rotation @ c + self.data.oMf[f].translation
-                         for f, c in zip(self.frames, self.local, strict=True)])
+        self.pin.forwardKinematics(self.model, self.data, q)
+        placed = [self.data.oMi[j] for j in range(self.model.njoints)]
+        R = np.array([m.rotation for m in placed])[self.joint]
+        t = np.array([m.translation for m in placed])[self.joint]
+        return np.einsum("sij,sj->si", R, self.local) + t
 
 
 def vector(v: dict | list, keys: str) -> list[float]:
