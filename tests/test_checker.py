@@ -112,6 +112,11 @@ def assert_agree(fast: Checker, slow: Checker, X: np.ndarray) -> np.ndarray:
     np.testing.assert_allclose(c, reference, rtol=0, atol=TOL)
     assert (fast.valid(X) == (reference > 0)).all()
     assert (fast.valid(X, 0.02) == (reference > 0.02)).all()
+    # the worst: the same values, and the same obstacle and frame (or self pair)
+    (value, owner), (value_np, owner_np) = fast.worst(X), slow.worst(X)
+    np.testing.assert_allclose(value, reference, rtol=0, atol=TOL)
+    np.testing.assert_allclose(value_np, reference, rtol=0, atol=TOL)
+    assert owner == owner_np
     return reference
 
 

@@ -230,18 +230,21 @@ def test_a_plan_in_self_collision_collides_exit_status(tmp_path):
 
 @pytest.mark.slow
 def test_numpy_and_native_barriers_agree_with_pairs(monkeypatch):
-    """With tasks (the robot's C code built) and pairs, the C barrier steps aside: the
-    numbers are numpy's whether the native code is on or off."""
+    """With tasks (the robot's C code built) and pairs, the tasks' C barrier steps aside
+    (it knows no pairs) for the distance form's, which has them (the pairs' barrier is the
+    same in both forms): the numbers are numpy's, to rounding, whether the native code is on
+    or off."""
     extra = "tasks: [{frame: panda_hand_tcp, plane: {normal: [0, 0, 1]}}]\n"
     problem = panda(extra=extra, goal=HOME)  # goal = start: only the jets matter here
     on = build(problem)
     monkeypatch.setenv("MSKETCH_NATIVE", "0")
     off = build(panda(extra=extra, goal=HOME))
     assert on.native_code is not None and not on.native_code.has_barrier
-    assert off.native_code is None
+    assert on._distance_code is not None
+    assert off.native_code is None and off._distance_code is None
     x = np.array(HOME) + 0.02 * np.random.default_rng(1).standard_normal((5, 7))
     for a, b in zip(on.barrier(x), off.barrier(x), strict=True):
-        np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
     assert on.barrier(x)[0].min() > 1
     # the pairs' share is what the numpy barrier adds to the world's (none here)
     beta = barrier((), *problem.barrier, problem.system.kinematics, None)

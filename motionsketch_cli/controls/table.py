@@ -81,13 +81,22 @@ def clearance(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np
     """(the least clearance along ``x`` to the obstacles and, where the model has it, of
     its self-collision (``self_clearance``), where it is: ``FRAME – obstacles/J`` or the
     model's pair); +inf and "" without either; NaN (and "") where x is not finite.  Where the
-    model has a native ``body_clearance``, it finds the worst point of x, and the obstacles'
-    own distances are taken there alone."""
+    model has a native ``body_worst``, it finds the worst point of x and its nearest pair,
+    measured there by that obstacle's own distance (or the self pairs') alone."""
     x = np.asarray(x, dtype=float)
-    if model.body_clearance is not None and x.ndim == 2 and len(x) > 1 \
-            and np.isfinite(x).all() and all(isinstance(o, FrameObstacle) for o in obstacles):
-        worst = int(np.argmin(model.body_clearance(x)))
-        return clearance(model, obstacles, x[worst:worst + 1])
+    if model.body_worst is not None and x.ndim == 2 and np.isfinite(x).all() \
+            and all(isinstance(o, FrameObstacle) for o in obstacles):
+        values, owners = model.body_worst(x)
+        i = int(np.argmin(values))
+        owner, at = owners[i], x[i:i + 1]
+        if isinstance(owner, tuple):  # measured by that obstacle's own distance there
+            j, frame = owner
+            o = obstacles[j]
+            d = o.shape.distance(o.positions(at))[o.frames.index(frame)]
+            return float(np.min(d)), f"{frame} – obstacles/{j}"
+        if owner is not None and model.self_clearance is not None:  # a self pair
+            gap, worst = model.self_clearance(at)
+            return float(np.min(gap)), str(np.ravel(worst)[0])
     found: list[tuple[float, str]] = []
     for j, o in enumerate(obstacles):
         if isinstance(o, FrameObstacle):  # per frame, to name the nearest

@@ -56,6 +56,10 @@ Optional capabilities are declared here with their defaults, never probed for:
   self-collision pairs at points x (B, n), shape (B,), in native code: the error table finds
   the worst point of a dense path with it and measures and names it by the obstacles' own
   distances there (the same number as without it).
+* ``body_worst(x)`` (default None): ``body_clearance``'s values and what each is the
+  distance of ((the obstacle's index, the frame), a self pair's index, or None): the error
+  table names the worst point's nearest pair by it and measures it by that obstacle's own
+  distance (or the pairs') alone.
 * ``body_spheres(x)`` (default None): a robot's collision spheres in use, at points x
   (N, n): (their world centres (N, B, 3), their radii (B,)), for the result file's ``body/``.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
@@ -123,6 +127,7 @@ class Model(ABC):
     barrier_value: Callable[[np.ndarray], np.ndarray] | None = None
     self_clearance: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
+    body_worst: Callable[[np.ndarray], tuple[np.ndarray, list]] | None = None
     body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = None

@@ -181,16 +181,21 @@ static int64_t checker_bounds(const checker *C)
     return lowest;
 }
 
-/* The least value of group g (world groups first, then the pairs'), or the first <= stop. */
-static double checker_group(const checker *C, int64_t g, double least, double stop)
+/* The least value of group g (world groups first, then the pairs'), or the first <= stop;
+   where it is below least, *which is its entry (i < E) or pair (E + k). */
+static double checker_group(const checker *C, int64_t g, double least, double stop,
+                            int64_t *which)
 {
     if (g < C->G) {
         const int64_t s = C->shape[g], k = C->kind[s];
         const double *w = C->param + 16 * s;
         for (int64_t i = C->gstart[g]; i < C->gstart[g + 1]; i++) {
             const double d = shape_distance(k, w, C->margin[i], C->p + 3 * C->frame[i]);
-            if (d < least && (least = d) <= stop)
-                return least;
+            if (d < least) {
+                least = d, *which = i;
+                if (least <= stop)
+                    return least;
+            }
         }
         return least;
     }
@@ -199,20 +204,24 @@ static double checker_group(const checker *C, int64_t g, double least, double st
         const double *pa = C->p + 3 * C->a[k], *pb = C->p + 3 * C->b[k];
         const double d[3] = {pa[0] - pb[0], pa[1] - pb[1], pa[2] - pb[2]};
         const double gap = norm3(d) - C->radii[k];
-        if (gap < least && (least = gap) <= stop)
-            return least;
+        if (gap < least) {
+            least = gap, *which = C->E + k;
+            if (least <= stop)
+                return least;
+        }
     }
     return least;
 }
 
 /* The least clearance of the placed configuration: the group of the lowest bound first,
    then every group whose bounds do not exceed the least so far by SLACK. */
-static double checker_least(const checker *C)
+static double checker_least(const checker *C, int64_t *which)
 {
     const int64_t first = checker_bounds(C);
+    *which = -1;
     if (first == C->G + C->H)
         return INFINITY;
-    double least = checker_group(C, first, INFINITY, -INFINITY);
+    double least = checker_group(C, first, INFINITY, -INFINITY, which);
     for (int64_t g = 0; g < C->G + C->H; g++) {
         if (g == first || C->bound[g] > least + SLACK)
             continue;
@@ -223,7 +232,7 @@ static double checker_least(const checker *C)
             if (d - C->greach[g] > least + SLACK)
                 continue;
         }
-        least = checker_group(C, g, least, -INFINITY);
+        least = checker_group(C, g, least, -INFINITY, which);
     }
     return least;
 }
@@ -241,9 +250,10 @@ static int ball_clear(const double *x, const double *y, double reach, double cut
    order, the first value <= margin ending the check). */
 static int checker_clear(const checker *C, double margin)
 {
+    int64_t unused;
     for (int64_t h = 0; h < C->H; h++)
         if (!ball_clear(C->cw + 3 * C->ja[h], C->cw + 3 * C->jb[h], C->hreach[h], margin)
-            && checker_group(C, C->G + h, INFINITY, margin) <= margin)
+            && checker_group(C, C->G + h, INFINITY, margin, &unused) <= margin)
             return 0;
     for (int64_t g = 0; g < C->G; g++) {
         const int64_t s = C->shape[g], j = C->gjoint[g];
@@ -251,7 +261,7 @@ static int checker_clear(const checker *C, double margin)
             || shape_distance(C->kind[s], C->param + 16 * s, 0.0, C->cw + 3 * j)
                    - C->greach[g] > margin + SLACK)
             continue;
-        if (checker_group(C, g, INFINITY, margin) <= margin)
+        if (checker_group(C, g, INFINITY, margin, &unused) <= margin)
             return 0;
     }
     return 1;
@@ -263,8 +273,23 @@ int ms_checker_clearance(const int64_t *I, const double *D, int64_t B, const dou
 {
     checker C;
     checker_open(&C, I, D, work);
+    int64_t which;
     for (int64_t b = 0; b < B; b++)
-        out[b] = checker_place(&C, X + b * C.nq) ? checker_least(&C) : NAN;
+        out[b] = checker_place(&C, X + b * C.nq) ? checker_least(&C, &which) : NAN;
+    return 0;
+}
+
+/* out[b] = the clearance of X[b] and which[b] its entry (i < E) or pair (E + k); -1 where
+   there is nothing to check or X[b] is not finite. */
+int ms_checker_worst(const int64_t *I, const double *D, int64_t B, const double *X,
+                     double *out, int64_t *which, double *work)
+{
+    checker C;
+    checker_open(&C, I, D, work);
+    for (int64_t b = 0; b < B; b++) {
+        which[b] = -1;
+        out[b] = checker_place(&C, X + b * C.nq) ? checker_least(&C, which + b) : NAN;
+    }
     return 0;
 }
 

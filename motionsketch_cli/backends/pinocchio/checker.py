@@ -148,10 +148,10 @@ def world_groups(obstacles: tuple[FrameObstacle, ...], at: dict[str, int],
     """The world part of the header: the distinct shapes (obstacles that differ in their
     margin alone are one shape: a body's per radius) with their bounding balls, their
     entries (frame, margin) grouped by shape and joint, each group's reach
-    (``checker.c``)."""
+    (``checker.c``), and each entry's owner (the obstacle's index, the frame)."""
     shapes: dict[tuple, int] = {}
     kinds, params, balls, entries = [], [], [], {}
-    for o in obstacles:
+    for index, o in enumerate(obstacles):
         kind, w = shape_numbers(o.shape)
         s = shapes.setdefault((kind, tuple(w.tolist())), len(shapes))
         if s == len(kinds):
@@ -159,11 +159,13 @@ def world_groups(obstacles: tuple[FrameObstacle, ...], at: dict[str, int],
             params.append(w)
             balls.append(shape_ball(kind, w))
         for f in o.frames:
-            entries.setdefault((s, int(joint[at[f]])), []).append((at[f], float(o.margin)))
-    shape, gjoint, start, frame, margin, reach = [], [], [0], [], [], []
+            entries.setdefault((s, int(joint[at[f]])), []).append((at[f], float(o.margin),
+                                                                   (index, f)))
+    shape, gjoint, start, frame, margin, reach, owner = [], [], [0], [], [], [], []
     for (s, j), found in entries.items():
         f = np.array([e[0] for e in found], dtype=np.int64)
         m = np.array([e[1] for e in found])
+        owner += [e[2] for e in found]
         # a shrunk shape (m < 0, not made by the project) is never skipped
         grown = np.where(m >= 0, KAPPA[kinds[s]] * m, np.inf)
         shape.append(s)
@@ -174,7 +176,7 @@ def world_groups(obstacles: tuple[FrameObstacle, ...], at: dict[str, int],
         reach.append(float((np.linalg.norm(local[f] - centres[j], axis=1) + grown).max()))
     centre = [c for c, _ in balls]
     radius = [r for _, r in balls]
-    return kinds, params, centre, radius, shape, gjoint, start, frame, margin, reach
+    return kinds, params, centre, radius, shape, gjoint, start, frame, margin, reach, owner
 
 
 def pair_groups(pairs: Any, at: dict[str, int], joint: np.ndarray, local: np.ndarray,
@@ -182,14 +184,15 @@ def pair_groups(pairs: Any, at: dict[str, int], joint: np.ndarray, local: np.nda
     """The self part of the header: the pairs grouped by their joints, each group's reach
     (``checker.c``)."""
     if pairs is None:
-        return [], [], [0], [], [], [], []
+        return [], [], [0], [], [], [], [], []
     index = np.array([at[f] for f in pairs.frames], dtype=np.int64).reshape(-1)
     a, b, radii = index[pairs.a], index[pairs.b], np.asarray(pairs.radii, dtype=float)
     groups: dict[tuple[int, int], list[int]] = {}
     for k, (fa, fb) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
         groups.setdefault((int(joint[fa]), int(joint[fb])), []).append(k)
-    ja, jb, start, ka, kb, kr, reach = [], [], [0], [], [], [], []
+    ja, jb, start, ka, kb, kr, reach, order = [], [], [0], [], [], [], [], []
     for (i, j), ks in groups.items():
+        order += ks
         fa, fb, r = a[ks], b[ks], radii[ks]
         ja.append(i)
         jb.append(j)
@@ -199,14 +202,16 @@ def pair_groups(pairs: Any, at: dict[str, int], joint: np.ndarray, local: np.nda
         kr += r.tolist()
         reach.append(float((np.linalg.norm(local[fa] - centres[i], axis=1)
                             + np.linalg.norm(local[fb] - centres[j], axis=1) + r).max()))
-    return ja, jb, start, ka, kb, kr, reach
+    return ja, jb, start, ka, kb, kr, reach, order
 
 
 def model_numbers(kinematics: Any, obstacles: tuple[FrameObstacle, ...], pairs: Any
-                  ) -> tuple[np.ndarray, np.ndarray]:
+                  ) -> tuple[np.ndarray, np.ndarray, list]:
     """(I, D), the int64 and double arrays of ``checker.c``'s header: the reduced model's
-    joints, the frames the obstacles and pairs use, the shapes, the pairs and their groups.
-    Raises ValueError for a joint, a frame or a shape the C code does not know."""
+    joints, the frames the obstacles and pairs use, the shapes, the pairs and their groups;
+    and what each of its E entries and K pairs is, in the C code's order: (obstacle index,
+    frame), then the pair's index in ``pairs``.  Raises ValueError for a joint, a frame or a
+    shape the C code does not know."""
     model = kinematics.model
     parent, idx_q, kind, axis, R, t = joint_numbers(model)
     frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
@@ -218,16 +223,17 @@ def model_numbers(kinematics: Any, obstacles: tuple[FrameObstacle, ...], pairs: 
     local = np.array([model.frames[i].placement.translation for i in ids]).reshape(-1, 3)
     centres = joint_centres(len(parent), joint, local)
     at = {name: k for k, name in enumerate(frames)}
-    kinds, params, sc, sr, shape, gjoint, gstart, frame, margin, greach = world_groups(
+    kinds, params, sc, sr, shape, gjoint, gstart, frame, margin, greach, owner = world_groups(
         obstacles, at, joint, local, centres)
-    ja, jb, hstart, a, b, radii, hreach = pair_groups(pairs, at, joint, local, centres)
+    ja, jb, hstart, a, b, radii, hreach, order = pair_groups(pairs, at, joint, local, centres)
     sizes = [int(model.nq), len(parent), len(frames), len(kinds), len(shape), len(frame),
              len(ja), len(a)]
     ints = [sizes, parent, idx_q, kind, joint, kinds, shape, gjoint, gstart, frame, ja, jb,
             hstart, a, b]
     reals = [axis, R, t, centres, local, params, sc, sr, greach, margin, hreach, radii]
     return (np.concatenate([np.asarray(v, dtype=np.int64).ravel() for v in ints]),
-            np.concatenate([np.asarray(v, dtype=float).ravel() for v in reals]))
+            np.concatenate([np.asarray(v, dtype=float).ravel() for v in reals]),
+            owner + order)
 
 
 class Checker:
@@ -266,7 +272,7 @@ class Checker:
             self._bind(self._lib)
 
     def _bind(self, lib: ctypes.CDLL) -> None:
-        I, D = self._numbers
+        I, D, self._owners = self._numbers
         scratch = lib.ms_checker_scratch
         scratch.argtypes, scratch.restype = [PTR], ctypes.c_int64
         self._clearance = lib.ms_checker_clearance
@@ -279,6 +285,9 @@ class Checker:
         self._motion.argtypes = [PTR, PTR, PTR, PTR, ctypes.c_double, ctypes.c_double, PTR,
                                  PTR]
         self._motion.restype = ctypes.c_int64
+        self._worst = lib.ms_checker_worst
+        self._worst.argtypes = [PTR, PTR, ctypes.c_int64, PTR, PTR, PTR, PTR]
+        self._worst.restype = ctypes.c_int
         # the scratch and a motion's ends, allocated once and their addresses taken once
         # (numpy's .ctypes costs microseconds a use), under a lock: a planner may run
         # several threads; batches of up to SMALL configurations are copied in and out of
@@ -319,6 +328,35 @@ class Checker:
             out = np.empty(B)
             self._clearance(*self._at, B, X.ctypes.data, out.ctypes.data, self._motion_at[3])
         return out
+
+    def worst(self, X: np.ndarray) -> tuple[np.ndarray, list[tuple[int, str] | int | None]]:
+        """(c(q) at the configurations X (B, n), and what each is the distance of: (the
+        obstacle's index, the frame), or a self pair's index in ``pairs``; None where there
+        is nothing to check or q is not finite).  The numpy path without the C code."""
+        X = self._batch(X)
+        if not self.native:
+            return self._numpy_worst(X)
+        out, which = np.empty(len(X)), np.empty(len(X), dtype=np.int64)
+        with self._lock:
+            self._worst(*self._at, len(X), X.ctypes.data, out.ctypes.data, which.ctypes.data,
+                        self._motion_at[3])
+        return out, [self._owners[i] if i >= 0 else None for i in which.tolist()]
+
+    def _numpy_worst(self, X: np.ndarray) -> tuple[np.ndarray, list]:
+        found = [(o.shape.distance(o.positions(X)), [(j, f) for f in o.frames])
+                 for j, o in enumerate(self.obstacles)]
+        if self.pairs is not None:
+            gaps = self.pairs.gaps(self.kinematics.origins(X, self.pairs.frames))
+            found.append((gaps, list(range(len(self.pairs)))))
+        if not found:
+            return np.full(len(X), np.inf), [None] * len(X)
+        values = np.concatenate([d.reshape(-1, len(X)) for d, _ in found])
+        names = [name for _, listed in found for name in listed]
+        best = np.argmin(values, axis=0)
+        least = values[best, np.arange(len(X))]
+        finite = np.isfinite(X).all(axis=1)
+        return (np.where(finite, least, np.nan),
+                [names[i] if ok else None for i, ok in zip(best, finite, strict=True)])
 
     def _numpy_clearance(self, X: np.ndarray) -> np.ndarray:
         world = min_clearance(self.obstacles, X)

@@ -74,6 +74,8 @@ class RobotModel(Model):
     body_spheres: Callable | None = field(default=None, repr=False, compare=False)
     #: x -> the least clearance in C (:class:`LazyChecker`; the Model's optional capability).
     body_clearance: Callable | None = field(default=None, repr=False, compare=False)
+    #: x -> (the least clearance, what it is of) in C (the Model's optional capability).
+    body_worst: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
     limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False,
@@ -231,6 +233,9 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
     body = spec.body
     in_use = body is not None and (pairs is not None or any(
         set(o.frames) <= set(body.frames) for o in obstacles))
+    checker = (LazyChecker(spec.kinematics, obstacles, pairs, native.folder)
+               if (obstacles or pairs is not None) and native is not None and native.enabled
+               else None)
     limits = None
     if ends is not None and spec.enforce_limits:
         limits = limit_barrier(kin.lower, kin.upper, ends[0], ends[1], c) or None
@@ -245,9 +250,7 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         body_spheres=functools.partial(_spheres, kin, body.frames,
                                        np.array([b.radius for b in body.spheres]))
         if in_use else None,
-        body_clearance=(LazyChecker(spec.kinematics, obstacles, pairs, native.folder)
-                        if (obstacles or pairs is not None) and native is not None
-                        and native.enabled else None),
+        body_clearance=checker, body_worst=None if checker is None else checker.worst,
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters,
         barrier_form=spec.barrier_form, robot_name=spec.model,
@@ -279,6 +282,10 @@ class LazyChecker:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.checker.clearance(x)
+
+    def worst(self, x: np.ndarray) -> tuple[np.ndarray, list]:
+        """(the least clearance (B,), what each is of: :meth:`checker.Checker.worst`)."""
+        return self.checker.worst(x)
 
 
 def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,
