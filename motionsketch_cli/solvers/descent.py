@@ -78,6 +78,10 @@ MAX_STEPS = 600
 #: (Newton's, nearly: a minimum prolonged is within its basin).  MotionBenchMaker requests
 #: on 250 points: the same minima to 1e-9, in 0.4-0.6 s instead of 0.7-1.7 s.
 COARSE_POINTS, FINE_DS0 = 100, 100.0
+#: Newton's iterations on R = 0 from the descent's minimum, at most (a stage): it converges
+#: in 3-5 where it does (MotionBenchMaker), and where it does not the plan is the minimum
+#: itself (:func:`solve_descended`): cage 10 spent the default 30, 1.2 s, before it fell back.
+POLISH_ITER = 10
 #: The descent's interior points keep this far inside the bounds (radians, or metres): the
 #: path between them, a spline, bulges past a point that sits on a limit (2.3e-5 rad on
 #: MotionBenchMaker's table_under_pick request 1, on 250 points).
@@ -460,7 +464,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
                                 message="not tried: the minimum runs along a joint's limit")
     else:
         polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
-                                natural=natural)
+                                natural=natural, max_iter=POLISH_ITER)
     if polished.converged or polished.interrupted or not down.converged:
         return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
                                    **warm)

@@ -46,8 +46,10 @@ MAX_PLANNER_TIME = 600.0
 #: The planner keeps the margin for at most this long (seconds; and half its time), then plans
 #: without it: a margin closes narrow passages (MotionBenchMaker's tall bookshelf: 4.7 s with
 #: 1 cm, where RRT-Connect without one takes 0.04 s at the median), and the descent starts
-#: as well from a sketch that grazes (:mod:`solvers.descent`).
-MARGIN_TIME = 1.0
+#: as well from a sketch that grazes (:mod:`solvers.descent`).  RRT-Connect with the margin
+#: finds its path in 0.03 s at the median; where it has none in 0.3 s the passage is tight
+#: (MotionBenchMaker's thin bookshelf 89: 1 s of a 2.4 s request went into the margin).
+MARGIN_TIME = 0.3
 
 
 def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
