@@ -127,8 +127,8 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
                     raise fields.error(where, f"{exc}") from None
                 break  # this margin found nothing in its time: the next
             sketch = Sketch.from_waypoints(found.waypoints)
-            if checker.clearance(sketch(dense)).min() > 0:
-                return sketch, found, True
+            if checker.clearance(sketch(dense)).min() > 0:  # a self margin: numpy's check
+                return sketch, found, not (pairs is not None and len(pairs) and pairs.margin)
     raise fields.error(where, f"{name} found no collision-free path in {seconds:g} s "
                        "(`sketch.planner_time`)")
 
