@@ -30,6 +30,11 @@ from typing import Any, TypeVar
 
 #: Environment variable: BLAS threads during a solve (0: leave BLAS as it is).
 THREADS_ENV = "MSKETCH_BLAS_THREADS"
+#: Environment variable: threads a robot's native barrier splits its points among (default:
+#: the cores, at most 2; a sweep's workers and a benchmark's parallel cases set 1).
+NATIVE_THREADS_ENV = "MSKETCH_NATIVE_THREADS"
+#: The most threads a native call is split among by default.
+NATIVE_THREADS_MAX = 2
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 _held: list[Any] = []  # the active limit (threadpoolctl's) while a solve runs
@@ -43,6 +48,19 @@ def blas_threads() -> int:
         return max(0, int(text))
     except ValueError:
         return 1
+
+
+def native_threads() -> int:
+    """The threads a native barrier's call is split among (``MSKETCH_NATIVE_THREADS``;
+    default the process's cores, at most :data:`NATIVE_THREADS_MAX`): the C code's points
+    are independent, and ctypes lets go of the interpreter while it runs."""
+    text = os.environ.get(NATIVE_THREADS_ENV, "").strip()
+    try:
+        return max(1, int(text))
+    except ValueError:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+            os.cpu_count() or 1)
+        return max(1, min(NATIVE_THREADS_MAX, cores))
 
 
 @functools.cache

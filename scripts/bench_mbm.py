@@ -385,8 +385,11 @@ def main(argv: list[str] | None = None) -> int:
         folder = Path(tmp)
         todo = cases(args.problems, args.scenes, args.first, args.count, folder / "data")
         work = [(case, folder, args.ompl_time if with_ompl else None) for case in todo]
-        if args.jobs > 1:
+        if args.jobs > 1:  # each case on a core of its own: no native threads beside it
             import multiprocessing
+            import os
+
+            os.environ.setdefault("MSKETCH_NATIVE_THREADS", "1")
 
             with multiprocessing.get_context("spawn").Pool(args.jobs) as pool:
                 runs = pool.imap(_run, work)

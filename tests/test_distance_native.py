@@ -95,6 +95,27 @@ def test_the_c_jets_are_numpys_on_the_panda(part):
     assert 20 < finite.sum() < len(X)  # both kinds of configuration were met
 
 
+@pytest.mark.parametrize("count", [10, 300])
+def test_a_call_split_among_threads_gives_the_same_numbers_to_the_bit(count, monkeypatch):
+    """MSKETCH_NATIVE_THREADS: the points are split into contiguous runs (from SPLIT points
+    on), each on its own thread and scratch; every number is the one thread's."""
+    from motionsketch_cli.backends.pinocchio.distance_native import SPLIT
+
+    kin, _, pairs = panda()
+    X = np.concatenate([configurations(kin, count // 2, seed=2),
+                        near_home(kin, count - count // 2)])
+    runs = {}
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv("MSKETCH_NATIVE_THREADS", threads)
+        fast, _ = both(world(*SHAPES), pairs)
+        assert len(fast._works) == int(threads)
+        runs[threads] = (*fast(X), fast.value(X))
+    assert (count >= SPLIT) == (count == 300)
+    for other in ("2", "3"):
+        for a, b in zip(runs["1"], runs[other], strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
 @pytest.mark.parametrize("name", SHAPES)
 def test_every_shape_kind_alone(name):
     kin, _, _ = panda()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import threading
 
 from threadpoolctl import threadpool_info
@@ -71,3 +72,14 @@ def test_nested_limits_share_one_and_another_thread_leaves_blas_alone():
     worker.start()
     worker.join(10)
     assert seen == [before] and _blas_threads() == before
+
+
+def test_the_native_threads_default_to_the_cores_at_most_two(monkeypatch):
+    from motionsketch_cli.threads import NATIVE_THREADS_ENV, native_threads
+
+    monkeypatch.delenv(NATIVE_THREADS_ENV, raising=False)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert native_threads() == max(1, min(2, cores))
+    for text, expected in (("1", 1), ("4", 4), ("0", 1), ("many", native_threads())):
+        monkeypatch.setenv(NATIVE_THREADS_ENV, text)
+        assert native_threads() == expected

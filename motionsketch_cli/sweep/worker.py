@@ -36,7 +36,7 @@ WORKER_PRELOAD = ("distributed", "sympy", "scipy.integrate", "scipy.interpolate"
 #: same hash seed in every worker), which a worker forked from the server inherits instead --
 #: but not Dask's ``MALLOC_TRIM_THRESHOLD_=65536`` (see :data:`sweep.engine.UNSET_ENVIRON`).
 WORKER_ENVIRON = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-                  "PYTHONHASHSEED": "6640"}
+                  "MSKETCH_NATIVE_THREADS": "1", "PYTHONHASHSEED": "6640"}
 
 #: The Dask loggers a local worker keeps to CRITICAL.
 QUIET_LOGGERS = ("distributed", "distributed.worker", "distributed.core", "distributed.comm",

@@ -34,6 +34,8 @@ from __future__ import annotations
 import ctypes
 import functools
 import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -53,12 +55,17 @@ from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.native.lib import PTR, library, source
 from motionsketch_cli.spec.distance import batches
 from motionsketch_cli.spec.obstacles import FrameObstacle
+from motionsketch_cli.threads import native_threads
 
 DISTANCE_C = Path(__file__).resolve().parent / "distance_native.c"
 #: The most joint coordinates the C code takes (its per-pair scratch).
 MAX_COORDINATES = 64
 #: The integer powers p computed by products (else ``pow``).
 INTEGER_POWERS = range(1, 17)
+#: A call with at least this many points is split among :func:`threads.native_threads`
+#: threads (250 points of a MotionBenchMaker scene: 13.5 -> 7.6 ms on 2 cores, the same
+#: numbers to the bit).
+SPLIT = 64
 
 
 #: The numbers per shape in ``distance_native.c``'s ``param``.
@@ -215,11 +222,12 @@ class NativeDistanceBarrier:
         self._values = lib.ms_distance_values
         self._values.argtypes = [PTR, PTR, ctypes.c_int64, PTR, PTR, PTR]
         self._values.restype = ctypes.c_int
-        # the scratch allocated once and its address taken once, under a lock: one call at
-        # a time per object (a model may serve several threads)
-        self._work = np.empty(max(int(scratch(I.ctypes.data)), 1))
+        # the scratch allocated once per thread a call is split among and its address taken
+        # once, under a lock: one call at a time per object (a model may serve several)
+        size = max(int(scratch(I.ctypes.data)), 1)
+        self._works = [np.empty(size) for _ in range(native_threads())]
         self._at = (I.ctypes.data, D.ctypes.data)
-        self._work_at = self._work.ctypes.data
+        self._work_at = [work.ctypes.data for work in self._works]
         self._lock = threading.Lock()
 
     @property
@@ -240,10 +248,26 @@ class NativeDistanceBarrier:
         batch, X = self._batch(x)
         n, B = self.n, len(X)
         beta, db, ddb = np.empty(B), np.empty((B, n)), np.empty((B, n, n))
+
+        def part(lo: int, hi: int, work: int) -> None:
+            self._jets(*self._at, hi - lo, X[lo:].ctypes.data, beta[lo:].ctypes.data,
+                       db[lo:].ctypes.data, ddb[lo:].ctypes.data, work)
+
         with self._lock:
-            self._jets(*self._at, B, X.ctypes.data, beta.ctypes.data, db.ctypes.data,
-                       ddb.ctypes.data, self._work_at)
+            self._split(B, part)
         return beta.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n))
+
+    def _split(self, B: int, part: Callable[[int, int, int], None]) -> None:
+        """``part(lo, hi, scratch)`` over the B points, in as many contiguous runs as there
+        are scratches where B is at least SPLIT (the others on :func:`_pool`'s threads);
+        each point's numbers are its own, so the split changes none of them."""
+        threads = len(self._works) if B >= SPLIT else 1
+        edges = [B * i // threads for i in range(threads + 1)]
+        others = [_pool(threads - 1).submit(part, edges[i], edges[i + 1], self._work_at[i])
+                  for i in range(1, threads)]
+        part(edges[0], edges[1], self._work_at[0])
+        for other in others:
+            other.result()
 
     def value(self, x: np.ndarray) -> np.ndarray:
         """beta (...) alone at joint values x (..., n): no derivatives (a line search's)."""
@@ -251,6 +275,16 @@ class NativeDistanceBarrier:
             return self._numpy(x)[0]
         batch, X = self._batch(x)
         beta = np.empty(len(X))
+
+        def part(lo: int, hi: int, work: int) -> None:
+            self._values(*self._at, hi - lo, X[lo:].ctypes.data, beta[lo:].ctypes.data, work)
+
         with self._lock:
-            self._values(*self._at, len(X), X.ctypes.data, beta.ctypes.data, self._work_at)
+            self._split(len(X), part)
         return beta.reshape(batch)
+
+
+@functools.cache
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The threads that take a native call's other runs of points, once a process."""
+    return ThreadPoolExecutor(max(workers, 1), thread_name_prefix="msketch-native")
