@@ -339,3 +339,22 @@ def test_the_checker_compiles_cleanly_under_wall_werror(tmp_path):
                            str(tmp_path / "checker.so"), str(c_file), "-lm"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+def test_a_large_batch_split_among_threads_gives_the_same_numbers(monkeypatch):
+    """MSKETCH_NATIVE_THREADS: a batch of SPLIT configurations or more runs in contiguous
+    runs on as many threads (native.split), each with its own scratch: the same clearances
+    and the same worst pairs to the bit."""
+    from motionsketch_cli.backends.pinocchio.checker import SPLIT
+
+    kin, _, pairs = panda()
+    X = configurations(kin, SPLIT + 89, seed=4)
+    runs = []
+    for threads in ("1", "2"):
+        monkeypatch.setenv("MSKETCH_NATIVE_THREADS", threads)
+        fast, _ = both(kin, world(*SHAPES), pairs)
+        assert len(fast._scratches) == int(threads)
+        runs.append((fast.clearance(X), *fast.worst(X)))
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])
+    assert runs[0][2] == runs[1][2]

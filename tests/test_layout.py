@@ -295,7 +295,7 @@ def test_no_module_over_the_limit(module):
 
 def test_the_native_switch_is_read_in_one_place():
     readers = [short(m) for m, path in modules().items()
-               if re.search(r"MSKETCH_NATIVE", path.read_text())]
+               if re.search(r"MSKETCH_NATIVE\b", path.read_text())]  # not _THREADS
     assert readers == ["spec.settings"], readers
     environ = re.compile(r"environ[^\n]*NATIVE_ENV|getenv\([^\n]*NATIVE_ENV")
     assert [short(m) for m, path in modules().items()

@@ -37,7 +37,9 @@ import numpy as np
 
 from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
 from motionsketch_cli.native.lib import PTR, library, source
+from motionsketch_cli.native.split import split
 from motionsketch_cli.spec.obstacles import FrameObstacle, min_clearance
+from motionsketch_cli.threads import native_threads
 
 CHECKER_C = Path(__file__).resolve().parent / "checker.c"
 #: The joints' placements in C, shared with the distance barrier's (``distance_native.c``).
@@ -46,6 +48,9 @@ PLACEMENTS_C = Path(__file__).resolve().parent / "placements.c"
 MOTION_SAMPLES = 2**30
 #: The largest batch copied through the checker's own memory (no array allocated).
 SMALL = 64
+#: A batch of at least this many configurations is split among the native threads
+#: (:mod:`native.split`; a dense path's 4000: 20 -> 11 ms on 2 cores).
+SPLIT = 512
 #: The shapes' kinds in ``checker.c``, and kappa: the shape grown by m lies within kappa m of
 #: it (every shape is grown by the ball of radius m: its distance less m, rounded edges).
 SPHERE, BOX, TURNED_BOX, CYLINDER, CAPSULE = range(5)
@@ -301,6 +306,10 @@ class Checker:
         self._small_out = self._work[3 * n + SMALL * n:3 * n + SMALL * (n + 1)]
         self._small_at = (w + 8 * 3 * n, w + 8 * (3 * n + SMALL * n))
         self._motion_at = (w, w + 8 * n, w + 16 * n, w + 8 * (3 * n + SMALL * (n + 1)))
+        # a large batch's runs on other threads, each with a scratch of its own
+        self._extra = [np.empty(int(scratch(I.ctypes.data))) for _ in
+                       range(native_threads() - 1)]
+        self._scratches = [self._motion_at[3], *(e.ctypes.data for e in self._extra)]
         self._lock = threading.Lock()
 
     @property
@@ -326,7 +335,12 @@ class Checker:
                 self._clearance(*self._at, B, *self._small_at, self._motion_at[3])
                 return self._small_out[:B].copy()
             out = np.empty(B)
-            self._clearance(*self._at, B, X.ctypes.data, out.ctypes.data, self._motion_at[3])
+
+            def part(lo: int, hi: int, work: int) -> None:
+                self._clearance(*self._at, hi - lo, X[lo:].ctypes.data, out[lo:].ctypes.data,
+                                work)
+
+            split(B, self._scratches, part, SPLIT)
         return out
 
     def worst(self, X: np.ndarray) -> tuple[np.ndarray, list[tuple[int, str] | int | None]]:
@@ -337,9 +351,13 @@ class Checker:
         if not self.native:
             return self._numpy_worst(X)
         out, which = np.empty(len(X)), np.empty(len(X), dtype=np.int64)
+
+        def part(lo: int, hi: int, work: int) -> None:
+            self._worst(*self._at, hi - lo, X[lo:].ctypes.data, out[lo:].ctypes.data,
+                        which[lo:].ctypes.data, work)
+
         with self._lock:
-            self._worst(*self._at, len(X), X.ctypes.data, out.ctypes.data, which.ctypes.data,
-                        self._motion_at[3])
+            split(len(X), self._scratches, part, SPLIT)
         return out, [self._owners[i] if i >= 0 else None for i in which.tolist()]
 
     def _numpy_worst(self, X: np.ndarray) -> tuple[np.ndarray, list]:

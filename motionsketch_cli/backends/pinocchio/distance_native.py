@@ -34,8 +34,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import threading
-from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -53,6 +51,7 @@ from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrie
 from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.native.lib import PTR, library, source
+from motionsketch_cli.native.split import split
 from motionsketch_cli.spec.distance import batches
 from motionsketch_cli.spec.obstacles import FrameObstacle
 from motionsketch_cli.threads import native_threads
@@ -254,20 +253,8 @@ class NativeDistanceBarrier:
                        db[lo:].ctypes.data, ddb[lo:].ctypes.data, work)
 
         with self._lock:
-            self._split(B, part)
+            split(B, self._work_at, part, SPLIT)
         return beta.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n))
-
-    def _split(self, B: int, part: Callable[[int, int, int], None]) -> None:
-        """``part(lo, hi, scratch)`` over the B points, in as many contiguous runs as there
-        are scratches where B is at least SPLIT (the others on :func:`_pool`'s threads);
-        each point's numbers are its own, so the split changes none of them."""
-        threads = len(self._works) if B >= SPLIT else 1
-        edges = [B * i // threads for i in range(threads + 1)]
-        others = [_pool(threads - 1).submit(part, edges[i], edges[i + 1], self._work_at[i])
-                  for i in range(1, threads)]
-        part(edges[0], edges[1], self._work_at[0])
-        for other in others:
-            other.result()
 
     def value(self, x: np.ndarray) -> np.ndarray:
         """beta (...) alone at joint values x (..., n): no derivatives (a line search's)."""
@@ -280,11 +267,5 @@ class NativeDistanceBarrier:
             self._values(*self._at, hi - lo, X[lo:].ctypes.data, beta[lo:].ctypes.data, work)
 
         with self._lock:
-            self._split(len(X), part)
+            split(len(X), self._work_at, part, SPLIT)
         return beta.reshape(batch)
-
-
-@functools.cache
-def _pool(workers: int) -> ThreadPoolExecutor:
-    """The threads that take a native call's other runs of points, once a process."""
-    return ThreadPoolExecutor(max(workers, 1), thread_name_prefix="msketch-native")
