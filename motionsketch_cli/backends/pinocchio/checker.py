@@ -49,7 +49,7 @@ MOTION_SAMPLES = 2**30
 #: The largest batch copied through the checker's own memory (no array allocated).
 SMALL = 64
 #: A batch of at least this many configurations is split among the native threads
-#: (:mod:`native.split`; a dense path's 4000: 20 -> 11 ms on 2 cores).
+#: (:mod:`native.split`; a dense path's 4000 on a bookshelf: 6.5 -> 4 ms on 2 cores).
 SPLIT = 512
 #: The shapes' kinds in ``checker.c``, and kappa: the shape grown by m lies within kappa m of
 #: it (every shape is grown by the ball of radius m: its distance less m, rounded edges).
