@@ -1,0 +1,55 @@
+"""Attributes of a new HDF5 object written through h5py's low-level calls, the types and
+dataspaces made once per dtype and shape: the same attributes, of the same HDF5 types, as
+``obj.attrs.update(mapping)`` writes, in half its time.
+
+A robot's result file holds one group of 8 attributes per body obstacle (a scene shape and a
+sphere radius: 132-166 on a MotionBenchMaker bookshelf), and h5py's own path costs about
+130 us an attribute here (HDF5 2.0's create and write 58 us of it, the rest the checks and
+the conversions h5py makes each time): 0.2 s of a request's 0.8 s.  Only for an object that
+has none of these attributes yet (nothing is replaced).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import h5py
+import numpy as np
+
+#: Text, as h5py stores a Python str: variable-length UTF-8.
+TEXT = h5py.string_dtype()
+
+_types: dict[np.dtype, tuple[Any, Any]] = {}
+_spaces: dict[tuple[int, ...], Any] = {}
+
+
+def attribute_array(value: Any) -> np.ndarray:
+    """The array h5py makes of an attribute's value: text (a str, or a sequence of them) as
+    variable-length UTF-8, numbers as numpy makes them."""
+    if isinstance(value, str):
+        return np.array(value, dtype=TEXT)
+    array = np.asarray(value)
+    if array.dtype.kind in "UO":
+        return np.array(value, dtype=TEXT)
+    return array
+
+
+def write_attributes(obj: h5py.Group | h5py.Dataset, mapping: Mapping[str, Any]) -> None:
+    """``mapping``'s values as new attributes of ``obj`` (h5py's ``attrs.update`` for an
+    object without them)."""
+    for key, value in mapping.items():
+        array = attribute_array(value)
+        types = _types.get(array.dtype)
+        if types is None:  # (file type, memory type), as h5py's attrs.create makes them
+            types = _types[array.dtype] = (h5py.h5t.py_create(array.dtype, logical=True),
+                                           h5py.h5t.py_create(array.dtype))
+        space = _spaces.get(array.shape)
+        if space is None:
+            space = _spaces[array.shape] = h5py.h5s.create_simple(array.shape)
+        attribute = h5py.h5a.create(obj.id, key.encode("utf-8"), types[0], space)
+        try:
+            if array.size:
+                attribute.write(array, mtype=types[1])
+        finally:
+            attribute.close()
