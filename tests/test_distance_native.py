@@ -296,3 +296,31 @@ def test_the_c_source_compiles_cleanly_under_wall_werror(tmp_path):
                            str(tmp_path / "distance.so"), str(c_file), "-lm"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork")
+def test_a_child_forked_after_a_split_splits_on_threads_of_its_own(monkeypatch):
+    """native.split's pools are per process: a child forked after the parent split a call
+    (its pool's threads are not the child's) splits its own calls, and does not hang."""
+    import multiprocessing
+
+    monkeypatch.setenv("MSKETCH_NATIVE_THREADS", "2")
+    kin, _, pairs = panda()
+    fast, _ = both(world(*SHAPES), pairs)
+    X = configurations(kin, 200, seed=5)
+    expected = fast.value(X)  # the parent's pool now has its thread
+    _FORKED[:] = [fast, X]  # the child's copy (fork), not pickled
+    try:
+        with multiprocessing.get_context("fork").Pool(1) as pool:
+            got = pool.apply_async(_value_in_child).get(timeout=60)
+    finally:
+        _FORKED.clear()
+    np.testing.assert_array_equal(got, expected)
+
+
+_FORKED: list = []
+
+
+def _value_in_child() -> np.ndarray:
+    fast, X = _FORKED
+    return fast.value(X)

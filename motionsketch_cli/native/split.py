@@ -6,7 +6,7 @@ cores side by side, each with a scratch of its own (:func:`threads.native_thread
 
 from __future__ import annotations
 
-import functools
+import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,7 +25,16 @@ def split(B: int, scratches: Sequence[int], part: Callable[[int, int, int], None
         other.result()
 
 
-@functools.cache
+#: The pools by size, this process's: a child forked after a split has none of their threads
+#: (its copy of a pool would queue work that nothing runs), so a fork forgets them.
+_pools: dict[int, ThreadPoolExecutor] = {}
+os.register_at_fork(after_in_child=_pools.clear)
+
+
 def _pool(workers: int) -> ThreadPoolExecutor:
     """The threads that take a call's other runs, once a process per size."""
-    return ThreadPoolExecutor(max(workers, 1), thread_name_prefix="msketch-native")
+    pool = _pools.get(workers)
+    if pool is None:
+        pool = _pools[workers] = ThreadPoolExecutor(max(workers, 1),
+                                                    thread_name_prefix="msketch-native")
+    return pool
