@@ -31,6 +31,7 @@ class Inspection:
 #: The most obstacles listed one by one (a mesh's cover or a scene's are hundreds).
 LISTED = 40
 
+
 def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspection:
     """Describe ``problem`` and its ``model`` and check them along the sketch, with Lie
     brackets up to ``depth``."""

@@ -29,6 +29,7 @@ spheres, the joint frames kept from them.
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import subprocess
 import sys
@@ -99,8 +100,6 @@ def robot(source: Source, out: Path) -> list[str]:
             found = known.get(name.lower())
             data = source.read(f"{folder}/meshes/{found}") if found else None
             try:
-                import io
-
                 loaded = trimesh.load(io.BytesIO(data), file_type=found.rsplit(".", 1)[-1],
                                       force="mesh") if data else None
                 empty = loaded is None or len(loaded.vertices) < 4

@@ -16,6 +16,7 @@ configuration: 0.13 ms each for the Panda from Python).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,6 +70,16 @@ class JointTree:
         except ValueError:
             return None
 
+    @functools.cached_property
+    def _rodrigues(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each joint's [e]x and e e^T (J, 3, 3), for exp(q [e]x), once per tree."""
+        e = self.axis
+        zero = np.zeros(len(e))
+        cross = np.stack([np.stack([zero, -e[:, 2], e[:, 1]], axis=-1),
+                          np.stack([e[:, 2], zero, -e[:, 0]], axis=-1),
+                          np.stack([-e[:, 1], e[:, 0], zero], axis=-1)], axis=1)
+        return cross, e[:, :, None] * e[:, None, :]
+
     def place(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every joint's world rotation and translation at the B configurations ``X`` (B, nq):
         (B, J, 3, 3), (B, J, 3), the world's (joint 0) the identity."""
@@ -81,8 +92,8 @@ class JointTree:
             if self.kind[j] == 0:
                 with np.errstate(invalid="ignore"):  # NaN where q is not finite
                     c, s = np.cos(v)[:, None, None], np.sin(v)[:, None, None]
-                cross = np.array([[0.0, -e[2], e[1]], [e[2], 0.0, -e[0]], [-e[1], e[0], 0.0]])
-                M = c * np.eye(3) + s * cross + (1 - c) * np.outer(e, e)
+                cross, outer = self._rodrigues[0][j], self._rodrigues[1][j]
+                M = c * np.eye(3) + s * cross + (1 - c) * outer
                 oR[:, j] = pR @ (self.R[j] @ M)
                 ot[:, j] = pt + pR @ self.t[j]
             else:

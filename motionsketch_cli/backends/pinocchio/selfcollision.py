@@ -155,13 +155,6 @@ def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin
         else:
             candidates.append((la, lb))
     radius = np.array([s.radius for s in body.spheres])
-
-    def pairs_of(links: list[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray]:
-        found = [(i, j) for la, lb in links for i in by_link[la] for j in by_link[lb]]
-        a, b = (np.array(v, dtype=np.intp).reshape(-1) for v in zip(*found, strict=True)) \
-            if found else (np.zeros(0, np.intp), np.zeros(0, np.intp))
-        return a, b
-
     if candidates:  # always in collision: every sample has a pair of theirs within reach
         samples = _samples(kinematics)
         always = candidates
@@ -171,8 +164,8 @@ def self_pairs(body: Any, kinematics: Any, disabled: set[frozenset[str]], margin
                 always, by_link, body, kinematics, X, radius, margin), strict=True)
                 if inside]
         excluded.update({pair: ["always"] for pair in always})
-        candidates = [pair for pair in candidates if pair not in set(always)]
-    a, b = pairs_of(candidates)
+        candidates = [pair for pair in candidates if pair not in excluded]
+    a, b = _sphere_pairs(candidates, by_link)
     used = sorted(set(a) | set(b))
     at = {s: k for k, s in enumerate(used)}
     frames = tuple(body.frames[s] for s in used)
@@ -192,8 +185,7 @@ def _overlap(links: list[tuple[str, str]], by_link: dict[str, list[int]], body: 
     spheres lies within r_a + r_b + margin of each other."""
     if not links:
         return []
-    found = [(i, j) for la, lb in links for i in by_link[la] for j in by_link[lb]]
-    a, b = (np.array(v, dtype=np.intp) for v in zip(*found, strict=True))
+    a, b = _sphere_pairs(links, by_link)
     used = sorted(set(a.tolist()) | set(b.tolist()))
     at = np.zeros(len(body.frames), dtype=np.intp)
     at[used] = np.arange(len(used))
@@ -203,6 +195,16 @@ def _overlap(links: list[tuple[str, str]], by_link: dict[str, list[int]], body: 
     sizes = [len(by_link[la]) * len(by_link[lb]) for la, lb in links]
     return [bool(block.any(axis=0).all())
             for block in np.split(inside, np.cumsum(sizes)[:-1])]
+
+
+def _sphere_pairs(links: list[tuple[str, str]], by_link: dict[str, list[int]]
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): every pair of spheres of each link pair, link pair after link pair."""
+    found = [(i, j) for la, lb in links for i in by_link[la] for j in by_link[lb]]
+    if not found:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    a, b = (np.array(v, dtype=np.intp) for v in zip(*found, strict=True))
+    return a, b
 
 
 def _samples(kinematics: Any) -> np.ndarray:
