@@ -66,7 +66,8 @@ def assert_agree(fast, slow, X, c=C, power=POWER) -> np.ndarray:
     finite."""
     mine, numpy_ = fast(X), slow(X)
     finite = np.isfinite(numpy_[0])
-    closest = (c / (numpy_[0][finite] - 1.0)) ** (1.0 / power)
+    with np.errstate(divide="ignore"):  # beta = 1: nothing within a reach (test_reach.py)
+        closest = (c / (numpy_[0][finite] - 1.0)) ** (1.0 / power)
     tol = TOL * np.maximum(1.0, 1e-2 / closest)[:, None]
     for a, b in zip(mine, numpy_, strict=True):
         assert a.shape == b.shape

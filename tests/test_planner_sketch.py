@@ -237,7 +237,7 @@ def test_an_imported_moveit_problem_plans_by_exact_distances_and_honours_the_mat
     out = tmp_path / "pick.yaml"
     import_moveit(data / "table_pick_request0001.yaml", data / "table_pick_scene0001.yaml", out)
     text = out.read_text()
-    assert "metric: {barrier: {form: distance}}" in text
+    assert "metric: {barrier: {form: distance, reach: 0.1}}" in text
     assert "sketch: {planner: auto}" in text
     if not planner.available():  # the straight line of this one collides: no load without
         return

@@ -39,6 +39,10 @@ from motionsketch_cli.spec.yaml import read_problem_text, read_yaml
 #: Shipped models recognised from a request's joint names: (model, its planning joints).
 KNOWN = (("panda", tuple(f"panda_joint{i}" for i in range(1, 8))),)
 SCENE_SUFFIX = ".scene.yaml"
+#: The barrier's reach an imported problem gets (m, ``metric.barrier.reach``): on
+#: MotionBenchMaker's requests (5 of each scene, one at a time) median 0.43 s against 0.64 s
+#: without one (0.05 m: 0.55 s, 0.2 m: 0.50 s), the same successes, paths 5 % shorter.
+REACH = 0.1
 
 
 @dataclass(frozen=True)
@@ -153,8 +157,9 @@ def problem_text(name: str, request: Request, robot_line: str, scene: str,
         f"goal: {_flow(request.goal)}",
         f"scene: {scalar(scene)}",
         # a scene's boxes and cylinders by their exact distance (a superellipse bulges past
-        # a shelf's faces); the sketch drawn by the planner where the straight line collides
-        "metric: {barrier: {form: distance}}",
+        # a shelf's faces), each within 10 cm (REACH); the sketch drawn by the planner where
+        # the straight line collides
+        f"metric: {{barrier: {{form: distance, reach: {REACH}}}}}",
         "sketch: {planner: auto}",
         "solver: {method: steady}",
     ]

@@ -45,7 +45,9 @@ def describe(problem: Problem) -> list[str]:
         lines += spec.self_pairs.describe()
     if spec.barrier_form != "superellipse":
         lines.append("barrier: the world shapes by their exact distance (metric.barrier.form: "
-                     "distance)")
+                     "distance)" + ("" if spec.barrier_reach is None else
+                                    f", each term faded out between {spec.barrier_reach / 2:g} "
+                                    f"and {spec.barrier_reach:g} m (reach)"))
     if spec.plan is not None:
         plan = spec.plan
         lines.append(f"sketch: {plan.planner}'s collision-free path ({plan.raw_count} "

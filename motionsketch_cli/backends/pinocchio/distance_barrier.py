@@ -15,7 +15,8 @@ Pinocchio Jacobian):
     dbeta = sum_f J_f^T phi'_f,    ddbeta = sum_f (J_f^T phi''_f J_f + phi'_f . H_f).
 
 The self-collision pairs add theirs (:func:`selfcollision.pair_barrier`) from the same jets.
-NaN where a frame is inside a shape (g <= 0), as for every barrier.
+NaN where a frame is inside a shape (g <= 0), as for every barrier.  With a ``reach`` each
+term fades out between the gaps reach / 2 and reach (:mod:`reach`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import reach as cutoff
 from motionsketch_cli.backends.pinocchio.pointjets import point_jets
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
 from motionsketch_cli.spec.distance import batches
@@ -32,7 +34,8 @@ from motionsketch_cli.spec.obstacles import FrameObstacle
 
 
 def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float,
-                     kinematics: Any, pairs: SelfPairs | None = None
+                     kinematics: Any, pairs: SelfPairs | None = None,
+                     reach: float | None = None
                      ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n) (the module docstring)."""
     pairs = pairs if pairs is not None and len(pairs) else None
@@ -41,6 +44,7 @@ def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
     at = {name: i for i, name in enumerate(frames)}
     shapes = batches([(o.shape, at[f]) for o in obstacles for f in o.frames])
     jets = point_jets(kinematics, frames)
+    cuts = [cutoff.cut(shape.ell, reach) for shape in shapes]
 
     def beta(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
@@ -51,13 +55,10 @@ def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
         value = np.ones(B)
         d1 = np.zeros((F, B, 3))
         d2 = np.zeros((F, B, 3, 3))
-        for shape in shapes:
+        for shape, cuts_ in zip(shapes, cuts, strict=True):
             g, grad, hess = shape.barrier_jet(p[shape.frame])
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                gp = np.where(g > 0, g, np.nan)  # inside: no barrier value
-                value += (c / gp**power).sum(axis=0)
-                w1 = -power * c / gp ** (power + 1)
-                w2 = power * (power + 1) * c / gp ** (power + 2)
+            v, w1, w2 = cutoff.weights(g, c, power, cuts_)  # NaN inside: no barrier value
+            value += v.sum(axis=0)
             np.add.at(d1, shape.frame, w1[..., None] * grad)
             np.add.at(d2, shape.frame, w2[..., None, None] * grad[..., :, None]
                       * grad[..., None, :] + w1[..., None, None] * hess)
@@ -66,7 +67,7 @@ def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
         ddb = (Jt @ d2 @ J).sum(axis=0) + np.einsum("fbk,fbkac->bac", d1, H)
         if pairs is not None:
             kin = {name: (p[i], None, J[i], H[i]) for i, name in enumerate(frames)}
-            terms = pair_barrier(pairs, kin, c, power)
+            terms = pair_barrier(pairs, kin, c, power, reach)
             value, db, ddb = value + terms[0], db + terms[1], ddb + terms[2]
         return value.reshape(batch), db.reshape(batch + (n,)), ddb.reshape(batch + (n, n))
 

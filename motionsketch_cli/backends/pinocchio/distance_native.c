@@ -10,7 +10,8 @@
      I = [nq, J, F, S, E, K, G, X, ipow | parent[J], idx_q[J], type[J] | joint[F] |
           sstart[J + 1], support[sstart[J]] | fstart[F + 1], entry[E] | kind[S] |
           a[K], b[K] | pstart[G + 1], gja[G], gjb[G], xstart[G + 1], xjoint[X], xside[X]]
-     D = [axis[3 J], R[9 J], t[3 J] | local[3 F] | param[17 S] | s[K] | c, p]
+     D = [axis[3 J], R[9 J], t[3 J] | local[3 F] | param[17 S] | s[K] | c, p, reach |
+          cut[2 S] | pcut[2 K] | bound[S]]
 
    Joints: J of them (0 the universe), each placed by (R, t) in its parent's frame (R
    row-major) and moving by a rotation by q about its unit axis (type 0) or a translation by
@@ -67,6 +68,14 @@
 
    (a prismatic joint's w x terms dropped).
 
+   With a reach R > 0 (metric.barrier.reach, reach.py), each term is c / g^p S(x), S the
+   smootherstep 1 - x^3 (10 - 15 x + 6 x^2) of x = (g - g_a) / (g_R - g_a), 1 below g_a and
+   0 beyond g_R, where (g_a, g_R) of a shape is cut[2 s ..] and of a pair pcut[2 k ..]: the
+   term's g at the gaps R / 2 and R.  A shape whose bounding ball (its squared radius plus R,
+   bound[s]) holds no frame adds nothing there and is skipped before its distance, a pair
+   beyond its g_R is skipped after its g, and a frame with no term left carries nothing to
+   the joints.  Without a reach (0) g_a = g_R = inf and bound = inf: the terms above.
+
    Where a term has no value (g <= 0: a frame inside a shape, a pair inside its reach) or q
    is not finite, beta and its derivatives are NaN (every entry), as numpy's. */
 
@@ -74,8 +83,8 @@ typedef struct {
     int64_t nq, J, F, S, E, K, G, X, ipow;
     const int64_t *parent, *idx_q, *type, *joint, *sstart, *support, *fstart, *entry, *kind;
     const int64_t *a, *b, *pstart, *gja, *gjb, *xstart, *xjoint, *xside;
-    const double *axis, *R, *t, *local, *param, *s;
-    double c, p;
+    const double *axis, *R, *t, *local, *param, *s, *cut, *pcut, *bound;
+    double c, p, reach;
     /* scratch: the joints' world placements and axes, the frames' positions, phi' and the
        pairs' gammas, their Jacobians (F x nq x 3, zero outside their joints' columns) */
     double *oR, *ot, *w, *pos, *phi, *phiI, *Jf;
@@ -108,7 +117,10 @@ static void distance_open(distance *C, const int64_t *I, const double *D, double
     C->local = D, D += 3 * C->F;
     C->param = D, D += 17 * C->S;
     C->s = D, D += C->K;
-    C->c = D[0], C->p = D[1];
+    C->c = D[0], C->p = D[1], C->reach = D[2], D += 3;
+    C->cut = D, D += 2 * C->S;
+    C->pcut = D, D += 2 * C->K;
+    C->bound = D;
     C->oR = work, C->ot = work + 9 * C->J, C->w = work + 12 * C->J;
     C->pos = work + 15 * C->J, C->phi = C->pos + 3 * C->F, C->phiI = C->phi + 3 * C->F;
     C->Jf = C->phiI + C->F;
@@ -189,6 +201,39 @@ static inline double term_value(const distance *C, double g)
     return C->c * out;
 }
 
+/* The weights of a term c / g^p S within a reach (the header): 0 beyond g_R (ga, gR: the
+   term's cut), else 1 with v, w1, w2 of c / g^p S, which are term_weights' below g_a. */
+static inline int cut_weights(const distance *C, double g, const double *cut, double *v,
+                              double *w1, double *w2)
+{
+    if (g >= cut[1])
+        return 0;
+    term_weights(C, g, v, w1, w2);
+    if (g > cut[0]) { /* the fade: S, S' and S'' in g */
+        const double width = cut[1] - cut[0], x = (g - cut[0]) / width, y = 1.0 - x;
+        const double S = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+        const double S1 = -30.0 * x * x * y * y / width;
+        const double S2 = -60.0 * x * y * (y - x) / (width * width);
+        *w2 = *w2 * S + 2.0 * *w1 * S1 + *v * S2;
+        *w1 = *w1 * S + *v * S1;
+        *v *= S;
+    }
+    return 1;
+}
+
+/* c / g^p S alone, as cut_weights gives it (the value path's beta is the jets' to the bit). */
+static inline double cut_value(const distance *C, double g, const double *cut)
+{
+    if (g >= cut[1])
+        return 0.0;
+    double v = term_value(C, g);
+    if (g > cut[0]) {
+        const double x = (g - cut[0]) / (cut[1] - cut[0]);
+        v *= 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+    }
+    return v;
+}
+
 /* H += a u u^T for the symmetric 3 x 3 H packed as xx, xy, xz, yy, yz, zz. */
 static inline void outer_add(double *H, double a, const double *u)
 {
@@ -213,24 +258,30 @@ static inline double sign_of(double x)
    with hess d - hu u u^T (hu) R P_A R^T / d (-1 / d) beside a box's edge or corner, 0 (0) on
    its face; 0 (0) beyond a cylinder's face, (I - e e^T) / rho (-1 / rho) beside it,
    ((1 - a / rho) (n n^T + e e^T) + a / rho I) / d (-1 / d) beyond a rim; (I - [|t| < L] e
-   e^T) / |gap| (-1 / |gap|) for a capsule. */
-static inline int world_term(const distance *C, int64_t k, const double *w, const double *y,
-                             double *value, double *phi, double *Phi)
+   e^T) / |gap| (-1 / |gap|) for a capsule.  Returns 0 inside the shape (no value), 1 where
+   the term adds nothing (beyond the reach), 2 where it adds. */
+static inline int world_term(const distance *C, int64_t sh, const double *y, double *value,
+                             double *phi, double *Phi)
 {
+    const int64_t k = C->kind[sh];
+    const double *w = C->param + 17 * sh, *cut = C->cut + 2 * sh;
     const double r[3] = {y[0] - w[0], y[1] - w[1], y[2] - w[2]};
+    if (dot3(r, r) >= C->bound[sh])
+        return 1;
     double v, w1, w2;
     if (k == 0) { /* g = |r|^2 / rho^2 - 1, grad g = 2 r / rho^2, hess g = 2 / rho^2 I */
         const double rho2 = w[3], g = dot3(r, r) / rho2 - 1;
         if (!(g > 0))
             return 0;
-        term_weights(C, g, &v, &w1, &w2);
+        if (!cut_weights(C, g, cut, &v, &w1, &w2))
+            return 1;
         const double grad[3] = {2 * r[0] / rho2, 2 * r[1] / rho2, 2 * r[2] / rho2};
         const double diagonal = w1 * (2 / rho2);
         *value += v;
         phi[0] += w1 * grad[0], phi[1] += w1 * grad[1], phi[2] += w1 * grad[2];
         outer_add(Phi, w2, grad);
         Phi[0] += diagonal, Phi[3] += diagonal, Phi[5] += diagonal;
-        return 1;
+        return 2;
     }
     const double *R = w + 3, *e = w + 3;
     double d, d0 = 1, u[3], n[3] = {0, 0, 0}, rho = 1, a = 0, hu = 0; /* d0: to the shape
@@ -303,14 +354,15 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
     const double g = f * f - 1.0, slope = 2.0 * f / ell;
     if (!(g > 0))
         return 0;
-    term_weights(C, g, &v, &w1, &w2);
+    if (!cut_weights(C, g, cut, &v, &w1, &w2))
+        return 1;
     const double wa = w1 * slope;
     *value += v;
     phi[0] += wa * u[0], phi[1] += wa * u[1], phi[2] += wa * u[2];
     outer_add(Phi, w2 * slope * slope + w1 * (2.0 / (ell * ell)) + wa * hu, u);
     if (k == 1 || k == 2) {
         if (region < 2)
-            return 1;
+            return 2;
         const double s = wa / d0;
         for (int i = 0; i < 3; i++)
             if (active[i]) {
@@ -336,7 +388,7 @@ static inline int world_term(const distance *C, int64_t k, const double *w, cons
             outer_add(Phi, -s, e);
         Phi[0] += s, Phi[3] += s, Phi[5] += s;
     }
-    return 1;
+    return 2;
 }
 
 /* g alone (the value path), world_term's to the bit; -1 inside the shape (no value). */
@@ -398,6 +450,7 @@ static int pair_group(distance *C, int64_t g0, double *value, double *ddb)
     const int64_t x0 = C->xstart[g0], m = C->xstart[g0 + 1] - x0;
     const double *oa = C->ot + 3 * ja, *ob = C->ot + 3 * jb;
     double Gamma = 0, ma[3] = {0, 0, 0}, mb[3] = {0, 0, 0}, M[9] = {0}, Z[21] = {0};
+    int any = 0;
     for (int64_t k = C->pstart[g0]; k < C->pstart[g0 + 1]; k++) {
         const int64_t fa = C->a[k], fb = C->b[k];
         const double *pa = C->pos + 3 * fa, *pb = C->pos + 3 * fb, s = C->s[k];
@@ -406,7 +459,9 @@ static int pair_group(distance *C, int64_t g0, double *value, double *ddb)
         if (!(g > 0))
             return 0;
         double v, w1, w2;
-        term_weights(C, g, &v, &w1, &w2);
+        if (!cut_weights(C, g, C->pcut + 2 * k, &v, &w1, &w2))
+            continue;
+        any = 1;
         const double gamma = 2 * s * w1, mu = 4 * s * s * w2;
         *value += v;
         double *phia = C->phi + 3 * fa, *phib = C->phi + 3 * fb;
@@ -438,6 +493,8 @@ static int pair_group(distance *C, int64_t g0, double *value, double *ddb)
             Z[20] += mz[5] * z[5];
         }
     }
+    if (!any)
+        return 1;
 
     /* mu u u^T on the columns of one frame alone */
     double alpha[6 * 64];
@@ -536,11 +593,15 @@ static int distance_terms(distance *C, double *beta, double *db, double *ddb)
     for (int64_t f = 0; f < C->F; f++) {
         const double *y = C->pos + 3 * f, gI = C->phiI[f];
         double *phi = C->phi + 3 * f, Phi[6] = {gI, 0, 0, gI, 0, gI};
+        int any = gI != 0.0 || !(C->reach > 0);
         for (int64_t e = C->fstart[f]; e < C->fstart[f + 1]; e++) {
-            const int64_t sh = C->entry[e];
-            if (!world_term(C, C->kind[sh], C->param + 17 * sh, y, &value, phi, Phi))
+            const int ok = world_term(C, C->entry[e], y, &value, phi, Phi);
+            if (!ok)
                 return 0;
+            any |= ok == 2;
         }
+        if (!any) /* nothing within reach: nothing to carry */
+            continue;
         const int64_t j = C->joint[f], *sup = C->support + C->sstart[j];
         const int64_t m = C->sstart[j + 1] - C->sstart[j];
         const double *Jcol = C->Jf + 3 * n * f;
@@ -579,15 +640,19 @@ static double distance_value(const distance *C)
         const double g = C->s[k] * dot3(d, d) - 1.0;
         if (!(g > 0))
             return NAN;
-        value += term_value(C, g);
+        value += cut_value(C, g, C->pcut + 2 * k);
     }
     for (int64_t f = 0; f < C->F; f++)
         for (int64_t e = C->fstart[f]; e < C->fstart[f + 1]; e++) {
             const int64_t sh = C->entry[e];
-            const double g = barrier_value(C->kind[sh], C->param + 17 * sh, C->pos + 3 * f);
+            const double *y = C->pos + 3 * f, *w = C->param + 17 * sh;
+            const double r[3] = {y[0] - w[0], y[1] - w[1], y[2] - w[2]};
+            if (dot3(r, r) >= C->bound[sh])
+                continue;
+            const double g = barrier_value(C->kind[sh], w, y);
             if (!(g > 0))
                 return NAN;
-            value += term_value(C, g);
+            value += cut_value(C, g, C->cut + 2 * sh);
         }
     return value;
 }

@@ -33,12 +33,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import math
 import threading
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import reach as cutoff
 from motionsketch_cli.backends.pinocchio.checker import (
     BOX,
     CAPSULE,
@@ -104,12 +106,25 @@ def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
     return CAPSULE, w
 
 
+def reach_numbers(kind: int, w: np.ndarray) -> tuple[float, float]:
+    """(l, the radius of a ball about w[:3] holding the shape grown by its margin) of a shape
+    of :func:`distance_shape`'s numbers: a term's length (:mod:`reach`) and its bound."""
+    if kind == SPHERE:
+        return math.sqrt(w[3]), math.sqrt(w[3])
+    if kind in (BOX, TURNED_BOX):
+        return float(w[15]), float(np.linalg.norm(w[12:15])) + float(w[16])
+    if kind == CYLINDER:
+        return float(w[8]), math.hypot(w[6], w[7]) + float(w[16])
+    return float(w[8]), float(w[6] + w[7]) + float(w[16])
+
+
 def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: float,
-                     kinematics: Any, pairs: SelfPairs | None
+                     kinematics: Any, pairs: SelfPairs | None, reach: float | None = None
                      ) -> tuple[np.ndarray, np.ndarray]:
     """(I, D), the int64 and double arrays of ``distance_native.c``'s header: the reduced
     model's joints and what moves each, the frames (those of :func:`distance_barrier`, in
-    its order), the terms per frame, the shapes, the pairs with their joints' columns.
+    its order), the terms per frame, the shapes, the pairs with their joints' columns, the
+    terms' cuts and the shapes' bounds of a ``reach`` (:mod:`reach`; inf without one).
     Raises ValueError for a joint, a frame or a shape the C code does not know."""
     model = kinematics.model
     parent, idx_q, kind, axis, R, t = joint_numbers(model)
@@ -141,15 +156,16 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
     if pairs is not None:
         index = np.array([at[f] for f in pairs.frames], dtype=np.int64).reshape(-1)
         a, b = index[pairs.a], index[pairs.b]
-        s = 1.0 / np.asarray(pairs.reach, dtype=float) ** 2  # selfcollision.pair_barrier's
+        ell = np.asarray(pairs.reach, dtype=float).reshape(-1)
+        s = 1.0 / ell**2  # selfcollision.pair_barrier's
     else:
-        a, b, s = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        a, b, s, ell = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     # the pairs by their frames' joints, and per group the joints of one frame alone
     groups: dict[tuple[int, int], list[int]] = {}
     for k, (fa, fb) in enumerate(zip(a.tolist(), b.tolist(), strict=True)):
         groups.setdefault((int(joint[fa]), int(joint[fb])), []).append(k)
     order = np.array([k for ks in groups.values() for k in ks], dtype=np.int64)
-    a, b, s = a[order], b[order], s[order]
+    a, b, s, ell = a[order], b[order], s[order], ell[order]
     pstart = np.cumsum([0, *map(len, groups.values())])
     exclusive = []  # per group: (coordinate, joint, 0 for a's, 1 for b's)
     for ja, jb in groups:
@@ -165,7 +181,12 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
             fstart, [e for _, e in entries], [k for k, _ in numbers], a, b, pstart,
             [ja for ja, _ in groups], [jb for _, jb in groups], xstart, [j for _, j, _ in xs],
             [side for *_, side in xs]]
-    reals = [axis, R, t, local, [w for _, w in numbers], s, [float(c), float(power)]]
+    lengths = np.array([reach_numbers(k, w) for k, w in numbers]).reshape(-1, 2)
+    bound = (np.full(len(numbers), np.inf) if reach is None
+             else (lengths[:, 1] + reach) ** 2)
+    reals = [axis, R, t, local, [w for _, w in numbers], s,
+             [float(c), float(power), 0.0 if reach is None else float(reach)],
+             cutoff.cut(lengths[:, 0], reach), cutoff.cut(ell, reach), bound]
     return (np.concatenate([np.asarray(v, dtype=np.int64).ravel() for v in ints]),
             np.concatenate([np.asarray(v, dtype=float).ravel() for v in reals]))
 
@@ -190,20 +211,23 @@ class NativeDistanceBarrier:
     native : bool
         Whether to use the C code (False: the numpy function; also where no compiler is
         found, or the model has a joint or a shape the C code does not know).
+    reach : float or None
+        The barrier's reach (``metric.barrier.reach``, :mod:`reach`), or None.
     """
 
     def __init__(self, obstacles: tuple[FrameObstacle, ...], c: float, power: float,
                  kinematics: Any, pairs: SelfPairs | None = None, folder: Path | None = None,
-                 native: bool = True) -> None:
+                 native: bool = True, reach: float | None = None) -> None:
         self.obstacles = tuple(obstacles)
         self.pairs = pairs if pairs is not None and len(pairs) else None
         self.n = int(kinematics.model.nq)
-        self._numpy = distance_barrier(self.obstacles, c, power, kinematics, self.pairs)
+        self._numpy = distance_barrier(self.obstacles, c, power, kinematics, self.pairs,
+                                       reach)
         self._lib = None
         if native:
             try:
                 self._numbers = distance_numbers(self.obstacles, c, power, kinematics,
-                                                 self.pairs)
+                                                 self.pairs, reach)
             except ValueError:
                 self._numbers = None
             if self._numbers is not None:

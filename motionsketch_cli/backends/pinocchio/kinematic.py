@@ -62,6 +62,8 @@ class RobotModel(Model):
     barrier_parameters: tuple[float, float] = (0.0, 0.0)  # (c, power) of metric.barrier
     #: The world shapes' barrier function: ``superellipse`` or ``distance`` (:mod:`spec.distance`).
     barrier_form: str = "superellipse"
+    #: The barrier's reach (``metric.barrier.reach``, :mod:`reach`), or None.
+    barrier_reach: float | None = None
     robot_name: str = ""
     robot_urdf: str | None = field(default=None, repr=False)
     #: Whether its C code may be built, and where (None: never).
@@ -129,7 +131,7 @@ class RobotModel(Model):
     def _numpy_barrier(self) -> Callable | None:
         c, power = self.barrier_parameters
         return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs,
-                        self.barrier_form)
+                        self.barrier_form, self.barrier_reach)
                 if self.has_barrier and (self.obstacles or self.self_pairs is not None)
                 else None)
 
@@ -148,7 +150,8 @@ class RobotModel(Model):
             return None
         c, power = self.barrier_parameters
         code = NativeDistanceBarrier(self.obstacles, c, power, self.kinematics,
-                                     self.self_pairs, options.folder)
+                                     self.self_pairs, options.folder,
+                                     reach=self.barrier_reach)
         return code if code.native else None
 
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -253,7 +256,8 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         body_clearance=checker, body_worst=None if checker is None else checker.worst,
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters,
-        barrier_form=spec.barrier_form, robot_name=spec.model,
+        barrier_form=spec.barrier_form, barrier_reach=spec.barrier_reach,
+        robot_name=spec.model,
         robot_urdf=spec.urdf, native=native, compile_time_s=time.perf_counter() - begin)
 
 
@@ -289,7 +293,8 @@ class LazyChecker:
 
 
 def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,
-            pairs: SelfPairs | None = None, form: str = "superellipse"
+            pairs: SelfPairs | None = None, form: str = "superellipse",
+            reach: float | None = None
             ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n), over all n joints: the
     conformal factor beta(q) = 1 + sum c / g(p_f(q))^p over obstacles and frames, g the
@@ -302,10 +307,11 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
     With ``pairs`` (:class:`selfcollision.SelfPairs`) the self-collision pairs add theirs
     (:func:`selfcollision.pair_barrier`), from the same evaluation of the frames.  With
     ``form`` ``distance`` g is the exact-distance barrier function, all shapes and frames
-    at once (:func:`distance_barrier.distance_barrier`).
+    at once (:func:`distance_barrier.distance_barrier`), each term within its ``reach``
+    (:mod:`reach`; the parser takes one with the distance form alone).
     """
     if form == "distance":
-        return distance_barrier(obstacles, c, power, kinematics, pairs)
+        return distance_barrier(obstacles, c, power, kinematics, pairs, reach)
     pairs = pairs if pairs is not None and len(pairs) else None
     frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))

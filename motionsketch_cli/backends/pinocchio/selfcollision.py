@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import reach as cutoff
+
 #: Configurations sampled to find the link pairs always in collision, and their seed.
 SAMPLES, SEED = 1000, 0
 #: The samples that try every candidate link pair first (:func:`self_pairs`).
@@ -217,7 +219,8 @@ def _samples(kinematics: Any) -> np.ndarray:
 
 
 def pair_barrier(pairs: SelfPairs, kin: dict[str, tuple[np.ndarray, ...]], c: float,
-                 power: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 power: float, reach: float | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The pairs' share of beta = 1 + sum c / g^p and its first and second derivatives at
     B points, from the frames' jets ``kin`` ({frame: (p (B, 3), R, J (B, 6, n), H (B, 6, n,
     n))}, :meth:`Kinematics.frames` at order 1), by the chain rule through both frames:
@@ -226,7 +229,8 @@ def pair_barrier(pairs: SelfPairs, kin: dict[str, tuple[np.ndarray, ...]], c: fl
         dg = 2 s d . (J_a - J_b),
         ddg = 2 s ((J_a - J_b)^T (J_a - J_b) + d . (H_a - H_b)).
 
-    Shapes (B,), (B, n), (B, n, n); NaN where a pair is inside (g <= 0)."""
+    Shapes (B,), (B, n), (B, n, n); NaN where a pair is inside (g <= 0).  With a ``reach``
+    each term fades out between the gaps reach / 2 and reach (:mod:`reach`)."""
     P = np.stack([kin[f][0] for f in pairs.frames])  # (F, B, 3)
     J = np.stack([kin[f][2][:, :3] for f in pairs.frames])  # (F, B, 3, n)
     H = np.stack([kin[f][3][:, :3] for f in pairs.frames])  # (F, B, 3, n, n)
@@ -235,16 +239,13 @@ def pair_barrier(pairs: SelfPairs, kin: dict[str, tuple[np.ndarray, ...]], c: fl
     dJ = J[pairs.a] - J[pairs.b]  # (K, B, 3, n)
     g = s[:, None] * np.einsum("kbi,kbi->kb", d, d) - 1.0
     dg = 2 * s[:, None, None] * np.einsum("kbi,kbia->kba", d, dJ)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        gp = np.where(g > 0, g, np.nan)
-        b = (c / gp**power).sum(axis=0)
-        w1 = -power * c / gp ** (power + 1)  # dbeta/dg, (K, B)
-        w2 = power * (power + 1) * c / gp ** (power + 2)  # d2beta/dg2
+    v, w1, w2 = cutoff.weights(g, c, power, cutoff.cut(pairs.reach, reach))  # (K, B)
+    b = v.sum(axis=0)
     db = np.einsum("kb,kba->ba", w1, dg)
     # the sums over pairs as batched products over the points (einsum's loops: 5x slower)
     dgT = dg.transpose(1, 0, 2)  # (B, K, n)
     ddb = np.swapaxes(w2.T[:, :, None] * dgT, 1, 2) @ dgT
-    M = dJ.transpose(1, 0, 2, 3).reshape(len(gp[0]), -1, dJ.shape[-1])  # (B, 3K, n)
+    M = dJ.transpose(1, 0, 2, 3).reshape(len(g[0]), -1, dJ.shape[-1])  # (B, 3K, n)
     weight = np.repeat((2 * s[:, None] * w1).T, 3, axis=1)  # (B, 3K)
     ddb += np.swapaxes(weight[:, :, None] * M, 1, 2) @ M
     # the Hessians' term, sum_k w1 2 s d_k . (H_a - H_b), gathered per frame first

@@ -57,6 +57,7 @@ from motionsketch_cli.backends.pinocchio.collision import (
     load_body,
 )
 from motionsketch_cli.backends.pinocchio.defaults import robot_solver
+from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
 from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
@@ -121,6 +122,8 @@ class RobotSpec:
     plan: Any = field(default=None, repr=False, compare=False)
     #: The world shapes' barrier function (``metric.barrier.form``, :mod:`spec.distance`).
     barrier_form: str = "superellipse"
+    #: The barrier's reach (``metric.barrier.reach``, :mod:`reach`), or None.
+    barrier_reach: float | None = None
 
 
 @dataclass(frozen=True)
@@ -451,11 +454,12 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     if metric.get("form", "projector") != "projector":
         raise fields.error("metric.form", "a robot's metric is the projector form (it needs no "
                            "admissible basis); drop `form`")
-    barrier = sections.barrier_parameters(fields, metric, ("form",))
+    barrier = sections.barrier_parameters(fields, metric, ("form", "reach"))
     form = (metric.get("barrier") or {}).get("form", "superellipse")
     if form not in FORMS:
         raise fields.error("metric.barrier.form", f"expected one of {', '.join(FORMS)}, got "
                            f"`{shorten(form)}`")
+    reach = parse_reach(fields, metric.get("barrier") or {}, form)
     obstacles, places, scene = _obstacles(fields, kin, start, body)
     sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     pairs = _self_collision(fields, kin, body, obstacles,
@@ -471,7 +475,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=tasks,
                      equations=tuple(eqs), frames=frames, ik_residual=residual,
                      ik_iterations=iterations, poses=tuple(poses), kinematics=kin,
-                     body=body, self_pairs=pairs, plan=plan, barrier_form=form)
+                     body=body, self_pairs=pairs, plan=plan, barrier_form=form,
+                     barrier_reach=reach)
     if not clear:  # the native checker found it touching something: which, and where
         sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
         if pairs is not None:
