@@ -13,6 +13,7 @@ the arm's reach so that about half the random configurations collide with each.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import subprocess
 import textwrap
@@ -358,3 +359,70 @@ def test_a_large_batch_split_among_threads_gives_the_same_numbers(monkeypatch):
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     assert runs[0][2] == runs[1][2]
+
+
+def test_one_checker_is_shared_for_the_very_same_objects(monkeypatch):
+    """:func:`checker.shared`: the same Checker for the same kinematics, obstacles and pairs
+    (a problem's sketch check, planner and model), a new one for equal copies; at most
+    SHARED kept."""
+    from motionsketch_cli.backends.pinocchio import checker as module
+
+    kin, _, pairs = panda()
+    obstacles = world("box", "sphere")
+    monkeypatch.setattr(module, "_shared", {})
+    first = module.shared(kin, obstacles, pairs)
+    assert module.shared(kin, tuple(obstacles), pairs) is first
+    copies = tuple(dataclasses.replace(o) for o in obstacles)
+    other = module.shared(kin, copies, pairs)
+    assert other is not first and module.shared(kin, obstacles, None) is not first
+    X = configurations(kin, 50, seed=3)
+    np.testing.assert_array_equal(first.clearance(X), other.clearance(X))
+    for k in range(module.SHARED + 2):
+        module.shared(kin, obstacles[: k % len(obstacles) + 1], None, native=bool(k % 2))
+    assert len(module._shared) == module.SHARED
+
+
+def test_a_solve_builds_one_checker(tmp_path, monkeypatch):
+    """The sketch's check and the model's clearance (error table, dense checks) use one."""
+    from motionsketch_cli.backends.pinocchio import checker as module
+    from motionsketch_cli.cli.app import run
+
+    built = []
+    init = module.Checker.__init__
+    monkeypatch.setattr(module.Checker, "__init__",
+                        lambda self, *a, **k: (built.append(1), init(self, *a, **k))[1])
+    problem = tmp_path / "p.yaml"
+    problem.write_text(
+        "robot: {model: panda, locked: {panda_finger_joint1: 0, panda_finger_joint2: 0}}\n"
+        "start: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]\n"
+        "goal: [0.6, -0.5, 0.1, -2.0, 0, 1.571, 0.785]\n"
+        "obstacles:\n  - {type: box, center: [0.5, 0.2, 0.45], size: [0.1, 0.1, 0.1]}\n"
+        "metric: {barrier: {form: distance}}\nsketch: {planner: none}\n")
+    assert run(["solve", str(problem), "-o", str(tmp_path / "p.h5"), "-q"]) == 0
+    assert len(built) == 1
+
+
+def test_ends_clear_by_the_checker_skip_the_located_check_and_one_inside_is_located(
+        tmp_path, monkeypatch):
+    from motionsketch_cli import load_problem
+    from motionsketch_cli.errors import ProblemError
+    from motionsketch_cli.spec import sections
+
+    calls = []
+    check = sections.check_ends_clear
+    monkeypatch.setattr(sections, "check_ends_clear",
+                        lambda *a, **k: (calls.append(1), check(*a, **k))[1])
+    text = ("robot: {model: panda, locked: {panda_finger_joint1: 0, panda_finger_joint2: 0}}\n"
+            "start: [0, -0.785, 0, -2.356, 0, 1.571, 0.785]\n"
+            "goal: [0.6, -0.5, 0.1, -2.0, 0, 1.571, 0.785]\n"
+            "obstacles:\n  - {type: box, center: CENTER, size: [0.1, 0.1, 0.1]}\n"
+            "sketch: {planner: none}\n")
+    problem = tmp_path / "p.yaml"
+    problem.write_text(text.replace("CENTER", "[0.5, 0.2, 0.45]"))
+    load_problem(problem)
+    assert calls == [] or lib._compiler() is None  # without a compiler: the located check
+    hand = panda()[0].positions(HOME[None], ("panda_hand",))[0, 0]
+    problem.write_text(text.replace("CENTER", str([float(c) for c in hand])))
+    with pytest.raises(ProblemError, match=r"p\.yaml:5: `obstacles\[0\]`: `start` lies inside"):
+        load_problem(problem)
+    assert calls

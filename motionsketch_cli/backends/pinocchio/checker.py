@@ -241,6 +241,29 @@ def model_numbers(kinematics: Any, obstacles: tuple[FrameObstacle, ...], pairs: 
             owner + order)
 
 
+#: The checkers :func:`shared` keeps (the last ones built), with what they were built of.
+SHARED = 4
+_shared: dict[tuple, tuple[Checker, tuple]] = {}
+
+
+def shared(kinematics: Any, obstacles: tuple[FrameObstacle, ...], pairs: Any,
+           folder: Path | None = None, native: bool = True) -> Checker:
+    """The :class:`Checker` of these very objects (the same kinematics, obstacles and pairs,
+    not equal ones), built once: a problem's sketch check, its planner and its model's
+    clearance ask for one each (15 ms to build on a MotionBenchMaker bookshelf).  The last
+    :data:`SHARED` are kept, with their inputs (so that an id is never another object's)."""
+    obstacles = tuple(obstacles)
+    key = (id(kinematics), tuple(map(id, obstacles)), id(pairs), folder, bool(native),
+           native_threads())
+    found = _shared.get(key)
+    if found is None:
+        if len(_shared) >= SHARED:
+            del _shared[next(iter(_shared))]
+        found = _shared[key] = (Checker(kinematics, obstacles, pairs, folder, native),
+                                (kinematics, obstacles, pairs))
+    return found[0]
+
+
 class Checker:
     """The collision check of a robot's configurations (see the module docstring).
 

@@ -221,8 +221,7 @@ class NativeDistanceBarrier:
         self.obstacles = tuple(obstacles)
         self.pairs = pairs if pairs is not None and len(pairs) else None
         self.n = int(kinematics.model.nq)
-        self._numpy = distance_barrier(self.obstacles, c, power, kinematics, self.pairs,
-                                       reach)
+        self._inputs = (c, power, kinematics, reach)
         self._lib = None
         if native:
             try:
@@ -252,6 +251,13 @@ class NativeDistanceBarrier:
         self._at = (I.ctypes.data, D.ctypes.data)
         self._work_at = [work.ctypes.data for work in self._works]
         self._lock = threading.Lock()
+
+    @functools.cached_property
+    def _numpy(self) -> Any:
+        """The numpy function of the same numbers, built where it serves (its shapes' batches
+        and point jets: 10 ms on a MotionBenchMaker bookshelf)."""
+        c, power, kinematics, reach = self._inputs
+        return distance_barrier(self.obstacles, c, power, kinematics, self.pairs, reach)
 
     @property
     def native(self) -> bool:

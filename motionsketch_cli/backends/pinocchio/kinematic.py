@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio.checker import Checker
+from motionsketch_cli.backends.pinocchio.checker import Checker, shared
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.distance_native import NativeDistanceBarrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
@@ -282,7 +282,7 @@ class LazyChecker:
 
     @functools.cached_property
     def checker(self) -> Checker:
-        return Checker(*self._args)
+        return shared(*self._args)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return self.checker.clearance(x)

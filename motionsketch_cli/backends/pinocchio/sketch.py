@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import planner as planner_
-from motionsketch_cli.backends.pinocchio.checker import Checker
+from motionsketch_cli.backends.pinocchio.checker import shared
 from motionsketch_cli.backends.pinocchio.planner import Plan, PlannerError
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import poses, sections
@@ -50,6 +50,9 @@ MAX_PLANNER_TIME = 600.0
 #: finds its path in 0.03 s at the median; where it has none in 0.3 s the passage is tight
 #: (MotionBenchMaker's thin bookshelf 89: 1 s of a 2.4 s request went into the margin).
 MARGIN_TIME = 0.3
+#: An end at least this clear (m) by the native checker needs no located check
+#: (:func:`ends_clear`): the C and the numpy distances agree far closer than this.
+ENDS_TOL = 1e-9
 
 
 def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
@@ -93,7 +96,7 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     native = reading_native()  # the compile cache's folder: the checker is built once
     hulls = tuple(dataclasses.replace(o, shape=barrier_hull(o.shape)) for o in obstacles) \
         if form == "superellipse" else obstacles
-    checker = Checker(kin, hulls, pairs, native.folder, native=native.enabled)
+    checker = shared(kin, hulls, pairs, native.folder, native=native.enabled)
     for key, point in (("start", start), ("goal", goal)):
         if not checker.valid(point[None])[0]:
             raise fields.error(key, f"`{key}` is inside a shape's barrier (its superellipse "
@@ -160,6 +163,22 @@ def barrier_hull(shape: Obstacle) -> Obstacle:
     return shape
 
 
+def ends_clear(obstacles: tuple, pairs: Any, kin: Any, start: np.ndarray, goal: np.ndarray
+               ) -> bool:
+    """Whether the native checker (the one :func:`_clear` and the planner share) finds the
+    start and the goal clear of every shape and every pair by more than :data:`ENDS_TOL`:
+    then the located check of each obstacle at both ends (:func:`sections.check_ends_clear`,
+    a forward kinematics per obstacle: 40 ms on a MotionBenchMaker bookshelf's 165) has
+    nothing to find.  False where it cannot tell (no compiler: that check decides)."""
+    native = reading_native()
+    if not native.enabled:
+        return False
+    own = pairs is not None and len(pairs) and pairs.margin > 0
+    checker = shared(kin, obstacles, None if own else pairs, native.folder)
+    return checker.native and bool((checker.clearance(np.stack([start, goal])) > ENDS_TOL)
+                                   .all())
+
+
 def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) -> bool:
     """Whether the sketch keeps clear of the obstacles and itself on the points that the
     file's checks use (:func:`sections.check_sketch_clear`, the self-collision check of
@@ -171,8 +190,8 @@ def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) 
     own = pairs is not None and len(pairs) and pairs.margin > 0
     if obstacles or (pairs is not None and len(pairs) and not own):
         native = reading_native()
-        checker = Checker(kin, obstacles, None if own else pairs, native.folder,
-                          native=native.enabled)
+        checker = shared(kin, obstacles, None if own else pairs, native.folder,
+                         native=native.enabled)
         if not checker.clearance(x).min() > 0:
             return False
     if own:

@@ -59,7 +59,7 @@ from motionsketch_cli.backends.pinocchio.collision import (
 from motionsketch_cli.backends.pinocchio.defaults import robot_solver
 from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
-from motionsketch_cli.backends.pinocchio.sketch import robot_sketch
+from motionsketch_cli.backends.pinocchio.sketch import ends_clear, robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -461,9 +461,10 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
                            f"`{shorten(form)}`")
     reach = parse_reach(fields, metric.get("barrier") or {}, form)
     obstacles, places, scene = _obstacles(fields, kin, start, body)
-    sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     pairs = _self_collision(fields, kin, body, obstacles,
                             scene.allowed if scene is not None else frozenset())
+    if obstacles and not ends_clear(obstacles, pairs, kin, start, goal):  # then: which
+        sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     for key, point in (("start", start), ("goal", goal)):
         _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
