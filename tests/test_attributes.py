@@ -1,6 +1,8 @@
 """The lean attribute writer (``io/attributes.py``) against h5py's own ``attrs.update``: the
 same values, of the same HDF5 types, read back alike (every kind an obstacle's attributes
-take, and every obstacle of the shipped problems)."""
+take, and every obstacle of the shipped problems); the lean dataset writer against
+``create_dataset(key, data=value)`` alike (every kind a result's scalars take, and the
+scalars of a shipped problem's result file)."""
 
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import load_problem
-from motionsketch_cli.io.attributes import write_attributes
+from motionsketch_cli.io.attributes import write_attributes, write_datasets
 
 from .conftest import PROBLEMS
 
@@ -56,3 +58,51 @@ def test_the_shipped_obstacles_read_back_alike(name, tmp_path):
         f, theirs, ours = _both(tmp_path, o.to_dict())
         with f:
             _assert_same(theirs, ours)
+
+
+def _datasets_same(a: h5py.Dataset, b: h5py.Dataset, values: bool = True) -> None:
+    assert a.dtype == b.dtype and a.shape == b.shape, a.name
+    x, y = a[()], b[()]
+    assert type(x) is type(y), a.name
+    assert not values or (np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+                          if isinstance(x, np.ndarray) else (x == y or (x != x and y != y))), \
+        a.name
+    assert a.id.get_type() == b.id.get_type(), a.name
+    ca, cb = a.id.get_create_plist(), b.id.get_create_plist()
+    assert ca.get_layout() == cb.get_layout(), a.name
+    assert ca.get_obj_track_times() == cb.get_obj_track_times(), a.name
+    assert a.id.get_space().get_simple_extent_type() == \
+        b.id.get_space().get_simple_extent_type(), a.name
+
+
+def test_every_kind_of_scalar_is_written_as_create_dataset_writes_it(tmp_path):
+    values = {**{k: v for k, v in VALUES.items() if k not in ("empty",)}, "nan": float("nan"),
+              "false": False, "blank": "", "strided": np.arange(6.0).reshape(2, 3)[:, ::2]}
+    with h5py.File(tmp_path / "d.h5", "w") as f:
+        theirs, ours = f.create_group("theirs"), f.create_group("ours")
+        for key, value in values.items():
+            theirs.create_dataset(key, data=value)
+        write_datasets(ours, values)
+        for key in values:
+            _datasets_same(theirs[key], ours[key])
+
+
+def test_a_result_files_scalars_read_back_as_h5pys(tmp_path, monkeypatch):
+    from motionsketch_cli.cli.app import run
+    from motionsketch_cli.io import store
+
+    files = {}
+    for name, writer in (("ours", write_datasets), ("theirs", None)):
+        if writer is None:
+            monkeypatch.setattr(store, "write_datasets", lambda group, values: [
+                group.create_dataset(k, data=v) for k, v in values.items()])
+        out = tmp_path / f"{name}.h5"
+        assert run(["solve", str(PROBLEMS / "two_link_vertical.yaml"), "-o", str(out),
+                    "-q"]) == 0
+        files[name] = h5py.File(out, "r")
+    for group in ("solver", "errors", "errors_corrected"):
+        theirs, ours = files["theirs"][group], files["ours"][group]
+        assert sorted(theirs) == sorted(ours)
+        for key in theirs:  # times (and the messages that quote them) differ run to run
+            timed = key.endswith("time_s") or key == "message"
+            _datasets_same(theirs[key], ours[key], values=not timed)

@@ -1,6 +1,8 @@
-"""Attributes of a new HDF5 object written through h5py's low-level calls, the types and
-dataspaces made once per dtype and shape: the same attributes, of the same HDF5 types, as
-``obj.attrs.update(mapping)`` writes, in half its time.
+"""Attributes of a new HDF5 object, and small datasets of a group, written through h5py's
+low-level calls, the types and dataspaces made once per dtype and shape: the same attributes,
+of the same HDF5 types, as ``obj.attrs.update(mapping)`` writes, in half its time, and the
+same datasets as ``group.create_dataset(key, data=value)`` (:func:`write_datasets`: a result
+file's 70-80 scalars, 0.2 ms each through h5py's checks).
 
 A robot's result file holds one group of 8 attributes per body obstacle (a scene shape and a
 sphere radius: 132-166 on a MotionBenchMaker bookshelf), and h5py's own path costs about
@@ -53,3 +55,31 @@ def write_attributes(obj: h5py.Group | h5py.Dataset, mapping: Mapping[str, Any])
                 attribute.write(array, mtype=types[1])
         finally:
             attribute.close()
+
+
+_dataset_plist: list[Any] = []
+
+
+def write_datasets(group: h5py.Group, mapping: Mapping[str, Any]) -> None:
+    """``mapping``'s values as new datasets of ``group``, as ``group.create_dataset(key,
+    data=value)`` makes them (contiguous, no times tracked; text as variable-length UTF-8)."""
+    if not _dataset_plist:
+        plist = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
+        plist.set_obj_track_times(False)  # h5py's default
+        _dataset_plist.append(plist)
+    for key, value in mapping.items():
+        array = np.asarray(attribute_array(value), order="C")
+        types = _types.get(array.dtype)
+        if types is None:
+            types = _types[array.dtype] = (h5py.h5t.py_create(array.dtype, logical=True),
+                                           h5py.h5t.py_create(array.dtype))
+        space = _spaces.get(array.shape)
+        if space is None:
+            space = _spaces[array.shape] = h5py.h5s.create_simple(array.shape)
+        dataset = h5py.h5d.create(group.id, key.encode("utf-8"), types[0], space,
+                                  dcpl=_dataset_plist[0])
+        try:
+            if array.size:
+                dataset.write(h5py.h5s.ALL, h5py.h5s.ALL, array, mtype=types[1])
+        finally:
+            dataset.close()

@@ -27,7 +27,7 @@ from motionsketch_cli.controls.table import ErrorTable
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import check_target, write_atomically
-from motionsketch_cli.io.attributes import write_attributes
+from motionsketch_cli.io.attributes import write_attributes, write_datasets
 from motionsketch_cli.io.layout import ERROR_KEYS, LAYOUT, SOLVER_TEXT, Entry
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.spec.limits import MAX_OBSTACLE_GROUPS, MAX_OBSTACLES, max_memory
@@ -66,8 +66,7 @@ def prepare_output(path: str | Path, *, avoid: tuple[str | Path, ...] = ()) -> P
 
 
 def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
-    for key, value in values.items():
-        group.create_dataset(key, data=value)
+    write_datasets(group, values)  # group.create_dataset(key, data=value), without its checks
 
 
 def _knots(f: h5py.File, group: str, knots: Knots | None, horizon: float) -> None:
