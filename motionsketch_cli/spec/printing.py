@@ -77,6 +77,7 @@ def function_source(
     name: str, arg: str, symbols: Sequence[sp.Symbol], outputs: Sequence[tuple[str, np.ndarray]],
     native: str | None = None,
     table: Callable[[Sequence[sp.Symbol], tuple[list, list]], str | None] | None = None,
+    shared: bool = True,
 ) -> str:
     """Source of ``def name(arg)`` returning arrays of sympy expressions, vectorised.
 
@@ -87,13 +88,15 @@ def function_source(
     entries (G_ij = G_ji, d_m d_l = d_l d_m) and zeros cost nothing.  With ``native``,
     also ``def native():`` returning the same table in C (``table(symbols, cse)``: the
     symbolic backend's C printer), its size and the index arrays, for :mod:`native`.
+    Without ``shared`` the expressions are printed as they are, no common subexpressions
+    taken out (a sketch's few: sympy's ``cse`` takes 28 ms on a 7-joint straight line).
     """
     slots: dict[sp.Expr, int] = {}
     indices = slot_indices([arr for _, arr in outputs], slots)
     labels = [label for label, _ in outputs]
     lines = [index_constant(f"_{name}_{label}", idx) for label, idx in zip(labels, indices,
                                                                        strict=True)]
-    cse = common_subexpressions(list(slots))
+    cse = common_subexpressions(list(slots)) if shared else ([], list(slots))
     lines += table_lines(arg, symbols, list(slots), f"{name}({arg})", cse)
     for label in labels:
         lines.append(f"    {label} = _u[..., _{name}_{label}]")
