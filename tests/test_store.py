@@ -136,5 +136,5 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     curve = 60 * 4 * 8  # bytes of one curve (N = 60, n = 4)
     # the solve keeps no curve beyond two on the Python heap: 996 more would show (about
     # 4 MB with the interpolants' copies, measured; the peaks' noise was 0.08-0.15 MB); the
-    # writer's in-memory HDF5 image (C heap, gzip-compressed) holds them until finish
+    # writer's in-memory HDF5 image (C heap) holds them until finish
     assert many - few < 0.2 * 996 * curve

@@ -111,7 +111,7 @@ class ResultWriter:
 
     Curves of the flow may be streamed in with :meth:`append` as they are
     produced (``solve(..., on_snapshot=writer.append)``), so that the solve keeps
-    only the first and the last (the file's image holds them, compressed);
+    only the first and the last (the file's image holds them);
     :meth:`finish` writes the rest and moves the file into place.  The HDF5
     library never touches the disk: a full disk or any write error is one
     :class:`OutputError`, the temporary file is removed and a previous result
@@ -138,12 +138,13 @@ class ResultWriter:
         """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``."""
         f = self.file
         if self.count == 0:  # the datasets kept: a lookup by path costs 0.2 ms a call
+            # not compressed: gzip (with shuffle) took 13-20 % off the curves' bytes for
+            # 0.4-0.6 ms a curve (18 ms of a robot's 31 descent curves on 250 points)
             self._flow = (
                 f.create_dataset("flow/s", shape=(0,), maxshape=(None,), dtype=float,
                                  chunks=(64,)),
                 f.create_dataset("flow/v", shape=(0, *v.shape), maxshape=(None, *v.shape),
-                                 dtype=float, chunks=(1, *v.shape), compression="gzip",
-                                 shuffle=True))
+                                 dtype=float, chunks=(1, *v.shape)))
         times, curves = self._flow
         times.resize((self.count + 1,))
         curves.resize((self.count + 1, *v.shape))
