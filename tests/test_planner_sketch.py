@@ -103,6 +103,15 @@ def _robot_test():
     pytest.importorskip("example_robot_data")
 
 
+def _plan_in_place(monkeypatch):
+    """Plans in this process, as the ``msketch`` command's own does (:mod:`forked`)."""
+    import os
+
+    from motionsketch_cli import forked
+
+    monkeypatch.setattr(forked, "_once", [os.getpid()])
+
+
 @pytest.fixture(scope="module")
 def post():
     """The Panda sweeping its first joint past a post that the straight line goes through."""
@@ -274,6 +283,7 @@ def test_a_planned_polygon_that_grazes_an_obstacle_between_its_samples_is_drawn_
     from motionsketch_cli.spec.obstacles import min_clearance
 
     real, calls = planner.plan, []
+    _plan_in_place(monkeypatch)  # the calls counted here, not in a forked child
 
     def first_through_the_post(valid, motion, start, goal, *args, **kwargs):
         calls.append(1)
@@ -352,6 +362,7 @@ def test_the_planner_keeps_its_margin_for_at_most_a_second(monkeypatch):
     from motionsketch_cli.backends.pinocchio import planner, sketch
 
     real, budgets = planner.plan, []
+    _plan_in_place(monkeypatch)
 
     def recording(valid, motion, *args, seconds, **kwargs):
         budgets.append(seconds)

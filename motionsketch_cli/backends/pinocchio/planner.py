@@ -14,8 +14,12 @@ both deterministic given the planner's path, and the sketch runs along it at a u
 joint-space speed (:meth:`spec.sketch.Sketch.from_waypoints`).
 
 OMPL seeds its random numbers once per process: the first plan of a process draws from
-``seed``; later plans in the same process continue its sequence.  The planned waypoints are
-kept in the result file (``sketch/waypoints``).
+``seed``; later plans in the same process would continue its sequence.  So a problem's
+planning runs in a child forked for it (:func:`forked.call`, from :mod:`sketch`) wherever
+the process may plan again: every problem's plans draw from its ``seed`` as in a process of
+its own, whatever ran before (a sweep's worker, a benchmark's process, the Python API); the
+``msketch`` command's own process plans in place.  The planned waypoints are kept in the
+result file (``sketch/waypoints``).
 """
 
 from __future__ import annotations
