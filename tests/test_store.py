@@ -121,6 +121,15 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     with h5py.File(tmp_path / "streamed.h5") as f:
         np.testing.assert_array_equal(f["flow/v"][()], solution.flow.v)
         np.testing.assert_array_equal(f["flow/s"][()], solution.flow.s)
+        streamed_layout = [(f[k].dtype, f[k].chunks, f[k].maxshape) for k in ("flow/s",
+                                                                                "flow/v")]
+    # written at once by finish (nothing streamed): the same datasets, chunked alike
+    write_result(tmp_path / "whole.h5", solution)
+    with h5py.File(tmp_path / "whole.h5") as f:
+        np.testing.assert_array_equal(f["flow/v"][()], solution.flow.v)
+        np.testing.assert_array_equal(f["flow/s"][()], solution.flow.s)
+        assert [(f[k].dtype, f[k].chunks, f[k].maxshape) for k in ("flow/s", "flow/v")] \
+            == streamed_layout
 
     def peak(snapshots: int) -> int:
         with ResultWriter(tmp_path / f"p{snapshots}.h5") as w:
