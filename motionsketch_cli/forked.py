@@ -7,8 +7,9 @@ The process of the ``msketch`` command itself (:func:`__main__.main`: one comman
 problem) calls in place (:func:`run_once`): there the call is the process's first, the
 numbers the same, without a fork's 15-20 ms (a 200 MB process's page tables).  Everywhere
 else -- a script's or a test's :func:`cli.app.run`, the Python API, a sweep's workers, a
-benchmark's long-lived process -- each call runs in a child forked for it, where the system
-forks (not on Windows: in place, the sequence continued).  The child sends its result (or
+benchmark's long-lived process -- each call runs in a child forked for it, on Linux (macOS's
+system libraries, its BLAS among them, are not safe to use in a forked child, and Windows
+has no fork: there in place, the sequence continued).  The child sends its result (or
 its exception) back pickled through a pipe and leaves without any cleanup (``os._exit``).
 """
 
@@ -17,10 +18,14 @@ from __future__ import annotations
 import os
 import pickle
 import signal
+import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+
+#: Whether this system's children may be forked from a process with numpy's libraries loaded.
+FORKS = sys.platform.startswith("linux") and hasattr(os, "fork")
 
 #: The process that runs one command, where calls run in place (its pid: a child forked
 #: from it is another process).
@@ -33,8 +38,8 @@ def run_once() -> None:
 
 
 def in_place() -> bool:
-    """Whether :func:`call` calls in place here (a process of one command, or no fork)."""
-    return (bool(_once) and _once[0] == os.getpid()) or not hasattr(os, "fork")
+    """Whether :func:`call` calls in place here (a process of one command, or not Linux)."""
+    return (bool(_once) and _once[0] == os.getpid()) or not FORKS
 
 
 def call(function: Callable[..., T], *args: Any) -> T:

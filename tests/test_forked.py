@@ -17,7 +17,7 @@ import pytest
 from motionsketch_cli import forked
 from motionsketch_cli.errors import ProblemError
 
-pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork here: in place")
+pytestmark = pytest.mark.skipif(not forked.FORKS, reason="not Linux: calls in place")
 
 COUNTER: list[int] = []
 
