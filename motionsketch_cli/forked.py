@@ -27,6 +27,10 @@ T = TypeVar("T")
 #: Whether this system's children may be forked from a process with numpy's libraries loaded.
 FORKS = sys.platform.startswith("linux") and hasattr(os, "fork")
 
+class ChildError(RuntimeError):
+    """The forked child ended without an answer (killed by a signal, out of memory)."""
+
+
 #: The process that runs one command, where calls run in place (its pid: a child forked
 #: from it is another process).
 _once: list[int] = []
@@ -44,8 +48,9 @@ def in_place() -> bool:
 
 def call(function: Callable[..., T], *args: Any) -> T:
     """``function(*args)``, in a child forked for it unless :func:`in_place`: its value, or
-    its exception raised here (one that cannot be pickled as a RuntimeError of its text).
-    An interruption while the child runs ends the child too."""
+    its exception raised here (one that cannot be pickled as a RuntimeError of its text;
+    :class:`ChildError` where the child ended without an answer).  An interruption while the
+    child runs ends the child too."""
     if in_place():
         return function(*args)
     read, write = os.pipe()
@@ -79,9 +84,11 @@ def call(function: Callable[..., T], *args: Any) -> T:
         os.kill(pid, signal.SIGKILL)
         raise
     finally:
-        os.waitpid(pid, 0)
+        _, status = os.waitpid(pid, 0)
     if not chunks:
-        raise RuntimeError("the forked call ended without an answer")
+        why = (f"was ended by signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status)
+               else f"ended with code {os.waitstatus_to_exitcode(status)}")
+        raise ChildError(f"{why} without an answer")
     done, value = pickle.loads(b"".join(chunks))  # noqa: S301 (our own child's bytes)
     if done:
         return value

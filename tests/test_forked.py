@@ -73,6 +73,16 @@ def _sleep():
     time.sleep(30)
 
 
+def _killed():
+    os.kill(os.getpid(), 9)
+
+
+def test_a_child_killed_is_a_child_error(monkeypatch):
+    monkeypatch.setattr(forked, "_once", [])
+    with pytest.raises(forked.ChildError, match="signal 9 without an answer"):
+        forked.call(_killed)
+
+
 def test_an_interruption_ends_the_child(monkeypatch):
     import signal
 

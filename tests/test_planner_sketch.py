@@ -392,3 +392,23 @@ def test_auto_keeps_a_straight_sketch_that_is_clear():
     assert problem.sketch(t) == pytest.approx(line, abs=1e-12)
     assert min_clearance(problem.obstacles, line).min() > 0
     assert problem.solver.descent  # a scene by exact distance: the descent all the same
+
+
+def test_a_planners_process_that_dies_is_a_located_error(monkeypatch):
+    import os
+
+    from motionsketch_cli import forked
+
+    _robot_test()
+    pytest.importorskip("ompl")
+    if not forked.FORKS:
+        pytest.skip("plans in place here")
+    from motionsketch_cli import problem_from_text
+    from motionsketch_cli.backends.pinocchio import sketch
+    from motionsketch_cli.errors import ProblemError
+
+    monkeypatch.setattr(forked, "_once", [])
+    monkeypatch.setattr(sketch, "_drawn", lambda *_: os.kill(os.getpid(), 9))
+    with pytest.raises(ProblemError, match=r"post\.yaml.*`sketch`: the planner's process was "
+                                           r"ended by signal 9"):
+        problem_from_text(POST.format(sketch=""), "post.yaml")

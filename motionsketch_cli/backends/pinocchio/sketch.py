@@ -113,8 +113,11 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
                        np.linspace(0.0, 1.0, max(points, 1001)))
     # in a child forked for it where this process may plan again (forked.call): every plan
     # draws from `seed` as a process's first does
-    found = forked.call(_drawn, checker, start, goal, kin.lower, kin.upper, keep, name,
-                        seconds, seed, dense)
+    try:
+        found = forked.call(_drawn, checker, start, goal, kin.lower, kin.upper, keep, name,
+                            seconds, seed, dense)
+    except forked.ChildError as exc:  # killed, out of memory: no plan
+        found = f"the planner's process {exc}"
     if isinstance(found, str):
         raise fields.error(where, found)
     return (Sketch.from_waypoints(found.waypoints), found,
