@@ -256,3 +256,27 @@ sketch: {planner: none}
     slow = action_jet(model, v, problem.k), action(model, v, problem.k)
     for a, b in zip((*fast[0], fast[1]), (*slow[0], slow[1]), strict=True):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+
+
+def test_a_step_refused_again_at_nearly_its_length_shrinks_ds_sixteen_fold(problems_dir,
+                                                                          monkeypatch):
+    """ds shrinks 4x after a refusal, 16x where the refused step is nearly as long as the
+    one refused before it (UNDAMPED: the damping 2 M / ds does not act yet), and grows 4x
+    after a kept step."""
+    from motionsketch_cli.solvers import descent as module
+
+    problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    model = build(problem)
+    real, tried = module._damped_step, []
+
+    def recording(segments, mass, grad, ds, held):
+        tried.append(ds)
+        step = real(segments, mass, grad, ds, held)
+        # the first three far too long, and as long whatever ds: refused, undamped
+        return np.full_like(step, 1e3) if len(tried) <= 3 else step
+
+    monkeypatch.setattr(module, "_damped_step", recording)
+    down = descend(model, sketch_on(problem, 60), problem.k, max_steps=6)
+    ds0, g = module.DS0, module.GROWTH
+    assert tried[:4] == pytest.approx([ds0, ds0 / g, ds0 / g**3, ds0 / g**5])  # 4, 16, 16
+    assert tried[4] == pytest.approx(tried[3] * g) and down.kept >= 1
