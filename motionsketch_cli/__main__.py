@@ -10,7 +10,7 @@ from __future__ import annotations
 import gc
 import sys
 
-from motionsketch_cli import forked, interrupts
+from motionsketch_cli import interrupts
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,8 +26,6 @@ def main(argv: list[str] | None = None) -> int:
     OMPL's bindings (nanobind) print each of their objects left at exit as a leak.
     """
     interrupts.install()
-    if argv is None:  # the process's own command: one problem, its plan in place
-        forked.run_once()
     try:
         try:
             # the package's own code imported in a function, the one place it is, and why:

@@ -103,15 +103,6 @@ def _robot_test():
     pytest.importorskip("example_robot_data")
 
 
-def _plan_in_place(monkeypatch):
-    """Plans in this process, as the ``msketch`` command's own does (:mod:`forked`)."""
-    import os
-
-    from motionsketch_cli import forked
-
-    monkeypatch.setattr(forked, "_once", [os.getpid()])
-
-
 @pytest.fixture(scope="module")
 def post():
     """The Panda sweeping its first joint past a post that the straight line goes through."""
@@ -283,7 +274,6 @@ def test_a_planned_polygon_that_grazes_an_obstacle_between_its_samples_is_drawn_
     from motionsketch_cli.spec.obstacles import min_clearance
 
     real, calls = planner.plan, []
-    _plan_in_place(monkeypatch)  # the calls counted here, not in a forked child
 
     def first_through_the_post(valid, motion, start, goal, *args, **kwargs):
         calls.append(1)
@@ -362,7 +352,6 @@ def test_the_planner_keeps_its_margin_for_at_most_a_second(monkeypatch):
     from motionsketch_cli.backends.pinocchio import planner, sketch
 
     real, budgets = planner.plan, []
-    _plan_in_place(monkeypatch)
 
     def recording(valid, motion, *args, seconds, **kwargs):
         budgets.append(seconds)
@@ -394,21 +383,35 @@ def test_auto_keeps_a_straight_sketch_that_is_clear():
     assert problem.solver.descent  # a scene by exact distance: the descent all the same
 
 
-def test_a_planners_process_that_dies_is_a_located_error(monkeypatch):
-    import os
+@pytest.mark.slow
+def test_a_problems_plan_is_the_same_whatever_the_process_planned_before(tmp_path):
+    """planner.reseed: OMPL's generator of seeds started again for each problem, so that a
+    long-lived process (a sweep's worker, a benchmark) draws for a problem what a process of
+    its own draws: the same waypoints after other problems' plans, per seed, and as the
+    ``msketch`` command's own process."""
+    import subprocess
+    import sys
 
-    from motionsketch_cli import forked
+    import h5py
 
     _robot_test()
     pytest.importorskip("ompl")
-    if not forked.FORKS:
-        pytest.skip("plans in place here")
-    from motionsketch_cli import problem_from_text
-    from motionsketch_cli.backends.pinocchio import sketch
-    from motionsketch_cli.errors import ProblemError
+    from motionsketch_cli.cli.app import run
 
-    monkeypatch.setattr(forked, "_once", [])
-    monkeypatch.setattr(sketch, "_drawn", lambda *_: os.kill(os.getpid(), 9))
-    with pytest.raises(ProblemError, match=r"post\.yaml.*`sketch`: the planner's process was "
-                                           r"ended by signal 9"):
-        problem_from_text(POST.format(sketch=""), "post.yaml")
+    def waypoints(name: str, text: str) -> np.ndarray:
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(text)
+        assert run(["solve", str(path), "-o", str(tmp_path / f"{name}.h5"), "-q"]) == 0
+        with h5py.File(tmp_path / f"{name}.h5") as f:
+            return f["sketch/waypoints"][()]
+
+    first = waypoints("a", POST.format(sketch=""))
+    other = waypoints("b", POST.format(sketch="sketch: {seed: 5}"))
+    again = waypoints("a2", POST.format(sketch=""))
+    np.testing.assert_array_equal(first, again)
+    np.testing.assert_array_equal(other, waypoints("b2", POST.format(sketch="sketch: {seed: 5}")))
+    assert first.shape != other.shape or not np.array_equal(first, other)  # the seed counts
+    subprocess.run([sys.executable, "-m", "motionsketch_cli", "solve", str(tmp_path / "a.yaml"),
+                    "-o", str(tmp_path / "own.h5"), "-q"], check=True, timeout=300)
+    with h5py.File(tmp_path / "own.h5") as f:
+        np.testing.assert_array_equal(f["sketch/waypoints"][()], first)

@@ -13,13 +13,13 @@ sees in a straight segment) and its corners cut where that is free (:func:`round
 both deterministic given the planner's path, and the sketch runs along it at a uniform
 joint-space speed (:meth:`spec.sketch.Sketch.from_waypoints`).
 
-OMPL seeds its random numbers once per process: the first plan of a process draws from
-``seed``; later plans in the same process would continue its sequence.  So a problem's
-planning runs in a child forked for it (:func:`forked.call`, from :mod:`sketch`) wherever
-the process may plan again: every problem's plans draw from its ``seed`` as in a process of
-its own, whatever ran before (a sweep's worker, a benchmark's process, the Python API); the
-``msketch`` command's own process plans in place.  The planned waypoints are kept in the
-result file (``sketch/waypoints``).
+OMPL gives each of its objects a generator seeded from one generator of seeds per process,
+so that a process's later plans would continue its sequence, and depend on what it planned
+before.  :func:`reseed` starts that generator again from ``seed`` (OMPL's ``RNG.setSeed``
+does, at any time): a problem's planning (:func:`sketch.robot_sketch`) calls it first, and
+draws what a fresh process draws, whatever the process planned before (a sweep's worker, a
+benchmark, the Python API; tested).  The planned waypoints are kept in the result file
+(``sketch/waypoints``).
 """
 
 from __future__ import annotations
@@ -49,7 +49,6 @@ TIME = 10.0
 #: How far beyond its ends a joint without limits (continuous) is sampled.
 UNLIMITED_SPAN = np.pi
 
-_seeded: list[int] = []
 
 
 class PlannerError(ValueError):
@@ -104,12 +103,25 @@ def round_corners(waypoints: np.ndarray, motion: Callable[[np.ndarray, np.ndarra
     return points
 
 
+def reseed(seed: int) -> None:
+    """Start OMPL's generator of seeds again from ``seed`` (OMPL takes a positive one: 0 is
+    1): the plans that follow draw what a fresh process's first plans draw (the module
+    docstring).  Nothing where OMPL is missing."""
+    if not available():
+        return
+    import ompl.util as ou
+
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)  # (OMPL notes a seed set after its first draw)
+    ou.RNG.setSeed(max(int(seed), 1))
+
+
 def plan(valid: Callable[[np.ndarray], bool], motion: Callable[[np.ndarray, np.ndarray], bool],
          start: np.ndarray, goal: np.ndarray, lower: np.ndarray, upper: np.ndarray, *,
-         planner: str = "rrt_connect", seconds: float = TIME, seed: int = 0) -> Plan:
+         planner: str = "rrt_connect", seconds: float = TIME) -> Plan:
     """A collision-free joint path from ``start`` to ``goal`` within [lower, upper] by OMPL's
     RRT-Connect, ``valid(q)`` and ``motion(a, b)`` the checks; :class:`PlannerError` where
-    OMPL is missing or finds none within ``seconds``."""
+    OMPL is missing or finds none within ``seconds``.  Its random numbers continue OMPL's
+    sequence: :func:`reseed` starts it again."""
     if planner not in PLANNERS:
         raise PlannerError(f"unknown planner `{planner}`; one of {', '.join(PLANNERS)}")
     if not available():
@@ -120,9 +132,6 @@ def plan(valid: Callable[[np.ndarray], bool], motion: Callable[[np.ndarray, np.n
     import ompl.util as ou
 
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
-    if not _seeded:
-        ou.RNG.setSeed(max(int(seed), 1))  # OMPL takes a positive seed, once per process
-        _seeded.append(seed)
     begin = time.perf_counter()
     raw = _solve(ob, og, valid, motion, np.asarray(start, float), np.asarray(goal, float),
                  _bounds(start, goal, lower, upper), seconds)

@@ -24,7 +24,6 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli import forked
 from motionsketch_cli.backends.pinocchio import planner as planner_
 from motionsketch_cli.backends.pinocchio.checker import shared
 from motionsketch_cli.backends.pinocchio.planner import Plan, PlannerError
@@ -111,27 +110,10 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     # :func:`sections.check_sketch_clear`, is then this one, and not run again)
     dense = np.union1d(np.linspace(0.0, 1.0, 2 * max(points, 1001)),
                        np.linspace(0.0, 1.0, max(points, 1001)))
-    # in a child forked for it where this process may plan again (forked.call): every plan
-    # draws from `seed` as a process's first does
-    try:
-        found = forked.call(_drawn, checker, start, goal, kin.lower, kin.upper, keep, name,
-                            seconds, seed, dense)
-    except forked.ChildError as exc:  # killed, out of memory: no plan
-        found = f"the planner's process {exc}"
-    if isinstance(found, str):
-        raise fields.error(where, found)
-    return (Sketch.from_waypoints(found.waypoints), found,
-            not (pairs is not None and len(pairs) and pairs.margin))
-
-
-def _drawn(checker: Any, start: np.ndarray, goal: np.ndarray, lower: np.ndarray,
-           upper: np.ndarray, keep: float, name: str, seconds: float, seed: int,
-           dense: np.ndarray) -> Plan | str:
-    """The planner's plan whose sketch keeps clear at the times ``dense``, or why there is
-    none (the message of the located error): with the margin ``keep`` for half the time (at
-    most MARGIN_TIME), then (a tight passage) without it; a path whose polygon grazes
-    something between the planner's samples is drawn again."""
     deadline = time.perf_counter() + seconds
+    planner_.reseed(seed)  # what a fresh process draws, whatever this one planned before
+    # with the margin for half the time (at most MARGIN_TIME), then (a tight passage) without
+    # it; a path whose polygon grazes something between the planner's samples is drawn again
     for clearance, share in ((keep, 0.5), (0.0, 1.0)) if keep > 0 else ((0.0, 1.0),):
         now = time.perf_counter()
         until = now + share * (deadline - now)
@@ -142,14 +124,16 @@ def _drawn(checker: Any, start: np.ndarray, goal: np.ndarray, lower: np.ndarray,
                 found = planner_.plan(
                     lambda q, m=clearance: checker.valid(q[None], m)[0],
                     lambda a, b, m=clearance: checker.motion(a, b, planner_.STEP, m),
-                    start, goal, lower, upper, planner=name, seconds=budget, seed=seed)
+                    start, goal, kin.lower, kin.upper, planner=name, seconds=budget)
             except PlannerError as exc:
                 if "found no" not in str(exc):
-                    return str(exc)
+                    raise fields.error(where, f"{exc}") from None
                 break  # this margin found nothing in its time: the next
-            if checker.clearance(Sketch.from_waypoints(found.waypoints)(dense)).min() > 0:
-                return found  # (a self margin: numpy's check)
-    return f"{name} found no collision-free path in {seconds:g} s (`sketch.planner_time`)"
+            sketch = Sketch.from_waypoints(found.waypoints)
+            if checker.clearance(sketch(dense)).min() > 0:  # a self margin: numpy's check
+                return sketch, found, not (pairs is not None and len(pairs) and pairs.margin)
+    raise fields.error(where, f"{name} found no collision-free path in {seconds:g} s "
+                       "(`sketch.planner_time`)")
 
 
 def barrier_hull(shape: Obstacle) -> Obstacle:
