@@ -154,13 +154,12 @@ sketch: {planner: none}
     ("{form: distance, reach: .nan}", "metric.barrier.reach", ""),
 ])
 def test_a_bad_reach_is_a_located_error(tmp_path, barrier, field, words):
+    from motionsketch_cli import load_problem
     from motionsketch_cli.cli.app import run
+    from motionsketch_cli.errors import ProblemError
 
     path = tmp_path / "p.yaml"
     path.write_text(PROBLEM.replace("BARRIER", barrier))
-    from motionsketch_cli import load_problem
-    from motionsketch_cli.errors import ProblemError
-
     with pytest.raises(ProblemError) as info:
         load_problem(path)
     message = str(info.value)

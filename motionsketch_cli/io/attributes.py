@@ -37,18 +37,25 @@ def attribute_array(value: Any) -> np.ndarray:
     return array
 
 
+def _prepared(value: Any) -> tuple[np.ndarray, tuple[Any, Any], Any]:
+    """(the C-ordered array of ``value`` (:func:`attribute_array`), its (file type, memory
+    type) as h5py makes them, its dataspace), the types and spaces made once."""
+    array = np.asarray(attribute_array(value), order="C")
+    types = _types.get(array.dtype)
+    if types is None:
+        types = _types[array.dtype] = (h5py.h5t.py_create(array.dtype, logical=True),
+                                       h5py.h5t.py_create(array.dtype))
+    space = _spaces.get(array.shape)
+    if space is None:
+        space = _spaces[array.shape] = h5py.h5s.create_simple(array.shape)
+    return array, types, space
+
+
 def write_attributes(obj: h5py.Group | h5py.Dataset, mapping: Mapping[str, Any]) -> None:
     """``mapping``'s values as new attributes of ``obj`` (h5py's ``attrs.update`` for an
     object without them)."""
     for key, value in mapping.items():
-        array = attribute_array(value)
-        types = _types.get(array.dtype)
-        if types is None:  # (file type, memory type), as h5py's attrs.create makes them
-            types = _types[array.dtype] = (h5py.h5t.py_create(array.dtype, logical=True),
-                                           h5py.h5t.py_create(array.dtype))
-        space = _spaces.get(array.shape)
-        if space is None:
-            space = _spaces[array.shape] = h5py.h5s.create_simple(array.shape)
+        array, types, space = _prepared(value)
         attribute = h5py.h5a.create(obj.id, key.encode("utf-8"), types[0], space)
         try:
             if array.size:
@@ -68,14 +75,7 @@ def write_datasets(group: h5py.Group, mapping: Mapping[str, Any]) -> None:
         plist.set_obj_track_times(False)  # h5py's default
         _dataset_plist.append(plist)
     for key, value in mapping.items():
-        array = np.asarray(attribute_array(value), order="C")
-        types = _types.get(array.dtype)
-        if types is None:
-            types = _types[array.dtype] = (h5py.h5t.py_create(array.dtype, logical=True),
-                                           h5py.h5t.py_create(array.dtype))
-        space = _spaces.get(array.shape)
-        if space is None:
-            space = _spaces[array.shape] = h5py.h5s.create_simple(array.shape)
+        array, types, space = _prepared(value)
         dataset = h5py.h5d.create(group.id, key.encode("utf-8"), types[0], space,
                                   dcpl=_dataset_plist[0])
         try:

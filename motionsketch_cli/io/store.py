@@ -136,15 +136,8 @@ class ResultWriter:
 
     def append(self, s: float, v: np.ndarray) -> None:
         """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``."""
-        f = self.file
         if self.count == 0:  # the datasets kept: a lookup by path costs 0.2 ms a call
-            # not compressed: gzip (with shuffle) took 13-20 % off the curves' bytes for
-            # 0.4-0.6 ms a curve (18 ms of a robot's 31 descent curves on 250 points)
-            self._flow = (
-                f.create_dataset("flow/s", shape=(0,), maxshape=(None,), dtype=float,
-                                 chunks=(64,)),
-                f.create_dataset("flow/v", shape=(0, *v.shape), maxshape=(None, *v.shape),
-                                 dtype=float, chunks=(1, *v.shape)))
+            self._flow = self._new_flow(np.zeros(0), np.zeros((0, *v.shape)))
         times, curves = self._flow
         times.resize((self.count + 1,))
         curves.resize((self.count + 1, *v.shape))
@@ -152,16 +145,21 @@ class ResultWriter:
         curves[self.count] = v
         self.count += 1
 
+    def _new_flow(self, s: np.ndarray, v: np.ndarray) -> tuple[h5py.Dataset, h5py.Dataset]:
+        """``flow/s`` and ``flow/v`` holding the times ``s`` (K,) and curves ``v`` (K, N, n),
+        growable, a curve a chunk; not compressed: gzip (with shuffle) took 13-20 % off the
+        curves' bytes for 0.4-0.6 ms a curve (18 ms of a robot's 31 descent curves)."""
+        s, v = np.asarray(s, dtype=float), np.asarray(v, dtype=float)
+        return (self.file.create_dataset("flow/s", data=s, maxshape=(None,), chunks=(64,)),
+                self.file.create_dataset("flow/v", data=v, maxshape=(None, *v.shape[1:]),
+                                         chunks=(1, *v.shape[1:])))
+
     def finish(self, solution: Solution, attrs: dict[str, str] | None = None) -> Path:
         """Write everything else of ``solution`` (and the extra root ``attrs``: a sweep's
         overrides) and move the file into place."""
         if self.count == 0 and len(solution.flow.s):  # the history at once, as appended
-            s, v = np.asarray(solution.flow.s, dtype=float), np.asarray(solution.flow.v,
-                                                                         dtype=float)
-            self.file.create_dataset("flow/s", data=s, maxshape=(None,), chunks=(64,))
-            self.file.create_dataset("flow/v", data=v, maxshape=(None, *v.shape[1:]),
-                                     chunks=(1, *v.shape[1:]))
-            self.count = len(s)  # (31 appends: 11 ms; this: 1 ms)
+            self._new_flow(solution.flow.s, solution.flow.v)  # (31 appends: 11 ms; 1 ms)
+            self.count = len(solution.flow.s)
         self._write(self.file, solution)
         self.file.attrs.update(attrs or {})
         self.file.flush()

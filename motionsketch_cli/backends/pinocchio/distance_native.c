@@ -201,6 +201,13 @@ static inline double term_value(const distance *C, double g)
     return C->c * out;
 }
 
+/* The smootherstep S(x) = 1 - x^3 (10 - 15 x + 6 x^2) of the fade (the header), one
+   expression for the jets and the values (the same bits). */
+static inline double fade(double x)
+{
+    return 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+}
+
 /* The weights of a term c / g^p S within a reach (the header): 0 beyond g_R (ga, gR: the
    term's cut), else 1 with v, w1, w2 of c / g^p S, which are term_weights' below g_a. */
 static inline int cut_weights(const distance *C, double g, const double *cut, double *v,
@@ -211,7 +218,7 @@ static inline int cut_weights(const distance *C, double g, const double *cut, do
     term_weights(C, g, v, w1, w2);
     if (g > cut[0]) { /* the fade: S, S' and S'' in g */
         const double width = cut[1] - cut[0], x = (g - cut[0]) / width, y = 1.0 - x;
-        const double S = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+        const double S = fade(x);
         const double S1 = -30.0 * x * x * y * y / width;
         const double S2 = -60.0 * x * y * (y - x) / (width * width);
         *w2 = *w2 * S + 2.0 * *w1 * S1 + *v * S2;
@@ -229,7 +236,7 @@ static inline double cut_value(const distance *C, double g, const double *cut)
     double v = term_value(C, g);
     if (g > cut[0]) {
         const double x = (g - cut[0]) / (cut[1] - cut[0]);
-        v *= 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x);
+        v *= fade(x);
     }
     return v;
 }

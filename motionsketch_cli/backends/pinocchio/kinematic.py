@@ -27,6 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import reach as cutoff
 from motionsketch_cli.backends.pinocchio.checker import Checker, shared
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.distance_native import NativeDistanceBarrier
@@ -331,13 +332,11 @@ def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinema
                 dg = np.einsum("bk,bka->ba", grad, Jv)
                 ddg = (np.einsum("bka,bkl,blc->bac", Jv, hess, Jv)
                        + np.einsum("bk,bkac->bac", grad, Hv))
-                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                    gp = np.where(g > 0, g, np.nan)  # inside: no barrier value (NaN)
-                    b += c / gp**power
-                    db += (-power * c / gp ** (power + 1))[:, None] * dg
-                    ddb += ((power * (power + 1) * c / gp ** (power + 2))[:, None, None]
-                            * dg[:, :, None] * dg[:, None, :]
-                            - (power * c / gp ** (power + 1))[:, None, None] * ddg)
+                v, w1, w2 = cutoff.weights(g, c, power)  # NaN inside: no barrier value
+                b += v
+                db += w1[:, None] * dg
+                ddb += w2[:, None, None] * dg[:, :, None] * dg[:, None, :] \
+                    + w1[:, None, None] * ddg
         if pairs is not None:
             terms = pair_barrier(pairs, kin, c, power)
             b, db, ddb = b + terms[0], db + terms[1], ddb + terms[2]

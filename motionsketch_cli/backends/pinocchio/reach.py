@@ -45,8 +45,9 @@ def cut(ell: np.ndarray, reach: float | None) -> np.ndarray:
 
 def weights(g: np.ndarray, c: float, power: float, cuts: np.ndarray | None = None
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(v, dv/dg, d2v/dg2) of the terms at g (E, B), with the cuts (E, 2) of :func:`cut` (None:
-    no reach); NaN where g <= 0 (inside: no barrier value)."""
+    """(v, dv/dg, d2v/dg2) of the terms c / g^p at g (E, B), with the cuts (E, 2) of
+    :func:`cut` (None: no reach, and g of any shape); NaN where g <= 0 (inside: no barrier
+    value)."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         gp = np.where(g > 0, g, np.nan)
         v = c / gp**power

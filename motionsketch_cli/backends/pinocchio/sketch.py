@@ -170,13 +170,23 @@ def ends_clear(obstacles: tuple, pairs: Any, kin: Any, start: np.ndarray, goal: 
     then the located check of each obstacle at both ends (:func:`sections.check_ends_clear`,
     a forward kinematics per obstacle: 40 ms on a MotionBenchMaker bookshelf's 165) has
     nothing to find.  False where it cannot tell (no compiler: that check decides)."""
-    native = reading_native()
-    if not native.enabled:
-        return False
-    own = pairs is not None and len(pairs) and pairs.margin > 0
-    checker = shared(kin, obstacles, None if own else pairs, native.folder)
+    checker = _checker(obstacles, pairs, kin)
     return checker.native and bool((checker.clearance(np.stack([start, goal])) > ENDS_TOL)
                                    .all())
+
+
+def _own_margin(pairs: Any) -> bool:
+    """Whether the self pairs keep a margin of their own (checked by their numpy, the
+    native checker's one margin being the world's)."""
+    return bool(pairs is not None and len(pairs) and pairs.margin > 0)
+
+
+def _checker(obstacles: tuple, pairs: Any, kin: Any) -> Any:
+    """The shared native checker (:func:`checker.shared`) of the world's shapes and the
+    self pairs without a margin of their own, in the compile cache's folder."""
+    native = reading_native()
+    return shared(kin, obstacles, None if _own_margin(pairs) else pairs, native.folder,
+                  native=native.enabled)
 
 
 def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) -> bool:
@@ -187,13 +197,10 @@ def _clear(sketch: Sketch, obstacles: tuple, pairs: Any, kin: Any, points: int) 
     numpy (the checker's one margin is the world's)."""
     t = np.linspace(0.0, 1.0, max(points, 1001))
     x = sketch(t)
-    own = pairs is not None and len(pairs) and pairs.margin > 0
-    if obstacles or (pairs is not None and len(pairs) and not own):
-        native = reading_native()
-        checker = shared(kin, obstacles, None if own else pairs, native.folder,
-                         native=native.enabled)
-        if not checker.clearance(x).min() > 0:
-            return False
+    own = _own_margin(pairs)
+    if (obstacles or (pairs is not None and len(pairs) and not own)) and \
+            not _checker(obstacles, pairs, kin).clearance(x).min() > 0:
+        return False
     if own:
         gap, _ = pairs.clearance(kin, x)
         return bool((gap - pairs.margin > 0).all())
