@@ -13,6 +13,7 @@ from motionsketch_cli.controllability import Controllability, controllability
 from motionsketch_cli.errors import printable
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import frame_rank_measure
+from motionsketch_cli.spec.obstacles import FrameObstacle
 from motionsketch_cli.spec.problem import Problem
 from motionsketch_cli.systems import control_system
 
@@ -70,6 +71,12 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
             listed[LISTED - 5:-5] = [f"  ... {len(listed) - LISTED} more (a result "
                                      "file's `obstacles/` holds every one)"]
         lines += listed
+        meshes = {id(o.covers): o.covers for o in problem.obstacles
+                  if isinstance(o, FrameObstacle) and o.covers is not None}
+        lines += [f"  {mesh.path}: a {'closed' if mesh.closed else 'open'} mesh of "
+                  f"{len(mesh.faces)} triangles, kept out by the spheres of its cover; the "
+                  "delivered path's clearance is measured against its triangles"
+                  for mesh in meshes.values()]
     t = np.linspace(0, 1, problem.solver.points)
     v = problem.sketch(t)
     rank = frame_rank_measure(model, model.F(v))

@@ -4,8 +4,8 @@ of spheres.
 
 Checked against independent facts: the cover holds every vertex and surface sample of the mesh
 and reaches no farther than its bound; a box given as a mesh is kept clear of by the delivered
-path when measured to the exact box (the cover is conservative); bad meshes are one located
-line each.
+path when measured to the exact box, and so does the tool's own measure of the mesh; bad
+meshes are one located line each.
 """
 
 from __future__ import annotations
@@ -98,7 +98,9 @@ def test_a_post_given_as_a_mesh_is_kept_clear_of(post_stl):
     dense = (x[:-1] + s * (x[1:] - x[:-1])).reshape(-1, x.shape[1])
     truth = Checker(problem.system.kinematics, exact, None).clearance(dense).min()
     assert truth > 0
-    assert truth >= solution.delivered.errors.min_clearance - 1e-12  # the cover: a lower bound
+    # measured by the tool against the mesh itself (STL's float32 vertices: 1e-6)
+    assert abs(truth - solution.model.exact_clearance(dense)[0]) < 1e-6
+    assert solution.delivered.errors.min_clearance <= truth + 1e-3  # another dense grid
 
 
 def test_a_moveit_scene_mesh_becomes_a_mesh_obstacle(tmp_path, capsys):

@@ -9,6 +9,7 @@ from the plan, how admissible the plan is, its length and its controls' energy.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -82,8 +83,22 @@ def clearance(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np
     its self-collision (``self_clearance``), where it is: ``FRAME – obstacles/J`` or the
     model's pair); +inf and "" without either; NaN (and "") where x is not finite.  Where the
     model has a native ``body_worst``, it finds the worst point of x and its nearest pair,
-    measured there by that obstacle's own distance (or the self pairs') alone."""
+    measured there by that obstacle's own distance (or the self pairs') alone.  The spheres
+    of a cover (a robot's world mesh) are left to the model's ``exact_clearance``, which
+    measures the shape they cover."""
     x = np.asarray(x, dtype=float)
+    found = _shapes(model, obstacles, x)
+    if model.exact_clearance is None:
+        return found
+    exact = model.exact_clearance(x)
+    if math.isnan(found[0]) or math.isnan(exact[0]):
+        return float("nan"), ""
+    return min(found, exact)
+
+
+def _shapes(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np.ndarray
+            ) -> tuple[float, str]:
+    """:func:`clearance` but the covers' exact measure."""
     if model.body_worst is not None and x.ndim == 2 and np.isfinite(x).all() \
             and all(isinstance(o, FrameObstacle) for o in obstacles):
         values, owners = model.body_worst(x)
@@ -99,6 +114,8 @@ def clearance(model: Model, obstacles: Sequence[Obstacle | FrameObstacle], x: np
             return float(np.min(gap)), str(np.ravel(worst)[0])
     found: list[tuple[float, str]] = []
     for j, o in enumerate(obstacles):
+        if isinstance(o, FrameObstacle) and o.covers is not None:  # exact_clearance's
+            continue
         if isinstance(o, FrameObstacle):  # per frame, to name the nearest
             d = o.shape.distance(o.positions(np.asarray(x, dtype=float)))  # (frames, ...)
             names = tuple(f"{frame} – " for frame in o.frames)

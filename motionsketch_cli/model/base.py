@@ -60,6 +60,10 @@ Optional capabilities are declared here with their defaults, never probed for:
   distance of ((the obstacle's index, the frame), a self pair's index, or None): the error
   table names the worst point's nearest pair by it and measures it by that obstacle's own
   distance (or the pairs') alone.
+* ``exact_clearance(x)`` (default None): the least clearance along a path x (N, n) from
+  the shapes that the barrier knows only by a cover (a robot's world meshes: the obstacles
+  whose ``covers`` is set), measured against the shapes themselves, and its pair as text;
+  the error table takes it in their covers' stead (``body_worst`` leaves the covers out).
 * ``body_spheres(x)`` (default None): a robot's collision spheres in use, at points x
   (N, n): (their world centres (N, B, 3), their radii (B,)), for the result file's ``body/``.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
@@ -129,6 +133,7 @@ class Model(ABC):
     body_clearance: Callable[[np.ndarray], np.ndarray] | None = None
     body_worst: Callable[[np.ndarray], tuple[np.ndarray, list]] | None = None
     body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    exact_clearance: Callable[[np.ndarray], tuple[float, str]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None

@@ -657,6 +657,8 @@ class FrameObstacle:
     frames: tuple[str, ...]
     positions: Callable[[np.ndarray], np.ndarray] | None = field(
         default=None, repr=False, compare=False)
+    #: The shape this is one sphere of the cover of (:mod:`backends.pinocchio.meshclearance`).
+    covers: Any = field(default=None, repr=False, compare=False)
 
     @property
     def type(self) -> str:
@@ -694,7 +696,4 @@ def first_entry(obstacles: Sequence[Obstacle | FrameObstacle], v: np.ndarray, t:
         inside = obstacle.clearance(v) <= 0
         if inside.any():
             hits.append((float(t[int(np.argmax(inside))]), j))
-    if not hits:
-        return None
-    where, j = min(hits)
-    return j, where
+    return None if not hits else min(hits)[::-1]  # (j, t)

@@ -32,6 +32,7 @@ from motionsketch_cli.backends.pinocchio.checker import Checker, shared
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.distance_native import NativeDistanceBarrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
+from motionsketch_cli.backends.pinocchio.meshclearance import exact_clearance
 from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
 from motionsketch_cli.backends.pinocchio.spec import RobotSpec
@@ -79,6 +80,9 @@ class RobotModel(Model):
     body_clearance: Callable | None = field(default=None, repr=False, compare=False)
     #: x -> (the least clearance, what it is of) in C (the Model's optional capability).
     body_worst: Callable | None = field(default=None, repr=False, compare=False)
+    #: x -> (the least clearance from the world's meshes, its pair): exact
+    #: (:mod:`meshclearance`; the Model's optional capability), None without a mesh.
+    exact_clearance: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
     limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False,
@@ -255,6 +259,8 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
                                        np.array([b.radius for b in body.spheres]))
         if in_use else None,
         body_clearance=checker, body_worst=None if checker is None else checker.worst,
+        exact_clearance=functools.partial(exact_clearance, obstacles)
+        if any(o.covers is not None for o in obstacles) else None,
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters,
         barrier_form=spec.barrier_form, barrier_reach=spec.barrier_reach,
@@ -276,10 +282,12 @@ def _spheres(kinematics: Any, frames: tuple[str, ...], radii: np.ndarray, x: np.
 
 class LazyChecker:
     """x (B, n) -> the least clearance (B,) by the native checker (:class:`checker.Checker`),
-    built at its first call (its library compiled once, in the compile cache's folder)."""
+    built at its first call (its library compiled once, in the compile cache's folder), of
+    the obstacles but the spheres of a mesh's cover (measured by ``exact_clearance``)."""
 
     def __init__(self, kinematics: Any, obstacles: tuple, pairs: Any, folder: Any) -> None:
-        self._args = (kinematics, obstacles, pairs, folder)
+        self._keep = [j for j, o in enumerate(obstacles) if o.covers is None]
+        self._args = (kinematics, tuple(obstacles[j] for j in self._keep), pairs, folder)
 
     @functools.cached_property
     def checker(self) -> Checker:
@@ -289,8 +297,11 @@ class LazyChecker:
         return self.checker.clearance(x)
 
     def worst(self, x: np.ndarray) -> tuple[np.ndarray, list]:
-        """(the least clearance (B,), what each is of: :meth:`checker.Checker.worst`)."""
-        return self.checker.worst(x)
+        """(the least clearance (B,), what each is of: :meth:`checker.Checker.worst`, an
+        obstacle by its index among all)."""
+        values, owners = self.checker.worst(x)
+        return values, [(self._keep[o[0]], o[1]) if isinstance(o, tuple) else o
+                        for o in owners]
 
 
 def barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float, kinematics: Any,

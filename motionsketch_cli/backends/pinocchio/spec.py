@@ -465,6 +465,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
                             scene.allowed if scene is not None else frozenset())
     if obstacles and not ends_clear(obstacles, pairs, kin, start, goal):  # then: which
         sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
+    worldmesh.check_ends_outside(fields, obstacles, start, goal)  # a closed mesh's inside
     for key, point in (("start", start), ("goal", goal)):
         _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
@@ -593,24 +594,23 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
     margin = fields.number(item.get("margin", 0.0), f"{path}.margin")
     if margin < 0:
         raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
-    if kind == "mesh":  # the spheres of its cover (:mod:`worldmesh`)
-        centres, radius = worldmesh.mesh_cover(fields, path, item)
+    mesh = None
+    if kind == "mesh":  # the spheres of its cover (:mod:`worldmesh`), the mesh measured
+        centres, radius, mesh = worldmesh.mesh_cover(fields, path, item)
         worlds = [shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
                         center=c, radius=radius) for c in centres]
     else:
         values = shape.parse(item, path, 3, *sections.shape_readers(fields, {}))
         worlds = [shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
                         **values)]
-    if frames == "body":
-        if body is None:
-            raise fields.error(f"{path}.frames", "the robot has no collision spheres; give "
-                               "`robot.collision` or the frames to keep away")
-        return tuple(o for world in worlds
-                     for o in body_obstacles(world, body, kin.positions, allowed))
-    kept = tuple(dict.fromkeys(frames))
-    return tuple(FrameObstacle(world, frames=kept,
-                               positions=functools.partial(kin.positions, names=kept))
-                 for world in worlds)
+    if frames == "body" and body is None:
+        raise fields.error(f"{path}.frames", "the robot has no collision spheres; give "
+                           "`robot.collision` or the frames to keep away")
+    kept = tuple(dict.fromkeys(frames)) if frames != "body" else ()
+    return tuple(
+        FrameObstacle(o.shape, o.frames, o.positions, covers=mesh) for world in worlds
+        for o in (body_obstacles(world, body, kin.positions, allowed) if frames == "body" else
+                  (FrameObstacle(world, kept, functools.partial(kin.positions, names=kept)),)))
 
 
 def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | None,

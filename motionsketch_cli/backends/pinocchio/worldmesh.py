@@ -21,9 +21,12 @@ centre is within sqrt 3 p / 2 of the surface, so the cover reaches at most
 (2 sqrt 3 + 1) p / 2 + 1 mm past it (4.5 cm at p = 2 cm).  The pitch is :data:`PITCH`, doubled until
 at most :data:`MAX_SPHERES` cubes are left.  The obstacle is then those spheres, each kept from
 the same frames (or the robot's collision spheres) as a sphere of the file would be: its
-clearance, its barrier, the planner's and the dense checks are the cover's, a lower bound of
-the mesh's own (the robot keeps up to the cover's reach farther than it must).  ``msketch
-check`` and the result file list the spheres.
+barrier, the planner's and the sketch's checks are the cover's, a lower bound of the mesh's
+own (the robot keeps up to the cover's reach farther than it must).  ``msketch check`` and
+the result file list the spheres.  The delivered path's clearance (``errors/min_clearance``,
+``collides``) is measured against the mesh's own triangles instead (:mod:`meshclearance`:
+exact, its inside included where the mesh is closed), and a start or a goal inside a closed
+mesh is refused.
 
 A mesh file is named relative to the file that names it, inside its folder or one the user
 allowed (``--allow-outside``), a regular file of at most :data:`meshspheres.MESH_BYTES`, of
@@ -39,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import meshspheres
+from motionsketch_cli.backends.pinocchio.meshclearance import WorldMesh, by_mesh, ends_inside
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import poses
 from motionsketch_cli.spec.yaml import Fields
@@ -70,8 +74,10 @@ def cover(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
     return (cells + 0.5) * pitch, radius
 
 
-def mesh_cover(fields: Fields, path: str, item: dict) -> tuple[np.ndarray, float]:
-    """The cover (:func:`cover`) of the mesh obstacle ``item`` at ``path`` in the world: its
+def mesh_cover(fields: Fields, path: str, item: dict
+               ) -> tuple[np.ndarray, float, WorldMesh]:
+    """The cover (:func:`cover`) of the mesh obstacle ``item`` at ``path`` in the world, and
+    the mesh itself (measured exactly by the error table, :mod:`meshclearance`): its
     ``file`` (or inline ``vertices`` and ``triangles``) scaled by ``scale``, turned by
     ``orientation`` and moved to ``center``; located errors otherwise."""
     if not meshspheres.available():
@@ -94,7 +100,8 @@ def mesh_cover(fields: Fields, path: str, item: dict) -> tuple[np.ndarray, float
         if why:
             raise fields.error(f"{path}.orientation", why)
         R = poses.rotation(q)
-    return cover(center + (vertices * scale) @ R.T, faces)
+    placed = center + (vertices * scale) @ R.T
+    return (*cover(placed, faces), WorldMesh(path, placed, np.asarray(faces, dtype=np.int64)))
 
 
 def _from_file(fields: Fields, path: str, name: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -156,3 +163,16 @@ def _scale(fields: Fields, path: str, value: Any) -> np.ndarray:
     if not ((scale > 0) & (scale <= 1e3)).all():
         raise fields.error(path, "expected a scale in (0, 1000]")
     return scale
+
+
+def check_ends_outside(fields: Fields, obstacles: tuple, start: np.ndarray,
+                       goal: np.ndarray) -> None:
+    """Raises the located error at ``start`` or ``goal`` where a point kept from a closed
+    mesh lies inside it (its cover, a surface's, cannot tell: :mod:`meshclearance`)."""
+    meshes = by_mesh(obstacles)
+    for key, point in (("start", start), ("goal", goal)):
+        for mesh, covers in meshes:
+            frame = ends_inside(mesh, covers, point[None])
+            if frame is not None:
+                raise fields.error(key, f"`{key}` puts `{frame}` inside the closed mesh of "
+                                   f"`{mesh.path}`: move it")
