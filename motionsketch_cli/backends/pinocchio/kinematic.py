@@ -286,8 +286,9 @@ class LazyChecker:
     the obstacles but the spheres of a mesh's cover (measured by ``exact_clearance``)."""
 
     def __init__(self, kinematics: Any, obstacles: tuple, pairs: Any, folder: Any) -> None:
-        self._keep = [j for j, o in enumerate(obstacles) if o.covers is None]
-        self._args = (kinematics, tuple(obstacles[j] for j in self._keep), pairs, folder)
+        keep = [j for j, o in enumerate(obstacles) if o.covers is None]
+        self._keep = keep if len(keep) < len(obstacles) else None  # None: all of them
+        self._args = (kinematics, tuple(obstacles[j] for j in keep), pairs, folder)
 
     @functools.cached_property
     def checker(self) -> Checker:
@@ -300,6 +301,8 @@ class LazyChecker:
         """(the least clearance (B,), what each is of: :meth:`checker.Checker.worst`, an
         obstacle by its index among all)."""
         values, owners = self.checker.worst(x)
+        if self._keep is None:
+            return values, owners
         return values, [(self._keep[o[0]], o[1]) if isinstance(o, tuple) else o
                         for o in owners]
 
