@@ -38,19 +38,8 @@ def read_regular(path: str | os.PathLike, limit: int, *, follow: bool = True) ->
     FileNotFoundError, IsADirectoryError, NotRegularFile, FileTooLarge, OSError
         ``strerror`` says what, in words fit for a one-line error.
     """
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
-    if not follow:
-        flags |= getattr(os, "O_NOFOLLOW", 0)
-    fd = os.open(path, flags)
+    fd = _open_regular(path, limit, follow)
     try:
-        mode = os.fstat(fd).st_mode
-        if stat.S_ISDIR(mode):
-            raise IsADirectoryError(errno.EISDIR, "is a folder", os.fspath(path))
-        if not stat.S_ISREG(mode):
-            raise NotRegularFile(errno.EINVAL, "not a regular file (a pipe, a device or a "
-                                 "socket is never read)", os.fspath(path))
-        if os.fstat(fd).st_size > limit:
-            raise _too_large(path, limit)
         chunks, size = [], 0
         while size <= limit:  # the file may grow while it is read: never past the limit
             chunk = os.read(fd, min(1 << 20, limit + 1 - size))
@@ -63,6 +52,38 @@ def read_regular(path: str | os.PathLike, limit: int, *, follow: bool = True) ->
     if size > limit:
         raise _too_large(path, limit)
     return b"".join(chunks)
+
+
+def regular_stat(path: str | os.PathLike, limit: int) -> os.stat_result:
+    """The ``fstat`` of the file :func:`read_regular` would read (its checks and errors),
+    without reading it: what a cache keyed by the file's identity and times looks up."""
+    fd = _open_regular(path, limit, True)
+    try:
+        return os.fstat(fd)
+    finally:
+        os.close(fd)
+
+
+def _open_regular(path: str | os.PathLike, limit: int, follow: bool) -> int:
+    """A descriptor of the regular file at ``path`` of at most ``limit`` bytes (the checks
+    of :func:`read_regular`)."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
+    if not follow:
+        flags |= getattr(os, "O_NOFOLLOW", 0)
+    fd = os.open(path, flags)
+    try:
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise IsADirectoryError(errno.EISDIR, "is a folder", os.fspath(path))
+        if not stat.S_ISREG(info.st_mode):
+            raise NotRegularFile(errno.EINVAL, "not a regular file (a pipe, a device or a "
+                                 "socket is never read)", os.fspath(path))
+        if info.st_size > limit:
+            raise _too_large(path, limit)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd
 
 
 def _too_large(path: str | os.PathLike, limit: int) -> FileTooLarge:

@@ -9,6 +9,8 @@ URI, a path outside the folder, an unknown suffix, a file that is no mesh).
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -77,6 +79,37 @@ def test_a_scaled_mesh_gets_scaled_spheres_and_the_cache_serves_the_second_fit(t
     assert max(r for _, r in first) > 1.5 * max(r for _, r in plain)
     (next(cache.glob("*.json"))).write_text("not json")  # damaged: fitted again
     assert len(spheres_of(data, ".stl", np.full(3, 2.0), cache)) == len(first)
+
+
+def test_a_mesh_file_seen_before_is_not_read_again_and_a_rewritten_one_is(tmp_path,
+                                                                           monkeypatch):
+    folder, cache = tmp_path / "robot", tmp_path / "spheres"
+    folder.mkdir()
+    path = folder / "link.stl"
+    path.write_bytes(_stl(trimesh.creation.cylinder(radius=0.04, height=0.3, sections=24)))
+    load = mesh_loader(folder, [folder], cache)
+    young = load("link.stl", np.ones(3))  # just written: not kept under its identity
+    assert len(list(cache.glob("file-*.json"))) == 0
+    monkeypatch.setattr(meshspheres, "RACY_NS", 0)  # (the file as if written long ago)
+    first = load("link.stl", np.ones(3))
+    assert len(list(cache.glob("file-*.json"))) == 1
+    assert [(tuple(c), r) for c, r in first] == [(tuple(c), r) for c, r in young]
+    reads = []
+    real = meshspheres.read_regular
+    monkeypatch.setattr(meshspheres, "read_regular", lambda p, *a, **k: (
+        reads.append(p), real(p, *a, **k))[1])
+    again = load("link.stl", np.ones(3))
+    assert [(tuple(c), r) for c, r in first] == [(tuple(c), r) for c, r in again]
+    assert path not in reads  # its identity's entry served it
+    # written again (another mesh, the same size and modification time): read and fitted anew
+    other = _stl(trimesh.creation.cylinder(radius=0.08, height=0.3, sections=24))
+    assert len(other) == path.stat().st_size
+    times = path.stat()
+    path.write_bytes(other)
+    os.utime(path, ns=(times.st_atime_ns, times.st_mtime_ns))
+    wider = load("link.stl", np.ones(3))
+    assert path in reads
+    assert max(r for _, r in wider) > 1.5 * max(r for _, r in first)
 
 
 @pytest.mark.parametrize("name, content, message", [

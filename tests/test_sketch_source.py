@@ -72,3 +72,28 @@ def test_every_shipped_sketch_is_the_same_to_the_bit(path, monkeypatch):
     load_problem(path)
     for ours, theirs in made:
         np.testing.assert_array_equal(ours(T), theirs(T))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(finite, finite), min_size=1, max_size=8))
+def test_a_robots_straight_line_passes_through_its_ends_exactly(ends):
+    """:meth:`Sketch.from_line` (a robot's default sketch): its numbers exact, so v(0) is the
+    start and v(1) the goal to the bit, and v(t) the sympy line's within its 15 printed
+    digits."""
+    start, goal = np.array([a for a, _ in ends]), np.array([b for _, b in ends])
+    line = module.Sketch.from_line(start, goal)
+    assert (line(np.array([0.0]))[0] == start).all()
+    assert np.allclose(line(np.array([1.0]))[0], goal, rtol=0, atol=4e-15)
+    printed = module.Sketch.from_expressions(
+        [sp.Float(a) + sp.Float(b - a) * t for a, b in zip(start, goal, strict=True)])
+    assert np.allclose(line(T), printed(T), rtol=0, atol=1e-13)
+    assert line.waypoints is None  # not a planner's polygon
+
+
+def test_a_robot_without_a_sketch_gets_the_exact_line():
+    pytest.importorskip("pinocchio")
+    problem = load_problem(PROBLEMS / "panda_plane.yaml")
+    ends = problem.sketch(np.array([0.0, 1.0]))
+    assert "a straight line" in problem.sketch.source
+    assert (ends[0] == problem.start).all()
+    assert np.allclose(ends[1], problem.goal, rtol=0, atol=1e-15)

@@ -207,13 +207,7 @@ class _Walker:
         return self.number(value, self.piece(node))
 
     def number(self, value: int | float, piece: str) -> tuple[sp.Expr, float]:
-        try:
-            as_float = float(value)
-        except OverflowError:
-            as_float = math.inf
-        if not math.isfinite(as_float) or not _in_range(as_float):
-            raise ExpressionError(f"`{piece}` is not a finite number from 1e-{MAX_LOG10} to "
-                                  f"1e{MAX_LOG10} (or 0)", piece)
+        as_float = literal(value, piece)
         return (sp.Integer(value) if isinstance(value, int) else sp.Float(value)), as_float
 
     def name(self, node: ast.Name) -> tuple[sp.Expr, float | None]:
@@ -354,6 +348,27 @@ class _Walker:
             return
         if _identically_zero(den):
             raise self.fail(node, f"division by zero: `{self.piece(node)}` is identically zero")
+
+
+def plain_number(value: Any) -> bool:
+    """Whether ``value`` is a number as YAML gives it (a float, or an int below 2^53: its
+    float is the value :func:`parse` and its 17-digit evaluation give) rather than text."""
+    return isinstance(value, float) or (isinstance(value, int) and not isinstance(value, bool)
+                                        and abs(value) < 2**53)
+
+
+def literal(value: int | float, piece: str) -> float:
+    """The float of a number, checked as an expression's numbers are: finite, and 0 or
+    within 1e-MAX_LOG10 .. 1e+MAX_LOG10 (:class:`ExpressionError` naming ``piece``
+    otherwise); for a :func:`plain_number` the value of its parsed constant, without sympy."""
+    try:
+        as_float = float(value)
+    except OverflowError:
+        as_float = math.inf
+    if not math.isfinite(as_float) or not _in_range(as_float):
+        raise ExpressionError(f"`{piece}` is not a finite number from 1e-{MAX_LOG10} to "
+                              f"1e{MAX_LOG10} (or 0)", piece)
+    return as_float
 
 
 def _in_range(value: float) -> bool:

@@ -21,7 +21,7 @@ import numpy as np
 from motionsketch_cli.errors import GeometryError, ProblemError, shorten
 from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import limits
-from motionsketch_cli.spec.expressions import ExpressionError, guards, parse
+from motionsketch_cli.spec.expressions import ExpressionError, guards, literal, parse, plain_number
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle, Obstacle, first_entry
 from motionsketch_cli.spec.scene import read_scene
 from motionsketch_cli.spec.sketch import Sketch
@@ -87,6 +87,18 @@ def constant(expr: sp.Expr, fields: Fields, path: str, what: str = "expected a c
     if value.imag != 0 or not np.isfinite(value.real):
         raise fields.error(path, f"`{shorten(expr)}` is not a finite real number")
     return value.real
+
+
+def value_of(fields: Fields, value: Any, path: str, params: Mapping[str, Any]) -> float:
+    """The finite real value of the constant expression (or number) ``value`` at ``path``: a
+    number as YAML gives it without sympy (:func:`expressions.literal`, the same float),
+    text through :func:`parse_expression` and :func:`constant`."""
+    if plain_number(value):
+        try:
+            return literal(value, str(value))
+        except ExpressionError as exc:
+            raise fields.error(path, exc.message) from None
+    return constant(parse_expression(value, params, fields, path), fields, path)
 
 
 def check_name(fields: Fields, name: Any, path: str, what: str) -> str:
@@ -177,7 +189,7 @@ def point(
                            f"`{shorten(raw)}`")
     out = np.empty(n)
     for i, ((_, value), path) in enumerate(zip(items, paths, strict=True)):
-        out[i] = constant(parse_expression(value, params, fields, path), fields, path)
+        out[i] = value_of(fields, value, path, params)
         if abs(out[i]) > limits.MAX_STATE_VALUE:
             raise fields.error(path, f"{out[i]:g} is beyond the states' range "
                                f"|x| <= {limits.MAX_STATE_VALUE:g}; rescale the problem")
@@ -232,8 +244,7 @@ def numbers(fields: Fields, raw: Any, path: str, size: int,
                            f"got `{shorten(raw)}`")
     out = np.empty(size)
     for i, value in enumerate(raw):
-        out[i] = constant(parse_expression(value, params, fields, f"{path}[{i}]"), fields,
-                           f"{path}[{i}]")
+        out[i] = value_of(fields, value, f"{path}[{i}]", params)
         if abs(out[i]) > limits.MAX_STATE_VALUE:
             raise fields.error(f"{path}[{i}]", f"{out[i]:g} is beyond the states' range "
                                f"|x| <= {limits.MAX_STATE_VALUE:g}")

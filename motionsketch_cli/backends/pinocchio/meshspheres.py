@@ -15,7 +15,10 @@ rounded up to a multiple of :data:`RADIUS_STEP` (a body's obstacles are one per 
 Every vertex and every sample lies in a sphere (``tests/test_mesh_spheres.py``), so the
 union covers the mesh to within the samples' spacing.  The spheres (in the mesh's frame)
 are kept in the cache folder's ``spheres/`` under the SHA-256 of the mesh's bytes, its
-scale and these numbers: a second problem with the same mesh reads them back.
+scale and these numbers: a second problem with the same mesh reads them back.  They are also
+kept under the file's identity (its real path, device, inode, size, modification and change
+times): a file seen before is not read again (a Kinova Gen3's eight meshes, 4.5 MB, took 10
+ms a load to read and hash).
 
 A mesh's file is the element's ``filename`` relative to the URDF's folder (``package://``
 and ``file://`` URIs are refused), inside the problem file's folder or one the user allowed,
@@ -30,12 +33,14 @@ import json
 import math
 import os
 import tempfile
+import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.files import inside, read_regular
+from motionsketch_cli.files import inside, read_regular, regular_stat
 
 #: The largest mesh file read.
 MESH_BYTES = 64 * 2**20
@@ -45,6 +50,9 @@ MAX_PER_MESH, SAMPLES, GROW = 16, 2000, 1.02
 RADIUS_STEP = 0.0025
 #: How far past a cylindrical link its spheres may reach, about (m): the slices' length.
 TOLERANCE = 0.004
+#: A file changed less than this long (ns) before it is read is not kept under its identity:
+#: a rewrite within the file system clock's tick could keep its times (git's "racy" entries).
+RACY_NS = 1_000_000_000
 #: The mesh suffixes read.
 SUFFIXES = (".stl", ".obj")
 #: The fit's version (in the cache's key: a change of the numbers above changes it).
@@ -118,30 +126,56 @@ def mesh_points(data: bytes, suffix: str, scale: np.ndarray) -> tuple[np.ndarray
     return vertices, np.vstack([vertices, np.asarray(samples, dtype=float)])
 
 
+def digest(data: bytes, suffix: str, scale: np.ndarray) -> str:
+    """The cache's key of a mesh file's bytes, its suffix and scale and the fit's numbers."""
+    return hashlib.sha256(data + suffix.encode() + np.asarray(scale, float).tobytes()
+                          + VERSION.encode()).hexdigest()
+
+
 def spheres_of(data: bytes, suffix: str, scale: np.ndarray, cache: Path | None
                ) -> list[tuple[np.ndarray, float]]:
     """The fitted spheres of a mesh file's bytes, from the cache where it has them."""
-    key = hashlib.sha256(data + suffix.encode() + np.asarray(scale, float).tobytes()
-                         + VERSION.encode()).hexdigest()
-    stored = cache / f"{key}.json" if cache is not None else None
-    if stored is not None:
-        try:
-            raw = json.loads(read_regular(stored, 1 << 20, follow=False))
-            return [(np.array(c, dtype=float), float(r)) for c, r in raw]
-        except (OSError, ValueError, TypeError):
-            pass  # absent or damaged: fitted again
-    vertices, points = mesh_points(data, suffix, scale)
-    found = fit(points, vertices)
-    if stored is not None:
-        try:
-            stored.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile("w", dir=stored.parent, delete=False,
-                                             suffix=".tmp") as f:
-                json.dump([[c.tolist(), r] for c, r in found], f)
-            os.replace(f.name, stored)
-        except OSError:
-            pass  # a read-only cache: fitted each time
+    key = digest(data, suffix, scale)
+    found = _stored(cache, key)
+    if found is None:
+        vertices, points = mesh_points(data, suffix, scale)
+        found = fit(points, vertices)
+        _store(cache, f"{key}.json", [[c.tolist(), r] for c, r in found])
     return found
+
+
+def _stored(cache: Path | None, key: str) -> list[tuple[np.ndarray, float]] | None:
+    """The spheres the cache keeps under ``key``, or None (absent, damaged, no cache)."""
+    if cache is None:
+        return None
+    try:
+        raw = json.loads(read_regular(cache / f"{key}.json", 1 << 20, follow=False))
+        return [(np.array(c, dtype=float), float(r)) for c, r in raw]
+    except (OSError, ValueError, TypeError):
+        return None
+
+
+def _store(cache: Path | None, name: str, value: Any) -> None:
+    """``value`` as JSON in the cache's file ``name``, atomically (nothing where it cannot)."""
+    if cache is None:
+        return
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=cache, delete=False, suffix=".tmp") as f:
+            json.dump(value, f)
+        os.replace(f.name, cache / name)
+    except OSError:
+        pass  # a read-only cache: fitted each time
+
+
+def _identity(path: Path, info: os.stat_result, suffix: str, scale: np.ndarray) -> str:
+    """The index's key of a mesh file by what the system says of it -- its real path, device,
+    inode, size and modification and change times (nanoseconds) -- with its suffix, scale
+    and the fit's numbers: a file written again changes its change time."""
+    who = (f"{os.path.realpath(path)}|{info.st_dev}|{info.st_ino}|{info.st_size}|"
+           f"{info.st_mtime_ns}|{info.st_ctime_ns}|{suffix}|"
+           f"{np.asarray(scale, float).tobytes().hex()}|{VERSION}")
+    return "file-" + hashlib.sha256(who.encode()).hexdigest()
 
 
 def mesh_loader(urdf_folder: Path, allowed: list[Path], cache: Path | None
@@ -160,14 +194,23 @@ def mesh_loader(urdf_folder: Path, allowed: list[Path], cache: Path | None
         if not inside(path, allowed):
             raise MeshError(f"mesh `{filename[:80]}` is outside the problem file's folder "
                             "(to allow it, give --allow-outside PATH)")
-        try:
+        try:  # a file seen before (same inode, size and times) is not read again
+            info = regular_stat(path, MESH_BYTES)
+            identity = _identity(path, info, suffix, scale)
+            known = _stored(cache, identity)
+            if known is not None:
+                return known
+            settled = time.time_ns() - info.st_ctime_ns > RACY_NS  # before the bytes are read
             data = read_regular(path, MESH_BYTES)
         except OSError as exc:
             raise MeshError(f"cannot read mesh `{filename[:80]}`: {exc.strerror or exc}"
                             ) from None
         try:
-            return spheres_of(data, suffix, scale, cache)
+            found = spheres_of(data, suffix, scale, cache)
         except MeshError as exc:
             raise MeshError(f"mesh `{filename[:80]}` {exc}") from None
+        if settled:  # else a write within the same tick of the clock could keep its times
+            _store(cache, f"{identity}.json", [[c.tolist(), r] for c, r in found])
+        return found
 
     return load

@@ -88,7 +88,8 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
                            "expressions, or `planner: none`")
     expressions = sections.sketch_expressions(fields, state, {}, start, goal,
                                               extra_keys=PLANNER_KEYS)
-    sketch = sections.sketch(fields, names, expressions, points)
+    sketch = (Sketch.from_line(start, goal) if not given and not raw.get("perturb") else
+              sections.sketch(fields, names, expressions, points))
     if choice == "none" or given:
         return sketch, None, _clear(sketch, obstacles, pairs, kin, points)
     if choice == "auto" and _clear(sketch, obstacles, pairs, kin, points):
