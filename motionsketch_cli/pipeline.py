@@ -34,6 +34,7 @@ from motionsketch_cli.controls.landing import (
 )
 from motionsketch_cli.controls.landing_nodes import land_on_nodes
 from motionsketch_cli.controls.table import energy as energy_of
+from motionsketch_cli.controls.timing import TimingError, time_path
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.errors import ControllabilityError, ProblemValueError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
@@ -143,7 +144,7 @@ def solve(
     controls = controls_for(system, model, plan, t, k=settings.k,
                             obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
-        return replace(solution, controls=controls)
+        return _timed(replace(solution, controls=controls))
     correction, control, u = _land(system, model, spectral if exact else None, t,
                                    controls.u, plan, settings.landing, settings.landing_points)
     # the error table of the landed controls comes from the tight integration, not the grid's
@@ -151,7 +152,24 @@ def solve(
     corrected = controls_of(system, model, plan, t, u, followed, message,
                             k=settings.k, obstacles=problem.obstacles, integration_error=error,
                             horizon=problem.horizon, control=control)
-    return replace(solution, controls=controls, correction=correction, corrected=corrected)
+    return _timed(replace(solution, controls=controls, correction=correction,
+                          corrected=corrected))
+
+
+def _timed(solution: Solution) -> Solution:
+    """``solution`` with its delivered path timed under the problem's ``timing`` limits
+    (:mod:`controls.timing`), where it asks for it and its path delivered."""
+    timing = solution.problem.timing
+    if timing is None or solution.status is not Status.FINISHED:
+        return solution
+    t = solution.flow.t
+    try:
+        trajectory = time_path(solution.delivered.followed, timing,
+                               "corrected" if solution.corrected is not None else "followed",
+                               (t - t[0]) / (t[-1] - t[0]))
+    except TimingError as exc:
+        return replace(solution, untimed=str(exc))
+    return replace(solution, trajectory=trajectory)
 
 
 def _plan_on_nodes(model: Model, lagrangian: Lagrangian, problem: Problem,

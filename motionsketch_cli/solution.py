@@ -11,6 +11,7 @@ import numpy as np
 
 from motionsketch_cli.controls.follow import Controls
 from motionsketch_cli.controls.landing import Correction
+from motionsketch_cli.controls.timing import Trajectory
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.solvers.adaptive import Spectral
 from motionsketch_cli.solvers.flow import FlowResult
@@ -61,6 +62,10 @@ class Solution:
     corrected: Controls | None = None
     spectral: Spectral | None = None
     terms: str = "numpy"
+    #: The delivered path timed under the problem's ``timing`` (:mod:`controls.timing`),
+    #: or None; and why it could not be timed ("" where it was, or was not asked).
+    trajectory: Trajectory | None = None
+    untimed: str = ""
 
     @property
     def compiled(self) -> Model:
@@ -92,7 +97,8 @@ class Solution:
                        or not self.spectral.adaptive,
                        collides=self.clearance < 0,
                        missed=not self.final_state_error <= self.settings.tolerance,
-                       out_of_limits=self.limit_excess > self.settings.tolerance)
+                       out_of_limits=self.limit_excess > self.settings.tolerance,
+                       untimed=bool(self.untimed))
 
     @property
     def delivered(self) -> Controls | None:
@@ -137,6 +143,8 @@ class Solution:
             text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
                      f"goal, beyond the tolerance {self.settings.tolerance:.3g} "
                      "(solver.tolerance)")
+        elif self.untimed:
+            text += f"; not timed: {self.untimed}"
         return text
 
     @property

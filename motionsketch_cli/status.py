@@ -26,6 +26,8 @@ How a solve's status follows from its stages (:func:`combine`)::
             limits by more than ``solver.tolerance``
     (any)   finished, but the delivered path ends farther from   missed
             the goal than ``solver.tolerance``
+    (any)   finished, but the delivered path cannot be timed     untimed
+            under the file's ``timing`` limits
 
 The delivered path is the followed one of the landed controls (of the GHF controls where
 no landing ran): a plan that keeps clear can still be followed into an obstacle.
@@ -56,6 +58,7 @@ class Status(str, Enum):
     COLLIDES = "collides"
     MISSED = "missed"
     OUT_OF_LIMITS = "out_of_limits"
+    UNTIMED = "untimed"
     INTERRUPTED = "interrupted"
 
     def __str__(self) -> str:
@@ -90,18 +93,21 @@ MEANINGS = {
     Status.OUT_OF_LIMITS: "the solve finished, but the path its controls drive leaves a "
                           "state's limits (a robot's joint limits) by more than "
                           "solver.tolerance: no plan within them",
+    Status.UNTIMED: "the solve delivered, but its path could not be timed under the file's "
+                    "`timing` limits (no trajectory/ is written)",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",
 }
 
 
 def combine(method: str, flow: Status, newton: Status | None,
             resolved: bool = True, collides: bool = False, missed: bool = False,
-            out_of_limits: bool = False) -> Status:
+            out_of_limits: bool = False, untimed: bool = False) -> Status:
     """The status of a solve by ``method`` from its flow's (or warm-up's) and its Newton
     solve's statuses, whether a Chebyshev plan is ``resolved``, whether the delivered
     path ``collides`` with an obstacle, leaves its limits (``out_of_limits``) and whether it
-    ``missed`` the goal: the table of the module docstring (an obstacle entered first: it
-    is the graver, then the limits)."""
+    ``missed`` the goal, and whether a path that delivered could not be timed (``untimed``):
+    the table of the module docstring (an obstacle entered first: it is the graver, then the
+    limits)."""
     status = _combine(method, flow, newton, resolved)
     if status is not Status.FINISHED:
         return status
@@ -109,7 +115,9 @@ def combine(method: str, flow: Status, newton: Status | None,
         return Status.COLLIDES
     if out_of_limits:
         return Status.OUT_OF_LIMITS
-    return Status.MISSED if missed else status
+    if missed:
+        return Status.MISSED
+    return Status.UNTIMED if untimed else status
 
 
 def _combine(method: str, flow: Status, newton: Status | None, resolved: bool) -> Status:

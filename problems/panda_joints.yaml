@@ -16,3 +16,5 @@ goal: {panda_joint1: 1.2, panda_joint2: 0.3, panda_joint3: -0.5, panda_joint4: -
        panda_joint5: 0.4, panda_joint6: 2.0, panda_joint7: -0.3}
 sketch: {panda_joint1: 1.2*t + 0.5*sin(pi*t), panda_joint3: -0.5*t + 0.3*sin(2*pi*t)}
 solver: {points: 100, method: steady}
+# timed under the Panda's limits: velocity from its URDF, acceleration from Franka's datasheet
+timing: {acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]}

@@ -14,3 +14,5 @@ goal:
   move: {frame: panda_hand_tcp, by: [0.25, 0, 0]}
 metric: {k: 1.0e4}
 solver: {points: 100, method: steady}
+# timed under the Panda's limits: velocity from its URDF, acceleration from Franka's datasheet
+timing: {acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]}

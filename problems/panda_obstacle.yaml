@@ -14,6 +14,8 @@ goal:
   move: {frame: panda_hand_tcp, by: [0, 0.3, 0]}
 metric: {k: 1.0e4}
 solver: {points: 100, method: steady}
+# timed under the Panda's limits: velocity from its URDF, acceleration from Franka's datasheet
+timing: {acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]}
 obstacles:
   - {type: sphere, center: [0.3347, 0.1517, 0.48688], radius: 0.008, margin: 0.002,
      frames: [panda_hand_tcp]}

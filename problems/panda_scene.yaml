@@ -17,3 +17,5 @@ goal:
 metric: {k: 1.0e4}
 solver: {points: 100, method: steady}
 scene: panda_scene.scene.yaml
+# timed under the Panda's limits: velocity from its URDF, acceleration from Franka's datasheet
+timing: {acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]}

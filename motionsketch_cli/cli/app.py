@@ -28,6 +28,7 @@ from rich.console import Console
 from motionsketch_cli import interrupts, load
 from motionsketch_cli.cli.plot import figure_path, plot_result, plot_sweep
 from motionsketch_cli.cli.report import report_table, summary_table
+from motionsketch_cli.controls.timing import TimingError
 from motionsketch_cli.errors import (
     OutputError,
     ProblemError,
@@ -38,7 +39,9 @@ from motionsketch_cli.errors import (
 from motionsketch_cli.inspect import inspect
 from motionsketch_cli.io import cache
 from motionsketch_cli.io.cache import cache_dir, clear_cache, native_libraries
+from motionsketch_cli.io.export import export, export_path
 from motionsketch_cli.io.moveit import import_moveit
+from motionsketch_cli.io.retime import retime as retime_result
 from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
 from motionsketch_cli.io.summary import report_dict, summary_rows
 from motionsketch_cli.load import compile_problem
@@ -530,6 +533,53 @@ def plot(
     except ProblemError as exc:
         raise _fail(exc.located(display_path(result_file))) from None
     out.print(f"wrote {display_path(figure)}", markup=False)
+
+
+@app.command("export")
+@_guarded
+def export_command(
+    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.",
+                                                readable=False)],
+    form: Annotated[str, typer.Option("--format", help="csv, json (a ROS JointTrajectory) "
+                                      "or moveit (a MoveIt RobotTrajectory YAML).")] = "json",
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="File to write "
+                                                "[default: beside the result]")] = None,
+) -> None:
+    """Write the timed trajectory (trajectory/), else the delivered path on its grid, for a
+    robot's software."""
+    try:
+        target = export_path(output, result_file, form)
+        motion = export(read_result(result_file), form, target)
+    except ProblemError as exc:
+        raise _fail(exc.located(display_path(result_file))) from None
+    out.print(f"wrote {display_path(target)} ({len(motion.t)} points of the {motion.origin})",
+              markup=False)
+
+
+@app.command()
+@_guarded
+def retime(
+    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.",
+                                                readable=False)],
+    velocity: Annotated[str | None, typer.Option(help="Velocity limits, one per state "
+                                                 "(comma-separated) or one for all.")] = None,
+    acceleration: Annotated[str | None, typer.Option(help="Acceleration limits, likewise.")]
+    = None,
+    samples: Annotated[int, typer.Option(help="Samples per grid interval.")] = 4,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Result file to "
+                                                "write [default: the result itself]")] = None,
+) -> None:
+    """Time the delivered path under joint velocity and acceleration limits (toppra) and
+    store it as trajectory/ (limits not given: those of the trajectory/ it has)."""
+    try:
+        target, trajectory = retime_result(result_file, output, velocity, acceleration,
+                                           samples)
+    except ProblemError as exc:
+        raise _fail(exc.located(display_path(result_file))) from None
+    except TimingError as exc:
+        err.print(f"{display_path(result_file)}: not timed: {exc}", markup=False)
+        raise typer.Exit(1) from None
+    out.print(f"wrote {display_path(target)}: {trajectory.duration:.4g} s", markup=False)
 
 
 def _sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:

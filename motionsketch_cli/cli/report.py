@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
@@ -98,6 +99,8 @@ def report_table(result: StoredResult) -> Group:
                               f"{LANDED:g} (an unstable system amplifies its grid defects)",
                               style="yellow"))
         notes.append(_text(f"correction: {result.solver.get('correction_message', '')}"))
+    if result.trajectory is not None:
+        notes.append(_text(timing_line(result.trajectory)))
     s = result.solver
     newton = (f", Newton {s['newton_iterations']} iterations"
               if "newton_iterations" in s else "")
@@ -117,6 +120,15 @@ def report_table(result: StoredResult) -> Group:
         f"compile {_g(s.get('compile_time_s'), '.3f')} s"
     )
     return Group(title, table, summary, *notes, solver)
+
+
+def timing_line(trajectory: dict[str, Any]) -> str:
+    """One line of a timed path: its duration and each derivative's largest ratio to its
+    limit (over t and the joints)."""
+    speed = np.max(np.abs(trajectory["qd"]) / trajectory["velocity_limit"], initial=0.0)
+    push = np.max(np.abs(trajectory["qdd"]) / trajectory["acceleration_limit"], initial=0.0)
+    return (f"timed ({trajectory['source']} path, toppra): {trajectory['duration']:.4g} s; "
+            f"max |velocity| / limit {speed:.4f}, max |acceleration| / limit {push:.4f}")
 
 
 #: The terminal table's columns: (key, header).

@@ -1,8 +1,8 @@
 """The layout of a result file, one row per key (:data:`LAYOUT`): the contract users'
 scripts read (keys are only ever added), the one description the docs' table is generated
 from and the written files are held to (``tests/contract/test_layout_table.py``).  Shapes
-use N grid points, n states, p controls, S stored curves of the flow, M Chebyshev nodes and
-K, L knots of the GHF and the landed controls.
+use N grid points, n states, p controls, S stored curves of the flow, M Chebyshev nodes,
+K, L knots of the GHF and the landed controls, and Q samples of a timed path.
 """
 
 from __future__ import annotations
@@ -91,6 +91,23 @@ LAYOUT: tuple[Entry, ...] = (
     Entry("body/delivered", "dataset", "[N, B, 3]", "a robot with collision spheres",
           "their centres in the world along the delivered path (corrected/x, else "
           "followed/x)"),
+    *(Entry(f"trajectory/{key}", "dataset", shape, "timing", meaning)
+      for key, shape, meaning in (
+          ("t", "[Q]", "the timed path's times (s), from 0 to its duration"),
+          ("s", "[Q]", "the plan's parameter t / T there (the grid's points among them, "
+           "every timing.samples-th)"),
+          ("q", "[Q, n]", "the states there (at the grid's points: the delivered path's)"),
+          ("qd", "[Q, n]", "their velocities (per s)"),
+          ("qdd", "[Q, n]", "their accelerations (per s^2; constant path acceleration "
+           "between grid points: they jump there)"),
+          ("velocity_limit", "[n]", "the velocity limits it keeps (|qd| <= them)"),
+          ("acceleration_limit", "[n]", "the acceleration limits it keeps"))),
+    *(Entry(f"trajectory.{key}", "attr", "", "timing", meaning) for key, meaning in (
+        ("duration", "its duration (s)"),
+        ("source", "the path timed: corrected (the landed controls') or followed"),
+        ("method", "toppra (time-optimal along the path)"),
+        ("rounds", "the timings run (more than 1: limits scaled down where the path "
+         "exceeded them between toppra's points)"))),
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (

@@ -24,6 +24,7 @@ import numpy as np
 
 from motionsketch_cli.controls.knots import REPLAY, SPLINE, Knots
 from motionsketch_cli.controls.table import ErrorTable
+from motionsketch_cli.controls.timing import Trajectory
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import check_target, write_atomically
@@ -219,6 +220,8 @@ class ResultWriter:
         waypoints = problem.sketch.waypoints
         if waypoints is not None:  # a planner's sketch
             f.create_dataset("sketch/waypoints", data=waypoints)
+        if solution.trajectory is not None:
+            write_trajectory(f, solution.trajectory)
         group = f.create_group("obstacles")
         for j, o in enumerate(problem.obstacles):  # (h5py's attrs: twice as long)
             write_attributes(group.create_group(str(j)), o.to_dict())
@@ -242,6 +245,17 @@ class ResultWriter:
             **solution.stats,  # every stage's counts and times, by their own names
         })
         solver["compile_time_s"].attrs["cached"] = model.cached
+def write_trajectory(f: h5py.File, trajectory: Trajectory) -> None:
+    """``trajectory/`` (:data:`LAYOUT`): the timed path, its limits, duration and source."""
+    group = f.create_group("trajectory")
+    for key in ("t", "s", "q", "qd", "qdd"):
+        group.create_dataset(key, data=getattr(trajectory, key))
+    group.create_dataset("velocity_limit", data=trajectory.velocity)
+    group.create_dataset("acceleration_limit", data=trajectory.acceleration)
+    group.attrs.update({"duration": trajectory.duration, "source": trajectory.source,
+                        "method": "toppra", "rounds": trajectory.rounds})
+
+
 def write_result(path: str | Path, solution: Solution,
                  attrs: dict[str, str] | None = None) -> Path:
     """Write ``solution`` to ``path`` atomically (see the module docstring for the layout),
@@ -285,6 +299,9 @@ class StoredResult:
     worst_pair: str = ""
     #: A robot's collision spheres: {"radius": (B,), "delivered": (N, B, 3)}, or None.
     body: dict[str, np.ndarray] | None = None
+    #: The timed path (``trajectory/``): its arrays and limits by their keys, and
+    #: ``duration`` and ``source``, or None.
+    trajectory: dict[str, Any] | None = None
 
 
 #: The most groups and datasets a result file may hold (a real one holds tens, a robot's a
@@ -442,6 +459,21 @@ class _Reader:
         return {"radius": radius,
                 "delivered": self.array("body/delivered", (N, len(radius), 3))}
 
+    def trajectory(self, n: int) -> dict[str, Any] | None:
+        """``trajectory/``: the timed path, or None."""
+        group = self.f.get("trajectory")
+        if not isinstance(group, h5py.Group):
+            return None
+        t = self.array("trajectory/t", (None,))
+        out: dict[str, Any] = {"t": t, "s": self.array("trajectory/s", (len(t),))}
+        for key in ("q", "qd", "qdd"):
+            out[key] = self.array(f"trajectory/{key}", (len(t), n))
+        for key in ("velocity_limit", "acceleration_limit"):
+            out[key] = self.array(f"trajectory/{key}", (n,))
+        out["duration"] = float(t[-1]) if len(t) else 0.0
+        out["source"] = self.text(group, "source", "")[:40]
+        return out
+
     def frames(self, N: int) -> dict[str, dict[str, np.ndarray]]:
         group = self.f.get("frames")
         if not isinstance(group, h5py.Group):
@@ -567,7 +599,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
                 solver=r.solver(), obstacles=r.obstacles(state), **corrected,
                 frames=r.frames(N), workspace_obstacles=r.obstacles(state, workspace=True),
-                body=r.body(N),
+                body=r.body(N), trajectory=r.trajectory(n),
             )
     except OutputError as exc:
         exc.source = source

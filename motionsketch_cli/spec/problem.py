@@ -22,6 +22,7 @@ from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 from motionsketch_cli.spec.sections import BARRIER_C, BARRIER_P
 from motionsketch_cli.spec.sketch import Sketch
 from motionsketch_cli.spec.solver import SolverSettings
+from motionsketch_cli.spec.timing import Timing
 
 #: The metric's forms: seed G = F D F^T (eq. 8), energy G = F^-T D F^-1, projector G = k Q + P.
 METRIC_FORMS = ("seed", "energy", "projector")
@@ -83,6 +84,8 @@ class Problem:
     source: str = "<string>"
     text: str = ""
     lines: Mapping[str, int] = field(default_factory=dict, repr=False)
+    #: The limits the plan is timed under (:mod:`spec.timing`), or None: no timing.
+    timing: Timing | None = field(default=None, compare=False)
 
     @property
     def n(self) -> int:
@@ -105,6 +108,7 @@ class Problem:
             "obstacles": [_plain(o.to_dict()) for o in self.obstacles],
             "barrier": list(self.barrier), "horizon": self.horizon, "drifting": self.drifting,
             "backend": self.backend, "lines": dict(self.lines),
+            "timing": None if self.timing is None else self.timing.to_dict(),
         }
 
     @classmethod
@@ -125,6 +129,7 @@ class Problem:
             barrier=tuple(map(float, values["barrier"])), horizon=float(values["horizon"]),
             drifting=bool(values["drifting"]), backend=str(values["backend"]),
             source=source, text=text, lines={str(k): int(v) for k, v in values["lines"].items()},
+            timing=Timing.from_dict(values.get("timing")),
         )
 
 

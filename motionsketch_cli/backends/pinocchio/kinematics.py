@@ -145,6 +145,11 @@ class Kinematics:
     #: on the same dense path.
     _placements: dict = field(default_factory=dict, repr=False, compare=False)
 
+    @property
+    def velocity(self) -> np.ndarray:
+        """The joints' velocity limits from the URDF (0 where it gives none)."""
+        return np.array(self.model.velocityLimit, dtype=float)
+
     @classmethod
     def build(cls, full: Any, locked: dict[str, float]) -> Kinematics:
         import pinocchio as pin

@@ -70,6 +70,7 @@ from motionsketch_cli.spec.problem import DRIFT_FORM, Problem
 from motionsketch_cli.spec.scene import WORLD_FRAMES, placed
 from motionsketch_cli.spec.sections import METRIC_KEYS, numbers
 from motionsketch_cli.spec.solver import defaults, parse_solver
+from motionsketch_cli.spec.timing import parse_timing
 from motionsketch_cli.spec.yaml import Fields
 
 if TYPE_CHECKING:
@@ -78,7 +79,7 @@ else:
     sp = library("sympy")
 
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
-                  "sketch", "solver", "obstacles", "scene", "horizon")
+                  "sketch", "solver", "obstacles", "scene", "horizon", "timing")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision", "limits",
               "self_collision", "self_margin", "srdf")
 GOAL_MOVE_KEYS = ("frame", "by")
@@ -487,7 +488,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
                    obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
-                   source=source, text=text, lines=lines)
+                   source=source, text=text, lines=lines,
+                   timing=parse_timing(fields, names, kin.velocity))
 
 
 def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Kinematics,
@@ -501,6 +503,7 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
             raise fields.error(key, f"`{key}` are not supported with `dynamics: true` yet")
     joints = list(kin.joint_names)
     names = tuple(joints + sections.velocity_names(joints))
+    parse_timing(fields, names, drifting=True)  # refused: the horizon is physical already
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
     start = sections.point(fields, "start", state, {})
     goal = sections.point(fields, "goal", state, {})

@@ -51,6 +51,7 @@ from motionsketch_cli.spec.sections import (
     velocity_names,
 )
 from motionsketch_cli.spec.solver import defaults, parse_solver
+from motionsketch_cli.spec.timing import parse_timing
 from motionsketch_cli.spec.yaml import Fields
 
 if TYPE_CHECKING:
@@ -62,7 +63,7 @@ else:
 TOP_KEYS = (
     "name", "description", "state", "parameters", "constraints", "vector_fields",
     "metric", "start", "goal", "sketch", "solver", "obstacles", "scene", "drift", "horizon",
-    "mechanics",
+    "mechanics", "timing",
 )  # fmt: skip
 #: The sections only this backend reads (the registry picks a backend by them).
 SECTIONS = ("constraints", "vector_fields", "drift", "mechanics")
@@ -200,6 +201,7 @@ def parse(fields: Fields, text: str, source: str) -> Problem:
         start=start, goal=goal, solver=solver, sketch=sketch, obstacles=obstacles,
         barrier=barrier, horizon=horizon, drifting=drifting, backend="symbolic",
         system=system, source=source, text=text, lines=lines,
+        timing=parse_timing(fields, state_names, None, drifting),
     )
 
 
