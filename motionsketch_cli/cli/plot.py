@@ -243,7 +243,11 @@ def _plot_result(result: StoredResult, output: str | Path, *,
         ax.plot(result.planned[:, i], result.planned[:, j], color="C0", lw=2.2,
                 label=planned)
         ax.plot(result.followed[:, i], result.followed[:, j], color="C3", lw=1.4, ls="-.",
-                label="followed (controls integrated)")
+                label="followed, GHF controls" if result.corrected_x is not None
+                else "followed (controls integrated)")
+        if result.corrected_x is not None:  # what is delivered: the landed controls' path
+            ax.plot(result.corrected_x[:, i], result.corrected_x[:, j], color="C2", lw=1.6,
+                    ls=":", label="followed, landed controls (delivered)")
         for o in result.obstacles:
             _draw_obstacle(ax, o, i, j)
         ax.plot(*result.planned[0, [i, j]], "ko", ms=5)

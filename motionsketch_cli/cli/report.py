@@ -35,6 +35,10 @@ SUMMARY = (
 )
 
 
+#: The terminal width the tables fit (a result's states as columns where they fit in it).
+WIDTH = 80
+
+
 def _text(value: Any) -> Text:
     """A string from the file as rich text: printable, its markup (``[red]``) not read."""
     return Text(printable(value))
@@ -54,16 +58,25 @@ def report_table(result: StoredResult) -> Group:
     title = Text.assemble((printable(result.name), "bold"), "  ",
                           (printable(f"[{result.status}]"), style),
                           printable(f" {result.message}"))
+    corrected = result.errors_corrected
+    rows = [("GHF controls" if corrected else _text(result.name), result.mean_abs)]
+    if corrected is not None:
+        rows.append(("corrected", result.mean_abs_corrected))
     table = Table(title="mean over t of |followed - planned| (the seed's Table II)",
                   title_justify="left")
-    table.add_column("case")
-    for name in result.state:
-        table.add_column(_text(name), justify="right")
-    corrected = result.errors_corrected
-    table.add_row("GHF controls" if corrected else _text(result.name),
-                  *(f"{e:.2e}" for e in result.mean_abs))
-    if corrected is not None:
-        table.add_row("corrected", *(f"{e:.2e}" for e in result.mean_abs_corrected))
+    case = max(len(str(label)) for label, _ in rows)
+    if case + sum(max(len(name), 8) + 3 for name in result.state) + 4 <= WIDTH:
+        table.add_column("case")
+        for name in result.state:
+            table.add_column(_text(name), justify="right")
+        for label, values in rows:
+            table.add_row(label, *(f"{e:.2e}" for e in values))
+    else:  # too many states for the seed's layout: one row per state, every digit kept
+        table.add_column("state")
+        for label, _ in rows:
+            table.add_column(label, justify="right")
+        for j, name in enumerate(result.state):
+            table.add_row(_text(name), *(f"{values[j]:.2e}" for _, values in rows))
     summary = Table(show_header=False, box=None, pad_edge=False)
     summary.add_column()
     summary.add_column(justify="right")
