@@ -78,7 +78,7 @@ nav:
       - Robots from URDF: guide/robots.md
       - Systems with drift: guide/drift.md
       - Parameter sweeps: guide/sweeps.md
-      - Timing and exports: guide/timing.md
+      - Timing, exports, viewer: guide/timing.md
   - The method: method.md
   - How to choose a solver: how-to-choose.md
   - Output (HDF5): output.md

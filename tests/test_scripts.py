@@ -46,6 +46,7 @@ QUICK: dict[str, list[str]] = {
     "bench_drift": ["double_integrator", "--runs", "1", "--N", "50"],
     "bench_forms": ["problems/two_link_vertical.yaml", "--runs", "1", "--N", "50"],
     "bench_scale": ["--links", "2", "2", "--runs", "1", "--points", "50", "--urdf-links", "2"],
+    "bench_view": ["problems/brockett.yaml", "--runs", "1"],
     # six runs: its interruption waits for four result files before it sends SIGINT
     "bench_sweep": ["--repeat", "1", "--k", "100", "200", "300", "--points", "50", "60"],
     "k_reach": ["problems/brockett.yaml", "--N", "50", "--k", "300"],

@@ -44,6 +44,7 @@ from motionsketch_cli.io.moveit import import_moveit
 from motionsketch_cli.io.retime import retime as retime_result
 from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
 from motionsketch_cli.io.summary import report_dict, summary_rows
+from motionsketch_cli.io.viewer import view_path, write_view
 from motionsketch_cli.load import compile_problem
 from motionsketch_cli.pipeline import solve as run_solve
 from motionsketch_cli.spec.settings import native_options, resolve_settings
@@ -554,6 +555,24 @@ def export_command(
         raise _fail(exc.located(display_path(result_file))) from None
     out.print(f"wrote {display_path(target)} ({len(motion.t)} points of the {motion.origin})",
               markup=False)
+
+
+@app.command()
+@_guarded
+def view(
+    result_file: Annotated[Path, typer.Argument(help="Result file written by `msketch solve`.",
+                                                readable=False)],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Page to write "
+                                                "[default: RESULT.html beside it]")] = None,
+) -> None:
+    """Write one self-contained HTML page (offline) of the result: the robot moving along
+    its path, the flow deforming the sketch on a slider, the controls and errors."""
+    try:
+        target = view_path(output, result_file)
+        size = write_view(read_result(result_file), target)
+    except ProblemError as exc:
+        raise _fail(exc.located(display_path(result_file))) from None
+    out.print(f"wrote {display_path(target)} ({size / 2**20:.1f} MiB)", markup=False)
 
 
 @app.command()

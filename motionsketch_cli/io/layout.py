@@ -2,7 +2,8 @@
 scripts read (keys are only ever added), the one description the docs' table is generated
 from and the written files are held to (``tests/contract/test_layout_table.py``).  Shapes
 use N grid points, n states, p controls, S stored curves of the flow, M Chebyshev nodes,
-K, L knots of the GHF and the landed controls, and Q samples of a timed path.
+K, L knots of the GHF and the landed controls, Q samples of a timed path and J joints of a
+robot.
 """
 
 from __future__ import annotations
@@ -108,6 +109,10 @@ LAYOUT: tuple[Entry, ...] = (
         ("method", "toppra (time-optimal along the path)"),
         ("rounds", "the timings run (more than 1: limits scaled down where the path "
          "exceeded them between toppra's points)"))),
+    Entry("skeleton/joints", "dataset", "[N, J, 3]", "a robot", "its J joints' world "
+          "positions along the delivered path; attr names: the joints"),
+    Entry("skeleton/parents", "dataset", "[J]", "a robot", "each joint's parent's index "
+          "in skeleton/joints (-1: the world's origin)"),
     Entry("obstacles", "group", "", "always", "one group per obstacle, J = 0, 1, ..."),
     *(Entry(f"obstacles/{{J}}.{key}", "attr", "", "an obstacle", meaning)
       for key, meaning in (

@@ -213,6 +213,10 @@ class ResultWriter:
                 for name, xyz in workspace(x).items():
                     f.create_dataset(f"frames/{name}/{which}", data=xyz)
         f.attrs.update(model.result_attributes())
+        if model.skeleton is not None:  # a robot's joints along the delivered path
+            names, parents, joints = model.skeleton(solution.delivered.followed)
+            f.create_dataset("skeleton/joints", data=joints).attrs["names"] = list(names)
+            f.create_dataset("skeleton/parents", data=parents)
         if model.body_spheres is not None:  # the collision spheres along the delivered path
             centres, radii = model.body_spheres(solution.delivered.followed)
             f.create_dataset("body/radius", data=radii)
@@ -299,6 +303,9 @@ class StoredResult:
     worst_pair: str = ""
     #: A robot's collision spheres: {"radius": (B,), "delivered": (N, B, 3)}, or None.
     body: dict[str, np.ndarray] | None = None
+    #: A robot's joints (``skeleton/``): {"names": (J,), "parents": (J,), "joints": (N, J,
+    #: 3)}, or None.
+    skeleton: dict[str, Any] | None = None
     #: The timed path (``trajectory/``): its arrays and limits by their keys, and
     #: ``duration`` and ``source``, or None.
     trajectory: dict[str, Any] | None = None
@@ -459,6 +466,18 @@ class _Reader:
         return {"radius": radius,
                 "delivered": self.array("body/delivered", (N, len(radius), 3))}
 
+    def skeleton(self, N: int) -> dict[str, Any] | None:
+        """``skeleton/``: a robot's joints along the delivered path, or None."""
+        group = self.f.get("skeleton")
+        if not isinstance(group, h5py.Group):
+            return None
+        count = min(len(self.array("skeleton/parents", (None,))), MAX_BODY_SPHERES)
+        parents = self.array("skeleton/parents", (count,)).astype(np.int64)
+        if ((parents < -1) | (parents >= count)).any():
+            raise self.bad("skeleton/parents", "names a joint it does not hold")
+        return {"names": self.names(group["joints"], "names", count), "parents": parents,
+                "joints": self.array("skeleton/joints", (N, count, 3))}
+
     def trajectory(self, n: int) -> dict[str, Any] | None:
         """``trajectory/``: the timed path, or None."""
         group = self.f.get("trajectory")
@@ -599,7 +618,7 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 followed=r.array("followed/x", (N, n)), mean_abs=mean_abs, errors=errors,
                 solver=r.solver(), obstacles=r.obstacles(state), **corrected,
                 frames=r.frames(N), workspace_obstacles=r.obstacles(state, workspace=True),
-                body=r.body(N), trajectory=r.trajectory(n),
+                body=r.body(N), trajectory=r.trajectory(n), skeleton=r.skeleton(N),
             )
     except OutputError as exc:
         exc.source = source

@@ -64,6 +64,9 @@ Optional capabilities are declared here with their defaults, never probed for:
   the shapes that the barrier knows only by a cover (a robot's world meshes: the obstacles
   whose ``covers`` is set), measured against the shapes themselves, and its pair as text;
   the error table takes it in their covers' stead (``body_worst`` leaves the covers out).
+* ``skeleton(x)`` (default None): a robot's joints along a curve x (N, n): (their names,
+  each one's parent's index among them (-1: the world's origin), their world positions
+  (N, J, 3)), for the result file's ``skeleton/`` and the viewer.
 * ``body_spheres(x)`` (default None): a robot's collision spheres in use, at points x
   (N, n): (their world centres (N, B, 3), their radii (B,)), for the result file's ``body/``.
 * ``state_limits`` (default None): (lower, upper) of the states (a robot's joint limits),
@@ -134,6 +137,7 @@ class Model(ABC):
     body_worst: Callable[[np.ndarray], tuple[np.ndarray, list]] | None = None
     body_spheres: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
     exact_clearance: Callable[[np.ndarray], tuple[float, str]] | None = None
+    skeleton: Callable[[np.ndarray], tuple[tuple[str, ...], np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None

@@ -123,6 +123,8 @@ def sizes(f: h5py.File) -> dict[str, int]:
         out["B"] = len(f["body/radius"])
     if "trajectory/t" in f:  # a timed path
         out["Q"] = len(f["trajectory/t"])
+    if "skeleton/parents" in f:  # a robot's joints
+        out["J"] = len(f["skeleton/parents"])
     return out
 
 
@@ -186,7 +188,7 @@ def test_the_file_reads_back(result):
 def test_the_layout_table_is_well_formed():
     keys = [e.key for e in LAYOUT]
     assert len(keys) == len(set(keys)), "a key declared twice"
-    letters = dict.fromkeys("NnpSMKLWBQ", 1)
+    letters = dict.fromkeys("NnpSMKLWBQJ", 1)
     for entry in LAYOUT:
         assert entry.kind in ("attr", "dataset", "scalar", "group"), entry.key
         assert entry.when and entry.meaning, entry.key

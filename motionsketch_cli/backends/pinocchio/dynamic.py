@@ -82,6 +82,8 @@ class DynamicsModel(Model):
     weights: Any = field(default=None, repr=False, compare=False)  # (W_k, W_1)
     robot_name: str = ""
     robot_urdf: str | None = field(default=None, repr=False)
+    #: x -> the joints' names, parents and world positions (the Model's optional capability).
+    skeleton: Any = field(default=None, repr=False, compare=False)
     #: The last evaluations of :meth:`_dynamics`, by their points: one linearisation asks
     #: for the metric's and the drift's jets at the same (and the same shifted) points.
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
@@ -219,4 +221,4 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...]) -> DynamicsMod
         bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
         input_matrix=B, basis=S, weights=(Wk, W1), robot_name=spec.model,
-        robot_urdf=spec.urdf)
+        robot_urdf=spec.urdf, skeleton=spec.kinematics.skeleton)

@@ -83,6 +83,8 @@ class RobotModel(Model):
     #: x -> (the least clearance from the world's meshes, its pair): exact
     #: (:mod:`meshclearance`; the Model's optional capability), None without a mesh.
     exact_clearance: Callable | None = field(default=None, repr=False, compare=False)
+    #: x -> the joints' names, parents and world positions (the Model's optional capability).
+    skeleton: Callable | None = field(default=None, repr=False, compare=False)
     #: The joints' limits enforced in the barrier (:mod:`joint_limits`), or None.
     limit_barrier: LimitBarrier | None = field(default=None, repr=False, compare=False)
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False,
@@ -261,6 +263,7 @@ def robot_model(spec: RobotSpec, state_names: tuple[str, ...],
         body_clearance=checker, body_worst=None if checker is None else checker.worst,
         exact_clearance=functools.partial(exact_clearance, obstacles)
         if any(o.covers is not None for o in obstacles) else None,
+        skeleton=kin.skeleton,
         kinematics=spec.kinematics, equations=spec.equations, frame_names=spec.frames,
         obstacles=obstacles, barrier_parameters=barrier_parameters,
         barrier_form=spec.barrier_form, barrier_reach=spec.barrier_reach,

@@ -210,6 +210,19 @@ class Kinematics:
         return (np.einsum("bfij,fj->fbi", R[:, parents], local)
                 + t[:, parents].transpose(1, 0, 2))
 
+    def skeleton(self, x: np.ndarray) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """The joints' names, parents (-1: the world) and world positions (N, J, 3) along
+        the joint curve x (N, >= nq: a state's velocities after them are left out; NaN
+        where x is not finite)."""
+        x = np.asarray(x, dtype=float)[:, :self.model.nq]
+        out = np.full((len(x), self.model.njoints - 1, 3), np.nan)
+        ok = np.isfinite(x).all(axis=-1)
+        if ok.any():
+            out[ok] = self.joint_placements(np.ascontiguousarray(x[ok]))[1][:, 1:]
+        parents = np.array([self.model.parents[j] - 1 for j in range(1, self.model.njoints)],
+                           dtype=np.int64)
+        return self.joint_names, parents, out
+
     def joint_placements(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every joint's world rotation and translation at the configurations ``X`` (B, nq):
         (B, njoints, 3, 3), (B, njoints, 3), remembered for the last few batches."""

@@ -1,0 +1,249 @@
+"""``msketch view RESULT.h5 [-o FILE.html]``: one self-contained HTML page of a result
+(issue 32, deliverable 3), drawn with Plotly (the ``viewer`` extra; plotly.js inlined, so the
+page needs no network).
+
+What it shows:
+
+* a robot (a result with ``skeleton/``, ``body/`` or ``frames/``): its joints and links (and
+  its collision spheres, where it has them in use) in 3-D moving along the delivered path (a
+  time slider, play and pause; the times the trajectory's where the result is timed), the
+  world's shapes as wire frames, the task frames' planned, followed and landed paths, and a
+  plane or a line task as a translucent patch through the frame's start;
+* every result: the flow's curves on an s slider over a pair of states (chosen from a list),
+  the sketch deforming into the plan (the seed's Figs. 2-7), with the planned, followed and
+  landed paths and the obstacles of those states;
+* the controls and |followed - planned| over t.
+
+Safe with a file from someone else: the page carries a Content-Security-Policy that allows
+no network request of any kind (``default-src 'none'``: scripts and styles inline only,
+images from data: and blob: URLs), the data sits in a ``<script type="application/json">``
+with every ``<``, ``>`` and ``&`` written as a JSON escape (no text of the file can close the
+element), and every name or message from the file is HTML-escaped where it is shown (the
+page's title and heading, Plotly's labels, which read a few HTML tags).  The page script is
+``viewer.js`` beside this module.  Numbers are rounded to 6 significant digits, the flow to
+at most :data:`MAX_SNAPSHOTS` curves and the robot to :data:`MAX_FRAMES` poses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import html
+import itertools
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from motionsketch_cli.errors import OutputError
+from motionsketch_cli.io.atomic import check_target, write_atomically
+from motionsketch_cli.io.store import StoredResult
+from motionsketch_cli.spec.yaml import read_yaml
+
+SCRIPT = Path(__file__).resolve().parent / "viewer.js"
+#: The most flow curves and robot poses a page holds, and the state pairs listed.
+MAX_SNAPSHOTS, MAX_FRAMES, MAX_PAIRS = 60, 120, 45
+#: The page's policy: nothing from the network, scripts and styles of the page alone.
+POLICY = ("default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; "
+          "style-src 'unsafe-inline'; img-src data: blob:; font-src data:; worker-src blob:; "
+          "connect-src 'none'; form-action 'none'; base-uri 'none'")
+STYLE = ("body{font-family:system-ui,sans-serif;margin:1.5em;max-width:1100px}"
+         "h1{font-size:1.3em}.bar{display:flex;gap:1em;align-items:center;margin:.5em 0}"
+         "input[type=range]{flex:1}.status{font-weight:normal;color:#555}")
+
+
+def available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("plotly") is not None
+
+
+def view_path(output: Path | None, result_file: Path) -> Path:
+    """The page ``-o`` names (a folder takes ``RESULT.html``; default beside the result),
+    checked before any work."""
+    if output is None:
+        output = result_file.with_suffix(".html")
+    elif output.is_dir() and not output.is_symlink():
+        output = output / f"{result_file.stem}.html"
+    check_target(output, avoid=[(result_file, "the result file")],
+                 hint="give another file with `-o`")
+    return output
+
+
+def write_view(result: StoredResult, output: Path) -> int:
+    """Write the page of ``result`` to ``output`` (atomically); its size in bytes."""
+    if not available():
+        raise OutputError("the viewer needs plotly: pip install 'motionsketch[viewer]'")
+    from plotly.offline import get_plotlyjs
+
+    data = _escaped_json(page_data(result))
+    name = html.escape(result.name)
+    page = "\n".join([
+        "<!doctype html>", '<html lang="en"><head><meta charset="utf-8">',
+        f'<meta http-equiv="Content-Security-Policy" content="{POLICY}">',
+        f"<title>{name} · motionsketch</title><style>{STYLE}</style></head><body>",
+        f'<h1>{name} <span class="status">[{html.escape(result.status)}]</span></h1>',
+        f"<p>{html.escape(result.message)}</p>",
+        *(['<div id="robot"></div>', '<div class="bar"><button id="play">play</button>',
+           '<input id="time" type="range" min="0" value="0"><span id="time-label"></span>'
+           "</div>"] if _has_robot(result) else []),
+        '<div class="bar"><label>states <select id="pair"></select></label>',
+        '<input id="s" type="range" min="0" value="0"><span id="s-label"></span></div>',
+        '<div id="flow"></div>', '<div id="series"></div>', '<pre id="selftest"></pre>',
+        f"<script>{get_plotlyjs()}</script>",
+        f'<script id="data" type="application/json">{data}</script>',
+        f"<script>{SCRIPT.read_text(encoding='utf-8')}</script>", "</body></html>", ""])
+    encoded = page.encode("utf-8")
+    write_atomically(output, encoded)
+    return len(encoded)
+
+
+def _escaped_json(value: Any) -> str:
+    """JSON that no HTML parser reads as markup: ``<``, ``>`` and ``&`` as escapes."""
+    text = json.dumps(value, allow_nan=False, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def _label(text: str) -> str:
+    """A text from the file as Plotly shows it: its HTML-like tags escaped."""
+    return html.escape(str(text))
+
+
+def _numbers(array: np.ndarray) -> Any:
+    """``array`` as lists of numbers of 6 significant digits (None for a non-finite one)."""
+    a = np.asarray(array, dtype=float)
+    rounded = np.vectorize(lambda v: float(f"{v:.6g}"), otypes=[float])(a) if a.size else a
+    out = rounded.astype(object)
+    out[~np.isfinite(a)] = None
+    return out.tolist()
+
+
+def _has_robot(result: StoredResult) -> bool:
+    return result.body is not None or result.skeleton is not None or bool(result.frames)
+
+
+def _every(count: int, most: int) -> np.ndarray:
+    """At most ``most`` indices out of ``count``, evenly, the first and the last among them."""
+    return np.unique(np.linspace(0, count - 1, min(count, most)).round().astype(int))
+
+
+def page_data(result: StoredResult) -> dict[str, Any]:
+    """What the page script draws (``viewer.js``)."""
+    n = len(result.state)
+    snapshots = _every(len(result.s), MAX_SNAPSHOTS)
+    delivered = result.corrected_x if result.corrected_x is not None else result.followed
+    errors = [{"label": "GHF controls", "values": _numbers(
+        np.linalg.norm(result.followed - result.planned, axis=1))}]
+    if result.corrected_x is not None:
+        errors.append({"label": "landed controls", "values": _numbers(
+            np.linalg.norm(result.corrected_x - result.planned, axis=1))})
+    pairs = list(itertools.combinations(range(n), 2))[:MAX_PAIRS] or [(0, 0)]
+    return {
+        "name": _label(result.name), "state": list(result.state),
+        "state_text": [_label(s) for s in result.state],
+        "t": _numbers(result.t), "planned": _numbers(result.planned),
+        "followed": _numbers(result.followed),
+        "corrected": None if result.corrected_x is None else _numbers(result.corrected_x),
+        "flow": {"s": _numbers(result.s[snapshots]), "v": _numbers(result.v[snapshots])},
+        "pairs": pairs, "outlines": _outlines(result, pairs),
+        "controls": {"names": [_label(c) for c in result.control_names],
+                     "u": _numbers(result.corrected_u if result.corrected_u is not None
+                                   else result.u)},
+        "errors": errors,
+        "robot": _robot(result, delivered) if _has_robot(result) else None,
+        "world": _world(result),
+    }
+
+
+def _outlines(result: StoredResult, pairs: list[tuple[int, int]]) -> dict[str, list]:
+    """The state-space obstacles' outlines on each pair of their coordinates."""
+    out: dict[str, list] = {}
+    for o in result.obstacles:
+        coords = list(o.coords)
+        for a, b in pairs:
+            if a in coords and b in coords:
+                points = o.outline(coords.index(a), coords.index(b))
+                out.setdefault(f"{a},{b}", []).append(
+                    {"label": _label(o.describe()), "points": _numbers(points)})
+    return out
+
+
+def _world(result: StoredResult) -> list[dict[str, Any]]:
+    """A robot's world shapes as wire frames, each shape once (a body's are one per sphere
+    radius, their margins grown by it: drawn without the margin)."""
+    seen, out = set(), []
+    for o in result.workspace_obstacles:
+        bare = dataclasses.replace(o, margin=0.0)
+        if bare in seen:  # obstacles equal but for their margin
+            continue
+        seen.add(bare)
+        lines = [np.vstack([edge, np.full((1, 3), np.nan)]) for edge in bare.edges()]
+        out.append({"label": _label(o.describe()), "points": _numbers(np.vstack(lines))})
+    return out
+
+
+def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
+    N = len(result.t)
+    poses = _every(N, MAX_FRAMES)
+    times = result.t
+    if result.trajectory is not None:  # the timed path's times at the grid's points
+        tr = result.trajectory
+        times = np.interp(np.linspace(0, 1, N), tr["s"], tr["t"])
+    body = None
+    if result.body is not None:
+        body = {"radii": _numbers(result.body["radius"]),
+                "centres": _numbers(result.body["delivered"][poses])}
+    skeleton = None
+    if result.skeleton is not None:
+        skeleton = {"parents": result.skeleton["parents"].tolist(),
+                    "joints": _numbers(result.skeleton["joints"][poses])}
+    frames = {_label(name): {which: _numbers(xyz) for which, xyz in paths.items()}
+              for name, paths in result.frames.items()}
+    return {"times": _numbers(times[poses]), "body": body, "skeleton": skeleton,
+            "frames": frames, "tasks": _tasks(result)}
+
+
+def _tasks(result: StoredResult) -> list[dict[str, Any]]:
+    """A plane or a line task of the problem file as a patch through its frame's start
+    (its normal or direction as the file gives it in numbers; others are not drawn)."""
+    try:
+        data, _ = read_yaml(result.problem_yaml, result.path)
+    except Exception:  # noqa: BLE001 -- a stored text that no longer reads: nothing drawn
+        return []
+    out = []
+    for task in data.get("tasks") or []:
+        if not isinstance(task, dict) or task.get("frame") not in result.frames:
+            continue
+        start = result.frames[task["frame"]].get("planned")
+        for kind, key in (("plane", "normal"), ("line", "direction")):
+            spec = task.get(kind)
+            vector = spec.get(key) if isinstance(spec, dict) else None
+            if start is None or not (isinstance(vector, list) and len(vector) == 3 and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in vector)):
+                continue
+            mesh = _patch(np.asarray(start[0], dtype=float), np.asarray(vector, dtype=float),
+                          kind, float(np.ptp(start, axis=0).max()) + 0.1)
+            if mesh is not None:
+                out.append({"label": _label(f"{task['frame']}: {kind} task"), "mesh": mesh})
+    return out
+
+
+def _patch(point: np.ndarray, vector: np.ndarray, kind: str, size: float
+           ) -> dict[str, Any] | None:
+    """A square of side ``size`` about ``point`` normal to ``vector`` (a plane), or a thin
+    strip along it (a line), as a Plotly mesh."""
+    norm = np.linalg.norm(vector)
+    if not np.isfinite(norm) or norm == 0:
+        return None
+    u = vector / norm
+    other = np.eye(3)[int(np.argmin(np.abs(u)))]
+    e1 = np.cross(u, other)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(u, e1)
+    if kind == "plane":
+        a, b = e1 * size / 2, e2 * size / 2
+    else:
+        a, b = u * size / 2, e1 * 0.005
+    corners = np.array([point - a - b, point + a - b, point + a + b, point - a + b])
+    return {"x": _numbers(corners[:, 0]), "y": _numbers(corners[:, 1]),
+            "z": _numbers(corners[:, 2]), "i": [0, 0], "j": [1, 2], "k": [2, 3]}

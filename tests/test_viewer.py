@@ -1,0 +1,138 @@
+"""The viewer (issue 32, deliverables 3 and 5; :mod:`io.viewer`): one self-contained HTML
+page per result, safe with a result from someone else, checked in a real browser.
+
+Without a browser: the page holds its Content-Security-Policy (no network of any kind), no
+element that loads anything, a hostile name from a result file only as escaped text, and
+stays under 10 MB for the shipped problems.  In headless Chromium (Debian's ``chromium``,
+which ``.ci/run`` installs; skipped where it is absent): the page loads with no script error
+and no policy violation, its time slider moves the robot's drawn joints, its s slider
+changes the flow's curve, and a screenshot is not blank.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+import shutil
+import subprocess
+
+import h5py
+import numpy as np
+import pytest
+
+pytest.importorskip("plotly")
+
+from motionsketch_cli import problem_from_text, solve  # noqa: E402
+from motionsketch_cli.io.store import read_result, write_result  # noqa: E402
+from motionsketch_cli.io.viewer import POLICY, write_view  # noqa: E402
+
+from .conftest import PROBLEMS, SHIPPED_FILES  # noqa: E402
+from .helpers import cli  # noqa: E402
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+HOSTILE = '</script><script>alert("x")</script><img src=x onerror=alert(1)>'
+
+
+def _solved(tmp_path, name: str):
+    path = PROBLEMS / f"{name}.yaml"
+    out = tmp_path / f"{name}.h5"
+    write_result(out, solve(problem_from_text(path.read_text(), str(path))))
+    return out
+
+
+@pytest.fixture(scope="module")
+def panda_page(tmp_path_factory):
+    pytest.importorskip("pinocchio")
+    folder = tmp_path_factory.mktemp("view")
+    out = _solved(folder, "panda_obstacle")
+    page = folder / "panda_obstacle.html"
+    write_view(read_result(out), page)
+    return out, page
+
+
+def _browser(page, *flags: str) -> str:
+    done = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-dev-shm-usage",
+                           "--virtual-time-budget=20000", *flags, page],
+                          capture_output=True, text=True, timeout=120)
+    return done.stdout
+
+
+def test_the_page_loads_nothing_and_its_policy_forbids_the_network(panda_page):
+    _, page = panda_page
+    text = page.read_text()
+    assert f'content="{POLICY}"' in text and "default-src 'none'" in POLICY
+    assert "connect-src 'none'" in POLICY
+    # no element that fetches: every script inline, no link, no iframe, no src= at all
+    assert len(re.findall(r"<script\b", text)) == 3
+    assert not re.search(r"<(link|iframe|img|object|embed|base)\b", text)
+    assert not re.search(r"<script[^>]*\bsrc=", text)
+    assert page.stat().st_size < 10 * 2**20
+
+
+def test_a_hostile_name_is_shown_as_text(tmp_path):
+    out = _solved(tmp_path, "two_link_vertical")
+    with h5py.File(out, "r+") as f:
+        f.attrs["name"] = HOSTILE
+        f.attrs["message"] = HOSTILE
+        f.attrs["state"] = [HOSTILE, *list(f.attrs["state"])[1:]]
+    page = tmp_path / "hostile.html"
+    write_view(read_result(out), page)
+    text = page.read_text()
+    assert len(re.findall(r"<script\b", text)) == 3  # none of the file's
+    assert "<img" not in text
+    head = text.split("<script")[0]  # the title, heading and message: escaped
+    assert "&lt;/script&gt;&lt;script&gt;alert(&quot;x&quot;)" in head
+    data = text.split('<script id="data" type="application/json">')[1].split("</script>")[0]
+    assert "<" not in data and ">" not in data  # written as JSON escapes
+    assert json.loads(data)["name"] == "&lt;/script&gt;&lt;script&gt;alert(&quot;x&quot;)" \
+        "&lt;/script&gt;&lt;img src=x onerror=alert(1)&gt;"
+    if CHROMIUM:  # and in a browser: it runs nothing, shows the text
+        dom = _browser(page.as_uri() + "#selftest", "--dump-dom")
+        report = json.loads(re.search(r'<pre id="selftest">([^<]*)</pre>', dom).group(1))
+        assert report["errors"] == [] and report["violations"] == []
+        body = dom.split("<body>")[1]
+        assert not re.search(r"<img\b", body)  # the file's tag made no element
+        # the name is shown as the text it is: in the heading, the list of state pairs
+        shown = html.escape(HOSTILE, quote=False)
+        assert f"<h1>{shown} " in body and f'<option value="0">{shown} – ' in body
+
+
+@pytest.mark.slow  # a solve of each (the panda_obstacle page is checked in the fast runs)
+@pytest.mark.parametrize("name", [p.stem for p in SHIPPED_FILES])
+def test_every_shipped_problem_has_a_page_under_10_mb(name, tmp_path, capsys):
+    if name.startswith("panda") or name.endswith("_urdf"):
+        pytest.importorskip("pinocchio")
+    out = _solved(tmp_path, name)
+    code, text, _ = cli(capsys, "view", out, "-o", tmp_path / "page.html")
+    assert code == 0 and "MiB" in text
+    assert (tmp_path / "page.html").stat().st_size < 10 * 2**20
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt-get install chromium)")
+def test_in_a_browser_the_sliders_move_the_robot_and_the_flow(panda_page, tmp_path):
+    out, page = panda_page
+    dom = _browser(page.as_uri() + "#selftest", "--dump-dom")
+    report = json.loads(re.search(r'<pre id="selftest">([^<]*)</pre>', dom).group(1))
+    assert report["errors"] == [] and report["violations"] == []
+    assert report["plots"] == 3
+    assert report["flow"]["changed"] and report["flow"]["snapshots"] >= 2
+    # the time slider at its end draws the last joint where the delivered path's last
+    # configuration puts it (the stored skeleton's, rounded to 6 digits)
+    stored = read_result(out).skeleton["joints"][-1, -1]
+    assert report["robot"]["moved"] > 0.05
+    assert np.allclose(report["robot"]["last"], stored, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt-get install chromium)")
+def test_in_a_browser_the_page_is_drawn(panda_page, tmp_path):
+    import matplotlib.image
+
+    _, page = panda_page
+    shot = tmp_path / "shot.png"
+    _browser(page.as_uri(), f"--screenshot={shot}", "--window-size=1200,1600",
+             "--hide-scrollbars")
+    pixels = matplotlib.image.imread(shot)[..., :3]
+    assert pixels.std() > 0.05  # not blank: plots, text and the robot on white
+    dark = (pixels.mean(axis=-1) < 0.5).mean()
+    assert 0.005 < dark < 0.5
