@@ -136,3 +136,55 @@ def test_in_a_browser_the_page_is_drawn(panda_page, tmp_path):
     assert pixels.std() > 0.05  # not blank: plots, text and the robot on white
     dark = (pixels.mean(axis=-1) < 0.5).mean()
     assert 0.005 < dark < 0.5
+
+
+def test_the_robots_meshes_are_placed_as_pinocchio_places_them(panda_page, tmp_path):
+    pytest.importorskip("pinocchio")
+    import example_robot_data as erd
+    import pinocchio as pin
+
+    from motionsketch_cli.backends.pinocchio import visuals
+
+    out, page = panda_page
+    result = read_result(out)
+    meshes = visuals.robot_meshes("panda", tmp_path / "visuals")
+    robot = erd.load("panda")
+    named = [g for g in robot.visual_model.geometryObjects if g.name in
+             {m["name"] for m in meshes}]
+    assert len(named) == len(meshes) >= 8
+    x = (result.corrected_x if result.corrected_x is not None else result.followed)[[0, -1]]
+    locked = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}  # the file's
+    placed = visuals.placements("panda", result.state, x, meshes, locked)
+    model, data = robot.model, robot.model.createData()
+    geometry = pin.GeometryData(robot.visual_model)
+    for k, q in enumerate(x):
+        full = pin.neutral(model)
+        for j, name in enumerate(result.state):
+            full[model.joints[model.getJointId(name)].idx_q] = q[j]
+        pin.forwardKinematics(model, data, full)
+        pin.updateGeometryPlacements(model, data, robot.visual_model, geometry)
+        for g, m in enumerate(meshes):
+            M = geometry.oMg[robot.visual_model.getGeometryId(m["name"])]
+            assert np.allclose(placed[k, g], np.c_[M.rotation, M.translation], atol=1e-12)
+    # thinned, every vertex of a mesh is within a cell's diagonal of one kept
+    g = named[1]
+    raw = np.asarray(g.geometry.vertices()) * np.asarray(g.meshScale)
+    kept = meshes[[m["name"] for m in meshes].index(g.name)]["vertices"]
+    from scipy.spatial import cKDTree
+
+    gap = cKDTree(kept).query(raw)[0].max()
+    assert gap <= np.sqrt(3) * visuals.CELL * 2 ** 4  # the cell, doubled at most 4 times
+    data_json = page.read_text().split('<script id="data" type="application/json">')[1]
+    shapes = json.loads(data_json.split("</script>")[0])["robot"]["meshes"]["shapes"]
+    assert len(shapes) == len(meshes)
+
+
+def test_mesh_thinning_keeps_valid_triangles():
+    from motionsketch_cli.backends.pinocchio.visuals import thinned
+
+    trimesh = pytest.importorskip("trimesh")
+    ball = trimesh.creation.icosphere(subdivisions=4, radius=0.1)
+    v, f = thinned(np.asarray(ball.vertices), np.asarray(ball.faces), 0.02)
+    assert 0 < len(f) < len(ball.faces) and f.max() < len(v)
+    assert (f[:, 0] != f[:, 1]).all() and (f[:, 1] != f[:, 2]).all()
+    assert np.abs(np.linalg.norm(v, axis=1) - 0.1).max() < 0.02 * np.sqrt(3)

@@ -306,6 +306,10 @@ class StoredResult:
     #: A robot's joints (``skeleton/``): {"names": (J,), "parents": (J,), "joints": (N, J,
     #: 3)}, or None.
     skeleton: dict[str, Any] | None = None
+    #: A robot's model name (``/.robot_model``: an example-robot-data name, or a URDF's
+    #: robot) and whether it came from a URDF file (``/.robot_urdf``).
+    robot_model: str = ""
+    robot_from_urdf: bool = False
     #: The timed path (``trajectory/``): its arrays and limits by their keys, and
     #: ``duration`` and ``source``, or None.
     trajectory: dict[str, Any] | None = None
@@ -619,6 +623,8 @@ def read_result(path: str | Path, *, max_bytes: int | None = None) -> StoredResu
                 solver=r.solver(), obstacles=r.obstacles(state), **corrected,
                 frames=r.frames(N), workspace_obstacles=r.obstacles(state, workspace=True),
                 body=r.body(N), trajectory=r.trajectory(n), skeleton=r.skeleton(N),
+                robot_model=r.text(f, "robot_model", "")[:200],
+                robot_from_urdf="robot_urdf" in f.attrs,
             )
     except OutputError as exc:
         exc.source = source

@@ -59,6 +59,32 @@
         line: {color: "#222", width: 8}, marker: {size: 4, color: "#f58518"},
         hoverinfo: "skip"}, pose(0)));
     }
+    if (R.meshes) {  // the robot's visual meshes, each placed by its (R | t) at the pose
+      const faces = {i: [], j: [], k: []};
+      let base = 0;
+      R.meshes.shapes.forEach((m) => {
+        m.faces.forEach((f) => {
+          faces.i.push(base + f[0]); faces.j.push(base + f[1]); faces.k.push(base + f[2]);
+        });
+        base += m.vertices.length;
+      });
+      const pose = (k) => {
+        const x = [], y = [], z = [];
+        R.meshes.shapes.forEach((m, g) => {
+          const P = R.meshes.placements[k][g];
+          m.vertices.forEach((v) => {
+            x.push(P[0] * v[0] + P[1] * v[1] + P[2] * v[2] + P[3]);
+            y.push(P[4] * v[0] + P[5] * v[1] + P[6] * v[2] + P[7]);
+            z.push(P[8] * v[0] + P[9] * v[1] + P[10] * v[2] + P[11]);
+          });
+        });
+        return {x, y, z};
+      };
+      moving.push([traces.length, pose]);
+      traces.push(Object.assign({type: "mesh3d", name: "robot", color: "#d8d8d8",
+        flatshading: true, lighting: {ambient: 0.5, diffuse: 0.8}, hoverinfo: "skip"},
+        faces, pose(0)));
+    }
     if (R.body) {
       const pose = (k) => spheres(R.body.centres[k], R.body.radii);
       moving.push([traces.length, pose]);

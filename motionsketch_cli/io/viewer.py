@@ -193,6 +193,7 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     if result.body is not None:
         body = {"radii": _numbers(result.body["radius"]),
                 "centres": _numbers(result.body["delivered"][poses])}
+    meshes = _meshes(result, delivered, poses)
     skeleton = None
     if result.skeleton is not None:
         skeleton = {"parents": result.skeleton["parents"].tolist(),
@@ -200,7 +201,48 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     frames = {_label(name): {which: _numbers(xyz) for which, xyz in paths.items()}
               for name, paths in result.frames.items()}
     return {"times": _numbers(times[poses]), "body": body, "skeleton": skeleton,
-            "frames": frames, "tasks": _tasks(result)}
+            "frames": frames, "tasks": _tasks(result), "meshes": meshes}
+
+
+def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray
+            ) -> dict[str, Any] | None:
+    """An example-robot-data robot's visual meshes (:mod:`backends.pinocchio.visuals`) and
+    their world placements (K, G, 12) at the poses, or None (a robot from a URDF file, or
+    without the robots extra)."""
+    from motionsketch_cli.backends.pinocchio import kinematics
+
+    if result.robot_from_urdf or not result.robot_model or result.skeleton is None \
+            or not kinematics.available():
+        return None
+    from example_robot_data.robots_loader import ROBOTS
+
+    from motionsketch_cli.backends.pinocchio import visuals
+    from motionsketch_cli.spec.settings import cache_dir
+
+    if result.robot_model not in ROBOTS:
+        return None
+    try:
+        meshes = visuals.robot_meshes(result.robot_model, cache_dir() / "visuals")
+    except Exception:  # noqa: BLE001 -- a model whose meshes do not load: drawn without
+        return None
+    joints = tuple(result.skeleton["names"])
+    x = delivered[poses][:, :len(joints)]
+    placed = visuals.placements(result.robot_model, joints, x, meshes, _locked(result))
+    return {"shapes": [{"vertices": _numbers(m["vertices"]), "faces": m["faces"].tolist()}
+                       for m in meshes],
+            "placements": _numbers(placed.reshape(len(x), len(meshes), 12))}
+
+
+def _locked(result: StoredResult) -> dict[str, float]:
+    """The problem file's ``robot.locked`` joints given as numbers (others: neutral)."""
+    try:
+        data, _ = read_yaml(result.problem_yaml, result.path)
+    except Exception:  # noqa: BLE001 -- a stored text that no longer reads
+        return {}
+    locked = (data.get("robot") or {}).get("locked") if isinstance(data.get("robot"), dict) \
+        else None
+    return {str(k): float(v) for k, v in (locked or {}).items()
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)}
 
 
 def _tasks(result: StoredResult) -> list[dict[str, Any]]:
