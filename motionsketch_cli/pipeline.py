@@ -34,7 +34,7 @@ from motionsketch_cli.controls.landing import (
 )
 from motionsketch_cli.controls.landing_nodes import land_on_nodes
 from motionsketch_cli.controls.table import energy as energy_of
-from motionsketch_cli.controls.timing import TimingError, time_path
+from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.errors import ControllabilityError, ProblemValueError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
@@ -164,7 +164,7 @@ def _timed(solution: Solution) -> Solution:
         return solution
     t = solution.flow.t
     try:
-        trajectory = time_path(solution.delivered.followed, timing,
+        trajectory = timed(solution.delivered.followed, timing,
                                "corrected" if solution.corrected is not None else "followed",
                                (t - t[0]) / (t[-1] - t[0]))
     except TimingError as exc:

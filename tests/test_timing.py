@@ -53,6 +53,30 @@ def test_a_line_is_timed_to_the_known_optimum_at_second_order(length):
     assert errors[0] / errors[1] > 3.5 and errors[1] / errors[2] > 3.5  # O(1/N^2)
 
 
+@pytest.mark.parametrize("binding", ["jerk", "acceleration", "velocity"])
+def test_a_line_under_jerk_limits_takes_the_blends_least_time(binding):
+    """The minimum-jerk blend over a line of length L: the jerk peaks at 60 L / T^3 (at the
+    ends), the acceleration at 10 L / (sqrt 3 T^2), the velocity at 15 L / (8 T): T is the
+    largest of what each limit allows."""
+    length, limits = 1.0, {"velocity": 100.0, "acceleration": 100.0, "jerk": 1e6}
+    limits[binding] = {"velocity": 0.5, "acceleration": 2.0, "jerk": 10.0}[binding]
+    x = np.linspace(0.0, length, 100)[:, None] * np.array([1.0, 0.5])
+    timed = module.time_scaled(x, Timing(np.full(2, limits["velocity"]),
+                                         np.full(2, limits["acceleration"]), 4,
+                                         np.full(2, limits["jerk"])))
+    least = max(15 * length / (8 * limits["velocity"]),
+                np.sqrt(10 * length / (np.sqrt(3) * limits["acceleration"])),
+                np.cbrt(60 * length / limits["jerk"]))
+    assert abs(timed.duration / least - 1) < 2e-4
+    t = timed.t
+    assert np.max(np.abs(np.diff(timed.q[:, 0]) / np.diff(t))) <= limits["velocity"] * 1.001
+    assert np.max(np.abs(timed.qdd[:, 0])) <= limits["acceleration"] * 1.001
+    jerk = np.diff(timed.qdd[:, 0]) / np.diff(t)  # by differences of the stored accelerations
+    assert np.max(np.abs(jerk)) <= limits["jerk"] * 1.001
+    assert timed.qd[0].tolist() == [0, 0] and np.abs(timed.qdd[[0, -1]]).max() < 1e-9
+    assert timed.method == "minimum-jerk blend" and (timed.jerk == limits["jerk"]).all()
+
+
 @pytest.fixture(scope="module")
 def panda_timed(tmp_path_factory):
     pytest.importorskip("pinocchio")
@@ -153,6 +177,26 @@ def test_retime_writes_a_trajectory_under_new_limits(panda_timed, tmp_path, caps
         assert "path" in f and "obstacles" in f  # the rest of the result is there
 
 
+def test_retime_under_jerk_limits(panda_timed, tmp_path, capsys):
+    _, out = panda_timed
+    smooth = tmp_path / "smooth.h5"
+    jerks = "7500,3750,5000,6250,7500,10000,10000"  # Franka's datasheet
+    code, text, _ = cli(capsys, "retime", out, "--jerk", jerks, "-o", smooth)
+    assert code == 0
+    tr = read_result(smooth).trajectory
+    assert tr["method"] == "minimum-jerk blend"
+    jerk = np.diff(tr["qdd"], axis=0) / np.diff(tr["t"])[:, None]
+    assert np.max(np.abs(jerk) / tr["jerk_limit"]) <= 1.001
+    speed = np.diff(tr["q"], axis=0) / np.diff(tr["t"])[:, None]
+    assert np.max(np.abs(speed) / tr["velocity_limit"]) <= 1.001
+    assert np.max(np.abs(tr["qdd"]) / tr["acceleration_limit"]) <= 1.001
+    # slower than the time-optimal one, and not absurdly so
+    optimal = read_result(out).trajectory["duration"]
+    assert optimal < tr["duration"] < 4 * optimal
+    code, text, _ = cli(capsys, "report", smooth)
+    assert "minimum-jerk blend" in text and "max |jerk| / limit" in text
+
+
 def test_retime_without_limits_and_bad_limits_are_one_line(tmp_path, capsys):
     path = PROBLEMS / "unicycle_parallel_park.yaml"
     out = tmp_path / "u.h5"
@@ -177,7 +221,8 @@ BASE = (PROBLEMS / "unicycle_parallel_park.yaml").read_text()
     ("timing: {velocity: {nope: 1}, acceleration: 1}", "timing.velocity.nope",
      ("not a state",)),
     ("timing: {velocity: 1, acceleration: 1, samples: 0}", "timing.samples", ()),
-    ("timing: {velocity: 1, acceleration: 1, jerk: 3}", "timing.jerk", ()),
+    ("timing: {velocity: 1, acceleration: 1, jerk: [1, 0]}", "timing.jerk", ("one per state",)),
+    ("timing: {velocity: 1, acceleration: 1, stiffness: 3}", "timing.stiffness", ()),
 ])
 def test_bad_timing_is_one_located_line(tmp_path, capsys, timing, field, words):
     path = tmp_path / "bad.yaml"
@@ -206,7 +251,7 @@ def test_a_path_that_cannot_be_timed_is_untimed_with_exit_1(tmp_path, capsys, mo
         raise TimingError("toppra found no time parametrization of the path under these "
                           "limits")
 
-    monkeypatch.setattr("motionsketch_cli.pipeline.time_path", refuse)
+    monkeypatch.setattr("motionsketch_cli.pipeline.timed", refuse)
     code, out, err = cli(capsys, "solve", path, "-o", tmp_path / "u.h5", "-q")
     assert code == 1
     stored = read_result(tmp_path / "u.h5")

@@ -584,6 +584,8 @@ def retime(
                                                  "(comma-separated) or one for all.")] = None,
     acceleration: Annotated[str | None, typer.Option(help="Acceleration limits, likewise.")]
     = None,
+    jerk: Annotated[str | None, typer.Option(help="Jerk limits, likewise (a minimum-jerk "
+                                             "blend instead of toppra's timing).")] = None,
     samples: Annotated[int, typer.Option(help="Samples per grid interval.")] = 4,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Result file to "
                                                 "write [default: the result itself]")] = None,
@@ -592,7 +594,7 @@ def retime(
     store it as trajectory/ (limits not given: those of the trajectory/ it has)."""
     try:
         target, trajectory = retime_result(result_file, output, velocity, acceleration,
-                                           samples)
+                                           samples, jerk)
     except ProblemError as exc:
         raise _fail(exc.located(display_path(result_file))) from None
     except TimingError as exc:

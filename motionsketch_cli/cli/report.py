@@ -140,8 +140,13 @@ def timing_line(trajectory: dict[str, Any]) -> str:
     limit (over t and the joints)."""
     speed = np.max(np.abs(trajectory["qd"]) / trajectory["velocity_limit"], initial=0.0)
     push = np.max(np.abs(trajectory["qdd"]) / trajectory["acceleration_limit"], initial=0.0)
-    return (f"timed ({trajectory['source']} path, toppra): {trajectory['duration']:.4g} s; "
-            f"max |velocity| / limit {speed:.4f}, max |acceleration| / limit {push:.4f}")
+    line = (f"timed ({trajectory['source']} path, {trajectory['method']}): "
+            f"{trajectory['duration']:.4g} s; max |velocity| / limit {speed:.4f}, "
+            f"max |acceleration| / limit {push:.4f}")
+    if "jerk_limit" in trajectory:
+        jerk = np.max(np.abs(trajectory["qddd"]) / trajectory["jerk_limit"], initial=0.0)
+        line += f", max |jerk| / limit {jerk:.4f}"
+    return line
 
 
 #: The terminal table's columns: (key, header).

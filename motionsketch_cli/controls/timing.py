@@ -36,6 +36,8 @@ from motionsketch_cli.spec.timing import Timing
 CHECK, ROUNDS = 16, 6
 #: The largest excess over a limit left after the checks (relative).
 SLACK = 1e-4
+#: Times u a grid interval at which a jerk-limited blend's limits are measured.
+JERK_CHECK = 32
 
 
 class TimingError(RuntimeError):
@@ -58,6 +60,10 @@ class Trajectory:
     acceleration: np.ndarray
     source: str
     rounds: int = 1
+    #: With jerk limits: the jerks (Q, n) and their limits (n,); and how it was timed.
+    qddd: np.ndarray | None = None
+    jerk: np.ndarray | None = None
+    method: str = "toppra"
 
     @property
     def duration(self) -> float:
@@ -72,6 +78,68 @@ class Trajectory:
     def acceleration_ratio(self) -> float:
         """max over t and the joints of |qddot_j| / a_j."""
         return float(np.max(np.abs(self.qdd) / self.acceleration))
+
+
+def time_scaled(x: np.ndarray, timing: Timing, source: str = "followed",
+                s: np.ndarray | None = None) -> Trajectory:
+    """The path ``x`` (N, n) at the grid ``s`` timed under ``timing``'s velocity,
+    acceleration and jerk limits (its ``jerk`` given): s(t) = sigma(t / T), sigma the
+    minimum-jerk blend 10 u^3 - 15 u^4 + 6 u^5 (at rest at both ends, its path velocity and
+    acceleration zero there), T the least that keeps the three limits.  Along the path's
+    cubic spline P(s) (not-a-knot, toppra's),
+
+        q' = P'(s) s',   q'' = P''(s) s'^2 + P'(s) s'',
+        q''' = P'''(s) s'^3 + 3 P''(s) s' s'' + P'(s) s''',
+
+    and with s' = sigma'(u) / T, s'' = sigma''(u) / T^2, s''' = sigma'''(u) / T^3 they
+    scale as 1 / T, 1 / T^2, 1 / T^3: measured at T = 1 at :data:`JERK_CHECK` times u a
+    grid interval (P''' is constant on each interval), T = max(max |q'| / v, sqrt(max |q''|
+    / a), cbrt(max |q'''| / j)), grown by :data:`SLACK`.  The jerk is bounded (it jumps where
+    P''' does), but the timing is not time-optimal: one blend over the whole path."""
+    from scipy.interpolate import CubicSpline
+
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or len(x) < 2 or not np.isfinite(x).all():
+        raise TimingError("the path to time is not finite")
+    s = np.linspace(0.0, 1.0, len(x)) if s is None else np.asarray(s, dtype=float)
+    spline = CubicSpline(s, x, axis=0)
+    u = np.linspace(0.0, 1.0, JERK_CHECK * (len(x) - 1) + 1)
+    qd, qdd, qddd = _blended(spline, u, 1.0)
+    T = max(np.max(np.abs(qd) / timing.velocity),
+            math.sqrt(np.max(np.abs(qdd) / timing.acceleration)),
+            math.pow(np.max(np.abs(qddd) / timing.jerk), 1 / 3)) * (1 + SLACK)
+    if not (math.isfinite(T) and T > 0):
+        raise TimingError("the path has no length to time")
+    count = (len(x) - 1) * timing.samples + 1
+    times = np.linspace(0.0, T, count) * 1e9
+    times[-1] = math.ceil(times[-1])  # the end at or after its time: at rest there
+    t = np.unique(np.round(times)) / 1e9
+    u = np.clip(t / T, 0.0, 1.0)
+    sigma = u**3 * (10 - 15 * u + 6 * u**2)
+    qd, qdd, qddd = _blended(spline, u, T)
+    return Trajectory(t=t, s=sigma, q=spline(sigma), qd=qd, qdd=qdd,
+                      velocity=np.array(timing.velocity),
+                      acceleration=np.array(timing.acceleration), source=source,
+                      qddd=qddd, jerk=np.array(timing.jerk), method="minimum-jerk blend")
+
+
+def _blended(spline: object, u: np.ndarray, T: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q', q'', q''') at the blend's times u of a scaling of duration T."""
+    sigma = u**3 * (10 - 15 * u + 6 * u**2)
+    d1 = 30 * u**2 * (1 - u) ** 2 / T
+    d2 = 60 * u * (1 - u) * (1 - 2 * u) / T**2
+    d3 = (60 - 360 * u + 360 * u**2) / T**3
+    p1, p2, p3 = spline(sigma, 1), spline(sigma, 2), spline(sigma, 3)
+    return (p1 * d1[:, None], p2 * (d1**2)[:, None] + p1 * d2[:, None],
+            p3 * (d1**3)[:, None] + 3 * p2 * (d1 * d2)[:, None] + p1 * d3[:, None])
+
+
+def timed(x: np.ndarray, timing: Timing, source: str = "followed",
+          s: np.ndarray | None = None) -> Trajectory:
+    """The path ``x`` timed under ``timing``: toppra's time-optimal timing
+    (:func:`time_path`), or with jerk limits the jerk-limited blend (:func:`time_scaled`)."""
+    return (time_path if timing.jerk is None else time_scaled)(x, timing, source, s)
 
 
 def time_path(x: np.ndarray, timing: Timing, source: str = "followed",

@@ -102,11 +102,14 @@ LAYOUT: tuple[Entry, ...] = (
           ("qdd", "[Q, n]", "their accelerations (per s^2; constant path acceleration "
            "between grid points: they jump there)"),
           ("velocity_limit", "[n]", "the velocity limits it keeps (|qd| <= them)"),
-          ("acceleration_limit", "[n]", "the acceleration limits it keeps"))),
+          ("acceleration_limit", "[n]", "the acceleration limits it keeps"),
+          ("qddd", "[Q, n]", "with timing.jerk: the jerks there (per s^3)"),
+          ("jerk_limit", "[n]", "with timing.jerk: the jerk limits it keeps"))),
     *(Entry(f"trajectory.{key}", "attr", "", "timing", meaning) for key, meaning in (
         ("duration", "its duration (s)"),
         ("source", "the path timed: corrected (the landed controls') or followed"),
-        ("method", "toppra (time-optimal along the path)"),
+        ("method", "toppra (time-optimal along the path), or with jerk limits minimum-jerk "
+         "blend (s = 10 u^3 - 15 u^4 + 6 u^5 of u = t / T, T the least within the limits)"),
         ("rounds", "the timings run (more than 1: limits scaled down where the path "
          "exceeded them between toppra's points)"))),
     Entry("skeleton/joints", "dataset", "[N, J, 3]", "a robot", "its J joints' world "

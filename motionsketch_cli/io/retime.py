@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from motionsketch_cli.controls.timing import Trajectory, time_path
+from motionsketch_cli.controls.timing import Trajectory, timed
 from motionsketch_cli.errors import OutputError
 from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.io.store import read_result, write_trajectory
@@ -43,7 +43,8 @@ def limits(text: str | None, n: int, option: str) -> np.ndarray | None:
 
 
 def retime(result_file: Path, output: Path | None, velocity: str | None,
-           acceleration: str | None, samples: int) -> tuple[Path, Trajectory]:
+           acceleration: str | None, samples: int, jerk: str | None = None
+           ) -> tuple[Path, Trajectory]:
     """Time ``result_file``'s delivered path and write the result with it to ``output``."""
     output = result_file if output is None else output
     if output != result_file:
@@ -64,11 +65,14 @@ def retime(result_file: Path, output: Path | None, velocity: str | None,
                 raise OutputError(f"give --{key}: the result holds no trajectory/ whose "
                                   "limits could be kept", field=f"--{key}")
             given[key] = np.asarray(kept[f"{key}_limit"], dtype=float)
+    jerks = limits(jerk, n, "--jerk")
+    if jerks is None and "jerk_limit" in kept:  # kept, as the others
+        jerks = np.asarray(kept["jerk_limit"], dtype=float)
     source = "corrected" if result.corrected_x is not None else "followed"
     x = result.corrected_x if result.corrected_x is not None else result.followed
     t = result.t
-    trajectory = time_path(x, Timing(given["velocity"], given["acceleration"], samples),
-                           source, (t - t[0]) / (t[-1] - t[0]))
+    trajectory = timed(x, Timing(given["velocity"], given["acceleration"], samples, jerks),
+                       source, (t - t[0]) / (t[-1] - t[0]))
     buffer = io.BytesIO(Path(result_file).read_bytes())
     with h5py.File(buffer, "r+") as f:
         if "trajectory" in f:

@@ -256,8 +256,11 @@ def write_trajectory(f: h5py.File, trajectory: Trajectory) -> None:
         group.create_dataset(key, data=getattr(trajectory, key))
     group.create_dataset("velocity_limit", data=trajectory.velocity)
     group.create_dataset("acceleration_limit", data=trajectory.acceleration)
+    if trajectory.jerk is not None:
+        group.create_dataset("qddd", data=trajectory.qddd)
+        group.create_dataset("jerk_limit", data=trajectory.jerk)
     group.attrs.update({"duration": trajectory.duration, "source": trajectory.source,
-                        "method": "toppra", "rounds": trajectory.rounds})
+                        "method": trajectory.method, "rounds": trajectory.rounds})
 
 
 def write_result(path: str | Path, solution: Solution,
@@ -493,8 +496,12 @@ class _Reader:
             out[key] = self.array(f"trajectory/{key}", (len(t), n))
         for key in ("velocity_limit", "acceleration_limit"):
             out[key] = self.array(f"trajectory/{key}", (n,))
+        if "jerk_limit" in group:
+            out["qddd"] = self.array("trajectory/qddd", (len(t), n))
+            out["jerk_limit"] = self.array("trajectory/jerk_limit", (n,))
         out["duration"] = float(t[-1]) if len(t) else 0.0
         out["source"] = self.text(group, "source", "")[:40]
+        out["method"] = self.text(group, "method", "toppra")[:40]
         return out
 
     def frames(self, N: int) -> dict[str, dict[str, np.ndarray]]:

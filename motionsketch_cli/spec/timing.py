@@ -6,11 +6,13 @@
       velocity: [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]   # per state (default: a
                                                                 # robot's URDF limits)
       acceleration: [15, 7.5, 10, 12.5, 15, 20, 20]              # per state, required
+      jerk: [7500, 3750, 5000, 6250, 7500, 10000, 10000]         # optional, per state
       samples: 4                                                 # per grid interval
 
 Each limit is a list with one positive number per state, a mapping from state names to
 them, or one number for every state.  A robot's velocity limits default to its URDF's
-(``<limit velocity=...>``); a URDF has no acceleration limits, so those are the file's.
+(``<limit velocity=...>``); a URDF has no acceleration limits, so those are the file's, and
+so are the optional jerk limits.
 A system with drift has a physical horizon already: ``timing`` is refused there.  The plan
 is timed by :mod:`controls.timing`.
 """
@@ -28,7 +30,7 @@ from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec.yaml import Fields
 
 #: The keys of the section.
-KEYS = ("velocity", "acceleration", "samples")
+KEYS = ("velocity", "acceleration", "jerk", "samples")
 #: Samples of the timed trajectory per interval of the plan's grid (default, most).
 SAMPLES, MAX_SAMPLES = 4, 64
 #: The largest limit accepted (per second, per second squared).
@@ -43,17 +45,22 @@ class Timing:
     velocity: np.ndarray
     acceleration: np.ndarray
     samples: int = SAMPLES
+    #: The jerk limits (n,), or None: none.
+    jerk: np.ndarray | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {"velocity": self.velocity.tolist(), "acceleration": self.acceleration.tolist(),
-                "samples": self.samples}
+                "samples": self.samples,
+                "jerk": None if self.jerk is None else self.jerk.tolist()}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> Timing | None:
         if values is None:
             return None
+        jerk = values.get("jerk")
         return cls(np.array(values["velocity"], dtype=float),
-                   np.array(values["acceleration"], dtype=float), int(values["samples"]))
+                   np.array(values["acceleration"], dtype=float), int(values["samples"]),
+                   None if jerk is None else np.array(jerk, dtype=float))
 
 
 def parse_timing(fields: Fields, names: Sequence[str], velocity: np.ndarray | None = None,
@@ -88,7 +95,8 @@ def parse_timing(fields: Fields, names: Sequence[str], velocity: np.ndarray | No
     if bad.any():  # a URDF without a joint's velocity limit (0)
         raise fields.error("timing", f"`{names[int(np.argmax(bad))]}` has no velocity limit "
                            "in the URDF: give `timing.velocity`")
-    return Timing(limits["velocity"], limits["acceleration"], samples)
+    jerk = per_state(fields, "timing.jerk", raw["jerk"], names) if "jerk" in raw else None
+    return Timing(limits["velocity"], limits["acceleration"], samples, jerk)
 
 
 def per_state(fields: Fields, path: str, raw: Any, names: Sequence[str]) -> np.ndarray:
