@@ -24,6 +24,7 @@ from motionsketch_cli.backends.pinocchio.meshclearance import WorldMesh  # noqa:
 from motionsketch_cli.errors import ProblemError  # noqa: E402
 
 from .helpers import assert_one_line, cli  # noqa: E402
+from .test_world_mesh import POST  # noqa: E402
 
 
 def _triangle_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
@@ -126,14 +127,6 @@ def test_the_least_clearance_over_tracks_is_the_brute_forces(make):
     assert abs(world.clearance(far, keep)[0] - truth.min()) < 1e-9
 
 
-POST = """name: panda_post_mesh
-robot: {{model: panda, locked: {{panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}}}
-start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-obstacles:
-  - {{type: mesh, {mesh}}}
-metric: {{barrier: {{form: distance}}}}
-"""
 
 
 def test_a_delivered_path_is_measured_against_the_mesh_itself(tmp_path):

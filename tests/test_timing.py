@@ -217,11 +217,11 @@ BASE = (PROBLEMS / "unicycle_parallel_park.yaml").read_text()
 @pytest.mark.parametrize("timing, field, words", [
     ("timing: {velocity: 1}", "timing", ("timing.acceleration",)),
     ("timing: {velocity: 1, acceleration: -2}", "timing.acceleration", ("positive",)),
-    ("timing: {velocity: [1, 2], acceleration: 1}", "timing.velocity", ("one per state",)),
+    ("timing: {velocity: [1, 2], acceleration: 1}", "timing.velocity", ("limits (state is",)),
     ("timing: {velocity: {nope: 1}, acceleration: 1}", "timing.velocity.nope",
      ("not a state",)),
     ("timing: {velocity: 1, acceleration: 1, samples: 0}", "timing.samples", ()),
-    ("timing: {velocity: 1, acceleration: 1, jerk: [1, 0]}", "timing.jerk", ("one per state",)),
+    ("timing: {velocity: 1, acceleration: 1, jerk: [1, 0]}", "timing.jerk", ("limits (state is",)),
     ("timing: {velocity: 1, acceleration: 1, stiffness: 3}", "timing.stiffness", ()),
 ])
 def test_bad_timing_is_one_located_line(tmp_path, capsys, timing, field, words):

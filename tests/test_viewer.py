@@ -124,6 +124,7 @@ def test_in_a_browser_the_sliders_move_the_robot_and_the_flow(panda_page, tmp_pa
     assert np.allclose(report["robot"]["last"], stored, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow  # a second browser run (the fast runs drive the sliders in one)
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt-get install chromium)")
 def test_in_a_browser_the_page_is_drawn(panda_page, tmp_path):
     import matplotlib.image
@@ -138,6 +139,7 @@ def test_in_a_browser_the_page_is_drawn(panda_page, tmp_path):
     assert 0.005 < dark < 0.5
 
 
+@pytest.mark.slow  # example-robot-data's meshes loaded again (5 s)
 def test_the_robots_meshes_are_placed_as_pinocchio_places_them(panda_page, tmp_path):
     pytest.importorskip("pinocchio")
     import example_robot_data as erd

@@ -35,9 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import kinematics, visuals
 from motionsketch_cli.errors import OutputError
 from motionsketch_cli.io.atomic import check_target, write_atomically
 from motionsketch_cli.io.store import StoredResult
+from motionsketch_cli.spec.settings import cache_dir
 from motionsketch_cli.spec.yaml import read_yaml
 
 SCRIPT = Path(__file__).resolve().parent / "viewer.js"
@@ -209,15 +211,10 @@ def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray
     """An example-robot-data robot's visual meshes (:mod:`backends.pinocchio.visuals`) and
     their world placements (K, G, 12) at the poses, or None (a robot from a URDF file, or
     without the robots extra)."""
-    from motionsketch_cli.backends.pinocchio import kinematics
-
     if result.robot_from_urdf or not result.robot_model or result.skeleton is None \
             or not kinematics.available():
         return None
     from example_robot_data.robots_loader import ROBOTS
-
-    from motionsketch_cli.backends.pinocchio import visuals
-    from motionsketch_cli.spec.settings import cache_dir
 
     if result.robot_model not in ROBOTS:
         return None

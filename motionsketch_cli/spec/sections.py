@@ -89,6 +89,29 @@ def constant(expr: sp.Expr, fields: Fields, path: str, what: str = "expected a c
     return value.real
 
 
+def state_entries(fields: Fields, key: str, raw: Any, names: Sequence[str],
+                  what: str = "values") -> list[tuple[str, Any]] | None:
+    """(path, entry) of each state in field ``key``'s ``raw``: a list in the states' order, or
+    a mapping from their names (located errors: a length, a name that is no state, a state
+    left out); None where ``raw`` is neither."""
+    n, names = len(names), list(names)
+    if isinstance(raw, list):
+        if len(raw) != n:
+            raise fields.error(key, f"expected {n} {what} (state is {names}), got {len(raw)}")
+        return [(f"{key}[{i}]", value) for i, value in enumerate(raw)]
+    if not isinstance(raw, dict):
+        return None
+    extra = [k for k in raw if k not in names]
+    if extra:
+        raise fields.error(f"{key}.{extra[0]}", f"`{shorten(extra[0])}` is not a state; "
+                           f"state is {names}")
+    missing = [nm for nm in names if nm not in raw]
+    if missing:
+        raise fields.error(key, f"expected {n} {what} (state is {names}), "
+                           f"missing `{missing[0]}`")
+    return [(f"{key}.{nm}", raw[nm]) for nm in names]
+
+
 def value_of(fields: Fields, value: Any, path: str, params: Mapping[str, Any]) -> float:
     """The finite real value of the constant expression (or number) ``value`` at ``path``: a
     number as YAML gives it without sympy (:func:`expressions.literal`, the same float),
@@ -166,29 +189,12 @@ def point(
     raw = fields.data.get(key) if raw is None else raw
     if raw is None:
         raise fields.error(key, f"missing key `{key}`: give a value for every state")
-    n = len(state)
-    names = [s.name for s in state]
-    if isinstance(raw, list):
-        if len(raw) != n:
-            raise fields.error(key, f"expected {n} values (state is {names}), got {len(raw)}")
-        items = list(zip(names, raw, strict=True))
-        paths = [f"{key}[{i}]" for i in range(n)]
-    elif isinstance(raw, dict):
-        extra = [k for k in raw if k not in names]
-        if extra:
-            raise fields.error(f"{key}.{extra[0]}", f"`{shorten(extra[0])}` is not a state; "
-                               f"state is {names}")
-        missing = [nm for nm in names if nm not in raw]
-        if missing:
-            raise fields.error(key, f"expected {n} values (state is {names}), "
-                               f"missing `{missing[0]}`")
-        items = [(nm, raw[nm]) for nm in names]
-        paths = [f"{key}.{nm}" for nm in names]
-    else:
+    entries = state_entries(fields, key, raw, [s.name for s in state])
+    if entries is None:
         raise fields.error(key, f"expected a mapping from state names to values, got "
                            f"`{shorten(raw)}`")
-    out = np.empty(n)
-    for i, ((_, value), path) in enumerate(zip(items, paths, strict=True)):
+    out = np.empty(len(state))
+    for i, (path, value) in enumerate(entries):
         out[i] = value_of(fields, value, path, params)
         if abs(out[i]) > limits.MAX_STATE_VALUE:
             raise fields.error(path, f"{out[i]:g} is beyond the states' range "

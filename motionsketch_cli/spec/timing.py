@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.errors import shorten
+from motionsketch_cli.spec.sections import state_entries
 from motionsketch_cli.spec.yaml import Fields
 
 #: The keys of the section.
@@ -102,22 +102,7 @@ def parse_timing(fields: Fields, names: Sequence[str], velocity: np.ndarray | No
 def per_state(fields: Fields, path: str, raw: Any, names: Sequence[str]) -> np.ndarray:
     """One positive limit per state from ``raw`` at ``path``: a list in the states' order, a
     mapping from their names, or one number for all."""
-    n = len(names)
-    if isinstance(raw, dict):
-        extra = [k for k in raw if k not in names]
-        if extra:
-            raise fields.error(f"{path}.{extra[0]}", f"`{shorten(extra[0])}` is not a state; "
-                               f"the states are {list(names)}")
-        missing = [k for k in names if k not in raw]
-        if missing:
-            raise fields.error(path, f"missing `{missing[0]}`: one limit per state")
-        items = [(f"{path}.{k}", raw[k]) for k in names]
-    elif isinstance(raw, list):
-        if len(raw) != n:
-            raise fields.error(path, f"expected {n} limits (one per state), got {len(raw)}")
-        items = [(f"{path}[{i}]", v) for i, v in enumerate(raw)]
-    else:
-        items = [(path, raw)] * n
+    items = state_entries(fields, path, raw, names, "limits") or [(path, raw)] * len(names)
     out = np.array([fields.number(v, at, positive=True) for at, v in items])
     if (out > MAX_LIMIT).any():
         raise fields.error(path, f"expected limits of at most {MAX_LIMIT:g}")
