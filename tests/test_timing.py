@@ -257,3 +257,23 @@ def test_a_path_that_cannot_be_timed_is_untimed_with_exit_1(tmp_path, capsys, mo
     stored = read_result(tmp_path / "u.h5")
     assert stored.status == "untimed" and stored.trajectory is None
     assert "not timed: toppra found no" in stored.message
+
+
+@pytest.mark.slow  # a solve of each of the Panda problems (panda_plane's in the fast runs)
+@pytest.mark.parametrize("name", ["panda_joints", "panda_line", "panda_obstacle",
+                                  "panda_scene"])
+def test_every_panda_problem_is_timed_within_its_limits(name):
+    pytest.importorskip("pinocchio")
+    from scipy.interpolate import CubicSpline
+
+    path = PROBLEMS / f"{name}.yaml"
+    solution = solve(problem_from_text(path.read_text(), str(path)))
+    assert solution.status is Status.FINISHED, solution.message
+    tr = solution.trajectory
+    speed = np.diff(tr.q, axis=0) / np.diff(tr.t)[:, None]
+    assert np.max(np.abs(speed) / tr.velocity) <= 1.001
+    push = np.gradient(np.gradient(tr.q, tr.t, axis=0), tr.t, axis=0)
+    assert np.max(np.abs(push) / tr.acceleration) <= 1.001
+    delivered = solution.delivered.followed
+    spline = CubicSpline(np.linspace(0, 1, len(delivered)), delivered)
+    assert np.abs(tr.q - spline(tr.s)).max() <= 1e-9
