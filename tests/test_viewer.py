@@ -190,3 +190,28 @@ def test_mesh_thinning_keeps_valid_triangles():
     assert 0 < len(f) < len(ball.faces) and f.max() < len(v)
     assert (f[:, 0] != f[:, 1]).all() and (f[:, 1] != f[:, 2]).all()
     assert np.abs(np.linalg.norm(v, axis=1) - 0.1).max() < 0.02 * np.sqrt(3)
+
+
+def test_a_page_stays_bounded_whatever_the_result(tmp_path):
+    """Many points, curves and states: the page keeps at most MAX_POINTS points a curve and
+    MAX_FLOW_NUMBERS numbers of the flow (its size bounded, not the result's)."""
+    import dataclasses
+
+    from motionsketch_cli.io import viewer
+
+    small = read_result(_solved(tmp_path, "two_link_vertical"))
+    N, S, n = 3000, 400, 12
+    rng = np.random.default_rng(0)
+    curve = rng.normal(size=(N, n))
+    big = dataclasses.replace(
+        small, state=tuple(f"q{i}" for i in range(n)), t=np.linspace(0, 1, N),
+        s=np.linspace(0, 1, S), v=rng.normal(size=(S, N, n)), planned=curve,
+        followed=curve, corrected_x=curve, u=rng.normal(size=(N, 2)),
+        corrected_u=rng.normal(size=(N, 2)), obstacles=())
+    page = tmp_path / "big.html"
+    write_view(big, page)
+    assert page.stat().st_size < 10 * 2**20
+    data = viewer.page_data(big)
+    assert len(data["t"]) <= viewer.MAX_POINTS
+    flow = np.array(data["flow"]["v"], dtype=float)
+    assert flow.size <= viewer.MAX_FLOW_NUMBERS and flow.shape[0] >= 2

@@ -20,8 +20,10 @@ images from data: and blob: URLs), the data sits in a ``<script type="applicatio
 with every ``<``, ``>`` and ``&`` written as a JSON escape (no text of the file can close the
 element), and every name or message from the file is HTML-escaped where it is shown (the
 page's title and heading, Plotly's labels, which read a few HTML tags).  The page script is
-``viewer.js`` beside this module.  Numbers are rounded to 6 significant digits, the flow to
-at most :data:`MAX_SNAPSHOTS` curves and the robot to :data:`MAX_FRAMES` poses.
+``viewer.js`` beside this module.  Numbers are rounded to 6 significant digits, the curves
+to at most :data:`MAX_POINTS` points, the flow to at most :data:`MAX_SNAPSHOTS` curves (and
+:data:`MAX_FLOW_NUMBERS` numbers) and the robot to :data:`MAX_FRAMES` poses: a page's size is
+bounded whatever the result's.
 """
 
 from __future__ import annotations
@@ -43,8 +45,13 @@ from motionsketch_cli.spec.settings import cache_dir
 from motionsketch_cli.spec.yaml import read_yaml
 
 SCRIPT = Path(__file__).resolve().parent / "viewer.js"
-#: The most flow curves and robot poses a page holds, and the state pairs listed.
+#: The most flow curves and robot poses a page holds, and the state pairs listed; the most
+#: points of a curve, and of numbers of the flow's curves together (fewer curves for many
+#: states).
 MAX_SNAPSHOTS, MAX_FRAMES, MAX_PAIRS = 60, 120, 45
+MAX_POINTS, MAX_FLOW_NUMBERS = 500, 600_000
+#: The most world shapes drawn (a mesh's cover of spheres counts each).
+MAX_SHAPES = 2000
 #: The page's policy: nothing from the network, scripts and styles of the page alone.
 POLICY = ("default-src 'none'; script-src 'unsafe-inline' 'unsafe-eval'; "
           "style-src 'unsafe-inline'; img-src data: blob:; font-src data:; worker-src blob:; "
@@ -132,25 +139,29 @@ def _every(count: int, most: int) -> np.ndarray:
 def page_data(result: StoredResult) -> dict[str, Any]:
     """What the page script draws (``viewer.js``)."""
     n = len(result.state)
-    snapshots = _every(len(result.s), MAX_SNAPSHOTS)
+    grid = _every(len(result.t), MAX_POINTS)  # the curves at most at MAX_POINTS points
+    most = max(2, min(MAX_SNAPSHOTS, MAX_FLOW_NUMBERS // (len(grid) * n)))
+    snapshots = _every(len(result.s), most)
     delivered = result.corrected_x if result.corrected_x is not None else result.followed
     errors = [{"label": "GHF controls", "values": _numbers(
-        np.linalg.norm(result.followed - result.planned, axis=1))}]
+        np.linalg.norm(result.followed - result.planned, axis=1)[grid])}]
     if result.corrected_x is not None:
         errors.append({"label": "landed controls", "values": _numbers(
-            np.linalg.norm(result.corrected_x - result.planned, axis=1))})
+            np.linalg.norm(result.corrected_x - result.planned, axis=1)[grid])})
     pairs = list(itertools.combinations(range(n), 2))[:MAX_PAIRS] or [(0, 0)]
+    u = result.corrected_u if result.corrected_u is not None else result.u
     return {
         "name": _label(result.name), "state": list(result.state),
         "state_text": [_label(s) for s in result.state],
-        "t": _numbers(result.t), "planned": _numbers(result.planned),
-        "followed": _numbers(result.followed),
-        "corrected": None if result.corrected_x is None else _numbers(result.corrected_x),
-        "flow": {"s": _numbers(result.s[snapshots]), "v": _numbers(result.v[snapshots])},
+        "t": _numbers(result.t[grid]), "planned": _numbers(result.planned[grid]),
+        "followed": _numbers(result.followed[grid]),
+        "corrected": None if result.corrected_x is None else _numbers(
+            result.corrected_x[grid]),
+        "flow": {"s": _numbers(result.s[snapshots]),
+                 "v": _numbers(result.v[snapshots][:, grid])},
         "pairs": pairs, "outlines": _outlines(result, pairs),
         "controls": {"names": [_label(c) for c in result.control_names],
-                     "u": _numbers(result.corrected_u if result.corrected_u is not None
-                                   else result.u)},
+                     "u": _numbers(u[grid])},
         "errors": errors,
         "robot": _robot(result, delivered) if _has_robot(result) else None,
         "world": _world(result),
@@ -174,7 +185,7 @@ def _world(result: StoredResult) -> list[dict[str, Any]]:
     """A robot's world shapes as wire frames, each shape once (a body's are one per sphere
     radius, their margins grown by it: drawn without the margin)."""
     seen, out = set(), []
-    for o in result.workspace_obstacles:
+    for o in result.workspace_obstacles[:MAX_SHAPES]:
         bare = dataclasses.replace(o, margin=0.0)
         if bare in seen:  # obstacles equal but for their margin
             continue
@@ -200,7 +211,8 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     if result.skeleton is not None:
         skeleton = {"parents": result.skeleton["parents"].tolist(),
                     "joints": _numbers(result.skeleton["joints"][poses])}
-    frames = {_label(name): {which: _numbers(xyz) for which, xyz in paths.items()}
+    grid = _every(N, MAX_POINTS)
+    frames = {_label(name): {which: _numbers(xyz[grid]) for which, xyz in paths.items()}
               for name, paths in result.frames.items()}
     return {"times": _numbers(times[poses]), "body": body, "skeleton": skeleton,
             "frames": frames, "tasks": _tasks(result), "meshes": meshes}
