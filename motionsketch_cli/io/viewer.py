@@ -32,6 +32,7 @@ import dataclasses
 import html
 import itertools
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -108,9 +109,27 @@ def write_view(result: StoredResult, output: Path) -> int:
 
 
 def _escaped_json(value: Any) -> str:
-    """JSON that no HTML parser reads as markup: ``<``, ``>`` and ``&`` as escapes."""
-    text = json.dumps(value, allow_nan=False, separators=(",", ":"))
+    """JSON that no HTML parser reads as markup: ``<``, ``>`` and ``&`` as escapes (arrays
+    written by :func:`_json`)."""
+    text = _json(value)
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+def _json(value: Any) -> str:
+    """``value`` as JSON: numpy arrays (:func:`_numbers`) as nested lists of their numbers
+    to 6 significant digits (null where not finite), the rest by :func:`json.dumps`."""
+    if isinstance(value, np.ndarray):
+        if value.ndim == 0:
+            return _json(value.item())
+        if value.ndim == 1:
+            return "[" + ",".join(f"{v:.6g}" if math.isfinite(v) else "null"
+                                  for v in value.tolist()) + "]"
+        return "[" + ",".join(_json(row) for row in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ",".join(f"{json.dumps(str(k))}:{_json(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_json(v) for v in value) + "]"
+    return json.dumps(value, allow_nan=False)
 
 
 def _label(text: str) -> str:
@@ -118,13 +137,9 @@ def _label(text: str) -> str:
     return html.escape(str(text))
 
 
-def _numbers(array: np.ndarray) -> Any:
-    """``array`` as lists of numbers of 6 significant digits (None for a non-finite one)."""
-    a = np.asarray(array, dtype=float)
-    rounded = np.vectorize(lambda v: float(f"{v:.6g}"), otypes=[float])(a) if a.size else a
-    out = rounded.astype(object)
-    out[~np.isfinite(a)] = None
-    return out.tolist()
+def _numbers(array: np.ndarray) -> np.ndarray:
+    """``array`` as floats, written to the page to 6 significant digits (:func:`_json`)."""
+    return np.asarray(array, dtype=float)
 
 
 def _has_robot(result: StoredResult) -> bool:
