@@ -119,8 +119,8 @@ def _json(value: Any) -> str:
     """``value`` as JSON: numpy arrays (:func:`_numbers`) as nested lists of their numbers
     to 6 significant digits (null where not finite), the rest by :func:`json.dumps`."""
     if isinstance(value, np.ndarray):
-        if value.ndim == 0:
-            return _json(value.item())
+        if value.dtype.kind in "iub" or value.ndim == 0:
+            return json.dumps(value.tolist())
         if value.ndim == 1:
             return "[" + ",".join(f"{v:.6g}" if math.isfinite(v) else "null"
                                   for v in value.tolist()) + "]"
@@ -128,6 +128,8 @@ def _json(value: Any) -> str:
     if isinstance(value, dict):
         return "{" + ",".join(f"{json.dumps(str(k))}:{_json(v)}" for k, v in value.items()) + "}"
     if isinstance(value, (list, tuple)):
+        if not any(isinstance(v, (np.ndarray, dict, list, tuple)) for v in value):
+            return json.dumps(list(value), allow_nan=False)
         return "[" + ",".join(_json(v) for v in value) + "]"
     return json.dumps(value, allow_nan=False)
 
@@ -224,7 +226,7 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     meshes = _meshes(result, delivered, poses)
     skeleton = None
     if result.skeleton is not None:
-        skeleton = {"parents": result.skeleton["parents"].tolist(),
+        skeleton = {"parents": np.asarray(result.skeleton["parents"]),
                     "joints": _numbers(result.skeleton["joints"][poses])}
     grid = _every(N, MAX_POINTS)
     frames = {_label(name): {which: _numbers(xyz[grid]) for which, xyz in paths.items()}
@@ -252,7 +254,7 @@ def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray
     joints = tuple(result.skeleton["names"])
     x = delivered[poses][:, :len(joints)]
     placed = visuals.placements(result.robot_model, joints, x, meshes, _locked(result))
-    return {"shapes": [{"vertices": _numbers(m["vertices"]), "faces": m["faces"].tolist()}
+    return {"shapes": [{"vertices": _numbers(m["vertices"]), "faces": np.asarray(m["faces"])}
                        for m in meshes],
             "placements": _numbers(placed.reshape(len(x), len(meshes), 12))}
 
