@@ -125,6 +125,10 @@ def test_the_report_shows_the_duration_and_the_ratios(panda_timed, capsys):
     duration = read_result(out).trajectory["duration"]
     assert f"timed (corrected path, toppra): {duration:.4g} s" in text
     assert "max |velocity| / limit" in text and "max |acceleration| / limit" in text
+    code, text, _ = cli(capsys, "report", out, "--json")
+    summary = json.loads(text)["trajectory"]
+    assert summary["duration"] == duration and summary["method"] == "toppra"
+    assert 0.99 < max(summary["max_velocity_ratio"], summary["max_acceleration_ratio"]) <= 1.001
 
 
 def test_the_exports_read_back_to_the_stored_trajectory(panda_timed, tmp_path, capsys):

@@ -10,7 +10,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from rich.console import Group
 from rich.table import Table
 from rich.text import Text
@@ -18,7 +17,7 @@ from rich.text import Text
 from motionsketch_cli.controls.landing import LANDED
 from motionsketch_cli.errors import display_path, printable
 from motionsketch_cli.io.store import StoredResult
-from motionsketch_cli.io.summary import report_dict, result_summary, summary_rows
+from motionsketch_cli.io.summary import report_dict, result_summary, summary_rows, timing_summary
 
 __all__ = ["report_dict", "report_table", "result_summary", "summary_rows", "summary_table"]
 
@@ -138,15 +137,11 @@ def report_table(result: StoredResult) -> Group:
 def timing_line(trajectory: dict[str, Any]) -> str:
     """One line of a timed path: its duration and each derivative's largest ratio to its
     limit (over t and the joints)."""
-    speed = np.max(np.abs(trajectory["qd"]) / trajectory["velocity_limit"], initial=0.0)
-    push = np.max(np.abs(trajectory["qdd"]) / trajectory["acceleration_limit"], initial=0.0)
-    line = (f"timed ({trajectory['source']} path, {trajectory['method']}): "
-            f"{trajectory['duration']:.4g} s; max |velocity| / limit {speed:.4f}, "
-            f"max |acceleration| / limit {push:.4f}")
-    if "jerk_limit" in trajectory:
-        jerk = np.max(np.abs(trajectory["qddd"]) / trajectory["jerk_limit"], initial=0.0)
-        line += f", max |jerk| / limit {jerk:.4f}"
-    return line
+    summary = timing_summary(trajectory)
+    return (f"timed ({summary['source']} path, {summary['method']}): "
+            f"{summary['duration']:.4g} s; " + ", ".join(
+                f"max |{key}| / limit {summary[f'max_{key}_ratio']:.4f}"
+                for key in ("velocity", "acceleration", "jerk") if f"max_{key}_ratio" in summary))
 
 
 #: The terminal table's columns: (key, header).

@@ -43,7 +43,23 @@ def report_dict(result: StoredResult) -> dict[str, Any]:
                                  strict=True)),
             **{key: _finite_or_none(value) for key, value in result.errors_corrected.items()},
         }}),
+        **({} if result.trajectory is None else {"trajectory": timing_summary(
+            result.trajectory)}),
     }
+
+
+def timing_summary(trajectory: dict[str, Any]) -> dict[str, Any]:
+    """A timed path's duration, source and method, and each derivative's largest ratio to its
+    limit over t and the joints (the report's line and ``--json``)."""
+    out = {"duration": float(trajectory["duration"]), "source": trajectory["source"],
+           "method": trajectory["method"]}
+    for key, derivative, limit in (("velocity", "qd", "velocity_limit"),
+                                   ("acceleration", "qdd", "acceleration_limit"),
+                                   ("jerk", "qddd", "jerk_limit")):
+        if limit in trajectory:
+            out[f"max_{key}_ratio"] = float(np.max(np.abs(trajectory[derivative])
+                                                   / trajectory[limit], initial=0.0))
+    return out
 
 
 def result_summary(result: StoredResult) -> dict[str, Any]:
