@@ -70,7 +70,9 @@ def test_the_page_loads_nothing_and_its_policy_forbids_the_network(panda_page):
     assert page.stat().st_size < 10 * 2**20
 
 
-def test_a_hostile_name_is_shown_as_text(tmp_path):
+@pytest.fixture(scope="module")
+def hostile_page(tmp_path_factory):
+    tmp_path = tmp_path_factory.mktemp("hostile")
     out = _solved(tmp_path, "two_link_vertical")
     with h5py.File(out, "r+") as f:
         f.attrs["name"] = HOSTILE
@@ -78,6 +80,11 @@ def test_a_hostile_name_is_shown_as_text(tmp_path):
         f.attrs["state"] = [HOSTILE, *list(f.attrs["state"])[1:]]
     page = tmp_path / "hostile.html"
     write_view(read_result(out), page)
+    return page
+
+
+def test_a_hostile_name_is_shown_as_text(hostile_page):
+    page = hostile_page
     text = page.read_text()
     assert len(re.findall(r"<script\b", text)) == 3  # none of the file's
     assert "<img" not in text
@@ -87,15 +94,19 @@ def test_a_hostile_name_is_shown_as_text(tmp_path):
     assert "<" not in data and ">" not in data  # written as JSON escapes
     assert json.loads(data)["name"] == "&lt;/script&gt;&lt;script&gt;alert(&quot;x&quot;)" \
         "&lt;/script&gt;&lt;img src=x onerror=alert(1)&gt;"
-    if CHROMIUM:  # and in a browser: it runs nothing, shows the text
-        dom = _browser(page.as_uri() + "#selftest", "--dump-dom")
-        report = json.loads(re.search(r'<pre id="selftest">([^<]*)</pre>', dom).group(1))
-        assert report["errors"] == [] and report["violations"] == []
-        body = dom.split("<body>")[1]
-        assert not re.search(r"<img\b", body)  # the file's tag made no element
-        # the name is shown as the text it is: in the heading, the list of state pairs
-        shown = html.escape(HOSTILE, quote=False)
-        assert f"<h1>{shown} " in body and f'<option value="0">{shown} – ' in body
+
+
+@pytest.mark.slow  # a browser run (the fast runs drive the sliders in one)
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium (apt-get install chromium)")
+def test_in_a_browser_a_hostile_name_runs_nothing(hostile_page):
+    dom = _browser(hostile_page.as_uri() + "#selftest", "--dump-dom")
+    report = json.loads(re.search(r'<pre id="selftest">([^<]*)</pre>', dom).group(1))
+    assert report["errors"] == [] and report["violations"] == []
+    body = dom.split("<body>")[1]
+    assert not re.search(r"<img\b", body)  # the file's tag made no element
+    # the name is shown as the text it is: in the heading, the list of state pairs
+    shown = html.escape(HOSTILE, quote=False)
+    assert f"<h1>{shown} " in body and f'<option value="0">{shown} – ' in body
 
 
 @pytest.mark.slow  # a solve of each (the panda_obstacle page is checked in the fast runs)
