@@ -281,3 +281,13 @@ def test_every_panda_problem_is_timed_within_its_limits(name):
     delivered = solution.delivered.followed
     spline = CubicSpline(np.linspace(0, 1, len(delivered)), delivered)
     assert np.abs(tr.q - spline(tr.s)).max() <= 1e-9
+
+
+def test_retime_refuses_a_linked_result_before_any_work(panda_timed, tmp_path, capsys):
+    _, out = panda_timed
+    link = tmp_path / "link.h5"
+    link.symlink_to(out)
+    before = out.read_bytes()
+    code, text, err = cli(capsys, "retime", link, "--acceleration", "5")
+    assert code == 2 and "link" in (text + err)
+    assert out.read_bytes() == before  # the file it points to untouched

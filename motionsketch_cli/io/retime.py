@@ -47,9 +47,10 @@ def retime(result_file: Path, output: Path | None, velocity: str | None,
            ) -> tuple[Path, Trajectory]:
     """Time ``result_file``'s delivered path and write the result with it to ``output``."""
     output = result_file if output is None else output
-    if output != result_file:
-        check_target(output, avoid=[(result_file, "the result file")],
-                     hint="give another file with `-o`")
+    # before any work: never a link, a pipe, a folder (nor another input than the result)
+    check_target(output, avoid=[] if output == result_file else [(result_file,
+                                                                  "the result file")],
+                 hint="give another file with `-o`")
     if not 1 <= samples <= MAX_SAMPLES:
         raise OutputError(f"expected 1 to {MAX_SAMPLES} samples an interval", field="--samples")
     result = read_result(result_file)
