@@ -12,10 +12,13 @@ handles these the same way.
 from __future__ import annotations
 
 import errno
+import json
 import os
 import stat
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 
 class NotRegularFile(OSError):
@@ -100,3 +103,28 @@ def inside(path: str | os.PathLike, folders: Iterable[str | os.PathLike]) -> boo
         if real == base or base in real.parents:
             return True
     return False
+
+
+def cached_json(folder: Path | None, name: str, limit: int) -> Any:
+    """The JSON a cache ``folder`` keeps as its file ``name`` (read by :func:`read_regular`,
+    a link refused, at most ``limit`` bytes), or None: no folder, no such file, not JSON."""
+    if folder is None:
+        return None
+    try:
+        return json.loads(read_regular(folder / name, limit, follow=False))
+    except (OSError, ValueError):
+        return None
+
+
+def keep_json(folder: Path | None, name: str, value: Any) -> None:
+    """``value`` as JSON in the cache ``folder``'s file ``name``, written whole (a temporary
+    file beside it, renamed); nothing where the folder cannot take it (a read-only cache)."""
+    if folder is None:
+        return
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp") as f:
+            json.dump(value, f)
+        os.replace(f.name, folder / name)
+    except OSError:
+        pass

@@ -162,11 +162,10 @@ def _timed(solution: Solution) -> Solution:
     timing = solution.problem.timing
     if timing is None or solution.status is not Status.FINISHED:
         return solution
-    t = solution.flow.t
     try:
         trajectory = timed(solution.delivered.followed, timing,
-                               "corrected" if solution.corrected is not None else "followed",
-                               (t - t[0]) / (t[-1] - t[0]))
+                           "corrected" if solution.corrected is not None else "followed",
+                           solution.flow.t)
     except TimingError as exc:
         return replace(solution, untimed=str(exc))
     return replace(solution, trajectory=trajectory)

@@ -38,13 +38,14 @@ from motionsketch_cli.errors import (
 )
 from motionsketch_cli.inspect import inspect
 from motionsketch_cli.io import cache
+from motionsketch_cli.io.atomic import output_beside
 from motionsketch_cli.io.cache import cache_dir, clear_cache, native_libraries
 from motionsketch_cli.io.export import export, export_path
 from motionsketch_cli.io.moveit import import_moveit
 from motionsketch_cli.io.retime import retime as retime_result
 from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
 from motionsketch_cli.io.summary import report_dict, summary_rows
-from motionsketch_cli.io.viewer import view_path, write_view
+from motionsketch_cli.io.viewer import write_view
 from motionsketch_cli.load import compile_problem
 from motionsketch_cli.pipeline import solve as run_solve
 from motionsketch_cli.spec.settings import native_options, resolve_settings
@@ -568,7 +569,7 @@ def view(
     """Write one self-contained HTML page (offline) of the result: the robot moving along
     its path, the flow deforming the sketch on a slider, the controls and errors."""
     try:
-        target = view_path(output, result_file)
+        target = output_beside(output, result_file, ".html")
         size = write_view(read_result(result_file), target)
     except ProblemError as exc:
         raise _fail(exc.located(display_path(result_file))) from None

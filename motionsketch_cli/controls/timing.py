@@ -98,10 +98,7 @@ def time_scaled(x: np.ndarray, timing: Timing, source: str = "followed",
     P''' does), but the timing is not time-optimal: one blend over the whole path."""
     from scipy.interpolate import CubicSpline
 
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or len(x) < 2 or not np.isfinite(x).all():
-        raise TimingError("the path to time is not finite")
-    s = np.linspace(0.0, 1.0, len(x)) if s is None else np.asarray(s, dtype=float)
+    x, s = _path_grid(x, s)
     spline = CubicSpline(s, x, axis=0)
     u = np.linspace(0.0, 1.0, JERK_CHECK * (len(x) - 1) + 1)
     qd, qdd, qddd = _blended(spline, u, 1.0)
@@ -111,9 +108,7 @@ def time_scaled(x: np.ndarray, timing: Timing, source: str = "followed",
     if not (math.isfinite(T) and T > 0):
         raise TimingError("the path has no length to time")
     count = (len(x) - 1) * timing.samples + 1
-    times = np.linspace(0.0, T, count) * 1e9
-    times[-1] = math.ceil(times[-1])  # the end at or after its time: at rest there
-    t = np.unique(np.round(times)) / 1e9
+    t = _nanoseconds(np.linspace(0.0, T, count))
     u = np.clip(t / T, 0.0, 1.0)
     sigma = u**3 * (10 - 15 * u + 6 * u**2)
     qd, qdd, qddd = _blended(spline, u, T)
@@ -144,16 +139,14 @@ def timed(x: np.ndarray, timing: Timing, source: str = "followed",
 
 def time_path(x: np.ndarray, timing: Timing, source: str = "followed",
               s: np.ndarray | None = None) -> Trajectory:
-    """The path ``x`` (N, n) at the grid ``s`` (N,) increasing from 0 to 1 (default: even),
-    timed under ``timing``'s limits (the module docstring); TimingError where it cannot be."""
+    """The path ``x`` (N, n) at the grid ``s`` (N,), increasing (mapped onto [0, 1];
+    default: even), timed under ``timing``'s limits (the module docstring); TimingError
+    where it cannot be."""
     import toppra
     import toppra.algorithm as algorithm
     import toppra.constraint as constraint
 
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 2 or len(x) < 2 or not np.isfinite(x).all():
-        raise TimingError("the path to time is not finite")
-    s = np.linspace(0.0, 1.0, len(x)) if s is None else np.asarray(s, dtype=float)
+    x, s = _path_grid(x, s)
     path = toppra.SplineInterpolator(s, x)
     velocity, acceleration = np.array(timing.velocity), np.array(timing.acceleration)
     for rounds in range(1, ROUNDS + 1):
@@ -173,6 +166,26 @@ def time_path(x: np.ndarray, timing: Timing, source: str = "followed",
         velocity = velocity / max(excess_v, 1.0) * (1 - SLACK)
         acceleration = acceleration / max(excess_a, 1.0) * (1 - SLACK)
     raise TimingError(f"the timed path still exceeds its limits after {ROUNDS} timings")
+
+
+def _path_grid(x: np.ndarray, s: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(the path ``x`` (N, n), checked, and its grid ``s`` (increasing: a result's t over
+    [0, T]) mapped onto [0, 1]; even where not given)."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or len(x) < 2 or not np.isfinite(x).all():
+        raise TimingError("the path to time is not finite")
+    if s is None:
+        return x, np.linspace(0.0, 1.0, len(x))
+    s = np.asarray(s, dtype=float)
+    return x, (s - s[0]) / (s[-1] - s[0])
+
+
+def _nanoseconds(times: np.ndarray) -> np.ndarray:
+    """Sample ``times`` (s, increasing) rounded to the nanosecond, the last one up (the end at
+    or after its time: at rest there), each once."""
+    ns = np.round(times * 1e9)
+    ns[-1] = math.ceil(times[-1] * 1e9)
+    return np.unique(ns) / 1e9
 
 
 def _profile(s: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -231,9 +244,7 @@ def _sampled(path: object, s: np.ndarray, sd: np.ndarray, timing: Timing, source
     starts, sdd = _profile(s, sd)
     if not math.isfinite(float(starts[-1])):
         raise TimingError("the timed path's duration is not finite")
-    times = _even(starts, timing.samples) * 1e9
-    times[-1] = np.ceil(times[-1])  # the end at or after its time: at rest there
-    t = np.unique(np.round(times)) / 1e9
+    t = _nanoseconds(_even(starts, timing.samples))
     s_at, sd_at, sdd_at = _at(s, sd, starts, sdd, t)
     q, qd, qdd = _derivatives(path, s_at, sd_at, sdd_at)
     return Trajectory(t=t, s=s_at, q=q, qd=qd, qdd=qdd, velocity=np.array(timing.velocity),

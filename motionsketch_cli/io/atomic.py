@@ -73,6 +73,19 @@ def check_target(path: Path, *, avoid: Iterable[tuple[str | os.PathLike, str]] =
                           f"replaced: {hint}", source=where)
 
 
+def output_beside(output: Path | None, result_file: Path, suffix: str) -> Path:
+    """The file a command that reads ``result_file`` writes, ``-o`` its ``output``: default
+    the result's name with ``suffix`` beside it, in a folder ``RESULT.SUFFIX``; checked
+    before any work (:func:`check_target`: never the result itself, a link, a pipe)."""
+    if output is None:
+        output = result_file.with_suffix(suffix)
+    elif output.is_dir() and not output.is_symlink():
+        output = output / f"{result_file.stem}{suffix}"
+    check_target(output, avoid=[(result_file, "the result file")],
+                 hint="give another file with `-o`")
+    return output
+
+
 def write_atomically(path: Path, data: bytes | memoryview) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same folder, then rename.
 

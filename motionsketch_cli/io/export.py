@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from motionsketch_cli.errors import OutputError
-from motionsketch_cli.io.atomic import check_target, write_atomically
+from motionsketch_cli.io.atomic import output_beside, write_atomically
 from motionsketch_cli.io.store import StoredResult
 
 #: The formats and their files' suffixes.
@@ -110,14 +110,7 @@ def export_path(output: Path | None, result_file: Path, form: str) -> Path:
     if form not in FORMATS:
         raise OutputError(f"expected one of {', '.join(FORMATS)}, got `{form}`",
                           field="--format")
-    suffix = FORMATS[form]
-    if output is None:
-        output = result_file.with_suffix(suffix)
-    elif output.is_dir() and not output.is_symlink():
-        output = output / f"{result_file.stem}{suffix}"
-    check_target(output, avoid=[(result_file, "the result file")],
-                 hint="give another file with `-o`")
-    return output
+    return output_beside(output, result_file, FORMATS[form])
 
 
 def export(result: StoredResult, form: str, output: Path) -> Motion:

@@ -71,9 +71,8 @@ def retime(result_file: Path, output: Path | None, velocity: str | None,
         jerks = np.asarray(kept["jerk_limit"], dtype=float)
     source = "corrected" if result.corrected_x is not None else "followed"
     x = result.corrected_x if result.corrected_x is not None else result.followed
-    t = result.t
     trajectory = timed(x, Timing(given["velocity"], given["acceleration"], samples, jerks),
-                       source, (t - t[0]) / (t[-1] - t[0]))
+                       source, result.t)
     buffer = io.BytesIO(Path(result_file).read_bytes())
     with h5py.File(buffer, "r+") as f:
         if "trajectory" in f:

@@ -40,7 +40,7 @@ import numpy as np
 
 from motionsketch_cli.backends.pinocchio import kinematics, visuals
 from motionsketch_cli.errors import OutputError
-from motionsketch_cli.io.atomic import check_target, write_atomically
+from motionsketch_cli.io.atomic import write_atomically
 from motionsketch_cli.io.store import StoredResult
 from motionsketch_cli.spec.settings import cache_dir
 from motionsketch_cli.spec.yaml import read_yaml
@@ -66,18 +66,6 @@ def available() -> bool:
     import importlib.util
 
     return importlib.util.find_spec("plotly") is not None
-
-
-def view_path(output: Path | None, result_file: Path) -> Path:
-    """The page ``-o`` names (a folder takes ``RESULT.html``; default beside the result),
-    checked before any work."""
-    if output is None:
-        output = result_file.with_suffix(".html")
-    elif output.is_dir() and not output.is_symlink():
-        output = output / f"{result_file.stem}.html"
-    check_target(output, avoid=[(result_file, "the result file")],
-                 hint="give another file with `-o`")
-    return output
 
 
 def write_view(result: StoredResult, output: Path) -> int:
@@ -223,7 +211,8 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     if result.body is not None:
         body = {"radii": _numbers(result.body["radius"]),
                 "centres": _numbers(result.body["delivered"][poses])}
-    meshes = _meshes(result, delivered, poses)
+    problem = _problem(result)
+    meshes = _meshes(result, delivered, poses, problem)
     skeleton = None
     if result.skeleton is not None:
         skeleton = {"parents": np.asarray(result.skeleton["parents"]),
@@ -232,10 +221,20 @@ def _robot(result: StoredResult, delivered: np.ndarray) -> dict[str, Any]:
     frames = {_label(name): {which: _numbers(xyz[grid]) for which, xyz in paths.items()}
               for name, paths in result.frames.items()}
     return {"times": _numbers(times[poses]), "body": body, "skeleton": skeleton,
-            "frames": frames, "tasks": _tasks(result), "meshes": meshes}
+            "frames": frames, "tasks": _tasks(result, problem), "meshes": meshes}
 
 
-def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray
+def _problem(result: StoredResult) -> dict[str, Any]:
+    """The result's problem file, read again (its tasks and locked joints), or {} where its
+    stored text no longer reads."""
+    try:
+        return read_yaml(result.problem_yaml, result.path)[0]
+    except Exception:  # noqa: BLE001 -- a stored text that no longer reads: nothing drawn
+        return {}
+
+
+def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray,
+            problem: dict[str, Any]
             ) -> dict[str, Any] | None:
     """An example-robot-data robot's visual meshes (:mod:`backends.pinocchio.visuals`) and
     their world placements (K, G, 12) at the poses, or None (a robot from a URDF file, or
@@ -253,33 +252,25 @@ def _meshes(result: StoredResult, delivered: np.ndarray, poses: np.ndarray
         return None
     joints = tuple(result.skeleton["names"])
     x = delivered[poses][:, :len(joints)]
-    placed = visuals.placements(result.robot_model, joints, x, meshes, _locked(result))
+    placed = visuals.placements(result.robot_model, joints, x, meshes, _locked(problem))
     return {"shapes": [{"vertices": _numbers(m["vertices"]), "faces": np.asarray(m["faces"])}
                        for m in meshes],
             "placements": _numbers(placed.reshape(len(x), len(meshes), 12))}
 
 
-def _locked(result: StoredResult) -> dict[str, float]:
+def _locked(problem: dict[str, Any]) -> dict[str, float]:
     """The problem file's ``robot.locked`` joints given as numbers (others: neutral)."""
-    try:
-        data, _ = read_yaml(result.problem_yaml, result.path)
-    except Exception:  # noqa: BLE001 -- a stored text that no longer reads
-        return {}
-    locked = (data.get("robot") or {}).get("locked") if isinstance(data.get("robot"), dict) \
-        else None
+    robot = problem.get("robot")
+    locked = robot.get("locked") if isinstance(robot, dict) else None
     return {str(k): float(v) for k, v in (locked or {}).items()
             if isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v)}
 
 
-def _tasks(result: StoredResult) -> list[dict[str, Any]]:
+def _tasks(result: StoredResult, problem: dict[str, Any]) -> list[dict[str, Any]]:
     """A plane or a line task of the problem file as a patch through its frame's start
     (its normal or direction as the file gives it in numbers; others are not drawn)."""
-    try:
-        data, _ = read_yaml(result.problem_yaml, result.path)
-    except Exception:  # noqa: BLE001 -- a stored text that no longer reads: nothing drawn
-        return []
     out = []
-    for task in data.get("tasks") or []:
+    for task in problem.get("tasks") or []:
         if not isinstance(task, dict) or task.get("frame") not in result.frames:
             continue
         start = result.frames[task["frame"]].get("planned")

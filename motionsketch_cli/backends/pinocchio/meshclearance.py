@@ -195,13 +195,11 @@ def mesh_clearance(mesh: WorldMesh, covers: Sequence[Any], x: np.ndarray
     x = np.asarray(x, dtype=float)
     if not np.isfinite(x).all():
         return float("nan"), ""
-    groups: dict[tuple, Any] = {}
-    for o in covers:  # one group per set of frames and margin (a body's radius)
-        groups.setdefault((o.frames, o.margin), o)
-    names = [f for frames, _ in groups for f in frames]
-    keep = np.array([m for frames, m in groups for _ in frames])
+    groups = _kept(covers)
+    names = [f for o in groups for f in o.frames]
+    keep = np.array([o.margin for o in groups for _ in o.frames])
     tracks = np.concatenate([o.positions(x).reshape(len(o.frames), len(x), 3)
-                             for o in groups.values()])
+                             for o in groups])
     value, f, _ = mesh.clearance(tracks, keep)
     return value, f"{names[f]} – {mesh.path}"
 
@@ -211,12 +209,18 @@ def ends_inside(mesh: WorldMesh, covers: Sequence[Any], x: np.ndarray) -> str | 
     configurations x (B, n) (each alone), or None."""
     if not mesh.closed:
         return None
-    for o in {(o.frames, o.margin): o for o in covers}.values():
+    for o in _kept(covers):
         points = o.positions(np.asarray(x, dtype=float)).reshape(-1, 3)
         hit = np.abs(mesh.winding(points)) > 0.5
         if hit.any():
             return o.frames[int(np.argmax(hit)) // len(x)]
     return None
+
+
+def _kept(covers: Sequence[Any]) -> list[Any]:
+    """One of the ``covers`` per set of frames and margin (a body's radius): the points they
+    keep from the mesh, and by how much."""
+    return list({(o.frames, o.margin): o for o in covers}.values())
 
 
 def by_mesh(obstacles: Sequence[Any]) -> list[tuple[WorldMesh, list]]:

@@ -29,18 +29,15 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.files import inside, read_regular, regular_stat
+from motionsketch_cli.files import cached_json, inside, keep_json, read_regular, regular_stat
 
 #: The largest mesh file read.
 MESH_BYTES = 64 * 2**20
@@ -140,32 +137,17 @@ def spheres_of(data: bytes, suffix: str, scale: np.ndarray, cache: Path | None
     if found is None:
         vertices, points = mesh_points(data, suffix, scale)
         found = fit(points, vertices)
-        _store(cache, f"{key}.json", [[c.tolist(), r] for c, r in found])
+        keep_json(cache, f"{key}.json", [[c.tolist(), r] for c, r in found])
     return found
 
 
 def _stored(cache: Path | None, key: str) -> list[tuple[np.ndarray, float]] | None:
     """The spheres the cache keeps under ``key``, or None (absent, damaged, no cache)."""
-    if cache is None:
-        return None
+    raw = cached_json(cache, f"{key}.json", 1 << 20)
     try:
-        raw = json.loads(read_regular(cache / f"{key}.json", 1 << 20, follow=False))
-        return [(np.array(c, dtype=float), float(r)) for c, r in raw]
-    except (OSError, ValueError, TypeError):
+        return None if raw is None else [(np.array(c, dtype=float), float(r)) for c, r in raw]
+    except (ValueError, TypeError):
         return None
-
-
-def _store(cache: Path | None, name: str, value: Any) -> None:
-    """``value`` as JSON in the cache's file ``name``, atomically (nothing where it cannot)."""
-    if cache is None:
-        return
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile("w", dir=cache, delete=False, suffix=".tmp") as f:
-            json.dump(value, f)
-        os.replace(f.name, cache / name)
-    except OSError:
-        pass  # a read-only cache: fitted each time
 
 
 def _identity(path: Path, info: os.stat_result, suffix: str, scale: np.ndarray) -> str:
@@ -210,7 +192,7 @@ def mesh_loader(urdf_folder: Path, allowed: list[Path], cache: Path | None
         except MeshError as exc:
             raise MeshError(f"mesh `{filename[:80]}` {exc}") from None
         if settled:  # else a write within the same tick of the clock could keep its times
-            _store(cache, f"{identity}.json", [[c.tolist(), r] for c, r in found])
+            keep_json(cache, f"{identity}.json", [[c.tolist(), r] for c, r in found])
         return found
 
     return load

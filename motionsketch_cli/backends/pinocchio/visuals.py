@@ -18,16 +18,13 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
-import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio.kinematics import load_model
-from motionsketch_cli.files import read_regular
+from motionsketch_cli.files import cached_json, keep_json
 
 #: The grid (m) a mesh's vertices are clustered on; the entries' version.
 CELL, VERSION = 0.004, "1"
@@ -85,27 +82,18 @@ def robot_meshes(name: str, cache: Path | None) -> list[dict[str, Any]]:
     """:func:`_meshes`, from the cache folder ``cache`` where it has them."""
     version = importlib.metadata.version("example-robot-data")
     key = hashlib.sha256(f"{name}|{version}|{VERSION}|{CELL}".encode()).hexdigest()[:32]
-    stored = cache / f"{key}.json" if cache is not None else None
-    if stored is not None:
-        try:
-            raw = json.loads(read_regular(stored, 64 << 20, follow=False))
+    raw = cached_json(cache, f"{key}.json", 64 << 20)
+    try:
+        if raw is not None:
             return [{**m, "placement": np.array(m["placement"]),
                      "vertices": np.array(m["vertices"]), "faces": np.array(m["faces"])}
                     for m in raw]
-        except (OSError, ValueError, TypeError, KeyError):
-            pass  # absent or damaged: loaded again
+    except (ValueError, TypeError, KeyError):
+        pass  # damaged: loaded again
     meshes = _meshes(name)
-    if stored is not None:
-        try:
-            stored.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile("w", dir=stored.parent, delete=False,
-                                             suffix=".tmp") as f:
-                json.dump([{**m, "placement": m["placement"].tolist(),
-                            "vertices": m["vertices"].round(6).tolist(),
-                            "faces": m["faces"].tolist()} for m in meshes], f)
-            os.replace(f.name, stored)
-        except OSError:
-            pass
+    keep_json(cache, f"{key}.json", [{**m, "placement": m["placement"].tolist(),
+                                      "vertices": m["vertices"].round(6).tolist(),
+                                      "faces": m["faces"].tolist()} for m in meshes])
     return meshes
 
 
