@@ -4,9 +4,17 @@ Chebyshev grid's and the landing's) and banded (gbtrf, the differences' grid).""
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg.lapack import dgbtrf, dgbtrs, dgetrf, dgetrs
+
+from motionsketch_cli.lazy import library
+
+if TYPE_CHECKING:
+    import scipy.linalg.lapack as lapack
+else:  # LAPACK's LU, imported at the first factorisation (scipy.linalg: 0.3 s of a command
+    # that only reads a result)
+    lapack = library("scipy.linalg.lapack")
 
 
 class DenseLU:
@@ -25,7 +33,7 @@ class DenseLU:
     def __init__(self, A: np.ndarray) -> None:
         if not np.isfinite(A).all():
             raise np.linalg.LinAlgError("the matrix is not finite")
-        self.lu, self.piv, info = dgetrf(A, overwrite_a=1)
+        self.lu, self.piv, info = lapack.dgetrf(A, overwrite_a=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the matrix is singular (getrf info {info})")
 
@@ -41,7 +49,7 @@ class DenseLU:
 
     def solve(self, rhs: np.ndarray, transposed: bool = False) -> np.ndarray:
         """The solution x of A x = rhs (with ``transposed``: of A^T x = rhs)."""
-        x, info = dgetrs(self.lu, self.piv, rhs, trans=int(transposed))
+        x, info = lapack.dgetrs(self.lu, self.piv, rhs, trans=int(transposed))
         if info != 0:
             raise np.linalg.LinAlgError(f"getrs info {info}")
         return x
@@ -56,13 +64,13 @@ class BandedLU:
         if not np.isfinite(ab).all():
             raise np.linalg.LinAlgError("the matrix is not finite")
         self.bw = bw
-        self.lu, self.piv, info = dgbtrf(ab, bw, bw, overwrite_ab=1)
+        self.lu, self.piv, info = lapack.dgbtrf(ab, bw, bw, overwrite_ab=1)
         if info != 0:
             raise np.linalg.LinAlgError(f"the matrix is singular (gbtrf info {info})")
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """The solution x of A x = rhs."""
-        x, info = dgbtrs(self.lu, self.bw, self.bw, rhs, self.piv)
+        x, info = lapack.dgbtrs(self.lu, self.bw, self.bw, rhs, self.piv)
         if info != 0:
             raise np.linalg.LinAlgError(f"gbtrs info {info}")
         return x

@@ -33,7 +33,7 @@ NAME = PACKAGE.name
 #: A room may import a room of a lower level, or one earlier in its own level; nothing else.
 LEVELS: list[list[str]] = [
     # 0: leaves, on the standard library, numpy and scipy only
-    ["errors", "files", "status", "interrupts", "threads", "factors", "lazy", "version"],
+    ["errors", "files", "status", "interrupts", "threads", "lazy", "factors", "version"],
     # 1: what was asked; the numeric contract; C that knows no model
     ["spec", "model", "native"],
     # 2: what moves, what is minimised, how the curve is cut; the backends
@@ -52,10 +52,12 @@ LEVELS: list[list[str]] = [
 RANK = {room: (level, place) for level, rooms in enumerate(LEVELS)
         for place, room in enumerate(rooms)}
 
-#: The only modules allowed to import the package's own modules inside a function: the entry
-#: point installs its signal handlers before anything heavy is imported (a Ctrl-C during the
-#: start-up is an interruption, not a traceback), then imports the command line.
-LAZY_ALLOWED = {f"{NAME}.__main__"}
+#: The only modules allowed to import the package's own modules inside a function (downward,
+#: as every import): the entry point installs its signal handlers before anything heavy is
+#: imported (a Ctrl-C during the start-up is an interruption, not a traceback), then imports
+#: the command line; the command line imports a command's work when that command runs, so
+#: that ``--help`` and a command reading a result import nothing of the solver (issue 34).
+LAZY_ALLOWED = {f"{NAME}.__main__", f"{NAME}.cli.app"}
 
 #: The stages: they see a Model and its declared capabilities, never a backend, a file or
 #: a screen.

@@ -52,8 +52,6 @@ from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg import cho_solve_banded, cholesky_banded
-from scipy.linalg.lapack import dgbtrf, dgbtrs, dsyevd, dtbtrs
 
 from motionsketch_cli.controls.follow import rk4_step
 from motionsketch_cli.lazy import library
@@ -62,9 +60,13 @@ from motionsketch_cli.systems import ControlSystem
 
 if TYPE_CHECKING:
     import scipy.interpolate as interpolate
+    import scipy.linalg as linalg
+    import scipy.linalg.lapack as lapack
     import scipy.sparse as sps
-else:  # imported at the first landing on a grid
+else:  # imported at the first landing (none of it on a command that only reads a result)
     interpolate = library("scipy.interpolate")
+    linalg = library("scipy.linalg")
+    lapack = library("scipy.linalg.lapack")
     sps = library("scipy.sparse")
 
 #: Stop when the defects and the end-point miss are below this (relative to the state's size).
@@ -108,7 +110,7 @@ class GramianInverse:
         # LAPACK's divide and conquer, as numpy's eigh, without its gufunc machinery and
         # without a switch between numpy's and scipy's OpenBLAS: 2.7 against 8.4 us a call
         # on 3 x 3
-        w, V, info = dsyevd(gramian)
+        w, V, info = lapack.dsyevd(gramian)
         if info != 0:
             raise np.linalg.LinAlgError(f"syevd info {info}")
         # ascending: the eigenvalues kept are the last ones (slices, not masks)
@@ -186,7 +188,7 @@ def _midpoint_operators(N: int) -> tuple[sps.csr_matrix, np.ndarray]:
     band = np.zeros((4, N))  # upper band storage: band[3 - d, j] = Q[j - d, j]
     for d in range(4):
         band[3 - d, d:] = Q.diagonal(d)
-    return S, cholesky_banded(band)
+    return S, linalg.cholesky_banded(band)
 
 
 @lru_cache(maxsize=8)
@@ -201,7 +203,7 @@ def _not_a_knot(N: int) -> tuple[np.ndarray, np.ndarray]:
     ab[4, [0, -1]] = 1.0
     ab[3, 1], ab[2, 2] = -2.0, 1.0  # first row: M_0 - 2 M_1 + M_2
     ab[5, -2], ab[6, -3] = -2.0, 1.0  # last row: M_{N-3} - 2 M_{N-2} + M_{N-1}
-    lu, piv, info = dgbtrf(ab, 2, 2)
+    lu, piv, info = lapack.dgbtrf(ab, 2, 2)
     assert info == 0
     return lu, piv
 
@@ -236,7 +238,7 @@ def _second_derivatives(t: np.ndarray, u: np.ndarray) -> tuple[float, np.ndarray
     rhs = np.zeros(u.shape)
     rhs[1:-1] = 6 * (u[2:] - 2 * u[1:-1] + u[:-2]) / h**2
     lu, piv = _not_a_knot(N)
-    M, _ = dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
+    M, _ = lapack.dgbtrs(lu, 2, 2, rhs.reshape(N, -1), piv)
     return h, M.reshape(u.shape)
 
 
@@ -357,7 +359,7 @@ def correct_controls(
         # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
         end = np.zeros(((N - 1) * n, n))
         end[-n:] = np.eye(n)
-        Z, info = dtbtrs(ab, end, uplo="L", trans="T")
+        Z, info = lapack.dtbtrs(ab, end, uplo="L", trans="T")
         if info != 0:
             message = SINGULAR
             break
@@ -374,7 +376,7 @@ def correct_controls(
             if not np.isfinite(Jn).all():
                 raise np.linalg.LinAlgError
             with np.errstate(all="ignore"):
-                QJ = cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
+                QJ = linalg.cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
                 gramian = np.einsum("iap,ibp->ab", QJ, Jn)
             if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
@@ -387,7 +389,7 @@ def correct_controls(
             du = du + np.einsum("iap,a->ip", QJ, _energy_shift(gramian, Jn, u)) - u
         g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
              + np.einsum("jap,jp->ja", B1, du[1:]) - c)
-        dx, info = dtbtrs(ab, g.reshape(-1, 1), uplo="L")
+        dx, info = lapack.dtbtrs(ab, g.reshape(-1, 1), uplo="L")
         if info != 0 or not np.isfinite(dx).all():
             message = SINGULAR
             break

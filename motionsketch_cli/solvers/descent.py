@@ -48,18 +48,25 @@ import math
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.linalg import solveh_banded
 
 from motionsketch_cli import interrupts
 from motionsketch_cli.discretise.differences import Grid
 from motionsketch_cli.discretise.residual import CovariantSystem
 from motionsketch_cli.lagrangian import Lagrangian, Riemannian
+from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
+
+if TYPE_CHECKING:
+    import scipy.interpolate as interpolate
+    import scipy.linalg as linalg
+else:  # imported at the first descent (not by a command that only reads a result)
+    interpolate = library("scipy.interpolate")
+    linalg = library("scipy.linalg")
 
 #: A step may move a point by at most this fraction of the curve's size (the warm-up's rule,
 #: :data:`solvers.steady.TRUST`).
@@ -257,7 +264,7 @@ def _step(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray) -> np.nd
     ab = np.zeros((2 * n, M * n))
     ab[rows, cols] = diagonal[:, _upper(n)].ravel()
     ab[crow, ccol] = coupling.ravel()
-    return -solveh_banded(ab, grad.ravel(), check_finite=False).reshape(M, n)
+    return -linalg.solveh_banded(ab, grad.ravel(), check_finite=False).reshape(M, n)
 
 
 def _damped_step(segments: np.ndarray, mass: np.ndarray, grad: np.ndarray, ds: float,
@@ -412,7 +419,7 @@ def descend_coarse_first(model: Model, v0: np.ndarray, k: float, *,
                      k, bounds=bounds)
     if not (coarse.converged or coarse.interrupted):
         return descend(model, v0, k, bounds=bounds)
-    curves = CubicSpline(tc, coarse.curves, axis=1)(t)
+    curves = interpolate.CubicSpline(tc, coarse.curves, axis=1)(t)
     curves[:, 0], curves[:, -1] = v0[0], v0[-1]
     curves[0] = v0  # the sketch itself, not its interpolant
     if bounds is not None:

@@ -31,6 +31,10 @@ MAX_OBSTACLES = 100
 #: one frame obstacle per radius, so a result file holds at most MAX_OBSTACLE_GROUPS.
 MAX_SPHERE_RADII = 16
 MAX_OBSTACLE_GROUPS = MAX_OBSTACLES * MAX_SPHERE_RADII
+#: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
+COMPILE_TIMEOUT = 120.0
+#: Most local sweep workers a core (``--workers``): 100,000 processes were started as asked.
+WORKERS_PER_CORE = 4
 #: Largest |value| of a state in start, goal and sketch: beyond, the flow's divergence test
 #: (1e8) and the metric's products lose their meaning.
 MAX_STATE_VALUE = 1e6
