@@ -26,7 +26,6 @@ outside.  A backend that keys no code (a robot's, built in milliseconds) is not 
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
 import os
@@ -56,9 +55,10 @@ from motionsketch_cli.spec.settings import (
     reading_with,
 )
 from motionsketch_cli.spec.yaml import read_problem_text
+from motionsketch_cli.version import code_hash, package_sources
 
 __all__ = ["CACHE_ENV", "cache_dir", "clear_cache", "code_hash", "load_problem_cached",
-           "model_cached", "native_libraries"]
+           "model_cached", "native_libraries", "package_sources"]
 
 #: Version of the entries' layout (the keys hold :func:`code_hash` besides).
 ENTRY_FORMAT = 3
@@ -71,24 +71,6 @@ _LOADED: dict[tuple[Path, str, NativeOptions], Model] = {}
 LOADED_MAX = 16
 #: The largest entry read (the 16-link chain's code is a few MiB).
 ENTRY_BYTES = 256 * 2**20
-
-
-def package_sources() -> list[Path]:
-    """The package's source files, Python and C, in a fixed order."""
-    package = Path(__file__).resolve().parent.parent
-    return sorted(p for p in package.rglob("*") if p.suffix in (".py", ".c", ".h"))
-
-
-@functools.cache
-def code_hash() -> str:
-    """SHA-256 of the package's sources (:func:`package_sources`): the code that compiles and
-    reads entries."""
-    digest = hashlib.sha256()
-    package = Path(__file__).resolve().parent.parent
-    for path in package_sources():
-        digest.update(path.relative_to(package).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
 
 
 def _key(*parts: Any) -> str:

@@ -20,7 +20,7 @@ import numpy as np
 
 from motionsketch_cli.errors import GeometryError, ProblemError, shorten
 from motionsketch_cli.lazy import library
-from motionsketch_cli.spec import limits
+from motionsketch_cli.spec import limits, remembered
 from motionsketch_cli.spec.expressions import ExpressionError, guards, literal, parse, plain_number
 from motionsketch_cli.spec.obstacles import SHAPES, FrameObstacle, Obstacle, first_entry
 from motionsketch_cli.spec.scene import read_scene
@@ -115,13 +115,20 @@ def state_entries(fields: Fields, key: str, raw: Any, names: Sequence[str],
 def value_of(fields: Fields, value: Any, path: str, params: Mapping[str, Any]) -> float:
     """The finite real value of the constant expression (or number) ``value`` at ``path``: a
     number as YAML gives it without sympy (:func:`expressions.literal`, the same float),
-    text through :func:`parse_expression` and :func:`constant`."""
+    text through :func:`parse_expression` and :func:`constant` (or, without ``params``, as
+    kept by :mod:`spec.remembered` from an earlier run)."""
     if plain_number(value):
         try:
             return literal(value, str(value))
         except ExpressionError as exc:
             raise fields.error(path, exc.message) from None
-    return constant(parse_expression(value, params, fields, path), fields, path)
+    kept = None if params or not isinstance(value, str) else remembered.lookup(value)
+    if kept is not None:  # (inside remembering(): the value sympy gave this text before)
+        return kept
+    result = constant(parse_expression(value, params, fields, path), fields, path)
+    if not params and isinstance(value, str):
+        remembered.remember(value, result)
+    return result
 
 
 def check_name(fields: Fields, name: Any, path: str, what: str) -> str:
@@ -180,20 +187,22 @@ def parameter_values(fields: Fields, state: tuple[sp.Symbol, ...]) -> dict[str, 
 
 
 def point(
-    fields: Fields, key: str, state: tuple[sp.Symbol, ...], params: Mapping[str, sp.Expr],
+    fields: Fields, key: str, state: Sequence[str | sp.Symbol], params: Mapping[str, sp.Expr],
     raw: Any = None,
 ) -> np.ndarray:
-    """The state values of field ``key`` (a list in the state's order, or a mapping from
-    state names), from ``raw`` where given (a nested field: a pose's ``seed``), else from
-    the file's top-level ``key``."""
+    """The state values of field ``key`` (a list in the order of ``state``, or a mapping from
+    its names), from ``raw`` where given (a nested field: a pose's ``seed``), else from the
+    file's top-level ``key``; ``state`` the states' names, or their sympy symbols (sympy is
+    needed only for a value given as text)."""
     raw = fields.data.get(key) if raw is None else raw
     if raw is None:
         raise fields.error(key, f"missing key `{key}`: give a value for every state")
-    entries = state_entries(fields, key, raw, [s.name for s in state])
+    names = [str(s) for s in state]  # (a symbol's text is its name)
+    entries = state_entries(fields, key, raw, names)
     if entries is None:
         raise fields.error(key, f"expected a mapping from state names to values, got "
                            f"`{shorten(raw)}`")
-    out = np.empty(len(state))
+    out = np.empty(len(names))
     for i, (path, value) in enumerate(entries):
         out[i] = value_of(fields, value, path, params)
         if abs(out[i]) > limits.MAX_STATE_VALUE:

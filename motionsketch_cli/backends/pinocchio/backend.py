@@ -10,6 +10,8 @@ from motionsketch_cli.backends.pinocchio.describe import describe
 from motionsketch_cli.backends.pinocchio.dynamic import dynamics_model
 from motionsketch_cli.backends.pinocchio.kinematic import robot_model
 from motionsketch_cli.backends.pinocchio.spec import robot_problem
+from motionsketch_cli.spec.remembered import remembering
+from motionsketch_cli.spec.settings import cache_dir, reading_native
 
 if TYPE_CHECKING:
     from motionsketch_cli.model.base import Model
@@ -28,7 +30,13 @@ class PinocchioBackend(Backend):
     extra = "robots"
 
     def parse(self, fields: Fields, text: str, source: str) -> Problem:
-        return robot_problem(fields, text, source)
+        """The robot problem of the file, read afresh each time (a robot's model loads in
+        milliseconds); its values written as text (``-3*pi/4``) remembered across runs in
+        the cache folder (:mod:`spec.remembered`: no sympy the next time), none with
+        ``--no-cache``."""
+        folder = cache_dir() / "values" if reading_native().folder is not None else None
+        with remembering(folder):
+            return robot_problem(fields, text, source)
 
     def build(self, problem: Problem, *, native: NativeOptions | None = None,
               lie_depth: int | None = None) -> Model:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,11 +28,17 @@ from motionsketch_cli.backends.pinocchio import planner as planner_
 from motionsketch_cli.backends.pinocchio.checker import shared
 from motionsketch_cli.backends.pinocchio.planner import Plan, PlannerError
 from motionsketch_cli.errors import shorten
+from motionsketch_cli.lazy import library
 from motionsketch_cli.spec import poses, sections
 from motionsketch_cli.spec.obstacles import BOX_POWER, Box, Capsule, Cylinder, Obstacle
 from motionsketch_cli.spec.settings import reading_native
 from motionsketch_cli.spec.sketch import Sketch
 from motionsketch_cli.spec.yaml import Fields
+
+if TYPE_CHECKING:
+    import sympy as sp
+else:  # only for a sketch the file writes as expressions
+    sp = library("sympy")
 
 #: The keys of ``sketch`` that choose the planner.
 PLANNER_KEYS = ("planner", "planner_time", "seed", "planner_margin")
@@ -55,7 +61,7 @@ MARGIN_TIME = 0.3
 ENDS_TOL = 1e-9
 
 
-def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np.ndarray,
+def robot_sketch(fields: Fields, names: tuple[str, ...], start: np.ndarray,
                  goal: np.ndarray, points: int, obstacles: tuple, pairs: Any, kin: Any,
                  form: str = "superellipse") -> tuple[Sketch, Plan | None, bool]:
     """The sketch of the file (the module docstring), the plan it came from (or None) and
@@ -86,10 +92,15 @@ def robot_sketch(fields: Fields, state: tuple, names: tuple[str, ...], start: np
     if choice not in ("none", "auto") and given:
         raise fields.error(f"sketch.{given[0]}", "a planner draws the sketch: drop the "
                            "expressions, or `planner: none`")
-    expressions = sections.sketch_expressions(fields, state, {}, start, goal,
-                                              extra_keys=PLANNER_KEYS)
-    sketch = (Sketch.from_line(start, goal) if not given and not raw.get("perturb") else
-              sections.sketch(fields, names, expressions, points))
+    if given or raw.get("perturb"):  # the file's expressions (sympy only for them)
+        state = tuple(sp.Symbol(name, real=True) for name in names)
+        expressions = sections.sketch_expressions(fields, state, {}, start, goal,
+                                                  extra_keys=PLANNER_KEYS)
+        sketch = sections.sketch(fields, names, expressions, points)
+    else:  # the straight line, its keys checked as sketch_expressions checks them
+        fields.mapping(fields.data.get("sketch"), "sketch",
+                       tuple(names) + sections.SKETCH_KEYS + PLANNER_KEYS)
+        sketch = Sketch.from_line(start, goal)
     if choice == "none" or given:
         return sketch, None, _clear(sketch, obstacles, pairs, kin, points)
     if choice == "auto" and _clear(sketch, obstacles, pairs, kin, points):

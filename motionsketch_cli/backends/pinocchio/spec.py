@@ -351,7 +351,7 @@ def is_pose(raw: Any) -> bool:
 
 
 def _pose(fields: Fields, kin: kinematics.Kinematics, eqs: list[Equation],
-          frames: tuple[str, ...], state: tuple, key: str, seed: np.ndarray, seed_name: str
+          frames: tuple[str, ...], key: str, seed: np.ndarray, seed_name: str
           ) -> tuple[np.ndarray, EndPose]:
     """``start``/``goal: {frame, position, orientation, seed}``: the joints within their
     limits that put ``frame`` at ``position`` (world, metres) with ``orientation`` (a unit
@@ -373,7 +373,7 @@ def _pose(fields: Fields, kin: kinematics.Kinematics, eqs: list[Equation],
         quaternion = quaternion / norm
         rotation = ik.quaternion_matrix(quaternion)
     if raw.get("seed") is not None:
-        seed = sections.point(fields, f"{key}.seed", state, {}, raw=raw["seed"])
+        seed = sections.point(fields, f"{key}.seed", kin.joint_names, {}, raw=raw["seed"])
         seed_name = "seed"
     solved = ik.solve(_with_tasks(kin, eqs, frames, frame, lambda p, R, J: ik.pose_residual(
         p, R, J, position, rotation)), seed, kin.lower, kin.upper)
@@ -413,13 +413,12 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     if "actuated" in raw_robot:
         raise fields.error("robot.actuated", "inputs are a robot's with `dynamics: true`")
     names = kin.joint_names
-    state = tuple(sp.Symbol(nm, real=True) for nm in names)
     poses = []
     if is_pose(data.get("start")):  # from the neutral pose (or `seed`), no task yet
-        start, pose = _pose(fields, kin, [], (), state, "start", kin.neutral(), "neutral")
+        start, pose = _pose(fields, kin, [], (), "start", kin.neutral(), "neutral")
         poses.append(("start", pose))
     else:
-        start = sections.point(fields, "start", state, {})
+        start = sections.point(fields, "start", names, {})
     outside = (start < kin.lower - 1e-12) | (start > kin.upper + 1e-12)
     if outside.any():
         i = int(np.argmax(outside))
@@ -434,11 +433,11 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         move = fields.mapping(raw_goal["move"], "goal.move", GOAL_MOVE_KEYS)
         goal, residual, iterations = _ik(fields, kin, eqs, frames, start, move)
     elif is_pose(raw_goal):  # from the start (or `seed`), every task kept
-        goal, pose = _pose(fields, kin, eqs, frames, state, "goal", start, "start")
+        goal, pose = _pose(fields, kin, eqs, frames, "goal", start, "start")
         residual, iterations = pose.residual, pose.iterations
         poses.append(("goal", pose))
     else:
-        goal = sections.point(fields, "goal", state, {})
+        goal = sections.point(fields, "goal", names, {})
         off = np.abs(_residual(kin, eqs, frames, goal)) if eqs else np.zeros(1)
         if off.max() > TASK_TOL:
             j = int(np.argmax(off))
@@ -471,7 +470,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         _check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
-    sketch, plan, clear = robot_sketch(fields, state, names, start, goal, solver.points,
+    sketch, plan, clear = robot_sketch(fields, names, start, goal, solver.points,
                                        obstacles, pairs, kin, form)
     solver = robot_solver(solver, data.get("solver") or {}, planned=plan is not None,
                           form=form, tasks=bool(tasks), obstacles=obstacles)
@@ -505,8 +504,8 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     names = tuple(joints + sections.velocity_names(joints))
     parse_timing(fields, names, drifting=True)  # refused: the horizon is physical already
     state = tuple(sp.Symbol(nm, real=True) for nm in names)
-    start = sections.point(fields, "start", state, {})
-    goal = sections.point(fields, "goal", state, {})
+    start = sections.point(fields, "start", names, {})
+    goal = sections.point(fields, "goal", names, {})
     raw = data["robot"]
     actuated = raw.get("actuated", joints)
     if not isinstance(actuated, list) or not actuated:
