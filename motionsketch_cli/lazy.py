@@ -11,6 +11,8 @@ sys.modules`` stays False until then.
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from types import ModuleType
 from typing import Any
 
@@ -39,3 +41,35 @@ def library(name: str) -> Library:
     """The library ``name`` (``sympy``, ``mpmath``, ``sympy.printing.c``), imported at its
     first use."""
     return Library(name)
+
+
+class _StandIn(types.ModuleType):
+    """A module imported at the first attribute asked of it (:func:`importing`)."""
+
+    def __getattr__(self, attribute: str) -> Any:
+        if sys.modules.get(self.__name__) is self:  # asked while the library is imported
+            del sys.modules[self.__name__]
+        return getattr(importlib.import_module(self.__name__), attribute)
+
+
+def importing(name: str, *, deferring: tuple[str, ...]) -> ModuleType:
+    """The library ``name``, imported without the modules ``deferring`` that it imports at
+    its top but that the package never uses through it (toppra imports matplotlib.pyplot for
+    its plots: 0.4 s with matplotlib itself): while ``name`` is imported, ``sys.modules``
+    holds a stand-in for each (a package's stand-in holding its deferred submodules') that
+    imports the real module at its first use, and is taken out after, so that any later
+    import of them is the real module's.  Modules already imported are left as they are."""
+    if name in sys.modules:
+        return sys.modules[name]
+    stand_ins = {m: _StandIn(m) for m in deferring if m not in sys.modules}
+    for module, stand_in in stand_ins.items():
+        parent, _, child = module.rpartition(".")
+        if parent in stand_ins:
+            setattr(stand_ins[parent], child, stand_in)
+    sys.modules.update(stand_ins)
+    try:
+        return importlib.import_module(name)
+    finally:
+        for module, stand_in in stand_ins.items():
+            if sys.modules.get(module) is stand_in:
+                del sys.modules[module]

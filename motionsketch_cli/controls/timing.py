@@ -30,6 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from motionsketch_cli.lazy import importing
 from motionsketch_cli.spec.timing import Timing
 
 #: Points a segment at which the limits are checked, and the timings tried.
@@ -142,7 +143,8 @@ def time_path(x: np.ndarray, timing: Timing, source: str = "followed",
     """The path ``x`` (N, n) at the grid ``s`` (N,), increasing (mapped onto [0, 1];
     default: even), timed under ``timing``'s limits (the module docstring); TimingError
     where it cannot be."""
-    import toppra
+    # (toppra imports matplotlib.pyplot at its top for its plots: 0.4 s, issue 34)
+    toppra = importing("toppra", deferring=("matplotlib", "matplotlib.pyplot"))
     import toppra.algorithm as algorithm
     import toppra.constraint as constraint
 
