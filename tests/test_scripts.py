@@ -42,6 +42,7 @@ QUICK: dict[str, list[str]] = {
     "bench": ["problems/brockett.yaml", "--runs", "1", "--N", "50", "--no-drift"],
     "bench_checker": ["--configurations", "50", "--runs", "1"],
     "bench_kinova": ["--phlame", "{tmp}", "--cases", "1"],
+    "bench_latency": ["problems/two_link_vertical.yaml", "--runs", "1", "--no-cold"],
     "bench_mbm": ["--scenes", "table_pick", "--count", "1", "--ompl-time", "2"],
     "bench_drift": ["double_integrator", "--runs", "1", "--N", "50"],
     "bench_forms": ["problems/two_link_vertical.yaml", "--runs", "1", "--N", "50"],
