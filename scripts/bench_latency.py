@@ -32,7 +32,8 @@ Each row's runs are paired in time with the peer's: every round runs the motions
 process, then the peer's (the machine is noisy, two cores), so the ``/ CasADi`` column, the
 row's median over the median of the peer's runs of the same rounds, compares numbers taken
 side by side.  The peer's own row pools all its runs.  Printed as a markdown table, a row as
-soon as it is measured.
+soon as it is measured.  The processes keep Python's bytecode caches (``__pycache__``) as an
+installed package has them: ``PYTHONDONTWRITEBYTECODE`` is dropped from their environment.
 """
 
 from __future__ import annotations
@@ -193,7 +194,11 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_latency_") as folder:
         warm_cache = Path(folder) / "cache"
         warm_cache.mkdir()
-        base = {**os.environ, CACHE_ENV: str(warm_cache)}
+        # as a user's installation has it: Python's bytecode caches kept (a sandbox or CI
+        # that sets PYTHONDONTWRITEBYTECODE compiles the package's 200 modules at every
+        # start, 0.25 s more); the first, untimed run writes them
+        base = {**{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
+                CACHE_ENV: str(warm_cache)}
 
         @contextlib.contextmanager
         def warm() -> Iterator[dict[str, str]]:
@@ -205,8 +210,9 @@ def main(argv: list[str] | None = None) -> int:
                 yield {**base, CACHE_ENV: empty}
 
         peer = Peer(base)
-        progress("the CasADi peer: one untimed run")
+        progress("the CasADi peer and the help: one untimed run each")
         peer.run()
+        timed([*msketch, "--help"], base)
         peer.row = Row(PEER, failure=peer.row.failure)
         rows = []
         print("| what | exit | min s | median s | / CasADi |")
