@@ -1,17 +1,29 @@
 """The package's version, from its installed metadata (pyproject.toml's), and the hash of
-its source files (what the caches' entries are keyed by besides)."""
+its source files (what the caches' entries are keyed by besides).
+
+``__version__`` is read when first asked for (PEP 562): importing ``importlib.metadata``
+takes 0.05 s, which a command that never writes a result should not pay.
+"""
 
 from __future__ import annotations
 
 import functools
 import hashlib
-from importlib import metadata
 from pathlib import Path
+from typing import Any
 
-try:
-    __version__ = metadata.version("motionsketch")
-except metadata.PackageNotFoundError:  # a source tree that was never installed
-    __version__ = "0.0.0+unknown"
+
+def __getattr__(name: str) -> Any:
+    if name != "__version__":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    from importlib import metadata
+
+    try:
+        version = metadata.version("motionsketch")
+    except metadata.PackageNotFoundError:  # a source tree that was never installed
+        version = "0.0.0+unknown"
+    globals()["__version__"] = version
+    return version
 
 
 def package_sources() -> list[Path]:

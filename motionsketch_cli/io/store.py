@@ -22,6 +22,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from motionsketch_cli import version
 from motionsketch_cli.controls.knots import REPLAY, SPLINE, Knots
 from motionsketch_cli.controls.table import ErrorTable
 from motionsketch_cli.controls.timing import Trajectory
@@ -33,7 +34,6 @@ from motionsketch_cli.io.layout import ERROR_KEYS, LAYOUT, SOLVER_TEXT, Entry
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.spec.limits import MAX_OBSTACLE_GROUPS, MAX_OBSTACLES, max_memory
 from motionsketch_cli.spec.obstacles import SHAPES, Obstacle
-from motionsketch_cli.version import __version__
 
 __all__ = ["ERROR_KEYS", "LAYOUT", "SOLVER_TEXT", "Entry", "ResultWriter", "StoredResult",
            "prepare_output", "read_result", "stored_control", "write_result"]
@@ -177,7 +177,7 @@ class ResultWriter:
         f.attrs["name"] = problem.name
         f.attrs["state"] = list(problem.state_names)
         f.attrs["problem_yaml"] = problem.text
-        f.attrs["version"] = __version__
+        f.attrs["version"] = version.__version__
         f.attrs["status"] = str(solution.status)
         f.attrs["message"] = solution.message
         f.attrs["source"] = display_path(problem.source)
