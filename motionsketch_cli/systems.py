@@ -51,6 +51,12 @@ class ControlSystem(ABC):
     #: path is the control's integral (:func:`controls.follow.follow`).
     state_free: bool = False
 
+    @property
+    def native_replay(self) -> Any:
+        """The replay of its controls in C (:class:`native.replay.NativeReplay`), or None
+        (the default: :func:`controls.follow.replay`'s numpy loop)."""
+        return None
+
     @abstractmethod
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         """The controls u (..., p) that move along v_t (..., n) at x (eq. 13)."""
@@ -158,6 +164,11 @@ class Affine(ControlSystem):
     """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.base.Model` (``drift``) and its
     fields, the columns of F after the m inadmissible directions."""
 
+    @functools.cached_property
+    def native_replay(self) -> Any:
+        """The model's replay in C (:meth:`model.base.Model.native_replay`), or None."""
+        return self.model.native_replay()
+
     def __init__(self, model: Model) -> None:
         self.model = model
         self.names = tuple(model.field_names)
@@ -194,6 +205,12 @@ class OverHorizon(ControlSystem):
         self.system, self.horizon = system, float(horizon)
         self.names, self.n, self.p = system.names, system.n, system.p
         self.projected = system.projected
+
+    @functools.cached_property
+    def native_replay(self) -> Any:
+        """The system's replay in C with its velocity times T, or None."""
+        inner = self.system.native_replay
+        return None if inner is None else inner.scaled(self.horizon)
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         return self.system.controls(x, np.asarray(v_t) / self.horizon)

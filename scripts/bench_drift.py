@@ -3,8 +3,9 @@
     python scripts/bench_drift.py [names...] [--N 100 200] [--runs 5]
 
 For every shipped problem with drift, at each N (the file's points; the Chebyshev
-problems keep their nodes) it times motionsketch's whole solve (the warm-up flow, Newton,
-the landing: ``Solution.wall_time_s``, median of ``--runs``) and CasADi + IPOPT on the
+problems keep their nodes) it times motionsketch's solver (the warm-up flow, Newton,
+the landing: ``Solution.wall_time_s``, median of ``--runs``), the whole ``solve()`` call
+beside it (the controls' replay and the error tables included) and CasADi + IPOPT on the
 same N, T and int |u|^2 objective (:mod:`peers_drift`, RK4 multiple shooting, median of
 three), side by side in one run, and prints the energies of the pure and the corrected
 controls, CasADi's, their ratio and the final-state errors (CasADi's: its piecewise-
@@ -17,6 +18,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -37,8 +39,8 @@ def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
         have_peer = peers_drift.casadi_available()
     except ImportError:
         have_peer = False
-    header = ["problem", "N", "status", "motionsketch s", "energy pure", "energy corrected",
-              "final err pure", "final err corrected"]
+    header = ["problem", "N", "status", "motionsketch s", "solve() s", "energy pure",
+              "energy corrected", "final err pure", "final err corrected"]
     if have_peer:
         header += ["CasADi s", "motionsketch/CasADi", "CasADi energy",
                    "corrected/CasADi energy", "CasADi replay err"]
@@ -48,11 +50,16 @@ def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
         problem = load_problem(ROOT / "problems" / f"{name}.yaml")
         model = compile_problem(problem)
         for N in Ns or [problem.solver.points]:
-            solutions = [solve(problem, model=model, points=N) for _ in range(runs)]
+            solutions, calls = [], []
+            for _ in range(runs):
+                begin = time.perf_counter()
+                solutions.append(solve(problem, model=model, points=N))
+                calls.append(time.perf_counter() - begin)
             ours = statistics.median(s.wall_time_s for s in solutions)
             s = solutions[0]
             pure, corrected = s.controls.errors, s.corrected.errors if s.corrected else None
-            row = [name, str(N), str(s.status), f"{ours:.3f}", f"{pure.energy:.6g}",
+            row = [name, str(N), str(s.status), f"{ours:.3f}", f"{statistics.median(calls):.3f}",
+                   f"{pure.energy:.6g}",
                    f"{corrected.energy:.6g}" if corrected else "-",
                    f"{pure.final_state_error:.2e}",
                    f"{corrected.final_state_error:.2e}" if corrected else "-"]

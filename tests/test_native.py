@@ -363,8 +363,8 @@ def test_the_fused_residual_is_the_fused_steps_and_numpys_to_rounding(name):
 
 
 @needs_compiler
-@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "robot", "checker",
-                                     "distance"])
+@pytest.mark.parametrize("library", ["chebyshev", "metric", "projector", "replay", "robot",
+                                     "checker", "distance"])
 def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
     """Every library the package builds -- its C files with a generated table where it takes
     one (the shipped arm's metric, the rail's covectors) -- compiles with every warning an
@@ -388,6 +388,8 @@ def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
         "projector": lambda: native.source("header.h") + table("three_link_rail",
                                                                "native_covectors") + "\n"
         + native.source(*PROJECTOR),
+        "replay": lambda: native.source("header.h") + table("cart_pole", "native_velocity")
+        + "\n" + native.source("replay.c"),
         "robot": robot_source,
         "checker": checker_source,
         "distance": distance_source,

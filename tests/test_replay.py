@@ -27,6 +27,7 @@ class Linear:
     """xdot = A x + B u, vectorised over leading axes as a ControlSystem."""
 
     n, p = 2, 1
+    native_replay = None  # (a ControlSystem's default: the numpy loop)
 
     def velocity(self, x, u):
         return x @ A.T + u @ B.T

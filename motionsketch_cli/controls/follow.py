@@ -347,10 +347,14 @@ def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarr
                       knots[-1])
     U = np.asarray(control(times), dtype=float)
     U = U.reshape(len(times), -1)
+    stride = np.array([S // level for level in levels])  # fine substeps per level's step
+    native = system.native_replay
+    if native is not None:  # the same loop in C (:mod:`native.replay`)
+        x, finite = native.replay(h, U, S, stride, start)
+        return Replay(x=x, levels=tuple(levels), finite=finite)
     x = np.empty((L, J + 1, n))
     x[:, 0] = start
     X = np.tile(start, (L, 1))
-    stride = np.array([S // level for level in levels])  # fine substeps per level's step
     # the levels stepping at each finest substep i, and their step in fine units
     stepping = [np.flatnonzero(i % stride == 0) for i in range(S)]
     finite = True

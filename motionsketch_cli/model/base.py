@@ -83,6 +83,7 @@ Optional capabilities are declared here with their defaults, never probed for:
   result file's ``frames/``.
 * ``guards`` and :meth:`guard_values`: the domain conditions of the model's expressions
   (``tan`` away from pi/2), checked along the sketch (:mod:`checks`).
+* :meth:`native_replay` (default None): the controls' replay of a system with drift in C.
 * :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
   the projected system in compiled C (:mod:`native.terms`).
 * :meth:`result_attributes` (default {}): what the result file's root attributes add.
@@ -190,6 +191,12 @@ class Model(ABC):
     def native_projector(self) -> Any:
         """The projector form's terms and projected system in compiled C
         (:class:`native.terms.NativeProjector` or a backend's own), or None (the default)."""
+        return None
+
+    def native_replay(self) -> Any:
+        """The replay of a system with drift's controls in compiled C
+        (:class:`native.replay.NativeReplay`: RK4 of xdot = f0 + B u at levels of substeps),
+        or None (the default: the numpy path)."""
         return None
 
     def result_attributes(self) -> dict[str, str]:

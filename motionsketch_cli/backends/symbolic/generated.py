@@ -20,6 +20,7 @@ from motionsketch_cli.model import connection
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import covector_metric
 from motionsketch_cli.native import terms
+from motionsketch_cli.native.replay import NativeReplay, velocity_replay
 
 if TYPE_CHECKING:
     from motionsketch_cli.spec.settings import NativeOptions
@@ -28,7 +29,7 @@ if TYPE_CHECKING:
 FUNCTIONS = ("F", "jet1", "jet2", "q", "barrier", "brackets", "guards",
              "metric0", "metric1", "metric2", "active", "metric_form", "covectors0",
              "covectors1", "covectors2", "drift0", "drift1", "drift2", "drift_active",
-             "native_metric", "native_covectors", "mass")
+             "native_metric", "native_covectors", "mass", "velocity", "native_velocity")
 #: Default depth of the Lie brackets of the controllability check (eq. 2).
 LIE_DEPTH = 3
 
@@ -214,6 +215,20 @@ class GeneratedModel(Model):
             return None
         table, nu, gathers, active = found
         return terms.metric_terms(table, nu, gathers, active, self.n, self.native.folder)
+
+    @functools.cached_property
+    def _native_replay(self) -> NativeReplay | None:
+        options = self.native
+        if options is None or not options.enabled or "native_velocity" not in self.functions:
+            return None
+        table, nu, gf, gB = self.functions["native_velocity"]()
+        return velocity_replay(table, nu, gf, gB, self.n, self.p, options.folder)
+
+    def native_replay(self) -> NativeReplay | None:
+        """The replay of the controls of a system with drift in C, built once
+        (:func:`native.replay.velocity_replay`), or None: no drift, native code off, no
+        library."""
+        return self._native_replay
 
     def native_projector(self) -> terms.NativeProjector | None:
         """The projector form's terms in C from the covectors' table
