@@ -13,10 +13,11 @@ computed is written).
 
 from __future__ import annotations
 
+import functools
 import os
 import warnings
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -327,6 +328,13 @@ def retime(
                    samples=samples, output=output)
 
 
+@functools.cache
+def _command() -> Any:
+    """The app as click's command, built once a process: typer evaluates every option's
+    annotation to build it (25 ms, a sixth of a robot request solved in-process)."""
+    return typer.main.get_command(app)
+
+
 def run(argv: list[str] | None = None) -> int:
     """Run the command line ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 
@@ -336,8 +344,7 @@ def run(argv: list[str] | None = None) -> int:
     """
     warnings.showwarning = note
     try:
-        code = typer.main.get_command(app).main(args=argv, prog_name="msketch",
-                                                 standalone_mode=False)
+        code = _command().main(args=argv, prog_name="msketch", standalone_mode=False)
         return code if isinstance(code, int) else 0
     except ProblemError as exc:
         if interrupts.received():  # its consequence (see terminal.fail)
