@@ -89,7 +89,14 @@ class Driftless(ControlSystem):
         """u = F_f^+(x) v_t (eq. 13)."""
         return pseudo_inverse_apply(self.model.frame(x)[0][..., self.m:], v_t)
 
+    @functools.cached_property
+    def native_replay(self) -> Any:
+        """The model's velocity in C (:meth:`model.base.Model.native_replay`), or None."""
+        return self.model.native_replay()
+
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if np.ndim(x) == 1 and np.ndim(u) == 1 and self.native_replay is not None:
+            return self.native_replay.velocity(x, u)  # (a followed path's every stage)
         B = self.model.frame(x)[0][..., self.m:]
         return B @ u if np.ndim(u) == 1 else np.einsum("...ak,...k->...a", B, u)
 
@@ -182,6 +189,8 @@ class Affine(ControlSystem):
         return np.linalg.solve(F, w[..., None])[..., self.m:, 0]
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if np.ndim(x) == 1 and np.ndim(u) == 1 and self.native_replay is not None:
+            return self.native_replay.velocity(x, u)  # (a followed path's every stage)
         B = self.model.frame(x)[0][..., self.m:]
         Bu = B @ u if np.ndim(u) == 1 else np.einsum("...ak,...k->...a", B, u)
         return self.model.drift(x)[0][0] + Bu

@@ -93,11 +93,30 @@ def test_a_path_that_leaves_the_finite_numbers_ends_at_the_same_knot(tmp_path):
     np.testing.assert_allclose(fast.x[finite], slow.x[finite], rtol=1e-12)
 
 
-def test_no_native_replay_without_native_code_or_drift():
+def test_no_native_code_when_it_is_off_and_none_for_the_projector_form():
     problem = load_problem(PROBLEMS / "cart_pole.yaml")
     off = build(problem, native=NativeOptions(enabled=False))
     assert off.native_replay() is None
     assert control_system(off, problem.horizon).native_replay is None
-    driftless = build(load_problem(PROBLEMS / "two_link_vertical.yaml"),
-                      native=NativeOptions(enabled=True))
-    assert driftless.native_replay() is None and control_system(driftless).native_replay is None
+    rail = build(load_problem(PROBLEMS / "three_link_rail.yaml"),  # no fields: P u
+                 native=NativeOptions(enabled=True))
+    assert rail.native_replay() is None and control_system(rail).native_replay is None
+
+
+@pytest.mark.parametrize("name", ["two_link_vertical", "unicycle_parallel_park", *DRIFT])
+def test_the_velocity_at_a_point_is_numpys(name, tmp_path):
+    # every stage of a followed path's integration asks for one point: one C call there
+    system, problem = system_of(name, tmp_path)
+    inner = system.system if problem.horizon != 1.0 else system
+    native = inner.native_replay
+    assert native is not None
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = problem.start + rng.normal(scale=0.3, size=system.n)
+        u = rng.normal(size=system.p)
+        model = inner.model
+        B = model.frame(x)[0][..., model.m:]
+        numpy_velocity = model.drift(x)[0][0] + B @ u
+        np.testing.assert_allclose(native.velocity(x, u), numpy_velocity, rtol=1e-14,
+                                   atol=1e-14 * np.abs(numpy_velocity).max())
+        np.testing.assert_array_equal(inner.velocity(x, u), native.velocity(x, u))

@@ -8,6 +8,7 @@ of it, issue 34).  The same operations in the same order: the same numbers to ro
 from __future__ import annotations
 
 import ctypes
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,9 @@ DOUBLE = ctypes.c_double
 
 
 class NativeReplay:
-    """RK4 of xdot = scale (f0(x) + B(x) u) at several levels of substeps
-    (:meth:`replay`), from a compiled velocity table."""
+    """xdot = scale (f0(x) + B(x) u) at a point (:meth:`velocity`) and its RK4 at several
+    levels of substeps (:meth:`replay`), from a compiled velocity table (f0 = 0 without
+    drift)."""
 
     def __init__(self, lib: ctypes.CDLL, n: int, p: int, nu: int, gf: np.ndarray,
                  gB: np.ndarray, scale: float = 1.0) -> None:
@@ -30,6 +32,24 @@ class NativeReplay:
         self._call = lib.ms_replay
         self._call.argtypes = [INT] * 5 + [DOUBLE] + [PTR] * 9
         self._call.restype = INT
+        self._at = lib.ms_velocity_at
+        self._at.argtypes = [INT, INT, DOUBLE] + [PTR] * 6
+        self._at.restype = None
+        self._x, self._u, self._out = np.empty(n), np.empty(p), np.empty(n)
+        self._tab = np.empty(nu)
+        self._points = tuple(a.ctypes.data for a in (self._x, self._u, self._gf, self._gB,
+                                                     self._tab, self._out))
+        self._lock = threading.Lock()  # (the C call releases the GIL: one point at a time)
+
+    def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """xdot = scale (f0(x) + B(x) u) at one point x (n,), u (p,): one C call where the
+        generated numpy code makes two of the drift and the frame (25-35 us); the point's
+        buffers made once (their addresses too: numpy's ``ctypes`` is 1 us an access)."""
+        with self._lock:
+            self._x[:] = x
+            self._u[:] = u
+            self._at(self.n, self.p, self.scale, *self._points)
+            return self._out.copy()
 
     def scaled(self, factor: float) -> NativeReplay:
         """The same system with its velocity times ``factor`` (a horizon's)."""

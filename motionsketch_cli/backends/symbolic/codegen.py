@@ -266,11 +266,15 @@ def generate_source(
             _source("drift2", "x", xs, [("f", f), ("df", df[moving]),
                                                  ("ddf", ddf[moving][:, moving])]),
             f"def drift_active():\n    return {tuple(int(i) for i in moving)!r}\n",
-            # f0 and the actuated fields B = F[:, m:] together, with their table in C: the
-            # controls' replay (:mod:`native.replay`)
-            _source("velocity", "x", xs, [("f", f), ("B", F[:, geometry.Fc.shape[1]:])],
-                    native="native_velocity"),
         ]
+    fields = F[:, geometry.Fc.shape[1]:]
+    if fields.shape[1]:
+        # f0 (zero without drift) and the fields B = F[:, m:] together, with their table in
+        # C: the velocity at a point and the controls' replay (:mod:`native.replay`)
+        f0 = (np.array([e.xreplace(sub) for e in geometry.f0], dtype=object)
+              if geometry.f0 is not None else np.full(n, sp.Integer(0), dtype=object))
+        seed.append(_source("velocity", "x", xs, [("f", f0), ("B", fields)],
+                            native="native_velocity"))
     if geometry.mass is not None:  # M(q), for the check that it is positive definite
         seed.append(_source("mass", "x", xs, [("M", _array(geometry.mass.xreplace(sub)))]))
     parts = [

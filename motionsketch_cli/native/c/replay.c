@@ -1,4 +1,5 @@
-/* The replay of a system with drift's controls (controls/follow.py's replay, issue 34):
+/* The velocity of a control system and the replay of its controls (controls/follow.py's
+   replay, issue 34):
    classical RK4 of xdot = s (f0(x) + B(x) u) over the knot intervals at several levels of
    substeps at once, the controls given at every stage time of the finest level.  The
    table (a generated velocity table: f0's and B's distinct entries, slot 0 zero) comes
@@ -18,6 +19,15 @@ static void ms_velocity(const double *restrict x, const double *restrict u, int 
             bu += tab[gB[(int64_t)i * p + k]] * u[k];
         out[i] = s * (tab[gf[i]] + bu);
     }
+}
+
+/* out (n) = s (f0(x) + B(x) u) at one point (a followed path's integrator asks point by
+   point); tab: the table's size. */
+void ms_velocity_at(int n, int p, double s, const double *restrict x,
+                    const double *restrict u, const int64_t *restrict gf,
+                    const int64_t *restrict gB, double *restrict tab, double *restrict out)
+{
+    ms_velocity(x, u, n, p, s, gf, gB, tab, out);
 }
 
 /* One RK4 step of size H from X (n) with the controls u0, um, u1 (p each); work: 5 n. */
