@@ -17,6 +17,7 @@ inertia): its row of M is zero, and ``dynamics: true`` is refused there, naming 
 
 from __future__ import annotations
 
+import functools
 import math
 import xml.parsers.expat
 from dataclasses import dataclass, field
@@ -203,8 +204,11 @@ class _Reader:
             self.link = self.joint = None
 
 
+@functools.lru_cache(maxsize=16)
 def check(text: str) -> Summary:
-    """The links and joints of the URDF ``text``, checked (see the module docstring).
+    """The links and joints of the URDF ``text``, checked (see the module docstring); a text
+    checked before in this process is not parsed again (a sweep's or a benchmark's requests
+    on one robot: 2-3 ms each), and its callers only read the summary.
 
     Raises
     ------
