@@ -118,11 +118,12 @@ def cached_json(folder: Path | None, name: str, limit: int) -> Any:
 
 def keep_json(folder: Path | None, name: str, value: Any) -> None:
     """``value`` as JSON in the cache ``folder``'s file ``name``, written whole (a temporary
-    file beside it, renamed); nothing where the folder cannot take it (a read-only cache)."""
+    file beside it, renamed; a new folder only the user can read, as the compile cache's);
+    nothing where the folder cannot take it (a read-only cache)."""
     if folder is None:
         return
     try:
-        folder.mkdir(parents=True, exist_ok=True)
+        folder.mkdir(parents=True, exist_ok=True, mode=0o700)
         with tempfile.NamedTemporaryFile("w", dir=folder, delete=False, suffix=".tmp") as f:
             json.dump(value, f)
         os.replace(f.name, folder / name)

@@ -102,6 +102,13 @@ def test_remembered_values_are_the_computed_ones(tmp_path, monkeypatch):
         assert problem.goal.tobytes() == computed.goal.tobytes()
 
 
+def test_the_remembered_values_live_in_a_folder_only_the_user_reads(tmp_path):
+    folder = tmp_path / "values"
+    with remembered.remembering(folder):
+        remembered.remember("pi/7", float(np.pi / 7))
+    assert folder.stat().st_mode & 0o077 == 0
+
+
 def test_the_remembering_store_keeps_only_finite_values_of_short_texts(tmp_path):
     with remembered.remembering(tmp_path):
         remembered.remember("pi/3", float(np.pi / 3))

@@ -62,6 +62,7 @@ def _load(problem_file: Path, *, use_cache: bool, timeout: float, native: Any,
 
 def import_moveit_files(request: Path, scene: Path, output: Path, robot: str | None) -> None:
     """``msketch import moveit``: a problem file from a MoveIt request and scene."""
+    numeric()
     try:
         written, notes = import_moveit(request, scene, output, robot)
     except ProblemError as exc:

@@ -115,6 +115,7 @@ def sweep_rows(folder: Path) -> tuple[list[dict], list[str]]:
 
 def report_sweep(folder: Path, as_json: bool) -> None:
     """``msketch report --dir SWEEP``: one row per run."""
+    numeric()
     rows, keys = sweep_rows(folder)
     if as_json:
         typer.echo(strict_json(rows))
