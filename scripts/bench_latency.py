@@ -24,7 +24,8 @@ RK4 step per interval, controls constant on each; minimise h sum |U_k|^2; X_0 = 
 the goal along the tangent of the constraint set, w1(goal) . (X_{N-1} - goal) = 0; the
 straight line and its least-squares controls as the initial guess), SX symbols, ``nlpsol``
 IPOPT with ``print_level`` 0, one solve.  Its output, IPOPT's return status, is checked
-here (``Solve_Succeeded``).  Checked by hand against ``python scripts/peers.py
+here (``Solve_Succeeded``).  Without CasADi (the ``peers`` extra) the rows are measured
+alone, their ratios ``-``.  Checked by hand against ``python scripts/peers.py
 problems/two_link_vertical.yaml`` (CasADi 3.8): both Solve_Succeeded in 4 iterations, energy
 2.5857721668412292 here and 2.58577216684123 there (peers.py's table rounds it to 2.5858).
 
@@ -40,6 +41,8 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
+import math
 import os
 import statistics
 import subprocess
@@ -138,8 +141,12 @@ class Peer:
         self.env = env
         self.row = Row(PEER)
         self.outcome = ""
+        #: CasADi is the ``peers`` extra's: without it the rows have no ratio
+        self.available = importlib.util.find_spec("casadi") is not None
 
     def run(self) -> float:
+        if not self.available:
+            return math.nan
         seconds, done = timed([sys.executable, "-c", CASADI_PEER], self.env)
         self.row.codes.append(done.returncode)
         self.row.times.append(seconds)
@@ -173,7 +180,9 @@ def print_row(row: Row, ratio: bool = True) -> None:
     if row.failure:
         codes += " (failed)"
     median = statistics.median(row.times)
-    against = f"{median / statistics.median(row.peer):.2f}" if ratio else "1"
+    against = "1" if not ratio else (
+        f"{median / statistics.median(row.peer):.2f}"
+        if row.peer and all(math.isfinite(t) for t in row.peer) else "-")
     print(f"| {row.what} | {codes} | {min(row.times):.3f} | {median:.3f} | {against} |",
           flush=True)
 
@@ -231,11 +240,15 @@ def main(argv: list[str] | None = None) -> int:
             for label, env in (("warm", warm), ("cold", cold))[: 1 if args.no_cold else 2]:
                 rows.append(measure(f"{label}: {name}", solve, env, args.runs, peer))
                 print_row(rows[-1])
-        rows.append(peer.row)
-        print_row(peer.row, ratio=False)
+        if peer.available:
+            rows.append(peer.row)
+            print_row(peer.row, ratio=False)
     failures = [f"- {row.what}: {row.failure}" for row in rows if row.failure]
-    status, iterations, energy = (peer.outcome.split() + ["?"] * 3)[:3]
-    print(f"\nCasADi peer: IPOPT {status}, {iterations} iterations, energy {energy}")
+    if peer.available:
+        status, iterations, energy = (peer.outcome.split() + ["?"] * 3)[:3]
+        print(f"\nCasADi peer: IPOPT {status}, {iterations} iterations, energy {energy}")
+    else:
+        print("\nCasADi peer: not installed (pip install '.[peers]'), no ratios")
     if failures:
         print("\nfailed:\n" + "\n".join(failures))
     return 1 if failures else 0
