@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from motionsketch_cli import load_problem
-from motionsketch_cli.io.attributes import write_attributes, write_datasets
+from motionsketch_cli.io.attributes import new_group, write_attributes, write_datasets
 
 from .conftest import PROBLEMS
 
@@ -106,3 +106,21 @@ def test_a_result_files_scalars_read_back_as_h5pys(tmp_path, monkeypatch):
         for key in theirs:  # times (and the messages that quote them) differ run to run
             timed = key.endswith("time_s") or key == "message"
             _datasets_same(theirs[key], ours[key], values=not timed)
+
+
+def test_a_new_group_is_the_one_create_group_makes(tmp_path):
+    with h5py.File(tmp_path / "g.h5", "w") as f:
+        theirs = f.create_group("theirs").create_group("7")
+        ours = new_group(f.create_group("ours"), "7")
+        write_attributes(ours, {"radius": 0.03})
+        theirs.attrs["radius"] = 0.03
+    with h5py.File(tmp_path / "g.h5", "r") as f:
+        for which in ("theirs", "ours"):
+            group = f[which]  # (held: the link proxy needs the group open)
+            info = group.id.links.get_info(b"7")
+            assert info.cset == h5py.h5t.CSET_ASCII and info.type == h5py.h5l.TYPE_HARD
+        theirs, ours = f["theirs/7"], f["ours/7"]
+        a, b = theirs.id.get_create_plist(), ours.id.get_create_plist()
+        assert a.get_obj_track_times() == b.get_obj_track_times()
+        assert a.get_link_creation_order() == b.get_link_creation_order()
+        assert f["theirs/7"].attrs["radius"] == f["ours/7"].attrs["radius"]

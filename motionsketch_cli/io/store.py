@@ -29,7 +29,7 @@ from motionsketch_cli.controls.timing import Trajectory
 from motionsketch_cli.discretise.chebyshev import coefficients
 from motionsketch_cli.errors import OutputError, display_path
 from motionsketch_cli.io.atomic import check_target, write_atomically
-from motionsketch_cli.io.attributes import write_attributes, write_datasets
+from motionsketch_cli.io.attributes import new_group, write_attributes, write_datasets
 from motionsketch_cli.io.layout import ERROR_KEYS, LAYOUT, SOLVER_TEXT, Entry
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.spec.limits import MAX_OBSTACLE_GROUPS, MAX_OBSTACLES, max_memory
@@ -227,8 +227,8 @@ class ResultWriter:
         if solution.trajectory is not None:
             write_trajectory(f, solution.trajectory)
         group = f.create_group("obstacles")
-        for j, o in enumerate(problem.obstacles):  # (h5py's attrs: twice as long)
-            write_attributes(group.create_group(str(j)), o.to_dict())
+        for j, o in enumerate(problem.obstacles):  # (h5py's calls: twice as long)
+            write_attributes(new_group(group, str(j)), o.to_dict())
         solver = f.create_group("solver")
         options = settings.flow
         _scalars(solver, {
