@@ -77,22 +77,27 @@ def pseudo_inverse_apply(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.solve(AT @ A, (AT @ b[..., None]))[..., 0]
 
 
-class Driftless(ControlSystem):
-    """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.base.Model`."""
+class _OnFields(ControlSystem):
+    """A system moved by a model's fields, the columns of F after its m inadmissible
+    directions (named after them), with the model's velocity and replay in C where it has
+    them (:meth:`model.base.Model.native_replay`)."""
 
     def __init__(self, model: Model) -> None:
         self.model = model
         self.names = tuple(model.field_names)
         self.n, self.p, self.m = model.n, model.p, model.m
 
+    @functools.cached_property
+    def native_replay(self) -> Any:
+        return self.model.native_replay()
+
+
+class Driftless(_OnFields):
+    """xdot = F_f(x) u (eq. 1): the fields of a :class:`model.base.Model`."""
+
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         """u = F_f^+(x) v_t (eq. 13)."""
         return pseudo_inverse_apply(self.model.frame(x)[0][..., self.m:], v_t)
-
-    @functools.cached_property
-    def native_replay(self) -> Any:
-        """The model's velocity in C (:meth:`model.base.Model.native_replay`), or None."""
-        return self.model.native_replay()
 
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if np.ndim(x) == 1 and np.ndim(u) == 1 and self.native_replay is not None:
@@ -167,19 +172,9 @@ class Projected(ControlSystem):
         return f, f_x, P
 
 
-class Affine(ControlSystem):
+class Affine(_OnFields):
     """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.base.Model` (``drift``) and its
     fields, the columns of F after the m inadmissible directions."""
-
-    @functools.cached_property
-    def native_replay(self) -> Any:
-        """The model's replay in C (:meth:`model.base.Model.native_replay`), or None."""
-        return self.model.native_replay()
-
-    def __init__(self, model: Model) -> None:
-        self.model = model
-        self.names = tuple(model.field_names)
-        self.n, self.p, self.m = model.n, model.p, model.m
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         """u = [0 I] F^-1 (v_t - f0): the actuated coordinates of the velocity beside the

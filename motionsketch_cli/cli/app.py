@@ -44,6 +44,11 @@ AllowOutside = Annotated[list[Path] | None, typer.Option(
     "--allow-outside", readable=False, metavar="PATH",
     help="Let the problem file name files (robot.urdf) in this file or folder, outside "
     "its own folder (repeatable) [default: only files beside it].")]
+#: The arguments of the commands that read a problem file, and those that read a result.
+ProblemFile = Annotated[Path, typer.Argument(metavar="PROBLEM_FILE", help="Problem YAML file.",
+                                             readable=False)]
+ResultFile = Annotated[Path, typer.Argument(
+    metavar="RESULT_FILE", help="Result file written by `msketch solve`.", readable=False)]
 
 
 def _version(value: bool) -> None:
@@ -88,8 +93,7 @@ def import_moveit_command(
 @app.command()
 @guarded
 def solve(
-    problem_file: Annotated[Path, typer.Argument(
-        metavar="PROBLEM_FILE", help="Problem YAML file.", readable=False)],
+    problem_file: ProblemFile,
     output: Annotated[Path | None, typer.Option(
         "-o", "--output", help="Result file [default: results/NAME.h5].")] = None,
     points: Annotated[int | None, typer.Option(
@@ -161,8 +165,7 @@ def report(
 @app.command()
 @guarded
 def check(
-    problem_file: Annotated[Path, typer.Argument(
-        metavar="PROBLEM_FILE", help="Problem YAML file.", readable=False)],
+    problem_file: ProblemFile,
     depth: Annotated[int, typer.Option(min=0, max=6, help="Deepest Lie bracket for Chow's "
                                        "check.")] = 3,
     compile_timeout: Annotated[float | None, typer.Option(
@@ -182,8 +185,7 @@ def check(
 @guarded
 def sweep(
     problem_files: Annotated[list[Path], typer.Argument(
-        metavar="PROBLEM_FILES", help="Problem YAML files.",
-                                                        readable=False)],
+        metavar="PROBLEM_FILES", help="Problem YAML files.", readable=False)],
     sets: Annotated[list[str] | None, typer.Option(
         "--set", help="KEY=V1,V2,... or KEY=A:B:N (a linear range), any key of the problem "
         "file, e.g. metric.k=100,300 (repeatable: the Cartesian product).")] = None,
@@ -273,9 +275,7 @@ def plot(
 @app.command("export")
 @guarded
 def export_command(
-    result_file: Annotated[Path, typer.Argument(
-        metavar="RESULT_FILE", help="Result file written by `msketch solve`.",
-                                                readable=False)],
+    result_file: ResultFile,
     form: Annotated[str, typer.Option("--format", help="csv, json (a ROS JointTrajectory) "
                                       "or moveit (a MoveIt RobotTrajectory YAML).")] = "json",
     output: Annotated[Path | None, typer.Option("-o", "--output", help="File to write "
@@ -291,9 +291,7 @@ def export_command(
 @app.command()
 @guarded
 def view(
-    result_file: Annotated[Path, typer.Argument(
-        metavar="RESULT_FILE", help="Result file written by `msketch solve`.",
-                                                readable=False)],
+    result_file: ResultFile,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Page to write "
                                                 "[default: RESULT.html beside it]")] = None,
 ) -> None:
@@ -307,9 +305,7 @@ def view(
 @app.command()
 @guarded
 def retime(
-    result_file: Annotated[Path, typer.Argument(
-        metavar="RESULT_FILE", help="Result file written by `msketch solve`.",
-                                                readable=False)],
+    result_file: ResultFile,
     velocity: Annotated[str | None, typer.Option(help="Velocity limits, one per state "
                                                  "(comma-separated) or one for all.")] = None,
     acceleration: Annotated[str | None, typer.Option(help="Acceleration limits, likewise.")]

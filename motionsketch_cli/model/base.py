@@ -83,7 +83,7 @@ Optional capabilities are declared here with their defaults, never probed for:
   result file's ``frames/``.
 * ``guards`` and :meth:`guard_values`: the domain conditions of the model's expressions
   (``tan`` away from pi/2), checked along the sketch (:mod:`checks`).
-* :meth:`native_replay` (default None): the controls' replay of a system with drift in C.
+* :meth:`native_replay` (default None): the fields' system's velocity and replay in C.
 * :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
   the projected system in compiled C (:mod:`native.terms`).
 * :meth:`result_attributes` (default {}): what the result file's root attributes add.
@@ -194,9 +194,9 @@ class Model(ABC):
         return None
 
     def native_replay(self) -> Any:
-        """The replay of a system with drift's controls in compiled C
-        (:class:`native.replay.NativeReplay`: RK4 of xdot = f0 + B u at levels of substeps),
-        or None (the default: the numpy path)."""
+        """The velocity xdot = f0 + B u of the system on the model's fields and the replay of
+        its controls in compiled C (:class:`native.replay.NativeReplay`: at a point, and RK4
+        at levels of substeps), or None (the default: the numpy path)."""
         return None
 
     def result_attributes(self) -> dict[str, str]:

@@ -1,8 +1,10 @@
-"""The replay of a system with drift's controls in C (``c/replay.c``): the loop of
-:func:`controls.follow.replay` over the knot intervals and substeps, each RK4 stage one call
-of a generated velocity table, instead of numpy's fixed cost per stage (four small calls of
-the generated drift and frame, 25-35 us each: 0.1-0.7 s of a drift problem's solve, most
-of it, issue 34).  The same operations in the same order: the same numbers to rounding.
+"""A control system's velocity and the replay of its controls in C (``c/replay.c``), from a
+generated velocity table (f0 and the fields B): the loop of :func:`controls.follow.replay`
+over the knot intervals and substeps, each RK4 stage one call of the table, instead of
+numpy's fixed cost per stage (four small calls of the generated drift and frame, 25-35 us
+each: 0.1-0.7 s of a drift problem's solve, most of it, issue 34), and the velocity at one
+point (every stage of a followed path's DOP853).  The same operations in the same order:
+the same numbers to rounding.
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from motionsketch_cli.native.lib import INT, PTR, library, source
-from motionsketch_cli.native.terms import MAX_TABLE
+from motionsketch_cli.native.lib import INT, PTR
+from motionsketch_cli.native.terms import table_library
 
 DOUBLE = ctypes.c_double
 
@@ -78,9 +80,7 @@ class NativeReplay:
 
 def velocity_replay(table: str, nu: int, gf: np.ndarray, gB: np.ndarray, n: int, p: int,
                     folder: Path | None) -> NativeReplay | None:
-    """The replay of a generated velocity ``table`` (``native_velocity``), or None: a table
-    too large, no compiler, a failed build (the numpy path serves)."""
-    if len(table) > MAX_TABLE:
-        return None
-    lib = library(source("header.h") + table + "\n" + source("replay.c"), folder)
+    """The velocity and replay of a generated velocity ``table`` (``native_velocity``), or
+    None (:func:`native.terms.table_library`: the numpy path serves)."""
+    lib = table_library(table, ("replay.c",), folder)
     return None if lib is None else NativeReplay(lib, n, p, nu, gf, gB)

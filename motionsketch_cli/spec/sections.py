@@ -122,12 +122,13 @@ def value_of(fields: Fields, value: Any, path: str, params: Mapping[str, Any]) -
             return literal(value, str(value))
         except ExpressionError as exc:
             raise fields.error(path, exc.message) from None
-    kept = None if params or not isinstance(value, str) else remembered.lookup(value)
+    text = value if isinstance(value, str) and not params else None  # (as remembered)
+    kept = None if text is None else remembered.lookup(text)
     if kept is not None:  # (inside remembering(): the value sympy gave this text before)
         return kept
     result = constant(parse_expression(value, params, fields, path), fields, path)
-    if not params and isinstance(value, str):
-        remembered.remember(value, result)
+    if text is not None:
+        remembered.remember(text, result)
     return result
 
 

@@ -57,7 +57,7 @@ EXACT = 1e-10
 
 def _system_classes() -> set[type]:
     return {c for c in vars(systems).values() if inspect.isclass(c)
-            and issubclass(c, ControlSystem) and c is not ControlSystem}
+            and issubclass(c, ControlSystem) and not inspect.isabstract(c)}
 
 
 def _reached(system: ControlSystem) -> set[type]:

@@ -225,8 +225,8 @@ class GeneratedModel(Model):
         return velocity_replay(table, nu, gf, gB, self.n, self.p, options.folder)
 
     def native_replay(self) -> NativeReplay | None:
-        """The replay of the controls of a system with drift in C, built once
-        (:func:`native.replay.velocity_replay`), or None: no drift, native code off, no
+        """The system's velocity and the replay of its controls in C, built once
+        (:func:`native.replay.velocity_replay`), or None: no fields, native code off, no
         library."""
         return self._native_replay
 
