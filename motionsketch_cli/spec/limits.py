@@ -30,7 +30,10 @@ MAX_OBSTACLES = 100
 #: Most distinct sphere radii of a robot's collision model: an obstacle kept from the body is
 #: one frame obstacle per radius, so a result file holds at most MAX_OBSTACLE_GROUPS.
 MAX_SPHERE_RADII = 16
-MAX_OBSTACLE_GROUPS = MAX_OBSTACLES * MAX_SPHERE_RADII
+#: Most spheres of the covers of a problem's meshes (:mod:`backends.pinocchio.worldmesh`):
+#: each is one more obstacle per sphere radius in the result file.
+MAX_COVER_SPHERES = 1024
+MAX_OBSTACLE_GROUPS = (MAX_OBSTACLES + MAX_COVER_SPHERES) * MAX_SPHERE_RADII
 #: Default wall-time budget of a symbolic compile (seconds); ``--compile-timeout`` overrides.
 COMPILE_TIMEOUT = 120.0
 #: Most local sweep workers a core (``--workers``): 100,000 processes were started as asked.

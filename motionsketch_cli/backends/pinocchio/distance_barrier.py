@@ -16,7 +16,8 @@ Pinocchio Jacobian):
 
 The self-collision pairs add theirs (:func:`selfcollision.pair_barrier`) from the same jets.
 NaN where a frame is inside a shape (g <= 0), as for every barrier.  With a ``reach`` each
-term fades out between the gaps reach / 2 and reach (:mod:`reach`).
+term fades out between the gaps reach / 2 and reach (:mod:`reach`).  With ``meshes`` a
+world mesh enters by its own distance (:mod:`meshdistance`) in its cover's stead.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import meshdistance
 from motionsketch_cli.backends.pinocchio import reach as cutoff
 from motionsketch_cli.backends.pinocchio.pointjets import point_jets
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
@@ -35,16 +37,19 @@ from motionsketch_cli.spec.obstacles import FrameObstacle
 
 def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: float,
                      kinematics: Any, pairs: SelfPairs | None = None,
-                     reach: float | None = None
+                     reach: float | None = None, meshes: bool = True
                      ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """beta(x) -> (beta, dbeta, ddbeta) at joint values x (..., n) (the module docstring)."""
     pairs = pairs if pairs is not None and len(pairs) else None
-    frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
+    obstacles, entries = meshdistance.split_meshes(obstacles, meshes)
+    frames = tuple(dict.fromkeys((*(f for o in (*obstacles, *entries) for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))
     at = {name: i for i, name in enumerate(frames)}
     shapes = batches([(o.shape, at[f]) for o in obstacles for f in o.frames])
     jets = point_jets(kinematics, frames)
     cuts = [cutoff.cut(shape.ell, reach) for shape in shapes]
+    held = [(entry, np.array([at[f] for f in entry.frames], dtype=np.intp),
+             cutoff.cut(np.full(len(entry.frames), entry.length), reach)) for entry in entries]
 
     def beta(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         x = np.asarray(x, dtype=float)
@@ -55,12 +60,15 @@ def distance_barrier(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
         value = np.ones(B)
         d1 = np.zeros((F, B, 3))
         d2 = np.zeros((F, B, 3, 3))
-        for shape, cuts_ in zip(shapes, cuts, strict=True):
-            g, grad, hess = shape.barrier_jet(p[shape.frame])
+        terms = [(shape.frame, *shape.barrier_jet(p[shape.frame]), cuts_)
+                 for shape, cuts_ in zip(shapes, cuts, strict=True)]
+        terms += [(frame, *meshdistance.barrier_jet(entry, p[frame]), cuts_)
+                  for entry, frame, cuts_ in held]
+        for frame, g, grad, hess, cuts_ in terms:
             v, w1, w2 = cutoff.weights(g, c, power, cuts_)  # NaN inside: no barrier value
             value += v.sum(axis=0)
-            np.add.at(d1, shape.frame, w1[..., None] * grad)
-            np.add.at(d2, shape.frame, w2[..., None, None] * grad[..., :, None]
+            np.add.at(d1, frame, w1[..., None] * grad)
+            np.add.at(d2, frame, w2[..., None, None] * grad[..., :, None]
                       * grad[..., None, :] + w1[..., None, None] * hess)
         db = np.einsum("fbk,fbka->ba", d1, J)
         Jt = np.swapaxes(J, -1, -2)  # (F, B, n, 3)

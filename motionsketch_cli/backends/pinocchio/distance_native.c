@@ -11,7 +11,7 @@
           sstart[J + 1], support[sstart[J]] | fstart[F + 1], entry[E] | kind[S] |
           a[K], b[K] | pstart[G + 1], gja[G], gjb[G], xstart[G + 1], xjoint[X], xside[X]]
      D = [axis[3 J], R[9 J], t[3 J] | local[3 F] | param[17 S] | s[K] | c, p, reach |
-          cut[2 S] | pcut[2 K] | bound[S]]
+          cut[2 S] | pcut[2 K] | bound[S] | meshes]
 
    Joints: J of them (0 the universe), each placed by (R, t) in its parent's frame (R
    row-major) and moving by a rotation by q about its unit axis (type 0) or a translation by
@@ -36,6 +36,9 @@
      2 turned box m, R, h, l:        z = R^T (y - m),  as 1
      3 cylinder   m, e, r, H, l:     d beside, beyond a face or a rim (spec/distance.py)
      4 capsule    m, e, L, r, l:     d = |y - m - clip(t, -L, L) e| - r
+     5 mesh       m, o, P, T, closed, rho, ., l at 15:  d = |y - c| - margin, c the nearest
+                  point of the mesh at meshes + o (meshdistance.c: P leaves, T triangles,
+                  closed whether it has an inside; rho its ball's radius about m)
 
    with the box's numbers at param[12 ..] (its R, the identity for kind 1, at param[3 ..]).
    Self: K pairs of frames (a, b), g = s |d|^2 - 1, d = p_a - p_b, s = 1 / (r_a + r_b +
@@ -83,7 +86,7 @@ typedef struct {
     int64_t nq, J, F, S, E, K, G, X, ipow;
     const int64_t *parent, *idx_q, *type, *joint, *sstart, *support, *fstart, *entry, *kind;
     const int64_t *a, *b, *pstart, *gja, *gjb, *xstart, *xjoint, *xside;
-    const double *axis, *R, *t, *local, *param, *s, *cut, *pcut, *bound;
+    const double *axis, *R, *t, *local, *param, *s, *cut, *pcut, *bound, *mesh;
     double c, p, reach;
     /* scratch: the joints' world placements and axes, the frames' positions, phi' and the
        pairs' gammas, their Jacobians (F x nq x 3, zero outside their joints' columns) */
@@ -120,7 +123,7 @@ static void distance_open(distance *C, const int64_t *I, const double *D, double
     C->c = D[0], C->p = D[1], C->reach = D[2], D += 3;
     C->cut = D, D += 2 * C->S;
     C->pcut = D, D += 2 * C->K;
-    C->bound = D;
+    C->bound = D, C->mesh = D + C->S;
     C->oR = work, C->ot = work + 9 * C->J, C->w = work + 12 * C->J;
     C->pos = work + 15 * C->J, C->phi = C->pos + 3 * C->F, C->phiI = C->phi + 3 * C->F;
     C->Jf = C->phiI + C->F;
@@ -241,6 +244,13 @@ static inline double cut_value(const distance *C, double g, const double *cut)
     return v;
 }
 
+/* How far a mesh's nearest point is sought: within the reach of its margin (beyond, its term
+   adds nothing), everywhere without a reach. */
+static inline double mesh_limit(const distance *C, const double *w)
+{
+    return C->reach > 0 ? w[16] + C->reach : INFINITY;
+}
+
 /* H += a u u^T for the symmetric 3 x 3 H packed as xx, xy, xz, yy, yz, zz. */
 static inline void outer_add(double *H, double a, const double *u)
 {
@@ -265,7 +275,8 @@ static inline double sign_of(double x)
    with hess d - hu u u^T (hu) R P_A R^T / d (-1 / d) beside a box's edge or corner, 0 (0) on
    its face; 0 (0) beyond a cylinder's face, (I - e e^T) / rho (-1 / rho) beside it,
    ((1 - a / rho) (n n^T + e e^T) + a / rho I) / d (-1 / d) beyond a rim; (I - [|t| < L] e
-   e^T) / |gap| (-1 / |gap|) for a capsule.  Returns 0 inside the shape (no value), 1 where
+   e^T) / |gap| (-1 / |gap|) for a capsule; 0 (0) on a mesh's face, (I - e e^T) / d0 (-1 / d0)
+   by its edge e, I / d0 (-1 / d0) by a corner (d0 = |y - c|).  Returns 0 inside the shape (no value), 1 where
    the term adds nothing (beyond the reach), 2 where it adds. */
 static inline int world_term(const distance *C, int64_t sh, const double *y, double *value,
                              double *phi, double *Phi)
@@ -346,6 +357,12 @@ static inline int world_term(const distance *C, int64_t sh, const double *y, dou
                 u[2] = (a * n[2] + b * st * e[2]) / d0;
             }
         }
+    } else if (k == 5) { /* the mesh's nearest point (meshdistance.c), e in n */
+        const int hold = mesh_hold(C->mesh + (int64_t)w[3], (int64_t)w[4], (int64_t)w[5],
+                                   w[6] != 0, y, mesh_limit(C, w), &d0, u, n, &region);
+        if (hold != 2)
+            return hold;
+        d = d0 - w[16], hu = region ? -1.0 / d0 : 0.0;
     } else { /* the segment's nearest point, |gap| = rho */
         const double t = dot3(r, e), L = w[6];
         const double clip = t < -L ? -L : (t > L ? L : t);
@@ -389,6 +406,11 @@ static inline int world_term(const distance *C, int64_t sh, const double *y, dou
         outer_add(Phi, side, n);
         outer_add(Phi, side, e);
         Phi[0] += around, Phi[3] += around, Phi[5] += around;
+    } else if (k == 5 && region) {
+        const double s = wa / d0;
+        if (region == 1)
+            outer_add(Phi, -s, n);
+        Phi[0] += s, Phi[3] += s, Phi[5] += s;
     } else if (k == 4) {
         const double s = wa / rho;
         if (region)
@@ -398,8 +420,9 @@ static inline int world_term(const distance *C, int64_t sh, const double *y, dou
     return 2;
 }
 
-/* g alone (the value path), world_term's to the bit; -1 inside the shape (no value). */
-static double barrier_value(int64_t k, const double *w, const double *y)
+/* g alone (the value path), world_term's to the bit; -1 inside the shape (no value), +inf
+   where a mesh has no point within its limit. */
+static double barrier_value(const distance *C, int64_t k, const double *w, const double *y)
 {
     const double r[3] = {y[0] - w[0], y[1] - w[1], y[2] - w[2]};
     double d;
@@ -435,6 +458,16 @@ static double barrier_value(int64_t k, const double *w, const double *y)
             d = (a > h ? a : h) - w[16];
         else
             return -1.0;
+        break;
+    }
+    case 5: {
+        double d0, u[3], e[3];
+        int region;
+        const int hold = mesh_hold(C->mesh + (int64_t)w[3], (int64_t)w[4], (int64_t)w[5],
+                                   w[6] != 0, y, mesh_limit(C, w), &d0, u, e, &region);
+        if (hold != 2)
+            return hold ? INFINITY : -1.0;
+        d = d0 - w[16];
         break;
     }
     default: {
@@ -656,7 +689,7 @@ static double distance_value(const distance *C)
             const double r[3] = {y[0] - w[0], y[1] - w[1], y[2] - w[2]};
             if (dot3(r, r) >= C->bound[sh])
                 continue;
-            const double g = barrier_value(C->kind[sh], w, y);
+            const double g = barrier_value(C, C->kind[sh], w, y);
             if (!(g > 0))
                 return NAN;
             value += cut_value(C, g, C->cut + 2 * sh);

@@ -51,6 +51,7 @@ from motionsketch_cli.backends.pinocchio.checker import (
 )
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
+from motionsketch_cli.backends.pinocchio.meshdistance import MeshEntry, split_meshes, table_of
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.native.lib import PTR, library, source
 from motionsketch_cli.native.split import split
@@ -59,6 +60,9 @@ from motionsketch_cli.spec.obstacles import FrameObstacle
 from motionsketch_cli.threads import native_threads
 
 DISTANCE_C = Path(__file__).resolve().parent / "distance_native.c"
+MESH_C = Path(__file__).resolve().parent / "meshdistance.c"
+#: ``distance_native.c``'s kind of a triangle mesh (:mod:`meshdistance`).
+MESH = 5
 #: The most joint coordinates the C code takes (its per-pair scratch).
 MAX_COORDINATES = 64
 #: The integer powers p computed by products (else ``pow``).
@@ -77,7 +81,7 @@ NUMBERS = 17
 def distance_source() -> str:
     """The C text of the distance barrier's library."""
     return (source("header.h") + PLACEMENTS_C.read_text(encoding="utf-8")
-            + DISTANCE_C.read_text(encoding="utf-8"))
+            + MESH_C.read_text(encoding="utf-8") + DISTANCE_C.read_text(encoding="utf-8"))
 
 
 def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
@@ -106,6 +110,17 @@ def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
     return CAPSULE, w
 
 
+def mesh_shape(entry: MeshEntry, offset: int) -> tuple[int, np.ndarray]:
+    """(:data:`MESH`, the numbers of ``distance_native.c``) of a mesh's entry whose table
+    starts at ``offset`` in the meshes' array."""
+    table = entry.table
+    w = np.zeros(NUMBERS)
+    w[:3], w[3:8] = table.centre, (offset, table.leaves, len(table.triangles), table.closed,
+                                   table.radius)
+    w[15], w[16] = entry.length, entry.margin
+    return MESH, w
+
+
 def reach_numbers(kind: int, w: np.ndarray) -> tuple[float, float]:
     """(l, the radius of a ball about w[:3] holding the shape grown by its margin) of a shape
     of :func:`distance_shape`'s numbers: a term's length (:mod:`reach`) and its bound."""
@@ -115,23 +130,27 @@ def reach_numbers(kind: int, w: np.ndarray) -> tuple[float, float]:
         return float(w[15]), float(np.linalg.norm(w[12:15])) + float(w[16])
     if kind == CYLINDER:
         return float(w[8]), math.hypot(w[6], w[7]) + float(w[16])
+    if kind == MESH:
+        return float(w[15]), float(w[7]) + float(w[16])
     return float(w[8]), float(w[6] + w[7]) + float(w[16])
 
 
 def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: float,
-                     kinematics: Any, pairs: SelfPairs | None, reach: float | None = None
-                     ) -> tuple[np.ndarray, np.ndarray]:
+                     kinematics: Any, pairs: SelfPairs | None, reach: float | None = None,
+                     meshes: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(I, D), the int64 and double arrays of ``distance_native.c``'s header: the reduced
     model's joints and what moves each, the frames (those of :func:`distance_barrier`, in
     its order), the terms per frame, the shapes, the pairs with their joints' columns, the
-    terms' cuts and the shapes' bounds of a ``reach`` (:mod:`reach`; inf without one).
+    terms' cuts and the shapes' bounds of a ``reach`` (:mod:`reach`; inf without one), the
+    meshes' tables (with ``meshes``, each mesh in its cover's stead: :mod:`meshdistance`).
     Raises ValueError for a joint, a frame or a shape the C code does not know."""
+    obstacles, entries = split_meshes(obstacles, meshes)
     model = kinematics.model
     parent, idx_q, kind, axis, R, t = joint_numbers(model)
     n, J = int(model.nq), len(parent)
     if n > MAX_COORDINATES:
         raise ValueError(f"the distance barrier in C takes at most {MAX_COORDINATES} joints")
-    frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
+    frames = tuple(dict.fromkeys((*(f for o in (*obstacles, *entries) for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))
     ids = [model.getFrameId(name) for name in frames]
     if any(i >= model.nframes for i in ids):
@@ -151,7 +170,14 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
         support.append(path[::-1])
     sstart = np.cumsum([0, *map(len, support)])
     numbers = [distance_shape(o.shape) for o in obstacles]
-    entries = sorted((at[f], s) for s, o in enumerate(obstacles) for f in o.frames)
+    tables: dict[int, tuple[int, np.ndarray]] = {}  # per mesh: its offset, its table
+    for entry in entries:
+        if id(entry.mesh) not in tables:
+            flat = table_of(entry.mesh).flat()
+            tables[id(entry.mesh)] = (sum(len(t) for _, t in tables.values()), flat)
+        numbers.append(mesh_shape(entry, tables[id(entry.mesh)][0]))
+    kept = (*obstacles, *entries)
+    entries = sorted((at[f], s) for s, o in enumerate(kept) for f in o.frames)
     fstart = np.searchsorted([f for f, _ in entries], np.arange(len(frames) + 1))
     if pairs is not None:
         index = np.array([at[f] for f in pairs.frames], dtype=np.int64).reshape(-1)
@@ -186,7 +212,8 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
              else (lengths[:, 1] + reach) ** 2)
     reals = [axis, R, t, local, [w for _, w in numbers], s,
              [float(c), float(power), 0.0 if reach is None else float(reach)],
-             cutoff.cut(lengths[:, 0], reach), cutoff.cut(ell, reach), bound]
+             cutoff.cut(lengths[:, 0], reach), cutoff.cut(ell, reach), bound,
+             *(t for _, t in tables.values())]
     return (np.concatenate([np.asarray(v, dtype=np.int64).ravel() for v in ints]),
             np.concatenate([np.asarray(v, dtype=float).ravel() for v in reals]))
 
@@ -213,20 +240,24 @@ class NativeDistanceBarrier:
         found, or the model has a joint or a shape the C code does not know).
     reach : float or None
         The barrier's reach (``metric.barrier.reach``, :mod:`reach`), or None.
+    meshes : bool
+        Whether a mesh enters by its distance (:mod:`meshdistance`; the distance form's),
+        else by its cover's spheres.
     """
 
     def __init__(self, obstacles: tuple[FrameObstacle, ...], c: float, power: float,
                  kinematics: Any, pairs: SelfPairs | None = None, folder: Path | None = None,
-                 native: bool = True, reach: float | None = None) -> None:
+                 native: bool = True, reach: float | None = None, meshes: bool = True
+                 ) -> None:
         self.obstacles = tuple(obstacles)
         self.pairs = pairs if pairs is not None and len(pairs) else None
         self.n = int(kinematics.model.nq)
-        self._inputs = (c, power, kinematics, reach)
+        self._inputs = (c, power, kinematics, reach, meshes)
         self._lib = None
         if native:
             try:
                 self._numbers = distance_numbers(self.obstacles, c, power, kinematics,
-                                                 self.pairs, reach)
+                                                 self.pairs, reach, meshes)
             except ValueError:
                 self._numbers = None
             if self._numbers is not None:
@@ -256,8 +287,9 @@ class NativeDistanceBarrier:
     def _numpy(self) -> Any:
         """The numpy function of the same numbers, built where it serves (its shapes' batches
         and point jets: 10 ms on a MotionBenchMaker bookshelf)."""
-        c, power, kinematics, reach = self._inputs
-        return distance_barrier(self.obstacles, c, power, kinematics, self.pairs, reach)
+        c, power, kinematics, reach, meshes = self._inputs
+        return distance_barrier(self.obstacles, c, power, kinematics, self.pairs, reach,
+                                meshes)
 
     @property
     def native(self) -> bool:

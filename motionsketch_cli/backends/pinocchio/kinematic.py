@@ -158,7 +158,8 @@ class RobotModel(Model):
         c, power = self.barrier_parameters
         code = NativeDistanceBarrier(self.obstacles, c, power, self.kinematics,
                                      self.self_pairs, options.folder,
-                                     reach=self.barrier_reach)
+                                     reach=self.barrier_reach,
+                                     meshes=self.barrier_form == "distance")
         return code if code.native else None
 
     def barrier(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

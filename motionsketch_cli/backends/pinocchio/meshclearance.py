@@ -1,7 +1,8 @@
 """The exact clearance of a robot from a triangle mesh in the world (issue 31, deliverables 3
-and 7): the independent check of a delivered path, where the barrier, the planner and the
-sketch's checks keep the robot from the mesh's cover of spheres (:mod:`worldmesh`), a lower
-bound of this.
+and 7): the independent check of a delivered path, where the planner and the sketch's checks
+keep the robot from the mesh's cover of spheres (:mod:`worldmesh`), a lower bound of this, and
+the distance form's barrier from the mesh by its own nearest points (:mod:`meshdistance`, in
+C: not by this module's code).
 
 A point p (a collision sphere's centre, or a frame's origin) kept from the mesh by m (its
 sphere's radius and the obstacle's margin: the cover's obstacles' margin) has the clearance
@@ -58,6 +59,9 @@ class WorldMesh:
     path: str
     vertices: np.ndarray
     faces: np.ndarray
+    #: The least half-extent of its bounding box in its own axes (the barrier's length,
+    #: :mod:`meshdistance`); None: in the world's.
+    half: float | None = None
 
     @functools.cached_property
     def closed(self) -> bool:

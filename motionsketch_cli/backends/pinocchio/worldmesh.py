@@ -19,10 +19,13 @@ every point of a triangle lies within p / 2 of one of its vertices, and that ver
 sqrt 3 p / 2 of its cube's centre, so the union of the spheres covers the surface; each
 centre is within sqrt 3 p / 2 of the surface, so the cover reaches at most
 (2 sqrt 3 + 1) p / 2 + 1 mm past it (4.5 cm at p = 2 cm).  The pitch is :data:`PITCH`, doubled until
-at most :data:`MAX_SPHERES` cubes are left.  The obstacle is then those spheres, each kept from
-the same frames (or the robot's collision spheres) as a sphere of the file would be: its
-barrier, the planner's and the sketch's checks are the cover's, a lower bound of the mesh's
-own (the robot keeps up to the cover's reach farther than it must).  ``msketch check`` and
+at most :data:`MAX_SPHERES` cubes are left (fewer where a problem's meshes would have more than
+:data:`spec.limits.MAX_COVER_SPHERES` in all: :func:`cover_budget`).  The obstacle is then
+those spheres, each kept from the same frames (or the robot's collision spheres) as a sphere of
+the file would be: the planner's and the sketch's checks are the cover's, a lower bound of the
+mesh's own (they keep up to the cover's reach farther than they must), and so is the
+superellipse form's barrier; the distance form's barrier (``metric.barrier.form: distance``)
+takes the mesh itself in its cover's stead (:mod:`meshdistance`).  ``msketch check`` and
 the result file list the spheres.  The delivered path's clearance (``errors/min_clearance``,
 ``collides``) is measured against the mesh's own triangles instead (:mod:`meshclearance`:
 exact, its inside included where the mesh is closed), and a start or a goal inside a closed
@@ -45,6 +48,7 @@ from motionsketch_cli.backends.pinocchio import meshspheres
 from motionsketch_cli.backends.pinocchio.meshclearance import WorldMesh, by_mesh, ends_inside
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import poses
+from motionsketch_cli.spec.limits import MAX_COVER_SPHERES
 from motionsketch_cli.spec.yaml import Fields
 
 #: The cover's finest pitch (m), and the most spheres one mesh gets (the pitch doubles until
@@ -57,9 +61,18 @@ KEYS = ("type", "file", "vertices", "triangles", "center", "orientation", "scale
         "frames", "allowed_links")
 
 
-def cover(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
+def cover_budget(items: list) -> int:
+    """The most spheres each mesh among the obstacles' ``items`` gets: :data:`MAX_SPHERES`,
+    less where more than :data:`spec.limits.MAX_COVER_SPHERES` would be spent on all of
+    them (each sphere is an obstacle per radius of the robot's spheres in the result file)."""
+    meshes = sum(1 for item in items if isinstance(item, dict) and item.get("type") == "mesh")
+    return max(1, min(MAX_SPHERES, MAX_COVER_SPHERES // max(meshes, 1)))
+
+
+def cover(vertices: np.ndarray, faces: np.ndarray, most: int = MAX_SPHERES
+          ) -> tuple[np.ndarray, float]:
     """(the spheres' centres (S, 3), their radius) covering the triangles ``faces`` (T, 3) of
-    ``vertices`` (V, 3) (the module docstring)."""
+    ``vertices`` (V, 3) with at most ``most`` spheres (the module docstring)."""
     from trimesh import remesh
 
     pitch = PITCH
@@ -67,14 +80,14 @@ def cover(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, float]:
     while True:
         fine, _ = remesh.subdivide_to_size(vertices, faces, max_edge=pitch / 2, max_iter=40)
         cells = np.unique(np.floor(fine / pitch).astype(np.int64), axis=0)
-        if len(cells) <= MAX_SPHERES or pitch > 2 * extent:
+        if len(cells) <= most or pitch > 2 * extent:
             break
         pitch *= 2
     radius = math.ceil((math.sqrt(3.0) + 1.0) * pitch / 2 * 1000.0) / 1000.0
     return (cells + 0.5) * pitch, radius
 
 
-def mesh_cover(fields: Fields, path: str, item: dict
+def mesh_cover(fields: Fields, path: str, item: dict, most: int = MAX_SPHERES
                ) -> tuple[np.ndarray, float, WorldMesh]:
     """The cover (:func:`cover`) of the mesh obstacle ``item`` at ``path`` in the world, and
     the mesh itself (measured exactly by the error table, :mod:`meshclearance`): its
@@ -101,7 +114,9 @@ def mesh_cover(fields: Fields, path: str, item: dict
             raise fields.error(f"{path}.orientation", why)
         R = poses.rotation(q)
     placed = center + (vertices * scale) @ R.T
-    return (*cover(placed, faces), WorldMesh(path, placed, np.asarray(faces, dtype=np.int64)))
+    half = float(np.ptp(vertices * scale, axis=0).min() / 2)
+    mesh = WorldMesh(path, placed, np.asarray(faces, dtype=np.int64), half)
+    return (*cover(placed, faces, most), mesh)
 
 
 def _from_file(fields: Fields, path: str, name: Any) -> tuple[np.ndarray, np.ndarray]:
