@@ -74,8 +74,9 @@ def inspect(problem: Problem, model: Model, depth: int | None = None) -> Inspect
         meshes = {id(o.covers): o.covers for o in problem.obstacles
                   if isinstance(o, FrameObstacle) and o.covers is not None}
         lines += [f"  {mesh.path}: a {'closed' if mesh.closed else 'open'} mesh of "
-                  f"{len(mesh.faces)} triangles, kept out by the spheres of its cover; the "
-                  "delivered path's clearance is measured against its triangles"
+                  f"{len(mesh.faces)} triangles, kept out by the spheres of its cover (by "
+                  "its own distance in the barrier of `form: distance`); the delivered "
+                  "path's clearance is measured against its triangles"
                   for mesh in meshes.values()]
     t = np.linspace(0, 1, problem.solver.points)
     v = problem.sketch(t)
