@@ -1,19 +1,23 @@
 """Rank measures of a frame, and whether a frame is usable along a curve (numpy only).
 
-Both measures are scale-free and 1 for orthonormal columns: a square F = [F_c F_f] by
-|det F| / prod |columns| (and its columns' spread), covectors alone (the projector form) by
-their smallest relative singular value.
+Both measures are scale-free and 1 for orthonormal columns: the smallest singular value of
+the frame with its columns scaled to unit length, over the largest (a square F = [F_c F_f]
+and covectors alone, the projector form, alike), and the spread of its columns' lengths.
+Not Hadamard's ratio |det F| / prod |columns|, which is what an earlier version tested: it
+is the product of all the scaled singular values, and a well-posed mechanical system drives
+it to nothing (a pinned 22-joint humanoid's F_f = [0; M^-1], M positive definite with
+eigenvalues 1e-3 to 66: 1e-13 and less at every state, where the smallest relative singular
+value is 2e-5; issue 33).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from motionsketch_cli.model import connection
 from motionsketch_cli.model.base import Model
 
-#: Smallest rank measure of F (|det F| / prod |F columns|, or the covectors' smallest
-#: relative singular value) accepted along a curve.
+#: Smallest rank measure of F (the smallest singular value of its columns scaled to unit
+#: length, over the largest) accepted along a curve.
 RANK_TOL = 1e-9
 #: Smallest singular value, relative to the largest, that counts towards the rank of a set
 #: of Lie brackets (Chow's and the accessibility condition, :mod:`controllability`).
@@ -51,20 +55,16 @@ def frame_rank_measure(model: Model, F: np.ndarray) -> np.ndarray:
 
 
 def full_rank_measure(F: np.ndarray) -> np.ndarray:
-    """min(|det F| / prod |columns|, smallest / largest column norm), shape (...).
-
-    The first is blind to a column shrinking to nothing (it normalises each
-    column); the second catches that.  Both are 1 for orthonormal columns.
-    """
-    with np.errstate(over="ignore", invalid="ignore"):  # columns of 1e300: inf, rank lost
-        norms = np.linalg.norm(F, axis=-2)
-        return np.minimum(connection.rank_measure(F, norms),
-                          norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300))
+    """The rank measure of a square frame F (..., n, n): :func:`covector_rank_measure` of
+    all its columns, shape (...)."""
+    return covector_rank_measure(F)
 
 
 def covector_rank_measure(A: np.ndarray) -> np.ndarray:
-    """The smallest singular value of A (shape (..., n, m)) with its columns scaled to unit
-    length, over the largest: 0 where the covectors are dependent; 1 where none."""
+    """min(the smallest singular value of A (shape (..., n, m)) with its columns scaled to
+    unit length, over the largest; the smallest column's length over the largest's): 0 where
+    the columns are dependent or one shrinks to nothing; 1 where there are none, and for
+    orthonormal columns."""
     if A.shape[-1] == 0:
         return np.ones(A.shape[:-2])
     norms = np.linalg.norm(A, axis=-2, keepdims=True)
