@@ -221,7 +221,7 @@ def model_numbers(kinematics: Any, obstacles: tuple[FrameObstacle, ...], pairs: 
     parent, idx_q, kind, axis, R, t = joint_numbers(model)
     frames = tuple(dict.fromkeys((*(f for o in obstacles for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))
-    ids = [model.getFrameId(name) for name in frames]
+    ids = kinematics.frame_ids(frames)
     if any(i >= model.nframes for i in ids):
         raise ValueError("a frame the checker is asked for is not in the model")
     joint = np.array([int(model.frames[i].parentJoint) for i in ids], dtype=np.int64)

@@ -152,7 +152,7 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
         raise ValueError(f"the distance barrier in C takes at most {MAX_COORDINATES} joints")
     frames = tuple(dict.fromkeys((*(f for o in (*obstacles, *entries) for f in o.frames),
                                   *(pairs.frames if pairs is not None else ()))))
-    ids = [model.getFrameId(name) for name in frames]
+    ids = kinematics.frame_ids(frames)
     if any(i >= model.nframes for i in ids):
         raise ValueError("a frame the barrier is asked for is not in the model")
     joint = np.array([int(model.frames[i].parentJoint) for i in ids], dtype=np.int64)

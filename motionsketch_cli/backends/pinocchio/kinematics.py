@@ -274,17 +274,28 @@ class Kinematics:
         """(each frame's joint, its fixed point in that joint's frame), once per names."""
         known = self.__dict__.setdefault("_points", {})
         if names not in known:
-            frames = [self.model.frames[i] for i in self._frame_ids(names)]
+            frames = [self.model.frames[i] for i in self.frame_ids(names)]
             known[names] = (np.array([int(f.parentJoint) for f in frames], dtype=np.intp),
                             np.array([f.placement.translation for f in frames]).reshape(-1, 3))
         return known[names]
 
-    def _frame_ids(self, names: tuple[str, ...]) -> tuple[int, ...]:
-        """The frames' ids in the model, looked up once per tuple of names."""
+    def frame_ids(self, names: tuple[str, ...]) -> tuple[int, ...]:
+        """The frames' ids in the model (``nframes`` for a name it lacks), looked up once per
+        tuple of names: where several frames share a name (a joint and its link, as on
+        PHLAME's Digit, where Pinocchio's lookup by name alone raises), the link's body
+        frame."""
         known = self.__dict__.setdefault("_ids", {})
         if names not in known:
-            known[names] = tuple(self.model.getFrameId(name) for name in names)
+            known[names] = tuple(self._frame_id(name) for name in names)
         return known[names]
+
+    def _frame_id(self, name: str) -> int:
+        try:
+            return int(self.model.getFrameId(name))
+        except ValueError:  # "Several frames match the filter"
+            import pinocchio as pin
+
+            return int(self.model.getFrameId(name, pin.BODY))
 
     def _evaluate(self, X: np.ndarray, names: tuple[str, ...], order: int
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -293,7 +304,7 @@ class Kinematics:
         model, data = self.model, self.data
         X = np.asarray(X, dtype=float).reshape(-1, model.nq)
         B, n = X.shape
-        ids = self._frame_ids(tuple(names))
+        ids = self.frame_ids(tuple(names))
         T = np.empty((len(ids), B, 4, 4))  # the placements, [R p; 0 1]
         J = np.empty((len(ids), B, 6, n))
         H = np.empty((len(ids), B, 6, n, n)) if order else None

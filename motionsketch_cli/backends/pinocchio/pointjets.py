@@ -89,7 +89,7 @@ class PointJets:
 def point_jets(kinematics: Any, frames: tuple[str, ...]) -> PointJets:
     """The :class:`PointJets` of the model's ``frames`` (their origins)."""
     model = kinematics.model
-    ids = [model.getFrameId(name) for name in frames]
+    ids = kinematics.frame_ids(tuple(frames))
     joint = np.array([int(model.frames[i].parentJoint) for i in ids], dtype=np.intp)
     local = np.array([model.frames[i].placement.translation for i in ids]).reshape(-1, 3)
     return PointJets(kinematics, joint, local)
