@@ -30,7 +30,7 @@ from motionsketch_cli.backends.pinocchio.distance_native import (  # noqa: E402
     distance_numbers,
 )
 from motionsketch_cli.backends.pinocchio.meshclearance import WorldMesh  # noqa: E402
-from motionsketch_cli.backends.pinocchio.worldmesh import MAX_SPHERES, cover_budget  # noqa: E402
+from motionsketch_cli.backends.pinocchio.worldmesh import MAX_SPHERES, MeshBudget  # noqa: E402
 from motionsketch_cli.spec.distance import distance_jet  # noqa: E402
 from motionsketch_cli.spec.limits import MAX_COVER_SPHERES  # noqa: E402
 from motionsketch_cli.spec.obstacles import Box  # noqa: E402
@@ -199,9 +199,9 @@ def test_a_post_given_as_a_mesh_is_passed_as_the_same_post_given_as_a_box(meshes
 
 
 def test_the_covers_share_a_budget_and_a_result_with_them_reads_back(meshes, tmp_path, capsys):
-    assert cover_budget([{"type": "mesh"}] * 3) == MAX_SPHERES
-    assert cover_budget([{"type": "mesh"}] * 40) == MAX_COVER_SPHERES // 40
-    assert cover_budget([{"type": "box"}] * 40) == MAX_SPHERES
+    assert MeshBudget.of([{"type": "mesh"}] * 3).spheres == MAX_SPHERES
+    assert MeshBudget.of([{"type": "mesh"}] * 40).spheres == MAX_COVER_SPHERES // 40
+    assert MeshBudget.of([{"type": "box"}] * 40).spheres == MAX_SPHERES
     problem = _problem(meshes, ["{type: mesh, file: ball.stl, center: [0.3, 0.0, 1.0]}"])
     covers = sum(1 for o in problem.obstacles if o.covers is not None)
     radii = len({s.radius for s in problem.system.body.spheres})
@@ -211,3 +211,34 @@ def test_the_covers_share_a_budget_and_a_result_with_them_reads_back(meshes, tmp
     assert code == 0, err
     code, text, err = cli(capsys, "report", out)
     assert code == 0 and "min clearance" in text, err
+
+
+def test_a_mesh_is_cut_within_bounds_and_a_problems_meshes_within_a_budget():
+    from trimesh import remesh
+
+    from motionsketch_cli.backends.pinocchio.meshclearance import MAX_FINE, fine_triangles
+    from motionsketch_cli.backends.pinocchio.worldmesh import MAX_TRIANGLES_IN_ALL, PITCH, cover
+    from motionsketch_cli.errors import ProblemError
+    from motionsketch_cli.spec.yaml import Fields
+
+    ball = trimesh.creation.icosphere(subdivisions=1, radius=0.3)
+    V, F = np.asarray(ball.vertices), np.asarray(ball.faces)
+    for edge in (0.2, 0.05, 0.02):  # the estimate is trimesh's own count
+        fine, faces = remesh.subdivide_to_size(V, F, max_edge=edge, max_iter=40)
+        assert fine_triangles(V, F, edge) == len(faces)
+    # a 20 m board of two triangles: cut to 1 cm it would be 8 million (3.7 GB); the pitch
+    # grows first, and the cover still holds it
+    board = np.array([[-10, -10, -1], [10, -10, -1], [10, 10, -1], [-10, 10, -1]], dtype=float)
+    corners = np.array([[0, 1, 2], [0, 2, 3]])
+    centres, radius = cover(board, corners)
+    pitch = 2 * (radius - 1e-3) / (np.sqrt(3) + 1)
+    assert pitch > PITCH and fine_triangles(board, corners, PITCH / 2) > MAX_FINE
+    assert len(centres) <= MAX_SPHERES
+    samples = np.random.default_rng(5).uniform(-10, 10, size=(2000, 3)) * [1, 1, 0] + [0, 0, -1]
+    gaps = np.linalg.norm(samples[:, None] - centres[None], axis=-1).min(axis=1)
+    assert gaps.max() <= radius
+    budget = MeshBudget(spheres=8, triangles=MAX_TRIANGLES_IN_ALL)
+    fields = Fields({"obstacles": [{}, {}]}, {"obstacles[1].file": 7}, "scene.yaml")
+    budget.take(fields, "obstacles[0].file", MAX_TRIANGLES_IN_ALL - 10)
+    with pytest.raises(ProblemError, match=r"scene.yaml:7: `obstacles\[1\].file`.*1000000"):
+        budget.take(fields, "obstacles[1].file", 11)

@@ -49,6 +49,26 @@ POINT = 1e-12
 EDGE, MAX_VERTICES = 0.02, 2_000_000
 #: The most (points x triangles) of one block of the winding numbers' arrays.
 BLOCK = 2_000_000
+#: The most triangles a mesh is cut into (:func:`fine_triangles`): the edge asked for is
+#: doubled first until the cut stays below it (a 20 m board cut to 1 cm edges would be
+#: 8 million triangles, and took 3.7 GB before this bound).
+MAX_FINE = 2_000_000
+
+
+def fine_triangles(vertices: np.ndarray, faces: np.ndarray, edge: float) -> float:
+    """How many triangles trimesh's ``subdivide_to_size`` cuts ``faces`` into for edges of
+    at most ``edge``: each triangle into 4 per halving of its longest edge."""
+    tri = np.asarray(vertices, dtype=float)[np.asarray(faces)]
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=-1).max(axis=1)
+    halvings = np.ceil(np.log2(np.maximum(longest / edge, 1.0)))
+    return float(np.sum(4.0 ** np.minimum(halvings, 60.0)))
+
+
+def bounded_edge(vertices: np.ndarray, faces: np.ndarray, edge: float) -> float:
+    """``edge``, doubled until the mesh cut to it has at most :data:`MAX_FINE` triangles."""
+    while fine_triangles(vertices, faces, edge) > MAX_FINE:
+        edge *= 2
+    return edge
 
 
 @dataclass(frozen=True, eq=False)
@@ -91,7 +111,7 @@ class WorldMesh:
         from scipy.spatial import cKDTree
         from trimesh import remesh
 
-        edge = EDGE
+        edge = bounded_edge(self.vertices, self.faces, EDGE)
         while True:
             fine, faces = remesh.subdivide_to_size(self.vertices, self.faces, max_edge=edge,
                                                    max_iter=60)

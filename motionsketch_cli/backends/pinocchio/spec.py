@@ -550,20 +550,20 @@ def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
                 raise own.error(f"{at}[{i}]", f"`{shorten(frame)}` is not a frame of the "
                                 "robot")
     out, places = [], []
-    most = worldmesh.cover_budget([item for _, _, item in listed])
+    budget = worldmesh.MeshBudget.of([item for _, _, item in listed])
     for own, path, item in listed:
-        kept = _frame_obstacle(own, path, item, kin, start, scene, body, most)
+        kept = _frame_obstacle(own, path, item, kin, start, scene, body, budget)
         out += kept
         places += [(own, path)] * len(kept)
     return tuple(out), places, scene
 
 
 def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinematics,
-                    start: np.ndarray, scene: Any, body: Body | None, most: int
-                    ) -> tuple[FrameObstacle, ...]:
+                    start: np.ndarray, scene: Any, body: Body | None,
+                    budget: worldmesh.MeshBudget) -> tuple[FrameObstacle, ...]:
     """One obstacle in world coordinates kept from frames, or from the robot's ``body``
     (one per radius of its spheres, :func:`collision.body_obstacles`), from its item at
-    ``path``; a mesh's cover of at most ``most`` spheres."""
+    ``path``; a mesh within the problem's ``budget`` (:class:`worldmesh.MeshBudget`)."""
     kind = item.get("type") if isinstance(item, dict) else None
     if kind not in ROBOT_SHAPES:
         raise fields.error(f"{path}.type", f"expected one of {', '.join(ROBOT_SHAPES)}"
@@ -599,7 +599,7 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
         raise fields.error(f"{path}.margin", f"expected a margin >= 0, got {margin:g}")
     mesh = None
     if kind == "mesh":  # the spheres of its cover (:mod:`worldmesh`), the mesh measured
-        centres, radius, mesh = worldmesh.mesh_cover(fields, path, item, most)
+        centres, radius, mesh = worldmesh.mesh_cover(fields, path, item, budget)
         worlds = [shape(coords=(0, 1, 2), coord_names=("x", "y", "z"), margin=margin,
                         center=c, radius=radius) for c in centres]
     else:

@@ -18,9 +18,11 @@ gets the sphere about its centre of radius (sqrt 3 + 1) p / 2, rounded up to a m
 every point of a triangle lies within p / 2 of one of its vertices, and that vertex within
 sqrt 3 p / 2 of its cube's centre, so the union of the spheres covers the surface; each
 centre is within sqrt 3 p / 2 of the surface, so the cover reaches at most
-(2 sqrt 3 + 1) p / 2 + 1 mm past it (4.5 cm at p = 2 cm).  The pitch is :data:`PITCH`, doubled until
-at most :data:`MAX_SPHERES` cubes are left (fewer where a problem's meshes would have more than
-:data:`spec.limits.MAX_COVER_SPHERES` in all: :func:`cover_budget`).  The obstacle is then
+(2 sqrt 3 + 1) p / 2 + 1 mm past it (4.5 cm at p = 2 cm).  The pitch is :data:`PITCH` (more
+where the cut would exceed :data:`meshclearance.MAX_FINE` triangles), doubled until at most
+:data:`MAX_SPHERES` cubes are left (fewer where a problem's meshes would have more than
+:data:`spec.limits.MAX_COVER_SPHERES` in all: :class:`MeshBudget`, which also bounds their
+triangles, :data:`MAX_TRIANGLES_IN_ALL`).  The obstacle is then
 those spheres, each kept from the same frames (or the robot's collision spheres) as a sphere of
 the file would be: the planner's and the sketch's checks are the cover's, a lower bound of the
 mesh's own (they keep up to the cover's reach farther than they must), and so is the
@@ -40,12 +42,18 @@ suffix ``.stl`` or ``.obj``; a URI is refused; an inline mesh has at most
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import meshspheres
-from motionsketch_cli.backends.pinocchio.meshclearance import WorldMesh, by_mesh, ends_inside
+from motionsketch_cli.backends.pinocchio.meshclearance import (
+    WorldMesh,
+    bounded_edge,
+    by_mesh,
+    ends_inside,
+)
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec import poses
 from motionsketch_cli.spec.limits import MAX_COVER_SPHERES
@@ -54,19 +62,38 @@ from motionsketch_cli.spec.yaml import Fields
 #: The cover's finest pitch (m), and the most spheres one mesh gets (the pitch doubles until
 #: its cubes are at most this many).
 PITCH, MAX_SPHERES = 0.02, 256
-#: The largest inline mesh of a scene.
-MAX_VERTICES, MAX_TRIANGLES = 100_000, 200_000
+#: The largest inline mesh of a scene, and the most triangles of all a problem's meshes (a
+#: mesh's distance table holds 240 bytes a triangle: :mod:`meshdistance`).
+MAX_VERTICES, MAX_TRIANGLES, MAX_TRIANGLES_IN_ALL = 100_000, 200_000, 1_000_000
 #: The keys of a mesh obstacle.
 KEYS = ("type", "file", "vertices", "triangles", "center", "orientation", "scale", "margin",
         "frames", "allowed_links")
 
 
-def cover_budget(items: list) -> int:
-    """The most spheres each mesh among the obstacles' ``items`` gets: :data:`MAX_SPHERES`,
-    less where more than :data:`spec.limits.MAX_COVER_SPHERES` would be spent on all of
-    them (each sphere is an obstacle per radius of the robot's spheres in the result file)."""
-    meshes = sum(1 for item in items if isinstance(item, dict) and item.get("type") == "mesh")
-    return max(1, min(MAX_SPHERES, MAX_COVER_SPHERES // max(meshes, 1)))
+@dataclass
+class MeshBudget:
+    """What a problem's meshes may spend: ``spheres`` a cover, and ``triangles`` left of
+    :data:`MAX_TRIANGLES_IN_ALL` (:meth:`take`)."""
+
+    spheres: int
+    triangles: int = MAX_TRIANGLES_IN_ALL
+
+    @classmethod
+    def of(cls, items: list) -> MeshBudget:
+        """The budget of the meshes among the obstacles' ``items``: :data:`MAX_SPHERES` a
+        cover, less where more than :data:`spec.limits.MAX_COVER_SPHERES` would be spent on
+        all of them (each sphere is an obstacle per radius of the robot's spheres in the
+        result file)."""
+        meshes = sum(1 for item in items if isinstance(item, dict) and item.get("type") == "mesh")
+        return cls(max(1, min(MAX_SPHERES, MAX_COVER_SPHERES // max(meshes, 1))))
+
+    def take(self, fields: Fields, path: str, count: int) -> None:
+        """Spend ``count`` triangles of the mesh at ``path``; the located error where the
+        problem's meshes would hold more than :data:`MAX_TRIANGLES_IN_ALL`."""
+        if count > self.triangles:
+            raise fields.error(path, f"the problem's meshes hold more than "
+                               f"{MAX_TRIANGLES_IN_ALL} triangles in all: simplify them")
+        self.triangles -= count
 
 
 def cover(vertices: np.ndarray, faces: np.ndarray, most: int = MAX_SPHERES
@@ -75,7 +102,7 @@ def cover(vertices: np.ndarray, faces: np.ndarray, most: int = MAX_SPHERES
     ``vertices`` (V, 3) with at most ``most`` spheres (the module docstring)."""
     from trimesh import remesh
 
-    pitch = PITCH
+    pitch = 2 * bounded_edge(vertices, faces, PITCH / 2)
     extent = float(np.ptp(vertices, axis=0).max())
     while True:
         fine, _ = remesh.subdivide_to_size(vertices, faces, max_edge=pitch / 2, max_iter=40)
@@ -87,7 +114,7 @@ def cover(vertices: np.ndarray, faces: np.ndarray, most: int = MAX_SPHERES
     return (cells + 0.5) * pitch, radius
 
 
-def mesh_cover(fields: Fields, path: str, item: dict, most: int = MAX_SPHERES
+def mesh_cover(fields: Fields, path: str, item: dict, budget: MeshBudget | None = None
                ) -> tuple[np.ndarray, float, WorldMesh]:
     """The cover (:func:`cover`) of the mesh obstacle ``item`` at ``path`` in the world, and
     the mesh itself (measured exactly by the error table, :mod:`meshclearance`): its
@@ -98,10 +125,13 @@ def mesh_cover(fields: Fields, path: str, item: dict, most: int = MAX_SPHERES
                            "'motionsketch[meshes]'")
     if ("file" in item) == ("vertices" in item or "triangles" in item):
         raise fields.error(path, "a mesh is a `file`, or `vertices` and `triangles`")
+    budget = budget if budget is not None else MeshBudget(MAX_SPHERES)
     if "file" in item:
         vertices, faces = _from_file(fields, f"{path}.file", item["file"])
+        budget.take(fields, f"{path}.file", len(faces))
     else:
         vertices, faces = _inline(fields, path, item.get("vertices"), item.get("triangles"))
+        budget.take(fields, f"{path}.triangles", len(faces))
     scale = _scale(fields, f"{path}.scale", item.get("scale", 1.0))
     center = np.zeros(3)
     if "center" in item:
@@ -116,7 +146,7 @@ def mesh_cover(fields: Fields, path: str, item: dict, most: int = MAX_SPHERES
     placed = center + (vertices * scale) @ R.T
     half = float(np.ptp(vertices * scale, axis=0).min() / 2)
     mesh = WorldMesh(path, placed, np.asarray(faces, dtype=np.int64), half)
-    return (*cover(placed, faces, most), mesh)
+    return (*cover(placed, faces, budget.spheres), mesh)
 
 
 def _from_file(fields: Fields, path: str, name: Any) -> tuple[np.ndarray, np.ndarray]:
