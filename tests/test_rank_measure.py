@@ -60,3 +60,18 @@ def test_a_frame_that_loses_rank_is_refused():
         singular, v.shape[:-1] + (8, 8)),))
     why = check_along(model, np.zeros((3, 8)), np.linspace(0, 1, 3))
     assert why is not None and "loses rank" in why
+
+
+def test_the_check_screens_by_the_determinant_and_decides_as_the_svd():
+    rng = np.random.default_rng(6)
+    F = rng.normal(size=(400, 4, 4))
+    F[::7, :, 3] = F[::7, :, 2] * (1 + 1e-12)  # nearly dependent columns at every 7th
+    model = SimpleNamespace(n=4, m=2, frame=lambda v: (F,))
+    from motionsketch_cli.model import rank
+
+    screened = rank._screened(model, F)
+    exact = full_rank_measure(F)
+    assert ((screened < RANK_TOL) == (exact < RANK_TOL)).all()
+    assert (screened[exact < RANK_TOL] == exact[exact < RANK_TOL]).all()
+    why = check_along(model, np.zeros((400, 4)), np.linspace(0, 1, 400))
+    assert why is not None and "t=0" in why

@@ -38,12 +38,32 @@ def check_along(model: Model, v: np.ndarray, t: np.ndarray) -> str | None:
     if bad.any():
         i = int(np.argmax(bad))
         return f"{label} is not finite at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()})"
-    rank = frame_rank_measure(model, F)
+    rank = _screened(model, F)
     if (rank < RANK_TOL).any():
         i = int(np.argmin(rank))
         return (f"{label} loses rank at t={t[i]:.4g} (x = {np.round(v[i], 6).tolist()}, "
                 f"rank measure {rank[i]:.2g})")
     return None
+
+
+def _screened(model: Model, F: np.ndarray) -> np.ndarray:
+    """:func:`frame_rank_measure`, but for a square F of n columns only where it may fall
+    below :data:`RANK_TOL` (1 elsewhere): with unit columns sigma_max <= sqrt n, so the
+    smallest relative singular value is at least Hadamard's ratio |det| / n^(n/2), a
+    determinant where the SVD costs 10x (a flow's check of every snapshot)."""
+    if F.shape[-1] != model.n or model.n == 0:
+        return frame_rank_measure(model, F)
+    n = model.n
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        norms = np.linalg.norm(F, axis=-2)
+        spread = norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300)
+        bound = np.abs(np.linalg.det(F)) / np.maximum(np.prod(norms, axis=-1), 1e-300) \
+            / n ** (n / 2)
+    out = np.ones(F.shape[:-2])
+    low = ~(bound >= RANK_TOL)  # NaN too
+    if low.any():
+        out[low] = full_rank_measure(F[low])
+    return np.minimum(out, spread)
 
 
 def frame_rank_measure(model: Model, F: np.ndarray) -> np.ndarray:
