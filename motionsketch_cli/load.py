@@ -3,12 +3,15 @@ parse it (:mod:`backends`), and build its model.
 
 :func:`load_problem` / :func:`problem_from_text` give the validated :class:`Problem`;
 :func:`compile_problem` its :class:`model.base.Model` (the symbolic backend's generated code,
-or a robot's).  The compile cache wraps both from outside (:mod:`io.cache`).
+or a robot's), and :func:`model_of` the same, built once while the problem lives.  The
+compile cache wraps both from outside (:mod:`io.cache`).
 """
 
 from __future__ import annotations
 
+import weakref
 from pathlib import Path
+from typing import Any
 
 from motionsketch_cli.backends import backend, backend_for
 from motionsketch_cli.checks import verify
@@ -81,4 +84,25 @@ def compile_problem(problem: Problem, *, check: bool = True, native: NativeOptio
     model = backend(problem.backend).build(problem, native=options, lie_depth=lie_depth)
     if check:
         verify(model, problem, points)
+    return model
+
+
+#: The models :func:`model_of` built: by the problem's identity, with the problem (weakly) and
+#: the native options they were built with.
+_built: dict[int, tuple[Any, NativeOptions, Model]] = {}
+
+
+def model_of(problem: Problem, native: NativeOptions) -> Model:
+    """:func:`compile_problem` of ``problem`` (unchecked), built once while the problem lives
+    and the native options stay: a problem solved again through the Python API (a parameter
+    study) is not compiled again (the vertical arm's code generation in sympy: 0.1 s of its
+    0.28 s solve).  A :class:`Problem` cannot change (a frozen dataclass); another problem,
+    even an equal one, is built for itself."""
+    key = id(problem)
+    found = _built.get(key)
+    if found is not None and found[0]() is problem and found[1] == native:
+        return found[2]
+    model = compile_problem(problem, check=False, native=native)
+    _built[key] = (weakref.ref(problem), native, model)
+    weakref.finalize(problem, _built.pop, key, None)
     return model

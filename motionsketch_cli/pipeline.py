@@ -39,7 +39,7 @@ from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.errors import ControllabilityError, ProblemValueError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
 from motionsketch_cli.lazy import library
-from motionsketch_cli.load import compile_problem
+from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.solvers.adaptive import Spectral, solve_on_nodes
@@ -110,8 +110,8 @@ def solve(
                                     max_memory=max_memory, discretisation=discretisation,
                                     nodes=nodes, tolerance=tolerance)
     model = model if model is not None else compiled
-    if model is None:
-        model = compile_problem(problem, check=False, native=settings.native)
+    if model is None:  # built once while the problem lives (the Python API's repeated solves)
+        model = model_of(problem, settings.native)
     verify(model, problem, settings.points)  # on the grid actually used
     t = settings.t
     sketch = problem.sketch(t)
