@@ -40,14 +40,14 @@ from peers import timed_solves  # noqa: E402
 from motionsketch_cli import compile_problem, load_problem  # noqa: E402
 
 
-def _rotation(ca: Any, axis: np.ndarray, angle: Any) -> Any:
+def rotation(ca: Any, axis: np.ndarray, angle: Any) -> Any:
     """Rodrigues: the rotation by ``angle`` about the unit ``axis``, as an SX matrix."""
     K = ca.SX(np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
                         [-axis[1], axis[0], 0]], dtype=float))
     return ca.SX.eye(3) + ca.sin(angle) * K + (1 - ca.cos(angle)) * ca.mtimes(K, K)
 
 
-def _motion(joint: Any) -> tuple[str, np.ndarray]:
+def joint_motion(joint: Any) -> tuple[str, np.ndarray]:
     """("revolute" | "prismatic", its unit axis) of a one-coordinate Pinocchio joint."""
     name = joint.shortname()
     for kind, prefix in (("revolute", "JointModelR"), ("prismatic", "JointModelP")):
@@ -69,10 +69,10 @@ def forward_kinematics(ca: Any, model: Any, q: Any, frames: tuple[str, ...]
         M = model.jointPlacements[j]
         R = ca.mtimes(Rp, ca.SX(M.rotation))
         p = pp + ca.mtimes(Rp, ca.SX(M.translation))
-        kind, axis = _motion(model.joints[j])
+        kind, axis = joint_motion(model.joints[j])
         qj = q[model.joints[j].idx_q]
         if kind == "revolute":
-            R = ca.mtimes(R, _rotation(ca, axis, qj))
+            R = ca.mtimes(R, rotation(ca, axis, qj))
         else:
             p = p + ca.mtimes(R, ca.SX(axis)) * qj
         placements.append((R, p))

@@ -29,7 +29,7 @@ SCRIPTS = sorted(p.stem for p in SCRIPTS_DIR.glob("*.py"))
 PROBLEMS = ROOT / "problems"
 
 #: The scripts that need CasADi to run (they import without it).
-CASADI = ("peers", "peers_drift", "peers_robots")
+CASADI = ("peers", "peers_drift", "peers_dynamics", "peers_robots")
 #: The scripts whose smallest run still takes a minute (cold compiles in fresh interpreters,
 #: a Dask cluster interrupted and resumed): run end to end only with MSKETCH_SCRIPTS=all
 #: (before publishing a table); the fast tests above check what they import, in every run.
@@ -44,6 +44,8 @@ QUICK: dict[str, list[str]] = {
     "bench_kinova": ["--phlame", "{tmp}", "--cases", "1"],
     "bench_latency": ["problems/two_link_vertical.yaml", "--runs", "1", "--no-cold"],
     "bench_mbm": ["--scenes", "table_pick", "--count", "1", "--ompl-time", "2"],
+    "bench_phlame": ["--phlame", "{tmp}", "--pendulums", "1", "--kinova", "--kinova-obstacles",
+                     "--digit"],
     "bench_drift": ["double_integrator", "--runs", "1", "--N", "50"],
     "bench_forms": ["problems/two_link_vertical.yaml", "--runs", "1", "--N", "50"],
     "bench_scale": ["--links", "2", "2", "--runs", "1", "--points", "50", "--urdf-links", "2"],
@@ -53,6 +55,8 @@ QUICK: dict[str, list[str]] = {
     "k_reach": ["problems/brockett.yaml", "--N", "50", "--k", "300"],
     "peers": ["problems/brockett.yaml", "--N", "20", "--repeats", "1"],
     "peers_drift": ["double_integrator", "--N", "20", "--repeats", "1"],
+    "peers_dynamics": ["--model", "double_pendulum", "--start", "3.14159", "0", "--goal",
+                       "1.5708", "0", "--T", "1", "--N", "20"],
     "peers_robots": ["problems/panda_plane.yaml", "--N", "20", "--repeats", "1"],
     "reference_numbers": ["--worker", "{tmp}/numbers.json", "--only", "brockett/steady"],
 }
@@ -179,3 +183,15 @@ def test_the_script_runs_with_its_smallest_arguments(name, tmp_path):
         rows = [line for line in done.stdout.splitlines() if line.startswith("|")]
         assert len(rows) >= 3, done.stdout
         assert "| failed |" not in done.stdout, done.stdout  # bench_scale: a child crashed
+
+
+def test_the_dynamics_peer_is_pinocchios_forward_dynamics():
+    # the RNEA the CasADi peer builds from a model's placements and inertias, against aba
+    pytest.importorskip("casadi")
+    pytest.importorskip("example_robot_data")
+    import casadi as ca
+
+    peers_dynamics = script("peers_dynamics")
+    for name in ("double_pendulum", "ur5"):
+        model = peers_dynamics.load_model(name=name)
+        assert peers_dynamics.check(model, peers_dynamics.forward(ca, model)) < 1e-10, name
