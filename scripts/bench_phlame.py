@@ -202,7 +202,7 @@ def measure(row: Row, path: Path, model: Any, start: np.ndarray, goal: np.ndarra
             end, row.effort = replay(model, start, t, control)
             row.landed = float(np.linalg.norm(end - goal))
     else:
-        row.note = last[-160:]
+        row.note = last[:160]
     if args.no_peer or model.nv > PEER_JOINTS or spheres:
         row.peer_status = ("not run" if args.no_peer else "no obstacles in the peer" if spheres
                            else f"> {PEER_JOINTS} joints")
@@ -214,6 +214,9 @@ def measure(row: Row, path: Path, model: Any, start: np.ndarray, goal: np.ndarra
                                      seconds=args.timeout)
     except ImportError:
         row.peer_status = "no CasADi"
+        return
+    except Exception as exc:  # noqa: BLE001 -- a peer that fails is a row, not the run's end
+        row.peer_status = f"failed: {type(exc).__name__}: {str(exc)[:80]}"
         return
     row.peer_seconds, row.peer_effort = found["time_s"], found["effort"]
     row.peer_status = str(found["status"])

@@ -53,10 +53,14 @@ def joint_motion(joint: Any) -> tuple[str, np.ndarray]:
     for kind, prefix in (("revolute", "JointModelR"), ("prismatic", "JointModelP")):
         if name in (prefix + "X", prefix + "Y", prefix + "Z"):
             return kind, np.eye(3)["XYZ".index(name[-1])]
+    # a model's joints are of the generic type, whose extract() is the joint itself
+    axis = getattr(joint, "axis", None)
+    if axis is None and hasattr(joint, "extract"):
+        axis = joint.extract().axis
     if "RevoluteUnaligned" in name:
-        return "revolute", np.asarray(joint.axis, dtype=float)
+        return "revolute", np.asarray(axis, dtype=float)
     if "PrismaticUnaligned" in name:
-        return "prismatic", np.asarray(joint.axis, dtype=float)
+        return "prismatic", np.asarray(axis, dtype=float)
     raise ValueError(f"no CasADi kinematics for joint type {name}")
 
 
