@@ -58,6 +58,10 @@ from motionsketch_cli.threads import with_limited_blas
 
 interpolate = library("scipy.interpolate")
 
+#: The most points an automatic landing on a finer grid takes (:func:`_landed`; the double
+#: pendulum's file asks for 3200 and lands to 5.7e-9).
+AUTO_LANDING_POINTS = 3200
+
 
 @with_limited_blas
 def solve(
@@ -145,10 +149,9 @@ def solve(
                             obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return _timed(replace(solution, controls=controls))
-    correction, control, u = _land(system, model, spectral if exact else None, t,
-                                   controls.u, plan, settings.landing, settings.landing_points)
     # the error table of the landed controls comes from the tight integration, not the grid's
-    followed, message, error = follow_controls(system, model, t, control, plan[0])
+    correction, control, u, (followed, message, error) = _landed(
+        system, model, spectral if exact else None, t, controls.u, plan, settings)
     corrected = controls_of(system, model, plan, t, u, followed, message,
                             k=settings.k, obstacles=problem.obstacles, integration_error=error,
                             horizon=problem.horizon, control=control)
@@ -246,6 +249,40 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     # the time of both landings: both were run to choose
     both = change[0].wall_time_s + energy[0].wall_time_s
     return replace(kept[0], wall_time_s=both), kept[1], kept[2]
+
+
+def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: np.ndarray,
+            u: np.ndarray, plan: np.ndarray, settings: Settings
+            ) -> tuple[Correction, Any, np.ndarray, tuple[np.ndarray, str, float | None]]:
+    """:func:`_land` and the landed controls followed (:func:`follow_controls`); where their
+    path misses the goal by more than ``solver.tolerance``, a system with drift, a plan on
+    differences and no ``solver.landing_points`` in the file, the landing again on four times
+    the points, up to :data:`AUTO_LANDING_POINTS` (an unstable system's RK4 steps limit its
+    landed error: PHLAME's double pendulum misses by 4.9e-5 on 200 points and lands to 4.4e-9
+    on 1600), the one that misses least kept, its message saying on how many points."""
+    points, given = settings.landing_points, settings.landing_points > 0
+    best: tuple | None = None
+    spent = 0.0  # every landing's time: the retries were run to choose
+    while True:
+        landed = _land(system, model, spectral, t, u, plan, settings.landing, points)
+        spent += landed[0].wall_time_s
+        follow = follow_controls(system, model, t, landed[1], plan[0])
+        miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))
+        miss = miss if np.isfinite(miss) else np.inf
+        if best is None or miss < best[0]:
+            best = (miss, points, *landed, follow)
+        grid = max(points, len(t))
+        if (miss <= settings.tolerance or given or spectral is not None
+                or not model.has_drift or 4 * grid > AUTO_LANDING_POINTS):
+            break
+        points = 4 * grid
+    _, points, correction, control, values, follow = best
+    correction = replace(correction, wall_time_s=spent)
+    if points > len(t) and not given:
+        correction = replace(correction, message=f"{correction.message} (on {points} points: "
+                             f"on the plan's {len(t)} the landed path missed the goal by more "
+                             f"than the tolerance)")
+    return correction, control, values, follow
 
 
 def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",
