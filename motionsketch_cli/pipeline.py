@@ -258,8 +258,9 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     path misses the goal by more than ``solver.tolerance``, a system with drift, a plan on
     differences and no ``solver.landing_points`` in the file, the landing again on four times
     the points, up to :data:`AUTO_LANDING_POINTS` (an unstable system's RK4 steps limit its
-    landed error: PHLAME's double pendulum misses by 4.9e-5 on 200 points and lands to 4.4e-9
-    on 1600), the one that misses least kept, its message saying on how many points."""
+    landed error: PHLAME's double pendulum misses by 4.9e-5 on 200 points and lands to 4.3e-8
+    on 800), the one that misses least kept, its message saying on how many points.  Not where
+    the landing itself did not converge on its grid: a finer one does not mend that."""
     points, given = settings.landing_points, settings.landing_points > 0
     best: tuple | None = None
     spent = 0.0  # every landing's time: the retries were run to choose
@@ -273,7 +274,8 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
             best = (miss, points, *landed, follow)
         grid = max(points, len(t))
         if (miss <= settings.tolerance or given or spectral is not None
-                or not model.has_drift or 4 * grid > AUTO_LANDING_POINTS):
+                or not model.has_drift or not landed[0].converged  # not the grid's doing
+                or 4 * grid > AUTO_LANDING_POINTS):
             break
         points = 4 * grid
     _, points, correction, control, values, follow = best
