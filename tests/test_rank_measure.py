@@ -56,6 +56,9 @@ def test_a_frame_that_loses_rank_is_refused():
     shrunk = np.eye(8)
     shrunk[:, 2] *= 1e-12
     assert np.isclose(full_rank_measure(shrunk), 1e-12)
+    huge = np.eye(8)
+    huge[:, 4] = 1e200  # its length overflows: rank lost, not an SVD error
+    assert full_rank_measure(huge) == 0.0
     model = SimpleNamespace(n=8, m=4, frame=lambda v: (np.broadcast_to(
         singular, v.shape[:-1] + (8, 8)),))
     why = check_along(model, np.zeros((3, 8)), np.linspace(0, 1, 3))

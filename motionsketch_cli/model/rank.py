@@ -87,7 +87,13 @@ def covector_rank_measure(A: np.ndarray) -> np.ndarray:
     orthonormal columns."""
     if A.shape[-1] == 0:
         return np.ones(A.shape[:-2])
-    norms = np.linalg.norm(A, axis=-2, keepdims=True)
-    sv = np.linalg.svd(A / np.maximum(norms, 1e-300), compute_uv=False)
-    return np.minimum(sv[..., -1] / np.maximum(sv[..., 0], 1e-300),
-                      norms.min(axis=(-2, -1)) / np.maximum(norms.max(axis=(-2, -1)), 1e-300))
+    with np.errstate(over="ignore", invalid="ignore"):  # columns of 1e300: inf, rank lost
+        norms = np.linalg.norm(A, axis=-2, keepdims=True)
+        unit = A / np.maximum(norms, 1e-300)
+        spread = norms.min(axis=(-2, -1)) / np.maximum(norms.max(axis=(-2, -1)), 1e-300)
+    ratio = np.zeros(A.shape[:-2])  # 0 where the scaled columns are not finite
+    finite = np.isfinite(unit).all(axis=(-2, -1))
+    if finite.any():
+        sv = np.linalg.svd(unit[finite], compute_uv=False)
+        ratio[finite] = sv[..., -1] / np.maximum(sv[..., 0], 1e-300)
+    return np.where(np.isfinite(spread), np.minimum(ratio, spread), 0.0)

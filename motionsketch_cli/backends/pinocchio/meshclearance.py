@@ -42,6 +42,8 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio import meshdistance
+
 #: The radius (m) of the sphere coal measures a point by (added back to its distance).
 POINT = 1e-12
 #: The longest edge (m) of the subdivided mesh whose vertices bound the distance; doubled until
@@ -89,6 +91,11 @@ class WorldMesh:
         import trimesh
 
         return bool(trimesh.Trimesh(self.vertices, self.faces, process=True).is_watertight)
+
+    @functools.cached_property
+    def table(self) -> Any:
+        """Its :class:`meshdistance.MeshTable` (the distance form's barrier), built once."""
+        return meshdistance.build(self.vertices, self.faces, self.closed, self.half)
 
     @functools.cached_property
     def _triangles(self) -> np.ndarray:

@@ -36,7 +36,6 @@ fallback without a compiler, and the reference of the C code's tests).
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -289,13 +288,9 @@ class MeshEntry:
 
 
 def table_of(mesh: Any) -> MeshTable:
-    """The :class:`MeshTable` of a :class:`meshclearance.WorldMesh` (once per mesh)."""
-    return _tables(mesh)
-
-
-@functools.lru_cache(maxsize=32)
-def _tables(mesh: Any) -> MeshTable:
-    return build(mesh.vertices, mesh.faces, mesh.closed, mesh.half)
+    """The :class:`MeshTable` of a :class:`meshclearance.WorldMesh`, built once and kept
+    with the mesh (its ``table``)."""
+    return mesh.table
 
 
 def split_meshes(obstacles: Sequence[Any], meshes: bool = True
