@@ -30,8 +30,9 @@ into a complete binary tree (heap order: node i's children 2 i + 1 and 2 i + 2, 
 from P - 1), searched nearest child first and pruned where a box is farther than the best
 found (``meshdistance.c``).  With a reach R (:mod:`reach`) the search stops at m + R, beyond
 which the term is 0, except inside a closed mesh's bounding box, where the sign needs the
-nearest triangle.  :func:`mesh_jet` is the same in numpy (every triangle, in blocks: the
-fallback without a compiler, and the reference of the C code's tests).
+nearest triangle.  :func:`mesh_jet` is the same in numpy (the nearest leaf's box's triangles
+first, then those of every leaf whose box is nearer than what they gave, in blocks of points:
+the fallback without a compiler, and the reference of the C code's tests).
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ L_MIN = 0.01
 #: The numbers per triangle in the table: its corners a, b, c, its face's pseudonormal, its
 #: edges' ab, bc, ca and its corners' a, b, c (``meshdistance.c``).
 PER_TRIANGLE = 30
-#: The most (points x triangles) in one block of :func:`mesh_jet`'s arrays.
+#: The most (points x leaves) in one block of :func:`mesh_jet`'s arrays.
 BLOCK = 1_000_000
 #: Offsets in a triangle's numbers of the pseudonormal of each region of the nearest point
 #: (0 the face, 1 2 3 the corners a b c, 4 5 6 the edges ab bc ca).
