@@ -518,29 +518,36 @@ class _Reader:
         group = self.f.get("obstacles")
         if not isinstance(group, h5py.Group):
             return ()
+        if len(group) > MAX_OBSTACLE_GROUPS:  # before any is opened
+            raise self.bad("obstacles", f"has {len(group)} obstacles, more than a problem "
+                           f"may have ({MAX_OBSTACLE_GROUPS})")
+        # each group opened once (a lookup by name costs 40 us: a mesh's covers are
+        # thousands of groups)
+        nodes = [(key, group[key]) for key in sorted(
+            group, key=lambda k: int(k) if k.isdigit() else -1)]
         # a problem has at most as many (a robot's body: one per sphere radius, kept with
         # `frames`); drawing each costs
         most = MAX_OBSTACLE_GROUPS
         if not workspace:
-            most = MAX_OBSTACLES + sum(1 for key in group if "frames" in group[key].attrs)
+            most = MAX_OBSTACLES + sum(1 for _, node in nodes if "frames" in node.attrs)
         if len(group) > min(most, MAX_OBSTACLE_GROUPS):
             raise self.bad("obstacles", f"has {len(group)} obstacles, more than a problem "
                            f"may have ({min(most, MAX_OBSTACLE_GROUPS)})")
         out = []
-        for key in sorted(group, key=lambda k: int(k) if k.isdigit() else -1):
-            if not isinstance(group[key], h5py.Group):
+        for key, node in nodes:
+            if not isinstance(node, h5py.Group):
                 raise self.bad(f"obstacles/{key}", "is not a group")
-            a = group[key].attrs
+            a = node.attrs
             if ("frames" in a) != workspace:
                 continue
-            coords = self.names(group[key], "coords", self.count(group[key], "coords"))
+            coords = self.names(node, "coords", self.count(node, "coords"))
             if workspace:
                 state = ("x", "y", "z")
             if not coords or not set(coords) <= set(state):
                 raise self.bad(f"obstacles/{key}.attrs[coords]",
                                "does not name coordinates among the states")
             d = len(coords)
-            kind = self.text(group[key], "type")
+            kind = self.text(node, "type")
             shape = SHAPES.get(kind)
             if shape is None:
                 raise self.bad(f"obstacles/{key}.attrs[type]", f"is not one of "
