@@ -56,6 +56,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "scripts"))
 
+import peers_dynamics  # noqa: E402 (imports CasADi only in its solve)
 from bench_kinova import Source  # noqa: E402
 
 BASE = "Phlame_comparisons"
@@ -133,30 +134,13 @@ def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np
     return "\n".join(lines) + "\n"
 
 
-def replay(model: Any, x0: np.ndarray, t: np.ndarray, control: Any) -> tuple[np.ndarray, float]:
-    """(the end of the torques ``control(t)`` from ``x0``, their int |u|^2 dt), by ``aba``
-    in RK4 steps, :data:`SUBSTEPS` an interval of the knots ``t``."""
-    import pinocchio as pin
-
-    data, n = model.createData(), model.nv
-    effort = 0.0
-
-    def xdot(s: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[n:], pin.aba(model, data, x[:n], x[n:], control(s))])
-
-    x = np.asarray(x0, dtype=float)
+def effort(t: np.ndarray, control: Any) -> float:
+    """int |u|^2 dt of the torques ``control(s)``, Simpson's rule on each interval of ``t``."""
+    total = 0.0
     for a, b in zip(t[:-1], t[1:], strict=True):
         u0, um, u1 = (np.asarray(control(s), dtype=float) for s in (a, (a + b) / 2, b))
-        effort += (b - a) / 6 * float(u0 @ u0 + 4 * um @ um + u1 @ u1)
-        h = (b - a) / SUBSTEPS
-        for i in range(SUBSTEPS):
-            s = a + i * h
-            k1 = xdot(s, x)
-            k2 = xdot(s + h / 2, x + h / 2 * k1)
-            k3 = xdot(s + h / 2, x + h / 2 * k2)
-            k4 = xdot(s + h, x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x, effort
+        total += (b - a) / 6 * float(u0 @ u0 + 4 * um @ um + u1 @ u1)
+    return total
 
 
 def run_msketch(path: Path, timeout: float) -> tuple[int | None, float, str]:
@@ -199,7 +183,8 @@ def measure(row: Row, path: Path, model: Any, start: np.ndarray, goal: np.ndarra
             control = stored_control(f, group)
             t = f[f"{group}/knots_t"][()] if control is not None else None
         if control is not None:
-            end, row.effort = replay(model, start, t, control)
+            row.effort = effort(t, control)
+            end = peers_dynamics.replay(model, start, t, control, SUBSTEPS)
             row.landed = float(np.linalg.norm(end - goal))
     else:
         row.note = last[:160]
@@ -208,8 +193,6 @@ def measure(row: Row, path: Path, model: Any, start: np.ndarray, goal: np.ndarra
                            else f"> {PEER_JOINTS} joints")
         return
     try:
-        import peers_dynamics
-
         found = peers_dynamics.solve(model, start, goal, HORIZON, args.peer_nodes,
                                      seconds=args.timeout)
     except ImportError:

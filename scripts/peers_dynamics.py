@@ -131,27 +131,29 @@ def check(model: Any, f: Any, samples: int = 10, seed: int = 0) -> float:
     return worst
 
 
-def replay(model: Any, x0: np.ndarray, taus: np.ndarray, h: float, substeps: int = 16
+def replay(model: Any, x0: np.ndarray, t: np.ndarray, control: Any, substeps: int = 16
            ) -> np.ndarray:
-    """The state at T of the torques ``taus`` (N, n) at the nodes, linear between them, from
-    ``x0``, by Pinocchio's ``aba`` in RK4 steps (``substeps`` an interval)."""
+    """The state at t[-1] of the torques ``control(s)`` from ``x0`` at t[0], by Pinocchio's
+    ``aba`` in RK4 steps, ``substeps`` an interval of ``t`` (the knots, where the torques may
+    bend)."""
     import pinocchio as pin
 
     data = model.createData()
     n = model.nv
 
-    def xdot(x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[n:], pin.aba(model, data, x[:n], x[n:], u)])
+    def xdot(s: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[n:], pin.aba(model, data, x[:n], x[n:], control(s))])
 
-    x, dt = np.asarray(x0, dtype=float), h / substeps
-    for u0, u1 in zip(taus[:-1], taus[1:], strict=True):
+    x = np.asarray(x0, dtype=float)
+    for a, b in zip(t[:-1], t[1:], strict=True):
+        h = (b - a) / substeps
         for i in range(substeps):
-            ua, um, ub = (u0 + (u1 - u0) * (i + f) / substeps for f in (0.0, 0.5, 1.0))
-            k1 = xdot(x, ua)
-            k2 = xdot(x + dt / 2 * k1, um)
-            k3 = xdot(x + dt / 2 * k2, um)
-            k4 = xdot(x + dt * k3, ub)
-            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            s = a + i * h
+            k1 = xdot(s, x)
+            k2 = xdot(s + h / 2, x + h / 2 * k1)
+            k3 = xdot(s + h / 2, x + h / 2 * k2)
+            k4 = xdot(s + h, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
 
 
@@ -198,12 +200,16 @@ def solve(model: Any, start: np.ndarray, goal: np.ndarray, T: float = 2.0, N: in
     Qo, Vo, Ao = (w[i * n * N:(i + 1) * n * N].reshape(N, n) for i in range(3))
     data = model.createData()
     taus = np.array([pin.rnea(model, data, Qo[k], Vo[k], Ao[k]) for k in range(N)])
-    x0 = np.asarray(start, dtype=float)
+    x0, nodes = np.asarray(start, dtype=float), np.linspace(0.0, T, N)
+
+    def linear(s: float) -> np.ndarray:
+        return np.array([np.interp(s, nodes, column) for column in taus.T])
+
     return {"time_s": seconds_taken, "build_s": built, "iterations": stats.get("iter_count"),
             "status": stats.get("return_status"), "success": bool(stats.get("success")),
             "effort": float(weights @ (taus**2).sum(axis=1)),
             # the torques at the nodes, linear between them, replayed
-            "final_state_error": float(np.linalg.norm(replay(model, x0, taus, h) - goal)),
+            "final_state_error": float(np.linalg.norm(replay(model, x0, nodes, linear) - goal)),
             "dynamics_check": check(model, forward(ca, model))}
 
 

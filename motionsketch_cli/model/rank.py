@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from motionsketch_cli.model import connection
 from motionsketch_cli.model.base import Model
 
 #: Smallest rank measure of F (the smallest singular value of its columns scaled to unit
@@ -57,8 +58,7 @@ def _screened(model: Model, F: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         norms = np.linalg.norm(F, axis=-2)
         spread = norms.min(axis=-1) / np.maximum(norms.max(axis=-1), 1e-300)
-        bound = np.abs(np.linalg.det(F)) / np.maximum(np.prod(norms, axis=-1), 1e-300) \
-            / n ** (n / 2)
+        bound = connection.rank_measure(F, norms) / n ** (n / 2)
     out = np.ones(F.shape[:-2])
     low = ~(bound >= RANK_TOL)  # NaN too
     if low.any():

@@ -244,11 +244,14 @@ static inline double cut_value(const distance *C, double g, const double *cut)
     return v;
 }
 
-/* How far a mesh's nearest point is sought: within the reach of its margin (beyond, its term
-   adds nothing), everywhere without a reach. */
-static inline double mesh_limit(const distance *C, const double *w)
+/* mesh_hold (meshdistance.c) of the mesh of numbers w at y, its nearest point sought within
+   the reach of its margin (beyond, its term adds nothing), everywhere without a reach. */
+static inline int mesh_at(const distance *C, const double *w, const double *y, double *d0,
+                          double *u, double *e, int *region)
 {
-    return C->reach > 0 ? w[16] + C->reach : INFINITY;
+    const double limit = C->reach > 0 ? w[16] + C->reach : INFINITY;
+    return mesh_hold(C->mesh + (int64_t)w[3], (int64_t)w[4], (int64_t)w[5], w[6] != 0, y,
+                     limit, d0, u, e, region);
 }
 
 /* H += a u u^T for the symmetric 3 x 3 H packed as xx, xy, xz, yy, yz, zz. */
@@ -358,8 +361,7 @@ static inline int world_term(const distance *C, int64_t sh, const double *y, dou
             }
         }
     } else if (k == 5) { /* the mesh's nearest point (meshdistance.c), e in n */
-        const int hold = mesh_hold(C->mesh + (int64_t)w[3], (int64_t)w[4], (int64_t)w[5],
-                                   w[6] != 0, y, mesh_limit(C, w), &d0, u, n, &region);
+        const int hold = mesh_at(C, w, y, &d0, u, n, &region);
         if (hold != 2)
             return hold;
         d = d0 - w[16], hu = region ? -1.0 / d0 : 0.0;
@@ -463,8 +465,7 @@ static double barrier_value(const distance *C, int64_t k, const double *w, const
     case 5: {
         double d0, u[3], e[3];
         int region;
-        const int hold = mesh_hold(C->mesh + (int64_t)w[3], (int64_t)w[4], (int64_t)w[5],
-                                   w[6] != 0, y, mesh_limit(C, w), &d0, u, e, &region);
+        const int hold = mesh_at(C, w, y, &d0, u, e, &region);
         if (hold != 2)
             return hold ? INFINITY : -1.0;
         d = d0 - w[16];

@@ -51,7 +51,7 @@ from motionsketch_cli.backends.pinocchio.checker import (
 )
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.jointtree import joint_numbers
-from motionsketch_cli.backends.pinocchio.meshdistance import MeshEntry, split_meshes, table_of
+from motionsketch_cli.backends.pinocchio.meshdistance import MeshEntry, split_meshes
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.native.lib import PTR, library, source
 from motionsketch_cli.native.split import split
@@ -173,7 +173,7 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
     tables: dict[int, tuple[int, np.ndarray]] = {}  # per mesh: its offset, its table
     for entry in entries:
         if id(entry.mesh) not in tables:
-            flat = table_of(entry.mesh).flat()
+            flat = entry.table.flat()
             tables[id(entry.mesh)] = (sum(len(t) for _, t in tables.values()), flat)
         numbers.append(mesh_shape(entry, tables[id(entry.mesh)][0]))
     kept = (*obstacles, *entries)

@@ -281,17 +281,12 @@ class MeshEntry:
 
     @property
     def table(self) -> MeshTable:
-        return table_of(self.mesh)
+        """The mesh's table (built once, kept with the mesh)."""
+        return self.mesh.table
 
     @property
     def length(self) -> float:
         return self.table.length(self.margin)
-
-
-def table_of(mesh: Any) -> MeshTable:
-    """The :class:`MeshTable` of a :class:`meshclearance.WorldMesh`, built once and kept
-    with the mesh (its ``table``)."""
-    return mesh.table
 
 
 def split_meshes(obstacles: Sequence[Any], meshes: bool = True

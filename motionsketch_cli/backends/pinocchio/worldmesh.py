@@ -114,7 +114,7 @@ def cover(vertices: np.ndarray, faces: np.ndarray, most: int = MAX_SPHERES
     return (cells + 0.5) * pitch, radius
 
 
-def mesh_cover(fields: Fields, path: str, item: dict, budget: MeshBudget | None = None
+def mesh_cover(fields: Fields, path: str, item: dict, budget: MeshBudget
                ) -> tuple[np.ndarray, float, WorldMesh]:
     """The cover (:func:`cover`) of the mesh obstacle ``item`` at ``path`` in the world, and
     the mesh itself (measured exactly by the error table, :mod:`meshclearance`): its
@@ -125,7 +125,6 @@ def mesh_cover(fields: Fields, path: str, item: dict, budget: MeshBudget | None 
                            "'motionsketch[meshes]'")
     if ("file" in item) == ("vertices" in item or "triangles" in item):
         raise fields.error(path, "a mesh is a `file`, or `vertices` and `triangles`")
-    budget = budget if budget is not None else MeshBudget(MAX_SPHERES)
     if "file" in item:
         vertices, faces = _from_file(fields, f"{path}.file", item["file"])
         budget.take(fields, f"{path}.file", len(faces))
