@@ -174,7 +174,8 @@ class Projected(ControlSystem):
 
 class Affine(_OnFields):
     """xdot = f0(x) + F_d(x) u: the drift of a :class:`model.base.Model` (``drift``) and its
-    fields, the columns of F after the m inadmissible directions."""
+    fields, the columns of F after the m inadmissible directions; in one pass a point where
+    the model computes them directly (:meth:`model.base.Model.forward`)."""
 
     def controls(self, x: np.ndarray, v_t: np.ndarray) -> np.ndarray:
         """u = [0 I] F^-1 (v_t - f0): the actuated coordinates of the velocity beside the
@@ -186,12 +187,18 @@ class Affine(_OnFields):
     def velocity(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         if np.ndim(x) == 1 and np.ndim(u) == 1 and self.native_replay is not None:
             return self.native_replay.velocity(x, u)  # (a followed path's every stage)
+        direct = self.model.forward(x, u)  # (a robot's forward dynamics: one pass a point)
+        if direct is not None:
+            return direct[0]
         B = self.model.frame(x)[0][..., self.m:]
         Bu = B @ u if np.ndim(u) == 1 else np.einsum("...ak,...k->...a", B, u)
         return self.model.drift(x)[0][0] + Bu
 
     def linearised(self, x: np.ndarray, u: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        direct = self.model.forward(x, u, 1)
+        if direct is not None:
+            return direct  # type: ignore[return-value]
         F, dF = self.model.frame(x, order=1)
         (f0, df0), moving = self.model.drift(x, order=1)
         B = F[..., self.m:]

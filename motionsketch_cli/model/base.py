@@ -83,7 +83,11 @@ Optional capabilities are declared here with their defaults, never probed for:
   result file's ``frames/``.
 * ``guards`` and :meth:`guard_values`: the domain conditions of the model's expressions
   (``tan`` away from pi/2), checked along the sketch (:mod:`checks`).
-* :meth:`native_replay` (default None): the fields' system's velocity and replay in C.
+* :meth:`native_replay` (default None): the fields' system's velocity and replay in
+  compiled code.
+* :meth:`forward` (default None): a system with drift's velocity xdot = f0 + F_d u, and its
+  Jacobians, in one evaluation a point (a robot's articulated-body algorithm), where
+  :class:`systems.Affine` would assemble them from the drift and the frame.
 * :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
   the projected system in compiled C (:mod:`native.terms`).
 * :meth:`result_attributes` (default {}): what the result file's root attributes add.
@@ -195,8 +199,17 @@ class Model(ABC):
 
     def native_replay(self) -> Any:
         """The velocity xdot = f0 + B u of the system on the model's fields and the replay of
-        its controls in compiled C (:class:`native.replay.NativeReplay`: at a point, and RK4
-        at levels of substeps), or None (the default: the numpy path)."""
+        its controls in compiled code (:class:`native.replay.NativeReplay`, a robot's on
+        Pinocchio's ``aba``: at a point, and RK4 at levels of substeps), or None (the default:
+        the numpy path)."""
+        return None
+
+    def forward(self, x: np.ndarray, u: np.ndarray, order: int = 0
+                ) -> tuple[np.ndarray, ...] | None:
+        """xdot = f0(x) + F_d(x) u at states x (..., n) and controls u (..., p) in one
+        evaluation a point: (xdot,), with ``order`` 1 (xdot, d xdot/dx (..., n, n),
+        d xdot/du (..., n, p)); or None (the default: :class:`systems.Affine` assembles them
+        from :meth:`drift` and :meth:`frame`)."""
         return None
 
     def result_attributes(self) -> dict[str, str]:

@@ -32,6 +32,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay
 from motionsketch_cli.backends.pinocchio.spec import RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
@@ -179,6 +180,36 @@ class DynamicsModel(Model):
         df[..., nv:, :nv] = np.eye(nv)
         df[..., nv:, nv:] = np.swapaxes(d["dacc_dv"], -1, -2)
         return (f, df), active
+
+    def forward(self, x: np.ndarray, u: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:
+        """xdot = (v, aba(q, v, B u)) -- f0 + F_d u in one pass a point, the articulated-body
+        algorithm under the torques B u --, and with ``order`` 1 its Jacobians from
+        ``computeABADerivatives``: d xdot/dx = [[0, I], [d acc/dq, d acc/dv]] and
+        d xdot/du = (0, M^-1 B) (exact; :class:`systems.Affine` would assemble the same from
+        :meth:`drift` and :meth:`frame`, the mass matrix's derivatives included, in 2 + nv
+        calls a point)."""
+        x = np.asarray(x, dtype=float)
+        nv, n = self.nv, self.n
+        tau = np.asarray(u, dtype=float) @ self.input_matrix.T
+        batch = np.broadcast_shapes(x.shape[:-1], tau.shape[:-1])
+        x = np.broadcast_to(x, batch + (n,))
+        out = self.kinematics.forward(x, tau, order)
+        f = np.concatenate([x[..., nv:], out[0]], axis=-1)
+        if not order:
+            return (f,)
+        _, dq, dv, Minv = out
+        f_x = np.zeros(batch + (n, n))
+        f_x[..., :nv, nv:] = np.eye(nv)
+        f_x[..., nv:, :nv] = dq
+        f_x[..., nv:, nv:] = dv
+        f_u = np.zeros(batch + (n, self.p))
+        f_u[..., nv:, :] = Minv @ self.input_matrix
+        return f, f_x, f_u
+
+    def native_replay(self) -> ABAReplay:
+        """The followed path's velocity and RK4 replay on Pinocchio's ``aba``
+        (:mod:`abareplay`)."""
+        return ABAReplay(self.kinematics.model, self.input_matrix)
 
     def q(self, x: np.ndarray) -> np.ndarray:
         return np.zeros(np.shape(x)[:-1] + (0,))

@@ -356,6 +356,36 @@ class Kinematics:
         batch = np.shape(x)[:-1]
         return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
 
+    def forward(self, x: np.ndarray, tau: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """The forward dynamics at every point of x (..., 2 nv) = (q, v) under the joint
+        torques tau (..., nv): (the acceleration aba(q, v, tau),) and with ``order`` also
+        its derivatives in q and in v and M^-1 (its derivative in tau), each (..., nv, nv):
+        ``aba``, or ``computeABADerivatives`` (exact, one call a point)."""
+        import pinocchio as pin
+
+        model, data = self.model, self.data
+        nv = model.nv
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        T = np.broadcast_to(np.asarray(tau, dtype=float), np.shape(x)[:-1] + (nv,)
+                            ).reshape(-1, nv)
+        B = len(X)
+        acc = np.empty((B, nv))
+        if not order:
+            for b in range(B):
+                acc[b] = pin.aba(model, data, X[b, :nv], X[b, nv:], T[b])
+            return (acc.reshape(np.shape(x)[:-1] + (nv,)),)
+        dq, dv, Minv = (np.empty((B, nv, nv)) for _ in range(3))
+        for b in range(B):
+            dq[b], dv[b], Minv[b] = pin.computeABADerivatives(model, data, X[b, :nv],
+                                                              X[b, nv:], T[b])
+            acc[b] = data.ddq
+        # M^-1 comes as its upper triangle: mirror it, for all points at once
+        rows, cols = _strictly_lower(nv)
+        Minv[:, rows, cols] = Minv[:, cols, rows]
+        batch = np.shape(x)[:-1]
+        return (acc.reshape(batch + (nv,)), *(a.reshape(batch + (nv, nv))
+                                              for a in (dq, dv, Minv)))
+
     def positions(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         """The world positions of the frames ``names`` at joint values q (..., n), shape
         (len(names), ..., 3) (a frame-kept obstacle's clearance)."""
