@@ -11,7 +11,8 @@ the mechanical form (:mod:`model.mechanical`): F_c = [(I, 0), (0, M^-1 B_perp)],
 blockdiag(k I, M W M), so that the action is k |qdot - v|^2 + tau^T W tau.  Where the jets
 come from:
 
-* f0's first derivatives: ``computeABADerivatives`` (exact);
+* f0's first derivatives: ``computeABADerivatives`` (exact), its value the acceleration that
+  pass computes;
 * M's first derivatives: ``computeRNEADerivatives`` at v = 0 and a = e_j, whose d tau/dq is
   dM e_j/dq + dg/dq, minus ``computeGeneralizedGravityDerivatives`` (exact); so dG and
   d(M^-1) = -M^-1 dM M^-1 are exact;
@@ -37,8 +38,10 @@ from motionsketch_cli.backends.pinocchio.spec import RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
 
-#: Batches of points whose dynamics :class:`DynamicsModel` remembers.
-MEMO = 32
+#: Batches of points whose mass jets or accelerations :class:`DynamicsModel` remembers: a
+#: linearisation's second derivatives by differences ask for 2 nv + 1 of the first and 4 nv + 1
+#: of the second.
+MEMO = 64
 
 
 def _inverse(M: np.ndarray) -> np.ndarray:
@@ -85,8 +88,9 @@ class DynamicsModel(Model):
     robot_urdf: str | None = field(default=None, repr=False)
     #: x -> the joints' names, parents and world positions (the Model's optional capability).
     skeleton: Any = field(default=None, repr=False, compare=False)
-    #: The last evaluations of :meth:`_dynamics`, by their points: one linearisation asks
-    #: for the metric's and the drift's jets at the same (and the same shifted) points.
+    #: The last evaluations of :meth:`_mass` and :meth:`_acceleration`, by their points: one
+    #: linearisation asks for the metric's and the drift's jets at the same (and the same
+    #: shifted) points.
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -95,17 +99,30 @@ class DynamicsModel(Model):
 
     def mass(self, x: np.ndarray) -> np.ndarray:
         """M(q) by the composite rigid-body algorithm, shape (..., nv, nv)."""
-        return self._dynamics(np.asarray(x, dtype=float), 0)["M"]
+        return self._mass(np.asarray(x, dtype=float), 0)[0]
 
-    def _dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
-        """:meth:`kinematics.Kinematics.dynamics`, remembered for the last MEMO batches of
-    points."""
-        x = np.asarray(x, dtype=float)
-        key = (x.shape, x.tobytes())
+    def _mass(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """(M, and with ``order`` dM) at the configurations of the states x
+        (:meth:`kinematics.Kinematics.mass_jets`), remembered by the configurations: the
+        second derivatives' shifts in the velocities meet the same ones again."""
+        return self._remembered(("mass", order), x[..., : self.nv], order,
+                                self.kinematics.mass_jets)
+
+    def _acceleration(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """(aba(q, v, 0), and with ``order`` its derivatives in q and v) at the states x
+        (:meth:`kinematics.Kinematics.forward` without torques), remembered by the points."""
+        return self._remembered(("acceleration", order), x, order, lambda y, o: (
+            self.kinematics.forward(y, np.zeros(y.shape[:-1] + (self.nv,)), o)[:3]))
+
+    def _remembered(self, what: tuple, y: np.ndarray, order: int, evaluate: Any
+                    ) -> tuple[np.ndarray, ...]:
+        """``evaluate(y, order)``, or its value the last MEMO evaluations left (a higher
+        order's serves a lower one)."""
+        key = (what[0], y.shape, y.tobytes())
         hit = self._memo.get(key)
         if hit is not None and hit[0] >= order:
             return hit[1]
-        out = self.kinematics.dynamics(x, order)
+        out = evaluate(y, order)
         if len(self._memo) >= MEMO:
             self._memo.pop(next(iter(self._memo)))
         self._memo[key] = (order, out)
@@ -120,15 +137,15 @@ class DynamicsModel(Model):
             return F, dF, second_by_differences(lambda y: self.frame(y, 1), x,
                                                 np.arange(self.n))
         nv, n = self.nv, self.n
-        d = self._dynamics(x, order)
-        Minv = _inverse(d["M"])
+        mass = self._mass(x, order)
+        Minv = _inverse(mass[0])
         S = self.basis
         F = np.zeros(x.shape[:-1] + (n, n))
         F[..., :nv, :nv] = np.eye(nv)
         F[..., nv:, nv:] = Minv @ S
         if not order:
             return (F,)
-        dMinv = -np.einsum("...ij,...ajk,...kl->...ail", Minv, d["dM"], Minv)
+        dMinv = -np.einsum("...ij,...ajk,...kl->...ail", Minv, mass[1], Minv)
         dF = np.zeros(x.shape[:-1] + (n, n, n))
         dF[..., :nv, nv:, nv:] = dMinv @ S
         return F, dF
@@ -147,15 +164,15 @@ class DynamicsModel(Model):
             (G, dG), _ = self.metric(x, k, 1)
             ddG = second_by_differences(lambda y: self.metric(y, k, 1)[0], x, active)
             return (G, dG, ddG), active
-        d = self._dynamics(x, order)
+        mass = self._mass(x, order)
         W = k * self.weights[0] + self.weights[1]
-        M = d["M"]
+        M = mass[0]
         G = np.zeros(x.shape[:-1] + (n, n))
         G[..., :nv, :nv] = k * np.eye(nv)
         G[..., nv:, nv:] = M @ W @ M
         if not order:
             return (G,), active
-        dM = d["dM"]
+        dM = mass[1]
         MW = np.einsum("...ij,jk->...ik", M, W)[..., None, :, :]
         dG = np.zeros(x.shape[:-1] + (nv, n, n))
         dG[..., nv:, nv:] = dM @ (W @ M[..., None, :, :]) + MW @ dM
@@ -171,14 +188,14 @@ class DynamicsModel(Model):
             (f, df), _ = self.drift(x, 1)
             return (f, df, second_by_differences(lambda y: self.drift(y, 1)[0], x, active)
                     ), active
-        d = self._dynamics(x, order)
-        f = np.concatenate([x[..., nv:], d["acc"]], axis=-1)
+        acc = self._acceleration(x, order)
+        f = np.concatenate([x[..., nv:], acc[0]], axis=-1)
         if not order:
             return (f,), active
         df = np.zeros(x.shape[:-1] + (n, n))
-        df[..., :nv, nv:] = np.swapaxes(d["dacc_dq"], -1, -2)
+        df[..., :nv, nv:] = np.swapaxes(acc[1], -1, -2)
         df[..., nv:, :nv] = np.eye(nv)
-        df[..., nv:, nv:] = np.swapaxes(d["dacc_dv"], -1, -2)
+        df[..., nv:, nv:] = np.swapaxes(acc[2], -1, -2)
         return (f, df), active
 
     def forward(self, x: np.ndarray, u: np.ndarray, order: int = 0) -> tuple[np.ndarray, ...]:

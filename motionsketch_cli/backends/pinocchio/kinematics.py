@@ -322,39 +322,34 @@ class Kinematics:
                     H[f, b] = h.ravel().reshape(h.shape, order="F")  # the layout fix
         return T, J, H
 
-    def dynamics(self, x: np.ndarray, order: int) -> dict[str, np.ndarray]:
-        """M, the acceleration aba(q, v, 0) and, with ``order``, dM (…, a, i, j) = dM_ij/dq_a
-        and the acceleration's derivatives in q and v, at every point of x (..., 2 nv) =
-        (q, v): ``crba``, ``aba``, ``computeRNEADerivatives`` at v = 0 and a = e_j minus
-        ``computeGeneralizedGravityDerivatives``, ``computeABADerivatives``."""
+    def mass_jets(self, q: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """M(q) at every configuration of q (..., nv) and with ``order`` its derivatives dM
+        (..., a, i, j) = dM_ij/dq_a: ``crba``, and ``computeRNEADerivatives`` at v = 0 and
+        a = e_j (d tau/dq = dM e_j/dq + dg/dq) minus ``computeGeneralizedGravityDerivatives``
+        (exact; q alone: a change of the velocities asks for none of it again)."""
         import pinocchio as pin
 
         model, data = self.model, self.data
         nv = model.nv
-        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
-        B = len(X)
-        out = {"M": np.empty((B, nv, nv)), "acc": np.empty((B, nv))}
-        if order:
-            out.update(dM=np.empty((B, nv, nv, nv)), dacc_dq=np.empty((B, nv, nv)),
-                       dacc_dv=np.empty((B, nv, nv)))
+        Q = np.asarray(q, dtype=float).reshape(-1, nv)
+        B = len(Q)
+        M = np.empty((B, nv, nv))
+        dM = np.empty((B, nv, nv, nv)) if order else None
         zero, eye = np.zeros(nv), np.eye(nv)
         for b in range(B):
-            q, v = X[b, :nv], X[b, nv:]
-            out["M"][b] = pin.crba(model, data, q)  # its upper triangle (mirrored below)
-            out["acc"][b] = pin.aba(model, data, q, v, zero)
+            M[b] = pin.crba(model, data, Q[b])  # its upper triangle (mirrored below)
             if order:
-                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, q))
+                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, Q[b]))
                 for j in range(nv):
-                    dtau_dq = pin.computeRNEADerivatives(model, data, q, zero, eye[j])[0]
-                    out["dM"][b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
-                ddq_dq, ddq_dv, _ = pin.computeABADerivatives(model, data, q, v, zero)
-                out["dacc_dq"][b], out["dacc_dv"][b] = ddq_dq, ddq_dv
+                    dtau_dq = pin.computeRNEADerivatives(model, data, Q[b], zero, eye[j])[0]
+                    dM[b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
         # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
         # was 40 % of a double pendulum's solve)
         rows, cols = _strictly_lower(nv)
-        out["M"][:, rows, cols] = out["M"][:, cols, rows]
-        batch = np.shape(x)[:-1]
-        return {key: value.reshape(batch + value.shape[1:]) for key, value in out.items()}
+        M[:, rows, cols] = M[:, cols, rows]
+        batch = np.shape(q)[:-1]
+        out = (M.reshape(batch + (nv, nv)),)
+        return out if not order else (*out, dM.reshape(batch + (nv, nv, nv)))
 
     def forward(self, x: np.ndarray, tau: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """The forward dynamics at every point of x (..., 2 nv) = (q, v) under the joint
