@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from motionsketch_cli import interrupts
 from motionsketch_cli.checks import frame_section, verify, verify_mass
 from motionsketch_cli.controllability import controllability
 from motionsketch_cli.controls.follow import (
@@ -145,16 +146,32 @@ def solve(
     plan = solution.path  # (a Chebyshev plan's polynomial evaluated on t: once)
     verify_mass(model, problem, plan, t, "plan")  # checked on the sketch already
     exact = spectral.on if spectral is not None and steady.converged else None
-    controls = controls_for(system, model, plan, t, k=settings.k,
-                            obstacles=problem.obstacles, horizon=problem.horizon, exact=exact)
+    try:
+        controls = controls_for(system, model, plan, t, k=settings.k,
+                                obstacles=problem.obstacles, horizon=problem.horizon,
+                                exact=exact)
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the plan and its controls are kept
+        why = f"interrupted ({interrupts.name(exc)}) while the controls were followed"
+        unfollowed = np.full(plan.shape, np.nan)
+        controls = controls_of(system, model, plan, t, extract_controls(system, plan, t),
+                               unfollowed, f"not followed: {why}", k=settings.k,
+                               obstacles=problem.obstacles, horizon=problem.horizon)
+        return replace(solution, controls=controls, interrupted=why)
     if not settings.correct or not np.isfinite(controls.followed).all():
         return _timed(replace(solution, controls=controls))
-    # the error table of the landed controls comes from the tight integration, not the grid's
-    correction, control, u, (followed, message, error) = _landed(
-        system, model, spectral if exact else None, t, controls.u, plan, settings)
-    corrected = controls_of(system, model, plan, t, u, followed, message,
-                            k=settings.k, obstacles=problem.obstacles, integration_error=error,
-                            horizon=problem.horizon, control=control)
+    try:
+        # the error table of the landed controls comes from the tight integration, not the
+        # grid's
+        correction, control, u, (followed, message, error) = _landed(
+            system, model, spectral if exact else None, t, controls.u, plan, settings)
+        corrected = controls_of(system, model, plan, t, u, followed, message,
+                                k=settings.k, obstacles=problem.obstacles,
+                                integration_error=error, horizon=problem.horizon,
+                                control=control)
+    except KeyboardInterrupt as exc:  # the plan and the GHF controls are kept, not landed
+        return replace(solution, controls=controls, interrupted=(
+            f"interrupted ({interrupts.name(exc)}) while the controls were landed: the GHF "
+            "controls are delivered, not landed"))
     return _timed(replace(solution, controls=controls, correction=correction,
                           corrected=corrected))
 

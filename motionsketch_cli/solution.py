@@ -66,6 +66,9 @@ class Solution:
     #: or None; and why it could not be timed ("" where it was, or was not asked).
     trajectory: Trajectory | None = None
     untimed: str = ""
+    #: Why the solve stopped after its plan ("" where it did not): Ctrl-C or SIGTERM while
+    #: the controls were followed or landed, what it had computed kept (:func:`pipeline.solve`).
+    interrupted: str = ""
 
     @property
     def compiled(self) -> Model:
@@ -89,6 +92,8 @@ class Solution:
     @property
     def status(self) -> Status:
         """The solve's status from its stages' (the table of :mod:`status`)."""
+        if self.interrupted:
+            return Status.INTERRUPTED
         return combine(self.method, self.flow.status,
                        None if self.steady is None else self.steady.status,
                        # under-resolved where the adaptive nodes reached their cap; nodes
@@ -132,6 +137,8 @@ class Solution:
     @property
     def message(self) -> str:
         text = self._stages_message
+        if self.interrupted:
+            return f"{text}; {self.interrupted}"
         which = "landed" if self.corrected is not None else "GHF"
         if self.clearance < 0:
             text += (f"; the {which} controls drive the path {-self.clearance:.3g} into an "

@@ -21,6 +21,8 @@ How a solve's status follows from its stages (:func:`combine`)::
                                                                 the message says the polish
                                                                 failed)
     auto    finished               interrupted                  interrupted
+    (any)   interrupted after the plan, while its controls were  interrupted (the plan and
+            followed or landed                                   the GHF controls kept)
     (any)   finished, but the delivered path enters an obstacle  collides
     (any)   finished, but the delivered path leaves a joint's     out_of_limits
             limits by more than ``solver.tolerance``

@@ -147,3 +147,84 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
     # 4 MB with the interpolants' copies, measured; the peaks' noise was 0.08-0.15 MB); the
     # writer's in-memory HDF5 image (C heap) holds them until finish
     assert many - few < 0.2 * 996 * curve
+
+
+@pytest.fixture(scope="module")
+def lift():
+    """The double integrator: a system with drift whose plan is landed (its controls are
+    integrated, then corrected onto the goal)."""
+    from .conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "double_integrator.yaml")
+    return problem, solve(problem)
+
+
+def test_an_interruption_while_landing_keeps_the_plan_and_its_controls(lift, tmp_path,
+                                                                       monkeypatch):
+    from motionsketch_cli import pipeline
+
+    problem, whole = lift
+    assert whole.status == "finished" and whole.corrected is not None
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt  # what the SIGINT handler raises while the landing runs
+
+    monkeypatch.setattr(pipeline, "_landed", ctrl_c)
+    cut = solve(problem, model=whole.model)
+    assert cut.status == "interrupted" and cut.corrected is None and cut.correction is None
+    assert "interrupted (SIGINT) while the controls were landed" in cut.message
+    # the plan and the GHF controls are the whole solve's
+    np.testing.assert_array_equal(cut.path, whole.path)
+    np.testing.assert_array_equal(cut.controls.u, whole.controls.u)
+    assert cut.controls.errors.energy == whole.controls.errors.energy
+    out = write_result(tmp_path / "cut.h5", cut)
+    back = read_result(out)
+    assert back.status == "interrupted"
+    with h5py.File(out) as f:
+        for key in CONTRACT:
+            assert key in f, key
+        assert "corrected/u" not in f
+        np.testing.assert_array_equal(f["controls/u"][()], whole.controls.u)
+
+
+def test_an_interruption_while_following_keeps_the_plan(lift, tmp_path, monkeypatch):
+    from motionsketch_cli import pipeline
+
+    problem, whole = lift
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "controls_for", ctrl_c)
+    cut = solve(problem, model=whole.model)
+    assert cut.status == "interrupted" and cut.corrected is None
+    assert "while the controls were followed" in cut.message
+    np.testing.assert_array_equal(cut.path, whole.path)
+    # the controls are extracted from the plan, not followed: no path, no final-state error
+    np.testing.assert_allclose(cut.controls.u, whole.controls.u, rtol=1e-12, atol=1e-12)
+    assert not np.isfinite(cut.controls.followed).any()
+    assert "not followed" in cut.controls.integration_message
+    back = read_result(write_result(tmp_path / "cut.h5", cut))
+    assert back.status == "interrupted"
+
+
+def test_msketch_solve_interrupted_while_landing_writes_what_it_has(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from motionsketch_cli import pipeline
+    from motionsketch_cli.cli.app import app
+
+    from .conftest import PROBLEMS
+
+    def ctrl_c(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pipeline, "_landed", ctrl_c)
+    out = tmp_path / "di.h5"
+    result = CliRunner().invoke(app, ["solve", str(PROBLEMS / "double_integrator.yaml"),
+                                      "-o", str(out), "-q"], catch_exceptions=False)
+    assert result.exit_code == 130, result.output
+    with h5py.File(out) as f:
+        assert f.attrs["status"] == "interrupted"
+        assert "while the controls were landed" in f.attrs["message"]
+        assert "controls/u" in f and "corrected/u" not in f

@@ -105,20 +105,20 @@ class DynamicsModel(Model):
         """(M, and with ``order`` dM) at the configurations of the states x
         (:meth:`kinematics.Kinematics.mass_jets`), remembered by the configurations: the
         second derivatives' shifts in the velocities meet the same ones again."""
-        return self._remembered(("mass", order), x[..., : self.nv], order,
+        return self._remembered("mass", x[..., : self.nv], order,
                                 self.kinematics.mass_jets)
 
     def _acceleration(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """(aba(q, v, 0), and with ``order`` its derivatives in q and v) at the states x
         (:meth:`kinematics.Kinematics.forward` without torques), remembered by the points."""
-        return self._remembered(("acceleration", order), x, order, lambda y, o: (
+        return self._remembered("acceleration", x, order, lambda y, o: (
             self.kinematics.forward(y, np.zeros(y.shape[:-1] + (self.nv,)), o)[:3]))
 
-    def _remembered(self, what: tuple, y: np.ndarray, order: int, evaluate: Any
+    def _remembered(self, what: str, y: np.ndarray, order: int, evaluate: Any
                     ) -> tuple[np.ndarray, ...]:
-        """``evaluate(y, order)``, or its value the last MEMO evaluations left (a higher
-        order's serves a lower one)."""
-        key = (what[0], y.shape, y.tobytes())
+        """``evaluate(y, order)`` (``what`` it evaluates), or its value the last MEMO
+        evaluations left (a higher order's serves a lower one)."""
+        key = (what, y.shape, y.tobytes())
         hit = self._memo.get(key)
         if hit is not None and hit[0] >= order:
             return hit[1]
