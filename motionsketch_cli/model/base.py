@@ -263,23 +263,29 @@ class Model(ABC):
 
 
 def second_by_differences(first: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-                          x: np.ndarray, active: np.ndarray, eps: float = 1e-6
-                          ) -> np.ndarray:
-    """The second derivatives of a quantity from central differences of its exact first
-    derivatives: ``dd[..., a, b] = (d(x + eps e_b) - d(x - eps e_b))[..., a] / (2 eps)``,
-    symmetrised.  ``first(x)`` returns (value, d) with d's derivative axes over ``active``.
+                          x: np.ndarray, active: np.ndarray, eps: float = 1e-6,
+                          central: bool = True) -> np.ndarray:
+    """The second derivatives of a quantity from differences of its exact first derivatives,
+    symmetrised: central, ``dd[..., a, b] = (d(x + eps e_b) - d(x - eps e_b))[..., a] /
+    (2 eps)`` (error O(eps^2) relative), or one-sided (``central`` False: ``(d(x + eps e_b)
+    - d(x)) / eps``, error O(eps), half the evaluations).  ``first(x)`` returns (value, d)
+    with d's derivative axes over ``active``.
 
     The fallback for a backend whose second derivatives are not exact (the Model
-    protocol's ``max_order`` is 1); its error is O(eps^2) relative.
+    protocol's ``max_order`` is 1).
     """
     if len(active) == 0:  # a constant quantity: no second derivatives to fill
         d = first(x)[1]
         return np.zeros(d.shape[: x.ndim - 1] + (0,) + d.shape[x.ndim - 1:])
+    at = None if central else first(x)[1]
     columns = []
     for b in active:
         step = np.zeros(x.shape[-1])
         step[b] = eps
-        columns.append((first(x + step)[1] - first(x - step)[1]) / (2 * eps))
+        if central:
+            columns.append((first(x + step)[1] - first(x - step)[1]) / (2 * eps))
+        else:
+            columns.append((first(x + step)[1] - at) / eps)
     dd = np.stack(columns, axis=x.ndim)  # (..., a, b, ...)
     return 0.5 * (dd + np.swapaxes(dd, x.ndim - 1, x.ndim))
 

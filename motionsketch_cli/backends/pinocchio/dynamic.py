@@ -16,9 +16,9 @@ come from:
 * M's first derivatives: ``computeRNEADerivatives`` at v = 0 and a = e_j, whose d tau/dq is
   dM e_j/dq + dg/dq, minus ``computeGeneralizedGravityDerivatives`` (exact); so dG and
   d(M^-1) = -M^-1 dM M^-1 are exact;
-* every second derivative by :func:`model.base.second_by_differences` of the exact first ones
-  (the documented fallback: Pinocchio gives no second derivatives of the dynamics), so
-  ``max_order`` is 1.
+* every second derivative by :func:`model.base.second_by_differences` of the exact first ones,
+  one-sided (:data:`SECOND`; the documented fallback: Pinocchio gives no second derivatives
+  of the dynamics), so ``max_order`` is 1.
 
 The brackets of the accessibility check are formed numerically from these jets, to depth 1
 ([f0, g_i] and [g_i, g_j]): enough for a fully actuated arm; an underactuated one needs more
@@ -39,9 +39,15 @@ from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
 
 #: Batches of points whose mass jets or accelerations :class:`DynamicsModel` remembers: a
-#: linearisation's second derivatives by differences ask for 2 nv + 1 of the first and 4 nv + 1
-#: of the second.
+#: linearisation's second derivatives by differences ask for nv + 1 of the first and 2 nv + 1
+#: of the second (:data:`SECOND`).
 MEMO = 64
+#: The second derivatives by one-sided differences of the exact first ones, at a step of
+#: 1e-7 (their error ~1e-7 relative, from the step; rounding's ~1e-9): they enter only the
+#: Newton and warm-up matrices, never the residual whose zero is the plan, and half the
+#: evaluations of central ones (2 nv + 1 of the mass jets and 4 nv + 1 of the accelerations
+#: become nv + 1 and 2 nv + 1).
+SECOND = {"eps": 1e-7, "central": False}
 
 
 def _inverse(M: np.ndarray) -> np.ndarray:
@@ -135,7 +141,7 @@ class DynamicsModel(Model):
         if order == 2:
             F, dF = self.frame(x, 1)
             return F, dF, second_by_differences(lambda y: self.frame(y, 1), x,
-                                                np.arange(self.n))
+                                                np.arange(self.n), **SECOND)
         nv, n = self.nv, self.n
         mass = self._mass(x, order)
         Minv = _inverse(mass[0])
@@ -162,7 +168,8 @@ class DynamicsModel(Model):
         active = np.arange(nv)
         if order == 2:
             (G, dG), _ = self.metric(x, k, 1)
-            ddG = second_by_differences(lambda y: self.metric(y, k, 1)[0], x, active)
+            ddG = second_by_differences(lambda y: self.metric(y, k, 1)[0], x, active,
+                                        **SECOND)
             return (G, dG, ddG), active
         mass = self._mass(x, order)
         W = k * self.weights[0] + self.weights[1]
@@ -186,8 +193,8 @@ class DynamicsModel(Model):
         active = np.arange(n)
         if order == 2:
             (f, df), _ = self.drift(x, 1)
-            return (f, df, second_by_differences(lambda y: self.drift(y, 1)[0], x, active)
-                    ), active
+            return (f, df, second_by_differences(lambda y: self.drift(y, 1)[0], x, active,
+                                                 **SECOND)), active
         acc = self._acceleration(x, order)
         f = np.concatenate([x[..., nv:], acc[0]], axis=-1)
         if not order:

@@ -324,9 +324,11 @@ class Kinematics:
 
     def mass_jets(self, q: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """M(q) at every configuration of q (..., nv) and with ``order`` its derivatives dM
-        (..., a, i, j) = dM_ij/dq_a: ``crba``, and ``computeRNEADerivatives`` at v = 0 and
-        a = e_j (d tau/dq = dM e_j/dq + dg/dq) minus ``computeGeneralizedGravityDerivatives``
-        (exact; q alone: a change of the velocities asks for none of it again)."""
+        (..., a, i, j) = dM_ij/dq_a: ``crba``, and dM/dq_a = C(q, e_a) + C(q, e_a)^T with C
+        the Coriolis matrix of ``computeCoriolisMatrix`` (Christoffel's, for which
+        Mdot = C + C^T: exact, the same numbers to rounding as ``computeRNEADerivatives`` at
+        v = 0 and a = e_j minus the gravity's, in 0.7 of its time on the Kinova); q alone: a
+        change of the velocities asks for none of it again."""
         import pinocchio as pin
 
         model, data = self.model, self.data
@@ -335,14 +337,14 @@ class Kinematics:
         B = len(Q)
         M = np.empty((B, nv, nv))
         dM = np.empty((B, nv, nv, nv)) if order else None
-        zero, eye = np.zeros(nv), np.eye(nv)
+        eye = np.eye(nv)
         for b in range(B):
             M[b] = pin.crba(model, data, Q[b])  # its upper triangle (mirrored below)
             if order:
-                dg = np.array(pin.computeGeneralizedGravityDerivatives(model, data, Q[b]))
-                for j in range(nv):
-                    dtau_dq = pin.computeRNEADerivatives(model, data, Q[b], zero, eye[j])[0]
-                    dM[b, :, :, j] = (np.array(dtau_dq) - dg).T  # [a, i] for column j
+                for a in range(nv):
+                    dM[b, a] = pin.computeCoriolisMatrix(model, data, Q[b], eye[a])
+        if order:
+            dM += np.swapaxes(dM, -1, -2)  # C(q, e_a) + C(q, e_a)^T
         # crba fills the upper triangle: mirror it, for all points at once (np.triu per point
         # was 40 % of a double pendulum's solve)
         rows, cols = _strictly_lower(nv)
