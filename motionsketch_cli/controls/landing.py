@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
@@ -298,7 +298,87 @@ def correct_controls(
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
-    starting from the path ``v``.
+    starting from the path ``v`` (:func:`_correct`, whose docstring tells the steps); where
+    a least-change landing from the plan does not land, by continuation in its defects
+    (:func:`_by_continuation`)."""
+    options = {"start": start, "goal": goal, "max_steps": max_steps, "tol": tol,
+               "rcond": rcond, "extrapolate": extrapolate}
+    first = _correct(system, t, u, v=v, objective=objective, **options)
+    if first.converged or v is None or objective != "change":
+        return first
+    return _by_continuation(system, t, u, v, first, options)
+
+
+#: A landing by continuation in the defects (:func:`_by_continuation`) takes at most this many
+#: stages, each at most this many Newton steps.
+CONTINUATION_STAGES, STAGE_STEPS = 24, 6
+
+
+def _by_continuation(system: ControlSystem, t: np.ndarray, u: np.ndarray, v: np.ndarray,
+                     plain: Correction, options: dict) -> Correction:
+    """The landing of :func:`_correct` by continuation in the defects: the plan meets the
+    start and the goal and leaves defects c0 = x_(j+1) - Phi_j of its controls (an
+    inadmissible residue, O(1/k)); stage lam keeps the defects (1 - lam) c0 and lands, from
+    the stage before, lam growing to 1 (doubling its step after a stage that landed, halving
+    it after one that did not).  A full step of an unstable system's landing from the plan
+    can leave the region where its linearisation holds (PHLAME's double pendulum over 2 s:
+    2.4e-3 of defects -> 1.76 -> 4.4), a short stage does not.  Returns the last stage's
+    landing where it landed, else ``plain`` (the landing from the plan)."""
+    begin = time.perf_counter()
+    h = float(t[1] - t[0])
+    x = np.array(v, dtype=float)
+    x[0] = options["start"]
+    c0 = x[1:] - _flow_map(system, h, t, u, x, options["extrapolate"])
+    if not np.isfinite(c0).all():
+        return plain
+    lam, step, stages, steps, landed = 0.0, 0.25, 0, 0, None
+    while stages < CONTINUATION_STAGES:
+        stages += 1
+        trial = min(1.0, lam + step)
+        stage = _correct(system, t, u, v=x, objective="change", target=(1.0 - trial) * c0,
+                         **{**options, "max_steps": STAGE_STEPS})
+        steps += stage.iterations
+        if stage.converged:
+            lam, u, x = trial, stage.u, stage.x
+            if lam == 1.0:
+                landed = stage
+                break
+            step *= 2.0
+        else:
+            step /= 4.0
+            if step < 1e-3:
+                break
+    if landed is None:
+        return replace(plain, wall_time_s=plain.wall_time_s + time.perf_counter() - begin)
+    text = (f"{landed.message} (by continuation in the plan's defects: {stages} stages, "
+            f"{steps} Newton steps; from the plan, {plain.message})")
+    return replace(landed, iterations=steps, message=text,
+                   wall_time_s=plain.wall_time_s + time.perf_counter() - begin)
+
+
+def _flow_map(system: ControlSystem, h: float, t: np.ndarray, u: np.ndarray, x: np.ndarray,
+              extrapolate: bool) -> np.ndarray:
+    """Phi_j(x_j, u): the landing's step map from every point but the last (RK4, or with
+    ``extrapolate`` its local extrapolation), as :func:`_correct` takes it."""
+    um = midpoints(t, u)
+    with np.errstate(all="ignore"):
+        Phi = rk4_step(system, h, x[:-1], u[:-1], um, u[1:])
+        if extrapolate:
+            quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
+            half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
+            half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
+            Phi = half + (half - Phi) / 15
+    return Phi
+
+
+def _correct(
+    system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
+    goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
+    objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
+    target: np.ndarray | None = None,
+) -> Correction:
+    """The landing's Newton steps: the controls ``u`` (shape (N, p)) of ``system`` from
+    ``start`` onto ``goal``, starting from the path ``v``.
 
     ``v`` (shape (N, n)) is the plan the controls came from; without it the
     iteration starts from the constant curve at the start.  ``objective``: each step
@@ -317,6 +397,9 @@ def correct_controls(
     at a rate of order h^4, to controls whose exact end point is the goal up to O(h^5)
     instead of RK4's O(h^4) -- what an unstable system needs (the double pendulum's
     landed controls on 3200 points end 8.2e-6 from the goal with RK4's defects).
+
+    ``target`` (N - 1, n): defects to keep instead of none (a stage of
+    :func:`_by_continuation`).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -349,6 +432,8 @@ def correct_controls(
             message = NON_FINITE
             break
         c = x[1:] - Phi  # defects of x_{j+1} = Phi_j
+        if target is not None:
+            c = c - target
         miss = x[-1] - goal
         best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps, free)
         if stop:
