@@ -383,7 +383,8 @@ def _warm_up_flow(steady: SteadyResult, model: Model, problem: Problem, settings
         status, message = Status.STATIONARY, why
     return FlowResult(
         t=t, s=steady.warm_s[kept], v=steady.warm_v[kept], status=status, message=message,
-        k=settings.k, s_max=float(steady.warm_s[-1]) if steady.descent else settings.steady.warm_s,
+        k=settings.k, s_max=(float(steady.warm_s[-1]) if steady.descent
+                             else settings.steady.warm_s * 2**steady.flowed_on),
         nfev=steady.warm_steps,
         njev=steady.warm_steps, nlu=steady.warm_steps, steps=len(steady.warm_s) - 1,
         wall_time_s=steady.warm_wall_time_s)

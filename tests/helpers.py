@@ -103,3 +103,62 @@ def flow_of(compiled, problem, **overrides) -> FlowResult:
     settings = resolve_settings(problem, **overrides)
     return solve_flow(compiled, sketch_on(problem, settings.points), k=settings.k,
                       options=replace(settings.flow, **options), horizon=problem.horizon)
+
+
+def chain_urdf(links: int) -> str:
+    """A pendulum chain of ``links`` unit links in a vertical plane (revolute about y), each
+    with a unit mass at its middle and no rotational inertia (PHLAME's pendulum scenarios'
+    physics, written here)."""
+    body = ['<link name="base"/>']
+    parent = "base"
+    for i in range(1, links + 1):
+        body.append(f'<link name="link_{i}"><inertial><origin xyz="-0.5 0 0"/>'
+                    '<mass value="1"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" '
+                    'izz="0"/></inertial></link>')
+        body.append(f'<joint name="joint_{i}" type="revolute"><parent link="{parent}"/>'
+                    f'<child link="link_{i}"/><origin xyz="{0 if i == 1 else -1} 0 0"/>'
+                    '<axis xyz="0 1 0"/><limit lower="-100" upper="100" effort="1000" '
+                    'velocity="1000"/></joint>')
+        parent = f"link_{i}"
+    return f'<?xml version="1.0"?><robot name="chain_{links}">{"".join(body)}</robot>'
+
+
+def swing_up(links: int) -> str:
+    """The problem file of PHLAME's swing-up of :func:`chain_urdf` (``chain.urdf`` beside it):
+    hanging (the first joint at -pi/2) to upright, at rest, in T = 2 s, the default k (300),
+    200 points."""
+    joints = [f"joint_{i}" for i in range(1, links + 1)]
+
+    def state(first: str) -> str:
+        values = [f"{joints[0]}: {first}"] + [f"{j}: 0" for j in joints[1:]]
+        return "{" + ", ".join(values + [f"{j}_dot: 0" for j in joints]) + "}"
+
+    return (f"name: swing_up_{links}\nrobot: {{urdf: chain.urdf, dynamics: true}}\n"
+            f"horizon: 2.0\nstart: {state('-pi/2')}\ngoal: {state('pi/2')}\n"
+            "solver: {method: steady, points: 200}\n")
+
+
+def aba_replayed_end(urdf: str, x0: np.ndarray, t: np.ndarray, control,
+                     substeps: int = 16) -> np.ndarray:
+    """The state at t[-1] of the torques ``control(s)`` from ``x0``, by Pinocchio's ``aba`` in
+    RK4 steps of this helper's own, ``substeps`` an interval of the knots ``t``: a check of a
+    dynamics solve independent of the tool's integration."""
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(urdf)
+    data, nv = model.createData(), model.nv
+
+    def xdot(s: float, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([x[nv:], pin.aba(model, data, x[:nv], x[nv:], control(s))])
+
+    x = np.asarray(x0, dtype=float)
+    for a, b in zip(t[:-1], t[1:], strict=True):
+        h = (b - a) / substeps
+        for i in range(substeps):
+            s = a + i * h
+            k1 = xdot(s, x)
+            k2 = xdot(s + h / 2, x + h / 2 * k1)
+            k3 = xdot(s + h / 2, x + h / 2 * k2)
+            k4 = xdot(s + h, x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x

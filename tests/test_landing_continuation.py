@@ -1,14 +1,20 @@
-"""A landing by continuation in the plan's defects (:func:`controls.landing._by_continuation`):
-where the least-change landing from the plan leaves its linearisation's region (an unstable
-system over a long horizon), stages that keep a shrinking part of the plan's defects land.
+"""Dynamics solves that reach their goal where the first attempt does not, on PHLAME's
+pendulum swing-ups (chains of unit links with unit masses at their middles, written here:
+:func:`helpers.chain_urdf`; hanging to upright in T = 2 s at the default k = 300):
 
-The case: a double pendulum of two unit masses at the middles of unit links (written here),
-swung from hanging to upright in T = 2 s at k = 300 -- PHLAME's swing-up scenario, on which the
-landing from the plan grew its residual 2.4e-3 -> 1.8 -> 4.4 and the command ended `missed`
-11 from the goal.  The delivered torques are replayed here by Pinocchio's ``aba`` in RK4
-steps of this test's own, independently of the tool's numbers."""
+* the landing by continuation in the plan's defects (:func:`controls.landing._by_continuation`):
+  the two-link chain's least-change landing from the plan leaves its linearisation's region
+  (its residual 2.4e-3 -> 1.8 -> 4.4; the command ended `missed`, 11 from the goal); stages
+  that keep a shrinking part of the defects land;
+* the warm-up flow that goes on (:func:`solvers.steady.solve_steady_flowing_on`): the
+  three-link chain's Newton fails from the flow at s = 10 and 20 and converges from 40.
+
+The delivered torques are replayed by Pinocchio's ``aba`` in RK4 steps of the tests' own
+(:func:`helpers.aba_replayed_end`), independently of the tool's numbers."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import h5py
 import numpy as np
@@ -18,80 +24,91 @@ from motionsketch_cli import load_problem, solve, write_result
 from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.controls import landing
 from motionsketch_cli.io.store import stored_control
+from motionsketch_cli.solvers import steady
 
-pytestmark = [pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)"),
-              pytest.mark.slow]
+from .helpers import aba_replayed_end, chain_urdf, swing_up
 
-
-def link(name: str, mass: float) -> str:
-    return (f'<link name="{name}"><inertial><origin xyz="-0.5 0 0"/><mass value="{mass}"/>'
-            '<inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>')
+needs_pinocchio = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
 
-def joint(name: str, parent: str, child: str, offset: float) -> str:
-    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/>'
-            f'<child link="{child}"/><origin xyz="{offset} 0 0"/><axis xyz="0 1 0"/>'
-            '<limit lower="-100" upper="100" effort="1000" velocity="1000"/></joint>')
+def swing(tmp_path, links: int):
+    (tmp_path / "chain.urdf").write_text(chain_urdf(links))
+    (tmp_path / "swing.yaml").write_text(swing_up(links))
+    return load_problem(tmp_path / "swing.yaml")
 
 
-URDF = ('<?xml version="1.0"?><robot name="point_mass_double_pendulum">'
-        '<link name="base"/>' + link("upper", 1.0) + link("lower", 1.0)
-        + joint("shoulder", "base", "upper", 0.0) + joint("elbow", "upper", "lower", -1.0)
-        + "</robot>")
-
-PROBLEM = """\
-name: swing_up
-robot: {urdf: swing.urdf, dynamics: true}
-horizon: 2.0
-start: {shoulder: -pi/2, elbow: 0, shoulder_dot: 0, elbow_dot: 0}
-goal: {shoulder: pi/2, elbow: 0, shoulder_dot: 0, elbow_dot: 0}
-solver: {method: steady, points: 200}
-"""
+def replayed_miss(tmp_path, problem, solution) -> float:
+    out = write_result(tmp_path / "swing.h5", solution)
+    with h5py.File(out) as f:
+        control = stored_control(f, "corrected")
+        knots = f["corrected/knots_t"][()]
+    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
+    return float(np.linalg.norm(end - problem.goal))
 
 
-def replayed_end(urdf: str, x0: np.ndarray, t: np.ndarray, control, substeps: int = 16
-                 ) -> np.ndarray:
-    import pinocchio as pin
-
-    model = pin.buildModelFromUrdf(urdf)
-    data, nv = model.createData(), model.nv
-
-    def xdot(s: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[nv:], pin.aba(model, data, x[:nv], x[nv:], control(s))])
-
-    x = np.asarray(x0, dtype=float)
-    for a, b in zip(t[:-1], t[1:], strict=True):
-        h = (b - a) / substeps
-        for i in range(substeps):
-            s = a + i * h
-            k1 = xdot(s, x)
-            k2 = xdot(s + h / 2, x + h / 2 * k1)
-            k3 = xdot(s + h / 2, x + h / 2 * k2)
-            k4 = xdot(s + h, x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
-
-
-def test_the_swing_up_lands_by_continuation_in_its_defects(tmp_path):
-    (tmp_path / "swing.urdf").write_text(URDF)
-    (tmp_path / "swing.yaml").write_text(PROBLEM)
-    problem = load_problem(tmp_path / "swing.yaml")
+@pytest.mark.slow
+@needs_pinocchio
+def test_the_two_link_swing_up_lands_by_continuation_in_its_defects(tmp_path):
+    problem = swing(tmp_path, 2)
     solution = solve(problem)
     assert solution.steady.converged, solution.message
     # the landing from the plan alone does not land: the continuation is what did
-    system, t = solution.system, solution.flow.t
-    first = landing._correct(system, t, solution.controls.u, start=problem.start,
-                             goal=problem.goal, v=solution.path, objective="change",
-                             rcond=landing.FREE_RCOND, extrapolate=True)
+    first = landing._correct(solution.system, solution.flow.t, solution.controls.u,
+                             start=problem.start, goal=problem.goal, v=solution.path,
+                             objective="change", rcond=landing.FREE_RCOND, extrapolate=True)
     assert not first.converged and first.misses[-1] > 10 * first.misses[0]
     assert solution.status == "finished", solution.message
     assert "by continuation in the plan's defects" in solution.correction.message
     assert solution.corrected.errors.final_state_error < 1e-6
     # the pure GHF controls, open loop, end far away: an unstable system
     assert solution.controls.errors.final_state_error > 1.0
-    out = write_result(tmp_path / "swing.h5", solution)
-    with h5py.File(out) as f:
-        control = stored_control(f, "corrected")
-        knots = f["corrected/knots_t"][()]
-    end = replayed_end(str(tmp_path / "swing.urdf"), problem.start, knots, control)
-    assert np.linalg.norm(end - problem.goal) < 1e-6
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
+
+
+@pytest.mark.slow
+@needs_pinocchio
+def test_the_three_link_swing_up_converges_once_the_flow_goes_on(tmp_path):
+    problem = swing(tmp_path, 3)
+    solution = solve(problem)
+    assert solution.status == "finished", solution.message
+    assert "the flow went on to s = " in solution.message
+    # the history is one flow: its times increase through the tries, to s = 40
+    s = solution.flow.s
+    assert np.all(np.diff(s) > 0) and s[-1] > 39.0
+    assert solution.flow.v.shape[0] == len(s)
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
+
+
+def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
+    """The mechanics, on stand-ins of two failed tries and a converged one: each try starts
+    from the last one's warm-up curve, flows as long as all before it, and the history is
+    one flow, its times continued."""
+    calls = []
+
+    def fake(model, v0, *, k, **options):
+        calls.append((np.asarray(v0).copy(), options["warm_s"]))
+        index = len(calls)
+        s = np.linspace(0.0, options["warm_s"], 3)
+        v = np.stack([np.full((4, 2), 10.0 * index + j) for j in range(3)])
+        return steady.SteadyResult(
+            v=v[-1], converged=index == 3, iterations=5, k_reached=k if index == 3 else 0.0,
+            stages=1, residual=0.0, message=f"try {index}", wall_time_s=1.0, warm_steps=2,
+            warm_s=s, warm_v=v, warm_k=k, warm_wall_time_s=0.5)
+
+    monkeypatch.setattr(steady, "solve_steady", fake)
+    v0 = np.zeros((4, 2))
+    result = steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0)
+    assert [w for _, w in calls] == [10.0, 10.0, 20.0]  # as long again as it has flowed
+    np.testing.assert_array_equal(calls[1][0], np.full((4, 2), 12.0))  # try 1's last curve
+    np.testing.assert_array_equal(calls[2][0], np.full((4, 2), 22.0))
+    assert result.converged and result.message.endswith("try 3")
+    np.testing.assert_array_equal(result.warm_s, [0, 5, 10, 15, 20, 30, 40])
+    assert result.warm_v.shape[0] == 7
+    assert (result.iterations, result.warm_steps, result.stages) == (15, 6, 3)
+    assert result.wall_time_s == 3.0 and result.warm_wall_time_s == 1.5
+    # a try that stalled is not flowed on from, nor an interrupted one
+    calls.clear()
+    monkeypatch.setattr(steady, "solve_steady", lambda *a, **o: dataclasses.replace(
+        fake(*a, **o), converged=False, warm_ok=False))
+    assert not steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0).converged
+    assert len(calls) == 1

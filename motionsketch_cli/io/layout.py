@@ -170,6 +170,9 @@ LAYOUT: tuple[Entry, ...] = (
         ("descent", "methods steady and auto", "whether the warm-up was the descent on the "
          "discrete action (solver.descent; then warm_steps are its kept implicit steps and "
          "s_max the flow time they reached)"),
+        ("flowed_on", "methods steady and auto", "how many times the warm-up flow went on, for "
+         "as long again, where Newton did not converge from its curve (s_max is then "
+         "solver.warm_s times 2^flowed_on)"),
         ("correction_steps", "solver.correct", "the landing's Newton steps"),
         ("correction_landed", "solver.correct", "whether it landed"),
         ("correction_message", "solver.correct", "its message"),

@@ -128,6 +128,9 @@ class SteadyResult:
     #: Whether the warm-up was a descent on the discrete action (:mod:`solvers.descent`)
     #: instead of the backward-Euler steps at a fixed trust.
     descent: bool = False
+    #: How many times the warm-up flow went on, for as long again, where Newton did not
+    #: converge (:func:`solve_steady_flowing_on`): it flowed to ``warm_s`` 2^flowed_on.
+    flowed_on: int = 0
 
     @property
     def status(self) -> Status:
@@ -143,7 +146,8 @@ class SteadyResult:
                 "newton_k_reached": self.k_reached, "newton_message": self.message,
                 "newton_wall_time_s": self.wall_time_s, "newton_stages": self.stages,
                 "newton_residual": self.residual, "warm_k": self.warm_k,
-                "warm_steps": self.warm_steps, "descent": self.descent}
+                "warm_steps": self.warm_steps, "descent": self.descent,
+                "flowed_on": self.flowed_on}
 
 
 def pseudo_transient(
@@ -369,6 +373,49 @@ def solve_steady(
     )
 
 
+#: Where Newton does not converge after the warm-up, the flow goes on from the warm-up's last
+#: curve for as long again as it has flowed, this many times at most (s = 10 -> 20 -> 40 -> 80
+#: for a system with drift).
+FLOW_ON = 3
+
+
+def solve_steady_flowing_on(model: Model, v0: np.ndarray, *, k: float, **options
+                            ) -> SteadyResult:
+    """:func:`solve_steady`, and where Newton did not converge from the warm-up's curve (not
+    interrupted, the warm-up not stalled), the warm-up flow on from that curve for as long
+    again as it has flowed, Newton tried from there, up to :data:`FLOW_ON` times: the flow
+    approaches its limit, and Newton converges once the curve is in its region (PHLAME's
+    three-link swing-up: Newton fails from the flow at s = 10 and 20, converges from 40).
+    The history reported is the whole flow, its flow times continued."""
+    result = solve_steady(model, v0, k=k, **options)
+    warm_s = float(options.get("warm_s", 0.0))
+    s_total, histories, tries = warm_s, [(0.0, result)], 0
+    while (not result.converged and not result.interrupted and result.warm_ok
+           and warm_s > 0 and tries < FLOW_ON):
+        tries += 1
+        longer = solve_steady(model, result.warm_v[-1], k=k,
+                              **{**options, "warm_s": s_total})
+        histories.append((float(histories[-1][0] + histories[-1][1].warm_s[-1]), longer))
+        s_total *= 2
+        result = longer
+    if tries == 0:
+        return result
+    s = np.concatenate([histories[0][1].warm_s] + [offset + r.warm_s[1:]
+                                                 for offset, r in histories[1:]])
+    v = np.concatenate([histories[0][1].warm_v] + [r.warm_v[1:] for _, r in histories[1:]])
+    runs = [r for _, r in histories]
+    message = (f"Newton did not converge from the warm-up flow at s = {warm_s:g}; the flow "
+               f"went on to s = {float(s[-1]):.3g}, Newton tried {tries + 1} times: "
+               f"{result.message}")
+    return dataclasses.replace(
+        result, message=message, warm_s=s, warm_v=v,
+        warm_steps=sum(r.warm_steps for r in runs),
+        warm_wall_time_s=sum(r.warm_wall_time_s for r in runs),
+        wall_time_s=sum(r.wall_time_s for r in runs),
+        iterations=sum(r.iterations for r in runs), stages=sum(r.stages for r in runs),
+        flowed_on=tries)
+
+
 #: A system with drift is solved on at most this many points first, then prolonged (issue 12:
 #: Newton straight from a sketch fails on the double pendulum's 400 and 800 points).
 COARSE_POINTS = 200
@@ -388,9 +435,9 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
     v0 = np.asarray(v0, dtype=float)
     N = v0.shape[0]
     if N <= coarse:
-        return solve_steady(model, v0, k=k, **options)
+        return solve_steady_flowing_on(model, v0, k=k, **options)
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, coarse)
-    first = solve_steady(model, CubicSpline(t, v0, axis=0)(tc), k=k, **options)
+    first = solve_steady_flowing_on(model, CubicSpline(t, v0, axis=0)(tc), k=k, **options)
     warm_v = CubicSpline(tc, first.warm_v, axis=1)(t)
     v1 = CubicSpline(tc, first.v, axis=0)(t)  # the coarse plan (or last curve), prolonged
     v1[0], v1[-1] = v0[0], v0[-1]
