@@ -3,7 +3,9 @@ set up the way the pipeline sets them up, for tests that drive one stage alone."
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 
@@ -141,24 +143,14 @@ def swing_up(links: int) -> str:
 def aba_replayed_end(urdf: str, x0: np.ndarray, t: np.ndarray, control,
                      substeps: int = 16) -> np.ndarray:
     """The state at t[-1] of the torques ``control(s)`` from ``x0``, by Pinocchio's ``aba`` in
-    RK4 steps of this helper's own, ``substeps`` an interval of the knots ``t``: a check of a
-    dynamics solve independent of the tool's integration."""
+    the RK4 steps of ``scripts/peers_dynamics.py`` (the benchmarks' replay, not the tool's),
+    ``substeps`` an interval of the knots ``t``: a check of a dynamics solve independent of
+    the tool's integration."""
     import pinocchio as pin
 
-    model = pin.buildModelFromUrdf(urdf)
-    data, nv = model.createData(), model.nv
+    scripts = str(Path(__file__).resolve().parent.parent / "scripts")
+    if scripts not in sys.path:
+        sys.path.insert(0, scripts)
+    from peers_dynamics import replay
 
-    def xdot(s: float, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([x[nv:], pin.aba(model, data, x[:nv], x[nv:], control(s))])
-
-    x = np.asarray(x0, dtype=float)
-    for a, b in zip(t[:-1], t[1:], strict=True):
-        h = (b - a) / substeps
-        for i in range(substeps):
-            s = a + i * h
-            k1 = xdot(s, x)
-            k2 = xdot(s + h / 2, x + h / 2 * k1)
-            k3 = xdot(s + h / 2, x + h / 2 * k2)
-            k4 = xdot(s + h, x + h * k3)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return x
+    return replay(pin.buildModelFromUrdf(urdf), x0, t, control, substeps)

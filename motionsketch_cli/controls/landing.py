@@ -319,8 +319,8 @@ def _by_continuation(system: ControlSystem, t: np.ndarray, u: np.ndarray, v: np.
     """The landing of :func:`_correct` by continuation in the defects: the plan meets the
     start and the goal and leaves defects c0 = x_(j+1) - Phi_j of its controls (an
     inadmissible residue, O(1/k)); stage lam keeps the defects (1 - lam) c0 and lands, from
-    the stage before, lam growing to 1 (doubling its step after a stage that landed, halving
-    it after one that did not).  A full step of an unstable system's landing from the plan
+    the stage before, lam growing to 1 (doubling its step after a stage that landed, a quarter
+    of it after one that did not).  A full step of an unstable system's landing from the plan
     can leave the region where its linearisation holds (PHLAME's double pendulum over 2 s:
     2.4e-3 of defects -> 1.76 -> 4.4), a short stage does not.  Returns the last stage's
     landing where it landed, else ``plain`` (the landing from the plan)."""
@@ -363,12 +363,18 @@ def _flow_map(system: ControlSystem, h: float, t: np.ndarray, u: np.ndarray, x: 
     um = midpoints(t, u)
     with np.errstate(all="ignore"):
         Phi = rk4_step(system, h, x[:-1], u[:-1], um, u[1:])
-        if extrapolate:
-            quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
-            half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
-            half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
-            Phi = half + (half - Phi) / 15
-    return Phi
+        return _extrapolated(system, h, t, u, x, um, Phi) if extrapolate else Phi
+
+
+def _extrapolated(system: ControlSystem, h: float, t: np.ndarray, u: np.ndarray,
+                  x: np.ndarray, um: np.ndarray, single: np.ndarray) -> np.ndarray:
+    """The step map extrapolated from the ``single`` RK4 step and two of half its size,
+    Phi_(1/2) + (Phi_(1/2) - Phi_1) / 15, the controls at the quarter points from the same
+    spline (:func:`_correct`'s ``extrapolate``)."""
+    quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
+    half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
+    half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
+    return half + (half - single) / 15
 
 
 def _correct(
@@ -422,10 +428,7 @@ def _correct(
             um = midpoints(t, u)
             Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
             if extrapolate:
-                quarter, three_quarters = spline_at(t, u, (0.25, 0.75))
-                half = rk4_step(system, h / 2, x[:-1], u[:-1], quarter, um)
-                half = rk4_step(system, h / 2, half, um, three_quarters, u[1:])
-                Phi = half + (half - Phi) / 15
+                Phi = _extrapolated(system, h, t, u, x, um, Phi)
         with np.errstate(all="ignore"):
             finite = bool(np.isfinite(Phi).all() and np.isfinite(D).all())
         if not finite:

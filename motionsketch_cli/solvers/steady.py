@@ -374,9 +374,9 @@ def solve_steady(
 
 
 #: Where Newton does not converge after the warm-up, the flow goes on from the warm-up's last
-#: curve for as long again as it has flowed, this many times at most (s = 10 -> 20 -> 40 -> 80
-#: for a system with drift).
-FLOW_ON = 3
+#: curve for as long again as it has flowed, this many times at most (s = 10 -> 20 -> 40 for a
+#: system with drift: a failing Kinova then spends 4x its warm-up's time, not 8x).
+FLOW_ON = 2
 
 
 def solve_steady_flowing_on(model: Model, v0: np.ndarray, *, k: float, **options
