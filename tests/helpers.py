@@ -154,3 +154,21 @@ def aba_replayed_end(urdf: str, x0: np.ndarray, t: np.ndarray, control,
     from peers_dynamics import replay
 
     return replay(pin.buildModelFromUrdf(urdf), x0, t, control, substeps)
+
+
+def replays_blow_up_alike(system, stand_in, t: np.ndarray, start: np.ndarray, size: float):
+    """:func:`controls.follow.replay` of ``system`` and of its ``stand_in`` under constant
+    controls of ``size`` (a cubic spline on ``t``) that drive the state out of the finite
+    numbers: both say so, at the same knots, after a finite start; returns both replays."""
+    from scipy.interpolate import CubicSpline
+
+    from motionsketch_cli.controls.follow import replay
+
+    spline = CubicSpline(t, np.full((len(t), system.p), size), axis=0)
+    with np.errstate(all="ignore"):
+        fast = replay(system, t, spline, start)
+        slow = replay(stand_in, t, spline, start)
+    assert not fast.finite and not slow.finite
+    np.testing.assert_array_equal(np.isfinite(fast.x), np.isfinite(slow.x))
+    assert np.isfinite(slow.x[:, 0]).all() and not np.isfinite(slow.x[:, -1]).any()
+    return fast, slow

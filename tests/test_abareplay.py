@@ -17,7 +17,7 @@ from motionsketch_cli.load import problem_from_text
 from motionsketch_cli.systems import ControlSystem, OverHorizon, control_system
 
 from .conftest import PROBLEMS
-from .helpers import build
+from .helpers import build, replays_blow_up_alike
 
 pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -111,12 +111,5 @@ def test_the_aba_replay_is_the_assembled_replay_to_rounding(variant, horizon):
 
 def test_a_path_that_leaves_the_finite_numbers_ends_at_the_same_knot():
     problem, model = model_of("actuated")
-    system = control_system(model)
-    t = np.linspace(0.0, 1.0, 21)
-    spline = CubicSpline(t, np.full((21, model.p), 1e160), axis=0)
-    with np.errstate(all="ignore"):
-        fast = replay(system, t, spline, problem.start)
-        slow = replay(Assembled(model), t, spline, problem.start)
-    assert not fast.finite and not slow.finite
-    np.testing.assert_array_equal(np.isfinite(fast.x), np.isfinite(slow.x))
-    assert np.isfinite(slow.x[:, 0]).all() and not np.isfinite(slow.x[:, -1]).any()
+    replays_blow_up_alike(control_system(model), Assembled(model), np.linspace(0.0, 1.0, 21),
+                          problem.start, 1e160)

@@ -16,7 +16,7 @@ from motionsketch_cli.spec.settings import NativeOptions
 from motionsketch_cli.systems import ControlSystem, control_system
 
 from .conftest import PROBLEMS
-from .helpers import build
+from .helpers import build, replays_blow_up_alike
 
 pytestmark = pytest.mark.skipif(native._compiler() is None, reason="no C compiler")
 
@@ -81,14 +81,8 @@ def test_the_horizon_scales_the_velocity(tmp_path):
 def test_a_path_that_leaves_the_finite_numbers_ends_at_the_same_knot(tmp_path):
     # the cart-pole pushed by 1e200: its velocity's squares overflow at once
     system, problem = system_of("cart_pole", tmp_path)
-    t = np.linspace(0.0, 1.0, 21)
-    spline = CubicSpline(t, np.full((21, system.p), 1e200), axis=0)
-    with np.errstate(all="ignore"):
-        fast = replay(system, t, spline, problem.start)
-        slow = replay(NumpyOnly(system), t, spline, problem.start)
-    assert not fast.finite and not slow.finite
-    np.testing.assert_array_equal(np.isfinite(fast.x), np.isfinite(slow.x))
-    assert np.isfinite(slow.x[:, 0]).all() and not np.isfinite(slow.x[:, -1]).any()
+    fast, slow = replays_blow_up_alike(system, NumpyOnly(system), np.linspace(0.0, 1.0, 21),
+                                       problem.start, 1e200)
     finite = np.isfinite(slow.x)
     np.testing.assert_allclose(fast.x[finite], slow.x[finite], rtol=1e-12)
 
