@@ -348,7 +348,7 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
             model, sketch, k=k, k_start=min(k, settings.steady.warm_k),
             warm_s=settings.steady.warm_s, lagrangian=lagrangian,
             warm_ds_max=settings.steady.warm_ds_max, warm_ds0=settings.steady.warm_ds0,
-            natural=settings.steady.natural)
+            natural=settings.steady.natural, progress=progress)
         flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

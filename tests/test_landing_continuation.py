@@ -83,10 +83,12 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
     """The mechanics, on stand-ins of two failed tries and a converged one: each try starts
     from the last one's warm-up curve, flows as long as all before it, and the history is
     one flow, its times continued."""
-    calls = []
+    calls, shown = [], []
 
     def fake(model, v0, *, k, **options):
         calls.append((np.asarray(v0).copy(), options["warm_s"]))
+        if options.get("progress") is not None:  # a try's warm-up, at its end
+            options["progress"](options["warm_s"])
         index = len(calls)
         s = np.linspace(0.0, options["warm_s"], 3)
         v = np.stack([np.full((4, 2), 10.0 * index + j) for j in range(3)])
@@ -97,8 +99,10 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
 
     monkeypatch.setattr(steady, "solve_steady", fake)
     v0 = np.zeros((4, 2))
-    result = steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0)
+    result = steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0,
+                                            progress=shown.append)
     assert [w for _, w in calls] == [10.0, 10.0, 20.0]  # as long again as it has flowed
+    assert shown == [10.0, 20.0, 40.0]  # the bar counts the whole flow's time
     np.testing.assert_array_equal(calls[1][0], np.full((4, 2), 12.0))  # try 1's last curve
     np.testing.assert_array_equal(calls[2][0], np.full((4, 2), 22.0))
     assert result.converged and result.message.endswith("try 3")

@@ -109,8 +109,10 @@ def solve(problem_file: Path, *, output: Path | None, points: int | None,
                     total = (settings.steady.warm_s if settings.method == "steady"
                              else settings.flow.s_max)
                     task = bar.add_task("flow", total=total)
+                    # (a warm-up that flows on past its s, where Newton did not converge
+                    # from it, fills the bar and goes on counting)
                     solution = run_solve(problem, progress=lambda s: bar.update(
-                        task, completed=s), **options)
+                        task, completed=s, total=max(total, s)), **options)
             else:
                 solution = run_solve(problem, **options)
             target = writer.finish(solution)

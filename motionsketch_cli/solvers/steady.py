@@ -153,9 +153,11 @@ class SteadyResult:
 def pseudo_transient(
     system: CovariantSystem, y: np.ndarray, k: float, *, s_end: float, ds0: float = DS0,
     max_steps: int = 60, ds_max: float | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> tuple[np.ndarray, list[float], list[np.ndarray], int, bool]:
     """Backward-Euler steps of G v_s = R(v, k) from y until the flow time passes ``s_end``,
-    each at most ``ds_max`` long (a system with drift needs a genuine flow, not a leap).
+    each at most ``ds_max`` long (a system with drift needs a genuine flow, not a leap);
+    ``progress(s)`` after every accepted step.
 
     Returns (y, flow times, curves, steps tried, ok); ``ok`` is False if the steps
     shrank to nothing or ``max_steps`` ran out.
@@ -183,6 +185,8 @@ def pseudo_transient(
         y, s, blocks = y + dy, s + ds, None
         times.append(s)
         curves.append(system.curve(y))
+        if progress is not None:
+            progress(s)
         ds = ds * GROWTH if ds_max is None else min(ds * GROWTH, ds_max)
     return y, times, curves, max_steps, s >= s_end
 
@@ -233,6 +237,7 @@ def solve_steady(
     settle: Callable[[np.ndarray], bool] | None = None,
     abandon_warm: Callable[[np.ndarray], bool] | None = None,
     diagnose: bool = True,
+    progress: Callable[[float], None] | None = None,
 ) -> SteadyResult:
     """Solve R(v) = 0 at penalty ``k`` from the curve ``v0`` (shape (N, n), ends fixed).
 
@@ -267,6 +272,8 @@ def solve_steady(
     diagnose : bool
         Whether to evaluate ``residual`` (the flow's speed at the result, a diagnostic;
         NaN without).
+    progress : callable, optional
+        Called with the warm-up's flow time after each of its steps (a terminal's bar).
 
     ``wall_time_s`` is the whole call's time but the warm-up's (``warm_wall_time_s``) and
     the diagnostic's.
@@ -291,7 +298,8 @@ def solve_steady(
         if warm_s > 0:
             y, warm_times, warm_curves, warm_steps, ok = pseudo_transient(
                 system, y, current, s_end=warm_s, ds0=warm_ds0, ds_max=warm_ds_max,
-                max_steps=60 if warm_ds_max is None else 60 + int(4 * warm_s / warm_ds_max))
+                max_steps=60 if warm_ds_max is None else 60 + int(4 * warm_s / warm_ds_max),
+                progress=progress)
             if not ok:
                 warm_ok = False
                 message = (f"the warm-up flow at k = {current:g} stalled at s = "
@@ -390,12 +398,15 @@ def solve_steady_flowing_on(model: Model, v0: np.ndarray, *, k: float, **options
     result = solve_steady(model, v0, k=k, **options)
     warm_s = float(options.get("warm_s", 0.0))
     s_total, histories, tries = warm_s, [(0.0, result)], 0
+    progress = options.get("progress")
     while (not result.converged and not result.interrupted and result.warm_ok
            and warm_s > 0 and tries < FLOW_ON):
         tries += 1
-        longer = solve_steady(model, result.warm_v[-1], k=k,
-                              **{**options, "warm_s": s_total})
-        histories.append((float(histories[-1][0] + histories[-1][1].warm_s[-1]), longer))
+        offset = float(histories[-1][0] + histories[-1][1].warm_s[-1])
+        longer = solve_steady(model, result.warm_v[-1], k=k, **{
+            **options, "warm_s": s_total,
+            "progress": None if progress is None else lambda s, at=offset: progress(at + s)})
+        histories.append((offset, longer))
         s_total *= 2
         result = longer
     if tries == 0:
@@ -449,7 +460,7 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
     iterations, stages, wall = (first.iterations + fine.iterations, first.stages + fine.stages,
                                 first.wall_time_s + fine.wall_time_s)
     if not fine.converged and not fine.interrupted:  # too far for Newton: flow there first
-        fine = solve_steady(model, v1, k=k, **{**options, "k_start": k})
+        fine = solve_steady(model, v1, k=k, **{**options, "k_start": k, "progress": None})
         iterations, stages = iterations + fine.iterations, stages + fine.stages
         wall += fine.wall_time_s + fine.warm_wall_time_s
     message = (f"{first.message} on {coarse} points; on {N} points from there: "
