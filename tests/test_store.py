@@ -230,12 +230,15 @@ def test_msketch_solve_interrupted_while_landing_writes_what_it_has(tmp_path, mo
         assert "controls/u" in f and "corrected/u" not in f
 
 
-def test_a_steady_solve_shows_its_warm_up_as_it_goes(lift):
+def test_a_steady_solve_shows_its_warm_up_as_it_goes():
     """The terminal's bar is told the warm-up's flow time after every step, not once at the
-    end: a robot's dynamics solve takes tens of seconds there."""
-    problem, whole = lift
+    end: a robot's dynamics solve takes tens of seconds there.  (The planar quadrotor: a
+    nonlinear system with drift, whose warm-up runs.)"""
+    from .conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "planar_quadrotor.yaml")
     shown = []
-    solution = solve(problem, model=whole.model, progress=shown.append)
+    solution = solve(problem, progress=shown.append)
     assert len(shown) > 10 and np.all(np.diff(shown) >= 0)
     assert shown[-1] == pytest.approx(float(solution.flow.s[-1]))
-    np.testing.assert_array_equal(solution.path, whole.path)
+    np.testing.assert_array_equal(solution.path, solve(problem).path)

@@ -1,4 +1,4 @@
-"""Dynamics solves that reach their goal where the first attempt does not, on PHLAME's
+"""Systems with drift that reach their goal where the first attempt does not, on PHLAME's
 pendulum swing-ups (chains of unit links with unit masses at their middles, written here:
 :func:`helpers.chain_urdf`; hanging to upright in T = 2 s at the default k = 300):
 
@@ -7,7 +7,9 @@ pendulum swing-ups (chains of unit links with unit masses at their middles, writ
   (its residual 2.4e-3 -> 1.8 -> 4.4; the command ended `missed`, 11 from the goal); stages
   that keep a shrinking part of the defects land;
 * the warm-up flow that goes on (:func:`solvers.steady.solve_steady_flowing_on`): the
-  three-link chain's Newton fails from the flow at s = 10 and 20 and converges from 40.
+  three-link chain's Newton fails from the flow at s = 10 and 20 and converges from 40;
+* and the other way, no warm-up where Newton straight from the sketch converges and its
+  first step landed there (an affine R: the double integrator).
 
 The delivered torques are replayed by Pinocchio's ``aba`` in RK4 steps of the tests' own
 (:func:`helpers.aba_replayed_end`), independently of the tool's numbers."""
@@ -24,6 +26,7 @@ from motionsketch_cli import load_problem, solve, write_result
 from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.controls import landing
 from motionsketch_cli.io.store import stored_control
+from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.solvers import steady
 
 from .helpers import aba_replayed_end, chain_urdf, swing_up
@@ -83,9 +86,13 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
     """The mechanics, on stand-ins of two failed tries and a converged one: each try starts
     from the last one's warm-up curve, flows as long as all before it, and the history is
     one flow, its times continued."""
-    calls, shown = [], []
+    calls, shown, at_once = [], [], []
 
     def fake(model, v0, *, k, **options):
+        if options["warm_s"] == 0.0:  # Newton straight from the sketch, first: fails here
+            at_once.append(options["max_iter"])
+            return steady.SteadyResult(v=v0, converged=False, iterations=3, k_reached=0.0,
+                                       stages=1, residual=1.0, message="no", wall_time_s=0.1)
         calls.append((np.asarray(v0).copy(), options["warm_s"]))
         if options.get("progress") is not None:  # a try's warm-up, at its end
             options["progress"](options["warm_s"])
@@ -101,6 +108,7 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
     v0 = np.zeros((4, 2))
     result = steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0,
                                             progress=shown.append)
+    assert at_once == [steady.AT_ONCE]
     assert [w for _, w in calls] == [10.0, 10.0, 20.0]  # as long again as it has flowed
     assert shown == [10.0, 20.0, 40.0]  # the bar counts the whole flow's time
     np.testing.assert_array_equal(calls[1][0], np.full((4, 2), 12.0))  # try 1's last curve
@@ -116,3 +124,31 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
         fake(*a, **o), converged=False, warm_ok=False))
     assert not steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0).converged
     assert len(calls) == 1
+
+
+def test_an_affine_system_is_solved_by_newton_from_its_sketch():
+    """The double integrator's R is affine (a linear system, a constant metric): Newton
+    straight from the sketch converges in AT_ONCE iterations, and the warm-up is not run --
+    the same plan as the warm-up's path to it gives (its recorded energy to 1e-10)."""
+    import json
+
+    from .conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "double_integrator.yaml")
+    solution = solve(problem)
+    assert solution.status == "finished"
+    assert solution.steady.message.startswith("Newton straight from the sketch")
+    assert solution.steady.warm_steps == 0 and solution.steady.iterations <= steady.AT_ONCE
+    recorded = json.loads((PROBLEMS.parent / "tests" / "data" / "reference_numbers.json")
+                          .read_text())["double_integrator/steady"]["energy"]
+    assert solution.controls.errors.energy == pytest.approx(recorded, rel=1e-10)
+    # a nonlinear one is not: the quadrotor flows first, as before, and Newton's first step
+    # from its sketch does not land on its plan (the check that keeps a sketch near a saddle
+    # of the flow from being taken for an affine system's)
+    quadrotor = solve(load_problem(PROBLEMS / "planar_quadrotor.yaml"))
+    assert quadrotor.steady.warm_steps > 0
+    sketch = quadrotor.flow.v[0]
+    assert not steady._affine_from(quadrotor.model, sketch, quadrotor.path, quadrotor.settings.k,
+                                   lagrangian_for(quadrotor.model, 2.0), None)
+    assert steady._affine_from(solution.model, solution.flow.v[0], solution.path,
+                               solution.settings.k, lagrangian_for(solution.model, 1.0), None)
