@@ -86,13 +86,9 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
     """The mechanics, on stand-ins of two failed tries and a converged one: each try starts
     from the last one's warm-up curve, flows as long as all before it, and the history is
     one flow, its times continued."""
-    calls, shown, at_once = [], [], []
+    calls, shown = [], []
 
     def fake(model, v0, *, k, **options):
-        if options["warm_s"] == 0.0:  # Newton straight from the sketch, first: fails here
-            at_once.append(options["max_iter"])
-            return steady.SteadyResult(v=v0, converged=False, iterations=3, k_reached=0.0,
-                                       stages=1, residual=1.0, message="no", wall_time_s=0.1)
         calls.append((np.asarray(v0).copy(), options["warm_s"]))
         if options.get("progress") is not None:  # a try's warm-up, at its end
             options["progress"](options["warm_s"])
@@ -105,10 +101,10 @@ def test_flowing_on_joins_the_tries_into_one_history(monkeypatch):
             warm_s=s, warm_v=v, warm_k=k, warm_wall_time_s=0.5)
 
     monkeypatch.setattr(steady, "solve_steady", fake)
+    monkeypatch.setattr(steady, "_affine_zero", lambda *args: None)  # a nonlinear R
     v0 = np.zeros((4, 2))
     result = steady.solve_steady_flowing_on(None, v0, k=300.0, warm_s=10.0,
                                             progress=shown.append)
-    assert at_once == [steady.AT_ONCE]
     assert [w for _, w in calls] == [10.0, 10.0, 20.0]  # as long again as it has flowed
     assert shown == [10.0, 20.0, 40.0]  # the bar counts the whole flow's time
     np.testing.assert_array_equal(calls[1][0], np.full((4, 2), 12.0))  # try 1's last curve
@@ -142,13 +138,18 @@ def test_an_affine_system_is_solved_by_newton_from_its_sketch():
     recorded = json.loads((PROBLEMS.parent / "tests" / "data" / "reference_numbers.json")
                           .read_text())["double_integrator/steady"]["energy"]
     assert solution.controls.errors.energy == pytest.approx(recorded, rel=1e-10)
-    # a nonlinear one is not: the quadrotor flows first, as before, and Newton's first step
-    # from its sketch does not land on its plan (the check that keeps a sketch near a saddle
-    # of the flow from being taken for an affine system's)
+    # a nonlinear one is not: the quadrotor flows first, as before (Newton's second step from
+    # its sketch is no rounding: a sketch near a saddle of the flow is not taken for an affine
+    # system's)
     quadrotor = solve(load_problem(PROBLEMS / "planar_quadrotor.yaml"))
     assert quadrotor.steady.warm_steps > 0
-    sketch = quadrotor.flow.v[0]
-    assert not steady._affine_from(quadrotor.model, sketch, quadrotor.path, quadrotor.settings.k,
-                                   lagrangian_for(quadrotor.model, 2.0), None)
-    assert steady._affine_from(solution.model, solution.flow.v[0], solution.path,
-                               solution.settings.k, lagrangian_for(solution.model, 1.0), None)
+    assert steady._affine_zero(quadrotor.model, quadrotor.flow.v[0], quadrotor.settings.k,
+                               lagrangian_for(quadrotor.model, 2.0), None) is None
+    zero = steady._affine_zero(solution.model, solution.flow.v[0], solution.settings.k,
+                               lagrangian_for(solution.model, 1.0), None)
+    np.testing.assert_allclose(zero, solution.path, rtol=0, atol=1e-9)
+    # the history is the sketch alone: no flow ran
+    np.testing.assert_array_equal(solution.flow.s, [0.0])
+    sketch = problem.sketch(solution.flow.t)
+    sketch[0], sketch[-1] = problem.start, problem.goal
+    np.testing.assert_array_equal(solution.flow.v[0], sketch)

@@ -399,18 +399,18 @@ def solve_steady_flowing_on(model: Model, v0: np.ndarray, *, k: float, **options
     three-link swing-up: Newton fails from the flow at s = 10 and 20, converges from 40).
     The history reported is the whole flow, its flow times continued.
 
-    Before any of it, Newton straight from ``v0`` at k, :data:`AT_ONCE` iterations at most:
-    where it converges in them, R is affine (a linear system with a constant metric: Newton's
-    first step is its zero, the next are rounding: :func:`_affine_from` checks it) or ``v0``
-    was already that zero, and the warm-up, which follows the flow to the same zero, is not
-    run (the double integrator: 54 backward-Euler steps, 20 of its 36 ms; the same plan to
-    7.7e-13)."""
-    at_once = solve_steady(model, v0, k=k, **{**options, "warm_s": 0.0, "k_start": k,
-                                               "max_iter": AT_ONCE, "progress": None})
-    if at_once.converged and not at_once.interrupted and _affine_from(
-            model, v0, at_once.v, k, options.get("lagrangian"), options.get("grid")):
-        return dataclasses.replace(at_once, message=f"Newton straight from the sketch: "
-                                   f"{at_once.message}")
+    Before any of it, where R is affine (a linear system with a constant metric:
+    :func:`_affine_zero`, two linearisations), Newton from the zero its first step lands on:
+    the warm-up, which follows the flow to the same zero, is not run (the double integrator:
+    54 backward-Euler steps, 20 of its 36 ms; the same plan to 7.7e-13)."""
+    zero = _affine_zero(model, v0, k, options.get("lagrangian"), options.get("grid"))
+    if zero is not None:
+        at_once = solve_steady(model, zero, k=k, **{**options, "warm_s": 0.0, "k_start": k,
+                                                     "max_iter": AT_ONCE, "progress": None})
+        if at_once.converged and not at_once.interrupted:
+            return dataclasses.replace(at_once, warm_v=np.asarray(v0, dtype=float)[None],
+                                       message=f"Newton straight from the sketch: "
+                                       f"{at_once.message}")
     result = solve_steady(model, v0, k=k, **options)
     warm_s = float(options.get("warm_s", 0.0))
     s_total, histories, tries = warm_s, [(0.0, result)], 0
@@ -443,29 +443,36 @@ def solve_steady_flowing_on(model: Model, v0: np.ndarray, *, k: float, **options
         flowed_on=tries)
 
 
-#: Newton's first step from the sketch lands within this (relative to the curve's size) of
-#: the zero it converged to where R is affine (rounding times its condition: 7e-12 on the
-#: double integrator).
+#: Where R is affine, Newton's second step from the sketch (after the first, which lands on its
+#: zero) is within this of the curve's size (rounding times its condition: 7e-12 on the double
+#: integrator).
 AFFINE = 1e-8
 
 
-def _affine_from(model: Model, v0: np.ndarray, v: np.ndarray, k: float,
-                 lagrangian: Lagrangian | None, grid: Discretisation | None) -> bool:
-    """Whether Newton's first step from ``v0`` lands on ``v`` (the zero Newton converged to
-    from it): true where R is affine, or where ``v0`` was already that zero to about the
-    square root of AFFINE; false where the step was only the first of a nonlinear Newton's
-    (a sketch near a saddle of the flow, which the warm-up would have left)."""
+def _affine_zero(model: Model, v0: np.ndarray, k: float, lagrangian: Lagrangian | None,
+                 grid: Discretisation | None) -> np.ndarray | None:
+    """Where R is affine, its zero: the curve Newton's first step from ``v0`` lands on, where
+    the second step from there is within AFFINE of the curve's size (rounding); else None (a
+    nonlinear R, also one whose zero lies near ``v0``: the flow decides there).  Two
+    linearisations."""
     v0 = np.asarray(v0, dtype=float)
     grid = Grid(len(v0), v0[0], v0[-1]) if grid is None else grid
     system = CovariantSystem(grid, lagrangian or Riemannian(model))
-    y0 = v0[1:-1].ravel()
+    y = v0[1:-1].ravel()
     try:
-        R, lu = system.linearise(y0, k)
-        step = lu.newton_step if lu.newton_step is not None else lu.solve(-R)
+        steps = []
+        for _ in range(2):
+            R, lu = system.linearise(y, k)
+            step = lu.newton_step if lu.newton_step is not None else lu.solve(-R)
+            if not np.isfinite(step).all():
+                return None
+            steps.append(step)
+            y = y + step
     except np.linalg.LinAlgError:
-        return False
-    size = 1.0 + float(np.abs(v).max())
-    return bool(np.abs(system.curve(y0 + step) - v).max() <= AFFINE * size)
+        return None
+    curve = system.curve(y - steps[1])
+    size = 1.0 + float(np.abs(curve).max())
+    return curve if float(np.abs(steps[1]).max()) <= AFFINE * size else None
 
 
 #: A system with drift is solved on at most this many points first, then prolonged (issue 12:
