@@ -385,8 +385,8 @@ def solve_steady(
 #: curve for as long again as it has flowed, this many times at most (s = 10 -> 20 -> 40 for a
 #: system with drift: a failing Kinova then spends 4x its warm-up's time, not 8x).
 FLOW_ON = 2
-#: Newton straight from the sketch, before the warm-up, takes at most this many iterations:
-#: an affine R converges in three (the step to its zero, then two that are rounding).
+#: Newton from an affine R's zero (:func:`_affine_zero`) takes at most this many iterations:
+#: its steps are rounding.
 AT_ONCE = 3
 
 
@@ -458,21 +458,19 @@ def _affine_zero(model: Model, v0: np.ndarray, k: float, lagrangian: Lagrangian 
     v0 = np.asarray(v0, dtype=float)
     grid = Grid(len(v0), v0[0], v0[-1]) if grid is None else grid
     system = CovariantSystem(grid, lagrangian or Riemannian(model))
-    y = v0[1:-1].ravel()
+
+    def step(y: np.ndarray) -> tuple[np.ndarray, float]:
+        R, lu = system.linearise(y, k)
+        return _step_of(lu, R, lu.newton_step is not None)
+
     try:
-        steps = []
-        for _ in range(2):
-            R, lu = system.linearise(y, k)
-            step = lu.newton_step if lu.newton_step is not None else lu.solve(-R)
-            if not np.isfinite(step).all():
-                return None
-            steps.append(step)
-            y = y + step
+        first, _ = step(v0[1:-1].ravel())
+        zero = v0[1:-1].ravel() + first
+        _, second = step(zero)
     except np.linalg.LinAlgError:
         return None
-    curve = system.curve(y - steps[1])
-    size = 1.0 + float(np.abs(curve).max())
-    return curve if float(np.abs(steps[1]).max()) <= AFFINE * size else None
+    curve = system.curve(zero)
+    return curve if second <= AFFINE * (1.0 + float(np.abs(curve).max())) else None
 
 
 #: A system with drift is solved on at most this many points first, then prolonged (issue 12:

@@ -13,9 +13,9 @@ come from:
 
 * f0's first derivatives: ``computeABADerivatives`` (exact), its value the acceleration that
   pass computes;
-* M's first derivatives: ``computeRNEADerivatives`` at v = 0 and a = e_j, whose d tau/dq is
-  dM e_j/dq + dg/dq, minus ``computeGeneralizedGravityDerivatives`` (exact); so dG and
-  d(M^-1) = -M^-1 dM M^-1 are exact;
+* M's first derivatives: dM/dq_a = C(q, e_a) + C(q, e_a)^T from ``computeCoriolisMatrix``
+  (Christoffel's C, for which Mdot = C + C^T: exact); so dG and d(M^-1) = -M^-1 dM M^-1 are
+  exact;
 * every second derivative by :func:`model.base.second_by_differences` of the exact first ones,
   one-sided (:data:`SECOND`; the documented fallback: Pinocchio gives no second derivatives
   of the dynamics), so ``max_order`` is 1.
