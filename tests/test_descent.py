@@ -67,6 +67,9 @@ def test_the_actions_gradient_and_hessian_are_its_differences(problems_dir, name
     # the convexified segments: positive semi-definite, equal where a segment already is
     plus = convexified(segments)
     assert np.linalg.eigvalsh(plus).min() >= -1e-10 * np.abs(segments).max()
+    w, V = np.linalg.eigh(segments)  # their negative eigenvalues set to 0
+    assert np.abs(plus - (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)).max() \
+        <= 1e-12 * np.abs(segments).max()
     definite = np.linalg.eigvalsh(segments).min(axis=1) >= 0
     assert np.allclose(plus[definite], segments[definite], rtol=1e-10,
                        atol=1e-10 * np.abs(segments).max())
@@ -231,6 +234,38 @@ def test_coarse_first_the_descent_ends_on_the_same_minimum(problems_dir):
     assert "then" not in descend_coarse_first(model, small, problem.k).message
 
 
+def test_newton_from_the_coarse_minimums_spline_ends_on_the_fine_routes_zero(problems_dir,
+                                                                            monkeypatch):
+    # on 250 points Newton on R = 0 starts from the coarse minimum prolonged, without the
+    # descent on the 250 points; where that is not kept (here forced: its plan "outside the
+    # bounds") the fine descent runs first, as before: both routes end on the same zero of R
+    from motionsketch_cli.solvers import descent as descent_module
+
+    problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
+    model = build(problem)
+    sketch = sketch_on(problem, 250)
+    fine_steps = []
+    real_descend = descent_module.descend
+
+    def counted(model, v0, k, **options):
+        result = real_descend(model, v0, k, **options)
+        fine_steps.append(len(v0))
+        return result
+
+    monkeypatch.setattr(descent_module, "descend", counted)
+    quick = descent_module.solve_descended(model, sketch, k=problem.k)
+    assert quick.converged and "on 250 points from its spline" in quick.message, quick.message
+    assert fine_steps == [descent_module.COARSE_POINTS]  # no descent on the 250 points
+    assert len(quick.warm_s) == len(quick.warm_v) and quick.warm_v.shape[1:] == sketch.shape
+    assert (quick.warm_v[0] == sketch).all() and np.all(np.diff(quick.warm_s) > 0)
+    fine_steps.clear()
+    monkeypatch.setattr(descent_module, "_within", lambda v, bounds: False)
+    fine = descent_module.solve_descended(model, sketch, k=problem.k)
+    assert fine.converged and "points, then 250" in fine.message, fine.message
+    assert fine_steps == [descent_module.COARSE_POINTS, 250]
+    assert np.abs(quick.v - fine.v).max() < 1e-9 * (1 + np.abs(fine.v).max())
+
+
 def test_a_conformal_metrics_action_is_taken_from_its_factor_alone(monkeypatch):
     # a robot in joint space among shapes: G = beta I, so the action's jets come from beta's
     # jet; the same numbers as through the metric's (n, n, n, n) jet
@@ -256,6 +291,14 @@ sketch: {planner: none}
     slow = action_jet(model, v, problem.k), action(model, v, problem.k)
     for a, b in zip((*fast[0], fast[1]), (*slow[0], slow[1]), strict=True):
         assert np.allclose(a, b, rtol=1e-13, atol=1e-13 * np.abs(b).max())
+    # its segments' structure (K22 a multiple of I, K12 of rank one) gives the convexified
+    # segments from eigenproblems of n + 1: the 2n x 2n projection's numbers
+    segments = fast[0][2]
+    assert descent_module._rank_one_parts(segments) is not None
+    w, V = np.linalg.eigh(segments)
+    full = (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+    assert (w.min(axis=1) < 0).any()  # something to project
+    assert np.abs(convexified(segments) - full).max() <= 1e-12 * np.abs(segments).max()
 
 
 def test_a_step_refused_again_at_nearly_its_length_shrinks_ds_sixteen_fold(problems_dir,

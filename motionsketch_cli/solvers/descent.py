@@ -86,9 +86,11 @@ XTOL = 1e-7
 #: Steps tried (kept and refused) before giving up.
 MAX_STEPS = 600
 #: Where the grid has at least twice as many points, the descent runs on this many first, then
-#: on the grid's from the first's minimum (its cubic spline), with steps of FINE_DS0 at once
-#: (Newton's, nearly: a minimum prolonged is within its basin).  MotionBenchMaker requests
-#: on 250 points: the same minima to 1e-9, in 0.4-0.6 s instead of 0.7-1.7 s.
+#: Newton on R = 0 on the grid's from the first's minimum (its cubic spline), or where that is
+#: not kept the descent on the grid's with steps of FINE_DS0 at once (Newton's, nearly: a
+#: minimum prolonged is within its basin).  MotionBenchMaker requests on 250 points: the same
+#: minima to 1e-9, in 0.4-0.6 s instead of 0.7-1.7 s; Newton straight from the spline, 21 of
+#: them: the same zeros of R to 2e-12, the descent and polish 80-123 -> 74-103 ms a request.
 COARSE_POINTS, FINE_DS0 = 100, 100.0
 #: Newton's iterations on R = 0 from the descent's minimum, at most (a stage): it converges
 #: in 3-5 where it does (MotionBenchMaker), and where it does not the plan is the minimum
@@ -228,9 +230,61 @@ def assemble(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def convexified(segments: np.ndarray) -> np.ndarray:
     """Each segment's Hessian with its negative eigenvalues set to 0: their sum is positive
     semi-definite, so that a step with it descends wherever the exact Hessian is indefinite
-    (the barrier's curvature far from a minimum)."""
-    w, V = np.linalg.eigh(segments)
-    return (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+    (the barrier's curvature far from a minimum).
+
+    In the orthonormal coordinates (m', Delta') = ((v_i + v_(i+1)), v_(i+1) - v_i) / sqrt(2)
+    a segment's Hessian is K = [[K11, K12], [K12^T, K22]].  For a conformal metric G = beta I
+    (a robot in joint space) K22 = 4 beta / h I and K12 = (2 |Delta| / h) dbeta c^T, c =
+    Delta / |Delta|, is of rank one: K is 4 beta / h on the n - 1 directions (0, y), y
+    orthogonal to c, and its other eigenpairs are those of the (n + 1) x (n + 1) matrix
+    [[K11, K12 c], [c^T K12^T, 4 beta / h]] on (x, alpha c) -- the same projection from
+    eigenproblems of n + 1 instead of 2n (7 joints: 0.6 ms for 99 segments instead of 2).
+    Segments without that structure take the 2n x 2n eigenproblem."""
+    reduced = _rank_one_parts(segments)
+    if reduced is None:
+        w, V = np.linalg.eigh(segments)
+        return (V * np.maximum(w, 0.0)[:, None, :]) @ np.swapaxes(V, 1, 2)
+    K, c = reduced
+    w, W = np.linalg.eigh(K)
+    negative = (W * np.minimum(w, 0.0)[:, None, :]) @ np.swapaxes(W, 1, 2)
+    n = c.shape[1]  # F: (x, alpha) -> (v_i, v_(i+1)) = (x - alpha c, x + alpha c) / sqrt(2)
+    F = np.empty((len(c), 2 * n, n + 1))
+    F[:, :n, :n] = F[:, n:, :n] = np.eye(n) / math.sqrt(2.0)
+    F[:, :n, n], F[:, n:, n] = -c / math.sqrt(2.0), c / math.sqrt(2.0)
+    return segments - F @ negative @ np.swapaxes(F, 1, 2)
+
+
+#: How near a segment's K22 must be to a multiple of I, and its K12 to rank one (relative to
+#: their sizes), for :func:`convexified`'s eigenproblem of n + 1.
+RANK_ONE = 1e-12
+
+
+def _rank_one_parts(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(the segments' reduced matrices (N - 1, n + 1, n + 1), their directions c (N - 1, n))
+    of :func:`convexified`, where every segment has a conformal metric's structure (K22 a
+    multiple of I, K12 of rank one); else None."""
+    n = segments.shape[-1] // 2
+    h11, h12 = segments[:, :n, :n], segments[:, :n, n:]
+    h21, h22 = segments[:, n:, :n], segments[:, n:, n:]
+    K11 = 0.5 * (h11 + h12 + h21 + h22)
+    K12 = 0.5 * (h12 + h22 - h11 - h21)
+    K22 = 0.5 * (h11 + h22 - h12 - h21)
+    scale = np.abs(segments).max(axis=(1, 2))[:, None]
+    d = np.einsum("jaa->j", K22) / n
+    if (np.abs(K22 - d[:, None, None] * np.eye(n)).max(axis=(1, 2)) > RANK_ONE * scale[:, 0]
+            ).any():
+        return None
+    row = np.argmax(np.einsum("jab,jab->ja", K12, K12), axis=1)
+    c = K12[np.arange(len(K12)), row]
+    size = np.linalg.norm(c, axis=1, keepdims=True)
+    c = np.where(size > 0.0, c / np.where(size > 0.0, size, 1.0), np.eye(n)[0])
+    u = np.einsum("jab,jb->ja", K12, c)
+    if (np.abs(K12 - u[:, :, None] * c[:, None, :]).max(axis=(1, 2)) > RANK_ONE * scale[:, 0]
+            ).any():
+        return None
+    K = np.empty((len(segments), n + 1, n + 1))
+    K[:, :n, :n], K[:, :n, n], K[:, n, :n], K[:, n, n] = K11, u, u, d
+    return K, c
 
 
 @lru_cache(maxsize=16)
@@ -402,45 +456,69 @@ def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]
     return ((w <= bounds[0]) & (grad > 0)) | ((w >= bounds[1]) & (grad < 0))
 
 
-def descend_coarse_first(model: Model, v0: np.ndarray, k: float, *,
-                         bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
-    """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points first (v0 (N, n)
-    interpolated linearly), then on the N points from its minimum's cubic spline; the history
-    is both's, the coarse curves prolonged likewise to the N points (their ``energies`` are
-    E_h on the coarse points).  Where the grid is smaller than twice COARSE_POINTS, or the
-    fine descent does not settle from the prolonged minimum (a spline between the coarse
-    points can cut a corner into an obstacle), it is :func:`descend` on the N points from
-    v0."""
+def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
+                   bounds: tuple[np.ndarray, np.ndarray] | None = None
+                   ) -> DescentResult | None:
+    """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points (v0 (N, n) interpolated
+    linearly), its curves prolonged to the N points by their cubic splines (the sketch itself
+    first, the ends v0's, the interior points clipped to the ``bounds``; ``energies`` are E_h
+    on the coarse points); None where the grid is smaller than twice COARSE_POINTS."""
     N, n = v0.shape
     if N < 2 * COARSE_POINTS:
-        return descend(model, v0, k, bounds=bounds)
+        return None
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, COARSE_POINTS)
     coarse = descend(model, np.stack([np.interp(tc, t, v0[:, j]) for j in range(n)], axis=1),
                      k, bounds=bounds)
-    if not (coarse.converged or coarse.interrupted):
-        return descend(model, v0, k, bounds=bounds)
     curves = interpolate.CubicSpline(tc, coarse.curves, axis=1)(t)
     curves[:, 0], curves[:, -1] = v0[0], v0[-1]
     curves[0] = v0  # the sketch itself, not its interpolant
     if bounds is not None:
         curves[1:, 1:-1] = np.clip(curves[1:, 1:-1], *bounds)
+    message = (f"descent on {COARSE_POINTS} points: {coarse.message}" if not coarse.converged
+               else f"descent on {COARSE_POINTS} points: the action fell from "
+                    f"{coarse.energies[0]:.6g} to {coarse.energy:.6g} in {coarse.kept} "
+                    f"implicit steps of the flow ({coarse.steps} tried) to s = "
+                    f"{coarse.s[-1]:.3g}")
+    return dataclasses.replace(coarse, v=curves[-1], curves=curves, message=message)
+
+
+def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float, *,
+                  bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
+    """:func:`descend` on the N points of v0 (N, n) from the ``coarse`` minimum prolonged
+    (:func:`descend_coarse`), with steps of :data:`FINE_DS0` at once (Newton's, nearly: a
+    minimum prolonged is within its basin); the history is both's.  Where there is no coarse
+    minimum, or the fine descent does not settle from it (a spline between the coarse points
+    can cut a corner into an obstacle), it is :func:`descend` on the N points from v0."""
+    if coarse is None or not (coarse.converged or coarse.interrupted):
+        return descend(model, v0, k, bounds=bounds)
     if coarse.interrupted:
-        return dataclasses.replace(coarse, v=curves[-1], curves=curves)
-    fine = descend(model, curves[-1], k, bounds=bounds, ds0=FINE_DS0)
+        return coarse
+    fine = descend(model, coarse.v, k, bounds=bounds, ds0=FINE_DS0)
     if not (fine.converged or fine.interrupted):
         return descend(model, v0, k, bounds=bounds)
     s = np.concatenate([coarse.s, coarse.s[-1] + fine.s[1:]])
-    message = (f"descent on {COARSE_POINTS} points, then {N}: the action fell from "
+    message = (f"descent on {COARSE_POINTS} points, then {len(v0)}: the action fell from "
                f"{coarse.energies[0]:.6g} to {fine.energy:.6g} in {len(s) - 1} implicit steps "
                f"of the flow ({coarse.steps + fine.steps} tried) to s = {s[-1]:.3g}")
     if fine.held:
         message += f"; {fine.held} of its values on a bound"
     return dataclasses.replace(
         fine, steps=coarse.steps + fine.steps, kept=len(s) - 1, s=s,
-        curves=np.concatenate([curves, fine.curves[1:]]),
+        curves=np.concatenate([coarse.curves, fine.curves[1:]]),
         energies=np.concatenate([coarse.energies, fine.energies[1:]]),
         message=fine.message if fine.interrupted else message,
         wall_time_s=coarse.wall_time_s + fine.wall_time_s)
+
+
+def descend_coarse_first(model: Model, v0: np.ndarray, k: float, *,
+                         bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
+    """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points first, then on the N
+    points of v0 (N, n) from its minimum's cubic spline (:func:`descend_coarse`,
+    :func:`descend_finer`); on the N points from v0 alone where the grid is smaller than
+    twice COARSE_POINTS.  MotionBenchMaker requests on 250 points: the same minima to 1e-9,
+    in 0.4-0.6 s instead of 0.7-1.7 s."""
+    return descend_finer(model, descend_coarse(model, v0, k, bounds=bounds), v0, k,
+                         bounds=bounds)
 
 
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
@@ -459,6 +537,13 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
     a minimum that runs along one of the ``bounds`` (:func:`descend`; the interior points keep
     :data:`BOUND_MARGIN` inside them): Newton on R = 0 knows no bounds.
 
+    On a grid of at least twice :data:`COARSE_POINTS` the descent runs on those first
+    (:func:`descend_coarse`), and Newton starts from its minimum's cubic spline on the N
+    points; it is kept where it converges within the bounds (its zero of R is the one the
+    descent on the N points would lead to, one O(h^2) step away), else the descent goes on
+    on the N points from the spline (:func:`descend_finer`) and Newton starts from there.
+    A minimum on a bound goes the second way at once.
+
     The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
     steps, ``warm_wall_time_s``), and its message leads the result's."""
     k_w = k if k_start is None or k_start >= k else float(k_start)
@@ -467,9 +552,19 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         room = upper - lower > 4 * BOUND_MARGIN
         bounds = (np.where(room, lower + BOUND_MARGIN, lower),
                   np.where(room, upper - BOUND_MARGIN, upper))
-    down = descend_coarse_first(model, v0, k_w, bounds=bounds)
-    warm = dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
-                warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+    def polish(v: np.ndarray) -> SteadyResult:
+        return solve_steady(model, v, k=k, k_start=k_w, lagrangian=lagrangian,
+                            natural=natural, max_iter=POLISH_ITER)
+
+    coarse = descend_coarse(model, v0, k_w, bounds=bounds)
+    if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
+        polished = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
+        if polished.interrupted or (polished.converged and _within(polished.v, bounds)):
+            return dataclasses.replace(
+                polished, message=f"{coarse.message}; on {len(v0)} points from its spline: "
+                                  f"{polished.message}", **_history(coarse, k_w))
+    down = descend_finer(model, coarse, v0, k_w, bounds=bounds)
+    warm = _history(down, k_w)
     if down.interrupted:
         return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
                             residual=math.nan, message=down.message, wall_time_s=0.0,
@@ -479,8 +574,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
                                 stages=0, residual=math.nan, wall_time_s=0.0,
                                 message="not tried: the minimum runs along a joint's limit")
     else:
-        polished = solve_steady(model, down.v, k=k, k_start=k_w, lagrangian=lagrangian,
-                                natural=natural, max_iter=POLISH_ITER)
+        polished = polish(down.v)
     if polished.converged or polished.interrupted or not down.converged:
         return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
                                    **warm)
@@ -504,3 +598,14 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         message=message, interrupted=last.interrupted,
         residual=system.flow_speed(last.v[1:-1].ravel(), k),
         wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
+
+
+def _history(down: DescentResult, k_w: float) -> dict:
+    """The descent ``down`` at k_w as a steady result's warm-up (:class:`SteadyResult`)."""
+    return dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
+                warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+
+
+def _within(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None) -> bool:
+    """Whether the interior points of v (N, n) are within the ``bounds``."""
+    return bounds is None or bool(((v[1:-1] >= bounds[0]) & (v[1:-1] <= bounds[1])).all())
