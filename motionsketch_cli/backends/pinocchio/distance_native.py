@@ -85,29 +85,43 @@ def distance_source() -> str:
 
 
 def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
-    """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of a world shape, as
-    :func:`spec.distance.batches` gives them to numpy (a box's and a cylinder's margin last,
-    subtracted from their distance).  Raises ValueError for a shape not in 3 coordinates."""
-    (b,) = batches([(shape, 0)])
-    if b.middle.shape != (1, 3):
-        raise ValueError(f"the distance barrier in C knows no {shape.kind} in "
-                         f"{b.middle.shape[-1]} coordinates")
-    w = np.zeros(NUMBERS)
-    if b.margin is not None:
-        w[16] = b.margin[0]
-    w[:3] = b.middle[0]
-    if b.kind == "sphere":
-        w[3] = (b.radial**2)[0]
-        return SPHERE, w
-    if b.kind == "box":
-        w[3:12], w[12:15], w[15] = b.rotation[0].ravel(), b.half[0], b.ell[0]
-        return (BOX if shape.rotation is None else TURNED_BOX), w
-    w[3:6], w[8] = b.axis[0], b.ell[0]
-    if b.kind == "cylinder":
-        w[6], w[7] = b.radial[0], b.axial[0]
-        return CYLINDER, w
-    w[6], w[7] = b.half[0], b.radial[0]
-    return CAPSULE, w
+    """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of a world shape
+    (:func:`distance_shapes`)."""
+    return distance_shapes([shape])[0]
+
+
+def distance_shapes(shapes: list[Any]) -> list[tuple[int, np.ndarray]]:
+    """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of each world shape, as
+    :func:`spec.distance.batches` gives them to numpy, gathered by kind in one call (a box's
+    and a cylinder's margin last, subtracted from their distance).  Raises ValueError for a
+    shape not in 3 coordinates."""
+    out: list[tuple[int, np.ndarray]] = [(0, np.zeros(0))] * len(shapes)
+    for b in batches([(shape, j) for j, shape in enumerate(shapes)]):
+        if b.middle.shape[1:] != (3,):
+            raise ValueError(f"the distance barrier in C knows no {b.kind} in "
+                             f"{b.middle.shape[-1]} coordinates")
+        w = np.zeros((len(b.frame), NUMBERS))
+        if b.margin is not None:
+            w[:, 16] = b.margin
+        w[:, :3] = b.middle
+        if b.kind == "sphere":
+            w[:, 3] = b.radial**2
+            kinds = np.full(len(w), SPHERE)
+        elif b.kind == "box":
+            w[:, 3:12], w[:, 12:15], w[:, 15] = b.rotation.reshape(-1, 9), b.half, b.ell
+            kinds = np.array([BOX if shapes[j].rotation is None else TURNED_BOX
+                              for j in b.frame])
+        else:
+            w[:, 3:6], w[:, 8] = b.axis, b.ell
+            if b.kind == "cylinder":
+                w[:, 6], w[:, 7] = b.radial, b.axial
+                kinds = np.full(len(w), CYLINDER)
+            else:
+                w[:, 6], w[:, 7] = b.half, b.radial
+                kinds = np.full(len(w), CAPSULE)
+        for j, kind, numbers in zip(b.frame.tolist(), kinds.tolist(), w, strict=True):
+            out[j] = (int(kind), numbers)
+    return out
 
 
 def mesh_shape(entry: MeshEntry, offset: int) -> tuple[int, np.ndarray]:
@@ -169,7 +183,7 @@ def distance_numbers(obstacles: tuple[FrameObstacle, ...], c: float, power: floa
             raise ValueError("the C code takes the coordinates increasing along a chain")
         support.append(path[::-1])
     sstart = np.cumsum([0, *map(len, support)])
-    numbers = [distance_shape(o.shape) for o in obstacles]
+    numbers = distance_shapes([o.shape for o in obstacles])
     tables: dict[int, tuple[int, np.ndarray]] = {}  # per mesh: its offset, its table
     for entry in entries:
         if id(entry.mesh) not in tables:

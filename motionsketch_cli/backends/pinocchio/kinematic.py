@@ -134,13 +134,19 @@ class RobotModel(Model):
         """The projector form's terms and projected system in C (:mod:`native`), or None."""
         return self.native_code if self.m else None
 
+    @property
+    def _barrier_terms(self) -> bool:
+        """Whether the barrier has terms: obstacles or self pairs to keep apart."""
+        return self.has_barrier and bool(self.obstacles or self.self_pairs is not None)
+
     @functools.cached_property
     def _numpy_barrier(self) -> Callable | None:
+        """The barrier's numpy function (:func:`barrier`), built where it serves (its shapes'
+        batches and point jets: 11 ms on a MotionBenchMaker box scene)."""
         c, power = self.barrier_parameters
         return (barrier(self.obstacles, c, power, self.kinematics, self.self_pairs,
                         self.barrier_form, self.barrier_reach)
-                if self.has_barrier and (self.obstacles or self.self_pairs is not None)
-                else None)
+                if self._barrier_terms else None)
 
     @functools.cached_property
     def _distance_code(self) -> NativeDistanceBarrier | None:
@@ -153,7 +159,7 @@ class RobotModel(Model):
         # a sphere's barrier function is the same in both forms (spec.distance)
         exact = self.barrier_form == "distance" or all(o.shape.kind == "sphere"
                                                        for o in self.obstacles)
-        if not exact or self._numpy_barrier is None or options is None or not options.enabled:
+        if not exact or not self._barrier_terms or options is None or not options.enabled:
             return None
         c, power = self.barrier_parameters
         code = NativeDistanceBarrier(self.obstacles, c, power, self.kinematics,
