@@ -112,7 +112,7 @@ class ResultWriter:
 
     Curves of the flow may be streamed in with :meth:`append` as they are
     produced (``solve(..., on_snapshot=writer.append)``), so that the solve keeps
-    only the first and the last (the file's image holds them);
+    only the first and the last (the writer holds them);
     :meth:`finish` writes the rest and moves the file into place.  The HDF5
     library never touches the disk: a full disk or any write error is one
     :class:`OutputError`, the temporary file is removed and a previous result
@@ -125,7 +125,7 @@ class ResultWriter:
         self.file = h5py.File(f"msketch-{id(self)}.h5", "w", driver="core",
                               backing_store=False)
         self.count = 0
-        self._flow: tuple[h5py.Dataset, h5py.Dataset] | None = None
+        self._curves: list[tuple[float, np.ndarray]] = []
 
     def __enter__(self) -> ResultWriter:
         return self
@@ -136,14 +136,12 @@ class ResultWriter:
             self.file = None
 
     def append(self, s: float, v: np.ndarray) -> None:
-        """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``."""
-        if self.count == 0:  # the datasets kept: a lookup by path costs 0.2 ms a call
-            self._flow = self._new_flow(np.zeros(0), np.zeros((0, *v.shape)))
-        times, curves = self._flow
-        times.resize((self.count + 1,))
-        curves.resize((self.count + 1, *v.shape))
-        times[self.count] = s
-        curves[self.count] = v
+        """Add the curve ``v`` (shape (N, n)) at flow time ``s`` to ``flow/s`` and ``flow/v``:
+        held (a copy) until :meth:`finish` writes them all at once -- in memory as the
+        file's image would hold them, which is in memory until then too (one dataset
+        resized and written per curve: 0.3 ms a curve, 8 ms of a robot's 25-curve descent;
+        all at once, 1 ms)."""
+        self._curves.append((float(s), np.array(v, dtype=float)))
         self.count += 1
 
     def _new_flow(self, s: np.ndarray, v: np.ndarray) -> tuple[h5py.Dataset, h5py.Dataset]:
@@ -158,8 +156,11 @@ class ResultWriter:
     def finish(self, solution: Solution, attrs: dict[str, str] | None = None) -> Path:
         """Write everything else of ``solution`` (and the extra root ``attrs``: a sweep's
         overrides) and move the file into place."""
-        if self.count == 0 and len(solution.flow.s):  # the history at once, as appended
-            self._new_flow(solution.flow.s, solution.flow.v)  # (31 appends: 11 ms; 1 ms)
+        if self._curves:  # the history as appended, at once
+            self._new_flow(np.array([s for s, _ in self._curves]),
+                           np.stack([v for _, v in self._curves]))
+        elif len(solution.flow.s):  # (31 appends: 11 ms; at once: 1 ms)
+            self._new_flow(solution.flow.s, solution.flow.v)
             self.count = len(solution.flow.s)
         self._write(self.file, solution)
         self.file.attrs.update(attrs or {})
