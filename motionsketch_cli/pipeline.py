@@ -167,7 +167,7 @@ def solve(
         corrected = controls_of(system, model, plan, t, u, followed, message,
                                 k=settings.k, obstacles=problem.obstacles,
                                 integration_error=error, horizon=problem.horizon,
-                                control=control)
+                                control=control, plan=controls.errors)
     except KeyboardInterrupt as exc:  # the plan and the GHF controls are kept, not landed
         return replace(solution, controls=controls, interrupted=(
             f"interrupted ({interrupts.name(exc)}) while the controls were landed: the GHF "

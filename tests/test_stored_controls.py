@@ -112,6 +112,30 @@ def test_the_stored_ghf_controls_replay_to_the_followed_path(results, name):
         np.testing.assert_allclose(x, followed, rtol=0, atol=1e-5 * scale)
 
 
+@pytest.mark.parametrize("name", QUICK)
+def test_the_landed_tables_plan_numbers_are_the_plans_measured_again(results, name):
+    """The landed controls' table takes its plan's numbers (length, admissibility, the
+    plan's constraint, clearance and limits) from the GHF controls' table of the same plan:
+    they are those measured on the stored plan afresh, every other number its own."""
+    from motionsketch_cli.controls.table import PLAN_FIELDS, error_table
+
+    path, built = results(name)
+    problem = load_problem(PROBLEMS / f"{name}.yaml")
+    with h5py.File(path) as f:
+        t = f["t"][()] / problem.horizon
+        fresh = error_table(built, t, f["path"][()], f["corrected/x"][()],
+                            f["corrected/u"][()], k=f["solver/k"][()], goal=f["path"][-1],
+                            obstacles=problem.obstacles, horizon=problem.horizon)
+        stored = f["errors_corrected"]
+        for key in PLAN_FIELDS:
+            value = getattr(fresh, key)
+            if value is None:
+                assert key not in stored
+            else:
+                assert stored[key][()] == pytest.approx(value, rel=1e-12, abs=1e-15), key
+        assert stored["energy"][()] == pytest.approx(fresh.energy, rel=1e-12)
+
+
 @pytest.mark.slow
 def test_the_double_pendulums_landed_controls_are_stored_on_the_landing_grid(results):
     """It lands on 3200 points (solver.landing_points) and reports on 600: the knots are

@@ -203,16 +203,18 @@ def controls_of(
     system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, u: np.ndarray,
     followed: np.ndarray, message: str = "ok", *, k: float,
     obstacles: Sequence[Obstacle | FrameObstacle] = (), integration_error: float | None = None,
-    horizon: float = 1.0, control: Any = None,
+    horizon: float = 1.0, control: Any = None, plan: ErrorTable | None = None,
 ) -> Controls:
     """Bundle controls ``u`` of the plan ``v`` with their followed path and error table.
 
     ``control`` is what was integrated (default: ``u`` on ``t``, as a spline), kept as its
-    knots; the clearance is measured between the grid points too (:func:`knots.dense_path`)."""
+    knots; the clearance is measured between the grid points too (:func:`knots.dense_path`).
+    ``plan``: the error table of other controls of the same plan, whose plan's numbers are
+    the same (:func:`table.error_table`)."""
     checked = obstacles or model.self_clearance is not None
     dense = dense_path(system, t, followed, u) if checked else None
     errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles,
-                         horizon=horizon, followed_dense=dense)
+                         horizon=horizon, followed_dense=dense, plan=plan)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
                     errors=replace(errors, integration_error=integration_error),
                     integration_message=message,

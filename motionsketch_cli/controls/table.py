@@ -189,40 +189,59 @@ def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
     return float(horizon * rule(np.sum(u**2, axis=-1), x=t))
 
 
+#: The numbers of an :class:`ErrorTable` that are its plan's alone: the same for any controls
+#: of the same plan (the GHF's and the landed ones).
+PLAN_FIELDS = ("max_admissibility", "max_constraint", "length", "min_clearance_planned",
+               "max_limit_excess_planned")
+
+
 def error_table(
     model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
     *, k: float, goal: np.ndarray, obstacles: Sequence[Obstacle | FrameObstacle] = (),
     horizon: float = 1.0, followed_dense: np.ndarray | None = None,
+    plan: ErrorTable | None = None,
 ) -> ErrorTable:
     """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
 
     ``followed_dense``: the followed path between its grid points as well
-    (:func:`knots.dense_path`), which its clearance is measured on.
+    (:func:`knots.dense_path`), which its clearance is measured on.  ``plan``: a table of
+    other controls of the same plan (with the same model, ``k``, obstacles and horizon),
+    whose plan's numbers (:data:`PLAN_FIELDS`) are taken instead of measured again.
 
     ``t`` is the fraction of the ``horizon`` T: the energy is T int_0^1 |u|^2, the
     length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
-    v_t = velocity(planned, t)
-    if model.has_drift:
-        v_t = v_t - horizon * model.drift(planned)[0][0]
-
-    def worst_constraint(x: np.ndarray) -> float:
-        return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
-
     gap, worst = clearance(model, obstacles, followed if followed_dense is None else
                            followed_dense)
-    G = model.metric(planned, k)[0][0]
-    speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
+    of_plan = ({key: getattr(plan, key) for key in PLAN_FIELDS} if plan is not None else
+               _plan_numbers(model, t, planned, k=k, obstacles=obstacles, horizon=horizon))
     return ErrorTable(
         mean_abs=np.mean(np.abs(followed - planned), axis=0),
         final_state_error=float(np.linalg.norm(followed[-1] - goal)),
-        max_admissibility=admissibility(model, planned, t, horizon),
-        max_constraint=worst_constraint(planned),
-        max_constraint_followed=worst_constraint(followed),
-        length=float(integrate.trapezoid(speed_G, t)),
+        max_constraint_followed=_worst_constraint(model, followed),
         energy=energy(u, t, horizon, simpson_rule=model.has_drift),
         min_clearance=gap,
-        min_clearance_planned=clearance(model, obstacles, planned)[0],
         max_limit_excess=limit_excess(model, followed),
-        max_limit_excess_planned=limit_excess(model, planned),
         worst_pair=worst,
+        **of_plan,
     )
+
+
+def _worst_constraint(model: Model, x: np.ndarray) -> float:
+    """max |q(x)| along the path x (0 without holonomic constraints)."""
+    return float(np.abs(model.q(x)).max()) if model.n_holonomic else 0.0
+
+
+def _plan_numbers(model: Model, t: np.ndarray, planned: np.ndarray, *, k: float,
+                  obstacles: Sequence[Obstacle | FrameObstacle], horizon: float
+                  ) -> dict[str, float | None]:
+    """The plan's numbers of its error table (:data:`PLAN_FIELDS`)."""
+    v_t = velocity(planned, t)
+    if model.has_drift:
+        v_t = v_t - horizon * model.drift(planned)[0][0]
+    G = model.metric(planned, k)[0][0]
+    speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
+    return {"max_admissibility": admissibility(model, planned, t, horizon),
+            "max_constraint": _worst_constraint(model, planned),
+            "length": float(integrate.trapezoid(speed_G, t)),
+            "min_clearance_planned": clearance(model, obstacles, planned)[0],
+            "max_limit_excess_planned": limit_excess(model, planned)}
