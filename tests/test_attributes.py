@@ -87,25 +87,44 @@ def test_every_kind_of_scalar_is_written_as_create_dataset_writes_it(tmp_path):
             _datasets_same(theirs[key], ours[key])
 
 
-def test_a_result_files_scalars_read_back_as_h5pys(tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", ["two_link_vertical", "panda_obstacle"])
+def test_a_result_files_datasets_read_back_as_h5pys(tmp_path, monkeypatch, name):
+    # every dataset the lean writer wrote (the scalars, the curves, the controls and their
+    # knots; a robot's frames, joints and spheres) as create_dataset writes it, with the
+    # same attributes, the groups on their paths as create_group makes them
     from motionsketch_cli.cli.app import run
     from motionsketch_cli.io import store
 
     files = {}
-    for name, writer in (("ours", write_datasets), ("theirs", None)):
+    for which, writer in (("ours", write_datasets), ("theirs", None)):
         if writer is None:
-            monkeypatch.setattr(store, "write_datasets", lambda group, values: [
-                group.create_dataset(k, data=v) for k, v in values.items()])
-        out = tmp_path / f"{name}.h5"
-        assert run(["solve", str(PROBLEMS / "two_link_vertical.yaml"), "-o", str(out),
-                    "-q"]) == 0
-        files[name] = h5py.File(out, "r")
-    for group in ("solver", "errors", "errors_corrected"):
-        theirs, ours = files["theirs"][group], files["ours"][group]
-        assert sorted(theirs) == sorted(ours)
-        for key in theirs:  # times (and the messages that quote them) differ run to run
-            timed = key.endswith("time_s") or key == "message"
-            _datasets_same(theirs[key], ours[key], values=not timed)
+            def theirs(group, values, attributes=None):
+                for key, value in values.items():
+                    group.create_dataset(key, data=value).attrs.update(
+                        (attributes or {}).get(key, {}))
+
+            monkeypatch.setattr(store, "write_datasets", theirs)
+        out = tmp_path / f"{which}.h5"
+        assert run(["solve", str(PROBLEMS / f"{name}.yaml"), "-o", str(out), "-q"]) == 0
+        files[which] = h5py.File(out, "r")
+    objects = {}
+    for which, f in files.items():
+        found = objects[which] = {}
+        f.visititems(lambda key, node, found=found: found.__setitem__(key, node))
+    assert sorted(objects["theirs"]) == sorted(objects["ours"])
+    for key, theirs in objects["theirs"].items():
+        ours = objects["ours"][key]
+        assert type(theirs) is type(ours), key
+        if isinstance(theirs, h5py.Group):
+            assert theirs.id.get_create_plist().get_obj_track_times() == \
+                ours.id.get_create_plist().get_obj_track_times(), key
+            continue
+        # times (and the messages that quote them) differ run to run
+        timed = key.endswith("time_s") or key.endswith("message")
+        _datasets_same(theirs, ours, values=not timed)
+        assert sorted(theirs.attrs) == sorted(ours.attrs), key
+        for attribute in theirs.attrs:  # (compile_time_s's `cached`: the first run's)
+            assert timed or np.array_equal(theirs.attrs[attribute], ours.attrs[attribute]), key
 
 
 def test_a_new_group_is_the_one_create_group_makes(tmp_path):

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -212,18 +212,20 @@ def error_table(
     length int sqrt(w^T G w) with w = v_t - T f0 (v_t itself without drift)."""
     gap, worst = clearance(model, obstacles, followed if followed_dense is None else
                            followed_dense)
-    of_plan = ({key: getattr(plan, key) for key in PLAN_FIELDS} if plan is not None else
-               _plan_numbers(model, t, planned, k=k, obstacles=obstacles, horizon=horizon))
-    return ErrorTable(
+    of_followed = dict(
         mean_abs=np.mean(np.abs(followed - planned), axis=0),
         final_state_error=float(np.linalg.norm(followed[-1] - goal)),
         max_constraint_followed=_worst_constraint(model, followed),
         energy=energy(u, t, horizon, simpson_rule=model.has_drift),
         min_clearance=gap,
         max_limit_excess=limit_excess(model, followed),
+        integration_error=None,
         worst_pair=worst,
-        **of_plan,
     )
+    if plan is not None:  # every number but the plan's (PLAN_FIELDS) its own
+        return replace(plan, **of_followed)
+    return ErrorTable(**of_followed, **_plan_numbers(model, t, planned, k=k,
+                                                     obstacles=obstacles, horizon=horizon))
 
 
 def _worst_constraint(model: Model, x: np.ndarray) -> float:

@@ -68,11 +68,10 @@ _dataset_plist: list[Any] = []
 _group_plists: list[Any] = []
 
 
-def new_group(parent: h5py.Group, name: str) -> h5py.Group:
-    """A new empty group ``name`` (ASCII) of ``parent``, as ``parent.create_group(name)``
-    makes it (the same link and group properties: no times tracked, no creation order), its
-    property lists made once: 0.05 ms a group where h5py's checks take 0.1 (a robot's result
-    holds one per body obstacle, up to 166)."""
+def _link_and_group_plists() -> tuple[Any, Any]:
+    """The link creation property list (intermediate groups created, ASCII names) and the
+    group creation one (no times tracked) that ``create_group`` and ``create_dataset`` use,
+    made once."""
     if not _group_plists:
         lcpl = h5py.h5p.create(h5py.h5p.LINK_CREATE)
         lcpl.set_create_intermediate_group(True)
@@ -80,23 +79,53 @@ def new_group(parent: h5py.Group, name: str) -> h5py.Group:
         gcpl = h5py.h5p.create(h5py.h5p.GROUP_CREATE)
         gcpl.set_obj_track_times(False)
         _group_plists.extend((lcpl, gcpl))
-    lcpl, gcpl = _group_plists
+    return _group_plists[0], _group_plists[1]
+
+
+def new_group(parent: h5py.Group, name: str) -> h5py.Group:
+    """A new empty group ``name`` (ASCII) of ``parent``, as ``parent.create_group(name)``
+    makes it (the same link and group properties: no times tracked, no creation order), its
+    property lists made once: 0.05 ms a group where h5py's checks take 0.1 (a robot's result
+    holds one per body obstacle, up to 166)."""
+    lcpl, gcpl = _link_and_group_plists()
     return h5py.Group(h5py.h5g.create(parent.id, name.encode("ascii"), lcpl=lcpl, gcpl=gcpl))
 
 
-def write_datasets(group: h5py.Group, mapping: Mapping[str, Any]) -> None:
+def write_datasets(group: h5py.Group, mapping: Mapping[str, Any],
+                   attributes: Mapping[str, Mapping[str, Any]] | None = None) -> None:
     """``mapping``'s values as new datasets of ``group``, as ``group.create_dataset(key,
-    data=value)`` makes them (contiguous, no times tracked; text as variable-length UTF-8)."""
+    data=value)`` makes them (contiguous, no times tracked; text as variable-length UTF-8; a
+    key of ASCII path parts creates its groups: ``frames/tool/planned``), with the
+    ``attributes`` given per key: 0.1 ms a dataset where h5py's checks and its group lookups
+    take 0.5 (a robot's result holds about 20 curves).  For new keys only."""
     if not _dataset_plist:
         plist = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
         plist.set_obj_track_times(False)  # h5py's default
         _dataset_plist.append(plist)
+    lcpl, _ = _link_and_group_plists()
+    parents: dict[str, h5py.Group] = {"": group}
     for key, value in mapping.items():
         array, types, space = _prepared(value)
-        dataset = h5py.h5d.create(group.id, key.encode("utf-8"), types[0], space,
-                                  dcpl=_dataset_plist[0])
+        path, _, name = key.rpartition("/")
+        dataset = h5py.h5d.create(_parent(parents, path).id, name.encode("ascii"), types[0],
+                                  space, dcpl=_dataset_plist[0], lcpl=lcpl)
         try:
             if array.size:
                 dataset.write(h5py.h5s.ALL, h5py.h5s.ALL, array, mtype=types[1])
+            if attributes and key in attributes:
+                write_attributes(h5py.Dataset(dataset), attributes[key])
         finally:
             dataset.close()
+
+
+def _parent(parents: dict[str, h5py.Group], path: str) -> h5py.Group:
+    """The group at ``path`` below ``parents[""]``, made as :func:`new_group` makes groups
+    where it is not there yet (as ``create_dataset`` requires a key's groups), remembered in
+    ``parents``."""
+    found = parents.get(path)
+    if found is None:
+        above, _, name = path.rpartition("/")
+        parent = _parent(parents, above)
+        found = parents[path] = (h5py.Group(h5py.h5g.open(parent.id, name.encode("ascii")))
+                                 if name in parent else new_group(parent, name))
+    return found

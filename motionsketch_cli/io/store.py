@@ -70,16 +70,19 @@ def _scalars(group: h5py.Group, values: dict[str, Any]) -> None:
     write_datasets(group, values)  # group.create_dataset(key, data=value), without its checks
 
 
-def _knots(f: h5py.File, group: str, knots: Knots | None, horizon: float) -> None:
+def _knots(data: dict[str, Any], attributes: dict[str, dict[str, Any]], group: str,
+           knots: Knots | None, horizon: float) -> None:
     """The controls of ``group`` as they were integrated (:mod:`controls.knots`), where
-    they are reproducible from values."""
+    they are reproducible from values: into the datasets ``data`` and their ``attributes``
+    (:func:`io.attributes.write_datasets`)."""
     if knots is None:
         return
-    f.create_dataset(f"{group}/knots_t", data=horizon * knots.t)
-    u = f.create_dataset(f"{group}/knots_u", data=knots.u)
-    u.attrs["interpolation"] = knots.interpolation
-    u.attrs["replay"] = (f"{REPLAY[knots.interpolation]}, t in [0, T]; integrated from the "
-                         "start it gives the group's path (followed/x or corrected/x)")
+    data[f"{group}/knots_t"] = horizon * knots.t
+    data[f"{group}/knots_u"] = knots.u
+    attributes[f"{group}/knots_u"] = {
+        "interpolation": knots.interpolation,
+        "replay": (f"{REPLAY[knots.interpolation]}, t in [0, T]; integrated from the "
+                   "start it gives the group's path (followed/x or corrected/x)")}
 
 
 def stored_control(f: h5py.File, group: str = "corrected"
@@ -184,27 +187,23 @@ class ResultWriter:
         f.attrs["source"] = display_path(problem.source)
         model = solution.model
         horizon = problem.horizon  # t runs over [0, T]
-        f.create_dataset("t", data=horizon * flow.t)
-        f.create_dataset("path", data=solution.path)
-        u = f.create_dataset("controls/u", data=controls.u)
-        u.attrs["names"] = list(controls.names)
-        f.create_dataset("followed/x", data=controls.followed)
-        _errors(f.create_group("errors"), controls.errors, problem.state_names)
-        _knots(f, "controls", controls.knots, horizon)
+        # the datasets (and their attributes) written at once, in this order
+        data: dict[str, Any] = {"t": horizon * flow.t, "path": solution.path,
+                                "controls/u": controls.u, "followed/x": controls.followed}
+        attributes: dict[str, dict[str, Any]] = {"controls/u": {"names": list(controls.names)}}
+        _knots(data, attributes, "controls", controls.knots, horizon)
         if solution.corrected is not None:
-            cu = f.create_dataset("corrected/u", data=solution.corrected.u)
-            cu.attrs["names"] = list(controls.names)
-            _knots(f, "corrected", solution.corrected.knots, horizon)
-            f.create_dataset("corrected/x", data=solution.corrected.followed)
-            _errors(f.create_group("errors_corrected"), solution.corrected.errors,
-                    problem.state_names)
+            data["corrected/u"] = solution.corrected.u
+            attributes["corrected/u"] = {"names": list(controls.names)}
+            _knots(data, attributes, "corrected", solution.corrected.knots, horizon)
+            data["corrected/x"] = solution.corrected.followed
         if solution.spectral is not None:  # the Chebyshev plan itself (keys added)
             nodes = solution.spectral
-            f.create_dataset("nodes/t", data=horizon * nodes.t)
-            f.create_dataset("nodes/v", data=nodes.v)
-            f.create_dataset("nodes/coefficients", data=coefficients(nodes.v))
+            data["nodes/t"] = horizon * nodes.t
+            data["nodes/v"] = nodes.v
+            data["nodes/coefficients"] = coefficients(nodes.v)
             if solution.correction is not None:
-                f.create_dataset("nodes/u_corrected", data=solution.correction.u)
+                data["nodes/u_corrected"] = solution.correction.u
         workspace = model.workspace
         if workspace is not None:  # a robot: its task frames in the world, and its model
             paths = {"planned": solution.path, "followed": controls.followed}
@@ -212,19 +211,25 @@ class ResultWriter:
                 paths["corrected"] = solution.corrected.followed
             for which, x in paths.items():
                 for name, xyz in workspace(x).items():
-                    f.create_dataset(f"frames/{name}/{which}", data=xyz)
-        f.attrs.update(model.result_attributes())
+                    data[f"frames/{name}/{which}"] = xyz
         if model.skeleton is not None:  # a robot's joints along the delivered path
             names, parents, joints = model.skeleton(solution.delivered.followed)
-            f.create_dataset("skeleton/joints", data=joints).attrs["names"] = list(names)
-            f.create_dataset("skeleton/parents", data=parents)
+            data["skeleton/joints"] = joints
+            attributes["skeleton/joints"] = {"names": list(names)}
+            data["skeleton/parents"] = parents
         if model.body_spheres is not None:  # the collision spheres along the delivered path
             centres, radii = model.body_spheres(solution.delivered.followed)
-            f.create_dataset("body/radius", data=radii)
-            f.create_dataset("body/delivered", data=centres)
+            data["body/radius"] = radii
+            data["body/delivered"] = centres
         waypoints = problem.sketch.waypoints
         if waypoints is not None:  # a planner's sketch
-            f.create_dataset("sketch/waypoints", data=waypoints)
+            data["sketch/waypoints"] = waypoints
+        write_datasets(f, data, attributes)
+        _errors(f.create_group("errors"), controls.errors, problem.state_names)
+        if solution.corrected is not None:
+            _errors(f.create_group("errors_corrected"), solution.corrected.errors,
+                    problem.state_names)
+        f.attrs.update(model.result_attributes())
         if solution.trajectory is not None:
             write_trajectory(f, solution.trajectory)
         group = f.create_group("obstacles")
