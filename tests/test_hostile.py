@@ -41,6 +41,7 @@ import numpy as np
 import pytest
 
 from motionsketch_cli.cli.app import run
+from motionsketch_cli.errors import ProblemFileError
 
 from .conftest import PROBLEMS
 from .helpers import assert_one_line, cli
@@ -347,6 +348,26 @@ def test_a_recursive_alias_is_refused(capsys, cwd):
     assert code == 2
     assert_one_line(out, err, "p.yaml:", "alias")
     assert wall < 2
+
+
+def test_the_alias_walks_run_where_an_anchor_is_set_and_only_there(monkeypatch):
+    # without an anchor no alias can be: the document's expanded size is its size, unwalked;
+    # one anchor anywhere (here an alias in the sketch of a bomb's first level) walks it
+    from motionsketch_cli.spec import yaml as reader
+
+    walked = []
+    real = reader._expanded_size
+    monkeypatch.setattr(reader, "_expanded_size",
+                        lambda node, source: walked.append(source) or real(node, source))
+    reader.read_yaml(UNICYCLE, "plain.yaml")
+    assert walked == []
+    bomb = "a0: &a0 [lol, lol, lol, lol, lol, lol, lol, lol, lol]\n" + "".join(
+        f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 9)}]\n" for i in range(1, 6))
+    with pytest.raises(ProblemFileError, match="alias"):
+        reader.read_yaml(UNICYCLE + bomb, "bomb.yaml")
+    assert walked == ["bomb.yaml"]
+    reader.read_yaml(UNICYCLE + "a: &a [1, 2]\nb: *a\n", "small.yaml")  # within the limit
+    assert walked == ["bomb.yaml", "small.yaml"]
 
 
 HUGE = ["9**9**9**9", "2**2**2**2**2", "exp(exp(exp(10)))", "10**-400", "x**1000"]

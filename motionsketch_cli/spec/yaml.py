@@ -77,6 +77,7 @@ class _Loader(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.res
         yaml.resolver.Resolver.__init__(self)
         self.source = source
         self.depth = 0
+        self.anchors = _Anchors()  # (the composer's own dict, which records an anchor)
 
     def dispose(self) -> None:
         self._events.dispose()
@@ -96,6 +97,18 @@ class _Loader(yaml.composer.Composer, yaml.constructor.SafeConstructor, yaml.res
 _Loader.add_implicit_resolver(
     "tag:yaml.org,2002:float", re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
     list("-+0123456789"))
+
+
+class _Anchors(dict):
+    """The composer's anchors, remembering whether any was set: without an anchor no alias
+    can be (an alias of an unknown anchor is an error), and the document's expanded size is
+    its size, with no walk to find it."""
+
+    anchored = False
+
+    def __setitem__(self, key: Any, value: Any) -> None:
+        self.anchored = True
+        super().__setitem__(key, value)
 
 
 def _expanded_size(root: yaml.Node, source: str) -> int:
@@ -164,11 +177,13 @@ def read_yaml(text: str, source: str, expected: str = PROBLEM_MAPPING
     loader = None
     try:
         loader = _Loader(text, source)  # its reader refuses NUL and control characters
+        anchors = loader.anchors
         node = loader.get_single_node()
         if node is None:
             data = None
         else:
-            expanded, unique = _expanded_size(node, source), _unique_size(node)
+            expanded, unique = ((_expanded_size(node, source), _unique_size(node))
+                                if anchors.anchored else (0, 0))
             if expanded > limits.MAX_YAML_EXPANSION * unique + limits.YAML_EXPANSION_SLACK:
                 raise ProblemFileError(
                     f"YAML aliases expand this document to {expanded} nodes from {unique}; at "
