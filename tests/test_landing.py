@@ -49,6 +49,23 @@ def test_rk4_step_jacobian_against_finite_differences(model, name):
         assert np.abs(D[:, :, i] - fd).max() < 1e-8, i
 
 
+def test_a_state_free_systems_rk4_step_is_the_general_ones_to_the_bit(model):
+    # xdot = u (a robot in joint space): the step and its Jacobian in closed form, the same
+    # sums in the same order as the stages' chain rule with f_x = 0 and B = I
+    from motionsketch_cli.controls.landing import rk4_steps
+    from motionsketch_cli.systems import control_system
+
+    _, compiled = model("panda_joints")
+    system = control_system(compiled)
+    assert system.state_free
+    rng = np.random.default_rng(2)
+    x, u0, um, u1 = (rng.standard_normal((6, system.n)) for _ in range(4))
+    fast = rk4_steps(system, 0.07, x, u0, um, u1)
+    system.state_free = False  # (the instance's: the general stages)
+    general = rk4_steps(system, 0.07, x, u0, um, u1)
+    assert np.array_equal(fast[0], general[0]) and np.array_equal(fast[1], general[1])
+
+
 def test_landing_error_falls_with_the_grid(shipped):
     # the landing is exact on the grid (RK4), so what remains in the independent integration
     # is RK4's error: O(h^4) in principle; the slope measured from N = 125 to 1000 is -3.35

@@ -264,6 +264,12 @@ def rk4_steps(
     p = u0.shape[1]
     eye = np.zeros((n, n + 3 * p))
     eye[:, :n] = np.eye(n)
+    if system.state_free:  # xdot = u: the stages' Jacobians in x vanish, B = I (the same sums)
+        D = np.zeros((J, n, n + 3 * p))
+        D[:] = eye
+        for column, weight in ((n, 1.0), (n + p, 4.0), (n + 2 * p, 1.0)):
+            D[:, range(n), range(column, column + n)] = h / 6 * weight
+        return x + h / 6 * (u0 + 2 * um + 2 * um + u1), D
     k1, K1, B1 = system.linearised(x, u0)
     k2, K2, B2 = system.linearised(x + 0.5 * h * k1, um)
     k3, K3, B3 = system.linearised(x + 0.5 * h * k2, um)
