@@ -178,14 +178,12 @@ class ResultWriter:
     def _write(f: h5py.File, solution: Solution) -> None:
         problem, flow, controls = solution.problem, solution.flow, solution.controls
         settings = solution.settings
-        f.attrs["name"] = problem.name
-        f.attrs["state"] = list(problem.state_names)
-        f.attrs["problem_yaml"] = problem.text
-        f.attrs["version"] = version.__version__
-        f.attrs["status"] = str(solution.status)
-        f.attrs["message"] = solution.message
-        f.attrs["source"] = display_path(problem.source)
         model = solution.model
+        write_attributes(f, {"name": problem.name, "state": list(problem.state_names),
+                             "problem_yaml": problem.text, "version": version.__version__,
+                             "status": str(solution.status), "message": solution.message,
+                             "source": display_path(problem.source),
+                             **model.result_attributes()})
         horizon = problem.horizon  # t runs over [0, T]
         # the datasets (and their attributes) written at once, in this order
         data: dict[str, Any] = {"t": horizon * flow.t, "path": solution.path,
@@ -229,7 +227,6 @@ class ResultWriter:
         if solution.corrected is not None:
             _errors(f.create_group("errors_corrected"), solution.corrected.errors,
                     problem.state_names)
-        f.attrs.update(model.result_attributes())
         if solution.trajectory is not None:
             write_trajectory(f, solution.trajectory)
         group = f.create_group("obstacles")
