@@ -75,6 +75,25 @@ def _datasets_same(a: h5py.Dataset, b: h5py.Dataset, values: bool = True) -> Non
         b.id.get_space().get_simple_extent_type(), a.name
 
 
+def test_datasets_on_paths_and_under_names_that_are_not_ascii(tmp_path):
+    # a key's groups made as create_group makes them (one made once for two keys), and a
+    # frame's name in UTF-8 (a robot's link may have one) written by h5py's own way
+    values = {"frames/tool/planned": np.ones((4, 3)), "frames/tool/followed": np.zeros((4, 3)),
+              "frames/grüß/planned": np.arange(6.0).reshape(2, 3)}
+    names = {"frames/grüß/planned": {"names": ["a", "b"]}}
+    with h5py.File(tmp_path / "p.h5", "w") as f:
+        write_datasets(f.create_group("ours"), values, names)
+        theirs = f.create_group("theirs")
+        for key, value in values.items():
+            theirs.create_dataset(key, data=value).attrs.update(names.get(key, {}))
+        for key in values:
+            _datasets_same(f["theirs"][key], f["ours"][key])
+            assert dict(f["theirs"][key].attrs).keys() == dict(f["ours"][key].attrs).keys()
+        assert sorted(f["ours/frames"]) == ["grüß", "tool"]
+        assert f["ours/frames/tool"].id.get_create_plist().get_obj_track_times() == \
+            f["theirs/frames/tool"].id.get_create_plist().get_obj_track_times()
+
+
 def test_every_kind_of_scalar_is_written_as_create_dataset_writes_it(tmp_path):
     values = {**{k: v for k, v in VALUES.items() if k not in ("empty",)}, "nan": float("nan"),
               "false": False, "blank": "", "strided": np.arange(6.0).reshape(2, 3)[:, ::2]}

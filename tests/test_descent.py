@@ -262,6 +262,7 @@ def test_newton_from_the_coarse_minimums_spline_ends_on_the_fine_routes_zero(pro
     monkeypatch.setattr(descent_module, "_within", lambda v, bounds: False)
     fine = descent_module.solve_descended(model, sketch, k=problem.k)
     assert fine.converged and "points, then 250" in fine.message, fine.message
+    assert "spline, not kept: it left the joint limits" in fine.message  # and said so
     assert fine_steps == [descent_module.COARSE_POINTS, 250]
     assert np.abs(quick.v - fine.v).max() < 1e-9 * (1 + np.abs(fine.v).max())
 

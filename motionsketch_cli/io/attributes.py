@@ -95,9 +95,10 @@ def write_datasets(group: h5py.Group, mapping: Mapping[str, Any],
                    attributes: Mapping[str, Mapping[str, Any]] | None = None) -> None:
     """``mapping``'s values as new datasets of ``group``, as ``group.create_dataset(key,
     data=value)`` makes them (contiguous, no times tracked; text as variable-length UTF-8; a
-    key of ASCII path parts creates its groups: ``frames/tool/planned``), with the
-    ``attributes`` given per key: 0.1 ms a dataset where h5py's checks and its group lookups
-    take 0.5 (a robot's result holds about 20 curves).  For new keys only."""
+    key of path parts creates its groups: ``frames/tool/planned``), with the ``attributes``
+    given per key: 0.1 ms a dataset where h5py's checks and its group lookups take 0.5 (a
+    robot's result holds about 20 curves); a key that is not ASCII by h5py itself.  For new
+    keys only."""
     if not _dataset_plist:
         plist = h5py.h5p.create(h5py.h5p.DATASET_CREATE)
         plist.set_obj_track_times(False)  # h5py's default
@@ -105,6 +106,9 @@ def write_datasets(group: h5py.Group, mapping: Mapping[str, Any],
     lcpl, _ = _link_and_group_plists()
     parents: dict[str, h5py.Group] = {"": group}
     for key, value in mapping.items():
+        if not key.isascii():  # (a robot's frame named in UTF-8): h5py's own way
+            group.create_dataset(key, data=value).attrs.update((attributes or {}).get(key, {}))
+            continue
         array, types, space = _prepared(value)
         path, _, name = key.rpartition("/")
         dataset = h5py.h5d.create(_parent(parents, path).id, name.encode("ascii"), types[0],

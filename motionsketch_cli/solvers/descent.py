@@ -46,6 +46,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -552,17 +553,35 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         room = upper - lower > 4 * BOUND_MARGIN
         bounds = (np.where(room, lower + BOUND_MARGIN, lower),
                   np.where(room, upper - BOUND_MARGIN, upper))
+
     def polish(v: np.ndarray) -> SteadyResult:
         return solve_steady(model, v, k=k, k_start=k_w, lagrangian=lagrangian,
                             natural=natural, max_iter=POLISH_ITER)
 
     coarse = descend_coarse(model, v0, k_w, bounds=bounds)
+    tried = None
     if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
-        polished = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
-        if polished.interrupted or (polished.converged and _within(polished.v, bounds)):
+        tried = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
+        if tried.interrupted or (tried.converged and _within(tried.v, bounds)):
             return dataclasses.replace(
-                polished, message=f"{coarse.message}; on {len(v0)} points from its spline: "
-                                  f"{polished.message}", **_history(coarse, k_w))
+                tried, message=f"{coarse.message}; on {len(v0)} points from its spline: "
+                               f"{tried.message}", **_history(coarse, k_w))
+    result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian)
+    if tried is None:
+        return result
+    why = "it left the joint limits" if tried.converged else tried.message
+    return dataclasses.replace(
+        result, wall_time_s=result.wall_time_s + tried.wall_time_s,
+        message=f"{result.message}; first Newton from the {COARSE_POINTS}-point minimum's "
+                f"spline, not kept: {why}")
+
+
+def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float,
+                     k_w: float, bounds: tuple[np.ndarray, np.ndarray] | None,
+                     polish: Callable[[np.ndarray], SteadyResult],
+                     lagrangian: Lagrangian | None) -> SteadyResult:
+    """:func:`solve_descended` from the descent on all the points (:func:`descend_finer`):
+    Newton from its minimum, or that minimum itself where Newton does not converge."""
     down = descend_finer(model, coarse, v0, k_w, bounds=bounds)
     warm = _history(down, k_w)
     if down.interrupted:
@@ -598,6 +617,8 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         message=message, interrupted=last.interrupted,
         residual=system.flow_speed(last.v[1:-1].ravel(), k),
         wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
+
+
 
 
 def _history(down: DescentResult, k_w: float) -> dict:
