@@ -131,22 +131,23 @@ def test_streamed_snapshots_match_and_are_not_kept(solution, tmp_path):
         assert [(f[k].dtype, f[k].chunks, f[k].maxshape) for k in ("flow/s", "flow/v")] \
             == streamed_layout
 
-    def peak(snapshots: int) -> int:
+    def peak(snapshots: int, writer: bool) -> int:
         with ResultWriter(tmp_path / f"p{snapshots}.h5") as w:
             tracemalloc.start()
             s = solve(problem, model=solution.model, snapshots=snapshots, correct=False,
-                      on_snapshot=w.append)
+                      on_snapshot=w.append if writer else lambda s, v: None)
             size = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
             w.finish(s)
         return size
 
-    few, many = peak(5), peak(1001)
     curve = 60 * 4 * 8  # bytes of one curve (N = 60, n = 4)
     # the solve keeps no curve beyond two on the Python heap: 996 more would show (about
-    # 4 MB with the interpolants' copies, measured; the peaks' noise was 0.08-0.15 MB); the
-    # writer's in-memory HDF5 image (C heap) holds them until finish
-    assert many - few < 0.2 * 996 * curve
+    # 4 MB with the interpolants' copies, measured; the peaks' noise was 0.08-0.15 MB)
+    assert peak(1001, writer=False) - peak(5, writer=False) < 0.2 * 996 * curve
+    # the writer holds each once until finish writes them at once (as the file's in-memory
+    # image held them when they were appended to it one by one)
+    assert peak(1001, writer=True) - peak(5, writer=True) < 1.3 * 996 * curve
 
 
 @pytest.fixture(scope="module")
