@@ -311,7 +311,8 @@ def ompl_baseline(case: Case, folder: Path, seconds: float, out: Outcome) -> Non
 
 def summary(outcomes: list[Outcome], with_ompl: bool) -> str:
     """The markdown table: per scene and over all, msketch's success, median and p95 wall
-    time, median path length and largest jerk (of its successes), OMPL's beside it."""
+    time, median path length and largest jerk (of its successes), OMPL's beside it, and the
+    median over the requests of msketch's time over OMPL's."""
     nan = float("nan")
 
     def row(name: str, rows: list[Outcome]) -> str:
@@ -325,15 +326,20 @@ def summary(outcomes: list[Outcome], with_ompl: bool) -> str:
         if with_ompl:
             solved = [o for o in rows if o.ompl_solved]
             ot = np.array([o.ompl_seconds for o in solved])
+            # per request, msketch's time over OMPL's in the same minute: the machine's speed
+            # cancels (a slow day slows both)
+            ratio = [o.seconds / o.ompl_seconds for o in solved
+                     if np.isfinite(o.seconds) and o.ompl_seconds > 0]
             cells += [f"{len(solved)}/{len(rows)}",
                       f"{(np.median(ot) if len(ot) else nan):.3f}",
                       f"{(np.percentile(ot, 95) if len(ot) else nan):.3f}",
-                      f"{np.median([o.ompl_length for o in solved]):.2f}" if solved else "-"]
+                      f"{np.median([o.ompl_length for o in solved]):.2f}" if solved else "-",
+                      f"{np.median(ratio):.1f}" if ratio else "-"]
         return "| " + " | ".join(cells) + " |"
 
     head = ["scene", "msketch", "median s", "p95 s", "length", "max jerk"]
     if with_ompl:
-        head += ["OMPL RRT-Connect", "median s", "p95 s", "length"]
+        head += ["OMPL RRT-Connect", "median s", "p95 s", "length", "median msketch / OMPL"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for scene in dict.fromkeys(o.scene for o in outcomes):
         lines.append(row(scene, [o for o in outcomes if o.scene == scene]))
