@@ -155,7 +155,9 @@ def world_groups(obstacles: tuple[FrameObstacle, ...], at: dict[str, int],
     entries (frame, margin) grouped by shape and joint, each group's reach
     (``checker.c``), and each entry's owner (the obstacle's index, the frame)."""
     shapes: dict[tuple, int] = {}
-    kinds, params, balls, entries = [], [], [], {}
+    kinds, params, balls = [], [], []
+    groups: dict[tuple[int, int], int] = {}  # (shape, joint) -> its group, in order found
+    group, frame, margin, owner = [], [], [], []  # per entry, in the order found
     for index, o in enumerate(obstacles):
         kind, w = shape_numbers(o.shape)
         s = shapes.setdefault((kind, tuple(w.tolist())), len(shapes))
@@ -164,21 +166,27 @@ def world_groups(obstacles: tuple[FrameObstacle, ...], at: dict[str, int],
             params.append(w)
             balls.append(shape_ball(kind, w))
         for f in o.frames:
-            entries.setdefault((s, int(joint[at[f]])), []).append((at[f], float(o.margin),
-                                                                   (index, f)))
-    shape, gjoint, start, frame, margin, reach, owner = [], [], [0], [], [], [], []
-    for (s, j), found in entries.items():
-        f = np.array([e[0] for e in found], dtype=np.int64)
-        m = np.array([e[1] for e in found])
-        owner += [e[2] for e in found]
-        # a shrunk shape (m < 0, not made by the project) is never skipped
-        grown = np.where(m >= 0, KAPPA[kinds[s]] * m, np.inf)
-        shape.append(s)
-        gjoint.append(j)
-        start.append(start[-1] + len(f))
-        frame += f.tolist()
-        margin += m.tolist()
-        reach.append(float((np.linalg.norm(local[f] - centres[j], axis=1) + grown).max()))
+            k = at[f]
+            group.append(groups.setdefault((s, int(joint[k])), len(groups)))
+            frame.append(k)
+            margin.append(float(o.margin))
+            owner.append((index, f))
+    # the entries grouped by shape and joint, each group's in the order found
+    order = np.argsort(np.asarray(group, dtype=np.int64), kind="stable")
+    f = np.asarray(frame, dtype=np.int64)[order]
+    m = np.asarray(margin, dtype=float)[order]
+    owner = [owner[i] for i in order.tolist()]
+    shape = [s for s, _ in groups]
+    gjoint = [j for _, j in groups]
+    counts = np.bincount(np.asarray(group, dtype=np.int64), minlength=len(groups))
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64).tolist()
+    # a shrunk shape (m < 0, not made by the project) is never skipped
+    kappa = np.asarray([KAPPA[kinds[s]] for s in shape], dtype=float)
+    grown = np.where(m >= 0, np.repeat(kappa, counts) * m, np.inf)
+    far = np.linalg.norm(local[f] - centres[np.repeat(np.asarray(gjoint, dtype=np.int64),
+                                                      counts)], axis=1) + grown
+    reach = (np.maximum.reduceat(far, start[:-1]).tolist() if len(far) else [])
+    frame, margin = f.tolist(), m.tolist()
     centre = [c for c, _ in balls]
     radius = [r for _, r in balls]
     return kinds, params, centre, radius, shape, gjoint, start, frame, margin, reach, owner
