@@ -39,7 +39,6 @@ from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.errors import ControllabilityError, ProblemValueError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
-from motionsketch_cli.lazy import library
 from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.solution import Solution
@@ -53,11 +52,10 @@ from motionsketch_cli.solvers.steady import (
 )
 from motionsketch_cli.spec.problem import Problem
 from motionsketch_cli.spec.settings import Settings, resolve_settings
+from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import ControlSystem, control_system
 from motionsketch_cli.threads import with_limited_blas
-
-interpolate = library("scipy.interpolate")
 
 #: The most points an automatic landing on a finer grid takes (:func:`_landed`; the double
 #: pendulum's file asks for 3200 and lands to 5.7e-9).
@@ -238,7 +236,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     fine = spectral is None and points > len(t)
     if fine:
         t_land = np.linspace(0.0, 1.0, points)
-        plan_land = interpolate.CubicSpline(t, plan, axis=0)(t_land)
+        plan_land = CubicSpline(t, plan, axis=0)(t_land)
         plan_land[0], plan_land[-1] = plan[0], plan[-1]
         u_land = extract_controls(system, plan_land, t_land)
     else:
@@ -252,7 +250,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
                                       v=plan_land, objective=how, rcond=rcond,
                                       extrapolate=drift)
         if fine:
-            control = interpolate.CubicSpline(t_land, correction.u, axis=0)
+            control = CubicSpline(t_land, correction.u, axis=0)
             return correction, control, control(t)
         return correction, correction.u, correction.u
 

@@ -281,11 +281,10 @@ def test_a_tasks_free_robot_follows_the_exact_integral_of_its_controls(kind):
     # computed exactly (the spline's antiderivative, the Chebyshev series' integral): Gauss-
     # Legendre on each interval between the times (and the knots), exact for the degrees
     # here, gives the same to rounding (DOP853 at rtol 1e-13 misses a random spline by 2e-9)
-    from scipy.interpolate import CubicSpline
-
     from motionsketch_cli.controls.follow import follow
     from motionsketch_cli.discretise import chebyshev
     from motionsketch_cli.load import compile_problem
+    from motionsketch_cli.splines import CubicSpline  # the tool's controls' spline
     from motionsketch_cli.systems import control_system
 
     problem = load_problem(PROBLEMS / "panda_joints.yaml")

@@ -33,7 +33,8 @@ NAME = PACKAGE.name
 #: A room may import a room of a lower level, or one earlier in its own level; nothing else.
 LEVELS: list[list[str]] = [
     # 0: leaves, on the standard library, numpy and scipy only
-    ["errors", "files", "status", "interrupts", "threads", "lazy", "factors", "version"],
+    ["errors", "files", "status", "interrupts", "threads", "lazy", "factors", "splines",
+     "version"],
     # 1: what was asked; the numeric contract; C that knows no model
     ["spec", "model", "native"],
     # 2: what moves, what is minimised, how the curve is cut; the backends

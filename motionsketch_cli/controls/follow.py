@@ -44,14 +44,13 @@ from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
+from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.systems import ControlSystem
 
 if TYPE_CHECKING:
     import scipy.integrate as integrate
-    import scipy.interpolate as interpolate
 else:  # imported at the first use (the project's own RK4 replays a system with drift)
     integrate = library("scipy.integrate")
-    interpolate = library("scipy.interpolate")
 
 
 @dataclass(frozen=True)
@@ -108,7 +107,7 @@ def follow(
     (``system.state_free``: a robot in joint space), x is the start plus the control's
     integral, exact for a spline or a Chebyshev polynomial (DOP853 at rtol 1e-10 left a few
     1e-8 on a planner's path through a scene, where the integral lands to 1e-15)."""
-    control = u if callable(u) else interpolate.CubicSpline(t, u, axis=0)
+    control = u if callable(u) else CubicSpline(t, u, axis=0)
     if system.state_free:
         integral = _integral(control, np.asarray(t, dtype=float))
         if integral is not None:
@@ -146,7 +145,7 @@ def follow(
 def _integral(control: Any, t: np.ndarray) -> np.ndarray | None:
     """int_(t_0)^t u of a cubic spline or a Chebyshev plan's polynomial at the times t
     (len(t), p), exactly; None for another function of t."""
-    if isinstance(control, interpolate.CubicSpline):
+    if isinstance(control, CubicSpline):
         antiderivative = control.antiderivative()
         return antiderivative(t) - antiderivative(t[0])
     if isinstance(control, chebyshev.Polynomial):  # u = sum a_k T_k(x), x = 1 - 2t
@@ -184,11 +183,11 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     integrator stepping across the knots gets wrong (:func:`replay`); everything else by
     :func:`follow` (DOP853) at :func:`follow_tolerances`.
     """
-    smooth = callable(control) and not isinstance(control, interpolate.CubicSpline)
+    smooth = callable(control) and not isinstance(control, CubicSpline)
     if smooth or not model.has_drift:
         return (*follow(system, t, control, start, **follow_tolerances(model)), None)
-    spline = (control if isinstance(control, interpolate.CubicSpline)
-              else interpolate.CubicSpline(t, control, axis=0))
+    spline = (control if isinstance(control, CubicSpline)
+              else CubicSpline(t, control, axis=0))
     steps, at = steps_through(spline.x, t)
     run = replay(system, steps, spline, start)
     if not run.finite:

@@ -19,18 +19,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.lazy import library
+from motionsketch_cli.splines import CubicSpline, hermite
 from motionsketch_cli.systems import ControlSystem
-
-if TYPE_CHECKING:
-    import scipy.interpolate as interpolate
-else:
-    interpolate = library("scipy.interpolate")
 
 #: The interpolations between knots, by the names a result file stores.
 SPLINE, CHEBYSHEV = "cubic_spline", "chebyshev"
@@ -58,14 +53,14 @@ class Knots:
         """The control u(t), t in [0, 1] (a float or an array)."""
         if self.interpolation == CHEBYSHEV:
             return chebyshev.Polynomial(self.u)
-        return interpolate.CubicSpline(self.t, self.u, axis=0)
+        return CubicSpline(self.t, self.u, axis=0)
 
 
 def knots_of(control: Any, t: np.ndarray) -> Knots | None:
     """The knots of a control as :func:`follow.follow_controls` takes it: values on ``t``, a
     cubic spline, or a Chebyshev polynomial; None for any other function of t (it is then
     not reproducible from values)."""
-    if isinstance(control, interpolate.CubicSpline):
+    if isinstance(control, CubicSpline):
         return Knots(np.asarray(control.x), np.asarray(control(control.x)), SPLINE)
     if isinstance(control, chebyshev.Polynomial):
         return Knots(chebyshev.nodes(control.M), control.values, CHEBYSHEV)
@@ -94,4 +89,4 @@ def dense_path(system: ControlSystem, t: np.ndarray, x: np.ndarray, u: np.ndarra
     xdot = system.velocity(x, u)
     if not np.isfinite(xdot).all():
         return x
-    return interpolate.CubicHermiteSpline(t, x, xdot, axis=0)(dense_times(t))
+    return hermite(t, x, xdot, dense_times(t))

@@ -55,16 +55,15 @@ import numpy as np
 
 from motionsketch_cli.controls.follow import rk4_step
 from motionsketch_cli.lazy import library
+from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.status import Status
 from motionsketch_cli.systems import ControlSystem
 
 if TYPE_CHECKING:
-    import scipy.interpolate as interpolate
     import scipy.linalg as linalg
     import scipy.linalg.lapack as lapack
     import scipy.sparse as sps
 else:  # imported at the first landing (none of it on a command that only reads a result)
-    interpolate = library("scipy.interpolate")
     linalg = library("scipy.linalg")
     lapack = library("scipy.linalg.lapack")
     sps = library("scipy.sparse")
@@ -210,10 +209,11 @@ def _not_a_knot(N: int) -> tuple[np.ndarray, np.ndarray]:
 
 def midpoints(t: np.ndarray, u: np.ndarray) -> np.ndarray:
     """u at the interval midpoints, from the cubic spline :func:`controls.follow` integrates
-    (scipy's not-a-knot CubicSpline, here on the uniform grid in closed form):
+    (the not-a-knot spline, :class:`splines.CubicSpline`, here on the uniform grid in closed
+    form):
     u(t_j + h/2) = (u_j + u_{j+1}) / 2 - h^2 (M_j + M_{j+1}) / 16."""
     if len(t) < 4:
-        return interpolate.CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
+        return CubicSpline(t, u, axis=0)(0.5 * (t[1:] + t[:-1]))
     h, M = _second_derivatives(t, u)
     return 0.5 * (u[1:] + u[:-1]) - h**2 / 16 * (M[1:] + M[:-1])
 
@@ -223,7 +223,7 @@ def spline_at(t: np.ndarray, u: np.ndarray, fractions: tuple[float, ...]) -> lis
     :func:`midpoints` (one solve for its second derivatives M serves them all),
     u_j (1 - s) + u_{j+1} s - h^2 s (1 - s) ((2 - s) M_j + (1 + s) M_{j+1}) / 6."""
     if len(t) < 4:
-        spline = interpolate.CubicSpline(t, u, axis=0)
+        spline = CubicSpline(t, u, axis=0)
         return [spline(t[:-1] + s * (t[1:] - t[:-1])) for s in fractions]
     h, M = _second_derivatives(t, u)
     return [(1 - s) * u[:-1] + s * u[1:]

@@ -185,8 +185,15 @@ def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
     rule (every driftless problem's recorded number), or Simpson's where it is compared
     with optimal-control solvers to 1e-4 (systems with drift: the trapezoid's O(h^2)
     error is 5e-5 of the double integrator's 12 on 200 points, Simpson's 1e-10)."""
-    rule = integrate.simpson if simpson_rule else integrate.trapezoid
-    return float(horizon * rule(np.sum(u**2, axis=-1), x=t))
+    y = np.sum(u**2, axis=-1)
+    return float(horizon * (integrate.simpson(y, x=t) if simpson_rule else trapezoid(y, t)))
+
+
+def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
+    """int y dt by the trapezoid rule on the points t (scipy.integrate.trapezoid's sums, in
+    its order, without importing scipy.integrate: 0.2 s with the scipy.optimize it imports,
+    where nothing else of a robot's solve needs it)."""
+    return float(np.sum((t[1:] - t[:-1]) * (y[1:] + y[:-1]) / 2.0))
 
 
 #: The numbers of an :class:`ErrorTable` that are its plan's alone: the same for any controls
@@ -244,6 +251,6 @@ def _plan_numbers(model: Model, t: np.ndarray, planned: np.ndarray, *, k: float,
     speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
     return {"max_admissibility": admissibility(model, planned, t, horizon),
             "max_constraint": _worst_constraint(model, planned),
-            "length": float(integrate.trapezoid(speed_G, t)),
+            "length": trapezoid(speed_G, t),
             "min_clearance_planned": clearance(model, obstacles, planned)[0],
             "max_limit_excess_planned": limit_excess(model, planned)}

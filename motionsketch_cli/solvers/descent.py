@@ -61,12 +61,11 @@ from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
+from motionsketch_cli.splines import CubicSpline
 
 if TYPE_CHECKING:
-    import scipy.interpolate as interpolate
     import scipy.linalg as linalg
 else:  # imported at the first descent (not by a command that only reads a result)
-    interpolate = library("scipy.interpolate")
     linalg = library("scipy.linalg")
 
 #: A step may move a point by at most this fraction of the curve's size (the warm-up's rule,
@@ -470,7 +469,7 @@ def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, COARSE_POINTS)
     coarse = descend(model, np.stack([np.interp(tc, t, v0[:, j]) for j in range(n)], axis=1),
                      k, bounds=bounds)
-    curves = interpolate.CubicSpline(tc, coarse.curves, axis=1)(t)
+    curves = CubicSpline(tc, coarse.curves, axis=1)(t)
     curves[:, 0], curves[:, -1] = v0[0], v0[-1]
     curves[0] = v0  # the sketch itself, not its interpolant
     if bounds is not None:

@@ -46,6 +46,7 @@ from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.solvers.newton import STAGE_XTOL, XTOL, _step_of, newton
+from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.status import Status
 
 if TYPE_CHECKING:
@@ -487,8 +488,6 @@ def solve_steady_coarse_first(model: Model, v0: np.ndarray, *, k: float,
     pendulum's 200-point plan is too far from its 400-point one).  The warm-up history
     reported is the coarse one's, on the N points.  With N <= ``coarse`` it is
     :func:`solve_steady` itself."""
-    from scipy.interpolate import CubicSpline
-
     v0 = np.asarray(v0, dtype=float)
     N = v0.shape[0]
     if N <= coarse:
