@@ -17,6 +17,18 @@ from motionsketch_cli.solvers.flow import FlowResult, MethodOfLines, solve_flow
 from motionsketch_cli.spec.obstacles import min_clearance
 from motionsketch_cli.spec.settings import resolve_settings
 
+#: A Panda in joint space past a post (a box), by exact distances, from the straight sketch:
+#: the conformal metric G = beta I of a MotionBenchMaker request's kind.
+CLEAR_POST = """name: clear_post
+robot: {model: panda, locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
+start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
+obstacles:
+  - {type: box, center: [0.0, 0.9, 0.4], size: [0.06, 0.06, 0.8]}
+metric: {barrier: {form: distance}}
+sketch: {planner: none}
+"""
+
 
 def cli(capsys, *argv: object) -> tuple[int, str, str]:
     """Run ``msketch ARGV`` in-process: (exit code, stdout, stderr)."""

@@ -21,7 +21,15 @@ from motionsketch_cli.solvers.descent import action, action_jet, assemble, conve
 from motionsketch_cli.solvers.steady import solve_steady
 from motionsketch_cli.spec.obstacles import min_clearance
 
-from .helpers import assert_one_line, build, cli, fd_jacobian, perturbed, sketch_on
+from .helpers import (
+    CLEAR_POST,
+    assert_one_line,
+    build,
+    cli,
+    fd_jacobian,
+    perturbed,
+    sketch_on,
+)
 
 
 def _hessian(diagonal: np.ndarray, coupling: np.ndarray) -> np.ndarray:
@@ -275,15 +283,7 @@ def test_a_conformal_metrics_action_is_taken_from_its_factor_alone(monkeypatch):
     from motionsketch_cli import problem_from_text
     from motionsketch_cli.solvers import descent as descent_module
 
-    problem = problem_from_text("""name: clear_post
-robot: {model: panda, locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
-start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-obstacles:
-  - {type: box, center: [0.0, 0.9, 0.4], size: [0.06, 0.06, 0.8]}
-metric: {barrier: {form: distance}}
-sketch: {planner: none}
-""", "post.yaml")
+    problem = problem_from_text(CLEAR_POST, "post.yaml")
     model = build(problem)
     v = sketch_on(problem, 40)
     assert descent_module._conformal(model) and model.has_barrier

@@ -19,6 +19,8 @@ from scipy import interpolate
 
 from motionsketch_cli.splines import CubicSpline, hermite
 
+from .helpers import CLEAR_POST
+
 RNG = np.random.default_rng(11)
 
 
@@ -79,16 +81,6 @@ def test_bad_knots_are_refused(x, y, match):
         CubicSpline(x, y)
 
 
-ROBOT = """name: clear_post
-robot: {model: panda, locked: {panda_finger_joint1: 0.04, panda_finger_joint2: 0.04}}
-start: [-1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-goal: [1.2, -0.3, 0, -2.0, 0, 1.8, 0.785]
-obstacles:
-  - {type: box, center: [0.0, 0.9, 0.4], size: [0.06, 0.06, 0.8]}
-metric: {barrier: {form: distance}}
-sketch: {planner: none}
-solver: {method: steady}
-"""
 
 
 def test_a_joint_space_robots_solve_imports_no_scipy_interpolate(tmp_path):
@@ -98,7 +90,7 @@ def test_a_joint_space_robots_solve_imports_no_scipy_interpolate(tmp_path):
     pytest.importorskip("pinocchio")
     pytest.importorskip("example_robot_data")
     problem = tmp_path / "post.yaml"
-    problem.write_text(ROBOT)
+    problem.write_text(CLEAR_POST + "solver: {method: steady}\n")
     code = ("import sys; from motionsketch_cli import load_problem, solve; "
             f"s = solve(load_problem({str(problem)!r})); print(s.status); "
             "print(sorted(m for m in ('scipy.interpolate', 'scipy.optimize', "
