@@ -32,37 +32,18 @@ else:  # the banded solve (scipy.linalg is imported by every solve's factors any
     linalg = library("scipy.linalg")
 
 
-class CubicSpline:
-    """The not-a-knot cubic spline through the values ``y`` at the increasing knots ``x``
-    (N,), along ``axis`` of y, as ``scipy.interpolate.CubicSpline(x, y, axis=axis)`` makes it;
-    beyond the ends its end cubics go on.
+class Cubics:
+    """Cubics joined at the increasing knots ``x`` (N,), their coefficients ``c`` (4, N - 1,
+    ...) those of (t - x_i)^3, ^2, ^1, ^0 on each interval (scipy's ``PPoly.c``), the knots
+    along ``axis`` of the values; beyond the ends the end cubics go on."""
 
-    Attributes
-    ----------
-    x : ndarray, shape (N,)
-    c : ndarray, shape (4, N - 1, ...)
-        The coefficients of (t - x_i)^3, ^2, ^1, ^0 on each interval (scipy's ``PPoly.c``).
-    """
-
-    def __init__(self, x: Any, y: Any, axis: int = 0) -> None:
-        x = np.asarray(x, dtype=float)
-        y = np.asarray(y, dtype=float)
-        self.axis = axis % y.ndim
-        y = np.moveaxis(y, self.axis, 0)
-        if x.ndim != 1 or len(x) < 2 or len(y) != len(x):
-            raise ValueError(f"`x` must be 1-D with at least 2 knots and as many as `y` has "
-                             f"along its axis {axis}, got {x.shape} and {y.shape}")
-        if not (np.diff(x) > 0).all():
-            raise ValueError("`x` must be strictly increasing")
-        self.x = x
-        self.c = _hermite(x, y, _slopes(x, y))
+    def __init__(self, x: np.ndarray, c: np.ndarray, axis: int = 0) -> None:
+        self.x, self.c, self.axis = x, c, axis
 
     def __call__(self, t: Any, nu: int = 0) -> np.ndarray:
-        """The spline (``nu`` = 0) or its first derivative (``nu`` = 1) at t (any shape)."""
+        """The cubics (``nu`` = 0) or their first derivative (``nu`` = 1) at t (any shape)."""
         t = np.asarray(t, dtype=float)
-        i, tau = self._at(t)
-        c = self.c[:, i]
-        tau = tau.reshape(tau.shape + (1,) * (c.ndim - 1 - tau.ndim))
+        c, tau, _ = self._pieces(t)
         if nu == 0:
             out = ((c[0] * tau + c[1]) * tau + c[2]) * tau + c[3]
         elif nu == 1:
@@ -72,25 +53,46 @@ class CubicSpline:
         return self._placed(out, t.ndim)
 
     def antiderivative(self) -> _Antiderivative:
-        """t -> int_(x_0)^t of the spline (a quartic on each interval)."""
+        """t -> int_(x_0)^t of the cubics (a quartic on each interval)."""
         return _Antiderivative(self)
 
-    def _at(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(the interval of each t, t - its left knot); the end intervals beyond the ends."""
+    def _pieces(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(the coefficients of each t's interval, t less its left knot shaped to broadcast
+        against them, the interval); the end intervals beyond the ends."""
         i = np.clip(np.searchsorted(self.x, t, side="right") - 1, 0, len(self.x) - 2)
-        return i, t - self.x[i]
+        c = self.c[:, i]
+        tau = t - self.x[i]
+        return c, tau.reshape(tau.shape + (1,) * (c.ndim - 1 - tau.ndim)), i
 
     def _placed(self, out: np.ndarray, ndim: int) -> np.ndarray:
-        """``out`` (t's axes first) with t's axes where the spline's axis was."""
+        """``out`` (t's axes first) with t's axes where the knots' axis was."""
         return np.moveaxis(out, tuple(range(ndim)), tuple(range(self.axis, self.axis + ndim)))
 
 
-class _Antiderivative:
-    """int_(x_0)^t of a :class:`CubicSpline`."""
+class CubicSpline(Cubics):
+    """The not-a-knot cubic spline through the values ``y`` at the increasing knots ``x``
+    (N,), along ``axis`` of y, as ``scipy.interpolate.CubicSpline(x, y, axis=axis)`` makes it
+    (:class:`Cubics`, with its ``x`` and ``c``)."""
 
-    def __init__(self, spline: CubicSpline) -> None:
-        self.spline = spline
-        c, h = spline.c, np.diff(spline.x)
+    def __init__(self, x: Any, y: Any, axis: int = 0) -> None:
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        axis = axis % y.ndim
+        y = np.moveaxis(y, axis, 0)
+        if x.ndim != 1 or len(x) < 2 or len(y) != len(x):
+            raise ValueError(f"`x` must be 1-D with at least 2 knots and as many as `y` has "
+                             f"along its axis {axis}, got {x.shape} and {y.shape}")
+        if not (np.diff(x) > 0).all():
+            raise ValueError("`x` must be strictly increasing")
+        super().__init__(x, _hermite(x, y, _slopes(x, y)), axis)
+
+
+class _Antiderivative:
+    """int_(x_0)^t of :class:`Cubics`."""
+
+    def __init__(self, cubics: Cubics) -> None:
+        self.cubics = cubics
+        c, h = cubics.c, np.diff(cubics.x)
         h = h.reshape(h.shape + (1,) * (c.ndim - 2))
         whole = (((c[0] / 4 * h + c[1] / 3) * h + c[2] / 2) * h + c[3]) * h  # each interval's
         self.before = np.concatenate([np.zeros((1, *whole.shape[1:])),
@@ -98,12 +100,10 @@ class _Antiderivative:
 
     def __call__(self, t: Any) -> np.ndarray:
         t = np.asarray(t, dtype=float)
-        spline = self.spline
-        i, tau = spline._at(t)
-        c, before = spline.c[:, i], self.before[i]
-        tau = tau.reshape(tau.shape + (1,) * (c.ndim - 1 - tau.ndim))
-        out = before + ((((c[0] / 4 * tau + c[1] / 3) * tau + c[2] / 2) * tau + c[3]) * tau)
-        return spline._placed(out, t.ndim)
+        c, tau, i = self.cubics._pieces(t)
+        out = self.before[i] + (((c[0] / 4 * tau + c[1] / 3) * tau + c[2] / 2) * tau
+                                + c[3]) * tau
+        return self.cubics._placed(out, t.ndim)
 
 
 def hermite(x: Any, y: Any, slopes: Any, t: Any) -> np.ndarray:
@@ -111,10 +111,8 @@ def hermite(x: Any, y: Any, slopes: Any, t: Any) -> np.ndarray:
     the knots ``x`` (N,) at the times t (along y's first axis), as
     ``scipy.interpolate.CubicHermiteSpline(x, y, slopes, axis=0)(t)``."""
     x = np.asarray(x, dtype=float)
-    spline = CubicSpline.__new__(CubicSpline)
-    spline.x, spline.axis = x, 0
-    spline.c = _hermite(x, np.asarray(y, dtype=float), np.asarray(slopes, dtype=float))
-    return spline(t)
+    return Cubics(x, _hermite(x, np.asarray(y, dtype=float),
+                              np.asarray(slopes, dtype=float)))(t)
 
 
 def _hermite(x: np.ndarray, y: np.ndarray, s: np.ndarray) -> np.ndarray:

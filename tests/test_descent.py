@@ -223,7 +223,10 @@ def test_with_bounds_the_descent_ends_on_the_least_action_within_them(problems_d
 
 
 def test_coarse_first_the_descent_ends_on_the_same_minimum(problems_dir):
-    from motionsketch_cli.solvers.descent import COARSE_POINTS, descend_coarse_first
+    from motionsketch_cli.solvers.descent import COARSE_POINTS, descend_coarse, descend_finer
+
+    def descend_coarse_first(model, v0, k):  # the coarse descent, then the fine from it
+        return descend_finer(model, descend_coarse(model, v0, k), v0, k)
 
     problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
     model = build(problem)

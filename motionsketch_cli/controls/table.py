@@ -249,8 +249,8 @@ def _plan_numbers(model: Model, t: np.ndarray, planned: np.ndarray, *, k: float,
         v_t = v_t - horizon * model.drift(planned)[0][0]
     G = model.metric(planned, k)[0][0]
     speed_G = np.sqrt(np.maximum(np.einsum("...i,...ij,...j->...", v_t, G, v_t), 0.0))
-    return {"max_admissibility": admissibility(model, planned, t, horizon),
-            "max_constraint": _worst_constraint(model, planned),
-            "length": trapezoid(speed_G, t),
-            "min_clearance_planned": clearance(model, obstacles, planned)[0],
-            "max_limit_excess_planned": limit_excess(model, planned)}
+    return dict(zip(PLAN_FIELDS, (admissibility(model, planned, t, horizon),
+                                  _worst_constraint(model, planned),
+                                  trapezoid(speed_G, t),
+                                  clearance(model, obstacles, planned)[0],
+                                  limit_excess(model, planned)), strict=True))

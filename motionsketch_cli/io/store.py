@@ -127,7 +127,6 @@ class ResultWriter:
         self.path = prepare_output(path, avoid=avoid)
         self.file = h5py.File(f"msketch-{id(self)}.h5", "w", driver="core",
                               backing_store=False)
-        self.count = 0
         self._curves: list[tuple[float, np.ndarray]] = []
 
     def __enter__(self) -> ResultWriter:
@@ -145,16 +144,15 @@ class ResultWriter:
         resized and written per curve: 0.3 ms a curve, 8 ms of a robot's 25-curve descent;
         all at once, 1 ms)."""
         self._curves.append((float(s), np.array(v, dtype=float)))
-        self.count += 1
 
-    def _new_flow(self, s: np.ndarray, v: np.ndarray) -> tuple[h5py.Dataset, h5py.Dataset]:
+    def _new_flow(self, s: np.ndarray, v: np.ndarray) -> None:
         """``flow/s`` and ``flow/v`` holding the times ``s`` (K,) and curves ``v`` (K, N, n),
         growable, a curve a chunk; not compressed: gzip (with shuffle) took 13-20 % off the
         curves' bytes for 0.4-0.6 ms a curve (18 ms of a robot's 31 descent curves)."""
         s, v = np.asarray(s, dtype=float), np.asarray(v, dtype=float)
-        return (self.file.create_dataset("flow/s", data=s, maxshape=(None,), chunks=(64,)),
-                self.file.create_dataset("flow/v", data=v, maxshape=(None, *v.shape[1:]),
-                                         chunks=(1, *v.shape[1:])))
+        self.file.create_dataset("flow/s", data=s, maxshape=(None,), chunks=(64,))
+        self.file.create_dataset("flow/v", data=v, maxshape=(None, *v.shape[1:]),
+                                 chunks=(1, *v.shape[1:]))
 
     def finish(self, solution: Solution, attrs: dict[str, str] | None = None) -> Path:
         """Write everything else of ``solution`` (and the extra root ``attrs``: a sweep's
@@ -162,9 +160,8 @@ class ResultWriter:
         if self._curves:  # the history as appended, at once
             self._new_flow(np.array([s for s, _ in self._curves]),
                            np.stack([v for _, v in self._curves]))
-        elif len(solution.flow.s):  # (31 appends: 11 ms; at once: 1 ms)
+        elif len(solution.flow.s):  # nothing streamed: the solution's own history
             self._new_flow(solution.flow.s, solution.flow.v)
-            self.count = len(solution.flow.s)
         self._write(self.file, solution)
         self.file.attrs.update(attrs or {})
         self.file.flush()

@@ -510,17 +510,6 @@ def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k:
         wall_time_s=coarse.wall_time_s + fine.wall_time_s)
 
 
-def descend_coarse_first(model: Model, v0: np.ndarray, k: float, *,
-                         bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
-    """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points first, then on the N
-    points of v0 (N, n) from its minimum's cubic spline (:func:`descend_coarse`,
-    :func:`descend_finer`); on the N points from v0 alone where the grid is smaller than
-    twice COARSE_POINTS.  MotionBenchMaker requests on 250 points: the same minima to 1e-9,
-    in 0.4-0.6 s instead of 0.7-1.7 s."""
-    return descend_finer(model, descend_coarse(model, v0, k, bounds=bounds), v0, k,
-                         bounds=bounds)
-
-
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
                     lagrangian: Lagrangian | None = None, natural: bool = False,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SteadyResult:

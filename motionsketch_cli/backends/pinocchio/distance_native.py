@@ -84,12 +84,6 @@ def distance_source() -> str:
             + MESH_C.read_text(encoding="utf-8") + DISTANCE_C.read_text(encoding="utf-8"))
 
 
-def distance_shape(shape: Any) -> tuple[int, np.ndarray]:
-    """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of a world shape
-    (:func:`distance_shapes`)."""
-    return distance_shapes([shape])[0]
-
-
 def distance_shapes(shapes: list[Any]) -> list[tuple[int, np.ndarray]]:
     """(kind, the :data:`NUMBERS` numbers of ``distance_native.c``) of each world shape, as
     :func:`spec.distance.batches` gives them to numpy, gathered by kind in one call (a box's
@@ -137,7 +131,7 @@ def mesh_shape(entry: MeshEntry, offset: int) -> tuple[int, np.ndarray]:
 
 def reach_numbers(kind: int, w: np.ndarray) -> tuple[float, float]:
     """(l, the radius of a ball about w[:3] holding the shape grown by its margin) of a shape
-    of :func:`distance_shape`'s numbers: a term's length (:mod:`reach`) and its bound."""
+    of :func:`distance_shapes`' numbers: a term's length (:mod:`reach`) and its bound."""
     if kind == SPHERE:
         return math.sqrt(w[3]), math.sqrt(w[3])
     if kind in (BOX, TURNED_BOX):
