@@ -325,17 +325,18 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
     """The flow and/or the steady solve that ``settings.method`` asks for."""
     k = settings.k
     if settings.method == "steady" and settings.steady.descent:
-        if model.has_drift:
-            raise ProblemValueError("the descent is on the action of a driftless system; "
-                                    "drop it for a system with drift", source=problem.source,
-                                    field="solver.descent",
+        if model.has_drift and model.action_residuals(sketch[:1], sketch[:1], k,
+                                                      problem.horizon) is None:
+            raise ProblemValueError("the descent is on the action of a driftless system or of "
+                                    "a robot's dynamics; drop it for this system with drift",
+                                    source=problem.source, field="solver.descent",
                                     line=problem.line_of("solver.descent"))
         # without inadmissible directions (m = 0: a robot in joint space) G holds no k, and
         # a continuation in k would solve the same equation twice
         steady = solve_descended(model, sketch, k=k,
                                  k_start=k if model.m == 0 else min(k, settings.steady.warm_k),
                                  lagrangian=lagrangian, natural=settings.steady.natural,
-                                 bounds=model.enforced_limits)
+                                 bounds=model.enforced_limits, horizon=problem.horizon)
         flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

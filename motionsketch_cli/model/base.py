@@ -88,6 +88,9 @@ Optional capabilities are declared here with their defaults, never probed for:
 * :meth:`forward` (default None): a system with drift's velocity xdot = f0 + F_d u, and its
   Jacobians, in one evaluation a point (a robot's articulated-body algorithm), where
   :class:`systems.Affine` would assemble them from the drift and the frame.
+* :meth:`action_residuals` (default None): the Lagrangian of a system with drift as a sum of
+  squares, L(x, p) = |r(x, p)|^2, with r's exact Jacobians and the curvature sum_a r_a d2 r_a
+  (a robot's inverse dynamics): the descent's action (:mod:`solvers.residual_action`).
 * :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
   the projected system in compiled C (:mod:`native.terms`).
 * :meth:`result_attributes` (default {}): what the result file's root attributes add.
@@ -210,6 +213,15 @@ class Model(ABC):
         evaluation a point: (xdot,), with ``order`` 1 (xdot, d xdot/dx (..., n, n),
         d xdot/du (..., n, p)); or None (the default: :class:`systems.Affine` assembles them
         from :meth:`drift` and :meth:`frame`)."""
+        return None
+
+    def action_residuals(self, x: np.ndarray, p: np.ndarray, k: float, horizon: float,
+                         order: int = 0) -> tuple[np.ndarray, ...] | None:
+        """The residuals r (..., R) of L(x, p) = |r|^2 (the affine GHF's Lagrangian on t in
+        [0, 1] for the horizon T, :class:`lagrangian.Drifted`) at states x (..., n) and
+        velocities p (..., n): (r,), with ``order`` 1 (r, r_x, r_p) (each (..., R, n)), with
+        2 also the curvature C = sum_a r_a d2 r_a as (C_xx, C_xp) (each (..., n, n); r affine
+        in p: no C_pp); or None (the default: no such form)."""
         return None
 
     def result_attributes(self) -> dict[str, str]:

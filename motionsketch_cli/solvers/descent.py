@@ -60,6 +60,8 @@ from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.rank import check_along
+from motionsketch_cli.solvers.residual_action import residual_action, residual_action_jet
+from motionsketch_cli.solvers.segments import assembled
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
 from motionsketch_cli.splines import CubicSpline
 
@@ -71,6 +73,11 @@ else:  # imported at the first descent (not by a command that only reads a resul
 #: A step may move a point by at most this fraction of the curve's size (the warm-up's rule,
 #: :data:`solvers.steady.TRUST`).
 TRUST = 0.25
+#: ... and a system with drift's, by its residuals: its velocities move with its positions
+#: (a swing-up's by several times the curve's size), and it has no obstacles to jump over;
+#: at 0.25 the double pendulum's swing-up took 302 steps and did not settle in 600, at 1.0
+#: it settles in 93.
+DRIFT_TRUST = 1.0
 #: First step in flow time, and the factor it grows by after a kept step (shrinks by after a
 #: refused one).
 DS0, GROWTH = 1e-2, 4.0
@@ -144,9 +151,13 @@ class DescentResult:
     held: int = 0
 
 
-def action(model: Model, v: np.ndarray, k: float) -> float:
-    """E_h(v) of the curve v (N, n) on evenly spaced points (the module docstring); +inf where
-    it is not finite (a point inside an obstacle)."""
+def action(model: Model, v: np.ndarray, k: float, horizon: float = 1.0) -> float:
+    """E_h(v) of the curve v (N, n) on evenly spaced points (the module docstring; a system
+    with drift's, over the ``horizon``, by its residuals: :mod:`solvers.residual_action`);
+    +inf where it is not finite (a point inside an obstacle)."""
+    value = residual_action(model, v, k, horizon) if model.has_drift else None
+    if value is not None:
+        return value
     h = 1.0 / (len(v) - 1)
     d = np.diff(v, axis=0)
     mid = 0.5 * (v[1:] + v[:-1])
@@ -174,12 +185,16 @@ def _factor(model: Model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return np.ones(M), np.zeros((M, n)), np.zeros((M, n, n))
 
 
-def action_jet(model: Model, v: np.ndarray, k: float
+def action_jet(model: Model, v: np.ndarray, k: float, horizon: float = 1.0
                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """(E_h, grad E_h (N, n), the segments' Hessians (N - 1, 2n, 2n) -- d2 e_i over
     (v_i, v_(i+1)) --, the mass M (N, n, n)) at the curve v (N, n): the closed forms of the
     module docstring, over all points at once (:func:`assemble` sums the segments into the
-    Hessian's blocks)."""
+    Hessian's blocks); a system with drift's by its residuals
+    (:func:`solvers.residual_action.residual_action_jet`)."""
+    jet = residual_action_jet(model, v, k, horizon) if model.has_drift else None
+    if jet is not None:
+        return jet
     N, n = v.shape
     h = 1.0 / (N - 1)
     d = np.diff(v, axis=0)
@@ -201,20 +216,7 @@ def action_jet(model: Model, v: np.ndarray, k: float
         e_d = 2.0 * np.einsum("jab,jb->ja", G, d) / h
         e_mm = np.einsum("jcdab,ja,jb->jcd", ddG, d, d) / h
         e_md = 2.0 * dGd / h  # d2e / dm_c dDelta_a
-    grad = np.zeros_like(v)
-    grad[:-1] += 0.5 * e_m - e_d
-    grad[1:] += 0.5 * e_m + e_d
-    e_dm = np.swapaxes(e_md, 1, 2)
-    e_dd = 2.0 * G / h
-    segments = np.empty((N - 1, 2 * n, 2 * n))
-    for rows, first in ((slice(None, n), -1.0), (slice(n, None), 1.0)):  # v_i's factor on Delta
-        for columns, second in ((slice(None, n), -1.0), (slice(n, None), 1.0)):
-            segments[:, rows, columns] = (0.25 * e_mm + 0.5 * second * e_md
-                                          + 0.5 * first * e_dm + first * second * e_dd)
-    mass = np.zeros((N, n, n))
-    mass[:-1] += 0.5 * h * G
-    mass[1:] += 0.5 * h * G
-    return value, grad, segments, mass
+    return (value, *assembled(e_m, e_d, e_mm, e_md, 2.0 * G / h, G, h))
 
 
 def assemble(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -352,8 +354,8 @@ def _hold(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray, held: np
 
 
 def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: float = XTOL,
-            max_steps: int = MAX_STEPS,
-            bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
+            max_steps: int = MAX_STEPS, bounds: tuple[np.ndarray, np.ndarray] | None = None,
+            horizon: float = 1.0) -> DescentResult:
     """Descend the discrete action from the curve v0 (N, n), ends fixed, at penalty ``k`` by
     the flow's implicit steps (the module docstring), until the step is below ``xtol``
     (1 + |v|_inf) or ``max_steps`` steps were tried.  Ctrl-C or SIGTERM stops it with the
@@ -371,6 +373,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
     if bounds is not None:  # the sketch's interior points into the box first
         v[1:-1] = np.clip(v[1:-1], *bounds)
     scale = 1.0 + float(np.abs(v).max())
+    trust = DRIFT_TRUST if model.has_drift else TRUST
     s, ds = 0.0, ds0
     times, curves = [0.0], [v.copy()]
     energies: list[float] = []
@@ -379,7 +382,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
     message = ""
     refused = math.inf  # the last refused trial's size
     try:
-        E, grad, segments, mass = action_jet(model, v, k)
+        E, grad, segments, mass = action_jet(model, v, k, horizon)
         energies.append(E)
         if not math.isfinite(E) or not np.isfinite(grad).all():
             message = "the sketch's action is not finite (a point inside an obstacle)"
@@ -396,14 +399,14 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                 size = float(np.abs(trial - v).max())
             except (np.linalg.LinAlgError, ValueError):
                 size = math.inf
-            if not size <= TRUST * scale:  # indefinite, not finite, or too long
+            if not size <= trust * scale:  # indefinite, not finite, or too long
                 ds /= GROWTH**2 if size >= UNDAMPED * refused else GROWTH
                 refused = size
                 if ds < 1e-14:
                     message = "the descent's steps shrank to nothing"
                     break
                 continue
-            E_trial = action(model, trial, k)
+            E_trial = action(model, trial, k, horizon)
             if size <= xtol * scale and E_trial <= E * (1 + 1e-12):
                 v, converged = trial, True
                 s += ds
@@ -419,7 +422,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     break
                 continue
             v, s = trial, s + ds
-            E, grad, segments, mass = action_jet(model, v, k)
+            E, grad, segments, mass = action_jet(model, v, k, horizon)
             times.append(s)
             curves.append(v.copy())
             energies.append(E)
@@ -457,7 +460,7 @@ def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]
 
 
 def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
-                   bounds: tuple[np.ndarray, np.ndarray] | None = None
+                   bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0
                    ) -> DescentResult | None:
     """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points (v0 (N, n) interpolated
     linearly), its curves prolonged to the N points by their cubic splines (the sketch itself
@@ -468,7 +471,7 @@ def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
         return None
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, COARSE_POINTS)
     coarse = descend(model, np.stack([np.interp(tc, t, v0[:, j]) for j in range(n)], axis=1),
-                     k, bounds=bounds)
+                     k, bounds=bounds, horizon=horizon)
     curves = CubicSpline(tc, coarse.curves, axis=1)(t)
     curves[:, 0], curves[:, -1] = v0[0], v0[-1]
     curves[0] = v0  # the sketch itself, not its interpolant
@@ -483,19 +486,20 @@ def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
 
 
 def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float, *,
-                  bounds: tuple[np.ndarray, np.ndarray] | None = None) -> DescentResult:
+                  bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0
+                  ) -> DescentResult:
     """:func:`descend` on the N points of v0 (N, n) from the ``coarse`` minimum prolonged
     (:func:`descend_coarse`), with steps of :data:`FINE_DS0` at once (Newton's, nearly: a
     minimum prolonged is within its basin); the history is both's.  Where there is no coarse
     minimum, or the fine descent does not settle from it (a spline between the coarse points
     can cut a corner into an obstacle), it is :func:`descend` on the N points from v0."""
     if coarse is None or not (coarse.converged or coarse.interrupted):
-        return descend(model, v0, k, bounds=bounds)
+        return descend(model, v0, k, bounds=bounds, horizon=horizon)
     if coarse.interrupted:
         return coarse
-    fine = descend(model, coarse.v, k, bounds=bounds, ds0=FINE_DS0)
+    fine = descend(model, coarse.v, k, bounds=bounds, ds0=FINE_DS0, horizon=horizon)
     if not (fine.converged or fine.interrupted):
-        return descend(model, v0, k, bounds=bounds)
+        return descend(model, v0, k, bounds=bounds, horizon=horizon)
     s = np.concatenate([coarse.s, coarse.s[-1] + fine.s[1:]])
     message = (f"descent on {COARSE_POINTS} points, then {len(v0)}: the action fell from "
                f"{coarse.energies[0]:.6g} to {fine.energy:.6g} in {len(s) - 1} implicit steps "
@@ -512,7 +516,8 @@ def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k:
 
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
                     lagrangian: Lagrangian | None = None, natural: bool = False,
-                    bounds: tuple[np.ndarray, np.ndarray] | None = None) -> SteadyResult:
+                    bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                    horizon: float = 1.0) -> SteadyResult:
     """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
     ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
     to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).
@@ -546,7 +551,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         return solve_steady(model, v, k=k, k_start=k_w, lagrangian=lagrangian,
                             natural=natural, max_iter=POLISH_ITER)
 
-    coarse = descend_coarse(model, v0, k_w, bounds=bounds)
+    coarse = descend_coarse(model, v0, k_w, bounds=bounds, horizon=horizon)
     tried = None
     if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
         tried = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
@@ -554,7 +559,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
             return dataclasses.replace(
                 tried, message=f"{coarse.message}; on {len(v0)} points from its spline: "
                                f"{tried.message}", **_history(coarse, k_w))
-    result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian)
+    result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian, horizon)
     if tried is None:
         return result
     why = "it left the joint limits" if tried.converged else tried.message
@@ -567,10 +572,10 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
 def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float,
                      k_w: float, bounds: tuple[np.ndarray, np.ndarray] | None,
                      polish: Callable[[np.ndarray], SteadyResult],
-                     lagrangian: Lagrangian | None) -> SteadyResult:
+                     lagrangian: Lagrangian | None, horizon: float) -> SteadyResult:
     """:func:`solve_descended` from the descent on all the points (:func:`descend_finer`):
     Newton from its minimum, or that minimum itself where Newton does not converge."""
-    down = descend_finer(model, coarse, v0, k_w, bounds=bounds)
+    down = descend_finer(model, coarse, v0, k_w, bounds=bounds, horizon=horizon)
     warm = _history(down, k_w)
     if down.interrupted:
         return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
@@ -586,7 +591,7 @@ def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray,
         return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
                                    **warm)
     begin = time.perf_counter()
-    last = descend(model, down.v, k, bounds=bounds) if k > k_w else down
+    last = descend(model, down.v, k, bounds=bounds, horizon=horizon) if k > k_w else down
     why = check_along(model, last.v, np.linspace(0.0, 1.0, len(last.v)))
     converged = last.converged and not last.interrupted and why is None
     then = (f"; at k = {k:g} from there: {last.message}" if last is not down else "")

@@ -27,6 +27,7 @@ The brackets of the accessibility check are formed numerically from these jets, 
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -229,6 +230,54 @@ class DynamicsModel(Model):
         f_u = np.zeros(batch + (n, self.p))
         f_u[..., nv:, :] = Minv @ self.input_matrix
         return f, f_x, f_u
+
+    def action_residuals(self, x: np.ndarray, p: np.ndarray, k: float, horizon: float,
+                         order: int = 0) -> tuple[np.ndarray, ...]:
+        """The Lagrangian as a sum of squares, L = |r|^2 (:meth:`model.base.Model.
+        action_residuals`): with p = x_t = (q_t, v_t) on t in [0, 1] and the horizon T,
+
+            L = (p - T f0)^T G (p - T f0) = k |q_t - T v|^2 + T^2 tau^T W tau,
+            r = (sqrt(k) (q_t - T v), T L_W^T tau),   tau = rnea(q, v, v_t / T),
+
+        for M (v_t / T - aba(q, v, 0)) is the torque that the acceleration v_t / T asks for,
+        the inverse dynamics (W = k W_k + W_1 = L_W L_W^T).  Its first derivatives are exact
+        (``computeRNEADerivatives``: d tau/dq, d tau/dv and M = d tau/da, one call a
+        point); the curvature C = sum_a r_a d2 r_a by one-sided differences of them along
+        the 2 nv states (:data:`SECOND`'s step; tau is affine in a: no C_pp)."""
+        x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
+        nv, n, T = self.nv, self.n, float(horizon)
+        root_k = math.sqrt(k)
+        L = np.linalg.cholesky(k * self.weights[0] + self.weights[1])
+        jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
+        r = np.concatenate([root_k * (p[..., :nv] - T * x[..., nv:]),
+                            T * jets[0] @ L], axis=-1)
+        if not order:
+            return (r,)
+        tau_q, tau_v, M = jets[1:]
+        batch = x.shape[:-1]
+        r_x, r_p = np.zeros(batch + (n, n)), np.zeros(batch + (n, n))
+        r_x[..., :nv, nv:] = -T * root_k * np.eye(nv)
+        r_x[..., nv:, :nv] = T * np.swapaxes(L, 0, 1) @ tau_q
+        r_x[..., nv:, nv:] = T * np.swapaxes(L, 0, 1) @ tau_v
+        r_p[..., :nv, :nv] = root_k * np.eye(nv)
+        r_p[..., nv:, nv:] = np.swapaxes(L, 0, 1) @ M
+        if order == 1:
+            return r, r_x, r_p
+        # C = mu . d2 tau with mu = T L_W r_tau: the differences of g = (tau_q^T mu,
+        # tau_v^T mu, M^T mu) along each state give C_xx's column and (over T) C_xp's row
+        mu = T * r[..., nv:] @ L.T
+        eps = SECOND["eps"] * (1.0 + np.abs(x))
+        shifted = x[..., None, :] + eps[..., None] * np.eye(n)
+        _, dq, dv, dM = self.kinematics.inverse(shifted, p[..., None, nv:] / T, 1)
+        g = np.concatenate([np.einsum("...ia,...i->...a", D, mu) for D in (tau_q, tau_v, M)],
+                           axis=-1)
+        g_shifted = np.concatenate([np.einsum("...jia,...i->...ja", D, mu)
+                                    for D in (dq, dv, dM)], axis=-1)
+        dg = (g_shifted - g[..., None, :]) / eps[..., None]  # dg[..., j, :] along state j
+        C_xx = 0.5 * (dg[..., :n] + np.swapaxes(dg[..., :n], -1, -2))
+        C_xp = np.zeros(batch + (n, n))
+        C_xp[..., nv:] = dg[..., n:] / T
+        return r, r_x, r_p, C_xx, C_xp
 
     def native_replay(self) -> ABAReplay:
         """The followed path's velocity and RK4 replay on Pinocchio's ``aba``

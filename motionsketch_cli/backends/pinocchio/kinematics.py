@@ -383,6 +383,35 @@ class Kinematics:
         return (acc.reshape(batch + (nv,)), *(a.reshape(batch + (nv, nv))
                                               for a in (dq, dv, Minv)))
 
+    def inverse(self, x: np.ndarray, a: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """The inverse dynamics at every point of x (..., 2 nv) = (q, v) with the joint
+        accelerations a (..., nv): (the torques tau = rnea(q, v, a) = M a + C v + g,) and
+        with ``order`` also d tau/dq, d tau/dv and M = d tau/da, each (..., nv, nv):
+        ``rnea``, or ``computeRNEADerivatives`` (exact, one call a point)."""
+        import pinocchio as pin
+
+        model, data = self.model, self.data
+        nv = model.nv
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        A = np.broadcast_to(np.asarray(a, dtype=float), np.shape(x)[:-1] + (nv,)
+                            ).reshape(-1, nv)
+        B = len(X)
+        tau = np.empty((B, nv))
+        batch = np.shape(x)[:-1]
+        if not order:
+            for b in range(B):
+                tau[b] = pin.rnea(model, data, X[b, :nv], X[b, nv:], A[b])
+            return (tau.reshape(batch + (nv,)),)
+        dq, dv, M = (np.empty((B, nv, nv)) for _ in range(3))
+        for b in range(B):
+            dq[b], dv[b], M[b] = pin.computeRNEADerivatives(model, data, X[b, :nv],
+                                                            X[b, nv:], A[b])
+            tau[b] = data.tau
+        rows, cols = _strictly_lower(nv)  # M comes as its upper triangle: mirror it
+        M[:, rows, cols] = M[:, cols, rows]
+        return (tau.reshape(batch + (nv,)), *(m.reshape(batch + (nv, nv))
+                                              for m in (dq, dv, M)))
+
     def positions(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         """The world positions of the frames ``names`` at joint values q (..., n), shape
         (len(names), ..., 3) (a frame-kept obstacle's clearance)."""

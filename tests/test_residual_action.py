@@ -1,0 +1,148 @@
+"""The affine GHF's action of a robot with its dynamics as a sum of squares (issue 33):
+L = |r|^2 with r = (sqrt(k) (q_t - T v), T L_W^T rnea(q, v, v_t / T))
+(:meth:`backends.pinocchio.dynamic.DynamicsModel.action_residuals`), and the descent on it
+(:mod:`solvers.residual_action`, ``solver.descent: true``).
+
+Checked against independent facts: |r|^2 is the Lagrangian of :class:`lagrangian.Drifted`
+(the metric and the drift from ``crba`` and ``aba``, another route through Pinocchio); r's
+Jacobians and the curvature are differences of r; the descent's gradient and Hessian are
+differences of its action; a swing-up descended lands, its stored torques replayed by
+``aba`` in the tests' own RK4 steps (:func:`helpers.aba_replayed_end`)."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from motionsketch_cli import load_problem, solve, write_result
+from motionsketch_cli.backends.pinocchio.kinematics import available
+from motionsketch_cli.io.store import stored_control
+from motionsketch_cli.load import compile_problem
+from motionsketch_cli.solvers.descent import assemble
+from motionsketch_cli.solvers.residual_action import residual_action, residual_action_jet
+
+from .helpers import aba_replayed_end, chain_urdf, swing_up
+
+pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
+
+K, T = 50.0, 2.0
+
+
+def chain(tmp_path, links: int, descent: bool = False):
+    (tmp_path / "chain.urdf").write_text(chain_urdf(links))
+    text = swing_up(links)
+    if descent:
+        text = text.replace("points: 200}", "points: 200, descent: true}")
+    (tmp_path / "swing.yaml").write_text(text)
+    problem = load_problem(tmp_path / "swing.yaml")
+    return problem, compile_problem(problem)
+
+
+def lagrangian(model, x, p):
+    return (model.action_residuals(x, p, K, T, 0)[0] ** 2).sum(-1)
+
+
+def test_the_residuals_square_to_the_drifted_lagrangian(tmp_path):
+    _, model = chain(tmp_path, 3)
+    rng = np.random.default_rng(1)
+    x, p = rng.normal(size=(5, model.n)), rng.normal(size=(5, model.n))
+    G = model.full_metric(x, K, 0)[0]
+    w = p - T * model.drift(x, 0)[0][0]
+    drifted = np.einsum("za,zab,zb->z", w, G, w)
+    assert np.allclose(lagrangian(model, x, p), drifted, rtol=1e-12, atol=0)
+
+
+def test_the_residuals_jets_are_their_differences(tmp_path):
+    _, model = chain(tmp_path, 3)
+    n = model.n
+    rng = np.random.default_rng(2)
+    x, p = rng.normal(size=(4, n)), rng.normal(size=(4, n))
+    r, r_x, r_p, C_xx, C_xp = model.action_residuals(x, p, K, T, 2)
+    eps, eye = 1e-6, np.eye(n)
+
+    def residual(y, q):
+        return model.action_residuals(y, q, K, T, 0)[0]
+
+    fd_x = np.stack([(residual(x + eps * eye[j], p) - residual(x - eps * eye[j], p))
+                     / (2 * eps) for j in range(n)], axis=-1)
+    fd_p = np.stack([(residual(x, p + eps * eye[j]) - residual(x, p - eps * eye[j]))
+                     / (2 * eps) for j in range(n)], axis=-1)
+    assert np.abs(fd_x - r_x).max() <= 1e-6 * np.abs(r_x).max()
+    assert np.abs(fd_p - r_p).max() <= 1e-6 * np.abs(r_p).max()
+
+    def gradient_x(y, q):  # dL/dx = 2 r_x^T r, exact
+        out = model.action_residuals(y, q, K, T, 1)
+        return 2 * np.einsum("zra,zr->za", out[1], out[0])
+
+    H_xx = np.stack([(gradient_x(x + eps * eye[j], p) - gradient_x(x - eps * eye[j], p))
+                     / (2 * eps) for j in range(n)], axis=-1)
+    H_xp = np.stack([(gradient_x(x, p + eps * eye[j]) - gradient_x(x, p - eps * eye[j]))
+                     / (2 * eps) for j in range(n)], axis=-1)
+    mine_xx = 2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx)
+    mine_xp = 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)
+    # the curvature by one-sided differences of exact first derivatives (step 1e-7)
+    assert np.abs(H_xx - mine_xx).max() <= 1e-5 * np.abs(H_xx).max()
+    assert np.abs(H_xp - mine_xp).max() <= 1e-5 * np.abs(H_xp).max()
+    assert np.abs(C_xx - np.swapaxes(C_xx, 1, 2)).max() == 0.0
+
+
+def test_the_descents_jet_is_its_actions_differences(tmp_path):
+    _, model = chain(tmp_path, 2)
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(6, model.n))
+    E, grad, segments, mass = residual_action_jet(model, v, K, T)
+    assert E == pytest.approx(residual_action(model, v, K, T), rel=1e-14)
+    eps = 1e-6
+    flat = v.ravel()
+
+    def action_at(y):
+        return residual_action(model, y.reshape(v.shape), K, T)
+
+    def grad_at(y):
+        return residual_action_jet(model, y.reshape(v.shape), K, T)[1].ravel()
+
+    fd = np.array([(action_at(flat + eps * e) - action_at(flat - eps * e)) / (2 * eps)
+                   for e in np.eye(flat.size)])
+    assert np.abs(fd - grad.ravel()).max() <= 1e-6 * np.abs(grad).max()
+    H = np.array([(grad_at(flat + eps * e) - grad_at(flat - eps * e)) / (2 * eps)
+                  for e in np.eye(flat.size)]).T
+    diagonal, coupling = assemble(segments)
+    n = model.n
+    for i in range(len(v)):
+        block = H[i * n:(i + 1) * n, i * n:(i + 1) * n]
+        assert np.abs(block - diagonal[i]).max() <= 1e-5 * np.abs(H).max()
+        if i + 1 < len(v):
+            block = H[i * n:(i + 1) * n, (i + 1) * n:(i + 2) * n]
+            assert np.abs(block - coupling[i]).max() <= 1e-5 * np.abs(H).max()
+    # the flow's mass: h (G(m_(i-1)) + G(m_i)) / 2 with G = r_p^T r_p, symmetric definite
+    assert np.all(np.linalg.eigvalsh(mass) > 0)
+
+
+def test_a_swing_up_descended_lands_and_its_torques_replay_to_the_goal(tmp_path):
+    problem, _ = chain(tmp_path, 1, descent=True)
+    solution = solve(problem)
+    assert solution.status == "finished", solution.message
+    assert solution.steady.descent and solution.steady.converged
+    # the descent's minimum is where Newton on R = 0 (the Drifted residual, on the grid's
+    # points) converges: a zero of the steady GHF's equation on the grid
+    assert "Newton converged" in solution.message, solution.message
+    out = write_result(tmp_path / "swing.h5", solution)
+    with h5py.File(out) as f:
+        control = stored_control(f, "corrected")
+        knots = f["corrected/knots_t"][()]
+    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
+    assert np.linalg.norm(end - problem.goal) < 1e-7
+
+
+def test_the_descent_and_the_warm_up_reach_the_same_plan(tmp_path):
+    """Two routes to the steady GHF of the single swing-up: the descent on the action's
+    squares, and the warm-up flow with Newton on R = 0: the same plan and effort."""
+    problem, _ = chain(tmp_path, 1, descent=True)
+    descended = solve(problem)
+    plain, _ = chain(tmp_path, 1, descent=False)
+    warmed = solve(plain)
+    assert descended.status == warmed.status == "finished"
+    assert np.abs(descended.path - warmed.path).max() < 1e-6
+    assert descended.corrected.errors.energy == pytest.approx(
+        warmed.corrected.errors.energy, rel=1e-6)
