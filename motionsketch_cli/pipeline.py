@@ -58,8 +58,10 @@ from motionsketch_cli.systems import ControlSystem, control_system
 from motionsketch_cli.threads import with_limited_blas
 
 #: The most points an automatic landing on a finer grid takes (:func:`_landed`; the double
-#: pendulum's file asks for 3200 and lands to 5.7e-9).
-AUTO_LANDING_POINTS = 3200
+#: pendulum's file asks for 3200 and lands to 5.7e-9; PHLAME's two-link swing-up descended at
+#: k = 1e4 lands within 4.7e-12 on 3200 by the landing's RK4 steps, but its followed path ends
+#: 2.7e-6 from the goal; on 12800, 5.6e-9).
+AUTO_LANDING_POINTS = 12800
 
 
 @with_limited_blas

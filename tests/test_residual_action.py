@@ -146,3 +146,23 @@ def test_the_descent_and_the_warm_up_reach_the_same_plan(tmp_path):
     assert np.abs(descended.path - warmed.path).max() < 1e-6
     assert descended.corrected.errors.energy == pytest.approx(
         warmed.corrected.errors.energy, rel=1e-6)
+
+
+@pytest.mark.slow
+def test_the_two_link_swing_up_descended_at_a_large_k_lands(tmp_path):
+    """At k = 1e4 the double pendulum's descended plan lands where the followed path is
+    fine enough (the automatic landing on up to 12800 points): the stored torques replayed
+    by ``aba`` end at the goal."""
+    (tmp_path / "chain.urdf").write_text(chain_urdf(2))
+    text = swing_up(2).replace("points: 200}", "points: 200, descent: true, warm_k: 10000}")
+    (tmp_path / "swing.yaml").write_text(text + "metric: {k: 10000}\n")
+    problem = load_problem(tmp_path / "swing.yaml")
+    solution = solve(problem)
+    assert solution.status == "finished", solution.message
+    assert solution.steady.descent
+    out = write_result(tmp_path / "swing.h5", solution)
+    with h5py.File(out) as f:
+        control = stored_control(f, "corrected")
+        knots = f["corrected/knots_t"][()]
+    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
+    assert np.linalg.norm(end - problem.goal) < 1e-6
