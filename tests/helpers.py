@@ -184,3 +184,19 @@ def replays_blow_up_alike(system, stand_in, t: np.ndarray, start: np.ndarray, si
     np.testing.assert_array_equal(np.isfinite(fast.x), np.isfinite(slow.x))
     assert np.isfinite(slow.x[:, 0]).all() and not np.isfinite(slow.x[:, -1]).any()
     return fast, slow
+
+
+def replayed_miss(tmp_path, problem, solution) -> float:
+    """|x(T) - goal| of a swing-up's stored landed torques (written to ``swing.h5``, the
+    chain's URDF ``chain.urdf`` beside it) replayed by :func:`aba_replayed_end`."""
+    import h5py
+
+    from motionsketch_cli import write_result
+    from motionsketch_cli.io.store import stored_control
+
+    out = write_result(tmp_path / "swing.h5", solution)
+    with h5py.File(out) as f:
+        control = stored_control(f, "corrected")
+        knots = f["corrected/knots_t"][()]
+    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
+    return float(np.linalg.norm(end - problem.goal))

@@ -18,18 +18,16 @@ from __future__ import annotations
 
 import dataclasses
 
-import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli import load_problem, solve, write_result
+from motionsketch_cli import load_problem, solve
 from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.controls import landing
-from motionsketch_cli.io.store import stored_control
 from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.solvers import steady
 
-from .helpers import aba_replayed_end, chain_urdf, swing_up
+from .helpers import chain_urdf, replayed_miss, swing_up
 
 needs_pinocchio = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -38,15 +36,6 @@ def swing(tmp_path, links: int):
     (tmp_path / "chain.urdf").write_text(chain_urdf(links))
     (tmp_path / "swing.yaml").write_text(swing_up(links))
     return load_problem(tmp_path / "swing.yaml")
-
-
-def replayed_miss(tmp_path, problem, solution) -> float:
-    out = write_result(tmp_path / "swing.h5", solution)
-    with h5py.File(out) as f:
-        control = stored_control(f, "corrected")
-        knots = f["corrected/knots_t"][()]
-    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
-    return float(np.linalg.norm(end - problem.goal))
 
 
 @pytest.mark.slow

@@ -11,18 +11,16 @@ differences of its action; a swing-up descended lands, its stored torques replay
 
 from __future__ import annotations
 
-import h5py
 import numpy as np
 import pytest
 
-from motionsketch_cli import load_problem, solve, write_result
+from motionsketch_cli import load_problem, solve
 from motionsketch_cli.backends.pinocchio.kinematics import available
-from motionsketch_cli.io.store import stored_control
 from motionsketch_cli.load import compile_problem
 from motionsketch_cli.solvers.descent import assemble
 from motionsketch_cli.solvers.residual_action import residual_action, residual_action_jet
 
-from .helpers import aba_replayed_end, chain_urdf, swing_up
+from .helpers import chain_urdf, replayed_miss, swing_up
 
 pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -127,12 +125,7 @@ def test_a_swing_up_descended_lands_and_its_torques_replay_to_the_goal(tmp_path)
     # the descent's minimum is where Newton on R = 0 (the Drifted residual, on the grid's
     # points) converges: a zero of the steady GHF's equation on the grid
     assert "Newton converged" in solution.message, solution.message
-    out = write_result(tmp_path / "swing.h5", solution)
-    with h5py.File(out) as f:
-        control = stored_control(f, "corrected")
-        knots = f["corrected/knots_t"][()]
-    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
-    assert np.linalg.norm(end - problem.goal) < 1e-7
+    assert replayed_miss(tmp_path, problem, solution) < 1e-7
 
 
 def test_the_descent_and_the_warm_up_reach_the_same_plan(tmp_path):
@@ -160,9 +153,4 @@ def test_the_two_link_swing_up_descended_at_a_large_k_lands(tmp_path):
     solution = solve(problem)
     assert solution.status == "finished", solution.message
     assert solution.steady.descent
-    out = write_result(tmp_path / "swing.h5", solution)
-    with h5py.File(out) as f:
-        control = stored_control(f, "corrected")
-        knots = f["corrected/knots_t"][()]
-    end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
-    assert np.linalg.norm(end - problem.goal) < 1e-6
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
