@@ -3,7 +3,7 @@ IPOPT on the same transfer, in one run.
 
     python scripts/bench_phlame.py --phlame PATH [--pendulums 1 2 3 4 5] [--kinova 1 ... 10]
         [--kinova-obstacles 1 ... 10] [--digit stretch step] [--timeout 30] [--points 200]
-        [--peer-nodes 100] [--no-peer] [--json FILE]
+        [--peer-nodes 100] [--no-peer] [--descent] [--k K] [--json FILE]
 
 PATH is a checkout of roahmlab/PHLAME or its git directory (``Phlame_comparisons/``: the
 pendulum chains' ``pen-N.urdf`` and ``scenario_pendulum_swingup_n_links=N.mat``, the Kinova
@@ -118,7 +118,8 @@ def scenario(source: Source, name: str, out: Path) -> dict[str, np.ndarray] | No
 
 def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np.ndarray,
                  q1: np.ndarray, v1: np.ndarray, points: int,
-                 obstacles: np.ndarray | None = None) -> str:
+                 obstacles: np.ndarray | None = None, descent: bool = False,
+                 k: float | None = None) -> str:
     def state(q: np.ndarray, v: np.ndarray) -> str:
         pairs = [f"{j}: {float(a)!r}" for j, a in zip(names, q, strict=True)]
         pairs += [f"{j}_dot: {float(b)!r}" for j, b in zip(names, v, strict=True)]
@@ -126,7 +127,11 @@ def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np
 
     lines = [f"name: {name}", f"robot: {{urdf: {urdf.name}, dynamics: true}}",
              f"horizon: {HORIZON}", f"start: {state(q0, v0)}", f"goal: {state(q1, v1)}",
-             f"solver: {{method: steady, points: {points}}}"]
+             f"solver: {{method: steady, points: {points}"
+             + (", descent: true" if descent else "")
+             + (f", warm_k: {k:g}" if descent and k else "") + "}"]
+    if k:
+        lines.append(f"metric: {{k: {k:g}}}")
     if obstacles is not None:
         lines.append("obstacles:")
         lines += [f"  - {{type: sphere, center: {[float(c) for c in w[:3]]}, radius: "
@@ -230,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--points", type=int, default=200)
     parser.add_argument("--peer-nodes", type=int, default=100)
     parser.add_argument("--no-peer", action="store_true")
+    parser.add_argument("--descent", action="store_true",
+                        help="msketch's steady solve by the descent on the action's squares "
+                             "(solver.descent), at k = --k (warm_k too)")
+    parser.add_argument("--k", type=float, default=None,
+                        help="the penalty k of msketch's problem files (default: the tool's)")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args(argv)
     import pinocchio as pin
@@ -262,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
             obstacles = np.asarray(mat["obs_mat_values"], dtype=float).T if spheres else None
             path = out / f"{stem}.yaml"
             path.write_text(problem_text(stem, urdf, names, q[0], v0, q1, v1, args.points,
-                                         obstacles))
+                                         obstacles, args.descent, args.k))
             start, goal = np.concatenate([q[0], v0]), np.concatenate([q1, v1])
             measure(row, path, model, start, goal, spheres, args)
             print(f"{case}: exit {row.exit} {row.status} {row.seconds:.2f} s, effort "
