@@ -15,7 +15,6 @@ import pytest
 
 from motionsketch_cli import load_problem, solve
 from motionsketch_cli.discretise.differences import Grid
-from motionsketch_cli.errors import ProblemValueError
 from motionsketch_cli.lagrangian import lagrangian_for
 from motionsketch_cli.solvers.descent import action, action_jet, assemble, convexified, descend
 from motionsketch_cli.solvers.steady import solve_steady
@@ -23,7 +22,6 @@ from motionsketch_cli.spec.obstacles import min_clearance
 
 from .helpers import (
     CLEAR_POST,
-    assert_one_line,
     build,
     cli,
     fd_jacobian,
@@ -146,18 +144,22 @@ def test_with_the_descent_the_steady_solve_finds_the_same_plan(problems_dir, tmp
     assert code == 0 and "descent to s = " in report and "implicit steps" in report
 
 
-def test_the_descent_is_refused_for_a_system_with_drift(problems_dir, tmp_path, capsys):
-    text = (problems_dir / "double_integrator.yaml").read_text()
-    assert "solver:" in text
-    text = text.replace("solver:", "solver:\n  descent: true", 1)
-    path = tmp_path / "drift.yaml"
-    path.write_text(text)
-    with pytest.raises(ProblemValueError, match="solver.descent"):
-        solve(load_problem(path))
-    code, out, err = cli(capsys, "solve", path, "-o", tmp_path / "drift.h5")
-    assert code == 2
-    assert_one_line(out, err, "drift.yaml", "solver.descent")
-    assert not (tmp_path / "drift.h5").exists()
+@pytest.mark.parametrize("name", ["planar_quadrotor", "cart_pole", "double_integrator"])
+def test_a_system_with_drift_descends_to_the_warm_ups_plan(problems_dir, tmp_path, name):
+    """The descent on the affine GHF's action as a sum of squares (:mod:`model.residuals`)
+    and the shipped warm-up with Newton: two routes to the same zero of R on the points."""
+    text = (problems_dir / f"{name}.yaml").read_text()
+    assert "solver:" in text and "chebyshev" not in text
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(text.replace("solver:", "solver:\n  descent: true", 1))
+    descended, warmed = solve(load_problem(path)), solve(load_problem(problems_dir /
+                                                                      f"{name}.yaml"))
+    assert descended.status == warmed.status == "finished", descended.message
+    assert descended.steady.descent and "Newton converged" in descended.message
+    assert np.abs(descended.path - warmed.path).max() < 1e-6
+    assert descended.corrected.errors.energy == pytest.approx(
+        warmed.corrected.errors.energy, rel=1e-6)
+    assert descended.corrected.errors.final_state_error < 1e-8
 
 
 def test_where_newton_fails_from_it_the_plan_is_the_descents_minimum(problems_dir,

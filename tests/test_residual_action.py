@@ -154,3 +154,38 @@ def test_the_two_link_swing_up_descended_at_a_large_k_lands(tmp_path):
     assert solution.status == "finished", solution.message
     assert solution.steady.descent
     assert replayed_miss(tmp_path, problem, solution) < 1e-6
+
+
+@pytest.mark.parametrize("name", ["planar_quadrotor", "cart_pole", "double_pendulum"])
+def test_a_symbolic_drift_models_residuals_are_its_lagrangians_squares(problems_dir, name):
+    """:func:`model.residuals.energy_residuals` (the default of every energy-form model with
+    drift): |r|^2 is :class:`lagrangian.Drifted`'s L, its gradient and Hessian L's
+    differences."""
+    model = compile_problem(load_problem(problems_dir / f"{name}.yaml"))
+    n = model.n
+    rng = np.random.default_rng(4)
+    x, p = 0.5 * rng.normal(size=(3, n)), rng.normal(size=(3, n))
+    G = model.full_metric(x, K, 0)[0]
+    (f,), _ = model.drift(x, 0)
+    w = p - T * f
+    assert np.allclose(lagrangian(model, x, p), np.einsum("za,zab,zb->z", w, G, w),
+                       rtol=1e-12, atol=0)
+    r, r_x, r_p, C_xx, C_xp = model.action_residuals(x, p, K, T, 2)
+    eps, eye = 1e-6, np.eye(n)
+
+    def gradient(y, q):
+        out = model.action_residuals(y, q, K, T, 1)
+        return (2 * np.einsum("zra,zr->za", out[1], out[0]),
+                2 * np.einsum("zra,zr->za", out[2], out[0]))
+
+    fd = np.stack([(lagrangian(model, x + eps * eye[j], p)
+                    - lagrangian(model, x - eps * eye[j], p)) / (2 * eps) for j in range(n)], -1)
+    assert np.abs(fd - gradient(x, p)[0]).max() <= 1e-7 * np.abs(fd).max()
+    H_xx = np.stack([(gradient(x + eps * eye[j], p)[0] - gradient(x - eps * eye[j], p)[0])
+                     / (2 * eps) for j in range(n)], axis=-1)
+    H_xp = np.stack([(gradient(x, p + eps * eye[j])[0] - gradient(x, p - eps * eye[j])[0])
+                     / (2 * eps) for j in range(n)], axis=-1)
+    assert np.abs(H_xx - 2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx)).max() \
+        <= 1e-7 * np.abs(H_xx).max()
+    assert np.abs(H_xp - 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)).max() \
+        <= 1e-7 * np.abs(H_xp).max()

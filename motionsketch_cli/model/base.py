@@ -105,6 +105,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from motionsketch_cli.model import connection
+from motionsketch_cli.model.residuals import energy_residuals
 
 
 class Model(ABC):
@@ -221,8 +222,11 @@ class Model(ABC):
         [0, 1] for the horizon T, :class:`lagrangian.Drifted`) at states x (..., n) and
         velocities p (..., n): (r,), with ``order`` 1 (r, r_x, r_p) (each (..., R, n)), with
         2 also the curvature C = sum_a r_a d2 r_a as (C_xx, C_xp) (each (..., n, n); r affine
-        in p: no C_pp); or None (the default: no such form)."""
-        return None
+        in p: no C_pp); or None where the model has no such form.  The default: an
+        energy-form model with drift's (:func:`model.residuals.energy_residuals`)."""
+        if not (self.has_drift and self.form == "energy"):
+            return None
+        return energy_residuals(self, x, p, k, horizon, order)
 
     def result_attributes(self) -> dict[str, str]:
         """Root attributes the result file adds for this model (a robot's name, its URDF)."""
