@@ -1,6 +1,6 @@
 """Benchmark of the systems with drift (issue 12): motionsketch's affine GHF beside CasADi.
 
-    python scripts/bench_drift.py [names...] [--N 100 200] [--runs 5]
+    python scripts/bench_drift.py [names...] [--N 100 200] [--runs 5] [--descent]
 
 For every shipped problem with drift, at each N (the file's points; the Chebyshev
 problems keep their nodes) it times motionsketch's solver (the warm-up flow, Newton,
@@ -10,12 +10,14 @@ same N, T and int |u|^2 objective (:mod:`peers_drift`, RK4 multiple shooting, me
 three), side by side in one run, and prints the energies of the pure and the corrected
 controls, CasADi's, their ratio and the final-state errors (CasADi's: its piecewise-
 constant controls replayed by DOP853).  Ratios, not absolute times, are what carries
-over between machines.
+over between machines.  With ``--descent`` each problem is solved by the descent on its
+action's squares instead (``solver: {descent: true, discretisation: differences}``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import time
@@ -31,7 +33,7 @@ PROBLEMS = ("double_integrator", "dynamic_unicycle", "cart_pole", "planar_quadro
             "double_pendulum", "double_pendulum_urdf")
 
 
-def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
+def table(names: list[str], Ns: list[int] | None, runs: int, descent: bool = False) -> None:
     """Print the markdown table of the module docstring for the problems ``names``."""
     try:
         import peers_drift
@@ -48,6 +50,9 @@ def table(names: list[str], Ns: list[int] | None, runs: int) -> None:
     print("|" + "---|" * len(header))
     for name in names:
         problem = load_problem(ROOT / "problems" / f"{name}.yaml")
+        if descent:
+            problem = dataclasses.replace(problem, solver=problem.solver.replace(
+                descent=True, discretisation="differences"))
         model = compile_problem(problem)
         for N in Ns or [problem.solver.points]:
             solutions, calls = [], []
@@ -78,8 +83,10 @@ def main() -> None:
     parser.add_argument("--N", type=int, nargs="+", default=None,
                         help="grid points (default: each file's)")
     parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--descent", action="store_true",
+                        help="solve by the descent on the action's squares")
     args = parser.parse_args()
-    table(args.names, args.N, args.runs)
+    table(args.names, args.N, args.runs, args.descent)
 
 
 if __name__ == "__main__":
