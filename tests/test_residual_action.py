@@ -189,3 +189,34 @@ def test_a_symbolic_drift_models_residuals_are_its_lagrangians_squares(problems_
         <= 1e-7 * np.abs(H_xx).max()
     assert np.abs(H_xp - 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)).max() \
         <= 1e-7 * np.abs(H_xp).max()
+
+
+def limited_swing(tmp_path, speed: float, descent: bool):
+    """The single swing-up with its URDF's velocity limit at ``speed`` (rad/s): the free
+    optimum's followed path peaks at 6.47 rad/s."""
+    (tmp_path / "chain.urdf").write_text(
+        chain_urdf(1).replace('velocity="1000"', f'velocity="{speed:g}"'))
+    text = swing_up(1)
+    if descent:
+        text = text.replace("points: 200}", "points: 200, descent: true}")
+    (tmp_path / "swing.yaml").write_text(text)
+    return solve(load_problem(tmp_path / "swing.yaml"))
+
+
+def test_a_dynamics_paths_velocity_beyond_the_urdfs_limit_is_not_a_success(tmp_path):
+    solution = limited_swing(tmp_path, 5.0, descent=False)
+    speed = np.abs(solution.corrected.followed[:, 1]).max()
+    assert speed > 6.0  # the landed path, followed
+    assert solution.limit_excess == pytest.approx(speed - 5.0, rel=1e-9)
+    assert solution.status == "out_of_limits", solution.message
+    assert "beyond a joint's limits" in solution.message
+
+
+def test_the_descent_keeps_a_dynamics_plan_within_its_velocity_limits(tmp_path):
+    """The descent's points stay in the box of the joints' positions and velocities
+    (projected Newton); the plan's velocity v is held, not the path's q_t / T at k = 300,
+    so the landed path still leaves it (what is left: the landing within limits)."""
+    solution = limited_swing(tmp_path, 5.0, descent=True)
+    assert np.abs(solution.path[:, 1]).max() <= 5.0 - 1e-3 + 1e-12
+    assert "on a bound" in solution.message
+    assert solution.status == "out_of_limits"

@@ -95,6 +95,11 @@ class DynamicsModel(Model):
     robot_urdf: str | None = field(default=None, repr=False)
     #: x -> the joints' names, parents and world positions (the Model's optional capability).
     skeleton: Any = field(default=None, repr=False, compare=False)
+    #: The states' limits (lower, upper): the joints' positions and, from the URDF's
+    #: velocity limits (unbounded where it gives none), their velocities; checked along the
+    #: paths, and kept by the descent's points where ``enforced_limits`` (issue 33).
+    state_limits: Any = field(default=None, repr=False, compare=False)
+    enforced_limits: Any = field(default=None, repr=False, compare=False)
     #: The last evaluations of :meth:`_mass` and :meth:`_acceleration`, by their points: one
     #: linearisation asks for the metric's and the drift's jets at the same (and the same
     #: shifted) points.
@@ -320,7 +325,11 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...]) -> DynamicsMod
               *(f"[{a},{b}]" for i, a in enumerate(spec.input_names)
                 for b in spec.input_names[i + 1:]))
     depths = (0,) * (1 + p) + (1,) * (len(labels) - 1 - p)
+    kin = spec.kinematics
+    speed = np.where(kin.velocity > 0.0, kin.velocity, np.inf)
+    limits = (np.concatenate([kin.lower, -speed]), np.concatenate([kin.upper, speed]))
     return DynamicsModel(
+        state_limits=limits, enforced_limits=limits if spec.enforce_limits else None,
         state_names=state_names, field_names=spec.input_names, n=2 * nv, m=2 * nv - p, p=p,
         bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
