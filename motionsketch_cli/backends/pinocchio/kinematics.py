@@ -360,28 +360,7 @@ class Kinematics:
         ``aba``, or ``computeABADerivatives`` (exact, one call a point)."""
         import pinocchio as pin
 
-        model, data = self.model, self.data
-        nv = model.nv
-        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
-        T = np.broadcast_to(np.asarray(tau, dtype=float), np.shape(x)[:-1] + (nv,)
-                            ).reshape(-1, nv)
-        B = len(X)
-        acc = np.empty((B, nv))
-        if not order:
-            for b in range(B):
-                acc[b] = pin.aba(model, data, X[b, :nv], X[b, nv:], T[b])
-            return (acc.reshape(np.shape(x)[:-1] + (nv,)),)
-        dq, dv, Minv = (np.empty((B, nv, nv)) for _ in range(3))
-        for b in range(B):
-            dq[b], dv[b], Minv[b] = pin.computeABADerivatives(model, data, X[b, :nv],
-                                                              X[b, nv:], T[b])
-            acc[b] = data.ddq
-        # M^-1 comes as its upper triangle: mirror it, for all points at once
-        rows, cols = _strictly_lower(nv)
-        Minv[:, rows, cols] = Minv[:, cols, rows]
-        batch = np.shape(x)[:-1]
-        return (acc.reshape(batch + (nv,)), *(a.reshape(batch + (nv, nv))
-                                              for a in (dq, dv, Minv)))
+        return self._dynamics(pin.aba, pin.computeABADerivatives, "ddq", x, tau, order)
 
     def inverse(self, x: np.ndarray, a: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
         """The inverse dynamics at every point of x (..., 2 nv) = (q, v) with the joint
@@ -390,27 +369,33 @@ class Kinematics:
         ``rnea``, or ``computeRNEADerivatives`` (exact, one call a point)."""
         import pinocchio as pin
 
+        return self._dynamics(pin.rnea, pin.computeRNEADerivatives, "tau", x, a, order)
+
+    def _dynamics(self, value: Any, derivatives: Any, result: str, x: np.ndarray,
+                  y: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """``value(model, data, q, v, y)`` at every point of x (..., 2 nv) and y (..., nv),
+        or with ``order`` ``derivatives``'s three matrices beside it (the value left in
+        ``data.<result>``), the third (M or M^-1, which may come as its upper triangle)
+        mirrored, for all points at once."""
         model, data = self.model, self.data
         nv = model.nv
-        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
-        A = np.broadcast_to(np.asarray(a, dtype=float), np.shape(x)[:-1] + (nv,)
-                            ).reshape(-1, nv)
-        B = len(X)
-        tau = np.empty((B, nv))
         batch = np.shape(x)[:-1]
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        Y = np.broadcast_to(np.asarray(y, dtype=float), batch + (nv,)).reshape(-1, nv)
+        B = len(X)
+        out = np.empty((B, nv))
         if not order:
             for b in range(B):
-                tau[b] = pin.rnea(model, data, X[b, :nv], X[b, nv:], A[b])
-            return (tau.reshape(batch + (nv,)),)
-        dq, dv, M = (np.empty((B, nv, nv)) for _ in range(3))
+                out[b] = value(model, data, X[b, :nv], X[b, nv:], Y[b])
+            return (out.reshape(batch + (nv,)),)
+        dq, dv, third = (np.empty((B, nv, nv)) for _ in range(3))
         for b in range(B):
-            dq[b], dv[b], M[b] = pin.computeRNEADerivatives(model, data, X[b, :nv],
-                                                            X[b, nv:], A[b])
-            tau[b] = data.tau
-        rows, cols = _strictly_lower(nv)  # M comes as its upper triangle: mirror it
-        M[:, rows, cols] = M[:, cols, rows]
-        return (tau.reshape(batch + (nv,)), *(m.reshape(batch + (nv, nv))
-                                              for m in (dq, dv, M)))
+            dq[b], dv[b], third[b] = derivatives(model, data, X[b, :nv], X[b, nv:], Y[b])
+            out[b] = getattr(data, result)
+        rows, cols = _strictly_lower(nv)
+        third[:, rows, cols] = third[:, cols, rows]
+        return (out.reshape(batch + (nv,)), *(a.reshape(batch + (nv, nv))
+                                              for a in (dq, dv, third)))
 
     def positions(self, q: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
         """The world positions of the frames ``names`` at joint values q (..., n), shape
