@@ -329,8 +329,9 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
     if settings.method == "steady" and settings.steady.descent:
         if model.has_drift and model.action_residuals(sketch[:1], sketch[:1], k,
                                                       problem.horizon) is None:
-            raise ProblemValueError("the descent is on the action of a driftless system or of "
-                                    "a robot's dynamics; drop it for this system with drift",
+            raise ProblemValueError("the descent of a system with drift takes its action "
+                                    "as a sum of squares, which this system does not give; "
+                                    "drop `descent`",
                                     source=problem.source, field="solver.descent",
                                     line=problem.line_of("solver.descent"))
         # without inadmissible directions (m = 0: a robot in joint space) G holds no k, and

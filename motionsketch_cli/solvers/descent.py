@@ -34,6 +34,10 @@ Newton's on grad E_h = 0: the flow's limit directly.  Where H + 2 M / ds is not 
 definite (far from a minimum) the step takes each segment's Hessian with its negative
 eigenvalues set to 0 (:func:`convexified`), a descent direction at the same ds.
 
+A system with drift descends the affine GHF's action, int (v_t - T f0)^T G (v_t - T f0) dt,
+the same way: its Lagrangian is a sum of squares |r|^2, and the segments' jets come from r's
+(:mod:`solvers.residual_action`), the flow's mass from G = r_p^T r_p.
+
 This is what a sketch drawn by a sampling planner needs: its polygon near the obstacles is
 far from Newton's basin on R = 0 (``newton_failed`` on most MotionBenchMaker requests),
 while a step that lowers the action can always be found, and every kept step is a step of the
