@@ -12,7 +12,8 @@ Gen3's ``kinova.urdf`` with ``kinova_saved_random_worlds/scenario_I_no_obs.mat``
 ``scenario_stretch.mat`` / ``scenario_step.mat``).  Each scenario's first and last rows of
 ``q_traj`` are the start and the goal, with its ``qd_start`` and ``qd_end``, over T = 2 s
 (PHLAME's ``t_total``); a goal outside the URDF's joint limits (the Digit's stretch: two
-joints) is moved onto them, and said.
+joints) is moved onto them, and said. The Kinova's spheres are kept from its joint
+frames but the first (on the fixed base, where PHLAME's fourth world puts a sphere).
 
 msketch: the problem file ``robot: {urdf, dynamics: true}``, ``horizon: 2``, ``solver:
 {method: steady, points}``, solved by ``msketch solve`` in a process of its own, the whole
@@ -135,7 +136,7 @@ def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np
     if obstacles is not None:
         lines.append("obstacles:")
         lines += [f"  - {{type: sphere, center: {[float(c) for c in w[:3]]}, radius: "
-                  f"{float(w[3])}}}" for w in obstacles]
+                  f"{float(w[3])}, frames: [{', '.join(names[1:])}]}}" for w in obstacles]
     return "\n".join(lines) + "\n"
 
 

@@ -42,7 +42,10 @@ class PinocchioBackend(Backend):
               lie_depth: int | None = None) -> Model:
         spec = problem.system
         if spec.dynamics:  # the state is (q, v): the dynamics' model
-            return dynamics_model(spec, problem.state_names)
+            places = (robot_model(spec, spec.kinematics.joint_names, spec.obstacles,
+                                  problem.barrier, native)
+                      if spec.obstacles or spec.self_pairs is not None else None)
+            return dynamics_model(spec, problem.state_names, places)
         return robot_model(spec, problem.state_names, problem.obstacles, problem.barrier,
                            native, (problem.start, problem.goal))
 

@@ -12,6 +12,11 @@
   both forms: the steady solve with the descent, as by exact distances (PHLAME's Kinova worlds
   from a straight sketch: the flow to s = 4 and Newton, 1.5 s; the descent, 0.2 s).  With
   tasks the Chebyshev steady solve stays the default (the shipped problems' numbers).
+* A robot with its dynamics among obstacles (or with self pairs): the steady solve by the
+  descent on the action's squares, and the landing by least change from the plan's controls:
+  the least-energy landing of a system with drift lands on the free optimum, through the
+  obstacle (PHLAME's single swing-up past a sphere: 0.167 into it; by least change 0.106
+  clear, landed to 1e-8).
 """
 
 from __future__ import annotations
@@ -32,4 +37,16 @@ def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool
     if (planned or form == "distance" or spheres) and not {"descent", "discretisation"} & set(
             given):
         solver = solver.replace(descent=True, discretisation="differences")
+    return solver
+
+
+def dynamics_solver(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
+    """``solver`` of a robot with its dynamics among obstacles, with the defaults above for
+    the keys the file's ``solver`` block does not give (``given``)."""
+    if "method" not in given:
+        solver = solver.replace(method="steady")
+    if not {"descent", "discretisation"} & set(given):
+        solver = solver.replace(descent=True, discretisation="differences")
+    if "landing" not in given:
+        solver = solver.replace(landing="change")
     return solver

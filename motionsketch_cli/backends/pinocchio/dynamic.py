@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay
-from motionsketch_cli.backends.pinocchio.spec import RobotSpec
+from motionsketch_cli.backends.pinocchio.spec import JointsOf, RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
 
@@ -100,6 +100,15 @@ class DynamicsModel(Model):
     #: paths, and kept by the descent's points where ``enforced_limits`` (issue 33).
     state_limits: Any = field(default=None, repr=False, compare=False)
     enforced_limits: Any = field(default=None, repr=False, compare=False)
+    #: The obstacles' and the self pairs' measures at joint values: a joint-space
+    #: :class:`kinematic.RobotModel` of the same robot (its barrier beta(q) scales the
+    #: Lagrangian, its clearances are the model's at states), or None.
+    places: Any = field(default=None, repr=False, compare=False)
+    self_clearance: Any = field(default=None, repr=False, compare=False)
+    body_clearance: Any = field(default=None, repr=False, compare=False)
+    body_worst: Any = field(default=None, repr=False, compare=False)
+    body_spheres: Any = field(default=None, repr=False, compare=False)
+    exact_clearance: Any = field(default=None, repr=False, compare=False)
     #: The last evaluations of :meth:`_mass` and :meth:`_acceleration`, by their points: one
     #: linearisation asks for the metric's and the drift's jets at the same (and the same
     #: shifted) points.
@@ -183,13 +192,28 @@ class DynamicsModel(Model):
         G = np.zeros(x.shape[:-1] + (n, n))
         G[..., :nv, :nv] = k * np.eye(nv)
         G[..., nv:, nv:] = M @ W @ M
+        beta = self._beta(x)
         if not order:
-            return (G,), active
+            return (G if beta is None else beta[0][..., None, None] * G,), active
         dM = mass[1]
         MW = np.einsum("...ij,jk->...ik", M, W)[..., None, :, :]
         dG = np.zeros(x.shape[:-1] + (nv, n, n))
         dG[..., nv:, nv:] = dM @ (W @ M[..., None, :, :]) + MW @ dM
+        if beta is not None:  # G_b = beta G (the obstacles' barrier)
+            b, db = beta[0][..., None, None], beta[1][..., :, None, None]
+            dG = db * G[..., None, :, :] + b[..., None] * dG
+            G = b * G
         return (G, dG), active
+
+    def _beta(self, x: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        """The barrier's jet (beta, dbeta, ddbeta) at the joint values of the states x
+        (derivatives over the joints), or None without obstacles or self pairs."""
+        if self.places is None or not self.places.has_barrier:
+            return None
+        q = np.asarray(x, dtype=float)[..., : self.nv]
+        flat = self.places.barrier(q.reshape(-1, self.nv))
+        batch = q.shape[:-1]
+        return tuple(a.reshape(batch + a.shape[1:]) for a in flat)
 
     def drift(self, x: np.ndarray, order: int = 0
               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
@@ -250,12 +274,22 @@ class DynamicsModel(Model):
         point); the curvature C = sum_a r_a d2 r_a by one-sided differences of them along
         the 2 nv states (:data:`SECOND`'s step; tau is affine in a: no C_pp)."""
         x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
-        nv, n, T = self.nv, self.n, float(horizon)
+        nv, T = self.nv, float(horizon)
         root_k = math.sqrt(k)
         L = np.linalg.cholesky(k * self.weights[0] + self.weights[1])
         jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
         r = np.concatenate([root_k * (p[..., :nv] - T * x[..., nv:]),
                             T * jets[0] @ L], axis=-1)
+        out = self._squares(x, p, k, T, order, L, jets, r)
+        beta = self._beta(x)
+        return out if beta is None else scaled(out, beta, nv)
+
+    def _squares(self, x: np.ndarray, p: np.ndarray, k: float, T: float, order: int,
+                 L: np.ndarray, jets: tuple[np.ndarray, ...], r: np.ndarray
+                 ) -> tuple[np.ndarray, ...]:
+        """:meth:`action_residuals` without the barrier."""
+        nv, n = self.nv, self.n
+        root_k = math.sqrt(k)
         if not order:
             return (r,)
         tau_q, tau_v, M = jets[1:]
@@ -314,8 +348,47 @@ class DynamicsModel(Model):
                                                    if self.robot_urdf else {})}
 
 
-def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...]) -> DynamicsModel:
-    """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``."""
+def scaled(out: tuple[np.ndarray, ...], beta: tuple[np.ndarray, ...], nv: int
+           ) -> tuple[np.ndarray, ...]:
+    """The residuals ``out`` = (r, r_x, r_p[, C_xx, C_xp]) of L scaled to those of beta L,
+    s r with s = sqrt(beta(q)) (beta's jet over the first ``nv`` states):
+
+        (s r)_x = s r_x + r ds^T,   (s r)_p = s r_p,
+        C_xx -> s^2 C_xx + s (ds g^T + g ds^T) + s |r|^2 dds,   g = r_x^T r,
+        C_xp -> s^2 C_xp + s ds (r_p^T r)^T,
+
+    with ds = dbeta / (2 s) and dds = ddbeta / (2 s) - dbeta dbeta^T / (4 s^3)."""
+    r = out[0]
+    b, db, ddb = beta
+    s = np.sqrt(b)
+    if len(out) == 1:
+        return (s[..., None] * r,)
+    n = r.shape[-1]
+    batch = r.shape[:-1]
+    ds = np.zeros(batch + (n,))
+    ds[..., :nv] = db / (2.0 * s[..., None])
+    r_x, r_p = out[1], out[2]
+    scaled_r = (s[..., None] * r, s[..., None, None] * r_x + r[..., :, None] * ds[..., None, :],
+                s[..., None, None] * r_p)
+    if len(out) == 3:
+        return scaled_r
+    C_xx, C_xp = out[3], out[4]
+    dds = np.zeros(batch + (n, n))
+    dds[..., :nv, :nv] = (ddb / (2.0 * s[..., None, None])
+                          - db[..., :, None] * db[..., None, :] / (4.0 * s[..., None, None]**3))
+    g = np.einsum("...ra,...r->...a", r_x, r)
+    s1, s2 = s[..., None, None], (s**2)[..., None, None]
+    outer = ds[..., :, None] * g[..., None, :]
+    C_xx = (s2 * C_xx + s1 * (outer + np.swapaxes(outer, -1, -2))
+            + (s * np.einsum("...r,...r->...", r, r))[..., None, None] * dds)
+    C_xp = s2 * C_xp + s1 * ds[..., :, None] * np.einsum("...rb,...r->...b", r_p, r)[..., None, :]
+    return (*scaled_r, C_xx, C_xp)
+
+
+def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = None
+                   ) -> DynamicsModel:
+    """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``; ``places``:
+    the joint-space model of its obstacles and self pairs (:attr:`DynamicsModel.places`)."""
     begin = time.perf_counter()
     B = spec.input_matrix
     _, S, Wk, W1 = input_weights(B)
@@ -328,7 +401,15 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...]) -> DynamicsMod
     kin = spec.kinematics
     speed = np.where(kin.velocity > 0.0, kin.velocity, np.inf)
     limits = (np.concatenate([kin.lower, -speed]), np.concatenate([kin.upper, speed]))
+    nv = len(kin.joint_names)
+
+    measures = {} if places is None else {
+        name: JointsOf(measure, nv) for name, measure in (
+            ("self_clearance", places.self_clearance), ("body_clearance", places.body_clearance),
+            ("body_worst", places.body_worst), ("body_spheres", places.body_spheres),
+            ("exact_clearance", places.exact_clearance)) if measure is not None}
     return DynamicsModel(
+        places=places, **measures,
         state_limits=limits, enforced_limits=limits if spec.enforce_limits else None,
         state_names=state_names, field_names=spec.input_names, n=2 * nv, m=2 * nv - p, p=p,
         bracket_labels=labels, bracket_depths=depths,

@@ -41,24 +41,25 @@ symbolic problems::
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import re
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio import ik, kinematics, selfcollision, urdf, worldmesh
+from motionsketch_cli.backends.pinocchio import ik, kinematics, urdf, worldmesh
 from motionsketch_cli.backends.pinocchio.collision import (
     Body,
     allowed_links,
     body_obstacles,
     load_body,
 )
-from motionsketch_cli.backends.pinocchio.defaults import robot_solver
+from motionsketch_cli.backends.pinocchio.defaults import dynamics_solver, robot_solver
 from motionsketch_cli.backends.pinocchio.reach import parse_reach
-from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, SrdfError, self_pairs
+from motionsketch_cli.backends.pinocchio.selfchecks import check_self_clear, parse_self_pairs
+from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.backends.pinocchio.sketch import ends_clear, robot_sketch
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
@@ -125,6 +126,27 @@ class RobotSpec:
     barrier_form: str = "superellipse"
     #: The barrier's reach (``metric.barrier.reach``, :mod:`reach`), or None.
     barrier_reach: float | None = None
+    #: With ``dynamics``: the obstacles at joint values (the problem's are at states,
+    #: :func:`on_states`), for the joint-space model that measures them.
+    obstacles: tuple = field(default=(), repr=False, compare=False)
+
+
+class JointsOf:
+    """A frame obstacle's ``positions`` at states (q, v) of a robot with its dynamics: those
+    of the joint values q, the first ``nv`` entries (a class, not a closure: a problem is
+    pickled to a sweep's workers)."""
+
+    def __init__(self, positions: Any, nv: int) -> None:
+        self.positions, self.nv = positions, nv
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self.positions(np.asarray(x, dtype=float)[..., : self.nv])
+
+
+def on_states(obstacles: tuple[FrameObstacle, ...], nv: int) -> tuple[FrameObstacle, ...]:
+    """The frame ``obstacles`` measured at states (q, v) (:class:`JointsOf`)."""
+    return tuple(dataclasses.replace(o, positions=JointsOf(o.positions, nv))
+                 for o in obstacles)
 
 
 @dataclass(frozen=True)
@@ -405,7 +427,8 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
     if not isinstance(dynamics, bool):
         raise fields.error("robot.dynamics", f"expected true or false, got `{shorten(dynamics)}`")
     if dynamics:
-        return _dynamics_problem(fields, text, source, kin, model_name, urdf_text, locked)
+        return _dynamics_problem(fields, text, source, kin, model_name, urdf_text, locked,
+                                 body)
     for key in ("horizon",):
         if key in data:
             raise fields.error(key, "a robot without `dynamics: true` moves by its joint "
@@ -461,13 +484,13 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
                            f"`{shorten(form)}`")
     reach = parse_reach(fields, metric.get("barrier") or {}, form)
     obstacles, places, scene = _obstacles(fields, kin, start, body)
-    pairs = _self_collision(fields, kin, body, obstacles,
+    pairs = parse_self_pairs(fields, kin, body, obstacles,
                             scene.allowed if scene is not None else frozenset())
     if obstacles and not ends_clear(obstacles, pairs, kin, start, goal):  # then: which
         sections.check_ends_clear(fields, obstacles, start, goal, places)  # each one's frames
     worldmesh.check_ends_outside(fields, obstacles, start, goal)  # a closed mesh's inside
     for key, point in (("start", start), ("goal", goal)):
-        _check_self_clear(fields, key, pairs, kin, point[None])
+        check_self_clear(fields, key, pairs, kin, point[None])
     name, description = sections.name_and_description(fields, source)
     solver = parse_solver(fields, defaults(holonomic_projector=True, obstacles=bool(obstacles)))
     sketch, plan, clear = robot_sketch(fields, names, start, goal, solver.points,
@@ -483,7 +506,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
         if pairs is not None:
             t = np.linspace(0.0, 1.0, max(solver.points, 1001))
-            _check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
+            check_self_clear(fields, "sketch", pairs, kin, sketch(t), t)
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="projector", start=start, goal=goal, solver=solver, sketch=sketch,
                    obstacles=obstacles, barrier=barrier, backend="pinocchio", system=spec,
@@ -492,14 +515,13 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
 
 
 def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Kinematics,
-                      model_name: str, urdf_text: str | None, locked: dict[str, float]
-                      ) -> Problem:
+                      model_name: str, urdf_text: str | None, locked: dict[str, float],
+                      body: Body | None) -> Problem:
     """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
     dynamics from Pinocchio (:mod:`backends.pinocchio.dynamic`), the affine GHF's energy metric."""
     data = fields.data
-    for key in ("tasks", "obstacles", "scene"):
-        if data.get(key):
-            raise fields.error(key, f"`{key}` are not supported with `dynamics: true` yet")
+    if data.get("tasks"):
+        raise fields.error("tasks", "`tasks` are not supported with `dynamics: true` yet")
     joints = list(kin.joint_names)
     names = tuple(joints + sections.velocity_names(joints))
     parse_timing(fields, names, drifting=True)  # refused: the horizon is physical already
@@ -520,19 +542,39 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     k = sections.metric_k(fields, metric)
     if metric.get("form", "energy") != "energy":
         raise fields.error("metric.form", DRIFT_FORM)
+    barrier = sections.barrier_parameters(fields, metric)
+    nv = len(joints)
+    joint_obstacles, places, scene = _obstacles(fields, kin, start[:nv], body)
+    pairs = parse_self_pairs(fields, kin, body, joint_obstacles,
+                            scene.allowed if scene is not None else frozenset())
+    if joint_obstacles and not ends_clear(joint_obstacles, pairs, kin, start[:nv], goal[:nv]):
+        obstacles = on_states(joint_obstacles, nv)
+        sections.check_ends_clear(fields, obstacles, start, goal, places)
+    worldmesh.check_ends_outside(fields, joint_obstacles, start[:nv], goal[:nv])
+    for key, point in (("start", start), ("goal", goal)):
+        check_self_clear(fields, key, pairs, kin, point[None, :nv])
     name, description = sections.name_and_description(fields, source)
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
                      frames=(), kinematics=kin, dynamics=True, input_matrix=B,
-                     input_names=tuple(f"tau_{j}" for j in actuated))
+                     input_names=tuple(f"tau_{j}" for j in actuated), body=body,
+                     self_pairs=pairs, obstacles=joint_obstacles)
     expressions = sections.sketch_expressions(
         fields, state, {}, start, goal, horizon,
         sections.consistent_sketch(start, goal, len(joints), horizon))
     solver = parse_solver(fields, defaults(drifting=True))
+    if joint_obstacles or pairs is not None:
+        solver = dynamics_solver(solver, data.get("solver") or {})
     sketch = sections.sketch(fields, names, expressions, solver.points)
+    obstacles = on_states(joint_obstacles, nv)
+    sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
+    if pairs is not None:
+        t = np.linspace(0.0, 1.0, max(solver.points, 1001))
+        check_self_clear(fields, "sketch", pairs, kin, sketch(t)[:, :nv], t)
     return Problem(name=name, description=description, state_names=names, k=k,
                    form="energy", start=start, goal=goal, solver=solver, sketch=sketch,
-                   horizon=horizon, drifting=True, backend="pinocchio", system=spec,
-                   source=source, text=text, lines=fields.lines)
+                   obstacles=obstacles, barrier=barrier, horizon=horizon, drifting=True,
+                   backend="pinocchio", system=spec, source=source, text=text,
+                   lines=fields.lines)
 
 
 def _obstacles(fields: Fields, kin: kinematics.Kinematics, start: np.ndarray,
@@ -614,67 +656,6 @@ def _frame_obstacle(fields: Fields, path: str, item: Any, kin: kinematics.Kinema
         FrameObstacle(o.shape, o.frames, o.positions, covers=mesh) for world in worlds
         for o in (body_obstacles(world, body, kin.positions, allowed) if frames == "body" else
                   (FrameObstacle(world, kept, functools.partial(kin.positions, names=kept)),)))
-
-
-def _self_collision(fields: Fields, kin: kinematics.Kinematics, body: Body | None,
-                    obstacles: tuple[FrameObstacle, ...],
-                    allowed: frozenset[frozenset[str]] = frozenset()) -> SelfPairs | None:
-    """``robot.self_collision`` (default: on where the body is in use, ``robot.collision``
-    given or an obstacle kept from the spheres), ``robot.self_margin`` and the SRDF
-    (``robot.srdf``, the ``.srdf`` beside the URDF, or example-robot-data's): the pairs
-    checked (:func:`selfcollision.self_pairs`; the scene's ``allowed`` link pairs left
-    out), or None."""
-    raw = fields.data.get("robot") or {}
-    used = body is not None and (raw.get("collision") not in (None, "none") or any(
-        set(o.frames) <= set(body.frames) for o in obstacles))
-    on = raw.get("self_collision", used)
-    if not isinstance(on, bool):
-        raise fields.error("robot.self_collision", f"expected true or false, got "
-                           f"`{shorten(on)}`")
-    margin = fields.number(raw.get("self_margin", 0.0), "robot.self_margin")
-    if margin < 0:
-        raise fields.error("robot.self_margin", f"expected a margin >= 0, got {margin:g}")
-    if not on:
-        return None
-    if body is None:
-        raise fields.error("robot.self_collision", "the robot has no collision spheres; "
-                           "give `robot.collision`")
-    path, found = "robot.srdf", None
-    if "srdf" in raw:
-        found = fields.file(raw["srdf"], path, selfcollision.SRDF_BYTES)
-    elif "urdf" in raw and isinstance(raw["urdf"], str):
-        beside = str(Path(raw["urdf"]).with_suffix(".srdf"))
-        base = Path(fields.source).parent if fields.source != "<string>" else Path(".")
-        if (base / beside).is_file():
-            path, found = "robot.urdf", fields.file(beside, "robot.urdf",
-                                                   selfcollision.SRDF_BYTES)
-    elif isinstance(raw.get("model"), str):
-        found = kinematics.named_srdf(raw["model"])
-    try:
-        disabled = selfcollision.srdf_disabled(found[1]) if found else set()
-    except SrdfError as exc:
-        raise fields.error(path, f"the SRDF `{shorten(str(found[0]))}` {exc}") from None
-    return self_pairs(body, kin, disabled, margin,
-                      Path(found[0]).name if found else None, allowed)
-
-
-def _check_self_clear(fields: Fields, key: str, pairs: SelfPairs | None,
-                      kin: kinematics.Kinematics, x: np.ndarray, t: np.ndarray | None = None
-                      ) -> None:
-    """``key`` (the start, the goal: one point; the sketch on ``t``) clear of
-    self-collision, the margin included."""
-    if pairs is None or not len(pairs):
-        return
-    gap, worst = pairs.clearance(kin, x)
-    inside = gap - pairs.margin <= 0
-    if inside.any():
-        i = int(np.argmax(inside))
-        at = f" at t = {t[i]:.4g}" if t is not None else ""
-        margin = f" with the margin {pairs.margin:g}" if pairs.margin else ""
-        raise fields.error(key, f"`{key}` is in self-collision{at}: {worst[i]} overlap "
-                           f"(clearance {gap[i]:.3g} m{margin}); "
-                           + ("bend it away" if t is not None else "move it")
-                           + ", or disable that link pair in the SRDF (`robot.srdf`)")
 
 
 def _in_world(fields: Fields, path: str, item: dict, kin: kinematics.Kinematics,
