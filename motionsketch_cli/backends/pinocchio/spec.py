@@ -518,7 +518,10 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
                       model_name: str, urdf_text: str | None, locked: dict[str, float],
                       body: Body | None) -> Problem:
     """``robot: {..., dynamics: true}``: the joints and their velocities as the state, the
-    dynamics from Pinocchio (:mod:`backends.pinocchio.dynamic`), the affine GHF's energy metric."""
+    dynamics from Pinocchio (:mod:`backends.pinocchio.dynamic`), the affine GHF's energy metric;
+    the world's shapes and the self pairs as a joint-space robot's (kept from frames or the
+    collision spheres; the ends and the sketch checked clear at their joint values), measured
+    at the states (:func:`on_states`)."""
     data = fields.data
     if data.get("tasks"):
         raise fields.error("tasks", "`tasks` are not supported with `dynamics: true` yet")
