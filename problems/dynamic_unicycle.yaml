@@ -25,6 +25,9 @@ sketch:
 solver:
   method: steady
   points: 200
-  discretisation: chebyshev   # adaptive nodes (16, then 24): 10x faster than differences
+  discretisation: chebyshev   # 10x faster than differences
+  nodes: 40                   # the adaptive choice, 24, lands the followed path to 9.6e-8,
+                              # 32 to 1.2e-8, 40 to 2.6e-9 (the controls' polynomial on the
+                              # nodes: the followed path integrates it between them)
   warm_s: 5                   # a shorter, coarser warm-up flow than the drift default
   warm_ds_max: 0.5            # (10, 0.2) leaves the straight line as well, at twice the cost
