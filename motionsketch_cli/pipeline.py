@@ -37,7 +37,7 @@ from motionsketch_cli.controls.landing_nodes import land_on_nodes
 from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.errors import ControllabilityError, ProblemValueError
+from motionsketch_cli.errors import ControllabilityError
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
 from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
@@ -327,13 +327,6 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
     """The flow and/or the steady solve that ``settings.method`` asks for."""
     k = settings.k
     if settings.method == "steady" and settings.steady.descent:
-        if model.has_drift and model.action_residuals(sketch[:1], sketch[:1], k,
-                                                      problem.horizon) is None:
-            raise ProblemValueError("the descent of a system with drift takes its action "
-                                    "as a sum of squares, which this system does not give; "
-                                    "drop `descent`",
-                                    source=problem.source, field="solver.descent",
-                                    line=problem.line_of("solver.descent"))
         # without inadmissible directions (m = 0: a robot in joint space) G holds no k, and
         # a continuation in k would solve the same equation twice
         steady = solve_descended(model, sketch, k=k,

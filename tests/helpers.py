@@ -200,3 +200,35 @@ def replayed_miss(tmp_path, problem, solution) -> float:
         knots = f["corrected/knots_t"][()]
     end = aba_replayed_end(str(tmp_path / "chain.urdf"), problem.start, knots, control)
     return float(np.linalg.norm(end - problem.goal))
+
+
+def assert_residual_jets(model, x: np.ndarray, p: np.ndarray, k: float, horizon: float,
+                         first: float, second: float) -> tuple[np.ndarray, ...]:
+    """``model.action_residuals``'s jets at the points x, p against central differences (step
+    1e-6): r_x and r_p those of r to ``first`` relative, and the Hessians of L = |r|^2,
+    2 (r_x^T r_x + C_xx) and 2 (r_x^T r_p + C_xp), those of its exact gradient 2 r_x^T r to
+    ``second``.  Returns the jets (r, r_x, r_p, C_xx, C_xp)."""
+    jets = model.action_residuals(x, p, k, horizon, 2)
+    r, r_x, r_p, C_xx, C_xp = jets
+    eps, eye = 1e-6, np.eye(x.shape[-1])
+
+    def along(f, at_x: bool) -> np.ndarray:
+        """The central differences of f(x, p) along each coordinate of x (or of p)."""
+        steps = [(x + eps * e, p, x - eps * e, p) if at_x else (x, p + eps * e, x, p - eps * e)
+                 for e in eye]
+        return np.stack([(f(a, b) - f(c, d)) / (2 * eps) for a, b, c, d in steps], axis=-1)
+
+    def residual(y, q):
+        return model.action_residuals(y, q, k, horizon, 0)[0]
+
+    def gradient(y, q):
+        out = model.action_residuals(y, q, k, horizon, 1)
+        return 2 * np.einsum("zra,zr->za", out[1], out[0])
+
+    for fd, mine, tol in ((along(residual, True), r_x, first), (along(residual, False), r_p, first),
+                          (along(gradient, True),
+                           2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx), second),
+                          (along(gradient, False),
+                           2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp), second)):
+        assert np.abs(fd - mine).max() <= tol * np.abs(fd).max()
+    return jets

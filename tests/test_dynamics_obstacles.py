@@ -20,7 +20,7 @@ from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.errors import ProblemValueError
 from motionsketch_cli.load import compile_problem
 
-from .helpers import chain_urdf, replayed_miss, swing_up
+from .helpers import assert_residual_jets, chain_urdf, replayed_miss, swing_up
 
 pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -99,28 +99,7 @@ def test_the_barrier_scales_the_residuals(tmp_path):
     assert np.all(beta > 1.0 + 1e-6)  # the barrier acts there
     squares = [(m.action_residuals(x, p, k, T)[0] ** 2).sum(-1) for m in (free, model)]
     assert np.allclose(squares[1], beta * squares[0], rtol=1e-12, atol=0)
-    r, r_x, r_p, C_xx, C_xp = model.action_residuals(x, p, k, T, 2)
-    eps, eye = 1e-6, np.eye(2)
-
-    def jet(y, z):
-        return model.action_residuals(y, z, k, T, 1)
-
-    fd = np.stack([(jet(x + eps * e, p)[0] - jet(x - eps * e, p)[0]) / (2 * eps) for e in eye],
-                  axis=-1)
-    assert np.abs(fd - r_x).max() <= 1e-6 * np.abs(r_x).max()
-
-    def gradient(y, z):
-        out = jet(y, z)
-        return 2 * np.einsum("zra,zr->za", out[1], out[0])
-
-    H_xx = np.stack([(gradient(x + eps * e, p) - gradient(x - eps * e, p)) / (2 * eps)
-                     for e in eye], axis=-1)
-    H_xp = np.stack([(gradient(x, p + eps * e) - gradient(x, p - eps * e)) / (2 * eps)
-                     for e in eye], axis=-1)
-    assert np.abs(H_xx - 2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx)).max() \
-        <= 1e-5 * np.abs(H_xx).max()
-    assert np.abs(H_xp - 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)).max() \
-        <= 1e-5 * np.abs(H_xp).max()
+    assert_residual_jets(model, x, p, k, T, first=1e-6, second=1e-5)
 
 
 def test_a_start_inside_an_obstacle_is_refused(tmp_path):

@@ -20,7 +20,7 @@ from motionsketch_cli.load import compile_problem
 from motionsketch_cli.solvers.descent import assemble
 from motionsketch_cli.solvers.residual_action import residual_action, residual_action_jet
 
-from .helpers import chain_urdf, replayed_miss, swing_up
+from .helpers import assert_residual_jets, chain_urdf, replayed_miss, swing_up
 
 pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -56,32 +56,8 @@ def test_the_residuals_jets_are_their_differences(tmp_path):
     n = model.n
     rng = np.random.default_rng(2)
     x, p = rng.normal(size=(4, n)), rng.normal(size=(4, n))
-    r, r_x, r_p, C_xx, C_xp = model.action_residuals(x, p, K, T, 2)
-    eps, eye = 1e-6, np.eye(n)
-
-    def residual(y, q):
-        return model.action_residuals(y, q, K, T, 0)[0]
-
-    fd_x = np.stack([(residual(x + eps * eye[j], p) - residual(x - eps * eye[j], p))
-                     / (2 * eps) for j in range(n)], axis=-1)
-    fd_p = np.stack([(residual(x, p + eps * eye[j]) - residual(x, p - eps * eye[j]))
-                     / (2 * eps) for j in range(n)], axis=-1)
-    assert np.abs(fd_x - r_x).max() <= 1e-6 * np.abs(r_x).max()
-    assert np.abs(fd_p - r_p).max() <= 1e-6 * np.abs(r_p).max()
-
-    def gradient_x(y, q):  # dL/dx = 2 r_x^T r, exact
-        out = model.action_residuals(y, q, K, T, 1)
-        return 2 * np.einsum("zra,zr->za", out[1], out[0])
-
-    H_xx = np.stack([(gradient_x(x + eps * eye[j], p) - gradient_x(x - eps * eye[j], p))
-                     / (2 * eps) for j in range(n)], axis=-1)
-    H_xp = np.stack([(gradient_x(x, p + eps * eye[j]) - gradient_x(x, p - eps * eye[j]))
-                     / (2 * eps) for j in range(n)], axis=-1)
-    mine_xx = 2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx)
-    mine_xp = 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)
     # the curvature by one-sided differences of exact first derivatives (step 1e-7)
-    assert np.abs(H_xx - mine_xx).max() <= 1e-5 * np.abs(H_xx).max()
-    assert np.abs(H_xp - mine_xp).max() <= 1e-5 * np.abs(H_xp).max()
+    C_xx = assert_residual_jets(model, x, p, K, T, first=1e-6, second=1e-5)[3]
     assert np.abs(C_xx - np.swapaxes(C_xx, 1, 2)).max() == 0.0
 
 
@@ -170,25 +146,7 @@ def test_a_symbolic_drift_models_residuals_are_its_lagrangians_squares(problems_
     w = p - T * f
     assert np.allclose(lagrangian(model, x, p), np.einsum("za,zab,zb->z", w, G, w),
                        rtol=1e-12, atol=0)
-    r, r_x, r_p, C_xx, C_xp = model.action_residuals(x, p, K, T, 2)
-    eps, eye = 1e-6, np.eye(n)
-
-    def gradient(y, q):
-        out = model.action_residuals(y, q, K, T, 1)
-        return (2 * np.einsum("zra,zr->za", out[1], out[0]),
-                2 * np.einsum("zra,zr->za", out[2], out[0]))
-
-    fd = np.stack([(lagrangian(model, x + eps * eye[j], p)
-                    - lagrangian(model, x - eps * eye[j], p)) / (2 * eps) for j in range(n)], -1)
-    assert np.abs(fd - gradient(x, p)[0]).max() <= 1e-7 * np.abs(fd).max()
-    H_xx = np.stack([(gradient(x + eps * eye[j], p)[0] - gradient(x - eps * eye[j], p)[0])
-                     / (2 * eps) for j in range(n)], axis=-1)
-    H_xp = np.stack([(gradient(x, p + eps * eye[j])[0] - gradient(x, p - eps * eye[j])[0])
-                     / (2 * eps) for j in range(n)], axis=-1)
-    assert np.abs(H_xx - 2 * (np.einsum("zra,zrb->zab", r_x, r_x) + C_xx)).max() \
-        <= 1e-7 * np.abs(H_xx).max()
-    assert np.abs(H_xp - 2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp)).max() \
-        <= 1e-7 * np.abs(H_xp).max()
+    assert_residual_jets(model, x, p, K, T, first=1e-7, second=1e-7)
 
 
 def limited_swing(tmp_path, speed: float, descent: bool):

@@ -159,9 +159,8 @@ def action(model: Model, v: np.ndarray, k: float, horizon: float = 1.0) -> float
     """E_h(v) of the curve v (N, n) on evenly spaced points (the module docstring; a system
     with drift's, over the ``horizon``, by its residuals: :mod:`solvers.residual_action`);
     +inf where it is not finite (a point inside an obstacle)."""
-    value = residual_action(model, v, k, horizon) if model.has_drift else None
-    if value is not None:
-        return value
+    if model.has_drift:
+        return residual_action(model, v, k, horizon)
     h = 1.0 / (len(v) - 1)
     d = np.diff(v, axis=0)
     mid = 0.5 * (v[1:] + v[:-1])
@@ -196,9 +195,8 @@ def action_jet(model: Model, v: np.ndarray, k: float, horizon: float = 1.0
     module docstring, over all points at once (:func:`assemble` sums the segments into the
     Hessian's blocks); a system with drift's by its residuals
     (:func:`solvers.residual_action.residual_action_jet`)."""
-    jet = residual_action_jet(model, v, k, horizon) if model.has_drift else None
-    if jet is not None:
-        return jet
+    if model.has_drift:
+        return residual_action_jet(model, v, k, horizon)
     N, n = v.shape
     h = 1.0 / (N - 1)
     d = np.diff(v, axis=0)
@@ -614,8 +612,6 @@ def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray,
         message=message, interrupted=last.interrupted,
         residual=system.flow_speed(last.v[1:-1].ravel(), k),
         wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
-
-
 
 
 def _history(down: DescentResult, k_w: float) -> dict:

@@ -24,29 +24,29 @@ from motionsketch_cli.model.base import Model
 from motionsketch_cli.solvers.segments import assembled
 
 
-def residual_action(model: Model, v: np.ndarray, k: float, horizon: float) -> float | None:
-    """E_h(v) of the curve v (N, n) (+inf where it is not finite), or None where the model
-    has no residuals' form."""
+def _residuals(model: Model, v: np.ndarray, k: float, horizon: float, order: int
+               ) -> tuple[float, tuple[np.ndarray, ...]]:
+    """(h, the residuals' jet at the segments' midpoints and differences over h)."""
     h = 1.0 / (len(v) - 1)
     out = model.action_residuals(0.5 * (v[1:] + v[:-1]), np.diff(v, axis=0) / h, k,
-                                 horizon, 0)
-    if out is None:
-        return None
-    value = h * float(np.einsum("ja,ja->", out[0], out[0]))
+                                 horizon, order)
+    if out is None:  # every energy-form model with drift has one (model.residuals)
+        raise ValueError(f"{type(model).__name__} gives no residuals of its Lagrangian")
+    return h, out
+
+
+def residual_action(model: Model, v: np.ndarray, k: float, horizon: float) -> float:
+    """E_h(v) of the curve v (N, n) (+inf where it is not finite)."""
+    h, (r,) = _residuals(model, v, k, horizon, 0)
+    value = h * float(np.einsum("ja,ja->", r, r))
     return value if math.isfinite(value) else math.inf
 
 
 def residual_action_jet(model: Model, v: np.ndarray, k: float, horizon: float
-                        ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray] | None:
+                        ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """(E_h, grad E_h (N, n), the segments' Hessians (N - 1, 2n, 2n), the mass (N, n, n)) at
-    the curve v (N, n), as :func:`solvers.descent.action_jet`; None where the model has no
-    residuals' form."""
-    h = 1.0 / (len(v) - 1)
-    out = model.action_residuals(0.5 * (v[1:] + v[:-1]), np.diff(v, axis=0) / h, k,
-                                 horizon, 2)
-    if out is None:
-        return None
-    r, r_x, r_p, C_xx, C_xp = out
+    the curve v (N, n), as :func:`solvers.descent.action_jet`."""
+    h, (r, r_x, r_p, C_xx, C_xp) = _residuals(model, v, k, horizon, 2)
     value = h * float(np.einsum("ja,ja->", r, r))
     G = np.einsum("jra,jrb->jab", r_p, r_p)
     e_m = 2.0 * h * np.einsum("jra,jr->ja", r_x, r)

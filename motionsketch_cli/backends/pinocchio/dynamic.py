@@ -192,7 +192,7 @@ class DynamicsModel(Model):
         G = np.zeros(x.shape[:-1] + (n, n))
         G[..., :nv, :nv] = k * np.eye(nv)
         G[..., nv:, nv:] = M @ W @ M
-        beta = self._beta(x)
+        beta = self._beta(x, order)
         if not order:
             return (G if beta is None else beta[0][..., None, None] * G,), active
         dM = mass[1]
@@ -205,15 +205,16 @@ class DynamicsModel(Model):
             G = b * G
         return (G, dG), active
 
-    def _beta(self, x: np.ndarray) -> tuple[np.ndarray, ...] | None:
-        """The barrier's jet (beta, dbeta, ddbeta) at the joint values of the states x
-        (derivatives over the joints), or None without obstacles or self pairs."""
+    def _beta(self, x: np.ndarray, order: int) -> tuple[np.ndarray, ...] | None:
+        """The barrier at the joint values of the states x: (beta,), or with ``order`` its
+        jet (beta, dbeta, ddbeta) (derivatives over the joints); None without obstacles or
+        self pairs."""
         if self.places is None or not self.places.has_barrier:
             return None
         q = np.asarray(x, dtype=float)[..., : self.nv]
-        flat = self.places.barrier(q.reshape(-1, self.nv))
-        batch = q.shape[:-1]
-        return tuple(a.reshape(batch + a.shape[1:]) for a in flat)
+        flat = q.reshape(-1, self.nv)
+        jet = self.places.barrier(flat) if order else (self.places.barrier_value(flat),)
+        return tuple(a.reshape(q.shape[:-1] + a.shape[1:]) for a in jet)
 
     def drift(self, x: np.ndarray, order: int = 0
               ) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
@@ -274,32 +275,29 @@ class DynamicsModel(Model):
         point); the curvature C = sum_a r_a d2 r_a by one-sided differences of them along
         the 2 nv states (:data:`SECOND`'s step; tau is affine in a: no C_pp)."""
         x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
-        nv, T = self.nv, float(horizon)
-        root_k = math.sqrt(k)
-        L = np.linalg.cholesky(k * self.weights[0] + self.weights[1])
-        jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
-        r = np.concatenate([root_k * (p[..., :nv] - T * x[..., nv:]),
-                            T * jets[0] @ L], axis=-1)
-        out = self._squares(x, p, k, T, order, L, jets, r)
-        beta = self._beta(x)
-        return out if beta is None else scaled(out, beta, nv)
+        out = self._squares(x, p, k, float(horizon), order)
+        beta = self._beta(x, order)
+        return out if beta is None else scaled(out, beta, self.nv)
 
-    def _squares(self, x: np.ndarray, p: np.ndarray, k: float, T: float, order: int,
-                 L: np.ndarray, jets: tuple[np.ndarray, ...], r: np.ndarray
+    def _squares(self, x: np.ndarray, p: np.ndarray, k: float, T: float, order: int
                  ) -> tuple[np.ndarray, ...]:
         """:meth:`action_residuals` without the barrier."""
         nv, n = self.nv, self.n
         root_k = math.sqrt(k)
+        L = np.linalg.cholesky(k * self.weights[0] + self.weights[1])
+        jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
+        r = np.concatenate([root_k * (p[..., :nv] - T * x[..., nv:]), T * jets[0] @ L],
+                           axis=-1)
         if not order:
             return (r,)
         tau_q, tau_v, M = jets[1:]
         batch = x.shape[:-1]
         r_x, r_p = np.zeros(batch + (n, n)), np.zeros(batch + (n, n))
         r_x[..., :nv, nv:] = -T * root_k * np.eye(nv)
-        r_x[..., nv:, :nv] = T * np.swapaxes(L, 0, 1) @ tau_q
-        r_x[..., nv:, nv:] = T * np.swapaxes(L, 0, 1) @ tau_v
+        r_x[..., nv:, :nv] = T * L.T @ tau_q
+        r_x[..., nv:, nv:] = T * L.T @ tau_v
         r_p[..., :nv, :nv] = root_k * np.eye(nv)
-        r_p[..., nv:, nv:] = np.swapaxes(L, 0, 1) @ M
+        r_p[..., nv:, nv:] = L.T @ M
         if order == 1:
             return r, r_x, r_p
         # C = mu . d2 tau with mu = T L_W r_tau: the differences of g = (tau_q^T mu,
@@ -357,12 +355,13 @@ def scaled(out: tuple[np.ndarray, ...], beta: tuple[np.ndarray, ...], nv: int
         C_xx -> s^2 C_xx + s (ds g^T + g ds^T) + s |r|^2 dds,   g = r_x^T r,
         C_xp -> s^2 C_xp + s ds (r_p^T r)^T,
 
-    with ds = dbeta / (2 s) and dds = ddbeta / (2 s) - dbeta dbeta^T / (4 s^3)."""
+    with ds = dbeta / (2 s) and dds = ddbeta / (2 s) - dbeta dbeta^T / (4 s^3); ``beta`` is
+    (beta,) alone for r alone."""
     r = out[0]
-    b, db, ddb = beta
-    s = np.sqrt(b)
+    s = np.sqrt(beta[0])
     if len(out) == 1:
         return (s[..., None] * r,)
+    _, db, ddb = beta
     n = r.shape[-1]
     batch = r.shape[:-1]
     ds = np.zeros(batch + (n,))
