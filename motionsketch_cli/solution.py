@@ -102,7 +102,8 @@ class Solution:
                        or not self.spectral.adaptive,
                        collides=self.clearance < 0,
                        missed=not self.final_state_error <= self.settings.tolerance,
-                       out_of_limits=self.limit_excess > self.settings.tolerance,
+                       out_of_limits=(self.limit_excess > self.settings.tolerance
+                                      or self.control_excess > self.settings.tolerance),
                        untimed=bool(self.untimed))
 
     @property
@@ -127,6 +128,14 @@ class Solution:
         return 0.0 if excess is None or not np.isfinite(excess) else float(excess)
 
     @property
+    def control_excess(self) -> float:
+        """How far the :attr:`delivered` controls leave their limits (a robot's torque
+        limits; 0 within them, without limits, or before the controls are integrated)."""
+        delivered = self.delivered
+        excess = None if delivered is None else delivered.errors.max_control_excess
+        return 0.0 if excess is None or not np.isfinite(excess) else float(excess)
+
+    @property
     def final_state_error(self) -> float:
         """|x(T) - goal| of the :attr:`delivered` path; +inf before the controls are
         integrated, or where their path is not finite."""
@@ -146,6 +155,9 @@ class Solution:
         elif self.limit_excess > self.settings.tolerance:
             text += (f"; the {which} controls drive the path {self.limit_excess:.3g} beyond a "
                      f"joint's limits (tolerance {self.settings.tolerance:.3g})")
+        elif self.control_excess > self.settings.tolerance:
+            text += (f"; the {which} controls exceed a joint's torque limit by "
+                     f"{self.control_excess:.3g} (tolerance {self.settings.tolerance:.3g})")
         elif not self.final_state_error <= self.settings.tolerance and self.controls is not None:
             text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
                      f"goal, beyond the tolerance {self.settings.tolerance:.3g} "

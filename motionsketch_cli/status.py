@@ -93,8 +93,9 @@ MEANINGS = {
     Status.MISSED: "the solve finished, but the path its controls drive ends farther from "
                    "the goal than solver.tolerance: no plan that reaches it",
     Status.OUT_OF_LIMITS: "the solve finished, but the path its controls drive leaves a "
-                          "state's limits (a robot's joint limits) by more than "
-                          "solver.tolerance: no plan within them",
+                          "state's limits (a robot's joint limits), or the controls their "
+                          "own (its torque limits), by more than solver.tolerance: no plan "
+                          "within them",
     Status.UNTIMED: "the solve delivered, but its path could not be timed under the file's "
                     "`timing` limits (no trajectory/ is written)",
     Status.INTERRUPTED: "Ctrl-C or SIGTERM stopped the stage; what was computed is kept",

@@ -30,6 +30,7 @@ SUMMARY = (
     ("energy", "control energy int |u|^2 dt"),
     ("min_clearance", "min clearance to obstacles, followed path"),
     ("max_limit_excess", "max excess over the joint limits, followed path"),
+    ("max_control_excess", "max excess of the controls over the torque limits"),
     ("integration_error", "estimated integration error of the followed path"),
 )
 

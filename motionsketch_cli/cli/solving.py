@@ -129,7 +129,7 @@ def solve(problem_file: Path, *, output: Path | None, points: int | None,
         what = {Status.NEWTON_FAILED: "the steady solve failed",
                 Status.UNDER_RESOLVED: "the plan is under-resolved",
                 Status.COLLIDES: "the path enters an obstacle",
-                Status.OUT_OF_LIMITS: "the path leaves the joint limits",
+                Status.OUT_OF_LIMITS: "the path leaves the joint limits or the torques theirs",
                 Status.MISSED: "the path misses the goal"}.get(status,
                                                                   "the flow stopped early")
         err.print(one_line(f"{where}: {what} ({status}): {solution.message}"), markup=False)

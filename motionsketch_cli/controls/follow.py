@@ -38,7 +38,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from motionsketch_cli.controls.knots import Knots, dense_path, knots_of
+from motionsketch_cli.controls.knots import Knots, dense_path, dense_times, knots_of
 from motionsketch_cli.controls.table import ErrorTable, error_table, velocity
 from motionsketch_cli.discretise import chebyshev
 from motionsketch_cli.lazy import library
@@ -212,12 +212,15 @@ def controls_of(
     the same (:func:`table.error_table`)."""
     checked = obstacles or model.self_clearance is not None
     dense = dense_path(system, t, followed, u) if checked else None
+    knots = knots_of(u if control is None else control, t)
+    between = (knots.control()(dense_times(knots.t))
+               if knots is not None and model.control_limits is not None else None)
     errors = error_table(model, t, v, followed, u, k=k, goal=v[-1], obstacles=obstacles,
-                         horizon=horizon, followed_dense=dense, plan=plan)
+                         horizon=horizon, followed_dense=dense, plan=plan,
+                         controls_dense=between)
     return Controls(t=t, u=u, names=system.names, followed=followed, planned=v,
                     errors=replace(errors, integration_error=integration_error),
-                    integration_message=message,
-                    knots=knots_of(u if control is None else control, t))
+                    integration_message=message, knots=knots)
 
 
 def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarray, *,

@@ -53,6 +53,9 @@ class ErrorTable:
         How far the followed / planned path leaves the states' limits (a robot's joint
         limits: the metric does not model them, so they are checked), 0 within them;
         None for a model without limits.
+    max_control_excess : float or None
+        How far the controls leave their limits (a robot's torque limits, ``control_limits``),
+        on their knots and between them, 0 within them; None for a model without them.
     integration_error : float or None
         The estimated error of the followed path where it was integrated on the controls'
         knots (:mod:`controls.follow`: a system with drift), None where an adaptive integrator's
@@ -74,6 +77,7 @@ class ErrorTable:
     max_limit_excess: float | None = None
     max_limit_excess_planned: float | None = None
     integration_error: float | None = None
+    max_control_excess: float | None = None
     worst_pair: str = ""
 
 
@@ -149,6 +153,19 @@ def limit_excess(model: Model, x: np.ndarray) -> float | None:
     return float(np.nanmax(excess)) if np.isfinite(x).any() else float("nan")
 
 
+def control_excess(model: Model, u: np.ndarray) -> float | None:
+    """max over the controls ``u`` (..., p) of how far one is beyond its limits (0 within
+    them), or None where the model has none (``control_limits``, a robot's torque limits)."""
+    limits = model.control_limits
+    if limits is None:
+        return None
+    u = np.asarray(u, dtype=float)
+    if not np.isfinite(u).all():
+        return float("nan")
+    lower, upper = limits
+    return float(np.maximum(np.maximum(lower - u, u - upper), 0.0).max(initial=0.0))
+
+
 def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:
     """v_t by second-order differences (one-sided at the ends), shape (N, n)."""
     return np.gradient(v, t, axis=0, edge_order=2)
@@ -206,12 +223,13 @@ def error_table(
     model: Model, t: np.ndarray, planned: np.ndarray, followed: np.ndarray, u: np.ndarray,
     *, k: float, goal: np.ndarray, obstacles: Sequence[Obstacle | FrameObstacle] = (),
     horizon: float = 1.0, followed_dense: np.ndarray | None = None,
-    plan: ErrorTable | None = None,
+    plan: ErrorTable | None = None, controls_dense: np.ndarray | None = None,
 ) -> ErrorTable:
     """The errors of a plan (see :class:`ErrorTable`); ``k`` for its length in G.
 
     ``followed_dense``: the followed path between its grid points as well
-    (:func:`knots.dense_path`), which its clearance is measured on.  ``plan``: a table of
+    (:func:`knots.dense_path`), which its clearance is measured on; ``controls_dense``: the
+    controls between their knots as well, which their limits are checked on.  ``plan``: a table of
     other controls of the same plan (with the same model, ``k``, obstacles and horizon),
     whose plan's numbers (:data:`PLAN_FIELDS`) are taken instead of measured again.
 
@@ -227,6 +245,8 @@ def error_table(
         min_clearance=gap,
         max_limit_excess=limit_excess(model, followed),
         integration_error=None,
+        max_control_excess=control_excess(model, u if controls_dense is None
+                                          else controls_dense),
         worst_pair=worst,
     )
     if plan is not None:  # every number but the plan's (PLAN_FIELDS) its own

@@ -65,7 +65,9 @@ LAYOUT: tuple[Entry, ...] = (
          "(0 within them)"),
         ("max_limit_excess_planned", "a robot", "the same for the plan"),
         ("integration_error", "a system with drift", "the followed path's estimated error "
-         "(RK4 on the controls' knots, extrapolated)"))),
+         "(RK4 on the controls' knots, extrapolated)"),
+        ("max_control_excess", "a robot with torque limits", "how far the controls leave "
+         "their limits, on their knots and between them (0 within them)"))),
     *(Entry(f"{group}/{key}", "dataset", shape.replace("K", letter), when, meaning)
       for group, letter, when in (("controls", "K", "always"),
                                   ("corrected", "L", "solver.correct"))
@@ -203,4 +205,4 @@ SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "f
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned",
-              "integration_error")
+              "integration_error", "max_control_excess")

@@ -75,6 +75,11 @@ Optional capabilities are declared here with their defaults, never probed for:
   where ``robot.limits`` enforces them): the barrier in the metric holds them, and the
   descent (:mod:`solvers.descent`) keeps its points within them, also where an end sits on
   one and the barrier has no room.
+* ``control_limits`` (default None): (lower, upper) of the controls u (p,) (a robot's torque
+  limits, :mod:`backends.pinocchio.efforts`; infinite where one is unbounded), checked on
+  the delivered controls (:func:`controls.table.control_excess`).
+* ``enforced_control_limits`` (default None): the same where the plan must keep them: the
+  model's :meth:`action_residuals` then hold the descent's controls within them.
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
   shape (..., n_q, n_q); the metric (G = blockdiag(k I, M W M)) cannot tell an indefinite
   M from a definite one, so :mod:`checks` holds it positive definite along the sketch and
@@ -149,6 +154,8 @@ class Model(ABC):
     skeleton: Callable[[np.ndarray], tuple[tuple[str, ...], np.ndarray, np.ndarray]] | None = None
     state_limits: tuple[np.ndarray, np.ndarray] | None = None
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = None
+    control_limits: tuple[np.ndarray, np.ndarray] | None = None
+    enforced_control_limits: tuple[np.ndarray, np.ndarray] | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None
     #: (field path, kind, what) of every domain guard (:func:`spec.expressions.guards`).

@@ -58,6 +58,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from motionsketch_cli import interrupts
+from motionsketch_cli.controls.table import control_excess, velocity
 from motionsketch_cli.discretise.differences import Grid
 from motionsketch_cli.discretise.residual import CovariantSystem
 from motionsketch_cli.lagrangian import Lagrangian, Riemannian
@@ -68,6 +69,7 @@ from motionsketch_cli.solvers.residual_action import residual_action, residual_a
 from motionsketch_cli.solvers.segments import assembled
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
 from motionsketch_cli.splines import CubicSpline
+from motionsketch_cli.systems import control_system
 
 if TYPE_CHECKING:
     import scipy.linalg as linalg
@@ -557,14 +559,15 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
     tried = None
     if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
         tried = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
-        if tried.interrupted or (tried.converged and _within(tried.v, bounds)):
+        if tried.interrupted or (tried.converged and _within(tried.v, bounds)
+                                 and _controls_within(model, tried.v, horizon)):
             return dataclasses.replace(
                 tried, message=f"{coarse.message}; on {len(v0)} points from its spline: "
                                f"{tried.message}", **_history(coarse, k_w))
     result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian, horizon)
     if tried is None:
         return result
-    why = "it left the joint limits" if tried.converged else tried.message
+    why = ("it left the joint or the torque limits" if tried.converged else tried.message)
     return dataclasses.replace(
         result, wall_time_s=result.wall_time_s + tried.wall_time_s,
         message=f"{result.message}; first Newton from the {COARSE_POINTS}-point minimum's "
@@ -589,6 +592,9 @@ def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray,
                                 message="not tried: the minimum runs along a joint's limit")
     else:
         polished = polish(down.v)
+        if polished.converged and not _controls_within(model, polished.v, horizon):
+            polished = dataclasses.replace(polished, converged=False, message=(
+                f"{polished.message}, but its controls leave the torque limits"))
     if polished.converged or polished.interrupted or not down.converged:
         return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
                                    **warm)
@@ -618,6 +624,17 @@ def _history(down: DescentResult, k_w: float) -> dict:
     """The descent ``down`` at k_w as a steady result's warm-up (:class:`SteadyResult`)."""
     return dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
                 warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+
+
+def _controls_within(model: Model, v: np.ndarray, horizon: float) -> bool:
+    """Whether the controls of the curve v (N, n) (eq. 13, at its points) are within the
+    limits the model enforces on them (``enforced_control_limits``: Newton on R = 0 knows
+    none, the descent's action holds them)."""
+    if model.enforced_control_limits is None:
+        return True
+    t = np.linspace(0.0, 1.0, len(v))
+    u = control_system(model, horizon).controls(v, velocity(v, t))
+    return not control_excess(model, u) > 0.0
 
 
 def _within(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None) -> bool:

@@ -16,7 +16,8 @@
   descent on the action's squares, and the landing by least change from the plan's controls:
   the least-energy landing of a system with drift lands on the free optimum, through the
   obstacle (PHLAME's single swing-up past a sphere: 0.167 into it; by least change 0.106
-  clear, landed to 1e-8).
+  clear, landed to 1e-8).  So does one with torque limits (:mod:`efforts`): the descent's
+  action holds them, and the least-energy landing would land on the free optimum again.
 """
 
 from __future__ import annotations
@@ -41,8 +42,8 @@ def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool
 
 
 def dynamics_solver(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
-    """``solver`` of a robot with its dynamics among obstacles, with the defaults above for
-    the keys the file's ``solver`` block does not give (``given``)."""
+    """``solver`` of a robot with its dynamics among obstacles or with torque limits, with
+    the defaults above for the keys the file's ``solver`` block does not give (``given``)."""
     if "method" not in given:
         solver = solver.replace(method="steady")
     if not {"descent", "discretisation"} & set(given):

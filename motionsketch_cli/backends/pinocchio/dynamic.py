@@ -35,6 +35,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay
+from motionsketch_cli.backends.pinocchio.efforts import LIMIT_WEIGHT, beyond
 from motionsketch_cli.backends.pinocchio.spec import JointsOf, RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
@@ -100,6 +101,10 @@ class DynamicsModel(Model):
     #: paths, and kept by the descent's points where ``enforced_limits`` (issue 33).
     state_limits: Any = field(default=None, repr=False, compare=False)
     enforced_limits: Any = field(default=None, repr=False, compare=False)
+    #: The controls' (the actuated joints' torques') limits (lower, upper), from
+    #: :mod:`efforts`, or None; kept by the descent where ``enforced_control_limits``.
+    control_limits: Any = field(default=None, repr=False, compare=False)
+    enforced_control_limits: Any = field(default=None, repr=False, compare=False)
     #: The obstacles' and the self pairs' measures at joint values: a joint-space
     #: :class:`kinematic.RobotModel` of the same robot (its barrier beta(q) scales the
     #: Lagrangian, its clearances are the model's at states), or None.
@@ -273,7 +278,17 @@ class DynamicsModel(Model):
         the inverse dynamics (W = k W_k + W_1 = L_W L_W^T).  Its first derivatives are exact
         (``computeRNEADerivatives``: d tau/dq, d tau/dv and M = d tau/da, one call a
         point); the curvature C = sum_a r_a d2 r_a by one-sided differences of them along
-        the 2 nv states (:data:`SECOND`'s step; tau is affine in a: no C_pp)."""
+        the 2 nv states (:data:`SECOND`'s step; tau is affine in a: no C_pp).
+
+        With ``enforced_control_limits`` (lower, upper), p rows follow, the controls'
+        excess over limits drawn :data:`efforts.LIMIT_MARGIN` inside them, u = B^T tau (B's columns
+        pick the actuated joints):
+
+            r_lim = sqrt(rho) T max(u - c_hi, c_lo - u, 0),   rho = efforts.LIMIT_WEIGHT,
+
+        a penalty whose square is C^1, with its Jacobians sqrt(rho) T sigma B^T (d tau) where
+        a control is beyond (sigma = +-1) and its curvature through tau's (the kink's own
+        second derivative, on a set of measure zero, left out)."""
         x, p = np.asarray(x, dtype=float), np.asarray(p, dtype=float)
         out = self._squares(x, p, k, float(horizon), order)
         beta = self._beta(x, order)
@@ -286,23 +301,37 @@ class DynamicsModel(Model):
         root_k = math.sqrt(k)
         L = np.linalg.cholesky(k * self.weights[0] + self.weights[1])
         jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
-        r = np.concatenate([root_k * (p[..., :nv] - T * x[..., nv:]), T * jets[0] @ L],
-                           axis=-1)
+        parts = [root_k * (p[..., :nv] - T * x[..., nv:]), T * jets[0] @ L]
+        limits, B = self.enforced_control_limits, self.input_matrix
+        weight = math.sqrt(LIMIT_WEIGHT) * T
+        if limits is not None:
+            excess, sigma = beyond(jets[0] @ B, limits)
+            parts.append(weight * excess)
+        r = np.concatenate(parts, axis=-1)
         if not order:
             return (r,)
         tau_q, tau_v, M = jets[1:]
         batch = x.shape[:-1]
-        r_x, r_p = np.zeros(batch + (n, n)), np.zeros(batch + (n, n))
+        rows = r.shape[-1]
+        r_x, r_p = np.zeros(batch + (rows, n)), np.zeros(batch + (rows, n))
         r_x[..., :nv, nv:] = -T * root_k * np.eye(nv)
-        r_x[..., nv:, :nv] = T * L.T @ tau_q
-        r_x[..., nv:, nv:] = T * L.T @ tau_v
+        r_x[..., nv:n, :nv] = T * L.T @ tau_q
+        r_x[..., nv:n, nv:] = T * L.T @ tau_v
         r_p[..., :nv, :nv] = root_k * np.eye(nv)
-        r_p[..., nv:, nv:] = L.T @ M
+        r_p[..., nv:n, nv:] = L.T @ M
+        if limits is not None:
+            picked = weight * sigma[..., :, None] * B.T  # d r_lim / d tau, (..., p, nv)
+            r_x[..., n:, :nv] = picked @ tau_q
+            r_x[..., n:, nv:] = picked @ tau_v
+            r_p[..., n:, nv:] = picked @ M / T
         if order == 1:
             return r, r_x, r_p
-        # C = mu . d2 tau with mu = T L_W r_tau: the differences of g = (tau_q^T mu,
-        # tau_v^T mu, M^T mu) along each state give C_xx's column and (over T) C_xp's row
-        mu = T * r[..., nv:] @ L.T
+        # C = mu . d2 tau with mu = sum_a r_a d r_a / d tau (T L_W r_tau, and the limits'
+        # sqrt(rho) T B (sigma r_lim)): the differences of g = (tau_q^T mu, tau_v^T mu,
+        # M^T mu) along each state give C_xx's column and (over T) C_xp's row
+        mu = T * r[..., nv:n] @ L.T
+        if limits is not None:
+            mu = mu + weight * (sigma * r[..., n:]) @ B.T
         eps = SECOND["eps"] * (1.0 + np.abs(x))
         shifted = x[..., None, :] + eps[..., None] * np.eye(n)
         _, dq, dv, dM = self.kinematics.inverse(shifted, p[..., None, nv:] / T, 1)
@@ -362,11 +391,11 @@ def scaled(out: tuple[np.ndarray, ...], beta: tuple[np.ndarray, ...], nv: int
     if len(out) == 1:
         return (s[..., None] * r,)
     _, db, ddb = beta
-    n = r.shape[-1]
+    r_x, r_p = out[1], out[2]
+    n = r_x.shape[-1]  # the states (r may have more rows: the torque limits')
     batch = r.shape[:-1]
     ds = np.zeros(batch + (n,))
     ds[..., :nv] = db / (2.0 * s[..., None])
-    r_x, r_p = out[1], out[2]
     scaled_r = (s[..., None] * r, s[..., None, None] * r_x + r[..., :, None] * ds[..., None, :],
                 s[..., None, None] * r_p)
     if len(out) == 3:
@@ -400,6 +429,7 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = 
     kin = spec.kinematics
     speed = np.where(kin.velocity > 0.0, kin.velocity, np.inf)
     limits = (np.concatenate([kin.lower, -speed]), np.concatenate([kin.upper, speed]))
+    torques = None if spec.torque_limits is None else (-spec.torque_limits, spec.torque_limits)
     nv = len(kin.joint_names)
 
     measures = {} if places is None else {
@@ -410,6 +440,7 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = 
     return DynamicsModel(
         places=places, **measures,
         state_limits=limits, enforced_limits=limits if spec.enforce_limits else None,
+        control_limits=torques, enforced_control_limits=torques if spec.enforce_limits else None,
         state_names=state_names, field_names=spec.input_names, n=2 * nv, m=2 * nv - p, p=p,
         bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,

@@ -150,6 +150,12 @@ class Kinematics:
         """The joints' velocity limits from the URDF (0 where it gives none)."""
         return np.array(self.model.velocityLimit, dtype=float)
 
+    @property
+    def effort(self) -> np.ndarray:
+        """The joints' effort (torque or force) limits from the URDF (0 where it gives none
+        or gives 0, as PHLAME's Digit does for its passive joints)."""
+        return np.array(self.model.effortLimit, dtype=float)
+
     @classmethod
     def build(cls, full: Any, locked: dict[str, float]) -> Kinematics:
         import pinocchio as pin

@@ -1,0 +1,138 @@
+"""Torque limits of a robot with its dynamics (issue 33, item 2): the URDF's effort limits or
+``robot.torque_limits``, checked on the delivered controls between their knots
+(``max_control_excess``, ``out_of_limits``) and kept by the descent's action where they bind
+along the sketch (:mod:`backends.pinocchio.efforts`).
+
+The case: PHLAME's single pendulum swing-up (:func:`helpers.chain_urdf`), whose free optimum
+peaks at |tau| = 2.92 N m (effort 6.647); limited to 2.5 N m.  Checked independently: the
+stored knots' cubic spline (scipy's, not the tool's) sampled between the knots against the
+limit, the stored torques replayed by Pinocchio's ``aba`` in the tests' own RK4, and the
+limited optimum's effort against the free one's (a constrained minimum costs at least as much)."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+from typer.testing import CliRunner
+
+from motionsketch_cli import load_problem, solve, write_result
+from motionsketch_cli.backends.pinocchio.efforts import LIMIT_WEIGHT
+from motionsketch_cli.backends.pinocchio.kinematics import available
+from motionsketch_cli.cli.app import app
+from motionsketch_cli.errors import ProblemValueError
+from motionsketch_cli.load import compile_problem
+
+from .helpers import assert_residual_jets, chain_urdf, replayed_miss, swing_up
+
+pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
+
+LIMIT, FREE_PEAK, FREE_EFFORT = 2.5, 2.92, 6.647
+ROBOT = "robot: {urdf: chain.urdf, dynamics: true}"
+
+
+def limited(tmp_path, robot: str = f"torque_limits: {{joint_1: {LIMIT}}}", solver: str = "",
+            effort: str = "1000"):
+    """The swing-up with ``robot``'s extra keys and the ``solver`` block's extra keys."""
+    (tmp_path / "chain.urdf").write_text(chain_urdf(1).replace('effort="1000"',
+                                                               f'effort="{effort}"'))
+    text = swing_up(1).replace(ROBOT, ROBOT[:-1] + (f", {robot}}}" if robot else "}"))
+    if solver:
+        text = text.replace("points: 200}", f"points: 200, {solver}}}")
+    (tmp_path / "swing.yaml").write_text(text)
+    return load_problem(tmp_path / "swing.yaml")
+
+
+def stored_peak(path) -> float:
+    """max |u| of the stored delivered controls on 64 points an interval of their knots."""
+    with h5py.File(path) as f:
+        t, u = f["corrected/knots_t"][()], f["corrected/knots_u"][()]
+    fine = np.linspace(t[0], t[-1], 64 * (len(t) - 1) + 1)
+    return float(np.abs(CubicSpline(t, u, axis=0)(fine)).max())
+
+
+def test_the_limits_come_from_the_urdf_or_the_file(tmp_path):
+    assert limited(tmp_path, robot="").system.torque_limits.tolist() == [1000.0]
+    assert limited(tmp_path).system.torque_limits.tolist() == [LIMIT]
+    # an effort of 0 (PHLAME's Digit on every joint) bounds nothing
+    assert limited(tmp_path, robot="", effort="0").system.torque_limits is None
+    model = compile_problem(limited(tmp_path))
+    assert [b.tolist() for b in model.control_limits] == [[-LIMIT], [LIMIT]]
+
+
+@pytest.mark.parametrize(("robot", "field"), [
+    ("torque_limits: {joint_9: 1}", "robot.torque_limits.joint_9"),
+    ("torque_limits: {joint_1: -1}", "robot.torque_limits.joint_1"),
+    ("torque_limits: [1]", "robot.torque_limits"),
+])
+def test_bad_limits_are_one_line_errors(tmp_path, robot, field):
+    with pytest.raises(ProblemValueError, match=field.replace(".", r"\.")):
+        limited(tmp_path, robot=robot)
+
+
+def test_a_kinematic_robot_has_no_torques(tmp_path):
+    (tmp_path / "chain.urdf").write_text(chain_urdf(1))
+    (tmp_path / "arm.yaml").write_text(
+        "name: arm\nrobot: {urdf: chain.urdf, torque_limits: {joint_1: 1}}\n"
+        "start: {joint_1: 0}\ngoal: {joint_1: 1}\n")
+    with pytest.raises(ProblemValueError, match=r"robot\.torque_limits"):
+        load_problem(tmp_path / "arm.yaml")
+
+
+def test_the_penalty_squares_to_the_excess_and_its_jets_are_differences(tmp_path):
+    model = compile_problem(limited(tmp_path))
+    rng = np.random.default_rng(4)
+    x, p = rng.normal(size=(6, model.n)) * 2, rng.normal(size=(6, model.n)) * 3
+    k, T = 50.0, 2.0
+    r = model.action_residuals(x, p, k, T, 0)[0]
+    (tmp_path / "free").mkdir()
+    free = compile_problem(limited(tmp_path / "free", robot=""))
+    free = free.action_residuals(x, p, k, T, 0)[0][:, :2]
+    import pinocchio as pin
+
+    robot = pin.buildModelFromUrdf(str(tmp_path / "chain.urdf"))
+    data = robot.createData()
+    tau = np.array([pin.rnea(robot, data, xi[:1], xi[1:], pi[1:] / T)[0]
+                    for xi, pi in zip(x, p, strict=True)])
+    assert (np.abs(tau) > LIMIT).any() and (np.abs(tau) < LIMIT).any()  # both sides seen
+    inside = LIMIT * 0.98  # LIMIT_MARGIN: 2 % of each limit (of the half-width)
+    excess = np.maximum(np.abs(tau) - inside, 0.0)
+    assert np.allclose(r[:, :2], free, rtol=1e-14, atol=0)
+    assert np.allclose(r[:, 2], np.sqrt(LIMIT_WEIGHT) * T * excess, rtol=1e-12, atol=1e-12)
+    assert_residual_jets(model, x, p, k, T, first=1e-6, second=1e-5)
+
+
+def test_the_limited_swing_up_keeps_its_torques_within_them_and_lands(tmp_path):
+    problem = limited(tmp_path)
+    assert problem.solver.descent and problem.solver.landing == "change"  # they bind
+    solution = solve(problem)
+    assert solution.status.value == "finished", solution.message
+    out = write_result(tmp_path / "swing.h5", solution)
+    assert stored_peak(out) <= LIMIT
+    assert solution.delivered.errors.max_control_excess == 0.0
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
+    energy = solution.delivered.errors.energy
+    assert FREE_EFFORT - 1e-3 <= energy < 1.1 * FREE_EFFORT
+
+
+def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
+    # the warm-up route on R = 0 knows no limits: it lands on the free optimum
+    limited(tmp_path, solver="descent: false")
+    runner = CliRunner()
+    result = runner.invoke(app, ["solve", str(tmp_path / "swing.yaml"), "-o",
+                                 str(tmp_path / "free.h5")])
+    assert result.exit_code == 1, result.output
+    assert "out_of_limits" in result.output and "torque limit" in result.output
+    peak = stored_peak(tmp_path / "free.h5")
+    assert peak > FREE_PEAK > LIMIT
+    with h5py.File(tmp_path / "free.h5") as f:
+        excess = float(f["errors_corrected/max_control_excess"][()])
+    assert excess == pytest.approx(peak - LIMIT, abs=1e-3)
+    report = runner.invoke(app, ["report", str(tmp_path / "free.h5")])
+    assert report.exit_code == 0 and "torque limits" in report.output
+
+
+def test_limits_far_from_the_sketchs_torques_leave_the_defaults(tmp_path):
+    problem = limited(tmp_path, robot="")  # effort 1000 N m
+    assert not problem.solver.descent and problem.solver.landing == "energy"
