@@ -27,6 +27,7 @@ from motionsketch_cli.controls.follow import (
     extract_controls,
     follow_controls,
 )
+from motionsketch_cli.controls.knots import dense_times
 from motionsketch_cli.controls.landing import (
     FREE_RCOND,
     GRAMIAN_RCOND,
@@ -34,6 +35,7 @@ from motionsketch_cli.controls.landing import (
     correct_controls,
 )
 from motionsketch_cli.controls.landing_nodes import land_on_nodes
+from motionsketch_cli.controls.table import control_excess
 from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
@@ -62,6 +64,10 @@ from motionsketch_cli.threads import with_limited_blas
 #: k = 1e4 lands within 4.7e-12 on 3200 by the landing's RK4 steps, but its followed path ends
 #: 2.7e-6 from the goal; on 12800, 5.6e-9).
 AUTO_LANDING_POINTS = 12800
+#: A landing within the controls' limits is tried at most this many times (:func:`_land`):
+#: the spline through knots held on a limit overshoots it where a saturated arc ends (the
+#: single swing-up landed from its free optimum within 2.5 N m: 2.5e-3 N m beyond).
+OVERSHOOT_TRIES = 3
 
 
 @with_limited_blas
@@ -230,7 +236,10 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     extracted there: its steps are what limits an unstable system's landed error (a system
     with drift lands with extrapolated steps, O(h^5): the double pendulum's exact miss is
     5.6e-5 on 600 points, 4.2e-7 on 1600, 5.7e-9 on 3200); the control applied is the
-    spline of the landed values."""
+    spline of the landed values.  The landing keeps the controls within the limits the model
+    enforces (``enforced_control_limits``: a robot's torque limits, :mod:`controls.bounded`),
+    on its knots, and where the spline between them overshoots a limit, again with the
+    limits drawn inside by twice the overshoot (:data:`OVERSHOOT_TRIES` in all)."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`controls.landing.FREE_RCOND`)
     drift = model.has_drift
@@ -248,9 +257,16 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
         if spectral is not None:
             correction, control = _land_on_nodes(system, spectral, how, rcond)
             return correction, control, control(t)
-        correction = correct_controls(system, t_land, u_land, start=plan[0], goal=plan[-1],
-                                      v=plan_land, objective=how, rcond=rcond,
-                                      extrapolate=drift)
+        limits = model.enforced_control_limits
+        for _ in range(OVERSHOOT_TRIES):
+            correction = correct_controls(system, t_land, u_land, start=plan[0],
+                                          goal=plan[-1], v=plan_land, objective=how,
+                                          rcond=rcond, extrapolate=drift, limits=limits)
+            over = 0.0 if limits is None else control_excess(
+                model, CubicSpline(t_land, correction.u, axis=0)(dense_times(t_land)))
+            if not over > 0.0 or not correction.converged:
+                break
+            limits = (limits[0] + 2.0 * over, limits[1] - 2.0 * over)
         if fine:
             control = CubicSpline(t_land, correction.u, axis=0)
             return correction, control, control(t)

@@ -47,7 +47,8 @@ def limited(tmp_path, robot: str = f"torque_limits: {{joint_1: {LIMIT}}}", solve
 def stored_peak(path) -> float:
     """max |u| of the stored delivered controls on 64 points an interval of their knots."""
     with h5py.File(path) as f:
-        t, u = f["corrected/knots_t"][()], f["corrected/knots_u"][()]
+        group = "corrected" if "corrected" in f else "controls"
+        t, u = f[f"{group}/knots_t"][()], f[f"{group}/knots_u"][()]
     fine = np.linspace(t[0], t[-1], 64 * (len(t) - 1) + 1)
     return float(np.abs(CubicSpline(t, u, axis=0)(fine)).max())
 
@@ -117,8 +118,9 @@ def test_the_limited_swing_up_keeps_its_torques_within_them_and_lands(tmp_path):
 
 
 def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
-    # the warm-up route on R = 0 knows no limits: it lands on the free optimum
-    limited(tmp_path, solver="descent: false")
+    # the warm-up route on R = 0 knows no limits, and without the landing (which would keep
+    # them) its controls are delivered: the free optimum's
+    limited(tmp_path, solver="descent: false, correct: false")
     runner = CliRunner()
     result = runner.invoke(app, ["solve", str(tmp_path / "swing.yaml"), "-o",
                                  str(tmp_path / "free.h5")])
@@ -127,7 +129,7 @@ def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
     peak = stored_peak(tmp_path / "free.h5")
     assert peak > FREE_PEAK > LIMIT
     with h5py.File(tmp_path / "free.h5") as f:
-        excess = float(f["errors_corrected/max_control_excess"][()])
+        excess = float(f["errors/max_control_excess"][()])
     assert excess == pytest.approx(peak - LIMIT, abs=1e-3)
     report = runner.invoke(app, ["report", str(tmp_path / "free.h5")])
     assert report.exit_code == 0 and "torque limits" in report.output
@@ -136,3 +138,42 @@ def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
 def test_limits_far_from_the_sketchs_torques_leave_the_defaults(tmp_path):
     problem = limited(tmp_path, robot="")  # effort 1000 N m
     assert not problem.solver.descent and problem.solver.landing == "energy"
+
+
+def test_the_bounded_step_is_the_quadratic_programs_solution():
+    """The landing's least-change step within limits (:func:`controls.bounded.bounded_step`)
+    against scipy's trust-region QP on the same problem: min du^T G du, J du = r, within the
+    limits drawn INSET inside."""
+    from scipy.linalg import cho_solve_banded
+    from scipy.optimize import Bounds, LinearConstraint, minimize
+
+    from motionsketch_cli.controls.bounded import bounded_step, inset
+    from motionsketch_cli.controls.landing import _midpoint_operators
+
+    N, n, p = 16, 2, 2
+    _, Q = _midpoint_operators(N)
+    G = np.linalg.inv(cho_solve_banded((Q, False), np.eye(N)))  # int u^2 dt ~ u^T G u
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(N, n, p))
+    u = rng.uniform(-0.5, 0.5, size=(N, p))
+    r = np.array([12.0, -8.0])
+    QJ = cho_solve_banded((Q, False), J.reshape(N, n * p)).reshape(N, n, p)
+    gramian = np.einsum("iap,ibp->ab", QJ, J)
+    free = np.einsum("iap,a->ip", QJ, np.linalg.solve(gramian, r))
+    limits = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
+    assert (np.abs(u + free) > 1.0).any()  # the limits bind
+    du = bounded_step(free, u, QJ, gramian, r, Q, limits, 1e-14)
+    lower, upper = inset(limits)
+    assert np.allclose(np.einsum("iap,ip->a", J, du), r, atol=1e-10)
+    assert ((u + du >= lower - 1e-12) & (u + du <= upper + 1e-12)).all()
+
+    def cost(z):
+        w = z.reshape(N, p)
+        return float(np.einsum("ip,ij,jp->", w, G, w))
+
+    qp = minimize(cost, np.zeros(N * p), jac=lambda z: 2 * (G @ z.reshape(N, p)).ravel(),
+                  method="trust-constr",
+                  constraints=[LinearConstraint(np.swapaxes(J, 0, 1).reshape(n, N * p), r, r)],
+                  bounds=Bounds((lower - u).ravel(), (upper - u).ravel()),
+                  options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000})
+    assert cost(du.ravel()) == pytest.approx(qp.fun, rel=1e-5)

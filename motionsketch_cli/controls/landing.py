@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from motionsketch_cli.controls.bounded import bounded_step
 from motionsketch_cli.controls.follow import rk4_step
 from motionsketch_cli.lazy import library
 from motionsketch_cli.splines import CubicSpline
@@ -302,13 +303,15 @@ def correct_controls(
     system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v`` (:func:`_correct`, whose docstring tells the steps); where
     a least-change landing from the plan does not land, by continuation in its defects
-    (:func:`_by_continuation`)."""
+    (:func:`_by_continuation`).  ``limits`` (lower, upper), each (p,): the least-change
+    steps keep the controls within them (:func:`bounded.bounded_step`)."""
     options = {"start": start, "goal": goal, "max_steps": max_steps, "tol": tol,
-               "rcond": rcond, "extrapolate": extrapolate}
+               "rcond": rcond, "extrapolate": extrapolate, "limits": limits}
     first = _correct(system, t, u, v=v, objective=objective, **options)
     if first.converged or v is None or objective != "change":
         return first
@@ -387,7 +390,7 @@ def _correct(
     system: ControlSystem, t: np.ndarray, u: np.ndarray, *, start: np.ndarray,
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
-    target: np.ndarray | None = None,
+    target: np.ndarray | None = None, limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Correction:
     """The landing's Newton steps: the controls ``u`` (shape (N, p)) of ``system`` from
     ``start`` onto ``goal``, starting from the path ``v``.
@@ -411,7 +414,8 @@ def _correct(
     landed controls on 3200 points end 8.2e-6 from the goal with RK4's defects).
 
     ``target`` (N - 1, n): defects to keep instead of none (a stage of
-    :func:`_by_continuation`).
+    :func:`_by_continuation`).  ``limits``: the least-change steps' controls stay within
+    them (:func:`bounded.bounded_step`; not the energy steps').
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -481,6 +485,8 @@ def _correct(
         du = np.einsum("iap,a->ip", QJ, mu)
         if it < free:
             du = du + np.einsum("iap,a->ip", QJ, _energy_shift(gramian, Jn, u)) - u
+        elif limits is not None:
+            du = bounded_step(du, u, QJ, gramian, r, Q, limits, rcond)
         g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
              + np.einsum("jap,jp->ja", B1, du[1:]) - c)
         dx, info = lapack.dtbtrs(ab, g.reshape(-1, 1), uplo="L")

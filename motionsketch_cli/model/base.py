@@ -80,6 +80,9 @@ Optional capabilities are declared here with their defaults, never probed for:
   the delivered controls (:func:`controls.table.control_excess`).
 * ``enforced_control_limits`` (default None): the same where the plan must keep them: the
   model's :meth:`action_residuals` then hold the descent's controls within them.
+* :meth:`limits_weighted` (default: the model itself): the model whose action's penalty on
+  the controls' excess over ``enforced_control_limits`` weighs ``factor`` times its own (the
+  descent's continuation, :data:`solvers.descent.LIMIT_STAGES`).
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
   shape (..., n_q, n_q); the metric (G = blockdiag(k I, M W M)) cannot tell an indefinite
   M from a definite one, so :mod:`checks` holds it positive definite along the sketch and
@@ -234,6 +237,12 @@ class Model(ABC):
         if not (self.has_drift and self.form == "energy"):
             return None
         return energy_residuals(self, x, p, k, horizon, order)
+
+    def limits_weighted(self, factor: float) -> Model:
+        """The model with its action's penalty on the controls' excess over their enforced
+        limits weighted ``factor`` times its own; the default, a model without that penalty:
+        itself."""
+        return self
 
     def result_attributes(self) -> dict[str, str]:
         """Root attributes the result file adds for this model (a robot's name, its URDF)."""

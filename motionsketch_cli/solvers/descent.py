@@ -518,10 +518,49 @@ def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k:
         wall_time_s=coarse.wall_time_s + fine.wall_time_s)
 
 
+#: The weights of the control limits' penalty the descent is continued in, relative to the
+#: model's own (:meth:`model.base.Model.limits_weighted`), until the plan's controls are
+#: within them: from the sketch a penalty of 1e4 leaves the descent unsettled in 600 steps
+#: (the single swing-up limited to 2 N m), 1e2 settles but leaves 0.18 N m beyond, and from
+#: there 1e3 then 1e4 bring it within (0.8 + 0.2 + 0.2 s).
+LIMIT_STAGES = (1.0, 10.0, 100.0, 1000.0)
+
+
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
                     lagrangian: Lagrangian | None = None, natural: bool = False,
                     bounds: tuple[np.ndarray, np.ndarray] | None = None,
                     horizon: float = 1.0) -> SteadyResult:
+    """:func:`_solve_descended`, and where the model holds its controls within limits
+    (``enforced_control_limits``, a penalty in its action) and the plan's leave them, again
+    from the plan with the penalty weighted more (:data:`LIMIT_STAGES`), until they are
+    within; the first stage's descent is the history, the time every stage's."""
+    first = result = _solve_descended(model, v0, k=k, k_start=k_start, lagrangian=lagrangian,
+                                      natural=natural, bounds=bounds, horizon=horizon)
+    if model.enforced_control_limits is None:
+        return result
+    spent, notes = result.wall_time_s, []
+    for factor in LIMIT_STAGES[1:]:
+        if (result.interrupted or not result.converged
+                or _controls_within(model, result.v, horizon)):
+            break
+        result = _solve_descended(model.limits_weighted(factor), result.v, k=k, k_start=k,
+                                  lagrangian=lagrangian, natural=natural, bounds=bounds,
+                                  horizon=horizon)
+        spent += result.wall_time_s
+        notes.append(f"the torque limits' penalty {factor:g}x: {result.message}")
+    if not notes:
+        return result
+    history = dict(warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=first.warm_v,
+                   warm_k=first.warm_k, warm_wall_time_s=first.warm_wall_time_s,
+                   warm_ok=first.warm_ok, descent=first.descent)
+    return dataclasses.replace(result, wall_time_s=spent, **history,
+                               message="; ".join([first.message, *notes]))
+
+
+def _solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
+                     lagrangian: Lagrangian | None = None, natural: bool = False,
+                     bounds: tuple[np.ndarray, np.ndarray] | None = None,
+                     horizon: float = 1.0) -> SteadyResult:
     """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
     ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
     to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).
@@ -559,15 +598,15 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
     tried = None
     if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
         tried = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
-        if tried.interrupted or (tried.converged and _within(tried.v, bounds)
-                                 and _controls_within(model, tried.v, horizon)):
+        left = _left(model, tried.v, bounds, horizon) if tried.converged else None
+        if tried.interrupted or (tried.converged and left is None):
             return dataclasses.replace(
                 tried, message=f"{coarse.message}; on {len(v0)} points from its spline: "
                                f"{tried.message}", **_history(coarse, k_w))
     result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian, horizon)
     if tried is None:
         return result
-    why = ("it left the joint or the torque limits" if tried.converged else tried.message)
+    why = left if tried.converged else tried.message
     return dataclasses.replace(
         result, wall_time_s=result.wall_time_s + tried.wall_time_s,
         message=f"{result.message}; first Newton from the {COARSE_POINTS}-point minimum's "
@@ -624,6 +663,16 @@ def _history(down: DescentResult, k_w: float) -> dict:
     """The descent ``down`` at k_w as a steady result's warm-up (:class:`SteadyResult`)."""
     return dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
                 warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+
+
+def _left(model: Model, v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None,
+          horizon: float) -> str | None:
+    """Which of the limits the curve v (N, n) leaves, in words; None within them all."""
+    if not _within(v, bounds):
+        return "it left the joint limits"
+    if not _controls_within(model, v, horizon):
+        return "its controls left the torque limits"
+    return None
 
 
 def _controls_within(model: Model, v: np.ndarray, horizon: float) -> bool:

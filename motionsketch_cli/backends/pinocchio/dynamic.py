@@ -27,6 +27,7 @@ The brackets of the accessibility check are formed numerically from these jets, 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -105,6 +106,8 @@ class DynamicsModel(Model):
     #: :mod:`efforts`, or None; kept by the descent where ``enforced_control_limits``.
     control_limits: Any = field(default=None, repr=False, compare=False)
     enforced_control_limits: Any = field(default=None, repr=False, compare=False)
+    #: The weight rho of the penalty on the controls' excess (:meth:`limits_weighted`).
+    limit_weight: float = field(default=LIMIT_WEIGHT, compare=False)
     #: The obstacles' and the self pairs' measures at joint values: a joint-space
     #: :class:`kinematic.RobotModel` of the same robot (its barrier beta(q) scales the
     #: Lagrangian, its clearances are the model's at states), or None.
@@ -284,7 +287,7 @@ class DynamicsModel(Model):
         excess over limits drawn :data:`efforts.LIMIT_MARGIN` inside them, u = B^T tau (B's columns
         pick the actuated joints):
 
-            r_lim = sqrt(rho) T max(u - c_hi, c_lo - u, 0),   rho = efforts.LIMIT_WEIGHT,
+            r_lim = sqrt(rho) T max(u - c_hi, c_lo - u, 0),   rho = ``limit_weight``,
 
         a penalty whose square is C^1, with its Jacobians sqrt(rho) T sigma B^T (d tau) where
         a control is beyond (sigma = +-1) and its curvature through tau's (the kink's own
@@ -303,7 +306,7 @@ class DynamicsModel(Model):
         jets = self.kinematics.inverse(x, p[..., nv:] / T, min(order, 1))
         parts = [root_k * (p[..., :nv] - T * x[..., nv:]), T * jets[0] @ L]
         limits, B = self.enforced_control_limits, self.input_matrix
-        weight = math.sqrt(LIMIT_WEIGHT) * T
+        weight = math.sqrt(self.limit_weight) * T
         if limits is not None:
             excess, sigma = beyond(jets[0] @ B, limits)
             parts.append(weight * excess)
@@ -344,6 +347,11 @@ class DynamicsModel(Model):
         C_xp = np.zeros(batch + (n, n))
         C_xp[..., nv:] = dg[..., n:] / T
         return r, r_x, r_p, C_xx, C_xp
+
+    def limits_weighted(self, factor: float) -> DynamicsModel:
+        """The model with ``limit_weight`` ``factor`` times :data:`efforts.LIMIT_WEIGHT`
+        (the same mass and acceleration memo: they do not depend on it)."""
+        return dataclasses.replace(self, limit_weight=LIMIT_WEIGHT * factor)
 
     def native_replay(self) -> ABAReplay:
         """The followed path's velocity and RK4 replay on Pinocchio's ``aba``
