@@ -239,7 +239,8 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     spline of the landed values.  The landing keeps the controls within the limits the model
     enforces (``enforced_control_limits``: a robot's torque limits, :mod:`controls.bounded`),
     on its knots, and where the spline between them overshoots a limit, again with the
-    limits drawn inside by twice the overshoot (:data:`OVERSHOOT_TRIES` in all)."""
+    limits drawn inside by twice the overshoot (:data:`OVERSHOOT_TRIES` in all); with drift,
+    also the grid path's states within theirs (``enforced_limits``)."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`controls.landing.FREE_RCOND`)
     drift = model.has_drift
@@ -258,10 +259,14 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
             correction, control = _land_on_nodes(system, spectral, how, rcond)
             return correction, control, control(t)
         limits = model.enforced_control_limits
+        # a system with drift's states are not the controls' integral: the landing holds them
+        # (a driftless robot's joint limits are its barrier's, and its landing moves 1e-12)
+        states = model.enforced_limits if drift else None
         for _ in range(OVERSHOOT_TRIES):
             correction = correct_controls(system, t_land, u_land, start=plan[0],
                                           goal=plan[-1], v=plan_land, objective=how,
-                                          rcond=rcond, extrapolate=drift, limits=limits)
+                                          rcond=rcond, extrapolate=drift, limits=limits,
+                                          state_limits=states)
             over = 0.0 if limits is None else control_excess(
                 model, CubicSpline(t_land, correction.u, axis=0)(dense_times(t_land)))
             if not over > 0.0 or not correction.converged:

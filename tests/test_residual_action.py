@@ -161,20 +161,35 @@ def limited_swing(tmp_path, speed: float, descent: bool):
     return solve(load_problem(tmp_path / "swing.yaml"))
 
 
-def test_a_dynamics_paths_velocity_beyond_the_urdfs_limit_is_not_a_success(tmp_path):
-    solution = limited_swing(tmp_path, 5.0, descent=False)
+@pytest.mark.parametrize("descent", [False, True])
+def test_the_landing_keeps_a_dynamics_path_within_its_velocity_limits(tmp_path, descent):
+    """Both routes' landings hold the grid path's states within the URDF's 5 rad/s (the
+    least-change steps within limits, :mod:`controls.bounded`), where the free optimum's
+    followed path peaks at 6.47 rad/s: finished, the stored torques replayed by ``aba``
+    within 5 rad/s to the solve's tolerance and landed, at an effort above the free one's."""
+    solution = limited_swing(tmp_path, 5.0, descent=descent)
+    assert solution.status == "finished", solution.message
     speed = np.abs(solution.corrected.followed[:, 1]).max()
-    assert speed > 6.0  # the landed path, followed
+    assert 5.0 - 1e-3 < speed <= 5.0 + 1e-6
+    assert solution.limit_excess <= 1e-6
+    problem = load_problem(tmp_path / "swing.yaml")
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
+    assert solution.corrected.errors.energy > 6.647
+    if descent:  # the descent's points in the box of positions and velocities
+        assert np.abs(solution.path[:, 1]).max() <= 5.0 - 1e-3 + 1e-12
+        assert "on a bound" in solution.message
+
+
+def test_a_dynamics_paths_velocity_beyond_the_urdfs_limit_is_not_a_success(tmp_path):
+    """Without the landing, the warm-up route's GHF controls are delivered: their path
+    leaves the limit, out_of_limits."""
+    (tmp_path / "chain.urdf").write_text(
+        chain_urdf(1).replace('velocity="1000"', 'velocity="5"'))
+    (tmp_path / "swing.yaml").write_text(
+        swing_up(1).replace("points: 200}", "points: 200, correct: false}"))
+    solution = solve(load_problem(tmp_path / "swing.yaml"))
+    speed = np.abs(solution.controls.followed[:, 1]).max()
+    assert speed > 5.5
     assert solution.limit_excess == pytest.approx(speed - 5.0, rel=1e-9)
     assert solution.status == "out_of_limits", solution.message
     assert "beyond a joint's limits" in solution.message
-
-
-def test_the_descent_keeps_a_dynamics_plan_within_its_velocity_limits(tmp_path):
-    """The descent's points stay in the box of the joints' positions and velocities
-    (projected Newton); the plan's velocity v is held, not the path's q_t / T at k = 300,
-    so the landed path still leaves it (what is left: the landing within limits)."""
-    solution = limited_swing(tmp_path, 5.0, descent=True)
-    assert np.abs(solution.path[:, 1]).max() <= 5.0 - 1e-3 + 1e-12
-    assert "on a bound" in solution.message
-    assert solution.status == "out_of_limits"

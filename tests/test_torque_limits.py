@@ -144,25 +144,23 @@ def test_the_bounded_step_is_the_quadratic_programs_solution():
     """The landing's least-change step within limits (:func:`controls.bounded.bounded_step`)
     against scipy's trust-region QP on the same problem: min du^T G du, J du = r, within the
     limits drawn INSET inside."""
-    from scipy.linalg import cho_solve_banded
     from scipy.optimize import Bounds, LinearConstraint, minimize
 
     from motionsketch_cli.controls.bounded import bounded_step, inset
-    from motionsketch_cli.controls.landing import _midpoint_operators
+    from motionsketch_cli.controls.landing import _gram
 
     N, n, p = 16, 2, 2
-    _, Q = _midpoint_operators(N)
-    G = np.linalg.inv(cho_solve_banded((Q, False), np.eye(N)))  # int u^2 dt ~ u^T G u
+    G = _gram(N).toarray()  # int u^2 dt ~ u^T G u, Simpson's rule on the local cubic
     rng = np.random.default_rng(5)
     J = rng.normal(size=(N, n, p))
     u = rng.uniform(-0.5, 0.5, size=(N, p))
     r = np.array([12.0, -8.0])
-    QJ = cho_solve_banded((Q, False), J.reshape(N, n * p)).reshape(N, n, p)
-    gramian = np.einsum("iap,ibp->ab", QJ, J)
-    free = np.einsum("iap,a->ip", QJ, np.linalg.solve(gramian, r))
+    GJ = np.stack([np.linalg.solve(G, J[:, :, c]) for c in range(p)], axis=-1)
+    gramian = np.einsum("iap,ibp->ab", GJ, J)
+    free = np.einsum("iap,a->ip", GJ, np.linalg.solve(gramian, r))
     limits = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
     assert (np.abs(u + free) > 1.0).any()  # the limits bind
-    du = bounded_step(free, u, QJ, gramian, r, Q, limits, 1e-14)
+    du = bounded_step(free, u, J, r, _gram(N), limits, 1e-14)
     lower, upper = inset(limits)
     assert np.allclose(np.einsum("iap,ip->a", J, du), r, atol=1e-10)
     assert ((u + du >= lower - 1e-12) & (u + du <= upper + 1e-12)).all()

@@ -1,26 +1,30 @@
-"""The landing's least-change step within the controls' limits (a robot's torque limits).
+"""The landing's least-change step within limits: the controls' (a robot's torque limits) and
+the states' (its joint positions and velocities).
 
 A step of :func:`controls.landing.correct_controls` takes the least change du of the
-controls, in the norm du^T Q du of the interpolated control, that satisfies the linearised
-end-point map J du = r.  Within limits lower <= u + du <= upper it is the quadratic program
+controls, in the norm du^T Q du of the interpolated control (Q acts on each control alike),
+that satisfies the linearised end-point map J du = r; the states after it are, to first
+order, x(du) = b + X du (the grid path's recursion, :class:`StatePath`).  Within limits it is
+the quadratic program
 
-    min du^T Q du   subject to   J du = r,   lower <= u + du <= upper,
+    min du^T Q du   subject to   J du = r,   lower <= u + du <= upper,   x_lo <= x(du) <= x_hi,
 
-solved here by fixing the entries that the unbounded step carries beyond a limit at that
-limit and solving again, until none is left beyond (an active set that only grows, a few
-rounds: the entries beyond are a plan's saturated arcs).  With the fixed entries a, the
-step is du = Q^-1 (J^T mu + E_a^T nu), where E_a picks them, and (mu, nu) solves the
-Gramian of all the constraints,
+solved here by fixing what the step carries beyond a limit at that limit and solving again,
+until nothing is left beyond (an active set that only grows, a few rounds: what is beyond are
+a plan's saturated arcs).  With the fixed controls' entries A (the others F) held at d_A,
+and the fixed states' rows X_s appended to J as K = [J; X_s], R = [r; x_s - b_s]:
 
-    [ J Q^-1 J^T     J Q^-1 E_a^T  ] [mu]   [ r ]
-    [ E_a Q^-1 J^T   E_a Q^-1 E_a^T] [nu] = [ d ],   d = limit - u at the fixed entries,
+    du_F = Q_FF^-1 (K_F^T mu - Q_FA d_A),
+    (K_F Q_FF^-1 K_F^T) mu = R - K_A d_A + K_F Q_FF^-1 Q_FA d_A,
 
-whose blocks are the unbounded step's Q^-1 J^T at the fixed entries and the entries of
-Q^-1 (Q acts on each control alike: entries of different controls do not couple).
+each control's Q_FF banded like Q (rows and columns left out of a band matrix leave a band
+matrix), so that a step costs O(N) banded solves whatever the number of fixed entries.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -29,8 +33,10 @@ from motionsketch_cli.lazy import library
 
 if TYPE_CHECKING:
     import scipy.linalg as linalg
+    import scipy.sparse as sps
 else:  # imported at the first landing within limits
     linalg = library("scipy.linalg")
+    sps = library("scipy.sparse")
 
 #: The most rounds of fixing entries at their limits a step takes.
 ROUNDS = 8
@@ -40,46 +46,101 @@ ROUNDS = 8
 INSET = 1e-3
 
 
-def bounded_step(du: np.ndarray, u: np.ndarray, QJ: np.ndarray, gramian: np.ndarray,
-                 r: np.ndarray, Q: np.ndarray, limits: tuple[np.ndarray, np.ndarray],
-                 rcond: float) -> np.ndarray:
-    """The least-change step within ``limits`` (lower, upper), each (p,) (see the module
-    docstring), from the unbounded step ``du`` (N, p) of the controls ``u`` (N, p), with
-    ``QJ`` = Q^-1 J^T (N, n, p), the end point's ``gramian`` J Q^-1 J^T and right-hand side
-    ``r`` (n,), ``Q``'s banded Cholesky factor, and the Gramian's ``rcond``."""
-    lower, upper = inset(limits)
+@dataclass(frozen=True)
+class StatePath:
+    """The grid path's states after a step du, to first order, x(du) = b + X du, and its
+    limits (the nodes after the first: the start is fixed).
+
+    ``base`` (N, n) is b; ``apply(du)`` gives X du (N, n); ``rows(nodes, coords)`` gives the
+    rows of X for those entries, (k, N, p)."""
+
+    base: np.ndarray
+    apply: Callable[[np.ndarray], np.ndarray]
+    rows: Callable[[np.ndarray, np.ndarray], np.ndarray]
+    limits: tuple[np.ndarray, np.ndarray]
+
+
+def bounded_step(du: np.ndarray, u: np.ndarray, J: np.ndarray, r: np.ndarray,
+                 gram: sps.spmatrix, limits: tuple[np.ndarray, np.ndarray] | None,
+                 rcond: float, states: StatePath | None = None) -> np.ndarray:
+    """The least-change step within ``limits`` (lower, upper) of the controls, each (p,), and
+    the ``states``' (see the module docstring), from the unbounded step ``du`` (N, p) of the
+    controls ``u`` (N, p), with J (N, n, p) and ``r`` (n,) of the end-point map, ``gram`` the
+    sparse Q, and the Gramian's ``rcond``."""
     N, p = u.shape
-    n = len(r)
+    lower, upper = inset(limits) if limits is not None else (np.full(p, -np.inf),
+                                                             np.full(p, np.inf))
     fixed = np.zeros((N, p), dtype=bool)
-    limit = np.zeros((N, p))  # the limit each fixed entry is held at
+    held = np.zeros((N, p))  # the limit each fixed control is held at
+    nodes_s, coords_s = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
+    targets_s = np.zeros(0)
+    if states is not None:  # held on them (the followed states are checked on the grid)
+        x_lo, x_hi = states.limits
     for _ in range(ROUNDS):
         beyond = ((u + du > upper) | (u + du < lower)) & ~fixed
-        if not beyond.any():
+        new = np.zeros((0, 2), dtype=int)
+        if states is not None:
+            x = states.base + states.apply(du)
+            out = (x > x_hi) | (x < x_lo)
+            out[0] = False
+            out[nodes_s, coords_s] = False
+            new = np.argwhere(out)
+        if not beyond.any() and not len(new):
             break
         fixed |= beyond
-        limit[beyond] = np.clip(u + du, lower, upper)[beyond]
-        nodes, controls = np.nonzero(fixed)
-        columns = np.unique(nodes)
-        # Q^-1 e_i for the nodes with a fixed entry (every control's alike)
-        inverse = linalg.cho_solve_banded((Q, False), np.eye(N)[:, columns])
-        at = np.searchsorted(columns, nodes)
-        a = len(nodes)
-        big = np.zeros((n + a, n + a))
-        big[:n, :n] = gramian
-        cross = QJ[nodes, :, controls]  # (a, n): e_a^T Q^-1 J^T
-        big[n:, :n], big[:n, n:] = cross, cross.T
-        same = controls[:, None] == controls[None, :]
-        big[n:, n:] = np.where(same, inverse[nodes][:, at], 0.0)
-        d = limit[nodes, controls] - u[nodes, controls]
-        rhs = np.concatenate([r, d])
-        solution = np.linalg.lstsq(big, rhs, rcond=rcond)[0]
-        mu, nu = solution[:n], solution[n:]
-        du = np.einsum("iap,a->ip", QJ, mu)
-        for c in range(p):
-            mine = controls == c
-            du[:, c] += inverse[:, at[mine]] @ nu[mine]
-        du[fixed] = d  # exactly on the limit (rounding)
+        held[beyond] = np.clip(u + du, lower, upper)[beyond]
+        if len(new):
+            nodes_s = np.concatenate([nodes_s, new[:, 0]])
+            coords_s = np.concatenate([coords_s, new[:, 1]])
+            targets_s = np.concatenate([targets_s, np.clip(x[new[:, 0], new[:, 1]],
+                                                           x_lo[new[:, 1]], x_hi[new[:, 1]])])
+        K, R = J, r
+        if len(nodes_s):
+            rows = states.rows(nodes_s, coords_s)  # (k, N, p)
+            K = np.concatenate([J, np.moveaxis(rows, 0, 1)], axis=1)
+            R = np.concatenate([r, targets_s - states.base[nodes_s, coords_s]])
+        du = _solve(K, R, gram, fixed, held - u, rcond)
     return du
+
+
+def _solve(K: np.ndarray, R: np.ndarray, gram: sps.spmatrix, fixed: np.ndarray,
+           d: np.ndarray, rcond: float) -> np.ndarray:
+    """min du^T Q du subject to K du = R (K (N, k, p)) with the ``fixed`` entries of du held
+    at ``d`` (the module docstring's reduced system, control by control)."""
+    N, k, p = K.shape
+    du = np.where(fixed, d, 0.0)
+    gramian = np.zeros((k, k))
+    rhs = np.array(R, dtype=float)
+    solved = []
+    for c in range(p):
+        free, held = ~fixed[:, c], fixed[:, c]
+        if not free.any():
+            solved.append(None)
+            rhs -= K[held, :, c].T @ d[held, c]
+            continue
+        factor = _band_factor(gram[free][:, free])
+        W = linalg.cho_solve_banded((factor, False), K[free, :, c])  # Q_FF^-1 K_F^T
+        s = linalg.cho_solve_banded((factor, False), gram[free][:, held] @ d[held, c])
+        gramian += K[free, :, c].T @ W
+        rhs += K[free, :, c].T @ s - K[held, :, c].T @ d[held, c]
+        solved.append((free, W, s))
+    mu = np.linalg.lstsq(gramian, rhs, rcond=rcond)[0]
+    for c, part in enumerate(solved):
+        if part is not None:
+            free, W, s = part
+            du[free, c] = W @ mu - s
+    return du
+
+
+def _band_factor(matrix: sps.spmatrix) -> np.ndarray:
+    """The banded upper Cholesky factor of a symmetric positive definite band matrix."""
+    dia = sps.dia_matrix(matrix)
+    width = int(max(0, dia.offsets.max())) if dia.offsets.size else 0
+    n = matrix.shape[0]
+    band = np.zeros((width + 1, n))  # upper band storage: band[width - d, j] = M[j - d, j]
+    for d in range(width + 1):
+        band[width - d, d:] = dia.diagonal(d)
+    return linalg.cholesky_banded(band)
 
 
 def inset(limits: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:

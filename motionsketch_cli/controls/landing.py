@@ -53,7 +53,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from motionsketch_cli.controls.bounded import bounded_step
+from motionsketch_cli.controls.bounded import StatePath, bounded_step
 from motionsketch_cli.controls.follow import rk4_step
 from motionsketch_cli.lazy import library
 from motionsketch_cli.splines import CubicSpline
@@ -175,20 +175,76 @@ def _midpoint_operators(N: int) -> tuple[sps.csr_matrix, np.ndarray]:
     """S with u_{j+1/2} = (S u)_j, the local cubic interpolant, and the Cholesky factor of
     its Gram matrix Q (banded upper storage), int u(t)^2 dt ~ u^T Q u by Simpson's rule:
     Q = diag(h/3 inside, h/6 at the ends) + 2h/3 S^T S."""
-    h = 1.0 / (N - 1)
+    S = _local_cubic(N)
+    Q = _gram(N).todia()
+    band = np.zeros((4, N))  # upper band storage: band[3 - d, j] = Q[j - d, j]
+    for d in range(4):
+        band[3 - d, d:] = Q.diagonal(d)
+    return S, linalg.cholesky_banded(band)
+
+
+@lru_cache(maxsize=8)
+def _local_cubic(N: int) -> sps.csr_matrix:
+    """S of :func:`_midpoint_operators`: u_{j+1/2} = (S u)_j by the cubic through the four
+    nearest nodes."""
     rows = np.repeat(np.arange(N - 1), 4)
     first = np.clip(np.arange(N - 1) - 1, 0, N - 4)  # the first of the four nodes used
     cols = (first[:, None] + np.arange(4)).ravel()
     weights = np.tile(_INTERIOR, (N - 1, 1))
     weights[0], weights[-1] = _FIRST, _FIRST[::-1]
-    S = sps.csr_matrix((weights.ravel(), (rows, cols)), shape=(N - 1, N))
+    return sps.csr_matrix((weights.ravel(), (rows, cols)), shape=(N - 1, N))
+
+
+@lru_cache(maxsize=8)
+def _gram(N: int) -> sps.csr_matrix:
+    """Q of :func:`_midpoint_operators`, sparse."""
+    h = 1.0 / (N - 1)
+    S = _local_cubic(N)
     w = np.full(N, h / 3)
     w[[0, -1]] = h / 6
-    Q = (sps.diags(w) + (2 * h / 3) * (S.T @ S)).todia()
-    band = np.zeros((4, N))  # upper band storage: band[3 - d, j] = Q[j - d, j]
-    for d in range(4):
-        band[3 - d, d:] = Q.diagonal(d)
-    return S, linalg.cholesky_banded(band)
+    return (sps.diags(w) + (2 * h / 3) * (S.T @ S)).tocsr()
+
+
+def _through_controls(adjoint: np.ndarray, B0: np.ndarray, Bm: np.ndarray, B1: np.ndarray,
+                      S: sps.csr_matrix) -> np.ndarray:
+    """The gradients in the controls (N, k, p) of k linear functions of the grid path's
+    states whose adjoints on the steps are ``adjoint`` (N - 1, k, n): through u_j (B0),
+    u_{j+1/2} (Bm, by the local cubic S) and u_{j+1} (B1) of each step."""
+    N1, k, _ = adjoint.shape
+    p = B0.shape[-1]
+    out = np.zeros((N1 + 1, k, p))
+    out[:-1] += adjoint @ B0
+    out[1:] += adjoint @ B1
+    out += (S.T @ (adjoint @ Bm).reshape(N1, k * p)).reshape(N1 + 1, k, p)
+    return out
+
+
+def _state_path(x: np.ndarray, c: np.ndarray, ab: np.ndarray, B: tuple[np.ndarray, ...],
+                S: sps.csr_matrix, limits: tuple[np.ndarray, np.ndarray]) -> StatePath:
+    """The grid path's states after a landing step, to first order (:class:`bounded.
+    StatePath`): x + dx with L dx = B du - c (the recursion's band ``ab``, the step's
+    Jacobians B = (B0, Bm, B1) in the controls), and the rows of X by the adjoint solves
+    L^T z = e (the local cubic's midpoints, as J's)."""
+    N, n = x.shape
+    B0, Bm, B1 = B
+
+    def solve(g: np.ndarray) -> np.ndarray:
+        out = np.zeros((N, n))
+        out[1:] = lapack.dtbtrs(ab, g.reshape(-1, 1), uplo="L")[0].reshape(N - 1, n)
+        return out
+
+    def apply(du: np.ndarray) -> np.ndarray:
+        g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, S @ du)
+             + np.einsum("jap,jp->ja", B1, du[1:]))
+        return solve(g)
+
+    def rows(nodes: np.ndarray, coords: np.ndarray) -> np.ndarray:
+        e = np.zeros(((N - 1) * n, len(nodes)))
+        e[(nodes - 1) * n + coords, np.arange(len(nodes))] = 1.0
+        z = lapack.dtbtrs(ab, e, uplo="L", trans="T")[0].reshape(N - 1, n, len(nodes))
+        return np.moveaxis(_through_controls(np.swapaxes(z, 1, 2), B0, Bm, B1, S), 1, 0)
+
+    return StatePath(base=x + solve(-c), apply=apply, rows=rows, limits=limits)
 
 
 @lru_cache(maxsize=8)
@@ -304,14 +360,17 @@ def correct_controls(
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
+    state_limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v`` (:func:`_correct`, whose docstring tells the steps); where
     a least-change landing from the plan does not land, by continuation in its defects
-    (:func:`_by_continuation`).  ``limits`` (lower, upper), each (p,): the least-change
-    steps keep the controls within them (:func:`bounded.bounded_step`)."""
+    (:func:`_by_continuation`).  ``limits`` (lower, upper), each (p,), and ``state_limits``,
+    each (n,): the least-change steps keep the controls and the grid path's states within
+    them (:func:`bounded.bounded_step`)."""
     options = {"start": start, "goal": goal, "max_steps": max_steps, "tol": tol,
-               "rcond": rcond, "extrapolate": extrapolate, "limits": limits}
+               "rcond": rcond, "extrapolate": extrapolate, "limits": limits,
+               "state_limits": state_limits}
     first = _correct(system, t, u, v=v, objective=objective, **options)
     if first.converged or v is None or objective != "change":
         return first
@@ -391,6 +450,7 @@ def _correct(
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
     target: np.ndarray | None = None, limits: tuple[np.ndarray, np.ndarray] | None = None,
+    state_limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Correction:
     """The landing's Newton steps: the controls ``u`` (shape (N, p)) of ``system`` from
     ``start`` onto ``goal``, starting from the path ``v``.
@@ -414,8 +474,9 @@ def _correct(
     landed controls on 3200 points end 8.2e-6 from the goal with RK4's defects).
 
     ``target`` (N - 1, n): defects to keep instead of none (a stage of
-    :func:`_by_continuation`).  ``limits``: the least-change steps' controls stay within
-    them (:func:`bounded.bounded_step`; not the energy steps').
+    :func:`_by_continuation`).  ``limits``, ``state_limits``: the least-change steps'
+    controls and states stay within them (:func:`bounded.bounded_step`; not the energy
+    steps').
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -463,11 +524,8 @@ def _correct(
             break
         Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
         # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
-        Jn = np.zeros((N, n, p))
         with np.errstate(all="ignore"):  # not finite: reported below
-            Jn[:-1] += Psi @ B0
-            Jn[1:] += Psi @ B1
-            Jn += (S.T @ (Psi @ Bm).reshape(N - 1, n * p)).reshape(N, n, p)
+            Jn = _through_controls(Psi, B0, Bm, B1, S)
             drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
         r = -miss + drift
         try:
@@ -485,8 +543,10 @@ def _correct(
         du = np.einsum("iap,a->ip", QJ, mu)
         if it < free:
             du = du + np.einsum("iap,a->ip", QJ, _energy_shift(gramian, Jn, u)) - u
-        elif limits is not None:
-            du = bounded_step(du, u, QJ, gramian, r, Q, limits, rcond)
+        elif limits is not None or state_limits is not None:
+            path = None if state_limits is None else _state_path(
+                x, c, ab, (B0, Bm, B1), S, state_limits)
+            du = bounded_step(du, u, Jn, r, _gram(N), limits, rcond, path)
         g = (np.einsum("jap,jp->ja", B0, du[:-1]) + np.einsum("jap,jp->ja", Bm, midpoints(t, du))
              + np.einsum("jap,jp->ja", B1, du[1:]) - c)
         dx, info = lapack.dtbtrs(ab, g.reshape(-1, 1), uplo="L")
