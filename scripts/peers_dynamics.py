@@ -158,9 +158,10 @@ def replay(model: Any, x0: np.ndarray, t: np.ndarray, control: Any, substeps: in
 
 
 def solve(model: Any, start: np.ndarray, goal: np.ndarray, T: float = 2.0, N: int = 100,
-          seconds: float = 60.0) -> dict[str, Any]:
+          seconds: float = 60.0, torque_limits: np.ndarray | None = None) -> dict[str, Any]:
     """CasADi + IPOPT on the transfer from ``start`` to ``goal`` (each (q, v), 2n) of the
-    Pinocchio ``model`` over ``T`` on ``N`` nodes (the module docstring)."""
+    Pinocchio ``model`` over ``T`` on ``N`` nodes (the module docstring); with
+    ``torque_limits`` (n,), |tau_i| <= limit_i at every node."""
     import casadi as ca
     import pinocchio as pin
 
@@ -180,6 +181,11 @@ def solve(model: Any, start: np.ndarray, goal: np.ndarray, T: float = 2.0, N: in
                    Q[:, 0] - start[:n], V[:, 0] - start[n:], Q[:, -1] - goal[:n],
                    V[:, -1] - goal[n:])
     effort = ca.sum2(ca.sum1(torques**2) * ca.DM(weights).T)
+    lbg, ubg = np.zeros(g.shape[0]), np.zeros(g.shape[0])
+    if torque_limits is not None:
+        bound = np.tile(np.asarray(torque_limits, dtype=float), N)
+        g = ca.vertcat(g, ca.vec(torques))
+        lbg, ubg = np.concatenate([lbg, -bound]), np.concatenate([ubg, bound])
     nlp = {"x": ca.vertcat(ca.vec(Q), ca.vec(V), ca.vec(A)), "f": effort, "g": g}
     solver = ca.nlpsol("peer", "ipopt", nlp, {
         "print_time": False, "show_eval_warnings": False,  # a trial step's NaN: IPOPT's own
@@ -193,7 +199,7 @@ def solve(model: Any, start: np.ndarray, goal: np.ndarray, T: float = 2.0, N: in
     qdd = np.outer((6 - 12 * s) / T**2, goal[:n] - start[:n])
     guess = np.concatenate([q.T.ravel(), qd.T.ravel(), qdd.T.ravel()])  # column-major vec
     begin = time.perf_counter()
-    out = solver(x0=guess, lbg=0, ubg=0)
+    out = solver(x0=guess, lbg=lbg, ubg=ubg)
     seconds_taken = time.perf_counter() - begin
     stats = solver.stats()
     w = np.asarray(out["x"]).ravel()

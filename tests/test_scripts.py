@@ -47,6 +47,7 @@ QUICK: dict[str, list[str]] = {
     "bench_phlame": ["--phlame", "{tmp}", "--pendulums", "1", "--kinova", "--kinova-obstacles",
                      "--digit"],
     "bench_drift": ["double_integrator", "--runs", "1", "--N", "50"],
+    "bench_torque": ["--limits", "2.5", "--points", "100", "--peer-nodes", "50"],
     "bench_forms": ["problems/two_link_vertical.yaml", "--runs", "1", "--N", "50"],
     "bench_scale": ["--links", "2", "2", "--runs", "1", "--points", "50", "--urdf-links", "2"],
     "bench_view": ["problems/brockett.yaml", "--runs", "1"],
