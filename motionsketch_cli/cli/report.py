@@ -28,6 +28,7 @@ SUMMARY = (
     ("max_constraint_followed", "max |q(x)|, followed path"),
     ("length", "length in G (eq. 5)"),
     ("energy", "control energy int |u|^2 dt"),
+    ("weighted_energy", "weighted effort int sum w_i u_i^2 dt"),
     ("min_clearance", "min clearance to obstacles, followed path"),
     ("max_limit_excess", "max excess over the joint limits, followed path"),
     ("max_control_excess", "max excess of the controls over the torque limits"),

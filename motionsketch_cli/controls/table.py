@@ -53,6 +53,8 @@ class ErrorTable:
         How far the followed / planned path leaves the states' limits (a robot's joint
         limits: the metric does not model them, so they are checked), 0 within them;
         None for a model without limits.
+    weighted_energy : float or None
+        int sum_i w_i u_i^2 dt with the model's ``effort_weights`` w; None without them.
     max_control_excess : float or None
         How far the controls leave their limits (a robot's torque limits, ``control_limits``),
         on their knots and between them, 0 within them; None for a model without them.
@@ -78,6 +80,7 @@ class ErrorTable:
     max_limit_excess_planned: float | None = None
     integration_error: float | None = None
     max_control_excess: float | None = None
+    weighted_energy: float | None = None
     worst_pair: str = ""
 
 
@@ -247,6 +250,8 @@ def error_table(
         integration_error=None,
         max_control_excess=control_excess(model, u if controls_dense is None
                                           else controls_dense),
+        weighted_energy=(None if model.effort_weights is None else energy(
+            u * np.sqrt(model.effort_weights), t, horizon, simpson_rule=model.has_drift)),
         worst_pair=worst,
     )
     if plan is not None:  # every number but the plan's (PLAN_FIELDS) its own

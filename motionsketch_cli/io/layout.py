@@ -67,7 +67,9 @@ LAYOUT: tuple[Entry, ...] = (
         ("integration_error", "a system with drift", "the followed path's estimated error "
          "(RK4 on the controls' knots, extrapolated)"),
         ("max_control_excess", "a robot with torque limits", "how far the controls leave "
-         "their limits, on their knots and between them (0 within them)"))),
+         "their limits, on their knots and between them (0 within them)"),
+        ("weighted_energy", "a robot with effort weights", "int sum_i w_i u_i^2 dt, the "
+         "effort its plan minimises"))),
     *(Entry(f"{group}/{key}", "dataset", shape.replace("K", letter), when, meaning)
       for group, letter, when in (("controls", "K", "always"),
                                   ("corrected", "L", "solver.correct"))
@@ -205,4 +207,4 @@ SOLVER_TEXT = frozenset({"integrator", "form", "status", "message", "method", "f
 ERROR_KEYS = ("final_state_error", "max_admissibility", "max_constraint",
               "max_constraint_followed", "length", "energy", "min_clearance",
               "min_clearance_planned", "max_limit_excess", "max_limit_excess_planned",
-              "integration_error", "max_control_excess")
+              "integration_error", "max_control_excess", "weighted_energy")

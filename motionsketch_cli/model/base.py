@@ -80,6 +80,8 @@ Optional capabilities are declared here with their defaults, never probed for:
   the delivered controls (:func:`controls.table.control_excess`).
 * ``enforced_control_limits`` (default None): the same where the plan must keep them: the
   model's :meth:`action_residuals` then hold the descent's controls within them.
+* ``effort_weights`` (default None): weights w (p,) of the effort int sum_i w_i u_i^2 dt
+  that the plan minimises (a robot's ``robot.effort_weights``), reported beside int |u|^2 dt.
 * :meth:`limits_weighted` (default: the model itself): the model whose action's penalty on
   the controls' excess over ``enforced_control_limits`` weighs ``factor`` times its own (the
   descent's continuation, :data:`solvers.descent.LIMIT_STAGES`).
@@ -159,6 +161,7 @@ class Model(ABC):
     enforced_limits: tuple[np.ndarray, np.ndarray] | None = None
     control_limits: tuple[np.ndarray, np.ndarray] | None = None
     enforced_control_limits: tuple[np.ndarray, np.ndarray] | None = None
+    effort_weights: np.ndarray | None = None
     workspace: Callable[[np.ndarray], dict[str, np.ndarray]] | None = None
     mass: Callable[[np.ndarray], np.ndarray] | None = None
     #: (field path, kind, what) of every domain guard (:func:`spec.expressions.guards`).

@@ -24,11 +24,15 @@ def _orthonormal_complement(B: np.ndarray) -> np.ndarray:
     return U[:, p:]
 
 
-def input_weights(B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def input_weights(B: np.ndarray, effort: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(B_perp, S, W_k, W_1) for the input matrix B (n_q, p): S = [B_perp B] and the weights
-    W = S^-T diag(k.., 1..) S^-1 = k W_k + W_1 of tau^T W tau (the module docstring)."""
+    W = S^-T diag(k.., w..) S^-1 = k W_k + W_1 of tau^T W tau (the module docstring), w the
+    inputs' ``effort`` weights (p,; default 1: tau^T W_1 tau = |u|^2, else u^T diag(w) u)."""
     perp = _orthonormal_complement(B)
     S = np.column_stack([perp, B])
     Sinv = np.linalg.inv(S)
     m_perp = perp.shape[1]
-    return perp, S, Sinv[:m_perp].T @ Sinv[:m_perp], Sinv[m_perp:].T @ Sinv[m_perp:]
+    w = np.ones(B.shape[1]) if effort is None else np.asarray(effort, dtype=float)
+    return (perp, S, Sinv[:m_perp].T @ Sinv[:m_perp],
+            Sinv[m_perp:].T @ (w[:, None] * Sinv[m_perp:]))

@@ -17,7 +17,9 @@
   the least-energy landing of a system with drift lands on the free optimum, through the
   obstacle (PHLAME's single swing-up past a sphere: 0.167 into it; by least change 0.106
   clear, landed to 1e-8).  So does one with torque limits (:mod:`efforts`): the descent's
-  action holds them, and the least-energy landing would land on the free optimum again.
+  action holds them, and the least-energy landing would land on the free optimum again; and
+  one with weights on its effort per joint (the least-energy landing is of the unweighted
+  int |u|^2 dt: it would undo the weighting).
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool
 
 
 def dynamics_solver(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
-    """``solver`` of a robot with its dynamics among obstacles or with torque limits, with
+    """``solver`` of a robot with its dynamics among obstacles, with torque limits or effort
+    weights, with
     the defaults above for the keys the file's ``solver`` block does not give (``given``)."""
     if "method" not in given:
         solver = solver.replace(method="steady")

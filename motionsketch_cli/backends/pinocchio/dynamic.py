@@ -106,6 +106,8 @@ class DynamicsModel(Model):
     #: :mod:`efforts`, or None; kept by the descent where ``enforced_control_limits``.
     control_limits: Any = field(default=None, repr=False, compare=False)
     enforced_control_limits: Any = field(default=None, repr=False, compare=False)
+    #: The weights w_i of the effort per control (``robot.effort_weights``), or None.
+    effort_weights: Any = field(default=None, repr=False, compare=False)
     #: The weight rho of the penalty on the controls' excess (:meth:`limits_weighted`).
     limit_weight: float = field(default=LIMIT_WEIGHT, compare=False)
     #: The obstacles' and the self pairs' measures at joint values: a joint-space
@@ -427,7 +429,7 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = 
     the joint-space model of its obstacles and self pairs (:attr:`DynamicsModel.places`)."""
     begin = time.perf_counter()
     B = spec.input_matrix
-    _, S, Wk, W1 = input_weights(B)
+    _, S, Wk, W1 = input_weights(B, spec.effort_weights)
     nv, p = B.shape
     labels = ("f0", *spec.input_names,
               *(f"[f0,{name}]" for name in spec.input_names),
@@ -449,6 +451,7 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = 
         places=places, **measures,
         state_limits=limits, enforced_limits=limits if spec.enforce_limits else None,
         control_limits=torques, enforced_control_limits=torques if spec.enforce_limits else None,
+        effort_weights=spec.effort_weights,
         state_names=state_names, field_names=spec.input_names, n=2 * nv, m=2 * nv - p, p=p,
         bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,

@@ -1,5 +1,5 @@
 """The torque limits of a robot with its dynamics (issue 33): its URDF's effort limits, or
-the file's own.
+the file's own; and the weights of its effort per joint.
 
 ::
 
@@ -13,6 +13,10 @@ unbounded.  The limits are checked on the delivered controls (:func:`controls.ta
 control_excess`: ``out_of_limits`` beyond them) and, where ``robot.limits`` are enforced
 (the default), kept by the descent's plan (:meth:`dynamic.DynamicsModel.action_residuals`)
 where they bind along the sketch (:func:`bind_on`).
+
+``robot.effort_weights: {JOINT: w}`` (default 1 each) weighs the torques in the action, the
+plan's cost int sum_i w_i u_i^2 dt (:func:`model.mechanical.input_weights`); the result reports
+it as ``errors/weighted_energy`` beside the plain int |u|^2 dt.
 """
 
 from __future__ import annotations
@@ -46,6 +50,22 @@ def torque_limits(fields: Fields, raw: dict, effort: np.ndarray, joints: list[st
                                f"are {actuated}")
         limit[actuated.index(joint)] = fields.number(value, path, positive=True)
     return limit if np.isfinite(limit).any() else None
+
+
+def effort_weights(fields: Fields, raw: dict, actuated: list[str]) -> np.ndarray | None:
+    """The weights w_i of the effort int sum_i w_i u_i^2 dt per actuated joint
+    (``robot.effort_weights``, default 1), or None where the file gives none."""
+    given = fields.mapping(raw.get("effort_weights"), "robot.effort_weights", None)
+    if not given:
+        return None
+    weights = np.ones(len(actuated))
+    for joint, value in given.items():
+        path = f"robot.effort_weights.{joint}"
+        if joint not in actuated:
+            raise fields.error(path, f"`{shorten(joint)}` is not an actuated joint; those "
+                               f"are {actuated}")
+        weights[actuated.index(joint)] = fields.number(value, path, positive=True)
+    return weights
 
 
 def beyond(u: np.ndarray, limits: tuple[np.ndarray, np.ndarray]

@@ -57,7 +57,7 @@ from motionsketch_cli.backends.pinocchio.collision import (
     load_body,
 )
 from motionsketch_cli.backends.pinocchio.defaults import dynamics_solver, robot_solver
-from motionsketch_cli.backends.pinocchio.efforts import bind_on, torque_limits
+from motionsketch_cli.backends.pinocchio.efforts import bind_on, effort_weights, torque_limits
 from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfchecks import check_self_clear, parse_self_pairs
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
@@ -83,7 +83,7 @@ else:
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "scene", "horizon", "timing")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision", "limits",
-              "self_collision", "self_margin", "srdf", "torque_limits")
+              "self_collision", "self_margin", "srdf", "torque_limits", "effort_weights")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
 POSE_KEYS = ("frame", "position", "orientation", "seed")
@@ -129,6 +129,8 @@ class RobotSpec:
     barrier_reach: float | None = None
     #: With ``dynamics``: the limits |u_i| <= l_i of the controls (:mod:`efforts`), or None.
     torque_limits: Any = field(default=None, repr=False, compare=False)
+    #: With ``dynamics``: the weights of the effort per actuated joint (:mod:`efforts`).
+    effort_weights: Any = field(default=None, repr=False, compare=False)
     #: With ``dynamics``: the obstacles at joint values (the problem's are at states,
     #: :func:`on_states`), for the joint-space model that measures them.
     obstacles: tuple = field(default=(), repr=False, compare=False)
@@ -436,7 +438,7 @@ def robot_problem(fields: Fields, text: str, source: str) -> Problem:
         if key in data:
             raise fields.error(key, "a robot without `dynamics: true` moves by its joint "
                                "velocities: it has no horizon")
-    for key in ("actuated", "torque_limits"):
+    for key in ("actuated", "torque_limits", "effort_weights"):
         if key in raw_robot:
             raise fields.error(f"robot.{key}", "inputs are a robot's with `dynamics: true`")
     names = kin.joint_names
@@ -545,6 +547,7 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
                                f"(once); the joints are {joints}")
     B = np.eye(len(joints))[:, [joints.index(j) for j in actuated]]
     torques = torque_limits(fields, raw, kin.effort, joints, actuated)
+    weights = effort_weights(fields, raw, actuated)
     horizon = fields.number(data.get("horizon", 1.0), "horizon", positive=True)
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = sections.metric_k(fields, metric)
@@ -565,13 +568,15 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     spec = RobotSpec(model=model_name, urdf=urdf_text, locked=locked, tasks=(), equations=(),
                      frames=(), kinematics=kin, dynamics=True, input_matrix=B,
                      input_names=tuple(f"tau_{j}" for j in actuated), body=body,
-                     self_pairs=pairs, obstacles=joint_obstacles, torque_limits=torques)
+                     self_pairs=pairs, obstacles=joint_obstacles, torque_limits=torques,
+                     effort_weights=weights)
     expressions = sections.sketch_expressions(
         fields, state, {}, start, goal, horizon,
         sections.consistent_sketch(start, goal, len(joints), horizon))
     solver = parse_solver(fields, defaults(drifting=True))
     sketch = sections.sketch(fields, names, expressions, solver.points)
-    if joint_obstacles or pairs is not None or bind_on(kin, B, torques, sketch, horizon):
+    if (joint_obstacles or pairs is not None or weights is not None
+            or bind_on(kin, B, torques, sketch, horizon)):
         solver = dynamics_solver(solver, data.get("solver") or {})
     obstacles = on_states(joint_obstacles, nv)
     sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
