@@ -3,7 +3,8 @@ IPOPT on the same transfer, in one run.
 
     python scripts/bench_phlame.py --phlame PATH [--pendulums 1 2 3 4 5] [--kinova 1 ... 10]
         [--kinova-obstacles 1 ... 10] [--digit stretch step] [--timeout 30] [--points 200]
-        [--peer-nodes 100] [--no-peer] [--descent] [--k K] [--json FILE]
+        [--peer-nodes 100] [--no-peer] [--descent] [--k K] [--no-velocity-limits]
+        [--json FILE]
 
 PATH is a checkout of roahmlab/PHLAME or its git directory (``Phlame_comparisons/``: the
 pendulum chains' ``pen-N.urdf`` and ``scenario_pendulum_swingup_n_links=N.mat``, the Kinova
@@ -13,7 +14,10 @@ Gen3's ``kinova.urdf`` with ``kinova_saved_random_worlds/scenario_I_no_obs.mat``
 ``q_traj`` are the start and the goal, with its ``qd_start`` and ``qd_end``, over T = 2 s
 (PHLAME's ``t_total``); a goal outside the URDF's joint limits (the Digit's stretch: two
 joints) is moved onto them, and said. The Kinova's spheres are kept from its joint
-frames but the first (on the fixed base, where PHLAME's fourth world puts a sphere).
+frames but the first (on the fixed base, where PHLAME's fourth world puts a sphere).  The
+URDFs' velocity limits hold (msketch refuses a scenario that asks a joint to travel farther
+than its limit allows in T, :mod:`backends.pinocchio.speeds`: Kinova 1, 2, 7, 8, 9), unless
+``--no-velocity-limits`` lifts them to 1000 rad/s, PHLAME's problem (its planner ignores them).
 
 msketch: the problem file ``robot: {urdf, dynamics: true}``, ``horizon: 2``, ``solver:
 {method: steady, points}``, solved by ``msketch solve`` in a process of its own, the whole
@@ -74,6 +78,8 @@ PEER_JOINTS = 22
 #: RK4 steps of the replay here an interval of the plan's grid (16: the replay's own error
 #: below 1e-10 on these problems, where 4 left 3.9e-8 on the single pendulum).
 SUBSTEPS = 16
+#: The velocity limit (rad/s) of every joint with --no-velocity-limits.
+LIFTED = 1000.0
 PUBLISHED = ("PHLAME: pendulums 1-5 about 0.05-0.08 s; Kinova 0.210 +- 0.025 s, effort 430 "
              "(with its spheres 0.297 +- 0.049 s, 902); Crocoddyl 121 and Aligator 194 on "
              "the Kinova; pinned Digit under 5 s")
@@ -120,13 +126,15 @@ def scenario(source: Source, name: str, out: Path) -> dict[str, np.ndarray] | No
 def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np.ndarray,
                  q1: np.ndarray, v1: np.ndarray, points: int,
                  obstacles: np.ndarray | None = None, descent: bool = False,
-                 k: float | None = None) -> str:
+                 k: float | None = None, speed: float | None = None) -> str:
     def state(q: np.ndarray, v: np.ndarray) -> str:
         pairs = [f"{j}: {float(a)!r}" for j, a in zip(names, q, strict=True)]
         pairs += [f"{j}_dot: {float(b)!r}" for j, b in zip(names, v, strict=True)]
         return "{" + ", ".join(pairs) + "}"
 
-    lines = [f"name: {name}", f"robot: {{urdf: {urdf.name}, dynamics: true}}",
+    lifted = ("" if speed is None else ", velocity_limits: {"
+              + ", ".join(f"{j}: {speed:g}" for j in names) + "}")
+    lines = [f"name: {name}", f"robot: {{urdf: {urdf.name}, dynamics: true{lifted}}}",
              f"horizon: {HORIZON}", f"start: {state(q0, v0)}", f"goal: {state(q1, v1)}",
              f"solver: {{method: steady, points: {points}"
              + (", descent: true" if descent else "")
@@ -242,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--k", type=float, default=None,
                         help="the penalty k of msketch's problem files (default: the tool's)")
     parser.add_argument("--json", type=Path, default=None)
+    parser.add_argument("--no-velocity-limits", action="store_true",
+                        help="lift the URDFs' velocity limits (robot.velocity_limits of "
+                             "1000 each): PHLAME's problem, whose planner does not know them")
     args = parser.parse_args(argv)
     import pinocchio as pin
 
@@ -273,7 +284,8 @@ def main(argv: list[str] | None = None) -> int:
             obstacles = np.asarray(mat["obs_mat_values"], dtype=float).T if spheres else None
             path = out / f"{stem}.yaml"
             path.write_text(problem_text(stem, urdf, names, q[0], v0, q1, v1, args.points,
-                                         obstacles, args.descent, args.k))
+                                         obstacles, args.descent, args.k,
+                                         LIFTED if args.no_velocity_limits else None))
             start, goal = np.concatenate([q[0], v0]), np.concatenate([q1, v1])
             measure(row, path, model, start, goal, spheres, args)
             print(f"{case}: exit {row.exit} {row.status} {row.seconds:.2f} s, effort "

@@ -175,3 +175,39 @@ def test_the_bounded_step_is_the_quadratic_programs_solution():
                   bounds=Bounds((lower - u).ravel(), (upper - u).ravel()),
                   options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000})
     assert cost(du.ravel()) == pytest.approx(qp.fun, rel=1e-5)
+
+
+def test_a_goal_out_of_reach_of_the_velocity_limits_is_refused_with_the_horizon(tmp_path):
+    """|q_goal - q_start| = pi in T = 2 s needs a speed of at least pi / 2: under a URDF
+    limit of 1.5 rad/s no motion within the limits exists, and the file is refused at once,
+    naming the horizon that might do; the file's own limit lifts it."""
+    (tmp_path / "chain.urdf").write_text(chain_urdf(1).replace('velocity="1000"',
+                                                               'velocity="1.5"'))
+    (tmp_path / "swing.yaml").write_text(swing_up(1))
+    with pytest.raises(ProblemValueError, match=r"`horizon`: `joint_1` must move 3\.142 .*"
+                       r"at most 3\).* at least 2\.094") as caught:
+        load_problem(tmp_path / "swing.yaml")
+    assert "\n" not in str(caught.value)
+    result = CliRunner().invoke(app, ["solve", str(tmp_path / "swing.yaml")])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    (tmp_path / "fast.yaml").write_text(swing_up(1).replace(
+        "dynamics: true}", "dynamics: true, velocity_limits: {joint_1: 2}}"))
+    assert load_problem(tmp_path / "fast.yaml").system.kinematics.velocity.tolist() == [2.0]
+
+
+@pytest.mark.parametrize(("text", "field"), [
+    ("velocity_limits: {joint_7: 2}", "robot.velocity_limits.joint_7"),
+    ("velocity_limits: {joint_1: 0}", "robot.velocity_limits.joint_1"),
+])
+def test_bad_velocity_limits_are_one_line_errors(tmp_path, text, field):
+    with pytest.raises(ProblemValueError, match=field.replace(".", r"\.")):
+        limited(tmp_path, robot=text)
+
+
+def test_ends_beyond_the_velocity_limits_are_refused(tmp_path):
+    (tmp_path / "chain.urdf").write_text(chain_urdf(1).replace('velocity="1000"',
+                                                               'velocity="5"'))
+    (tmp_path / "swing.yaml").write_text(swing_up(1).replace("joint_1_dot: 0}",
+                                                             "joint_1_dot: 6}", 1))
+    with pytest.raises(ProblemValueError, match=r"start\.joint_1_dot.*outside"):
+        load_problem(tmp_path / "swing.yaml")

@@ -62,6 +62,7 @@ from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfchecks import check_self_clear, parse_self_pairs
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.backends.pinocchio.sketch import ends_clear, robot_sketch
+from motionsketch_cli.backends.pinocchio.speeds import check_ends, override_speeds
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -83,7 +84,8 @@ else:
 ROBOT_TOP_KEYS = ("name", "description", "robot", "tasks", "metric", "start", "goal",
                   "sketch", "solver", "obstacles", "scene", "horizon", "timing")
 ROBOT_KEYS = ("model", "urdf", "locked", "dynamics", "actuated", "collision", "limits",
-              "self_collision", "self_margin", "srdf", "torque_limits", "effort_weights")
+              "self_collision", "self_margin", "srdf", "torque_limits", "effort_weights",
+              "velocity_limits")
 GOAL_MOVE_KEYS = ("frame", "by")
 #: A pose end, ``start``/``goal: {frame, position, orientation, seed}``, solved by IK.
 POSE_KEYS = ("frame", "position", "orientation", "seed")
@@ -204,6 +206,7 @@ def _load(fields: Fields, source: str
             or fields.data.get("scene")):
         body = load_body(fields, raw, raw.get("model"), urdf_text, full, path)
     _override_limits(fields, raw, full, name)
+    override_speeds(fields, raw, full, name)
     locked_raw = fields.mapping(raw.get("locked"), "robot.locked", None)
     locked = {}
     for joint, value in locked_raw.items():
@@ -549,6 +552,9 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     torques = torque_limits(fields, raw, kin.effort, joints, actuated)
     weights = effort_weights(fields, raw, actuated)
     horizon = fields.number(data.get("horizon", 1.0), "horizon", positive=True)
+    speed = np.where(kin.velocity > 0.0, kin.velocity, np.inf)
+    check_ends(fields, names, start, goal, (np.concatenate([kin.lower, -speed]),
+                                            np.concatenate([kin.upper, speed])), horizon)
     metric = fields.mapping(data.get("metric"), "metric", METRIC_KEYS)
     k = sections.metric_k(fields, metric)
     if metric.get("form", "energy") != "energy":
