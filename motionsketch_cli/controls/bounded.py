@@ -44,6 +44,12 @@ ROUNDS = 8
 #: between the knots overshoots the corner where a saturated arc ends (the single swing-up
 #: limited to 2.3 N m: 3.8e-5 N m beyond, its knots on the limit).
 INSET = 1e-3
+#: A step holds at most this many states, whose rows take at most STATE_NUMBERS numbers
+#: (their adjoints, (N - 1) n each): beyond them the worst entries are held and the rest left
+#: to the check.  A 7-joint arm whose velocities are saturated for most of the horizon asks
+#: for thousands (PHLAME's third Kinova scenario: a dense Gramian of 7000 rows, solved by
+#: least squares, held the landing for minutes; on 12800 landing points, gigabytes of rows).
+STATE_ROWS, STATE_NUMBERS = 400, 20_000_000
 
 
 @dataclass(frozen=True)
@@ -74,17 +80,22 @@ def bounded_step(du: np.ndarray, u: np.ndarray, J: np.ndarray, r: np.ndarray,
     held = np.zeros((N, p))  # the limit each fixed control is held at
     nodes_s, coords_s = np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     targets_s = np.zeros(0)
+    rows = np.zeros((0, N, p))
     if states is not None:  # held on them (the followed states are checked on the grid)
         x_lo, x_hi = states.limits
+        room = min(STATE_ROWS, STATE_NUMBERS // max(1, (N - 1) * len(x_lo)))
     for _ in range(ROUNDS):
         beyond = ((u + du > upper) | (u + du < lower)) & ~fixed
         new = np.zeros((0, 2), dtype=int)
         if states is not None:
             x = states.base + states.apply(du)
-            out = (x > x_hi) | (x < x_lo)
-            out[0] = False
-            out[nodes_s, coords_s] = False
-            new = np.argwhere(out)
+            excess = np.maximum(x - x_hi, x_lo - x)
+            excess[0] = 0.0
+            excess[nodes_s, coords_s] = 0.0
+            new = np.argwhere(excess > 0.0)
+            if len(new) > room - len(nodes_s):  # the worst that fit
+                worst = np.argsort(-excess[new[:, 0], new[:, 1]])[:max(0, room - len(nodes_s))]
+                new = new[np.sort(worst)]
         if not beyond.any() and not len(new):
             break
         fixed |= beyond
@@ -94,9 +105,9 @@ def bounded_step(du: np.ndarray, u: np.ndarray, J: np.ndarray, r: np.ndarray,
             coords_s = np.concatenate([coords_s, new[:, 1]])
             targets_s = np.concatenate([targets_s, np.clip(x[new[:, 0], new[:, 1]],
                                                            x_lo[new[:, 1]], x_hi[new[:, 1]])])
+            rows = np.concatenate([rows, states.rows(new[:, 0], new[:, 1])])  # (k, N, p)
         K, R = J, r
         if len(nodes_s):
-            rows = states.rows(nodes_s, coords_s)  # (k, N, p)
             K = np.concatenate([J, np.moveaxis(rows, 0, 1)], axis=1)
             R = np.concatenate([r, targets_s - states.base[nodes_s, coords_s]])
         du = _solve(K, R, gram, fixed, held - u, rcond)
