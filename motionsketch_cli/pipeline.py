@@ -163,7 +163,11 @@ def solve(
                                unfollowed, f"not followed: {why}", k=settings.k,
                                obstacles=problem.obstacles, horizon=problem.horizon)
         return replace(solution, controls=controls, interrupted=why)
-    if not settings.correct or not np.isfinite(controls.followed).all():
+    # a plan whose solve was interrupted (Ctrl-C, SIGTERM) is delivered with its GHF controls,
+    # not landed: the landing of an unconverged plan can take as long again (PHLAME's Kinova,
+    # interrupted at 30 s, answered at 32 s), and the user asked to stop
+    cut = flow.status is Status.INTERRUPTED or (steady is not None and steady.interrupted)
+    if not settings.correct or not np.isfinite(controls.followed).all() or cut:
         return _timed(replace(solution, controls=controls))
     try:
         # the error table of the landed controls comes from the tight integration, not the

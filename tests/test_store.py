@@ -188,6 +188,26 @@ def test_an_interruption_while_landing_keeps_the_plan_and_its_controls(lift, tmp
         np.testing.assert_array_equal(f["controls/u"][()], whole.controls.u)
 
 
+def test_an_interrupted_plan_is_delivered_unlanded(lift, monkeypatch):
+    """A steady solve cut short (Ctrl-C, SIGTERM) delivers its plan with the GHF controls at
+    once: the landing of an unconverged plan could take as long again."""
+    import dataclasses
+
+    from motionsketch_cli import pipeline
+
+    problem, whole = lift
+    plan = (whole.flow, dataclasses.replace(whole.steady, interrupted=True))
+    monkeypatch.setattr(pipeline, "_plan", lambda *args, **kwargs: plan)
+
+    def landed(*args, **kwargs):
+        raise AssertionError("an interrupted plan was landed")
+
+    monkeypatch.setattr(pipeline, "_landed", landed)
+    cut = solve(problem, model=whole.model)
+    assert cut.status == "interrupted" and cut.corrected is None and cut.correction is None
+    np.testing.assert_array_equal(cut.controls.u, whole.controls.u)
+
+
 def test_an_interruption_while_following_keeps_the_plan(lift, tmp_path, monkeypatch):
     from motionsketch_cli import pipeline
 
