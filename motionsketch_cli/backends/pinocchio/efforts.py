@@ -40,32 +40,31 @@ def torque_limits(fields: Fields, raw: dict, effort: np.ndarray, joints: list[st
     """The limits |u_i| <= l_i of the controls of the ``actuated`` joints (p,) from
     ``robot.torque_limits`` and the URDF's ``effort`` (per joint of ``joints``; inf where
     neither bounds a joint), or None where no control is bounded."""
-    given = fields.mapping(raw.get("torque_limits"), "robot.torque_limits", None)
     limit = np.array([effort[joints.index(j)] for j in actuated], dtype=float)
     limit[~(limit > 0.0)] = np.inf
-    for joint, value in given.items():
-        path = f"robot.torque_limits.{joint}"
-        if joint not in actuated:
-            raise fields.error(path, f"`{shorten(joint)}` is not an actuated joint; those "
-                               f"are {actuated}")
-        limit[actuated.index(joint)] = fields.number(value, path, positive=True)
+    _per_joint(fields, raw, "torque_limits", actuated, limit)
     return limit if np.isfinite(limit).any() else None
 
 
 def effort_weights(fields: Fields, raw: dict, actuated: list[str]) -> np.ndarray | None:
     """The weights w_i of the effort int sum_i w_i u_i^2 dt per actuated joint
     (``robot.effort_weights``, default 1), or None where the file gives none."""
-    given = fields.mapping(raw.get("effort_weights"), "robot.effort_weights", None)
-    if not given:
-        return None
     weights = np.ones(len(actuated))
+    return weights if _per_joint(fields, raw, "effort_weights", actuated, weights) else None
+
+
+def _per_joint(fields: Fields, raw: dict, key: str, actuated: list[str], values: np.ndarray
+               ) -> bool:
+    """``robot.<key>: {JOINT: positive number}`` over the ``actuated`` joints written into
+    ``values`` (p,); whether the file gives any."""
+    given = fields.mapping(raw.get(key), f"robot.{key}", None)
     for joint, value in given.items():
-        path = f"robot.effort_weights.{joint}"
+        path = f"robot.{key}.{joint}"
         if joint not in actuated:
             raise fields.error(path, f"`{shorten(joint)}` is not an actuated joint; those "
                                f"are {actuated}")
-        weights[actuated.index(joint)] = fields.number(value, path, positive=True)
-    return weights
+        values[actuated.index(joint)] = fields.number(value, path, positive=True)
+    return bool(given)
 
 
 def beyond(u: np.ndarray, limits: tuple[np.ndarray, np.ndarray]

@@ -62,7 +62,7 @@ from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfchecks import check_self_clear, parse_self_pairs
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs
 from motionsketch_cli.backends.pinocchio.sketch import ends_clear, robot_sketch
-from motionsketch_cli.backends.pinocchio.speeds import check_ends, override_speeds
+from motionsketch_cli.backends.pinocchio.speeds import check_ends, override_speeds, single_joint
 from motionsketch_cli.backends.pinocchio.tasks import KINDS, Equation, equations, evaluate
 from motionsketch_cli.errors import shorten
 from motionsketch_cli.lazy import library
@@ -239,12 +239,7 @@ def _override_limits(fields: Fields, raw: dict, full: Any, name: str) -> None:
     given = fields.mapping(raw.get("limits"), "robot.limits", None)
     for joint, bounds in given.items():
         path = f"robot.limits.{joint}"
-        if not isinstance(joint, str) or not full.existJointName(joint):
-            raise fields.error(path, f"`{shorten(joint)}` is not a joint of `{name}`")
-        j = full.joints[full.getJointId(joint)]
-        if j.nq != 1:
-            raise fields.error(path, f"`{joint}` has {j.nq} coordinates; only a revolute or "
-                               "prismatic joint's limits can be given")
+        j = single_joint(fields, path, full, joint, name)
         if not isinstance(bounds, list) or len(bounds) != 2:
             raise fields.error(path, "expected [lower, upper]")
         low, high = (fields.number(b, f"{path}[{i}]") for i, b in enumerate(bounds))

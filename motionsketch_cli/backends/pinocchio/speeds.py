@@ -25,17 +25,25 @@ from motionsketch_cli.errors import shorten
 from motionsketch_cli.spec.yaml import Fields
 
 
+def single_joint(fields: Fields, path: str, full: Any, joint: object, name: str) -> Any:
+    """The joint ``joint`` of the model ``full`` (named ``name``) that a limit at ``path`` is
+    given for, or the one-line error of a name that is no joint or of a joint that is not
+    revolute or prismatic (one coordinate, one velocity)."""
+    if not isinstance(joint, str) or not full.existJointName(joint):
+        raise fields.error(path, f"`{shorten(joint)}` is not a joint of `{name}`")
+    j = full.joints[full.getJointId(joint)]
+    if j.nq != 1 or j.nv != 1:
+        raise fields.error(path, f"`{joint}` has {j.nq} coordinates; only a revolute or "
+                           "prismatic joint's limits can be given")
+    return j
+
+
 def override_speeds(fields: Fields, raw: dict, full: Any, name: str) -> None:
     """``robot.velocity_limits: {JOINT: speed}``: velocity limits that replace the model's."""
     given = fields.mapping(raw.get("velocity_limits"), "robot.velocity_limits", None)
     for joint, value in given.items():
         path = f"robot.velocity_limits.{joint}"
-        if not isinstance(joint, str) or not full.existJointName(joint):
-            raise fields.error(path, f"`{shorten(joint)}` is not a joint of `{name}`")
-        j = full.joints[full.getJointId(joint)]
-        if j.nv != 1:
-            raise fields.error(path, f"`{joint}` has {j.nv} velocities; only a revolute or "
-                               "prismatic joint's limit can be given")
+        j = single_joint(fields, path, full, joint, name)
         full.velocityLimit[j.idx_v] = fields.number(value, path, positive=True)
 
 
