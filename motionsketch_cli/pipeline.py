@@ -35,7 +35,7 @@ from motionsketch_cli.controls.landing import (
     correct_controls,
 )
 from motionsketch_cli.controls.landing_nodes import land_on_nodes
-from motionsketch_cli.controls.table import control_excess
+from motionsketch_cli.controls.table import control_excess, limit_excess
 from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
@@ -302,7 +302,10 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     the points, up to :data:`AUTO_LANDING_POINTS` (an unstable system's RK4 steps limit its
     landed error: PHLAME's double pendulum misses by 4.9e-5 on 200 points and lands to 4.3e-8
     on 800), the one that misses least kept, its message saying on how many points.  Not where
-    the landing itself did not converge on its grid: a finer one does not mend that."""
+    the landing itself did not converge on its grid: a finer one does not mend that.  A
+    landing on Chebyshev nodes keeps no limits: where its controls or its path leave the
+    limits the model enforces, the landing on the grid from the plan's values, which keeps
+    them (:func:`_land`), is taken instead."""
     points, given = settings.landing_points, settings.landing_points > 0
     best: tuple | None = None
     spent = 0.0  # every landing's time: the retries were run to choose
@@ -321,12 +324,29 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
             break
         points = 4 * grid
     _, points, correction, control, values, follow = best
+    if spectral is not None and _beyond_enforced(model, t, control, follow[0], settings):
+        gridded = _landed(system, model, None, t, u, plan, settings)
+        return (replace(gridded[0], wall_time_s=spent + gridded[0].wall_time_s,
+                        message=f"{gridded[0].message} (on the grid: on the Chebyshev nodes "
+                                "the landed controls left the limits)"), *gridded[1:])
     correction = replace(correction, wall_time_s=spent)
     if points > len(t) and not given:
         correction = replace(correction, message=f"{correction.message} (on {points} points: "
                              f"on the plan's {len(t)} the landed path missed the goal by more "
                              f"than the tolerance)")
     return correction, control, values, follow
+
+
+def _beyond_enforced(model: Model, t: np.ndarray, control: Any, followed: np.ndarray,
+                     settings: Settings) -> bool:
+    """Whether the landed ``control`` (a function of t) or its ``followed`` path leave the
+    limits the model enforces by more than ``solver.tolerance``."""
+    over = 0.0
+    if model.enforced_control_limits is not None:
+        over = control_excess(model, control(dense_times(t))) or 0.0
+    if model.enforced_limits is not None and model.has_drift:
+        over = max(over, limit_excess(model, followed) or 0.0)
+    return over > settings.tolerance
 
 
 def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "change",

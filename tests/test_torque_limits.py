@@ -211,3 +211,20 @@ def test_ends_beyond_the_velocity_limits_are_refused(tmp_path):
                                                              "joint_1_dot: 6}", 1))
     with pytest.raises(ProblemValueError, match=r"start\.joint_1_dot.*outside"):
         load_problem(tmp_path / "swing.yaml")
+
+
+def test_a_chebyshev_plan_lands_on_the_grid_where_its_nodes_landing_leaves_the_limits(
+        tmp_path):
+    """The landing on Chebyshev nodes keeps no limits; the solve then lands from the plan's
+    values on the grid, which keeps them: finished, within 2.5 N m between the knots, and
+    replayed by aba onto the goal."""
+    problem = limited(tmp_path, solver="descent: false, discretisation: chebyshev")
+    solution = solve(problem)
+    assert solution.status.value == "finished", solution.message
+    assert "on the Chebyshev nodes the landed controls left the limits" in (
+        solution.correction.message)
+    out = write_result(tmp_path / "swing.h5", solution)
+    assert stored_peak(out) <= LIMIT
+    with h5py.File(out) as f:
+        assert f["corrected/knots_u"].attrs["interpolation"] == "cubic_spline"
+    assert replayed_miss(tmp_path, problem, solution) < 1e-6
