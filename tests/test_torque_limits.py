@@ -228,3 +228,13 @@ def test_a_chebyshev_plan_lands_on_the_grid_where_its_nodes_landing_leaves_the_l
     with h5py.File(out) as f:
         assert f["corrected/knots_u"].attrs["interpolation"] == "cubic_spline"
     assert replayed_miss(tmp_path, problem, solution) < 1e-6
+
+
+def test_check_prints_the_limits(tmp_path):
+    limited(tmp_path, robot=f"torque_limits: {{joint_1: {LIMIT}}}, "
+            "velocity_limits: {joint_1: 7}, effort_weights: {joint_1: 3}")
+    result = CliRunner().invoke(app, ["check", str(tmp_path / "swing.yaml")])
+    assert result.exit_code == 0, result.output
+    assert "torque limits |u| <= tau_joint_1 2.5" in result.output
+    assert "joint_1_dot: 0 -> 0  [-7, 7]" in result.output
+    assert "weights tau_joint_1 3" in result.output

@@ -18,9 +18,21 @@ def describe(problem: Problem) -> list[str]:
                  "the joints and their velocities; xdot = f0 + F_d u with f0 = (v, aba(q, v, "
                  "0)) and F_d = (0, M^-1 B) from Pinocchio (crba, aba and their derivatives); "
                  "G = blockdiag(k I, M W M) (the mechanical form); inputs "
-                 + ", ".join(spec.input_names), "state (start -> goal):"]
+                 + ", ".join(spec.input_names), "state (start -> goal, limits):"]
+        speed = [v if v > 0 else float("inf") for v in kin.velocity]
+        bounds = [(lo, hi) for lo, hi in zip(kin.lower, kin.upper, strict=True)]
+        bounds += [(-v, v) for v in speed]
         for i, name in enumerate(problem.state_names):
-            lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}")
+            lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
+                         f"[{bounds[i][0]:g}, {bounds[i][1]:g}]")
+        if spec.torque_limits is not None:
+            lines.append("torque limits |u| <= " + ", ".join(
+                f"{name} {limit:g}" for name, limit in zip(spec.input_names, spec.torque_limits,
+                                                           strict=True)))
+        if spec.effort_weights is not None:
+            lines.append("effort int sum w_i u_i^2 dt, weights " + ", ".join(
+                f"{name} {w:g}" for name, w in zip(spec.input_names, spec.effort_weights,
+                                                   strict=True)))
         return lines
     for i, name in enumerate(problem.state_names):
         lines.append(f"  {name}: {problem.start[i]:.6g} -> {problem.goal[i]:.6g}  "
