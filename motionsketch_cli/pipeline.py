@@ -39,7 +39,7 @@ from motionsketch_cli.controls.table import control_excess, limit_excess
 from motionsketch_cli.controls.table import energy as energy_of
 from motionsketch_cli.controls.timing import TimingError, timed
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.errors import ControllabilityError
+from motionsketch_cli.errors import ControllabilityError, shorten
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
 from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
@@ -124,6 +124,49 @@ def solve(
     if model is None:  # built once while the problem lives (the Python API's repeated solves)
         model = model_of(problem, settings.native)
     verify(model, problem, settings.points)  # on the grid actually used
+    if not settings.steady.fallback:
+        return _solved(problem, settings, model, force, progress, on_snapshot)
+    return _with_fallback(problem, settings, model, force, progress, on_snapshot)
+
+
+def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bool,
+                   progress: Callable[[float], None] | None,
+                   on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
+    """:func:`_solved` by the descent, and where it does not finish (nor was interrupted),
+    again by the warm-up route (``solver.fallback``), which is delivered where it finishes;
+    else the descent's.  The curves of the flow are held until the route delivered is known,
+    then handed to ``on_snapshot``: a steady solve's are its warm-up's, a few dozen.  PHLAME's
+    three-link swing-up: the descent misses (its minimum has a one-interval whip that does
+    not land), the warm-up route lands to 2e-7."""
+    first_curves: list[tuple[float, np.ndarray]] = []
+    first = _solved(problem, settings, model, force, progress,
+                    lambda s, v: first_curves.append((s, v)))
+    curves, delivered = first_curves, first
+    if first.status not in (Status.FINISHED, Status.INTERRUPTED):
+        warm = replace(settings, steady=replace(settings.steady, descent=False,
+                                                fallback=False))
+        second_curves: list[tuple[float, np.ndarray]] = []
+        second = _solved(problem, warm, model, force, progress,
+                         lambda s, v: second_curves.append((s, v)))
+        why = f"the descent ended {first.status} ({shorten(first.message, 160)})"
+        if second.status is Status.FINISHED:
+            curves, delivered = second_curves, replace(
+                second, fallback=f"by the warm-up route: {why}",
+                fallback_time_s=first.wall_time_s)
+        else:
+            delivered = replace(first, fallback=(
+                f"the warm-up route ended {second.status} too; the descent's delivered"),
+                fallback_time_s=second.wall_time_s)
+    if on_snapshot is not None:
+        for s, v in curves:
+            on_snapshot(s, v)
+    return delivered
+
+
+def _solved(problem: Problem, settings: Settings, model: Model, force: bool,
+            progress: Callable[[float], None] | None,
+            on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
+    """:func:`solve` with its settings resolved and its model built."""
     t = settings.t
     sketch = problem.sketch(t)
     # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)

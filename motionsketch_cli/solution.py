@@ -69,6 +69,10 @@ class Solution:
     #: Why the solve stopped after its plan ("" where it did not): Ctrl-C or SIGTERM while
     #: the controls were followed or landed, what it had computed kept (:func:`pipeline.solve`).
     interrupted: str = ""
+    #: Where the descent's solve did not finish and the warm-up route's was solved after it
+    #: (``solver.fallback``): what the descent's ended with, and its time.
+    fallback: str = ""
+    fallback_time_s: float = 0.0
 
     @property
     def compiled(self) -> Model:
@@ -146,6 +150,8 @@ class Solution:
     @property
     def message(self) -> str:
         text = self._stages_message
+        if self.fallback:
+            text = f"{self.fallback}; {text}"
         if self.interrupted:
             return f"{text}; {self.interrupted}"
         which = "landed" if self.corrected is not None else "GHF"
@@ -179,9 +185,11 @@ class Solution:
 
     @property
     def wall_time_s(self) -> float:
-        """The solve alone: the flow, the Newton iterations and the correction."""
+        """The solve alone: the flow, the Newton iterations and the correction (and a
+        fallback's first route's)."""
         return (self.flow.wall_time_s + (self.steady.wall_time_s if self.steady else 0.0)
-                + (self.correction.wall_time_s if self.correction else 0.0))
+                + (self.correction.wall_time_s if self.correction else 0.0)
+                + self.fallback_time_s)
 
     @property
     def stats(self) -> dict[str, Any]:

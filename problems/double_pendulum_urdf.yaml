@@ -18,3 +18,6 @@ goal: {joint1: pi/2, joint2: 0, joint1_dot: 0, joint2_dot: 0}
 solver:
   method: steady
   points: 200
+  # the warm-up route, whose numbers are recorded (a robot's default is the descent first:
+  # here it finds an effort of 0.0106, landed to 3.7e-8)
+  descent: false

@@ -35,7 +35,7 @@ def weighted(tmp_path, weights: str = ""):
     text = PROBLEM.read_text().replace(
         "  dynamics: true\n", "  dynamics: true\n" + (f"  effort_weights: {weights}\n"
                                                       if weights else ""))
-    text = text.replace("  points: 200", "  points: 200\n  descent: true\n  landing: change")
+    text = text.replace("  descent: false", "  descent: true\n  landing: change")
     path = tmp_path / f"weighted{abs(hash(weights))}.yaml"
     path.write_text(text)
     return load_problem(path)
@@ -99,6 +99,7 @@ def test_bad_weights_are_one_line_errors(tmp_path, weights, field):
 def test_weights_ask_for_the_landing_that_keeps_them(tmp_path):
     text = PROBLEM.read_text().replace("  dynamics: true\n",
                                        "  dynamics: true\n  effort_weights: {joint1: 2}\n")
+    text = text.replace("  descent: false\n", "")  # the shipped file's own choice
     (tmp_path / "w.yaml").write_text(text)
     solver = load_problem(tmp_path / "w.yaml").solver
     assert solver.descent and solver.landing == "change"

@@ -11,6 +11,8 @@ differences of its action; a swing-up descended lands, its stored torques replay
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -186,10 +188,44 @@ def test_a_dynamics_paths_velocity_beyond_the_urdfs_limit_is_not_a_success(tmp_p
     (tmp_path / "chain.urdf").write_text(
         chain_urdf(1).replace('velocity="1000"', 'velocity="5"'))
     (tmp_path / "swing.yaml").write_text(
-        swing_up(1).replace("points: 200}", "points: 200, correct: false}"))
+        swing_up(1).replace("points: 200}", "points: 200, correct: false, descent: false}"))
     solution = solve(load_problem(tmp_path / "swing.yaml"))
     speed = np.abs(solution.controls.followed[:, 1]).max()
     assert speed > 5.5
     assert solution.limit_excess == pytest.approx(speed - 5.0, rel=1e-9)
     assert solution.status == "out_of_limits", solution.message
     assert "beyond a joint's limits" in solution.message
+
+
+def test_a_robots_default_is_the_descent_with_the_warm_up_route_as_its_fallback(
+        tmp_path, monkeypatch):
+    """In free space a robot with its dynamics is solved by the descent first (the single
+    swing-up: finished by it); where the descent's solve does not finish, by the warm-up
+    route, whose curves alone reach the result file (``solver.fallback``)."""
+    from motionsketch_cli import pipeline
+
+    problem, _ = chain(tmp_path, 1)
+    assert problem.solver.descent and problem.solver.fallback
+    direct = solve(problem)
+    assert direct.status == "finished" and direct.steady.descent and not direct.fallback
+
+    real = pipeline._solved
+
+    def descent_misses(problem, settings, *args):  # the descent's path counted as a miss
+        out = real(problem, settings, *args)
+        if settings.steady.descent:
+            out = dataclasses.replace(out, settings=dataclasses.replace(
+                out.settings, tolerance=1e-300))
+        return out
+
+    monkeypatch.setattr(pipeline, "_solved", descent_misses)
+    curves = []
+    fallen = solve(problem, on_snapshot=lambda s, v: curves.append(s))
+    assert fallen.status == "finished" and not fallen.steady.descent
+    assert fallen.message.startswith("by the warm-up route: the descent ended missed")
+    assert fallen.wall_time_s > fallen.fallback_time_s > 0  # both routes' time
+    warm = []
+    solve(dataclasses.replace(problem, solver=problem.solver.replace(descent=False)),
+          on_snapshot=lambda s, v: warm.append(s))
+    assert curves == warm  # the warm-up route's curves only
+    assert replayed_miss(tmp_path, problem, fallen) < 1e-6

@@ -136,8 +136,11 @@ def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
 
 
 def test_limits_far_from_the_sketchs_torques_leave_the_defaults(tmp_path):
+    """Free space's defaults (the descent first, the warm-up route its fallback, the
+    least-energy landing), not the least-change landing that binding limits take."""
     problem = limited(tmp_path, robot="")  # effort 1000 N m
-    assert not problem.solver.descent and problem.solver.landing == "energy"
+    assert problem.solver.descent and problem.solver.fallback
+    assert problem.solver.landing == "energy"
 
 
 def test_the_bounded_step_is_the_quadratic_programs_solution():

@@ -127,6 +127,8 @@ class SteadyOptions:
     natural: bool = False
     warm_ds0: float = 1e-3
     descent: bool = False
+    #: Where the descent's solve does not finish, the warm-up route's (``solver.fallback``).
+    fallback: bool = False
 
 
 @dataclass(frozen=True)
@@ -212,7 +214,8 @@ def resolve_settings(
         steady=SteadyOptions(warm_s=raw.warm_s, warm_k=raw.warm_k,
                              discretisation=raw.discretisation, nodes=raw.nodes or None,
                              warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
-                             natural=raw.newton_test == "natural", descent=raw.descent),
+                             natural=raw.newton_test == "natural", descent=raw.descent,
+                             fallback=raw.fallback and raw.descent),
         native=native_options() if native is None else native,
     )
     n = problem.n if n is None else n

@@ -43,6 +43,18 @@ def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool
     return solver
 
 
+def descent_first(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
+    """``solver`` of a robot with its dynamics in free space, its steady solve by the descent
+    with the warm-up route as its fallback (``solver.fallback``), where the file's ``solver``
+    block (``given``) chooses neither the descent nor a discretisation, nor a fallback: the
+    descent is the faster (PHLAME's single swing-up: 0.07 s steady and landing against the
+    warm-up's 3-4 s) and the better (its double pendulum: effort 38.15 against 62.64), the
+    warm-up lands where the descent's minimum does not (its triple pendulum: 2e-7)."""
+    if solver.method != "steady" or {"descent", "discretisation", "fallback"} & set(given):
+        return solver
+    return solver.replace(descent=True, discretisation="differences", fallback=True)
+
+
 def dynamics_solver(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
     """``solver`` of a robot with its dynamics among obstacles, with torque limits or effort
     weights, with

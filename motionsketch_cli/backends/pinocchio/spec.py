@@ -56,7 +56,11 @@ from motionsketch_cli.backends.pinocchio.collision import (
     body_obstacles,
     load_body,
 )
-from motionsketch_cli.backends.pinocchio.defaults import dynamics_solver, robot_solver
+from motionsketch_cli.backends.pinocchio.defaults import (
+    descent_first,
+    dynamics_solver,
+    robot_solver,
+)
 from motionsketch_cli.backends.pinocchio.efforts import bind_on, effort_weights, torque_limits
 from motionsketch_cli.backends.pinocchio.reach import parse_reach
 from motionsketch_cli.backends.pinocchio.selfchecks import check_self_clear, parse_self_pairs
@@ -579,6 +583,8 @@ def _dynamics_problem(fields: Fields, text: str, source: str, kin: kinematics.Ki
     if (joint_obstacles or pairs is not None or weights is not None
             or bind_on(kin, B, torques, sketch, horizon)):
         solver = dynamics_solver(solver, data.get("solver") or {})
+    else:
+        solver = descent_first(solver, data.get("solver") or {})
     obstacles = on_states(joint_obstacles, nv)
     sections.check_sketch_clear(fields, obstacles, sketch, solver.points, places)
     if pairs is not None:
