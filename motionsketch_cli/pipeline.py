@@ -140,14 +140,14 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     not land), the warm-up route lands to 2e-7."""
     first_curves: list[tuple[float, np.ndarray]] = []
     first = _solved(problem, settings, model, force, progress,
-                    lambda s, v: first_curves.append((s, v)))
+                    lambda s, v: first_curves.append((s, np.array(v))))
     curves, delivered = first_curves, first
     if first.status not in (Status.FINISHED, Status.INTERRUPTED):
         warm = replace(settings, steady=replace(settings.steady, descent=False,
                                                 fallback=False))
         second_curves: list[tuple[float, np.ndarray]] = []
         second = _solved(problem, warm, model, force, progress,
-                         lambda s, v: second_curves.append((s, v)))
+                         lambda s, v: second_curves.append((s, np.array(v))))
         why = f"the descent ended {first.status} ({shorten(first.message, 160)})"
         if second.status is Status.FINISHED:
             curves, delivered = second_curves, replace(
