@@ -153,6 +153,10 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
             curves, delivered = second_curves, replace(
                 second, fallback=f"by the warm-up route: {why}",
                 fallback_time_s=first.wall_time_s)
+        elif second.status is Status.INTERRUPTED:  # the user's stop: the descent's kept
+            delivered = replace(first, fallback_time_s=second.wall_time_s, interrupted=(
+                "interrupted while the warm-up route ran as the descent's fallback: the "
+                "descent's plan delivered"))
         else:
             delivered = replace(first, fallback=(
                 f"the warm-up route ended {second.status} too; the descent's delivered"),

@@ -229,3 +229,23 @@ def test_a_robots_default_is_the_descent_with_the_warm_up_route_as_its_fallback(
           on_snapshot=lambda s, v: warm.append(s))
     assert curves == warm  # the warm-up route's curves only
     assert replayed_miss(tmp_path, problem, fallen) < 1e-6
+
+
+def test_a_fallback_interrupted_delivers_the_descents_plan_as_interrupted(tmp_path,
+                                                                          monkeypatch):
+    from motionsketch_cli import pipeline
+
+    problem, _ = chain(tmp_path, 1)
+    real = pipeline._solved
+
+    def routes(problem, settings, *args):  # the descent misses; the warm-up is stopped
+        out = real(problem, settings, *args)
+        if settings.steady.descent:
+            return dataclasses.replace(out, settings=dataclasses.replace(
+                out.settings, tolerance=1e-300))
+        return dataclasses.replace(out, interrupted="interrupted (SIGTERM)")
+
+    monkeypatch.setattr(pipeline, "_solved", routes)
+    cut = solve(problem)
+    assert cut.status == "interrupted" and cut.steady.descent
+    assert "warm-up route ran as the descent's fallback" in cut.message
