@@ -318,14 +318,15 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
                                           goal=plan[-1], v=plan_land, objective=how,
                                           rcond=rcond, extrapolate=drift, limits=limits,
                                           state_limits=states)
-            over = 0.0 if limits is None else control_excess(
-                model, CubicSpline(t_land, correction.u, axis=0)(dense_times(t_land)))
+            # the control as applied where it is the spline of the landed values
+            spline = (CubicSpline(t_land, correction.u, axis=0)
+                      if fine or limits is not None else None)
+            over = 0.0 if limits is None else control_excess(model, spline(dense_times(t_land)))
             if not over > 0.0 or not correction.converged:
                 break
             limits = (limits[0] + 2.0 * over, limits[1] - 2.0 * over)
         if fine:
-            control = CubicSpline(t_land, correction.u, axis=0)
-            return correction, control, control(t)
+            return correction, spline, spline(t)
         return correction, correction.u, correction.u
 
     change = once("change")

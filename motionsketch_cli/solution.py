@@ -128,16 +128,14 @@ class Solution:
         """How far the :attr:`delivered` path leaves the states' limits (0 within them, or
         for a model without limits, or before the controls are integrated)."""
         delivered = self.delivered
-        excess = None if delivered is None else delivered.errors.max_limit_excess
-        return 0.0 if excess is None or not np.isfinite(excess) else float(excess)
+        return _measured(None if delivered is None else delivered.errors.max_limit_excess)
 
     @property
     def control_excess(self) -> float:
         """How far the :attr:`delivered` controls leave their limits (a robot's torque
         limits; 0 within them, without limits, or before the controls are integrated)."""
         delivered = self.delivered
-        excess = None if delivered is None else delivered.errors.max_control_excess
-        return 0.0 if excess is None or not np.isfinite(excess) else float(excess)
+        return _measured(None if delivered is None else delivered.errors.max_control_excess)
 
     @property
     def final_state_error(self) -> float:
@@ -202,3 +200,9 @@ class Solution:
             out["discretisation"] = "differences"
         out["geodesic_terms"] = self.terms
         return out
+
+
+def _measured(excess: float | None) -> float:
+    """An excess over limits as the status reads it: 0 where it was not measured (no limits,
+    no controls yet) or is not finite (a path that left the numbers, reported as such)."""
+    return 0.0 if excess is None or not np.isfinite(excess) else float(excess)

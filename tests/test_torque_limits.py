@@ -23,6 +23,7 @@ from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.cli.app import app
 from motionsketch_cli.errors import ProblemValueError
 from motionsketch_cli.load import compile_problem
+from motionsketch_cli.model.limits import drawn_inside
 
 from .helpers import assert_residual_jets, chain_urdf, replayed_miss, swing_up
 
@@ -149,7 +150,7 @@ def test_the_bounded_step_is_the_quadratic_programs_solution():
     limits drawn INSET inside."""
     from scipy.optimize import Bounds, LinearConstraint, minimize
 
-    from motionsketch_cli.controls.bounded import bounded_step, inset
+    from motionsketch_cli.controls.bounded import INSET, bounded_step
     from motionsketch_cli.controls.landing import _gram
 
     N, n, p = 16, 2, 2
@@ -164,7 +165,7 @@ def test_the_bounded_step_is_the_quadratic_programs_solution():
     limits = (np.array([-1.0, -1.0]), np.array([1.0, 1.0]))
     assert (np.abs(u + free) > 1.0).any()  # the limits bind
     du = bounded_step(free, u, J, r, _gram(N), limits, 1e-14)
-    lower, upper = inset(limits)
+    lower, upper = drawn_inside(limits, INSET)
     assert np.allclose(np.einsum("iap,ip->a", J, du), r, atol=1e-10)
     assert ((u + du >= lower - 1e-12) & (u + du <= upper + 1e-12)).all()
 

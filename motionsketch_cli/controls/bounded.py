@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from motionsketch_cli.lazy import library
+from motionsketch_cli.model.limits import drawn_inside
 
 if TYPE_CHECKING:
     import scipy.linalg as linalg
@@ -74,7 +75,7 @@ def bounded_step(du: np.ndarray, u: np.ndarray, J: np.ndarray, r: np.ndarray,
     controls ``u`` (N, p), with J (N, n, p) and ``r`` (n,) of the end-point map, ``gram`` the
     sparse Q, and the Gramian's ``rcond``."""
     N, p = u.shape
-    lower, upper = inset(limits) if limits is not None else (np.full(p, -np.inf),
+    lower, upper = drawn_inside(limits, INSET) if limits is not None else (np.full(p, -np.inf),
                                                              np.full(p, np.inf))
     fixed = np.zeros((N, p), dtype=bool)
     held = np.zeros((N, p))  # the limit each fixed control is held at
@@ -152,12 +153,3 @@ def _band_factor(matrix: sps.spmatrix) -> np.ndarray:
     for d in range(width + 1):
         band[width - d, d:] = dia.diagonal(d)
     return linalg.cholesky_banded(band)
-
-
-def inset(limits: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    """``limits`` (lower, upper) drawn :data:`INSET` of their half-width inside (an
-    unbounded side stays so)."""
-    lower, upper = (np.asarray(b, dtype=float) for b in limits)
-    with np.errstate(invalid="ignore"):  # inf - inf
-        half = np.where(np.isfinite(upper - lower), (upper - lower) / 2, 0.0)
-    return lower + INSET * half, upper - INSET * half

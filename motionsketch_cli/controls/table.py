@@ -17,6 +17,7 @@ import numpy as np
 
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
+from motionsketch_cli.model.limits import excess
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 
 integrate = library("scipy.integrate")
@@ -150,10 +151,9 @@ def limit_excess(model: Model, x: np.ndarray) -> float | None:
     limits = model.state_limits
     if limits is None:
         return None
-    lower, upper = limits
     with np.errstate(invalid="ignore"):
-        excess = np.maximum(np.maximum(lower - x, x - upper), 0.0)
-    return float(np.nanmax(excess)) if np.isfinite(x).any() else float("nan")
+        beyond = excess(x, limits)
+    return float(np.nanmax(beyond)) if np.isfinite(x).any() else float("nan")
 
 
 def control_excess(model: Model, u: np.ndarray) -> float | None:
@@ -165,8 +165,7 @@ def control_excess(model: Model, u: np.ndarray) -> float | None:
     u = np.asarray(u, dtype=float)
     if not np.isfinite(u).all():
         return float("nan")
-    lower, upper = limits
-    return float(np.maximum(np.maximum(lower - u, u - upper), 0.0).max(initial=0.0))
+    return float(excess(u, limits).max(initial=0.0))
 
 
 def velocity(v: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from motionsketch_cli.errors import shorten
+from motionsketch_cli.model.limits import drawn_inside
 from motionsketch_cli.spec.yaml import Fields
 
 #: The torque limits' penalty (:meth:`dynamic.DynamicsModel.action_residuals`): the weight of the
@@ -70,12 +71,9 @@ def _per_joint(fields: Fields, raw: dict, key: str, actuated: list[str], values:
 def beyond(u: np.ndarray, limits: tuple[np.ndarray, np.ndarray]
            ) -> tuple[np.ndarray, np.ndarray]:
     """(max(u - c_hi, c_lo - u, 0), its sign: +1 above, -1 below, 0 within) of controls u
-    (..., p) against ``limits`` drawn :data:`LIMIT_MARGIN` of their width inside (an
+    (..., p) against ``limits`` drawn :data:`LIMIT_MARGIN` of their half-width inside (an
     unbounded side: never beyond)."""
-    lower, upper = limits
-    span = np.where(np.isfinite(upper - lower), upper - lower, 0.0)
-    hi = np.where(np.isfinite(upper), upper - LIMIT_MARGIN * span / 2, np.inf)
-    lo = np.where(np.isfinite(lower), lower + LIMIT_MARGIN * span / 2, -np.inf)
+    lo, hi = drawn_inside(limits, LIMIT_MARGIN)
     above, below = u - hi, lo - u
     excess = np.maximum(np.maximum(above, below), 0.0)
     sigma = np.where(above > 0.0, 1.0, np.where(below > 0.0, -1.0, 0.0))
@@ -100,4 +98,5 @@ def bind_on(kin: Any, B: np.ndarray, limit: np.ndarray | None, sketch: Any, hori
     nv = x.shape[1] // 2
     a = np.gradient(x[:, nv:], t, axis=0, edge_order=2) / horizon
     u = kin.inverse(x, a, 0)[0] @ B
-    return bool((np.abs(u) >= (1.0 - LIMIT_MARGIN) * limit).any())
+    lo, hi = drawn_inside((-limit, limit), LIMIT_MARGIN)
+    return bool(((u >= hi) | (u <= lo)).any())
