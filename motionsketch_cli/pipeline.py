@@ -45,7 +45,7 @@ from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.solvers.adaptive import Spectral, solve_on_nodes
-from motionsketch_cli.solvers.descent import solve_descended
+from motionsketch_cli.solvers.descended import solve_descended
 from motionsketch_cli.solvers.flow import FlowResult, solve_flow, stationary
 from motionsketch_cli.solvers.steady import (
     SteadyResult,
@@ -133,44 +133,59 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
                    progress: Callable[[float], None] | None,
                    on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
     """:func:`_solved` by the descent, and where it does not finish (nor was interrupted),
-    again by the warm-up route (``solver.fallback``), which is delivered where it finishes;
-    else the descent's.  The curves of the flow are held until the route delivered is known,
-    then handed to ``on_snapshot``: a steady solve's are its warm-up's, a few dozen.  PHLAME's
-    three-link swing-up: the descent misses (its minimum has a one-interval whip that does
-    not land), the warm-up route lands to 2e-7."""
+    again by the next route of :data:`FALLBACKS`: the descent with Gauss's two-point rule on
+    the segments, then the warm-up route; the first that finishes is delivered, else the
+    descent's.  The curves of the flow are held until the route delivered is known, then
+    handed to ``on_snapshot``: a steady solve's are its warm-up's, a few dozen.  PHLAME's
+    two-link swing-up: the midpoint rule's minimum misses, the two-point rule's lands (1.9 s;
+    the warm-up route 3.8 s more); its three-link one: both descents miss, the warm-up route
+    lands to 2e-7."""
     first_curves: list[tuple[float, np.ndarray]] = []
     first = _solved(problem, settings, model, force, progress,
                     lambda s, v: first_curves.append((s, np.array(v))))
     curves, delivered = first_curves, first
-    if first.status not in (Status.FINISHED, Status.INTERRUPTED):
-        warm = replace(settings, steady=replace(settings.steady, descent=False,
-                                                fallback=False))
+    spent, whys = 0.0, [f"the descent ended {first.status} ({shorten(first.message, 160)})"]
+    for route, rule, descent in FALLBACKS:
+        if delivered.status in (Status.FINISHED, Status.INTERRUPTED):
+            break
+        if rule != "midpoint" and not model.has_drift:  # the rule is a drift action's
+            continue
+        again = replace(settings, steady=replace(settings.steady, descent=descent,
+                                                 fallback=False))
         second_curves: list[tuple[float, np.ndarray]] = []
-        second = _solved(problem, warm, model, force, progress,
-                         lambda s, v: second_curves.append((s, np.array(v))))
-        why = f"the descent ended {first.status} ({shorten(first.message, 160)})"
+        second = _solved(problem, again, model, force, progress,
+                         lambda s, v, into=second_curves: into.append((s, np.array(v))), rule)
+        spent += second.wall_time_s
         if second.status is Status.FINISHED:
             curves, delivered = second_curves, replace(
-                second, fallback=f"by the warm-up route: {why}",
-                fallback_time_s=first.wall_time_s)
+                second, fallback=f"by {route}: {'; '.join(whys)}",
+                fallback_time_s=first.wall_time_s + spent - second.wall_time_s)
         elif second.status is Status.INTERRUPTED:  # the user's stop: the descent's kept
-            delivered = replace(first, fallback_time_s=second.wall_time_s, interrupted=(
-                "interrupted while the warm-up route ran as the descent's fallback: the "
-                "descent's plan delivered"))
+            delivered = replace(first, fallback_time_s=spent, interrupted=(
+                f"interrupted while {route} ran as the descent's fallback: the descent's "
+                "plan delivered"))
         else:
+            whys.append(f"{route} ended {second.status} ({shorten(second.message, 120)})")
             delivered = replace(first, fallback=(
-                f"the warm-up route ended {second.status} too; the descent's delivered"),
-                fallback_time_s=second.wall_time_s)
+                f"{'; '.join(whys[1:])}; the descent's delivered"), fallback_time_s=spent)
     if on_snapshot is not None:
         for s, v in curves:
             on_snapshot(s, v)
     return delivered
 
 
+#: The routes :func:`_with_fallback` tries in turn after the descent (the midpoint rule):
+#: (its name in the message, the descent's rule on the segments, whether it descends).
+FALLBACKS = (("the descent with the two-point rule", "gauss", True),
+             ("the warm-up route", "midpoint", False))
+
+
 def _solved(problem: Problem, settings: Settings, model: Model, force: bool,
             progress: Callable[[float], None] | None,
-            on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
-    """:func:`solve` with its settings resolved and its model built."""
+            on_snapshot: Callable[[float, np.ndarray], None] | None,
+            rule: str = "midpoint") -> Solution:
+    """:func:`solve` with its settings resolved and its model built; a descent with drift
+    takes its segments by the quadrature ``rule`` (:mod:`solvers.residual_action`)."""
     t = settings.t
     sketch = problem.sketch(t)
     # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)
@@ -191,7 +206,7 @@ def _solved(problem: Problem, settings: Settings, model: Model, force: bool,
             progress(float(flow.s[-1]))
     else:
         flow, steady = _plan(model, lagrangian, problem, sketch, settings, progress,
-                             on_snapshot)
+                             on_snapshot, rule)
         spectral = None
     solution = Solution(problem=problem, model=model, settings=settings, flow=flow,
                         controls=None, system=system, steady=steady, spectral=spectral,
@@ -415,9 +430,10 @@ def _land_on_nodes(system: ControlSystem, spectral: Spectral, objective: str = "
 
 def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.ndarray,
           settings: Settings, progress: Callable[[float], None] | None,
-          on_snapshot: Callable[[float, np.ndarray], None] | None
+          on_snapshot: Callable[[float, np.ndarray], None] | None, rule: str = "midpoint"
           ) -> tuple[FlowResult, SteadyResult | None]:
-    """The flow and/or the steady solve that ``settings.method`` asks for."""
+    """The flow and/or the steady solve that ``settings.method`` asks for (a descent by the
+    ``rule``)."""
     k = settings.k
     if settings.method == "steady" and settings.steady.descent:
         # without inadmissible directions (m = 0: a robot in joint space) G holds no k, and
@@ -425,7 +441,8 @@ def _plan(model: Model, lagrangian: Lagrangian, problem: Problem, sketch: np.nda
         steady = solve_descended(model, sketch, k=k,
                                  k_start=k if model.m == 0 else min(k, settings.steady.warm_k),
                                  lagrangian=lagrangian, natural=settings.steady.natural,
-                                 bounds=model.enforced_limits, horizon=problem.horizon)
+                                 bounds=model.enforced_limits, horizon=problem.horizon,
+                                 rule=rule)
         flow = _warm_up_flow(steady, model, problem, settings, on_snapshot)
         if progress is not None:
             progress(float(flow.s[-1]))

@@ -166,19 +166,19 @@ def test_where_newton_fails_from_it_the_plan_is_the_descents_minimum(problems_di
                                                                       monkeypatch):
     import dataclasses
 
-    from motionsketch_cli.solvers import descent as descent_module
+    from motionsketch_cli.solvers import descended as descended_module
 
     problem = load_problem(problems_dir / "two_link_vertical.yaml")
     model = build(problem)
     sketch = sketch_on(problem, 100)
-    real = descent_module.solve_steady
+    real = descended_module.solve_steady
 
     def failing(*args, **kwargs):  # Newton's polish as it ends near an obstacle
         return dataclasses.replace(real(*args, **kwargs), converged=False,
                                    message="Newton did not converge (forced)")
 
-    monkeypatch.setattr(descent_module, "solve_steady", failing)
-    result = descent_module.solve_descended(model, sketch, k=problem.k, k_start=30.0)
+    monkeypatch.setattr(descended_module, "solve_steady", failing)
+    result = descended_module.solve_descended(model, sketch, k=problem.k, k_start=30.0)
     assert result.converged and result.k_reached == problem.k and result.descent
     assert "the plan is the descent's minimum" in result.message
     # it is the minimum at k: the descent from the sketch at k itself ends on it
@@ -252,6 +252,7 @@ def test_newton_from_the_coarse_minimums_spline_ends_on_the_fine_routes_zero(pro
     # on 250 points Newton on R = 0 starts from the coarse minimum prolonged, without the
     # descent on the 250 points; where that is not kept (here forced: its plan "outside the
     # bounds") the fine descent runs first, as before: both routes end on the same zero of R
+    from motionsketch_cli.solvers import descended as descended_module
     from motionsketch_cli.solvers import descent as descent_module
 
     problem = load_problem(problems_dir / "unicycle_obstacle.yaml")
@@ -266,14 +267,14 @@ def test_newton_from_the_coarse_minimums_spline_ends_on_the_fine_routes_zero(pro
         return result
 
     monkeypatch.setattr(descent_module, "descend", counted)
-    quick = descent_module.solve_descended(model, sketch, k=problem.k)
+    quick = descended_module.solve_descended(model, sketch, k=problem.k)
     assert quick.converged and "on 250 points from its spline" in quick.message, quick.message
     assert fine_steps == [descent_module.COARSE_POINTS]  # no descent on the 250 points
     assert len(quick.warm_s) == len(quick.warm_v) and quick.warm_v.shape[1:] == sketch.shape
     assert (quick.warm_v[0] == sketch).all() and np.all(np.diff(quick.warm_s) > 0)
     fine_steps.clear()
-    monkeypatch.setattr(descent_module, "_within", lambda v, bounds: False)
-    fine = descent_module.solve_descended(model, sketch, k=problem.k)
+    monkeypatch.setattr(descended_module, "_within", lambda v, bounds: False)
+    fine = descended_module.solve_descended(model, sketch, k=problem.k)
     assert fine.converged and "points, then 250" in fine.message, fine.message
     assert "spline, not kept: it left the joint limits" in fine.message  # and said so
     assert fine_steps == [descent_module.COARSE_POINTS, 250]

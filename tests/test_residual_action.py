@@ -63,20 +63,21 @@ def test_the_residuals_jets_are_their_differences(tmp_path):
     assert np.abs(C_xx - np.swapaxes(C_xx, 1, 2)).max() == 0.0
 
 
-def test_the_descents_jet_is_its_actions_differences(tmp_path):
+@pytest.mark.parametrize("rule", ["midpoint", "gauss", "hermite"])
+def test_the_descents_jet_is_its_actions_differences(tmp_path, rule):
     _, model = chain(tmp_path, 2)
     rng = np.random.default_rng(3)
     v = rng.normal(size=(6, model.n))
-    E, grad, segments, mass = residual_action_jet(model, v, K, T)
-    assert E == pytest.approx(residual_action(model, v, K, T), rel=1e-14)
+    E, grad, segments, mass = residual_action_jet(model, v, K, T, rule)
+    assert E == pytest.approx(residual_action(model, v, K, T, rule), rel=1e-14)
     eps = 1e-6
     flat = v.ravel()
 
     def action_at(y):
-        return residual_action(model, y.reshape(v.shape), K, T)
+        return residual_action(model, y.reshape(v.shape), K, T, rule)
 
     def grad_at(y):
-        return residual_action_jet(model, y.reshape(v.shape), K, T)[1].ravel()
+        return residual_action_jet(model, y.reshape(v.shape), K, T, rule)[1].ravel()
 
     fd = np.array([(action_at(flat + eps * e) - action_at(flat - eps * e)) / (2 * eps)
                    for e in np.eye(flat.size)])
@@ -93,6 +94,49 @@ def test_the_descents_jet_is_its_actions_differences(tmp_path):
             assert np.abs(block - coupling[i]).max() <= 1e-5 * np.abs(H).max()
     # the flow's mass: h (G(m_(i-1)) + G(m_i)) / 2 with G = r_p^T r_p, symmetric definite
     assert np.all(np.linalg.eigvalsh(mass) > 0)
+
+
+def test_the_two_point_rule_integrates_the_segments_lagrangian(tmp_path):
+    """E_h of a curve of straight segments against the integral of |r|^2 along them by
+    Gauss-Legendre's rule on 12 points a segment: the two-point rule's error is O(h^4), the
+    midpoint's O(h^2) -- halving h cuts them about 16x and 4x."""
+    _, model = chain(tmp_path, 2)
+    t_fine, w_fine = np.polynomial.legendre.leggauss(12)
+
+    def errors(N):
+        t = np.linspace(0.0, 1.0, N)
+        v = np.stack([np.sin(3 * t), np.cos(2 * t), t**2, np.sin(t)], axis=1)
+        h, d = 1.0 / (N - 1), np.diff(v, axis=0)
+        # (segments, 12, n): xi = t / 2 on [-1/2, 1/2]
+        x = (0.5 * (v[1:] + v[:-1]))[:, None] + 0.5 * t_fine[None, :, None] * d[:, None]
+        r = model.action_residuals(x.reshape(-1, model.n),
+                                   np.repeat(d / h, len(t_fine), axis=0), K, T, 0)[0]
+        exact = h * 0.5 * float(w_fine @ (r**2).sum(-1).reshape(N - 1, -1).sum(0))
+        return [abs(residual_action(model, v, K, T, rule) - exact) / exact
+                for rule in ("midpoint", "gauss")]
+
+    (mid_1, gauss_1), (mid_2, gauss_2) = errors(21), errors(41)
+    assert 3.5 < mid_1 / mid_2 < 4.5 and 12.0 < gauss_1 / gauss_2 < 20.0
+    assert gauss_2 < 0.01 * mid_2
+
+
+def test_a_three_link_swing_up_by_the_two_point_rule_has_no_whip(tmp_path):
+    """PHLAME's three-link swing-up (issue 33) descended on 100 points: the midpoint rule's
+    minimum holds a one-interval velocity spike (C v v cancelling M a at the midpoint: one
+    point's velocity 80 rad/s from its neighbour's), the two-point rule's velocities change
+    by about a tenth of their largest from point to point."""
+    from motionsketch_cli.solvers.descent import descend
+
+    problem, model = chain(tmp_path, 3)
+    v0 = problem.sketch(np.linspace(0.0, 1.0, 100))
+    v0[0], v0[-1] = problem.start, problem.goal
+    jumps = {}
+    for rule in ("midpoint", "gauss"):
+        down = descend(model, v0, 300.0, horizon=2.0, rule=rule)
+        assert down.converged, down.message
+        speeds = down.v[:, 3:]
+        jumps[rule] = np.abs(np.diff(speeds, axis=0)).max() / np.abs(speeds).max()
+    assert jumps["midpoint"] > 0.5 and jumps["gauss"] < 0.15, jumps
 
 
 def test_a_swing_up_descended_lands_and_its_torques_replay_to_the_goal(tmp_path):
@@ -223,12 +267,42 @@ def test_a_robots_default_is_the_descent_with_the_warm_up_route_as_its_fallback(
     fallen = solve(problem, on_snapshot=lambda s, v: curves.append(s))
     assert fallen.status == "finished" and not fallen.steady.descent
     assert fallen.message.startswith("by the warm-up route: the descent ended missed")
+    assert "the descent with the two-point rule ended missed" in fallen.message
     assert fallen.wall_time_s > fallen.fallback_time_s > 0  # both routes' time
     warm = []
     solve(dataclasses.replace(problem, solver=problem.solver.replace(descent=False)),
           on_snapshot=lambda s, v: warm.append(s))
     assert curves == warm  # the warm-up route's curves only
     assert replayed_miss(tmp_path, problem, fallen) < 1e-6
+
+
+def test_where_the_midpoint_rules_descent_misses_the_two_point_rules_is_delivered(
+        tmp_path, monkeypatch):
+    """The first fallback of a descent with drift is the descent with the two-point rule
+    (:data:`pipeline.FALLBACKS`): delivered where it finishes, before the warm-up route,
+    both descents' time counted."""
+    from motionsketch_cli import pipeline
+
+    problem, _ = chain(tmp_path, 1)
+    real, rules = pipeline._solved, []
+
+    def midpoint_misses(problem, settings, *args):
+        rule = args[4] if len(args) > 4 else "midpoint"
+        rules.append((settings.steady.descent, rule))
+        out = real(problem, settings, *args)
+        if rule == "midpoint":
+            out = dataclasses.replace(out, settings=dataclasses.replace(
+                out.settings, tolerance=1e-300))
+        return out
+
+    monkeypatch.setattr(pipeline, "_solved", midpoint_misses)
+    two = solve(problem)
+    assert rules == [(True, "midpoint"), (True, "gauss")]
+    assert two.status == "finished" and two.steady.descent
+    assert two.message.startswith("by the descent with the two-point rule: the descent "
+                                  "ended missed")
+    assert two.wall_time_s > two.fallback_time_s > 0
+    assert replayed_miss(tmp_path, problem, two) < 1e-6
 
 
 def test_a_fallback_interrupted_delivers_the_descents_plan_as_interrupted(tmp_path,

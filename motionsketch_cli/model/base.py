@@ -84,7 +84,7 @@ Optional capabilities are declared here with their defaults, never probed for:
   that the plan minimises (a robot's ``robot.effort_weights``), reported beside int |u|^2 dt.
 * :meth:`limits_weighted` (default: the model itself): the model whose action's penalty on
   the controls' excess over ``enforced_control_limits`` weighs ``factor`` times its own (the
-  descent's continuation, :data:`solvers.descent.LIMIT_STAGES`).
+  descent's continuation, :data:`solvers.descended.LIMIT_STAGES`).
 * ``mass(x)`` (default None): a mechanical system's mass matrix M(q) at states x (..., n),
   shape (..., n_q, n_q); the metric (G = blockdiag(k I, M W M)) cannot tell an indefinite
   M from a definite one, so :mod:`checks` holds it positive definite along the sketch and

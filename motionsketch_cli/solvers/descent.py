@@ -35,8 +35,8 @@ definite (far from a minimum) the step takes each segment's Hessian with its neg
 eigenvalues set to 0 (:func:`convexified`), a descent direction at the same ds.
 
 A system with drift descends the affine GHF's action, int (v_t - T f0)^T G (v_t - T f0) dt,
-the same way: its Lagrangian is a sum of squares |r|^2, and the segments' jets come from r's
-(:mod:`solvers.residual_action`), the flow's mass from G = r_p^T r_p.
+the same way: its Lagrangian is a sum of squares |r|^2, the segments' jets r's by a rule
+(``rule``: midpoint or Gauss's two points, :mod:`solvers.residual_action`), G = r_p^T r_p.
 
 This is what a sketch drawn by a sampling planner needs: its polygon near the obstacles is
 far from Newton's basin on R = 0 (``newton_failed`` on most MotionBenchMaker requests),
@@ -50,7 +50,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -58,18 +57,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from motionsketch_cli import interrupts
-from motionsketch_cli.controls.table import control_excess, velocity
-from motionsketch_cli.discretise.differences import Grid
-from motionsketch_cli.discretise.residual import CovariantSystem
-from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
-from motionsketch_cli.model.rank import check_along
 from motionsketch_cli.solvers.residual_action import residual_action, residual_action_jet
 from motionsketch_cli.solvers.segments import assembled
-from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
 from motionsketch_cli.splines import CubicSpline
-from motionsketch_cli.systems import control_system
 
 if TYPE_CHECKING:
     import scipy.linalg as linalg
@@ -107,7 +99,8 @@ MAX_STEPS = 600
 COARSE_POINTS, FINE_DS0 = 100, 100.0
 #: Newton's iterations on R = 0 from the descent's minimum, at most (a stage): it converges
 #: in 3-5 where it does (MotionBenchMaker), and where it does not the plan is the minimum
-#: itself (:func:`solve_descended`): cage 10 spent the default 30, 1.2 s, before it fell back.
+#: itself (:func:`solvers.descended.solve_descended`): cage 10 spent the default 30, 1.2 s,
+#: before it fell back.
 POLISH_ITER = 10
 #: The descent's interior points keep this far inside the bounds (radians, or metres): the
 #: path between them, a spline, bulges past a point that sits on a limit (2.3e-5 rad on
@@ -157,12 +150,13 @@ class DescentResult:
     held: int = 0
 
 
-def action(model: Model, v: np.ndarray, k: float, horizon: float = 1.0) -> float:
+def action(model: Model, v: np.ndarray, k: float, horizon: float = 1.0,
+           rule: str = "midpoint") -> float:
     """E_h(v) of the curve v (N, n) on evenly spaced points (the module docstring; a system
     with drift's, over the ``horizon``, by its residuals: :mod:`solvers.residual_action`);
     +inf where it is not finite (a point inside an obstacle)."""
     if model.has_drift:
-        return residual_action(model, v, k, horizon)
+        return residual_action(model, v, k, horizon, rule)
     h = 1.0 / (len(v) - 1)
     d = np.diff(v, axis=0)
     mid = 0.5 * (v[1:] + v[:-1])
@@ -190,7 +184,8 @@ def _factor(model: Model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nda
     return np.ones(M), np.zeros((M, n)), np.zeros((M, n, n))
 
 
-def action_jet(model: Model, v: np.ndarray, k: float, horizon: float = 1.0
+def action_jet(model: Model, v: np.ndarray, k: float, horizon: float = 1.0,
+               rule: str = "midpoint"
                ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """(E_h, grad E_h (N, n), the segments' Hessians (N - 1, 2n, 2n) -- d2 e_i over
     (v_i, v_(i+1)) --, the mass M (N, n, n)) at the curve v (N, n): the closed forms of the
@@ -198,7 +193,7 @@ def action_jet(model: Model, v: np.ndarray, k: float, horizon: float = 1.0
     Hessian's blocks); a system with drift's by its residuals
     (:func:`solvers.residual_action.residual_action_jet`)."""
     if model.has_drift:
-        return residual_action_jet(model, v, k, horizon)
+        return residual_action_jet(model, v, k, horizon, rule)
     N, n = v.shape
     h = 1.0 / (N - 1)
     d = np.diff(v, axis=0)
@@ -359,7 +354,7 @@ def _hold(diagonal: np.ndarray, coupling: np.ndarray, grad: np.ndarray, held: np
 
 def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: float = XTOL,
             max_steps: int = MAX_STEPS, bounds: tuple[np.ndarray, np.ndarray] | None = None,
-            horizon: float = 1.0) -> DescentResult:
+            horizon: float = 1.0, rule: str = "midpoint") -> DescentResult:
     """Descend the discrete action from the curve v0 (N, n), ends fixed, at penalty ``k`` by
     the flow's implicit steps (the module docstring), until the step is below ``xtol``
     (1 + |v|_inf) or ``max_steps`` steps were tried.  Ctrl-C or SIGTERM stops it with the
@@ -386,7 +381,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
     message = ""
     refused = math.inf  # the last refused trial's size
     try:
-        E, grad, segments, mass = action_jet(model, v, k, horizon)
+        E, grad, segments, mass = action_jet(model, v, k, horizon, rule)
         energies.append(E)
         if not math.isfinite(E) or not np.isfinite(grad).all():
             message = "the sketch's action is not finite (a point inside an obstacle)"
@@ -410,7 +405,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     message = "the descent's steps shrank to nothing"
                     break
                 continue
-            E_trial = action(model, trial, k, horizon)
+            E_trial = action(model, trial, k, horizon, rule)
             if size <= xtol * scale and E_trial <= E * (1 + 1e-12):
                 v, converged = trial, True
                 s += ds
@@ -426,7 +421,7 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     break
                 continue
             v, s = trial, s + ds
-            E, grad, segments, mass = action_jet(model, v, k, horizon)
+            E, grad, segments, mass = action_jet(model, v, k, horizon, rule)
             times.append(s)
             curves.append(v.copy())
             energies.append(E)
@@ -464,7 +459,8 @@ def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray]
 
 
 def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
-                   bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0
+                   bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0,
+                   rule: str = "midpoint"
                    ) -> DescentResult | None:
     """:func:`descend` on :data:`COARSE_POINTS` evenly spaced points (v0 (N, n) interpolated
     linearly), its curves prolonged to the N points by their cubic splines (the sketch itself
@@ -475,7 +471,7 @@ def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
         return None
     t, tc = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, COARSE_POINTS)
     coarse = descend(model, np.stack([np.interp(tc, t, v0[:, j]) for j in range(n)], axis=1),
-                     k, bounds=bounds, horizon=horizon)
+                     k, bounds=bounds, horizon=horizon, rule=rule)
     curves = CubicSpline(tc, coarse.curves, axis=1)(t)
     curves[:, 0], curves[:, -1] = v0[0], v0[-1]
     curves[0] = v0  # the sketch itself, not its interpolant
@@ -490,7 +486,8 @@ def descend_coarse(model: Model, v0: np.ndarray, k: float, *,
 
 
 def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float, *,
-                  bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0
+                  bounds: tuple[np.ndarray, np.ndarray] | None = None, horizon: float = 1.0,
+                  rule: str = "midpoint"
                   ) -> DescentResult:
     """:func:`descend` on the N points of v0 (N, n) from the ``coarse`` minimum prolonged
     (:func:`descend_coarse`), with steps of :data:`FINE_DS0` at once (Newton's, nearly: a
@@ -498,12 +495,12 @@ def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k:
     minimum, or the fine descent does not settle from it (a spline between the coarse points
     can cut a corner into an obstacle), it is :func:`descend` on the N points from v0."""
     if coarse is None or not (coarse.converged or coarse.interrupted):
-        return descend(model, v0, k, bounds=bounds, horizon=horizon)
+        return descend(model, v0, k, bounds=bounds, horizon=horizon, rule=rule)
     if coarse.interrupted:
         return coarse
-    fine = descend(model, coarse.v, k, bounds=bounds, ds0=FINE_DS0, horizon=horizon)
+    fine = descend(model, coarse.v, k, bounds=bounds, ds0=FINE_DS0, horizon=horizon, rule=rule)
     if not (fine.converged or fine.interrupted):
-        return descend(model, v0, k, bounds=bounds, horizon=horizon)
+        return descend(model, v0, k, bounds=bounds, horizon=horizon, rule=rule)
     s = np.concatenate([coarse.s, coarse.s[-1] + fine.s[1:]])
     message = (f"descent on {COARSE_POINTS} points, then {len(v0)}: the action fell from "
                f"{coarse.energies[0]:.6g} to {fine.energy:.6g} in {len(s) - 1} implicit steps "
@@ -516,176 +513,3 @@ def descend_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k:
         energies=np.concatenate([coarse.energies, fine.energies[1:]]),
         message=fine.message if fine.interrupted else message,
         wall_time_s=coarse.wall_time_s + fine.wall_time_s)
-
-
-#: The weights of the control limits' penalty the descent is continued in, relative to the
-#: model's own (:meth:`model.base.Model.limits_weighted`), until the plan's controls are
-#: within them: from the sketch a penalty of 1e4 leaves the descent unsettled in 600 steps
-#: (the single swing-up limited to 2 N m), 1e2 settles but leaves 0.18 N m beyond, and from
-#: there 1e3 then 1e4 bring it within (0.8 + 0.2 + 0.2 s).
-LIMIT_STAGES = (1.0, 10.0, 100.0, 1000.0)
-
-
-def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
-                    lagrangian: Lagrangian | None = None, natural: bool = False,
-                    bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                    horizon: float = 1.0) -> SteadyResult:
-    """:func:`_solve_descended`, and where the model holds its controls within limits
-    (``enforced_control_limits``, a penalty in its action) and the plan's leave them, again
-    from the plan with the penalty weighted more (:data:`LIMIT_STAGES`), until they are
-    within; the first stage's descent is the history, the time every stage's."""
-    first = result = _solve_descended(model, v0, k=k, k_start=k_start, lagrangian=lagrangian,
-                                      natural=natural, bounds=bounds, horizon=horizon)
-    if model.enforced_control_limits is None:
-        return result
-    spent, notes = result.wall_time_s, []
-    for factor in LIMIT_STAGES[1:]:
-        if (result.interrupted or not result.converged
-                or _controls_within(model, result.v, horizon)):
-            break
-        result = _solve_descended(model.limits_weighted(factor), result.v, k=k, k_start=k,
-                                  lagrangian=lagrangian, natural=natural, bounds=bounds,
-                                  horizon=horizon)
-        spent += result.wall_time_s
-        notes.append(f"the torque limits' penalty {factor:g}x: {result.message}")
-    if not notes:
-        return result
-    history = dict(warm_steps=first.warm_steps, warm_s=first.warm_s, warm_v=first.warm_v,
-                   warm_k=first.warm_k, warm_wall_time_s=first.warm_wall_time_s,
-                   warm_ok=first.warm_ok, descent=first.descent)
-    return dataclasses.replace(result, wall_time_s=spent, **history,
-                               message="; ".join([first.message, *notes]))
-
-
-def _solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
-                     lagrangian: Lagrangian | None = None, natural: bool = False,
-                     bounds: tuple[np.ndarray, np.ndarray] | None = None,
-                     horizon: float = 1.0) -> SteadyResult:
-    """The steady solve from a descent: :func:`descend` from v0 (N, n) at k_w = min(k,
-    ``k_start``), then Newton on R = 0 on the same N points from its curve, continued in k
-    to ``k`` (:func:`solvers.steady.solve_steady` without its warm-up).
-
-    Where Newton does not converge from the descent's minimum -- near an obstacle the two
-    discretisations' solutions differ by h^2 times the barrier's curvature, and Newton's
-    basin on R = 0 can be smaller than that -- the plan is the descent's minimum itself, the
-    zero of grad E_h, itself a second-order discretisation of the steady GHF (the module
-    docstring); at k > k_w the descent goes on at k from there.  It counts as converged where
-    that descent did (``converged``, ``k_reached`` k), with the reason in the message.  So is
-    a minimum that runs along one of the ``bounds`` (:func:`descend`; the interior points keep
-    :data:`BOUND_MARGIN` inside them): Newton on R = 0 knows no bounds.
-
-    On a grid of at least twice :data:`COARSE_POINTS` the descent runs on those first
-    (:func:`descend_coarse`), and Newton starts from its minimum's cubic spline on the N
-    points; it is kept where it converges within the bounds (its zero of R is the one the
-    descent on the N points would lead to, one O(h^2) step away), else the descent goes on
-    on the N points from the spline (:func:`descend_finer`) and Newton starts from there.
-    A minimum on a bound goes the second way at once.
-
-    The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
-    steps, ``warm_wall_time_s``), and its message leads the result's."""
-    k_w = k if k_start is None or k_start >= k else float(k_start)
-    if bounds is not None:  # BOUND_MARGIN inside, where the range leaves room for it
-        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
-        room = upper - lower > 4 * BOUND_MARGIN
-        bounds = (np.where(room, lower + BOUND_MARGIN, lower),
-                  np.where(room, upper - BOUND_MARGIN, upper))
-
-    def polish(v: np.ndarray) -> SteadyResult:
-        return solve_steady(model, v, k=k, k_start=k_w, lagrangian=lagrangian,
-                            natural=natural, max_iter=POLISH_ITER)
-
-    coarse = descend_coarse(model, v0, k_w, bounds=bounds, horizon=horizon)
-    tried = None
-    if coarse is not None and coarse.converged and not (coarse.held or coarse.interrupted):
-        tried = polish(coarse.v)  # Newton from the coarse minimum prolonged, if it may
-        left = _left(model, tried.v, bounds, horizon) if tried.converged else None
-        if tried.interrupted or (tried.converged and left is None):
-            return dataclasses.replace(
-                tried, message=f"{coarse.message}; on {len(v0)} points from its spline: "
-                               f"{tried.message}", **_history(coarse, k_w))
-    result = _descended_finer(model, coarse, v0, k, k_w, bounds, polish, lagrangian, horizon)
-    if tried is None:
-        return result
-    why = left if tried.converged else tried.message
-    return dataclasses.replace(
-        result, wall_time_s=result.wall_time_s + tried.wall_time_s,
-        message=f"{result.message}; first Newton from the {COARSE_POINTS}-point minimum's "
-                f"spline, not kept: {why}")
-
-
-def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray, k: float,
-                     k_w: float, bounds: tuple[np.ndarray, np.ndarray] | None,
-                     polish: Callable[[np.ndarray], SteadyResult],
-                     lagrangian: Lagrangian | None, horizon: float) -> SteadyResult:
-    """:func:`solve_descended` from the descent on all the points (:func:`descend_finer`):
-    Newton from its minimum, or that minimum itself where Newton does not converge."""
-    down = descend_finer(model, coarse, v0, k_w, bounds=bounds, horizon=horizon)
-    warm = _history(down, k_w)
-    if down.interrupted:
-        return SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0, stages=0,
-                            residual=math.nan, message=down.message, wall_time_s=0.0,
-                            interrupted=down.interrupted, **warm)
-    if down.held and down.converged:  # along a limit: no polish
-        polished = SteadyResult(v=down.v, converged=False, iterations=0, k_reached=0.0,
-                                stages=0, residual=math.nan, wall_time_s=0.0,
-                                message="not tried: the minimum runs along a joint's limit")
-    else:
-        polished = polish(down.v)
-        if polished.converged and not _controls_within(model, polished.v, horizon):
-            polished = dataclasses.replace(polished, converged=False, message=(
-                f"{polished.message}, but its controls leave the torque limits"))
-    if polished.converged or polished.interrupted or not down.converged:
-        return dataclasses.replace(polished, message=f"{down.message}; {polished.message}",
-                                   **warm)
-    begin = time.perf_counter()
-    last = descend(model, down.v, k, bounds=bounds, horizon=horizon) if k > k_w else down
-    why = check_along(model, last.v, np.linspace(0.0, 1.0, len(last.v)))
-    converged = last.converged and not last.interrupted and why is None
-    then = (f"; at k = {k:g} from there: {last.message}" if last is not down else "")
-    verdict = (("the plan is the descent's minimum within the joint limits "
-                "(1 mrad inside)" if last.held else
-                "the plan is the descent's minimum (a zero of the action's gradient)")
-               if converged else
-               f"the plan is the descent's last curve ({why or last.message})")
-    why_not = ("" if down.held else
-               f"; Newton on R = 0 did not converge from it ({polished.message})")
-    message = f"{down.message}{why_not}{then}; {verdict}"
-    system = CovariantSystem(Grid(len(last.v), last.v[0], last.v[-1]),
-                             lagrangian or Riemannian(model))
-    return dataclasses.replace(
-        polished, v=last.v, converged=converged, k_reached=k if converged else 0.0,
-        message=message, interrupted=last.interrupted,
-        residual=system.flow_speed(last.v[1:-1].ravel(), k),
-        wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
-
-
-def _history(down: DescentResult, k_w: float) -> dict:
-    """The descent ``down`` at k_w as a steady result's warm-up (:class:`SteadyResult`)."""
-    return dict(warm_steps=down.kept, warm_s=down.s, warm_v=down.curves, warm_k=k_w,
-                warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
-
-
-def _left(model: Model, v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None,
-          horizon: float) -> str | None:
-    """Which of the limits the curve v (N, n) leaves, in words; None within them all."""
-    if not _within(v, bounds):
-        return "it left the joint limits"
-    if not _controls_within(model, v, horizon):
-        return "its controls left the torque limits"
-    return None
-
-
-def _controls_within(model: Model, v: np.ndarray, horizon: float) -> bool:
-    """Whether the controls of the curve v (N, n) (eq. 13, at its points) are within the
-    limits the model enforces on them (``enforced_control_limits``: Newton on R = 0 knows
-    none, the descent's action holds them)."""
-    if model.enforced_control_limits is None:
-        return True
-    t = np.linspace(0.0, 1.0, len(v))
-    u = control_system(model, horizon).controls(v, velocity(v, t))
-    return not control_excess(model, u) > 0.0
-
-
-def _within(v: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None) -> bool:
-    """Whether the interior points of v (N, n) are within the ``bounds``."""
-    return bounds is None or bool(((v[1:-1] >= bounds[0]) & (v[1:-1] <= bounds[1])).all())
