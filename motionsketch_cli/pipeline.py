@@ -133,13 +133,13 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
                    progress: Callable[[float], None] | None,
                    on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
     """:func:`_solved` by the descent, and where it does not finish (nor was interrupted),
-    again by the next route of :data:`FALLBACKS`: the descent with Gauss's two-point rule on
-    the segments, then the warm-up route; the first that finishes is delivered, else the
-    descent's.  The curves of the flow are held until the route delivered is known, then
-    handed to ``on_snapshot``: a steady solve's are its warm-up's, a few dozen.  PHLAME's
-    two-link swing-up: the midpoint rule's minimum misses, the two-point rule's lands (1.9 s;
-    the warm-up route 3.8 s more); its three-link one: both descents miss, the warm-up route
-    lands to 2e-7."""
+    again by the next route of :data:`FALLBACKS`: a mechanical system's descent on its
+    Hermite path (:mod:`solvers.hermite_action`), then the warm-up route; the first that
+    finishes is delivered, else the descent's.  The curves of the flow are held until the
+    route delivered is known, then handed to ``on_snapshot``: a steady solve's are its
+    warm-up's, a few dozen.  PHLAME's two-link swing-up: the midpoint rule's minimum misses,
+    the Hermite path's lands (effort 53.0; the warm-up route's 62.6); its three-link one:
+    both descents miss, the warm-up route lands to 2e-7."""
     first_curves: list[tuple[float, np.ndarray]] = []
     first = _solved(problem, settings, model, force, progress,
                     lambda s, v: first_curves.append((s, np.array(v))))
@@ -148,8 +148,8 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     for route, rule, descent in FALLBACKS:
         if delivered.status in (Status.FINISHED, Status.INTERRUPTED):
             break
-        if rule != "midpoint" and not model.has_drift:  # the rule is a drift action's
-            continue
+        if rule == "hermite" and not (model.has_drift and model.mass is not None):
+            continue  # the Hermite path is a mechanical system's (q, q_dot)
         again = replace(settings, steady=replace(settings.steady, descent=descent,
                                                  fallback=False))
         second_curves: list[tuple[float, np.ndarray]] = []
@@ -176,7 +176,7 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
 
 #: The routes :func:`_with_fallback` tries in turn after the descent (the midpoint rule):
 #: (its name in the message, the descent's rule on the segments, whether it descends).
-FALLBACKS = (("the descent with the two-point rule", "gauss", True),
+FALLBACKS = (("the descent on the Hermite path", "hermite", True),
              ("the warm-up route", "midpoint", False))
 
 
@@ -185,7 +185,7 @@ def _solved(problem: Problem, settings: Settings, model: Model, force: bool,
             on_snapshot: Callable[[float, np.ndarray], None] | None,
             rule: str = "midpoint") -> Solution:
     """:func:`solve` with its settings resolved and its model built; a descent with drift
-    takes its segments by the quadrature ``rule`` (:mod:`solvers.residual_action`)."""
+    takes its action by the ``rule`` (:mod:`solvers.residual_action`)."""
     t = settings.t
     sketch = problem.sketch(t)
     # the ends exactly (the sketch passes through them only to 1e-9, or to rounding)

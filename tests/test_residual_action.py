@@ -63,7 +63,7 @@ def test_the_residuals_jets_are_their_differences(tmp_path):
     assert np.abs(C_xx - np.swapaxes(C_xx, 1, 2)).max() == 0.0
 
 
-@pytest.mark.parametrize("rule", ["midpoint", "gauss", "hermite"])
+@pytest.mark.parametrize("rule", ["midpoint", "hermite"])
 def test_the_descents_jet_is_its_actions_differences(tmp_path, rule):
     _, model = chain(tmp_path, 2)
     rng = np.random.default_rng(3)
@@ -96,47 +96,76 @@ def test_the_descents_jet_is_its_actions_differences(tmp_path, rule):
     assert np.all(np.linalg.eigvalsh(mass) > 0)
 
 
-def test_the_two_point_rule_integrates_the_segments_lagrangian(tmp_path):
-    """E_h of a curve of straight segments against the integral of |r|^2 along them by
-    Gauss-Legendre's rule on 12 points a segment: the two-point rule's error is O(h^4), the
-    midpoint's O(h^2) -- halving h cuts them about 16x and 4x."""
+def gauss_times(nodes: int, points: int = 20) -> tuple[np.ndarray, np.ndarray]:
+    """Gauss-Legendre's points and weights on each of the nodes - 1 equal segments of
+    [0, 1], flat: a rule that sees the jumps of a Hermite path's q_tt at its nodes."""
+    s, w = np.polynomial.legendre.leggauss(points)
+    h = 1.0 / (nodes - 1)
+    starts = np.arange(nodes - 1)[:, None] * h
+    return (starts + 0.5 * h * (s + 1.0)).ravel(), np.tile(0.5 * h * w, nodes - 1)
+
+
+def effort_along(model, q, qd, qdd, weights):
+    """int |tau|^2 dt of the motion (q, qd, qdd) at a rule's points with ``weights``
+    (seconds), tau from Pinocchio's rnea point by point."""
+    import pinocchio as pin
+
+    robot, data = model.kinematics.model, model.kinematics.data
+    tau = np.array([pin.rnea(robot, data, a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    return float(weights @ (tau**2).sum(axis=1))
+
+
+def test_the_hermite_paths_action_is_the_effort_of_its_torques(tmp_path):
+    """On the Hermite path of a curve's points the first rows of the residual vanish (the
+    velocities are the coordinates' derivative: the action is the same at every k), and the
+    action is T times the effort int |tau|^2 dt of the path's own torques (rnea along it at
+    20 Gauss points a segment); its rate is the path's derivative."""
+    from motionsketch_cli.solvers.hermite_action import hermite_action, hermite_path
+
     _, model = chain(tmp_path, 2)
-    t_fine, w_fine = np.polynomial.legendre.leggauss(12)
-
-    def errors(N):
-        t = np.linspace(0.0, 1.0, N)
-        v = np.stack([np.sin(3 * t), np.cos(2 * t), t**2, np.sin(t)], axis=1)
-        h, d = 1.0 / (N - 1), np.diff(v, axis=0)
-        # (segments, 12, n): xi = t / 2 on [-1/2, 1/2]
-        x = (0.5 * (v[1:] + v[:-1]))[:, None] + 0.5 * t_fine[None, :, None] * d[:, None]
-        r = model.action_residuals(x.reshape(-1, model.n),
-                                   np.repeat(d / h, len(t_fine), axis=0), K, T, 0)[0]
-        exact = h * 0.5 * float(w_fine @ (r**2).sum(-1).reshape(N - 1, -1).sum(0))
-        return [abs(residual_action(model, v, K, T, rule) - exact) / exact
-                for rule in ("midpoint", "gauss")]
-
-    (mid_1, gauss_1), (mid_2, gauss_2) = errors(21), errors(41)
-    assert 3.5 < mid_1 / mid_2 < 4.5 and 12.0 < gauss_1 / gauss_2 < 20.0
-    assert gauss_2 < 0.01 * mid_2
+    rng = np.random.default_rng(4)
+    v = np.cumsum(rng.normal(scale=0.1, size=(9, model.n)), axis=0)
+    E = hermite_action(model, v, K, T)
+    assert hermite_action(model, v, 1e6, T) == pytest.approx(E, rel=1e-12)
+    t, weights = gauss_times(9)
+    x, x_t = hermite_path(v, t, T, rate=True)
+    assert E / T == pytest.approx(
+        effort_along(model, x[:, :2], x[:, 2:], x_t[:, 2:] / T, T * weights), rel=1e-6)
+    assert np.array_equal(hermite_path(v, np.linspace(0.0, 1.0, 9), T), v)
+    t = np.linspace(0.0, 1.0, 20001)
+    x, x_t = hermite_path(v, t, T, rate=True)
+    inside = np.abs(t * 8 - np.round(t * 8)) > 1e-2  # q_tt jumps at the nodes
+    fd = np.gradient(x, t, axis=0)
+    assert np.abs(fd - x_t)[inside].max() < 1e-5 * np.abs(x_t).max()
 
 
-def test_a_three_link_swing_up_by_the_two_point_rule_has_no_whip(tmp_path):
-    """PHLAME's three-link swing-up (issue 33) descended on 100 points: the midpoint rule's
-    minimum holds a one-interval velocity spike (C v v cancelling M a at the midpoint: one
-    point's velocity 80 rad/s from its neighbour's), the two-point rule's velocities change
-    by about a tenth of their largest from point to point."""
+def test_the_midpoint_rules_whip_is_no_motion_the_hermite_paths_minimum_is(tmp_path):
+    """PHLAME's three-link swing-up (issue 33) descended: the midpoint rule's minimum on 100
+    points has an action (over T) of 25.7, where the motion its points describe (their cubic
+    spline) needs an effort of 5835 -- a one-interval whip, C v v cancelling M a at the
+    midpoint; the Hermite path's minimum on 41 nodes is the effort of its own torques."""
+    from scipy.interpolate import CubicSpline
+
     from motionsketch_cli.solvers.descent import descend
+    from motionsketch_cli.solvers.hermite_action import hermite_path
 
     problem, model = chain(tmp_path, 3)
-    v0 = problem.sketch(np.linspace(0.0, 1.0, 100))
-    v0[0], v0[-1] = problem.start, problem.goal
-    jumps = {}
-    for rule in ("midpoint", "gauss"):
-        down = descend(model, v0, 300.0, horizon=2.0, rule=rule)
+    ratios = {}
+    for N, rule in ((100, "midpoint"), (41, "hermite")):
+        v0 = problem.sketch(np.linspace(0.0, 1.0, N))
+        v0[0], v0[-1] = problem.start, problem.goal
+        down = descend(model, v0, 300.0, horizon=T, rule=rule)
         assert down.converged, down.message
-        speeds = down.v[:, 3:]
-        jumps[rule] = np.abs(np.diff(speeds, axis=0)).max() / np.abs(speeds).max()
-    assert jumps["midpoint"] > 0.5 and jumps["gauss"] < 0.15, jumps
+        t, weights = gauss_times(N)
+        if rule == "hermite":
+            x, x_t = hermite_path(down.v, t, T, rate=True)
+            motion = (x[:, :3], x[:, 3:], x_t[:, 3:] / T)
+        else:
+            spline = CubicSpline(np.linspace(0.0, T, N), down.v[:, :3],
+                                 bc_type=((1, down.v[0, 3:]), (1, down.v[-1, 3:])))
+            motion = tuple(spline(t * T, order) for order in range(3))
+        ratios[rule] = effort_along(model, *motion, T * weights) / (down.energy / T)
+    assert ratios["midpoint"] > 10.0 and ratios["hermite"] == pytest.approx(1.0, rel=1e-2)
 
 
 def test_a_swing_up_descended_lands_and_its_torques_replay_to_the_goal(tmp_path):
@@ -267,7 +296,7 @@ def test_a_robots_default_is_the_descent_with_the_warm_up_route_as_its_fallback(
     fallen = solve(problem, on_snapshot=lambda s, v: curves.append(s))
     assert fallen.status == "finished" and not fallen.steady.descent
     assert fallen.message.startswith("by the warm-up route: the descent ended missed")
-    assert "the descent with the two-point rule ended missed" in fallen.message
+    assert "the descent on the Hermite path ended missed" in fallen.message
     assert fallen.wall_time_s > fallen.fallback_time_s > 0  # both routes' time
     warm = []
     solve(dataclasses.replace(problem, solver=problem.solver.replace(descent=False)),
@@ -276,11 +305,11 @@ def test_a_robots_default_is_the_descent_with_the_warm_up_route_as_its_fallback(
     assert replayed_miss(tmp_path, problem, fallen) < 1e-6
 
 
-def test_where_the_midpoint_rules_descent_misses_the_two_point_rules_is_delivered(
+def test_where_the_midpoint_rules_descent_misses_the_hermite_paths_is_delivered(
         tmp_path, monkeypatch):
-    """The first fallback of a descent with drift is the descent with the two-point rule
-    (:data:`pipeline.FALLBACKS`): delivered where it finishes, before the warm-up route,
-    both descents' time counted."""
+    """The first fallback of a mechanical system's descent is the descent on the Hermite
+    path (:data:`pipeline.FALLBACKS`): delivered where it finishes, before the warm-up
+    route, both descents' time counted."""
     from motionsketch_cli import pipeline
 
     problem, _ = chain(tmp_path, 1)
@@ -297,10 +326,11 @@ def test_where_the_midpoint_rules_descent_misses_the_two_point_rules_is_delivere
 
     monkeypatch.setattr(pipeline, "_solved", midpoint_misses)
     two = solve(problem)
-    assert rules == [(True, "midpoint"), (True, "gauss")]
+    assert rules == [(True, "midpoint"), (True, "hermite")]
     assert two.status == "finished" and two.steady.descent
-    assert two.message.startswith("by the descent with the two-point rule: the descent "
-                                  "ended missed")
+    assert two.steady.nodes is not None and len(two.steady.nodes) == 41
+    assert two.message.startswith("by the descent on the Hermite path: the descent ended "
+                                  "missed")
     assert two.wall_time_s > two.fallback_time_s > 0
     assert replayed_miss(tmp_path, problem, two) < 1e-6
 

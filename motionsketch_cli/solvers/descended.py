@@ -28,6 +28,7 @@ from motionsketch_cli.solvers.descent import (
     descend_coarse,
     descend_finer,
 )
+from motionsketch_cli.solvers.hermite_action import hermite_path
 from motionsketch_cli.solvers.steady import SteadyResult, solve_steady
 from motionsketch_cli.systems import control_system
 
@@ -37,6 +38,10 @@ from motionsketch_cli.systems import control_system
 #: (the single swing-up limited to 2 N m), 1e2 settles but leaves 0.18 N m beyond, and from
 #: there 1e3 then 1e4 bring it within (0.8 + 0.2 + 0.2 s).
 LIMIT_STAGES = (1.0, 10.0, 100.0, 1000.0)
+#: The nodes of a Hermite path's descent (:func:`_solve_hermite`): PHLAME's swing-ups of two
+#: and three links settle on 41 in 0.4-0.5 s (their action's Hessian's condition grows as h^-4,
+#: and the descent takes 2-8 times the steps on 200 points).
+HERMITE_POINTS = 41
 
 
 def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | None = None,
@@ -98,6 +103,8 @@ def _solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float |
     The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
     steps, ``warm_wall_time_s``), and its message leads the result's."""
     k_w = k if k_start is None or k_start >= k else float(k_start)
+    if rule == "hermite":
+        return _solve_hermite(model, v0, k_w, bounds, horizon)
     if bounds is not None:  # BOUND_MARGIN inside, where the range leaves room for it
         lower, upper = (np.asarray(b, dtype=float) for b in bounds)
         room = upper - lower > 4 * BOUND_MARGIN
@@ -174,6 +181,42 @@ def _descended_finer(model: Model, coarse: DescentResult | None, v0: np.ndarray,
         message=message, interrupted=last.interrupted,
         residual=system.flow_speed(last.v[1:-1].ravel(), k),
         wall_time_s=polished.wall_time_s + time.perf_counter() - begin, **warm)
+
+
+def _solve_hermite(model: Model, v0: np.ndarray, k: float,
+                   bounds: tuple[np.ndarray, np.ndarray] | None, horizon: float
+                   ) -> SteadyResult:
+    """The plan of a mechanical system on its Hermite path (:mod:`solvers.hermite_action`):
+    :func:`descend` on :data:`HERMITE_POINTS` nodes (v0 (N, n)'s own Hermite path there), and
+    the minimum's path on the N points, which is its own Hermite path there (its velocities
+    its derivative).  No Newton on R = 0 follows: the path's action is the effort alone (k =
+    infinity, the velocities the coordinates' derivative), whose minimum is not R's zero at k;
+    the limits' margin (:data:`BOUND_MARGIN`) is kept as in :func:`_solve_descended`."""
+    N = len(v0)
+    t, nodes = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, min(HERMITE_POINTS, N))
+    if bounds is not None:
+        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
+        room = upper - lower > 4 * BOUND_MARGIN
+        bounds = (np.where(room, lower + BOUND_MARGIN, lower),
+                  np.where(room, upper - BOUND_MARGIN, upper))
+    start = hermite_path(v0, nodes, horizon)
+    start[0], start[-1] = v0[0], v0[-1]
+    down = descend(model, start, k, bounds=bounds, horizon=horizon, rule="hermite")
+    curves = hermite_path(down.curves, t, horizon)
+    curves[0] = v0  # the sketch itself
+    curves[:, 0], curves[:, -1] = v0[0], v0[-1]
+    why = None if down.interrupted else check_along(model, curves[-1], t)
+    converged = down.converged and not down.interrupted and why is None
+    verdict = ("the plan is the minimum's Hermite path on the grid" if converged else
+               f"the plan is the descent's last curve's Hermite path ({why or down.message})")
+    message = (f"descent on the Hermite path of {len(nodes)} nodes: {down.message}; "
+               f"{verdict}")
+    history = dict(warm_steps=down.kept, warm_s=down.s, warm_v=curves, warm_k=k,
+                   warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+    return SteadyResult(v=curves[-1], converged=converged, iterations=0,
+                        k_reached=k if converged else 0.0, stages=0, residual=math.nan,
+                        message=message, wall_time_s=down.wall_time_s,
+                        interrupted=down.interrupted, nodes=down.v, **history)
 
 
 def _history(down: DescentResult, k_w: float) -> dict:

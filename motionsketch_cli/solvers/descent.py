@@ -406,7 +406,8 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                     break
                 continue
             E_trial = action(model, trial, k, horizon, rule)
-            if size <= xtol * scale and E_trial <= E * (1 + 1e-12):
+            if (size <= xtol * scale or _settled(rule, ds, grad, trial - v, E)) \
+                    and E_trial <= E * (1 + 1e-12):
                 v, converged = trial, True
                 s += ds
                 times.append(s)
@@ -447,6 +448,21 @@ def descend(model: Model, v0: np.ndarray, k: float, *, ds0: float = DS0, xtol: f
                          curves=np.stack(curves), energy=energies[-1] if energies else math.nan,
                          message=message, wall_time_s=time.perf_counter() - begin,
                          interrupted=interrupted, energies=np.array(energies), held=on_bound)
+
+
+#: The Hermite path's action (:mod:`solvers.hermite_action`) is stiff -- its Hessian's
+#: condition grows as h^-4, 4e11 on PHLAME's three-link swing-up on 100 points -- and there a
+#: Newton step stays above :data:`XTOL` from rounding alone: it settles where a step at
+#: ds >= NEWTONIAN (Newton's, nearly) predicts the action to fall by less than DECREMENT of it.
+NEWTONIAN, DECREMENT = 1e6, 1e-10
+
+
+def _settled(rule: str, ds: float, grad: np.ndarray, delta: np.ndarray, E: float) -> bool:
+    """Whether the step ``delta`` (N, n) at ``ds`` from a curve with action E and gradient
+    ``grad`` (N, n) is Newton's, nearly, on the Hermite path's action and its predicted fall
+    -grad . delta is below :data:`DECREMENT` of E."""
+    return (rule == "hermite" and ds >= NEWTONIAN
+            and -float(np.vdot(grad, delta)) <= DECREMENT * abs(E))
 
 
 def _held(w: np.ndarray, grad: np.ndarray, bounds: tuple[np.ndarray, np.ndarray] | None

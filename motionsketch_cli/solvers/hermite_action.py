@@ -39,7 +39,7 @@ import numpy as np
 from motionsketch_cli.model.base import Model
 
 #: Gauss-Legendre points a segment.
-POINTS = 3
+POINTS = 5
 
 
 def _basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,6 +75,28 @@ def maps(nq: int, h: float, T: float) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return X, P, w
 
 
+def hermite_path(v: np.ndarray, t: np.ndarray, horizon: float, rate: bool = False
+                 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """The Hermite path of the curve v (..., N, n) (its nodes on N evenly spaced points of
+    [0, 1]) at the times t (M,) in [0, 1]: the states (the coordinates and their velocities,
+    (..., M, n)), and with ``rate`` also their rate x_t = (q_t, q_tt / T) (at a node, its
+    segment's on the right: q_tt jumps there)."""
+    N, n = v.shape[-2:]
+    nq, h, T = n // 2, 1.0 / (N - 1), float(horizon)
+    i = np.minimum((np.asarray(t) / h).astype(int), N - 2)
+    value, first, second = _basis(np.asarray(t) / h - i)
+    ends = (v[..., i, :nq], h * T * v[..., i, nq:], v[..., i + 1, :nq], h * T * v[..., i + 1, nq:])
+
+    def combined(basis: np.ndarray) -> np.ndarray:
+        return sum(basis[b][:, None] * ends[b] for b in range(4))
+
+    q, q_t = combined(value), combined(first) / h
+    x = np.concatenate([q, q_t / T], axis=-1)
+    if not rate:
+        return x
+    return x, np.concatenate([q_t, combined(second) / (h**2 * T)], axis=-1)
+
+
 def _points(model: Model, v: np.ndarray, k: float, horizon: float, order: int
             ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
     """(h, X, P, w, the residuals' jet at the Gauss points, each (S, POINTS, ...))."""
@@ -103,17 +125,16 @@ def hermite_action_jet(model: Model, v: np.ndarray, k: float, horizon: float
     N, n = v.shape
     h, X, P, w, (r, r_x, r_p, C_xx, C_xp) = _points(model, v, k, horizon, 2)
     value = h * float(np.einsum("g,jga,jga->", w, r, r))
-    J = np.einsum("jgra,gab->jgrb", r_x, X) + np.einsum("jgra,gab->jgrb", r_p, P)
-    seg_grad = 2.0 * h * np.einsum("g,jgra,jgr->ja", w, J, r)
-    cross = np.einsum("gab,jgac,gcd->jgbd", X, C_xp, P)
-    curvature = (np.einsum("gab,jgac,gcd->jgbd", X, C_xx, X) + cross
-                 + np.swapaxes(cross, -1, -2))
-    segments = 2.0 * h * np.einsum("g,jgbd->jbd", w, np.einsum("jgra,jgrb->jgab", J, J)
-                                   + curvature)
+    J = r_x @ X + r_p @ P  # (S, POINTS, R, 2 n)
+    Xt = np.swapaxes(X, -1, -2)
+    cross = Xt @ C_xp @ P
+    H = (np.swapaxes(J, -1, -2) @ J + Xt @ C_xx @ X + cross + np.swapaxes(cross, -1, -2))
+    segments = 2.0 * h * np.einsum("g,jgbd->jbd", w, H)
+    seg_grad = 2.0 * h * np.einsum("g,jgrb,jgr->jb", w, J, r)
     grad = np.zeros((N, n))
     grad[:-1] += seg_grad[:, :n]
     grad[1:] += seg_grad[:, n:]
-    G = np.einsum("g,jgra,jgrb->jab", w, r_p, r_p)
+    G = np.einsum("g,jgab->jab", w, np.swapaxes(r_p, -1, -2) @ r_p)
     mass = np.zeros((N, n, n))
     mass[:-1] += 0.5 * h * G
     mass[1:] += 0.5 * h * G

@@ -132,6 +132,10 @@ class SteadyResult:
     #: How many times the warm-up flow went on, for as long again, where Newton did not
     #: converge (:func:`solve_steady_flowing_on`): it flowed to ``warm_s`` 2^flowed_on.
     flowed_on: int = 0
+    #: The nodes (M, n) of the Hermite path whose samples ``v`` is, where the plan is one
+    #: (:func:`solvers.descended.solve_descended` with the rule ``hermite``): its rate is
+    #: exact between them (:func:`solvers.hermite_action.hermite_path`).
+    nodes: np.ndarray | None = None
 
     @property
     def status(self) -> Status:

@@ -114,9 +114,10 @@ SCHEMA: tuple[Option, ...] = (
     Option("descent", "flag", "begin the steady solve on differences by descending the "
            "discrete action with the flow's implicit steps, each kept where the action falls, "
            "instead of the warm-up (the default from a planner's sketch)"),
-    Option("fallback", "flag", "where the descent's solve does not finish, solve again (with "
-           "drift, by the descent with the two-point rule first) and by the warm-up route, and "
-           "deliver the first that does (the default of a robot with its dynamics)"),
+    Option("fallback", "flag", "where the descent's solve does not finish, solve again (a "
+           "mechanical system: by the descent on the curve's Hermite path first) and by the "
+           "warm-up route, and deliver the first that does (the default of a robot with its "
+           "dynamics)"),
 )
 OPTIONS = {option.key: option for option in SCHEMA}
 #: The steady solve's defaults for a system with drift (measured, issue 12): Newton from the
