@@ -11,6 +11,7 @@ through a :class:`systems.ControlSystem` and what the flow minimises through a
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -144,7 +145,8 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     first = _solved(problem, settings, model, force, progress,
                     lambda s, v: first_curves.append((s, np.array(v))))
     curves, delivered = first_curves, first
-    spent, whys = 0.0, [f"the descent ended {first.status} ({shorten(first.message, 160)})"]
+    whys = [f"the descent ended {first.status} ({shorten(first.message, 160)})"]
+    tried = [("the descent's", first, first_curves)]  # the routes that did not finish
     for route, rule, descent in FALLBACKS:
         if delivered.status in (Status.FINISHED, Status.INTERRUPTED):
             break
@@ -155,23 +157,33 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
         second_curves: list[tuple[float, np.ndarray]] = []
         second = _solved(problem, again, model, force, progress,
                          lambda s, v, into=second_curves: into.append((s, np.array(v))), rule)
-        spent += second.wall_time_s
+        spent = sum(solution.wall_time_s for _, solution, _ in tried)
         if second.status is Status.FINISHED:
             curves, delivered = second_curves, replace(
-                second, fallback=f"by {route}: {'; '.join(whys)}",
-                fallback_time_s=first.wall_time_s + spent - second.wall_time_s)
+                second, fallback=f"by {route}: {'; '.join(whys)}", fallback_time_s=spent)
         elif second.status is Status.INTERRUPTED:  # the user's stop: the descent's kept
-            delivered = replace(first, fallback_time_s=spent, interrupted=(
-                f"interrupted while {route} ran as the descent's fallback: the descent's "
-                "plan delivered"))
+            delivered = replace(first, fallback_time_s=spent - first.wall_time_s
+                                + second.wall_time_s, interrupted=(
+                                    f"interrupted while {route} ran as the descent's "
+                                    "fallback: the descent's plan delivered"))
         else:
             whys.append(f"{route} ended {second.status} ({shorten(second.message, 120)})")
-            delivered = replace(first, fallback=(
-                f"{'; '.join(whys[1:])}; the descent's delivered"), fallback_time_s=spent)
+            tried.append((f"{route}'s", second, second_curves))
+            name, closest, curves = min(tried, key=lambda route: _miss(route[1]))
+            delivered = replace(closest, fallback=(
+                f"{'; '.join(whys[1:])}; {name} delivered, the closest to the goal "
+                f"({_miss(closest):.3g})"), fallback_time_s=sum(
+                    solution.wall_time_s for _, solution, _ in tried) - closest.wall_time_s)
     if on_snapshot is not None:
         for s, v in curves:
             on_snapshot(s, v)
     return delivered
+
+
+def _miss(solution: Solution) -> float:
+    """How far the delivered controls' path ends from the goal (inf where not finite)."""
+    miss = solution.delivered.errors.final_state_error
+    return float(miss) if np.isfinite(miss) else math.inf
 
 
 #: The routes :func:`_with_fallback` tries in turn after the descent (the midpoint rule):

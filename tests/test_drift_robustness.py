@@ -33,8 +33,11 @@ needs_pinocchio = pytest.mark.skipif(not available(), reason="needs the robots e
 
 
 def swing(tmp_path, links: int):
+    """The swing-up by the warm-up route (``descent: false``; a robot's default is the descent
+    first, whose fallbacks land these chains otherwise: tests/test_residual_action.py)."""
     (tmp_path / "chain.urdf").write_text(chain_urdf(links))
-    (tmp_path / "swing.yaml").write_text(swing_up(links))
+    (tmp_path / "swing.yaml").write_text(
+        swing_up(links).replace("points: 200}", "points: 200, descent: false}"))
     return load_problem(tmp_path / "swing.yaml")
 
 

@@ -335,6 +335,46 @@ def test_where_the_midpoint_rules_descent_misses_the_hermite_paths_is_delivered(
     assert replayed_miss(tmp_path, problem, two) < 1e-6
 
 
+def test_where_no_route_finishes_the_closest_to_the_goal_is_delivered(tmp_path, monkeypatch):
+    """Every route of the fallback counted as a miss (a tolerance of 1e-300): the one whose
+    delivered path ends closest to the goal is delivered, its status and its curves, every
+    route's time counted."""
+    from motionsketch_cli import pipeline
+
+    problem, _ = chain(tmp_path, 1)
+    real, runs = pipeline._solved, []
+
+    def all_miss(problem, settings, *args):
+        out = real(problem, settings, *args)
+        out = dataclasses.replace(out, settings=dataclasses.replace(out.settings,
+                                                                    tolerance=1e-300))
+        runs.append(out)
+        return out
+
+    monkeypatch.setattr(pipeline, "_solved", all_miss)
+    closest = solve(problem)
+    assert len(runs) == 3 and all(run.status == "missed" for run in runs)
+    misses = [run.delivered.errors.final_state_error for run in runs]
+    assert closest.status == "missed"
+    assert closest.delivered.errors.final_state_error == min(misses)
+    assert "delivered, the closest to the goal" in closest.message
+    assert closest.wall_time_s == pytest.approx(sum(run.wall_time_s for run in runs))
+
+
+@pytest.mark.slow
+def test_a_three_link_swing_up_lands_by_the_hermite_path_and_multiple_shooting(tmp_path):
+    """PHLAME's three-link swing-up by the defaults: the midpoint rule's plan misses, the
+    Hermite path's lands -- the landing's Gramian steps stall on the chaotic chain, its steps
+    by multiple shooting land (:mod:`controls.shooting`) -- and its stored torques replayed
+    by ``aba`` end at the goal."""
+    problem, _ = chain(tmp_path, 3)
+    solution = solve(problem)
+    assert solution.status == "finished", solution.message
+    assert solution.message.startswith("by the descent on the Hermite path")
+    assert "by multiple shooting" in solution.correction.message
+    assert replayed_miss(tmp_path, problem, solution) < 1e-5
+
+
 def test_a_fallback_interrupted_delivers_the_descents_plan_as_interrupted(tmp_path,
                                                                           monkeypatch):
     from motionsketch_cli import pipeline

@@ -55,6 +55,7 @@ import numpy as np
 
 from motionsketch_cli.controls.bounded import StatePath, bounded_step
 from motionsketch_cli.controls.follow import rk4_step
+from motionsketch_cli.controls.shooting import least_change_step
 from motionsketch_cli.lazy import library
 from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.status import Status
@@ -367,13 +368,28 @@ def correct_controls(
     a least-change landing from the plan does not land, by continuation in its defects
     (:func:`_by_continuation`).  ``limits`` (lower, upper), each (p,), and ``state_limits``,
     each (n,): the least-change steps keep the controls and the grid path's states within
-    them (:func:`bounded.bounded_step`)."""
+    them (:func:`bounded.bounded_step`).
+
+    Where the least change from the plan of a system with drift (``extrapolate``) stalls, it
+    is tried again by multiple shooting
+    (:mod:`controls.shooting`: the same steps without the Gramian, whose condition a chaotic
+    system drives past float64's) before the continuation: PHLAME's three-link swing-up on its
+    Hermite path stalls at 3e-5 on any grid, and lands to 7e-15 in 3 steps so.  Those steps
+    keep no limits (their QP is the Gramian's): where the landed controls leave them, the
+    result's check says so (``out_of_limits``)."""
     options = {"start": start, "goal": goal, "max_steps": max_steps, "tol": tol,
                "rcond": rcond, "extrapolate": extrapolate, "limits": limits,
                "state_limits": state_limits}
     first = _correct(system, t, u, v=v, objective=objective, **options)
     if first.converged or v is None or objective != "change":
         return first
+    if not extrapolate:  # driftless: a holonomic constraint's normals make the saddle singular
+        return _by_continuation(system, t, u, v, first, options)
+    shot = _correct(system, t, u, v=v, objective=objective, shooting=True, **options)
+    if shot.converged:
+        return replace(shot, wall_time_s=first.wall_time_s + shot.wall_time_s, message=(
+            f"{shot.message} (by multiple shooting: the Gramian's steps stalled, "
+            f"{first.message})"))
     return _by_continuation(system, t, u, v, first, options)
 
 
@@ -450,7 +466,7 @@ def _correct(
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
     target: np.ndarray | None = None, limits: tuple[np.ndarray, np.ndarray] | None = None,
-    state_limits: tuple[np.ndarray, np.ndarray] | None = None,
+    state_limits: tuple[np.ndarray, np.ndarray] | None = None, shooting: bool = False,
 ) -> Correction:
     """The landing's Newton steps: the controls ``u`` (shape (N, p)) of ``system`` from
     ``start`` onto ``goal``, starting from the path ``v``.
@@ -476,7 +492,8 @@ def _correct(
     ``target`` (N - 1, n): defects to keep instead of none (a stage of
     :func:`_by_continuation`).  ``limits``, ``state_limits``: the least-change steps'
     controls and states stay within them (:func:`bounded.bounded_step`; not the energy
-    steps').
+    steps', nor with ``shooting``: each least-change step by
+    :func:`shooting.least_change_step`, the states kept as unknowns).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -514,6 +531,15 @@ def _correct(
             break
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
                          D[..., n + 2 * p:])
+        if shooting and it >= free:
+            du, dx = least_change_step(A, B0, Bm, B1, S, _gram(N), c, miss)
+            if not (np.isfinite(du).all() and np.isfinite(dx).all()):
+                message = SINGULAR
+                break
+            u = u + du
+            x = x.copy()
+            x[1:] += dx
+            continue
         ab = _recursion_band(A)
         # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
         end = np.zeros(((N - 1) * n, n))
