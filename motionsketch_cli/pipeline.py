@@ -136,11 +136,12 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     """:func:`_solved` by the descent, and where it does not finish (nor was interrupted),
     again by the next route of :data:`FALLBACKS`: a mechanical system's descent on its
     Hermite path (:mod:`solvers.hermite_action`), then the warm-up route; the first that
-    finishes is delivered, else the descent's.  The curves of the flow are held until the
-    route delivered is known, then handed to ``on_snapshot``: a steady solve's are its
-    warm-up's, a few dozen.  PHLAME's two-link swing-up: the midpoint rule's minimum misses,
-    the Hermite path's lands (effort 53.0; the warm-up route's 62.6); its three-link one:
-    both descents miss, the warm-up route lands to 2e-7."""
+    finishes is delivered, else the one whose path ends closest to the goal.  The curves of
+    the flow are held until the route delivered is known, then handed to ``on_snapshot``: a
+    steady solve's are its warm-up's, a few dozen.  PHLAME's two- and three-link swing-ups:
+    the midpoint rule's minimum misses, the Hermite path's lands (efforts 53.6 and 70.0; the
+    warm-up route's 62.6 and 86.4); its four-link one: no route finishes, the Hermite path's
+    ends 1e-6 from the goal (the first descent's 110)."""
     first_curves: list[tuple[float, np.ndarray]] = []
     first = _solved(problem, settings, model, force, progress,
                     lambda s, v: first_curves.append((s, np.array(v))))
@@ -169,7 +170,7 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
         else:
             whys.append(f"{route} ended {second.status} ({shorten(second.message, 120)})")
             tried.append((f"{route}'s", second, second_curves))
-            name, closest, curves = min(tried, key=lambda route: _miss(route[1]))
+            name, closest, curves = min(tried, key=lambda entry: _miss(entry[1]))
             delivered = replace(closest, fallback=(
                 f"{'; '.join(whys[1:])}; {name} delivered, the closest to the goal "
                 f"({_miss(closest):.3g})"), fallback_time_s=sum(

@@ -103,13 +103,9 @@ def _solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float |
     The descent's history is the warm-up's (``warm_s``, ``warm_v``, ``warm_steps``: the kept
     steps, ``warm_wall_time_s``), and its message leads the result's."""
     k_w = k if k_start is None or k_start >= k else float(k_start)
+    bounds = _inside(bounds)
     if rule == "hermite":
         return _solve_hermite(model, v0, k_w, bounds, horizon)
-    if bounds is not None:  # BOUND_MARGIN inside, where the range leaves room for it
-        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
-        room = upper - lower > 4 * BOUND_MARGIN
-        bounds = (np.where(room, lower + BOUND_MARGIN, lower),
-                  np.where(room, upper - BOUND_MARGIN, upper))
 
     def polish(v: np.ndarray) -> SteadyResult:
         return solve_steady(model, v, k=k, k_start=k_w, lagrangian=lagrangian,
@@ -191,14 +187,9 @@ def _solve_hermite(model: Model, v0: np.ndarray, k: float,
     the minimum's path on the N points, which is its own Hermite path there (its velocities
     its derivative).  No Newton on R = 0 follows: the path's action is the effort alone (k =
     infinity, the velocities the coordinates' derivative), whose minimum is not R's zero at k;
-    the limits' margin (:data:`BOUND_MARGIN`) is kept as in :func:`_solve_descended`."""
+    the ``bounds`` come drawn inside already (:func:`_inside`)."""
     N = len(v0)
     t, nodes = np.linspace(0.0, 1.0, N), np.linspace(0.0, 1.0, min(HERMITE_POINTS, N))
-    if bounds is not None:
-        lower, upper = (np.asarray(b, dtype=float) for b in bounds)
-        room = upper - lower > 4 * BOUND_MARGIN
-        bounds = (np.where(room, lower + BOUND_MARGIN, lower),
-                  np.where(room, upper - BOUND_MARGIN, upper))
     start = hermite_path(v0, nodes, horizon)
     start[0], start[-1] = v0[0], v0[-1]
     down = descend(model, start, k, bounds=bounds, horizon=horizon, rule="hermite")
@@ -217,6 +208,17 @@ def _solve_hermite(model: Model, v0: np.ndarray, k: float,
                         k_reached=k if converged else 0.0, stages=0, residual=math.nan,
                         message=message, wall_time_s=down.wall_time_s,
                         interrupted=down.interrupted, nodes=down.v, **history)
+
+
+def _inside(bounds: tuple[np.ndarray, np.ndarray] | None
+            ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ``bounds`` drawn :data:`BOUND_MARGIN` inside, where the range leaves room for it."""
+    if bounds is None:
+        return None
+    lower, upper = (np.asarray(b, dtype=float) for b in bounds)
+    room = upper - lower > 4 * BOUND_MARGIN
+    return (np.where(room, lower + BOUND_MARGIN, lower),
+            np.where(room, upper - BOUND_MARGIN, upper))
 
 
 def _history(down: DescentResult, k_w: float) -> dict:
