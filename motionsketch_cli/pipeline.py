@@ -301,8 +301,8 @@ def _plan_on_nodes(model: Model, lagrangian: Lagrangian, problem: Problem,
 
 
 def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
-          t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str, points: int = 0
-          ) -> tuple[Correction, Any, np.ndarray]:
+          t: np.ndarray, u: np.ndarray, plan: np.ndarray, objective: str, points: int = 0,
+          shooting: bool = False) -> tuple[Correction, Any, np.ndarray]:
     """The landed controls: (correction, the control applied -- a function of t on nodes,
     else its values on t --, its values on t).
 
@@ -319,7 +319,9 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
     enforces (``enforced_control_limits``: a robot's torque limits, :mod:`controls.bounded`),
     on its knots, and where the spline between them overshoots a limit, again with the
     limits drawn inside by twice the overshoot (:data:`OVERSHOOT_TRIES` in all); with drift,
-    also the grid path's states within theirs (``enforced_limits``)."""
+    also the grid path's states within theirs (``enforced_limits``).  With ``shooting``
+    the least-change steps are multiple shooting's at once (:func:`controls.landing.
+    correct_controls`)."""
     # a system with drift has no holonomic constraints: its Gramian is regular, but an
     # unstable system's is ill-conditioned (:data:`controls.landing.FREE_RCOND`)
     drift = model.has_drift
@@ -345,7 +347,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
             correction = correct_controls(system, t_land, u_land, start=plan[0],
                                           goal=plan[-1], v=plan_land, objective=how,
                                           rcond=rcond, extrapolate=drift, limits=limits,
-                                          state_limits=states)
+                                          state_limits=states, shooting=shooting)
             # the control as applied where it is the spline of the landed values
             spline = (CubicSpline(t_land, correction.u, axis=0)
                       if fine or limits is not None else None)
@@ -385,8 +387,11 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     points, given = settings.landing_points, settings.landing_points > 0
     best: tuple | None = None
     spent = 0.0  # every landing's time: the retries were run to choose
+    shooting = False  # by multiple shooting at once, once a coarser landing needed it
     while True:
-        landed = _land(system, model, spectral, t, u, plan, settings.landing, points)
+        landed = _land(system, model, spectral, t, u, plan, settings.landing, points,
+                       shooting)
+        shooting = shooting or landed[0].shooting
         spent += landed[0].wall_time_s
         follow = follow_controls(system, model, t, landed[1], plan[0])
         miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))

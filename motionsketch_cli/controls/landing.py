@@ -142,6 +142,8 @@ class Correction:
     converged : bool
     message : str
     wall_time_s : float
+    shooting : bool
+        Whether it landed by multiple shooting (:mod:`controls.shooting`).
     """
 
     u: np.ndarray
@@ -151,6 +153,7 @@ class Correction:
     converged: bool
     message: str
     wall_time_s: float
+    shooting: bool = False
 
     @property
     def status(self) -> Status:
@@ -361,7 +364,7 @@ def correct_controls(
     goal: np.ndarray, v: np.ndarray | None = None, max_steps: int = 8, tol: float = LANDING_TOL,
     objective: str = "change", rcond: float = GRAMIAN_RCOND, extrapolate: bool = False,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
-    state_limits: tuple[np.ndarray, np.ndarray] | None = None,
+    state_limits: tuple[np.ndarray, np.ndarray] | None = None, shooting: bool = False,
 ) -> Correction:
     """Land the controls ``u`` (shape (N, p)) of ``system`` from ``start`` on ``goal``,
     starting from the path ``v`` (:func:`_correct`, whose docstring tells the steps); where
@@ -370,8 +373,9 @@ def correct_controls(
     each (n,): the least-change steps keep the controls and the grid path's states within
     them (:func:`bounded.bounded_step`).
 
-    Where the least change from the plan of a system with drift (``extrapolate``) stalls, it
-    is tried again by multiple shooting
+    Where the least change from the plan of a system with drift (``extrapolate``) stalls, or
+    at once with ``shooting`` (a landing on a finer grid after one that needed it), it is
+    tried again by multiple shooting
     (:mod:`controls.shooting`: the same steps without the Gramian, whose condition a chaotic
     system drives past float64's) before the continuation: PHLAME's three-link swing-up on its
     Hermite path stalls at 3e-5 on any grid, and lands to 7e-15 in 3 steps so.  Those steps
@@ -380,16 +384,19 @@ def correct_controls(
     options = {"start": start, "goal": goal, "max_steps": max_steps, "tol": tol,
                "rcond": rcond, "extrapolate": extrapolate, "limits": limits,
                "state_limits": state_limits}
-    first = _correct(system, t, u, v=v, objective=objective, **options)
+    shoot = shooting and extrapolate and v is not None and objective == "change"
+    first = _correct(system, t, u, v=v, objective=objective, shooting=shoot, **options)
+    if shoot:
+        return replace(first, shooting=True, message=f"{first.message} (by multiple shooting)")
     if first.converged or v is None or objective != "change":
         return first
     if not extrapolate:  # driftless: a holonomic constraint's normals make the saddle singular
         return _by_continuation(system, t, u, v, first, options)
     shot = _correct(system, t, u, v=v, objective=objective, shooting=True, **options)
     if shot.converged:
-        return replace(shot, wall_time_s=first.wall_time_s + shot.wall_time_s, message=(
-            f"{shot.message} (by multiple shooting: the Gramian's steps stalled, "
-            f"{first.message})"))
+        return replace(shot, wall_time_s=first.wall_time_s + shot.wall_time_s, shooting=True,
+                       message=f"{shot.message} (by multiple shooting: the Gramian's steps "
+                               f"stalled, {first.message})")
     return _by_continuation(system, t, u, v, first, options)
 
 
