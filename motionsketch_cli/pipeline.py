@@ -65,6 +65,11 @@ from motionsketch_cli.threads import with_limited_blas
 #: k = 1e4 lands within 4.7e-12 on 3200 by the landing's RK4 steps, but its followed path ends
 #: 2.7e-6 from the goal; on 12800, 5.6e-9).
 AUTO_LANDING_POINTS = 12800
+#: The replay's substeps a knot interval where the landed path's miss is beyond the tolerance
+#: by less than the replay's error estimate at :data:`controls.follow.LEVELS` (PHLAME's
+#: four-link swing-up on 12800 points: 1.01e-6 with an estimated error of 9e-7 -- the
+#: benchmark's replay by aba in 16 substeps says 1e-7).
+FINE_LEVELS = (4, 8, 16)
 #: A landing within the controls' limits is tried at most this many times (:func:`_land`):
 #: the spline through knots held on a limit overshoots it where a saturated arc ends (the
 #: single swing-up landed from its free optimum within 2.5 N m: 2.5e-3 N m beyond).
@@ -396,6 +401,11 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
         follow = follow_controls(system, model, t, landed[1], plan[0])
         miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))
         miss = miss if np.isfinite(miss) else np.inf
+        if follow[2] is not None and miss > settings.tolerance >= miss - follow[2]:
+            # beyond the tolerance by less than the check's own error: checked finer
+            follow = follow_controls(system, model, t, landed[1], plan[0], FINE_LEVELS)
+            miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))
+            miss = miss if np.isfinite(miss) else np.inf
         if best is None or miss < best[0]:
             best = (miss, points, *landed, follow)
         grid = max(points, len(t))

@@ -32,3 +32,38 @@ def test_a_landing_that_misses_on_the_plans_grid_lands_on_a_finer_one():
     kept = solve(_pendulum("\n  landing_points: 600"))  # the file's grid: no second try
     assert kept.status is Status.MISSED and "points:" not in kept.correction.message
     assert kept.final_state_error > 10 * solution.final_state_error
+
+
+@pytest.mark.parametrize("beyond, checked_finer", [(0.5, True), (3.0, False)])
+def test_a_miss_within_the_checks_own_error_is_checked_finer(monkeypatch, beyond,
+                                                             checked_finer):
+    """A landed path whose end is beyond the tolerance by less than the replay's error
+    estimate is replayed again in :data:`pipeline.FINE_LEVELS` substeps, and that verdict
+    kept; one beyond by more is a miss without it.  The stand-in: the double integrator's
+    landed path reported ``beyond`` tolerances too far, with an error of one tolerance."""
+    import numpy as np
+
+    from motionsketch_cli import load_problem, pipeline
+
+    problem = load_problem(ROOT / "problems" / "double_integrator.yaml")
+    real, calls = pipeline.follow_controls, []
+
+    def reported(system, model, t, control, start, levels=None):
+        calls.append(levels)
+        if levels is not None:
+            return real(system, model, t, control, start, levels)
+        x, message, _ = real(system, model, t, control, start)
+        x = x.copy()
+        tolerance = problem.solver.tolerance
+        x[-1, 0] += (1.0 + beyond) * tolerance
+        return x, message, tolerance
+
+    monkeypatch.setattr(pipeline, "follow_controls", reported)
+    solution = solve(problem)
+    assert (pipeline.FINE_LEVELS in calls) is checked_finer
+    if checked_finer:
+        assert solution.status is Status.FINISHED, solution.message
+        assert solution.final_state_error <= solution.settings.tolerance
+    else:
+        assert solution.status is Status.MISSED
+        assert np.isfinite(solution.final_state_error)

@@ -171,14 +171,19 @@ def follow_tolerances(model: Model) -> dict[str, float]:
     return {}
 
 
+#: Substeps per knot interval of the replay's levels (the check of a landed plan).
+LEVELS = (1, 2, 4)
+
+
 def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
                     control: np.ndarray | Callable[[np.ndarray], np.ndarray],
-                    start: np.ndarray) -> tuple[np.ndarray, str, float | None]:
+                    start: np.ndarray, levels: tuple[int, ...] = LEVELS
+                    ) -> tuple[np.ndarray, str, float | None]:
     """The followed path of ``control`` (values on ``t``, a cubic spline, or a smooth
     function of t) from ``start``: (x on t, message, estimated error or None).
 
     A system with drift whose controls are a spline is integrated on the spline's knots
-    (:func:`replay`: RK4 in 1, 2 and 4 substeps per knot interval, extrapolated,
+    (:func:`replay`: RK4 in ``levels`` substeps per knot interval, 1, 2 and 4, extrapolated,
     with an error estimate), because an unstable system amplifies what an adaptive
     integrator stepping across the knots gets wrong (:func:`replay`); everything else by
     :func:`follow` (DOP853) at :func:`follow_tolerances`.
@@ -189,7 +194,7 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     spline = (control if isinstance(control, CubicSpline)
               else CubicSpline(t, control, axis=0))
     steps, at = steps_through(spline.x, t)
-    run = replay(system, steps, spline, start)
+    run = replay(system, steps, spline, start, levels)
     if not run.finite:
         return (np.full((len(t), system.n), np.nan),
                 "integration of the controls failed: the state left the finite numbers", None)
@@ -263,8 +268,6 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
 # --------------------------------------------------------------------------- on the knots
 
 
-#: Substeps per knot interval of the replay's levels (the check of a landed plan).
-LEVELS = (1, 2, 4)
 
 
 @dataclass(frozen=True)
