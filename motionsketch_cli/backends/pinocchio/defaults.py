@@ -45,11 +45,12 @@ def robot_solver(solver: SolverSettings, given: dict[str, Any], *, planned: bool
 
 def descent_first(solver: SolverSettings, given: dict[str, Any]) -> SolverSettings:
     """``solver`` of a robot with its dynamics in free space, its steady solve by the descent
-    with the warm-up route as its fallback (``solver.fallback``), where the file's ``solver``
-    block (``given``) chooses neither the descent nor a discretisation, nor a fallback: the
-    descent is the faster (PHLAME's single swing-up: 0.07 s steady and landing against the
-    warm-up's 3-4 s) and the better (its double pendulum: effort 38.15 against 62.64), the
-    warm-up lands where the descent's minimum does not (its triple pendulum: 2e-7)."""
+    with its fallbacks (``solver.fallback``: the descent on the Hermite path, then the warm-up
+    route; :data:`pipeline.FALLBACKS`), where the file's ``solver`` block (``given``) chooses
+    neither the descent nor a discretisation, nor a fallback: the descent is the faster
+    (PHLAME's single swing-up: 0.07 s steady and landing against the warm-up's 3-4 s), the
+    Hermite path lands where the midpoint rule's minimum does not (its chains of two to four
+    links: efforts 53.55, 70.02, 194.2; the warm-up route's 62.64, 86.36, and no landing)."""
     if solver.method != "steady" or {"descent", "discretisation", "fallback"} & set(given):
         return solver
     return solver.replace(descent=True, discretisation="differences", fallback=True)
