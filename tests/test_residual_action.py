@@ -329,6 +329,16 @@ def test_where_the_midpoint_rules_descent_misses_the_hermite_paths_is_delivered(
     assert rules == [(True, "midpoint"), (True, "hermite")]
     assert two.status == "finished" and two.steady.descent
     assert two.steady.nodes is not None and len(two.steady.nodes) == 41
+    import h5py
+
+    from motionsketch_cli import write_result
+    from motionsketch_cli.solvers.hermite_action import hermite_path
+
+    with h5py.File(write_result(tmp_path / "hermite.h5", two)) as f:  # the nodes are the plan
+        t, nodes, path = f["hermite/t"][()], f["hermite/v"][()], f["path"][()]
+        assert t[0] == 0.0 and t[-1] == pytest.approx(problem.horizon)
+        grid = f["t"][()] / problem.horizon
+    assert np.abs(hermite_path(nodes, grid, problem.horizon) - path).max() < 1e-12
     assert two.message.startswith("by the descent on the Hermite path: the descent ended "
                                   "missed")
     assert two.wall_time_s > two.fallback_time_s > 0

@@ -198,6 +198,11 @@ LAYOUT: tuple[Entry, ...] = (
           "its Chebyshev coefficients"),
     Entry("nodes/u_corrected", "dataset", "[M, p]", "a Chebyshev steady solve, landed",
           "the landed controls at the nodes"),
+    Entry("hermite/t", "dataset", "[M]", "a plan on its Hermite path (the descent's fallback "
+          "of a robot's dynamics)", "the path's nodes, evenly spaced"),
+    Entry("hermite/v", "dataset", "[M, n]", "a plan on its Hermite path", "the nodes' "
+          "states (q, q_dot): the plan is the cubic Hermite path through them, path/ its "
+          "samples"),
 )
 
 #: The ``solver/*`` keys that hold text; every other one holds a number or a flag.

@@ -199,6 +199,10 @@ class ResultWriter:
             data["nodes/coefficients"] = coefficients(nodes.v)
             if solution.correction is not None:
                 data["nodes/u_corrected"] = solution.correction.u
+        steady = solution.steady
+        if steady is not None and steady.nodes is not None:  # a plan on its Hermite path
+            data["hermite/t"] = horizon * np.linspace(0.0, 1.0, len(steady.nodes))
+            data["hermite/v"] = steady.nodes
         workspace = model.workspace
         if workspace is not None:  # a robot: its task frames in the world, and its model
             paths = {"planned": solution.path, "followed": controls.followed}
