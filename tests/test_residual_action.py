@@ -329,6 +329,8 @@ def test_where_the_midpoint_rules_descent_misses_the_hermite_paths_is_delivered(
     assert rules == [(True, "midpoint"), (True, "hermite")]
     assert two.status == "finished" and two.steady.descent
     assert two.steady.nodes is not None and len(two.steady.nodes) == 41
+    # its descent is timed once, as the warm-up's (no Newton follows on the Hermite path)
+    assert two.steady.wall_time_s == 0.0 < two.flow.wall_time_s == two.steady.warm_wall_time_s
     import h5py
 
     from motionsketch_cli import write_result

@@ -65,7 +65,7 @@ def solve_descended(model: Model, v0: np.ndarray, *, k: float, k_start: float | 
         result = _solve_descended(model.limits_weighted(factor), result.v, k=k, k_start=k,
                                   lagrangian=lagrangian, natural=natural, bounds=bounds,
                                   horizon=horizon, rule=rule)
-        spent += result.wall_time_s
+        spent += result.wall_time_s + result.warm_wall_time_s  # the history is the first's
         notes.append(f"the torque limits' penalty {factor:g}x: {result.message}")
     if not notes:
         return result
@@ -202,12 +202,11 @@ def _solve_hermite(model: Model, v0: np.ndarray, k: float,
                f"the plan is the descent's last curve's Hermite path ({why or down.message})")
     message = (f"descent on the Hermite path of {len(nodes)} nodes: {down.message}; "
                f"{verdict}")
-    history = dict(warm_steps=down.kept, warm_s=down.s, warm_v=curves, warm_k=k,
-                   warm_wall_time_s=down.wall_time_s, warm_ok=down.converged, descent=True)
+    # the descent's time is the history's (the warm-up's): no Newton follows
     return SteadyResult(v=curves[-1], converged=converged, iterations=0,
                         k_reached=k if converged else 0.0, stages=0, residual=math.nan,
-                        message=message, wall_time_s=down.wall_time_s,
-                        interrupted=down.interrupted, nodes=down.v, **history)
+                        message=message, wall_time_s=0.0, interrupted=down.interrupted,
+                        nodes=down.v, **{**_history(down, k), "warm_v": curves})
 
 
 def _inside(bounds: tuple[np.ndarray, np.ndarray] | None
