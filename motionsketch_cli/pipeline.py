@@ -163,7 +163,7 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
         second_curves: list[tuple[float, np.ndarray]] = []
         second = _solved(problem, again, model, force, progress,
                          lambda s, v, into=second_curves: into.append((s, np.array(v))), rule)
-        spent = sum(solution.wall_time_s for _, solution, _ in tried)
+        spent = sum(solution.wall_time_s for _, solution, _ in tried)  # the routes before
         if second.status is Status.FINISHED:
             curves, delivered = second_curves, replace(
                 second, fallback=f"by {route}: {'; '.join(whys)}", fallback_time_s=spent)
@@ -178,8 +178,8 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
             name, closest, curves = min(tried, key=lambda entry: _miss(entry[1]))
             delivered = replace(closest, fallback=(
                 f"{'; '.join(whys[1:])}; {name} delivered, the closest to the goal "
-                f"({_miss(closest):.3g})"), fallback_time_s=sum(
-                    solution.wall_time_s for _, solution, _ in tried) - closest.wall_time_s)
+                f"({_miss(closest):.3g})"),
+                fallback_time_s=spent + second.wall_time_s - closest.wall_time_s)
     if on_snapshot is not None:
         for s, v in curves:
             on_snapshot(s, v)
@@ -188,8 +188,14 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
 
 def _miss(solution: Solution) -> float:
     """How far the delivered controls' path ends from the goal (inf where not finite)."""
-    miss = solution.delivered.errors.final_state_error
-    return float(miss) if np.isfinite(miss) else math.inf
+    miss = float(solution.delivered.errors.final_state_error)
+    return miss if math.isfinite(miss) else math.inf
+
+
+def _gap(end: np.ndarray, goal: np.ndarray) -> float:
+    """|end - goal| (inf where not finite)."""
+    gap = float(np.linalg.norm(end - goal))
+    return gap if math.isfinite(gap) else math.inf
 
 
 #: The routes :func:`_with_fallback` tries in turn after the descent (the midpoint rule):
@@ -399,13 +405,11 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
         shooting = shooting or landed[0].shooting
         spent += landed[0].wall_time_s
         follow = follow_controls(system, model, t, landed[1], plan[0])
-        miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))
-        miss = miss if np.isfinite(miss) else np.inf
+        miss = _gap(follow[0][-1], plan[-1])
         if follow[2] is not None and miss > settings.tolerance >= miss - follow[2]:
             # beyond the tolerance by less than the check's own error: checked finer
             follow = follow_controls(system, model, t, landed[1], plan[0], FINE_LEVELS)
-            miss = float(np.linalg.norm(follow[0][-1] - plan[-1]))
-            miss = miss if np.isfinite(miss) else np.inf
+            miss = _gap(follow[0][-1], plan[-1])
         if best is None or miss < best[0]:
             best = (miss, points, *landed, follow)
         grid = max(points, len(t))

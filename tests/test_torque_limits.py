@@ -67,6 +67,8 @@ def test_the_limits_come_from_the_urdf_or_the_file(tmp_path):
     ("torque_limits: {joint_9: 1}", "robot.torque_limits.joint_9"),
     ("torque_limits: {joint_1: -1}", "robot.torque_limits.joint_1"),
     ("torque_limits: [1]", "robot.torque_limits"),
+    ("velocity_limits: {joint_7: 2}", "robot.velocity_limits.joint_7"),
+    ("velocity_limits: {joint_1: 0}", "robot.velocity_limits.joint_1"),
 ])
 def test_bad_limits_are_one_line_errors(tmp_path, robot, field):
     with pytest.raises(ProblemValueError, match=field.replace(".", r"\.")):
@@ -197,15 +199,6 @@ def test_a_goal_out_of_reach_of_the_velocity_limits_is_refused_with_the_horizon(
     (tmp_path / "fast.yaml").write_text(swing_up(1).replace(
         "dynamics: true}", "dynamics: true, velocity_limits: {joint_1: 2}}"))
     assert load_problem(tmp_path / "fast.yaml").system.kinematics.velocity.tolist() == [2.0]
-
-
-@pytest.mark.parametrize(("text", "field"), [
-    ("velocity_limits: {joint_7: 2}", "robot.velocity_limits.joint_7"),
-    ("velocity_limits: {joint_1: 0}", "robot.velocity_limits.joint_1"),
-])
-def test_bad_velocity_limits_are_one_line_errors(tmp_path, text, field):
-    with pytest.raises(ProblemValueError, match=field.replace(".", r"\.")):
-        limited(tmp_path, robot=text)
 
 
 def test_ends_beyond_the_velocity_limits_are_refused(tmp_path):

@@ -36,7 +36,8 @@ eigenvalues set to 0 (:func:`convexified`), a descent direction at the same ds.
 
 A system with drift descends the affine GHF's action, int (v_t - T f0)^T G (v_t - T f0) dt,
 the same way: its Lagrangian is a sum of squares |r|^2, the segments' jets r's by a rule
-(``rule``: midpoint or Gauss's two points, :mod:`solvers.residual_action`), G = r_p^T r_p.
+(``rule``: the midpoint's, or on the curve's Hermite path: :mod:`solvers.residual_action`),
+G = r_p^T r_p.
 
 This is what a sketch drawn by a sampling planner needs: its polygon near the obstacles is
 far from Newton's basin on R = 0 (``newton_failed`` on most MotionBenchMaker requests),
