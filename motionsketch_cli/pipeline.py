@@ -138,40 +138,50 @@ def solve(
 def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bool,
                    progress: Callable[[float], None] | None,
                    on_snapshot: Callable[[float, np.ndarray], None] | None) -> Solution:
-    """:func:`_solved` by the descent, and where it does not finish (nor was interrupted),
-    again by the next route of :data:`FALLBACKS`: a mechanical system's descent on its
-    Hermite path (:mod:`solvers.hermite_action`), then the warm-up route; the first that
-    finishes is delivered, else the one whose path ends closest to the goal.  The curves of
-    the flow are held until the route delivered is known, then handed to ``on_snapshot``: a
-    steady solve's are its warm-up's, a few dozen.  PHLAME's two- and three-link swing-ups:
-    the midpoint rule's minimum misses, the Hermite path's lands (efforts 53.6 and 70.0; the
-    warm-up route's 62.6 and 86.4); its four-link one: no route finishes, the Hermite path's
-    ends 1e-6 from the goal (the first descent's 110)."""
+    """:func:`_solved` by the settings' route of :data:`ROUTES` (the descent, or the warm-up
+    route), and where it does not finish (nor was interrupted), again by the next routes in
+    turn: after the descent a mechanical system's descent on its Hermite path
+    (:mod:`solvers.hermite_action`), then the warm-up route; after the warm-up route the
+    descent (where the model has one: a system with drift in the energy form), then the
+    Hermite path.  The first that finishes is delivered, else the one whose path ends closest
+    to the goal.  The curves of the flow are held until the route delivered is known, then
+    handed to ``on_snapshot``: a steady solve's are its warm-up's, a few dozen.  PHLAME's two-
+    and three-link swing-ups: the midpoint rule's minimum misses, the Hermite path's lands
+    (efforts 53.6 and 70.0; the warm-up route's 62.6 and 86.4); its four-link one: no route
+    finishes, the Hermite path's ends 1e-6 from the goal (the first descent's 110).  The
+    planar quadrotor sent 4 m sideways in 2 s: the warm-up route's Newton fails (its path
+    lands at an energy of 156.8), the descent finishes at 119.95."""
+    first_route = ROUTES[0] if settings.steady.descent else ROUTES[-1]
+    opening = first_route[0]
+    def held(into: list[tuple[float, np.ndarray]]
+             ) -> Callable[[float, np.ndarray], None] | None:
+        """A route's sink of curves into ``into``; none without ``on_snapshot``: each route's
+        Solution then keeps its whole history, as a solve without fallback does."""
+        if on_snapshot is None:
+            return None
+        return lambda s, v: into.append((s, np.array(v)))
+
     first_curves: list[tuple[float, np.ndarray]] = []
-    first = _solved(problem, settings, model, force, progress,
-                    lambda s, v: first_curves.append((s, np.array(v))))
+    first = _solved(problem, settings, model, force, progress, held(first_curves))
     curves, delivered = first_curves, first
-    whys = [f"the descent ended {first.status} ({shorten(first.message, 160)})"]
-    tried = [("the descent's", first, first_curves)]  # the routes that did not finish
-    for route, rule, descent in FALLBACKS:
+    whys = [f"{opening} ended {first.status} ({shorten(first.message, 160)})"]
+    tried = [(f"{opening}'s", first, first_curves)]  # the routes that did not finish
+    for route, rule, descent in _after(first_route, model):
         if delivered.status in (Status.FINISHED, Status.INTERRUPTED):
             break
-        if rule == "hermite" and not (model.has_drift and model.mass is not None):
-            continue  # the Hermite path is a mechanical system's (q, q_dot)
         again = replace(settings, steady=replace(settings.steady, descent=descent,
                                                  fallback=False))
         second_curves: list[tuple[float, np.ndarray]] = []
-        second = _solved(problem, again, model, force, progress,
-                         lambda s, v, into=second_curves: into.append((s, np.array(v))), rule)
+        second = _solved(problem, again, model, force, progress, held(second_curves), rule)
         spent = sum(solution.wall_time_s for _, solution, _ in tried)  # the routes before
         if second.status is Status.FINISHED:
             curves, delivered = second_curves, replace(
                 second, fallback=f"by {route}: {'; '.join(whys)}", fallback_time_s=spent)
-        elif second.status is Status.INTERRUPTED:  # the user's stop: the descent's kept
+        elif second.status is Status.INTERRUPTED:  # the user's stop: the first route's kept
             delivered = replace(first, fallback_time_s=spent - first.wall_time_s
                                 + second.wall_time_s, interrupted=(
-                                    f"interrupted while {route} ran as the descent's "
-                                    "fallback: the descent's plan delivered"))
+                                    f"interrupted while {route} ran as {opening}'s "
+                                    f"fallback: {opening}'s plan delivered"))
         else:
             whys.append(f"{route} ended {second.status} ({shorten(second.message, 120)})")
             tried.append((f"{route}'s", second, second_curves))
@@ -186,6 +196,27 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     return delivered
 
 
+#: The steady solve's routes, in the order :func:`_with_fallback` tries them: (its name in
+#: the message, the descent's rule on the segments, whether it descends).
+ROUTES = (("the descent", "midpoint", True),
+          ("the descent on the Hermite path", "hermite", True),
+          ("the warm-up route", "midpoint", False))
+#: The routes after the descent (:func:`_with_fallback`).
+FALLBACKS = ROUTES[1:]
+
+
+def _after(first: tuple[str, str, bool], model: Model) -> list[tuple[str, str, bool]]:
+    """The routes of :data:`ROUTES` tried after ``first`` for ``model``, in turn: those that
+    follow it, then those before it; the Hermite path only for a mechanical system (its
+    states (q, q_dot)), a descent with drift only in the energy form (its Lagrangian a sum of
+    squares: :meth:`model.base.Model.action_residuals`)."""
+    at = ROUTES.index(first)
+    mechanical = model.has_drift and model.mass is not None
+    descends = not model.has_drift or model.form == "energy"
+    return [route for route in ROUTES[at + 1:] + ROUTES[:at]
+            if (route[1] != "hermite" or mechanical) and (not route[2] or descends)]
+
+
 def _miss(solution: Solution) -> float:
     """How far the delivered controls' path ends from the goal (inf where not finite)."""
     miss = float(solution.delivered.errors.final_state_error)
@@ -196,12 +227,6 @@ def _gap(end: np.ndarray, goal: np.ndarray) -> float:
     """|end - goal| (inf where not finite)."""
     gap = float(np.linalg.norm(end - goal))
     return gap if math.isfinite(gap) else math.inf
-
-
-#: The routes :func:`_with_fallback` tries in turn after the descent (the midpoint rule):
-#: (its name in the message, the descent's rule on the segments, whether it descends).
-FALLBACKS = (("the descent on the Hermite path", "hermite", True),
-             ("the warm-up route", "midpoint", False))
 
 
 def _solved(problem: Problem, settings: Settings, model: Model, force: bool,

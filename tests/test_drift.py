@@ -20,6 +20,7 @@ The shipped drift problems are compiled once per module (the cart-pole alone tak
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -228,7 +229,10 @@ def test_zero_drift_solves_like_the_driftless_problem(brockett_pair):
     plain_problem, plain, drifted_problem, drifted = brockett_pair
     a = solve(plain_problem, model=plain)
     b = solve(drifted_problem, model=drifted)
-    assert a.settings == b.settings  # the same explicit solver settings
+    # the same explicit solver settings; a system with drift falls back on the descent
+    # where its route does not finish (neither needs to)
+    assert replace(b.settings, steady=replace(b.settings.steady, fallback=False)) == a.settings
+    assert b.settings.steady.fallback and not b.fallback
     assert str(a.status) == str(b.status) == "finished"
     assert a.corrected is not None and b.corrected is not None
     np.testing.assert_allclose(b.path, a.path, rtol=0, atol=1e-8)

@@ -145,3 +145,66 @@ def test_an_affine_system_is_solved_by_newton_from_its_sketch():
     sketch = problem.sketch(solution.flow.t)
     sketch[0], sketch[-1] = problem.start, problem.goal
     np.testing.assert_array_equal(solution.flow.v[0], sketch)
+
+
+def quadrotor_hop(tmp_path, x: float, solver: str = "") -> object:
+    """The shipped planar quadrotor sent ``x`` m sideways at the same height in its 2 s (the
+    sketch a cosine blend), with the ``solver`` block's extra keys."""
+    from .conftest import PROBLEMS
+
+    text = (PROBLEMS / "planar_quadrotor.yaml").read_text()
+    for old, new in (("goal: {x: 2, y: 1,", f"goal: {{x: {x}, y: 0,"),
+                     ("x: 2*(1 - cos(pi*t/2))/2", f"x: {x}*(1 - cos(pi*t/2))/2"),
+                     ("  y: (1 - cos(pi*t/2))/2", "  y: 0"),
+                     ("x_dot: pi/2*sin(pi*t/2)", f"x_dot: {x}*pi/4*sin(pi*t/2)"),
+                     ("y_dot: pi/4*sin(pi*t/2)", "y_dot: 0"),
+                     ("points: 200", f"points: 200\n  {solver}" if solver else "points: 200")):
+        assert old in text
+        text = text.replace(old, new)
+    (tmp_path / "hop.yaml").write_text(text)
+    return load_problem(tmp_path / "hop.yaml")
+
+
+def quadrotor_replayed_end(path, start: np.ndarray) -> np.ndarray:
+    """x(T) of the quadrotor's stored landed thrusts (the result file ``path``) integrated
+    by scipy's DOP853 from ``start``, its equations written out here (m = 1, l = 0.25,
+    J = 0.05, g = 9.81: the shipped file's), on each knot interval."""
+    import h5py
+    from scipy.integrate import solve_ivp
+
+    from motionsketch_cli.io.store import stored_control
+
+    with h5py.File(path) as f:
+        control = stored_control(f, "corrected")
+        knots = f["corrected/knots_t"][()]
+
+    def rhs(t, s):
+        u1, u2 = control(t)
+        thrust = u1 + u2
+        return [s[3], s[4], s[5], -np.sin(s[2]) * thrust, np.cos(s[2]) * thrust - 9.81,
+                0.25 / 0.05 * (u1 - u2)]
+
+    state = np.array(start, dtype=float)
+    for a, b in zip(knots[:-1], knots[1:], strict=True):
+        state = solve_ivp(rhs, (a, b), state, method="DOP853", rtol=1e-12, atol=1e-13).y[:, -1]
+    return state
+
+
+def test_where_the_warm_up_routes_newton_fails_the_descent_is_delivered(tmp_path):
+    """The planar quadrotor sent 4 m sideways in 2 s: the warm-up route's Newton fails
+    (alone, ``fallback: false``: newton_failed, its landed path's energy 156.8), and by
+    default its fallback, the descent, finishes at 0.77 of that (CasADi + IPOPT on the same
+    200 points: 119.02, scripts/bench_drift.py); its stored thrusts replayed end at the goal."""
+    from motionsketch_cli import write_result
+
+    alone = solve(quadrotor_hop(tmp_path, 4.0, "fallback: false"))
+    assert alone.status == "newton_failed" and not alone.fallback
+    problem = quadrotor_hop(tmp_path, 4.0)
+    assert problem.solver.fallback and not problem.solver.descent  # the drift's defaults
+    hop = solve(problem, model=alone.model)
+    assert hop.status == "finished", hop.message
+    assert hop.message.startswith("by the descent: the warm-up route ended newton_failed")
+    assert hop.steady.descent and hop.wall_time_s > hop.fallback_time_s > 0
+    assert hop.corrected.errors.energy < 0.8 * alone.corrected.errors.energy
+    end = quadrotor_replayed_end(write_result(tmp_path / "hop.h5", hop), problem.start)
+    assert np.linalg.norm(end - problem.goal) < 1e-6

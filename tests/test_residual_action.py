@@ -257,11 +257,11 @@ def test_the_landing_keeps_a_dynamics_path_within_its_velocity_limits(tmp_path, 
 
 def test_a_dynamics_paths_velocity_beyond_the_urdfs_limit_is_not_a_success(tmp_path):
     """Without the landing, the warm-up route's GHF controls are delivered: their path
-    leaves the limit, out_of_limits."""
+    leaves the limit, out_of_limits (the route alone, without its fallback)."""
     (tmp_path / "chain.urdf").write_text(
         chain_urdf(1).replace('velocity="1000"', 'velocity="5"'))
-    (tmp_path / "swing.yaml").write_text(
-        swing_up(1).replace("points: 200}", "points: 200, correct: false, descent: false}"))
+    (tmp_path / "swing.yaml").write_text(swing_up(1).replace(
+        "points: 200}", "points: 200, correct: false, descent: false, fallback: false}"))
     solution = solve(load_problem(tmp_path / "swing.yaml"))
     speed = np.abs(solution.controls.followed[:, 1]).max()
     assert speed > 5.5

@@ -122,8 +122,8 @@ def test_the_limited_swing_up_keeps_its_torques_within_them_and_lands(tmp_path):
 
 def test_limits_that_are_not_kept_are_out_of_limits_exit_1(tmp_path):
     # the warm-up route on R = 0 knows no limits, and without the landing (which would keep
-    # them) its controls are delivered: the free optimum's
-    limited(tmp_path, solver="descent: false, correct: false")
+    # them) its controls are delivered: the free optimum's (the route alone, no fallback)
+    limited(tmp_path, solver="descent: false, correct: false, fallback: false")
     runner = CliRunner()
     result = runner.invoke(app, ["solve", str(tmp_path / "swing.yaml"), "-o",
                                  str(tmp_path / "free.h5")])

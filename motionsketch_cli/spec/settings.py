@@ -127,7 +127,8 @@ class SteadyOptions:
     natural: bool = False
     warm_ds0: float = 1e-3
     descent: bool = False
-    #: Where the descent's solve does not finish, the warm-up route's (``solver.fallback``).
+    #: Where the steady solve's route does not finish, the others' in turn
+    #: (``solver.fallback``: :func:`pipeline._with_fallback`).
     fallback: bool = False
 
 
@@ -215,7 +216,7 @@ def resolve_settings(
                              discretisation=raw.discretisation, nodes=raw.nodes or None,
                              warm_ds_max=raw.warm_ds_max or None, warm_ds0=raw.warm_ds0,
                              natural=raw.newton_test == "natural", descent=raw.descent,
-                             fallback=raw.fallback and raw.descent),
+                             fallback=raw.fallback and raw.method == "steady"),
         native=native_options() if native is None else native,
     )
     n = problem.n if n is None else n

@@ -114,17 +114,19 @@ SCHEMA: tuple[Option, ...] = (
     Option("descent", "flag", "begin the steady solve on differences by descending the "
            "discrete action with the flow's implicit steps, each kept where the action falls, "
            "instead of the warm-up (the default from a planner's sketch)"),
-    Option("fallback", "flag", "where the descent's solve does not finish, solve again (a "
-           "mechanical system: by the descent on the curve's Hermite path first) and by the "
-           "warm-up route, and deliver the first that does (the default of a robot with its "
-           "dynamics)"),
+    Option("fallback", "flag", "where the steady solve's route does not finish, solve again "
+           "by the others in turn -- after the descent the descent on the curve's Hermite path "
+           "(a mechanical system's) and the warm-up route, after the warm-up route the "
+           "descent -- and deliver the first that does (the default of a system with drift)"),
 )
 OPTIONS = {option.key: option for option in SCHEMA}
 #: The steady solve's defaults for a system with drift (measured, issue 12): Newton from the
 #: sketch lands on stationary curves (the dynamic unicycle's line) or fails (the swing-ups);
-#: a flow of s = 10 at k = 1e3 in steps of at most 0.2 leaves them.
+#: a flow of s = 10 at k = 1e3 in steps of at most 0.2 leaves them.  Where that route's
+#: Newton fails, the descent (``fallback``): the planar quadrotor sent 4 m sideways in 2 s
+#: lands at 156.8 by the warm-up route (newton_failed), at 119.95 by the descent.
 DRIFT_SOLVER = {"warm_s": 10.0, "warm_k": 1000.0, "warm_ds_max": 0.2, "newton_test": "natural",
-                "landing": "energy", "discretisation": "differences"}
+                "landing": "energy", "discretisation": "differences", "fallback": True}
 
 
 #: ... and for the projector form on holonomic constraints alone (arms, a robot's tasks): no
