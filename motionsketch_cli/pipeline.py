@@ -53,6 +53,7 @@ from motionsketch_cli.solvers.steady import (
     solve_steady,
     solve_steady_coarse_first,
 )
+from motionsketch_cli.spec.limits import landing_memory
 from motionsketch_cli.spec.problem import Problem
 from motionsketch_cli.spec.settings import Settings, resolve_settings
 from motionsketch_cli.splines import CubicSpline
@@ -63,8 +64,14 @@ from motionsketch_cli.threads import with_limited_blas
 #: The most points an automatic landing on a finer grid takes (:func:`_landed`; the double
 #: pendulum's file asks for 3200 and lands to 5.7e-9; PHLAME's two-link swing-up descended at
 #: k = 1e4 lands within 4.7e-12 on 3200 by the landing's RK4 steps, but its followed path ends
-#: 2.7e-6 from the goal; on 12800, 5.6e-9).
-AUTO_LANDING_POINTS = 12800
+#: 2.7e-6 from the goal; on 12800, 5.6e-9; its five-link one does not land on 200 points, and
+#: its followed path ends 5.8e-3, 9.5e-6 and 1.0e-7 from the goal on 3200, 12800 and 51200).
+AUTO_LANDING_POINTS = 51200
+#: ... and after a landing that did not converge it goes on to the next grid only where the
+#: miss fell at least this many times below the one's before it: the grid's RK4 steps are
+#: what limits it (their error falls 256-fold with four times the points), not the problem
+#: (torque limits no plan can keep).
+GRID_GAIN = 4.0
 #: The replay's substeps a knot interval where the landed path's miss is beyond the tolerance
 #: by less than the replay's error estimate at :data:`controls.follow.LEVELS` (PHLAME's
 #: four-link swing-up on 12800 points: 1.01e-6 with an estimated error of 9e-7 -- the
@@ -415,12 +422,17 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     differences and no ``solver.landing_points`` in the file, the landing again on four times
     the points, up to :data:`AUTO_LANDING_POINTS` (an unstable system's RK4 steps limit its
     landed error: PHLAME's double pendulum misses by 4.9e-5 on 200 points and lands to 4.3e-8
-    on 800), the one that misses least kept, its message saying on how many points.  Not where
-    the landing itself did not converge on its grid: a finer one does not mend that.  A
+    on 800), the one that misses least kept, its message saying on how many points.  Also
+    where the landing itself did not converge on the plan's grid -- a chaotic chain's RK4
+    steps on 200 points are too far from its motion for the landing's Newton (PHLAME's
+    five-link swing-up) -- but after the first finer grid only while the miss falls by
+    :data:`GRID_GAIN` a grid: where a landing that does not converge misses as much as the
+    one before it, a finer grid does not mend it.  A
     landing on Chebyshev nodes keeps no limits: where its controls or its path leave the
     limits the model enforces, the landing on the grid from the plan's values, which keeps
     them (:func:`_land`), is taken instead."""
     points, given = settings.landing_points, settings.landing_points > 0
+    capped = ""  # why no finer grid was tried, where the memory's limit stopped it
     best: tuple | None = None
     spent = 0.0  # every landing's time: the retries were run to choose
     shooting = False  # by multiple shooting at once, once a coarser landing needed it
@@ -435,12 +447,19 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
             # beyond the tolerance by less than the check's own error: checked finer
             follow = follow_controls(system, model, t, landed[1], plan[0], FINE_LEVELS)
             miss = _gap(follow[0][-1], plan[-1])
+        gained = best is None or miss * GRID_GAIN <= best[0]
         if best is None or miss < best[0]:
             best = (miss, points, *landed, follow)
         grid = max(points, len(t))
         if (miss <= settings.tolerance or given or spectral is not None
-                or not model.has_drift or not landed[0].converged  # not the grid's doing
-                or 4 * grid > AUTO_LANDING_POINTS):
+                or not model.has_drift or 4 * grid > AUTO_LANDING_POINTS
+                or not (landed[0].converged or gained or points == 0)):  # not the grid's
+            break
+        need = landing_memory(model.n, 4 * grid)
+        if need > settings.max_memory:
+            capped = (f"; on {4 * grid} points the landing would need about "
+                      f"{need / 2**30:.3g} GiB, more than the limit of "
+                      f"{settings.max_memory / 2**30:.3g} GiB (--max-memory)")
             break
         points = 4 * grid
     _, points, correction, control, values, follow = best
@@ -454,6 +473,8 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
         correction = replace(correction, message=f"{correction.message} (on {points} points: "
                              f"on the plan's {len(t)} the landed path missed the goal by more "
                              f"than the tolerance)")
+    if capped:
+        correction = replace(correction, message=correction.message + capped)
     return correction, control, values, follow
 
 

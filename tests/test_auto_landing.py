@@ -67,3 +67,67 @@ def test_a_miss_within_the_checks_own_error_is_checked_finer(monkeypatch, beyond
     else:
         assert solution.status is Status.MISSED
         assert np.isfinite(solution.final_state_error)
+
+
+def _graded(monkeypatch, misses: dict[int, float], converged: bool):
+    """The double integrator (its warm-up route alone) with the landing's verdicts stood in
+    for: each grid's landing
+    (``points``: 0 the plan's) converged or not, its followed path moved ``misses[points]``
+    from the goal; returns the problem and the list of grids landed on."""
+    import dataclasses
+
+    from motionsketch_cli import load_problem, pipeline
+
+    problem = load_problem(ROOT / "problems" / "double_integrator.yaml")
+    # the route alone: its miss is what is asserted, not the fallback's
+    problem = dataclasses.replace(problem, solver=problem.solver.replace(fallback=False))
+    real_land, real_follow, grids = pipeline._land, pipeline.follow_controls, []
+
+    def land(*args):
+        grids.append(args[7])
+        correction, control, values = real_land(*args)
+        return dataclasses.replace(correction, converged=converged), control, values
+
+    def follow(system, model, t, control, start, *levels):
+        x, message, error = real_follow(system, model, t, control, start, *levels)
+        x = x.copy()
+        x[-1, 0] += misses[grids[-1]]
+        return x, message, error
+
+    monkeypatch.setattr(pipeline, "_land", land)
+    monkeypatch.setattr(pipeline, "follow_controls", follow)
+    return problem, grids
+
+
+@pytest.mark.parametrize("misses, grids, status", [
+    # a landing that did not converge on the plan's grid: the next grid is tried, and the
+    # next only while the miss falls by GRID_GAIN (here it lands on 3200)
+    ({0: 1.0, 800: 0.1, 3200: 0.0}, [0, 800, 3200], Status.FINISHED),
+    ({0: 1.0, 800: 0.5}, [0, 800], Status.MISSED),  # no gain: no finer grid mends it
+])
+def test_a_landing_that_does_not_converge_goes_finer_while_the_grid_is_what_limits_it(
+        monkeypatch, misses, grids, status):
+    from motionsketch_cli import pipeline
+
+    problem, tried = _graded(monkeypatch, misses, converged=False)
+    solution = solve(problem)
+    assert tried == grids
+    assert solution.status is status
+    assert (misses[800] * pipeline.GRID_GAIN <= misses[0]) is (status is Status.FINISHED)
+
+
+def test_no_finer_landing_than_the_memory_limit_allows(monkeypatch):
+    """A finer grid whose landing would need more than the solve's memory limit
+    (:func:`spec.limits.landing_memory`) is not tried, and the correction says so."""
+    from motionsketch_cli.spec import limits
+    from motionsketch_cli.spec.settings import resolve_settings
+
+    problem, tried = _graded(monkeypatch, {0: 1.0, 800: 0.0}, converged=True)
+    settings = resolve_settings(problem)
+    solve_need = limits.solve_memory(problem.n, settings.points, settings.flow.snapshots)
+    land_need = limits.landing_memory(problem.n, 4 * settings.points)
+    assert solve_need < land_need
+    solution = solve(problem, max_memory=(solve_need + land_need) // 2)
+    assert tried == [0] and solution.status is Status.MISSED
+    assert "on 800 points the landing would need about" in solution.correction.message
+    assert solve(problem).status is Status.FINISHED and tried == [0, 0, 800]

@@ -117,3 +117,13 @@ def solve_memory(n: int, points: int, snapshots: int) -> int:
     """
     per_point = 8 * n**4 + 400 * n**2 + 1750 + 24 * snapshots * n
     return int(points) * per_point + BASE_MEMORY
+
+
+def landing_memory(n: int, points: int) -> int:
+    """An estimate of a landing's peak memory in bytes on ``points`` points of n states:
+    the sparse LU of multiple shooting's saddle point (:mod:`controls.shooting`), whose fill
+    grows as points n^2.  Fitted to the peak resident memory of whole solves of PHLAME's
+    chains (n = 6: 266 and 526 MB landed on 3200 and 12800 points; n = 10: 1.12 and 3.54 GB
+    on 12800 and 51200), about 650 n^2 bytes a point beyond the process's own; ``pipeline.
+    _landed`` takes no finer grid than this allows."""
+    return int(points) * 700 * n**2 + BASE_MEMORY

@@ -16,7 +16,7 @@ import contextlib
 import contextvars
 import os
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -152,6 +152,9 @@ class Settings:
     tolerance : float
         The delivered path's largest final-state error that reaches the goal
         (``solver.tolerance``); above it the solve is ``missed``.
+    max_memory : int
+        The memory ceiling the solve was checked against (bytes: ``--max-memory``, else
+        :func:`limits.max_memory`), which also bounds its landing's finer grids.
     """
 
     k: float
@@ -165,6 +168,7 @@ class Settings:
     landing_points: int = 0
     tolerance: float = 1e-6
     native: NativeOptions = field(default_factory=native_options)
+    max_memory: int = limits.DEFAULT_MAX_MEMORY
 
     @property
     def t(self) -> np.ndarray:
@@ -222,6 +226,7 @@ def resolve_settings(
     n = problem.n if n is None else n
     need = limits.solve_memory(n, settings.points, settings.flow.snapshots)
     limit = limits.max_memory() if max_memory is None else max_memory
+    settings = replace(settings, max_memory=limit)
     if need > limit:
         overridden = points is not None
         field = "--points" if overridden else "solver.points"
