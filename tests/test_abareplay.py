@@ -113,3 +113,28 @@ def test_a_path_that_leaves_the_finite_numbers_ends_at_the_same_knot():
     problem, model = model_of("actuated")
     replays_blow_up_alike(control_system(model), Assembled(model), np.linspace(0.0, 1.0, 21),
                           problem.start, 1e160)
+
+
+@pytest.mark.parametrize("points", [1, 7, 8, 300])
+def test_the_batched_dynamics_is_the_loop_over_points(points):
+    """``forward`` and ``inverse`` without derivatives take Pinocchio's batched calls
+    (``abaInParallel``, ``rneaInParallel``) from :data:`kinematics.BATCHED` points on: the
+    same numbers as ``aba`` and ``rnea`` point by point, to rounding, in any batch shape."""
+    import pinocchio as pin
+
+    _, model = model_of("actuated")
+    kin = model.kinematics
+    rng = np.random.default_rng(points)
+    x = rng.uniform(-3, 3, (points, 2, 2 * kin.model.nv))
+    y = rng.uniform(-5, 5, (points, 2, kin.model.nv))
+    data = kin.model.createData()
+    for method, one in ((kin.forward, pin.aba), (kin.inverse, pin.rnea)):
+        (got,) = method(x, y, 0)
+        assert got.shape == y.shape
+        want = np.array([[one(kin.model, data, a[:2], a[2:], b) for a, b in zip(xa, ya,
+                                                                                  strict=True)]
+                         for xa, ya in zip(x, y, strict=True)])
+        assert np.abs(got - want).max() <= 1e-12 * (1.0 + np.abs(want).max())
+        (single,) = method(x[0, 0], y[0, 0], 0)  # one point: shape (nv,)
+        assert single.shape == (kin.model.nv,)
+        assert np.abs(single - want[0, 0]).max() <= 1e-12 * (1.0 + np.abs(want).max())

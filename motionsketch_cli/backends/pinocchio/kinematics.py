@@ -31,6 +31,9 @@ from motionsketch_cli.backends.pinocchio.jointtree import JointTree
 #: Up to this many configurations are placed by Pinocchio one at a time (66 us each for the
 #: Panda), more by :meth:`JointTree.place` at once (0.23 ms for 1, 0.9 ms for 250).
 FEW = 3
+#: Batches of at least this many points go to Pinocchio's batched dynamics in one call
+#: (:meth:`Kinematics._batched`); fewer, one call a point (the batch's fixed cost).
+BATCHED = 8
 #: What to install for robot problems.
 INSTALL = "pip install 'motionsketch[robots]' (pin, example-robot-data)"
 
@@ -144,6 +147,8 @@ class Kinematics:
     #: a body's obstacles are one frame obstacle per sphere radius and shape, all evaluated
     #: on the same dense path.
     _placements: dict = field(default_factory=dict, repr=False, compare=False)
+    #: Pinocchio's pool of one model and data for its batched calls (:meth:`_batched`).
+    _pool: Any = field(default=None, repr=False, compare=False)
 
     @property
     def velocity(self) -> np.ndarray:
@@ -366,6 +371,8 @@ class Kinematics:
         ``aba``, or ``computeABADerivatives`` (exact, one call a point)."""
         import pinocchio as pin
 
+        if not order:
+            return (self._batched("abaInParallel", pin.aba, x, tau),)
         return self._dynamics(pin.aba, pin.computeABADerivatives, "ddq", x, tau, order)
 
     def inverse(self, x: np.ndarray, a: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
@@ -375,7 +382,31 @@ class Kinematics:
         ``rnea``, or ``computeRNEADerivatives`` (exact, one call a point)."""
         import pinocchio as pin
 
+        if not order:
+            return (self._batched("rneaInParallel", pin.rnea, x, a),)
         return self._dynamics(pin.rnea, pin.computeRNEADerivatives, "tau", x, a, order)
+
+    def _batched(self, name: str, value: Any, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``value(model, data, q, v, y)`` at every point of x (..., 2 nv) and y (..., nv) in
+        one call of Pinocchio's ``name`` (``abaInParallel``, ``rneaInParallel``: the batch as
+        the columns of (nv, B) matrices, one thread; the same numbers as the loop over
+        points to rounding, in a third to a half of its time on PHLAME's chains and the
+        Kinova), or by that loop where this Pinocchio has none."""
+        import pinocchio as pin
+
+        batch = np.shape(x)[:-1]
+        nv = self.model.nv
+        X = np.asarray(x, dtype=float).reshape(-1, 2 * nv)
+        Y = np.broadcast_to(np.asarray(y, dtype=float), batch + (nv,)).reshape(-1, nv)
+        parallel = getattr(pin, name, None)
+        if parallel is None or len(X) < BATCHED:
+            return self._dynamics(value, None, "", x, y, 0)[0]
+        if self._pool is None:
+            self._pool = pin.ModelPool(self.model, 1)
+        out = np.empty((nv, len(X)), order="F")
+        parallel(1, self._pool, np.asfortranarray(X[:, :nv].T), np.asfortranarray(X[:, nv:].T),
+                 np.asfortranarray(Y.T), out)
+        return out.T.reshape(batch + (nv,))
 
     def _dynamics(self, value: Any, derivatives: Any, result: str, x: np.ndarray,
                   y: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
