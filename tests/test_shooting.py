@@ -43,3 +43,29 @@ def test_the_shooting_step_is_the_least_change_that_lands(seed):
     W = J @ np.linalg.solve(H, J.T)
     expected = np.linalg.solve(H, J.T @ np.linalg.solve(W, -miss - d))
     assert np.allclose(du.ravel(), expected, atol=1e-9 * (1 + np.abs(expected).max()))
+
+
+def test_the_saddles_pattern_is_built_once_a_grid():
+    """A landing's steps share one sparsity pattern (:func:`shooting._pattern`): the step
+    on it is the step on a pattern built afresh, and another grid gets its own."""
+    from motionsketch_cli.controls import shooting
+
+    rng = np.random.default_rng(2)
+
+    def step(N, n=3, p=2):
+        A = np.eye(n) + 0.3 * rng.normal(size=(N - 1, n, n))
+        B0, Bm, B1 = (rng.normal(size=(N - 1, n, p)) for _ in range(3))
+        args = (A, B0, Bm, B1, _local_cubic(N), _gram(N), 0.1 * rng.normal(size=(N - 1, n)),
+                rng.normal(size=n))
+        return args, least_change_step(*args)
+
+    step(12)
+    first = shooting._LAST[0]
+    args, (du, dx) = step(12)
+    assert shooting._LAST[0] is first  # the same grid: the same pattern
+    shooting._LAST.clear()
+    fresh = least_change_step(*args)
+    assert shooting._LAST[0] is not first
+    assert np.array_equal(du, fresh[0]) and np.array_equal(dx, fresh[1])
+    step(15)
+    assert shooting._LAST[0].size == 15 * 2 + 2 * 15 * 3 - 3

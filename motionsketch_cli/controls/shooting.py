@@ -19,12 +19,19 @@ step is the saddle point
 
 (L the recursion's block-bidiagonal matrix, G du its controls' term, E the last state), solved
 by sparse LU: the transitions are never formed, and the system's condition is Psi's, not its
-square (the argument for multiple over single shooting).
+square (the argument for multiple over single shooting).  Its unknowns are ordered by time
+(u_j, the step j's multipliers, x_(j+1)), where the matrix is banded and its LU in that
+order fills only the band, and its pattern is built once for a landing's grid, each step
+filling in its values: a step on PHLAME's five-link chain at 51200 points (n = 10, p = 5)
+3.2 s, against 10.3 s assembled in the block order and reordered by COLAMD (most of it the
+LU's fill, the rest the assembly).
 """
 
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,14 +46,32 @@ else:
     spla = library("scipy.sparse.linalg")
 
 
-def _blocks(rows: np.ndarray, cols: np.ndarray, values: np.ndarray, shape: tuple[int, int]
-            ) -> sps.coo_matrix:
-    """The sparse matrix with the blocks ``values`` (K, a, b) at block rows ``rows`` and
-    block columns ``cols`` (K,) of sizes a x b."""
-    K, a, b = values.shape
+def _blocks(rows: np.ndarray, cols: np.ndarray, a: int, b: int
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, columns) of the entries of a x b blocks at block rows ``rows`` and block
+    columns ``cols`` (K,), each block's in C order."""
     r = (rows[:, None, None] * a + np.arange(a)[None, :, None]).repeat(b, axis=2)
     c = (cols[:, None, None] * b + np.arange(b)[None, None, :]).repeat(a, axis=1)
-    return sps.coo_matrix((values.ravel(), (r.ravel(), c.ravel())), shape=shape)
+    return r.ravel(), c.ravel()
+
+
+@lru_cache(maxsize=8)
+def _interleaved(N: int, n: int, p: int) -> np.ndarray:
+    """The position of each unknown (du, dx, lam, mu in the module docstring's order) in the
+    order of time -- u_j, the step j's multipliers, x_(j+1), then mu --: the saddle's matrix
+    in that order is banded (its bandwidth a few (2 n + p)), and its LU in that order (no
+    column reordering) fills only the band: on PHLAME's three-link chain at 3200 points 0.08 s
+    against 0.15 s in the block order reordered by COLAMD, whose fill grows faster than the
+    points (7.7 s a solve on its five-link one at 51200)."""
+    J = N - 1
+    time = np.concatenate([np.repeat(np.arange(N), p) * 3,
+                           np.repeat(np.arange(J), n) * 3 + 1,
+                           np.repeat(np.arange(J), n) * 3 + 2,
+                           np.full(n, 3 * N)])
+    order = np.argsort(time, kind="stable")
+    where = np.empty_like(order)
+    where[order] = np.arange(len(order))
+    return where
 
 
 def least_change_step(A: np.ndarray, B0: np.ndarray, Bm: np.ndarray, B1: np.ndarray,
@@ -54,27 +79,96 @@ def least_change_step(A: np.ndarray, B0: np.ndarray, Bm: np.ndarray, B1: np.ndar
                       ) -> tuple[np.ndarray, np.ndarray]:
     """(du (N, p), dx (N - 1, n)): the least change of the controls under the gram ``Q``
     (N, N, one control's) whose linearised grid path ends on the goal, from the steps'
-    Jacobians A (N - 1, n, n) and B0, Bm, B1 (N - 1, n, p), the local cubic ``S`` (N - 1, N)
-    of the midpoints, the defects c (N - 1, n) and the end's miss (n,) (the module
-    docstring)."""
+    Jacobians A (N - 1, n, n) and B0, Bm, B1 (N - 1, n, p), the local cubic ``S`` (N - 1, N,
+    four nodes a row) of the midpoints, the defects c (N - 1, n) and the end's miss (n,)
+    (the module docstring), its matrix assembled and factorised in the order of time
+    (:func:`_interleaved`), on the pattern of :func:`_pattern` (the same for every step of a
+    landing: its values alone are new)."""
     J, n, p = B0.shape
     N = J + 1
-    steps = np.arange(J)
-    # G du = B0_j du_j + B1_j du_(j+1) + Bm_j sum_k S_jk du_k
-    S = S.tocoo()
-    G = (_blocks(steps, steps, B0, (J * n, N * p)) + _blocks(steps, steps + 1, B1, (J * n, N * p))
-         + _blocks(S.row, S.col, S.data[:, None, None] * Bm[S.row], (J * n, N * p)))
-    below = _blocks(steps[1:], steps[:-1], -A[1:], (J * n, J * n))
-    L = sps.identity(J * n, format="coo") + below
-    E = sps.coo_matrix((np.ones(n), (np.arange(n), (J - 1) * n + np.arange(n))),
-                       shape=(n, J * n))
-    H = sps.kron(Q, sps.identity(p))
-    K = sps.bmat([[H, None, -G.T, None],
-                  [None, sps.coo_matrix((J * n, J * n)), L.T, E.T],
-                  [-G, L, None, None],
-                  [None, E, None, None]], format="csc")
-    rhs = np.concatenate([np.zeros(N * p + J * n), -np.ravel(c), -np.ravel(miss)])
+    pattern = _pattern(N, n, p, S, Q)
+    # G's blocks of step j on the controls of its four nodes k: S_jk Bm_j, and B0_j on u_j,
+    # B1_j on u_(j+1) (both among them)
+    G = pattern.weights[:, :, None, None] * Bm[:, None]
+    G[steps := np.arange(J), pattern.at] += B0
+    G[steps, pattern.at + 1] += B1
+    L = np.concatenate([np.ones(J * n), -A[1:].ravel()])
+    H = np.repeat(pattern.gram, p)  # Q kron I_p: Q_jk on the p diagonal entries of its block
+    # the entries in the order of the pattern's: H, -G, L, E, each then its transpose
+    values = np.concatenate([H, -G.ravel(), -G.ravel(), L, L, np.ones(2 * n)])
+    K = sps.csc_matrix((values[pattern.order], pattern.indices, pattern.indptr),
+                       shape=(pattern.size,) * 2)
+    where = pattern.where
+    rhs = np.zeros(pattern.size)
+    rhs[where[N * p + J * n:]] = np.concatenate([-np.ravel(c), -np.ravel(miss)])
     with warnings.catch_warnings():  # a singular saddle: NaN, which the landing reports
         warnings.simplefilter("ignore", sps.linalg.MatrixRankWarning)
-        z = spla.spsolve(K, rhs)
+        z = spla.spsolve(K, rhs, permc_spec="NATURAL")[where]
     return z[:N * p].reshape(N, p), z[N * p:N * p + J * n].reshape(J, n)
+
+
+@dataclass(frozen=True)
+class Pattern:
+    """The saddle's sparsity in the order of time, for the local cubic ``S`` and the gram
+    ``Q`` it was built for (held: their identities key the cache): the CSC ``indices`` and
+    ``indptr`` and the ``order`` that takes the entries there, the unknowns' positions
+    ``where`` (:func:`_interleaved`) and the ``size``; S's four ``weights`` a row (J, 4),
+    the position of u_j among a row's four nodes (``at``, (J,)), and Q's entries ``gram``."""
+
+    order: np.ndarray
+    indices: np.ndarray
+    indptr: np.ndarray
+    where: np.ndarray
+    size: int
+    weights: np.ndarray
+    at: np.ndarray
+    gram: np.ndarray
+    S: object
+    Q: object
+
+
+#: The last landing grid's :class:`Pattern` (a landing's steps all take one).
+_LAST: list[Pattern] = []
+
+
+def _pattern(N: int, n: int, p: int, S: sps.csr_matrix, Q: sps.csr_matrix) -> Pattern:
+    """The :class:`Pattern` of the saddle on N points (n states, p controls) with the local
+    cubic ``S`` and the gram ``Q`` (the landing's, cached by N: the same objects every
+    step), built once: the entries of H = Q kron I_p (du, du), -G (lam, du), L (lam, dx) and
+    E (mu, dx), each followed by its transpose, none twice."""
+    if _LAST and _LAST[0].S is S and _LAST[0].Q is Q and _LAST[0].size == N * p + 2 * N * n - n:
+        return _LAST[0]
+    J = N - 1
+    given = S, Q
+    S = sps.csr_matrix(S, copy=True)
+    S.sort_indices()
+    if not (np.diff(S.indptr) == 4).all():
+        raise ValueError("the local cubic takes four nodes a row")
+    nodes = S.indices.reshape(J, 4)
+    at = np.arange(J) - nodes[:, 0]
+    if not ((nodes[:, 1:] - nodes[:, :-1] == 1).all() and (at >= 0).all() and (at <= 2).all()):
+        raise ValueError("the local cubic's four nodes are consecutive, u_j and u_(j+1) among "
+                         "them")
+    Qc = sps.coo_matrix(Q)
+    u0, x0, l0, m0 = 0, N * p, N * p + J * n, N * p + 2 * J * n  # the unknowns' offsets
+    steps = np.arange(J)
+    Gr, Gc = _blocks(steps.repeat(4), nodes.ravel(), n, p)
+    diagonal = np.arange(p)
+    Hr, Hc = (Qc.row[:, None] * p + diagonal).ravel(), (Qc.col[:, None] * p + diagonal).ravel()
+    Lr, Lc = _blocks(steps[1:], steps[:-1], n, n)
+    Lr, Lc = np.concatenate([np.arange(J * n), Lr]), np.concatenate([np.arange(J * n), Lc])
+    Er, Ec = np.arange(n), (J - 1) * n + np.arange(n)
+    where = _interleaved(N, n, p)
+    rows = where[np.concatenate([Hr + u0, Gr + l0, Gc + u0, Lr + l0, Lc + x0, Er + m0,
+                                 Ec + x0])]
+    cols = where[np.concatenate([Hc + u0, Gc + u0, Gr + l0, Lc + x0, Lr + l0, Ec + x0,
+                                 Er + m0])]
+    size = m0 + n
+    order = np.lexsort((rows, cols))
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=size))])
+    pattern = Pattern(order=order, indices=rows[order].astype(np.int32),
+                      indptr=indptr.astype(np.int32), where=where, size=size,
+                      weights=S.data.reshape(J, 4), at=at, gram=Qc.data, S=given[0],
+                      Q=given[1])
+    _LAST[:] = [pattern]
+    return pattern

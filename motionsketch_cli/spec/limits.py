@@ -124,6 +124,7 @@ def landing_memory(n: int, points: int) -> int:
     the sparse LU of multiple shooting's saddle point (:mod:`controls.shooting`), whose fill
     grows as points n^2.  Fitted to the peak resident memory of whole solves of PHLAME's
     chains (n = 6: 266 and 526 MB landed on 3200 and 12800 points; n = 10: 1.12 and 3.54 GB
-    on 12800 and 51200), about 650 n^2 bytes a point beyond the process's own; ``pipeline.
-    _landed`` takes no finer grid than this allows."""
+    on 12800 and 51200; 2.89 GB on 51200 since the saddle's pattern is built once a grid),
+    about 650 n^2 bytes a point beyond the process's own at most; ``pipeline._landed`` takes
+    no finer grid than this allows."""
     return int(points) * 700 * n**2 + BASE_MEMORY
