@@ -4,7 +4,7 @@ IPOPT on the same transfer, in one run.
     python scripts/bench_phlame.py --phlame PATH [--pendulums 1 2 3 4 5] [--kinova 1 ... 10]
         [--kinova-obstacles 1 ... 10] [--digit stretch step] [--timeout 30] [--points 200]
         [--peer-nodes 100] [--no-peer] [--descent] [--k K] [--no-velocity-limits]
-        [--json FILE]
+        [--no-torque-limits] [--json FILE]
 
 PATH is a checkout of roahmlab/PHLAME or its git directory (``Phlame_comparisons/``: the
 pendulum chains' ``pen-N.urdf`` and ``scenario_pendulum_swingup_n_links=N.mat``, the Kinova
@@ -17,7 +17,9 @@ joints) is moved onto them, and said. The Kinova's spheres are kept from its joi
 frames but the first (on the fixed base, where PHLAME's fourth world puts a sphere).  The
 URDFs' velocity limits hold (msketch refuses a scenario that asks a joint to travel farther
 than its limit allows in T, :mod:`backends.pinocchio.speeds`: Kinova 1, 2, 7, 8, 9), unless
-``--no-velocity-limits`` lifts them to 1000 rad/s, PHLAME's problem (its planner ignores them).
+``--no-velocity-limits`` lifts them to 1000 rad/s, PHLAME's problem (its planner ignores them);
+so do the URDFs' effort limits (the Digit's are its motors', 0.9-12.5 N m before their gears),
+unless ``--no-torque-limits`` lifts them to 1e6 N m.
 
 msketch: the problem file ``robot: {urdf, dynamics: true}``, ``horizon: 2``, ``solver:
 {method: steady, points}``, solved by ``msketch solve`` in a process of its own, the whole
@@ -80,6 +82,8 @@ PEER_JOINTS = 22
 SUBSTEPS = 16
 #: The velocity limit (rad/s) of every joint with --no-velocity-limits.
 LIFTED = 1000.0
+#: The torque limit (N m) of every joint with --no-torque-limits.
+LIFTED_TORQUE = 1e6
 PUBLISHED = ("PHLAME: pendulums 1-5 about 0.05-0.08 s; Kinova 0.210 +- 0.025 s, effort 430 "
              "(with its spheres 0.297 +- 0.049 s, 902); Crocoddyl 121 and Aligator 194 on "
              "the Kinova; pinned Digit under 5 s")
@@ -126,7 +130,8 @@ def scenario(source: Source, name: str, out: Path) -> dict[str, np.ndarray] | No
 def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np.ndarray,
                  q1: np.ndarray, v1: np.ndarray, points: int,
                  obstacles: np.ndarray | None = None, descent: bool = False,
-                 k: float | None = None, speed: float | None = None) -> str:
+                 k: float | None = None, speed: float | None = None,
+                 torque: float | None = None) -> str:
     def state(q: np.ndarray, v: np.ndarray) -> str:
         pairs = [f"{j}: {float(a)!r}" for j, a in zip(names, q, strict=True)]
         pairs += [f"{j}_dot: {float(b)!r}" for j, b in zip(names, v, strict=True)]
@@ -134,6 +139,8 @@ def problem_text(name: str, urdf: Path, names: list[str], q0: np.ndarray, v0: np
 
     lifted = ("" if speed is None else ", velocity_limits: {"
               + ", ".join(f"{j}: {speed:g}" for j in names) + "}")
+    lifted += ("" if torque is None else ", torque_limits: {"
+               + ", ".join(f"{j}: {torque:g}" for j in names) + "}")
     lines = [f"name: {name}", f"robot: {{urdf: {urdf.name}, dynamics: true{lifted}}}",
              f"horizon: {HORIZON}", f"start: {state(q0, v0)}", f"goal: {state(q1, v1)}",
              f"solver: {{method: steady, points: {points}"
@@ -253,6 +260,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-velocity-limits", action="store_true",
                         help="lift the URDFs' velocity limits (robot.velocity_limits of "
                              "1000 each): PHLAME's problem, whose planner does not know them")
+    parser.add_argument("--no-torque-limits", action="store_true",
+                        help="lift the URDFs' effort limits (robot.torque_limits of 1e6 "
+                             "each): PHLAME's problem, whose planner does not know them")
     args = parser.parse_args(argv)
     import pinocchio as pin
 
@@ -285,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
             path = out / f"{stem}.yaml"
             path.write_text(problem_text(stem, urdf, names, q[0], v0, q1, v1, args.points,
                                          obstacles, args.descent, args.k,
-                                         LIFTED if args.no_velocity_limits else None))
+                                         LIFTED if args.no_velocity_limits else None,
+                                         LIFTED_TORQUE if args.no_torque_limits else None))
             start, goal = np.concatenate([q[0], v0]), np.concatenate([q1, v1])
             measure(row, path, model, start, goal, spheres, args)
             print(f"{case}: exit {row.exit} {row.status} {row.seconds:.2f} s, effort "

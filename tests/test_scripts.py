@@ -45,7 +45,7 @@ QUICK: dict[str, list[str]] = {
     "bench_latency": ["problems/two_link_vertical.yaml", "--runs", "1", "--no-cold"],
     "bench_mbm": ["--scenes", "table_pick", "--count", "1", "--ompl-time", "2"],
     "bench_phlame": ["--phlame", "{tmp}", "--pendulums", "1", "--kinova", "--kinova-obstacles",
-                     "--digit"],
+                     "--digit", "--no-velocity-limits", "--no-torque-limits"],
     "bench_drift": ["double_integrator", "--runs", "1", "--N", "50"],
     "bench_torque": ["--limits", "2.5", "--points", "100", "--peer-nodes", "50"],
     "bench_forms": ["problems/two_link_vertical.yaml", "--runs", "1", "--N", "50"],

@@ -8,11 +8,12 @@ the file's own; and the weights of its effort per joint.
 
 Each actuated joint's control u_i (the torque on it) is bounded by |u_i| <= limit: the
 file's value where it gives one, else the URDF's ``<limit effort=...>``; a joint whose
-URDF gives none, or gives 0 (PHLAME's Digit writes ``effort="0"`` on every joint), is
-unbounded.  The limits are checked on the delivered controls (:func:`controls.table.
-control_excess`: ``out_of_limits`` beyond them) and, where ``robot.limits`` are enforced
-(the default), kept by the descent's plan (:meth:`dynamic.DynamicsModel.action_residuals`)
-where they bind along the sketch (:func:`bind_on`).
+URDF gives none, or gives 0 (PHLAME's Digit writes ``effort="0"`` on its passive joints,
+the tarsi and shins), is unbounded.  The limits are checked on the delivered controls
+(:func:`controls.table.control_excess`: ``out_of_limits`` beyond them) and, where
+``robot.limits`` are enforced (the default), kept by the descent's plan
+(:meth:`dynamic.DynamicsModel.action_residuals`) where they bind along the sketch
+(:func:`bind_on`).
 
 ``robot.effort_weights: {JOINT: w}`` (default 1 each) weighs the torques in the action, the
 plan's cost int sum_i w_i u_i^2 dt (:func:`model.mechanical.input_weights`); the result reports
