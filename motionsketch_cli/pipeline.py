@@ -290,8 +290,10 @@ def _solved(problem: Problem, settings: Settings, model: Model, force: bool,
     try:
         # the error table of the landed controls comes from the tight integration, not the
         # grid's
+        settled = steady.converged if steady is not None else flow.status is Status.FINISHED
         correction, control, u, (followed, message, error) = _landed(
-            system, model, spectral if exact else None, t, controls.u, plan, settings)
+            system, model, spectral if exact else None, t, controls.u, plan, settings,
+            settled)
         corrected = controls_of(system, model, plan, t, u, followed, message,
                                 k=settings.k, obstacles=problem.obstacles,
                                 integration_error=error, horizon=problem.horizon,
@@ -415,7 +417,7 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
 
 
 def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: np.ndarray,
-            u: np.ndarray, plan: np.ndarray, settings: Settings
+            u: np.ndarray, plan: np.ndarray, settings: Settings, settled: bool = True
             ) -> tuple[Correction, Any, np.ndarray, tuple[np.ndarray, str, float | None]]:
     """:func:`_land` and the landed controls followed (:func:`follow_controls`); where their
     path misses the goal by more than ``solver.tolerance``, a system with drift, a plan on
@@ -425,9 +427,10 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     on 800), the one that misses least kept, its message saying on how many points.  Also
     where the landing itself did not converge on the plan's grid -- a chaotic chain's RK4
     steps on 200 points are too far from its motion for the landing's Newton (PHLAME's
-    five-link swing-up) -- but after the first finer grid only while the miss falls by
-    :data:`GRID_GAIN` a grid: where a landing that does not converge misses as much as the
-    one before it, a finer grid does not mend it.  A
+    five-link swing-up) -- if the plan ``settled`` (its solve converged: a finer grid mends
+    the grid's error, not the plan's), and after the first finer grid only while the miss
+    falls by :data:`GRID_GAIN` a grid: where a landing that does not converge misses as much
+    as the one before it, a finer grid does not mend it.  A
     landing on Chebyshev nodes keeps no limits: where its controls or its path leave the
     limits the model enforces, the landing on the grid from the plan's values, which keeps
     them (:func:`_land`), is taken instead."""
@@ -453,7 +456,7 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
         grid = max(points, len(t))
         if (miss <= settings.tolerance or given or spectral is not None
                 or not model.has_drift or 4 * grid > AUTO_LANDING_POINTS
-                or not (landed[0].converged or gained or points == 0)):  # not the grid's
+                or not (landed[0].converged or settled and (gained or points == 0))):
             break
         need = landing_memory(model.n, 4 * grid)
         if need > settings.max_memory:
@@ -464,7 +467,7 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
         points = 4 * grid
     _, points, correction, control, values, follow = best
     if spectral is not None and _beyond_enforced(model, t, control, follow[0], settings):
-        gridded = _landed(system, model, None, t, u, plan, settings)
+        gridded = _landed(system, model, None, t, u, plan, settings, settled)
         return (replace(gridded[0], wall_time_s=spent + gridded[0].wall_time_s,
                         message=f"{gridded[0].message} (on the grid: on the Chebyshev nodes "
                                 "the landed controls left the limits)"), *gridded[1:])

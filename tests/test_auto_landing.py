@@ -99,21 +99,26 @@ def _graded(monkeypatch, misses: dict[int, float], converged: bool):
     return problem, grids
 
 
-@pytest.mark.parametrize("misses, grids, status", [
+@pytest.mark.parametrize("misses, settled, grids, status", [
     # a landing that did not converge on the plan's grid: the next grid is tried, and the
     # next only while the miss falls by GRID_GAIN (here it lands on 3200)
-    ({0: 1.0, 800: 0.1, 3200: 0.0}, [0, 800, 3200], Status.FINISHED),
-    ({0: 1.0, 800: 0.5}, [0, 800], Status.MISSED),  # no gain: no finer grid mends it
+    ({0: 1.0, 800: 0.1, 3200: 0.0}, True, [0, 800, 3200], Status.FINISHED),
+    ({0: 1.0, 800: 0.5}, True, [0, 800], Status.MISSED),  # no gain: no finer grid mends it
+    # ... and none where the plan's solve did not converge: the grid is not what is wrong
+    ({0: 1.0, 800: 0.1, 3200: 0.0}, False, [0], Status.MISSED),
 ])
 def test_a_landing_that_does_not_converge_goes_finer_while_the_grid_is_what_limits_it(
-        monkeypatch, misses, grids, status):
+        monkeypatch, misses, settled, grids, status):
     from motionsketch_cli import pipeline
 
     problem, tried = _graded(monkeypatch, misses, converged=False)
+    real = pipeline._landed
+    monkeypatch.setattr(pipeline, "_landed", lambda *args: real(*args[:7], settled))
     solution = solve(problem)
     assert tried == grids
     assert solution.status is status
-    assert (misses[800] * pipeline.GRID_GAIN <= misses[0]) is (status is Status.FINISHED)
+    # the misses straddle the gain: 0.1 a tenth of 1.0, 0.5 a half
+    assert (misses[800] * pipeline.GRID_GAIN <= misses[0]) is (misses[800] < 0.2)
 
 
 def test_no_finer_landing_than_the_memory_limit_allows(monkeypatch):
