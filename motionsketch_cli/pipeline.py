@@ -65,7 +65,7 @@ from motionsketch_cli.threads import with_limited_blas
 #: pendulum's file asks for 3200 and lands to 5.7e-9; PHLAME's two-link swing-up descended at
 #: k = 1e4 lands within 4.7e-12 on 3200 by the landing's RK4 steps, but its followed path ends
 #: 2.7e-6 from the goal; on 12800, 5.6e-9; its five-link one does not land on 200 points, and
-#: its followed path ends 5.8e-3, 9.5e-6 and 1.0e-7 from the goal on 3200, 12800 and 51200).
+#: its followed path ends 5.8e-3, 9.5e-6 and 2.4e-7 from the goal on 3200, 12800 and 51200).
 AUTO_LANDING_POINTS = 51200
 #: ... and after a landing that did not converge it goes on to the next grid only where the
 #: miss fell at least this many times below the one's before it: the grid's RK4 steps are
@@ -160,6 +160,7 @@ def _with_fallback(problem: Problem, settings: Settings, model: Model, force: bo
     lands at an energy of 156.8), the descent finishes at 119.95."""
     first_route = ROUTES[0] if settings.steady.descent else ROUTES[-1]
     opening = first_route[0]
+
     def held(into: list[tuple[float, np.ndarray]]
              ) -> Callable[[float, np.ndarray], None] | None:
         """A route's sink of curves into ``into``; none without ``on_snapshot``: each route's
