@@ -72,6 +72,12 @@ AUTO_LANDING_POINTS = 51200
 #: what limits it (their error falls 256-fold with four times the points), not the problem
 #: (torque limits no plan can keep).
 GRID_GAIN = 4.0
+#: What four times the points divide a landed miss by at least, where the landing converged:
+#: 4^4, RK4's order (measured: 600-1600 on PHLAME's chains); the next grid is the first whose
+#: miss so predicted is within the tolerance, the ones between skipped (each landing starts
+#: from the plan: PHLAME's two-link swing-up misses by 1.8e-3 on 800 points and lands on 12800,
+#: 3200 skipped).
+ORDER_GAIN = 256.0
 #: The replay's substeps a knot interval where the landed path's miss is beyond the tolerance
 #: by less than the replay's error estimate at :data:`controls.follow.LEVELS` (PHLAME's
 #: four-link swing-up on 12800 points: 1.01e-6 with an estimated error of 9e-7 -- the
@@ -465,7 +471,7 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
                       f"{need / 2**30:.3g} GiB, more than the limit of "
                       f"{settings.max_memory / 2**30:.3g} GiB (--max-memory)")
             break
-        points = 4 * grid
+        points = _finer(grid, miss if landed[0].converged else math.inf, model.n, settings)
     _, points, correction, control, values, follow = best
     if spectral is not None and _beyond_enforced(model, t, control, follow[0], settings):
         gridded = _landed(system, model, None, t, u, plan, settings, settled)
@@ -480,6 +486,19 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     if capped:
         correction = replace(correction, message=correction.message + capped)
     return correction, control, values, follow
+
+
+def _finer(grid: int, miss: float, n: int, settings: Settings) -> int:
+    """The next landing's points after one on ``grid`` that converged and missed by ``miss``
+    (inf: one that did not converge): four times the grid, or more where the miss divided by
+    :data:`ORDER_GAIN` a fourfold is still beyond the tolerance, within
+    :data:`AUTO_LANDING_POINTS` and the memory limit (:func:`spec.limits.landing_memory`)."""
+    points, predicted = 4 * grid, miss / ORDER_GAIN
+    while (predicted > settings.tolerance and 4 * points <= AUTO_LANDING_POINTS
+           and landing_memory(n, 4 * points) <= settings.max_memory
+           and math.isfinite(predicted)):
+        points, predicted = 4 * points, predicted / ORDER_GAIN
+    return points
 
 
 def _beyond_enforced(model: Model, t: np.ndarray, control: Any, followed: np.ndarray,

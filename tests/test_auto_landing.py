@@ -127,7 +127,7 @@ def test_no_finer_landing_than_the_memory_limit_allows(monkeypatch):
     from motionsketch_cli.spec import limits
     from motionsketch_cli.spec.settings import resolve_settings
 
-    problem, tried = _graded(monkeypatch, {0: 1.0, 800: 0.0}, converged=True)
+    problem, tried = _graded(monkeypatch, {0: 1e-4, 800: 0.0}, converged=True)
     settings = resolve_settings(problem)
     solve_need = limits.solve_memory(problem.n, settings.points, settings.flow.snapshots)
     land_need = limits.landing_memory(problem.n, 4 * settings.points)
@@ -136,3 +136,17 @@ def test_no_finer_landing_than_the_memory_limit_allows(monkeypatch):
     assert tried == [0] and solution.status is Status.MISSED
     assert "on 800 points the landing would need about" in solution.correction.message
     assert solve(problem).status is Status.FINISHED and tried == [0, 0, 800]
+
+
+@pytest.mark.parametrize("miss, grids", [
+    (1e-4, [0, 800]),    # 1e-4 / 256 within the tolerance (1e-6): four times the points
+    (1e-2, [0, 3200]),   # 1e-2 / 256^2 within it: sixteen times, 800 skipped
+])
+def test_a_landing_that_converged_skips_the_grids_its_order_rules_out(monkeypatch, miss,
+                                                                      grids):
+    """After a converged landing the next grid is the first whose miss predicted by RK4's
+    order (:data:`pipeline.ORDER_GAIN` a fourfold) is within the tolerance."""
+    problem, tried = _graded(monkeypatch, {0: miss, 800: 0.0, 3200: 0.0}, converged=True)
+    solution = solve(problem)
+    assert tried == grids and solution.status is Status.FINISHED
+    assert f"on {grids[-1]} points" in solution.correction.message
