@@ -68,4 +68,5 @@ def test_the_saddles_pattern_is_built_once_a_grid():
     assert shooting._LAST[0] is not first
     assert np.array_equal(du, fresh[0]) and np.array_equal(dx, fresh[1])
     step(15)
-    assert shooting._LAST[0].size == 15 * 2 + 2 * 15 * 3 - 3
+    assert shooting._LAST[0].shape == (15, 3, 2)
+    assert shooting._LAST[0].size == 15 * 2 + 2 * 14 * 3 + 3  # u, x and lam, mu

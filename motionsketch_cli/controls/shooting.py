@@ -113,8 +113,10 @@ class Pattern:
     ``Q`` it was built for (held: their identities key the cache): the CSC ``indices`` and
     ``indptr`` and the ``order`` that takes the entries there, the unknowns' positions
     ``where`` (:func:`_interleaved`) and the ``size``; S's four ``weights`` a row (J, 4),
-    the position of u_j among a row's four nodes (``at``, (J,)), and Q's entries ``gram``."""
+    the position of u_j among a row's four nodes (``at``, (J,)), and Q's entries ``gram``;
+    the (N, n, p) it is for (``shape``)."""
 
+    shape: tuple[int, int, int]
     order: np.ndarray
     indices: np.ndarray
     indptr: np.ndarray
@@ -136,7 +138,7 @@ def _pattern(N: int, n: int, p: int, S: sps.csr_matrix, Q: sps.csr_matrix) -> Pa
     cubic ``S`` and the gram ``Q`` (the landing's, cached by N: the same objects every
     step), built once: the entries of H = Q kron I_p (du, du), -G (lam, du), L (lam, dx) and
     E (mu, dx), each followed by its transpose, none twice."""
-    if _LAST and _LAST[0].S is S and _LAST[0].Q is Q and _LAST[0].size == N * p + 2 * N * n - n:
+    if _LAST and _LAST[0].S is S and _LAST[0].Q is Q and _LAST[0].shape == (N, n, p):
         return _LAST[0]
     J = N - 1
     given = S, Q
@@ -166,7 +168,7 @@ def _pattern(N: int, n: int, p: int, S: sps.csr_matrix, Q: sps.csr_matrix) -> Pa
     size = m0 + n
     order = np.lexsort((rows, cols))
     indptr = np.concatenate([[0], np.cumsum(np.bincount(cols, minlength=size))])
-    pattern = Pattern(order=order, indices=rows[order].astype(np.int32),
+    pattern = Pattern(shape=(N, n, p), order=order, indices=rows[order].astype(np.int32),
                       indptr=indptr.astype(np.int32), where=where, size=size,
                       weights=S.data.reshape(J, 4), at=at, gram=Qc.data, S=given[0],
                       Q=given[1])
