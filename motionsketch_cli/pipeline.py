@@ -494,9 +494,9 @@ def _finer(grid: int, miss: float, n: int, settings: Settings) -> int:
     :data:`ORDER_GAIN` a fourfold is still beyond the tolerance, within
     :data:`AUTO_LANDING_POINTS` and the memory limit (:func:`spec.limits.landing_memory`)."""
     points, predicted = 4 * grid, miss / ORDER_GAIN
-    while (predicted > settings.tolerance and 4 * points <= AUTO_LANDING_POINTS
-           and landing_memory(n, 4 * points) <= settings.max_memory
-           and math.isfinite(predicted)):
+    while (math.isfinite(predicted) and predicted > settings.tolerance
+           and 4 * points <= AUTO_LANDING_POINTS
+           and landing_memory(n, 4 * points) <= settings.max_memory):
         points, predicted = 4 * points, predicted / ORDER_GAIN
     return points
 

@@ -268,8 +268,6 @@ def controls_for(system: ControlSystem, model: Model, v: np.ndarray, t: np.ndarr
 # --------------------------------------------------------------------------- on the knots
 
 
-
-
 @dataclass(frozen=True)
 class Replay:
     """The states at the knots of controls integrated level by level.
