@@ -360,7 +360,9 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
 
     An ``energy`` landing (:func:`controls.landing.correct_controls`) is tried beside the least
     change and kept where it lands with less energy: its fixed-point steps can wander off
-    on an unstable system, and then the least change is what the user gets.
+    on an unstable system, and then the least change is what the user gets; it is not tried
+    where the least change landed by multiple shooting (the Gramian it steps by was too
+    ill-conditioned for the least change's steps: they stall, and its fixed point too).
 
     With ``points`` above the grid's (``solver.landing_points``, a plan on differences),
     the landing runs on that many points, from the plan's cubic spline and the controls
@@ -412,7 +414,9 @@ def _land(system: ControlSystem, model: Model, spectral: Spectral | None,
         return correction, correction.u, correction.u
 
     change = once("change")
-    if objective != "energy":
+    if objective != "energy" or change[0].shooting:
+        # an energy landing's steps are the Gramian's, whose condition made the least change
+        # land by multiple shooting: they do not land there (PHLAME's chains: 12 s of 70)
         return change
     energy = once("energy")
     kept = energy if energy[0].converged and (

@@ -150,3 +150,30 @@ def test_a_landing_that_converged_skips_the_grids_its_order_rules_out(monkeypatc
     solution = solve(problem)
     assert tried == grids and solution.status is Status.FINISHED
     assert f"on {grids[-1]} points" in solution.correction.message
+
+
+@pytest.mark.parametrize("by_shooting", [False, True])
+def test_no_energy_landing_where_the_least_change_needed_multiple_shooting(monkeypatch,
+                                                                           by_shooting):
+    """An ``energy`` landing steps by the Gramian (:func:`controls.landing._correct`): where
+    the least change landed by multiple shooting, because that Gramian was too
+    ill-conditioned for its steps, the energy landing is not tried (PHLAME's chains: 12 s of
+    70, never kept); elsewhere it is, and kept where it lands with less energy.  The
+    stand-in: the double integrator's least-change landing reported as by shooting."""
+    import dataclasses
+
+    from motionsketch_cli import load_problem, pipeline
+
+    problem = load_problem(ROOT / "problems" / "double_integrator.yaml")
+    assert problem.solver.landing == "energy"
+    real, objectives = pipeline.correct_controls, []
+
+    def landed(*args, objective, **kwargs):
+        objectives.append(objective)
+        out = real(*args, objective=objective, **kwargs)
+        return dataclasses.replace(out, shooting=by_shooting and objective == "change")
+
+    monkeypatch.setattr(pipeline, "correct_controls", landed)
+    solution = solve(problem)
+    assert solution.status is Status.FINISHED, solution.message
+    assert set(objectives) == ({"change"} if by_shooting else {"change", "energy"})

@@ -55,7 +55,7 @@ import numpy as np
 
 from motionsketch_cli.controls.bounded import StatePath, bounded_step
 from motionsketch_cli.controls.follow import rk4_step
-from motionsketch_cli.controls.shooting import least_change_step
+from motionsketch_cli.controls.shooting import Saddle
 from motionsketch_cli.lazy import library
 from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.status import Status
@@ -87,6 +87,10 @@ NON_FINITE = "the controls drive the state to non-finite values"
 #: and where the end point's Gramian cannot be inverted.
 SINGULAR = "the linearised control system is singular"
 NO_GRAMIAN = "the controllability Gramian is not finite or cannot be inverted"
+#: A landing by multiple shooting keeps its steps' Jacobians and its saddle's factors (a chord
+#: step: the step map's values alone) while each step divides its residual by 1 / CHORD at
+#: least; where one does not, it takes them afresh.
+CHORD = 0.05
 
 
 def gramian_solve(gramian: np.ndarray, r: np.ndarray, rcond: float = GRAMIAN_RCOND,
@@ -499,8 +503,16 @@ def _correct(
     ``target`` (N - 1, n): defects to keep instead of none (a stage of
     :func:`_by_continuation`).  ``limits``, ``state_limits``: the least-change steps'
     controls and states stay within them (:func:`bounded.bounded_step`; not the energy
-    steps', nor with ``shooting``: each least-change step by
-    :func:`shooting.least_change_step`, the states kept as unknowns).
+    steps', nor with ``shooting``: each least-change step by :class:`shooting.Saddle`, the
+    states kept as unknowns).
+
+    With ``shooting`` the steps are a chord method's: the Jacobians and the saddle's factors
+    are kept while each step divides the residual by 1 / :data:`CHORD` at least (a step then
+    costs the step map's values alone: on PHLAME's five-link chain at 51200 points 3 of 7
+    steps take Jacobians), taken afresh where one does not; and once landed the steps go on
+    while they halve the residual, to rounding, because a chaotic system amplifies what the
+    defects leave along its path (the three-link chain's landed miss is 1.1e-6 where they
+    stop at the tolerance, 1.3e-7 at rounding).
     """
     begin = time.perf_counter()
     N, p = u.shape
@@ -518,10 +530,16 @@ def _correct(
     best = None
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
+    D = linear = None  # the steps' Jacobians and what the step solves with them
     for it in range(max_steps + 1):
+        fresh = D is None or it <= free or not shooting  # the chord's: shooting's alone
         with np.errstate(all="ignore"):
             um = midpoints(t, u)
-            Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
+            if fresh:
+                Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
+                linear = None
+            else:  # the chord's step: the values alone
+                Phi = rk4_step(system, h, x[:-1], u[:-1], um, u[1:])
             if extrapolate:
                 Phi = _extrapolated(system, h, t, u, x, um, Phi)
         with np.errstate(all="ignore"):
@@ -534,12 +552,29 @@ def _correct(
             c = c - target
         miss = x[-1] - goal
         best, stop = _progress(misses, best, it, c, miss, u, x, tol * scale, max_steps, free)
+        if (not fresh and it < max_steps and misses[-1] > tol * scale
+                and misses[-1] > CHORD * misses[-2]):
+            # the kept Jacobians no longer contract: Newton's step from this iterate
+            with np.errstate(all="ignore"):
+                _, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
+            if not np.isfinite(D).all():
+                message = NON_FINITE
+                break
+            linear, stop = None, False
+        elif (stop and shooting and free <= it < max_steps and misses[-1] <= tol * scale
+              and (len(misses) < 2 or misses[-1] < 0.5 * misses[-2])):
+            # landed: the chord's steps go on while they halve the defects (to rounding, as
+            # Newton's last step overshoots to), which a chaotic system amplifies along
+            # its path to its end point's real miss
+            stop = False
         if stop:
             break
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
                          D[..., n + 2 * p:])
         if shooting and it >= free:
-            du, dx = least_change_step(A, B0, Bm, B1, S, _gram(N), c, miss)
+            if linear is None:
+                linear = Saddle(A, B0, Bm, B1, S, _gram(N))
+            du, dx = linear.step(c, miss)
             if not (np.isfinite(du).all() and np.isfinite(dx).all()):
                 message = SINGULAR
                 break
@@ -547,27 +582,31 @@ def _correct(
             x = x.copy()
             x[1:] += dx
             continue
-        ab = _recursion_band(A)
-        # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
-        end = np.zeros(((N - 1) * n, n))
-        end[-n:] = np.eye(n)
-        Z, info = lapack.dtbtrs(ab, end, uplo="L", trans="T")
-        if info != 0:
-            message = SINGULAR
-            break
-        Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
-        # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
-        with np.errstate(all="ignore"):  # not finite: reported below
-            Jn = _through_controls(Psi, B0, Bm, B1, S)
+        if linear is None:
+            ab = _recursion_band(A)
+            # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
+            end = np.zeros(((N - 1) * n, n))
+            end[-n:] = np.eye(n)
+            Z, info = lapack.dtbtrs(ab, end, uplo="L", trans="T")
+            if info != 0:
+                message = SINGULAR
+                break
+            Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
+            # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to
+            # x_{N-1}
+            with np.errstate(all="ignore"):  # not finite: reported below
+                Jn = _through_controls(Psi, B0, Bm, B1, S)
+                QJ = linalg.cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(
+                    N, n, p) if np.isfinite(Jn).all() else Jn
+                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
+            linear = ab, Psi, Jn, QJ, gramian
+        ab, Psi, Jn, QJ, gramian = linear
+        with np.errstate(all="ignore"):
             drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
         r = -miss + drift
         try:
-            if not np.isfinite(Jn).all():
-                raise np.linalg.LinAlgError
-            with np.errstate(all="ignore"):
-                QJ = linalg.cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
-                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
-            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
+            if not (np.isfinite(Jn).all() and np.isfinite(gramian).all()
+                    and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
             mu = np.linalg.lstsq(gramian, r, rcond=rcond)[0]
         except np.linalg.LinAlgError:

@@ -24,12 +24,12 @@ square (the argument for multiple over single shooting).  Its unknowns are order
 order fills only the band, and its pattern is built once for a landing's grid, each step
 filling in its values: a step on PHLAME's five-link chain at 51200 points (n = 10, p = 5)
 3.2 s, against 10.3 s assembled in the block order and reordered by COLAMD (most of it the
-LU's fill, the rest the assembly).
+LU's fill, the rest the assembly).  :class:`Saddle` keeps the factors: a landing that keeps
+its Jacobians for several steps (a chord method's) solves again in 0.085 s there.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -81,30 +81,49 @@ def least_change_step(A: np.ndarray, B0: np.ndarray, Bm: np.ndarray, B1: np.ndar
     (N, N, one control's) whose linearised grid path ends on the goal, from the steps'
     Jacobians A (N - 1, n, n) and B0, Bm, B1 (N - 1, n, p), the local cubic ``S`` (N - 1, N,
     four nodes a row) of the midpoints, the defects c (N - 1, n) and the end's miss (n,)
-    (the module docstring), its matrix assembled and factorised in the order of time
-    (:func:`_interleaved`), on the pattern of :func:`_pattern` (the same for every step of a
-    landing: its values alone are new)."""
-    J, n, p = B0.shape
-    N = J + 1
-    pattern = _pattern(N, n, p, S, Q)
-    # G's blocks of step j on the controls of its four nodes k: S_jk Bm_j, and B0_j on u_j,
-    # B1_j on u_(j+1) (both among them)
-    G = pattern.weights[:, :, None, None] * Bm[:, None]
-    G[steps := np.arange(J), pattern.at] += B0
-    G[steps, pattern.at + 1] += B1
-    L = np.concatenate([np.ones(J * n), -A[1:].ravel()])
-    H = np.repeat(pattern.gram, p)  # Q kron I_p: Q_jk on the p diagonal entries of its block
-    # the entries in the order of the pattern's: H, -G, L, E, each then its transpose
-    values = np.concatenate([H, -G.ravel(), -G.ravel(), L, L, np.ones(2 * n)])
-    K = sps.csc_matrix((values[pattern.order], pattern.indices, pattern.indptr),
-                       shape=(pattern.size,) * 2)
-    where = pattern.where
-    rhs = np.zeros(pattern.size)
-    rhs[where[N * p + J * n:]] = np.concatenate([-np.ravel(c), -np.ravel(miss)])
-    with warnings.catch_warnings():  # a singular saddle: NaN, which the landing reports
-        warnings.simplefilter("ignore", sps.linalg.MatrixRankWarning)
-        z = spla.spsolve(K, rhs, permc_spec="NATURAL")[where]
-    return z[:N * p].reshape(N, p), z[N * p:N * p + J * n].reshape(J, n)
+    (the module docstring): :class:`Saddle`'s one step."""
+    return Saddle(A, B0, Bm, B1, S, Q).step(c, miss)
+
+
+class Saddle:
+    """The saddle point of the module docstring for the steps' Jacobians A (N - 1, n, n)
+    and B0, Bm, B1 (N - 1, n, p), assembled and factorised once in the order of time
+    (:func:`_interleaved`), on the pattern of :func:`_pattern` (the same for every step of
+    a landing: its values alone are new); :meth:`step` solves it for any defects and miss
+    (a landing that keeps its Jacobians for several steps factorises once)."""
+
+    def __init__(self, A: np.ndarray, B0: np.ndarray, Bm: np.ndarray, B1: np.ndarray,
+                 S: sps.csr_matrix, Q: sps.csr_matrix) -> None:
+        J, n, p = B0.shape
+        N = J + 1
+        self.shape = (N, n, p)
+        pattern = self.pattern = _pattern(N, n, p, S, Q)
+        # G's blocks of step j on the controls of its four nodes k: S_jk Bm_j, and B0_j on
+        # u_j, B1_j on u_(j+1) (both among them)
+        G = pattern.weights[:, :, None, None] * Bm[:, None]
+        G[steps := np.arange(J), pattern.at] += B0
+        G[steps, pattern.at + 1] += B1
+        L = np.concatenate([np.ones(J * n), -A[1:].ravel()])
+        H = np.repeat(pattern.gram, p)  # Q kron I_p: Q_jk on the p diagonal entries
+        # the entries in the order of the pattern's: H, -G, L, E, each then its transpose
+        values = np.concatenate([H, -G.ravel(), -G.ravel(), L, L, np.ones(2 * n)])
+        K = sps.csc_matrix((values[pattern.order], pattern.indices, pattern.indptr),
+                           shape=(pattern.size,) * 2)
+        try:
+            self._lu = spla.splu(K, permc_spec="NATURAL")
+        except RuntimeError:  # exactly singular: every step is NaN, which the landing reports
+            self._lu = None
+
+    def step(self, c: np.ndarray, miss: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(du (N, p), dx (N - 1, n)) for the defects c (N - 1, n) and the miss (n,)."""
+        N, n, p = self.shape
+        J, where = N - 1, self.pattern.where
+        if self._lu is None:
+            return np.full((N, p), np.nan), np.full((J, n), np.nan)
+        rhs = np.zeros(self.pattern.size)
+        rhs[where[N * p + J * n:]] = np.concatenate([-np.ravel(c), -np.ravel(miss)])
+        z = self._lu.solve(rhs)[where]
+        return z[:N * p].reshape(N, p), z[N * p:N * p + J * n].reshape(J, n)
 
 
 @dataclass(frozen=True)
