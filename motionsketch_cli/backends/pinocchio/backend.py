@@ -45,7 +45,7 @@ class PinocchioBackend(Backend):
             places = (robot_model(spec, spec.kinematics.joint_names, spec.obstacles,
                                   problem.barrier, native)
                       if spec.obstacles or spec.self_pairs is not None else None)
-            return dynamics_model(spec, problem.state_names, places)
+            return dynamics_model(spec, problem.state_names, places, native)
         return robot_model(spec, problem.state_names, problem.obstacles, problem.barrier,
                            native, (problem.start, problem.goal))
 

@@ -44,6 +44,8 @@ from motionsketch_cli.threads import native_threads
 CHECKER_C = Path(__file__).resolve().parent / "checker.c"
 #: The joints' placements in C, shared with the distance barrier's (``distance_native.c``).
 PLACEMENTS_C = Path(__file__).resolve().parent / "placements.c"
+#: Its 3 x 3 products, shared with the articulated-body algorithm's (``aba.c``).
+MOTION3_C = Path(__file__).resolve().parent / "motion3.c"
 #: The most intervals a motion is cut into (2^30; ``checker.c``'s MOTION_SAMPLES).
 MOTION_SAMPLES = 2**30
 #: The largest batch copied through the checker's own memory (no array allocated).
@@ -60,7 +62,8 @@ KAPPA = (1.0, 1.0, 1.0, 1.0, 1.0)
 @functools.cache
 def checker_source() -> str:
     """The C text of the checker's library."""
-    return (source("header.h") + PLACEMENTS_C.read_text(encoding="utf-8")
+    return (source("header.h") + MOTION3_C.read_text(encoding="utf-8")
+            + PLACEMENTS_C.read_text(encoding="utf-8")
             + CHECKER_C.read_text(encoding="utf-8"))
 
 

@@ -45,6 +45,7 @@ from motionsketch_cli.backends.pinocchio.checker import (
     BOX,
     CAPSULE,
     CYLINDER,
+    MOTION3_C,
     PLACEMENTS_C,
     SPHERE,
     TURNED_BOX,
@@ -80,7 +81,8 @@ NUMBERS = 17
 @functools.cache
 def distance_source() -> str:
     """The C text of the distance barrier's library."""
-    return (source("header.h") + PLACEMENTS_C.read_text(encoding="utf-8")
+    return (source("header.h") + MOTION3_C.read_text(encoding="utf-8")
+            + PLACEMENTS_C.read_text(encoding="utf-8")
             + MESH_C.read_text(encoding="utf-8") + DISTANCE_C.read_text(encoding="utf-8"))
 
 

@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay
+from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay, NativeABA
 from motionsketch_cli.backends.pinocchio.efforts import LIMIT_WEIGHT, beyond
 from motionsketch_cli.backends.pinocchio.spec import JointsOf, RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
@@ -122,7 +122,9 @@ class DynamicsModel(Model):
     #: The last evaluations of :meth:`_mass` and :meth:`_acceleration`, by their points: one
     #: linearisation asks for the metric's and the drift's jets at the same (and the same
     #: shifted) points.
+    native: Any = field(default=None, repr=False, compare=False)  # NativeOptions, or None
     _memo: dict = field(default_factory=dict, repr=False, compare=False)
+    _built: dict = field(default_factory=dict, repr=False, compare=False)  # the C replay
 
     @property
     def nv(self) -> int:
@@ -356,9 +358,14 @@ class DynamicsModel(Model):
         return dataclasses.replace(self, limit_weight=LIMIT_WEIGHT * factor)
 
     def native_replay(self) -> ABAReplay:
-        """The followed path's velocity and RK4 replay on Pinocchio's ``aba``
-        (:mod:`abareplay`)."""
-        return ABAReplay(self.kinematics.model, self.input_matrix)
+        """The followed path's velocity and RK4 replay on the articulated-body algorithm
+        (:mod:`abareplay`: its loop in C where native code is allowed and the joints are
+        its kinds, else on Pinocchio's ``aba``)."""
+        options = self.native
+        if "aba" not in self._built:
+            self._built["aba"] = (NativeABA.of(self.kinematics.model, options.folder)
+                                  if options is not None and options.enabled else None)
+        return ABAReplay(self.kinematics.model, self.input_matrix, native=self._built["aba"])
 
     def q(self, x: np.ndarray) -> np.ndarray:
         return np.zeros(np.shape(x)[:-1] + (0,))
@@ -423,10 +430,12 @@ def scaled(out: tuple[np.ndarray, ...], beta: tuple[np.ndarray, ...], nv: int
     return (*scaled_r, C_xx, C_xp)
 
 
-def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = None
-                   ) -> DynamicsModel:
+def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = None,
+                   native: Any = None) -> DynamicsModel:
     """The :class:`DynamicsModel` of a robot problem with ``dynamics: true``; ``places``:
-    the joint-space model of its obstacles and self pairs (:attr:`DynamicsModel.places`)."""
+    the joint-space model of its obstacles and self pairs (:attr:`DynamicsModel.places`);
+    ``native``: where native code is allowed, its options (:class:`native.NativeOptions`:
+    the replay's loop in C, :mod:`abareplay`)."""
     begin = time.perf_counter()
     B = spec.input_matrix
     _, S, Wk, W1 = input_weights(B, spec.effort_weights)
@@ -456,4 +465,4 @@ def dynamics_model(spec: RobotSpec, state_names: tuple[str, ...], places: Any = 
         bracket_labels=labels, bracket_depths=depths,
         compile_time_s=time.perf_counter() - begin, kinematics=spec.kinematics,
         input_matrix=B, basis=S, weights=(Wk, W1), robot_name=spec.model,
-        robot_urdf=spec.urdf, skeleton=spec.kinematics.skeleton)
+        robot_urdf=spec.urdf, skeleton=spec.kinematics.skeleton, native=native)

@@ -1,23 +1,9 @@
 /* The joints' world placements of a reduced model (checker.c's and distance_native.c's
-   forward kinematics, prepended to both): each joint j of J, after its parent, at the local
-   placement (R_j, t_j) composed with its motion -- a revolute joint's rotation about its axis
-   e_j by q[idx_q[j]] (Rodrigues), a prismatic joint's translation R_j e_j q -- in row-major
-   3 x 3 rotations oR (9 J) and translations ot (3 J), joint 0 the world. */
-
-/* C = A B for row-major 3 x 3 matrices. */
-static void matmul3(const double *A, const double *B, double *C)
-{
-    for (int r = 0; r < 3; r++)
-        for (int c = 0; c < 3; c++)
-            C[3 * r + c] = A[3 * r] * B[c] + A[3 * r + 1] * B[3 + c] + A[3 * r + 2] * B[6 + c];
-}
-
-/* y = A x + t for a row-major 3 x 3 A. */
-static void affine3(const double *A, const double *x, const double *t, double *y)
-{
-    for (int r = 0; r < 3; r++)
-        y[r] = A[3 * r] * x[0] + A[3 * r + 1] * x[1] + A[3 * r + 2] * x[2] + t[r];
-}
+   forward kinematics, prepended to both, after motion3.c's products): each joint j of J,
+   after its parent, at the local placement (R_j, t_j) composed with its motion -- a
+   revolute joint's rotation about its axis e_j by q[idx_q[j]] (Rodrigues), a prismatic
+   joint's translation R_j e_j q -- in row-major 3 x 3 rotations oR (9 J) and translations
+   ot (3 J), joint 0 the world. */
 
 /* oR, ot of the J joints at q (nq values); 0 where q is not finite. */
 static int place_joints(int64_t J, int64_t nq, const int64_t *parent, const int64_t *type,
