@@ -78,11 +78,11 @@ GRID_GAIN = 4.0
 #: from the plan: PHLAME's two-link swing-up misses by 1.8e-3 on 800 points and lands on 12800,
 #: 3200 skipped).
 ORDER_GAIN = 256.0
-#: The replay's substeps a knot interval where the landed path's miss is beyond the tolerance
-#: by less than the replay's error estimate at :data:`controls.follow.LEVELS` (PHLAME's
-#: four-link swing-up on 12800 points: 1.01e-6 with an estimated error of 9e-7 -- the
-#: benchmark's replay by aba in 16 substeps says 1e-7).
-FINE_LEVELS = (4, 8, 16)
+#: The replay's substeps a knot interval, finer in turn, where the landed path's miss is
+#: within the replay's error estimate of the tolerance at :data:`controls.follow.LEVELS`
+#: (PHLAME's four-link swing-up on 12800 points: 1.01e-6 with an estimated error of 9e-7 --
+#: the benchmark's replay by aba in 16 substeps says 1e-7), and then still at the first.
+FINE_LEVELS = ((4, 8, 16), (16, 32, 64))
 #: A landing within the controls' limits is tried at most this many times (:func:`_land`):
 #: the spline through knots held on a limit overshoots it where a saturated arc ends (the
 #: single swing-up landed from its free optimum within 2.5 N m: 2.5e-3 N m beyond).
@@ -455,12 +455,7 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
                        shooting)
         shooting = shooting or landed[0].shooting
         spent += landed[0].wall_time_s
-        follow = follow_controls(system, model, t, landed[1], plan[0])
-        miss = _gap(follow[0][-1], plan[-1])
-        if follow[2] is not None and miss > settings.tolerance >= miss - follow[2]:
-            # beyond the tolerance by less than the check's own error: checked finer
-            follow = follow_controls(system, model, t, landed[1], plan[0], FINE_LEVELS)
-            miss = _gap(follow[0][-1], plan[-1])
+        follow, miss = _checked(system, model, t, landed[1], plan, settings.tolerance)
         gained = best is None or miss * GRID_GAIN <= best[0]
         if best is None or miss < best[0]:
             best = (miss, points, *landed, follow)
@@ -490,6 +485,22 @@ def _landed(system: ControlSystem, model: Model, spectral: Spectral | None, t: n
     if capped:
         correction = replace(correction, message=correction.message + capped)
     return correction, control, values, follow
+
+
+def _checked(system: ControlSystem, model: Model, t: np.ndarray, control: Any,
+             plan: np.ndarray, tolerance: float) -> tuple[tuple, float]:
+    """(:func:`follow_controls`'s (path, message, estimated error), the path's miss of the
+    plan's end): replayed in :data:`controls.follow.LEVELS` substeps, and again in each of
+    :data:`FINE_LEVELS` while the verdict is within the replay's own error of the
+    ``tolerance`` (the miss beyond it by less than that error, or within it by less)."""
+    follow = follow_controls(system, model, t, control, plan[0])
+    miss = _gap(follow[0][-1], plan[-1])
+    for levels in FINE_LEVELS:
+        if follow[2] is None or not abs(miss - tolerance) < follow[2]:
+            break
+        follow = follow_controls(system, model, t, control, plan[0], levels)
+        miss = _gap(follow[0][-1], plan[-1])
+    return follow, miss
 
 
 def _finer(grid: int, miss: float, n: int, settings: Settings) -> int:

@@ -34,13 +34,23 @@ def test_a_landing_that_misses_on_the_plans_grid_lands_on_a_finer_one():
     assert kept.final_state_error > 10 * solution.final_state_error
 
 
-@pytest.mark.parametrize("beyond, checked_finer", [(0.5, True), (3.0, False)])
-def test_a_miss_within_the_checks_own_error_is_checked_finer(monkeypatch, beyond,
-                                                             checked_finer):
-    """A landed path whose end is beyond the tolerance by less than the replay's error
-    estimate is replayed again in :data:`pipeline.FINE_LEVELS` substeps, and that verdict
-    kept; one beyond by more is a miss without it.  The stand-in: the double integrator's
-    landed path reported ``beyond`` tolerances too far, with an error of one tolerance."""
+@pytest.mark.parametrize("beyond, finer, status", [
+    # beyond the tolerance by less than the replay's error: checked finer, that verdict kept
+    ({None: 0.5}, 1, Status.FINISHED),
+    # within it by less than the error: checked finer too (a pass the replay cannot vouch for)
+    ({None: -0.5}, 1, Status.FINISHED),
+    # ... and again finer where the first finer replay is as unsure
+    ({None: 0.5, 0: -0.5}, 2, Status.FINISHED),
+    # beyond it by more than the error: a miss, without a finer replay
+    ({None: 3.0}, 0, Status.MISSED),
+])
+def test_a_verdict_within_the_checks_own_error_is_checked_finer(monkeypatch, beyond, finer,
+                                                                status):
+    """A landed path whose end is within the replay's error estimate of the tolerance, on
+    either side, is replayed again in the first of :data:`pipeline.FINE_LEVELS`, and the
+    next while still so, that verdict kept; one beyond by more is a miss without it.  The
+    stand-in: the double integrator's landed path reported ``beyond`` tolerances too far
+    (at the default levels: None; at FINE_LEVELS[0]: 0), with an error of one tolerance."""
     import numpy as np
 
     from motionsketch_cli import load_problem, pipeline
@@ -50,22 +60,24 @@ def test_a_miss_within_the_checks_own_error_is_checked_finer(monkeypatch, beyond
 
     def reported(system, model, t, control, start, levels=None):
         calls.append(levels)
-        if levels is not None:
-            return real(system, model, t, control, start, levels)
-        x, message, _ = real(system, model, t, control, start)
+        key = None if levels is None else pipeline.FINE_LEVELS.index(levels)
+        x, message, error = real(system, model, t, control, start, *(
+            () if levels is None else (levels,)))
+        if key not in beyond:
+            return x, message, error
         x = x.copy()
         tolerance = problem.solver.tolerance
-        x[-1, 0] += (1.0 + beyond) * tolerance
+        x[-1, 0] += (1.0 + beyond[key]) * tolerance
         return x, message, tolerance
 
     monkeypatch.setattr(pipeline, "follow_controls", reported)
     solution = solve(problem)
-    assert (pipeline.FINE_LEVELS in calls) is checked_finer
-    if checked_finer:
-        assert solution.status is Status.FINISHED, solution.message
+    assert [levels for levels in calls if levels is not None] == list(
+        pipeline.FINE_LEVELS[:finer])
+    assert solution.status is status, solution.message
+    if status is Status.FINISHED:
         assert solution.final_state_error <= solution.settings.tolerance
     else:
-        assert solution.status is Status.MISSED
         assert np.isfinite(solution.final_state_error)
 
 
