@@ -27,6 +27,7 @@ from motionsketch_cli.controls.follow import (
     controls_of,
     extract_controls,
     follow_controls,
+    rounding_floor,
 )
 from motionsketch_cli.controls.knots import dense_times
 from motionsketch_cli.controls.landing import (
@@ -492,15 +493,24 @@ def _checked(system: ControlSystem, model: Model, t: np.ndarray, control: Any,
     """(:func:`follow_controls`'s (path, message, estimated error), the path's miss of the
     plan's end): replayed in :data:`controls.follow.LEVELS` substeps, and again in each of
     :data:`FINE_LEVELS` while the verdict is within the replay's own error of the
-    ``tolerance`` (the miss beyond it by less than that error, or within it by less)."""
+    ``tolerance`` (the miss beyond it by less than that error, or within it by less) and
+    not within what rounding may do over the replay's steps
+    (:func:`controls.follow.rounding_floor`), which no finer replay lowers; the estimated
+    error is at least what rounding at the start alone does (no replay is surer)."""
     follow = follow_controls(system, model, t, control, plan[0])
     miss = _gap(follow[0][-1], plan[-1])
+    if follow[2] is None:  # not a replay on knots (DOP853 at its tolerances)
+        return follow, miss
+    spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
+    first, walked = rounding_floor(system, spline, t, plan[0])
     for levels in FINE_LEVELS:
-        if follow[2] is None or not abs(miss - tolerance) < follow[2]:
-            break
+        if not walked < abs(miss - tolerance) < follow[2]:
+            break  # sure, or as unsure as rounding may make any replay
         follow = follow_controls(system, model, t, control, plan[0], levels)
         miss = _gap(follow[0][-1], plan[-1])
-    return follow, miss
+    return (follow[0], f"{follow[1]}; rounding, amplified along the path, moves its end by "
+            f"{first:.1e} at the start alone, by up to about {walked:.1e} over its steps",
+            max(follow[2], first)), miss
 
 
 def _finer(grid: int, miss: float, n: int, settings: Settings) -> int:

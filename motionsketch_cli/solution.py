@@ -105,7 +105,8 @@ class Solution:
                        self.spectral is None or self.spectral.resolved
                        or not self.spectral.adaptive,
                        collides=self.clearance < 0,
-                       missed=not self.final_state_error <= self.settings.tolerance,
+                       missed=not self.final_state_error <= self.settings.tolerance
+                       or self.unvouched,
                        out_of_limits=(self.limit_excess > self.settings.tolerance
                                       or self.control_excess > self.settings.tolerance),
                        untimed=bool(self.untimed))
@@ -146,6 +147,15 @@ class Solution:
         return error if np.isfinite(error) else np.inf
 
     @property
+    def unvouched(self) -> bool:
+        """Whether the :attr:`delivered` path's replay cannot vouch for its end within the
+        tolerance: its estimated error (at least what rounding, amplified along an unstable
+        open-loop path, does to it: :func:`controls.follow.rounding_floor`) is beyond it."""
+        delivered = self.delivered
+        error = None if delivered is None else delivered.errors.integration_error
+        return error is not None and float(error) > self.settings.tolerance
+
+    @property
     def message(self) -> str:
         text = self._stages_message
         if self.fallback:
@@ -166,6 +176,12 @@ class Solution:
             text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
                      f"goal, beyond the tolerance {self.settings.tolerance:.3g} "
                      "(solver.tolerance)")
+        elif self.unvouched and self.controls is not None:
+            text += (f"; the {which} controls' path ends {self.final_state_error:.3g} from the "
+                     f"goal, but its replay's estimated error "
+                     f"{float(self.delivered.errors.integration_error):.3g} is beyond the "
+                     f"tolerance {self.settings.tolerance:.3g} (solver.tolerance): no replay "
+                     "in float64 vouches for it (see the correction's message)")
         elif self.untimed:
             text += f"; not timed: {self.untimed}"
         return text

@@ -32,6 +32,7 @@ the exact end of its controls, which this measures, is then the goal to O(h^5).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
@@ -379,6 +380,42 @@ def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarr
                 finite = False
                 break
     return Replay(x=x, levels=tuple(levels), finite=finite)
+
+
+#: The change of the start, in units of its size, by which :func:`rounding_floor` measures
+#: what the path does to rounding: a few units in float64's last place, in each of NUDGES
+#: directions of random signs (fixed: the same floor every run), the largest change kept --
+#: one direction may lie near a stable one (an upright pendulum's (1, -1)).
+ROUNDING, NUDGES = 4 * float(np.finfo(float).eps), 2
+
+
+def rounding_floor(system: ControlSystem, spline: CubicSpline, t: np.ndarray,
+                   start: np.ndarray, level: int = LEVELS[-1]) -> tuple[float, float]:
+    """What rounding alone does to the end of the replay of ``spline`` from ``start`` in
+    ``level`` substeps a knot interval (the replay's finest): (at the start, all steps').
+
+    At the start: the end's change (replayed in one substep a knot interval) where the start
+    moves by :data:`ROUNDING` (1 + |x_0|) in :data:`NUDGES` directions of random signs, the
+    largest (one direction may lie near a stable one: an upright pendulum's (1, -1)), per
+    unit in the last place -- at least a unit in the last place of the end: what one
+    rounding at the start does, which no replay avoids.  All steps': each rounds by about
+    as much, independently, their sum a random walk, sqrt(steps) times the first (the steps
+    late in the path are amplified less than the start: an estimate from above).  An
+    unstable open-loop path amplifies so (PHLAME's four-link swing-up over 2 s: about 1e8)
+    that no replay in float64 vouches for its end below the first: replays of that
+    swing-up's landed torques in 1 to 16 substeps on 51200 knots end 7e-8 to 4.7e-6 from
+    the goal; here 1e-7 at the start, 2e-5 over all steps.  Infinite where a path leaves
+    the finite numbers."""
+    knots, _ = steps_through(spline.x, t)
+    directions = np.random.default_rng(0).choice([-1.0, 1.0], size=(NUDGES, len(start)))
+    nudges = ROUNDING * (1.0 + np.abs(start)) * directions
+    ends = [replay(system, knots, spline, x0, (1,)) for x0 in (start, *(start + nudges))]
+    if not all(run.finite for run in ends):
+        return math.inf, math.inf
+    eps, end = float(np.finfo(float).eps), ends[0].x[-1, -1]
+    moved = max(float(np.abs(run.x[-1, -1] - end).max()) for run in ends[1:])
+    first = max(moved * eps / ROUNDING, eps * float(np.abs(end).max()))
+    return first, first * math.sqrt(level * (len(knots) - 1))
 
 
 def steps_through(knots: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
