@@ -232,3 +232,22 @@ def assert_residual_jets(model, x: np.ndarray, p: np.ndarray, k: float, horizon:
                            2 * (np.einsum("zra,zrb->zab", r_x, r_p) + C_xp), second)):
         assert np.abs(fd - mine).max() <= tol * np.abs(fd).max()
     return jets
+
+
+def compile_errors(tmp_path: Path, code: str) -> str | None:
+    """The C compiler's complaints about ``code`` under -Wall -Werror -Wextra (with the
+    native libraries' own flags), '' where it compiles cleanly; None where no compiler is
+    found."""
+    import subprocess
+
+    from motionsketch_cli.native import lib
+
+    cc = lib._compiler()
+    if cc is None:
+        return None
+    c_file = tmp_path / "clean.c"
+    c_file.write_text(code)
+    done = subprocess.run([cc, *lib.FLAGS, "-Wall", "-Werror", "-Wextra", "-o",
+                           str(tmp_path / "clean.so"), str(c_file), "-lm"],
+                          capture_output=True, text=True, timeout=120)
+    return "" if done.returncode == 0 else done.stderr

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import subprocess
 import textwrap
 
 import numpy as np
@@ -48,6 +47,8 @@ from motionsketch_cli.spec.obstacles import (  # noqa: E402
     FrameObstacle,
     Sphere,
 )
+
+from .helpers import compile_errors  # noqa: E402
 
 XYZ = {"coords": (0, 1, 2), "coord_names": ("x", "y", "z")}
 HOME = np.array([0, -0.785, 0, -2.356, 0, 1.571, 0.785])
@@ -334,12 +335,7 @@ def test_the_numpy_path_serves_without_the_c_code():
 
 @pytest.mark.skipif(lib._compiler() is None, reason="no C compiler")
 def test_the_checker_compiles_cleanly_under_wall_werror(tmp_path):
-    c_file = tmp_path / "checker.c"
-    c_file.write_text(checker_source())
-    done = subprocess.run([lib._compiler(), *lib.FLAGS, "-Wall", "-Werror", "-Wextra", "-o",
-                           str(tmp_path / "checker.so"), str(c_file), "-lm"],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    assert compile_errors(tmp_path, checker_source()) == ""
 
 
 def test_a_large_batch_split_among_threads_gives_the_same_numbers(monkeypatch):

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import subprocess
 
 import numpy as np
 import pytest
@@ -41,6 +40,7 @@ from motionsketch_cli.spec.distance import distance_jet  # noqa: E402
 from motionsketch_cli.spec.obstacles import FrameObstacle, Sphere  # noqa: E402
 from motionsketch_cli.spec.settings import NativeOptions  # noqa: E402
 
+from .helpers import compile_errors  # noqa: E402
 from .test_checker import HOME, SHAPES, XYZ, configurations, panda, small_arm, world  # noqa: E402
 
 #: Agreement of C and numpy, relative to each configuration's largest entry (the same
@@ -291,12 +291,7 @@ def test_spheres_alone_take_the_c_barrier_in_the_superellipse_form_too(tmp_path)
 
 @pytest.mark.skipif(lib._compiler() is None, reason="no C compiler")
 def test_the_c_source_compiles_cleanly_under_wall_werror(tmp_path):
-    c_file = tmp_path / "distance.c"
-    c_file.write_text(distance_source())
-    done = subprocess.run([lib._compiler(), *lib.FLAGS, "-Wall", "-Werror", "-Wextra", "-o",
-                           str(tmp_path / "distance.so"), str(c_file), "-lm"],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    assert compile_errors(tmp_path, distance_source()) == ""
 
 
 @pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="no fork")

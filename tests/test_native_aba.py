@@ -6,13 +6,13 @@ loop over Pinocchio's ``aba`` at every level."""
 
 from __future__ import annotations
 
-import subprocess
-
 import numpy as np
 import pytest
 
 from motionsketch_cli.backends.pinocchio.kinematics import available
 from motionsketch_cli.native import lib
+
+from .helpers import compile_errors
 
 pytestmark = pytest.mark.skipif(not available(), reason="needs the robots extra (Pinocchio)")
 
@@ -143,9 +143,4 @@ def test_the_c_replay_is_the_loop_over_pinocchios_aba(models, name):
 def test_the_aba_library_compiles_cleanly_under_wall_werror(tmp_path):
     from motionsketch_cli.backends.pinocchio.abareplay import aba_source
 
-    c_file = tmp_path / "aba.c"
-    c_file.write_text(aba_source())
-    done = subprocess.run([lib._compiler(), *lib.FLAGS, "-Wall", "-Werror", "-Wextra", "-o",
-                           str(tmp_path / "aba.so"), str(c_file), "-lm"],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
+    assert compile_errors(tmp_path, aba_source()) == ""
