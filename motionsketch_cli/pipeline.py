@@ -509,7 +509,8 @@ def _checked(system: ControlSystem, model: Model, t: np.ndarray, control: Any,
         follow = follow_controls(system, model, t, control, plan[0], levels)
         miss = _gap(follow[0][-1], plan[-1])
     return (follow[0], f"{follow[1]}; rounding, amplified along the path, moves its end by "
-            f"{first:.1e} at the start alone, by up to about {walked:.1e} over its steps",
+            f"{first:.1e} at the start alone, over its steps by at most about {walked:.1e} "
+            "(estimated from above)",
             max(follow[2], first)), miss
 
 

@@ -404,8 +404,8 @@ def rounding_floor(system: ControlSystem, spline: CubicSpline, t: np.ndarray,
     unstable open-loop path amplifies so (PHLAME's four-link swing-up over 2 s: about 1e8)
     that no replay in float64 vouches for its end below the first: replays of that
     swing-up's landed torques in 1 to 16 substeps on 51200 knots end 7e-8 to 4.7e-6 from
-    the goal; here 1e-7 at the start, 2e-5 over all steps.  Infinite where a path leaves
-    the finite numbers."""
+    the goal; here 5e-8 at the start, 2e-5 over all steps (30 times that scatter at 4
+    substeps).  Infinite where a path leaves the finite numbers."""
     knots, _ = steps_through(spline.x, t)
     directions = np.random.default_rng(0).choice([-1.0, 1.0], size=(NUDGES, len(start)))
     nudges = ROUNDING * (1.0 + np.abs(start)) * directions
