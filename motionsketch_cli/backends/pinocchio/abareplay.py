@@ -12,8 +12,9 @@ torques B u instead of aba(q, v, 0) + M^-1 B u).
 The replay's loop runs in C where native code is allowed and every joint is revolute or
 prismatic (``aba.c``: Featherstone's algorithm on the model's joint placements and inertias,
 its RK4 loop beside it; the same accelerations as Pinocchio's ``aba`` to rounding, tested):
-on PHLAME's five-link chain at 51200 knots 10.4 s in Python's loop, a few hundred
-milliseconds there.  Elsewhere Pinocchio's ``aba`` a stage from Python.
+on PHLAME's five-link chain at 51200 knots (levels 1, 2, 4) 2.65 s, against 9.07 s in
+Python's loop (the accelerations alone: 1.3 us a point, Pinocchio's batched ``aba`` 1.2).
+Elsewhere Pinocchio's ``aba`` a stage from Python.
 
 :class:`ABAReplay` has the interface of :class:`native.replay.NativeReplay` (``velocity``,
 ``scaled``, ``replay``), so that :class:`systems.Affine` and :func:`controls.follow.replay`
