@@ -72,3 +72,4 @@ def test_a_landing_no_replay_vouches_for_is_not_landed(monkeypatch):
     assert "rounding, amplified along the path" in solution.corrected.integration_message
     monkeypatch.undo()
     assert solve(problem).status is Status.FINISHED  # its real floor is far below
+

@@ -15,12 +15,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.limits import excess
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
-
-integrate = library("scipy.integrate")
 
 
 @dataclass(frozen=True)
@@ -205,7 +202,37 @@ def energy(u: np.ndarray, t: np.ndarray, horizon: float = 1.0, *,
     with optimal-control solvers to 1e-4 (systems with drift: the trapezoid's O(h^2)
     error is 5e-5 of the double integrator's 12 on 200 points, Simpson's 1e-10)."""
     y = np.sum(u**2, axis=-1)
-    return float(horizon * (integrate.simpson(y, x=t) if simpson_rule else trapezoid(y, t)))
+    return float(horizon * (simpson(y, t) if simpson_rule else trapezoid(y, t)))
+
+
+def simpson(y: np.ndarray, t: np.ndarray) -> float:
+    """int y dt by the composite Simpson rule on the points t (N >= 2), as
+    ``scipy.integrate.simpson(y, x=t)`` computes it -- its sums in its order, and on an
+    even number of points its Cartwright correction of the last interval -- without
+    importing scipy.integrate (0.38 s of a robot's solve, where nothing else needs it;
+    tested equal to the bit)."""
+    y, t = np.asarray(y, dtype=float), np.asarray(t, dtype=float)
+    N = len(y)
+    if N == 2:
+        return float(0.5 * (t[-1] - t[-2]) * (y[-1] + y[-2]))
+    last = N - 3 if N % 2 == 0 else N - 2  # the pairs of intervals: points 0 .. last + 2
+    h = np.diff(t)
+    h0, h1 = h[0:last:2], h[1:last + 1:2]
+    hsum, hprod = h0 + h1, h0 * h1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(h1 != 0, h0 / h1, 0.0)
+        inverse = np.where(ratio != 0, 1.0 / ratio, 0.0)
+        scale = np.where(hprod != 0, hsum / hprod, 0.0)
+    result = np.sum(hsum / 6.0 * (y[0:last:2] * (2.0 - inverse)
+                                  + y[1:last + 1:2] * (hsum * scale)
+                                  + y[2:last + 2:2] * (2.0 - ratio)))
+    if N % 2 == 0:  # Cartwright's last interval
+        a, b = h[-2], h[-1]
+        alpha = (2 * b**2 + 3 * a * b) / (6 * (b + a)) if b + a != 0 else 0.0
+        beta = (b**2 + 3.0 * a * b) / (6 * a) if a != 0 else 0.0
+        eta = (1 * b**3) / (6 * a * (a + b)) if a * (a + b) != 0 else 0.0
+        result += alpha * y[-1] + beta * y[-2] - eta * y[-3]
+    return float(result)
 
 
 def trapezoid(y: np.ndarray, t: np.ndarray) -> float:
