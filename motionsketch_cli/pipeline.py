@@ -27,6 +27,7 @@ from motionsketch_cli.controls.follow import (
     controls_of,
     extract_controls,
     follow_controls,
+    knot_spline,
     rounding_floor,
 )
 from motionsketch_cli.controls.knots import dense_times
@@ -501,8 +502,7 @@ def _checked(system: ControlSystem, model: Model, t: np.ndarray, control: Any,
     miss = _gap(follow[0][-1], plan[-1])
     if follow[2] is None:  # not a replay on knots (DOP853 at its tolerances)
         return follow, miss
-    spline = control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
-    first, walked = rounding_floor(system, spline, t, plan[0])
+    first, walked = rounding_floor(system, knot_spline(control, t), t, plan[0])
     for levels in FINE_LEVELS:
         if not walked < abs(miss - tolerance) < follow[2]:
             break  # sure, or as unsure as rounding may make any replay

@@ -192,8 +192,7 @@ def follow_controls(system: ControlSystem, model: Model, t: np.ndarray,
     smooth = callable(control) and not isinstance(control, CubicSpline)
     if smooth or not model.has_drift:
         return (*follow(system, t, control, start, **follow_tolerances(model)), None)
-    spline = (control if isinstance(control, CubicSpline)
-              else CubicSpline(t, control, axis=0))
+    spline = knot_spline(control, t)
     steps, at = steps_through(spline.x, t)
     run = replay(system, steps, spline, start, levels)
     if not run.finite:
@@ -380,6 +379,12 @@ def replay(system: ControlSystem, knots: np.ndarray, control: Callable[[np.ndarr
                 finite = False
                 break
     return Replay(x=x, levels=tuple(levels), finite=finite)
+
+
+def knot_spline(control: np.ndarray | CubicSpline, t: np.ndarray) -> CubicSpline:
+    """The spline a system with drift's controls are replayed on: ``control`` itself, or
+    the cubic spline through its values on ``t``."""
+    return control if isinstance(control, CubicSpline) else CubicSpline(t, control, axis=0)
 
 
 #: The change of the start, in units of its size, by which :func:`rounding_floor` measures

@@ -530,14 +530,14 @@ def _correct(
     best = None
     free = ENERGY_STEPS if objective == "energy" else 0
     max_steps += free
-    D = linear = None  # the steps' Jacobians and what the step solves with them
+    D = saddle = None  # the steps' Jacobians and, by shooting, the saddle's factors
     for it in range(max_steps + 1):
         fresh = D is None or it <= free or not shooting  # the chord's: shooting's alone
         with np.errstate(all="ignore"):
             um = midpoints(t, u)
             if fresh:
                 Phi, D = rk4_steps(system, h, x[:-1], u[:-1], um, u[1:])
-                linear = None
+                saddle = None
             else:  # the chord's step: the values alone
                 Phi = rk4_step(system, h, x[:-1], u[:-1], um, u[1:])
             if extrapolate:
@@ -560,7 +560,7 @@ def _correct(
             if not np.isfinite(D).all():
                 message = NON_FINITE
                 break
-            linear, stop = None, False
+            saddle, stop = None, False
         elif (stop and shooting and free <= it < max_steps and misses[-1] <= tol * scale
               and (len(misses) < 2 or misses[-1] < 0.5 * misses[-2])):
             # landed: the chord's steps go on while they halve the defects (to rounding, as
@@ -572,9 +572,9 @@ def _correct(
         A, B0, Bm, B1 = (D[..., :n], D[..., n:n + p], D[..., n + p:n + 2 * p],
                          D[..., n + 2 * p:])
         if shooting and it >= free:
-            if linear is None:
-                linear = Saddle(A, B0, Bm, B1, S, _gram(N))
-            du, dx = linear.step(c, miss)
+            if saddle is None:
+                saddle = Saddle(A, B0, Bm, B1, S, _gram(N))
+            du, dx = saddle.step(c, miss)
             if not (np.isfinite(du).all() and np.isfinite(dx).all()):
                 message = SINGULAR
                 break
@@ -582,31 +582,27 @@ def _correct(
             x = x.copy()
             x[1:] += dx
             continue
-        if linear is None:
-            ab = _recursion_band(A)
-            # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
-            end = np.zeros(((N - 1) * n, n))
-            end[-n:] = np.eye(n)
-            Z, info = lapack.dtbtrs(ab, end, uplo="L", trans="T")
-            if info != 0:
-                message = SINGULAR
-                break
-            Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
-            # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to
-            # x_{N-1}
-            with np.errstate(all="ignore"):  # not finite: reported below
-                Jn = _through_controls(Psi, B0, Bm, B1, S)
-                QJ = linalg.cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(
-                    N, n, p) if np.isfinite(Jn).all() else Jn
-                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
-            linear = ab, Psi, Jn, QJ, gramian
-        ab, Psi, Jn, QJ, gramian = linear
-        with np.errstate(all="ignore"):
+        ab = _recursion_band(A)  # (the Gramian's steps take their Jacobians afresh)
+        # Psi^T for every node 1 .. N-1: L^T Z = e_end (n right-hand sides)
+        end = np.zeros(((N - 1) * n, n))
+        end[-n:] = np.eye(n)
+        Z, info = lapack.dtbtrs(ab, end, uplo="L", trans="T")
+        if info != 0:
+            message = SINGULAR
+            break
+        Psi = np.swapaxes(Z.reshape(N - 1, n, n), -1, -2)  # Psi[j] = Psi_{j+1}
+        # J du: contributions of u_j, u_{j+1/2} (through the spline) and u_{j+1} to x_{N-1}
+        with np.errstate(all="ignore"):  # not finite: reported below
+            Jn = _through_controls(Psi, B0, Bm, B1, S)
             drift = np.einsum("jab,jb->a", Psi, c)  # sum_j Psi_{j+1} c_j
         r = -miss + drift
         try:
-            if not (np.isfinite(Jn).all() and np.isfinite(gramian).all()
-                    and np.isfinite(r).all()):
+            if not np.isfinite(Jn).all():
+                raise np.linalg.LinAlgError
+            with np.errstate(all="ignore"):
+                QJ = linalg.cho_solve_banded((Q, False), Jn.reshape(N, n * p)).reshape(N, n, p)
+                gramian = np.einsum("iap,ibp->ab", QJ, Jn)
+            if not (np.isfinite(gramian).all() and np.isfinite(r).all()):
                 raise np.linalg.LinAlgError
             mu = np.linalg.lstsq(gramian, r, rcond=rcond)[0]
         except np.linalg.LinAlgError:

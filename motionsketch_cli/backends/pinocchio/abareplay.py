@@ -67,8 +67,8 @@ class NativeABA:
     """``aba.c`` for a Pinocchio model whose joints are all revolute or prismatic, one
     degree of freedom each in the order of the configuration (else :meth:`of` gives None)."""
 
-    def __init__(self, lib: ctypes.CDLL, model: Any) -> None:
-        parent, idx_q, kind, axis, R, t = joint_numbers(model)
+    def __init__(self, lib: ctypes.CDLL, model: Any, numbers: tuple[np.ndarray, ...]) -> None:
+        parent, _, kind, axis, R, t = numbers  # :func:`jointtree.joint_numbers`'s
         J = len(parent)
         inertia = np.zeros((J, 6, 6))
         for j in range(1, J):
@@ -96,16 +96,17 @@ class NativeABA:
         where a joint is of another kind, the configuration is not one value a joint in
         their order, or no compiler builds it."""
         try:
-            _, idx_q, *_ = joint_numbers(model)
+            numbers = joint_numbers(model)
         except ValueError:
             return None
+        idx_q = numbers[1]
         J = len(idx_q)
         if (model.nq != J - 1 or model.nv != J - 1
                 or not np.array_equal(idx_q[1:], np.arange(J - 1))
                 or any(int(model.joints[j].idx_v) != j - 1 for j in range(1, J))):
             return None
         lib = library(aba_source(), folder)
-        return None if lib is None else cls(lib, model)
+        return None if lib is None else cls(lib, model, numbers)
 
     def accelerations(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """aba(q, v, tau) at every row of q, v, tau (B, nv)."""
