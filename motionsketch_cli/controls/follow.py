@@ -4,8 +4,9 @@
   velocity P(v) v_t of the projected system (:mod:`systems`), v_t by second-order
   differences on the grid (or exactly, from a Chebyshev plan's polynomial).
 * The followed path: the control system (xdot = F_f(x) u, eq. 1, or P(x) u) integrated
-  from the start with u interpolated by a cubic spline, at tight tolerances (DOP853, rtol
-  1e-10) -- or, for a system with drift, on the controls' knots (below).
+  from the start with u interpolated by a cubic spline, at tight tolerances (DOP853,
+  :mod:`controls.dop853`, rtol 1e-10) -- or, for a system with drift, on the controls'
+  knots (below).
 * The error table of the result (:mod:`table`).
 
 The followed path of controls given on knots (a system with drift): RK4 aligned with the
@@ -35,23 +36,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from motionsketch_cli.controls.dop853 import dop853
 from motionsketch_cli.controls.knots import Knots, dense_path, dense_times, knots_of
 from motionsketch_cli.controls.table import ErrorTable, error_table, velocity
 from motionsketch_cli.discretise import chebyshev
-from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 from motionsketch_cli.splines import CubicSpline
 from motionsketch_cli.systems import ControlSystem
-
-if TYPE_CHECKING:
-    import scipy.integrate as integrate
-else:  # imported at the first use (the project's own RK4 replays a system with drift)
-    integrate = library("scipy.integrate")
 
 
 @dataclass(frozen=True)
@@ -128,19 +124,19 @@ def follow(
         return system.velocity(x, control(s))
 
     try:
-        sol = integrate.solve_ivp(xdot, (t[0], t[-1]), np.asarray(start, float), method="DOP853",
-                        t_eval=t, rtol=rtol, atol=atol)
+        sol = dop853(xdot, np.asarray(t, dtype=float), np.asarray(start, float), rtol=rtol,
+                     atol=atol)
     except _TooRough:
         size = np.abs(u).max() if not callable(u) else np.abs(control(t)).max()
         return (np.full((len(t), n), np.nan),
                 f"integration of the controls stopped after {MAX_EVALUATIONS} evaluations: "
                 f"the controls are too rough (max |u| = {size:.3g})")
-    y = np.asarray(sol.y, dtype=float).reshape(n, -1)
-    if not sol.success or y.shape[1] != len(t) or not np.isfinite(y).all():
+    y = sol.y
+    if not sol.success or len(y) != len(t) or not np.isfinite(y).all():
         x = np.full((len(t), n), np.nan)
-        x[: y.shape[1]] = y.T
+        x[: len(y)] = y
         return x, f"integration of the controls failed: {sol.message}"
-    return y.T, "ok"
+    return y, "ok"
 
 
 def _integral(control: Any, t: np.ndarray) -> np.ndarray | None:
