@@ -62,10 +62,16 @@ def importing(name: str, *, deferring: tuple[str, ...]) -> ModuleType:
     if name in sys.modules:
         return sys.modules[name]
     stand_ins = {m: _StandIn(m) for m in deferring if m not in sys.modules}
+    attached = []  # (a real parent, the name): its attribute while ``name`` is imported
     for module, stand_in in stand_ins.items():
         parent, _, child = module.rpartition(".")
         if parent in stand_ins:
             setattr(stand_ins[parent], child, stand_in)
+        elif parent in sys.modules and child not in vars(sys.modules[parent]):
+            # (numpy 2 imports a submodule where its name is asked of numpy, by ``import
+            # numpy.ma as ma``: without the attribute that would ask numpy again, forever)
+            setattr(sys.modules[parent], child, stand_in)
+            attached.append((sys.modules[parent], child, stand_in))
     sys.modules.update(stand_ins)
     try:
         return importlib.import_module(name)
@@ -73,3 +79,21 @@ def importing(name: str, *, deferring: tuple[str, ...]) -> ModuleType:
         for module, stand_in in stand_ins.items():
             if sys.modules.get(module) is stand_in:
                 del sys.modules[module]
+        for parent, child, stand_in in attached:
+            if vars(parent).get(child) is stand_in:
+                delattr(parent, child)
+
+
+#: numpy's submodules that scipy's array-API layer asks for at its import, which scipy.linalg
+#: (and every scipy package) makes -- it copies every public name of numpy, and numpy 2
+#: imports a submodule when its name is asked for -- but that no solve uses: f2py (with the
+#: charset detection it imports), the masked arrays and the test helpers, 0.08-0.13 s of the
+#: first scipy import (numpy 2.4, scipy 1.17; numpy.random scipy uses at its import).
+NUMPY_EXTRAS = ("numpy.f2py", "numpy.ma", "numpy.testing")
+
+
+def import_scipy() -> ModuleType:
+    """scipy.linalg, imported without :data:`NUMPY_EXTRAS` (:func:`importing`): scipy's copy
+    of numpy's names holds stand-ins for them, and numpy's own stay as they were (imported at
+    their first use, as before).  ``msketch solve`` calls it before its work."""
+    return importing("scipy.linalg", deferring=NUMPY_EXTRAS)

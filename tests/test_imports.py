@@ -162,3 +162,22 @@ def test_a_deferred_module_that_its_library_uses_at_import_is_the_real_one():
             "assert json.loads('[1, 2.5]') == [1, 2.5]\n"
             "assert type(sys.modules['json.decoder']).__name__ == 'module'")
     assert imported(code, "json.decoder") == {"json.decoder": True}
+
+
+def test_scipy_imported_without_numpys_extras_which_work_after():
+    # scipy's array-API layer asks numpy for every public name, and numpy 2 imports each
+    # submodule asked for: import_scipy defers the ones no solve uses, which are the real
+    # modules at their first use afterwards (numpy's attribute and sys.modules as before)
+    code = ("import sys, numpy\nfrom motionsketch_cli.lazy import NUMPY_EXTRAS, import_scipy\n"
+            "linalg = import_scipy()\n"
+            "left = [m for m in NUMPY_EXTRAS if m in sys.modules]\n"
+            "assert not left and not any(m.rsplit('.')[-1] in vars(numpy) for m in NUMPY_EXTRAS)\n"
+            "assert (linalg.solve(numpy.eye(2) * 2, numpy.ones(2)) == 0.5).all()\n"
+            "import numpy.ma as ma\n"
+            "assert ma.masked_array([1.0, 2.0], mask=[0, 1]).sum() == 1.0\n"
+            "assert type(sys.modules['numpy.ma']).__name__ == 'module' and numpy.ma is ma\n"
+            "assert numpy.random.default_rng(0).integers(10) >= 0\n"
+            "import scipy.optimize\n"
+            "assert abs(scipy.optimize.brentq(lambda x: x - 0.25, 0, 1) - 0.25) < 1e-12")
+    found = imported(code, "numpy.f2py", "numpy.ma")
+    assert found == {"numpy.f2py": False, "numpy.ma": True}, found

@@ -21,6 +21,7 @@ from motionsketch_cli.io import cache
 from motionsketch_cli.io.cache import cache_dir, clear_cache, native_libraries
 from motionsketch_cli.io.moveit import import_moveit
 from motionsketch_cli.io.store import ResultWriter, prepare_output, read_result
+from motionsketch_cli.lazy import import_scipy
 from motionsketch_cli.load import compile_problem
 from motionsketch_cli.pipeline import solve as run_solve
 from motionsketch_cli.spec.limits import COMPILE_TIMEOUT
@@ -80,6 +81,7 @@ def solve(problem_file: Path, *, output: Path | None, points: int | None,
     """``msketch solve``: deform the sketch by the GHF, extract and follow the controls,
     write the result; exit 0 only where the delivered path reaches its goal."""
     numeric()
+    import_scipy()  # (before any scipy: without the numpy modules no solve uses)
     try:
         limit, timeout = memory_limit(max_memory), compile_limit(compile_timeout)
         avoid = (problem_file,)
