@@ -46,6 +46,7 @@ from motionsketch_cli.errors import ControllabilityError, shorten
 from motionsketch_cli.lagrangian import Lagrangian, lagrangian_for
 from motionsketch_cli.load import model_of
 from motionsketch_cli.model.base import Model
+from motionsketch_cli.native.chebyshev import build_jacobian_in_background
 from motionsketch_cli.solution import Solution
 from motionsketch_cli.solvers.adaptive import Spectral, solve_on_nodes
 from motionsketch_cli.solvers.descended import solve_descended
@@ -144,6 +145,11 @@ def solve(
     model = model if model is not None else compiled
     if model is None:  # built once while the problem lives (the Python API's repeated solves)
         model = model_of(problem, settings.native)
+    # the C compiler beside the checks, the imports and the set-up
+    model.prepare_native()
+    if settings.native.enabled and settings.steady.discretisation == "chebyshev" \
+            and settings.method != "flow":
+        build_jacobian_in_background(settings.native.folder)
     verify(model, problem, settings.points)  # on the grid actually used
     if not settings.steady.fallback:
         return _solved(problem, settings, model, force, progress, on_snapshot)

@@ -400,3 +400,62 @@ def test_the_c_sources_compile_cleanly_under_wall_werror(library, tmp_path):
                            str(tmp_path / f"{library}.so"), str(c_file), "-lm"],
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+@needs_compiler
+def test_a_model_builds_its_libraries_in_the_background_once(tmp_path, monkeypatch):
+    # prepare_native starts the compiler on the metric terms' and the replay's libraries
+    # (two builds); the calls that need them wait and build nothing more; a second prepare
+    # starts nothing
+    from motionsketch_cli.spec.settings import reading_native
+
+    monkeypatch.setenv("MSKETCH_CACHE_DIR", str(tmp_path))
+    native._built.cache_clear()
+    monkeypatch.setattr(native, "_started", set())
+    builds = []
+    real = native._build_in
+
+    def counted(code, folder):
+        builds.append(code)
+        return real(code, folder)
+
+    monkeypatch.setattr(native, "_build_in", counted)
+    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
+    model = build(problem)
+    assert model.native is not None and model.native.folder == reading_native().folder
+    model.prepare_native()
+    model.prepare_native()
+    terms, replay = model.native_terms(), model.native_replay()
+    assert terms is not None and replay is not None
+    assert len(builds) == 2 == len(set(builds))
+    assert len(list((tmp_path / "native").glob("*.so"))) == 2
+    native._built.cache_clear()
+
+
+@needs_compiler
+def test_a_background_build_is_waited_for(tmp_path, monkeypatch):
+    # library() of a code whose build runs on another thread waits for it and returns what it
+    # built: the compiler runs once
+    import threading
+
+    native._built.cache_clear()
+    monkeypatch.setattr(native, "_started", set())
+    entered, release, builds = threading.Event(), threading.Event(), []
+    real = native._build_in
+
+    def slow(code, folder):
+        builds.append(threading.current_thread().name)
+        entered.set()
+        release.wait(30)
+        return real(code, folder)
+
+    monkeypatch.setattr(native, "_build_in", slow)
+    code = native.source("chebyshev.c")
+    native.build_in_background(code, tmp_path)
+    assert entered.wait(30)
+    waiting = threading.Timer(0.2, release.set)
+    waiting.start()
+    lib = native.library(code, tmp_path)
+    assert lib is not None and builds == ["msketch-cc"]
+    assert native.library(code, tmp_path) is lib
+    native._built.cache_clear()

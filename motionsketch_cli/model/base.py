@@ -103,6 +103,8 @@ Optional capabilities are declared here with their defaults, never probed for:
   (a robot's inverse dynamics): the descent's action (:mod:`solvers.residual_action`).
 * :meth:`native_terms` and :meth:`native_projector` (default None): the geodesic terms and
   the projected system in compiled C (:mod:`native.terms`).
+* :meth:`prepare_native` (default: nothing): start building the compiled code a solve will
+  ask for, in the background, as the solve begins.
 * :meth:`result_attributes` (default {}): what the result file's root attributes add.
 """
 
@@ -212,6 +214,12 @@ class Model(ABC):
     def native_projector(self) -> Any:
         """The projector form's terms and projected system in compiled C
         (:class:`native.terms.NativeProjector` or a backend's own), or None (the default)."""
+        return None
+
+    def prepare_native(self) -> None:
+        """Start building, in the background, the compiled code that :meth:`native_terms`,
+        :meth:`native_projector` and :meth:`native_replay` will return (the default:
+        nothing; they build it when asked)."""
         return None
 
     def native_replay(self) -> Any:

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from motionsketch_cli.native.lib import INT, PTR, library, source
+from motionsketch_cli.native.lib import INT, PTR, build_in_background, library, source
 
 
 class ChebyshevJacobian:
@@ -53,6 +53,12 @@ class ChebyshevNodes:
         self.jacobian = jacobian
         self._ends = np.concatenate((start, goal), dtype=float)
         self.ends = self._ends.ctypes.data
+
+
+def build_jacobian_in_background(folder: Path | None) -> None:
+    """:func:`chebyshev_jacobian`'s library started in the background
+    (:func:`lib.build_in_background`)."""
+    build_in_background(source("chebyshev.c"), folder)
 
 
 def chebyshev_jacobian(D: np.ndarray, D2: np.ndarray, rows: np.ndarray, folder: Path | None

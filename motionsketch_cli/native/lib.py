@@ -80,8 +80,39 @@ def library(code: str, folder: Path | None) -> ctypes.CDLL | None:
     cache's ``native/``, handed by the caller); with ``folder`` None built in a temporary
     folder and removed once loaded (the loaded library outlives its file).  None where no
     compiler is found or the build fails (then the numpy path is used).  Once a process per
-    code and folder."""
-    return _built(code, folder) if folder is not None else _transient(code)
+    code and folder; a build :func:`build_in_background` started is waited for."""
+    if folder is None:
+        return _transient(code)
+    with _building(code, folder):
+        return _built(code, folder)
+
+
+def build_in_background(code: str, folder: Path | None) -> None:
+    """Start :func:`library` of ``code`` in ``folder`` on a thread of its own (the C
+    compiler runs beside the interpreter: a first solve's 0.1-0.3 s builds overlap its
+    imports and its set-up, on a second core), once a process per code and folder; the
+    :func:`library` call that needs it waits for it.  Nothing without a folder (a transient
+    build is removed once loaded: it would be built again)."""
+    if folder is None:
+        return
+    with _locks_lock:
+        if (code, folder) in _started:
+            return
+        _started.add((code, folder))
+    threading.Thread(target=library, args=(code, folder), name="msketch-cc",
+                     daemon=True).start()
+
+
+_locks_lock = threading.Lock()
+_locks: dict[tuple[str, Path], threading.Lock] = {}
+_started: set[tuple[str, Path]] = set()
+
+
+def _building(code: str, folder: Path) -> threading.Lock:
+    """The lock one build of ``code`` in ``folder`` holds (a second caller waits for it,
+    then finds it in :func:`_built`'s cache)."""
+    with _locks_lock:
+        return _locks.setdefault((code, folder), threading.Lock())
 
 
 @functools.lru_cache(maxsize=64)

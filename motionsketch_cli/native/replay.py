@@ -78,9 +78,13 @@ class NativeReplay:
         return x, bool(finite)
 
 
+#: The driver of a velocity table's library (after the header and the table).
+DRIVER = ("replay.c",)
+
+
 def velocity_replay(table: str, nu: int, gf: np.ndarray, gB: np.ndarray, n: int, p: int,
                     folder: Path | None) -> NativeReplay | None:
     """The velocity and replay of a generated velocity ``table`` (``native_velocity``), or
     None (:func:`native.terms.table_library`: the numpy path serves)."""
-    lib = table_library(table, ("replay.c",), folder)
+    lib = table_library(table, DRIVER, folder)
     return None if lib is None else NativeReplay(lib, n, p, nu, gf, gB)

@@ -34,7 +34,16 @@ import numpy as np
 
 from motionsketch_cli.factors import DenseLU
 from motionsketch_cli.native.chebyshev import ChebyshevNodes
-from motionsketch_cli.native.lib import INT, PTR, Arena, blas, lapack, library, source
+from motionsketch_cli.native.lib import (
+    INT,
+    PTR,
+    Arena,
+    blas,
+    build_in_background,
+    lapack,
+    library,
+    source,
+)
 
 #: Largest table (its C text, characters) compiled: beyond, the compiler's time and memory
 #: outgrow what a solve saves (the shipped problems' tables: 0.15-13 kB).
@@ -50,7 +59,20 @@ def table_library(table: str, driver: Sequence[str], folder: Path | None
     :data:`PROJECTOR`), or None (a table too large, no compiler, a failed build)."""
     if len(table) > MAX_TABLE:
         return None
-    return library(source("header.h") + table + "\n" + source(*driver), folder)
+    return library(_code(table, driver), folder)
+
+
+def build_table_in_background(table: str, driver: Sequence[str], folder: Path | None
+                              ) -> None:
+    """Start the build of :func:`table_library`'s library in the background
+    (:func:`lib.build_in_background`; nothing for a table too large)."""
+    if len(table) <= MAX_TABLE:
+        build_in_background(_code(table, driver), folder)
+
+
+def _code(table: str, driver: Sequence[str]) -> str:
+    """The C text of a table's library: the header, the table, its driver."""
+    return source("header.h") + table + "\n" + source(*driver)
 
 
 def metric_terms(table: str, nu: int, gathers: Sequence[np.ndarray], active: np.ndarray,

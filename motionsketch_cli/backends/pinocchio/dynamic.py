@@ -35,11 +35,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay, NativeABA
+from motionsketch_cli.backends.pinocchio.abareplay import ABAReplay, NativeABA, aba_source
 from motionsketch_cli.backends.pinocchio.efforts import LIMIT_WEIGHT, beyond
 from motionsketch_cli.backends.pinocchio.spec import JointsOf, RobotSpec
 from motionsketch_cli.model.base import Model, second_by_differences
 from motionsketch_cli.model.mechanical import input_weights
+from motionsketch_cli.native.lib import build_in_background
 
 #: Batches of points whose mass jets or accelerations :class:`DynamicsModel` remembers: a
 #: linearisation's second derivatives by differences ask for nv + 1 of the first and 2 nv + 1
@@ -356,6 +357,13 @@ class DynamicsModel(Model):
         """The model with ``limit_weight`` ``factor`` times :data:`efforts.LIMIT_WEIGHT`
         (the same mass and acceleration memo: they do not depend on it)."""
         return dataclasses.replace(self, limit_weight=LIMIT_WEIGHT * factor)
+
+    def prepare_native(self) -> None:
+        """The C replay's library (:func:`abareplay.aba_source`) started in the background
+        where native code is allowed."""
+        options = self.native
+        if options is not None and options.enabled:
+            build_in_background(aba_source(), options.folder)
 
     def native_replay(self) -> ABAReplay:
         """The followed path's velocity and RK4 replay on the articulated-body algorithm

@@ -28,17 +28,18 @@ from typing import Any, ClassVar
 import numpy as np
 
 from motionsketch_cli.backends.pinocchio import reach as cutoff
-from motionsketch_cli.backends.pinocchio.checker import Checker, shared
+from motionsketch_cli.backends.pinocchio.checker import Checker, checker_source, shared
 from motionsketch_cli.backends.pinocchio.distance_barrier import distance_barrier
 from motionsketch_cli.backends.pinocchio.distance_native import NativeDistanceBarrier
 from motionsketch_cli.backends.pinocchio.joint_limits import LimitBarrier, limit_barrier
 from motionsketch_cli.backends.pinocchio.meshclearance import exact_clearance
-from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot
+from motionsketch_cli.backends.pinocchio.native import NativeRobot, native_robot, robot_source
 from motionsketch_cli.backends.pinocchio.selfcollision import SelfPairs, pair_barrier
 from motionsketch_cli.backends.pinocchio.spec import RobotSpec
 from motionsketch_cli.backends.pinocchio.tasks import Equation, TaskGroup, evaluate, task_groups
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import covector_metric
+from motionsketch_cli.native.lib import build_in_background
 from motionsketch_cli.spec.obstacles import FrameObstacle
 
 
@@ -133,6 +134,18 @@ class RobotModel(Model):
     def native_projector(self) -> NativeRobot | None:
         """The projector form's terms and projected system in C (:mod:`native`), or None."""
         return self.native_code if self.m else None
+
+    def prepare_native(self) -> None:
+        """The robot's library (its tasks and barrier: :func:`native.robot_source`) and the
+        collision checker's started in the background where the solve will ask for them
+        (0.75 s of a first solve's compile for the robot's, beside its imports and set-up)."""
+        options = self.native
+        if options is None or not options.enabled:
+            return
+        if self.equations:
+            build_in_background(robot_source(), options.folder)
+        if self.body_clearance is not None:
+            build_in_background(checker_source(), options.folder)
 
     @property
     def _barrier_terms(self) -> bool:

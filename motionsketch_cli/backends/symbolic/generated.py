@@ -19,7 +19,7 @@ import numpy as np
 from motionsketch_cli.model import connection
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.model.projector import covector_metric
-from motionsketch_cli.native import terms
+from motionsketch_cli.native import replay, terms
 from motionsketch_cli.native.replay import NativeReplay, velocity_replay
 
 if TYPE_CHECKING:
@@ -215,6 +215,25 @@ class GeneratedModel(Model):
             return None
         table, nu, gathers, active = found
         return terms.metric_terms(table, nu, gathers, active, self.n, self.native.folder)
+
+    def prepare_native(self) -> None:
+        """The C compiler started, in the background, on the libraries of
+        :meth:`native_terms` or :meth:`native_projector` and of :meth:`native_replay`
+        (:func:`native.terms.build_table_in_background`): two builds of 0.1-0.3 s each on a
+        first solve, beside its imports and set-up; where they are built already, their
+        check."""
+        options = self.native
+        if options is None or not options.enabled:
+            return
+        name, driver = (("native_covectors", terms.PROJECTOR) if self.form == "projector"
+                        else ("native_metric", terms.METRIC))
+        found = self._table(name) if self.form != "projector" or self.m else None
+        if found is not None and (self.form == "projector"
+                                  or self.functions["metric_form"]() == self.form):
+            terms.build_table_in_background(found[0], driver, options.folder)
+        if "native_velocity" in self.functions:
+            terms.build_table_in_background(self.functions["native_velocity"]()[0],
+                                            replay.DRIVER, options.folder)
 
     @functools.cached_property
     def _native_replay(self) -> NativeReplay | None:
