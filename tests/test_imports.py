@@ -181,3 +181,14 @@ def test_scipy_imported_without_numpys_extras_which_work_after():
             "assert abs(scipy.optimize.brentq(lambda x: x - 0.25, 0, 1) - 0.25) < 1e-12")
     found = imported(code, "numpy.f2py", "numpy.ma")
     assert found == {"numpy.f2py": False, "numpy.ma": True}, found
+
+
+def test_a_solve_imports_no_scipy_integrate(tmp_path):
+    # the followed path and the flow's BDF are the project's own (integrators/): scipy's
+    # integrate package (scipy.optimize and scipy.special with it) is 0.2 s of a command
+    argv = ["solve", str(PROBLEMS / "two_link_vertical.yaml"), "-o", str(tmp_path / "v.h5"),
+            "-q"]
+    found = imported(RUN.format(argv=argv), "scipy.integrate", "scipy.optimize",
+                     "scipy.special", "motionsketch_cli.integrators.bdf", cache=tmp_path)
+    assert found == {"scipy.integrate": False, "scipy.optimize": False, "scipy.special": False,
+                     "motionsketch_cli.integrators.bdf": True}, found

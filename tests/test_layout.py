@@ -34,7 +34,7 @@ NAME = PACKAGE.name
 LEVELS: list[list[str]] = [
     # 0: leaves, on the standard library, numpy and scipy only
     ["errors", "files", "status", "interrupts", "threads", "lazy", "factors", "splines",
-     "version"],
+     "version", "integrators"],
     # 1: what was asked; the numeric contract; C that knows no model
     ["spec", "model", "native"],
     # 2: what moves, what is minimised, how the curve is cut; the backends

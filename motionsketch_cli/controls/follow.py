@@ -5,7 +5,7 @@
   differences on the grid (or exactly, from a Chebyshev plan's polynomial).
 * The followed path: the control system (xdot = F_f(x) u, eq. 1, or P(x) u) integrated
   from the start with u interpolated by a cubic spline, at tight tolerances (DOP853,
-  :mod:`controls.dop853`, rtol 1e-10) -- or, for a system with drift, on the controls'
+  :mod:`integrators.dop853`, rtol 1e-10) -- or, for a system with drift, on the controls'
   knots (below).
 * The error table of the result (:mod:`table`).
 
@@ -40,10 +40,10 @@ from typing import Any
 
 import numpy as np
 
-from motionsketch_cli.controls.dop853 import dop853
 from motionsketch_cli.controls.knots import Knots, dense_path, dense_times, knots_of
 from motionsketch_cli.controls.table import ErrorTable, error_table, velocity
 from motionsketch_cli.discretise import chebyshev
+from motionsketch_cli.integrators.dop853 import dop853
 from motionsketch_cli.model.base import Model
 from motionsketch_cli.spec.obstacles import FrameObstacle, Obstacle
 from motionsketch_cli.splines import CubicSpline

@@ -14,7 +14,8 @@ is block-tridiagonal with n x n blocks
     d f_i / d v_{i-1} =  1/h^2 I - dA/dp(v_i, v_t,i) / (2h)
 
 assembled exactly from the Lagrangian's blocks (:mod:`lagrangian`, no finite
-differences) and handed to scipy's BDF (or Radau) as a sparse matrix.  The flow
+differences) and handed to the BDF (:mod:`integrators.bdf`, scipy's method step for step)
+or scipy's Radau as a sparse matrix.  The flow
 is stiff -- an explicit step needs ds < h^2/2 -- hence the implicit integrator.
 """
 
@@ -30,6 +31,7 @@ import numpy as np
 from motionsketch_cli import interrupts
 from motionsketch_cli.controls.table import admissibility
 from motionsketch_cli.discretise.differences import Grid
+from motionsketch_cli.integrators.bdf import BDF
 from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.lazy import library
 from motionsketch_cli.model.base import Model
@@ -41,7 +43,8 @@ if TYPE_CHECKING:
     import scipy.sparse as sps
 
     from motionsketch_cli.spec.settings import FlowOptions
-else:  # imported at the first flow (a steady solve needs neither)
+else:  # imported at the first flow (a steady solve needs neither); scipy.integrate only for
+    # Radau (0.2 s: the BDF is the project's own, :mod:`integrators.bdf`)
     integrate = library("scipy.integrate")
     sps = library("scipy.sparse")
 
@@ -257,7 +260,7 @@ def solve_flow(
     t = grid.t
     lines = MethodOfLines(grid, lagrangian)
     s_out = np.linspace(0.0, options.s_max, options.snapshots)
-    integrator = {"BDF": integrate.BDF, "Radau": integrate.Radau}[options.integrator]
+    integrator = BDF if options.integrator == "BDF" else integrate.Radau
     begin = time.perf_counter()
     snaps = _Snapshots(on_snapshot)
     snaps.add(0.0, v0.copy())

@@ -3,10 +3,8 @@ Wanner, *Solving Ordinary Differential Equations I*, 2nd ed., II.5 and II.6; the
 ``dop853``), numpy only.
 
 The kinematic systems' followed path (:func:`controls.follow.follow`: xdot = F_f(x) u, eq. 1,
-integrated from the start) was scipy's ``solve_ivp(method="DOP853", t_eval=t)``; importing
-scipy.integrate for it cost 0.2 s of every ``msketch solve`` (its package imports
-scipy.optimize and scipy.special), a third of a warm command (issue 34).  This is the same
-method, step for step:
+integrated from the start) was scipy's ``solve_ivp(method="DOP853", t_eval=t)``.  This is the
+same method, step for step (the package's docstring says why):
 
 * the twelve stages of the 8th-order formula and its two embedded estimates, of orders 5 and
   3, combined into one error measure (II.10: err = h |e5|^2 / sqrt((|e5|^2 + 0.01 |e3|^2) n),
@@ -14,29 +12,26 @@ method, step for step:
 * the step-size rule h <- h min(10, 0.9 err^(-1/8)) after an accepted step (at most 1 after a
   rejection), h <- h max(0.2, 0.9 err^(-1/8)) after a rejected one, steps no shorter than 10
   ulps of t;
-* the first step from the start's derivatives (II.4, "starting step size");
+* the first step from the start's derivatives (:func:`start.first_step`);
 * the 7th-order dense output of three more stages (II.6), evaluated at the requested times in
   each step they fall in.
 
-Its numbers are scipy's to the bit (the same products in the same order; tested on linear,
-nonlinear and stiffish systems, ``tests/test_dop853.py``), so every stored followed path is
-the one it was.
+Its numbers are scipy's to the bit (tested on linear, nonlinear and stiffish systems).
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
+from motionsketch_cli.integrators.start import RTOL_FLOOR, first_step
+
 #: Step-size control: safety factor, and the most a step may shrink and grow by.
 SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 #: The error estimator's order (the exponent of the step rule is -1 / (ORDER + 1)).
 ORDER = 7
-#: The smallest relative tolerance honoured (smaller ones are raised to it).
-RTOL_FLOOR = 100 * np.finfo(float).eps
 
 # The Butcher tableau of DOP853 (Hairer's coefficients): the nodes C of the 12 stages and the
 # 3 stages of the dense output (C[12] = 1 is the end point's derivative), the rows of A below
@@ -133,33 +128,6 @@ class Integration:
     nfev: int
 
 
-def _rms(x: np.ndarray) -> float:
-    """The root mean square of x."""
-    return float(np.linalg.norm(x) / x.size ** 0.5)
-
-
-def first_step(fun: Callable[[float, np.ndarray], np.ndarray], t0: float, y0: np.ndarray,
-               f0: np.ndarray, t_bound: float, rtol: float, atol: float | np.ndarray
-               ) -> float:
-    """The starting step (II.4): h0 from the sizes of y0 and f0, one explicit Euler step to
-    measure the second derivative, and the step whose local error of order ORDER + 1 is 0.01
-    -- at most 100 h0 and the interval."""
-    interval = abs(t_bound - t0)
-    if interval == 0.0:
-        return 0.0
-    scale = atol + np.abs(y0) * rtol
-    d0, d1 = _rms(y0 / scale), _rms(f0 / scale)
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    h0 = min(h0, interval)
-    f1 = fun(t0 + h0, y0 + h0 * f0)
-    d2 = _rms((f1 - f0) / scale) / h0
-    if d1 <= 1e-15 and d2 <= 1e-15:
-        h1 = max(1e-6, h0 * 1e-3)
-    else:
-        h1 = (0.01 / max(d1, d2)) ** (1 / (ORDER + 1))
-    return min(100 * h0, h1, interval)
-
-
 def _error_norm(K: np.ndarray, h: float, scale: np.ndarray) -> float:
     """The step's error in units of ``scale`` from the stages K (13, n) (the module
     docstring)."""
@@ -213,7 +181,7 @@ def dop853(fun: Callable[[float, np.ndarray], np.ndarray], t_eval: np.ndarray,
     K = np.empty((STAGES + 4, n))  # the 12 stages, the end point's f, the dense output's 3
     steps = K[: STAGES + 1]
     f = f_of(t, y)
-    h_abs = first_step(f_of, t, y, f, t_bound, rtol, atol) if n else math.inf
+    h_abs = first_step(f_of, t, y, f, t_bound, ORDER, rtol, atol)
     exponent = -1 / (ORDER + 1)
     out, done = [], 0
     while t < t_bound and n:
