@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.integrate
+
 from motionsketch_cli.integrators.bdf import BDF
 from motionsketch_cli.integrators.dop853 import dop853
 
@@ -150,3 +151,37 @@ def test_the_flow_of_a_shipped_problem_is_scipys():
         theirs.step()
     assert ours.status == "finished" and np.array_equal(ours.y, theirs.y)
     assert ours.nfev == theirs.nfev and ours.nlu == theirs.nlu
+
+
+def test_the_flows_banded_factors_take_scipys_steps():
+    """The flow's BDF factorises I - c J in LAPACK's banded storage (MethodOfLines.factor)
+    instead of SuperLU's: the same matrix (its solves equal a dense solve's to rounding), and
+    the same steps as scipy's BDF on the vertical arm's lines, to rounding."""
+    from motionsketch_cli import compile_problem, load_problem
+    from motionsketch_cli.discretise.differences import Grid
+    from motionsketch_cli.lagrangian import Riemannian
+    from motionsketch_cli.solvers.flow import MethodOfLines
+
+    from .conftest import PROBLEMS
+
+    problem = load_problem(PROBLEMS / "two_link_vertical.yaml")
+    model = compile_problem(problem)
+    v0 = problem.sketch(np.linspace(0, 1, 60))
+    v0[0], v0[-1] = problem.start, problem.goal
+    lines = MethodOfLines(Grid(60, v0[0], v0[-1]), Riemannian(model))
+    y0 = v0[1:-1].ravel()
+    A = np.eye(len(y0)) - 0.01 * lines.jacobian(y0, 300.0).toarray()
+    b = np.random.default_rng(1).standard_normal(len(y0))
+    lu = lines.factor(0.01, lines.tridiagonal(y0, 300.0))
+    assert np.allclose(lu.solve(b), np.linalg.solve(A, b), rtol=1e-12, atol=1e-12)
+    ours = BDF(lambda s, y: lines.rhs(y, 300.0), 0.0, y0, 1.0, rtol=1e-6, atol=1e-9,
+               jac=lambda s, y: lines.tridiagonal(y, 300.0), factor=lines.factor)
+    theirs = scipy.integrate.BDF(lambda s, y: lines.rhs(y, 300.0), 0.0, y0, 1.0, rtol=1e-6,
+                                 atol=1e-9, jac=lambda s, y: lines.jacobian(y, 300.0))
+    while theirs.status == "running":
+        ours.step()
+        theirs.step()
+        assert ours.t == pytest.approx(theirs.t, rel=1e-9)
+    assert ours.status == "finished"
+    assert np.abs(ours.y - theirs.y).max() < 1e-9 * np.abs(theirs.y).max()
+    assert (ours.nfev, ours.nlu) == (theirs.nfev, theirs.nlu)

@@ -22,7 +22,7 @@ from motionsketch_cli.factors import BandedLU
 
 
 @lru_cache(maxsize=16)
-def _band_positions(M: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def band_positions(M: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat positions of the lower, diagonal and upper blocks of a block-tridiagonal matrix
     (M block rows of n x n blocks) in LAPACK's banded LU storage: bandwidth bw = 2n - 1 on
     each side, entry (r, c) in row 2 bw + r - c, the top bw rows left for the fill-in."""
@@ -69,7 +69,7 @@ class Grid(Discretisation):
         points, block-tridiagonal, assembled into LAPACK's banded storage and factorised."""
         n, h = self.n, self.h
         bandwidth = 2 * n - 1
-        lower, diag, upper = _band_positions(self.M, n)
+        lower, diag, upper = band_positions(self.M, n)
         ab = np.zeros((3 * bandwidth + 1, self.M * n))
         flat = ab.reshape(-1)
         Gh, Ph = G / h**2, Rp / (2 * h)

@@ -105,12 +105,15 @@ class BDF:
 
     ``fun(t, y)`` the right-hand side, ``jac(t, y)`` its Jacobian (a sparse matrix), from
     (t0, y0) towards ``t_bound`` (> t0) at the tolerances ``rtol`` (at least
-    :data:`start.RTOL_FLOOR`) and ``atol``.
+    :data:`start.RTOL_FLOOR`) and ``atol``.  With ``factor(c, J)``, the factors of I - c J
+    (an object with ``solve(b)``) for a Jacobian in the form ``jac`` gives it (the method of
+    lines' banded one), instead of SuperLU's of a sparse matrix.
     """
 
     def __init__(self, fun: Callable[[float, np.ndarray], np.ndarray], t0: float,
                  y0: np.ndarray, t_bound: float, *, rtol: float, atol: float,
-                 jac: Callable[[float, np.ndarray], Any]) -> None:
+                 jac: Callable[[float, np.ndarray], Any],
+                 factor: Callable[[float, Any], Any] | None = None) -> None:
         y0 = np.asarray(y0).astype(float, copy=False)
         if y0.ndim != 1 or not np.isfinite(y0).all():
             raise ValueError("the initial state must be one finite vector")
@@ -123,9 +126,10 @@ class BDF:
         f = self.fun(self.t, self.y)
         self.h_abs = first_step(self.fun, self.t, self.y, f, t_bound, 1, self.rtol, self.atol)
         self.newton_tol = max(10 * np.finfo(float).eps / self.rtol, min(0.03, self.rtol**0.5))
-        self.J = sps.csc_matrix(jac(t0, y0), dtype=float)
+        self._factor = factor
+        self.J = jac(t0, y0) if factor is not None else sps.csc_matrix(jac(t0, y0), dtype=float)
         self.njev += 1
-        self.I = sps.eye(self.n, format="csc", dtype=float)
+        self.I = None if factor is not None else sps.eye(self.n, format="csc", dtype=float)
         D = np.empty((MAX_ORDER + 3, self.n))
         D[0] = self.y
         D[1] = f * self.h_abs
@@ -140,14 +144,15 @@ class BDF:
         return np.asarray(self._fun(t, y), dtype=float)
 
     def jac(self, t: float, y: np.ndarray) -> Any:
-        """The Jacobian at (t, y) (compressed columns), counted."""
+        """The Jacobian at (t, y) (compressed columns, or as ``factor`` takes it), counted."""
         self.njev += 1
-        return sps.csc_matrix(self._jac(t, y), dtype=float)
+        J = self._jac(t, y)
+        return J if self._factor is not None else sps.csc_matrix(J, dtype=float)
 
-    def lu(self, A: Any) -> Any:
-        """SuperLU's factors of the sparse A, counted."""
+    def lu(self, c: float, J: Any) -> Any:
+        """The factors of I - c J (SuperLU's of the sparse matrix, or ``factor``'s), counted."""
         self.nlu += 1
-        return spla.splu(A)
+        return spla.splu(self.I - c * J) if self._factor is None else self._factor(c, J)
 
     def step(self) -> str | None:
         """One step: ``status`` becomes ``finished`` at t_bound, ``failed`` where the step
@@ -197,7 +202,7 @@ class BDF:
             c = h / ALPHA[order]
             while not converged:
                 if LU is None:
-                    LU = self.lu(self.I - c * J)
+                    LU = self.lu(c, J)
                 converged, n_iter, y_new, d = _newton(self.fun, t_new, y_predict, c, psi, LU,
                                                       scale, self.newton_tol)
                 if not converged:

@@ -30,7 +30,8 @@ import numpy as np
 
 from motionsketch_cli import interrupts
 from motionsketch_cli.controls.table import admissibility
-from motionsketch_cli.discretise.differences import Grid
+from motionsketch_cli.discretise.differences import Grid, band_positions
+from motionsketch_cli.factors import BandedLU
 from motionsketch_cli.integrators.bdf import BDF
 from motionsketch_cli.lagrangian import Lagrangian, Riemannian
 from motionsketch_cli.lazy import library
@@ -147,6 +148,28 @@ class MethodOfLines:
         return sps.bsr_matrix((self.jacobian_blocks(y, k), self.indices, self.indptr),
                               shape=(M * n, M * n)).tocsc()
 
+    def tridiagonal(self, y: np.ndarray, k: float) -> tuple[np.ndarray, ...]:
+        """The Jacobian of :meth:`rhs` as its block rows' (lower, diagonal, upper) blocks,
+        each (M, n, n) (the first lower and the last upper block outside the matrix)."""
+        x, v_t, _ = self.grid.points(y)
+        _, _, Ax, Ap = self.lagrangian.flow_linearisation(x, v_t, k)
+        h = self.grid.h
+        h2 = h**2
+        return self.I / h2 - Ap / (2 * h), -2 * self.I / h2 + Ax, self.I / h2 + Ap / (2 * h)
+
+    def factor(self, c: float, blocks: tuple[np.ndarray, ...]) -> BandedLU:
+        """LAPACK's banded LU of I - c J, J given by :meth:`tridiagonal`'s blocks (bandwidth
+        2n - 1: a tenth of SuperLU's time on the car's 500 points)."""
+        M, n = self.grid.M, self.grid.n
+        lower, diag, upper = band_positions(M, n)
+        bandwidth = 2 * n - 1
+        ab = np.zeros((3 * bandwidth + 1, M * n))
+        flat = ab.reshape(-1)
+        flat[lower] = (-c * blocks[0][1:]).ravel()
+        flat[diag] = (self.I - c * blocks[1]).ravel()
+        flat[upper] = (-c * blocks[2][:-1]).ravel()
+        return BandedLU(ab, bandwidth)
+
     def jacobian_blocks(self, y: np.ndarray, k: float) -> np.ndarray:
         """The n x n blocks of the Jacobian, in the BSR order of ``indices``/``indptr``.
 
@@ -260,7 +283,6 @@ def solve_flow(
     t = grid.t
     lines = MethodOfLines(grid, lagrangian)
     s_out = np.linspace(0.0, options.s_max, options.snapshots)
-    integrator = BDF if options.integrator == "BDF" else integrate.Radau
     begin = time.perf_counter()
     snaps = _Snapshots(on_snapshot)
     snaps.add(0.0, v0.copy())
@@ -276,9 +298,14 @@ def solve_flow(
         if residual > INADMISSIBLE:
             return result(Status.STATIONARY, stationary_message(residual), nfev=1, njev=0,
                           nlu=0, steps=0)
-    solver = integrator(lambda s, y: lines.rhs(y, k), 0.0, v0[1:-1].ravel(), options.s_max,
-                        rtol=options.rtol, atol=options.atol,
-                        jac=lambda s, y: lines.jacobian(y, k))
+    if options.integrator == "BDF":
+        solver = BDF(lambda s, y: lines.rhs(y, k), 0.0, v0[1:-1].ravel(), options.s_max,
+                     rtol=options.rtol, atol=options.atol,
+                     jac=lambda s, y: lines.tridiagonal(y, k), factor=lines.factor)
+    else:
+        solver = integrate.Radau(lambda s, y: lines.rhs(y, k), 0.0, v0[1:-1].ravel(),
+                                 options.s_max, rtol=options.rtol, atol=options.atol,
+                                 jac=lambda s, y: lines.jacobian(y, k))
     status, message, steps = Status.FINISHED, f"reached s_max = {options.s_max:g}", 0
     next_out = 1
     try:
