@@ -10,5 +10,6 @@ scipy.integrate -- whose package imports scipy.optimize and scipy.special, 0.2 s
 * :mod:`start`: the starting step both take (Hairer, Norsett and Wanner, II.4).
 
 Each gives scipy's numbers to the bit (the same products in the same order), tested against
-it (``tests/test_integrators.py``), so that every stored path and flow is the one it was.
+it (``tests/test_integrators.py``); the flow factorises the BDF's Newton matrix in banded
+storage instead of SuperLU's, which moves its numbers by rounding only (the same steps).
 """

@@ -1,8 +1,9 @@
 """The backward differentiation formulas of variable order and step, for the flow by lines
 (:func:`solvers.flow.solve_flow`): the numerical differentiation formulas (NDFs) of Shampine
 and Reichelt (*The MATLAB ODE Suite*, SIAM J. Sci. Comput. 18, 1997), orders 1 to 5, as
-scipy's ``BDF`` takes them -- its numbers to the bit, without importing scipy.integrate (the
-package's docstring).
+scipy's ``BDF`` takes them, without importing scipy.integrate (the package's docstring): with
+SuperLU's factors its numbers to the bit; with the flow's banded ones (``factor``) its steps
+to rounding.
 
 The solution is kept as the backward differences D^j y_n of the interpolating polynomial
 on equal steps (j = 0 .. order).  A step of h predicts y_p = sum_j D^j y_n and solves

@@ -14,9 +14,10 @@ is block-tridiagonal with n x n blocks
     d f_i / d v_{i-1} =  1/h^2 I - dA/dp(v_i, v_t,i) / (2h)
 
 assembled exactly from the Lagrangian's blocks (:mod:`lagrangian`, no finite
-differences) and handed to the BDF (:mod:`integrators.bdf`, scipy's method step for step)
-or scipy's Radau as a sparse matrix.  The flow
-is stiff -- an explicit step needs ds < h^2/2 -- hence the implicit integrator.
+differences); the BDF (:mod:`integrators.bdf`, scipy's method step for step) factorises
+its Newton matrix I - c J in LAPACK's banded storage, scipy's Radau (``integrator: Radau``)
+takes J as a sparse matrix.  The flow is stiff -- an explicit step needs ds < h^2/2 -- hence
+the implicit integrator.
 """
 
 from __future__ import annotations
@@ -159,7 +160,8 @@ class MethodOfLines:
 
     def factor(self, c: float, blocks: tuple[np.ndarray, ...]) -> BandedLU:
         """LAPACK's banded LU of I - c J, J given by :meth:`tridiagonal`'s blocks (bandwidth
-        2n - 1: a tenth of SuperLU's time on the car's 500 points)."""
+        2n - 1; on the car's 2392 unknowns 0.28 ms where SuperLU took 1.97, its solves 0.07
+        against 0.13 ms)."""
         M, n = self.grid.M, self.grid.n
         lower, diag, upper = band_positions(M, n)
         bandwidth = 2 * n - 1
@@ -176,14 +178,7 @@ class MethodOfLines:
         With A = M^-1 b: dA/dx = M^-1 (db/dx - dM[.] A) and dA/dp = M^-1 db/dp, which are
         the Jacobians R_x, R_p of R = M a + b at a = -A, multiplied by M^-1.
         """
-        x, v_t, _ = self.grid.points(y)
-        _, _, Ax, Ap = self.lagrangian.flow_linearisation(x, v_t, k)
-        h = self.grid.h
-        h2 = h**2
-        lower = self.I / h2 - Ap / (2 * h)
-        upper = self.I / h2 + Ap / (2 * h)
-        diag = -2 * self.I / h2 + Ax
-        return np.concatenate([lower, diag, upper])[self.order]
+        return np.concatenate(self.tridiagonal(y, k))[self.order]
 
 
 class _Snapshots:
