@@ -459,3 +459,20 @@ def test_a_background_build_is_waited_for(tmp_path, monkeypatch):
     assert lib is not None and builds == ["msketch-cc"]
     assert native.library(code, tmp_path) is lib
     native._built.cache_clear()
+
+
+@needs_compiler
+def test_a_command_that_ends_before_its_background_build_leaves_it_whole(tmp_path):
+    # the interpreter's exit waits for the build it started (at most EXIT_WAIT): the library
+    # and its digest in the folder, no temporary folder, no compiler left running
+    import subprocess
+    import sys
+
+    code = ("from pathlib import Path\nfrom motionsketch_cli.native import lib\n"
+            f"lib.build_in_background(lib.source('chebyshev.c'), Path({str(tmp_path)!r}))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    left = sorted(p.suffix for p in tmp_path.iterdir())
+    assert left == [".sha256", ".so"], left
+    assert native._intact(*sorted(tmp_path.iterdir(), key=lambda p: p.suffix != ".so"))

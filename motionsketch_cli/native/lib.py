@@ -15,6 +15,7 @@ user text reaches the compiler.
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
 import hashlib
@@ -23,6 +24,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -99,13 +101,30 @@ def build_in_background(code: str, folder: Path | None) -> None:
         if (code, folder) in _started:
             return
         _started.add((code, folder))
-    threading.Thread(target=library, args=(code, folder), name="msketch-cc",
-                     daemon=True).start()
+        if not _running:
+            atexit.register(_finish_builds)
+        build = threading.Thread(target=library, args=(code, folder), name="msketch-cc",
+                                 daemon=True)
+        _running.append(build)
+    build.start()
 
 
 _locks_lock = threading.Lock()
 _locks: dict[tuple[str, Path], threading.Lock] = {}
 _started: set[tuple[str, Path]] = set()
+_running: list[threading.Thread] = []
+#: Seconds the interpreter's exit waits, in all, for the builds still running (a command that
+#: stopped before it needed them: their libraries land in the folder, no compiler is left
+#: running with its temporary folder behind).
+EXIT_WAIT = 10.0
+
+
+def _finish_builds() -> None:
+    """At the interpreter's exit: the background builds still running waited for, at most
+    :data:`EXIT_WAIT` in all."""
+    deadline = time.monotonic() + EXIT_WAIT
+    for build in list(_running):
+        build.join(max(0.0, deadline - time.monotonic()))
 
 
 def _building(code: str, folder: Path) -> threading.Lock:
