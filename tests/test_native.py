@@ -472,7 +472,7 @@ def test_a_command_that_ends_before_its_background_build_leaves_it_whole(tmp_pat
             f"lib.build_in_background(lib.source('chebyshev.c'), Path({str(tmp_path)!r}))\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=120)
-    assert done.returncode == 0, done.stderr
+    assert done.returncode == 0 and not done.stderr, done.stderr
     left = sorted(p.suffix for p in tmp_path.iterdir())
-    assert left == [".sha256", ".so"], left
+    assert left == [".sha256", ".so"], (left, done.stderr)
     assert native._intact(*sorted(tmp_path.iterdir(), key=lambda p: p.suffix != ".so"))

@@ -157,16 +157,21 @@ def _build_in(code: str, folder: Path) -> ctypes.CDLL | None:
         if _intact(lib, check):
             return ctypes.CDLL(str(lib))
         folder.mkdir(parents=True, exist_ok=True, mode=0o700)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file, built = Path(tmp) / "terms.c", Path(tmp) / "terms.so"
+        # (a folder removed here, not by TemporaryDirectory's finalizer: at the interpreter's
+        # exit that runs before the wait for a background build, and took its folder away)
+        tmp = Path(tempfile.mkdtemp(dir=folder))
+        try:
+            c_file, built = tmp / "terms.c", tmp / "terms.so"
             c_file.write_text(code)
             subprocess.run([cc, *FLAGS, "-o", str(built), str(c_file), "-lm"],
                            check=True, capture_output=True, timeout=BUILD_TIMEOUT)
-            (Path(tmp) / "sha256").write_text(_sha(built.read_bytes()) + "\n")
+            (tmp / "sha256").write_text(_sha(built.read_bytes()) + "\n")
             # atomic: a reader sees the old files or the whole new ones (and a library that
             # does not match its recorded digest is rebuilt, never loaded)
             os.replace(built, lib)
-            os.replace(Path(tmp) / "sha256", check)
+            os.replace(tmp / "sha256", check)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
         return ctypes.CDLL(str(lib))
     except (OSError, subprocess.SubprocessError):
         return None
