@@ -33,8 +33,12 @@ import numpy as np
 
 from motionsketch_cli.files import read_regular
 
-#: Compiler flags (no -ffast-math: IEEE arithmetic, as numpy's).
-FLAGS = ("-O2", "-shared", "-fPIC", "-std=c99")
+#: Compiler flags (no -ffast-math: IEEE arithmetic, as numpy's).  -O1, not -O2: half the
+#: compile (the rail's projector library 0.49 -> 0.24 s, a first solve's wait for it), and the
+#: same numbers to the bit and the same speed within the machine's noise on the shipped
+#: problems measured (the rail, the vertical arm, the Panda's line, the parallel park; steady
+#: and flow).
+FLAGS = ("-O1", "-shared", "-fPIC", "-std=c99")
 #: Seconds a build may take before the numpy path is used instead.
 BUILD_TIMEOUT = 120.0
 #: The largest library (and digest file) read back from the folder to check its digest: what
