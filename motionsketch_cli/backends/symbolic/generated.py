@@ -205,15 +205,25 @@ class GeneratedModel(Model):
         table, nu, *gathers = self.functions[name]()
         return table, nu, gathers, np.asarray(self.functions["active"](), dtype=np.int64)
 
-    def native_terms(self) -> terms.NativeTerms | None:
-        """The generated metric's terms in C (:func:`native.terms.metric_terms`), or None: a
-        projector form, a metric the table is not of, native code off, no library."""
+    def _terms_table(self) -> tuple[tuple, tuple[str, ...]] | None:
+        """The table the native terms are built from, and its driver: the covectors' for the
+        projector form (with covectors), else the metric's where its table is of the
+        model's form; None where there is none (:meth:`_table`)."""
         if self.form == "projector":
-            return None
+            found = self._table("native_covectors") if self.m else None
+            return None if found is None else (found, terms.PROJECTOR)
         found = self._table("native_metric")
         if found is None or self.functions["metric_form"]() != self.form:
             return None
-        table, nu, gathers, active = found
+        return found, terms.METRIC
+
+    def native_terms(self) -> terms.NativeTerms | None:
+        """The generated metric's terms in C (:func:`native.terms.metric_terms`), or None: a
+        projector form, a metric the table is not of, native code off, no library."""
+        found = self._terms_table() if self.form != "projector" else None
+        if found is None:
+            return None
+        table, nu, gathers, active = found[0]
         return terms.metric_terms(table, nu, gathers, active, self.n, self.native.folder)
 
     def prepare_native(self) -> None:
@@ -225,12 +235,9 @@ class GeneratedModel(Model):
         options = self.native
         if options is None or not options.enabled:
             return
-        name, driver = (("native_covectors", terms.PROJECTOR) if self.form == "projector"
-                        else ("native_metric", terms.METRIC))
-        found = self._table(name) if self.form != "projector" or self.m else None
-        if found is not None and (self.form == "projector"
-                                  or self.functions["metric_form"]() == self.form):
-            terms.build_table_in_background(found[0], driver, options.folder)
+        found = self._terms_table()
+        if found is not None:
+            terms.build_table_in_background(found[0][0], found[1], options.folder)
         if "native_velocity" in self.functions:
             terms.build_table_in_background(self.functions["native_velocity"]()[0],
                                             replay.DRIVER, options.folder)
@@ -252,12 +259,10 @@ class GeneratedModel(Model):
     def native_projector(self) -> terms.NativeProjector | None:
         """The projector form's terms in C from the covectors' table
         (:func:`native.terms.projector_terms`), or None."""
-        if self.form != "projector" or not self.m:
-            return None
-        found = self._table("native_covectors")
+        found = self._terms_table() if self.form == "projector" else None
         if found is None:
             return None
-        table, nu, gathers, active = found
+        table, nu, gathers, active = found[0]
         return terms.projector_terms(table, nu, gathers, active, self.n, self.m,
                                      self.native.folder)
 
